@@ -1,0 +1,36 @@
+# The two commands of the quick start are `make demo` and `make test`; both run `make setup` first.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.isac-installed
+export MUJOCO_GL ?= osmesa
+export PYOPENGL_PLATFORM ?= osmesa
+
+.PHONY: setup demo test test-fast bench docs clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml skills/writing/pyproject.toml tests/skill_echo/pyproject.toml scripts/system-deps.sh
+	bash scripts/system-deps.sh
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]' -e skills/writing -e tests/skill_echo
+	touch $(STAMP)
+
+demo: setup
+	$(VENV)/bin/isac demo
+
+# pytest exits 5 when it collected no test: make then fails, as it must.
+test: setup
+	$(PY) -m pytest -ra --durations=15
+
+test-fast: setup
+	$(PY) -m pytest -ra -m "not slow"
+
+bench: setup
+	$(VENV)/bin/isac bench all --out bench-out
+
+docs: setup
+	$(VENV)/bin/isac docs blackboard
+
+clean:
+	rm -rf $(VENV) isac-data bench-out

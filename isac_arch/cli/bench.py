@@ -1,0 +1,50 @@
+"""``isac bench ...``: every benchmark prints a human table, or JSON with ``--json``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from .common import JsonOpt, console, print_json
+
+bench_app = typer.Typer(help="Benchmarks: each prints the figures its issue names, --json for scripts.",
+                        no_args_is_help=True)
+
+
+def report(title: str, result: dict[str, Any], rows: list[tuple[str, str, str]], json_: bool) -> None:
+    """Print ``result`` as JSON, or ``rows`` (figure, value, goal) as a table."""
+    if json_:
+        print_json(result)
+        return
+    t = Table(title=title)
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    t.add_column("goal")
+    for r in rows:
+        t.add_row(*r)
+    console.print(t)
+
+
+@bench_app.command("blackboard")
+def bench_blackboard_cmd(
+    json_: JsonOpt = False,
+    n: Annotated[int, typer.Option(help="Round trips per mode")] = 3000,
+    flood: Annotated[int, typer.Option(help="Messages for the throughput run")] = 50_000,
+) -> None:
+    """Round-trip latency (p50, p99) and throughput, isac's layer beside raw zenoh-python, across processes."""
+    from ..bench.blackboard import bench_blackboard
+
+    r = bench_blackboard(n=n, flood=flood)
+    rows = []
+    for mode in ("raw", "layer"):
+        m = r[mode]
+        rows += [
+            (f"{mode}: round trip p50", f"{m['rtt_p50_ms']:.3f} ms", ""),
+            (f"{mode}: round trip p99", f"{m['rtt_p99_ms']:.3f} ms", "< 2 ms" if mode == "layer" else ""),
+            (f"{mode}: throughput", f"{m['throughput_msg_s']:,.0f} msg/s", "≥ 20,000" if mode == "layer" else ""),
+        ]
+    rows.append(("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5"))
+    report(f"blackboard ({r['message_bytes']} B joint-state messages)", r, rows, json_)

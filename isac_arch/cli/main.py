@@ -1,0 +1,304 @@
+"""``isac``: launch the architecture, watch and talk to its blackboard, inspect its memory, benchmark it."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.table import Table
+
+from .. import keys as K
+from ..blackboard import BadMessage, Incoming, QueryFailed
+from ..config import Config
+from ..messages import PAYLOADS, Envelope, MessageError, TextCommand, decode, encode, make
+from .common import ConfigOpt, JsonOpt, connected, console, err_console, fail, get_config, print_json
+
+app = typer.Typer(
+    name="isac",
+    help="isac-arch: the ISAC cognitive architecture on a Zenoh blackboard, with a simulated arm.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+docs_app = typer.Typer(help="Generate the documentation that is derived from the code.", no_args_is_help=True)
+app.add_typer(docs_app, name="docs")
+
+from .bench import bench_app  # noqa: E402  (sub-apps register themselves on import)
+
+app.add_typer(bench_app, name="bench")
+
+from .memory import memory_app  # noqa: E402
+
+app.add_typer(memory_app, name="memory")
+
+
+def _log_setup(cfg: Config) -> None:
+    logging.basicConfig(level=getattr(logging, cfg.log_level),
+                        format="%(asctime)s %(levelname)s [supervisor] %(name)s: %(message)s", force=True)
+
+
+# --- the process group ------------------------------------------------------------------------------
+@app.command()
+def up(
+    config: ConfigOpt = None,
+    detach: Annotated[bool, typer.Option("--detach", "-d", help="Return once every agent is alive")] = False,
+    connect: Annotated[Optional[str], typer.Option(help="Join an existing Zenoh network (tcp/HOST:PORT) "
+                                                        "instead of starting a router")] = None,
+    host: Annotated[Optional[str], typer.Option(help="Start only the agents whose `host` is this name")] = None,
+    timeout: Annotated[float, typer.Option(help="With --detach: seconds to wait for every agent")] = 30.0,
+) -> None:
+    """Start the group: a Zenoh router inside it, and every configured agent as a supervised process."""
+    cfg = get_config(config)
+    from ..supervisor import Group, pidfile_path
+
+    pidfile = pidfile_path(cfg)
+    if pidfile.exists():
+        try:
+            pid = json.loads(pidfile.read_text())["pid"]
+            os.kill(pid, 0)
+            fail(f"a group for robot {cfg.robot!r} is already running (pid {pid}); `isac down` stops it")
+        except (ProcessLookupError, ValueError, KeyError):
+            pidfile.unlink()  # stale: its process is gone
+    if detach:
+        log_dir = cfg.data_path("logs")
+        log_dir.mkdir(parents=True, exist_ok=True)
+        args = [sys.executable, "-m", "isac_arch.cli.main", "up", "--timeout", str(timeout)]
+        if config:
+            args += ["--config", str(config)]
+        if connect:
+            args += ["--connect", connect]
+        if host:
+            args += ["--host", host]
+        logf = open(log_dir / "group.log", "ab")
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True)
+        deadline = time.time() + timeout
+        status = None
+        with connected(cfg, connect=[connect] if connect else None) as bb:
+            while time.time() < deadline:
+                if proc.poll() is not None:
+                    fail(f"the group exited with {proc.returncode} while starting; see {log_dir / 'group.log'}")
+                try:
+                    status = bb.request(bb.key("group.query"), "ps", timeout=1.0).data
+                    if status and all(a["alive"] for a in status["agents"]):
+                        break
+                except QueryFailed:
+                    pass
+                time.sleep(0.2)
+            else:
+                fail(f"not every agent was alive within {timeout} s; see {log_dir / 'group.log'} "
+                     "(the group keeps running: `isac ps`, `isac down`)")
+        console.print(f"group for robot [bold]{cfg.robot}[/] up (supervisor pid {proc.pid}); "
+                      f"logs in {log_dir / 'group.log'}")
+        if status:
+            _print_ps(status)
+        return
+    _log_setup(cfg)
+    group = Group(cfg, connect=[connect] if connect else None, host=host)
+    group.run(pidfile=pidfile)
+
+
+@app.command()
+def down(
+    config: ConfigOpt = None,
+    timeout: Annotated[float, typer.Option(help="Seconds to wait before killing")] = 30.0,
+) -> None:
+    """Stop a detached group: every agent in order, then the router; leaves no process behind."""
+    cfg = get_config(config)
+    from ..supervisor import pidfile_path
+
+    pidfile = pidfile_path(cfg)
+    if not pidfile.exists():
+        fail(f"no group is running for robot {cfg.robot!r} (no {pidfile})")
+    pid = json.loads(pidfile.read_text())["pid"]
+    try:
+        os.kill(pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pidfile.unlink(missing_ok=True)
+        fail(f"the group's supervisor (pid {pid}) was already gone; removed the stale {pidfile}")
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.killpg(pid, signal.SIGKILL)
+        err_console.print(f"the supervisor did not stop within {timeout} s: killed its process group")
+    pidfile.unlink(missing_ok=True)
+    console.print(f"group for robot [bold]{cfg.robot}[/] stopped")
+
+
+def _print_ps(status: dict) -> None:
+    t = Table(title=f"robot {status['robot']} · supervisor pid {status['supervisor_pid']}")
+    for col in ("agent", "state", "pid", "restarts", "uptime", "policy", "reads", "writes", "serves"):
+        t.add_column(col)
+    for a in status["agents"]:
+        t.add_row(a["name"], ("[green]" if a["alive"] else "[red]") + a["state"], str(a["pid"] or "-"),
+                  str(a["restarts"]), f"{a['uptime_s']:.0f}s", f"{a['restart']}/{a['max_restarts']}",
+                  ", ".join(a["reads"]), ", ".join(a["writes"]), ", ".join(a["serves"]))
+    console.print(t)
+
+
+@app.command()
+def ps(config: ConfigOpt = None, json_: JsonOpt = False) -> None:
+    """Every configured agent with its state, pid, restarts, uptime and declared keys."""
+    cfg = get_config(config)
+    with connected(cfg) as bb:
+        try:
+            status = bb.request(bb.key("group.query"), "ps", timeout=3.0).data
+        except QueryFailed as exc:
+            fail(f"{exc}")
+            return
+    if json_:
+        print_json(status)
+    else:
+        _print_ps(status)
+
+
+# --- the blackboard -----------------------------------------------------------------------------------
+def _abs_key(cfg: Config, keyexpr: str) -> str:
+    return keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
+
+
+@app.command()
+def watch(
+    keyexpr: Annotated[str, typer.Argument(help="Key expression, absolute or relative to isac/<robot>/")] = "**",
+    config: ConfigOpt = None,
+    count: Annotated[int, typer.Option(help="Stop after this many messages (0: never)")] = 0,
+    timeout: Annotated[float, typer.Option(help="Stop after this many seconds (0: never)")] = 0.0,
+    json_: JsonOpt = False,
+) -> None:
+    """Print blackboard traffic, decoded (invalid messages are shown with the reason)."""
+    cfg = get_config(config)
+    import queue as _q
+
+    n = 0
+    t_end = time.time() + timeout if timeout else None
+    with connected(cfg) as bb:
+        bb.subscribe(_abs_key(cfg, keyexpr))
+        try:
+            while (not count or n < count) and (t_end is None or time.time() < t_end):
+                try:
+                    item = bb.inbox.get(timeout=0.2)
+                except _q.Empty:
+                    continue
+                n += 1
+                if isinstance(item, Incoming):
+                    if json_:
+                        print_json({"key": item.key, **item.env.model_dump(mode="json")})
+                    else:
+                        console.print(f"[cyan]{item.key}[/] [bold]{item.env.kind}[/] from {item.env.source} "
+                                      f"#{item.env.seq}: {item.env.payload.model_dump_json()[:300]}", highlight=False)
+                elif isinstance(item, BadMessage):
+                    console.print(f"[red]{item.key} INVALID[/]: {item.error.reason}", highlight=False)
+        except KeyboardInterrupt:
+            pass
+
+
+def _parse_message(cfg: Config, text: str) -> bytes:
+    """A full envelope, or a payload with its ``kind`` (the envelope is then added); validated."""
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MessageError(f"not JSON: {exc}") from exc
+    if isinstance(obj, dict) and "payload" not in obj and "kind" in obj:
+        kind = obj.pop("kind")
+        if kind not in PAYLOADS:
+            raise MessageError(f"unknown message kind {kind!r}: expected one of {sorted(PAYLOADS)}")
+        try:
+            payload = PAYLOADS[kind].model_validate(obj)
+        except Exception as exc:
+            raise MessageError(f"invalid {kind} payload: {exc}") from exc
+        return encode(make(payload, source="cli", robot=cfg.robot, seq=0))
+    decode(text)
+    return text.encode()
+
+
+@app.command()
+def inject(
+    keyexpr: Annotated[str, typer.Argument(help="Key, absolute or relative to isac/<robot>/")],
+    message: Annotated[str, typer.Argument(help='JSON: an envelope, or a payload with its kind, e.g. '
+                                                '\'{"kind": "text_command", "text": "write six"}\'')],
+    config: ConfigOpt = None,
+) -> None:
+    """Publish one message, validated first (a bad one is refused with the reason)."""
+    cfg = get_config(config)
+    try:
+        data = _parse_message(cfg, message)
+    except MessageError as exc:
+        fail(f"refused: {exc.reason}", 2)
+        return
+    with connected(cfg) as bb:
+        bb.put_raw(_abs_key(cfg, keyexpr), data)
+        time.sleep(0.2)  # let the router take it before the session closes
+    console.print(f"published on {_abs_key(cfg, keyexpr)}")
+
+
+@app.command()
+def say(
+    text: Annotated[str, typer.Argument(help='What to say, e.g. "Write six"')],
+    config: ConfigOpt = None,
+    timeout: Annotated[float, typer.Option(help="Seconds to wait for the answer")] = 120.0,
+    json_: JsonOpt = False,
+) -> None:
+    """Publish a text command percept, as the text perceptual agent would, and print the response."""
+    cfg = get_config(config)
+    rid = uuid.uuid4().hex[:12]
+    with connected(cfg) as bb:
+        bb.subscribe(bb.pattern("event"))
+        bb.subscribe(bb.pattern("error"))
+        time.sleep(0.2)
+        bb.publish(bb.key("percept.text"), TextCommand(text=text, request_id=rid))
+        try:
+            msg = bb.wait_for(
+                lambda m: getattr(m.payload, "request_id", None) == rid
+                and (m.env.kind == "error" or getattr(m.payload, "name", "") == "response"),
+                timeout,
+            )
+        except TimeoutError:
+            fail(f"no response to {text!r} within {timeout} s")
+            return
+    p = msg.payload
+    if json_:
+        print_json(msg.env.model_dump(mode="json"))
+    elif msg.env.kind == "error":
+        console.print(f"[red]{p.message}[/]", highlight=False)
+    else:
+        console.print(p.data.get("text", json.dumps(p.data)), highlight=False)
+    if msg.env.kind == "error" or not p.data.get("ok", True):
+        raise typer.Exit(1)
+
+
+@docs_app.command("blackboard")
+def docs_blackboard(
+    out: Annotated[Path, typer.Option(help="Where to write it")] = Path("docs/blackboard.md"),
+    check: Annotated[bool, typer.Option(help="Exit 1 if the file differs from the code")] = False,
+) -> None:
+    """Write docs/blackboard.md from the key table in isac_arch/keys.py (or --check it)."""
+    text = K.render_markdown()
+    if check:
+        if not out.exists() or out.read_text() != text:
+            fail(f"{out} is out of date: run `isac docs blackboard`")
+        console.print(f"{out} is up to date")
+        return
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    console.print(f"wrote {out}")
+
+
+def main() -> None:  # pragma: no cover - console script
+    app()
+
+
+if __name__ == "__main__":
+    app()

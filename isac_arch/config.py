@@ -1,0 +1,171 @@
+"""Configuration: ``config/default.toml`` read into pydantic models, with environment overrides.
+
+A bad file is refused with the offending key, what was expected and what came. Environment variables
+``ISAC__A__B=value`` override key ``a.b`` (the value is parsed as TOML if it parses, else kept as a string),
+e.g. ``ISAC__ROBOT=isac2`` or ``ISAC__ZENOH__LISTEN='["tcp/127.0.0.1:7500"]'``.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+__all__ = [
+    "ConfigError",
+    "AgentConfig",
+    "ZenohConfig",
+    "Config",
+    "DEFAULT_CONFIG",
+    "load_config",
+]
+
+#: The embedded defaults, shipped inside the package so a user's clone needs nothing else.
+DEFAULT_CONFIG = Path(__file__).with_name("default.toml")
+
+
+class ConfigError(ValueError):
+    pass
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class AgentConfig(_Strict):
+    """One agent of the group: where its class lives, how it is supervised, its own parameters."""
+
+    module: str = Field(description="'package.module:Class' of the agent")
+    enabled: bool = True
+    restart: Literal["never", "on-failure", "always"] = "on-failure"
+    max_restarts: int = Field(10, ge=0)
+    rate_hz: float | None = Field(None, gt=0)
+    host: str = Field("local", description="which host runs it; `isac up --host NAME` starts only those")
+    params: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("module")
+    @classmethod
+    def _module(cls, v: str) -> str:
+        if ":" not in v:
+            raise ValueError(f"expected 'package.module:Class', got {v!r}")
+        return v
+
+
+class AuthConfig(_Strict):
+    """Zenoh user/password authentication (usrpwd). Off by default; see docs/configuration.md."""
+
+    enabled: bool = False
+    user: str = ""
+    password: str = ""
+    dictionary_file: str = ""
+
+
+class TlsConfig(_Strict):
+    """TLS on the router's links: give ``tls/...`` endpoints and these files. See docs/configuration.md."""
+
+    enabled: bool = False
+    root_ca_certificate: str = ""
+    listen_certificate: str = ""
+    listen_private_key: str = ""
+
+
+class ZenohConfig(_Strict):
+    mode: Literal["router", "connect"] = Field(
+        "router", description="'router': the group runs its own router; 'connect': join `connect` endpoints"
+    )
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    connect: list[str] = Field(default_factory=list)
+    multicast_scouting: bool = False
+    auth: AuthConfig = Field(default_factory=AuthConfig)
+    tls: TlsConfig = Field(default_factory=TlsConfig)
+
+
+class SupervisorConfig(_Strict):
+    backoff_initial_s: float = Field(0.2, gt=0)
+    backoff_max_s: float = Field(5.0, gt=0)
+    stable_after_s: float = Field(30.0, gt=0, description="an agent up this long has its backoff reset")
+    stop_timeout_s: float = Field(5.0, gt=0)
+    start_timeout_s: float = Field(30.0, gt=0)
+
+
+class PathsConfig(_Strict):
+    data_dir: str = "./isac-data"
+    ltm: str = "./isac-data/ltm.sqlite"
+
+
+class Config(_Strict):
+    robot: str = Field("isac", pattern=r"^[A-Za-z0-9_\-]+$")
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+    zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
+    supervisor: SupervisorConfig = Field(default_factory=SupervisorConfig)
+    paths: PathsConfig = Field(default_factory=PathsConfig)
+    agents: dict[str, AgentConfig] = Field(default_factory=dict)
+    lexicon: dict[str, dict[str, list[str]]] = Field(default_factory=dict)
+    #: free-form sections for skills and the simulation, read by whoever owns them
+    skills: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    source: str | None = None
+
+    def enabled_agents(self, host: str | None = None) -> dict[str, AgentConfig]:
+        return {
+            n: a for n, a in self.agents.items() if a.enabled and (host is None or a.host in (host, "any"))
+        }
+
+    def data_path(self, *parts: str) -> Path:
+        return Path(self.paths.data_dir).joinpath(*parts)
+
+
+def _set_path(d: dict[str, Any], path: list[str], value: Any) -> None:
+    for p in path[:-1]:
+        d = d.setdefault(p, {})
+        if not isinstance(d, dict):
+            raise ConfigError(f"environment override {'.'.join(path)}: {p} is not a table")
+    d[path[-1]] = value
+
+
+def _parse_env_value(raw: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def apply_env(data: dict[str, Any], environ: dict[str, str] | None = None) -> dict[str, Any]:
+    environ = os.environ if environ is None else environ
+    for name, raw in sorted(environ.items()):
+        if name.startswith("ISAC__"):
+            path = [p.lower() for p in name[len("ISAC__"):].split("__") if p]
+            if path:
+                _set_path(data, path, _parse_env_value(raw))
+    return data
+
+
+def _format_errors(exc: ValidationError, source: str) -> str:
+    lines = [f"{source}: invalid configuration"]
+    for e in exc.errors():
+        loc = ".".join(str(x) for x in e["loc"])
+        got = e.get("input")
+        got_s = repr(got) if not isinstance(got, dict) else "a table"
+        lines.append(f"  {loc}: {e['msg']} (got {got_s})")
+    return "\n".join(lines)
+
+
+def load_config(path: str | Path | None = None, *, environ: dict[str, str] | None = None) -> Config:
+    """Read a TOML file (default: the embedded ``default.toml``), apply ``ISAC__`` overrides, validate."""
+    p = Path(path) if path is not None else Path(os.environ.get("ISAC_CONFIG", DEFAULT_CONFIG))
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+    data = apply_env(data, environ)
+    data["source"] = str(p)
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_format_errors(exc, str(p))) from None

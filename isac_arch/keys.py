@@ -1,0 +1,117 @@
+"""The blackboard's key space: one table, from which ``docs/blackboard.md`` is generated.
+
+Every key lives under a robot namespace, ``isac/<robot>/...``, so several robots share one Zenoh network.
+``KEYS`` is the single source of truth: agents declare what they read and write by naming entries of it,
+``isac ps`` shows those declarations, and a test checks ``docs/blackboard.md`` against :func:`render_markdown`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["ROOT", "KeySpec", "KEYS", "key", "pattern", "spec", "render_markdown"]
+
+ROOT = "isac"
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    name: str
+    #: relative to ``isac/<robot>/``; ``{x}`` parts are filled by :func:`key`, ``*`` in patterns
+    path: str
+    style: str  # "pub/sub" or "query" (a Zenoh queryable answering ``get``) or "liveliness"
+    kinds: tuple[str, ...]
+    doc: str
+
+
+KEYS: tuple[KeySpec, ...] = (
+    KeySpec("percept.joint_state", "percept/joint_state", "pub/sub", ("joint_state",),
+            "Encoder percept: six joint angles (rad) and their sample time, from the encoder perceptual agent."),
+    KeySpec("percept.force", "percept/force", "pub/sub", ("force",),
+            "Wrist force-torque and pen–paper contact percept."),
+    KeySpec("percept.text", "percept/text", "pub/sub", ("text_command",),
+            "A typed or spoken command, from the text perceptual agent (or `isac say`)."),
+    KeySpec("sensor.joint_state", "sensor/joint_state", "pub/sub", ("joint_state",),
+            "Raw encoder stream at the control rate, from the actuator (the reactive loop reads it)."),
+    KeySpec("sensor.force", "sensor/force", "pub/sub", ("force",),
+            "Raw force/contact stream at the control rate, from the actuator."),
+    KeySpec("cmd.actuator", "cmd/actuator", "pub/sub", ("setpoint",),
+            "Joint position setpoints for the actuator agent."),
+    KeySpec("cmd.control", "cmd/control/{agent}", "pub/sub", ("control",),
+            "Non-setpoint commands to one agent (reset after an emergency stop, modes, page operations)."),
+    KeySpec("stm.query", "stm/query", "query", ("request", "reply"),
+            "Short-term memory (Sensory EgoSphere): percepts by direction, time window and kind."),
+    KeySpec("stm.registered", "stm/registered", "pub/sub", ("event",),
+            "A percept was registered on the Sensory EgoSphere (node, salience)."),
+    KeySpec("wms.query", "wms/query", "query", ("request", "reply"),
+            "Working memory: put/get/list/remove task chunks (goal, retrieved model, plan)."),
+    KeySpec("wms.changed", "wms/changed", "pub/sub", ("event",),
+            "Working memory changed: a chunk was put, evicted or removed."),
+    KeySpec("ltm.query", "ltm/query", "query", ("request", "reply"),
+            "Long-term memory (procedural, semantic, episodic): the LTM agent is its only writer."),
+    KeySpec("ltm.changed", "ltm/changed", "pub/sub", ("event",),
+            "An LTM entry was stored, relabelled or removed."),
+    KeySpec("skills.query", "skills/query", "query", ("request", "reply"),
+            "Installed skills, their lexicon, learning and planning (answered by the central executive)."),
+    KeySpec("rehearsal.query", "rehearsal/query", "query", ("request", "reply"),
+            "Internal rehearsal: try a plan in a private copy of the simulation before the arm moves."),
+    KeySpec("goal.query", "goal/query", "query", ("request", "reply"),
+            "The goal agent: parse a command with the lexicon without acting on it."),
+    KeySpec("executive.query", "executive/query", "query", ("request", "reply"),
+            "The central executive: state, current task."),
+    KeySpec("actuator.query", "actuator/query", "query", ("request", "reply"),
+            "The actuator's page (ink) and physics: save, export, clear, render, state."),
+    KeySpec("group.query", "group/query", "query", ("request", "reply"),
+            "The supervisor: every configured agent with state, pid, restarts, uptime, declared keys."),
+    KeySpec("event", "event/{name}", "pub/sub", ("event",),
+            "Events: `estop`, `episode_stored`, `model_learned`, `label_needed`, `command_done`, `response`, ..."),
+    KeySpec("error", "error/{agent}", "pub/sub", ("error",),
+            "Errors an agent met and survived (bad message, unknown word, failed rehearsal, ...)."),
+    KeySpec("alive", "alive/{agent}", "liveliness", (),
+            "Liveliness token: present while the agent's session is up."),
+)
+
+_BY_NAME = {k.name: k for k in KEYS}
+
+
+def spec(name: str) -> KeySpec:
+    try:
+        return _BY_NAME[name]
+    except KeyError:
+        raise KeyError(f"unknown key name {name!r}: expected one of {sorted(_BY_NAME)}") from None
+
+
+def key(robot: str, name: str, **parts: str) -> str:
+    """The concrete key for ``name`` under ``robot``, e.g. ``key("isac", "error", agent="ltm")``."""
+    path = spec(name).path
+    try:
+        return f"{ROOT}/{robot}/" + path.format(**parts)
+    except KeyError as exc:
+        raise KeyError(f"key {name!r} ({path}) needs the part {exc.args[0]!r}") from None
+
+
+def pattern(robot: str, name: str) -> str:
+    """The key expression matching every key of ``name`` (``{x}`` parts become ``*``)."""
+    path = spec(name).path
+    import re
+
+    return f"{ROOT}/{robot}/" + re.sub(r"\{[a-z_]+\}", "*", path)
+
+
+def render_markdown() -> str:
+    lines = [
+        "# The blackboard's key space",
+        "",
+        "Generated from `isac_arch/keys.py` by `isac docs blackboard`; a test fails if this file drifts.",
+        "Every key is under `isac/<robot>/`. Every payload is an envelope of `isac_arch/messages.py`",
+        "(kind, schema version `v`, source agent, robot, time `t`, sequence number `seq`, payload).",
+        "Queries (`style = query`) are Zenoh queryables: send a `request` envelope as the query payload,",
+        "get a `reply` envelope back.",
+        "",
+        "| name | key | style | kinds | meaning |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for k in KEYS:
+        kinds = ", ".join(f"`{x}`" for x in k.kinds) or "—"
+        lines.append(f"| `{k.name}` | `isac/<robot>/{k.path}` | {k.style} | {kinds} | {k.doc} |")
+    return "\n".join(lines) + "\n"

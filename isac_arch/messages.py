@@ -1,0 +1,283 @@
+"""Every message on the blackboard, in one place.
+
+A message is an :class:`Envelope` (kind, schema version, source agent, robot, time, sequence number) around
+a payload whose type is chosen by ``kind``. ``decode`` validates both; anything that does not validate
+raises :class:`MessageError`, which the receiving agent turns into an error event (it never crashes on it).
+
+Arrays travel as :class:`NdArray`: the ``.npy`` bytes, base64-encoded, so they round-trip bit-identically.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+import time
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+from typing import Union
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "N_JOINTS",
+    "MessageError",
+    "NdArray",
+    "Payload",
+    "JointState",
+    "ForceState",
+    "TextCommand",
+    "Event",
+    "ErrorEvent",
+    "Setpoint",
+    "Control",
+    "Request",
+    "Reply",
+    "Envelope",
+    "PAYLOADS",
+    "payload_kind",
+    "encode",
+    "decode",
+    "encode_payload",
+    "make",
+]
+
+#: Version of the envelope and payload schemas; bumped on any incompatible change.
+SCHEMA_VERSION = 1
+#: The arm's joints: the paper's theta_s rows are six angles and time.
+N_JOINTS = 6
+
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class MessageError(ValueError):
+    """A message that could not be decoded or validated; ``reason`` says why, ``raw`` what came."""
+
+    def __init__(self, reason: str, raw: bytes | str | None = None):
+        super().__init__(reason)
+        self.reason = reason
+        self.raw = raw
+
+
+class NdArray(BaseModel):
+    """A numpy array carried losslessly as base64 ``.npy`` bytes."""
+
+    model_config = ConfigDict(frozen=True)
+    npy_b64: str
+
+    @classmethod
+    def from_numpy(cls, a: np.ndarray) -> "NdArray":
+        a = np.asarray(a)
+        if a.dtype.hasobject:
+            raise MessageError(f"array of dtype {a.dtype} cannot travel: expected a numeric or bool dtype")
+        buf = io.BytesIO()
+        np.save(buf, a, allow_pickle=False)
+        return cls(npy_b64=base64.b64encode(buf.getvalue()).decode("ascii"))
+
+    def to_numpy(self) -> np.ndarray:
+        try:
+            return np.load(io.BytesIO(base64.b64decode(self.npy_b64)), allow_pickle=False)
+        except Exception as exc:  # corrupt base64 or npy header
+            raise MessageError(f"array payload is not valid base64 .npy data: {exc}") from exc
+
+
+class Payload(BaseModel):
+    """Base of every payload: unknown fields are refused so typos are caught at the sender."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: ClassVar[str]
+
+
+#: exactly six finite joint values: NaN/inf or a wrong count is refused at decode (in pydantic-core)
+SixJoints = Annotated[list[FiniteFloat], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
+
+
+class JointState(Payload):
+    """Encoder percept: the six joint angles (rad) and the time they were sampled (s, simulation clock)."""
+
+    kind: ClassVar[str] = "joint_state"
+    q: SixJoints
+    t_sim: FiniteFloat
+    qd: SixJoints | None = None
+
+
+class ForceState(Payload):
+    """Force/contact percept: the wrist force-torque sensor and the pen–paper contact."""
+
+    kind: ClassVar[str] = "force"
+    force: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+    torque: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+    contact: bool
+    contact_force: FiniteFloat = 0.0
+    t_sim: FiniteFloat
+
+
+class TextCommand(Payload):
+    """A typed or spoken command, as the text perceptual agent hears it."""
+
+    kind: ClassVar[str] = "text_command"
+    text: Annotated[str, Field(min_length=1, max_length=2000)]
+    direction: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] | None = None
+    request_id: str | None = None
+
+
+class Event(Payload):
+    """Something that happened: ``name`` (e.g. ``estop``, ``episode_stored``) and free-form data."""
+
+    kind: ClassVar[str] = "event"
+    name: Annotated[str, Field(min_length=1, max_length=100)]
+    data: dict[str, Any] = Field(default_factory=dict)
+    request_id: str | None = None
+
+
+class ErrorEvent(Payload):
+    """An error an agent met and survived: what, where it came from, and what to do."""
+
+    kind: ClassVar[str] = "error"
+    code: str
+    message: str
+    key: str | None = None
+    raw: str | None = None
+    request_id: str | None = None
+
+
+class Setpoint(Payload):
+    """A joint position setpoint for the actuator (rad)."""
+
+    kind: ClassVar[str] = "setpoint"
+    q: SixJoints
+    t_plan: FiniteFloat | None = None
+    request_id: str | None = None
+
+
+class Control(Payload):
+    """A command to an agent that is not a setpoint: reset after an emergency stop, modes, page operations."""
+
+    kind: ClassVar[str] = "control"
+    command: Annotated[str, Field(min_length=1, max_length=100)]
+    args: dict[str, Any] = Field(default_factory=dict)
+    request_id: str | None = None
+
+
+class Request(Payload):
+    """The body of a query to a queryable (LTM, STM, WMS, group, skills): an operation and its arguments."""
+
+    kind: ClassVar[str] = "request"
+    op: Annotated[str, Field(min_length=1, max_length=100)]
+    args: dict[str, Any] = Field(default_factory=dict)
+    arrays: dict[str, NdArray] = Field(default_factory=dict)
+
+
+class Reply(Payload):
+    """A queryable's answer: ``ok`` with data (and arrays), or not ok with an error message."""
+
+    kind: ClassVar[str] = "reply"
+    ok: bool
+    data: Any = None
+    arrays: dict[str, NdArray] = Field(default_factory=dict)
+    error: str | None = None
+
+
+PAYLOADS: dict[str, type[Payload]] = {
+    p.kind: p for p in (JointState, ForceState, TextCommand, Event, ErrorEvent, Setpoint, Control, Request, Reply)
+}
+
+
+def payload_kind(p: Payload) -> str:
+    return type(p).kind
+
+
+class Envelope(BaseModel):
+    """The versioned header around every payload; ``payload`` is the typed model chosen by ``kind``."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: str
+    v: int = SCHEMA_VERSION
+    source: Annotated[str, Field(min_length=1)]
+    robot: Annotated[str, Field(min_length=1)]
+    t: FiniteFloat
+    seq: Annotated[int, Field(ge=0)]
+    payload: Payload
+
+    def open(self) -> Payload:
+        return self.payload
+
+
+def _typed_envelope(pcls: type[Payload]) -> type[BaseModel]:
+    # one envelope model per kind, so a whole message validates in one pass of pydantic-core
+    return create_model(
+        f"Envelope_{pcls.kind}",
+        __config__=ConfigDict(extra="forbid"),
+        kind=(Literal[pcls.kind], ...),  # type: ignore[valid-type]
+        v=(Literal[SCHEMA_VERSION], ...),  # type: ignore[valid-type]
+        source=(Annotated[str, Field(min_length=1)], ...),
+        robot=(Annotated[str, Field(min_length=1)], ...),
+        t=(FiniteFloat, ...),
+        seq=(Annotated[int, Field(ge=0)], ...),
+        payload=(pcls, ...),
+    )
+
+
+_WIRE = TypeAdapter(
+    Annotated[Union[tuple(_typed_envelope(p) for p in PAYLOADS.values())], Field(discriminator="kind")]
+)
+
+
+def make(payload: Payload, *, source: str, robot: str, seq: int, t: float | None = None) -> Envelope:
+    return Envelope.model_construct(kind=payload_kind(payload), v=SCHEMA_VERSION, source=source, robot=robot,
+                                    t=time.time() if t is None else t, seq=seq, payload=payload)
+
+
+def encode(env: Envelope) -> bytes:
+    return encode_payload(env.payload, source=env.source, robot=env.robot, seq=env.seq, t=env.t)
+
+
+def encode_payload(payload: Payload, *, source: str, robot: str, seq: int, t: float | None = None) -> bytes:
+    """The wire form of a message. The payload is a validated model already, so the header is written
+    directly rather than re-validated: this is the hot path of every publish."""
+    t = time.time() if t is None else t
+    head = (f'{{"kind":"{payload_kind(payload)}","v":{SCHEMA_VERSION},"source":{json.dumps(source)},'
+            f'"robot":{json.dumps(robot)},"t":{t!r},"seq":{int(seq)},"payload":')
+    return head.encode() + payload.__pydantic_serializer__.to_json(payload) + b"}"
+
+
+def decode(raw: bytes | str) -> tuple[Envelope, Payload]:
+    """Parse and validate a message; raise :class:`MessageError` saying what was wrong."""
+    try:
+        typed = _WIRE.validate_json(raw)
+    except ValidationError as exc:
+        raise MessageError(_explain(exc, raw), raw) from exc
+    env = Envelope.model_construct(kind=typed.kind, v=typed.v, source=typed.source, robot=typed.robot,
+                                   t=typed.t, seq=typed.seq, payload=typed.payload)
+    return env, typed.payload
+
+
+def _explain(exc: ValidationError, raw: bytes | str) -> str:
+    errs = exc.errors()
+    first = errs[0] if errs else {}
+    if first.get("type") == "json_invalid":
+        return f"not JSON: {first.get('msg')}"
+    if first.get("type") == "union_tag_invalid" or first.get("type") == "union_tag_not_found":
+        try:
+            obj = json.loads(raw)
+            kind = obj.get("kind") if isinstance(obj, dict) else None
+        except ValueError:
+            kind = None
+        return f"unknown message kind {kind!r}: expected one of {sorted(PAYLOADS)}"
+    if not first.get("loc"):
+        return f"expected a JSON object (an envelope), got {first.get('input')!r:.40}"
+    kind = first["loc"][0]
+    parts = []
+    for e in errs[:5]:
+        loc = ".".join(str(x) for x in e["loc"][1:]) or "<envelope>"
+        if e.get("type") == "missing":
+            parts.append(f"{loc}: missing")
+            continue
+        if loc == "v":
+            parts.append(f"schema version {e.get('input')!r} is not supported: expected v={SCHEMA_VERSION}")
+        else:
+            parts.append(f"{loc}: {e['msg']}")
+    return f"invalid {kind} message: " + "; ".join(parts)

@@ -1,0 +1,261 @@
+"""The process group: an embedded Zenoh router and one spawned process per agent, supervised.
+
+``Group.run()`` is what ``isac up`` runs. The router is a Zenoh session in router mode inside this process
+(unless ``connect`` is given: then the group joins an existing network). Each agent is started with the
+``spawn`` method and opens its own session in the child. A crashed agent is restarted per its policy
+(``never``, ``on-failure``, ``always``; at most ``max_restarts`` times) after an exponential backoff.
+SIGTERM or Ctrl-C stops the agents in reverse order of the config, then the router.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+import os
+import queue
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from . import keys as K
+from .agent import declared_keys, load_agent_class, run_agent
+from .blackboard import Blackboard, QueryIn, open_session
+from .config import AgentConfig, Config
+from .messages import Reply
+
+__all__ = ["AgentProcess", "Group", "pidfile_path"]
+
+log = logging.getLogger("isac.supervisor")
+
+
+def pidfile_path(cfg: Config) -> Path:
+    return cfg.data_path(f"group-{cfg.robot}.json")
+
+
+@dataclass
+class AgentProcess:
+    name: str
+    acfg: AgentConfig
+    role: str = ""
+    keys: dict[str, list[str]] = field(default_factory=dict)
+    proc: Any = None
+    state: str = "stopped"  # starting | alive | backoff | failed | stopped | exited
+    restarts: int = 0
+    failures_in_row: int = 0
+    started_at: float | None = None
+    next_start: float = 0.0
+    last_exit: int | None = None
+    alive: bool = False
+
+    def status(self) -> dict[str, Any]:
+        up = (time.time() - self.started_at) if (self.started_at and self.proc and self.proc.is_alive()) else 0.0
+        return {
+            "name": self.name,
+            "role": self.role,
+            "module": self.acfg.module,
+            "state": self.state,
+            "alive": self.alive,
+            "pid": self.proc.pid if self.proc is not None and self.proc.is_alive() else None,
+            "restarts": self.restarts,
+            "uptime_s": round(up, 1),
+            "restart": self.acfg.restart,
+            "max_restarts": self.acfg.max_restarts,
+            "host": self.acfg.host,
+            "last_exit": self.last_exit,
+            **self.keys,
+        }
+
+
+class Group:
+    def __init__(self, cfg: Config, *, connect: list[str] | None = None, host: str | None = None):
+        self.cfg = cfg
+        self.connect = connect
+        self.host = host
+        self.ctx = mp.get_context("spawn")
+        self.agents: dict[str, AgentProcess] = {}
+        for name, acfg in cfg.enabled_agents(host).items():
+            cls = load_agent_class(acfg.module)
+            self.agents[name] = AgentProcess(name, acfg, role=cls.role, keys=declared_keys(cls))
+        self._stop = threading.Event()
+        self._session: zenoh.Session | None = None
+        self._bb: Blackboard | None = None
+        self._alive_q: "queue.Queue[tuple[str, bool]]" = queue.Queue()
+        self.started = time.time()
+
+    # -- the router and our own blackboard connection -----------------------------------------------
+    def _open(self) -> None:
+        if self.connect:
+            self._session = open_session(self.cfg, role="client", connect=self.connect)
+        else:
+            self._session = open_session(self.cfg, role="router")
+        self._bb = Blackboard(self._session, robot=self.cfg.robot, source="supervisor")
+        self._bb.serve(self._bb.pattern("group.query"))
+        prefix = self._bb.key("alive", agent="")
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            self._alive_q.put((str(sample.key_expr)[len(prefix):], sample.kind == zenoh.SampleKind.PUT))
+
+        self._liv = self._session.liveliness().declare_subscriber(
+            self._bb.pattern("alive"), on_alive, history=True)
+
+    @property
+    def agent_endpoints(self) -> list[str]:
+        if self.connect:
+            return self.connect
+        # agents reach the router on its first listen endpoint; 0.0.0.0 means "this host" to a client
+        return [ep.replace("0.0.0.0", "127.0.0.1") for ep in self.cfg.zenoh.listen[:1]]
+
+    # -- processes -----------------------------------------------------------------------------------
+    def _spawn(self, ap: AgentProcess) -> None:
+        ap.proc = self.ctx.Process(
+            target=run_agent,
+            args=(ap.name, self.cfg.model_dump_json(), self.agent_endpoints, os.getpid()),
+            name=f"isac-{ap.name}",
+            daemon=False,
+        )
+        ap.proc.start()
+        ap.state = "starting"
+        ap.alive = False
+        ap.started_at = time.time()
+        log.info("started %s (pid %d)", ap.name, ap.proc.pid)
+
+    def _reap(self, ap: AgentProcess, now: float) -> None:
+        code = ap.proc.exitcode
+        ap.last_exit = code
+        ap.alive = False
+        ran = now - (ap.started_at or now)
+        if ran > self.cfg.supervisor.stable_after_s:
+            ap.failures_in_row = 0
+        policy = ap.acfg.restart
+        want = policy == "always" or (policy == "on-failure" and code != 0)
+        if not want:
+            ap.state = "exited" if code == 0 else "failed"
+            log.warning("%s exited with %s; policy %s: not restarting", ap.name, code, policy)
+            return
+        if ap.restarts >= ap.acfg.max_restarts:
+            ap.state = "failed"
+            log.error("%s exited with %s and has used its %d restarts", ap.name, code, ap.acfg.max_restarts)
+            return
+        s = self.cfg.supervisor
+        delay = min(s.backoff_max_s, s.backoff_initial_s * (2 ** ap.failures_in_row))
+        ap.failures_in_row += 1
+        ap.state = "backoff"
+        ap.next_start = now + delay
+        log.warning("%s exited with %s; restarting in %.2f s", ap.name, code, delay)
+
+    def poll(self) -> None:
+        while True:
+            try:
+                name, up = self._alive_q.get_nowait()
+            except queue.Empty:
+                break
+            ap = self.agents.get(name)
+            if ap is not None:
+                ap.alive = up and ap.proc is not None and ap.proc.is_alive()
+                if ap.alive:
+                    ap.state = "alive"
+        now = time.time()
+        for ap in self.agents.values():
+            if ap.state in ("starting", "alive") and ap.proc is not None and not ap.proc.is_alive():
+                ap.proc.join(0)
+                self._reap(ap, now)
+            elif ap.state == "backoff" and now >= ap.next_start:
+                ap.restarts += 1
+                self._spawn(ap)
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "robot": self.cfg.robot,
+            "supervisor_pid": os.getpid(),
+            "router": None if self.connect else self.cfg.zenoh.listen,
+            "connect": self.agent_endpoints,
+            "uptime_s": round(time.time() - self.started, 1),
+            "agents": [ap.status() for ap in self.agents.values()],
+        }
+
+    def _serve_queries(self) -> None:
+        assert self._bb is not None
+        for item in self._bb.drain():
+            if not isinstance(item, QueryIn):
+                continue
+            op = item.request.op if item.request else None
+            if op == "ps":
+                rep = Reply(ok=True, data=self.status())
+            elif op == "stop":
+                self._stop.set()
+                rep = Reply(ok=True, data={"stopping": True})
+            else:
+                rep = Reply(ok=False, error=f"group serves 'ps' and 'stop', not {op!r}")
+            self._bb.reply(item, rep)
+
+    # -- whole-group lifecycle ------------------------------------------------------------------------
+    def start(self) -> None:
+        self._open()
+        for ap in self.agents.values():
+            self._spawn(ap)
+
+    def stop(self) -> None:
+        """Stop every agent, in reverse order of the config, then the router. Leaves no process behind."""
+        timeout = self.cfg.supervisor.stop_timeout_s
+        for ap in reversed(list(self.agents.values())):
+            p = ap.proc
+            if p is not None and p.is_alive():
+                p.terminate()
+                p.join(timeout)
+                if p.is_alive():
+                    log.warning("%s did not stop within %.1f s: killing it", ap.name, timeout)
+                    p.kill()
+                    p.join(2.0)
+            ap.state = "stopped"
+            ap.alive = False
+        if getattr(self, "_liv", None) is not None:
+            try:
+                self._liv.undeclare()
+            except Exception:
+                pass
+        if self._bb is not None:
+            self._bb.close()
+            self._bb = None
+        log.info("group stopped")
+
+    def wait_alive(self, timeout: float) -> bool:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            self.poll()
+            if all(ap.alive for ap in self.agents.values()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def request_stop(self, *_: Any) -> None:
+        self._stop.set()
+
+    def run(self, *, pidfile: Path | None = None, on_ready: Any = None) -> None:
+        signal.signal(signal.SIGTERM, self.request_stop)
+        signal.signal(signal.SIGINT, self.request_stop)
+        try:
+            self.start()
+            if pidfile is not None:
+                pidfile.parent.mkdir(parents=True, exist_ok=True)
+                pidfile.write_text(json.dumps({"pid": os.getpid(), "robot": self.cfg.robot,
+                                               "connect": self.agent_endpoints}))
+            if on_ready is not None:
+                on_ready(self)
+            while not self._stop.is_set():
+                self.poll()
+                self._serve_queries()
+                self._stop.wait(0.05)
+        finally:
+            self.stop()
+            if pidfile is not None and pidfile.exists():
+                try:
+                    if json.loads(pidfile.read_text()).get("pid") == os.getpid():
+                        pidfile.unlink()
+                except (OSError, ValueError):
+                    pass

@@ -1,0 +1,224 @@
+"""Test harness: start a real group (or a subset of agents) on a free port, inject, await, stop.
+
+Skill authors use it the same way the project's own tests do::
+
+    from isac_arch.testing import running_group
+
+    def test_my_skill(tmp_path):
+        with running_group(tmp_path, agents=["ltm", "goal", "executive"]) as g:
+            g.inject("percept/text", TextCommand(text="reach pose"))
+            ev = g.wait_event("response", timeout=10)
+
+Everything is real: a Zenoh router inside the launched group, agents as spawned processes, SQLite on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from .bench.blackboard import free_port
+from .blackboard import Blackboard, Incoming
+from .config import DEFAULT_CONFIG, Config, load_config
+from .messages import Payload, Reply
+
+__all__ = ["GroupHandle", "running_group", "write_config"]
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _dump_toml(data: dict[str, Any], prefix: str = "") -> str:
+    lines = []
+    tables = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            tables[k] = v
+        else:
+            lines.append(f"{json.dumps(k)} = {_toml_value(v)}")
+    out = ""
+    if lines:
+        if prefix:
+            out += f"[{prefix}]\n"
+        out += "\n".join(lines) + "\n\n"
+    for k, v in tables.items():
+        out += _dump_toml(v, f"{prefix}.{json.dumps(k)}" if prefix else json.dumps(k))
+    return out
+
+
+def write_config(path: Path, *, data_dir: Path, port: int | None = None, agents: list[str] | None = None,
+                 overrides: dict[str, Any] | None = None, base: Path = DEFAULT_CONFIG) -> Path:
+    """Write a config for a test group: its own port and data dir, optionally a subset of agents."""
+    data = tomllib.loads(Path(base).read_text())
+    port = port or free_port()
+    data["zenoh"]["listen"] = [f"tcp/127.0.0.1:{port}"]
+    data["paths"] = {"data_dir": str(data_dir), "ltm": str(data_dir / "ltm.sqlite")}
+    if agents is not None:
+        unknown = set(agents) - set(data["agents"])
+        if unknown:
+            raise KeyError(f"no such agents in {base}: {sorted(unknown)}")
+        data["agents"] = {k: v for k, v in data["agents"].items() if k in agents}
+    for dotted, value in (overrides or {}).items():
+        d = data
+        parts = dotted.split(".")
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        d[parts[-1]] = value
+    path.write_text(_dump_toml(data))
+    load_config(path)  # refuse a bad test config here, not in the group
+    return path
+
+
+class GroupHandle:
+    """A running group and a client blackboard connection to it."""
+
+    def __init__(self, cfg: Config, config_path: Path, proc: subprocess.Popen, log_path: Path):
+        self.cfg = cfg
+        self.config_path = config_path
+        self.proc = proc
+        self.log_path = log_path
+        self.bb = Blackboard.connect(cfg, source="test", role="client")
+        self._subs: dict[str, "queue.Queue"] = {}
+
+    # talking to it -------------------------------------------------------------------------------------
+    def key(self, name: str, **parts: str) -> str:
+        return self.bb.key(name, **parts)
+
+    def abs_key(self, key: str) -> str:
+        return key if key.startswith("isac/") else f"isac/{self.cfg.robot}/{key}"
+
+    def inject(self, key: str, payload: Payload) -> None:
+        """Publish a validated message on ``key`` (absolute, or relative to ``isac/<robot>/``)."""
+        self.bb.publish(self.abs_key(key), payload)
+
+    def inject_raw(self, key: str, data: bytes) -> None:
+        """Publish raw bytes with bare Zenoh, bypassing validation (for bad-input tests)."""
+        self.bb.session.put(self.abs_key(key), data)
+
+    def listen(self, keyexpr: str) -> "queue.Queue":
+        """Start collecting messages on ``keyexpr`` (call before the action whose result you await)."""
+        k = self.abs_key(keyexpr)
+        if k not in self._subs:
+            q: "queue.Queue" = queue.Queue()
+            self.bb.subscribe(k, q)
+            self._subs[k] = q
+            time.sleep(0.1)  # let the subscription reach the router
+        return self._subs[k]
+
+    def wait(self, keyexpr: str, predicate: Callable[[Incoming], bool] = lambda m: True,
+             timeout: float = 10.0) -> Incoming:
+        """The next message on ``keyexpr`` that satisfies ``predicate`` (listen first)."""
+        q = self.listen(keyexpr)
+        try:
+            return self.bb.wait_for(predicate, timeout, inbox=q)
+        except TimeoutError:
+            raise TimeoutError(f"no matching message on {keyexpr} within {timeout} s "
+                               f"(group log: {self.log_path})") from None
+
+    def wait_event(self, name: str, timeout: float = 10.0,
+                   predicate: Callable[[Incoming], bool] = lambda m: True) -> Incoming:
+        return self.wait(f"event/{name}", predicate, timeout)
+
+    def request(self, name: str, op: str, args: dict[str, Any] | None = None, *, timeout: float = 10.0,
+                arrays: dict[str, Any] | None = None) -> Reply:
+        return self.bb.request(self.key(name), op, args, arrays=arrays, timeout=timeout)
+
+    def ps(self) -> dict[str, Any]:
+        return self.request("group.query", "ps", timeout=3.0).data
+
+    def agent(self, name: str) -> dict[str, Any]:
+        return next(a for a in self.ps()["agents"] if a["name"] == name)
+
+    def wait_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            try:
+                if cond():
+                    return
+            except Exception:
+                pass
+            time.sleep(0.1)
+        raise TimeoutError(f"{what} not within {timeout} s (group log: {self.log_path})")
+
+    def cli(self, *args: str, timeout: float = 120.0, check: bool = True) -> subprocess.CompletedProcess:
+        """Run ``isac ARGS --config <this group's config>``."""
+        r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", *args, "--config",
+                            str(self.config_path)], capture_output=True, text=True, timeout=timeout)
+        if check and r.returncode != 0:
+            raise AssertionError(f"isac {' '.join(args)} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+        return r
+
+    # stopping ------------------------------------------------------------------------------------------
+    def stop(self, timeout: float = 30.0) -> int:
+        self.bb.close()
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        return self.proc.returncode
+
+
+@contextmanager
+def running_group(tmp_path: Path, *, agents: list[str] | None = None, overrides: dict[str, Any] | None = None,
+                  timeout: float = 60.0, env: dict[str, str] | None = None) -> Iterator[GroupHandle]:
+    """Launch ``isac up`` with a fresh config in ``tmp_path`` and wait until every agent is alive."""
+    data_dir = tmp_path / "isac-data"
+    cfg_path = write_config(tmp_path / "isac.toml", data_dir=data_dir, agents=agents, overrides=overrides)
+    cfg = load_config(cfg_path)
+    log_path = tmp_path / "group.log"
+    logf = open(log_path, "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "isac_arch.cli.main", "up", "--config", str(cfg_path)],
+                            stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                            start_new_session=True, env={**os.environ, **(env or {})})
+    handle = None
+    try:
+        deadline = time.time() + timeout
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"isac up exited {proc.returncode}:\n{log_path.read_text()[-3000:]}")
+            if handle is None:
+                try:
+                    handle = GroupHandle(cfg, cfg_path, proc, log_path)
+                except Exception:
+                    time.sleep(0.2)
+                    continue
+            try:
+                st = handle.ps()
+                if all(a["alive"] for a in st["agents"]):
+                    break
+            except Exception:
+                pass
+            if time.time() > deadline:
+                raise TimeoutError(f"group not alive within {timeout} s:\n{log_path.read_text()[-3000:]}")
+            time.sleep(0.2)
+        yield handle
+    finally:
+        if handle is not None:
+            handle.stop()
+        elif proc.poll() is None:
+            proc.terminate()
+            proc.wait(30)
+        logf.close()

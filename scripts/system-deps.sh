@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Install the system packages isac-arch needs, only those missing: tesseract-ocr (the paper's recogniser),
+# libosmesa6 (headless MuJoCo rendering), python3-venv (for `make setup`). Debian/Ubuntu, with apt-get.
+set -euo pipefail
+missing=()
+command -v tesseract >/dev/null 2>&1 || missing+=(tesseract-ocr)
+ldconfig -p 2>/dev/null | grep -q libOSMesa || missing+=(libosmesa6)
+python3 -c "import ensurepip, venv" >/dev/null 2>&1 || missing+=(python3-venv)
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "system packages: all present (tesseract-ocr, libosmesa6, python3-venv)"
+  exit 0
+fi
+echo "system packages: installing ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then
+  if command -v sudo >/dev/null 2>&1; then SUDO="sudo"; else
+    echo "error: need root (or sudo) to apt-get install ${missing[*]}; install them, then rerun" >&2; exit 1
+  fi
+fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"

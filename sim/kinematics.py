@@ -1,0 +1,272 @@
+"""Kinematics of the ISAC arm with Pinocchio, from THE SAME ``arm.xml`` MuJoCo simulates.
+
+Pinocchio style: a constant ``pin.Model`` built once (:func:`build_model`), a scratch
+``pin.Data`` made from it (``model.createData()``), and free functions ``f(model, data, q)``.
+Configurations move with ``pin.integrate(model, q, v)``, never ``q + v``.
+
+Pinocchio's MJCF parser reads the arm directly (it reads only the first body tree of the
+worldbody, which is why the paper comes after the arm in ``arm.xml``); the sites
+``pen_tip`` and ``wrist_ft`` become operational frames. Bodies with several joints
+(shoulder, wrist) become composite joints with the same ``nq = nv = 6`` as MuJoCo.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .physics import ARM_XML
+
+__all__ = [
+    "PEN_TIP_FRAME",
+    "InverseKinematicsError",
+    "build_model",
+    "page_placement",
+    "pen_tip_placement",
+    "pen_tip_position",
+    "pen_tip_jacobian",
+    "inverse_kinematics",
+    "dls_step",
+]
+
+PEN_TIP_FRAME = "pen_tip"
+
+_ERR_IK = (
+    "inverse kinematics did not converge for the {what} target {target}: residual {res:.3g} "
+    "(position {pos_mm:.3f} mm, orientation {rot_deg:.3f} deg) after {iters} iterations, "
+    "expected below {tol:.1e}; the target is probably out of reach or beyond the joint limits: "
+    "move it towards the writing band or pass a closer q0."
+)
+_ERR_TARGET = "target must be a pin.SE3 (pose) or an array of shape (3,) (position, m), got {got}."
+
+
+class InverseKinematicsError(RuntimeError):
+    """The IK iteration did not reach the target (out of reach or beyond the joint limits)."""
+
+    def __init__(self, message: str, q: NDArray[np.float64], residual: float) -> None:
+        super().__init__(message)
+        #: best configuration reached, shape (6,)
+        self.q = q
+        #: final residual norm (position m, orientation rad, stacked)
+        self.residual = residual
+
+
+def build_model(xml_path: str | Path | None = None) -> pin.Model:
+    """Build the constant Pinocchio model of the arm from the MJCF.
+
+    Parameters
+    ----------
+    xml_path : str or Path, optional
+        MJCF file; default ``sim/arm.xml``.
+
+    Returns
+    -------
+    pin.Model
+        nq = nv = 6, with the operational frame ``"pen_tip"``.
+    """
+    path = Path(xml_path) if xml_path is not None else ARM_XML
+    model = pin.buildModelFromMJCF(str(path))
+    if model.nq != 6 or not model.existFrame(PEN_TIP_FRAME):
+        raise ValueError(
+            f"{path}: Pinocchio read nq={model.nq} and pen_tip frame present="
+            f"{model.existFrame(PEN_TIP_FRAME)}; expected nq=6 with a 'pen_tip' site. "
+            "Keep the arm as the first body tree of <worldbody>."
+        )
+    return model
+
+
+def page_placement(xml_path: str | Path | None = None) -> pin.SE3:
+    """Placement ``oMpage`` of the page frame (site ``paper``) in the world, from the same MJCF.
+
+    The paper is not part of the kinematic tree Pinocchio builds, so its pose is read with
+    MuJoCo's compiler (static, independent of q).
+    """
+    import mujoco  # local: only this helper needs the compiler
+
+    path = Path(xml_path) if xml_path is not None else ARM_XML
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    sid = m.site("paper").id
+    return pin.SE3(d.site_xmat[sid].reshape(3, 3).copy(), d.site_xpos[sid].copy())
+
+
+def _frame_id(model: pin.Model) -> int:
+    return model.getFrameId(PEN_TIP_FRAME)
+
+
+def pen_tip_placement(model: pin.Model, data: pin.Data, q: ArrayLike) -> pin.SE3:
+    """Pose ``oMtip`` of the pen tip in the world for joint angles q (6,)."""
+    fid = _frame_id(model)
+    pin.framesForwardKinematics(model, data, np.asarray(q, dtype=float))
+    return pin.SE3(data.oMf[fid])
+
+
+def pen_tip_position(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
+    """Pen tip positions in the world, m.
+
+    Parameters
+    ----------
+    q : array-like of shape (6,) or (N, 6)
+
+    Returns
+    -------
+    ndarray of shape (3,) or (N, 3)
+    """
+    q_arr = np.asarray(q, dtype=float)
+    fid = _frame_id(model)
+    if q_arr.ndim == 1:
+        pin.framesForwardKinematics(model, data, q_arr)
+        return data.oMf[fid].translation.copy()
+    out = np.empty((q_arr.shape[0], 3))
+    for i, qi in enumerate(q_arr):
+        pin.framesForwardKinematics(model, data, qi)
+        out[i] = data.oMf[fid].translation
+    return out
+
+
+def pen_tip_jacobian(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of the pen tip, LOCAL_WORLD_ALIGNED, shape (6, 6).
+
+    Rows 0-2: linear velocity of the tip point in world axes; rows 3-5: angular velocity
+    in world axes (the same convention as MuJoCo's ``mj_jacSite``).
+    """
+    q_arr = np.asarray(q, dtype=float)
+    pin.computeJointJacobians(model, data, q_arr)
+    pin.updateFramePlacements(model, data)
+    return pin.getFrameJacobian(model, data, _frame_id(model), pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).copy()
+
+
+def dls_step(
+    model: pin.Model,
+    data: pin.Data,
+    q: ArrayLike,
+    p_des: ArrayLike,
+    damping: float = 1e-2,
+    gain: float = 1.0,
+) -> NDArray[np.float64]:
+    """One damped-least-squares step of the pen-tip POSITION towards ``p_des``.
+
+    3-D task, 6 joints. The paper's eq. (38) is garbled as printed (its brackets and
+    transposes do not type-check); what it means is the damped least-squares solution
+
+        dq* = argmin_dq ||J dq - e||^2 + lambda^2 ||dq||^2,
+
+    with J the (3, 6) positional Jacobian and e = p_des - p(q). Setting the gradient to
+    zero gives (J^T J + lambda^2 I_6) dq = J^T e, and by the push-through identity
+    (J^T J + lambda^2 I_6)^-1 J^T = J^T (J J^T + lambda^2 I_3)^-1, so
+
+        dq* = J^T (J J^T + lambda^2 I_3)^-1 e,
+
+    solved here as a 3 x 3 system. lambda bounds the step near singularities; with
+    lambda -> 0 it is the minimum-norm pseudo-inverse step. The step is integrated on the
+    configuration space, q_next = integrate(q, gain * dq*).
+
+    Parameters
+    ----------
+    q : array-like of shape (6,)
+        Current joint angles, rad.
+    p_des : array-like of shape (3,)
+        Desired pen-tip position in the world, m.
+    damping : float
+        lambda, in metres (the units of e).
+    gain : float
+        Fraction of the step taken (1 = full Newton-like step).
+
+    Returns
+    -------
+    ndarray of shape (6,)
+        Next joint angles (not clipped to the limits).
+    """
+    q_arr = np.asarray(q, dtype=float)
+    J = pen_tip_jacobian(model, data, q_arr)[:3]
+    e = np.asarray(p_des, dtype=float) - data.oMf[_frame_id(model)].translation
+    dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(3), e)
+    return pin.integrate(model, q_arr, gain * dq)
+
+
+def inverse_kinematics(
+    model: pin.Model,
+    data: pin.Data,
+    target: pin.SE3 | ArrayLike,
+    q0: ArrayLike,
+    *,
+    max_iter: int = 200,
+    tol: float = 1e-7,
+    damping: float = 1e-6,
+    orientation_weight: float = 0.1,
+    clip_to_limits: bool = True,
+) -> NDArray[np.float64]:
+    """Solve for joint angles putting the pen tip at ``target``.
+
+    Damped Gauss-Newton on the stacked error (world axes, LOCAL_WORLD_ALIGNED Jacobian):
+    position e_p = p_des - p, orientation e_R = log3(R_des R^T) (the rotation still to do,
+    as a world-axis rotation vector, first-order consistent with the angular rows of J).
+
+    Parameters
+    ----------
+    target : pin.SE3 or array-like of shape (3,)
+        Desired pose ``oMdes`` (6-D task) or position ``p_des`` in m (3-D task, the
+        3 remaining degrees of freedom resolved by minimum-norm steps from q0).
+    q0 : array-like of shape (6,)
+        Initial guess, rad.
+    max_iter, tol : int, float
+        Iteration cap and convergence threshold on the residual norm (m / rad).
+    damping : float
+        Levenberg-Marquardt damping lambda.
+    orientation_weight : float
+        Weight of the orientation rows (metres per radian) in the 6-D task.
+    clip_to_limits : bool
+        Clip each iterate to the joint limits (so the answer respects them).
+
+    Returns
+    -------
+    ndarray of shape (6,)
+        Joint angles, rad.
+
+    Raises
+    ------
+    InverseKinematicsError
+        If the residual stays above ``tol`` (carries the best q and the residual).
+    """
+    fid = _frame_id(model)
+    q = np.asarray(q0, dtype=float).copy()
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    if isinstance(target, pin.SE3):
+        p_des, R_des, rows = target.translation, target.rotation, slice(0, 6)
+    else:
+        p_des = np.asarray(target, dtype=float)
+        if p_des.shape != (3,):
+            raise ValueError(_ERR_TARGET.format(got=f"shape {p_des.shape}"))
+        R_des, rows = None, slice(0, 3)
+    w = np.array([1.0, 1.0, 1.0, orientation_weight, orientation_weight, orientation_weight])[rows]
+    res = np.inf
+    e = np.zeros(6)
+    for it in range(max_iter):
+        J = pen_tip_jacobian(model, data, q)[rows]
+        oMf = data.oMf[fid]
+        e[:3] = p_des - oMf.translation
+        if R_des is not None:
+            e[3:] = pin.log3(R_des @ oMf.rotation.T)
+        err = e[rows]
+        res = float(np.linalg.norm(err))
+        if res < tol:
+            return q
+        Jw = J * w[:, None]
+        dq = Jw.T @ np.linalg.solve(Jw @ Jw.T + damping * np.eye(len(w)), err * w)
+        q = pin.integrate(model, q, dq)
+        if clip_to_limits:
+            q = np.clip(q, lo, hi)
+    pos_mm = float(np.linalg.norm(e[:3]) * 1000.0)
+    rot_deg = float(np.degrees(np.linalg.norm(e[3:]))) if R_des is not None else 0.0
+    what = "pose" if R_des is not None else "position"
+    tgt = np.round(np.asarray(p_des) * 1000.0, 2).tolist()
+    raise InverseKinematicsError(
+        _ERR_IK.format(what=what, target=f"{tgt} mm (world)", res=res, pos_mm=pos_mm, rot_deg=rot_deg,
+                       iters=max_iter, tol=tol),
+        q,
+        res,
+    )

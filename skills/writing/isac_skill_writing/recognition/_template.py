@@ -1,0 +1,252 @@
+"""Beyond the paper: recognising the knowledge model by the order in which it was written.
+
+OCR sees a picture; the knowledge model also says in which order its points were written.
+Each model is resampled by arc length to a path of :data:`N_POINTS` points (pen-up jumps
+flagged) described by position, direction of writing and pen state; it is compared in all 8
+orientations of the dihedral group with templates (real digits of non-held-out writers, the
+robot's prior knowledge of digits, cf. the paper's Figure 2) by dynamic time warping, which
+absorbs the uneven speed of writing and the mild distortion of the embedding. Taking the
+minimum over the 8 orientations makes the result invariant to them; stroke order and
+direction survive every rotation and flip, which is what keeps a 6 from a half-turned 9 and a
+2 from a flipped 5.
+
+Per class, the distance of the best (orientation, template) pair becomes a probability by a
+softmax whose temperature was fitted (maximum likelihood) on validation writers when the
+template file was built; optionally a compact numpy MLP trained on distorted training
+writers (input: the same feature path, averaged over the 8 orientations, hence invariant)
+is multiplied in as a product of experts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._features import N_POINTS, dtw_distances, orient_features, path_features
+from ._ink import ink_strokes
+from ._mlp import mlp_forward
+
+__all__ = ["DEFAULT_TEMPLATES", "TemplateEvidence", "TemplateRecogniser", "NotFittedError"]
+
+DEFAULT_TEMPLATES = Path(__file__).resolve().parent.parent / "data" / "digit_templates.npz"
+
+_ERR_NOT_FITTED = ("TemplateRecogniser is not fitted: call fit(feats, labels, writers) or "
+                   "load(path) first (the shipped file is {path})")
+_ERR_PARAM = "TemplateRecogniser parameter {name}: expected {want}, got {got!r}"
+_ERR_FIT = "TemplateRecogniser.fit: {what}"
+
+
+class NotFittedError(RuntimeError):
+    """Raised when a recogniser is used before it has templates."""
+
+
+@dataclass
+class TemplateEvidence:
+    """What the template recogniser made of one knowledge model.
+
+    Attributes
+    ----------
+    proba : array of shape (10,)
+        Calibrated class probabilities.
+    label : str
+        Most probable digit.
+    confidence : float
+        ``proba.max()``.
+    class_distance : array of shape (10,)
+        Best DTW distance per class over the 8 orientations and all templates.
+    orientation_label : list of 8 str
+        Class of the nearest template in each orientation (``D4`` order).
+    orientation_distance : array of shape (8,)
+        Distance of that nearest template (lock-step, or DTW if it was re-ranked).
+    orientation : int
+        Orientation (index into ``D4``) of the best match.
+    nearest_writer : str
+        Writer of the best-matching template.
+    """
+
+    proba: np.ndarray
+    label: str
+    confidence: float
+    class_distance: np.ndarray
+    orientation_label: list[str]
+    orientation_distance: np.ndarray
+    orientation: int
+    nearest_writer: str = ""
+    mlp_proba: np.ndarray | None = field(default=None, repr=False)
+
+
+class TemplateRecogniser:
+    """Nearest templates under dynamic time warping, invariant to the 8 orientations.
+
+    Parameters
+    ----------
+    n_candidates : int
+        (orientation, template) pairs kept by the fast lock-step distance for DTW re-ranking.
+    band : int
+        Sakoe-Chiba band half-width of the DTW, in points.
+    weights : tuple of 5 floats
+        Weights of x, y, cos, sin, pen-up in the squared local distance.
+    temperature : float or None
+        Softmax temperature on class distances; None: the one stored in the template file
+        (fitted on validation writers), else 0.01.
+    mlp_weight : float
+        Exponent of the MLP's probabilities in the product of experts (0: templates only).
+    """
+
+    _parameter_constraints = {
+        "n_candidates": (int, 1, 100_000),
+        "band": (int, 0, N_POINTS),
+        "mlp_weight": (float, 0.0, 10.0),
+    }
+
+    def __init__(self, *, n_candidates: int = 96, band: int = 6,
+                 weights: tuple[float, ...] = (1.0, 1.0, 0.15, 0.15, 0.3),
+                 temperature: float | None = None, mlp_weight: float = 1.0) -> None:
+        self.n_candidates = n_candidates
+        self.band = band
+        self.weights = weights
+        self.temperature = temperature
+        self.mlp_weight = mlp_weight
+
+    def _check_params(self) -> None:
+        for name, (typ, lo, hi) in self._parameter_constraints.items():
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or isinstance(v, bool) or not lo <= v <= hi \
+                    or (typ is int and int(v) != v):
+                raise ValueError(_ERR_PARAM.format(name=name, want=f"{typ.__name__} in "
+                                                   f"[{lo}, {hi}]", got=v))
+        if len(self.weights) != 5 or min(self.weights) < 0:
+            raise ValueError(_ERR_PARAM.format(name="weights", want="5 non-negative floats",
+                                               got=self.weights))
+
+    # -- fitting / loading --------------------------------------------------------------------
+    def fit(self, feats: np.ndarray, labels: np.ndarray, writers: np.ndarray, *,
+            temperature: float | None = None, mlp_params: list[np.ndarray] | None = None
+            ) -> "TemplateRecogniser":
+        """Store templates.
+
+        Parameters
+        ----------
+        feats : array of shape (n_templates, N_POINTS, 5)
+            :func:`path_features` of upright training digits.
+        labels : int array of shape (n_templates,)
+        writers : str array of shape (n_templates,)
+        temperature : float, optional
+            Calibrated softmax temperature.
+        mlp_params : list of arrays, optional
+            Parameters of the invariant MLP expert.
+        """
+        self._check_params()
+        feats = np.asarray(feats, np.float32)
+        labels = np.asarray(labels).astype(int)
+        if feats.ndim != 3 or feats.shape[1:] != (N_POINTS, 5):
+            raise ValueError(_ERR_FIT.format(what=f"feats: expected shape (n, {N_POINTS}, 5), "
+                                             f"got {feats.shape}"))
+        if len(labels) != len(feats) or len(writers) != len(feats):
+            raise ValueError(_ERR_FIT.format(what="feats, labels and writers differ in length"))
+        if set(np.unique(labels)) - set(range(10)):
+            raise ValueError(_ERR_FIT.format(what="labels: expected digits 0-9"))
+        self.templates_ = feats
+        self.labels_ = labels
+        self.writers_ = np.asarray(writers).astype(str)
+        self.temperature_ = float(temperature if temperature is not None else 0.01)
+        self.mlp_params_ = mlp_params
+        w = np.sqrt(np.asarray(self.weights, np.float32))
+        self._flat = (feats * w).reshape(len(feats), -1)
+        self._flat_sq = (self._flat ** 2).sum(1)
+        return self
+
+    @classmethod
+    def load(cls, path: str | Path = DEFAULT_TEMPLATES, **params) -> "TemplateRecogniser":
+        """Load a template file written by ``build_templates``."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(
+                f"template file {path} not found; rebuild it with `python -m "
+                "isac_skill_writing.recognition.build_templates --data "
+                "/work/shared/data/unipen-1a-dev.jsonl.gz --out <path>`")
+        z = np.load(path, allow_pickle=False)
+        n_layers = int(z["mlp_layers"]) if "mlp_layers" in z else 0
+        mlp = [z[f"mlp_{i}"].astype(np.float32) for i in range(2 * n_layers)] or None
+        rec = cls(**params)
+        rec.fit(z["feats"].astype(np.float32), z["labels"], z["writers"],
+                temperature=float(z["temperature"]), mlp_params=mlp)
+        rec.meta_ = {k: z[k] for k in z.files if k.startswith("meta_") or k in
+                     ("tess_channel", "threshold", "held_out_rule")}
+        rec.path_ = str(path)
+        return rec
+
+    @property
+    def template_writers(self) -> set[str]:
+        """Writers whose digits are templates (for checking test writers are not among them)."""
+        self._check_fitted()
+        return set(self.writers_.tolist())
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "templates_"):
+            raise NotFittedError(_ERR_NOT_FITTED.format(path=DEFAULT_TEMPLATES))
+
+    # -- recognition ----------------------------------------------------------------------------
+    def features(self, Y: np.ndarray, pen_down: np.ndarray) -> np.ndarray:
+        """Validated feature path of a knowledge model, shape (N_POINTS, 5)."""
+        return path_features(ink_strokes(Y, pen_down)).astype(np.float32)
+
+    def mlp_proba(self, q: np.ndarray) -> np.ndarray | None:
+        """Invariant MLP probabilities (mean over the 8 orientations), shape (10,)."""
+        if not self.mlp_params_:
+            return None
+        qo = orient_features(q).reshape(8, -1)
+        return np.exp(mlp_forward(self.mlp_params_, qo)).mean(0)
+
+    def recognise_features(self, q: np.ndarray) -> TemplateEvidence:
+        """Recognise a feature path of shape (N_POINTS, 5)."""
+        self._check_fitted()
+        w = np.asarray(self.weights, np.float32)
+        qo = orient_features(q.astype(np.float32))  # (8, n, 5)
+        qf = (qo * np.sqrt(w)).reshape(8, -1)
+        # lock-step squared distances via |a|^2 + |b|^2 - 2ab, shape (8, n_templates)
+        d = (qf ** 2).sum(1)[:, None] + self._flat_sq[None] - 2.0 * qf @ self._flat.T
+        d = np.maximum(d, 0.0) / N_POINTS
+        n_c = min(self.n_candidates, d.size)
+        flat = np.argpartition(d.ravel(), n_c - 1)[:n_c]
+        ok, ti = np.unravel_index(flat, d.shape)
+        dd = dtw_distances(qo[ok], self.templates_[ti], w, self.band)
+        # per class: best DTW among candidates; classes without a candidate get their best
+        # lock-step distance, an upper bound of their DTW distance (the diagonal path)
+        class_d = np.array([d[:, self.labels_ == c].min() if (self.labels_ == c).any()
+                            else np.inf for c in range(10)])
+        for c in range(10):
+            m = self.labels_[ti] == c
+            if m.any():
+                class_d[c] = min(class_d[c], dd[m].min())
+        z = -(class_d - class_d.min()) / self.temperature_
+        p = np.exp(z)
+        p /= p.sum()
+        pm = self.mlp_proba(q)
+        if pm is not None and self.mlp_weight > 0:
+            # product of experts: the two see the same path but err differently
+            lp = np.log(p + 1e-12) + self.mlp_weight * np.log(pm + 1e-12)
+            p = np.exp(lp - lp.max())
+            p /= p.sum()
+        # per-orientation evidence: nearest template per orientation (DTW where re-ranked)
+        o_best = d.argmin(1)
+        o_dist = d[np.arange(8), o_best].copy()
+        o_lab = self.labels_[o_best].copy()
+        for k in range(8):
+            m = ok == k
+            if m.any():
+                j = int(np.argmin(dd[m]))
+                if dd[m][j] < o_dist[k]:
+                    o_dist[k], o_lab[k] = dd[m][j], self.labels_[ti[m][j]]
+        best = int(np.argmin(dd))
+        return TemplateEvidence(
+            proba=p, label=str(int(p.argmax())), confidence=float(p.max()),
+            class_distance=class_d, orientation_label=[str(int(v)) for v in o_lab],
+            orientation_distance=o_dist, orientation=int(ok[best]),
+            nearest_writer=str(self.writers_[ti[best]]), mlp_proba=pm)
+
+    def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> TemplateEvidence:
+        """Recognise a knowledge model (Y of shape (N, 2), pen_down of shape (N,))."""
+        return self.recognise_features(self.features(Y, pen_down))

@@ -1,0 +1,96 @@
+"""The launcher, supervisor and bad-input handling, against a real group: router, spawned agents."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import psutil_free  # noqa: F401  (local helper below, no psutil dependency)
+import pytest
+
+from isac_arch.messages import Event, TextCommand
+
+pytestmark = pytest.mark.slow
+
+
+def _alive_pids(status):
+    return {a["name"]: a["pid"] for a in status["agents"]}
+
+
+def test_every_agent_alive_and_kill_9_restarts_it(group):
+    st = group.ps()
+    assert all(a["alive"] for a in st["agents"]) and len(st["agents"]) == 8
+    victim = group.agent("wms")
+    os.kill(victim["pid"], signal.SIGKILL)
+    group.wait_until(lambda: (a := group.agent("wms"))["alive"] and a["restarts"] == 1
+                     and a["pid"] != victim["pid"], 5.0, "wms alive again with restarts = 1")
+    assert group.request("wms.query", "ping").data["pid"] == group.agent("wms")["pid"]
+
+
+def test_malformed_messages_become_error_events_and_nobody_dies(group):
+    before = _alive_pids(group.ps())
+    errors = group.listen("error/**")
+    group.inject_raw("percept/text", b"{not json")
+    group.inject_raw("percept/joint_state", json.dumps({
+        "kind": "joint_state", "v": 1, "source": "x", "robot": group.cfg.robot, "t": 1.0, "seq": 0,
+        "payload": {"q": [1.0, 2.0, 3.0], "t_sim": 0.0}}).encode())
+    got = set()
+    deadline = time.time() + 10
+    while time.time() < deadline and not {"not JSON", "at least 6 items"} <= got:
+        m = group.bb.wait_for(lambda m: m.env.kind == "error", 10, inbox=errors)
+        assert m.payload.code == "bad_message"
+        got |= {s for s in ("not JSON", "at least 6 items") if s in m.payload.message}
+    assert got == {"not JSON", "at least 6 items"}
+    time.sleep(0.5)
+    after = group.ps()
+    assert all(a["alive"] for a in after["agents"]) and _alive_pids(after) == before
+
+
+def test_every_agent_answers_on_its_keys(group):
+    for a in group.ps()["agents"]:
+        for k in a["serves"]:
+            r = group.request(k, "ping")
+            assert r.ok and r.data["agent"] == a["name"]
+        r = group.request(a["serves"][0], "no_such_op") if a["serves"] else None
+        if r is not None:
+            assert not r.ok and "no_such_op" in r.error
+
+
+def test_say_prints_the_response(group):
+    r = group.cli("say", "hello there", "--timeout", "20", check=False)
+    assert "hello there" in (r.stdout + r.stderr)
+
+
+def test_inject_validates_first(group):
+    r = group.cli("inject", "percept/joint_state", '{"kind": "joint_state", "q": [1, 2], "t_sim": 0}', check=False)
+    assert r.returncode == 2 and "refused" in r.stderr and "q" in r.stderr
+    q = group.listen("percept/text")
+    group.cli("inject", "percept/text", '{"kind": "text_command", "text": "hi"}')
+    m = group.bb.wait_for(lambda m: True, 5, inbox=q)
+    assert m.payload.text == "hi"
+
+
+def test_detach_ps_down_leaves_nothing(tmp_path):
+    from isac_arch.testing import write_config
+
+    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data")
+    env = {**os.environ}
+    t0 = time.time()
+    r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "up", "--detach", "--config", str(cfg)],
+                       capture_output=True, text=True, timeout=60, env=env)
+    assert r.returncode == 0, r.stderr
+    assert time.time() - t0 < 30
+    r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "ps", "--json", "--config", str(cfg)],
+                       capture_output=True, text=True, timeout=30)
+    st = json.loads(r.stdout)
+    pids = [st["supervisor_pid"]] + [a["pid"] for a in st["agents"]]
+    assert all(a["alive"] for a in st["agents"])
+    r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "down", "--config", str(cfg)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    time.sleep(0.5)
+    assert [p for p in pids if psutil_free.exists(p)] == []

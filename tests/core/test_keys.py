@@ -1,0 +1,26 @@
+from pathlib import Path
+
+from isac_arch import keys as K
+from isac_arch.agent import load_agent_class
+from isac_arch.config import DEFAULT_CONFIG, load_config
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "blackboard.md"
+
+
+def test_docs_blackboard_matches_the_code():
+    assert DOC.read_text() == K.render_markdown(), "docs/blackboard.md drifted: run `isac docs blackboard`"
+
+
+def test_keys_are_namespaced_by_robot():
+    assert K.key("isac", "percept.joint_state") == "isac/isac/percept/joint_state"
+    assert K.key("r2", "error", agent="ltm") == "isac/r2/error/ltm"
+    assert K.pattern("r2", "event") == "isac/r2/event/*"
+
+
+def test_every_declared_key_of_every_agent_exists():
+    cfg = load_config(DEFAULT_CONFIG, environ={})
+    names = {k.name for k in K.KEYS}
+    for a in cfg.agents.values():
+        cls = load_agent_class(a.module)
+        for k in (*cls.reads, *cls.writes, *cls.serves):
+            assert k in names, f"{a.module} declares unknown key {k!r}"

@@ -1,0 +1,36 @@
+"""Accuracy on a fixed seeded sample of held-out writers (templates only, no Tesseract: fast).
+
+Floor: on 500 held-out digits (seed 0) the template recogniser measured {measured}; the
+floor is set 3 points below the measured value on this 200-digit sample, about two standard
+errors of a 200-sample accuracy near 0.95 (sqrt(.05 * .95 / 200) = 1.5 %), so the test
+catches a real regression without flaking on changes in numerics.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isac_skill_writing.recognition import (
+    DEFAULT_TEMPLATES, TemplateRecogniser, distort, is_held_out, load_digits, stratified_sample)
+
+DATA = Path("/work/shared/data/unipen-1a-dev.jsonl.gz")
+pytestmark = pytest.mark.skipif(not DATA.exists(), reason="shared UNIPEN data not present")
+FLOOR = 0.92
+
+
+def test_template_accuracy_on_held_out_writers_above_floor():
+    rec = TemplateRecogniser.load(DEFAULT_TEMPLATES)
+    digits = [d for d in load_digits(DATA, held_out=True) if sum(map(len, d.strokes)) >= 5]
+    sample = stratified_sample(digits, 200, seed=0)
+    assert all(is_held_out(d.writer) for d in sample)
+    assert not ({d.writer for d in sample} & rec.template_writers)
+    rng = np.random.default_rng(0)
+    right = 0
+    for d in sample:
+        Y, pen, _ = distort(d, rng)
+        right += rec.recognise(Y, pen).label == d.label
+    acc = right / len(sample)
+    assert acc >= FLOOR, acc
