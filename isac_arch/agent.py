@@ -62,6 +62,8 @@ class Agent:
         self.bb = bb
         self.log = logging.getLogger(f"isac.{name}")
         self.running = True
+        #: how often ``tick`` runs (None: never); an agent may change it, e.g. in ``setup``
+        self.tick_hz: float | None = acfg.rate_hz or self.default_rate_hz
 
     # lifecycle hooks -------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -178,7 +180,7 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
         agent.setup()
         bb.alive_token(name)
         log.info("%s up (pid %d)", name, os.getpid())
-        _loop(agent, bb, stop, acfg.rate_hz or cls.default_rate_hz)
+        _loop(agent, bb, stop)
         agent.shutdown()
     finally:
         bb.close()
@@ -211,20 +213,28 @@ def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
     agent.on_message(item)
 
 
-def _loop(agent: Agent, bb: Blackboard, stop: threading.Event, rate_hz: float | None) -> None:
-    period = 1.0 / rate_hz if rate_hz else None
-    next_tick = time.monotonic() + (period or 0.0)
+def _loop(agent: Agent, bb: Blackboard, stop: threading.Event, max_batch: int = 1000) -> None:
+    next_tick = time.monotonic()
     while not stop.is_set() and agent.running:
+        period = 1.0 / agent.tick_hz if agent.tick_hz else None
         timeout = max(0.0, next_tick - time.monotonic()) if period else 0.2
         try:
             item = bb.inbox.get(timeout=timeout)
         except queue.Empty:
             item = None
-        if item is not None:
+        n = 0
+        while item is not None:
             try:
                 _dispatch(agent, bb, item)
             except Exception as exc:  # a bug in a handler: report and keep serving
                 bb.error("handler_failed", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}")
+            n += 1
+            if n >= max_batch or not agent.running:
+                break
+            try:  # drain what is queued before the next tick, so ticks see the latest messages
+                item = bb.inbox.get_nowait()
+            except queue.Empty:
+                item = None
         if period and time.monotonic() >= next_tick:
             try:
                 agent.tick(time.monotonic())

@@ -55,6 +55,8 @@ KEYS: tuple[KeySpec, ...] = (
             "Installed skills, their lexicon, learning and planning (answered by the central executive)."),
     KeySpec("rehearsal.query", "rehearsal/query", "query", ("request", "reply"),
             "Internal rehearsal: try a plan in a private copy of the simulation before the arm moves."),
+    KeySpec("routine.query", "routine/query", "query", ("request", "reply"),
+            "The routine loop: execute a planned trajectory by tracking it at the control rate; abort; state."),
     KeySpec("goal.query", "goal/query", "query", ("request", "reply"),
             "The goal agent: parse a command with the lexicon without acting on it."),
     KeySpec("executive.query", "executive/query", "query", ("request", "reply"),

@@ -192,16 +192,26 @@ def discover_skills() -> dict[str, type[Skill]]:
 
 
 def merged_lexicon(core: dict[str, dict[str, list[str]]],
-                   skills: dict[str, type[Skill]]) -> dict[str, dict[str, dict[str, Any]]]:
-    """word -> (category, canonical entry, skill or None), for the command parser."""
-    words: dict[str, dict[str, Any]] = {}
+                   skills: dict[str, type[Skill]]) -> dict[str, list[dict[str, Any]]]:
+    """word -> its meanings ``{"category", "entry", "skill"}``, from the config's lexicon and every skill's.
+
+    A word may mean different things to different skills ("six" to writing, "six" to counting); the
+    action's skill picks the meaning of its objects.
+    """
+    words: dict[str, list[dict[str, Any]]] = {}
+
+    def add(w: str, meaning: dict[str, Any]) -> None:
+        lst = words.setdefault(w.lower(), [])
+        if meaning not in lst:
+            lst.append(meaning)
+
     for cat, entries in core.items():
         for canon, ws in entries.items():
             for w in ws:
-                words[w.lower()] = {"category": cat, "entry": canon, "skill": None}
+                add(w, {"category": cat, "entry": canon, "skill": None})
     for sname, cls in skills.items():
         for cat, entries in cls.lexicon.items():
             for canon, ws in entries.items():
                 for w in ws:
-                    words.setdefault(w.lower(), {"category": cat, "entry": canon, "skill": sname})
+                    add(w, {"category": cat, "entry": canon, "skill": sname})
     return words

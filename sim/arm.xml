@@ -79,15 +79,19 @@
           <!-- tip sphere centred 0.5 mm behind the tip along the pen axis, so the site "pen_tip"
                lies on its surface: touching the paper leaves the site ~0.07 mm above it -->
           <geom name="pen_tip_geom" type="sphere" pos="0 -0.10151 -0.13207" size="0.0005" rgba="0 0 0 1"
-                contype="2" conaffinity="2" condim="3" friction="0.2 0.005 0.0001" solref="0.005 1" mass="0.001"/>
+                contype="2" conaffinity="2" condim="3" friction="0.2 0.005 0.0001" solref="0.01 1" solimp="0 0.95 0.0005 0.5 2" mass="0.001"/>
           <site name="pen_tip" pos="0 -0.10192 -0.13236" size="0.0015" rgba="1 0 0 0.3"/>
         </body>
       </body>
     </body>
+    <!-- pen/paper contact: solimp dmin = 0 makes the contact force grow smoothly from zero with
+         penetration (~25 um at 1.2 N) instead of a hard impact at the boundary, so the sliding,
+         pressed pen stays in contact; with the default impedance it chatters (no force on up
+         to 80 % of the pen-down steps, measured). -->
     <!-- paper (after the arm: Pinocchio's MJCF parser reads only the first body tree): A4 (210 x 297 mm), 0.2 mm thick, lying on the table -->
     <body name="paper_body" pos="0.22 0.4185 0.7201">
       <geom name="paper" type="box" size="0.105 0.1485 0.0001" material="paper"
-            contype="2" conaffinity="2" friction="0.2 0.005 0.0001" solref="0.005 1"/>
+            contype="2" conaffinity="2" friction="0.2 0.005 0.0001" solref="0.01 1" solimp="0 0.95 0.0005 0.5 2"/>
       <!-- page frame: near-left corner, on the top surface -->
       <site name="paper" pos="-0.105 -0.1485 0.0001" size="0.003" rgba="0 0.6 0 1"/>
     </body>

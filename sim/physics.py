@@ -120,6 +120,9 @@ class ArmPhysics:
         self._jacr = np.zeros((3, m.nv))
         self._wrench6 = np.zeros(6)
         self.reset()
+        # the paper is a static body: its frame is computed once
+        self._page_o = self.data.site_xpos[self._paper_site].copy()
+        self._page_R = self.data.site_xmat[self._paper_site].reshape(3, 3).copy()
 
     @classmethod
     def from_xml_path(cls, xml_path: str | Path) -> "ArmPhysics":
@@ -190,20 +193,15 @@ class ArmPhysics:
 
     def page_placement(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Page frame in the world: origin (3,), m, and rotation (3, 3) (columns = page axes)."""
-        return (
-            self.data.site_xpos[self._paper_site].copy(),
-            self.data.site_xmat[self._paper_site].reshape(3, 3).copy(),
-        )
+        return self._page_o.copy(), self._page_R.copy()
 
     def world_to_page(self, p_world: ArrayLike) -> NDArray[np.float64]:
         """World points (..., 3) in m to page coordinates (..., 3) in mm (z = height above paper)."""
-        o, R = self.page_placement()
-        return (np.asarray(p_world, dtype=float) - o) @ R * 1000.0
+        return (np.asarray(p_world, dtype=float) - self._page_o) @ self._page_R * 1000.0
 
     def page_to_world(self, xyz_mm: ArrayLike) -> NDArray[np.float64]:
         """Page coordinates (..., 3) in mm to world points (..., 3) in m."""
-        o, R = self.page_placement()
-        return o + (np.asarray(xyz_mm, dtype=float) / 1000.0) @ R.T
+        return self._page_o + (np.asarray(xyz_mm, dtype=float) / 1000.0) @ self._page_R.T
 
     def pen_tip_on_page(self) -> NDArray[np.float64]:
         """Pen tip in the page frame, mm, shape (3,): x right, y up the page, z above the paper."""
@@ -303,11 +301,14 @@ class ArmPhysics:
         torque : array-like of shape (3,), optional
             Torque, N m, world axes.
         """
-        f = np.asarray(force, dtype=float)
-        tau = np.zeros(3) if torque is None else np.asarray(torque, dtype=float)
-        arm = self.data.site_xpos[self._tip_site] - self.data.xipos[self._hand_body]
-        self.data.xfrc_applied[self._hand_body, :3] = f
-        self.data.xfrc_applied[self._hand_body, 3:] = tau + np.cross(arm, f)
+        f0, f1, f2 = (float(x) for x in force)
+        a0, a1, a2 = (self.data.site_xpos[self._tip_site] - self.data.xipos[self._hand_body]).tolist()
+        xf = self.data.xfrc_applied[self._hand_body]
+        xf[:3] = (f0, f1, f2)
+        # moment of the tip force about the centre of mass (a x f, written out: np.cross is slow)
+        xf[3:] = (a1 * f2 - a2 * f1, a2 * f0 - a0 * f2, a0 * f1 - a1 * f0)
+        if torque is not None:
+            xf[3:] += np.asarray(torque, dtype=float)
 
     def clear_applied(self) -> None:
         """Remove every external force (teacher's wrench)."""

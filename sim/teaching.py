@@ -69,10 +69,18 @@ class TeachParams:
         Translational grip stiffness K, N/m.
     damping : float
         Translational damping D, N s/m.
+    normal_stiffness, normal_damping : float
+        Grip stiffness and damping along the paper's normal, N/m and N s/m: the teacher
+        holds the pen height firmly so the inertial forces of fast strokes do not make the
+        pen hop off the paper.
     rot_stiffness, rot_damping : float
         Rotational grip, N m/rad and N m s/rad (keeps the pen's orientation).
     press_depth_mm : float
-        How far below the paper the teacher aims while writing (force ~ K * depth).
+        Pressing while writing, as a depth below the paper: the teacher adds a downward
+        force ``normal_stiffness * depth`` on pen-down (ramped over ``press_ramp_s`` after touch-down
+        and before lift-off, so the pen lands and leaves exactly when the path says).
+    press_ramp_s : float
+        Ramp of the pressing force, s.
     feedforward : bool
         Use the teacher's internal model (inverse-dynamics feed-forward).
     premove_speed_mm_s : float
@@ -87,9 +95,12 @@ class TeachParams:
 
     stiffness: float = 4000.0
     damping: float = 60.0
+    normal_stiffness: float = 20000.0
+    normal_damping: float = 150.0
     rot_stiffness: float = 30.0
     rot_damping: float = 0.5
-    press_depth_mm: float = 0.25
+    press_depth_mm: float = 0.06
+    press_ramp_s: float = 0.01
     feedforward: bool = True
     premove_speed_mm_s: float = 100.0
     joint_margin: float = 0.05
@@ -151,7 +162,7 @@ def _world_path(physics: ArmPhysics, path: TeacherPath, dt: float, premove_speed
     Returns t_grid (K,) relative to the path's start (negative during the pre-move), the
     world targets (K, 3) m, and the index of the first recorded step.
     """
-    from scipy.interpolate import CubicSpline
+    from scipy.interpolate import PchipInterpolator
 
     p_start = physics.pen_tip()
     p0 = physics.page_to_world(path.xyz_page_mm[0])
@@ -164,7 +175,8 @@ def _world_path(physics: ArmPhysics, path: TeacherPath, dt: float, premove_speed
     pre = p_start + mj[:, None] * (p0 - p_start)
     n_path = int(np.floor(path.duration / dt + 1e-9)) + 1
     tp = np.arange(n_path) * dt
-    xyz = CubicSpline(path.t - path.t[0], path.xyz_page_mm, axis=0)(tp)
+    # PCHIP, not a cubic spline: it keeps z exactly 0 along strokes (no ringing ahead of a lift)
+    xyz = PchipInterpolator(path.t - path.t[0], path.xyz_page_mm, axis=0)(tp)
     world = np.r_[pre, physics.page_to_world(xyz)]
     t_grid = np.r_[-T_pre + np.arange(n_pre) * dt, tp]
     return t_grid, world, n_pre
@@ -222,24 +234,55 @@ def check_reachable(
                 int(i), xyz[i].copy())
 
 
-def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float) -> NDArray:
+def _press_envelope(path: TeacherPath, t_grid: NDArray, ramp: float) -> NDArray:
+    """Pressing weight (K,) in [0, 1] on the physics grid: 1 inside strokes, ramps at their ends."""
+    t_path = path.t - path.t[0]
+    idx = np.clip(np.searchsorted(t_path, t_grid, side="right") - 1, 0, len(t_path) - 1)
+    down = path.pen_down[idx] & (t_grid >= 0)
+    w = np.zeros(len(t_grid))
+    if ramp <= 0:
+        return down.astype(float)
+    # distance in time to the nearest pen-up instant, for each pen-down grid point
+    edges = np.flatnonzero(np.diff(down.astype(int)) != 0)
+    for a, b in zip(*_runs(down)):
+        ta, tb = t_grid[a], t_grid[b - 1]
+        tt = t_grid[a:b]
+        w[a:b] = np.clip(np.minimum(tt - ta, tb - tt) / ramp, 0.0, 1.0)
+    del edges
+    return w
+
+
+def _runs(mask: NDArray) -> tuple[NDArray, NDArray]:
+    """Starts and (exclusive) ends of the runs of True in a boolean array."""
+    m = np.r_[False, mask, False].astype(int)
+    dm = np.diff(m)
+    return np.flatnonzero(dm == 1), np.flatnonzero(dm == -1)
+
+
+def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float, stride: int = 3) -> NDArray:
     """Teacher's internal model: the tip wrench (K, 6) carrying the arm along the pose path."""
+    from scipy.interpolate import CubicSpline
+
     data = model.createData()
     K = len(world)
-    qs = np.empty((K, 6))
+    # IK on every `stride`-th grid point (warm-started: 1-3 Newton steps each), then a cubic
+    # spline gives q, qd, qdd on the whole grid: the internal model needs no more accuracy
+    knots = np.unique(np.r_[np.arange(0, K, stride), K - 1])
+    qk = np.empty((len(knots), 6))
     q = physics.qpos
-    for k in range(K):
-        q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-10, max_iter=50)
-        qs[k] = q
-    qd = np.gradient(qs, dt, axis=0)
-    qdd = np.gradient(qd, dt, axis=0)
+    for i, k in enumerate(knots):
+        q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-9, max_iter=50)
+        qk[i] = q
+    spl = CubicSpline(knots * dt, qk, axis=0)
+    tg = np.arange(K) * dt
+    qs, qd, qdd = spl(tg), spl(tg, 1), spl(tg, 2)
     mm = physics.model
     md = mujoco.MjData(mm)
     saved = mm.opt.disableflags
     mm.opt.disableflags = saved | mujoco.mjtDisableBit.mjDSBL_CONTACT
-    W = np.empty((K, 6))
-    jacp = np.zeros((3, 6))
-    jacr = np.zeros((3, 6))
+    J = np.empty((K, 6, 6))
+    tau = np.empty((K, 6))
+    jac = np.zeros((6, 6))
     sid = mm.site("pen_tip").id
     try:
         for k in range(K):
@@ -247,11 +290,14 @@ def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDAr
             md.qvel[:] = qd[k]
             md.qacc[:] = qdd[k]
             mujoco.mj_inverse(mm, md)
-            mujoco.mj_jacSite(mm, md, jacp, jacr, sid)
+            mujoco.mj_jacSite(mm, md, jac[:3], jac[3:], sid)
+            J[k] = jac
             # qfrc_inverse already has the passive forces (damping, gravcomp) taken off
-            W[k] = np.linalg.solve(np.r_[jacp, jacr].T, md.qfrc_inverse)
+            tau[k] = md.qfrc_inverse
     finally:
         mm.opt.disableflags = saved
+    # the wrench at the tip producing tau: J^T W = tau
+    W = np.linalg.solve(J.transpose(0, 2, 1), tau[..., None])[..., 0]
     return W
 
 
@@ -308,15 +354,20 @@ def teach(
     t_grid, world, n_pre = _world_path(physics, path, dt, prm.premove_speed_mm_s)
     vel = np.gradient(world, dt, axis=0)
     W_ff = _feedforward(physics, pm, world, R0, dt) if prm.feedforward else np.zeros((len(world), 6))
-    # pressing: aim press_depth below the intended point (the whole path, so it stays smooth)
+    # pressing: a downward force on pen-down, ramped in after touch-down and out before lift-off
     _, R_page = physics.page_placement()
-    target = world - R_page[:, 2] * (prm.press_depth_mm / 1000.0)
+    target = world
+    press = _press_envelope(path, t_grid, prm.press_ramp_s)[:, None] * (
+        -R_page[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
 
     m, d = physics.model, physics.data
     sid = m.site("pen_tip").id
     jacp = np.zeros((3, m.nv))
     jacr = np.zeros((3, m.nv))
-    K, D, Kr, Dr = prm.stiffness, prm.damping, prm.rot_stiffness, prm.rot_damping
+    # anisotropic grip in the page frame: tangential (K, D), normal (Kn, Dn)
+    K = R_page @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_page.T
+    D = R_page @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_page.T
+    Kr, Dr = prm.rot_stiffness, prm.rot_damping
     physics.teach_mode()
 
     n_rec = len(world) - n_pre
@@ -344,11 +395,10 @@ def teach(
         if kr >= 0 and ink is not None:
             ink.update(physics)
         mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-        v = jacp @ d.qvel
-        w = jacr @ d.qvel
+        qv = d.qvel
         R = d.site_xmat[sid].reshape(3, 3)
-        f = W_ff[k, :3] + K * (target[k] - d.site_xpos[sid]) + D * (vel[k] - v)
-        tau = W_ff[k, 3:] + Kr * _vee_skew(R0 @ R.T) - Dr * w
+        f = W_ff[k, :3] + press[k] + K @ (target[k] - d.site_xpos[sid]) + D @ (vel[k] - jacp @ qv)
+        tau = W_ff[k, 3:] + Kr * _vee_skew(R0 @ R.T) - Dr * (jacr @ qv)
         physics.apply_pen_tip_wrench(f, tau)
         physics.step()
         if progress is not None and kr >= 0 and kr / max(n_rec, 1) >= next_report:

@@ -1,13 +1,122 @@
-"""Internal rehearsal: plans are tried in a private copy of the simulation before the arm moves."""
+"""Internal rehearsal: a plan is tried in a private copy of the simulation before the arm moves.
+
+The same tracker as the routine loop drives a private :class:`~isac_sim.physics.ArmPhysics` from the arm's
+current angles; what it reports is what the real execution would meet: joints at or near their limits,
+the arm touching itself or the table, forces over the safety limits, and the ink the plan would leave.
+The skill that made the plan then judges the ink (for writing: is it read as the commanded digit?).
+"""
 
 from __future__ import annotations
 
-from ..agent import Agent
+from typing import Any
 
-__all__ = ["InternalRehearsalAgent"]
+import numpy as np
+
+from ..agent import Agent
+from ..loops.reactive import SafetyLimits, check_safety
+from ..loops.tracking import Tracker, TrackerConfig
+from ..messages import Reply
+
+__all__ = ["InternalRehearsalAgent", "rehearse"]
+
+
+def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
+    """Make every arm geom collide in the private copy; return the arm's geoms and the allowed pairs."""
+    import mujoco
+
+    m = physics.model
+    arm_bodies = {m.body(n).id for n in ("upper_arm", "forearm", "hand")}
+    arm_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies}
+    for g in range(m.ngeom):
+        m.geom_contype[g] = 1
+        m.geom_conaffinity[g] = 1
+    tip, paper = m.geom("pen_tip_geom").id, m.geom("paper").id
+    pen = m.geom("pen").id
+    allowed = {(min(tip, paper), max(tip, paper)), (min(pen, paper), max(pen, paper))}
+    del mujoco
+    return arm_geoms, allowed
+
+
+def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
+             limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
+             settle_s: float = 0.1) -> dict[str, Any]:
+    """Run ``plan`` from ``q0`` in ``physics`` (a private copy) and report what happened."""
+    from isac_sim.ink import InkRecorder
+
+    dt = 1.0 / control_hz
+    steps = max(1, int(round(dt / physics.timestep)))
+    arm_geoms, allowed = _collision_model(physics)
+    physics.reset(q0)
+    physics.position_mode()
+    tr = Tracker(plan["t"], plan["tip"], plan["q"], dt, tracker_config)
+    ink = InkRecorder(rate_hz=100.0)
+    problems: list[str] = []
+    t_log, q_log, tip_log, c_log = [], [], [], []
+    m, d = physics.model, physics.data
+    n = int(np.ceil((tr.duration + settle_s) / dt))
+    seen: set[str] = set()
+    lim = physics.joint_limits
+    for k in range(n):
+        q = physics.qpos
+        q_next = tr.step(q, k * dt)
+        qc = np.clip(q_next, lim[:, 0], lim[:, 1])
+        if not np.array_equal(qc, q_next) and "limits" not in seen:
+            j = int(np.flatnonzero(qc != q_next)[0])
+            problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")
+            seen.add("limits")
+        physics.set_joint_targets(qc)
+        physics.step(steps)
+        ink.update(physics)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            pair = (min(g1, g2), max(g1, g2))
+            if pair in allowed or (g1 not in arm_geoms and g2 not in arm_geoms):
+                continue
+            what = "table" if "table" in (m.geom(g1).name, m.geom(g2).name) else "itself"
+            key = f"collision:{m.geom(g1).name}:{m.geom(g2).name}"
+            if key not in seen:
+                problems.append(f"the arm would touch {what} ({m.geom(g1).name} / {m.geom(g2).name}) "
+                                f"at t = {k * dt:.2f} s")
+                seen.add(key)
+        touching, fn = physics.pen_contact()
+        reason = check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn)
+        if reason and "safety" not in seen:
+            problems.append(f"the reactive loop would stop the arm at t = {k * dt:.2f} s: {reason}")
+            seen.add("safety")
+        t_log.append(k * dt)
+        q_log.append(physics.qpos)
+        tip_log.append(physics.pen_tip())
+        c_log.append(touching)
+    return {
+        "problems": problems,
+        "ink": [s.tolist() for s in ink.strokes],
+        "tracking_rms_mm": tr.rms_error_mm(),
+        "arrays": {"t": np.asarray(t_log), "q": np.asarray(q_log), "tip": np.asarray(tip_log),
+                   "contact": np.asarray(c_log, bool)},
+    }
 
 
 class InternalRehearsalAgent(Agent):
     role = "internal rehearsal: simulates a plan privately before execution"
     serves = ("rehearsal.query",)
     writes = ("error",)
+
+    def setup(self) -> None:
+        from isac_sim.physics import ArmPhysics
+
+        self.physics = ArmPhysics()  # private: never the actuator's
+        self.control_hz = float(self.params.get("control_hz", 500.0))
+        self.limits = SafetyLimits(**self.params.get("safety", {}))
+
+    def op_rehearse(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
+        try:
+            q0 = np.asarray(args["q0"], float)
+            plan = {k: arrays[k] for k in ("t", "q", "tip")}
+        except KeyError as exc:
+            return Reply(ok=False, error=f"rehearse needs args q0 and arrays t, q, tip: missing {exc}")
+        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits)
+        from ..messages import NdArray
+
+        arrs = out.pop("arrays")
+        return Reply(ok=True, data=out, arrays={k: NdArray.from_numpy(v) for k, v in arrs.items()})

@@ -48,3 +48,25 @@ def bench_blackboard_cmd(
         ]
     rows.append(("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5"))
     report(f"blackboard ({r['message_bytes']} B joint-state messages)", r, rows, json_)
+
+
+@bench_app.command("ltm")
+def bench_ltm_cmd(
+    json_: JsonOpt = False,
+    n: Annotated[int, typer.Option(help="Entries written then read, per mode")] = 200,
+) -> None:
+    """LTM writes and reads per second of behaviour-model-sized entries, through the LTM agent and direct."""
+    from ..bench.ltm import bench_ltm
+
+    r = bench_ltm(n=n)
+    rows = []
+    for mode in ("agent", "direct"):
+        m = r[mode]
+        for op in ("write", "read"):
+            rows.append((f"{mode}: {op}s", f"{m[op]['per_s']:,.0f} /s", ""))
+            rows.append((f"{mode}: {op} p50 / p95", f"{m[op]['ms_p50']:.2f} / {m[op]['ms_p95']:.2f} ms", ""))
+        rows.append((f"{mode}: bit-identical", str(m["bit_identical"]), "True"))
+    rows.append(("agent / direct (write, read)",
+                 f"{r['agent_over_direct_write']:.1f}x, {r['agent_over_direct_read']:.1f}x", ""))
+    report(f"LTM ({r['entry_array_bytes']:,} B arrays + {r['entry_meta_bytes']:,} B meta per entry)", r, rows,
+           json_)

@@ -36,9 +36,17 @@ from .bench import bench_app  # noqa: E402  (sub-apps register themselves on imp
 
 app.add_typer(bench_app, name="bench")
 
-from .memory import memory_app  # noqa: E402
+from .memory import memory_app, skills_cmd  # noqa: E402
 
 app.add_typer(memory_app, name="memory")
+
+from .arm import page_app, render_cmd, reset_cmd, teach_cmd  # noqa: E402
+
+app.command("teach")(teach_cmd)
+app.command("render")(render_cmd)
+app.command("reset")(reset_cmd)
+app.add_typer(page_app, name="page")
+app.command("skills")(skills_cmd)
 
 
 def _log_setup(cfg: Config) -> None:

@@ -23,7 +23,7 @@ def _alive_pids(status):
 
 def test_every_agent_alive_and_kill_9_restarts_it(group):
     st = group.ps()
-    assert all(a["alive"] for a in st["agents"]) and len(st["agents"]) == 8
+    assert all(a["alive"] for a in st["agents"]) and len(st["agents"]) == 9
     victim = group.agent("wms")
     os.kill(victim["pid"], signal.SIGKILL)
     group.wait_until(lambda: (a := group.agent("wms"))["alive"] and a["restarts"] == 1

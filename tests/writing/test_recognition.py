@@ -91,11 +91,15 @@ def test_tesseract_batch_returns_8_readings_for_8_pictures(held_out):
     r = tess.recognise(Y, pen)
     assert len(r.readings) == 8 and len(r.raw) == 8
     assert 0.0 <= r.confidence <= 1.0 and r.votes.sum() <= 8
-    # upright picture of a clean, well-formed 3 is read as 3 by Tesseract
-    assert r.readings[0] == "3" or r.label == "3"
-    # many models in one call: 8 readings each
-    many = tess.recognise_many([(Y, pen), _model(held_out[5], k=1)])
-    assert [len(m.readings) for m in many] == [8, 8]
+    # many models in one call: 8 readings each, and the upright pictures (orientation 0) of
+    # clean held-out digits are read right about a third of the time (measured 7/20 with
+    # this seed, 36 % on 200 validation digits); chance is 2/20; the floor 4/20 is well above
+    # chance and leaves room for another Tesseract build's numerics
+    sample = stratified_sample(held_out, 20, seed=2)
+    many = tess.recognise_many([_model(x, k=0, strength=0.0) for x in sample])
+    assert [len(m.readings) for m in many] == [8] * 20
+    upright = sum(m.readings[0] == x.label for m, x in zip(many, sample))
+    assert upright >= 4, upright
 
 
 def test_template_writers_disjoint_from_held_out(templates):

@@ -28,6 +28,7 @@ __all__ = [
     "digit_page_path",
     "arm_ik",
     "digit_demonstration",
+    "sim_demonstration",
 ]
 
 DATA_PATH = Path("/work/shared/data/unipen-1a-dev.jsonl.gz")
@@ -164,3 +165,53 @@ def digit_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0,
     t, P, pen_down = digit_page_path(digit, rate_hz=rate_hz)
     theta = (ik or arm_ik)(P)
     return t, theta, pen_down, P
+
+
+def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm: float = 40.0
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The same demonstration through the simulator's own teacher path and Pinocchio IK.
+
+    Uses :func:`isac_sim.digits.teacher_path` (pen path on the page, pen-up moves synthesised) and
+    :func:`isac_sim.kinematics.inverse_kinematics` on every sample (pose target: the pen kept at the
+    home orientation, warm-started from the previous sample), at ``rate_hz``.
+
+    Returns
+    -------
+    t : ndarray of shape (N,)
+    theta : ndarray of shape (N, 6)
+        Joint angles (rad).
+    pen_down : ndarray of shape (N,), bool
+    xy_page_mm : ndarray of shape (N, 2)
+        The pen on the page (mm).
+    """
+    import pinocchio as pin  # lazy: only the simulator path needs them
+    from isac_sim import digits as sim_digits
+    from isac_sim import kinematics as kin
+    from isac_sim.physics import HOME_Q
+
+    d = sim_digits.Digit(id=digit["id"], writer=digit["writer"], label=digit["label"],
+                         rate_hz=float(digit["rate_hz"]), mm_per_unit=float(digit["mm_per_unit"]),
+                         strokes=[np.asarray(s, dtype=float) for s in digit["strokes"]],
+                         source=digit.get("source", ""), quality=digit.get("quality", ""))
+    path = sim_digits.teacher_path(d, size_mm=size_mm, dt_s=1.0 / rate_hz)
+    model = _sim_model(kin)
+    data = model.createData()
+    oMpage = kin.page_placement()
+    R = kin.pen_tip_placement(model, data, HOME_Q).rotation.copy()
+    q = np.asarray(HOME_Q, dtype=float).copy()
+    # start from the IK of the first point with a generous budget, then warm-start sample to sample
+    P = np.array([oMpage.act(p / 1000.0) for p in path.xyz_page_mm])
+    theta = np.empty((len(P), 6))
+    for i, p in enumerate(P):
+        q = kin.inverse_kinematics(model, data, pin.SE3(R, p), q, max_iter=500 if i == 0 else 100, tol=1e-6)
+        theta[i] = q
+    return path.t - path.t[0], theta, path.pen_down.copy(), path.xyz_page_mm[:, :2].copy()
+
+
+_SIM_MODEL: list[Any] = []
+
+
+def _sim_model(kin: Any) -> Any:
+    if not _SIM_MODEL:
+        _SIM_MODEL.append(kin.build_model())
+    return _SIM_MODEL[0]

@@ -138,15 +138,15 @@ class DMP:
         F = self._features(s)
         A = F.T @ F
         A.flat[:: A.shape[0] + 1] += self.regularisation * max(float(np.trace(A)) / A.shape[0], 1e-300)
-        self.w_ = np.linalg.solve(A, F.T @ f_target).T  # global least squares, all dimensions at once
+        self.w_ = np.ascontiguousarray(np.linalg.solve(A, F.T @ f_target).T)  # global least squares, all dimensions at once
         self.y0_, self.g_, self.tau_ = y0, g, tau
         self.dt_ = tau / (Y.shape[0] - 1)
         self.n_features_in_ = Y.shape[1]
         return self
 
     def generate(self, *, start: Any = None, goal: Any = None, duration: float | None = None,
-                 scale: float = 1.0, n_steps: int | None = None, dt: float | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 scale: float = 1.0, n_steps: int | None = None, dt: float | None = None,
+                 settle: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the primitive.
 
         Parameters
@@ -161,11 +161,14 @@ class DMP:
             Number of integration steps over ``duration`` (exclusive with ``dt``).
         dt : float or None
             Step (s); default the demonstration's sample period.
+        settle : float
+            Extra time (s) integrated after ``duration`` at the same step, letting the attractor pull
+            a movement that ended with some speed onto its goal.
 
         Returns
         -------
-        t : ndarray of shape (n_steps + 1,)
-        Y : ndarray of shape (n_steps + 1, D)
+        t : ndarray of shape (n_steps + 1 + settle steps,)
+        Y : ndarray of shape (n_steps + 1 + settle steps, D)
         """
         check_is_fitted(self, ["w_"])
         validate_params(self, self._parameter_constraints)  # the integrator name may have been changed
@@ -208,12 +211,13 @@ class DMP:
 
         step_fn = INTEGRATORS[self.integrator]
         x = np.concatenate([y0, np.zeros(D), [1.0]])
-        Y = np.empty((n_steps + 1, D))
+        n_total = n_steps + (int(math.ceil(settle / h - 1e-9)) if settle > 0 else 0)
+        Y = np.empty((n_total + 1, D))
         Y[0] = y0
-        for k in range(n_steps):
+        for k in range(n_total):
             x = step_fn(deriv, x, h)
             Y[k + 1] = x[:D]
-        return np.arange(n_steps + 1) * h, Y
+        return np.arange(n_total + 1) * h, Y
 
     # --- long-term memory -------------------------------------------------------------------------
     _INIT = ("n_basis", "alpha_z", "beta_z", "alpha_x", "integrator", "regularisation")

@@ -84,7 +84,7 @@ class LatentGP:
         Maximise the marginal likelihood.
     n_restarts : int, default=1
         Extra random starts of the optimiser (0 = only the given values).
-    n_opt_max : int or None, default=150
+    n_opt_max : int or None, default=60
         Subsample size of the optimisation; None = all samples.
     jitter : float, default=1e-8
         Added to the diagonal on top of 1/beta to keep the Cholesky factorisation possible.
@@ -121,7 +121,7 @@ class LatentGP:
 
     def __init__(self, *, theta0: float = 1.0, theta1: float = 100.0, theta2: float = 0.1,
                  theta3: float = 0.1, beta: float = 1e4, optimise: bool = True, n_restarts: int = 1,
-                 n_opt_max: int | None = 150, jitter: float = 1e-8, random_state: int = 0) -> None:
+                 n_opt_max: int | None = 60, jitter: float = 1e-8, random_state: int = 0) -> None:
         self.theta0 = theta0
         self.theta1 = theta1
         self.theta2 = theta2

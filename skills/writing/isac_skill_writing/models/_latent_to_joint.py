@@ -100,7 +100,7 @@ class LatentToJoint:
         self.width_ = float(self.width) if self.width is not None else 1.0 / (m - 1)
         F = self._features(x)
         # eq. (12)-(13): W by the Moore-Penrose pseudo-inverse, small singular values cut at rcond.
-        self.W_ = (np.linalg.pinv(F, rtol=self.rcond) @ theta).T
+        self.W_ = np.ascontiguousarray((np.linalg.pinv(F, rtol=self.rcond) @ theta).T)
         self.n_features_out_ = theta.shape[1]
         return self
 

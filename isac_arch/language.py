@@ -1,0 +1,145 @@
+"""Command analysis (the paper's eq. 27 and Figure 3): a lexicon and the grammar Action + Object.
+
+Several actions may follow in a row ("write four, write two"); an action carries over a conjunction
+("write four and two"). An optional subject and politeness ("ISAC, please ...") are accepted; case and
+punctuation do not matter. Generic modifiers are understood for any skill: a size ("30 millimetres tall",
+"3 cm") and a speed ("slowly", "quickly", "twice as fast"). They apply to every object of their action.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from .skills import Goal
+
+__all__ = ["CommandError", "ParsedGoal", "parse_command", "tokenize"]
+
+_UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimetres": 1.0, "millimeter": 1.0, "millimeters": 1.0,
+             "cm": 10.0, "centimetre": 10.0, "centimetres": 10.0, "centimeter": 10.0, "centimeters": 10.0}
+_SIZE_WORDS = {"tall", "high", "big", "large", "in", "size", "of", "height", "at"}
+_SPEEDS = {"slowly": 0.5, "slow": 0.5, "slower": 0.5, "quickly": 1.5, "fast": 1.5, "faster": 1.5,
+           "quick": 1.5, "normally": 1.0}
+_CONJ = {"and", "then", "also", "after", "that", ","}
+
+
+class CommandError(ValueError):
+    """The command could not be understood; the message says which word and what to do."""
+
+    def __init__(self, message: str, *, word: str | None = None, code: str = "unknown_word"):
+        super().__init__(message)
+        self.word = word
+        self.code = code
+
+
+@dataclass
+class ParsedGoal:
+    skill: str
+    action: str
+    object: str
+    modifiers: dict[str, Any] = field(default_factory=dict)
+    words: str = ""
+
+    def goal(self) -> Goal:
+        return Goal(action=self.action, object=self.object, modifiers=dict(self.modifiers), words=self.words)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def tokenize(text: str) -> list[str]:
+    """Lower-case words and numbers; commas kept as separators, other punctuation dropped."""
+    text = text.lower().replace("’", "'")
+    return re.findall(r"\d+(?:\.\d+)?|[a-z]+(?:'[a-z]+)?|,", text)
+
+
+def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[ParsedGoal]:
+    """Parse ``text`` into goals.
+
+    Parameters
+    ----------
+    text : str
+        E.g. ``"ISAC, please write four and two, 30 mm tall"``.
+    lexicon : dict
+        word -> list of meanings ``{"category": "action"|"object"|"subject"|"filler", "entry": canonical,
+        "skill": name or None}``, as :func:`isac_arch.skills.merged_lexicon` builds it.
+    """
+    toks = tokenize(text)
+    if not any(t != "," for t in toks):
+        raise CommandError("I heard nothing to do: say e.g. 'write six'", code="empty")
+    goals: list[ParsedGoal] = []
+    clause: list[ParsedGoal] = []  # goals of the current action, which modifiers apply to
+    action: tuple[str, str, str] | None = None  # (skill, action, word)
+    i = 0
+    speed_factor = None
+    while i < len(toks):
+        w = toks[i]
+        meanings = lexicon.get(w, [])
+        cats = {m["category"] for m in meanings}
+        # sizes: "30 mm", "30 millimetres tall", "3.5 cm"
+        if re.fullmatch(r"\d+(?:\.\d+)?", w) and i + 1 < len(toks) and toks[i + 1] in _UNITS_MM:
+            size = float(w) * _UNITS_MM[toks[i + 1]]
+            if not clause:
+                raise CommandError(f"a size ({w} {toks[i + 1]}) needs something to write before it",
+                                   word=w, code="grammar")
+            for g in clause:
+                g.modifiers["size_mm"] = size
+            i += 2
+            continue
+        if w in ("twice", "double") and i + 2 < len(toks) and toks[i + 1] == "as" and toks[i + 2] in ("fast", "quickly"):
+            speed_factor, skip = 2.0, 3
+        elif w == "half" and i + 2 < len(toks) and toks[i + 1] == "speed":
+            speed_factor, skip = 0.5, 2
+        elif w in _SPEEDS and not cats:
+            speed_factor, skip = _SPEEDS[w], 1
+        else:
+            speed_factor, skip = None, 0
+        if speed_factor is not None:
+            if not clause:
+                raise CommandError(f"'{w}' needs something to do before it", word=w, code="grammar")
+            for g in clause:
+                g.modifiers["speed"] = speed_factor
+            i += skip
+            continue
+        if w in _SIZE_WORDS and not cats:
+            i += 1
+            continue
+        if w == "," or (w in _CONJ and not cats) or "filler" in cats or "subject" in cats:
+            i += 1
+            continue
+        acts = [m for m in meanings if m["category"] == "action"]
+        if acts:
+            m = acts[0]
+            action = (m["skill"], m["entry"], w)
+            clause = []
+            i += 1
+            continue
+        objs = [m for m in meanings if m["category"] == "object"]
+        if objs:
+            if action is None:
+                raise CommandError(f"I know '{w}' but not what to do with it: say e.g. 'write {w}'",
+                                   word=w, code="grammar")
+            mine = [m for m in objs if m["skill"] == action[0]]
+            if not mine:
+                raise CommandError(f"I cannot {action[2]} '{w}': '{action[2]}' takes other objects",
+                                   word=w, code="grammar")
+            g = ParsedGoal(skill=action[0], action=action[1], object=mine[0]["entry"], words=f"{action[2]} {w}")
+            goals.append(g)
+            clause.append(g)
+            i += 1
+            continue
+        raise CommandError(f"I don't know the word '{w}' (in {text!r}): I understand "
+                           f"{_known(lexicon)}", word=w)
+    if action is not None and not clause and not goals:
+        raise CommandError(f"'{action[2]}' what? Say e.g. '{action[2]} six'", word=action[2], code="grammar")
+    if action is not None and not clause:
+        raise CommandError(f"'{action[2]}' at the end needs an object", word=action[2], code="grammar")
+    if not goals:
+        raise CommandError(f"I found nothing to do in {text!r}: say e.g. 'write six'", code="grammar")
+    return goals
+
+
+def _known(lexicon: dict[str, list[dict[str, Any]]]) -> str:
+    acts = sorted({w for w, ms in lexicon.items() if any(m["category"] == "action" for m in ms)})
+    return "actions " + ", ".join(f"'{a}'" for a in acts[:8]) + " and their objects"

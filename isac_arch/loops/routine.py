@@ -1,0 +1,94 @@
+"""The routine loop: a well-defined task from working memory, executed at the control rate.
+
+The central executive hands over a planned trajectory (``execute``); from then on every encoder sample the
+actuator publishes (``sensor/joint_state``, at the control rate) is answered with the next joint setpoint
+(``cmd/actuator``), computed by the Jacobian tracker (:mod:`isac_arch.loops.tracking`) from the SENSED
+angles. This is the whole loop: sensor → tracker → setpoint → actuator, through the blackboard. When the
+plan's time has run out (plus a short settle), ``execution_done`` reports the tracking error.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from ..agent import Agent
+from ..blackboard import Incoming
+from ..messages import Event, JointState, Reply, Setpoint
+from .tracking import Tracker, TrackerConfig
+
+__all__ = ["RoutineLoopAgent"]
+
+
+class RoutineLoopAgent(Agent):
+    role = "routine loop: tracks a planned trajectory from working memory at the control rate"
+    reads = ("sensor.joint_state", "event")
+    writes = ("cmd.actuator", "event", "error")
+    serves = ("routine.query",)
+
+    def setup(self) -> None:
+        self.dt = 1.0 / float(self.params.get("control_hz", 500.0))
+        self.settle_s = float(self.params.get("settle_s", 0.1))
+        self.tcfg = TrackerConfig(**self.params.get("tracker", {}))
+        self.tracker: Tracker | None = None
+        self.exec_id: str | None = None
+        self.t0_sim: float | None = None
+        self.t_request = 0.0
+        self.first_setpoint_s: float | None = None
+        self.last_tau = 0.0
+
+    def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
+        if self.tracker is not None:
+            return Reply(ok=False, error=f"busy executing {self.exec_id}: abort it first")
+        try:
+            self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg)
+        except (KeyError, ValueError) as exc:
+            return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, 6))")
+        self.exec_id = str(args.get("id", ""))
+        self.t0_sim = None
+        self.t_request = time.perf_counter()
+        self.first_setpoint_s = None
+        return Reply(ok=True, data={"id": self.exec_id, "duration_s": self.tracker.duration})
+
+    def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        was = self.exec_id
+        if self.tracker is not None:
+            self._finish(False, "aborted")
+        return {"aborted": was}
+
+    def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {"executing": self.exec_id, "tau": self.last_tau}
+
+    def _finish(self, ok: bool, reason: str = "", t_end: float | None = None) -> None:
+        tr = self.tracker
+        assert tr is not None
+        self.publish_event("execution_done", {
+            "ok": ok, "reason": reason, "tracking_rms_mm": tr.rms_error_mm(),
+            "duration_s": self.last_tau, "t_sim_from": self.t0_sim, "t_sim_to": t_end,
+            "first_setpoint_latency_s": self.first_setpoint_s, "plan_duration_s": tr.duration,
+        }, request_id=self.exec_id)
+        self.tracker = None
+        self.exec_id = None
+
+    def on_message(self, msg: Incoming) -> None:
+        p = msg.payload
+        if isinstance(p, Event):
+            if p.name == "estop" and self.tracker is not None:
+                self._finish(False, f"emergency stop: {p.data.get('reason')}")
+            return
+        if not isinstance(p, JointState) or self.tracker is None:
+            return
+        if self.t0_sim is None:
+            self.t0_sim = p.t_sim
+        tau = p.t_sim - self.t0_sim
+        self.last_tau = tau
+        if tau > self.tracker.duration + self.settle_s:
+            self._finish(True, t_end=p.t_sim)
+            return
+        q_next = self.tracker.step(np.asarray(p.q), tau)
+        self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(q=q_next.tolist(), t_plan=tau,
+                                                              request_id=self.exec_id))
+        if self.first_setpoint_s is None:
+            self.first_setpoint_s = time.perf_counter() - self.t_request

@@ -1,0 +1,83 @@
+"""TemporalIsomap and normalise_unit_square on real demonstrations (Pinocchio IK)."""
+
+import itertools
+import json
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from isac_skill_writing.models import TemporalIsomap, UnitSquareTransform, normalise_unit_square
+from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
+
+
+@lru_cache(maxsize=1)
+def held_out_demos(n: int = 100):
+    digs = list(itertools.islice(iter_digits(held_out=True), 0, 2000, 10))[:n]
+    return [(d["label"], *sim_demonstration(d)) for d in digs]
+
+
+def test_property_2_start_and_end_at_opposite_ends_of_first_axis():
+    demos = held_out_demos()
+    labels = {d[0] for d in demos}
+    assert len(labels) == 10  # every digit is covered
+    for label, t, theta, pen, xy in demos:
+        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t))
+        assert x[0, 0] < 0.02 and x[-1, 0] > 0.98, (label, x[0, 0], x[-1, 0])
+
+
+def test_zero_and_eight_are_not_closed_by_the_temporal_graph():
+    for label, t, theta, pen, xy in held_out_demos():
+        if label in "08":
+            Y = TemporalIsomap().fit_transform(theta, t)
+            # start and end are close in joint space but far apart in the embedding
+            span = np.ptp(Y[:, 0])
+            assert abs(Y[-1, 0] - Y[0, 0]) > 0.98 * span
+
+
+def test_first_axis_is_arc_length_like():
+    # geodesics along time ~ joint-space arc length: axis 0 is monotone where the arm moves
+    label, t, theta, pen, xy = held_out_demos()[0]
+    Y = TemporalIsomap(s=1).fit_transform(theta, t)
+    arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(theta, axis=0), axis=1))])
+    r = np.corrcoef(Y[:, 0], arc)[0, 1]
+    assert r > 0.99
+
+
+def test_validation():
+    th = np.random.default_rng(0).normal(size=(20, 6))
+    t = np.arange(20) * 0.01
+    with pytest.raises(ValueError, match=r"'s' must be an int in \[1, inf\]; got 0.5"):
+        TemporalIsomap(s=0.5).fit(th, t)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        TemporalIsomap().fit(th, t[::-1])
+    with pytest.raises(ValueError, match="one entry per sample"):
+        TemporalIsomap().fit(th, t[:-1])
+    th[4, 4] = np.inf
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        TemporalIsomap().fit(th, t)
+
+
+def test_state_round_trip_is_bit_identical():
+    label, t, theta, pen, xy = held_out_demos()[2]
+    est = TemporalIsomap(s=7).fit(theta, t)
+    p, a = est.to_state()
+    back = TemporalIsomap.from_state(json.loads(json.dumps(p)), a)
+    assert np.array_equal(back.embedding_, est.embedding_) and back.s == 7
+
+
+def test_normalise_unit_square_per_axis_and_keep_aspect():
+    rng = np.random.default_rng(0)
+    Y = rng.normal(size=(50, 2)) * [3.0, 0.2] + [5, -1]
+    Y01, tf = normalise_unit_square(Y)
+    np.testing.assert_allclose(Y01.min(0), 0, atol=1e-15)
+    np.testing.assert_allclose(Y01.max(0), 1, atol=1e-15)
+    np.testing.assert_allclose(tf.inverse(Y01), Y, atol=1e-12)
+    Ya, tfa = normalise_unit_square(Y, keep_aspect=True)
+    np.testing.assert_allclose(np.ptp(Ya, 0), np.ptp(Y, 0) / np.ptp(Y, 0).max(), rtol=1e-12)
+    np.testing.assert_allclose((Ya.min(0) + Ya.max(0)) / 2, 0.5, atol=1e-12)  # centred
+    # a flat axis goes to 0.5, no division by zero
+    Yf, _ = normalise_unit_square(np.column_stack([np.arange(5.0), np.ones(5)]))
+    assert np.all(Yf[:, 1] == 0.5)
+    p, a = tf.to_state()
+    assert np.array_equal(UnitSquareTransform.from_state(p, a).apply(Y), Y01)
