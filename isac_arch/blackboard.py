@@ -173,8 +173,8 @@ class Blackboard:
         self.session.close()
 
     # -- keys ----------------------------------------------------------------------------------------
-    def key(self, name: str, **parts: str) -> str:
-        return K.key(self.robot, name, **parts)
+    def key(self, key_name: str, /, **parts: str) -> str:
+        return K.key(self.robot, key_name, **parts)
 
     def pattern(self, name: str) -> str:
         return K.pattern(self.robot, name)

@@ -83,7 +83,7 @@ def spec(name: str) -> KeySpec:
         raise KeyError(f"unknown key name {name!r}: expected one of {sorted(_BY_NAME)}") from None
 
 
-def key(robot: str, name: str, **parts: str) -> str:
+def key(robot: str, name: str, /, **parts: str) -> str:
     """The concrete key for ``name`` under ``robot``, e.g. ``key("isac", "error", agent="ltm")``."""
     path = spec(name).path
     try:

@@ -113,6 +113,9 @@ class Group:
 
     # -- processes -----------------------------------------------------------------------------------
     def _spawn(self, ap: AgentProcess) -> None:
+        # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
         ap.proc = self.ctx.Process(
             target=run_agent,
             args=(ap.name, self.cfg.model_dump_json(), self.agent_endpoints, os.getpid()),

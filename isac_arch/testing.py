@@ -101,8 +101,8 @@ class GroupHandle:
         self._subs: dict[str, "queue.Queue"] = {}
 
     # talking to it -------------------------------------------------------------------------------------
-    def key(self, name: str, **parts: str) -> str:
-        return self.bb.key(name, **parts)
+    def key(self, key_name: str, /, **parts: str) -> str:
+        return self.bb.key(key_name, **parts)
 
     def abs_key(self, key: str) -> str:
         return key if key.startswith("isac/") else f"isac/{self.cfg.robot}/{key}"

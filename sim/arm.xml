@@ -25,7 +25,7 @@
 
   <default>
     <joint type="hinge" damping="0.5" armature="0.01" limited="true"/>
-    <geom contype="0" conaffinity="0" rgba="0.75 0.78 0.82 1"/>
+    <geom contype="0" conaffinity="0"/>
     <site rgba="1 0 0 0.5"/>
     <general gaintype="fixed" biastype="affine" gainprm="0" biasprm="0 0 0"/>
   </default>
@@ -52,7 +52,7 @@
     <geom name="torso" type="box" pos="0 -0.05 1.0" size="0.16 0.09 0.25" material="joint"/>
     <geom name="head" type="sphere" pos="0 -0.05 1.38" size="0.1" material="limb"/>
 
-    <camera name="scene" pos="0.95 1.05 1.45" mode="targetbody" target="paper_body" fovy="45"/>
+    <camera name="scene" pos="0.80 0.95 1.40" mode="targetbody" target="paper_body" fovy="50"/>
     <camera name="page" pos="0.22 0.4185 1.20" xyaxes="1 0 0 0 1 0" fovy="35"/>
 
     <!-- right arm -->

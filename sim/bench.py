@@ -10,7 +10,8 @@ measures, per digit and in aggregate:
   state; goal >= 0.99;
 * ``rtf``: real-time factor of the simulation, rendering off (simulated s / wall s, the
   whole ``teach`` call including the reachability check and the teacher's planning);
-  goal >= 20;
+  goal >= 20; ``rtf_cpu`` is the same per CPU second of this process (independent of other
+  load on the machine);
 * ``rms_ink_mm``: symmetric RMS point-to-polyline distance between the ink
   (:class:`~isac_sim.ink.InkRecorder`) and the teacher's strokes; goal <= 0.5 mm.
 
@@ -139,9 +140,9 @@ def bench_teaching(
         path = teacher_path(dg, size_mm=size_mm, at=at)
         physics.reset()
         ink = InkRecorder()  # every control step
-        wall0 = time.perf_counter()
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         ep = teach(physics, path, sample_hz=sample_hz, params=params, ink=ink, model=model)
-        wall = time.perf_counter() - wall0
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         rms3, rms2 = rms_fk_mm(physics, model, ep)
         data = model.createData()
         fk = physics.world_to_page(kin.pen_tip_position(model, data, ep.q))
@@ -158,9 +159,11 @@ def bench_teaching(
             "contact_agreement": float(np.mean(ep.contact == ep.teacher_pen_down)),
             "rms_ink_mm": polyline_rms_mm(ink.strokes, path.strokes_mm()),
             "rtf": float(ep.sim_time_s / wall),
+            "rtf_cpu": float(ep.sim_time_s / max(cpu, 1e-9)),
             "mean_force_n": float(ep.force[ep.contact].mean()) if ep.contact.any() else 0.0,
         })
-    keys = ["rms_fk_mm", "rms_fk_xy_mm", "max_fk_mm", "contact_agreement", "rms_ink_mm", "rtf", "mean_force_n"]
+    keys = ["rms_fk_mm", "rms_fk_xy_mm", "max_fk_mm", "contact_agreement", "rms_ink_mm", "rtf", "rtf_cpu",
+            "mean_force_n"]
     agg = {k: float(np.mean([r[k] for r in rows])) for k in keys}
     agg["worst_rms_fk_mm"] = float(max(r["rms_fk_mm"] for r in rows))
     agg["worst_contact_agreement"] = float(min(r["contact_agreement"] for r in rows))
@@ -189,7 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{r['contact_agreement']:8.4f} {r['rms_ink_mm']:6.3f} {r['rtf']:6.1f}  {r['id']}")
     a = res["aggregate"]
     print(f"mean  {a['rms_fk_mm']:7.3f} {a['rms_fk_xy_mm']:7.3f} {a['max_fk_mm']:6.3f} "
-          f"{a['contact_agreement']:8.4f} {a['rms_ink_mm']:6.3f} {a['rtf']:6.1f}  (n = {a['n_digits']})")
+          f"{a['contact_agreement']:8.4f} {a['rms_ink_mm']:6.3f} {a['rtf']:6.1f}  (n = {a['n_digits']}, "
+          f"rtf per CPU s {a['rtf_cpu']:.1f}, mean force {a['mean_force_n']:.2f} N)")
+    print(f"worst rms_fk {a['worst_rms_fk_mm']:.3f} mm, contact {a['worst_contact_agreement']:.4f}, "
+          f"ink {a['worst_rms_ink_mm']:.3f} mm, rtf {a['min_rtf']:.1f}")
     for k, g in res["goals"].items():
         print(f"goal {k}: {g['goal']} -> {g['value']:.4f} {'MET' if g['met'] else 'NOT MET'}")
     if args.json:

@@ -2,7 +2,15 @@
 
 File format (``.jsonl`` or ``.jsonl.gz``, one JSON object a line): ``id``, ``source``,
 ``writer``, ``label``, ``quality``, ``rate_hz``, ``mm_per_unit``, ``strokes`` (list of
-pen-down strokes, each a list of ``[x, y]`` in tablet units, y up).
+pen-down strokes, each a list of ``[x, y]`` in tablet units).
+
+The y axis: the shared README says "y up", but the UNIPEN file's digits come out upside
+down when drawn with y up (checked on every contributing lab: 2s, 3s, 4s, 7s are mirrored
+top-to-bottom, not rotated), i.e. its y points DOWN, as on a tablet screen. So a record may
+carry an optional field ``"y_up": true|false``; without it :data:`DEFAULT_Y_UP` (False,
+the UNIPEN convention as measured) applies. Records written by this package
+(:func:`isac_sim.ink.to_jsonl_record`) are in page mm with y up and say ``"y_up": true``.
+:meth:`Digit.strokes_mm` and :func:`teacher_path` always give y up (upright digits).
 
 ``python -m isac_sim.digits build-subset --data PATH --out PATH`` rebuilds the shipped
 subset ``sim/data/digits-subset.jsonl.gz`` (10 digits of each label, held-out writers only).
@@ -23,6 +31,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "DEFAULT_SUBSET",
+    "DEFAULT_Y_UP",
     "Digit",
     "TeacherPath",
     "is_held_out",
@@ -35,6 +44,9 @@ __all__ = [
 
 #: The shipped subset: 100 digits (10 per label) from held-out writers.
 DEFAULT_SUBSET: Path = Path(__file__).with_name("data") / "digits-subset.jsonl.gz"
+
+#: y direction of records without a "y_up" field (the UNIPEN file: y down, measured).
+DEFAULT_Y_UP: bool = False
 
 _ERR_FIELD = "{path}:{line}: record lacks field {field!r}; expected the shared digit format (id, writer, label, rate_hz, mm_per_unit, strokes)."
 _ERR_EMPTY = "digit {id!r} has no pen-down points; expected at least one stroke with one [x, y] point."
@@ -59,8 +71,10 @@ class Digit:
     mm_per_unit : float
         Millimetres per coordinate unit.
     strokes : list of ndarray of shape (n_i, 2)
-        Pen-down strokes in coordinate units, y up.
+        Pen-down strokes in coordinate units, as stored (see ``y_up``).
     source, quality : str
+    y_up : bool
+        Whether the stored y points up (False for the UNIPEN file).
     """
 
     id: str
@@ -71,10 +85,12 @@ class Digit:
     strokes: list[NDArray[np.float64]] = field(repr=False)
     source: str = ""
     quality: str = ""
+    y_up: bool = DEFAULT_Y_UP
 
     def strokes_mm(self) -> list[NDArray[np.float64]]:
-        """Strokes in millimetres, each of shape (n_i, 2)."""
-        return [s * self.mm_per_unit for s in self.strokes]
+        """Strokes in millimetres, y UP (upright digit), each of shape (n_i, 2)."""
+        sign = np.array([1.0, 1.0 if self.y_up else -1.0])
+        return [s * self.mm_per_unit * sign for s in self.strokes]
 
     def to_record(self) -> dict:
         """The digit as a JSON-able record of the shared format."""
@@ -87,6 +103,7 @@ class Digit:
             "rate_hz": self.rate_hz,
             "mm_per_unit": self.mm_per_unit,
             "strokes": [np.asarray(s, dtype=float).tolist() for s in self.strokes],
+            "y_up": self.y_up,
         }
 
 
@@ -119,6 +136,7 @@ def _digit_from_record(rec: dict, where: str) -> Digit:
         strokes=strokes,
         source=str(rec.get("source", "")),
         quality=str(rec.get("quality", "")),
+        y_up=bool(rec.get("y_up", DEFAULT_Y_UP)),
     )
 
 
@@ -276,7 +294,7 @@ def teacher_path(
         raise ValueError(_ERR_SIZE.format(got=size_mm))
     if not digit.rate_hz > 0:
         raise ValueError(_ERR_RATE.format(id=digit.id, got=digit.rate_hz))
-    strokes = [s for s in digit.strokes if len(s) > 0]
+    strokes = [s for s in digit.strokes_mm() if len(s) > 0]  # mm, y up
     if not strokes:
         raise ValueError(_ERR_EMPTY.format(id=digit.id))
     allp = np.concatenate(strokes)

@@ -95,8 +95,9 @@ def to_jsonl_record(
     Returns
     -------
     dict
-        ``id, source, writer, label, quality, rate_hz, mm_per_unit (1.0), strokes`` with
-        strokes as lists of ``[x, y]`` in mm, y up the page.
+        ``id, source, writer, label, quality, rate_hz, mm_per_unit (1.0), strokes, y_up``
+        with strokes as lists of ``[x, y]`` in mm, y up the page (``"y_up": true``, see
+        :mod:`isac_sim.digits` on the y axis of the UNIPEN file).
     """
     out = []
     for i, s in enumerate(strokes):
@@ -114,6 +115,7 @@ def to_jsonl_record(
         "rate_hz": float(rate_hz),
         "mm_per_unit": 1.0,
         "strokes": out,
+        "y_up": True,
     }
 
 

@@ -81,6 +81,9 @@ class TeachParams:
         and before lift-off, so the pen lands and leaves exactly when the path says).
     press_ramp_s : float
         Ramp of the pressing force, s.
+    press_lead_s, press_tail_s : float
+        The pressing starts ramping this long before touch-down, and ends this long after
+        the stroke's last point, s.
     feedforward : bool
         Use the teacher's internal model (inverse-dynamics feed-forward).
     premove_speed_mm_s : float
@@ -99,8 +102,10 @@ class TeachParams:
     normal_damping: float = 150.0
     rot_stiffness: float = 30.0
     rot_damping: float = 0.5
-    press_depth_mm: float = 0.06
-    press_ramp_s: float = 0.01
+    press_depth_mm: float = 0.1
+    press_ramp_s: float = 0.004
+    press_lead_s: float = 0.004
+    press_tail_s: float = 0.002
     feedforward: bool = True
     premove_speed_mm_s: float = 100.0
     joint_margin: float = 0.05
@@ -234,21 +239,24 @@ def check_reachable(
                 int(i), xyz[i].copy())
 
 
-def _press_envelope(path: TeacherPath, t_grid: NDArray, ramp: float) -> NDArray:
-    """Pressing weight (K,) in [0, 1] on the physics grid: 1 inside strokes, ramps at their ends."""
+def _press_envelope(path: TeacherPath, t_grid: NDArray, ramp: float, lead: float = 0.0, tail: float = 0.0) -> NDArray:
+    """Pressing weight (K,) in [0, 1] on the physics grid.
+
+    1 inside strokes; ramps up over ``ramp`` s starting ``lead`` s before touch-down (so the
+    pen is already pressed when the stroke starts, as a tablet records its first point only
+    once the pen touches) and down over ``ramp`` s ending ``tail`` s after the last point
+    (a tablet's last point comes just before the pen leaves).
+    """
     t_path = path.t - path.t[0]
-    idx = np.clip(np.searchsorted(t_path, t_grid, side="right") - 1, 0, len(t_path) - 1)
-    down = path.pen_down[idx] & (t_grid >= 0)
     w = np.zeros(len(t_grid))
-    if ramp <= 0:
-        return down.astype(float)
-    # distance in time to the nearest pen-up instant, for each pen-down grid point
-    edges = np.flatnonzero(np.diff(down.astype(int)) != 0)
-    for a, b in zip(*_runs(down)):
-        ta, tb = t_grid[a], t_grid[b - 1]
-        tt = t_grid[a:b]
-        w[a:b] = np.clip(np.minimum(tt - ta, tb - tt) / ramp, 0.0, 1.0)
-    del edges
+    for a, b in zip(*_runs(path.pen_down)):
+        ta, tb = t_path[a], t_path[b - 1]
+        if ramp <= 0:
+            w[(t_grid >= ta) & (t_grid <= tb)] = 1.0
+            continue
+        up = (t_grid - (ta - lead)) / ramp
+        down = (tb + tail - t_grid) / ramp
+        w = np.maximum(w, np.clip(np.minimum(up, down), 0.0, 1.0))
     return w
 
 
@@ -271,7 +279,7 @@ def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDAr
     qk = np.empty((len(knots), 6))
     q = physics.qpos
     for i, k in enumerate(knots):
-        q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-9, max_iter=50)
+        q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-8, max_iter=50)
         qk[i] = q
     spl = CubicSpline(knots * dt, qk, axis=0)
     tg = np.arange(K) * dt
@@ -357,7 +365,7 @@ def teach(
     # pressing: a downward force on pen-down, ramped in after touch-down and out before lift-off
     _, R_page = physics.page_placement()
     target = world
-    press = _press_envelope(path, t_grid, prm.press_ramp_s)[:, None] * (
+    press = _press_envelope(path, t_grid, prm.press_ramp_s, prm.press_lead_s, prm.press_tail_s)[:, None] * (
         -R_page[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
 
     m, d = physics.model, physics.data
@@ -379,8 +387,10 @@ def teach(
     # teacher's intent at the sample times (benchmark only)
     t_path = path.t - path.t[0]
     tx = np.c_[[np.interp(t_log, t_path, path.xyz_page_mm[:, j]) for j in range(3)]].T
-    pd_idx = np.clip(np.searchsorted(t_path, t_log + 1e-9, side="right") - 1, 0, len(t_path) - 1)
-    t_pd = path.pen_down[pd_idx]
+    # the teacher's pen is down on the closed interval [first, last sample] of each stroke
+    t_pd = np.zeros(n_samples, dtype=bool)
+    for a, b in zip(*_runs(path.pen_down)):
+        t_pd |= (t_log >= t_path[a] - 1e-9) & (t_log <= t_path[b - 1] + 1e-9)
 
     sim0 = physics.time
     next_report = 0.1

@@ -120,7 +120,7 @@ class LongTermMemoryAgent(Agent):
             return fn(self._args(op, args))
         except ArgError as exc:
             return Reply(ok=False, error=str(exc))
-        except (ValueError, KeyError, TypeError, PermissionError) as exc:  # the store's own checks
+        except (ValueError, KeyError, PermissionError) as exc:  # the store's own checks (unknown id, NaN, ...)
             return _refused(f"ltm.query {op}", exc)
 
     # ------------------------------------------------------------------ writes

@@ -70,3 +70,22 @@ def bench_ltm_cmd(
                  f"{r['agent_over_direct_write']:.1f}x, {r['agent_over_direct_read']:.1f}x", ""))
     report(f"LTM ({r['entry_array_bytes']:,} B arrays + {r['entry_meta_bytes']:,} B meta per entry)", r, rows,
            json_)
+
+
+@bench_app.command("reactive")
+def bench_reactive_cmd(
+    json_: JsonOpt = False,
+    rounds: Annotated[int, typer.Option(help="Over-limit percepts to inject")] = 50,
+) -> None:
+    """Latency from an over-limit contact percept to the arm's stop, in ms and control steps."""
+    from ..bench.reactive import bench_reactive
+
+    r = bench_reactive(rounds=rounds)
+    L, S = r["latency_ms"], r["latency_control_steps"]
+    rows = [
+        ("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)", ""),
+        ("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms"),
+        ("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)", ""),
+        ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
+    ]
+    report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_)

@@ -171,6 +171,10 @@ def open_ltm(cfg: Config, *, write: bool, wait_s: float = 5.0) -> Iterator[LtmAc
             bb.close()
 
 
+def _cli_hint(message: str) -> str:
+    return message.replace("List them with LtmStore.list().", "List them with `isac memory ls`.")
+
+
 def _say_via(acc: LtmAccess, json_: bool) -> None:
     if acc.note:
         err_console.print(f"[yellow]note:[/] {acc.note}", highlight=False)
@@ -211,7 +215,7 @@ def ls_cmd(
         try:
             entries = acc.list(**filters)
         except (LookupError, RuntimeError, ValueError) as exc:
-            fail(str(exc))
+            fail(_cli_hint(str(exc)))
             return
     if limit is not None:
         entries = entries[::-1]
@@ -219,11 +223,12 @@ def ls_cmd(
         print_json({"via": acc.via, "entries": entries})
         return
     t = Table(title=f"long-term memory · {len(entries)} entries")
-    for col in ("id", "memory", "kind", "skill", "label", "status", "created", "arrays"):
-        t.add_column(col)
+    # no memory column: the id's prefix says it (ep-, proc-, sem-)
+    for col in ("id", "kind", "skill", "label", "status", "created", "arrays"):
+        t.add_column(col, no_wrap=col in ("id", "kind", "created"))
     for e in entries:
-        t.add_row(e["id"], e["memory"], e["kind"], e["skill"] or "-", e["label"] or "[dim]none[/]", e["status"],
-                  _time(e["created"]), ", ".join(e["array_names"]) or "-")
+        t.add_row(e["id"], e["kind"], e["skill"] or "-", e["label"] or "[dim]none[/]", e["status"],
+                  _time(e["created"])[5:16], ", ".join(e["array_names"]) or "-")
     console.print(t)
 
 
@@ -240,7 +245,7 @@ def show_cmd(
         try:
             entry, arrays = acc.get(entry_id, arrays=True)
         except (LookupError, RuntimeError) as exc:
-            fail(str(exc))
+            fail(_cli_hint(str(exc)))
             return
     if json_:
         print_json({"via": acc.via, **entry})
@@ -311,7 +316,7 @@ def export_cmd(
         try:
             entry, arrays = acc.get(entry_id, arrays=True)
         except (LookupError, RuntimeError) as exc:
-            fail(str(exc))
+            fail(_cli_hint(str(exc)))
             return
     npz = out if out.suffix == ".npz" else out.with_name(out.name + ".npz")
     npz.parent.mkdir(parents=True, exist_ok=True)
@@ -351,7 +356,7 @@ def relabel_cmd(
             old, _ = acc.get(entry_id, arrays=False)
             entry = acc.relabel(entry_id, label)
         except (LookupError, RuntimeError) as exc:
-            fail(str(exc))
+            fail(_cli_hint(str(exc)))
             return
     if json_:
         print_json({"via": acc.via, "old_label": old["label"], **entry})
@@ -377,7 +382,7 @@ def rm_cmd(
                               abort=True)
             acc.delete(entry_id)
         except (LookupError, RuntimeError) as exc:
-            fail(str(exc))
+            fail(_cli_hint(str(exc)))
             return
     if json_:
         print_json({"via": acc.via, "id": entry_id, "removed": True})

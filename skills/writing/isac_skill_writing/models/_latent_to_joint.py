@@ -27,8 +27,13 @@ class LatentToJoint:
     strays slightly off the training curve. 1e-6 drops those directions (measured on real digits,
     see the module's tests) and costs < 1e-4 rad of fit.
 
-    Default R = 25 (5 x 5), chosen by measurement on real digits (see :func:`reconstruction_error_vs_R`
-    and the numbers in the report / tests).
+    Default R = 25 (5 x 5), chosen by measurement: RMS fit error (rad) on the GP-mean latents of 60
+    training-writer digits (every 100th of the first 8,000, simulator teacher path + Pinocchio IK,
+    100 Hz), median with bias (90th pct) / median without bias:
+    R=4: 0.0087 (0.0130) / 0.0175; R=9: 0.0027 (0.0060) / 0.0033; R=16: 0.0012 (0.0025) / 0.0016;
+    R=25: 0.00078 (0.0012) / 0.00086; R=36: 0.00050; R=49: 0.00041; R=64: 0.00031; R=81: 0.00027;
+    R=100: 0.00023 (0.00054) / 0.00029. R=25 is where the curve flattens (< 1 mrad, below the
+    DMP's own reproduction error); larger R buys < 0.6 mrad at 4x the features.
 
     Parameters
     ----------

@@ -93,7 +93,8 @@ class TemplateRecogniser:
         (fitted on validation writers), else 0.01.
     mlp_weight : float
         Exponent of the MLP's probabilities in the product of experts (0: templates only;
-        0.3 measured best of 0, 0.3, 0.6, 1 on 400 validation-writer digits: 94.3 % vs 93.5 %).
+        on 400 validation-writer digits 0 / 0.3 / 0.6 / 1 gave 93.3 / 94.3 / 94.0 / 93.5 %, within
+        noise; 1 is kept because the stored temperature and threshold were fitted with it).
     """
 
     _parameter_constraints = {
@@ -104,7 +105,7 @@ class TemplateRecogniser:
 
     def __init__(self, *, n_candidates: int = 96, band: int = 6,
                  weights: tuple[float, ...] = (1.0, 1.0, 0.15, 0.15, 0.3),
-                 temperature: float | None = None, mlp_weight: float = 0.3) -> None:
+                 temperature: float | None = None, mlp_weight: float = 1.0) -> None:
         self.n_candidates = n_candidates
         self.band = band
         self.weights = weights

@@ -1,0 +1,343 @@
+"""The writing skill: learns to write digits from demonstrations, and learns what it wrote.
+
+It plugs into isac-arch through the public skill interface only (entry point ``isac_arch.skills``).
+
+Learning stage (paper, Section 3.2, Figure 2): from the episode's theta_s (N x 7) and contact percepts,
+- the knowledge model: original ISOMAP of the ink samples (eq. 1–4), normalised to [0, 1]^2, recognised
+  (templates + the paper's Tesseract reading) to label the demonstration with its meaning;
+- the motion model: modified ISOMAP with temporal neighbours (eq. 5), a GP x = f(t) per latent dimension
+  (eq. 14–20), the RBF map theta = W Phi(x) (eq. 7–13) and a DMP (eq. 22–26).
+Generation stage (Section 3.3): the GP is queried over time (eq. 19–20), W Phi(z) gives joint angles
+(eq. 21, 28), forward kinematics the pen path (eq. 29); a DMP on the pen path places it at the next free
+space of the page, at the asked size and speed; the routine loop's tracker (eq. 30–38) writes it.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from pydantic import BaseModel, Field
+
+from isac_arch.skills import Episode, Goal, Learned, Plan, Rehearsal, Skill, SkillError, StoredModel, Verdict
+
+from .models import DMP, KnowledgeModel, MotionModel
+from .recognition import Recogniser, render_knowledge
+
+__all__ = ["WritingSkill", "WritingModelMeta", "NUMBER_WORDS"]
+
+NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+
+#: arrays of a stored behaviour model, by prefix: ``km.`` knowledge model, ``mm.`` motion model
+KM, MM = "km.", "mm."
+
+
+class WritingModelMeta(BaseModel):
+    """What the writing skill stores in procedural memory beside the arrays of a behaviour model."""
+
+    version: int = 1
+    knowledge: dict[str, Any] = Field(description="KnowledgeModel.to_state() params")
+    motion: dict[str, Any] = Field(description="MotionModel.to_state() params")
+    n_samples: int
+    duration_s: float
+    recognised: dict[str, Any] = Field(description="each recogniser's reading, per orientation")
+    timings_ms: dict[str, float]
+
+
+def _png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("could not encode a PNG")
+    return buf.tobytes()
+
+
+def _latent_picture(x: np.ndarray, size: int = 160) -> np.ndarray:
+    """The motion model's latent trajectory (the paper's Figure 14) as a small picture."""
+    img = np.full((size, size, 3), 255, np.uint8)
+    m = 10
+    p = np.c_[m + x[:, 0] * (size - 2 * m), size - m - x[:, 1] * (size - 2 * m)].astype(np.int32)
+    n = len(p)
+    for i in range(n - 1):
+        c = int(200 * i / max(n - 1, 1))
+        cv2.line(img, tuple(map(int, p[i])), tuple(map(int, p[i + 1])), (c, 60, 255 - c), 2, cv2.LINE_AA)
+    cv2.circle(img, tuple(map(int, p[0])), 4, (0, 160, 0), -1)
+    return img
+
+
+def _embed_full(Y_ink: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """Place the ink embedding at its samples' indices; pen-up samples get interpolated (never drawn)."""
+    n = len(contact)
+    Y = np.empty((n, 2))
+    idx = np.flatnonzero(contact)
+    for k in range(2):
+        Y[:, k] = np.interp(np.arange(n), idx, Y_ink[:, k])
+    return Y
+
+
+class WritingSkill(Skill):
+    name = "writing"
+    version = "0.1.0"
+    description = ("Learns to write digits from kinesthetic demonstrations (two ISOMAPs, GP, RBF map, DMP) "
+                   "and labels them by recognising what was written (templates + Tesseract).")
+    lexicon = {
+        "action": {"write": ["write", "draw", "print"]},
+        "object": {**{str(i): [w, str(i)] for i, w in enumerate(NUMBER_WORDS)}, "10": ["ten", "10"]},
+    }
+    episode_kinds = ("demonstration",)
+    model_schema = WritingModelMeta
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        super().__init__(config)
+        c = self.config
+        self.min_samples = int(c.get("min_samples", 20))
+        self.motion_kwargs = dict(c.get("motion", {}))
+        self.use_tesseract = bool(c.get("use_tesseract", True))
+        self.threshold = c.get("threshold")
+        self._recogniser: Recogniser | None = None
+        self.plan_hz = float(c.get("plan_hz", 100.0))
+        self.lift_mm = float(c.get("lift_mm", 10.0))
+        self.press_mm = float(c.get("press_mm", 0.3))
+        self.gap_mm = float(c.get("gap_mm", 8.0))
+        self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
+
+    @property
+    def recogniser(self) -> Recogniser:
+        if self._recogniser is None:
+            self._recogniser = Recogniser(use_tesseract=self.use_tesseract, threshold=self.threshold)
+        return self._recogniser
+
+    # ------------------------------------------------------------------------------------ learning
+    def check_episode(self, episode: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a = episode.arrays
+        if "theta" not in a:
+            raise SkillError(f"episode {episode.id} has no theta array (N x 7 joint angles and time)")
+        theta = np.asarray(a["theta"], float)
+        if theta.ndim != 2 or theta.shape[1] != 7:
+            raise SkillError(f"episode {episode.id}: theta must have shape (N, 7), got {theta.shape}")
+        if len(theta) < self.min_samples:
+            raise SkillError(f"episode {episode.id}: {len(theta)} samples, need at least {self.min_samples}")
+        if not np.isfinite(theta).all():
+            raise SkillError(f"episode {episode.id}: theta has {int((~np.isfinite(theta)).sum())} NaN/inf "
+                             "values; the demonstration is kept, unlabelled")
+        t = theta[:, 6]
+        if np.any(np.diff(t) <= 0):
+            raise SkillError(f"episode {episode.id}: time stamps must increase")
+        contact = np.asarray(a.get("contact", np.ones(len(theta), bool)), bool)
+        if contact.shape != (len(theta),):
+            raise SkillError(f"episode {episode.id}: contact must have shape ({len(theta)},), got {contact.shape}")
+        if contact.sum() < 5:
+            raise SkillError(f"episode {episode.id}: the pen touched the paper in {int(contact.sum())} samples: "
+                             "no ink, nothing to recognise")
+        return theta[:, :6], t, contact
+
+    def learn(self, episode: Episode) -> Learned:
+        q, t, contact = self.check_episode(episode)
+        t0 = time.perf_counter()
+        km = KnowledgeModel.learn(q, pen_down=contact)  # eq. (1)-(4), the ink only
+        t1 = time.perf_counter()
+        mm = MotionModel.learn(t, q, **self.motion_kwargs)  # eq. (5), (7)-(26)
+        t2 = time.perf_counter()
+        Y = _embed_full(km.embedding01_, contact)
+        rec = self.recogniser.recognise(Y, contact)
+        t3 = time.perf_counter()
+        kp, ka = km.to_state()
+        mp, ma = mm.to_state()
+        arrays = {**{KM + k: v for k, v in ka.items()}, **{MM + k: v for k, v in ma.items()},
+                  "contact": contact, "t": t}
+        ev = rec.template
+        recognised = {
+            "label": rec.label, "best": rec.best, "confidence": rec.confidence,
+            "proba": [float(p) for p in rec.proba],
+            "template": {"label": ev.label, "confidence": float(ev.confidence),
+                         "orientation": int(ev.orientation), "per_orientation": list(ev.orientation_label),
+                         "distance_per_orientation": [float(d) for d in ev.orientation_distance],
+                         "nearest_writer": ev.nearest_writer},
+            "tesseract": None if rec.tesseract is None else {
+                "label": rec.tesseract.label, "confidence": float(rec.tesseract.confidence),
+                "per_orientation": list(rec.tesseract.readings), "raw": list(rec.tesseract.raw)},
+        }
+        timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3,
+                   "labelling_ms": (t3 - t2) * 1e3}
+        meta = WritingModelMeta(knowledge=kp, motion=mp, n_samples=int(len(t)), duration_s=float(t[-1] - t[0]),
+                                recognised=recognised, timings_ms=timings)
+        figures = {
+            "knowledge": _png(render_knowledge(Y, contact, size=160, dilate=2)),
+            "motion": _png(_latent_picture(mm.x)),
+        }
+        evidence = {"template_label": ev.label, "tesseract_label": rec.tesseract_label, "best": rec.best,
+                    "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
+                    "labelling_ms": timings["labelling_ms"]}
+        return Learned(label=rec.label, confidence=float(rec.confidence), meta=meta.model_dump(), arrays=arrays,
+                       evidence=evidence, figures=figures)
+
+    # ---------------------------------------------------------------------------------- generation
+    def expand(self, goal: Goal) -> list[str]:
+        # "ten" is written as a 1 and a 0 side by side
+        return list(goal.object) if goal.object.isdigit() and len(goal.object) > 1 else [goal.object]
+
+    @staticmethod
+    def motion_model(model: StoredModel) -> MotionModel:
+        params = model.meta["motion"]
+        arrays = {k[len(MM):]: v for k, v in model.arrays.items() if k.startswith(MM)}
+        return MotionModel.from_state(params, arrays)
+
+    def reconstruct_page_path(self, model: StoredModel, page: dict[str, Any]) -> tuple[np.ndarray, np.ndarray,
+                                                                                       np.ndarray, np.ndarray]:
+        """The demonstration regenerated: t (M,), theta (M, 6), pen path (M, 3) page mm, pen_down (M,)."""
+        from isac_sim import kinematics as kin
+
+        mm = self.motion_model(model)
+        t_demo = np.asarray(model.arrays["t"], float)
+        t = np.arange(t_demo[0], t_demo[-1] + 1e-9, 1.0 / self.plan_hz)
+        theta = mm.reconstruct(t)  # eq. (19)-(21), (28)
+        pm = kin.build_model()
+        pd = pm.createData()
+        world = np.array([kin.pen_tip_position(pm, pd, q) for q in theta])  # eq. (29)
+        o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
+        xyz = (world - o) @ R * 1000.0
+        contact = np.asarray(model.arrays["contact"], bool)
+        pen = np.interp(t, t_demo, contact.astype(float)) > 0.5
+        return t, theta, xyz, pen
+
+    def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
+        labels = self.expand(goal)
+        if len(models) != len(labels):
+            raise SkillError(f"'{goal.words}' needs models for {labels}, got {len(models)}")
+        page = context["page"]
+        o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
+        band = page["band_mm"]
+        speed = float(goal.modifiers.get("speed", 1.0))
+        if not 0.1 <= speed <= 5.0:
+            raise SkillError(f"speed factor {speed} is outside 0.1–5")
+        size = goal.modifiers.get("size_mm")
+        x_free = page.get("ink_x_max_mm")
+        x_cursor = band[0] if x_free is None else float(x_free) + self.gap_mm
+        pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
+        segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []
+        t_now, p_now = 0.0, pen_now.copy()
+        q_ref = np.asarray(context["q"], float)
+        for lab, model in zip(labels, models):
+            t, theta, xyz, pen = self.reconstruct_page_path(model, page)
+            ink = xyz[pen]
+            if len(ink) < 2:
+                raise SkillError(f"the model of {lab!r} ({model.id}) has no ink")
+            h = float(np.ptp(ink[:, 1]))
+            scale = (float(size) / h) if size else 1.0
+            if not 0.2 <= scale <= 3.0:
+                raise SkillError(f"size {size} mm is {scale:.1f}x the demonstration: stay within 0.2–3x")
+            # place: left edge of the ink at the cursor, ink vertically centred in the writing band
+            x0 = float(ink[:, 0].min())
+            yc = 0.5 * (float(ink[:, 1].min()) + float(ink[:, 1].max()))
+            target_left = x_cursor
+            target_yc = 0.5 * (band[1] + band[3])
+            # the DMP is the pattern generator: fitted on the regenerated pen path, it produces the same
+            # movement at the new start (translation), scale (spatial scaling) and duration (temporal)
+            dmp = DMP(n_basis=int(self.config.get("dmp_basis", 100))).fit(t - t[0], xyz)
+            start = xyz[0].copy()
+            start[0] = target_left + (xyz[0, 0] - x0) * scale
+            start[1] = target_yc + (xyz[0, 1] - yc) * scale
+            start[2] = xyz[0, 2]
+            duration = float(t[-1] - t[0]) / speed
+            tg, Y = dmp.generate(start=start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
+            pen_g = np.interp(tg / duration * (t[-1] - t[0]), t - t[0], pen.astype(float)) > 0.5
+            Y = Y.copy()
+            # the ink must touch: press on pen-down samples; pen-up samples stay clear of the paper
+            Y[pen_g, 2] = -self.press_mm
+            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 1.0)
+            # travel to the digit's start, pen lifted
+            tr_t, tr_xyz = self._travel(p_now, Y[0], t_now)
+            segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
+            segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
+            t_now = tr_t[-1] + 1.0 / self.plan_hz if len(tr_t) else t_now
+            segs_t.append(t_now + tg); segs_xyz.append(Y); segs_pen.append(pen_g)
+            q_demo = np.array([np.interp(tg / duration * (t[-1] - t[0]), t - t[0], theta[:, j])
+                               for j in range(6)]).T
+            segs_q.append(q_demo)
+            q_ref = q_demo[-1]
+            t_now = t_now + tg[-1] + 1.0 / self.plan_hz
+            p_now = Y[-1].copy()
+            ink_new = Y[pen_g]
+            digits.append({"label": lab, "model": model.id, "x_range_mm": [float(ink_new[:, 0].min()),
+                                                                           float(ink_new[:, 0].max())],
+                           "height_mm": float(np.ptp(ink_new[:, 1])), "duration_s": duration,
+                           "demo_duration_s": float(t[-1] - t[0])})
+            x_cursor = float(ink_new[:, 0].max()) + self.gap_mm
+        # lift off at the end
+        end = p_now.copy()
+        end[2] = self.lift_mm
+        tr_t, tr_xyz = self._travel(p_now, end, t_now, lift=False)
+        segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
+        segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
+        T = np.concatenate(segs_t)
+        XYZ = np.concatenate(segs_xyz)
+        if XYZ[:, 0].max() > band[2] + 5 or XYZ[:, 0].min() < 0:
+            raise SkillError(f"'{goal.words}' does not fit on the page: it would reach x = "
+                             f"{XYZ[:, 0].max():.0f} mm; take a new page (`isac page clear`)")
+        tip = o + (XYZ / 1000.0) @ R.T
+        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=np.concatenate(segs_pen),
+                    meta={"digits": digits, "labels": labels})
+
+    def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """A pen-up move from p0 to p1 (page mm): up to the lift height, across, down; minimum jerk."""
+        pts = [p0]
+        if lift:
+            pts += [np.r_[p0[:2], max(self.lift_mm, p0[2])], np.r_[p1[:2], max(self.lift_mm, p1[2])]]
+        pts.append(p1)
+        out_t, out_p = [], []
+        t = t0
+        for a, b in zip(pts[:-1], pts[1:]):
+            d = float(np.linalg.norm(b - a))
+            T = max(0.12, d / self.travel_mm_s)
+            n = max(2, int(np.ceil(T * self.plan_hz)))
+            s = np.linspace(0, 1, n, endpoint=False)
+            s = 10 * s**3 - 15 * s**4 + 6 * s**5
+            out_t.append(t + np.arange(n) / self.plan_hz)
+            out_p.append(a + (b - a) * s[:, None])
+            t += n / self.plan_hz
+        return np.concatenate(out_t), np.concatenate(out_p)
+
+    # ---------------------------------------------------------------------------------- assessment
+    def read_ink(self, strokes: list[np.ndarray]) -> tuple[str | None, float, str]:
+        """Recognise ink (page mm strokes, time order) with the template recogniser: label, confidence, best."""
+        pts, pen = [], []
+        for s in strokes:
+            if len(pts):
+                pts.append(0.5 * (pts[-1] + s[0]))
+                pen.append(False)
+            for p in s:
+                pts.append(np.asarray(p, float))
+                pen.append(True)
+        if sum(pen) < 5:
+            return None, 0.0, ""
+        ev = self.recogniser.template_.recognise(np.asarray(pts), np.asarray(pen))
+        return ev.label, float(ev.confidence), ev.label
+
+    def split_ink(self, plan: Plan, strokes: list[np.ndarray]) -> list[list[np.ndarray]]:
+        digits = plan.meta.get("digits", [])
+        out: list[list[np.ndarray]] = [[] for _ in digits]
+        for s in strokes:
+            s = np.asarray(s, float)
+            if not len(s):
+                continue
+            xc = float(s[:, 0].mean())
+            k = int(np.argmin([abs(xc - 0.5 * sum(d["x_range_mm"])) for d in digits])) if digits else 0
+            if out:
+                out[k].append(s)
+        return out
+
+    def assess(self, goal: Goal, plan: Plan, rehearsal: Rehearsal) -> Verdict:
+        if rehearsal.problems:
+            return Verdict(False, "; ".join(rehearsal.problems))
+        labels = plan.meta.get("labels", [])
+        parts = self.split_ink(plan, rehearsal.ink)
+        read = []
+        for lab, strokes in zip(labels, parts):
+            got, conf, _ = self.read_ink(strokes)
+            read.append({"commanded": lab, "read": got, "confidence": conf, "strokes": len(strokes)})
+        bad = [r for r in read if r["read"] != r["commanded"]]
+        if bad:
+            why = ", ".join(f"a {r['commanded']} that reads as {r['read']!r}" for r in bad)
+            return Verdict(False, f"the ink would be {why}", {"read": read})
+        return Verdict(True, "", {"read": read})
