@@ -259,6 +259,7 @@ def teacher_path(
     approach_s: float = 0.4,
     hold_s: float = 0.1,
     dt_s: float = 0.005,
+    time_scale: float = 1.0,
 ) -> TeacherPath:
     """Turn a digit into the teacher's pen path on the page.
 
@@ -282,6 +283,13 @@ def teacher_path(
         Centre of the digit's bounding box on the page, mm.
     lift_mm : float
         Pen height between strokes and at start/end, mm.
+    air_speed_mm_s, min_air_s, approach_s, hold_s : float
+        Synthesised pen-up moves (see above).
+    dt_s : float
+        Output sampling period, s.
+    time_scale : float
+        Multiplies the writer's timing (1 = the writer's own; e.g. ``size_mm / height of
+        the original`` keeps the writer's speed in mm/s instead of their duration).
 
     Returns
     -------
@@ -303,7 +311,9 @@ def teacher_path(
     scale = size_mm / max(h, w / 1.5, 1e-9)
     centre = (lo + hi) / 2
     page = [(s - centre) * scale + np.asarray(at, dtype=float) for s in strokes]
-    dt_w = 1.0 / digit.rate_hz
+    if not time_scale > 0:
+        raise ValueError(f"time_scale must be positive, got {time_scale!r}.")
+    dt_w = time_scale / digit.rate_hz
 
     ts: list[NDArray] = []
     xyz: list[NDArray] = []

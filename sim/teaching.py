@@ -15,8 +15,10 @@ that moves it is the teacher's wrench at the pen tip
   ``J^-T tau_ff``, with tau_ff from MuJoCo's inverse dynamics (``mj_inverse``, contacts
   off) along the joint path that realises the pose path. The arm is never set to that joint
   path: it only shapes the force; what the encoders record is what the physics did.
-* during pen-down the target lies ``press_depth_mm`` below the paper, so the teacher presses
-  with about ``K * depth`` newtons and the pen slides on the paper with friction.
+* the grip is stiffer along the paper's normal (``normal_stiffness``) than along it, and
+  during pen-down the teacher adds a downward force ``normal_stiffness * press_depth_mm``
+  (ramped in just before touch-down and out just after the stroke's last point); the pen
+  then slides on the paper with friction (mu = 0.2) at about 2.5 N.
 
 The joint encoders are sampled at ``sample_hz``; :class:`Episode` holds what a robot would
 log (t, q, contact, force) and, for benchmarks only, what the teacher meant.
@@ -318,6 +320,7 @@ def teach(
     params: TeachParams | None = None,
     ink=None,
     model: pin.Model | None = None,
+    on_step: Callable[[ArmPhysics, bool], None] | None = None,
 ) -> Episode:
     """Demonstrate ``path`` by dragging the pen of the compliant arm, and record the encoders.
 
@@ -336,6 +339,10 @@ def teach(
         Fed from the physics at every step of the recorded part.
     model : pin.Model, optional
         Kinematic model to reuse (default: built from the same MJCF).
+    on_step : callable, optional
+        Called after every physics step with the physics and whether the step is part of the recorded
+        demonstration (False during the teacher's unrecorded approach). The actuator agent streams its
+        sensors from here, so the encoder agent samples the demonstration as it happens.
 
     Returns
     -------
@@ -395,9 +402,13 @@ def teach(
     sim0 = physics.time
     next_report = 0.1
     si = 0
+    t_rec0 = t_rec1 = None
     for k in range(len(world)):
         kr = k - n_pre
         if kr >= 0 and kr % n_sub == 0:
+            if t_rec0 is None:
+                t_rec0 = physics.time
+            t_rec1 = physics.time
             # encoder sample at the path's time t_log[si] (state consistent after mj_forward)
             q_log[si] = d.qpos
             c_log[si], f_log[si] = physics.pen_contact()
@@ -411,6 +422,8 @@ def teach(
         tau = W_ff[k, 3:] + Kr * _vee_skew(R0 @ R.T) - Dr * (jacr @ qv)
         physics.apply_pen_tip_wrench(f, tau)
         physics.step()
+        if on_step is not None:
+            on_step(physics, kr >= 0)
         if progress is not None and kr >= 0 and kr / max(n_rec, 1) >= next_report:
             progress(min(1.0, kr / max(n_rec, 1)))
             next_report += 0.1
@@ -429,4 +442,5 @@ def teach(
         digit_id=path.digit_id,
         wall_time_s=_time.perf_counter() - wall0,
         sim_time_s=physics.time - sim0,
+        extra={"t_sim_from": t_rec0, "t_sim_to": t_rec1},
     )

@@ -57,6 +57,7 @@ class ActuatorAgent(Agent):
         self.steps = 0
         self.clamped_reported = 0.0
         self.stop_latency: dict[str, Any] | None = None
+        self.teach_windows: list[tuple[float, float]] = []  # sim-time intervals of teaching
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
@@ -106,7 +107,9 @@ class ActuatorAgent(Agent):
         if isinstance(p, Setpoint):
             self.setpoint(np.asarray(p.q, float))
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
-            if self.estopped is None:
+            # forces the teacher exerted while dragging the compliant arm are the teaching, not a danger
+            in_teaching = any(a - 1e-9 <= p.t_sim <= b + 1e-9 for a, b in self.teach_windows[-5:])
+            if self.estopped is None and not (in_teaching and msg.env.source == "encoder"):
                 reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=np.asarray(p.force))
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t)
@@ -227,7 +230,7 @@ class ActuatorAgent(Agent):
         every = self.steps_per_control
         count = {"n": 0}
 
-        def on_step(ph: Any) -> None:
+        def on_step(ph: Any, recording: bool) -> None:
             count["n"] += 1
             if count["n"] % every:
                 return
@@ -254,6 +257,10 @@ class ActuatorAgent(Agent):
         except UnreachablePathError as exc:
             self.bb.error("unreachable", str(exc), request_id=teach_id)
             return Reply(ok=False, error=str(exc))
+        from isac_sim.physics import HOME_Q
+
+        self.physics.reset(HOME_Q)  # the teacher starts from the home pose (the reachability check assumes it)
+        t_teach0 = self.physics.time
         self.publish_event("teach_started", {"id": teach_id, "label": label, "digit": digit.id,
                                              "writer": digit.writer, "t_sim": self.physics.time},
                            request_id=teach_id)
@@ -265,11 +272,13 @@ class ActuatorAgent(Agent):
                                request_id=teach_id)
             return Reply(ok=False, error=str(exc))
         finally:
+            self.teach_windows.append((t_teach0, self.physics.time))
             self.physics.position_mode()
             self.target = self.physics.qpos
         self.publish_event("teach_finished", {
             "id": teach_id, "ok": True, "label": label, "digit": digit.id, "writer": digit.writer,
-            "t_sim_from": ep.extra.get("t_sim_from"), "t_sim": self.physics.time, "size_mm": args.get("size_mm", 40.0),
+            "t_sim_from": ep.extra.get("t_sim_from"), "t_sim_to": ep.extra.get("t_sim_to"),
+            "t_sim": self.physics.time, "size_mm": args.get("size_mm", 40.0),
             "duration_s": float(ep.t[-1] - ep.t[0]) if len(ep.t) else 0.0}, request_id=teach_id)
         return Reply(ok=True, data={"id": teach_id, "samples": int(len(ep.t)), "wall_s": ep.wall_time_s,
                                     "sim_s": ep.sim_time_s})

@@ -89,3 +89,21 @@ def bench_reactive_cmd(
         ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
     ]
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_)
+
+
+def _register_skill_benchmarks() -> None:
+    """Benchmarks that skills ship: entry points in the group ``isac_arch.benchmarks`` naming a typer
+    command function (it may use :func:`report`). A broken one is skipped with a log line."""
+    import logging
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="isac_arch.benchmarks"):
+        try:
+            fn = ep.load()
+        except Exception as exc:  # a broken skill must not take the CLI down
+            logging.getLogger("isac.cli").error("benchmark %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
+            continue
+        bench_app.command(ep.name)(fn)
+
+
+_register_skill_benchmarks()

@@ -1,0 +1,201 @@
+"""The writing skill's benchmarks, registered as ``isac bench labelling|learning|writing``.
+
+``labelling`` teaches digits through the simulated arm (in one process, through the same functions the
+agents call: :func:`isac_sim.teaching.teach`, :meth:`WritingSkill.learn`), and measures the recognisers on
+writers the templates never saw (the bench enforces it by the ``writer`` field).
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import statistics
+import sys
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import numpy as np
+import typer
+
+__all__ = ["bench_labelling", "labelling_cmd", "learning_cmd", "writing_cmd", "stratified"]
+
+
+def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
+    """``limit`` digits, as even across labels as the file allows, seeded."""
+    by: dict[str, list[Any]] = defaultdict(list)
+    for d in digits:
+        by[d.label].append(d)
+    rng = random.Random(seed)
+    for v in by.values():
+        rng.shuffle(v)
+    out: list[Any] = []
+    labels = sorted(by)
+    i = 0
+    while len(out) < limit and any(by.values()):
+        lab = labels[i % len(labels)]
+        if by[lab]:
+            out.append(by[lab].pop())
+        i += 1
+    return out
+
+
+def _progress():
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.console import Console
+
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                    console=Console(stderr=True), transient=True)
+
+
+def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
+                    use_tesseract: bool = True, progress: bool = True) -> dict[str, Any]:
+    from isac_arch.skills import Episode
+    from isac_sim.digits import load_digits, teacher_path
+    from isac_sim.physics import HOME_Q, ArmPhysics
+    from isac_sim.teaching import UnreachablePathError, teach
+
+    from .skill import WritingSkill
+
+    skill = WritingSkill({"use_tesseract": use_tesseract})
+    template_writers = set(skill.recogniser.template_.template_writers)
+    digits = load_digits(data)
+    usable = [d for d in digits if d.writer not in template_writers]
+    excluded = len(digits) - len(usable)
+    sample = stratified(usable, limit, seed)
+    assert not ({d.writer for d in sample} & template_writers)
+    ph = ArmPhysics()
+    rows = []
+    prog = _progress() if progress else None
+    task = prog.add_task("teach, learn, label", total=len(sample)) if prog else None
+    if prog:
+        prog.start()
+    try:
+        for d in sample:
+            ph.reset(HOME_Q)
+            try:
+                ep = teach(ph, teacher_path(d))
+            except UnreachablePathError as exc:
+                rows.append({"id": d.id, "label": d.label, "error": str(exc)})
+                continue
+            e = Episode(id=d.id, kind="demonstration", meta={},
+                        arrays={"theta": ep.theta(), "contact": ep.contact, "force": ep.force})
+            try:
+                L = skill.learn(e)
+            except Exception as exc:  # a demonstration that cannot be learned is a result too
+                rows.append({"id": d.id, "label": d.label, "writer": d.writer, "error": str(exc)})
+                continue
+            r = L.meta["recognised"]
+            rows.append({"id": d.id, "writer": d.writer, "label": d.label, "combined": L.label,
+                         "best": r["best"], "confidence": L.confidence, "template": r["template"]["label"],
+                         "tesseract": (r["tesseract"] or {}).get("label"),
+                         "learning_ms": L.meta["timings_ms"]["knowledge_ms"] + L.meta["timings_ms"]["motion_ms"],
+                         "labelling_ms": L.meta["timings_ms"]["labelling_ms"], "n_samples": L.meta["n_samples"]})
+            if prog:
+                prog.advance(task)
+    finally:
+        if prog:
+            prog.stop()
+    ok = [r for r in rows if "error" not in r]
+    n = max(len(ok), 1)
+    labels = [str(i) for i in range(10)]
+    conf = np.zeros((10, 11), int)  # last column: unlabelled
+    for r in ok:
+        conf[int(r["label"]), 10 if r["combined"] is None else int(r["combined"])] += 1
+    return {
+        "n": len(rows), "n_learned": len(ok), "errors": [r for r in rows if "error" in r],
+        "writers": len({r.get("writer") for r in ok}), "excluded_template_writer_digits": excluded,
+        "accuracy_combined": sum(r["combined"] == r["label"] for r in ok) / n,
+        "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n,
+        "accuracy_template": sum(r["template"] == r["label"] for r in ok) / n,
+        "accuracy_best_guess": sum(r["best"] == r["label"] for r in ok) / n,
+        "unlabelled": sum(r["combined"] is None for r in ok) / n,
+        "median_learning_ms": statistics.median(r["learning_ms"] for r in ok) if ok else None,
+        "median_labelling_ms": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
+        "confusion": {"rows": labels, "cols": labels + ["unlabelled"], "counts": conf.tolist()},
+        "rows": rows,
+        "goals": {"combined >= 97 %": sum(r["combined"] == r["label"] for r in ok) / n >= 0.97,
+                  "unlabelled <= 2 %": sum(r["combined"] is None for r in ok) / n <= 0.02},
+    }
+
+
+def labelling_cmd(
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 100,
+    seed: Annotated[int, typer.Option()] = 0,
+    tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+) -> None:
+    """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times."""
+    from isac_arch.cli.bench import report
+
+    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract)
+    rows = [
+        ("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)", ""),
+        ("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %"),
+        ("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}", ""),
+        ("template recogniser alone", f"{r['accuracy_template']:.1%}", ""),
+        ("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %"),
+        ("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms"),
+        ("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms"),
+    ]
+    if not json_:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(title="confusion (rows: taught; columns: label found)")
+        for c in ["taught"] + r["confusion"]["cols"]:
+            t.add_column(c, justify="right")
+        for lab, counts in zip(r["confusion"]["rows"], r["confusion"]["counts"]):
+            t.add_row(lab, *[str(c) if c else "." for c in counts])
+        Console().print(t)
+    report("labelling through the simulated arm", r, rows, json_)
+
+
+def learning_cmd(
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    sizes: Annotated[str, typer.Option(help="Comma-separated N")] = "100,300,1000,3000",
+) -> None:
+    """Time of each learning stage for N samples, beside scikit-learn doing the same steps."""
+    from isac_arch.cli.bench import report
+
+    from .models.bench import bench_learning
+
+    Ns = tuple(int(x) for x in sizes.split(","))
+    r = bench_learning(Ns)
+    rows = []
+    for n in Ns:
+        x = r[n]
+        rows.append((f"N = {n}: ours total / spatial / temporal / GP",
+                     f"{x['total'] * 1e3:.1f} / {x['spatial_isomap'] * 1e3:.1f} / {x['temporal_isomap'] * 1e3:.1f}"
+                     f" / {x['gp'] * 1e3:.1f} ms", "≤ 100 ms at N ≤ 300" if n <= 300 else ""))
+        rows.append((f"N = {n}: scikit-learn Isomap / GPR",
+                     f"{x['sk_isomap'] * 1e3:.1f} / {x['sk_gp'] * 1e3:.1f} ms",
+                     f"speed-up {x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x" + (" (goal ≥ 2x)" if n == 300 else "")))
+    report("learning stages", {str(k): v for k, v in r.items()}, rows, json_)
+
+
+def writing_cmd(
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 20,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+) -> None:
+    """Teach, learn, label, command, write: ink against the teacher's path, read-back, latency, timing."""
+    from isac_arch.cli.bench import report
+
+    from .bench_writing import bench_writing
+
+    r = bench_writing(data, limit=limit, seed=seed)
+    a = r["aggregate"]
+    rows = [
+        ("digits", f"{r['n']}", ""),
+        ("ink vs teacher RMS (median)", f"{a['rms_mm_median']:.2f} mm ({a['rms_share_median']:.1%} of height)", "≤ 1.0 mm"),
+        ("ink vs teacher RMS (p90)", f"{a['rms_mm_p90']:.2f} mm", ""),
+        ("ink between strokes (max per digit)", f"{a['ink_between_strokes_mm_max']:.2f} mm", "≤ 0.5 mm"),
+        ("read back as commanded", f"{a['read_back']:.1%}", "≥ 99 %"),
+        ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms", "p50 ≤ 250 ms"),
+        ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),
+    ]
+    report("writing through the group", r, rows, json_)
