@@ -19,7 +19,7 @@ from typing import Annotated, Any, ClassVar, Literal
 import numpy as np
 from typing import Union
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
+from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, TypeAdapter, ValidationError, create_model
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -145,10 +145,13 @@ class ErrorEvent(Payload):
 
 
 class Setpoint(Payload):
-    """A joint position setpoint for the actuator (rad)."""
+    """A joint setpoint for the actuator: position (rad), and optional velocity (rad/s) and torque (N m)
+    feed-forward, which the servos add to their PD law."""
 
     kind: ClassVar[str] = "setpoint"
     q: SixJoints
+    qd: SixJoints | None = None
+    tau: SixJoints | None = None
     t_plan: FiniteFloat | None = None
     request_id: str | None = None
 
@@ -200,7 +203,7 @@ class Envelope(BaseModel):
     robot: Annotated[str, Field(min_length=1)]
     t: FiniteFloat
     seq: Annotated[int, Field(ge=0)]
-    payload: Payload
+    payload: SerializeAsAny[Payload]
 
     def open(self) -> Payload:
         return self.payload

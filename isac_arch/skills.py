@@ -93,7 +93,9 @@ class Plan:
 
     ``t`` (M,) s from the start; ``q`` (M, 6) joint references (rad); ``tip`` (M, 3) tool-tip targets in the
     world frame (m) that the routine loop's tracker follows; ``pen_down`` (M,) bool, where the tool should
-    touch the work surface. ``meta`` is the skill's, passed back to :meth:`Skill.assess`.
+    touch the work surface; ``force`` (M, 3), optional, the force (N, world frame) the tool should exert on
+    the surface, which the tracker adds as torque feed-forward (J^T f). ``meta`` is the skill's, passed back
+    to :meth:`Skill.assess`.
     """
 
     t: np.ndarray
@@ -101,6 +103,7 @@ class Plan:
     tip: np.ndarray
     pen_down: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    force: np.ndarray | None = None
 
 
 @dataclass

@@ -75,7 +75,34 @@ def build_model(xml_path: str | Path | None = None) -> pin.Model:
             f"{model.existFrame(PEN_TIP_FRAME)}; expected nq=6 with a 'pen_tip' site. "
             "Keep the arm as the first body tree of <worldbody>."
         )
+    _inertias_from_mujoco(model, path)
     return model
+
+
+def _inertias_from_mujoco(model: pin.Model, path: Path) -> None:
+    """Give the Pinocchio model the masses and inertias MuJoCo compiles from the same MJCF.
+
+    The MJCF gives geom masses and ``inertiafromgeom``; Pinocchio's parser does not compute inertias from
+    geoms (it reads almost-zero bodies), which is harmless for kinematics but wrong for the inverse dynamics
+    the tracker's feed-forward needs. MuJoCo's compiled ``body_mass``/``body_ipos``/``body_inertia`` are
+    the one source; each Pinocchio joint (the shoulder's three hinges are one composite joint) carries
+    its MuJoCo body, whose frame is the joint's frame (the joints sit at their bodies' origins).
+    """
+    import mujoco
+
+    mj = mujoco.MjModel.from_xml_path(str(path))
+    for jid in range(1, model.njoints):
+        name = model.names[jid].removeprefix("Composite_")
+        # the parser names a composite joint after its first hinge; find the body of that hinge
+        try:
+            body = int(mj.jnt_bodyid[mj.joint(name).id])
+        except KeyError:
+            continue
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, mj.body_iquat[body])
+        R = R.reshape(3, 3)
+        I = R @ np.diag(mj.body_inertia[body]) @ R.T
+        model.inertias[jid] = pin.Inertia(float(mj.body_mass[body]), mj.body_ipos[body].copy(), I)
 
 
 def page_placement(xml_path: str | Path | None = None) -> pin.SE3:

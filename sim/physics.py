@@ -271,7 +271,7 @@ class ArmPhysics:
         m.actuator_biasprm[:, 1] = -kp
         m.actuator_biasprm[:, 2] = -kd
 
-    def set_joint_targets(self, q: ArrayLike, qd: ArrayLike | None = None) -> None:
+    def set_joint_targets(self, q: ArrayLike, qd: ArrayLike | None = None, tau: ArrayLike | None = None) -> None:
         """Joint setpoints for position mode.
 
         Parameters
@@ -281,11 +281,17 @@ class ArmPhysics:
         qd : array-like of shape (6,), optional
             Target joint velocities, rad/s (velocity feed-forward: torque
             ``kp (q - q_meas) + kd (qd - qd_meas)``).
+        tau : array-like of shape (6,), optional
+            Torque feed-forward, N m, added to the PD law (e.g. inverse dynamics of the planned motion).
         """
         q_arr = _as_joint_vector(q, "q")
         ctrl = q_arr.copy()
+        kp = np.maximum(self._kp, 1e-12)
         if qd is not None:
-            ctrl = ctrl + self._kd / np.maximum(self._kp, 1e-12) * _as_joint_vector(qd, "qd")
+            ctrl = ctrl + self._kd / kp * _as_joint_vector(qd, "qd")
+        if tau is not None:
+            # the affine servo's force is kp (ctrl - q) - kd qdot: an offset of tau / kp adds tau
+            ctrl = ctrl + _as_joint_vector(tau, "tau") / kp
         self.data.ctrl[:] = ctrl
 
     def apply_pen_tip_wrench(self, force: ArrayLike, torque: ArrayLike | None = None) -> None:

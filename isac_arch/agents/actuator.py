@@ -52,6 +52,9 @@ class ActuatorAgent(Agent):
         self.ink = InkRecorder(rate_hz=float(self.params.get("ink_hz", 100.0)))
         self.stroke_t: list[float] = []  # sim time each ink stroke began
         self.target = self.physics.qpos
+        self.target_qd: np.ndarray | None = None
+        self.target_tau: np.ndarray | None = None
+        self.tau_limit = np.asarray(self.params.get("tau_limit_nm", [60, 60, 40, 40, 10, 10]), float)
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
         self.steps = 0
@@ -62,7 +65,10 @@ class ActuatorAgent(Agent):
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
         ph = self.physics
-        ph.set_joint_targets(self.target)
+        if self.estopped is None:
+            ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
+        else:
+            ph.set_joint_targets(self.target)
         ph.step(self.steps_per_control)
         self.steps += 1
         n_before = len(self.ink._strokes)
@@ -86,6 +92,7 @@ class ActuatorAgent(Agent):
     def estop(self, reason: str, *, source: str, t_percept: float | None = None) -> None:
         # hold still: servo on the angles the arm has now, refuse setpoints until a reset
         self.target = self.physics.qpos
+        self.target_qd = self.target_tau = None
         self.physics.set_joint_targets(self.target)
         self.estopped = reason
         data = {"reason": reason, "source": source, "q": self.target.tolist(), "t_sim": self.physics.time,
@@ -105,7 +112,7 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
-            self.setpoint(np.asarray(p.q, float))
+            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # forces the teacher exerted while dragging the compliant arm are the teaching, not a danger
             in_teaching = any(a - 1e-9 <= p.t_sim <= b + 1e-9 for a, b in self.teach_windows[-5:])
@@ -114,7 +121,7 @@ class ActuatorAgent(Agent):
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t)
 
-    def setpoint(self, q: np.ndarray) -> None:
+    def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None:
             if time.monotonic() - self.clamped_reported > 1.0:
                 self.bb.error("estopped", f"setpoint refused: the arm is stopped ({self.estopped}); "
@@ -129,6 +136,8 @@ class ActuatorAgent(Agent):
                           f"{np.round(qc[bad], 4).tolist()} (asked {np.round(q[bad], 4).tolist()})")
             self.clamped_reported = time.monotonic()
         self.target = qc
+        self.target_qd = None if qd is None else np.asarray(qd, float)
+        self.target_tau = None if tau is None else np.clip(np.asarray(tau, float), -self.tau_limit, self.tau_limit)
         self.last_setpoint_wall = time.monotonic()
         if self.pacing == "fast":
             self.control_step()
@@ -138,6 +147,7 @@ class ActuatorAgent(Agent):
             was = self.estopped
             self.estopped = None
             self.target = self.physics.qpos
+            self.target_qd = self.target_tau = None
             self.publish_event("reset", {"was": was})
         elif ctl.command == "home":
             from isac_sim.physics import HOME_Q
@@ -145,6 +155,7 @@ class ActuatorAgent(Agent):
             self.physics.reset(HOME_Q)
             self.physics.position_mode()
             self.target = self.physics.qpos
+            self.target_qd = self.target_tau = None
         else:
             super().on_control(ctl)
 
@@ -275,6 +286,7 @@ class ActuatorAgent(Agent):
             self.teach_windows.append((t_teach0, self.physics.time))
             self.physics.position_mode()
             self.target = self.physics.qpos
+            self.target_qd = self.target_tau = None
         self.publish_event("teach_finished", {
             "id": teach_id, "ok": True, "label": label, "digit": digit.id, "writer": digit.writer,
             "t_sim_from": ep.extra.get("t_sim_from"), "t_sim_to": ep.extra.get("t_sim_to"),

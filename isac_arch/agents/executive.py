@@ -34,12 +34,15 @@ PNG_PREFIX = "png_"
 
 
 def plan_arrays(plan: Plan) -> dict[str, np.ndarray]:
-    return {"t": np.asarray(plan.t, float), "q": np.asarray(plan.q, float), "tip": np.asarray(plan.tip, float),
-            "pen_down": np.asarray(plan.pen_down, bool)}
+    out = {"t": np.asarray(plan.t, float), "q": np.asarray(plan.q, float), "tip": np.asarray(plan.tip, float),
+           "pen_down": np.asarray(plan.pen_down, bool)}
+    if plan.force is not None:
+        out["force"] = np.asarray(plan.force, float)
+    return out
 
 
 def plan_from_arrays(a: dict[str, np.ndarray], meta: dict[str, Any] | None = None) -> Plan:
-    return Plan(t=a["t"], q=a["q"], tip=a["tip"], pen_down=a["pen_down"], meta=meta or {})
+    return Plan(t=a["t"], q=a["q"], tip=a["tip"], pen_down=a["pen_down"], meta=meta or {}, force=a.get("force"))
 
 
 @dataclass
@@ -239,7 +242,8 @@ class CentralExecutiveAgent(Agent):
         except QueryFailed:
             pass  # working memory is an aid to inspection here; the routine loop gets the plan directly
         try:
-            ack = self.bb.request(self.bb.key("routine.query"), "execute", {"id": self._exec_id()},
+            ack = self.bb.request(self.bb.key("routine.query"), "execute",
+                                  {"id": self._exec_id(), "q0": state.data["q"]},
                                   arrays=plan_arrays(plan), timeout=10.0)
         except QueryFailed as exc:
             self._fail(task, "execution_failed", f"the routine loop did not take '{goal.words}': {exc}")

@@ -32,7 +32,10 @@ def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
         m.geom_conaffinity[g] = 1
     tip, paper = m.geom("pen_tip_geom").id, m.geom("paper").id
     pen = m.geom("pen").id
-    allowed = {(min(tip, paper), max(tip, paper)), (min(pen, paper), max(pen, paper))}
+    table = m.geom("table").id
+    # the pen's tip on the paper (or through it, on the desk below) is writing, not a collision
+    allowed = {(min(tip, paper), max(tip, paper)), (min(pen, paper), max(pen, paper)),
+               (min(tip, table), max(tip, table))}
     del mujoco
     return arm_geoms, allowed
 
@@ -48,7 +51,8 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     arm_geoms, allowed = _collision_model(physics)
     physics.reset(q0)
     physics.position_mode()
-    tr = Tracker(plan["t"], plan["tip"], plan["q"], dt, tracker_config)
+    tr = Tracker(plan["t"], plan["tip"], plan["q"], dt, tracker_config, q0=np.asarray(q0, float),
+                 force=plan.get("force"))
     ink = InkRecorder(rate_hz=100.0)
     problems: list[str] = []
     t_log, q_log, tip_log, c_log = [], [], [], []
@@ -57,14 +61,14 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     seen: set[str] = set()
     lim = physics.joint_limits
     for k in range(n):
-        q = physics.qpos
-        q_next = tr.step(q, k * dt)
+        cmd = tr.command(physics.qpos, physics.qvel, k * dt)
+        q_next = cmd.q
         qc = np.clip(q_next, lim[:, 0], lim[:, 1])
         if not np.array_equal(qc, q_next) and "limits" not in seen:
             j = int(np.flatnonzero(qc != q_next)[0])
             problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")
             seen.add("limits")
-        physics.set_joint_targets(qc)
+        physics.set_joint_targets(qc, cmd.qd, cmd.tau)
         physics.step(steps)
         ink.update(physics)
         for i in range(d.ncon):
@@ -113,6 +117,8 @@ class InternalRehearsalAgent(Agent):
         try:
             q0 = np.asarray(args["q0"], float)
             plan = {k: arrays[k] for k in ("t", "q", "tip")}
+            if "force" in arrays:
+                plan["force"] = arrays["force"]
         except KeyError as exc:
             return Reply(ok=False, error=f"rehearse needs args q0 and arrays t, q, tip: missing {exc}")
         out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits)

@@ -43,7 +43,9 @@ class RoutineLoopAgent(Agent):
         if self.tracker is not None:
             return Reply(ok=False, error=f"busy executing {self.exec_id}: abort it first")
         try:
-            self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg)
+            q0 = np.asarray(args["q0"], float) if args.get("q0") is not None else None
+            self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg, q0=q0,
+                                   force=arrays.get("force"))
         except (KeyError, ValueError) as exc:
             return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, 6))")
         self.exec_id = str(args.get("id", ""))
@@ -87,8 +89,9 @@ class RoutineLoopAgent(Agent):
         if tau > self.tracker.duration + self.settle_s:
             self._finish(True, t_end=p.t_sim)
             return
-        q_next = self.tracker.step(np.asarray(p.q), tau)
-        self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(q=q_next.tolist(), t_plan=tau,
-                                                              request_id=self.exec_id))
+        cmd = self.tracker.command(np.asarray(p.q), None if p.qd is None else np.asarray(p.qd), tau)
+        self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(
+            q=cmd.q.tolist(), qd=None if cmd.qd is None else cmd.qd.tolist(),
+            tau=None if cmd.tau is None else cmd.tau.tolist(), t_plan=tau, request_id=self.exec_id))
         if self.first_setpoint_s is None:
             self.first_setpoint_s = time.perf_counter() - self.t_request

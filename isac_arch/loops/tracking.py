@@ -10,6 +10,12 @@ transposes do not type-check); this is the damped least-squares solution it stan
 :func:`isac_sim.kinematics.dls_step`. The arm has 6 joints and the task 3 (the tip position), so the
 remaining freedom is used to stay near the plan's joint reference (a null-space term), which keeps the
 pen's orientation and the wrist where the demonstration had them.
+
+Human writing is fast (a 40 mm digit at the writer's own timing moves the pen at up to ~1 m/s), which a
+position servo alone follows with millimetres of lag. So the tracker also sends feed-forward: the joint
+velocity of the desired path and the torque of its inverse dynamics (Pinocchio's RNEA minus gravity,
+which the arm's gravity compensation already cancels), computed on a joint-space reference solved once
+from the tip path when the plan arrives.
 """
 
 from __future__ import annotations
@@ -22,67 +28,119 @@ from numpy.typing import NDArray
 
 from isac_sim import kinematics as kin
 
-__all__ = ["Tracker", "TrackerConfig"]
+__all__ = ["Tracker", "TrackerConfig", "Command"]
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    damping: float = 2e-3  # lambda, m: bounds the step near singularities
-    nullspace_gain: float = 0.2  # per step, pull towards the plan's joint reference
-    feedforward_steps: int = 1  # track x_des at t + k dt: the servo lags one control step
+    damping: float = 1e-3  # lambda, m: bounds the step near singularities
+    nullspace_gain: float = 0.5  # pull towards the plan's joint reference, in the task's null space
+    feedforward: bool = True  # velocity and inverse-dynamics torque feed-forward
+    joint_damping: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.1, 0.1)  # the MJCF's passive damping, N m s/rad
+    ik_iterations: int = 3  # per plan sample, warm-started, when solving the joint reference
+
+
+@dataclass
+class Command:
+    q: NDArray[np.float64]
+    qd: NDArray[np.float64] | None
+    tau: NDArray[np.float64] | None
+
+
+def _interp(t: NDArray[np.float64], arr: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
+    tau = float(np.clip(tau, t[0], t[-1]))
+    i = int(np.searchsorted(t, tau, side="right")) - 1
+    i = min(max(i, 0), len(t) - 2)
+    a = (tau - t[i]) / max(t[i + 1] - t[i], 1e-12)
+    return (1 - a) * arr[i] + a * arr[i + 1]
 
 
 @dataclass
 class Tracker:
-    """Follows ``tip`` (M, 3) world positions at times ``t`` (M,), with joint references ``q_ref`` (M, 6)."""
+    """Follows ``tip`` (M, 3) world positions at times ``t`` (M,), with joint references ``q_ref`` (M, 6).
+
+    ``q0`` is where the arm is when the plan starts (the first joint reference is solved from it).
+    """
 
     t: NDArray[np.float64]
     tip: NDArray[np.float64]
     q_ref: NDArray[np.float64]
     dt: float
     config: TrackerConfig = field(default_factory=TrackerConfig)
+    q0: NDArray[np.float64] | None = None
+    force: NDArray[np.float64] | None = None  # (M, 3) N, world: force the tip should exert on the surface
 
     def __post_init__(self) -> None:
         self.model = kin.build_model()
         self.data = self.model.createData()
+        self.fid = self.model.getFrameId("pen_tip") if self.model.existFrame("pen_tip") else None
         self.t = np.asarray(self.t, float)
         self.tip = np.asarray(self.tip, float)
         self.q_ref = np.asarray(self.q_ref, float)
-        if not (len(self.t) == len(self.tip) == len(self.q_ref)) or self.tip.shape[1:] != (3,):
+        if not (len(self.t) == len(self.tip) == len(self.q_ref)) or self.tip.shape[1:] != (3,) or len(self.t) < 2:
             raise ValueError(f"plan arrays disagree: t {self.t.shape}, tip {self.tip.shape}, q {self.q_ref.shape}")
+        if np.any(np.diff(self.t) <= 0):
+            raise ValueError("plan times must increase")
         self.has_tip = bool(np.isfinite(self.tip).all())
         self.errors: list[float] = []
+        self.q_d = self._solve_reference() if self.has_tip else self.q_ref.copy()
+        self.qd_d = np.gradient(self.q_d, self.t, axis=0)
+        self.qdd_d = np.gradient(self.qd_d, self.t, axis=0)
+        self.b = np.asarray(self.config.joint_damping, float)
+        if self.force is not None:
+            self.force = np.asarray(self.force, float)
+            if self.force.shape != self.tip.shape or not np.isfinite(self.force).all():
+                raise ValueError(f"plan force must be finite, of shape {self.tip.shape}, got {self.force.shape}")
+
+    def _solve_reference(self) -> NDArray[np.float64]:
+        """Joint angles along the tip path: warm-started damped least squares, null space to q_ref."""
+        q = np.asarray(self.q0 if self.q0 is not None else self.q_ref[0], float).copy()
+        out = np.empty((len(self.t), 6))
+        for k in range(len(self.t)):
+            for _ in range(self.config.ik_iterations):
+                q = self._dls(q, self.tip[k], self.q_ref[k])
+            out[k] = q
+        return out
+
+    def _dls(self, q: NDArray[np.float64], x_des: NDArray[np.float64], q_ref: NDArray[np.float64]) -> NDArray[np.float64]:
+        J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]  # also runs the forward kinematics
+        x = kin.pen_tip_position(self.model, self.data, q) if self.fid is None else self.data.oMf[self.fid].translation
+        e = x_des - x
+        JJt = J @ J.T + self.config.damping ** 2 * np.eye(3)
+        Jp = J.T @ np.linalg.inv(JJt)  # damped pseudo-inverse, eq. (38) as derived above
+        dq = Jp @ e + self.config.nullspace_gain * (np.eye(6) - Jp @ J) @ (q_ref - q)
+        return pin.integrate(self.model, q, dq)
 
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
 
-    def _interp(self, arr: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-        tau = float(np.clip(tau, self.t[0], self.t[-1]))
-        i = int(np.searchsorted(self.t, tau, side="right")) - 1
-        i = min(max(i, 0), len(self.t) - 2)
-        a = (tau - self.t[i]) / max(self.t[i + 1] - self.t[i], 1e-12)
-        return (1 - a) * arr[i] + a * arr[i + 1]
+    def command(self, q_sensed: NDArray[np.float64], qd_sensed: NDArray[np.float64] | None, tau: float) -> Command:
+        """The setpoint at plan time ``tau`` (s from the plan's start), from the sensed joint angles."""
+        t_next = self.t[0] + tau + self.dt
+        q = np.asarray(q_sensed, float)
+        if not self.has_tip:  # a joint-space plan: follow the references
+            return Command(_interp(self.t, self.q_ref, t_next), None, None)
+        x_now = _interp(self.t, self.tip, self.t[0] + tau)
+        x_now_sensed = kin.pen_tip_position(self.model, self.data, q)
+        self.errors.append(float(np.linalg.norm(x_now - x_now_sensed)))
+        q_next = self._dls(q, _interp(self.t, self.tip, t_next), _interp(self.t, self.q_d, t_next))
+        if not self.config.feedforward:
+            return Command(q_next, None, None)
+        qd = _interp(self.t, self.qd_d, t_next)
+        qdd = _interp(self.t, self.qdd_d, t_next)
+        v = np.asarray(qd_sensed, float) if qd_sensed is not None else qd
+        # inverse dynamics of the planned motion, without gravity (the bodies' gravcomp cancels it)
+        tau_ff = pin.rnea(self.model, self.data, q, v, qdd) - pin.computeGeneralizedGravity(self.model, self.data, q)
+        tau_ff = tau_ff + self.b * qd  # the joints' passive damping
+        if self.force is not None:
+            # exert the planned contact force at the tip: tau = J^T f (J from the last forward kinematics, at q)
+            J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]
+            tau_ff = tau_ff + J.T @ _interp(self.t, self.force, t_next)
+        return Command(q_next, qd, tau_ff)
 
     def step(self, q_sensed: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-        """The next joint setpoint at plan time ``tau`` (s from the plan's start), from the sensed angles."""
-        tau_ff = tau + self.config.feedforward_steps * self.dt
-        q_ref = self._interp(self.q_ref, tau_ff)
-        if not self.has_tip:  # a joint-space plan: follow the references
-            return q_ref
-        x_des = self._interp(self.tip, tau_ff)
-        q = np.asarray(q_sensed, float)
-        J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]  # also runs the forward kinematics
-        x = self.data.oMf[kin._frame_id(self.model)].translation
-        e = x_des - x
-        self.errors.append(float(np.linalg.norm(self._interp(self.tip, tau) - x)))
-        lam2 = self.config.damping ** 2
-        JJt = J @ J.T + lam2 * np.eye(3)
-        dq = J.T @ np.linalg.solve(JJt, e)
-        # null space of the task: (I - J^+ J) (q_ref - q), with the damped pseudo-inverse
-        Jp = J.T @ np.linalg.inv(JJt)
-        dq += self.config.nullspace_gain * (np.eye(6) - Jp @ J) @ (q_ref - q)
-        return pin.integrate(self.model, q, dq)
+        return self.command(q_sensed, None, tau).q
 
     def rms_error_mm(self) -> float:
         return float(np.sqrt(np.mean(np.square(self.errors))) * 1e3) if self.errors else float("nan")

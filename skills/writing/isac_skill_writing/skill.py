@@ -98,7 +98,8 @@ class WritingSkill(Skill):
         self._recogniser: Recogniser | None = None
         self.plan_hz = float(c.get("plan_hz", 100.0))
         self.lift_mm = float(c.get("lift_mm", 10.0))
-        self.press_mm = float(c.get("press_mm", 0.3))
+        self.press_mm = float(c.get("press_mm", 0.1))
+        self.press_n = float(c.get("press_n", 1.5))
         self.gap_mm = float(c.get("gap_mm", 8.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
 
@@ -215,7 +216,7 @@ class WritingSkill(Skill):
         x_free = page.get("ink_x_max_mm")
         x_cursor = band[0] if x_free is None else float(x_free) + self.gap_mm
         pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
-        segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []
+        segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []  # noqa: E702
         t_now, p_now = 0.0, pen_now.copy()
         q_ref = np.asarray(context["q"], float)
         for lab, model in zip(labels, models):
@@ -276,7 +277,12 @@ class WritingSkill(Skill):
             raise SkillError(f"'{goal.words}' does not fit on the page: it would reach x = "
                              f"{XYZ[:, 0].max():.0f} mm; take a new page (`isac page clear`)")
         tip = o + (XYZ / 1000.0) @ R.T
-        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=np.concatenate(segs_pen),
+        pen_all = np.concatenate(segs_pen)
+        # press on the paper while the pen is down, as the teacher did: a force into the page (its -z axis),
+        # ramped over a few samples so the pen lands and leaves softly
+        ramp = np.convolve(pen_all.astype(float), np.ones(3) / 3, mode="same")
+        force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
+        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
 
     def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True) -> tuple[np.ndarray, np.ndarray]:
