@@ -184,6 +184,10 @@ class ActuatorAgent(Agent):
         sel = [s.tolist() for s, t in zip(strokes, self.stroke_t) if t_from - 1e-9 <= t <= t_to + 1e-9]
         return {"strokes": sel, "rate_hz": self.ink.rate_hz}
 
+    def op_ink_times(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Simulation time at which each ink stroke began (s), and the ink's sampling rate."""
+        return {"starts": list(self.stroke_t), "rate_hz": self.ink.rate_hz}
+
     def op_page_save(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         from isac_sim.ink import render_page_png
 

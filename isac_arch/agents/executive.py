@@ -205,16 +205,19 @@ class CentralExecutiveAgent(Agent):
         skill = self.skills[g["skill"]]
         goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
         t0 = time.perf_counter()
+        timing: dict[str, float] = {}
         try:
             state = self.bb.request(self.bb.key("actuator.query"), "state", timeout=5.0)
             if not state.ok:
                 raise QueryFailed(state.error or "actuator state unavailable")
             models = [self._model_for(skill.name, lab) for lab in skill.expand(goal)]
+            timing["retrieve_s"] = time.perf_counter() - t0
             plan = skill.plan(goal, [m for m in models if m is not None], dict(state.data))
         except (SkillError, QueryFailed, LtmError, ValueError) as exc:
             self._fail(task, "planning_failed", f"could not plan '{goal.words}': {exc}")
             return
         t_plan = time.perf_counter() - t0
+        timing["plan_s"] = t_plan - timing["retrieve_s"]
         # internal rehearsal: a private copy of the simulation, judged by the skill (Figure 9)
         try:
             r = self.bb.request(self.bb.key("rehearsal.query"), "rehearse", {"q0": state.data["q"]},
@@ -226,14 +229,17 @@ class CentralExecutiveAgent(Agent):
             self._fail(task, "rehearsal_failed", f"rehearsal of '{goal.words}' failed: {r.error}")
             return
         reh = _rehearsal(r.data, {k: v.to_numpy() for k, v in r.arrays.items()})
+        timing["rehearse_s"] = time.perf_counter() - t0 - t_plan
         verdict = skill.assess(goal, plan, reh)
+        timing["assess_s"] = time.perf_counter() - t0 - t_plan - timing["rehearse_s"]
         if not verdict.ok:
             self._fail(task, "rehearsal_rejected",
                        f"I will not {goal.words}: the rehearsal showed {verdict.reason}; nothing moved")
             return
         task.plan, task.models = plan, [m for m in models if m is not None]
         task.results.append({"words": goal.words, "plan_s": t_plan, "rehearsal": verdict.data,
-                             "models": [m.id for m in task.models]})
+                             "models": [m.id for m in task.models], "timing": timing,
+                             "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")})
         try:
             self.bb.request(self.bb.key("wms.query"), "put",
                             {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,

@@ -63,7 +63,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     for k in range(n):
         cmd = tr.command(physics.qpos, physics.qvel, k * dt)
         q_next = cmd.q
-        qc = np.clip(q_next, lim[:, 0], lim[:, 1])
+        qc = np.minimum(np.maximum(q_next, lim[:, 0]), lim[:, 1])
         if not np.array_equal(qc, q_next) and "limits" not in seen:
             j = int(np.flatnonzero(qc != q_next)[0])
             problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")

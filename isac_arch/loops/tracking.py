@@ -91,6 +91,20 @@ class Tracker:
             self.force = np.asarray(self.force, float)
             if self.force.shape != self.tip.shape or not np.isfinite(self.force).all():
                 raise ValueError(f"plan force must be finite, of shape {self.tip.shape}, got {self.force.shape}")
+        # everything the control step needs, sampled once on the control grid (the hot path only indexes)
+        self.grid = self.t[0] + np.arange(int(np.ceil(self.duration / self.dt)) + 2) * self.dt
+
+        def on_grid(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.stack([np.interp(self.grid, self.t, a[:, j]) for j in range(a.shape[1])], axis=1)
+
+        self.g_tip, self.g_q = on_grid(self.tip) if self.has_tip else None, on_grid(self.q_d)
+        self.g_qd, self.g_qdd = on_grid(self.qd_d), on_grid(self.qdd_d)
+        self.g_force = on_grid(self.force) if self.force is not None else None
+        # inverse dynamics without gravity: the bodies' gravcomp already cancels it
+        self.model_ng = pin.Model(self.model)
+        self.model_ng.gravity.linear[:] = 0.0
+        self.data_ng = self.model_ng.createData()
+        self._I3, self._I6 = np.eye(3), np.eye(6)
 
     def _solve_reference(self) -> NDArray[np.float64]:
         """Joint angles along the tip path: warm-started damped least squares, null space to q_ref."""
@@ -117,27 +131,29 @@ class Tracker:
 
     def command(self, q_sensed: NDArray[np.float64], qd_sensed: NDArray[np.float64] | None, tau: float) -> Command:
         """The setpoint at plan time ``tau`` (s from the plan's start), from the sensed joint angles."""
-        t_next = self.t[0] + tau + self.dt
+        n = len(self.grid) - 1
+        i_now = min(max(int(round(tau / self.dt)), 0), n)
+        i = min(i_now + 1, n)  # the setpoint is for the next control step
         q = np.asarray(q_sensed, float)
         if not self.has_tip:  # a joint-space plan: follow the references
-            return Command(_interp(self.t, self.q_ref, t_next), None, None)
-        x_now = _interp(self.t, self.tip, self.t[0] + tau)
-        x_now_sensed = kin.pen_tip_position(self.model, self.data, q)
-        self.errors.append(float(np.linalg.norm(x_now - x_now_sensed)))
-        q_next = self._dls(q, _interp(self.t, self.tip, t_next), _interp(self.t, self.q_d, t_next))
+            return Command(self.g_q[i].copy(), None, None)
+        # one forward pass gives the sensed tip and the Jacobian (eq. 30-33)
+        J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]
+        x = self.data.oMf[self.fid].translation
+        self.errors.append(float(np.linalg.norm(self.g_tip[i_now] - x)))
+        JJt = J @ J.T + self.config.damping ** 2 * self._I3
+        Jp = J.T @ np.linalg.inv(JJt)  # the damped least-squares solution of eq. (34)-(38)
+        dq = Jp @ (self.g_tip[i] - x) + self.config.nullspace_gain * (self._I6 - Jp @ J) @ (self.g_q[i] - q)
+        q_next = pin.integrate(self.model, q, dq)
         if not self.config.feedforward:
             return Command(q_next, None, None)
-        qd = _interp(self.t, self.qd_d, t_next)
-        qdd = _interp(self.t, self.qdd_d, t_next)
+        qd, qdd = self.g_qd[i], self.g_qdd[i]
         v = np.asarray(qd_sensed, float) if qd_sensed is not None else qd
         # inverse dynamics of the planned motion, without gravity (the bodies' gravcomp cancels it)
-        tau_ff = pin.rnea(self.model, self.data, q, v, qdd) - pin.computeGeneralizedGravity(self.model, self.data, q)
-        tau_ff = tau_ff + self.b * qd  # the joints' passive damping
-        if self.force is not None:
-            # exert the planned contact force at the tip: tau = J^T f (J from the last forward kinematics, at q)
-            J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]
-            tau_ff = tau_ff + J.T @ _interp(self.t, self.force, t_next)
-        return Command(q_next, qd, tau_ff)
+        tau_ff = pin.rnea(self.model_ng, self.data_ng, q, v, qdd) + self.b * qd  # + the joints' passive damping
+        if self.g_force is not None:
+            tau_ff = tau_ff + J.T @ self.g_force[i]  # exert the planned contact force at the tip: J^T f
+        return Command(q_next, qd.copy(), tau_ff)
 
     def step(self, q_sensed: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
         return self.command(q_sensed, None, tau).q

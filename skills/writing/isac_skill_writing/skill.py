@@ -246,7 +246,8 @@ class WritingSkill(Skill):
             Y = Y.copy()
             # the ink must touch: press on pen-down samples; pen-up samples stay clear of the paper
             Y[pen_g, 2] = -self.press_mm
-            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 1.0)
+            # pen-up samples keep the demonstration's own lift and descent, but never dip into the paper
+            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 0.3)
             # travel to the digit's start, pen lifted
             tr_t, tr_xyz = self._travel(p_now, Y[0], t_now)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
@@ -318,7 +319,10 @@ class WritingSkill(Skill):
         if sum(pen) < 5:
             return None, 0.0, ""
         ev = self.recogniser.template_.recognise(np.asarray(pts), np.asarray(pen))
-        return ev.label, float(ev.confidence), ev.label
+        # ink on the page is upright (page x right, y up): only the upright orientation (D4[0]) is a
+        # reading of it; the other seven are what the knowledge model needs, not the page
+        up = ev.orientation_label[0]
+        return up, float(ev.proba[int(up)]), ev.label
 
     def split_ink(self, plan: Plan, strokes: list[np.ndarray]) -> list[list[np.ndarray]]:
         digits = plan.meta.get("digits", [])

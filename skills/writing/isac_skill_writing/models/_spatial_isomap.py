@@ -9,14 +9,82 @@ import scipy.sparse
 from scipy.spatial.distance import pdist, squareform
 
 from ._isomap_core import classical_mds, geodesic_distances, positive_weights
-from ._validation import Interval, NoneOr, check_array, check_is_fitted, validate_params
+from ._validation import Interval, NoneOr, Options, check_array, check_is_fitted, validate_params
 
-__all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION"]
+__all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION", "align_to_reference"]
 
 #: Default neighbourhood when neither ``n_neighbors`` nor ``radius`` is given: each sample is joined to
 #: its ``ceil(DEFAULT_NEIGHBOR_FRACTION * (N - 1))`` nearest samples. 1.0 (all of them) was chosen by
 #: measurement, see the :class:`SpatialIsomap` docstring.
 DEFAULT_NEIGHBOR_FRACTION = 1.0
+
+_ERR_REFERENCE = ("SpatialIsomap: reference must be an array of shape (n_joints, n_components) = ({n}, {k}) "
+                  "of joint-space directions, one column per embedding axis; got shape {got}. Build it with "
+                  "`python -m isac_skill_writing.recognition.calibrate_arm` or pass reference=None.")
+
+
+def align_to_reference(X: np.ndarray, Y: np.ndarray, reference: np.ndarray, mode: str
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Choose the embedding's axis signs (and order, or rotation) from joint-space reference directions.
+
+    Classical MDS fixes the embedding only up to an orthogonal map: each eigenvector's sign is the
+    eigen solver's choice and the axes come in order of variance (for a tall digit the first axis is
+    vertical, for a wide one horizontal). Through the arm, though, the page is always the same plane of
+    joint space and "up the page" the same joint-space direction, so the map can be fixed from the
+    joint samples alone: regress the centred samples on the embedding to get each axis's joint-space
+    direction (the loadings ``B``), then map the axes onto the reference directions.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_joints)
+        The joint samples that were embedded.
+    Y : ndarray of shape (n_samples, n_components)
+        Their embedding.
+    reference : ndarray of shape (n_joints, n_components)
+        Joint-space direction of each wanted embedding axis.
+    mode : {"sign", "axes", "rotation", "linear"}
+        "sign": flip each axis so that its loading on its own reference column is positive (order by
+        variance kept); "axes": the signed permutation of the axes best matching the references;
+        "rotation": the orthogonal map (rotation or reflection) best matching them (Procrustes), which
+        also undoes the principal axes' tilt (a slanted "1" stays slanted, as written); "linear": the
+        least-squares linear map ``A = B reference`` (``Y A ~ Xc reference``), which also undoes the
+        joint space's anisotropy when the reference columns are scaled to page units.
+
+    Returns
+    -------
+    Y_aligned : ndarray of shape (n_samples, n_components)
+    A : ndarray of shape (n_components, n_components)
+        The map applied (orthogonal except for "linear"): ``Y_aligned = Y @ A``.
+    """
+    Xc = X - X.mean(axis=0)
+    B = np.linalg.lstsq(Y, Xc, rcond=None)[0]  # (k, n_joints): Xc ~ Y B, row i = axis i in joint space
+    Bn = B / np.maximum(np.linalg.norm(B, axis=1, keepdims=True), 1e-300)
+    R = reference / np.maximum(np.linalg.norm(reference, axis=0, keepdims=True), 1e-300)
+    M = Bn @ R  # (k, k): cosine of axis i with reference j
+    k = Y.shape[1]
+    if mode == "sign":
+        s = np.sign(np.diag(M))
+        s[s == 0] = 1.0
+        A = np.diag(s)
+    elif mode == "axes":
+        from itertools import permutations
+
+        best, A = -np.inf, np.eye(k)
+        for perm in permutations(range(k)):
+            score = sum(abs(M[i, j]) for i, j in zip(perm, range(k)))
+            if score > best:
+                best = score
+                A = np.zeros((k, k))
+                for i, j in zip(perm, range(k)):
+                    A[i, j] = 1.0 if M[i, j] >= 0 else -1.0
+    elif mode == "linear":
+        # least squares Y A ~ Xc reference: the samples' own plane mapped by the reference
+        A = B @ reference
+    else:
+        # orthogonal Procrustes: A maximising trace(A^T M), the new axes' loadings A^T B nearest R^T
+        U, _, Vt = np.linalg.svd(M)
+        A = U @ Vt
+    return Y @ A, A
 
 
 class SpatialIsomap:
@@ -59,13 +127,22 @@ class SpatialIsomap:
     radius : float or None, default=None
         Neighbourhood radius d in joint space (rad). Give this or ``n_neighbors``, not both.
         When both are None, ``n_neighbors = ceil(DEFAULT_NEIGHBOR_FRACTION * (N - 1))`` = all others.
+    reference : array-like of shape (n_joints, n_components) or None, default=None
+        Joint-space directions the embedding's axes are aligned to (see :func:`align_to_reference`):
+        MDS fixes the embedding only up to an orthogonal map; with a reference the knowledge models of
+        demonstrations on the same page come out in the same orientation. None: signs such that each
+        axis's largest-magnitude coordinate is positive, axes by variance (orientation arbitrary).
+    align : {"sign", "axes", "rotation", "linear"}, default="axes"
+        How the reference is used.
 
     Attributes
     ----------
     embedding_ : ndarray of shape (n_samples, n_components)
         The knowledge model.
     eigenvalues_ : ndarray of shape (n_components,)
-        Leading eigenvalues of tau.
+        Leading eigenvalues of tau (of the MDS axes, before any alignment).
+    alignment_ : ndarray of shape (n_components, n_components)
+        Orthogonal map applied to the MDS axes (identity-like signs without a reference).
     n_neighbors_ : int or None
         The k actually used (None in radius mode).
     n_features_in_ : int
@@ -76,13 +153,16 @@ class SpatialIsomap:
         "n_components": Interval("int", 1, None),
         "n_neighbors": NoneOr(Interval("int", 1, None)),
         "radius": NoneOr(Interval("real", 0.0, None, closed="neither")),
+        "align": Options(("sign", "axes", "rotation", "linear")),
     }
 
     def __init__(self, *, n_components: int = 2, n_neighbors: int | None = None,
-                 radius: float | None = None) -> None:
+                 radius: float | None = None, reference: Any = None, align: str = "axes") -> None:
         self.n_components = n_components
         self.n_neighbors = n_neighbors
         self.radius = radius
+        self.reference = reference
+        self.align = align
 
     def _graph(self, X: np.ndarray) -> tuple[scipy.sparse.csr_matrix | None, np.ndarray, int | None]:
         n = X.shape[0]
@@ -142,10 +222,18 @@ class SpatialIsomap:
                    else "Increase n_neighbors (or leave both None for the complete default).")
             G = geodesic_distances(graph, owner="SpatialIsomap", fix=fix)  # eq. (2)
         Y, w = classical_mds(G, self.n_components)  # eq. (3)-(4)
-        # Deterministic signs (eigenvectors are defined up to sign): largest |coordinate| positive.
-        flip = np.sign(Y[np.argmax(np.abs(Y), axis=0), np.arange(Y.shape[1])])
-        flip[flip == 0] = 1.0
-        self.embedding_ = Y * flip[None, :]
+        if self.reference is None:
+            # Deterministic signs (eigenvectors are defined up to sign): largest |coordinate| positive.
+            flip = np.sign(Y[np.argmax(np.abs(Y), axis=0), np.arange(Y.shape[1])])
+            flip[flip == 0] = 1.0
+            A = np.diag(flip)
+        else:
+            ref = np.asarray(self.reference, dtype=float)
+            if ref.shape != (X.shape[1], self.n_components) or not np.all(np.isfinite(ref)):
+                raise ValueError(_ERR_REFERENCE.format(n=X.shape[1], k=self.n_components, got=ref.shape))
+            _, A = align_to_reference(X, Y, ref, self.align)
+        self.embedding_ = Y @ A
+        self.alignment_ = A
         self.eigenvalues_ = w
         self.n_neighbors_ = k_used
         self.n_features_in_ = X.shape[1]
@@ -160,13 +248,22 @@ class SpatialIsomap:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""
         check_is_fitted(self, ["embedding_"])
         params = {"n_components": self.n_components, "n_neighbors": self.n_neighbors, "radius": self.radius,
-                  "n_neighbors_": self.n_neighbors_, "n_features_in_": self.n_features_in_}
-        return params, {"embedding_": self.embedding_.copy(), "eigenvalues_": self.eigenvalues_.copy()}
+                  "align": self.align, "n_neighbors_": self.n_neighbors_, "n_features_in_": self.n_features_in_}
+        arrays = {"embedding_": self.embedding_.copy(), "eigenvalues_": self.eigenvalues_.copy()}
+        if self.reference is not None:
+            arrays["reference"] = np.asarray(self.reference, dtype=float).copy()
+        if hasattr(self, "alignment_"):
+            arrays["alignment_"] = self.alignment_.copy()
+        return params, arrays
 
     @classmethod
     def from_state(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]) -> "SpatialIsomap":
         """Rebuild a fitted estimator from :meth:`to_state` output."""
-        est = cls(n_components=params["n_components"], n_neighbors=params["n_neighbors"], radius=params["radius"])
+        est = cls(n_components=params["n_components"], n_neighbors=params["n_neighbors"], radius=params["radius"],
+                  reference=(np.array(arrays["reference"], dtype=np.float64) if "reference" in arrays else None),
+                  align=params.get("align", "axes"))
+        if "alignment_" in arrays:
+            est.alignment_ = np.array(arrays["alignment_"], dtype=np.float64)
         est.n_neighbors_ = params["n_neighbors_"]
         est.n_features_in_ = params["n_features_in_"]
         est.embedding_ = np.array(arrays["embedding_"], dtype=np.float64)

@@ -61,9 +61,15 @@ class TemplateEvidence:
     orientation_distance : array of shape (8,)
         Distance of that nearest template (lock-step, or DTW if it was re-ranked).
     orientation : int
-        Orientation (index into ``D4``) of the best match.
+        Orientation (index into ``D4``) of the best match (prior included).
     nearest_writer : str
         Writer of the best-matching template.
+    mlp_proba : array of shape (10,) or None
+        The MLP expert's probabilities (prior-weighted over orientations).
+    orientation_distances : array of shape (8, 10)
+        Best distance per orientation and class.
+    orientation_proba : array of shape (8,)
+        Posterior over the orientations given the most probable class (prior included).
     """
 
     proba: np.ndarray
@@ -75,6 +81,8 @@ class TemplateEvidence:
     orientation: int
     nearest_writer: str = ""
     mlp_proba: np.ndarray | None = field(default=None, repr=False)
+    orientation_distances: np.ndarray | None = field(default=None, repr=False)
+    orientation_proba: np.ndarray | None = field(default=None, repr=False)
 
 
 class TemplateRecogniser:
@@ -95,6 +103,12 @@ class TemplateRecogniser:
         Exponent of the MLP's probabilities in the product of experts (0: templates only;
         on 400 validation-writer digits 0 / 0.3 / 0.6 / 1 gave 93.3 / 94.3 / 94.0 / 93.5 %, within
         noise; 1 is kept because the stored temperature and threshold were fitted with it).
+    orientation_prior : array of shape (8,) or None
+        Prior weight of each ``D4`` orientation of the query (normalised; every entry must be
+        positive, so no orientation is ever ruled out). None: uniform, and the result is
+        invariant to the 8 orientations. Knowledge models made through the arm are not in an
+        arbitrary orientation (see ``arm_calibration``); the :class:`Recogniser` passes the
+        prior measured on calibration demonstrations.
     """
 
     _parameter_constraints = {
@@ -105,12 +119,14 @@ class TemplateRecogniser:
 
     def __init__(self, *, n_candidates: int = 96, band: int = 6,
                  weights: tuple[float, ...] = (1.0, 1.0, 0.15, 0.15, 0.3),
-                 temperature: float | None = None, mlp_weight: float = 1.0) -> None:
+                 temperature: float | None = None, mlp_weight: float = 1.0,
+                 orientation_prior: np.ndarray | None = None) -> None:
         self.n_candidates = n_candidates
         self.band = band
         self.weights = weights
         self.temperature = temperature
         self.mlp_weight = mlp_weight
+        self.orientation_prior = orientation_prior
 
     def _check_params(self) -> None:
         for name, (typ, lo, hi) in self._parameter_constraints.items():
@@ -153,7 +169,8 @@ class TemplateRecogniser:
         self.templates_ = feats
         self.labels_ = labels
         self.writers_ = np.asarray(writers).astype(str)
-        self.temperature_ = float(temperature if temperature is not None else 0.01)
+        t = self.temperature if self.temperature is not None else temperature
+        self.temperature_ = float(t if t is not None else 0.01)
         self.mlp_params_ = mlp_params
         w = np.sqrt(np.asarray(self.weights, np.float32))
         self._flat = (feats * w).reshape(len(feats), -1)
@@ -196,14 +213,43 @@ class TemplateRecogniser:
         return path_features(ink_strokes(Y, pen_down)).astype(np.float32)
 
     def mlp_proba(self, q: np.ndarray) -> np.ndarray | None:
-        """Invariant MLP probabilities (mean over the 8 orientations), shape (10,)."""
+        """MLP probabilities, prior-weighted mean over the 8 orientations, shape (10,)."""
         if not self.mlp_params_:
             return None
         qo = orient_features(q).reshape(8, -1)
-        return np.exp(mlp_forward(self.mlp_params_, qo)).mean(0)
+        return self._prior() @ np.exp(mlp_forward(self.mlp_params_, qo))
 
-    def recognise_features(self, q: np.ndarray) -> TemplateEvidence:
-        """Recognise a feature path of shape (N_POINTS, 5)."""
+    def _prior(self) -> np.ndarray:
+        """Orientation prior of shape (8,), strictly positive, summing to 1 (uniform if None)."""
+        if self.orientation_prior is None:
+            return np.full(8, 1.0 / 8)
+        pi = np.asarray(self.orientation_prior, float)
+        if pi.shape != (8,) or not np.all(np.isfinite(pi)) or pi.min() <= 0:
+            raise ValueError(_ERR_PARAM.format(
+                name="orientation_prior", want="None or 8 positive finite weights (one per D4 "
+                "orientation; a zero would make that orientation unrecognisable)", got=pi))
+        return pi / pi.sum()
+
+    def orientation_class_distances(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Best distance per (orientation, class) and the nearest template of each.
+
+        Lock-step distances to every template in the 8 orientations pick the
+        ``n_candidates`` (orientation, template) pairs with the smallest prior-penalised
+        distance ``d - temperature * log(prior)``; those are re-ranked by DTW. A cell without
+        a re-ranked pair keeps its best lock-step distance, an upper bound of its DTW distance
+        (the diagonal path).
+
+        Parameters
+        ----------
+        q : array of shape (N_POINTS, 5)
+
+        Returns
+        -------
+        D : array of shape (8, 10)
+            Distance of the best template of class c in orientation k (inf: no template).
+        nearest : int array of shape (8, 10)
+            Index of that template (-1: none).
+        """
         self._check_fitted()
         w = np.asarray(self.weights, np.float32)
         qo = orient_features(q.astype(np.float32))  # (8, n, 5)
@@ -211,43 +257,66 @@ class TemplateRecogniser:
         # lock-step squared distances via |a|^2 + |b|^2 - 2ab, shape (8, n_templates)
         d = (qf ** 2).sum(1)[:, None] + self._flat_sq[None] - 2.0 * qf @ self._flat.T
         d = np.maximum(d, 0.0) / N_POINTS
+        pen = -self.temperature_ * np.log(self._prior())
         n_c = min(self.n_candidates, d.size)
-        flat = np.argpartition(d.ravel(), n_c - 1)[:n_c]
+        flat = np.argpartition((d + pen[:, None]).ravel(), n_c - 1)[:n_c]
         ok, ti = np.unravel_index(flat, d.shape)
         dd = dtw_distances(qo[ok], self.templates_[ti], w, self.band)
-        # per class: best DTW among candidates; classes without a candidate get their best
-        # lock-step distance, an upper bound of their DTW distance (the diagonal path)
-        class_d = np.array([d[:, self.labels_ == c].min() if (self.labels_ == c).any()
-                            else np.inf for c in range(10)])
+        D = np.full((8, 10), np.inf)
+        nearest = np.full((8, 10), -1, int)
         for c in range(10):
-            m = self.labels_[ti] == c
-            if m.any():
-                class_d[c] = min(class_d[c], dd[m].min())
-        z = -(class_d - class_d.min()) / self.temperature_
-        p = np.exp(z)
-        p /= p.sum()
+            idx = np.flatnonzero(self.labels_ == c)
+            if len(idx):
+                j = d[:, idx].argmin(1)
+                D[:, c] = d[np.arange(8), idx[j]]
+                nearest[:, c] = idx[j]
+        d_re = d[ok, ti].copy()  # DTW replaces the lock-step distance where it is smaller
+        for k, t, v in zip(ok, ti, np.minimum(dd, d_re)):
+            c = self.labels_[t]
+            if v < D[k, c]:
+                D[k, c], nearest[k, c] = v, t
+        return D, nearest
+
+    def recognise_features(self, q: np.ndarray) -> TemplateEvidence:
+        """Recognise a feature path of shape (N_POINTS, 5).
+
+        The orientation is a hidden variable with prior ``pi_k`` (uniform when
+        ``orientation_prior`` is None, which makes the result invariant to the 8
+        orientations):
+
+            p(c | q) ∝ sum_k pi_k exp(-D[k, c] / T)          (templates, softmax per orientation)
+            p_mlp(c | q) = sum_k pi_k p_mlp(c | D4[k] q)     (MLP expert)
+
+        and the two are multiplied (product of experts, MLP to the power ``mlp_weight``).
+        """
+        D, nearest = self.orientation_class_distances(q)
+        pi = self._prior()
+        T = self.temperature_
+        # eq.: log sum_k pi_k exp(-D/T), stabilised; per class the orientation-marginal score
+        lj = np.log(pi)[:, None] - D / T  # (8, 10) joint log-score of (orientation, class)
+        m = lj.max()
+        lp = m + np.log(np.exp(lj - m).sum(0))
         pm = self.mlp_proba(q)
         if pm is not None and self.mlp_weight > 0:
             # product of experts: the two see the same path but err differently
-            lp = np.log(p + 1e-12) + self.mlp_weight * np.log(pm + 1e-12)
-            p = np.exp(lp - lp.max())
-            p /= p.sum()
-        # per-orientation evidence: nearest template per orientation (DTW where re-ranked)
-        o_best = d.argmin(1)
-        o_dist = d[np.arange(8), o_best].copy()
-        o_lab = self.labels_[o_best].copy()
-        for k in range(8):
-            m = ok == k
-            if m.any():
-                j = int(np.argmin(dd[m]))
-                if dd[m][j] < o_dist[k]:
-                    o_dist[k], o_lab[k] = dd[m][j], self.labels_[ti[m][j]]
-        best = int(np.argmin(dd))
+            lp = lp + self.mlp_weight * np.log(pm + 1e-12)
+        p = np.exp(lp - lp.max())
+        p /= p.sum()
+        # posterior over orientations given the most probable class
+        c_best = int(p.argmax())
+        lo = lj[:, c_best]
+        po = np.exp(lo - lo.max())
+        po /= po.sum()
+        o_best = D.argmin(1)
+        class_d = D.min(0)
+        k_best = int(np.argmax(lj.max(1)))
+        best = int(nearest[k_best, int(np.argmax(lj[k_best]))])
         return TemplateEvidence(
-            proba=p, label=str(int(p.argmax())), confidence=float(p.max()),
-            class_distance=class_d, orientation_label=[str(int(v)) for v in o_lab],
-            orientation_distance=o_dist, orientation=int(ok[best]),
-            nearest_writer=str(self.writers_[ti[best]]), mlp_proba=pm)
+            proba=p, label=str(c_best), confidence=float(p.max()),
+            class_distance=class_d, orientation_label=[str(int(v)) for v in o_best],
+            orientation_distance=D[np.arange(8), o_best], orientation=k_best,
+            nearest_writer=str(self.writers_[best]) if best >= 0 else "", mlp_proba=pm,
+            orientation_distances=D, orientation_proba=po)
 
     def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> TemplateEvidence:
         """Recognise a knowledge model (Y of shape (N, 2), pen_down of shape (N,))."""

@@ -1,0 +1,212 @@
+"""``isac bench writing``: teach, learn, label, command, write, through a running group, and measure.
+
+For each digit (stratified by label, seeded, writers the templates never saw): a fresh group-wide page, the
+digit is taught through the arm, learned and labelled by the group; then "write <word>" is said and the arm
+writes it. Measured: (a) the ink against the teacher's path, both placed at the same origin and size
+(symmetric nearest-point RMS); (b) ink between strokes: written length farther than 1.5 mm from every
+teacher stroke; (c) whether the project's recogniser reads the ink back as the commanded digit;
+(d) command-to-first-setpoint latency; (e) writing time against the demonstration's.
+"""
+
+from __future__ import annotations
+
+import queue
+import statistics
+import tempfile
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["bench_writing", "ink_metrics"]
+
+WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+
+
+def _dense(strokes: list[np.ndarray], step_mm: float = 0.2) -> np.ndarray:
+    out = []
+    for s in strokes:
+        s = np.asarray(s, float)
+        if len(s) == 1:
+            out.append(s)
+            continue
+        seg = np.linalg.norm(np.diff(s, axis=0), axis=1)
+        L = np.r_[0, np.cumsum(seg)]
+        n = max(2, int(L[-1] / step_mm) + 1)
+        u = np.linspace(0, L[-1], n)
+        out.append(np.c_[np.interp(u, L, s[:, 0]), np.interp(u, L, s[:, 1])])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def _nn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each point of a to the nearest of b."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(b).query(a)[0]
+
+
+def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
+                teacher_moves: list[np.ndarray] | None = None) -> dict[str, float]:
+    """Compare written ink and the teacher's pen-down strokes (both page mm), aligned at their ink's
+    bounding-box centre (the same origin; both are the commanded size).
+
+    ``between_mm`` is the written length (mm) lying on the teacher's pen-up moves between strokes
+    (``teacher_moves``, x-y paths): ink nearer such a move than any stroke, and more than 1 mm off every
+    stroke. It is 0 for a one-stroke digit.
+    """
+    A = _dense(ink)
+    B = _dense(teacher)
+    if len(A) < 2 or len(B) < 2:
+        return {"rms_mm": float("nan"), "between_mm": float("nan"), "height_mm": float("nan")}
+    ca = 0.5 * (A.min(0) + A.max(0))
+    cb = 0.5 * (B.min(0) + B.max(0))
+    A = A - ca + cb
+    da, db = _nn(A, B), _nn(B, A)
+    rms = float(np.sqrt(0.5 * (np.mean(da**2) + np.mean(db**2))))
+    between = 0.0
+    moves = [m for m in (teacher_moves or []) if len(m) >= 2]
+    if moves:
+        M = _dense(moves)
+        dm = _nn(A, M)
+        between = float(np.sum((dm < da) & (da > 1.0)) * 0.2)
+    return {"rms_mm": rms, "between_mm": between, "height_mm": float(np.ptp(B[:, 1]))}
+
+
+def _teacher_moves(path: Any) -> list[np.ndarray]:
+    """The teacher's pen-up moves BETWEEN strokes (not the approach and retreat), x-y page mm."""
+    pd = np.asarray(path.pen_down, bool)
+    idx = np.flatnonzero(pd)
+    if not len(idx):
+        return []
+    inner = np.zeros_like(pd)
+    inner[idx[0]:idx[-1] + 1] = True
+    up = inner & ~pd
+    edges = np.diff(np.r_[0, up.astype(int), 0])
+    return [path.xyz_page_mm[a:b, :2] for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))]
+
+
+def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
+                  progress: bool = True) -> dict[str, Any]:
+    from isac_arch.cli.arm import teach_digit
+    from isac_arch.messages import TextCommand
+    from isac_arch.testing import running_group
+    from isac_sim.digits import load_digits, teacher_path
+
+    from .bench import _progress, stratified
+    from .skill import WritingSkill
+
+    skill = WritingSkill({"use_tesseract": False})
+    tw = set(skill.recogniser.template_.template_writers)
+    digits = [d for d in load_digits(data) if d.writer not in tw]
+    sample = stratified(digits, limit, seed)
+    rows: list[dict[str, Any]] = []
+    prog = _progress() if progress else None
+    task = prog.add_task("teach, learn, write", total=len(sample)) if prog else None
+    with tempfile.TemporaryDirectory() as tmp, running_group(
+            Path(tmp), overrides={"agents.actuator.params.pacing": "fast"}) as g:
+        ev = g.listen("event/**")
+        sp = g.listen("cmd/actuator")
+        if prog:
+            prog.start()
+        try:
+            for d in sample:
+                row: dict[str, Any] = {"id": d.id, "writer": d.writer, "label": d.label}
+                rows.append(row)
+                try:
+                    out = teach_digit(g.bb, d.to_record(), label=d.label)
+                except Exception as exc:
+                    row["error"] = f"teaching: {exc}"
+                    continue
+                row["learned_label"] = out.get("label")
+                if out.get("label") != d.label:
+                    # the group labelled it otherwise (or not at all): tell it, as a person would
+                    if out.get("model"):
+                        g.cli("memory", "relabel", out["model"], d.label)
+                        row["relabelled"] = True
+                g.request("actuator.query", "page_clear")
+                while not sp.empty():
+                    sp.get_nowait()
+                rid = uuid.uuid4().hex[:10]
+                t0 = time.perf_counter()
+                g.inject("percept/text", TextCommand(text=f"write {WORDS[int(d.label)]}", request_id=rid))
+                first = None
+                resp = None
+                deadline = time.time() + 120
+                while time.time() < deadline and resp is None:
+                    if first is None:
+                        try:
+                            sp.get(timeout=0.001)
+                            first = time.perf_counter() - t0
+                        except queue.Empty:
+                            pass
+                    try:
+                        m = ev.get(timeout=0.005)
+                    except queue.Empty:
+                        continue
+                    if getattr(m.payload, "request_id", None) == rid and m.payload.name == "response":
+                        resp = m.payload.data
+                if resp is None:
+                    row["error"] = "no response within 120 s"
+                    continue
+                row["response"] = resp.get("text")
+                row["latency_s"] = first
+                if not resp.get("ok"):
+                    row["error"] = resp.get("text")
+                    continue
+                res = resp["results"][0]
+                ink = [np.asarray(s, float) for s in g.request("actuator.query", "ink").data["strokes"]]
+                path = teacher_path(d)
+                teacher = path.strokes_mm()
+                teacher = [np.asarray(s, float)[:, :2] for s in teacher]
+                m_ = ink_metrics(ink, teacher, _teacher_moves(path))
+                row.update(m_)
+                row["read"] = skill.read_ink(ink)[0]
+                # writing time of the digit (its planned pen-down span) against the demonstration's
+                digit = res.get("rehearsal", {})
+                row["tracking_rms_mm"] = res.get("tracking_rms_mm")
+                pd = path.pen_down
+                tt = path.t[pd]
+                row["demo_ink_s"] = float(tt[-1] - tt[0]) if len(tt) else float("nan")
+                row["written_ink_s"] = _ink_span(g, ink)
+                row["time_ratio"] = row["written_ink_s"] / row["demo_ink_s"] if row["demo_ink_s"] else float("nan")
+                if prog:
+                    prog.advance(task)
+        finally:
+            if prog:
+                prog.stop()
+    ok = [r for r in rows if "error" not in r]
+    lat = [r["latency_s"] * 1e3 for r in ok if r.get("latency_s") is not None]
+
+    def pct(v: list[float], q: float) -> float:
+        return float(np.percentile(v, q)) if v else float("nan")
+
+    rms = [r["rms_mm"] for r in ok]
+    agg = {
+        "rms_mm_median": pct(rms, 50), "rms_mm_p90": pct(rms, 90), "rms_mm_max": max(rms) if rms else float("nan"),
+        "rms_share_median": pct([r["rms_mm"] / r["height_mm"] for r in ok], 50),
+        "ink_between_strokes_mm_max": max((r["between_mm"] for r in ok), default=float("nan")),
+        "ink_between_strokes_mm_median": pct([r["between_mm"] for r in ok], 50),
+        "read_back": sum(r["read"] == r["label"] for r in ok) / max(len(ok), 1),
+        "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
+        "time_ratio_median": pct([r["time_ratio"] for r in ok], 50),
+        "time_ratio_range": [min((r["time_ratio"] for r in ok), default=float("nan")),
+                             max((r["time_ratio"] for r in ok), default=float("nan"))],
+        "n_written": len(ok),
+    }
+    return {"n": len(rows), "aggregate": agg, "rows": rows,
+            "goals": {"RMS <= 1.0 mm": agg["rms_mm_median"] <= 1.0,
+                      "ink between strokes <= 0.5 mm": agg["ink_between_strokes_mm_max"] <= 0.5,
+                      "read back >= 99 %": agg["read_back"] >= 0.99,
+                      "latency p50 <= 250 ms": agg["latency_ms_p50"] <= 250,
+                      "writing time within 10 %": abs(agg["time_ratio_median"] - 1) <= 0.1}}
+
+
+def _ink_span(g: Any, ink: list[np.ndarray]) -> float:
+    """Seconds from the first ink to the last: the actuator stamps each stroke's start; ink is at 100 Hz."""
+    st = g.request("actuator.query", "ink_times").data
+    starts, rate = st["starts"], st["rate_hz"]
+    if not starts:
+        return float("nan")
+    return float(starts[-1] + (len(ink[-1]) - 1) / rate - starts[0])
