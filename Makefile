@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml skills/writing/pyproject.toml tests/skill_echo/pyprojec
 	bash scripts/system-deps.sh
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]' -e skills/writing -e tests/skill_echo
+	$(PY) -m pip install --quiet -e '.[test,bench]' -e skills/writing -e tests/skill_echo
 	touch $(STAMP)
 
 demo: setup

@@ -183,10 +183,17 @@ class GroupHandle:
 
 @contextmanager
 def running_group(tmp_path: Path, *, agents: list[str] | None = None, overrides: dict[str, Any] | None = None,
-                  timeout: float = 60.0, env: dict[str, str] | None = None) -> Iterator[GroupHandle]:
-    """Launch ``isac up`` with a fresh config in ``tmp_path`` and wait until every agent is alive."""
-    data_dir = tmp_path / "isac-data"
-    cfg_path = write_config(tmp_path / "isac.toml", data_dir=data_dir, agents=agents, overrides=overrides)
+                  timeout: float = 60.0, env: dict[str, str] | None = None,
+                  data_dir: Path | None = None, port: int | None = None) -> Iterator[GroupHandle]:
+    """Launch ``isac up`` with a fresh config in ``tmp_path`` and wait until every agent is alive.
+
+    The group's data go to ``data_dir`` (default ``tmp_path / "isac-data"``), its config and log to
+    ``tmp_path``; it listens on ``port`` (default: a free one).
+    """
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    data_dir = data_dir if data_dir is not None else tmp_path / "isac-data"
+    cfg_path = write_config(tmp_path / "isac.toml", data_dir=data_dir, agents=agents, overrides=overrides,
+                            port=port)
     cfg = load_config(cfg_path)
     log_path = tmp_path / "group.log"
     logf = open(log_path, "wb")

@@ -112,9 +112,13 @@ class CentralExecutiveAgent(Agent):
                 self.publish_event("label_needed", {"episode": episode_id, "skill": skill.name,
                                                     "reason": str(exc)}, request_id=request_id)
                 continue
-            except Exception as exc:
+            except Exception as exc:  # a bug in the skill: report it, keep the episode, answer the teacher
                 self.bb.error("learning_crashed", f"skill {skill.name!r} on {episode_id}: {exc}\n"
                               f"{traceback.format_exc(limit=4)}", request_id=request_id)
+                self.publish_event("label_needed", {"episode": episode_id, "skill": skill.name,
+                                                    "reason": f"the skill failed: {exc}",
+                                                    "text": f"I could not learn from {episode_id}: {exc}"},
+                                   request_id=request_id)
                 continue
             dt = time.perf_counter() - t0
             arrays_out = dict(learned.arrays)

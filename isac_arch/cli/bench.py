@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any
+from pathlib import Path
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.table import Table
@@ -89,6 +90,38 @@ def bench_reactive_cmd(
         ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
     ]
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_)
+
+
+@bench_app.command("teaching")
+def bench_teaching_cmd(
+    json_: JsonOpt = False,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits")] = 30,
+    seed: Annotated[int, typer.Option()] = 0,
+) -> None:
+    """Teach N digits through the arm: teacher path vs FK of the recorded joints, contact, ink, real-time factor."""
+    from ..bench.registry import _teaching_rows
+    from isac_sim.bench import bench_teaching
+
+    r = bench_teaching(data, limit=limit, seed=seed)
+    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_)
+
+
+@bench_app.command("all")
+def bench_all_cmd(
+    json_: JsonOpt = False,
+    out: Annotated[Path, typer.Option(help="Directory for report.json, report.md and plots")] = Path("bench-out"),
+    only: Annotated[Optional[str], typer.Option(help="Comma-separated benchmark names")] = None,
+) -> None:
+    """Run every benchmark of the project and write one report (JSON, Markdown with the goals, plots)."""
+    from ..bench.report import run_all
+
+    names = only.split(",") if only else None
+    rep = run_all(out, names=names, progress=not json_)
+    if json_:
+        print_json(rep)
+    else:
+        console.print((out / "report.md").read_text(), highlight=False)
 
 
 def _register_skill_benchmarks() -> None:

@@ -46,6 +46,21 @@ app.command("teach")(teach_cmd)
 app.command("render")(render_cmd)
 app.command("reset")(reset_cmd)
 app.add_typer(page_app, name="page")
+
+
+def _register_skill_commands() -> None:
+    """CLI verbs that skills ship (entry-point group ``isac_arch.commands``, a typer command function),
+    e.g. the writing skill's ``isac demo``. A broken one is skipped with a log line."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="isac_arch.commands"):
+        try:
+            app.command(ep.name)(ep.load())
+        except Exception as exc:  # a broken skill must not take the CLI down
+            logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
+
+
+_register_skill_commands()
 app.command("skills")(skills_cmd)
 
 

@@ -116,3 +116,47 @@ def test_state_round_trip_is_bit_identical():
     back = SpatialIsomap.from_state(json.loads(json.dumps(params)), arrays)
     assert np.array_equal(back.embedding_, est.embedding_)
     assert back.n_neighbors_ == 30
+
+
+def _page_directions(theta: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Joint-space image of the page axes (6, 2) by least squares over a demonstration."""
+    Xc = theta - theta.mean(0)
+    return np.linalg.lstsq(xy - xy.mean(0), Xc, rcond=None)[0].T
+
+
+def test_reference_fixes_the_orientation_whatever_the_eigen_solver_chose():
+    # eigenvectors come with arbitrary signs: feeding a mirrored copy of the joint data (a sign
+    # flip of the MDS axes is what another solver could return) must give the same aligned model
+    label, t, theta, pen, xy = held_out_demos()[2]
+    X, P = theta[pen], xy[pen]
+    R = _page_directions(X, P)
+    for mode in ("axes", "rotation", "linear"):
+        est = SpatialIsomap(reference=R, align=mode).fit(X)
+        Y = est.embedding_
+        if mode != "linear":
+            A = est.alignment_
+            np.testing.assert_allclose(A @ A.T, np.eye(2), atol=1e-9)  # orthogonal: distances kept
+        # aligned axes point like the page axes: positive correlation of each axis with x / y
+        Yc, Pc = Y - Y.mean(0), P - P.mean(0)
+        corr = (Yc * Pc).sum(0) / np.sqrt((Yc ** 2).sum(0) * (Pc ** 2).sum(0))
+        assert corr.min() > (0.99 if mode != "axes" else 0.8), (mode, corr)
+    # linear alignment with the exact page directions recovers the pen path up to translation
+    Y = SpatialIsomap(reference=np.linalg.pinv(R).T, align="linear").fit_transform(X)
+    Pc = P - P.mean(0)
+    assert np.abs((Y - Y.mean(0)) - Pc).max() < 0.05 * np.ptp(P, 0).max()
+
+
+def test_reference_shape_is_checked_and_state_round_trips():
+    label, t, theta, pen, xy = held_out_demos()[3]
+    X = theta[pen]
+    with pytest.raises(ValueError, match=r"reference must be an array of shape \(n_joints"):
+        SpatialIsomap(reference=np.ones((5, 2))).fit(X)
+    with pytest.raises(ValueError, match="align"):
+        SpatialIsomap(reference=np.ones((6, 2)), align="best").fit(X)
+    R = _page_directions(X, xy[pen])
+    est = SpatialIsomap(reference=R, align="linear").fit(X)
+    params, arrays = est.to_state()
+    import json
+    back = SpatialIsomap.from_state(json.loads(json.dumps(params)), arrays)
+    assert np.array_equal(back.embedding_, est.embedding_) and back.align == "linear"
+    np.testing.assert_array_equal(back.reference, R)

@@ -126,10 +126,57 @@ def test_bad_input_raises_clear_value_error(templates, Y, pen, msg):
 
 
 def test_combined_recognition_fields(held_out):
-    rec = Recogniser()
+    rec = Recogniser(tess_gate=1.01)  # always consult Tesseract
     d = next(d for d in held_out if d.label == "7")
-    r = rec.recognise(*_model(d, k=5))
+    r = rec.recognise(*_model(d, k=0))
     assert r.best in "0123456789" and 0.0 <= r.confidence <= 1.0
     assert abs(r.proba.sum() - 1) < 1e-9 and r.proba.shape == (10,)
     assert len(r.template.orientation_label) == 8 and len(r.tesseract.readings) == 8
+    assert r.tesseract_consulted
     assert (r.label is None) == (r.confidence < rec.threshold_)
+
+
+def test_tesseract_is_consulted_only_below_the_gate(held_out):
+    sample = stratified_sample(held_out, 10, seed=4)
+    never = Recogniser(tess_gate=0.0)
+    gated = Recogniser()  # the gate fitted on calibration demonstrations
+    assert 0.0 < gated.tess_gate_ <= 1.0
+    for d in sample:
+        Y, pen = _model(d, k=0)
+        r = never.recognise(Y, pen)
+        assert not r.tesseract_consulted and r.tesseract is None and r.tesseract_label is None
+        # without Tesseract the combined probability is the template's
+        np.testing.assert_allclose(r.proba, r.template.proba)
+        g = gated.recognise(Y, pen)
+        assert g.tesseract_consulted == (g.template.confidence < gated.tess_gate_)
+        assert (g.tesseract is not None) == g.tesseract_consulted
+
+
+def test_orientation_prior_never_rules_an_orientation_out(templates):
+    bad = TemplateRecogniser.load(DEFAULT_TEMPLATES, orientation_prior=np.r_[1.0, np.zeros(7)])
+    Y = np.c_[np.linspace(0, 1, 30), np.sin(np.linspace(0, 3, 30))]
+    with pytest.raises(ValueError, match="orientation_prior"):
+        bad.recognise(Y, np.ones(30, bool))
+
+
+def test_arm_prior_favours_upright_but_still_reads_other_orientations(held_out):
+    # the shipped prior (measured through the arm) is peaked at the upright orientation; a model
+    # in another orientation must still be readable: on clean upright-vs-rotated held-out digits
+    # the prior gives upright models at least the uniform prior's accuracy, and rotated ones
+    # most of it (they need a clearer match to overcome the prior)
+    from isac_skill_writing.recognition import load_calibration
+    cal = load_calibration()
+    pi = cal["orientation_prior"]
+    assert pi.shape == (8,) and pi.min() > 0 and abs(pi.sum() - 1) < 1e-9 and pi.argmax() == 0
+    flat = TemplateRecogniser.load(DEFAULT_TEMPLATES, temperature=float(cal["temperature"]), mlp_weight=0.0)
+    arm = TemplateRecogniser.load(DEFAULT_TEMPLATES, orientation_prior=pi,
+                                  temperature=float(cal["temperature"]), mlp_weight=0.0)
+    sample = stratified_sample(held_out, 40, seed=5)
+    up_flat = up_arm = rot_arm = 0
+    for i, d in enumerate(sample):
+        Y, pen = _model(d, seed=i, k=0, strength=0.5)
+        up_flat += flat.recognise(Y, pen).label == d.label
+        up_arm += arm.recognise(Y, pen).label == d.label
+        rot_arm += arm.recognise(apply_d4(Y, 1 + i % 7), pen).label == d.label
+    assert up_arm >= up_flat, (up_arm, up_flat)
+    assert rot_arm >= 0.6 * len(sample), rot_arm

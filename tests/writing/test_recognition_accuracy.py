@@ -34,3 +34,35 @@ def test_template_accuracy_on_held_out_writers_above_floor():
         right += rec.recognise(Y, pen).label == d.label
     acc = right / len(sample)
     assert acc >= FLOOR, acc
+
+
+def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
+    # real teaching through the simulated arm (MuJoCo), held-out writers of the shipped subset:
+    # with the arm calibration's joint-space reference the knowledge model is upright (the
+    # orientation the templates match best is the identity) and the arm prior reads it
+    from isac_sim.digits import load_digits as sim_digits, teacher_path
+    from isac_sim.physics import HOME_Q, ArmPhysics
+    from isac_sim.teaching import teach
+
+    from isac_skill_writing.models import KnowledgeModel
+    from isac_skill_writing.recognition import Recogniser
+    from isac_skill_writing.skill import _embed_full
+
+    rec = Recogniser(use_tesseract=False)
+    cal = rec.calibration_
+    sample = sim_digits()[::5]  # 20 digits, 2 of each label
+    assert all(is_held_out(d.writer) for d in sample)
+    ph = ArmPhysics()
+    upright = right = 0
+    for d in sample:
+        ph.reset(HOME_Q)
+        ep = teach(ph, teacher_path(d))
+        q, c = ep.theta()[:, :6], ep.contact
+        km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+        Y = _embed_full(km.embedding01_, c)
+        r = rec.recognise(Y, c)
+        D = r.template.orientation_distances
+        upright += int(np.argmin(D[:, int(d.label)])) == 0
+        right += r.best == d.label
+    assert upright >= 17, upright
+    assert right >= 18, right

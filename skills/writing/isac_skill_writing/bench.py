@@ -56,7 +56,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     from isac_sim.physics import HOME_Q, ArmPhysics
     from isac_sim.teaching import UnreachablePathError, teach
 
-    from .skill import WritingSkill
+    from .skill import WritingSkill, _embed_full
 
     skill = WritingSkill({"use_tesseract": use_tesseract})
     template_writers = set(skill.recogniser.template_.template_writers)
@@ -87,9 +87,15 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
                 rows.append({"id": d.id, "label": d.label, "writer": d.writer, "error": str(exc)})
                 continue
             r = L.meta["recognised"]
+            tess_alone = (r["tesseract"] or {}).get("label")
+            if use_tesseract and not r.get("tesseract_consulted", r["tesseract"] is not None):
+                # the skill skipped Tesseract (templates confident): read it anyway, outside the
+                # timed labelling, so that "Tesseract alone" is measured on every digit
+                Y = _embed_full(np.asarray(L.arrays["km.embedding01_"]), np.asarray(L.arrays["contact"]))
+                tess_alone = skill.recogniser.tesseract_.recognise(Y, np.asarray(L.arrays["contact"])).label
             rows.append({"id": d.id, "writer": d.writer, "label": d.label, "combined": L.label,
                          "best": r["best"], "confidence": L.confidence, "template": r["template"]["label"],
-                         "tesseract": (r["tesseract"] or {}).get("label"),
+                         "tesseract": tess_alone, "tesseract_consulted": bool(r.get("tesseract_consulted")),
                          "learning_ms": L.meta["timings_ms"]["knowledge_ms"] + L.meta["timings_ms"]["motion_ms"],
                          "labelling_ms": L.meta["timings_ms"]["labelling_ms"], "n_samples": L.meta["n_samples"]})
             if prog:
@@ -111,6 +117,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "accuracy_template": sum(r["template"] == r["label"] for r in ok) / n,
         "accuracy_best_guess": sum(r["best"] == r["label"] for r in ok) / n,
         "unlabelled": sum(r["combined"] is None for r in ok) / n,
+        "tesseract_consulted": sum(r["tesseract_consulted"] for r in ok) / n,
         "median_learning_ms": statistics.median(r["learning_ms"] for r in ok) if ok else None,
         "median_labelling_ms": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
         "confusion": {"rows": labels, "cols": labels + ["unlabelled"], "counts": conf.tolist()},

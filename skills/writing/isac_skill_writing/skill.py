@@ -136,7 +136,11 @@ class WritingSkill(Skill):
     def learn(self, episode: Episode) -> Learned:
         q, t, contact = self.check_episode(episode)
         t0 = time.perf_counter()
-        km = KnowledgeModel.learn(q, pen_down=contact)  # eq. (1)-(4), the ink only
+        # eq. (1)-(4), the ink only; the arm calibration's joint-space reference fixes the embedding's
+        # orientation (MDS leaves it arbitrary) from the joint samples alone
+        cal = self.recogniser.calibration_
+        km = KnowledgeModel.learn(q, pen_down=contact, **({"reference": cal["reference"], "align": str(cal["align"])}
+                                                          if "reference" in cal else {}))
         t1 = time.perf_counter()
         mm = MotionModel.learn(t, q, **self.motion_kwargs)  # eq. (5), (7)-(26)
         t2 = time.perf_counter()
@@ -150,6 +154,7 @@ class WritingSkill(Skill):
         ev = rec.template
         recognised = {
             "label": rec.label, "best": rec.best, "confidence": rec.confidence,
+            "tesseract_consulted": rec.tesseract_consulted,
             "proba": [float(p) for p in rec.proba],
             "template": {"label": ev.label, "confidence": float(ev.confidence),
                          "orientation": int(ev.orientation), "per_orientation": list(ev.orientation_label),
@@ -168,6 +173,7 @@ class WritingSkill(Skill):
             "motion": _png(_latent_picture(mm.x)),
         }
         evidence = {"template_label": ev.label, "tesseract_label": rec.tesseract_label, "best": rec.best,
+                    "tesseract_consulted": rec.tesseract_consulted,
                     "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
                     "labelling_ms": timings["labelling_ms"]}
         return Learned(label=rec.label, confidence=float(rec.confidence), meta=meta.model_dump(), arrays=arrays,

@@ -6,7 +6,8 @@
 * :class:`Recogniser` - both combined, with a confidence threshold (None: ask a person).
 """
 
-from ._combined import Recognition, Recogniser, fit_threshold, tess_channel_from_counts
+from ._combined import (DEFAULT_CALIBRATION, Recognition, Recogniser, fit_threshold, load_calibration,
+                        tess_channel_from_counts)
 from ._data import D4, Digit, apply_d4, distort, is_held_out, load_digits, stratified_sample
 from ._features import N_POINTS, orient_features, path_features
 from ._ink import MIN_INK_POINTS, ink_strokes, normalise_strokes, render_knowledge
@@ -14,9 +15,9 @@ from ._template import DEFAULT_TEMPLATES, NotFittedError, TemplateEvidence, Temp
 from ._tesseract import TesseractReading, TesseractRecogniser, starts_at_edge
 
 __all__ = [
-    "D4", "DEFAULT_TEMPLATES", "Digit", "MIN_INK_POINTS", "N_POINTS", "NotFittedError",
+    "D4", "DEFAULT_CALIBRATION", "DEFAULT_TEMPLATES", "Digit", "MIN_INK_POINTS", "N_POINTS", "NotFittedError",
     "Recognition", "Recogniser", "TemplateEvidence", "TemplateRecogniser", "TesseractReading",
     "TesseractRecogniser", "apply_d4", "distort", "fit_threshold", "ink_strokes",
-    "is_held_out", "load_digits", "normalise_strokes", "orient_features", "path_features",
+    "is_held_out", "load_calibration", "load_digits", "normalise_strokes", "orient_features", "path_features",
     "render_knowledge", "starts_at_edge", "stratified_sample", "tess_channel_from_counts",
 ]

@@ -12,6 +12,15 @@ its measured reliability warrants, and a "no reading" is almost uninformative, s
 a weak vote: it can settle a near-tie between templates, it cannot overrule a clear match.
 Below ``threshold`` (fitted on validation writers so that about 1 % go unlabelled), the label
 is None: the skill stores the model unlabelled and asks a person.
+
+Through the arm (``calibration``, the default: ``data/arm_calibration.npz``, built by
+``python -m isac_skill_writing.recognition.calibrate_arm``) the knowledge model's orientation is
+not arbitrary: the template recogniser weighs the 8 orientations by the prior measured on
+calibration demonstrations, and temperature, MLP weight, Tesseract channel and threshold are
+those fitted on knowledge models made through the arm. Tesseract costs about a process start per
+model and is right less than half the time alone, so it is consulted only when the templates'
+confidence is below ``tess_gate`` (fitted on the same demonstrations);
+:attr:`Recognition.tesseract_consulted` says whether it was.
 """
 
 from __future__ import annotations
@@ -25,7 +34,22 @@ import numpy as np
 from ._tesseract import TesseractReading, TesseractRecogniser
 from ._template import DEFAULT_TEMPLATES, TemplateEvidence, TemplateRecogniser
 
-__all__ = ["Recognition", "Recogniser", "fit_threshold", "tess_channel_from_counts"]
+DEFAULT_CALIBRATION = Path(__file__).resolve().parent.parent / "data" / "arm_calibration.npz"
+_ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NUM_THREADS=1 python -m "
+            "isac_skill_writing.recognition.calibrate_arm --data /work/shared/data/unipen-1a-dev.jsonl.gz` "
+            "or pass calibration=None")
+
+__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_threshold", "load_calibration",
+           "tess_channel_from_counts"]
+
+
+def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
+    """The arm calibration arrays (``reference`` (6, 2), ``orientation_prior`` (8,), ...)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(_ERR_CAL.format(path=path))
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
 
 
 def tess_channel_from_counts(counts: np.ndarray, prior: float = 1.0) -> np.ndarray:
@@ -70,7 +94,9 @@ class Recognition:
     template : TemplateEvidence
         Per-orientation template evidence (labels, distances), class distances, proba.
     tesseract : TesseractReading or None
-        Per-orientation Tesseract readings and its vote (None if Tesseract was not used).
+        Per-orientation Tesseract readings and its vote (None if Tesseract was not consulted).
+    tesseract_consulted : bool
+        Whether Tesseract was run (False: the templates were confident enough, or it is off).
     seconds : float
         Wall time of this recognition.
     """
@@ -83,6 +109,7 @@ class Recognition:
     tesseract_label: str | None
     template: TemplateEvidence = field(repr=False)
     tesseract: TesseractReading | None = field(default=None, repr=False)
+    tesseract_consulted: bool = False
     seconds: float = 0.0
 
 
@@ -100,27 +127,51 @@ class Recogniser:
     tess_weight : float
         Exponent of the Tesseract channel (1: plain naive Bayes).
     threshold : float or None
-        Confidence below which the label is None; None: the one stored in the template file.
+        Confidence below which the label is None; None: the calibration's, else the template
+        file's.
+    calibration : str, Path or None
+        Arm calibration file (orientation prior, temperature, MLP weight, Tesseract channel and
+        gate, threshold, fitted on knowledge models made through the arm); None: the template
+        file's values and a uniform orientation prior (any orientation equally likely).
+        Applied only when ``templates`` is a path (a given recogniser is used as it is).
+    tess_gate : float or None
+        Tesseract is consulted only when the templates' confidence is below this; None: the
+        calibration's (1.0 without one: always, as the paper).
     """
 
     def __init__(self, templates: str | Path | TemplateRecogniser = DEFAULT_TEMPLATES, *,
                  tesseract: TesseractRecogniser | None = None, use_tesseract: bool = True,
-                 tess_weight: float = 1.0, threshold: float | None = None) -> None:
+                 tess_weight: float = 1.0, threshold: float | None = None,
+                 calibration: str | Path | None = DEFAULT_CALIBRATION,
+                 tess_gate: float | None = None) -> None:
         self.templates = templates
         self.tesseract = tesseract
         self.use_tesseract = use_tesseract
         self.tess_weight = tess_weight
         self.threshold = threshold
+        self.calibration = calibration
+        self.tess_gate = tess_gate
         self._setup()
 
     def _setup(self) -> None:
         t = self.templates
-        self.template_ = t if isinstance(t, TemplateRecogniser) else TemplateRecogniser.load(t)
-        meta = getattr(self.template_, "meta_", {})
+        cal = load_calibration(self.calibration) if self.calibration is not None else {}
+        self.calibration_ = cal
+        if isinstance(t, TemplateRecogniser):
+            self.template_ = t
+        elif cal:
+            self.template_ = TemplateRecogniser.load(
+                t, orientation_prior=np.asarray(cal["orientation_prior"], float),
+                temperature=float(cal["temperature"]), mlp_weight=float(cal["mlp_weight"]))
+        else:
+            self.template_ = TemplateRecogniser.load(t)
+        meta = {**getattr(self.template_, "meta_", {}), **cal}
         self.channel_ = np.asarray(meta["tess_channel"]) if "tess_channel" in meta else \
             tess_channel_from_counts(np.eye(10, 11) * 5 + 0.5)
         self.threshold_ = float(self.threshold if self.threshold is not None else
                                 meta.get("threshold", 0.5))
+        self.tess_gate_ = float(self.tess_gate if self.tess_gate is not None else
+                                cal.get("tess_gate", 1.0))
         self.tesseract_ = (self.tesseract or TesseractRecogniser()) if self.use_tesseract \
             else None
 
@@ -140,10 +191,11 @@ class Recogniser:
             label=best if conf >= self.threshold_ else None, confidence=conf, proba=p,
             best=best, template_label=ev.label,
             tesseract_label=None if tr is None else tr.label, template=ev, tesseract=tr,
+            tesseract_consulted=tr is not None,
             seconds=0.0 if t0 is None else time.perf_counter() - t0)
 
     def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> Recognition:
-        """Recognise one knowledge model.
+        """Recognise one knowledge model (Tesseract only if the templates are not confident).
 
         Parameters
         ----------
@@ -158,5 +210,6 @@ class Recogniser:
         """
         t0 = time.perf_counter()
         ev = self.template_.recognise(Y, pen_down)
-        tr = self.tesseract_.recognise(Y, pen_down) if self.tesseract_ is not None else None
+        consult = self.tesseract_ is not None and ev.confidence < self.tess_gate_
+        tr = self.tesseract_.recognise(Y, pen_down) if consult else None
         return self.combine(ev, tr, t0)

@@ -49,7 +49,7 @@ from .build_templates import is_validation_writer
 
 __all__ = ["DEFAULT_CALIBRATION", "calibrate", "main"]
 
-DEFAULT_CALIBRATION = Path(__file__).resolve().parent.parent / "data" / "arm_calibration.npz"
+from ._combined import DEFAULT_CALIBRATION
 
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:

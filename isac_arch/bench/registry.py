@@ -1,0 +1,122 @@
+"""Every benchmark of the project, for ``isac bench all``: the core's and those skills register.
+
+A benchmark is a :class:`Benchmark`: a name, a title, ``run(**defaults) -> dict`` (JSON-able) and
+``rows(result) -> [(figure, value, goal), ...]`` for the human table. Skills register theirs under the
+entry-point group ``isac_arch.benchmark_specs`` (a :class:`Benchmark` object or a list of them).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import Any, Callable
+
+__all__ = ["Benchmark", "core_benchmarks", "all_benchmarks"]
+
+log = logging.getLogger("isac.bench")
+
+
+@dataclass
+class Benchmark:
+    name: str
+    title: str
+    run: Callable[..., dict[str, Any]]
+    rows: Callable[[dict[str, Any]], list[tuple[str, str, str]]]
+    defaults: dict[str, Any] = field(default_factory=dict)
+    issue: str = ""
+
+
+def _blackboard_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    for mode in ("raw", "layer"):
+        m = r[mode]
+        rows += [
+            (f"{mode}: round trip p50", f"{m['rtt_p50_ms']:.3f} ms", ""),
+            (f"{mode}: round trip p99", f"{m['rtt_p99_ms']:.3f} ms", "< 2 ms" if mode == "layer" else ""),
+            (f"{mode}: throughput", f"{m['throughput_msg_s']:,.0f} msg/s", "≥ 20,000" if mode == "layer" else ""),
+        ]
+    rows.append(("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5"))
+    return rows
+
+
+def _reactive_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    L, S = r["latency_ms"], r["latency_control_steps"]
+    return [
+        ("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)", ""),
+        ("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms"),
+        ("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)", ""),
+        ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
+    ]
+
+
+def _ltm_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    for mode in ("agent", "direct"):
+        m = r[mode]
+        for op in ("write", "read"):
+            rows.append((f"{mode}: {op}s", f"{m[op]['per_s']:,.0f} /s", ""))
+            rows.append((f"{mode}: {op} p50 / p95", f"{m[op]['ms_p50']:.2f} / {m[op]['ms_p95']:.2f} ms", ""))
+        rows.append((f"{mode}: bit-identical", str(m["bit_identical"]), "True"))
+    return rows
+
+
+def _teaching_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    a = r["aggregate"]
+    return [
+        ("digits taught", f"{a['n_digits']}", ""),
+        ("teacher path vs FK of recorded joints (pen down), mean RMS", f"{a['rms_fk_mm']:.3f} mm "
+         f"(worst {a['worst_rms_fk_mm']:.3f})", "≤ 0.5 mm"),
+        ("recorded contact agrees with the teacher's pen", f"{a['contact_agreement']:.2%} "
+         f"(worst {a['worst_contact_agreement']:.2%})", "≥ 99 %"),
+        ("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})", "≤ 0.5 mm"),
+        ("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20"),
+    ]
+
+
+def _run_ltm(**kw: Any) -> dict[str, Any]:
+    from .ltm import bench_ltm
+
+    return bench_ltm(**kw)
+
+
+def _run_teaching(**kw: Any) -> dict[str, Any]:
+    from isac_sim.bench import bench_teaching
+
+    return bench_teaching(**kw)
+
+
+def _run_blackboard(**kw: Any) -> dict[str, Any]:
+    from .blackboard import bench_blackboard
+
+    return bench_blackboard(**kw)
+
+
+def _run_reactive(**kw: Any) -> dict[str, Any]:
+    from .reactive import bench_reactive
+
+    return bench_reactive(**kw)
+
+
+def core_benchmarks() -> list[Benchmark]:
+    return [
+        Benchmark("blackboard", "Blackboard layer vs raw Zenoh (across processes, loopback)", _run_blackboard,
+                  _blackboard_rows, {"n": 3000, "flood": 50_000}, issue="#2"),
+        Benchmark("reactive", "Reactive loop: over-limit percept to the arm's stop", _run_reactive, _reactive_rows,
+                  {"rounds": 50}, issue="#3"),
+        Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
+        Benchmark("teaching", "Kinesthetic teaching through the simulated arm", _run_teaching, _teaching_rows,
+                  {"limit": 30}, issue="#4"),
+    ]
+
+
+def all_benchmarks() -> list[Benchmark]:
+    out = core_benchmarks()
+    for ep in entry_points(group="isac_arch.benchmark_specs"):
+        try:
+            obj = ep.load()
+        except Exception as exc:
+            log.error("benchmark spec %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
+            continue
+        out.extend(obj if isinstance(obj, (list, tuple)) else [obj])
+    return out

@@ -1,0 +1,75 @@
+"""The writing skill's benchmarks for ``isac bench all`` (entry points ``isac_arch.benchmark_specs``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from isac_arch.bench.registry import Benchmark
+
+__all__ = ["BENCHMARKS"]
+
+
+def _labelling(**kw: Any) -> dict[str, Any]:
+    from .bench import bench_labelling
+
+    return bench_labelling(**kw)
+
+
+def _labelling_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    return [
+        ("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)", ""),
+        ("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %"),
+        ("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}", ""),
+        ("template recogniser alone", f"{r['accuracy_template']:.1%}", ""),
+        ("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %"),
+        ("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms"),
+        ("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms"),
+    ]
+
+
+def _learning(**kw: Any) -> dict[str, Any]:
+    from .models.bench import bench_learning
+
+    r = bench_learning(**kw)
+    return {str(k): v for k, v in r.items()}
+
+
+def _learning_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    rows = []
+    for n in sorted(int(k) for k in r if k.isdigit()):
+        x = r[str(n)]
+        rows.append((f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms", "≤ 100 ms" if n <= 300 else ""))
+        rows.append((f"N = {n}: speed-up over scikit-learn (Isomap / GP)",
+                     f"{x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x", "≥ 2x" if n == 300 else ""))
+    return rows
+
+
+def _writing(**kw: Any) -> dict[str, Any]:
+    from .bench_writing import bench_writing
+
+    return bench_writing(**kw)
+
+
+def _writing_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+    a = r["aggregate"]
+    return [
+        ("digits commanded / written", f"{r['n']} / {a['n_written']}", ""),
+        ("ink vs teacher RMS (median, p90)", f"{a['rms_mm_median']:.2f} mm, {a['rms_mm_p90']:.2f} mm "
+         f"({a['rms_share_median']:.1%} of height)", "≤ 1.0 mm"),
+        ("ink between strokes (max, median per digit)",
+         f"{a['ink_between_strokes_mm_max']:.1f} mm, {a['ink_between_strokes_mm_median']:.1f} mm", "≤ 0.5 mm"),
+        ("read back as commanded", f"{a['read_back']:.1%}", "≥ 99 %"),
+        ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
+         "p50 ≤ 250 ms"),
+        ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),
+    ]
+
+
+BENCHMARKS = [
+    Benchmark("learning", "Learning stages against N, beside scikit-learn", _learning, _learning_rows,
+              {"Ns": (100, 300, 1000, 3000)}, issue="#5"),
+    Benchmark("labelling", "Labelling demonstrations through the arm (unseen writers)", _labelling, _labelling_rows,
+              {"limit": 100, "progress": False}, issue="#5"),
+    Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
+              {"limit": 20, "progress": False}, issue="#6"),
+]

@@ -1,0 +1,161 @@
+"""``isac demo``: the paper's experiment end to end, on embedded defaults.
+
+Launches the process group (Zenoh router inside it, long-term memory in ``./isac-data/``), teaches one
+demonstration of each digit 0–9 through the simulated arm (digits of writers the templates never saw; the
+robot is not told what they are), learns and labels each, prints what it found, then takes the commands
+"Write six", "Write ten" and "Write four and two" and writes them, saves the page and the figures, and
+shuts the group down.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+__all__ = ["demo_cmd", "run_demo"]
+
+COMMANDS = ("Write six", "Write ten", "Write four and two")
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return True
+        except OSError:
+            return False
+
+
+def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", port: int = 7447,
+             console: Any = None) -> dict[str, Any]:
+    from rich.console import Console
+    from rich.table import Table
+
+    from isac_arch.cli.arm import teach_digit
+    from isac_arch.memory.client import LtmClient
+    from isac_arch.testing import running_group
+    from isac_sim.digits import load_digits
+
+    from .figures import paper_figures
+    from .recognition import TemplateRecogniser
+
+    con = console or Console()
+    t_start = time.perf_counter()
+    data_dir = Path(data_dir).resolve()
+    fig_dir = data_dir / "figures"
+    template_writers = TemplateRecogniser.load().template_writers
+    digits = [d for d in load_digits() if d.writer not in template_writers]
+    rng = random.Random(seed)
+    chosen = {}
+    for lab in "0123456789":
+        cands = [d for d in digits if d.label == lab]
+        chosen[lab] = cands[0] if seed is None else rng.choice(cands)
+    if not _port_free(port):
+        from isac_arch.bench.blackboard import free_port
+
+        con.print(f"[yellow]port {port} is taken (another group?): using a free port[/]")
+        port = free_port()
+    result: dict[str, Any] = {"taught": [], "commands": [], "figures": {}}
+    with con.status("starting the process group (router, 10 agents)...") as status:
+        with running_group(data_dir / "demo-run", data_dir=data_dir, port=port,
+                           overrides={"agents.actuator.params.pacing": pacing}) as g:
+            ps = g.ps()
+            con.print(f"group up: {len(ps['agents'])} agents alive, router on {ps['router'][0]}, "
+                      f"memory in {data_dir / 'ltm.sqlite'}")
+            for i, (lab, d) in enumerate(chosen.items()):
+                status.update(f"teaching digit {i + 1}/10 (writer {d.writer}) ...")
+                # the teacher does not say what it writes: the robot must find out
+                out = teach_digit(g.bb, d.to_record(), label=None)
+                ev = out.get("evidence") or {}
+                result["taught"].append({
+                    "taught": lab, "digit": d.id, "writer": d.writer, "episode": out.get("episode"),
+                    "model": out.get("model"), "found": out.get("label"), "confidence": out.get("confidence"),
+                    "tesseract": ev.get("tesseract_label"), "template": ev.get("template_label"),
+                    "learning_ms": ev.get("learning_ms"), "labelling_ms": ev.get("labelling_ms"),
+                    "n_samples": out.get("n_samples"), "result": out.get("result")})
+            t = Table(title="Learning stage: one demonstration of each digit, labelled by the robot")
+            for c in ("taught", "label found", "confidence", "Tesseract alone", "templates alone",
+                      "learning", "labelling", "samples"):
+                t.add_column(c, justify="right")
+            for r in result["taught"]:
+                ok = r["found"] == r["taught"]
+                t.add_row(r["taught"], ("[green]" if ok else "[red]") + str(r["found"] if r["found"] is not None
+                                                                             else "unlabelled"),
+                          f"{r['confidence']:.2f}" if r["confidence"] is not None else "-",
+                          str(r["tesseract"]), str(r["template"]),
+                          f"{r['learning_ms']:.0f} ms" if r["learning_ms"] else "-",
+                          f"{r['labelling_ms']:.0f} ms" if r["labelling_ms"] else "-", str(r["n_samples"]))
+            con.print(t)
+            wrong = [r for r in result["taught"] if r["found"] != r["taught"]]
+            for r in wrong:
+                # as a person would: the teacher corrects the label, so the commands below can be served
+                if r["model"]:
+                    g.cli("memory", "relabel", r["model"], r["taught"])
+                    con.print(f"[yellow]the robot read the {r['taught']} as {r['found']!r}: the teacher "
+                              f"relabelled {r['model']} (`isac memory relabel`)[/]")
+            g.request("actuator.query", "page_clear")
+            for cmd in COMMANDS:
+                status.update(f"{cmd!r}: planning, rehearsing, writing ...")
+                t0 = time.perf_counter()
+                r = g.cli("say", cmd, "--json", check=False, timeout=180)
+                try:
+                    resp = json.loads(r.stdout)["payload"]
+                    data = resp.get("data") or {}
+                    text = data.get("text") or resp.get("message")
+                    ok = bool(data.get("ok")) and r.returncode == 0
+                except (ValueError, KeyError):
+                    text, ok = (r.stdout + r.stderr).strip()[-300:], False
+                result["commands"].append({"command": cmd, "ok": ok, "answer": text,
+                                           "seconds": time.perf_counter() - t0})
+                con.print(f"[bold]{cmd}[/] -> {'[green]' if ok else '[red]'}{text}[/] "
+                          f"({time.perf_counter() - t0:.1f} s)", highlight=False)
+            status.update("figures ...")
+            page = g.request("actuator.query", "page_save", {"path": str(fig_dir / "fig17_page.png"),
+                                                             "region_mm": [10, 100, 200, 200]}).data
+            result["figures"]["fig17_page"] = page["path"]
+            g.request("actuator.query", "page_export", {"path": str(data_dir / "page.jsonl")})
+            render = g.request("actuator.query", "render", {"path": str(fig_dir / "arm_at_paper.png")}, timeout=60)
+            if render.ok:
+                result["figures"]["arm_at_paper"] = render.data["path"]
+            ltm = LtmClient(g.bb)
+            models = []
+            for r_ in result["taught"]:
+                if r_["model"]:
+                    info, arrays = ltm.get(r_["model"])
+                    models.append({"taught": r_["taught"], "info": info, "arrays": arrays})
+            st = g.request("actuator.query", "state").data
+            for k, v in paper_figures(models, st["page"], fig_dir).items():
+                result["figures"][k] = str(v)
+    result["seconds"] = time.perf_counter() - t_start
+    result["all_labelled_correctly"] = not wrong
+    result["all_commands_written"] = all(c["ok"] for c in result["commands"])
+    con.print("figures:")
+    for k, v in result["figures"].items():
+        con.print(f"  {k}: {v}", highlight=False)
+    verdict = result["all_labelled_correctly"] and result["all_commands_written"]
+    con.print(("[green]" if verdict else "[red]") + f"demo finished in {result['seconds']:.0f} s: "
+              f"{sum(r['found'] == r['taught'] for r in result['taught'])}/10 digits labelled correctly, "
+              f"{sum(c['ok'] for c in result['commands'])}/{len(COMMANDS)} commands written[/]")
+    (data_dir / "demo.json").write_text(json.dumps(result, indent=2, default=str))
+    return result
+
+
+def demo_cmd(
+    data_dir: Annotated[Path, typer.Option(help="Where memory, pages and figures go")] = Path("isac-data"),
+    seed: Annotated[Optional[int], typer.Option(help="Pick other digits of the shipped subset")] = None,
+    pacing: Annotated[str, typer.Option(help="fast (as fast as the loop goes) or realtime")] = "fast",
+    json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON at the end")] = False,
+) -> None:
+    """The paper's experiment: teach 0-9 through the arm, learn and label them, write 'six', 'ten', 'four and two'."""
+    r = run_demo(data_dir, seed=seed, pacing=pacing)
+    if json_:
+        sys.stdout.write(json.dumps(r, indent=2, default=str) + "\n")
+    if not (r["all_labelled_correctly"] and r["all_commands_written"]):
+        raise typer.Exit(1)

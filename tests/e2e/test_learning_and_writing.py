@@ -1,0 +1,114 @@
+"""The paper's experiment through a running group: teach, learn and label, then command and write."""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isac_arch.memory.client import LtmClient
+from isac_sim.digits import load_digits, teacher_path
+
+pytestmark = pytest.mark.slow
+FAST = {"agents.actuator.params.pacing": "fast"}
+
+
+def _first(label: str):
+    return next(d for d in load_digits() if d.label == label)
+
+
+def _teach(g, label: str) -> dict:
+    d = _first(label)
+    r = g.cli("teach", label, "--sample", d.id, "--json")
+    return json.loads(r.stdout)
+
+
+def test_teaching_stores_the_episode_and_a_labelled_behaviour_model(group_factory, tmp_path):
+    with group_factory(overrides=FAST) as g:
+        out = _teach(g, "3")
+        ltm = LtmClient(g.bb)
+        ep, ep_arrays = ltm.get(out["episode"])
+        theta = ep_arrays["theta"]
+        assert ep["memory"] == "episodic" and ep["kind"] == "demonstration"
+        assert theta.ndim == 2 and theta.shape[1] == 7 and theta.shape[0] >= 50
+        assert np.all(np.diff(theta[:, 6]) > 0) and abs(np.diff(theta[:, 6]).mean() - 0.01) < 1e-6  # 100 Hz
+        assert ep_arrays["contact"].dtype == bool and ep_arrays["contact"].shape == (len(theta),)
+        # learning was not told the label: the teacher's word is kept apart, the model found it
+        assert out["result"] == "model_learned" and out["label"] == "3"
+        m1, a1 = ltm.get(out["model"])
+        m2, a2 = ltm.get(out["model"])
+        assert m1["memory"] == "procedural" and m1["label"] == "3" and m1["parent"] == out["episode"]
+        assert set(a1) == set(a2) and all(a1[k].tobytes() == a2[k].tobytes() for k in a1)
+        from isac_skill_writing.skill import WritingSkill
+        from isac_arch.skills import StoredModel
+
+        mm = WritingSkill.motion_model(StoredModel(m1["id"], m1["label"], m1["meta"], a1))
+        t = a1["t"]
+        assert np.abs(mm.reconstruct(t) - theta[:, :6]).max() < 0.05  # the motion model reproduces the joints
+        sem = ltm.list(memory="semantic", label="3")
+        assert sem and sem[0]["meta"]["model"] == out["model"]
+        # a picture of the knowledge model comes out with the export
+        g.cli("memory", "export", out["model"], "--out", str(tmp_path / "m3"))
+        pngs = list(tmp_path.glob("m3*knowledge*.png"))
+        assert pngs and pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
+    from isac_skill_writing.bench_writing import _dense, _nn
+
+    with group_factory(overrides=FAST) as g:
+        d = _first("7")
+        g.cli("teach", "7", "--sample", d.id)
+        f = tmp_path / "page.jsonl"
+        g.cli("page", "export", str(f))
+        (rec,) = load_digits(f)
+        ink = rec.strokes_mm()
+        teacher = [s[:, :2] for s in teacher_path(d).strokes_mm()]
+        A, B = _dense(ink), _dense(teacher)
+        rms = float(np.sqrt(0.5 * (np.mean(_nn(A, B) ** 2) + np.mean(_nn(B, A) ** 2))))
+        assert rms <= 0.5, f"ink vs teacher RMS {rms:.3f} mm"
+        assert rec.rate_hz == 100.0
+
+
+def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(group_factory, tmp_path):
+    from isac_skill_writing.skill import WritingSkill
+
+    with group_factory(overrides=FAST) as g:
+        for lab in "1042":
+            out = _teach(g, lab)
+            if out.get("label") != lab:  # the recogniser is measured elsewhere: here a person corrects it
+                g.cli("memory", "relabel", out["model"], lab)
+        g.cli("page", "clear")
+        setpoints = g.listen("cmd/actuator")
+        r = g.cli("say", "ISAC, write seven please", check=False)
+        assert r.returncode == 1 and "no behaviour model for 'seven'" in r.stdout + r.stderr
+        r = g.cli("say", "write fourty", check=False)
+        assert r.returncode == 1 and "don't know the word 'fourty'" in r.stdout + r.stderr
+        time.sleep(0.3)
+        assert setpoints.empty(), "an unknown word must not move the arm"
+        assert g.request("actuator.query", "ink").data["strokes"] == []
+        r = g.cli("say", "Write ten.", check=False)
+        assert r.returncode == 0, r.stdout + r.stderr
+        r = g.cli("say", "write four and two", check=False)
+        assert r.returncode == 0, r.stdout + r.stderr
+        f = tmp_path / "page.jsonl"
+        g.cli("page", "export", str(f))
+        (rec,) = load_digits(f)
+        strokes = rec.strokes_mm()
+        # four digits, left to right: group the strokes by the gaps along x
+        xs = sorted((float(s[:, 0].mean()), i) for i, s in enumerate(strokes))
+        groups: list[list[int]] = []
+        for x, i in xs:
+            s = strokes[i]
+            if groups and s[:, 0].min() < max(strokes[j][:, 0].max() for j in groups[-1]) + 2.0:
+                groups[-1].append(i)
+            else:
+                groups.append([i])
+        skill = WritingSkill({"use_tesseract": False})
+        read = "".join(skill.read_ink([strokes[i] for i in sorted(grp)])[0] or "?" for grp in groups)
+        assert read == "1042", f"the page reads {read!r}"
+        assert g.request("actuator.query", "state").data["estopped"] is None

@@ -1,0 +1,80 @@
+"""The reactive loop, driven through Zenoh percepts: an over-limit contact stops the arm, which holds still."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from isac_arch.messages import Control, ForceState, Setpoint
+
+pytestmark = pytest.mark.slow
+
+
+def test_over_limit_contact_percept_stops_the_arm_until_reset(group_factory):
+    with group_factory(agents=["actuator"]) as g:
+        st = g.request("actuator.query", "state").data
+        estop = g.listen("event/estop")
+        errors = g.listen("error/actuator")
+        g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True,
+                                             contact_force=3.0, t_sim=0.0))  # under the limit: nothing
+        time.sleep(0.3)
+        assert g.request("actuator.query", "state").data["estopped"] is None
+        g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True,
+                                             contact_force=40.0, t_sim=0.0))
+        m = g.bb.wait_for(lambda m: m.payload.name == "estop", 5, inbox=estop)
+        assert "contact force 40.00 N above the limit 15.00 N" in m.payload.data["reason"]
+        # within one control step of its receipt (the latency includes the transport; see `isac bench reactive`)
+        assert m.payload.data["steps_since_percept"] == 0
+        q_stop = np.asarray(m.payload.data["q"])
+        # setpoints are refused while stopped, and the arm holds the angles it had
+        g.inject("cmd/actuator", Setpoint(q=(q_stop + 0.2).tolist()))
+        err = g.bb.wait_for(lambda m: m.payload.code == "estopped", 5, inbox=errors)
+        assert "reset" in err.payload.message
+        time.sleep(0.3)
+        q_now = np.asarray(g.request("actuator.query", "state").data["q"])
+        assert np.abs(q_now - q_stop).max() < 1e-6
+        # reset: setpoints move the arm again
+        g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
+        g.wait_until(lambda: g.request("actuator.query", "state").data["estopped"] is None, 5, "reset")
+        target = q_stop.copy()
+        target[3] += 0.05
+        for _ in range(50):
+            g.inject("cmd/actuator", Setpoint(q=target.tolist()))
+            time.sleep(0.01)
+        g.wait_until(lambda: abs(g.request("actuator.query", "state").data["q"][3] - target[3]) < 5e-3, 5,
+                     "the elbow reaching its setpoint")
+        del st
+
+
+def test_joint_near_its_limit_stops_the_arm_and_out_of_range_setpoints_are_clamped(group_factory):
+    with group_factory(agents=["actuator"]) as g:
+        st = g.request("actuator.query", "state").data
+        lim = np.asarray(st["joint_limits"])
+        estop = g.listen("event/estop")
+        errors = g.listen("error/actuator")
+        q = np.asarray(st["q"])
+        # walk the elbow slowly (no shock on the wrist sensor) to beyond its upper limit
+        for target in np.linspace(q[3], lim[3, 1] + 0.3, 150):
+            q[3] = target
+            g.inject("cmd/actuator", Setpoint(q=q.tolist()))
+            time.sleep(0.01)
+        clamp = g.bb.wait_for(lambda m: m.payload.code == "setpoint_clamped", 5, inbox=errors)
+        assert "joints [3]" in clamp.payload.message
+        m = g.bb.wait_for(lambda m: m.payload.name == "estop", 10, inbox=estop)
+        assert "joint 3" in m.payload.data["reason"] and "of its limits" in m.payload.data["reason"]
+        q_after = np.asarray(g.request("actuator.query", "state").data["q"])
+        assert q_after[3] <= lim[3, 1]
+
+
+def test_nan_setpoint_is_refused_with_an_error_and_the_actuator_lives_on(group_factory):
+    with group_factory(agents=["actuator"]) as g:
+        errors = g.listen("error/**")
+        pid = g.agent("actuator")["pid"]
+        raw = (b'{"kind":"setpoint","v":1,"source":"x","robot":"' + g.cfg.robot.encode() +
+               b'","t":1.0,"seq":0,"payload":{"q":[NaN,0,0,0,0,0]}}')
+        g.inject_raw("cmd/actuator", raw)
+        m = g.bb.wait_for(lambda m: m.payload.code == "bad_message", 5, inbox=errors)
+        assert "finite" in m.payload.message
+        assert g.agent("actuator")["pid"] == pid and g.agent("actuator")["alive"]
