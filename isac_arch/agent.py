@@ -117,7 +117,8 @@ class Agent:
 
 
 def declared_keys(cls: type[Agent]) -> dict[str, list[str]]:
-    return {"reads": list(cls.reads), "writes": list(cls.writes), "serves": list(cls.serves)}
+    # every agent also reads its own cmd/control/<name> (the framework subscribes it)
+    return {"reads": [*cls.reads, "cmd.control"], "writes": list(cls.writes), "serves": list(cls.serves)}
 
 
 def load_agent_class(module: str) -> type[Agent]:

@@ -152,7 +152,9 @@ class ActuatorAgent(Agent):
         elif ctl.command == "home":
             from isac_sim.physics import HOME_Q
 
+            t_keep = self.physics.time
             self.physics.reset(HOME_Q)
+            self.physics.data.time = t_keep  # the simulation clock runs on
             self.physics.position_mode()
             self.target = self.physics.qpos
             self.target_qd = self.target_tau = None
@@ -274,7 +276,10 @@ class ActuatorAgent(Agent):
             return Reply(ok=False, error=str(exc))
         from isac_sim.physics import HOME_Q
 
+        t_keep = self.physics.time
         self.physics.reset(HOME_Q)  # the teacher starts from the home pose (the reachability check assumes it)
+        # the simulation clock runs on: percepts, ink and plans are stamped with it
+        self.physics.data.time = t_keep
         t_teach0 = self.physics.time
         self.publish_event("teach_started", {"id": teach_id, "label": label, "digit": digit.id,
                                              "writer": digit.writer, "t_sim": self.physics.time},

@@ -61,7 +61,7 @@ class Task:
 class CentralExecutiveAgent(Agent):
     role = "central executive: learning and planning, with LTM and internal rehearsal"
     reads = ("event",)
-    writes = ("event", "error", "wms.query")
+    writes = ("event", "error", "ltm.query", "wms.query", "actuator.query", "rehearsal.query", "routine.query")
     serves = ("executive.query", "skills.query")
 
     def setup(self) -> None:
@@ -85,6 +85,8 @@ class CentralExecutiveAgent(Agent):
                 self._next_task()
         elif p.name == "execution_done" and self.current is not None and p.request_id == self._exec_id():
             self._execution_done(p.data)
+        elif p.name == "label_changed" and p.data.get("kind") == "behaviour_model" and p.data.get("label"):
+            self._label_changed(p.data)
 
     # -- learning stage ------------------------------------------------------------------------------------
     def learn(self, episode_id: str, *, request_id: str | None = None) -> list[str]:
@@ -147,6 +149,22 @@ class CentralExecutiveAgent(Agent):
                     "text": f"I learned a movement ({mid}) but could not tell what it means: "
                             f"`isac memory relabel {mid} LABEL` teaches me"}, request_id=request_id)
         return ids
+
+    def _label_changed(self, d: dict[str, Any]) -> None:
+        """A person relabelled a behaviour model: its episode and the semantic memory follow."""
+        try:
+            info, _ = self.ltm.get(d["id"], arrays=False)
+            if info.get("parent"):
+                self.ltm.relabel(info["parent"], d["label"])
+            self.ltm.put("semantic", "label", meta={"model": d["id"], "confidence": 1.0, "skill": d.get("skill"),
+                                                    "source": "person", "old_label": d.get("old_label")},
+                         label=d["label"], skill=d.get("skill"), parent=d["id"])
+            self.publish_event("model_learned", {"model": d["id"], "episode": info.get("parent"),
+                                                 "label": d["label"], "confidence": 1.0, "skill": d.get("skill"),
+                                                 "source": "person"})
+        except LtmError as exc:
+            self.bb.error("relabel_incomplete", f"relabelled {d['id']} but could not update its episode or "
+                          f"semantic memory: {exc}")
 
     # -- generation stage ----------------------------------------------------------------------------------
     def _exec_id(self) -> str:
@@ -244,17 +262,23 @@ class CentralExecutiveAgent(Agent):
         task.results.append({"words": goal.words, "plan_s": t_plan, "rehearsal": verdict.data,
                              "models": [m.id for m in task.models], "timing": timing,
                              "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")})
+        # the routine loop runs well-defined tasks from working memory: the plan goes there first
+        in_wms = False
         try:
-            self.bb.request(self.bb.key("wms.query"), "put",
-                            {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
-                             "value": {"goal": goal.words, "request_id": task.request_id}},
-                            arrays=plan_arrays(plan), timeout=5.0)
+            w = self.bb.request(self.bb.key("wms.query"), "put",
+                                {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
+                                 "value": {"goal": goal.words, "request_id": task.request_id}},
+                                arrays=plan_arrays(plan), timeout=5.0)
+            in_wms = bool(w.ok)
         except QueryFailed:
-            pass  # working memory is an aid to inspection here; the routine loop gets the plan directly
+            pass
+        if not in_wms:
+            self.bb.error("wms_unavailable", "working memory did not take the plan: handing it to the routine "
+                          "loop directly", request_id=task.request_id)
         try:
             ack = self.bb.request(self.bb.key("routine.query"), "execute",
-                                  {"id": self._exec_id(), "q0": state.data["q"]},
-                                  arrays=plan_arrays(plan), timeout=10.0)
+                                  {"id": self._exec_id(), "q0": state.data["q"], "wms_key": "plan"},
+                                  arrays=None if in_wms else plan_arrays(plan), timeout=10.0)
         except QueryFailed as exc:
             self._fail(task, "execution_failed", f"the routine loop did not take '{goal.words}': {exc}")
             return
@@ -273,8 +297,9 @@ class CentralExecutiveAgent(Agent):
         outcome_arrays: dict[str, np.ndarray] = {}
         if data.get("ok"):
             try:
+                # the ink this execution left: strokes begun between its first and last control step
                 st = self.bb.request(self.bb.key("actuator.query"), "ink",
-                                     {"since": data.get("ink_from", 0)}, timeout=10.0)
+                                     {"t_from": data.get("t_sim_from"), "t_to": data.get("t_sim_to")}, timeout=10.0)
                 strokes = [np.asarray(s, float) for s in st.data["strokes"]]
                 reh = Rehearsal(t=np.zeros(0), q=np.zeros((0, 6)), tip=np.zeros((0, 3)), contact=np.zeros(0, bool),
                                 ink=strokes, problems=[])
@@ -283,10 +308,12 @@ class CentralExecutiveAgent(Agent):
                 res["recognised_ok"] = verdict.ok
                 for i, s in enumerate(strokes):
                     outcome_arrays[f"ink_{i}"] = s
-                page = self.cfg.data_path("pages", f"page-{int(time.time())}.png")
-                sv = self.bb.request(self.bb.key("actuator.query"), "page_save", {"path": str(page)}, timeout=10.0)
-                if sv.ok:
-                    res["page"] = str(page)
+                if np.asarray(task.plan.pen_down).any():  # the page changed: keep a picture of it
+                    page = self.cfg.data_path("pages", f"page-{time.strftime('%Y%m%d-%H%M%S')}.png")
+                    sv = self.bb.request(self.bb.key("actuator.query"), "page_save", {"path": str(page)},
+                                         timeout=10.0)
+                    if sv.ok:
+                        res["page"] = sv.data["path"]
             except (QueryFailed, KeyError) as exc:
                 res["assessment_error"] = str(exc)
         try:

@@ -87,7 +87,7 @@ def teach_cmd(
     sample: Annotated[Optional[str], typer.Option(help="Digit id in the file")] = None,
     file: Annotated[Optional[Path], typer.Option(help="A file in the shared digit format (.jsonl[.gz])")] = None,
     size: Annotated[float, typer.Option(help="Digit height on the page, mm")] = 40.0,
-    at: Annotated[Optional[str], typer.Option(help="Where on the page, 'X,Y' mm (default: the band's start)")] = None,
+    at: Annotated[Optional[str], typer.Option(help="Centre of the digit on the page, 'X,Y' mm (default: 105,150, the writing band's centre)")] = None,
     seed: Annotated[Optional[int], typer.Option(help="Pick a random digit of that label with this seed")] = None,
     config: ConfigOpt = None,
     json_: JsonOpt = False,

@@ -77,10 +77,12 @@ def up(
     connect: Annotated[Optional[str], typer.Option(help="Join an existing Zenoh network (tcp/HOST:PORT) "
                                                         "instead of starting a router")] = None,
     host: Annotated[Optional[str], typer.Option(help="Start only the agents whose `host` is this name")] = None,
-    timeout: Annotated[float, typer.Option(help="With --detach: seconds to wait for every agent")] = 30.0,
+    timeout: Annotated[Optional[float], typer.Option(
+        help="With --detach: seconds to wait for every agent (default: supervisor.start_timeout_s)")] = None,
 ) -> None:
     """Start the group: a Zenoh router inside it, and every configured agent as a supervised process."""
     cfg = get_config(config)
+    timeout = cfg.supervisor.start_timeout_s if timeout is None else timeout
     from ..supervisor import Group, pidfile_path
 
     pidfile = pidfile_path(cfg)
@@ -105,7 +107,8 @@ def up(
         proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True)
         deadline = time.time() + timeout
         status = None
-        with connected(cfg, connect=[connect] if connect else None) as bb:
+        with connected(cfg, connect=[connect] if connect else (cfg.zenoh.connect if cfg.zenoh.mode == "connect"
+                                                               else None)) as bb:
             while time.time() < deadline:
                 if proc.poll() is not None:
                     fail(f"the group exited with {proc.returncode} while starting; see {log_dir / 'group.log'}")
@@ -125,7 +128,10 @@ def up(
             _print_ps(status)
         return
     _log_setup(cfg)
-    group = Group(cfg, connect=[connect] if connect else None, host=host)
+    eps = [connect] if connect else (cfg.zenoh.connect if cfg.zenoh.mode == "connect" else None)
+    if cfg.zenoh.mode == "connect" and not eps:
+        fail("zenoh.mode is 'connect' but zenoh.connect names no endpoint: give one, or --connect tcp/HOST:PORT", 2)
+    group = Group(cfg, connect=eps, host=host)
     group.run(pidfile=pidfile)
 
 

@@ -25,7 +25,7 @@ __all__ = ["RoutineLoopAgent"]
 class RoutineLoopAgent(Agent):
     role = "routine loop: tracks a planned trajectory from working memory at the control rate"
     reads = ("sensor.joint_state", "event")
-    writes = ("cmd.actuator", "event", "error")
+    writes = ("cmd.actuator", "event", "error", "wms.query")
     serves = ("routine.query",)
 
     def setup(self) -> None:
@@ -42,6 +42,13 @@ class RoutineLoopAgent(Agent):
     def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         if self.tracker is not None:
             return Reply(ok=False, error=f"busy executing {self.exec_id}: abort it first")
+        if "t" not in arrays and args.get("wms_key"):
+            # the task is in working memory: take the planned trajectory from there
+            r = self.bb.request(self.bb.key("wms.query"), "get", {"key": args["wms_key"], "arrays": True},
+                                timeout=5.0)
+            if not r.ok:
+                return Reply(ok=False, error=f"working memory has no task {args['wms_key']!r}: {r.error}")
+            arrays = {k: v.to_numpy() for k, v in r.arrays.items()}
         try:
             q0 = np.asarray(args["q0"], float) if args.get("q0") is not None else None
             self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg, q0=q0,
