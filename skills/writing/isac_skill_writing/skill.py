@@ -66,6 +66,43 @@ def _latent_picture(x: np.ndarray, size: int = 160) -> np.ndarray:
     return img
 
 
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    e = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(e == 1), np.flatnonzero(e == -1)))
+
+
+def _clean_pen(pen: np.ndarray, *, max_gap: int = 2, min_run: int = 3) -> np.ndarray:
+    """The pen state of a demonstration, as a writer means it: a contact lost for a sample or two inside a
+    stroke (a bounce of the tablet-speed pen) is closed, a touch of fewer than ``min_run`` samples dropped."""
+    pen = np.asarray(pen, bool).copy()
+    for a, b in _runs(~pen):
+        if a > 0 and b < len(pen) and b - a <= max_gap:
+            pen[a:b] = True
+    for a, b in _runs(pen):
+        if b - a < min_run:
+            pen[a:b] = False
+    return pen
+
+
+def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0) -> np.ndarray:
+    """Bring the pen down to ``z_down`` (and up from it) over ``k`` samples, so it lands without bouncing."""
+    z = z.copy()
+
+    def smooth(n: int) -> np.ndarray:  # minimum jerk from 0 to 1: arrives (and leaves) with no speed
+        s = np.linspace(0.0, 1.0, n)
+        return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+    for a, b in _runs(pen):
+        i0 = max(0, a - k)
+        if a > i0:
+            z[i0:a] = z_down + (z[i0] - z_down) * (1.0 - smooth(a - i0 + 1))[:-1]
+        i1 = min(len(z) - 1, b - 1 + k)
+        if i1 > b - 1:
+            z[b:i1 + 1] = z_down + (z[i1] - z_down) * smooth(i1 - b + 2)[1:]
+        z[a:b] = z_down
+    return z
+
+
 def _embed_full(Y_ink: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Place the ink embedding at its samples' indices; pen-up samples get interpolated (never drawn)."""
     n = len(contact)
@@ -96,10 +133,13 @@ class WritingSkill(Skill):
         self.use_tesseract = bool(c.get("use_tesseract", True))
         self.threshold = c.get("threshold")
         self._recogniser: Recogniser | None = None
+        self._kin: Any = None
         self.plan_hz = float(c.get("plan_hz", 100.0))
         self.lift_mm = float(c.get("lift_mm", 10.0))
         self.press_mm = float(c.get("press_mm", 0.1))
-        self.press_n = float(c.get("press_n", 1.5))
+        self.press_n = float(c.get("press_n", 2.5))
+        self.landing_s = float(c.get("landing_s", 0.08))
+        self.press_lead_s = float(c.get("press_lead_s", 0.02))
         self.gap_mm = float(c.get("gap_mm", 8.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
 
@@ -199,13 +239,15 @@ class WritingSkill(Skill):
         t_demo = np.asarray(model.arrays["t"], float)
         t = np.arange(t_demo[0], t_demo[-1] + 1e-9, 1.0 / self.plan_hz)
         theta = mm.reconstruct(t)  # eq. (19)-(21), (28)
-        pm = kin.build_model()
-        pd = pm.createData()
+        if self._kin is None:  # the constant model, built once; one scratch data per skill instance
+            pm = kin.build_model()
+            self._kin = (pm, pm.createData())
+        pm, pd = self._kin
         world = np.array([kin.pen_tip_position(pm, pd, q) for q in theta])  # eq. (29)
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
         xyz = (world - o) @ R * 1000.0
         contact = np.asarray(model.arrays["contact"], bool)
-        pen = np.interp(t, t_demo, contact.astype(float)) > 0.5
+        pen = _clean_pen(np.interp(t, t_demo, contact.astype(float)) > 0.5)
         return t, theta, xyz, pen
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
@@ -250,10 +292,12 @@ class WritingSkill(Skill):
             tg, Y = dmp.generate(start=start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
             pen_g = np.interp(tg / duration * (t[-1] - t[0]), t - t[0], pen.astype(float)) > 0.5
             Y = Y.copy()
-            # the ink must touch: press on pen-down samples; pen-up samples stay clear of the paper
-            Y[pen_g, 2] = -self.press_mm
-            # pen-up samples keep the demonstration's own lift and descent, but never dip into the paper
-            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 0.3)
+            pen_g = _clean_pen(pen_g)
+            # pen-up samples keep the demonstration's own lift, clear of the paper, and land softly; the ink
+            # must touch: pen-down samples press (with the force below)
+            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 0.5)
+            Y[:, 2] = _soft_landing(Y[:, 2], pen_g, max(1, int(round(self.landing_s * self.plan_hz))),
+                                    z_down=-self.press_mm)
             # travel to the digit's start, pen lifted
             tr_t, tr_xyz = self._travel(p_now, Y[0], t_now)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
@@ -287,7 +331,13 @@ class WritingSkill(Skill):
         pen_all = np.concatenate(segs_pen)
         # press on the paper while the pen is down, as the teacher did: a force into the page (its -z axis),
         # ramped over a few samples so the pen lands and leaves softly
-        ramp = np.convolve(pen_all.astype(float), np.ones(3) / 3, mode="same")
+        # the force starts a little before touch-down (``press_lead_s``) so the pen is already pressed when it
+        # lands and does not bounce off the paper
+        lead = max(0, int(round(self.press_lead_s * self.plan_hz)))
+        early = pen_all.copy()
+        for a, b in _runs(pen_all):
+            early[max(0, a - lead):a] = True
+        ramp = np.convolve(early.astype(float), np.ones(3) / 3, mode="same")
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
         return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
