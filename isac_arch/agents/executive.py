@@ -264,11 +264,14 @@ class CentralExecutiveAgent(Agent):
                              "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")})
         # the routine loop runs well-defined tasks from working memory: the plan goes there first
         in_wms = False
+        task_arrays = plan_arrays(plan)
+        if "q_solved" in r.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
+            task_arrays["q_solved"] = r.arrays["q_solved"].to_numpy()
         try:
             w = self.bb.request(self.bb.key("wms.query"), "put",
                                 {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
                                  "value": {"goal": goal.words, "request_id": task.request_id}},
-                                arrays=plan_arrays(plan), timeout=5.0)
+                                arrays=task_arrays, timeout=5.0)
             in_wms = bool(w.ok)
         except QueryFailed:
             pass
@@ -278,7 +281,7 @@ class CentralExecutiveAgent(Agent):
         try:
             ack = self.bb.request(self.bb.key("routine.query"), "execute",
                                   {"id": self._exec_id(), "q0": state.data["q"], "wms_key": "plan"},
-                                  arrays=None if in_wms else plan_arrays(plan), timeout=10.0)
+                                  arrays=None if in_wms else task_arrays, timeout=10.0)
         except QueryFailed as exc:
             self._fail(task, "execution_failed", f"the routine loop did not take '{goal.words}': {exc}")
             return

@@ -97,7 +97,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
         "ink": [s.tolist() for s in ink.strokes],
         "tracking_rms_mm": tr.rms_error_mm(),
         "arrays": {"t": np.asarray(t_log), "q": np.asarray(q_log), "tip": np.asarray(tip_log),
-                   "contact": np.asarray(c_log, bool)},
+                   "contact": np.asarray(c_log, bool), "q_solved": tr.q_d},
     }
 
 

@@ -52,7 +52,7 @@ class RoutineLoopAgent(Agent):
         try:
             q0 = np.asarray(args["q0"], float) if args.get("q0") is not None else None
             self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg, q0=q0,
-                                   force=arrays.get("force"))
+                                   force=arrays.get("force"), q_solved=arrays.get("q_solved"))
         except (KeyError, ValueError) as exc:
             return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, 6))")
         self.exec_id = str(args.get("id", ""))

@@ -69,6 +69,9 @@ class Tracker:
     config: TrackerConfig = field(default_factory=TrackerConfig)
     q0: NDArray[np.float64] | None = None
     force: NDArray[np.float64] | None = None  # (M, 3) N, world: force the tip should exert on the surface
+    #: the joint reference along the tip path, if already solved for this plan from this q0 (the rehearsal
+    #: solves it; the routine loop then reuses it instead of solving again)
+    q_solved: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         self.model = kin.build_model()
@@ -83,7 +86,10 @@ class Tracker:
             raise ValueError("plan times must increase")
         self.has_tip = bool(np.isfinite(self.tip).all())
         self.errors: list[float] = []
-        self.q_d = self._solve_reference() if self.has_tip else self.q_ref.copy()
+        if self.q_solved is not None and np.shape(self.q_solved) == self.q_ref.shape and np.isfinite(self.q_solved).all():
+            self.q_d = np.asarray(self.q_solved, float)
+        else:
+            self.q_d = self._solve_reference() if self.has_tip else self.q_ref.copy()
         self.qd_d = np.gradient(self.q_d, self.t, axis=0)
         self.qdd_d = np.gradient(self.qd_d, self.t, axis=0)
         self.b = np.asarray(self.config.joint_damping, float)

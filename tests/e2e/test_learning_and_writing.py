@@ -99,8 +99,10 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         g.cli("page", "export", str(f))
         (rec,) = load_digits(f)
         strokes = rec.strokes_mm()
-        # four digits, left to right: group the strokes by the gaps along x
-        xs = sorted((float(s[:, 0].mean()), i) for i, s in enumerate(strokes))
+        # four digits, left to right: group the strokes by the gaps along x; a speck (a stroke of one or
+        # two ink samples, where the pen bounced) joins the digit it lies in
+        big = [i for i, s in enumerate(strokes) if len(s) >= 3]
+        xs = sorted((float(strokes[i][:, 0].min()), i) for i in big)
         groups: list[list[int]] = []
         for x, i in xs:
             s = strokes[i]
@@ -108,6 +110,10 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
                 groups[-1].append(i)
             else:
                 groups.append([i])
+        for i, s in enumerate(strokes):
+            if len(s) < 3:
+                centre = [np.mean([strokes[j][:, 0].mean() for j in grp]) for grp in groups]
+                groups[int(np.argmin([abs(float(s[:, 0].mean()) - c) for c in centre]))].append(i)
         skill = WritingSkill({"use_tesseract": False})
         read = "".join(skill.read_ink([strokes[i] for i in sorted(grp)])[0] or "?" for grp in groups)
         assert read == "1042", f"the page reads {read!r}"

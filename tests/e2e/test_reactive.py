@@ -78,3 +78,16 @@ def test_nan_setpoint_is_refused_with_an_error_and_the_actuator_lives_on(group_f
         m = g.bb.wait_for(lambda m: m.payload.code == "bad_message", 5, inbox=errors)
         assert "finite" in m.payload.message
         assert g.agent("actuator")["pid"] == pid and g.agent("actuator")["alive"]
+
+
+def test_a_teaching_path_out_of_reach_is_refused_before_anything_moves(group_factory):
+    with group_factory(agents=["actuator", "encoder", "ltm"], overrides={"agents.actuator.params.pacing": "fast"}) as g:
+        started = g.listen("event/teach_started")
+        q_before = np.asarray(g.request("actuator.query", "state").data["q"])
+        r = g.cli("teach", "3", "--at", "400,600", check=False)
+        assert r.returncode == 1 and "reach" in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+        time.sleep(0.3)
+        assert started.empty()
+        q_after = np.asarray(g.request("actuator.query", "state").data["q"])
+        assert np.abs(q_after - q_before).max() < 1e-3
+        assert g.request("ltm.query", "count", {"memory": "episodic"}).data["count"] == 0

@@ -201,7 +201,8 @@ def writing_cmd(
         ("ink vs teacher RMS (median)", f"{a['rms_mm_median']:.2f} mm ({a['rms_share_median']:.1%} of height)", "≤ 1.0 mm"),
         ("ink vs teacher RMS (p90)", f"{a['rms_mm_p90']:.2f} mm", ""),
         ("ink between strokes (max per digit)", f"{a['ink_between_strokes_mm_max']:.2f} mm", "≤ 0.5 mm"),
-        ("read back as commanded", f"{a['read_back']:.1%}", "≥ 99 %"),
+        ("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
+         f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %"),
         ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms", "p50 ≤ 250 ms"),
         ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),
     ]

@@ -188,7 +188,10 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "rms_share_median": pct([r["rms_mm"] / r["height_mm"] for r in ok], 50),
         "ink_between_strokes_mm_max": max((r["between_mm"] for r in ok), default=float("nan")),
         "ink_between_strokes_mm_median": pct([r["between_mm"] for r in ok], 50),
-        "read_back": sum(r["read"] == r["label"] for r in ok) / max(len(ok), 1),
+        # every commanded digit counts: one the rehearsal refused (nothing written) is not read back
+        "read_back": sum(r.get("read") == r["label"] for r in rows) / max(len(rows), 1),
+        "read_back_of_written": sum(r["read"] == r["label"] for r in ok) / max(len(ok), 1),
+        "refused_by_rehearsal": sum("rehearsal" in str(r.get("error", "")) for r in rows),
         "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
         "time_ratio_median": pct([r["time_ratio"] for r in ok], 50),
         "time_ratio_range": [min((r["time_ratio"] for r in ok), default=float("nan")),

@@ -139,6 +139,7 @@ class WritingSkill(Skill):
         self.press_mm = float(c.get("press_mm", 0.1))
         self.press_n = float(c.get("press_n", 2.5))
         self.landing_s = float(c.get("landing_s", 0.08))
+        self.margin_s = float(c.get("margin_s", 0.15))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
         self.gap_mm = float(c.get("gap_mm", 8.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
@@ -298,13 +299,20 @@ class WritingSkill(Skill):
             Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 0.5)
             Y[:, 2] = _soft_landing(Y[:, 2], pen_g, max(1, int(round(self.landing_s * self.plan_hz))),
                                     z_down=-self.press_mm)
+            # the demonstration's own approach and retreat (the teacher bringing the pen in from the home
+            # pose) are not part of the digit: keep ``margin_s`` of them, the travel below does the rest
+            ink_idx = np.flatnonzero(pen_g)
+            m = int(round(self.margin_s * self.plan_hz))
+            i0, i1 = max(0, ink_idx[0] - m), min(len(tg), ink_idx[-1] + m + 1)
+            tg, Y, pen_g = tg[i0:i1] - tg[i0], Y[i0:i1], pen_g[i0:i1]
+            tq = (tg + (i0 / self.plan_hz)) / duration * (t[-1] - t[0])  # demonstration time of each sample
             # travel to the digit's start, pen lifted
             tr_t, tr_xyz = self._travel(p_now, Y[0], t_now)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
             segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
             t_now = tr_t[-1] + 1.0 / self.plan_hz if len(tr_t) else t_now
             segs_t.append(t_now + tg); segs_xyz.append(Y); segs_pen.append(pen_g)
-            q_demo = np.array([np.interp(tg / duration * (t[-1] - t[0]), t - t[0], theta[:, j])
+            q_demo = np.array([np.interp(tq, t - t[0], theta[:, j])
                                for j in range(6)]).T
             segs_q.append(q_demo)
             q_ref = q_demo[-1]
