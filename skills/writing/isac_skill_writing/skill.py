@@ -84,19 +84,29 @@ def _clean_pen(pen: np.ndarray, *, max_gap: int = 2, min_run: int = 3) -> np.nda
     return pen
 
 
-def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0) -> np.ndarray:
-    """Bring the pen down to ``z_down`` (and up from it) over ``k`` samples, so it lands without bouncing."""
-    z = z.copy()
+def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0, lift_min: float = 1.0,
+                  k_lift: int = 2) -> np.ndarray:
+    """The pen's height around each stroke: down to ``z_down`` (and up from it) over at most ``k`` samples
+    with no speed at the paper, so it lands without bouncing; between strokes it rises at least
+    ``lift_min`` mm, so no ink is drawn from one stroke to the next."""
+    z = np.maximum(np.asarray(z, float), lift_min).copy()
 
     def smooth(n: int) -> np.ndarray:  # minimum jerk from 0 to 1: arrives (and leaves) with no speed
         s = np.linspace(0.0, 1.0, n)
         return 10 * s**3 - 15 * s**4 + 6 * s**5
 
-    for a, b in _runs(pen):
-        i0 = max(0, a - k)
+    runs = _runs(pen)
+    ups = _runs(~pen)
+    gap = {b: b - a for a, b in ups}  # pen-up run ending where a stroke begins: its length
+    gap_after = {a: b - a for a, b in ups}
+    for a, b in runs:
+        ka = min(k, max(1, gap.get(a, k * 3) // 3))
+        i0 = max(0, a - ka)
         if a > i0:
             z[i0:a] = z_down + (z[i0] - z_down) * (1.0 - smooth(a - i0 + 1))[:-1]
-        i1 = min(len(z) - 1, b - 1 + k)
+        # lift-off is quick: a slow one would drag a tail of ink towards the next stroke
+        kb = min(k_lift, max(1, gap_after.get(b, k_lift * 3) // 3))
+        i1 = min(len(z) - 1, b - 1 + kb)
         if i1 > b - 1:
             z[b:i1 + 1] = z_down + (z[i1] - z_down) * smooth(i1 - b + 2)[1:]
         z[a:b] = z_down
@@ -140,6 +150,8 @@ class WritingSkill(Skill):
         self.press_n = float(c.get("press_n", 2.5))
         self.landing_s = float(c.get("landing_s", 0.08))
         self.margin_s = float(c.get("margin_s", 0.15))
+        self.lift_min_mm = float(c.get("lift_min_mm", 1.5))
+        self.lift_s = float(c.get("lift_s", 0.08))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
         self.gap_mm = float(c.get("gap_mm", 8.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
@@ -296,9 +308,9 @@ class WritingSkill(Skill):
             pen_g = _clean_pen(pen_g)
             # pen-up samples keep the demonstration's own lift, clear of the paper, and land softly; the ink
             # must touch: pen-down samples press (with the force below)
-            Y[~pen_g, 2] = np.maximum(Y[~pen_g, 2], 0.5)
             Y[:, 2] = _soft_landing(Y[:, 2], pen_g, max(1, int(round(self.landing_s * self.plan_hz))),
-                                    z_down=-self.press_mm)
+                                    z_down=-self.press_mm, lift_min=self.lift_min_mm,
+                                    k_lift=max(1, int(round(self.lift_s * self.plan_hz))))
             # the demonstration's own approach and retreat (the teacher bringing the pen in from the home
             # pose) are not part of the digit: keep ``margin_s`` of them, the travel below does the rest
             ink_idx = np.flatnonzero(pen_g)
@@ -342,10 +354,11 @@ class WritingSkill(Skill):
         # the force starts a little before touch-down (``press_lead_s``) so the pen is already pressed when it
         # lands and does not bounce off the paper
         lead = max(0, int(round(self.press_lead_s * self.plan_hz)))
-        early = pen_all.copy()
+        ramp = np.zeros(len(pen_all))
         for a, b in _runs(pen_all):
-            early[max(0, a - lead):a] = True
-        ramp = np.convolve(early.astype(float), np.ones(3) / 3, mode="same")
+            i0 = max(0, a - lead)
+            ramp[i0:a + 1] = np.linspace(0.0, 1.0, a - i0 + 2)[1:]
+            ramp[a:b] = 1.0  # and none once the pen is to lift: it leaves the paper at once
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
         return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
