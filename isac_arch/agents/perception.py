@@ -37,14 +37,15 @@ class EncoderAgent(Agent):
         p = msg.payload
         if isinstance(p, ForceState):
             self.last_force = p
+            if self.recording is not None:
+                self.recording["force_at"][round(p.t_sim, 6)] = (bool(p.contact), float(p.contact_force))
             return
         if isinstance(p, JointState):
             self._sample(p)
             return
         if isinstance(p, Event):
             if p.name == "teach_started":
-                self.recording = {"info": dict(p.data), "rows": [], "contact": [], "force": [],
-                                  "request_id": p.request_id}
+                self.recording = {"info": dict(p.data), "raw": [], "force_at": {}, "request_id": p.request_id}
                 self.next_t = None  # sample on the demonstration's own clock from its first sample
             elif p.name == "teach_finished" and self.recording is not None:
                 rec, self.recording = self.recording, None
@@ -53,6 +54,9 @@ class EncoderAgent(Agent):
 
     def _sample(self, js: JointState) -> None:
         t = js.t_sim
+        if self.recording is not None:
+            # a demonstration keeps every encoder reading; it is sampled on its own clock when it ends
+            self.recording["raw"].append([*js.q, t])
         if self.next_t is None:
             self.next_t = t
         if t + 1e-9 < self.next_t:
@@ -64,20 +68,30 @@ class EncoderAgent(Agent):
         f = self.last_force
         if f is not None:
             self.bb.publish(self.bb.key("percept.force"), f)
-        if self.recording is not None:
-            self.recording["rows"].append([*js.q, t])
-            self.recording["contact"].append(bool(f.contact) if f is not None else False)
-            self.recording["force"].append(float(f.contact_force) if f is not None else 0.0)
 
     def _store(self, rec: dict[str, Any], done: dict[str, Any]) -> None:
-        theta = np.asarray(rec["rows"], dtype=float).reshape(-1, 7)
-        contact = np.asarray(rec["contact"], dtype=bool)
-        force = np.asarray(rec["force"], dtype=float)
+        raw = np.asarray(rec["raw"], dtype=float).reshape(-1, 7)
         t0, t1 = done.get("t_sim_from"), done.get("t_sim_to")
-        if t0 is not None:  # keep the demonstration itself, not the teacher's unrecorded approach
-            keep = (theta[:, 6] >= t0 - 1e-9) & (theta[:, 6] <= (t1 if t1 is not None else np.inf) + 1e-9)
-            theta, contact, force = theta[keep], contact[keep], force[keep]
+        if t0 is None and len(raw):
+            t0 = float(raw[0, 6])
+        t1 = float(raw[-1, 6]) if t1 is None and len(raw) else t1
+        # the encoder samples the demonstration at sample_hz on its own clock, from its first moment (not
+        # the teacher's unrecorded approach): the same demonstration always gives the same samples
+        if len(raw) and t0 is not None:
+            grid = np.arange(float(t0), float(t1) + 1e-9, 1.0 / self.sample_hz)
+            idx = np.searchsorted(raw[:, 6], grid - 1e-7)
+            ok = idx < len(raw)
+            idx, grid = idx[ok], grid[ok]
+            near = np.abs(raw[idx, 6] - grid) < 0.5 / self.sample_hz
+            theta = raw[idx[near]]
+        else:
+            theta = raw[:0]
+        fa = rec["force_at"]
+        cf = [fa.get(round(float(t), 6), (False, 0.0)) for t in theta[:, 6]]
+        contact = np.asarray([c for c, _ in cf], dtype=bool)
+        force = np.asarray([f for _, f in cf], dtype=float)
         if len(theta):
+            theta = theta.copy()
             theta[:, 6] -= theta[0, 6]  # time from the start of the demonstration
         info = rec["info"]
         meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": info.get("id"),

@@ -85,7 +85,8 @@ def paper_figures(models: list[dict[str, Any]], page: dict[str, Any], out_dir: P
     k_tiles, m_tiles, b_tiles = [], [], []
     for m in models:
         info, arrays = m["info"], m["arrays"]
-        cap = f"taught {m['taught']} -> {info['label'] if info['label'] is not None else '?'}"
+        found = m.get("found", info["label"])
+        cap = f"taught {m['taught']} -> {found if found is not None else '?'}"
         k_tiles.append((decode_png(arrays["png_knowledge"]), cap))
         m_tiles.append((decode_png(arrays["png_motion"]), f"motion model {m['taught']}"))
         sm = StoredModel(info["id"], info["label"], info["meta"],

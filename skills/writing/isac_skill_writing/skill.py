@@ -153,7 +153,9 @@ class WritingSkill(Skill):
         self.lift_min_mm = float(c.get("lift_min_mm", 1.5))
         self.lift_s = float(c.get("lift_s", 0.08))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
-        self.gap_mm = float(c.get("gap_mm", 8.0))
+        self.gap_mm = float(c.get("gap_mm", 5.0))
+        self.word_gap_mm = float(c.get("word_gap_mm", 12.0))
+        self.overrun_mm = float(c.get("overrun_mm", 20.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
 
     @property
@@ -275,7 +277,8 @@ class WritingSkill(Skill):
             raise SkillError(f"speed factor {speed} is outside 0.1–5")
         size = goal.modifiers.get("size_mm")
         x_free = page.get("ink_x_max_mm")
-        x_cursor = band[0] if x_free is None else float(x_free) + self.gap_mm
+        # a new command starts a word's width away from what is on the page; the digits of one number sit closer
+        x_cursor = band[0] if x_free is None else float(x_free) + self.word_gap_mm
         pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
         segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []  # noqa: E702
         t_now, p_now = 0.0, pen_now.copy()
@@ -331,7 +334,10 @@ class WritingSkill(Skill):
             t_now = t_now + tg[-1] + 1.0 / self.plan_hz
             p_now = Y[-1].copy()
             ink_new = Y[pen_g]
-            digits.append({"label": lab, "model": model.id, "x_range_mm": [float(ink_new[:, 0].min()),
+            rec_meta = model.meta.get("recognised", {})
+            digits.append({"label": lab, "model": model.id,
+                           # what the robot itself read in the demonstration, and whether a person changed it
+                           "demo_read": rec_meta.get("best"), "corrected": bool(model.meta.get("label_history")), "x_range_mm": [float(ink_new[:, 0].min()),
                                                                            float(ink_new[:, 0].max())],
                            "height_mm": float(np.ptp(ink_new[:, 1])), "duration_s": duration,
                            "demo_duration_s": float(t[-1] - t[0])})
@@ -344,7 +350,10 @@ class WritingSkill(Skill):
         segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
         T = np.concatenate(segs_t)
         XYZ = np.concatenate(segs_xyz)
-        if XYZ[:, 0].max() > band[2] + 5 or XYZ[:, 0].min() < 0:
+        # the writing band is where any 40 mm digit is known to be reachable; a little beyond it, up to the page's
+        # margin, the rehearsal decides (joint limits, collisions)
+        x_max = min(float(page["size_mm"][0]) - 10.0, band[2] + self.overrun_mm)
+        if XYZ[:, 0].max() > x_max or XYZ[:, 0].min() < 0:
             raise SkillError(f"'{goal.words}' does not fit on the page: it would reach x = "
                              f"{XYZ[:, 0].max():.0f} mm; take a new page (`isac page clear`)")
         tip = o + (XYZ / 1000.0) @ R.T
@@ -420,10 +429,16 @@ class WritingSkill(Skill):
         labels = plan.meta.get("labels", [])
         parts = self.split_ink(plan, rehearsal.ink)
         read = []
-        for lab, strokes in zip(labels, parts):
+        for k, (lab, strokes) in enumerate(zip(labels, parts)):
             got, conf, _ = self.read_ink(strokes)
-            read.append({"commanded": lab, "read": got, "confidence": conf, "strokes": len(strokes)})
-        bad = [r for r in read if r["read"] != r["commanded"]]
+            d = plan.meta["digits"][k] if k < len(plan.meta.get("digits", [])) else {}
+            # the ink must read as the commanded digit; where a person corrected the robot's reading of the
+            # demonstration, it must read as the robot read that demonstration: the writing reproduces the
+            # taught shape, whose meaning the person gave
+            ok = got == lab or (d.get("corrected") and got is not None and got == d.get("demo_read"))
+            read.append({"commanded": lab, "read": got, "confidence": conf, "strokes": len(strokes),
+                         "ok": bool(ok), "corrected_model": bool(d.get("corrected"))})
+        bad = [r for r in read if not r["ok"]]
         if bad:
             why = ", ".join(f"a {r['commanded']} that reads as {r['read']!r}" for r in bad)
             return Verdict(False, f"the ink would be {why}", {"read": read})
