@@ -75,19 +75,24 @@ class ActuatorAgent(Agent):
         self.ink.update(ph)
         if len(self.ink._strokes) > n_before:
             self.stroke_t.append(ph.time)
-        q = ph.qpos
-        touching, fn = ph.pen_contact()
-        wrench = ph.wrist_wrench()
+        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=True)
         if self.estopped is None:
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
                                   wrist_force=wrench[:3])
             if reason:
                 self.estop(reason, source="sensors")
-        self.bb.publish(self.bb.key("sensor.joint_state"), JointState(q=q.tolist(), t_sim=ph.time,
-                                                                      qd=ph.qvel.tolist()))
+
+    def publish_sensors(self, ph: Any, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
+        """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
+        q = ph.qpos
+        touching, fn = ph.pen_contact()
+        wrench = ph.wrist_wrench()
+        self.bb.publish(self.bb.key("sensor.joint_state"), JointState(
+            q=q.tolist(), t_sim=ph.time, qd=ph.qvel.tolist() if with_qd else None))
         self.bb.publish(self.bb.key("sensor.force"), ForceState(
             force=wrench[:3].tolist(), torque=wrench[3:].tolist(), contact=bool(touching),
             contact_force=float(fn), t_sim=ph.time))
+        return q, bool(touching), float(fn), wrench
 
     def estop(self, reason: str, *, source: str, t_percept: float | None = None) -> None:
         # hold still: servo on the angles the arm has now, refuse setpoints until a reset
@@ -255,13 +260,7 @@ class ActuatorAgent(Agent):
             self.ink.update(ph)
             if len(self.ink._strokes) > n_before:
                 self.stroke_t.append(ph.time)
-            q = ph.qpos
-            touching, fn = ph.pen_contact()
-            w = ph.wrist_wrench()
-            self.bb.publish(self.bb.key("sensor.joint_state"), JointState(q=q.tolist(), t_sim=ph.time))
-            self.bb.publish(self.bb.key("sensor.force"), ForceState(
-                force=w[:3].tolist(), torque=w[3:].tolist(), contact=bool(touching), contact_force=float(fn),
-                t_sim=ph.time))
+            self.publish_sensors(ph, with_qd=False)
             if realtime:
                 ahead = (ph.time - t_sim0) - (time.monotonic() - wall0)
                 if ahead > 0.002:

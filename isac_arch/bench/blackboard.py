@@ -41,11 +41,12 @@ def _client(ep: str) -> zenoh.Session:
     return zenoh.open(zenoh_config(ZenohConfig(listen=[ep]), role="client", connect=[ep]))
 
 
-def _echo(ep: str, mode: str, ready: Any, stop: Any) -> None:
+def _echo(ep: str, ready: Any, stop: Any) -> None:
     s = _client(ep)
     q: "queue.Queue[bytes]" = queue.Queue()
     sub = s.declare_subscriber("bench/ping", lambda smp: q.put(smp.payload.to_bytes()))
-    pub = s.declare_publisher("bench/pong")
+    pub_raw = s.declare_publisher("bench/pong/raw")
+    pub_layer = s.declare_publisher("bench/pong/layer")
     ready.set()
     seq = 0
     while not stop.is_set():
@@ -53,14 +54,16 @@ def _echo(ep: str, mode: str, ready: Any, stop: Any) -> None:
             raw = q.get(timeout=0.1)
         except queue.Empty:
             continue
-        if mode == "layer":
+        # one echo serves both modes, so raw and layer round trips share processes, router and moment
+        if raw[:1] == b"{":
             env, p = decode(raw)
             seq += 1
-            pub.put(encode(make(p, source="echo", robot="bench", seq=seq)))
+            pub_layer.put(encode(make(p, source="echo", robot="bench", seq=seq)))
         else:
-            pub.put(raw)
+            pub_raw.put(raw[1:])
     sub.undeclare()
-    pub.undeclare()
+    pub_raw.undeclare()
+    pub_layer.undeclare()
     s.close()
 
 
@@ -80,37 +83,40 @@ def _flood(ep: str, mode: str, n: int, ready: Any, go: Any) -> None:
     s.close()
 
 
-def _round_trips(ep: str, mode: str, n: int, warmup: int) -> np.ndarray:
+def _round_trips(ep: str, n: int, warmup: int) -> dict[str, np.ndarray]:
+    """Raw and layer round trips, interleaved one for one, through the same echo process."""
     ctx = mp.get_context("spawn")
     ready, stop = ctx.Event(), ctx.Event()
-    echo = ctx.Process(target=_echo, args=(ep, mode, ready, stop), daemon=True)
+    echo = ctx.Process(target=_echo, args=(ep, ready, stop), daemon=True)
     echo.start()
     s = _client(ep)
     q: "queue.Queue[bytes]" = queue.Queue()
-    sub = s.declare_subscriber("bench/pong", lambda smp: q.put(smp.payload.to_bytes()))
+    sub = s.declare_subscriber("bench/pong/**", lambda smp: q.put(smp.payload.to_bytes()))
     pub = s.declare_publisher("bench/ping")
     ready.wait(30)
     time.sleep(0.3)
-    rtts = []
-    raw_sample = encode(make(_joint_state(0), source="bench", robot="bench", seq=0))
+    rtts: dict[str, list[float]] = {"raw": [], "layer": []}
+    # the raw message has the size of the layer's (a one-byte mode tag, then the same bytes)
+    raw_sample = b"R" + encode(make(_joint_state(0), source="bench", robot="bench", seq=0))[1:]
     try:
         for i in range(n + warmup):
-            t0 = time.perf_counter()
-            if mode == "layer":
-                pub.put(encode(make(_joint_state(i), source="bench", robot="bench", seq=i)))
-                decode(q.get(timeout=5))
-            else:
-                pub.put(raw_sample)
-                q.get(timeout=5)
-            if i >= warmup:
-                rtts.append(time.perf_counter() - t0)
+            for mode in (("raw", "layer") if i % 2 else ("layer", "raw")):
+                t0 = time.perf_counter()
+                if mode == "layer":
+                    pub.put(encode(make(_joint_state(i), source="bench", robot="bench", seq=i)))
+                    decode(q.get(timeout=5))
+                else:
+                    pub.put(raw_sample)
+                    q.get(timeout=5)
+                if i >= warmup:
+                    rtts[mode].append(time.perf_counter() - t0)
     finally:
         stop.set()
         echo.join(5)
         sub.undeclare()
         pub.undeclare()
         s.close()
-    return np.array(rtts)
+    return {k: np.array(v) for k, v in rtts.items()}
 
 
 def _throughput(ep: str, mode: str, n: int) -> float:
@@ -157,8 +163,9 @@ def bench_blackboard(*, n: int = 3000, warmup: int = 300, flood: int = 50_000) -
     try:
         out: dict[str, Any] = {"message_bytes": len(encode(make(_joint_state(1), source="bench",
                                                                  robot="bench", seq=1)))}
+        rts = _round_trips(ep, n, warmup)
         for mode in ("raw", "layer"):
-            rt = _round_trips(ep, mode, n, warmup) * 1e3
+            rt = rts[mode] * 1e3
             tp = _throughput(ep, mode, flood)
             out[mode] = {
                 "rtt_p50_ms": float(np.percentile(rt, 50)),

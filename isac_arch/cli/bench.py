@@ -38,16 +38,10 @@ def bench_blackboard_cmd(
     """Round-trip latency (p50, p99) and throughput, isac's layer beside raw zenoh-python, across processes."""
     from ..bench.blackboard import bench_blackboard
 
+    from ..bench.registry import _blackboard_rows
+
     r = bench_blackboard(n=n, flood=flood)
-    rows = []
-    for mode in ("raw", "layer"):
-        m = r[mode]
-        rows += [
-            (f"{mode}: round trip p50", f"{m['rtt_p50_ms']:.3f} ms", ""),
-            (f"{mode}: round trip p99", f"{m['rtt_p99_ms']:.3f} ms", "< 2 ms" if mode == "layer" else ""),
-            (f"{mode}: throughput", f"{m['throughput_msg_s']:,.0f} msg/s", "≥ 20,000" if mode == "layer" else ""),
-        ]
-    rows.append(("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5"))
+    rows = _blackboard_rows(r)
     report(f"blackboard ({r['message_bytes']} B joint-state messages)", r, rows, json_)
 
 
@@ -59,14 +53,10 @@ def bench_ltm_cmd(
     """LTM writes and reads per second of behaviour-model-sized entries, through the LTM agent and direct."""
     from ..bench.ltm import bench_ltm
 
+    from ..bench.registry import _ltm_rows
+
     r = bench_ltm(n=n)
-    rows = []
-    for mode in ("agent", "direct"):
-        m = r[mode]
-        for op in ("write", "read"):
-            rows.append((f"{mode}: {op}s", f"{m[op]['per_s']:,.0f} /s", ""))
-            rows.append((f"{mode}: {op} p50 / p95", f"{m[op]['ms_p50']:.2f} / {m[op]['ms_p95']:.2f} ms", ""))
-        rows.append((f"{mode}: bit-identical", str(m["bit_identical"]), "True"))
+    rows = _ltm_rows(r)
     rows.append(("agent / direct (write, read)",
                  f"{r['agent_over_direct_write']:.1f}x, {r['agent_over_direct_read']:.1f}x", ""))
     report(f"LTM ({r['entry_array_bytes']:,} B arrays + {r['entry_meta_bytes']:,} B meta per entry)", r, rows,
@@ -81,14 +71,10 @@ def bench_reactive_cmd(
     """Latency from an over-limit contact percept to the arm's stop, in ms and control steps."""
     from ..bench.reactive import bench_reactive
 
+    from ..bench.registry import _reactive_rows
+
     r = bench_reactive(rounds=rounds)
-    L, S = r["latency_ms"], r["latency_control_steps"]
-    rows = [
-        ("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)", ""),
-        ("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms"),
-        ("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)", ""),
-        ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
-    ]
+    rows = _reactive_rows(r)
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_)
 
 

@@ -137,16 +137,10 @@ def labelling_cmd(
     """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times."""
     from isac_arch.cli.bench import report
 
+    from .bench_specs import _labelling_rows
+
     r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract)
-    rows = [
-        ("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)", ""),
-        ("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %"),
-        ("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}", ""),
-        ("template recogniser alone", f"{r['accuracy_template']:.1%}", ""),
-        ("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %"),
-        ("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms"),
-        ("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms"),
-    ]
+    rows = _labelling_rows(r)
     if not json_:
         from rich.console import Console
         from rich.table import Table
@@ -169,18 +163,12 @@ def learning_cmd(
 
     from .models.bench import bench_learning
 
+    from .bench_specs import _learning_rows
+
     Ns = tuple(int(x) for x in sizes.split(","))
-    r = bench_learning(Ns)
-    rows = []
-    for n in Ns:
-        x = r[n]
-        rows.append((f"N = {n}: ours total / spatial / temporal / GP",
-                     f"{x['total'] * 1e3:.1f} / {x['spatial_isomap'] * 1e3:.1f} / {x['temporal_isomap'] * 1e3:.1f}"
-                     f" / {x['gp'] * 1e3:.1f} ms", "≤ 100 ms at N ≤ 300" if n <= 300 else ""))
-        rows.append((f"N = {n}: scikit-learn Isomap / GPR",
-                     f"{x['sk_isomap'] * 1e3:.1f} / {x['sk_gp'] * 1e3:.1f} ms",
-                     f"speed-up {x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x" + (" (goal ≥ 2x)" if n == 300 else "")))
-    report("learning stages", {str(k): v for k, v in r.items()}, rows, json_)
+    r = {str(k): v for k, v in bench_learning(Ns).items()}
+    rows = _learning_rows(r)
+    report("learning stages", r, rows, json_)
 
 
 def writing_cmd(
@@ -194,16 +182,8 @@ def writing_cmd(
 
     from .bench_writing import bench_writing
 
+    from .bench_specs import _writing_rows
+
     r = bench_writing(data, limit=limit, seed=seed)
-    a = r["aggregate"]
-    rows = [
-        ("digits", f"{r['n']}", ""),
-        ("ink vs teacher RMS (median)", f"{a['rms_mm_median']:.2f} mm ({a['rms_share_median']:.1%} of height)", "≤ 1.0 mm"),
-        ("ink vs teacher RMS (p90)", f"{a['rms_mm_p90']:.2f} mm", ""),
-        ("ink between strokes (max per digit)", f"{a['ink_between_strokes_mm_max']:.2f} mm", "≤ 0.5 mm"),
-        ("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
-         f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %"),
-        ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms", "p50 ≤ 250 ms"),
-        ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),
-    ]
+    rows = _writing_rows(r)
     report("writing through the group", r, rows, json_)
