@@ -296,7 +296,7 @@ class CentralExecutiveAgent(Agent):
         goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
         res = task.results[-1]
         res.update({k: data.get(k) for k in ("ok", "tracking_rms_mm", "duration_s", "first_setpoint_latency_s",
-                                             "reason")})
+                                             "reason", "t_sim_from", "t_sim_to")})
         outcome_arrays: dict[str, np.ndarray] = {}
         if data.get("ok"):
             try:

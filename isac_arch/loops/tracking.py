@@ -47,6 +47,17 @@ class Command:
     tau: NDArray[np.float64] | None
 
 
+def _inv3(A: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of a symmetric positive definite 3 x 3 matrix (J J^T + lambda^2 I) by its adjugate: the
+    control step's hot path, where LAPACK's call overhead costs more than the arithmetic."""
+    a, b, c, d, e, f = A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]
+    c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+    det = a * c00 + b * c01 + c * c02
+    return np.array([[c00, c01, c02],
+                     [c01, a * f - c * c, b * c - a * e],
+                     [c02, b * c - a * e, a * d - b * b]]) / det
+
+
 def _interp(t: NDArray[np.float64], arr: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
     tau = float(np.clip(tau, t[0], t[-1]))
     i = int(np.searchsorted(t, tau, side="right")) - 1
@@ -127,7 +138,7 @@ class Tracker:
         x = kin.pen_tip_position(self.model, self.data, q) if self.fid is None else self.data.oMf[self.fid].translation
         e = x_des - x
         JJt = J @ J.T + self.config.damping ** 2 * np.eye(3)
-        Jp = J.T @ np.linalg.inv(JJt)  # damped pseudo-inverse, eq. (38) as derived above
+        Jp = J.T @ _inv3(JJt)  # damped pseudo-inverse, eq. (38) as derived above
         dq = Jp @ e + self.config.nullspace_gain * (np.eye(6) - Jp @ J) @ (q_ref - q)
         return pin.integrate(self.model, q, dq)
 
@@ -148,7 +159,7 @@ class Tracker:
         x = self.data.oMf[self.fid].translation
         self.errors.append(float(np.linalg.norm(self.g_tip[i_now] - x)))
         JJt = J @ J.T + self.config.damping ** 2 * self._I3
-        Jp = J.T @ np.linalg.inv(JJt)  # the damped least-squares solution of eq. (34)-(38)
+        Jp = J.T @ _inv3(JJt)  # the damped least-squares solution of eq. (34)-(38)
         dq = Jp @ (self.g_tip[i] - x) + self.config.nullspace_gain * (self._I6 - Jp @ J) @ (self.g_q[i] - q)
         q_next = pin.integrate(self.model, q, dq)
         if not self.config.feedforward:

@@ -74,6 +74,33 @@ def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
     return {"rms_mm": rms, "between_mm": between, "height_mm": float(np.ptp(B[:, 1]))}
 
 
+def ink_while_pen_up_mm(ink: list[np.ndarray], starts: list[float], rate_hz: float, plan_t: np.ndarray,
+                       plan_pen: np.ndarray, t0: float, tol_s: float = 0.02) -> float:
+    """Written length (mm) drawn while the plan had the pen lifted: ink between strokes.
+
+    Each ink point's time is its stroke's start plus its index over the ink rate; a segment counts when both
+    its ends fall in a pen-up stretch of the plan, farther than ``tol_s`` from a pen change (the pen's own
+    touch-down and lift-off take a sample or two)."""
+    pen = np.asarray(plan_pen, bool)
+    t_plan = np.asarray(plan_t, float) + t0
+    change = t_plan[np.flatnonzero(np.diff(pen.astype(int))) + 1]
+
+    def up(t: float) -> bool:
+        i = int(np.clip(np.searchsorted(t_plan, t), 0, len(pen) - 1))
+        near = change.size and np.min(np.abs(change - t)) <= tol_s
+        return (not pen[i]) and not near
+
+    total = 0.0
+    for s, t_start in zip(ink, starts):
+        s = np.asarray(s, float)
+        ts = t_start + np.arange(len(s)) / rate_hz
+        flags = [up(t) for t in ts]
+        for k in range(len(s) - 1):
+            if flags[k] and flags[k + 1]:
+                total += float(np.linalg.norm(s[k + 1] - s[k]))
+    return total
+
+
 def _teacher_moves(path: Any) -> list[np.ndarray]:
     """The teacher's pen-up moves BETWEEN strokes (not the approach and retreat), x-y page mm."""
     pd = np.asarray(path.pen_down, bool)
@@ -162,6 +189,15 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 teacher = [np.asarray(s, float)[:, :2] for s in teacher]
                 m_ = ink_metrics(ink, teacher, _teacher_moves(path))
                 row.update(m_)
+                row["off_path_mm"] = row.pop("between_mm")  # ink near the teacher's moves, far from his strokes
+                plan = g.request("wms.query", "get", {"key": "plan", "arrays": True})
+                times = g.request("actuator.query", "ink_times").data
+                if plan.ok and res.get("t_sim_from") is not None:
+                    pa = {k: v.to_numpy() for k, v in plan.arrays.items()}
+                    row["between_mm"] = ink_while_pen_up_mm(ink, times["starts"], times["rate_hz"], pa["t"],
+                                                            pa["pen_down"], float(res["t_sim_from"]))
+                else:
+                    row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
                 # writing time of the digit (its planned pen-down span) against the demonstration's
                 digit = res.get("rehearsal", {})
@@ -188,6 +224,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "rms_share_median": pct([r["rms_mm"] / r["height_mm"] for r in ok], 50),
         "ink_between_strokes_mm_max": max((r["between_mm"] for r in ok), default=float("nan")),
         "ink_between_strokes_mm_median": pct([r["between_mm"] for r in ok], 50),
+        "ink_off_teacher_path_mm_max": max((r["off_path_mm"] for r in ok), default=float("nan")),
         # every commanded digit counts: one the rehearsal refused (nothing written) is not read back
         "read_back": sum(r.get("read") == r["label"] for r in rows) / max(len(rows), 1),
         "read_back_of_written": sum(r["read"] == r["label"] for r in ok) / max(len(ok), 1),
