@@ -11,8 +11,7 @@ from isac_skill_writing.recognition import (
     D4, DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, apply_d4,
     distort, is_held_out, load_digits, render_knowledge, starts_at_edge, stratified_sample)
 
-DATA = Path("/work/shared/data/unipen-1a-dev.jsonl.gz")
-pytestmark = pytest.mark.skipif(not DATA.exists(), reason="shared UNIPEN data not present")
+from tests_data import HELD_OUT_DATA as DATA  # the shared UNIPEN file, or the shipped held-out subset
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +70,7 @@ def test_6_vs_9_under_half_turn_by_stroke_order(held_out, templates):
             # Tesseract's 6/9 rule is also decided by where the writing starts
             from isac_skill_writing.recognition import ink_strokes
             assert starts_at_edge(ink_strokes(Yr, pen)) == starts_at_edge(ink_strokes(Y, pen))
-        assert right >= 14, (lab, right)
+        assert right >= len(digits) - 1, (lab, right, len(digits))  # at most one miss
 
 
 def test_starts_at_edge_rule_on_real_6s_and_9s(held_out):

@@ -16,8 +16,7 @@ import pytest
 from isac_skill_writing.recognition import (
     DEFAULT_TEMPLATES, TemplateRecogniser, distort, is_held_out, load_digits, stratified_sample)
 
-DATA = Path("/work/shared/data/unipen-1a-dev.jsonl.gz")
-pytestmark = pytest.mark.skipif(not DATA.exists(), reason="shared UNIPEN data not present")
+from tests_data import HELD_OUT_DATA as DATA  # the shared UNIPEN file, or the shipped held-out subset
 FLOOR = 0.92
 
 
