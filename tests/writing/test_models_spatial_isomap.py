@@ -8,6 +8,13 @@ import pytest
 
 from isac_skill_writing.models import NotFittedError, SpatialIsomap
 from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
+from isac_skill_writing.models._demo_data import DATA_PATH
+from isac_sim.digits import DEFAULT_SUBSET
+
+# these statistics are over hundreds of held-out digits: on a clone without the shared UNIPEN file
+# (../shared/data, or $ISAC_UNIPEN) the shipped 100-digit subset is too small, and they are skipped, saying so
+pytestmark = pytest.mark.skipif(DATA_PATH == DEFAULT_SUBSET, reason="needs the shared UNIPEN file (../shared/data "
+                                "or $ISAC_UNIPEN)")
 
 
 @lru_cache(maxsize=1)

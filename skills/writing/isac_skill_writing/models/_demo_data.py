@@ -31,7 +31,22 @@ __all__ = [
     "sim_demonstration",
 ]
 
-DATA_PATH = Path("/work/shared/data/unipen-1a-dev.jsonl.gz")
+def _data_path() -> Path:
+    """The shared UNIPEN file ($ISAC_UNIPEN, or ``shared/data`` beside the repository); else the held-out
+    subset the project ships, so benchmarks and tests run on real digits on any clone."""
+    import os
+
+    root = Path(__file__).resolve().parents[4]
+    for p in [os.environ.get("ISAC_UNIPEN", ""), root.parent / "shared" / "data" / "unipen-1a-dev.jsonl.gz",
+              "/work/shared/data/unipen-1a-dev.jsonl.gz"]:
+        if p and Path(p).exists():
+            return Path(p)
+    from isac_sim.digits import DEFAULT_SUBSET
+
+    return DEFAULT_SUBSET
+
+
+DATA_PATH = _data_path()
 
 # Link lengths (m) and table geometry of the closed-form arm, ISAC-like proportions.
 _L1, _L2, _PEN = 0.30, 0.28, 0.12
