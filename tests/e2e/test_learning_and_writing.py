@@ -118,3 +118,16 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         read = "".join(skill.read_ink([strokes[i] for i in sorted(grp)])[0] or "?" for grp in groups)
         assert read == "1042", f"the page reads {read!r}"
         assert g.request("actuator.query", "state").data["estopped"] is None
+        # the modifiers: the DMP's spatial and temporal scaling
+        g.cli("page", "clear")
+        r = g.cli("say", "write one 30 millimetres tall, slowly", "--json", check=False)
+        assert r.returncode == 0, r.stdout + r.stderr
+        one = [np.asarray(s_, float) for s_ in g.request("actuator.query", "ink").data["strokes"]]
+        pts = np.concatenate(one)
+        assert abs(float(np.ptp(pts[:, 1])) - 30.0) < 2.0, np.ptp(pts[:, 1])
+        times = g.request("actuator.query", "ink_times").data
+        span = times["starts"][-1] + (len(one[-1]) - 1) / times["rate_hz"] - times["starts"][0]
+        d1 = _first("1")
+        demo = teacher_path(d1)
+        demo_span = float(np.ptp(demo.t[demo.pen_down]))
+        assert 1.7 < span / demo_span < 2.3, (span, demo_span)  # "slowly": half the speed
