@@ -228,7 +228,7 @@ def ls_cmd(
         t.add_column(col, no_wrap=col in ("id", "kind", "created"))
     for e in entries:
         t.add_row(e["id"], e["kind"], e["skill"] or "-", e["label"] or "[dim]none[/]", e["status"],
-                  _time(e["created"])[5:16], ", ".join(e["array_names"]) or "-")
+                  _time(e["created"])[5:16], f"{len(e['array_names'])}" if e["array_names"] else "-")
     console.print(t)
 
 
