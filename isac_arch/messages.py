@@ -42,6 +42,7 @@ __all__ = [
     "encode",
     "decode",
     "encode_payload",
+    "json_safe",
     "make",
 ]
 
@@ -227,6 +228,22 @@ def _typed_envelope(pcls: type[Payload]) -> type[BaseModel]:
 _WIRE = TypeAdapter(
     Annotated[Union[tuple(_typed_envelope(p) for p in PAYLOADS.values())], Field(discriminator="kind")]
 )
+
+
+def json_safe(x: Any) -> Any:
+    """``x`` with numpy scalars and arrays made plain, and NaN/inf made ``None``: what strict JSON (an LTM
+    entry's meta, a report) can carry."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return json_safe(x.item())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def make(payload: Payload, *, source: str, robot: str, seq: int, t: float | None = None) -> Envelope:

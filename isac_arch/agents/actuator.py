@@ -38,7 +38,10 @@ class ActuatorAgent(Agent):
         from isac_sim.ink import InkRecorder
         from isac_sim.physics import HOME_Q, ArmPhysics
 
+        from isac_sim.kinematics import build_model
+
         self.physics = ArmPhysics()
+        self.kin_model = build_model()  # the constant model the teacher's reachability check and plan use
         self.physics.reset(HOME_Q)
         self.physics.position_mode()
         self.control_hz = float(self.acfg.rate_hz or self.default_rate_hz)
@@ -71,16 +74,20 @@ class ActuatorAgent(Agent):
             ph.set_joint_targets(self.target)
         ph.step(self.steps_per_control)
         self.steps += 1
-        n_before = len(self.ink._strokes)
-        self.ink.update(ph)
-        if len(self.ink._strokes) > n_before:
-            self.stroke_t.append(ph.time)
+        self.record_ink(ph)
         q, touching, fn, wrench = self.publish_sensors(ph, with_qd=True)
         if self.estopped is None:
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
                                   wrist_force=wrench[:3])
             if reason:
                 self.estop(reason, source="sensors")
+
+    def record_ink(self, ph: Any) -> None:
+        """Let the ink recorder look at the pen, and stamp each new stroke with the simulation time."""
+        n_before = len(self.ink._strokes)  # the count, not the copies `strokes` makes: this runs every step
+        self.ink.update(ph)
+        if len(self.ink._strokes) > n_before:
+            self.stroke_t.append(ph.time)
 
     def publish_sensors(self, ph: Any, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
         """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
@@ -256,10 +263,7 @@ class ActuatorAgent(Agent):
             count["n"] += 1
             if count["n"] % every:
                 return
-            n_before = len(self.ink._strokes)
-            self.ink.update(ph)
-            if len(self.ink._strokes) > n_before:
-                self.stroke_t.append(ph.time)
+            self.record_ink(ph)
             self.publish_sensors(ph, with_qd=False)
             if realtime:
                 ahead = (ph.time - t_sim0) - (time.monotonic() - wall0)
@@ -269,7 +273,7 @@ class ActuatorAgent(Agent):
         try:
             from isac_sim.teaching import check_reachable
 
-            check_reachable(self.physics, path)
+            check_reachable(self.physics, path, model=self.kin_model)
         except UnreachablePathError as exc:
             self.bb.error("unreachable", str(exc), request_id=teach_id)
             return Reply(ok=False, error=str(exc))
@@ -284,7 +288,7 @@ class ActuatorAgent(Agent):
                                              "writer": digit.writer, "t_sim": self.physics.time},
                            request_id=teach_id)
         try:
-            ep = teach(self.physics, path, on_step=on_step)
+            ep = teach(self.physics, path, on_step=on_step, model=self.kin_model)
         except UnreachablePathError as exc:
             self.bb.error("unreachable", str(exc), request_id=teach_id)
             self.publish_event("teach_finished", {"id": teach_id, "ok": False, "error": str(exc)},

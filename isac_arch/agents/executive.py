@@ -24,10 +24,10 @@ import numpy as np
 from ..agent import Agent
 from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmClient, LtmError
-from ..messages import Event
+from ..messages import Event, json_safe
 from ..skills import Episode, Goal, Plan, Rehearsal, SkillError, StoredModel, discover_skills
 
-__all__ = ["CentralExecutiveAgent", "plan_arrays", "plan_from_arrays"]
+__all__ = ["CentralExecutiveAgent", "plan_arrays"]
 
 #: figures a skill returns are stored with the model as uint8 arrays named ``png_<name>``
 PNG_PREFIX = "png_"
@@ -39,10 +39,6 @@ def plan_arrays(plan: Plan) -> dict[str, np.ndarray]:
     if plan.force is not None:
         out["force"] = np.asarray(plan.force, float)
     return out
-
-
-def plan_from_arrays(a: dict[str, np.ndarray], meta: dict[str, Any] | None = None) -> Plan:
-    return Plan(t=a["t"], q=a["q"], tip=a["tip"], pen_down=a["pen_down"], meta=meta or {}, force=a.get("force"))
 
 
 @dataclass
@@ -126,7 +122,7 @@ class CentralExecutiveAgent(Agent):
             arrays_out = dict(learned.arrays)
             for name, png in learned.figures.items():
                 arrays_out[PNG_PREFIX + name] = np.frombuffer(png, dtype=np.uint8)
-            meta = _jsonable({**learned.meta, "confidence": learned.confidence, "evidence": learned.evidence,
+            meta = json_safe({**learned.meta, "confidence": learned.confidence, "evidence": learned.evidence,
                               "learning_s": dt, "episode": episode_id})
             status = "labelled" if learned.label is not None else "unlabelled"
             mid = self.ltm.put("procedural", "behaviour_model", meta=meta, arrays=arrays_out,
@@ -181,12 +177,17 @@ class CentralExecutiveAgent(Agent):
         self.current = None
         self._next_task()
 
-    def _model_for(self, skill: str, label: str) -> StoredModel | None:
+    def _find_model(self, skill: str, label: str) -> str | None:
+        """The id of the newest labelled behaviour model for ``label``, without fetching its arrays."""
         found = self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
                               status="labelled", newest_first=True, limit=1)
-        if not found:
+        return found[0]["id"] if found else None
+
+    def _model_for(self, skill: str, label: str) -> StoredModel | None:
+        model_id = self._find_model(skill, label)
+        if model_id is None:
             return None
-        info, arrays = self.ltm.get(found[0]["id"])
+        info, arrays = self.ltm.get(model_id)
         arrays = {k: v for k, v in arrays.items() if not k.startswith(PNG_PREFIX)}
         return StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays)
 
@@ -201,7 +202,7 @@ class CentralExecutiveAgent(Agent):
                     missing.append(f"the skill {g['skill']!r} is not installed")
                     continue
                 for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
-                    if self._model_for(skill.name, label) is None:
+                    if self._find_model(skill.name, label) is None:
                         word = g["words"].split()[-1] if g.get("words") else label
                         missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
                                        + (f" (label {label})" if word != label else ""))
@@ -322,7 +323,7 @@ class CentralExecutiveAgent(Agent):
         try:
             outcome_arrays.update(plan_arrays(task.plan))
             res["execution"] = self.ltm.put(
-                "episodic", "execution", meta={"command": task.command, "goal": g, **_jsonable(res)},
+                "episodic", "execution", meta={"command": task.command, "goal": g, **json_safe(res)},
                 arrays=outcome_arrays, label=g["object"], status="succeeded" if data.get("ok") else "failed",
                 skill=skill.name, parent=task.models[0].id if task.models else None)
         except LtmError as exc:
@@ -355,17 +356,3 @@ def _rehearsal(data: dict[str, Any], a: dict[str, np.ndarray]) -> Rehearsal:
 
 def _brief(evidence: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in evidence.items() if isinstance(v, (str, int, float, bool)) or k in ("scores",)}
-
-
-def _jsonable(d: Any) -> Any:
-    import math
-
-    if isinstance(d, dict):
-        return {str(k): _jsonable(v) for k, v in d.items()}
-    if isinstance(d, (list, tuple)):
-        return [_jsonable(v) for v in d]
-    if isinstance(d, float) and not math.isfinite(d):
-        return None
-    if isinstance(d, (np.floating, np.integer)):
-        return _jsonable(d.item())
-    return d

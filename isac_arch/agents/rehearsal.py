@@ -22,8 +22,6 @@ __all__ = ["InternalRehearsalAgent", "rehearse"]
 
 def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
     """Make every arm geom collide in the private copy; return the arm's geoms and the allowed pairs."""
-    import mujoco
-
     m = physics.model
     arm_bodies = {m.body(n).id for n in ("upper_arm", "forearm", "hand")}
     arm_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies}
@@ -36,7 +34,6 @@ def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
     # the pen's tip on the paper (or through it, on the desk below) is writing, not a collision
     allowed = {(min(tip, paper), max(tip, paper)), (min(pen, paper), max(pen, paper)),
                (min(tip, table), max(tip, table))}
-    del mujoco
     return arm_geoms, allowed
 
 

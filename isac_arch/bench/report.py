@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import platform
 import time
 import traceback
@@ -12,23 +11,10 @@ from typing import Any
 
 import numpy as np
 
+from ..messages import json_safe
 from .registry import Benchmark, all_benchmarks
 
 __all__ = ["run_all", "markdown"]
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
 
 
 def markdown(rep: dict[str, Any]) -> str:
@@ -151,7 +137,7 @@ def run_all(out: Path, *, names: list[str] | None = None, progress: bool = True)
         entry: dict[str, Any] = {"name": b.name, "title": b.title, "issue": b.issue, "defaults": b.defaults}
         try:
             r = b.run(**b.defaults)
-            entry["result"] = _jsonable(r)
+            entry["result"] = json_safe(r)
             entry["rows"] = b.rows(r)
             entry["plots"] = _plots(b, entry["result"], out)
         except Exception as exc:  # one failing benchmark must not lose the others' figures

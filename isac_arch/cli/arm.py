@@ -21,20 +21,18 @@ page_app = typer.Typer(help="The page the arm writes on: save it as PNG, export 
 def pick_digit(label: str | None, *, sample: str | None = None, file: Path | None = None,
                seed: int | None = None) -> dict[str, Any]:
     """A digit record (shared format) from ``file`` (default: the shipped subset)."""
-    from isac_sim.digits import iter_records
+    from isac_sim.digits import DEFAULT_SUBSET, iter_records
 
-    from isac_sim import digits as D
-
-    path = file if file is not None else D.DEFAULT_SUBSET if hasattr(D, "DEFAULT_SUBSET") else None
-    recs = list(iter_records(path)) if path is not None else [d.to_record() for d in D.load_digits()]
+    recs = list(iter_records(file if file is not None else DEFAULT_SUBSET))
+    where = file if file is not None else "the shipped subset"
     if sample:
         for r in recs:
             if r["id"] == sample:
                 return r
-        raise KeyError(f"no digit with id {sample!r} in {path or 'the shipped subset'}")
+        raise KeyError(f"no digit with id {sample!r} in {where}")
     cands = [r for r in recs if label is None or r["label"] == label]
     if not cands:
-        raise KeyError(f"no digit labelled {label!r} in {path or 'the shipped subset'}")
+        raise KeyError(f"no digit labelled {label!r} in {where}")
     return random.Random(seed).choice(cands) if seed is not None else cands[0]
 
 

@@ -21,6 +21,7 @@ from the tip path when the plan arrives.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -58,12 +59,14 @@ def _inv3(A: NDArray[np.float64]) -> NDArray[np.float64]:
                      [c02, b * c - a * e, a * d - b * b]]) / det
 
 
-def _interp(t: NDArray[np.float64], arr: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-    tau = float(np.clip(tau, t[0], t[-1]))
-    i = int(np.searchsorted(t, tau, side="right")) - 1
-    i = min(max(i, 0), len(t) - 2)
-    a = (tau - t[i]) / max(t[i + 1] - t[i], 1e-12)
-    return (1 - a) * arr[i] + a * arr[i + 1]
+@lru_cache(maxsize=1)
+def _models() -> tuple[pin.Model, pin.Model]:
+    """The arm's constant model, and the same without gravity (the bodies' gravcomp cancels it), built once
+    per process; every tracker makes its own scratch data from them."""
+    model = kin.build_model()
+    model_ng = pin.Model(model)
+    model_ng.gravity.linear[:] = 0.0
+    return model, model_ng
 
 
 @dataclass
@@ -85,8 +88,9 @@ class Tracker:
     q_solved: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        self.model = kin.build_model()
+        self.model, self.model_ng = _models()
         self.data = self.model.createData()
+        self.data_ng = self.model_ng.createData()
         self.fid = self.model.getFrameId("pen_tip") if self.model.existFrame("pen_tip") else None
         self.t = np.asarray(self.t, float)
         self.tip = np.asarray(self.tip, float)
@@ -117,10 +121,6 @@ class Tracker:
         self.g_tip, self.g_q = on_grid(self.tip) if self.has_tip else None, on_grid(self.q_d)
         self.g_qd, self.g_qdd = on_grid(self.qd_d), on_grid(self.qdd_d)
         self.g_force = on_grid(self.force) if self.force is not None else None
-        # inverse dynamics without gravity: the bodies' gravcomp already cancels it
-        self.model_ng = pin.Model(self.model)
-        self.model_ng.gravity.linear[:] = 0.0
-        self.data_ng = self.model_ng.createData()
         self._I3, self._I6 = np.eye(3), np.eye(6)
 
     def _solve_reference(self) -> NDArray[np.float64]:
@@ -171,9 +171,6 @@ class Tracker:
         if self.g_force is not None:
             tau_ff = tau_ff + J.T @ self.g_force[i]  # exert the planned contact force at the tip: J^T f
         return Command(q_next, qd.copy(), tau_ff)
-
-    def step(self, q_sensed: NDArray[np.float64], tau: float) -> NDArray[np.float64]:
-        return self.command(q_sensed, None, tau).q
 
     def rms_error_mm(self) -> float:
         return float(np.sqrt(np.mean(np.square(self.errors))) * 1e3) if self.errors else float("nan")
