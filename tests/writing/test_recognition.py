@@ -179,3 +179,21 @@ def test_arm_prior_favours_upright_but_still_reads_other_orientations(held_out):
         rot_arm += arm.recognise(apply_d4(Y, 1 + i % 7), pen).label == d.label
     assert up_arm >= up_flat, (up_arm, up_flat)
     assert rot_arm >= 0.6 * len(sample), rot_arm
+
+
+def test_a_known_orientation_is_read_in_that_orientation_only(held_out, templates):
+    # with the half turn named, a half-turned 6 reads as it does with the orientation unknown;
+    # named upright (as ink on the page is), it reads as its best upright match, whatever that is
+    sixes = [d for d in stratified_sample(held_out, 60, seed=2) if d.label == "6"][:4]
+    assert sixes
+    for d in sixes:
+        Y, pen = _model(d, k=2)  # D4[2]: a half turn, its own inverse
+        free = templates.recognise(Y, pen)
+        named = templates.recognise(Y, pen, orientation=2)
+        assert named.orientation == 2 and named.label == free.label
+        assert named.orientation_proba[2] == pytest.approx(1.0)
+        upright = templates.recognise(Y, pen, orientation=0)
+        assert upright.orientation == 0
+        assert upright.label == str(int(np.argmin(free.orientation_distances[0])))
+    with pytest.raises(ValueError, match="orientation"):
+        templates.recognise(Y, pen, orientation=8)

@@ -109,7 +109,11 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     conf = np.zeros((10, 11), int)  # last column: unlabelled
     for r in ok:
         conf[int(r["label"]), 10 if r["combined"] is None else int(r["combined"])] += 1
+    # one demonstration of each digit, drawn from these writers, is all labelled right with this chance
+    per_class = [conf[c, c] / conf[c].sum() if conf[c].sum() else float("nan") for c in range(10)]
     return {
+        "per_class_accuracy": dict(zip(labels, per_class)),
+        "p_all_ten": float(np.prod(per_class)),
         "n": len(rows), "n_learned": len(ok), "errors": [r for r in rows if "error" in r],
         "writers": len({r.get("writer") for r in ok}), "excluded_template_writer_digits": excluded,
         "accuracy_combined": sum(r["combined"] == r["label"] for r in ok) / n,

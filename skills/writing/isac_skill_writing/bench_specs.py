@@ -21,6 +21,7 @@ def _labelling_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
         ("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %"),
         ("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}", ""),
         ("template recogniser alone", f"{r['accuracy_template']:.1%}", ""),
+        ("one of each digit, all ten right (∏ per-class accuracy)", f"{r['p_all_ten']:.1%}", ""),
         ("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %"),
         ("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms"),
         ("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms"),

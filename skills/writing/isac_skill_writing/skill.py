@@ -392,8 +392,8 @@ class WritingSkill(Skill):
         return np.concatenate(out_t), np.concatenate(out_p)
 
     # ---------------------------------------------------------------------------------- assessment
-    def read_ink(self, strokes: list[np.ndarray]) -> tuple[str | None, float, str]:
-        """Recognise ink (page mm strokes, time order) with the template recogniser: label, confidence, best."""
+    def read_ink(self, strokes: list[np.ndarray]) -> tuple[str | None, float]:
+        """Read ink (page mm strokes, time order) as upright: label (None: too little ink) and confidence."""
         pts, pen = [], []
         for s in strokes:
             if len(pts):
@@ -403,12 +403,11 @@ class WritingSkill(Skill):
                 pts.append(np.asarray(p, float))
                 pen.append(True)
         if sum(pen) < 5:
-            return None, 0.0, ""
-        ev = self.recogniser.template_.recognise(np.asarray(pts), np.asarray(pen))
+            return None, 0.0
         # ink on the page is upright (page x right, y up): only the upright orientation (D4[0]) is a
         # reading of it; the other seven are what the knowledge model needs, not the page
-        up = ev.orientation_label[0]
-        return up, float(ev.proba[int(up)]), ev.label
+        up = self.recogniser.template_.recognise(np.asarray(pts), np.asarray(pen), orientation=0)
+        return up.label, up.confidence
 
     def split_ink(self, plan: Plan, strokes: list[np.ndarray]) -> list[list[np.ndarray]]:
         digits = plan.meta.get("digits", [])
@@ -430,7 +429,7 @@ class WritingSkill(Skill):
         parts = self.split_ink(plan, rehearsal.ink)
         read = []
         for k, (lab, strokes) in enumerate(zip(labels, parts)):
-            got, conf, _ = self.read_ink(strokes)
+            got, conf = self.read_ink(strokes)
             d = plan.meta["digits"][k] if k < len(plan.meta.get("digits", [])) else {}
             # the ink must read as the commanded digit; where a person corrected the robot's reading of the
             # demonstration, it must read as the robot read that demonstration: the writing reproduces the

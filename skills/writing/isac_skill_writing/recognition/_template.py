@@ -277,7 +277,7 @@ class TemplateRecogniser:
                 D[k, c], nearest[k, c] = v, t
         return D, nearest
 
-    def recognise_features(self, q: np.ndarray) -> TemplateEvidence:
+    def recognise_features(self, q: np.ndarray, *, orientation: int | None = None) -> TemplateEvidence:
         """Recognise a feature path of shape (N_POINTS, 5).
 
         The orientation is a hidden variable with prior ``pi_k`` (uniform when
@@ -288,12 +288,19 @@ class TemplateRecogniser:
             p_mlp(c | q) = sum_k pi_k p_mlp(c | D4[k] q)     (MLP expert)
 
         and the two are multiplied (product of experts, MLP to the power ``mlp_weight``).
+
+        ``orientation`` (index into ``D4``; 0: upright, as ink on the page is): the orientation
+        is known, and the class is read in that orientation only, whatever the prior.
         """
         D, nearest = self.orientation_class_distances(q)
         pi = self._prior()
         T = self.temperature_
         # eq.: log sum_k pi_k exp(-D/T), stabilised; per class the orientation-marginal score
         lj = np.log(pi)[:, None] - D / T  # (8, 10) joint log-score of (orientation, class)
+        if orientation is not None:
+            if orientation not in range(8):
+                raise ValueError(_ERR_PARAM.format(name="orientation", want="None or 0-7", got=orientation))
+            lj = np.where(np.arange(8)[:, None] == orientation, lj, -np.inf)
         m = lj.max()
         lp = m + np.log(np.exp(lj - m).sum(0))
         pm = self.mlp_proba(q)
@@ -318,6 +325,9 @@ class TemplateRecogniser:
             nearest_writer=str(self.writers_[best]) if best >= 0 else "", mlp_proba=pm,
             orientation_distances=D, orientation_proba=po)
 
-    def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> TemplateEvidence:
-        """Recognise a knowledge model (Y of shape (N, 2), pen_down of shape (N,))."""
-        return self.recognise_features(self.features(Y, pen_down))
+    def recognise(self, Y: np.ndarray, pen_down: np.ndarray, *, orientation: int | None = None) -> TemplateEvidence:
+        """Recognise a knowledge model (Y of shape (N, 2), pen_down of shape (N,)).
+
+        ``orientation``: see :meth:`recognise_features` (0 for ink known to be upright).
+        """
+        return self.recognise_features(self.features(Y, pen_down), orientation=orientation)
