@@ -1,8 +1,9 @@
 """``isac demo``: the paper's experiment end to end, on embedded defaults.
 
 Launches the process group (Zenoh router inside it, long-term memory in ``./isac-data/``), teaches one
-demonstration of each digit 0–9 through the simulated arm (digits of writers the templates never saw; the
-robot is not told what they are), learns and labels each, prints what it found, then takes the commands
+demonstration of each digit 0–9 through the simulated arm (digits of writers the templates never saw, the
+most typical OK-quality one of each in the shipped subset; the robot is not told what they are), learns and
+labels each, prints what it found, then takes the commands
 "Write six", "Write ten" and "Write four and two" and writes them, saves the page and the figures, and
 shuts the group down.
 """
@@ -17,11 +18,38 @@ import time
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
+import numpy as np
 import typer
 
 __all__ = ["demo_cmd", "run_demo"]
 
 COMMANDS = ("Write six", "Write ten", "Write four and two")
+
+
+def _knowledge(arrays: dict[str, Any]) -> tuple[Any, Any]:
+    """A stored model's knowledge model (embedding with pen-up samples, pen state), as recognised."""
+    from .skill import _embed_full
+
+    c = np.asarray(arrays["contact"], bool)
+    return _embed_full(np.asarray(arrays["km.embedding01_"]), c), c
+
+
+def typical(cands: list[Any]) -> Any:
+    """The most typical of several demonstrations of one digit: the medoid of their pen paths.
+
+    A teacher shows a clear, ordinary example of a digit, not its oddest one. Each candidate's
+    pen path (ink resampled by arc length, in the order written, bounding box normalised) is
+    compared lock-step with the others; the candidate with the smallest sum of distances is the
+    medoid. Only the candidates themselves are used: no template, no recogniser, no label other
+    than the group's own.
+    """
+    from .recognition import path_features
+
+    if len(cands) <= 2:
+        return cands[0]
+    F = np.stack([path_features(d.strokes_mm())[:, :2].ravel() for d in cands])
+    dist = np.linalg.norm(F[:, None] - F[None], axis=-1)
+    return cands[int(np.argmin(dist.sum(1)))]
 
 
 def _port_free(port: int) -> bool:
@@ -44,7 +72,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
     from isac_sim.digits import load_digits
 
     from .figures import paper_figures
-    from .recognition import TemplateRecogniser
+    from .recognition import TemplateRecogniser, TesseractRecogniser
 
     con = console or Console()
     t_start = time.perf_counter()
@@ -55,16 +83,17 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
     rng = random.Random(seed)
     chosen = {}
     for lab in "0123456789":
-        # UNIPEN marks each segment's quality ("OK" or "?"): the demo teaches with clean ones
+        # UNIPEN marks each segment's quality ("OK" or "?"): the demo teaches with clean ones, and by default
+        # the most typical of them (a teacher's clear example); --seed draws one at random instead
         cands = [d for d in digits if d.label == lab and d.quality == "OK"] or [d for d in digits if d.label == lab]
-        chosen[lab] = cands[0] if seed is None else rng.choice(cands)
+        chosen[lab] = typical(cands) if seed is None else rng.choice(cands)
     if not _port_free(port):
         from isac_arch.bench.blackboard import free_port
 
         con.print(f"[yellow]port {port} is taken (another group?): using a free port[/]")
         port = free_port()
     result: dict[str, Any] = {"taught": [], "commands": [], "figures": {}}
-    with con.status("starting the process group (router, 10 agents)...") as status:
+    with con.status("starting the process group (router and agents)...") as status:
         with running_group(data_dir / "demo-run", data_dir=data_dir, port=port,
                            overrides={"agents.actuator.params.pacing": pacing}) as g:
             ps = g.ps()
@@ -79,18 +108,31 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     "taught": lab, "digit": d.id, "writer": d.writer, "episode": out.get("episode"),
                     "model": out.get("model"), "found": out.get("label"), "confidence": out.get("confidence"),
                     "tesseract": ev.get("tesseract_label"), "template": ev.get("template_label"),
+                    "tesseract_consulted": ev.get("tesseract_consulted"),
                     "learning_ms": ev.get("learning_ms"), "labelling_ms": ev.get("labelling_ms"),
                     "n_samples": out.get("n_samples"), "result": out.get("result")})
-            t = Table(title="Learning stage: one demonstration of each digit, labelled by the robot")
-            for c in ("taught", "label found", "confidence", "Tesseract alone", "templates alone",
-                      "learning", "labelling", "samples"):
+            # what Tesseract alone says of every knowledge model (the paper's recogniser), read here in one
+            # batch from the stored models: the skill consults it only when the templates are unsure
+            ltm = LtmClient(g.bb)
+            stored = {r_["model"]: ltm.get(r_["model"]) for r_ in result["taught"] if r_["model"]}
+            status.update("Tesseract alone, on the 10 stored knowledge models ...")
+            kms = [(r_["model"], _knowledge(stored[r_["model"]][1])) for r_ in result["taught"] if r_["model"]]
+            for (mid, _), reading in zip(kms, TesseractRecogniser().recognise_many([km for _, km in kms])):
+                for r_ in result["taught"]:
+                    if r_["model"] == mid:
+                        r_["tesseract"] = reading.label
+            t = Table(title="Learning stage: one demonstration of each digit, labelled by the robot",
+                      caption="found: the robot's label; Tesseract / templates: each recogniser alone "
+                              "(-: no reading); learn / label: times")
+            # short headers: an 80-column terminal (or a pipe) shows the whole table
+            for c in ("taught", "found", "conf.", "Tesseract", "templates", "learn", "label", "samples"):
                 t.add_column(c, justify="right")
             for r in result["taught"]:
                 ok = r["found"] == r["taught"]
                 t.add_row(r["taught"], ("[green]" if ok else "[red]") + str(r["found"] if r["found"] is not None
                                                                              else "unlabelled"),
                           f"{r['confidence']:.2f}" if r["confidence"] is not None else "-",
-                          str(r["tesseract"]), str(r["template"]),
+                          str(r["tesseract"] if r["tesseract"] is not None else "-"), str(r["template"]),
                           f"{r['learning_ms']:.0f} ms" if r["learning_ms"] else "-",
                           f"{r['labelling_ms']:.0f} ms" if r["labelling_ms"] else "-", str(r["n_samples"]))
             con.print(t)
@@ -125,11 +167,10 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
             render = g.request("actuator.query", "render", {"path": str(fig_dir / "arm_at_paper.png")}, timeout=60)
             if render.ok:
                 result["figures"]["arm_at_paper"] = render.data["path"]
-            ltm = LtmClient(g.bb)
             models = []
             for r_ in result["taught"]:
                 if r_["model"]:
-                    info, arrays = ltm.get(r_["model"])
+                    info, arrays = stored[r_["model"]]
                     models.append({"taught": r_["taught"], "found": r_["found"], "info": info, "arrays": arrays})
             st = g.request("actuator.query", "state").data
             for k, v in paper_figures(models, st["page"], fig_dir).items():
@@ -150,14 +191,16 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
 
 def demo_cmd(
     data_dir: Annotated[Path, typer.Option(help="Where memory, pages and figures go")] = Path("isac-data"),
-    seed: Annotated[Optional[int], typer.Option(help="Pick other digits of the shipped subset")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Draw the digits at random from the shipped subset "
+                                                 "(default: the most typical of each)")] = None,
     pacing: Annotated[str, typer.Option(help="fast (as fast as the loop goes) or realtime")] = "fast",
+    port: Annotated[int, typer.Option(help="The group's router port (a free one if it is taken)")] = 7447,
     json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON at the end")] = False,
     strict: Annotated[bool, typer.Option(help="Exit 1 unless every digit was labelled correctly and every "
                                                "command written")] = False,
 ) -> None:
     """The paper's experiment: teach 0-9 through the arm, learn and label them, write 'six', 'ten', 'four and two'."""
-    r = run_demo(data_dir, seed=seed, pacing=pacing)
+    r = run_demo(data_dir, seed=seed, pacing=pacing, port=port)
     if json_:
         sys.stdout.write(json.dumps(r, indent=2, default=str) + "\n")
     # the experiment ran to the end: its findings are printed above (and in isac-data/demo.json); --strict
