@@ -3,6 +3,12 @@
 Rules it enforces (from zenoh-python's issue tracker): a Zenoh callback never blocks and never calls Zenoh;
 it hands the sample to a queue. Sessions are closed explicitly (:meth:`Blackboard.close`, or ``with``): an
 open session can hang interpreter exit.
+
+Every publication and reply is sent with congestion control BLOCK. Zenoh's default for a put is DROP: when
+a link's queue stays full for about a millisecond (a burst of 500 Hz sensor samples on a loaded 2-core
+machine is enough), the message is silently lost, and a lost ``teach_started`` event is a demonstration that
+is never recorded. Nothing on the blackboard may be lost silently, so a fast publisher waits for a slow
+subscriber instead.
 """
 
 from __future__ import annotations
@@ -31,6 +37,8 @@ from .messages import (
     encode,
     make,
 )
+
+_BLOCK = zenoh.CongestionControl.BLOCK
 
 __all__ = [
     "zenoh_config",
@@ -194,7 +202,7 @@ class Blackboard:
             with self._lock:
                 pub = self._pubs.get(key)
                 if pub is None:
-                    pub = self.session.declare_publisher(key)
+                    pub = self.session.declare_publisher(key, congestion_control=_BLOCK)
                     self._pubs[key] = pub
         pub.put(data)
 
@@ -250,7 +258,7 @@ class Blackboard:
 
     def reply(self, qin: QueryIn, reply: Reply) -> None:
         try:
-            qin.query.reply(qin.key, encode(self.envelope(reply)))
+            qin.query.reply(qin.key, encode(self.envelope(reply)), congestion_control=_BLOCK)
         finally:
             qin.query.drop()
 

@@ -1,14 +1,23 @@
 """Perceptual agents: the encoder agent samples the arm's joints and force sensor into percepts.
 
 The actuator streams its sensors at the control rate (``sensor/*``); the encoder agent samples them at
-``sample_hz`` (default 100 Hz, the paper's encoder sampling) into percepts (``percept/*``). During a
-demonstration (between the actuator's ``teach_started`` and ``teach_finished``) it also records the
-episode: theta_s (N x 7: six joint angles and time) with the contact and force of each sample, and stores it
-in episodic long-term memory. That is all learning gets: the pen path is never in it.
+``sample_hz`` (default 100 Hz, the paper's encoder sampling) into percepts (``percept/*``). It also records
+demonstrations: when the actuator's ``teach_finished`` names a demonstration's window of simulation time, the
+encoder takes the encoder readings of that window, samples them on the demonstration's own clock into theta_s
+(N x 7: six joint angles and time) with the contact and force of each sample, and stores the episode in
+episodic long-term memory. That is all learning gets: the pen path is never in it.
+
+Why by time window, not between the ``teach_started`` and ``teach_finished`` events: zenoh-python runs each
+subscriber's callback on its own thread, so messages on different keys can arrive in another order than they
+were sent (an event can overtake the sensor samples published before it). Each stream stays in order, so the
+encoder keeps the last ``buffer_s`` seconds of both streams and stores a demonstration once both have passed
+its end (or after ``settle_s`` of wall time, saying how many samples are missing).
 """
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -25,38 +34,65 @@ class EncoderAgent(Agent):
     role = "perceptual agent: joint encoders and force/contact, sampled into percepts; records demonstrations"
     reads = ("sensor.joint_state", "sensor.force", "event")
     writes = ("percept.joint_state", "percept.force", "event", "error", "ltm.query")
+    default_rate_hz = 10.0  # only to end the wait of a demonstration whose last samples never come
 
     def setup(self) -> None:
         self.sample_hz = float(self.params.get("sample_hz", 100.0))
+        self.settle_s = float(self.params.get("settle_s", 2.0))
+        control_hz = float(self.params.get("control_hz", 500.0))
+        n_buf = int(float(self.params.get("buffer_s", 120.0)) * control_hz)
         self.next_t: float | None = None
         self.last_force: ForceState | None = None
-        self.recording: dict[str, Any] | None = None
+        self.joints: deque[list[float]] = deque(maxlen=n_buf)  # [q1..q6, t_sim], in stream order
+        self.forces: deque[tuple[float, bool, float]] = deque(maxlen=n_buf)  # (t_sim, contact, force)
+        self.pending: list[dict[str, Any]] = []  # finished demonstrations waiting for their last samples
         self.ltm = LtmClient(self.bb, timeout=20.0)
 
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, ForceState):
             self.last_force = p
-            if self.recording is not None:
-                self.recording["force_at"][round(p.t_sim, 6)] = (bool(p.contact), float(p.contact_force))
+            if self.forces and p.t_sim < self.forces[-1][0]:
+                self.forces.clear()  # the simulation clock started again (a restarted actuator)
+            self.forces.append((float(p.t_sim), bool(p.contact), float(p.contact_force)))
+            self._settle()
             return
         if isinstance(p, JointState):
+            if self.joints and p.t_sim < self.joints[-1][6]:
+                self.joints.clear()
+            self.joints.append([*p.q, float(p.t_sim)])
             self._sample(p)
+            self._settle()
             return
-        if isinstance(p, Event):
-            if p.name == "teach_started":
-                self.recording = {"info": dict(p.data), "raw": [], "force_at": {}, "request_id": p.request_id}
-                self.next_t = None  # sample on the demonstration's own clock from its first sample
-            elif p.name == "teach_finished" and self.recording is not None:
-                rec, self.recording = self.recording, None
-                if p.data.get("ok"):
-                    self._store(rec, p.data)
+        if isinstance(p, Event) and p.name == "teach_finished" and p.data.get("ok"):
+            d = p.data
+            if d.get("t_sim_from") is None or d.get("t_sim_to") is None:
+                self.bb.error("demonstration_not_recorded", f"demonstration {d.get('id')}: teach_finished has no "
+                              "time window (t_sim_from, t_sim_to); it is not stored", request_id=p.request_id)
+                return
+            self.pending.append({"done": dict(d), "request_id": p.request_id,
+                                 "deadline": time.monotonic() + self.settle_s})
+            self._settle()
+
+    def tick(self, now: float) -> None:
+        self._settle()
+
+    def _settle(self) -> None:
+        """Store every pending demonstration whose window both streams have passed (or whose wait is over)."""
+        if not self.pending:
+            return
+        t_joint = self.joints[-1][6] if self.joints else -np.inf
+        t_force = self.forces[-1][0] if self.forces else -np.inf
+        now = time.monotonic()
+        for rec in list(self.pending):
+            # the last sample the window's sampling can use is within half a sample period past its end
+            t1 = float(rec["done"]["t_sim_to"]) + 0.5 / self.sample_hz
+            if (t_joint >= t1 and t_force >= t1) or now >= rec["deadline"]:
+                self.pending.remove(rec)
+                self._store(rec)
 
     def _sample(self, js: JointState) -> None:
         t = js.t_sim
-        if self.recording is not None:
-            # a demonstration keeps every encoder reading; it is sampled on its own clock when it ends
-            self.recording["raw"].append([*js.q, t])
         if self.next_t is None:
             self.next_t = t
         if t + 1e-9 < self.next_t:
@@ -69,16 +105,21 @@ class EncoderAgent(Agent):
         if f is not None:
             self.bb.publish(self.bb.key("percept.force"), f)
 
-    def _store(self, rec: dict[str, Any], done: dict[str, Any]) -> None:
-        raw = np.asarray(rec["raw"], dtype=float).reshape(-1, 7)
-        t0, t1 = done.get("t_sim_from"), done.get("t_sim_to")
-        if t0 is None and len(raw):
-            t0 = float(raw[0, 6])
-        t1 = float(raw[-1, 6]) if t1 is None and len(raw) else t1
+    def _store(self, rec: dict[str, Any]) -> None:
+        done = rec["done"]
+        t0, t1 = float(done["t_sim_from"]), float(done["t_sim_to"])
+        h = 1.0 / self.sample_hz  # a grid point takes the first reading at or after it, within h / 2
+        raw = np.asarray([j for j in self.joints if t0 - h <= j[6] <= t1 + h], dtype=float).reshape(-1, 7)
+        if not len(raw) or raw[0, 6] > t0 + h / 2 or raw[-1, 6] < t1 - h / 2:
+            cover = f"{raw[0, 6]:.3f}-{raw[-1, 6]:.3f} s" if len(raw) else "none"
+            self.bb.error("demonstration_incomplete",
+                          f"demonstration {done.get('id')}: the encoder readings cover {cover} of its window "
+                          f"{t0:.3f}-{t1:.3f} s (older than the buffer, or lost); storing what there is",
+                          request_id=rec["request_id"])
         # the encoder samples the demonstration at sample_hz on its own clock, from its first moment (not
         # the teacher's unrecorded approach): the same demonstration always gives the same samples
-        if len(raw) and t0 is not None:
-            grid = np.arange(float(t0), float(t1) + 1e-9, 1.0 / self.sample_hz)
+        if len(raw):
+            grid = np.arange(t0, t1 + 1e-9, 1.0 / self.sample_hz)
             idx = np.searchsorted(raw[:, 6], grid - 1e-7)
             ok = idx < len(raw)
             idx, grid = idx[ok], grid[ok]
@@ -86,24 +127,23 @@ class EncoderAgent(Agent):
             theta = raw[idx[near]]
         else:
             theta = raw[:0]
-        fa = rec["force_at"]
+        fa = {round(t, 6): (c, f) for t, c, f in self.forces if t0 - h <= t <= t1 + h}
         cf = [fa.get(round(float(t), 6), (False, 0.0)) for t in theta[:, 6]]
         contact = np.asarray([c for c, _ in cf], dtype=bool)
         force = np.asarray([f for _, f in cf], dtype=float)
         if len(theta):
             theta = theta.copy()
             theta[:, 6] -= theta[0, 6]  # time from the start of the demonstration
-        info = rec["info"]
-        meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": info.get("id"),
-                "digit": info.get("digit"), "writer": info.get("writer"), "size_mm": done.get("size_mm"),
+        meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": done.get("id"),
+                "digit": done.get("digit"), "writer": done.get("writer"), "size_mm": done.get("size_mm"),
                 # what the teacher says was written: kept for evaluation, never given to a skill
-                "teacher_label": info.get("label")}
+                "teacher_label": done.get("label")}
         try:
             eid = self.ltm.put("episodic", "demonstration", meta=meta,
                                arrays={"theta": theta, "contact": contact, "force": force}, status="unlabelled")
         except LtmError as exc:
-            self.bb.error("episode_not_stored", f"demonstration {info.get('id')} could not be stored: {exc}",
+            self.bb.error("episode_not_stored", f"demonstration {done.get('id')} could not be stored: {exc}",
                           request_id=rec["request_id"])
             return
         self.publish_event("episode_stored", {"id": eid, "kind": "demonstration", "n_samples": int(len(theta)),
-                                              "teach_id": info.get("id")}, request_id=rec["request_id"])
+                                              "teach_id": done.get("id")}, request_id=rec["request_id"])

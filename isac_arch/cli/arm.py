@@ -63,6 +63,8 @@ def teach_digit(bb: Any, record: dict[str, Any], *, label: str | None, size_mm: 
         if getattr(m.payload, "request_id", None) != tid:
             continue
         if m.env.kind == "error":
+            if m.payload.code in ("demonstration_not_recorded", "episode_not_stored"):
+                raise RuntimeError(f"teaching {tid}: {m.payload.message}")
             out.setdefault("errors", []).append(m.payload.message)
             continue
         name = m.payload.name

@@ -61,6 +61,8 @@ def _writing_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
          f"{a['ink_between_strokes_mm_max']:.1f} mm, {a['ink_between_strokes_mm_median']:.1f} mm", "≤ 0.5 mm"),
         ("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
          f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %"),
+        ("read back as the robot read the demonstration (of all commanded)",
+         f"{a['read_as_learned']:.1%}" if "read_as_learned" in a else "-", ""),
         ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
          "p50 ≤ 250 ms"),
         ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),

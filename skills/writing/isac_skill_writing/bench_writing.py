@@ -228,6 +228,10 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         # every commanded digit counts: one the rehearsal refused (nothing written) is not read back
         "read_back": sum(r.get("read") == r["label"] for r in rows) / max(len(rows), 1),
         "read_back_of_written": sum(r["read"] == r["label"] for r in ok) / max(len(ok), 1),
+        # the writing's own fidelity, apart from recognition: the ink reads as the robot read the demonstration
+        # (a digit misread when learned and relabelled by the bench is written as taught and read as learned)
+        "read_as_learned": sum(r.get("read") is not None and r.get("read") == r.get("learned_label")
+                               for r in rows) / max(len(rows), 1),
         "refused_by_rehearsal": sum("rehearsal" in str(r.get("error", "")) for r in rows),
         "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
         "time_ratio_median": pct([r["time_ratio"] for r in ok], 50),

@@ -1,0 +1,73 @@
+"""The encoder agent cuts demonstrations from the sensor streams it hears on Zenoh, whatever the order of arrival."""
+
+from __future__ import annotations
+
+import queue
+import time
+
+import numpy as np
+import pytest
+
+from isac_arch.memory.client import LtmClient
+from isac_arch.messages import Event, ForceState, JointState
+
+pytestmark = pytest.mark.slow
+
+
+def _streams(bb, t_from: float, t_to: float):
+    """500 Hz encoder and force streams; the pen touches the paper from 10.04 s to 10.118 s."""
+    for i in range(int(round((t_to - t_from) / 0.002)) + 1):
+        t = round(t_from + i * 0.002, 6)
+        bb.publish(bb.key("sensor.force"), ForceState(t_sim=t, force=[0.0, 0.0, -2.0], torque=[0.0] * 3,
+                                                      contact=10.04 <= t < 10.12, contact_force=2.0))
+        bb.publish(bb.key("sensor.joint_state"), JointState(t_sim=t, q=[0.01 * (t - 10.0)] * 6, qd=[0.0] * 6))
+
+
+def _finished(bb, tid: str, t0: float, t1: float):
+    bb.publish(bb.key("event", name="teach_finished"),
+               Event(name="teach_finished", data={"id": tid, "ok": True, "t_sim_from": t0, "t_sim_to": t1,
+                                                  "digit": "test#1", "label": "1"}, request_id=tid))
+
+
+@pytest.fixture(scope="module")
+def g(tmp_path_factory):
+    from isac_arch.testing import running_group
+
+    with running_group(tmp_path_factory.mktemp("encoder"), agents=["ltm", "encoder"],
+                       overrides={"agents.encoder.params.settle_s": 1.0}) as group:
+        yield group
+
+
+def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g):
+    # zenoh-python delivers each key in order but not the keys among themselves: here teach_finished is
+    # heard before any sample of its window, the worst case of that
+    q = queue.Queue()
+    g.bb.subscribe(g.bb.pattern("event"), q)
+    g.bb.subscribe(g.bb.pattern("error"), q)
+    time.sleep(0.3)  # the subscriptions reach the router
+    _finished(g.bb, "teach-early", 10.0, 10.15)
+    _streams(g.bb, 9.9, 10.3)
+    ev = g.bb.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
+                       and m.payload.request_id == "teach-early", 10, inbox=q)
+    info, arrays = LtmClient(g.bb).get(ev.payload.data["id"])
+    assert info["meta"]["teach_id"] == "teach-early" and info["meta"]["teacher_label"] == "1"
+    theta = arrays["theta"]
+    assert theta.shape == (16, 7) and np.allclose(np.diff(theta[:, 6]), 0.01)  # 10.00 .. 10.15 s at 100 Hz
+    assert np.allclose(theta[:, 0], 0.01 * np.arange(16) * 0.01)
+    assert arrays["contact"].sum() == 8  # 10.04 .. 10.11 s
+    assert not [m for m in list(q.queue) if m.env.kind == "error" and m.payload.request_id == "teach-early"]
+
+
+def test_a_window_whose_samples_never_come_is_reported_and_the_agent_goes_on(g):
+    q = queue.Queue()
+    g.bb.subscribe(g.bb.pattern("error"), q)
+    g.bb.subscribe(g.bb.pattern("event"), q)
+    time.sleep(0.3)
+    _streams(g.bb, 30.0, 30.1)
+    _finished(g.bb, "teach-gap", 30.0, 30.6)  # the streams stop at 30.1 s
+    err = g.bb.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-gap", 10, inbox=q)
+    assert err.payload.code == "demonstration_incomplete" and "30.000-30.100 s" in err.payload.message
+    ev = g.bb.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
+                       and m.payload.request_id == "teach-gap", 10, inbox=q)
+    assert ev.payload.data["n_samples"] == 11  # what there was is kept
+    assert all(a["alive"] for a in g.ps()["agents"])
