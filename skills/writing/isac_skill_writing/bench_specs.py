@@ -63,6 +63,8 @@ def _writing_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
          f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %"),
         ("read back as the robot read the demonstration (of all commanded)",
          f"{a['read_as_learned']:.1%}" if "read_as_learned" in a else "-", ""),
+        ("pen touches beyond the planned strokes (bounces): total, digits",
+         f"{a['extra_touches']}, {a['digits_with_extra_touches']}" if "extra_touches" in a else "-", "0"),
         ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
          "p50 ≤ 250 ms"),
         ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),

@@ -196,6 +196,10 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     pa = {k: v.to_numpy() for k, v in plan.arrays.items()}
                     row["between_mm"] = ink_while_pen_up_mm(ink, times["starts"], times["rate_hz"], pa["t"],
                                                             pa["pen_down"], float(res["t_sim_from"]))
+                    pen = np.asarray(pa["pen_down"], bool)
+                    # a touch the plan did not ask for (the pen bouncing as it lands) is an extra stroke of ink
+                    row["strokes_planned"] = int((np.diff(np.r_[0, pen.astype(np.int8)]) == 1).sum())
+                    row["strokes_written"] = len(ink)
                 else:
                     row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
@@ -238,6 +242,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "time_ratio_range": [min((r["time_ratio"] for r in ok), default=float("nan")),
                              max((r["time_ratio"] for r in ok), default=float("nan"))],
         "n_written": len(ok),
+        "extra_touches": sum(max(0, r["strokes_written"] - r["strokes_planned"]) for r in ok if "strokes_written" in r),
+        "digits_with_extra_touches": sum(r.get("strokes_written", 0) > r.get("strokes_planned", 0) for r in ok),
     }
     return {"n": len(rows), "aggregate": agg, "rows": rows,
             "goals": {"RMS <= 1.0 mm": agg["rms_mm_median"] <= 1.0,

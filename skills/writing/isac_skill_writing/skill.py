@@ -85,25 +85,35 @@ def _clean_pen(pen: np.ndarray, *, max_gap: int = 2, min_run: int = 3) -> np.nda
 
 
 def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0, lift_min: float = 1.0,
-                  k_lift: int = 2) -> np.ndarray:
-    """The pen's height around each stroke: down to ``z_down`` (and up from it) over at most ``k`` samples
-    with no speed at the paper, so it lands without bouncing; between strokes it rises at least
-    ``lift_min`` mm, so no ink is drawn from one stroke to the next."""
+                  k_lift: int = 2, hover: float = 1.0) -> np.ndarray:
+    """The pen's height around each stroke: down to ``hover`` mm above the paper, then the last of the way
+    to ``z_down`` over at most ``k`` samples with no speed at the paper, so it lands without bouncing (one
+    minimum-jerk drop from the lift height reached the paper at ~100 mm/s and bounced); between strokes it
+    rises at least ``lift_min`` mm, so no ink is drawn from one stroke to the next."""
     z = np.maximum(np.asarray(z, float), lift_min).copy()
+    hover = min(hover, lift_min)
 
     def smooth(n: int) -> np.ndarray:  # minimum jerk from 0 to 1: arrives (and leaves) with no speed
         s = np.linspace(0.0, 1.0, n)
         return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+    def ease(i0: int, i1: int, z0: float, z1: float) -> None:  # z[i0:i1] from z0 towards z1 (reached at i1)
+        if i1 > i0:
+            z[i0:i1] = z1 + (z0 - z1) * (1.0 - smooth(i1 - i0 + 1))[:-1]
 
     runs = _runs(pen)
     ups = _runs(~pen)
     gap = {b: b - a for a, b in ups}  # pen-up run ending where a stroke begins: its length
     gap_after = {a: b - a for a, b in ups}
     for a, b in runs:
-        ka = min(k, max(1, gap.get(a, k * 3) // 3))
-        i0 = max(0, a - ka)
-        if a > i0:
-            z[i0:a] = z_down + (z[i0] - z_down) * (1.0 - smooth(a - i0 + 1))[:-1]
+        g = gap.get(a, k * 6)
+        kf = min(k, max(1, g // 3))  # the final, slow approach from the hover height
+        kd = min(k, max(1, g // 3))  # before it, down from the lift to the hover height
+        ih = max(0, a - kf)
+        i0 = max(0, ih - kd)
+        z_h = min(hover, float(z[ih])) if ih > i0 else float(z[ih])
+        ease(i0, ih, float(z[i0]), z_h)
+        ease(ih, a, z_h, z_down)
         # lift-off is quick: a slow one would drag a tail of ink towards the next stroke
         kb = min(k_lift, max(1, gap_after.get(b, k_lift * 3) // 3))
         i1 = min(len(z) - 1, b - 1 + kb)
@@ -149,6 +159,7 @@ class WritingSkill(Skill):
         self.press_mm = float(c.get("press_mm", 0.1))
         self.press_n = float(c.get("press_n", 2.5))
         self.landing_s = float(c.get("landing_s", 0.08))
+        self.hover_mm = float(c.get("hover_mm", 1.0))
         self.margin_s = float(c.get("margin_s", 0.15))
         self.lift_min_mm = float(c.get("lift_min_mm", 1.5))
         self.lift_s = float(c.get("lift_s", 0.08))
@@ -313,7 +324,7 @@ class WritingSkill(Skill):
             # must touch: pen-down samples press (with the force below)
             Y[:, 2] = _soft_landing(Y[:, 2], pen_g, max(1, int(round(self.landing_s * self.plan_hz))),
                                     z_down=-self.press_mm, lift_min=self.lift_min_mm,
-                                    k_lift=max(1, int(round(self.lift_s * self.plan_hz))))
+                                    k_lift=max(1, int(round(self.lift_s * self.plan_hz))), hover=self.hover_mm)
             # the demonstration's own approach and retreat (the teacher bringing the pen in from the home
             # pose) are not part of the digit: keep ``margin_s`` of them, the travel below does the rest
             ink_idx = np.flatnonzero(pen_g)

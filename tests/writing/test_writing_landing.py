@@ -1,0 +1,57 @@
+"""The pen lands on the paper without bouncing: the plan's approach speed, and the ink a rehearsal leaves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from isac_skill_writing.skill import WritingSkill, _soft_landing
+
+
+def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
+    # a stroke after a 10 mm lift, sampled at 100 Hz, 0.4 s of pen-up before it
+    pen = np.r_[np.ones(20, bool), np.zeros(40, bool), np.ones(20, bool)]
+    z = np.where(pen, 0.0, 10.0)
+    out = _soft_landing(z, pen, k=8, z_down=-0.1, lift_min=1.5, k_lift=2, hover=1.0)
+    a = 60  # the second stroke's first pen-down sample
+    assert np.all(out[pen] == -0.1) and out[a - 1] > -0.1  # down exactly when the stroke begins
+    seg = out[20:a + 1]  # from the first stroke's end to the second's touch-down
+    speed = -np.diff(seg) * 100.0  # mm/s, descending positive
+    low = seg < 1.0
+    # below the hover height the pen comes down at under 2 * 1.1 mm / 0.08 s; one drop from 10 mm was ~140 mm/s
+    assert speed[low[:-1] | low[1:]].max() < 28.0
+    assert out[20:a].min() > -0.1 and out[25:45].min() >= 1.5  # clear of the paper between strokes
+
+
+@pytest.mark.slow
+def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
+    # real teaching, learning, planning and a private MuJoCo rehearsal of 20 held-out digits (the shipped
+    # subset, every fifth); a bounce at touch-down is an extra stroke. Before the two-phase landing this
+    # count was 6 in 50 digits, after it 0 and 1 in two sets of 50 (measured with the same rehearsal).
+    from isac_arch.agents.rehearsal import rehearse
+    from isac_arch.skills import Episode, Goal, StoredModel
+    from isac_sim.digits import load_digits, teacher_path
+    from isac_sim.physics import HOME_Q, PAGE_SIZE_MM, WRITING_BAND_MM, ArmPhysics
+    from isac_sim.teaching import teach
+
+    skill = WritingSkill({"use_tesseract": False})
+    ph, rp = ArmPhysics(), ArmPhysics()
+    extra = []
+    for d in load_digits()[2::5]:
+        ph.reset(HOME_Q)
+        ep = teach(ph, teacher_path(d))
+        learned = skill.learn(Episode(id=d.id, kind="demonstration", meta={},
+                                      arrays={"theta": ep.theta(), "contact": ep.contact, "force": ep.force}))
+        model = StoredModel(id="m", label=d.label, meta=learned.meta, arrays=learned.arrays)
+        ph.reset(HOME_Q)
+        o, R = ph.page_placement()
+        ctx = {"q": ph.qpos.tolist(), "tip": ph.pen_tip().tolist(),
+               "page": {"origin": o.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
+                        "band_mm": list(WRITING_BAND_MM), "n_strokes": 0, "ink_x_max_mm": None}}
+        plan = skill.plan(Goal(action="write", object=d.label, words=f"write {d.label}"), [model], ctx)
+        out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force})
+        planned = int((np.diff(np.r_[0, plan.pen_down.astype(np.int8)]) == 1).sum())
+        extra.append(len(out["ink"]) - planned)
+        assert out["tracking_rms_mm"] < 1.0, d.id
+    assert min(extra) >= 0  # no planned stroke is left out
+    assert sum(extra) <= 1, extra
