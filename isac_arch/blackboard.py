@@ -6,9 +6,9 @@ open session can hang interpreter exit.
 
 Every publication and reply is sent with congestion control BLOCK. Zenoh's default for a put is DROP: when
 a link's queue stays full for about a millisecond (a burst of 500 Hz sensor samples on a loaded 2-core
-machine is enough), the message is silently lost, and a lost ``teach_started`` event is a demonstration that
-is never recorded. Nothing on the blackboard may be lost silently, so a fast publisher waits for a slow
-subscriber instead.
+machine is enough), the message is silently lost: a lost ``teach_finished`` is a demonstration never
+stored, a lost ``response`` a teacher left waiting. Nothing on the blackboard may be lost silently, so a fast
+publisher waits for a slow subscriber instead. Order is kept per key only (see ``docs/architecture.md``).
 """
 
 from __future__ import annotations
