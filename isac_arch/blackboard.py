@@ -287,6 +287,30 @@ class Blackboard:
             return p
         raise QueryFailed(f"no answer on {keyexpr} within {timeout} s: is the agent that serves it running?")
 
+    def request_all(self, keyexpr: str, op: str, args: dict[str, Any] | None = None, *,
+                    timeout: float = 3.0) -> list[Reply]:
+        """Send a request to every queryable on ``keyexpr`` and return all their replies (none: ``[]``).
+
+        For keys several processes answer, such as ``group.query`` when supervisors on several hosts share a
+        router: Zenoh's default query goes to the best-matching queryable and consolidates replies by key,
+        which would keep one of them.
+        """
+        req = Request(op=op, args=args or {})
+        replies = self.session.get(keyexpr, payload=encode(self.envelope(req)), timeout=timeout,
+                                   target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE)
+        out = []
+        for r in replies:
+            if r.ok is None:
+                continue
+            try:
+                _, p = decode(r.ok.payload.to_bytes())
+            except MessageError as e:
+                log.warning("%s: bad reply ignored: %s", keyexpr, e)
+                continue
+            if isinstance(p, Reply):
+                out.append(p)
+        return out
+
     def alive(self, timeout: float = 1.0) -> set[str]:
         """Names of the agents whose liveliness tokens are up."""
         prefix = self.key("alive", agent="")

@@ -15,6 +15,7 @@ import multiprocessing as mp
 import os
 import queue
 import signal
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -176,6 +177,8 @@ class Group:
         return {
             "robot": self.cfg.robot,
             "supervisor_pid": os.getpid(),
+            "hostname": socket.gethostname(),
+            "host": self.host,  # the --host this supervisor starts agents for (None: every agent)
             "router": None if self.connect else self.cfg.zenoh.listen,
             "connect": self.agent_endpoints,
             "uptime_s": round(time.time() - self.started, 1),

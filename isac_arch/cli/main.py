@@ -17,7 +17,7 @@ import typer
 from rich.table import Table
 
 from .. import keys as K
-from ..blackboard import BadMessage, Incoming, QueryFailed
+from ..blackboard import BadMessage, Incoming
 from ..config import Config
 from ..messages import PAYLOADS, Envelope, MessageError, TextCommand, decode, encode, make
 from .common import ConfigOpt, JsonOpt, connected, console, err_console, fail, get_config, print_json
@@ -112,12 +112,12 @@ def up(
             while time.time() < deadline:
                 if proc.poll() is not None:
                     fail(f"the group exited with {proc.returncode} while starting; see {log_dir / 'group.log'}")
-                try:
-                    status = bb.request(bb.key("group.query"), "ps", timeout=1.0).data
-                    if status and all(a["alive"] for a in status["agents"]):
-                        break
-                except QueryFailed:
-                    pass
+                # several supervisors may answer (one per host): wait for this one, the process just started
+                mine = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
+                        if r.ok and r.data and r.data.get("supervisor_pid") == proc.pid]
+                status = mine[0] if mine else None
+                if status and all(a["alive"] for a in status["agents"]):
+                    break
                 time.sleep(0.2)
             else:
                 fail(f"not every agent was alive within {timeout} s; see {log_dir / 'group.log'} "
@@ -167,8 +167,13 @@ def down(
     console.print(f"group for robot [bold]{cfg.robot}[/] stopped")
 
 
+def _where(status: dict) -> str:
+    return f"{status.get('hostname', '?')}:{status['supervisor_pid']}" + (f" (--host {status['host']})"
+                                                                         if status.get("host") else "")
+
+
 def _print_ps(status: dict) -> None:
-    t = Table(title=f"robot {status['robot']} · supervisor pid {status['supervisor_pid']}")
+    t = Table(title=f"robot {status['robot']} · supervisor {_where(status)}")
     for col in ("agent", "state", "pid", "restarts", "uptime", "policy", "reads", "writes", "serves"):
         t.add_column(col)
     for a in status["agents"]:
@@ -178,20 +183,37 @@ def _print_ps(status: dict) -> None:
     console.print(t)
 
 
+def merge_ps(statuses: list[dict]) -> dict:
+    """One view of every supervisor of a robot: each agent says which supervisor runs it."""
+    statuses = sorted(statuses, key=lambda s: (s.get("router") is None, s.get("hostname", ""), s["supervisor_pid"]))
+    agents = [{**a, "supervisor": _where(s), "supervisor_pid": s["supervisor_pid"]}
+              for s in statuses for a in s["agents"]]
+    names = [a["name"] for a in agents]
+    return {"robot": statuses[0]["robot"] if statuses else None,
+            "supervisors": [{k: v for k, v in s.items() if k != "agents"} for s in statuses],
+            "agents": agents,
+            # an agent several supervisors run (host = "any"): each copy answers its queries on its own
+            "duplicated": sorted({n for n in names if names.count(n) > 1})}
+
+
 @app.command()
 def ps(config: ConfigOpt = None, json_: JsonOpt = False) -> None:
-    """Every configured agent with its state, pid, restarts, uptime and declared keys."""
+    """Every agent of every supervisor of this robot: state, pid, restarts, uptime and declared keys."""
     cfg = get_config(config)
     with connected(cfg) as bb:
-        try:
-            status = bb.request(bb.key("group.query"), "ps", timeout=3.0).data
-        except QueryFailed as exc:
-            fail(f"{exc}")
-            return
+        replies = [r for r in bb.request_all(bb.key("group.query"), "ps", timeout=3.0) if r.ok and r.data]
+    if not replies:
+        fail(f"no supervisor answered on {cfg.robot}'s group.query within 3 s: is a group up (`isac up`)?")
+        return
+    merged = merge_ps([r.data for r in replies])
     if json_:
-        print_json(status)
-    else:
-        _print_ps(status)
+        print_json(merged)
+        return
+    for r in replies:
+        _print_ps(r.data)
+    if merged["duplicated"]:
+        console.print(f"[yellow]run by more than one supervisor (each copy has its own state): "
+                      f"{', '.join(merged['duplicated'])}[/]")
 
 
 # --- the blackboard -----------------------------------------------------------------------------------

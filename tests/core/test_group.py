@@ -87,10 +87,45 @@ def test_detach_ps_down_leaves_nothing(tmp_path):
     r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "ps", "--json", "--config", str(cfg)],
                        capture_output=True, text=True, timeout=30)
     st = json.loads(r.stdout)
-    pids = [st["supervisor_pid"]] + [a["pid"] for a in st["agents"]]
+    assert len(st["supervisors"]) == 1 and st["duplicated"] == []
+    pids = [st["supervisors"][0]["supervisor_pid"]] + [a["pid"] for a in st["agents"]]
     assert all(a["alive"] for a in st["agents"])
     r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "down", "--config", str(cfg)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     time.sleep(0.5)
     assert [p for p in pids if psutil_free.exists(p)] == []
+
+
+def test_ps_merges_the_supervisors_of_two_hosts(tmp_path):
+    # two `isac up` on one machine, as on two hosts: the router's (--host local) and one that connects to it
+    # (--host arm) with its own data directory; `isac ps` shows both, `up --detach` waits for its own
+    from isac_arch.bench.blackboard import free_port
+    from isac_arch.testing import write_config
+
+    port = free_port()
+    hosts = {"agents.ltm.host": "local", "agents.wms.host": "arm", "agents.stm.host": "any"}
+    cfg_a = write_config(tmp_path / "a.toml", data_dir=tmp_path / "a", port=port, agents=["ltm", "wms", "stm"],
+                         overrides=hosts)
+    cfg_b = write_config(tmp_path / "b.toml", data_dir=tmp_path / "b", port=port, agents=["ltm", "wms", "stm"],
+                         overrides=hosts)
+    cli = [sys.executable, "-m", "isac_arch.cli.main"]
+    try:
+        r = subprocess.run(cli + ["up", "--detach", "--config", str(cfg_a), "--host", "local"],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        r = subprocess.run(cli + ["up", "--detach", "--config", str(cfg_b), "--host", "arm",
+                                  "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        pid_b = json.loads((tmp_path / "b" / "group-isac.json").read_text())["pid"]
+        assert f":{pid_b} (--host arm)" in r.stdout.replace("\n", "")  # it printed its own table
+        st = json.loads(subprocess.run(cli + ["ps", "--json", "--config", str(cfg_a)], capture_output=True,
+                                       text=True, timeout=30).stdout)
+        assert [s["host"] for s in st["supervisors"]] == ["local", "arm"]  # the router's first
+        assert st["supervisors"][1]["supervisor_pid"] == pid_b and st["supervisors"][0]["router"]
+        by = sorted((a["name"], a["supervisor_pid"] == pid_b) for a in st["agents"])
+        assert by == [("ltm", False), ("stm", False), ("stm", True), ("wms", True)]
+        assert st["duplicated"] == ["stm"] and all(a["alive"] for a in st["agents"])
+    finally:
+        for cfg in (cfg_b, cfg_a):
+            subprocess.run(cli + ["down", "--config", str(cfg)], capture_output=True, text=True, timeout=60)
