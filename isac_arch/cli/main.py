@@ -310,12 +310,18 @@ def say(
         bb.subscribe(bb.pattern("error"))
         time.sleep(0.2)
         bb.publish(bb.key("percept.text"), TextCommand(text=text, request_id=rid))
+        def response(m: Incoming) -> bool:
+            return getattr(m.payload, "request_id", None) == rid and getattr(m.payload, "name", "") == "response"
+
         try:
-            msg = bb.wait_for(
-                lambda m: getattr(m.payload, "request_id", None) == rid
-                and (m.env.kind == "error" or getattr(m.payload, "name", "") == "response"),
-                timeout,
-            )
+            msg = bb.wait_for(lambda m: response(m) or (getattr(m.payload, "request_id", None) == rid
+                                                        and m.env.kind == "error"), timeout)
+            if msg.env.kind == "error":
+                # the agent that failed also answers with a response (what was done before the failure): prefer it
+                try:
+                    msg = bb.wait_for(response, 2.0)
+                except TimeoutError:
+                    pass
         except TimeoutError:
             fail(f"no response to {text!r} within {timeout} s")
             return

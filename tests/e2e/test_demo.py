@@ -39,3 +39,20 @@ def test_demo_labels_all_ten_writes_the_commands_and_leaves_figures(tmp_path):
     # the page holds what the arm wrote, exported as a digit record (6, 1, 0, 4, 2: at least 5 strokes)
     page = [json.loads(line) for line in (tmp_path / "isac-data" / "page.jsonl").read_text().splitlines()]
     assert len(page) == 1 and len(page[0]["strokes"]) >= 5
+
+
+def test_a_random_pick_whose_digits_fill_the_page_goes_on_a_new_page(tmp_path):
+    # --seed 1 draws wide digits: "Write four and two" no longer fits after "six" and "ten" (measured: the 2
+    # would reach x = 221 mm). The demo keeps the full page as a figure, takes a new one, and writes there only
+    # what was not written yet
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"), "OPENBLAS_NUM_THREADS": "1"}
+    isac = Path(sys.executable).with_name("isac")
+    r = subprocess.run([str(isac), "demo", "--seed", "1", "--data-dir", str(tmp_path / "d"), "--port",
+                        str(free_port())], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
+    out = json.loads((tmp_path / "d" / "demo.json").read_text())
+    assert all(c["ok"] for c in out["commands"]), out["commands"]
+    last = out["commands"][-1]
+    assert last["new_page"], "seed 1 no longer fills the page: pick a seed whose digits do"
+    assert last["answer"].startswith("write four on the full page; on a new page: done: write two")
+    assert Path(out["figures"]["fig17_page_1"]).stat().st_size > 10_000

@@ -26,6 +26,18 @@ __all__ = ["demo_cmd", "run_demo"]
 COMMANDS = ("Write six", "Write ten", "Write four and two")
 
 
+def _say(g: Any, cmd: str) -> tuple[bool, str | None, list[str]]:
+    """Give the group a command as `isac say` does: whether it was done, its answer, the goals it did."""
+    r = g.cli("say", cmd, "--json", check=False, timeout=180)
+    try:
+        resp = json.loads(r.stdout)["payload"]
+        data = resp.get("data") or {}
+        done = [str(x.get("words")) for x in data.get("results") or []]
+        return bool(data.get("ok")) and r.returncode == 0, data.get("text") or resp.get("message"), done
+    except (ValueError, KeyError):
+        return False, (r.stdout + r.stderr).strip()[-300:], []
+
+
 def _knowledge(arrays: dict[str, Any]) -> tuple[Any, Any]:
     """A stored model's knowledge model (embedding with pen-up samples, pen state), as recognised."""
     from .skill import _embed_full
@@ -144,18 +156,29 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     con.print(f"[yellow]the robot read the {r['taught']} as {r['found']!r}: the teacher "
                               f"relabelled {r['model']} (`isac memory relabel`)[/]")
             g.request("actuator.query", "page_clear")
+            full_pages = 0
             for cmd in COMMANDS:
                 status.update(f"{cmd!r}: planning, rehearsing, writing ...")
                 t0 = time.perf_counter()
-                r = g.cli("say", cmd, "--json", check=False, timeout=180)
-                try:
-                    resp = json.loads(r.stdout)["payload"]
-                    data = resp.get("data") or {}
-                    text = data.get("text") or resp.get("message")
-                    ok = bool(data.get("ok")) and r.returncode == 0
-                except (ValueError, KeyError):
-                    text, ok = (r.stdout + r.stderr).strip()[-300:], False
-                result["commands"].append({"command": cmd, "ok": ok, "answer": text,
+                ok, text, done = _say(g, cmd)
+                new_page = not ok and "does not fit on the page" in (text or "")
+                if new_page:
+                    # wide digits fill the 150 mm writing band before the last command: as a person would,
+                    # keep the full page (a figure of its own) and take a new one
+                    full_pages += 1
+                    kept = g.request("actuator.query", "page_save", {
+                        "path": str(fig_dir / f"fig17_page_{full_pages}.png"), "region_mm": [10, 100, 200, 200]}).data
+                    result["figures"][f"fig17_page_{full_pages}"] = kept["path"]
+                    g.request("actuator.query", "page_clear")
+                    con.print(f"[yellow]{cmd!r} does not fit on what is left of the page: a new page "
+                              f"(the full one is {kept['path']})[/]", highlight=False)
+                    # the goals already written stay on the full page; the rest go on the new one
+                    goals = g.request("goal.query", "parse", {"text": cmd}).data.get("goals") or []
+                    rest = [str(x.get("words")) for x in goals][len(done):]
+                    ok, text, _ = _say(g, " and ".join(rest) if rest else cmd)
+                    if done:
+                        text = f"{', '.join(done)} on the full page; on a new page: {text}"
+                result["commands"].append({"command": cmd, "ok": ok, "answer": text, "new_page": new_page,
                                            "seconds": time.perf_counter() - t0})
                 con.print(f"[bold]{cmd}[/] -> {'[green]' if ok else '[red]'}{text}[/] "
                           f"({time.perf_counter() - t0:.1f} s)", highlight=False)
