@@ -109,9 +109,9 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
         return []
     inner = np.zeros_like(pd)
     inner[idx[0]:idx[-1] + 1] = True
-    up = inner & ~pd
-    edges = np.diff(np.r_[0, up.astype(int), 0])
-    return [path.xyz_page_mm[a:b, :2] for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))]
+    from .skill import _runs
+
+    return [path.xyz_page_mm[a:b, :2] for a, b in _runs(inner & ~pd)]
 
 
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
