@@ -1,8 +1,9 @@
 """Every benchmark of the project, for ``isac bench all``: the core's and those skills register.
 
-A benchmark is a :class:`Benchmark`: a name, a title, ``run(**defaults) -> dict`` (JSON-able) and
-``rows(result) -> [(figure, value, goal), ...]`` for the human table. Skills register theirs under the
-entry-point group ``isac_arch.benchmark_specs`` (a :class:`Benchmark` object or a list of them).
+A benchmark is a :class:`Benchmark`: a name, a title, ``run(**defaults) -> dict`` (JSON-able),
+``rows(result) -> [(figure, value, goal), ...]`` for the human table and, optionally,
+``plots(result) -> {name: matplotlib Figure}`` (the report writes ``<name>.png``). Skills register theirs
+under the entry-point group ``isac_arch.benchmark_specs`` (a :class:`Benchmark` object or a list of them).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ class Benchmark:
     rows: Callable[[dict[str, Any]], list[tuple[str, str, str]]]
     defaults: dict[str, Any] = field(default_factory=dict)
     issue: str = ""
+    #: the result's pictures, ``{file stem: matplotlib Figure}``; called only when matplotlib imports
+    plots: Callable[[dict[str, Any]], dict[str, Any]] | None = None
 
 
 def _blackboard_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -74,6 +77,21 @@ def _teaching_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
     ]
 
 
+def _teaching_plots(r: dict[str, Any]) -> dict[str, Any]:
+    import matplotlib.pyplot as plt
+
+    rows = r.get("rows")
+    if not rows:
+        return {}
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.hist([x["rms_fk_mm"] for x in rows], bins=15, color="0.4")
+    ax.axvline(0.5, color="r", lw=1, label="goal 0.5 mm")
+    ax.set_xlabel("teacher path vs FK of recorded joints, RMS mm")
+    ax.set_ylabel("digits")
+    ax.legend()
+    return {"teaching_rms": fig}
+
+
 def _run_ltm(**kw: Any) -> dict[str, Any]:
     from .ltm import bench_ltm
 
@@ -106,7 +124,7 @@ def core_benchmarks() -> list[Benchmark]:
                   {"rounds": 50}, issue="#3"),
         Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
         Benchmark("teaching", "Kinesthetic teaching through the simulated arm", _run_teaching, _teaching_rows,
-                  {"limit": 30}, issue="#4"),
+                  {"limit": 30}, issue="#4", plots=_teaching_plots),
     ]
 
 

@@ -9,8 +9,6 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..messages import json_safe
 from .registry import Benchmark, all_benchmarks
 
@@ -42,6 +40,9 @@ def markdown(rep: dict[str, Any]) -> str:
 
 
 def _plots(b: Benchmark, r: dict[str, Any], out: Path) -> list[str]:
+    """Write the benchmark's figures as ``<name>.png`` in ``out``; without matplotlib, none."""
+    if b.plots is None:
+        return []
     try:
         import matplotlib
 
@@ -50,66 +51,9 @@ def _plots(b: Benchmark, r: dict[str, Any], out: Path) -> list[str]:
     except ImportError:
         return []
     paths = []
-    if b.name == "labelling" and "confusion" in r:
-        c = np.asarray(r["confusion"]["counts"])
-        fig, ax = plt.subplots(figsize=(5.5, 4.5))
-        ax.imshow(c, cmap="Blues")
-        ax.set_xticks(range(c.shape[1]), r["confusion"]["cols"], rotation=45)
-        ax.set_yticks(range(c.shape[0]), r["confusion"]["rows"])
-        for i in range(c.shape[0]):
-            for j in range(c.shape[1]):
-                if c[i, j]:
-                    ax.text(j, i, str(c[i, j]), ha="center", va="center", fontsize=8)
-        ax.set_xlabel("label found")
-        ax.set_ylabel("digit taught")
-        ax.set_title("Labelling through the arm (combined recogniser)")
+    for name, fig in b.plots(r).items():
         fig.tight_layout()
-        p = out / "labelling_confusion.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(str(p))
-    if b.name == "learning":
-        Ns = sorted(int(k) for k in r if k.isdigit())
-        if Ns:
-            fig, ax = plt.subplots(figsize=(5.5, 4))
-            ax.loglog(Ns, [r[str(n)]["total"] for n in Ns], "o-", label="isac-arch (all stages)")
-            ax.loglog(Ns, [r[str(n)]["sk_isomap"] + r[str(n)]["sk_gp"] for n in Ns], "s--",
-                      label="scikit-learn Isomap + GPR")
-            ax.set_xlabel("samples N")
-            ax.set_ylabel("seconds")
-            ax.grid(True, which="both", alpha=0.3)
-            ax.legend()
-            ax.set_title("Learning time against N")
-            fig.tight_layout()
-            p = out / "learning_vs_N.png"
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            paths.append(str(p))
-    if b.name == "writing" and r.get("rows"):
-        rows = [x for x in r["rows"] if "rms_mm" in x]
-        if rows:
-            fig, ax = plt.subplots(figsize=(6, 3.5))
-            ax.bar(range(len(rows)), [x["rms_mm"] for x in rows], color="0.4")
-            ax.axhline(1.0, color="r", lw=1, label="goal 1.0 mm")
-            ax.set_xticks(range(len(rows)), [x["label"] for x in rows])
-            ax.set_ylabel("ink vs teacher RMS, mm")
-            ax.set_title("Written digits against the teacher's path")
-            ax.legend()
-            fig.tight_layout()
-            p = out / "writing_rms.png"
-            fig.savefig(p, dpi=110)
-            plt.close(fig)
-            paths.append(str(p))
-    if b.name == "teaching" and r.get("rows"):
-        rows = r["rows"]
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        ax.hist([x["rms_fk_mm"] for x in rows], bins=15, color="0.4")
-        ax.axvline(0.5, color="r", lw=1, label="goal 0.5 mm")
-        ax.set_xlabel("teacher path vs FK of recorded joints, RMS mm")
-        ax.set_ylabel("digits")
-        ax.legend()
-        fig.tight_layout()
-        p = out / "teaching_rms.png"
+        p = out / f"{name}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(str(p))

@@ -28,6 +28,27 @@ def _labelling_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
     ]
 
 
+def _labelling_plots(r: dict[str, Any]) -> dict[str, Any]:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    if "confusion" not in r:
+        return {}
+    c = np.asarray(r["confusion"]["counts"])
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    ax.imshow(c, cmap="Blues")
+    ax.set_xticks(range(c.shape[1]), r["confusion"]["cols"], rotation=45)
+    ax.set_yticks(range(c.shape[0]), r["confusion"]["rows"])
+    for i in range(c.shape[0]):
+        for j in range(c.shape[1]):
+            if c[i, j]:
+                ax.text(j, i, str(c[i, j]), ha="center", va="center", fontsize=8)
+    ax.set_xlabel("label found")
+    ax.set_ylabel("digit taught")
+    ax.set_title("Labelling through the arm (combined recogniser)")
+    return {"labelling_confusion": fig}
+
+
 def _learning(**kw: Any) -> dict[str, Any]:
     from .models.bench import bench_learning
 
@@ -43,6 +64,23 @@ def _learning_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
         rows.append((f"N = {n}: speed-up over scikit-learn (Isomap / GP)",
                      f"{x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x", "≥ 2x" if n == 300 else ""))
     return rows
+
+
+def _learning_plots(r: dict[str, Any]) -> dict[str, Any]:
+    import matplotlib.pyplot as plt
+
+    Ns = sorted(int(k) for k in r if k.isdigit())
+    if not Ns:
+        return {}
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    ax.loglog(Ns, [r[str(n)]["total"] for n in Ns], "o-", label="isac-arch (all stages)")
+    ax.loglog(Ns, [r[str(n)]["sk_isomap"] + r[str(n)]["sk_gp"] for n in Ns], "s--", label="scikit-learn Isomap + GPR")
+    ax.set_xlabel("samples N")
+    ax.set_ylabel("seconds")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    ax.set_title("Learning time against N")
+    return {"learning_vs_N": fig}
 
 
 def _writing(**kw: Any) -> dict[str, Any]:
@@ -71,11 +109,27 @@ def _writing_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
     ]
 
 
+def _writing_plots(r: dict[str, Any]) -> dict[str, Any]:
+    import matplotlib.pyplot as plt
+
+    rows = [x for x in r.get("rows") or [] if "rms_mm" in x]
+    if not rows:
+        return {}
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.bar(range(len(rows)), [x["rms_mm"] for x in rows], color="0.4")
+    ax.axhline(1.0, color="r", lw=1, label="goal 1.0 mm")
+    ax.set_xticks(range(len(rows)), [x["label"] for x in rows])
+    ax.set_ylabel("ink vs teacher RMS, mm")
+    ax.set_title("Written digits against the teacher's path")
+    ax.legend()
+    return {"writing_rms": fig}
+
+
 BENCHMARKS = [
     Benchmark("learning", "Learning stages against N, beside scikit-learn", _learning, _learning_rows,
-              {"Ns": (100, 300, 1000, 3000)}, issue="#5"),
+              {"Ns": (100, 300, 1000, 3000)}, issue="#5", plots=_learning_plots),
     Benchmark("labelling", "Labelling demonstrations through the arm (unseen writers)", _labelling, _labelling_rows,
-              {"limit": 100, "progress": False}, issue="#5"),
+              {"limit": 100, "progress": False}, issue="#5", plots=_labelling_plots),
     Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
-              {"limit": 20, "progress": False}, issue="#6"),
+              {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots),
 ]
