@@ -28,6 +28,7 @@ import traceback
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from .agents._args import ArgError
 from .blackboard import BadMessage, Blackboard, Incoming, QueryIn
 from .config import AgentConfig, Config
 from .messages import Control, Reply
@@ -80,7 +81,10 @@ class Agent:
         if fn is None:
             return Reply(ok=False, error=f"{self.name} has no operation {op!r}: expected one of {self.ops()}")
         arrays = {k: v.to_numpy() for k, v in qin.request.arrays.items()}
-        out = fn(qin.request.args, arrays)
+        try:
+            out = fn(qin.request.args, arrays)
+        except ArgError as exc:  # the caller's mistake (a missing, unknown or ill-typed argument), not ours
+            return Reply(ok=False, error=str(exc))
         return out if isinstance(out, Reply) else Reply(ok=True, data=out)
 
     @classmethod

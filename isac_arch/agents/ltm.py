@@ -37,7 +37,7 @@ import numpy as np
 from ..agent import Agent
 from ..memory.ltm import MEMORIES, Entry, LtmStore
 from ..messages import Event, NdArray, Reply
-from ._args import BOOL, DICT, INT_GE0, OPT_TEXT, TEXT, Arg, ArgError, check_args
+from ._args import BOOL, DICT, INT_GE0, OPT_TEXT, TEXT, Arg, check_args
 
 __all__ = ["LongTermMemoryAgent"]
 
@@ -115,11 +115,11 @@ class LongTermMemoryAgent(Agent):
         self.bb.publish(self.bb.key("ltm.changed"), Event(name=name, data=data, request_id=request_id))
 
     def _run(self, op: str, args: dict[str, Any], fn: Any) -> Any:
-        """Check the args, run ``fn(checked)``; a client mistake becomes a failed Reply, not an error event."""
+        """Check the args (a mistake there is the caller's: ``Agent.on_query`` answers it), run ``fn(checked)``;
+        the store refusing the request becomes a failed Reply, not an error event."""
+        a = self._args(op, args)
         try:
-            return fn(self._args(op, args))
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
+            return fn(a)
         except (ValueError, KeyError, PermissionError) as exc:  # the store's own checks (unknown id, NaN, ...)
             return _refused(f"ltm.query {op}", exc)
 

@@ -186,18 +186,12 @@ class ShortTermMemoryAgent(Agent):
         return {"now": now, "node": looked, "records": [r.to_dict(now) for r in records]}
 
     def op_nodes(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
-        try:
-            check_args("stm.query nodes", OPS["nodes"], args)
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
+        check_args("stm.query nodes", OPS["nodes"], args)
         return {"n_nodes": len(self.ses.nodes()), "default_node": self.ses.default_node,
                 "body_node": self.body_node, "nodes": [n.to_dict() for n in self.ses.nodes()]}
 
     def op_stats(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
-        try:
-            check_args("stm.query stats", OPS["stats"], args)
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
+        check_args("stm.query stats", OPS["stats"], args)
         now = time.time()
         held = Counter(r["kind"] for r in self.ses.to_dict(now)["records"])
         return {

@@ -30,7 +30,7 @@ import numpy as np
 from ..agent import Agent
 from ..memory.wms import Chunk, WorkingMemory
 from ..messages import Event, NdArray, Reply
-from ._args import ANY, BOOL, OPT_TEXT, REAL, TEXT, ArgError, check_args
+from ._args import ANY, BOOL, OPT_TEXT, REAL, TEXT, check_args
 
 __all__ = ["WorkingMemoryAgent"]
 
@@ -74,10 +74,10 @@ class WorkingMemoryAgent(Agent):
 
     # ------------------------------------------------------------------ ops
     def op_put(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
+        a = self._check("put", args)
         try:
-            a = self._check("put", args)
             evicted = self.wm.put(a["key"], a["kind"], a["value"], priority=float(a["priority"]))
-        except (ArgError, ValueError, TypeError) as exc:
+        except (ValueError, TypeError) as exc:
             return Reply(ok=False, error=str(exc))
         self._arrays[a["key"]] = dict(arrays)  # a put replaces the chunk, arrays included
         kept = a["key"] in self.wm
@@ -89,30 +89,23 @@ class WorkingMemoryAgent(Agent):
         return {"key": a["key"], "kept": kept, "evicted": [c.key for c in evicted]}
 
     def op_get(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
+        a = self._check("get", args)
         try:
-            a = self._check("get", args)
             chunk = self.wm.get(a["key"])
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
         except KeyError as exc:
             return Reply(ok=False, error=f"wms.query get: {exc.args[0]}")
         out = {k: NdArray.from_numpy(v) for k, v in self._arrays.get(chunk.key, {}).items()} if a["arrays"] else {}
         return Reply(ok=True, data=self._chunk(chunk), arrays=out)
 
     def op_items(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
-        try:
-            a = self._check("items", args)
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
+        a = self._check("items", args)
         return {"capacity": self.wm.capacity,
                 "chunks": [self._chunk(c, value=a["values"]) for c in self.wm.items(a["kind"])]}
 
     def op_remove(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
+        a = self._check("remove", args)
         try:
-            a = self._check("remove", args)
             chunk = self.wm.remove(a["key"])
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
         except KeyError as exc:
             return Reply(ok=False, error=f"wms.query remove: {exc.args[0]}")
         self._arrays.pop(chunk.key, None)
@@ -120,10 +113,7 @@ class WorkingMemoryAgent(Agent):
         return chunk.to_dict()
 
     def op_clear(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
-        try:
-            self._check("clear", args)
-        except ArgError as exc:
-            return Reply(ok=False, error=str(exc))
+        self._check("clear", args)
         n = len(self.wm)
         self.wm.clear()
         self._arrays.clear()
