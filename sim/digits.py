@@ -24,7 +24,7 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,7 @@ __all__ = [
     "TeacherPath",
     "is_held_out",
     "iter_records",
+    "write_jsonl",
     "load_digits",
     "build_subset",
     "teacher_path",
@@ -109,6 +110,17 @@ class Digit:
 
 def _open_text(path: Path):
     return gzip.open(path, "rt", encoding="utf-8") if path.suffix == ".gz" else open(path, encoding="utf-8")
+
+
+def write_jsonl(records: Iterable[dict], path: str | Path) -> Path:
+    """Write records one a line (gzip when ``path`` ends in ``.gz``)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    opener = gzip.open(p, "wt", encoding="utf-8") if p.suffix == ".gz" else open(p, "w", encoding="utf-8")
+    with opener as fh:
+        for rec in records:
+            fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
+    return p
 
 
 def iter_records(path: str | Path) -> Iterator[dict]:
@@ -186,12 +198,7 @@ def build_subset(data: str | Path, out: str | Path, *, per_label: int = 10, seed
                     taken[rec["writer"]] = taken.get(rec["writer"], 0) + 1
                     pick.append(rec)
         chosen.extend(sorted(pick, key=lambda r: r["id"]))
-    out_p = Path(out)
-    out_p.parent.mkdir(parents=True, exist_ok=True)
-    opener = gzip.open(out_p, "wt", encoding="utf-8") if out_p.suffix == ".gz" else open(out_p, "w", encoding="utf-8")
-    with opener as fh:
-        for rec in chosen:
-            fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
+    out_p = write_jsonl(chosen, out)
     return [_digit_from_record(r, f"{out_p}:{i + 1}") for i, r in enumerate(chosen)]
 
 

@@ -9,14 +9,13 @@ reads back. :func:`render_page_png` draws a page with OpenCV.
 
 from __future__ import annotations
 
-import gzip
-import json
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .digits import write_jsonl  # the shared digit format, written where it is read
 from .physics import PAGE_SIZE_MM, ArmPhysics
 
 __all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png"]
@@ -117,17 +116,6 @@ def to_jsonl_record(
         "strokes": out,
         "y_up": True,
     }
-
-
-def write_jsonl(records: Iterable[dict], path: str | Path) -> Path:
-    """Write records one a line (gzip when ``path`` ends in ``.gz``)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    opener = gzip.open(p, "wt", encoding="utf-8") if p.suffix == ".gz" else open(p, "w", encoding="utf-8")
-    with opener as fh:
-        for rec in records:
-            fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
-    return p
 
 
 def render_page_png(
