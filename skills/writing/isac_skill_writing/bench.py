@@ -13,6 +13,8 @@ import statistics
 import sys
 import time
 from collections import Counter, defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -41,12 +43,19 @@ def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
     return out
 
 
-def _progress():
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+@contextmanager
+def _progress(description: str, total: int, enabled: bool = True) -> Iterator[Callable[[], None]]:
+    """A transient progress bar on stderr while the block runs; yields ``advance()`` (a no-op if not enabled)."""
+    if not enabled:
+        yield lambda: None
+        return
     from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                    console=Console(stderr=True), transient=True)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=Console(stderr=True), transient=True) as prog:
+        task = prog.add_task(description, total=total)
+        yield lambda: prog.advance(task)
 
 
 def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
@@ -67,11 +76,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     assert not ({d.writer for d in sample} & template_writers)
     ph = ArmPhysics()
     rows = []
-    prog = _progress() if progress else None
-    task = prog.add_task("teach, learn, label", total=len(sample)) if prog else None
-    if prog:
-        prog.start()
-    try:
+    with _progress("teach, learn, label", len(sample), progress) as advance:
         for d in sample:
             ph.reset(HOME_Q)
             try:
@@ -98,11 +103,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
                          "tesseract": tess_alone, "tesseract_consulted": bool(r.get("tesseract_consulted")),
                          "learning_ms": L.meta["timings_ms"]["knowledge_ms"] + L.meta["timings_ms"]["motion_ms"],
                          "labelling_ms": L.meta["timings_ms"]["labelling_ms"], "n_samples": L.meta["n_samples"]})
-            if prog:
-                prog.advance(task)
-    finally:
-        if prog:
-            prog.stop()
+            advance()
     ok = [r for r in rows if "error" not in r]
     n = max(len(ok), 1)
     labels = [str(i) for i in range(10)]

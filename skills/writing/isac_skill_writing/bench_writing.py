@@ -129,15 +129,11 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     digits = [d for d in load_digits(data) if d.writer not in tw]
     sample = stratified(digits, limit, seed)
     rows: list[dict[str, Any]] = []
-    prog = _progress() if progress else None
-    task = prog.add_task("teach, learn, write", total=len(sample)) if prog else None
     with tempfile.TemporaryDirectory() as tmp, running_group(
             Path(tmp), overrides={"agents.actuator.params.pacing": "fast"}) as g:
         ev = g.listen("event/**")
         sp = g.listen("cmd/actuator")
-        if prog:
-            prog.start()
-        try:
+        with _progress("teach, learn, write", len(sample), progress) as advance:
             for d in sample:
                 row: dict[str, Any] = {"id": d.id, "writer": d.writer, "label": d.label}
                 rows.append(row)
@@ -204,18 +200,13 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
                 # writing time of the digit (its planned pen-down span) against the demonstration's
-                digit = res.get("rehearsal", {})
                 row["tracking_rms_mm"] = res.get("tracking_rms_mm")
                 pd = path.pen_down
                 tt = path.t[pd]
                 row["demo_ink_s"] = float(tt[-1] - tt[0]) if len(tt) else float("nan")
                 row["written_ink_s"] = _ink_span(g, ink)
                 row["time_ratio"] = row["written_ink_s"] / row["demo_ink_s"] if row["demo_ink_s"] else float("nan")
-                if prog:
-                    prog.advance(task)
-        finally:
-            if prog:
-                prog.stop()
+                advance()
     ok = [r for r in rows if "error" not in r]
     lat = [r["latency_s"] * 1e3 for r in ok if r.get("latency_s") is not None]
 
