@@ -103,6 +103,9 @@ class Incoming:
     key: str
     env: Envelope
     payload: Payload
+    #: ``time.monotonic()`` when the sample reached this process (the subscriber's callback), so a handler
+    #: can tell how long the message waited in its inbox
+    received: float = 0.0
 
 
 @dataclass
@@ -232,7 +235,7 @@ class Blackboard:
             except MessageError as e:
                 q.put(BadMessage(k, e))
                 return
-            q.put(Incoming(k, env, p))
+            q.put(Incoming(k, env, p, time.monotonic()))
 
         self._decls.append(self.session.declare_subscriber(keyexpr, on_sample))
 

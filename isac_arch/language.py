@@ -142,4 +142,6 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
 
 def _known(lexicon: dict[str, list[dict[str, Any]]]) -> str:
     acts = sorted({w for w, ms in lexicon.items() if any(m["category"] == "action" for m in ms)})
+    if not acts:
+        return "no words at all: no skill is installed (`isac skills` lists them)"
     return "actions " + ", ".join(f"'{a}'" for a in acts[:8]) + " and their objects"

@@ -10,6 +10,10 @@ Skill authors use it the same way the project's own tests do::
             ev = g.wait_event("response", timeout=10)
 
 Everything is real: a Zenoh router inside the launched group, agents as spawned processes, SQLite on disk.
+
+Every timeout here is a guard against what never happens, not a measure of speed (speed is the
+benchmarks' business): each is multiplied by :func:`patience`, ``$ISAC_TEST_PATIENCE`` (default 1; the
+project's own suite sets 3), so that a test on a loaded machine waits longer instead of failing.
 """
 
 from __future__ import annotations
@@ -31,7 +35,19 @@ from .blackboard import Blackboard, Incoming
 from .config import DEFAULT_CONFIG, Config, load_config
 from .messages import Payload, Reply
 
-__all__ = ["GroupHandle", "running_group", "write_config"]
+__all__ = ["GroupHandle", "patience", "running_group", "write_config"]
+
+
+def patience() -> float:
+    """The factor every timeout of the harness is multiplied by: ``$ISAC_TEST_PATIENCE``, default 1."""
+    raw = os.environ.get("ISAC_TEST_PATIENCE", "1")
+    try:
+        f = float(raw)
+    except ValueError:
+        f = float("nan")
+    if not f >= 1.0:  # NaN too
+        raise ValueError(f"ISAC_TEST_PATIENCE must be a number >= 1, got {raw!r}")
+    return f
 
 
 def _toml_value(v: Any) -> str:
@@ -130,9 +146,17 @@ class GroupHandle:
         """The next message on ``keyexpr`` that satisfies ``predicate`` (listen first)."""
         q = self.listen(keyexpr)
         try:
-            return self.bb.wait_for(predicate, timeout, inbox=q)
+            return self.bb.wait_for(predicate, timeout * patience(), inbox=q)
         except TimeoutError:
-            raise TimeoutError(f"no matching message on {keyexpr} within {timeout} s "
+            raise TimeoutError(f"no matching message on {keyexpr} within {timeout * patience():g} s "
+                               f"(group log: {self.log_path})") from None
+
+    def wait_for(self, predicate: Callable[[Incoming], bool], timeout: float, *, inbox: "queue.Queue") -> Incoming:
+        """The next message in ``inbox`` (from :meth:`listen`) that satisfies ``predicate``."""
+        try:
+            return self.bb.wait_for(predicate, timeout * patience(), inbox=inbox)
+        except TimeoutError:
+            raise TimeoutError(f"no matching message within {timeout * patience():g} s "
                                f"(group log: {self.log_path})") from None
 
     def wait_event(self, name: str, timeout: float = 10.0,
@@ -141,7 +165,7 @@ class GroupHandle:
 
     def request(self, name: str, op: str, args: dict[str, Any] | None = None, *, timeout: float = 10.0,
                 arrays: dict[str, Any] | None = None) -> Reply:
-        return self.bb.request(self.key(name), op, args, arrays=arrays, timeout=timeout)
+        return self.bb.request(self.key(name), op, args, arrays=arrays, timeout=timeout * patience())
 
     def ps(self) -> dict[str, Any]:
         return self.request("group.query", "ps", timeout=3.0).data
@@ -150,6 +174,7 @@ class GroupHandle:
         return next(a for a in self.ps()["agents"] if a["name"] == name)
 
     def wait_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        timeout *= patience()
         deadline = time.time() + timeout
         while time.time() < deadline:
             try:
@@ -158,12 +183,12 @@ class GroupHandle:
             except Exception:
                 pass
             time.sleep(0.1)
-        raise TimeoutError(f"{what} not within {timeout} s (group log: {self.log_path})")
+        raise TimeoutError(f"{what} not within {timeout:g} s (group log: {self.log_path})")
 
     def cli(self, *args: str, timeout: float = 120.0, check: bool = True) -> subprocess.CompletedProcess:
         """Run ``isac ARGS --config <this group's config>``."""
         r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", *args, "--config",
-                            str(self.config_path)], capture_output=True, text=True, timeout=timeout)
+                            str(self.config_path)], capture_output=True, text=True, timeout=timeout * patience())
         if check and r.returncode != 0:
             raise AssertionError(f"isac {' '.join(args)} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
         return r
@@ -201,6 +226,7 @@ def running_group(tmp_path: Path, *, agents: list[str] | None = None, overrides:
                             stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             start_new_session=True, env={**os.environ, **(env or {})})
     handle = None
+    timeout *= patience()
     try:
         deadline = time.time() + timeout
         while True:
@@ -219,7 +245,7 @@ def running_group(tmp_path: Path, *, agents: list[str] | None = None, overrides:
             except Exception:
                 pass
             if time.time() > deadline:
-                raise TimeoutError(f"group not alive within {timeout} s:\n{log_path.read_text()[-3000:]}")
+                raise TimeoutError(f"group not alive within {timeout:g} s:\n{log_path.read_text()[-3000:]}")
             time.sleep(0.2)
         yield handle
     finally:

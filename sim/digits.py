@@ -22,6 +22,7 @@ import argparse
 import gzip
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
@@ -39,6 +40,7 @@ __all__ = [
     "write_jsonl",
     "load_digits",
     "build_subset",
+    "shared_data_file",
     "teacher_path",
     "main",
 ]
@@ -53,6 +55,22 @@ _ERR_FIELD = "{path}:{line}: record lacks field {field!r}; expected the shared d
 _ERR_EMPTY = "digit {id!r} has no pen-down points; expected at least one stroke with one [x, y] point."
 _ERR_SIZE = "size_mm must be positive, got {got!r}."
 _ERR_RATE = "digit {id!r}: rate_hz must be positive, got {got!r}."
+
+
+def shared_data_file(name: str = "unipen-1a-dev.jsonl.gz") -> Path | None:
+    """The large UNIPEN sample, when it is there; ``None`` on a clone without it.
+
+    Looked for, in order: ``$ISAC_UNIPEN`` (the folder of the shared files, or one file), then
+    ``shared/data/<name>`` beside the repository (``../shared/data`` from its root). Never an absolute
+    path of one machine: a clone with nothing beside it gets ``None`` and uses the shipped digits.
+    """
+    candidates = []
+    env = os.environ.get("ISAC_UNIPEN", "")
+    if env:
+        p = Path(env).expanduser()
+        candidates.append(p / name if p.is_dir() else p)
+    candidates.append(Path(__file__).resolve().parents[1].parent / "shared" / "data" / name)
+    return next((p for p in candidates if p.is_file()), None)
 
 
 def is_held_out(writer: str) -> bool:

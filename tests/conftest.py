@@ -8,6 +8,8 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+# timeouts are guards against what never happens: on a loaded machine wait longer instead of failing
+os.environ.setdefault("ISAC_TEST_PATIENCE", "3")
 
 from pathlib import Path  # noqa: E402
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -61,6 +62,8 @@ class ActuatorAgent(Agent):
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
         self.steps = 0
+        # monotonic times of the latest control steps: how many ran between a percept's arrival and the stop
+        self.step_times: deque[float] = deque(maxlen=4096)
         self.clamped_reported = 0.0
         self.stop_latency: dict[str, Any] | None = None
         self.teach_windows: list[tuple[float, float]] = []  # sim-time intervals of teaching
@@ -74,6 +77,7 @@ class ActuatorAgent(Agent):
             ph.set_joint_targets(self.target)
         ph.step(self.steps_per_control)
         self.steps += 1
+        self.step_times.append(time.monotonic())
         self.record_ink(ph)
         q, touching, fn, wrench = self.publish_sensors(ph, with_qd=True)
         if self.estopped is None:
@@ -101,7 +105,8 @@ class ActuatorAgent(Agent):
             contact_force=float(fn), t_sim=ph.time))
         return q, bool(touching), float(fn), wrench
 
-    def estop(self, reason: str, *, source: str, t_percept: float | None = None) -> None:
+    def estop(self, reason: str, *, source: str, t_percept: float | None = None,
+              received: float | None = None) -> None:
         # hold still: servo on the angles the arm has now, refuse setpoints until a reset
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
@@ -111,7 +116,9 @@ class ActuatorAgent(Agent):
                 "step": self.steps}
         if t_percept is not None:
             data["latency_s"] = time.time() - t_percept
-            data["steps_since_percept"] = 0
+        if received is not None:
+            # control steps the arm took between the percept's arrival in this process and this stop
+            data["steps_since_percept"] = sum(1 for t in self.step_times if t >= received)
         self.publish_event("estop", data)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
 
@@ -131,7 +138,8 @@ class ActuatorAgent(Agent):
             if self.estopped is None and not (in_teaching and msg.env.source == "encoder"):
                 reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=np.asarray(p.force))
                 if reason:
-                    self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t)
+                    self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
+                               received=msg.received or None)
 
     def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None:

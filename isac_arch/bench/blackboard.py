@@ -175,11 +175,6 @@ def bench_blackboard(*, n: int = 3000, warmup: int = 300, flood: int = 50_000) -
                 "n_round_trips": int(len(rt)),
             }
         out["p50_overhead_ratio"] = out["layer"]["rtt_p50_ms"] / out["raw"]["rtt_p50_ms"]
-        out["goals"] = {
-            "p50_overhead_ratio <= 1.5": out["p50_overhead_ratio"] <= 1.5,
-            "layer p99 < 2 ms": out["layer"]["rtt_p99_ms"] < 2.0,
-            "layer throughput >= 20000 msg/s": out["layer"]["throughput_msg_s"] >= 20_000,
-        }
         return out
     finally:
         router.close()

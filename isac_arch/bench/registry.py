@@ -1,9 +1,12 @@
 """Every benchmark of the project, for ``isac bench all``: the core's and those skills register.
 
 A benchmark is a :class:`Benchmark`: a name, a title, ``run(**defaults) -> dict`` (JSON-able),
-``rows(result) -> [(figure, value, goal), ...]`` for the human table and, optionally,
-``plots(result) -> {name: matplotlib Figure}`` (the report writes ``<name>.png``). Skills register theirs
-under the entry-point group ``isac_arch.benchmark_specs`` (a :class:`Benchmark` object or a list of them).
+``rows(result) -> [Row, ...]`` for the human table and, optionally, ``plots(result) -> {name: matplotlib
+Figure}`` (the report writes ``<name>.png``). Skills register theirs under the entry-point group
+``isac_arch.benchmark_specs`` (a :class:`Benchmark` object or a list of them).
+
+A row that states a goal also judges it (:attr:`Row.met`), from the same numbers it prints: the rows are
+the one place a goal is written down, and ``isac bench ... --check`` exits 1 on any row whose goal is missed.
 """
 
 from __future__ import annotations
@@ -11,11 +14,41 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
-__all__ = ["Benchmark", "core_benchmarks", "all_benchmarks"]
+import math
+
+__all__ = ["Benchmark", "Row", "at_least", "at_most", "missed", "core_benchmarks", "all_benchmarks"]
 
 log = logging.getLogger("isac.bench")
+
+
+class Row(NamedTuple):
+    """One line of a benchmark's table: the figure, its value as printed, and the goal it is held to.
+
+    ``met`` is True or False when the row states a goal, None when it only reports; a NaN or missing
+    value never meets a goal.
+    """
+
+    figure: str
+    value: str
+    goal: str = ""
+    met: bool | None = None
+
+
+def at_most(x: Any, bound: float) -> bool:
+    """``x <= bound``, False for a missing or NaN ``x``."""
+    return x is not None and not (isinstance(x, float) and math.isnan(x)) and x <= bound
+
+
+def at_least(x: Any, bound: float) -> bool:
+    """``x >= bound``, False for a missing or NaN ``x``."""
+    return x is not None and not (isinstance(x, float) and math.isnan(x)) and x >= bound
+
+
+def missed(rows: list[Row]) -> list[Row]:
+    """The rows whose goal was missed."""
+    return [r for r in rows if r.met is False]
 
 
 @dataclass
@@ -23,57 +56,68 @@ class Benchmark:
     name: str
     title: str
     run: Callable[..., dict[str, Any]]
-    rows: Callable[[dict[str, Any]], list[tuple[str, str, str]]]
+    rows: Callable[[dict[str, Any]], list[Row]]
     defaults: dict[str, Any] = field(default_factory=dict)
     issue: str = ""
     #: the result's pictures, ``{file stem: matplotlib Figure}``; called only when matplotlib imports
     plots: Callable[[dict[str, Any]], dict[str, Any]] | None = None
 
 
-def _blackboard_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _blackboard_rows(r: dict[str, Any]) -> list[Row]:
     rows = []
     for mode in ("raw", "layer"):
         m = r[mode]
+        layer = mode == "layer"
         rows += [
-            (f"{mode}: round trip p50", f"{m['rtt_p50_ms']:.3f} ms", ""),
-            (f"{mode}: round trip p99", f"{m['rtt_p99_ms']:.3f} ms", "< 2 ms" if mode == "layer" else ""),
-            (f"{mode}: throughput", f"{m['throughput_msg_s']:,.0f} msg/s", "≥ 20,000" if mode == "layer" else ""),
+            Row(f"{mode}: round trip p50", f"{m['rtt_p50_ms']:.3f} ms"),
+            Row(f"{mode}: round trip p99", f"{m['rtt_p99_ms']:.3f} ms", *(("< 2 ms", m["rtt_p99_ms"] < 2.0)
+                                                                           if layer else ())),
+            Row(f"{mode}: throughput", f"{m['throughput_msg_s']:,.0f} msg/s",
+                *(("≥ 20,000", at_least(m["throughput_msg_s"], 20_000)) if layer else ())),
         ]
-    rows.append(("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5"))
+    rows.append(Row("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5",
+                    at_most(r["p50_overhead_ratio"], 1.5)))
     return rows
 
 
-def _reactive_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _reactive_rows(r: dict[str, Any]) -> list[Row]:
     L, S = r["latency_ms"], r["latency_control_steps"]
-    return [
-        ("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)", ""),
-        ("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms"),
-        ("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)", ""),
-        ("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad", "holds still"),
+    rows = [
+        Row("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)"),
+        Row("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms",
+            at_most(S["p99"], 1.0) and at_most(L["p99"], 5.0)),
+        Row("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)"),
     ]
+    if "steps_since_percept_max" in r:
+        rows.append(Row("control steps between the percept's arrival and the stop, max",
+                        f"{r['steps_since_percept_max']}", "≤ 1", at_most(r["steps_since_percept_max"], 1)))
+    rows.append(Row("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad",
+                    "holds still (≤ 1e-4 rad)", at_most(r["held_still_rad_after_50ms"], 1e-4)))
+    return rows
 
 
-def _ltm_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _ltm_rows(r: dict[str, Any]) -> list[Row]:
     rows = []
     for mode in ("agent", "direct"):
         m = r[mode]
         for op in ("write", "read"):
-            rows.append((f"{mode}: {op}s", f"{m[op]['per_s']:,.0f} /s", ""))
-            rows.append((f"{mode}: {op} p50 / p95", f"{m[op]['ms_p50']:.2f} / {m[op]['ms_p95']:.2f} ms", ""))
-        rows.append((f"{mode}: bit-identical", str(m["bit_identical"]), "True"))
+            rows.append(Row(f"{mode}: {op}s", f"{m[op]['per_s']:,.0f} /s"))
+            rows.append(Row(f"{mode}: {op} p50 / p95", f"{m[op]['ms_p50']:.2f} / {m[op]['ms_p95']:.2f} ms"))
+        rows.append(Row(f"{mode}: bit-identical", str(m["bit_identical"]), "True", m["bit_identical"] is True))
     return rows
 
 
-def _teaching_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
-    a = r["aggregate"]
+def _teaching_rows(r: dict[str, Any]) -> list[Row]:
+    a, g = r["aggregate"], r["goals"]  # the goals of isac_sim.bench.GOALS, judged there
     return [
-        ("digits taught", f"{a['n_digits']}", ""),
-        ("teacher path vs FK of recorded joints (pen down), mean RMS", f"{a['rms_fk_mm']:.3f} mm "
-         f"(worst {a['worst_rms_fk_mm']:.3f})", "≤ 0.5 mm"),
-        ("recorded contact agrees with the teacher's pen", f"{a['contact_agreement']:.2%} "
-         f"(worst {a['worst_contact_agreement']:.2%})", "≥ 99 %"),
-        ("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})", "≤ 0.5 mm"),
-        ("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20"),
+        Row("digits taught", f"{a['n_digits']}"),
+        Row("teacher path vs FK of recorded joints (pen down), mean RMS", f"{a['rms_fk_mm']:.3f} mm "
+            f"(worst {a['worst_rms_fk_mm']:.3f})", "≤ 0.5 mm", g["rms_fk_mm"]["met"]),
+        Row("recorded contact agrees with the teacher's pen", f"{a['contact_agreement']:.2%} "
+            f"(worst {a['worst_contact_agreement']:.2%})", "≥ 99 %", g["contact_agreement"]["met"]),
+        Row("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})",
+            "≤ 0.5 mm", g["rms_ink_mm"]["met"]),
+        Row("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20", g["rtf"]["met"]),
     ]
 
 

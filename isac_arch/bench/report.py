@@ -10,29 +10,43 @@ from pathlib import Path
 from typing import Any
 
 from ..messages import json_safe
-from .registry import Benchmark, all_benchmarks
+from .registry import Benchmark, Row, all_benchmarks
 
-__all__ = ["run_all", "markdown"]
+__all__ = ["run_all", "markdown", "missed_goals"]
+
+
+def missed_goals(rep: dict[str, Any]) -> list[str]:
+    """One line per missed goal or failed benchmark of a report: ``"<bench>: <figure> = <value> (goal <goal>)"``."""
+    out = []
+    for b in rep["benchmarks"]:
+        if b.get("error"):
+            out.append(f"{b['name']}: failed to run ({b['error'].splitlines()[0]})")
+        out += [f"{b['name']}: {f} = {v} (goal {g})" for f, v, g, met in b["rows"] if met is False]
+    return out
+
+
+def _mark(goal: str, met: bool | None) -> str:
+    return goal if met is None else f"{'✅' if met else '❌'} {goal}"
 
 
 def markdown(rep: dict[str, Any]) -> str:
     lines = ["# isac-arch benchmark report", "",
              f"Generated {rep['generated']} on {rep['machine']} with `isac bench all` "
              f"({rep['seconds']:.0f} s in all).", ""]
+    miss = missed_goals(rep)
+    n_goals = sum(met is not None for b in rep["benchmarks"] for *_, met in b["rows"])
+    if miss:
+        lines += [f"**{len(miss)} missed** (of {n_goals} goals; `isac bench all --check` exits 1 on them):", ""]
+        lines += [f"- ❌ {m}" for m in miss] + [""]
+    else:
+        lines += [f"All {n_goals} goals met.", ""]
     for b in rep["benchmarks"]:
         lines += [f"## {b['title']} (`isac bench {b['name']}`{', issue ' + b['issue'] if b['issue'] else ''})", ""]
         if b.get("error"):
-            lines += [f"**failed**: `{b['error'].splitlines()[-1]}`", ""]
+            lines += [f"**failed**: `{b['error'].splitlines()[0]}`", ""]
             continue
         lines += ["| figure | value | goal |", "| --- | --- | --- |"]
-        lines += [f"| {f} | {v} | {g} |" for f, v, g in b["rows"]]
-        goals = b["result"].get("goals") if isinstance(b["result"], dict) else None
-        if goals:
-            met = []
-            for k, v in goals.items():
-                ok = v.get("met") if isinstance(v, dict) else v
-                met.append(f"{'✅' if ok else '❌'} {k}")
-            lines += ["", "Goals: " + "; ".join(met)]
+        lines += [f"| {f} | {v} | {_mark(g, met)} |" for f, v, g, met in b["rows"]]
         for p in b.get("plots", []):
             lines += ["", f"![{Path(p).stem}]({Path(p).name})"]
         lines += [f"", f"_{b['seconds']:.0f} s_", ""]
@@ -82,7 +96,7 @@ def run_all(out: Path, *, names: list[str] | None = None, progress: bool = True)
         try:
             r = b.run(**b.defaults)
             entry["result"] = json_safe(r)
-            entry["rows"] = b.rows(r)
+            entry["rows"] = [list(Row(*row)) for row in b.rows(r)]  # a skill's 3-tuples: no goal judged
             entry["plots"] = _plots(b, entry["result"], out)
         except Exception as exc:  # one failing benchmark must not lose the others' figures
             entry["error"] = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=5)}"

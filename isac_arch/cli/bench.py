@@ -9,24 +9,41 @@ from typing import Annotated, Any, Optional
 import typer
 from rich.table import Table
 
-from .common import JsonOpt, console, print_json
+from ..bench.registry import Row, missed
+from .common import JsonOpt, console, err_console, print_json
 
-bench_app = typer.Typer(help="Benchmarks: each prints the figures its issue names, --json for scripts.",
-                        no_args_is_help=True)
+bench_app = typer.Typer(help="Benchmarks: each prints the figures its issue names, --json for scripts; "
+                             "--check exits 1 when a goal is missed.", no_args_is_help=True)
+
+#: ``--check``, for every benchmark command (skills' too: ``from isac_arch.cli.bench import CheckOpt, report``)
+CheckOpt = Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")]
 
 
-def report(title: str, result: dict[str, Any], rows: list[tuple[str, str, str]], json_: bool) -> None:
-    """Print ``result`` as JSON, or ``rows`` (figure, value, goal) as a table."""
+def report(title: str, result: dict[str, Any], rows: list[Any], json_: bool, check: bool = False) -> None:
+    """Print ``result`` as JSON (with the goals judged), or ``rows`` (:class:`Row`) as a table.
+
+    With ``check``, exit 1 after printing when a row's goal is missed, naming each on stderr.
+    """
+    rows = [Row(*r) for r in rows]
     if json_:
-        print_json(result)
-        return
-    t = Table(title=title)
-    t.add_column("figure")
-    t.add_column("value", justify="right")
-    t.add_column("goal")
-    for r in rows:
-        t.add_row(*r)
-    console.print(t)
+        goals = [{"figure": r.figure, "value": r.value, "goal": r.goal, "met": r.met} for r in rows
+                 if r.met is not None]
+        print_json({**result, "goals": goals})
+    else:
+        t = Table(title=title)
+        t.add_column("figure")
+        t.add_column("value", justify="right")
+        t.add_column("goal")
+        for r in rows:
+            goal = r.goal if r.met is None else f"{'[green]met[/]' if r.met else '[red]MISSED[/]'} {r.goal}"
+            t.add_row(r.figure, r.value, goal)
+        console.print(t)
+    if check:
+        bad = missed(rows)
+        for r in bad:
+            err_console.print(f"missed goal: {r.figure} = {r.value} (goal {r.goal})", highlight=False)
+        if bad:
+            raise typer.Exit(1)
 
 
 @bench_app.command("blackboard")
@@ -34,6 +51,7 @@ def bench_blackboard_cmd(
     json_: JsonOpt = False,
     n: Annotated[int, typer.Option(help="Round trips per mode")] = 3000,
     flood: Annotated[int, typer.Option(help="Messages for the throughput run")] = 50_000,
+    check: CheckOpt = False,
 ) -> None:
     """Round-trip latency (p50, p99) and throughput, isac's layer beside raw zenoh-python, across processes."""
     from ..bench.blackboard import bench_blackboard
@@ -42,13 +60,14 @@ def bench_blackboard_cmd(
 
     r = bench_blackboard(n=n, flood=flood)
     rows = _blackboard_rows(r)
-    report(f"blackboard ({r['message_bytes']} B joint-state messages)", r, rows, json_)
+    report(f"blackboard ({r['message_bytes']} B joint-state messages)", r, rows, json_, check)
 
 
 @bench_app.command("ltm")
 def bench_ltm_cmd(
     json_: JsonOpt = False,
     n: Annotated[int, typer.Option(help="Entries written then read, per mode")] = 200,
+    check: CheckOpt = False,
 ) -> None:
     """LTM writes and reads per second of behaviour-model-sized entries, through the LTM agent and direct."""
     from ..bench.ltm import bench_ltm
@@ -57,16 +76,17 @@ def bench_ltm_cmd(
 
     r = bench_ltm(n=n)
     rows = _ltm_rows(r)
-    rows.append(("agent / direct (write, read)",
-                 f"{r['agent_over_direct_write']:.1f}x, {r['agent_over_direct_read']:.1f}x", ""))
+    rows.append(Row("agent / direct (write, read)",
+                    f"{r['agent_over_direct_write']:.1f}x, {r['agent_over_direct_read']:.1f}x"))
     report(f"LTM ({r['entry_array_bytes']:,} B arrays + {r['entry_meta_bytes']:,} B meta per entry)", r, rows,
-           json_)
+           json_, check)
 
 
 @bench_app.command("reactive")
 def bench_reactive_cmd(
     json_: JsonOpt = False,
     rounds: Annotated[int, typer.Option(help="Over-limit percepts to inject")] = 50,
+    check: CheckOpt = False,
 ) -> None:
     """Latency from an over-limit contact percept to the arm's stop, in ms and control steps."""
     from ..bench.reactive import bench_reactive
@@ -75,7 +95,7 @@ def bench_reactive_cmd(
 
     r = bench_reactive(rounds=rounds)
     rows = _reactive_rows(r)
-    report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_)
+    report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_, check)
 
 
 @bench_app.command("teaching")
@@ -84,13 +104,14 @@ def bench_teaching_cmd(
     data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
     limit: Annotated[int, typer.Option(help="How many digits")] = 30,
     seed: Annotated[int, typer.Option()] = 0,
+    check: CheckOpt = False,
 ) -> None:
     """Teach N digits through the arm: teacher path vs FK of the recorded joints, contact, ink, real-time factor."""
     from ..bench.registry import _teaching_rows
     from isac_sim.bench import bench_teaching
 
     r = bench_teaching(data, limit=limit, seed=seed)
-    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_)
+    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_, check)
 
 
 @bench_app.command("all")
@@ -98,9 +119,10 @@ def bench_all_cmd(
     json_: JsonOpt = False,
     out: Annotated[Path, typer.Option(help="Directory for report.json, report.md and plots")] = Path("bench-out"),
     only: Annotated[Optional[str], typer.Option(help="Comma-separated benchmark names")] = None,
+    check: CheckOpt = False,
 ) -> None:
     """Run every benchmark of the project and write one report (JSON, Markdown with the goals, plots)."""
-    from ..bench.report import run_all
+    from ..bench.report import missed_goals, run_all
 
     names = only.split(",") if only else None
     rep = run_all(out, names=names, progress=not json_)
@@ -108,6 +130,13 @@ def bench_all_cmd(
         print_json(rep)
     else:
         console.print((out / "report.md").read_text(), highlight=False)
+    if check:
+        miss = missed_goals(rep)
+        for m in miss:
+            err_console.print(f"missed goal: {m}", highlight=False)
+        if miss:
+            err_console.print(f"{len(miss)} goal(s) missed: see {out / 'report.md'}", highlight=False)
+            raise typer.Exit(1)
 
 
 def _register_skill_benchmarks() -> None:

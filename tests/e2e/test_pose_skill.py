@@ -20,7 +20,7 @@ def test_pose_is_learned_from_an_episode_and_reached_on_command(group_factory):
         learned = g.listen("event/model_learned")
         # announced as the encoder announces a demonstration: the executive picks the skill by episode kind
         g.inject("event/episode_stored", Event(name="episode_stored", data={"id": ep, "kind": "pose_demonstration"}))
-        m = g.bb.wait_for(lambda m: m.payload.data.get("episode") == ep, 20, inbox=learned)
+        m = g.wait_for(lambda m: m.payload.data.get("episode") == ep, 20, inbox=learned)
         assert m.payload.data["skill"] == "pose" and m.payload.data["label"] == "pose"
         model = g.request("ltm.query", "get", {"id": m.payload.data["model"]})
         assert model.data["label"] == "pose" and model.data["skill"] == "pose"

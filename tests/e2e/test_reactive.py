@@ -23,14 +23,17 @@ def test_over_limit_contact_percept_stops_the_arm_until_reset(group_factory):
         assert g.request("actuator.query", "state").data["estopped"] is None
         g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True,
                                              contact_force=40.0, t_sim=0.0))
-        m = g.bb.wait_for(lambda m: m.payload.name == "estop", 5, inbox=estop)
+        m = g.wait_for(lambda m: m.payload.name == "estop", 5, inbox=estop)
         assert "contact force 40.00 N above the limit 15.00 N" in m.payload.data["reason"]
-        # within one control step of its receipt (the latency includes the transport; see `isac bench reactive`)
-        assert m.payload.data["steps_since_percept"] == 0
+        # handled within one control step of its arrival in the actuator's process: the actuator counts the
+        # control steps it ran from the arrival to the stop (its inbox is drained before every step; the
+        # latency in time, transport included, is `isac bench reactive`'s figure)
+        assert m.payload.data["steps_since_percept"] in (0, 1), m.payload.data
+        assert m.payload.data["step"] > 0  # the control loop was running when the percept came
         q_stop = np.asarray(m.payload.data["q"])
         # setpoints are refused while stopped, and the arm holds the angles it had
         g.inject("cmd/actuator", Setpoint(q=(q_stop + 0.2).tolist()))
-        err = g.bb.wait_for(lambda m: m.payload.code == "estopped", 5, inbox=errors)
+        err = g.wait_for(lambda m: m.payload.code == "estopped", 5, inbox=errors)
         assert "reset" in err.payload.message
         time.sleep(0.3)
         q_now = np.asarray(g.request("actuator.query", "state").data["q"])
@@ -60,9 +63,9 @@ def test_joint_near_its_limit_stops_the_arm_and_out_of_range_setpoints_are_clamp
             q[3] = target
             g.inject("cmd/actuator", Setpoint(q=q.tolist()))
             time.sleep(0.01)
-        clamp = g.bb.wait_for(lambda m: m.payload.code == "setpoint_clamped", 5, inbox=errors)
+        clamp = g.wait_for(lambda m: m.payload.code == "setpoint_clamped", 5, inbox=errors)
         assert "joints [3]" in clamp.payload.message
-        m = g.bb.wait_for(lambda m: m.payload.name == "estop", 10, inbox=estop)
+        m = g.wait_for(lambda m: m.payload.name == "estop", 10, inbox=estop)
         assert "joint 3" in m.payload.data["reason"] and "of its limits" in m.payload.data["reason"]
         q_after = np.asarray(g.request("actuator.query", "state").data["q"])
         assert q_after[3] <= lim[3, 1]
@@ -75,7 +78,7 @@ def test_nan_setpoint_is_refused_with_an_error_and_the_actuator_lives_on(group_f
         raw = (b'{"kind":"setpoint","v":1,"source":"x","robot":"' + g.cfg.robot.encode() +
                b'","t":1.0,"seq":0,"payload":{"q":[NaN,0,0,0,0,0]}}')
         g.inject_raw("cmd/actuator", raw)
-        m = g.bb.wait_for(lambda m: m.payload.code == "bad_message", 5, inbox=errors)
+        m = g.wait_for(lambda m: m.payload.code == "bad_message", 5, inbox=errors)
         assert "finite" in m.payload.message
         assert g.agent("actuator")["pid"] == pid and g.agent("actuator")["alive"]
 

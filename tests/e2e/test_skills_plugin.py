@@ -1,25 +1,85 @@
-"""Skills plug in through entry points only; the core knows nothing of writing."""
+"""Skills plug in through entry points only; the core stands without them."""
 
 import json
+import os
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
+import pytest
+
+from isac_arch.testing import write_config
+
 ROOT = Path(__file__).resolve().parents[2]
+SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_pose")
 
 
 def test_isac_skills_lists_writing_and_the_test_skill():
     r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "skills", "--json"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    skills = {s["name"]: s for s in json.loads(r.stdout)["skills"]} if r.stdout.strip().startswith("{") \
-        else {s["name"]: s for s in json.loads(r.stdout)}
+    skills = {s["name"]: s for s in json.loads(r.stdout)}
     assert {"writing", "pose"} <= set(skills)
     assert "six" in skills["writing"]["lexicon"]["object"]["6"]
     assert skills["pose"]["lexicon"]["action"]["reach"] == ["reach", "go"]
 
 
-def test_core_never_imports_a_skill():
-    r = subprocess.run(["grep", "-rE", r"skills\.writing|isac_skill_writing|isac_skill_pose", "isac_arch/"],
-                       cwd=ROOT, capture_output=True, text=True)
-    assert r.returncode == 1 and r.stdout == "", r.stdout
+@pytest.fixture(scope="module")
+def core_only_python(tmp_path_factory) -> Path:
+    """A virtual environment with this one's packages but no skill installed.
+
+    Its site folder links every distribution of the test environment except the skills (their code,
+    their metadata and entry points, their editable-install hooks), so ``importlib.metadata`` finds no
+    skill and importing one fails, as on a machine where only ``pip install isac-arch`` was run.
+    """
+    d = tmp_path_factory.mktemp("core-only")
+    site = d / "site"
+    site.mkdir()
+    for p in Path(sysconfig.get_paths()["purelib"]).iterdir():
+        if not any(s in p.name.replace("-", "_").lower() for s in SKILL_DISTRIBUTIONS):
+            (site / p.name).symlink_to(p)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d / "venv")], check=True, timeout=120)
+    py = d / "venv" / "bin" / "python"
+    purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    (Path(purelib) / "_core_only.pth").write_text(f"import site; site.addsitedir({str(site)!r})\n")
+    return py
+
+
+def test_the_core_imports_and_runs_with_no_skill_installed(core_only_python, tmp_path):
+    py = str(core_only_python)
+    env = {**{k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, "COLUMNS": "1000"}  # rich: no wrapping
+
+    def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+        return subprocess.run([py, *args], capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=env)
+
+    # every module of the core and of the simulator imports, and none of them pulls a skill in
+    r = run("-c", "import importlib, json, pkgutil, sys, isac_arch, isac_sim\n"
+                  "mods = [m.name for p in (isac_arch, isac_sim) for m in pkgutil.walk_packages(p.__path__, "
+                  "p.__name__ + '.')]\n"
+                  "for m in mods: importlib.import_module(m)\n"
+                  "print(json.dumps({'modules': mods, 'loaded': sorted(sys.modules)}))")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert "isac_arch.agents.executive" in out["modules"] and "isac_sim.physics" in out["modules"]
+    assert not [m for m in out["loaded"] if m.startswith(SKILL_DISTRIBUTIONS)]
+    r = run("-c", "import isac_skill_writing")
+    assert r.returncode == 1 and "ModuleNotFoundError" in r.stderr  # the environment really lacks it
+
+    cli = ("-m", "isac_arch.cli.main")
+    r = run(*cli, "skills", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout) == [], (r.stdout, r.stderr)
+    cfg = str(write_config(tmp_path / "c.toml", data_dir=tmp_path / "data"))
+    r = run(*cli, "up", "--detach", "--config", cfg)
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        st = json.loads(run(*cli, "ps", "--json", "--config", cfg).stdout)
+        names = {a["name"] for a in st["agents"] if a["alive"]}
+        assert {"ltm", "stm", "wms", "actuator", "routine", "encoder", "goal", "executive", "rehearsal"} <= names
+        assert json.loads(run(*cli, "memory", "ls", "--json", "--config", cfg).stdout)["entries"] == []
+        r = run(*cli, "say", "write six", "--config", cfg, "--timeout", "60")
+        assert r.returncode == 1 and "no skill is installed" in r.stdout, r.stdout + r.stderr
+    finally:
+        r = run(*cli, "down", "--config", cfg)
+    assert r.returncode == 0, r.stdout + r.stderr

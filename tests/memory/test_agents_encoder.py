@@ -47,7 +47,7 @@ def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g)
     time.sleep(0.3)  # the subscriptions reach the router
     _finished(g.bb, "teach-early", 10.0, 10.15)
     _streams(g.bb, 9.9, 10.3)
-    ev = g.bb.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
+    ev = g.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
                        and m.payload.request_id == "teach-early", 10, inbox=q)
     info, arrays = LtmClient(g.bb).get(ev.payload.data["id"])
     assert info["meta"]["teach_id"] == "teach-early" and info["meta"]["teacher_label"] == "1"
@@ -65,9 +65,9 @@ def test_a_window_whose_samples_never_come_is_reported_and_the_agent_goes_on(g):
     time.sleep(0.3)
     _streams(g.bb, 30.0, 30.1)
     _finished(g.bb, "teach-gap", 30.0, 30.6)  # the streams stop at 30.1 s
-    err = g.bb.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-gap", 10, inbox=q)
+    err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-gap", 10, inbox=q)
     assert err.payload.code == "demonstration_incomplete" and "30.000-30.100 s" in err.payload.message
-    ev = g.bb.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
+    ev = g.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
                        and m.payload.request_id == "teach-gap", 10, inbox=q)
     assert ev.payload.data["n_samples"] == 11  # what there was is kept
     assert all(a["alive"] for a in g.ps()["agents"])

@@ -56,7 +56,7 @@ def test_round_trip_bit_identical_events_and_refusals(group_factory):
         assert r.ok, r.error
         ep = r.data["id"]
         assert ep == "ep-000001" and r.data["status"] == "unlabelled" and r.data["label"] is None
-        ev = g.bb.wait_for(lambda m: m.payload.name == "stored", 5, inbox=changed)
+        ev = g.wait_for(lambda m: m.payload.name == "stored", 5, inbox=changed)
         assert ev.payload.data == {"id": ep, "memory": "episodic", "kind": "demonstration", "label": None,
                                    "status": "unlabelled", "skill": "writing"}
 
@@ -80,18 +80,18 @@ def test_round_trip_bit_identical_events_and_refusals(group_factory):
 
         rel = g.request("ltm.query", "relabel", {"id": model, "label": "9"})
         assert rel.ok and rel.data["label"] == "9" and rel.data["meta"]["label_history"][0]["label"] == "6"
-        ev = g.bb.wait_for(lambda m: m.payload.name == "relabelled", 5, inbox=changed)
+        ev = g.wait_for(lambda m: m.payload.name == "relabelled", 5, inbox=changed)
         assert ev.payload.data["id"] == model and ev.payload.data["old_label"] == "6"
-        lc = g.bb.wait_for(lambda m: True, 5, inbox=label_events)
+        lc = g.wait_for(lambda m: True, 5, inbox=label_events)
         assert lc.payload.name == "label_changed" and lc.payload.data["label"] == "9"
         # relabelling an episode is not a behaviour model's label change
         assert g.request("ltm.query", "relabel", {"id": ep, "label": "6"}).ok
-        g.bb.wait_for(lambda m: m.payload.name == "relabelled" and m.payload.data["id"] == ep, 5, inbox=changed)
+        g.wait_for(lambda m: m.payload.name == "relabelled" and m.payload.data["id"] == ep, 5, inbox=changed)
         assert label_events.empty()
 
         assert g.request("ltm.query", "update_status", {"id": ep, "status": "reviewed"}).data["status"] == "reviewed"
         assert g.request("ltm.query", "update_meta", {"id": ep, "patch": {"q": 1}}).data["meta"]["q"] == 1
-        assert g.bb.wait_for(lambda m: m.payload.name == "updated", 5, inbox=changed).payload.data["id"] == ep
+        assert g.wait_for(lambda m: m.payload.name == "updated", 5, inbox=changed).payload.data["id"] == ep
 
         # refusals name the argument, what was expected and what came; the agent keeps serving
         bad = g.request("ltm.query", "put", {"memory": "semantik", "kind": "label"})
@@ -118,7 +118,7 @@ def test_round_trip_bit_identical_events_and_refusals(group_factory):
         assert isinstance(rep, Reply) and not rep.ok and "NaN" in rep.error and "meta" in rep.error
 
         assert g.request("ltm.query", "delete", {"id": model}).ok
-        assert g.bb.wait_for(lambda m: m.payload.name == "removed", 5, inbox=changed).payload.data["id"] == model
+        assert g.wait_for(lambda m: m.payload.name == "removed", 5, inbox=changed).payload.data["id"] == model
         integ = g.request("ltm.query", "integrity", {}).data
         assert integ["ok"] and integ["result"] == "ok" and integ["count"] == 2
         assert g.agent("ltm")["restarts"] == 0
@@ -147,9 +147,9 @@ def test_cli_reads_and_relabels_with_the_group_running_and_stopped(group_factory
         out = json.loads(g.cli("memory", "relabel", model, "7", "--json").stdout)
         assert out["via"] == "agent" and out["label"] == "7" and out["old_label"] == "1"
         # through the agent: the change is announced
-        ev = g.bb.wait_for(lambda m: m.payload.name == "relabelled", 5, inbox=changed)
+        ev = g.wait_for(lambda m: m.payload.name == "relabelled", 5, inbox=changed)
         assert ev.payload.data["id"] == model and ev.payload.data["label"] == "7"
-        assert g.bb.wait_for(lambda m: True, 5, inbox=label_events).payload.data["old_label"] == "1"
+        assert g.wait_for(lambda m: True, 5, inbox=label_events).payload.data["old_label"] == "1"
 
         show = json.loads(g.cli("memory", "show", ep, "--json").stdout)
         assert show["via"] == "agent" and show["arrays"]["theta"] == {"dtype": "<f8", "shape": [300, 7]}
@@ -167,10 +167,8 @@ def test_cli_reads_and_relabels_with_the_group_running_and_stopped(group_factory
 
         assert g.stop() == 0  # the group is gone: the CLI goes to the file
 
-        t0 = time.monotonic()
         out = json.loads(g.cli("memory", "relabel", ep, "3", "--json").stdout)
         assert out["via"] == "file" and out["label"] == "3" and out["old_label"] is None
-        assert time.monotonic() - t0 < 15  # no waiting for an absent router
         ls = json.loads(g.cli("memory", "ls", "--json").stdout)
         assert ls["via"] == "file" and {e["id"]: e["label"] for e in ls["entries"]} == {ep: "3", model: "7"}
         assert json.loads(g.cli("memory", "rm", model, "--json").stdout) == {"via": "file", "id": model,

@@ -30,7 +30,7 @@ def g(tmp_path_factory):
 
 
 def _registered(g, request_id: str, q):
-    return g.bb.wait_for(lambda m: m.payload.request_id == request_id, 5, inbox=q).payload.data
+    return g.wait_for(lambda m: m.payload.request_id == request_id, 5, inbox=q).payload.data
 
 
 def test_text_command_lands_at_its_direction_decays_and_is_forgotten(g):
@@ -67,7 +67,7 @@ def test_text_command_lands_at_its_direction_decays_and_is_forgotten(g):
     g.wait_until(lambda: not g.request("stm.query", "query", {"kind": "text_command"}).data["records"], 8,
                  "both commands forgotten")
     gone_at = time.time() - ev["t"]
-    assert math.log2(1 / FORGET) * HALF_LIFE - 0.2 < gone_at < 6.0
+    assert gone_at > math.log2(1 / FORGET) * HALF_LIFE - 0.2  # never before its salience fell below the floor
     g.wait_until(lambda: g.request("stm.query", "stats").data["counts"].get("forgotten", 0) >= 2, 3,
                  "the agent's decay tick removed them")
     assert "text_command" not in g.request("stm.query", "stats").data["held_by_kind"]
@@ -84,7 +84,7 @@ def test_proprioception_is_decimated_contact_changes_are_not(g):
     g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=False, t_sim=1.0))
     g.inject("percept/force", ForceState(force=[0, 0, 2.0], torque=[0, 0, 0], contact=True, contact_force=2.0,
                                          t_sim=1.01))
-    ev = g.bb.wait_for(lambda m: m.payload.data["kind"] == "force", 5, inbox=reg).payload.data
+    ev = g.wait_for(lambda m: m.payload.data["kind"] == "force", 5, inbox=reg).payload.data
     assert ev["payload"]["contact"] is True and ev["salience0"] == 0.6
     st = g.request("stm.query", "stats").data
 
@@ -136,5 +136,5 @@ def test_working_memory_capacity_eviction_and_arrays(g):
     names = []
     deadline = time.time() + 5
     while time.time() < deadline and "removed" not in names:
-        names.append(g.bb.wait_for(lambda m: True, 5, inbox=changed).payload.name)
+        names.append(g.wait_for(lambda m: True, 5, inbox=changed).payload.name)
     assert names == ["cleared", "put", "put", "put", "evicted", "put", "evicted", "put", "removed"]

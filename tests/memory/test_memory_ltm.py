@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -318,5 +319,6 @@ def test_bench_reports_rates() -> None:
     result = bench_ltm_store(n=20, array_shape=(300, 7))
     assert result["n"] == 20 and result["array_bytes"] == 300 * 7 * 8
     assert result["bit_identical"] is True
-    assert result["writes_per_s"] > 10 and result["reads_per_s"] > 10
+    # the rates themselves are `isac bench ltm`'s figures; here only that they were measured
+    assert all(math.isfinite(result[k]) and result[k] > 0 for k in ("writes_per_s", "reads_per_s"))
     assert json.loads(json.dumps(result)) == result

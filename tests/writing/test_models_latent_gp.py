@@ -1,6 +1,5 @@
 """LatentGP: interpolation, analytic gradient, agreement with scikit-learn (test-only dependency)."""
 
-import itertools
 import json
 from functools import lru_cache
 
@@ -9,20 +8,16 @@ import pytest
 from scipy.optimize import check_grad
 
 from isac_skill_writing.models import LatentGP, TemporalIsomap, normalise_unit_square
-from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
-from isac_skill_writing.models._demo_data import DATA_PATH
-from isac_sim.digits import DEFAULT_SUBSET
+from isac_skill_writing.models._demo_data import sim_demonstration
 
-# these statistics are over hundreds of held-out digits: on a clone without the shared UNIPEN file
-# (../shared/data, or $ISAC_UNIPEN) the shipped 100-digit subset is too small, and they are skipped, saying so
-pytestmark = pytest.mark.skipif(DATA_PATH == DEFAULT_SUBSET, reason="needs the shared UNIPEN file (../shared/data "
-                                "or $ISAC_UNIPEN)")
 from isac_skill_writing.models._latent_gp import _neg_lml_and_grad
+
+from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
 
 @lru_cache(maxsize=1)
-def latents(n: int = 12):
-    digs = list(itertools.islice(iter_digits(held_out=True), 0, 2000, 37))[:n]
+def latents(n: int = 24):
+    digs = held_out_records(n, step=37)
     out = []
     for d in digs:
         t, theta, pen, xy = sim_demonstration(d)
@@ -32,14 +27,21 @@ def latents(n: int = 12):
 
 
 def test_interpolates_its_training_points():
+    # The noise (beta) is learned, so the GP smooths where the latent is jagged. Measured (seed-free, all
+    # deterministic) over the 50 fixture digits and 100 held-out digits of the large sample: axis 0 (the
+    # smooth progress) RMS median 0.005 / 0.004, worst 0.018 / 0.017, largest single error 0.071 / 0.069
+    # (digits of 200 Hz tablets); axis 1 (short, jagged) RMS median 0.079 / 0.078, worst 0.118 / 0.132.
+    # An earlier bound of 0.01 RMS per digit held only on the 12 digits of 60-100 Hz tablets it was set on.
+    rms0, rms1 = [], []
     for t, x in latents():
         gp = LatentGP().fit(t, x)
-        noise_sd = 1.0 / np.sqrt(gp.hyperparameters_[:, 4])
         err = np.abs(gp.predict(t) - x)
-        # the first axis (progress) is smooth: essentially interpolated
-        assert np.sqrt((err[:, 0] ** 2).mean()) < 0.01 and err[:, 0].max() < 0.05
-        # the short, jagged second axis is smoothed, not interpolated: within 0.1 RMS (measured up to ~0.06)
-        assert np.sqrt((err[:, 1] ** 2).mean()) < 0.1, noise_sd
+        rms0.append(np.sqrt((err[:, 0] ** 2).mean()))
+        rms1.append(np.sqrt((err[:, 1] ** 2).mean()))
+        assert rms0[-1] < 0.025 and err[:, 0].max() < 0.1, (rms0[-1], err[:, 0].max())
+        assert rms1[-1] < 0.16, rms1[-1]
+    # the first axis (progress) is essentially interpolated, the second smoothed, not interpolated
+    assert np.median(rms0) < 0.01 and np.median(rms1) < 0.1, (np.median(rms0), np.median(rms1))
 
 
 def test_analytic_gradient_matches_finite_differences():

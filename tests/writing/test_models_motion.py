@@ -1,28 +1,20 @@
-import pytest
-"""MotionModel and KnowledgeModel pipelines: reconstruction, speed, bit-identical round trips."""
+"""MotionModel and KnowledgeModel pipelines: reconstruction and bit-identical round trips (their speed is
+``isac bench learning``'s)."""
 
-import itertools
 import json
-import statistics
-import time
 from functools import lru_cache
 
 import numpy as np
 
 from isac_skill_writing.models import KnowledgeModel, MotionModel
-from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
-from isac_skill_writing.models._demo_data import DATA_PATH
-from isac_sim.digits import DEFAULT_SUBSET
+from isac_skill_writing.models._demo_data import sim_demonstration
 
-# these statistics are over hundreds of held-out digits: on a clone without the shared UNIPEN file
-# (../shared/data, or $ISAC_UNIPEN) the shipped 100-digit subset is too small, and they are skipped, saying so
-pytestmark = pytest.mark.skipif(DATA_PATH == DEFAULT_SUBSET, reason="needs the shared UNIPEN file (../shared/data "
-                                "or $ISAC_UNIPEN)")
+from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
 
 @lru_cache(maxsize=1)
 def demos(n: int = 20):
-    digs = list(itertools.islice(iter_digits(held_out=True), 0, 3000, 29))[:n]
+    digs = held_out_records(n, step=29)
     return [(d["label"], *sim_demonstration(d)) for d in digs]
 
 
@@ -36,17 +28,6 @@ def test_motion_model_reconstructs_the_demonstration():
         _, Yd = mm.dmp.generate()
         assert np.abs(Yd - rec).max() < 0.05
     assert np.median(rms) < 0.005 and max(rms) < 0.01, rms
-
-
-def test_learning_is_fast_enough():
-    ts = []
-    for label, t, theta, pen, xy in demos():
-        c = time.perf_counter()
-        MotionModel.learn(t, theta)
-        KnowledgeModel.learn(theta, pen_down=pen)
-        ts.append(time.perf_counter() - c)
-    # goal 0.1 s median on one free core; the bound leaves room for a shared CI machine
-    assert statistics.median(ts) < 0.3, ts
 
 
 def test_round_trips_are_bit_identical():

@@ -1,25 +1,19 @@
 """SpatialIsomap: the knowledge model keeps the digit's shape (real digits, real Pinocchio IK)."""
 
-import itertools
 from functools import lru_cache
 
 import numpy as np
 import pytest
 
 from isac_skill_writing.models import NotFittedError, SpatialIsomap
-from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
-from isac_skill_writing.models._demo_data import DATA_PATH
-from isac_sim.digits import DEFAULT_SUBSET
+from isac_skill_writing.models._demo_data import sim_demonstration
 
-# these statistics are over hundreds of held-out digits: on a clone without the shared UNIPEN file
-# (../shared/data, or $ISAC_UNIPEN) the shipped 100-digit subset is too small, and they are skipped, saying so
-pytestmark = pytest.mark.skipif(DATA_PATH == DEFAULT_SUBSET, reason="needs the shared UNIPEN file (../shared/data "
-                                "or $ISAC_UNIPEN)")
+from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
 
 @lru_cache(maxsize=1)
 def held_out_demos(n: int = 40):
-    digs = list(itertools.islice(iter_digits(held_out=True), 0, 2000, 25))[:n]
+    digs = held_out_records(n, step=25)
     return [(d["label"], *sim_demonstration(d)) for d in digs]
 
 
@@ -116,7 +110,8 @@ def test_duplicate_samples_do_not_cut_the_graph():
 
 
 def test_state_round_trip_is_bit_identical():
-    label, t, theta, pen, xy = held_out_demos()[1]
+    # a digit with more pen-down samples than neighbours asked (n_neighbors_ is capped at n - 1)
+    label, t, theta, pen, xy = next(d for d in held_out_demos()[1:] if d[3].sum() > 40)
     est = SpatialIsomap(n_neighbors=30).fit(theta[pen])
     params, arrays = est.to_state()
     import json

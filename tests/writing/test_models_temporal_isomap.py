@@ -1,6 +1,5 @@
 """TemporalIsomap and normalise_unit_square on real demonstrations (Pinocchio IK)."""
 
-import itertools
 import json
 from functools import lru_cache
 
@@ -8,19 +7,14 @@ import numpy as np
 import pytest
 
 from isac_skill_writing.models import TemporalIsomap, UnitSquareTransform, normalise_unit_square
-from isac_skill_writing.models._demo_data import iter_digits, sim_demonstration
-from isac_skill_writing.models._demo_data import DATA_PATH
-from isac_sim.digits import DEFAULT_SUBSET
+from isac_skill_writing.models._demo_data import sim_demonstration
 
-# these statistics are over hundreds of held-out digits: on a clone without the shared UNIPEN file
-# (../shared/data, or $ISAC_UNIPEN) the shipped 100-digit subset is too small, and they are skipped, saying so
-pytestmark = pytest.mark.skipif(DATA_PATH == DEFAULT_SUBSET, reason="needs the shared UNIPEN file (../shared/data "
-                                "or $ISAC_UNIPEN)")
+from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
 
 @lru_cache(maxsize=1)
 def held_out_demos(n: int = 100):
-    digs = list(itertools.islice(iter_digits(held_out=True), 0, 2000, 10))[:n]
+    digs = held_out_records(n, step=10)
     return [(d["label"], *sim_demonstration(d)) for d in digs]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,7 @@ from isac_skill_writing.recognition import (
     D4, DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, apply_d4,
     distort, is_held_out, load_digits, render_knowledge, starts_at_edge, stratified_sample)
 
-from tests_data import HELD_OUT_DATA as DATA  # the shared UNIPEN file, or the shipped held-out subset
+from digit_data import FIXTURE as DATA  # the shipped fixture: these tests check properties of given digits
 
 
 @pytest.fixture(scope="module")
@@ -194,6 +195,13 @@ def test_a_known_orientation_is_read_in_that_orientation_only(held_out, template
         assert named.orientation_proba[2] == pytest.approx(1.0)
         upright = templates.recognise(Y, pen, orientation=0)
         assert upright.orientation == 0
-        assert upright.label == str(int(np.argmin(free.orientation_distances[0])))
+        # read in that orientation only: the same reading as the upright copy named half-turned
+        back = templates.recognise(apply_d4(Y, 2), pen, orientation=2)
+        assert back.label == upright.label and np.allclose(back.proba, upright.proba)
+        # and, the MLP expert (orientation-invariant) set aside, it is the nearest upright template's class
+        # (with the expert on it may differ: one fixture 6 half-turned is nearest a 7 upright, read 9)
+        alone = copy.copy(templates)
+        alone.mlp_weight = 0.0
+        assert alone.recognise(Y, pen, orientation=0).label == str(int(np.argmin(free.orientation_distances[0])))
     with pytest.raises(ValueError, match="orientation"):
         templates.recognise(Y, pen, orientation=8)

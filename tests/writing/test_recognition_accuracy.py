@@ -1,23 +1,28 @@
 """Accuracy on a fixed seeded sample of held-out writers (templates only, no Tesseract: fast).
 
-Floor: on 500 held-out digits (seed 0) the template recogniser measured {measured}; the
-floor is set 3 points below the measured value on this 200-digit sample, about two standard
-errors of a 200-sample accuracy near 0.95 (sqrt(.05 * .95 / 200) = 1.5 %), so the test
-catches a real regression without flaking on changes in numerics.
+The floor depends on the sample, both measured with the shipped templates (seed 0, distorted as a
+teaching through the arm distorts):
+
+- the large shared sample, when present: 200 digits stratified from its 1,754 held-out digits read right
+  92.5 % (all 1,754: 94.8 %); floor 90 %, 2.5 points below, about 1.5 standard errors of a 200-sample
+  accuracy near 0.93 (sqrt(.07 * .93 / 200) = 1.8 %);
+- the shipped fixture (50 digits, 5 writers): 90 % (45 of 50); floor 86 % (43 of 50), about 1.2
+  standard errors (4.2 %) below.
+
+The test is seeded, so it cannot flake: it fails when a change costs the recogniser about two digits of
+the fixture or five of the large sample, a real regression.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
-import pytest
 
 from isac_skill_writing.recognition import (
     DEFAULT_TEMPLATES, TemplateRecogniser, distort, is_held_out, load_digits, stratified_sample)
 
-from tests_data import HELD_OUT_DATA as DATA  # the shared UNIPEN file, or the shipped held-out subset
-FLOOR = 0.92
+from digit_data import FIXTURE, STATISTICS as DATA  # the large shared sample when present, else the fixture
+
+FLOOR = 0.86 if DATA == FIXTURE else 0.90
 
 
 def test_template_accuracy_on_held_out_writers_above_floor():

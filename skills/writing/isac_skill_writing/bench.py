@@ -21,6 +21,8 @@ from typing import Annotated, Any, Optional
 import numpy as np
 import typer
 
+from isac_arch.cli.bench import CheckOpt
+
 __all__ = ["bench_labelling", "labelling_cmd", "learning_cmd", "writing_cmd", "stratified"]
 
 
@@ -127,8 +129,6 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "median_labelling_ms": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
         "confusion": {"rows": labels, "cols": labels + ["unlabelled"], "counts": conf.tolist()},
         "rows": rows,
-        "goals": {"combined >= 97 %": sum(r["combined"] == r["label"] for r in ok) / n >= 0.97,
-                  "unlabelled <= 2 %": sum(r["combined"] is None for r in ok) / n <= 0.02},
     }
 
 
@@ -138,6 +138,7 @@ def labelling_cmd(
     seed: Annotated[int, typer.Option()] = 0,
     tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
 ) -> None:
     """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times."""
     from isac_arch.cli.bench import report
@@ -156,24 +157,32 @@ def labelling_cmd(
         for lab, counts in zip(r["confusion"]["rows"], r["confusion"]["counts"]):
             t.add_row(lab, *[str(c) if c else "." for c in counts])
         Console().print(t)
-    report("labelling through the simulated arm", r, rows, json_)
+    report("labelling through the simulated arm", r, rows, json_, check)
 
 
 def learning_cmd(
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     sizes: Annotated[str, typer.Option(help="Comma-separated N")] = "100,300,1000,3000",
+    check: CheckOpt = False,
 ) -> None:
-    """Time of each learning stage for N samples, beside scikit-learn doing the same steps."""
+    """Time of each learning stage for N samples, beside scikit-learn doing the same steps, and of learning
+    both models from 20 real demonstrations."""
     from isac_arch.cli.bench import report
 
     from .models.bench import bench_learning
 
     from .bench_specs import _learning_rows
 
-    Ns = tuple(int(x) for x in sizes.split(","))
+    try:
+        Ns = tuple(int(x) for x in sizes.split(","))
+    except ValueError:
+        raise typer.BadParameter(f"expected comma-separated whole numbers, e.g. 100,300; got {sizes!r}",
+                                 param_hint="--sizes") from None
+    if any(n < 10 for n in Ns):
+        raise typer.BadParameter(f"each N must be at least 10 samples; got {sizes!r}", param_hint="--sizes")
     r = {str(k): v for k, v in bench_learning(Ns).items()}
     rows = _learning_rows(r)
-    report("learning stages", r, rows, json_)
+    report("learning stages", r, rows, json_, check)
 
 
 def writing_cmd(
@@ -181,6 +190,7 @@ def writing_cmd(
     limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 20,
     seed: Annotated[int, typer.Option()] = 0,
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
 ) -> None:
     """Teach, learn, label, command, write: ink against the teacher's path, read-back, latency, timing."""
     from isac_arch.cli.bench import report
@@ -191,4 +201,4 @@ def writing_cmd(
 
     r = bench_writing(data, limit=limit, seed=seed)
     rows = _writing_rows(r)
-    report("writing through the group", r, rows, json_)
+    report("writing through the group", r, rows, json_, check)

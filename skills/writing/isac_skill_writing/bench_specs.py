@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from isac_arch.bench.registry import Benchmark
+from isac_arch.bench.registry import Benchmark, Row, at_least, at_most
 
 __all__ = ["BENCHMARKS"]
 
@@ -15,16 +15,18 @@ def _labelling(**kw: Any) -> dict[str, Any]:
     return bench_labelling(**kw)
 
 
-def _labelling_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _labelling_rows(r: dict[str, Any]) -> list[Row]:
     return [
-        ("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)", ""),
-        ("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %"),
-        ("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}", ""),
-        ("template recogniser alone", f"{r['accuracy_template']:.1%}", ""),
-        ("one of each digit, all ten right (∏ per-class accuracy)", f"{r['p_all_ten']:.1%}", ""),
-        ("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %"),
-        ("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms"),
-        ("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms"),
+        Row("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)"),
+        Row("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %", at_least(r["accuracy_combined"], 0.97)),
+        Row("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}"),
+        Row("template recogniser alone", f"{r['accuracy_template']:.1%}"),
+        Row("one of each digit, all ten right (∏ per-class accuracy)", f"{r['p_all_ten']:.1%}"),
+        Row("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %", at_most(r["unlabelled"], 0.02)),
+        Row("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms",
+            at_most(r["median_learning_ms"], 100)),
+        Row("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms",
+            at_most(r["median_labelling_ms"], 300)),
     ]
 
 
@@ -56,13 +58,20 @@ def _learning(**kw: Any) -> dict[str, Any]:
     return {str(k): v for k, v in r.items()}
 
 
-def _learning_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _learning_rows(r: dict[str, Any]) -> list[Row]:
     rows = []
+    if "demonstrations" in r:
+        d = r["demonstrations"]
+        rows.append(Row(f"{d['n']} real demonstrations (N {d['n_samples_min']}-{d['n_samples_max']}): "
+                        "knowledge + motion model, median", f"{d['median_s'] * 1e3:.1f} ms "
+                        f"(max {d['max_s'] * 1e3:.1f})", "≤ 100 ms", at_most(d["median_s"], 0.1)))
     for n in sorted(int(k) for k in r if k.isdigit()):
         x = r[str(n)]
-        rows.append((f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms", "≤ 100 ms" if n <= 300 else ""))
-        rows.append((f"N = {n}: speed-up over scikit-learn (Isomap / GP)",
-                     f"{x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x", "≥ 2x" if n == 300 else ""))
+        rows.append(Row(f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms",
+                        *(("≤ 100 ms", at_most(x["total"], 0.1)) if n <= 300 else ())))
+        rows.append(Row(f"N = {n}: speed-up over scikit-learn (Isomap / GP)",
+                        f"{x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x",
+                        *(("≥ 2x", at_least(min(x["speedup_isomap"], x["speedup_gp"]), 2.0)) if n == 300 else ())))
     return rows
 
 
@@ -89,23 +98,27 @@ def _writing(**kw: Any) -> dict[str, Any]:
     return bench_writing(**kw)
 
 
-def _writing_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
+def _writing_rows(r: dict[str, Any]) -> list[Row]:
     a = r["aggregate"]
     return [
-        ("digits commanded / written", f"{r['n']} / {a['n_written']}", ""),
-        ("ink vs teacher RMS (median, p90)", f"{a['rms_mm_median']:.2f} mm, {a['rms_mm_p90']:.2f} mm "
-         f"({a['rms_share_median']:.1%} of height)", "≤ 1.0 mm"),
-        ("ink between strokes (max, median per digit)",
-         f"{a['ink_between_strokes_mm_max']:.1f} mm, {a['ink_between_strokes_mm_median']:.1f} mm", "≤ 0.5 mm"),
-        ("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
-         f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %"),
-        ("read back as the robot read the demonstration (of all commanded)",
-         f"{a['read_as_learned']:.1%}" if "read_as_learned" in a else "-", ""),
-        ("pen touches beyond the planned strokes (bounces): total, digits",
-         f"{a['extra_touches']}, {a['digits_with_extra_touches']}" if "extra_touches" in a else "-", "0"),
-        ("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
-         "p50 ≤ 250 ms"),
-        ("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %"),
+        Row("digits commanded / written", f"{r['n']} / {a['n_written']}"),
+        Row("ink vs teacher RMS (median, p90)", f"{a['rms_mm_median']:.2f} mm, {a['rms_mm_p90']:.2f} mm "
+            f"({a['rms_share_median']:.1%} of height)", "median ≤ 1.0 mm", at_most(a["rms_mm_median"], 1.0)),
+        Row("ink between strokes (max, median per digit)",
+            f"{a['ink_between_strokes_mm_max']:.1f} mm, {a['ink_between_strokes_mm_median']:.1f} mm", "max ≤ 0.5 mm",
+            at_most(a["ink_between_strokes_mm_max"], 0.5)),
+        Row("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
+            f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %",
+            at_least(a["read_back"], 0.99)),
+        Row("read back as the robot read the demonstration (of all commanded)",
+            f"{a['read_as_learned']:.1%}" if "read_as_learned" in a else "-"),
+        Row("pen touches beyond the planned strokes (bounces): total, digits",
+            f"{a['extra_touches']}, {a['digits_with_extra_touches']}" if "extra_touches" in a else "-", "0",
+            at_most(a.get("extra_touches"), 0)),
+        Row("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
+            "p50 ≤ 250 ms", at_most(a["latency_ms_p50"], 250)),
+        Row("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %",
+            at_most(abs(a["time_ratio_median"] - 1), 0.1)),
     ]
 
 

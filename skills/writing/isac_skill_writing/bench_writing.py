@@ -236,12 +236,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "extra_touches": sum(max(0, r["strokes_written"] - r["strokes_planned"]) for r in ok if "strokes_written" in r),
         "digits_with_extra_touches": sum(r.get("strokes_written", 0) > r.get("strokes_planned", 0) for r in ok),
     }
-    return {"n": len(rows), "aggregate": agg, "rows": rows,
-            "goals": {"RMS <= 1.0 mm": agg["rms_mm_median"] <= 1.0,
-                      "ink between strokes <= 0.5 mm": agg["ink_between_strokes_mm_max"] <= 0.5,
-                      "read back >= 99 %": agg["read_back"] >= 0.99,
-                      "latency p50 <= 250 ms": agg["latency_ms_p50"] <= 250,
-                      "writing time within 10 %": abs(agg["time_ratio_median"] - 1) <= 0.1}}
+    return {"n": len(rows), "aggregate": agg, "rows": rows}
 
 
 def _ink_span(g: Any, ink: list[np.ndarray]) -> float:

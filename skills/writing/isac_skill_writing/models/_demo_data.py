@@ -32,18 +32,12 @@ __all__ = [
 ]
 
 def _data_path() -> Path:
-    """The shared UNIPEN file ($ISAC_UNIPEN, or ``shared/data`` beside the repository); else the held-out
-    subset the project ships, so benchmarks and tests run on real digits on any clone."""
-    import os
+    """The shared UNIPEN file (``$ISAC_UNIPEN``, or ``shared/data`` beside the repository: see
+    :func:`isac_sim.digits.shared_data_file`); else the held-out subset the project ships, so benchmarks
+    run on real digits on any clone."""
+    from isac_sim.digits import DEFAULT_SUBSET, shared_data_file
 
-    root = Path(__file__).resolve().parents[4]
-    for p in [os.environ.get("ISAC_UNIPEN", ""), root.parent / "shared" / "data" / "unipen-1a-dev.jsonl.gz",
-              "/work/shared/data/unipen-1a-dev.jsonl.gz"]:
-        if p and Path(p).exists():
-            return Path(p)
-    from isac_sim.digits import DEFAULT_SUBSET
-
-    return DEFAULT_SUBSET
+    return shared_data_file() or DEFAULT_SUBSET
 
 
 DATA_PATH = _data_path()

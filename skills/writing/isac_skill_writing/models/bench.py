@@ -33,7 +33,7 @@ from ._normalise import normalise_unit_square
 from ._spatial_isomap import SpatialIsomap
 from ._temporal_isomap import TemporalIsomap
 
-__all__ = ["bench_learning"]
+__all__ = ["bench_demonstrations", "bench_learning"]
 
 
 def _demo_of_length(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -69,16 +69,40 @@ def _time(fn: Any, repeats: int) -> float:
     return statistics.median(ts)
 
 
+def bench_demonstrations(n: int = 20) -> dict[str, Any]:
+    """Seconds to learn both models (knowledge and motion) from each of ``n`` real demonstrations.
+
+    Held-out digits spread over the data file (the shared sample when present, else the shipped subset),
+    through the simulator's teacher path and Pinocchio IK, learned as the skill learns them. The goal
+    (0.1 s median on one free core) is judged by the benchmark's rows.
+    """
+    from ._demo_data import sim_demonstration
+
+    digs = list(iter_digits(held_out=True))
+    digs = digs[::max(1, len(digs) // n)][:n]
+    ts, sizes = [], []
+    for d in digs:
+        t, theta, pen, _ = sim_demonstration(d)
+        c = time.perf_counter()
+        MotionModel.learn(t, theta)
+        KnowledgeModel.learn(theta, pen_down=pen)
+        ts.append(time.perf_counter() - c)
+        sizes.append(len(t))
+    return {"n": len(ts), "median_s": statistics.median(ts), "max_s": max(ts), "seconds": ts,
+            "n_samples_min": min(sizes), "n_samples_max": max(sizes)}
+
+
 def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, repeats: int = 3) -> dict:
-    """Median seconds per stage for each N, ours and scikit-learn's.
+    """Median seconds per stage for each N, ours and scikit-learn's, and for real demonstrations.
 
     Returns
     -------
     dict
         ``{N: {"spatial_isomap": s, "temporal_isomap": s, "gp": s, "map": s, "dmp": s, "total": s,
-        "sk_isomap": s, "sk_gp": s, "speedup_isomap": x, "speedup_gp": x}}``. scikit-learn's Isomap
-        runs with ``n_neighbors=N-1`` (our default spatial graph) and with ``n_neighbors=10`` for the
-        temporal step's analogue; its GPR uses the equivalent kernel with one restart on all samples.
+        "sk_isomap": s, "sk_gp": s, "speedup_isomap": x, "speedup_gp": x}, ..., "demonstrations":
+        bench_demonstrations()}``. scikit-learn's Isomap runs with ``n_neighbors=N-1`` (our default
+        spatial graph) and with ``n_neighbors=10`` for the temporal step's analogue; its GPR uses the
+        equivalent kernel with one restart on all samples.
     """
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel as C, DotProduct, WhiteKernel
@@ -110,12 +134,15 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         row["speedup_isomap"] = row["sk_isomap"] / (row["spatial_isomap"] + row["temporal_isomap"])
         row["speedup_gp"] = row["sk_gp"] / row["gp"]
         out[n] = row
+    out["demonstrations"] = bench_demonstrations()  # type: ignore[assignment]
     return out
 
 
 if __name__ == "__main__":  # pragma: no cover
     res = bench_learning()
+    demos = res.pop("demonstrations")
     keys = list(next(iter(res.values())))
     print("N     " + " ".join(f"{k:>15s}" for k in keys))
     for n, row in res.items():
         print(f"{n:<5d} " + " ".join(f"{row[k]:15.4f}" for k in keys))
+    print(f"{demos['n']} real demonstrations: median {demos['median_s']:.4f} s, max {demos['max_s']:.4f} s")

@@ -36,7 +36,7 @@ from ._template import DEFAULT_TEMPLATES, TemplateEvidence, TemplateRecogniser
 
 DEFAULT_CALIBRATION = Path(__file__).resolve().parent.parent / "data" / "arm_calibration.npz"
 _ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NUM_THREADS=1 python -m "
-            "isac_skill_writing.recognition.calibrate_arm --data /work/shared/data/unipen-1a-dev.jsonl.gz` "
+            "isac_skill_writing.recognition.calibrate_arm --data <the shared unipen-1a-dev.jsonl.gz>` "
             "or pass calibration=None")
 
 __all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_threshold", "load_calibration",

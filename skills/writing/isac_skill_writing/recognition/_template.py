@@ -185,7 +185,7 @@ class TemplateRecogniser:
             raise FileNotFoundError(
                 f"template file {path} not found; rebuild it with `python -m "
                 "isac_skill_writing.recognition.build_templates --data "
-                "/work/shared/data/unipen-1a-dev.jsonl.gz --out <path>`")
+                "<the shared unipen-1a-dev.jsonl.gz> --out <path>`")
         z = np.load(path, allow_pickle=False)
         n_layers = int(z["mlp_layers"]) if "mlp_layers" in z else 0
         mlp = [z[f"mlp_{i}"].astype(np.float32) for i in range(2 * n_layers)] or None

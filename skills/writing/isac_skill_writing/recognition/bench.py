@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m isac_skill_writing.recognition.bench --data /work/shared/data/unipen-1a-dev.jsonl.gz --limit 500
+    python -m isac_skill_writing.recognition.bench --data ../shared/data/unipen-1a-dev.jsonl.gz --limit 500
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Usage::
 
     python -m isac_skill_writing.recognition.build_templates \\
-        --data /work/shared/data/unipen-1a-dev.jsonl.gz \\
+        --data ../shared/data/unipen-1a-dev.jsonl.gz \\
         --out skills/writing/isac_skill_writing/data/digit_templates.npz
 
 Held-out writers (sha1(writer) % 5 == 0) are removed and their absence is checked before

@@ -3,7 +3,7 @@
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python -m isac_skill_writing.recognition.calibrate_arm \\
-        --data /work/shared/data/unipen-1a-dev.jsonl.gz \\
+        --data ../shared/data/unipen-1a-dev.jsonl.gz \\
         --out skills/writing/isac_skill_writing/data/arm_calibration.npz
 
 Why: the synthetic stand-ins of ``distort`` draw the knowledge model's orientation uniformly from
