@@ -5,13 +5,29 @@ An agent subclasses :class:`Agent`, declares the keys it reads, writes and serve
 
 - ``setup()``: once, after the blackboard is connected (open files, build models);
 - ``on_message(msg)``: one decoded message from a key it reads;
-- ``on_query(qin) -> Reply``: one request to a key it serves;
+- ``on_query(qin) -> Reply``: one request to a key it serves (by default ``op_<name>(args, arrays)``);
 - ``tick(now)``: periodic work at ``rate_hz`` (the config's, else the class's ``default_rate_hz``);
 - ``shutdown()``: release what ``setup`` took.
 
-None of these may block for long: the loop is single-threaded, so one handler at a time and no locks in
-agent code. A handler that raises does not kill the agent: the error goes to ``error/<agent>`` and the log.
-Bad messages (invalid JSON, wrong schema, NaN joints) are reported the same way and dropped.
+None of these may block: the loop is single-threaded (one handler at a time, no locks in agent code), and
+the reactive loop of the actuator, a ``stop`` or a ``reset`` must never wait behind a handler. An agent
+that needs another agent's answer does not wait for it: it writes a *task*, a generator that yields
+:meth:`Agent.call` requests and receives their replies where it yielded::
+
+    def op_execute(self, args, arrays):             # an op may be such a task: it is answered on return
+        r = yield self.call("wms.query", "get", {"key": args["wms_key"], "arrays": True})
+        ...
+        return Reply(ok=True)
+
+    self.spawn(self.plan_goal(task))                # or start one from a handler
+
+The framework sends each request without blocking, keeps the task aside, and resumes it from the loop when
+the answer comes (every request is answered: a reply, or the reason none came within its timeout, raised
+into the task as the call's ``error`` exception). A synchronous ``Blackboard.request`` raises in an agent.
+A handler that raises does not kill the agent: the error goes to ``error/<agent>`` and the log. Bad
+messages (invalid JSON, wrong schema, NaN joints) are reported the same way and dropped. An agent may only
+publish to, and query, the keys it declares in ``writes`` (plus its own ``error/<name>``): the blackboard
+refuses the rest (:class:`~isac_arch.blackboard.NotDeclared`).
 """
 
 from __future__ import annotations
@@ -25,26 +41,107 @@ import sys
 import threading
 import time
 import traceback
+import types
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar, Generator
 
 from .agents._args import ArgError
-from .blackboard import BadMessage, Blackboard, Incoming, QueryIn
+from .blackboard import BadMessage, Blackboard, Incoming, QueryFailed, QueryIn, ReplyIn
 from .config import AgentConfig, Config
 from .messages import Control, Reply
 
-__all__ = ["Agent", "AgentDecl", "load_agent_class", "run_agent", "declared_keys"]
+__all__ = ["Agent", "Call", "Deferred", "Future", "Task", "load_agent_class", "run_agent", "declared_keys"]
 
 log = logging.getLogger("isac.agent")
 
+#: a task: a generator that yields :class:`Call` requests and gets their results back
+Task = Generator["Call", Any, Any]
 
-@dataclass(frozen=True)
-class AgentDecl:
-    """What an agent says it touches, as shown by ``isac ps`` and the docs."""
 
-    reads: tuple[str, ...] = ()
-    writes: tuple[str, ...] = ()
-    serves: tuple[str, ...] = ()
+@dataclass
+class Call:
+    """A request a task yields; the framework sends it and resumes the task with the outcome.
+
+    ``key_name`` is a name of :mod:`isac_arch.keys` (``parts`` fill its ``{x}``). When the request fails
+    (no answer within ``timeout``, or a reply with ``ok = False`` if ``result`` is given) ``error`` is raised
+    into the task; otherwise the task gets ``result(reply)`` (default: the :class:`Reply` itself).
+    """
+
+    key_name: str
+    op: str
+    args: dict[str, Any] = field(default_factory=dict)
+    arrays: dict[str, Any] | None = None
+    timeout: float = 10.0
+    parts: dict[str, str] = field(default_factory=dict)
+    result: Callable[[Reply], Any] | None = None
+    error: type[Exception] = QueryFailed
+
+
+class Future:
+    """Something a task waits for that is not a request: an event, the end of a movement.
+
+    ``yield fut`` parks the task until :meth:`set` (the task gets the value) or :meth:`fail` (the exception
+    is raised into it); with a ``timeout`` the framework fails it with :class:`TimeoutError` naming ``what``,
+    so a task never waits for good.
+    """
+
+    def __init__(self, agent: "Agent", *, timeout: float | None, what: str):
+        self._agent = agent
+        self.what = what
+        self.timeout = timeout
+        self.deadline = None if timeout is None else time.monotonic() + timeout
+        self.done = False
+        self._value: Any = None
+        self._exc: BaseException | None = None
+        self._parked: tuple[Task, Callable[[Any, BaseException | None], None]] | None = None
+
+    def set(self, value: Any = None) -> None:
+        self._finish(value, None)
+
+    def fail(self, exc: BaseException) -> None:
+        self._finish(None, exc)
+
+    def _finish(self, value: Any, exc: BaseException | None) -> None:
+        if self.done:
+            return
+        self.done, self._value, self._exc = True, value, exc
+        self._agent._futures.discard(self)
+        if self._parked is not None:
+            task, then = self._parked
+            self._parked = None
+            self._agent._advance(task, then, send=value, throw=exc)
+
+
+class Deferred:
+    """A query's answer that will come later (returned by a handler that cannot answer yet).
+
+    The query stays open on the caller's side until :meth:`resolve` (or its own timeout there).
+    """
+
+    def __init__(self, bb: Blackboard, qin: QueryIn | None = None):
+        self._bb = bb
+        self.qin = qin
+        self.done = False
+        self._early: Reply | None = None
+
+    def attach(self, qin: QueryIn) -> None:
+        """The query this answers (the framework attaches it when the handler returns)."""
+        self.qin = qin
+        if self._early is not None:
+            self._bb.reply(qin, self._early)
+
+    def resolve(self, reply: Reply | dict[str, Any]) -> None:
+        if self.done:
+            return
+        self.done = True
+        r = reply if isinstance(reply, Reply) else Reply(ok=True, data=reply)
+        if self.qin is None:
+            self._early = r  # resolved before the handler returned: sent on attach
+        else:
+            self._bb.reply(self.qin, r)
+
+    def fail(self, error: str) -> None:
+        self.resolve(Reply(ok=False, error=error))
 
 
 class Agent:
@@ -65,6 +162,9 @@ class Agent:
         self.running = True
         #: how often ``tick`` runs (None: never); an agent may change it, e.g. in ``setup``
         self.tick_hz: float | None = acfg.rate_hz or self.default_rate_hz
+        # tasks waiting for an answer: token -> (task, the call, what to do with the task's result)
+        self._waiting: dict[int, tuple[Task, Call, Callable[[Any, BaseException | None], None]]] = {}
+        self._futures: set[Future] = set()
 
     # lifecycle hooks -------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -85,6 +185,19 @@ class Agent:
             out = fn(qin.request.args, arrays)
         except ArgError as exc:  # the caller's mistake (a missing, unknown or ill-typed argument), not ours
             return Reply(ok=False, error=str(exc))
+        if isinstance(out, types.GeneratorType):  # a task: answered when it returns
+            d = Deferred(self.bb)
+
+            def answer(value: Any, exc: BaseException | None) -> None:
+                if exc is not None:
+                    d.fail(str(exc) if isinstance(exc, ArgError) else f"{type(exc).__name__}: {exc}")
+                else:
+                    d.resolve(value if isinstance(value, Reply) else Reply(ok=True, data=value))
+
+            self.spawn(out, then=answer)
+            return d
+        if isinstance(out, Deferred):
+            return out
         return out if isinstance(out, Reply) else Reply(ok=True, data=out)
 
     @classmethod
@@ -100,6 +213,90 @@ class Agent:
     def shutdown(self) -> None:
         pass
 
+    # tasks: requests without waiting -----------------------------------------------------------------
+    def call(self, key_name: str, op: str, args: dict[str, Any] | None = None, *,
+             arrays: dict[str, Any] | None = None, timeout: float = 10.0, **parts: str) -> Call:
+        """A request for a task to ``yield`` (see the module docstring)."""
+        return Call(key_name, op, dict(args or {}), arrays, timeout, dict(parts))
+
+    def future(self, *, timeout: float | None, what: str) -> Future:
+        """A :class:`Future` for a task to ``yield``; set it from a handler."""
+        fut = Future(self, timeout=timeout, what=what)
+        self._futures.add(fut)
+        return fut
+
+    def _expire(self, now: float) -> None:
+        """Fail every future past its deadline (the loop calls it between messages)."""
+        for fut in [f for f in self._futures if f.deadline is not None and now >= f.deadline]:
+            fut.fail(TimeoutError(f"{fut.what} not within {fut.timeout:g} s"))
+
+    def defer(self) -> Deferred:
+        """For a handler of a query that will be answered later: ``return self.defer()``, keep it, resolve it."""
+        return Deferred(self.bb)
+
+    def spawn(self, task: Task, *, then: Callable[[Any, BaseException | None], None] | None = None) -> None:
+        """Run ``task`` up to its first request now, and on as answers come; ``then(result, exception)`` at
+        its end (default: an exception is reported on ``error/<agent>``)."""
+        self._advance(task, then or self._report_task_error)
+
+    def _report_task_error(self, value: Any, exc: BaseException | None) -> None:
+        if exc is not None:
+            self.bb.error("task_failed", f"{type(exc).__name__}: {exc}\n"
+                          f"{''.join(traceback.format_exception(exc, limit=4))}")
+
+    def _advance(self, task: Task, then: Callable[[Any, BaseException | None], None], send: Any = None,
+                 throw: BaseException | None = None) -> None:
+        try:
+            step = task.throw(throw) if throw is not None else task.send(send)
+        except StopIteration as stop:
+            then(stop.value, None)
+            return
+        except Exception as exc:
+            then(None, exc)
+            return
+        if isinstance(step, Future):
+            if step.done:
+                self._advance(task, then, send=step._value, throw=step._exc)
+            else:
+                step._parked = (task, then)
+            return
+        if not isinstance(step, Call):
+            task.close()
+            then(None, TypeError(f"a task yields Agent.call(...) requests or futures, not {type(step).__name__}"))
+            return
+        try:
+            token = self.bb.request_async(self.bb.key(step.key_name, **step.parts), step.op, step.args,
+                                          arrays=step.arrays, timeout=step.timeout)
+        except Exception as exc:  # not declared, unknown key, an array that cannot travel
+            self._advance(task, then, throw=exc)
+            return
+        self._waiting[token] = (task, step, then)
+
+    def _answered(self, ans: ReplyIn) -> None:
+        entry = self._waiting.pop(ans.token, None)
+        if entry is None:
+            return
+        task, step, then = entry
+        if ans.reply is None:
+            self._advance(task, then, throw=step.error(f"{step.op}: {ans.error}"))
+        elif step.result is not None:
+            if not ans.reply.ok:
+                self._advance(task, then, throw=step.error(f"{step.op}: {ans.reply.error}"))
+                return
+            try:
+                value = step.result(ans.reply)
+            except Exception as exc:
+                self._advance(task, then, throw=step.error(f"{step.op}: unexpected reply: {exc}"))
+                return
+            self._advance(task, then, send=value)
+        else:
+            self._advance(task, then, send=ans.reply)
+
+    @property
+    def waiting(self) -> int:
+        """How many requests of this agent's tasks are still unanswered."""
+        return len(self._waiting)
+
     # helpers ---------------------------------------------------------------------------------------
     def on_control(self, ctl: Control) -> None:
         """Commands sent to this agent on ``cmd/control/<name>``; ``stop`` ends it cleanly."""
@@ -114,10 +311,6 @@ class Agent:
 
         self.bb.publish(self.bb.key("event", name=name), Event(name=name, data=data or {},
                                                                 request_id=request_id))
-
-    @classmethod
-    def declaration(cls) -> AgentDecl:
-        return AgentDecl(tuple(cls.reads), tuple(cls.writes), tuple(cls.serves))
 
 
 def declared_keys(cls: type[Agent]) -> dict[str, list[str]]:
@@ -175,6 +368,8 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
         threading.Thread(target=_watch_parent, args=(parent_pid, stop), daemon=True).start()
 
     bb = Blackboard.connect(cfg, source=name, role="agent", connect=connect)
+    bb.restrict(list(cls.writes))  # the declaration is enforced: nothing else goes out
+    bb.forbid_blocking = True  # and no handler waits for another agent
     try:
         agent = cls(name, cfg, acfg, bb)
         for k in cls.reads:
@@ -194,6 +389,9 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
 
 
 def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
+    if isinstance(item, ReplyIn):
+        agent._answered(item)
+        return
     if isinstance(item, BadMessage):
         bb.error("bad_message", f"{item.key}: {item.error.reason}", key=item.key, raw=item.error.raw)
         return
@@ -210,6 +408,9 @@ def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
                 tb = traceback.format_exc(limit=3)
                 bb.error("query_failed", f"{item.request.op}: {exc}\n{tb}", key=item.key)
                 reply = Reply(ok=False, error=f"{type(exc).__name__}: {exc}")
+        if isinstance(reply, Deferred):
+            reply.attach(item)
+            return  # answered when it resolves
         bb.reply(item, reply)
         return
     if isinstance(item.payload, Control) and item.key == bb.key("cmd.control", agent=agent.name):
@@ -240,6 +441,8 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event, max_batch: int = 
                 item = bb.inbox.get_nowait()
             except queue.Empty:
                 item = None
+        if agent._futures:
+            agent._expire(time.monotonic())
         if period and time.monotonic() >= next_tick:
             try:
                 agent.tick(time.monotonic())

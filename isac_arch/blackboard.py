@@ -46,8 +46,10 @@ __all__ = [
     "Incoming",
     "BadMessage",
     "QueryIn",
+    "ReplyIn",
     "Blackboard",
     "QueryFailed",
+    "NotDeclared",
 ]
 
 log = logging.getLogger("isac.blackboard")
@@ -127,8 +129,22 @@ class QueryIn:
     query: zenoh.Query
 
 
+@dataclass
+class ReplyIn:
+    """The answer to a request sent with :meth:`Blackboard.request_async`: its reply, or why none came."""
+
+    token: int
+    key: str
+    reply: Reply | None
+    error: str | None = None
+
+
 class QueryFailed(RuntimeError):
     pass
+
+
+class NotDeclared(PermissionError):
+    """An agent published to, or queried, a key it did not declare in ``writes``."""
 
 
 class Blackboard:
@@ -152,8 +168,14 @@ class Blackboard:
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._decls: list[Any] = []
         self._lock = threading.Lock()
-        self.inbox: "queue.Queue[Incoming | BadMessage | QueryIn]" = queue.Queue()
+        self.inbox: "queue.Queue[Incoming | BadMessage | QueryIn | ReplyIn]" = queue.Queue()
         self._closed = False
+        self._tokens = itertools.count(1)
+        #: set by :meth:`restrict` (agents): key expressions this connection may publish to and query
+        self._may: list[zenoh.KeyExpr] | None = None
+        self._allowed: dict[str, bool] = {}
+        #: agents never block: a synchronous :meth:`request` from an agent's process is refused
+        self.forbid_blocking = False
 
     # -- construction --------------------------------------------------------------------------------
     @classmethod
@@ -190,6 +212,27 @@ class Blackboard:
     def pattern(self, name: str) -> str:
         return K.pattern(self.robot, name)
 
+    def restrict(self, key_names: list[str]) -> None:
+        """Allow publications and queries only on the keys of ``key_names`` (names of :mod:`isac_arch.keys`).
+
+        The agent framework calls it with the agent's ``writes`` declaration (its own ``error/<name>`` is always
+        allowed), so a declaration is a promise the blackboard keeps: anything else raises :class:`NotDeclared`.
+        """
+        pats = [self.pattern(n) for n in key_names] + [self.key("error", agent=self.source)]
+        self._may = [zenoh.KeyExpr(p) for p in pats]
+        self._allowed = {}
+
+    def _check_may(self, key: str) -> None:
+        if self._may is None:
+            return
+        ok = self._allowed.get(key)
+        if ok is None:
+            ke = zenoh.KeyExpr(key)
+            ok = self._allowed[key] = any(p.includes(ke) for p in self._may)
+        if not ok:
+            raise NotDeclared(f"{self.source} may not send to {key}: the key is not in its `writes` declaration "
+                              f"({', '.join(str(p) for p in self._may)})")
+
     # -- publishing ----------------------------------------------------------------------------------
     def envelope(self, payload: Payload) -> Envelope:
         return make(payload, source=self.source, robot=self.robot, seq=next(self._seq))
@@ -202,6 +245,7 @@ class Blackboard:
     def put_raw(self, key: str, data: bytes) -> None:
         pub = self._pubs.get(key)
         if pub is None:
+            self._check_may(key)
             with self._lock:
                 pub = self._pubs.get(key)
                 if pub is None:
@@ -271,9 +315,17 @@ class Blackboard:
     # -- querying ------------------------------------------------------------------------------------
     def request(self, keyexpr: str, op: str, args: dict[str, Any] | None = None, *,
                 arrays: dict[str, Any] | None = None, timeout: float = 5.0) -> Reply:
-        """Send a request to a queryable and return its (first) reply; raise :class:`QueryFailed`."""
+        """Send a request to a queryable and return its (first) reply; raise :class:`QueryFailed`.
+
+        It waits for the reply: for the CLI, tests and benchmarks. Agents use :meth:`request_async` (through
+        ``Agent.call``), and this raises in an agent's process.
+        """
         from .messages import NdArray
 
+        if self.forbid_blocking:
+            raise RuntimeError(f"{self.source}: agents never block; `yield self.call(...)` instead of "
+                               f"Blackboard.request({keyexpr!r}, {op!r})")
+        self._check_may(keyexpr)
         req = Request(op=op, args=args or {},
                       arrays={k: NdArray.from_numpy(v) for k, v in (arrays or {}).items()})
         payload = encode(self.envelope(req))
@@ -289,6 +341,50 @@ class Blackboard:
                 raise QueryFailed(f"{keyexpr}: expected a reply, got {type(p).kind}")
             return p
         raise QueryFailed(f"no answer on {keyexpr} within {timeout} s: is the agent that serves it running?")
+
+    def request_async(self, keyexpr: str, op: str, args: dict[str, Any] | None = None, *,
+                      arrays: dict[str, Any] | None = None, timeout: float = 5.0,
+                      inbox: "queue.Queue | None" = None) -> int:
+        """Send a request and return at once: its answer arrives in ``inbox`` (default :attr:`inbox`) as one
+        :class:`ReplyIn` carrying the returned token, with the first reply or, when none came within
+        ``timeout``, the reason. Exactly one ``ReplyIn`` per request, whatever happens."""
+        from .messages import NdArray
+
+        self._check_may(keyexpr)
+        q = self.inbox if inbox is None else inbox
+        token = next(self._tokens)
+        req = Request(op=op, args=args or {},
+                      arrays={k: NdArray.from_numpy(v) for k, v in (arrays or {}).items()})
+        payload = encode(self.envelope(req))
+        answered = threading.Event()
+
+        def on_reply(r: zenoh.Reply) -> None:
+            # Zenoh's thread: decode and hand over, nothing else
+            if answered.is_set():
+                return
+            answered.set()
+            if r.ok is None:
+                q.put(ReplyIn(token, keyexpr, None, f"{keyexpr}: {r.err.payload.to_string()}"))
+                return
+            try:
+                _, p = decode(r.ok.payload.to_bytes())
+            except MessageError as e:
+                q.put(ReplyIn(token, keyexpr, None, f"{keyexpr}: bad reply: {e}"))
+                return
+            if isinstance(p, Reply):
+                q.put(ReplyIn(token, keyexpr, p))
+            else:
+                q.put(ReplyIn(token, keyexpr, None, f"{keyexpr}: expected a reply, got {type(p).kind}"))
+
+        def on_done() -> None:
+            if not answered.is_set():
+                answered.set()
+                q.put(ReplyIn(token, keyexpr, None, f"no answer on {keyexpr} within {timeout} s: is the agent "
+                                                    "that serves it running?"))
+
+        self.session.get(keyexpr, payload=payload, timeout=timeout,
+                         handler=zenoh.handlers.Callback(on_reply, drop=on_done))
+        return token
 
     def request_all(self, keyexpr: str, op: str, args: dict[str, Any] | None = None, *,
                     timeout: float = 3.0) -> list[Reply]:

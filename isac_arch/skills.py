@@ -3,7 +3,17 @@
 A skill is a class registered under the entry-point group ``isac_arch.skills`` (in its package's
 ``pyproject.toml``: ``[project.entry-points."isac_arch.skills"] myskill = "my_pkg.skill:MySkill"``). It
 declares its name, the lexicon entries it handles, how it learns a behaviour model from an episode, how it
-plans from a model, how it judges a rehearsal, and the schema of what it stores in procedural memory.
+plans from a model, how it judges a rehearsal and an execution (its *outcome*), and the schema of what it
+stores in procedural memory.
+
+Two more extension points go with skills, each an entry-point group of its own:
+
+- ``isac_arch.teachers``: a :class:`Teacher` makes the path a (simulated) person drags the arm along in a
+  kinesthetic demonstration of the skill (``isac teach``); the actuator replays it, one control step at a
+  time, with its safety checks on; the encoder records what the joints did.
+- ``isac_arch.observers``: an :class:`Observer` watches the physics every control step (the ink on a page,
+  an object's pose) and is read through the actuator (``actuator.query observe``) and in rehearsal.
+
 The core never imports a skill by name: it discovers them here. See ``docs/writing-a-skill.md``.
 """
 
@@ -26,13 +36,24 @@ __all__ = [
     "Plan",
     "Rehearsal",
     "Verdict",
+    "Execution",
+    "Outcome",
+    "ObserverAction",
     "Skill",
     "SkillError",
+    "TeachingPath",
+    "Teacher",
+    "Observer",
+    "ObserverContext",
     "discover_skills",
+    "discover_teachers",
+    "discover_observers",
     "merged_lexicon",
 ]
 
 ENTRY_POINT_GROUP = "isac_arch.skills"
+TEACHERS_GROUP = "isac_arch.teachers"
+OBSERVERS_GROUP = "isac_arch.observers"
 log = logging.getLogger("isac.skills")
 
 
@@ -108,14 +129,18 @@ class Plan:
 
 @dataclass
 class Rehearsal:
-    """The outcome of running a plan in a private copy of the simulation."""
+    """The outcome of running a plan in a private copy of the simulation.
+
+    ``observations`` holds what the skill's observers (:attr:`Skill.observers`) saw in the rehearsal, by
+    observer name (each observer's :meth:`Observer.read`).
+    """
 
     t: np.ndarray
     q: np.ndarray
     tip: np.ndarray
     contact: np.ndarray
-    ink: list[np.ndarray]  # strokes, each (K, 2) mm on the page
     problems: list[str]
+    observations: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -123,6 +148,49 @@ class Verdict:
     ok: bool
     reason: str = ""
     data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Execution:
+    """What the routine loop reported when a plan's execution ended, and what the observers saw during it.
+
+    ``report`` is the routine loop's ``execution_done`` (``ok``, ``reason``, ``tracking_rms_mm``,
+    ``t_sim_from``, ``t_sim_to``, ...); ``observations`` each observer's :meth:`Observer.read` over the
+    execution's window of simulation time.
+    """
+
+    ok: bool
+    reason: str
+    report: dict[str, Any]
+    observations: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+@dataclass
+class ObserverAction:
+    """An operation of an observer the executive runs after an execution (e.g. save a picture of the page).
+
+    A ``path`` argument is a name inside the group's data directory; the actuator refuses anything else.
+    """
+
+    observer: str
+    op: str
+    args: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Outcome:
+    """A skill's judgement of an execution: what the executive stores and answers.
+
+    ``ok`` False makes the command's answer a failure (``reason`` says why) and the stored episode
+    ``failed``; ``data`` goes into the episode's meta, ``arrays`` into its arrays; ``actions`` are run
+    after (their results land in ``data["actions"]``).
+    """
+
+    ok: bool
+    reason: str = ""
+    data: dict[str, Any] = field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    actions: list[ObserverAction] = field(default_factory=list)
 
 
 class Skill:
@@ -139,6 +207,8 @@ class Skill:
     episode_kinds: ClassVar[tuple[str, ...]] = ("demonstration",)
     #: the schema of the ``meta`` it stores with a behaviour model in procedural memory
     model_schema: ClassVar[type[BaseModel] | None] = None
+    #: names of the observers (``isac_arch.observers`` entry points) whose readings its assess and outcome get
+    observers: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: dict[str, Any] | None = None):
         self.config = dict(config or {})
@@ -156,8 +226,12 @@ class Skill:
         raise NotImplementedError(f"skill {self.name!r} does not plan")
 
     def assess(self, goal: Goal, plan: Plan, rehearsal: Rehearsal) -> Verdict:
-        """Judge a rehearsal (before the arm moves) or an execution (after): default, no problems."""
+        """Judge a rehearsal, before the arm moves: default, ok unless the rehearsal met a problem."""
         return Verdict(ok=not rehearsal.problems, reason="; ".join(rehearsal.problems))
+
+    def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:
+        """Judge an execution, after the arm moved: default, what the routine loop reported."""
+        return Outcome(ok=execution.ok, reason=execution.reason)
 
     @classmethod
     def describe(cls) -> dict[str, Any]:
@@ -168,30 +242,156 @@ class Skill:
             "lexicon": cls.lexicon,
             "episode_kinds": list(cls.episode_kinds),
             "model_schema": cls.model_schema.model_json_schema() if cls.model_schema else None,
+            "observers": list(cls.observers),
         }
 
 
-def discover_skills() -> dict[str, type[Skill]]:
-    """Every installed skill, by name; a broken one is logged and skipped, not fatal."""
-    found: dict[str, type[Skill]] = {}
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
+@dataclass
+class TeachingPath:
+    """Where a teacher drags the tool tip during a demonstration, in the world frame.
+
+    ``t`` (M,) s from 0, increasing; ``tip`` (M, 3) the tool tip, m, world frame; ``press`` (M,) in [0, 1],
+    how hard the teacher presses the tool onto the work surface (1: the skill's pressing force; 0: free in
+    the air). ``meta`` is what the teacher knows of the demonstration (what was meant, where it came from):
+    stored with the episode under ``teacher_*`` keys for evaluation, never given to a skill's ``learn``.
+    """
+
+    t: np.ndarray
+    tip: np.ndarray
+    press: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.t = np.asarray(self.t, float)
+        self.tip = np.asarray(self.tip, float)
+        self.press = np.asarray(self.press, float)
+        M = len(self.t)
+        if M < 2 or self.tip.shape != (M, 3) or self.press.shape != (M,):
+            raise ValueError(f"a teaching path needs t (M,), tip (M, 3) and press (M,) with M >= 2; got "
+                             f"{self.t.shape}, {self.tip.shape}, {self.press.shape}")
+        if not (np.all(np.isfinite(self.tip)) and np.all(np.diff(self.t) > 0)):
+            raise ValueError("a teaching path needs finite tip positions and strictly increasing t")
+
+
+class Teacher:
+    """Makes the paths a person would drag the arm along to demonstrate a skill (``isac teach``).
+
+    Override :attr:`name`, :attr:`skill`, :attr:`items` (what can be taught, for ``isac teach --list``) and
+    :meth:`path`. ``args`` come from the CLI's ``--set key=value`` (and ``--at``, ``--size-mm``); raise
+    :class:`ValueError` with a message that says what to give instead.
+    """
+
+    name: ClassVar[str] = ""
+    #: the skill whose demonstrations it gives
+    skill: ClassVar[str] = ""
+    #: the episode kind the recorded demonstration is stored as
+    episode_kind: ClassVar[str] = "demonstration"
+    #: what it can teach: item -> one line of help (e.g. {"6": "a handwritten six"})
+    items: ClassVar[dict[str, str]] = {}
+    description: ClassVar[str] = ""
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        self.config = dict(config or {})
+
+    def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
+        raise NotImplementedError(f"teacher {self.name!r} has no path")
+
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        return {"name": cls.name, "skill": cls.skill, "episode_kind": cls.episode_kind, "items": cls.items,
+                "description": cls.description}
+
+
+class ObserverContext:
+    """What an observer's operations may touch outside the physics: files inside the group's data directory."""
+
+    def __init__(self, data_dir: Any):
+        from pathlib import Path
+
+        self.data_dir = Path(data_dir).resolve()
+
+    def path(self, name: str) -> Any:
+        """``name`` (relative) inside the data directory; anything that would leave it is refused."""
+        from pathlib import Path
+
+        p = Path(str(name))
+        full = (self.data_dir / p).resolve()
+        if p.is_absolute() or (full != self.data_dir and self.data_dir not in full.parents):
+            raise ValueError(f"path {name!r} is outside the group's data directory {self.data_dir}: give a "
+                             "name relative to it")
+        full.parent.mkdir(parents=True, exist_ok=True)
+        return full
+
+
+class Observer:
+    """Watches the physics at every control step and is read through the actuator and in rehearsal.
+
+    Override :attr:`name`, :meth:`update` and :meth:`read`; further operations are methods
+    ``op_<name>(args, ctx) -> dict`` (``actuator.query observe {"observer", "op", "args"}``), where ``ctx``
+    gives :meth:`ObserverContext.path` to confine any file to the group's data directory.
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        self.config = dict(config or {})
+
+    def update(self, physics: Any) -> None:
+        """Called after every control step (during a demonstration too)."""
+
+    def status(self, physics: Any) -> dict[str, Any]:
+        """A short summary for the actuator's ``state`` (what a skill's ``plan`` gets as ``context``)."""
+        return {}
+
+    def read(self, t_from: float | None = None, t_to: float | None = None) -> dict[str, Any]:
+        """What it saw between two moments of simulation time (None: unbounded), JSON-able."""
+        return {}
+
+    def clear(self) -> dict[str, Any]:
+        return {}
+
+    @classmethod
+    def ops(cls) -> list[str]:
+        return sorted(n[3:] for n in dir(cls) if n.startswith("op_"))
+
+
+def _discover(group: str, base: type, what: str) -> dict[str, Any]:
+    found: dict[str, Any] = {}
+    for ep in entry_points(group=group):
         try:
             cls = ep.load()
         except Exception as exc:
-            log.error("skill entry point %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
+            log.error("%s entry point %s = %s cannot be loaded: %s", what, ep.name, ep.value, exc)
             continue
-        if not (isinstance(cls, type) and issubclass(cls, Skill)):
-            log.error("skill entry point %s = %s is not an isac_arch.skills.Skill subclass", ep.name, ep.value)
+        if not (isinstance(cls, type) and issubclass(cls, base)):
+            log.error("%s entry point %s = %s is not an isac_arch.skills.%s subclass", what, ep.name, ep.value,
+                      base.__name__)
             continue
         if not cls.name:
-            log.error("skill %s has no name", ep.value)
+            log.error("%s %s has no name", what, ep.value)
             continue
         if cls.name in found:
-            log.error("two skills are named %r (%s, %s): keeping the first", cls.name,
+            log.error("two %ss are named %r (%s, %s): keeping the first", what, cls.name,
                       found[cls.name].__module__, cls.__module__)
             continue
         found[cls.name] = cls
     return found
+
+
+def discover_skills() -> dict[str, type[Skill]]:
+    """Every installed skill, by name; a broken one is logged and skipped, not fatal."""
+    return _discover(ENTRY_POINT_GROUP, Skill, "skill")
+
+
+def discover_teachers() -> dict[str, type[Teacher]]:
+    """Every installed teacher, by name (entry points ``isac_arch.teachers``)."""
+    return _discover(TEACHERS_GROUP, Teacher, "teacher")
+
+
+def discover_observers() -> dict[str, type[Observer]]:
+    """Every installed observer, by name (entry points ``isac_arch.observers``)."""
+    return _discover(OBSERVERS_GROUP, Observer, "observer")
 
 
 def merged_lexicon(core: dict[str, dict[str, list[str]]],

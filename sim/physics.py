@@ -160,16 +160,21 @@ class ArmPhysics:
         """Current control mode: ``"position"`` or ``"teach"``."""
         return self._mode
 
-    def reset(self, q: ArrayLike | None = None) -> None:
-        """Put the arm at rest at ``q`` (default :data:`HOME_Q`), time 0, position mode holding ``q``.
+    def reset(self, q: ArrayLike | None = None, *, keep_clock: bool = False) -> None:
+        """Put the arm at rest at ``q`` (default :data:`HOME_Q`), position mode holding ``q``; time 0 unless
+        ``keep_clock`` (the simulation clock runs on: what was stamped with it stays in order).
 
         Parameters
         ----------
         q : array-like of shape (6,), optional
             Joint angles, rad.
+        keep_clock : bool, default False
         """
         q_arr = HOME_Q if q is None else _as_joint_vector(q, "q")
+        t_keep = float(self.data.time)
         mujoco.mj_resetData(self.model, self.data)
+        if keep_clock:
+            self.data.time = t_keep
         self.data.qpos[:] = q_arr
         self.data.qvel[:] = 0.0
         self.set_mode("position")

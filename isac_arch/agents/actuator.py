@@ -1,48 +1,71 @@
 """The actuator agent: the simulated arm (MuJoCo), driven by joint setpoints from the blackboard.
 
 Every control step (default 500 Hz, one physics step of 2 ms): the latest setpoint goes to the joint servos,
-the physics steps, the ink is recorded, the reactive loop checks the limits, and the encoder and force
-sensors are published on ``sensor/*`` (the encoder perceptual agent samples them into percepts).
+the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observer` entry points, e.g. the
+ink on a page), the reactive loop checks the limits, and the encoder and force sensors are published on
+``sensor/*`` (the encoder perceptual agent samples them into percepts).
+
+Kinesthetic teaching is a mode of the same control step: ``teach`` asks a skill's teacher
+(:class:`~isac_arch.skills.Teacher` entry points) for the path a person would drag the arm along, checks
+it is reachable before anything moves, and the demonstration then advances one control step at a time in
+the loop, with the safety checks on (contact force and joint limits; the wrist sensor is not checked while
+the teacher holds the tool, since it measures the teacher's own hand), so a ``stop``, a ``reset`` or a
+query is answered while the teacher drags the arm, and an over-limit contact stops it within one step. The
+``teach`` query is answered when the demonstration ends (or is stopped: then nothing is stored).
 
 Pacing (``params.pacing``): ``"realtime"`` steps at the control rate of the wall clock; ``"fast"`` steps as
 soon as the next setpoint arrives (lock-step with the routine loop: as fast as the loop can go), and slowly
-while idle. Teaching runs the physics as fast as it can in ``fast`` pacing and in real time otherwise.
+while idle; a demonstration in fast pacing runs as fast as the physics goes, in slices of
+``teach_slice_s`` of wall time between which messages are handled.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..agent import Agent
+from ..agent import Agent, Deferred
 from ..blackboard import Incoming
 from ..loops.reactive import SafetyLimits, check_safety
-from ..messages import Control, ForceState, JointState, Reply, Setpoint
+from ..messages import Control, ForceState, JointState, NdArray, Reply, Setpoint
+from ..skills import ObserverContext, discover_observers, discover_teachers
 
 __all__ = ["ActuatorAgent"]
 
 
+@dataclass
+class _Demonstration:
+    """A demonstration under way."""
+
+    id: str
+    teacher: str
+    item: str
+    session: Any  # isac_sim.teaching.TeachingSession
+    answer: Deferred
+    meta: dict[str, Any]
+    t_sim0: float
+    wall0: float
+
+
 class ActuatorAgent(Agent):
-    role = "actuator agent: the MuJoCo arm, its page and its reactive safety loop"
+    role = "actuator agent: the MuJoCo arm, its observers, its reactive safety loop, kinesthetic teaching"
     reads = ("cmd.actuator", "percept.force")
     writes = ("sensor.joint_state", "sensor.force", "event", "error")
     serves = ("actuator.query",)
     default_rate_hz = 500.0
 
     def setup(self) -> None:
-        from isac_sim.ink import InkRecorder
+        from isac_sim.kinematics import build_model
         from isac_sim.physics import HOME_Q, ArmPhysics
 
-        from isac_sim.kinematics import build_model
-
         self.physics = ArmPhysics()
-        self.kin_model = build_model()  # the constant model the teacher's reachability check and plan use
+        self.scratch = ArmPhysics()  # a private copy at home: teachers plan and check their paths on it
+        self.kin_model = build_model()  # the constant model the teachers' reachability checks use
         self.physics.reset(HOME_Q)
         self.physics.position_mode()
         self.control_hz = float(self.acfg.rate_hz or self.default_rate_hz)
@@ -51,10 +74,14 @@ class ActuatorAgent(Agent):
         if self.pacing not in ("realtime", "fast"):
             raise ValueError(f"agents.{self.name}.params.pacing must be 'realtime' or 'fast', got {self.pacing!r}")
         self.idle_hz = float(self.params.get("idle_hz", 50.0))
+        self.teach_slice_s = float(self.params.get("teach_slice_s", 0.02))
         self.tick_hz = self.control_hz if self.pacing == "realtime" else self.idle_hz
         self.limits = SafetyLimits(**self.params.get("safety", {}))
-        self.ink = InkRecorder(rate_hz=float(self.params.get("ink_hz", 100.0)))
-        self.stroke_t: list[float] = []  # sim time each ink stroke began
+        obs_cfg = dict(self.params.get("observers", {}))
+        self.observers = {n: c(obs_cfg.get(n, {})) for n, c in discover_observers().items()}
+        self.teachers = {n: c(dict(self.params.get("teachers", {})).get(n, {}))
+                         for n, c in discover_teachers().items()}
+        self.ctx = ObserverContext(self.cfg.data_path())
         self.target = self.physics.qpos
         self.target_qd: np.ndarray | None = None
         self.target_tau: np.ndarray | None = None
@@ -65,33 +92,35 @@ class ActuatorAgent(Agent):
         # monotonic times of the latest control steps: how many ran between a percept's arrival and the stop
         self.step_times: deque[float] = deque(maxlen=4096)
         self.clamped_reported = 0.0
-        self.stop_latency: dict[str, Any] | None = None
+        self.demo: _Demonstration | None = None
         self.teach_windows: list[tuple[float, float]] = []  # sim-time intervals of teaching
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
         ph = self.physics
-        if self.estopped is None:
-            ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
+        demo = self.demo
+        if demo is not None:
+            for _ in range(self.steps_per_control):  # the teacher's drag, one physics step at a time
+                demo.session.step()
         else:
-            ph.set_joint_targets(self.target)
-        ph.step(self.steps_per_control)
+            if self.estopped is None:
+                ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
+            else:
+                ph.set_joint_targets(self.target)
+            ph.step(self.steps_per_control)
         self.steps += 1
         self.step_times.append(time.monotonic())
-        self.record_ink(ph)
-        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=True)
+        for obs in self.observers.values():
+            obs.update(ph)
+        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None)
         if self.estopped is None:
+            # while the teacher holds the tool the wrist sensor measures the teacher's hand, not a danger
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
-                                  wrist_force=wrench[:3])
+                                  wrist_force=None if demo is not None else wrench[:3])
             if reason:
                 self.estop(reason, source="sensors")
-
-    def record_ink(self, ph: Any) -> None:
-        """Let the ink recorder look at the pen, and stamp each new stroke with the simulation time."""
-        n_before = len(self.ink._strokes)  # the count, not the copies `strokes` makes: this runs every step
-        self.ink.update(ph)
-        if len(self.ink._strokes) > n_before:
-            self.stroke_t.append(ph.time)
+        if self.demo is not None and self.demo.session.done:
+            self._demonstration_done()
 
     def publish_sensors(self, ph: Any, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
         """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
@@ -107,7 +136,10 @@ class ActuatorAgent(Agent):
 
     def estop(self, reason: str, *, source: str, t_percept: float | None = None,
               received: float | None = None) -> None:
+        if self.demo is not None:  # the teacher lets go; the demonstration is refused, not stored
+            self._demonstration_stopped(f"the arm was stopped: {reason}")
         # hold still: servo on the angles the arm has now, refuse setpoints until a reset
+        self.physics.position_mode()
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
         self.physics.set_joint_targets(self.target)
@@ -123,6 +155,11 @@ class ActuatorAgent(Agent):
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
 
     def tick(self, now: float) -> None:
+        if self.demo is not None and self.pacing == "fast":
+            t_end = time.monotonic() + self.teach_slice_s  # then back to the loop: messages are handled
+            while self.demo is not None and time.monotonic() < t_end:
+                self.control_step()
+            return
         if self.pacing == "fast" and time.monotonic() - self.last_setpoint_wall < 0.1:
             return  # setpoints are driving the steps
         self.control_step()
@@ -133,19 +170,22 @@ class ActuatorAgent(Agent):
         if isinstance(p, Setpoint):
             self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
-            # forces the teacher exerted while dragging the compliant arm are the teaching, not a danger
-            in_teaching = any(a - 1e-9 <= p.t_sim <= b + 1e-9 for a, b in self.teach_windows[-5:])
-            if self.estopped is None and not (in_teaching and msg.env.source == "encoder"):
-                reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=np.asarray(p.force))
+            # the wrist force of a demonstration is the teacher's own hand, not a danger (the contact still is)
+            in_teaching = (self.demo is not None and p.t_sim >= self.demo.t_sim0 - 1e-9) or any(
+                a - 1e-9 <= p.t_sim <= b + 1e-9 for a, b in self.teach_windows[-5:])
+            if self.estopped is None:
+                wrist = None if (in_teaching and msg.env.source == "encoder") else np.asarray(p.force)
+                reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=wrist)
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
                                received=msg.received or None)
 
     def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
-        if self.estopped is not None:
+        if self.estopped is not None or self.demo is not None:
             if time.monotonic() - self.clamped_reported > 1.0:
-                self.bb.error("estopped", f"setpoint refused: the arm is stopped ({self.estopped}); "
-                              "send control 'reset'")
+                why = (f"the arm is stopped ({self.estopped}); send control 'reset'" if self.estopped is not None
+                       else f"a demonstration ({self.demo.id}) is under way" if self.demo else "")
+                self.bb.error("estopped" if self.estopped is not None else "teaching", f"setpoint refused: {why}")
                 self.clamped_reported = time.monotonic()
             return
         lim = self.physics.joint_limits
@@ -172,145 +212,143 @@ class ActuatorAgent(Agent):
         elif ctl.command == "home":
             from isac_sim.physics import HOME_Q
 
-            t_keep = self.physics.time
-            self.physics.reset(HOME_Q)
-            self.physics.data.time = t_keep  # the simulation clock runs on
-            self.physics.position_mode()
+            if self.demo is not None:
+                self._demonstration_stopped("the arm was sent home")
+            self.physics.reset(HOME_Q, keep_clock=True)  # the simulation clock runs on
             self.target = self.physics.qpos
             self.target_qd = self.target_tau = None
         else:
             super().on_control(ctl)
 
+    # -- kinesthetic teaching -------------------------------------------------------------------------
+    def _teacher_for(self, item: str, name: str | None) -> Any:
+        if name:
+            if name not in self.teachers:
+                raise ValueError(f"no teacher {name!r} is installed: expected one of {sorted(self.teachers)}")
+            return self.teachers[name]
+        takers = [t for t in self.teachers.values() if item in t.items]
+        if not takers:
+            known = {n: sorted(t.items) for n, t in self.teachers.items()}
+            raise ValueError(f"no installed teacher teaches {item!r}: the teachers know {known}"
+                             if known else f"no teacher is installed, so nothing can be taught ({item!r})")
+        if len(takers) > 1:
+            raise ValueError(f"{item!r} is taught by several teachers ({[t.name for t in takers]}): name one "
+                             "with --teacher")
+        return takers[0]
+
+    def op_teachers(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        return {"teachers": [t.describe() for t in self.teachers.values()]}
+
+    def op_teach(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply | Deferred:
+        """Start a kinesthetic demonstration of ``item`` (by ``teacher``, else the one that teaches it).
+
+        Answered when it ends: ``{id, samples, sim_s, wall_s}``, or ``ok: false`` when it could not start or
+        was stopped (an interrupted demonstration is not stored).
+        """
+        from isac_sim.physics import HOME_Q
+        from isac_sim.teaching import TeachingSession, UnreachablePathError
+
+        if self.estopped is not None:
+            return Reply(ok=False, error=f"the arm is stopped ({self.estopped}): reset it first")
+        if self.demo is not None:
+            return Reply(ok=False, error=f"a demonstration ({self.demo.id}) is under way: wait for it")
+        teach_id = str(args.get("id") or f"teach-{int(time.time() * 1000)}")
+        item = str(args.get("item", ""))
+        try:
+            teacher = self._teacher_for(item, args.get("teacher"))
+            self.scratch.reset(HOME_Q)  # the teacher starts from the home pose: plan and check it there
+            path = teacher.path(self.scratch, item, dict(args.get("args") or {}))
+        except (ValueError, KeyError, TypeError) as exc:
+            code = "unreachable" if isinstance(exc, UnreachablePathError) else "bad_teaching"
+            self.bb.error(code, str(exc), request_id=teach_id)
+            return Reply(ok=False, error=str(exc) if isinstance(exc, ValueError) else f"bad teaching request: {exc}")
+        self.physics.reset(HOME_Q, keep_clock=True)  # percepts, ink and plans are stamped with the clock
+        session = TeachingSession(self.physics, path, model=self.kin_model, check=False)
+        self.target_qd = self.target_tau = None
+        self.demo = _Demonstration(id=teach_id, teacher=teacher.name, item=item, session=session,
+                                   answer=self.defer(), meta=dict(path.meta), t_sim0=self.physics.time,
+                                   wall0=time.monotonic())
+        self.publish_event("teach_started", {"id": teach_id, "teacher": teacher.name, "skill": teacher.skill,
+                                             "item": item, "t_sim": self.physics.time}, request_id=teach_id)
+        return self.demo.answer
+
+    def _end_demonstration(self) -> _Demonstration:
+        demo = self.demo
+        assert demo is not None
+        self.demo = None
+        self.teach_windows.append((demo.t_sim0, self.physics.time))
+        self.physics.position_mode()
+        self.target = self.physics.qpos
+        self.target_qd = self.target_tau = None
+        return demo
+
+    def _demonstration_done(self) -> None:
+        demo = self._end_demonstration()
+        ep = demo.session.finish()
+        teacher = self.teachers[demo.teacher]
+        self.publish_event("teach_finished", {
+            "id": demo.id, "ok": True, "teacher": demo.teacher, "skill": teacher.skill,
+            "episode_kind": teacher.episode_kind, "item": demo.item, "meta": demo.meta,
+            "t_sim_from": ep.extra.get("t_sim_from"), "t_sim_to": ep.extra.get("t_sim_to"), "t_sim": self.physics.time,
+            "duration_s": float(ep.t[-1] - ep.t[0]) if len(ep.t) else 0.0}, request_id=demo.id)
+        demo.answer.resolve({"id": demo.id, "samples": int(len(ep.t)), "wall_s": time.monotonic() - demo.wall0,
+                             "sim_s": ep.sim_time_s})
+
+    def _demonstration_stopped(self, why: str) -> None:
+        demo = self._end_demonstration()
+        demo.session.abort()
+        self.publish_event("teach_finished", {"id": demo.id, "ok": False, "teacher": demo.teacher,
+                                              "item": demo.item, "error": why}, request_id=demo.id)
+        self.bb.error("demonstration_interrupted", f"demonstration {demo.id} not recorded: {why}", request_id=demo.id)
+        demo.answer.fail(f"the demonstration was interrupted and is not stored: {why}")
+
     # -- queries ----------------------------------------------------------------------------------------
-    def _page_info(self) -> dict[str, Any]:
-        from isac_sim.physics import PAGE_SIZE_MM, WRITING_BAND_MM
-
-        origin, R = self.physics.page_placement()
-        strokes = self.ink.strokes
-        xs = [float(s[:, 0].max()) for s in strokes if len(s)]
-        return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
-                "band_mm": list(WRITING_BAND_MM), "n_strokes": len(strokes),
-                "ink_x_max_mm": max(xs) if xs else None}
-
     def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         ph = self.physics
         return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.pen_tip().tolist(),
-                "tip_page_mm": ph.pen_tip_on_page().tolist(), "estopped": self.estopped, "steps": self.steps,
-                "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode, "page": self._page_info(),
+                "estopped": self.estopped, "steps": self.steps,
+                "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,
+                "teaching": None if self.demo is None else {"id": self.demo.id, "teacher": self.demo.teacher,
+                                                            "progress": self.demo.session.progress},
+                "observers": {n: o.status(ph) for n, o in self.observers.items()},
                 "joint_limits": ph.joint_limits.tolist()}
 
-    def op_ink(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        t_from = float(args.get("t_from", -np.inf) if args.get("t_from") is not None else -np.inf)
-        t_to = float(args.get("t_to", np.inf) if args.get("t_to") is not None else np.inf)
-        strokes = self.ink.strokes
-        sel = [s.tolist() for s, t in zip(strokes, self.stroke_t) if t_from - 1e-9 <= t <= t_to + 1e-9]
-        return {"strokes": sel, "rate_hz": self.ink.rate_hz}
+    def op_observe(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
+        """An observer's operation: ``{"observer": name, "op": "read" | "clear" | <its op_*>, "args": {...}}``."""
+        name, op = str(args.get("observer", "")), str(args.get("op", "read"))
+        obs = self.observers.get(name)
+        if obs is None:
+            return Reply(ok=False, error=f"no observer {name!r}: expected one of {sorted(self.observers)}")
+        a = dict(args.get("args") or {})
+        try:
+            if op == "read":
+                out = obs.read(a.get("t_from"), a.get("t_to"))
+            elif op == "clear":
+                out = obs.clear()
+            elif op in obs.ops():
+                out = getattr(obs, f"op_{op}")(a, self.ctx)
+            else:
+                return Reply(ok=False, error=f"observer {name!r} has no operation {op!r}: expected one of "
+                                             f"{['read', 'clear', *obs.ops()]}")
+        except (ValueError, KeyError, TypeError) as exc:
+            return Reply(ok=False, error=f"{name}.{op}: {exc}")
+        if isinstance(out, tuple):
+            data, arrs = out
+            return Reply(ok=True, data=data, arrays={k: NdArray.from_numpy(v) for k, v in arrs.items()})
+        return Reply(ok=True, data=out)
 
-    def op_ink_times(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        """Simulation time at which each ink stroke began (s), and the ink's sampling rate."""
-        return {"starts": list(self.stroke_t), "rate_hz": self.ink.rate_hz}
+    def op_render(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
+        """A PNG of the arm from an MJCF camera, as bytes (``arrays["png"]``): the client writes the file."""
+        import tempfile
 
-    def op_page_save(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        from isac_sim.ink import render_page_png
-
-        path = Path(args.get("path") or self.cfg.data_path("page.png"))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        render_page_png(self.ink.strokes, path, region_mm=args.get("region_mm"))
-        return {"path": str(path.resolve()), "n_strokes": len(self.ink.strokes)}
-
-    def op_page_export(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        from isac_sim.ink import to_jsonl_record, write_jsonl
-
-        rec = to_jsonl_record(self.ink.strokes, rate_hz=self.ink.rate_hz, id="sim/page#0", label="")
-        if args.get("path"):
-            p = write_jsonl([rec], args["path"])
-            return {"path": str(Path(p).resolve()), "n_strokes": len(rec["strokes"])}
-        return {"record": rec}
-
-    def op_page_clear(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        n = len(self.ink.strokes)
-        self.ink.clear()
-        self.stroke_t = []
-        return {"cleared_strokes": n}
-
-    def op_render(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         from isac_sim.render import render_png
 
-        path = Path(args.get("path") or self.cfg.data_path("arm.png"))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        render_png(self.physics, path, camera=args.get("camera", "scene"))
-        return {"path": str(path.resolve())}
+        with tempfile.TemporaryDirectory() as d:
+            p = Path(d) / "arm.png"
+            render_png(self.physics, p, camera=str(args.get("camera", "scene")))
+            png = np.frombuffer(p.read_bytes(), dtype=np.uint8)
+        return Reply(ok=True, data={"bytes": int(png.size)}, arrays={"png": NdArray.from_numpy(png)})
 
     def op_reset(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         self.on_control(Control(command="reset"))
         return {"estopped": self.estopped}
-
-    def op_teach(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
-        """Kinesthetic teaching: a teacher drags the pen along a digit; sensors stream meanwhile."""
-        from isac_sim.digits import _digit_from_record, teacher_path
-        from isac_sim.teaching import UnreachablePathError, teach
-
-        if self.estopped is not None:
-            return Reply(ok=False, error=f"the arm is stopped ({self.estopped}): reset it first")
-        try:
-            digit = _digit_from_record(args["record"], "teach request")
-            at = args.get("at")
-            path = teacher_path(digit, size_mm=float(args.get("size_mm", 40.0)),
-                                **({"at": tuple(at)} if at else {}), lift_mm=float(args.get("lift_mm", 10.0)))
-        except (KeyError, ValueError, TypeError) as exc:
-            return Reply(ok=False, error=f"bad teaching request: {exc}")
-        teach_id = str(args.get("id") or f"teach-{int(time.time() * 1000)}")
-        label = args.get("label")
-        realtime = self.pacing == "realtime"
-        wall0 = time.monotonic()
-        t_sim0 = self.physics.time
-        every = self.steps_per_control
-        count = {"n": 0}
-
-        def on_step(ph: Any, recording: bool) -> None:
-            count["n"] += 1
-            if count["n"] % every:
-                return
-            self.record_ink(ph)
-            self.publish_sensors(ph, with_qd=False)
-            if realtime:
-                ahead = (ph.time - t_sim0) - (time.monotonic() - wall0)
-                if ahead > 0.002:
-                    time.sleep(ahead)
-
-        try:
-            from isac_sim.teaching import check_reachable
-
-            check_reachable(self.physics, path, model=self.kin_model)
-        except UnreachablePathError as exc:
-            self.bb.error("unreachable", str(exc), request_id=teach_id)
-            return Reply(ok=False, error=str(exc))
-        from isac_sim.physics import HOME_Q
-
-        t_keep = self.physics.time
-        self.physics.reset(HOME_Q)  # the teacher starts from the home pose (the reachability check assumes it)
-        # the simulation clock runs on: percepts, ink and plans are stamped with it
-        self.physics.data.time = t_keep
-        t_teach0 = self.physics.time
-        self.publish_event("teach_started", {"id": teach_id, "label": label, "digit": digit.id,
-                                             "writer": digit.writer, "t_sim": self.physics.time},
-                           request_id=teach_id)
-        try:
-            ep = teach(self.physics, path, on_step=on_step, model=self.kin_model)
-        except UnreachablePathError as exc:
-            self.bb.error("unreachable", str(exc), request_id=teach_id)
-            self.publish_event("teach_finished", {"id": teach_id, "ok": False, "error": str(exc)},
-                               request_id=teach_id)
-            return Reply(ok=False, error=str(exc))
-        finally:
-            self.teach_windows.append((t_teach0, self.physics.time))
-            self.physics.position_mode()
-            self.target = self.physics.qpos
-            self.target_qd = self.target_tau = None
-        self.publish_event("teach_finished", {
-            "id": teach_id, "ok": True, "label": label, "digit": digit.id, "writer": digit.writer,
-            "t_sim_from": ep.extra.get("t_sim_from"), "t_sim_to": ep.extra.get("t_sim_to"),
-            "t_sim": self.physics.time, "size_mm": args.get("size_mm", 40.0),
-            "duration_s": float(ep.t[-1] - ep.t[0]) if len(ep.t) else 0.0}, request_id=teach_id)
-        return Reply(ok=True, data={"id": teach_id, "samples": int(len(ep.t)), "wall_s": ep.wall_time_s,
-                                    "sim_s": ep.sim_time_s})

@@ -7,8 +7,14 @@ or not), its label to semantic LTM → ``model_learned`` (or ``label_needed``, w
 Generation stage (Figures 8–9): ``goal`` (from the goal agent) → retrieve the labelled models from LTM (a
 missing one is answered at once and nothing moves) → the skill plans → internal rehearsal in a private
 simulation, judged by the skill → the plan goes to working memory and the routine loop executes it →
-``execution_done`` → the outcome goes to episodic LTM → the next goal, or the ``response``.
-The executive never waits on the arm: a task is a small state machine advanced by events.
+``execution_done`` → the skill's outcome, stored in episodic LTM → the next goal, or the ``response``.
+
+A command is an explicit state machine (:data:`STATES`: ``retrieving → planning → rehearsing →
+handing_over → executing → assessing → storing``, then the answer), run as one task of the agent framework:
+every request to another agent is sent without waiting, so the executive keeps answering (``state``,
+``stop``) while a command is under way. Every state has a deadline: a request unanswered within its
+timeout, or an execution that never ends, answers the command ``ok: false`` with the reason, and the next
+command is taken.
 """
 
 from __future__ import annotations
@@ -17,20 +23,24 @@ import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
-from ..agent import Agent
+from ..agent import Agent, Future
 from ..blackboard import Incoming, QueryFailed
-from ..memory.client import LtmClient, LtmError
+from ..memory.client import LtmCalls, LtmError
 from ..messages import Event, json_safe
-from ..skills import Episode, Goal, Plan, Rehearsal, SkillError, StoredModel, discover_skills
+from ..skills import (
+    Episode, Execution, Goal, Outcome, Plan, Rehearsal, SkillError, StoredModel, discover_skills)
 
-__all__ = ["CentralExecutiveAgent", "plan_arrays"]
+__all__ = ["CentralExecutiveAgent", "STATES", "plan_arrays"]
 
 #: figures a skill returns are stored with the model as uint8 arrays named ``png_<name>``
 PNG_PREFIX = "png_"
+
+#: the states of a command, in order (``idle`` between commands)
+STATES = ("idle", "retrieving", "planning", "rehearsing", "handing_over", "executing", "assessing", "storing")
 
 
 def plan_arrays(plan: Plan) -> dict[str, np.ndarray]:
@@ -47,11 +57,17 @@ class Task:
     command: str
     goals: list[dict[str, Any]]
     index: int = 0
+    state: str = "retrieving"
     started: float = field(default_factory=time.time)
     results: list[dict[str, Any]] = field(default_factory=list)
-    plan: Plan | None = None
-    models: list[StoredModel] = field(default_factory=list)
-    t_first_setpoint: float | None = None
+
+
+class _Failed(Exception):
+    """A command cannot go on: ``code`` for the error event, the message for the person who asked."""
+
+    def __init__(self, code: str, text: str):
+        super().__init__(text)
+        self.code = code
 
 
 class CentralExecutiveAgent(Agent):
@@ -63,10 +79,13 @@ class CentralExecutiveAgent(Agent):
     def setup(self) -> None:
         self.skill_classes = discover_skills()
         self.skills = {n: c(self.cfg.skills.get(n, {})) for n, c in self.skill_classes.items()}
-        self.ltm = LtmClient(self.bb, timeout=float(self.params.get("ltm_timeout_s", 20.0)))
+        self.ltm = LtmCalls(timeout=float(self.params.get("ltm_timeout_s", 20.0)))
+        #: how long past its planned duration an execution may run before it is given up
+        self.execution_slack_s = float(self.params.get("execution_slack_s", 30.0))
         self.tasks: deque[Task] = deque()
         self.current: Task | None = None
         self.learned = 0
+        self._exec: tuple[str, Future] | None = None  # the execution under way: its id, and what ends it
 
     # -- events ------------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
@@ -74,20 +93,19 @@ class CentralExecutiveAgent(Agent):
         if not isinstance(p, Event):
             return
         if p.name == "episode_stored":
-            self.learn(p.data["id"], request_id=p.request_id)
+            self.spawn(self._learn(str(p.data["id"]), request_id=p.request_id))
         elif p.name == "goal":
             self.tasks.append(Task(p.request_id, p.data.get("command", ""), list(p.data.get("goals", []))))
-            if self.current is None:
-                self._next_task()
-        elif p.name == "execution_done" and self.current is not None and p.request_id == self._exec_id():
-            self._execution_done(p.data)
+            self._next_task()
+        elif p.name == "execution_done" and self._exec is not None and p.request_id == self._exec[0]:
+            self._exec[1].set(dict(p.data))
         elif p.name == "label_changed" and p.data.get("kind") == "behaviour_model" and p.data.get("label"):
-            self._label_changed(p.data)
+            self.spawn(self._label_changed(p.data))
 
     # -- learning stage ------------------------------------------------------------------------------------
-    def learn(self, episode_id: str, *, request_id: str | None = None) -> list[str]:
+    def _learn(self, episode_id: str, *, request_id: str | None = None) -> Iterator[Any]:
         try:
-            info, arrays = self.ltm.get(episode_id)
+            info, arrays = yield self.ltm.get(episode_id)
         except LtmError as exc:
             self.bb.error("episode_unavailable", str(exc), request_id=request_id)
             return []
@@ -125,15 +143,24 @@ class CentralExecutiveAgent(Agent):
             meta = json_safe({**learned.meta, "confidence": learned.confidence, "evidence": learned.evidence,
                               "learning_s": dt, "episode": episode_id})
             status = "labelled" if learned.label is not None else "unlabelled"
-            mid = self.ltm.put("procedural", "behaviour_model", meta=meta, arrays=arrays_out,
-                               label=learned.label, status=status, skill=skill.name, parent=episode_id)
-            ids.append(mid)
-            self.learned += 1
+            try:
+                mid = yield self.ltm.put("procedural", "behaviour_model", meta=meta, arrays=arrays_out,
+                                         label=learned.label, status=status, skill=skill.name, parent=episode_id)
+                ids.append(mid)
+                self.learned += 1
+                if learned.label is not None:
+                    yield self.ltm.put("semantic", "label", meta={"model": mid, "confidence": learned.confidence,
+                                                                  "skill": skill.name},
+                                       label=learned.label, skill=skill.name, parent=mid)
+                    yield self.ltm.relabel(episode_id, learned.label)
+            except LtmError as exc:
+                self.bb.error("model_not_stored", f"skill {skill.name!r} learned from {episode_id} but LTM did "
+                              f"not take it: {exc}", request_id=request_id)
+                self.publish_event("label_needed", {"episode": episode_id, "skill": skill.name,
+                                                    "reason": f"long-term memory did not store the model: {exc}"},
+                                   request_id=request_id)
+                continue
             if learned.label is not None:
-                self.ltm.put("semantic", "label", meta={"model": mid, "confidence": learned.confidence,
-                                                        "skill": skill.name},
-                             label=learned.label, skill=skill.name, parent=mid)
-                self.ltm.relabel(episode_id, learned.label)
                 self.publish_event("model_learned", {"model": mid, "episode": episode_id, "label": learned.label,
                                                      "confidence": learned.confidence, "skill": skill.name,
                                                      "learning_s": dt, "evidence": _brief(learned.evidence)},
@@ -146,15 +173,15 @@ class CentralExecutiveAgent(Agent):
                             f"`isac memory relabel {mid} LABEL` teaches me"}, request_id=request_id)
         return ids
 
-    def _label_changed(self, d: dict[str, Any]) -> None:
+    def _label_changed(self, d: dict[str, Any]) -> Iterator[Any]:
         """A person relabelled a behaviour model: its episode and the semantic memory follow."""
         try:
-            info, _ = self.ltm.get(d["id"], arrays=False)
+            info, _ = yield self.ltm.get(d["id"], arrays=False)
             if info.get("parent"):
-                self.ltm.relabel(info["parent"], d["label"])
-            self.ltm.put("semantic", "label", meta={"model": d["id"], "confidence": 1.0, "skill": d.get("skill"),
-                                                    "source": "person", "old_label": d.get("old_label")},
-                         label=d["label"], skill=d.get("skill"), parent=d["id"])
+                yield self.ltm.relabel(info["parent"], d["label"])
+            yield self.ltm.put("semantic", "label", meta={"model": d["id"], "confidence": 1.0, "skill": d.get("skill"),
+                                                          "source": "person", "old_label": d.get("old_label")},
+                               label=d["label"], skill=d.get("skill"), parent=d["id"])
             self.publish_event("model_learned", {"model": d["id"], "episode": info.get("parent"),
                                                  "label": d["label"], "confidence": 1.0, "skill": d.get("skill"),
                                                  "source": "person"})
@@ -163,195 +190,212 @@ class CentralExecutiveAgent(Agent):
                           f"semantic memory: {exc}")
 
     # -- generation stage ----------------------------------------------------------------------------------
-    def _exec_id(self) -> str:
-        t = self.current
-        return f"{t.request_id}:{t.index}" if t else ""
-
     def _respond(self, task: Task, ok: bool, text: str, **data: Any) -> None:
         self.publish_event("response", {"ok": ok, "text": text, "command": task.command,
                                         "results": task.results, **data}, request_id=task.request_id)
 
-    def _fail(self, task: Task, code: str, text: str) -> None:
-        self.bb.error(code, text, request_id=task.request_id)
-        self._respond(task, False, text)
-        self.current = None
+    def _next_task(self) -> None:
+        if self.current is None and self.tasks:
+            self.current = self.tasks.popleft()
+            self.spawn(self._run(self.current), then=self._task_ended)
+
+    def _task_ended(self, value: Any, exc: BaseException | None) -> None:
+        task, self.current, self._exec = self.current, None, None
+        if task is not None:
+            if isinstance(exc, _Failed):
+                self.bb.error(exc.code, str(exc), request_id=task.request_id)
+                self._respond(task, False, str(exc))
+            elif exc is not None:  # a bug: the command still gets its answer
+                self.bb.error("command_crashed", f"{type(exc).__name__}: {exc}\n"
+                              f"{''.join(traceback.format_exception(exc, limit=4))}", request_id=task.request_id)
+                self._respond(task, False, f"I could not finish '{task.command}': {type(exc).__name__}: {exc}")
+            task.state = "idle"
         self._next_task()
 
-    def _find_model(self, skill: str, label: str) -> str | None:
+    def _find_model(self, skill: str, label: str) -> Iterator[Any]:
         """The id of the newest labelled behaviour model for ``label``, without fetching its arrays."""
-        found = self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
-                              status="labelled", newest_first=True, limit=1)
+        found = yield self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
+                                    status="labelled", newest_first=True, limit=1)
         return found[0]["id"] if found else None
 
-    def _model_for(self, skill: str, label: str) -> StoredModel | None:
-        model_id = self._find_model(skill, label)
-        if model_id is None:
-            return None
-        info, arrays = self.ltm.get(model_id)
-        arrays = {k: v for k, v in arrays.items() if not k.startswith(PNG_PREFIX)}
-        return StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays)
-
-    def _next_task(self) -> None:
-        while self.current is None and self.tasks:
-            task = self.tasks.popleft()
-            # every model of every goal is checked before anything moves
-            missing = []
+    def _run(self, task: Task) -> Iterator[Any]:
+        """One command, goal after goal; raises :class:`_Failed` to answer it as a failure."""
+        task.state = "retrieving"
+        # every model of every goal is checked before anything moves
+        missing = []
+        try:
             for g in task.goals:
                 skill = self.skills.get(g["skill"])
                 if skill is None:
                     missing.append(f"the skill {g['skill']!r} is not installed")
                     continue
                 for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
-                    if self._find_model(skill.name, label) is None:
+                    if (yield from self._find_model(skill.name, label)) is None:
                         word = g["words"].split()[-1] if g.get("words") else label
                         missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
                                        + (f" (label {label})" if word != label else ""))
-            if missing:
-                self.bb.error("no_model", "; ".join(dict.fromkeys(missing)), request_id=task.request_id)
-                self._respond(task, False, "; ".join(dict.fromkeys(missing)))
-                continue
-            self.current = task
-            self._start_goal()
+        except LtmError as exc:
+            raise _Failed("ltm_unavailable", f"I cannot reach my long-term memory: {exc}") from None
+        if missing:
+            raise _Failed("no_model", "; ".join(dict.fromkeys(missing)))
+        for task.index, g in enumerate(task.goals):
+            yield from self._goal(task, g)
+        done = ", ".join(r["words"] for r in task.results)
+        pages = [r["page"] for r in task.results if r.get("page")]
+        self._respond(task, True, f"done: {done}" + (f"; page saved to {pages[-1]}" if pages else ""),
+                      duration_s=time.time() - task.started)
 
-    def _start_goal(self) -> None:
-        task = self.current
-        assert task is not None
-        if task.index >= len(task.goals):
-            done = ", ".join(r["words"] for r in task.results)
-            self._respond(task, True, f"done: {done}" + (f"; page saved to {task.results[-1].get('page')}"
-                                                         if task.results and task.results[-1].get("page") else ""),
-                          duration_s=time.time() - task.started)
-            self.current = None
-            self._next_task()
-            return
-        g = task.goals[task.index]
+    def _goal(self, task: Task, g: dict[str, Any]) -> Iterator[Any]:
         skill = self.skills[g["skill"]]
         goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
         t0 = time.perf_counter()
         timing: dict[str, float] = {}
+        task.state = "planning"
         try:
-            state = self.bb.request(self.bb.key("actuator.query"), "state", timeout=5.0)
+            state = yield self.call("actuator.query", "state", timeout=5.0)
             if not state.ok:
                 raise QueryFailed(state.error or "actuator state unavailable")
-            models = [self._model_for(skill.name, lab) for lab in skill.expand(goal)]
+            models = []
+            for lab in skill.expand(goal):
+                model_id = yield from self._find_model(skill.name, lab)
+                if model_id is None:
+                    continue
+                info, arrays = yield self.ltm.get(model_id)
+                arrays = {k: v for k, v in arrays.items() if not k.startswith(PNG_PREFIX)}
+                models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}),
+                                          arrays=arrays))
             timing["retrieve_s"] = time.perf_counter() - t0
-            plan = skill.plan(goal, [m for m in models if m is not None], dict(state.data))
+            plan = skill.plan(goal, models, dict(state.data))
         except (SkillError, QueryFailed, LtmError, ValueError) as exc:
-            self._fail(task, "planning_failed", f"could not plan '{goal.words}': {exc}")
-            return
+            raise _Failed("planning_failed", f"could not plan '{goal.words}': {exc}") from None
         t_plan = time.perf_counter() - t0
         timing["plan_s"] = t_plan - timing["retrieve_s"]
         # internal rehearsal: a private copy of the simulation, judged by the skill (Figure 9)
+        task.state = "rehearsing"
         try:
-            r = self.bb.request(self.bb.key("rehearsal.query"), "rehearse", {"q0": state.data["q"]},
+            r = yield self.call("rehearsal.query", "rehearse", {"q0": state.data["q"],
+                                                                "observers": list(skill.observers)},
                                 arrays=plan_arrays(plan), timeout=60.0)
         except QueryFailed as exc:
-            self._fail(task, "rehearsal_failed", f"could not rehearse '{goal.words}': {exc}")
-            return
+            raise _Failed("rehearsal_failed", f"could not rehearse '{goal.words}': {exc}") from None
         if not r.ok:
-            self._fail(task, "rehearsal_failed", f"rehearsal of '{goal.words}' failed: {r.error}")
-            return
+            raise _Failed("rehearsal_failed", f"rehearsal of '{goal.words}' failed: {r.error}")
         reh = _rehearsal(r.data, {k: v.to_numpy() for k, v in r.arrays.items()})
         timing["rehearse_s"] = time.perf_counter() - t0 - t_plan
         verdict = skill.assess(goal, plan, reh)
         timing["assess_s"] = time.perf_counter() - t0 - t_plan - timing["rehearse_s"]
         if not verdict.ok:
-            self._fail(task, "rehearsal_rejected",
-                       f"I will not {goal.words}: the rehearsal showed {verdict.reason}; nothing moved")
-            return
-        task.plan, task.models = plan, [m for m in models if m is not None]
-        task.results.append({"words": goal.words, "plan_s": t_plan, "rehearsal": verdict.data,
-                             "models": [m.id for m in task.models], "timing": timing,
-                             "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")})
+            raise _Failed("rehearsal_rejected",
+                          f"I will not {goal.words}: the rehearsal showed {verdict.reason}; nothing moved")
+        res: dict[str, Any] = {"words": goal.words, "plan_s": t_plan, "rehearsal": verdict.data,
+                               "models": [m.id for m in models], "timing": timing,
+                               "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")}
+        task.results.append(res)
         # the routine loop runs well-defined tasks from working memory: the plan goes there first
-        in_wms = False
+        task.state = "handing_over"
         task_arrays = plan_arrays(plan)
         if "q_solved" in r.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
             task_arrays["q_solved"] = r.arrays["q_solved"].to_numpy()
         try:
-            w = self.bb.request(self.bb.key("wms.query"), "put",
-                                {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
-                                 "value": {"goal": goal.words, "request_id": task.request_id}},
+            w = yield self.call("wms.query", "put", {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
+                                                     "value": {"goal": goal.words, "request_id": task.request_id}},
                                 arrays=task_arrays, timeout=5.0)
             in_wms = bool(w.ok)
         except QueryFailed:
-            pass
+            in_wms = False
         if not in_wms:
             self.bb.error("wms_unavailable", "working memory did not take the plan: handing it to the routine "
                           "loop directly", request_id=task.request_id)
+        exec_id = f"{task.request_id}:{task.index}"
+        duration = float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0
+        done = self.future(timeout=duration + self.execution_slack_s, what=f"the execution of '{goal.words}'")
+        self._exec = (exec_id, done)
         try:
-            ack = self.bb.request(self.bb.key("routine.query"), "execute",
-                                  {"id": self._exec_id(), "q0": state.data["q"], "wms_key": "plan"},
+            ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": state.data["q"],
+                                                               "wms_key": "plan"},
                                   arrays=None if in_wms else task_arrays, timeout=10.0)
         except QueryFailed as exc:
-            self._fail(task, "execution_failed", f"the routine loop did not take '{goal.words}': {exc}")
-            return
+            raise _Failed("execution_failed", f"the routine loop did not take '{goal.words}': {exc}") from None
         if not ack.ok:
-            self._fail(task, "execution_failed", f"the routine loop refused '{goal.words}': {ack.error}")
-
-    def _execution_done(self, data: dict[str, Any]) -> None:
-        task = self.current
-        assert task is not None and task.plan is not None
-        g = task.goals[task.index]
-        skill = self.skills[g["skill"]]
-        goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
-        res = task.results[-1]
-        res.update({k: data.get(k) for k in ("ok", "tracking_rms_mm", "duration_s", "first_setpoint_latency_s",
-                                             "reason", "t_sim_from", "t_sim_to")})
-        outcome_arrays: dict[str, np.ndarray] = {}
-        if data.get("ok"):
-            try:
-                # the ink this execution left: strokes begun between its first and last control step
-                st = self.bb.request(self.bb.key("actuator.query"), "ink",
-                                     {"t_from": data.get("t_sim_from"), "t_to": data.get("t_sim_to")}, timeout=10.0)
-                strokes = [np.asarray(s, float) for s in st.data["strokes"]]
-                reh = Rehearsal(t=np.zeros(0), q=np.zeros((0, 6)), tip=np.zeros((0, 3)), contact=np.zeros(0, bool),
-                                ink=strokes, problems=[])
-                verdict = skill.assess(goal, task.plan, reh)
-                res["assessment"] = verdict.data
-                res["recognised_ok"] = verdict.ok
-                for i, s in enumerate(strokes):
-                    outcome_arrays[f"ink_{i}"] = s
-                if np.asarray(task.plan.pen_down).any():  # the page changed: keep a picture of it
-                    page = self.cfg.data_path("pages", f"page-{time.strftime('%Y%m%d-%H%M%S')}.png")
-                    sv = self.bb.request(self.bb.key("actuator.query"), "page_save", {"path": str(page)},
-                                         timeout=10.0)
-                    if sv.ok:
-                        res["page"] = sv.data["path"]
-            except (QueryFailed, KeyError) as exc:
-                res["assessment_error"] = str(exc)
+            raise _Failed("execution_failed", f"the routine loop refused '{goal.words}': {ack.error}")
+        task.state = "executing"
         try:
-            outcome_arrays.update(plan_arrays(task.plan))
-            res["execution"] = self.ltm.put(
+            report = yield done
+        except TimeoutError as exc:
+            try:  # the routine loop is gone or stuck: make sure it does not go on by itself
+                yield self.call("routine.query", "abort", timeout=2.0)
+            except QueryFailed:
+                pass
+            raise _Failed("execution_lost", f"'{goal.words}' did not finish: {exc}; the routine loop was told "
+                          "to abort") from None
+        finally:
+            self._exec = None
+        res.update({k: report.get(k) for k in ("ok", "tracking_rms_mm", "duration_s", "first_setpoint_latency_s",
+                                               "reason", "t_sim_from", "t_sim_to")})
+        # the skill judges what happened, from what its observers saw during the execution
+        task.state = "assessing"
+        observations: dict[str, dict[str, Any]] = {}
+        for name in skill.observers:
+            try:
+                o = yield self.call("actuator.query", "observe", {
+                    "observer": name, "op": "read",
+                    "args": {"t_from": report.get("t_sim_from"), "t_to": report.get("t_sim_to")}}, timeout=10.0)
+                if o.ok:
+                    observations[name] = o.data
+                else:
+                    res.setdefault("observation_errors", {})[name] = o.error
+            except QueryFailed as exc:
+                res.setdefault("observation_errors", {})[name] = str(exc)
+        execution = Execution(ok=bool(report.get("ok")), reason=str(report.get("reason") or ""), report=report,
+                              observations=observations)
+        try:
+            outcome = skill.outcome(goal, plan, execution)
+        except Exception as exc:  # a bug in the skill: the execution is still stored, as failed
+            outcome = Outcome(ok=False, reason=f"the skill could not judge it: {type(exc).__name__}: {exc}")
+        res.update({"outcome_ok": outcome.ok, "outcome": outcome.data})
+        for act in outcome.actions:
+            try:
+                a = yield self.call("actuator.query", "observe", {"observer": act.observer, "op": act.op,
+                                                                  "args": act.args}, timeout=10.0)
+                if a.ok:
+                    res.setdefault("actions", {})[f"{act.observer}.{act.op}"] = a.data
+                    if act.op == "save" and isinstance(a.data, dict) and a.data.get("path"):
+                        res["page"] = a.data["path"]
+            except QueryFailed as exc:
+                res.setdefault("action_errors", {})[f"{act.observer}.{act.op}"] = str(exc)
+        task.state = "storing"
+        outcome_arrays = {**outcome.arrays, **plan_arrays(plan)}
+        try:
+            res["execution"] = yield self.ltm.put(
                 "episodic", "execution", meta={"command": task.command, "goal": g, **json_safe(res)},
-                arrays=outcome_arrays, label=g["object"], status="succeeded" if data.get("ok") else "failed",
-                skill=skill.name, parent=task.models[0].id if task.models else None)
+                arrays=outcome_arrays, label=g["object"], status="succeeded" if outcome.ok else "failed",
+                skill=skill.name, parent=models[0].id if models else None)
         except LtmError as exc:
             self.bb.error("outcome_not_stored", str(exc), request_id=task.request_id)
-        if not data.get("ok"):
-            self._fail(task, "execution_failed", f"'{goal.words}' did not finish: {data.get('reason')}")
-            return
-        task.index += 1
-        self._start_goal()
+        if not outcome.ok:
+            raise _Failed("execution_failed", f"'{goal.words}' failed: {outcome.reason or execution.reason}")
 
     # -- queries ------------------------------------------------------------------------------------------
     def op_state(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
-        return {"current": None if self.current is None else {"command": self.current.command,
-                                                             "index": self.current.index},
-                "queued": len(self.tasks), "models_learned": self.learned}
+        t = self.current
+        return {"current": None if t is None else {"command": t.command, "index": t.index, "state": t.state,
+                                                   "request_id": t.request_id},
+                "state": "idle" if t is None else t.state,
+                "queued": len(self.tasks), "models_learned": self.learned, "waiting_requests": self.waiting}
 
     def op_skills(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
         return {"skills": [c.describe() for c in self.skill_classes.values()]}
 
-    def op_learn(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
+    def op_learn(self, args: dict[str, Any], arrays: dict[str, Any]) -> Iterator[Any]:
         """Learn (again) from a stored episode, e.g. after a skill was installed."""
-        return {"models": self.learn(str(args["episode"]))}
+        ids = yield from self._learn(str(args["episode"]))
+        return {"models": ids}
 
 
 def _rehearsal(data: dict[str, Any], a: dict[str, np.ndarray]) -> Rehearsal:
     return Rehearsal(t=a.get("t", np.zeros(0)), q=a.get("q", np.zeros((0, 6))), tip=a.get("tip", np.zeros((0, 3))),
-                     contact=a.get("contact", np.zeros(0, bool)),
-                     ink=[np.asarray(s, float) for s in data.get("ink", [])], problems=list(data.get("problems", [])))
+                     contact=a.get("contact", np.zeros(0, bool)), problems=list(data.get("problems", [])),
+                     observations=dict(data.get("observations", {})))
 
 
 def _brief(evidence: dict[str, Any]) -> dict[str, Any]:

@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from ..agent import Agent
 from ..blackboard import Incoming
-from ..memory.client import LtmClient, LtmError
+from ..memory.client import LtmCalls, LtmError
 from ..messages import Event, ForceState, JointState
 
 __all__ = ["EncoderAgent"]
@@ -46,7 +46,7 @@ class EncoderAgent(Agent):
         self.joints: deque[list[float]] = deque(maxlen=n_buf)  # [q1..q6, t_sim], in stream order
         self.forces: deque[tuple[float, bool, float]] = deque(maxlen=n_buf)  # (t_sim, contact, force)
         self.pending: list[dict[str, Any]] = []  # finished demonstrations waiting for their last samples
-        self.ltm = LtmClient(self.bb, timeout=20.0)
+        self.ltm = LtmCalls(timeout=20.0)
 
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
@@ -89,7 +89,7 @@ class EncoderAgent(Agent):
             t1 = float(rec["done"]["t_sim_to"]) + 0.5 / self.sample_hz
             if (t_joint >= t1 and t_force >= t1) or now >= rec["deadline"]:
                 self.pending.remove(rec)
-                self._store(rec)
+                self.spawn(self._store(rec))
 
     def _sample(self, js: JointState) -> None:
         t = js.t_sim
@@ -105,7 +105,7 @@ class EncoderAgent(Agent):
         if f is not None:
             self.bb.publish(self.bb.key("percept.force"), f)
 
-    def _store(self, rec: dict[str, Any]) -> None:
+    def _store(self, rec: dict[str, Any]) -> Iterator[Any]:
         done = rec["done"]
         t0, t1 = float(done["t_sim_from"]), float(done["t_sim_to"])
         h = 1.0 / self.sample_hz  # a grid point takes the first reading at or after it, within h / 2
@@ -134,16 +134,18 @@ class EncoderAgent(Agent):
         if len(theta):
             theta = theta.copy()
             theta[:, 6] -= theta[0, 6]  # time from the start of the demonstration
+        # what the teacher says the demonstration was: kept for evaluation, never given to a skill
+        told = {f"teacher_{k}": v for k, v in dict(done.get("meta") or {}).items()}
         meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": done.get("id"),
-                "digit": done.get("digit"), "writer": done.get("writer"), "size_mm": done.get("size_mm"),
-                # what the teacher says was written: kept for evaluation, never given to a skill
-                "teacher_label": done.get("label")}
+                "teacher": done.get("teacher"), "item": done.get("item"), **told}
         try:
-            eid = self.ltm.put("episodic", "demonstration", meta=meta,
-                               arrays={"theta": theta, "contact": contact, "force": force}, status="unlabelled")
+            eid = yield self.ltm.put("episodic", str(done.get("episode_kind") or "demonstration"), meta=meta,
+                                     arrays={"theta": theta, "contact": contact, "force": force},
+                                     status="unlabelled", skill=done.get("skill"))
         except LtmError as exc:
             self.bb.error("episode_not_stored", f"demonstration {done.get('id')} could not be stored: {exc}",
                           request_id=rec["request_id"])
             return
-        self.publish_event("episode_stored", {"id": eid, "kind": "demonstration", "n_samples": int(len(theta)),
+        self.publish_event("episode_stored", {"id": eid, "kind": str(done.get("episode_kind") or "demonstration"),
+                                              "n_samples": int(len(theta)),
                                               "teach_id": done.get("id")}, request_id=rec["request_id"])

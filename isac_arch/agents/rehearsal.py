@@ -2,8 +2,9 @@
 
 The same tracker as the routine loop drives a private :class:`~isac_sim.physics.ArmPhysics` from the arm's
 current angles; what it reports is what the real execution would meet: joints at or near their limits,
-the arm touching itself or the table, forces over the safety limits, and the ink the plan would leave.
-The skill that made the plan then judges the ink (for writing: is it read as the commanded digit?).
+the arm touching itself or the table, forces over the safety limits, and what the skill's observers (its
+:class:`~isac_arch.skills.Observer` entry points, fresh ones for each rehearsal) saw, e.g. the ink the plan
+would leave. The skill that made the plan then judges it (for writing: is the ink read as the digit?).
 """
 
 from __future__ import annotations
@@ -39,10 +40,13 @@ def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
 
 def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
              limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
-             settle_s: float = 0.1) -> dict[str, Any]:
-    """Run ``plan`` from ``q0`` in ``physics`` (a private copy) and report what happened."""
-    from isac_sim.ink import InkRecorder
+             settle_s: float = 0.1, observers: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run ``plan`` from ``q0`` in ``physics`` (a private copy) and report what happened.
 
+    ``observers`` (name -> :class:`~isac_arch.skills.Observer`) look at every control step; their
+    readings are returned under ``observations``.
+    """
+    observers = dict(observers or {})
     dt = 1.0 / control_hz
     steps = max(1, int(round(dt / physics.timestep)))
     arm_geoms, allowed = _collision_model(physics)
@@ -50,7 +54,6 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     physics.position_mode()
     tr = Tracker(plan["t"], plan["tip"], plan["q"], dt, tracker_config, q0=np.asarray(q0, float),
                  force=plan.get("force"))
-    ink = InkRecorder(rate_hz=100.0)
     problems: list[str] = []
     t_log, q_log, tip_log, c_log = [], [], [], []
     m, d = physics.model, physics.data
@@ -67,7 +70,8 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
             seen.add("limits")
         physics.set_joint_targets(qc, cmd.qd, cmd.tau)
         physics.step(steps)
-        ink.update(physics)
+        for obs in observers.values():
+            obs.update(physics)
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -91,7 +95,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
         c_log.append(touching)
     return {
         "problems": problems,
-        "ink": [s.tolist() for s in ink.strokes],
+        "observations": {n: o.read() for n, o in observers.items()},
         "tracking_rms_mm": tr.rms_error_mm(),
         "arrays": {"t": np.asarray(t_log), "q": np.asarray(q_log), "tip": np.asarray(tip_log),
                    "contact": np.asarray(c_log, bool), "q_solved": tr.q_d},
@@ -106,7 +110,11 @@ class InternalRehearsalAgent(Agent):
     def setup(self) -> None:
         from isac_sim.physics import ArmPhysics
 
+        from ..skills import discover_observers
+
         self.physics = ArmPhysics()  # private: never the actuator's
+        self.observer_classes = discover_observers()
+        self.observer_config = dict(self.params.get("observers", {}))
         self.control_hz = float(self.params.get("control_hz", 500.0))
         self.limits = SafetyLimits(**self.params.get("safety", {}))
 
@@ -118,7 +126,12 @@ class InternalRehearsalAgent(Agent):
                 plan["force"] = arrays["force"]
         except KeyError as exc:
             return Reply(ok=False, error=f"rehearse needs args q0 and arrays t, q, tip: missing {exc}")
-        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits)
+        names = list(args.get("observers") or [])
+        unknown = [n for n in names if n not in self.observer_classes]
+        if unknown:
+            return Reply(ok=False, error=f"no observer {unknown}: installed are {sorted(self.observer_classes)}")
+        observers = {n: self.observer_classes[n](self.observer_config.get(n, {})) for n in names}
+        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers)
         from ..messages import NdArray
 
         arrs = out.pop("arrays")

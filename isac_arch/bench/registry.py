@@ -107,45 +107,10 @@ def _ltm_rows(r: dict[str, Any]) -> list[Row]:
     return rows
 
 
-def _teaching_rows(r: dict[str, Any]) -> list[Row]:
-    a, g = r["aggregate"], r["goals"]  # the goals of isac_sim.bench.GOALS, judged there
-    return [
-        Row("digits taught", f"{a['n_digits']}"),
-        Row("teacher path vs FK of recorded joints (pen down), mean RMS", f"{a['rms_fk_mm']:.3f} mm "
-            f"(worst {a['worst_rms_fk_mm']:.3f})", "≤ 0.5 mm", g["rms_fk_mm"]["met"]),
-        Row("recorded contact agrees with the teacher's pen", f"{a['contact_agreement']:.2%} "
-            f"(worst {a['worst_contact_agreement']:.2%})", "≥ 99 %", g["contact_agreement"]["met"]),
-        Row("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})",
-            "≤ 0.5 mm", g["rms_ink_mm"]["met"]),
-        Row("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20", g["rtf"]["met"]),
-    ]
-
-
-def _teaching_plots(r: dict[str, Any]) -> dict[str, Any]:
-    import matplotlib.pyplot as plt
-
-    rows = r.get("rows")
-    if not rows:
-        return {}
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.hist([x["rms_fk_mm"] for x in rows], bins=15, color="0.4")
-    ax.axvline(0.5, color="r", lw=1, label="goal 0.5 mm")
-    ax.set_xlabel("teacher path vs FK of recorded joints, RMS mm")
-    ax.set_ylabel("digits")
-    ax.legend()
-    return {"teaching_rms": fig}
-
-
 def _run_ltm(**kw: Any) -> dict[str, Any]:
     from .ltm import bench_ltm
 
     return bench_ltm(**kw)
-
-
-def _run_teaching(**kw: Any) -> dict[str, Any]:
-    from isac_sim.bench import bench_teaching
-
-    return bench_teaching(**kw)
 
 
 def _run_blackboard(**kw: Any) -> dict[str, Any]:
@@ -167,8 +132,6 @@ def core_benchmarks() -> list[Benchmark]:
         Benchmark("reactive", "Reactive loop: over-limit percept to the arm's stop", _run_reactive, _reactive_rows,
                   {"rounds": 50}, issue="#3"),
         Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
-        Benchmark("teaching", "Kinesthetic teaching through the simulated arm", _run_teaching, _teaching_rows,
-                  {"limit": 30}, issue="#4", plots=_teaching_plots),
     ]
 
 

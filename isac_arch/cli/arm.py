@@ -1,9 +1,15 @@
-"""``isac teach``, ``isac page ...``, ``isac render``: the simulated arm, against a running group."""
+"""``isac teach``, ``isac observe``, ``isac render``, ``isac reset``: the simulated arm, against a running group.
+
+What can be taught comes from the installed skills' teachers (``isac teach --list``); what can be observed
+from their observers (``isac observe --list``). Files are written here, by the CLI: the group only sends
+their content.
+"""
 
 from __future__ import annotations
 
+import gzip
 import json
-import random
+import queue
 import time
 import uuid
 from pathlib import Path
@@ -14,42 +20,40 @@ import typer
 from ..blackboard import QueryFailed
 from .common import ConfigOpt, JsonOpt, connected, console, fail, get_config, print_json
 
-page_app = typer.Typer(help="The page the arm writes on: save it as PNG, export the ink, clear it.",
-                       no_args_is_help=True)
+__all__ = ["teach", "actuator_request", "parse_sets", "teach_cmd", "observe_cmd", "render_cmd", "reset_cmd"]
 
 
-def pick_digit(label: str | None, *, sample: str | None = None, file: Path | None = None,
-               seed: int | None = None) -> dict[str, Any]:
-    """A digit record (shared format) from ``file`` (default: the shipped subset)."""
-    from isac_sim.digits import DEFAULT_SUBSET, iter_records
-
-    recs = list(iter_records(file if file is not None else DEFAULT_SUBSET))
-    where = file if file is not None else "the shipped subset"
-    if sample:
-        for r in recs:
-            if r["id"] == sample:
-                return r
-        raise KeyError(f"no digit with id {sample!r} in {where}")
-    cands = [r for r in recs if label is None or r["label"] == label]
-    if not cands:
-        raise KeyError(f"no digit labelled {label!r} in {where}")
-    return random.Random(seed).choice(cands) if seed is not None else cands[0]
+def parse_sets(sets: list[str] | None) -> dict[str, Any]:
+    """``["key=value", ...]`` as a dict; a value that parses as JSON (a number, a list) is taken as such."""
+    out: dict[str, Any] = {}
+    for s in sets or []:
+        k, eq, v = s.partition("=")
+        if not eq or not k:
+            raise ValueError(f"--set wants key=value, got {s!r}")
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
 
 
-def teach_digit(bb: Any, record: dict[str, Any], *, label: str | None, size_mm: float = 40.0,
-                at: tuple[float, float] | None = None, timeout: float = 120.0,
-                wait_model: bool = True) -> dict[str, Any]:
-    """Teach one digit through the running group and wait until it is stored (and learned)."""
+def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: str | None = None,
+          timeout: float = 120.0, wait_model: bool = True) -> dict[str, Any]:
+    """Teach ``item`` through the running group and wait until it is stored (and learned).
+
+    Returns what happened: the actuator's answer (``teach``), the episode, and the model learned (or why
+    not). Raises :class:`RuntimeError` when the demonstration could not be made or stored.
+    """
     tid = "teach-" + uuid.uuid4().hex[:10]
-    ev_q = __import__("queue").Queue()
+    ev_q: queue.Queue = queue.Queue()
     bb.subscribe(bb.pattern("event"), ev_q)
     bb.subscribe(bb.pattern("error"), ev_q)
     time.sleep(0.15)
     t0 = time.perf_counter()
-    args: dict[str, Any] = {"record": record, "label": label, "size_mm": size_mm, "id": tid}
-    if at is not None:
-        args["at"] = list(at)
-    r = bb.request(bb.key("actuator.query"), "teach", args, timeout=timeout)
+    req: dict[str, Any] = {"item": item, "args": dict(args or {}), "id": tid}
+    if teacher:
+        req["teacher"] = teacher
+    r = bb.request(bb.key("actuator.query"), "teach", req, timeout=timeout)
     if not r.ok:
         raise RuntimeError(r.error)
     out: dict[str, Any] = {"teach": r.data, "teach_s": time.perf_counter() - t0}
@@ -58,17 +62,19 @@ def teach_digit(bb: Any, record: dict[str, Any], *, label: str | None, size_mm: 
     while time.time() < deadline:
         try:
             m = ev_q.get(timeout=0.5)
-        except Exception:
+        except queue.Empty:
             continue
         if getattr(m.payload, "request_id", None) != tid:
             continue
         if m.env.kind == "error":
-            if m.payload.code in ("demonstration_not_recorded", "episode_not_stored"):
+            if m.payload.code in ("demonstration_not_recorded", "episode_not_stored", "demonstration_incomplete"):
                 raise RuntimeError(f"teaching {tid}: {m.payload.message}")
             out.setdefault("errors", []).append(m.payload.message)
             continue
         name = m.payload.name
-        if name == "episode_stored":
+        if name == "teach_finished":
+            out["meta"] = m.payload.data.get("meta", {})
+        elif name == "episode_stored":
             out["episode"] = m.payload.data["id"]
             out["n_samples"] = m.payload.data.get("n_samples")
             if not wait_model:
@@ -82,36 +88,98 @@ def teach_digit(bb: Any, record: dict[str, Any], *, label: str | None, size_mm: 
     raise TimeoutError(f"teaching {tid}: no {' / '.join(sorted(want))} within {timeout} s; got {out}")
 
 
+def _record_from_file(file: Path, item: str, sample: str | None) -> dict[str, Any]:
+    """One JSON record of a ``.jsonl`` / ``.jsonl.gz`` file: ``id == sample``, else the first ``label == item``."""
+    opener = gzip.open if file.suffix == ".gz" else open
+    with opener(file, "rt", encoding="utf-8") as fh:
+        for n, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{file}:{n}: not JSON ({exc.msg})") from None
+            if (sample is not None and rec.get("id") == sample) or (sample is None and rec.get("label") == item):
+                return rec
+    raise ValueError(f"no record {'with id ' + repr(sample) if sample else 'labelled ' + repr(item)} in {file}")
+
+
+def actuator_request(cfg: Any, op: str, args: dict[str, Any], *, timeout: float = 30.0) -> Any:
+    """One request to the actuator; a failure is printed as one line and exits 1."""
+    with connected(cfg) as bb:
+        try:
+            r = bb.request(bb.key("actuator.query"), op, args, timeout=timeout)
+        except QueryFailed as exc:
+            fail(str(exc))
+            raise
+    if not r.ok:
+        fail(r.error or op)
+    return r
+
+
 def teach_cmd(
-    label: Annotated[str, typer.Argument(help="What the teacher writes, e.g. 6 (kept for evaluation only)")],
-    sample: Annotated[Optional[str], typer.Option(help="Digit id in the file")] = None,
-    file: Annotated[Optional[Path], typer.Option(help="A file in the shared digit format (.jsonl[.gz])")] = None,
-    size: Annotated[float, typer.Option(help="Digit height on the page, mm")] = 40.0,
-    at: Annotated[Optional[str], typer.Option(help="Centre of the digit on the page, 'X,Y' mm (default: 105,150, the writing band's centre)")] = None,
-    seed: Annotated[Optional[int], typer.Option(help="Pick a random digit of that label with this seed")] = None,
+    item: Annotated[Optional[str], typer.Argument(help="What to demonstrate, e.g. 6 (see --list); what the teacher "
+                                                       "means is kept for evaluation only")] = None,
+    teacher: Annotated[Optional[str], typer.Option(help="The teacher (default: the one that teaches ITEM)")] = None,
+    sample: Annotated[Optional[str], typer.Option(help="A record id: of --file, or of the teacher's own examples")] = None,
+    file: Annotated[Optional[Path], typer.Option(help="Records of your own (.jsonl[.gz], the teacher's format): "
+                                                      "the one with --sample, else the first whose label is ITEM")] = None,
+    size: Annotated[Optional[float], typer.Option("--size", help="Size of the demonstration, mm")] = None,
+    at: Annotated[Optional[str], typer.Option(help="Where on the work surface, 'X,Y' mm (default: the teacher's)")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Pick a random example of ITEM with this seed")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="Any other teacher argument, key=value")] = None,
+    list_: Annotated[bool, typer.Option("--list", help="What the installed teachers can teach")] = False,
     config: ConfigOpt = None,
     json_: JsonOpt = False,
 ) -> None:
-    """Kinesthetic teaching: the teacher drags the arm's pen along a digit; the robot learns what it was."""
+    """Kinesthetic teaching: a teacher drags the arm along a demonstration; the robot learns what it was."""
     cfg = get_config(config)
+    if list_ or item is None:
+        teachers = actuator_request(cfg, "teachers", {}).data["teachers"]
+        if json_:
+            print_json(teachers)
+            return
+        if not teachers:
+            console.print("no teacher is installed: install a skill that ships one (`isac skills`)")
+        for t in teachers:
+            console.print(f"[bold]{t['name']}[/] (skill {t['skill']}): {t['description']}", highlight=False)
+            for k, v in t["items"].items():
+                console.print(f"  {k:12s} {v}", highlight=False)
+        if item is None and not list_:
+            fail("say what to teach: isac teach ITEM (the list above)", 2)
+        return
     try:
-        rec = pick_digit(label, sample=sample, file=file, seed=seed)
-    except (KeyError, OSError, ValueError) as exc:
+        args = parse_sets(set_)
+        if size is not None:
+            if not size > 0:
+                raise ValueError(f"--size must be positive, got {size}")
+            args["size_mm"] = size
+        if at:
+            xy = [float(v) for v in at.split(",")]
+            if len(xy) != 2:
+                raise ValueError(f"--at wants X,Y in mm, got {at!r}")
+            args["at"] = xy
+        if seed is not None:
+            args["seed"] = seed
+        if file is not None:
+            args["record"] = _record_from_file(file, item, sample)
+        elif sample is not None:
+            args["sample"] = sample
+    except (OSError, ValueError) as exc:
         fail(str(exc), 2)
         return
-    xy = tuple(float(v) for v in at.split(",")) if at else None
-    if xy is not None and len(xy) != 2:
-        fail(f"--at wants X,Y in mm, got {at!r}", 2)
     with connected(cfg) as bb:
         try:
-            out = teach_digit(bb, rec, label=label, size_mm=size, at=xy)  # type: ignore[arg-type]
+            out = teach(bb, item, args, teacher=teacher)
         except (RuntimeError, TimeoutError, QueryFailed) as exc:
             fail(str(exc))
             return
     if json_:
         print_json(out)
         return
-    console.print(f"taught {rec['id']} (writer {rec['writer']}): episode {out.get('episode')} "
+    meta = out.get("meta") or {}
+    what = ", ".join(f"{k} {v}" for k, v in meta.items() if k in ("digit", "writer", "example"))
+    console.print(f"taught {item}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
                   f"with {out.get('n_samples')} samples", highlight=False)
     if out.get("result") == "model_learned":
         console.print(f"learned behaviour model {out['model']}: this is a [bold]{out['label']}[/] "
@@ -120,49 +188,48 @@ def teach_cmd(
         console.print(f"[yellow]{out.get('text') or 'no label: ' + json.dumps(out.get('evidence'))}[/]")
 
 
-def _actuator(cfg: Any, op: str, args: dict[str, Any]) -> dict[str, Any]:
-    with connected(cfg) as bb:
-        try:
-            r = bb.request(bb.key("actuator.query"), op, args, timeout=30.0)
-        except QueryFailed as exc:
-            fail(str(exc))
-            raise
-    if not r.ok:
-        fail(r.error or op)
-    return r.data
-
-
-@page_app.command("save")
-def page_save(file: Annotated[Path, typer.Argument(help="PNG to write")], config: ConfigOpt = None) -> None:
-    """Render the page (the ink the arm left) to a PNG."""
-    d = _actuator(get_config(config), "page_save", {"path": str(file.resolve())})
-    console.print(f"saved {d['path']} ({d['n_strokes']} strokes)")
-
-
-@page_app.command("export")
-def page_export(file: Annotated[Path, typer.Argument(help=".jsonl to write (shared digit format, mm)")],
-                config: ConfigOpt = None) -> None:
-    """Export the ink as strokes in mm, in the JSON-lines format of the shared digits."""
-    d = _actuator(get_config(config), "page_export", {"path": str(file.resolve())})
-    console.print(f"exported {d['n_strokes']} strokes to {d['path']}")
-
-
-@page_app.command("clear")
-def page_clear(config: ConfigOpt = None) -> None:
-    """Take a fresh sheet of paper."""
-    d = _actuator(get_config(config), "page_clear", {})
-    console.print(f"cleared {d['cleared_strokes']} strokes")
+def observe_cmd(
+    observer: Annotated[Optional[str], typer.Argument(help="An observer (see --list)")] = None,
+    op: Annotated[str, typer.Argument(help="read, clear, or one of the observer's operations")] = "read",
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="An argument of the operation, key=value")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Write the operation's file (e.g. a PNG) here")] = None,
+    list_: Annotated[bool, typer.Option("--list", help="The observers and their operations")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """What the actuator's observers (installed by skills) see: ``isac observe page read``."""
+    cfg = get_config(config)
+    if list_ or observer is None:
+        st = actuator_request(cfg, "state", {}).data
+        print_json({"observers": sorted(st.get("observers", {}))})
+        return
+    try:
+        args = parse_sets(set_)
+    except ValueError as exc:
+        fail(str(exc), 2)
+        return
+    r = actuator_request(cfg, "observe", {"observer": observer, "op": op, "args": args})
+    if r.arrays:
+        if out is None:
+            fail(f"{observer}.{op} returns a file ({', '.join(r.arrays)}): give --out FILE", 2)
+            return
+        data = next(iter(r.arrays.values())).to_numpy()
+        out.write_bytes(data.tobytes())
+        console.print(f"wrote {out} ({data.size:,} bytes)")
+        return
+    print_json(r.data)
 
 
 def render_cmd(file: Annotated[Path, typer.Argument(help="PNG to write")],
                camera: Annotated[str, typer.Option(help="MJCF camera: scene or page")] = "scene",
                config: ConfigOpt = None) -> None:
-    """Render the arm at the paper, offscreen (MUJOCO_GL=osmesa), to a PNG."""
-    d = _actuator(get_config(config), "render", {"path": str(file.resolve()), "camera": camera})
-    console.print(f"rendered {d['path']}")
+    """Render the arm offscreen (MUJOCO_GL=osmesa) to a PNG."""
+    r = actuator_request(get_config(config), "render", {"camera": camera})
+    png = r.arrays["png"].to_numpy()
+    file.write_bytes(png.tobytes())
+    console.print(f"rendered {file} ({png.size:,} bytes)")
 
 
 def reset_cmd(config: ConfigOpt = None) -> None:
     """Clear an emergency stop: the arm takes setpoints again."""
-    d = _actuator(get_config(config), "reset", {})
+    d = actuator_request(get_config(config), "reset", {}).data
     console.print(f"reset (estopped: {d['estopped']})")

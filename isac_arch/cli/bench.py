@@ -98,22 +98,6 @@ def bench_reactive_cmd(
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_, check)
 
 
-@bench_app.command("teaching")
-def bench_teaching_cmd(
-    json_: JsonOpt = False,
-    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
-    limit: Annotated[int, typer.Option(help="How many digits")] = 30,
-    seed: Annotated[int, typer.Option()] = 0,
-    check: CheckOpt = False,
-) -> None:
-    """Teach N digits through the arm: teacher path vs FK of the recorded joints, contact, ink, real-time factor."""
-    from ..bench.registry import _teaching_rows
-    from isac_sim.bench import bench_teaching
-
-    r = bench_teaching(data, limit=limit, seed=seed)
-    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_, check)
-
-
 @bench_app.command("all")
 def bench_all_cmd(
     json_: JsonOpt = False,

@@ -40,12 +40,12 @@ from .memory import memory_app, skills_cmd  # noqa: E402
 
 app.add_typer(memory_app, name="memory")
 
-from .arm import page_app, render_cmd, reset_cmd, teach_cmd  # noqa: E402
+from .arm import observe_cmd, render_cmd, reset_cmd, teach_cmd  # noqa: E402
 
 app.command("teach")(teach_cmd)
 app.command("render")(render_cmd)
 app.command("reset")(reset_cmd)
-app.add_typer(page_app, name="page")
+app.command("observe")(observe_cmd)
 
 
 def _register_skill_commands() -> None:
@@ -55,7 +55,11 @@ def _register_skill_commands() -> None:
 
     for ep in entry_points(group="isac_arch.commands"):
         try:
-            app.command(ep.name)(ep.load())
+            obj = ep.load()
+            if isinstance(obj, typer.Typer):  # a group of verbs, e.g. the writing skill's `isac page ...`
+                app.add_typer(obj, name=ep.name)
+            else:
+                app.command(ep.name)(obj)
         except Exception as exc:  # a broken skill must not take the CLI down
             logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 

@@ -10,12 +10,12 @@ plan's time has run out (plus a short settle), ``execution_done`` reports the tr
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from ..agent import Agent
-from ..blackboard import Incoming
+from ..blackboard import Incoming, QueryFailed
 from ..messages import Event, JointState, Reply, Setpoint
 from .tracking import Tracker, TrackerConfig
 
@@ -38,14 +38,21 @@ class RoutineLoopAgent(Agent):
         self.t_request = 0.0
         self.first_setpoint_s: float | None = None
         self.last_tau = 0.0
+        self.fetching = False  # a plan is on its way from working memory
 
-    def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
-        if self.tracker is not None:
+    def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Iterator[Any]:
+        """Take a plan (its arrays, or ``wms_key`` in working memory) and track it; answered once tracking starts."""
+        if self.tracker is not None or self.fetching:
             return Reply(ok=False, error=f"busy executing {self.exec_id}: abort it first")
         if "t" not in arrays and args.get("wms_key"):
-            # the task is in working memory: take the planned trajectory from there
-            r = self.bb.request(self.bb.key("wms.query"), "get", {"key": args["wms_key"], "arrays": True},
-                                timeout=5.0)
+            # the task is in working memory: take the planned trajectory from there (without waiting)
+            self.fetching = True
+            try:
+                r = yield self.call("wms.query", "get", {"key": args["wms_key"], "arrays": True}, timeout=5.0)
+            except QueryFailed as exc:
+                return Reply(ok=False, error=f"working memory did not answer for task {args['wms_key']!r}: {exc}")
+            finally:
+                self.fetching = False
             if not r.ok:
                 return Reply(ok=False, error=f"working memory has no task {args['wms_key']!r}: {r.error}")
             arrays = {k: v.to_numpy() for k, v in r.arrays.items()}

@@ -27,7 +27,7 @@ def test_tracker_follows_a_fast_line_above_the_page_within_half_a_millimetre():
     assert out["problems"] == []
     assert out["tracking_rms_mm"] < 0.5
     assert np.linalg.norm(out["arrays"]["tip"][-1] - tip[-1]) < 1e-3
-    assert out["ink"] == []  # 4.6 mm above the paper: no ink
+    assert not out["arrays"]["contact"].any()  # 4.6 mm above the paper: the tip never touched it
 
 
 def test_rehearsal_reports_a_plan_into_the_table():

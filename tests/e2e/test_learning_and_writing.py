@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from isac_arch.memory.client import LtmClient
-from isac_sim.digits import load_digits, teacher_path
+from isac_skill_writing.digits import load_digits, teacher_path
 
 pytestmark = pytest.mark.slow
 FAST = {"agents.actuator.params.pacing": "fast"}
@@ -19,6 +19,12 @@ FAST = {"agents.actuator.params.pacing": "fast"}
 
 def _first(label: str):
     return next(d for d in load_digits() if d.label == label)
+
+
+def _page(g) -> dict:
+    r = g.request("actuator.query", "observe", {"observer": "page", "op": "read"})
+    assert r.ok, r.error
+    return r.data
 
 
 def _teach(g, label: str) -> dict:
@@ -90,7 +96,7 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         assert r.returncode == 1 and "don't know the word 'fourty'" in r.stdout + r.stderr
         time.sleep(0.3)
         assert setpoints.empty(), "an unknown word must not move the arm"
-        assert g.request("actuator.query", "ink").data["strokes"] == []
+        assert _page(g)["strokes"] == []
         r = g.cli("say", "Write ten.", check=False)
         assert r.returncode == 0, r.stdout + r.stderr
         r = g.cli("say", "write four and two", check=False)
@@ -122,10 +128,11 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         g.cli("page", "clear")
         r = g.cli("say", "write one 30 millimetres tall, slowly", "--json", check=False)
         assert r.returncode == 0, r.stdout + r.stderr
-        one = [np.asarray(s_, float) for s_ in g.request("actuator.query", "ink").data["strokes"]]
+        page = _page(g)
+        one = [np.asarray(s_, float) for s_ in page["strokes"]]
         pts = np.concatenate(one)
         assert abs(float(np.ptp(pts[:, 1])) - 30.0) < 2.0, np.ptp(pts[:, 1])
-        times = g.request("actuator.query", "ink_times").data
+        times = page
         span = times["starts"][-1] + (len(one[-1]) - 1) / times["rate_hz"] - times["starts"][0]
         d1 = _first("1")
         demo = teacher_path(d1)

@@ -44,9 +44,9 @@ def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
     # real teaching through the simulated arm (MuJoCo), held-out writers of the shipped subset:
     # with the arm calibration's joint-space reference the knowledge model is upright (the
     # orientation the templates match best is the identity) and the arm prior reads it
-    from isac_sim.digits import load_digits as sim_digits, teacher_path
+    from isac_skill_writing.digits import load_digits as sim_digits, teacher_path
     from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_sim.teaching import teach
+    from isac_skill_writing.teaching import teach
 
     from isac_skill_writing.models import KnowledgeModel
     from isac_skill_writing.recognition import Recogniser

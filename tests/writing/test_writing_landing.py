@@ -30,9 +30,10 @@ def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
     # count was 6 in 50 digits, after it 0 and 1 in two sets of 50 (measured with the same rehearsal).
     from isac_arch.agents.rehearsal import rehearse
     from isac_arch.skills import Episode, Goal, StoredModel
-    from isac_sim.digits import load_digits, teacher_path
-    from isac_sim.physics import HOME_Q, PAGE_SIZE_MM, WRITING_BAND_MM, ArmPhysics
-    from isac_sim.teaching import teach
+    from isac_skill_writing.digits import load_digits, teacher_path
+    from isac_sim.physics import HOME_Q, ArmPhysics
+    from isac_skill_writing.page import PageObserver
+    from isac_skill_writing.teaching import teach
 
     skill = WritingSkill({"use_tesseract": False})
     ph, rp = ArmPhysics(), ArmPhysics()
@@ -44,14 +45,12 @@ def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
                                       arrays={"theta": ep.theta(), "contact": ep.contact, "force": ep.force}))
         model = StoredModel(id="m", label=d.label, meta=learned.meta, arrays=learned.arrays)
         ph.reset(HOME_Q)
-        o, R = ph.page_placement()
-        ctx = {"q": ph.qpos.tolist(), "tip": ph.pen_tip().tolist(),
-               "page": {"origin": o.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
-                        "band_mm": list(WRITING_BAND_MM), "n_strokes": 0, "ink_x_max_mm": None}}
+        ctx = {"q": ph.qpos.tolist(), "tip": ph.pen_tip().tolist(), "observers": {"page": PageObserver().status(ph)}}
         plan = skill.plan(Goal(action="write", object=d.label, words=f"write {d.label}"), [model], ctx)
-        out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force})
+        out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force},
+                       observers={"page": PageObserver()})
         planned = int((np.diff(np.r_[0, plan.pen_down.astype(np.int8)]) == 1).sum())
-        extra.append(len(out["ink"]) - planned)
+        extra.append(len(out["observations"]["page"]["strokes"]) - planned)
         assert out["tracking_rms_mm"] < 1.0, d.id
     assert min(extra) >= 0  # no planned stroke is left out
     assert sum(extra) <= 1, extra

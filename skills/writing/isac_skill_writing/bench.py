@@ -23,7 +23,7 @@ import typer
 
 from isac_arch.cli.bench import CheckOpt
 
-__all__ = ["bench_labelling", "labelling_cmd", "learning_cmd", "writing_cmd", "stratified"]
+__all__ = ["bench_labelling", "teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd", "stratified"]
 
 
 def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
@@ -63,9 +63,9 @@ def _progress(description: str, total: int, enabled: bool = True) -> Iterator[Ca
 def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
                     use_tesseract: bool = True, progress: bool = True) -> dict[str, Any]:
     from isac_arch.skills import Episode
-    from isac_sim.digits import load_digits, teacher_path
+    from isac_skill_writing.digits import load_digits, teacher_path
     from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_sim.teaching import UnreachablePathError, teach
+    from isac_skill_writing.teaching import UnreachablePathError, teach
 
     from .skill import WritingSkill, _embed_full
 
@@ -130,6 +130,23 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "confusion": {"rows": labels, "cols": labels + ["unlabelled"], "counts": conf.tolist()},
         "rows": rows,
     }
+
+
+def teaching_cmd(
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits")] = 30,
+    seed: Annotated[int, typer.Option()] = 0,
+    check: CheckOpt = False,
+) -> None:
+    """Teach N digits through the arm: teacher path vs FK of the recorded joints, contact, ink, real-time factor."""
+    from isac_arch.cli.bench import report
+
+    from .bench_specs import _teaching_rows
+    from .bench_teaching import bench_teaching
+
+    r = bench_teaching(data, limit=limit, seed=seed)
+    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_, check)
 
 
 def labelling_cmd(

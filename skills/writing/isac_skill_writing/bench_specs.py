@@ -9,6 +9,41 @@ from isac_arch.bench.registry import Benchmark, Row, at_least, at_most
 __all__ = ["BENCHMARKS"]
 
 
+def _teaching(**kw: Any) -> dict[str, Any]:
+    from .bench_teaching import bench_teaching
+
+    return bench_teaching(**kw)
+
+
+def _teaching_rows(r: dict[str, Any]) -> list[Row]:
+    a, g = r["aggregate"], r["goals"]  # the goals of isac_skill_writing.bench_teaching.GOALS, judged there
+    return [
+        Row("digits taught", f"{a['n_digits']}"),
+        Row("teacher path vs FK of recorded joints (pen down), mean RMS", f"{a['rms_fk_mm']:.3f} mm "
+            f"(worst {a['worst_rms_fk_mm']:.3f})", "≤ 0.5 mm", g["rms_fk_mm"]["met"]),
+        Row("recorded contact agrees with the teacher's pen", f"{a['contact_agreement']:.2%} "
+            f"(worst {a['worst_contact_agreement']:.2%})", "≥ 99 %", g["contact_agreement"]["met"]),
+        Row("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})",
+            "≤ 0.5 mm", g["rms_ink_mm"]["met"]),
+        Row("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20", g["rtf"]["met"]),
+    ]
+
+
+def _teaching_plots(r: dict[str, Any]) -> dict[str, Any]:
+    import matplotlib.pyplot as plt
+
+    rows = r.get("rows")
+    if not rows:
+        return {}
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.hist([x["rms_fk_mm"] for x in rows], bins=15, color="0.4")
+    ax.axvline(0.5, color="r", lw=1, label="goal 0.5 mm")
+    ax.set_xlabel("teacher path vs FK of recorded joints, RMS mm")
+    ax.set_ylabel("digits")
+    ax.legend()
+    return {"teaching_rms": fig}
+
+
 def _labelling(**kw: Any) -> dict[str, Any]:
     from .bench import bench_labelling
 
@@ -139,6 +174,8 @@ def _writing_plots(r: dict[str, Any]) -> dict[str, Any]:
 
 
 BENCHMARKS = [
+    Benchmark("teaching", "Kinesthetic teaching through the simulated arm", _teaching, _teaching_rows,
+              {"limit": 30}, issue="#4", plots=_teaching_plots),
     Benchmark("learning", "Learning stages against N, beside scikit-learn", _learning, _learning_rows,
               {"Ns": (100, 300, 1000, 3000)}, issue="#5", plots=_learning_plots),
     Benchmark("labelling", "Labelling demonstrations through the arm (unseen writers)", _labelling, _labelling_rows,

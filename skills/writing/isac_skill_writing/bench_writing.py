@@ -109,17 +109,17 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
         return []
     inner = np.zeros_like(pd)
     inner[idx[0]:idx[-1] + 1] = True
-    from .skill import _runs
+    from .digits import runs
 
-    return [path.xyz_page_mm[a:b, :2] for a, b in _runs(inner & ~pd)]
+    return [path.xyz_page_mm[a:b, :2] for a, b in runs(inner & ~pd)]
 
 
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
                   progress: bool = True) -> dict[str, Any]:
-    from isac_arch.cli.arm import teach_digit
+    from isac_arch.cli.arm import teach
     from isac_arch.messages import TextCommand
     from isac_arch.testing import running_group
-    from isac_sim.digits import load_digits, teacher_path
+    from isac_skill_writing.digits import load_digits, teacher_path
 
     from .bench import _progress, stratified
     from .skill import WritingSkill
@@ -138,7 +138,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 row: dict[str, Any] = {"id": d.id, "writer": d.writer, "label": d.label}
                 rows.append(row)
                 try:
-                    out = teach_digit(g.bb, d.to_record(), label=d.label)
+                    out = teach(g.bb, d.label, {"record": d.to_record()})
                 except Exception as exc:
                     row["error"] = f"teaching: {exc}"
                     continue
@@ -148,7 +148,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     if out.get("model"):
                         g.cli("memory", "relabel", out["model"], d.label)
                         row["relabelled"] = True
-                g.request("actuator.query", "page_clear")
+                _page(g, "clear")
                 while not sp.empty():
                     sp.get_nowait()
                 rid = uuid.uuid4().hex[:10]
@@ -179,7 +179,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     row["error"] = resp.get("text")
                     continue
                 res = resp["results"][0]
-                ink = [np.asarray(s, float) for s in g.request("actuator.query", "ink").data["strokes"]]
+                page = _page(g, "read")
+                ink = [np.asarray(s, float) for s in page["strokes"]]
                 path = teacher_path(d)
                 teacher = path.strokes_mm()
                 teacher = [np.asarray(s, float)[:, :2] for s in teacher]
@@ -187,7 +188,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 row.update(m_)
                 row["off_path_mm"] = row.pop("between_mm")  # ink near the teacher's moves, far from his strokes
                 plan = g.request("wms.query", "get", {"key": "plan", "arrays": True})
-                times = g.request("actuator.query", "ink_times").data
+                times = page
                 if plan.ok and res.get("t_sim_from") is not None:
                     pa = {k: v.to_numpy() for k, v in plan.arrays.items()}
                     row["between_mm"] = ink_while_pen_up_mm(ink, times["starts"], times["rate_hz"], pa["t"],
@@ -239,9 +240,17 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     return {"n": len(rows), "aggregate": agg, "rows": rows}
 
 
+def _page(g: Any, op: str, args: dict[str, Any] | None = None) -> dict[str, Any]:
+    """An operation of the page observer, through the actuator."""
+    r = g.request("actuator.query", "observe", {"observer": "page", "op": op, "args": args or {}})
+    if not r.ok:
+        raise RuntimeError(f"page {op}: {r.error}")
+    return r.data
+
+
 def _ink_span(g: Any, ink: list[np.ndarray]) -> float:
     """Seconds from the first ink to the last: the actuator stamps each stroke's start; ink is at 100 Hz."""
-    st = g.request("actuator.query", "ink_times").data
+    st = _page(g, "read")
     starts, rate = st["starts"], st["rate_hz"]
     if not starts:
         return float("nan")

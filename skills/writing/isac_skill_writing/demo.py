@@ -73,15 +73,23 @@ def _port_free(port: int) -> bool:
             return False
 
 
+def _page(g: Any, op: str, args: dict[str, Any] | None = None) -> dict[str, Any]:
+    """An operation of the page observer, through the actuator; a failure is an error, not a silent miss."""
+    r = g.request("actuator.query", "observe", {"observer": "page", "op": op, "args": args or {}})
+    if not r.ok:
+        raise RuntimeError(f"page {op}: {r.error}")
+    return r.data
+
+
 def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", port: int = 7447,
              console: Any = None) -> dict[str, Any]:
     from rich.console import Console
     from rich.table import Table
 
-    from isac_arch.cli.arm import teach_digit
+    from isac_arch.cli.arm import teach
     from isac_arch.memory.client import LtmClient
     from isac_arch.testing import running_group
-    from isac_sim.digits import load_digits
+    from isac_skill_writing.digits import load_digits, write_jsonl
 
     from .figures import paper_figures
     from .recognition import TemplateRecogniser, TesseractRecogniser
@@ -114,7 +122,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
             for i, (lab, d) in enumerate(chosen.items()):
                 status.update(f"teaching digit {i + 1}/10 (writer {d.writer}) ...")
                 # the teacher does not say what it writes: the robot must find out
-                out = teach_digit(g.bb, d.to_record(), label=None)
+                out = teach(g.bb, d.label, {"record": d.to_record()})
                 ev = out.get("evidence") or {}
                 result["taught"].append({
                     "taught": lab, "digit": d.id, "writer": d.writer, "episode": out.get("episode"),
@@ -155,7 +163,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     g.cli("memory", "relabel", r["model"], r["taught"])
                     con.print(f"[yellow]the robot read the {r['taught']} as {r['found']!r}: the teacher "
                               f"relabelled {r['model']} (`isac memory relabel`)[/]")
-            g.request("actuator.query", "page_clear")
+            _page(g, "clear")
             full_pages = 0
             for cmd in COMMANDS:
                 status.update(f"{cmd!r}: planning, rehearsing, writing ...")
@@ -166,10 +174,10 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     # wide digits fill the 150 mm writing band before the last command: as a person would,
                     # keep the full page (a figure of its own) and take a new one
                     full_pages += 1
-                    kept = g.request("actuator.query", "page_save", {
-                        "path": str(fig_dir / f"fig17_page_{full_pages}.png"), "region_mm": [10, 100, 200, 200]}).data
+                    kept = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page_{full_pages}.png",
+                                             "region_mm": [10, 100, 200, 200]})
                     result["figures"][f"fig17_page_{full_pages}"] = kept["path"]
-                    g.request("actuator.query", "page_clear")
+                    _page(g, "clear")
                     con.print(f"[yellow]{cmd!r} does not fit on what is left of the page: a new page "
                               f"(the full one is {kept['path']})[/]", highlight=False)
                     # the goals already written stay on the full page; the rest go on the new one
@@ -183,20 +191,21 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                 con.print(f"[bold]{cmd}[/] -> {'[green]' if ok else '[red]'}{text}[/] "
                           f"({time.perf_counter() - t0:.1f} s)", highlight=False)
             status.update("figures ...")
-            page = g.request("actuator.query", "page_save", {"path": str(fig_dir / "fig17_page.png"),
-                                                             "region_mm": [10, 100, 200, 200]}).data
+            page = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page.png", "region_mm": [10, 100, 200, 200]})
             result["figures"]["fig17_page"] = page["path"]
-            g.request("actuator.query", "page_export", {"path": str(data_dir / "page.jsonl")})
-            render = g.request("actuator.query", "render", {"path": str(fig_dir / "arm_at_paper.png")}, timeout=60)
+            write_jsonl([_page(g, "export")["record"]], data_dir / "page.jsonl")
+            render = g.request("actuator.query", "render", {}, timeout=60)
             if render.ok:
-                result["figures"]["arm_at_paper"] = render.data["path"]
+                fig_dir.mkdir(parents=True, exist_ok=True)
+                (fig_dir / "arm_at_paper.png").write_bytes(render.arrays["png"].to_numpy().tobytes())
+                result["figures"]["arm_at_paper"] = str(fig_dir / "arm_at_paper.png")
             models = []
             for r_ in result["taught"]:
                 if r_["model"]:
                     info, arrays = stored[r_["model"]]
                     models.append({"taught": r_["taught"], "found": r_["found"], "info": info, "arrays": arrays})
             st = g.request("actuator.query", "state").data
-            for k, v in paper_figures(models, st["page"], fig_dir).items():
+            for k, v in paper_figures(models, st["observers"]["page"], fig_dir).items():
                 result["figures"][k] = str(v)
     result["seconds"] = time.perf_counter() - t_start
     result["all_labelled_correctly"] = not wrong

@@ -21,8 +21,11 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
-from isac_arch.skills import Episode, Goal, Learned, Plan, Rehearsal, Skill, SkillError, StoredModel, Verdict
+from isac_arch.skills import (
+    Episode, Execution, Goal, Learned, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel,
+    Verdict)
 
+from .digits import runs
 from .models import DMP, KnowledgeModel, MotionModel
 from .recognition import Recogniser, render_knowledge
 
@@ -66,19 +69,14 @@ def _latent_picture(x: np.ndarray, size: int = 160) -> np.ndarray:
     return img
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    e = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    return list(zip(np.flatnonzero(e == 1), np.flatnonzero(e == -1)))
-
-
 def _clean_pen(pen: np.ndarray, *, max_gap: int = 2, min_run: int = 3) -> np.ndarray:
     """The pen state of a demonstration, as a writer means it: a contact lost for a sample or two inside a
     stroke (a bounce of the tablet-speed pen) is closed, a touch of fewer than ``min_run`` samples dropped."""
     pen = np.asarray(pen, bool).copy()
-    for a, b in _runs(~pen):
+    for a, b in runs(~pen):
         if a > 0 and b < len(pen) and b - a <= max_gap:
             pen[a:b] = True
-    for a, b in _runs(pen):
+    for a, b in runs(pen):
         if b - a < min_run:
             pen[a:b] = False
     return pen
@@ -101,11 +99,11 @@ def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0, l
         if i1 > i0:
             z[i0:i1] = z1 + (z0 - z1) * (1.0 - smooth(i1 - i0 + 1))[:-1]
 
-    runs = _runs(pen)
-    ups = _runs(~pen)
+    strokes = runs(pen)
+    ups = runs(~pen)
     gap = {b: b - a for a, b in ups}  # pen-up run ending where a stroke begins: its length
     gap_after = {a: b - a for a, b in ups}
-    for a, b in runs:
+    for a, b in strokes:
         g = gap.get(a, k * 6)
         kf = min(k, max(1, g // 3))  # the final, slow approach from the hover height
         kd = min(k, max(1, g // 3))  # before it, down from the lift to the hover height
@@ -144,6 +142,7 @@ class WritingSkill(Skill):
     }
     episode_kinds = ("demonstration",)
     model_schema = WritingModelMeta
+    observers = ("page",)  # the ink on the page (isac_skill_writing.page.PageObserver)
 
     def __init__(self, config: dict[str, Any] | None = None):
         super().__init__(config)
@@ -280,7 +279,10 @@ class WritingSkill(Skill):
         labels = self.expand(goal)
         if len(models) != len(labels):
             raise SkillError(f"'{goal.words}' needs models for {labels}, got {len(models)}")
-        page = context["page"]
+        page = context.get("observers", {}).get("page")
+        if page is None:
+            raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
+                             "(isac_skill_writing.page:PageObserver)?")
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
         band = page["band_mm"]
         speed = float(goal.modifiers.get("speed", 1.0))
@@ -375,7 +377,7 @@ class WritingSkill(Skill):
         # lands and does not bounce off the paper
         lead = max(0, int(round(self.press_lead_s * self.plan_hz)))
         ramp = np.zeros(len(pen_all))
-        for a, b in _runs(pen_all):
+        for a, b in runs(pen_all):
             i0 = max(0, a - lead)
             ramp[i0:a + 1] = np.linspace(0.0, 1.0, a - i0 + 2)[1:]
             ramp[a:b] = 1.0  # and none once the pen is to lift: it leaves the paper at once
@@ -437,7 +439,7 @@ class WritingSkill(Skill):
         if rehearsal.problems:
             return Verdict(False, "; ".join(rehearsal.problems))
         labels = plan.meta.get("labels", [])
-        parts = self.split_ink(plan, rehearsal.ink)
+        parts = self.split_ink(plan, _strokes(rehearsal.observations))
         read = []
         for k, (lab, strokes) in enumerate(zip(labels, parts)):
             got, conf = self.read_ink(strokes)
@@ -453,3 +455,31 @@ class WritingSkill(Skill):
             why = ", ".join(f"a {r['commanded']} that reads as {r['read']!r}" for r in bad)
             return Verdict(False, f"the ink would be {why}", {"read": read})
         return Verdict(True, "", {"read": read})
+
+    def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:
+        """An execution wrote what it was asked when it ended normally and left ink (every planned stroke is
+        judged by what the page shows: the ink is read back as the rehearsal read it); its ink is kept with
+        the episode, and a picture of the page is saved in the data directory."""
+        strokes = _strokes(execution.observations)
+        arrays = {f"ink_{i}": np.asarray(s, float) for i, s in enumerate(strokes)}
+        data: dict[str, Any] = {"ink_strokes": len(strokes)}
+        wanted = bool(np.asarray(plan.pen_down).any())
+        if strokes:
+            verdict = self.assess(goal, plan, Rehearsal(t=np.zeros(0), q=np.zeros((0, 6)), tip=np.zeros((0, 3)),
+                                                        contact=np.zeros(0, bool), problems=[],
+                                                        observations=execution.observations))
+            data.update(assessment=verdict.data, recognised_ok=verdict.ok)
+        actions = [ObserverAction("page", "save", {"name": f"pages/page-{time.strftime('%Y%m%d-%H%M%S')}.png"})] \
+            if wanted else []
+        if not execution.ok:
+            return Outcome(False, execution.reason or "the execution did not end normally", data, arrays, actions)
+        if "page" not in execution.observations:
+            return Outcome(False, "the page could not be read after writing", data, arrays)
+        if wanted and not strokes:
+            return Outcome(False, "nothing was written: the pen left no ink", data, arrays, actions)
+        return Outcome(True, "", data, arrays, actions)
+
+
+def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
+    """The ink strokes (page mm) the page observer saw."""
+    return [np.asarray(s, float) for s in (observations.get("page") or {}).get("strokes", [])]

@@ -33,9 +33,9 @@ __all__ = [
 
 def _data_path() -> Path:
     """The shared UNIPEN file (``$ISAC_UNIPEN``, or ``shared/data`` beside the repository: see
-    :func:`isac_sim.digits.shared_data_file`); else the held-out subset the project ships, so benchmarks
+    :func:`isac_skill_writing.digits.shared_data_file`); else the held-out subset the project ships, so benchmarks
     run on real digits on any clone."""
-    from isac_sim.digits import DEFAULT_SUBSET, shared_data_file
+    from isac_skill_writing.digits import DEFAULT_SUBSET, shared_data_file
 
     return shared_data_file() or DEFAULT_SUBSET
 
@@ -180,7 +180,7 @@ def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm:
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The same demonstration through the simulator's own teacher path and Pinocchio IK.
 
-    Uses :func:`isac_sim.digits.teacher_path` (pen path on the page, pen-up moves synthesised) and
+    Uses :func:`isac_skill_writing.digits.teacher_path` (pen path on the page, pen-up moves synthesised) and
     :func:`isac_sim.kinematics.inverse_kinematics` on every sample (pose target: the pen kept at the
     home orientation, warm-started from the previous sample), at ``rate_hz``.
 
@@ -194,7 +194,7 @@ def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm:
         The pen on the page (mm).
     """
     import pinocchio as pin  # lazy: only the simulator path needs them
-    from isac_sim import digits as sim_digits
+    from .. import digits as sim_digits
     from isac_sim import kinematics as kin
     from isac_sim.physics import HOME_Q
 

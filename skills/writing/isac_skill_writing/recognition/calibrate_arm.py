@@ -58,9 +58,9 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
 
 
 def _teach_all(data, n: int, seed: int, log):
-    from isac_sim.digits import load_digits as sim_load, teacher_path
+    from isac_skill_writing.digits import load_digits as sim_load, teacher_path
     from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_sim.teaching import UnreachablePathError, teach
+    from isac_skill_writing.teaching import UnreachablePathError, teach
 
     from ..bench import stratified
     from ._data import is_held_out

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from isac_sim import kinematics as kin
-from isac_sim.bench import polyline_rms_mm, rms_fk_mm
-from isac_sim.digits import load_digits, teacher_path
-from isac_sim.ink import InkRecorder
+from isac_skill_writing.bench_teaching import polyline_rms_mm, rms_fk_mm
+from isac_skill_writing.digits import load_digits, teacher_path
+from isac_skill_writing.ink import InkRecorder
 from isac_sim.physics import ArmPhysics
-from isac_sim.teaching import TeachParams, UnreachablePathError, teach
+from isac_sim.teaching import TeachParams
+from isac_skill_writing.teaching import UnreachablePathError, teach
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 :class:`InkRecorder` is fed from the physics at every control step
 (``recorder.update(physics)``) and samples the pen at ``rate_hz``; a stroke runs while the
 pen touches the paper. :func:`to_jsonl_record` writes the strokes in the shared digit
-format (mm, ``mm_per_unit`` 1.0, y up the page), which :func:`isac_sim.digits.load_digits`
+format (mm, ``mm_per_unit`` 1.0, y up the page), which :func:`isac_skill_writing.digits.load_digits`
 reads back. :func:`render_page_png` draws a page with OpenCV.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .digits import write_jsonl  # the shared digit format, written where it is read
-from .physics import PAGE_SIZE_MM, ArmPhysics
+from isac_sim.physics import PAGE_SIZE_MM, ArmPhysics
 
 __all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png"]
 
@@ -72,6 +72,11 @@ class InkRecorder:
             self._current = None
 
     @property
+    def n_strokes(self) -> int:
+        """How many strokes were begun (cheap: no copies; the observer looks at it every control step)."""
+        return len(self._strokes)
+
+    @property
     def strokes(self) -> list[NDArray[np.float64]]:
         """Ink strokes, each an array of shape (n_i, 2), page mm (copies)."""
         return [np.asarray(s, dtype=float).reshape(-1, 2) for s in self._strokes if s]
@@ -96,7 +101,7 @@ def to_jsonl_record(
     dict
         ``id, source, writer, label, quality, rate_hz, mm_per_unit (1.0), strokes, y_up``
         with strokes as lists of ``[x, y]`` in mm, y up the page (``"y_up": true``, see
-        :mod:`isac_sim.digits` on the y axis of the UNIPEN file).
+        :mod:`isac_skill_writing.digits` on the y axis of the UNIPEN file).
     """
     out = []
     for i, s in enumerate(strokes):

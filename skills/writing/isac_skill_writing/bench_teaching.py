@@ -13,9 +13,9 @@ measures, per digit and in aggregate:
   goal >= 20; ``rtf_cpu`` is the same per CPU second of this process (independent of other
   load on the machine);
 * ``rms_ink_mm``: symmetric RMS point-to-polyline distance between the ink
-  (:class:`~isac_sim.ink.InkRecorder`) and the teacher's strokes; goal <= 0.5 mm.
+  (:class:`~isac_skill_writing.ink.InkRecorder`) and the teacher's strokes; goal <= 0.5 mm.
 
-``python -m isac_sim.bench --limit 30`` prints the table and the aggregate.
+``python -m isac_skill_writing.bench_teaching --limit 30`` prints the table and the aggregate.
 """
 
 from __future__ import annotations
@@ -29,11 +29,13 @@ from typing import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kinematics as kin
+from isac_sim import kinematics as kin
 from .digits import Digit, is_held_out, load_digits, teacher_path
 from .ink import InkRecorder
-from .physics import WRITING_BAND_MM, ArmPhysics
-from .teaching import TeachParams, teach
+from isac_sim.physics import WRITING_BAND_MM, ArmPhysics
+from isac_sim.teaching import TeachParams
+
+from .teaching import teach
 
 __all__ = ["GOALS", "bench_teaching", "rms_fk_mm", "polyline_rms_mm", "main"]
 
@@ -178,8 +180,8 @@ def bench_teaching(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m isac_sim.bench [--data PATH] [--limit 30] [--seed 0] [--json OUT]``."""
-    ap = argparse.ArgumentParser(prog="python -m isac_sim.bench")
+    """``python -m isac_skill_writing.bench_teaching [--data PATH] [--limit 30] [--seed 0] [--json OUT]``."""
+    ap = argparse.ArgumentParser(prog="python -m isac_skill_writing.bench_teaching")
     ap.add_argument("--data", type=Path, default=None)
     ap.add_argument("--limit", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)

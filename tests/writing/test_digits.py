@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from isac_sim.digits import DEFAULT_SUBSET, build_subset, is_held_out, load_digits, teacher_path
+from isac_skill_writing.digits import DEFAULT_SUBSET, build_subset, is_held_out, load_digits, teacher_path
 
 
 def test_shipped_subset_is_10_per_label_from_held_out_writers():

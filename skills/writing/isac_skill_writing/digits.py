@@ -9,10 +9,10 @@ down when drawn with y up (checked on every contributing lab: 2s, 3s, 4s, 7s are
 top-to-bottom, not rotated), i.e. its y points DOWN, as on a tablet screen. So a record may
 carry an optional field ``"y_up": true|false``; without it :data:`DEFAULT_Y_UP` (False,
 the UNIPEN convention as measured) applies. Records written by this package
-(:func:`isac_sim.ink.to_jsonl_record`) are in page mm with y up and say ``"y_up": true``.
+(:func:`isac_skill_writing.ink.to_jsonl_record`) are in page mm with y up and say ``"y_up": true``.
 :meth:`Digit.strokes_mm` and :func:`teacher_path` always give y up (upright digits).
 
-``python -m isac_sim.digits build-subset --data PATH --out PATH`` rebuilds the shipped
+``python -m isac_skill_writing.digits build-subset --data PATH --out PATH`` rebuilds the shipped
 subset ``sim/data/digits-subset.jsonl.gz`` (10 digits of each label, held-out writers only).
 """
 
@@ -39,8 +39,10 @@ __all__ = [
     "iter_records",
     "write_jsonl",
     "load_digits",
+    "digit_from_record",
     "build_subset",
     "shared_data_file",
+    "runs",
     "teacher_path",
     "main",
 ]
@@ -69,8 +71,14 @@ def shared_data_file(name: str = "unipen-1a-dev.jsonl.gz") -> Path | None:
     if env:
         p = Path(env).expanduser()
         candidates.append(p / name if p.is_dir() else p)
-    candidates.append(Path(__file__).resolve().parents[1].parent / "shared" / "data" / name)
+    candidates.append(Path(__file__).resolve().parents[3].parent / "shared" / "data" / name)
     return next((p for p in candidates if p.is_file()), None)
+
+
+def runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Starts and (exclusive) ends of the runs of True in a boolean array: ``[(a, b), ...]``."""
+    e = np.diff(np.r_[0, np.asarray(mask).astype(np.int8), 0])
+    return list(zip(np.flatnonzero(e == 1).tolist(), np.flatnonzero(e == -1).tolist()))
 
 
 def is_held_out(writer: str) -> bool:
@@ -151,11 +159,14 @@ def iter_records(path: str | Path) -> Iterator[dict]:
                 yield json.loads(line)
 
 
-def _digit_from_record(rec: dict, where: str) -> Digit:
+def digit_from_record(rec: dict, where: str = "record") -> Digit:
+    """A :class:`Digit` from one record of the shared format; ``where`` (``path:line``) names it in errors."""
+    if not isinstance(rec, dict):
+        raise ValueError(f"{where}: a digit record is a JSON object, got {type(rec).__name__}")
     for key in ("id", "writer", "label", "rate_hz", "mm_per_unit", "strokes"):
         if key not in rec:
-            path, line = where.rsplit(":", 1)
-            raise ValueError(_ERR_FIELD.format(path=path, line=line, field=key))
+            path, _, line = where.rpartition(":")
+            raise ValueError(_ERR_FIELD.format(path=path or where, line=line if path else "?", field=key))
     strokes = [np.asarray(s, dtype=float).reshape(-1, 2) for s in rec["strokes"] if len(s) > 0]
     return Digit(
         id=str(rec["id"]),
@@ -184,7 +195,7 @@ def load_digits(path: str | Path | None = None) -> list[Digit]:
     list of Digit
     """
     p = Path(path) if path is not None else DEFAULT_SUBSET
-    return [_digit_from_record(rec, f"{p}:{i + 1}") for i, rec in enumerate(iter_records(p))]
+    return [digit_from_record(rec, f"{p}:{i + 1}") for i, rec in enumerate(iter_records(p))]
 
 
 def build_subset(data: str | Path, out: str | Path, *, per_label: int = 10, seed: int = 0) -> list[Digit]:
@@ -217,7 +228,7 @@ def build_subset(data: str | Path, out: str | Path, *, per_label: int = 10, seed
                     pick.append(rec)
         chosen.extend(sorted(pick, key=lambda r: r["id"]))
     out_p = write_jsonl(chosen, out)
-    return [_digit_from_record(r, f"{out_p}:{i + 1}") for i, r in enumerate(chosen)]
+    return [digit_from_record(r, f"{out_p}:{i + 1}") for i, r in enumerate(chosen)]
 
 
 # --------------------------------------------------------------------------- teacher path
@@ -409,8 +420,8 @@ def teacher_path(
 
 # --------------------------------------------------------------------------- CLI
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m isac_sim.digits build-subset --data PATH --out PATH [--per-label 10] [--seed 0]``."""
-    ap = argparse.ArgumentParser(prog="python -m isac_sim.digits")
+    """``python -m isac_skill_writing.digits build-subset --data PATH --out PATH [--per-label 10] [--seed 0]``."""
+    ap = argparse.ArgumentParser(prog="python -m isac_skill_writing.digits")
     sub = ap.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("build-subset", help="draw 10 digits per label from held-out writers")
     b.add_argument("--data", required=True, type=Path)

@@ -3,11 +3,11 @@
 import cv2
 import numpy as np
 
-from isac_sim.digits import load_digits, teacher_path
-from isac_sim.ink import InkRecorder, render_page_png, to_jsonl_record, write_jsonl
+from isac_skill_writing.digits import load_digits, teacher_path
+from isac_skill_writing.ink import InkRecorder, render_page_png, to_jsonl_record, write_jsonl
 from isac_sim.physics import ArmPhysics
 from isac_sim.render import render_png
-from isac_sim.teaching import teach
+from isac_skill_writing.teaching import teach
 
 
 def test_ink_round_trips_through_load_digits(tmp_path):

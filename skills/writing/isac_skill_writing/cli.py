@@ -1,0 +1,46 @@
+"""``isac page ...``: the page the arm writes on (the writing skill's observer), through a running group."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from isac_arch.cli.arm import actuator_request
+from isac_arch.cli.common import ConfigOpt, console, get_config
+
+from .digits import write_jsonl
+
+__all__ = ["page_app"]
+
+page_app = typer.Typer(help="The page the arm writes on: save it as PNG, export the ink, clear it.",
+                       no_args_is_help=True)
+
+
+def _observe(config: Path | None, op: str, args: dict | None = None):
+    return actuator_request(get_config(config), "observe", {"observer": "page", "op": op, "args": args or {}})
+
+
+@page_app.command("save")
+def page_save(file: Annotated[Path, typer.Argument(help="PNG to write")], config: ConfigOpt = None) -> None:
+    """Render the page (the ink the arm left) to a PNG."""
+    r = _observe(config, "png")
+    file.write_bytes(r.arrays["png"].to_numpy().tobytes())
+    console.print(f"saved {file.resolve()} ({r.data['n_strokes']} strokes)")
+
+
+@page_app.command("export")
+def page_export(file: Annotated[Path, typer.Argument(help=".jsonl to write (shared digit format, mm)")],
+                config: ConfigOpt = None) -> None:
+    """Export the ink as strokes in mm, in the JSON-lines format of the shared digits."""
+    rec = _observe(config, "export").data["record"]
+    p = write_jsonl([rec], file)
+    console.print(f"exported {len(rec['strokes'])} strokes to {p.resolve()}")
+
+
+@page_app.command("clear")
+def page_clear(config: ConfigOpt = None) -> None:
+    """Take a fresh sheet of paper."""
+    d = _observe(config, "clear").data
+    console.print(f"cleared {d['cleared_strokes']} strokes")

@@ -1,0 +1,131 @@
+"""The writing skill's extension points beside the skill: the page observer and the digit teacher.
+
+:class:`PageObserver` (``isac_arch.observers: page``) watches the pen every control step and keeps the ink
+on the page, each stroke stamped with the simulation time it began; it is read through the actuator
+(``actuator.query observe {"observer": "page", "op": ...}``: ``read``, ``clear``, ``save``, ``png``,
+``export``) and attached to the rehearsal's private physics. :class:`DigitTeacher` (``isac_arch.teachers:
+digits``) makes the path a person would drag the pen along to demonstrate a digit (``isac teach 6``).
+"""
+
+from __future__ import annotations
+
+import random
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from isac_arch.skills import Observer, ObserverContext, Teacher, TeachingPath
+
+from .digits import DEFAULT_SUBSET, digit_from_record, iter_records, teacher_path
+from .ink import InkRecorder, render_page_png, to_jsonl_record
+
+__all__ = ["PageObserver", "DigitTeacher", "pick_digit"]
+
+_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+
+
+class PageObserver(Observer):
+    """The ink on the page: strokes in page mm, with the simulation time each began."""
+
+    name = "page"
+    description = "the ink the pen leaves on the page (page mm), and pictures of it"
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        super().__init__(config)
+        self.ink = InkRecorder(rate_hz=float(self.config.get("ink_hz", 100.0)))
+        self.starts: list[float] = []  # simulation time each stroke began
+
+    def update(self, physics: Any) -> None:
+        n = self.ink.n_strokes
+        self.ink.update(physics)
+        if self.ink.n_strokes > n:
+            self.starts.append(physics.time)
+
+    def status(self, physics: Any) -> dict[str, Any]:
+        from isac_sim.physics import PAGE_SIZE_MM, WRITING_BAND_MM
+
+        origin, R = physics.page_placement()
+        strokes = self.ink.strokes
+        xs = [float(s[:, 0].max()) for s in strokes if len(s)]
+        return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
+                "band_mm": list(WRITING_BAND_MM), "n_strokes": len(strokes),
+                "ink_x_max_mm": max(xs) if xs else None}
+
+    def read(self, t_from: float | None = None, t_to: float | None = None) -> dict[str, Any]:
+        lo = -np.inf if t_from is None else float(t_from)
+        hi = np.inf if t_to is None else float(t_to)
+        sel = [(s, t) for s, t in zip(self.ink.strokes, self.starts) if lo - 1e-9 <= t <= hi + 1e-9]
+        return {"strokes": [s.tolist() for s, _ in sel], "starts": [t for _, t in sel], "rate_hz": self.ink.rate_hz}
+
+    def clear(self) -> dict[str, Any]:
+        n = self.ink.n_strokes
+        self.ink.clear()
+        self.starts = []
+        return {"cleared_strokes": n}
+
+    def op_save(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
+        """A PNG of the page in the group's data directory (``name``, default ``page.png``)."""
+        path = ctx.path(str(args.get("name") or "page.png"))
+        render_page_png(self.ink.strokes, path, region_mm=args.get("region_mm"))
+        return {"path": str(path), "n_strokes": self.ink.n_strokes}
+
+    def op_png(self, args: dict[str, Any], ctx: ObserverContext) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The PNG itself, as bytes (``arrays["png"]``), for a client to write where it likes."""
+        with tempfile.TemporaryDirectory() as d:
+            p = Path(d) / "page.png"
+            render_page_png(self.ink.strokes, p, region_mm=args.get("region_mm"))
+            data = np.frombuffer(p.read_bytes(), dtype=np.uint8)
+        return {"n_strokes": self.ink.n_strokes, "bytes": int(data.size)}, {"png": data}
+
+    def op_export(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
+        """The ink as one record of the shared digit format (mm, y up)."""
+        return {"record": to_jsonl_record(self.ink.strokes, rate_hz=self.ink.rate_hz or 100.0, id="sim/page#0",
+                                          label="")}
+
+
+def pick_digit(label: str | None, *, sample: str | None = None, file: str | Path | None = None,
+               seed: int | None = None, records: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """A digit record (shared format): ``sample`` by id, else the first (or a seeded random) of ``label``,
+    from ``records``, ``file`` or the shipped subset."""
+    recs = records if records is not None else list(iter_records(file if file is not None else DEFAULT_SUBSET))
+    where = file if file is not None else ("the records given" if records is not None else "the shipped subset")
+    if sample:
+        for r in recs:
+            if r.get("id") == sample:
+                return r
+        raise KeyError(f"no digit with id {sample!r} in {where}")
+    cands = [r for r in recs if label is None or r.get("label") == label]
+    if not cands:
+        raise KeyError(f"no digit labelled {label!r} in {where}")
+    return random.Random(seed).choice(cands) if seed is not None else cands[0]
+
+
+class DigitTeacher(Teacher):
+    """A person guiding the pen along a real handwritten digit (UNIPEN, the shipped held-out digits)."""
+
+    name = "digits"
+    skill = "writing"
+    episode_kind = "demonstration"
+    items = {str(i): f"a handwritten {w} (of the shipped held-out digits; --sample ID, --seed N, or a "
+                     f"record of your own with --file)" for i, w in enumerate(_WORDS)}
+    description = "drags the pen along a real handwritten digit on the page"
+
+    def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
+        from .teaching import check_reachable
+
+        if item not in self.items:
+            raise ValueError(f"the digit teacher teaches one of {', '.join(self.items)}; got {item!r}")
+        try:
+            rec = args.get("record") or pick_digit(item, sample=args.get("sample"), seed=args.get("seed"))
+        except KeyError as exc:
+            raise ValueError(str(exc.args[0])) from None
+        digit = digit_from_record(rec, "teach request")
+        size = float(args.get("size_mm", 40.0))
+        at = args.get("at")
+        path = teacher_path(digit, size_mm=size, **({"at": tuple(at)} if at else {}),
+                            lift_mm=float(args.get("lift_mm", 10.0)))
+        tp = check_reachable(physics, path)
+        tp.meta = {"label": item, "digit": digit.id, "writer": digit.writer, "size_mm": size}
+        return tp
