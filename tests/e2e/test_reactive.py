@@ -94,3 +94,39 @@ def test_a_teaching_path_out_of_reach_is_refused_before_anything_moves(group_fac
         q_after = np.asarray(g.request("actuator.query", "state").data["q"])
         assert np.abs(q_after - q_before).max() < 1e-3
         assert g.request("ltm.query", "count", {"memory": "episodic"}).data["count"] == 0
+
+
+def test_teaching_is_a_mode_of_the_control_loop_queries_are_answered_and_a_hard_contact_stops_it(group_factory):
+    # a demonstration in real time (a few seconds): the actuator answers meanwhile, and an over-limit contact
+    # percept stops the arm within one control step of its arrival; the interrupted demonstration is not stored
+    import threading
+
+    with group_factory(agents=["actuator", "encoder", "ltm"]) as g:
+        started, estop, finished = g.listen("event/teach_started"), g.listen("event/estop"), g.listen("event/teach_finished")
+        answer: dict = {}
+        t = threading.Thread(target=lambda: answer.update(r=g.request(
+            "actuator.query", "teach", {"item": "3", "id": "t-stop"}, timeout=120)), daemon=True)
+        t.start()
+        g.wait_for(lambda m: m.payload.request_id == "t-stop", 30, inbox=started)
+        # while the teacher drags the arm: the state is answered, with the demonstration's progress
+        st1 = g.request("actuator.query", "state").data
+        time.sleep(0.3)
+        st2 = g.request("actuator.query", "state").data
+        assert st1["teaching"]["id"] == "t-stop" and st2["teaching"]["id"] == "t-stop"
+        assert st2["t_sim"] > st1["t_sim"] and st2["teaching"]["progress"] >= st1["teaching"]["progress"]
+        assert st2["steps"] > st1["steps"]  # the control loop runs the demonstration
+        g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True,
+                                             contact_force=40.0, t_sim=st2["t_sim"]))
+        m = g.wait_for(lambda m: m.payload.name == "estop", 10, inbox=estop)
+        assert m.payload.data["steps_since_percept"] in (0, 1), m.payload.data
+        fin = g.wait_for(lambda m: m.payload.request_id == "t-stop", 10, inbox=finished)
+        assert fin.payload.data["ok"] is False and "stopped" in fin.payload.data["error"]
+        t.join(30)
+        assert answer["r"].ok is False and "not stored" in answer["r"].error
+        st = g.request("actuator.query", "state").data
+        assert st["teaching"] is None and st["mode"] == "position" and st["estopped"]
+        # a reset is answered at once, and nothing was stored of the interrupted demonstration
+        g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
+        g.wait_until(lambda: g.request("actuator.query", "state").data["estopped"] is None, 5, "reset")
+        time.sleep(1.0)
+        assert g.request("ltm.query", "count", {"memory": "episodic"}).data["count"] == 0

@@ -12,7 +12,7 @@ import pytest
 from isac_arch.testing import write_config
 
 ROOT = Path(__file__).resolve().parents[2]
-SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_pose")
+SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_pose", "isac_skill_gesture")
 
 
 def test_isac_skills_lists_writing_and_the_test_skill():
@@ -25,19 +25,17 @@ def test_isac_skills_lists_writing_and_the_test_skill():
     assert skills["pose"]["lexicon"]["action"]["reach"] == ["reach", "go"]
 
 
-@pytest.fixture(scope="module")
-def core_only_python(tmp_path_factory) -> Path:
-    """A virtual environment with this one's packages but no skill installed.
+def _python_without(d: Path, left_out: tuple[str, ...]) -> Path:
+    """A virtual environment with this one's packages but the distributions ``left_out``.
 
-    Its site folder links every distribution of the test environment except the skills (their code,
-    their metadata and entry points, their editable-install hooks), so ``importlib.metadata`` finds no
-    skill and importing one fails, as on a machine where only ``pip install isac-arch`` was run.
+    Its site folder links every distribution of the test environment except those (their code, their
+    metadata and entry points, their editable-install hooks), so ``importlib.metadata`` finds none of them
+    and importing one fails, as on a machine where they were never installed.
     """
-    d = tmp_path_factory.mktemp("core-only")
     site = d / "site"
     site.mkdir()
     for p in Path(sysconfig.get_paths()["purelib"]).iterdir():
-        if not any(s in p.name.replace("-", "_").lower() for s in SKILL_DISTRIBUTIONS):
+        if not any(s in p.name.replace("-", "_").lower() for s in left_out):
             (site / p.name).symlink_to(p)
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(d / "venv")], check=True, timeout=120)
     py = d / "venv" / "bin" / "python"
@@ -47,12 +45,29 @@ def core_only_python(tmp_path_factory) -> Path:
     return py
 
 
-def test_the_core_imports_and_runs_with_no_skill_installed(core_only_python, tmp_path):
-    py = str(core_only_python)
+@pytest.fixture(scope="module")
+def core_only_python(tmp_path_factory) -> Path:
+    """The core alone: no skill installed."""
+    return _python_without(tmp_path_factory.mktemp("core-only"), SKILL_DISTRIBUTIONS)
+
+
+@pytest.fixture(scope="module")
+def core_and_gesture_python(tmp_path_factory) -> Path:
+    """The core and the gesture skill, without the writing skill."""
+    return _python_without(tmp_path_factory.mktemp("core-gesture"), ("isac_skill_writing", "isac_skill_pose"))
+
+
+def _runner(py: Path, cwd: Path):
     env = {**{k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, "COLUMNS": "1000"}  # rich: no wrapping
 
     def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-        return subprocess.run([py, *args], capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=env)
+        return subprocess.run([str(py), *args], capture_output=True, text=True, timeout=timeout, cwd=cwd, env=env)
+
+    return run
+
+
+def test_the_core_imports_and_runs_with_no_skill_installed(core_only_python, tmp_path):
+    run = _runner(core_only_python, tmp_path)
 
     # every module of the core and of the simulator imports, and none of them pulls a skill in
     r = run("-c", "import importlib, json, pkgutil, sys, isac_arch, isac_sim\n"
@@ -80,6 +95,34 @@ def test_the_core_imports_and_runs_with_no_skill_installed(core_only_python, tmp
         assert json.loads(run(*cli, "memory", "ls", "--json", "--config", cfg).stdout)["entries"] == []
         r = run(*cli, "say", "write six", "--config", cfg, "--timeout", "60")
         assert r.returncode == 1 and "no skill is installed" in r.stdout, r.stdout + r.stderr
+    finally:
+        r = run(*cli, "down", "--config", cfg)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_gesture_skill_is_taught_and_executed_without_the_writing_skill(core_and_gesture_python, tmp_path):
+    # the core and a second skill alone: taught through the arm, learned, stored, recalled, executed
+    run = _runner(core_and_gesture_python, tmp_path)
+    r = run("-c", "import isac_skill_writing")
+    assert r.returncode == 1 and "ModuleNotFoundError" in r.stderr
+    cli = ("-m", "isac_arch.cli.main")
+    cfg = str(write_config(tmp_path / "c.toml", data_dir=tmp_path / "data",
+                           overrides={"agents.actuator.params.pacing": "fast"}))
+    r = run(*cli, "up", "--detach", "--config", cfg)
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        r = run(*cli, "teach", "--list", "--json", "--config", cfg)
+        assert [t["name"] for t in json.loads(r.stdout)] == ["gestures"], r.stdout
+        r = run(*cli, "teach", "6", "--config", cfg)  # a digit: nobody here teaches it
+        assert r.returncode == 1 and "no installed teacher teaches '6'" in r.stderr, r.stdout + r.stderr
+        r = run(*cli, "teach", "wave", "--json", "--config", cfg, timeout=300)
+        out = json.loads(r.stdout)
+        assert r.returncode == 0 and out["label"] == "wave", r.stdout + r.stderr
+        r = run(*cli, "say", "wave hello", "--config", cfg, "--timeout", "120", timeout=300)
+        assert r.returncode == 0 and "done: wave hello" in r.stdout, r.stdout + r.stderr
+        ls = json.loads(run(*cli, "memory", "ls", "--json", "--config", cfg).stdout)["entries"]
+        kinds = sorted((e["kind"], e.get("status")) for e in ls)
+        assert ("execution", "succeeded") in kinds and ("gesture_demonstration", "labelled") in kinds, kinds
     finally:
         r = run(*cli, "down", "--config", cfg)
     assert r.returncode == 0, r.stdout + r.stderr
