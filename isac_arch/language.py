@@ -67,7 +67,7 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
     """
     toks = tokenize(text)
     if not any(t != "," for t in toks):
-        raise CommandError("I heard nothing to do: say e.g. 'write six'", code="empty")
+        raise CommandError(f"I heard nothing to do: say e.g. {_example(lexicon)}", code="empty")
     goals: list[ParsedGoal] = []
     clause: list[ParsedGoal] = []  # goals of the current action, which modifiers apply to
     action: tuple[str, str, str] | None = None  # (skill, action, word)
@@ -81,7 +81,7 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         if re.fullmatch(r"\d+(?:\.\d+)?", w) and i + 1 < len(toks) and toks[i + 1] in _UNITS_MM:
             size = float(w) * _UNITS_MM[toks[i + 1]]
             if not clause:
-                raise CommandError(f"a size ({w} {toks[i + 1]}) needs something to write before it",
+                raise CommandError(f"a size ({w} {toks[i + 1]}) needs something to do before it",
                                    word=w, code="grammar")
             for g in clause:
                 g.modifiers["size_mm"] = size
@@ -118,8 +118,11 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         objs = [m for m in meanings if m["category"] == "object"]
         if objs:
             if action is None:
-                raise CommandError(f"I know '{w}' but not what to do with it: say e.g. 'write {w}'",
-                                   word=w, code="grammar")
+                skill = objs[0]["skill"]
+                verbs = sorted(v for v, ms in lexicon.items()
+                               if any(m["category"] == "action" and m["skill"] == skill for m in ms))
+                hint = f": say e.g. '{verbs[0]} {w}'" if verbs else ""
+                raise CommandError(f"I know '{w}' but not what to do with it{hint}", word=w, code="grammar")
             mine = [m for m in objs if m["skill"] == action[0]]
             if not mine:
                 raise CommandError(f"I cannot {action[2]} '{w}': '{action[2]}' takes other objects",
@@ -136,8 +139,20 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
     if action is not None and not clause:
         raise CommandError(f"'{action[2]}' at the end needs an object", word=action[2], code="grammar")
     if not goals:
-        raise CommandError(f"I found nothing to do in {text!r}: say e.g. 'write six'", code="grammar")
+        raise CommandError(f"I found nothing to do in {text!r}: say e.g. {_example(lexicon)}", code="grammar")
     return goals
+
+
+def _example(lexicon: dict[str, list[dict[str, Any]]]) -> str:
+    """A command the installed skills understand, for error messages: an action word and one of its objects."""
+    for w, ms in sorted(lexicon.items()):
+        for m in ms:
+            if m["category"] == "action":
+                objs = sorted(o for o, os_ in lexicon.items()
+                              if any(x["category"] == "object" and x["skill"] == m["skill"] for x in os_))
+                if objs:
+                    return f"'{w} {objs[0]}'"
+    return "an action and its object (no skill is installed: `isac skills` lists them)"
 
 
 def _known(lexicon: dict[str, list[dict[str, Any]]]) -> str:

@@ -106,7 +106,7 @@ class JointState(Payload):
 
 
 class ForceState(Payload):
-    """Force/contact percept: the wrist force-torque sensor and the pen–paper contact."""
+    """Force/contact percept: the wrist force-torque sensor and the tool tip's contact with the work surface."""
 
     kind: ClassVar[str] = "force"
     force: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
@@ -158,7 +158,7 @@ class Setpoint(Payload):
 
 
 class Control(Payload):
-    """A command to an agent that is not a setpoint: reset after an emergency stop, modes, page operations."""
+    """A command to an agent that is not a setpoint: reset after an emergency stop, home, stop."""
 
     kind: ClassVar[str] = "control"
     command: Annotated[str, Field(min_length=1, max_length=100)]
@@ -205,9 +205,6 @@ class Envelope(BaseModel):
     t: FiniteFloat
     seq: Annotated[int, Field(ge=0)]
     payload: SerializeAsAny[Payload]
-
-    def open(self) -> Payload:
-        return self.payload
 
 
 def _typed_envelope(pcls: type[Payload]) -> type[BaseModel]:

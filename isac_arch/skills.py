@@ -11,8 +11,8 @@ Two more extension points go with skills, each an entry-point group of its own:
 - ``isac_arch.teachers``: a :class:`Teacher` makes the path a (simulated) person drags the arm along in a
   kinesthetic demonstration of the skill (``isac teach``); the actuator replays it, one control step at a
   time, with its safety checks on; the encoder records what the joints did.
-- ``isac_arch.observers``: an :class:`Observer` watches the physics every control step (the ink on a page,
-  an object's pose) and is read through the actuator (``actuator.query observe``) and in rehearsal.
+- ``isac_arch.observers``: an :class:`Observer` watches the physics every control step (what a tool leaves
+  on a surface, an object's pose) and is read through the actuator (``actuator.query observe``) and in rehearsal.
 
 The core never imports a skill by name: it discovers them here. See ``docs/writing-a-skill.md``.
 """
@@ -167,7 +167,7 @@ class Execution:
 
 @dataclass
 class ObserverAction:
-    """An operation of an observer the executive runs after an execution (e.g. save a picture of the page).
+    """An operation of an observer the executive runs after an execution (e.g. save a picture of what it saw).
 
     A ``path`` argument is a name inside the group's data directory; the actuator refuses anything else.
     """

@@ -24,7 +24,6 @@ from typing import Any
 
 import zenoh
 
-from . import keys as K
 from .agent import declared_keys, load_agent_class, run_agent
 from .blackboard import Blackboard, QueryIn, open_session
 from .config import AgentConfig, Config
@@ -229,15 +228,6 @@ class Group:
             self._bb.close()
             self._bb = None
         log.info("group stopped")
-
-    def wait_alive(self, timeout: float) -> bool:
-        deadline = time.time() + timeout
-        while time.time() < deadline:
-            self.poll()
-            if all(ap.alive for ap in self.agents.values()):
-                return True
-            time.sleep(0.05)
-        return False
 
     def request_stop(self, *_: Any) -> None:
         self._stop.set()

@@ -259,12 +259,6 @@ class ArmPhysics:
         self.set_mode("position")
         self.set_joint_targets(self.data.qpos)
 
-    def set_servo_gains(self, kp: ArrayLike, kd: ArrayLike) -> None:
-        """Set the position-mode PD gains, per joint (or one scalar each)."""
-        self._kp = _as_joint_vector(kp, "kp")
-        self._kd = _as_joint_vector(kd, "kd")
-        self._apply_gains()
-
     def _apply_gains(self) -> None:
         m = self.model
         on = self._mode == "position"

@@ -1,8 +1,8 @@
 """The actuator agent: the simulated arm (MuJoCo), driven by joint setpoints from the blackboard.
 
 Every control step (default 500 Hz, one physics step of 2 ms): the latest setpoint goes to the joint servos,
-the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observer` entry points, e.g. the
-ink on a page), the reactive loop checks the limits, and the encoder and force sensors are published on
+the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observer` entry points: what a
+skill's tool leaves on the work surface, say), the reactive loop checks the limits, and the encoder and force sensors are published on
 ``sensor/*`` (the encoder perceptual agent samples them into percepts).
 
 Kinesthetic teaching is a mode of the same control step: ``teach`` asks a skill's teacher
@@ -262,7 +262,7 @@ class ActuatorAgent(Agent):
             code = "unreachable" if isinstance(exc, UnreachablePathError) else "bad_teaching"
             self.bb.error(code, str(exc), request_id=teach_id)
             return Reply(ok=False, error=str(exc) if isinstance(exc, ValueError) else f"bad teaching request: {exc}")
-        self.physics.reset(HOME_Q, keep_clock=True)  # percepts, ink and plans are stamped with the clock
+        self.physics.reset(HOME_Q, keep_clock=True)  # percepts, observations and plans are stamped with it
         session = TeachingSession(self.physics, path, model=self.kin_model, check=False)
         self.target_qd = self.target_tau = None
         self.demo = _Demonstration(id=teach_id, teacher=teacher.name, item=item, session=session,

@@ -241,8 +241,8 @@ class CentralExecutiveAgent(Agent):
         for task.index, g in enumerate(task.goals):
             yield from self._goal(task, g)
         done = ", ".join(r["words"] for r in task.results)
-        pages = [r["page"] for r in task.results if r.get("page")]
-        self._respond(task, True, f"done: {done}" + (f"; page saved to {pages[-1]}" if pages else ""),
+        saved = [f for r in task.results for f in r.get("saved", [])]
+        self._respond(task, True, f"done: {done}" + (f"; saved {saved[-1]}" if saved else ""),
                       duration_s=time.time() - task.started)
 
     def _goal(self, task: Task, g: dict[str, Any]) -> Iterator[Any]:
@@ -359,8 +359,8 @@ class CentralExecutiveAgent(Agent):
                                                                   "args": act.args}, timeout=10.0)
                 if a.ok:
                     res.setdefault("actions", {})[f"{act.observer}.{act.op}"] = a.data
-                    if act.op == "save" and isinstance(a.data, dict) and a.data.get("path"):
-                        res["page"] = a.data["path"]
+                    if isinstance(a.data, dict) and a.data.get("path"):  # a file the action saved
+                        res.setdefault("saved", []).append(a.data["path"])
             except QueryFailed as exc:
                 res.setdefault("action_errors", {})[f"{act.observer}.{act.op}"] = str(exc)
         task.state = "storing"

@@ -5,7 +5,7 @@ The actuator streams its sensors at the control rate (``sensor/*``); the encoder
 demonstrations: when the actuator's ``teach_finished`` names a demonstration's window of simulation time, the
 encoder takes the encoder readings of that window, samples them on the demonstration's own clock into theta_s
 (N x 7: six joint angles and time) with the contact and force of each sample, and stores the episode in
-episodic long-term memory. That is all learning gets: the pen path is never in it.
+episodic long-term memory. That is all learning gets: the tool's path is never in it.
 
 Why by time window, not between the ``teach_started`` and ``teach_finished`` events: zenoh-python runs each
 subscriber's callback on its own thread, so messages on different keys can arrive in another order than they

@@ -3,8 +3,8 @@
 The same tracker as the routine loop drives a private :class:`~isac_sim.physics.ArmPhysics` from the arm's
 current angles; what it reports is what the real execution would meet: joints at or near their limits,
 the arm touching itself or the table, forces over the safety limits, and what the skill's observers (its
-:class:`~isac_arch.skills.Observer` entry points, fresh ones for each rehearsal) saw, e.g. the ink the plan
-would leave. The skill that made the plan then judges it (for writing: is the ink read as the digit?).
+:class:`~isac_arch.skills.Observer` entry points, fresh ones for each rehearsal) saw, e.g. what the tool
+would leave on the work surface. The skill that made the plan then judges it.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
         m.geom_contype[g] = 1
         m.geom_conaffinity[g] = 1
     tip, paper = m.geom("pen_tip_geom").id, m.geom("paper").id
-    pen = m.geom("pen").id
+    tool = m.geom("pen").id  # the MJCF scene's tool geom
     table = m.geom("table").id
-    # the pen's tip on the paper (or through it, on the desk below) is writing, not a collision
-    allowed = {(min(tip, paper), max(tip, paper)), (min(pen, paper), max(pen, paper)),
+    # the tool's tip on the work surface (or through it, on the desk below) is work, not a collision
+    allowed = {(min(tip, paper), max(tip, paper)), (min(tool, paper), max(tool, paper)),
                (min(tip, table), max(tip, table))}
     return arm_geoms, allowed
 

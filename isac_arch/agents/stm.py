@@ -10,7 +10,7 @@ Every percept the agent reads is registered on a :class:`~isac_arch.memory.Senso
   commands that matter, so it is *decimated*: at most ``proprio_rate_hz`` registrations per second per kind,
   with low salience ``proprio_salience``, at the node of ``body_direction`` (down, where the arm is, so it
   never competes with commands for room at the default node). Decimated registrations are not announced:
-  at a few per second they are a trace, not news. A change of pen contact is news: it is registered at
+  at a few per second they are a trace, not news. A change of the tool's contact is news: it is registered at
   once, salience ``contact_salience``, and announced.
 
 Times are wall-clock Unix seconds (``time.time()``), so a client on another process can ask for

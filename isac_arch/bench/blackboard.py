@@ -9,7 +9,6 @@ Throughput: a publisher process sends as fast as it can; this process counts wha
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import queue
 import socket
@@ -19,8 +18,8 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from ..blackboard import Blackboard, zenoh_config
-from ..config import Config, ZenohConfig
+from ..blackboard import zenoh_config
+from ..config import ZenohConfig
 from ..messages import JointState, decode, encode, make
 
 __all__ = ["bench_blackboard", "free_port"]

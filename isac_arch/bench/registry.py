@@ -81,17 +81,27 @@ def _blackboard_rows(r: dict[str, Any]) -> list[Row]:
 
 
 def _reactive_rows(r: dict[str, Any]) -> list[Row]:
-    L, S = r["latency_ms"], r["latency_control_steps"]
-    rows = [
-        Row("percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)"),
-        Row("percept → stop, p99", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)", "≤ 1 step, ≤ 5 ms",
-            at_most(S["p99"], 1.0) and at_most(L["p99"], 5.0)),
-        Row("percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)"),
-    ]
-    if "steps_since_percept_max" in r:
-        rows.append(Row("control steps between the percept's arrival and the stop, max",
-                        f"{r['steps_since_percept_max']}", "≤ 1", at_most(r["steps_since_percept_max"], 1)))
-    rows.append(Row("joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad",
+    modes = r.get("modes") or {"idle": r}
+    rows = []
+    for mode, m in modes.items():
+        if "skipped" in m:
+            rows.append(Row(f"{mode}: skipped", m["skipped"]))
+            continue
+        L, S = m["latency_ms"], m["latency_control_steps"]
+        rows += [
+            Row(f"{mode}: percept → stop, p50", f"{L['p50']:.3f} ms ({S['p50']:.2f} steps)"),
+            Row(f"{mode}: percept → stop, p99 ({m['rounds']} rounds)", f"{L['p99']:.3f} ms ({S['p99']:.2f} steps)",
+                "≤ 1 step, ≤ 5 ms", at_most(S["p99"], 1.0) and at_most(L["p99"], 5.0)),
+            Row(f"{mode}: percept → stop, max", f"{L['max']:.3f} ms ({S['max']:.2f} steps)"),
+            Row(f"{mode}: control steps from the percept's arrival to the stop, max", f"{m['steps_since_percept_max']}",
+                "≤ 1", at_most(m["steps_since_percept_max"], 1)),
+        ]
+    if "demonstrations_refused" in modes.get("teaching", {}):
+        t = modes["teaching"]
+        rows.append(Row("teaching: stopped demonstrations refused (not stored)",
+                        f"{t['demonstrations_refused']} of {t['rounds']}", "all",
+                        t["demonstrations_refused"] == t["rounds"]))
+    rows.append(Row("idle: joint drift 50 ms after the stop", f"{r['held_still_rad_after_50ms']:.2e} rad",
                     "holds still (≤ 1e-4 rad)", at_most(r["held_still_rad_after_50ms"], 1e-4)))
     return rows
 
@@ -129,8 +139,8 @@ def core_benchmarks() -> list[Benchmark]:
     return [
         Benchmark("blackboard", "Blackboard layer vs raw Zenoh (across processes, loopback)", _run_blackboard,
                   _blackboard_rows, {"n": 3000, "flood": 50_000}, issue="#2"),
-        Benchmark("reactive", "Reactive loop: over-limit percept to the arm's stop", _run_reactive, _reactive_rows,
-                  {"rounds": 50}, issue="#3"),
+        Benchmark("reactive", "Reactive loop: over-limit percept to the arm's stop (idle, teaching, moving)",
+                  _run_reactive, _reactive_rows, {"rounds": 50}, issue="#3, #12"),
         Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
     ]
 

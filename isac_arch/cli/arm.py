@@ -178,7 +178,7 @@ def teach_cmd(
         print_json(out)
         return
     meta = out.get("meta") or {}
-    what = ", ".join(f"{k} {v}" for k, v in meta.items() if k in ("digit", "writer", "example"))
+    what = ", ".join(f"{k} {v}" for k, v in meta.items() if k != "label")
     console.print(f"taught {item}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
                   f"with {out.get('n_samples')} samples", highlight=False)
     if out.get("result") == "model_learned":
@@ -196,7 +196,7 @@ def observe_cmd(
     list_: Annotated[bool, typer.Option("--list", help="The observers and their operations")] = False,
     config: ConfigOpt = None,
 ) -> None:
-    """What the actuator's observers (installed by skills) see: ``isac observe page read``."""
+    """What the actuator's observers (installed by skills) see: ``isac observe NAME read``."""
     cfg = get_config(config)
     if list_ or observer is None:
         st = actuator_request(cfg, "state", {}).data

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -85,15 +84,20 @@ def bench_ltm_cmd(
 @bench_app.command("reactive")
 def bench_reactive_cmd(
     json_: JsonOpt = False,
-    rounds: Annotated[int, typer.Option(help="Over-limit percepts to inject")] = 50,
+    rounds: Annotated[int, typer.Option(help="Over-limit percepts to inject at the standing arm")] = 50,
+    teaching_rounds: Annotated[int, typer.Option(help="... while a teacher drags it")] = 15,
+    moving_rounds: Annotated[int, typer.Option(help="... while the routine loop moves it")] = 15,
     check: CheckOpt = False,
 ) -> None:
-    """Latency from an over-limit contact percept to the arm's stop, in ms and control steps."""
+    """Latency from an over-limit contact percept to the arm's stop (standing, taught, moving), in ms and steps."""
     from ..bench.reactive import bench_reactive
 
     from ..bench.registry import _reactive_rows
 
-    r = bench_reactive(rounds=rounds)
+    for name, v in (("--rounds", rounds), ("--teaching-rounds", teaching_rounds), ("--moving-rounds", moving_rounds)):
+        if v < 1:
+            raise typer.BadParameter(f"must be at least 1, got {v}", param_hint=name)
+    r = bench_reactive(rounds=rounds, teaching_rounds=teaching_rounds, moving_rounds=moving_rounds)
     rows = _reactive_rows(r)
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_, check)
 
@@ -123,7 +127,7 @@ def bench_all_cmd(
             raise typer.Exit(1)
 
 
-def _register_skill_benchmarks() -> None:
+def register_skill_benchmarks() -> None:
     """Benchmarks that skills ship: entry points in the group ``isac_arch.benchmarks`` naming a typer
     command function (it may use :func:`report`). A broken one is skipped with a log line."""
     import logging
@@ -136,6 +140,3 @@ def _register_skill_benchmarks() -> None:
             logging.getLogger("isac.cli").error("benchmark %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
             continue
         bench_app.command(ep.name)(fn)
-
-
-_register_skill_benchmarks()

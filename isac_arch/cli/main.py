@@ -19,7 +19,7 @@ from rich.table import Table
 from .. import keys as K
 from ..blackboard import BadMessage, Incoming
 from ..config import Config
-from ..messages import PAYLOADS, Envelope, MessageError, TextCommand, decode, encode, make
+from ..messages import PAYLOADS, MessageError, TextCommand, decode, encode, make
 from .common import ConfigOpt, JsonOpt, connected, console, err_console, fail, get_config, print_json
 
 app = typer.Typer(
@@ -32,8 +32,9 @@ app = typer.Typer(
 docs_app = typer.Typer(help="Generate the documentation that is derived from the code.", no_args_is_help=True)
 app.add_typer(docs_app, name="docs")
 
-from .bench import bench_app  # noqa: E402  (sub-apps register themselves on import)
+from .bench import bench_app, register_skill_benchmarks  # noqa: E402
 
+register_skill_benchmarks()  # here, not on import: a skill's bench module imports isac_arch.cli.bench
 app.add_typer(bench_app, name="bench")
 
 from .memory import memory_app, skills_cmd  # noqa: E402
@@ -56,7 +57,7 @@ def _register_skill_commands() -> None:
     for ep in entry_points(group="isac_arch.commands"):
         try:
             obj = ep.load()
-            if isinstance(obj, typer.Typer):  # a group of verbs, e.g. the writing skill's `isac page ...`
+            if isinstance(obj, typer.Typer):  # a group of verbs a skill ships
                 app.add_typer(obj, name=ep.name)
             else:
                 app.command(ep.name)(obj)

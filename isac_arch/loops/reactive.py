@@ -19,7 +19,7 @@ __all__ = ["SafetyLimits", "check_safety"]
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    force_limit_n: float = 15.0  # pen–paper normal force; writing presses with well under 2 N
+    force_limit_n: float = 15.0  # tool-tip contact (normal) force; a skill working on a surface presses ~2 N
     wrench_limit_n: float = 60.0  # wrist force-torque sensor, force norm
     joint_margin_rad: float = 0.02  # "approaching its limit"
 

@@ -9,10 +9,9 @@ whose solution is dq* = J^T (J J^T + lambda^2 I)^-1 e. Eq. (38) as printed is ga
 transposes do not type-check); this is the damped least-squares solution it stands for, derived in
 :func:`isac_sim.kinematics.dls_step`. The arm has 6 joints and the task 3 (the tip position), so the
 remaining freedom is used to stay near the plan's joint reference (a null-space term), which keeps the
-pen's orientation and the wrist where the demonstration had them.
+tool's orientation and the wrist where the demonstration had them.
 
-Human writing is fast (a 40 mm digit at the writer's own timing moves the pen at up to ~1 m/s), which a
-position servo alone follows with millimetres of lag. So the tracker also sends feed-forward: the joint
+Human movements are fast (a hand moves a held tool at up to ~1 m/s), which a position servo alone follows with millimetres of lag. So the tracker also sends feed-forward: the joint
 velocity of the desired path and the torque of its inverse dynamics (Pinocchio's RNEA minus gravity,
 which the arm's gravity compensation already cancels), computed on a joint-space reference solved once
 from the tip path when the plan arrives.

@@ -1,4 +1,3 @@
-import os
 
 
 def exists(pid: int) -> bool:

@@ -1,6 +1,5 @@
 """Zenoh user/password authentication, configured through isac's config, with a real router."""
 
-import json
 
 import pytest
 import zenoh

@@ -12,7 +12,6 @@ import time
 import psutil_free  # noqa: F401  (local helper below, no psutil dependency)
 import pytest
 
-from isac_arch.messages import Event, TextCommand
 
 pytestmark = pytest.mark.slow
 
@@ -62,15 +61,15 @@ def test_every_agent_answers_on_its_keys(group):
 
 def test_say_prints_the_response(group):
     # the goal agent's answer, not the CLI's echo of the text: exit 1 (not understood) and the agent's words
-    r = group.cli("say", "hello there", "--timeout", "60", check=False)
+    r = group.cli("say", "greetings there", "--timeout", "60", check=False)
     assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
-    assert "I don't know the word 'hello'" in r.stdout and "no response" not in r.stdout + r.stderr, r.stdout
-    r = group.cli("say", "hello there", "--timeout", "60", "--json", check=False)
+    assert "I don't know the word 'greetings'" in r.stdout and "no response" not in r.stdout + r.stderr, r.stdout
+    r = group.cli("say", "greetings there", "--timeout", "60", "--json", check=False)
     env = json.loads(r.stdout)
     assert r.returncode == 1 and env["kind"] == "event" and env["source"] == "goal"
     assert env["payload"]["name"] == "response" and env["payload"]["request_id"]
-    assert env["payload"]["data"]["ok"] is False and env["payload"]["data"]["word"] == "hello"
-    assert env["payload"]["data"]["command"] == "hello there"
+    assert env["payload"]["data"]["ok"] is False and env["payload"]["data"]["word"] == "greetings"
+    assert env["payload"]["data"]["command"] == "greetings there"
 
 
 def test_inject_validates_first(group):

@@ -50,7 +50,7 @@ def test_commands_parse(text, expected):
     ("write six and", "grammar", None),
     ("", "empty", "I heard nothing"),
     ("count four", "grammar", "I cannot count 'four'"),
-    ("30 mm write six", "grammar", "needs something to write"),
+    ("30 mm write six", "grammar", "needs something to do"),
 ])
 def test_bad_commands_are_refused_with_the_reason(text, code, fragment):
     if text == "write six and":  # a dangling conjunction is harmless: the goals before it stand

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from isac_skill_writing.recognition import (
-    D4, DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, apply_d4,
+    DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, apply_d4,
     distort, is_held_out, load_digits, render_knowledge, starts_at_edge, stratified_sample)
 
 from digit_data import FIXTURE as DATA  # the shipped fixture: these tests check properties of given digits

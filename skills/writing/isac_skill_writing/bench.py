@@ -1,135 +1,19 @@
-"""The writing skill's benchmarks, registered as ``isac bench labelling|learning|writing``.
+"""The writing skill's benchmark commands: ``isac bench teaching|labelling|learning|writing``.
 
-``labelling`` teaches digits through the simulated arm (in one process, through the same functions the
-agents call: :func:`isac_sim.teaching.teach`, :meth:`WritingSkill.learn`), and measures the recognisers on
-writers the templates never saw (the bench enforces it by the ``writer`` field).
+Each runs its benchmark (``bench_teaching``, ``bench_labelling``, ``models.bench``, ``bench_writing``) and
+prints the rows of :mod:`~isac_skill_writing.bench_specs`, the one place their goals are judged.
 """
 
 from __future__ import annotations
 
-import json
-import random
-import statistics
-import sys
-import time
-from collections import Counter, defaultdict
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Optional
 
-import numpy as np
 import typer
 
 from isac_arch.cli.bench import CheckOpt
 
-__all__ = ["bench_labelling", "teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd", "stratified"]
-
-
-def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
-    """``limit`` digits, as even across labels as the file allows, seeded."""
-    by: dict[str, list[Any]] = defaultdict(list)
-    for d in digits:
-        by[d.label].append(d)
-    rng = random.Random(seed)
-    for v in by.values():
-        rng.shuffle(v)
-    out: list[Any] = []
-    labels = sorted(by)
-    i = 0
-    while len(out) < limit and any(by.values()):
-        lab = labels[i % len(labels)]
-        if by[lab]:
-            out.append(by[lab].pop())
-        i += 1
-    return out
-
-
-@contextmanager
-def _progress(description: str, total: int, enabled: bool = True) -> Iterator[Callable[[], None]]:
-    """A transient progress bar on stderr while the block runs; yields ``advance()`` (a no-op if not enabled)."""
-    if not enabled:
-        yield lambda: None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=Console(stderr=True), transient=True) as prog:
-        task = prog.add_task(description, total=total)
-        yield lambda: prog.advance(task)
-
-
-def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
-                    use_tesseract: bool = True, progress: bool = True) -> dict[str, Any]:
-    from isac_arch.skills import Episode
-    from isac_skill_writing.digits import load_digits, teacher_path
-    from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_skill_writing.teaching import UnreachablePathError, teach
-
-    from .skill import WritingSkill, _embed_full
-
-    skill = WritingSkill({"use_tesseract": use_tesseract})
-    template_writers = set(skill.recogniser.template_.template_writers)
-    digits = load_digits(data)
-    usable = [d for d in digits if d.writer not in template_writers]
-    excluded = len(digits) - len(usable)
-    sample = stratified(usable, limit, seed)
-    assert not ({d.writer for d in sample} & template_writers)
-    ph = ArmPhysics()
-    rows = []
-    with _progress("teach, learn, label", len(sample), progress) as advance:
-        for d in sample:
-            ph.reset(HOME_Q)
-            try:
-                ep = teach(ph, teacher_path(d))
-            except UnreachablePathError as exc:
-                rows.append({"id": d.id, "label": d.label, "error": str(exc)})
-                continue
-            e = Episode(id=d.id, kind="demonstration", meta={},
-                        arrays={"theta": ep.theta(), "contact": ep.contact, "force": ep.force})
-            try:
-                L = skill.learn(e)
-            except Exception as exc:  # a demonstration that cannot be learned is a result too
-                rows.append({"id": d.id, "label": d.label, "writer": d.writer, "error": str(exc)})
-                continue
-            r = L.meta["recognised"]
-            tess_alone = (r["tesseract"] or {}).get("label")
-            if use_tesseract and not r.get("tesseract_consulted", r["tesseract"] is not None):
-                # the skill skipped Tesseract (templates confident): read it anyway, outside the
-                # timed labelling, so that "Tesseract alone" is measured on every digit
-                Y = _embed_full(np.asarray(L.arrays["km.embedding01_"]), np.asarray(L.arrays["contact"]))
-                tess_alone = skill.recogniser.tesseract_.recognise(Y, np.asarray(L.arrays["contact"])).label
-            rows.append({"id": d.id, "writer": d.writer, "label": d.label, "combined": L.label,
-                         "best": r["best"], "confidence": L.confidence, "template": r["template"]["label"],
-                         "tesseract": tess_alone, "tesseract_consulted": bool(r.get("tesseract_consulted")),
-                         "learning_ms": L.meta["timings_ms"]["knowledge_ms"] + L.meta["timings_ms"]["motion_ms"],
-                         "labelling_ms": L.meta["timings_ms"]["labelling_ms"], "n_samples": L.meta["n_samples"]})
-            advance()
-    ok = [r for r in rows if "error" not in r]
-    n = max(len(ok), 1)
-    labels = [str(i) for i in range(10)]
-    conf = np.zeros((10, 11), int)  # last column: unlabelled
-    for r in ok:
-        conf[int(r["label"]), 10 if r["combined"] is None else int(r["combined"])] += 1
-    # one demonstration of each digit, drawn from these writers, is all labelled right with this chance
-    per_class = [conf[c, c] / conf[c].sum() if conf[c].sum() else float("nan") for c in range(10)]
-    return {
-        "per_class_accuracy": dict(zip(labels, per_class)),
-        "p_all_ten": float(np.prod(per_class)),
-        "n": len(rows), "n_learned": len(ok), "errors": [r for r in rows if "error" in r],
-        "writers": len({r.get("writer") for r in ok}), "excluded_template_writer_digits": excluded,
-        "accuracy_combined": sum(r["combined"] == r["label"] for r in ok) / n,
-        "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n,
-        "accuracy_template": sum(r["template"] == r["label"] for r in ok) / n,
-        "accuracy_best_guess": sum(r["best"] == r["label"] for r in ok) / n,
-        "unlabelled": sum(r["combined"] is None for r in ok) / n,
-        "tesseract_consulted": sum(r["tesseract_consulted"] for r in ok) / n,
-        "median_learning_ms": statistics.median(r["learning_ms"] for r in ok) if ok else None,
-        "median_labelling_ms": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
-        "confusion": {"rows": labels, "cols": labels + ["unlabelled"], "counts": conf.tolist()},
-        "rows": rows,
-    }
+__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
 
 
 def teaching_cmd(
@@ -161,6 +45,8 @@ def labelling_cmd(
     from isac_arch.cli.bench import report
 
     from .bench_specs import _labelling_rows
+
+    from .bench_labelling import bench_labelling
 
     r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract)
     rows = _labelling_rows(r)

@@ -45,7 +45,7 @@ def _teaching_plots(r: dict[str, Any]) -> dict[str, Any]:
 
 
 def _labelling(**kw: Any) -> dict[str, Any]:
-    from .bench import bench_labelling
+    from .bench_labelling import bench_labelling
 
     return bench_labelling(**kw)
 

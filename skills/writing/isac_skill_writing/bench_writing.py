@@ -11,7 +11,6 @@ teacher stroke; (c) whether the project's recogniser reads the ink back as the c
 from __future__ import annotations
 
 import queue
-import statistics
 import tempfile
 import time
 import uuid
@@ -121,7 +120,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     from isac_arch.testing import running_group
     from isac_skill_writing.digits import load_digits, teacher_path
 
-    from .bench import _progress, stratified
+    from .bench_labelling import progress_bar, stratified
     from .skill import WritingSkill
 
     skill = WritingSkill({"use_tesseract": False})
@@ -133,7 +132,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
             Path(tmp), overrides={"agents.actuator.params.pacing": "fast"}) as g:
         ev = g.listen("event/**")
         sp = g.listen("cmd/actuator")
-        with _progress("teach, learn, write", len(sample), progress) as advance:
+        with progress_bar("teach, learn, write", len(sample), progress) as advance:
             for d in sample:
                 row: dict[str, Any] = {"id": d.id, "writer": d.writer, "label": d.label}
                 rows.append(row)

@@ -30,7 +30,6 @@ from ._latent_gp import LatentGP
 from ._latent_to_joint import LatentToJoint
 from ._dmp import DMP
 from ._normalise import normalise_unit_square
-from ._spatial_isomap import SpatialIsomap
 from ._temporal_isomap import TemporalIsomap
 
 __all__ = ["bench_demonstrations", "bench_learning"]

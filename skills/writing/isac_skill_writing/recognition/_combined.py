@@ -61,14 +61,15 @@ def tess_channel_from_counts(counts: np.ndarray, prior: float = 1.0) -> np.ndarr
     return c / c.sum(1, keepdims=True)
 
 
-def fit_threshold(proba: np.ndarray, y: np.ndarray, max_unlabelled: float = 0.01) -> float:
+def fit_threshold(proba: np.ndarray, max_unlabelled: float = 0.01) -> float:
     """Largest confidence threshold leaving at most ``max_unlabelled`` of models unlabelled.
 
     Parameters
     ----------
     proba : array of shape (n, 10)
         Combined probabilities on validation writers.
-    y : int array of shape (n,)
+    max_unlabelled : float
+        Share of the validation models that may be left for a person to label.
     """
     conf = np.sort(np.asarray(proba).max(1))
     k = int(np.floor(max_unlabelled * len(conf)))

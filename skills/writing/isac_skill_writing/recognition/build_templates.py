@@ -25,7 +25,7 @@ import numpy as np
 
 from ._combined import fit_threshold, tess_channel_from_counts
 from ._data import distort, is_held_out, load_digits, stratified_sample
-from ._features import N_POINTS, orient_features, path_features
+from ._features import N_POINTS, path_features
 from ._ink import MIN_INK_POINTS, ink_strokes
 from ._mlp import mlp_train
 from ._template import DEFAULT_TEMPLATES, TemplateRecogniser
@@ -130,7 +130,7 @@ def build(data: str | Path, out: str | Path, *, mlp_reps: int = 6, mlp_epochs: i
     tv = np.array(tess_votes)
     p_c = p_t[:n_tess] * channel[:, tv].T
     p_c /= p_c.sum(1, keepdims=True)
-    threshold = fit_threshold(p_c, y_val[:n_tess])
+    threshold = fit_threshold(p_c)
     log(f"combined on validation: {(p_c.argmax(1) == y_val[:n_tess]).mean():.3f}; "
         f"threshold {threshold:.3f} unlabels {(p_c.max(1) < threshold).mean():.3f}")
 

@@ -208,7 +208,7 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
     if -neg_share > 0.5:
         gate = float(np.quantile(conf_t, 0.5))
     p_final = np.where((conf_t < gate)[:, None], pc, pt)
-    threshold = fit_threshold(p_final, yt, max_unlabelled)
+    threshold = fit_threshold(p_final, max_unlabelled)
     lab = p_final.max(1) >= threshold
     log(f"tess_gate {gate:.4f}: consulted on {(conf_t < gate).mean():.3f}, combined "
         f"{(p_final.argmax(1) == yt).mean():.3f}; threshold {threshold:.4f}: right and labelled "
