@@ -35,6 +35,7 @@ from .messages import (
     Request,
     decode,
     encode,
+    encode_payload,
     make,
 )
 
@@ -237,10 +238,9 @@ class Blackboard:
     def envelope(self, payload: Payload) -> Envelope:
         return make(payload, source=self.source, robot=self.robot, seq=next(self._seq))
 
-    def publish(self, key: str, payload: Payload) -> Envelope:
-        env = self.envelope(payload)
-        self.put_raw(key, encode(env))
-        return env
+    def publish(self, key: str, payload: Payload) -> None:
+        """Publish a validated payload on ``key`` (its envelope: this connection's source, the next seq, now)."""
+        self.put_raw(key, encode_payload(payload, source=self.source, robot=self.robot, seq=next(self._seq)))
 
     def put_raw(self, key: str, data: bytes) -> None:
         pub = self._pubs.get(key)
@@ -305,7 +305,8 @@ class Blackboard:
 
     def reply(self, qin: QueryIn, reply: Reply) -> None:
         try:
-            qin.query.reply(qin.key, encode(self.envelope(reply)), congestion_control=_BLOCK)
+            qin.query.reply(qin.key, encode_payload(reply, source=self.source, robot=self.robot, seq=next(self._seq)),
+                            congestion_control=_BLOCK)
         finally:
             qin.query.drop()
 
@@ -328,7 +329,7 @@ class Blackboard:
         self._check_may(keyexpr)
         req = Request(op=op, args=args or {},
                       arrays={k: NdArray.from_numpy(v) for k, v in (arrays or {}).items()})
-        payload = encode(self.envelope(req))
+        payload = encode_payload(req, source=self.source, robot=self.robot, seq=next(self._seq))
         replies = self.session.get(keyexpr, payload=payload, timeout=timeout)
         for r in replies:
             if r.ok is None:
@@ -355,7 +356,7 @@ class Blackboard:
         token = next(self._tokens)
         req = Request(op=op, args=args or {},
                       arrays={k: NdArray.from_numpy(v) for k, v in (arrays or {}).items()})
-        payload = encode(self.envelope(req))
+        payload = encode_payload(req, source=self.source, robot=self.robot, seq=next(self._seq))
         answered = threading.Event()
 
         def on_reply(r: zenoh.Reply) -> None:

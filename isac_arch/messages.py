@@ -19,7 +19,8 @@ from typing import Annotated, Any, ClassVar, Literal
 import numpy as np
 from typing import Union
 
-from pydantic import BaseModel, ConfigDict, Field, SerializeAsAny, TypeAdapter, ValidationError, create_model
+from pydantic import (
+    BaseModel, ConfigDict, Field, SerializeAsAny, TypeAdapter, ValidationError, create_model, model_validator)
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -38,6 +39,8 @@ __all__ = [
     "Reply",
     "Envelope",
     "PAYLOADS",
+    "EVENTS",
+    "OpArgs",
     "payload_kind",
     "encode",
     "decode",
@@ -126,12 +129,28 @@ class TextCommand(Payload):
 
 
 class Event(Payload):
-    """Something that happened: ``name`` (e.g. ``estop``, ``episode_stored``) and free-form data."""
+    """Something that happened: ``name`` (e.g. ``estop``, ``episode_stored``) and its data.
+
+    The data of every event the core publishes is typed: :data:`EVENTS` maps its name to a model, and an
+    event whose data does not validate is refused where it is made and where it is received. Other names
+    (a skill's own events) carry free data; an agent that reads one warns once.
+    """
 
     kind: ClassVar[str] = "event"
     name: Annotated[str, Field(min_length=1, max_length=100)]
     data: dict[str, Any] = Field(default_factory=dict)
     request_id: str | None = None
+
+    @model_validator(mode="after")
+    def _typed_data(self) -> "Event":
+        model = EVENTS.get(self.name)
+        if model is not None:
+            try:
+                model.model_validate(self.data)
+            except ValidationError as exc:
+                what = "; ".join(f"{'.'.join(map(str, e['loc'])) or '<data>'}: {e['msg']}" for e in exc.errors()[:4])
+                raise ValueError(f"the data of a {self.name!r} event: {what}") from None
+        return self
 
 
 class ErrorEvent(Payload):
@@ -183,6 +202,158 @@ class Reply(Payload):
     data: Any = None
     arrays: dict[str, NdArray] = Field(default_factory=dict)
     error: str | None = None
+
+
+# -- the data of the core's events (validated by Event) -----------------------------------------------------
+class _Data(BaseModel):
+    # known fields are typed; more are allowed (an event grows without breaking older readers)
+    model_config = ConfigDict(extra="allow", strict=True)
+
+
+Number = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class EstopData(_Data):
+    reason: str
+    source: str
+    q: SixJoints
+    t_sim: Number
+    step: int
+    latency_s: Number | None = None
+    steps_since_percept: int | None = None
+
+
+class ResetData(_Data):
+    was: str | None = None
+
+
+class TeachStartedData(_Data):
+    id: str
+    teacher: str
+    skill: str
+    item: str
+    t_sim: Number
+
+
+class TeachFinishedData(_Data):
+    id: str
+    ok: bool
+    teacher: str | None = None
+    item: str | None = None
+    skill: str | None = None
+    episode_kind: str | None = None
+    meta: dict[str, Any] = Field(default_factory=dict)
+    t_sim_from: Number | None = None
+    t_sim_to: Number | None = None
+    error: str | None = None
+
+
+class EpisodeStoredData(_Data):
+    id: str
+    kind: str
+    n_samples: int | None = None
+
+
+class ModelLearnedData(_Data):
+    model: str
+    label: str
+    episode: str | None = None
+    skill: str | None = None
+    confidence: Number | None = None
+
+
+class LabelNeededData(_Data):
+    episode: str | None = None
+    model: str | None = None
+    skill: str | None = None
+    reason: str | None = None
+    text: str | None = None
+
+
+class GoalData(_Data):
+    command: str
+    goals: list[dict[str, Any]]
+    direction: list[Number] | None = None
+
+
+class ResponseData(_Data):
+    ok: bool
+    text: str
+    command: str | None = None
+    results: list[dict[str, Any]] = Field(default_factory=list)
+
+
+class ExecutionDoneData(_Data):
+    ok: bool
+    reason: str = ""
+    tracking_rms_mm: Number | None = None
+    duration_s: Number | None = None
+    t_sim_from: Number | None = None
+    t_sim_to: Number | None = None
+
+
+class LabelChangedData(_Data):
+    id: str
+    label: str
+    kind: str | None = None
+    skill: str | None = None
+    old_label: str | None = None
+
+
+#: event name -> the model of its data (``event/<name>``)
+EVENTS: dict[str, type[BaseModel]] = {
+    "estop": EstopData, "reset": ResetData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
+    "episode_stored": EpisodeStoredData, "model_learned": ModelLearnedData, "label_needed": LabelNeededData,
+    "goal": GoalData, "response": ResponseData, "execution_done": ExecutionDoneData,
+    "label_changed": LabelChangedData,
+}
+
+
+# -- the arguments of query operations (validated by the agent before the op runs) -------------------------
+class OpArgs(BaseModel):
+    """Base of an operation's arguments: no unknown argument, no coercion (a string is not a number)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class NoArgs(OpArgs):
+    pass
+
+
+class TeachArgs(OpArgs):
+    item: Annotated[str, Field(min_length=1, max_length=200)]
+    teacher: str | None = None
+    id: Annotated[str, Field(min_length=1, max_length=200)] | None = None
+    args: dict[str, Any] = Field(default_factory=dict)
+
+
+class ObserveArgs(OpArgs):
+    observer: Annotated[str, Field(min_length=1, max_length=100)]
+    op: Annotated[str, Field(min_length=1, max_length=100)] = "read"
+    args: dict[str, Any] = Field(default_factory=dict)
+
+
+class RenderArgs(OpArgs):
+    camera: Literal["scene", "page"] = "scene"
+
+
+class ExecuteArgs(OpArgs):
+    id: str = ""
+    q0: SixJoints | None = None
+    wms_key: str | None = None
+
+
+class RehearseArgs(OpArgs):
+    q0: SixJoints
+    observers: list[str] = Field(default_factory=list)
+
+
+class LearnArgs(OpArgs):
+    episode: Annotated[str, Field(min_length=1, max_length=200)]
+
+
+class ParseArgs(OpArgs):
+    text: Annotated[str, Field(max_length=2000)] = ""
 
 
 PAYLOADS: dict[str, type[Payload]] = {
@@ -252,24 +423,35 @@ def encode(env: Envelope) -> bytes:
     return encode_payload(env.payload, source=env.source, robot=env.robot, seq=env.seq, t=env.t)
 
 
+_HEADS: dict[tuple[str, str, str], bytes] = {}
+
+
 def encode_payload(payload: Payload, *, source: str, robot: str, seq: int, t: float | None = None) -> bytes:
     """The wire form of a message. The payload is a validated model already, so the header is written
-    directly rather than re-validated: this is the hot path of every publish."""
+    directly rather than re-validated: this is the hot path of every publish (the constant part of the
+    header is made once per kind, source and robot)."""
+    kind = type(payload).kind
+    head = _HEADS.get((kind, source, robot))
+    if head is None:
+        head = _HEADS[kind, source, robot] = (f'{{"kind":"{kind}","v":{SCHEMA_VERSION},"source":{json.dumps(source)},'
+                                              f'"robot":{json.dumps(robot)},').encode()
     t = time.time() if t is None else t
-    head = (f'{{"kind":"{payload_kind(payload)}","v":{SCHEMA_VERSION},"source":{json.dumps(source)},'
-            f'"robot":{json.dumps(robot)},"t":{t!r},"seq":{int(seq)},"payload":')
-    return head.encode() + payload.__pydantic_serializer__.to_json(payload) + b"}"
+    return b"%s\"t\":%r,\"seq\":%d,\"payload\":%s}" % (head, t, int(seq),
+                                                          payload.__pydantic_serializer__.to_json(payload))
 
 
 def decode(raw: bytes | str) -> tuple[Envelope, Payload]:
-    """Parse and validate a message; raise :class:`MessageError` saying what was wrong."""
+    """Parse and validate a message; raise :class:`MessageError` saying what was wrong.
+
+    The envelope returned is the validated model of its kind (fields ``kind``, ``v``, ``source``, ``robot``,
+    ``t``, ``seq``, ``payload``, as :class:`Envelope`): validation is one pass of pydantic-core, and nothing
+    is copied after it.
+    """
     try:
         typed = _WIRE.validate_json(raw)
     except ValidationError as exc:
         raise MessageError(_explain(exc, raw), raw) from exc
-    env = Envelope.model_construct(kind=typed.kind, v=typed.v, source=typed.source, robot=typed.robot,
-                                   t=typed.t, seq=typed.seq, payload=typed.payload)
-    return env, typed.payload
+    return typed, typed.payload
 
 
 def _explain(exc: ValidationError, raw: bytes | str) -> str:

@@ -32,7 +32,8 @@ import numpy as np
 from ..agent import Agent, Deferred
 from ..blackboard import Incoming
 from ..loops.reactive import SafetyLimits, check_safety
-from ..messages import Control, ForceState, JointState, NdArray, Reply, Setpoint
+from ..messages import (
+    Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, RenderArgs, Reply, Setpoint, TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
 
 __all__ = ["ActuatorAgent"]
@@ -58,6 +59,8 @@ class ActuatorAgent(Agent):
     writes = ("sensor.joint_state", "sensor.force", "event", "error")
     serves = ("actuator.query",)
     default_rate_hz = 500.0
+    op_args = {"state": NoArgs, "teachers": NoArgs, "teach": TeachArgs, "observe": ObserveArgs,
+               "render": RenderArgs, "reset": NoArgs, "ping": NoArgs}
 
     def setup(self) -> None:
         from isac_sim.kinematics import build_model

@@ -30,7 +30,7 @@ import numpy as np
 from ..agent import Agent, Future
 from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
-from ..messages import Event, json_safe
+from ..messages import Event, LearnArgs, NoArgs, json_safe
 from ..skills import (
     Episode, Execution, Goal, Outcome, Plan, Rehearsal, SkillError, StoredModel, discover_skills)
 
@@ -75,6 +75,7 @@ class CentralExecutiveAgent(Agent):
     reads = ("event",)
     writes = ("event", "error", "ltm.query", "wms.query", "actuator.query", "rehearsal.query", "routine.query")
     serves = ("executive.query", "skills.query")
+    op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}
 
     def setup(self) -> None:
         self.skill_classes = discover_skills()

@@ -12,7 +12,7 @@ from typing import Any
 from ..agent import Agent
 from ..blackboard import Incoming
 from ..language import CommandError, parse_command
-from ..messages import TextCommand
+from ..messages import NoArgs, ParseArgs, TextCommand
 from ..skills import discover_skills, merged_lexicon
 
 __all__ = ["GoalAgent"]
@@ -23,6 +23,7 @@ class GoalAgent(Agent):
     reads = ("percept.text",)
     writes = ("event", "error")
     serves = ("goal.query",)
+    op_args = {"parse": ParseArgs, "lexicon": NoArgs, "ping": NoArgs}
 
     def setup(self) -> None:
         self.skills = discover_skills()

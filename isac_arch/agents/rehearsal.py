@@ -16,7 +16,7 @@ import numpy as np
 from ..agent import Agent
 from ..loops.reactive import SafetyLimits, check_safety
 from ..loops.tracking import Tracker, TrackerConfig
-from ..messages import Reply
+from ..messages import NoArgs, RehearseArgs, Reply
 
 __all__ = ["InternalRehearsalAgent", "rehearse"]
 
@@ -106,6 +106,7 @@ class InternalRehearsalAgent(Agent):
     role = "internal rehearsal: simulates a plan privately before execution"
     serves = ("rehearsal.query",)
     writes = ("error",)
+    op_args = {"rehearse": RehearseArgs, "ping": NoArgs}
 
     def setup(self) -> None:
         from isac_sim.physics import ArmPhysics

@@ -20,7 +20,7 @@ import zenoh
 
 from ..blackboard import zenoh_config
 from ..config import ZenohConfig
-from ..messages import JointState, decode, encode, make
+from ..messages import JointState, decode, encode_payload
 
 __all__ = ["bench_blackboard", "free_port"]
 
@@ -57,7 +57,7 @@ def _echo(ep: str, ready: Any, stop: Any) -> None:
         if raw[:1] == b"{":
             env, p = decode(raw)
             seq += 1
-            pub_layer.put(encode(make(p, source="echo", robot="bench", seq=seq)))
+            pub_layer.put(encode_payload(p, source="echo", robot="bench", seq=seq))  # as Blackboard.publish
         else:
             pub_raw.put(raw[1:])
     sub.undeclare()
@@ -71,10 +71,10 @@ def _flood(ep: str, mode: str, n: int, ready: Any, go: Any) -> None:
     pub = s.declare_publisher("bench/flood")
     ready.set()
     go.wait(10)
-    raw_sample = encode(make(_joint_state(0), source="flood", robot="bench", seq=0))
+    raw_sample = encode_payload(_joint_state(0), source="flood", robot="bench", seq=0)
     for i in range(n):
-        if mode == "layer":
-            pub.put(encode(make(_joint_state(i), source="flood", robot="bench", seq=i)))
+        if mode == "layer":  # a validated payload made and encoded per message, as an agent's publish does
+            pub.put(encode_payload(_joint_state(i), source="flood", robot="bench", seq=i))
         else:
             pub.put(raw_sample)
     time.sleep(0.5)
@@ -96,13 +96,13 @@ def _round_trips(ep: str, n: int, warmup: int) -> dict[str, np.ndarray]:
     time.sleep(0.3)
     rtts: dict[str, list[float]] = {"raw": [], "layer": []}
     # the raw message has the size of the layer's (a one-byte mode tag, then the same bytes)
-    raw_sample = b"R" + encode(make(_joint_state(0), source="bench", robot="bench", seq=0))[1:]
+    raw_sample = b"R" + encode_payload(_joint_state(0), source="bench", robot="bench", seq=0)[1:]
     try:
         for i in range(n + warmup):
             for mode in (("raw", "layer") if i % 2 else ("layer", "raw")):
                 t0 = time.perf_counter()
                 if mode == "layer":
-                    pub.put(encode(make(_joint_state(i), source="bench", robot="bench", seq=i)))
+                    pub.put(encode_payload(_joint_state(i), source="bench", robot="bench", seq=i))
                     decode(q.get(timeout=5))
                 else:
                     pub.put(raw_sample)
@@ -160,8 +160,8 @@ def bench_blackboard(*, n: int = 3000, warmup: int = 300, flood: int = 50_000) -
     ep = f"tcp/127.0.0.1:{port}"
     router = zenoh.open(zenoh_config(ZenohConfig(listen=[ep]), role="router"))
     try:
-        out: dict[str, Any] = {"message_bytes": len(encode(make(_joint_state(1), source="bench",
-                                                                 robot="bench", seq=1)))}
+        out: dict[str, Any] = {"message_bytes": len(encode_payload(_joint_state(1), source="bench",
+                                                                   robot="bench", seq=1))}
         rts = _round_trips(ep, n, warmup)
         for mode in ("raw", "layer"):
             rt = rts[mode] * 1e3

@@ -358,6 +358,40 @@ def docs_blackboard(
     console.print(f"wrote {out}")
 
 
+def _with_agent_table(text: str, table: str) -> str:
+    from ..agent import AGENTS_BEGIN, AGENTS_END
+
+    if AGENTS_BEGIN not in text or AGENTS_END not in text:
+        raise ValueError(f"the file has no agent table markers ({AGENTS_BEGIN!r} ... {AGENTS_END!r})")
+    a, rest = text.split(AGENTS_BEGIN, 1)
+    _, b = rest.split(AGENTS_END, 1)
+    return a + table + b
+
+
+@docs_app.command("agents")
+def docs_agents(
+    out: Annotated[Path, typer.Option(help="The file holding the agent table")] = Path("docs/architecture.md"),
+    check: Annotated[bool, typer.Option(help="Exit 1 if the table differs from the code")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Rewrite the agent table of docs/architecture.md from the agents' declarations (or --check it)."""
+    from ..agent import render_agents_markdown
+
+    try:
+        text = out.read_text()
+        new = _with_agent_table(text, render_agents_markdown(get_config(config)))
+    except (OSError, ValueError) as exc:
+        fail(f"{out}: {exc}", 2)
+        return
+    if check:
+        if new != text:
+            fail(f"the agent table of {out} is out of date: run `isac docs agents`")
+        console.print(f"the agent table of {out} is up to date")
+        return
+    out.write_text(new)
+    console.print(f"wrote the agent table of {out}")
+
+
 def main() -> None:  # pragma: no cover - console script
     app()
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..agent import Agent
 from ..blackboard import Incoming, QueryFailed
-from ..messages import Event, JointState, Reply, Setpoint
+from ..messages import Event, ExecuteArgs, JointState, NoArgs, Reply, Setpoint
 from .tracking import Tracker, TrackerConfig
 
 __all__ = ["RoutineLoopAgent"]
@@ -27,6 +27,7 @@ class RoutineLoopAgent(Agent):
     reads = ("sensor.joint_state", "event")
     writes = ("cmd.actuator", "event", "error", "wms.query")
     serves = ("routine.query",)
+    op_args = {"execute": ExecuteArgs, "abort": NoArgs, "state": NoArgs, "ping": NoArgs}
 
     def setup(self) -> None:
         self.dt = 1.0 / float(self.params.get("control_hz", 500.0))
