@@ -2,8 +2,9 @@
 
 It runs inside the actuator agent's control step (so its latency is bounded by one control step, at the
 control rate, default 500 Hz): every step the arm's own force and joint sensors are checked, and so is
-every force percept that arrives on the blackboard. A contact force above the limit, or a joint within the
-margin of its limit, stops the arm: an ``estop`` event, then the arm holds still (servos on the angles it
+every force percept that arrives on the blackboard. A force percept above the limit, a force from the
+arm's own sensors above it in two control steps in a row (a one-step spike of the simulated contact is no
+sensor reading), or a joint within the margin of its limit, stops the arm: an ``estop`` event, then the arm holds still (servos on the angles it
 had) and refuses setpoints until a ``reset`` control command.
 """
 

@@ -116,7 +116,7 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
                   progress: bool = True) -> dict[str, Any]:
     from isac_arch.cli.arm import teach
-    from isac_arch.messages import TextCommand
+    from isac_arch.messages import Control, TextCommand
     from isac_arch.testing import running_group
     from isac_skill_writing.digits import load_digits, teacher_path
 
@@ -140,6 +140,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     out = teach(g.bb, d.label, {"record": d.to_record()})
                 except Exception as exc:
                     row["error"] = f"teaching: {exc}"
+                    # as a person would after an emergency stop: reset the arm, go on with the next digit
+                    g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
                     continue
                 row["learned_label"] = out.get("label")
                 if out.get("label") != d.label:
