@@ -14,12 +14,13 @@ simulator's kinematics (:mod:`isac_sim.kinematics`) is wanted instead, callers p
 from __future__ import annotations
 
 import gzip
-import hashlib
 import json
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
+
+from ..digits import is_held_out  # the one writer split of the project
 
 __all__ = [
     "DATA_PATH",
@@ -47,10 +48,6 @@ _L1, _L2, _PEN = 0.30, 0.28, 0.12
 _SHOULDER_Z = 0.25  # shoulder above the table
 _PAGE_ORIGIN = np.array([0.38, -0.05])  # where the digit's lower-left sits on the table (x forward, y left)
 
-
-def is_held_out(writer: str) -> bool:
-    """The project-wide writer split: a writer is held out iff sha1(writer) % 5 == 0."""
-    return int(hashlib.sha1(writer.encode()).hexdigest(), 16) % 5 == 0
 
 
 def iter_digits(*, held_out: bool | None = None, path: Path = DATA_PATH,

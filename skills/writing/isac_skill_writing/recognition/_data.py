@@ -12,13 +12,14 @@ pen-up samples between strokes and around the digit.
 from __future__ import annotations
 
 import gzip
-import hashlib
 import json
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from ..digits import is_held_out  # the one writer split of the project
 
 __all__ = [
     "Digit",
@@ -43,10 +44,6 @@ def apply_d4(points: np.ndarray, k: int) -> np.ndarray:
     """Apply the k-th element of :data:`D4` to points of shape (n, 2); returns shape (n, 2)."""
     return np.asarray(points, dtype=float) @ D4[k].T
 
-
-def is_held_out(writer: str) -> bool:
-    """True iff ``writer`` is held out project-wide (sha1 of the name, mod 5, is 0)."""
-    return int(hashlib.sha1(writer.encode()).hexdigest(), 16) % 5 == 0
 
 
 @dataclass(frozen=True)
