@@ -77,6 +77,11 @@ def _blackboard_rows(r: dict[str, Any]) -> list[Row]:
         ]
     rows.append(Row("p50 overhead ratio (layer / raw)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.5",
                     at_most(r["p50_overhead_ratio"], 1.5)))
+    # issue 12: typed payloads must not cost
+    rows.append(Row("p50 overhead ratio, typed payloads (issue 12)", f"{r['p50_overhead_ratio']:.2f}", "≤ 1.2",
+                    at_most(r["p50_overhead_ratio"], 1.2)))
+    share = r["layer"]["throughput_msg_s"] / r["raw"]["throughput_msg_s"]
+    rows.append(Row("layer throughput / raw (issue 12)", f"{share:.1%}", "≥ 25 %", at_least(share, 0.25)))
     return rows
 
 
