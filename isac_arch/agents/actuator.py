@@ -147,9 +147,13 @@ class ActuatorAgent(Agent):
 
     def estop(self, reason: str, *, source: str, t_percept: float | None = None,
               received: float | None = None) -> None:
-        if self.demo is not None:  # the teacher lets go; the demonstration is refused, not stored
-            self._demonstration_stopped(f"the arm was stopped: {reason}")
-        # hold still: servo on the angles the arm has now, refuse setpoints until a reset
+        # first the stop itself: the teacher's drag ends and the servos hold the angles the arm has now (the
+        # measured latency is this moment's); then everything that can wait: the demonstration's refusal,
+        # the events. Setpoints are refused until a reset.
+        stopped_at, stopped_wall = time.monotonic(), time.time()
+        demo = self.demo
+        if demo is not None:
+            self.physics.clear_applied()
         self.physics.position_mode()
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
@@ -158,10 +162,16 @@ class ActuatorAgent(Agent):
         data = {"reason": reason, "source": source, "q": self.target.tolist(), "t_sim": self.physics.time,
                 "step": self.steps}
         if t_percept is not None:
-            data["latency_s"] = time.time() - t_percept
+            data["latency_s"] = stopped_wall - t_percept
         if received is not None:
-            # control steps the arm took between the percept's arrival in this process and this stop
+            # control steps the arm took between the percept's arrival in this process and this stop, and the
+            # time it waited in the inbox (the rest of the latency is the transport)
             data["steps_since_percept"] = sum(1 for t in self.step_times if t >= received)
+            data["inbox_s"] = stopped_at - received
+        if demo is not None:  # the teacher lets go; the demonstration is refused, not stored
+            self._demonstration_stopped(f"the arm was stopped: {reason}")
+            self.target = self.physics.qpos
+            self.physics.set_joint_targets(self.target)
         self.publish_event("estop", data)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
 

@@ -31,15 +31,18 @@ __all__ = ["bench_reactive", "MODES"]
 MODES = ("idle", "teaching", "moving")
 
 
-def _summary(lat_s: list[float], in_steps: list[int], hz: float) -> dict[str, Any]:
+def _summary(lat_s: list[float], in_steps: list[int], hz: float, inbox_s: list[float]) -> dict[str, Any]:
     lat_ms = np.asarray(lat_s) * 1e3
+    inbox_ms = np.asarray(inbox_s) * 1e3
     steps = lat_ms / (1e3 / hz)
     return {"rounds": len(lat_s),
             "latency_ms": {"p50": float(np.percentile(lat_ms, 50)), "p99": float(np.percentile(lat_ms, 99)),
                            "max": float(lat_ms.max())},
             "latency_control_steps": {"p50": float(np.percentile(steps, 50)),
                                       "p99": float(np.percentile(steps, 99)), "max": float(steps.max())},
-            "steps_since_percept_max": int(max(in_steps))}
+            "steps_since_percept_max": int(max(in_steps)),
+            # of the latency, the time the percept waited in the actuator's inbox (the rest is the transport)
+            "inbox_ms": {"p50": float(np.percentile(inbox_ms, 50)), "max": float(inbox_ms.max())}}
 
 
 def bench_reactive(*, rounds: int = 50, teaching_rounds: int = 15, moving_rounds: int = 15) -> dict[str, Any]:
@@ -61,17 +64,18 @@ def bench_reactive(*, rounds: int = 50, teaching_rounds: int = 15, moving_rounds
 
         out: dict[str, Any] = {"control_hz": hz, "rounds": rounds}
         # idle
-        lat, in_steps, q_drift = [], [], []
+        lat, in_steps, q_drift, inbox = [], [], [], []
         for _ in range(rounds):
             g.inject(ctl, reset)
             time.sleep(0.05)
             e = over_limit()
             lat.append(float(e["latency_s"]))
             in_steps.append(int(e["steps_since_percept"]))
+            inbox.append(float(e["inbox_s"]))
             q_stop = np.asarray(e["q"])
             time.sleep(0.05)
             q_drift.append(float(np.abs(np.asarray(g.request("actuator.query", "state").data["q"]) - q_stop).max()))
-        idle = _summary(lat, in_steps, hz)
+        idle = _summary(lat, in_steps, hz, inbox)
         out.update(idle)  # the standing arm's figures stay at the top level, as before
         out["held_still_rad_after_50ms"] = float(max(q_drift))
         out["modes"] = {"idle": idle}
@@ -81,7 +85,7 @@ def bench_reactive(*, rounds: int = 50, teaching_rounds: int = 15, moving_rounds
             out["modes"]["teaching"] = {"skipped": "no teacher is installed (no skill ships one)"}
         else:
             item = next(iter(teachers[0]["items"]))
-            lat, in_steps, stopped = [], [], 0
+            lat, in_steps, stopped, inbox = [], [], 0, []
             for i in range(teaching_rounds):
                 g.inject(ctl, reset)
                 time.sleep(0.05)
@@ -94,12 +98,13 @@ def bench_reactive(*, rounds: int = 50, teaching_rounds: int = 15, moving_rounds
                 e = over_limit()
                 lat.append(float(e["latency_s"]))
                 in_steps.append(int(e["steps_since_percept"]))
+                inbox.append(float(e["inbox_s"]))
                 ans = answers.get(timeout=60)
                 stopped += int(ans.reply is not None and not ans.reply.ok)
-            out["modes"]["teaching"] = {**_summary(lat, in_steps, hz), "teacher": teachers[0]["name"], "item": item,
+            out["modes"]["teaching"] = {**_summary(lat, in_steps, hz, inbox), "teacher": teachers[0]["name"], "item": item,
                                         "demonstrations_refused": stopped}
         # moving: the routine loop tracks a joint-space sweep when the percept comes
-        lat, in_steps = [], []
+        lat, in_steps, inbox = [], [], []
         for i in range(moving_rounds):
             g.inject(ctl, reset)
             time.sleep(0.05)
@@ -115,6 +120,7 @@ def bench_reactive(*, rounds: int = 50, teaching_rounds: int = 15, moving_rounds
             e = over_limit()
             lat.append(float(e["latency_s"]))
             in_steps.append(int(e["steps_since_percept"]))
+            inbox.append(float(e["inbox_s"]))
             time.sleep(0.2)
-        out["modes"]["moving"] = _summary(lat, in_steps, hz)
+        out["modes"]["moving"] = _summary(lat, in_steps, hz, inbox)
         return out

@@ -101,6 +101,9 @@ def _reactive_rows(r: dict[str, Any]) -> list[Row]:
             Row(f"{mode}: control steps from the percept's arrival to the stop, max", f"{m['steps_since_percept_max']}",
                 "≤ 1", at_most(m["steps_since_percept_max"], 1)),
         ]
+        if "inbox_ms" in m:
+            rows.append(Row(f"{mode}: of which waiting in the actuator's inbox, p50 / max",
+                            f"{m['inbox_ms']['p50']:.3f} / {m['inbox_ms']['max']:.3f} ms"))
     if "demonstrations_refused" in modes.get("teaching", {}):
         t = modes["teaching"]
         rows.append(Row("teaching: stopped demonstrations refused (not stored)",
