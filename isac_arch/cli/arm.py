@@ -162,7 +162,10 @@ def teach_cmd(
         if seed is not None:
             args["seed"] = seed
         if file is not None:
-            args["record"] = _record_from_file(file, item, sample)
+            try:
+                args["record"] = _record_from_file(file, item, sample)
+            except OSError as exc:
+                raise ValueError(f"cannot read --file {file}: {exc.strerror or exc}") from None
         elif sample is not None:
             args["sample"] = sample
     except (OSError, ValueError) as exc:
