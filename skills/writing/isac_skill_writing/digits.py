@@ -13,7 +13,7 @@ the UNIPEN convention as measured) applies. Records written by this package
 :meth:`Digit.strokes_mm` and :func:`teacher_path` always give y up (upright digits).
 
 ``python -m isac_skill_writing.digits build-subset --data PATH --out PATH`` rebuilds the shipped
-subset ``sim/data/digits-subset.jsonl.gz`` (10 digits of each label, held-out writers only).
+subset ``data/digits-subset.jsonl.gz`` of this package (10 digits of each label, held-out writers only).
 """
 
 from __future__ import annotations
