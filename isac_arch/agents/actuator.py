@@ -323,6 +323,10 @@ class ActuatorAgent(Agent):
         self.bb.error("demonstration_interrupted", f"demonstration {demo.id} not recorded: {why}", request_id=demo.id)
         demo.answer.fail(f"the demonstration was interrupted and is not stored: {why}")
 
+    def shutdown(self) -> None:
+        if self.demo is not None:  # the teacher's query is answered, the demonstration refused
+            self._demonstration_stopped("the actuator agent was stopped")
+
     # -- queries ----------------------------------------------------------------------------------------
     def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         ph = self.physics

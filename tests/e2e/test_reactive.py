@@ -130,3 +130,26 @@ def test_teaching_is_a_mode_of_the_control_loop_queries_are_answered_and_a_hard_
         g.wait_until(lambda: g.request("actuator.query", "state").data["estopped"] is None, 5, "reset")
         time.sleep(1.0)
         assert g.request("ltm.query", "count", {"memory": "episodic"}).data["count"] == 0
+
+
+def test_stop_is_handled_while_a_demonstration_runs_and_the_teacher_gets_an_answer(group_factory):
+    # the agent's `stop` control is heard in the middle of a demonstration (it used to wait for the whole
+    # demonstration): the actuator leaves its loop, refuses the demonstration and answers the teach query
+    import threading
+
+    with group_factory(agents=["actuator"]) as g:
+        started, finished = g.listen("event/teach_started"), g.listen("event/teach_finished")
+        answer: dict = {}
+        t = threading.Thread(target=lambda: answer.update(r=g.request(
+            "actuator.query", "teach", {"item": "3", "id": "t-ctl"}, timeout=120)), daemon=True)
+        t.start()
+        g.wait_for(lambda m: m.payload.request_id == "t-ctl", 30, inbox=started)
+        g.inject(g.key("cmd.control", agent="actuator"), Control(command="stop"))
+        fin = g.wait_for(lambda m: m.payload.request_id == "t-ctl", 10, inbox=finished)
+        assert fin.payload.data["ok"] is False and "stopped" in fin.payload.data["error"]
+        t.join(30)
+        assert answer["r"].ok is False and "not stored" in answer["r"].error
+        # a clean stop: the process ends, and the supervisor does not restart it (policy on-failure)
+        g.wait_until(lambda: not g.agent("actuator")["alive"], 10, "the actuator's process ended")
+        time.sleep(1.0)
+        assert not g.agent("actuator")["alive"] and g.agent("actuator")["restarts"] == 0
