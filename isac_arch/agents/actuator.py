@@ -97,7 +97,6 @@ class ActuatorAgent(Agent):
         self.clamped_reported = 0.0
         self.demo: _Demonstration | None = None
         self._over_before = False  # the last control step's sensors were over a force limit
-        self.teach_windows: list[tuple[float, float]] = []  # sim-time intervals of teaching
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
@@ -191,12 +190,12 @@ class ActuatorAgent(Agent):
         if isinstance(p, Setpoint):
             self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
-            # the wrist force of a demonstration is the teacher's own hand, not a danger (the contact still is)
-            in_teaching = (self.demo is not None and p.t_sim >= self.demo.t_sim0 - 1e-9) or any(
-                a - 1e-9 <= p.t_sim <= b + 1e-9 for a, b in self.teach_windows[-5:])
-            if self.estopped is None:
-                wrist = None if (in_teaching and msg.env.source == "encoder") else np.asarray(p.force)
-                reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=wrist)
+            # the encoder's force percepts are samples of this actuator's own sensors, which the control step
+            # already judges (with the two-step confirmation, and the teacher's hand left out of it): judging
+            # them again here would stop a demonstration on a one-step contact spike the encoder happened to
+            # sample. Every other force percept is judged at once.
+            if self.estopped is None and msg.env.source != "encoder":
+                reason = check_safety(self.limits, contact_force=p.contact_force, wrist_force=np.asarray(p.force))
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
                                received=msg.received or None)
@@ -297,7 +296,6 @@ class ActuatorAgent(Agent):
         demo = self.demo
         assert demo is not None
         self.demo = None
-        self.teach_windows.append((demo.t_sim0, self.physics.time))
         self.physics.position_mode()
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
