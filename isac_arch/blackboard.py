@@ -34,9 +34,7 @@ from .messages import (
     Reply,
     Request,
     decode,
-    encode,
     encode_payload,
-    make,
 )
 
 _BLOCK = zenoh.CongestionControl.BLOCK
@@ -235,9 +233,6 @@ class Blackboard:
                               f"({', '.join(str(p) for p in self._may)})")
 
     # -- publishing ----------------------------------------------------------------------------------
-    def envelope(self, payload: Payload) -> Envelope:
-        return make(payload, source=self.source, robot=self.robot, seq=next(self._seq))
-
     def publish(self, key: str, payload: Payload) -> None:
         """Publish a validated payload on ``key`` (its envelope: this connection's source, the next seq, now)."""
         self.put_raw(key, encode_payload(payload, source=self.source, robot=self.robot, seq=next(self._seq)))
@@ -396,7 +391,8 @@ class Blackboard:
         which would keep one of them.
         """
         req = Request(op=op, args=args or {})
-        replies = self.session.get(keyexpr, payload=encode(self.envelope(req)), timeout=timeout,
+        payload = encode_payload(req, source=self.source, robot=self.robot, seq=next(self._seq))
+        replies = self.session.get(keyexpr, payload=payload, timeout=timeout,
                                    target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE)
         out = []
         for r in replies:

@@ -151,9 +151,7 @@ class ActuatorAgent(Agent):
         # the events. Setpoints are refused until a reset.
         stopped_at, stopped_wall = time.monotonic(), time.time()
         demo = self.demo
-        if demo is not None:
-            self.physics.clear_applied()
-        self.physics.position_mode()
+        self.physics.position_mode()  # also takes the teacher's wrench off
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
         self.physics.set_joint_targets(self.target)
@@ -169,8 +167,6 @@ class ActuatorAgent(Agent):
             data["inbox_s"] = stopped_at - received
         if demo is not None:  # the teacher lets go; the demonstration is refused, not stored
             self._demonstration_stopped(f"the arm was stopped: {reason}")
-            self.target = self.physics.qpos
-            self.physics.set_joint_targets(self.target)
         self.publish_event("estop", data)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
 
@@ -203,9 +199,11 @@ class ActuatorAgent(Agent):
     def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None or self.demo is not None:
             if time.monotonic() - self.clamped_reported > 1.0:
-                why = (f"the arm is stopped ({self.estopped}); send control 'reset'" if self.estopped is not None
-                       else f"a demonstration ({self.demo.id}) is under way" if self.demo else "")
-                self.bb.error("estopped" if self.estopped is not None else "teaching", f"setpoint refused: {why}")
+                if self.estopped is not None:
+                    self.bb.error("estopped", f"setpoint refused: the arm is stopped ({self.estopped}); "
+                                  "send control 'reset'")
+                else:
+                    self.bb.error("teaching", f"setpoint refused: a demonstration ({self.demo.id}) is under way")
                 self.clamped_reported = time.monotonic()
             return
         lim = self.physics.joint_limits

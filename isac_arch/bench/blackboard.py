@@ -124,7 +124,6 @@ def _throughput(ep: str, mode: str, n: int) -> float:
     src = ctx.Process(target=_flood, args=(ep, mode, n, ready, go), daemon=True)
     src.start()
     s = _client(ep)
-    q: "queue.Queue[bytes]" = queue.Queue()
     got = {"n": 0, "t0": None, "t1": None}
 
     def on(smp: zenoh.Sample) -> None:

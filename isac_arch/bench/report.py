@@ -49,7 +49,7 @@ def markdown(rep: dict[str, Any]) -> str:
         lines += [f"| {f} | {v} | {_mark(g, met)} |" for f, v, g, met in b["rows"]]
         for p in b.get("plots", []):
             lines += ["", f"![{Path(p).stem}]({Path(p).name})"]
-        lines += [f"", f"_{b['seconds']:.0f} s_", ""]
+        lines += ["", f"_{b['seconds']:.0f} s_", ""]
     return "\n".join(lines) + "\n"
 
 
