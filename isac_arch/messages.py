@@ -13,6 +13,7 @@ import base64
 import io
 import json
 import math
+import struct
 import time
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -393,9 +394,126 @@ def _typed_envelope(pcls: type[Payload]) -> type[BaseModel]:
     )
 
 
-_WIRE = TypeAdapter(
-    Annotated[Union[tuple(_typed_envelope(p) for p in PAYLOADS.values())], Field(discriminator="kind")]
-)
+_TYPED: dict[str, type[BaseModel]] = {k: _typed_envelope(p) for k, p in PAYLOADS.items()}
+_WIRE = TypeAdapter(Annotated[Union[tuple(_TYPED.values())], Field(discriminator="kind")])
+
+
+# -- the binary form of the sensor streams ---------------------------------------------------------------
+# Joint and force samples are most of the traffic (500 Hz each), and their JSON costs more to write and to
+# validate than zenoh takes to move them. They travel as fixed-layout little-endian frames instead; ``decode``
+# checks every rule their models state (six finite joints, three-vectors, a bool, a known version), so a frame
+# is exactly as strict as the JSON, which ``decode`` still accepts for them (a hand-written percept).
+#   b"\0\1" | kind u8 | v u8 | len u8, source | len u8, robot | seq u64 | t f64 | body
+_BIN_MAGIC = b"\x00\x01"
+_BIN_TAIL = struct.Struct("<Qd")
+_JOINT_BODY = struct.Struct("<B7d")  # has-qd flag, q[6], t_sim; then qd[6] if the flag is set
+_SIX = struct.Struct("<6d")
+_FORCE_BODY = struct.Struct("<B8d")  # contact, force[3], torque[3], contact_force, t_sim
+_BIN_CODES = {"joint_state": 1, "force": 2}
+_BIN_KINDS = {v: k for k, v in _BIN_CODES.items()}
+_BIN_HEADS: dict[tuple[str, str, str], bytes] = {}
+_isfinite = math.isfinite
+_new = object.__new__
+_setattr = object.__setattr__
+_set_fields_set = BaseModel.__dict__["__pydantic_fields_set__"].__set__
+_set_extra = BaseModel.__dict__["__pydantic_extra__"].__set__
+_set_private = BaseModel.__dict__["__pydantic_private__"].__set__
+
+
+def _encode_binary(payload: Payload, kind: str, source: str, robot: str, seq: int, t: float) -> bytes:
+    head = _BIN_HEADS.get((kind, source, robot))
+    if head is None:
+        s, r = source.encode(), robot.encode()
+        if not (0 < len(s) < 256 and 0 < len(r) < 256):
+            raise MessageError(f"source and robot must be 1-255 bytes, got {len(s)} and {len(r)}")
+        head = _BIN_HEADS[kind, source, robot] = (
+            _BIN_MAGIC + bytes((_BIN_CODES[kind], SCHEMA_VERSION, len(s))) + s + bytes((len(r),)) + r)
+    tail = _BIN_TAIL.pack(int(seq), t)
+    if kind == "joint_state":
+        qd = payload.qd  # type: ignore[attr-defined]
+        body = _JOINT_BODY.pack(qd is not None, *payload.q, payload.t_sim)  # type: ignore[attr-defined]
+        return head + tail + (body if qd is None else body + _SIX.pack(*qd))
+    p = payload
+    return head + tail + _FORCE_BODY.pack(p.contact, *p.force, *p.torque, p.contact_force, p.t_sim)  # type: ignore
+
+
+_JOINT_FRAME = struct.Struct("<QdB7d")  # the frame after its head: seq, t, then the joint body
+_JOINT_QD_FRAME = struct.Struct("<QdB7d6d")
+_FORCE_FRAME = struct.Struct("<QdB8d")
+_HEADS_SEEN: dict[bytes, tuple[str, str, str]] = {}  # a frame head -> kind, source, robot (a few per group)
+
+
+def _decode_binary(raw: bytes) -> tuple[Any, Any]:
+    n = len(raw)
+    try:
+        i = 5 + raw[4]
+        j = i + 1 + raw[i]
+    except IndexError:
+        raise MessageError("binary frame too short for its header", raw) from None
+    head = raw[:j]
+    known = _HEADS_SEEN.get(head)
+    if known is None:
+        known = _frame_head(head, raw, i, j)
+    kind, source, robot = known
+    if kind == "joint_state":
+        if n == j + _JOINT_FRAME.size:
+            seq, t, flag, *v = _JOINT_FRAME.unpack_from(raw, j)
+            qd = None
+        elif n == j + _JOINT_QD_FRAME.size:
+            seq, t, flag, *v = _JOINT_QD_FRAME.unpack_from(raw, j)
+            qd = v[7:]
+            flag -= 1
+        else:
+            flag = 1
+        if flag != 0:
+            raise MessageError("invalid joint_state message: frame size or flag does not match its layout", raw)
+        fields = {"q": v[:6], "t_sim": v[6], "qd": qd}
+    else:
+        if n != j + _FORCE_FRAME.size:
+            raise MessageError("invalid force message: frame size does not match its layout", raw)
+        seq, t, contact, *v = _FORCE_FRAME.unpack_from(raw, j)
+        if contact > 1:
+            raise MessageError("invalid force message: contact is neither 0 nor 1", raw)
+        fields = {"force": v[:3], "torque": v[3:6], "contact": contact == 1, "contact_force": v[6], "t_sim": v[7]}
+    if not _isfinite(t) or not all(map(_isfinite, v)):
+        raise MessageError(f"invalid {kind} message: a value is NaN or infinite", raw)
+    # the models' instances from the values just checked, as model_construct makes them minus the defaults and
+    # field-set bookkeeping it repeats per call (3.3 us against 0.6 us a model, on the sensor hot path)
+    payload = _new(PAYLOADS[kind])
+    _setattr(payload, "__dict__", fields)
+    _set_fields_set(payload, set(fields))
+    _set_extra(payload, None)
+    _set_private(payload, None)
+    env = _new(_TYPED[kind])
+    _setattr(env, "__dict__", {"kind": kind, "v": SCHEMA_VERSION, "source": source, "robot": robot, "t": t,
+                               "seq": seq, "payload": payload})
+    _set_fields_set(env, set(_ENV_FIELDS))
+    _set_extra(env, None)
+    _set_private(env, None)
+    return env, payload
+
+
+_ENV_FIELDS = frozenset(("kind", "v", "source", "robot", "t", "seq", "payload"))
+
+
+def _frame_head(head: bytes, raw: bytes, i: int, j: int) -> tuple[str, str, str]:
+    if len(head) < j:
+        raise MessageError("binary frame too short for its header", raw)
+    kind = _BIN_KINDS.get(head[2])
+    if kind is None:
+        raise MessageError(f"unknown binary message kind code {head[2]}: expected one of {sorted(_BIN_KINDS)}", raw)
+    if head[3] != SCHEMA_VERSION:
+        raise MessageError(f"invalid {kind} message: v: schema version {head[3]} is not supported: "
+                           f"expected v={SCHEMA_VERSION}", raw)
+    try:
+        source, robot = head[5:i].decode(), head[i + 1:j].decode()
+    except UnicodeDecodeError as exc:
+        raise MessageError(f"invalid {kind} message: source or robot is not UTF-8 ({exc.reason})", raw) from exc
+    if not source or not robot:
+        raise MessageError(f"invalid {kind} message: empty source or robot", raw)
+    if len(_HEADS_SEEN) < 1024:  # bounded: a sender forging many sources costs a parse, not memory
+        _HEADS_SEEN[head] = (kind, source, robot)
+    return kind, source, robot
 
 
 def json_safe(x: Any) -> Any:
@@ -431,11 +549,13 @@ def encode_payload(payload: Payload, *, source: str, robot: str, seq: int, t: fl
     directly rather than re-validated: this is the hot path of every publish (the constant part of the
     header is made once per kind, source and robot)."""
     kind = type(payload).kind
+    t = time.time() if t is None else t
+    if kind in _BIN_CODES:
+        return _encode_binary(payload, kind, source, robot, seq, t)
     head = _HEADS.get((kind, source, robot))
     if head is None:
         head = _HEADS[kind, source, robot] = (f'{{"kind":"{kind}","v":{SCHEMA_VERSION},"source":{json.dumps(source)},'
                                               f'"robot":{json.dumps(robot)},').encode()
-    t = time.time() if t is None else t
     return b"%s\"t\":%r,\"seq\":%d,\"payload\":%s}" % (head, t, int(seq),
                                                           payload.__pydantic_serializer__.to_json(payload))
 
@@ -445,8 +565,10 @@ def decode(raw: bytes | str) -> tuple[Envelope, Payload]:
 
     The envelope returned is the validated model of its kind (fields ``kind``, ``v``, ``source``, ``robot``,
     ``t``, ``seq``, ``payload``, as :class:`Envelope`): validation is one pass of pydantic-core, and nothing
-    is copied after it.
+    is copied after it. Sensor samples may come as binary frames (see ``_encode_binary``), checked as strictly.
     """
+    if isinstance(raw, bytes) and raw[:2] == _BIN_MAGIC:
+        return _decode_binary(raw)
     try:
         typed = _WIRE.validate_json(raw)
     except ValidationError as exc:

@@ -4,7 +4,8 @@ Round trip: this process publishes a joint-state-sized message on ``ping``; an e
 receives it and publishes it back on ``pong``. In "layer" mode both sides go through the whole layer
 (envelope + pydantic validation on encode, decode + validation on receipt, the callback-to-queue hand-over
 the agents use); in "raw" mode both sides move the same number of bytes with bare zenoh-python and a queue.
-Throughput: a publisher process sends as fast as it can; this process counts what arrives and decodes it.
+Throughput: a publisher process sends as fast as it can; this process counts what arrives and decodes it
+(three runs of each mode, alternating; the median of each).
 """
 
 from __future__ import annotations
@@ -54,12 +55,12 @@ def _echo(ep: str, ready: Any, stop: Any) -> None:
         except queue.Empty:
             continue
         # one echo serves both modes, so raw and layer round trips share processes, router and moment
-        if raw[:1] == b"{":
+        if raw[:1] == b"R":
+            pub_raw.put(raw[1:])
+        else:
             env, p = decode(raw)
             seq += 1
             pub_layer.put(encode_payload(p, source="echo", robot="bench", seq=seq))  # as Blackboard.publish
-        else:
-            pub_raw.put(raw[1:])
     sub.undeclare()
     pub_raw.undeclare()
     pub_layer.undeclare()
@@ -72,9 +73,12 @@ def _flood(ep: str, mode: str, n: int, ready: Any, go: Any) -> None:
     ready.set()
     go.wait(10)
     raw_sample = encode_payload(_joint_state(0), source="flood", robot="bench", seq=0)
+    # the joint values an agent has in hand (from its physics); the layer's work is what follows
+    angles = [[0.1 * k + 1e-6 * i for k in range(6)] for i in range(1000)]
     for i in range(n):
         if mode == "layer":  # a validated payload made and encoded per message, as an agent's publish does
-            pub.put(encode_payload(_joint_state(i), source="flood", robot="bench", seq=i))
+            pub.put(encode_payload(JointState(q=angles[i % 1000], t_sim=i * 0.002), source="flood", robot="bench",
+                                   seq=i))
         else:
             pub.put(raw_sample)
     time.sleep(0.5)
@@ -162,14 +166,20 @@ def bench_blackboard(*, n: int = 3000, warmup: int = 300, flood: int = 50_000) -
         out: dict[str, Any] = {"message_bytes": len(encode_payload(_joint_state(1), source="bench",
                                                                    robot="bench", seq=1))}
         rts = _round_trips(ep, n, warmup)
+        # throughput runs alternate raw and layer, three of each, and report each mode's median: one run is
+        # under a second, so the machine's moment would otherwise decide the ratio
+        tps: dict[str, list[float]] = {"raw": [], "layer": []}
+        for _ in range(3):
+            for mode in ("raw", "layer"):
+                tps[mode].append(_throughput(ep, mode, flood))
         for mode in ("raw", "layer"):
             rt = rts[mode] * 1e3
-            tp = _throughput(ep, mode, flood)
             out[mode] = {
                 "rtt_p50_ms": float(np.percentile(rt, 50)),
                 "rtt_p99_ms": float(np.percentile(rt, 99)),
                 "rtt_mean_ms": float(rt.mean()),
-                "throughput_msg_s": float(tp),
+                "throughput_msg_s": float(np.median(tps[mode])),
+                "throughput_runs_msg_s": [round(x) for x in tps[mode]],
                 "n_round_trips": int(len(rt)),
             }
         out["p50_overhead_ratio"] = out["layer"]["rtt_p50_ms"] / out["raw"]["rtt_p50_ms"]

@@ -3,14 +3,21 @@ import math
 import numpy as np
 import pytest
 
+import struct
+
 from isac_arch.messages import (
-    SCHEMA_VERSION, ErrorEvent, JointState, MessageError, NdArray, Reply, Request, Setpoint, TextCommand,
-    decode, encode, make,
+    SCHEMA_VERSION, ErrorEvent, ForceState, JointState, MessageError, NdArray, Reply, Request, Setpoint,
+    TextCommand, decode, encode, make,
 )
 
 
 def _wire(p, **kw):
     return encode(make(p, source="t", robot="r", seq=3, **kw))
+
+
+def _json_wire(p, **kw):
+    # the JSON form every kind accepts (a hand-written percept), whatever form its publisher uses
+    return make(p, source="t", robot="r", seq=3, **kw).model_dump_json().encode()
 
 
 def test_round_trip_keeps_header_and_payload():
@@ -29,7 +36,7 @@ def test_round_trip_keeps_header_and_payload():
     (lambda b: b.replace(b'"t_sim"', b'"t_simm"'), "t_sim"),
 ])
 def test_invalid_messages_say_why(mutate, reason):
-    raw = _wire(JointState(q=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], t_sim=0.0))
+    raw = _json_wire(JointState(q=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], t_sim=0.0))
     with pytest.raises(MessageError) as ei:
         decode(mutate(raw))
     assert reason in str(ei.value)
@@ -64,3 +71,43 @@ def test_every_kind_round_trips():
     for p in (TextCommand(text="write six"), ErrorEvent(code="x", message="y"), Reply(ok=True, data={"a": [1]})):
         env, q = decode(_wire(p))
         assert q == p and env.kind == type(p).kind
+
+
+def test_sensor_samples_travel_as_binary_frames_equal_to_their_json():
+    samples = [JointState(q=[0.1, -0.2, 0.3, 0.4, 0.5, -0.6], t_sim=1.25),
+               JointState(q=[0.0] * 6, t_sim=0.0, qd=[1.0, 2, 3, 4, 5, 6]),
+               ForceState(force=[1.0, -2.0, 3.5], torque=[0.0, 0.0, 0.1], contact=True, contact_force=2.5, t_sim=3.0),
+               ForceState(force=[0.0] * 3, torque=[0.0] * 3, contact=False, t_sim=0.5)]
+    for p in samples:
+        raw = _wire(p, t=42.0)
+        assert raw[:1] == b"\x00" and len(raw) < len(_json_wire(p, t=42.0))
+        env, q = decode(raw)
+        env_j, q_j = decode(_json_wire(p, t=42.0))
+        assert q == p == q_j and env == env_j
+        assert env.model_dump() == env_j.model_dump() and env.model_dump_json() == env_j.model_dump_json()
+
+
+@pytest.mark.parametrize("mutate, reason", [
+    (lambda b: b[:-8] + struct.pack("<d", math.nan), "NaN or infinite"),
+    (lambda b: b[:-8] + struct.pack("<d", math.inf), "NaN or infinite"),
+    (lambda b: b[:-1], "frame size"),
+    (lambda b: b + b"\x00", "frame size"),
+    (lambda b: b[:4], "too short"),
+    (lambda b: b[:2] + b"\x09" + b[3:], "unknown binary message kind code 9"),
+    (lambda b: b[:3] + b"\x07" + b[4:], "schema version 7 is not supported"),
+    (lambda b: b[:4] + b"\x00" + b[6:], "empty source"),
+    (lambda b: b[:5] + b"\xff" + b[6:], "not UTF-8"),
+    (lambda b: b[:24] + b"\x02" + b[25:], "flag"),
+])
+def test_invalid_binary_frames_say_why(mutate, reason):
+    raw = _wire(JointState(q=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], t_sim=0.0))
+    assert raw[24] == 0  # the has-qd flag: after magic, kind, v, "t", "r", seq and t
+    with pytest.raises(MessageError) as ei:
+        decode(mutate(raw))
+    assert reason in str(ei.value)
+
+
+def test_a_force_frame_with_a_contact_flag_of_two_is_refused():
+    raw = _wire(ForceState(force=[0.0] * 3, torque=[0.0] * 3, contact=True, t_sim=0.0))
+    with pytest.raises(MessageError, match="contact"):
+        decode(raw[:24] + b"\x02" + raw[25:])
