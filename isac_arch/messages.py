@@ -21,7 +21,8 @@ import numpy as np
 from typing import Union
 
 from pydantic import (
-    BaseModel, ConfigDict, Field, SerializeAsAny, TypeAdapter, ValidationError, create_model, model_validator)
+    BaseModel, ConfigDict, Field, SerializeAsAny, Strict, TypeAdapter, ValidationError, create_model,
+    model_validator)
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -43,6 +44,8 @@ __all__ = [
     "EVENTS",
     "OpArgs",
     "payload_kind",
+    "payload_from",
+    "MAX_ARRAY_BYTES",
     "encode",
     "decode",
     "encode_payload",
@@ -55,7 +58,23 @@ SCHEMA_VERSION = 1
 #: The arm's joints: the paper's theta_s rows are six angles and time.
 N_JOINTS = 6
 
-FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+#: The stated bounds of a message's parts: what a sender may not exceed (a hostile or broken one is refused at
+#: decode, before anything allocates for it). An array is at most MAX_ARRAY_BYTES of .npy data.
+MAX_ARRAY_BYTES = 64 * 1024 * 1024
+MAX_ARRAYS = 256
+MAX_ID = 200
+MAX_NAME = 100
+MAX_TEXT = 2000
+MAX_MESSAGE = 100_000
+MAX_ITEMS = 10_000
+
+# Strict: a number is a number (an int is fine for a float), never a bool or a string that looks like one, so
+# ``q: [true, ...]`` or ``"0.1"`` is refused instead of becoming 1.0 or 0.1; JSON and Python input alike.
+FiniteFloat = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+StrictBool = Annotated[bool, Strict()]
+Id = Annotated[str, Strict(), Field(max_length=MAX_ID)]
+Name = Annotated[str, Strict(), Field(min_length=1, max_length=MAX_NAME)]
+Args = Annotated[dict[str, Any], Field(max_length=MAX_ITEMS)]
 
 
 class MessageError(ValueError):
@@ -71,13 +90,15 @@ class NdArray(BaseModel):
     """A numpy array carried losslessly as base64 ``.npy`` bytes."""
 
     model_config = ConfigDict(frozen=True)
-    npy_b64: str
+    npy_b64: Annotated[str, Strict(), Field(max_length=4 * -(-MAX_ARRAY_BYTES // 3))]
 
     @classmethod
     def from_numpy(cls, a: np.ndarray) -> "NdArray":
         a = np.asarray(a)
         if a.dtype.hasobject:
             raise MessageError(f"array of dtype {a.dtype} cannot travel: expected a numeric or bool dtype")
+        if a.nbytes > MAX_ARRAY_BYTES - 1024:  # the .npy header is at most a few hundred bytes
+            raise MessageError(f"array of {a.nbytes} bytes cannot travel: at most {MAX_ARRAY_BYTES} bytes")
         buf = io.BytesIO()
         np.save(buf, a, allow_pickle=False)
         return cls(npy_b64=base64.b64encode(buf.getvalue()).decode("ascii"))
@@ -115,7 +136,7 @@ class ForceState(Payload):
     kind: ClassVar[str] = "force"
     force: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
     torque: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
-    contact: bool
+    contact: StrictBool
     contact_force: FiniteFloat = 0.0
     t_sim: FiniteFloat
 
@@ -124,9 +145,9 @@ class TextCommand(Payload):
     """A typed or spoken command, as the text perceptual agent hears it."""
 
     kind: ClassVar[str] = "text_command"
-    text: Annotated[str, Field(min_length=1, max_length=2000)]
+    text: Annotated[str, Strict(), Field(min_length=1, max_length=MAX_TEXT)]
     direction: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] | None = None
-    request_id: str | None = None
+    request_id: Id | None = None
 
 
 class Event(Payload):
@@ -138,9 +159,9 @@ class Event(Payload):
     """
 
     kind: ClassVar[str] = "event"
-    name: Annotated[str, Field(min_length=1, max_length=100)]
-    data: dict[str, Any] = Field(default_factory=dict)
-    request_id: str | None = None
+    name: Name
+    data: Args = Field(default_factory=dict)
+    request_id: Id | None = None
 
     @model_validator(mode="after")
     def _typed_data(self) -> "Event":
@@ -158,11 +179,11 @@ class ErrorEvent(Payload):
     """An error an agent met and survived: what, where it came from, and what to do."""
 
     kind: ClassVar[str] = "error"
-    code: str
-    message: str
-    key: str | None = None
-    raw: str | None = None
-    request_id: str | None = None
+    code: Name
+    message: Annotated[str, Strict(), Field(max_length=MAX_MESSAGE)]
+    key: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] | None = None
+    raw: Annotated[str, Strict(), Field(max_length=MAX_MESSAGE)] | None = None
+    request_id: Id | None = None
 
 
 class Setpoint(Payload):
@@ -174,35 +195,35 @@ class Setpoint(Payload):
     qd: SixJoints | None = None
     tau: SixJoints | None = None
     t_plan: FiniteFloat | None = None
-    request_id: str | None = None
+    request_id: Id | None = None
 
 
 class Control(Payload):
     """A command to an agent that is not a setpoint: reset after an emergency stop, home, stop."""
 
     kind: ClassVar[str] = "control"
-    command: Annotated[str, Field(min_length=1, max_length=100)]
-    args: dict[str, Any] = Field(default_factory=dict)
-    request_id: str | None = None
+    command: Name
+    args: Args = Field(default_factory=dict)
+    request_id: Id | None = None
 
 
 class Request(Payload):
     """The body of a query to a queryable (LTM, STM, WMS, group, skills): an operation and its arguments."""
 
     kind: ClassVar[str] = "request"
-    op: Annotated[str, Field(min_length=1, max_length=100)]
-    args: dict[str, Any] = Field(default_factory=dict)
-    arrays: dict[str, NdArray] = Field(default_factory=dict)
+    op: Name
+    args: Args = Field(default_factory=dict)
+    arrays: Annotated[dict[str, NdArray], Field(max_length=MAX_ARRAYS)] = Field(default_factory=dict)
 
 
 class Reply(Payload):
     """A queryable's answer: ``ok`` with data (and arrays), or not ok with an error message."""
 
     kind: ClassVar[str] = "reply"
-    ok: bool
+    ok: StrictBool
     data: Any = None
-    arrays: dict[str, NdArray] = Field(default_factory=dict)
-    error: str | None = None
+    arrays: Annotated[dict[str, NdArray], Field(max_length=MAX_ARRAYS)] = Field(default_factory=dict)
+    error: Annotated[str, Strict(), Field(max_length=MAX_MESSAGE)] | None = None
 
 
 # -- the data of the core's events (validated by Event) -----------------------------------------------------
@@ -211,7 +232,7 @@ class _Data(BaseModel):
     model_config = ConfigDict(extra="allow", strict=True)
 
 
-Number = Annotated[float, Field(allow_inf_nan=False)]
+Number = FiniteFloat
 
 
 class EstopData(_Data):
@@ -372,10 +393,10 @@ class Envelope(BaseModel):
     model_config = ConfigDict(extra="forbid")
     kind: str
     v: int = SCHEMA_VERSION
-    source: Annotated[str, Field(min_length=1)]
-    robot: Annotated[str, Field(min_length=1)]
+    source: Annotated[str, Strict(), Field(min_length=1, max_length=255)]
+    robot: Annotated[str, Strict(), Field(min_length=1, max_length=255)]
     t: FiniteFloat
-    seq: Annotated[int, Field(ge=0)]
+    seq: Annotated[int, Strict(), Field(ge=0)]
     payload: SerializeAsAny[Payload]
 
 
@@ -386,10 +407,10 @@ def _typed_envelope(pcls: type[Payload]) -> type[BaseModel]:
         __config__=ConfigDict(extra="forbid"),
         kind=(Literal[pcls.kind], ...),  # type: ignore[valid-type]
         v=(Literal[SCHEMA_VERSION], ...),  # type: ignore[valid-type]
-        source=(Annotated[str, Field(min_length=1)], ...),
-        robot=(Annotated[str, Field(min_length=1)], ...),
+        source=(Annotated[str, Strict(), Field(min_length=1, max_length=255)], ...),
+        robot=(Annotated[str, Strict(), Field(min_length=1, max_length=255)], ...),
         t=(FiniteFloat, ...),
-        seq=(Annotated[int, Field(ge=0)], ...),
+        seq=(Annotated[int, Strict(), Field(ge=0)], ...),
         payload=(pcls, ...),
     )
 
@@ -576,6 +597,23 @@ def decode(raw: bytes | str) -> tuple[Envelope, Payload]:
     return typed, typed.payload
 
 
+def payload_from(kind: str, obj: Any) -> Payload:
+    """The payload of ``kind`` from Python data (a dict), as strictly as ``decode`` takes JSON: a bool or a
+    numeric string is not a number; raises :class:`MessageError` with one line saying what was wrong."""
+    pcls = PAYLOADS.get(kind)
+    if pcls is None:
+        raise MessageError(f"unknown message kind {kind!r}: expected one of {sorted(PAYLOADS)}")
+    try:
+        return pcls.model_validate(obj)
+    except ValidationError as exc:
+        parts = []
+        for e in exc.errors()[:5]:
+            loc = ".".join(str(x) for x in e["loc"]) or "<payload>"
+            got = f" (got {e.get('input')!r:.40})" if e.get("type", "").endswith(("_type", "_parsing")) else ""
+            parts.append(f"{loc}: missing" if e.get("type") == "missing" else f"{loc}: {e['msg']}{got}")
+        raise MessageError(f"invalid {kind} payload: " + "; ".join(parts), None) from None
+
+
 def _explain(exc: ValidationError, raw: bytes | str) -> str:
     errs = exc.errors()
     first = errs[0] if errs else {}
@@ -600,5 +638,7 @@ def _explain(exc: ValidationError, raw: bytes | str) -> str:
         if loc == "v":
             parts.append(f"schema version {e.get('input')!r} is not supported: expected v={SCHEMA_VERSION}")
         else:
-            parts.append(f"{loc}: {e['msg']}")
+            # a wrong type says what came: "q.0: Input should be a valid number (got True)"
+            got = f" (got {e.get('input')!r:.40})" if e.get("type", "").endswith(("_type", "_parsing")) else ""
+            parts.append(f"{loc}: {e['msg']}{got}")
     return f"invalid {kind} message: " + "; ".join(parts)

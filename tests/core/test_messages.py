@@ -111,3 +111,53 @@ def test_a_force_frame_with_a_contact_flag_of_two_is_refused():
     raw = _wire(ForceState(force=[0.0] * 3, torque=[0.0] * 3, contact=True, t_sim=0.0))
     with pytest.raises(MessageError, match="contact"):
         decode(raw[:24] + b"\x02" + raw[25:])
+
+
+# -- strict input: a number is a number, sizes are bounded ------------------------------------------------------
+def _joint_json(q, t_sim=0.0):
+    import json
+    return json.dumps({"kind": "joint_state", "v": SCHEMA_VERSION, "source": "t", "robot": "r", "t": 1.0, "seq": 0,
+                       "payload": {"q": q, "t_sim": t_sim}})
+
+
+@pytest.mark.parametrize("q, t_sim, what", [
+    ([True, 0, 0, 0, 0, 0], 0.0, "q.0: Input should be a valid number (got True)"),
+    (["0.1", 0, 0, 0, 0, 0], 0.0, "q.0: Input should be a valid number (got '0.1')"),
+    ([0, 0, 0, 0, 0, 0], "0.1", "t_sim: Input should be a valid number (got '0.1')"),
+    ([0, 0, 0, 0, 0, 0], False, "t_sim: Input should be a valid number (got False)"),
+])
+def test_bools_and_numeric_strings_are_not_numbers(q, t_sim, what):
+    from isac_arch.messages import payload_from
+    with pytest.raises(MessageError) as ei:  # JSON
+        decode(_joint_json(q, t_sim))
+    assert what in ei.value.reason and "\n" not in ei.value.reason
+    with pytest.raises(MessageError) as ei:  # Python data
+        payload_from("joint_state", {"q": q, "t_sim": t_sim})
+    assert what in ei.value.reason and "\n" not in ei.value.reason
+
+
+def test_ints_stay_fine_for_floats_and_flags_must_be_bools():
+    from isac_arch.messages import payload_from
+    _, p = decode(_joint_json([0, 1, 2, 3, 4, 5], 2))
+    assert p.q == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0] and p.t_sim == 2.0
+    assert payload_from("setpoint", {"q": [0, 0, 0, 0, 0, 1]}).q[5] == 1.0
+    with pytest.raises(MessageError, match="contact"):
+        payload_from("force", {"force": [0, 0, 0], "torque": [0, 0, 0], "contact": 1, "t_sim": 0})
+    with pytest.raises(MessageError, match="ok"):
+        payload_from("reply", {"ok": "yes"})
+    with pytest.raises(MessageError, match="seq"):
+        decode(_joint_json([0] * 6).replace('"seq": 0', '"seq": "0"'))
+
+
+def test_strings_lists_and_arrays_are_bounded():
+    from isac_arch.messages import MAX_ARRAY_BYTES, payload_from
+    with pytest.raises(MessageError, match="request_id"):
+        payload_from("text_command", {"text": "write six", "request_id": "x" * 10_000})
+    with pytest.raises(MessageError, match="code"):
+        payload_from("error", {"code": "c" * 1000, "message": "m"})
+    with pytest.raises(MessageError, match="arrays"):
+        payload_from("request", {"op": "put", "arrays": {f"a{i}": {"npy_b64": ""} for i in range(1000)}})
+    with pytest.raises(MessageError, match=f"at most {MAX_ARRAY_BYTES} bytes"):
+        NdArray.from_numpy(np.zeros(MAX_ARRAY_BYTES // 8 + 1))
+    with pytest.raises(MessageError, match="npy_b64"):
+        payload_from("request", {"op": "put", "arrays": {"a": {"npy_b64": "A" * (MAX_ARRAY_BYTES * 4 // 3 + 8)}}})
