@@ -166,6 +166,13 @@ def load_config(path: str | Path | None = None, *, environ: dict[str, str] | Non
     data = apply_env(data, environ)
     data["source"] = str(p)
     try:
-        return Config.model_validate(data)
+        cfg = Config.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_errors(exc, str(p))) from None
+    from .params import check_agents  # here: params.py imports this module
+
+    try:
+        check_agents(cfg)  # the core agents' params (a skill's agent is checked by the group, which loads it)
+    except ConfigError as exc:
+        raise ConfigError(f"{p}: {exc}") from None
+    return cfg

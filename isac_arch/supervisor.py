@@ -28,6 +28,7 @@ from .agent import declared_keys, load_agent_class, run_agent
 from .blackboard import Blackboard, QueryIn, open_session
 from .config import AgentConfig, Config
 from .messages import Reply
+from .params import check_params
 
 __all__ = ["AgentProcess", "Group", "pidfile_path"]
 
@@ -81,6 +82,7 @@ class Group:
         self.agents: dict[str, AgentProcess] = {}
         for name, acfg in cfg.enabled_agents(host).items():
             cls = load_agent_class(acfg.module)
+            check_params(name, acfg, cls)  # before any process: a bad parameter is refused, not crash-looped
             self.agents[name] = AgentProcess(name, acfg, role=cls.role, keys=declared_keys(cls))
         self._stop = threading.Event()
         self._session: zenoh.Session | None = None

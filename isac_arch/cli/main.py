@@ -88,7 +88,14 @@ def up(
     """Start the group: a Zenoh router inside it, and every configured agent as a supervised process."""
     cfg = get_config(config)
     timeout = cfg.supervisor.start_timeout_s if timeout is None else timeout
+    from ..config import ConfigError
+    from ..params import check_agents
     from ..supervisor import Group, pidfile_path
+
+    try:  # here too, not only in the group: a detached group's refusal would be in its log, not on screen
+        check_agents(cfg, host=host, load=True)
+    except (ConfigError, ImportError, TypeError) as exc:
+        fail(f"{cfg.source}: {exc}", 2)
 
     pidfile = pidfile_path(cfg)
     if pidfile.exists():

@@ -1,0 +1,195 @@
+"""The parameters each agent reads (``[agents.<name>.params]``), declared as pydantic models.
+
+An agent reads its parameters from ``self.params`` when it starts, in its own process: a typo there, or a
+safety limit no arm could mean, would only show as a crash loop of that process. So the group checks every
+agent's parameters against its model before it spawns anything, and ``load_config`` does it already for the
+core agents (their models live here, so the check needs no agent class imported, nor MuJoCo).
+
+An agent of a skill declares its own model the same way, as a class attribute::
+
+    class MyParams(AgentParams):
+        gain: float = Field(1.0, gt=0)
+
+    class MyAgent(Agent):
+        params_model = MyParams
+
+An agent that declares no model (and is not a core agent) has its parameters unchecked, as before.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .config import AgentConfig, Config, ConfigError
+
+__all__ = ["AgentParams", "SafetyParams", "CORE_PARAMS", "params_model", "check_params", "check_agents"]
+
+
+class AgentParams(BaseModel):
+    """Base of an agent's parameter model: no unknown parameter, no coercion (``"0.1"`` is not a number)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+def _real(default: float, *, gt: float | None = None, ge: float | None = None, le: float | None = None) -> Any:
+    return Field(default, gt=gt, ge=ge, le=le, allow_inf_nan=False)
+
+
+Hz = Annotated[float, Field(gt=0, le=100_000, allow_inf_nan=False)]
+Seconds = Annotated[float, Field(gt=0, le=86_400, allow_inf_nan=False)]
+
+
+class SafetyParams(AgentParams):
+    """The reactive loop's limits, within what the arm can physically mean.
+
+    The arm's joint torques are at most 60 N m on a ~0.5 m lever, so it cannot press much beyond 100 N:
+    a contact limit above 200 N, or a wrist limit above 1,000 N, would never trigger and is a mistake; a
+    margin of more than 0.5 rad would stop the arm across most of its range."""
+
+    force_limit_n: float = _real(15.0, gt=0, le=200.0)
+    wrench_limit_n: float = _real(60.0, gt=0, le=1000.0)
+    joint_margin_rad: float = _real(0.02, ge=0, le=0.5)
+
+
+class ActuatorParams(AgentParams):
+    pacing: Literal["realtime", "fast"] = "realtime"
+    idle_hz: Hz = 50.0
+    teach_slice_s: Seconds = 0.02
+    safety: SafetyParams = Field(default_factory=SafetyParams)
+    observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
+    teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config
+    tau_limit_nm: Annotated[list[Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]],
+                            Field(min_length=6, max_length=6)] = Field(default_factory=lambda: [60, 60, 40, 40, 10, 10])
+
+
+class TrackerParams(AgentParams):
+    damping: float = _real(1e-3, ge=0, le=1.0)
+    nullspace_gain: float = _real(0.5, ge=0, le=100.0)
+    feedforward: bool = True
+    joint_damping: Annotated[list[Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]],
+                             Field(min_length=6, max_length=6)] = Field(
+        default_factory=lambda: [0.5, 0.5, 0.5, 0.3, 0.1, 0.1])
+    ik_iterations: int = Field(3, ge=1, le=100)
+
+
+class RoutineParams(AgentParams):
+    control_hz: Hz = 500.0
+    settle_s: Seconds = 0.1
+    max_clock_step_s: Seconds = 1.0  # a larger leap of the sensed clock during an execution drops the plan
+    tracker: TrackerParams = Field(default_factory=TrackerParams)
+
+
+class EncoderParams(AgentParams):
+    sample_hz: Hz = 100.0
+    control_hz: Hz = 500.0
+    buffer_s: Seconds = 120.0
+    settle_s: Seconds = 2.0
+
+
+class ExecutiveParams(AgentParams):
+    ltm_timeout_s: Seconds = 20.0
+    execution_slack_s: Seconds = 30.0
+
+
+class RehearsalParams(AgentParams):
+    control_hz: Hz = 500.0
+    safety: SafetyParams = Field(default_factory=SafetyParams)
+    observers: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+
+class LtmParams(AgentParams):
+    synchronous: Literal["FULL", "NORMAL"] = "FULL"
+    timeout_s: Seconds = 10.0
+
+
+Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
+Salience = Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
+
+
+class StmParams(AgentParams):
+    # the sphere's own (SensoryEgoSphere checks their finer rules), then the agent's
+    frequency: int = Field(2, ge=0, le=8)
+    half_life_s: Seconds = 30.0
+    forget_below: float = _real(0.05, ge=0, le=1.0)
+    capacity: int = Field(1024, ge=1, le=1_000_000)
+    per_node: int = Field(32, ge=1, le=1_000_000)
+    default_direction: Vec3 = Field(default_factory=lambda: [1.0, 0.0, 0.0])
+    proprio_rate_hz: Hz = 2.0
+    proprio_salience: Salience = 0.2
+    contact_salience: Salience = 0.6
+    command_salience: Salience = 1.0
+    body_direction: Vec3 = Field(default_factory=lambda: [0.0, 0.0, -1.0])
+
+
+class WmsParams(AgentParams):
+    capacity: int = Field(7, ge=1, le=10_000)
+
+
+class NoParams(AgentParams):
+    pass
+
+
+#: The core agents' models, by the ``module`` of their config (no import of the agent needed).
+CORE_PARAMS: dict[str, type[AgentParams]] = {
+    "isac_arch.agents.actuator:ActuatorAgent": ActuatorParams,
+    "isac_arch.loops.routine:RoutineLoopAgent": RoutineParams,
+    "isac_arch.agents.perception:EncoderAgent": EncoderParams,
+    "isac_arch.agents.executive:CentralExecutiveAgent": ExecutiveParams,
+    "isac_arch.agents.rehearsal:InternalRehearsalAgent": RehearsalParams,
+    "isac_arch.agents.ltm:LongTermMemoryAgent": LtmParams,
+    "isac_arch.agents.stm:ShortTermMemoryAgent": StmParams,
+    "isac_arch.agents.wms:WorkingMemoryAgent": WmsParams,
+    "isac_arch.agents.goal:GoalAgent": NoParams,
+}
+
+
+def params_model(module: str, cls: type | None = None) -> type[BaseModel] | None:
+    """The model an agent's parameters are checked against: the class's own ``params_model`` if it
+    declares one, else the core agent's of that module, else None (unchecked)."""
+    declared = getattr(cls, "params_model", None) if cls is not None else None
+    return declared if declared is not None else CORE_PARAMS.get(module)
+
+
+def _fields(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    # the known parameters at the place of an unknown one, to name them in the error
+    for part in loc[:-1]:
+        field = model.model_fields.get(str(part))
+        ann = getattr(field, "annotation", None) if field is not None else None
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return []
+        model = ann
+    return sorted(model.model_fields)
+
+
+def check_params(name: str, acfg: AgentConfig, cls: type | None = None) -> None:
+    """Refuse ``acfg.params`` with a one-line :class:`ConfigError` unless its model takes them."""
+    model = params_model(acfg.module, cls)
+    if model is None:
+        return
+    try:
+        model.model_validate(acfg.params)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        loc = tuple(e["loc"])
+        where = ".".join(["agents", name, "params", *map(str, loc)])
+        if e["type"] == "extra_forbidden":
+            known = _fields(model, loc)
+            owner = name if len(loc) == 1 else str(loc[-2])
+            raise ConfigError(f"{where}: unknown parameter {loc[-1]!r}; {owner} knows "
+                              f"{', '.join(known) if known else 'no parameters'}") from None
+        got = e.get("input")
+        raise ConfigError(f"{where}: {e['msg']} (got {'a table' if isinstance(got, dict) else repr(got)})") from None
+
+
+def check_agents(cfg: Config, *, host: str | None = None, load: bool = False) -> None:
+    """Check the parameters of every enabled agent. ``load``: import each class, so an agent of a skill that
+    declares its own ``params_model`` is checked too (the group does, before it spawns any)."""
+    for name, acfg in cfg.enabled_agents(host).items():
+        cls = None
+        if load:
+            from .agent import load_agent_class
+
+            cls = load_agent_class(acfg.module)
+        check_params(name, acfg, cls)
