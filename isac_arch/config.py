@@ -41,7 +41,10 @@ class AgentConfig(_Strict):
     module: str = Field(description="'package.module:Class' of the agent")
     enabled: bool = True
     restart: Literal["never", "on-failure", "always"] = "on-failure"
-    max_restarts: int = Field(10, ge=0)
+    max_restarts: int = Field(10, ge=0, description="restarts allowed within restart_window_s; then it stays failed")
+    # as systemd's StartLimitIntervalSec: only the restarts of the last window count, so crashes spread over
+    # hours never exhaust the budget, and a crash loop still ends
+    restart_window_s: float = Field(60.0, gt=0, allow_inf_nan=False)
     rate_hz: float | None = Field(None, gt=0)
     host: str = Field("local", description="which host runs it; `isac up --host NAME` starts only those")
     params: dict[str, Any] = Field(default_factory=dict)

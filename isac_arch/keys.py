@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ROOT", "KeySpec", "KEYS", "key", "pattern", "spec", "render_markdown"]
+__all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "render_markdown"]
 
 ROOT = "isac"
 
@@ -90,6 +90,20 @@ def key(robot: str, name: str, /, **parts: str) -> str:
         return f"{ROOT}/{robot}/" + path.format(**parts)
     except KeyError as exc:
         raise KeyError(f"key {name!r} ({path}) needs the part {exc.args[0]!r}") from None
+
+
+def match(key: str) -> KeySpec | None:
+    """The entry of ``KEYS`` a concrete key ``isac/<robot>/...`` is an instance of (None: not a blackboard key);
+    a ``{x}`` part matches one chunk."""
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != ROOT or not parts[1]:
+        return None
+    rel = parts[2:]
+    for k in KEYS:
+        want = k.path.split("/")
+        if len(want) == len(rel) and all(w == r or (w.startswith("{") and r) for w, r in zip(want, rel)):
+            return k
+    return None
 
 
 def pattern(robot: str, name: str) -> str:

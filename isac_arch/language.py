@@ -48,10 +48,15 @@ class ParsedGoal:
         return asdict(self)
 
 
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")
+
+
 def tokenize(text: str) -> list[str]:
-    """Lower-case words and numbers; commas kept as separators, other punctuation dropped."""
-    text = text.lower().replace("’", "'")
-    return re.findall(r"\d+(?:\.\d+)?|[a-z]+(?:'[a-z]+)?|,", text)
+    """Lower-case words and numbers; commas kept as separators, other punctuation dropped.
+
+    A number keeps its sign: dropped, "write -1" would be heard as "write 1" (the parser refuses it)."""
+    text = text.lower().replace("’", "'").replace("−", "-").replace("–", "-")
+    return re.findall(r"[-+]?\d+(?:\.\d+)?|[a-z]+(?:'[a-z]+)?|,", text)
 
 
 def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[ParsedGoal]:
@@ -78,11 +83,14 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         meanings = lexicon.get(w, [])
         cats = {m["category"] for m in meanings}
         # sizes: "30 mm", "30 millimetres tall", "3.5 cm"
-        if re.fullmatch(r"\d+(?:\.\d+)?", w) and i + 1 < len(toks) and toks[i + 1] in _UNITS_MM:
+        if _NUMBER.fullmatch(w) and i + 1 < len(toks) and toks[i + 1] in _UNITS_MM:
             size = float(w) * _UNITS_MM[toks[i + 1]]
             if not clause:
                 raise CommandError(f"a size ({w} {toks[i + 1]}) needs something to do before it",
                                    word=w, code="grammar")
+            if w[0] in "+-" or not size > 0:  # a zero size would otherwise mean "no size given": full size
+                raise CommandError(f"a size must be a plain number above 0, not {w} {toks[i + 1]}: say e.g. "
+                                   f"'30 mm tall'", word=w, code="bad_number")
             for g in clause:
                 g.modifiers["size_mm"] = size
             i += 2
@@ -105,6 +113,9 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         if w in _SIZE_WORDS and not cats:
             i += 1
             continue
+        if w[0] in "+-" and _NUMBER.fullmatch(w):
+            raise CommandError(f"I cannot take the signed number {w} (in {text!r}): numbers are said without a "
+                               f"sign, e.g. '{w[1:]}'", word=w, code="bad_number")
         if w == "," or (w in _CONJ and not cats) or "filler" in cats or "subject" in cats:
             i += 1
             continue

@@ -14,29 +14,90 @@ import logging
 import multiprocessing as mp
 import os
 import queue
+import secrets
 import signal
 import socket
 import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import zenoh
+from pydantic import Field, ValidationError
 
 from .agent import declared_keys, load_agent_class, run_agent
 from .blackboard import Blackboard, QueryIn, open_session
 from .config import AgentConfig, Config
 from .messages import Reply
+from .messages import OpArgs
 from .params import check_params
 
-__all__ = ["AgentProcess", "Group", "pidfile_path"]
+
+class RestartArgs(OpArgs):
+    agent: Annotated[str, Field(min_length=1, max_length=100)]
+
+
+__all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid"]
 
 log = logging.getLogger("isac.supervisor")
 
 
 def pidfile_path(cfg: Config) -> Path:
     return cfg.data_path(f"group-{cfg.robot}.json")
+
+
+#: a detached group's token, set by the CLI that starts it: it is then in /proc/<pid>/environ, checkable
+TOKEN_ENV = "ISAC_GROUP_TOKEN"
+
+
+def _proc_start_time(pid: int) -> int | None:
+    """The process's start time (clock ticks since boot, /proc/<pid>/stat field 22), or None if no such
+    process: with the pid, it names one process for the life of the machine (a pid alone gets reused)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    # the command name (field 2) is in parentheses and may hold spaces or ')': the fields follow the last ')'
+    return int(stat[stat.rindex(")") + 2:].split()[19])
+
+
+def _proc_token(pid: int) -> str | None:
+    try:
+        environ = Path(f"/proc/{pid}/environ").read_bytes()
+    except OSError:
+        return None
+    for item in environ.split(b"\0"):
+        if item.startswith(TOKEN_ENV.encode() + b"="):
+            return item.split(b"=", 1)[1].decode(errors="replace")
+    return None
+
+
+def trusted_pid(pidfile: Path) -> tuple[int | None, str | None]:
+    """The supervisor's pid if the pidfile names the live process that wrote it, else ``(None, why)``.
+
+    A pidfile whose process is gone, or whose pid now belongs to another process (its start time, or its
+    group token, differs), is stale: it is removed, and the pid is never signalled. ``(None, None)``: no file.
+    """
+    if not pidfile.exists():
+        return None, None
+    try:
+        info = json.loads(pidfile.read_text())
+        pid, start, token = int(info["pid"]), info.get("start_time"), info.get("token")
+    except (OSError, ValueError, KeyError, TypeError):
+        pid, start, token = None, None, None
+    if pid is None or start is None:
+        why = f"stale pidfile {pidfile} (unreadable, or written without a start time): removed it"
+    elif (now := _proc_start_time(pid)) is None:
+        why = f"stale pidfile {pidfile}: its supervisor (pid {pid}) is gone; removed it"
+    elif now != start:
+        why = f"stale pidfile {pidfile}: pid {pid} is now another process (started later); removed it, signalled nothing"
+    elif token is not None and (seen := _proc_token(pid)) is not None and seen != token:
+        why = f"stale pidfile {pidfile}: pid {pid} belongs to another group (its token differs); removed it, signalled nothing"
+    else:
+        return pid, None
+    pidfile.unlink(missing_ok=True)
+    return None, why
 
 
 @dataclass
@@ -48,6 +109,7 @@ class AgentProcess:
     proc: Any = None
     state: str = "stopped"  # starting | alive | backoff | failed | stopped | exited
     restarts: int = 0
+    restart_times: list[float] = field(default_factory=list)  # of the automatic restarts still in the window
     failures_in_row: int = 0
     started_at: float | None = None
     next_start: float = 0.0
@@ -67,6 +129,7 @@ class AgentProcess:
             "uptime_s": round(up, 1),
             "restart": self.acfg.restart,
             "max_restarts": self.acfg.max_restarts,
+            "restart_window_s": self.acfg.restart_window_s,
             "host": self.acfg.host,
             "last_exit": self.last_exit,
             **self.keys,
@@ -143,9 +206,12 @@ class Group:
             ap.state = "exited" if code == 0 else "failed"
             log.warning("%s exited with %s; policy %s: not restarting", ap.name, code, policy)
             return
-        if ap.restarts >= ap.acfg.max_restarts:
+        window = ap.acfg.restart_window_s
+        ap.restart_times = [t for t in ap.restart_times if now - t < window]
+        if len(ap.restart_times) >= ap.acfg.max_restarts:
             ap.state = "failed"
-            log.error("%s exited with %s and has used its %d restarts", ap.name, code, ap.acfg.max_restarts)
+            log.error("%s exited with %s and has used its %d restarts within %g s: failed (`isac restart %s` "
+                      "revives it)", ap.name, code, ap.acfg.max_restarts, window, ap.name)
             return
         s = self.cfg.supervisor
         delay = min(s.backoff_max_s, s.backoff_initial_s * (2 ** ap.failures_in_row))
@@ -172,6 +238,7 @@ class Group:
                 self._reap(ap, now)
             elif ap.state == "backoff" and now >= ap.next_start:
                 ap.restarts += 1
+                ap.restart_times.append(now)
                 self._spawn(ap)
 
     def status(self) -> dict[str, Any]:
@@ -197,9 +264,39 @@ class Group:
             elif op == "stop":
                 self._stop.set()
                 rep = Reply(ok=True, data={"stopping": True})
+            elif op == "restart":
+                rep = self._restart_op(item.request.args)
             else:
-                rep = Reply(ok=False, error=f"group serves 'ps' and 'stop', not {op!r}")
+                rep = Reply(ok=False, error=f"group serves 'ps', 'restart' and 'stop', not {op!r}")
             self._bb.reply(item, rep)
+
+    def _restart_op(self, args: dict[str, Any]) -> Reply:
+        try:
+            agent = RestartArgs.model_validate(args).agent
+        except ValidationError as exc:
+            e = exc.errors()[0]
+            return Reply(ok=False, error=f"group.restart: bad arguments: {'.'.join(map(str, e['loc'])) or '<args>'}: "
+                                         f"{e['msg']}")
+        ap = self.agents.get(agent)
+        if ap is None:
+            return Reply(ok=False, error=f"no agent {agent!r} in this group: its agents are {', '.join(self.agents)}")
+        self.restart(ap)
+        return Reply(ok=True, data=ap.status())
+
+    def restart(self, ap: AgentProcess) -> None:
+        """Stop the agent if it runs and start it now, whatever its state (a ``failed`` one too); asked for, so
+        it does not count against its restart budget, and the budget starts afresh."""
+        p = ap.proc
+        if p is not None and p.is_alive():
+            p.terminate()
+            p.join(self.cfg.supervisor.stop_timeout_s)
+            if p.is_alive():
+                p.kill()
+                p.join(2.0)
+        ap.restart_times.clear()
+        ap.failures_in_row = 0
+        log.info("restarting %s, as asked", ap.name)
+        self._spawn(ap)
 
     # -- whole-group lifecycle ------------------------------------------------------------------------
     def start(self) -> None:
@@ -241,8 +338,12 @@ class Group:
             self.start()
             if pidfile is not None:
                 pidfile.parent.mkdir(parents=True, exist_ok=True)
+                # the start time and token let `isac down` / `isac up` tell this process from a later one that
+                # got the same pid (a reboot, a crash that left the file): they never signal a stranger
                 pidfile.write_text(json.dumps({"pid": os.getpid(), "robot": self.cfg.robot,
-                                               "connect": self.agent_endpoints}))
+                                               "connect": self.agent_endpoints,
+                                               "start_time": _proc_start_time(os.getpid()),
+                                               "token": os.environ.get(TOKEN_ENV) or secrets.token_hex(16)}))
             if on_ready is not None:
                 on_ready(self)
             while not self._stop.is_set():

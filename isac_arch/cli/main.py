@@ -19,7 +19,7 @@ from rich.table import Table
 from .. import keys as K
 from ..blackboard import BadMessage, Incoming
 from ..config import Config
-from ..messages import PAYLOADS, MessageError, TextCommand, decode, encode, make
+from ..messages import MessageError, TextCommand, decode, encode, make, payload_from
 from .common import ConfigOpt, JsonOpt, connected, console, err_console, fail, get_config, print_json
 
 app = typer.Typer(
@@ -90,7 +90,7 @@ def up(
     timeout = cfg.supervisor.start_timeout_s if timeout is None else timeout
     from ..config import ConfigError
     from ..params import check_agents
-    from ..supervisor import Group, pidfile_path
+    from ..supervisor import TOKEN_ENV, Group, pidfile_path, trusted_pid
 
     try:  # here too, not only in the group: a detached group's refusal would be in its log, not on screen
         check_agents(cfg, host=host, load=True)
@@ -98,13 +98,11 @@ def up(
         fail(f"{cfg.source}: {exc}", 2)
 
     pidfile = pidfile_path(cfg)
-    if pidfile.exists():
-        try:
-            pid = json.loads(pidfile.read_text())["pid"]
-            os.kill(pid, 0)
-            fail(f"a group for robot {cfg.robot!r} is already running (pid {pid}); `isac down` stops it")
-        except (ProcessLookupError, ValueError, KeyError):
-            pidfile.unlink()  # stale: its process is gone
+    pid, stale = trusted_pid(pidfile)
+    if stale:
+        err_console.print(stale, highlight=False, soft_wrap=True)
+    if pid is not None:
+        fail(f"a group for robot {cfg.robot!r} is already running (pid {pid}); `isac down` stops it")
     if detach:
         log_dir = cfg.data_path("logs")
         log_dir.mkdir(parents=True, exist_ok=True)
@@ -116,7 +114,8 @@ def up(
         if host:
             args += ["--host", host]
         logf = open(log_dir / "group.log", "ab")
-        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True)
+        proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True,
+                                env={**os.environ, TOKEN_ENV: uuid.uuid4().hex})
         deadline = time.time() + timeout
         status = None
         with connected(cfg, connect=[connect] if connect else (cfg.zenoh.connect if cfg.zenoh.mode == "connect"
@@ -154,12 +153,15 @@ def down(
 ) -> None:
     """Stop a detached group: every agent in order, then the router; leaves no process behind."""
     cfg = get_config(config)
-    from ..supervisor import pidfile_path
+    from ..supervisor import pidfile_path, trusted_pid
 
     pidfile = pidfile_path(cfg)
     if not pidfile.exists():
         fail(f"no group is running for robot {cfg.robot!r} (no {pidfile})")
-    pid = json.loads(pidfile.read_text())["pid"]
+    pid, stale = trusted_pid(pidfile)
+    if pid is None:
+        fail(stale or f"no group is running for robot {cfg.robot!r} (no {pidfile})")
+        return
     try:
         os.kill(pid, signal.SIGTERM)
     except ProcessLookupError:
@@ -173,7 +175,12 @@ def down(
             break
         time.sleep(0.1)
     else:
-        os.killpg(pid, signal.SIGKILL)
+        # a detached supervisor leads its own session; one started in a terminal does not, and its group is
+        # the shell's
+        if os.getpgid(pid) == pid:
+            os.killpg(pid, signal.SIGKILL)
+        else:
+            os.kill(pid, signal.SIGKILL)
         err_console.print(f"the supervisor did not stop within {timeout} s: killed its process group")
     pidfile.unlink(missing_ok=True)
     console.print(f"group for robot [bold]{cfg.robot}[/] stopped")
@@ -228,6 +235,25 @@ def ps(config: ConfigOpt = None, json_: JsonOpt = False) -> None:
                       f"{', '.join(merged['duplicated'])}[/]")
 
 
+@app.command()
+def restart(
+    agent: Annotated[str, typer.Argument(help="The agent to restart (as `isac ps` names it)")],
+    config: ConfigOpt = None,
+) -> None:
+    """Restart one agent now, whatever its state: a `failed` one is revived, with its restart budget afresh."""
+    cfg = get_config(config)
+    with connected(cfg) as bb:
+        replies = bb.request_all(bb.key("group.query"), "restart", {"agent": agent}, timeout=30.0)
+    done = [r for r in replies if r.ok]
+    if not replies:
+        fail(f"no supervisor answered on {cfg.robot}'s group.query within 30 s: is a group up (`isac up`)?")
+    if not done:
+        # several supervisors (one per host) each say which agents they run
+        fail("; ".join(dict.fromkeys(r.error or "refused" for r in replies)))
+    for r in done:
+        console.print(f"restarted {agent} (pid {r.data.get('pid') or '-'}, {r.data.get('state')})", highlight=False)
+
+
 # --- the blackboard -----------------------------------------------------------------------------------
 def _abs_key(cfg: Config, keyexpr: str) -> str:
     return keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
@@ -268,23 +294,34 @@ def watch(
             pass
 
 
-def _parse_message(cfg: Config, text: str) -> bytes:
-    """A full envelope, or a payload with its ``kind`` (the envelope is then added); validated."""
+def _parse_message(cfg: Config, text: str) -> tuple[str, bytes]:
+    """A full envelope, or a payload with its ``kind`` (the envelope is then added); validated. Returns the
+    message's kind and its wire form."""
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MessageError(f"not JSON: {exc}") from exc
     if isinstance(obj, dict) and "payload" not in obj and "kind" in obj:
         kind = obj.pop("kind")
-        if kind not in PAYLOADS:
-            raise MessageError(f"unknown message kind {kind!r}: expected one of {sorted(PAYLOADS)}")
-        try:
-            payload = PAYLOADS[kind].model_validate(obj)
-        except Exception as exc:
-            raise MessageError(f"invalid {kind} payload: {exc}") from exc
-        return encode(make(payload, source="cli", robot=cfg.robot, seq=0))
-    decode(text)
-    return text.encode()
+        payload = payload_from(kind, obj)
+        return kind, encode(make(payload, source="cli", robot=cfg.robot, seq=0))
+    env, _ = decode(text)
+    return env.kind, text.encode()
+
+
+def _inject_refusal(key: str, kind: str) -> str | None:
+    """Why ``kind`` may not be published on ``key``, or None: one concrete key of the table, of its kinds."""
+    chunks = key.split("/")
+    if any("*" in c or "$" in c for c in chunks):
+        return (f"{key} is a key expression with wildcards (*, **, $*): inject publishes on one concrete key, "
+                f"e.g. percept/text")
+    spec = K.match(key)
+    if spec is None:
+        return f"{key} is not a key of the blackboard: `isac docs blackboard` lists them (docs/blackboard.md)"
+    if kind not in spec.kinds:
+        expected = ", ".join(spec.kinds) if spec.kinds else "no message (it is a liveliness token)"
+        return f"a message of kind {kind!r} does not belong on {key} ({spec.name}): it carries {expected}"
+    return None
 
 
 @app.command()
@@ -297,10 +334,13 @@ def inject(
     """Publish one message, validated first (a bad one is refused with the reason)."""
     cfg = get_config(config)
     try:
-        data = _parse_message(cfg, message)
+        kind, data = _parse_message(cfg, message)
     except MessageError as exc:
         fail(f"refused: {exc.reason}", 2)
         return
+    refusal = _inject_refusal(_abs_key(cfg, keyexpr), kind)
+    if refusal is not None:
+        fail(f"refused: {refusal}", 2)
     with connected(cfg) as bb:
         bb.put_raw(_abs_key(cfg, keyexpr), data)
         time.sleep(0.2)  # let the router take it before the session closes

@@ -61,3 +61,23 @@ def test_bad_commands_are_refused_with_the_reason(text, code, fragment):
     assert ei.value.code == code
     if fragment:
         assert fragment in str(ei.value)
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("write -1", "I cannot take the signed number -1"),
+    ("write +1", "I cannot take the signed number +1"),
+    ("write −1", "I cannot take the signed number -1"),  # a typographic minus
+    ("write one -5 mm tall", "a size must be a plain number above 0, not -5 mm"),
+    ("write one 0 mm tall", "a size must be a plain number above 0, not 0 mm"),
+    ("write one 0.0 cm tall", "a size must be a plain number above 0, not 0.0 cm"),
+    ("write one +3 cm", "a size must be a plain number above 0, not +3 cm"),
+])
+def test_signed_numbers_and_sizes_of_zero_are_refused(text, fragment):
+    with pytest.raises(CommandError) as ei:
+        parse_command(text, LEX)
+    assert ei.value.code == "bad_number" and fragment in str(ei.value)
+
+
+def test_zero_is_still_a_digit_and_small_sizes_stand():
+    assert goals("write 0") == [("writing", "write", "0", {})]
+    assert goals("write zero 0.5 mm tall") == [("writing", "write", "0", {"size_mm": 0.5})]

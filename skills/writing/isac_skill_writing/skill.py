@@ -302,7 +302,7 @@ class WritingSkill(Skill):
             if len(ink) < 2:
                 raise SkillError(f"the model of {lab!r} ({model.id}) has no ink")
             h = float(np.ptp(ink[:, 1]))
-            scale = (float(size) / h) if size else 1.0
+            scale = (float(size) / h) if size is not None else 1.0  # a size of 0 is refused below, not full size
             if not 0.2 <= scale <= 3.0:
                 raise SkillError(f"size {size} mm is {scale:.1f}x the demonstration: stay within 0.2–3x")
             # place: left edge of the ink at the cursor, ink vertically centred in the writing band
