@@ -27,7 +27,7 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from .agent import declared_keys, load_agent_class, run_agent
-from .blackboard import Blackboard, QueryIn, open_session
+from .blackboard import Blackboard, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
 from .messages import Reply
 from .messages import OpArgs
@@ -115,6 +115,8 @@ class AgentProcess:
     next_start: float = 0.0
     last_exit: int | None = None
     alive: bool = False
+    #: what the agent says is wrong while it stays up (``event/agent_degraded``), e.g. a corrupt LTM file
+    problem: str | None = None
 
     def status(self) -> dict[str, Any]:
         up = (time.time() - self.started_at) if (self.started_at and self.proc and self.proc.is_alive()) else 0.0
@@ -132,6 +134,7 @@ class AgentProcess:
             "restart_window_s": self.acfg.restart_window_s,
             "host": self.acfg.host,
             "last_exit": self.last_exit,
+            "problem": self.problem,
             **self.keys,
         }
 
@@ -161,6 +164,7 @@ class Group:
             self._session = open_session(self.cfg, role="router")
         self._bb = Blackboard(self._session, robot=self.cfg.robot, source="supervisor")
         self._bb.serve(self._bb.pattern("group.query"))
+        self._bb.subscribe(self._bb.key("event", name="agent_degraded"))
         prefix = self._bb.key("alive", agent="")
 
         def on_alive(sample: zenoh.Sample) -> None:
@@ -191,6 +195,7 @@ class Group:
         ap.state = "starting"
         ap.alive = False
         ap.started_at = time.time()
+        ap.problem = None  # a new process says again what is wrong, if anything still is
         log.info("started %s (pid %d)", ap.name, ap.proc.pid)
 
     def _reap(self, ap: AgentProcess, now: float) -> None:
@@ -256,6 +261,10 @@ class Group:
     def _serve_queries(self) -> None:
         assert self._bb is not None
         for item in self._bb.drain():
+            if isinstance(item, Incoming) and getattr(item.payload, "name", None) == "agent_degraded":
+                ap = self.agents.get(str(item.payload.data.get("agent")))
+                if ap is not None and item.env.source == ap.name:
+                    ap.problem = str(item.payload.data.get("reason") or "degraded")[:500]
             if not isinstance(item, QueryIn):
                 continue
             op = item.request.op if item.request else None

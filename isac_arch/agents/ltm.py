@@ -5,8 +5,9 @@ Serves ``ltm.query``; every operation is ``op_<name>(args, arrays)``:
 ==============  ===========================================================  =====================================
 op              args                                                         reply
 ==============  ===========================================================  =====================================
-put             memory, kind, meta, label, status, skill, parent; the        ``{id, memory, kind, label, status}``
-                request's ``arrays`` are stored with the entry (lossless)
+put             memory, kind, meta, label, status, skill, parent,            ``{id, memory, kind, label, status,
+                request_id; the request's ``arrays`` are stored with the       request_id, duplicate}``
+                entry (lossless)
 get             id, arrays (bool, default true)                              entry dict; arrays in ``Reply.arrays``
 list            memory, kind, label, status, skill, parent, limit,           list of entry dicts (no array data)
                 newest_first
@@ -22,6 +23,12 @@ After each change an :class:`~isac_arch.messages.Event` goes to ``ltm.changed`` 
 ``updated``, ``removed``; data ``{id, memory, kind, label, status, skill}``); relabelling a behaviour model
 also publishes ``label_changed`` on ``event/label_changed`` (a skill may cache models by label).
 
+A corrupt file (``PRAGMA quick_check`` fails when the store opens) does not make the agent crash and be
+restarted in a loop: it says so in one line (``error/ltm`` code ``ltm_corrupt``, the log, and
+``event/agent_degraded``, which the supervisor shows in ``isac ps``), stays up, and refuses every write (reads
+too, unless the file still opens read-only). A ``put`` carrying a ``request_id`` already stored returns the
+entry stored then instead of a duplicate, so a put retried after a lost answer is harmless.
+
 Being the only writer is what makes a change announced: everything that writes through this agent is seen
 on ``ltm.changed``. A store write is one committed transaction before the reply goes out, so an
 acknowledged ``put`` survives ``kill -9`` of this process (WAL, see :mod:`isac_arch.memory.ltm`).
@@ -35,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent
-from ..memory.ltm import MEMORIES, Entry, LtmStore
+from ..memory.ltm import MEMORIES, Entry, LtmCorrupt, LtmStore
 from ..messages import Event, NdArray, Reply
 from ._args import BOOL, DICT, INT_GE0, OPT_TEXT, TEXT, Arg, check_args
 
@@ -61,6 +68,8 @@ OPS: dict[str, dict[str, Arg]] = {
         "status": OPT_TEXT,
         "skill": OPT_TEXT,
         "parent": OPT_TEXT,
+        "request_id": Arg("a non-empty str of at most 200 characters, or null",
+                          lambda v: v is None or (isinstance(v, str) and 0 < len(v) <= 200)),
     },
     "get": {"id": TEXT.with_(required=True), "arrays": BOOL.with_(default=True)},
     "list": {**_FILTERS, "parent": OPT_TEXT, "limit": INT_GE0, "newest_first": BOOL.with_(default=False)},
@@ -73,6 +82,9 @@ OPS: dict[str, dict[str, Arg]] = {
 }
 
 _PARAMS = {"synchronous": ("FULL", "NORMAL"), "timeout_s": None}
+_WRITES = frozenset({"put", "relabel", "update_meta", "update_status", "delete"})
+#: how often a degraded agent says so again (the supervisor may have missed the first word)
+_DEGRADED_EVERY_S = 5.0
 
 
 def _refused(where: str, exc: BaseException) -> Reply:
@@ -86,7 +98,9 @@ class LongTermMemoryAgent(Agent):
     writes = ("ltm.changed", "event", "error")
     serves = ("ltm.query",)
 
-    store: LtmStore
+    store: LtmStore | None
+    #: the one line saying the file is corrupt, or None
+    corrupt: str | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def setup(self) -> None:
@@ -96,9 +110,34 @@ class LongTermMemoryAgent(Agent):
                              f"{sorted(_PARAMS)}.")
         path = Path(self.cfg.paths.ltm)
         path.parent.mkdir(parents=True, exist_ok=True)
-        self.store = LtmStore(path, synchronous=self.params.get("synchronous", "FULL"),
-                              timeout_s=float(self.params.get("timeout_s", 10.0)))
+        try:
+            self.store = LtmStore(path, synchronous=self.params.get("synchronous", "FULL"),
+                                  timeout_s=float(self.params.get("timeout_s", 10.0)))
+        except LtmCorrupt as exc:
+            self._degrade(str(exc), path)
+            return
         self.log.info("LTM store %s: %d entries, schema %d", path, self.store.count(), self.store.schema_version)
+
+    def _degrade(self, line: str, path: Path) -> None:
+        # restarting would only meet the same file again: stay up, say it, refuse writes; keep reading if it
+        # still opens (what can be read helps whoever salvages it)
+        self.corrupt = line
+        try:
+            self.store = LtmStore(path, readonly=True, check=False)
+            self.store.count()
+        except Exception:
+            self.store = None
+        self.log.error("%s", line)
+        self.bb.error("ltm_corrupt", line)
+        self._say_degraded()
+        self.tick_hz = 1.0 / _DEGRADED_EVERY_S
+
+    def _say_degraded(self) -> None:
+        self.publish_event("agent_degraded", {"agent": self.name, "reason": self.corrupt})
+
+    def tick(self, now: float) -> None:
+        if self.corrupt:
+            self._say_degraded()
 
     def shutdown(self) -> None:
         store = getattr(self, "store", None)
@@ -118,6 +157,8 @@ class LongTermMemoryAgent(Agent):
         """Check the args (a mistake there is the caller's: ``Agent.on_query`` answers it), run ``fn(checked)``;
         the store refusing the request becomes a failed Reply, not an error event."""
         a = self._args(op, args)
+        if self.corrupt and op != "integrity" and (op in _WRITES or self.store is None):
+            return Reply(ok=False, error=f"ltm.query {op}: refused: {self.corrupt}")
         try:
             return fn(a)
         except (ValueError, KeyError, PermissionError) as exc:  # the store's own checks (unknown id, NaN, ...)
@@ -126,12 +167,18 @@ class LongTermMemoryAgent(Agent):
     # ------------------------------------------------------------------ writes
     def op_put(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
         def put(a: dict[str, Any]) -> dict[str, Any]:
+            rid = a["request_id"]
+            stored = self.store.request_entry(rid) if rid is not None else None
+            if stored is not None:  # a retry: the entry is there already, and was announced then
+                entry = self.store.get(stored, arrays=False)
+                return {"id": entry.id, "memory": entry.memory, "kind": entry.kind, "label": entry.label,
+                        "status": entry.status, "request_id": rid, "duplicate": True}
             entry_id = self.store.put(a["memory"], a["kind"], meta=a["meta"], arrays=arrays, label=a["label"],
-                                      status=a["status"], skill=a["skill"], parent=a["parent"])
+                                      status=a["status"], skill=a["skill"], parent=a["parent"], request_id=rid)
             entry = self.store.get(entry_id, arrays=False)
-            self._changed("stored", entry)
+            self._changed("stored", entry, request_id=rid)
             return {"id": entry.id, "memory": entry.memory, "kind": entry.kind, "label": entry.label,
-                    "status": entry.status}
+                    "status": entry.status, "request_id": rid, "duplicate": False}
         return self._run("put", args, put)
 
     def op_relabel(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
@@ -185,6 +232,8 @@ class LongTermMemoryAgent(Agent):
 
     def op_integrity(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
         def integrity(a: dict[str, Any]) -> dict[str, Any]:
+            if self.corrupt:
+                return {"ok": False, "result": self.corrupt, "path": self.cfg.paths.ltm}
             result = self.store.integrity_check()
             return {"ok": result == "ok", "result": result, "path": self.store.path,
                     "count": self.store.count(), "schema_version": self.store.schema_version}

@@ -200,6 +200,9 @@ def _print_ps(status: dict) -> None:
                   str(a["restarts"]), f"{a['uptime_s']:.0f}s", f"{a['restart']}/{a['max_restarts']}",
                   ", ".join(a["reads"]), ", ".join(a["writes"]), ", ".join(a["serves"]))
     console.print(t)
+    for a in status["agents"]:  # up, but not well: said under the table, one line each
+        if a.get("problem"):
+            console.print(f"[red]{a['name']}: {a['problem']}[/]", highlight=False, soft_wrap=True)
 
 
 def merge_ps(statuses: list[dict]) -> dict:

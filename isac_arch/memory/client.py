@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import uuid
 from typing import Any
 
 import numpy as np
@@ -31,9 +32,11 @@ class LtmCalls:
 
     def put(self, memory: str, kind: str, *, meta: dict[str, Any], arrays: dict[str, np.ndarray] | None = None,
             label: str | None = None, status: str | None = None, skill: str | None = None,
-            parent: str | None = None) -> Any:
+            parent: str | None = None, request_id: str | None = None) -> Any:
+        # every put carries a request id (made here unless given): the call retried, the LTM agent returns the
+        # entry it stored the first time instead of a duplicate
         args = {"memory": memory, "kind": kind, "meta": meta, "label": label, "status": status, "skill": skill,
-                "parent": parent}
+                "parent": parent, "request_id": request_id or uuid.uuid4().hex}
         return self._call("put", args, lambda r: r.data["id"] if isinstance(r.data, dict) else r.data, arrays or {})
 
     def get(self, entry_id: str, *, arrays: bool = True) -> Any:

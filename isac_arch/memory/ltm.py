@@ -52,6 +52,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "MIGRATIONS",
     "Entry",
+    "LtmCorrupt",
     "LtmStore",
     "array_to_npy",
     "npy_to_array",
@@ -97,9 +98,23 @@ CREATE TABLE IF NOT EXISTS arrays (
 );
 """
 
+# which request stored which entry: a put that is retried (its answer was lost) returns the entry it stored
+# the first time instead of storing a duplicate. Created on every writable open, so a file of any schema has it
+# (an older reader ignores it); an entry's delete takes its rows along.
+_REQUESTS = """
+CREATE TABLE IF NOT EXISTS put_requests (
+    request_id TEXT PRIMARY KEY,
+    entry_id   TEXT NOT NULL REFERENCES entries(id) ON DELETE CASCADE
+)
+"""
+
 _COLUMNS = "id, memory, kind, skill, label, status, created, updated, schema_version, parent, meta"
 _ARRAY_NAMES = "(SELECT group_concat(name, char(31)) FROM arrays a WHERE a.entry_id = entries.id)"
 _NO_ENTRY = "LtmStore: no entry {id!r} in {path}; ids look like 'ep-000042'. List them with LtmStore.list()."
+
+
+class LtmCorrupt(RuntimeError):
+    """The file failed SQLite's check when it was opened; ``str()`` is one line saying so and what to do."""
 
 
 def array_to_npy(name: str, value: Any) -> bytes:
@@ -235,6 +250,7 @@ class LtmStore:
         timeout_s: float = 10.0,
         clock: Callable[[], float] = time.time,
         migrations: Mapping[int, Callable[[sqlite3.Connection], None]] | None = None,
+        check: bool = True,
     ) -> None:
         if synchronous not in ("FULL", "NORMAL"):
             raise ValueError(f"LtmStore: synchronous must be 'FULL' or 'NORMAL'; got {synchronous!r}.")
@@ -260,6 +276,8 @@ class LtmStore:
         try:
             self._conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
             self._conn.execute("PRAGMA foreign_keys = ON")
+            if check:
+                self._quick_check()
             if readonly:
                 self._conn.execute("PRAGMA query_only = ON")
             else:
@@ -271,9 +289,26 @@ class LtmStore:
                     )
                 self._conn.execute(f"PRAGMA synchronous = {synchronous}")
             self._open_schema(MIGRATIONS if migrations is None else migrations)
+            if not readonly:
+                with self._write() as conn:
+                    conn.execute(_REQUESTS)
+        except sqlite3.DatabaseError as exc:  # not a database, or damaged where the open read it
+            self._conn.close()
+            raise LtmCorrupt(self._corrupt(str(exc))) from None
         except BaseException:
             self._conn.close()
             raise
+
+    def _corrupt(self, what: str) -> str:
+        return (f"LTM file {self.path} is corrupt ({what.splitlines()[0] if what else 'unreadable'}): nothing was "
+                f"changed; restore a backup, or move it away to start an empty memory")
+
+    def _quick_check(self) -> None:
+        # PRAGMA quick_check reads every page (not the indexes' contents, as integrity_check does): a damaged
+        # file is found when it is opened, not by the first read that lands on the bad page
+        rows = [str(r[0]) for r in self._conn.execute("PRAGMA quick_check").fetchall()]
+        if rows != ["ok"]:
+            raise LtmCorrupt(self._corrupt("; ".join(rows[:3]) or "quick_check returned nothing"))
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
@@ -375,6 +410,7 @@ class LtmStore:
         status: str | None = None,
         skill: str | None = None,
         parent: str | None = None,
+        request_id: str | None = None,
     ) -> str:
         """Store a new entry and its arrays in one transaction.
 
@@ -392,6 +428,9 @@ class LtmStore:
             Default ``"labelled"`` if ``label`` is given, else ``"unlabelled"``.
         parent : str, optional
             Id of an existing entry; ``KeyError`` if it does not exist.
+        request_id : str, optional
+            The id of the request that asks for this put: a put with an id already stored stores nothing and
+            returns the entry that request stored (a retry whose first answer was lost).
 
         Returns
         -------
@@ -410,8 +449,14 @@ class LtmStore:
         blobs = [(name, array_to_npy(name, value)) for name, value in (arrays or {}).items()]
         for name, _ in blobs:
             self._check_text("array name", name)
+        if request_id is not None:
+            self._check_text("request_id", request_id)
         now = float(self.clock())
         with self._write() as conn:
+            if request_id is not None:
+                row = conn.execute("SELECT entry_id FROM put_requests WHERE request_id = ?", (request_id,)).fetchone()
+                if row is not None:
+                    return str(row[0])
             if parent is not None and conn.execute("SELECT 1 FROM entries WHERE id = ?", (parent,)).fetchone() is None:
                 raise KeyError(f"LtmStore.put: parent {parent!r} does not exist in {self.path}; store it first.")
             entry_id = self._next_id(conn, memory)
@@ -423,7 +468,18 @@ class LtmStore:
                 "INSERT INTO arrays (entry_id, name, schema_version, npy) VALUES (?, ?, ?, ?)",
                 [(entry_id, name, SCHEMA_VERSION, blob) for name, blob in blobs],
             )
+            if request_id is not None:
+                conn.execute("INSERT INTO put_requests (request_id, entry_id) VALUES (?, ?)", (request_id, entry_id))
         return entry_id
+
+    def request_entry(self, request_id: str) -> str | None:
+        """The id of the entry the put ``request_id`` stored, or None."""
+        with self._read() as conn:
+            try:
+                row = conn.execute("SELECT entry_id FROM put_requests WHERE request_id = ?", (request_id,)).fetchone()
+            except sqlite3.OperationalError:  # a read-only file no writer of this version opened yet
+                return None
+        return None if row is None else str(row[0])
 
     def relabel(self, entry_id: str, label: str) -> Entry:
         """Set ``label`` and status ``"labelled"``; the old label and status go to ``meta["label_history"]``.
