@@ -54,11 +54,15 @@ __all__ = [
 log = logging.getLogger("isac.blackboard")
 
 
-def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None) -> zenoh.Config:
+def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None,
+                 settings: dict[str, Any] | None = None) -> zenoh.Config:
     """A ``zenoh.Config`` for the group's router (``role='router'``) or an agent/CLI client.
 
     Clients connect to the router only (mode client): traffic between agents goes through the router
     inside the group, and multicast scouting is off unless configured, so nothing leaves loopback by default.
+    ``settings`` (json5 path -> value) are inserted last: the group credential's authentication and access
+    control (:func:`isac_arch.credential.zenoh_settings`), which need the whole config: :func:`open_session`
+    passes them, a bare ``zenoh_config`` in mode 'group' has none.
     """
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps("router" if role == "router" else "client"))
@@ -72,10 +76,10 @@ def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None
         c.insert_json5("connect/endpoints", json.dumps(eps))
         # a client that cannot reach the router keeps retrying instead of failing at open
         c.insert_json5("connect/timeout_ms", json.dumps(-1 if role == "agent" else 5000))
-    if zc.auth.enabled:
+    if zc.auth.mode == "usrpwd":
         if role == "router":
             if not zc.auth.dictionary_file:
-                raise ValueError("zenoh.auth.enabled needs zenoh.auth.dictionary_file on the router")
+                raise ValueError("zenoh.auth.mode 'usrpwd' needs zenoh.auth.dictionary_file on the router")
             c.insert_json5(
                 "transport/auth/usrpwd",
                 json.dumps({"user": zc.auth.user, "password": zc.auth.password,
@@ -90,11 +94,20 @@ def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None
             tls.update(listen_certificate=zc.tls.listen_certificate,
                        listen_private_key=zc.tls.listen_private_key)
         c.insert_json5("transport/link/tls", json.dumps(tls))
+    for path, value in (settings or {}).items():
+        c.insert_json5(path, json.dumps(value))
     return c
 
 
 def open_session(cfg: Config, *, role: str = "client", connect: list[str] | None = None) -> zenoh.Session:
-    return zenoh.open(zenoh_config(cfg.zenoh, role=role, connect=connect))
+    """A session of the group: the router, an agent or a client, with the group credential when in use.
+
+    Raises :class:`~isac_arch.credential.CredentialError` when the credential is missing or unreadable.
+    """
+    from .credential import zenoh_settings  # the credential builds the ACL from the agents, which import us
+
+    return zenoh.open(zenoh_config(cfg.zenoh, role=role, connect=connect,
+                                   settings=zenoh_settings(cfg, role=role)))
 
 
 @dataclass

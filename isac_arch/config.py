@@ -12,7 +12,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 __all__ = [
     "ConfigError",
@@ -58,12 +58,37 @@ class AgentConfig(_Strict):
 
 
 class AuthConfig(_Strict):
-    """Zenoh user/password authentication (usrpwd). Off by default; see docs/configuration.md."""
+    """Who may talk to the group's router: see docs/configuration.md and :mod:`isac_arch.credential`."""
 
-    enabled: bool = False
+    mode: Literal["group", "usrpwd", "off"] = Field(
+        "group", description="'group': the credential `isac up` generates, with access control; 'usrpwd': the "
+                             "user/password/dictionary_file below, for everyone; 'off': anyone who reaches the router")
+    #: in 'usrpwd' mode what every client presents; in 'group' mode, when set, what this client presents
+    #: (the supervisor sets them for each agent it spawns), else the CLI's user of the credential file
     user: str = ""
     password: str = ""
     dictionary_file: str = ""
+    credential_file: str = Field("", description="the group credential; default <paths.data_dir>/credential.json")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _enabled(cls, data: Any) -> Any:
+        # `enabled = true` asked for usrpwd before `mode` existed; `enabled = false` was the old default and so
+        # says nothing about wanting auth off: it leaves the default (only `mode = "off"` turns auth off)
+        if isinstance(data, dict) and "enabled" in data:
+            data = dict(data)
+            enabled = data.pop("enabled")
+            if not isinstance(enabled, bool):
+                raise ValueError(f"enabled must be true or false, got {enabled!r}")
+            if enabled:
+                if data.get("mode", "usrpwd") != "usrpwd":
+                    raise ValueError(f"enabled = true means mode 'usrpwd', but mode is {data['mode']!r}")
+                data["mode"] = "usrpwd"
+        return data
+
+    @property
+    def enabled(self) -> bool:
+        return self.mode != "off"
 
 
 class TlsConfig(_Strict):
@@ -83,6 +108,8 @@ class ZenohConfig(_Strict):
     connect: list[str] = Field(default_factory=list)
     multicast_scouting: bool = False
     auth: AuthConfig = Field(default_factory=AuthConfig)
+    #: with auth off, `isac up` refuses to listen beyond loopback unless this says it is meant
+    allow_insecure: bool = False
     tls: TlsConfig = Field(default_factory=TlsConfig)
 
 

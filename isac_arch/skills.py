@@ -319,6 +319,10 @@ class ObserverContext:
         if p.is_absolute() or (full != self.data_dir and self.data_dir not in full.parents):
             raise ValueError(f"path {name!r} is outside the group's data directory {self.data_dir}: give a "
                              "name relative to it")
+        from .credential import is_protected
+
+        if is_protected(full):  # a request could otherwise overwrite the group's secrets with a picture
+            raise ValueError(f"path {name!r} is the group's credential: choose another name")
         full.parent.mkdir(parents=True, exist_ok=True)
         return full
 

@@ -10,6 +10,8 @@ Skill authors use it the same way the project's own tests do::
             ev = g.wait_event("response", timeout=10)
 
 Everything is real: a Zenoh router inside the launched group, agents as spawned processes, SQLite on disk.
+The group writes its credential in its data dir at start (:mod:`isac_arch.credential`); the handle's own
+connection presents the group's user (every key of the robot), :meth:`GroupHandle.cli` the CLI's.
 
 Every timeout here is a guard against what never happens, not a measure of speed (speed is the
 benchmarks' business): each is multiplied by :func:`patience`, ``$ISAC_TEST_PATIENCE`` (default 1; the
@@ -33,6 +35,7 @@ from typing import Any, Callable, Iterator
 from .bench.blackboard import free_port
 from .blackboard import Blackboard, Incoming
 from .config import DEFAULT_CONFIG, Config, load_config
+from .credential import GROUP_USER, as_user
 from .messages import Payload, Reply
 
 __all__ = ["GroupHandle", "patience", "running_group", "write_config"]
@@ -113,7 +116,8 @@ class GroupHandle:
         self.config_path = config_path
         self.proc = proc
         self.log_path = log_path
-        self.bb = Blackboard.connect(cfg, source="test", role="client")
+        # the group's own user, not the CLI's: tests inject on any key (setpoints, events) as agents would
+        self.bb = Blackboard.connect(as_user(cfg, GROUP_USER), source="test", role="client")
         self._subs: dict[str, "queue.Queue"] = {}
 
     # talking to it -------------------------------------------------------------------------------------

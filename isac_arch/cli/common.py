@@ -13,6 +13,7 @@ from rich.console import Console
 
 from ..blackboard import Blackboard
 from ..config import Config, ConfigError, load_config
+from ..credential import CredentialError
 
 __all__ = ["ConfigOpt", "JsonOpt", "console", "err_console", "get_config", "connected", "fail", "print_json"]
 
@@ -45,6 +46,9 @@ def connected(cfg: Config, *, source: str = "cli", connect: list[str] | None = N
     eps = connect or (cfg.zenoh.connect if cfg.zenoh.mode == "connect" else cfg.zenoh.listen)
     try:
         bb = Blackboard.connect(cfg, source=source, role="client", connect=eps)
+    except CredentialError as exc:
+        fail(str(exc))
+        raise
     except Exception as exc:
         fail(f"no isac group reachable at {', '.join(eps)} ({exc}): start one with `isac up --detach`")
         raise

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -119,6 +120,9 @@ def test_ps_merges_the_supervisors_of_two_hosts(tmp_path):
         r = subprocess.run(cli + ["up", "--detach", "--config", str(cfg_a), "--host", "local"],
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
+        # the second host needs the group's credential: copied, as docs/multi-host.md says (copy2 keeps 0600)
+        (tmp_path / "b").mkdir()
+        shutil.copy2(tmp_path / "a" / "credential.json", tmp_path / "b" / "credential.json")
         r = subprocess.run(cli + ["up", "--detach", "--config", str(cfg_b), "--host", "arm",
                                   "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0, r.stderr
