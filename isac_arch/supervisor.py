@@ -26,6 +26,7 @@ from typing import Annotated, Any
 import zenoh
 from pydantic import Field, ValidationError
 
+from . import credential
 from .agent import declared_keys, load_agent_class, run_agent
 from .blackboard import Blackboard, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
@@ -158,6 +159,7 @@ class Group:
 
     # -- the router and our own blackboard connection -----------------------------------------------
     def _open(self) -> None:
+        self.cfg = credential.prepare(self.cfg, router=not self.connect)
         if self.connect:
             self._session = open_session(self.cfg, role="client", connect=self.connect)
         else:
@@ -187,7 +189,8 @@ class Group:
             os.environ.setdefault(var, "1")
         ap.proc = self.ctx.Process(
             target=run_agent,
-            args=(ap.name, self.cfg.model_dump_json(), self.agent_endpoints, os.getpid()),
+            args=(ap.name, credential.for_agent(self.cfg, ap.name).model_dump_json(), self.agent_endpoints,
+                  os.getpid()),
             name=f"isac-{ap.name}",
             daemon=False,
         )

@@ -103,6 +103,12 @@ def up(
         err_console.print(stale, highlight=False, soft_wrap=True)
     if pid is not None:
         fail(f"a group for robot {cfg.robot!r} is already running (pid {pid}); `isac down` stops it")
+    from ..credential import CredentialError, prepare
+
+    try:  # before a detached group starts: its refusal would be in its log, and this CLI needs the credential
+        prepare(cfg, router=not (connect or cfg.zenoh.mode == "connect"))
+    except CredentialError as exc:
+        fail(str(exc), 2)
     if detach:
         log_dir = cfg.data_path("logs")
         log_dir.mkdir(parents=True, exist_ok=True)
