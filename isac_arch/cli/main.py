@@ -139,6 +139,12 @@ def up(
             else:
                 fail(f"not every agent was alive within {timeout} s; see {log_dir / 'group.log'} "
                      "(the group keeps running: `isac ps`, `isac down`)")
+            # an agent that is up but not well says so just before its liveliness token, on another key, so the
+            # word may reach the supervisor just after it: ask once more, a moment later, to show it
+            time.sleep(0.5)
+            again = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
+                     if r.ok and r.data and r.data.get("supervisor_pid") == proc.pid]
+            status = again[0] if again else status
         console.print(f"group for robot [bold]{cfg.robot}[/] up (supervisor pid {proc.pid}); "
                       f"logs in {log_dir / 'group.log'}")
         if status:

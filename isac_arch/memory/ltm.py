@@ -306,9 +306,10 @@ class LtmStore:
     def _quick_check(self) -> None:
         # PRAGMA quick_check reads every page (not the indexes' contents, as integrity_check does): a damaged
         # file is found when it is opened, not by the first read that lands on the bad page
-        rows = [str(r[0]) for r in self._conn.execute("PRAGMA quick_check").fetchall()]
+        rows = [line for r in self._conn.execute("PRAGMA quick_check(3)").fetchall() for line in str(r[0]).splitlines()]
         if rows != ["ok"]:
-            raise LtmCorrupt(self._corrupt("; ".join(rows[:3]) or "quick_check returned nothing"))
+            found = [r for r in rows if not r.startswith("***")]  # "*** in database main ***" only heads them
+            raise LtmCorrupt(self._corrupt("quick_check: " + ("; ".join(found) or "failed")))
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
