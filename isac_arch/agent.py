@@ -43,12 +43,13 @@ import time
 import traceback
 import types
 
+import zenoh
 from pydantic import ValidationError
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Generator
 
 from .agents._args import ArgError
-from .blackboard import BadMessage, Blackboard, Incoming, QueryFailed, QueryIn, ReplyIn
+from .blackboard import BadMessage, Blackboard, Dropped, Incoming, QueryFailed, QueryIn, ReplyIn
 from .config import AgentConfig, Config
 from .messages import EVENTS, Control, Event, Reply
 
@@ -157,6 +158,18 @@ class Agent:
     #: the arguments of each query operation, as a model of :mod:`isac_arch.messages` (validated before the
     #: op runs: unknown arguments, wrong types and coercions are refused with a one-line reply)
     op_args: ClassVar[dict[str, type[Any]]] = {}
+    #: how the inbox takes in a key of ``reads`` other than by ``queue`` (every message, up to ``inbox_limit``
+    #: per key): ``latest`` (a stream: only the newest sample waits) or ``latest_by_source`` (see ``Inbox``)
+    intake: ClassVar[dict[str, str]] = {}
+    inbox_limit: ClassVar[int] = 1024
+    #: at most this many messages are handled between two ticks, so a burst never delays a tick for long
+    max_intake: ClassVar[int] = 1000
+
+    @classmethod
+    def polled_keys(cls, params: dict[str, Any]) -> tuple[str, ...]:
+        """Keys of ``reads`` the loop polls from Zenoh's ring buffer once per iteration instead of taking each
+        sample in a callback: for an agent that ticks fast anyway, a flood on them then costs nothing."""
+        return ()
 
     def __init__(self, name: str, cfg: Config, acfg: AgentConfig, bb: Blackboard):
         self.name = name
@@ -172,6 +185,8 @@ class Agent:
         self._waiting: dict[int, tuple[Task, Call, Callable[[Any, BaseException | None], None]]] = {}
         self._futures: set[Future] = set()
         self._unknown_events: set[str] = set()
+        # bad messages per key: (how many since the last report, when it was) - one report a second per key
+        self._bad: dict[str, list[float]] = {}
 
     # lifecycle hooks -------------------------------------------------------------------------------
     def setup(self) -> None:
@@ -224,6 +239,13 @@ class Agent:
 
     def tick(self, now: float) -> None:
         pass
+
+    def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
+        """Another agent's process ended (the supervisor says so; it is being restarted per its policy).
+
+        The framework has already failed this agent's requests waiting on it; an agent whose task needs that
+        agent in another way (an execution the routine loop runs, say) ends the task here.
+        """
 
     def shutdown(self) -> None:
         pass
@@ -306,6 +328,17 @@ class Agent:
             self._advance(task, then, send=value)
         else:
             self._advance(task, then, send=ans.reply)
+
+    def _peer_exited(self, data: dict[str, Any]) -> None:
+        name = str(data.get("agent", "?"))
+        served = [zenoh.KeyExpr(self.bb.pattern(k)) for k in data.get("serves", []) if k]
+        for token, (task, step, then) in list(self._waiting.items()):
+            key = zenoh.KeyExpr(self.bb.key(step.key_name, **step.parts))
+            if any(s.intersects(key) for s in served):
+                del self._waiting[token]  # its late ReplyIn, if any, finds nothing and is ignored
+                self._advance(task, then, throw=step.error(
+                    f"{step.op}: the {name} agent exited before answering (the supervisor restarts it)"))
+        self.on_agent_exited(name, data)
 
     @property
     def waiting(self) -> int:
@@ -412,11 +445,21 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
     bb = Blackboard.connect(cfg, source=name, role="agent", connect=connect)
     bb.restrict(list(cls.writes))  # the declaration is enforced: nothing else goes out
     bb.forbid_blocking = True  # and no handler waits for another agent
+    bb.inbox.limit = cls.inbox_limit
     try:
         agent = cls(name, cfg, acfg, bb)
+        polled = cls.polled_keys(dict(acfg.params))
         for k in cls.reads:
-            bb.subscribe(bb.pattern(k))
-        bb.subscribe(bb.key("cmd.control", agent=name))
+            if k in polled:
+                bb.subscribe_polled(bb.pattern(k), capacity=cls.inbox_limit)
+            else:
+                bb.subscribe(bb.pattern(k), policy=cls.intake.get(k, "queue"))
+        if "cmd.control" in polled:
+            bb.subscribe_polled(bb.key("cmd.control", agent=name), capacity=64)
+        else:
+            bb.subscribe(bb.key("cmd.control", agent=name))
+        if "event" not in cls.reads:  # every agent hears that another one exited (see on_agent_exited)
+            bb.subscribe(bb.key("event", name="agent_exited"))
         for k in cls.serves:
             bb.serve(bb.pattern(k))
         agent.setup()
@@ -435,7 +478,11 @@ def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
         agent._answered(item)
         return
     if isinstance(item, BadMessage):
-        bb.error("bad_message", f"{item.key}: {item.error.reason}", key=item.key, raw=item.error.raw)
+        _report_bad(agent, bb, item)
+        return
+    if isinstance(item, Dropped):
+        bb.error("inbox_full", f"{item.key}: {item.count} message(s) refused in the last second: {agent.name}'s "
+                 f"inbox holds {item.limit} a key (a burst or a flood); the loop runs on", key=item.key)
         return
     if isinstance(item, QueryIn):
         if item.error is not None:
@@ -459,6 +506,11 @@ def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
         agent.on_control(item.payload)
         return
     p = item.payload
+    if isinstance(p, Event) and p.name == "agent_exited" and item.key == bb.key("event", name="agent_exited"):
+        if item.env.source == "supervisor":
+            agent._peer_exited(p.data)
+        if "event" not in type(agent).reads:
+            return
     if isinstance(p, Event) and p.name not in EVENTS and p.name not in agent._unknown_events \
             and item.key == bb.key("event", name=p.name):
         agent._unknown_events.add(p.name)  # once per name: a skill's own events are allowed, but said
@@ -467,11 +519,26 @@ def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
     agent.on_message(item)
 
 
-def _loop(agent: Agent, bb: Blackboard, stop: threading.Event, max_batch: int = 1000) -> None:
+def _report_bad(agent: Agent, bb: Blackboard, item: BadMessage) -> None:
+    # one line a second per key: a flood of garbage must not become a flood of error events and log lines
+    now = time.monotonic()
+    seen = agent._bad.setdefault(item.key, [0, -1e9])
+    if now - seen[1] < 1.0:
+        seen[0] += 1
+        return
+    more = f" (and {int(seen[0])} more bad message(s) on this key in the last second)" if seen[0] else ""
+    seen[0], seen[1] = 0, now
+    bb.error("bad_message", f"{item.key}: {item.error.reason}{more}", key=item.key, raw=item.error.raw)
+
+
+def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
+    max_batch = agent.max_intake
     next_tick = time.monotonic()
     while not stop.is_set() and agent.running:
         period = 1.0 / agent.tick_hz if agent.tick_hz else None
         timeout = max(0.0, next_tick - time.monotonic()) if period else 0.2
+        if bb.polls and bb.poll(max_batch):
+            timeout = 0.0
         try:
             item = bb.inbox.get(timeout=timeout)
         except queue.Empty:

@@ -38,6 +38,8 @@ from .messages import (
 )
 
 _BLOCK = zenoh.CongestionControl.BLOCK
+_PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
+             "data_high": zenoh.Priority.DATA_HIGH, "data": zenoh.Priority.DATA}
 
 __all__ = [
     "zenoh_config",
@@ -49,6 +51,8 @@ __all__ = [
     "Blackboard",
     "QueryFailed",
     "NotDeclared",
+    "Inbox",
+    "Dropped",
 ]
 
 log = logging.getLogger("isac.blackboard")
@@ -106,8 +110,26 @@ def open_session(cfg: Config, *, role: str = "client", connect: list[str] | None
     """
     from .credential import zenoh_settings  # the credential builds the ACL from the agents, which import us
 
-    return zenoh.open(zenoh_config(cfg.zenoh, role=role, connect=connect,
-                                   settings=zenoh_settings(cfg, role=role)))
+    settings = zenoh_settings(cfg, role=role)
+    if role == "router":
+        settings = {**settings, **_router_limits(cfg)}
+    return zenoh.open(zenoh_config(cfg.zenoh, role=role, connect=connect, settings=settings))
+
+
+def _router_limits(cfg: Config) -> dict[str, Any]:
+    # the arm takes a setpoint or a control per control step: the router forwards at most ten per step of each
+    # key, so a flood on them (a compromised or runaway client) never reaches the arm's process beyond that
+    # (it still costs the router its reading). The price: a message that comes within a tenth of a control
+    # step after another on the same key is dropped (two controls sent back to back by one script, say), which
+    # nothing of the group does. Not percept/force: a force percept is never dropped for coming soon after
+    # another (the actuator's inbox keeps each source's newest instead).
+    hz = 500.0
+    act = cfg.agents.get("actuator")
+    if act is not None and act.rate_hz:
+        hz = float(act.rate_hz)
+    rules = [{"key_expr": K.pattern(cfg.robot, "cmd.actuator"), "freq": 10.0 * hz},
+             {"key_expr": K.pattern(cfg.robot, "cmd.control"), "freq": 10.0 * hz}]
+    return {"downsampling": [{"id": "arm_commands", "flows": ["egress"], "messages": ["put"], "rules": rules}]}
 
 
 @dataclass
@@ -159,6 +181,174 @@ class NotDeclared(PermissionError):
     """An agent published to, or queried, a key it did not declare in ``writes``."""
 
 
+@dataclass
+class Dropped:
+    """Messages an inbox refused on ``key`` since the last report (its bound was reached: a burst, a flood)."""
+
+    key: str
+    count: int
+    limit: int
+
+
+class Inbox:
+    """An agent's intake: bounded, so no sender can grow it or starve the loop that reads it.
+
+    Samples and queries arrive from Zenoh's threads as raw bytes and are decoded when taken out, on the agent's
+    own thread: a flood costs the callback a dictionary update, not a decode, and what is never taken out is
+    never decoded. Each key has one of two policies (its reader chooses, see ``Agent.latest``):
+
+    - ``queue``: every message waits, in arrival order, up to ``limit`` per key and ``max_bytes`` in all;
+      beyond that the newest is refused and counted, and one :class:`Dropped` item per key and second says how
+      many were refused (so the log and ``error/<agent>`` get one line per burst, not one per message);
+    - ``latest``: a stream of samples: only the newest waits; an older one not yet taken is superseded.
+    - ``latest_by_source``: the same, per sending source (read from the frame's header without decoding it;
+      at most ``max_sources`` a key, the rest share one slot): one source's flood cannot supersede another's
+      sample, so an over-limit force percept is seen even while someone floods the key.
+
+    Replies to this agent's own requests are always taken (it bounds them itself: one per request).
+    The interface is the part of ``queue.Queue`` the loop, tests and CLI use: ``get``, ``get_nowait``, ``put``.
+    """
+
+    def __init__(self, *, limit: int = 1024, max_bytes: int = 64 << 20, report_every_s: float = 1.0,
+                 max_sources: int = 16):
+        self.limit = limit
+        self.max_sources = max_sources
+        self._sources: dict[str, set[bytes]] = {}
+        self.max_bytes = max_bytes
+        self.report_every_s = report_every_s
+        self._q: "queue.SimpleQueue[Any]" = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[bytes, float]] = {}
+        self._pending: dict[str, int] = {}
+        self._bytes = 0
+        self._dropped: dict[str, int] = {}
+        self._reported: dict[str, float] = {}
+        self._policy: dict[str, str] = {}
+        #: messages refused since start, per key (for ``state`` ops and the chaos benchmark)
+        self.refused: dict[str, int] = {}
+
+    def policy(self, keyexpr: str, policy: str) -> None:
+        if policy not in ("queue", "latest", "latest_by_source"):
+            raise ValueError(f"inbox policy must be 'queue', 'latest' or 'latest_by_source', got {policy!r}")
+        self._policy[keyexpr] = policy
+
+    # -- from Zenoh's threads: never block, never decode ---------------------------------------------
+    def offer(self, key: str, raw: bytes, policy: str, query: Any = None, parameters: str = "",
+              received: float | None = None) -> None:
+        now = time.monotonic() if received is None else received
+        with self._lock:
+            if policy == "latest_by_source":
+                src = _source_of(raw)
+                seen = self._sources.setdefault(key, set())
+                if src not in seen:
+                    if len(seen) >= self.max_sources:
+                        src = b"?"
+                    seen.add(src)
+                policy, key = "latest", f"{key}\x00{src.decode('utf-8', 'replace')}"
+            if policy == "latest":
+                fresh = key not in self._latest
+                self._latest[key] = (raw, now)
+                if fresh:
+                    self._q.put(_Latest(key))
+                return
+            n = self._pending.get(key, 0)
+            if n >= self.limit or self._bytes + len(raw) > self.max_bytes:
+                self.refused[key] = self.refused.get(key, 0) + 1
+                self._dropped[key] = self._dropped.get(key, 0) + 1
+                if now - self._reported.get(key, -1e9) >= self.report_every_s:
+                    self._reported[key] = now
+                    self._q.put(_Report(key))
+                return  # a refused query is dropped here: its sender is told no answer came
+            self._pending[key] = n + 1
+            self._bytes += len(raw)
+        self._q.put(_Raw(key, raw, now, query, parameters))
+
+    def put(self, item: Any) -> None:
+        self._q.put(item)
+
+    # -- on the agent's thread -----------------------------------------------------------------------
+    def get(self, block: bool = True, timeout: float | None = None) -> Any:
+        while True:
+            item = self._q.get(block, timeout)
+            out = self._take(item)
+            if out is not None:
+                return out
+
+    def get_nowait(self) -> Any:
+        return self.get(False)
+
+    def qsize(self) -> int:
+        return self._q.qsize()
+
+    def _take(self, item: Any) -> Any:
+        if isinstance(item, _Raw):
+            with self._lock:
+                self._pending[item.key] -= 1
+                self._bytes -= len(item.raw)
+            return _decoded(item.key, item.raw, item.received, item.query, item.parameters)
+        if isinstance(item, _Latest):
+            with self._lock:
+                raw, received = self._latest.pop(item.key)
+            return _decoded(item.key.partition("\x00")[0], raw, received, None, "")
+        if isinstance(item, _Report):
+            with self._lock:
+                n = self._dropped.pop(item.key, 0)
+            return Dropped(item.key, n, self.limit) if n else None
+        return item
+
+
+@dataclass
+class _Raw:
+    key: str
+    raw: bytes
+    received: float
+    query: Any
+    parameters: str
+
+
+@dataclass
+class _Latest:
+    key: str
+
+
+@dataclass
+class _Report:
+    key: str
+
+
+def _source_of(raw: bytes) -> bytes:
+    # the sender's name as the frame states it, without decoding the frame (the callback's budget)
+    if raw[:2] == b"\x00\x01" and len(raw) > 5:
+        return raw[5:5 + raw[4]]
+    i = raw.find(b'"source"', 0, 256)
+    if i >= 0:
+        j = raw.find(b'"', i + 8, i + 24)
+        k = raw.find(b'"', j + 1, j + 66) if j >= 0 else -1
+        if k > j >= 0:
+            return raw[j + 1:k]
+    return b"?"
+
+
+def _decoded(key: str, raw: bytes, received: float, query: Any, parameters: str) -> Any:
+    if query is not None:
+        req, err = None, None
+        if raw:
+            try:
+                _, p = decode(raw)
+                if isinstance(p, Request):
+                    req = p
+                else:
+                    err = MessageError(f"a query payload must be a request, got {type(p).kind}", raw)
+            except MessageError as e:
+                err = e
+        return QueryIn(key, parameters, req, err, query)
+    try:
+        env, p = decode(raw)
+    except MessageError as e:
+        return BadMessage(key, e)
+    return Incoming(key, env, p, received)
+
+
 class Blackboard:
     """One agent's (or one CLI's) connection to the blackboard.
 
@@ -180,7 +370,9 @@ class Blackboard:
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._decls: list[Any] = []
         self._lock = threading.Lock()
-        self.inbox: "queue.Queue[Incoming | BadMessage | QueryIn | ReplyIn]" = queue.Queue()
+        #: where subscriptions, queries and replies arrive (bounded per key: see :class:`Inbox`)
+        self.inbox = Inbox()
+        self._polled: list[Any] = []
         self._closed = False
         self._tokens = itertools.count(1)
         #: set by :meth:`restrict` (agents): key expressions this connection may publish to and query
@@ -257,7 +449,9 @@ class Blackboard:
             with self._lock:
                 pub = self._pubs.get(key)
                 if pub is None:
-                    pub = self.session.declare_publisher(key, congestion_control=_BLOCK)
+                    spec = K.match(key)
+                    prio = _PRIORITY[spec.priority if spec is not None else "data"]
+                    pub = self.session.declare_publisher(key, congestion_control=_BLOCK, priority=prio)
                     self._pubs[key] = pub
         pub.put(data)
 
@@ -274,40 +468,65 @@ class Blackboard:
             log.error("could not publish error event: %s", exc)
 
     # -- subscribing ---------------------------------------------------------------------------------
-    def subscribe(self, keyexpr: str, inbox: "queue.Queue | None" = None) -> None:
-        """Deliver every sample on ``keyexpr``, decoded, to ``inbox`` (default: :attr:`inbox`)."""
-        q = self.inbox if inbox is None else inbox
+    def subscribe(self, keyexpr: str, inbox: "Inbox | queue.Queue | None" = None, *,
+                  policy: str = "queue") -> None:
+        """Deliver every sample on ``keyexpr``, decoded, to ``inbox`` (default: :attr:`inbox`).
 
-        def on_sample(sample: zenoh.Sample) -> None:
-            # never block or call Zenoh here: decode (pure Python) and hand over
-            k = str(sample.key_expr)
-            raw = sample.payload.to_bytes()
-            try:
-                env, p = decode(raw)
-            except MessageError as e:
-                q.put(BadMessage(k, e))
-                return
-            q.put(Incoming(k, env, p, time.monotonic()))
+        ``policy`` is the :class:`Inbox` policy of the key (``queue`` or ``latest``); a plain ``queue.Queue``
+        (tests, CLI) gets every sample, decoded in the callback.
+        """
+        q = self.inbox if inbox is None else inbox
+        if isinstance(q, Inbox):
+            q.policy(keyexpr, policy)
+
+            def on_sample(sample: zenoh.Sample) -> None:
+                # never block or call Zenoh here: hand the bytes over (decoded when taken out)
+                q.offer(str(sample.key_expr), sample.payload.to_bytes(), policy)
+        else:
+            def on_sample(sample: zenoh.Sample) -> None:
+                q.put(_decoded(str(sample.key_expr), sample.payload.to_bytes(), time.monotonic(), None, ""))
 
         self._decls.append(self.session.declare_subscriber(keyexpr, on_sample))
 
-    def serve(self, keyexpr: str, inbox: "queue.Queue | None" = None) -> None:
-        """Declare a queryable on ``keyexpr``; queries arrive in the inbox as :class:`QueryIn`."""
+    def subscribe_polled(self, keyexpr: str, capacity: int = 256) -> None:
+        """Keep the newest ``capacity`` samples of ``keyexpr`` in Zenoh's own ring buffer, taken into the inbox
+        by :meth:`poll`. No Python runs per arriving sample: a flood costs the process nothing beyond what it
+        takes out (the oldest samples beyond the ring's capacity are dropped by Zenoh, uncounted). A sample
+        taken out is stamped ``received`` at the router's timestamp of it, so its wait in the ring counts."""
+        sub = self.session.declare_subscriber(keyexpr, zenoh.handlers.RingChannel(capacity))
+        self._decls.append(sub)
+        self._polled.append(sub)
+
+    @property
+    def polls(self) -> bool:
+        """Whether any subscription is polled (:meth:`subscribe_polled`)."""
+        return bool(self._polled)
+
+    def poll(self, max_items: int) -> int:
+        """Move at most ``max_items`` samples from the polled subscriptions into the inbox; how many moved."""
+        n = 0
+        mono, wall = time.monotonic(), time.time()
+        for sub in self._polled:
+            while n < max_items:
+                s = sub.try_recv()
+                if s is None:
+                    break
+                # a sample waited in the ring since it arrived: it is stamped with the router's timestamp (its
+                # arrival there, a little before its arrival here), so the wait is counted, never hidden
+                ts = s.timestamp
+                received = None if ts is None else mono - max(0.0, wall - ts.get_time().timestamp())
+                self.inbox.offer(str(s.key_expr), s.payload.to_bytes(), "queue", received=received)
+                n += 1
+        return n
+
+    def serve(self, keyexpr: str, inbox: "Inbox | None" = None) -> None:
+        """Declare a queryable on ``keyexpr``; queries arrive in the inbox as :class:`QueryIn` (bounded: a
+        query beyond the bound is dropped, and its sender told that no answer came)."""
         q = self.inbox if inbox is None else inbox
 
         def on_query(query: zenoh.Query) -> None:
-            req, err = None, None
-            if query.payload is not None:
-                raw = query.payload.to_bytes()
-                try:
-                    _, p = decode(raw)
-                    if isinstance(p, Request):
-                        req = p
-                    else:
-                        err = MessageError(f"a query payload must be a request, got {type(p).kind}", raw)
-                except MessageError as e:
-                    err = e
-            q.put(QueryIn(str(query.key_expr), str(query.parameters), req, err, query))
+            raw = query.payload.to_bytes() if query.payload is not None else b""
+            q.offer(str(query.key_expr), raw, "queue", query=query, parameters=str(query.parameters))
 
         self._decls.append(self.session.declare_queryable(keyexpr, on_query))
 

@@ -8,7 +8,7 @@ The router admits the users of a dictionary file it writes beside the credential
 filters every message with Zenoh access control, default deny:
 
 - ``isac-agent-<name>``, one per configured agent: exactly what the agent class declares (publish and query
-  its ``writes``, subscribe to its ``reads`` and its ``cmd/control/<name>``, serve its ``serves``, its
+  its ``writes``, subscribe to its ``reads`` and its ``cmd/control/<name>`` and ``event/agent_exited``, serve its ``serves``, its
   ``alive/<name>`` token). The router itself refuses anything else, whatever the agent's code does.
 - ``isac-cli``: what the CLI verbs do: publish percepts, subscribe to anything of the robot, query the
   queryables of the key table, watch liveliness. It cannot publish setpoints or sensor samples, serve a
@@ -301,6 +301,7 @@ def access_control(cfg: Config) -> dict[str, Any]:
         ask = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "query"]
         reads = [K.pattern(cfg.robot, k) for k in cls.reads if K.spec(k).style == "pub/sub"]
         reads.append(K.key(cfg.robot, "cmd.control", agent=name))
+        reads.append(K.key(cfg.robot, "event", name="agent_exited"))  # the framework's, for every agent
         serves = [K.pattern(cfg.robot, k) for k in cls.serves]
         subject(f"agent-{name}", agent_user(name), [
             ("ingress", ["put", "delete"], pub),

@@ -22,23 +22,31 @@ class KeySpec:
     style: str  # "pub/sub" or "query" (a Zenoh queryable answering ``get``) or "liveliness"
     kinds: tuple[str, ...]
     doc: str
+    #: Zenoh priority its publications are sent with ("real_time", "interactive_high", "data_high", "data"):
+    #: what keeps the arm safe overtakes bulk traffic on every link, a flood included
+    priority: str = "data"
 
 
 KEYS: tuple[KeySpec, ...] = (
     KeySpec("percept.joint_state", "percept/joint_state", "pub/sub", ("joint_state",),
             "Encoder percept: six joint angles (rad) and their sample time, from the encoder perceptual agent."),
     KeySpec("percept.force", "percept/force", "pub/sub", ("force",),
-            "Wrist force-torque and tool-tip contact percept."),
+            "Wrist force-torque and tool-tip contact percept.",
+            priority="real_time"),
     KeySpec("percept.text", "percept/text", "pub/sub", ("text_command",),
             "A typed or spoken command, from the text perceptual agent (or `isac say`)."),
     KeySpec("sensor.joint_state", "sensor/joint_state", "pub/sub", ("joint_state",),
-            "Raw encoder stream at the control rate, from the actuator (the reactive loop reads it)."),
+            "Raw encoder stream at the control rate, from the actuator (the reactive loop reads it).",
+            priority="data_high"),
     KeySpec("sensor.force", "sensor/force", "pub/sub", ("force",),
-            "Raw force/contact stream at the control rate, from the actuator."),
+            "Raw force/contact stream at the control rate, from the actuator.",
+            priority="data_high"),
     KeySpec("cmd.actuator", "cmd/actuator", "pub/sub", ("setpoint",),
-            "Joint position setpoints for the actuator agent."),
+            "Joint position setpoints for the actuator agent.",
+            priority="data_high"),
     KeySpec("cmd.control", "cmd/control/{agent}", "pub/sub", ("control",),
-            "Non-setpoint commands to one agent (reset after an emergency stop, home, stop)."),
+            "Non-setpoint commands to one agent (reset after an emergency stop, home, stop).",
+            priority="real_time"),
     KeySpec("stm.query", "stm/query", "query", ("request", "reply"),
             "Short-term memory (Sensory EgoSphere): percepts by direction, time window and kind."),
     KeySpec("stm.registered", "stm/registered", "pub/sub", ("event",),
@@ -66,7 +74,8 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("group.query", "group/query", "query", ("request", "reply"),
             "The supervisor: every configured agent with state, pid, restarts, uptime, declared keys."),
     KeySpec("event", "event/{name}", "pub/sub", ("event",),
-            "Events: `estop`, `episode_stored`, `model_learned`, `label_needed`, `command_done`, `response`, ..."),
+            "Events: `estop`, `episode_stored`, `model_learned`, `label_needed`, `command_done`, `response`, ...",
+            priority="interactive_high"),
     KeySpec("error", "error/{agent}", "pub/sub", ("error",),
             "Errors an agent met and survived (bad message, unknown word, failed rehearsal, ...)."),
     KeySpec("alive", "alive/{agent}", "liveliness", (),
@@ -126,11 +135,15 @@ def render_markdown() -> str:
         "Envelopes are JSON, except the sensor samples (`joint_state`, `force`): their publishers send them as",
         "fixed-layout binary frames (`_encode_binary` in `messages.py`), checked as strictly as the JSON; `decode`",
         "accepts both forms of them, so a hand-written JSON percept still works. Read any key with `isac watch`.",
+        "Publications go with the key's Zenoh priority: what keeps the arm safe overtakes bulk traffic on every",
+        "link, a flood included. The router forwards at most ten messages a control step on `cmd/actuator` and",
+        "each `cmd/control/<agent>` (see `docs/architecture.md`, bounded intake).",
         "",
-        "| name | key | style | kinds | meaning |",
-        "| --- | --- | --- | --- | --- |",
+        "| name | key | style | kinds | priority | meaning |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for k in KEYS:
         kinds = ", ".join(f"`{x}`" for x in k.kinds) or "—"
-        lines.append(f"| `{k.name}` | `isac/<robot>/{k.path}` | {k.style} | {kinds} | {k.doc} |")
+        prio = k.priority.replace("_", " ") if k.style == "pub/sub" else "—"
+        lines.append(f"| `{k.name}` | `isac/<robot>/{k.path}` | {k.style} | {kinds} | {prio} | {k.doc} |")
     return "\n".join(lines) + "\n"

@@ -249,6 +249,15 @@ class ResetData(_Data):
     was: str | None = None
 
 
+class AgentExitedData(_Data):
+    """From the supervisor, when an agent's process ended (it is restarted per its policy: ``state``)."""
+
+    agent: str
+    exit_code: int | None = None
+    serves: list[str] = Field(default_factory=list)
+    state: str = ""
+
+
 class TeachStartedData(_Data):
     id: str
     teacher: str
@@ -327,7 +336,7 @@ EVENTS: dict[str, type[BaseModel]] = {
     "estop": EstopData, "reset": ResetData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
     "episode_stored": EpisodeStoredData, "model_learned": ModelLearnedData, "label_needed": LabelNeededData,
     "goal": GoalData, "response": ResponseData, "execution_done": ExecutionDoneData,
-    "label_changed": LabelChangedData,
+    "label_changed": LabelChangedData, "agent_exited": AgentExitedData,
 }
 
 

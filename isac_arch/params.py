@@ -57,6 +57,7 @@ class ActuatorParams(AgentParams):
     pacing: Literal["realtime", "fast"] = "realtime"
     idle_hz: Hz = 50.0
     teach_slice_s: Seconds = 0.02
+    setpoint_timeout_s: Seconds = 0.05  # no setpoint for this long: the arm holds where it is
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config

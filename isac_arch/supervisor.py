@@ -30,14 +30,13 @@ from . import credential
 from .agent import declared_keys, load_agent_class, run_agent
 from .blackboard import Blackboard, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
-from .messages import Reply
+from .messages import Event, Reply
 from .messages import OpArgs
 from .params import check_params
 
 
 class RestartArgs(OpArgs):
     agent: Annotated[str, Field(min_length=1, max_length=100)]
-
 
 __all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid"]
 
@@ -187,6 +186,7 @@ class Group:
         # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
+        os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
         ap.proc = self.ctx.Process(
             target=run_agent,
             args=(ap.name, credential.for_agent(self.cfg, ap.name).model_dump_json(), self.agent_endpoints,
@@ -228,6 +228,18 @@ class Group:
         ap.next_start = now + delay
         log.warning("%s exited with %s; restarting in %.2f s", ap.name, code, delay)
 
+    def _announce_exit(self, ap: AgentProcess) -> None:
+        # every agent hears it (the framework subscribes them): requests waiting on the dead agent fail at
+        # once instead of at their timeouts, and a task that needed it is answered within seconds
+        if self._bb is None:
+            return
+        try:
+            self._bb.publish(self._bb.key("event", name="agent_exited"), Event(name="agent_exited", data={
+                "agent": ap.name, "exit_code": ap.last_exit, "serves": list(ap.keys.get("serves", [])),
+                "state": ap.state}))
+        except Exception as exc:  # the router is closing: nothing is waiting for the news
+            log.warning("could not announce that %s exited: %s", ap.name, exc)
+
     def poll(self) -> None:
         while True:
             try:
@@ -244,6 +256,7 @@ class Group:
             if ap.state in ("starting", "alive") and ap.proc is not None and not ap.proc.is_alive():
                 ap.proc.join(0)
                 self._reap(ap, now)
+                self._announce_exit(ap)
             elif ap.state == "backoff" and now >= ap.next_start:
                 ap.restarts += 1
                 ap.restart_times.append(now)

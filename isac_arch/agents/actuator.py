@@ -21,6 +21,8 @@ while idle; a demonstration in fast pacing runs as fast as the physics goes, in 
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -59,6 +61,23 @@ class ActuatorAgent(Agent):
     writes = ("sensor.joint_state", "sensor.force", "event", "error")
     serves = ("actuator.query",)
     default_rate_hz = 500.0
+    # the control step must never wait long behind messages: a bounded intake between two steps, and bounded
+    # queues (a flood is refused or superseded, never buffered)
+    max_intake = 64
+    inbox_limit = 256
+    # an over-limit percept from one source is seen even while another floods the key
+    intake = {"percept.force": "latest_by_source"}
+
+    @classmethod
+    def polled_keys(cls, params: dict[str, Any]) -> tuple[str, ...]:
+        # at realtime pacing the loop comes round every control step, so setpoints and controls are taken from
+        # Zenoh's ring buffers then: a flood on them costs the control loop nothing. Fast pacing steps on each
+        # setpoint as it arrives, so they come by callback there. Force percepts always come by callback: the
+        # reactive path. Polled, a percept would wait up to a control step in the ring before the loop saw it,
+        # which the stop-within-one-step goal cannot give away.
+        if params.get("pacing", "realtime") == "realtime":
+            return ("cmd.actuator", "cmd.control")
+        return ()
     op_args = {"state": NoArgs, "teachers": NoArgs, "teach": TeachArgs, "observe": ObserveArgs,
                "render": RenderArgs, "reset": NoArgs, "ping": NoArgs}
 
@@ -70,6 +89,7 @@ class ActuatorAgent(Agent):
         self.scratch = ArmPhysics()  # a private copy at home: teachers plan and check their paths on it
         self.kin_model = build_model()  # the constant model the teachers' reachability checks use
         self.physics.reset(HOME_Q)
+        self.physics.data.time = self._clock_start()
         self.physics.position_mode()
         self.control_hz = float(self.acfg.rate_hz or self.default_rate_hz)
         self.steps_per_control = max(1, int(round(1.0 / (self.control_hz * self.physics.timestep))))
@@ -91,12 +111,38 @@ class ActuatorAgent(Agent):
         self.tau_limit = np.asarray(self.params.get("tau_limit_nm", [60, 60, 40, 40, 10, 10]), float)
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
+        #: wall seconds without a setpoint after which a setpoint's feed-forward is dropped and the arm holds
+        self.setpoint_timeout_s = float(self.params.get("setpoint_timeout_s", 0.05))
         self.steps = 0
         # monotonic times of the latest control steps: how many ran between a percept's arrival and the stop
         self.step_times: deque[float] = deque(maxlen=4096)
         self.clamped_reported = 0.0
         self.demo: _Demonstration | None = None
         self._over_before = False  # the last control step's sensors were over a force limit
+
+    def _clock_start(self) -> float:
+        # the simulation clock is monotonic across restarts of this agent: everything stamped with it (the
+        # encoder's buffer, a plan's time base, the page's strokes) stays in order, and a restarted arm can
+        # never be mistaken for the one before. It starts past both the group's age and the last time the
+        # agent before wrote down (fast pacing runs the clock ahead of the wall).
+        self._clock_file = self.cfg.data_path("actuator-clock.json")
+        self._clock_saved = 0.0
+        t = max(0.0, time.time() - float(os.environ.get("ISAC_GROUP_STARTED", time.time())))
+        try:
+            t = max(t, float(json.loads(self._clock_file.read_text())["t_sim"]) + 1.0)
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        return t
+
+    def _save_clock(self) -> None:
+        tmp = self._clock_file.with_suffix(".tmp")
+        try:
+            self._clock_file.parent.mkdir(parents=True, exist_ok=True)
+            tmp.write_text(json.dumps({"t_sim": self.physics.time}))
+            os.replace(tmp, self._clock_file)
+        except OSError as exc:
+            self.log.warning("could not note the simulation clock in %s: %s", self._clock_file, exc)
+        self._clock_saved = time.monotonic()
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
@@ -112,7 +158,10 @@ class ActuatorAgent(Agent):
                 ph.set_joint_targets(self.target)
             ph.step(self.steps_per_control)
         self.steps += 1
-        self.step_times.append(time.monotonic())
+        now = time.monotonic()
+        self.step_times.append(now)
+        if now - self._clock_saved >= 1.0:
+            self._save_clock()
         for obs in self.observers.values():
             obs.update(ph)
         q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None)
@@ -170,7 +219,24 @@ class ActuatorAgent(Agent):
         self.publish_event("estop", data)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
 
+    def _hold_if_abandoned(self) -> None:
+        # a setpoint's velocity and torque feed-forward assume the next setpoint comes: when none has for a
+        # while (the routine loop died, or stopped sending), the arm holds where it is instead of drifting on
+        if (self.target_qd is not None or self.target_tau is not None) and \
+                time.monotonic() - self.last_setpoint_wall > self.setpoint_timeout_s:
+            self.hold("no setpoint for %.0f ms" % (1e3 * (time.monotonic() - self.last_setpoint_wall)))
+
+    def hold(self, why: str) -> None:
+        self.target = self.physics.qpos
+        self.target_qd = self.target_tau = None
+        self.log.info("holding the arm where it is: %s", why)
+
+    def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
+        if name == "routine" and (self.target_qd is not None or self.target_tau is not None):
+            self.hold("the routine loop exited")
+
     def tick(self, now: float) -> None:
+        self._hold_if_abandoned()
         if self.demo is not None and self.pacing == "fast":
             t_end = time.monotonic() + self.teach_slice_s  # then back to the loop: messages are handled
             while self.demo is not None and time.monotonic() < t_end:
@@ -320,6 +386,7 @@ class ActuatorAgent(Agent):
         demo.answer.fail(f"the demonstration was interrupted and is not stored: {why}")
 
     def shutdown(self) -> None:
+        self._save_clock()
         if self.demo is not None:  # the teacher's query is answered, the demonstration refused
             self._demonstration_stopped("the actuator agent was stopped")
 

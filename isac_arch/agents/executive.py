@@ -62,6 +62,10 @@ class Task:
     results: list[dict[str, Any]] = field(default_factory=list)
 
 
+class _PeerLost(RuntimeError):
+    """An agent the execution depends on exited while it ran."""
+
+
 class _Failed(Exception):
     """A command cannot go on: ``code`` for the error event, the message for the person who asked."""
 
@@ -87,6 +91,8 @@ class CentralExecutiveAgent(Agent):
         self.current: Task | None = None
         self.learned = 0
         self._exec: tuple[str, Future] | None = None  # the execution under way: its id, and what ends it
+        # commands an executive before this one took and never answered (it was killed): answered now
+        self.spawn(self._answer_orphans())
 
     # -- events ------------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
@@ -96,12 +102,59 @@ class CentralExecutiveAgent(Agent):
         if p.name == "episode_stored":
             self.spawn(self._learn(str(p.data["id"]), request_id=p.request_id))
         elif p.name == "goal":
-            self.tasks.append(Task(p.request_id, p.data.get("command", ""), list(p.data.get("goals", []))))
+            task = Task(p.request_id, p.data.get("command", ""), list(p.data.get("goals", [])))
+            self.tasks.append(task)
+            self.spawn(self._remember(task))
             self._next_task()
         elif p.name == "execution_done" and self._exec is not None and p.request_id == self._exec[0]:
             self._exec[1].set(dict(p.data))
         elif p.name == "label_changed" and p.data.get("kind") == "behaviour_model" and p.data.get("label"):
             self.spawn(self._label_changed(p.data))
+
+    def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
+        # the execution under way needs the routine loop and the arm for its whole length: without them it
+        # is over (the restarted ones know nothing of it), and the command is answered now
+        if self._exec is not None and name in ("routine", "actuator"):
+            self._exec[1].fail(_PeerLost(f"the {name} agent exited during the execution"))
+
+    # -- commands survive this agent's own restart: each taken command is noted in working memory ------------
+    def _remember(self, task: Task) -> Iterator[Any]:
+        if task.request_id:
+            try:
+                yield self.call("wms.query", "put", {"key": f"task:{task.request_id}", "kind": "command",
+                                                     "priority": 0.5, "value": {"command": task.command,
+                                                                                "request_id": task.request_id}},
+                                timeout=5.0)
+            except QueryFailed:
+                pass  # without working memory a restart cannot answer it; the command itself goes on
+
+    def _forget(self, task: Task) -> Iterator[Any]:
+        if task.request_id:
+            try:
+                yield self.call("wms.query", "remove", {"key": f"task:{task.request_id}"}, timeout=5.0)
+            except QueryFailed:
+                pass
+
+    def _answer_orphans(self) -> Iterator[Any]:
+        try:
+            r = yield self.call("wms.query", "items", {"kind": "command", "values": True}, timeout=10.0)
+        except QueryFailed:
+            return
+        chunks = r.data.get("chunks", []) if r.ok else []
+        if not chunks:
+            return
+        try:  # whatever the routine loop still runs was handed over by the executive that died
+            yield self.call("routine.query", "abort", timeout=5.0)
+        except QueryFailed:
+            pass
+        for c in chunks:
+            v = c.get("value") or {}
+            orphan = Task(v.get("request_id"), str(v.get("command", "")), [])
+            self.bb.error("executive_restarted", f"'{orphan.command}' was not finished: the central executive "
+                          "restarted during it", request_id=orphan.request_id)
+            self._respond(orphan, False, f"I could not finish '{orphan.command}': my central executive "
+                          "restarted during it; nothing more will be done, say it again")
+            yield from self._forget(orphan)
 
     # -- learning stage ------------------------------------------------------------------------------------
     def _learn(self, episode_id: str, *, request_id: str | None = None) -> Iterator[Any]:
@@ -194,6 +247,7 @@ class CentralExecutiveAgent(Agent):
     def _respond(self, task: Task, ok: bool, text: str, **data: Any) -> None:
         self.publish_event("response", {"ok": ok, "text": text, "command": task.command,
                                         "results": task.results, **data}, request_id=task.request_id)
+        self.spawn(self._forget(task))
 
     def _next_task(self) -> None:
         if self.current is None and self.tasks:
@@ -322,7 +376,7 @@ class CentralExecutiveAgent(Agent):
         task.state = "executing"
         try:
             report = yield done
-        except TimeoutError as exc:
+        except (TimeoutError, _PeerLost) as exc:
             try:  # the routine loop is gone or stuck: make sure it does not go on by itself
                 yield self.call("routine.query", "abort", timeout=2.0)
             except QueryFailed:

@@ -33,6 +33,7 @@ __all__ = ["EncoderAgent"]
 class EncoderAgent(Agent):
     role = "perceptual agent: joint encoders and force/contact, sampled into percepts; records demonstrations"
     reads = ("sensor.joint_state", "sensor.force", "event")
+    inbox_limit = 8192  # every sample is kept (demonstrations are cut from them): 16 s of each stream
     writes = ("percept.joint_state", "percept.force", "event", "error", "ltm.query")
     default_rate_hz = 10.0  # only to end the wait of a demonstration whose last samples never come
 
@@ -53,13 +54,13 @@ class EncoderAgent(Agent):
         if isinstance(p, ForceState):
             self.last_force = p
             if self.forces and p.t_sim < self.forces[-1][0]:
-                self.forces.clear()  # the simulation clock started again (a restarted actuator)
+                self._clock_jumped("force", self.forces[-1][0], p.t_sim)
             self.forces.append((float(p.t_sim), bool(p.contact), float(p.contact_force)))
             self._settle()
             return
         if isinstance(p, JointState):
             if self.joints and p.t_sim < self.joints[-1][6]:
-                self.joints.clear()
+                self._clock_jumped("joint_state", self.joints[-1][6], p.t_sim)
             self.joints.append([*p.q, float(p.t_sim)])
             self._sample(p)
             self._settle()
@@ -77,6 +78,22 @@ class EncoderAgent(Agent):
     def tick(self, now: float) -> None:
         self._settle()
 
+    def _clock_jumped(self, stream: str, was: float, now: float) -> None:
+        # the arm's clock went back (a forged sample, or an arm whose clock did not survive a restart): what
+        # is buffered belongs to another timeline, so it goes, and sampling follows the new clock at once
+        self.joints.clear()
+        self.forces.clear()
+        self.next_t = None
+        dropped = list(self.pending)
+        self.pending.clear()
+        self.bb.error("clock_jump", f"the {stream} stream's clock went back from {was:.3f} s to {now:.3f} s: the "
+                      f"buffered readings were dropped and sampling restarts on the new clock"
+                      + (f"; {len(dropped)} demonstration(s) waiting for readings are not stored" if dropped else ""))
+        for rec in dropped:
+            self.bb.error("demonstration_incomplete", f"demonstration {rec['done'].get('id')}: the simulation "
+                          "clock jumped before its readings were complete; it is not stored",
+                          request_id=rec["request_id"])
+
     def _settle(self) -> None:
         """Store every pending demonstration whose window both streams have passed (or whose wait is over)."""
         if not self.pending:
@@ -93,7 +110,7 @@ class EncoderAgent(Agent):
 
     def _sample(self, js: JointState) -> None:
         t = js.t_sim
-        if self.next_t is None:
+        if self.next_t is None or t < self.next_t - 2.0 / self.sample_hz:
             self.next_t = t
         if t + 1e-9 < self.next_t:
             return
@@ -110,12 +127,17 @@ class EncoderAgent(Agent):
         t0, t1 = float(done["t_sim_from"]), float(done["t_sim_to"])
         h = 1.0 / self.sample_hz  # a grid point takes the first reading at or after it, within h / 2
         raw = np.asarray([j for j in self.joints if t0 - h <= j[6] <= t1 + h], dtype=float).reshape(-1, 7)
-        if not len(raw) or raw[0, 6] > t0 + h / 2 or raw[-1, 6] < t1 - h / 2:
+        gap = float(np.diff(raw[:, 6]).max()) if len(raw) > 1 else 0.0
+        if not len(raw) or raw[0, 6] > t0 + h / 2 or raw[-1, 6] < t1 - h / 2 or gap > h:
+            # an interrupted record (this agent restarted during the demonstration, readings refused in a
+            # flood) is not the movement the teacher made: it is refused, and the teacher told so
             cover = f"{raw[0, 6]:.3f}-{raw[-1, 6]:.3f} s" if len(raw) else "none"
             self.bb.error("demonstration_incomplete",
                           f"demonstration {done.get('id')}: the encoder readings cover {cover} of its window "
-                          f"{t0:.3f}-{t1:.3f} s (older than the buffer, or lost); storing what there is",
+                          f"{t0:.3f}-{t1:.3f} s" + (f" with a gap of {gap:.3f} s" if gap > h else "")
+                          + " (older than the buffer, or lost); it is not stored: teach it again",
                           request_id=rec["request_id"])
+            return
         # the encoder samples the demonstration at sample_hz on its own clock, from its first moment (not
         # the teacher's unrecorded approach): the same demonstration always gives the same samples
         if len(raw):

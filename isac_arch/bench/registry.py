@@ -18,6 +18,8 @@ from typing import Any, Callable, NamedTuple
 
 import math
 
+import numpy as np
+
 __all__ = ["Benchmark", "Row", "at_least", "at_most", "missed", "core_benchmarks", "all_benchmarks"]
 
 log = logging.getLogger("isac.bench")
@@ -125,6 +127,67 @@ def _ltm_rows(r: dict[str, Any]) -> list[Row]:
     return rows
 
 
+def _chaos_rows(r: dict[str, Any]) -> list[Row]:
+    kills = [k for k in r["kills"] if "error" not in k and not k.get("killed_after_answer")]
+    answers = [k["answer_s"] for k in kills if k.get("answer_s") is not None]
+    unanswered = [k for k in kills if k.get("answer_s") is None]
+    late = [k for k in kills if k.get("answer_s") is not None and k["answer_s"] > 10.0]
+    moved = [k for k in kills if not (k.get("moved_after_answer_rad", float("nan")) <= 1e-3)]
+    stuck = [k for k in kills if k.get("stuck")]
+    rows = [
+        Row("kills (agent x moment)", f"{len(kills)} of {len(r['kills'])} scenarios",
+            f"= {len(r['kills'])}", len(kills) == len(r["kills"])),
+        Row("tasks answered within 10 s of the kill", f"{len(kills) - len(unanswered) - len(late)} / {len(kills)}",
+            "all", not unanswered and not late),
+        Row("answer after the kill, p50 / max", f"{np.percentile(answers, 50):.2f} / {max(answers):.2f} s"
+            if answers else "-"),
+        Row("unasked motions (> 1 mrad after the answer)", str(len(moved)), "0", not moved),
+        Row("stuck states", str(len(stuck)), "0", not stuck),
+        Row("acknowledged LTM entries lost", f"{len(r['lost_entries'])} of {r['acknowledged_entries']}", "0",
+            not r["lost_entries"]),
+    ]
+    for k in r["kills"]:
+        if "error" in k or k.get("killed_after_answer") or k.get("answer_s") is None or k.get("stuck"):
+            rows.append(Row(f"  {k['agent']} while {k['moment']}",
+                            str(k.get("error") or ("killed after the answer" if k.get("killed_after_answer")
+                                                   else k.get("stuck") or "no answer"))[:60]))
+    o = r.get("outsider")
+    if o:
+        rows += [
+            Row("no credential: connected", "yes" if o["connected"] else "no (refused)"),
+            Row("no credential: samples read / answers / arm moved",
+                f"{o['samples_read']} / {o['answers']} / {o['arm_moved_rad'] or 0:.1e} rad", "0 / 0 / 0",
+                o["samples_read"] == 0 and o["answers"] == 0 and not (o["arm_moved_rad"] or 0) > 1e-3),
+        ]
+    h = r.get("hostile")
+    if h:
+        rows.append(Row("fuzz and coercion cases: arm moved", f"{h['arm_moved_rad']:.1e} rad "
+                        f"({len(h['setpoint_cases'])} setpoints, {len(h['commands'])} commands)", "0 motions",
+                        h["arm_moved_rad"] <= 1e-3))
+        obeyed = [c for c, code in h["commands"].items() if code == 0]
+        rows.append(Row("fuzz commands answered as done", str(len(obeyed)) + (f" ({', '.join(obeyed)})" if obeyed
+                                                                               else ""), "0", not obeyed))
+    f = r.get("flood")
+    if f:
+        rows += [
+            Row("flood: messages sent on the actuator's keys", f"{f['messages_sent']:,} in {f['seconds']:g} s"),
+            Row("flood: control rate / nominal", f"{f['control_rate_share']:.1%} of {f['control_hz']:g} Hz", "≥ 95 %",
+                at_least(f["control_rate_share"], 0.95)),
+            Row("flood: over-limit percepts that stopped the arm", f"{f['stops']} / {f['percepts_sent']}"),
+            Row("flood: reactive stop p99", "-" if f["stop_steps_p99"] is None else
+                f"{f['stop_steps_p99']:.0f} control steps", "≤ 1 step", at_most(f["stop_steps_p99"], 1.0)),
+            Row("flood: actuator memory growth", f"{f['rss_growth_mb']:.1f} MB", "≤ 50 MB",
+                at_most(f["rss_growth_mb"], 50.0)),
+        ]
+    return rows
+
+
+def _run_chaos(**kw: Any) -> dict[str, Any]:
+    from .chaos import bench_chaos
+
+    return bench_chaos(**kw)
+
+
 def _run_ltm(**kw: Any) -> dict[str, Any]:
     from .ltm import bench_ltm
 
@@ -150,6 +213,8 @@ def core_benchmarks() -> list[Benchmark]:
         Benchmark("reactive", "Reactive loop: over-limit percept to the arm's stop (idle, teaching, moving)",
                   _run_reactive, _reactive_rows, {"rounds": 50}, issue="#3, #12"),
         Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
+        Benchmark("chaos", "Faults during work (kill -9 of each agent teaching, planning, writing) and floods",
+                  _run_chaos, _chaos_rows, {"flood_s": 20.0}, issue="#18"),
     ]
 
 

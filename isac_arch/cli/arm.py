@@ -64,6 +64,19 @@ def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: st
             m = ev_q.get(timeout=0.5)
         except queue.Empty:
             continue
+        if getattr(m.payload, "name", None) == "agent_exited" and m.env.source == "supervisor":
+            # the agents that store and learn the demonstration: without them no answer would ever come
+            who = m.payload.data.get("agent")
+            if who in ("encoder", "ltm") and "episode" not in out:
+                raise RuntimeError(f"teaching {tid}: the {who} agent exited before the demonstration was stored; "
+                                   "nothing was stored: teach it again")
+            if who == "executive" and wait_model:
+                # whether the restarted executive heard episode_stored is a race: say what is known instead
+                kept = (f"episode {out['episode']} is stored, unlearned" if "episode" in out else
+                        "the demonstration may still be stored, unlearned")
+                raise RuntimeError(f"teaching {tid}: the central executive exited before it learned from this "
+                                   f"demonstration ({kept}): teach it again")
+            continue
         if getattr(m.payload, "request_id", None) != tid:
             continue
         if m.env.kind == "error":

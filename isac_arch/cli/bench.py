@@ -81,6 +81,36 @@ def bench_ltm_cmd(
            json_, check)
 
 
+@bench_app.command("chaos")
+def bench_chaos_cmd(
+    json_: JsonOpt = False,
+    agents: Annotated[Optional[str], typer.Option(help="Comma-separated agents to kill (default: every one)")] = None,
+    moments: Annotated[str, typer.Option(help="When to kill: teaching, planning, writing")] = "teaching,planning,writing",
+    flood_s: Annotated[float, typer.Option(help="Seconds of flood on the actuator's keys (0: none)")] = 20.0,
+    seed: Annotated[int, typer.Option(help="Seed of the moments' random delays")] = 7,
+    item: Annotated[Optional[str], typer.Option(help="What to teach (default: the writing skill's '1')")] = None,
+    command: Annotated[Optional[str], typer.Option(help="The command that uses it (default: 'write one')")] = None,
+    check: CheckOpt = False,
+) -> None:
+    """kill -9 of each agent while teaching, planning and writing; a flood on every key the actuator reads."""
+    from ..bench.chaos import MOMENTS, bench_chaos
+    from ..bench.registry import _chaos_rows
+
+    ms = tuple(m.strip() for m in moments.split(",") if m.strip())
+    bad = [m for m in ms if m not in MOMENTS]
+    if bad or not ms:
+        err_console.print(f"error: --moments takes {', '.join(MOMENTS)}; got {moments!r}", highlight=False)
+        raise typer.Exit(2)
+    names = [a.strip() for a in agents.split(",")] if agents else None
+    try:
+        r = bench_chaos(agents=names, moments=ms, flood_s=flood_s, seed=seed, item=item, command=command,
+                        progress=lambda s: err_console.print(s, highlight=False))
+    except ValueError as exc:
+        err_console.print(f"error: {exc}", highlight=False)
+        raise typer.Exit(2)
+    report("chaos: faults during work and floods", r, _chaos_rows(r), json_, check)
+
+
 @bench_app.command("reactive")
 def bench_reactive_cmd(
     json_: JsonOpt = False,

@@ -380,9 +380,20 @@ def say(
         def response(m: Incoming) -> bool:
             return getattr(m.payload, "request_id", None) == rid and getattr(m.payload, "name", "") == "response"
 
+        taken = []  # the goal agent turned the text into a goal: from then on the executive answers
+
+        def answer(m: Incoming) -> bool:
+            if getattr(m.payload, "request_id", None) == rid and getattr(m.payload, "name", "") == "goal":
+                taken.append(m)
+            lost = (not taken and getattr(m.payload, "name", "") == "agent_exited" and m.env.source == "supervisor"
+                    and m.payload.data.get("agent") == "goal")
+            return lost or response(m) or (getattr(m.payload, "request_id", None) == rid and m.env.kind == "error")
+
         try:
-            msg = bb.wait_for(lambda m: response(m) or (getattr(m.payload, "request_id", None) == rid
-                                                        and m.env.kind == "error"), timeout)
+            msg = bb.wait_for(answer, timeout)
+            if getattr(msg.payload, "name", "") == "agent_exited":
+                fail(f"the goal agent exited before it took {text!r}: nothing was done; say it again")
+                return
             if msg.env.kind == "error":
                 # the agent that failed also answers with a response (what was done before the failure): prefer it
                 try:

@@ -25,6 +25,7 @@ __all__ = ["RoutineLoopAgent"]
 class RoutineLoopAgent(Agent):
     role = "routine loop: tracks a planned trajectory from working memory at the control rate"
     reads = ("sensor.joint_state", "event")
+    intake = {"sensor.joint_state": "latest"}  # the tracker wants the arm's angles now, not a backlog
     writes = ("cmd.actuator", "event", "error", "wms.query")
     serves = ("routine.query",)
     op_args = {"execute": ExecuteArgs, "abort": NoArgs, "state": NoArgs, "ping": NoArgs}
@@ -40,6 +41,8 @@ class RoutineLoopAgent(Agent):
         self.first_setpoint_s: float | None = None
         self.last_tau = 0.0
         self.fetching = False  # a plan is on its way from working memory
+        #: the largest step of the sensed clock between two samples taken as the same run of the arm
+        self.max_clock_step_s = float(self.params.get("max_clock_step_s", 1.0))
 
     def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         """Take a plan (its arrays, or ``wms_key`` in working memory) and track it; answered once tracking starts."""
@@ -67,6 +70,7 @@ class RoutineLoopAgent(Agent):
         self.t0_sim = None
         self.t_request = time.perf_counter()
         self.first_setpoint_s = None
+        self.last_tau = 0.0
         return Reply(ok=True, data={"id": self.exec_id, "duration_s": self.tracker.duration})
 
     def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -89,6 +93,11 @@ class RoutineLoopAgent(Agent):
         self.tracker = None
         self.exec_id = None
 
+    def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
+        # a restarted arm is a new simulation (its clock, its page): nothing of this plan may run on it
+        if name == "actuator" and self.tracker is not None:
+            self._finish(False, "the actuator agent exited during the execution; the plan is dropped")
+
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Event):
@@ -100,6 +109,12 @@ class RoutineLoopAgent(Agent):
         if self.t0_sim is None:
             self.t0_sim = p.t_sim
         tau = p.t_sim - self.t0_sim
+        if tau < self.last_tau - 1e-9 or tau > self.last_tau + self.max_clock_step_s:
+            # the arm's clock went back or leapt (a restarted actuator, a forged sample): the plan's time base
+            # is gone, and tracking on would move the arm on stale state
+            self._finish(False, f"the simulation clock jumped from {self.t0_sim + self.last_tau:.3f} s to "
+                         f"{p.t_sim:.3f} s during the execution; the plan is dropped", t_end=p.t_sim)
+            return
         self.last_tau = tau
         if tau > self.tracker.duration + self.settle_s:
             self._finish(True, t_end=p.t_sim)

@@ -60,16 +60,44 @@ def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g)
     assert not [m for m in list(q.queue) if m.env.kind == "error" and m.payload.request_id == "teach-early"]
 
 
-def test_a_window_whose_samples_never_come_is_reported_and_the_agent_goes_on(g):
+def test_a_window_whose_samples_never_come_is_refused_not_stored_and_the_agent_goes_on(g):
     q = queue.Queue()
     g.bb.subscribe(g.bb.pattern("error"), q)
     g.bb.subscribe(g.bb.pattern("event"), q)
     time.sleep(0.3)
     _streams(g.bb, 30.0, 30.1)
-    _finished(g.bb, "teach-gap", 30.0, 30.6)  # the streams stop at 30.1 s
+    _finished(g.bb, "teach-gap", 30.0, 30.6)  # the streams stop at 30.1 s (the encoder restarted, say)
     err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-gap", 10, inbox=q)
     assert err.payload.code == "demonstration_incomplete" and "30.000-30.100 s" in err.payload.message
-    ev = g.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
-                       and m.payload.request_id == "teach-gap", 10, inbox=q)
-    assert ev.payload.data["n_samples"] == 11  # what there was is kept
+    assert "not stored" in err.payload.message
+    # a complete demonstration after it is stored: the refusal was of that one, and the agent goes on
+    _finished(g.bb, "teach-after", 31.0, 31.1)
+    _streams(g.bb, 31.0, 31.3)
+    g.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
+               and m.payload.request_id == "teach-after", 10, inbox=q)
+    assert not [m for m in list(q.queue) if m.env.kind == "event" and m.payload.name == "episode_stored"
+                and m.payload.request_id == "teach-gap"]
     assert all(a["alive"] for a in g.ps()["agents"])
+
+
+def test_a_window_with_a_gap_inside_is_refused(g):
+    q = queue.Queue()
+    g.bb.subscribe(g.bb.pattern("error"), q)
+    time.sleep(0.3)
+    _streams(g.bb, 40.0, 40.1)
+    _streams(g.bb, 40.3, 40.5)  # 0.2 s of readings lost in the middle
+    _finished(g.bb, "teach-hole", 40.0, 40.5)
+    err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-hole", 10, inbox=q)
+    assert err.payload.code == "demonstration_incomplete" and "gap of 0.200 s" in err.payload.message
+
+
+def test_a_clock_that_goes_back_is_said_and_sampling_follows_the_new_clock(g):
+    q = queue.Queue()
+    g.bb.subscribe(g.bb.pattern("error"), q)
+    g.bb.subscribe(g.bb.key("percept.joint_state"), q)
+    time.sleep(0.3)
+    _streams(g.bb, 50.0, 50.05)
+    _streams(g.bb, 5.0, 5.05)  # a restarted arm whose clock started again
+    err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.code == "clock_jump", 10, inbox=q)
+    assert "went back" in err.payload.message
+    g.wait_for(lambda m: m.env.kind == "joint_state" and m.payload.t_sim < 6.0, 10, inbox=q)
