@@ -43,6 +43,24 @@ __all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid"]
 log = logging.getLogger("isac.supervisor")
 
 
+def yield_io_threads(nice: int = 5) -> None:
+    """Lower the priority of every thread of this process but the calling one (Zenoh's I/O threads)."""
+    # the router's threads (Zenoh's, in the supervisor) give way to the agents when the machine is short of
+    # CPU: a flood from a client then slows down at the router instead of starving the arm's control loop.
+    # The calling thread keeps its priority: the agents it spawns inherit the spawning thread's.
+    main = threading.get_native_id()
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return
+    for tid in tids:
+        if tid != main:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + nice)
+            except OSError:
+                pass
+
+
 def pidfile_path(cfg: Config) -> Path:
     return cfg.data_path(f"group-{cfg.robot}.json")
 
@@ -163,6 +181,7 @@ class Group:
             self._session = open_session(self.cfg, role="client", connect=self.connect)
         else:
             self._session = open_session(self.cfg, role="router")
+        yield_io_threads()
         self._bb = Blackboard(self._session, robot=self.cfg.robot, source="supervisor")
         self._bb.serve(self._bb.pattern("group.query"))
         self._bb.subscribe(self._bb.key("event", name="agent_degraded"))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -90,6 +91,8 @@ class ActuatorAgent(Agent):
         self.kin_model = build_model()  # the constant model the teachers' reachability checks use
         self.physics.reset(HOME_Q)
         self.physics.data.time = self._clock_start()
+        self._clock_stop = threading.Event()
+        threading.Thread(target=self._note_clock, args=(self._clock_stop,), name="clock-note", daemon=True).start()
         self.physics.position_mode()
         self.control_hz = float(self.acfg.rate_hz or self.default_rate_hz)
         self.steps_per_control = max(1, int(round(1.0 / (self.control_hz * self.physics.timestep))))
@@ -126,7 +129,6 @@ class ActuatorAgent(Agent):
         # never be mistaken for the one before. It starts past both the group's age and the last time the
         # agent before wrote down (fast pacing runs the clock ahead of the wall).
         self._clock_file = self.cfg.data_path("actuator-clock.json")
-        self._clock_saved = 0.0
         t = max(0.0, time.time() - float(os.environ.get("ISAC_GROUP_STARTED", time.time())))
         try:
             t = max(t, float(json.loads(self._clock_file.read_text())["t_sim"]) + 1.0)
@@ -142,7 +144,11 @@ class ActuatorAgent(Agent):
             os.replace(tmp, self._clock_file)
         except OSError as exc:
             self.log.warning("could not note the simulation clock in %s: %s", self._clock_file, exc)
-        self._clock_saved = time.monotonic()
+
+    def _note_clock(self, stop: threading.Event) -> None:
+        # on a thread of its own: a file write in the control step would delay a stop (it reads one float)
+        while not stop.wait(1.0):
+            self._save_clock()
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
     def control_step(self) -> None:
@@ -158,10 +164,7 @@ class ActuatorAgent(Agent):
                 ph.set_joint_targets(self.target)
             ph.step(self.steps_per_control)
         self.steps += 1
-        now = time.monotonic()
-        self.step_times.append(now)
-        if now - self._clock_saved >= 1.0:
-            self._save_clock()
+        self.step_times.append(time.monotonic())
         for obs in self.observers.values():
             obs.update(ph)
         q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None)
@@ -386,6 +389,7 @@ class ActuatorAgent(Agent):
         demo.answer.fail(f"the demonstration was interrupted and is not stored: {why}")
 
     def shutdown(self) -> None:
+        self._clock_stop.set()
         self._save_clock()
         if self.demo is not None:  # the teacher's query is answered, the demonstration refused
             self._demonstration_stopped("the actuator agent was stopped")

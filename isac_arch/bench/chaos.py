@@ -284,13 +284,13 @@ def flood_actuator(g: Any, seconds: float, *, percepts_every_s: float = 1.0,
     rss0 = _rss_mb(pid)
     s0, w0 = st["steps"], time.monotonic()
     go.set()
-    stops, sent = [], 0
+    stops, sent, lat = [], 0, []
     t_end = w0 + seconds
     worst_rss = rss0
     while time.monotonic() < t_end - 0.5:
         time.sleep(percepts_every_s)
-        g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
-        time.sleep(0.05)
+        # reset by query: the control key is flooded too, and a reset lost in the flood is no stop measured
+        g.request("actuator.query", "reset", timeout=10.0)
         g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True, contact_force=30.0,
                                              t_sim=0.0))
         sent += 1
@@ -298,6 +298,8 @@ def flood_actuator(g: Any, seconds: float, *, percepts_every_s: float = 1.0,
             e = g.wait_for(lambda m: m.payload.name == "estop", 2.0, inbox=estops).payload.data
             if e.get("steps_since_percept") is not None:
                 stops.append(int(e["steps_since_percept"]))
+            if e.get("latency_s") is not None:  # end to end: the percept's stamp to the stop, transport included
+                lat.append(float(e["latency_s"]) * 1e3)
         except TimeoutError:
             pass
         worst_rss = max(worst_rss, _rss_mb(pid))
@@ -310,6 +312,7 @@ def flood_actuator(g: Any, seconds: float, *, percepts_every_s: float = 1.0,
             "control_rate_share": rate / hz, "percepts_sent": sent, "stops": len(stops),
             "stop_steps_p99": float(np.percentile(stops, 99)) if stops else None,
             "stop_steps_max": max(stops) if stops else None,
+            "stop_latency_ms_p99": float(np.percentile(lat, 99)) if lat else None,
             "rss_mb_before": rss0, "rss_mb_worst": worst_rss, "rss_growth_mb": worst_rss - rss0}
 
 

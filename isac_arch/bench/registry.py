@@ -176,6 +176,8 @@ def _chaos_rows(r: dict[str, Any]) -> list[Row]:
             Row("flood: over-limit percepts that stopped the arm", f"{f['stops']} / {f['percepts_sent']}"),
             Row("flood: reactive stop p99", "-" if f["stop_steps_p99"] is None else
                 f"{f['stop_steps_p99']:.0f} control steps", "≤ 1 step", at_most(f["stop_steps_p99"], 1.0)),
+            Row("flood: percept → stop end to end, p99", "-" if f.get("stop_latency_ms_p99") is None else
+                f"{f['stop_latency_ms_p99']:.2f} ms"),
             Row("flood: actuator memory growth", f"{f['rss_growth_mb']:.1f} MB", "≤ 50 MB",
                 at_most(f["rss_growth_mb"], 50.0)),
         ]
