@@ -150,6 +150,16 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
         Row("pen touches beyond the planned strokes (bounces): total, digits",
             f"{a['extra_touches']}, {a['digits_with_extra_touches']}" if "extra_touches" in a else "-", "0",
             at_most(a.get("extra_touches"), 0)),
+        # issue 13's two-sided measures: reported here, their goals judged once #13 is built
+        Row("coverage: teacher's path within 0.5 mm of ink (median, min)",
+            f"{a['coverage_median']:.1%}, {a['coverage_min']:.1%}" if "coverage_median" in a else "-"),
+        Row("precision: ink within 0.5 mm of the teacher's path (median, min)",
+            f"{a['precision_median']:.1%}, {a['precision_min']:.1%}" if "precision_median" in a else "-"),
+        Row("symmetric Hausdorff distance (median, max)",
+            f"{a['hausdorff_mm_median']:.2f} mm, {a['hausdorff_mm_max']:.2f} mm" if "hausdorff_mm_median" in a else "-"),
+        Row("pen lifts inside planned strokes: total, digits; planned strokes with no ink",
+            f"{a['lifts_inside_strokes']}, {a['digits_with_lifts']}; {a['strokes_missing']}"
+            if "lifts_inside_strokes" in a else "-"),
         Row("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
             "p50 ≤ 250 ms", at_most(a["latency_ms_p50"], 250)),
         Row("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %",

@@ -3,7 +3,9 @@
 For each digit (stratified by label, seeded, writers the templates never saw): a fresh group-wide page, the
 digit is taught through the arm, learned and labelled by the group; then "write <word>" is said and the arm
 writes it. Measured: (a) the ink against the teacher's path, both placed at the same origin and size
-(symmetric nearest-point RMS); (b) ink between strokes: written length farther than 1.5 mm from every
+(symmetric nearest-point RMS and Hausdorff distance; coverage, the share of his path within 0.5 mm of ink,
+and precision, the share of ink within 0.5 mm of his path; pen lifts inside planned strokes and planned
+strokes left without ink, on the actuator's clock); (b) ink between strokes: written length farther than 1.5 mm from every
 teacher stroke; (c) whether the project's recogniser reads the ink back as the commanded digit;
 (d) command-to-first-setpoint latency; (e) writing time against the demonstration's.
 """
@@ -47,9 +49,13 @@ def _nn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
-                teacher_moves: list[np.ndarray] | None = None) -> dict[str, float]:
+                teacher_moves: list[np.ndarray] | None = None, *, near_mm: float = 0.5) -> dict[str, float]:
     """Compare written ink and the teacher's pen-down strokes (both page mm), aligned at their ink's
     bounding-box centre (the same origin; both are the commanded size).
+
+    Measured both ways, since a distance from the ink to the path says nothing of ink that is missing:
+    ``coverage`` is the share of the teacher's path (every 0.2 mm) within ``near_mm`` of ink, ``precision``
+    the share of ink within ``near_mm`` of his path; ``rms_mm`` and ``hausdorff_mm`` are symmetric.
 
     ``between_mm`` is the written length (mm) lying on the teacher's pen-up moves between strokes
     (``teacher_moves``, x-y paths): ink nearer such a move than any stroke, and more than 1 mm off every
@@ -58,19 +64,35 @@ def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
     A = _dense(ink)
     B = _dense(teacher)
     if len(A) < 2 or len(B) < 2:
-        return {"rms_mm": float("nan"), "between_mm": float("nan"), "height_mm": float("nan")}
+        nan = float("nan")
+        return {"rms_mm": nan, "between_mm": nan, "height_mm": nan, "coverage": 0.0 if len(B) >= 2 else nan,
+                "precision": nan, "hausdorff_mm": nan}
     ca = 0.5 * (A.min(0) + A.max(0))
     cb = 0.5 * (B.min(0) + B.max(0))
     A = A - ca + cb
+    # then a robust translation fit (the median of each ink point's offset to the path, a few rounds): a
+    # stray dot or a missing stroke moves a bounding box, and would misplace all the rest of the ink with it
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(B)
+    for _ in range(8):
+        _, idx = tree.query(A)
+        shift = np.median(B[idx] - A, axis=0)
+        A = A + shift
+        if np.hypot(*shift) < 1e-3:
+            break
     da, db = _nn(A, B), _nn(B, A)
     rms = float(np.sqrt(0.5 * (np.mean(da**2) + np.mean(db**2))))
+    # both ways, as a reader sees it: the teacher's path that has ink on it, the ink that lies on his path
+    two_sided = {"coverage": float(np.mean(db <= near_mm)), "precision": float(np.mean(da <= near_mm)),
+                 "hausdorff_mm": float(max(da.max(), db.max()))}
     between = 0.0
     moves = [m for m in (teacher_moves or []) if len(m) >= 2]
     if moves:
         M = _dense(moves)
         dm = _nn(A, M)
         between = float(np.sum((dm < da) & (da > 1.0)) * 0.2)
-    return {"rms_mm": rms, "between_mm": between, "height_mm": float(np.ptp(B[:, 1]))}
+    return {"rms_mm": rms, "between_mm": between, "height_mm": float(np.ptp(B[:, 1])), **two_sided}
 
 
 def ink_while_pen_up_mm(ink: list[np.ndarray], starts: list[float], rate_hz: float, plan_t: np.ndarray,
@@ -98,6 +120,26 @@ def ink_while_pen_up_mm(ink: list[np.ndarray], starts: list[float], rate_hz: flo
             if flags[k] and flags[k + 1]:
                 total += float(np.linalg.norm(s[k + 1] - s[k]))
     return total
+
+
+def stroke_lifts(ink_starts: list[float], ink_lengths: list[int], rate_hz: float, plan_t: np.ndarray,
+                 plan_pen: np.ndarray, t0: float, tol_s: float = 0.02) -> dict[str, int]:
+    """How the ink's strokes sit in the plan's pen-down strokes (on the actuator's clock).
+
+    ``lifts_inside`` counts the pen leaving the page inside a planned stroke (a planned stroke written as
+    k pieces of ink has k - 1), ``missing`` the planned strokes that left no ink at all."""
+    pen = np.asarray(plan_pen, bool)
+    t_plan = np.asarray(plan_t, float) + t0
+    edges = np.flatnonzero(np.diff(np.r_[0, pen.astype(np.int8), 0]))
+    planned = [(t_plan[a], t_plan[min(b, len(t_plan)) - 1]) for a, b in zip(edges[::2], edges[1::2])]
+    pieces = [(s, s + (n - 1) / rate_hz) for s, n in zip(ink_starts, ink_lengths)]
+    lifts = missing = 0
+    for a, b in planned:
+        inside = [p for p in pieces if p[1] >= a - tol_s and p[0] <= b + tol_s]
+        if not inside:
+            missing += 1
+        lifts += max(0, len(inside) - 1)
+    return {"lifts_inside": lifts, "missing": missing, "planned": len(planned)}
 
 
 def _teacher_moves(path: Any) -> list[np.ndarray]:
@@ -198,6 +240,9 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     # a touch the plan did not ask for (the pen bouncing as it lands) is an extra stroke of ink
                     row["strokes_planned"] = int((np.diff(np.r_[0, pen.astype(np.int8)]) == 1).sum())
                     row["strokes_written"] = len(ink)
+                    lf = stroke_lifts(times["starts"], [len(s) for s in ink], times["rate_hz"], pa["t"],
+                                      pa["pen_down"], float(res["t_sim_from"]))
+                    row["lifts_inside_strokes"], row["strokes_missing"] = lf["lifts_inside"], lf["missing"]
                 else:
                     row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
@@ -237,6 +282,16 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "n_written": len(ok),
         "extra_touches": sum(max(0, r["strokes_written"] - r["strokes_planned"]) for r in ok if "strokes_written" in r),
         "digits_with_extra_touches": sum(r.get("strokes_written", 0) > r.get("strokes_planned", 0) for r in ok),
+        # two-sided, as a reader sees the page (issue 13): missing ink costs coverage, stray ink precision
+        "coverage_median": pct([r["coverage"] for r in ok], 50),
+        "coverage_min": min((r["coverage"] for r in ok), default=float("nan")),
+        "precision_median": pct([r["precision"] for r in ok], 50),
+        "precision_min": min((r["precision"] for r in ok), default=float("nan")),
+        "hausdorff_mm_median": pct([r["hausdorff_mm"] for r in ok], 50),
+        "hausdorff_mm_max": max((r["hausdorff_mm"] for r in ok), default=float("nan")),
+        "lifts_inside_strokes": sum(r.get("lifts_inside_strokes", 0) for r in ok),
+        "digits_with_lifts": sum(r.get("lifts_inside_strokes", 0) > 0 for r in ok),
+        "strokes_missing": sum(r.get("strokes_missing", 0) for r in ok),
     }
     return {"n": len(rows), "aggregate": agg, "rows": rows}
 
