@@ -157,6 +157,9 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
             f"{a['precision_median']:.1%}, {a['precision_min']:.1%}" if "precision_median" in a else "-"),
         Row("symmetric Hausdorff distance (median, max)",
             f"{a['hausdorff_mm_median']:.2f} mm, {a['hausdorff_mm_max']:.2f} mm" if "hausdorff_mm_median" in a else "-"),
+        Row("coverage of the plan vs the teacher, of the ink vs the plan (medians)",
+            f"{a['plan_vs_teacher_coverage_median']:.1%}, {a['ink_vs_plan_coverage_median']:.1%}"
+            if "plan_vs_teacher_coverage_median" in a else "-"),
         Row("pen lifts inside planned strokes: total, digits; planned strokes with no ink",
             f"{a['lifts_inside_strokes']}, {a['digits_with_lifts']}; {a['strokes_missing']}"
             if "lifts_inside_strokes" in a else "-"),

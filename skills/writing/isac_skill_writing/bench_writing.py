@@ -142,6 +142,22 @@ def stroke_lifts(ink_starts: list[float], ink_lengths: list[int], rate_hz: float
     return {"lifts_inside": lifts, "missing": missing, "planned": len(planned)}
 
 
+_PAGE: Any = None
+
+
+def _plan_strokes(tip_world: np.ndarray, pen: np.ndarray) -> list[np.ndarray]:
+    """The plan's pen-down strokes in page mm (x, y), from its tool-tip path in the world."""
+    global _PAGE
+    from isac_sim.physics import ArmPhysics
+
+    from .digits import runs
+
+    if _PAGE is None:
+        _PAGE = ArmPhysics()  # only its page placement is used (constant, from the MJCF)
+    xy = _PAGE.world_to_page(np.asarray(tip_world, float))[:, :2]
+    return [xy[a:b] for a, b in runs(np.asarray(pen, bool)) if b - a >= 2]
+
+
 def _teacher_moves(path: Any) -> list[np.ndarray]:
     """The teacher's pen-up moves BETWEEN strokes (not the approach and retreat), x-y page mm."""
     pd = np.asarray(path.pen_down, bool)
@@ -243,6 +259,14 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     lf = stroke_lifts(times["starts"], [len(s) for s in ink], times["rate_hz"], pa["t"],
                                       pa["pen_down"], float(res["t_sim_from"]))
                     row["lifts_inside_strokes"], row["strokes_missing"] = lf["lifts_inside"], lf["missing"]
+                    # where the shape error comes from: the plan (the learned model) against the teacher, and
+                    # the ink against the plan (the tracking and the pen on the paper)
+                    planned = _plan_strokes(pa["tip"], pen)
+                    if planned:
+                        mp = ink_metrics(planned, teacher)
+                        mi = ink_metrics(ink, planned)
+                        row["plan_vs_teacher"] = {k: mp[k] for k in ("coverage", "precision", "rms_mm", "hausdorff_mm")}
+                        row["ink_vs_plan"] = {k: mi[k] for k in ("coverage", "precision", "rms_mm", "hausdorff_mm")}
                 else:
                     row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
@@ -292,6 +316,12 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "lifts_inside_strokes": sum(r.get("lifts_inside_strokes", 0) for r in ok),
         "digits_with_lifts": sum(r.get("lifts_inside_strokes", 0) > 0 for r in ok),
         "strokes_missing": sum(r.get("strokes_missing", 0) for r in ok),
+        "plan_vs_teacher_coverage_median": pct([r["plan_vs_teacher"]["coverage"] for r in ok
+                                                if "plan_vs_teacher" in r], 50),
+        "ink_vs_plan_coverage_median": pct([r["ink_vs_plan"]["coverage"] for r in ok if "ink_vs_plan" in r], 50),
+        "plan_vs_teacher_rms_mm_median": pct([r["plan_vs_teacher"]["rms_mm"] for r in ok
+                                              if "plan_vs_teacher" in r], 50),
+        "ink_vs_plan_rms_mm_median": pct([r["ink_vs_plan"]["rms_mm"] for r in ok if "ink_vs_plan" in r], 50),
     }
     return {"n": len(rows), "aggregate": agg, "rows": rows}
 
