@@ -42,3 +42,31 @@ def test_lifts_inside_a_planned_stroke_and_strokes_with_no_ink_are_counted():
     assert r == {"lifts_inside": 1, "missing": 1, "planned": 2}
     whole = stroke_lifts([10.5, 12.0], [100, 50], 100.0, t, pen, t0=10.0)
     assert whole == {"lifts_inside": 0, "missing": 0, "planned": 2}
+
+
+def test_a_picture_of_ink_is_cut_scaled_and_centred_from_the_page_png():
+    from isac_skill_writing.recognition.picture import SIDE, picture_of
+
+    stem = _line(100, 100, 100, 140)
+    pic = picture_of([stem])
+    assert pic.shape == (SIDE, SIDE) and pic.max() > 0.5
+    rows = np.flatnonzero(pic.max(1) > 0.3)
+    assert 16 <= len(rows) <= 24  # the 40 mm stem fills the 20 px box
+    cy = (np.arange(SIDE) @ pic.sum(1)) / pic.sum()
+    assert abs(cy - (SIDE / 2 - 0.5)) < 1.0
+    assert picture_of([]).max() == 0.0
+
+
+def test_the_picture_reader_learns_pictures_and_says_when_it_has_no_data(tmp_path):
+    from digit_data import FIXTURE
+    from isac_skill_writing.digits import load_digits
+    from isac_skill_writing.recognition.picture import PictureReader, picture_of, train_picture_reader
+
+    ds = load_digits(FIXTURE)
+    X = np.array([picture_of([s * (40 / max(np.ptp(np.concatenate(d.strokes_mm()), axis=0).max(), 1.0))
+                              for s in d.strokes_mm()]) for d in ds])
+    y = np.array([d.label for d in ds])
+    reader = PictureReader().fit(X, y)
+    assert np.mean(reader.predict(X) == y) > 0.9  # it can learn them (its accuracy is the benchmark's business)
+    with pytest.raises(FileNotFoundError, match="shared digits"):
+        train_picture_reader(tmp_path / "none.jsonl.gz")

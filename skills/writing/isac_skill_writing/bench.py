@@ -92,6 +92,8 @@ def writing_cmd(
     data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
     limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 20,
     seed: Annotated[int, typer.Option()] = 0,
+    pacing: Annotated[str, typer.Option(help="The arm's pacing: fast (lock-step, as fast as it goes) or "
+                                             "realtime (the control rate of the wall clock)")] = "fast",
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: CheckOpt = False,
 ) -> None:
@@ -102,6 +104,11 @@ def writing_cmd(
 
     from .bench_specs import _writing_rows
 
-    r = bench_writing(data, limit=limit, seed=seed)
+    if pacing not in ("fast", "realtime"):
+        from isac_arch.cli.common import err_console
+
+        err_console.print(f"error: --pacing is fast or realtime, not {pacing!r}", highlight=False)
+        raise typer.Exit(2)
+    r = bench_writing(data, limit=limit, seed=seed, pacing=pacing)
     rows = _writing_rows(r)
-    report("writing through the group", r, rows, json_, check)
+    report(f"writing through the group ({pacing} pacing)", r, rows, json_, check)

@@ -145,6 +145,10 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
         Row("read back as commanded (of all commanded)", f"{a['read_back']:.1%} ({a['read_back_of_written']:.1%} of "
             f"those written; {a['refused_by_rehearsal']} refused by rehearsal)", "≥ 99 %",
             at_least(a["read_back"], 0.99)),
+        Row("read back from the page picture by a second reader (of all commanded)",
+            f"{a['read_back_picture']:.1%} (the teachers' demonstrations: {a['demo_read_picture']:.1%})"
+            if a.get("picture_reader") and "skipped" not in a["picture_reader"] else
+            f"- ({(a.get('picture_reader') or {}).get('skipped', 'not measured')})"),
         Row("read back as the robot read the demonstration (of all commanded)",
             f"{a['read_as_learned']:.1%}" if "read_as_learned" in a else "-"),
         Row("pen touches beyond the planned strokes (bounces): total, digits",

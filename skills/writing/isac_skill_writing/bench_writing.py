@@ -172,7 +172,7 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
 
 
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
-                  progress: bool = True) -> dict[str, Any]:
+                  progress: bool = True, pacing: str = "fast") -> dict[str, Any]:
     from isac_arch.cli.arm import teach
     from isac_arch.messages import Control, TextCommand
     from isac_arch.testing import running_group
@@ -181,13 +181,20 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     from .bench_labelling import progress_bar, stratified
     from .skill import WritingSkill
 
+    from .recognition.picture import picture_of, train_picture_reader
+
     skill = WritingSkill({"use_tesseract": False})
     tw = set(skill.recogniser.template_.template_writers)
+    # a second reader, of the page's picture only, trained on other writers than the ones written here
+    try:
+        reader, reader_info = train_picture_reader()
+    except FileNotFoundError as exc:
+        reader, reader_info = None, {"skipped": str(exc)}
     digits = [d for d in load_digits(data) if d.writer not in tw]
     sample = stratified(digits, limit, seed)
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp, running_group(
-            Path(tmp), overrides={"agents.actuator.params.pacing": "fast"}) as g:
+            Path(tmp), overrides={"agents.actuator.params.pacing": pacing}) as g:
         ev = g.listen("event/**")
         sp = g.listen("cmd/actuator")
         with progress_bar("teach, learn, write", len(sample), progress) as advance:
@@ -270,6 +277,9 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 else:
                     row["between_mm"] = float("nan")
                 row["read"] = skill.read_ink(ink)[0]
+                if reader is not None:  # the page's picture, and the teacher's demonstration drawn the same way
+                    row["read_picture"] = str(reader.predict([picture_of(ink)])[0])
+                    row["demo_read_picture"] = str(reader.predict([picture_of(teacher)])[0])
                 # writing time of the digit (its planned pen-down span) against the demonstration's
                 row["tracking_rms_mm"] = res.get("tracking_rms_mm")
                 pd = path.pen_down
@@ -316,6 +326,12 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "lifts_inside_strokes": sum(r.get("lifts_inside_strokes", 0) for r in ok),
         "digits_with_lifts": sum(r.get("lifts_inside_strokes", 0) > 0 for r in ok),
         "strokes_missing": sum(r.get("strokes_missing", 0) for r in ok),
+        "picture_reader": reader_info,
+        "read_back_picture": (sum(r.get("read_picture") == r["label"] for r in rows) / max(len(rows), 1)
+                              if reader is not None else float("nan")),
+        "demo_read_picture": (sum(r.get("demo_read_picture") == r["label"] for r in rows if "demo_read_picture" in r)
+                              / max(sum("demo_read_picture" in r for r in rows), 1) if reader is not None
+                              else float("nan")),
         "plan_vs_teacher_coverage_median": pct([r["plan_vs_teacher"]["coverage"] for r in ok
                                                 if "plan_vs_teacher" in r], 50),
         "ink_vs_plan_coverage_median": pct([r["ink_vs_plan"]["coverage"] for r in ok if "ink_vs_plan" in r], 50),
@@ -323,7 +339,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                                               if "plan_vs_teacher" in r], 50),
         "ink_vs_plan_rms_mm_median": pct([r["ink_vs_plan"]["rms_mm"] for r in ok if "ink_vs_plan" in r], 50),
     }
-    return {"n": len(rows), "aggregate": agg, "rows": rows}
+    return {"n": len(rows), "pacing": pacing, "aggregate": agg, "rows": rows}
 
 
 def _page(g: Any, op: str, args: dict[str, Any] | None = None) -> dict[str, Any]:
