@@ -442,5 +442,6 @@ class ActuatorAgent(Agent):
         return Reply(ok=True, data={"bytes": int(png.size)}, arrays={"png": NdArray.from_numpy(png)})
 
     def op_reset(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        was = self.estopped
         self.on_control(Control(command="reset"))
-        return {"estopped": self.estopped}
+        return {"estopped": self.estopped, "was": was}

@@ -310,6 +310,10 @@ class CentralExecutiveAgent(Agent):
             state = yield self.call("actuator.query", "state", timeout=5.0)
             if not state.ok:
                 raise QueryFailed(state.error or "actuator state unavailable")
+            if state.data.get("estopped"):
+                # nothing would move: say so now, rather than rehearse, hand over and find no ink
+                raise _Failed("arm_stopped", f"I cannot {goal.words}: the arm is stopped ({state.data['estopped']}); "
+                              "`isac reset` clears it. Nothing moved")
             models = []
             for lab in skill.expand(goal):
                 model_id = yield from self._find_model(skill.name, lab)

@@ -248,4 +248,8 @@ def render_cmd(file: Annotated[Path, typer.Argument(help="PNG to write")],
 def reset_cmd(config: ConfigOpt = None) -> None:
     """Clear an emergency stop: the arm takes setpoints again."""
     d = actuator_request(get_config(config), "reset", {}).data
-    console.print(f"reset (estopped: {d['estopped']})")
+    if d.get("was"):
+        console.print(f"emergency stop cleared (the arm had stopped: {d['was']}); it takes setpoints again",
+                      highlight=False)
+    else:
+        console.print("the arm was not stopped: nothing to clear", highlight=False)

@@ -153,3 +153,21 @@ def test_stop_is_handled_while_a_demonstration_runs_and_the_teacher_gets_an_answ
         g.wait_until(lambda: not g.agent("actuator")["alive"], 10, "the actuator's process ended")
         time.sleep(1.0)
         assert not g.agent("actuator")["alive"] and g.agent("actuator")["restarts"] == 0
+
+
+def test_a_command_to_a_stopped_arm_is_refused_at_once_and_reset_says_what_it_cleared(tmp_path):
+    pytest.importorskip("isac_skill_writing")  # a command needs a skill; the core's own tests run without one
+    from isac_arch.cli.arm import teach
+    from isac_arch.testing import running_group
+
+    with running_group(tmp_path, overrides={"agents.actuator.params.pacing": "fast"}) as g:
+        assert teach(g.bb, "1", teacher="digits").get("model")
+        est = g.listen("event/estop")
+        g.inject("percept/force", ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=True, contact_force=40.0,
+                                             t_sim=0.0))
+        g.wait_for(lambda m: True, 10, inbox=est)
+        r = g.cli("say", "write one", check=False)
+        assert r.returncode == 1 and "the arm is stopped" in r.stdout and "Nothing moved" in r.stdout, r.stdout
+        out = g.cli("reset").stdout
+        assert "emergency stop cleared" in out and "40.00 N" in out
+        assert "nothing to clear" in g.cli("reset").stdout
