@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["bench_writing", "ink_metrics"]
+from .ink import stroke_lifts
+
+__all__ = ["bench_writing", "ink_metrics", "stroke_lifts"]
 
 WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
 
@@ -120,26 +122,6 @@ def ink_while_pen_up_mm(ink: list[np.ndarray], starts: list[float], rate_hz: flo
             if flags[k] and flags[k + 1]:
                 total += float(np.linalg.norm(s[k + 1] - s[k]))
     return total
-
-
-def stroke_lifts(ink_starts: list[float], ink_lengths: list[int], rate_hz: float, plan_t: np.ndarray,
-                 plan_pen: np.ndarray, t0: float, tol_s: float = 0.02) -> dict[str, int]:
-    """How the ink's strokes sit in the plan's pen-down strokes (on the actuator's clock).
-
-    ``lifts_inside`` counts the pen leaving the page inside a planned stroke (a planned stroke written as
-    k pieces of ink has k - 1), ``missing`` the planned strokes that left no ink at all."""
-    pen = np.asarray(plan_pen, bool)
-    t_plan = np.asarray(plan_t, float) + t0
-    edges = np.flatnonzero(np.diff(np.r_[0, pen.astype(np.int8), 0]))
-    planned = [(t_plan[a], t_plan[min(b, len(t_plan)) - 1]) for a, b in zip(edges[::2], edges[1::2])]
-    pieces = [(s, s + (n - 1) / rate_hz) for s, n in zip(ink_starts, ink_lengths)]
-    lifts = missing = 0
-    for a, b in planned:
-        inside = [p for p in pieces if p[1] >= a - tol_s and p[0] <= b + tol_s]
-        if not inside:
-            missing += 1
-        lifts += max(0, len(inside) - 1)
-    return {"lifts_inside": lifts, "missing": missing, "planned": len(planned)}
 
 
 _PAGE: Any = None

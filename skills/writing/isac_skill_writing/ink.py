@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from .digits import write_jsonl  # the shared digit format, written where it is read
 from isac_sim.physics import PAGE_SIZE_MM, ArmPhysics
 
-__all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png"]
+__all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png", "stroke_lifts"]
 
 _ERR_RATE = "rate_hz must be positive, got {got!r}."
 _ERR_STROKE = "stroke {i} must have shape (n, 2) in mm, got shape {shape}."
@@ -202,3 +202,23 @@ def render_page_png(
     if not cv2.imwrite(str(p), img):
         raise OSError(f"cv2.imwrite could not write {p}; check that the folder exists and is writable.")
     return p
+
+
+def stroke_lifts(ink_starts: list[float], ink_lengths: list[int], rate_hz: float, plan_t: np.ndarray,
+                 plan_pen: np.ndarray, t0: float, tol_s: float = 0.02) -> dict[str, int]:
+    """How the ink's strokes sit in the plan's pen-down strokes (on the actuator's clock).
+
+    ``lifts_inside`` counts the pen leaving the page inside a planned stroke (a planned stroke written as
+    k pieces of ink has k - 1), ``missing`` the planned strokes that left no ink at all."""
+    pen = np.asarray(plan_pen, bool)
+    t_plan = np.asarray(plan_t, float) + t0
+    edges = np.flatnonzero(np.diff(np.r_[0, pen.astype(np.int8), 0]))
+    planned = [(t_plan[a], t_plan[min(b, len(t_plan)) - 1]) for a, b in zip(edges[::2], edges[1::2])]
+    pieces = [(s, s + (n - 1) / rate_hz) for s, n in zip(ink_starts, ink_lengths)]
+    lifts = missing = 0
+    for a, b in planned:
+        inside = [p for p in pieces if p[1] >= a - tol_s and p[0] <= b + tol_s]
+        if not inside:
+            missing += 1
+        lifts += max(0, len(inside) - 1)
+    return {"lifts_inside": lifts, "missing": missing, "planned": len(planned)}

@@ -26,6 +26,7 @@ from isac_arch.skills import (
     Verdict)
 
 from .digits import runs
+from .ink import stroke_lifts
 from .models import DMP, KnowledgeModel, MotionModel
 from .recognition import Recogniser, render_knowledge
 
@@ -160,6 +161,8 @@ class WritingSkill(Skill):
         self.landing_s = float(c.get("landing_s", 0.08))
         self.hover_mm = float(c.get("hover_mm", 1.0))
         self.margin_s = float(c.get("margin_s", 0.15))
+        #: an execution whose tracking error (RMS against its plan) is larger did not write what was planned
+        self.max_tracking_rms_mm = float(c.get("max_tracking_rms_mm", 3.0))
         self.lift_min_mm = float(c.get("lift_min_mm", 1.5))
         self.lift_s = float(c.get("lift_s", 0.08))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
@@ -477,6 +480,20 @@ class WritingSkill(Skill):
             return Outcome(False, "the page could not be read after writing", data, arrays)
         if wanted and not strokes:
             return Outcome(False, "nothing was written: the pen left no ink", data, arrays, actions)
+        # every planned stroke must be there, whole: judged on the actuator's clock, stroke by stroke
+        page, report = execution.observations["page"], execution.report
+        if wanted and page.get("starts") and report.get("t_sim_from") is not None:
+            lf = stroke_lifts(page["starts"], [len(s) for s in strokes], float(page["rate_hz"]), plan.t,
+                              plan.pen_down, float(report["t_sim_from"]))
+            data.update(strokes_planned=lf["planned"], strokes_missing=lf["missing"],
+                        lifts_inside_strokes=lf["lifts_inside"])
+            if lf["missing"]:
+                return Outcome(False, f"{lf['missing']} of the {lf['planned']} planned strokes left no ink", data,
+                               arrays, actions)
+        rms = report.get("tracking_rms_mm")
+        if rms is not None and rms > self.max_tracking_rms_mm:
+            return Outcome(False, f"the arm tracked its plan {rms:.1f} mm off (RMS; at most "
+                           f"{self.max_tracking_rms_mm:g} mm is writing)", data, arrays, actions)
         return Outcome(True, "", data, arrays, actions)
 
 
