@@ -4,7 +4,7 @@ Kills: each agent is killed with SIGKILL at a moment of work (a demonstration be
 planned, a movement being written), chosen by a seeded random delay into that moment. For each kill the
 bench measures what the person who asked sees: the seconds from the kill to the answer of the task under way
 (a teach, a spoken command), whether the arm moved after that answer while nobody asked (it is watched for
-``still_s`` once the killed agent is back), whether anything is left stuck (the executive not idle, the
+``still_s`` once the killed agent is back and the arm has had 0.5 s to brake), whether anything is left stuck (the executive not idle, the
 routine loop still executing, the actuator still teaching), and at the end whether every LTM entry that was
 acknowledged (an ``episode_stored`` or ``model_learned`` event) is still in the LTM file.
 
@@ -221,6 +221,7 @@ def _scenario(g: Any, w: _Watch, agent: str, moment: str, task: tuple[str, str, 
                                                   str(m.payload.data.get("text", ""))[:200]),
                    answer_s=None if m is None else time.monotonic() - t_kill)
     res["restarted"] = _alive_again(g, agent, pid)
+    time.sleep(0.5)  # the arm's own braking from a movement cut short is not a motion of its own
     res["moved_after_answer_rad"] = w.motion_rad(still_s)
     res["stuck"] = _stuck(g)
     w.drain_acks()
@@ -385,7 +386,10 @@ def hostile(g: Any) -> dict[str, Any]:
 
 def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = MOMENTS, seed: int = 7,
                 flood_s: float = 20.0, still_s: float = 2.0, item: str | None = None, command: str | None = None,
+                pairs: list[tuple[str, str]] | None = None,
                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Every agent (or ``agents``) killed at every moment (or ``moments``), or just the ``(agent, moment)``
+    ``pairs``; then the outsider, the hostile input and the flood (``flood_s`` = 0: none)."""
     from ..cli.arm import teach
     from ..testing import running_group
 
@@ -395,7 +399,7 @@ def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = M
     with tempfile.TemporaryDirectory() as d:
         with running_group(Path(d) / "kills", overrides={"agents.actuator.params.pacing": "fast"}) as g:
             names = [a["name"] for a in g.ps()["agents"]]
-            unknown = sorted(set(agents or ()) - set(names))
+            unknown = sorted((set(agents or ()) | {a for a, _ in pairs or ()}) - set(names))
             if unknown:
                 raise ValueError(f"no agent {', '.join(unknown)} in the group: it has {', '.join(names)}")
             todo = [a for a in names if agents is None or a in agents]
@@ -408,12 +412,11 @@ def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = M
                 raise RuntimeError(f"the chaos bench's first demonstration was not learned: {first}")
             w.drain_acks()
             w.acked.update({first["episode"], first["model"]})
-            for agent in todo:
-                for moment in moments:
-                    say(f"kill -9 {agent} while {moment}")
-                    r = _scenario(g, w, agent, moment, task, rng, still_s)
-                    say(f"  -> answered in {r.get('answer_s')} s: {r.get('answer')}; stuck {r.get('stuck')}")
-                    out["kills"].append(r)
+            for agent, moment in pairs or [(a, m) for a in todo for m in moments]:
+                say(f"kill -9 {agent} while {moment}")
+                r = _scenario(g, w, agent, moment, task, rng, still_s)
+                say(f"  -> answered in {r.get('answer_s')} s: {r.get('answer')}; stuck {r.get('stuck')}")
+                out["kills"].append(r)
             entries = _ltm_ids(g)
             out["acknowledged_entries"] = len(w.acked)
             out["lost_entries"] = sorted(w.acked - entries)
