@@ -175,7 +175,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     # keep the full page (a figure of its own) and take a new one
                     full_pages += 1
                     kept = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page_{full_pages}.png",
-                                             "region_mm": [10, 100, 200, 200]})
+                                             "region_mm": [10, 50, 200, 200]})
                     result["figures"][f"fig17_page_{full_pages}"] = kept["path"]
                     _page(g, "clear")
                     con.print(f"[yellow]{cmd!r} does not fit on what is left of the page: a new page "
@@ -191,7 +191,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                 con.print(f"[bold]{cmd}[/] -> {'[green]' if ok else '[red]'}{text}[/] "
                           f"({time.perf_counter() - t0:.1f} s)", highlight=False)
             status.update("figures ...")
-            page = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page.png", "region_mm": [10, 100, 200, 200]})
+            page = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page.png", "region_mm": [10, 50, 200, 200]})
             result["figures"]["fig17_page"] = page["path"]
             write_jsonl([_page(g, "export")["record"]], data_dir / "page.jsonl")
             render = g.request("actuator.query", "render", {}, timeout=60)

@@ -26,6 +26,13 @@ __all__ = ["PageObserver", "DigitTeacher", "pick_digit"]
 _WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
 
 
+#: The lines of the page, top to bottom (page mm: x_min, y_min, x_max, y_max; y up the page): the writing band
+#: of the simulation first, then one below it. A 40 mm digit is in reach across each (a 40 mm "0" was checked
+#: at centres x = 45..165 mm, y = 90 and 150 mm), and the rehearsal judges every plan anyway.
+WRITING_LINES_MM: tuple[tuple[float, float, float, float], ...] = ((30.0, 120.0, 180.0, 180.0),
+                                                                  (30.0, 60.0, 180.0, 120.0))
+
+
 class PageObserver(Observer):
     """The ink on the page: strokes in page mm, with the simulation time each began."""
 
@@ -49,9 +56,15 @@ class PageObserver(Observer):
         origin, R = physics.page_placement()
         strokes = self.ink.strokes
         xs = [float(s[:, 0].max()) for s in strokes if len(s)]
+        # each line's rightmost ink: a stroke belongs to the line its middle height falls in
+        lines_x: list[float | None] = []
+        for (_, y0, _, y1) in WRITING_LINES_MM:
+            on = [float(s[:, 0].max()) for s in strokes if len(s) and y0 <= float(np.median(s[:, 1])) < y1]
+            lines_x.append(max(on) if on else None)
         return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
                 "band_mm": list(WRITING_BAND_MM), "n_strokes": len(strokes),
-                "ink_x_max_mm": max(xs) if xs else None}
+                "ink_x_max_mm": max(xs) if xs else None,
+                "lines_mm": [list(b) for b in WRITING_LINES_MM], "lines_ink_x_max_mm": lines_x}
 
     def read(self, t_from: float | None = None, t_to: float | None = None) -> dict[str, Any]:
         lo = -np.inf if t_from is None else float(t_from)

@@ -279,6 +279,8 @@ class WritingSkill(Skill):
         return t, theta, xyz, pen
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
+        """The command on the page as a person writes it: after what is on the line being written, else at the
+        start of the next line, else it is refused as not fitting (a new page is the person's to give)."""
         labels = self.expand(goal)
         if len(models) != len(labels):
             raise SkillError(f"'{goal.words}' needs models for {labels}, got {len(models)}")
@@ -286,13 +288,29 @@ class WritingSkill(Skill):
         if page is None:
             raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
                              "(isac_skill_writing.page:PageObserver)?")
+        lines = page.get("lines_mm") or [page["band_mm"]]
+        ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
+        used = [i for i, x in enumerate(ink_x) if x is not None]
+        first = used[-1] if used else 0  # the line being written: the last one with ink
+        tried = []
+        for i in range(first, len(lines)):
+            try:
+                p = self._plan_on_line(goal, labels, models, context, page, lines[i], ink_x[i])
+            except _DoesNotFit as exc:
+                tried.append(f"line {i + 1}: {exc}")
+                continue
+            p.meta["line"] = i + 1
+            return p
+        raise SkillError(f"'{goal.words}' does not fit on the page ({'; '.join(tried)}); take a new page "
+                         "(`isac page clear`)")
+
+    def _plan_on_line(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any],
+                      page: dict[str, Any], band: list[float], x_free: float | None) -> Plan:
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
-        band = page["band_mm"]
         speed = float(goal.modifiers.get("speed", 1.0))
         if not 0.1 <= speed <= 5.0:
             raise SkillError(f"speed factor {speed} is outside 0.1–5")
         size = goal.modifiers.get("size_mm")
-        x_free = page.get("ink_x_max_mm")
         # a new command starts a word's width away from what is on the page; the digits of one number sit closer
         x_cursor = band[0] if x_free is None else float(x_free) + self.word_gap_mm
         pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
@@ -370,8 +388,7 @@ class WritingSkill(Skill):
         # margin, the rehearsal decides (joint limits, collisions)
         x_max = min(float(page["size_mm"][0]) - 10.0, band[2] + self.overrun_mm)
         if XYZ[:, 0].max() > x_max or XYZ[:, 0].min() < 0:
-            raise SkillError(f"'{goal.words}' does not fit on the page: it would reach x = "
-                             f"{XYZ[:, 0].max():.0f} mm; take a new page (`isac page clear`)")
+            raise _DoesNotFit(f"it would reach x = {XYZ[:, 0].max():.0f} mm")
         tip = o + (XYZ / 1000.0) @ R.T
         pen_all = np.concatenate(segs_pen)
         # press on the paper while the pen is down, as the teacher did: a force into the page (its -z axis),
@@ -496,6 +513,10 @@ class WritingSkill(Skill):
                            f"{self.max_tracking_rms_mm:g} mm is writing)", data, arrays, actions)
         return Outcome(True, "", data, arrays, actions)
 
+
+
+class _DoesNotFit(SkillError):
+    """The command does not fit on the line it was planned on."""
 
 def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
     """The ink strokes (page mm) the page observer saw."""
