@@ -8,8 +8,9 @@ The router admits the users of a dictionary file it writes beside the credential
 filters every message with Zenoh access control, default deny:
 
 - ``isac-agent-<name>``, one per configured agent: exactly what the agent class declares (publish and query
-  its ``writes``, subscribe to its ``reads`` and its ``cmd/control/<name>`` and ``event/agent_exited``, serve its ``serves``, its
-  ``alive/<name>`` token). The router itself refuses anything else, whatever the agent's code does.
+  its ``writes``, subscribe to its ``reads``, its ``cmd/control/<name>`` and ``event/agent_exited``, serve
+  its ``serves``, its ``alive/<name>`` token). The router itself refuses anything else, whatever the agent's
+  code does.
 - ``isac-cli``: what the CLI verbs do: publish percepts, subscribe to anything of the robot, query the
   queryables of the key table, watch liveliness. It cannot publish setpoints or sensor samples, serve a
   queryable, or hold a liveliness token.

@@ -4,9 +4,9 @@ Kills: each agent is killed with SIGKILL at a moment of work (a demonstration be
 planned, a movement being written), chosen by a seeded random delay into that moment. For each kill the
 bench measures what the person who asked sees: the seconds from the kill to the answer of the task under way
 (a teach, a spoken command), whether the arm moved after that answer while nobody asked (it is watched for
-``still_s`` once the killed agent is back and the arm has had 0.5 s to brake), whether anything is left stuck (the executive not idle, the
-routine loop still executing, the actuator still teaching), and at the end whether every LTM entry that was
-acknowledged (an ``episode_stored`` or ``model_learned`` event) is still in the LTM file.
+``still_s`` once the killed agent is back and the arm has had 0.5 s to brake), whether anything is left
+stuck (the executive not idle, the routine loop still executing, the actuator still teaching), and at the
+end whether every LTM entry that was acknowledged (an ``episode_stored`` or ``model_learned`` event) is still in the LTM file.
 
 Floods: a spawned process publishes as fast as it can on every key the actuator reads (``cmd/actuator``,
 ``percept/force``, ``cmd/control/actuator``: garbage, valid-but-useless messages, both) for ``flood_s``
@@ -309,7 +309,8 @@ def flood_actuator(g: Any, seconds: float, *, percepts_every_s: float = 1.0,
     proc.join(seconds + 30)
     g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
     rate = (s1 - s0) / (w1 - w0)
-    return {"keys": keys, "seconds": seconds, "messages_sent": int(counts.value), "control_hz": hz, "control_rate_hz": rate,
+    return {"keys": keys, "seconds": seconds, "messages_sent": int(counts.value), "control_hz": hz,
+            "control_rate_hz": rate,
             "control_rate_share": rate / hz, "percepts_sent": sent, "stops": len(stops),
             "stop_steps_p99": float(np.percentile(stops, 99)) if stops else None,
             "stop_steps_max": max(stops) if stops else None,

@@ -85,7 +85,8 @@ def bench_ltm_cmd(
 def bench_chaos_cmd(
     json_: JsonOpt = False,
     agents: Annotated[Optional[str], typer.Option(help="Comma-separated agents to kill (default: every one)")] = None,
-    moments: Annotated[str, typer.Option(help="When to kill: teaching, planning, writing")] = "teaching,planning,writing",
+    moments: Annotated[str, typer.Option(help="When to kill: teaching, planning, writing")] = \
+        "teaching,planning,writing",
     flood_s: Annotated[float, typer.Option(help="Seconds of flood on the actuator's keys (0: none)")] = 20.0,
     seed: Annotated[int, typer.Option(help="Seed of the moments' random delays")] = 7,
     item: Annotated[Optional[str], typer.Option(help="What to teach (default: the writing skill's '1')")] = None,
