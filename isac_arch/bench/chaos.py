@@ -6,7 +6,8 @@ bench measures what the person who asked sees: the seconds from the kill to the 
 (a teach, a spoken command), whether the arm moved after that answer while nobody asked (it is watched for
 ``still_s`` once the killed agent is back and the arm has had 0.5 s to brake), whether anything is left
 stuck (the executive not idle, the routine loop still executing, the actuator still teaching), and at the
-end whether every LTM entry that was acknowledged (an ``episode_stored`` or ``model_learned`` event) is still in the LTM file.
+end whether every LTM entry that was acknowledged (an ``episode_stored`` or ``model_learned`` event) is
+still in the LTM file.
 
 Floods: a spawned process publishes as fast as it can on every key the actuator reads (``cmd/actuator``,
 ``percept/force``, ``cmd/control/actuator``: garbage, valid-but-useless messages, both) for ``flood_s``
