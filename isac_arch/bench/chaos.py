@@ -140,16 +140,15 @@ class _Watch:
 
 
 def _alive_again(g: Any, name: str, old_pid: int | None, timeout: float = 60.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            a = g.agent(name)
-            if a["alive"] and a["pid"] and a["pid"] != old_pid:
-                return True
-        except Exception:
-            pass
-        time.sleep(0.1)
-    return False
+    def back() -> bool:
+        a = g.agent(name)
+        return bool(a["alive"] and a["pid"] and a["pid"] != old_pid)
+
+    try:
+        g.wait_until(back, timeout, f"{name} restarted")
+    except TimeoutError:
+        return False
+    return True
 
 
 def _stuck(g: Any) -> list[str]:
@@ -435,10 +434,6 @@ def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = M
 
 
 def _ltm_ids(g: Any) -> set[str]:
-    import json
+    from ..memory.client import LtmClient
 
-    r = g.cli("memory", "ls", "--json", "--limit", "100000", check=False)
-    try:
-        return {e["id"] for e in json.loads(r.stdout)["entries"]}
-    except (ValueError, KeyError):
-        return set()
+    return {e["id"] for e in LtmClient(g.bb).list(limit=100_000)}

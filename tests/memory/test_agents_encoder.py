@@ -30,6 +30,15 @@ def _finished(bb, tid: str, t0: float, t1: float):
                                                   "meta": {"digit": "test#1", "label": "1"}}, request_id=tid))
 
 
+def _listen(g, *keyexprs) -> queue.Queue:
+    """One queue of everything on ``keyexprs``, once the subscriptions have reached the router."""
+    q: queue.Queue = queue.Queue()
+    for k in keyexprs:
+        g.bb.subscribe(k, q)
+    time.sleep(0.3)
+    return q
+
+
 @pytest.fixture(scope="module")
 def g(tmp_path_factory):
     from isac_arch.testing import running_group
@@ -42,10 +51,7 @@ def g(tmp_path_factory):
 def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g):
     # zenoh-python delivers each key in order but not the keys among themselves: here teach_finished is
     # heard before any sample of its window, the worst case of that
-    q = queue.Queue()
-    g.bb.subscribe(g.bb.pattern("event"), q)
-    g.bb.subscribe(g.bb.pattern("error"), q)
-    time.sleep(0.3)  # the subscriptions reach the router
+    q = _listen(g, g.bb.pattern("event"), g.bb.pattern("error"))
     _finished(g.bb, "teach-early", 10.0, 10.15)
     _streams(g.bb, 9.9, 10.3)
     ev = g.wait_for(lambda m: m.env.kind == "event" and m.payload.name == "episode_stored"
@@ -61,10 +67,7 @@ def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g)
 
 
 def test_a_window_whose_samples_never_come_is_refused_not_stored_and_the_agent_goes_on(g):
-    q = queue.Queue()
-    g.bb.subscribe(g.bb.pattern("error"), q)
-    g.bb.subscribe(g.bb.pattern("event"), q)
-    time.sleep(0.3)
+    q = _listen(g, g.bb.pattern("error"), g.bb.pattern("event"))
     _streams(g.bb, 30.0, 30.1)
     _finished(g.bb, "teach-gap", 30.0, 30.6)  # the streams stop at 30.1 s (the encoder restarted, say)
     err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.request_id == "teach-gap", 10, inbox=q)
@@ -81,9 +84,7 @@ def test_a_window_whose_samples_never_come_is_refused_not_stored_and_the_agent_g
 
 
 def test_a_window_with_a_gap_inside_is_refused(g):
-    q = queue.Queue()
-    g.bb.subscribe(g.bb.pattern("error"), q)
-    time.sleep(0.3)
+    q = _listen(g, g.bb.pattern("error"))
     _streams(g.bb, 40.0, 40.1)
     _streams(g.bb, 40.3, 40.5)  # 0.2 s of readings lost in the middle
     _finished(g.bb, "teach-hole", 40.0, 40.5)
@@ -92,10 +93,7 @@ def test_a_window_with_a_gap_inside_is_refused(g):
 
 
 def test_a_clock_that_goes_back_is_said_and_sampling_follows_the_new_clock(g):
-    q = queue.Queue()
-    g.bb.subscribe(g.bb.pattern("error"), q)
-    g.bb.subscribe(g.bb.key("percept.joint_state"), q)
-    time.sleep(0.3)
+    q = _listen(g, g.bb.pattern("error"), g.bb.key("percept.joint_state"))
     _streams(g.bb, 50.0, 50.05)
     _streams(g.bb, 5.0, 5.05)  # a restarted arm whose clock started again
     err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.code == "clock_jump", 10, inbox=q)

@@ -124,19 +124,13 @@ def ink_while_pen_up_mm(ink: list[np.ndarray], starts: list[float], rate_hz: flo
     return total
 
 
-_PAGE: Any = None
-
-
-def _plan_strokes(tip_world: np.ndarray, pen: np.ndarray) -> list[np.ndarray]:
-    """The plan's pen-down strokes in page mm (x, y), from its tool-tip path in the world."""
-    global _PAGE
-    from isac_sim.physics import ArmPhysics
-
+def _plan_strokes(tip_world: np.ndarray, pen: np.ndarray, page: dict[str, Any]) -> list[np.ndarray]:
+    """The plan's pen-down strokes in page mm (x, y), from its tool-tip path in the world and the page's
+    placement as the page observer states it (the transform the skill plans with)."""
     from .digits import runs
 
-    if _PAGE is None:
-        _PAGE = ArmPhysics()  # only its page placement is used (constant, from the MJCF)
-    xy = _PAGE.world_to_page(np.asarray(tip_world, float))[:, :2]
+    o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
+    xy = ((np.asarray(tip_world, float) - o) @ R * 1000.0)[:, :2]
     return [xy[a:b] for a, b in runs(np.asarray(pen, bool)) if b - a >= 2]
 
 
@@ -178,6 +172,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     with tempfile.TemporaryDirectory() as tmp, running_group(
             Path(tmp), overrides={"agents.actuator.params.pacing": pacing}) as g:
         ev = g.listen("event/**")
+        placement = g.request("actuator.query", "state").data["observers"]["page"]  # constant: the page's frame
         sp = g.listen("cmd/actuator")
         with progress_bar("teach, learn, write", len(sample), progress) as advance:
             for d in sample:
@@ -250,7 +245,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     row["lifts_inside_strokes"], row["strokes_missing"] = lf["lifts_inside"], lf["missing"]
                     # where the shape error comes from: the plan (the learned model) against the teacher, and
                     # the ink against the plan (the tracking and the pen on the paper)
-                    planned = _plan_strokes(pa["tip"], pen)
+                    planned = _plan_strokes(pa["tip"], pen, placement)
                     if planned:
                         mp = ink_metrics(planned, teacher)
                         mi = ink_metrics(ink, planned)
