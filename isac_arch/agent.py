@@ -423,6 +423,9 @@ def _setup_logging(cfg: Config, name: str) -> None:
         stream=sys.stderr,
         force=True,
     )
+    from .logs import add_file_log  # the agent's own rotated file, for `isac logs AGENT`
+
+    add_file_log(cfg, name)
 
 
 def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,

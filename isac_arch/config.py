@@ -12,7 +12,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 __all__ = [
     "ConfigError",
@@ -21,6 +21,8 @@ __all__ = [
     "Config",
     "DEFAULT_CONFIG",
     "load_config",
+    "origin_of",
+    "with_port",
 ]
 
 #: The embedded defaults, shipped inside the package so a user's clone needs nothing else.
@@ -123,7 +125,14 @@ class SupervisorConfig(_Strict):
 
 class PathsConfig(_Strict):
     data_dir: str = "./isac-data"
-    ltm: str = "./isac-data/ltm.sqlite"
+    #: empty: ``<data_dir>/ltm.sqlite``, so moving the data dir moves the memory with it
+    ltm: str = ""
+
+    @model_validator(mode="after")
+    def _under_data_dir(self) -> "PathsConfig":
+        if not self.ltm:
+            self.ltm = str(Path(self.data_dir) / "ltm.sqlite")
+        return self
 
 
 class Config(_Strict):
@@ -137,6 +146,12 @@ class Config(_Strict):
     #: free-form sections for skills and the simulation, read by whoever owns them
     skills: dict[str, dict[str, Any]] = Field(default_factory=dict)
     source: str | None = None
+    #: dotted key -> where its value came from, when not the file (``environment ISAC__...``, ``--port 7911``)
+    _origins: dict[str, str] = PrivateAttr(default_factory=dict)
+
+    def origin(self, dotted: str) -> str:
+        """Where the value of ``dotted`` came from: the flag, the environment variable, or the file."""
+        return origin_of(dotted, self._origins, self.source or "the defaults")
 
     def enabled_agents(self, host: str | None = None) -> dict[str, AgentConfig]:
         return {
@@ -162,29 +177,61 @@ def _parse_env_value(raw: str) -> Any:
         return raw
 
 
-def apply_env(data: dict[str, Any], environ: dict[str, str] | None = None) -> dict[str, Any]:
+def apply_env(data: dict[str, Any], environ: dict[str, str] | None = None,
+              origins: dict[str, str] | None = None) -> dict[str, Any]:
+    """Apply ``ISAC__A__B=value`` overrides to ``data``; ``origins`` (dotted key -> where its value came from)
+    gets the variable's name for each key it sets."""
     environ = os.environ if environ is None else environ
     for name, raw in sorted(environ.items()):
         if name.startswith("ISAC__"):
             path = [p.lower() for p in name[len("ISAC__"):].split("__") if p]
             if path:
                 _set_path(data, path, _parse_env_value(raw))
+                if origins is not None:
+                    origins[".".join(path)] = f"environment {name}"
     return data
 
 
-def _format_errors(exc: ValidationError, source: str) -> str:
-    lines = [f"{source}: invalid configuration"]
+def with_port(endpoints: list[str], port: int) -> list[str]:
+    """``endpoints`` with their port replaced (``tcp/127.0.0.1:7447`` -> ``tcp/127.0.0.1:PORT``)."""
+    out = []
+    for ep in endpoints:
+        head, sep, tail = ep.rpartition(":")
+        out.append(f"{head}:{port}" + (tail[tail.index("#"):] if "#" in tail else "") if sep else ep)
+    return out
+
+
+def origin_of(loc: str, origins: dict[str, str], default: str) -> str:
+    """Where the value at dotted key ``loc`` came from: the most specific override that set it or a table
+    holding it, else ``default`` (the file)."""
+    best = ""
+    for k in origins:
+        if (loc == k or loc.startswith(k + ".") or k.startswith(loc + ".")) and len(k) > len(best):
+            best = k
+    return origins[best] if best else default
+
+
+def _format_errors(exc: ValidationError, source: str, origins: dict[str, str] | None = None) -> str:
+    rows = []
     for e in exc.errors():
         loc = ".".join(str(x) for x in e["loc"])
         got = e.get("input")
         got_s = repr(got) if not isinstance(got, dict) else "a table"
-        lines.append(f"  {loc}: {e['msg']} (got {got_s})")
-    return "\n".join(lines)
+        rows.append((origin_of(loc, origins or {}, source), f"{loc}: {e['msg']} (got {got_s})"))
+    where = dict.fromkeys(o for o, _ in rows)
+    if len(where) == 1:  # the usual case: one bad value, said with where it came from
+        return "\n".join([f"{next(iter(where))}: invalid configuration"] + [f"  {r}" for _, r in rows])
+    return "\n".join(["invalid configuration"] + [f"  {r} (from {o})" for o, r in rows])
 
 
-def load_config(path: str | Path | None = None, *, environ: dict[str, str] | None = None) -> Config:
-    """Read a TOML file (default: the embedded ``default.toml``), apply ``ISAC__`` overrides, validate."""
-    p = Path(path) if path is not None else Path(os.environ.get("ISAC_CONFIG", DEFAULT_CONFIG))
+def load_config(path: str | Path | None = None, *, environ: dict[str, str] | None = None,
+                port: int | None = None, robot: str | None = None) -> Config:
+    """Read a TOML file (default: ``$ISAC_CONFIG``, else the embedded ``default.toml``), apply the ``ISAC__``
+    environment overrides, then ``port`` and ``robot`` (the CLI's ``--port``, ``--robot``: a flag beats the
+    environment, the environment beats the file), and validate. An error names where the bad value came from:
+    the file, the environment variable, or the flag."""
+    environ = os.environ if environ is None else environ
+    p = Path(path) if path is not None else Path(environ.get("ISAC_CONFIG", DEFAULT_CONFIG))
     try:
         text = p.read_text()
     except OSError as exc:
@@ -193,16 +240,31 @@ def load_config(path: str | Path | None = None, *, environ: dict[str, str] | Non
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
-    data = apply_env(data, environ)
+    origins: dict[str, str] = {}
+    data = apply_env(data, environ, origins)
+    if port is not None:
+        zc = data.setdefault("zenoh", {})
+        if not isinstance(zc, dict):
+            raise ConfigError(f"--port {port}: zenoh is not a table in {p}")
+        zc["listen"] = with_port(list(zc.get("listen") or ["tcp/127.0.0.1:7447"]), port)
+        origins["zenoh.listen"] = f"--port {port}"
+        if zc.get("mode") == "connect" and zc.get("connect"):
+            zc["connect"] = with_port(list(zc["connect"]), port)
+            origins["zenoh.connect"] = f"--port {port}"
+    if robot is not None:
+        data["robot"] = robot
+        origins["robot"] = f"--robot {robot}"
     data["source"] = str(p)
     try:
         cfg = Config.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(_format_errors(exc, str(p))) from None
+        raise ConfigError(_format_errors(exc, str(p), origins)) from None
     from .params import check_agents  # here: params.py imports this module
 
     try:
         check_agents(cfg)  # the core agents' params (a skill's agent is checked by the group, which loads it)
     except ConfigError as exc:
-        raise ConfigError(f"{p}: {exc}") from None
+        msg = str(exc)
+        raise ConfigError(f"{origin_of(msg.split(':', 1)[0], origins, str(p))}: {msg}") from None
+    cfg._origins = origins
     return cfg

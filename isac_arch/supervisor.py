@@ -38,7 +38,8 @@ from .params import check_params
 class RestartArgs(OpArgs):
     agent: Annotated[str, Field(min_length=1, max_length=100)]
 
-__all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid"]
+__all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid", "registry_dir", "registered_groups",
+           "set_process_title"]
 
 log = logging.getLogger("isac.supervisor")
 
@@ -63,6 +64,72 @@ def yield_io_threads(nice: int = 5) -> None:
 
 def pidfile_path(cfg: Config) -> Path:
     return cfg.data_path(f"group-{cfg.robot}.json")
+
+
+def set_process_title(robot: str, name: str) -> None:
+    """``isac:<robot>:<name>`` in ``ps``/``top``: setproctitle when installed (the whole command line), else
+    the kernel's 15-character comm name (prctl PR_SET_NAME), which ``ps -o comm`` and ``top`` show."""
+    title = f"isac:{robot}:{name}"
+    try:
+        import setproctitle
+
+        setproctitle.setproctitle(title)
+        return
+    except ImportError:
+        pass
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(15, ctypes.c_char_p(title.encode()[:15]), 0, 0, 0)  # 15: PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
+
+
+def registry_dir() -> Path:
+    """Where running supervisors say where they are (``$ISAC_RUN_DIR``, else ``$XDG_RUNTIME_DIR/isac``, else
+    ``~/.cache/isac/run``): how ``isac ps``, ``down`` and ``logs`` find a group from any folder."""
+    if os.environ.get("ISAC_RUN_DIR"):
+        return Path(os.environ["ISAC_RUN_DIR"])
+    if os.environ.get("XDG_RUNTIME_DIR"):
+        return Path(os.environ["XDG_RUNTIME_DIR"]) / "isac"
+    return Path.home() / ".cache" / "isac" / "run"
+
+
+def _register(cfg: Config, entry: dict[str, Any]) -> Path | None:
+    # no secret here (paths and endpoints only): the credential stays in the data dir, 0600
+    d = registry_dir()
+    try:
+        d.mkdir(parents=True, exist_ok=True, mode=0o700)
+        p = d / f"group-{cfg.robot}-{os.getpid()}.json"
+        tmp = p.with_suffix(".tmp")
+        tmp.write_text(json.dumps(entry))
+        os.replace(tmp, p)
+        return p
+    except OSError as exc:  # a read-only home: the group runs, found only from its own folder
+        log.warning("cannot register the group in %s: %s", d, exc)
+        return None
+
+
+def registered_groups(robot: str | None = None) -> list[dict[str, Any]]:
+    """The live supervisors of this machine (of ``robot``), as they registered; stale entries are removed."""
+    out = []
+    try:
+        files = sorted(registry_dir().glob("group-*.json"))
+    except OSError:
+        return out
+    for f in files:
+        try:
+            e = json.loads(f.read_text())
+            pid, start = int(e["pid"]), e["start_time"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if _proc_start_time(pid) != start:
+            f.unlink(missing_ok=True)
+            continue
+        if robot is None or e.get("robot") == robot:
+            out.append(e)
+    return out
 
 
 #: a detached group's token, set by the CLI that starts it: it is then in /proc/<pid>/environ, checkable
@@ -157,6 +224,18 @@ class AgentProcess:
         }
 
 
+def agent_main(name: str, cfg_json: str, connect: list[str] | None, parent_pid: int) -> None:
+    """An agent's process: its title (``isac:<robot>:<agent>`` instead of ``python -c from multiprocessing...``),
+    then the agent; an exception that ends it is written to the agent's own log, not only to the group's."""
+    robot = json.loads(cfg_json).get("robot", "isac")
+    set_process_title(robot, name)
+    try:
+        run_agent(name, cfg_json, connect, parent_pid)
+    except BaseException:
+        logging.getLogger("isac.agent").exception("%s ended by an exception", name)
+        raise
+
+
 class Group:
     def __init__(self, cfg: Config, *, connect: list[str] | None = None, host: str | None = None):
         self.cfg = cfg
@@ -207,7 +286,7 @@ class Group:
             os.environ.setdefault(var, "1")
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
         ap.proc = self.ctx.Process(
-            target=run_agent,
+            target=agent_main,
             args=(ap.name, credential.for_agent(self.cfg, ap.name).model_dump_json(), self.agent_endpoints,
                   os.getpid()),
             name=f"isac-{ap.name}",
@@ -378,6 +457,11 @@ class Group:
     def run(self, *, pidfile: Path | None = None, on_ready: Any = None) -> None:
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
+        set_process_title(self.cfg.robot, "supervisor")
+        from .logs import add_file_log
+
+        add_file_log(self.cfg, "supervisor")
+        reg = None
         try:
             self.start()
             if pidfile is not None:
@@ -388,6 +472,15 @@ class Group:
                                                "connect": self.agent_endpoints,
                                                "start_time": _proc_start_time(os.getpid()),
                                                "token": os.environ.get(TOKEN_ENV) or secrets.token_hex(16)}))
+            reg = _register(self.cfg, {
+                "pid": os.getpid(), "start_time": _proc_start_time(os.getpid()), "robot": self.cfg.robot,
+                "data_dir": str(Path(self.cfg.paths.data_dir).resolve()),
+                "ltm": str(Path(self.cfg.paths.ltm).resolve()),
+                "credential_file": str(Path(self.cfg.zenoh.auth.credential_file).resolve())
+                if self.cfg.zenoh.auth.credential_file else "",
+                "config": self.cfg.source if self.cfg.source else None, "cwd": os.getcwd(),
+                "listen": None if self.connect else self.cfg.zenoh.listen, "connect": self.agent_endpoints,
+                "host": self.host})
             if on_ready is not None:
                 on_ready(self)
             while not self._stop.is_set():
@@ -396,6 +489,8 @@ class Group:
                 self._stop.wait(0.05)
         finally:
             self.stop()
+            if reg is not None:
+                reg.unlink(missing_ok=True)
             if pidfile is not None and pidfile.exists():
                 try:
                     if json.loads(pidfile.read_text()).get("pid") == os.getpid():

@@ -18,9 +18,9 @@ from typing import Annotated, Any, Optional
 import typer
 
 from ..blackboard import QueryFailed
-from .common import ConfigOpt, JsonOpt, connected, console, fail, get_config, print_json
+from .common import ConfigOpt, JsonOpt, check_out_file, connected, console, fail, get_config, print_json
 
-__all__ = ["teach", "actuator_request", "parse_sets", "teach_cmd", "observe_cmd", "render_cmd", "reset_cmd"]
+__all__ = ["teach", "actuator_request", "parse_sets", "parse_xy", "teach_cmd", "observe_cmd", "render_cmd", "reset_cmd"]
 
 
 def parse_sets(sets: list[str] | None) -> dict[str, Any]:
@@ -35,6 +35,20 @@ def parse_sets(sets: list[str] | None) -> dict[str, Any]:
         except json.JSONDecodeError:
             out[k] = v
     return out
+
+
+def parse_xy(text: str) -> list[float]:
+    """``"X,Y"`` in mm as two finite numbers, or ValueError saying what was expected."""
+    import math
+
+    parts = text.split(",")
+    try:
+        xy = [float(v) for v in parts]
+    except ValueError:
+        xy = []
+    if len(xy) != 2 or not all(math.isfinite(v) for v in xy):
+        raise ValueError(f"--at wants X,Y in mm on the work surface (two numbers, e.g. --at 60,120); got {text!r}")
+    return xy
 
 
 def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: str | None = None,
@@ -167,11 +181,8 @@ def teach_cmd(
             if not size > 0:
                 raise ValueError(f"--size must be positive, got {size}")
             args["size_mm"] = size
-        if at:
-            xy = [float(v) for v in at.split(",")]
-            if len(xy) != 2:
-                raise ValueError(f"--at wants X,Y in mm, got {at!r}")
-            args["at"] = xy
+        if at is not None:
+            args["at"] = parse_xy(at)
         if seed is not None:
             args["seed"] = seed
         if file is not None:
@@ -223,6 +234,8 @@ def observe_cmd(
     except ValueError as exc:
         fail(str(exc), 2)
         return
+    if out is not None:
+        check_out_file(out)
     r = actuator_request(cfg, "observe", {"observer": observer, "op": op, "args": args})
     if r.arrays:
         if out is None:
@@ -239,6 +252,7 @@ def render_cmd(file: Annotated[Path, typer.Argument(help="PNG to write")],
                camera: Annotated[str, typer.Option(help="MJCF camera: scene or page")] = "scene",
                config: ConfigOpt = None) -> None:
     """Render the arm offscreen (MUJOCO_GL=osmesa) to a PNG."""
+    check_out_file(file, "the picture")
     r = actuator_request(get_config(config), "render", {"camera": camera})
     png = r.arrays["png"].to_numpy()
     file.write_bytes(png.tobytes())

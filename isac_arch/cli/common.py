@@ -1,24 +1,35 @@
-"""What every CLI verb shares: loading the config, connecting to the group, printing."""
+"""What every CLI verb shares: the global options, loading the config, finding and connecting to the group,
+printing, and one-line errors.
+
+Exit status: 0 done; 1 the group said no, or is not there; 2 a bad argument or configuration (nothing was sent).
+"""
 
 from __future__ import annotations
 
 import json
+import os
+import re
+import socket
 import sys
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Iterator, Optional
+from typing import Annotated, Any, Iterator, NoReturn, Optional
 
 import typer
 from rich.console import Console
+from rich.text import Text
 
 from ..blackboard import Blackboard
 from ..config import Config, ConfigError, load_config
 from ..credential import CredentialError
 
-__all__ = ["ConfigOpt", "JsonOpt", "console", "err_console", "get_config", "connected", "fail", "print_json"]
+__all__ = ["ConfigOpt", "JsonOpt", "OPTIONS", "console", "err_console", "get_config", "connected", "fail",
+           "print_json", "print_jsonl", "client_endpoints", "reachable", "clean_error", "check_out_file"]
 
-console = Console()
-err_console = Console(stderr=True)
+# soft wrap: a line is one line however narrow the terminal, and a pipe gets no hard breaks at 80 columns
+console = Console(soft_wrap=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 ConfigOpt = Annotated[
     Optional[Path],
@@ -27,37 +38,157 @@ ConfigOpt = Annotated[
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")]
 
 
-def fail(msg: str, code: int = 1) -> None:
-    err_console.print(f"[bold red]error:[/] {msg}", highlight=False)
+@dataclass
+class GlobalOptions:
+    """``--config``, ``--port``, ``--robot`` given anywhere on the command line (see ``main.IsacTyper``)."""
+
+    config: Optional[Path] = None
+    port: Optional[int] = None
+    robot: Optional[str] = None
+
+
+OPTIONS = GlobalOptions()
+
+
+def fail(msg: str, code: int = 1) -> NoReturn:
+    # a Text, not markup: a message may hold brackets ("[tcp/...]") that are no style
+    err_console.print(Text.assemble(("error:", "bold red"), " ", msg), highlight=False)
     raise typer.Exit(code)
 
 
-def get_config(path: Path | None) -> Config:
+_RUST_SOURCE = re.compile(r"\s*\bat\s+\S+\.rs:\d+\.?")
+
+
+def clean_error(exc: BaseException | str) -> str:
+    """An exception's message without the Rust source location Zenoh appends (``at .../orchestrator.rs:388.``)."""
+    return _RUST_SOURCE.sub("", str(exc)).strip()
+
+
+def get_config(path: Path | None = None, *, locate: bool = True) -> Config:
+    """The config of this command: ``path`` (the verb's ``--config``), else the global one; the environment and
+    ``--port``/``--robot`` applied. With ``locate``, a group started in another folder is found (see
+    :func:`_locate`)."""
+    explicit = path or OPTIONS.config
     try:
-        return load_config(path)
+        cfg = load_config(explicit, port=OPTIONS.port, robot=OPTIONS.robot)
     except ConfigError as exc:
         fail(str(exc), 2)
-        raise  # unreachable
+    if locate and explicit is None and "ISAC_CONFIG" not in os.environ:
+        cfg = _locate(cfg)
+    return cfg
+
+
+def _locate(cfg: Config) -> Config:
+    """The group of this robot started from another folder, when this folder has none of its own.
+
+    A relative ``paths.data_dir`` names a folder under the current one; run from elsewhere, the CLI would
+    find no credential and no pidfile. Running supervisors register where they are (see
+    :func:`isac_arch.supervisor.registered_groups`): the one of this robot (on ``--port`` if given) is used.
+    A config named on purpose (``--config``, ``$ISAC_CONFIG``) or a data dir set in the environment is taken
+    as it is.
+    """
+    from ..supervisor import registered_groups
+
+    if any(k.startswith("ISAC__PATHS__") for k in os.environ) or _credential_file(cfg).exists():
+        return cfg
+    groups = [g for g in registered_groups(cfg.robot) if g.get("listen")]
+    if OPTIONS.port is not None:
+        groups = [g for g in groups if any(ep.endswith(f":{OPTIONS.port}") for ep in g["listen"])]
+    if len(groups) != 1:
+        return cfg  # none, or several: the verb says what it finds here (and `isac ps` names the others)
+    g = groups[0]
+    data = cfg.model_dump()
+    data["paths"] = {"data_dir": g["data_dir"], "ltm": g["ltm"]}
+    data["zenoh"]["listen"] = g["listen"]
+    if g.get("credential_file"):
+        data["zenoh"]["auth"]["credential_file"] = g["credential_file"]
+    return Config.model_validate(data)
+
+
+def _credential_file(cfg: Config) -> Path:
+    return Path(cfg.zenoh.auth.credential_file) if cfg.zenoh.auth.credential_file else cfg.data_path(
+        "credential.json")
+
+
+def client_endpoints(cfg: Config) -> list[str]:
+    eps = cfg.zenoh.connect if cfg.zenoh.mode == "connect" else cfg.zenoh.listen
+    return [ep.replace("0.0.0.0", "127.0.0.1") for ep in eps]
+
+
+def reachable(endpoints: list[str], timeout: float = 0.5) -> bool:
+    """Does something listen on one of ``endpoints``? A TCP probe: refused in a millisecond when nothing
+    listens, where a Zenoh client would retry for its whole connect timeout (5 s)."""
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        if proto not in ("tcp", "tls"):
+            return True  # cannot probe cheaply (udp, unix socket): let Zenoh try
+        host, _, port = addr.rpartition(":")
+        try:
+            with socket.create_connection((host.strip("[]"), int(port.split("#")[0])), timeout=timeout):
+                return True
+        except (OSError, ValueError):
+            continue
+    return False
+
+
+def no_group(cfg: Config, eps: list[str]) -> str:
+    """The one line said when no group answers at ``eps``, with what to do."""
+    from ..supervisor import registered_groups
+
+    others = [g for g in registered_groups() if g.get("listen") and g["listen"] != cfg.zenoh.listen]
+    hint = ""
+    if others:
+        hint = "; running here: " + ", ".join(
+            f"robot {g['robot']} on {g['listen'][0]} (isac --robot {g['robot']} --port "
+            f"{g['listen'][0].rsplit(':', 1)[-1]} ...)" for g in others[:3])
+    return (f"no isac group for robot {cfg.robot!r} at {', '.join(eps)}: nothing listens there; start one with "
+            f"`isac up --detach`, or name the running one with --port/--config{hint}")
 
 
 @contextmanager
 def connected(cfg: Config, *, source: str = "cli", connect: list[str] | None = None) -> Iterator[Blackboard]:
-    """A blackboard connection for one CLI verb; refuses quickly if no group is reachable."""
-    eps = connect or (cfg.zenoh.connect if cfg.zenoh.mode == "connect" else cfg.zenoh.listen)
+    """A blackboard connection for one CLI verb; refuses at once, in one line, if no group is reachable."""
+    eps = connect or client_endpoints(cfg)
+    if not reachable(eps):
+        from ..credential import zenoh_settings
+
+        try:  # no credential here is the first thing to fix, group or not
+            zenoh_settings(cfg, role="client")
+        except CredentialError as exc:
+            fail(str(exc))
+        fail(no_group(cfg, eps))
     try:
         bb = Blackboard.connect(cfg, source=source, role="client", connect=eps)
     except CredentialError as exc:
         fail(str(exc))
-        raise
     except Exception as exc:
-        fail(f"no isac group reachable at {', '.join(eps)} ({exc}): start one with `isac up --detach`")
-        raise
+        fail(f"cannot join the isac group at {', '.join(eps)}: {clean_error(exc)} (something else listens there, "
+             f"or the group's credential differs from {_credential_file(cfg)})")
     try:
         yield bb
     finally:
         bb.close()
 
 
+def check_out_file(path: Path, what: str = "file") -> Path:
+    """Refuse, before anything is asked of the group, a file that cannot be written here: its folder must
+    exist (nothing is created that was not asked for) and be writable."""
+    parent = path.expanduser().resolve().parent
+    if not parent.is_dir():
+        fail(f"cannot write {what} {path}: the folder {parent} does not exist (create it first)", 2)
+    if not os.access(parent, os.W_OK):
+        fail(f"cannot write {what} {path}: the folder {parent} is not writable", 2)
+    if path.is_dir():
+        fail(f"cannot write {what} {path}: it is a folder; give a file name", 2)
+    return path
+
+
 def print_json(obj: Any) -> None:
     sys.stdout.write(json.dumps(obj, indent=2, default=str) + "\n")
+    sys.stdout.flush()
+
+
+def print_jsonl(obj: Any) -> None:
+    """One JSON object per line (JSON Lines), flushed: for ``jq`` and pipes."""
+    sys.stdout.write(json.dumps(obj, default=str, separators=(",", ":")) + "\n")
     sys.stdout.flush()

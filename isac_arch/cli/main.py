@@ -19,16 +19,122 @@ from rich.table import Table
 from .. import keys as K
 from ..blackboard import BadMessage, Incoming
 from ..config import Config
-from ..messages import MessageError, TextCommand, decode, encode, make, payload_from
-from .common import ConfigOpt, JsonOpt, connected, console, err_console, fail, get_config, print_json
+from pydantic import ValidationError
 
-app = typer.Typer(
+from ..messages import MessageError, TextCommand, decode, encode, make, payload_from
+from .common import (OPTIONS, ConfigOpt, JsonOpt, clean_error, client_endpoints, connected, console, err_console,
+                     fail, get_config, print_json, print_jsonl, reachable)
+
+#: options every verb takes, wherever they stand on the line (a verb's own option of the same name wins)
+GLOBAL_OPTIONS = {"--config": "config", "-c": "config", "--port": "port", "--robot": "robot"}
+
+
+def _leaf_options(root: "typer.main.click.Command", argv: list[str]) -> set[str]:
+    """The option names the verb named by ``argv`` declares itself (walking the groups by their names)."""
+    cmd = root
+    for tok in argv:
+        sub = getattr(cmd, "commands", {}).get(tok) if not tok.startswith("-") else None
+        if sub is not None:
+            cmd = sub
+    if cmd is root:
+        return set()
+    return {o for p in cmd.params for o in getattr(p, "opts", [])}
+
+
+def take_global_options(argv: list[str], root: "typer.main.click.Command") -> list[str]:
+    """Set :data:`OPTIONS` from ``--config``/``-c``, ``--port``, ``--robot`` anywhere in ``argv``; the rest.
+
+    Raises ValueError (said in one line, exit 2) for a missing or bad value.
+    """
+    owned = _leaf_options(root, argv)
+    rest: list[str] = []
+    it = iter(argv)
+    for tok in it:
+        name, eq, value = tok.partition("=") if tok.startswith("--") else (tok, "", "")
+        if name not in GLOBAL_OPTIONS or name in owned or tok == "--":
+            rest.append(tok)
+            continue
+        if not eq:
+            value = next(it, None)
+            if value is None or (value.startswith("-") and value != "-"):
+                raise ValueError(f"{name} wants a value")
+        field = GLOBAL_OPTIONS[name]
+        if field == "port":
+            if not value.isdigit() or not 0 < int(value) < 65536:
+                raise ValueError(f"--port wants the group's TCP port, a number from 1 to 65535; got {value!r}")
+            OPTIONS.port = int(value)
+        elif field == "robot":
+            OPTIONS.robot = value
+        else:
+            OPTIONS.config = Path(value)
+    return rest
+
+
+class IsacTyper(typer.Typer):
+    """The ``isac`` app: global options taken from anywhere on the line, and a mistake said in one line,
+    never as a traceback (``ISAC_DEBUG=1`` shows it)."""
+
+    def __call__(self, *args, **kwargs):  # noqa: ANN002, ANN003
+        argv = kwargs.pop("args", None)
+        argv = list(sys.argv[1:] if argv is None else argv)
+        try:
+            argv = take_global_options(argv, typer.main.get_command(self))
+        except ValueError as exc:
+            err_console.print(f"error: {exc}", highlight=False, markup=False)
+            sys.exit(2)
+        try:
+            return super().__call__(*args, args=argv, prog_name="isac", **kwargs)
+        except KeyboardInterrupt:
+            sys.exit(130)
+        except Exception as exc:
+            if os.environ.get("ISAC_DEBUG"):
+                raise
+            err_console.print(f"error: {type(exc).__name__}: {clean_error(exc)} (ISAC_DEBUG=1 shows where)",
+                              highlight=False, markup=False)
+            sys.exit(1)
+
+
+app = IsacTyper(
     name="isac",
     help="isac-arch: the ISAC cognitive architecture on a Zenoh blackboard, with a simulated arm.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,  # isac --install-completion / --show-completion [bash|zsh|fish]
     pretty_exceptions_enable=False,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("isac-arch")
+        except PackageNotFoundError:
+            v = "unknown (not installed)"
+        try:
+            zv = version("eclipse-zenoh")
+        except PackageNotFoundError:
+            zv = "?"
+        console.print(f"isac-arch {v} (eclipse-zenoh {zv}, python {sys.version.split()[0]})", highlight=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _global(
+    version: Annotated[bool, typer.Option("--version", is_eager=True, callback=_version,
+                                          help="Print the version and exit")] = False,
+    config: Annotated[Optional[Path], typer.Option("--config", "-c", help="Config file, for every verb "
+                                                   "(env ISAC_CONFIG; default: the embedded default.toml)")] = None,
+    port: Annotated[Optional[int], typer.Option(help="The group's router port, for every verb (beats "
+                                                "ISAC__ZENOH__LISTEN and the file)")] = None,
+    robot: Annotated[Optional[str], typer.Option(help="The robot's name, for every verb (beats ISAC__ROBOT "
+                                                 "and the file)")] = None,
+) -> None:
+    """isac-arch: the ISAC cognitive architecture on a Zenoh blackboard, with a simulated arm.
+
+    --config, --port and --robot may stand anywhere on the line: the flag beats the environment
+    (ISAC__...), which beats the file. Exit status: 0 done, 1 the group said no or is not there, 2 a bad
+    argument (nothing was sent)."""
 docs_app = typer.Typer(help="Generate the documentation that is derived from the code.", no_args_is_help=True)
 app.add_typer(docs_app, name="docs")
 
@@ -65,6 +171,13 @@ def _register_skill_commands() -> None:
             logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 
 
+from .tools import call_cmd, graph_cmd, logs_cmd, topics_cmd  # noqa: E402
+
+app.command("logs")(logs_cmd)
+app.command("topics")(topics_cmd)
+app.command("call")(call_cmd)
+app.command("graph")(graph_cmd)
+
 _register_skill_commands()
 app.command("skills")(skills_cmd)
 
@@ -86,7 +199,7 @@ def up(
         help="With --detach: seconds to wait for every agent (default: supervisor.start_timeout_s)")] = None,
 ) -> None:
     """Start the group: a Zenoh router inside it, and every configured agent as a supervised process."""
-    cfg = get_config(config)
+    cfg = get_config(config, locate=False)
     timeout = cfg.supervisor.start_timeout_s if timeout is None else timeout
     from ..config import ConfigError
     from ..params import check_agents
@@ -95,7 +208,12 @@ def up(
     try:  # here too, not only in the group: a detached group's refusal would be in its log, not on screen
         check_agents(cfg, host=host, load=True)
     except (ConfigError, ImportError, TypeError) as exc:
-        fail(f"{cfg.source}: {exc}", 2)
+        fail(f"{cfg.origin(str(exc).split(':', 1)[0])}: {exc}", 2)
+    chosen = cfg.enabled_agents(host)
+    if host is not None and not chosen:
+        hosts = sorted({a.host for a in cfg.enabled_agents().values()})
+        fail(f"no agent of {cfg.source} runs on host {host!r}: their hosts are {', '.join(hosts) or 'none'} (the "
+             f"`host` of each [agents.NAME]); nothing to start", 2)
 
     pidfile = pidfile_path(cfg)
     pid, stale = trusted_pid(pidfile)
@@ -109,12 +227,20 @@ def up(
         prepare(cfg, router=not (connect or cfg.zenoh.mode == "connect"))
     except CredentialError as exc:
         fail(str(exc), 2)
+    if not (connect or cfg.zenoh.mode == "connect"):
+        taken = port_taken(cfg)
+        if taken:
+            fail(taken, 2)
     if detach:
         log_dir = cfg.data_path("logs")
         log_dir.mkdir(parents=True, exist_ok=True)
         args = [sys.executable, "-m", "isac_arch.cli.main", "up", "--timeout", str(timeout)]
-        if config:
-            args += ["--config", str(config)]
+        if config or OPTIONS.config:
+            args += ["--config", str(config or OPTIONS.config)]
+        if OPTIONS.port is not None:  # the detached group must listen where this CLI then looks for it
+            args += ["--port", str(OPTIONS.port)]
+        if OPTIONS.robot is not None:
+            args += ["--robot", OPTIONS.robot]
         if connect:
             args += ["--connect", connect]
         if host:
@@ -124,11 +250,19 @@ def up(
                                 env={**os.environ, TOKEN_ENV: uuid.uuid4().hex})
         deadline = time.time() + timeout
         status = None
-        with connected(cfg, connect=[connect] if connect else (cfg.zenoh.connect if cfg.zenoh.mode == "connect"
-                                                               else None)) as bb:
+        eps = [connect] if connect else client_endpoints(cfg)
+        while not reachable(eps, 0.2):  # the router opens first: until then there is nothing to ask
+            if proc.poll() is not None:
+                fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
+            if time.time() > deadline:
+                proc.terminate()  # a group that never got its router up serves no one: leave nothing running
+                fail(f"the group's router was not listening on {', '.join(eps)} within {timeout} s; stopped it "
+                     f"(see {log_dir / 'group.log'})")
+            time.sleep(0.1)
+        with connected(cfg, connect=eps) as bb:
             while time.time() < deadline:
                 if proc.poll() is not None:
-                    fail(f"the group exited with {proc.returncode} while starting; see {log_dir / 'group.log'}")
+                    fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
                 # several supervisors may answer (one per host): wait for this one, the process just started
                 mine = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
                         if r.ok and r.data and r.data.get("supervisor_pid") == proc.pid]
@@ -155,7 +289,82 @@ def up(
     if cfg.zenoh.mode == "connect" and not eps:
         fail("zenoh.mode is 'connect' but zenoh.connect names no endpoint: give one, or --connect tcp/HOST:PORT", 2)
     group = Group(cfg, connect=eps, host=host)
-    group.run(pidfile=pidfile)
+    try:
+        group.run(pidfile=pidfile)
+    except Exception as exc:  # the router could not open (a port taken since the check, a bad endpoint)
+        logging.getLogger("isac.supervisor").error("the group could not start: %s", clean_error(exc))
+        fail(f"the group could not start: {clean_error(exc)}", 2 if "listener" in str(exc) else 1)
+
+
+def _cause(log: Path) -> str:
+    """The last error line of a group's log: why it exited, said where the user looks."""
+    try:
+        lines = log.read_text(errors="replace").splitlines()[-200:]
+    except OSError:
+        return f"see {log}"
+    for line in reversed(lines):
+        if line.startswith("error:") or " ERROR " in line:
+            return clean_error(line.split("error:", 1)[-1] if line.startswith("error:") else line.split(": ", 1)[-1])
+    return f"see {log}"
+
+
+def _listeners(port: int) -> list[tuple[int, str]]:
+    """(pid, name) of the processes listening on TCP ``port`` here, from /proc (empty if unknown)."""
+    inodes = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for row in rows:
+            f = row.split()
+            if len(f) > 9 and f[3] == "0A" and int(f[1].rsplit(":", 1)[1], 16) == port:  # 0A: LISTEN
+                inodes.add(f"socket:[{f[9]}]")
+    out = []
+    if not inodes:
+        return out
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            for fd in (d / "fd").iterdir():
+                if os.readlink(fd) in inodes:
+                    title = (d / "cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+                    out.append((int(d.name), title or (d / "comm").read_text().strip()))
+                    break
+        except OSError:
+            continue
+    return out
+
+
+def port_taken(cfg: Config) -> str | None:
+    """Why the router could not listen where the config says, or None: tried here, so the real cause is said
+    on screen instead of in the detached group's log."""
+    import errno
+    import socket
+
+    for ep in cfg.zenoh.listen:
+        proto, _, addr = ep.partition("/")
+        if proto not in ("tcp", "tls"):
+            continue
+        host, _, port_s = addr.rpartition(":")
+        try:
+            port = int(port_s.split("#")[0])
+        except ValueError:
+            return f"zenoh.listen {ep}: not HOST:PORT"
+        fam = socket.AF_INET6 if ":" in host.strip("[]") else socket.AF_INET
+        with socket.socket(fam, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as Zenoh does: TIME_WAIT is no obstacle
+            try:
+                s.bind((host.strip("[]"), port))
+            except OSError as exc:
+                where = cfg.origin("zenoh.listen")
+                if exc.errno == errno.EADDRINUSE:
+                    who = ", ".join(f"pid {p} ({t})" for p, t in _listeners(port)) or "another process"
+                    return (f"cannot listen on {ep} (zenoh.listen, from {where}): the port is taken by {who}; "
+                            f"stop it, or give the group another port: isac up --port N")
+                return f"cannot listen on {ep} (zenoh.listen, from {where}): {exc.strerror}"
+    return None
 
 
 @app.command()
@@ -203,18 +412,31 @@ def _where(status: dict) -> str:
                                                                          if status.get("host") else "")
 
 
-def _print_ps(status: dict) -> None:
-    t = Table(title=f"robot {status['robot']} · supervisor {_where(status)}")
-    for col in ("agent", "state", "pid", "restarts", "uptime", "policy", "reads", "writes", "serves"):
-        t.add_column(col)
+def _print_ps(status: dict, wide: bool = False) -> None:
+    t = Table(title=f"robot {status['robot']} · supervisor {_where(status)}", title_justify="left")
+    cols = ["agent", "state", "pid", "restarts", "uptime"] + (
+        ["host", "policy", "reads", "writes", "serves"] if wide else ["serves"])
+    for col in cols:
+        # narrow columns never wrap; the key lists may (only they are long), so the table fits 80 columns
+        t.add_column(col, no_wrap=col not in ("reads", "writes", "serves"), overflow="fold")
     for a in status["agents"]:
-        t.add_row(a["name"], ("[green]" if a["alive"] else "[red]") + a["state"], str(a["pid"] or "-"),
-                  str(a["restarts"]), f"{a['uptime_s']:.0f}s", f"{a['restart']}/{a['max_restarts']}",
-                  ", ".join(a["reads"]), ", ".join(a["writes"]), ", ".join(a["serves"]))
+        row = [a["name"], ("[green]" if a["alive"] else "[red]") + a["state"], str(a["pid"] or "-"),
+               str(a["restarts"]), _dur(a["uptime_s"])]
+        if wide:
+            row += [a.get("host") or "-", f"{a['restart']}/{a['max_restarts']}", ", ".join(a["reads"]),
+                    ", ".join(a["writes"]), ", ".join(a["serves"])]
+        else:
+            row += [", ".join(a["serves"]) or "-"]
+        t.add_row(*row)
     console.print(t)
     for a in status["agents"]:  # up, but not well: said under the table, one line each
         if a.get("problem"):
             console.print(f"[red]{a['name']}: {a['problem']}[/]", highlight=False, soft_wrap=True)
+
+
+def _dur(s: float) -> str:
+    s = int(s)
+    return f"{s}s" if s < 60 else f"{s // 60}m{s % 60:02d}s" if s < 3600 else f"{s // 3600}h{s % 3600 // 60:02d}m"
 
 
 def merge_ps(statuses: list[dict]) -> dict:
@@ -231,8 +453,10 @@ def merge_ps(statuses: list[dict]) -> dict:
 
 
 @app.command()
-def ps(config: ConfigOpt = None, json_: JsonOpt = False) -> None:
-    """Every agent of every supervisor of this robot: state, pid, restarts, uptime and declared keys."""
+def ps(config: ConfigOpt = None, json_: JsonOpt = False,
+       wide: Annotated[bool, typer.Option("--wide", "-w", help="Every column: host, restart policy, "
+                                                            "declared reads, writes and serves")] = False) -> None:
+    """Every agent of every supervisor of this robot: state, pid, restarts, uptime (--wide: declared keys)."""
     cfg = get_config(config)
     with connected(cfg) as bb:
         replies = [r for r in bb.request_all(bb.key("group.query"), "ps", timeout=3.0) if r.ok and r.data]
@@ -244,7 +468,7 @@ def ps(config: ConfigOpt = None, json_: JsonOpt = False) -> None:
         print_json(merged)
         return
     for r in replies:
-        _print_ps(r.data)
+        _print_ps(r.data, wide)
     if merged["duplicated"]:
         console.print(f"[yellow]run by more than one supervisor (each copy has its own state): "
                       f"{', '.join(merged['duplicated'])}[/]")
@@ -282,14 +506,18 @@ def watch(
     timeout: Annotated[float, typer.Option(help="Stop after this many seconds (0: never)")] = 0.0,
     json_: JsonOpt = False,
 ) -> None:
-    """Print blackboard traffic, decoded (invalid messages are shown with the reason)."""
+    """Print blackboard traffic, decoded (invalid messages are shown with the reason); --json: JSON Lines."""
     cfg = get_config(config)
     import queue as _q
+
+    key = checked_keyexpr(cfg, keyexpr)
+    if count < 0 or timeout < 0:
+        fail(f"--count and --timeout must be >= 0 (0: no limit); got {count} and {timeout}", 2)
 
     n = 0
     t_end = time.time() + timeout if timeout else None
     with connected(cfg) as bb:
-        bb.subscribe(_abs_key(cfg, keyexpr))
+        bb.subscribe(key)
         try:
             while (not count or n < count) and (t_end is None or time.time() < t_end):
                 try:
@@ -299,14 +527,32 @@ def watch(
                 n += 1
                 if isinstance(item, Incoming):
                     if json_:
-                        print_json({"key": item.key, **item.env.model_dump(mode="json")})
+                        print_jsonl({"key": item.key, **item.env.model_dump(mode="json")})
                     else:
                         console.print(f"[cyan]{item.key}[/] [bold]{item.env.kind}[/] from {item.env.source} "
-                                      f"#{item.env.seq}: {item.env.payload.model_dump_json()[:300]}", highlight=False)
+                                      f"#{item.env.seq}: {item.env.payload.model_dump_json()[:300]}", highlight=False,
+                                      markup=True)
                 elif isinstance(item, BadMessage):
-                    console.print(f"[red]{item.key} INVALID[/]: {item.error.reason}", highlight=False)
+                    if json_:
+                        print_jsonl({"key": item.key, "invalid": item.error.reason})
+                    else:
+                        console.print(f"[red]{item.key} INVALID[/]: {item.error.reason}", highlight=False)
         except KeyboardInterrupt:
             pass
+
+
+def checked_keyexpr(cfg: Config, keyexpr: str) -> str:
+    """``keyexpr`` made absolute, or a one-line refusal (exit 2) saying what a key expression is."""
+    import zenoh
+
+    key = _abs_key(cfg, keyexpr)
+    try:
+        zenoh.KeyExpr(key)
+    except Exception as exc:
+        why = clean_error(exc).split(": ", 1)[-1]
+        fail(f"{keyexpr!r} is not a key expression ({why}): chunks separated by '/', none empty, '*' and '**' "
+             f"only as whole chunks; e.g. 'event/**' or 'percept/text'", 2)
+    return key
 
 
 def _parse_message(cfg: Config, text: str) -> tuple[str, bytes]:
@@ -370,13 +616,26 @@ def say(
     json_: JsonOpt = False,
 ) -> None:
     """Publish a text command percept, as the text perceptual agent would, and print the response."""
+    if not text.strip():
+        fail('say what? give the command as text, e.g. isac say "write six"', 2)
+    if timeout <= 0:
+        fail(f"--timeout must be > 0 seconds; got {timeout}", 2)
+    try:
+        command = TextCommand(text=text, request_id=uuid.uuid4().hex[:12])
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        fail(f"cannot say that: {'.'.join(map(str, e['loc']))}: {e['msg']}", 2)
     cfg = get_config(config)
-    rid = uuid.uuid4().hex[:12]
+    rid = command.request_id
     with connected(cfg) as bb:
+        if "goal" not in bb.alive(timeout=1.0):
+            # without it nobody takes the text: say so now, not after the whole timeout
+            fail(f"robot {cfg.robot}'s group has no goal agent alive (`isac ps`): no one would take {text!r}; "
+                 "start the agents of the brain host (isac up --host local) or `isac restart goal`")
         bb.subscribe(bb.pattern("event"))
         bb.subscribe(bb.pattern("error"))
         time.sleep(0.2)
-        bb.publish(bb.key("percept.text"), TextCommand(text=text, request_id=rid))
+        bb.publish(bb.key("percept.text"), command)
         def response(m: Incoming) -> bool:
             return getattr(m.payload, "request_id", None) == rid and getattr(m.payload, "name", "") == "response"
 

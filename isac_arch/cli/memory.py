@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import json
-import socket
 import sys
 import time
 from contextlib import contextmanager
@@ -26,7 +25,8 @@ from rich.table import Table
 from ..blackboard import Blackboard, QueryFailed
 from ..config import Config
 from ..memory.ltm import MEMORIES, LtmStore
-from .common import ConfigOpt, JsonOpt, console, err_console, fail, get_config, print_json
+from .common import (ConfigOpt, JsonOpt, client_endpoints, console, err_console, fail, get_config, print_json,
+                     reachable)
 
 __all__ = ["memory_app", "skills_cmd", "LtmAccess", "open_ltm", "group_reachable"]
 
@@ -41,24 +41,12 @@ PNG_ARRAY_PREFIXES = ("figure_", "png_")
 # Reaching LTM: through the agent when the group runs, else the file.
 # --------------------------------------------------------------------------------------------------
 def _endpoints(cfg: Config) -> list[str]:
-    eps = cfg.zenoh.connect if cfg.zenoh.mode == "connect" else cfg.zenoh.listen
-    return [ep.replace("0.0.0.0", "127.0.0.1") for ep in eps]
+    return client_endpoints(cfg)
 
 
 def group_reachable(cfg: Config, timeout: float = 0.5) -> bool:
-    """Is something listening on the group's router endpoint? A TCP probe: fails in a millisecond when
-    nothing listens, where opening a Zenoh client would retry for seconds."""
-    for ep in _endpoints(cfg):
-        proto, _, addr = ep.partition("/")
-        if proto not in ("tcp", "tls"):
-            return True  # cannot probe cheaply (udp, unix socket): let Zenoh try
-        host, _, port = addr.rpartition(":")
-        try:
-            with socket.create_connection((host.strip("[]"), int(port.split("#")[0])), timeout=timeout):
-                return True
-        except (OSError, ValueError):
-            continue
-    return False
+    """Is something listening on the group's router endpoint? (See :func:`.common.reachable`.)"""
+    return reachable(client_endpoints(cfg), timeout)
 
 
 @dataclass
@@ -339,6 +327,25 @@ def export_cmd(
                   + (f"; {len(written)} PNG: " + ", ".join(written) if written else ""), highlight=False)
 
 
+def _skill_label(entry: dict[str, Any], label: str) -> str:
+    """``label`` as the entry's skill names it (a word of its lexicon, "six", becomes its entry, "6"), or a
+    one-line refusal (exit 2) listing what the skill knows. An entry of no installed skill takes any label."""
+    from ..skills import discover_skills
+
+    skill = entry.get("skill")
+    cls = discover_skills().get(skill) if skill else None
+    objects = (cls.lexicon.get("object") or {}) if cls is not None else {}
+    if not objects:
+        return label
+    if label in objects:
+        return label
+    for canon, words in objects.items():
+        if label.lower() in (w.lower() for w in words):
+            return canon
+    fail(f"{label!r} is not something skill {skill!r} knows: its labels are {', '.join(objects)} "
+         f"(or their words, e.g. {next(iter(objects.values()))[0]!r})", 2)
+
+
 @memory_app.command("relabel")
 def relabel_cmd(
     entry_id: Annotated[str, typer.Argument(metavar="ID", help="Entry id, e.g. ep-000042")],
@@ -347,13 +354,14 @@ def relabel_cmd(
     json_: JsonOpt = False,
 ) -> None:
     """Correct an entry's label (the old one is kept in meta.label_history); status becomes 'labelled'."""
-    if not label:
+    if not label.strip():
         fail("LABEL must be a non-empty string", 2)
     cfg = get_config(config)
     with open_ltm(cfg, write=True) as acc:
         _say_via(acc, json_)
         try:
             old, _ = acc.get(entry_id, arrays=False)
+            label = _skill_label(old, label)
             entry = acc.relabel(entry_id, label)
         except (LookupError, RuntimeError) as exc:
             fail(_cli_hint(str(exc)))
@@ -372,12 +380,14 @@ def rm_cmd(
     json_: JsonOpt = False,
 ) -> None:
     """Delete an entry and its arrays; entries derived from it keep existing, with parent = none."""
+    if not yes and not sys.stdin.isatty():
+        fail(f"isac memory rm deletes {entry_id} for good: with no terminal to ask on, say --yes", 2)
     cfg = get_config(config)
     with open_ltm(cfg, write=True) as acc:
         _say_via(acc, json_)
         try:
             entry, _ = acc.get(entry_id, arrays=False)
-            if not yes and sys.stdin.isatty():
+            if not yes:
                 typer.confirm(f"delete {entry_id} ({entry['memory']} {entry['kind']}, label {entry['label']!r})?",
                               abort=True)
             acc.delete(entry_id)

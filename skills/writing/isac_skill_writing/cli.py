@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from isac_arch.cli.arm import actuator_request
-from isac_arch.cli.common import ConfigOpt, console, get_config
+from isac_arch.cli.common import ConfigOpt, check_out_file, console, get_config
 
 from .digits import write_jsonl
 
@@ -25,6 +25,7 @@ def _observe(config: Path | None, op: str, args: dict | None = None):
 @page_app.command("save")
 def page_save(file: Annotated[Path, typer.Argument(help="PNG to write")], config: ConfigOpt = None) -> None:
     """Render the page (the ink the arm left) to a PNG."""
+    check_out_file(file, "the page")  # before asking the group: a folder that is not there is not made
     r = _observe(config, "png")
     file.write_bytes(r.arrays["png"].to_numpy().tobytes())
     console.print(f"saved {file.resolve()} ({r.data['n_strokes']} strokes)")

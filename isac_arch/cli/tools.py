@@ -1,0 +1,325 @@
+"""``isac logs``, ``isac topics``, ``isac call``, ``isac graph``: the group as ROS 2 and dora users look at one
+(``ros2 topic list/hz/bw``, ``ros2 service call``, ``rqt_graph``, ``dora logs``)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+from pydantic import ValidationError
+from rich.table import Table
+
+from .. import keys as K
+from ..blackboard import QueryFailed, _source_of
+from ..config import Config
+from .common import (ConfigOpt, JsonOpt, check_out_file, client_endpoints, connected, console, fail, get_config,
+                     print_json, reachable)
+
+__all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declarations", "render_dot"]
+
+
+# --- isac logs --------------------------------------------------------------------------------------------
+def logs_cmd(
+    agent: Annotated[Optional[str], typer.Argument(help="One agent (or 'supervisor'); default: all, merged")] = None,
+    follow: Annotated[bool, typer.Option("--follow", "-f", help="Keep printing what is written, as it comes")] = False,
+    lines: Annotated[int, typer.Option("--lines", "-n", help="Print the last N records first (0: all)")] = 100,
+    config: ConfigOpt = None,
+) -> None:
+    """The group's logs: one agent's (its own rotated file), or every process's merged in time order."""
+    from ..logs import follow as follow_files
+    from ..logs import log_dir, log_files, merged
+
+    if lines < 0:
+        fail(f"--lines must be >= 0 (0: all); got {lines}", 2)
+    cfg = get_config(config)
+    files = log_files(cfg)
+    known = ["supervisor", *cfg.agents]
+    if agent is not None:
+        if agent not in files:
+            if agent not in known:
+                fail(f"no agent {agent!r} in robot {cfg.robot}'s config: its agents are {', '.join(cfg.agents)} "
+                     "(and 'supervisor')", 2)
+            fail(f"no log of {agent} in {log_dir(cfg)} yet: it has not run with this data dir "
+                 f"(paths.data_dir, from {cfg.origin('paths.data_dir')})")
+        files = {agent: files[agent]}
+    elif not files:
+        fail(f"no logs in {log_dir(cfg)} (paths.data_dir, from {cfg.origin('paths.data_dir')}): no group ran with "
+             "this data dir; run from the group's folder, or name it with --config/--robot/--port")
+    recs = merged(files)
+    for r in recs[-lines:] if lines else recs:
+        sys.stdout.write(r.text + "\n")
+    sys.stdout.flush()
+    if follow:
+        try:
+            for line in follow_files(files):
+                sys.stdout.write(line + "\n")
+                sys.stdout.flush()
+        except KeyboardInterrupt:
+            pass
+
+
+# --- isac topics ------------------------------------------------------------------------------------------
+class _Counter:
+    """Per key: messages, bytes, first and last arrival, publishers (from the frame's header, not decoded)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.keys: dict[str, list[Any]] = {}
+
+    def on_sample(self, sample: Any) -> None:
+        # Zenoh's thread: count and return, nothing else
+        raw = sample.payload.to_bytes()
+        now = time.monotonic()
+        src = _source_of(raw).decode("utf-8", "replace")
+        with self.lock:
+            e = self.keys.get(str(sample.key_expr))
+            if e is None:
+                self.keys[str(sample.key_expr)] = [1, len(raw), now, now, {src}]
+            else:
+                e[0] += 1
+                e[1] += len(raw)
+                e[3] = now
+                e[4].add(src)
+
+
+def topics_cmd(
+    duration: Annotated[float, typer.Option("--duration", "-d", help="Seconds to listen")] = 2.0,
+    keyexpr: Annotated[str, typer.Argument(help="Which keys, relative to isac/<robot>/")] = "**",
+    config: ConfigOpt = None,
+    json_: JsonOpt = False,
+) -> None:
+    """Live keys: who publishes each, its rate (Hz) and bandwidth, measured over --duration seconds."""
+    from .main import checked_keyexpr
+
+    if not duration > 0:
+        fail(f"--duration must be > 0 seconds; got {duration}", 2)
+    cfg = get_config(config)
+    key = checked_keyexpr(cfg, keyexpr)
+    c = _Counter()
+    with connected(cfg) as bb:
+        sub = bb.session.declare_subscriber(key, c.on_sample)
+        t0 = time.monotonic()
+        time.sleep(duration)
+        sub.undeclare()
+        span = time.monotonic() - t0
+    prefix = f"{K.ROOT}/{cfg.robot}/"
+    rows = []
+    with c.lock:
+        for k, (n, nbytes, first, last, srcs) in sorted(c.keys.items()):
+            spec = K.match(k)
+            # the rate between first and last message (as ros2 topic hz): a window's edges do not count
+            hz = (n - 1) / (last - first) if n > 1 and last > first else None
+            rows.append({"key": k[len(prefix):] if k.startswith(prefix) else k, "name": spec.name if spec else None,
+                         "publishers": sorted(srcs), "messages": n, "rate_hz": None if hz is None else round(hz, 1),
+                         "bandwidth_Bps": round(nbytes / span, 1), "mean_size_B": round(nbytes / n, 1)})
+    if json_:
+        print_json({"robot": cfg.robot, "duration_s": round(span, 3), "keys": rows})
+        return
+    t = Table(title=f"robot {cfg.robot} · {len(rows)} live keys over {span:.1f} s", title_justify="left")
+    for col, j in (("key", "left"), ("publisher", "left"), ("msgs", "right"), ("rate", "right"), ("bandwidth", "right")):
+        t.add_column(col, justify=j, overflow="fold")
+    for r in rows:
+        t.add_row(r["key"], ", ".join(r["publishers"]), str(r["messages"]),
+                  "-" if r["rate_hz"] is None else f"{r['rate_hz']:.1f} Hz", _bytes(r["bandwidth_Bps"]) + "/s")
+    console.print(t)
+    if not rows:
+        console.print(f"nothing was published on {key} in {span:.1f} s", highlight=False)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB"):
+        if n < 1000 or unit == "MB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} MB"
+
+
+# --- isac call --------------------------------------------------------------------------------------------
+GROUP_OPS = {"ps": None, "restart": "agent", "stop": None}
+
+
+def _served_key(cfg: Config, agent: str) -> tuple[str, Any]:
+    """The key name ``agent`` serves and its class (None for the supervisor, ``group``); exit 2 if unknown."""
+    from ..agent import load_agent_class
+
+    if agent in ("group", "supervisor"):
+        return "group.query", None
+    acfg = cfg.agents.get(agent)
+    if acfg is None:
+        fail(f"no agent {agent!r} in robot {cfg.robot}'s config: its agents are {', '.join(cfg.agents)} "
+             "(and 'group', the supervisor)", 2)
+    try:
+        cls = load_agent_class(acfg.module)
+    except (ImportError, TypeError) as exc:
+        fail(str(exc), 2)
+    if not cls.serves:
+        fail(f"{agent} serves no queries (it only publishes and subscribes): see `isac topics`", 2)
+    return cls.serves[0], cls
+
+
+def call_cmd(
+    agent: Annotated[str, typer.Argument(help="The agent to ask (as `isac ps` names it), or 'group'")],
+    op: Annotated[str, typer.Argument(help="Its operation, e.g. ping, state, query, items (see --list)")] = "",
+    args: Annotated[str, typer.Argument(metavar="[ARGS-JSON]", help="The operation's arguments, a JSON object")] = "{}",
+    list_: Annotated[bool, typer.Option("--list", help="The agent's operations and their arguments")] = False,
+    timeout: Annotated[float, typer.Option(help="Seconds to wait for the answer")] = 10.0,
+    config: ConfigOpt = None,
+) -> None:
+    """Any query operation of an agent (``ros2 service call``): the arguments are checked against the
+    operation's typed model before anything is sent; the answer is printed as JSON."""
+    cfg = get_config(config)
+    key_name, cls = _served_key(cfg, agent)
+    ops = sorted(GROUP_OPS) if cls is None else cls.ops()
+    if list_ or not op:
+        out = {}
+        for o in ops:
+            model = None if cls is None else cls.op_args.get(o)
+            out[o] = (model.model_json_schema().get("properties", {}) if model is not None else
+                      ({"agent": {"type": "string"}} if cls is None and GROUP_OPS[o] else None))
+        print_json({"agent": agent, "key": key_name, "ops": out})
+        if not op and not list_:
+            fail(f"say which operation: isac call {agent} OP [ARGS-JSON] (the list above)", 2)
+        return
+    if op not in ops:
+        fail(f"{agent} has no operation {op!r}: it has {', '.join(ops)}", 2)
+    try:
+        a = json.loads(args)
+    except json.JSONDecodeError as exc:
+        fail(f"ARGS-JSON is not JSON ({exc.msg} at character {exc.pos}): give an object, e.g. '{{\"id\": \"ep-000001\"}}'", 2)
+    if not isinstance(a, dict):
+        fail(f"ARGS-JSON must be a JSON object of named arguments, got {type(a).__name__}", 2)
+    model = None if cls is None else cls.op_args.get(op)
+    if model is not None:
+        try:
+            a = model.model_validate(a).model_dump(mode="json", exclude_unset=True)
+        except ValidationError as exc:
+            what = "; ".join(f"{'.'.join(map(str, e['loc'])) or '<args>'}: {e['msg']}" for e in exc.errors()[:4])
+            fail(f"{agent}.{op}: bad arguments: {what} (isac call {agent} --list)", 2)
+    if not timeout > 0:
+        fail(f"--timeout must be > 0 seconds; got {timeout}", 2)
+    with connected(cfg) as bb:
+        try:
+            r = bb.request(bb.key(key_name), op, a, timeout=timeout)
+        except QueryFailed as exc:
+            fail(str(exc))
+    if not r.ok:
+        fail(f"{agent}.{op}: {r.error}")
+    out: dict[str, Any] = {"ok": True, "data": r.data}
+    if r.arrays:  # described, not dumped: `isac memory export` writes arrays
+        out["arrays"] = {k: {"dtype": v.dtype, "shape": list(v.shape)} for k, v in r.arrays.items()}
+    print_json(out)
+
+
+# --- isac graph -------------------------------------------------------------------------------------------
+def agent_declarations(cfg: Config) -> tuple[str, list[dict[str, Any]]]:
+    """Where the graph comes from and every agent's declared keys: the running group's (``group.query ps``,
+    every host's supervisor) when one answers, else the config's classes."""
+    if reachable(client_endpoints(cfg), 0.3):
+        with connected(cfg) as bb:
+            replies = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=3.0) if r.ok and r.data]
+        if replies:
+            return "the running group", [a for s in replies for a in s["agents"]]
+    from ..agent import declared_keys, load_agent_class
+
+    out = []
+    for name, acfg in cfg.enabled_agents().items():
+        try:
+            out.append({"name": name, "alive": None, **declared_keys(load_agent_class(acfg.module))})
+        except (ImportError, TypeError) as exc:
+            fail(str(exc), 2)
+    return "the config", out
+
+
+def render_dot(robot: str, agents: list[dict[str, Any]]) -> str:
+    """The agents (boxes) and keys (ellipses; queries as diamonds) as Graphviz DOT: an arrow from a writer to
+    its key, from a key to its readers; a query's server gets a bold arrow, its callers a dashed one."""
+    lines = [f'digraph "isac/{robot}" {{', "  rankdir=LR;", '  node [fontname="Helvetica", fontsize=11];',
+             '  edge [color="#555555"];']
+    keys: set[str] = set()
+    for a in agents:
+        keys.update(a["reads"], a["writes"], a["serves"])
+    for a in agents:
+        color = {True: "#d8f0d8", False: "#f4d0d0"}.get(a.get("alive"), "#e8e8f4")
+        lines.append(f'  "{a["name"]}" [shape=box, style="rounded,filled", fillcolor="{color}"];')
+    for k in sorted(keys):
+        shape = "diamond" if k.endswith(".query") else "ellipse"
+        lines.append(f'  "key:{k}" [label="{k}", shape={shape}, fontsize=10];')
+    for a in agents:
+        for k in a["writes"]:
+            style = ", style=dashed" if k.endswith(".query") else ""
+            lines.append(f'  "{a["name"]}" -> "key:{k}" [{style.lstrip(", ")}];' if style else
+                         f'  "{a["name"]}" -> "key:{k}";')
+        for k in a["reads"]:
+            lines.append(f'  "key:{k}" -> "{a["name"]}";')
+        for k in a["serves"]:
+            lines.append(f'  "key:{k}" -> "{a["name"]}" [style=bold, color="#aa3333"];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _png_matplotlib(agents: list[dict[str, Any]], out: Path) -> None:
+    """A PNG of the graph without Graphviz: agents on the left, keys on the right, one arrow per declaration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    keys = sorted({k for a in agents for k in (*a["reads"], *a["writes"], *a["serves"])})
+    ya = {a["name"]: 1 - (i + 0.5) / len(agents) for i, a in enumerate(agents)}
+    yk = {k: 1 - (i + 0.5) / len(keys) for i, k in enumerate(keys)}
+    fig, ax = plt.subplots(figsize=(10, max(6, 0.32 * len(keys))))
+    for a in agents:
+        for k, kind in [(k, "writes") for k in a["writes"]] + [(k, "reads") for k in a["reads"]] + \
+                       [(k, "serves") for k in a["serves"]]:
+            color = {"writes": "#3366cc", "reads": "#33aa55", "serves": "#aa3333"}[kind]
+            xy0, xy1 = ((0.22, ya[a["name"]]), (0.7, yk[k])) if kind == "writes" else \
+                ((0.7, yk[k]), (0.22, ya[a["name"]]))
+            ax.annotate("", xy=xy1, xytext=xy0, arrowprops=dict(arrowstyle="->", color=color, lw=0.8, alpha=0.7,
+                                                                ls="--" if kind == "serves" else "-"))
+    for name, y in ya.items():
+        ax.text(0.2, y, name, ha="right", va="center", fontsize=10,
+                bbox=dict(boxstyle="round", fc="#e8e8f4", ec="#555555"))
+    for k, y in yk.items():
+        ax.text(0.72, y, k, ha="left", va="center", fontsize=8)
+    ax.text(0.02, 0.995, "blue: writes   green: reads   red dashed: serves", fontsize=8, va="top",
+            transform=ax.transAxes)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.axis("off")
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def graph_cmd(
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Write FILE.dot or FILE.png (default: DOT "
+                                                                    "on stdout)")] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Agents and keys as a graph (``rqt_graph``): Graphviz DOT, or a PNG (Graphviz's dot when installed,
+    else drawn with matplotlib)."""
+    if out is not None:
+        if out.suffix not in (".dot", ".gv", ".png"):
+            fail(f"--out wants a .dot or .png file, got {out}", 2)
+        check_out_file(out, "the graph")
+    cfg = get_config(config)
+    source, agents = agent_declarations(cfg)
+    dot = render_dot(cfg.robot, agents)
+    if out is None:
+        sys.stdout.write(dot)
+        return
+    if out.suffix == ".png":
+        exe = shutil.which("dot")
+        if exe:
+            subprocess.run([exe, "-Tpng", "-o", str(out)], input=dot.encode(), check=True, timeout=60)
+        else:
+            _png_matplotlib(agents, out)
+    else:
+        out.write_text(dot)
+    console.print(f"wrote {out}: {len(agents)} agents and their keys, from {source}", highlight=False)
