@@ -100,8 +100,8 @@ class PageObserver(Observer):
 
 def pick_digit(label: str | None, *, sample: str | None = None, file: str | Path | None = None,
                seed: int | None = None, records: list[dict[str, Any]] | None = None) -> dict[str, Any]:
-    """A digit record (shared format): ``sample`` by id, else the first (or a seeded random) of ``label``,
-    from ``records``, ``file`` or the shipped subset."""
+    """A digit record (shared format): ``sample`` by id, else a seeded random one of ``label`` (``seed``), else
+    the most typical clean one of ``label``, from ``records``, ``file`` or the shipped subset."""
     recs = records if records is not None else list(iter_records(file if file is not None else DEFAULT_SUBSET))
     where = file if file is not None else ("the records given" if records is not None else "the shipped subset")
     if sample:
@@ -112,7 +112,16 @@ def pick_digit(label: str | None, *, sample: str | None = None, file: str | Path
     cands = [r for r in recs if label is None or r.get("label") == label]
     if not cands:
         raise KeyError(f"no digit labelled {label!r} in {where}")
-    return random.Random(seed).choice(cands) if seed is not None else cands[0]
+    if seed is not None:
+        return random.Random(seed).choice(cands)
+    # as the demo teaches: a teacher's clear, ordinary example (the medoid of the clean candidates' pen paths),
+    # so that a first `isac teach 6` shows a 6 a person would write, not whichever came first in the file
+    from .demo import typical
+
+    clean = [r for r in cands if r.get("quality") == "OK"] or cands
+    digits = [digit_from_record(r, where) for r in clean]
+    chosen = typical(digits)
+    return next(r for r, d in zip(clean, digits) if d is chosen)
 
 
 class DigitTeacher(Teacher):
