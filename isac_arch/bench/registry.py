@@ -208,6 +208,18 @@ def _run_reactive(**kw: Any) -> dict[str, Any]:
     return bench_reactive(**kw)
 
 
+def _run_record(**kw: Any) -> dict[str, Any]:
+    from .record import bench_record
+
+    return bench_record(**kw)
+
+
+def _record_rows(r: dict[str, Any]) -> list[Row]:
+    from .record import rows
+
+    return rows(r)
+
+
 def core_benchmarks() -> list[Benchmark]:
     return [
         Benchmark("blackboard", "Blackboard layer vs raw Zenoh (across processes, loopback)", _run_blackboard,
@@ -217,6 +229,8 @@ def core_benchmarks() -> list[Benchmark]:
         Benchmark("ltm", "Long-term memory: behaviour-model-sized entries", _run_ltm, _ltm_rows, {}, issue="#3"),
         Benchmark("chaos", "Faults during work (kill -9 of each agent teaching, planning, writing) and floods",
                   _run_chaos, _chaos_rows, {"flood_s": 20.0}, issue="#18"),
+        Benchmark("record", "isac record: every key to MCAP at the full sensor rate", _run_record, _record_rows,
+                  {"seconds": 20.0}, issue="#15"),
     ]
 
 

@@ -81,6 +81,23 @@ def bench_ltm_cmd(
            json_, check)
 
 
+@bench_app.command("record")
+def bench_record_cmd(
+    json_: JsonOpt = False,
+    seconds: Annotated[float, typer.Option(help="Seconds of recording")] = 20.0,
+    check: CheckOpt = False,
+) -> None:
+    """isac record at the full sensor rate: rate recorded, samples lost, writer overhead, the arm's pace."""
+    from ..bench.record import bench_record, rows
+
+    if not seconds > 0:
+        err_console.print(f"error: --seconds must be > 0; got {seconds}", highlight=False)
+        raise typer.Exit(2)
+    r = bench_record(seconds=seconds)
+    report(f"record: every key to MCAP for {seconds:g} s (actuator at {r['control_hz']:g} Hz, realtime)", r,
+           rows(r), json_, check)
+
+
 @bench_app.command("chaos")
 def bench_chaos_cmd(
     json_: JsonOpt = False,

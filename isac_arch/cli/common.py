@@ -75,26 +75,54 @@ def get_config(path: Path | None = None, *, locate: bool = True) -> Config:
         fail(str(exc), 2)
     if locate and explicit is None and "ISAC_CONFIG" not in os.environ:
         cfg = _locate(cfg)
+    if locate:
+        cfg = _joined(cfg)
     return cfg
 
 
+def _joined(cfg: Config) -> Config:
+    """On a host whose group joined another's router (``isac up --connect``), the CLI talks through the same
+    router: the supervisor of this data dir registered where it connected."""
+    from ..supervisor import registered_groups
+
+    if cfg.zenoh.mode == "connect" or OPTIONS.port is not None or any(
+            k.startswith("ISAC__ZENOH__") for k in os.environ):
+        return cfg
+    here = str(Path(cfg.paths.data_dir).resolve())
+    joined = [g for g in registered_groups(cfg.robot) if not g.get("listen") and g.get("data_dir") == here]
+    if not joined or reachable(client_endpoints(cfg), 0.2):
+        return cfg
+    data = cfg.model_dump()
+    data["zenoh"].update(mode="connect", connect=joined[0]["connect"])
+    return _revalidated(cfg, data)
+
+
+def _revalidated(cfg: Config, data: dict[str, Any]) -> Config:
+    new = Config.model_validate(data)
+    new._origins = dict(cfg._origins)
+    return new
+
+
 def _locate(cfg: Config) -> Config:
-    """The group of this robot started from another folder, when this folder has none of its own.
+    """The group of this robot started from another folder, when none runs from this one.
 
     A relative ``paths.data_dir`` names a folder under the current one; run from elsewhere, the CLI would
-    find no credential and no pidfile. Running supervisors register where they are (see
-    :func:`isac_arch.supervisor.registered_groups`): the one of this robot (on ``--port`` if given) is used.
-    A config named on purpose (``--config``, ``$ISAC_CONFIG``) or a data dir set in the environment is taken
-    as it is.
+    find no credential and no pidfile (or stale ones). Running supervisors register where they are (see
+    :func:`isac_arch.supervisor.registered_groups`): the one of this robot that listens on the port asked for
+    (``--port``, else the config's, else any) is used, if there is exactly one. A config named on purpose
+    (``--config``, ``$ISAC_CONFIG``) or a data dir set in the environment is taken as it is.
     """
     from ..supervisor import registered_groups
 
-    if any(k.startswith("ISAC__PATHS__") for k in os.environ) or _credential_file(cfg).exists():
+    if any(k.startswith("ISAC__PATHS__") for k in os.environ) or _local_group_runs(cfg):
         return cfg
+    here = str(Path(cfg.paths.data_dir).resolve())
     groups = [g for g in registered_groups(cfg.robot) if g.get("listen")]
-    if OPTIONS.port is not None:
-        groups = [g for g in groups if any(ep.endswith(f":{OPTIONS.port}") for ep in g["listen"])]
-    if len(groups) != 1:
+    port = OPTIONS.port if OPTIONS.port is not None else _port(cfg.zenoh.listen[0]) if cfg.zenoh.listen else None
+    on_port = [g for g in groups if any(_port(ep) == port for ep in g["listen"])]
+    if OPTIONS.port is not None or on_port:
+        groups = on_port
+    if len(groups) != 1 or groups[0]["data_dir"] == here:
         return cfg  # none, or several: the verb says what it finds here (and `isac ps` names the others)
     g = groups[0]
     data = cfg.model_dump()
@@ -102,7 +130,25 @@ def _locate(cfg: Config) -> Config:
     data["zenoh"]["listen"] = g["listen"]
     if g.get("credential_file"):
         data["zenoh"]["auth"]["credential_file"] = g["credential_file"]
-    return Config.model_validate(data)
+    return _revalidated(cfg, data)
+
+
+def _port(endpoint: str) -> int | None:
+    try:
+        return int(endpoint.rsplit(":", 1)[1].split("#")[0])
+    except (IndexError, ValueError):
+        return None
+
+
+def _local_group_runs(cfg: Config) -> bool:
+    """Does this folder's pidfile name a live supervisor? (Read only: a stale one is left to up and down.)"""
+    from ..supervisor import _proc_start_time, pidfile_path
+
+    try:
+        info = json.loads(pidfile_path(cfg).read_text())
+        return _proc_start_time(int(info["pid"])) == info.get("start_time")
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
 
 
 def _credential_file(cfg: Config) -> Path:

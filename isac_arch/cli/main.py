@@ -178,6 +178,11 @@ app.command("topics")(topics_cmd)
 app.command("call")(call_cmd)
 app.command("graph")(graph_cmd)
 
+from .bag import record_cmd, replay_cmd  # noqa: E402
+
+app.command("record")(record_cmd)
+app.command("replay")(replay_cmd)
+
 _register_skill_commands()
 app.command("skills")(skills_cmd)
 
@@ -467,8 +472,9 @@ def ps(config: ConfigOpt = None, json_: JsonOpt = False,
     if json_:
         print_json(merged)
         return
-    for r in replies:
-        _print_ps(r.data, wide)
+    for status in sorted((r.data for r in replies), key=lambda s: (s.get("router") is None, s.get("hostname", ""),
+                                                                   s["supervisor_pid"])):
+        _print_ps(status, wide)  # the router's supervisor first, as merge_ps orders them
     if merged["duplicated"]:
         console.print(f"[yellow]run by more than one supervisor (each copy has its own state): "
                       f"{', '.join(merged['duplicated'])}[/]")

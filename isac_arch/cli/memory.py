@@ -361,7 +361,10 @@ def relabel_cmd(
         _say_via(acc, json_)
         try:
             old, _ = acc.get(entry_id, arrays=False)
-            label = _skill_label(old, label)
+        except (LookupError, RuntimeError) as exc:
+            fail(_cli_hint(str(exc)))
+        label = _skill_label(old, label)
+        try:
             entry = acc.relabel(entry_id, label)
         except (LookupError, RuntimeError) as exc:
             fail(_cli_hint(str(exc)))

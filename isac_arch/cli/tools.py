@@ -176,7 +176,8 @@ def call_cmd(
     operation's typed model before anything is sent; the answer is printed as JSON."""
     cfg = get_config(config)
     key_name, cls = _served_key(cfg, agent)
-    ops = sorted(GROUP_OPS) if cls is None else cls.ops()
+    # `op_args` is the table of argument models, not an operation, though its name says op_
+    ops = sorted(GROUP_OPS) if cls is None else [o for o in cls.ops() if callable(getattr(cls, f"op_{o}"))]
     if list_ or not op:
         out = {}
         for o in ops:
