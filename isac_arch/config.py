@@ -219,7 +219,9 @@ def _format_errors(exc: ValidationError, source: str, origins: dict[str, str] | 
         got_s = repr(got) if not isinstance(got, dict) else "a table"
         rows.append((origin_of(loc, origins or {}, source), f"{loc}: {e['msg']} (got {got_s})"))
     where = dict.fromkeys(o for o, _ in rows)
-    if len(where) == 1:  # the usual case: one bad value, said with where it came from
+    if len(rows) == 1:  # the usual case: one bad value, in one line with where it came from
+        return f"{rows[0][0]}: invalid configuration: {rows[0][1]}"
+    if len(where) == 1:
         return "\n".join([f"{next(iter(where))}: invalid configuration"] + [f"  {r}" for _, r in rows])
     return "\n".join(["invalid configuration"] + [f"  {r} (from {o})" for o, r in rows])
 
