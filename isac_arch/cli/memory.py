@@ -20,6 +20,7 @@ from typing import Annotated, Any, Iterator, Optional
 
 import numpy as np
 import typer
+from rich import box
 from rich.table import Table
 
 from ..blackboard import Blackboard, QueryFailed
@@ -210,7 +211,8 @@ def ls_cmd(
     if json_:
         print_json({"via": acc.via, "entries": entries})
         return
-    t = Table(title=f"long-term memory · {len(entries)} entries")
+    # no box lines: at 80 columns every column keeps its text (a boxed table cut skill and label to "ski…")
+    t = Table(title=f"long-term memory · {len(entries)} entries", box=box.SIMPLE_HEAD, title_justify="left")
     # no memory column: the id's prefix says it (ep-, proc-, sem-)
     for col in ("id", "kind", "skill", "label", "status", "created", "arrays"):
         t.add_column(col, no_wrap=col in ("id", "kind", "created"))

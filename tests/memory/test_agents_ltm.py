@@ -171,7 +171,7 @@ def test_cli_reads_and_relabels_with_the_group_running_and_stopped(group_factory
         assert out["via"] == "file" and out["label"] == "3" and out["old_label"] is None
         ls = json.loads(g.cli("memory", "ls", "--json").stdout)
         assert ls["via"] == "file" and {e["id"]: e["label"] for e in ls["entries"]} == {ep: "3", model: "7"}
-        assert json.loads(g.cli("memory", "rm", model, "--json").stdout) == {"via": "file", "id": model,
+        assert json.loads(g.cli("memory", "rm", model, "--yes", "--json").stdout) == {"via": "file", "id": model,
                                                                               "removed": True}
         r = g.cli("memory", "ls")
         assert ep in r.stdout and model not in r.stdout
