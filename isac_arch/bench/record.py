@@ -2,11 +2,12 @@
 
 A group of the actuator (realtime pacing: 500 Hz control, one ``sensor/joint_state`` and one ``sensor/force``
 sample a step) and the encoder (100 Hz percepts) runs while :class:`isac_arch.record.Recorder` records every key
-for ``seconds``. Measured: the rate each stream was recorded at, the samples lost (a step of a stream's
+for ``seconds``, after as long a window without it. Measured: the rate each stream was recorded at, the samples lost (a step of a stream's
 ``t_sim`` larger than its own: the actuator numbers every step), the writer thread's CPU (its overhead, per
 message and as a share of one core), the recorder process's CPU, the file's size, and the arm's real-time
-factor while it is recorded (the simulation clock's advance over the wall clock's: a recorder that slowed the
-publishers, whose congestion control waits for slow subscribers, would show here).
+factor while it is recorded against the window before (the simulation clock's advance over the wall clock's: a
+recorder that slowed the publishers, whose congestion control waits for slow subscribers, would show here; the
+machine's own load shows in both).
 """
 
 from __future__ import annotations
@@ -32,6 +33,10 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
             hz = float(g.cfg.agents["actuator"].rate_hz or 500.0)
             bb = Blackboard.connect(g.cfg, source="bench-record", role="client")
             try:
+                # the arm's pace without a recorder first: the machine's own load sets it, not the recorder
+                b0, wb0 = g.request("actuator.query", "state").data, time.monotonic()
+                time.sleep(seconds)
+                b1, wb1 = g.request("actuator.query", "state").data, time.monotonic()
                 st0 = g.request("actuator.query", "state").data
                 w0 = time.monotonic()
                 cpu0 = time.process_time()
@@ -47,7 +52,12 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
     key = f"isac/{g.cfg.robot}/sensor/joint_state"
     n = out["keys"].get(key, 0)
     t_sim = (st1.get("t_sim", 0.0) - st0.get("t_sim", 0.0))
+    rtf_before = (b1["t_sim"] - b0["t_sim"]) / (wb1 - wb0)
+    rtf = t_sim / wall if wall else None
     return {
+        "real_time_factor_without": rtf_before,
+        "pace_with_over_without": rtf / rtf_before if rtf and rtf_before else None,
+        "actuator_hz": hz * rtf if rtf else None,
         "seconds": out["seconds"],
         "control_hz": hz,
         "messages": out["messages"],
@@ -65,20 +75,24 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
         "file_kB_per_s": out["file_bytes"] / 1e3 / out["seconds"] if out["seconds"] else None,
         "received_kB_per_s": out["bytes_received"] / 1e3 / out["seconds"] if out["seconds"] else None,
         "channels": len(summary["channels"]),
-        "real_time_factor": t_sim / wall if wall else None,
+        "real_time_factor": rtf,
     }
 
 
 def rows(r: dict[str, Any]) -> list[Row]:
     hz = r["control_hz"]
     rec_hz = r["joint_state_recorded_hz"]
+    share = rec_hz / r["actuator_hz"] if rec_hz and r["actuator_hz"] else None
     return [
         Row("recorded", f"{r['messages']:,} messages on {r['channels']} channels in {r['seconds']:.1f} s"),
-        Row("sensor/joint_state recorded at", f"{rec_hz:.1f} Hz" if rec_hz else "-",
-            f"≥ 95 % of {hz:g} Hz", at_least(rec_hz, 0.95 * hz)),
+        Row("the arm's pace without / with the recorder (real-time factor)",
+            f"{r['real_time_factor_without']:.3f} / {r['real_time_factor']:.3f}"),
+        Row("  with over without", f"{r['pace_with_over_without']:.3f}", "≥ 0.95",
+            at_least(r["pace_with_over_without"], 0.95)),
+        Row("sensor/joint_state recorded / published",
+            f"{rec_hz:.1f} / {r['actuator_hz']:.1f} Hz (nominal {hz:g})" if share else "-", "≥ 99 %",
+            at_least(share, 0.99)),
         Row("sensor samples lost (t_sim gaps)", f"{r['lost']}", "0", r["lost"] == 0),
-        Row("the arm's real-time factor while recorded", f"{r['real_time_factor']:.3f}" if r["real_time_factor"]
-            else "-", "≥ 0.95", at_least(r["real_time_factor"], 0.95)),
         Row("writer CPU per message", f"{r['writer_us_per_message']:.1f} µs" if r["writer_us_per_message"] else "-"),
         Row("writer CPU, share of one core", f"{r['writer_core_share']:.1%}" if r["writer_core_share"] is not None
             else "-", "≤ 25 %", at_most(r["writer_core_share"], 0.25)),
