@@ -79,7 +79,7 @@
           <!-- tip sphere centred 0.5 mm behind the tip along the pen axis, so the site "pen_tip"
                lies on its surface: touching the paper leaves the site ~0.07 mm above it -->
           <geom name="pen_tip_geom" type="sphere" pos="0 -0.10151 -0.13207" size="0.0005" rgba="0 0 0 1"
-                contype="2" conaffinity="2" condim="3" friction="0.2 0.005 0.0001" solref="0.01 1" solimp="0 0.95 0.0005 0.5 2" mass="0.001"/>
+                contype="2" conaffinity="2" condim="3" friction="0.2 0.005 0.0001" solref="0.004 1" solimp="0 0.95 0.0005 0.5 2" mass="0.001"/>
           <site name="pen_tip" pos="0 -0.10192 -0.13236" size="0.0015" rgba="1 0 0 0.3"/>
         </body>
       </body>
@@ -87,11 +87,13 @@
     <!-- pen/paper contact: solimp dmin = 0 makes the contact force grow smoothly from zero with
          penetration (~25 um at 1.2 N) instead of a hard impact at the boundary, so the sliding,
          pressed pen stays in contact; with the default impedance it chatters (no force on up
-         to 80 % of the pen-down steps, measured). -->
+         to 80 % of the pen-down steps, measured). solref's time constant 4 ms (twice the 2 ms step, the
+         least MuJoCo keeps stable), not 10 ms: the softer contact let a pen sliding at 200-500 mm/s
+         hop 0.05-0.09 mm off the paper for 2-6 ms, a visible gap in the ink (8 in 20 digits; 1 at 4 ms). -->
     <!-- paper (after the arm: Pinocchio's MJCF parser reads only the first body tree): A4 (210 x 297 mm), 0.2 mm thick, lying on the table -->
     <body name="paper_body" pos="0.22 0.4185 0.7201">
       <geom name="paper" type="box" size="0.105 0.1485 0.0001" material="paper"
-            contype="2" conaffinity="2" friction="0.2 0.005 0.0001" solref="0.01 1" solimp="0 0.95 0.0005 0.5 2"/>
+            contype="2" conaffinity="2" friction="0.2 0.005 0.0001" solref="0.004 1" solimp="0 0.95 0.0005 0.5 2"/>
       <!-- page frame: near-left corner, on the top surface -->
       <site name="paper" pos="-0.105 -0.1485 0.0001" size="0.003" rgba="0 0.6 0 1"/>
     </body>

@@ -59,6 +59,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     m, d = physics.model, physics.data
     n = int(np.ceil((tr.duration + settle_s) / dt))
     seen: set[str] = set()
+    over_before = False
     lim = physics.joint_limits
     for k in range(n):
         cmd = tr.command(physics.qpos, physics.qvel, k * dt)
@@ -85,7 +86,15 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
                                 f"at t = {k * dt:.2f} s")
                 seen.add(key)
         touching, fn = physics.pen_contact()
-        reason = check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn)
+        # judged as the actuator's reactive loop judges the real arm: the wrist's force too (a plan passed
+        # here and was stopped at 72 N on the arm), and a force over its limit only if seen in two control
+        # steps in a row (MuJoCo's soft contact gives one-step spikes the arm's own check lets pass)
+        reason = check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn,
+                              wrist_force=physics.wrist_wrench()[:3])
+        if reason and not reason.startswith("joint") and not over_before:
+            over_before, reason = True, None
+        elif not reason:
+            over_before = False
         if reason and "safety" not in seen:
             problems.append(f"the reactive loop would stop the arm at t = {k * dt:.2f} s: {reason}")
             seen.add("safety")

@@ -25,6 +25,7 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 from isac_sim import kinematics as kin
 
@@ -104,8 +105,13 @@ class Tracker:
             self.q_d = np.asarray(self.q_solved, float)
         else:
             self.q_d = self._solve_reference() if self.has_tip else self.q_ref.copy()
-        self.qd_d = np.gradient(self.q_d, self.t, axis=0)
-        self.qdd_d = np.gradient(self.qd_d, self.t, axis=0)
+        # the plan's samples are joined by cubic splines, not chords: at 100 Hz a stroke written at 200 mm/s has
+        # samples 2 mm apart, and a tracker following the chords cut every curve by a tenth of a millimetre and
+        # more (measured in the writing bench, issue 13); the velocity and acceleration feed-forward are the
+        # spline's own derivatives
+        q_spline = CubicSpline(self.t, self.q_d, axis=0)
+        self.qd_d = q_spline(self.t, 1)
+        self.qdd_d = q_spline(self.t, 2)
         self.b = np.asarray(self.config.joint_damping, float)
         if self.force is not None:
             self.force = np.asarray(self.force, float)
@@ -117,8 +123,12 @@ class Tracker:
         def on_grid(a: NDArray[np.float64]) -> NDArray[np.float64]:
             return np.stack([np.interp(self.grid, self.t, a[:, j]) for j in range(a.shape[1])], axis=1)
 
-        self.g_tip, self.g_q = on_grid(self.tip) if self.has_tip else None, on_grid(self.q_d)
-        self.g_qd, self.g_qdd = on_grid(self.qd_d), on_grid(self.qdd_d)
+        g = np.clip(self.grid, self.t[0], self.t[-1])  # held at the ends, as the linear interpolation was
+        self.g_tip = CubicSpline(self.t, self.tip, axis=0)(g) if self.has_tip else None
+        self.g_q, self.g_qd, self.g_qdd = q_spline(g), q_spline(g, 1), q_spline(g, 2)
+        self.g_qd[self.grid > self.t[-1]] = 0.0
+        self.g_qdd[self.grid > self.t[-1]] = 0.0
+        # the force is a ramp switched on and off: linear, so it never rings below zero or past its level
         self.g_force = on_grid(self.force) if self.force is not None else None
         self._I3, self._I6 = np.eye(3), np.eye(6)
 

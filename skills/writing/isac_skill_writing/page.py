@@ -41,7 +41,9 @@ class PageObserver(Observer):
 
     def __init__(self, config: dict[str, Any] | None = None):
         super().__init__(config)
-        self.ink = InkRecorder(rate_hz=float(self.config.get("ink_hz", 100.0)))
+        # every control step (500 Hz): at 100 Hz a fast stroke's ink points were 2 mm apart, and the ink drawn
+        # as their chords lay a tenth of a millimetre and more inside every curve the pen went round
+        self.ink = InkRecorder(rate_hz=float(self.config.get("ink_hz", 500.0)))
         self.starts: list[float] = []  # simulation time each stroke began
 
     def update(self, physics: Any) -> None:

@@ -122,6 +122,23 @@ def _soft_landing(z: np.ndarray, pen: np.ndarray, k: int, z_down: float = 0.0, l
     return z
 
 
+def _pen_path_dmp(t: np.ndarray, xyz: np.ndarray, basis_s: float) -> DMP:
+    """The DMP of a regenerated pen path, reproducing it to a few hundredths of a mm.
+
+    Fitted on the path upsampled tenfold by a cubic spline, with one basis function per ``basis_s`` of the
+    movement: with a fixed 100 functions fitted at the 100 Hz samples, the forcing term was free between
+    samples and the fast strokes of a digit (500 mm/s) came out up to 4 mm off, the error carried on into
+    every later stroke. The spline, not the model, fills in: the GP's mean between its training samples is
+    not smoother than the samples themselves (at 1 kHz a short length scale shows as wiggles, and the
+    fitted forcing term blew up on them)."""
+    from scipy.interpolate import CubicSpline
+
+    u = t - t[0]
+    uf = np.linspace(0.0, float(u[-1]), 10 * (len(u) - 1) + 1)
+    n_basis = int(np.clip(np.ceil(float(u[-1]) / basis_s), 20, 2000))
+    return DMP(n_basis=n_basis).fit(uf, CubicSpline(u, xyz, axis=0)(uf))
+
+
 def _embed_full(Y_ink: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Place the ink embedding at its samples' indices; pen-up samples get interpolated (never drawn)."""
     n = len(contact)
@@ -149,7 +166,9 @@ class WritingSkill(Skill):
         super().__init__(config)
         c = self.config
         self.min_samples = int(c.get("min_samples", 20))
-        self.motion_kwargs = dict(c.get("motion", {}))
+        # R = 100 (a 10 x 10 grid): with the paper's 25 the map smooths a 40 mm digit's corners by ~0.3 mm,
+        # which cost a fifth of the teacher's path at 0.5 mm (measured in the writing bench, issue 13)
+        self.motion_kwargs = {"n_basis": 100, **dict(c.get("motion", {}))}
         self.use_tesseract = bool(c.get("use_tesseract", True))
         self.threshold = c.get("threshold")
         self._recogniser: Recogniser | None = None
@@ -315,7 +334,7 @@ class WritingSkill(Skill):
         x_cursor = band[0] if x_free is None else float(x_free) + self.word_gap_mm
         pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
         segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []  # noqa: E702
-        t_now, p_now = 0.0, pen_now.copy()
+        t_now, p_now, v_now = 0.0, pen_now.copy(), None
         q_ref = np.asarray(context["q"], float)
         for lab, model in zip(labels, models):
             t, theta, xyz, pen = self.reconstruct_page_path(model, page)
@@ -333,7 +352,7 @@ class WritingSkill(Skill):
             target_yc = 0.5 * (band[1] + band[3])
             # the DMP is the pattern generator: fitted on the regenerated pen path, it produces the same
             # movement at the new start (translation), scale (spatial scaling) and duration (temporal)
-            dmp = DMP(n_basis=int(self.config.get("dmp_basis", 100))).fit(t - t[0], xyz)
+            dmp = _pen_path_dmp(t, xyz, float(self.config.get("dmp_basis_s", 0.0075)))
             start = xyz[0].copy()
             start[0] = target_left + (xyz[0, 0] - x0) * scale
             start[1] = target_yc + (xyz[0, 1] - yc) * scale
@@ -356,17 +375,22 @@ class WritingSkill(Skill):
             tg, Y, pen_g = tg[i0:i1] - tg[i0], Y[i0:i1], pen_g[i0:i1]
             tq = (tg + (i0 / self.plan_hz)) / duration * (t[-1] - t[0])  # demonstration time of each sample
             # travel to the digit's start, pen lifted
-            tr_t, tr_xyz = self._travel(p_now, Y[0], t_now)
+            tr_t, tr_xyz = self._travel(p_now, Y[0], t_now, v0=v_now, v1=(Y[1] - Y[0]) * self.plan_hz)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
-            segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
-            t_now = tr_t[-1] + 1.0 / self.plan_hz if len(tr_t) else t_now
-            segs_t.append(t_now + tg); segs_xyz.append(Y); segs_pen.append(pen_g)
             q_demo = np.array([np.interp(tq, t - t[0], theta[:, j])
                                for j in range(6)]).T
+            # the joint reference (the tracker's null-space pull) goes over to the digit's own posture during the
+            # travel: switched at the digit's start, it swung the arm's elbow and wrist in one control step,
+            # with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
+            u = np.linspace(0.0, 1.0, len(tr_t))[:, None]
+            segs_q.append(q_ref + (q_demo[0] - q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5))
+            t_now = tr_t[-1] + 1.0 / self.plan_hz if len(tr_t) else t_now
+            segs_t.append(t_now + tg); segs_xyz.append(Y); segs_pen.append(pen_g)
             segs_q.append(q_demo)
             q_ref = q_demo[-1]
             t_now = t_now + tg[-1] + 1.0 / self.plan_hz
             p_now = Y[-1].copy()
+            v_now = (Y[-1] - Y[-2]) * self.plan_hz
             ink_new = Y[pen_g]
             rec_meta = model.meta.get("recognised", {})
             digits.append({"label": lab, "model": model.id,
@@ -379,7 +403,7 @@ class WritingSkill(Skill):
         # lift off at the end
         end = p_now.copy()
         end[2] = self.lift_mm
-        tr_t, tr_xyz = self._travel(p_now, end, t_now, lift=False)
+        tr_t, tr_xyz = self._travel(p_now, end, t_now, lift=False, v0=v_now)
         segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
         segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
         T = np.concatenate(segs_t)
@@ -405,22 +429,33 @@ class WritingSkill(Skill):
         return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
 
-    def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """A pen-up move from p0 to p1 (page mm): up to the lift height, across, down; minimum jerk."""
+    def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True,
+                v0: np.ndarray | None = None, v1: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """A pen-up move from p0 to p1 (page mm): up to the lift height, across, down; quintic, leaving p0 at
+        velocity ``v0`` and arriving at p1 at ``v1`` (mm/s; default at rest), with no acceleration at either
+        end. The digit's own path begins and ends moving (the demonstration's approach and retreat, cut
+        ``margin_s`` from the ink): a travel at rest there was a jump in velocity, whose spike of
+        acceleration the tracker's feed-forward turned into a 90 N jolt at the wrist (issue 13)."""
         pts = [p0]
         if lift:
             pts += [np.r_[p0[:2], max(self.lift_mm, p0[2])], np.r_[p1[:2], max(self.lift_mm, p1[2])]]
         pts.append(p1)
         out_t, out_p = [], []
         t = t0
-        for a, b in zip(pts[:-1], pts[1:]):
+        legs = list(zip(pts[:-1], pts[1:]))
+        for k, (a, b) in enumerate(legs):
             d = float(np.linalg.norm(b - a))
             T = max(0.12, d / self.travel_mm_s)
             n = max(2, int(np.ceil(T * self.plan_hz)))
-            s = np.linspace(0, 1, n, endpoint=False)
-            s = 10 * s**3 - 15 * s**4 + 6 * s**5
+            T = n / self.plan_hz
+            s = np.linspace(0, 1, n, endpoint=False)[:, None]
+            p = a + (b - a) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            if k == 0 and v0 is not None:  # quintic Hermite terms: velocity at one end, none at the other
+                p = p + T * np.asarray(v0, float) * (s - 6 * s**3 + 8 * s**4 - 3 * s**5)
+            if k == len(legs) - 1 and v1 is not None:
+                p = p + T * np.asarray(v1, float) * (-4 * s**3 + 7 * s**4 - 3 * s**5)
             out_t.append(t + np.arange(n) / self.plan_hz)
-            out_p.append(a + (b - a) * s[:, None])
+            out_p.append(p)
             t += n / self.plan_hz
         return np.concatenate(out_t), np.concatenate(out_p)
 
