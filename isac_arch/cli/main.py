@@ -77,13 +77,14 @@ class IsacTyper(typer.Typer):
     def __call__(self, *args, **kwargs):  # noqa: ANN002, ANN003
         argv = kwargs.pop("args", None)
         argv = list(sys.argv[1:] if argv is None else argv)
+        cmd = typer.main.get_command(self)  # built once: it costs a tenth of a second each time
         try:
-            argv = take_global_options(argv, typer.main.get_command(self))
+            argv = take_global_options(argv, cmd)
         except ValueError as exc:
             err_console.print(f"error: {exc}", highlight=False, markup=False)
             sys.exit(2)
         try:
-            return super().__call__(*args, args=argv, prog_name="isac", **kwargs)
+            return cmd(*args, args=argv, prog_name="isac", **kwargs)
         except KeyboardInterrupt:
             sys.exit(130)
         except Exception as exc:
@@ -433,7 +434,8 @@ def _print_ps(status: dict, wide: bool = False) -> None:
         else:
             row += [", ".join(a["serves"]) or "-"]
         t.add_row(*row)
-    console.print(t)
+    # --wide is wide on purpose (as ps -w): the key lists get the room they need, not the terminal's 80 columns
+    console.print(t, width=max(console.width, 220) if wide else None)
     for a in status["agents"]:  # up, but not well: said under the table, one line each
         if a.get("problem"):
             console.print(f"[red]{a['name']}: {a['problem']}[/]", highlight=False, soft_wrap=True)

@@ -212,7 +212,8 @@ def ls_cmd(
         print_json({"via": acc.via, "entries": entries})
         return
     # no box lines: at 80 columns every column keeps its text (a boxed table cut skill and label to "ski…")
-    t = Table(title=f"long-term memory · {len(entries)} entries", box=box.SIMPLE_HEAD, title_justify="left")
+    t = Table(title=f"long-term memory · {len(entries)} entries", box=box.SIMPLE_HEAD, title_justify="left",
+              collapse_padding=True, pad_edge=False)
     # no memory column: the id's prefix says it (ep-, proc-, sem-)
     for col in ("id", "kind", "skill", "label", "status", "created", "arrays"):
         t.add_column(col, no_wrap=col in ("id", "kind", "created"))
