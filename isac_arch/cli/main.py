@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from rich.console import Console
 from rich.table import Table
 
 from .. import keys as K
@@ -435,7 +436,8 @@ def _print_ps(status: dict, wide: bool = False) -> None:
             row += [", ".join(a["serves"]) or "-"]
         t.add_row(*row)
     # --wide is wide on purpose (as ps -w): the key lists get the room they need, not the terminal's 80 columns
-    console.print(t, width=max(console.width, 220) if wide else None)
+    out = Console(file=console.file, width=max(console.width, 220), soft_wrap=True) if wide else console
+    out.print(t)
     for a in status["agents"]:  # up, but not well: said under the table, one line each
         if a.get("problem"):
             console.print(f"[red]{a['name']}: {a['problem']}[/]", highlight=False, soft_wrap=True)

@@ -330,13 +330,30 @@ def export_cmd(
                   + (f"; {len(written)} PNG: " + ", ".join(written) if written else ""), highlight=False)
 
 
+def _skill_class(name: str) -> Any:
+    """The installed skill ``name``: its own entry point when it is named so (loading every skill imports them
+    all, seconds for the writing skill's recogniser), else the one whose class says that name."""
+    from importlib.metadata import entry_points
+
+    from ..skills import ENTRY_POINT_GROUP, Skill, discover_skills
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name == name:
+            try:
+                cls = ep.load()
+            except Exception:
+                break
+            if isinstance(cls, type) and issubclass(cls, Skill) and cls.name == name:
+                return cls
+            break
+    return discover_skills().get(name)
+
+
 def _skill_label(entry: dict[str, Any], label: str) -> str:
     """``label`` as the entry's skill names it (a word of its lexicon, "six", becomes its entry, "6"), or a
     one-line refusal (exit 2) listing what the skill knows. An entry of no installed skill takes any label."""
-    from ..skills import discover_skills
-
     skill = entry.get("skill")
-    cls = discover_skills().get(skill) if skill else None
+    cls = _skill_class(skill) if skill else None
     objects = (cls.lexicon.get("object") or {}) if cls is not None else {}
     if not objects:
         return label

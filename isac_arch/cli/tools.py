@@ -29,7 +29,9 @@ __all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declaration
 def logs_cmd(
     agent: Annotated[Optional[str], typer.Argument(help="One agent (or 'supervisor'); default: all, merged")] = None,
     follow: Annotated[bool, typer.Option("--follow", "-f", help="Keep printing what is written, as it comes")] = False,
-    lines: Annotated[int, typer.Option("--lines", "-n", help="Print the last N records first (0: all)")] = 100,
+    lines: Annotated[int, typer.Option("--lines", "-n", help="Print the last N records first (0: none, as "
+                                                          "tail -n 0)")] = 100,
+    all_: Annotated[bool, typer.Option("--all", help="Print every record kept (the rotated files' too)")] = False,
     config: ConfigOpt = None,
 ) -> None:
     """The group's logs: one agent's (its own rotated file), or every process's merged in time order."""
@@ -37,7 +39,7 @@ def logs_cmd(
     from ..logs import log_dir, log_files, merged
 
     if lines < 0:
-        fail(f"--lines must be >= 0 (0: all); got {lines}", 2)
+        fail(f"--lines must be >= 0 (--all prints everything); got {lines}", 2)
     cfg = get_config(config)
     files = log_files(cfg)
     known = ["supervisor", *cfg.agents]
@@ -53,7 +55,7 @@ def logs_cmd(
         fail(f"no logs in {log_dir(cfg)} (paths.data_dir, from {cfg.origin('paths.data_dir')}): no group ran with "
              "this data dir; run from the group's folder, or name it with --config/--robot/--port")
     recs = merged(files)
-    for r in recs[-lines:] if lines else recs:
+    for r in recs if all_ else recs[len(recs) - lines:] if lines else []:
         sys.stdout.write(r.text + "\n")
     sys.stdout.flush()
     if follow:

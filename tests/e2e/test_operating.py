@@ -111,7 +111,7 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
 
         # each agent's own log, on its host; the merged view of the brain's
         assert "[encoder]" in _isac("logs", "encoder", cwd=arm, env=env).stdout
-        merged = _isac("logs", "-n", "0", cwd=brain, env=env).stdout
+        merged = _isac("logs", "--all", cwd=brain, env=env).stdout
         assert "[supervisor]" in merged and "[executive]" in merged, merged[-2000:]
 
         # down: the arm host's from its folder; the brain's from any folder (found through the registry)
