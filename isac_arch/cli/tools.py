@@ -303,6 +303,7 @@ def _png_matplotlib(agents: list[dict[str, Any]], out: Path) -> None:
 def graph_cmd(
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Write FILE.dot or FILE.png (default: DOT "
                                                                     "on stdout)")] = None,
+    all_: Annotated[bool, typer.Option("--all", help="Also every agent's own cmd/control key")] = False,
     config: ConfigOpt = None,
 ) -> None:
     """Agents and keys as a graph (``rqt_graph``): Graphviz DOT, or a PNG (Graphviz's dot when installed,
@@ -313,6 +314,8 @@ def graph_cmd(
         check_out_file(out, "the graph")
     cfg = get_config(config)
     source, agents = agent_declarations(cfg)
+    if not all_:  # every agent reads its own cmd/control: one edge per agent to one key says nothing
+        agents = [{**a, "reads": [k for k in a["reads"] if k != "cmd.control"]} for a in agents]
     dot = render_dot(cfg.robot, agents)
     if out is None:
         sys.stdout.write(dot)
