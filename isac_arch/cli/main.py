@@ -14,14 +14,13 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+from pydantic import ValidationError
 from rich.console import Console
 from rich.table import Table
 
 from .. import keys as K
 from ..blackboard import BadMessage, Incoming
 from ..config import Config
-from pydantic import ValidationError
-
 from ..messages import MessageError, TextCommand, decode, encode, make, payload_from
 from .common import (OPTIONS, ConfigOpt, JsonOpt, clean_error, client_endpoints, connected, console, err_console,
                      fail, get_config, print_json, print_jsonl, reachable)
@@ -262,7 +261,7 @@ def up(
             if proc.poll() is not None:
                 fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
             if time.time() > deadline:
-                proc.terminate()  # a group that never got its router up serves no one: leave nothing running
+                _stop_detached(proc, 30.0)  # a group that never got its router up serves no one
                 fail(f"the group's router was not listening on {', '.join(eps)} within {timeout} s; stopped it "
                      f"(see {log_dir / 'group.log'})")
             time.sleep(0.1)
@@ -278,8 +277,12 @@ def up(
                     break
                 time.sleep(0.2)
             else:
-                fail(f"not every agent was alive within {timeout} s; see {log_dir / 'group.log'} "
-                     "(the group keeps running: `isac ps`, `isac down`)")
+                # a group half up serves no one well, and one left behind by a script that gave up holds the port
+                # and the cores: stop it (its supervisor stops its agents in order), and say how to give it time
+                late = [a["name"] for a in (status or {}).get("agents", []) if not a["alive"]] or ["every agent"]
+                _stop_detached(proc, cfg.supervisor.stop_timeout_s * (len(late) + 2))
+                fail(f"not every agent was alive within {timeout} s ({', '.join(late)} not yet): stopped the "
+                     f"group; give it longer with --timeout N (see {log_dir / 'group.log'})")
             # an agent that is up but not well says so just before its liveliness token, on another key, so the
             # word may reach the supervisor just after it: ask once more, a moment later, to show it
             time.sleep(0.5)
@@ -301,6 +304,16 @@ def up(
     except Exception as exc:  # the router could not open (a port taken since the check, a bad endpoint)
         logging.getLogger("isac.supervisor").error("the group could not start: %s", clean_error(exc))
         fail(f"the group could not start: {clean_error(exc)}", 2 if "listener" in str(exc) else 1)
+
+
+def _stop_detached(proc: subprocess.Popen, timeout: float) -> None:
+    """Stop a detached supervisor this command started, and wait for it; killed with its session if stuck."""
+    proc.terminate()
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # it leads its own session (start_new_session): its agents too
+        proc.wait(5)
 
 
 def _cause(log: Path) -> str:

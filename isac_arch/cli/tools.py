@@ -255,10 +255,9 @@ def render_dot(robot: str, agents: list[dict[str, Any]]) -> str:
         shape = "diamond" if k.endswith(".query") else "ellipse"
         lines.append(f'  "key:{k}" [label="{k}", shape={shape}, fontsize=10];')
     for a in agents:
-        for k in a["writes"]:
-            style = ", style=dashed" if k.endswith(".query") else ""
-            lines.append(f'  "{a["name"]}" -> "key:{k}" [{style.lstrip(", ")}];' if style else
-                         f'  "{a["name"]}" -> "key:{k}";')
+        for k in a["writes"]:  # a key of writes ending in .query is one the agent calls
+            style = " [style=dashed]" if k.endswith(".query") else ""
+            lines.append(f'  "{a["name"]}" -> "key:{k}"{style};')
         for k in a["reads"]:
             lines.append(f'  "key:{k}" -> "{a["name"]}";')
         for k in a["serves"]:

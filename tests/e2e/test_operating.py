@@ -71,8 +71,9 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
     rec = tmp_path / "teaching.mcap"
     try:
         # the brain host, as the doc says (with the test's port: the example's 7447 may be taken here)
-        r = _isac("up", "--detach", "--config", "isac.toml", "--host", "local", "--port", str(port), cwd=brain,
-                  env=env)
+        wait = ["--timeout", str(60 * patience())]  # a guard: a loaded machine starts agents slowly
+        r = _isac("up", "--detach", "--config", "isac.toml", "--host", "local", "--port", str(port), *wait,
+                  cwd=brain, env=env)
         for name in ("ltm", "stm", "wms", "goal", "executive", "rehearsal"):
             assert f" {name} " in r.stdout, r.stdout
         assert " actuator " not in r.stdout, r.stdout
@@ -80,11 +81,25 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         (arm / "isac-data").mkdir()
         shutil.copy2(brain / "isac-data" / "credential.json", arm / "isac-data" / "credential.json")
         _isac("up", "--detach", "--config", "isac.toml", "--host", "arm", "--connect", f"tcp/127.0.0.1:{port}",
-              cwd=arm, env=env)
+              *wait, cwd=arm, env=env)
         ps = json.loads(_isac("ps", "--json", "--port", str(port), cwd=brain, env=env).stdout)
         assert len(ps["supervisors"]) == 2 and not ps["duplicated"], ps
         assert sorted(a["name"] for a in ps["agents"] if a["alive"]) == sorted(
             ["ltm", "stm", "wms", "goal", "executive", "rehearsal", "actuator", "routine", "encoder"]), ps
+
+        # the live keys (the arm's streams from the arm host), a query op by name, the graph, JSON Lines
+        topics = json.loads(_isac("topics", "-d", "1", "--json", "--port", str(port), cwd=brain, env=env).stdout)
+        streams = {t["key"]: t for t in topics["keys"]}
+        assert streams["sensor/joint_state"]["publishers"] == ["actuator"], streams
+        assert streams["sensor/joint_state"]["rate_hz"] > 0 and streams["percept/joint_state"]["rate_hz"] > 0
+        parsed = json.loads(_isac("call", "goal", "parse", '{"text": "wave hello"}', "--port", str(port), cwd=brain,
+                                  env=env).stdout)
+        assert parsed["data"]["goals"][0]["object"] == "wave", parsed
+        dot = _isac("graph", "--port", str(port), cwd=brain, env=env).stdout
+        assert all(f'"{a}" [shape=box' in dot for a in ("ltm", "executive", "actuator", "encoder")), dot
+        lines = _isac("watch", "sensor/force", "--count", "3", "--json", "--port", str(port), cwd=arm,
+                      env=env).stdout.splitlines()
+        assert len(lines) == 3 and all(json.loads(ln)["kind"] == "force" for ln in lines), lines
 
         # record everything while a wave is taught through the arm of the other host (the gesture skill: its
         # model is learned from the joint angles alone, whatever the writing skill's recogniser reads)
