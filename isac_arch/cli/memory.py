@@ -20,7 +20,6 @@ from typing import Annotated, Any, Iterator, Optional
 
 import numpy as np
 import typer
-from rich import box
 from rich.table import Table
 
 from ..blackboard import Blackboard, QueryFailed
@@ -211,9 +210,10 @@ def ls_cmd(
     if json_:
         print_json({"via": acc.via, "entries": entries})
         return
-    # no box lines: at 80 columns every column keeps its text (a boxed table cut skill and label to "ski…")
-    t = Table(title=f"long-term memory · {len(entries)} entries", box=box.SIMPLE_HEAD, title_justify="left",
-              collapse_padding=True, pad_edge=False)
+    # no box, one space between columns: at 80 columns every column keeps its text (a boxed table cut skill,
+    # label and status to "ski…")
+    t = Table(title=f"long-term memory · {len(entries)} entries", box=None, padding=(0, 1, 0, 0), pad_edge=False,
+              header_style="bold underline", title_justify="left")
     # no memory column: the id's prefix says it (ep-, proc-, sem-)
     for col in ("id", "kind", "skill", "label", "status", "created", "arrays"):
         t.add_column(col, no_wrap=col in ("id", "kind", "created"))
