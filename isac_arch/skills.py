@@ -344,6 +344,10 @@ class Observer:
     def update(self, physics: Any) -> None:
         """Called after every control step (during a demonstration too)."""
 
+    def on_demonstration(self, active: bool) -> None:
+        """Called when a demonstration begins (``True``) and ends (``False``): what the teacher does may belong
+        elsewhere than the work (the writing skill's teaching sheet)."""
+
     def status(self, physics: Any) -> dict[str, Any]:
         """A short summary for the actuator's ``state`` (what a skill's ``plan`` gets as ``context``)."""
         return {}

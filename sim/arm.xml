@@ -15,7 +15,9 @@
 -->
 <mujoco model="isac_right_arm">
   <compiler angle="radian" autolimits="true" inertiafromgeom="true"/>
-  <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81"/>
+  <!-- elliptic friction cones, not MuJoCo's default pyramidal ones: with pyramids a pen sliding at
+       200-800 mm/s hopped off the paper (8 extra strokes of ink in 40 rehearsed digits; 2 with ellipses) -->
+  <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81" cone="elliptic"/>
 
   <visual>
     <global offwidth="1280" offheight="960"/>

@@ -355,6 +355,7 @@ class ActuatorAgent(Agent):
         self.demo = _Demonstration(id=teach_id, teacher=teacher.name, item=item, session=session,
                                    answer=self.defer(), meta=dict(path.meta), t_sim0=self.physics.time,
                                    wall0=time.monotonic())
+        self._tell_observers(True)
         self.publish_event("teach_started", {"id": teach_id, "teacher": teacher.name, "skill": teacher.skill,
                                              "item": item, "t_sim": self.physics.time}, request_id=teach_id)
         return self.demo.answer
@@ -363,10 +364,18 @@ class ActuatorAgent(Agent):
         demo = self.demo
         assert demo is not None
         self.demo = None
+        self._tell_observers(False)
         self.physics.position_mode()
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
         return demo
+
+    def _tell_observers(self, active: bool) -> None:
+        for name, obs in self.observers.items():
+            try:
+                obs.on_demonstration(active)
+            except Exception as exc:  # a skill's observer must not stop the arm's loop
+                self.bb.error("observer_failed", f"observer {name}: on_demonstration: {exc}")
 
     def _demonstration_done(self) -> None:
         demo = self._end_demonstration()

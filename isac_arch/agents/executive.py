@@ -324,7 +324,11 @@ class CentralExecutiveAgent(Agent):
                 models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}),
                                           arrays=arrays))
             timing["retrieve_s"] = time.perf_counter() - t0
-            plan = skill.plan(goal, models, dict(state.data))
+            # the arm's state, and where this goal stands in its command (a skill lays out the goals of one
+            # command together: the writing skill spaces the digits of one command as one word)
+            context = {**state.data, "command": {"index": task.index, "goals": len(task.goals),
+                                                 "text": task.command}}
+            plan = skill.plan(goal, models, context)
         except (SkillError, QueryFailed, LtmError, ValueError) as exc:
             raise _Failed("planning_failed", f"could not plan '{goal.words}': {exc}") from None
         t_plan = time.perf_counter() - t0

@@ -67,15 +67,17 @@ def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
     with group_factory(overrides=FAST) as g:
         d = _first("7")
         g.cli("teach", "7", "--sample", d.id)
+        # the demonstration is drawn on the teaching sheet, not on the page's writing lines (issue 13)
+        assert _page(g)["strokes"] == []
         f = tmp_path / "page.jsonl"
-        g.cli("page", "export", str(f))
+        g.cli("page", "export", str(f), "--sheet", "teaching")
         (rec,) = load_digits(f)
         ink = rec.strokes_mm()
         teacher = [s[:, :2] for s in teacher_path(d).strokes_mm()]
         A, B = _dense(ink), _dense(teacher)
         rms = float(np.sqrt(0.5 * (np.mean(_nn(A, B) ** 2) + np.mean(_nn(B, A) ** 2))))
         assert rms <= 0.5, f"ink vs teacher RMS {rms:.3f} mm"
-        assert rec.rate_hz == 100.0
+        assert rec.rate_hz == 500.0  # the ink, sampled every control step
 
 
 def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(group_factory, tmp_path):
@@ -121,6 +123,11 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         skill = WritingSkill({"use_tesseract": False})
         read = "".join(skill.read_ink([strokes[i] for i in sorted(grp)])[0] or "?" for grp in groups)
         assert read == "1042", f"the page reads {read!r}"
+        # one command is one word: its digits a digit's gap apart, the next command a word's gap away
+        spans = [(min(float(strokes[i][:, 0].min()) for i in grp), max(float(strokes[i][:, 0].max()) for i in grp))
+                 for grp in groups]
+        gaps = [b[0] - a[1] for a, b in zip(spans, spans[1:])]
+        assert gaps[1] >= 2 * max(gaps[0], gaps[2]), gaps
         assert g.request("actuator.query", "state").data["estopped"] is None
         # the modifiers: the DMP's spatial and temporal scaling
         g.cli("page", "clear")

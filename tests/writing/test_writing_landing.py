@@ -24,7 +24,7 @@ def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
 
 
 @pytest.mark.slow
-def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
+def test_rehearsed_digits_leave_their_teachers_path_in_one_stroke_of_ink_per_planned_stroke():
     # real teaching, learning, planning and a private MuJoCo rehearsal of 20 held-out digits (the shipped
     # subset, every fifth); a bounce at touch-down is an extra stroke. Before the two-phase landing this
     # count was 6 in 50 digits, after it 0 and 1 in two sets of 50 (measured with the same rehearsal).
@@ -35,9 +35,11 @@ def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
     from isac_skill_writing.page import PageObserver
     from isac_skill_writing.teaching import teach
 
+    from isac_skill_writing.bench_writing import ink_metrics
+
     skill = WritingSkill({"use_tesseract": False})
     ph, rp = ArmPhysics(), ArmPhysics()
-    extra = []
+    extra, coverage, precision = [], [], []
     for d in load_digits()[2::5]:
         ph.reset(HOME_Q)
         ep = teach(ph, teacher_path(d))
@@ -50,7 +52,16 @@ def test_rehearsed_digits_leave_one_stroke_of_ink_per_planned_stroke():
         out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force},
                        observers={"page": PageObserver()})
         planned = int((np.diff(np.r_[0, plan.pen_down.astype(np.int8)]) == 1).sum())
-        extra.append(len(out["observations"]["page"]["strokes"]) - planned)
+        ink = [np.asarray(s, float) for s in out["observations"]["page"]["strokes"]]
+        extra.append(len(ink) - planned)
         assert out["tracking_rms_mm"] < 1.0, d.id
+        # both ways, as a reader sees it (issue 13): the teacher's path under ink, the ink on his path
+        m = ink_metrics(ink, [s[:, :2] for s in teacher_path(d).strokes_mm()])
+        coverage.append(m["coverage"])
+        precision.append(m["precision"])
     assert min(extra) >= 0  # no planned stroke is left out
     assert sum(extra) <= 1, extra
+    # measured on these 20: median coverage and precision 100 % at 0.5 mm, the least 85.5 % / 87.5 % (before the
+    # DMP, tracker and friction work of issue 13: about 70 %)
+    assert np.median(coverage) >= 0.97 and np.median(precision) >= 0.97, (coverage, precision)
+    assert min(coverage) >= 0.7 and min(precision) >= 0.7, (coverage, precision)

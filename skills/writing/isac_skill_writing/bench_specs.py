@@ -137,8 +137,8 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
     a = r["aggregate"]
     return [
         Row("digits commanded / written", f"{r['n']} / {a['n_written']}"),
-        Row("ink vs teacher RMS (median, p90)", f"{a['rms_mm_median']:.2f} mm, {a['rms_mm_p90']:.2f} mm "
-            f"({a['rms_share_median']:.1%} of height)", "median ≤ 1.0 mm", at_most(a["rms_mm_median"], 1.0)),
+        Row("ink vs teacher symmetric RMS (median, p90)", f"{a['rms_mm_median']:.2f} mm, {a['rms_mm_p90']:.2f} mm "
+            f"({a['rms_share_median']:.1%} of height)", "median ≤ 0.5 mm", at_most(a["rms_mm_median"], 0.5)),
         Row("ink between strokes (max, median per digit)",
             f"{a['ink_between_strokes_mm_max']:.1f} mm, {a['ink_between_strokes_mm_median']:.1f} mm", "max ≤ 0.5 mm",
             at_most(a["ink_between_strokes_mm_max"], 0.5)),
@@ -154,11 +154,13 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
         Row("pen touches beyond the planned strokes (bounces): total, digits",
             f"{a['extra_touches']}, {a['digits_with_extra_touches']}" if "extra_touches" in a else "-", "0",
             at_most(a.get("extra_touches"), 0)),
-        # issue 13's two-sided measures: reported here, their goals judged once #13 is built
+        # issue 13's two-sided measures and goals
         Row("coverage: teacher's path within 0.5 mm of ink (median, min)",
-            f"{a['coverage_median']:.1%}, {a['coverage_min']:.1%}" if "coverage_median" in a else "-"),
+            f"{a['coverage_median']:.1%}, {a['coverage_min']:.1%}" if "coverage_median" in a else "-", "median ≥ 99 %",
+            at_least(a.get("coverage_median"), 0.99)),
         Row("precision: ink within 0.5 mm of the teacher's path (median, min)",
-            f"{a['precision_median']:.1%}, {a['precision_min']:.1%}" if "precision_median" in a else "-"),
+            f"{a['precision_median']:.1%}, {a['precision_min']:.1%}" if "precision_median" in a else "-",
+            "median ≥ 99 %", at_least(a.get("precision_median"), 0.99)),
         Row("symmetric Hausdorff distance (median, max)",
             f"{a['hausdorff_mm_median']:.2f} mm, {a['hausdorff_mm_max']:.2f} mm" if "hausdorff_mm_median" in a else "-"),
         Row("coverage of the plan vs the teacher, of the ink vs the plan (medians)",
@@ -166,7 +168,13 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
             if "plan_vs_teacher_coverage_median" in a else "-"),
         Row("pen lifts inside planned strokes: total, digits; planned strokes with no ink",
             f"{a['lifts_inside_strokes']}, {a['digits_with_lifts']}; {a['strokes_missing']}"
-            if "lifts_inside_strokes" in a else "-"),
+            if "lifts_inside_strokes" in a else "-", "0; 0",
+            at_most(a.get("lifts_inside_strokes"), 0) and at_most(a.get("strokes_missing"), 0)),
+        Row("page picture read back / demonstration read (second reader)",
+            f"{a['read_back_picture'] / a['demo_read_picture']:.1%} (read alike: {a['picture_read_as_demo']:.1%})"
+            if a.get("demo_read_picture") and "picture_read_as_demo" in a else "-", "≥ 99 %",
+            at_least(a["read_back_picture"] / a["demo_read_picture"]
+                     if a.get("demo_read_picture") and "read_back_picture" in a else None, 0.99)),
         Row("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
             "p50 ≤ 250 ms", at_most(a["latency_ms_p50"], 250)),
         Row("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %",

@@ -220,6 +220,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 row["latency_s"] = first
                 if not resp.get("ok"):
                     row["error"] = resp.get("text")
+                    if "emergency stop" in str(resp.get("text")):  # as a person would: reset, go on
+                        g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
                     continue
                 res = resp["results"][0]
                 page = _page(g, "read")
@@ -309,6 +311,11 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "demo_read_picture": (sum(r.get("demo_read_picture") == r["label"] for r in rows if "demo_read_picture" in r)
                               / max(sum("demo_read_picture" in r for r in rows), 1) if reader is not None
                               else float("nan")),
+        # the page's picture read as the teacher's own demonstration is read by the same reader: digits whose
+        # ink and demonstration the reader reads alike, and the ink's accuracy over the demonstration's
+        "picture_read_as_demo": (sum(r.get("read_picture") == r.get("demo_read_picture") for r in rows
+                                     if "demo_read_picture" in r) / max(sum("demo_read_picture" in r for r in rows), 1)
+                                 if reader is not None else float("nan")),
         "plan_vs_teacher_coverage_median": pct([r["plan_vs_teacher"]["coverage"] for r in ok
                                                 if "plan_vs_teacher" in r], 50),
         "ink_vs_plan_coverage_median": pct([r["ink_vs_plan"]["coverage"] for r in ok if "ink_vs_plan" in r], 50),

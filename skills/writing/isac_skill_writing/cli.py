@@ -22,20 +22,32 @@ def _observe(config: Path | None, op: str, args: dict | None = None):
     return actuator_request(get_config(config), "observe", {"observer": "page", "op": op, "args": args or {}})
 
 
+SheetOpt = Annotated[str, typer.Option("--sheet", help="page (what the arm wrote) or teaching (the last "
+                                                       "demonstration's teaching sheet)")]
+
+
+def _sheet(sheet: str) -> dict:
+    if sheet not in ("page", "teaching"):
+        raise typer.BadParameter(f"--sheet must be page or teaching, not {sheet!r}")
+    return {"sheet": sheet}
+
+
 @page_app.command("save")
-def page_save(file: Annotated[Path, typer.Argument(help="PNG to write")], config: ConfigOpt = None) -> None:
+def page_save(file: Annotated[Path, typer.Argument(help="PNG to write")], config: ConfigOpt = None,
+              sheet: SheetOpt = "page") -> None:
     """Render the page (the ink the arm left) to a PNG."""
+    args = _sheet(sheet)
     check_out_file(file, "the page")  # before asking the group: a folder that is not there is not made
-    r = _observe(config, "png")
+    r = _observe(config, "png", args)
     file.write_bytes(r.arrays["png"].to_numpy().tobytes())
     console.print(f"saved {file.resolve()} ({r.data['n_strokes']} strokes)")
 
 
 @page_app.command("export")
 def page_export(file: Annotated[Path, typer.Argument(help=".jsonl to write (shared digit format, mm)")],
-                config: ConfigOpt = None) -> None:
+                config: ConfigOpt = None, sheet: SheetOpt = "page") -> None:
     """Export the ink as strokes in mm, in the JSON-lines format of the shared digits."""
-    rec = _observe(config, "export").data["record"]
+    rec = _observe(config, "export", _sheet(sheet)).data["record"]
     p = write_jsonl([rec], file)
     console.print(f"exported {len(rec['strokes'])} strokes to {p.resolve()}")
 

@@ -3,7 +3,8 @@
 :class:`PageObserver` (``isac_arch.observers: page``) watches the pen every control step and keeps the ink
 on the page, each stroke stamped with the simulation time it began; it is read through the actuator
 (``actuator.query observe {"observer": "page", "op": ...}``: ``read``, ``clear``, ``save``, ``png``,
-``export``) and attached to the rehearsal's private physics. :class:`DigitTeacher` (``isac_arch.teachers:
+``export``, ``sheet``) and attached to the rehearsal's private physics. A demonstration's ink goes on a teaching
+sheet, not the page (``sheet``; ``save``/``png``/``export`` with ``{"sheet": "teaching"}``). :class:`DigitTeacher` (``isac_arch.teachers:
 digits``) makes the path a person would drag the pen along to demonstrate a digit (``isac teach 6``).
 """
 
@@ -45,12 +46,30 @@ class PageObserver(Observer):
         # as their chords lay a tenth of a millimetre and more inside every curve the pen went round
         self.ink = InkRecorder(rate_hz=float(self.config.get("ink_hz", 500.0)))
         self.starts: list[float] = []  # simulation time each stroke began
+        # a demonstration is drawn on a teaching sheet laid over the page (a fresh one each time), never on the
+        # writing lines: the teacher's ink of every lesson stacked on one spot of the page into a scribble
+        self.sheet = InkRecorder(rate_hz=self.ink.rate_hz)
+        self.sheet_starts: list[float] = []
+        self._teaching = False
+
+    def on_demonstration(self, active: bool) -> None:
+        if active:
+            self.sheet.clear()
+            self.sheet_starts = []
+        self._teaching = active
 
     def update(self, physics: Any) -> None:
-        n = self.ink.n_strokes
-        self.ink.update(physics)
-        if self.ink.n_strokes > n:
-            self.starts.append(physics.time)
+        ink, starts = (self.sheet, self.sheet_starts) if self._teaching else (self.ink, self.starts)
+        n = ink.n_strokes
+        ink.update(physics)
+        if ink.n_strokes > n:
+            starts.append(physics.time)
+
+    def _sheet(self, args: dict[str, Any]) -> tuple[InkRecorder, list[float]]:
+        which = args.get("sheet") or "page"
+        if which not in ("page", "teaching"):
+            raise ValueError(f"sheet must be 'page' or 'teaching', not {which!r}")
+        return (self.ink, self.starts) if which == "page" else (self.sheet, self.sheet_starts)
 
     def status(self, physics: Any) -> dict[str, Any]:
         from isac_sim.physics import PAGE_SIZE_MM, WRITING_BAND_MM
@@ -80,23 +99,33 @@ class PageObserver(Observer):
         self.starts = []
         return {"cleared_strokes": n}
 
+    def op_sheet(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
+        """The teaching sheet's ink (the last demonstration's), as :meth:`read` gives the page's."""
+        return {"strokes": [s.tolist() for s in self.sheet.strokes], "starts": list(self.sheet_starts),
+                "rate_hz": self.sheet.rate_hz}
+
     def op_save(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
-        """A PNG of the page in the group's data directory (``name``, default ``page.png``)."""
+        """A PNG of the page (or ``sheet="teaching"``) in the group's data directory (``name``, default
+        ``page.png``)."""
+        ink, _ = self._sheet(args)
         path = ctx.path(str(args.get("name") or "page.png"))
-        render_page_png(self.ink.strokes, path, region_mm=args.get("region_mm"))
-        return {"path": str(path), "n_strokes": self.ink.n_strokes}
+        render_page_png(ink.strokes, path, region_mm=args.get("region_mm"))
+        return {"path": str(path), "n_strokes": ink.n_strokes}
 
     def op_png(self, args: dict[str, Any], ctx: ObserverContext) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """The PNG itself, as bytes (``arrays["png"]``), for a client to write where it likes."""
+        ink, _ = self._sheet(args)
         with tempfile.TemporaryDirectory() as d:
             p = Path(d) / "page.png"
-            render_page_png(self.ink.strokes, p, region_mm=args.get("region_mm"))
+            render_page_png(ink.strokes, p, region_mm=args.get("region_mm"))
             data = np.frombuffer(p.read_bytes(), dtype=np.uint8)
-        return {"n_strokes": self.ink.n_strokes, "bytes": int(data.size)}, {"png": data}
+        return {"n_strokes": ink.n_strokes, "bytes": int(data.size)}, {"png": data}
 
     def op_export(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
-        """The ink as one record of the shared digit format (mm, y up)."""
-        return {"record": to_jsonl_record(self.ink.strokes, rate_hz=self.ink.rate_hz or 100.0, id="sim/page#0",
+        """The ink (of the page, or ``sheet="teaching"``) as one record of the shared digit format (mm, y up)."""
+        ink, _ = self._sheet(args)
+        which = args.get("sheet") or "page"
+        return {"record": to_jsonl_record(ink.strokes, rate_hz=ink.rate_hz or 100.0, id=f"sim/{which}#0",
                                           label="")}
 
 

@@ -185,8 +185,9 @@ class WritingSkill(Skill):
         self.lift_min_mm = float(c.get("lift_min_mm", 1.5))
         self.lift_s = float(c.get("lift_s", 0.08))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
+        self.friction_mu = float(c.get("friction_mu", 0.2))
         self.gap_mm = float(c.get("gap_mm", 5.0))
-        self.word_gap_mm = float(c.get("word_gap_mm", 12.0))
+        self.word_gap_mm = float(c.get("word_gap_mm", 20.0))
         self.overrun_mm = float(c.get("overrun_mm", 20.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
 
@@ -330,8 +331,9 @@ class WritingSkill(Skill):
         if not 0.1 <= speed <= 5.0:
             raise SkillError(f"speed factor {speed} is outside 0.1–5")
         size = goal.modifiers.get("size_mm")
-        # a new command starts a word's width away from what is on the page; the digits of one number sit closer
-        x_cursor = band[0] if x_free is None else float(x_free) + self.word_gap_mm
+        # the digits of one command are one word, a digit's gap apart; a new command starts a word's gap away
+        same_word = int((context.get("command") or {}).get("index", 0)) > 0
+        x_cursor = band[0] if x_free is None else float(x_free) + (self.gap_mm if same_word else self.word_gap_mm)
         pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
         segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []  # noqa: E702
         t_now, p_now, v_now = 0.0, pen_now.copy(), None
@@ -426,6 +428,15 @@ class WritingSkill(Skill):
             ramp[i0:a + 1] = np.linspace(0.0, 1.0, a - i0 + 2)[1:]
             ramp[a:b] = 1.0  # and none once the pen is to lift: it leaves the paper at once
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
+        # and pushes the pen along its path against the paper's friction, as a writer does: the drag of mu times
+        # the pressing force otherwise bent the compliant arm back and across each curve (with mu = 0.2, the
+        # friction of the MJCF's pen on paper, the ink covered 99.8 % of the teacher's path at 0.5 mm instead of
+        # 93.1 %, median of 20 digits, issue 13)
+        if self.friction_mu > 0:
+            v = np.gradient(XYZ[:, :2], T, axis=0)
+            speed = np.linalg.norm(v, axis=1, keepdims=True)
+            along = np.where(speed > 1.0, v / np.maximum(speed, 1e-9), 0.0)  # no push below 1 mm/s
+            force = force + self.friction_mu * self.press_n * ramp[:, None] * (along @ R[:, :2].T)
         return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
 
