@@ -133,22 +133,37 @@ def test_combined_recognition_fields(held_out):
     assert len(r.template.orientation_label) == 8 and len(r.tesseract.readings) == 8
     assert r.tesseract_consulted
     assert (r.label is None) == (r.confidence < rec.threshold_)
+    # the digit reader's own reading is there beside the others'
+    assert r.reader_label in list("0123456789") and r.reader_proba.shape == (10,)
+    assert abs(r.reader_proba.sum() - 1) < 1e-6
 
 
 def test_tesseract_is_consulted_only_below_the_gate(held_out):
     sample = stratified_sample(held_out, 10, seed=4)
     never = Recogniser(tess_gate=0.0)
-    gated = Recogniser()  # the gate fitted on calibration demonstrations
-    assert 0.0 < gated.tess_gate_ <= 1.0
+    gated = Recogniser()  # the gate fitted on writer-disjoint folds of demonstrations through the arm
+    assert 0.0 <= gated.tess_gate_ <= 1.0
     for d in sample:
         Y, pen = _model(d, k=0)
         r = never.recognise(Y, pen)
         assert not r.tesseract_consulted and r.tesseract is None and r.tesseract_label is None
-        # without Tesseract the combined probability is the template's
-        np.testing.assert_allclose(r.proba, r.template.proba)
+        assert not r.tesseract_decisive
+        # without Tesseract the combined probability is the reader's and the templates' alone
+        assert r.confidence == pytest.approx(never.confidence_without_tesseract(r.template, r.reader_proba))
         g = gated.recognise(Y, pen)
-        assert g.tesseract_consulted == (g.template.confidence < gated.tess_gate_)
+        assert g.tesseract_consulted == (gated.confidence_without_tesseract(g.template, g.reader_proba)
+                                         < gated.tess_gate_)
         assert (g.tesseract is not None) == g.tesseract_consulted
+        assert not g.tesseract_decisive or g.tesseract_consulted
+
+
+def test_without_the_reader_the_templates_and_tesseract_combine_as_before(held_out):
+    # reader=None is the recogniser before the reader: the template probability, Tesseract as a channel
+    rec = Recogniser(reader=None, tess_gate=0.0)
+    d = next(d for d in held_out if d.label == "4")
+    r = rec.recognise(*_model(d, k=0))
+    assert r.reader_label is None and r.reader_proba is None
+    np.testing.assert_allclose(r.proba, r.template.proba, atol=1e-9)
 
 
 def test_orientation_prior_never_rules_an_orientation_out(templates):

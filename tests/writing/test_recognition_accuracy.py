@@ -40,33 +40,60 @@ def test_template_accuracy_on_held_out_writers_above_floor():
     assert acc >= FLOOR, acc
 
 
-def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
-    # real teaching through the simulated arm (MuJoCo), held-out writers of the shipped subset:
-    # with the arm calibration's joint-space reference the knowledge model is upright (the
-    # orientation the templates match best is the identity) and the arm prior reads it
-    from isac_skill_writing.digits import load_digits as sim_digits, teacher_path
+def _through_the_arm(digits):
+    """(digit, Y, pen) of each digit taught through the simulated arm (MuJoCo), as the skill learns it."""
+    from isac_skill_writing.digits import teacher_path
     from isac_sim.physics import HOME_Q, ArmPhysics
     from isac_skill_writing.teaching import teach
 
     from isac_skill_writing.models import KnowledgeModel
-    from isac_skill_writing.recognition import Recogniser
+    from isac_skill_writing.recognition import load_calibration
     from isac_skill_writing.skill import _embed_full
 
-    rec = Recogniser(use_tesseract=False)
-    cal = rec.calibration_
-    sample = sim_digits()[::5]  # 20 digits, 2 of each label
-    assert all(is_held_out(d.writer) for d in sample)
+    cal = load_calibration()
     ph = ArmPhysics()
-    upright = right = 0
-    for d in sample:
+    out = []
+    for d in digits:
         ph.reset(HOME_Q)
         ep = teach(ph, teacher_path(d))
         q, c = ep.theta()[:, :6], ep.contact
         km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))
-        Y = _embed_full(km.embedding01_, c)
+        out.append((d, _embed_full(km.embedding01_, c), c))
+    return out
+
+
+def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
+    # held-out writers of the shipped subset: with the arm calibration's joint-space reference the knowledge
+    # model is upright (the orientation the templates match best is the identity), and the combined recogniser
+    # and the digit reader alone read it (measured 20 and 20 of 20)
+    from isac_skill_writing.digits import load_digits as sim_digits
+    from isac_skill_writing.recognition import Recogniser
+
+    rec = Recogniser(use_tesseract=False)
+    sample = sim_digits()[::5]  # 20 digits, 2 of each label
+    assert all(is_held_out(d.writer) for d in sample)
+    assert not ({d.writer for d in sample} & rec.training_writers)
+    upright = right = reader = 0
+    for d, Y, c in _through_the_arm(sample):
         r = rec.recognise(Y, c)
         D = r.template.orientation_distances
         upright += int(np.argmin(D[:, int(d.label)])) == 0
         right += r.best == d.label
+        reader += r.reader_label == d.label
     assert upright >= 17, upright
-    assert right >= 18, right
+    assert right >= 19, right
+    assert reader >= 18, reader
+
+
+def test_the_default_sample_of_each_digit_is_labelled_right():
+    # regression (issue 14): `isac teach 6` without --sample, as the README's first steps say, was labelled "2";
+    # the default is now the most typical clean demonstration of each digit, and each of the ten must be labelled
+    # (not just guessed) right, as the README shows
+    from isac_skill_writing.digits import digit_from_record
+    from isac_skill_writing.page import pick_digit
+    from isac_skill_writing.recognition import Recogniser
+
+    rec = Recogniser()
+    digits = [digit_from_record(pick_digit(lab)) for lab in "0123456789"]
+    found = {d.label: rec.recognise(Y, c).label for d, Y, c in _through_the_arm(digits)}
+    assert found == {lab: lab for lab in "0123456789"}, found

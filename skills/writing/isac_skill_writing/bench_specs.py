@@ -51,17 +51,29 @@ def _labelling(**kw: Any) -> dict[str, Any]:
 
 
 def _labelling_rows(r: dict[str, Any]) -> list[Row]:
+    g = r["judged"]  # the goals of isac_skill_writing.bench_labelling.GOALS (issue 14), judged there
+    pc = r["per_class_accuracy"]
+    worst = min(pc, key=lambda k: pc[k]) if pc else "-"
     return [
         Row("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)"),
-        Row("combined recogniser", f"{r['accuracy_combined']:.1%}", "≥ 97 %", at_least(r["accuracy_combined"], 0.97)),
-        Row("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}"),
+        Row("combined recogniser: labelled and right", f"{r['accuracy_combined']:.1%}", "≥ 98 %",
+            g["accuracy_combined"]["met"]),
+        Row("every class", f"{r['min_class_accuracy']:.1%} (worst: {worst})", "≥ 95 %", g["min_class_accuracy"]["met"]),
+        Row("one of each digit, all ten right (∏ per-class accuracy)", f"{r['p_all_ten']:.1%}", "≥ 80 %",
+            g["p_all_ten"]["met"]),
+        Row("left unlabelled (a label asked for)", f"{r['unlabelled']:.1%}", "≤ 2 %", g["unlabelled"]["met"]),
+        Row("at 0 % abstention (best guess always taken)", f"{r['accuracy_best_guess']:.1%}", "≥ 97.5 %",
+            g["accuracy_best_guess"]["met"]),
+        Row("right among labelled", f"{r['accuracy_labelled']:.1%}"),
+        Row("digit reader alone", f"{r['accuracy_reader']:.1%}"),
         Row("template recogniser alone", f"{r['accuracy_template']:.1%}"),
-        Row("one of each digit, all ten right (∏ per-class accuracy)", f"{r['p_all_ten']:.1%}"),
-        Row("left unlabelled", f"{r['unlabelled']:.1%}", "≤ 2 %", at_most(r["unlabelled"], 0.02)),
-        Row("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms",
-            at_most(r["median_learning_ms"], 100)),
-        Row("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 300 ms",
-            at_most(r["median_labelling_ms"], 300)),
+        Row("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}"),
+        Row("Tesseract consulted / its vote decisive",
+            f"{r['tesseract_consulted']:.1%} / {r['tesseract_decisive']:.1%} "
+            f"({r['tesseract_decisive_right']} right, {r['tesseract_decisive_wrong']} wrong)"),
+        Row("calibration: expected calibration error", f"{r['reliability']['ece']:.3f}"),
+        Row("median learning time", f"{r['median_learning_ms']:.0f} ms"),
+        Row("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 100 ms", g["median_labelling_ms"]["met"]),
     ]
 
 
@@ -83,7 +95,24 @@ def _labelling_plots(r: dict[str, Any]) -> dict[str, Any]:
     ax.set_xlabel("label found")
     ax.set_ylabel("digit taught")
     ax.set_title("Labelling through the arm (combined recogniser)")
-    return {"labelling_confusion": fig}
+    plots = {"labelling_confusion": fig}
+    rel = r.get("reliability")
+    if rel:
+        fig2, ax2 = plt.subplots(figsize=(4.5, 4.5))
+        e = np.asarray(rel["edges"])
+        n = np.asarray(rel["count"])
+        mid = (e[:-1] + e[1:]) / 2
+        ax2.plot([0, 1], [0, 1], color="0.6", lw=1, label="calibrated")
+        ax2.bar(mid[n > 0], np.asarray(rel["accuracy"])[n > 0], width=np.diff(e)[n > 0] * 0.9, color="0.35",
+                label="accuracy in bin")
+        for x, a, k in zip(mid[n > 0], np.asarray(rel["accuracy"])[n > 0], n[n > 0]):
+            ax2.text(x, min(a + 0.02, 0.97), str(k), ha="center", fontsize=7)
+        ax2.set_xlabel("combined confidence")
+        ax2.set_ylabel("share right")
+        ax2.set_title(f"Reliability (ECE {rel['ece']:.3f}; counts above bars)")
+        ax2.legend(loc="upper left")
+        plots["labelling_reliability"] = fig2
+    return plots
 
 
 def _learning(**kw: Any) -> dict[str, Any]:
@@ -204,7 +233,7 @@ BENCHMARKS = [
     Benchmark("learning", "Learning stages against N, beside scikit-learn", _learning, _learning_rows,
               {"Ns": (100, 300, 1000, 3000)}, issue="#5", plots=_learning_plots),
     Benchmark("labelling", "Labelling demonstrations through the arm (unseen writers)", _labelling, _labelling_rows,
-              {"limit": 100, "progress": False}, issue="#5", plots=_labelling_plots),
+              {"limit": 100, "progress": False}, issue="#14", plots=_labelling_plots),
     Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
               {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots),
 ]

@@ -1,26 +1,27 @@
-"""The combined recogniser: calibrated template probability, Tesseract as a noisy channel.
+"""The combined recogniser: the digit reader, the templates and Tesseract, naive Bayes in log space.
 
-Combination (naive Bayes / product of experts):
+With the digit reader (the default, ``data/digit_reader.npz``, built by
+``python -m isac_skill_writing.recognition.build_reader``):
 
-    p(c | model) ∝ p_template(c | model) * P(tesseract vote = t | c) ** tess_weight
+    s(c) = log p_reader(c | model) + w_t log p_template(c | model)
+    p(c | model) ∝ exp(s(c) / T)                                      (Tesseract not consulted)
+    p(c | model) ∝ exp((s(c) + w_s log P(tesseract vote = t | c)) / T)  (consulted)
 
-``p_template`` is the template recogniser's calibrated probability (softmax temperature fitted
-by maximum likelihood on validation writers). ``P(t | c)`` is Tesseract's confusion matrix,
-11 columns (digits and "no reading"), measured on the same validation writers with a Laplace
-prior. A vote from a reader that is right half the time moves the posterior only as far as
-its measured reliability warrants, and a "no reading" is almost uninformative, so Tesseract is
-a weak vote: it can settle a near-tie between templates, it cannot overrule a clear match.
-Below ``threshold`` (fitted on validation writers so that about 1 % go unlabelled), the label
-is None: the skill stores the model unlabelled and asks a person.
+The template weight ``w_t``, the temperature ``T`` (maximum likelihood: the confidence is calibrated),
+Tesseract's confusion channel ``P(t | c)`` (11 columns: digits and "no reading"), its weight ``w_s``, the
+gate (Tesseract is consulted only when the confidence without it is below ``tess_gate``: it costs a
+process start and is right about a third of the time alone) and the threshold are all fitted on
+knowledge models made through the arm of writers the parts reading them never saw (writer-disjoint
+folds); the build keeps a part only where it does not make the combination less accurate on those folds
+than its best member. Below ``threshold`` the label is None: the skill stores the model unlabelled and
+asks a person.
 
-Through the arm (``calibration``, the default: ``data/arm_calibration.npz``, built by
-``python -m isac_skill_writing.recognition.calibrate_arm``) the knowledge model's orientation is
-not arbitrary: the template recogniser weighs the 8 orientations by the prior measured on
-calibration demonstrations, and temperature, MLP weight, Tesseract channel and threshold are
-those fitted on knowledge models made through the arm. Tesseract costs about a process start per
-model and is right less than half the time alone, so it is consulted only when the templates'
-confidence is below ``tess_gate`` (fitted on the same demonstrations);
-:attr:`Recognition.tesseract_consulted` says whether it was.
+Without the reader (``reader=None``), the template recogniser's calibrated probability takes its place
+(``w_t = 1``, ``T = 1``) with the arm calibration's channel, gate and threshold (``data/arm_calibration.npz``,
+built by ``python -m isac_skill_writing.recognition.calibrate_arm``): the recogniser of the paper's
+reproduction before the reader. Either way the knowledge model's orientation is not arbitrary through the
+arm: the template recogniser weighs the 8 orientations by the prior measured on calibration
+demonstrations, and :attr:`Recognition.tesseract_consulted` says whether Tesseract was run.
 """
 
 from __future__ import annotations
@@ -28,9 +29,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from ._reader import DEFAULT_READER, DigitReader
 from ._tesseract import TesseractReading, TesseractRecogniser
 from ._template import DEFAULT_TEMPLATES, TemplateEvidence, TemplateRecogniser
 
@@ -39,7 +42,7 @@ _ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NU
             "isac_skill_writing.recognition.calibrate_arm --data <the shared unipen-1a-dev.jsonl.gz>` "
             "or pass calibration=None")
 
-__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_threshold", "load_calibration",
+__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_threshold", "load_calibration", "reliability",
            "tess_channel_from_counts"]
 
 
@@ -76,6 +79,28 @@ def fit_threshold(proba: np.ndarray, max_unlabelled: float = 0.01) -> float:
     return float(conf[k]) if k > 0 else float(conf[0]) * 0.999
 
 
+def reliability(confidence: np.ndarray, right: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """Accuracy against confidence in equal-width bins (a reliability diagram's data) and the expected
+    calibration error (the count-weighted mean gap between a bin's accuracy and its mean confidence).
+
+    Parameters
+    ----------
+    confidence : array of shape (n,)
+        Confidence of each decision, in [0, 1].
+    right : bool array of shape (n,)
+        Whether each decision was right.
+    """
+    conf = np.asarray(confidence, float)
+    right = np.asarray(right, bool)
+    edges = np.linspace(0.0, 1.0, bins + 1)
+    k = np.clip(np.digitize(conf, edges[1:-1]), 0, bins - 1)
+    n = np.bincount(k, minlength=bins)
+    acc = np.bincount(k, right.astype(float), bins) / np.maximum(n, 1)
+    mean_conf = np.bincount(k, conf, bins) / np.maximum(n, 1)
+    return {"edges": edges.tolist(), "count": n.tolist(), "accuracy": acc.tolist(),
+            "confidence": mean_conf.tolist(), "ece": float((n * np.abs(acc - mean_conf)).sum() / max(n.sum(), 1))}
+
+
 @dataclass
 class Recognition:
     """The result of recognising one knowledge model.
@@ -85,7 +110,7 @@ class Recognition:
     label : str or None
         The digit, or None when ``confidence`` is below the threshold (ask a person).
     confidence : float
-        Combined probability of the most probable digit, in [0, 1].
+        Combined probability of the most probable digit, in [0, 1] (calibrated on validation writers).
     proba : array of shape (10,)
         Combined probabilities.
     best : str
@@ -97,9 +122,15 @@ class Recognition:
     tesseract : TesseractReading or None
         Per-orientation Tesseract readings and its vote (None if Tesseract was not consulted).
     tesseract_consulted : bool
-        Whether Tesseract was run (False: the templates were confident enough, or it is off).
+        Whether Tesseract was run (False: the others were confident enough, or it is off).
     seconds : float
         Wall time of this recognition.
+    reader_label : str or None
+        What the digit reader alone says (None without a reader).
+    reader_proba : array of shape (10,) or None
+        The digit reader's probabilities.
+    tesseract_decisive : bool
+        Tesseract was consulted and its vote changed the most probable digit.
     """
 
     label: str | None
@@ -112,10 +143,18 @@ class Recognition:
     tesseract: TesseractReading | None = field(default=None, repr=False)
     tesseract_consulted: bool = False
     seconds: float = 0.0
+    reader_label: str | None = None
+    reader_proba: np.ndarray | None = field(default=None, repr=False)
+    tesseract_decisive: bool = False
+
+
+def _softmax(s: np.ndarray) -> np.ndarray:
+    p = np.exp(s - s.max())
+    return p / p.sum()
 
 
 class Recogniser:
-    """Template recogniser and the paper's Tesseract recogniser, combined.
+    """The digit reader, the template recogniser and the paper's Tesseract recogniser, combined.
 
     Parameters
     ----------
@@ -124,27 +163,30 @@ class Recogniser:
     tesseract : TesseractRecogniser or None
         The paper's recogniser; ``None`` with ``use_tesseract=True`` makes a default one.
     use_tesseract : bool
-        False: templates only (faster; Tesseract costs ~a process start per model).
-    tess_weight : float
-        Exponent of the Tesseract channel (1: plain naive Bayes).
+        False: never consult Tesseract (faster; it costs about a process start per model).
+    tess_weight : float or None
+        Exponent of the Tesseract channel; None: the reader file's (1 without a reader: plain naive Bayes).
     threshold : float or None
-        Confidence below which the label is None; None: the calibration's, else the template
-        file's.
+        Confidence below which the label is None; None: the reader file's (without one: the calibration's,
+        else the template file's).
     calibration : str, Path or None
-        Arm calibration file (orientation prior, temperature, MLP weight, Tesseract channel and
-        gate, threshold, fitted on knowledge models made through the arm); None: the template
-        file's values and a uniform orientation prior (any orientation equally likely).
-        Applied only when ``templates`` is a path (a given recogniser is used as it is).
+        Arm calibration file (the joint-space reference the skill aligns knowledge models with; the
+        orientation prior and temperature of the templates; without a reader also their Tesseract channel,
+        gate and threshold); None: the template file's values and a uniform orientation prior. Applied
+        only when ``templates`` is a path (a given recogniser is used as it is).
     tess_gate : float or None
-        Tesseract is consulted only when the templates' confidence is below this; None: the
-        calibration's (1.0 without one: always, as the paper).
+        Tesseract is consulted only when the confidence without it is below this; None: the fitted one
+        (1.0 without any: always, as the paper).
+    reader : str, Path, DigitReader or None
+        The digit reader's file (default: the shipped one) or a fitted reader; None: templates and
+        Tesseract only.
     """
 
     def __init__(self, templates: str | Path | TemplateRecogniser = DEFAULT_TEMPLATES, *,
                  tesseract: TesseractRecogniser | None = None, use_tesseract: bool = True,
-                 tess_weight: float = 1.0, threshold: float | None = None,
+                 tess_weight: float | None = None, threshold: float | None = None,
                  calibration: str | Path | None = DEFAULT_CALIBRATION,
-                 tess_gate: float | None = None) -> None:
+                 tess_gate: float | None = None, reader: str | Path | DigitReader | None = DEFAULT_READER) -> None:
         self.templates = templates
         self.tesseract = tesseract
         self.use_tesseract = use_tesseract
@@ -152,6 +194,7 @@ class Recogniser:
         self.threshold = threshold
         self.calibration = calibration
         self.tess_gate = tess_gate
+        self.reader = reader
         self._setup()
 
     def _setup(self) -> None:
@@ -166,26 +209,47 @@ class Recogniser:
                 temperature=float(cal["temperature"]), mlp_weight=float(cal["mlp_weight"]))
         else:
             self.template_ = TemplateRecogniser.load(t)
-        meta = {**getattr(self.template_, "meta_", {}), **cal}
+        r = self.reader
+        self.reader_ = r if isinstance(r, DigitReader) or r is None else DigitReader.load(r)
+        if self.reader_ is not None:
+            meta = getattr(self.reader_, "meta_", {})
+            self.template_weight_ = float(meta.get("template_weight", 0.0))
+            self.temperature_ = float(meta.get("temperature", 1.0))
+            default_tw = float(meta.get("tess_weight", 1.0))
+            default_gate = float(meta.get("tess_gate", 1.0))
+        else:
+            meta = {**getattr(self.template_, "meta_", {}), **cal}
+            self.template_weight_, self.temperature_ = 1.0, 1.0
+            default_tw, default_gate = 1.0, float(cal.get("tess_gate", 1.0))
         self.channel_ = np.asarray(meta["tess_channel"]) if "tess_channel" in meta else \
             tess_channel_from_counts(np.eye(10, 11) * 5 + 0.5)
-        self.threshold_ = float(self.threshold if self.threshold is not None else
-                                meta.get("threshold", 0.5))
-        self.tess_gate_ = float(self.tess_gate if self.tess_gate is not None else
-                                cal.get("tess_gate", 1.0))
-        self.tesseract_ = (self.tesseract or TesseractRecogniser()) if self.use_tesseract \
-            else None
+        self.threshold_ = float(self.threshold if self.threshold is not None else meta.get("threshold", 0.5))
+        self.tess_weight_ = float(self.tess_weight if self.tess_weight is not None else default_tw)
+        self.tess_gate_ = float(self.tess_gate if self.tess_gate is not None else default_gate)
+        self.tesseract_ = (self.tesseract or TesseractRecogniser()) if self.use_tesseract else None
 
-    def combine(self, ev: TemplateEvidence, tr: TesseractReading | None,
-                t0: float | None = None) -> Recognition:
-        """Combine the two recognisers' evidence into a :class:`Recognition`."""
-        p = np.asarray(ev.proba, float)
+    @property
+    def training_writers(self) -> set[str]:
+        """Writers any part was fitted on (templates, reader): a test of unseen writers must avoid them all."""
+        w = set(self.template_.template_writers)
+        return w | self.reader_.training_writers if self.reader_ is not None else w
+
+    def _score(self, ev: TemplateEvidence, reader_proba: np.ndarray | None) -> np.ndarray:
+        lt = np.log(np.asarray(ev.proba, float) + 1e-12)
+        if reader_proba is None:
+            return lt
+        return np.log(np.asarray(reader_proba, float) + 1e-12) + self.template_weight_ * lt
+
+    def combine(self, ev: TemplateEvidence, tr: TesseractReading | None, t0: float | None = None,
+                reader_proba: np.ndarray | None = None) -> Recognition:
+        """Combine the recognisers' evidence into a :class:`Recognition`."""
+        s = self._score(ev, reader_proba)
+        before = int(s.argmax())
         if tr is not None:
             v = 10 if tr.label is None else int(tr.label)
             # likelihood of Tesseract's vote under each true digit (noisy channel)
-            lp = np.log(p + 1e-12) + self.tess_weight * np.log(self.channel_[:, v])
-            p = np.exp(lp - lp.max())
-            p /= p.sum()
+            s = s + self.tess_weight_ * np.log(self.channel_[:, v])
+        p = _softmax(s / self.temperature_)
         best = str(int(p.argmax()))
         conf = float(p.max())
         return Recognition(
@@ -193,15 +257,22 @@ class Recogniser:
             best=best, template_label=ev.label,
             tesseract_label=None if tr is None else tr.label, template=ev, tesseract=tr,
             tesseract_consulted=tr is not None,
-            seconds=0.0 if t0 is None else time.perf_counter() - t0)
+            seconds=0.0 if t0 is None else time.perf_counter() - t0,
+            reader_label=None if reader_proba is None else str(int(np.argmax(reader_proba))),
+            reader_proba=reader_proba, tesseract_decisive=tr is not None and int(best) != before)
+
+    def confidence_without_tesseract(self, ev: TemplateEvidence, reader_proba: np.ndarray | None) -> float:
+        """The combined confidence before Tesseract is asked (what the gate compares)."""
+        return float(_softmax(self._score(ev, reader_proba) / self.temperature_).max())
 
     def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> Recognition:
-        """Recognise one knowledge model (Tesseract only if the templates are not confident).
+        """Recognise one knowledge model (Tesseract only if the others are not confident).
 
         Parameters
         ----------
         Y : array of shape (N, 2)
-            Spatial-ISOMAP embedding in time order (any of the 8 orientations, any scale).
+            Spatial-ISOMAP embedding in time order (upright through the arm; the templates also read
+            the other 7 orientations, the reader only this one).
         pen_down : bool array of shape (N,)
 
         Raises
@@ -211,6 +282,7 @@ class Recogniser:
         """
         t0 = time.perf_counter()
         ev = self.template_.recognise(Y, pen_down)
-        consult = self.tesseract_ is not None and ev.confidence < self.tess_gate_
+        pr = self.reader_.read(Y, pen_down) if self.reader_ is not None else None
+        consult = self.tesseract_ is not None and self.confidence_without_tesseract(ev, pr) < self.tess_gate_
         tr = self.tesseract_.recognise(Y, pen_down) if consult else None
-        return self.combine(ev, tr, t0)
+        return self.combine(ev, tr, t0, reader_proba=pr)

@@ -43,7 +43,9 @@ def bench_recognition(data_path: str | Path, limit: int = 500, seed: int = 0, *,
         ``p90_ms``, ``writers_disjoint`` (test writers not among template writers),
         ``n_test_writers``.
     """
-    rec = Recogniser(templates, use_tesseract=use_tesseract)
+    # the digit reader reads upright models, as the arm makes them; these stand-ins come in any of the 8
+    # orientations, so this bench measures the orientation-free parts: the templates and Tesseract
+    rec = Recogniser(templates, use_tesseract=use_tesseract, reader=None)
     digits = [d for d in load_digits(data_path, held_out=True)
               if sum(len(s) for s in d.strokes) >= MIN_INK_POINTS
               and float(np.ptp(np.concatenate(d.strokes), 0).max()) > 0]

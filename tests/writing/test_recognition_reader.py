@@ -1,0 +1,102 @@
+"""The digit reader: its features, the estimator's contract, and the shipped file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+from sklearn.exceptions import NotFittedError
+
+from isac_skill_writing.recognition import (
+    DEFAULT_READER, N_READER_FEATURES, DigitReader, Recogniser, is_held_out, load_digits, reader_features)
+
+from digit_data import FIXTURE  # 50 digits, one of each label from each of five held-out writers
+
+
+@pytest.fixture(scope="module")
+def fixture_digits():
+    return [d for d in load_digits(FIXTURE) if sum(map(len, d.strokes)) >= 5]
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return DigitReader.load(DEFAULT_READER)
+
+
+def test_features_do_not_depend_on_scale_or_offset(fixture_digits):
+    for d in fixture_digits[:10]:
+        f = reader_features(d.strokes)
+        assert f.shape == (N_READER_FEATURES,) and np.isfinite(f).all()
+        moved = reader_features([s * 3.7 + np.array([120.0, -40.0]) for s in d.strokes])
+        np.testing.assert_allclose(moved, f, atol=1e-6)
+
+
+def test_features_keep_the_direction_of_writing(fixture_digits):
+    # the same ink written the other way round is another description (a 6 is not a 9 written backwards)
+    d = next(d for d in fixture_digits if d.label == "6" and len(d.strokes) == 1)
+    back = reader_features([d.strokes[0][::-1]])
+    assert np.abs(back - reader_features(d.strokes)).max() > 0.1
+
+
+def test_estimator_contract(fixture_digits):
+    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    y = np.array([int(d.label) for d in fixture_digits])
+    with pytest.raises(NotFittedError, match="not fitted"):
+        DigitReader().predict(X)
+    with pytest.raises(ValueError, match=r"shape \(n, %d\)" % N_READER_FEATURES):
+        DigitReader(hidden=8, max_iter=5).fit(X[:, :10], y)
+    with pytest.raises(ValueError, match="hidden"):
+        DigitReader(hidden=0).fit(X, y)
+    with pytest.raises(ValueError, match="views"):
+        DigitReader(views=("pixels",)).fit(X, y)
+    with pytest.raises(ValueError, match="every digit 0-9"):
+        DigitReader(hidden=8, max_iter=5).fit(X[y < 9], y[y < 9])
+    small = DigitReader(hidden=16, views=("all", "picture"), max_iter=200)
+    assert clone(small).get_params() == small.get_params()
+    small.fit(X, y)
+    assert small.predict_proba(X).shape == (len(X), 10)
+    np.testing.assert_allclose(small.predict_proba(X).sum(1), 1.0, atol=1e-6)
+    assert (small.predict(X) == y).mean() > 0.9  # it can at least learn what it was shown
+
+
+def test_save_and_load_read_the_same(fixture_digits, tmp_path):
+    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    y = np.array([int(d.label) for d in fixture_digits])
+    rd = DigitReader(hidden=16, views=("all", "picture"), max_iter=100).fit(X, y)
+    path = rd.save(tmp_path / "reader.npz", writers=np.array(["a/b"]))
+    back = DigitReader.load(path)
+    assert back.training_writers == {"a/b"} and back.get_params() == rd.get_params()
+    # weights are stored as float16: the same reading, probabilities to about 1e-2
+    np.testing.assert_allclose(back.predict_proba(X), rd.predict_proba(X), atol=2e-2)
+    with pytest.raises(FileNotFoundError, match="build_reader"):
+        DigitReader.load(tmp_path / "missing.npz")
+
+
+def test_shipped_reader_never_saw_a_held_out_writer_and_is_small(shipped):
+    writers = shipped.training_writers
+    assert len(writers) > 75 and not any(is_held_out(w) for w in writers)
+    assert DEFAULT_READER.stat().st_size < 5e6
+
+
+def test_shipped_combination_does_not_lose_to_its_best_member(shipped):
+    # the build's own validation figures (writer-disjoint folds): the rule it enforces, recorded
+    m = shipped.meta_
+    combined = float(m["val_accuracy_combined"])
+    assert combined >= float(m["val_accuracy_reader"]) and combined >= float(m["val_accuracy_template"])
+    assert 0.0 <= float(m["tess_gate"]) <= 1.0 and float(m["temperature"]) > 0
+
+
+def test_reader_reads_the_fixture_writers_pen_paths(fixture_digits, shipped):
+    # upright pen paths of five held-out writers (not taught through the arm: the reader's other source);
+    # measured 45 of 50 (two of the writers, syn/tds-dig21 and ced/KKFG6658, are the development file's hardest:
+    # 5s begun at the bar's right end, 2s with a loop); the floor allows two more misses
+    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    y = np.array([int(d.label) for d in fixture_digits])
+    right = int((shipped.predict(X) == y).sum())
+    assert right >= 43, right
+
+
+def test_recogniser_names_every_writer_it_was_fitted_on(shipped):
+    rec = Recogniser(use_tesseract=False)
+    assert shipped.training_writers <= rec.training_writers
+    assert rec.template_.template_writers <= rec.training_writers
