@@ -48,14 +48,22 @@ def _one_error_line(r: subprocess.CompletedProcess) -> str:
     return lines[0]
 
 
-def _down_leftovers(*data_dirs: Path) -> None:
-    # a failed test must not leave a group running: signal what the pidfiles name (as isac down does)
-    for d in data_dirs:
-        pf = d / "group-isac.json"
-        if pf.exists():
+def _down_leftovers(root: Path) -> None:
+    # a failed or timed-out test must not leave a group running: SIGTERM the supervisors started in its folders
+    # (found by their working directory: a group still starting has written no pidfile yet); each stops its
+    # agents in order
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            title = (proc / "cmdline").read_bytes().split(b"\0")[0]
+            cwd = Path(os.readlink(proc / "cwd").removesuffix(" (deleted)"))
+        except OSError:
+            continue
+        if title.endswith(b":supervisor") and cwd.is_relative_to(root):
             try:
-                os.kill(json.loads(pf.read_text())["pid"], signal.SIGTERM)
-            except (OSError, ValueError, KeyError):
+                os.kill(int(proc.name), signal.SIGTERM)
+            except OSError:
                 pass
 
 
@@ -133,7 +141,7 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         _isac("down", cwd=arm, env=env)
         assert "stopped" in _isac("down", "--port", str(port), cwd=elsewhere, env=env).stdout
     finally:
-        _down_leftovers(brain / "isac-data", arm / "isac-data")
+        _down_leftovers(tmp_path)
 
     info = json.loads(_isac("replay", str(rec), "--info", "--json", cwd=tmp_path, env=env).stdout)
     chans = {c["key"]: c for c in info["channels"]}
