@@ -72,7 +72,9 @@ def _labelling_rows(r: dict[str, Any]) -> list[Row]:
             f"{r['tesseract_consulted']:.1%} / {r['tesseract_decisive']:.1%} "
             f"({r['tesseract_decisive_right']} right, {r['tesseract_decisive_wrong']} wrong)"),
         Row("calibration: expected calibration error", f"{r['reliability']['ece']:.3f}"),
-        Row("median learning time", f"{r['median_learning_ms']:.0f} ms"),
+        # not one of issue 14's recognition goals (`isac bench learning` times the stages), kept judged as before
+        Row("median learning time", f"{r['median_learning_ms']:.0f} ms", "≤ 100 ms",
+            at_most(r["median_learning_ms"], 100)),
         Row("median labelling time", f"{r['median_labelling_ms']:.0f} ms", "≤ 100 ms", g["median_labelling_ms"]["met"]),
     ]
 
