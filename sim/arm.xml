@@ -16,8 +16,10 @@
 <mujoco model="isac_right_arm">
   <compiler angle="radian" autolimits="true" inertiafromgeom="true"/>
   <!-- elliptic friction cones, not MuJoCo's default pyramidal ones: with pyramids a pen sliding at
-       200-800 mm/s hopped off the paper (8 extra strokes of ink in 40 rehearsed digits; 2 with ellipses) -->
-  <option timestep="0.002" integrator="implicitfast" gravity="0 0 -9.81" cone="elliptic"/>
+       200-800 mm/s hopped off the paper (8 extra strokes of ink in 40 rehearsed digits; 2 with ellipses).
+       A 1 ms step (two per 500 Hz control step; 10 us each): at 2 ms the stiff pen-paper contact still let
+       the fastest strokes hop (4 extra strokes in the 9 hardest of 100 digits; 1 at 1 ms) -->
+  <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81" cone="elliptic"/>
 
   <visual>
     <global offwidth="1280" offheight="960"/>
@@ -89,7 +91,7 @@
     <!-- pen/paper contact: solimp dmin = 0 makes the contact force grow smoothly from zero with
          penetration (~25 um at 1.2 N) instead of a hard impact at the boundary, so the sliding,
          pressed pen stays in contact; with the default impedance it chatters (no force on up
-         to 80 % of the pen-down steps, measured). solref's time constant 4 ms (twice the 2 ms step, the
+         to 80 % of the pen-down steps, measured). solref's time constant 4 ms (at least twice the step, the
          least MuJoCo keeps stable), not 10 ms: the softer contact let a pen sliding at 200-500 mm/s
          hop 0.05-0.09 mm off the paper for 2-6 ms, a visible gap in the ink (8 in 20 digits; 1 at 4 ms). -->
     <!-- paper (after the arm: Pinocchio's MJCF parser reads only the first body tree): A4 (210 x 297 mm), 0.2 mm thick, lying on the table -->

@@ -36,7 +36,7 @@ def test_gravity_compensation_holds_the_arm_still_in_teach_mode(seed):
     p.reset(q0)
     p.teach_mode()
     tip0 = p.pen_tip()
-    p.step(1000)  # 2 s, no drag, no servo
+    p.step(round(2.0 / p.timestep))  # 2 s, no drag, no servo
     assert abs(p.time - 2.0) < 1e-9
     assert np.abs(p.qpos - q0).max() < 1e-6
     assert np.linalg.norm(p.pen_tip() - tip0) < 1e-6
@@ -47,7 +47,7 @@ def test_teach_mode_is_compliant_and_gravity_would_pull_without_gravcomp():
     p.teach_mode()
     p.apply_pen_tip_wrench([2.0, 0.0, 0.0])
     x0 = p.pen_tip()[0]
-    p.step(100)
+    p.step(round(0.2 / p.timestep))
     assert p.pen_tip()[0] - x0 > 0.005  # a 2 N push moves the free arm by > 5 mm in 0.2 s
     # the wrist force-torque sensor feels the pushing (and the hand's inertia)
     assert np.linalg.norm(p.wrist_wrench()[:3]) > 0.5
@@ -57,14 +57,14 @@ def test_position_mode_tracks_a_setpoint():
     p = ArmPhysics()
     target = HOME_Q + np.array([0.1, -0.05, 0.1, 0.1, -0.1, 0.05])
     p.set_joint_targets(target)
-    p.step(750)
+    p.step(round(1.5 / p.timestep))
     assert np.abs(p.qpos - target).max() < 1e-3
 
 
 def test_pressing_the_pen_on_the_paper_gives_contact_force():
     p = ArmPhysics()
     p.teach_mode()
-    for _ in range(500):
+    for _ in range(round(1.0 / p.timestep)):
         v = p.pen_tip_velocity()[:3]
         p.apply_pen_tip_wrench(np.array([0.0, 0.0, -1.5]) - 20.0 * v)
         p.step()

@@ -186,6 +186,8 @@ class WritingSkill(Skill):
         self.lift_s = float(c.get("lift_s", 0.08))
         self.press_lead_s = float(c.get("press_lead_s", 0.02))
         self.friction_mu = float(c.get("friction_mu", 0.2))
+        self.land_press = float(c.get("land_press", 2.0))
+        self.land_press_s = float(c.get("land_press_s", 0.1))
         self.gap_mm = float(c.get("gap_mm", 5.0))
         self.word_gap_mm = float(c.get("word_gap_mm", 20.0))
         self.overrun_mm = float(c.get("overrun_mm", 20.0))
@@ -425,8 +427,15 @@ class WritingSkill(Skill):
         ramp = np.zeros(len(pen_all))
         for a, b in runs(pen_all):
             i0 = max(0, a - lead)
-            ramp[i0:a + 1] = np.linspace(0.0, 1.0, a - i0 + 2)[1:]
+            ramp[i0:a + 1] = np.linspace(0.0, self.land_press, a - i0 + 2)[1:]
             ramp[a:b] = 1.0  # and none once the pen is to lift: it leaves the paper at once
+            # pressed harder as it lands: a teacher's stroke starts at speed (up to 800 mm/s at 40 mm), and the pen
+            # landing that fast bounced off the paper within its first 50 ms (9 of 10 lifts inside strokes were
+            # there; 2.0 x for 0.1 s left 5 of 11 in 46 rehearsed digits), then eased back to press_n
+            k = min(b - a, int(round(self.land_press_s * self.plan_hz)))
+            ramp[a:a + k] = self.land_press
+            k2 = min(b - a - k, max(1, k // 2))
+            ramp[a + k:a + k + k2] = np.linspace(self.land_press, 1.0, k2 + 1)[1:]
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
         # and pushes the pen along its path against the paper's friction, as a writer does: the drag of mu times
         # the pressing force otherwise bent the compliant arm back and across each curve (with mu = 0.2, the
