@@ -194,7 +194,7 @@ class ArmPhysics:
         """Pen tip velocity in world axes, shape (6,): linear (m/s) then angular (rad/s)."""
         res = np.empty(6)
         mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, self._tip_site, res, 0)
-        return np.r_[res[3:], res[:3]]
+        return np.concatenate((res[3:], res[:3]))  # not np.r_: ten times the cost, and this is per step
 
     def page_placement(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Page frame in the world: origin (3,), m, and rotation (3, 3) (columns = page axes)."""
@@ -239,7 +239,8 @@ class ArmPhysics:
     def wrist_wrench(self) -> NDArray[np.float64]:
         """Wrist force-torque sensor, shape (6,): force (N) then torque (N m), in the wrist site frame."""
         d = self.data.sensordata
-        return np.r_[d[self._force_adr : self._force_adr + 3], d[self._torque_adr : self._torque_adr + 3]]
+        # not np.r_ (ten times the cost): the actuator and the rehearsal read it every control step
+        return np.concatenate((d[self._force_adr : self._force_adr + 3], d[self._torque_adr : self._torque_adr + 3]))
 
     # ------------------------------------------------------------------ control
     def set_mode(self, mode: Mode) -> None:
