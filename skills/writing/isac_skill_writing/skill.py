@@ -417,6 +417,15 @@ class WritingSkill(Skill):
         x_max = min(float(page["size_mm"][0]) - 10.0, band[2] + self.overrun_mm)
         if XYZ[:, 0].max() > x_max or XYZ[:, 0].min() < 0:
             raise _DoesNotFit(f"it would reach x = {XYZ[:, 0].max():.0f} mm")
+        # a word that will not fit goes to the next line whole, as a person writes: the first goal of a command of
+        # several is placed only where the rest would follow it on the line (each as wide as this one, a guess
+        # the later goals' own plans make good), unless the line is empty and no other would take it either
+        cmd = context.get("command") or {}
+        n_rest = int(cmd.get("goals", 1)) - 1 - int(cmd.get("index", 0))
+        if not same_word and n_rest > 0 and x_free is not None and digits:
+            w = digits[-1]["x_range_mm"][1] - digits[0]["x_range_mm"][0]
+            if XYZ[:, 0].max() + n_rest * (w / len(digits) + self.gap_mm) > x_max:
+                raise _DoesNotFit(f"the word '{cmd.get('text', goal.words)}' would reach past x = {x_max:.0f} mm")
         tip = o + (XYZ / 1000.0) @ R.T
         pen_all = np.concatenate(segs_pen)
         # press on the paper while the pen is down, as the teacher did: a force into the page (its -z axis),
