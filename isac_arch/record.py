@@ -27,6 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
+import numpy as np
+
 from . import keys as K
 from .blackboard import Blackboard, _source_of
 from .messages import _TYPED, MessageError, decode, encode
@@ -156,11 +158,13 @@ class Recorder:
 
     def lost_by_key(self) -> dict[str, int]:
         """Samples of each sensor stream missing between its first and last recorded ones: a step of t_sim of
-        k times the stream's own step (its smallest) is k - 1 samples lost."""
+        k times the stream's own step (its median) is k - 1 samples lost. The median, not the smallest: with
+        the 1 ms physics step one short step of t_sim (a sample published between control steps) made every
+        ordinary 2 ms step count as a loss."""
         out = {}
         for key, (_, steps) in self.stats.steps.items():
             if steps:
-                dt = min(steps)
+                dt = float(np.median(steps))
                 out[key] = int(sum(max(0, round(x / dt) - 1) for x in steps))
         return out
 
