@@ -34,7 +34,7 @@ import numpy as np
 
 from ..agent import Agent, Deferred
 from ..blackboard import Incoming
-from ..loops.reactive import SafetyLimits, check_safety
+from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, RenderArgs, Reply, Setpoint, TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
@@ -121,7 +121,7 @@ class ActuatorAgent(Agent):
         self.step_times: deque[float] = deque(maxlen=4096)
         self.clamped_reported = 0.0
         self.demo: _Demonstration | None = None
-        self._over_before = False  # the last control step's sensors were over a force limit
+        self._spikes = SpikeFilter()  # a force over its limit stops the arm when seen in two steps in a row
 
     def _clock_start(self) -> float:
         # the simulation clock is monotonic across restarts of this agent: everything stamped with it (the
@@ -172,15 +172,9 @@ class ActuatorAgent(Agent):
             # while the teacher holds the tool the wrist sensor measures the teacher's hand, not a danger
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
                                   wrist_force=None if demo is not None else wrench[:3])
-            # a force over the limit must be seen in two control steps in a row: MuJoCo's soft contact gives
-            # one-step spikes (16.4 N in one 2 ms step of a demonstration whose force stays under 9 N),
-            # which no real force sensor of ~250 Hz bandwidth would read; joint limits stop at once
-            if reason and not reason.startswith("joint") and not self._over_before:
-                self._over_before = True
-            elif reason:
+            reason = self._spikes(reason)
+            if reason:
                 self.estop(reason, source="sensors")
-            else:
-                self._over_before = False
         if self.demo is not None and self.demo.session.done:
             self._demonstration_done()
 

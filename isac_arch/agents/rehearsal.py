@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent
-from ..loops.reactive import SafetyLimits, check_safety
+from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..loops.tracking import Tracker, TrackerConfig
 from ..messages import NoArgs, RehearseArgs, Reply
 
@@ -59,7 +59,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     m, d = physics.model, physics.data
     n = int(np.ceil((tr.duration + settle_s) / dt))
     seen: set[str] = set()
-    over_before = False
+    spikes = SpikeFilter()
     lim = physics.joint_limits
     for k in range(n):
         cmd = tr.command(physics.qpos, physics.qvel, k * dt)
@@ -87,14 +87,9 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
                 seen.add(key)
         touching, fn = physics.pen_contact()
         # judged as the actuator's reactive loop judges the real arm: the wrist's force too (a plan passed
-        # here and was stopped at 72 N on the arm), and a force over its limit only if seen in two control
-        # steps in a row (MuJoCo's soft contact gives one-step spikes the arm's own check lets pass)
-        reason = check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn,
-                              wrist_force=physics.wrist_wrench()[:3])
-        if reason and not reason.startswith("joint") and not over_before:
-            over_before, reason = True, None
-        elif not reason:
-            over_before = False
+        # here and was stopped at 72 N on the arm), through the same filter of one-step force spikes
+        reason = spikes(check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn,
+                                     wrist_force=physics.wrist_wrench()[:3]))
         if reason and "safety" not in seen:
             problems.append(f"the reactive loop would stop the arm at t = {k * dt:.2f} s: {reason}")
             seen.add("safety")

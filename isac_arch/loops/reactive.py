@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SafetyLimits", "check_safety"]
+__all__ = ["SafetyLimits", "SpikeFilter", "check_safety"]
 
 
 @dataclass(frozen=True)
@@ -44,3 +44,25 @@ def check_safety(limits: SafetyLimits, *, q: NDArray[np.float64] | None = None,
             return (f"joint {j} at {q[j]:.3f} rad is within {limits.joint_margin_rad} rad of its limits "
                     f"[{joint_limits[j, 0]:.3f}, {joint_limits[j, 1]:.3f}]")
     return None
+
+
+@dataclass
+class SpikeFilter:
+    """Passes on the reason to stop from the arm's own sensors, step by step, as the reactive loop acts on it.
+
+    A force over its limit counts only when seen in two control steps in a row: MuJoCo's soft contact gives
+    one-step spikes (16.4 N in one 2 ms step of a demonstration whose force stays under 9 N), which no real
+    force sensor of ~250 Hz bandwidth would read. A joint at its limit stops at once. The actuator and the
+    internal rehearsal judge with the same filter, so a plan the rehearsal passes is not stopped on the arm
+    by a rule the rehearsal did not apply.
+    """
+
+    over_before: bool = False  # the last control step's sensors were over a force limit
+
+    def __call__(self, reason: str | None) -> str | None:
+        if reason and not reason.startswith("joint") and not self.over_before:
+            self.over_before = True
+            return None
+        if not reason:
+            self.over_before = False
+        return reason

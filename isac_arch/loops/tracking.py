@@ -110,8 +110,6 @@ class Tracker:
         # more (measured in the writing bench, issue 13); the velocity and acceleration feed-forward are the
         # spline's own derivatives
         q_spline = CubicSpline(self.t, self.q_d, axis=0)
-        self.qd_d = q_spline(self.t, 1)
-        self.qdd_d = q_spline(self.t, 2)
         self.b = np.asarray(self.config.joint_damping, float)
         if self.force is not None:
             self.force = np.asarray(self.force, float)

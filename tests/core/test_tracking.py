@@ -47,3 +47,13 @@ def test_safety_limits():
     assert "contact force" in check_safety(L, contact_force=12.0)
     assert "wrist force" in check_safety(L, wrist_force=np.array([60.0, 0, 0]))
     assert "joint 2" in check_safety(L, q=np.array([0, 0, 0.97, 0, 0, 0]), joint_limits=lim)
+
+
+def test_a_force_over_its_limit_stops_only_in_two_steps_in_a_row_and_a_joint_at_once():
+    from isac_arch.loops.reactive import SpikeFilter
+
+    f = SpikeFilter()
+    force, joint = "contact force 16.00 N above the limit 15.00 N", "joint 2 at 1.000 rad is within 0.02 rad"
+    assert f(force) is None and f(None) is None and f(force) is None  # one-step spikes, apart
+    assert f(force) == force  # the second in a row stops
+    assert SpikeFilter()(joint) == joint

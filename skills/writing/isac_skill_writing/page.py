@@ -65,11 +65,11 @@ class PageObserver(Observer):
         if ink.n_strokes > n:
             starts.append(physics.time)
 
-    def _sheet(self, args: dict[str, Any]) -> tuple[InkRecorder, list[float]]:
+    def _sheet(self, args: dict[str, Any]) -> InkRecorder:
         which = args.get("sheet") or "page"
         if which not in ("page", "teaching"):
             raise ValueError(f"sheet must be 'page' or 'teaching', not {which!r}")
-        return (self.ink, self.starts) if which == "page" else (self.sheet, self.sheet_starts)
+        return self.ink if which == "page" else self.sheet
 
     def status(self, physics: Any) -> dict[str, Any]:
         from isac_sim.physics import PAGE_SIZE_MM, WRITING_BAND_MM
@@ -107,14 +107,14 @@ class PageObserver(Observer):
     def op_save(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
         """A PNG of the page (or ``sheet="teaching"``) in the group's data directory (``name``, default
         ``page.png``)."""
-        ink, _ = self._sheet(args)
+        ink = self._sheet(args)
         path = ctx.path(str(args.get("name") or "page.png"))
         render_page_png(ink.strokes, path, region_mm=args.get("region_mm"))
         return {"path": str(path), "n_strokes": ink.n_strokes}
 
     def op_png(self, args: dict[str, Any], ctx: ObserverContext) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """The PNG itself, as bytes (``arrays["png"]``), for a client to write where it likes."""
-        ink, _ = self._sheet(args)
+        ink = self._sheet(args)
         with tempfile.TemporaryDirectory() as d:
             p = Path(d) / "page.png"
             render_page_png(ink.strokes, p, region_mm=args.get("region_mm"))
@@ -123,7 +123,7 @@ class PageObserver(Observer):
 
     def op_export(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
         """The ink (of the page, or ``sheet="teaching"``) as one record of the shared digit format (mm, y up)."""
-        ink, _ = self._sheet(args)
+        ink = self._sheet(args)
         which = args.get("sheet") or "page"
         return {"record": to_jsonl_record(ink.strokes, rate_hz=ink.rate_hz or 100.0, id=f"sim/{which}#0",
                                           label="")}

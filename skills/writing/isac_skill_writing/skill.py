@@ -578,9 +578,9 @@ class WritingSkill(Skill):
         return Outcome(True, "", data, arrays, actions)
 
 
-
 class _DoesNotFit(SkillError):
     """The command does not fit on the line it was planned on."""
+
 
 def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
     """The ink strokes (page mm) the page observer saw."""
