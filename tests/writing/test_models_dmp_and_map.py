@@ -123,9 +123,9 @@ def test_map_validation_and_round_trip():
     th = np.column_stack([np.sin(3 * x[:, 0]), x[:, 1] ** 2, x.sum(1)])
     with pytest.raises(ValueError, match="perfect square"):
         LatentToJoint(n_basis=24).fit(x, th)
-    with pytest.raises(ValueError, match="2 columns"):
-        LatentToJoint().fit(x[:, :1], th)
     est = LatentToJoint(n_basis=36).fit(x, th)
+    with pytest.raises(ValueError, match="X has 1 features, but LatentToJoint is expecting 2"):
+        est.predict(x[:, :1])
     assert np.sqrt(np.mean((est.predict(x) - th) ** 2)) < 0.01
     p, a = est.to_state()
     z = np.random.default_rng(1).uniform(size=(40, 2))

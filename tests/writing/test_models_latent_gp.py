@@ -21,7 +21,7 @@ def latents(n: int = 24):
     out = []
     for d in digs:
         t, theta, pen, xy = sim_demonstration(d)
-        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t))
+        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t=t))
         out.append((t, x))
     return out
 
@@ -101,7 +101,7 @@ def test_validation_messages():
     x = np.zeros((10, 2))
     with pytest.raises(ValueError, match=r"LatentGP: parameter 'beta' must be a real number in \(0, inf\)"):
         LatentGP(beta=-1.0).fit(t, x)
-    with pytest.raises(ValueError, match="same number of samples"):
+    with pytest.raises(ValueError, match="inconsistent numbers of samples"):
         LatentGP().fit(t[:-1], x)
     with pytest.raises(ValueError, match="NaN"):
         LatentGP().fit(t, np.full((10, 2), np.nan))

@@ -91,7 +91,7 @@ def test_parameter_and_input_validation():
     Xn[3, 2] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         SpatialIsomap().fit(Xn)
-    with pytest.raises(ValueError, match="2-D"):
+    with pytest.raises(ValueError, match="2D"):
         SpatialIsomap().fit(X[:, 0])
     with pytest.raises(NotFittedError):
         SpatialIsomap().to_state()
@@ -104,7 +104,7 @@ def test_duplicate_samples_do_not_cut_the_graph():
     X = np.repeat(np.random.default_rng(0).normal(size=(15, 6)), 3, axis=0)
     assert np.all(np.isfinite(SpatialIsomap(n_neighbors=12).fit_transform(X)))
     # with s=1 every sample's only links to the next are zero-length edges between copies
-    Y = TemporalIsomap(s=1).fit_transform(X, np.arange(45) * 0.01)
+    Y = TemporalIsomap(s=1).fit_transform(X, t=np.arange(45) * 0.01)
     assert np.all(np.isfinite(Y))
     assert np.ptp(Y[:3, 0]) < 1e-9  # copies land on the same point
 

@@ -23,14 +23,14 @@ def test_property_2_start_and_end_at_opposite_ends_of_first_axis():
     labels = {d[0] for d in demos}
     assert len(labels) == 10  # every digit is covered
     for label, t, theta, pen, xy in demos:
-        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t))
+        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t=t))
         assert x[0, 0] < 0.02 and x[-1, 0] > 0.98, (label, x[0, 0], x[-1, 0])
 
 
 def test_zero_and_eight_are_not_closed_by_the_temporal_graph():
     for label, t, theta, pen, xy in held_out_demos():
         if label in "08":
-            Y = TemporalIsomap().fit_transform(theta, t)
+            Y = TemporalIsomap().fit_transform(theta, t=t)
             # start and end are close in joint space but far apart in the embedding
             span = np.ptp(Y[:, 0])
             assert abs(Y[-1, 0] - Y[0, 0]) > 0.98 * span
@@ -39,7 +39,7 @@ def test_zero_and_eight_are_not_closed_by_the_temporal_graph():
 def test_first_axis_is_arc_length_like():
     # geodesics along time ~ joint-space arc length: axis 0 is monotone where the arm moves
     label, t, theta, pen, xy = held_out_demos()[0]
-    Y = TemporalIsomap(s=1).fit_transform(theta, t)
+    Y = TemporalIsomap(s=1).fit_transform(theta, t=t)
     arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(theta, axis=0), axis=1))])
     r = np.corrcoef(Y[:, 0], arc)[0, 1]
     assert r > 0.99
@@ -49,19 +49,19 @@ def test_validation():
     th = np.random.default_rng(0).normal(size=(20, 6))
     t = np.arange(20) * 0.01
     with pytest.raises(ValueError, match=r"'s' must be an int in \[1, inf\]; got 0.5"):
-        TemporalIsomap(s=0.5).fit(th, t)
+        TemporalIsomap(s=0.5).fit(th, t=t)
     with pytest.raises(ValueError, match="strictly increasing"):
-        TemporalIsomap().fit(th, t[::-1])
+        TemporalIsomap().fit(th, t=t[::-1])
     with pytest.raises(ValueError, match="one entry per sample"):
-        TemporalIsomap().fit(th, t[:-1])
+        TemporalIsomap().fit(th, t=t[:-1])
     th[4, 4] = np.inf
-    with pytest.raises(ValueError, match="NaN or infinite"):
-        TemporalIsomap().fit(th, t)
+    with pytest.raises(ValueError, match="infinity|NaN"):
+        TemporalIsomap().fit(th, t=t)
 
 
 def test_state_round_trip_is_bit_identical():
     label, t, theta, pen, xy = held_out_demos()[2]
-    est = TemporalIsomap(s=7).fit(theta, t)
+    est = TemporalIsomap(s=7).fit(theta, t=t)
     p, a = est.to_state()
     back = TemporalIsomap.from_state(json.loads(json.dumps(p)), a)
     assert np.array_equal(back.embedding_, est.embedding_) and back.s == 7

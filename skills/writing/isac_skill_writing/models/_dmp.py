@@ -7,6 +7,9 @@ from typing import Any, Callable, ClassVar
 
 import numpy as np
 
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.utils.validation import validate_data
+
 from ._validation import Interval, NoneOr, Options, check_array, check_is_fitted, check_time, validate_params
 
 __all__ = ["DMP", "INTEGRATORS", "euler_step", "rk4_step"]
@@ -33,7 +36,7 @@ def rk4_step(f: _Deriv, x: _State, dt: float) -> _State:
 INTEGRATORS: dict[str, Callable[[_Deriv, _State, float], _State]] = {"euler": euler_step, "rk4": rk4_step}
 
 
-class DMP:
+class DMP(MultiOutputMixin, RegressorMixin, BaseEstimator):
     """Discrete movement primitive, D-dimensional, one shared canonical system (eq. 22-26).
 
     Transformation system (Pastor et al. 2009 / Hoffmann et al. 2009 form), per dimension::
@@ -51,6 +54,10 @@ class DMP:
     start to the goal; the forcing term's amplitude is then fixed by ``scale`` alone, so g == y0 is
     an ordinary case. Spatial scaling: ``scale`` multiplies f and, if no goal is given, the displacement
     ``g - y0``, so the whole movement ``y - y0`` scales by ``scale`` exactly (the system is linear).
+
+    As a scikit-learn regressor the input ``X`` is the demonstration's time stamps (shape (n_samples,) or
+    (n_samples, 1), strictly increasing) and ``y`` the trajectory; :meth:`predict` is the primitive's own
+    reproduction at given times (:meth:`generate` from the demonstration's start, interpolated).
 
     Parameters
     ----------
@@ -73,6 +80,12 @@ class DMP:
         Start and goal of the demonstration.
     tau_ : float
         Demonstration duration (s).
+    t0_ : float
+        The demonstration's first time stamp (s): :meth:`predict`'s clock starts there.
+    n_dims_ : int
+        D, the trajectory's dimensions.
+    n_features_in_ : int
+        1 (the time).
     dt_ : float
         Mean sample period of the demonstration (default step of :meth:`generate`).
     centres_, widths_ : ndarray of shape (n_basis,)
@@ -106,14 +119,21 @@ class DMP:
         psi = np.exp(-self.widths_[None, :] * (s[:, None] - self.centres_[None, :]) ** 2)
         return psi * (s / np.maximum(psi.sum(axis=1), 1e-300))[:, None]
 
-    def fit(self, t: Any, Y: Any) -> "DMP":
+    @staticmethod
+    def _times(X: Any) -> Any:
+        # the time stamps: (n,) or one column
+        if getattr(X, "ndim", None) == 1 or (isinstance(X, (list, tuple)) and np.ndim(X) == 1):
+            X = np.asarray(X).reshape(-1, 1)
+        return X
+
+    def fit(self, X: Any, y: Any) -> "DMP":
         """Learn the forcing term from one demonstration.
 
         Parameters
         ----------
-        t : array-like of shape (n_samples,)
+        X : array-like of shape (n_samples,) or (n_samples, 1)
             Strictly increasing time stamps (s).
-        Y : array-like of shape (n_samples, D)
+        y : array-like of shape (n_samples, D) or (n_samples,)
             Demonstrated trajectory (e.g. joint angles, rad).
 
         Returns
@@ -121,8 +141,14 @@ class DMP:
         self : DMP
         """
         validate_params(self, self._parameter_constraints)
-        Y = check_array(Y, name="Y", ndim=2, min_samples=3, owner="DMP")
-        t = check_time(t, n=Y.shape[0], owner="DMP")
+        T, Y = validate_data(self, self._times(X), y, dtype=np.float64, multi_output=True,
+                             y_numeric=True, ensure_min_samples=3)
+        if T.shape[1] != 1:
+            raise ValueError(f"DMP: X is the demonstration's time stamps, of shape (n_samples,) or (n_samples, 1); "
+                             f"got shape {T.shape}.")
+        self._y_1d = Y.ndim == 1
+        Y = Y.reshape(len(Y), -1)
+        t = check_time(T[:, 0], n=Y.shape[0], owner="DMP", name="X (time stamps)")
         u = t - t[0]
         tau = float(u[-1])
         K, Dz = self._gains()
@@ -141,8 +167,31 @@ class DMP:
         self.w_ = np.ascontiguousarray(np.linalg.solve(A, F.T @ f_target).T)  # global least squares, all dimensions at once
         self.y0_, self.g_, self.tau_ = y0, g, tau
         self.dt_ = tau / (Y.shape[0] - 1)
-        self.n_features_in_ = Y.shape[1]
+        self.t0_ = float(t[0])
+        self.n_dims_ = Y.shape[1]
         return self
+
+    def predict(self, X: Any) -> np.ndarray:
+        """The primitive's reproduction of the demonstration at times ``X`` (s, the demonstration's clock).
+
+        Integrated from the demonstrated start to the goal at the demonstration's step, then linearly
+        interpolated; before the start it is the start, after the end it settles on the goal.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries,) or (n_queries, 1)
+
+        Returns
+        -------
+        Y : ndarray of shape (n_queries, D) ((n_queries,) if ``y`` was 1-D)
+        """
+        check_is_fitted(self, ["w_"])
+        T = validate_data(self, self._times(X), dtype=np.float64, reset=False)
+        u = T[:, 0] - getattr(self, "t0_", 0.0)
+        settle = max(float(u.max()) - self.tau_, 0.0) + self.dt_
+        tg, Yg = self.generate(settle=settle)
+        out = np.column_stack([np.interp(u, tg, Yg[:, d]) for d in range(Yg.shape[1])])
+        return out[:, 0] if getattr(self, "_y_1d", False) else out
 
     def generate(self, *, start: Any = None, goal: Any = None, duration: float | None = None,
                  scale: float = 1.0, n_steps: int | None = None, dt: float | None = None,
@@ -172,7 +221,7 @@ class DMP:
         """
         check_is_fitted(self, ["w_"])
         validate_params(self, self._parameter_constraints)  # the integrator name may have been changed
-        D = self.n_features_in_
+        D = self.n_dims_
         y0 = self.y0_.copy() if start is None else check_array(start, name="start", ndim=1, owner="DMP.generate")
         if y0.shape[0] != D:
             raise ValueError(f"DMP.generate: start must have {D} entries; got {y0.shape[0]}.")
@@ -227,17 +276,19 @@ class DMP:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""
         check_is_fitted(self, ["w_"])
         params = {k: getattr(self, k) for k in self._INIT}
-        params["n_features_in_"] = self.n_features_in_
+        params["n_features_in_"] = self.n_dims_  # the stored key's meaning since the first version: D
         arrays = {k: getattr(self, k).copy() for k in self._ARRAYS}
         arrays["tau_dt_"] = np.array([self.tau_, self.dt_])  # floats as an array: bit-exact whatever the store
+        arrays["t0_"] = np.array([getattr(self, "t0_", 0.0)])
         return params, arrays
 
     @classmethod
     def from_state(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]) -> "DMP":
         """Rebuild a fitted estimator from :meth:`to_state` output."""
         est = cls(**{k: params[k] for k in cls._INIT})
-        est.n_features_in_ = params["n_features_in_"]
+        est.n_dims_, est.n_features_in_ = params["n_features_in_"], 1
         for k in cls._ARRAYS:
             setattr(est, k, np.array(arrays[k], dtype=np.float64))
         est.tau_, est.dt_ = (float(v) for v in np.asarray(arrays["tau_dt_"]))
+        est.t0_ = float(np.asarray(arrays["t0_"]).ravel()[0]) if "t0_" in arrays else 0.0
         return est

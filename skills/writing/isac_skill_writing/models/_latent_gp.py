@@ -9,7 +9,10 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
-from ._validation import Interval, NoneOr, Options, check_array, check_is_fitted, validate_params
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.utils.validation import validate_data
+
+from ._validation import Interval, NoneOr, Options, check_is_fitted, validate_params
 
 __all__ = ["LatentGP", "HYPER_NAMES", "HYPER_BOUNDS"]
 
@@ -28,10 +31,14 @@ _CHOLESKY_FAILED = (
 )
 
 
+def _sq_dist(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    # |t - t'|^2 of inputs of shape (n, d) (time: d = 1)
+    return np.maximum((ta * ta).sum(1)[:, None] + (tb * tb).sum(1)[None, :] - 2.0 * ta @ tb.T, 0.0)
+
+
 def _kernel(ta: np.ndarray, tb: np.ndarray, h: np.ndarray) -> np.ndarray:
-    # eq. (16) without the noise term: theta0*exp(-theta1/2*|t-t'|^2) + theta2 + theta3*t*t'
-    d = ta[:, None] - tb[None, :]
-    return h[0] * np.exp(-0.5 * h[1] * d * d) + h[2] + h[3] * np.outer(ta, tb)
+    # eq. (16) without the noise term: theta0*exp(-theta1/2*|t-t'|^2) + theta2 + theta3*t.t'
+    return h[0] * np.exp(-0.5 * h[1] * _sq_dist(ta, tb)) + h[2] + h[3] * (ta @ tb.T)
 
 
 def _neg_lml_and_grad(logh: np.ndarray, t: np.ndarray, y: np.ndarray, d2: np.ndarray,
@@ -39,8 +46,10 @@ def _neg_lml_and_grad(logh: np.ndarray, t: np.ndarray, y: np.ndarray, d2: np.nda
     """Negative log marginal likelihood (eq. 19) and its analytic gradient in log-hyperparameters."""
     h = np.exp(logh)
     n = t.shape[0]
+    t = t.reshape(n, -1)
+    tt = t @ t.T
     E = np.exp(-0.5 * h[1] * d2)
-    K = h[0] * E + h[2] + h[3] * np.outer(t, t)
+    K = h[0] * E + h[2] + h[3] * tt
     K.flat[:: n + 1] += 1.0 / h[4] + jitter  # eq. (17): noise 1/beta on the diagonal (+ jitter)
     try:
         L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
@@ -56,12 +65,12 @@ def _neg_lml_and_grad(logh: np.ndarray, t: np.ndarray, y: np.ndarray, d2: np.nda
     g[0] = h[0] * AE.sum()                          # dK/dlog theta0 = theta0 E
     g[1] = h[0] * (-0.5 * h[1]) * (AE * d2).sum()   # dK/dlog theta1 = theta0 E * (-theta1/2 d^2)
     g[2] = h[2] * A.sum()                           # dK/dlog theta2 = theta2 11^T
-    g[3] = h[3] * float(t @ A @ t)                  # dK/dlog theta3 = theta3 t t^T
+    g[3] = h[3] * float((A * tt).sum())             # dK/dlog theta3 = theta3 t t^T
     g[4] = -(1.0 / h[4]) * float(np.trace(A))       # dK/dlog beta   = -1/beta I
     return nll, -0.5 * g
 
 
-class LatentGP:
+class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
     """One Gaussian process per latent dimension, x_d = f_d(t) (eq. 14-20).
 
     Covariance, eq. (16)-(17), on time normalised to [0, 1] (``(t - t.min()) / (t.max() - t.min())``
@@ -75,6 +84,10 @@ class LatentGP:
     the likelihood is optimised on at most ``n_opt_max`` samples evenly spaced in time (a 100 Hz
     latent trajectory is heavily oversampled for its smoothness); the posterior is then conditioned on
     all samples.
+
+    As a scikit-learn regressor, ``X`` is the input (the time stamps: shape (n_samples,) or (n_samples, 1);
+    several columns are allowed, each normalised to [0, 1], ``|t - t'|`` then Euclidean and ``t t'`` the dot
+    product) and ``y`` the latent coordinates (one GP per column).
 
     Parameters
     ----------
@@ -100,10 +113,14 @@ class LatentGP:
     alpha_ : ndarray of shape (n_dims, n_samples)
     L_ : ndarray of shape (n_dims, n_samples, n_samples)
         Lower Cholesky factors of the training covariances.
-    t_train_ : ndarray of shape (n_samples,)
-        Normalised training times.
-    t_range_ : ndarray of shape (2,)
-        (t_min, t_max) of the raw training times.
+    t_train_ : ndarray of shape (n_samples, n_features_in_)
+        Normalised training inputs.
+    t_range_ : ndarray of shape (2, n_features_in_)
+        Minimum and maximum of each raw training input.
+    n_features_in_ : int
+        Input columns (1: time).
+    n_outputs_ : int
+        Latent dimensions (columns of ``y``).
     """
 
     _parameter_constraints: ClassVar[dict[str, Any]] = {
@@ -135,7 +152,7 @@ class LatentGP:
 
     # -------------------------------------------------------------------------------------------
     def _optimise(self, tn: np.ndarray, y: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        d2 = (tn[:, None] - tn[None, :]) ** 2
+        d2 = _sq_dist(tn, tn)
         h0 = np.array([self.theta0, self.theta1, self.theta2, self.theta3, self.beta], dtype=float)
         logb = np.log(HYPER_BOUNDS)
         starts = [np.clip(np.log(h0), logb[:, 0], logb[:, 1])]
@@ -162,14 +179,22 @@ class LatentGP:
         lml = -0.5 * float(y @ alpha) - float(np.log(np.diag(L)).sum()) - 0.5 * n * math.log(2 * math.pi)
         return L, alpha, lml
 
-    def fit(self, t: Any, X: Any) -> "LatentGP":
-        """Fit one GP per column of ``X``.
+    @staticmethod
+    def _as_inputs(X: Any) -> Any:
+        # time stamps of shape (n,) are one input column
+        if getattr(X, "ndim", None) == 1 or (isinstance(X, (list, tuple)) and np.ndim(X) == 1):
+            return np.asarray(X).reshape(-1, 1)
+        return X
+
+    def fit(self, X: Any, y: Any) -> "LatentGP":
+        """Fit one GP per column of ``y``.
 
         Parameters
         ----------
-        t : array-like of shape (n_samples,)
-            Time stamps (s); need not be sorted, must span a positive interval.
-        X : array-like of shape (n_samples, n_dims)
+        X : array-like of shape (n_samples,) or (n_samples, n_inputs)
+            Inputs: the time stamps (s) of the latent trajectory; need not be sorted, must span a positive
+            interval.
+        y : array-like of shape (n_samples,) or (n_samples, n_dims)
             Latent coordinates (e.g. the normalised temporal-ISOMAP embedding).
 
         Returns
@@ -177,15 +202,16 @@ class LatentGP:
         self : LatentGP
         """
         validate_params(self, self._parameter_constraints)
-        t = check_array(t, name="t", ndim=1, min_samples=2, owner="LatentGP")
-        X = check_array(X, name="X", ndim=2, min_samples=2, owner="LatentGP")
-        if X.shape[0] != t.shape[0]:
-            raise ValueError(f"LatentGP: t and X must have the same number of samples; got {t.shape[0]} "
-                             f"and {X.shape[0]}.")
-        t_min, t_max = float(t.min()), float(t.max())
-        if not t_max > t_min:
-            raise ValueError(f"LatentGP: t must span a positive interval; all {t.shape[0]} stamps equal {t_min}.")
-        tn = (t - t_min) / (t_max - t_min)
+        t, Xy = validate_data(self, self._as_inputs(X), y, dtype=np.float64, multi_output=True,
+                              y_numeric=True, ensure_min_samples=2)
+        self._y_1d = Xy.ndim == 1
+        X = Xy.reshape(len(Xy), -1)
+        t_min, t_max = t.min(axis=0), t.max(axis=0)
+        if not np.any(t_max > t_min):
+            raise ValueError(f"LatentGP: the inputs (time stamps) must span a positive interval; all {t.shape[0]} "
+                             f"equal {t_min.tolist()}.")
+        span = np.where(t_max > t_min, t_max - t_min, 1.0)  # a constant column stays constant (0)
+        tn = (t - t_min) / span
         n, D = X.shape
         rng = np.random.default_rng(self.random_state)
         if self.n_opt_max is not None and n > self.n_opt_max:
@@ -197,38 +223,38 @@ class LatentGP:
         alpha = np.empty((D, n))
         lml = np.empty(D)
         for d in range(D):  # eq. (14): independent GPs, one per latent dimension
-            y = X[:, d]
+            yd = X[:, d]
             if self.optimise:
-                H[d] = self._optimise(tn[sub], np.ascontiguousarray(y[sub]), rng)
+                H[d] = self._optimise(tn[sub], np.ascontiguousarray(yd[sub]), rng)
             else:
                 H[d] = [self.theta0, self.theta1, self.theta2, self.theta3, self.beta]
-            L[d], alpha[d], lml[d] = self._factor(tn, y, H[d])
+            L[d], alpha[d], lml[d] = self._factor(tn, yd, H[d])
         self.hyperparameters_ = H
         self.L_ = L
         self.alpha_ = alpha
         self.log_marginal_likelihood_ = lml
         self.t_train_ = tn
-        self.t_range_ = np.array([t_min, t_max])
-        self.n_features_in_ = D
+        self.t_range_ = np.stack([t_min, t_min + span])
+        self.n_outputs_ = D
         return self
 
-    def predict(self, t_new: Any, return_std: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    def predict(self, X: Any, return_std: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Posterior mean (eq. 18) and optionally standard deviation of the latent function.
 
         Parameters
         ----------
-        t_new : array-like of shape (n_queries,)
+        X : array-like of shape (n_queries,) or (n_queries, n_inputs)
             Time stamps (s), in the units of the training times.
         return_std : bool
             Also return the posterior standard deviation of f (without the observation noise 1/beta).
 
         Returns
         -------
-        mean : ndarray of shape (n_queries, n_dims)
-        std : ndarray of shape (n_queries, n_dims), only if ``return_std``
+        mean : ndarray of shape (n_queries, n_dims) (n_queries,) if ``y`` was 1-D)
+        std : ndarray of the same shape, only if ``return_std``
         """
         check_is_fitted(self, ["alpha_"])
-        t_new = check_array(t_new, name="t_new", ndim=1, min_samples=1, owner="LatentGP.predict")
+        t_new = validate_data(self, self._as_inputs(X), dtype=np.float64, reset=False)
         t0, t1 = self.t_range_
         tq = (t_new - t0) / (t1 - t0)
         D = self.alpha_.shape[0]
@@ -240,8 +266,10 @@ class LatentGP:
             mean[:, d] = Ks @ self.alpha_[d]
             if std is not None:
                 v = scipy.linalg.solve_triangular(self.L_[d], Ks.T, lower=True, check_finite=False)
-                prior = h[0] + h[2] + h[3] * tq * tq
+                prior = h[0] + h[2] + h[3] * (tq * tq).sum(1)
                 std[:, d] = np.sqrt(np.clip(prior - np.einsum("ij,ij->j", v, v), 0.0, None))
+        if getattr(self, "_y_1d", False):
+            mean, std = mean[:, 0], None if std is None else std[:, 0]
         return (mean, std) if return_std else mean
 
     # --- long-term memory -------------------------------------------------------------------------
@@ -253,14 +281,25 @@ class LatentGP:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""
         check_is_fitted(self, ["alpha_"])
         params = {k: getattr(self, k) for k in self._INIT}
-        params["n_features_in_"] = self.n_features_in_
+        params.update(n_features_in_=self.n_features_in_, n_outputs_=self.n_outputs_)
         return params, {k: getattr(self, k).copy() for k in self._STATE_ARRAYS}
 
     @classmethod
     def from_state(cls, params: dict[str, Any], arrays: dict[str, np.ndarray]) -> "LatentGP":
         """Rebuild a fitted estimator from :meth:`to_state` output."""
         est = cls(**{k: params[k] for k in cls._INIT})
-        est.n_features_in_ = params["n_features_in_"]
         for k in cls._STATE_ARRAYS:
             setattr(est, k, np.array(arrays[k], dtype=np.float64))
+        if "n_outputs_" in params:
+            est.n_features_in_, est.n_outputs_ = params["n_features_in_"], params["n_outputs_"]
+        else:  # stored before LatentGP was a scikit-learn regressor: time was 1-D, n_features_in_ the latents
+            est.n_features_in_, est.n_outputs_ = 1, params["n_features_in_"]
+            est.t_train_ = est.t_train_.reshape(-1, 1)
+            est.t_range_ = est.t_range_.reshape(2, 1)
         return est
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = True
+        return tags

@@ -7,12 +7,15 @@ from typing import Any, ClassVar, Iterable
 
 import numpy as np
 
-from ._validation import Interval, NoneOr, Options, check_array, check_is_fitted, validate_params
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.utils.validation import validate_data
+
+from ._validation import Interval, NoneOr, Options, check_is_fitted, validate_params
 
 __all__ = ["LatentToJoint", "reconstruction_error_vs_R"]
 
 
-class LatentToJoint:
+class LatentToJoint(MultiOutputMixin, RegressorMixin, BaseEstimator):
     """theta = W Phi(x): R Gaussian basis functions on a uniform grid over the latent unit square.
 
     ``Phi_r(x) = exp(-|x - c_r|^2 / (2 width^2))`` (eq. 8) with the centres ``c_r`` on a
@@ -38,7 +41,8 @@ class LatentToJoint:
     Parameters
     ----------
     n_basis : int, default=25
-        R, a perfect square >= 4.
+        R, a perfect square >= 4 (the 2-D latent of the paper). For latents of another dimension d the grid
+        has ``m = max(round(R ** (1 / d)), 2)`` centres on each axis (``m ** d`` in all).
     width : float or None, default=None
         Basis width in latent units; None = the grid spacing ``1 / (sqrt(R) - 1)``.
     bias : bool, default=True
@@ -75,14 +79,15 @@ class LatentToJoint:
             F = np.column_stack([F, np.ones(x.shape[0])])
         return F
 
-    def fit(self, x: Any, theta: Any) -> "LatentToJoint":
+    def fit(self, X: Any, y: Any) -> "LatentToJoint":
         """Fit W.
 
         Parameters
         ----------
-        x : array-like of shape (n_samples, 2)
-            Latent points in the unit square.
-        theta : array-like of shape (n_samples, n_joints)
+        X : array-like of shape (n_samples, n_latent)
+            Latent points in the unit square (n_latent = 2; in general the unit cube, with
+            ``n_basis = m ** n_latent`` centres on its grid).
+        y : array-like of shape (n_samples, n_joints) or (n_samples,)
             Joint angles (rad) at those points.
 
         Returns
@@ -90,18 +95,18 @@ class LatentToJoint:
         self : LatentToJoint
         """
         validate_params(self, self._parameter_constraints)
-        m = math.isqrt(self.n_basis)
-        if m * m != self.n_basis:
+        x, theta = validate_data(self, X, y, dtype=np.float64, multi_output=True, y_numeric=True,
+                                 ensure_min_samples=2)
+        d = x.shape[1]
+        m = max(int(round(self.n_basis ** (1.0 / d))), 2)
+        if d == 2 and m * m != self.n_basis:
+            m = math.isqrt(self.n_basis)
             raise ValueError(f"LatentToJoint: n_basis must be a perfect square (a sqrt(R) x sqrt(R) grid); "
                              f"got {self.n_basis}. Try {m * m} or {(m + 1) ** 2}.")
-        x = check_array(x, name="x", ndim=2, n_features=2, min_samples=2, owner="LatentToJoint")
-        theta = check_array(theta, name="theta", ndim=2, min_samples=2, owner="LatentToJoint")
-        if x.shape[0] != theta.shape[0]:
-            raise ValueError(f"LatentToJoint: x and theta must have the same number of samples; got "
-                             f"{x.shape[0]} and {theta.shape[0]}.")
+        self._y_1d = theta.ndim == 1
+        theta = theta.reshape(len(theta), -1)
         g = np.linspace(0.0, 1.0, m)
-        gx, gy = np.meshgrid(g, g, indexing="ij")
-        self.centres_ = np.column_stack([gx.ravel(), gy.ravel()])
+        self.centres_ = np.stack(np.meshgrid(*([g] * d), indexing="ij"), -1).reshape(-1, d)
         self.width_ = float(self.width) if self.width is not None else 1.0 / (m - 1)
         F = self._features(x)
         # eq. (12)-(13): W by the Moore-Penrose pseudo-inverse, small singular values cut at rcond.
@@ -109,11 +114,12 @@ class LatentToJoint:
         self.n_features_out_ = theta.shape[1]
         return self
 
-    def predict(self, z: Any) -> np.ndarray:
-        """Joint angles at latent points ``z`` of shape (M, 2); returns (M, n_joints)."""
+    def predict(self, X: Any) -> np.ndarray:
+        """Joint angles at latent points ``X`` of shape (M, n_latent); returns (M, n_joints) ((M,) if ``y`` was 1-D)."""
         check_is_fitted(self, ["W_"])
-        z = check_array(z, name="z", ndim=2, n_features=2, min_samples=1, owner="LatentToJoint.predict")
-        return self._features(z) @ self.W_.T  # eq. (7): theta = W Phi(x)
+        z = validate_data(self, X, dtype=np.float64, reset=False)
+        out = self._features(z) @ self.W_.T  # eq. (7): theta = W Phi(x)
+        return out[:, 0] if getattr(self, "_y_1d", False) else out
 
     def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""
@@ -130,6 +136,7 @@ class LatentToJoint:
         est.W_ = np.array(arrays["W_"], dtype=np.float64)
         est.centres_ = np.array(arrays["centres_"], dtype=np.float64)
         est.width_ = float(np.asarray(arrays["width_"]).ravel()[0])
+        est.n_features_in_ = est.centres_.shape[1]
         return est
 
 

@@ -8,8 +8,11 @@ import numpy as np
 import scipy.sparse
 from scipy.spatial.distance import pdist, squareform
 
+from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
+from sklearn.utils.validation import validate_data
+
 from ._isomap_core import classical_mds, geodesic_distances, positive_weights
-from ._validation import Interval, NoneOr, Options, check_array, check_is_fitted, validate_params
+from ._validation import Interval, NoneOr, Options, check_is_fitted, validate_params
 
 __all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION", "align_to_reference"]
 
@@ -87,7 +90,7 @@ def align_to_reference(X: np.ndarray, Y: np.ndarray, reference: np.ndarray, mode
     return Y @ A, A
 
 
-class SpatialIsomap:
+class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     """ISOMAP with a *spatial* neighbourhood graph (eq. 1-4): the shape of what was written.
 
     Samples closer than ``radius`` in joint space (or each sample's ``n_neighbors`` nearest) are
@@ -118,6 +121,11 @@ class SpatialIsomap:
     inequality), the shortest-path step is skipped, and ISOMAP is classical MDS of the joint samples,
     the page path up to an affine map. Give ``n_neighbors`` or ``radius`` for a true manifold graph.
 
+    New samples are placed by :meth:`transform` with the out-of-sample formula of classical MDS
+    (Gower 1968; de Silva and Tenenbaum's landmark MDS), ``y = 1/2 Lambda^-1 Y^T (mean_i S - s)``, where ``s``
+    holds the new sample's squared geodesics to the training samples (through its neighbours in the graph,
+    straight with the complete one); a training sample is placed exactly where ``fit`` put it.
+
     Parameters
     ----------
     n_components : int, default=2
@@ -147,6 +155,8 @@ class SpatialIsomap:
         The k actually used (None in radius mode).
     n_features_in_ : int
         Number of joint angles seen in ``fit``.
+    X_fit_ : ndarray of shape (n_samples, n_features_in_)
+        The training samples (what :meth:`transform` measures new samples against).
     """
 
     _parameter_constraints: ClassVar[dict[str, Any]] = {
@@ -213,7 +223,7 @@ class SpatialIsomap:
                 f"SpatialIsomap: give either n_neighbors or radius, not both; got n_neighbors="
                 f"{self.n_neighbors!r} and radius={self.radius!r}. Set the other to None."
             )
-        X = check_array(X, name="X", ndim=2, min_samples=self.n_components + 2, owner="SpatialIsomap")
+        X = validate_data(self, X, dtype=np.float64, ensure_min_samples=self.n_components + 2)
         graph, E, k_used = self._graph(X)
         if graph is None:
             G = E  # every pair is an edge: the shortest path is the edge itself (triangle inequality)
@@ -236,12 +246,60 @@ class SpatialIsomap:
         self.alignment_ = A
         self.eigenvalues_ = w
         self.n_neighbors_ = k_used
-        self.n_features_in_ = X.shape[1]
+        self.X_fit_ = X
+        self._mds_axes, self._sq_mean, self._geodesics = Y, (G * G).mean(axis=0), None if graph is None else G
         return self
 
     def fit_transform(self, X: Any, y: Any = None) -> np.ndarray:
         """``fit(X)`` and return ``embedding_`` of shape (n_samples, n_components)."""
         return self.fit(X).embedding_
+
+    def _out_of_sample_state(self) -> None:
+        # after from_state: the MDS axes, the column means and the geodesics again, from X_fit_
+        A_inv = np.linalg.pinv(self.alignment_)
+        self._mds_axes = self.embedding_ @ A_inv
+        graph, E, _ = self._graph(self.X_fit_)
+        G = E if graph is None else geodesic_distances(graph, owner="SpatialIsomap", fix="")
+        self._sq_mean, self._geodesics = (G * G).mean(axis=0), None if graph is None else G
+
+    def transform(self, X: Any) -> np.ndarray:
+        """Place new joint samples in the embedding (out-of-sample classical MDS, see the class notes).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_joints)
+
+        Returns
+        -------
+        Y : ndarray of shape (n_queries, n_components)
+        """
+        check_is_fitted(self, ["X_fit_"])
+        X = validate_data(self, X, dtype=np.float64, reset=False)
+        if not hasattr(self, "_mds_axes"):
+            self._out_of_sample_state()
+        D = np.sqrt(np.maximum(((X[:, None, :] - self.X_fit_[None, :, :]) ** 2).sum(-1), 0.0))
+        if self._geodesics is not None:
+            # geodesic to training sample j: through the nearest training samples (the query's neighbours)
+            k = min(self.n_neighbors_ or len(self.X_fit_) - 1, len(self.X_fit_))
+            if self.radius is not None:
+                near = [np.flatnonzero(d <= self.radius) if np.any(d <= self.radius) else [int(np.argmin(d))]
+                        for d in D]
+            else:
+                near = np.argpartition(D, k - 1, axis=1)[:, :k]
+            D = np.array([(d[nb, None] + self._geodesics[nb]).min(axis=0) for d, nb in zip(D, near)])
+        w = self.eigenvalues_
+        inv = np.where(w > 1e-12 * max(float(w.max()), 1e-300), 1.0 / np.where(w > 0, w, 1.0), 0.0)
+        Y = 0.5 * (self._sq_mean[None, :] - D * D) @ self._mds_axes * inv[None, :]
+        return Y @ self.alignment_
+
+    @property
+    def _n_features_out(self) -> int:
+        return self.n_components
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
 
     # --- long-term memory -------------------------------------------------------------------------
     def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -254,6 +312,7 @@ class SpatialIsomap:
             arrays["reference"] = np.asarray(self.reference, dtype=float).copy()
         if hasattr(self, "alignment_"):
             arrays["alignment_"] = self.alignment_.copy()
+        arrays["X_fit_"] = self.X_fit_.copy()
         return params, arrays
 
     @classmethod
@@ -268,4 +327,8 @@ class SpatialIsomap:
         est.n_features_in_ = params["n_features_in_"]
         est.embedding_ = np.array(arrays["embedding_"], dtype=np.float64)
         est.eigenvalues_ = np.array(arrays["eigenvalues_"], dtype=np.float64)
+        if "alignment_" not in arrays:
+            est.alignment_ = np.eye(est.embedding_.shape[1])
+        if "X_fit_" in arrays:  # models stored before transform existed cannot place new samples
+            est.X_fit_ = np.array(arrays["X_fit_"], dtype=np.float64)
         return est

@@ -7,13 +7,16 @@ from typing import Any, ClassVar
 import numpy as np
 import scipy.sparse
 
+from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
+from sklearn.utils.validation import validate_data
+
 from ._isomap_core import classical_mds, geodesic_distances, positive_weights
-from ._validation import Interval, check_array, check_is_fitted, check_time, validate_params
+from ._validation import Interval, check_is_fitted, check_time, validate_params
 
 __all__ = ["TemporalIsomap"]
 
 
-class TemporalIsomap:
+class TemporalIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     """ISOMAP whose neighbours are temporal only (eq. 5): the latent x of the motion model.
 
     Two samples are neighbours iff they are at most ``s`` samples apart in time, ``|i - j| <= s``
@@ -26,6 +29,10 @@ class TemporalIsomap:
     ``s`` is counted in samples rather than seconds so the graph is connected whatever the rate
     (a window in seconds shorter than one sample period would cut every edge). At ISAC's 100 Hz,
     the default ``s = 5`` is a 50 ms window.
+
+    The rows of ``X`` must be in time order; the time stamps themselves (``t``) do not enter the graph and
+    are kept only as ``t_``. There is no ``transform``: a new sample has no place in time among the training
+    ones (scikit-learn's ``MDS`` and ``TSNE`` have only ``fit_transform`` for the same reason).
 
     Parameters
     ----------
@@ -41,7 +48,7 @@ class TemporalIsomap:
     eigenvalues_ : ndarray of shape (n_components,)
         Leading eigenvalues of tau.
     t_ : ndarray of shape (n_samples,)
-        The time stamps seen in ``fit``.
+        The time stamps given to ``fit`` (the sample indices when none were given).
     n_features_in_ : int
     """
 
@@ -54,23 +61,25 @@ class TemporalIsomap:
         self.n_components = n_components
         self.s = s
 
-    def fit(self, X: Any, t: Any) -> "TemporalIsomap":
+    def fit(self, X: Any, y: Any = None, *, t: Any = None) -> "TemporalIsomap":
         """Embed a demonstration.
 
         Parameters
         ----------
         X : array-like of shape (n_samples, n_joints)
             Joint angles (rad), in time order.
-        t : array-like of shape (n_samples,)
-            Strictly increasing time stamps (s).
+        y : ignored
+            Not used, present for the scikit-learn API (unsupervised).
+        t : array-like of shape (n_samples,) or None
+            Strictly increasing time stamps (s), kept as ``t_``; None: the sample indices.
 
         Returns
         -------
         self : TemporalIsomap
         """
         validate_params(self, self._parameter_constraints)
-        X = check_array(X, name="X", ndim=2, min_samples=self.n_components + 2, owner="TemporalIsomap")
-        t = check_time(t, n=X.shape[0], owner="TemporalIsomap")
+        X = validate_data(self, X, dtype=np.float64, ensure_min_samples=self.n_components + 2)
+        t = np.arange(X.shape[0], dtype=float) if t is None else check_time(t, n=X.shape[0], owner="TemporalIsomap")
         n = X.shape[0]
         rows, cols, ws = [], [], []
         for lag in range(1, min(self.s, n - 1) + 1):  # eq. (5): temporal neighbours only
@@ -93,12 +102,20 @@ class TemporalIsomap:
         self.embedding_ = Y * sign[None, :]
         self.eigenvalues_ = ev
         self.t_ = t
-        self.n_features_in_ = X.shape[1]
         return self
 
-    def fit_transform(self, X: Any, t: Any) -> np.ndarray:
-        """``fit(X, t)`` and return ``embedding_`` of shape (n_samples, n_components)."""
-        return self.fit(X, t).embedding_
+    def fit_transform(self, X: Any, y: Any = None, *, t: Any = None) -> np.ndarray:
+        """``fit(X, t=t)`` and return ``embedding_`` of shape (n_samples, n_components)."""
+        return self.fit(X, t=t).embedding_
+
+    @property
+    def _n_features_out(self) -> int:
+        return self.n_components
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
 
     def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""

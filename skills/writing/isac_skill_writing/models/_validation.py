@@ -23,11 +23,49 @@ __all__ = [
     "check_is_fitted",
     "validate_params",
     "check_time",
+    "TIME_SERIES_EXPECTED_FAILURES",
 ]
 
+_TIME_ONLY = ("X is one demonstration's time stamps (a single, strictly increasing column); the check fits "
+              "random, unordered or several feature columns, which are no movement in time")
 
-class NotFittedError(ValueError, AttributeError):
-    """Raised when a method needing learned state is called before ``fit``."""
+#: scikit-learn's checks that cannot apply to a model of one movement in time (check name -> why), for
+#: ``check_estimator(est, expected_failed_checks=...)``; ``tests/writing/test_models_estimators.py`` runs the rest
+TIME_SERIES_EXPECTED_FAILURES: dict[str, str] = {name: _TIME_ONLY for name in (
+    "check_fit_score_takes_y",
+    "check_estimators_overwrite_params",
+    "check_dont_overwrite_parameters",
+    "check_estimators_fit_returns_self",
+    "check_readonly_memmap_input",
+    "check_n_features_in_after_fitting",
+    "check_positive_only_tag_during_fit",
+    "check_estimators_dtypes",
+    "check_dtype_object",
+    "check_pipeline_consistency",
+    "check_estimators_nan_inf",
+    "check_estimators_pickle",
+    "check_f_contiguous_array_estimator",
+    "check_regressors_train",
+    "check_regressor_data_not_an_array",
+    "check_regressor_multioutput",
+    "check_regressors_no_decision_function",
+    "check_supervised_y_2d",
+    "check_regressors_int",
+    "check_methods_sample_order_invariance",
+    "check_methods_subset_invariance",
+    "check_fit2d_1feature",
+    "check_dict_unchanged",
+    "check_fit_idempotent",
+    "check_fit_check_is_fitted",
+    "check_n_features_in",
+    "check_fit2d_predict1d",
+)}
+
+
+
+# scikit-learn's own (a ValueError and an AttributeError): ``except NotFittedError`` catches the models'
+# and scikit-learn's alike
+from sklearn.exceptions import NotFittedError  # noqa: E402
 
 
 @dataclass(frozen=True)

@@ -113,8 +113,8 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         r = repeats if n <= 1000 else 1
         row: dict[str, float] = {}
         row["spatial_isomap"] = _time(lambda: KnowledgeModel.learn(theta), r)
-        row["temporal_isomap"] = _time(lambda: TemporalIsomap().fit(theta, t), r)
-        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t))
+        row["temporal_isomap"] = _time(lambda: TemporalIsomap().fit(theta, t=t), r)
+        x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t=t))
         idx = np.unique(np.linspace(0, n - 1, min(n, 400)).round().astype(int))
         row["gp"] = _time(lambda: LatentGP().fit(t[idx], x[idx]), r)
         gp = LatentGP().fit(t[idx], x[idx])
