@@ -60,6 +60,8 @@ class Task:
     state: str = "retrieving"
     started: float = field(default_factory=time.time)
     results: list[dict[str, Any]] = field(default_factory=list)
+    #: (skill, label) -> the model id found when the command was checked: looked up once a command
+    model_ids: dict[tuple[str, str], str] = field(default_factory=dict)
 
 
 class _PeerLost(RuntimeError):
@@ -285,7 +287,10 @@ class CentralExecutiveAgent(Agent):
                     missing.append(f"the skill {g['skill']!r} is not installed")
                     continue
                 for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
-                    if (yield from self._find_model(skill.name, label)) is None:
+                    found = yield from self._find_model(skill.name, label)
+                    if found is not None:
+                        task.model_ids[(skill.name, label)] = found
+                    else:
                         word = g["words"].split()[-1] if g.get("words") else label
                         missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
                                        + (f" (label {label})" if word != label else ""))
@@ -316,11 +321,10 @@ class CentralExecutiveAgent(Agent):
                               "`isac reset` clears it. Nothing moved")
             models = []
             for lab in skill.expand(goal):
-                model_id = yield from self._find_model(skill.name, lab)
+                model_id = task.model_ids.get((skill.name, lab)) or (yield from self._find_model(skill.name, lab))
                 if model_id is None:
                     continue
-                info, arrays = yield self.ltm.get(model_id)
-                arrays = {k: v for k, v in arrays.items() if not k.startswith(PNG_PREFIX)}
+                info, arrays = yield self.ltm.get(model_id, skip_prefix=PNG_PREFIX)  # the plan needs no pictures
                 models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}),
                                           arrays=arrays))
             timing["retrieve_s"] = time.perf_counter() - t0

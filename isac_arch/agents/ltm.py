@@ -71,7 +71,9 @@ OPS: dict[str, dict[str, Arg]] = {
         "request_id": Arg("a non-empty str of at most 200 characters, or null",
                           lambda v: v is None or (isinstance(v, str) and 0 < len(v) <= 200)),
     },
-    "get": {"id": TEXT.with_(required=True), "arrays": BOOL.with_(default=True)},
+    "get": {"id": TEXT.with_(required=True), "arrays": BOOL.with_(default=True),
+            # arrays whose names begin so are left out (a model's pictures, when only its numbers are wanted)
+            "skip_prefix": OPT_TEXT},
     "list": {**_FILTERS, "parent": OPT_TEXT, "limit": INT_GE0, "newest_first": BOOL.with_(default=False)},
     "relabel": {"id": TEXT.with_(required=True), "label": TEXT.with_(required=True)},
     "update_meta": {"id": TEXT.with_(required=True), "patch": DICT.with_(required=True)},
@@ -218,7 +220,7 @@ class LongTermMemoryAgent(Agent):
     # ------------------------------------------------------------------ reads
     def op_get(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:
         def get(a: dict[str, Any]) -> Reply:
-            entry = self.store.get(a["id"], arrays=a["arrays"])
+            entry = self.store.get(a["id"], arrays=a["arrays"], skip_prefix=a["skip_prefix"])
             # NdArray carries the .npy bytes: dtype, byte order, shape and every bit come back identical.
             return Reply(ok=True, data=entry.to_dict(),
                          arrays={k: NdArray.from_numpy(v) for k, v in entry.arrays.items()})

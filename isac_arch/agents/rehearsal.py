@@ -61,23 +61,25 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     seen: set[str] = set()
     spikes = SpikeFilter()
     lim = physics.joint_limits
+    lo, hi = lim[:, 0], lim[:, 1]
     for k in range(n):
-        cmd = tr.command(physics.qpos, physics.qvel, k * dt)
+        q = physics.qpos
+        cmd = tr.command(q, physics.qvel, k * dt)
         q_next = cmd.q
-        qc = np.minimum(np.maximum(q_next, lim[:, 0]), lim[:, 1])
-        if not np.array_equal(qc, q_next) and "limits" not in seen:
-            j = int(np.flatnonzero(qc != q_next)[0])
-            problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")
-            seen.add("limits")
-        physics.set_joint_targets(qc, cmd.qd, cmd.tau)
+        if (q_next < lo).any() or (q_next > hi).any():
+            if "limits" not in seen:
+                j = int(np.flatnonzero((q_next < lo) | (q_next > hi))[0])
+                problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")
+                seen.add("limits")
+            q_next = np.minimum(np.maximum(q_next, lo), hi)
+        physics.set_joint_targets(q_next, cmd.qd, cmd.tau)
         physics.step(steps)
         for obs in observers.values():
             obs.update(physics)
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            pair = (min(g1, g2), max(g1, g2))
-            if pair in allowed or (g1 not in arm_geoms and g2 not in arm_geoms):
+            if (g1 not in arm_geoms and g2 not in arm_geoms) or (min(g1, g2), max(g1, g2)) in allowed:
                 continue
             what = "table" if "table" in (m.geom(g1).name, m.geom(g2).name) else "itself"
             key = f"collision:{m.geom(g1).name}:{m.geom(g2).name}"
@@ -86,15 +88,16 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
                                 f"at t = {k * dt:.2f} s")
                 seen.add(key)
         touching, fn = physics.pen_contact()
+        q = physics.qpos
         # judged as the actuator's reactive loop judges the real arm: the wrist's force too (a plan passed
         # here and was stopped at 72 N on the arm), through the same filter of one-step force spikes
-        reason = spikes(check_safety(limits, q=physics.qpos, joint_limits=lim, contact_force=fn,
+        reason = spikes(check_safety(limits, q=q, joint_limits=lim, contact_force=fn,
                                      wrist_force=physics.wrist_wrench()[:3]))
         if reason and "safety" not in seen:
             problems.append(f"the reactive loop would stop the arm at t = {k * dt:.2f} s: {reason}")
             seen.add("safety")
         t_log.append(k * dt)
-        q_log.append(physics.qpos)
+        q_log.append(q)
         tip_log.append(physics.pen_tip())
         c_log.append(touching)
     return {

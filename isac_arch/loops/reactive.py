@@ -32,15 +32,13 @@ def check_safety(limits: SafetyLimits, *, q: NDArray[np.float64] | None = None,
     if contact_force is not None and contact_force > limits.force_limit_n:
         return f"contact force {contact_force:.2f} N above the limit {limits.force_limit_n:.2f} N"
     if wrist_force is not None:
-        f = float(np.linalg.norm(wrist_force))
+        f = float(np.sqrt(wrist_force @ wrist_force))  # not np.linalg.norm: this runs every control step
         if f > limits.wrench_limit_n:
             return f"wrist force {f:.1f} N above the limit {limits.wrench_limit_n:.1f} N"
     if q is not None and joint_limits is not None:
-        lo = q - joint_limits[:, 0]
-        hi = joint_limits[:, 1] - q
-        near = np.flatnonzero(np.minimum(lo, hi) < limits.joint_margin_rad)
-        if near.size:
-            j = int(near[0])
+        room = np.minimum(q - joint_limits[:, 0], joint_limits[:, 1] - q)
+        if room.min() < limits.joint_margin_rad:
+            j = int(np.flatnonzero(room < limits.joint_margin_rad)[0])
             return (f"joint {j} at {q[j]:.3f} rad is within {limits.joint_margin_rad} rad of its limits "
                     f"[{joint_limits[j, 0]:.3f}, {joint_limits[j, 1]:.3f}]")
     return None

@@ -31,6 +31,8 @@ from isac_sim import kinematics as kin
 
 __all__ = ["Tracker", "TrackerConfig", "Command"]
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -38,7 +40,8 @@ class TrackerConfig:
     nullspace_gain: float = 0.5  # pull towards the plan's joint reference, in the task's null space
     feedforward: bool = True  # velocity and inverse-dynamics torque feed-forward
     joint_damping: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.1, 0.1)  # the MJCF's passive damping, N m s/rad
-    ik_iterations: int = 3  # per plan sample, warm-started, when solving the joint reference
+    ik_iterations: int = 2  # per plan sample, warm-started, when solving the joint reference (a third changed
+    # the rehearsed tracking RMS by under 0.1 %, and cost a third of the solve)
 
 
 @dataclass
@@ -69,6 +72,18 @@ def _models() -> tuple[pin.Model, pin.Model]:
     return model, model_ng
 
 
+@lru_cache(maxsize=4)
+def _is_vector_space(model: pin.Model) -> bool:
+    """Whether integrating on the configuration space is an addition (bounded revolute and prismatic joints,
+    composites of them: this arm), checked once on the model itself."""
+    if model.nq != model.nv:
+        return False
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1.0, 1.0, model.nq)
+    dq = rng.uniform(-1.0, 1.0, model.nv)
+    return bool(np.allclose(pin.integrate(model, q, dq), q + dq, rtol=0.0, atol=1e-12))
+
+
 @dataclass
 class Tracker:
     """Follows ``tip`` (M, 3) world positions at times ``t`` (M,), with joint references ``q_ref`` (M, 6).
@@ -91,7 +106,12 @@ class Tracker:
         self.model, self.model_ng = _models()
         self.data = self.model.createData()
         self.data_ng = self.model_ng.createData()
-        self.fid = self.model.getFrameId("pen_tip") if self.model.existFrame("pen_tip") else None
+        if not self.model.existFrame("pen_tip"):
+            raise ValueError("the arm's model has no pen_tip frame to track")
+        self.fid = self.model.getFrameId("pen_tip")
+        self._damp2 = self.config.damping ** 2 * np.eye(3)
+        # bounded revolute joints (this arm): integrating on the configuration space is an addition
+        self._vector_space = _is_vector_space(self.model)
         self.t = np.asarray(self.t, float)
         self.tip = np.asarray(self.tip, float)
         self.q_ref = np.asarray(self.q_ref, float)
@@ -100,7 +120,7 @@ class Tracker:
         if np.any(np.diff(self.t) <= 0):
             raise ValueError("plan times must increase")
         self.has_tip = bool(np.isfinite(self.tip).all())
-        self.errors: list[float] = []
+        self.sq_errors: list[float] = []  # squared tip error at each step, m^2
         if self.q_solved is not None and np.shape(self.q_solved) == self.q_ref.shape and np.isfinite(self.q_solved).all():
             self.q_d = np.asarray(self.q_solved, float)
         else:
@@ -128,7 +148,6 @@ class Tracker:
         self.g_qdd[self.grid > self.t[-1]] = 0.0
         # the force is a ramp switched on and off: linear, so it never rings below zero or past its level
         self.g_force = on_grid(self.force) if self.force is not None else None
-        self._I3, self._I6 = np.eye(3), np.eye(6)
 
     def _solve_reference(self) -> NDArray[np.float64]:
         """Joint angles along the tip path: warm-started damped least squares, null space to q_ref."""
@@ -141,13 +160,14 @@ class Tracker:
         return out
 
     def _dls(self, q: NDArray[np.float64], x_des: NDArray[np.float64], q_ref: NDArray[np.float64]) -> NDArray[np.float64]:
-        J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]  # also runs the forward kinematics
-        x = kin.pen_tip_position(self.model, self.data, q) if self.fid is None else self.data.oMf[self.fid].translation
-        e = x_des - x
-        JJt = J @ J.T + self.config.damping ** 2 * np.eye(3)
-        Jp = J.T @ _inv3(JJt)  # damped pseudo-inverse, eq. (38) as derived above
-        dq = Jp @ e + self.config.nullspace_gain * (np.eye(6) - Jp @ J) @ (q_ref - q)
-        return pin.integrate(self.model, q, dq)
+        pin.computeJointJacobians(self.model, self.data, q)  # also runs the forward kinematics
+        pin.updateFramePlacements(self.model, self.data)
+        J = pin.getFrameJacobian(self.model, self.data, self.fid, _LWA)[:3]
+        e = x_des - self.data.oMf[self.fid].translation
+        Jp = J.T @ _inv3(J @ J.T + self._damp2)  # damped pseudo-inverse, eq. (38) as derived above
+        r = q_ref - q
+        dq = Jp @ e + self.config.nullspace_gain * (r - Jp @ (J @ r))
+        return q + dq if self._vector_space else pin.integrate(self.model, q, dq)
 
     @property
     def duration(self) -> float:
@@ -161,14 +181,19 @@ class Tracker:
         q = np.asarray(q_sensed, float)
         if not self.has_tip:  # a joint-space plan: follow the references
             return Command(self.g_q[i].copy(), None, None)
-        # one forward pass gives the sensed tip and the Jacobian (eq. 30-33)
-        J = kin.pen_tip_jacobian(self.model, self.data, q)[:3]
+        # one forward pass gives the sensed tip and the Jacobian (eq. 30-33); Pinocchio called directly, with
+        # the frame id known: this is the control step's hot path (the rehearsal runs it ~1000 times a plan)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        J = pin.getFrameJacobian(self.model, self.data, self.fid, _LWA)[:3]
         x = self.data.oMf[self.fid].translation
-        self.errors.append(float(np.linalg.norm(self.g_tip[i_now] - x)))
-        JJt = J @ J.T + self.config.damping ** 2 * self._I3
-        Jp = J.T @ _inv3(JJt)  # the damped least-squares solution of eq. (34)-(38)
-        dq = Jp @ (self.g_tip[i] - x) + self.config.nullspace_gain * (self._I6 - Jp @ J) @ (self.g_q[i] - q)
-        q_next = pin.integrate(self.model, q, dq)
+        e_now = self.g_tip[i_now] - x
+        self.sq_errors.append(float(e_now @ e_now))
+        Jp = J.T @ _inv3(J @ J.T + self._damp2)  # the damped least-squares solution of eq. (34)-(38)
+        r = self.g_q[i] - q
+        # (I - Jp J) r without the 6 x 6 product
+        dq = Jp @ (self.g_tip[i] - x) + self.config.nullspace_gain * (r - Jp @ (J @ r))
+        q_next = q + dq if self._vector_space else pin.integrate(self.model, q, dq)
         if not self.config.feedforward:
             return Command(q_next, None, None)
         qd, qdd = self.g_qd[i], self.g_qdd[i]
@@ -180,4 +205,4 @@ class Tracker:
         return Command(q_next, qd.copy(), tau_ff)
 
     def rms_error_mm(self) -> float:
-        return float(np.sqrt(np.mean(np.square(self.errors))) * 1e3) if self.errors else float("nan")
+        return float(np.sqrt(np.mean(self.sq_errors)) * 1e3) if self.sq_errors else float("nan")

@@ -39,8 +39,8 @@ class LtmCalls:
                 "parent": parent, "request_id": request_id or uuid.uuid4().hex}
         return self._call("put", args, lambda r: r.data["id"] if isinstance(r.data, dict) else r.data, arrays or {})
 
-    def get(self, entry_id: str, *, arrays: bool = True) -> Any:
-        return self._call("get", {"id": entry_id, "arrays": arrays},
+    def get(self, entry_id: str, *, arrays: bool = True, skip_prefix: str | None = None) -> Any:
+        return self._call("get", {"id": entry_id, "arrays": arrays, "skip_prefix": skip_prefix},
                           lambda r: (r.data, {k: v.to_numpy() for k, v in r.arrays.items()}))
 
     def list(self, **filters: Any) -> Any:
@@ -87,8 +87,9 @@ class LtmClient:
     def put(self, memory: str, kind: str, **kw: Any) -> str:
         return self._run(self.calls.put(memory, kind, **kw))
 
-    def get(self, entry_id: str, *, arrays: bool = True) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        return self._run(self.calls.get(entry_id, arrays=arrays))
+    def get(self, entry_id: str, *, arrays: bool = True,
+            skip_prefix: str | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        return self._run(self.calls.get(entry_id, arrays=arrays, skip_prefix=skip_prefix))
 
     def list(self, **filters: Any) -> list[dict[str, Any]]:
         return self._run(self.calls.list(**filters))

@@ -535,13 +535,17 @@ class LtmStore:
                 raise KeyError(_NO_ENTRY.format(id=entry_id, path=self.path))
 
     # ------------------------------------------------------------------ reads
-    def get(self, entry_id: str, *, arrays: bool = True) -> Entry:
-        """The entry ``entry_id``, with its arrays unless ``arrays=False``; ``KeyError`` if unknown."""
+    def get(self, entry_id: str, *, arrays: bool = True, skip_prefix: str | None = None) -> Entry:
+        """The entry ``entry_id``, with its arrays unless ``arrays=False`` (those whose names begin with
+        ``skip_prefix`` left out); ``KeyError`` if unknown."""
         with self._read() as conn:
             entry = self._entry(self._row(conn, entry_id))
             if arrays:
+                skip = skip_prefix or ""
+                # substr, not LIKE: a prefix such as "png_" holds LIKE's wildcard _
                 rows = conn.execute(
-                    "SELECT name, npy FROM arrays WHERE entry_id = ? ORDER BY name", (entry_id,)
+                    "SELECT name, npy FROM arrays WHERE entry_id = ? AND (? = '' OR substr(name, 1, length(?)) != ?) "
+                    "ORDER BY name", (entry_id, skip, skip, skip)
                 ).fetchall()
                 entry.arrays = {name: npy_to_array(blob) for name, blob in rows}
         return entry

@@ -79,6 +79,17 @@ def test_array_round_trip_is_bit_identical(path: str) -> None:
     assert all(_bit_identical(back[n], np.asarray(a)) for n, a in ARRAYS.items())
 
 
+def test_get_can_leave_out_arrays_by_prefix(path: str) -> None:
+    # the executive plans from a model's numbers and leaves its pictures ("png_...") in the store; "_" is not a
+    # wildcard here
+    arrays = {"png_knowledge": np.zeros(3, np.uint8), "pngXa": np.ones(2), "w": np.arange(4.0)}
+    with LtmStore(path) as store:
+        entry_id = store.put("procedural", "behaviour_model", arrays=arrays, skill="writing", label="3")
+        assert set(store.get(entry_id, skip_prefix="png_").arrays) == {"pngXa", "w"}
+        assert set(store.get(entry_id, skip_prefix="").arrays) == set(arrays)
+        assert set(store.get(entry_id).arrays) == set(arrays)
+
+
 def test_object_dtype_refused_and_nothing_stored(path: str) -> None:
     with LtmStore(path) as store:
         with pytest.raises(TypeError, match="array 'ragged' has dtype object"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_skill_writing.skill import WritingSkill, _soft_landing
+from isac_skill_writing.skill import PD, WritingSkill, _soft_landing
 
 
 def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
@@ -49,6 +49,12 @@ def test_rehearsed_digits_leave_their_teachers_path_in_one_stroke_of_ink_per_pla
         ph.reset(HOME_Q)
         ctx = {"q": ph.qpos.tolist(), "tip": ph.pen_tip().tolist(), "observers": {"page": PageObserver().status(ph)}}
         plan = skill.plan(Goal(action="write", object=d.label, words=f"write {d.label}"), [model], ctx)
+        if len(extra) < 2:  # the pen path's DMP kept with the model plans what a DMP fitted when asked plans
+            assert learned.meta["pen_dmp"] and any(k.startswith(PD) for k in learned.arrays)
+            old = StoredModel(id="m", label=d.label, meta={**learned.meta, "pen_dmp": None},
+                              arrays={k: v for k, v in learned.arrays.items() if not k.startswith(PD)})
+            again = skill.plan(Goal(action="write", object=d.label, words=f"write {d.label}"), [old], ctx)
+            np.testing.assert_allclose(again.tip, plan.tip, rtol=0, atol=1e-9)
         out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force},
                        observers={"page": PageObserver()})
         planned = int((np.diff(np.r_[0, plan.pen_down.astype(np.int8)]) == 1).sum())

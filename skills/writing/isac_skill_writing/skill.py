@@ -34,8 +34,9 @@ __all__ = ["WritingSkill", "WritingModelMeta", "NUMBER_WORDS"]
 
 NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
 
-#: arrays of a stored behaviour model, by prefix: ``km.`` knowledge model, ``mm.`` motion model
-KM, MM = "km.", "mm."
+#: arrays of a stored behaviour model, by prefix: ``km.`` knowledge model, ``mm.`` motion model, ``pd.`` the
+#: pen path's DMP (fitted once when learned: the plan only generates from it)
+KM, MM, PD = "km.", "mm.", "pd."
 
 
 class WritingModelMeta(BaseModel):
@@ -48,6 +49,8 @@ class WritingModelMeta(BaseModel):
     duration_s: float
     recognised: dict[str, Any] = Field(description="each recogniser's reading, per orientation")
     timings_ms: dict[str, float]
+    pen_dmp: dict[str, Any] | None = Field(None, description="DMP.to_state() params of the pen path's DMP, world "
+                                           "mm; None in models stored before it was kept (fitted when planned)")
 
 
 def _png(img: np.ndarray) -> bytes:
@@ -192,6 +195,7 @@ class WritingSkill(Skill):
         self.word_gap_mm = float(c.get("word_gap_mm", 20.0))
         self.overrun_mm = float(c.get("overrun_mm", 20.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
+        self.dmp_basis_s = float(c.get("dmp_basis_s", 0.0075))
 
     @property
     def recogniser(self) -> Recogniser:
@@ -233,14 +237,19 @@ class WritingSkill(Skill):
                                                           if "reference" in cal else {}))
         t1 = time.perf_counter()
         mm = MotionModel.learn(t, q, **self.motion_kwargs)  # eq. (5), (7)-(26)
+        # the pattern generator of the pen path, fitted once here on the regenerated path (eq. 19-21, 28-29):
+        # fitting it when a command came was two thirds of the plan's time (35 ms of 50, issue 13)
+        tg, _, world_mm, _ = self._regenerate(mm, t, contact)
+        pen_dmp = _pen_path_dmp(tg, world_mm, self.dmp_basis_s)
         t2 = time.perf_counter()
         Y = _embed_full(km.embedding01_, contact)
         rec = self.recogniser.recognise(Y, contact)
         t3 = time.perf_counter()
         kp, ka = km.to_state()
         mp, ma = mm.to_state()
+        dp, da = pen_dmp.to_state()
         arrays = {**{KM + k: v for k, v in ka.items()}, **{MM + k: v for k, v in ma.items()},
-                  "contact": contact, "t": t}
+                  **{PD + k: v for k, v in da.items()}, "contact": contact, "t": t}
         ev = rec.template
         recognised = {
             "label": rec.label, "best": rec.best, "confidence": rec.confidence,
@@ -257,7 +266,7 @@ class WritingSkill(Skill):
         timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3,
                    "labelling_ms": (t3 - t2) * 1e3}
         meta = WritingModelMeta(knowledge=kp, motion=mp, n_samples=int(len(t)), duration_s=float(t[-1] - t[0]),
-                                recognised=recognised, timings_ms=timings)
+                                recognised=recognised, timings_ms=timings, pen_dmp=dp)
         figures = {
             "knowledge": _png(render_knowledge(Y, contact, size=160, dilate=2)),
             "motion": _png(_latent_picture(mm.x)),
@@ -280,25 +289,38 @@ class WritingSkill(Skill):
         arrays = {k[len(MM):]: v for k, v in model.arrays.items() if k.startswith(MM)}
         return MotionModel.from_state(params, arrays)
 
-    def reconstruct_page_path(self, model: StoredModel, page: dict[str, Any]) -> tuple[np.ndarray, np.ndarray,
-                                                                                       np.ndarray, np.ndarray]:
-        """The demonstration regenerated: t (M,), theta (M, 6), pen path (M, 3) page mm, pen_down (M,)."""
+    def _regenerate(self, mm: MotionModel, t_demo: np.ndarray, contact: np.ndarray) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The demonstration regenerated at ``plan_hz``: t (M,), theta (M, 6), pen tip (M, 3) world mm, pen_down."""
         from isac_sim import kinematics as kin
 
-        mm = self.motion_model(model)
-        t_demo = np.asarray(model.arrays["t"], float)
         t = np.arange(t_demo[0], t_demo[-1] + 1e-9, 1.0 / self.plan_hz)
         theta = mm.reconstruct(t)  # eq. (19)-(21), (28)
         if self._kin is None:  # the constant model, built once; one scratch data per skill instance
             pm = kin.build_model()
             self._kin = (pm, pm.createData())
         pm, pd = self._kin
-        world = np.array([kin.pen_tip_position(pm, pd, q) for q in theta])  # eq. (29)
+        world = np.array([kin.pen_tip_position(pm, pd, q) for q in theta]) * 1000.0  # eq. (29)
+        pen = _clean_pen(np.interp(t, t_demo, np.asarray(contact, float)) > 0.5)
+        return t, theta, world, pen
+
+    def reconstruct_page_path(self, model: StoredModel, page: dict[str, Any]) -> tuple[np.ndarray, np.ndarray,
+                                                                                       np.ndarray, np.ndarray]:
+        """The demonstration regenerated: t (M,), theta (M, 6), pen path (M, 3) page mm, pen_down (M,)."""
+        t, theta, world, pen = self._regenerate(self.motion_model(model), np.asarray(model.arrays["t"], float),
+                                                np.asarray(model.arrays["contact"], bool))
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
-        xyz = (world - o) @ R * 1000.0
-        contact = np.asarray(model.arrays["contact"], bool)
-        pen = _clean_pen(np.interp(t, t_demo, contact.astype(float)) > 0.5)
-        return t, theta, xyz, pen
+        return t, theta, (world - 1000.0 * o) @ R, pen
+
+    def pen_path_dmp(self, model: StoredModel, t: np.ndarray, xyz_page: np.ndarray,
+                     page: dict[str, Any]) -> DMP:
+        """The model's pen-path DMP, in world mm: the one stored when it was learned, or (a model stored before
+        it was kept) fitted now on the regenerated path."""
+        if model.meta.get("pen_dmp"):
+            return DMP.from_state(model.meta["pen_dmp"],
+                                  {k[len(PD):]: v for k, v in model.arrays.items() if k.startswith(PD)})
+        o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
+        return _pen_path_dmp(t, 1000.0 * o + xyz_page @ R.T, self.dmp_basis_s)
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
         """The command on the page as a person writes it: after what is on the line being written, else at the
@@ -356,15 +378,17 @@ class WritingSkill(Skill):
             target_yc = 0.5 * (band[1] + band[3])
             # the DMP is the pattern generator: fitted on the regenerated pen path, it produces the same
             # movement at the new start (translation), scale (spatial scaling) and duration (temporal)
-            dmp = _pen_path_dmp(t, xyz, float(self.config.get("dmp_basis_s", 0.0075)))
+            # (in world mm, where it was fitted: a translation and a uniform scale on the page are the same in
+            # the world, and the primitive is exact under both)
+            dmp = self.pen_path_dmp(model, t, xyz, page)
             start = xyz[0].copy()
             start[0] = target_left + (xyz[0, 0] - x0) * scale
             start[1] = target_yc + (xyz[0, 1] - yc) * scale
             start[2] = xyz[0, 2]
             duration = float(t[-1] - t[0]) / speed
-            tg, Y = dmp.generate(start=start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
+            tg, Yw = dmp.generate(start=1000.0 * o + R @ start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
+            Y = (Yw - 1000.0 * o) @ R
             pen_g = np.interp(tg / duration * (t[-1] - t[0]), t - t[0], pen.astype(float)) > 0.5
-            Y = Y.copy()
             pen_g = _clean_pen(pen_g)
             # pen-up samples keep the demonstration's own lift, clear of the paper, and land softly; the ink
             # must touch: pen-down samples press (with the force below)
