@@ -58,6 +58,8 @@ class ActuatorParams(AgentParams):
     idle_hz: Hz = 50.0
     teach_slice_s: Seconds = 0.02
     setpoint_timeout_s: Seconds = 0.05  # no setpoint for this long: the arm holds where it is
+    # fast pacing: the steps wait for the setpoints; a setpoint late by this much (wall) means they stopped
+    fast_setpoint_timeout_s: Seconds = 2.0
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config
@@ -132,6 +134,23 @@ class NoParams(AgentParams):
     pass
 
 
+class GoalParams(AgentParams):
+    confirm_below: float = _real(0.9, ge=0, le=1.0)  # 0: never ask; 1: ask about every spoken command
+    confirm_timeout_s: Seconds = 20.0
+
+
+class SpeechParams(AgentParams):
+    threshold_db: float = _real(3.0, gt=0, le=40.0)
+    hangover_s: Seconds = 0.5
+    preroll_s: Seconds = 0.3
+    min_speech_s: Seconds = 0.2
+    max_utterance_s: Seconds = 15.0
+    stream_timeout_s: Seconds = 30.0
+    max_streams: int = Field(8, ge=1, le=1000)
+    #: word -> its phones in the CMU dictionary's set (e.g. isac = "AY Z AH K")
+    pronunciations: dict[str, Annotated[str, Field(min_length=1, max_length=200)]] = Field(default_factory=dict)
+
+
 #: The core agents' models, by the ``module`` of their config (no import of the agent needed).
 CORE_PARAMS: dict[str, type[AgentParams]] = {
     "isac_arch.agents.actuator:ActuatorAgent": ActuatorParams,
@@ -142,7 +161,8 @@ CORE_PARAMS: dict[str, type[AgentParams]] = {
     "isac_arch.agents.ltm:LongTermMemoryAgent": LtmParams,
     "isac_arch.agents.stm:ShortTermMemoryAgent": StmParams,
     "isac_arch.agents.wms:WorkingMemoryAgent": WmsParams,
-    "isac_arch.agents.goal:GoalAgent": NoParams,
+    "isac_arch.agents.goal:GoalAgent": GoalParams,
+    "isac_arch.agents.speech:SpeechAgent": SpeechParams,
 }
 
 

@@ -116,6 +116,10 @@ class ActuatorAgent(Agent):
         self.last_setpoint_wall = 0.0
         #: wall seconds without a setpoint after which a setpoint's feed-forward is dropped and the arm holds
         self.setpoint_timeout_s = float(self.params.get("setpoint_timeout_s", 0.05))
+        # in fast pacing the physics waits for the next setpoint (lock-step): a loop descheduled for 50 ms on a
+        # busy machine is no reason to drop its feed-forward, and stepping on without it meanwhile (the arm held,
+        # its pressing force gone, then given back at once) stopped a write at 22.9 N of contact (issue 13)
+        self.fast_setpoint_timeout_s = float(self.params.get("fast_setpoint_timeout_s", 2.0))
         self.steps = 0
         # monotonic times of the latest control steps: how many ran between a percept's arrival and the stop
         self.step_times: deque[float] = deque(maxlen=4096)
@@ -219,9 +223,13 @@ class ActuatorAgent(Agent):
     def _hold_if_abandoned(self) -> None:
         # a setpoint's velocity and torque feed-forward assume the next setpoint comes: when none has for a
         # while (the routine loop died, or stopped sending), the arm holds where it is instead of drifting on
-        if (self.target_qd is not None or self.target_tau is not None) and \
-                time.monotonic() - self.last_setpoint_wall > self.setpoint_timeout_s:
+        timeout = self.setpoint_timeout_s if self.pacing == "realtime" else self.fast_setpoint_timeout_s
+        if self._in_flight() and time.monotonic() - self.last_setpoint_wall > timeout:
             self.hold("no setpoint for %.0f ms" % (1e3 * (time.monotonic() - self.last_setpoint_wall)))
+
+    def _in_flight(self) -> bool:
+        """A trajectory is being followed: its setpoints carry feed-forward, which assumes the next one comes."""
+        return self.target_qd is not None or self.target_tau is not None
 
     def hold(self, why: str) -> None:
         self.target = self.physics.qpos
@@ -229,7 +237,7 @@ class ActuatorAgent(Agent):
         self.log.info("holding the arm where it is: %s", why)
 
     def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
-        if name == "routine" and (self.target_qd is not None or self.target_tau is not None):
+        if name == "routine" and self._in_flight():
             self.hold("the routine loop exited")
 
     def tick(self, now: float) -> None:
@@ -239,7 +247,7 @@ class ActuatorAgent(Agent):
             while self.demo is not None and time.monotonic() < t_end:
                 self.control_step()
             return
-        if self.pacing == "fast" and time.monotonic() - self.last_setpoint_wall < 0.1:
+        if self.pacing == "fast" and (self._in_flight() or time.monotonic() - self.last_setpoint_wall < 0.1):
             return  # setpoints are driving the steps
         self.control_step()
 

@@ -117,6 +117,10 @@ class RoutineLoopAgent(Agent):
             return
         self.last_tau = tau
         if tau > self.tracker.duration + self.settle_s:
+            # the last setpoint holds the arm where it is, with no feed-forward: the trajectory is over (in fast
+            # pacing the arm's steps wait for setpoints while feed-forward is in flight)
+            self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(q=list(p.q), qd=None, tau=None, t_plan=tau,
+                                                                  request_id=self.exec_id))
             self._finish(True, t_end=p.t_sim)
             return
         cmd = self.tracker.command(np.asarray(p.q), None if p.qd is None else np.asarray(p.qd), tau)

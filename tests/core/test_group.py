@@ -17,17 +17,28 @@ import pytest
 pytestmark = pytest.mark.slow
 
 
+@pytest.fixture(scope="module")
+def group(tmp_path_factory):
+    """One whole group for this module's tests: none of them leaves it changed but for one restarted agent
+    (a group starts in ~10 s on CI: one per test was a minute of the suite)."""
+    from isac_arch.testing import running_group
+
+    with running_group(tmp_path_factory.mktemp("group")) as g:
+        yield g
+
+
 def _alive_pids(status):
     return {a["name"]: a["pid"] for a in status["agents"]}
 
 
 def test_every_agent_alive_and_kill_9_restarts_it(group):
     st = group.ps()
-    assert all(a["alive"] for a in st["agents"]) and len(st["agents"]) == 9
+    assert all(a["alive"] for a in st["agents"])
+    assert sorted(a["name"] for a in st["agents"]) == sorted(group.cfg.enabled_agents())
     victim = group.agent("wms")
     os.kill(victim["pid"], signal.SIGKILL)
-    group.wait_until(lambda: (a := group.agent("wms"))["alive"] and a["restarts"] == 1
-                     and a["pid"] != victim["pid"], 5.0, "wms alive again with restarts = 1")
+    group.wait_until(lambda: (a := group.agent("wms"))["alive"] and a["restarts"] == victim["restarts"] + 1
+                     and a["pid"] != victim["pid"], 5.0, "wms alive again, one restart more")
     assert group.request("wms.query", "ping").data["pid"] == group.agent("wms")["pid"]
 
 
@@ -85,7 +96,8 @@ def test_inject_validates_first(group):
 def test_detach_ps_down_leaves_nothing(tmp_path):
     from isac_arch.testing import write_config
 
-    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data")
+    # the agents holding the most (MuJoCo and its renderer, the SQLite file) and a light one
+    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data", agents=["ltm", "actuator", "wms"])
     env = {**os.environ}
     r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "up", "--detach", "--config", str(cfg)],
                        capture_output=True, text=True, timeout=180, env=env)

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from isac_arch.bench.blackboard import free_port
@@ -40,23 +39,3 @@ def test_demo_labels_all_ten_writes_the_commands_and_leaves_figures(tmp_path):
     # the page holds what the arm wrote, exported as a digit record (6, 1, 0, 4, 2: at least 5 strokes)
     page = [json.loads(line) for line in (tmp_path / "isac-data" / "page.jsonl").read_text().splitlines()]
     assert len(page) == 1 and len(page[0]["strokes"]) >= 5
-
-
-def test_a_random_pick_whose_digits_fill_the_line_goes_on_to_the_next_line(tmp_path):
-    # --seed 1 draws wide digits: the 2 of "Write four and two" no longer fits on the line after "six", "ten"
-    # and "four" (measured: it would reach x = 221 mm). It is written at the start of the next line, as a person
-    # would (each goal of a command is placed on its own, so a line breaks between them)
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"), "OPENBLAS_NUM_THREADS": "1"}
-    isac = Path(sys.executable).with_name("isac")
-    r = subprocess.run([str(isac), "demo", "--seed", "1", "--data-dir", str(tmp_path / "d"), "--port",
-                        str(free_port())], capture_output=True, text=True, timeout=300, env=env)
-    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
-    out = json.loads((tmp_path / "d" / "demo.json").read_text())
-    assert all(c["ok"] for c in out["commands"]), out["commands"]
-    assert not any(c["new_page"] for c in out["commands"]), out["commands"]
-    page = [json.loads(line) for line in (tmp_path / "d" / "page.jsonl").read_text().splitlines()][0]
-    scale = float(page.get("mm_per_unit", 1.0))
-    mids = [float(np.median(np.asarray(s, float)[:, 1])) * scale for s in page["strokes"]]
-    lines = [1 if m >= 120 else 2 for m in mids]
-    assert 1 in lines and 2 in lines, mids  # six, ten (and four) on the first line; what did not fit, the second
-    assert lines == sorted(lines), mids  # written line by line, top to bottom

@@ -129,6 +129,17 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         gaps = [b[0] - a[1] for a, b in zip(spans, spans[1:])]
         assert gaps[1] >= 2 * max(gaps[0], gaps[2]), gaps
         assert g.request("actuator.query", "state").data["estopped"] is None
+        # a command that does not fit the rest of the line goes to the start of the next one, whole: "10 42"
+        # reach x = 165 mm of the line's 200, another "ten" would end near 235 mm
+        n_before = len(_page(g)["strokes"])
+        r = g.cli("say", "write ten", check=False)
+        assert r.returncode == 0, r.stdout + r.stderr
+        lines = g.request("actuator.query", "state").data["observers"]["page"]["lines_mm"]
+        new = [np.asarray(s_, float) for s_ in _page(g)["strokes"][n_before:]]
+        assert new and len(lines) >= 2
+        mid = [float(np.median(s_[:, 1])) for s_ in new]
+        assert all(lines[1][1] <= m <= lines[1][3] for m in mid), (mid, lines)  # both digits on line 2
+        assert min(float(s_[:, 0].min()) for s_ in new) < spans[0][1], "the new line starts at its left margin"
         # the modifiers: the DMP's spatial and temporal scaling
         g.cli("page", "clear")
         r = g.cli("say", "write one 30 millimetres tall, slowly", "--json", check=False)
