@@ -32,7 +32,7 @@ EXPECTED = {
     "DMP": TIME_SERIES_EXPECTED_FAILURES,
     "MotionModel": TIME_SERIES_EXPECTED_FAILURES,
 }
-ESTIMATORS = [SpatialIsomap(), TemporalIsomap(), LatentToJoint(), KnowledgeModel(), LatentGP(n_restarts=0),
+ESTIMATORS = [SpatialIsomap(), TemporalIsomap(), LatentToJoint(), KnowledgeModel(), LatentGP(),
               DMP(n_basis=10), MotionModel(dmp_basis=10)]
 
 

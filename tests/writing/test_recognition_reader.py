@@ -100,3 +100,39 @@ def test_recogniser_names_every_writer_it_was_fitted_on(shipped):
     rec = Recogniser(use_tesseract=False)
     assert shipped.training_writers <= rec.training_writers
     assert rec.template_.template_writers <= rec.training_writers
+
+
+def _as_knowledge_model(strokes):
+    # upright ink as a knowledge model: the strokes in order, one pen-up sample between two of them
+    Y, pen = [], []
+    for k, s in enumerate(strokes):
+        s = np.asarray(s, float)
+        if k:
+            Y.append((Y[-1][-1:] + s[:1]) / 2)
+            pen.append([False])
+        Y.append(s)
+        pen.append([True] * len(s))
+    return np.concatenate(Y), np.concatenate(pen)
+
+
+def test_recogniser_is_a_scikit_learn_classifier_of_knowledge_models(fixture_digits):
+    from sklearn.base import is_classifier
+
+    X = [_as_knowledge_model(d.strokes) for d in fixture_digits]
+    y = np.array([int(d.label) for d in fixture_digits])
+    rec = Recogniser(use_tesseract=False)
+    assert is_classifier(rec) and not rec.__sklearn_tags__().input_tags.two_d_array
+    twin = clone(rec)
+    assert twin.get_params() == rec.get_params() and twin is not rec
+    assert rec.predict(X[:3]).shape == (3,) and rec.predict_proba(X[:3]).shape == (3, 10)
+    # refitting the combination on these writers: the grid holds each member alone, so on the models it was
+    # fitted on it is never less accurate than either member
+    rec.fit(X, y)
+    rep = rec.fit_report_
+    assert rep["accuracy"] >= max(rep["accuracy_reader"], rep["accuracy_template"])
+    assert rec.reader_weight_ + rec.template_weight_ == pytest.approx(1.0) and rec.temperature_ > 0
+    assert (rec.predict(X) == y).mean() == pytest.approx(rep["accuracy"])
+    rec.set_params(threshold=0.99)  # a parameter changed: the fitted state is read again with it
+    assert rec.threshold_ == 0.99
+    with pytest.raises(ValueError, match="as many knowledge models as digits"):
+        Recogniser(use_tesseract=False).fit(X[:3], y[:2])

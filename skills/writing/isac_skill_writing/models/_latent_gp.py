@@ -95,8 +95,11 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Initial (or, with ``optimise=False``, fixed) hyperparameters of every dimension.
     optimise : bool, default=True
         Maximise the marginal likelihood.
-    n_restarts : int, default=1
-        Extra random starts of the optimiser (0 = only the given values).
+    n_restarts : int, default=0
+        Extra random starts of the optimiser (0 = only the given values). 0 by measurement: on 20 real
+        demonstrations of held-out writers (through the simulator's teacher path and IK) one random restart
+        never found better hyperparameters (the motion model's pen-path reconstruction: median 0.205 mm, 90th
+        percentile 0.484 mm, either way) and cost 2.4x the time (141 against 59 ms).
     n_opt_max : int or None, default=60
         Subsample size of the optimisation; None = all samples.
     jitter : float, default=1e-8
@@ -137,7 +140,7 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
     }
 
     def __init__(self, *, theta0: float = 1.0, theta1: float = 100.0, theta2: float = 0.1,
-                 theta3: float = 0.1, beta: float = 1e4, optimise: bool = True, n_restarts: int = 1,
+                 theta3: float = 0.1, beta: float = 1e4, optimise: bool = True, n_restarts: int = 0,
                  n_opt_max: int | None = 60, jitter: float = 1e-8, random_state: int = 0) -> None:
         self.theta0 = theta0
         self.theta1 = theta1

@@ -174,8 +174,13 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         self.reference = reference
         self.align = align
 
-    def _graph(self, X: np.ndarray) -> tuple[scipy.sparse.csr_matrix | None, np.ndarray, int | None]:
+    def _graph(self, X: np.ndarray) -> tuple[scipy.sparse.csr_matrix | None, np.ndarray | None, int | None]:
         n = X.shape[0]
+        if self.radius is None:
+            k = (self.n_neighbors if self.n_neighbors is not None
+                 else int(np.ceil(DEFAULT_NEIGHBOR_FRACTION * (n - 1))))
+            if k >= n - 1:
+                return None, None, n - 1  # the complete graph: no distances needed (see fit)
         E = squareform(pdist(X))  # eq. (1): Euclidean distances in joint space
         scale = float(np.median(E[E > 0])) if np.any(E > 0) else 1.0
         if self.radius is not None:
@@ -226,12 +231,22 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         X = validate_data(self, X, dtype=np.float64, ensure_min_samples=self.n_components + 2)
         graph, E, k_used = self._graph(X)
         if graph is None:
-            G = E  # every pair is an edge: the shortest path is the edge itself (triangle inequality)
+            # every pair is an edge: the shortest path is the edge itself (triangle inequality), and classical
+            # MDS of Euclidean distances is PCA (Gower 1966): tau = Xc Xc^T, so its eigenpairs come from the
+            # SVD of the centred samples, O(N n_joints^2) instead of O(N^2) distances and an N x N eigh
+            G = None
+            Xc = X - X.mean(axis=0)
+            U, S, _ = np.linalg.svd(Xc, full_matrices=False)
+            k = min(self.n_components, S.shape[0])
+            Y = np.zeros((X.shape[0], self.n_components))
+            Y[:, :k] = U[:, :k] * S[:k]
+            w = np.zeros(self.n_components)
+            w[:k] = S[:k] ** 2
         else:
             fix = ("Increase radius (it is in the units of X, rad)." if self.radius is not None
                    else "Increase n_neighbors (or leave both None for the complete default).")
             G = geodesic_distances(graph, owner="SpatialIsomap", fix=fix)  # eq. (2)
-        Y, w = classical_mds(G, self.n_components)  # eq. (3)-(4)
+            Y, w = classical_mds(G, self.n_components)  # eq. (3)-(4)
         if self.reference is None:
             # Deterministic signs (eigenvectors are defined up to sign): largest |coordinate| positive.
             flip = np.sign(Y[np.argmax(np.abs(Y), axis=0), np.arange(Y.shape[1])])
@@ -247,7 +262,8 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         self.eigenvalues_ = w
         self.n_neighbors_ = k_used
         self.X_fit_ = X
-        self._mds_axes, self._sq_mean, self._geodesics = Y, (G * G).mean(axis=0), None if graph is None else G
+        self._mds_axes, self._geodesics = Y, G
+        self._sq_mean = None if G is None else (G * G).mean(axis=0)
         return self
 
     def fit_transform(self, X: Any, y: Any = None) -> np.ndarray:
@@ -258,9 +274,9 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         # after from_state: the MDS axes, the column means and the geodesics again, from X_fit_
         A_inv = np.linalg.pinv(self.alignment_)
         self._mds_axes = self.embedding_ @ A_inv
-        graph, E, _ = self._graph(self.X_fit_)
-        G = E if graph is None else geodesic_distances(graph, owner="SpatialIsomap", fix="")
-        self._sq_mean, self._geodesics = (G * G).mean(axis=0), None if graph is None else G
+        graph, _, _ = self._graph(self.X_fit_)
+        G = None if graph is None else geodesic_distances(graph, owner="SpatialIsomap", fix="")
+        self._geodesics, self._sq_mean = G, None if G is None else (G * G).mean(axis=0)
 
     def transform(self, X: Any) -> np.ndarray:
         """Place new joint samples in the embedding (out-of-sample classical MDS, see the class notes).
@@ -277,18 +293,21 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         X = validate_data(self, X, dtype=np.float64, reset=False)
         if not hasattr(self, "_mds_axes"):
             self._out_of_sample_state()
-        D = np.sqrt(np.maximum(((X[:, None, :] - self.X_fit_[None, :, :]) ** 2).sum(-1), 0.0))
-        if self._geodesics is not None:
-            # geodesic to training sample j: through the nearest training samples (the query's neighbours)
-            k = min(self.n_neighbors_ or len(self.X_fit_) - 1, len(self.X_fit_))
-            if self.radius is not None:
-                near = [np.flatnonzero(d <= self.radius) if np.any(d <= self.radius) else [int(np.argmin(d))]
-                        for d in D]
-            else:
-                near = np.argpartition(D, k - 1, axis=1)[:, :k]
-            D = np.array([(d[nb, None] + self._geodesics[nb]).min(axis=0) for d, nb in zip(D, near)])
         w = self.eigenvalues_
         inv = np.where(w > 1e-12 * max(float(w.max()), 1e-300), 1.0 / np.where(w > 0, w, 1.0), 0.0)
+        if self._geodesics is None:
+            # the complete graph (PCA): Gower's formula reduces to projecting onto the principal axes
+            return ((X - self.X_fit_.mean(axis=0)) @ (self.X_fit_ - self.X_fit_.mean(axis=0)).T
+                    @ self._mds_axes * inv[None, :]) @ self.alignment_
+        D = np.sqrt(np.maximum(((X[:, None, :] - self.X_fit_[None, :, :]) ** 2).sum(-1), 0.0))
+        # geodesic to training sample j: through the nearest training samples (the query's neighbours)
+        k = min(self.n_neighbors_ or len(self.X_fit_) - 1, len(self.X_fit_))
+        if self.radius is not None:
+            near = [np.flatnonzero(d <= self.radius) if np.any(d <= self.radius) else [int(np.argmin(d))]
+                    for d in D]
+        else:
+            near = np.argpartition(D, k - 1, axis=1)[:, :k]
+        D = np.array([(d[nb, None] + self._geodesics[nb]).min(axis=0) for d, nb in zip(D, near)])
         Y = 0.5 * (self._sq_mean[None, :] - D * D) @ self._mds_axes * inv[None, :]
         return Y @ self.alignment_
 

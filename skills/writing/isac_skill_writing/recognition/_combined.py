@@ -3,11 +3,12 @@
 With the digit reader (the default, ``data/digit_reader.npz``, built by
 ``python -m isac_skill_writing.recognition.build_reader``):
 
-    s(c) = log p_reader(c | model) + w_t log p_template(c | model)
+    s(c) = w_r log p_reader(c | model) + w_t log p_template(c | model)
     p(c | model) ∝ exp(s(c) / T)                                      (Tesseract not consulted)
     p(c | model) ∝ exp((s(c) + w_s log P(tesseract vote = t | c)) / T)  (consulted)
 
-The template weight ``w_t``, the temperature ``T`` (maximum likelihood: the confidence is calibrated),
+The weights ``w_r`` and ``w_t`` (one of them may be 0: the combination may be one member alone where that
+is the most accurate on the validation writers), the temperature ``T`` (maximum likelihood: the confidence is calibrated),
 Tesseract's confusion channel ``P(t | c)`` (11 columns: digits and "no reading"), its weight ``w_s``, the
 gate (Tesseract is consulted only when the confidence without it is below ``tess_gate``: it costs a
 process start and is right about a third of the time alone) and the threshold are all fitted on
@@ -32,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
 
 from ._reader import DEFAULT_READER, DigitReader
 from ._tesseract import TesseractReading, TesseractRecogniser
@@ -42,8 +44,8 @@ _ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NU
             "isac_skill_writing.recognition.calibrate_arm --data <the shared unipen-1a-dev.jsonl.gz>` "
             "or pass calibration=None")
 
-__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_threshold", "load_calibration", "reliability",
-           "tess_channel_from_counts"]
+__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_combination", "fit_threshold", "load_calibration",
+           "reliability", "tess_channel_from_counts"]
 
 
 def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
@@ -77,6 +79,51 @@ def fit_threshold(proba: np.ndarray, max_unlabelled: float = 0.01) -> float:
     conf = np.sort(np.asarray(proba).max(1))
     k = int(np.floor(max_unlabelled * len(conf)))
     return float(conf[k]) if k > 0 else float(conf[0]) * 0.999
+
+
+def _log_softmax(s: np.ndarray) -> np.ndarray:
+    s = s - s.max(1, keepdims=True)
+    return s - np.log(np.exp(s).sum(1, keepdims=True))
+
+
+def fit_combination(log_p_reader: np.ndarray, log_p_template: np.ndarray, y: np.ndarray, *,
+                    max_unlabelled: float = 0.01, shares: int = 21) -> dict[str, float]:
+    """The combination's weights, temperature and threshold, fitted on validation writers' models.
+
+    ``s = w_r log p_reader + w_t log p_template`` with ``w_r + w_t = 1`` (the temperature sets the scale):
+    the share ``w_t`` from a grid holding 0 and 1 (each member alone), chosen by accuracy (ties: likelihood),
+    so the combination is never less accurate on these models than its best member; the temperature ``T``
+    of ``softmax(s / T)`` by maximum likelihood (the confidence is calibrated); the threshold leaving at most
+    ``max_unlabelled`` of the models unlabelled (:func:`fit_threshold`).
+
+    Parameters
+    ----------
+    log_p_reader, log_p_template : arrays of shape (n, 10)
+        Each member's log-probabilities of models it was not fitted on.
+    y : int array of shape (n,)
+
+    Returns
+    -------
+    dict
+        ``reader_weight``, ``template_weight``, ``temperature``, ``threshold``, ``accuracy`` (of the
+        combination), ``accuracy_reader``, ``accuracy_template``.
+    """
+    lr, lt, y = np.asarray(log_p_reader, float), np.asarray(log_p_template, float), np.asarray(y, int)
+    taus = np.geomspace(0.2, 5.0, 60)
+    best = None
+    for a in np.linspace(0.0, 1.0, shares):
+        s = (1.0 - a) * lr + a * lt
+        lls = [_log_softmax(s / t)[np.arange(len(y)), y].mean() for t in taus]
+        T = float(taus[int(np.argmax(lls))])
+        lp = _log_softmax(s / T)
+        key = ((lp.argmax(1) == y).mean(), lp[np.arange(len(y)), y].mean())
+        if best is None or key > best[0]:
+            best = (key, 1.0 - a, a, T, lp)
+    (acc, _), w_r, w_t, T, lp = best
+    return {"reader_weight": float(w_r), "template_weight": float(w_t), "temperature": T,
+            "threshold": fit_threshold(np.exp(lp), max_unlabelled), "accuracy": float(acc),
+            "accuracy_reader": float((lr.argmax(1) == y).mean()),
+            "accuracy_template": float((lt.argmax(1) == y).mean())}
 
 
 def reliability(confidence: np.ndarray, right: np.ndarray, bins: int = 10) -> dict[str, Any]:
@@ -153,8 +200,13 @@ def _softmax(s: np.ndarray) -> np.ndarray:
     return p / p.sum()
 
 
-class Recogniser:
+class Recogniser(ClassifierMixin, BaseEstimator):
     """The digit reader, the template recogniser and the paper's Tesseract recogniser, combined.
+
+    A scikit-learn classifier of knowledge models: ``X`` is a sequence of ``(Y, pen_down)`` pairs
+    (:meth:`recognise`'s arguments), not a table. Built from the shipped files it is ready as it is (its
+    fitted state is read from them on first use); :meth:`fit` refits the combination (weights, temperature,
+    threshold) on given models of writers its members were not fitted on.
 
     Parameters
     ----------
@@ -195,7 +247,22 @@ class Recogniser:
         self.calibration = calibration
         self.tess_gate = tess_gate
         self.reader = reader
-        self._setup()
+
+    # the members and the combination's numbers are read from the files on first use (``__init__`` only stores)
+    _SETUP = ("calibration_", "template_", "reader_", "template_weight_", "reader_weight_", "temperature_",
+              "channel_", "threshold_", "tess_weight_", "tess_gate_", "tesseract_", "classes_")
+
+    def __getattr__(self, name: str) -> Any:
+        if name in type(self)._SETUP and "_ready" not in self.__dict__ and "reader" in self.__dict__:
+            self._setup()
+            return getattr(self, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def set_params(self, **params: Any) -> "Recogniser":
+        super().set_params(**params)
+        for k in (*self._SETUP, "_ready"):  # read again on next use, with the new parameters
+            self.__dict__.pop(k, None)
+        return self
 
     def _setup(self) -> None:
         t = self.templates
@@ -214,12 +281,13 @@ class Recogniser:
         if self.reader_ is not None:
             meta = getattr(self.reader_, "meta_", {})
             self.template_weight_ = float(meta.get("template_weight", 0.0))
+            self.reader_weight_ = float(meta.get("reader_weight", 1.0))
             self.temperature_ = float(meta.get("temperature", 1.0))
             default_tw = float(meta.get("tess_weight", 1.0))
             default_gate = float(meta.get("tess_gate", 1.0))
         else:
             meta = {**getattr(self.template_, "meta_", {}), **cal}
-            self.template_weight_, self.temperature_ = 1.0, 1.0
+            self.template_weight_, self.temperature_, self.reader_weight_ = 1.0, 1.0, 0.0
             default_tw, default_gate = 1.0, float(cal.get("tess_gate", 1.0))
         self.channel_ = np.asarray(meta["tess_channel"]) if "tess_channel" in meta else \
             tess_channel_from_counts(np.eye(10, 11) * 5 + 0.5)
@@ -227,6 +295,8 @@ class Recogniser:
         self.tess_weight_ = float(self.tess_weight if self.tess_weight is not None else default_tw)
         self.tess_gate_ = float(self.tess_gate if self.tess_gate is not None else default_gate)
         self.tesseract_ = (self.tesseract or TesseractRecogniser()) if self.use_tesseract else None
+        self.classes_ = np.arange(10)
+        self._ready = True
 
     @property
     def training_writers(self) -> set[str]:
@@ -238,7 +308,7 @@ class Recogniser:
         lt = np.log(np.asarray(ev.proba, float) + 1e-12)
         if reader_proba is None:
             return lt
-        return np.log(np.asarray(reader_proba, float) + 1e-12) + self.template_weight_ * lt
+        return self.reader_weight_ * np.log(np.asarray(reader_proba, float) + 1e-12) + self.template_weight_ * lt
 
     def combine(self, ev: TemplateEvidence, tr: TesseractReading | None, t0: float | None = None,
                 reader_proba: np.ndarray | None = None) -> Recognition:
@@ -286,3 +356,59 @@ class Recogniser:
         consult = self.tesseract_ is not None and self.confidence_without_tesseract(ev, pr) < self.tess_gate_
         tr = self.tesseract_.recognise(Y, pen_down) if consult else None
         return self.combine(ev, tr, t0, reader_proba=pr)
+
+    # -- scikit-learn classifier: X is a sequence of knowledge models (Y, pen_down) ------------------------
+    def _member_log_proba(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
+        lt = np.array([np.log(self.template_.recognise(Y, c).proba + 1e-12) for Y, c in X])
+        if self.reader_ is None:
+            return np.zeros_like(lt), lt
+        return np.array([np.log(self.reader_.read(Y, c) + 1e-12) for Y, c in X]), lt
+
+    def fit(self, X: Any, y: Any, *, max_unlabelled: float = 0.01) -> "Recogniser":
+        """Refit the combination on knowledge models of writers the members were not fitted on.
+
+        Parameters
+        ----------
+        X : sequence of (Y, pen_down)
+            Knowledge models (arrays of shape (N, 2) and (N,)).
+        y : array-like of shape (n_models,)
+            Their digits, 0-9.
+        max_unlabelled : float
+            Share of these models the threshold may leave unlabelled.
+
+        Returns
+        -------
+        self : Recogniser
+            ``reader_weight_``, ``template_weight_``, ``temperature_``, ``threshold_`` refitted (see
+            :func:`fit_combination`); the members and Tesseract's channel and gate as they were.
+        """
+        X = list(X)
+        y = np.asarray(y).astype(int)
+        if len(X) != len(y) or len(X) == 0:
+            raise ValueError(f"Recogniser.fit: expected as many knowledge models as digits (at least one); got "
+                             f"{len(X)} models and {len(y)} digits")
+        lr, lt = self._member_log_proba(X)
+        if self.reader_ is None:
+            fitted = fit_combination(lt, lt, y, max_unlabelled=max_unlabelled, shares=2)
+            fitted["reader_weight"] = 0.0
+            fitted["template_weight"] = 1.0
+        else:
+            fitted = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)
+        self.reader_weight_, self.template_weight_ = fitted["reader_weight"], fitted["template_weight"]
+        self.temperature_ = fitted["temperature"]
+        self.threshold_ = float(self.threshold if self.threshold is not None else fitted["threshold"])
+        self.fit_report_ = fitted
+        return self
+
+    def predict_proba(self, X: Any) -> np.ndarray:
+        """Combined probabilities of shape (n_models, 10) (Tesseract as :meth:`recognise` consults it)."""
+        return np.array([self.recognise(Y, c).proba for Y, c in X])
+
+    def predict(self, X: Any) -> np.ndarray:
+        """The most probable digit of each model, shape (n_models,) (the best guess: no abstention)."""
+        return self.predict_proba(X).argmax(1)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False  # knowledge models (Y, pen_down) of any length, not a table
+        return tags

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.exceptions import NotFittedError
 
 from ._features import N_POINTS, dtw_distances, orient_features, path_features
 from ._ink import ink_strokes
@@ -36,10 +38,6 @@ _ERR_NOT_FITTED = ("TemplateRecogniser is not fitted: call fit(feats, labels, wr
                    "load(path) first (the shipped file is {path})")
 _ERR_PARAM = "TemplateRecogniser parameter {name}: expected {want}, got {got!r}"
 _ERR_FIT = "TemplateRecogniser.fit: {what}"
-
-
-class NotFittedError(RuntimeError):
-    """Raised when a recogniser is used before it has templates."""
 
 
 @dataclass
@@ -85,7 +83,7 @@ class TemplateEvidence:
     orientation_proba: np.ndarray | None = field(default=None, repr=False)
 
 
-class TemplateRecogniser:
+class TemplateRecogniser(ClassifierMixin, BaseEstimator):
     """Nearest templates under dynamic time warping, invariant to the 8 orientations.
 
     Parameters
@@ -109,6 +107,10 @@ class TemplateRecogniser:
         invariant to the 8 orientations. Knowledge models made through the arm are not in an
         arbitrary orientation (see ``arm_calibration``); the :class:`Recogniser` passes the
         prior measured on calibration demonstrations.
+
+    A scikit-learn classifier (``get_params``, ``clone``) whose ``X`` is resampled feature paths of shape
+    (n, N_POINTS, 5) (:func:`path_features`), not a 2-D table: ``fit(X, y, writers)`` keeps them as the
+    templates; :meth:`recognise` reads one knowledge model.
     """
 
     _parameter_constraints = {
@@ -175,6 +177,7 @@ class TemplateRecogniser:
         w = np.sqrt(np.asarray(self.weights, np.float32))
         self._flat = (feats * w).reshape(len(feats), -1)
         self._flat_sq = (self._flat ** 2).sum(1)
+        self.classes_ = np.arange(10)
         return self
 
     @classmethod
@@ -195,6 +198,7 @@ class TemplateRecogniser:
         rec.meta_ = {k: z[k] for k in z.files if k.startswith("meta_") or k in
                      ("tess_channel", "threshold", "held_out_rule")}
         rec.path_ = str(path)
+        rec.classes_ = np.arange(10)
         return rec
 
     @property
@@ -331,3 +335,17 @@ class TemplateRecogniser:
         ``orientation``: see :meth:`recognise_features` (0 for ink known to be upright).
         """
         return self.recognise_features(self.features(Y, pen_down), orientation=orientation)
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Class probabilities of shape (n, 10) of feature paths ``X`` of shape (n, N_POINTS, 5)."""
+        return np.array([self.recognise_features(q).proba for q in np.asarray(X, float)])
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """Most probable digit (n,) of feature paths ``X`` of shape (n, N_POINTS, 5)."""
+        return self.predict_proba(X).argmax(1)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False  # feature paths (n, N_POINTS, 5), not a table
+        tags.input_tags.three_d_array = True
+        return tags

@@ -45,7 +45,7 @@ import numpy as np
 
 from ._reader import DEFAULT_READER, DigitReader, jitter_strokes, reader_features
 
-__all__ = ["build", "fold_of", "main", "teach_knowledge_models"]
+__all__ = ["build", "fold_of", "knowledge_models", "load_taught", "main", "save_taught", "teach_demonstrations"]
 
 N_FOLDS = 4
 
@@ -58,56 +58,84 @@ def fold_of(writer: str) -> int:
 _worker: dict[str, Any] = {}
 
 
-def _teach_one(d: Any) -> tuple[str, np.ndarray, np.ndarray] | None:
+def _teach_one(d: Any) -> tuple[str, np.ndarray | None, np.ndarray | None]:
     from isac_sim.physics import HOME_Q, ArmPhysics
 
     from ..digits import teacher_path
-    from ..models import KnowledgeModel
-    from ..skill import _embed_full
     from ..teaching import UnreachablePathError, teach
-    from ._combined import load_calibration
 
     if not _worker:
-        _worker.update(ph=ArmPhysics(), cal=load_calibration())
-    ph, cal = _worker["ph"], _worker["cal"]
+        _worker.update(ph=ArmPhysics())
+    ph = _worker["ph"]
     ph.reset(HOME_Q)
     try:
         ep = teach(ph, teacher_path(d))
     except UnreachablePathError:
-        return None
-    c = np.asarray(ep.contact, bool)
-    if c.sum() < 5:
-        return None
-    km = KnowledgeModel.learn(ep.theta()[:, :6], pen_down=c, reference=cal["reference"], align=str(cal["align"]))
-    return d.id, _embed_full(km.embedding01_, c).astype(np.float32), c
+        return d.id, None, None
+    return d.id, ep.theta().astype(np.float32), np.asarray(ep.contact, bool)
 
 
-def teach_knowledge_models(digits: list[Any], *, jobs: int = 1, log=print) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Knowledge models (Y of shape (N, 2), pen-down of shape (N,)) of digits taught through the arm, by id."""
+def teach_demonstrations(digits: list[Any], *, jobs: int = 1, log=print, every: int = 500,
+                         save: Any = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Demonstrations of digits taught through the arm: by id, theta (N, 7: six joints and t) and contact (N,).
+
+    ``save(models)`` is called every ``every`` digits (a long run keeps what it taught if stopped).
+    """
     from concurrent.futures import ProcessPoolExecutor
 
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     t0 = time.time()
     with ProcessPoolExecutor(max_workers=jobs) as ex:
-        for i, r in enumerate(ex.map(_teach_one, digits, chunksize=32)):
-            if r is not None:
-                out[r[0]] = (r[1], r[2])
-            if (i + 1) % 1000 == 0:
+        for i, (key, theta, c) in enumerate(ex.map(_teach_one, digits, chunksize=16)):
+            if theta is not None:
+                out[key] = (theta, c)
+            if (i + 1) % every == 0 or i + 1 == len(digits):
                 log(f"taught {i + 1}/{len(digits)} ({time.time() - t0:.0f} s)")
+                if save is not None:
+                    save(out)
     return out
 
 
-def _save_cache(path: Path, models: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
-    ids = sorted(models)
-    lens = np.array([len(models[i][1]) for i in ids])
-    np.savez_compressed(path, ids=np.array(ids), offsets=np.r_[0, np.cumsum(lens)],
-                        Y=np.concatenate([models[i][0] for i in ids]), c=np.concatenate([models[i][1] for i in ids]))
+def save_taught(path: str | Path, taught: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+    """Write taught demonstrations (:func:`teach_demonstrations`) to an ``.npz`` (no pickles)."""
+    ids = sorted(taught)
+    lens = np.array([len(taught[i][1]) for i in ids])
+    np.savez(path, ids=np.array(ids), offsets=np.r_[0, np.cumsum(lens)],
+             theta=np.concatenate([taught[i][0] for i in ids]), c=np.concatenate([taught[i][1] for i in ids]))
 
 
-def _load_cache(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def load_taught(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read :func:`save_taught`'s file: by id, theta (N, 7) and contact (N,)."""
     with np.load(path, allow_pickle=False) as z:
-        o, Y, c = z["offsets"], z["Y"], z["c"]
-        return {str(i): (Y[o[k]:o[k + 1]], c[o[k]:o[k + 1]]) for k, i in enumerate(z["ids"])}
+        o, th, c = z["offsets"], z["theta"], z["c"]
+        return {str(i): (th[o[k]:o[k + 1]].astype(float), c[o[k]:o[k + 1]]) for k, i in enumerate(z["ids"])}
+
+
+def _km_one(item: tuple[str, np.ndarray, np.ndarray]) -> tuple[str, np.ndarray, np.ndarray] | None:
+    from ..models import KnowledgeModel
+    from ..skill import _embed_full
+
+    key, theta, c = item
+    if c.sum() < 5:
+        return None
+    cal = _worker.get("cal")
+    if cal is None:
+        from ._combined import load_calibration
+
+        cal = _worker["cal"] = load_calibration()
+    km = KnowledgeModel.learn(theta[:, :6], pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+    return key, _embed_full(km.embedding01_, c).astype(np.float32), c
+
+
+def knowledge_models(taught: dict[str, tuple[np.ndarray, np.ndarray]], *, jobs: int = 1
+                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Knowledge models (Y of shape (N, 2), pen-down of shape (N,)) of taught demonstrations, with the arm
+    calibration's reference (what the skill's ``learn`` makes of them), by id."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        res = ex.map(_km_one, [(k, th, c) for k, (th, c) in taught.items()], chunksize=64)
+        return {r[0]: (r[1], r[2]) for r in res if r is not None}
 
 
 _fold_state: dict[str, Any] = {}
@@ -120,6 +148,8 @@ def _fold(f: int) -> tuple[int, np.ndarray, np.ndarray]:
 
     st = _fold_state
     X, Xa, y, fold = st["X"], st["Xa"], st["y"], st["fold"]
+    if f is None:  # the shipped reader of a cross-fit: every fold
+        return None, None, None, DigitReader(**st["params"]).fit(np.vstack([X] + Xa), np.tile(y, 1 + len(Xa)))
     tr, te = fold != f, fold == f
     rd = DigitReader(**st["params"]).fit(np.vstack([X[tr]] + [A[tr] for A in Xa]), np.tile(y[tr], 1 + len(Xa)))
     cal = load_calibration()
@@ -138,24 +168,18 @@ def _softmax_log(s: np.ndarray) -> np.ndarray:
     return s - np.log(np.exp(s).sum(1, keepdims=True))
 
 
-def _combine(lr: np.ndarray, lt: np.ndarray, w_t: float, T: float) -> np.ndarray:
-    return _softmax_log((lr + w_t * lt) / T)
-
-
-def _fit_temperature(s: np.ndarray, y: np.ndarray) -> float:
-    taus = np.geomspace(0.2, 5.0, 60)
-    ll = [_softmax_log(s / t)[np.arange(len(y)), y].mean() for t in taus]
-    return float(taus[int(np.argmax(ll))])
+def _combine(lr: np.ndarray, lt: np.ndarray, w_r: float, w_t: float, T: float) -> np.ndarray:
+    return _softmax_log((w_r * lr + w_t * lt) / T)
 
 
 def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 0, pen_paths: bool = True,
           cross_fit: bool = True,
           n_tess: int = 1500,
-          jobs: int = 1, cache: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
+          jobs: int = 1, taught: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
           reader_params: dict[str, Any] | None = None, log=print) -> Path:
     """Teach, fit and write the reader file; returns its path."""
     from ..digits import is_held_out, load_digits
-    from ._combined import fit_threshold, reliability, tess_channel_from_counts
+    from ._combined import reliability, tess_channel_from_counts
     from ._ink import MIN_INK_POINTS, ink_strokes
     from ._tesseract import TesseractRecogniser
 
@@ -164,14 +188,17 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
               and sum(len(s) for s in d.strokes) >= MIN_INK_POINTS]
     if any(fold_of(d.writer) < 0 for d in digits):
         raise RuntimeError("build_reader: a held-out writer reached the training set")
-    cache = Path(cache) if cache else None
-    models = _load_cache(cache) if cache and cache.exists() else {}
-    todo = [d for d in digits if d.id not in models]
+    taught_path = Path(taught) if taught else None
+    cached = load_taught(taught_path) if taught_path and taught_path.exists() else {}
+    wanted = {d.id for d in digits}
+    demos = {k: v for k, v in cached.items() if k in wanted}  # never a held-out writer's
+    todo = [d for d in digits if d.id not in demos]
     if todo:
         log(f"teaching {len(todo)} digits through the arm ({jobs} processes)")
-        models.update(teach_knowledge_models(todo, jobs=jobs, log=log))
-        if cache:
-            _save_cache(cache, models)
+        demos.update(teach_demonstrations(todo, jobs=jobs, log=log, save=(
+            (lambda m: save_taught(taught_path, {**cached, **m})) if taught_path else None)))
+    models = knowledge_models(demos, jobs=jobs)
+    log(f"{len(models)} knowledge models learned ({time.time() - t0:.0f} s)")
     digits = [d for d in digits if d.id in models]
     y = np.array([int(d.label) for d in digits])
     writers = np.array([d.writer for d in digits])
@@ -195,8 +222,13 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     fold_readers = {}
     import multiprocessing as mp
 
-    with mp.get_context("fork").Pool(max(1, min(jobs, n_val))) as pool:
-        for f, lr_f, lt_f, rd_f in pool.imap_unordered(_fold, range(n_val)):
+    with mp.get_context("fork").Pool(max(1, min(jobs, n_val + cross_fit))) as pool:
+        # the shipped reader of a cross-fit (every fold) is trained beside the folds' own
+        for f, lr_f, lt_f, rd_f in pool.imap_unordered(_fold, [None] * cross_fit + list(range(n_val))):
+            if f is None:
+                fold_readers["all"] = rd_f
+                log(f"reader on every fold trained ({time.time() - t0:.0f} s)")
+                continue
             te = fold == f
             lr[te], lt[te], fold_readers[f] = lr_f, lt_f, rd_f
             log(f"fold {f}: reader {(lr_f.argmax(1) == y[te]).mean():.4f}, templates "
@@ -208,18 +240,14 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     lr, lt, y_all, y = lr[val], lt[val], y, y[val]
     acc_reader, acc_template = float((lr.argmax(1) == y).mean()), float((lt.argmax(1) == y).mean())
 
-    # 4a. reader x templates: weight by accuracy (ties: likelihood), temperature by likelihood
-    best = None
-    for w_t in (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0):
-        T = _fit_temperature(lr + w_t * lt, y)
-        lp = _combine(lr, lt, w_t, T)
-        key = ((lp.argmax(1) == y).mean(), lp[np.arange(len(y)), y].mean())
-        if best is None or key > best[0]:
-            best = (key, w_t, T)
-    (acc_rt, _), w_t, T = best
-    s0 = lr + w_t * lt
-    log(f"reader {acc_reader:.4f}, templates {acc_template:.4f}, reader x templates^{w_t} {acc_rt:.4f} "
-        f"(temperature {T:.3f})")
+    # 4a. reader^w_r x templates^w_t (each member alone in the grid), temperature, threshold: fit_combination
+    from ._combined import fit_combination
+
+    fitted = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)
+    w_r, w_t, T, acc_rt = fitted["reader_weight"], fitted["template_weight"], fitted["temperature"], fitted["accuracy"]
+    s0 = w_r * lr + w_t * lt
+    log(f"reader {acc_reader:.4f}, templates {acc_template:.4f}, reader^{w_r:.2f} x templates^{w_t:.2f} "
+        f"{acc_rt:.4f} (temperature {T:.3f})")
 
     # 3. Tesseract's votes on a stratified, writer-spread subset
     vid = [d.id for d, v in zip(digits, val) if v]
@@ -259,12 +287,12 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
         f"against {(s0[sub].argmax(1) == ys).mean():.4f} without it")
 
     # 4c. threshold, calibration figures and the never-worse rule (on the folds; Tesseract where measured)
-    lp = _combine(lr, lt, w_t, T)
+    lp = _combine(lr, lt, w_r, w_t, T)
     acc_comb = float((lp.argmax(1) == y).mean())
     members = {"reader": acc_reader, "templates": acc_template}
     if acc_comb < max(members.values()):  # by the grid above this cannot happen; kept as the rule itself
         raise RuntimeError(f"build_reader: the combination ({acc_comb:.4f}) loses to a member {members}")
-    threshold = fit_threshold(np.exp(lp), max_unlabelled)
+    threshold = fitted["threshold"]
     conf = np.exp(lp).max(1)
     rel = reliability(conf, lp.argmax(1) == y)
     labelled = conf >= threshold
@@ -275,14 +303,14 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
 
     # 5. the shipped reader: every non-held-out writer when cross-fitting, else the one the figures are of
     if cross_fit:
-        reader = DigitReader(**params).fit(np.vstack([X] + Xa), np.tile(y_all, 1 + len(Xa)))
+        reader = fold_readers["all"]
         trained_on = sorted(set(writers))
     else:
         reader = fold_readers[0]
         trained_on = sorted(set(writers[fold != 0]))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    reader.save(out, writers=np.array(trained_on), cross_fit=np.bool_(cross_fit), template_weight=np.float64(w_t),
+    reader.save(out, writers=np.array(trained_on), cross_fit=np.bool_(cross_fit), template_weight=np.float64(w_t), reader_weight=np.float64(w_r),
                 temperature=np.float64(T), tess_weight=np.float64(w_s), tess_gate=np.float64(gate),
                 tess_channel=channel, tess_counts=counts, threshold=np.float64(threshold),
                 val_accuracy_reader=np.float64(acc_reader), val_accuracy_template=np.float64(acc_template),
@@ -311,12 +339,13 @@ def main(argv: list[str] | None = None) -> int:
                     "the writers' own pen paths")
     ap.add_argument("--n-tess", type=int, default=1500, help="models read by Tesseract for its channel and gate")
     ap.add_argument("--jobs", type=int, default=1, help="processes teaching through the arm and fitting the folds")
-    ap.add_argument("--cache", default=None, help="npz of taught knowledge models, read if there, else written")
+    ap.add_argument("--taught", default=None, help="npz of demonstrations taught through the arm: read if there "
+                    "(digits in it are not taught again), else written as they are taught")
     ap.add_argument("--max-unlabelled", type=float, default=0.01)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     build(a.data, a.out, augment=a.augment, pen_paths=not a.no_pen_paths, cross_fit=not a.single_split,
-          n_tess=a.n_tess, jobs=a.jobs, cache=a.cache, max_unlabelled=a.max_unlabelled, seed=a.seed)
+          n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, max_unlabelled=a.max_unlabelled, seed=a.seed)
     return 0
 
 

@@ -57,7 +57,7 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     return np.squeeze(m, axis) + np.log(np.exp(a - m).sum(axis=axis))
 
 
-def _teach_all(data, n: int, seed: int, log):
+def _teach_all(data, n: int, seed: int, log, taught=None):
     from isac_skill_writing.digits import load_digits as sim_load, teacher_path
     from isac_sim.physics import HOME_Q, ArmPhysics
     from isac_skill_writing.teaching import UnreachablePathError, teach
@@ -71,6 +71,11 @@ def _teach_all(data, n: int, seed: int, log):
     ph = ArmPhysics()
     out = []
     for d in stratified(digits, n, seed):
+        if taught is not None and d.id in taught:  # taught before, on this arm (build_reader --taught)
+            q, c = taught[d.id]
+            if int(c.sum()) >= 5:
+                out.append((d, q[:, :6], np.asarray(c, bool)))
+            continue
         ph.reset(HOME_Q)
         try:
             ep = teach(ph, teacher_path(d))
@@ -103,7 +108,8 @@ def _evidence(rec: TemplateRecogniser, models):
 
 
 def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int = 1000, seed: int = 123,
-              n_tess: int = 1000, max_unlabelled: float = 0.015, log=print) -> Path:
+              n_tess: int = 1000, max_unlabelled: float = 0.015, taught: str | Path | None = None,
+              log=print) -> Path:
     """Teach, fit and write the arm calibration file; returns its path."""
     from ._combined import fit_threshold, tess_channel_from_counts
     from ._tesseract import TesseractRecogniser
@@ -113,7 +119,9 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
     keep = np.array([not is_validation_writer(w) for w in full.writers_])
     rec = TemplateRecogniser().fit(full.templates_[keep], full.labels_[keep], full.writers_[keep],
                                    temperature=full.temperature_, mlp_params=full.mlp_params_)
-    demos = _teach_all(data, n, seed, log)
+    from .build_reader import load_taught
+
+    demos = _teach_all(data, n, seed, log, load_taught(taught) if taught else None)
     y = np.array([int(d.label) for d, _, _ in demos])
     log(f"({time.time() - t0:.0f} s)")
 
@@ -236,8 +244,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-tess", type=int, default=1000)
     ap.add_argument("--max-unlabelled", type=float, default=0.015)
     ap.add_argument("--seed", type=int, default=123)
+    ap.add_argument("--taught", default=None, help="npz of demonstrations taught through the arm (build_reader's "
+                    "--taught cache): digits found there are not taught again")
     a = ap.parse_args(argv)
-    calibrate(a.data, a.out, n=a.n, seed=a.seed, n_tess=a.n_tess, max_unlabelled=a.max_unlabelled)
+    calibrate(a.data, a.out, n=a.n, seed=a.seed, n_tess=a.n_tess, max_unlabelled=a.max_unlabelled,
+              taught=a.taught)
     return 0
 
 
