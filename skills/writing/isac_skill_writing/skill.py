@@ -15,7 +15,7 @@ space of the page, at the asked size and speed; the routine loop's tracker (eq. 
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -26,9 +26,13 @@ from isac_arch.skills import (
     Verdict)
 
 from .digits import runs
-from .ink import stroke_lifts
-from .models import DMP, KnowledgeModel, MotionModel
-from .recognition import Recogniser, render_knowledge
+
+if TYPE_CHECKING:
+    from .models import DMP, MotionModel
+    from .recognition import Recogniser
+
+# The learning, recognition and kinematics modules (scikit-learn, MuJoCo: a second of CPU to import) are imported
+# where they are used: the goal and speech agents load this class for its lexicon only, in every group started
 
 __all__ = ["WritingSkill", "WritingModelMeta", "NUMBER_WORDS"]
 
@@ -139,6 +143,8 @@ def _pen_path_dmp(t: np.ndarray, xyz: np.ndarray, basis_s: float) -> DMP:
     u = t - t[0]
     uf = np.linspace(0.0, float(u[-1]), 10 * (len(u) - 1) + 1)
     n_basis = int(np.clip(np.ceil(float(u[-1]) / basis_s), 20, 2000))
+    from .models import DMP
+
     return DMP(n_basis=n_basis).fit(uf, CubicSpline(u, xyz, axis=0)(uf))
 
 
@@ -200,6 +206,8 @@ class WritingSkill(Skill):
     @property
     def recogniser(self) -> Recogniser:
         if self._recogniser is None:
+            from .recognition import Recogniser
+
             self._recogniser = Recogniser(use_tesseract=self.use_tesseract, threshold=self.threshold)
         return self._recogniser
 
@@ -228,6 +236,9 @@ class WritingSkill(Skill):
         return theta[:, :6], t, contact
 
     def learn(self, episode: Episode) -> Learned:
+        from .models import KnowledgeModel, MotionModel
+        from .recognition import render_knowledge
+
         q, t, contact = self.check_episode(episode)
         t0 = time.perf_counter()
         # eq. (1)-(4), the ink only; the arm calibration's joint-space reference fixes the embedding's
@@ -285,6 +296,8 @@ class WritingSkill(Skill):
 
     @staticmethod
     def motion_model(model: StoredModel) -> MotionModel:
+        from .models import MotionModel
+
         params = model.meta["motion"]
         arrays = {k[len(MM):]: v for k, v in model.arrays.items() if k.startswith(MM)}
         return MotionModel.from_state(params, arrays)
@@ -317,6 +330,8 @@ class WritingSkill(Skill):
         """The model's pen-path DMP, in world mm: the one stored when it was learned, or (a model stored before
         it was kept) fitted now on the regenerated path."""
         if model.meta.get("pen_dmp"):
+            from .models import DMP
+
             return DMP.from_state(model.meta["pen_dmp"],
                                   {k[len(PD):]: v for k, v in model.arrays.items() if k.startswith(PD)})
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
@@ -588,6 +603,8 @@ class WritingSkill(Skill):
         # every planned stroke must be there, whole: judged on the actuator's clock, stroke by stroke
         page, report = execution.observations["page"], execution.report
         if wanted and page.get("starts") and report.get("t_sim_from") is not None:
+            from .ink import stroke_lifts
+
             lf = stroke_lifts(page["starts"], [len(s) for s in strokes], float(page["rate_hz"]), plan.t,
                               plan.pen_down, float(report["t_sim_from"]))
             data.update(strokes_planned=lf["planned"], strokes_missing=lf["missing"],
