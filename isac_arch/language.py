@@ -14,13 +14,15 @@ from typing import Any
 
 from .skills import Goal
 
-__all__ = ["CommandError", "ParsedGoal", "parse_command", "tokenize"]
+__all__ = ["FREE_KEY", "CommandError", "ParsedGoal", "parse_command", "tokenize"]
 
 _UNITS_MM = {"mm": 1.0, "millimetre": 1.0, "millimetres": 1.0, "millimeter": 1.0, "millimeters": 1.0,
              "cm": 10.0, "centimetre": 10.0, "centimetres": 10.0, "centimeter": 10.0, "centimeters": 10.0}
 _SIZE_WORDS = {"tall", "high", "big", "large", "in", "size", "of", "height", "at"}
 _SPEEDS = {"slowly": 0.5, "slow": 0.5, "slower": 0.5, "quickly": 1.5, "fast": 1.5, "faster": 1.5,
            "quick": 1.5, "normally": 1.0}
+#: where a lexicon built by :func:`isac_arch.skills.merged_lexicon` keeps the skills' free-word slots (never a word)
+FREE_KEY = ""
 _CONJ = {"and", "then", "also", "after", "that", ","}
 
 
@@ -55,8 +57,13 @@ def tokenize(text: str) -> list[str]:
     """Lower-case words and numbers; commas kept as separators, other punctuation dropped.
 
     A number keeps its sign: dropped, "write -1" would be heard as "write 1" (the parser refuses it)."""
-    text = text.lower().replace("’", "'").replace("−", "-").replace("–", "-")
-    return re.findall(r"[-+]?\d+(?:\.\d+)?|[a-z]+(?:'[a-z]+)?|,", text)
+    return [t.lower() for t in _typed_tokens(text)]
+
+
+def _typed_tokens(text: str) -> list[str]:
+    """The tokens of :func:`tokenize` as they were typed (a free-word slot keeps their case: "write ISAC")."""
+    text = text.replace("’", "'").replace("−", "-").replace("–", "-")
+    return re.findall(r"[-+]?\d+(?:\.\d+)?|[A-Za-z]+(?:'[A-Za-z]+)?|,", text)
 
 
 def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[ParsedGoal]:
@@ -70,12 +77,17 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         word -> list of meanings ``{"category": "action"|"object"|"subject"|"filler", "entry": canonical,
         "skill": name or None}``, as :func:`isac_arch.skills.merged_lexicon` builds it.
     """
-    toks = tokenize(text)
+    typed = _typed_tokens(text)
+    toks = [t.lower() for t in typed]
     if not any(t != "," for t in toks):
         raise CommandError(f"I heard nothing to do: say e.g. {_example(lexicon)}", code="empty")
     goals: list[ParsedGoal] = []
     clause: list[ParsedGoal] = []  # goals of the current action, which modifiers apply to
     action: tuple[str, str, str] | None = None  # (skill, action, word)
+    # an action word several skills share ("write": digits, letters): each (skill, entry), the object decides
+    actions: list[tuple[str, str]] = []
+    free = {m["skill"]: re.compile(m["pattern"]) for m in lexicon.get(FREE_KEY, []) if m.get("category") == "free"}
+    ahead: dict[str, Any] = {}  # a skill's modifier words ("capital"), for the object that follows them
     i = 0
     speed_factor = None
     while i < len(toks):
@@ -116,17 +128,40 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         if w[0] in "+-" and _NUMBER.fullmatch(w):
             raise CommandError(f"I cannot take the signed number {w} (in {text!r}): numbers are said without a "
                                f"sign, e.g. '{w[1:]}'", word=w, code="bad_number")
+        acts = [m for m in meanings if m["category"] == "action"]
+        objs = [m for m in meanings if m["category"] == "object"]
+        # a free-word slot ("write cat", "write ISAC"): a word the action's skills have no entry for, as typed;
+        # right after the action a subject word is the object too ("write ISAC")
+        theirs = {m["category"] for m in meanings if m["skill"] in dict(actions)}
+        slot = None
+        if action is not None and not acts and not theirs and "filler" not in cats and w not in _CONJ \
+                and ("subject" not in cats or not clause):
+            slot = next((sk for sk, _ in actions if sk in free and free[sk].fullmatch(typed[i])), None)
+        if slot is not None:
+            g = ParsedGoal(skill=slot, action=dict(actions)[slot], object=typed[i],
+                           modifiers=dict(ahead.pop(slot, {})), words=f"{action[2]} {typed[i]}")
+            ahead.clear()
+            goals.append(g)
+            clause.append(g)
+            i += 1
+            continue
         if w == "," or (w in _CONJ and not cats) or "filler" in cats or "subject" in cats:
             i += 1
             continue
-        acts = [m for m in meanings if m["category"] == "action"]
+        mods = [m for m in meanings if m["category"] == "modifier" and m["skill"] in dict(actions)]
+        if mods and not acts and not objs:
+            key, _, value = mods[0]["entry"].partition("=")
+            ahead.setdefault(mods[0]["skill"], {})[key] = value
+            i += 1
+            continue
         if acts:
             m = acts[0]
             action = (m["skill"], m["entry"], w)
+            actions = [(a["skill"], a["entry"]) for a in acts]
             clause = []
+            ahead.clear()
             i += 1
             continue
-        objs = [m for m in meanings if m["category"] == "object"]
         if objs:
             if action is None:
                 skill = objs[0]["skill"]
@@ -134,11 +169,15 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
                                if any(m["category"] == "action" and m["skill"] == skill for m in ms))
                 hint = f": say e.g. '{verbs[0]} {w}'" if verbs else ""
                 raise CommandError(f"I know '{w}' but not what to do with it{hint}", word=w, code="grammar")
-            mine = [m for m in objs if m["skill"] == action[0]]
+            skills = dict(actions)
+            mine = sorted((m for m in objs if m["skill"] in skills), key=lambda m: list(skills).index(m["skill"]))
             if not mine:
                 raise CommandError(f"I cannot {action[2]} '{w}': '{action[2]}' takes other objects",
                                    word=w, code="grammar")
-            g = ParsedGoal(skill=action[0], action=action[1], object=mine[0]["entry"], words=f"{action[2]} {w}")
+            sk = mine[0]["skill"]
+            g = ParsedGoal(skill=sk, action=skills[sk], object=mine[0]["entry"], modifiers=dict(ahead.pop(sk, {})),
+                           words=f"{action[2]} {w}")
+            ahead.clear()
             goals.append(g)
             clause.append(g)
             i += 1

@@ -407,7 +407,11 @@ def merged_lexicon(core: dict[str, dict[str, list[str]]],
     """word -> its meanings ``{"category", "entry", "skill"}``, from the config's lexicon and every skill's.
 
     A word may mean different things to different skills ("six" to writing, "six" to counting); the
-    action's skill picks the meaning of its objects.
+    action's skill picks the meaning of its objects. Two more categories a skill may declare:
+    ``"modifier"``, entries ``"key=value"`` whose words set ``goal.modifiers[key] = value`` on the object that
+    follows ("capital": ``case=upper``); ``"free"``, entries naming a slot whose "words" are regular
+    expressions: a word after the skill's action that it has no entry for and that matches one becomes the
+    object, as typed ("write ISAC"). Patterns are kept under the key ``""`` (no word is empty).
     """
     words: dict[str, list[dict[str, Any]]] = {}
 
@@ -424,5 +428,9 @@ def merged_lexicon(core: dict[str, dict[str, list[str]]],
         for cat, entries in cls.lexicon.items():
             for canon, ws in entries.items():
                 for w in ws:
-                    add(w, {"category": cat, "entry": canon, "skill": sname})
+                    if cat == "free":  # a pattern, not a word: kept as written, under a key no word can be
+                        words.setdefault("", []).append({"category": cat, "entry": canon, "pattern": w,
+                                                         "skill": sname})
+                    else:
+                        add(w, {"category": cat, "entry": canon, "skill": sname})
     return words

@@ -81,3 +81,36 @@ def test_signed_numbers_and_sizes_of_zero_are_refused(text, fragment):
 def test_zero_is_still_a_digit_and_small_sizes_stand():
     assert goals("write 0") == [("writing", "write", "0", {})]
     assert goals("write zero 0.5 mm tall") == [("writing", "write", "0", {"size_mm": 0.5})]
+
+
+class Letters(Skill):
+    """A skill that shares the action word "write" and takes any word as its object (issue 17's letters)."""
+    name = "letters"
+    lexicon = {"action": {"write": ["write"]}, "filler": {"the": ["the", "word", "letter"]},
+               "modifier": {"case=upper": ["capital"], "case=lower": ["small"]}, "free": {"word": [r"[A-Za-z]+"]}}
+
+
+FREE = merged_lexicon(load_config(environ={}).lexicon, {"writing": Writing, "counting": Counting, "letters": Letters})
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("write six", [("writing", "write", "6", {})]),  # a known object keeps its skill
+    ("write cat", [("letters", "write", "cat", {})]),
+    ("write ISAC", [("letters", "write", "ISAC", {})]),  # a subject word right after the action, case kept
+    ("ISAC, write the word robot", [("letters", "write", "robot", {})]),
+    ("write the letter A", [("letters", "write", "A", {})]),
+    ("write capital a and small b", [("letters", "write", "a", {"case": "upper"}),
+                                     ("letters", "write", "b", {"case": "lower"})]),
+    ("write cat 20 mm tall slowly, write two", [("letters", "write", "cat", {"size_mm": 20.0, "speed": 0.5}),
+                                                ("writing", "write", "2", {})]),
+])
+def test_a_free_word_slot_and_a_shared_action(text, expected):
+    assert [(g.skill, g.action, g.object, g.modifiers) for g in parse_command(text, FREE)] == expected
+    assert FREE[""] == [{"category": "free", "entry": "word", "pattern": "[A-Za-z]+", "skill": "letters"}]
+
+
+def test_without_a_free_slot_an_unknown_word_is_still_refused():
+    with pytest.raises(CommandError, match="I don't know the word 'cat'"):
+        parse_command("write cat", LEX)
+    with pytest.raises(CommandError, match="I don't know the word 'cat'"):
+        parse_command("count cat", FREE)  # counting has no free slot, letters' slot is not counting's
