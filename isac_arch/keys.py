@@ -33,8 +33,12 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("percept.force", "percept/force", "pub/sub", ("force",),
             "Wrist force-torque and tool-tip contact percept.",
             priority="real_time"),
-    KeySpec("percept.text", "percept/text", "pub/sub", ("text_command",),
-            "A typed or spoken command, from the text perceptual agent (or `isac say`)."),
+    KeySpec("percept.text", "percept/text", "pub/sub", ("text_command", "spoken_command"),
+            "A typed or spoken command, from the text perceptual agent (or `isac say`); a spoken one, from the "
+            "speech agent, carries its confidence and runners-up."),
+    KeySpec("percept.audio", "percept/audio", "pub/sub", ("audio_chunk",),
+            "Sound: mono 16-bit PCM chunks of a stream (`isac say --audio`, `isac listen`), for the speech "
+            "perceptual agent."),
     KeySpec("sensor.joint_state", "sensor/joint_state", "pub/sub", ("joint_state",),
             "Raw encoder stream at the control rate, from the actuator (the reactive loop reads it).",
             priority="data_high"),

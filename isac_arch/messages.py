@@ -33,6 +33,8 @@ __all__ = [
     "JointState",
     "ForceState",
     "TextCommand",
+    "SpokenCommand",
+    "AudioChunk",
     "Event",
     "ErrorEvent",
     "Setpoint",
@@ -147,6 +149,47 @@ class TextCommand(Payload):
     kind: ClassVar[str] = "text_command"
     text: Annotated[str, Strict(), Field(min_length=1, max_length=MAX_TEXT)]
     direction: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)] | None = None
+    request_id: Id | None = None
+
+
+class Heard(BaseModel):
+    """One hypothesis of a speech recogniser: the text it would stand for and its score (log, per frame)."""
+
+    model_config = ConfigDict(extra="forbid")
+    text: Annotated[str, Strict(), Field(max_length=MAX_TEXT)]
+    score: FiniteFloat = 0.0
+
+
+class SpokenCommand(TextCommand):
+    """A command the speech perceptual agent heard: the same percept as a typed one (a ``TextCommand``, so
+    every reader of ``percept.text`` takes it), with how sure the recogniser is and what else it might have
+    been. The goal agent asks before it acts on one it is not sure of (docs/speech.md)."""
+
+    kind: ClassVar[str] = "spoken_command"
+    #: the recogniser's estimate of P(this text is what was said), calibrated on held-out synthetic speech
+    confidence: Annotated[float, Strict(), Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+    #: the runners-up, best first (the first is not ``text``)
+    alternatives: Annotated[list[Heard], Field(max_length=16)] = Field(default_factory=list)
+    #: the recogniser's own words (before numbers were written as digits), for the log
+    words: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] = ""
+    utterance: Id | None = None
+    #: seconds of speech, and the wall time (s since the epoch) its end was detected
+    duration_s: FiniteFloat = 0.0
+    t_end: FiniteFloat | None = None
+    #: where in its stream (s from the stream's first sample) the utterance's end was detected
+    stream_s: FiniteFloat | None = None
+
+
+class AudioChunk(Payload):
+    """A piece of a sound stream (``percept.audio``): mono 16-bit PCM at ``rate`` Hz, in order by ``seq``
+    within its ``stream``; ``end`` closes the stream (its last utterance is decoded then)."""
+
+    kind: ClassVar[str] = "audio_chunk"
+    stream: Annotated[str, Strict(), Field(min_length=1, max_length=MAX_ID)]
+    seq: Annotated[int, Strict(), Field(ge=0)]
+    rate: Annotated[int, Strict(), Field(ge=8000, le=48000)] = 16000
+    samples: NdArray
+    end: StrictBool = False
     request_id: Id | None = None
 
 
@@ -310,6 +353,27 @@ class GoalData(_Data):
     direction: list[Number] | None = None
 
 
+class ConfirmData(_Data):
+    """The goal agent asks before acting on a command it may have misheard (``event/confirm``)."""
+
+    question: str
+    command: str
+    goals: list[dict[str, Any]]
+    confidence: Number | None = None
+    timeout_s: Number
+    reason: str = ""
+
+
+class HeardData(_Data):
+    """The speech agent heard an utterance (``event/heard``): what, how sure, or why nothing."""
+
+    ok: bool
+    text: str = ""
+    confidence: Number | None = None
+    duration_s: Number | None = None
+    reason: str = ""
+
+
 class ResponseData(_Data):
     ok: bool
     text: str
@@ -339,7 +403,8 @@ EVENTS: dict[str, type[BaseModel]] = {
     "estop": EstopData, "reset": ResetData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
     "episode_stored": EpisodeStoredData, "model_learned": ModelLearnedData, "label_needed": LabelNeededData,
     "goal": GoalData, "response": ResponseData, "execution_done": ExecutionDoneData,
-    "label_changed": LabelChangedData, "agent_exited": AgentExitedData,
+    "label_changed": LabelChangedData, "agent_exited": AgentExitedData, "confirm": ConfirmData,
+    "heard": HeardData,
 }
 
 
@@ -391,7 +456,8 @@ class ParseArgs(OpArgs):
 
 
 PAYLOADS: dict[str, type[Payload]] = {
-    p.kind: p for p in (JointState, ForceState, TextCommand, Event, ErrorEvent, Setpoint, Control, Request, Reply)
+    p.kind: p for p in (JointState, ForceState, TextCommand, SpokenCommand, AudioChunk, Event, ErrorEvent, Setpoint,
+                        Control, Request, Reply)
 }
 
 

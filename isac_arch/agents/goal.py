@@ -3,38 +3,61 @@
 It knows words, not behaviours: a command it can parse becomes a ``goal`` event for the central executive,
 which checks long-term memory for the behaviour models. A command it cannot parse gets its answer at once
 (a ``response`` event with ``ok: false`` and an error event), and nothing moves.
+
+A spoken command (:class:`~isac_arch.messages.SpokenCommand`) may have been misheard, and the robot never
+acts on a word it did not hear: when the recogniser's confidence is below ``confirm_below``, or its runner-up
+would make the robot do something else, the goal agent asks (``event/confirm``: "Did you say: write six?")
+and waits ``confirm_timeout_s`` for a yes or a no, by voice or by text (``isac say yes``). Yes: the goal goes
+to the executive on the command's own request. No: it asks about the runner-up, if there is one, else
+nothing is done. No answer in time, or another command: nothing is done, and the command is answered so.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from ..agent import Agent
 from ..blackboard import Incoming
 from ..language import CommandError, parse_command
-from ..messages import NoArgs, ParseArgs, TextCommand
+from ..messages import NoArgs, ParseArgs, SpokenCommand, TextCommand
 from ..skills import discover_skills, merged_lexicon
+from ..speech.grammar import answer_of
 
 __all__ = ["GoalAgent"]
 
 
 class GoalAgent(Agent):
-    role = "goal agent: parses commands into goals"
+    role = "goal agent: parses commands into goals; asks before acting on one it may have misheard"
     reads = ("percept.text",)
     writes = ("event", "error")
     serves = ("goal.query",)
     op_args = {"parse": ParseArgs, "lexicon": NoArgs, "ping": NoArgs}
+    default_rate_hz = 4.0  # only to time a question out
 
     def setup(self) -> None:
         self.skills = discover_skills()
         self.lexicon = merged_lexicon(self.cfg.lexicon, self.skills)
+        self.confirm_below = float(self.params.get("confirm_below", 0.9))
+        self.confirm_timeout_s = float(self.params.get("confirm_timeout_s", 20.0))
+        #: the question waiting for its answer: command, goals, request, runners-up not asked yet, deadline
+        self.pending: dict[str, Any] | None = None
 
     def parse(self, text: str) -> list[dict[str, Any]]:
         return [g.to_dict() for g in parse_command(text, self.lexicon)]
 
+    def _same(self, a: list[dict[str, Any]], b: list[dict[str, Any]]) -> bool:
+        key = [(g["skill"], g["action"], g["object"], sorted(g["modifiers"].items())) for g in a]
+        return key == [(g["skill"], g["action"], g["object"], sorted(g["modifiers"].items())) for g in b]
+
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if not isinstance(p, TextCommand):
+            return
+        spoken = isinstance(p, SpokenCommand)
+        answer = answer_of(p.text)
+        if answer is not None:
+            self._answered(p, answer, spoken)
             return
         try:
             goals = self.parse(p.text)
@@ -43,9 +66,88 @@ class GoalAgent(Agent):
             self.publish_event("response", {"ok": False, "text": str(exc), "command": p.text,
                                             "word": exc.word}, request_id=p.request_id)
             return
-        self.publish_event("goal", {"command": p.text, "goals": goals, "direction": p.direction},
-                           request_id=p.request_id)
+        if self.pending is not None:
+            self._give_up("a new command came before the answer: nothing was done")
+        if spoken:
+            assert isinstance(p, SpokenCommand)
+            others = []
+            for alt in p.alternatives:
+                try:
+                    g = self.parse(alt.text)
+                except CommandError:
+                    continue
+                if not self._same(g, goals) and all(not self._same(g, o[1]) for o in others):
+                    others.append((alt.text, g))
+            reason = ""
+            if p.confidence < self.confirm_below:
+                reason = f"confidence {p.confidence:.2f} is below {self.confirm_below:g}"
+            elif others:
+                reason = f"it may have been '{others[0][0]}', which would do something else"
+            if reason:
+                self._ask(p.text, goals, p.request_id, p.direction, others, p.confidence, reason, first=True)
+                return
+        self._goal(p.text, goals, p.direction, p.request_id)
 
+    def _goal(self, text: str, goals: list[dict[str, Any]], direction: Any, rid: str | None) -> None:
+        self.publish_event("goal", {"command": text, "goals": goals, "direction": direction}, request_id=rid)
+
+    # -- the confirmation dialogue --------------------------------------------------------------------
+    def _ask(self, text: str, goals: list[dict[str, Any]], rid: str | None, direction: Any,
+             others: list[tuple[str, list[dict[str, Any]]]], confidence: float | None, reason: str,
+             first: bool) -> None:
+        self.pending = {"command": text, "goals": goals, "request_id": rid, "direction": direction,
+                        "others": others, "deadline": time.monotonic() + self.confirm_timeout_s}
+        question = f"{'Did' if first else 'Then did'} you say: {text}?"
+        self.log.info("asking %r (%s)", question, reason)
+        self.publish_event("confirm", {"question": question, "command": text, "goals": goals,
+                                       "confidence": confidence, "timeout_s": self.confirm_timeout_s,
+                                       "reason": reason}, request_id=rid)
+
+    def _answered(self, p: TextCommand, yes: bool, spoken: bool) -> None:
+        word = "yes" if yes else "no"
+        if self.pending is None:
+            self.publish_event("response", {"ok": False, "text": f"'{word}' to what? I asked nothing",
+                                            "command": p.text}, request_id=p.request_id)
+            return
+        if spoken and isinstance(p, SpokenCommand) and p.confidence < self.confirm_below:
+            # an answer misheard is no answer: the question stands
+            self.publish_event("response", {"ok": False, "command": p.text, "text": f"I am not sure you said "
+                                            f"'{word}' (confidence {p.confidence:.2f}): say yes or no again, or "
+                                            "type it (isac say yes)"}, request_id=p.request_id)
+            return
+        q = self.pending
+        self.pending = None
+        if yes:
+            self._goal(q["command"], q["goals"], q["direction"], q["request_id"])
+            self.publish_event("response", {"ok": True, "text": f"confirmed: {q['command']}", "command": p.text},
+                               request_id=p.request_id)
+            return
+        if q["others"]:
+            text, goals = q["others"][0]
+            self._ask(text, goals, q["request_id"], q["direction"], q["others"][1:], None,
+                      f"you said no to '{q['command']}'", first=False)
+            self.publish_event("response", {"ok": True, "text": f"not {q['command']}: asked about {text}",
+                                            "command": p.text}, request_id=p.request_id)
+            return
+        self.publish_event("response", {"ok": False, "command": q["command"],
+                                        "text": f"not done: you said '{q['command']}' was not what you said; "
+                                                "say the command again"}, request_id=q["request_id"])
+        self.publish_event("response", {"ok": True, "text": f"understood: '{q['command']}' is not done",
+                                        "command": p.text}, request_id=p.request_id)
+
+    def _give_up(self, why: str) -> None:
+        q = self.pending
+        self.pending = None
+        if q is not None:
+            self.publish_event("response", {"ok": False, "command": q["command"], "text": why},
+                               request_id=q["request_id"])
+
+    def tick(self, now: float) -> None:
+        if self.pending is not None and now >= self.pending["deadline"]:
+            self._give_up(f"no yes or no within {self.confirm_timeout_s:g} s to "
+                          f"'Did you say: {self.pending['command']}?': nothing was done")
+
+    # -- queries --------------------------------------------------------------------------------------
     def op_parse(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
         try:
             return {"ok": True, "goals": self.parse(str(args.get("text", "")))}

@@ -184,6 +184,10 @@ from .bag import record_cmd, replay_cmd  # noqa: E402
 app.command("record")(record_cmd)
 app.command("replay")(replay_cmd)
 
+from .speech import listen_cmd  # noqa: E402
+
+app.command("listen")(listen_cmd)
+
 _register_skill_commands()
 app.command("skills")(skills_cmd)
 
@@ -633,16 +637,26 @@ def inject(
 
 @app.command()
 def say(
-    text: Annotated[str, typer.Argument(help='What to say, e.g. "Write six"')],
+    text: Annotated[Optional[str], typer.Argument(help='What to say, e.g. "Write six"')] = None,
     config: ConfigOpt = None,
     timeout: Annotated[float, typer.Option(help="Seconds to wait for the answer")] = 120.0,
+    audio: Annotated[Optional[Path], typer.Option("--audio", help="Say it aloud instead: a WAV file (any rate; "
+                                                  "'-': standard input) for the speech agent")] = None,
     json_: JsonOpt = False,
 ) -> None:
-    """Publish a text command percept, as the text perceptual agent would, and print the response."""
-    if not text.strip():
-        fail('say what? give the command as text, e.g. isac say "write six"', 2)
+    """Publish a text command percept, as the text perceptual agent would, and print the response.
+    With --audio, the speech agent hears the command (docs/speech.md)."""
     if timeout <= 0:
         fail(f"--timeout must be > 0 seconds; got {timeout}", 2)
+    if audio is not None:
+        if text is not None:
+            fail("say either the text or --audio FILE, not both", 2)
+        from .speech import say_audio
+
+        say_audio(audio, config, timeout, json_)
+        return
+    if text is None or not text.strip():
+        fail('say what? give the command as text, e.g. isac say "write six"', 2)
     try:
         command = TextCommand(text=text, request_id=uuid.uuid4().hex[:12])
     except ValidationError as exc:

@@ -46,7 +46,7 @@ def test_an_unknown_parameter_is_refused_naming_the_known_ones():
     assert "agents.actuator.params.pacingg: unknown parameter 'pacingg'" in msg and "pacing, safety" in msg
     msg = _refused({"ISAC__AGENTS__ACTUATOR__PARAMS__SAFETY__FORCE_LIMIT": "10"})
     assert "unknown parameter 'force_limit'; safety knows force_limit_n, joint_margin_rad, wrench_limit_n" in msg
-    assert "goal knows no parameters" in _refused({"ISAC__AGENTS__GOAL__PARAMS__X": "1"})
+    assert "goal knows confirm_below, confirm_timeout_s" in _refused({"ISAC__AGENTS__GOAL__PARAMS__X": "1"})
 
 
 def _skill_config(tmp_path: Path, params: dict) -> Path:

@@ -1,0 +1,180 @@
+"""The speech perceptual agent: sound in (``percept.audio``), the command it heard out (``percept.text``).
+
+It hears what the goal agent can parse: its grammar is generated from the merged lexicon of the core and
+every installed skill (:mod:`isac_arch.speech.grammar`), so a new skill's words are heard with no extra step.
+Each stream is cut into utterances by voice activity detection; each utterance is decoded by pocketsphinx
+(:mod:`isac_arch.speech.decoder`) and published as a :class:`~isac_arch.messages.SpokenCommand`: the same
+percept as a typed command, with a confidence and the runner-up. Deciding whether to act on it is the goal
+agent's: below its threshold, or where the runner-up would do something else, it asks first.
+
+An utterance it cannot make a command of (out of the grammar, or noise) is answered on the stream's request
+(``event/heard`` with ``ok: false``, and a ``response`` for ``isac say --audio``), and nothing moves.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..agent import Agent
+from ..blackboard import Incoming
+from ..language import CommandError, parse_command
+from ..messages import AudioChunk, Heard, MessageError, SpokenCommand
+from ..skills import discover_skills, merged_lexicon
+from ..speech.audio import RATE, AudioError, resample, to_pcm16
+from ..speech.vad import Utterance, UtteranceCutter
+
+__all__ = ["SpeechAgent", "goals_meaning"]
+
+
+def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Any:
+    """``text -> what it would make the robot do`` (its parsed goals, or None when it does not parse): two
+    hypotheses with the same meaning are the same command, however they are worded."""
+
+    def meaning(text: str) -> Any:
+        try:
+            return tuple((g.skill, g.action, g.object, tuple(sorted(g.modifiers.items())))
+                         for g in parse_command(text, lexicon))
+        except CommandError:
+            from ..speech.grammar import answer_of
+
+            a = answer_of(text)
+            return None if a is None else ("answer", a)
+
+    return meaning
+
+
+@dataclass
+class _Stream:
+    cutter: UtteranceCutter
+    request_id: str | None = None
+    next_seq: int = 0
+    lost: int = 0
+    utterances: int = 0
+    last_seen: float = field(default_factory=time.monotonic)
+    heard_any: bool = False
+
+
+class SpeechAgent(Agent):
+    role = "perceptual agent: speech (pocketsphinx, the lexicon's grammar) to spoken command percepts"
+    reads = ("percept.audio",)
+    writes = ("percept.text", "event", "error")
+    inbox_limit = 4096  # 100 ms chunks: minutes of sound may wait while an utterance is decoded
+    default_rate_hz = 2.0  # only to forget streams that went quiet without their end
+
+    def setup(self) -> None:
+        from ..speech.decoder import Recogniser
+
+        p = self.params
+        self.stream_timeout_s = float(p.get("stream_timeout_s", 30.0))
+        self.max_streams = int(p.get("max_streams", 8))
+        self.vad = {k: float(p[k]) for k in ("threshold_db", "hangover_s", "preroll_s", "min_speech_s",
+                                              "max_utterance_s") if k in p}
+        self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
+        self.meaning = goals_meaning(self.lexicon)
+        self.rec = Recogniser(self.lexicon, meaning=self.meaning,
+                              pronunciations={str(k): str(v) for k, v in dict(p.get("pronunciations", {})).items()})
+        g = self.rec.grammar
+        if g.unheard:
+            self.log.warning("these words of the lexicon cannot be heard (no pronunciation: add them to "
+                             "[agents.speech.params.pronunciations]): %s",
+                             ", ".join(f"{w} ({s})" for w, s in sorted(g.unheard.items())))
+        self.log.info("listening for the commands of %s (%d words)", ", ".join(g.skills) or "no skill",
+                      len(g.words))
+        self.streams: dict[str, _Stream] = {}
+
+    # -- sound in -------------------------------------------------------------------------------------
+    def on_message(self, msg: Incoming) -> None:
+        p = msg.payload
+        if not isinstance(p, AudioChunk):
+            return
+        try:
+            x = p.samples.to_numpy()
+        except MessageError as exc:
+            self.bb.error("bad_audio", f"stream {p.stream}: {exc}", key=msg.key, request_id=p.request_id)
+            return
+        if x.ndim != 1 or x.dtype.kind not in "iu" or x.dtype.itemsize > 4:
+            self.bb.error("bad_audio", f"stream {p.stream}: samples must be one channel of integer PCM "
+                          f"(int16), got shape {x.shape} of {x.dtype}", key=msg.key, request_id=p.request_id)
+            return
+        pcm = to_pcm16(x)
+        if p.rate != RATE:
+            try:
+                pcm = resample(pcm, p.rate)
+            except AudioError as exc:
+                self.bb.error("bad_audio", f"stream {p.stream}: {exc}", key=msg.key, request_id=p.request_id)
+                return
+        st = self.streams.get(p.stream)
+        if st is None:
+            if len(self.streams) >= self.max_streams:
+                oldest = min(self.streams, key=lambda k: self.streams[k].last_seen)
+                self._close(oldest, "too many streams at once")
+            st = self.streams[p.stream] = _Stream(UtteranceCutter(**self.vad), request_id=p.request_id)
+        st.last_seen = time.monotonic()
+        if p.seq != st.next_seq:
+            if p.seq < st.next_seq:
+                self.bb.error("audio_out_of_order", f"stream {p.stream}: chunk {p.seq} after {st.next_seq - 1}: "
+                              "dropped", key=msg.key, request_id=p.request_id)
+                return
+            st.lost += p.seq - st.next_seq
+        st.next_seq = p.seq + 1
+        if st.request_id is None:
+            st.request_id = p.request_id
+        self._take(p.stream, st, st.cutter.push(pcm))
+        if p.end:
+            self._take(p.stream, st, st.cutter.end())
+            self._close(p.stream, None)
+
+    def tick(self, now: float) -> None:
+        for sid, st in list(self.streams.items()):
+            if now - st.last_seen > self.stream_timeout_s:
+                self._take(sid, st, st.cutter.end())
+                self._close(sid, f"no sound for {self.stream_timeout_s:g} s")
+
+    def _close(self, sid: str, why: str | None) -> None:
+        st = self.streams.pop(sid, None)
+        if st is None:
+            return
+        if why:
+            self.log.info("stream %s closed: %s", sid, why)
+        if st.lost:
+            self.bb.error("audio_lost", f"stream {sid}: {st.lost} chunk(s) never came", request_id=st.request_id)
+        if not st.heard_any and st.request_id is not None:
+            # a task always gets an answer: the sound held no utterance at all
+            text = "I heard no speech in that sound" + (f" ({why})" if why else "")
+            self.publish_event("heard", {"ok": False, "reason": text}, request_id=st.request_id)
+            self.publish_event("response", {"ok": False, "text": text}, request_id=st.request_id)
+
+    def _take(self, sid: str, st: _Stream, ended: list[Utterance]) -> None:
+        for u in ended:
+            self._heard(sid, st, u)
+
+    # -- what was heard -------------------------------------------------------------------------------
+    def _heard(self, sid: str, st: _Stream, u: Utterance) -> None:
+        t_end = time.time()
+        r = self.rec.recognise(u.pcm, u.snr_db)
+        n = st.utterances
+        st.utterances += 1
+        st.heard_any = True
+        rid = st.request_id if n == 0 or st.request_id is None else f"{st.request_id}.{n}"
+        info = {"duration_s": round(u.end_s - u.start_s, 3), "snr_db": round(u.snr_db, 1),
+                "decode_s": round(time.time() - t_end, 3), "stream": sid, "stream_s": round(u.closed_s, 3)}
+        if not r.text or self.meaning(r.text) is None:
+            why = (f"I heard '{r.words}', which is no command I know" if r.words
+                   else "I heard speech but no command I know")
+            self.publish_event("heard", {"ok": False, "text": r.words, "reason": why, **info}, request_id=rid)
+            self.publish_event("response", {"ok": False, "text": why + ": say it again"}, request_id=rid)
+            return
+        self.log.info("heard %r (confidence %.2f%s) in %.2f s of sound", r.text, r.confidence,
+                      f", runner-up {r.alternatives[0][0]!r}" if r.alternatives else "", u.end_s - u.start_s)
+        cmd = SpokenCommand(text=r.text, request_id=rid, confidence=float(np.clip(r.confidence, 0.0, 1.0)),
+                            alternatives=[Heard(text=t, score=float(s)) for t, s in r.alternatives],
+                            words=r.words, utterance=f"{sid}:{n}", duration_s=float(u.end_s - u.start_s),
+                            t_end=t_end, stream_s=float(u.closed_s))
+        # what was heard goes out before the percept: a question or goal it leads to comes after it
+        self.publish_event("heard", {"ok": True, "text": r.text, "confidence": cmd.confidence,
+                                     "features": r.features, **info}, request_id=rid)
+        self.bb.publish(self.bb.key("percept.text"), cmd)

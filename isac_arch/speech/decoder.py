@@ -1,0 +1,220 @@
+"""The recogniser: pocketsphinx 5 (its US-English acoustic model and dictionary, shipped in the wheel) with the
+grammar of the merged lexicon, and a confidence for what it heard.
+
+Each utterance is decoded twice once its end is known (the cepstral mean is the utterance's own), by two
+listeners of different ears: the acoustic model's own frequency scale, and the frequency axis warped by 0.9
+(as for a longer vocal tract). The first's best hypothesis is what was heard; the second's, where it means
+something else, is the runner-up. (The lattice's n-best list would be the textbook runner-up: it cost more
+than the decode itself and, over a grammar, rarely held another meaning. A second listener decoding as the
+sound comes, with a running cepstral mean, cost nothing at the end but read a third fewer commands right.)
+
+The confidence is a logistic regression (scikit-learn) over what the decodes say about themselves: the
+acoustic cost per frame of the words (their mean and the worst word's), whether the two decodes mean the
+same, the utterance's SNR, its number of words and frames per word, and how reliable its least reliable word
+has been (of the hypotheses that held the word on the fitting seed, the share that were right: a heard
+"three" was often a said "six"). It is fitted on synthetic speech of one seed (``isac bench speech --fit``)
+and shipped as ``confidence.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .grammar import SpeechGrammar, build_grammar, to_command_text
+
+__all__ = ["Recognised", "Recogniser", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE", "model_dir"]
+
+#: words of the core lexicon the CMU dictionary lacks
+DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K"}
+CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
+FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability")
+# the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
+# (it is decoded once its end is known), no third lattice pass (it made ungrammatical endings), and a word
+# insertion penalty that keeps "seven" from becoming "three and one"
+_SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
+_WARP = 0.9
+
+
+def model_dir() -> Path:
+    from pocketsphinx import get_model_path
+
+    return Path(get_model_path()) / "en-us"
+
+
+@dataclass
+class Recognised:
+    """What the recogniser heard in one utterance."""
+
+    words: str  # the recogniser's words ("write six thirty millimetres tall"); "" for nothing
+    text: str  # as the parser takes them ("write six 30 millimetres tall")
+    confidence: float
+    alternatives: list[tuple[str, float]] = field(default_factory=list)  # (text, score per frame), best first
+    features: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+class Recogniser:
+    """Decode 16 kHz int16 utterances against the grammar of ``lexicon``.
+
+    ``meaning(text)`` says what a text would make the robot do (e.g. its parsed goals, or None if it does not
+    parse); two hypotheses are different ones when their meanings differ."""
+
+    def __init__(self, lexicon: dict[str, list[dict[str, Any]]], *,
+                 meaning: Callable[[str], Any] | None = None,
+                 pronunciations: dict[str, str] | None = None, confidence_file: Path | None = CONFIDENCE_FILE,
+                 settings: dict[str, Any] | None = None, jsgf: str | None = None):
+        """``jsgf``: decode against this grammar instead of the lexicon's (the real recordings of
+        pocketsphinx-testdata say things no skill's lexicon holds: "go forward ten meters")."""
+        from pocketsphinx import Decoder
+
+        md = model_dir()
+        self.meaning = meaning or (lambda t: t)
+        prons = {**DEFAULT_PRONUNCIATIONS, **{k.lower(): v for k, v in (pronunciations or {}).items()}}
+        kw = {"hmm": str(md / "en-us"), "dict": str(md / "cmudict-en-us.dict"), "loglevel": "FATAL",
+              **_SETTINGS, **(settings or {})}
+        self.decoders = [Decoder(**kw), Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))]
+        for d in self.decoders:
+            for w, p in prons.items():
+                if d.lookup_word(w) is None:
+                    d.add_word(w, p, True)
+        d0 = self.decoders[0]
+        self.grammar: SpeechGrammar = build_grammar(lexicon, lambda w: d0.lookup_word(w) is not None)
+        if jsgf is not None:
+            self.grammar = SpeechGrammar(jsgf)
+        for d in self.decoders:
+            d.add_jsgf_string("isac", self.grammar.jsgf)
+            d.activate_search("isac")
+        self.logmath = d0.get_logmath()
+        self._lock = threading.Lock()
+        self.model, self.reliability = _load_confidence(confidence_file)
+
+    # -- decoding ---------------------------------------------------------------------------------------
+    def _decode(self, d: Any, raw: bytes) -> dict[str, Any]:
+        d.start_utt()
+        d.process_raw(raw, full_utt=True)
+        d.end_utt()
+        h = d.hyp()
+        nf = max(1, d.n_frames())
+        if h is None or not h.hypstr:
+            return {"words": "", "frames": nf}
+        costs = []
+        for s in d.seg():
+            if s.start_frame < 0 or s.word.startswith(("<", "[", "(")):
+                continue
+            n = max(1, s.end_frame - s.start_frame + 1)
+            costs.append((-self.logmath.log(max(s.ascore, 1e-300)) / 1e4 / n, n))
+        score = self.logmath.log(max(h.score, 1e-300)) / 1e4 / nf
+        return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf}
+
+    def recognise(self, pcm: np.ndarray, snr_db: float = float("nan")) -> Recognised:
+        """Decode one utterance (16 kHz mono int16, with some silence around the words)."""
+        pcm = np.asarray(pcm, dtype=np.int16)
+        with self._lock:  # a decoder is one search at a time
+            a = self._decode(self.decoders[0], pcm.tobytes())
+            b = self._decode(self.decoders[1], pcm.tobytes())
+        seconds = len(pcm) / 16000.0
+        if not a["words"]:
+            return Recognised("", "", 0.0, seconds=seconds)
+        text = to_command_text(a["words"])
+        mine = self.meaning(text)
+        alternatives: list[tuple[str, float]] = []
+        if b["words"]:
+            t = to_command_text(b["words"])
+            m = self.meaning(t)
+            if m is not None and m != mine:
+                alternatives.append((t, b["score"]))
+        costs = a["costs"] or [(0.0, 1)]
+        per = [c for c, _ in costs]
+        f = {"mean_cost": float(sum(c * n for c, n in costs) / sum(n for _, n in costs)),
+             "worst_cost": float(max(per)),
+             "agree": float(bool(b["words"]) and self.meaning(to_command_text(b["words"])) == mine),
+             "snr_db": float(np.clip(snr_db, -10.0, 40.0)) if math.isfinite(snr_db) else 40.0,
+             "n_words": float(len(a["words"].split())),
+             "frames_per_word": float(sum(n for _, n in costs) / max(1, len(costs))),
+             "reliability": word_reliability(text, self.reliability)}
+        conf = self.confidence(f) if mine is not None else 0.0
+        return Recognised(a["words"], text, conf, alternatives, f, seconds)
+
+    def confidence(self, f: dict[str, float]) -> float:
+        """P(heard right) from the features, by the fitted model (without one: agreement of the two decodes
+        only, which is not calibrated)."""
+        if self.model is None:
+            return 0.5 if f["agree"] else 0.1
+        return float(self.model.predict_proba(np.array([[f[k] for k in FEATURES]]))[0, 1])
+
+
+def word_reliability(text: str, table: dict[str, float]) -> float:
+    """The least reliable word of ``text`` by ``table`` (word -> share of right hypotheses that held it);
+    a word the table does not have counts as a coin toss."""
+    return float(min((table.get(w, 0.5) for w in text.split()), default=0.5))
+
+
+def reliability_table(rows: list[tuple[str, bool]], leave_out: int | None = None) -> dict[str, float]:
+    """word -> (right + 1) / (held + 2) over (heard text, heard right) rows; ``leave_out``: without that row
+    (a row's own feature must not have seen it)."""
+    right: dict[str, int] = {}
+    held: dict[str, int] = {}
+    for i, (text, ok) in enumerate(rows):
+        if i == leave_out:
+            continue
+        for w in set(text.split()):
+            held[w] = held.get(w, 0) + 1
+            right[w] = right.get(w, 0) + int(ok)
+    return {w: (right[w] + 1.0) / (held[w] + 2.0) for w in held}
+
+
+def _load_confidence(path: Path | None) -> tuple[Any, dict[str, float]]:
+    """The shipped logistic regression: a real scikit-learn estimator, rebuilt from its fitted parameters
+    (JSON, not a pickle: nothing executable is loaded from a file), and the words' reliability table."""
+    if path is None or not Path(path).exists():
+        return None, {}
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    d = json.loads(Path(path).read_text())
+    if list(d["features"]) != list(FEATURES):
+        raise ValueError(f"{path}: fitted on features {d['features']}, this recogniser computes {FEATURES}: "
+                         "fit it again (isac bench speech --fit)")
+    sc = StandardScaler()
+    sc.mean_, sc.scale_ = np.asarray(d["mean"]), np.asarray(d["scale"])
+    sc.var_ = sc.scale_ ** 2
+    sc.n_features_in_ = len(FEATURES)
+    lr = LogisticRegression()
+    lr.coef_, lr.intercept_ = np.asarray([d["coef"]]), np.asarray([d["intercept"]])
+    lr.classes_ = np.array([0, 1])
+    lr.n_features_in_ = len(FEATURES)
+    return make_pipeline(sc, lr), {str(k): float(v) for k, v in d.get("reliability", {}).items()}
+
+
+def fit_confidence(rows: list[tuple[dict[str, float], str, bool]], path: Path = CONFIDENCE_FILE,
+                   meta: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Fit the confidence model on (features, heard text, heard right) and write it to ``path``. Each row's
+    reliability feature comes from the table of the other rows (leave one out)."""
+    from sklearn.linear_model import LogisticRegression
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    texts = [(t, ok) for _, t, ok in rows]
+    feats = [{**f, "reliability": word_reliability(t, reliability_table(texts, leave_out=i))}
+             for i, (f, t, _) in enumerate(rows)]
+    X = np.array([[f[k] for k in FEATURES] for f in feats])
+    y = np.array([int(ok) for _, _, ok in rows])
+    if len(set(y)) < 2:
+        raise ValueError("the fit needs utterances heard right and wrong")
+    pipe = make_pipeline(StandardScaler(), LogisticRegression(C=1.0, max_iter=1000))
+    pipe.fit(X, y)
+    sc, lr = pipe[0], pipe[1]
+    d = {"features": list(FEATURES), "mean": sc.mean_.tolist(), "scale": sc.scale_.tolist(),
+         "coef": lr.coef_[0].tolist(), "intercept": float(lr.intercept_[0]), "n": int(len(y)),
+         "n_right": int(y.sum()), "reliability": reliability_table(texts), **(meta or {})}
+    Path(path).write_text(json.dumps(d, indent=1) + "\n")
+    d["fitted_confidence"] = pipe.predict_proba(X)[:, 1].tolist()
+    return d

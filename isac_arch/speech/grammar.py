@@ -1,0 +1,144 @@
+"""The recogniser's grammar, generated from the merged lexicon (the core's and every installed skill's).
+
+What can be heard is what the goal agent can parse (eq. 27: Action + Object), so a new skill's words are
+heard with no extra step: ``[subject] [polite] clause (conj clause)*``, a clause being one skill's action
+and its objects (``write four and two``) with an optional size (``thirty millimetres tall``) and speed
+(``slowly``, ``twice as fast``), and the answers to a question (``yes``, ``no``). A word the pronouncing
+dictionary does not have, and no pronunciation is configured for, cannot be heard: it is left out and named.
+
+The recogniser says numbers in words; :func:`to_command_text` writes a size's number as digits, as the
+parser takes it ("thirty millimetres" -> "30 millimetres").
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+__all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "answer_of", "NUMBER_VALUES"]
+
+#: the answers to "Did you say ...?", by voice or text
+YES = ("yes", "yeah", "yep", "correct", "right", "yes please")
+NO = ("no", "nope", "wrong", "cancel", "no thanks")
+
+_ONES = {"one": 1, "two": 2, "three": 3, "four": 4, "five": 5, "six": 6, "seven": 7, "eight": 8, "nine": 9}
+_TEENS = {"ten": 10, "eleven": 11, "twelve": 12, "thirteen": 13, "fourteen": 14, "fifteen": 15, "sixteen": 16,
+          "seventeen": 17, "eighteen": 18, "nineteen": 19}
+_TENS = {"twenty": 20, "thirty": 30, "forty": 40, "fifty": 50, "sixty": 60, "seventy": 70, "eighty": 80,
+         "ninety": 90}
+NUMBER_VALUES = {**_ONES, **_TEENS, **_TENS}
+#: the units and the speeds the parser understands (isac_arch.language), as spoken
+UNITS = ("millimetres", "millimeters", "centimetres", "centimeters")
+_TALL = ("tall", "high")
+SPEEDS = ("slowly", "quickly", "twice as fast", "half speed")
+
+
+def answer_of(text: str) -> bool | None:
+    """True for a yes, False for a no, None for anything else (case and punctuation do not matter)."""
+    t = " ".join(re.findall(r"[a-z]+", text.lower()))
+    if t in YES:
+        return True
+    if t in NO:
+        return False
+    return None
+
+
+def _rule(name: str) -> str:
+    return "<" + re.sub(r"[^A-Za-z0-9_]", "_", name) + ">"
+
+
+@dataclass
+class SpeechGrammar:
+    jsgf: str
+    #: every word the grammar uses
+    words: set[str] = field(default_factory=set)
+    #: lexicon words that cannot be heard (no pronunciation), with the skill (or "core") they belong to
+    unheard: dict[str, str] = field(default_factory=dict)
+    skills: list[str] = field(default_factory=list)
+
+
+def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[str], bool]) -> SpeechGrammar:
+    """The JSGF grammar of every command ``lexicon`` (word -> meanings, as
+    :func:`isac_arch.skills.merged_lexicon` builds it) can parse.
+
+    ``can_say(word)`` tells whether the recogniser has a pronunciation for a word; the others are left out
+    (``unheard``)."""
+    words: set[str] = set()
+    unheard: dict[str, str] = {}
+
+    def ok(w: str, owner: str) -> bool:
+        if not re.fullmatch(r"[a-z]+(?:'[a-z]+)?", w):  # "10", "3.5": written forms, said as words
+            return False
+        if can_say(w):
+            words.add(w)
+            return True
+        unheard[w] = owner
+        return False
+
+    def alts(ws: list[str] | tuple[str, ...]) -> str:
+        return " | ".join(sorted(set(ws)))
+
+    by_skill: dict[str, dict[str, list[str]]] = {}
+    core: dict[str, list[str]] = {"subject": [], "filler": []}
+    for w, meanings in sorted(lexicon.items()):
+        for m in meanings:
+            cat, skill = m.get("category"), m.get("skill")
+            if skill is None:
+                if cat in core and ok(w, "core"):
+                    core[cat].append(w)
+            elif cat in ("action", "object") and ok(w, skill):
+                by_skill.setdefault(skill, {"action": [], "object": []})[cat].append(w)
+    for w in (*YES, *NO, *UNITS, *_TALL, *SPEEDS, *NUMBER_VALUES, "and", "then", "as", "at"):
+        for part in w.split():
+            ok(part, "core")
+    clauses = []
+    lines = ["#JSGF V1.0;", "grammar isac;"]
+    skills = []
+    for skill, cats in sorted(by_skill.items()):
+        if not cats["action"] or not cats["object"]:
+            continue
+        skills.append(skill)
+        r = _rule(skill)
+        lines += [f"{r[:-1]}_action> = {alts(cats['action'])};", f"{r[:-1]}_object> = {alts(cats['object'])};",
+                  f"{r} = {r[:-1]}_action> {r[:-1]}_object> (and {r[:-1]}_object>)* [<modifiers>];"]
+        clauses.append(r)
+    fillers = [w for w in core["filler"] if w not in ("and", "then")]  # those are the conjunctions here
+    answer = alts([a for a in (*YES, *NO) if all(p in words for p in a.split())])
+    if not clauses:  # no skill: only the answers can be heard
+        lines.append(f"public <utterance> = {answer};")
+        return SpeechGrammar("\n".join(lines) + "\n", words, unheard, skills)
+    polite = f"[{alts(fillers)}]" if fillers else ""
+    subject = f"[{alts(core['subject'])}]" if core["subject"] else ""
+    lines += [
+        f"<number> = {alts(list(_ONES))} | {alts(list(_TEENS))} | ({alts(list(_TENS))}) [{alts(list(_ONES))}];",
+        f"<size> = [at] <number> ({alts(list(UNITS))}) [{alts(list(_TALL))}];",
+        f"<speed> = {alts(list(SPEEDS))};",
+        "<modifiers> = <size> [<speed>] | <speed> [<size>];",
+        f"<clause> = {' | '.join(clauses)};",
+        f"<command> = {subject} {polite} <clause> ((and | then | and then) {polite} <clause>)* {polite};",
+        f"public <utterance> = {answer} | <command>;",
+    ]
+    return SpeechGrammar("\n".join(lines) + "\n", words, unheard, skills)
+
+
+def to_command_text(words: str) -> str:
+    """The recogniser's words as the parser takes them: a spoken size's number in digits."""
+    toks = words.split()
+    out: list[str] = []
+    i = 0
+    while i < len(toks):
+        j, value = i, 0
+        if toks[j] in _TENS:
+            value, j = _TENS[toks[j]], j + 1
+            if j < len(toks) and toks[j] in _ONES:
+                value, j = value + _ONES[toks[j]], j + 1
+        elif toks[j] in _ONES or toks[j] in _TEENS:
+            value, j = NUMBER_VALUES[toks[j]], j + 1
+        if value and j < len(toks) and toks[j] in UNITS:
+            out.append(str(value))
+            i = j
+            continue
+        out.append(toks[i])
+        i += 1
+    return " ".join(out)

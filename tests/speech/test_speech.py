@@ -1,0 +1,209 @@
+"""The speech perceptual agent: a real decoder (pocketsphinx) on real recordings of people and on espeak-ng's
+synthetic speech, and the confirmation dialogue through a real group (Zenoh, spawned agents). No mocks.
+
+Cheap on purpose: a few utterances, one group for the module (speech + goal agents)."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import time
+import wave
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isac_arch.bench.speech import REAL_RECORDINGS, TESTDATA, add_noise, real_recordings, synthesise
+from isac_arch.messages import AudioChunk, NdArray, TextCommand
+from isac_arch.speech.audio import AudioError, read_wav, wav_bytes, wav_chunks
+from isac_arch.speech.grammar import answer_of, build_grammar, to_command_text
+from isac_arch.speech.vad import UtteranceCutter
+
+
+def _lexicon():
+    import tomllib
+
+    from isac_arch.config import DEFAULT_CONFIG
+    from isac_arch.skills import discover_skills, merged_lexicon
+
+    return merged_lexicon(tomllib.loads(Path(DEFAULT_CONFIG).read_text())["lexicon"], discover_skills())
+
+
+# -- grammar, sound, VAD: no decoder ---------------------------------------------------------------------
+def test_grammar_hears_every_skills_words_and_a_new_one():
+    lex = _lexicon()
+    g = build_grammar(lex, lambda w: True)
+    for w in ("write", "six", "ten", "wave", "hello", "please", "isac", "yes", "no", "millimetres", "slowly"):
+        assert w in g.words, w
+    assert "writing" in g.skills and "gesture" in g.skills
+    # a skill installed tomorrow: its words are in the grammar with no step of its own
+    lex2 = {**lex, "count": [{"category": "action", "entry": "count", "skill": "counting"}],
+            "sheep": [{"category": "object", "entry": "sheep", "skill": "counting"}]}
+    g2 = build_grammar(lex2, lambda w: w != "sheep")
+    assert "count" in g2.words and g2.unheard == {"sheep": "counting"}
+    assert "<counting>" not in g2.jsgf  # an action with no object it can hear is left out, not half there
+    assert to_command_text("write six thirty millimetres tall") == "write six 30 millimetres tall"
+    assert to_command_text("draw two and five twenty five millimetres") == "draw two and five 25 millimetres"
+    assert to_command_text("write ten and three centimetres") == "write ten and 3 centimetres"
+    assert (answer_of("Yes."), answer_of("nope"), answer_of("yes write six")) == (True, False, None)
+
+
+def test_wav_any_rate_and_stream_chunks_agree(tmp_path):
+    t = np.arange(22050) / 22050.0
+    x = (8000 * np.sin(2 * np.pi * 440 * t)).astype(np.int16)
+    p = tmp_path / "a.wav"
+    with wave.open(str(p), "wb") as w:  # stereo, 22.05 kHz
+        w.setnchannels(2), w.setsampwidth(2), w.setframerate(22050)
+        w.writeframes(np.c_[x, x].tobytes())
+    a = read_wav(p)
+    b = np.concatenate(list(wav_chunks(p, chunk_s=0.07)))
+    assert len(a) == 16000 and len(b) == 16000
+    assert np.abs(a.astype(int) - b).max() <= 1  # streamed in pieces, resampled the same
+    spec = np.abs(np.fft.rfft(a.astype(float)))
+    assert abs(np.argmax(spec) * 16000 / len(a) - 440) < 2
+    (tmp_path / "no.wav").write_text("not a wav")
+    with pytest.raises(AudioError, match="not a PCM WAV"):
+        read_wav(tmp_path / "no.wav")
+    with pytest.raises(AudioError, match="no such file"):
+        read_wav(tmp_path / "missing.wav")
+
+
+def test_vad_cuts_two_utterances_from_a_noisy_stream():
+    rng = np.random.default_rng(0)
+    one, two = synthesise("please write six", "en-us", 170, 50), synthesise("draw seven", "en-gb", 130, 50)
+    x = np.r_[add_noise(one, None, rng), add_noise(two, None, rng)].astype(float)
+    x += rng.normal(0, np.sqrt(np.mean(one.astype(float) ** 2) / 10), len(x))  # about 10 dB
+    cut = UtteranceCutter()
+    got = []
+    for i in range(0, len(x), 1600):
+        got += cut.push(np.clip(x[i:i + 1600], -32768, 32767).astype(np.int16))
+    got += cut.end()
+    assert len(got) == 2, [(u.start_s, u.end_s) for u in got]
+    assert got[0].end_s < got[1].start_s and not any(u.truncated for u in got)
+    assert 5.0 < got[0].snr_db < 25.0
+
+
+# -- the decoder ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def recogniser():
+    from isac_arch.agents.speech import goals_meaning
+    from isac_arch.speech.decoder import Recogniser
+
+    lex = _lexicon()
+    return Recogniser(lex, meaning=goals_meaning(lex))
+
+
+def test_real_recordings_of_people_are_read_right():
+    if not (TESTDATA / REAL_RECORDINGS[0][0]).exists():
+        pytest.skip("pocketsphinx-testdata is not installed (make setup installs it)")
+    from isac_arch.speech.decoder import Recogniser
+
+    for f, said, pcm, jsgf in real_recordings()[:3]:  # "go forward ten meters", a digit string, a card
+        rec = Recogniser({}, jsgf=jsgf, meaning=lambda t: t)
+        cut = UtteranceCutter()
+        us = cut.push(pcm) + cut.end()
+        assert len(us) == 1, f
+        assert rec.recognise(us[0].pcm, us[0].snr_db).words == said, f
+
+
+def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
+    rng = np.random.default_rng(1)
+    pcm = add_noise(synthesise("write three thirty millimetres tall", "en-us", 170, 50), 20.0, rng)
+    r = recogniser.recognise(pcm, 20.0)
+    assert r.text == "write three 30 millimetres tall" and 0.0 <= r.confidence <= 1.0, (r.words, r.confidence)
+    assert set(r.features) >= {"mean_cost", "agree", "snr_db"}
+    # noise alone is no command: nothing, or nothing the parser takes, and never a confident one
+    noise = rng.normal(0, 3000, 32000).astype(np.int16)
+    r = recogniser.recognise(noise, 0.0)
+    assert r.confidence < 0.5, (r.words, r.confidence)
+
+
+# -- through a group -------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def group(tmp_path_factory):
+    from isac_arch.testing import running_group
+
+    # confirm_below 1: every spoken command is asked about, so the dialogue runs whatever the confidence
+    with running_group(tmp_path_factory.mktemp("speech"), agents=["goal", "speech"],
+                       overrides={"agents.goal.params.confirm_below": 1.0,
+                                  "agents.goal.params.confirm_timeout_s": 6.0}) as g:
+        yield g
+
+
+def _send(g, pcm, rid):
+    from isac_arch.cli.speech import chunks_of, send_audio
+
+    send_audio(g.bb, chunks_of(pcm), stream=rid, request_id=rid)
+
+
+def _event(g, name, rid, timeout=30):
+    return g.wait_event(name, timeout, lambda m: m.payload.request_id == rid)
+
+
+def test_say_audio_asks_and_a_typed_yes_publishes_the_goal(group, tmp_path):
+    rng = np.random.default_rng(2)
+    wav = tmp_path / "six.wav"
+    wav.write_bytes(wav_bytes(add_noise(synthesise("please write six", "en-us", 170, 50), 20.0, rng)))
+    confirms, goals = group.listen("event/confirm"), group.listen("event/goal")
+    proc = subprocess.Popen([sys.executable, "-m", "isac_arch.cli.main", "say", "--audio", str(wav), "--timeout",
+                             "60", "--config", str(group.config_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    try:
+        q = group.wait_for(lambda m: True, 60, inbox=confirms)
+        rid = q.payload.request_id
+        assert q.payload.data["question"].startswith("Did you say: ") and rid
+        # nothing moves while it waits: no goal
+        with pytest.raises(TimeoutError):
+            group.wait_for(lambda m: m.payload.request_id == rid, 0.5, inbox=goals)
+        yes = group.cli("say", "yes", "--timeout", "30")
+        assert "confirmed" in yes.stdout, yes.stdout
+        goal = group.wait_for(lambda m: m.payload.request_id == rid, 30, inbox=goals)
+        assert goal.payload.data["command"] == q.payload.data["command"]
+    finally:
+        proc.kill()
+        out, err = proc.communicate(timeout=30)
+    assert "heard: " in out and "Did you say" in out, (out, err)
+
+
+def test_no_then_silence_nothing_is_done(group):
+    rng = np.random.default_rng(3)
+    rid = "no-test-1"
+    _send(group, add_noise(synthesise("draw seven", "en-us", 170, 50), 20.0, rng), rid)
+    q = _event(group, "confirm", rid)
+    answers = group.listen("event/response")
+    group.inject("percept/text", TextCommand(text="no", request_id="ans-1"))
+    got = {}
+    while len(got) < 2:  # the answer's own response, and the command's (after the runner-up's question times out)
+        m = group.wait_for(lambda m: m.payload.request_id in ({rid, "ans-1"} - set(got)), 60, inbox=answers)
+        got[m.payload.request_id] = m.payload.data
+    assert got["ans-1"]["ok"] is True  # the answer was taken ("understood", or it asks about the runner-up)
+    assert got[rid]["ok"] is False and q.payload.data["command"]  # and the command was not done
+    r = group.cli("say", "yes", "--timeout", "30", check=False)
+    assert r.returncode == 1 and "I asked nothing" in r.stdout, r.stdout
+
+
+def test_a_spoken_yes_answers_and_bad_sound_is_refused(group):
+    rng = np.random.default_rng(4)
+    rid = "voice-yes-1"
+    _send(group, add_noise(synthesise("write two", "en-us", 170, 50), 20.0, rng), rid)
+    q = _event(group, "confirm", rid)
+    # the answer by voice: heard as a spoken yes, itself held to the threshold (1 here), so asked again
+    _send(group, add_noise(synthesise("yes", "en-us", 170, 50), 20.0, rng), "voice-yes-2")
+    heard = _event(group, "heard", "voice-yes-2")
+    assert heard.payload.data["text"] == "yes", heard.payload.data
+    r = _event(group, "response", "voice-yes-2")
+    assert r.payload.data["ok"] is False and "not sure you said 'yes'" in r.payload.data["text"]
+    assert q.payload.data["command"]
+    # noise only: answered, nothing heard; float samples: an error event, and the agent lives on
+    _send(group, rng.normal(0, 50, 16000).astype(np.int16), "noise-1")
+    assert _event(group, "response", "noise-1").payload.data["ok"] is False
+    errors = group.listen("error/**")
+    group.inject("percept/audio", AudioChunk(stream="bad", seq=0, samples=NdArray.from_numpy(np.zeros((2, 3))),
+                                             end=True, request_id="bad-1"))
+    e = group.wait_for(lambda m: getattr(m.payload, "request_id", None) == "bad-1", 30, inbox=errors)
+    assert "integer PCM" in e.payload.message
+    bad = group.cli("say", "--audio", str(Path(__file__)), check=False)
+    assert bad.returncode == 2 and "not a PCM WAV" in bad.stderr and "Traceback" not in bad.stderr
+    assert group.agent("speech")["alive"] and group.agent("speech")["restarts"] == 0
