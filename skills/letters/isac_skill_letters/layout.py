@@ -1,0 +1,123 @@
+"""A word on a line, as a person writes it: baseline, x-height, ascenders and descenders, capitals, spacing.
+
+The line is one of the page observer's writing lines (page mm). Its baseline is placed so that the span from
+the descenders to the ascenders is centred in the line; every letter is scaled so that its ink spans its own
+extent on the line (:func:`isac_skill_letters.alphabet.extent`: a small ``a`` the x-height, a ``b`` up to the
+ascender, a ``g`` down to the descender, a capital the cap height) and keeps its aspect, so each letter is as
+wide as it was written. A letter's gap follows each letter, a word's gap each word; a word that does not fit
+after what is on the line goes to the next line whole.
+
+Each letter is planned by the writing skill's planner (:meth:`isac_skill_writing.skill.WritingSkill.plan`):
+its own learned movement, the pen path's DMP, started at the letter's place, at its size and speed, with the
+writer's travel, landing and pressing. The letters' plans are joined in order into one plan for the word.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from isac_arch.skills import Goal, Plan, SkillError, StoredModel
+
+from .alphabet import ASCENDER, CAP_HEIGHT, DESCENDER, extent
+
+if TYPE_CHECKING:
+    from .skill import LettersSkill
+
+__all__ = ["plan_word", "word_width"]
+
+
+def _letter_sizes(skill: LettersSkill, letters: list[str], models: list[StoredModel], page: dict[str, Any],
+                  x_height: float) -> list[tuple[float, float]]:
+    """Each letter's height and width on the line (mm) at ``x_height``, from its model's own ink."""
+    out = []
+    for ch, model in zip(letters, models):
+        _, _, xyz, pen = skill.writer.reconstruct_page_path(model, page)
+        ink = xyz[pen]
+        if len(ink) < 2:
+            raise SkillError(f"the model of {ch!r} ({model.id}) has no ink")
+        lo, hi = extent(ch)
+        h_mm = (hi - lo) * x_height
+        span = np.ptp(ink[:, :2], axis=0)
+        out.append((h_mm, float(span[0]) * h_mm / max(float(span[1]), 1e-6)))
+    return out
+
+
+def word_width(sizes: list[tuple[float, float]], gap_mm: float) -> float:
+    """Width of a word whose letters have these (height, width), a letter's gap between them."""
+    return sum(w for _, w in sizes) + gap_mm * max(len(sizes) - 1, 0)
+
+
+def plan_word(skill: LettersSkill, goal: Goal, letters: list[str], models: list[StoredModel],
+              context: dict[str, Any]) -> Plan:
+    """The plan that writes ``letters`` (each with its model) as one word on the page."""
+    page = (context.get("observers") or {}).get("page")
+    if page is None:
+        raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
+                         "(isac_skill_writing.page:PageObserver)?")
+    speed = float(goal.modifiers.get("speed", 1.0))
+    cap = float(goal.modifiers.get("size_mm") or skill.cap_height_mm)
+    if not 4.0 <= cap <= 60.0:
+        raise SkillError(f"a capital {cap:g} mm tall is outside what I write (4-60 mm)")
+    xh = cap / CAP_HEIGHT
+    gap = float(skill.config.get("letter_gap_xh", 0.3)) * xh
+    word_gap = float(skill.config.get("word_gap_xh", 1.2)) * xh
+    sizes = _letter_sizes(skill, letters, models, page, xh)
+    width = word_width(sizes, gap)
+    lines = page.get("lines_mm") or [page["band_mm"]]
+    ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
+    used = [i for i, x in enumerate(ink_x) if x is not None]
+    first = used[-1] if used else 0
+    for i in range(first, len(lines)):
+        x0, y0, x1, y1 = (float(v) for v in lines[i])
+        left = x0 if ink_x[i] is None else float(ink_x[i]) + word_gap
+        if left + width <= x1 or (ink_x[i] is None and left + width <= x1 + skill.writer.overrun_mm):
+            break
+    else:
+        raise SkillError(f"'{goal.words}' ({width:.0f} mm at a {cap:g} mm cap height) does not fit on the page; "
+                         "take a new page (`isac page clear`) or ask for it smaller")
+    if (y1 - y0) < (ASCENDER + DESCENDER) * xh:
+        raise SkillError(f"a line is {y1 - y0:.0f} mm tall: letters with a {cap:g} mm cap height do not fit in it")
+    baseline = 0.5 * (y0 + y1) - 0.5 * (ASCENDER - DESCENDER) * xh
+    tip, q = np.asarray(context["tip"], float), np.asarray(context["q"], float)
+    parts: list[Plan] = []
+    placed: list[dict[str, Any]] = []
+    for ch, model, (h_mm, _) in zip(letters, models, sizes):
+        lo, hi = extent(ch)
+        yc = baseline + 0.5 * (lo + hi) * xh
+        # the writing skill's planner puts the ink's left edge a digit's gap after the line's ink, centred on the
+        # line's middle: this letter's line is the one that makes those its place
+        one_line = {**page, "lines_mm": [[x0, yc - 1.0, x1, yc + 1.0]],
+                    "lines_ink_x_max_mm": [left - skill.writer.gap_mm]}
+        sub = {**context, "tip": tip.tolist(), "q": q.tolist(),
+               "observers": {**context.get("observers", {}), "page": one_line},
+               "command": {"index": 1, "goals": 2, "text": goal.words}}
+        p = skill.writer.plan(Goal(goal.action, ch, {"size_mm": h_mm, "speed": speed}, f"{goal.action} {ch}"),
+                              [model], sub)
+        d = p.meta["digits"][0]
+        rec = model.meta.get("recognised", {})
+        placed.append({"label": ch, "model": model.id, "model_label": model.label,
+                       "box_mm": [d["x_range_mm"][0], baseline + lo * xh, d["x_range_mm"][1], baseline + hi * xh],
+                       "line": i + 1, "line_y_mm": [y0, y1], "demo_read": rec.get("best"),
+                       "corrected": bool(model.meta.get("label_history")), "duration_s": d["duration_s"]})
+        parts.append(p)
+        left = d["x_range_mm"][1] + gap
+        tip, q = p.tip[-1], p.q[-1]
+    return _joined(parts, {"letters": placed, "word": "".join(letters), "line": i + 1, "x_height_mm": xh,
+                           "cap_height_mm": cap, "baseline_mm": baseline})
+
+
+def _joined(parts: list[Plan], meta: dict[str, Any]) -> Plan:
+    """Plans one after the other: each starts where (and as) the one before it ended, at rest above the paper."""
+    ts, t0 = [], 0.0
+    for p in parts:
+        dt = float(p.t[1] - p.t[0]) if len(p.t) > 1 else 0.01
+        ts.append(p.t + t0)
+        t0 = float(ts[-1][-1]) + dt
+    force = None
+    if any(p.force is not None for p in parts):
+        force = np.concatenate([p.force if p.force is not None else np.zeros((len(p.t), 3)) for p in parts])
+    return Plan(t=np.concatenate(ts), q=np.concatenate([p.q for p in parts]),
+                tip=np.concatenate([p.tip for p in parts]), pen_down=np.concatenate([p.pen_down for p in parts]),
+                force=force, meta=meta)

@@ -1,0 +1,275 @@
+"""The letters skill: upper- and lower-case letters learned from demonstrations as the digits are, written as words.
+
+Learning (the writing skill's stages, reused, not copied): from a letter demonstration's joint angles and
+contact alone, the knowledge model (original ISOMAP of the ink, aligned upright by the arm calibration) and the
+motion model (temporal ISOMAP, GP, RBF map) with the pen path's DMP
+(:class:`isac_skill_writing.models.KnowledgeModel`, :class:`~isac_skill_writing.models.MotionModel`, the
+writing skill's :meth:`~isac_skill_writing.skill.WritingSkill.pen_path_dmp`). The knowledge model is read by
+the :class:`~isac_skill_letters.reader.LetterReader` (52 letters); a reading under its threshold leaves the
+model unlabelled (the robot asks). A letter whose two cases are one shape (``c``/``C``, ``o``/``O``, ...) is
+labelled with the case the reader finds likelier, flagged ``case_settled: false``; the case of the letters
+taught just before it, when they agree, settles it (a word taught letter by letter), and a person's
+correction always does (``isac memory relabel``).
+
+Generation: "write cat", "write the word robot", "write ISAC", "write capital a" (the goal agent's free-word
+slot and modifier words, from this skill's lexicon). The word is laid out as a person writes it
+(:mod:`isac_skill_letters.layout`): on a baseline, small letters at the x-height, ascenders and descenders
+around it, capitals at the cap height, each letter as wide as its own ink and a letter's gap after it; a word
+that does not fit the line goes to the next one whole. Each letter is its own learned movement (its DMP,
+placed and scaled by the writing skill's planner) and the letters are joined in order.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from isac_arch.skills import (
+    Episode, Execution, Goal, Learned, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, Verdict)
+
+from .alphabet import CASE_AMBIGUOUS, TWINS, in_case, is_letter
+
+if TYPE_CHECKING:
+    from isac_skill_writing.skill import WritingSkill
+
+    from .reader import LetterReader
+
+__all__ = ["LettersSkill", "LetterModelMeta"]
+
+#: the page frame of the writing skill's regenerated pen path when no page is given: the world itself (mm)
+_WORLD_PAGE = {"origin": [0.0, 0.0, 0.0], "rotation": np.eye(3).tolist()}
+
+
+class LetterModelMeta(BaseModel):
+    """What the letters skill stores beside the arrays of a behaviour model (the writing skill's own layout
+    of ``km.``, ``mm.``, ``pd.`` arrays, so that its planner regenerates a letter as it does a digit)."""
+
+    version: int = 1
+    knowledge: dict[str, Any] = Field(description="KnowledgeModel.to_state() params")
+    motion: dict[str, Any] = Field(description="MotionModel.to_state() params")
+    pen_dmp: dict[str, Any] = Field(description="DMP.to_state() params of the pen path's DMP, world mm")
+    n_samples: int
+    duration_s: float
+    recognised: dict[str, Any] = Field(description="the letter reader's reading: best, confidence, top letters")
+    case_settled: bool = Field(description="False when the case of the label is the reader's guess (c/C ...)")
+    case_from: str = Field(description="'shape', 'context' (the letters taught just before) or 'guess'")
+    timings_ms: dict[str, float]
+
+
+class LettersSkill(Skill):
+    name = "letters"
+    version = "0.1.0"
+    description = ("Letters a-z, A-Z and words: taught through the arm and labelled by the robot like the digits "
+                   "(knowledge model read by a letter reader), written on a line with baseline and x-height.")
+    lexicon = {
+        "action": {"write": ["write", "draw", "print"]},
+        "filler": {"the": ["the", "letter", "letters", "word"]},
+        "modifier": {"case=upper": ["capital", "capitals", "uppercase", "upper"],
+                     "case=lower": ["small", "lowercase", "lower"]},
+        "free": {"word": [r"[A-Za-z]{1,24}"]},
+    }
+    episode_kinds = ("letter_demonstration",)
+    model_schema = LetterModelMeta
+    observers = ("page",)  # the writing skill's PageObserver
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        super().__init__(config)
+        c = self.config
+        self.reader_path = c.get("reader")
+        self.threshold = c.get("threshold")
+        #: a capital's height when the command gives no size, mm; small letters' x-height follows from it
+        self.cap_height_mm = float(c.get("cap_height_mm", 16.0))
+        self.context_n = int(c.get("context_letters", 3))
+        self.check_reading = bool(c.get("check_reading", True))
+        self._reader: LetterReader | None = None
+        self._writer: WritingSkill | None = None
+        self._cal: dict[str, np.ndarray] | None = None
+        self._recent_case: list[str] = []  # "upper"/"lower" of the last letters read with their case certain
+
+    # ------------------------------------------------------------------------------------ parts
+    @property
+    def reader(self) -> LetterReader:
+        if self._reader is None:
+            from .reader import DEFAULT_LETTER_READER, LetterReader
+
+            self._reader = LetterReader.load(self.reader_path or DEFAULT_LETTER_READER)
+        return self._reader
+
+    @property
+    def writer(self) -> WritingSkill:
+        """The writing skill's learning and planning stages (its public methods), with this skill's config."""
+        if self._writer is None:
+            from isac_skill_writing.skill import WritingSkill
+
+            self._writer = WritingSkill({k: v for k, v in self.config.items() if k not in ("reader", "threshold")})
+        return self._writer
+
+    def _threshold(self) -> float:
+        return float(self.threshold) if self.threshold is not None else float(self.reader.threshold)
+
+    # ------------------------------------------------------------------------------------ learning
+    def read(self, Y: np.ndarray, pen_down: np.ndarray) -> dict[str, Any]:
+        """The reader's reading of a knowledge model (Y (N, 2), pen_down (N,)): probabilities and the best."""
+        from isac_skill_writing.recognition import ink_strokes, reader_features
+
+        x = reader_features(ink_strokes(Y, pen_down))[None]
+        p = self.reader.predict_proba(x)[0]
+        return self._reading(p)
+
+    def _reading(self, p: np.ndarray) -> dict[str, Any]:
+        classes = [str(c) for c in self.reader.classes_]
+        k = int(np.argmax(p))
+        best = classes[k]
+        # the shape's probability, whichever case: with its twin (c/C, I/l) when it has one
+        both = float(p[k] + sum(p[i] for i, c in enumerate(classes) if c == TWINS.get(best)))
+        top = np.argsort(p)[::-1][:3]
+        return {"best": best, "p_best": float(p[k]), "p_either_case": both,
+                "top": [[classes[i], float(p[i])] for i in top]}
+
+    def label_of(self, reading: dict[str, Any]) -> tuple[str | None, float, bool, str]:
+        """The label (None: ask), its confidence, whether its case is settled, and what settled it.
+
+        For a letter whose cases are one shape the confidence is that of the shape (either case); its case is
+        the reader's guess unless the last letters read with a certain case agree on one.
+        """
+        best = reading["best"]
+        if best in CASE_AMBIGUOUS:
+            conf = reading["p_either_case"]
+            recent = self._recent_case[-self.context_n:]
+            if recent and len(set(recent)) == 1:
+                label = in_case(best, recent[0] == "upper")
+                settled, why = False, "context"
+            else:
+                label, settled, why = best, False, "guess"
+        else:
+            conf, label, settled, why = reading["p_best"], best, True, "shape"
+        if conf < self._threshold():
+            return None, conf, False, why
+        return label, conf, settled, why
+
+    def learn(self, episode: Episode) -> Learned:
+        import cv2
+        from isac_skill_writing.models import KnowledgeModel, MotionModel
+        from isac_skill_writing.recognition import load_calibration, render_knowledge
+        from isac_skill_writing.skill import KM, MM, PD
+
+        q, t, contact = self.writer.check_episode(episode)
+        t0 = time.perf_counter()
+        if self._cal is None:
+            self._cal = load_calibration()
+        km = KnowledgeModel.learn(q, pen_down=contact, reference=self._cal["reference"], align=str(self._cal["align"]))
+        t1 = time.perf_counter()
+        mm = MotionModel.learn(t, q, **self.writer.motion_kwargs)
+        mp, ma = mm.to_state()
+        motion_only = StoredModel(id=episode.id, label=None, meta={"motion": mp},
+                                  arrays={**{MM + k: v for k, v in ma.items()}, "t": t, "contact": contact})
+        tg, _, world_mm, _ = self.writer.reconstruct_page_path(motion_only, _WORLD_PAGE)
+        pen_dmp = self.writer.pen_path_dmp(motion_only, tg, world_mm, _WORLD_PAGE)
+        t2 = time.perf_counter()
+        Y = np.zeros((len(t), 2))
+        Y[contact] = km.embedding01_  # the ink's embedding at its own samples; pen-up samples are never drawn
+        reading = self.read(Y, contact)
+        label, conf, settled, why = self.label_of(reading)
+        t3 = time.perf_counter()
+        if label is not None and settled:
+            self._recent_case.append("upper" if label.isupper() else "lower")
+            del self._recent_case[:-10]
+        kp, ka = km.to_state()
+        dp, da = pen_dmp.to_state()
+        timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3, "labelling_ms": (t3 - t2) * 1e3}
+        meta = LetterModelMeta(knowledge=kp, motion=mp, pen_dmp=dp, n_samples=len(t), duration_s=float(t[-1] - t[0]),
+                               recognised=reading, case_settled=settled, case_from=why, timings_ms=timings)
+        arrays = {**{KM + k: v for k, v in ka.items()}, **{MM + k: v for k, v in ma.items()},
+                  **{PD + k: v for k, v in da.items()}, "contact": contact, "t": t}
+        ok, png = cv2.imencode(".png", render_knowledge(Y, contact, size=160, dilate=2))
+        figures = {"knowledge": png.tobytes()} if ok else {}
+        evidence = {"best": reading["best"], "p_best": reading["p_best"], "p_either_case": reading["p_either_case"],
+                    "case_from": why, "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
+                    "labelling_ms": timings["labelling_ms"]}
+        return Learned(label=label, confidence=float(conf), meta=meta.model_dump(), arrays=arrays, evidence=evidence,
+                       figures=figures)
+
+    # ---------------------------------------------------------------------------------- generation
+    def expand(self, goal: Goal) -> list[str]:
+        """The letters of the word, in the case it was typed, or the case a modifier asks ("capital a")."""
+        word = goal.object
+        if not word or not all(is_letter(ch) for ch in word):
+            raise SkillError(f"I write letters a-z and A-Z, not {word!r}")
+        case = str(goal.modifiers.get("case", ""))
+        return list(word.upper() if case == "upper" else word.lower() if case == "lower" else word)
+
+    def stand_ins(self, label: str) -> list[str]:
+        """A letter whose cases are one shape may be written from a model of its twin (the word settles the case:
+        a model the robot labelled ``C`` writes the ``c`` of "cat", at the x-height)."""
+        return [TWINS[label]] if label in TWINS else []
+
+    def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
+        from .layout import plan_word
+
+        letters = self.expand(goal)
+        if len(models) != len(letters):
+            have = {m.label for m in models} | {TWINS.get(str(m.label)) for m in models}
+            lacking = ", ".join(dict.fromkeys(ch for ch in letters if ch not in have))
+            raise SkillError(f"'{goal.words}' needs the letters {lacking} that I have not learned: teach them "
+                             "(isac teach LETTER)")
+        return plan_word(self, goal, letters, models, context)
+
+    # ---------------------------------------------------------------------------------- assessment
+    def read_ink(self, strokes: list[np.ndarray]) -> dict[str, Any] | None:
+        """The reader's reading of ink on the page (page mm strokes, time order, upright); None: too little."""
+        from isac_skill_writing.recognition import MIN_INK_POINTS, reader_features
+
+        strokes = [np.asarray(s, float) for s in strokes if len(s)]
+        if sum(len(s) for s in strokes) < MIN_INK_POINTS:
+            return None
+        return self._reading(self.reader.predict_proba(reader_features(strokes)[None])[0])
+
+    def read_back(self, plan: Plan, strokes: list[np.ndarray]) -> list[dict[str, Any]]:
+        """Each planned letter's ink (the strokes whose middle falls in its column) read back."""
+        letters = plan.meta.get("letters", [])
+        parts: list[list[np.ndarray]] = [[] for _ in letters]
+        for s in strokes:
+            s = np.asarray(s, float)
+            if len(s) and letters:
+                xc, yc = float(s[:, 0].mean()), float(s[:, 1].mean())
+                # the nearest letter's column, on the line the stroke is on
+                k = int(np.argmin([abs(xc - 0.5 * (d["box_mm"][0] + d["box_mm"][2]))
+                                   + (0.0 if d["line_y_mm"][0] <= yc < d["line_y_mm"][1] else 1e3) for d in letters]))
+                parts[k].append(s)
+        out = []
+        for d, ink in zip(letters, parts):
+            r = self.read_ink(ink)
+            got = None if r is None else r["best"]
+            want = d["label"]
+            # a letter whose cases are one shape reads right in either case; one a person relabelled must read as
+            # its demonstration did (the writing reproduces the taught shape, whose meaning the person gave)
+            ok = got is not None and (got == want or TWINS.get(want) == got or got == d.get("demo_read"))
+            out.append({"letter": want, "read": got, "ok": bool(ok), "strokes": len(ink),
+                        "demo_read": d.get("demo_read"), "box_mm": d["box_mm"]})
+        return out
+
+    def assess(self, goal: Goal, plan: Plan, rehearsal: Rehearsal) -> Verdict:
+        if rehearsal.problems:
+            return Verdict(False, "; ".join(rehearsal.problems))
+        read = self.read_back(plan, _strokes(rehearsal.observations))
+        bad = [r for r in read if not r["ok"]]
+        if bad and self.check_reading:
+            why = ", ".join(f"a {r['letter']} that reads as {r['read']!r}" for r in bad)
+            return Verdict(False, f"the ink would be {why}", {"read": read})
+        return Verdict(True, "", {"read": read})
+
+    def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:
+        """The writing skill's judgement of the ink (every planned stroke there, the tracking, the page saved),
+        and each letter read back from the page."""
+        out = self.writer.outcome(goal, plan, execution)
+        read = self.read_back(plan, _strokes(execution.observations))
+        out.data.update(read_back=read, read_ok=sum(r["ok"] for r in read), letters=len(read))
+        return out
+
+
+def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
+    return [np.asarray(s, float) for s in (observations.get("page") or {}).get("strokes", [])]
+
