@@ -176,7 +176,7 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
           cross_fit: bool = True,
           n_tess: int = 1500,
           jobs: int = 1, taught: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
-          reader_params: dict[str, Any] | None = None, log=print) -> Path:
+          reader_params: dict[str, Any] | None = None, teach_missing: bool = True, log=print) -> Path:
     """Teach, fit and write the reader file; returns its path."""
     from ..digits import is_held_out, load_digits
     from ._combined import reliability, tess_channel_from_counts
@@ -193,7 +193,10 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     wanted = {d.id for d in digits}
     demos = {k: v for k, v in cached.items() if k in wanted}  # never a held-out writer's
     todo = [d for d in digits if d.id not in demos]
-    if todo:
+    if todo and not teach_missing:
+        log(f"{len(todo)} digits not in {taught_path} left out (--no-teach)")
+        digits = [d for d in digits if d.id in demos]
+    elif todo:
         log(f"teaching {len(todo)} digits through the arm ({jobs} processes)")
         demos.update(teach_demonstrations(todo, jobs=jobs, log=log, save=(
             (lambda m: save_taught(taught_path, {**cached, **m})) if taught_path else None)))
@@ -341,11 +344,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="processes teaching through the arm and fitting the folds")
     ap.add_argument("--taught", default=None, help="npz of demonstrations taught through the arm: read if there "
                     "(digits in it are not taught again), else written as they are taught")
+    ap.add_argument("--no-teach", action="store_true", help="use only the digits found in --taught")
     ap.add_argument("--max-unlabelled", type=float, default=0.01)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     build(a.data, a.out, augment=a.augment, pen_paths=not a.no_pen_paths, cross_fit=not a.single_split,
-          n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, max_unlabelled=a.max_unlabelled, seed=a.seed)
+          n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, teach_missing=not a.no_teach, max_unlabelled=a.max_unlabelled, seed=a.seed)
     return 0
 
 

@@ -62,7 +62,7 @@ def _teach_all(data, n: int, seed: int, log, taught=None):
     from isac_sim.physics import HOME_Q, ArmPhysics
     from isac_skill_writing.teaching import UnreachablePathError, teach
 
-    from ..bench import stratified
+    from ..bench_labelling import stratified
     from ._data import is_held_out
 
     digits = [d for d in sim_load(data) if is_validation_writer(d.writer)]
