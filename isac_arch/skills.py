@@ -222,6 +222,12 @@ class Skill:
         """The labels of the behaviour models a goal needs, in order (default: the object itself)."""
         return [goal.object]
 
+    def stand_ins(self, label: str) -> list[str]:
+        """Labels whose models may serve for ``label`` when no model is labelled so, best first (default none).
+
+        The letters skill's: a capital C for a small c (one shape; the word being written settles the case)."""
+        return []
+
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
         raise NotImplementedError(f"skill {self.name!r} does not plan")
 

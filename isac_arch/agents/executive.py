@@ -288,6 +288,10 @@ class CentralExecutiveAgent(Agent):
                     continue
                 for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
                     found = yield from self._find_model(skill.name, label)
+                    for other in ([] if found is not None else skill.stand_ins(label)):
+                        found = yield from self._find_model(skill.name, other)  # one shape, another name
+                        if found is not None:
+                            break
                     if found is not None:
                         task.model_ids[(skill.name, label)] = found
                     else:
