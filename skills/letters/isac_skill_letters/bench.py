@@ -44,13 +44,14 @@ def bench_labelling(data: list[Path] | None = None, *, limit: int = 104, seed: i
                     taught: Path | None = None, progress: bool = True) -> dict[str, Any]:
     """Teach ``limit`` letters of each file (stratified by label) of unseen writers; learn and label each."""
     from isac_skill_writing.bench_labelling import progress_bar, stratified
-    from isac_skill_writing.digits import load_digits, teacher_path
+    from isac_skill_writing.digits import digit_from_record, load_digits, teacher_path
     from isac_skill_writing.recognition.build_reader import load_taught
     from isac_skill_writing.teaching import UnreachablePathError, teach
 
     from .alphabet import TWINS, fold
     from .skill import LettersSkill
     from .subset import letter_files
+    from .teacher import paced
 
     files = data or letter_files()
     cached = load_taught(taught) if taught is not None and Path(taught).exists() else {}
@@ -75,7 +76,7 @@ def bench_labelling(data: list[Path] | None = None, *, limit: int = 104, seed: i
                     ph = ph or ArmPhysics()
                     ph.reset(HOME_Q)
                     try:
-                        ep = teach(ph, teacher_path(d))
+                        ep = teach(ph, teacher_path(digit_from_record(paced(d.to_record()), d.id)))
                     except UnreachablePathError as exc:
                         out["rows"].append({"id": d.id, "label": d.label, "error": str(exc)})
                         continue
@@ -203,6 +204,9 @@ def bench_writing(words: list[str], *, data_dir: Path, per_label: int = 400, pac
         page_op(g, "clear")
         for w in words:
             ok, text, resp = say(g, f"write {w}")
+            if not ok and "does not fit on the page" in text:  # a full page: a new one, as a person would
+                page_op(g, "clear")
+                ok, text, resp = say(g, f"write {w}")
             out["commands"].append({"word": w, "ok": ok, "answer": text})
             progress(f"write {w}: {'ok' if ok else text}")
             if not ok:

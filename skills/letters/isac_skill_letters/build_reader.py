@@ -89,8 +89,13 @@ def arm_features(letters: list[Any], taught_file: Path, *, jobs: int, augment: i
     from isac_skill_writing.recognition.build_reader import (
         knowledge_models, load_taught, save_taught, teach_demonstrations)
 
+    from isac_skill_writing.digits import digit_from_record
+
+    from .teacher import paced
+
     taught = load_taught(taught_file) if taught_file.exists() else {}
-    todo = [d for d in letters if d.id not in taught]
+    # as the letter teacher guides the arm: no faster than a person would (see teacher.paced)
+    todo = [digit_from_record(paced(d.to_record()), d.id) for d in letters if d.id not in taught]
     if todo:
         log(f"teaching {len(todo)} letters through the arm ({jobs} processes)")
         taught.update(teach_demonstrations(todo, jobs=jobs, every=200, log=log,
@@ -144,7 +149,7 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
     keep = np.array([not is_held_out(w) for w in pen["writer"]])
     pen = {k: v[keep] for k, v in pen.items()}
     letters = taught_sample(paths, held_out=False, per_label=per_label)
-    arm = arm_features(letters, (cache_dir or Path(".")) / "taught-train.npz", jobs=jobs, augment=augment, log=log)
+    arm = arm_features(letters, (cache_dir or Path(".")) / "taught-train-paced.npz", jobs=jobs, augment=augment, log=log)
     writers = set(pen["writer"].tolist()) | set(arm["writer"].tolist())
     if any(is_held_out(w) for w in writers):
         raise RuntimeError("build_reader: a held-out writer reached the training set")

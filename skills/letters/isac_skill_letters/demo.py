@@ -111,11 +111,12 @@ def run_demo(data_dir: Path, *, pacing: str = "fast", port: int | None = None, c
                           f"{r['labelling_ms']:.0f} ms" if r["labelling_ms"] else "-")
             con.print(t)
             wrong = [r for r in taught if r["found"] != r["taught"]]
-            for r in wrong:
-                if r["model"]:
-                    g.cli("memory", "relabel", r["model"], r["taught"])
-                    con.print(f"[yellow]the robot read the {r['taught']} as {r['found']!r}: the teacher "
-                              f"relabelled {r['model']} (`isac memory relabel`)[/]")
+            # as a person would, the teacher corrects what the robot read wrong (a case no shape shows, mostly)
+            corrected = [r for r in wrong if r["model"] and g.cli("memory", "relabel", r["model"], r["taught"])]
+            if corrected:
+                con.print("[yellow]the teacher corrected " + "; ".join(
+                    f"{r['found'] or 'unlabelled'} -> {r['taught']} ({r['model']})" for r in corrected)
+                    + " (`isac memory relabel`)[/]", highlight=False)
             page_op(g, "clear")
             for w in WORDS:
                 status.update(f"'write {w}': planning, rehearsing, writing ...")
@@ -132,15 +133,14 @@ def run_demo(data_dir: Path, *, pacing: str = "fast", port: int | None = None, c
             page = page_op(g, "save", {"name": f"{fig_dir.name}/page-isac-robot.png", "region_mm": PAGE_REGION_MM})
             result["figures"]["page"] = page["path"]
             result["figures"]["knowledge_models"] = str(_knowledge_figure(g, taught, fig_dir / "letters_knowledge.png"))
-    result["seconds"] = time.perf_counter() - t_start
-    result["all_labelled_correctly"] = not wrong
-    result["all_commands_written"] = all(c["ok"] for c in result["commands"])
-    for k, v in result["figures"].items():
-        con.print(f"  {k}: {v}", highlight=False)
-    verdict = result["all_labelled_correctly"] and result["all_commands_written"]
-    con.print(("[green]" if verdict else "[yellow]") + f"letters demo finished in {result['seconds']:.0f} s: "
-              f"{len(letters) - len(wrong)}/{len(letters)} letters labelled correctly, "
-              f"{sum(c['ok'] for c in result['commands'])}/{len(WORDS)} words written[/]")
+    n_right = len(letters) - len(wrong)
+    result.update(seconds=time.perf_counter() - t_start, all_labelled_correctly=not wrong,
+                  all_commands_written=all(c["ok"] for c in result["commands"]))
+    con.print("\n".join(f"  {k}: {v}" for k, v in result["figures"].items()), highlight=False)
+    colour = "green" if result["all_labelled_correctly"] and result["all_commands_written"] else "yellow"
+    words = sum(c["ok"] for c in result["commands"])
+    con.print(f"[{colour}]letters demo finished in {result['seconds']:.0f} s: {n_right}/{len(letters)} letters "
+              f"labelled correctly, {words}/{len(WORDS)} words written[/]")
     (data_dir / "letters-demo.json").write_text(json.dumps(result, indent=2, default=str))
     return result
 

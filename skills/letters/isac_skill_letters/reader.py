@@ -14,6 +14,7 @@ leaves a demonstration unlabelled and asks.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -128,34 +129,27 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         """Write the fitted reader (and ``meta`` arrays, as ``meta_<name>``) to an ``.npz``, float16 weights."""
         if not hasattr(self, "layers_"):
             raise NotFittedError("LetterReader.save: fit it first")
-        out = {"classes": self.classes_, "mean": self.mean_, "scale": self.scale_,
-               "params": np.array([self.hidden, self.n_members, self.max_iter, self.random_state]),
-               "floats": np.array([self.alpha, self.temperature, self.threshold])}
-        for m, layer in enumerate(self.layers_):
-            out.update({f"member{m}_{i}": np.asarray(a, np.float16) for i, a in enumerate(layer)})
-        out.update({f"meta_{k}": np.asarray(v) for k, v in meta.items()})
-        path = Path(path)
-        np.savez_compressed(path, **out)
-        return path
+        weights = {f"member{m}_{i}": np.asarray(a, np.float16) for m, layer in enumerate(self.layers_)
+                   for i, a in enumerate(layer)}
+        np.savez_compressed(Path(path), params=np.array(json.dumps(self.get_params())), classes=self.classes_,
+                            mean=self.mean_, scale=self.scale_, **weights,
+                            **{f"meta_{k}": np.asarray(v) for k, v in meta.items()})
+        return Path(path)
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_LETTER_READER) -> "LetterReader":
         """Read a file :meth:`save` wrote; its ``meta_*`` arrays are in ``meta_``."""
-        path = Path(path)
-        if not path.exists():
+        if not Path(path).exists():
             raise FileNotFoundError(_ERR_FILE.format(path=path))
-        with np.load(path, allow_pickle=False) as z:
-            hidden, n_members, max_iter, seed = (int(v) for v in z["params"])
-            alpha, temperature, threshold = (float(v) for v in z["floats"])
-            reader = cls(hidden=hidden, n_members=n_members, alpha=alpha, max_iter=max_iter, random_state=seed,
-                         temperature=temperature, threshold=threshold)
-            reader.classes_ = z["classes"].astype(str)
-            reader.mean_, reader.scale_ = z["mean"].astype(float), z["scale"].astype(float)
-            reader.layers_ = [tuple(z[f"member{m}_{i}"].astype(np.float32) for i in range(4))
-                              for m in range(n_members)]
-            reader.meta_ = {k[5:]: z[k] for k in z.files if k.startswith("meta_")}
-        reader.n_features_in_ = len(reader.mean_)
-        reader.path_ = str(path)
+        with np.load(Path(path), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        reader = cls(**json.loads(str(arrays.pop("params"))))
+        reader.classes_ = arrays.pop("classes").astype(str)
+        reader.mean_, reader.scale_ = arrays.pop("mean").astype(float), arrays.pop("scale").astype(float)
+        reader.layers_ = [tuple(arrays[f"member{m}_{i}"].astype(np.float32) for i in range(4))
+                          for m in range(reader.n_members)]
+        reader.meta_ = {k[5:]: v for k, v in arrays.items() if k.startswith("meta_")}
+        reader.n_features_in_, reader.path_ = len(reader.mean_), str(path)
         return reader
 
     @property

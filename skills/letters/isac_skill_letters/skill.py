@@ -29,12 +29,11 @@ from pydantic import BaseModel, Field
 
 from isac_arch.skills import (
     Episode, Execution, Goal, Learned, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, Verdict)
+from isac_skill_writing.skill import WritingSkill
 
 from .alphabet import CASE_AMBIGUOUS, TWINS, in_case, is_letter
 
 if TYPE_CHECKING:
-    from isac_skill_writing.skill import WritingSkill
-
     from .reader import LetterReader
 
 __all__ = ["LettersSkill", "LetterModelMeta"]
@@ -65,7 +64,7 @@ class LettersSkill(Skill):
     description = ("Letters a-z, A-Z and words: taught through the arm and labelled by the robot like the digits "
                    "(knowledge model read by a letter reader), written on a line with baseline and x-height.")
     lexicon = {
-        "action": {"write": ["write", "draw", "print"]},
+        "action": dict(WritingSkill.lexicon["action"]),  # the digits' verbs: the object says whose command it is
         "filler": {"the": ["the", "letter", "letters", "word"]},
         "modifier": {"case=upper": ["capital", "capitals", "uppercase", "upper"],
                      "case=lower": ["small", "lowercase", "lower"]},
@@ -102,8 +101,6 @@ class LettersSkill(Skill):
     def writer(self) -> WritingSkill:
         """The writing skill's learning and planning stages (its public methods), with this skill's config."""
         if self._writer is None:
-            from isac_skill_writing.skill import WritingSkill
-
             self._writer = WritingSkill({k: v for k, v in self.config.items() if k not in ("reader", "threshold")})
         return self._writer
 
@@ -127,28 +124,44 @@ class LettersSkill(Skill):
         both = float(p[k] + sum(p[i] for i, c in enumerate(classes) if c == TWINS.get(best)))
         top = np.argsort(p)[::-1][:3]
         return {"best": best, "p_best": float(p[k]), "p_either_case": both,
-                "top": [[classes[i], float(p[i])] for i in top]}
+                "top": [[classes[i], float(p[i])] for i in top], "proba": [float(v) for v in p]}
+
+    def context_case(self) -> str | None:
+        """"upper" or "lower" when the last letters learned with a certain case agree on one, else None."""
+        recent = self._recent_case[-self.context_n:]
+        return recent[0] if recent and len(set(recent)) == 1 else None
 
     def label_of(self, reading: dict[str, Any]) -> tuple[str | None, float, bool, str]:
-        """The label (None: ask), its confidence, whether its case is settled, and what settled it.
+        """The label (None: ask), its confidence, whether its case is certain, and what gave the case.
 
-        For a letter whose cases are one shape the confidence is that of the shape (either case); its case is
-        the reader's guess unless the last letters read with a certain case agree on one.
+        The shape's probabilities are weighed with the case of the letters taught just before (a teacher teaches
+        capitals, or a word, in a row): ``case_prior`` for that case, the rest for the other. A letter whose
+        cases are one shape (:data:`~isac_skill_letters.alphabet.TWINS`) is as confident as its shape is, and
+        takes the context's case, else the reader's guess; another letter's case is certain when the shape
+        alone makes its other case unlikely.
         """
-        best = reading["best"]
-        if best in CASE_AMBIGUOUS:
-            conf = reading["p_either_case"]
-            recent = self._recent_case[-self.context_n:]
-            if recent and len(set(recent)) == 1:
-                label = in_case(best, recent[0] == "upper")
-                settled, why = False, "context"
-            else:
-                label, settled, why = best, False, "guess"
+        classes = [str(c) for c in self.reader.classes_]
+        p = np.asarray(reading["proba"], float)
+        ctx = self.context_case()
+        if ctx is not None:
+            prior = float(self.config.get("case_prior", 0.9))
+            p = p * np.array([prior if c.isupper() == (ctx == "upper") else 1.0 - prior for c in classes])
+            p = p / p.sum()
+        k = int(np.argmax(p))
+        best = classes[k]
+        if best in TWINS:
+            conf = float(p[k] + p[classes.index(TWINS[best])])
+            label = in_case(best, ctx == "upper") if ctx else best
+            settled, why = False, ("context" if ctx else "guess")
         else:
-            conf, label, settled, why = reading["p_best"], best, True, "shape"
+            conf, label = float(p[k]), best
+            other = best.swapcase()
+            p_shape = np.asarray(reading["proba"], float)
+            settled = p_shape[classes.index(other)] < 0.25 * p_shape[classes.index(best)]
+            why = "shape" if best == reading["best"] else "context"
         if conf < self._threshold():
             return None, conf, False, why
-        return label, conf, settled, why
+        return label, conf, bool(settled), why
 
     def learn(self, episode: Episode) -> Learned:
         import cv2
