@@ -71,6 +71,9 @@ KEYS: tuple[KeySpec, ...] = (
             "The routine loop: execute a planned trajectory by tracking it at the control rate; abort; state."),
     KeySpec("goal.query", "goal/query", "query", ("request", "reply"),
             "The goal agent: parse a command with the lexicon without acting on it."),
+    KeySpec("speech.query", "speech/query", "query", ("request", "reply"),
+            "The speech agent: more hypotheses of a recent utterance, by more listeners, when the first were "
+            "refused (the goal agent asks after a no)."),
     KeySpec("executive.query", "executive/query", "query", ("request", "reply"),
             "The central executive: state, current task."),
     KeySpec("actuator.query", "actuator/query", "query", ("request", "reply"),

@@ -451,6 +451,12 @@ class LearnArgs(OpArgs):
     episode: Annotated[str, Field(min_length=1, max_length=200)]
 
 
+class AlternativesArgs(OpArgs):
+    utterance: Annotated[str, Field(min_length=1, max_length=MAX_ID)]
+    #: texts already offered (and refused): hypotheses of the same meaning are not offered again
+    known: Annotated[list[Annotated[str, Field(max_length=MAX_TEXT)]], Field(max_length=64)] = Field(default_factory=list)
+
+
 class ParseArgs(OpArgs):
     text: Annotated[str, Field(max_length=2000)] = ""
 

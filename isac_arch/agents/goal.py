@@ -30,7 +30,7 @@ __all__ = ["GoalAgent"]
 class GoalAgent(Agent):
     role = "goal agent: parses commands into goals; asks before acting on one it may have misheard"
     reads = ("percept.text",)
-    writes = ("event", "error")
+    writes = ("event", "error", "speech.query")
     serves = ("goal.query",)
     op_args = {"parse": ParseArgs, "lexicon": NoArgs, "ping": NoArgs}
     default_rate_hz = 4.0  # only to time a question out
@@ -38,8 +38,9 @@ class GoalAgent(Agent):
     def setup(self) -> None:
         self.skills = discover_skills()
         self.lexicon = merged_lexicon(self.cfg.lexicon, self.skills)
-        self.confirm_below = float(self.params.get("confirm_below", 0.9))
+        self.confirm_below = float(self.params.get("confirm_below", 0.97))
         self.confirm_timeout_s = float(self.params.get("confirm_timeout_s", 20.0))
+        self.max_questions = int(self.params.get("max_questions", 3))
         #: the question waiting for its answer: command, goals, request, runners-up not asked yet, deadline
         self.pending: dict[str, Any] | None = None
 
@@ -57,7 +58,7 @@ class GoalAgent(Agent):
         spoken = isinstance(p, SpokenCommand)
         answer = answer_of(p.text)
         if answer is not None:
-            self._answered(p, answer, spoken)
+            self._on_answer(p, answer, spoken)
             return
         try:
             goals = self.parse(p.text)
@@ -84,7 +85,8 @@ class GoalAgent(Agent):
             elif others:
                 reason = f"it may have been '{others[0][0]}', which would do something else"
             if reason:
-                self._ask(p.text, goals, p.request_id, p.direction, others, p.confidence, reason, first=True)
+                self._ask(p.text, goals, p.request_id, p.direction, others, p.confidence, reason, first=True,
+                          utterance=p.utterance, asked=[p.text])
                 return
         self._goal(p.text, goals, p.direction, p.request_id)
 
@@ -94,16 +96,17 @@ class GoalAgent(Agent):
     # -- the confirmation dialogue --------------------------------------------------------------------
     def _ask(self, text: str, goals: list[dict[str, Any]], rid: str | None, direction: Any,
              others: list[tuple[str, list[dict[str, Any]]]], confidence: float | None, reason: str,
-             first: bool) -> None:
+             first: bool, utterance: str | None = None, asked: list[str] | None = None) -> None:
         self.pending = {"command": text, "goals": goals, "request_id": rid, "direction": direction,
-                        "others": others, "deadline": time.monotonic() + self.confirm_timeout_s}
+                        "others": others, "deadline": time.monotonic() + self.confirm_timeout_s,
+                        "utterance": utterance, "asked": list(asked or [text])}
         question = f"{'Did' if first else 'Then did'} you say: {text}?"
         self.log.info("asking %r (%s)", question, reason)
         self.publish_event("confirm", {"question": question, "command": text, "goals": goals,
                                        "confidence": confidence, "timeout_s": self.confirm_timeout_s,
                                        "reason": reason}, request_id=rid)
 
-    def _answered(self, p: TextCommand, yes: bool, spoken: bool) -> None:
+    def _on_answer(self, p: TextCommand, yes: bool, spoken: bool) -> None:
         word = "yes" if yes else "no"
         if self.pending is None:
             self.publish_event("response", {"ok": False, "text": f"'{word}' to what? I asked nothing",
@@ -116,24 +119,67 @@ class GoalAgent(Agent):
                                             "type it (isac say yes)"}, request_id=p.request_id)
             return
         q = self.pending
+        if q.get("waiting_more"):
+            self.publish_event("response", {"ok": False, "command": p.text, "text": "a moment: I am listening to "
+                                            "it again"}, request_id=p.request_id)
+            return
         self.pending = None
         if yes:
             self._goal(q["command"], q["goals"], q["direction"], q["request_id"])
             self.publish_event("response", {"ok": True, "text": f"confirmed: {q['command']}", "command": p.text},
                                request_id=p.request_id)
             return
+        if len(q["asked"]) >= self.max_questions:
+            q["others"] = []
         if q["others"]:
-            text, goals = q["others"][0]
-            self._ask(text, goals, q["request_id"], q["direction"], q["others"][1:], None,
-                      f"you said no to '{q['command']}'", first=False)
-            self.publish_event("response", {"ok": True, "text": f"not {q['command']}: asked about {text}",
-                                            "command": p.text}, request_id=p.request_id)
+            self._ask_next(q, p, q["others"])
             return
+        if q["utterance"] and len(q["asked"]) < self.max_questions:
+            # more listeners may have heard something else: the speech agent asks them (only now, after a no)
+            q["deadline"] = time.monotonic() + self.confirm_timeout_s
+            self.spawn(self._more(q, p))
+            return
+        self._not_done(q, p)
+
+    def _ask_next(self, q: dict[str, Any], p: TextCommand, others: list[tuple[str, list[dict[str, Any]]]]) -> None:
+        text, goals = others[0]
+        self._ask(text, goals, q["request_id"], q["direction"], others[1:], None,
+                  f"you said no to '{q['command']}'", first=False, utterance=q["utterance"],
+                  asked=[*q["asked"], text])
+        self.publish_event("response", {"ok": True, "text": f"not {q['command']}: asked about {text}",
+                                        "command": p.text}, request_id=p.request_id)
+
+    def _not_done(self, q: dict[str, Any], p: TextCommand) -> None:
         self.publish_event("response", {"ok": False, "command": q["command"],
                                         "text": f"not done: you said '{q['command']}' was not what you said; "
                                                 "say the command again"}, request_id=q["request_id"])
         self.publish_event("response", {"ok": True, "text": f"understood: '{q['command']}' is not done",
                                         "command": p.text}, request_id=p.request_id)
+
+    def _more(self, q: dict[str, Any], p: TextCommand) -> Any:
+        self.pending = {**q, "others": [], "waiting_more": True}
+        mine = self.pending
+        others: list[tuple[str, list[dict[str, Any]]]] = []
+        try:
+            r = yield self.call("speech.query", "alternatives", {"utterance": q["utterance"], "known": q["asked"]},
+                                timeout=10.0)
+            texts = list(r.data.get("texts", [])) if r.ok and isinstance(r.data, dict) else []
+        except Exception as exc:  # no speech agent, or it did not answer: nothing more to ask
+            self.log.info("no more hypotheses of %s: %s", q["utterance"], exc)
+            texts = []
+        if self.pending is not mine:  # the question was given up meanwhile (timeout, a new command)
+            return
+        self.pending = None
+        for t in texts:
+            try:
+                g = self.parse(t)
+            except CommandError:
+                continue
+            others.append((t, g))
+        if others:
+            self._ask_next(q, p, others)
+        else:
+            self._not_done(q, p)
 
     def _give_up(self, why: str) -> None:
         q = self.pending

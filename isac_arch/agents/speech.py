@@ -14,6 +14,7 @@ An utterance it cannot make a command of (out of the grammar, or noise) is answe
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,9 +23,9 @@ import numpy as np
 from ..agent import Agent
 from ..blackboard import Incoming
 from ..language import CommandError, parse_command
-from ..messages import AudioChunk, Heard, MessageError, SpokenCommand
+from ..messages import AlternativesArgs, AudioChunk, Heard, MessageError, NoArgs, SpokenCommand
 from ..skills import discover_skills, merged_lexicon
-from ..speech.audio import RATE, AudioError, resample, to_pcm16
+from ..speech.audio import RATE, StreamResampler
 from ..speech.vad import Utterance, UtteranceCutter
 
 __all__ = ["SpeechAgent", "goals_meaning"]
@@ -51,6 +52,8 @@ def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Any:
 class _Stream:
     cutter: UtteranceCutter
     request_id: str | None = None
+    rate: int = RATE
+    resampler: StreamResampler = field(default_factory=lambda: StreamResampler(RATE))
     next_seq: int = 0
     lost: int = 0
     utterances: int = 0
@@ -62,6 +65,8 @@ class SpeechAgent(Agent):
     role = "perceptual agent: speech (pocketsphinx, the lexicon's grammar) to spoken command percepts"
     reads = ("percept.audio",)
     writes = ("percept.text", "event", "error")
+    serves = ("speech.query",)
+    op_args = {"alternatives": AlternativesArgs, "ping": NoArgs}
     inbox_limit = 4096  # 100 ms chunks: minutes of sound may wait while an utterance is decoded
     default_rate_hz = 2.0  # only to forget streams that went quiet without their end
 
@@ -85,6 +90,8 @@ class SpeechAgent(Agent):
         self.log.info("listening for the commands of %s (%d words)", ", ".join(g.skills) or "no skill",
                       len(g.words))
         self.streams: dict[str, _Stream] = {}
+        #: the sound of the last utterances, by id, for more hypotheses if the first are refused
+        self.recent: OrderedDict[str, np.ndarray] = OrderedDict()
 
     # -- sound in -------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
@@ -96,23 +103,22 @@ class SpeechAgent(Agent):
         except MessageError as exc:
             self.bb.error("bad_audio", f"stream {p.stream}: {exc}", key=msg.key, request_id=p.request_id)
             return
-        if x.ndim != 1 or x.dtype.kind not in "iu" or x.dtype.itemsize > 4:
-            self.bb.error("bad_audio", f"stream {p.stream}: samples must be one channel of integer PCM "
+        if x.ndim != 1 or x.dtype != np.int16:
+            self.bb.error("bad_audio", f"stream {p.stream}: samples must be one channel of 16-bit integer PCM "
                           f"(int16), got shape {x.shape} of {x.dtype}", key=msg.key, request_id=p.request_id)
             return
-        pcm = to_pcm16(x)
-        if p.rate != RATE:
-            try:
-                pcm = resample(pcm, p.rate)
-            except AudioError as exc:
-                self.bb.error("bad_audio", f"stream {p.stream}: {exc}", key=msg.key, request_id=p.request_id)
-                return
         st = self.streams.get(p.stream)
         if st is None:
             if len(self.streams) >= self.max_streams:
                 oldest = min(self.streams, key=lambda k: self.streams[k].last_seen)
                 self._close(oldest, "too many streams at once")
-            st = self.streams[p.stream] = _Stream(UtteranceCutter(**self.vad), request_id=p.request_id)
+            st = self.streams[p.stream] = _Stream(UtteranceCutter(**self.vad), request_id=p.request_id,
+                                                  rate=p.rate, resampler=StreamResampler(p.rate))
+        if p.rate != st.rate:
+            self.bb.error("bad_audio", f"stream {p.stream}: chunk {p.seq} at {p.rate} Hz in a stream at {st.rate} Hz: "
+                          "dropped (a stream keeps its rate)", key=msg.key, request_id=p.request_id)
+            return
+        pcm = st.resampler.push(x)
         st.last_seen = time.monotonic()
         if p.seq != st.next_seq:
             if p.seq < st.next_seq:
@@ -125,7 +131,7 @@ class SpeechAgent(Agent):
             st.request_id = p.request_id
         self._take(p.stream, st, st.cutter.push(pcm))
         if p.end:
-            self._take(p.stream, st, st.cutter.end())
+            self._take(p.stream, st, st.cutter.push(st.resampler.flush()) + st.cutter.end())
             self._close(p.stream, None)
 
     def tick(self, now: float) -> None:
@@ -168,6 +174,9 @@ class SpeechAgent(Agent):
             self.publish_event("heard", {"ok": False, "text": r.words, "reason": why, **info}, request_id=rid)
             self.publish_event("response", {"ok": False, "text": why + ": say it again"}, request_id=rid)
             return
+        self.recent[f"{sid}:{n}"] = u.pcm
+        while len(self.recent) > 16:
+            self.recent.popitem(last=False)
         self.log.info("heard %r (confidence %.2f%s) in %.2f s of sound", r.text, r.confidence,
                       f", runner-up {r.alternatives[0][0]!r}" if r.alternatives else "", u.end_s - u.start_s)
         cmd = SpokenCommand(text=r.text, request_id=rid, confidence=float(np.clip(r.confidence, 0.0, 1.0)),
@@ -178,3 +187,9 @@ class SpeechAgent(Agent):
         self.publish_event("heard", {"ok": True, "text": r.text, "confidence": cmd.confidence,
                                      "features": r.features, **info}, request_id=rid)
         self.bb.publish(self.bb.key("percept.text"), cmd)
+
+    def op_alternatives(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
+        pcm = self.recent.get(args["utterance"])
+        if pcm is None:
+            return {"ok": False, "texts": [], "error": f"no recent utterance {args['utterance']!r}"}
+        return {"ok": True, "texts": self.rec.more(pcm, list(args.get("known", [])))}

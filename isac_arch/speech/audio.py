@@ -17,7 +17,8 @@ from typing import BinaryIO, Iterator
 
 import numpy as np
 
-__all__ = ["RATE", "AudioError", "read_wav", "resample", "to_pcm16", "wav_chunks", "wav_bytes", "microphone"]
+__all__ = ["RATE", "AudioError", "StreamResampler", "read_wav", "resample", "to_pcm16", "wav_chunks", "wav_bytes",
+           "microphone"]
 
 #: the acoustic model's sampling rate
 RATE = 16000
@@ -98,7 +99,7 @@ def wav_chunks(src: str | Path | BinaryIO, chunk_s: float = 0.1) -> Iterator[np.
         rate, width, ch = w.getframerate(), w.getsampwidth(), w.getnchannels()
         if not 1000 <= rate <= 384000:
             raise AudioError(f"{name}: a sampling rate of {rate} Hz is not sound")
-        rs = _Resampler(rate)
+        rs = StreamResampler(rate)
         n = max(1, int(rate * chunk_s))
         while True:
             try:
@@ -115,7 +116,7 @@ def wav_chunks(src: str | Path | BinaryIO, chunk_s: float = 0.1) -> Iterator[np.
             yield y
 
 
-class _Resampler:
+class StreamResampler:
     """Polyphase resampling of a stream block by block, without clicks at the block edges: each block is
     filtered with ``pad`` input samples of context on either side, and only its middle is given out."""
 

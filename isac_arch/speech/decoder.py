@@ -40,6 +40,8 @@ FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per
 # insertion penalty that keeps "seven" from becoming "three and one"
 _SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
 _WARP = 0.9
+#: the listeners asked only after the first two were refused: off the path to the first answer
+_MORE_WARPS = (1.1, 0.8, 1.2, 1.05, 0.95)
 
 
 def model_dir() -> Path:
@@ -79,11 +81,11 @@ class Recogniser:
         prons = {**DEFAULT_PRONUNCIATIONS, **{k.lower(): v for k, v in (pronunciations or {}).items()}}
         kw = {"hmm": str(md / "en-us"), "dict": str(md / "cmudict-en-us.dict"), "loglevel": "FATAL",
               **_SETTINGS, **(settings or {})}
+        self._kw, self._prons = kw, prons
+        self._more: list[Any] = []
         self.decoders = [Decoder(**kw), Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))]
         for d in self.decoders:
-            for w, p in prons.items():
-                if d.lookup_word(w) is None:
-                    d.add_word(w, p, True)
+            self._words(d)
         d0 = self.decoders[0]
         self.grammar: SpeechGrammar = build_grammar(lexicon, lambda w: d0.lookup_word(w) is not None)
         if jsgf is not None:
@@ -94,6 +96,36 @@ class Recogniser:
         self.logmath = d0.get_logmath()
         self._lock = threading.Lock()
         self.model, self.reliability = _load_confidence(confidence_file)
+
+    def _words(self, d: Any) -> None:
+        for w, p in self._prons.items():
+            if d.lookup_word(w) is None:
+                d.add_word(w, p, True)
+
+    def more(self, pcm: np.ndarray, known: list[str]) -> list[str]:
+        """Other hypotheses of an utterance, by more listeners (frequency warps), each of a meaning none of
+        ``known`` has, best listener first: asked for after the first hypotheses were refused."""
+        from pocketsphinx import Decoder
+
+        if not self._more:  # made on first use: most utterances never need them
+            for w in _MORE_WARPS:
+                d = Decoder(**self._kw, warp_type="inverse_linear", warp_params=str(w))
+                self._words(d)
+                d.add_jsgf_string("isac", self.grammar.jsgf)
+                d.activate_search("isac")
+                self._more.append(d)
+        seen = [self.meaning(t) for t in known]
+        out = []
+        raw = np.asarray(pcm, dtype=np.int16).tobytes()
+        with self._lock:
+            for d in self._more:
+                r = self._decode(d, raw)
+                t = to_command_text(r["words"]) if r["words"] else ""
+                m = self.meaning(t) if t else None
+                if m is not None and m not in seen:
+                    seen.append(m)
+                    out.append(t)
+        return out
 
     # -- decoding ---------------------------------------------------------------------------------------
     def _decode(self, d: Any, raw: bytes) -> dict[str, Any]:

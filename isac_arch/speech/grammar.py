@@ -111,7 +111,9 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
     polite = f"[{alts(fillers)}]" if fillers else ""
     subject = f"[{alts(core['subject'])}]" if core["subject"] else ""
     lines += [
-        f"<number> = {alts(list(_ONES))} | {alts(list(_TEENS))} | ({alts(list(_TENS))}) [{alts(list(_ONES))}];",
+        # sizes as people say them: 1-10, 15, and the tens with an optional five (every other number is
+        # typed): "thirty eight" and "thirteen" were what a misheard "thirty" became
+        f"<number> = {alts(list(_ONES))} | ten | fifteen | ({alts(list(_TENS))}) [five];",
         f"<size> = [at] <number> ({alts(list(UNITS))}) [{alts(list(_TALL))}];",
         f"<speed> = {alts(list(SPEEDS))};",
         "<modifiers> = <size> [<speed>] | <speed> [<size>];",

@@ -184,6 +184,28 @@ def test_no_then_silence_nothing_is_done(group):
     assert r.returncode == 1 and "I asked nothing" in r.stdout, r.stdout
 
 
+def test_listen_to_a_named_pipe(group, tmp_path):
+    import os
+    import threading
+
+    rng = np.random.default_rng(5)
+    fifo = tmp_path / "mic"
+    os.mkfifo(fifo)
+    sound = wav_bytes(add_noise(synthesise("yes", "en-us", 170, 50), 20.0, rng))
+
+    def speak():  # the other end of the pipe: a recorder writing a WAV stream
+        with open(fifo, "wb") as f:
+            f.write(sound)
+
+    t = threading.Thread(target=speak, daemon=True)
+    t.start()
+    r = group.cli("listen", "--wav", str(fifo), timeout=60, check=False)
+    t.join(10)
+    assert r.returncode == 0, (r.stdout, r.stderr)
+    # nothing was asked, so a yes is answered as such, and nothing moves
+    assert "heard: yes" in r.stdout and "I asked nothing" in r.stdout, r.stdout
+
+
 def test_a_spoken_yes_answers_and_bad_sound_is_refused(group):
     rng = np.random.default_rng(4)
     rid = "voice-yes-1"
@@ -207,3 +229,4 @@ def test_a_spoken_yes_answers_and_bad_sound_is_refused(group):
     bad = group.cli("say", "--audio", str(Path(__file__)), check=False)
     assert bad.returncode == 2 and "not a PCM WAV" in bad.stderr and "Traceback" not in bad.stderr
     assert group.agent("speech")["alive"] and group.agent("speech")["restarts"] == 0
+
