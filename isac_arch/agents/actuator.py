@@ -34,7 +34,7 @@ import numpy as np
 
 from ..agent import Agent, Deferred
 from ..blackboard import Incoming
-from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
+from ..loops.reactive import TAU_LIMIT_NM, SafetyLimits, SpikeFilter, check_safety
 from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, RenderArgs, Reply, Setpoint, TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
@@ -112,7 +112,7 @@ class ActuatorAgent(Agent):
         self.target_qd: np.ndarray | None = None
         self.target_tau: np.ndarray | None = None
         self.target_t_sim: float | None = None  # the sensed state's time the setpoint was computed from
-        self.tau_limit = np.asarray(self.params.get("tau_limit_nm", [60, 60, 40, 40, 10, 10]), float)
+        self.tau_limit = np.asarray(self.params.get("tau_limit_nm", TAU_LIMIT_NM), float)
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
         #: wall seconds without a setpoint after which a setpoint's feed-forward is dropped and the arm holds

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent
-from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
+from ..loops.reactive import TAU_LIMIT_NM, SafetyLimits, SpikeFilter, check_safety
 from ..loops.tracking import Tracker, TrackerConfig
 from ..messages import NoArgs, RehearseArgs, Reply
 
@@ -40,11 +40,13 @@ def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
 
 def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
              limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
-             settle_s: float = 0.1, observers: dict[str, Any] | None = None) -> dict[str, Any]:
+             settle_s: float = 0.1, observers: dict[str, Any] | None = None,
+             tau_limit: np.ndarray | None = None) -> dict[str, Any]:
     """Run ``plan`` from ``q0`` in ``physics`` (a private copy) and report what happened.
 
     ``observers`` (name -> :class:`~isac_arch.skills.Observer`) look at every control step; their
-    readings are returned under ``observations``.
+    readings are returned under ``observations``. ``tau_limit`` (6,) clips the torque feed-forward as the
+    actuator clips it (default: the actuator's default limits).
     """
     observers = dict(observers or {})
     dt = 1.0 / control_hz
@@ -62,6 +64,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
     spikes = SpikeFilter()
     lim = physics.joint_limits
     lo, hi = lim[:, 0], lim[:, 1]
+    tau_lim = np.asarray(TAU_LIMIT_NM if tau_limit is None else tau_limit, float)
     for k in range(n):
         q = physics.qpos
         cmd = tr.command(q, physics.qvel, k * dt)
@@ -72,7 +75,7 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
                 problems.append(f"joint {j} would pass its limit at t = {k * dt:.2f} s")
                 seen.add("limits")
             q_next = np.minimum(np.maximum(q_next, lo), hi)
-        physics.set_joint_targets(q_next, cmd.qd, cmd.tau)
+        physics.set_joint_targets(q_next, cmd.qd, None if cmd.tau is None else np.clip(cmd.tau, -tau_lim, tau_lim))
         physics.step(steps)
         for obs in observers.values():
             obs.update(physics)
@@ -125,6 +128,9 @@ class InternalRehearsalAgent(Agent):
         self.observer_config = dict(self.params.get("observers", {}))
         self.control_hz = float(self.params.get("control_hz", 500.0))
         self.limits = SafetyLimits(**self.params.get("safety", {}))
+        # the feed-forward torque is clipped as the group's arm clips it
+        arm = self.cfg.agents.get("actuator")
+        self.tau_limit = np.asarray((arm.params if arm else {}).get("tau_limit_nm", TAU_LIMIT_NM), float)
 
     def op_rehearse(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         try:
@@ -139,7 +145,8 @@ class InternalRehearsalAgent(Agent):
         if unknown:
             return Reply(ok=False, error=f"no observer {unknown}: installed are {sorted(self.observer_classes)}")
         observers = {n: self.observer_classes[n](self.observer_config.get(n, {})) for n in names}
-        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers)
+        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers,
+                       tau_limit=self.tau_limit)
         from ..messages import NdArray
 
         arrs = out.pop("arrays")

@@ -15,7 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SafetyLimits", "SpikeFilter", "check_safety"]
+__all__ = ["SafetyLimits", "SpikeFilter", "TAU_LIMIT_NM", "check_safety"]
+
+#: the largest torque feed-forward the arm takes from a setpoint, per joint, N m (the actuator's default
+#: ``tau_limit_nm``; the rehearsal clips with the same)
+TAU_LIMIT_NM: tuple[float, ...] = (60.0, 60.0, 40.0, 40.0, 10.0, 10.0)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_skill_writing.skill import PD, WritingSkill, _soft_landing
+from isac_skill_writing.skill import PD, WritingSkill, _limit_acceleration, _soft_landing
 
 
 def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
@@ -21,6 +21,27 @@ def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
     # below the hover height the pen comes down at under 2 * 1.1 mm / 0.08 s; one drop from 10 mm was ~140 mm/s
     assert speed[low[:-1] | low[1:]].max() < 28.0
     assert out[20:a].min() > -0.1 and out[25:45].min() >= 1.5  # clear of the paper between strokes
+
+
+def test_a_flick_is_slowed_where_it_happens_and_nowhere_else():
+    # 1 s along x at 100 mm/s, with a flick 9 mm out and back in 40 ms at 0.5 s (as at the end of a 5's bar)
+    hz = 100.0
+    t = np.arange(0.0, 1.0 + 1e-9, 1.0 / hz)
+    x = 100.0 * t + 9.0 * np.exp(-(((t - 0.5) / 0.012) ** 2))
+    Y = np.c_[x, np.zeros_like(t), np.zeros_like(t)]
+    pen = np.ones(len(t), bool)
+    tn, Yn, pen_n, tq = _limit_acceleration(t, Y, pen, t.copy(), 30_000.0, hz)
+    acc = lambda P: np.linalg.norm(np.diff(P, 2, axis=0), axis=1) * hz * hz  # noqa: E731
+    assert acc(Y).max() > 2.5 * 30_000.0 and acc(Yn).max() < 1.5 * 30_000.0  # 90 000 mm/s^2 before, 37 000 after
+    assert 1.02 < tn[-1] < 1.3  # slower by the flick's slowing only
+    far = tq < 0.3  # the first 0.3 s, far from the flick: the teacher's own timing (within the stretch to a
+    # whole number of plan steps)
+    np.testing.assert_allclose(tn[far], tq[far], rtol=0.01, atol=1e-9)
+    np.testing.assert_allclose(Yn[-1], Y[-1], atol=1e-6)
+    assert pen_n.all()
+    # a path with no such acceleration comes back as it was
+    same = _limit_acceleration(t, np.c_[100.0 * t, 0 * t, 0 * t], pen, t, 30_000.0, hz)
+    assert same[0] is t
 
 
 @pytest.mark.slow

@@ -148,6 +148,28 @@ def _pen_path_dmp(t: np.ndarray, xyz: np.ndarray, basis_s: float) -> DMP:
     return DMP(n_basis=n_basis).fit(uf, CubicSpline(u, xyz, axis=0)(uf))
 
 
+def _limit_acceleration(t: np.ndarray, Y: np.ndarray, pen: np.ndarray, tq: np.ndarray, a_max: float,
+                        hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The path slowed, and only there, where it accelerates harder than ``a_max`` (mm/s^2): time stretched by
+    sqrt(a / a_max) (acceleration goes with the inverse square of the time scale), spread over 40 ms either side
+    so the speed changes smoothly; resampled on the plan's grid. The teacher's timing is kept everywhere else."""
+    from scipy.interpolate import CubicSpline
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    acc = np.linalg.norm(np.diff(Y, 2, axis=0), axis=1) * hz * hz  # at samples 1 .. n-2
+    f = np.sqrt(np.maximum(1.0, np.r_[acc[0], np.maximum(acc[:-1], acc[1:]), acc[-1]] / a_max))  # per segment
+    w = max(1, int(round(0.04 * hz)))
+    f = uniform_filter1d(maximum_filter1d(f, 2 * w + 1), 2 * w + 1)
+    if f.max() <= 1.0 + 1e-9:
+        return t, Y, pen, tq
+    T = np.r_[0.0, np.cumsum(f / hz)]
+    T *= np.ceil(T[-1] * hz - 1e-9) / (T[-1] * hz)  # a whole number of plan steps: the last sample is the end
+    tn = np.arange(0.0, T[-1] + 1e-9, 1.0 / hz)
+    idx = np.arange(len(Y), dtype=float)
+    u = np.interp(tn, T, idx)  # where on the old grid each new sample falls
+    return tn, CubicSpline(idx, Y, axis=0)(u), pen[np.round(u).astype(int)], np.interp(u, idx, tq)
+
+
 def _embed_full(Y_ink: np.ndarray, contact: np.ndarray) -> np.ndarray:
     """Place the ink embedding at its samples' indices; pen-up samples get interpolated (never drawn)."""
     n = len(contact)
@@ -202,6 +224,13 @@ class WritingSkill(Skill):
         self.overrun_mm = float(c.get("overrun_mm", 20.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
         self.dmp_basis_s = float(c.get("dmp_basis_s", 0.0075))
+        #: above this pen speed the press grows with the speed (up to ``land_press`` times): the fastest strokes
+        #: (a 9's stem at 535 mm/s) lifted the pen off for 14 ms (issue 13); 0 turns it off
+        self.press_fast_mm_s = float(c.get("press_fast_mm_s", 300.0) or 0.0)
+        #: the plan is slowed, there only, where the teacher's path accelerates harder than this: a flick of 9 mm
+        #: out and 4 mm back in 30 ms (45 m/s^2) at the end of a 5's bar asked the arm for 95 N m of feed-forward,
+        #: and a bounce at a 9's end; 0 keeps the teacher's timing everywhere
+        self.max_accel_m_s2 = float(c.get("max_accel_m_s2", 30.0) or 0.0)
 
     @property
     def recogniser(self) -> Recogniser:
@@ -417,6 +446,8 @@ class WritingSkill(Skill):
             i0, i1 = max(0, ink_idx[0] - m), min(len(tg), ink_idx[-1] + m + 1)
             tg, Y, pen_g = tg[i0:i1] - tg[i0], Y[i0:i1], pen_g[i0:i1]
             tq = (tg + (i0 / self.plan_hz)) / duration * (t[-1] - t[0])  # demonstration time of each sample
+            if self.max_accel_m_s2 > 0:
+                tg, Y, pen_g, tq = _limit_acceleration(tg, Y, pen_g, tq, self.max_accel_m_s2 * 1000.0, self.plan_hz)
             # travel to the digit's start, pen lifted
             tr_t, tr_xyz = self._travel(p_now, Y[0], t_now, v0=v_now, v1=(Y[1] - Y[0]) * self.plan_hz)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
@@ -484,6 +515,10 @@ class WritingSkill(Skill):
             ramp[a:a + k] = self.land_press
             k2 = min(b - a - k, max(1, k // 2))
             ramp[a + k:a + k + k2] = np.linspace(self.land_press, 1.0, k2 + 1)[1:]
+        if self.press_fast_mm_s > 0:  # pressed harder where the pen is fast (see __init__)
+            sp = np.linalg.norm(np.gradient(XYZ[:, :2], T, axis=0), axis=1)
+            extra = np.clip(sp / self.press_fast_mm_s - 1.0, 0.0, self.land_press - 1.0)
+            ramp = np.where(pen_all, np.maximum(ramp, 1.0 + extra), ramp)
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
         # and pushes the pen along its path against the paper's friction, as a writer does: the drag of mu times
         # the pressing force otherwise bent the compliant arm back and across each curve (with mu = 0.2, the
