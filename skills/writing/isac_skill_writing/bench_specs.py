@@ -125,6 +125,7 @@ def _learning(**kw: Any) -> dict[str, Any]:
 
 
 def _learning_rows(r: dict[str, Any]) -> list[Row]:
+    # equal work on both sides (see isac_skill_writing.models.bench.bench_learning), quality beside each time
     rows = []
     if "demonstrations" in r:
         d = r["demonstrations"]
@@ -133,11 +134,23 @@ def _learning_rows(r: dict[str, Any]) -> list[Row]:
                         f"(max {d['max_s'] * 1e3:.1f})", "≤ 100 ms", at_most(d["median_s"], 0.1)))
     for n in sorted(int(k) for k in r if k.isdigit()):
         x = r[str(n)]
+        judged_n = n in (300, 1000)
         rows.append(Row(f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms",
-                        *(("≤ 100 ms", at_most(x["total"], 0.1)) if n <= 300 else ())))
-        rows.append(Row(f"N = {n}: speed-up over scikit-learn (Isomap / GP)",
-                        f"{x['speedup_isomap']:.1f}x / {x['speedup_gp']:.1f}x",
-                        *(("≥ 2x", at_least(min(x["speedup_isomap"], x["speedup_gp"]), 2.0)) if n == 300 else ())))
+                        *(("≤ 100 ms", at_most(x["total"], 0.1)) if n == 300 else ())))
+        if "sk_pca" not in x:
+            continue
+        rows.append(Row(f"N = {n}: spatial, complete graph (no shortest paths): ours / PCA / Isomap(k=N-1)",
+                        f"{x['spatial_isomap'] * 1e3:.1f} / {x['sk_pca'] * 1e3:.1f} / "
+                        f"{x['sk_isomap_complete'] * 1e3:.1f} ms; pen {x['spatial_mm']:.2f} / {x['sk_pca_mm']:.2f} mm"))
+        for key, label, ours, theirs, q1, q2 in (
+                ("speedup_spatial_k10", "spatial, k = 10", "spatial_isomap_k10", "sk_isomap_k10", "spatial_k10_mm",
+                 "sk_k10_mm"),
+                ("speedup_temporal", "temporal band graph (s = 5)", "temporal_isomap", "sk_temporal_isomap", None, None),
+                ("speedup_gp", "GP (same samples, same starts)", "gp", "sk_gp", "gp_mm", "sk_gp_mm")):
+            quality = f"; pen {x[q1]:.2f} / {x[q2]:.2f} mm" if q1 else ""
+            rows.append(Row(f"N = {n}: {label}: ours / scikit-learn",
+                            f"{x[ours] * 1e3:.1f} / {x[theirs] * 1e3:.1f} ms ({x[key]:.1f}x){quality}",
+                            *(("≥ 10x", at_least(x[key], 10.0)) if judged_n else ())))
     return rows
 
 
@@ -148,13 +161,16 @@ def _learning_plots(r: dict[str, Any]) -> dict[str, Any]:
     if not Ns:
         return {}
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    ax.loglog(Ns, [r[str(n)]["total"] for n in Ns], "o-", label="isac-arch (all stages)")
-    ax.loglog(Ns, [r[str(n)]["sk_isomap"] + r[str(n)]["sk_gp"] for n in Ns], "s--", label="scikit-learn Isomap + GPR")
+    for ours, theirs, label in (("spatial_isomap_k10", "sk_isomap_k10", "spatial ISOMAP, k = 10"),
+                                ("temporal_isomap", "sk_temporal_isomap", "temporal ISOMAP"),
+                                ("gp", "sk_gp", "GP")):
+        line, = ax.loglog(Ns, [r[str(n)][ours] for n in Ns], "o-", label=f"{label}: isac-arch")
+        ax.loglog(Ns, [r[str(n)][theirs] for n in Ns], "s--", color=line.get_color(), label=f"{label}: scikit-learn")
     ax.set_xlabel("samples N")
     ax.set_ylabel("seconds")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    ax.set_title("Learning time against N")
+    ax.set_title("Learning time against N (equal work)")
     return {"learning_vs_N": fig}
 
 

@@ -91,55 +91,166 @@ def bench_demonstrations(n: int = 20) -> dict[str, Any]:
             "n_samples_min": min(sizes), "n_samples_max": max(sizes)}
 
 
-def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, repeats: int = 3) -> dict:
-    """Median seconds per stage for each N, ours and scikit-learn's, and for real demonstrations.
+def _affine_rms(Y: np.ndarray, target: np.ndarray) -> float:
+    """RMS of ``target`` left after the best affine map of ``Y`` onto it (target units)."""
+    A = np.column_stack([Y, np.ones(len(Y))])
+    res = target - A @ np.linalg.lstsq(A, target, rcond=None)[0]
+    return float(np.sqrt((res ** 2).sum(1).mean()))
+
+
+def _pen_mm(theta: np.ndarray) -> np.ndarray:
+    from isac_sim import kinematics as kin
+
+    if "pm" not in _KIN:
+        _KIN["pm"] = kin.build_model()
+        _KIN["pd"] = _KIN["pm"].createData()
+    return np.array([kin.pen_tip_position(_KIN["pm"], _KIN["pd"], q) for q in theta]) * 1000.0
+
+
+_KIN: dict[str, Any] = {}
+
+#: Goals of ``isac bench learning`` (issue 14): speed-up over scikit-learn doing the same work, at equal quality
+LEARNING_GOALS = {"speedup_min": (">=", 10.0), "total_ms_300": ("<=", 100.0)}
+
+
+def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, repeats: int = 3,
+                   progress: bool = True) -> dict:
+    """Median seconds per stage for each N, ours and scikit-learn doing the same work, with the quality of each.
+
+    Equal work, stage by stage:
+
+    * spatial ISOMAP, complete graph (our default): every pair is an edge, so the geodesics are the straight
+      distances and ours skips the shortest paths; classical MDS of Euclidean distances is PCA, so
+      scikit-learn's equal work is ``PCA(n_components=2)`` (also timed: ``Isomap(n_neighbors=N-1)``, which runs
+      Dijkstra on the complete graph: more work, same result);
+    * spatial ISOMAP, k = 10: the same k-nearest-neighbour graph, shortest paths and eigenpairs on both sides
+      (``SpatialIsomap(n_neighbors=10)`` against ``Isomap(n_neighbors=10)``);
+    * temporal ISOMAP (eq. 5, s = 5): scikit-learn's ``Isomap`` on the same temporal band graph, given as a
+      precomputed sparse distance matrix;
+    * GP: hyperparameters fitted by maximum likelihood on the same 60 samples with the same number of starts
+      (``LatentGP().n_restarts`` random draws besides the given values on both sides), the equivalent
+      kernel (theta0 RBF + theta2 + theta3 t t' + noise), then conditioned on the same (at most 400) samples.
+
+    Quality beside each time: the embeddings' RMS distance to the pen path after the best affine map (mm;
+    equal on both sides when they compute the same thing), and for the GPs the motion model's
+    reconstruction (the GP mean at every sample through the same RBF map) in joint space (rad) and at the
+    pen (mm, forward kinematics).
 
     Returns
     -------
     dict
-        ``{N: {"spatial_isomap": s, "temporal_isomap": s, "gp": s, "map": s, "dmp": s, "total": s,
-        "sk_isomap": s, "sk_gp": s, "speedup_isomap": x, "speedup_gp": x}, ..., "demonstrations":
-        bench_demonstrations()}``. scikit-learn's Isomap runs with ``n_neighbors=N-1`` (our default
-        spatial graph) and with ``n_neighbors=10`` for the temporal step's analogue; its GPR uses the
-        equivalent kernel with one restart on all samples.
+        ``{N: {stage times, "sk_*" times, quality figures, "speedup_*", "total"}, ..., "demonstrations":
+        bench_demonstrations(), "judged": {...}}``.
     """
+    import warnings
+
+    import scipy.sparse
+    from sklearn.decomposition import PCA
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel as C, DotProduct, WhiteKernel
     from sklearn.manifold import Isomap
 
-    out: dict[int, dict[str, float]] = {}
+    from ._spatial_isomap import SpatialIsomap
+
+    out: dict[Any, Any] = {}
     for n in Ns:
+        if progress:
+            print(f"learning bench: N = {n}", flush=True)
         t, theta, pen = _demo_of_length(n, seed)
+        pen_xy = _pen_mm(theta)  # the pen path of the demonstration (forward kinematics), mm
         r = repeats if n <= 1000 else 1
         row: dict[str, float] = {}
-        row["spatial_isomap"] = _time(lambda: KnowledgeModel.learn(theta), r)
+        # spatial, complete graph
+        row["spatial_isomap"] = _time(lambda: SpatialIsomap().fit(theta), r)
+        row["sk_pca"] = _time(lambda: PCA(n_components=2).fit_transform(theta), r)
+        # Dijkstra from every sample over all N^2 edges: O(N^3), minutes at N = 3000, so timed up to N = 1000
+        row["sk_isomap_complete"] = (_time(lambda: Isomap(n_neighbors=n - 1, n_components=2).fit(theta), 1)
+                                     if n <= 1000 else float("nan"))
+        row["spatial_mm"] = _affine_rms(SpatialIsomap().fit(theta).embedding_, pen_xy)
+        row["sk_pca_mm"] = _affine_rms(PCA(n_components=2).fit_transform(theta), pen_xy)
+        # spatial, k = 10 (the same graph)
+        try:
+            row["spatial_isomap_k10"] = _time(lambda: SpatialIsomap(n_neighbors=10).fit(theta), r)
+            row["spatial_k10_mm"] = _affine_rms(SpatialIsomap(n_neighbors=10).fit(theta).embedding_, pen_xy)
+        except ValueError:  # a disconnected 10-NN graph: scikit-learn warns and goes on, ours refuses
+            row["spatial_isomap_k10"] = row["spatial_k10_mm"] = float("nan")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            row["sk_isomap_k10"] = _time(lambda: Isomap(n_neighbors=10, n_components=2).fit(theta), r)
+            row["sk_k10_mm"] = _affine_rms(Isomap(n_neighbors=10, n_components=2).fit_transform(theta), pen_xy)
+        # temporal: the same band graph
         row["temporal_isomap"] = _time(lambda: TemporalIsomap().fit(theta, t=t), r)
+        rows_, cols_, w_ = [], [], []
+        for lag in range(1, 6):
+            rows_.append(np.arange(n - lag))
+            cols_.append(np.arange(lag, n))
+            w_.append(np.maximum(np.linalg.norm(theta[lag:] - theta[:-lag], axis=1), 1e-12))
+        band = scipy.sparse.coo_matrix((np.concatenate(w_), (np.concatenate(rows_), np.concatenate(cols_))),
+                                       shape=(n, n)).tocsr()
+        band = band.maximum(band.T).tocsr()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            row["sk_temporal_isomap"] = _time(lambda: Isomap(n_neighbors=None, radius=np.inf, metric="precomputed",
+                                                             n_components=2).fit(band), r)
+        # GP: same samples, same starts
         x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t=t))
         idx = np.unique(np.linspace(0, n - 1, min(n, 400)).round().astype(int))
         row["gp"] = _time(lambda: LatentGP().fit(t[idx], x[idx]), r)
         gp = LatentGP().fit(t[idx], x[idx])
+        tn = ((t - t[0]) / (t[-1] - t[0]))[:, None]
+        sub = idx[np.unique(np.linspace(0, len(idx) - 1, 60).round().astype(int))]
+
+        def sk_gp() -> list[Any]:
+            models = []
+            for d in range(2):
+                kern = (C(1.0, (1e-3, 1e3)) * RBF(0.1, (1e-3, 1.0)) + C(0.1, (1e-6, 1e2))
+                        + C(0.1, (1e-6, 1e2)) * DotProduct(sigma_0=0.0, sigma_0_bounds="fixed")
+                        + WhiteKernel(1e-4, (1e-9, 1e-1)))
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    k_fit = GaussianProcessRegressor(kern, alpha=1e-8, n_restarts_optimizer=LatentGP().n_restarts,
+                                                     random_state=0
+                                                     ).fit(tn[sub], x[sub, d]).kernel_
+                    models.append(GaussianProcessRegressor(k_fit, alpha=1e-8, optimizer=None).fit(tn[idx], x[idx, d]))
+            return models
+
+        row["sk_gp"] = _time(sk_gp, 1 if n > 1000 else r)
+        sk = sk_gp()
+        for name, xm in (("gp", gp.predict(t)), ("sk_gp", np.column_stack([m.predict(tn) for m in sk]))):
+            th = LatentToJoint().fit(xm, theta).predict(xm)
+            row[f"{name}_rad"] = float(np.sqrt(np.mean((th - theta) ** 2)))
+            row[f"{name}_mm"] = float(np.sqrt(((_pen_mm(th) - pen_xy) ** 2).sum(1).mean()))
         xm = gp.predict(t)
         row["map"] = _time(lambda: LatentToJoint().fit(xm, theta), r)
         rec = LatentToJoint().fit(xm, theta).predict(xm)
         row["dmp"] = _time(lambda: DMP().fit(t, rec), r)
         row["total"] = _time(lambda: (MotionModel.learn(t, theta), KnowledgeModel.learn(theta)), r)
-        row["sk_isomap"] = _time(lambda: (Isomap(n_neighbors=n - 1, n_components=2).fit(theta),
-                                          Isomap(n_neighbors=10, n_components=2).fit(theta)), r)
-        tn = ((t - t[0]) / (t[-1] - t[0]))[:, None]
-        kern = C(1.0) * RBF(0.1) + C(0.1) + C(0.1) * DotProduct(sigma_0=0.0, sigma_0_bounds="fixed") + WhiteKernel(1e-4)
-        m = min(n, 400)
-        row["sk_gp"] = _time(lambda: [GaussianProcessRegressor(kern, alpha=1e-8, n_restarts_optimizer=1, random_state=0)
-                                      .fit(tn[idx], x[idx, d]) for d in range(2)], 1) if m else float("nan")
-        row["speedup_isomap"] = row["sk_isomap"] / (row["spatial_isomap"] + row["temporal_isomap"])
+        row["speedup_spatial_complete"] = row["sk_pca"] / row["spatial_isomap"]
+        row["speedup_spatial_k10"] = row["sk_isomap_k10"] / row["spatial_isomap_k10"]
+        row["speedup_temporal"] = row["sk_temporal_isomap"] / row["temporal_isomap"]
+        row["speedup_isomap"] = ((row["sk_pca"] + row["sk_temporal_isomap"])
+                                 / (row["spatial_isomap"] + row["temporal_isomap"]))
         row["speedup_gp"] = row["sk_gp"] / row["gp"]
         out[n] = row
-    out["demonstrations"] = bench_demonstrations()  # type: ignore[assignment]
+    out["demonstrations"] = bench_demonstrations()
+    sp = [min(out[n][k] for k in ("speedup_spatial_k10", "speedup_temporal", "speedup_gp"))
+          for n in (300, 1000) if n in out]
+    judged = {}
+    if sp:
+        judged["speedup_min"] = {"goal": ">= 10 (N = 300 and 1000: k = 10 spatial, temporal, GP)",
+                                 "value": min(sp), "met": bool(min(sp) >= 10.0)}
+    if 300 in out:
+        judged["total_ms_300"] = {"goal": "<= 100", "value": out[300]["total"] * 1e3,
+                                  "met": bool(out[300]["total"] * 1e3 <= 100.0)}
+    out["judged"] = judged
     return out
 
 
 if __name__ == "__main__":  # pragma: no cover
     res = bench_learning()
     demos = res.pop("demonstrations")
+    print(res.pop("judged"))
     keys = list(next(iter(res.values())))
     print("N     " + " ".join(f"{k:>15s}" for k in keys))
     for n, row in res.items():
