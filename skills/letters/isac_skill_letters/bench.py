@@ -26,7 +26,7 @@ import typer
 from isac_arch.bench.registry import Row, at_least, at_most
 from isac_arch.cli.bench import CheckOpt
 
-__all__ = ["GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "writing_cmd"]
+__all__ = ["BENCHMARKS", "GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "writing_cmd"]
 
 #: issue 17's goals, on writers never seen
 GOALS = {"upper_exact": (">=", 0.95), "lower_exact": (">=", 0.92), "lower_either_case": (">=", 0.95),
@@ -184,7 +184,7 @@ def bench_writing(words: list[str], *, data_dir: Path, per_label: int = 400, pac
     """Teach the letters of ``words`` through a running group, write each word, read every letter back."""
     from isac_skill_writing.recognition.picture import picture_of, train_picture_reader
 
-    from .demo import teach_letters, say, page_op
+    from .demo import correct, page_op, say, teach_letters
     from .subset import letter_files
 
     from isac_arch.testing import running_group
@@ -200,6 +200,8 @@ def bench_writing(words: list[str], *, data_dir: Path, per_label: int = 400, pac
                        overrides={"agents.actuator.params.pacing": pacing}) as g:
         needed = list(dict.fromkeys(ch for w in words for ch in w))
         taught = teach_letters(g, needed, progress=progress)
+        out["labelled_right"] = sum(r["found"] == r["taught"] for r in taught)
+        out["corrected"] = [f"{r['found']}->{r['taught']}" for r in correct(g, taught)]
         by_letter = {r["taught"]: r for r in taught}
         page_op(g, "clear")
         for w in words:
@@ -242,6 +244,8 @@ def writing_rows(r: dict[str, Any]) -> list[Row]:
     return [Row("words written", f"{r['commands_written']}/{len(r['words'])}", str(len(r["words"])),
                 r["commands_written"] == len(r["words"])),
             Row("letters written", str(r["letters_written"])),
+            Row("letters taught, labelled right by the robot", f"{r['labelled_right']}/{r['labelled_right'] + len(r['corrected'])}"),
+            Row("corrected by the teacher", ", ".join(r["corrected"]) or "none"),
             Row("page read as the demonstration reads (picture reader)", f"{r['read_as_demo']:.3f}", ">= 0.97",
                 at_least(r["read_as_demo"], 0.97)),
             Row("page read as the commanded letter", f"{r['read_as_letter']:.3f}"),
@@ -268,3 +272,26 @@ def writing_cmd(
         r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label,
                           progress=(lambda s: None) if json_ else (lambda s: typer.echo(s, err=True)))
     report("letters written as words, read back from the page", r, writing_rows(r), json_, check)
+
+
+def _specs() -> list[Any]:
+    from isac_arch.bench.registry import Benchmark
+
+    def labelling(**kw: Any) -> dict[str, Any]:
+        return bench_labelling(**{"progress": False, **kw})
+
+    def writing(**kw: Any) -> dict[str, Any]:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            return bench_writing(**{"words": ["ISAC", "robot"], "data_dir": Path(tmp), "progress": lambda s: None,
+                                    **kw})
+
+    return [Benchmark("letters-labelling", "letters labelled through the simulated arm", labelling, labelling_rows,
+                      {"limit": 104}, issue="17"),
+            Benchmark("letters-writing", "letters written as words, read back from the page", writing, writing_rows,
+                      {}, issue="17")]
+
+
+#: ``isac bench all`` (entry point ``isac_arch.benchmark_specs``)
+BENCHMARKS = _specs()

@@ -19,7 +19,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-__all__ = ["WORDS", "demo_cmd", "page_op", "run_demo", "say", "teach_letters"]
+__all__ = ["WORDS", "correct", "demo_cmd", "page_op", "run_demo", "say", "teach_letters"]
 
 WORDS = ("ISAC", "robot")
 #: the page's region that holds the writing lines, page mm (x0, y0, x1, y1)
@@ -59,6 +59,14 @@ def teach_letters(g: Any, letters: list[str], *, progress: Any = print) -> list[
                     "learning_ms": ev.get("learning_ms"), "labelling_ms": ev.get("labelling_ms"),
                     "strokes": [np.asarray(s, float) for s in sheet.get("strokes", [])]})
     return out
+
+
+def correct(g: Any, taught: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """As a person would, the teacher corrects what the robot read wrong (``isac memory relabel``); those it did."""
+    wrong = [r for r in taught if r["found"] != r["taught"] and r["model"]]
+    for r in wrong:
+        g.cli("memory", "relabel", r["model"], r["taught"])
+    return wrong
 
 
 def _knowledge_figure(g: Any, taught: list[dict[str, Any]], path: Path) -> Path:
@@ -111,8 +119,7 @@ def run_demo(data_dir: Path, *, pacing: str = "fast", port: int | None = None, c
                           f"{r['labelling_ms']:.0f} ms" if r["labelling_ms"] else "-")
             con.print(t)
             wrong = [r for r in taught if r["found"] != r["taught"]]
-            # as a person would, the teacher corrects what the robot read wrong (a case no shape shows, mostly)
-            corrected = [r for r in wrong if r["model"] and g.cli("memory", "relabel", r["model"], r["taught"])]
+            corrected = correct(g, taught)
             if corrected:
                 con.print("[yellow]the teacher corrected " + "; ".join(
                     f"{r['found'] or 'unlabelled'} -> {r['taught']} ({r['model']})" for r in corrected)
