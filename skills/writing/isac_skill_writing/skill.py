@@ -576,9 +576,18 @@ class WritingSkill(Skill):
         if sum(pen) < 5:
             return None, 0.0
         # ink on the page is upright (page x right, y up): only the upright orientation (D4[0]) is a
-        # reading of it; the other seven are what the knowledge model needs, not the page
-        up = self.recogniser.template_.recognise(np.asarray(pts), np.asarray(pen), orientation=0)
-        return up.label, up.confidence
+        # reading of it; the other seven are what the knowledge model needs, not the page. Read by the
+        # templates and the reader together, as a demonstration is labelled (without Tesseract): the templates
+        # alone read a 4 of one writer as 3 and a 0 of another as 8, in the teacher's own demonstration as in
+        # the ink, and the rehearsal refused two faithful writings in 100 (issue 13)
+        rec = self.recogniser
+        P, down = np.asarray(pts), np.asarray(pen)
+        up = rec.template_.recognise(P, down, orientation=0)
+        reader = getattr(rec, "reader_", None)
+        if reader is None:
+            return up.label, up.confidence
+        r = rec.combine(up, None, reader_proba=reader.read(P, down))
+        return r.best, r.confidence
 
     def split_ink(self, plan: Plan, strokes: list[np.ndarray]) -> list[list[np.ndarray]]:
         digits = plan.meta.get("digits", [])
