@@ -148,6 +148,9 @@ class SpeechParams(AgentParams):
     max_utterance_s: Seconds = 15.0
     stream_timeout_s: Seconds = 30.0
     max_streams: int = Field(8, ge=1, le=1000)
+    #: "when_deciding": the second listener only where its agreement could lift the confidence over the goal
+    #: agent's confirm_below; "always" (isac bench speech --fit: every feature measured)
+    second_listener: Literal["when_deciding", "always"] = "when_deciding"
     #: word -> its phones in the CMU dictionary's set (e.g. isac = "AY Z AH K")
     pronunciations: dict[str, Annotated[str, Field(min_length=1, max_length=200)]] = Field(default_factory=dict)
 

@@ -132,31 +132,35 @@ class GoalAgent(Agent):
         if len(q["asked"]) >= self.max_questions:
             q["others"] = []
         if q["others"]:
-            self._ask_next(q, p, q["others"])
+            self._ask_next(q, q["others"], p)
             return
         if q["utterance"] and len(q["asked"]) < self.max_questions:
             # more listeners may have heard something else: the speech agent asks them (only now, after a no)
-            q["deadline"] = time.monotonic() + self.confirm_timeout_s
-            self.spawn(self._more(q, p))
+            self.publish_event("response", {"ok": True, "text": f"not {q['command']}: listening to it again",
+                                            "command": p.text}, request_id=p.request_id)
+            self.spawn(self._more(q))
             return
-        self._not_done(q, p)
+        self._not_done(q, p.request_id, p.text)
 
-    def _ask_next(self, q: dict[str, Any], p: TextCommand, others: list[tuple[str, list[dict[str, Any]]]]) -> None:
+    def _ask_next(self, q: dict[str, Any], others: list[tuple[str, list[dict[str, Any]]]],
+                  answer: TextCommand | None = None) -> None:
         text, goals = others[0]
         self._ask(text, goals, q["request_id"], q["direction"], others[1:], None,
                   f"you said no to '{q['command']}'", first=False, utterance=q["utterance"],
                   asked=[*q["asked"], text])
-        self.publish_event("response", {"ok": True, "text": f"not {q['command']}: asked about {text}",
-                                        "command": p.text}, request_id=p.request_id)
+        if answer is not None:
+            self.publish_event("response", {"ok": True, "text": f"not {q['command']}: asked about {text}",
+                                            "command": answer.text}, request_id=answer.request_id)
 
-    def _not_done(self, q: dict[str, Any], p: TextCommand) -> None:
+    def _not_done(self, q: dict[str, Any], answer_rid: str | None, answer_text: str | None) -> None:
         self.publish_event("response", {"ok": False, "command": q["command"],
                                         "text": f"not done: you said '{q['command']}' was not what you said; "
                                                 "say the command again"}, request_id=q["request_id"])
-        self.publish_event("response", {"ok": True, "text": f"understood: '{q['command']}' is not done",
-                                        "command": p.text}, request_id=p.request_id)
+        if answer_text is not None:
+            self.publish_event("response", {"ok": True, "text": f"understood: '{q['command']}' is not done",
+                                            "command": answer_text}, request_id=answer_rid)
 
-    def _more(self, q: dict[str, Any], p: TextCommand) -> Any:
+    def _more(self, q: dict[str, Any]) -> Any:
         self.pending = {**q, "others": [], "waiting_more": True}
         mine = self.pending
         others: list[tuple[str, list[dict[str, Any]]]] = []
@@ -177,9 +181,9 @@ class GoalAgent(Agent):
                 continue
             others.append((t, g))
         if others:
-            self._ask_next(q, p, others)
+            self._ask_next(q, others)
         else:
-            self._not_done(q, p)
+            self._not_done(q, None, None)
 
     def _give_up(self, why: str) -> None:
         q = self.pending
@@ -189,7 +193,8 @@ class GoalAgent(Agent):
                                request_id=q["request_id"])
 
     def tick(self, now: float) -> None:
-        if self.pending is not None and now >= self.pending["deadline"]:
+        # while the speech agent listens again, its own call's timeout bounds the wait
+        if self.pending is not None and not self.pending.get("waiting_more") and now >= self.pending["deadline"]:
             self._give_up(f"no yes or no within {self.confirm_timeout_s:g} s to "
                           f"'Did you say: {self.pending['command']}?': nothing was done")
 

@@ -90,6 +90,11 @@ class SpeechAgent(Agent):
         self.log.info("listening for the commands of %s (%d words)", ", ".join(g.skills) or "no skill",
                       len(g.words))
         self.streams: dict[str, _Stream] = {}
+        # the second listener decides nothing below the goal agent's threshold: skipped there (the runner-up
+        # is asked for after a no), so the question comes sooner
+        goal = self.cfg.agents.get("goal")
+        self.second_below = (None if p.get("second_listener", "when_deciding") == "always" else
+                             float(goal.params.get("confirm_below", 0.97)) if goal is not None else None)
         #: the sound of the last utterances, by id, for more hypotheses if the first are refused
         self.recent: OrderedDict[str, np.ndarray] = OrderedDict()
 
@@ -161,13 +166,14 @@ class SpeechAgent(Agent):
     # -- what was heard -------------------------------------------------------------------------------
     def _heard(self, sid: str, st: _Stream, u: Utterance) -> None:
         t_end = time.time()
-        r = self.rec.recognise(u.pcm, u.snr_db)
+        r = self.rec.recognise(u.pcm, u.snr_db, second_below=self.second_below)
         n = st.utterances
         st.utterances += 1
         st.heard_any = True
         rid = st.request_id if n == 0 or st.request_id is None else f"{st.request_id}.{n}"
         info = {"duration_s": round(u.end_s - u.start_s, 3), "snr_db": round(u.snr_db, 1),
-                "decode_s": round(time.time() - t_end, 3), "stream": sid, "stream_s": round(u.closed_s, 3)}
+                "decode_s": round(time.time() - t_end, 3), "stream": sid, "stream_s": round(u.closed_s, 3),
+                "second_listener": r.second}
         if not r.text or self.meaning(r.text) is None:
             why = (f"I heard '{r.words}', which is no command I know" if r.words
                    else "I heard speech but no command I know")

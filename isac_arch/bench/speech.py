@@ -256,7 +256,9 @@ def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...
     if bad:
         raise RuntimeError(f"the bench made commands the parser refuses: {bad[:3]}")
     thr = float(confirm_below if confirm_below is not None else cfg.agents["goal"].params.get("confirm_below", 0.9))
-    overrides = {"agents.goal.params.confirm_below": thr, "agents.goal.params.confirm_timeout_s": 30.0}
+    overrides = {"agents.goal.params.confirm_below": thr, "agents.goal.params.confirm_timeout_s": 30.0,
+                 # a fit measures every feature: the second listener always listens
+                 "agents.speech.params.second_listener": "always" if fit else "when_deciding"}
     results = []
     with tempfile.TemporaryDirectory(prefix="isac-bench-speech-") as d:
         with running_group(Path(d), agents=["goal", "speech"], overrides=overrides, timeout=120) as g:

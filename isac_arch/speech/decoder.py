@@ -4,7 +4,9 @@ grammar of the merged lexicon, and a confidence for what it heard.
 Each utterance is decoded twice once its end is known (the cepstral mean is the utterance's own), by two
 listeners of different ears: the acoustic model's own frequency scale, and the frequency axis warped by 0.9
 (as for a longer vocal tract). The first's best hypothesis is what was heard; the second's, where it means
-something else, is the runner-up. (The lattice's n-best list would be the textbook runner-up: it cost more
+something else, is the runner-up. When the confidence would stay below the goal agent's threshold even if
+the second agreed, the second is not asked then (the robot will ask whatever it says): it is asked, with three
+more listeners, after a no. (The lattice's n-best list would be the textbook runner-up: it cost more
 than the decode itself and, over a grammar, rarely held another meaning. A second listener decoding as the
 sound comes, with a running cepstral mean, cost nothing at the end but read a third fewer commands right.)
 
@@ -41,7 +43,7 @@ FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per
 _SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
 _WARP = 0.9
 #: the listeners asked only after the first two were refused: off the path to the first answer
-_MORE_WARPS = (1.1, 0.8, 1.2, 1.05, 0.95)
+_MORE_WARPS = (1.2, 0.8, 1.1)
 
 
 def model_dir() -> Path:
@@ -60,6 +62,8 @@ class Recognised:
     alternatives: list[tuple[str, float]] = field(default_factory=list)  # (text, score per frame), best first
     features: dict[str, float] = field(default_factory=dict)
     seconds: float = 0.0
+    #: whether the second listener was asked (else ``agree`` is assumed, and there is no runner-up yet)
+    second: bool = True
 
 
 class Recogniser:
@@ -118,7 +122,7 @@ class Recogniser:
         out = []
         raw = np.asarray(pcm, dtype=np.int16).tobytes()
         with self._lock:
-            for d in self._more:
+            for d in [self.decoders[1], *self._more]:  # the second listener again: it may have been skipped
                 r = self._decode(d, raw)
                 t = to_command_text(r["words"]) if r["words"] else ""
                 m = self.meaning(t) if t else None
@@ -145,34 +149,44 @@ class Recogniser:
         score = self.logmath.log(max(h.score, 1e-300)) / 1e4 / nf
         return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf}
 
-    def recognise(self, pcm: np.ndarray, snr_db: float = float("nan")) -> Recognised:
-        """Decode one utterance (16 kHz mono int16, with some silence around the words)."""
+    def recognise(self, pcm: np.ndarray, snr_db: float = float("nan"), *,
+                  second_below: float | None = None) -> Recognised:
+        """Decode one utterance (16 kHz mono int16, with some silence around the words).
+
+        ``second_below``: the second listener is skipped when the confidence would stay below this even if it
+        agreed (the robot will ask whatever it hears: its runner-up is asked for only after a no); None: it
+        always listens."""
         pcm = np.asarray(pcm, dtype=np.int16)
+        raw = pcm.tobytes()
         with self._lock:  # a decoder is one search at a time
-            a = self._decode(self.decoders[0], pcm.tobytes())
-            b = self._decode(self.decoders[1], pcm.tobytes())
+            a = self._decode(self.decoders[0], raw)
         seconds = len(pcm) / 16000.0
         if not a["words"]:
             return Recognised("", "", 0.0, seconds=seconds)
         text = to_command_text(a["words"])
         mine = self.meaning(text)
-        alternatives: list[tuple[str, float]] = []
-        if b["words"]:
-            t = to_command_text(b["words"])
-            m = self.meaning(t)
-            if m is not None and m != mine:
-                alternatives.append((t, b["score"]))
         costs = a["costs"] or [(0.0, 1)]
         per = [c for c, _ in costs]
         f = {"mean_cost": float(sum(c * n for c, n in costs) / sum(n for _, n in costs)),
              "worst_cost": float(max(per)),
-             "agree": float(bool(b["words"]) and self.meaning(to_command_text(b["words"])) == mine),
+             "agree": 1.0,
              "snr_db": float(np.clip(snr_db, -10.0, 40.0)) if math.isfinite(snr_db) else 40.0,
              "n_words": float(len(a["words"].split())),
              "frames_per_word": float(sum(n for _, n in costs) / max(1, len(costs))),
              "reliability": word_reliability(text, self.reliability)}
-        conf = self.confidence(f) if mine is not None else 0.0
-        return Recognised(a["words"], text, conf, alternatives, f, seconds)
+        if mine is None:
+            return Recognised(a["words"], text, 0.0, [], f, seconds)
+        best_case = self.confidence(f)
+        if second_below is not None and best_case < second_below:
+            return Recognised(a["words"], text, best_case, [], f, seconds, second=False)
+        with self._lock:
+            b = self._decode(self.decoders[1], raw)
+        alternatives: list[tuple[str, float]] = []
+        other = self.meaning(to_command_text(b["words"])) if b["words"] else None
+        if other is not None and other != mine:
+            alternatives.append((to_command_text(b["words"]), b["score"]))
+        f["agree"] = float(other == mine)
+        return Recognised(a["words"], text, self.confidence(f), alternatives, f, seconds)
 
     def confidence(self, f: dict[str, float]) -> float:
         """P(heard right) from the features, by the fitted model (without one: agreement of the two decodes
