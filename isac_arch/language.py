@@ -133,9 +133,14 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         # a free-word slot ("write cat", "write ISAC"): a word the action's skills have no entry for, as typed;
         # right after the action a subject word is the object too ("write ISAC")
         theirs = {m["category"] for m in meanings if m["skill"] in dict(actions)}
+        # a filler, a conjunction or the subject is the object itself as the clause's first object when nothing
+        # after it could be one ("write and", "write the word letters") or, the subject, right away ("write ISAC")
+        nxt = toks[i + 1] if i + 1 < len(toks) else ","
+        last = nxt == "," or nxt in _CONJ or nxt in _SPEEDS or nxt in _SIZE_WORDS or bool(_NUMBER.fullmatch(nxt))
+        plain = not theirs and not ({"filler", "subject"} & cats) and w not in _CONJ
+        special = not (theirs - {"filler"}) and not plain
         slot = None
-        if action is not None and not acts and not theirs and "filler" not in cats and w not in _CONJ \
-                and ("subject" not in cats or not clause):
+        if action is not None and not acts and (plain or (special and not clause and (last or "subject" in cats))):
             slot = next((sk for sk, _ in actions if sk in free and free[sk].fullmatch(typed[i])), None)
         if slot is not None:
             g = ParsedGoal(skill=slot, action=dict(actions)[slot], object=typed[i],

@@ -103,6 +103,10 @@ FREE = merged_lexicon(load_config(environ={}).lexicon, {"writing": Writing, "cou
                                      ("letters", "write", "b", {"case": "lower"})]),
     ("write cat 20 mm tall slowly, write two", [("letters", "write", "cat", {"size_mm": 20.0, "speed": 0.5}),
                                                 ("writing", "write", "2", {})]),
+    # a filler or a conjunction is the word when nothing after it could be (regression: "write and" was refused)
+    ("write and", [("letters", "write", "and", {})]),
+    ("write Letters and words", [("letters", "write", "Letters", {}), ("letters", "write", "words", {})]),
+    ("write cat and dog", [("letters", "write", "cat", {}), ("letters", "write", "dog", {})]),
 ])
 def test_a_free_word_slot_and_a_shared_action(text, expected):
     assert [(g.skill, g.action, g.object, g.modifiers) for g in parse_command(text, FREE)] == expected

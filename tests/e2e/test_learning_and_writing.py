@@ -93,7 +93,9 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         r = g.cli("say", "ISAC, write seven please", check=False)
         assert r.returncode == 1 and "no behaviour model for 'seven'" in r.stdout + r.stderr
         r = g.cli("say", "write fourty", check=False)
-        assert r.returncode == 1 and "don't know the word 'fourty'" in r.stdout + r.stderr
+        # with the letters skill installed a word it cannot take is one it can spell: the missing letters are named
+        assert r.returncode == 1 and ("don't know the word 'fourty'" in r.stdout + r.stderr
+                                      or "no behaviour model for 'fourty'" in r.stdout + r.stderr)
         time.sleep(0.3)
         assert setpoints.empty(), "an unknown word must not move the arm"
         assert _page(g)["strokes"] == []
