@@ -58,6 +58,19 @@ def progress_bar(description: str, total: int, enabled: bool = True) -> Iterator
     if not enabled:
         yield lambda: None
         return
+    import sys
+
+    if not sys.stderr.isatty():  # a log file: a plain line every 5 % (a live bar would print nothing until the end)
+        done = [0]
+        every = max(1, total // 20)
+
+        def advance() -> None:
+            done[0] += 1
+            if done[0] % every == 0 or done[0] == total:
+                print(f"{description}: {done[0]}/{total}", file=sys.stderr, flush=True)
+
+        yield advance
+        return
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 

@@ -284,10 +284,25 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
             rows.append(((s.argmax(1) == ys).mean(), -(conf0 < gate).mean(), -w_s, float(gate)))
     acc_g, neg_share, neg_w, gate = max(rows)  # most accurate; ties: the least Tesseract
     w_s = -neg_w
+    # Tesseract is kept only where it helps beyond chance: McNemar's exact test on the models whose reading it
+    # changed (b: made right, c: made wrong), one-sided p < 0.05. The search above picks the best of 68 settings
+    # on ~1,000 models, so a gain of a model or two is what chance alone gives (the shipped build: +2 of 1,000,
+    # and on the held-out writers the same setting was decisive 7 times, 2 right and 5 wrong)
+    s_g = s0[sub] + np.where((conf0 < gate)[:, None], w_s * log_ch_cross, 0.0)
+    made_right = int(((s_g.argmax(1) == ys) & (s0[sub].argmax(1) != ys)).sum())
+    made_wrong = int(((s_g.argmax(1) != ys) & (s0[sub].argmax(1) == ys)).sum())
+    from scipy.stats import binomtest
+
+    p_tess = (binomtest(made_right, made_right + made_wrong, 0.5, alternative="greater").pvalue
+              if made_right + made_wrong else 1.0)
+    log(f"Tesseract gate {gate:.4f} (consulted on {-neg_share:.3f}), weight {w_s}: {acc_g:.4f} on the subset "
+        f"against {(s0[sub].argmax(1) == ys).mean():.4f} without it ({made_right} made right, {made_wrong} made "
+        f"wrong: McNemar p = {p_tess:.3f})")
+    if p_tess >= 0.05:
+        w_s = 0.0
+        log("Tesseract's gain is within chance: not consulted (measured on every model by the benchmark)")
     if w_s == 0.0:
         gate = 0.0
-    log(f"Tesseract gate {gate:.4f} (consulted on {-neg_share:.3f}), weight {w_s}: {acc_g:.4f} on the subset "
-        f"against {(s0[sub].argmax(1) == ys).mean():.4f} without it")
 
     # 4c. threshold, calibration figures and the never-worse rule (on the folds; Tesseract where measured)
     lp = _combine(lr, lt, w_r, w_t, T)
@@ -316,6 +331,7 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     reader.save(out, writers=np.array(trained_on), cross_fit=np.bool_(cross_fit), template_weight=np.float64(w_t), reader_weight=np.float64(w_r),
                 temperature=np.float64(T), tess_weight=np.float64(w_s), tess_gate=np.float64(gate),
                 tess_channel=channel, tess_counts=counts, threshold=np.float64(threshold),
+                tess_made_right=np.int64(made_right), tess_made_wrong=np.int64(made_wrong), tess_p=np.float64(p_tess),
                 val_accuracy_reader=np.float64(acc_reader), val_accuracy_template=np.float64(acc_template),
                 val_accuracy_reader_template=np.float64(acc_rt), val_accuracy_combined=np.float64(acc_comb),
                 val_accuracy_tesseract=np.float64(acc_tess), val_per_class=np.array(per_class),
