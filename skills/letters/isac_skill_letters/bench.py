@@ -180,7 +180,7 @@ def labelling_cmd(
 
 # ------------------------------------------------------------------------------------------------ writing
 def bench_writing(words: list[str], *, data_dir: Path, per_label: int = 400, pacing: str = "fast",
-                  progress: Any = print) -> dict[str, Any]:
+                  data: Path | None = None, progress: Any = print) -> dict[str, Any]:
     """Teach the letters of ``words`` through a running group, write each word, read every letter back."""
     from isac_skill_writing.recognition.picture import picture_of, train_picture_reader
 
@@ -199,7 +199,7 @@ def bench_writing(words: list[str], *, data_dir: Path, per_label: int = 400, pac
     with running_group(data_dir / "letters-bench-run", data_dir=data_dir,
                        overrides={"agents.actuator.params.pacing": pacing}) as g:
         needed = list(dict.fromkeys(ch for w in words for ch in w))
-        taught = teach_letters(g, needed, progress=progress)
+        taught = teach_letters(g, needed, progress=progress, data=data)
         out["labelled_right"] = sum(r["found"] == r["taught"] for r in taught)
         out["corrected"] = [f"{r['found']}->{r['taught']}" for r in correct(g, taught)]
         by_letter = {r["taught"]: r for r in taught}
@@ -254,6 +254,8 @@ def writing_rows(r: dict[str, Any]) -> list[Row]:
 
 def writing_cmd(
     words: Annotated[str, typer.Option(help="Comma-separated words to write")] = "ISAC,robot",
+    data: Annotated[Optional[Path], typer.Option(help="Letters in the shared format the teacher demonstrates (the "
+                                                      "most typical of each; default: the shipped held-out ones)")] = None,
     data_dir: Annotated[Optional[Path], typer.Option(help="Where the group keeps its memory (default: a "
                                                           "temporary folder)")] = None,
     per_label: Annotated[int, typer.Option(help="Pictures of each letter the offline reader trains on")] = 400,
@@ -268,8 +270,10 @@ def writing_cmd(
     ws = [w.strip() for w in words.split(",") if w.strip()]
     if not ws or not all(w.isalpha() and w.isascii() for w in ws):
         raise typer.BadParameter(f"--words wants comma-separated words of letters a-z/A-Z, got {words!r}")
+    if data is not None and not data.is_file():
+        raise typer.BadParameter(f"--data {data}: no such file")
     with tempfile.TemporaryDirectory() as tmp:
-        r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label,
+        r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label, data=data,
                           progress=(lambda s: None) if json_ else (lambda s: typer.echo(s, err=True)))
     report("letters written as words, read back from the page", r, writing_rows(r), json_, check)
 

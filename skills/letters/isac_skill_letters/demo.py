@@ -44,14 +44,17 @@ def say(g: Any, text: str) -> tuple[bool, str, dict[str, Any]]:
     return bool(data.get("ok")) and r.returncode == 0, str(data.get("text", "")), data
 
 
-def teach_letters(g: Any, letters: list[str], *, progress: Any = print) -> list[dict[str, Any]]:
-    """Teach each letter through the group (the teacher's own example of it); the robot's label of each."""
+def teach_letters(g: Any, letters: list[str], *, progress: Any = print, data: Path | None = None
+                  ) -> list[dict[str, Any]]:
+    """Teach each letter through the group (the teacher's own example of it, or the most typical one of ``data``,
+    a file of the shared format); the robot's label of each."""
     from isac_arch.cli.arm import teach
+    from isac_skill_writing.page import pick_digit
 
     out = []
     for i, ch in enumerate(letters):
         progress(f"teaching {ch!r} ({i + 1}/{len(letters)}) ...")
-        r = teach(g.bb, ch, {}, teacher="letters")
+        r = teach(g.bb, ch, {"record": pick_digit(ch, file=data)} if data else {}, teacher="letters")
         ev = r.get("evidence") or {}
         sheet = page_op(g, "sheet")
         out.append({"taught": ch, "model": r.get("model"), "found": r.get("label"),

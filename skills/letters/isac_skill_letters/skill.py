@@ -81,7 +81,7 @@ class LettersSkill(Skill):
         self.threshold = c.get("threshold")
         #: a capital's height when the command gives no size, mm; small letters' x-height follows from it
         self.cap_height_mm = float(c.get("cap_height_mm", 16.0))
-        self.context_n = int(c.get("context_letters", 3))
+        self.context_n = int(c.get("context_letters", 1))
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
         self._writer: WritingSkill | None = None
