@@ -1,12 +1,12 @@
 """Build the digit reader and the combination it is part of, from knowledge models made THROUGH THE ARM.
 
-Usage (the shipped file: ``--single-split``; teaching the 8,100 digits through the arm is most of the time, about
-15 minutes on one core, and ``--cache`` keeps them for the next run)::
+Usage (the shipped file: cross-fitted; teaching the 8,138 digits through the arm is about 50 minutes on two busy
+cores, and ``--taught`` keeps the demonstrations for the next run; the five readers about 25 minutes)::
 
-    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 python -m isac_skill_writing.recognition.build_reader \\
+    OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 nice -n 10 python -m isac_skill_writing.recognition.build_reader \\
         --data ../shared/data/unipen-1a-dev.jsonl.gz \\
         --out skills/writing/isac_skill_writing/data/digit_reader.npz \\
-        --jobs 2 --single-split --cache /tmp/arm-models.npz
+        --jobs 2 --taught /tmp/taught.npz --n-tess 1000
 
 What it does, on every digit of the shared file's writers that are NOT held out (the held-out ones,
 ``sha1(writer) % 5 == 0``, are what ``isac bench labelling --data <the shared file>`` tests on: they are
@@ -24,11 +24,12 @@ refused here, and checked absent before anything is written):
 3. reads ``--n-tess`` of those models with Tesseract (the paper's recogniser) and measures its confusion
    channel P(vote | digit), in two writer-disjoint halves so that the gate is judged on votes the channel
    was not counted from;
-4. fits the combination (naive Bayes in log space, see :mod:`._combined`): the template weight, the
-   Tesseract weight and gate, the temperature (maximum likelihood: calibrated confidence) and the threshold
-   under which a model is left unlabelled; every weight's grid holds 0 (that part left out), so the
-   combination is at least as accurate as its best member on the validation models, and the build refuses to
-   write a file where it is not (the file records each figure);
+4. fits the combination (naive Bayes in log space, see :mod:`._combined`): the reader's and the templates'
+   weights (:func:`fit_combination`: each member alone is in the grid), the Tesseract weight and gate (kept
+   only if its gain is beyond chance, McNemar p < 0.05), the temperature (maximum likelihood: calibrated
+   confidence) and the threshold under which a model is left unlabelled; so the combination is at least as
+   accurate as its best member on the validation models, and the build refuses to write a file where it is
+   not (the file records each figure);
 5. writes the reader with the combination's numbers.
 """
 
