@@ -7,9 +7,9 @@ motion model (temporal ISOMAP, GP, RBF map) with the pen path's DMP
 writing skill's :meth:`~isac_skill_writing.skill.WritingSkill.pen_path_dmp`). The knowledge model is read by
 the :class:`~isac_skill_letters.reader.LetterReader` (52 letters); a reading under its threshold leaves the
 model unlabelled (the robot asks). A letter whose two cases are one shape (``c``/``C``, ``o``/``O``, ...) is
-labelled with the case the reader finds likelier, flagged ``case_settled: false``; the case of the letters
-taught just before it, when they agree, settles it (a word taught letter by letter), and a person's
-correction always does (``isac memory relabel``).
+labelled with the case the reader finds likelier, flagged ``case_settled: false``; the case of most of the
+letters taught just before it settles it (a teacher teaching capitals, a word taught letter by letter), and a
+person's correction always does (``isac memory relabel``).
 
 Generation: "write cat", "write the word robot", "write ISAC", "write capital a" (the goal agent's free-word
 slot and modifier words, from this skill's lexicon). The word is laid out as a person writes it
@@ -81,7 +81,7 @@ class LettersSkill(Skill):
         self.threshold = c.get("threshold")
         #: a capital's height when the command gives no size, mm; small letters' x-height follows from it
         self.cap_height_mm = float(c.get("cap_height_mm", 16.0))
-        self.context_n = int(c.get("context_letters", 1))
+        self.context_n = int(c.get("context_letters", 3))
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
         self._writer: WritingSkill | None = None
@@ -127,9 +127,12 @@ class LettersSkill(Skill):
                 "top": [[classes[i], float(p[i])] for i in top], "proba": [float(v) for v in p]}
 
     def context_case(self) -> str | None:
-        """"upper" or "lower" when the last letters learned with a certain case agree on one, else None."""
+        """The case of most of the last ``context_letters`` letters learned with a certain case, else None."""
         recent = self._recent_case[-self.context_n:]
-        return recent[0] if recent and len(set(recent)) == 1 else None
+        for case in ("upper", "lower"):
+            if 2 * recent.count(case) > len(recent):
+                return case
+        return None
 
     def label_of(self, reading: dict[str, Any]) -> tuple[str | None, float, bool, str]:
         """The label (None: ask), its confidence, whether its case is certain, and what gave the case.
