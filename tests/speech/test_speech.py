@@ -127,8 +127,9 @@ def group(tmp_path_factory):
 
     # confirm_below 1: every spoken command is asked about, so the dialogue runs whatever the confidence
     with running_group(tmp_path_factory.mktemp("speech"), agents=["goal", "speech"],
-                       overrides={"agents.goal.params.confirm_below": 1.0,
-                                  "agents.goal.params.confirm_timeout_s": 6.0}) as g:
+                       overrides={"agents.goal.params.confirm_below": 1.0}) as g:
+        for name in ("confirm", "heard", "response", "goal"):  # subscribed before anything is said
+            g.listen(f"event/{name}")
         yield g
 
 
@@ -167,19 +168,27 @@ def test_say_audio_asks_and_a_typed_yes_publishes_the_goal(group, tmp_path):
     assert "heard: " in out and "Did you say" in out, (out, err)
 
 
-def test_no_then_silence_nothing_is_done(group):
+def test_no_to_every_question_and_nothing_is_done(group):
     rng = np.random.default_rng(3)
     rid = "no-test-1"
+    events = group.listen("event/*")
     _send(group, add_noise(synthesise("draw seven", "en-us", 170, 50), 20.0, rng), rid)
-    q = _event(group, "confirm", rid)
-    answers = group.listen("event/response")
-    group.inject("percept/text", TextCommand(text="no", request_id="ans-1"))
-    got = {}
-    while len(got) < 2:  # the answer's own response, and the command's (after the runner-up's question times out)
-        m = group.wait_for(lambda m: m.payload.request_id in ({rid, "ans-1"} - set(got)), 60, inbox=answers)
-        got[m.payload.request_id] = m.payload.data
-    assert got["ans-1"]["ok"] is True  # the answer was taken ("understood", or it asks about the runner-up)
-    assert got[rid]["ok"] is False and q.payload.data["command"]  # and the command was not done
+    questions, answered = [], []
+    while True:  # no to the command, and to each runner-up it asks about after, until it gives up
+        m = group.wait_for(lambda m: m.payload.request_id == rid and m.payload.name in ("confirm", "response")
+                           or m.payload.request_id in answered and m.payload.name == "response", 60, inbox=events)
+        if m.payload.request_id in answered:
+            assert m.payload.data["ok"] is True, m.payload.data  # each answer is taken
+            continue
+        if m.payload.name == "response":
+            final = m.payload.data
+            break
+        questions.append(m.payload.data["question"])
+        answered.append(f"ans-{len(questions)}")
+        group.inject("percept/text", TextCommand(text="no", request_id=answered[-1]))
+    assert final["ok"] is False and "not done" in final["text"], final
+    assert 1 <= len(questions) <= 3 and questions[0].startswith("Did you say")
+    assert all(x.startswith("Then did you say") for x in questions[1:]), questions
     r = group.cli("say", "yes", "--timeout", "30", check=False)
     assert r.returncode == 1 and "I asked nothing" in r.stdout, r.stdout
 
