@@ -210,15 +210,25 @@ class GroupHandle:
         return self.proc.returncode
 
 
+#: agents a test group leaves out unless they are named (``agents=[...]``, or ``agents="all"``): the speech
+#: agent builds its decoders in ~2 s of CPU, in every group a test suite or a benchmark starts, and only
+#: what listens needs it
+OPTIONAL_IN_TESTS: tuple[str, ...] = ("speech",)
+
+
 @contextmanager
-def running_group(tmp_path: Path, *, agents: list[str] | None = None, overrides: dict[str, Any] | None = None,
+def running_group(tmp_path: Path, *, agents: list[str] | str | None = None, overrides: dict[str, Any] | None = None,
                   timeout: float = 60.0, env: dict[str, str] | None = None,
                   data_dir: Path | None = None, port: int | None = None) -> Iterator[GroupHandle]:
     """Launch ``isac up`` with a fresh config in ``tmp_path`` and wait until every agent is alive.
 
-    The group's data go to ``data_dir`` (default ``tmp_path / "isac-data"``), its config and log to
+    ``agents``: the default config's agents to run (default: all but :data:`OPTIONAL_IN_TESTS`; ``"all"``:
+    every one). The group's data go to ``data_dir`` (default ``tmp_path / "isac-data"``), its config and log to
     ``tmp_path``; it listens on ``port`` (default: a free one).
     """
+    if agents is None or agents == "all":
+        every = list(tomllib.loads(DEFAULT_CONFIG.read_text())["agents"])
+        agents = every if agents == "all" else [a for a in every if a not in OPTIONAL_IN_TESTS]
     tmp_path.mkdir(parents=True, exist_ok=True)
     data_dir = data_dir if data_dir is not None else tmp_path / "isac-data"
     cfg_path = write_config(tmp_path / "isac.toml", data_dir=data_dir, agents=agents, overrides=overrides,

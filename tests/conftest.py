@@ -20,7 +20,8 @@ from isac_arch.testing import running_group  # noqa: E402
 
 @pytest.fixture
 def group(tmp_path: Path):
-    """A whole group, as configured by default, on a free port with its data in tmp_path."""
+    """A whole group, as configured by default (but the agents of ``OPTIONAL_IN_TESTS``: speech), on a free port
+    with its data in tmp_path."""
     with running_group(tmp_path) as g:
         yield g
 

@@ -23,7 +23,7 @@ def group(tmp_path_factory):
     (a group starts in ~10 s on CI: one per test was a minute of the suite)."""
     from isac_arch.testing import running_group
 
-    with running_group(tmp_path_factory.mktemp("group")) as g:
+    with running_group(tmp_path_factory.mktemp("group"), agents="all") as g:  # the speech agent too
         yield g
 
 
