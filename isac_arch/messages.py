@@ -238,9 +238,6 @@ class Setpoint(Payload):
     qd: SixJoints | None = None
     tau: SixJoints | None = None
     t_plan: FiniteFloat | None = None
-    #: the simulation time of the arm's state it was computed from: applied later than that (a loop late on a busy
-    #: machine), the position goes on along ``qd`` by the lag
-    t_sim: FiniteFloat | None = None
     request_id: Id | None = None
 
 

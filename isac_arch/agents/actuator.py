@@ -112,7 +112,6 @@ class ActuatorAgent(Agent):
         self.target = self.physics.qpos
         self.target_qd: np.ndarray | None = None
         self.target_tau: np.ndarray | None = None
-        self.target_t_sim: float | None = None  # the sensed state's time the setpoint was computed from
         self.tau_limit = np.asarray(self.params.get("tau_limit_nm", TAU_LIMIT_NM), float)
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
@@ -165,15 +164,7 @@ class ActuatorAgent(Agent):
                 demo.session.step()
         else:
             if self.estopped is None:
-                target = self.target
-                if self.target_qd is not None and self.target_t_sim is not None:
-                    # a setpoint is for the step after the state it was computed from: a late one (or none yet
-                    # this step, at realtime pacing) is moved on along its velocity by the steps it lags
-                    lag = min(ph.time - self.target_t_sim, self.setpoint_timeout_s)
-                    if lag > 0.5 / self.control_hz:
-                        lim = ph.joint_limits
-                        target = np.clip(self.target + self.target_qd * lag, lim[:, 0], lim[:, 1])
-                ph.set_joint_targets(target, self.target_qd, self.target_tau)
+                ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
             else:
                 ph.set_joint_targets(self.target)
             ph.step(self.steps_per_control)
@@ -265,7 +256,7 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
-            self.setpoint(np.asarray(p.q, float), p.qd, p.tau, t_sim=p.t_sim)
+            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # the encoder's force percepts are samples of this actuator's own sensors, which the control step
             # already judges (with the two-step confirmation, and the teacher's hand left out of it): judging
@@ -277,8 +268,7 @@ class ActuatorAgent(Agent):
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
                                received=msg.received or None)
 
-    def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None, *,
-                 t_sim: float | None = None) -> None:
+    def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None or self.demo is not None:
             if time.monotonic() - self.clamped_reported > 1.0:
                 if self.estopped is not None:
@@ -298,7 +288,6 @@ class ActuatorAgent(Agent):
         self.target = qc
         self.target_qd = None if qd is None else np.asarray(qd, float)
         self.target_tau = None if tau is None else np.clip(np.asarray(tau, float), -self.tau_limit, self.tau_limit)
-        self.target_t_sim = None if t_sim is None else float(t_sim)
         self.last_setpoint_wall = time.monotonic()
         if self.pacing == "fast":
             self.control_step()
