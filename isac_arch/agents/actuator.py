@@ -15,9 +15,8 @@ query is answered while the teacher drags the arm, and an over-limit contact sto
 
 Pacing (``params.pacing``): ``"realtime"`` steps at the control rate of the wall clock; ``"fast"`` steps as
 soon as the next setpoint arrives (lock-step with the routine loop: as fast as the loop can go; while a
-trajectory's feed-forward is in flight it waits for the next one), and slowly while idle; at realtime pacing a
-setpoint applied later than the state it was computed from (``Setpoint.t_sim``) is moved on along its velocity; a demonstration in fast pacing runs as fast as the physics goes, in slices of
-``teach_slice_s`` of wall time between which messages are handled.
+trajectory's feed-forward is in flight it waits for the next one), and slowly while idle; a demonstration in
+fast pacing runs as fast as the physics goes, in slices of ``teach_slice_s`` of wall time between which messages are handled.
 """
 
 from __future__ import annotations
