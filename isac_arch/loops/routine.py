@@ -37,6 +37,7 @@ class RoutineLoopAgent(Agent):
         self.tracker: Tracker | None = None
         self.exec_id: str | None = None
         self.t0_sim: float | None = None
+        self.last_q: list[float] | None = None  # the arm's angles in the last sample of this execution
         self.t_request = 0.0
         self.first_setpoint_s: float | None = None
         self.last_tau = 0.0
@@ -76,6 +77,11 @@ class RoutineLoopAgent(Agent):
     def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         was = self.exec_id
         if self.tracker is not None:
+            if self.last_q is not None:
+                # the arm holds where it is now, without feed-forward, instead of waiting for a next setpoint
+                # (fast pacing) and dropping its pressing force seconds later, after the task was answered
+                self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(q=self.last_q, qd=None, tau=None,
+                                                                      t_plan=self.last_tau, request_id=was))
             self._finish(False, "aborted")
         return {"aborted": was}
 
@@ -92,6 +98,7 @@ class RoutineLoopAgent(Agent):
         }, request_id=self.exec_id)
         self.tracker = None
         self.exec_id = None
+        self.last_q = None
 
     def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
         # a restarted arm is a new simulation (its clock, its page): nothing of this plan may run on it
@@ -116,6 +123,7 @@ class RoutineLoopAgent(Agent):
                          f"{p.t_sim:.3f} s during the execution; the plan is dropped", t_end=p.t_sim)
             return
         self.last_tau = tau
+        self.last_q = list(p.q)
         if tau > self.tracker.duration + self.settle_s:
             # the last setpoint holds the arm where it is, with no feed-forward: the trajectory is over (in fast
             # pacing the arm's steps wait for setpoints while feed-forward is in flight)
