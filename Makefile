@@ -22,9 +22,12 @@ $(STAMP): pyproject.toml skills/writing/pyproject.toml skills/gesture/pyproject.
 demo: setup
 	$(VENV)/bin/isac demo
 
-# pytest exits 5 when it collected no test: make then fails, as it must.
+# pytest exits 5 when it collected no test: make then fails, as it must. Two workers, whole files each (a
+# module's shared group stays on one): most of a group test's time is waiting on its agents, so two run side by
+# side in about the wall time of one on two cores (serial: 612 s, two workers: 452 s, on this 2-core machine).
+TEST_WORKERS ?= 2
 test: setup
-	$(PY) -m pytest -ra --durations=15
+	$(PY) -m pytest -ra --durations=15 -n $(TEST_WORKERS) --dist loadfile
 
 test-fast: setup
 	$(PY) -m pytest -ra -m "not slow"

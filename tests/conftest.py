@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -10,6 +13,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 # timeouts are guards against what never happens: on a loaded machine wait longer instead of failing
 os.environ.setdefault("ISAC_TEST_PATIENCE", "3")
+# the registry of running groups is this test process's own: the suite runs on two workers (pytest-xdist), and
+# a group the user has running on this machine is none of the tests' business
+if "ISAC_RUN_DIR" not in os.environ:
+    os.environ["ISAC_RUN_DIR"] = tempfile.mkdtemp(prefix="isac-test-run-")
+    atexit.register(shutil.rmtree, os.environ["ISAC_RUN_DIR"], ignore_errors=True)
 
 from pathlib import Path  # noqa: E402
 
