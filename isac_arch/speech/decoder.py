@@ -33,8 +33,9 @@ from .grammar import SpeechGrammar, build_grammar, to_command_text
 
 __all__ = ["Recognised", "Recogniser", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE", "model_dir"]
 
-#: words of the core lexicon the CMU dictionary lacks
-DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K"}
+#: words of the core lexicon the CMU dictionary lacks; " | " between a word's pronunciations ("ISAC" is said
+#: as the name Isaac, or as the acronym reads, "eye-sack" or "ih-sack": espeak-ng says the last)
+DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
 FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability")
 # the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
@@ -104,7 +105,9 @@ class Recogniser:
     def _words(self, d: Any) -> None:
         for w, p in self._prons.items():
             if d.lookup_word(w) is None:
-                d.add_word(w, p, True)
+                alts = [a.strip() for a in p.split("|") if a.strip()]
+                for k, a in enumerate(alts):
+                    d.add_word(w if k == 0 else f"{w}({k + 1})", a, k == len(alts) - 1)
 
     def more(self, pcm: np.ndarray, known: list[str]) -> list[str]:
         """Other hypotheses of an utterance, by more listeners (frequency warps), each of a meaning none of
