@@ -9,6 +9,11 @@ agent's: below its threshold, or where the runner-up would do something else, it
 
 An utterance it cannot make a command of (out of the grammar, or noise) is answered on the stream's request
 (``event/heard`` with ``ok: false``, and a ``response`` for ``isac say --audio``), and nothing moves.
+
+Decoding (0.1-0.5 s of CPU an utterance) never runs in a handler: the handler cuts the utterance, hands it to
+the recogniser's own process (:mod:`isac_arch.speech.worker`) and returns; the result comes back through
+the agent's inbox, one more message of its own, and is published from the loop. So the loop takes audio,
+queries and ticks while an utterance is decoded, and the decode runs on another core.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from __future__ import annotations
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -26,6 +31,7 @@ from ..language import CommandError, parse_command
 from ..messages import AlternativesArgs, AudioChunk, Heard, MessageError, NoArgs, SpokenCommand
 from ..skills import discover_skills, merged_lexicon
 from ..speech.audio import RATE, StreamResampler
+from ..speech.worker import DecoderExited
 from ..speech.vad import Utterance, UtteranceCutter
 
 __all__ = ["SpeechAgent", "goals_meaning"]
@@ -49,6 +55,21 @@ def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Any:
 
 
 @dataclass
+class _Decoded:
+    """A result of the decoder's process, on its way to the agent's loop through the inbox (the loop hands
+    any item with a ``key`` and a ``payload`` to :meth:`SpeechAgent.on_message`)."""
+
+    then: Callable[[Any, BaseException | None], None]
+    value: Any
+    exc: BaseException | None
+    key: str = ""
+
+    @property
+    def payload(self) -> "_Decoded":
+        return self
+
+
+@dataclass
 class _Stream:
     cutter: UtteranceCutter
     request_id: str | None = None
@@ -66,12 +87,14 @@ class SpeechAgent(Agent):
     reads = ("percept.audio",)
     writes = ("percept.text", "event", "error")
     serves = ("speech.query",)
-    op_args = {"alternatives": AlternativesArgs, "ping": NoArgs}
+    op_args = {"alternatives": AlternativesArgs, "state": NoArgs, "ping": NoArgs}
     inbox_limit = 4096  # 100 ms chunks: minutes of sound may wait while an utterance is decoded
     default_rate_hz = 2.0  # only to forget streams that went quiet without their end
+    #: utterances (and requests for more hypotheses) that may wait for the decoder; more are refused
+    max_waiting = 8
 
     def setup(self) -> None:
-        from ..speech.decoder import Recogniser
+        from ..speech.worker import DecoderProcess
 
         p = self.params
         self.stream_timeout_s = float(p.get("stream_timeout_s", 30.0))
@@ -80,15 +103,15 @@ class SpeechAgent(Agent):
                                               "max_utterance_s") if k in p}
         self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
         self.meaning = goals_meaning(self.lexicon)
-        self.rec = Recogniser(self.lexicon, meaning=self.meaning,
-                              pronunciations={str(k): str(v) for k, v in dict(p.get("pronunciations", {})).items()})
-        g = self.rec.grammar
-        if g.unheard:
+        self.decoder = DecoderProcess(self.lexicon, {str(k): str(v) for k, v in dict(p.get("pronunciations", {})).items()},
+                                      lambda then, value, exc: self.bb.inbox.put(_Decoded(then, value, exc)))
+        g = self.decoder.grammar
+        if g["unheard"]:
             self.log.warning("these words of the lexicon cannot be heard (no pronunciation: add them to "
                              "[agents.speech.params.pronunciations]): %s",
-                             ", ".join(f"{w} ({s})" for w, s in sorted(g.unheard.items())))
-        self.log.info("listening for the commands of %s (%d words)", ", ".join(g.skills) or "no skill",
-                      len(g.words))
+                             ", ".join(f"{w} ({s})" for w, s in sorted(g["unheard"].items())))
+        self.log.info("listening for the commands of %s (%d words; decoder pid %d)",
+                      ", ".join(g["skills"]) or "no skill", len(g["words"]), self.decoder.pid)
         self.streams: dict[str, _Stream] = {}
         # the second listener decides nothing below the goal agent's threshold: skipped there (the runner-up
         # is asked for after a no), so the question comes sooner
@@ -97,10 +120,30 @@ class SpeechAgent(Agent):
                              float(goal.params.get("confirm_below", 0.97)) if goal is not None else None)
         #: the sound of the last utterances, by id, for more hypotheses if the first are refused
         self.recent: OrderedDict[str, np.ndarray] = OrderedDict()
+        self._queued = 0  # jobs given to the decoder and not yet back
+
+    def shutdown(self) -> None:
+        self.decoder.close()
+
+    def _submit(self, op: str, args: tuple[Any, ...], then: Callable[[Any, BaseException | None], None]) -> bool:
+        """``op(*args)`` of the recogniser, in its process; ``then(result, exception)`` on the loop when it is
+        done. False (and nothing asked) when too much already waits."""
+        if self._queued >= self.max_waiting:
+            return False
+        self._queued += 1
+        self.decoder.submit(op, args, then)
+        return True
 
     # -- sound in -------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
+        if isinstance(p, _Decoded):
+            self._queued -= 1
+            p.then(p.value, p.exc)
+            if isinstance(p.exc, DecoderExited):  # nothing can be heard any more: the supervisor restarts us
+                self.log.error("%s: the speech agent exits to be restarted", p.exc)
+                raise SystemExit(1)
+            return
         if not isinstance(p, AudioChunk):
             return
         try:
@@ -166,11 +209,26 @@ class SpeechAgent(Agent):
     # -- what was heard -------------------------------------------------------------------------------
     def _heard(self, sid: str, st: _Stream, u: Utterance) -> None:
         t_end = time.time()
-        r = self.rec.recognise(u.pcm, u.snr_db, second_below=self.second_below)
         n = st.utterances
         st.utterances += 1
         st.heard_any = True
         rid = st.request_id if n == 0 or st.request_id is None else f"{st.request_id}.{n}"
+        if not self._submit("recognise", (u.pcm, u.snr_db, self.second_below),
+                            lambda r, exc: self._recognised(sid, n, rid, u, t_end, r, exc)):
+            why = (f"{self._queued} utterances already wait to be heard: this one ({u.end_s - u.start_s:.1f} s "
+                   f"of stream {sid}) is dropped; say it again")
+            self.bb.error("speech_busy", why, request_id=rid)
+            self.publish_event("heard", {"ok": False, "reason": why, "stream": sid}, request_id=rid)
+            self.publish_event("response", {"ok": False, "text": why}, request_id=rid)
+
+    def _recognised(self, sid: str, n: int, rid: str | None, u: Utterance, t_end: float, r: Any,
+                    exc: BaseException | None) -> None:
+        if exc is not None:  # the decoder failed on this sound: answered, and the agent goes on
+            why = f"the recogniser failed on this sound ({type(exc).__name__}: {exc})"
+            self.bb.error("decode_failed", why, request_id=rid)
+            self.publish_event("heard", {"ok": False, "reason": why, "stream": sid}, request_id=rid)
+            self.publish_event("response", {"ok": False, "text": why}, request_id=rid)
+            return
         info = {"duration_s": round(u.end_s - u.start_s, 3), "snr_db": round(u.snr_db, 1),
                 "decode_s": round(time.time() - t_end, 3), "stream": sid, "stream_s": round(u.closed_s, 3),
                 "second_listener": r.second}
@@ -194,8 +252,23 @@ class SpeechAgent(Agent):
                                      "features": r.features, **info}, request_id=rid)
         self.bb.publish(self.bb.key("percept.text"), cmd)
 
-    def op_alternatives(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
+    def op_state(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
+        """What the agent is doing: utterances waiting for (or in) the decoder, open streams."""
+        return {"decoding": self._queued, "streams": sorted(self.streams), "recent": list(self.recent)}
+
+    def op_alternatives(self, args: dict[str, Any], arrays: dict[str, Any]) -> Any:
         pcm = self.recent.get(args["utterance"])
         if pcm is None:
             return {"ok": False, "texts": [], "error": f"no recent utterance {args['utterance']!r}"}
-        return {"ok": True, "texts": self.rec.more(pcm, list(args.get("known", [])))}
+        known = list(args.get("known", []))
+        d = self.defer()  # answered when the decoder's result comes back to the loop
+
+        def answer(texts: Any, exc: BaseException | None) -> None:
+            if exc is not None:
+                d.fail(f"the recogniser failed on {args['utterance']!r}: {type(exc).__name__}: {exc}")
+            else:
+                d.resolve({"ok": True, "texts": texts})
+
+        if not self._submit("more", (pcm, known), answer):
+            return {"ok": False, "texts": [], "error": f"{self._queued} utterances wait to be heard: try later"}
+        return d

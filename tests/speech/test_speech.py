@@ -239,3 +239,20 @@ def test_a_spoken_yes_answers_and_bad_sound_is_refused(group):
     assert bad.returncode == 2 and "not a PCM WAV" in bad.stderr and "Traceback" not in bad.stderr
     assert group.agent("speech")["alive"] and group.agent("speech")["restarts"] == 0
 
+
+
+def test_the_agent_answers_while_it_decodes(group):
+    # three long commands at once: seconds of decoding queued for the decoder process; the agent's loop
+    # still answers (a query between them says they wait), and each is heard in the end
+    rng = np.random.default_rng(6)
+    pcm = add_noise(synthesise("write one and two and three and four and five and six and seven and eight and nine",
+                               "en-us", 130, 50), 20.0, rng)
+    rids = [f"busy-{k}" for k in range(3)]
+    heard = group.listen("event/heard")
+    for rid in rids:
+        _send(group, pcm, rid)
+    state = group.request("speech.query", "state", timeout=30).data
+    assert state["decoding"] >= 1, state
+    got = set()
+    while got != set(rids):
+        got.add(group.wait_for(lambda m: m.payload.request_id in rids, 60, inbox=heard).payload.request_id)
