@@ -292,6 +292,13 @@ class ResetData(_Data):
     was: str | None = None
 
 
+class ArmHeldData(_Data):
+    """No setpoint came for too long during a trajectory: the arm holds where it is, no feed-forward."""
+
+    reason: str
+    t_sim: Number
+
+
 class AgentExitedData(_Data):
     """From the supervisor, when an agent's process ended (it is restarted per its policy: ``state``)."""
 
@@ -397,7 +404,7 @@ class LabelChangedData(_Data):
 
 #: event name -> the model of its data (``event/<name>``)
 EVENTS: dict[str, type[BaseModel]] = {
-    "estop": EstopData, "reset": ResetData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
+    "estop": EstopData, "reset": ResetData, "arm_held": ArmHeldData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
     "episode_stored": EpisodeStoredData, "model_learned": ModelLearnedData, "label_needed": LabelNeededData,
     "goal": GoalData, "response": ResponseData, "execution_done": ExecutionDoneData,
     "label_changed": LabelChangedData, "agent_exited": AgentExitedData, "confirm": ConfirmData,
@@ -437,6 +444,12 @@ class ExecuteArgs(OpArgs):
     id: str = ""
     q0: SixJoints | None = None
     wms_key: str | None = None
+
+
+class ReferenceArgs(OpArgs):
+    """An execution's plan as an open-loop joint trajectory (arrays ``t``, ``q``, ``qd``, ``tau``)."""
+
+    id: Annotated[str, Field(max_length=200)]
 
 
 class RehearseArgs(OpArgs):

@@ -58,6 +58,10 @@ class ActuatorParams(AgentParams):
     idle_hz: Hz = 50.0
     teach_slice_s: Seconds = 0.02
     setpoint_timeout_s: Seconds = 0.05  # no setpoint for this long: the arm holds where it is
+    # realtime pacing: setpoints late by this much simulation time, the arm goes on along the execution's
+    # open-loop trajectory (its reference); it holds when none came for stall_hold_s of wall time
+    follow_after_s: Seconds = 0.006
+    stall_hold_s: Seconds = 0.5
     # fast pacing: the steps wait for the setpoints; a setpoint late by this much (wall) means they stopped
     fast_setpoint_timeout_s: Seconds = 2.0
     safety: SafetyParams = Field(default_factory=SafetyParams)

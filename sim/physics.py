@@ -232,6 +232,22 @@ class ArmPhysics:
                 total += float(self._wrench6[0])
         return total > CONTACT_THRESHOLD_N, total
 
+    def pen_in_paper(self) -> bool:
+        """Whether the pen's tip is in the paper (a tip/paper contact with penetration), whatever the force.
+
+        The ink's criterion: MuJoCo's soft contact can report no normal force for one step while the tip
+        stays 0.2 mm deep, where the friction turns at a stroke's sharp reversal (the cusp of a 1 with a
+        lead-in tick). A real pen that deep in the paper leaves ink; judged by the force alone the stroke
+        broke in two there (issue 13)."""
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = c.geom1, c.geom2
+            if ((g1 == self._tip_geom and g2 == self._paper_geom) or (g2 == self._tip_geom and g1 == self._paper_geom)) \
+                    and c.dist < 0.0:
+                return True
+        return False
+
     def touch(self) -> float:
         """Reading of the pen-tip ``touch`` sensor, N (all contacts within the tip site)."""
         return float(self.data.sensordata[self._touch_adr])

@@ -36,7 +36,8 @@ from ..agent import Agent, Deferred
 from ..blackboard import Incoming
 from ..loops.reactive import TAU_LIMIT_NM, SafetyLimits, SpikeFilter, check_safety
 from ..messages import (
-    Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, RenderArgs, Reply, Setpoint, TeachArgs)
+    Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
+    TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
 
 __all__ = ["ActuatorAgent"]
@@ -80,7 +81,7 @@ class ActuatorAgent(Agent):
             return ("cmd.actuator", "cmd.control")
         return ()
     op_args = {"state": NoArgs, "teachers": NoArgs, "teach": TeachArgs, "observe": ObserveArgs,
-               "render": RenderArgs, "reset": NoArgs, "ping": NoArgs}
+               "render": RenderArgs, "reset": NoArgs, "ping": NoArgs, "reference": ReferenceArgs}
 
     def setup(self) -> None:
         from isac_sim.kinematics import build_model
@@ -116,6 +117,20 @@ class ActuatorAgent(Agent):
         self.last_setpoint_wall = 0.0
         #: wall seconds without a setpoint after which a setpoint's feed-forward is dropped and the arm holds
         self.setpoint_timeout_s = float(self.params.get("setpoint_timeout_s", 0.05))
+        # realtime pacing: the execution's plan as an open-loop joint trajectory (the routine loop sends it,
+        # op_reference). When the closed-loop setpoints are late by more than follow_after_s of simulation time
+        # (the routine loop descheduled on a busy machine), the arm goes on along it instead of stopping in the
+        # middle of a stroke with its last setpoint: stopped, a stroke written at speed braked into the page
+        # (contact forces to 25 N) and came back off its path; an 80 ms stall every 400 ms cost a third of the
+        # ink (issue 13). Only after stall_hold_s of wall time with no setpoint does the arm hold.
+        self.reference: dict[str, Any] | None = None
+        self.follow_after_s = float(self.params.get("follow_after_s", 0.006))
+        self.stall_hold_s = max(float(self.params.get("stall_hold_s", 0.5)), self.setpoint_timeout_s)
+        self.setpoint_t_plan: float | None = None  # the plan time of the latest setpoint
+        self.setpoint_sim = 0.0  # the simulation time it was applied at
+        self.setpoint_request_id: str | None = None  # the execution it belongs to
+        self.stalls = 0  # how many times the arm went on along the reference (a state op figure)
+        self.following = False
         # in fast pacing the physics waits for the next setpoint (lock-step): a loop descheduled for 50 ms on a
         # busy machine is no reason to drop its feed-forward, and stepping on without it meanwhile (the arm held,
         # its pressing force gone, then given back at once) stopped a write at 22.9 N of contact (issue 13)
@@ -163,6 +178,8 @@ class ActuatorAgent(Agent):
                 demo.session.step()
         else:
             if self.estopped is None:
+                if self.reference is not None and self.pacing == "realtime":
+                    self._follow_reference()
                 ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
             else:
                 ph.set_joint_targets(self.target)
@@ -223,7 +240,10 @@ class ActuatorAgent(Agent):
     def _hold_if_abandoned(self) -> None:
         # a setpoint's velocity and torque feed-forward assume the next setpoint comes: when none has for a
         # while (the routine loop died, or stopped sending), the arm holds where it is instead of drifting on
-        timeout = self.setpoint_timeout_s if self.pacing == "realtime" else self.fast_setpoint_timeout_s
+        if self.pacing == "fast":
+            timeout = self.fast_setpoint_timeout_s
+        else:
+            timeout = self.stall_hold_s if self.following else self.setpoint_timeout_s
         if self._in_flight() and time.monotonic() - self.last_setpoint_wall > timeout:
             self.hold("no setpoint for %.0f ms" % (1e3 * (time.monotonic() - self.last_setpoint_wall)))
 
@@ -231,10 +251,55 @@ class ActuatorAgent(Agent):
         """A trajectory is being followed: its setpoints carry feed-forward, which assumes the next one comes."""
         return self.target_qd is not None or self.target_tau is not None
 
+    def _follow_reference(self) -> None:
+        ref = self.reference
+        assert ref is not None
+        if not self._in_flight() or self.setpoint_t_plan is None or ref["id"] != self.setpoint_request_id:
+            return
+        late = self.physics.time - self.setpoint_sim
+        if late <= self.follow_after_s:
+            return
+        if not self.following:
+            self.following = True
+            self.stalls += 1
+        # the latest setpoint was for its plan time plus one control step; the reference goes on from there
+        i = int(round((self.setpoint_t_plan + late) * self.control_hz)) + 1
+        if i >= len(ref["t"]):  # the plan is over: hold its last angles, as the routine loop's last setpoint does
+            self.target, self.target_qd, self.target_tau = ref["q"][-1], None, None
+            self.reference, self.following = None, False
+            return
+        lim = self.physics.joint_limits
+        self.target = np.clip(ref["q"][i], lim[:, 0], lim[:, 1])
+        self.target_qd = ref["qd"][i]
+        self.target_tau = np.clip(ref["tau"][i], -self.tau_limit, self.tau_limit)
+
+    def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
+        """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
+        start, ``q``, ``qd``, ``tau`` (n, 6). Played through late setpoints in realtime pacing."""
+        try:
+            t = np.asarray(arrays["t"], float)
+            parts = {k: np.asarray(arrays[k], float) for k in ("q", "qd", "tau")}
+        except KeyError as exc:
+            return Reply(ok=False, error=f"a reference needs arrays t, q, qd, tau: {exc.args[0]} is missing")
+        n = len(t)
+        if t.ndim != 1 or n < 2 or any(a.shape != (n, 6) for a in parts.values()):
+            return Reply(ok=False, error=f"a reference is t (n,), q, qd, tau (n, 6): got t {t.shape}, "
+                         + ", ".join(f"{k} {a.shape}" for k, a in parts.items()))
+        if not all(np.isfinite(a).all() for a in (t, *parts.values())) or np.any(np.diff(t) <= 0):
+            return Reply(ok=False, error="a reference must be finite, its times increasing")
+        self.reference = {"id": str(args["id"]), "t": t, **parts}
+        self.following = False
+        return Reply(ok=True, data={"id": self.reference["id"], "steps": n})
+
     def hold(self, why: str) -> None:
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
+        self.reference = None
+        self.following = False
         self.log.info("holding the arm where it is: %s", why)
+        # a trajectory cut short is seen where it is written (its ink stops there)
+        self.publish_event("arm_held", {"reason": why, "t_sim": self.physics.time},
+                           request_id=self.setpoint_request_id)
 
     def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
         if name == "routine" and self._in_flight():
@@ -255,6 +320,7 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
+            self.setpoint_request_id, self.setpoint_t_plan = p.request_id, p.t_plan
             self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # the encoder's force percepts are samples of this actuator's own sensors, which the control step
@@ -288,6 +354,8 @@ class ActuatorAgent(Agent):
         self.target_qd = None if qd is None else np.asarray(qd, float)
         self.target_tau = None if tau is None else np.clip(np.asarray(tau, float), -self.tau_limit, self.tau_limit)
         self.last_setpoint_wall = time.monotonic()
+        self.setpoint_sim = self.physics.time
+        self.following = False
         if self.pacing == "fast":
             self.control_step()
 
@@ -409,7 +477,7 @@ class ActuatorAgent(Agent):
     def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         ph = self.physics
         return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.pen_tip().tolist(),
-                "estopped": self.estopped, "steps": self.steps,
+                "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls,
                 "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,
                 "teaching": None if self.demo is None else {"id": self.demo.id, "teacher": self.demo.teacher,
                                                             "progress": self.demo.session.progress},

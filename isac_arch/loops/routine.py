@@ -26,7 +26,7 @@ class RoutineLoopAgent(Agent):
     role = "routine loop: tracks a planned trajectory from working memory at the control rate"
     reads = ("sensor.joint_state", "event")
     intake = {"sensor.joint_state": "latest"}  # the tracker wants the arm's angles now, not a backlog
-    writes = ("cmd.actuator", "event", "error", "wms.query")
+    writes = ("cmd.actuator", "event", "error", "wms.query", "actuator.query")
     serves = ("routine.query",)
     op_args = {"execute": ExecuteArgs, "abort": NoArgs, "state": NoArgs, "ping": NoArgs}
 
@@ -67,12 +67,22 @@ class RoutineLoopAgent(Agent):
                                    force=arrays.get("force"), q_solved=arrays.get("q_solved"))
         except (KeyError, ValueError) as exc:
             return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, 6))")
-        self.exec_id = str(args.get("id", ""))
+        self.exec_id = exec_id = str(args.get("id", ""))
         self.t0_sim = None
         self.t_request = time.perf_counter()
         self.first_setpoint_s = None
         self.last_tau = 0.0
-        return Reply(ok=True, data={"id": self.exec_id, "duration_s": self.tracker.duration})
+        duration = self.tracker.duration
+        # the plan as an open-loop trajectory for the arm, to go on along when setpoints are late (realtime
+        # pacing; ~4 ms for a digit): tracking starts meanwhile
+        try:
+            r = yield self.call("actuator.query", "reference", {"id": exec_id}, arrays=self.tracker.reference(),
+                                timeout=5.0)
+            if not r.ok:
+                self.log.warning("the actuator refused the plan's reference: %s", r.error)
+        except QueryFailed as exc:
+            self.log.warning("the actuator took no reference for %s: %s", exec_id, exc)
+        return Reply(ok=True, data={"id": exec_id, "duration_s": duration})
 
     def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         was = self.exec_id

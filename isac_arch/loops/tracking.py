@@ -204,5 +204,23 @@ class Tracker:
             tau_ff = tau_ff + J.T @ self.g_force[i]  # exert the planned contact force at the tip: J^T f
         return Command(q_next, qd.copy(), tau_ff)
 
+    def reference(self) -> dict[str, NDArray[np.float64]]:
+        """The plan as an open-loop joint trajectory on the control grid: the joint reference, its velocity and
+        the torque feed-forward along it (inverse dynamics without gravity, the joints' damping, J^T f).
+
+        What the arm can play by itself when the closed-loop setpoints are late: it goes on along the plan
+        instead of stopping in the middle of a stroke (issue 13)."""
+        n = len(self.grid)
+        tau = np.empty((n, 6))
+        for i in range(n):
+            q, qd = self.g_q[i], self.g_qd[i]
+            tau[i] = pin.rnea(self.model_ng, self.data_ng, q, qd, self.g_qdd[i]) + self.b * qd
+            if self.g_force is not None:
+                pin.computeJointJacobians(self.model, self.data, q)
+                pin.updateFramePlacements(self.model, self.data)
+                J = pin.getFrameJacobian(self.model, self.data, self.fid, _LWA)[:3]
+                tau[i] += J.T @ self.g_force[i]
+        return {"t": self.grid - self.t[0], "q": self.g_q.copy(), "qd": self.g_qd.copy(), "tau": tau}
+
     def rms_error_mm(self) -> float:
         return float(np.sqrt(np.mean(self.sq_errors)) * 1e3) if self.sq_errors else float("nan")

@@ -148,7 +148,10 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
 
 
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
-                  progress: bool = True, pacing: str = "fast") -> dict[str, Any]:
+                  progress: bool = True, pacing: str = "fast",
+                  overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Teach, learn and write ``limit`` digits of writers the templates never saw, through a whole group;
+    ``overrides`` are config settings for that group (``{"agents.actuator.params.setpoint_timeout_s": 0.1}``)."""
     from isac_arch.cli.arm import teach
     from isac_arch.messages import Control, TextCommand
     from isac_arch.testing import running_group
@@ -170,7 +173,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     sample = stratified(digits, limit, seed)
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp, running_group(
-            Path(tmp), overrides={"agents.actuator.params.pacing": pacing}) as g:
+            Path(tmp), overrides={"agents.actuator.params.pacing": pacing, **(overrides or {})}) as g:
         ev = g.listen("event/**")
         placement = g.request("actuator.query", "state").data["observers"]["page"]  # constant: the page's frame
         sp = g.listen("cmd/actuator")
@@ -195,10 +198,12 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 while not sp.empty():
                     sp.get_nowait()
                 rid = uuid.uuid4().hex[:10]
+                stalls0 = g.request("actuator.query", "state").data.get("stalls", 0)
                 t0 = time.perf_counter()
                 g.inject("percept/text", TextCommand(text=f"write {WORDS[int(d.label)]}", request_id=rid))
                 first = None
                 resp = None
+                holds = 0
                 deadline = time.time() + 120
                 while time.time() < deadline and resp is None:
                     if first is None:
@@ -213,11 +218,16 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                         continue
                     if getattr(m.payload, "request_id", None) == rid and m.payload.name == "response":
                         resp = m.payload.data
+                    elif getattr(m.payload, "name", None) == "arm_held":  # a stall: no setpoint came in time
+                        holds += 1
                 if resp is None:
                     row["error"] = "no response within 120 s"
                     continue
                 row["response"] = resp.get("text")
                 row["latency_s"] = first
+                row["arm_held"] = holds
+                # setpoints late: the arm went on along the plan's open-loop trajectory (realtime pacing)
+                row["stalls"] = g.request("actuator.query", "state").data.get("stalls", 0) - stalls0
                 if not resp.get("ok"):
                     row["error"] = resp.get("text")
                     if "emergency stop" in str(resp.get("text")):  # as a person would: reset, go on
@@ -305,6 +315,9 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
         "lifts_inside_strokes": sum(r.get("lifts_inside_strokes", 0) for r in ok),
         "digits_with_lifts": sum(r.get("lifts_inside_strokes", 0) > 0 for r in ok),
         "strokes_missing": sum(r.get("strokes_missing", 0) for r in ok),
+        # the actuator dropped a trajectory's feed-forward because no setpoint came in time (a stalled loop)
+        "arm_held": sum(r.get("arm_held", 0) for r in ok),
+        "stalls": sum(r.get("stalls", 0) for r in ok),
         "picture_reader": reader_info,
         "read_back_picture": (sum(r.get("read_picture") == r["label"] for r in rows) / max(len(rows), 1)
                               if reader is not None else float("nan")),

@@ -62,7 +62,7 @@ class InkRecorder:
         if self._next_t <= t:  # fell behind (caller skipped steps): resynchronise
             self._next_t = t + 1.0 / self.rate_hz
         touching, _ = physics.pen_contact()
-        if touching:
+        if touching or physics.pen_in_paper():
             x, y, _ = physics.pen_tip_on_page()
             if self._current is None:
                 self._current = []
