@@ -7,7 +7,23 @@ import scipy.linalg
 import scipy.sparse
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-__all__ = ["geodesic_distances", "classical_mds", "positive_weights"]
+__all__ = ["geodesic_distances", "classical_mds", "positive_weights", "EmbeddingOutMixin"]
+
+
+class EmbeddingOutMixin:
+    """What scikit-learn asks of an ISOMAP transformer: ``n_components`` output features (named by
+    ``ClassNamePrefixFeaturesOutMixin``), computed in float64 whatever the input's dtype."""
+
+    n_components: int
+
+    @property
+    def _n_features_out(self) -> int:
+        return self.n_components
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()  # type: ignore[misc]
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
 
 
 def positive_weights(w: np.ndarray, scale: float) -> np.ndarray:

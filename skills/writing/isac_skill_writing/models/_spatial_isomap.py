@@ -11,7 +11,7 @@ from scipy.spatial.distance import pdist, squareform
 from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
 from sklearn.utils.validation import validate_data
 
-from ._isomap_core import classical_mds, geodesic_distances, positive_weights
+from ._isomap_core import EmbeddingOutMixin, classical_mds, geodesic_distances, positive_weights
 from ._validation import Interval, NoneOr, Options, check_is_fitted, validate_params
 
 __all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION", "align_to_reference"]
@@ -90,7 +90,7 @@ def align_to_reference(X: np.ndarray, Y: np.ndarray, reference: np.ndarray, mode
     return Y @ A, A
 
 
-class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
+class SpatialIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     """ISOMAP with a *spatial* neighbourhood graph (eq. 1-4): the shape of what was written.
 
     Samples closer than ``radius`` in joint space (or each sample's ``n_neighbors`` nearest) are
@@ -310,15 +310,6 @@ class SpatialIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstim
         D = np.array([(d[nb, None] + self._geodesics[nb]).min(axis=0) for d, nb in zip(D, near)])
         Y = 0.5 * (self._sq_mean[None, :] - D * D) @ self._mds_axes * inv[None, :]
         return Y @ self.alignment_
-
-    @property
-    def _n_features_out(self) -> int:
-        return self.n_components
-
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.transformer_tags.preserves_dtype = ["float64"]
-        return tags
 
     # --- long-term memory -------------------------------------------------------------------------
     def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

@@ -10,13 +10,13 @@ import scipy.sparse
 from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
 from sklearn.utils.validation import validate_data
 
-from ._isomap_core import classical_mds, geodesic_distances, positive_weights
+from ._isomap_core import EmbeddingOutMixin, classical_mds, geodesic_distances, positive_weights
 from ._validation import Interval, check_is_fitted, check_time, validate_params
 
 __all__ = ["TemporalIsomap"]
 
 
-class TemporalIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
+class TemporalIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
     """ISOMAP whose neighbours are temporal only (eq. 5): the latent x of the motion model.
 
     Two samples are neighbours iff they are at most ``s`` samples apart in time, ``|i - j| <= s``
@@ -107,15 +107,6 @@ class TemporalIsomap(ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEsti
     def fit_transform(self, X: Any, y: Any = None, *, t: Any = None) -> np.ndarray:
         """``fit(X, t=t)`` and return ``embedding_`` of shape (n_samples, n_components)."""
         return self.fit(X, t=t).embedding_
-
-    @property
-    def _n_features_out(self) -> int:
-        return self.n_components
-
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.transformer_tags.preserves_dtype = ["float64"]
-        return tags
 
     def to_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """JSON-able parameters and the learned arrays; :meth:`from_state` restores them bit for bit."""
