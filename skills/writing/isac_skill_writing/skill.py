@@ -471,7 +471,9 @@ class WritingSkill(Skill):
                            # what the robot itself read in the demonstration, and whether a person changed it
                            "demo_read": rec_meta.get("best"), "corrected": bool(model.meta.get("label_history")), "x_range_mm": [float(ink_new[:, 0].min()),
                                                                            float(ink_new[:, 0].max())],
-                           "height_mm": float(np.ptp(ink_new[:, 1])), "duration_s": duration,
+                           "height_mm": float(np.ptp(ink_new[:, 1])),
+                           # its time in this plan, after any slow-down of a too hard acceleration
+                           "duration_s": float(tg[-1]),
                            "demo_duration_s": float(t[-1] - t[0])})
             x_cursor = float(ink_new[:, 0].max()) + self.gap_mm
         # lift off at the end
