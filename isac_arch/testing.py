@@ -224,7 +224,8 @@ def running_group(tmp_path: Path, *, agents: list[str] | str | None = None, over
 
     ``agents``: the default config's agents to run (default: all but :data:`OPTIONAL_IN_TESTS`; ``"all"``:
     every one). The group's data go to ``data_dir`` (default ``tmp_path / "isac-data"``), its config and log to
-    ``tmp_path``; it listens on ``port`` (default: a free one).
+    ``tmp_path``; it listens on ``port`` (default: a free one). Its settings are the written config's and
+    ``overrides`` only: ``ISAC__`` variables of the calling environment are left out (pass them in ``env``).
     """
     if agents is None or agents == "all":
         every = list(tomllib.loads(DEFAULT_CONFIG.read_text())["agents"])
@@ -233,12 +234,14 @@ def running_group(tmp_path: Path, *, agents: list[str] | str | None = None, over
     data_dir = data_dir if data_dir is not None else tmp_path / "isac-data"
     cfg_path = write_config(tmp_path / "isac.toml", data_dir=data_dir, agents=agents, overrides=overrides,
                             port=port)
-    cfg = load_config(cfg_path)
+    # the group is the one written here: a user's ISAC__ overrides (a port, a data dir) are not its settings
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("ISAC__")}
+    cfg = load_config(cfg_path, environ=clean)
     log_path = tmp_path / "group.log"
     logf = open(log_path, "wb")
     proc = subprocess.Popen([sys.executable, "-m", "isac_arch.cli.main", "up", "--config", str(cfg_path)],
                             stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True, env={**os.environ, **(env or {})})
+                            start_new_session=True, env={**clean, **(env or {})})
     handle = None
     timeout *= patience()
     try:
