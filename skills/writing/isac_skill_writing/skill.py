@@ -208,7 +208,10 @@ class WritingSkill(Skill):
         self.lift_mm = float(c.get("lift_mm", 10.0))
         self.press_mm = float(c.get("press_mm", 0.1))
         self.press_n = float(c.get("press_n", 2.5))
-        self.landing_s = float(c.get("landing_s", 0.08))
+        # 50 ms, not 80: the final approach runs along the travel at the stroke's own entry speed, and a slow one
+        # laid the pen down early, drawing a lead-in tick up to 10 mm long before a fast stroke's start (ink while
+        # the plan's pen is up to 2.7 mm a digit, in 3-4 of 40 rehearsed digits; 0.04 s let one pen bounce)
+        self.landing_s = float(c.get("landing_s", 0.05))
         self.hover_mm = float(c.get("hover_mm", 1.0))
         self.margin_s = float(c.get("margin_s", 0.15))
         #: an execution whose tracking error (RMS against its plan) is larger did not write what was planned
