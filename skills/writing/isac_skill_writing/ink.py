@@ -2,7 +2,9 @@
 
 :class:`InkRecorder` is fed from the physics at every control step
 (``recorder.update(physics)``) and samples the pen at ``rate_hz``; a stroke runs while the
-pen touches the paper. :func:`to_jsonl_record` writes the strokes in the shared digit
+pen touches the paper: its contact force passes 0.02 N, or its tip is in the paper
+(:meth:`~isac_sim.physics.ArmPhysics.pen_in_paper`; the soft contact can report no force for a
+step with the tip 0.2 mm deep). :func:`to_jsonl_record` writes the strokes in the shared digit
 format (mm, ``mm_per_unit`` 1.0, y up the page), which :func:`isac_skill_writing.digits.load_digits`
 reads back. :func:`render_page_png` draws a page with OpenCV.
 """
