@@ -18,7 +18,7 @@ import pytest
 from isac_arch.bench.speech import REAL_RECORDINGS, TESTDATA, add_noise, real_recordings, synthesise
 from isac_arch.messages import AudioChunk, NdArray, TextCommand
 from isac_arch.speech.audio import AudioError, read_wav, wav_bytes, wav_chunks
-from isac_arch.speech.grammar import answer_of, build_grammar, to_command_text
+from isac_arch.speech.grammar import answer_of, build_grammar, to_command_text, to_spoken
 from isac_arch.speech.vad import UtteranceCutter
 
 
@@ -48,6 +48,11 @@ def test_grammar_hears_every_skills_words_and_a_new_one():
     assert to_command_text("draw two and five twenty five millimetres") == "draw two and five 25 millimetres"
     assert to_command_text("write ten and three centimetres") == "write ten and 3 centimetres"
     assert (answer_of("Yes."), answer_of("nope"), answer_of("yes write six")) == (True, False, None)
+    # the letters skill's free word: heard spelled after a word of its own ("word", "letter", a case), so a
+    # weak "the" cannot turn "write nine" into "write the i a"
+    assert "letters" in g.skills and "<letters_spelled>" in g.jsgf and "capital" in g.words
+    assert to_command_text("write the word c a t and six") == "write the word cat and six"
+    assert to_spoken("write six 25 millimetres") == "write six twenty five millimetres"
 
 
 def test_wav_any_rate_and_stream_chunks_agree(tmp_path):
@@ -114,6 +119,9 @@ def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
     r = recogniser.recognise(pcm, 20.0)
     assert r.text == "write three 30 millimetres tall" and 0.0 <= r.confidence <= 1.0, (r.words, r.confidence)
     assert set(r.features) >= {"mean_cost", "agree", "snr_db"}
+    # a letter of the letters skill, by voice
+    r = recogniser.recognise(add_noise(synthesise("write capital a", "en-us", 170, 50), 20.0, rng), 20.0)
+    assert r.text == "write capital a", r.words
     # noise alone is no command: nothing, or nothing the parser takes, and never a confident one
     noise = rng.normal(0, 3000, 32000).astype(np.int16)
     r = recogniser.recognise(noise, 0.0)
