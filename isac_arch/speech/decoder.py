@@ -2,13 +2,22 @@
 grammar of the merged lexicon, and a confidence for what it heard.
 
 Each utterance is decoded twice once its end is known (the cepstral mean is the utterance's own), by two
-listeners of different ears: the acoustic model's own frequency scale, and the frequency axis warped by 0.9
-(as for a longer vocal tract). The first's best hypothesis is what was heard; the second's, where it means
-something else, is the runner-up. When the confidence would stay below the goal agent's threshold even if
-the second agreed, the second is not asked then (the robot will ask whatever it says): it is asked, with three
-more listeners, after a no. (The lattice's n-best list would be the textbook runner-up: it cost more
-than the decode itself and, over a grammar, rarely held another meaning. A second listener decoding as the
-sound comes, with a running cepstral mean, cost nothing at the end but read a third fewer commands right.)
+listeners of different ears: the acoustic model's own frequency scale, and the frequency axis compressed by
+1.1 (as for a shorter vocal tract: the best single listener on the development seeds, and the best second
+one). The first's best hypothesis is what was heard; the second's, where it means something else, is the
+runner-up. Where the first reaches no end of the grammar (or nothing that parses), the second's is what was
+heard. When the confidence would stay below the goal agent's threshold even if the second agreed, the second
+is not asked then (the robot will ask whatever it says).
+
+After a no, :meth:`Recogniser.more` looks for what else it may have been, up to three meanings not asked
+about yet: the second listener, a third (warp 0.9), then the best two of the heard words with one object word
+changed for another of its skill (the first listener decodes the utterance against a grammar of just those:
+"print three" for a said "print six" is the commonest miss, and its near neighbours hold the truth more often
+than other listeners do), then two more listeners (1.2, 0.8). The order was chosen on development seeds (11,
+12) of the benchmark, disjoint from its fitting and measured seeds (docs/speech.md). (The lattice's n-best
+list would be the textbook runner-up: it cost more than the decode itself and, over a grammar, rarely held
+another meaning. A listener decoding as the sound comes, with a running cepstral mean, cost nothing at the
+end but read a third fewer commands right.)
 
 The confidence is a logistic regression (scikit-learn) over what the decodes say about themselves: the
 acoustic cost per frame of the words (their mean and the worst word's), whether the two decodes mean the
@@ -29,22 +38,26 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .grammar import SpeechGrammar, build_grammar, to_command_text
+from .grammar import SpeechGrammar, build_grammar, to_command_text, to_spoken
 
 __all__ = ["Recognised", "Recogniser", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE", "model_dir"]
 
 #: words of the core lexicon the CMU dictionary lacks; " | " between a word's pronunciations ("ISAC" is said
 #: as the name Isaac, or as the acronym reads, "eye-sack" or "ih-sack": espeak-ng says the last)
-DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K"}
+DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K",
+                          # the letters skill's case words
+                          "uppercase": "AH P ER K EY S", "lowercase": "L OW ER K EY S"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
 FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability")
 # the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
 # (it is decoded once its end is known), no third lattice pass (it made ungrammatical endings), and a word
 # insertion penalty that keeps "seven" from becoming "three and one"
 _SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
-_WARP = 0.9
+_WARP = 1.1  # the second listener: the frequency axis compressed, as for a shorter vocal tract
 #: the listeners asked only after the first two were refused: off the path to the first answer
-_MORE_WARPS = (1.2, 0.8, 1.1)
+_MORE_WARPS = (0.9, 1.2, 0.8)
+#: at most this many new hypotheses are looked for after a no (the goal agent asks about three in all)
+_MORE_WANTED = 3
 
 
 def model_dir() -> Path:
@@ -100,6 +113,18 @@ class Recogniser:
             d.activate_search("isac")
         self.logmath = d0.get_logmath()
         self._lock = threading.Lock()
+        #: object word -> the other objects of its skill that the grammar has (the words a misheard one may be)
+        self._siblings: dict[str, list[str]] = {}
+        if jsgf is None:
+            by_skill: dict[str, set[str]] = {}
+            for w, ms in lexicon.items():
+                for m in ms:
+                    if m.get("category") == "object" and m.get("skill") and w in self.grammar.words:
+                        by_skill.setdefault(m["skill"], set()).add(w)
+            for ws in by_skill.values():
+                for w in ws:
+                    self._siblings.setdefault(w, [])
+                    self._siblings[w] = sorted(set(self._siblings[w]) | (ws - {w}))
         self.model, self.reliability = _load_confidence(confidence_file)
 
     def _words(self, d: Any) -> None:
@@ -110,8 +135,11 @@ class Recogniser:
                     d.add_word(w if k == 0 else f"{w}({k + 1})", a, k == len(alts) - 1)
 
     def more(self, pcm: np.ndarray, known: list[str]) -> list[str]:
-        """Other hypotheses of an utterance, by more listeners (frequency warps), each of a meaning none of
-        ``known`` has, best listener first: asked for after the first hypotheses were refused."""
+        """Other hypotheses of an utterance, each of a meaning none of ``known`` has, best first, at most
+        three: asked for after the first hypotheses were refused. In order: the second listener (it may have
+        been skipped), the third (warp 0.9), the best two of the heard words with one object word changed
+        (a decode against a grammar of just those), then two more listeners (1.2, 0.8). The order was chosen
+        on development seeds of the benchmark (docs/speech.md)."""
         from pocketsphinx import Decoder
 
         if not self._more:  # made on first use: most utterances never need them
@@ -122,16 +150,49 @@ class Recogniser:
                 d.activate_search("isac")
                 self._more.append(d)
         seen = [self.meaning(t) for t in known]
-        out = []
+        out: list[str] = []
         raw = np.asarray(pcm, dtype=np.int16).tobytes()
+
+        def offer(words: str) -> None:
+            t = to_command_text(words) if words else ""
+            m = self.meaning(t) if t else None
+            if m is not None and m not in seen:
+                seen.append(m)
+                out.append(t)
+
         with self._lock:
-            for d in [self.decoders[1], *self._more]:  # the second listener again: it may have been skipped
-                r = self._decode(d, raw)
-                t = to_command_text(r["words"]) if r["words"] else ""
-                m = self.meaning(t) if t else None
-                if m is not None and m not in seen:
-                    seen.append(m)
-                    out.append(t)
+            for d in [self.decoders[1], self._more[0]]:
+                offer(self._decode(d, raw)["words"])
+            if len(out) < _MORE_WANTED and known:
+                for words in self._substitutes(raw, to_spoken(known[0]), 2):
+                    offer(words)
+            for d in self._more[1:]:
+                if len(out) >= _MORE_WANTED:
+                    break
+                offer(self._decode(d, raw)["words"])
+        return out[:_MORE_WANTED]
+
+    def _substitutes(self, raw: bytes, words: str, n: int) -> list[str]:
+        """The ``n`` best of ``words`` with one object word changed for another of its skill, best first: the
+        first listener decodes the utterance against a grammar of just those (a near miss, "print three"
+        for a said "print six", is the best of them far more often than any other listener's hypothesis)."""
+        toks = words.split()
+        d, out = self.decoders[0], []
+        if not all(d.lookup_word(t) is not None for t in toks):  # a spelled word, joined: not said so
+            return out
+        cands = [" ".join([*toks[:i], o, *toks[i + 1:]]) for i, t in enumerate(toks) for o in self._siblings.get(t, [])]
+        try:
+            while cands and len(out) < n:
+                d.add_jsgf_string("near", "#JSGF V1.0;\ngrammar near;\npublic <near> = "
+                                  + " | ".join(f"( {c} )" for c in cands) + ";\n")
+                d.activate_search("near")
+                w = self._decode(d, raw)["words"]
+                if not w or w not in cands:
+                    break
+                out.append(w)
+                cands.remove(w)
+        finally:
+            d.activate_search("isac")
         return out
 
     # -- decoding ---------------------------------------------------------------------------------------
@@ -164,6 +225,14 @@ class Recogniser:
         with self._lock:  # a decoder is one search at a time
             a = self._decode(self.decoders[0], raw)
         seconds = len(pcm) / 16000.0
+        fallback = not a["words"] or self.meaning(to_command_text(a["words"])) is None
+        if fallback:
+            # the first listener reached no end of the grammar (or nothing that parses): what the second heard
+            # is the hypothesis, and the two did not agree
+            with self._lock:
+                b = self._decode(self.decoders[1], raw)
+            if b["words"] and self.meaning(to_command_text(b["words"])) is not None:
+                a = b
         if not a["words"]:
             return Recognised("", "", 0.0, seconds=seconds)
         text = to_command_text(a["words"])
@@ -179,6 +248,9 @@ class Recogniser:
              "reliability": word_reliability(text, self.reliability)}
         if mine is None:
             return Recognised(a["words"], text, 0.0, [], f, seconds)
+        if fallback:
+            f["agree"] = 0.0
+            return Recognised(a["words"], text, self.confidence(f), [], f, seconds)
         best_case = self.confidence(f)
         if second_below is not None and best_case < second_below:
             return Recognised(a["words"], text, best_case, [], f, seconds, second=False)

@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-__all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "answer_of", "NUMBER_VALUES"]
+__all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "to_spoken", "answer_of", "NUMBER_VALUES"]
 
 #: the answers to "Did you say ...?", by voice or text
 YES = ("yes", "yeah", "yep", "correct", "right", "yes please")
@@ -32,6 +32,22 @@ NUMBER_VALUES = {**_ONES, **_TEENS, **_TENS}
 UNITS = ("millimetres", "millimeters", "centimetres", "centimeters")
 _TALL = ("tall", "high")
 SPEEDS = ("slowly", "quickly", "twice as fast", "half speed")
+
+
+_LETTERS = tuple("abcdefghijklmnopqrstuvwxyz")
+_ARTICLES = ("the", "a", "an")
+
+
+def _cats() -> dict[str, list[str]]:
+    return {"action": [], "object": [], "filler": [], "modifier": [], "spelled": []}
+
+
+def _spells(pattern: str) -> bool:
+    """Whether a free slot's pattern takes words of letters (then the grammar hears them spelled)."""
+    try:
+        return bool(re.fullmatch(pattern, "a")) and bool(re.fullmatch(pattern, "cat"))
+    except re.error:
+        return False
 
 
 def answer_of(text: str) -> bool | None:
@@ -87,22 +103,47 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
             if skill is None:
                 if cat in core and ok(w, "core"):
                     core[cat].append(w)
-            elif cat in ("action", "object") and ok(w, skill):
-                by_skill.setdefault(skill, {"action": [], "object": []})[cat].append(w)
+            elif cat == "free":
+                # a free word of letters (the letters skill's "write cat"): heard spelled, letter by letter
+                if _spells(m.get("pattern", "")):
+                    by_skill.setdefault(skill, _cats())["spelled"].append(w)
+            elif cat in ("action", "object", "filler", "modifier") and ok(w, skill):
+                by_skill.setdefault(skill, _cats())[cat].append(w)
     for w in (*YES, *NO, *UNITS, *_TALL, *SPEEDS, *NUMBER_VALUES, "and", "then", "as", "at"):
         for part in w.split():
             ok(part, "core")
     clauses = []
     lines = ["#JSGF V1.0;", "grammar isac;"]
     skills = []
+    letters = [c for c in _LETTERS if ok(c, "core")]
     for skill, cats in sorted(by_skill.items()):
-        if not cats["action"] or not cats["object"]:
+        spelled = bool(cats["spelled"]) and bool(letters) and \
+            bool([w for w in cats["filler"] if w not in _ARTICLES] or cats["modifier"])
+        if not cats["action"] or not (cats["object"] or spelled):
             continue
         skills.append(skill)
         r = _rule(skill)
-        lines += [f"{r[:-1]}_action> = {alts(cats['action'])};", f"{r[:-1]}_object> = {alts(cats['object'])};",
-                  f"{r} = {r[:-1]}_action> {r[:-1]}_object> (and {r[:-1]}_object>)* [<modifiers>];"]
-        clauses.append(r)
+        lines.append(f"{r[:-1]}_action> = {alts(cats['action'])};")
+        if cats["object"]:
+            lines += [f"{r[:-1]}_object> = {alts(cats['object'])};",
+                      f"{r} = {r[:-1]}_action> {r[:-1]}_object> (and {r[:-1]}_object>)* [<modifiers>];"]
+            clauses.append(r)
+        if spelled:
+            # a word said letter by letter, after a word of the skill that says one comes ("the word c a t",
+            # "the letter a", "capital b"): without that cue, "write eight" could be heard as "write h"
+            # an article is no cue (a weak "the" took "nine" for "the i a"): "[the] word c a t", "[the] capital a"
+            cues = [w for w in cats["filler"] if w not in _ARTICLES]
+            art = [w for w in cats["filler"] if w in _ARTICLES]
+            pre = f"[{alts(art)}] " if art else ""
+            f, mo = f"{r[:-1]}_cue>", f"{r[:-1]}_modifier>"
+            cue = [f"{pre}{f}" + (f" [{mo}]" if cats["modifier"] else "")] if cues else []
+            cue += [f"{pre}{mo} [{f}]" if cues else f"{pre}{mo}"] if cats["modifier"] else []
+            lines += ([f"{f} = {alts(cues)};"] if cues else []) + \
+                     ([f"{mo} = {alts(cats['modifier'])};"] if cats["modifier"] else []) + \
+                     [f"{r[:-1]}_spelled> = {r[:-1]}_action> ({' | '.join(cue)}) <letter>+ [<modifiers>];"]
+            clauses.append(f"{r[:-1]}_spelled>")
+    if any(c.endswith("_spelled>") for c in clauses):
+        lines.append(f"<letter> = {alts(letters)};")
     fillers = [w for w in core["filler"] if w not in ("and", "then")]  # those are the conjunctions here
     answer = alts([a for a in (*YES, *NO) if all(p in words for p in a.split())])
     if not clauses:  # no skill: only the answers can be heard
@@ -125,8 +166,20 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
 
 
 def to_command_text(words: str) -> str:
-    """The recogniser's words as the parser takes them: a spoken size's number in digits."""
-    toks = words.split()
+    """The recogniser's words as the parser takes them: a spoken size's number in digits, a word spelled
+    letter by letter as the word ("the word c a t" -> "the word cat")."""
+    toks: list[str] = []
+    run = 0  # single letters in a row: a spelled word (no other word of the grammar is one letter)
+    for t in words.split():
+        if len(t) == 1 and t.isalpha():
+            if run:
+                toks[-1] += t
+            else:
+                toks.append(t)
+            run += 1
+            continue
+        run = 0
+        toks.append(t)
     out: list[str] = []
     i = 0
     while i < len(toks):
@@ -143,4 +196,18 @@ def to_command_text(words: str) -> str:
             continue
         out.append(toks[i])
         i += 1
+    return " ".join(out)
+
+
+def to_spoken(text: str) -> str:
+    """A command's text as the recogniser says it: a number in digits as words ("30" -> "thirty", "25" ->
+    "twenty five"); the inverse of :func:`to_command_text` for the sizes the grammar has."""
+    words = {v: k for k, v in NUMBER_VALUES.items()}
+    out = []
+    for t in text.split():
+        if t.isdigit() and 0 < int(t) < 100:
+            n = int(t)
+            out += [words[n]] if n in words else [words[n // 10 * 10], words[n % 10]]
+        else:
+            out.append(t)
     return " ".join(out)
