@@ -131,6 +131,9 @@ class ActuatorAgent(Agent):
         self.setpoint_request_id: str | None = None  # the execution it belongs to
         self.stalls = 0  # how many times the arm went on along the reference (a state op figure)
         self.following = False
+        #: (reference index, simulation time) the arm was at when it last went on by itself: the plan's clock
+        #: on the arm until setpoints catch up with it (a late setpoint is moved on along the reference to it)
+        self.ref_clock: tuple[int, float] | None = None
         # in fast pacing the physics waits for the next setpoint (lock-step): a loop descheduled for 50 ms on a
         # busy machine is no reason to drop its feed-forward, and stepping on without it meanwhile (the arm held,
         # its pressing force gone, then given back at once) stopped a write at 22.9 N of contact (issue 13)
@@ -262,16 +265,39 @@ class ActuatorAgent(Agent):
         if not self.following:
             self.following = True
             self.stalls += 1
-        # the latest setpoint was for its plan time plus one control step; the reference goes on from there
-        i = int(round((self.setpoint_t_plan + late) * self.control_hz)) + 1
+        if self.ref_clock is None:
+            # the latest setpoint was for its plan time plus one control step; the reference goes on from there
+            self.ref_clock = (int(round(self.setpoint_t_plan * self.control_hz)) + 1, self.setpoint_sim)
+        i = self._clock_index()
         if i >= len(ref["t"]):  # the plan is over: hold its last angles, as the routine loop's last setpoint does
             self.target, self.target_qd, self.target_tau = ref["q"][-1], None, None
-            self.reference, self.following = None, False
+            self.reference, self.following, self.ref_clock = None, False, None
             return
         lim = self.physics.joint_limits
         self.target = np.clip(ref["q"][i], lim[:, 0], lim[:, 1])
         self.target_qd = ref["qd"][i]
         self.target_tau = np.clip(ref["tau"][i], -self.tau_limit, self.tau_limit)
+
+    def _clock_index(self) -> int:
+        assert self.ref_clock is not None
+        i0, sim0 = self.ref_clock
+        return i0 + int(round((self.physics.time - sim0) * self.control_hz))
+
+    def _caught_up(self, p: Setpoint) -> Setpoint:
+        """A setpoint computed before the arm went on by itself is behind it: moved on along the reference by
+        the difference (its closed-loop correction kept), until setpoints are for where the arm is."""
+        ref = self.reference
+        if ref is None or ref["id"] != p.request_id or p.t_plan is None:
+            self.ref_clock = None
+            return p
+        i_sp, i_now = int(round(p.t_plan * self.control_hz)) + 1, self._clock_index()
+        if i_now <= i_sp or i_now >= len(ref["t"]) or i_sp < 0:
+            self.ref_clock = None
+            return p
+        return Setpoint(q=(np.asarray(p.q) + ref["q"][i_now] - ref["q"][i_sp]).tolist(),
+                        qd=None if p.qd is None else (np.asarray(p.qd) + ref["qd"][i_now] - ref["qd"][i_sp]).tolist(),
+                        tau=None if p.tau is None else (np.asarray(p.tau) + ref["tau"][i_now] - ref["tau"][i_sp]).tolist(),
+                        t_plan=p.t_plan, request_id=p.request_id)
 
     def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
@@ -288,14 +314,13 @@ class ActuatorAgent(Agent):
         if not all(np.isfinite(a).all() for a in (t, *parts.values())) or np.any(np.diff(t) <= 0):
             return Reply(ok=False, error="a reference must be finite, its times increasing")
         self.reference = {"id": str(args["id"]), "t": t, **parts}
-        self.following = False
+        self.following, self.ref_clock = False, None
         return Reply(ok=True, data={"id": self.reference["id"], "steps": n})
 
     def hold(self, why: str) -> None:
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
-        self.reference = None
-        self.following = False
+        self.reference, self.following, self.ref_clock = None, False, None
         self.log.info("holding the arm where it is: %s", why)
         # a trajectory cut short is seen where it is written (its ink stops there)
         self.publish_event("arm_held", {"reason": why, "t_sim": self.physics.time},
@@ -320,6 +345,8 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
+            if self.ref_clock is not None:
+                p = self._caught_up(p)
             self.setpoint_request_id, self.setpoint_t_plan = p.request_id, p.t_plan
             self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
