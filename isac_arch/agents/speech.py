@@ -80,6 +80,21 @@ class _Stream:
     utterances: int = 0
     last_seen: float = field(default_factory=time.monotonic)
     heard_any: bool = False
+    #: the draft being decoded while the utterance's hangover runs (see _Draft)
+    draft: "_Draft | None" = None
+
+
+@dataclass
+class _Draft:
+    """An utterance decoded before its end was sure: its hypothesis is the utterance's if no speech came after
+    it (the utterance ends where the draft's speech ended)."""
+
+    end_s: float
+    done: bool = False
+    value: Any = None
+    exc: BaseException | None = None
+    #: the utterance, closed, waiting for this draft's result: what to publish it with
+    then: Callable[[Any, BaseException | None], None] | None = None
 
 
 class SpeechAgent(Agent):
@@ -99,6 +114,8 @@ class SpeechAgent(Agent):
         p = self.params
         self.stream_timeout_s = float(p.get("stream_timeout_s", 30.0))
         self.max_streams = int(p.get("max_streams", 8))
+        #: a draft of each utterance is decoded this far into its hangover (None: only once it has ended)
+        self.draft_s: float | None = 0.2
         self.vad = {k: float(p[k]) for k in ("threshold_db", "hangover_s", "preroll_s", "min_speech_s",
                                               "max_utterance_s") if k in p}
         self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
@@ -160,7 +177,8 @@ class SpeechAgent(Agent):
             if len(self.streams) >= self.max_streams:
                 oldest = min(self.streams, key=lambda k: self.streams[k].last_seen)
                 self._close(oldest, "too many streams at once")
-            st = self.streams[p.stream] = _Stream(UtteranceCutter(**self.vad), request_id=p.request_id,
+            st = self.streams[p.stream] = _Stream(UtteranceCutter(**self.vad, draft_s=self.draft_s),
+                                                  request_id=p.request_id,
                                                   rate=p.rate, resampler=StreamResampler(p.rate))
         if p.rate != st.rate:
             self.bb.error("bad_audio", f"stream {p.stream}: chunk {p.seq} at {p.rate} Hz in a stream at {st.rate} Hz: "
@@ -204,7 +222,22 @@ class SpeechAgent(Agent):
 
     def _take(self, sid: str, st: _Stream, ended: list[Utterance]) -> None:
         for u in ended:
-            self._heard(sid, st, u)
+            if u.draft:
+                self._draft(st, u)
+            else:
+                self._heard(sid, st, u)
+
+    def _draft(self, st: _Stream, u: Utterance) -> None:
+        # decoded while the hangover runs: the answer comes up to 0.3 s sooner when no speech follows
+        d = _Draft(end_s=u.end_s)
+
+        def back(value: Any, exc: BaseException | None) -> None:
+            d.done, d.value, d.exc = True, value, exc
+            if d.then is not None:
+                d.then(value, exc)
+
+        if self._submit("recognise", (u.pcm, u.snr_db, self.second_below), back):
+            st.draft = d
 
     # -- what was heard -------------------------------------------------------------------------------
     def _heard(self, sid: str, st: _Stream, u: Utterance) -> None:
@@ -213,6 +246,13 @@ class SpeechAgent(Agent):
         st.utterances += 1
         st.heard_any = True
         rid = st.request_id if n == 0 or st.request_id is None else f"{st.request_id}.{n}"
+        d, st.draft = st.draft, None
+        if d is not None and d.end_s == u.end_s:  # no speech after the draft: its hypothesis is the utterance's
+            if d.done:
+                self._recognised(sid, n, rid, u, t_end, d.value, d.exc)
+            else:
+                d.then = lambda r, exc: self._recognised(sid, n, rid, u, t_end, r, exc)
+            return
         if not self._submit("recognise", (u.pcm, u.snr_db, self.second_below),
                             lambda r, exc: self._recognised(sid, n, rid, u, t_end, r, exc)):
             why = (f"{self._queued} utterances already wait to be heard: this one ({u.end_s - u.start_s:.1f} s "

@@ -88,6 +88,17 @@ def test_vad_cuts_two_utterances_from_a_noisy_stream():
     assert len(got) == 2, [(u.start_s, u.end_s) for u in got]
     assert got[0].end_s < got[1].start_s and not any(u.truncated for u in got)
     assert 5.0 < got[0].snr_db < 25.0
+    # with drafts (the speech agent's): each utterance is given out 0.2 s into its hangover first, as far as
+    # it has come, then as it ends; where no speech came between, the two end at the same place
+    cut, drafted = UtteranceCutter(draft_s=0.2), []
+    for i in range(0, len(x), 1600):
+        drafted += cut.push(np.clip(x[i:i + 1600], -32768, 32767).astype(np.int16))
+    drafted += cut.end()
+    finals = [u for u in drafted if not u.draft]
+    assert [(u.start_s, u.end_s) for u in finals] == [(u.start_s, u.end_s) for u in got]
+    for f in finals:
+        d = [u for u in drafted if u.draft and u.start_s == f.start_s]
+        assert d and d[-1].end_s == f.end_s and d[-1].closed_s < f.closed_s and len(d[-1].pcm) < len(f.pcm)
 
 
 # -- the decoder ---------------------------------------------------------------------------------------
