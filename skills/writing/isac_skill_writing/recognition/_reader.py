@@ -16,9 +16,11 @@ handwriting:
 and the aspect ratio and stroke count. On the validation writers' knowledge models each view alone
 reads 95-97 %, the three together 97-98 % (``build_reader`` prints the figures it fits with).
 
-The classifier is a mean of one-hidden-layer ReLU networks, one per entry of ``views`` (scikit-learn's
-``MLPClassifier``, trained on the knowledge models and on affinely jittered copies of them); the
-forward pass is numpy, so loading the shipped file and reading a model take milliseconds.
+The classifier is a mean of one-hidden-layer ReLU networks, one per entry of ``views``, trained by Adam
+with a cosine learning-rate schedule (:func:`._mlp.mlp_train`) on the knowledge models, on jittered copies
+of them (:func:`jitter_strokes`: rotation, shear and aspect, as the arm and the writers vary them) and on
+the writers' own pen paths; the forward pass is numpy, so loading the shipped file and reading a model take
+milliseconds.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ DEFAULT_READER = Path(__file__).resolve().parent.parent / "data" / "digit_reader
 _GRID, _NDIR = 7, 8  # direction maps: 7 x 7 cells, 8 directions of writing
 _SIDE, _BOX = 28, 22  # the picture: 28 x 28 px, the ink's larger side 22 px
 _CELLS, _BINS = 7, 9  # gradient histograms: 7 x 7 cells of 4 px, 9 unsigned orientations
+_BATCH = 200  # training mini-batch (alpha is per batch, as scikit-learn's MLPClassifier counts it)
 N_READER_FEATURES = N_POINTS * 5 + _GRID * _GRID * _NDIR + _CELLS * _CELLS * _BINS + 2
 """Length of :func:`reader_features`."""
 
@@ -144,9 +147,9 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         One network per entry, each on the features of that view (:data:`VIEWS`: "all", "picture",
         "dirs", "path"), each with its own seed; their probabilities are averaged.
     alpha : float
-        L2 penalty of each network.
+        L2 penalty of each network (per mini-batch of 200, as scikit-learn's ``MLPClassifier`` counts it).
     max_iter : int
-        Adam epochs of each network.
+        Adam epochs of each network (the learning rate falls from 1e-3 to 0 along a cosine).
     random_state : int
         Seed of the first network (the others: +1, +2, ...).
     """
@@ -180,10 +183,7 @@ class DigitReader(ClassifierMixin, BaseEstimator):
 
     def fit(self, X: ArrayLike, y: ArrayLike) -> "DigitReader":
         """Fit on features of shape (n, N_READER_FEATURES) and digits 0-9 of shape (n,)."""
-        import warnings
-
-        from sklearn.exceptions import ConvergenceWarning
-        from sklearn.neural_network import MLPClassifier
+        from ._mlp import mlp_train
 
         self._check_params()
         X = self._check_X(X)
@@ -192,15 +192,15 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             raise ValueError(f"DigitReader.fit: expected every digit 0-9 among the labels, got {sorted(set(y))}")
         self.mean_ = X.mean(0)
         self.scale_ = X.std(0) + 1e-6
-        Z = (X - self.mean_) / self.scale_
+        Z = ((X - self.mean_) / self.scale_).astype(np.float32)
         self.coefs_ = []
         for m, view in enumerate(self.views):
-            with warnings.catch_warnings():
-                # a fixed epoch budget is the point (the last epochs barely move the validation figures)
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                net = MLPClassifier((self.hidden,), alpha=self.alpha, max_iter=self.max_iter,
-                                    random_state=self.random_state + m).fit(Z[:, VIEWS[view]], y)
-            self.coefs_.append([net.coefs_[0], net.intercepts_[0], net.coefs_[1], net.intercepts_[1]])
+            # Adam with a cosine learning-rate schedule: the last epochs settle instead of wandering (with
+            # scikit-learn's constant rate, networks differing only in their seed read the same validation
+            # writers 97.4 to 97.9 %; with the schedule 97.7 to 98.2 %: data/README.md)
+            self.coefs_.append(mlp_train(np.ascontiguousarray(Z[:, VIEWS[view]]), y, hidden=(self.hidden,),
+                                         epochs=self.max_iter, batch=_BATCH, lr=1e-3,
+                                         weight_decay=self.alpha / _BATCH, seed=self.random_state + m))
         self.classes_ = np.arange(10)
         return self
 

@@ -49,6 +49,9 @@ from ._reader import DEFAULT_READER, DigitReader, jitter_strokes, reader_feature
 __all__ = ["build", "fold_of", "knowledge_models", "load_taught", "main", "save_taught", "teach_demonstrations"]
 
 N_FOLDS = 4
+#: jittered copies of each training model, and the jitter's strength (chosen on validation folds 0 and 1:
+#: see data/README.md)
+AUGMENT, JITTER = 2, 1.5
 
 
 def fold_of(writer: str) -> int:
@@ -173,7 +176,8 @@ def _combine(lr: np.ndarray, lt: np.ndarray, w_r: float, w_t: float, T: float) -
     return _softmax_log((w_r * lr + w_t * lt) / T)
 
 
-def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 0, pen_paths: bool = True,
+def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = AUGMENT, jitter: float = JITTER,
+          pen_paths: bool = True,
           cross_fit: bool = True,
           n_tess: int = 1500,
           jobs: int = 1, taught: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
@@ -212,7 +216,8 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
 
     rng = np.random.default_rng(seed)
     X = np.array([reader_features(s) for s in strokes])
-    Xa = [np.array([reader_features(jitter_strokes(s, rng)) for s in strokes]) for _ in range(augment)]
+    Xa = [np.array([reader_features(jitter_strokes(s, rng, rotation=0.08 * jitter, shear=0.12 * jitter,
+                                                    aspect=0.12 * jitter)) for s in strokes]) for _ in range(augment)]
     if pen_paths:  # the writers' own pen paths, upright: the same digits as the arm did not draw them
         Xa.append(np.array([reader_features(d.strokes_mm()) for d in digits]))
     log(f"features {X.shape} x {1 + len(Xa)} ({time.time() - t0:.0f} s)")
@@ -338,7 +343,7 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
                 val_accuracy_tesseract=np.float64(acc_tess), val_per_class=np.array(per_class),
                 val_reliability_accuracy=np.array(rel["accuracy"]), val_reliability_count=np.array(rel["count"]),
                 val_ece=np.float64(rel["ece"]), n_models=np.int64(len(y_all)), n_validation=np.int64(len(y)),
-                augment=np.int64(augment),
+                augment=np.int64(augment), jitter=np.float64(jitter),
                 pen_paths=np.bool_(pen_paths),
                 seed=np.int64(seed), source=np.array(Path(data).name),
                 rule=np.array("non-held-out writers only (held out: int(sha1(writer).hexdigest(), 16) % 5 == 0); "
@@ -351,7 +356,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="UNIPEN jsonl(.gz) with writer fields (the shared 1a file)")
     ap.add_argument("--out", default=str(DEFAULT_READER))
-    ap.add_argument("--augment", type=int, default=0, help="jittered copies of each training model")
+    ap.add_argument("--augment", type=int, default=AUGMENT, help="jittered copies of each training model")
+    ap.add_argument("--jitter", type=float, default=JITTER, help="strength of the jitter: 1 sd of rotation 0.08 rad, "
+                    "shear 0.12 and log aspect 0.12, times this")
     ap.add_argument("--single-split", action="store_true",
                     help="validate on fold 0 only and ship the reader trained on the other three folds (a quarter "
                          "of the work of cross-fitting the four folds and refitting on all)")
@@ -365,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-unlabelled", type=float, default=0.01)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    build(a.data, a.out, augment=a.augment, pen_paths=not a.no_pen_paths, cross_fit=not a.single_split,
+    build(a.data, a.out, augment=a.augment, jitter=a.jitter, pen_paths=not a.no_pen_paths, cross_fit=not a.single_split,
           n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, teach_missing=not a.no_teach, max_unlabelled=a.max_unlabelled, seed=a.seed)
     return 0
 
