@@ -92,6 +92,10 @@ def write_config(path: Path, *, data_dir: Path, port: int | None = None, agents:
     port = port or free_port()
     data["zenoh"]["listen"] = [f"tcp/127.0.0.1:{port}"]
     data["paths"] = {"data_dir": str(data_dir), "ltm": str(data_dir / "ltm.sqlite")}
+    # a guard, not a measure: on a loaded machine (two test workers, CI under load) agents start slowly, and
+    # `isac up --detach` in a test waits for them as long as the harness waits for anything
+    sup = data.setdefault("supervisor", {})
+    sup["start_timeout_s"] = max(float(sup.get("start_timeout_s", 30.0)), 30.0 * patience())
     if agents is not None:
         unknown = set(agents) - set(data["agents"])
         if unknown:
