@@ -147,6 +147,9 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     # one demonstration of each digit, drawn from these writers, is all labelled right with this chance
     per_class = [conf[c, c] / conf[c].sum() if conf[c].sum() else float("nan") for c in range(10)]
     decisive = [r for r in ok if r["tesseract_decisive"]]
+    by_writer: dict[str, list[bool]] = defaultdict(list)
+    for r in ok:
+        by_writer[r["writer"]].append(r["combined"] == r["label"])
     out = {
         "per_class_accuracy": dict(zip(labels, per_class)),
         "min_class_accuracy": float(np.nanmin(per_class)) if ok else float("nan"),
@@ -162,6 +165,12 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n,
         "unlabelled": sum(r["combined"] is None for r in ok) / n,
         "tesseract_consulted": sum(r["tesseract_consulted"] for r in ok) / n,
+        # the sample is stratified by digit, not by writer: a writer with many digits can weigh a lot (on the
+        # development file's held-out writers one gives 268 of 1,000), so the share of the largest one and the
+        # mean over writers of each writer's own figure are reported beside the pooled one (not judged)
+        "largest_writer": max(by_writer, key=lambda w: len(by_writer[w])) if ok else None,
+        "largest_writer_share": max(map(len, by_writer.values())) / n if ok else float("nan"),
+        "accuracy_combined_writer_mean": float(np.mean([np.mean(v) for v in by_writer.values()])) if ok else float("nan"),
         # the bench's own reading of each part must be the skill's: it re-reads the same model
         "readings_match_skill": all(r["same_as_skill"] for r in ok),
         "tesseract_decisive": len(decisive) / n,

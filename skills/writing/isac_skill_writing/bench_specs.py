@@ -65,6 +65,8 @@ def _labelling_rows(r: dict[str, Any]) -> list[Row]:
         Row("at 0 % abstention (best guess always taken)", f"{r['accuracy_best_guess']:.1%}", "≥ 97.5 %",
             g["accuracy_best_guess"]["met"]),
         Row("right among labelled", f"{r['accuracy_labelled']:.1%}"),
+        Row("combined, mean over writers / the largest writer's share",
+            f"{r['accuracy_combined_writer_mean']:.1%} / {r['largest_writer_share']:.1%} ({r['largest_writer']})"),
         Row("digit reader alone", f"{r['accuracy_reader']:.1%}"),
         Row("template recogniser alone", f"{r['accuracy_template']:.1%}"),
         Row("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}"),
