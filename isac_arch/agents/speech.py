@@ -103,7 +103,7 @@ class SpeechAgent(Agent):
     writes = ("percept.text", "event", "error")
     serves = ("speech.query",)
     op_args = {"alternatives": AlternativesArgs, "state": NoArgs, "ping": NoArgs}
-    inbox_limit = 4096  # 100 ms chunks: minutes of sound may wait while an utterance is decoded
+    inbox_limit = 4096  # 100 ms chunks: a burst of sound (a file sent as fast as it goes) waits here
     default_rate_hz = 2.0  # only to forget streams that went quiet without their end
     #: utterances (and requests for more hypotheses) that may wait for the decoder; more are refused
     max_waiting = 8
