@@ -125,6 +125,10 @@ class Recogniser:
                 for w in ws:
                     self._siblings.setdefault(w, [])
                     self._siblings[w] = sorted(set(self._siblings[w]) | (ws - {w}))
+        #: the letters a spelled word is said in, where the grammar has them (the letters skill)
+        self._letters = {w for w in self.grammar.words if len(w) == 1} if "<letter> =" in self.grammar.jsgf else set()
+        for c in self._letters:
+            self._siblings.setdefault(c, sorted(self._letters - {c}))
         self.model, self.reliability = _load_confidence(confidence_file)
 
     def _words(self, d: Any) -> None:
@@ -164,7 +168,7 @@ class Recogniser:
             for d in [self.decoders[1], self._more[0]]:
                 offer(self._decode(d, raw)["words"])
             if len(out) < _MORE_WANTED and known:
-                for words in self._substitutes(raw, to_spoken(known[0]), 2):
+                for words in self._substitutes(raw, self._said(known[0]), 2):
                     offer(words)
             for d in self._more[1:]:
                 if len(out) >= _MORE_WANTED:
@@ -172,13 +176,22 @@ class Recogniser:
                 offer(self._decode(d, raw)["words"])
         return out[:_MORE_WANTED]
 
+    def _said(self, text: str) -> str:
+        """A command's text as the recogniser said it: numbers in words, a spelled word in its letters."""
+        out: list[str] = []
+        for t in to_spoken(text).split():
+            spelled = self._letters and t not in self.grammar.words and all(c in self._letters for c in t)
+            out += list(t) if spelled else [t]
+        return " ".join(out)
+
     def _substitutes(self, raw: bytes, words: str, n: int) -> list[str]:
-        """The ``n`` best of ``words`` with one object word changed for another of its skill, best first: the
+        """The ``n`` best of ``words`` with one object word (or spelled letter) changed for another of its skill
+        (or another letter), best first: the
         first listener decodes the utterance against a grammar of just those (a near miss, "print three"
         for a said "print six", is the best of them far more often than any other listener's hypothesis)."""
         toks = words.split()
         d, out = self.decoders[0], []
-        if not all(d.lookup_word(t) is not None for t in toks):  # a spelled word, joined: not said so
+        if not all(d.lookup_word(t) is not None for t in toks):  # a word the recogniser cannot say
             return out
         cands = [" ".join([*toks[:i], o, *toks[i + 1:]]) for i, t in enumerate(toks) for o in self._siblings.get(t, [])]
         try:
