@@ -114,8 +114,13 @@ class SpeechAgent(Agent):
         p = self.params
         self.stream_timeout_s = float(p.get("stream_timeout_s", 30.0))
         self.max_streams = int(p.get("max_streams", 8))
-        #: a draft of each utterance is decoded this far into its hangover (None: only once it has ended)
+        #: a draft of each utterance is decoded this far into its hangover (None: only once it has ended), where
+        #: its SNR (the VAD's, in the speech band) is at least draft_min_snr_db: in noise the 0.3 s of noise
+        #: the draft has not heard matters (dev seeds 11+12, best hypothesis with the draft against the whole
+        #: utterance: 20 dB 90.7 / 90.7 %, 10 dB 69.0 / 73.1 %, 5 dB 34.3 / 42.6 %; the VAD's SNR of the
+        #: 20 dB utterances is 24-27 dB, of the 10 dB ones 14-17 dB)
         self.draft_s: float | None = 0.2
+        self.draft_min_snr_db = 20.0
         self.vad = {k: float(p[k]) for k in ("threshold_db", "hangover_s", "preroll_s", "min_speech_s",
                                               "max_utterance_s") if k in p}
         self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
@@ -229,6 +234,8 @@ class SpeechAgent(Agent):
 
     def _draft(self, st: _Stream, u: Utterance) -> None:
         # decoded while the hangover runs: the answer comes up to 0.3 s sooner when no speech follows
+        if u.snr_db < self.draft_min_snr_db:
+            return
         d = _Draft(end_s=u.end_s)
 
         def back(value: Any, exc: BaseException | None) -> None:
