@@ -404,7 +404,8 @@ class LabelChangedData(_Data):
 
 #: event name -> the model of its data (``event/<name>``)
 EVENTS: dict[str, type[BaseModel]] = {
-    "estop": EstopData, "reset": ResetData, "arm_held": ArmHeldData, "teach_started": TeachStartedData, "teach_finished": TeachFinishedData,
+    "estop": EstopData, "reset": ResetData, "arm_held": ArmHeldData, "teach_started": TeachStartedData,
+    "teach_finished": TeachFinishedData,
     "episode_stored": EpisodeStoredData, "model_learned": ModelLearnedData, "label_needed": LabelNeededData,
     "goal": GoalData, "response": ResponseData, "execution_done": ExecutionDoneData,
     "label_changed": LabelChangedData, "agent_exited": AgentExitedData, "confirm": ConfirmData,

@@ -224,13 +224,15 @@ class ArmPhysics:
         """
         d = self.data
         total = 0.0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = c.geom1, c.geom2
-            if (g1 == self._tip_geom and g2 == self._paper_geom) or (g2 == self._tip_geom and g1 == self._paper_geom):
-                mujoco.mj_contactForce(self.model, d, i, self._wrench6)
-                total += float(self._wrench6[0])
+        for i in self._tip_paper_contacts():
+            mujoco.mj_contactForce(self.model, d, i, self._wrench6)
+            total += float(self._wrench6[0])
         return total > CONTACT_THRESHOLD_N, total
+
+    def _tip_paper_contacts(self) -> list[int]:
+        """Indices of the current contacts between the pen's tip and the paper."""
+        d, tip, paper = self.data, self._tip_geom, self._paper_geom
+        return [i for i in range(d.ncon) if {int(d.contact[i].geom1), int(d.contact[i].geom2)} == {tip, paper}]
 
     def pen_in_paper(self) -> bool:
         """Whether the pen's tip is in the paper (a tip/paper contact with penetration), whatever the force.
@@ -239,14 +241,7 @@ class ArmPhysics:
         stays 0.2 mm deep, where the friction turns at a stroke's sharp reversal (the cusp of a 1 with a
         lead-in tick). A real pen that deep in the paper leaves ink; judged by the force alone the stroke
         broke in two there (issue 13)."""
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = c.geom1, c.geom2
-            if ((g1 == self._tip_geom and g2 == self._paper_geom) or (g2 == self._tip_geom and g1 == self._paper_geom)) \
-                    and c.dist < 0.0:
-                return True
-        return False
+        return any(self.data.contact[i].dist < 0.0 for i in self._tip_paper_contacts())
 
     def touch(self) -> float:
         """Reading of the pen-tip ``touch`` sensor, N (all contacts within the tip site)."""

@@ -283,21 +283,24 @@ class ActuatorAgent(Agent):
         i0, sim0 = self.ref_clock
         return i0 + int(round((self.physics.time - sim0) * self.control_hz))
 
-    def _caught_up(self, p: Setpoint) -> Setpoint:
-        """A setpoint computed before the arm went on by itself is behind it: moved on along the reference by
-        the difference (its closed-loop correction kept), until setpoints are for where the arm is."""
+    def _caught_up(self, p: Setpoint) -> tuple[np.ndarray, Any, Any]:
+        """The setpoint's (q, qd, tau). One computed before the arm went on by itself is behind it: moved on
+        along the reference by the difference (its closed-loop correction kept), until setpoints are for where
+        the arm is."""
+        q = np.asarray(p.q, float)
         ref = self.reference
         if ref is None or ref["id"] != p.request_id or p.t_plan is None:
             self.ref_clock = None
-            return p
+            return q, p.qd, p.tau
         i_sp, i_now = int(round(p.t_plan * self.control_hz)) + 1, self._clock_index()
         if i_now <= i_sp or i_now >= len(ref["t"]) or i_sp < 0:
             self.ref_clock = None
-            return p
-        return Setpoint(q=(np.asarray(p.q) + ref["q"][i_now] - ref["q"][i_sp]).tolist(),
-                        qd=None if p.qd is None else (np.asarray(p.qd) + ref["qd"][i_now] - ref["qd"][i_sp]).tolist(),
-                        tau=None if p.tau is None else (np.asarray(p.tau) + ref["tau"][i_now] - ref["tau"][i_sp]).tolist(),
-                        t_plan=p.t_plan, request_id=p.request_id)
+            return q, p.qd, p.tau
+
+        def moved(x: list[float] | None, key: str) -> Any:
+            return None if x is None else np.asarray(x, float) + ref[key][i_now] - ref[key][i_sp]
+
+        return q + ref["q"][i_now] - ref["q"][i_sp], moved(p.qd, "qd"), moved(p.tau, "tau")
 
     def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
@@ -345,10 +348,9 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
-            if self.ref_clock is not None:
-                p = self._caught_up(p)
+            q, qd, tau = self._caught_up(p) if self.ref_clock is not None else (np.asarray(p.q, float), p.qd, p.tau)
             self.setpoint_request_id, self.setpoint_t_plan = p.request_id, p.t_plan
-            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
+            self.setpoint(q, qd, tau)
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # the encoder's force percepts are samples of this actuator's own sensors, which the control step
             # already judges (with the two-step confirmation, and the teacher's hand left out of it): judging

@@ -62,7 +62,7 @@ def test_teaching_stores_the_episode_and_a_labelled_behaviour_model(group_factor
 
 
 def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
-    from isac_skill_writing.bench_writing import _dense, _nn
+    from isac_skill_writing.ink import nearest_mm, resample_strokes
 
     with group_factory(overrides=FAST) as g:
         d = _first("7")
@@ -74,8 +74,8 @@ def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
         (rec,) = load_digits(f)
         ink = rec.strokes_mm()
         teacher = [s[:, :2] for s in teacher_path(d).strokes_mm()]
-        A, B = _dense(ink), _dense(teacher)
-        rms = float(np.sqrt(0.5 * (np.mean(_nn(A, B) ** 2) + np.mean(_nn(B, A) ** 2))))
+        A, B = resample_strokes(ink), resample_strokes(teacher)
+        rms = float(np.sqrt(0.5 * (np.mean(nearest_mm(A, B) ** 2) + np.mean(nearest_mm(B, A) ** 2))))
         assert rms <= 0.5, f"ink vs teacher RMS {rms:.3f} mm"
         assert rec.rate_hz == 500.0  # the ink, sampled every control step
 

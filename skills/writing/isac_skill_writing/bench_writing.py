@@ -21,33 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from .ink import stroke_lifts
+from .ink import nearest_mm, resample_strokes, stroke_lifts
 
 __all__ = ["bench_writing", "ink_metrics", "stroke_lifts"]
 
 WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
-
-
-def _dense(strokes: list[np.ndarray], step_mm: float = 0.2) -> np.ndarray:
-    out = []
-    for s in strokes:
-        s = np.asarray(s, float)
-        if len(s) == 1:
-            out.append(s)
-            continue
-        seg = np.linalg.norm(np.diff(s, axis=0), axis=1)
-        L = np.r_[0, np.cumsum(seg)]
-        n = max(2, int(L[-1] / step_mm) + 1)
-        u = np.linspace(0, L[-1], n)
-        out.append(np.c_[np.interp(u, L, s[:, 0]), np.interp(u, L, s[:, 1])])
-    return np.concatenate(out) if out else np.zeros((0, 2))
-
-
-def _nn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from each point of a to the nearest of b."""
-    from scipy.spatial import cKDTree
-
-    return cKDTree(b).query(a)[0]
 
 
 def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
@@ -63,8 +41,8 @@ def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
     (``teacher_moves``, x-y paths): ink nearer such a move than any stroke, and more than 1 mm off every
     stroke. It is 0 for a one-stroke digit.
     """
-    A = _dense(ink)
-    B = _dense(teacher)
+    A = resample_strokes(ink)
+    B = resample_strokes(teacher)
     if len(A) < 2 or len(B) < 2:
         nan = float("nan")
         return {"rms_mm": nan, "between_mm": nan, "height_mm": nan, "coverage": 0.0 if len(B) >= 2 else nan,
@@ -83,7 +61,7 @@ def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
         A = A + shift
         if np.hypot(*shift) < 1e-3:
             break
-    da, db = _nn(A, B), _nn(B, A)
+    da, db = nearest_mm(A, B), nearest_mm(B, A)
     rms = float(np.sqrt(0.5 * (np.mean(da**2) + np.mean(db**2))))
     # both ways, as a reader sees it: the teacher's path that has ink on it, the ink that lies on his path
     two_sided = {"coverage": float(np.mean(db <= near_mm)), "precision": float(np.mean(da <= near_mm)),
@@ -91,8 +69,8 @@ def ink_metrics(ink: list[np.ndarray], teacher: list[np.ndarray],
     between = 0.0
     moves = [m for m in (teacher_moves or []) if len(m) >= 2]
     if moves:
-        M = _dense(moves)
-        dm = _nn(A, M)
+        M = resample_strokes(moves)
+        dm = nearest_mm(A, M)
         between = float(np.sum((dm < da) & (da > 1.0)) * 0.2)
     return {"rms_mm": rms, "between_mm": between, "height_mm": float(np.ptp(B[:, 1])), **two_sided}
 

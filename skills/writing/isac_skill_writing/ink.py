@@ -20,7 +20,8 @@ from numpy.typing import ArrayLike, NDArray
 from .digits import write_jsonl  # the shared digit format, written where it is read
 from isac_sim.physics import PAGE_SIZE_MM, ArmPhysics
 
-__all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png", "stroke_lifts"]
+__all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png", "stroke_lifts", "resample_strokes",
+           "nearest_mm"]
 
 _ERR_RATE = "rate_hz must be positive, got {got!r}."
 _ERR_STROKE = "stroke {i} must have shape (n, 2) in mm, got shape {shape}."
@@ -204,6 +205,29 @@ def render_page_png(
     if not cv2.imwrite(str(p), img):
         raise OSError(f"cv2.imwrite could not write {p}; check that the folder exists and is writable.")
     return p
+
+
+def resample_strokes(strokes: list[np.ndarray], step_mm: float = 0.2) -> np.ndarray:
+    """The points of ``strokes`` (each (n, 2), page mm) every ``step_mm`` along each, as one (m, 2) array."""
+    out = []
+    for s in strokes:
+        s = np.asarray(s, float)[:, :2]
+        if len(s) == 1:
+            out.append(s)
+            continue
+        seg = np.linalg.norm(np.diff(s, axis=0), axis=1)
+        L = np.r_[0, np.cumsum(seg)]
+        n = max(2, int(L[-1] / step_mm) + 1)
+        u = np.linspace(0, L[-1], n)
+        out.append(np.c_[np.interp(u, L, s[:, 0]), np.interp(u, L, s[:, 1])])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def nearest_mm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each point of ``a`` to the nearest point of ``b``."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(b).query(a)[0]
 
 
 def stroke_lifts(ink_starts: list[float], ink_lengths: list[int], rate_hz: float, plan_t: np.ndarray,

@@ -174,25 +174,12 @@ def _faithful(ink: list[np.ndarray], planned: list[np.ndarray], near_mm: float =
     """Whether the ink is the planned pen-down path (page mm, the same frame): each within ``near_mm`` of the
     other on at least ``share`` of its length, sampled every 0.2 mm (the pen touches a little before and after
     a stroke's planned samples: ~2 mm of a 40 mm digit's ink lies beyond them)."""
-    from scipy.spatial import cKDTree
+    from .ink import nearest_mm, resample_strokes
 
-    def dense(strokes: list[np.ndarray]) -> np.ndarray:
-        pts = []
-        for s in strokes:
-            s = np.asarray(s, float)[:, :2]
-            if len(s) < 2:
-                pts.extend(s)
-                continue
-            arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(s, axis=0), axis=1))]
-            u = np.linspace(0.0, arc[-1], max(2, int(arc[-1] / 0.2) + 1))
-            pts.extend(np.stack([np.interp(u, arc, s[:, j]) for j in range(2)], axis=1))
-        return np.asarray(pts, float).reshape(-1, 2)
-
-    A, B = dense(ink), dense(planned)
+    A, B = resample_strokes([s for s in ink if len(s)]), resample_strokes([s for s in planned if len(s)])
     if len(A) < 2 or len(B) < 2:
         return False
-    return bool(np.mean(cKDTree(A).query(B)[0] <= near_mm) >= share and
-                np.mean(cKDTree(B).query(A)[0] <= near_mm) >= share)
+    return bool(np.mean(nearest_mm(B, A) <= near_mm) >= share and np.mean(nearest_mm(A, B) <= near_mm) >= share)
 
 
 def _embed_full(Y_ink: np.ndarray, contact: np.ndarray) -> np.ndarray:
