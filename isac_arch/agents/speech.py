@@ -222,8 +222,7 @@ class SpeechAgent(Agent):
         if not st.heard_any and st.request_id is not None:
             # a task always gets an answer: the sound held no utterance at all
             text = "I heard no speech in that sound" + (f" ({why})" if why else "")
-            self.publish_event("heard", {"ok": False, "reason": text}, request_id=st.request_id)
-            self.publish_event("response", {"ok": False, "text": text}, request_id=st.request_id)
+            self._not_heard(st.request_id, text)
 
     def _take(self, sid: str, st: _Stream, ended: list[Utterance]) -> None:
         for u in ended:
@@ -264,17 +263,21 @@ class SpeechAgent(Agent):
                             lambda r, exc: self._recognised(sid, n, rid, u, t_end, r, exc)):
             why = (f"{self._queued} utterances already wait to be heard: this one ({u.end_s - u.start_s:.1f} s "
                    f"of stream {sid}) is dropped; say it again")
-            self.bb.error("speech_busy", why, request_id=rid)
-            self.publish_event("heard", {"ok": False, "reason": why, "stream": sid}, request_id=rid)
-            self.publish_event("response", {"ok": False, "text": why}, request_id=rid)
+            self._not_heard(rid, why, code="speech_busy", stream=sid)
+
+    def _not_heard(self, rid: str | None, why: str, *, code: str | None = None, **heard: Any) -> None:
+        """Nothing was made of the sound: said (an error ``code`` too, where the agent failed), and the request
+        answered."""
+        if code is not None:
+            self.bb.error(code, why, request_id=rid)
+        self.publish_event("heard", {"ok": False, "reason": why, **heard}, request_id=rid)
+        self.publish_event("response", {"ok": False, "text": why}, request_id=rid)
 
     def _recognised(self, sid: str, n: int, rid: str | None, u: Utterance, t_end: float, r: Any,
                     exc: BaseException | None) -> None:
         if exc is not None:  # the decoder failed on this sound: answered, and the agent goes on
             why = f"the recogniser failed on this sound ({type(exc).__name__}: {exc})"
-            self.bb.error("decode_failed", why, request_id=rid)
-            self.publish_event("heard", {"ok": False, "reason": why, "stream": sid}, request_id=rid)
-            self.publish_event("response", {"ok": False, "text": why}, request_id=rid)
+            self._not_heard(rid, why, code="decode_failed", stream=sid)
             return
         info = {"duration_s": round(u.end_s - u.start_s, 3), "snr_db": round(u.snr_db, 1),
                 "decode_s": round(time.time() - t_end, 3), "stream": sid, "stream_s": round(u.closed_s, 3),
