@@ -64,6 +64,10 @@ class ActuatorParams(AgentParams):
     stall_hold_s: Seconds = 0.5
     # fast pacing: the steps wait for the setpoints; a setpoint late by this much (wall) means they stopped
     fast_setpoint_timeout_s: Seconds = 2.0
+    # fast pacing: an arm let go while moving settles at full physics speed (at most this simulation time),
+    # not at idle_hz; below settle_qd_rad_s on every joint it is at rest
+    settle_max_s: float = _real(1.0, ge=0, le=60.0)
+    settle_qd_rad_s: float = _real(1e-3, gt=0, le=1.0)
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config

@@ -15,7 +15,8 @@ query is answered while the teacher drags the arm, and an over-limit contact sto
 
 Pacing (``params.pacing``): ``"realtime"`` steps at the control rate of the wall clock; ``"fast"`` steps as
 soon as the next setpoint arrives (lock-step with the routine loop: as fast as the loop can go; while a
-trajectory's feed-forward is in flight it waits for the next one), and slowly while idle; a demonstration in
+trajectory's feed-forward is in flight it waits for the next one), and slowly while idle (an arm let go while it
+moves first brakes and settles at full speed, so that it rests when the task is answered); a demonstration in
 fast pacing runs as fast as the physics goes, in slices of ``teach_slice_s`` of wall time between which messages are handled.
 """
 
@@ -102,6 +103,13 @@ class ActuatorAgent(Agent):
             raise ValueError(f"agents.{self.name}.params.pacing must be 'realtime' or 'fast', got {self.pacing!r}")
         self.idle_hz = float(self.params.get("idle_hz", 50.0))
         self.teach_slice_s = float(self.params.get("teach_slice_s", 0.02))
+        # fast pacing: an arm let go while it moves (a hold, a plan's last setpoint) brakes and settles as fast
+        # as the physics goes, not at idle_hz (50 steps of 2 ms a second: a tenth of real time, so a loaded
+        # machine would see it still braking seconds after the task was answered); at most settle_max_s of
+        # simulation time, in case a contact never lets the joints rest
+        self.settle_qd = float(self.params.get("settle_qd_rad_s", 1e-3))
+        self.settle_max_s = float(self.params.get("settle_max_s", 1.0))
+        self.settle_until_sim = 0.0
         self.tick_hz = self.control_hz if self.pacing == "realtime" else self.idle_hz
         self.limits = SafetyLimits(**self.params.get("safety", {}))
         obs_cfg = dict(self.params.get("observers", {}))
@@ -226,6 +234,7 @@ class ActuatorAgent(Agent):
         self.target_qd = self.target_tau = None
         self.physics.set_joint_targets(self.target)
         self.estopped = reason
+        self.settle_until_sim = self.physics.time + self.settle_max_s
         data = {"reason": reason, "source": source, "q": self.target.tolist(), "t_sim": self.physics.time,
                 "step": self.steps}
         if t_percept is not None:
@@ -324,6 +333,7 @@ class ActuatorAgent(Agent):
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
         self.reference, self.following, self.ref_clock = None, False, None
+        self.settle_until_sim = self.physics.time + self.settle_max_s
         self.log.info("holding the arm where it is: %s", why)
         # a trajectory cut short is seen where it is written (its ink stops there)
         self.publish_event("arm_held", {"reason": why, "t_sim": self.physics.time},
@@ -343,6 +353,14 @@ class ActuatorAgent(Agent):
         if self.pacing == "fast" and (self._in_flight() or time.monotonic() - self.last_setpoint_wall < 0.1):
             return  # setpoints are driving the steps
         self.control_step()
+        if self.pacing == "fast":
+            t_end = time.monotonic() + self.teach_slice_s
+            while (self.physics.time < self.settle_until_sim and self.demo is None and not self._in_flight()
+                   and time.monotonic() < t_end):
+                if float(np.abs(self.physics.qvel).max()) < self.settle_qd:
+                    self.settle_until_sim = 0.0  # at rest: idle steps from now on
+                    break
+                self.control_step()
 
     # -- messages ---------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
@@ -385,6 +403,7 @@ class ActuatorAgent(Agent):
         self.last_setpoint_wall = time.monotonic()
         self.setpoint_sim = self.physics.time
         self.following = False
+        self.settle_until_sim = self.physics.time + self.settle_max_s
         if self.pacing == "fast":
             self.control_step()
 
