@@ -136,3 +136,39 @@ def test_recogniser_is_a_scikit_learn_classifier_of_knowledge_models(fixture_dig
     assert rec.threshold_ == 0.99
     with pytest.raises(ValueError, match="as many knowledge models as digits"):
         Recogniser(use_tesseract=False).fit(X[:3], y[:2])
+
+
+def test_sample_weights_weigh_digits_and_bad_ones_are_refused(fixture_digits):
+    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    y = np.array([int(d.label) for d in fixture_digits])
+    writers = np.array([d.writer for d in fixture_digits])
+    # one writer's digits given wrong labels at weight 0 teach nothing: the others' are still learned
+    bad = writers == writers[0]
+    y_noisy = np.where(bad, (y + 3) % 10, y)
+    w = np.where(bad, 0.0, 1.0)
+    rd = DigitReader(hidden=16, views=("all",), max_iter=200).fit(X, y_noisy, sample_weight=w)
+    assert (rd.predict(X[~bad]) == y[~bad]).mean() > 0.9
+    # weights all alike are no weights
+    a = DigitReader(hidden=8, views=("all",), max_iter=5).fit(X, y, sample_weight=np.full(len(y), 3.0))
+    b = DigitReader(hidden=8, views=("all",), max_iter=5).fit(X, y)
+    np.testing.assert_allclose(a.predict_proba(X), b.predict_proba(X), atol=1e-5)
+    for sw in (np.ones(3), np.full(len(y), np.nan), -np.ones(len(y)), np.zeros(len(y))):
+        with pytest.raises(ValueError, match="sample weights"):
+            DigitReader(hidden=8, max_iter=5).fit(X, y, sample_weight=sw)
+
+
+def test_the_labelling_draw_by_writer_spreads_writers_and_keeps_labels_even(fixture_digits):
+    from collections import Counter
+
+    from isac_skill_writing.bench_labelling import stratified
+
+    # one prolific writer (every fixture digit of the first writer, five times) among the five
+    first = fixture_digits[0].writer
+    many = fixture_digits + [d for d in fixture_digits if d.writer == first] * 4
+    for by_writer in (False, True):
+        s = stratified(many, 30, seed=1, by_writer=by_writer)
+        assert len(s) == 30 and set(Counter(d.label for d in s).values()) == {3}
+    by_label = Counter(d.writer for d in stratified(many, 30, seed=1))
+    spread = Counter(d.writer for d in stratified(many, 30, seed=1, by_writer=True))
+    assert by_label[first] > 12 and max(spread.values()) - min(spread.values()) <= 1  # 6 of each of the five
+    assert stratified(many, 30, seed=1) == stratified(many, 30, seed=1)  # seeded

@@ -38,6 +38,8 @@ def labelling_cmd(
     limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 100,
     seed: Annotated[int, typer.Option()] = 0,
     tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
+    by_writer: Annotated[bool, typer.Option("--by-writer", help="Draw the digits as even across writers as the "
+                                            "labels allow, not by label alone")] = False,
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: CheckOpt = False,
 ) -> None:
@@ -48,7 +50,7 @@ def labelling_cmd(
 
     from .bench_labelling import bench_labelling
 
-    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract)
+    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract, by_writer=by_writer)
     rows = _labelling_rows(r)
     if not json_:
         from rich.console import Console

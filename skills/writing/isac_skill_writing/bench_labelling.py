@@ -33,8 +33,15 @@ GOALS: dict[str, tuple[str, float]] = {
 }
 
 
-def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
-    """``limit`` digits, as even across labels as the file allows, seeded."""
+def stratified(digits: list[Any], limit: int, seed: int, *, by_writer: bool = False) -> list[Any]:
+    """``limit`` digits, as even across labels as the file allows, seeded.
+
+    With ``by_writer`` also as even across writers as the labels allow: each label's next digit is one of the
+    writer with the fewest digits drawn so far (a writer with hundreds of digits would otherwise give a
+    share of the sample as large as their share of the file: on the development file's held-out writers one
+    gives 268 of 1,000 by label alone, 55 of 1,000 by label and writer; the issue's file of unseen writers has
+    63 writers for 1,000 digits). Without it the draw is the one the benchmark has always made.
+    """
     by: dict[str, list[Any]] = defaultdict(list)
     for d in digits:
         by[d.label].append(d)
@@ -42,12 +49,19 @@ def stratified(digits: list[Any], limit: int, seed: int) -> list[Any]:
     for v in by.values():
         rng.shuffle(v)
     out: list[Any] = []
+    taken: dict[str, int] = defaultdict(int)
     labels = sorted(by)
     i = 0
     while len(out) < limit and any(by.values()):
         lab = labels[i % len(labels)]
-        if by[lab]:
-            out.append(by[lab].pop())
+        pool = by[lab]
+        if pool:
+            # the last of the shuffled pool among the least-drawn writers' (the same pop as without by_writer)
+            k = (max(range(len(pool)), key=lambda j: (-taken[pool[j].writer], j)) if by_writer
+                 else len(pool) - 1)
+            d = pool.pop(k)
+            taken[d.writer] += 1
+            out.append(d)
         i += 1
     return out
 
@@ -81,8 +95,9 @@ def progress_bar(description: str, total: int, enabled: bool = True) -> Iterator
 
 
 def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
-                    use_tesseract: bool = True, progress: bool = True) -> dict[str, Any]:
-    """Teach ``limit`` digits (stratified by label, seeded) of unseen writers through the arm; learn and label each.
+                    use_tesseract: bool = True, by_writer: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Teach ``limit`` digits (stratified by label, seeded; with ``by_writer`` by writer too, see
+    :func:`stratified`) of unseen writers through the arm; learn and label each.
 
     Returns the figures of :data:`GOALS` judged (``judged``), each recogniser alone, the confusion, the
     reliability of the combined confidence (``reliability``: accuracy against confidence, 10 bins), how
@@ -102,7 +117,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     digits = load_digits(data)
     usable = [d for d in digits if d.writer not in fitted_writers]
     excluded = len(digits) - len(usable)
-    sample = stratified(usable, limit, seed)
+    sample = stratified(usable, limit, seed, by_writer=by_writer)
     assert not ({d.writer for d in sample} & fitted_writers)
     ph = ArmPhysics()
     rows = []
@@ -165,9 +180,10 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n,
         "unlabelled": sum(r["combined"] is None for r in ok) / n,
         "tesseract_consulted": sum(r["tesseract_consulted"] for r in ok) / n,
-        # the sample is stratified by digit, not by writer: a writer with many digits can weigh a lot (on the
+        # stratified by digit alone (the default draw), a writer with many digits can weigh a lot (on the
         # development file's held-out writers one gives 268 of 1,000), so the share of the largest one and the
         # mean over writers of each writer's own figure are reported beside the pooled one (not judged)
+        "draw": "label and writer" if by_writer else "label",
         "largest_writer": max(by_writer, key=lambda w: len(by_writer[w])) if ok else None,
         "largest_writer_share": max(map(len, by_writer.values())) / n if ok else float("nan"),
         "accuracy_combined_writer_mean": float(np.mean([np.mean(v) for v in by_writer.values()])) if ok else float("nan"),

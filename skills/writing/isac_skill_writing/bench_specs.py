@@ -55,7 +55,8 @@ def _labelling_rows(r: dict[str, Any]) -> list[Row]:
     pc = r["per_class_accuracy"]
     worst = min(pc, key=lambda k: pc[k]) if pc else "-"
     return [
-        Row("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers)"),
+        Row("digits taught / learned", f"{r['n']} / {r['n_learned']} ({r['writers']} writers; drawn by "
+            f"{r.get('draw', 'label')})"),
         Row("combined recogniser: labelled and right", f"{r['accuracy_combined']:.1%}", "≥ 98 %",
             g["accuracy_combined"]["met"]),
         Row("every class", f"{r['min_class_accuracy']:.1%} (worst: {worst})", "≥ 95 %", g["min_class_accuracy"]["met"]),

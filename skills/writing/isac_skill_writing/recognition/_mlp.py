@@ -32,9 +32,16 @@ def mlp_forward(params: list[np.ndarray], X: np.ndarray) -> np.ndarray:
 
 def mlp_train(X: np.ndarray, y: np.ndarray, *, hidden: tuple[int, ...] = (256, 256),
               n_classes: int = 10, epochs: int = 20, batch: int = 256, lr: float = 1e-3,
-              weight_decay: float = 1e-5, seed: int = 0, log=None) -> list[np.ndarray]:
-    """Train by Adam on softmax cross-entropy; returns ``params`` for :func:`mlp_forward`."""
+              weight_decay: float = 1e-5, seed: int = 0, sample_weight: np.ndarray | None = None,
+              log=None) -> list[np.ndarray]:
+    """Train by Adam on softmax cross-entropy; returns ``params`` for :func:`mlp_forward`.
+
+    ``sample_weight`` (n,), if given, weighs each sample's loss (scaled to mean 1, so the learning rate and
+    weight decay mean what they mean without it).
+    """
     rng = np.random.default_rng(seed)
+    sw = None if sample_weight is None else (np.asarray(sample_weight, np.float32) /
+                                             np.float32(np.mean(sample_weight)))
     sizes = [X.shape[1], *hidden, n_classes]
     params: list[np.ndarray] = []
     for a, b in zip(sizes[:-1], sizes[1:]):
@@ -65,6 +72,8 @@ def mlp_train(X: np.ndarray, y: np.ndarray, *, hidden: tuple[int, ...] = (256, 2
             tot += float(-np.log(p[np.arange(len(yb)), yb] + 1e-12).sum())
             g = p
             g[np.arange(len(yb)), yb] -= 1.0
+            if sw is not None:
+                g *= sw[idx, None]
             g /= len(yb)
             grads = [None] * len(params)
             for li in range(L - 1, -1, -1):

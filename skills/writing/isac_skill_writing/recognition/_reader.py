@@ -181,13 +181,20 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             raise ValueError(_ERR_FEATURES.format(want=N_READER_FEATURES, got=X.shape))
         return X
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> "DigitReader":
-        """Fit on features of shape (n, N_READER_FEATURES) and digits 0-9 of shape (n,)."""
+    def fit(self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None) -> "DigitReader":
+        """Fit on features of shape (n, N_READER_FEATURES) and digits 0-9 of shape (n,); ``sample_weight``
+        (n,) weighs each one's loss (``build_reader`` weighs writers by their number of digits)."""
         from ._mlp import mlp_train
 
         self._check_params()
         X = self._check_X(X)
         y = np.asarray(y).astype(int)
+        if sample_weight is not None:
+            sample_weight = np.asarray(sample_weight, float)
+            if sample_weight.shape != y.shape or not np.all(np.isfinite(sample_weight)) or np.any(sample_weight < 0) \
+                    or not sample_weight.sum() > 0:
+                raise ValueError(f"DigitReader.fit: expected finite non-negative sample weights of shape {y.shape}, "
+                                 f"not all 0; got shape {sample_weight.shape}")
         if set(np.unique(y)) != set(range(10)):
             raise ValueError(f"DigitReader.fit: expected every digit 0-9 among the labels, got {sorted(set(y))}")
         self.mean_ = X.mean(0)
@@ -200,7 +207,8 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             # writers 97.4 to 97.9 %; with the schedule 97.7 to 98.2 %: data/README.md)
             self.coefs_.append(mlp_train(np.ascontiguousarray(Z[:, VIEWS[view]]), y, hidden=(self.hidden,),
                                          epochs=self.max_iter, batch=_BATCH, lr=1e-3,
-                                         weight_decay=self.alpha / _BATCH, seed=self.random_state + m))
+                                         weight_decay=self.alpha / _BATCH, seed=self.random_state + m,
+                                         sample_weight=sample_weight))
         self.classes_ = np.arange(10)
         return self
 

@@ -52,6 +52,9 @@ N_FOLDS = 4
 #: jittered copies of each training model, and the jitter's strength (chosen on validation folds 0 and 1:
 #: see data/README.md)
 AUGMENT, JITTER = 2, 1.5
+#: each training digit weighs n_w ** -WRITER_BALANCE, n_w its writer's digits (0: every digit alike; 1: every
+#: writer alike): seven of the 106 training writers give 45 % of the digits
+WRITER_BALANCE = 0.0
 
 
 def fold_of(writer: str) -> int:
@@ -151,11 +154,13 @@ def _fold(f: int) -> tuple[int, np.ndarray, np.ndarray]:
     from ._template import DEFAULT_TEMPLATES, TemplateRecogniser
 
     st = _fold_state
-    X, Xa, y, fold = st["X"], st["Xa"], st["y"], st["fold"]
+    X, Xa, y, fold, sw = st["X"], st["Xa"], st["y"], st["fold"], st["weight"]
     if f is None:  # the shipped reader of a cross-fit: every fold
-        return None, None, None, DigitReader(**st["params"]).fit(np.vstack([X] + Xa), np.tile(y, 1 + len(Xa)))
+        return None, None, None, DigitReader(**st["params"]).fit(np.vstack([X] + Xa), np.tile(y, 1 + len(Xa)),
+                                                                 sample_weight=np.tile(sw, 1 + len(Xa)))
     tr, te = fold != f, fold == f
-    rd = DigitReader(**st["params"]).fit(np.vstack([X[tr]] + [A[tr] for A in Xa]), np.tile(y[tr], 1 + len(Xa)))
+    rd = DigitReader(**st["params"]).fit(np.vstack([X[tr]] + [A[tr] for A in Xa]), np.tile(y[tr], 1 + len(Xa)),
+                                         sample_weight=np.tile(sw[tr], 1 + len(Xa)))
     cal = load_calibration()
     full = TemplateRecogniser.load(DEFAULT_TEMPLATES)
     keep = np.array([fold_of(w) != f for w in full.writers_])
@@ -177,7 +182,7 @@ def _combine(lr: np.ndarray, lt: np.ndarray, w_r: float, w_t: float, T: float) -
 
 
 def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = AUGMENT, jitter: float = JITTER,
-          pen_paths: bool = True,
+          pen_paths: bool = True, writer_balance: float = WRITER_BALANCE,
           cross_fit: bool = True,
           n_tess: int = 1500,
           jobs: int = 1, taught: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
@@ -225,7 +230,10 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
 
     # 2. out-of-fold reader and template evidence (folds in parallel: forked workers share the features)
     n_val = N_FOLDS if cross_fit else 1
-    _fold_state.update(X=X, Xa=Xa, y=y, fold=fold, params=params, models=models, ids=[d.id for d in digits])
+    n_w = {w: int(n) for w, n in zip(*np.unique(writers, return_counts=True))}
+    weight = np.array([n_w[w] for w in writers], float) ** -writer_balance
+    _fold_state.update(X=X, Xa=Xa, y=y, fold=fold, weight=weight, params=params, models=models,
+                       ids=[d.id for d in digits])
     lr = np.zeros((len(y), 10))
     lt = np.zeros((len(y), 10))
     fold_readers = {}
@@ -343,7 +351,7 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
                 val_accuracy_tesseract=np.float64(acc_tess), val_per_class=np.array(per_class),
                 val_reliability_accuracy=np.array(rel["accuracy"]), val_reliability_count=np.array(rel["count"]),
                 val_ece=np.float64(rel["ece"]), n_models=np.int64(len(y_all)), n_validation=np.int64(len(y)),
-                augment=np.int64(augment), jitter=np.float64(jitter),
+                augment=np.int64(augment), jitter=np.float64(jitter), writer_balance=np.float64(writer_balance),
                 pen_paths=np.bool_(pen_paths),
                 seed=np.int64(seed), source=np.array(Path(data).name),
                 rule=np.array("non-held-out writers only (held out: int(sha1(writer).hexdigest(), 16) % 5 == 0); "
@@ -359,6 +367,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--augment", type=int, default=AUGMENT, help="jittered copies of each training model")
     ap.add_argument("--jitter", type=float, default=JITTER, help="strength of the jitter: 1 sd of rotation 0.08 rad, "
                     "shear 0.12 and log aspect 0.12, times this")
+    ap.add_argument("--writer-balance", type=float, default=WRITER_BALANCE,
+                    help="weigh each training digit by n ** -this, n its writer's digits (0: digits alike, 1: writers "
+                         "alike)")
     ap.add_argument("--single-split", action="store_true",
                     help="validate on fold 0 only and ship the reader trained on the other three folds (a quarter "
                          "of the work of cross-fitting the four folds and refitting on all)")
@@ -372,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-unlabelled", type=float, default=0.01)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    build(a.data, a.out, augment=a.augment, jitter=a.jitter, pen_paths=not a.no_pen_paths, cross_fit=not a.single_split,
+    build(a.data, a.out, augment=a.augment, jitter=a.jitter, pen_paths=not a.no_pen_paths,
+          writer_balance=a.writer_balance, cross_fit=not a.single_split,
           n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, teach_missing=not a.no_teach, max_unlabelled=a.max_unlabelled, seed=a.seed)
     return 0
 
