@@ -227,6 +227,11 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
                      if a.get("demo_read_picture") and "read_back_picture" in a else None, 0.99)),
         Row("command → first setpoint p50 / p99", f"{a['latency_ms_p50']:.0f} / {a['latency_ms_p99']:.0f} ms",
             "p50 ≤ 250 ms", at_most(a["latency_ms_p50"], 250)),
+        Row("  of which, medians (the executive's stages; the rest)",
+            ", ".join(f"{k.replace('_', ' ')} {v:.0f}" for k, v in a["latency_stages_ms_median"].items()) + " ms"
+            if a.get("latency_stages_ms_median") else "-"),
+        Row("arm held (no setpoint in time) / went on along its reference (late setpoints)",
+            f"{a['arm_held']} / {a['stalls']}" if "arm_held" in a else "-"),
         Row("writing time / demonstration (median)", f"{a['time_ratio_median']:.3f}", "within 10 %",
             at_most(abs(a["time_ratio_median"] - 1), 0.1)),
     ]

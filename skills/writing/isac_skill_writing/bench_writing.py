@@ -181,7 +181,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 g.inject("percept/text", TextCommand(text=f"write {WORDS[int(d.label)]}", request_id=rid))
                 first = None
                 resp = None
-                holds = 0
+                holds: list[str] = []
                 deadline = time.time() + 120
                 while time.time() < deadline and resp is None:
                     if first is None:
@@ -197,13 +197,15 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                     if getattr(m.payload, "request_id", None) == rid and m.payload.name == "response":
                         resp = m.payload.data
                     elif getattr(m.payload, "name", None) == "arm_held":  # a stall: no setpoint came in time
-                        holds += 1
+                        holds.append(f"{m.payload.data.get('reason')} at t_sim {m.payload.data.get('t_sim', 0.0):.3f}")
                 if resp is None:
                     row["error"] = "no response within 120 s"
                     continue
                 row["response"] = resp.get("text")
                 row["latency_s"] = first
-                row["arm_held"] = holds
+                row["arm_held"] = len(holds)
+                if holds:
+                    row["held"] = holds
                 # setpoints late: the arm went on along the plan's open-loop trajectory (realtime pacing)
                 row["stalls"] = g.request("actuator.query", "state").data.get("stalls", 0) - stalls0
                 if not resp.get("ok"):
@@ -212,6 +214,11 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                         g.inject(g.key("cmd.control", agent="actuator"), Control(command="reset"))
                     continue
                 res = resp["results"][0]
+                # where the command's latency went: the executive's stages, then the hand-over to the first setpoint
+                st = {k.removesuffix("_s"): 1e3 * float(v) for k, v in (res.get("timing") or {}).items()}
+                if st and first is not None:
+                    st["parse_and_hand_over"] = 1e3 * first - sum(st.values())
+                row["stages_ms"] = st
                 page = _page(g, "read")
                 ink = [np.asarray(s, float) for s in page["strokes"]]
                 path = teacher_path(d)
@@ -277,6 +284,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                                for r in rows) / max(len(rows), 1),
         "refused_by_rehearsal": sum("rehearsal" in str(r.get("error", "")) for r in rows),
         "latency_ms_p50": pct(lat, 50), "latency_ms_p99": pct(lat, 99),
+        "latency_stages_ms_median": {k: pct([r["stages_ms"][k] for r in ok if k in r.get("stages_ms", {})], 50)
+                                     for k in dict.fromkeys(k for r in ok for k in r.get("stages_ms", {}))},
         "time_ratio_median": pct([r["time_ratio"] for r in ok], 50),
         "time_ratio_range": [min((r["time_ratio"] for r in ok), default=float("nan")),
                              max((r["time_ratio"] for r in ok), default=float("nan"))],
