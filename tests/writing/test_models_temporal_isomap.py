@@ -82,3 +82,39 @@ def test_normalise_unit_square_per_axis_and_keep_aspect():
     assert np.all(Yf[:, 1] == 0.5)
     p, a = tf.to_state()
     assert np.array_equal(UnitSquareTransform.from_state(p, a).apply(Y), Y01)
+
+
+@pytest.mark.parametrize("n,s", [(3, 5), (12, 5), (40, 1), (41, 3), (257, 5), (300, 7)])
+def test_band_geodesics_equal_dijkstra(n, s):
+    # the monotone-path recursion with windows is exact: the same distances as Dijkstra on the band graph
+    import scipy.sparse
+    from scipy.sparse.csgraph import shortest_path
+
+    from isac_skill_writing.models._temporal_isomap import _band_geodesics
+
+    rng = np.random.default_rng(n + s)
+    X = np.cumsum(rng.standard_normal((n, 4)), axis=0) * rng.uniform(0.1, 3.0, (n, 1))
+    X[n // 2] = X[n // 2 - 1]  # a resting arm: a zero-length edge, floored as the estimator floors it
+    lags = range(1, min(s, n - 1) + 1)
+    w = [np.maximum(np.linalg.norm(X[lag:] - X[:-lag], axis=1), 1e-12) for lag in lags]
+    g = scipy.sparse.coo_matrix((np.concatenate(w), (np.concatenate([np.arange(n - lag) for lag in lags]),
+                                                     np.concatenate([np.arange(lag, n) for lag in lags]))),
+                                shape=(n, n)).tocsr()
+    G = _band_geodesics(w, n, s)
+    np.testing.assert_allclose(G, shortest_path(g, method="D", directed=False), rtol=1e-12, atol=1e-12)
+
+
+def test_krylov_mds_equals_dense_eigh():
+    # the few-vector solver gives the dense solver's leading eigenpairs (the real demonstration's geodesics)
+    from isac_skill_writing.models._isomap_core import _dense_top_eigenpairs, _top_eigenpairs_centred
+    from isac_skill_writing.models._temporal_isomap import _band_geodesics
+
+    t, theta = held_out_demos()[0][1:3]
+    theta = np.concatenate([theta, held_out_demos()[1][2]])  # > 200 samples, so the Krylov path runs
+    n = len(theta)
+    assert n > 200
+    G = _band_geodesics([np.linalg.norm(theta[lag:] - theta[:-lag], axis=1) for lag in range(1, 6)], n, 5)
+    w, V = _top_eigenpairs_centred(G * G, 2)
+    w0, V0 = _dense_top_eigenpairs(G * G, 2)
+    np.testing.assert_allclose(w, w0, rtol=1e-10)
+    np.testing.assert_allclose(np.abs(V.T @ V0), np.eye(2), atol=1e-8)

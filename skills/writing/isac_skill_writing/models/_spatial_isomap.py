@@ -6,6 +6,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse
+from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
 from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
@@ -179,35 +180,31 @@ class SpatialIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfor
         if self.radius is None:
             k = (self.n_neighbors if self.n_neighbors is not None
                  else int(np.ceil(DEFAULT_NEIGHBOR_FRACTION * (n - 1))))
+            k = min(k, n - 1)
             if k >= n - 1:
                 return None, None, n - 1  # the complete graph: no distances needed (see fit)
-        E = squareform(pdist(X))  # eq. (1): Euclidean distances in joint space
-        scale = float(np.median(E[E > 0])) if np.any(E > 0) else 1.0
-        if self.radius is not None:
-            mask = E <= self.radius
-            np.fill_diagonal(mask, False)
-            if mask.sum() == n * (n - 1):
-                return None, E, None  # complete graph: geodesics are the straight distances
-            i, j = np.nonzero(np.triu(mask))
-            k_used = None
-        else:
-            k = (self.n_neighbors if self.n_neighbors is not None
-                 else int(np.ceil(DEFAULT_NEIGHBOR_FRACTION * (n - 1))))
-            k = min(k, n - 1)
-            if k == n - 1:
-                return None, E, k  # complete graph: geodesics are the straight distances
-            # k nearest other samples of each row (column 0 of the partition is the sample itself,
-            # unless duplicates tie with it, which is harmless).
-            idx = np.argpartition(E, k, axis=1)[:, : k + 1]
+            # eq. (1) for the k nearest other samples of each row, by a k-d tree: O(N k log N), no N x N
+            # distance matrix (neighbour 0 is the sample itself, unless duplicates tie with it, harmless)
+            dist, idx = cKDTree(X).query(X, k=k + 1)
             i = np.repeat(np.arange(n), k + 1)
             j = idx.ravel()
+            e = dist.ravel()
             keep = i != j
-            i, j = i[keep], j[keep]
-            k_used = k
+            i, j, e = i[keep], j[keep], e[keep]
+            scale = float(np.median(e[e > 0])) if np.any(e > 0) else 1.0
+            G = scipy.sparse.coo_matrix((positive_weights(e, scale), (i, j)), shape=(n, n)).tocsr()
+            return G.maximum(G.T).tocsr(), None, k  # symmetric: i is j's neighbour or j is i's
+        E = squareform(pdist(X))  # eq. (1): Euclidean distances in joint space
+        scale = float(np.median(E[E > 0])) if np.any(E > 0) else 1.0
+        mask = E <= self.radius
+        np.fill_diagonal(mask, False)
+        if mask.sum() == n * (n - 1):
+            return None, E, None  # complete graph: geodesics are the straight distances
+        i, j = np.nonzero(np.triu(mask))
         w = positive_weights(E[i, j], scale)
         G = scipy.sparse.coo_matrix((w, (i, j)), shape=(n, n)).tocsr()
         G = G.maximum(G.T)  # symmetric: i is j's neighbour or j is i's
-        return G.tocsr(), E, k_used
+        return G.tocsr(), E, None
 
     def fit(self, X: Any, y: Any = None) -> "SpatialIsomap":
         """Embed joint-angle samples.

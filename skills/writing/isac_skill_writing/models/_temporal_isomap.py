@@ -5,15 +5,86 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-import scipy.sparse
 
 from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
 from sklearn.utils.validation import validate_data
 
-from ._isomap_core import EmbeddingOutMixin, classical_mds, geodesic_distances, positive_weights
+from ._isomap_core import EmbeddingOutMixin, classical_mds, positive_weights
 from ._validation import Interval, check_is_fitted, check_time, validate_params
 
 __all__ = ["TemporalIsomap"]
+
+
+def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
+    """All-pairs shortest paths over the temporal band graph (eq. 2 on the graph of eq. 5), exactly.
+
+    ``w[l - 1][i]`` is the length of the edge (i, i + l), l = 1..s. The edge lengths are Euclidean
+    distances (floored at a tiny positive length, which keeps the triangle inequality), so a shortest path
+    never turns back in time: where a path u -> a -> b turns at a (u and b both before a, or both after it),
+    u and b lie within s of a on the same side, so within s of each other, and the edge u -> b is no longer
+    than the detour. Shortest paths are then monotone, with steps
+    of at most s, and follow a 1-D recursion D[i, i + m] = min_l D[i, i + m - l] + w(i + m - l, i + m)
+    (for s = 1, the chain, this is the cumulative sum of the edge lengths). Every such path from i to
+    j > i also visits each window of s consecutive samples between them, so with windows every B samples
+    (B ~ sqrt(N)):
+
+    * near pairs (j - i <= B + s) come from the recursion, run over all sources at once (B + s steps);
+    * sources to window samples come from window to window, D[i, c'] = min_c D[i, c] + D[c, c'];
+    * far pairs go through the last window before j: D[i, j] = min_c D[i, c] + D[c, j].
+
+    That is O(N^2 s) work in O(sqrt(N)) vector steps, instead of Dijkstra's heap from every sample; the
+    result equals Dijkstra's to rounding (tests compare them). Returns the full symmetric (N, N) matrix.
+    """
+    s = min(s, n - 1)
+    B = max(s, int(round(np.sqrt(n))))
+    L = B + s
+    Wp = np.full((s, n + L + 1), np.inf)
+    for l in range(1, s + 1):
+        Wp[l - 1, l:n] = w[l - 1]
+    Dn = np.full((n, L + 1), np.inf)
+    Dn[:, 0] = 0.0
+    for m in range(1, L + 1):
+        ls = min(s, m)
+        np.min(Dn[:, m - ls:m][:, ::-1] + Wp[:ls, m:m + n].T, axis=1, out=Dn[:, m])
+    D = np.empty((n, n))
+    K = (n - s) // B
+    tmp = np.empty((n, B))
+    if K >= 1 and n - 1 > L:
+        q = np.arange(s)
+        P = np.full((K + 1, n, s), np.inf)
+        for k in range(1, K + 1):
+            c, cp = k * B, (k - 1) * B
+            ii = np.arange(cp, c + 1)
+            P[k, cp:c + 1] = Dn[ii[:, None], c + q[None, :] - ii[:, None]]
+            if cp > 0:
+                M = Dn[cp + q[:, None], B + q[None, :] - q[:, None]]
+                np.min(P[k - 1, :cp, :, None] + M[None, :, :], axis=1, out=P[k, :cp])
+            # far targets of window k: j = c + s - 1 + r, r in [0, B); sources i <= c
+            j0 = c + s - 1
+            j1 = min(j0 + B, n)
+            if j0 >= n:
+                continue
+            r = np.arange(j1 - j0)
+            Mw = Dn[c + q[:, None], s - 1 + r[None, :] - q[:, None]]  # (q, r)
+            out = D[:c + 1, j0:j1]
+            t = tmp[:c + 1, :j1 - j0]
+            np.add(P[k, :c + 1, 0, None], Mw[0][None, :], out=out)
+            for qq in range(1, s):
+                np.add(P[k, :c + 1, qq, None], Mw[qq][None, :], out=t)
+                np.minimum(out, t, out=out)
+    flat = D.reshape(-1)
+    for m in range(0, min(L, n - 1) + 1):
+        flat[m::n + 1][: n - m] = Dn[: n - m, m]
+    # lower triangle from the upper, in blocks of rows (no N x N temporaries)
+    bs = 64
+    for b0 in range(0, n, bs):
+        b1 = min(b0 + bs, n)
+        D[b0:b1, :b0] = D[:b0, b0:b1].T
+        blk = D[b0:b1, b0:b1]
+        il = np.tril_indices(b1 - b0, -1)
+        blk[il] = blk.T[il]
+    return D
+
 
 
 class TemporalIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, TransformerMixin, BaseEstimator):
@@ -81,19 +152,12 @@ class TemporalIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfo
         X = validate_data(self, X, dtype=np.float64, ensure_min_samples=self.n_components + 2)
         t = np.arange(X.shape[0], dtype=float) if t is None else check_time(t, n=X.shape[0], owner="TemporalIsomap")
         n = X.shape[0]
-        rows, cols, ws = [], [], []
-        for lag in range(1, min(self.s, n - 1) + 1):  # eq. (5): temporal neighbours only
-            rows.append(np.arange(n - lag))
-            cols.append(np.arange(lag, n))
-            ws.append(np.linalg.norm(X[lag:] - X[:-lag], axis=1))
+        ws = [np.linalg.norm(X[lag:] - X[:-lag], axis=1) for lag in range(1, min(self.s, n - 1) + 1)]  # eq. (5)
         w = np.concatenate(ws)
         scale = float(np.median(w[w > 0])) if np.any(w > 0) else 1.0
-        graph = scipy.sparse.coo_matrix(
-            (positive_weights(w, scale), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
-        ).tocsr()
-        # A temporal band is always connected (consecutive samples are joined); the check stays for safety.
-        G = geodesic_distances(graph, owner="TemporalIsomap", fix="Increase s.")
-        Y, ev = classical_mds(G, self.n_components)
+        # A temporal band is always connected (consecutive samples are joined by positive lengths).
+        G = _band_geodesics([positive_weights(x, scale) for x in ws], n, self.s)
+        Y, ev = classical_mds(G, self.n_components, overwrite=True)
         # Orientation: axis 0 runs from the first sample to the last; other axes: largest |value| positive.
         sign = np.sign(Y[np.argmax(np.abs(Y), axis=0), np.arange(Y.shape[1])])
         if Y[-1, 0] != Y[0, 0]:
