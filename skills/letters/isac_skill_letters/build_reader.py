@@ -16,8 +16,13 @@ Every letter of the writers that are NOT held out (``sha1(writer) % 5 != 0``; th
    knowledge models learned with the arm calibration (what the skill's ``learn`` makes of them), with
    ``--augment`` affinely jittered copies;
 3. those writers split writer-disjoint (:func:`~isac_skill_writing.recognition.build_reader.fold_of`): folds 1-3
-   train the reader, fold 0's knowledge models fit its temperature (likelihood) and its threshold (at most
-   ``--max-unlabelled`` of them left unlabelled) and give the validation figures the file records.
+   train the reader (the networks and the SVM), fold 0's knowledge models fit its temperature (likelihood) and
+   its threshold (at most ``--max-unlabelled`` of them left unlabelled) and give the validation figures the file
+   records, the networks' and the SVM's alone beside the mixture's.
+
+``--networks FILE`` takes the networks of an earlier file instead of training them again (the SVM is trained):
+that file must have been built so, on folds 1-3 of the same writers, and its writers are checked to be among
+this build's.
 """
 
 from __future__ import annotations
@@ -160,7 +165,12 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
     y = np.concatenate([pen["y"][tr_p]] + [arm["y"][tr_a]] * (1 + len(arm["Xa"])))
     log(f"fitting the reader on {len(y)} examples ({int(tr_p.sum())} pen paths, {int(tr_a.sum())} arm models "
         f"x {1 + len(arm['Xa'])}) of {len(set(pen['writer'][tr_p]) | set(arm['writer'][tr_a]))} writers")
-    reader = LetterReader(**(reader_params or {})).fit(X, y)
+    params = dict(reader_params or {})
+    if params.get("networks"):
+        seen = LetterReader.load(params["networks"]).training_writers
+        if not seen or not seen <= writers:
+            raise RuntimeError(f"build_reader: the networks of {params['networks']} were trained on other writers")
+    reader = LetterReader(**params).fit(X, y)
     # calibration, on fold 0's knowledge models (writers the reader never saw)
     idx = {c: i for i, c in enumerate(reader.classes_)}
     yv = np.array([idx[c] for c in arm["y"][va]])
@@ -170,14 +180,18 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
     P = reader.predict_proba(arm["X"][va])
     conf = np.array([skill.label_of(skill._reading(p))[1] for p in P])
     reader.threshold = float(np.quantile(conf, max_unlabelled)) if len(conf) else 0.5
-    pred = reader.classes_[P.argmax(1)]
     truth = arm["y"][va]
     upper = np.char.isupper(truth.astype(str))
+    nets, svm = reader.member_proba(arm["X"][va])
     figures = {}
-    for name, m in (("upper", upper), ("lower", ~upper)):
-        figures[f"{name}_exact"] = float(np.mean(pred[m] == truth[m])) if m.any() else float("nan")
-        figures[f"{name}_either_case"] = float(np.mean(np.char.lower(pred[m]) == np.char.lower(truth[m]))) \
-            if m.any() else float("nan")
+    for kind, Pk in (("", P), ("networks_", nets), ("svm_", svm if reader.svms_ else None)):
+        if Pk is None:
+            continue
+        pred = reader.classes_[Pk.argmax(1)]
+        for name, m in (("upper", upper), ("lower", ~upper)):
+            figures[f"{kind}{name}_exact"] = float(np.mean(pred[m] == truth[m])) if m.any() else float("nan")
+            figures[f"{kind}{name}_either_case"] = float(np.mean(np.char.lower(pred[m]) == np.char.lower(truth[m]))) \
+                if m.any() else float("nan")
     figures["unlabelled"] = float(np.mean(conf < reader.threshold))
     log(f"validation (fold 0, {int(va.sum())} knowledge models through the arm): " +
         ", ".join(f"{k} {v:.3f}" for k, v in figures.items()) + f"; temperature {reader.temperature:.2f}, "
@@ -199,9 +213,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--hidden", type=int, default=384)
     ap.add_argument("--members", type=int, default=2)
     ap.add_argument("--epochs", type=int, default=40)
+    ap.add_argument("--svm-c", type=float, default=10.0, help="the SVM's penalty (0: networks only)")
+    ap.add_argument("--svm-dims", type=int, default=160, help="PCA components the SVM reads")
+    ap.add_argument("--svm-weight", type=float, default=0.7, help="the SVM's share of the mixture")
+    ap.add_argument("--networks", type=Path, default=None,
+                    help="take the networks of this reader file (built on folds 1-3 of the same writers)")
     args = ap.parse_args(argv)
+    if args.networks is not None and not args.networks.is_file():
+        ap.error(f"--networks {args.networks}: no such file")
     build(args.data, args.out, per_label=args.per_label, augment=args.augment, jobs=args.jobs, cache=args.cache,
-          reader_params={"hidden": args.hidden, "n_members": args.members, "max_iter": args.epochs})
+          reader_params={"hidden": args.hidden, "n_members": args.members, "max_iter": args.epochs,
+                         "svm_C": args.svm_c, "svm_dims": args.svm_dims, "svm_weight": args.svm_weight,
+                         "networks": str(args.networks) if args.networks else None})
     return 0
 
 

@@ -3,9 +3,17 @@
 It reads the writing skill's description of ink (:func:`isac_skill_writing.recognition.reader_features`: the
 path resampled by arc length with the direction of writing and pen-up flags, direction-of-writing maps on a
 grid, gradient histograms of a small picture, aspect and stroke count), upright, as the arm calibration gives
-the knowledge model. The classifier is a mean of one-hidden-layer ReLU networks (scikit-learn's
-``MLPClassifier``), each with its own seed; the file keeps their weights as float16 (no pickles) and the forward
-pass is numpy, so reading one demonstration takes a few milliseconds.
+the knowledge model. Two kinds of members, whose mistakes differ, are mixed:
+
+* one-hidden-layer ReLU networks (scikit-learn's ``MLPClassifier``, each with its own seed);
+* an RBF support vector machine (scikit-learn's ``SVC``, one against one, with Platt's pairwise
+  probabilities) on the features standardised and reduced by PCA to ``svm_dims`` components. On the
+  validation writers' pen paths it reads 1-1.5 points more than the networks, and the mixture more still
+  (docs/letters.md).
+
+The file keeps their weights (no pickles) and the forward pass is numpy (the SVMs' pairwise probabilities are
+coupled as libsvm couples them, by the same quadratic problem solved directly), so reading one demonstration
+takes a few milliseconds.
 
 Its probabilities are sharpened or softened by a temperature fitted by likelihood on writers it was not trained
 on (``build_reader``), so that a confidence means what it says; under :attr:`LetterReader.threshold` the skill
@@ -30,9 +38,36 @@ _ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac
              "--data ../shared/data` (docs/letters.md)")
 _ERR_X = "LetterReader: expected features of shape (n, {want}), got shape {got}"
 
+def _svm_proba(m: dict[str, NDArray], X: NDArray) -> NDArray:
+    """An RBF SVM's class probabilities: one-against-one decisions, Platt's sigmoids, libsvm's coupling."""
+    Z = ((X - m["mean"]) / m["scale"] - m["pca_mean"]) @ m["pca"].T
+    sv, coef, nsv = m["sv"], m["coef"], m["nsv"]
+    K = np.exp(-float(m["gamma"]) * np.maximum(
+        (Z ** 2).sum(1)[:, None] - 2 * Z @ sv.T + (sv ** 2).sum(1)[None], 0.0))
+    k = len(nsv)
+    start = np.r_[0, np.cumsum(nsv)]
+    i, j = np.triu_indices(k, 1)  # libsvm's order of the pairs: (0,1), (0,2), ..., (1,2), ...
+    # decision of pair (i, j): class i's support vectors weighted by row j-1, class j's by row i
+    per_class = [K[:, start[c]:start[c + 1]] for c in range(k)]
+    dec = np.stack([per_class[a] @ coef[b - 1, start[a]:start[a + 1]] + per_class[b] @ coef[a, start[b]:start[b + 1]]
+                    for a, b in zip(i, j)], 1) + m["intercept"]
+    r = np.clip(1.0 / (1.0 + np.exp(np.clip(dec * m["probA"] + m["probB"], -30, 30))), 1e-7, 1 - 1e-7)
+    R = np.zeros((len(X), k, k))
+    R[:, i, j], R[:, j, i] = r, 1.0 - r  # R[:, a, b]: P(a | a or b)
+    # min p'Qp subject to sum(p) = 1 (Wu, Lin & Weng's second method, libsvm's multiclass_probability)
+    Rt = np.transpose(R, (0, 2, 1))
+    Q = -Rt * R
+    Q[:, np.arange(k), np.arange(k)] = (Rt ** 2).sum(2)
+    A = np.zeros((len(X), k + 1, k + 1))
+    A[:, :k, :k], A[:, :k, k], A[:, k, :k] = Q, 1.0, 1.0
+    b = np.zeros((len(X), k + 1, 1))
+    b[:, k] = 1.0
+    p = np.clip(np.linalg.solve(A, b)[:, :k, 0], 0.0, None)
+    return p / p.sum(1, keepdims=True)
+
 
 class LetterReader(ClassifierMixin, BaseEstimator):
-    """A mean of small ReLU networks on standardised ink features.
+    """A mixture of small ReLU networks and an RBF SVM on standardised ink features.
 
     Parameters
     ----------
@@ -44,6 +79,16 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         L2 penalty of each network.
     max_iter : int, default 40
         Adam epochs of each network (a fixed budget: the last epochs barely move the validation figures).
+    svm_dims : int, default 160
+        PCA components the SVM reads (its kernel's width is the components' total variance).
+    svm_C : float, default 10.0
+        The SVM's penalty; 0: no SVM, networks only.
+    svm_weight : float, default 0.7
+        The SVM's share of the mixed probabilities (the networks have the rest; chosen on the validation
+        writers, ``build_reader``).
+    networks : str or None, default None
+        A reader file whose networks (and their standardisation) are taken instead of training new ones; the
+        caller vouches that they were trained on the same writers (``build_reader`` checks it).
     random_state : int, default 0
     temperature : float, default 1.0
         Divides the log-probabilities before they are normalised again (fitted by ``build_reader``).
@@ -51,15 +96,22 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         A reading less confident than this is no reading: the skill asks a person.
     """
 
-    _parameter_constraints = {"hidden": (1, 4096), "n_members": (1, 16), "alpha": (0.0, 10.0),
-                              "max_iter": (1, 10_000), "temperature": (1e-3, 100.0), "threshold": (0.0, 1.0)}
+    _parameter_constraints = {"hidden": (1, 4096), "n_members": (0, 16), "alpha": (0.0, 10.0),
+                              "max_iter": (1, 10_000), "svm_dims": (2, 4096), "svm_C": (0.0, 1e4),
+                              "svm_weight": (0.0, 1.0), "temperature": (1e-3, 100.0), "threshold": (0.0, 1.0)}
 
     def __init__(self, *, hidden: int = 384, n_members: int = 2, alpha: float = 1e-2, max_iter: int = 40,
-                 random_state: int = 0, temperature: float = 1.0, threshold: float = 0.5) -> None:
+                 svm_dims: int = 160, svm_C: float = 10.0,
+                 svm_weight: float = 0.7, networks: str | None = None, random_state: int = 0,
+                 temperature: float = 1.0, threshold: float = 0.5) -> None:
         self.hidden = hidden
         self.n_members = n_members
         self.alpha = alpha
         self.max_iter = max_iter
+        self.svm_dims = svm_dims
+        self.svm_C = svm_C
+        self.svm_weight = svm_weight
+        self.networks = networks
         self.random_state = random_state
         self.temperature = temperature
         self.threshold = threshold
@@ -69,13 +121,17 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
                 raise ValueError(f"LetterReader parameter {name}: expected a number in [{lo}, {hi}], got {v!r}")
+        if self.n_members == 0 and not self.networks and not self.svm_C:
+            raise ValueError("LetterReader: no members (n_members 0, no networks file and svm_C 0)")
 
     def fit(self, X: ArrayLike, y: ArrayLike) -> "LetterReader":
         """Fit on features of shape (n, n_features) and letters of shape (n,)."""
         import warnings
 
+        from sklearn.decomposition import PCA
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.neural_network import MLPClassifier
+        from sklearn.svm import SVC
 
         self._validate()
         X = np.asarray(X, float)
@@ -83,33 +139,66 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         if X.ndim != 2 or len(X) != len(y):
             raise ValueError(f"LetterReader.fit: expected X (n, d) and y (n,), got {X.shape} and {y.shape}")
         self.classes_ = np.unique(y)
-        self.mean_, self.scale_ = X.mean(0), X.std(0) + 1e-6
-        Z = (X - self.mean_) / self.scale_
-        self.layers_ = []
-        for m in range(self.n_members):
+        if self.networks:
+            other = LetterReader.load(self.networks)
+            if list(other.classes_) != list(self.classes_) or len(other.mean_) != X.shape[1]:
+                raise ValueError(f"LetterReader: the networks of {self.networks} read other letters")
+            self.mean_, self.scale_, self.layers_ = other.mean_, other.scale_, other.layers_
+        else:
+            self.mean_, self.scale_ = X.mean(0), X.std(0) + 1e-6
+            Z = (X - self.mean_) / self.scale_
+            self.layers_ = []
+            for m in range(self.n_members):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    net = MLPClassifier((self.hidden,), alpha=self.alpha, max_iter=self.max_iter,
+                                        random_state=self.random_state + m).fit(Z, y)
+                if list(net.classes_) != list(self.classes_):
+                    raise RuntimeError("LetterReader.fit: a member saw other classes than the data holds")
+                self.layers_.append((net.coefs_[0], net.intercepts_[0], net.coefs_[1], net.intercepts_[1]))
+        self.svms_ = []
+        if self.svm_C > 0:
+            mean, scale = X.mean(0), X.std(0) + 1e-6
+            pca = PCA(min(self.svm_dims, X.shape[1]), random_state=self.random_state).fit((X - mean) / scale)
+            Z = pca.transform((X - mean) / scale)
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                net = MLPClassifier((self.hidden,), alpha=self.alpha, max_iter=self.max_iter,
-                                    random_state=self.random_state + m).fit(Z, y)
-            if list(net.classes_) != list(self.classes_):
-                raise RuntimeError("LetterReader.fit: a member saw other classes than the data holds")
-            self.layers_.append((net.coefs_[0], net.intercepts_[0], net.coefs_[1], net.intercepts_[1]))
+                # SVC(probability=True) is deprecated from scikit-learn 1.9 on; its Platt sigmoids are what the
+                # forward pass couples (libsvm's own), so it is kept while it is there
+                warnings.simplefilter("ignore", FutureWarning)
+                svc = SVC(C=self.svm_C, gamma=1.0 / Z.var(0).sum(), probability=True,
+                          random_state=self.random_state).fit(Z, y)
+                probA, probB = svc.probA_, svc.probB_
+            if list(svc.classes_) != list(self.classes_):
+                raise RuntimeError("LetterReader.fit: the SVM saw other classes than the data holds")
+            self.svms_.append({"mean": mean, "scale": scale, "pca": pca.components_,
+                               "pca_mean": pca.mean_, "sv": svc.support_vectors_, "coef": svc.dual_coef_,
+                               "intercept": svc.intercept_, "nsv": svc.n_support_, "probA": probA,
+                               "probB": probB, "gamma": np.array(svc._gamma)})
         self.n_features_in_ = X.shape[1]
         return self
 
-    def _scores(self, X: ArrayLike) -> NDArray:
+    def member_proba(self, X: ArrayLike) -> tuple[NDArray, NDArray]:
+        """The networks' mean probabilities and the SVM's (zeros where there are none), each (n, n_classes)."""
         if not hasattr(self, "layers_"):
             raise NotFittedError("LetterReader is not fitted: call fit(X, y) or LetterReader.load(path)")
         X = np.asarray(X, float)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
             raise ValueError(_ERR_X.format(want=self.n_features_in_, got=X.shape))
         Z = (X - self.mean_) / self.scale_
-        mean_p = 0.0
+        nets = np.zeros((len(X), len(self.classes_)))
         for W1, b1, W2, b2 in self.layers_:
             logits = np.maximum(Z @ W1 + b1, 0.0) @ W2 + b2
             logits -= logits.max(1, keepdims=True)
-            mean_p = mean_p + np.exp(logits) / np.exp(logits).sum(1, keepdims=True)
-        return np.log(mean_p / len(self.layers_) + 1e-12)
+            nets += np.exp(logits) / np.exp(logits).sum(1, keepdims=True) / len(self.layers_)
+        svms = np.zeros_like(nets)
+        for m in self.svms_:
+            svms += _svm_proba(m, X) / len(self.svms_)
+        return nets, svms
+
+    def _scores(self, X: ArrayLike) -> NDArray:
+        nets, svms = self.member_proba(X)
+        w = self.svm_weight if self.svms_ and self.layers_ else (1.0 if self.svms_ else 0.0)
+        return np.log((1.0 - w) * nets + w * svms + 1e-12)
 
     def predict_log_proba(self, X: ArrayLike, *, temperature: float | None = None) -> NDArray:
         """Calibrated log-probabilities of shape (n, n_classes)."""
@@ -126,13 +215,19 @@ class LetterReader(ClassifierMixin, BaseEstimator):
 
     # -- the shipped file --------------------------------------------------------------------------
     def save(self, path: str | Path, **meta: ArrayLike) -> Path:
-        """Write the fitted reader (and ``meta`` arrays, as ``meta_<name>``) to an ``.npz``, float16 weights."""
+        """Write the fitted reader (and ``meta`` arrays, as ``meta_<name>``) to an ``.npz``: float16 network
+        weights, support vectors and their coefficients (a probability moves by less than 1e-3), the rest
+        float32."""
         if not hasattr(self, "layers_"):
             raise NotFittedError("LetterReader.save: fit it first")
         weights = {f"member{m}_{i}": np.asarray(a, np.float16) for m, layer in enumerate(self.layers_)
                    for i, a in enumerate(layer)}
+        svms = {f"svm{k}_{name}": (np.asarray(a, np.float16) if name in ("sv", "coef") else
+                                   a if a.dtype.kind in "iU" else np.asarray(a, np.float32))
+                for k, m in enumerate(self.svms_) for name, a in m.items()}
         np.savez_compressed(Path(path), params=np.array(json.dumps(self.get_params())), classes=self.classes_,
-                            mean=self.mean_, scale=self.scale_, **weights,
+                            mean=self.mean_, scale=self.scale_, n_networks=np.array(len(self.layers_)),
+                            n_svms=np.array(len(self.svms_)), **weights, **svms,
                             **{f"meta_{k}": np.asarray(v) for k, v in meta.items()})
         return Path(path)
 
@@ -143,13 +238,21 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             raise FileNotFoundError(_ERR_FILE.format(path=path))
         with np.load(Path(path), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-        reader = cls(**json.loads(str(arrays.pop("params"))))
+        params = json.loads(str(arrays.pop("params")))
+        reader = cls(**{"svm_C": 0.0, **params})  # a file of networks only has no svm_C
         reader.classes_ = arrays.pop("classes").astype(str)
         reader.mean_, reader.scale_ = arrays.pop("mean").astype(float), arrays.pop("scale").astype(float)
-        reader.layers_ = [tuple(arrays[f"member{m}_{i}"].astype(np.float32) for i in range(4))
-                          for m in range(reader.n_members)]
+        n_nets = int(arrays.pop("n_networks", reader.n_members))
+        reader.layers_ = [tuple(arrays[f"member{m}_{i}"].astype(np.float32) for i in range(4)) for m in range(n_nets)]
+        reader.svms_ = []
+        for k in range(int(arrays.pop("n_svms", 0))):
+            pre = f"svm{k}_"
+            m = {name[len(pre):]: a for name, a in arrays.items() if name.startswith(pre)}
+            reader.svms_.append({name: (a if a.dtype.kind in "iU" else a.astype(np.float32 if name in ("sv", "coef") else float))
+                                 for name, a in m.items()})
         reader.meta_ = {k[5:]: v for k, v in arrays.items() if k.startswith("meta_")}
-        reader.n_features_in_, reader.path_ = len(reader.mean_), str(path)
+        reader.n_features_in_ = len(reader.mean_)
+        reader.path_ = str(path)
         return reader
 
     @property

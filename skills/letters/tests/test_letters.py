@@ -50,6 +50,27 @@ def test_the_shipped_reader_reads_the_shipped_letters_pen_paths():
     assert reader.predict_proba(reader_features(letters[0].strokes_mm())[None]).sum() == pytest.approx(1.0)
 
 
+def test_the_reader_s_svm_reads_as_scikit_learn_s_and_survives_its_file(tmp_path):
+    """The numpy forward pass of the SVM member (one against one, Platt's pairs coupled) is scikit-learn's SVC."""
+    import warnings
+
+    from sklearn.decomposition import PCA
+    from sklearn.svm import SVC
+
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.normal(c, 1.0, (40, 6)) for c in range(4)])
+    y = np.repeat(list("abcd"), 40)
+    reader = LetterReader(hidden=8, n_members=1, max_iter=5, svm_dims=4, svm_weight=1.0).fit(X, y)
+    Z = PCA(4, random_state=0).fit_transform((X - X.mean(0)) / (X.std(0) + 1e-6))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        svc = SVC(C=10.0, gamma=1.0 / Z.var(0).sum(), probability=True, random_state=0).fit(Z, y)
+    assert np.abs(reader.member_proba(X)[1] - svc.predict_proba(Z)).max() < 0.01
+    back = LetterReader.load(reader.save(tmp_path / "r.npz"))
+    assert np.abs(back.predict_proba(X) - reader.predict_proba(X)).max() < 0.01
+    assert (back.predict(X) == reader.predict(X)).mean() > 0.99
+
+
 @pytest.fixture(scope="module")
 def taught():
     """'t' and 'o' taught through the arm (the teacher's typical examples), learned by the skill."""
