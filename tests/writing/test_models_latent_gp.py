@@ -51,8 +51,8 @@ def test_analytic_gradient_matches_finite_differences():
     tn = (t - t[0]) / (t[-1] - t[0])
     d2 = (tn[:, None] - tn[None, :]) ** 2
     for p in (np.log([1.0, 100.0, 0.1, 0.1, 1e4]), np.log([0.02, 500.0, 0.01, 1.0, 3e4])):
-        f = lambda q: _neg_lml_and_grad(q, tn, x[:, 0], d2, 1e-8)[0]  # noqa: E731
-        g = lambda q: _neg_lml_and_grad(q, tn, x[:, 0], d2, 1e-8)[1]  # noqa: E731
+        f = lambda q: _neg_lml_and_grad(q, x[:, 0], d2, np.outer(tn, tn), 1e-8)[0]  # noqa: E731
+        g = lambda q: _neg_lml_and_grad(q, x[:, 0], d2, np.outer(tn, tn), 1e-8)[1]  # noqa: E731
         assert check_grad(f, g, p, epsilon=1e-6) < 1e-3 * max(1.0, np.abs(g(p)).max())
 
 

@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 import scipy.linalg
 import scipy.optimize
+from scipy.linalg.lapack import dpotrf as _potrf, dpotri as _potri, dpotrs as _potrs
 
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
 from sklearn.utils.validation import validate_data
@@ -23,6 +24,8 @@ HYPER_NAMES = ("theta0", "theta1", "theta2", "theta3", "beta")
 #: beta in [10, 1e9] is a noise standard deviation between 0.3 and 3e-5.
 HYPER_BOUNDS = np.array([[1e-3, 1e3], [1.0, 1e6], [1e-6, 1e2], [1e-6, 1e2], [1e1, 1e9]])
 
+_LOG_2PI = math.log(2 * math.pi)
+
 _CHOLESKY_FAILED = (
     "LatentGP: the covariance matrix of eq. (17) is not positive definite at theta0={:.3g}, "
     "theta1={:.3g}, theta2={:.3g}, theta3={:.3g}, beta={:.3g} (Cholesky failed). The theta2 and "
@@ -32,41 +35,63 @@ _CHOLESKY_FAILED = (
 
 
 def _sq_dist(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
-    # |t - t'|^2 of inputs of shape (n, d) (time: d = 1)
+    # |t - t'|^2 of inputs of shape (n, d) (time: d = 1, one N x M array instead of three)
+    if ta.shape[1] == 1:
+        d = ta - tb.T
+        return np.multiply(d, d, out=d)
     return np.maximum((ta * ta).sum(1)[:, None] + (tb * tb).sum(1)[None, :] - 2.0 * ta @ tb.T, 0.0)
 
 
-def _kernel(ta: np.ndarray, tb: np.ndarray, h: np.ndarray) -> np.ndarray:
+def _parts(ta: np.ndarray, tb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # what the kernel needs of two sets of inputs, the same for every latent dimension: |t - t'|^2 and t.t'
+    return _sq_dist(ta, tb), ta @ tb.T
+
+
+def _kernel(h: np.ndarray, parts: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     # eq. (16) without the noise term: theta0*exp(-theta1/2*|t-t'|^2) + theta2 + theta3*t.t'
-    return h[0] * np.exp(-0.5 * h[1] * _sq_dist(ta, tb)) + h[2] + h[3] * (ta @ tb.T)
+    d2, dot = parts
+    K = np.exp(-0.5 * h[1] * d2)
+    K *= h[0]
+    K += h[2]
+    K += h[3] * dot
+    return K
 
 
-def _neg_lml_and_grad(logh: np.ndarray, t: np.ndarray, y: np.ndarray, d2: np.ndarray,
+def _neg_lml_and_grad(logh: np.ndarray, y: np.ndarray, d2: np.ndarray, tt: np.ndarray,
                       jitter: float) -> tuple[float, np.ndarray]:
-    """Negative log marginal likelihood (eq. 19) and its analytic gradient in log-hyperparameters."""
+    """Negative log marginal likelihood (eq. 19) and its analytic gradient in log-hyperparameters.
+
+    One Cholesky factorisation gives both: alpha = K^-1 y by two triangular solves (LAPACK potrs) and
+    K^-1 from the factor (potri), so that d lml / d p = 1/2 tr((alpha alpha^T - K^-1) dK/dp) (eq. 20).
+    LAPACK is called directly: at the n_opt_max = 60 samples of the search, the checks of the
+    scipy.linalg wrappers cost more than the factorisation. ``d2`` = |t - t'|^2 and ``tt`` = t t'.
+    """
     h = np.exp(logh)
-    n = t.shape[0]
-    t = t.reshape(n, -1)
-    tt = t @ t.T
+    n = y.shape[0]
     E = np.exp(-0.5 * h[1] * d2)
-    K = h[0] * E + h[2] + h[3] * tt
+    K = h[0] * E
+    K += h[2]
+    K += h[3] * tt
     K.flat[:: n + 1] += 1.0 / h[4] + jitter  # eq. (17): noise 1/beta on the diagonal (+ jitter)
-    try:
-        L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
+    L, info = _potrf(K, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
         # Not a failure of the fit: tell the optimiser this point is infinitely bad, it steps back.
         return 1e25, np.zeros(5)
-    alpha = scipy.linalg.cho_solve((L, True), y, check_finite=False)
-    nll = 0.5 * float(y @ alpha) + float(np.log(np.diag(L)).sum()) + 0.5 * n * math.log(2 * math.pi)
-    Kinv = scipy.linalg.cho_solve((L, True), np.eye(n), check_finite=False)
-    A = np.outer(alpha, alpha) - Kinv  # d lml / d p = 1/2 tr(A dK/dp)  (eq. 20)
+    alpha, _ = _potrs(L, y, lower=1)
+    nll = 0.5 * float(y @ alpha) + float(np.log(L.flat[:: n + 1]).sum()) + 0.5 * n * _LOG_2PI
+    Kinv, _ = _potri(L, lower=1, overwrite_c=1)  # K^-1 in the lower triangle (the upper still holds K)
+    low = np.tril(Kinv, -1)
+    A = np.outer(alpha, alpha)
+    A -= low
+    A -= low.T
+    A.flat[:: n + 1] -= Kinv.flat[:: n + 1]  # A = alpha alpha^T - K^-1
     AE = A * E
     g = np.empty(5)
-    g[0] = h[0] * AE.sum()                          # dK/dlog theta0 = theta0 E
-    g[1] = h[0] * (-0.5 * h[1]) * (AE * d2).sum()   # dK/dlog theta1 = theta0 E * (-theta1/2 d^2)
-    g[2] = h[2] * A.sum()                           # dK/dlog theta2 = theta2 11^T
-    g[3] = h[3] * float((A * tt).sum())             # dK/dlog theta3 = theta3 t t^T
-    g[4] = -(1.0 / h[4]) * float(np.trace(A))       # dK/dlog beta   = -1/beta I
+    g[0] = h[0] * AE.sum()                                # dK/dlog theta0 = theta0 E
+    g[1] = h[0] * (-0.5 * h[1]) * float(np.vdot(AE, d2))  # dK/dlog theta1 = theta0 E * (-theta1/2 d^2)
+    g[2] = h[2] * A.sum()                                 # dK/dlog theta2 = theta2 11^T
+    g[3] = h[3] * float(np.vdot(A, tt))                   # dK/dlog theta3 = theta3 t t^T
+    g[4] = -(1.0 / h[4]) * float(A.trace())               # dK/dlog beta   = -1/beta I
     return nll, -0.5 * g
 
 
@@ -154,32 +179,33 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
         self.random_state = random_state
 
     # -------------------------------------------------------------------------------------------
-    def _optimise(self, tn: np.ndarray, y: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        d2 = _sq_dist(tn, tn)
+    def _optimise(self, y: np.ndarray, parts: tuple[np.ndarray, np.ndarray], rng: np.random.Generator
+                  ) -> np.ndarray:
+        d2, tt = parts
         h0 = np.array([self.theta0, self.theta1, self.theta2, self.theta3, self.beta], dtype=float)
         logb = np.log(HYPER_BOUNDS)
         starts = [np.clip(np.log(h0), logb[:, 0], logb[:, 1])]
         starts += [rng.uniform(logb[:, 0], logb[:, 1]) for _ in range(self.n_restarts)]
         best, best_val = starts[0], np.inf
         for x0 in starts:
-            res = scipy.optimize.minimize(_neg_lml_and_grad, x0, args=(tn, y, d2, self.jitter), jac=True,
+            res = scipy.optimize.minimize(_neg_lml_and_grad, x0, args=(y, d2, tt, self.jitter), jac=True,
                                           method="L-BFGS-B", bounds=logb, options={"maxiter": 200})
             if res.fun < best_val:
                 best, best_val = res.x, float(res.fun)
         return np.exp(best)
 
-    def _factor(self, tn: np.ndarray, y: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        n = tn.shape[0]
-        K = _kernel(tn, tn, h)
+    def _factor(self, y: np.ndarray, h: np.ndarray, parts: tuple[np.ndarray, np.ndarray]
+                ) -> tuple[np.ndarray, np.ndarray, float]:
+        n = y.shape[0]
+        K = _kernel(h, parts)
         # The theta3*t*t' (and theta2) terms are rank one: K is ill-conditioned when the noise is small,
         # so jitter is added to the diagonal on top of 1/beta.
         K.flat[:: n + 1] += 1.0 / h[4] + self.jitter
-        try:
-            L = scipy.linalg.cholesky(K, lower=True, check_finite=False)
-        except np.linalg.LinAlgError as exc:
-            raise np.linalg.LinAlgError(_CHOLESKY_FAILED.format(*h, self.jitter)) from exc
-        alpha = scipy.linalg.cho_solve((L, True), y, check_finite=False)
-        lml = -0.5 * float(y @ alpha) - float(np.log(np.diag(L)).sum()) - 0.5 * n * math.log(2 * math.pi)
+        L, info = _potrf(K, lower=1, clean=1, overwrite_a=1)  # LAPACK directly, as in the search
+        if info != 0:
+            raise np.linalg.LinAlgError(_CHOLESKY_FAILED.format(*h, self.jitter))
+        alpha, _ = _potrs(L, y, lower=1)
+        lml = -0.5 * float(y @ alpha) - float(np.log(L.flat[:: n + 1]).sum()) - 0.5 * n * _LOG_2PI
         return L, alpha, lml
 
     @staticmethod
@@ -225,13 +251,15 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
         L = np.empty((D, n, n))
         alpha = np.empty((D, n))
         lml = np.empty(D)
+        parts_opt = _parts(tn[sub], tn[sub]) if self.optimise else None
+        parts = _parts(tn, tn)
         for d in range(D):  # eq. (14): independent GPs, one per latent dimension
             yd = X[:, d]
             if self.optimise:
-                H[d] = self._optimise(tn[sub], np.ascontiguousarray(yd[sub]), rng)
+                H[d] = self._optimise(np.ascontiguousarray(yd[sub]), parts_opt, rng)
             else:
                 H[d] = [self.theta0, self.theta1, self.theta2, self.theta3, self.beta]
-            L[d], alpha[d], lml[d] = self._factor(tn, yd, H[d])
+            L[d], alpha[d], lml[d] = self._factor(yd, H[d], parts)
         self.hyperparameters_ = H
         self.L_ = L
         self.alpha_ = alpha
@@ -263,9 +291,10 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
         D = self.alpha_.shape[0]
         mean = np.empty((tq.shape[0], D))
         std = np.empty((tq.shape[0], D)) if return_std else None
+        parts = _parts(tq, self.t_train_)
         for d in range(D):
             h = self.hyperparameters_[d]
-            Ks = _kernel(tq, self.t_train_, h)
+            Ks = _kernel(h, parts)
             mean[:, d] = Ks @ self.alpha_[d]
             if std is not None:
                 v = scipy.linalg.solve_triangular(self.L_[d], Ks.T, lower=True, check_finite=False)
