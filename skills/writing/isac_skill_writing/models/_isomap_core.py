@@ -7,7 +7,7 @@ import scipy.linalg
 import scipy.sparse
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-__all__ = ["geodesic_distances", "classical_mds", "positive_weights", "EmbeddingOutMixin"]
+__all__ = ["geodesic_distances", "classical_mds", "positive_weights", "squared_column_means", "EmbeddingOutMixin"]
 
 
 class EmbeddingOutMixin:
@@ -36,7 +36,8 @@ def positive_weights(w: np.ndarray, scale: float) -> np.ndarray:
     return np.where(w > tiny, w, tiny)
 
 
-def geodesic_distances(graph: scipy.sparse.csr_matrix, *, owner: str, fix: str) -> np.ndarray:
+def geodesic_distances(graph: scipy.sparse.csr_matrix, *, owner: str, fix: str, symmetric: bool = False
+                       ) -> np.ndarray:
     """All-pairs shortest-path lengths over an undirected weighted graph (eq. 2).
 
     Parameters
@@ -47,6 +48,9 @@ def geodesic_distances(graph: scipy.sparse.csr_matrix, *, owner: str, fix: str) 
         Estimator name for the error message.
     fix : str
         What the user should change when the graph is disconnected.
+    symmetric : bool, default=False
+        Every edge is stored both ways: the search then reads the graph as it is (as undirected, scipy
+        would add its transpose and see each edge twice; measured 1.6 against 2.4 s CPU at N = 3000, k = 10).
 
     Returns
     -------
@@ -67,14 +71,38 @@ def geodesic_distances(graph: scipy.sparse.csr_matrix, *, owner: str, fix: str) 
             f"{fix}"
         )
     # Floyd-Warshall, O(N^3), or Dijkstra from every node, O(N E log N), whichever is cheaper: measured with
-    # scipy 1.17 on k = 10 graphs of the learning bench (one core), FW's constant is ~5x smaller (N = 300:
-    # 12.6 against 22.9 ms, N = 1000: 527 against 322 ms), so FW wins while N^2 < 5 E log2 N (N < ~600 at k = 10)
+    # scipy 1.17 on k = 10 graphs of the learning bench (one core, CPU ms, FW / Dijkstra): N = 300 7.4 / 11.5,
+    # 500 33.9 / 36.5, 700 82.8 / 76.3, 1000 298 / 168, i.e. FW's constant is ~4.5x smaller, so FW while
+    # N^2 < 4.5 E log2 N (N < ~550 at k = 10)
     n = graph.shape[0]
-    method = "FW" if n * n < 5 * graph.nnz * np.log2(max(n, 2)) else "D"
-    return shortest_path(graph, method=method, directed=False)
+    method = "FW" if n * n < 4.5 * graph.nnz * np.log2(max(n, 2)) else "D"
+    return shortest_path(graph, method=method, directed=not symmetric)
 
 
-def _top_eigenpairs_centred(S: np.ndarray, k: int, *, tol: float = 1e-11) -> tuple[np.ndarray, np.ndarray]:
+#: Rows of G squared at a time when S = G**2 is not formed (a 2 MB scratch block): a fresh N x N array costs
+#: its page faults on every fit (above glibc's 32 MB mmap threshold, N > 2000, ~0.7 s for N = 3000 here)
+_BLOCK_BYTES = 1 << 21
+
+
+def _row_blocks(n: int) -> range:
+    return range(0, n, max(1, _BLOCK_BYTES // (8 * n)))
+
+
+def squared_column_means(G: np.ndarray) -> np.ndarray:
+    """``(G * G).mean(axis=0)`` without forming ``G * G``."""
+    n = G.shape[0]
+    step = max(1, _BLOCK_BYTES // (8 * n))
+    buf = np.empty((min(step, n), G.shape[1]))
+    acc = np.zeros(G.shape[1])
+    for r0 in _row_blocks(n):
+        b = buf[: min(step, n - r0)]
+        np.multiply(G[r0:r0 + step], G[r0:r0 + step], out=b)
+        acc += b.sum(axis=0)
+    return acc / n
+
+
+def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, tol: float = 1e-11
+                            ) -> tuple[np.ndarray, np.ndarray]:
     """Leading ``k`` eigenpairs of tau = -1/2 H S H (eq. 3-4) by block Krylov (block Lanczos) iteration.
 
     tau is never formed: ``tau V = -1/2 H (S (H V))``, and H is the subtraction of column means, so each
@@ -86,21 +114,39 @@ def _top_eigenpairs_centred(S: np.ndarray, k: int, *, tol: float = 1e-11) -> tup
     the eigenvalues agree with it to 1e-15 and the embedding to 1e-11 of its scale. A fixed seed makes
     the start block, hence the result, deterministic. Small N, or a basis that would reach N columns
     without converging, fall back to the dense solver (exact).
+
+    ``M`` is S itself (``squared=True``) or the distances G (``squared=False``): then S is never formed
+    either, each product squares G a block of rows at a time (no N x N temporary).
     """
-    n = S.shape[0]
+    n = M.shape[0]
     p = k + 6
     if n <= 200:
-        return _dense_top_eigenpairs(S, k)
+        return _dense_top_eigenpairs(M if squared else M * M, k)
     m_max = n // 2  # basis columns before the dense solver is cheaper
-    Q = np.empty((n, m_max + p))
-    AQ = np.empty((n, m_max + p))
+    # column-major: a column block is contiguous, and the columns never reached are never touched
+    Q = np.empty((n, m_max + p), order="F")
+    AQ = np.empty((n, m_max + p), order="F")
+    if squared:
+        def times_s(V: np.ndarray) -> np.ndarray:
+            return M @ V
+    else:
+        step = max(1, _BLOCK_BYTES // (8 * n))
+        buf = np.empty((min(step, n), n))
+
+        def times_s(V: np.ndarray) -> np.ndarray:
+            out = np.empty((n, V.shape[1]))
+            for r0 in _row_blocks(n):
+                b = buf[: min(step, n - r0)]
+                np.multiply(M[r0:r0 + step], M[r0:r0 + step], out=b)
+                np.matmul(b, V, out=out[r0:r0 + step])
+            return out
 
     def tau_into(j0: int, j1: int) -> None:
         V = Q[:, j0:j1]
-        Z = S @ (V - V.mean(axis=0))
+        Z = times_s(V - V.mean(axis=0))
         AQ[:, j0:j1] = -0.5 * (Z - Z.mean(axis=0))
 
-    Z0 = S @ np.random.default_rng(0).standard_normal((n, p))
+    Z0 = times_s(np.random.default_rng(0).standard_normal((n, p)))
     Q[:, :p] = np.linalg.qr(Z0 - Z0.mean(axis=0))[0]
     m = p
     while True:
@@ -117,14 +163,14 @@ def _top_eigenpairs_centred(S: np.ndarray, k: int, *, tol: float = 1e-11) -> tup
         else:
             scale = max(float(np.abs(AQ[:, :m]).max()), 1e-300)
         if m + p > m_max:
-            return _dense_top_eigenpairs(S, k)
+            return _dense_top_eigenpairs(M if squared else M * M, k)
         Z = AQ[:, m - p:m].copy()
         for _ in range(2):  # full reorthogonalisation, twice (classical Gram-Schmidt is not enough once)
             Z -= Q[:, :m] @ (Q[:, :m].T @ Z)
         W, R = np.linalg.qr(Z)
         if np.abs(np.diag(R)).min() <= 1e-12 * scale * np.sqrt(n):
             # a (nearly) invariant subspace: dense is exact and this is rare (tiny or degenerate inputs)
-            return _dense_top_eigenpairs(S, k)
+            return _dense_top_eigenpairs(M if squared else M * M, k)
         Q[:, m:m + p] = W
         m += p
 
@@ -149,7 +195,8 @@ def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False) 
     n_components : int
         Number of leading eigenpairs kept.
     overwrite : bool, default=False
-        Square ``G`` in place (it then holds S): one N x N array fewer, when the caller no longer needs G.
+        Square ``G`` in place (it then holds S), when the caller no longer needs G; otherwise S is never
+        formed (squared a block at a time in each product).
 
     Returns
     -------
@@ -159,8 +206,10 @@ def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False) 
         The kept eigenvalues of tau, descending.
     """
     # eq. (4): only the leading eigenpairs are needed: a few-vector Krylov solver, not the full spectrum
-    S = np.multiply(G, G, out=G if overwrite else None)
-    w, V = _top_eigenpairs_centred(S, n_components)
+    if overwrite:
+        w, V = _top_eigenpairs_centred(np.multiply(G, G, out=G), n_components)
+    else:
+        w, V = _top_eigenpairs_centred(G, n_components, squared=False)
     # Non-Euclidean geodesics can give tiny negative eigenvalues: those axes carry nothing.
     Y = V * np.sqrt(np.clip(w, 0.0, None))[None, :]
     return np.ascontiguousarray(Y), np.array(w, dtype=float)

@@ -12,7 +12,8 @@ from scipy.spatial.distance import pdist, squareform
 from sklearn.base import BaseEstimator, ClassNamePrefixFeaturesOutMixin, TransformerMixin
 from sklearn.utils.validation import validate_data
 
-from ._isomap_core import EmbeddingOutMixin, classical_mds, geodesic_distances, positive_weights
+from ._isomap_core import (EmbeddingOutMixin, classical_mds, geodesic_distances, positive_weights,
+                           squared_column_means)
 from ._validation import Interval, NoneOr, Options, check_is_fitted, validate_params
 
 __all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION", "align_to_reference"]
@@ -242,7 +243,7 @@ class SpatialIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfor
         else:
             fix = ("Increase radius (it is in the units of X, rad)." if self.radius is not None
                    else "Increase n_neighbors (or leave both None for the complete default).")
-            G = geodesic_distances(graph, owner="SpatialIsomap", fix=fix)  # eq. (2)
+            G = geodesic_distances(graph, owner="SpatialIsomap", fix=fix, symmetric=True)  # eq. (2)
             Y, w = classical_mds(G, self.n_components)  # eq. (3)-(4)
         if self.reference is None:
             # Deterministic signs (eigenvectors are defined up to sign): largest |coordinate| positive.
@@ -260,7 +261,7 @@ class SpatialIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfor
         self.n_neighbors_ = k_used
         self.X_fit_ = X
         self._mds_axes, self._geodesics = Y, G
-        self._sq_mean = None if G is None else (G * G).mean(axis=0)
+        self._sq_mean = None if G is None else squared_column_means(G)
         return self
 
     def fit_transform(self, X: Any, y: Any = None) -> np.ndarray:
@@ -272,8 +273,8 @@ class SpatialIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfor
         A_inv = np.linalg.pinv(self.alignment_)
         self._mds_axes = self.embedding_ @ A_inv
         graph, _, _ = self._graph(self.X_fit_)
-        G = None if graph is None else geodesic_distances(graph, owner="SpatialIsomap", fix="")
-        self._geodesics, self._sq_mean = G, None if G is None else (G * G).mean(axis=0)
+        G = None if graph is None else geodesic_distances(graph, owner="SpatialIsomap", fix="", symmetric=True)
+        self._geodesics, self._sq_mean = G, None if G is None else squared_column_means(G)
 
     def transform(self, X: Any) -> np.ndarray:
         """Place new joint samples in the embedding (out-of-sample classical MDS, see the class notes).
