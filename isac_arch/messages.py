@@ -238,6 +238,8 @@ class Setpoint(Payload):
     qd: SixJoints | None = None
     tau: SixJoints | None = None
     t_plan: FiniteFloat | None = None
+    #: the simulation time of the sensed sample it was computed from: how late it is when it arrives
+    t_sim: FiniteFloat | None = None
     request_id: Id | None = None
 
 

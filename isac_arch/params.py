@@ -57,9 +57,10 @@ class ActuatorParams(AgentParams):
     pacing: Literal["realtime", "fast"] = "realtime"
     idle_hz: Hz = 50.0
     teach_slice_s: Seconds = 0.02
-    setpoint_timeout_s: Seconds = 0.05  # no setpoint for this long: the arm holds where it is
-    # realtime pacing: setpoints late by this much simulation time, the arm goes on along the execution's
-    # open-loop trajectory (its reference); it holds when none came for stall_hold_s of wall time
+    setpoint_timeout_s: Seconds = 0.05  # no setpoint for this long (simulation time): the arm holds where it is
+    # realtime pacing: every control step the latest setpoint is carried along the execution's open-loop
+    # trajectory (its reference) to now; setpoints later than follow_after_s count as a stall, and along the
+    # reference the arm holds only when none came for stall_hold_s (simulation time)
     follow_after_s: Seconds = 0.006
     stall_hold_s: Seconds = 0.5
     # fast pacing: the steps wait for the setpoints; a setpoint late by this much (wall) means they stopped

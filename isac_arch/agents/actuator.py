@@ -123,25 +123,30 @@ class ActuatorAgent(Agent):
         self.tau_limit = np.asarray(self.params.get("tau_limit_nm", TAU_LIMIT_NM), float)
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
-        #: wall seconds without a setpoint after which a setpoint's feed-forward is dropped and the arm holds
+        #: seconds without a setpoint (of simulation time; in fast pacing of wall time, fast_setpoint_timeout_s)
+        #: after which a setpoint's feed-forward is dropped and the arm holds
         self.setpoint_timeout_s = float(self.params.get("setpoint_timeout_s", 0.05))
         # realtime pacing: the execution's plan as an open-loop joint trajectory (the routine loop sends it,
-        # op_reference). When the closed-loop setpoints are late by more than follow_after_s of simulation time
-        # (the routine loop descheduled on a busy machine), the arm goes on along it instead of stopping in the
-        # middle of a stroke with its last setpoint: stopped, a stroke written at speed braked into the page
-        # (contact forces to 25 N) and came back off its path; an 80 ms stall every 400 ms cost a third of the
-        # ink (issue 13). Only after stall_hold_s of wall time with no setpoint does the arm hold.
+        # op_reference), and the closed-loop setpoints as corrections to it, each on the plan's own clock. A
+        # setpoint was computed from a sample some control steps ago (the transport, the routine loop's turn on
+        # a busy machine): applied as it came, it pulled the arm back to where the plan was then, and 4-6 ms of
+        # that with jitter took the tracking from 0.15 to 0.8-1.2 mm RMS and broke strokes (a deterministic
+        # offline model of the loop, issue 13). So every control step the latest setpoint is carried along the
+        # reference to now (its correction kept: q_sp + q_ref[now] - q_ref[its step], the same for the velocity
+        # and the torque). A routine loop that stalls (setpoints late by more than follow_after_s, counted in
+        # `stalls`) leaves the arm on its plan instead of stopping in the middle of a stroke; only after
+        # stall_hold_s with no setpoint does the arm hold.
         self.reference: dict[str, Any] | None = None
         self.follow_after_s = float(self.params.get("follow_after_s", 0.006))
         self.stall_hold_s = max(float(self.params.get("stall_hold_s", 0.5)), self.setpoint_timeout_s)
-        self.setpoint_t_plan: float | None = None  # the plan time of the latest setpoint
-        self.setpoint_sim = 0.0  # the simulation time it was applied at
+        self.setpoint_sim = 0.0  # the simulation time the latest setpoint was applied at
         self.setpoint_request_id: str | None = None  # the execution it belongs to
-        self.stalls = 0  # how many times the arm went on along the reference (a state op figure)
+        #: the latest setpoint on the reference: (q, qd, tau) as sent, its step on the reference's grid, and the
+        #: simulation time that step was due (its sample's time plus one control step)
+        self.sp_on_ref: tuple[np.ndarray, np.ndarray | None, np.ndarray | None, int, float] | None = None
+        self.ref_i = -1  # the reference's step the arm was last at: the plan's clock on the arm never goes back
+        self.stalls = 0  # how many times the setpoints fell behind by more than follow_after_s (a state op figure)
         self.following = False
-        #: (reference index, simulation time) the arm was at when it last went on by itself: the plan's clock
-        #: on the arm until setpoints catch up with it (a late setpoint is moved on along the reference to it)
-        self.ref_clock: tuple[int, float] | None = None
         # in fast pacing the physics waits for the next setpoint (lock-step): a loop descheduled for 50 ms on a
         # busy machine is no reason to drop its feed-forward, and stepping on without it meanwhile (the arm held,
         # its pressing force gone, then given back at once) stopped a write at 22.9 N of contact (issue 13)
@@ -252,64 +257,61 @@ class ActuatorAgent(Agent):
     def _hold_if_abandoned(self) -> None:
         # a setpoint's velocity and torque feed-forward assume the next setpoint comes: when none has for a
         # while (the routine loop died, or stopped sending), the arm holds where it is instead of drifting on
-        if self.pacing == "fast":
-            timeout = self.fast_setpoint_timeout_s
-        else:
-            timeout = self.stall_hold_s if self.following else self.setpoint_timeout_s
-        if self._in_flight() and time.monotonic() - self.last_setpoint_wall > timeout:
-            self.hold("no setpoint for %.0f ms" % (1e3 * (time.monotonic() - self.last_setpoint_wall)))
+        if not self._in_flight():
+            return
+        if self.pacing == "fast":  # the physics waits for setpoints: only the wall clock runs meanwhile
+            gap, timeout = time.monotonic() - self.last_setpoint_wall, self.fast_setpoint_timeout_s
+            if gap > timeout:
+                self.hold("no setpoint for %.0f ms" % (1e3 * gap))
+            return
+        # realtime: on the arm's own clock (an actuator itself descheduled on a busy machine has not drifted
+        # meanwhile); along a reference the arm goes on by itself, for stall_hold_s
+        gap = self.physics.time - self.setpoint_sim
+        timeout = self.stall_hold_s if self.sp_on_ref is not None else self.setpoint_timeout_s
+        if gap > timeout:
+            self.hold("no setpoint for %.0f ms of simulation time" % (1e3 * gap))
 
     def _in_flight(self) -> bool:
         """A trajectory is being followed: its setpoints carry feed-forward, which assumes the next one comes."""
         return self.target_qd is not None or self.target_tau is not None
 
     def _follow_reference(self) -> None:
-        ref = self.reference
+        ref, sp = self.reference, self.sp_on_ref
         assert ref is not None
-        if not self._in_flight() or self.setpoint_t_plan is None or ref["id"] != self.setpoint_request_id:
+        if sp is None or not self._in_flight() or ref["id"] != self.setpoint_request_id:
             return
-        late = self.physics.time - self.setpoint_sim
-        if late <= self.follow_after_s:
-            return
-        if not self.following:
+        q_sp, qd_sp, tau_sp, i_sp, due = sp
+        late = self.physics.time - due
+        if late > self.follow_after_s and not self.following:
             self.following = True
             self.stalls += 1
-        if self.ref_clock is None:
-            # the latest setpoint was for its plan time plus one control step; the reference goes on from there
-            self.ref_clock = (int(round(self.setpoint_t_plan * self.control_hz)) + 1, self.setpoint_sim)
-        i = self._clock_index()
+        i = max(i_sp + int(round(late * self.control_hz)), self.ref_i)
+        self.ref_i = i
         if i >= len(ref["t"]):  # the plan is over: hold its last angles, as the routine loop's last setpoint does
             self.target, self.target_qd, self.target_tau = ref["q"][-1], None, None
-            self.reference, self.following, self.ref_clock = None, False, None
+            self.reference, self.following, self.sp_on_ref = None, False, None
             return
+        if i <= i_sp:
+            return  # the setpoint is for now
         lim = self.physics.joint_limits
-        self.target = np.clip(ref["q"][i], lim[:, 0], lim[:, 1])
-        self.target_qd = ref["qd"][i]
-        self.target_tau = np.clip(ref["tau"][i], -self.tau_limit, self.tau_limit)
+        self.target = np.clip(q_sp + ref["q"][i] - ref["q"][i_sp], lim[:, 0], lim[:, 1])
+        self.target_qd = None if qd_sp is None else qd_sp + ref["qd"][i] - ref["qd"][i_sp]
+        self.target_tau = (None if tau_sp is None else
+                           np.clip(tau_sp + ref["tau"][i] - ref["tau"][i_sp], -self.tau_limit, self.tau_limit))
 
-    def _clock_index(self) -> int:
-        assert self.ref_clock is not None
-        i0, sim0 = self.ref_clock
-        return i0 + int(round((self.physics.time - sim0) * self.control_hz))
-
-    def _caught_up(self, p: Setpoint) -> tuple[np.ndarray, Any, Any]:
-        """The setpoint's (q, qd, tau). One computed before the arm went on by itself is behind it: moved on
-        along the reference by the difference (its closed-loop correction kept), until setpoints are for where
-        the arm is."""
-        q = np.asarray(p.q, float)
+    def _on_reference(self, p: Setpoint) -> None:
+        """Note where setpoint ``p`` is on the execution's reference (realtime pacing), or that it is not on it."""
         ref = self.reference
-        if ref is None or ref["id"] != p.request_id or p.t_plan is None:
-            self.ref_clock = None
-            return q, p.qd, p.tau
-        i_sp, i_now = int(round(p.t_plan * self.control_hz)) + 1, self._clock_index()
-        if i_now <= i_sp or i_now >= len(ref["t"]) or i_sp < 0:
-            self.ref_clock = None
-            return q, p.qd, p.tau
-
-        def moved(x: list[float] | None, key: str) -> Any:
-            return None if x is None else np.asarray(x, float) + ref[key][i_now] - ref[key][i_sp]
-
-        return q + ref["q"][i_now] - ref["q"][i_sp], moved(p.qd, "qd"), moved(p.tau, "tau")
+        self.sp_on_ref = None
+        if ref is None or ref["id"] != p.request_id or p.t_plan is None or (p.qd is None and p.tau is None):
+            return  # a hold (no feed-forward) is never moved on
+        i_sp = int(round(p.t_plan * self.control_hz)) + 1
+        if not 0 <= i_sp < len(ref["t"]):
+            return
+        # due one control step after its sample; a sender that does not say when its sample was: on arrival
+        due = (p.t_sim if p.t_sim is not None else self.physics.time - 1.0 / self.control_hz) + 1.0 / self.control_hz
+        self.sp_on_ref = (np.asarray(p.q, float), None if p.qd is None else np.asarray(p.qd, float),
+                          None if p.tau is None else np.asarray(p.tau, float), i_sp, due)
 
     def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
@@ -326,13 +328,13 @@ class ActuatorAgent(Agent):
         if not all(np.isfinite(a).all() for a in (t, *parts.values())) or np.any(np.diff(t) <= 0):
             return Reply(ok=False, error="a reference must be finite, its times increasing")
         self.reference = {"id": str(args["id"]), "t": t, **parts}
-        self.following, self.ref_clock = False, None
+        self.following, self.sp_on_ref, self.ref_i = False, None, -1
         return Reply(ok=True, data={"id": self.reference["id"], "steps": n})
 
     def hold(self, why: str) -> None:
         self.target = self.physics.qpos
         self.target_qd = self.target_tau = None
-        self.reference, self.following, self.ref_clock = None, False, None
+        self.reference, self.following, self.sp_on_ref = None, False, None
         self.settle_until_sim = self.physics.time + self.settle_max_s
         self.log.info("holding the arm where it is: %s", why)
         # a trajectory cut short is seen where it is written (its ink stops there)
@@ -366,9 +368,12 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
-            q, qd, tau = self._caught_up(p) if self.ref_clock is not None else (np.asarray(p.q, float), p.qd, p.tau)
-            self.setpoint_request_id, self.setpoint_t_plan = p.request_id, p.t_plan
-            self.setpoint(q, qd, tau)
+            self.setpoint_request_id = p.request_id
+            if self.pacing == "realtime":
+                self._on_reference(p)
+            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
+            if self.sp_on_ref is not None and self.estopped is None and self.demo is None:
+                self._follow_reference()  # a setpoint late on arrival is for a step the arm has passed
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # the encoder's force percepts are samples of this actuator's own sensors, which the control step
             # already judges (with the two-step confirmation, and the teacher's hand left out of it): judging

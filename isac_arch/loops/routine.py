@@ -144,6 +144,6 @@ class RoutineLoopAgent(Agent):
         cmd = self.tracker.command(np.asarray(p.q), None if p.qd is None else np.asarray(p.qd), tau)
         self.bb.publish(self.bb.key("cmd.actuator"), Setpoint(
             q=cmd.q.tolist(), qd=None if cmd.qd is None else cmd.qd.tolist(),
-            tau=None if cmd.tau is None else cmd.tau.tolist(), t_plan=tau, request_id=self.exec_id))
+            tau=None if cmd.tau is None else cmd.tau.tolist(), t_plan=tau, t_sim=p.t_sim, request_id=self.exec_id))
         if self.first_setpoint_s is None:
             self.first_setpoint_s = time.perf_counter() - self.t_request
