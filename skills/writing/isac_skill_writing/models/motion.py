@@ -151,8 +151,9 @@ class MotionModel(MultiOutputMixin, RegressorMixin, BaseEstimator):
         mp = LatentToJoint(n_basis=self.n_basis, **(self.map_kwargs or {})).fit(x_map, theta)  # eq. (7)-(13)
         self.isomap_, self.unit_square_, self.x_, self.gp_, self.map_ = iso, tf, x, gp, mp
         self.t_, self.gp_index_ = t, idx
-        # eq. (22)-(26) on the reconstructed trajectory
-        self.dmp_ = DMP(n_basis=self.dmp_basis, **(self.dmp_kwargs or {})).fit(t, self.reconstruct(t))
+        # eq. (22)-(26) on the reconstructed trajectory (reconstruct(t) is the map of the GP mean at t: x_map)
+        rec = mp.predict(x_map) if self.map_inputs == "gp" else self.reconstruct(t)
+        self.dmp_ = DMP(n_basis=self.dmp_basis, **(self.dmp_kwargs or {})).fit(t, rec)
         return self
 
     def latent(self, t_query: Any) -> np.ndarray:
