@@ -132,10 +132,13 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
       distances and ours skips the shortest paths; classical MDS of Euclidean distances is PCA, so
       scikit-learn's equal work is ``PCA(n_components=2)`` (also timed: ``Isomap(n_neighbors=N-1)``, which runs
       Dijkstra on the complete graph: more work, same result);
-    * spatial ISOMAP, k = 10: the same k-nearest-neighbour graph, shortest paths and eigenpairs on both sides
-      (``SpatialIsomap(n_neighbors=10)`` against ``Isomap(n_neighbors=10)``);
+    * spatial ISOMAP, k = 10: the same k-nearest-neighbour graph, all-pairs shortest paths and two leading
+      eigenpairs on both sides (``SpatialIsomap(n_neighbors=10)`` against ``Isomap(n_neighbors=10)``); the
+      methods differ, the results do not: ours Floyd-Warshall below N ~ 550 (Dijkstra above, as scikit-learn's
+      "auto" on these graphs) and a block Krylov solver, scikit-learn ARPACK;
     * temporal ISOMAP (eq. 5, s = 5): scikit-learn's ``Isomap`` on the same temporal band graph, given as a
-      precomputed sparse distance matrix;
+      precomputed sparse distance matrix (Dijkstra); ours the band's exact monotone-path recursion
+      (``_temporal_isomap._band_geodesics``), equal to Dijkstra's geodesics to rounding;
     * GP: hyperparameters fitted by maximum likelihood on the same 60 samples with the same number of starts
       (``LatentGP().n_restarts`` random draws besides the given values on both sides), the equivalent
       kernel (theta0 RBF + theta2 + theta3 t t' + noise), then conditioned on the same (at most 400) samples.
