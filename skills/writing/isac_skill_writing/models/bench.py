@@ -68,12 +68,20 @@ def _demo_of_length(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.arange(n) * 0.01, theta, pen
 
 
-def _time(fn: Any, repeats: int) -> float:
-    ts = []
+def _time(fn: Any, repeats: int, cpu: dict[str, float] | None = None, key: str = "") -> float:
+    """Median wall-clock seconds of ``fn``; with ``cpu``, also its median CPU seconds as ``cpu[key + "_cpu"]``.
+
+    CPU time (``time.process_time``: this process, all its threads) is what a shared machine's load does not
+    inflate, so both are reported; with one BLAS thread (the bench's environment) the two measure the same work.
+    """
+    ts, cs = [], []
     for _ in range(repeats):
-        c = time.perf_counter()
+        c, w = time.process_time(), time.perf_counter()
         fn()
-        ts.append(time.perf_counter() - c)
+        ts.append(time.perf_counter() - w)
+        cs.append(time.process_time() - c)
+    if cpu is not None:
+        cpu[key + "_cpu"] = statistics.median(cs)
     return statistics.median(ts)
 
 
@@ -148,6 +156,11 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
     reconstruction (the GP mean at every sample through the same RBF map) in joint space (rad) and at the
     pen (mm, forward kinematics).
 
+    Times are medians of wall-clock seconds (the goal is judged on them); for the three compared stages the
+    medians of CPU seconds are kept too (``*_cpu``, ``speedup_*_cpu``, printed beside the wall-clock ratio),
+    which do not count the time a process waits for a core on a shared machine (at load 5-7 the wall-clock
+    ratios of one stage varied up to 2x between runs).
+
     Returns
     -------
     dict
@@ -183,16 +196,18 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         row["sk_pca_mm"] = _affine_rms(PCA(n_components=2).fit_transform(theta), pen_xy)
         # spatial, k = 10 (the same graph)
         try:
-            row["spatial_isomap_k10"] = _time(lambda: SpatialIsomap(n_neighbors=10).fit(theta), r)
+            row["spatial_isomap_k10"] = _time(lambda: SpatialIsomap(n_neighbors=10).fit(theta), r, row,
+                                              "spatial_isomap_k10")
             row["spatial_k10_mm"] = _affine_rms(SpatialIsomap(n_neighbors=10).fit(theta).embedding_, pen_xy)
         except ValueError:  # a disconnected 10-NN graph: scikit-learn warns and goes on, ours refuses
-            row["spatial_isomap_k10"] = row["spatial_k10_mm"] = float("nan")
+            row["spatial_isomap_k10"] = row["spatial_isomap_k10_cpu"] = row["spatial_k10_mm"] = float("nan")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            row["sk_isomap_k10"] = _time(lambda: Isomap(n_neighbors=10, n_components=2).fit(theta), r)
+            row["sk_isomap_k10"] = _time(lambda: Isomap(n_neighbors=10, n_components=2).fit(theta), r, row,
+                                         "sk_isomap_k10")
             row["sk_k10_mm"] = _affine_rms(Isomap(n_neighbors=10, n_components=2).fit_transform(theta), pen_xy)
         # temporal: the same band graph
-        row["temporal_isomap"] = _time(lambda: TemporalIsomap().fit(theta, t=t), r)
+        row["temporal_isomap"] = _time(lambda: TemporalIsomap().fit(theta, t=t), r, row, "temporal_isomap")
         rows_, cols_, w_ = [], [], []
         for lag in range(1, 6):
             rows_.append(np.arange(n - lag))
@@ -204,11 +219,12 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             row["sk_temporal_isomap"] = _time(lambda: Isomap(n_neighbors=None, radius=np.inf, metric="precomputed",
-                                                             n_components=2).fit(band), r)
+                                                             n_components=2).fit(band), r, row,
+                                              "sk_temporal_isomap")
         # GP: same samples, same starts
         x, _ = normalise_unit_square(TemporalIsomap().fit_transform(theta, t=t))
         idx = np.unique(np.linspace(0, n - 1, min(n, 400)).round().astype(int))
-        row["gp"] = _time(lambda: LatentGP().fit(t[idx], x[idx]), r)
+        row["gp"] = _time(lambda: LatentGP().fit(t[idx], x[idx]), r, row, "gp")
         gp = LatentGP().fit(t[idx], x[idx])
         tn = ((t - t[0]) / (t[-1] - t[0]))[:, None]
         sub = idx[np.unique(np.linspace(0, len(idx) - 1, 60).round().astype(int))]
@@ -227,7 +243,7 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
                     models.append(GaussianProcessRegressor(k_fit, alpha=1e-8, optimizer=None).fit(tn[idx], x[idx, d]))
             return models
 
-        row["sk_gp"] = _time(sk_gp, 1 if n > 1000 else r)
+        row["sk_gp"] = _time(sk_gp, 1 if n > 1000 else r, row, "sk_gp")
         sk = sk_gp()
         for name, xm in (("gp", gp.predict(t)), ("sk_gp", np.column_stack([m.predict(tn) for m in sk]))):
             th = LatentToJoint().fit(xm, theta).predict(xm)
@@ -244,6 +260,9 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         row["speedup_isomap"] = ((row["sk_pca"] + row["sk_temporal_isomap"])
                                  / (row["spatial_isomap"] + row["temporal_isomap"]))
         row["speedup_gp"] = row["sk_gp"] / row["gp"]
+        for sp, ours, theirs in (("spatial_k10", "spatial_isomap_k10", "sk_isomap_k10"),
+                                 ("temporal", "temporal_isomap", "sk_temporal_isomap"), ("gp", "gp", "sk_gp")):
+            row[f"speedup_{sp}_cpu"] = row[f"{theirs}_cpu"] / row[f"{ours}_cpu"]
         out[n] = row
     out["demonstrations"] = bench_demonstrations()
     sp = [min(out[n][k] for k in ("speedup_spatial_k10", "speedup_temporal", "speedup_gp"))
