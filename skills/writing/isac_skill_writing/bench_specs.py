@@ -151,7 +151,7 @@ def _learning_rows(r: dict[str, Any]) -> list[Row]:
                 ("speedup_temporal", "temporal band graph (s = 5)", "temporal_isomap", "sk_temporal_isomap", None, None),
                 ("speedup_gp", "GP (same samples, same starts)", "gp", "sk_gp", "gp_mm", "sk_gp_mm")):
             quality = f"; pen {x[q1]:.2f} / {x[q2]:.2f} mm" if q1 else ""
-            cpu = f"; CPU {x[key + '_cpu']:.1f}x" if key + "_cpu" in x else ""  # load does not inflate it
+            cpu = f"; CPU {x[key + '_cpu']:.1f}x" if key + "_cpu" in x else ""  # waiting for a core not counted
             rows.append(Row(f"N = {n}: {label}: ours / scikit-learn",
                             f"{x[ours] * 1e3:.1f} / {x[theirs] * 1e3:.1f} ms ({x[key]:.1f}x{cpu}){quality}",
                             *(("≥ 10x", at_least(x[key], 10.0)) if judged_n else ())))
