@@ -214,7 +214,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--members", type=int, default=2)
     ap.add_argument("--epochs", type=int, default=40)
     ap.add_argument("--svm-c", type=float, default=10.0, help="the SVM's penalty (0: networks only)")
-    ap.add_argument("--svm-dims", type=int, default=160, help="PCA components the SVM reads")
+    ap.add_argument("--svm-dims", type=int, default=100, help="PCA components the SVM reads")
     ap.add_argument("--svm-weight", type=float, default=0.7, help="the SVM's share of the mixture")
     ap.add_argument("--networks", type=Path, default=None,
                     help="take the networks of this reader file (built on folds 1-3 of the same writers)")

@@ -79,7 +79,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         L2 penalty of each network.
     max_iter : int, default 40
         Adam epochs of each network (a fixed budget: the last epochs barely move the validation figures).
-    svm_dims : int, default 160
+    svm_dims : int, default 100
         PCA components the SVM reads (its kernel's width is the components' total variance).
     svm_C : float, default 10.0
         The SVM's penalty; 0: no SVM, networks only.
@@ -101,7 +101,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
                               "svm_weight": (0.0, 1.0), "temperature": (1e-3, 100.0), "threshold": (0.0, 1.0)}
 
     def __init__(self, *, hidden: int = 384, n_members: int = 2, alpha: float = 1e-2, max_iter: int = 40,
-                 svm_dims: int = 160, svm_C: float = 10.0,
+                 svm_dims: int = 100, svm_C: float = 10.0,
                  svm_weight: float = 0.7, networks: str | None = None, random_state: int = 0,
                  temperature: float = 1.0, threshold: float = 0.5) -> None:
         self.hidden = hidden

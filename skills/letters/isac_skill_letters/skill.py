@@ -147,7 +147,9 @@ class LettersSkill(Skill):
         p = np.asarray(reading["proba"], float)
         ctx = self.context_case()
         if ctx is not None:
-            prior = float(self.config.get("case_prior", 0.9))
+            # 0.97: on the validation writers' pen paths in one-case sessions, exact 0.930 / 0.909 (capitals /
+            # small) against 0.920 / 0.897 at 0.9, 0.933 / 0.911 at 0.99 (build_reader's reader, docs/letters.md)
+            prior = float(self.config.get("case_prior", 0.97))
             p = p * np.array([prior if c.isupper() == (ctx == "upper") else 1.0 - prior for c in classes])
             p = p / p.sum()
         k = int(np.argmax(p))
