@@ -162,9 +162,9 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     # one demonstration of each digit, drawn from these writers, is all labelled right with this chance
     per_class = [conf[c, c] / conf[c].sum() if conf[c].sum() else float("nan") for c in range(10)]
     decisive = [r for r in ok if r["tesseract_decisive"]]
-    by_writer: dict[str, list[bool]] = defaultdict(list)
+    writer_right: dict[str, list[bool]] = defaultdict(list)
     for r in ok:
-        by_writer[r["writer"]].append(r["combined"] == r["label"])
+        writer_right[r["writer"]].append(r["combined"] == r["label"])
     out = {
         "per_class_accuracy": dict(zip(labels, per_class)),
         "min_class_accuracy": float(np.nanmin(per_class)) if ok else float("nan"),
@@ -184,9 +184,10 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         # development file's held-out writers one gives 268 of 1,000), so the share of the largest one and the
         # mean over writers of each writer's own figure are reported beside the pooled one (not judged)
         "draw": "label and writer" if by_writer else "label",
-        "largest_writer": max(by_writer, key=lambda w: len(by_writer[w])) if ok else None,
-        "largest_writer_share": max(map(len, by_writer.values())) / n if ok else float("nan"),
-        "accuracy_combined_writer_mean": float(np.mean([np.mean(v) for v in by_writer.values()])) if ok else float("nan"),
+        "largest_writer": max(writer_right, key=lambda w: len(writer_right[w])) if ok else None,
+        "largest_writer_share": max(map(len, writer_right.values())) / n if ok else float("nan"),
+        "accuracy_combined_writer_mean": float(np.mean([np.mean(v) for v in writer_right.values()])) if ok
+        else float("nan"),
         # the bench's own reading of each part must be the skill's: it re-reads the same model
         "readings_match_skill": all(r["same_as_skill"] for r in ok),
         "tesseract_decisive": len(decisive) / n,
