@@ -16,11 +16,11 @@ refused here, and checked absent before anything is written):
    model with the arm calibration's reference (what the skill's ``learn`` does);
 2. splits those writers into 4 writer-disjoint folds (by ``sha1(writer) % 5``, 1-4) and trains a
    :class:`DigitReader` on three of them (their knowledge models, ``--augment`` jittered copies and the
-   writers' own pen paths) to read the fourth; the template recogniser reads it with templates of the other
-   folds' writers only: every fitted choice below is made on models of writers that the parts reading them
-   never saw. Cross-fitting (the default) does this for each of the 4 folds and then refits the reader on all
-   of them; ``--single-split`` validates on fold 0 only and ships the reader trained on the other three, whose
-   figures the file then holds exactly;
+   writers' own pen paths, each digit weighed by ``--writer-balance``) to read the fourth; the template
+   recogniser reads it with templates of the other folds' writers only: every fitted choice below is made on
+   models of writers that the parts reading them never saw. Cross-fitting (the default) does this for each of
+   the 4 folds and then refits the reader on all of them; ``--single-split`` validates on fold 0 only and
+   ships the reader trained on the other three, whose figures the file then holds exactly;
 3. reads ``--n-tess`` of those models with Tesseract (the paper's recogniser) and measures its confusion
    channel P(vote | digit), in two writer-disjoint halves so that the gate is judged on votes the channel
    was not counted from;
@@ -53,8 +53,9 @@ N_FOLDS = 4
 #: see data/README.md)
 AUGMENT, JITTER = 2, 1.5
 #: each training digit weighs n_w ** -WRITER_BALANCE, n_w its writer's digits (0: every digit alike; 1: every
-#: writer alike): seven of the 106 training writers give 45 % of the digits
-WRITER_BALANCE = 0.0
+#: writer alike): seven of the 106 training writers give 45 % of the digits. 0.5 read the validation folds as
+#: well pooled and better writer by writer (mean over writers 97.31 -> 97.44 %: data/README.md)
+WRITER_BALANCE = 0.5
 
 
 def fold_of(writer: str) -> int:
@@ -172,6 +173,11 @@ def _fold(f: int) -> tuple[int, np.ndarray, np.ndarray]:
     return f, rd.predict_log_proba(X[te]), lt, rd
 
 
+def _writer_mean(right: np.ndarray, writers: np.ndarray) -> float:
+    # each writer's own accuracy, averaged: a writer of 750 digits counts as much as one of 20
+    return float(np.mean([right[writers == w].mean() for w in np.unique(writers)]))
+
+
 def _softmax_log(s: np.ndarray) -> np.ndarray:
     s = s - s.max(1, keepdims=True)
     return s - np.log(np.exp(s).sum(1, keepdims=True))
@@ -248,7 +254,8 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
                 continue
             te = fold == f
             lr[te], lt[te], fold_readers[f] = lr_f, lt_f, rd_f
-            log(f"fold {f}: reader {(lr_f.argmax(1) == y[te]).mean():.4f}, templates "
+            log(f"fold {f}: reader {(lr_f.argmax(1) == y[te]).mean():.4f} (mean over writers "
+                f"{_writer_mean(lr_f.argmax(1) == y[te], writers[te]):.4f}), templates "
                 f"{(lt_f.argmax(1) == y[te]).mean():.4f} on {te.sum()} models of {len(set(writers[te]))} writers "
                 f"({time.time() - t0:.0f} s)")
     _fold_state.clear()
@@ -263,8 +270,10 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     fitted = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)
     w_r, w_t, T, acc_rt = fitted["reader_weight"], fitted["template_weight"], fitted["temperature"], fitted["accuracy"]
     s0 = w_r * lr + w_t * lt
+    wv = writers[val]
     log(f"reader {acc_reader:.4f}, templates {acc_template:.4f}, reader^{w_r:.2f} x templates^{w_t:.2f} "
-        f"{acc_rt:.4f} (temperature {T:.3f})")
+        f"{acc_rt:.4f} (temperature {T:.3f}); mean over writers: reader {_writer_mean(lr.argmax(1) == y, wv):.4f}, "
+        f"combined {_writer_mean((w_r * lr + w_t * lt).argmax(1) == y, wv):.4f}")
 
     # 3. Tesseract's votes on a stratified, writer-spread subset
     vid = [d.id for d, v in zip(digits, val) if v]
@@ -348,6 +357,8 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
                 tess_made_right=np.int64(made_right), tess_made_wrong=np.int64(made_wrong), tess_p=np.float64(p_tess),
                 val_accuracy_reader=np.float64(acc_reader), val_accuracy_template=np.float64(acc_template),
                 val_accuracy_reader_template=np.float64(acc_rt), val_accuracy_combined=np.float64(acc_comb),
+                val_writer_mean_reader=np.float64(_writer_mean(lr.argmax(1) == y, wv)),
+                val_writer_mean_combined=np.float64(_writer_mean(lp.argmax(1) == y, wv)),
                 val_accuracy_tesseract=np.float64(acc_tess), val_per_class=np.array(per_class),
                 val_reliability_accuracy=np.array(rel["accuracy"]), val_reliability_count=np.array(rel["count"]),
                 val_ece=np.float64(rel["ece"]), n_models=np.int64(len(y_all)), n_validation=np.int64(len(y)),
