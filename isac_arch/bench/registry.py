@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["Benchmark", "Row", "at_least", "at_most", "missed", "core_benchmarks", "all_benchmarks"]
+__all__ = ["Benchmark", "Row", "at_least", "at_most", "missed", "core_benchmarks", "all_benchmarks", "for_labels"]
 
 log = logging.getLogger("isac.bench")
 
@@ -63,6 +63,19 @@ class Benchmark:
     issue: str = ""
     #: the result's pictures, ``{file stem: matplotlib Figure}``; called only when matplotlib imports
     plots: Callable[[dict[str, Any]], dict[str, Any]] | None = None
+    #: the benchmark command it stands for on other data: ``isac bench <serves> --data FILE`` runs the
+    #: benchmark whose :attr:`labels` hold every label of FILE (a skill's bench on its own characters)
+    serves: str = ""
+    #: the labels of the data it measures on (for :func:`for_labels`)
+    labels: frozenset[str] = frozenset()
+
+
+def for_labels(serves: str, labels: set[str], benchmarks: list[Benchmark] | None = None) -> Benchmark | None:
+    """The benchmark that serves ``serves`` on data labelled ``labels``: of those whose labels hold them all,
+    the one that knows the fewest (the most specific); None if none does."""
+    fits = [b for b in (all_benchmarks() if benchmarks is None else benchmarks)
+            if b.serves == serves and b.labels and set(labels) <= b.labels]
+    return min(fits, key=lambda b: len(b.labels)) if fits else None
 
 
 def _blackboard_rows(r: dict[str, Any]) -> list[Row]:

@@ -158,7 +158,8 @@ app.command("observe")(observe_cmd)
 
 def _register_skill_commands() -> None:
     """CLI verbs that skills ship (entry-point group ``isac_arch.commands``, a typer command function),
-    e.g. the writing skill's ``isac demo``. A broken one is skipped with a log line."""
+    e.g. the writing skill's ``isac demo``. A function may carry click's ``context_settings`` for its verb
+    (``isac demo`` takes the flags of the demos other skills ship). A broken one is skipped with a log line."""
     from importlib.metadata import entry_points
 
     for ep in entry_points(group="isac_arch.commands"):
@@ -167,7 +168,7 @@ def _register_skill_commands() -> None:
             if isinstance(obj, typer.Typer):  # a group of verbs a skill ships
                 app.add_typer(obj, name=ep.name)
             else:
-                app.command(ep.name)(obj)
+                app.command(ep.name, context_settings=getattr(obj, "context_settings", None))(obj)
         except Exception as exc:  # a broken skill must not take the CLI down
             logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 

@@ -28,6 +28,17 @@ from isac_arch.cli.bench import CheckOpt
 
 __all__ = ["BENCHMARKS", "GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "writing_cmd"]
 
+DEFAULT_WORDS = "ISAC,robot"
+
+
+def _refuse(msg: str) -> None:
+    """A bad argument: one line, exit 2."""
+    from isac_arch.cli.common import err_console
+
+    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
 #: issue 17's goals, on writers never seen
 GOALS = {"upper_exact": (">=", 0.95), "lower_exact": (">=", 0.92), "lower_either_case": (">=", 0.95),
          "unlabelled": ("<=", 0.03), "median_labelling_ms": ("<=", 150.0), "read_as_demo": (">=", 0.97)}
@@ -167,14 +178,14 @@ def labelling_cmd(
     from isac_arch.cli.bench import report
 
     if limit < 1:
-        raise typer.BadParameter(f"--limit must be at least 1, got {limit}")
+        _refuse(f"--limit must be at least 1, got {limit}")
     for p in data or []:
         if not p.is_file():
-            raise typer.BadParameter(f"--data {p}: no such file")
+            _refuse(f"--data {p}: no such file")
     try:
         r = bench_labelling(data, limit=limit, seed=seed, taught=taught, progress=not json_)
     except FileNotFoundError as exc:
-        raise typer.BadParameter(str(exc)) from None
+        _refuse(str(exc))
     report("letters labelled through the simulated arm", r, labelling_rows(r), json_, check)
 
 
@@ -253,12 +264,14 @@ def writing_rows(r: dict[str, Any]) -> list[Row]:
 
 
 def writing_cmd(
-    words: Annotated[str, typer.Option(help="Comma-separated words to write")] = "ISAC,robot",
+    words: Annotated[Optional[str], typer.Option(help="Comma-separated words to write (default: ISAC,robot; with "
+                                                      "--data, those of them its letters can write)")] = None,
     data: Annotated[Optional[Path], typer.Option(help="Letters in the shared format the teacher demonstrates (the "
                                                       "most typical of each; default: the shipped held-out ones)")] = None,
     data_dir: Annotated[Optional[Path], typer.Option(help="Where the group keeps its memory (default: a "
                                                           "temporary folder)")] = None,
     per_label: Annotated[int, typer.Option(help="Pictures of each letter the offline reader trains on")] = 400,
+    pacing: Annotated[str, typer.Option(help="The arm's pacing: fast or realtime")] = "fast",
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: CheckOpt = False,
 ) -> None:
@@ -267,19 +280,35 @@ def writing_cmd(
 
     from isac_arch.cli.bench import report
 
-    ws = [w.strip() for w in words.split(",") if w.strip()]
+    ws = [w.strip() for w in (words or DEFAULT_WORDS).split(",") if w.strip()]
     if not ws or not all(w.isalpha() and w.isascii() for w in ws):
-        raise typer.BadParameter(f"--words wants comma-separated words of letters a-z/A-Z, got {words!r}")
-    if data is not None and not data.is_file():
-        raise typer.BadParameter(f"--data {data}: no such file")
+        _refuse(f"--words wants comma-separated words of letters a-z/A-Z, got {words!r}")
+    if pacing not in ("fast", "realtime"):
+        _refuse(f"--pacing is fast or realtime, not {pacing!r}")
+    if per_label < 1:
+        _refuse(f"--per-label must be at least 1, got {per_label}")
+    if data is not None:
+        if not data.is_file():
+            _refuse(f"--data {data}: no such file")
+        from isac_skill_writing.digits import iter_records
+
+        has = {str(r.get("label")) for r in iter_records(data)}
+        if words is None:  # a file of one case (the shared capitals, or small letters): the default words it can teach
+            ws = [w for w in ws if set(w) <= has] or ws
+        lacking = sorted({ch for w in ws for ch in w} - has)
+        if lacking:
+            _refuse(f"--data {data} has no {', '.join(lacking)} to teach {', '.join(ws)}: give --words its letters "
+                    f"can write")
     with tempfile.TemporaryDirectory() as tmp:
-        r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label, data=data,
+        r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label, data=data, pacing=pacing,
                           progress=(lambda s: None) if json_ else (lambda s: typer.echo(s, err=True)))
     report("letters written as words, read back from the page", r, writing_rows(r), json_, check)
 
 
 def _specs() -> list[Any]:
     from isac_arch.bench.registry import Benchmark
+
+    from .alphabet import LETTERS
 
     def labelling(**kw: Any) -> dict[str, Any]:
         return bench_labelling(**{"progress": False, **kw})
@@ -291,10 +320,11 @@ def _specs() -> list[Any]:
             return bench_writing(**{"words": ["ISAC", "robot"], "data_dir": Path(tmp), "progress": lambda s: None,
                                     **kw})
 
+    # `isac bench labelling --data FILE` and `isac bench writing --data FILE` on a file of letters run these
     return [Benchmark("letters-labelling", "letters labelled through the simulated arm", labelling, labelling_rows,
-                      {"limit": 104}, issue="17"),
+                      {"limit": 104}, issue="17", serves="labelling", labels=frozenset(LETTERS)),
             Benchmark("letters-writing", "letters written as words, read back from the page", writing, writing_rows,
-                      {}, issue="17")]
+                      {}, issue="17", serves="writing", labels=frozenset(LETTERS))]
 
 
 #: ``isac bench all`` (entry point ``isac_arch.benchmark_specs``)

@@ -14,7 +14,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Optional
 
 import numpy as np
 import typer
@@ -158,14 +158,22 @@ def run_demo(data_dir: Path, *, pacing: str = "fast", port: int | None = None, c
 def demo_cmd(
     data_dir: Annotated[Path, typer.Option(help="Where memory, the page and figures go")] = Path("isac-data"),
     pacing: Annotated[str, typer.Option(help="fast (as fast as the loop goes) or realtime")] = "fast",
+    port: Annotated[Optional[int], typer.Option(help="The group's router port (default: a free one)")] = None,
     json_: Annotated[bool, typer.Option("--json", help="Print the result as JSON at the end")] = False,
     strict: Annotated[bool, typer.Option(help="Exit 1 unless every letter was labelled correctly and both words "
                                                "written")] = False,
 ) -> None:
-    """Teach the letters of ISAC and robot through the arm, label them, write "ISAC" and "robot"."""
+    """Teach the letters of ISAC and robot through the arm, label them, write "ISAC" and "robot"; leave the page
+    and the letters' knowledge models in DATA_DIR/figures. Also `isac demo --letters`."""
+    from isac_arch.cli.common import err_console
+
     if pacing not in ("fast", "realtime"):
-        raise typer.BadParameter(f"--pacing is fast or realtime, got {pacing!r}")
-    r = run_demo(data_dir, pacing=pacing)
+        err_console.print(f"error: --pacing is fast or realtime, not {pacing!r}", highlight=False, markup=False)
+        raise typer.Exit(2)
+    if port is not None and not 0 < port < 65536:
+        err_console.print(f"error: --port wants a TCP port, 1 to 65535; got {port}", highlight=False, markup=False)
+        raise typer.Exit(2)
+    r = run_demo(data_dir, pacing=pacing, port=port)
     if json_:
         sys.stdout.write(json.dumps(r, indent=2, default=str) + "\n")
     if strict and not (r["all_labelled_correctly"] and r["all_commands_written"]):

@@ -16,6 +16,86 @@ from isac_arch.cli.bench import CheckOpt
 __all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
 
 
+def _refuse(msg: str) -> None:
+    from isac_arch.cli.common import err_console
+
+    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def _labels_of(data: Path) -> set[str]:
+    """Every label of a file in the shared format; a file that is not one is refused in one line (exit 2)."""
+    from .digits import iter_records
+
+    if not data.is_file():
+        _refuse(f"--data {data}: no such file")
+    try:
+        labels = {str(r["label"]) for r in iter_records(data)}
+    except (OSError, EOFError, ValueError, KeyError, TypeError) as exc:
+        _refuse(f"--data {data} is not a file of the shared format (JSON lines with a label each; "
+                f"../shared/data/README): {type(exc).__name__}: {exc}")
+    if not labels:
+        _refuse(f"--data {data} holds no records")
+    return labels
+
+
+def _span(labels: set[str] | frozenset[str]) -> str:
+    """``0-9``, ``A-Z, a-z``: a set of labels said short."""
+    out, run = [], []
+    for c in sorted(labels) + [None]:
+        if run and (c is None or len(c) != 1 or len(run[-1]) != 1 or ord(c) != ord(run[-1]) + 1):
+            out.append(run[0] if len(run) == 1 else f"{run[0]}-{run[-1]}" if len(run) > 2 else ", ".join(run))
+            run = []
+        if c is not None:
+            run.append(c)
+    return ", ".join(out)
+
+
+def _served_elsewhere(ctx: typer.Context, data: Optional[Path]) -> bool:
+    """Run the installed benchmark that serves this one on ``data``'s labels (another skill's on its characters,
+    :func:`isac_arch.bench.registry.for_labels`) if it is not this one; True if it ran.
+
+    The options given here are passed on as given; one it does not take is refused (exit 2)."""
+    if data is None:
+        return False
+    from isac_arch.bench.registry import all_benchmarks, for_labels
+    from isac_arch.cli.common import err_console
+
+    serves = ctx.info_name
+    labels = _labels_of(data)
+    specs = [b for b in all_benchmarks() if b.serves == serves]
+    bench = for_labels(serves, labels, specs)
+    if bench is None:
+        known = "; ".join(f"{b.name}: {_span(b.labels)}" for b in specs) or "none"
+        _refuse(f"--data {data}: its labels ({_span(labels)}) are not those of any installed `{serves}` "
+                f"benchmark ({known})")
+    if bench.name == serves:
+        return False
+    target = ctx.parent.command.get_command(ctx.parent, bench.name) if ctx.parent else None
+    if target is None:
+        _refuse(f"--data {data}: the {bench.name} benchmark for its labels has no command (`isac bench --help`)")
+    theirs = {p.name: p for p in target.params}
+    argv = ["--data", str(data)]
+    for p in ctx.command.params:
+        source = ctx.get_parameter_source(p.name)
+        if p.name == "data" or source is None or source.name not in ("COMMANDLINE", "ENVIRONMENT"):
+            continue
+        t = theirs.get(p.name)
+        if t is None:
+            _refuse(f"--data {data} holds {_span(labels)}: that is `isac bench {bench.name}`, which has no "
+                    f"{p.opts[0]}")
+        v = ctx.params[p.name]
+        if getattr(t, "is_flag", False):
+            argv += [t.opts[0]] if v else list(t.secondary_opts[:1])
+        else:
+            argv += [t.opts[0], str(v)]
+    err_console.print(f"{data.name} holds {_span(labels)}: running `isac bench {bench.name}` ({bench.title})",
+                      highlight=False, markup=False, soft_wrap=True)
+    with target.make_context(bench.name, argv, parent=ctx.parent) as sub:
+        target.invoke(sub)
+    return True
+
+
 def teaching_cmd(
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
@@ -34,6 +114,7 @@ def teaching_cmd(
 
 
 def labelling_cmd(
+    ctx: typer.Context,
     data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
     limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 100,
     seed: Annotated[int, typer.Option()] = 0,
@@ -43,7 +124,11 @@ def labelling_cmd(
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: CheckOpt = False,
 ) -> None:
-    """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times."""
+    """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times.
+
+    A --data file of other characters (letters) runs the installed benchmark that knows them instead."""
+    if _served_elsewhere(ctx, data):
+        return
     from isac_arch.cli.bench import report
 
     from .bench_specs import _labelling_rows
@@ -91,6 +176,7 @@ def learning_cmd(
 
 
 def writing_cmd(
+    ctx: typer.Context,
     data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
     limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 20,
     seed: Annotated[int, typer.Option()] = 0,
@@ -99,7 +185,11 @@ def writing_cmd(
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: CheckOpt = False,
 ) -> None:
-    """Teach, learn, label, command, write: ink against the teacher's path, read-back, latency, timing."""
+    """Teach, learn, label, command, write: ink against the teacher's path, read-back, latency, timing.
+
+    A --data file of other characters (letters) runs the installed benchmark that knows them instead."""
+    if _served_elsewhere(ctx, data):
+        return
     from isac_arch.cli.bench import report
 
     from .bench_writing import bench_writing

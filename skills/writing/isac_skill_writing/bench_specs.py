@@ -254,13 +254,18 @@ def _writing_plots(r: dict[str, Any]) -> dict[str, Any]:
     return {"writing_rms": fig}
 
 
+#: the labels of the data the labelling and writing benches take (a file of other labels goes to the installed
+#: bench that knows them: :func:`isac_arch.bench.registry.for_labels`)
+DIGITS = frozenset("0123456789")
+
 BENCHMARKS = [
     Benchmark("teaching", "Kinesthetic teaching through the simulated arm", _teaching, _teaching_rows,
               {"limit": 30}, issue="#4", plots=_teaching_plots),
     Benchmark("learning", "Learning stages against N, beside scikit-learn", _learning, _learning_rows,
               {"Ns": (100, 300, 1000, 3000)}, issue="#5", plots=_learning_plots),
     Benchmark("labelling", "Labelling demonstrations through the arm (unseen writers)", _labelling, _labelling_rows,
-              {"limit": 100, "progress": False}, issue="#14", plots=_labelling_plots),
+              {"limit": 100, "progress": False}, issue="#14", plots=_labelling_plots, serves="labelling",
+              labels=DIGITS),
     Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
-              {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots),
+              {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots, serves="writing", labels=DIGITS),
 ]

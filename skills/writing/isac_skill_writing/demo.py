@@ -21,7 +21,11 @@ from typing import Annotated, Any, Optional
 import numpy as np
 import typer
 
-__all__ = ["demo_cmd", "run_demo"]
+__all__ = ["DEMOS_GROUP", "demo_cmd", "demo_variants", "run_demo"]
+
+#: entry points of the demos other skills ship: ``NAME = "pkg.module:command_function"`` makes
+#: ``isac demo --NAME`` run that typer command function in place of the digits
+DEMOS_GROUP = "isac_arch.demos"
 
 COMMANDS = ("Write six", "Write ten", "Write four and two")
 
@@ -221,7 +225,54 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
     return result
 
 
+def demo_variants() -> dict[str, Any]:
+    """The demos installed skills ship (entry points :data:`DEMOS_GROUP`), by name, not loaded."""
+    from importlib.metadata import entry_points
+
+    return {ep.name: ep for ep in entry_points(group=DEMOS_GROUP)}
+
+
+def _refuse(msg: str) -> None:
+    from isac_arch.cli.common import err_console
+
+    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+def _run_variant(ctx: typer.Context, extra: list[str]) -> None:
+    """``isac demo --NAME``: the demo a skill ships under NAME, with the options given here that it takes."""
+    variants = demo_variants()
+    installed = ", ".join(f"--{n}" for n in sorted(variants)) or "none"
+    names = [a[2:] for a in extra if a.startswith("--") and len(a) > 2 and "=" not in a]
+    if len(names) != len(extra):
+        _refuse(f"isac demo takes no argument {next(a for a in extra if a[2:] not in names)!r} (demos other "
+                f"skills ship: {installed}; `isac demo --help`)")
+    if len(names) > 1:
+        _refuse(f"one demo at a time: {' '.join(extra)}")
+    name = names[0]
+    if name not in variants:
+        _refuse(f"isac demo --{name}: no installed skill ships a {name!r} demo (installed: {installed}); install "
+                f"the skill that does")
+    try:
+        fn = variants[name].load()
+    except Exception as exc:  # a broken skill says so in one line, as a missing one does
+        _refuse(f"isac demo --{name}: {variants[name].value} cannot be loaded: {type(exc).__name__}: {exc}")
+    import inspect
+
+    takes = inspect.signature(fn).parameters
+    kwargs = {}
+    for p in ctx.command.params:
+        source = ctx.get_parameter_source(p.name)
+        if source is None or source.name not in ("COMMANDLINE", "ENVIRONMENT"):
+            continue  # the variant's own default, not the digits'
+        if p.name not in takes:
+            _refuse(f"isac demo --{name} takes no {p.opts[0]}")
+        kwargs[p.name] = ctx.params[p.name]
+    fn(**kwargs)
+
+
 def demo_cmd(
+    ctx: typer.Context,
     data_dir: Annotated[Path, typer.Option(help="Where memory, pages and figures go")] = Path("isac-data"),
     seed: Annotated[Optional[int], typer.Option(help="Draw the digits at random from the shipped subset "
                                                  "(default: the most typical of each)")] = None,
@@ -231,7 +282,12 @@ def demo_cmd(
     strict: Annotated[bool, typer.Option(help="Exit 1 unless every digit was labelled correctly and every "
                                                "command written")] = False,
 ) -> None:
-    """The paper's experiment: teach 0-9 through the arm, learn and label them, write 'six', 'ten', 'four and two'."""
+    """The paper's experiment: teach 0-9 through the arm, learn and label them, write 'six', 'ten', 'four and two'.
+
+    --NAME: the demo an installed skill ships under NAME instead (entry points isac_arch.demos)."""
+    if ctx.args:
+        _run_variant(ctx, list(ctx.args))
+        return
     r = run_demo(data_dir, seed=seed, pacing=pacing, port=port)
     if json_:
         sys.stdout.write(json.dumps(r, indent=2, default=str) + "\n")
@@ -239,3 +295,8 @@ def demo_cmd(
     # makes a finding short of the goals an error, for scripts
     if strict and not (r["all_labelled_correctly"] and r["all_commands_written"]):
         raise typer.Exit(1)
+
+
+#: ``isac demo --NAME`` reaches :func:`_run_variant` (the core registers the verb with these settings)
+demo_cmd.context_settings = {"ignore_unknown_options": True, "allow_extra_args": True}
+demo_cmd.__doc__ += f" Installed: {', '.join('--' + n for n in sorted(demo_variants())) or 'none'}."

@@ -1,0 +1,106 @@
+"""The generic command lines reach the letters (issue 17): ``isac demo --letters`` runs the letters skill's demo
+(entry point ``isac_arch.demos``), ``isac bench labelling|writing --data FILE`` on a file of letters runs the
+letters' benches (the bench whose labels hold the file's: ``isac_arch.bench.registry.for_labels``). Each case
+stops at a refusal of the command that was chosen, so nothing here starts a group or moves the arm; what the
+commands measure is the benches' own."""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+
+import pytest
+
+from isac_arch.bench.registry import all_benchmarks, for_labels
+from isac_arch.cli import common
+from isac_arch.cli.main import app
+from isac_skill_letters.teacher import DEFAULT_LETTERS
+
+
+def isac(capsys, *args: str) -> tuple[int, str, str]:
+    """Run ``isac ARGS`` in this process: its exit status, stdout and stderr."""
+    common.OPTIONS.config = common.OPTIONS.port = common.OPTIONS.robot = None
+    with pytest.raises(SystemExit) as ei:
+        app(args=list(args))
+    out, err = capsys.readouterr()
+    return (0 if ei.value.code is None else ei.value.code), out, err
+
+
+def one_line(capsys, *args: str) -> str:
+    """A usage error: exit 2, one line on stderr that starts with ``error:``, no traceback."""
+    status, out, err = isac(capsys, *args)
+    lines = [ln for ln in err.strip().splitlines() if ": running `isac bench " not in ln]  # which bench ran
+    assert status == 2 and len(lines) == 1 and lines[0].startswith("error: "), (args, status, out, err)
+    assert "Traceback" not in out + err
+    return lines[0]
+
+
+def _records(labels: str) -> list[dict]:
+    """One shipped letter (held-out writers) of each of ``labels``."""
+    with gzip.open(DEFAULT_LETTERS, "rt") as fh:
+        recs = [json.loads(line) for line in fh if line.strip()]
+    return [next(r for r in recs if r["label"] == ch) for ch in labels]
+
+
+def _file(path: Path, recs: list[dict]) -> Path:
+    path.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    return path
+
+
+def test_the_bench_for_a_file_is_the_one_that_knows_its_labels():
+    specs = all_benchmarks()
+    assert for_labels("labelling", set("0123456789"), specs).name == "labelling"
+    assert for_labels("writing", {"7"}, specs).name == "writing"
+    assert for_labels("labelling", set("ABCZ"), specs).name == "letters-labelling"
+    assert for_labels("writing", set("robot"), specs).name == "letters-writing"
+    assert for_labels("labelling", {"A", "7"}, specs) is None  # no one bench knows both
+    assert for_labels("labelling", {"+"}, specs) is None
+    assert for_labels("teaching", set("ABC"), specs) is None  # the letters serve labelling and writing only
+
+
+def test_bench_labelling_and_writing_on_letters_refuse_in_one_line(capsys, tmp_path):
+    caps, small = _file(tmp_path / "caps.jsonl", _records("ISAC")), _file(tmp_path / "small.jsonl", _records("robt"))
+    plus = _file(tmp_path / "plus.jsonl", [{**_records("A")[0], "label": "+"}])
+    mixed = _file(tmp_path / "mixed.jsonl", [_records("A")[0], {**_records("b")[0], "label": "7"}])
+    cases = {
+        # the letters' benches were chosen: an option only the digits' bench takes is refused in their name
+        ("bench", "labelling", "--data", str(caps), "--by-writer"): "`isac bench letters-labelling`, which has no "
+                                                                    "--by-writer",
+        ("bench", "writing", "--data", str(small), "--limit", "3"): "`isac bench letters-writing`, which has no "
+                                                                   "--limit",
+        # ... and their own refusals are one line too
+        ("bench", "labelling", "--data", str(caps), "--limit", "0"): "--limit must be at least 1",
+        ("bench", "writing", "--data", str(small), "--pacing", "slow"): "--pacing is fast or realtime",
+        ("bench", "letters-writing", "--data", str(caps), "--words", "robot"): "has no b, o, r, t to teach robot",
+        ("bench", "labelling", "--data", str(plus)): "its labels (+) are not those of any installed `labelling` "
+                                                     "benchmark (labelling: 0-9; letters-labelling: A-Z, a-z)",
+        ("bench", "writing", "--data", str(mixed)): "its labels (7, A) are not those of any installed `writing`",
+        ("bench", "labelling", "--data", str(tmp_path / "none.jsonl")): "no such file",
+        ("bench", "writing", "--data", str(_file(tmp_path / "bad.jsonl", []).with_suffix(".txt"))): "no such file",
+    }
+    (tmp_path / "junk.jsonl").write_text("not json\n")
+    cases[("bench", "labelling", "--data", str(tmp_path / "junk.jsonl"))] = "is not a file of the shared format"
+    for args, what in cases.items():
+        assert what in one_line(capsys, *args), args
+    # the letters' own command ran, with the options given, and the output says which bench it is
+    status, _, err = isac(capsys, "bench", "labelling", "--data", str(caps), "--limit", "0")
+    assert status == 2 and err.splitlines() == [
+        "caps.jsonl holds A, C, I, S: running `isac bench letters-labelling` (letters labelled through the "
+        "simulated arm)", "error: --limit must be at least 1, got 0"], err
+
+
+def test_isac_demo_letters_is_the_letters_skill_s_demo(capsys, monkeypatch):
+    from isac_skill_letters.demo import demo_cmd
+    from isac_skill_writing import demo
+
+    assert demo.demo_variants()["letters"].load() is demo_cmd
+    # the options the letters' demo takes reach it (its own checks answer), the digits' only are refused
+    assert "--port wants a TCP port" in one_line(capsys, "demo", "--letters", "--port", "0")
+    assert "--pacing is fast or realtime" in one_line(capsys, "demo", "--letters", "--pacing", "slow")
+    assert "isac demo --letters takes no --seed" in one_line(capsys, "demo", "--letters", "--seed", "3")
+    assert "one demo at a time" in one_line(capsys, "demo", "--letters", "--cursive")
+    assert "takes no argument 'x'" in one_line(capsys, "demo", "--letters", "x")
+    # without the letters skill installed (no entry point of the group), --letters is said to be missing
+    monkeypatch.setattr(demo, "demo_variants", lambda: {})
+    assert "no installed skill ships a 'letters' demo (installed: none)" in one_line(capsys, "demo", "--letters")
