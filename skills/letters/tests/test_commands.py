@@ -11,11 +11,11 @@ import json
 from pathlib import Path
 
 import pytest
+from isac_skill_letters.teacher import DEFAULT_LETTERS
 
 from isac_arch.bench.registry import all_benchmarks, for_labels
 from isac_arch.cli import common
 from isac_arch.cli.main import app
-from isac_skill_letters.teacher import DEFAULT_LETTERS
 
 
 def isac(capsys, *args: str) -> tuple[int, str, str]:
@@ -86,8 +86,8 @@ def test_bench_labelling_and_writing_on_letters_refuse_in_one_line(capsys, tmp_p
     # the letters' own command ran, with the options given, and the output says which bench it is
     status, _, err = isac(capsys, "bench", "labelling", "--data", str(caps), "--limit", "0")
     assert status == 2 and err.splitlines() == [
-        "caps.jsonl holds A, C, I, S: running `isac bench letters-labelling` (letters labelled through the "
-        "simulated arm)", "error: --limit must be at least 1, got 0"], err
+        ("caps.jsonl holds A, C, I, S: running `isac bench letters-labelling` (letters labelled through the "
+         "simulated arm)"), "error: --limit must be at least 1, got 0"], err
 
 
 def test_isac_demo_letters_is_the_letters_skill_s_demo(capsys, monkeypatch):
@@ -102,5 +102,5 @@ def test_isac_demo_letters_is_the_letters_skill_s_demo(capsys, monkeypatch):
     assert "one demo at a time" in one_line(capsys, "demo", "--letters", "--cursive")
     assert "takes no argument 'x'" in one_line(capsys, "demo", "--letters", "x")
     # without the letters skill installed (no entry point of the group), --letters is said to be missing
-    monkeypatch.setattr(demo, "demo_variants", lambda: {})
+    monkeypatch.setattr(demo, "demo_variants", dict)
     assert "no installed skill ships a 'letters' demo (installed: none)" in one_line(capsys, "demo", "--letters")
