@@ -2,7 +2,8 @@
 
 The demo's teaching (the most typical shipped digit of each label, taught through the arm, a misread label
 corrected as a teacher would), a clean page, then two spoken commands. Run: ``.venv/bin/python
-docs/img/page_0_9.py docs/img/page-0-9.png`` (about a minute on 2 cores).
+docs/img/page_0_9.py docs/img/page-0-9.png [realtime|fast]`` (about a minute on 2 cores; the arm's pacing,
+default realtime, the group's default).
 """
 import tempfile, json, sys
 from pathlib import Path
@@ -11,7 +12,8 @@ from isac_arch.cli.arm import teach
 
 if __name__ == "__main__":
     out_png = sys.argv[1]
-    with tempfile.TemporaryDirectory() as d, running_group(Path(d), overrides={"agents.actuator.params.pacing": "fast"}) as g:
+    pacing = sys.argv[2] if len(sys.argv) > 2 else "realtime"
+    with tempfile.TemporaryDirectory() as d, running_group(Path(d), overrides={"agents.actuator.params.pacing": pacing}) as g:
         from isac_skill_writing.demo import typical
         from isac_skill_writing.digits import load_digits
         from isac_skill_writing.recognition import TemplateRecogniser
