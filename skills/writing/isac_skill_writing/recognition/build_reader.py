@@ -49,9 +49,10 @@ from ._reader import DEFAULT_READER, DigitReader, jitter_strokes, reader_feature
 __all__ = ["build", "fold_of", "knowledge_models", "load_taught", "main", "save_taught", "teach_demonstrations"]
 
 N_FOLDS = 4
-#: jittered copies of each training model, and the jitter's strength (chosen on validation folds 0 and 1:
-#: see data/README.md)
-AUGMENT, JITTER = 2, 1.5
+#: jittered copies of each training model, and the jitter's strength (the strength chosen on validation folds
+#: 0 and 1; four copies against two on all four folds, with writer weights: combined 98.22 -> 98.28 %, mean
+#: over writers 97.47 -> 97.73 %: see data/README.md)
+AUGMENT, JITTER = 4, 1.5
 #: each training digit weighs n_w ** -WRITER_BALANCE, n_w its writer's digits (0: every digit alike; 1: every
 #: writer alike): seven of the 106 training writers give 45 % of the digits. 0.5 read the validation folds as
 #: well pooled and better writer by writer (mean over writers 97.31 -> 97.44 %: data/README.md)
