@@ -308,8 +308,8 @@ class ActuatorAgent(Agent):
         i_sp = int(round(p.t_plan * self.control_hz)) + 1
         if not 0 <= i_sp < len(ref["t"]):
             return
-        # due one control step after its sample; a sender that does not say when its sample was: on arrival
-        due = (p.t_sim if p.t_sim is not None else self.physics.time - 1.0 / self.control_hz) + 1.0 / self.control_hz
+        # due one control step after its sample; from a sender that does not say when its sample was: on arrival
+        due = self.physics.time if p.t_sim is None else p.t_sim + 1.0 / self.control_hz
         self.sp_on_ref = (np.asarray(p.q, float), None if p.qd is None else np.asarray(p.qd, float),
                           None if p.tau is None else np.asarray(p.tau, float), i_sp, due)
 
