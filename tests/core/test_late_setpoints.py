@@ -1,4 +1,4 @@
-"""Realtime pacing with a stalled routine loop: the arm goes on along the plan's open-loop trajectory."""
+"""Realtime pacing with late setpoints: the arm goes on along the plan's open-loop trajectory, each setpoint by its age."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 
-def test_a_stalled_routine_loop_leaves_the_arm_on_its_plan_and_a_bad_reference_is_refused(group_factory):
+def test_a_stalled_loop_leaves_the_arm_on_its_plan_an_aged_setpoint_goes_by_its_age_a_bad_reference_is_refused(group_factory):
     from isac_sim.kinematics import build_model, pen_tip_position
 
     over = {"agents.actuator.params.pacing": "realtime", "agents.actuator.params.stall_hold_s": 60.0}
@@ -44,3 +44,22 @@ def test_a_stalled_routine_loop_leaves_the_arm_on_its_plan_and_a_bad_reference_i
         assert st["stalls"] > stalls0, st  # the arm went on along the reference while the loop was stopped
         # and it ended where the plan ends, not where the loop stopped
         assert np.abs(np.asarray(st["q"]) - q[-1]).max() < 0.01, (st["q"], q[-1].tolist())
+
+        # a setpoint computed from a sample 3 s old is carried along the reference by its age: the arm ends a
+        # 6 s joint sweep 3 s of its own clock sooner than it would from a setpoint sent fresh (measured: 5.6 s
+        # fresh, 2.6 s aged; the bound leaves the setpoint 2.7 s of the arm's clock to arrive)
+        from isac_arch.messages import Setpoint
+
+        q1 = np.asarray(g.request("actuator.query", "state").data["q"])
+        tg = np.arange(3001) * 0.002
+        s = 0.5 - 0.5 * np.cos(np.pi * tg / 6.0)
+        sd = 0.5 * np.pi / 6.0 * np.sin(np.pi * tg / 6.0)
+        step = np.array([-0.2, 0.1, -0.1, 0.0, 0.0, 0.0])
+        ref = {"t": tg, "q": q1 + np.outer(s, step), "qd": np.outer(sd, step), "tau": np.zeros((len(tg), 6))}
+        assert g.request("actuator.query", "reference", {"id": "aged"}, arrays=ref).ok
+        joints = g.listen("sensor/joint_state")
+        t_now = g.request("actuator.query", "state").data["t_sim"]
+        g.inject("cmd/actuator", Setpoint(q=ref["q"][1].tolist(), qd=ref["qd"][1].tolist(), tau=[0.0] * 6,
+                                          t_plan=0.0, t_sim=t_now - 3.0, request_id="aged"))
+        m = g.wait_for(lambda m: np.abs(np.asarray(m.payload.q) - ref["q"][-1]).max() < 2e-3, 60, inbox=joints)
+        assert m.payload.t_sim - t_now < 5.4, (m.payload.t_sim, t_now)
