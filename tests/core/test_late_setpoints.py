@@ -1,4 +1,4 @@
-"""Realtime pacing with late setpoints: the arm goes on along the plan's open-loop trajectory, each setpoint by its age."""
+"""Realtime pacing with late setpoints: the arm goes on along the plan's open-loop trajectory."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 
-def test_a_stalled_loop_leaves_the_arm_on_its_plan_an_aged_setpoint_goes_by_its_age_a_bad_reference_is_refused(group_factory):
+def test_stalled_loop_leaves_the_arm_on_its_plan_aged_setpoints_go_by_age_bad_references_refused(group_factory):
     from isac_sim.kinematics import build_model, pen_tip_position
 
     over = {"agents.actuator.params.pacing": "realtime", "agents.actuator.params.stall_hold_s": 60.0}
