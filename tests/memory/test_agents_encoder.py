@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import queue
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -95,14 +96,23 @@ def test_a_window_with_a_gap_inside_is_refused(g):
 def test_a_clock_that_goes_back_is_said_and_sampling_follows_the_new_clock(g):
     q = _listen(g, g.bb.pattern("error"), g.bb.key("percept.joint_state"))
     err = None
+    # the percepts of the new clock may come before the error (order holds per key only): noted as they pass
+    new_clock: list[float] = []
+
+    def jump(m: Any) -> bool:
+        if m.env.kind == "joint_state" and m.payload.t_sim < 6.0:
+            new_clock.append(m.payload.t_sim)
+        return m.env.kind == "error" and m.payload.code == "clock_jump"
+
     for _ in range(5):  # again if this test's subscriptions had not reached the router yet (a loaded machine)
         _streams(g.bb, 50.0, 50.05)
         _streams(g.bb, 5.0, 5.05)  # a restarted arm whose clock started again
         try:
-            err = g.wait_for(lambda m: m.env.kind == "error" and m.payload.code == "clock_jump", 4, inbox=q)
+            err = g.wait_for(jump, 4, inbox=q)
             break
         except TimeoutError:
             continue
     assert err is not None, "the encoder never said that the clock went back"
     assert "went back" in err.payload.message
-    g.wait_for(lambda m: m.env.kind == "joint_state" and m.payload.t_sim < 6.0, 10, inbox=q)
+    if not new_clock:
+        g.wait_for(lambda m: m.env.kind == "joint_state" and m.payload.t_sim < 6.0, 10, inbox=q)
