@@ -270,8 +270,15 @@ def test_the_agent_answers_while_it_decodes(group):
     heard = group.listen("event/heard")
     for rid in rids:
         _send(group, pcm, rid)
-    state = group.request("speech.query", "state", timeout=30).data
-    assert state["decoding"] >= 1, state
+    # a query can overtake the audio it follows (order holds per key only): asked again until the decoding shows,
+    # each answer itself one given while the agent is busy
+    states = []
+    for _ in range(600):
+        states.append(group.request("speech.query", "state", timeout=30).data)
+        if states[-1]["decoding"] >= 1:
+            break
+        time.sleep(0.05)
+    assert states[-1]["decoding"] >= 1, states[-3:]
     got = set()
     while got != set(rids):
         got.add(group.wait_for(lambda m: m.payload.request_id in rids, 60, inbox=heard).payload.request_id)
