@@ -371,9 +371,7 @@ class ActuatorAgent(Agent):
             self.setpoint_request_id = p.request_id
             if self.pacing == "realtime":
                 self._on_reference(p)
-            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)
-            if self.sp_on_ref is not None and self.estopped is None and self.demo is None:
-                self._follow_reference()  # a setpoint late on arrival is for a step the arm has passed
+            self.setpoint(np.asarray(p.q, float), p.qd, p.tau)  # carried along the reference in the control step
         elif isinstance(p, ForceState) and msg.key == self.bb.key("percept.force"):
             # the encoder's force percepts are samples of this actuator's own sensors, which the control step
             # already judges (with the two-step confirmation, and the teacher's hand left out of it): judging
