@@ -25,18 +25,11 @@ import typer
 
 from isac_arch.bench.registry import Row, at_least, at_most
 from isac_arch.cli.bench import CheckOpt
+from isac_arch.cli.common import fail
 
 __all__ = ["BENCHMARKS", "GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "writing_cmd"]
 
 DEFAULT_WORDS = "ISAC,robot"
-
-
-def _refuse(msg: str) -> None:
-    """A bad argument: one line, exit 2."""
-    from isac_arch.cli.common import err_console
-
-    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
-    raise typer.Exit(2)
 
 
 #: issue 17's goals, on writers never seen
@@ -178,14 +171,14 @@ def labelling_cmd(
     from isac_arch.cli.bench import report
 
     if limit < 1:
-        _refuse(f"--limit must be at least 1, got {limit}")
+        fail(f"--limit must be at least 1, got {limit}", code=2)
     for p in data or []:
         if not p.is_file():
-            _refuse(f"--data {p}: no such file")
+            fail(f"--data {p}: no such file", code=2)
     try:
         r = bench_labelling(data, limit=limit, seed=seed, taught=taught, progress=not json_)
     except FileNotFoundError as exc:
-        _refuse(str(exc))
+        fail(str(exc), code=2)
     report("letters labelled through the simulated arm", r, labelling_rows(r), json_, check)
 
 
@@ -282,14 +275,14 @@ def writing_cmd(
 
     ws = [w.strip() for w in (words or DEFAULT_WORDS).split(",") if w.strip()]
     if not ws or not all(w.isalpha() and w.isascii() for w in ws):
-        _refuse(f"--words wants comma-separated words of letters a-z/A-Z, got {words!r}")
+        fail(f"--words wants comma-separated words of letters a-z/A-Z, got {words!r}", code=2)
     if pacing not in ("fast", "realtime"):
-        _refuse(f"--pacing is fast or realtime, not {pacing!r}")
+        fail(f"--pacing is fast or realtime, not {pacing!r}", code=2)
     if per_label < 1:
-        _refuse(f"--per-label must be at least 1, got {per_label}")
+        fail(f"--per-label must be at least 1, got {per_label}", code=2)
     if data is not None:
         if not data.is_file():
-            _refuse(f"--data {data}: no such file")
+            fail(f"--data {data}: no such file", code=2)
         from isac_skill_writing.digits import iter_records
 
         has = {str(r.get("label")) for r in iter_records(data)}
@@ -297,8 +290,8 @@ def writing_cmd(
             ws = [w for w in ws if set(w) <= has] or ws
         lacking = sorted({ch for w in ws for ch in w} - has)
         if lacking:
-            _refuse(f"--data {data} has no {', '.join(lacking)} to teach {', '.join(ws)}: give --words its letters "
-                    f"can write")
+            fail(f"--data {data} has no {', '.join(lacking)} to teach {', '.join(ws)}: give --words its letters "
+                 f"can write", code=2)
     with tempfile.TemporaryDirectory() as tmp:
         r = bench_writing(ws, data_dir=data_dir or Path(tmp), per_label=per_label, data=data, pacing=pacing,
                           progress=(lambda s: None) if json_ else (lambda s: typer.echo(s, err=True)))

@@ -12,15 +12,9 @@ from typing import Annotated, Optional
 import typer
 
 from isac_arch.cli.bench import CheckOpt
+from isac_arch.cli.common import fail
 
 __all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
-
-
-def _refuse(msg: str) -> None:
-    from isac_arch.cli.common import err_console
-
-    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
-    raise typer.Exit(2)
 
 
 def _labels_of(data: Path) -> set[str]:
@@ -28,14 +22,14 @@ def _labels_of(data: Path) -> set[str]:
     from .digits import iter_records
 
     if not data.is_file():
-        _refuse(f"--data {data}: no such file")
+        fail(f"--data {data}: no such file", code=2)
     try:
         labels = {str(r["label"]) for r in iter_records(data)}
     except (OSError, EOFError, ValueError, KeyError, TypeError) as exc:
-        _refuse(f"--data {data} is not a file of the shared format (JSON lines with a label each; "
-                f"../shared/data/README): {type(exc).__name__}: {exc}")
+        fail(f"--data {data} is not a file of the shared format (JSON lines with a label each; "
+             f"../shared/data/README): {type(exc).__name__}: {exc}", code=2)
     if not labels:
-        _refuse(f"--data {data} holds no records")
+        fail(f"--data {data} holds no records", code=2)
     return labels
 
 
@@ -67,13 +61,13 @@ def _served_elsewhere(ctx: typer.Context, data: Optional[Path]) -> bool:
     bench = for_labels(serves, labels, specs)
     if bench is None:
         known = "; ".join(f"{b.name}: {_span(b.labels)}" for b in specs) or "none"
-        _refuse(f"--data {data}: its labels ({_span(labels)}) are not those of any installed `{serves}` "
-                f"benchmark ({known})")
+        fail(f"--data {data}: its labels ({_span(labels)}) are not those of any installed `{serves}` "
+             f"benchmark ({known})", code=2)
     if bench.name == serves:
         return False
     target = ctx.parent.command.get_command(ctx.parent, bench.name) if ctx.parent else None
     if target is None:
-        _refuse(f"--data {data}: the {bench.name} benchmark for its labels has no command (`isac bench --help`)")
+        fail(f"--data {data}: the {bench.name} benchmark for its labels has no command (`isac bench --help`)", code=2)
     theirs = {p.name: p for p in target.params}
     argv = ["--data", str(data)]
     for p in ctx.command.params:
@@ -82,8 +76,8 @@ def _served_elsewhere(ctx: typer.Context, data: Optional[Path]) -> bool:
             continue
         t = theirs.get(p.name)
         if t is None:
-            _refuse(f"--data {data} holds {_span(labels)}: that is `isac bench {bench.name}`, which has no "
-                    f"{p.opts[0]}")
+            fail(f"--data {data} holds {_span(labels)}: that is `isac bench {bench.name}`, which has no "
+                 f"{p.opts[0]}", code=2)
         v = ctx.params[p.name]
         if getattr(t, "is_flag", False):
             argv += [t.opts[0]] if v else list(t.secondary_opts[:1])

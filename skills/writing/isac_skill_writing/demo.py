@@ -20,6 +20,7 @@ from typing import Annotated, Any, Optional
 
 import numpy as np
 import typer
+from isac_arch.cli.common import fail
 
 __all__ = ["DEMOS_GROUP", "demo_cmd", "demo_variants", "run_demo"]
 
@@ -232,31 +233,24 @@ def demo_variants() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group=DEMOS_GROUP)}
 
 
-def _refuse(msg: str) -> None:
-    from isac_arch.cli.common import err_console
-
-    err_console.print(f"error: {msg}", highlight=False, markup=False, soft_wrap=True)
-    raise typer.Exit(2)
-
-
 def _run_variant(ctx: typer.Context, extra: list[str]) -> None:
     """``isac demo --NAME``: the demo a skill ships under NAME, with the options given here that it takes."""
     variants = demo_variants()
     installed = ", ".join(f"--{n}" for n in sorted(variants)) or "none"
     names = [a[2:] for a in extra if a.startswith("--") and len(a) > 2 and "=" not in a]
     if len(names) != len(extra):
-        _refuse(f"isac demo takes no argument {next(a for a in extra if a[2:] not in names)!r} (demos other "
-                f"skills ship: {installed}; `isac demo --help`)")
+        fail(f"isac demo takes no argument {next(a for a in extra if a[2:] not in names)!r} (demos other "
+             f"skills ship: {installed}; `isac demo --help`)", code=2)
     if len(names) > 1:
-        _refuse(f"one demo at a time: {' '.join(extra)}")
+        fail(f"one demo at a time: {' '.join(extra)}", code=2)
     name = names[0]
     if name not in variants:
-        _refuse(f"isac demo --{name}: no installed skill ships a {name!r} demo (installed: {installed}); install "
-                f"the skill that does")
+        fail(f"isac demo --{name}: no installed skill ships a {name!r} demo (installed: {installed}); install "
+             f"the skill that does", code=2)
     try:
         fn = variants[name].load()
     except Exception as exc:  # a broken skill says so in one line, as a missing one does
-        _refuse(f"isac demo --{name}: {variants[name].value} cannot be loaded: {type(exc).__name__}: {exc}")
+        fail(f"isac demo --{name}: {variants[name].value} cannot be loaded: {type(exc).__name__}: {exc}", code=2)
     import inspect
 
     takes = inspect.signature(fn).parameters
@@ -266,7 +260,7 @@ def _run_variant(ctx: typer.Context, extra: list[str]) -> None:
         if source is None or source.name not in ("COMMANDLINE", "ENVIRONMENT"):
             continue  # the variant's own default, not the digits'
         if p.name not in takes:
-            _refuse(f"isac demo --{name} takes no {p.opts[0]}")
+            fail(f"isac demo --{name} takes no {p.opts[0]}", code=2)
         kwargs[p.name] = ctx.params[p.name]
     fn(**kwargs)
 
