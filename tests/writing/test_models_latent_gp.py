@@ -10,7 +10,7 @@ from scipy.optimize import check_grad
 from isac_skill_writing.models import LatentGP, TemporalIsomap, normalise_unit_square
 from isac_skill_writing.models._demo_data import sim_demonstration
 
-from isac_skill_writing.models._latent_gp import _neg_lml_and_grad
+from isac_skill_writing.models._latent_gp import _nll_derivatives
 
 from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
@@ -46,14 +46,19 @@ def test_interpolates_its_training_points():
     assert np.median(rms0) < 0.01 and np.median(rms1) < 0.1, (np.median(rms0), np.median(rms1))
 
 
-def test_analytic_gradient_matches_finite_differences():
+def test_analytic_gradient_and_hessian_match_finite_differences():
     t, x = latents()[0]
     tn = (t - t[0]) / (t[-1] - t[0])
     d2 = (tn[:, None] - tn[None, :]) ** 2
+    tt, tm = np.outer(tn, tn), tn[:, None]
     for p in (np.log([1.0, 100.0, 0.1, 0.1, 1e4]), np.log([0.02, 500.0, 0.01, 1.0, 3e4])):
-        f = lambda q: _neg_lml_and_grad(q, x[:, 0], d2, np.outer(tn, tn), 1e-8)[0]  # noqa: E731
-        g = lambda q: _neg_lml_and_grad(q, x[:, 0], d2, np.outer(tn, tn), 1e-8)[1]  # noqa: E731
+        f = lambda q: _nll_derivatives(q, x[:, 0], d2, tt, tm, 1e-8, False)[0]  # noqa: E731
+        g = lambda q: _nll_derivatives(q, x[:, 0], d2, tt, tm, 1e-8, True)[1]  # noqa: E731
         assert check_grad(f, g, p, epsilon=1e-6) < 1e-3 * max(1.0, np.abs(g(p)).max())
+        H = _nll_derivatives(p, x[:, 0], d2, tt, tm, 1e-8, True)[2]
+        eps = 1e-5
+        H_fd = np.array([(g(p + eps * e) - g(p - eps * e)) / (2 * eps) for e in np.eye(5)])
+        np.testing.assert_allclose(H, H_fd, atol=1e-5 * max(1.0, np.abs(H).max()))
 
 
 def test_matches_sklearn_at_fixed_hyperparameters():
