@@ -32,7 +32,7 @@ def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
     * sources to window samples come from window to window, D[i, c'] = min_c D[i, c] + D[c, c'];
     * far pairs go through the last window before j: D[i, j] = min_c D[i, c] + D[c, j].
 
-    That is O(N^2 s) work in O(sqrt(N)) vector steps, instead of Dijkstra's heap from every sample; the
+    That is O(N^2 s) work in O(s sqrt(N)) vector steps, instead of Dijkstra's heap from every sample; the
     result equals Dijkstra's to rounding (tests compare them). Returns the full symmetric (N, N) matrix.
     """
     s = min(s, n - 1)
@@ -40,49 +40,57 @@ def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
     L = B + s
     Wp = np.full((s, n + L + 1), np.inf)
     for l in range(1, s + 1):
-        Wp[l - 1, l:n] = w[l - 1]
-    Dn = np.full((n, L + 1), np.inf)
-    Dn[:, 0] = 0.0
+        Wp[l - 1, l:n] = w[l - 1]  # Wp[l - 1, j]: the edge (j - l, j)
+    # R[m, i] = D[i, i + m], the near pairs: the recursion over m, for all sources i at once. Offset-major, so
+    # every step is a few passes over contiguous rows (source-major, each step gathered strided columns)
+    R = np.full((L + 1, n), np.inf)
+    R[0] = 0.0
+    row = np.empty(n)
     for m in range(1, L + 1):
-        ls = min(s, m)
-        np.min(Dn[:, m - ls:m][:, ::-1] + Wp[:ls, m:m + n].T, axis=1, out=Dn[:, m])
+        r = R[m]
+        np.add(R[m - 1], Wp[0, m:m + n], out=r)
+        for l in range(2, min(s, m) + 1):
+            np.add(R[m - l], Wp[l - 1, m:m + n], out=row)
+            np.minimum(r, row, out=r)
+    # The far pairs go to the lower triangle, D[j, i] for j > i: a target's row is then contiguous over the
+    # sources, where the upper triangle wrote blocks of B columns into rows of N
     D = np.empty((n, n))
     K = (n - s) // B
-    tmp = np.empty((n, B))
     if K >= 1 and n - 1 > L:
         q = np.arange(s)
-        P = np.full((K + 1, n, s), np.inf)
+        Pt = np.full((K + 1, s, n), np.inf)  # Pt[k, q, i] = D[i, c_k + q], sources i <= c_k = k B
+        tmp = np.empty((B, n))
         for k in range(1, K + 1):
             c, cp = k * B, (k - 1) * B
             ii = np.arange(cp, c + 1)
-            P[k, cp:c + 1] = Dn[ii[:, None], c + q[None, :] - ii[:, None]]
-            if cp > 0:
-                M = Dn[cp + q[:, None], B + q[None, :] - q[:, None]]
-                np.min(P[k - 1, :cp, :, None] + M[None, :, :], axis=1, out=P[k, :cp])
+            Pt[k, :, cp:c + 1] = R[c + q[:, None] - ii[None, :], ii[None, :]]
+            if cp > 0:  # sources before window k - 1 reach window k through it
+                M = R[B + q[None, :] - q[:, None], cp + q[:, None]]  # M[q, q'] = D[cp + q, c + q']
+                np.min(Pt[k - 1, :, None, :cp] + M[:, :, None], axis=0, out=Pt[k, :, :cp])
             # far targets of window k: j = c + s - 1 + r, r in [0, B); sources i <= c
             j0 = c + s - 1
             j1 = min(j0 + B, n)
             if j0 >= n:
                 continue
-            r = np.arange(j1 - j0)
-            Mw = Dn[c + q[:, None], s - 1 + r[None, :] - q[:, None]]  # (q, r)
-            out = D[:c + 1, j0:j1]
-            t = tmp[:c + 1, :j1 - j0]
-            np.add(P[k, :c + 1, 0, None], Mw[0][None, :], out=out)
+            r_ = np.arange(j1 - j0)
+            Mw = R[s - 1 + r_[None, :] - q[:, None], c + q[:, None]]  # Mw[q, r] = D[c + q, j0 + r]
+            out = D[j0:j1, :c + 1]
+            t = tmp[:j1 - j0, :c + 1]
+            np.add(Mw[0][:, None], Pt[k, 0, None, :c + 1], out=out)
             for qq in range(1, s):
-                np.add(P[k, :c + 1, qq, None], Mw[qq][None, :], out=t)
+                np.add(Mw[qq][:, None], Pt[k, qq, None, :c + 1], out=t)
                 np.minimum(out, t, out=out)
     flat = D.reshape(-1)
     for m in range(0, min(L, n - 1) + 1):
-        flat[m::n + 1][: n - m] = Dn[: n - m, m]
-    # lower triangle from the upper, in blocks of rows (no N x N temporaries)
+        flat[m * n::n + 1][: n - m] = R[m, : n - m]  # D[i + m, i], the m-th subdiagonal
+    # upper triangle from the lower, in blocks of rows (no N x N temporaries)
     bs = 64
     for b0 in range(0, n, bs):
         b1 = min(b0 + bs, n)
-        D[b0:b1, :b0] = D[:b0, b0:b1].T
+        D[:b0, b0:b1] = D[b0:b1, :b0].T
         blk = D[b0:b1, b0:b1]
-        il = np.tril_indices(b1 - b0, -1)
-        blk[il] = blk.T[il]
+        iu = np.triu_indices(b1 - b0, 1)
+        blk[iu] = blk.T[iu]
     return D
 
 
