@@ -102,6 +102,9 @@ def test_band_geodesics_equal_dijkstra(n, s):
                                 shape=(n, n)).tocsr()
     G = _band_geodesics(w, n, s)
     np.testing.assert_allclose(G, shortest_path(g, method="D", directed=False), rtol=1e-12, atol=1e-12)
+    # the estimator's form: S = G**2 in the lower triangle only
+    S = _band_geodesics(w, n, s, squared=True, full=False)
+    np.testing.assert_array_equal(np.tril(S), np.tril(G * G))
 
 
 def test_krylov_mds_equals_dense_eigh():
@@ -118,3 +121,8 @@ def test_krylov_mds_equals_dense_eigh():
     w0, V0 = _dense_top_eigenpairs(G * G, 2)
     np.testing.assert_allclose(w, w0, rtol=1e-10)
     np.testing.assert_allclose(np.abs(V.T @ V0), np.eye(2), atol=1e-8)
+    # from the lower triangle alone (BLAS symm; the upper one holds anything, here NaN)
+    S = np.tril(G * G) + np.triu(np.full((n, n), np.nan), 1)
+    w1, V1 = _top_eigenpairs_centred(S, 2, lower=True)
+    np.testing.assert_allclose(w1, w0, rtol=1e-10)
+    np.testing.assert_allclose(np.abs(V1.T @ V0), np.eye(2), atol=1e-8)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 import scipy.sparse
+from scipy.linalg.blas import dsymm as _symm
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 __all__ = ["geodesic_distances", "classical_mds", "positive_weights", "squared_column_means", "EmbeddingOutMixin"]
@@ -101,8 +102,8 @@ def squared_column_means(G: np.ndarray) -> np.ndarray:
     return acc / n
 
 
-def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, tol: float = 1e-11
-                            ) -> tuple[np.ndarray, np.ndarray]:
+def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, lower: bool = False,
+                            tol: float = 1e-11) -> tuple[np.ndarray, np.ndarray]:
     """Leading ``k`` eigenpairs of tau = -1/2 H S H (eq. 3-4) by block Krylov (block Lanczos) iteration.
 
     tau is never formed: ``tau V = -1/2 H (S (H V))``, and H is the subtraction of column means, so each
@@ -116,17 +117,29 @@ def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, tol:
     without converging, fall back to the dense solver (exact).
 
     ``M`` is S itself (``squared=True``) or the distances G (``squared=False``): then S is never formed
-    either, each product squares G a block of rows at a time (no N x N temporary).
+    either, each product squares G a block of rows at a time (no N x N temporary). ``lower=True`` (with
+    ``squared``): only the lower triangle of S is set; the products are BLAS symm on it (as fast as a full
+    product here, and the upper triangle is never written).
     """
     n = M.shape[0]
     p = k + 6
-    if n <= 200:
+    if lower:
+        if not squared:
+            raise ValueError("lower=True needs squared=True")
+        if n <= 200:
+            return _dense_top_eigenpairs(_symmetric_from_lower(M), k)
+    elif n <= 200:
         return _dense_top_eigenpairs(M if squared else M * M, k)
     m_max = n // 2  # basis columns before the dense solver is cheaper
     # column-major: a column block is contiguous, and the columns never reached are never touched
     Q = np.empty((n, m_max + p), order="F")
     AQ = np.empty((n, m_max + p), order="F")
-    if squared:
+    if lower:
+        Mt = M.T  # column-major with S in its upper triangle: what symm reads, without a copy
+
+        def times_s(V: np.ndarray) -> np.ndarray:
+            return _symm(1.0, Mt, V, side=0, lower=0)
+    elif squared:
         def times_s(V: np.ndarray) -> np.ndarray:
             return M @ V
     else:
@@ -163,16 +176,28 @@ def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, tol:
         else:
             scale = max(float(np.abs(AQ[:, :m]).max()), 1e-300)
         if m + p > m_max:
-            return _dense_top_eigenpairs(M if squared else M * M, k)
+            return _dense_top_eigenpairs(_dense_input(M, squared, lower), k)
         Z = AQ[:, m - p:m].copy()
         for _ in range(2):  # full reorthogonalisation, twice (classical Gram-Schmidt is not enough once)
             Z -= Q[:, :m] @ (Q[:, :m].T @ Z)
         W, R = np.linalg.qr(Z)
         if np.abs(np.diag(R)).min() <= 1e-12 * scale * np.sqrt(n):
             # a (nearly) invariant subspace: dense is exact and this is rare (tiny or degenerate inputs)
-            return _dense_top_eigenpairs(M if squared else M * M, k)
+            return _dense_top_eigenpairs(_dense_input(M, squared, lower), k)
         Q[:, m:m + p] = W
         m += p
+
+
+def _symmetric_from_lower(M: np.ndarray) -> np.ndarray:
+    S = np.tril(M)
+    S += np.tril(M, -1).T
+    return S
+
+
+def _dense_input(M: np.ndarray, squared: bool, lower: bool) -> np.ndarray:
+    if lower:
+        return _symmetric_from_lower(M)
+    return M if squared else M * M
 
 
 def _dense_top_eigenpairs(S: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -185,7 +210,8 @@ def _dense_top_eigenpairs(S: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray
     return w[::-1], V[:, ::-1]
 
 
-def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False, squared: bool = False,
+                  lower: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Classical MDS of a distance matrix: tau = -1/2 H S H, S = G**2 (eq. 3), top eigenpairs (eq. 4).
 
     Parameters
@@ -197,6 +223,10 @@ def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False) 
     overwrite : bool, default=False
         Square ``G`` in place (it then holds S), when the caller no longer needs G; otherwise S is never
         formed (squared a block at a time in each product).
+    squared : bool, default=False
+        ``G`` already holds the squared distances S.
+    lower : bool, default=False
+        Only the lower triangle of ``G`` is set (with ``squared``; the upper one is never read).
 
     Returns
     -------
@@ -206,7 +236,9 @@ def classical_mds(G: np.ndarray, n_components: int, *, overwrite: bool = False) 
         The kept eigenvalues of tau, descending.
     """
     # eq. (4): only the leading eigenpairs are needed: a few-vector Krylov solver, not the full spectrum
-    if overwrite:
+    if squared:
+        w, V = _top_eigenpairs_centred(G, n_components, lower=lower)
+    elif overwrite:
         w, V = _top_eigenpairs_centred(np.multiply(G, G, out=G), n_components)
     else:
         w, V = _top_eigenpairs_centred(G, n_components, squared=False)

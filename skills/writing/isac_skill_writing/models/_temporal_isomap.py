@@ -15,7 +15,8 @@ from ._validation import Interval, check_is_fitted, check_time, validate_params
 __all__ = ["TemporalIsomap"]
 
 
-def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
+def _band_geodesics(w: list[np.ndarray], n: int, s: int, *, squared: bool = False, full: bool = True
+                    ) -> np.ndarray:
     """All-pairs shortest paths over the temporal band graph (eq. 2 on the graph of eq. 5), exactly.
 
     ``w[l - 1][i]`` is the length of the edge (i, i + l), l = 1..s. The edge lengths are Euclidean
@@ -33,7 +34,10 @@ def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
     * far pairs go through the last window before j: D[i, j] = min_c D[i, c] + D[c, j].
 
     That is O(N^2 s) work in O(s sqrt(N)) vector steps, instead of Dijkstra's heap from every sample; the
-    result equals Dijkstra's to rounding (tests compare them). Returns the full symmetric (N, N) matrix.
+    result equals Dijkstra's to rounding (tests compare them). Returns the full symmetric (N, N) matrix, or
+    with ``full=False`` only its lower triangle (the upper one is left unset: for ``classical_mds(...,
+    lower=True)``, which reads no more); with ``squared=True`` the squared distances S = G**2 of eq. (3),
+    each block squared as it is finished, while it is in cache.
     """
     s = min(s, n - 1)
     B = max(s, int(round(np.sqrt(n))))
@@ -80,9 +84,15 @@ def _band_geodesics(w: list[np.ndarray], n: int, s: int) -> np.ndarray:
             for qq in range(1, s):
                 np.add(Mw[qq][:, None], Pt[k, qq, None, :c + 1], out=t)
                 np.minimum(out, t, out=out)
+            if squared:
+                np.multiply(out, out, out=out)
     flat = D.reshape(-1)
+    if squared:
+        np.multiply(R, R, out=R)
     for m in range(0, min(L, n - 1) + 1):
         flat[m * n::n + 1][: n - m] = R[m, : n - m]  # D[i + m, i], the m-th subdiagonal
+    if not full:
+        return D
     # upper triangle from the lower, in blocks of rows (no N x N temporaries)
     bs = 64
     for b0 in range(0, n, bs):
@@ -164,8 +174,9 @@ class TemporalIsomap(EmbeddingOutMixin, ClassNamePrefixFeaturesOutMixin, Transfo
         w = np.concatenate(ws)
         scale = float(np.median(w[w > 0])) if np.any(w > 0) else 1.0
         # A temporal band is always connected (consecutive samples are joined by positive lengths).
-        G = _band_geodesics([positive_weights(x, scale) for x in ws], n, self.s)
-        Y, ev = classical_mds(G, self.n_components, overwrite=True)
+        # S = G**2, lower triangle: squared block by block as the geodesics are found, read as symmetric
+        S = _band_geodesics([positive_weights(x, scale) for x in ws], n, self.s, squared=True, full=False)
+        Y, ev = classical_mds(S, self.n_components, squared=True, lower=True)
         # Orientation: axis 0 runs from the first sample to the last; other axes: largest |value| positive.
         sign = np.sign(Y[np.argmax(np.abs(Y), axis=0), np.arange(Y.shape[1])])
         if Y[-1, 0] != Y[0, 0]:
