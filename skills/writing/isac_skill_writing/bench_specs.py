@@ -138,7 +138,8 @@ def _learning_rows(r: dict[str, Any]) -> list[Row]:
     for n in sorted(int(k) for k in r if k.isdigit()):
         x = r[str(n)]
         judged_n = n in (300, 1000)
-        rows.append(Row(f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms",
+        rows.append(Row(f"N = {n}: ours, all stages", f"{x['total'] * 1e3:.1f} ms"
+                        + (f" (CPU {x['total_cpu'] * 1e3:.1f} ms)" if "total_cpu" in x else ""),
                         *(("≤ 100 ms", at_most(x["total"], 0.1)) if n == 300 else ())))
         if "sk_pca" not in x:
             continue

@@ -253,7 +253,10 @@ def bench_learning(Ns: tuple[int, ...] = (100, 300, 1000, 3000), seed: int = 0, 
         row["map"] = _time(lambda: LatentToJoint().fit(xm, theta), r)
         rec = LatentToJoint().fit(xm, theta).predict(xm)
         row["dmp"] = _time(lambda: DMP().fit(t, rec), r)
-        row["total"] = _time(lambda: (MotionModel.learn(t, theta), KnowledgeModel.learn(theta)), r)
+        # all stages, as the skill learns a demonstration: 7 runs (20-60 ms each at N <= 1000) so that the median
+        # is not one load spike of a shared machine; the CPU seconds beside it do not count waiting for a core
+        row["total"] = _time(lambda: (MotionModel.learn(t, theta), KnowledgeModel.learn(theta)),
+                             max(r, 7) if n <= 1000 else r, row, "total")
         row["speedup_spatial_complete"] = row["sk_pca"] / row["spatial_isomap"]
         row["speedup_spatial_k10"] = row["sk_isomap_k10"] / row["spatial_isomap_k10"]
         row["speedup_temporal"] = row["sk_temporal_isomap"] / row["temporal_isomap"]
