@@ -48,10 +48,10 @@ def _parts(ta: np.ndarray, tb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _sq_dist(ta, tb), ta @ tb.T
 
 
-def _kernel(h: np.ndarray, parts: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+def _kernel(h: np.ndarray, parts: tuple[np.ndarray, np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
     # eq. (16) without the noise term: theta0*exp(-theta1/2*|t-t'|^2) + theta2 + theta3*t.t'
     d2, dot = parts
-    K = np.multiply(-0.5 * h[1], d2)
+    K = np.multiply(-0.5 * h[1], d2, out=out)
     K += math.log(h[0])  # theta0 inside the exponential: one pass over K fewer
     np.exp(K, out=K)
     K += h[2]
@@ -119,7 +119,8 @@ def _nll_derivatives(logh: np.ndarray, y: np.ndarray, d2: np.ndarray, tt: np.nda
     pk = Pf @ Ki.reshape(-1)  # tr(M_i K^-1)
     su = float(u.sum())
     tr = np.empty(5)
-    tr[:2] = np.einsum("iaa->i", P)
+    tr[0] = P[0].trace()
+    tr[1] = P[1].trace()
     tr[2] = h[2] * su
     tr[3] = h[3] * float(np.vdot(V, tm))
     tr[4] = -float(diag.sum()) / h[4]
@@ -204,8 +205,11 @@ def _trust_region_newton(fun: Any, x0: np.ndarray, lo: np.ndarray, hi: np.ndarra
         free = ~(((x <= lo) & (g > 0)) | ((x >= hi) & (g < 0)))
         if not free.any() or np.abs(g[free]).max() < 1e-9:
             break
-        p = np.zeros_like(x)
-        p[free], newton = _trust_step(g[free], H[np.ix_(free, free)], radius)
+        if free.all():
+            p, newton = _trust_step(g, H, radius)
+        else:
+            p = np.zeros_like(x)
+            p[free], newton = _trust_step(g[free], H[np.ix_(free, free)], radius)
         xn = np.clip(x + p, lo, hi)
         s = xn - x
         pred = float(g @ s + 0.5 * s @ H @ s)
@@ -337,19 +341,25 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
                 best, best_val = x, f
         return np.exp(best)
 
-    def _factor(self, y: np.ndarray, h: np.ndarray, parts: tuple[np.ndarray, np.ndarray]
-                ) -> tuple[np.ndarray, np.ndarray, float]:
+    def _factor(self, y: np.ndarray, h: np.ndarray, parts: tuple[np.ndarray, np.ndarray], L: np.ndarray
+                ) -> tuple[np.ndarray, float]:
+        """Covariance of eq. (17) into ``L`` (C-ordered (n, n)), factored there in place: ``L`` is then its lower
+        Cholesky factor (zeros above); returns alpha = K^-1 y and the log marginal likelihood."""
         n = y.shape[0]
-        K = _kernel(h, parts)
+        K = _kernel(h, parts, out=L)
         # The theta3*t*t' (and theta2) terms are rank one: K is ill-conditioned when the noise is small,
         # so jitter is added to the diagonal on top of 1/beta.
         K.flat[:: n + 1] += 1.0 / h[4] + self.jitter
-        L, info = _potrf(K, lower=1, clean=1, overwrite_a=1)  # LAPACK directly, as in the search
+        # LAPACK directly, as in the search. K is symmetric, so its transpose (column-major, no copy) is K too:
+        # the upper factor U of that, in place, is the lower factor L = U^T in K's own row-major memory
+        U, info = _potrf(K.T, lower=0, clean=1, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(_CHOLESKY_FAILED.format(*h, self.jitter))
-        alpha, _ = _potrs(L, y, lower=1)
-        lml = -0.5 * float(y @ alpha) - float(np.log(L.flat[:: n + 1]).sum()) - 0.5 * n * _LOG_2PI
-        return L, alpha, lml
+        if not np.shares_memory(U, L):  # not expected (f2py keeps a column-major array), kept exact regardless
+            L[...] = U.T
+        alpha, _ = _potrs(U, y, lower=0)
+        lml = -0.5 * float(y @ alpha) - float(np.log(U.flat[:: n + 1]).sum()) - 0.5 * n * _LOG_2PI
+        return alpha, lml
 
     @staticmethod
     def _as_inputs(X: Any) -> Any:
@@ -402,7 +412,7 @@ class LatentGP(MultiOutputMixin, RegressorMixin, BaseEstimator):
                 H[d] = self._optimise(np.ascontiguousarray(yd[sub]), parts_opt, tn[sub], rng)
             else:
                 H[d] = [self.theta0, self.theta1, self.theta2, self.theta3, self.beta]
-            L[d], alpha[d], lml[d] = self._factor(yd, H[d], parts)
+            alpha[d], lml[d] = self._factor(yd, H[d], parts, L[d])
         self.hyperparameters_ = H
         self.L_ = L
         self.alpha_ = alpha
