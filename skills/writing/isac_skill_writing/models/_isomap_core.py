@@ -6,6 +6,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 from scipy.linalg.blas import dsymm as _symm
+from scipy.linalg.lapack import dsyevr as _syevr
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 __all__ = ["geodesic_distances", "classical_mds", "positive_weights", "squared_column_means", "EmbeddingOutMixin"]
@@ -166,8 +167,11 @@ def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, lowe
         tau_into(m - p, m)
         if m >= 3 * p:  # Rayleigh-Ritz once the basis is 3 blocks deep (it converges at 4-6 here)
             T = Q[:, :m].T @ AQ[:, :m]
-            theta, y = np.linalg.eigh(0.5 * (T + T.T))
-            theta, y = theta[::-1][:k], y[:, ::-1][:, :k]
+            # only the k leading Ritz pairs, by LAPACK directly (numpy's eigh: all m, and its wrapper's overhead)
+            theta, y, _, _, info = _syevr(0.5 * (T + T.T), compute_v=1, range="I", il=m - k + 1, iu=m, lower=1)
+            if info != 0:
+                return _dense_top_eigenpairs(_dense_input(M, squared, lower), k)
+            theta, y = theta[:k][::-1], y[:, :k][:, ::-1]
             U = Q[:, :m] @ y
             res = np.linalg.norm(AQ[:, :m] @ y - U * theta[None, :], axis=0)
             scale = max(float(np.abs(theta).max()), 1e-300)
