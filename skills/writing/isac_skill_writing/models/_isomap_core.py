@@ -119,8 +119,9 @@ def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, lowe
 
     ``M`` is S itself (``squared=True``) or the distances G (``squared=False``): then S is never formed
     either, each product squares G a block of rows at a time (no N x N temporary). ``lower=True`` (with
-    ``squared``): only the lower triangle of S is set; the products are BLAS symm on it (as fast as a full
-    product here, and the upper triangle is never written).
+    ``squared``): only the lower triangle of S is set; the products are BLAS symm on it, and the upper
+    triangle is never written (symm is slower per pass than a full product, ~2x in OpenBLAS here, but the
+    transposed copy it saves costs as much: band + eigenpairs took the same time either way, N = 300-1000).
     """
     n = M.shape[0]
     p = k + 6

@@ -7,15 +7,16 @@ simulator's teacher path and Pinocchio IK when :mod:`isac_sim` is importable, el
 Growth with N: the ISOMAPs are O(N^2) memory. The spatial one with k neighbours: a k-d tree, O(N k log N),
 then all-pairs shortest paths by Floyd-Warshall, O(N^3), or Dijkstra, O(N^2 k log N), whichever is cheaper
 (``_isomap_core.geodesic_distances``); the temporal one: the band's monotone-path recursion, O(N^2 s) in
-O(sqrt(N)) vector steps (``_temporal_isomap._band_geodesics``); then a block Krylov solver for the two leading
+O(s sqrt(N)) vector steps (``_temporal_isomap._band_geodesics``); then a block Krylov solver for the two leading
 eigenpairs, a few O(N^2) passes (``_isomap_core._top_eigenpairs_centred``), where a dense ``eigh`` is O(N^3).
 The GP hyperparameter search is O(n_opt_max^3) per evaluation (constant in N: one Cholesky factorisation by
-LAPACK gives the likelihood and its analytic gradient) and its conditioning O(min(N, gp_max_samples)^3); W and
-the DMP are O(N R^2).
+LAPACK gives the likelihood, its analytic gradient and Hessian, for trust-region Newton steps) and its
+conditioning O(min(N, gp_max_samples)^3); W and the DMP are O(N R^2).
 
 scikit-learn's side: ``Isomap`` runs ``kneighbors_graph``, ``shortest_path(method="auto")`` (Dijkstra on these
 graphs) and ``KernelPCA`` (ARPACK for N > 200); its GP ``GaussianProcessRegressor`` with L-BFGS-B from the same
-start.
+start (ours: Newton steps with the exact Hessian; the likelihood has local optima, and the two searches need not
+end in the same one: the quality figures beside the times say where they differ).
 
 Plan for long demonstrations (N >~ 1000): (1) subsample the temporal ISOMAP input in time (x(t) is
 smooth at 100 Hz; every k-th sample, k = ceil(N / 500)) and interpolate the embedding back; (2) landmark
