@@ -148,10 +148,11 @@ def test_tesseract_is_consulted_only_below_the_gate(held_out):
         r = never.recognise(Y, pen)
         assert not r.tesseract_consulted and r.tesseract is None and r.tesseract_label is None
         assert not r.tesseract_decisive
-        # without Tesseract the combined probability is the reader's and the templates' alone
-        assert r.confidence == pytest.approx(never.confidence_without_tesseract(r.template, r.reader_proba))
+        # without Tesseract the combined probability is the reader's, the templates' and the picture network's alone
+        assert r.confidence == pytest.approx(never.confidence_without_tesseract(r.template, r.reader_proba,
+                                                                                r.cnn_proba))
         g = gated.recognise(Y, pen)
-        assert g.tesseract_consulted == (gated.confidence_without_tesseract(g.template, g.reader_proba)
+        assert g.tesseract_consulted == (gated.confidence_without_tesseract(g.template, g.reader_proba, g.cnn_proba)
                                          < gated.tess_gate_)
         assert (g.tesseract is not None) == g.tesseract_consulted
         assert not g.tesseract_decisive or g.tesseract_consulted

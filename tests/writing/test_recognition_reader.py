@@ -83,6 +83,7 @@ def test_shipped_combination_does_not_lose_to_its_best_member(shipped):
     m = shipped.meta_
     combined = float(m["val_accuracy_combined"])
     assert combined >= float(m["val_accuracy_reader"]) and combined >= float(m["val_accuracy_template"])
+    assert combined >= float(m["val_accuracy_cnn"]) and shipped.picture_net_ is not None  # the third member
     assert 0.0 <= float(m["tess_gate"]) <= 1.0 and float(m["temperature"]) > 0
 
 
@@ -129,8 +130,8 @@ def test_recogniser_is_a_scikit_learn_classifier_of_knowledge_models(fixture_dig
     # fitted on it is never less accurate than either member
     rec.fit(X, y)
     rep = rec.fit_report_
-    assert rep["accuracy"] >= max(rep["accuracy_reader"], rep["accuracy_template"])
-    assert rec.reader_weight_ + rec.template_weight_ == pytest.approx(1.0) and rec.temperature_ > 0
+    assert rep["accuracy"] >= max(rep["accuracy_reader"], rep["accuracy_template"], rep["accuracy_cnn"] or 0.0)
+    assert rec.reader_weight_ + rec.template_weight_ + rec.cnn_weight_ == pytest.approx(1.0) and rec.temperature_ > 0
     assert (rec.predict(X) == y).mean() == pytest.approx(rep["accuracy"])
     rec.set_params(threshold=0.99)  # a parameter changed: the fitted state is read again with it
     assert rec.threshold_ == 0.99
@@ -172,3 +173,32 @@ def test_the_labelling_draw_by_writer_spreads_writers_and_keeps_labels_even(fixt
     spread = Counter(d.writer for d in stratified(many, 30, seed=1, by_writer=True))
     assert by_label[first] > 12 and max(spread.values()) - min(spread.values()) <= 1  # 6 of each of the five
     assert stratified(many, 30, seed=1) == stratified(many, 30, seed=1)  # seeded
+
+
+def test_picture_network_learns_and_is_stored_with_the_reader(fixture_digits, tmp_path):
+    # the combination's third member: a small convolutional network on the ink's picture, in numpy
+    from isac_skill_writing.recognition import PictureNet, ink_picture
+
+    X = np.array([ink_picture(d.strokes) for d in fixture_digits])
+    y = np.array([int(d.label) for d in fixture_digits])
+    assert X.shape == (len(y), 28, 28) and X.max() > 0.5
+    with pytest.raises(NotFittedError, match="not fitted"):
+        PictureNet().predict(X)
+    with pytest.raises(ValueError, match=r"shape \(n, 28, 28\)"):
+        PictureNet(max_iter=1).fit(X[:, :20], y)
+    with pytest.raises(ValueError, match="hidden"):
+        PictureNet(hidden=0).fit(X, y)
+    net = PictureNet(hidden=32, max_iter=60, batch_size=25)
+    assert clone(net).get_params() == net.get_params() and not net.__sklearn_tags__().input_tags.two_d_array
+    net.fit(X, y)
+    np.testing.assert_allclose(net.predict_proba(X).sum(1), 1.0, atol=1e-5)
+    assert (net.predict(X) == y).mean() > 0.9  # it can at least learn what it was shown
+    Xr = np.array([reader_features(d.strokes) for d in fixture_digits])
+    rd = DigitReader(hidden=16, views=("all",), max_iter=50).fit(Xr, y)
+    back = DigitReader.load(rd.save(tmp_path / "reader.npz", picture_net=net, cnn_weight=np.float64(0.4)))
+    assert back.picture_net_ is not None and back.picture_net_.get_params() == net.get_params()
+    np.testing.assert_allclose(back.picture_net_.predict_proba(X), net.predict_proba(X), atol=2e-2)  # float16
+    rec = Recogniser(use_tesseract=False, reader=back)
+    r = rec.recognise(*_as_knowledge_model(fixture_digits[0].strokes))
+    assert rec.cnn_weight_ == pytest.approx(0.4) and r.cnn_label in [str(c) for c in range(10)]
+    assert DigitReader.load(rd.save(tmp_path / "plain.npz")).picture_net_ is None  # a file without one: two members

@@ -1,13 +1,15 @@
-"""The combined recogniser: the digit reader, the templates and Tesseract, naive Bayes in log space.
+"""The combined recogniser: the digit reader, the picture network, the templates and Tesseract, naive Bayes in
+log space.
 
 With the digit reader (the default, ``data/digit_reader.npz``, built by
 ``python -m isac_skill_writing.recognition.build_reader``):
 
-    s(c) = w_r log p_reader(c | model) + w_t log p_template(c | model)
+    s(c) = w_r log p_reader(c | model) + w_t log p_template(c | model) + w_c log p_cnn(c | model)
     p(c | model) ∝ exp(s(c) / T)                                      (Tesseract not consulted)
     p(c | model) ∝ exp((s(c) + w_s log P(tesseract vote = t | c)) / T)  (consulted)
 
-The weights ``w_r`` and ``w_t`` (one of them may be 0: the combination may be one member alone where that
+``p_cnn`` is the picture network's (:class:`._cnn.PictureNet`, stored in the reader file; ``w_c = 0`` in a file
+without one). The weights ``w_r``, ``w_t`` and ``w_c`` (some of them may be 0: the combination may be one member alone where that
 is the most accurate on the validation writers), the temperature ``T`` (maximum likelihood: the confidence is calibrated),
 Tesseract's confusion channel ``P(t | c)`` (11 columns: digits and "no reading"), its weight ``w_s``, the
 gate (Tesseract is consulted only when the confidence without it is below ``tess_gate``: it costs a
@@ -87,43 +89,56 @@ def _log_softmax(s: np.ndarray) -> np.ndarray:
 
 
 def fit_combination(log_p_reader: np.ndarray, log_p_template: np.ndarray, y: np.ndarray, *,
-                    max_unlabelled: float = 0.01, shares: int = 21) -> dict[str, float]:
+                    log_p_cnn: np.ndarray | None = None, max_unlabelled: float = 0.01,
+                    shares: int = 21) -> dict[str, float]:
     """The combination's weights, temperature and threshold, fitted on validation writers' models.
 
-    ``s = w_r log p_reader + w_t log p_template`` with ``w_r + w_t = 1`` (the temperature sets the scale):
-    the share ``w_t`` from a grid holding 0 and 1 (each member alone), chosen by accuracy (ties: likelihood),
-    so the combination is never less accurate on these models than its best member; the temperature ``T``
-    of ``softmax(s / T)`` by maximum likelihood (the confidence is calibrated); the threshold leaving at most
-    ``max_unlabelled`` of the models unlabelled (:func:`fit_threshold`).
+    ``s = w_r log p_reader + w_t log p_template (+ w_c log p_cnn)`` with the weights summing to 1 (the
+    temperature sets the scale): the weights from a grid of steps ``1 / (shares - 1)`` on the simplex, which
+    holds each member alone, chosen by accuracy (ties: likelihood), so the combination is never less accurate
+    on these models than its best member; the temperature ``T`` of ``softmax(s / T)`` by maximum likelihood
+    (the confidence is calibrated); the threshold leaving at most ``max_unlabelled`` of the models unlabelled
+    (:func:`fit_threshold`).
 
     Parameters
     ----------
     log_p_reader, log_p_template : arrays of shape (n, 10)
         Each member's log-probabilities of models it was not fitted on.
     y : int array of shape (n,)
+    log_p_cnn : array of shape (n, 10), optional
+        The picture network's, likewise (None: two members, ``cnn_weight`` 0).
 
     Returns
     -------
     dict
-        ``reader_weight``, ``template_weight``, ``temperature``, ``threshold``, ``accuracy`` (of the
-        combination), ``accuracy_reader``, ``accuracy_template``.
+        ``reader_weight``, ``template_weight``, ``cnn_weight``, ``temperature``, ``threshold``,
+        ``accuracy`` (of the combination), ``accuracy_reader``, ``accuracy_template``, ``accuracy_cnn``
+        (None without it).
     """
     lr, lt, y = np.asarray(log_p_reader, float), np.asarray(log_p_template, float), np.asarray(y, int)
+    le = None if log_p_cnn is None else np.asarray(log_p_cnn, float)
     taus = np.geomspace(0.2, 5.0, 60)
+    grid = np.linspace(0.0, 1.0, shares)
     best = None
-    for a in np.linspace(0.0, 1.0, shares):
-        s = (1.0 - a) * lr + a * lt
-        lls = [_log_softmax(s / t)[np.arange(len(y)), y].mean() for t in taus]
-        T = float(taus[int(np.argmax(lls))])
-        lp = _log_softmax(s / T)
-        key = ((lp.argmax(1) == y).mean(), lp[np.arange(len(y)), y].mean())
-        if best is None or key > best[0]:
-            best = (key, 1.0 - a, a, T, lp)
-    (acc, _), w_r, w_t, T, lp = best
-    return {"reader_weight": float(w_r), "template_weight": float(w_t), "temperature": T,
+    for a in grid:
+        for e in (grid[grid <= 1.0 - a + 1e-9] if le is not None else [0.0]):
+            w_r = max(0.0, 1.0 - a - e)
+            s = w_r * lr + a * lt + (e * le if le is not None else 0.0)
+            acc = (s.argmax(1) == y).mean()
+            if best is not None and acc < best[0][0]:
+                continue  # the temperature does not change the decision: only a tie needs its likelihood
+            lls = [_log_softmax(s / t)[np.arange(len(y)), y].mean() for t in taus]
+            T = float(taus[int(np.argmax(lls))])
+            lp = _log_softmax(s / T)
+            key = (acc, lp[np.arange(len(y)), y].mean())
+            if best is None or key > best[0]:
+                best = (key, w_r, a, float(e), T, lp)
+    (acc, _), w_r, w_t, w_e, T, lp = best
+    return {"reader_weight": float(w_r), "template_weight": float(w_t), "cnn_weight": w_e, "temperature": T,
             "threshold": fit_threshold(np.exp(lp), max_unlabelled), "accuracy": float(acc),
             "accuracy_reader": float((lr.argmax(1) == y).mean()),
-            "accuracy_template": float((lt.argmax(1) == y).mean())}
+            "accuracy_template": float((lt.argmax(1) == y).mean()),
+            "accuracy_cnn": None if le is None else float((le.argmax(1) == y).mean())}
 
 
 def reliability(confidence: np.ndarray, right: np.ndarray, bins: int = 10) -> dict[str, Any]:
@@ -178,6 +193,10 @@ class Recognition:
         The digit reader's probabilities.
     tesseract_decisive : bool
         Tesseract was consulted and its vote changed the most probable digit.
+    cnn_label : str or None
+        What the picture network alone says (None without one).
+    cnn_proba : array of shape (10,) or None
+        The picture network's probabilities.
     """
 
     label: str | None
@@ -193,6 +212,8 @@ class Recognition:
     reader_label: str | None = None
     reader_proba: np.ndarray | None = field(default=None, repr=False)
     tesseract_decisive: bool = False
+    cnn_label: str | None = None
+    cnn_proba: np.ndarray | None = field(default=None, repr=False)
 
 
 def _softmax(s: np.ndarray) -> np.ndarray:
@@ -249,7 +270,8 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         self.reader = reader
 
     # the members and the combination's numbers are read from the files on first use (``__init__`` only stores)
-    _SETUP = ("calibration_", "template_", "reader_", "template_weight_", "reader_weight_", "temperature_",
+    _SETUP = ("calibration_", "template_", "reader_", "cnn_", "template_weight_", "reader_weight_", "cnn_weight_",
+              "temperature_",
               "channel_", "threshold_", "tess_weight_", "tess_gate_", "tesseract_", "classes_")
 
     def __getattr__(self, name: str) -> Any:
@@ -278,10 +300,14 @@ class Recogniser(ClassifierMixin, BaseEstimator):
             self.template_ = TemplateRecogniser.load(t)
         r = self.reader
         self.reader_ = r if isinstance(r, DigitReader) or r is None else DigitReader.load(r)
+        # the picture network is stored in the reader's file (a reader file without one: two members)
+        self.cnn_ = getattr(self.reader_, "picture_net_", None)
+        self.cnn_weight_ = 0.0
         if self.reader_ is not None:
             meta = getattr(self.reader_, "meta_", {})
             self.template_weight_ = float(meta.get("template_weight", 0.0))
             self.reader_weight_ = float(meta.get("reader_weight", 1.0))
+            self.cnn_weight_ = float(meta.get("cnn_weight", 0.0)) if self.cnn_ is not None else 0.0
             self.temperature_ = float(meta.get("temperature", 1.0))
             default_tw = float(meta.get("tess_weight", 1.0))
             default_gate = float(meta.get("tess_gate", 1.0))
@@ -304,16 +330,20 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         w = set(self.template_.template_writers)
         return w | self.reader_.training_writers if self.reader_ is not None else w
 
-    def _score(self, ev: TemplateEvidence, reader_proba: np.ndarray | None) -> np.ndarray:
+    def _score(self, ev: TemplateEvidence, reader_proba: np.ndarray | None,
+               cnn_proba: np.ndarray | None = None) -> np.ndarray:
         lt = np.log(np.asarray(ev.proba, float) + 1e-12)
         if reader_proba is None:
             return lt
-        return self.reader_weight_ * np.log(np.asarray(reader_proba, float) + 1e-12) + self.template_weight_ * lt
+        s = self.reader_weight_ * np.log(np.asarray(reader_proba, float) + 1e-12) + self.template_weight_ * lt
+        if cnn_proba is not None and self.cnn_weight_ > 0:
+            s = s + self.cnn_weight_ * np.log(np.asarray(cnn_proba, float) + 1e-12)
+        return s
 
     def combine(self, ev: TemplateEvidence, tr: TesseractReading | None, t0: float | None = None,
-                reader_proba: np.ndarray | None = None) -> Recognition:
+                reader_proba: np.ndarray | None = None, cnn_proba: np.ndarray | None = None) -> Recognition:
         """Combine the recognisers' evidence into a :class:`Recognition`."""
-        s = self._score(ev, reader_proba)
+        s = self._score(ev, reader_proba, cnn_proba)
         before = int(s.argmax())
         if tr is not None:
             v = 10 if tr.label is None else int(tr.label)
@@ -329,11 +359,13 @@ class Recogniser(ClassifierMixin, BaseEstimator):
             tesseract_consulted=tr is not None,
             seconds=0.0 if t0 is None else time.perf_counter() - t0,
             reader_label=None if reader_proba is None else str(int(np.argmax(reader_proba))),
-            reader_proba=reader_proba, tesseract_decisive=tr is not None and int(best) != before)
+            reader_proba=reader_proba, tesseract_decisive=tr is not None and int(best) != before,
+            cnn_label=None if cnn_proba is None else str(int(np.argmax(cnn_proba))), cnn_proba=cnn_proba)
 
-    def confidence_without_tesseract(self, ev: TemplateEvidence, reader_proba: np.ndarray | None) -> float:
+    def confidence_without_tesseract(self, ev: TemplateEvidence, reader_proba: np.ndarray | None,
+                                     cnn_proba: np.ndarray | None = None) -> float:
         """The combined confidence before Tesseract is asked (what the gate compares)."""
-        return float(_softmax(self._score(ev, reader_proba) / self.temperature_).max())
+        return float(_softmax(self._score(ev, reader_proba, cnn_proba) / self.temperature_).max())
 
     def recognise(self, Y: np.ndarray, pen_down: np.ndarray) -> Recognition:
         """Recognise one knowledge model (Tesseract only if the others are not confident).
@@ -353,16 +385,18 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         t0 = time.perf_counter()
         ev = self.template_.recognise(Y, pen_down)
         pr = self.reader_.read(Y, pen_down) if self.reader_ is not None else None
-        consult = self.tesseract_ is not None and self.confidence_without_tesseract(ev, pr) < self.tess_gate_
+        pc = self.cnn_.read(Y, pen_down) if self.cnn_ is not None and self.reader_ is not None else None
+        consult = self.tesseract_ is not None and self.confidence_without_tesseract(ev, pr, pc) < self.tess_gate_
         tr = self.tesseract_.recognise(Y, pen_down) if consult else None
-        return self.combine(ev, tr, t0, reader_proba=pr)
+        return self.combine(ev, tr, t0, reader_proba=pr, cnn_proba=pc)
 
     # -- scikit-learn classifier: X is a sequence of knowledge models (Y, pen_down) ------------------------
-    def _member_log_proba(self, X: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _member_log_proba(self, X: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         lt = np.array([np.log(self.template_.recognise(Y, c).proba + 1e-12) for Y, c in X])
         if self.reader_ is None:
-            return np.zeros_like(lt), lt
-        return np.array([np.log(self.reader_.read(Y, c) + 1e-12) for Y, c in X]), lt
+            return np.zeros_like(lt), lt, None
+        lc = None if self.cnn_ is None else np.array([np.log(self.cnn_.read(Y, c) + 1e-12) for Y, c in X])
+        return np.array([np.log(self.reader_.read(Y, c) + 1e-12) for Y, c in X]), lt, lc
 
     def fit(self, X: Any, y: Any, *, max_unlabelled: float = 0.01) -> "Recogniser":
         """Refit the combination on knowledge models of writers the members were not fitted on.
@@ -379,7 +413,7 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         Returns
         -------
         self : Recogniser
-            ``reader_weight_``, ``template_weight_``, ``temperature_``, ``threshold_`` refitted (see
+            ``reader_weight_``, ``template_weight_``, ``cnn_weight_``, ``temperature_``, ``threshold_`` refitted (see
             :func:`fit_combination`); the members and Tesseract's channel and gate as they were.
         """
         X = list(X)
@@ -387,14 +421,15 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         if len(X) != len(y) or len(X) == 0:
             raise ValueError(f"Recogniser.fit: expected as many knowledge models as digits (at least one); got "
                              f"{len(X)} models and {len(y)} digits")
-        lr, lt = self._member_log_proba(X)
+        lr, lt, lc = self._member_log_proba(X)
         if self.reader_ is None:
             fitted = fit_combination(lt, lt, y, max_unlabelled=max_unlabelled, shares=2)
             fitted["reader_weight"] = 0.0
             fitted["template_weight"] = 1.0
         else:
-            fitted = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)
+            fitted = fit_combination(lr, lt, y, log_p_cnn=lc, max_unlabelled=max_unlabelled)
         self.reader_weight_, self.template_weight_ = fitted["reader_weight"], fitted["template_weight"]
+        self.cnn_weight_ = fitted["cnn_weight"]
         self.temperature_ = fitted["temperature"]
         self.threshold_ = float(self.threshold if self.threshold is not None else fitted["threshold"])
         self.fit_report_ = fitted

@@ -26,6 +26,7 @@ milliseconds.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -36,7 +37,8 @@ from sklearn.exceptions import NotFittedError
 from ._features import N_POINTS, path_features
 from ._ink import ink_strokes, normalise_strokes
 
-__all__ = ["DEFAULT_READER", "DigitReader", "N_READER_FEATURES", "VIEWS", "jitter_strokes", "reader_features"]
+__all__ = ["DEFAULT_READER", "DigitReader", "N_READER_FEATURES", "VIEWS", "jitter_strokes", "reader_features",
+           "warp_strokes"]
 
 DEFAULT_READER = Path(__file__).resolve().parent.parent / "data" / "digit_reader.npz"
 
@@ -134,6 +136,20 @@ def jitter_strokes(strokes: list[NDArray], rng: np.random.Generator, *, rotation
     a, s, k = rng.normal(0, rotation), rng.normal(0, shear), np.exp(rng.normal(0, aspect))
     A = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ np.array([[k, s], [0.0, 1.0 / k]])
     return [np.asarray(st, float) @ A.T for st in strokes]
+
+
+def warp_strokes(strokes: list[NDArray], rng: np.random.Generator, *, strength: float = 0.05) -> list[NDArray]:
+    """A random smooth elastic distortion of ink: each point moves by a field interpolated (Gaussian bumps,
+    0.35 of the ink's size wide) from random displacements of 1 sd ``strength`` (of the ink's larger side) at
+    the 3 x 3 grid of the ink's box: a loop grows or shrinks, a stroke bends, which no affine change does.
+    Returns the strokes normalised (:func:`normalise_strokes`) and distorted."""
+    grid = np.stack(np.meshgrid(np.linspace(-0.5, 0.5, 3), np.linspace(-0.5, 0.5, 3)), -1).reshape(-1, 2)
+    v = rng.normal(0, strength, (9, 2))
+    out = []
+    for p in normalise_strokes(strokes):
+        g = np.exp(-((p[:, None, :] - grid[None]) ** 2).sum(-1) / (2 * 0.35 ** 2))
+        out.append(p + (g / g.sum(1, keepdims=True)) @ v)
+    return out
 
 
 class DigitReader(ClassifierMixin, BaseEstimator):
@@ -247,8 +263,9 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         return self.predict_proba(reader_features(ink_strokes(np.asarray(Y), np.asarray(pen_down)))[None])[0]
 
     # -- the shipped file: float16 weights, no pickles ------------------------------------------
-    def save(self, path: str | Path, **meta: ArrayLike) -> Path:
-        """Write the fitted reader (and ``meta`` arrays, stored as ``meta_<name>``) to an ``.npz``."""
+    def save(self, path: str | Path, *, picture_net: Any = None, **meta: ArrayLike) -> Path:
+        """Write the fitted reader (and ``meta`` arrays, stored as ``meta_<name>``) to an ``.npz``; with
+        ``picture_net`` (a fitted :class:`._cnn.PictureNet`, the combination's third member) its arrays too."""
         self._check_fitted()
         arrays = {"mean": self.mean_, "scale": self.scale_, "views": np.array(self.views),
                   "params": np.array([self.hidden, self.max_iter, self.random_state]),
@@ -257,13 +274,18 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             for i, a in enumerate(layers):
                 arrays[f"net{m}_{i}"] = np.asarray(a, np.float16)
         arrays.update({f"meta_{k}": np.asarray(v) for k, v in meta.items()})
+        if picture_net is not None:
+            arrays.update(picture_net.arrays())
         path = Path(path)
         np.savez_compressed(path, **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_READER) -> "DigitReader":
-        """Read a file written by :meth:`save`; ``meta_`` holds its ``meta_*`` arrays."""
+        """Read a file written by :meth:`save`; ``meta_`` holds its ``meta_*`` arrays, ``picture_net_`` the picture
+        network stored with it (None if none is)."""
+        from ._cnn import PictureNet
+
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(_ERR_FILE.format(path=path))
@@ -274,6 +296,7 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             rec.mean_, rec.scale_ = z["mean"].astype(float), z["scale"].astype(float)
             rec.coefs_ = [[z[f"net{m}_{i}"].astype(np.float32) for i in range(4)] for m in range(len(views))]
             rec.meta_ = {k[5:]: z[k] for k in z.files if k.startswith("meta_")}
+            rec.picture_net_ = PictureNet.from_arrays(z)
         rec.classes_ = np.arange(10)
         rec.path_ = str(path)
         return rec

@@ -17,15 +17,16 @@ refused here, and checked absent before anything is written):
 2. splits those writers into 4 writer-disjoint folds (by ``sha1(writer) % 5``, 1-4) and trains a
    :class:`DigitReader` on three of them (their knowledge models, ``--augment`` jittered copies and the
    writers' own pen paths, each digit weighed by ``--writer-balance``) to read the fourth; the template
-   recogniser reads it with templates of the other folds' writers only: every fitted choice below is made on
+   recogniser reads it with templates of the other folds' writers only, and a :class:`._cnn.PictureNet` trained on
+   the other folds' pictures reads it too (``--no-cnn``: none): every fitted choice below is made on
    models of writers that the parts reading them never saw. Cross-fitting (the default) does this for each of
    the 4 folds and then refits the reader on all of them; ``--single-split`` validates on fold 0 only and
    ships the reader trained on the other three, whose figures the file then holds exactly;
 3. reads ``--n-tess`` of those models with Tesseract (the paper's recogniser) and measures its confusion
    channel P(vote | digit), in two writer-disjoint halves so that the gate is judged on votes the channel
    was not counted from;
-4. fits the combination (naive Bayes in log space, see :mod:`._combined`): the reader's and the templates'
-   weights (:func:`fit_combination`: each member alone is in the grid), the Tesseract weight and gate (kept
+4. fits the combination (naive Bayes in log space, see :mod:`._combined`): the reader's, the templates' and the
+   picture network's weights (:func:`fit_combination`: each member alone is in the grid), the Tesseract weight and gate (kept
    only if its gain is beyond chance, McNemar p < 0.05), the temperature (maximum likelihood: calibrated
    confidence) and the threshold under which a model is left unlabelled; so the combination is at least as
    accurate as its best member on the validation models, and the build refuses to write a file where it is
@@ -44,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from ._reader import DEFAULT_READER, DigitReader, jitter_strokes, reader_features
+from ._reader import DEFAULT_READER, DigitReader, jitter_strokes, reader_features, warp_strokes
 
 __all__ = ["build", "fold_of", "knowledge_models", "load_taught", "main", "save_taught", "teach_demonstrations"]
 
@@ -57,6 +58,13 @@ AUGMENT, JITTER = 4, 1.5
 #: writer alike): seven of the 106 training writers give 45 % of the digits. 0.5 read the validation folds as
 #: well pooled and better writer by writer (mean over writers 97.31 -> 97.44 %: data/README.md)
 WRITER_BALANCE = 0.5
+#: each jittered copy is first elastically distorted (:func:`warp_strokes`, 1 sd of the displacements this share of
+#: the ink's size): the reader alone, on the four folds out of fold, 98.10 -> 98.23 %, mean over writers
+#: 97.47 -> 97.62 % (data/README.md)
+WARP = 0.05
+#: the picture network (the combination's third member, :class:`._cnn.PictureNet`) trains on the knowledge models'
+#: pictures, this many of the jittered copies' and the pen paths', for CNN_EPOCHS epochs
+CNN_COPIES, CNN_EPOCHS = 2, 8
 
 
 def fold_of(writer: str) -> int:
@@ -155,14 +163,27 @@ def _fold(f: int) -> tuple[int, np.ndarray, np.ndarray]:
     from ._combined import load_calibration
     from ._template import DEFAULT_TEMPLATES, TemplateRecogniser
 
+    from ._cnn import PictureNet
+
     st = _fold_state
-    X, Xa, y, fold, sw = st["X"], st["Xa"], st["y"], st["fold"], st["weight"]
+    X, Xa, y, fold, sw, pics = st["X"], st["Xa"], st["y"], st["fold"], st["weight"], st["pics"]
+
+    def net(rows):  # the picture network on these models' pictures (None: no picture network)
+        if pics is None:
+            return None
+        k = len(pics)
+        return PictureNet(max_iter=st["cnn_epochs"], random_state=st["params"]["random_state"]).fit(
+            pics[:, rows].reshape(-1, *pics.shape[2:]), np.tile(y[rows], k), sample_weight=np.tile(sw[rows], k))
+
     if f is None:  # the shipped reader of a cross-fit: every fold
-        return None, None, None, DigitReader(**st["params"]).fit(np.vstack([X] + Xa), np.tile(y, 1 + len(Xa)),
-                                                                 sample_weight=np.tile(sw, 1 + len(Xa)))
+        every = np.ones(len(y), bool)
+        return None, None, None, None, DigitReader(**st["params"]).fit(
+            np.vstack([X] + Xa), np.tile(y, 1 + len(Xa)), sample_weight=np.tile(sw, 1 + len(Xa))), net(every)
     tr, te = fold != f, fold == f
     rd = DigitReader(**st["params"]).fit(np.vstack([X[tr]] + [A[tr] for A in Xa]), np.tile(y[tr], 1 + len(Xa)),
                                          sample_weight=np.tile(sw[tr], 1 + len(Xa)))
+    nt = net(tr)
+    lc = None if nt is None else nt.predict_log_proba(pics[0, te])
     cal = load_calibration()
     full = TemplateRecogniser.load(DEFAULT_TEMPLATES)
     keep = np.array([fold_of(w) != f for w in full.writers_])
@@ -171,7 +192,7 @@ def _fold(f: int) -> tuple[int, np.ndarray, np.ndarray]:
         full.templates_[keep], full.labels_[keep], full.writers_[keep], mlp_params=full.mlp_params_)
     lt = np.array([np.log(tp.recognise(*st["models"][i]).proba + 1e-12)
                    for i, t in zip(st["ids"], te) if t])
-    return f, rd.predict_log_proba(X[te]), lt, rd
+    return f, rd.predict_log_proba(X[te]), lt, lc, rd, nt
 
 
 def _writer_mean(right: np.ndarray, writers: np.ndarray) -> float:
@@ -184,12 +205,9 @@ def _softmax_log(s: np.ndarray) -> np.ndarray:
     return s - np.log(np.exp(s).sum(1, keepdims=True))
 
 
-def _combine(lr: np.ndarray, lt: np.ndarray, w_r: float, w_t: float, T: float) -> np.ndarray:
-    return _softmax_log((w_r * lr + w_t * lt) / T)
-
-
 def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = AUGMENT, jitter: float = JITTER,
-          pen_paths: bool = True, writer_balance: float = WRITER_BALANCE,
+          pen_paths: bool = True, writer_balance: float = WRITER_BALANCE, warp: float = WARP,
+          cnn: bool = True, cnn_copies: int = CNN_COPIES, cnn_epochs: int = CNN_EPOCHS,
           cross_fit: bool = True,
           n_tess: int = 1500,
           jobs: int = 1, taught: str | Path | None = None, max_unlabelled: float = 0.01, seed: int = 0,
@@ -228,11 +246,22 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
 
     rng = np.random.default_rng(seed)
     X = np.array([reader_features(s) for s in strokes])
-    Xa = [np.array([reader_features(jitter_strokes(s, rng, rotation=0.08 * jitter, shear=0.12 * jitter,
-                                                    aspect=0.12 * jitter)) for s in strokes]) for _ in range(augment)]
+    # each copy: an elastic distortion (if warp > 0), then a small affine change
+    aug = [[jitter_strokes(warp_strokes(s, rng, strength=warp) if warp > 0 else s, rng, rotation=0.08 * jitter,
+                           shear=0.12 * jitter, aspect=0.12 * jitter) for s in strokes] for _ in range(augment)]
+    Xa = [np.array([reader_features(s) for s in A]) for A in aug]
+    pen = [d.strokes_mm() for d in digits]
     if pen_paths:  # the writers' own pen paths, upright: the same digits as the arm did not draw them
-        Xa.append(np.array([reader_features(d.strokes_mm()) for d in digits]))
+        Xa.append(np.array([reader_features(s) for s in pen]))
     log(f"features {X.shape} x {1 + len(Xa)} ({time.time() - t0:.0f} s)")
+    pics = None
+    if cnn:
+        from ._cnn import ink_picture
+
+        sources = [strokes] + aug[:cnn_copies] + ([pen] if pen_paths else [])
+        pics = np.stack([np.array([ink_picture(s) for s in S]) for S in sources]).astype(np.float32)
+        log(f"pictures {pics.shape} ({time.time() - t0:.0f} s)")
+    del aug
     params = {"random_state": seed, **(reader_params or {})}
 
     # 2. out-of-fold reader and template evidence (folds in parallel: forked workers share the features)
@@ -240,41 +269,50 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
     n_w = {w: int(n) for w, n in zip(*np.unique(writers, return_counts=True))}
     weight = np.array([n_w[w] for w in writers], float) ** -writer_balance
     _fold_state.update(X=X, Xa=Xa, y=y, fold=fold, weight=weight, params=params, models=models,
-                       ids=[d.id for d in digits])
+                       ids=[d.id for d in digits], pics=pics, cnn_epochs=cnn_epochs)
     lr = np.zeros((len(y), 10))
     lt = np.zeros((len(y), 10))
-    fold_readers = {}
+    lc = np.zeros((len(y), 10)) if cnn else None
+    fold_readers, fold_nets = {}, {}
     import multiprocessing as mp
 
     with mp.get_context("fork").Pool(max(1, min(jobs, n_val + cross_fit))) as pool:
         # the shipped reader of a cross-fit (every fold) is trained beside the folds' own
-        for f, lr_f, lt_f, rd_f in pool.imap_unordered(_fold, [None] * cross_fit + list(range(n_val))):
+        for f, lr_f, lt_f, lc_f, rd_f, nt_f in pool.imap_unordered(_fold, [None] * cross_fit + list(range(n_val))):
             if f is None:
-                fold_readers["all"] = rd_f
+                fold_readers["all"], fold_nets["all"] = rd_f, nt_f
                 log(f"reader on every fold trained ({time.time() - t0:.0f} s)")
                 continue
             te = fold == f
-            lr[te], lt[te], fold_readers[f] = lr_f, lt_f, rd_f
+            lr[te], lt[te], fold_readers[f], fold_nets[f] = lr_f, lt_f, rd_f, nt_f
+            if cnn:
+                lc[te] = lc_f
             log(f"fold {f}: reader {(lr_f.argmax(1) == y[te]).mean():.4f} (mean over writers "
                 f"{_writer_mean(lr_f.argmax(1) == y[te], writers[te]):.4f}), templates "
-                f"{(lt_f.argmax(1) == y[te]).mean():.4f} on {te.sum()} models of {len(set(writers[te]))} writers "
-                f"({time.time() - t0:.0f} s)")
+                f"{(lt_f.argmax(1) == y[te]).mean():.4f}"
+                + (f", picture network {(lc_f.argmax(1) == y[te]).mean():.4f}" if cnn else "")
+                + f" on {te.sum()} models of {len(set(writers[te]))} writers ({time.time() - t0:.0f} s)")
     _fold_state.clear()
     # from here on, only models read out of fold count (all of them when cross-fitting, else fold 0's)
     val = fold < n_val
     lr, lt, y_all, y = lr[val], lt[val], y, y[val]
+    lc = lc[val] if cnn else None
     acc_reader, acc_template = float((lr.argmax(1) == y).mean()), float((lt.argmax(1) == y).mean())
+    acc_cnn = float((lc.argmax(1) == y).mean()) if cnn else float("nan")
 
-    # 4a. reader^w_r x templates^w_t (each member alone in the grid), temperature, threshold: fit_combination
+    # 4a. reader^w_r x templates^w_t x network^w_c (each member alone in the grid), temperature, threshold
     from ._combined import fit_combination
 
-    fitted = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)
-    w_r, w_t, T, acc_rt = fitted["reader_weight"], fitted["template_weight"], fitted["temperature"], fitted["accuracy"]
-    s0 = w_r * lr + w_t * lt
+    fitted = fit_combination(lr, lt, y, log_p_cnn=lc, max_unlabelled=max_unlabelled)
+    w_r, w_t, w_c = fitted["reader_weight"], fitted["template_weight"], fitted["cnn_weight"]
+    T, acc_rt = fitted["temperature"], fitted["accuracy"]
+    s0 = w_r * lr + w_t * lt + (w_c * lc if cnn else 0.0)
     wv = writers[val]
-    log(f"reader {acc_reader:.4f}, templates {acc_template:.4f}, reader^{w_r:.2f} x templates^{w_t:.2f} "
-        f"{acc_rt:.4f} (temperature {T:.3f}); mean over writers: reader {_writer_mean(lr.argmax(1) == y, wv):.4f}, "
-        f"combined {_writer_mean((w_r * lr + w_t * lt).argmax(1) == y, wv):.4f}")
+    two = fit_combination(lr, lt, y, max_unlabelled=max_unlabelled)  # reported: what the third member adds
+    log(f"reader {acc_reader:.4f}, templates {acc_template:.4f}, picture network {acc_cnn:.4f}; reader^{w_r:.2f} x "
+        f"templates^{w_t:.2f} x network^{w_c:.2f} {acc_rt:.4f} (temperature {T:.3f}; reader and templates alone "
+        f"{two['accuracy']:.4f}); mean over writers: reader {_writer_mean(lr.argmax(1) == y, wv):.4f}, "
+        f"combined {_writer_mean(s0.argmax(1) == y, wv):.4f}")
 
     # 3. Tesseract's votes on a stratified, writer-spread subset
     vid = [d.id for d, v in zip(digits, val) if v]
@@ -329,9 +367,9 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
         gate = 0.0
 
     # 4c. threshold, calibration figures and the never-worse rule (on the folds; Tesseract where measured)
-    lp = _combine(lr, lt, w_r, w_t, T)
+    lp = _softmax_log(s0 / T)
     acc_comb = float((lp.argmax(1) == y).mean())
-    members = {"reader": acc_reader, "templates": acc_template}
+    members = {"reader": acc_reader, "templates": acc_template, **({"picture network": acc_cnn} if cnn else {})}
     if acc_comb < max(members.values()):  # by the grid above this cannot happen; kept as the rule itself
         raise RuntimeError(f"build_reader: the combination ({acc_comb:.4f}) loses to a member {members}")
     threshold = fitted["threshold"]
@@ -345,19 +383,22 @@ def build(data: str | Path, out: str | Path = DEFAULT_READER, *, augment: int = 
 
     # 5. the shipped reader: every non-held-out writer when cross-fitting, else the one the figures are of
     if cross_fit:
-        reader = fold_readers["all"]
+        reader, net = fold_readers["all"], fold_nets["all"]
         trained_on = sorted(set(writers))
     else:
-        reader = fold_readers[0]
+        reader, net = fold_readers[0], fold_nets[0]
         trained_on = sorted(set(writers[fold != 0]))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    reader.save(out, writers=np.array(trained_on), cross_fit=np.bool_(cross_fit), template_weight=np.float64(w_t), reader_weight=np.float64(w_r),
+    reader.save(out, picture_net=net, writers=np.array(trained_on), cross_fit=np.bool_(cross_fit),
+                template_weight=np.float64(w_t), reader_weight=np.float64(w_r), cnn_weight=np.float64(w_c),
                 temperature=np.float64(T), tess_weight=np.float64(w_s), tess_gate=np.float64(gate),
                 tess_channel=channel, tess_counts=counts, threshold=np.float64(threshold),
                 tess_made_right=np.int64(made_right), tess_made_wrong=np.int64(made_wrong), tess_p=np.float64(p_tess),
                 val_accuracy_reader=np.float64(acc_reader), val_accuracy_template=np.float64(acc_template),
-                val_accuracy_reader_template=np.float64(acc_rt), val_accuracy_combined=np.float64(acc_comb),
+                val_accuracy_reader_template=np.float64(two["accuracy"]), val_accuracy_combined=np.float64(acc_comb),
+                val_accuracy_cnn=np.float64(acc_cnn), warp=np.float64(warp), cnn_copies=np.int64(cnn_copies if cnn else 0),
+                cnn_epochs=np.int64(cnn_epochs),
                 val_writer_mean_reader=np.float64(_writer_mean(lr.argmax(1) == y, wv)),
                 val_writer_mean_combined=np.float64(_writer_mean(lp.argmax(1) == y, wv)),
                 val_accuracy_tesseract=np.float64(acc_tess), val_per_class=np.array(per_class),
@@ -379,6 +420,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--augment", type=int, default=AUGMENT, help="jittered copies of each training model")
     ap.add_argument("--jitter", type=float, default=JITTER, help="strength of the jitter: 1 sd of rotation 0.08 rad, "
                     "shear 0.12 and log aspect 0.12, times this")
+    ap.add_argument("--warp", type=float, default=WARP, help="elastic distortion of each jittered copy: 1 sd of its "
+                    "displacements, a share of the ink's size (0: affine jitter only)")
+    ap.add_argument("--no-cnn", action="store_true", help="no picture network: reader and templates only")
+    ap.add_argument("--cnn-copies", type=int, default=CNN_COPIES, help="jittered copies the picture network trains on")
+    ap.add_argument("--cnn-epochs", type=int, default=CNN_EPOCHS, help="the picture network's epochs")
     ap.add_argument("--writer-balance", type=float, default=WRITER_BALANCE,
                     help="weigh each training digit by n ** -this, n its writer's digits (0: digits alike, 1: writers "
                          "alike)")
@@ -396,7 +442,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     build(a.data, a.out, augment=a.augment, jitter=a.jitter, pen_paths=not a.no_pen_paths,
-          writer_balance=a.writer_balance, cross_fit=not a.single_split,
+          writer_balance=a.writer_balance, warp=a.warp, cnn=not a.no_cnn, cnn_copies=a.cnn_copies,
+          cnn_epochs=a.cnn_epochs, cross_fit=not a.single_split,
           n_tess=a.n_tess, jobs=a.jobs, taught=a.taught, teach_missing=not a.no_teach, max_unlabelled=a.max_unlabelled, seed=a.seed)
     return 0
 
