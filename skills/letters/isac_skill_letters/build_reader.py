@@ -163,6 +163,7 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
     tr_p, tr_a, va = pen_fold != 0, arm_fold != 0, arm_fold == 0
     X = np.vstack([pen["X"][tr_p], arm["X"][tr_a]] + [A[tr_a] for A in arm["Xa"]])
     y = np.concatenate([pen["y"][tr_p]] + [arm["y"][tr_a]] * (1 + len(arm["Xa"])))
+    groups = np.concatenate([pen["writer"][tr_p]] + [arm["writer"][tr_a]] * (1 + len(arm["Xa"])))
     log(f"fitting the reader on {len(y)} examples ({int(tr_p.sum())} pen paths, {int(tr_a.sum())} arm models "
         f"x {1 + len(arm['Xa'])}) of {len(set(pen['writer'][tr_p]) | set(arm['writer'][tr_a]))} writers")
     params = dict(reader_params or {})
@@ -170,7 +171,7 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
         seen = LetterReader.load(params["networks"]).training_writers
         if not seen or not seen <= writers:
             raise RuntimeError(f"build_reader: the networks of {params['networks']} were trained on other writers")
-    reader = LetterReader(**params).fit(X, y)
+    reader = LetterReader(**params).fit(X, y, groups=groups)
     # calibration, on fold 0's knowledge models (writers the reader never saw)
     idx = {c: i for i, c in enumerate(reader.classes_)}
     yv = np.array([idx[c] for c in arm["y"][va]])

@@ -6,10 +6,11 @@ grid, gradient histograms of a small picture, aspect and stroke count), upright,
 the knowledge model. Two kinds of members, whose mistakes differ, are mixed:
 
 * one-hidden-layer ReLU networks (scikit-learn's ``MLPClassifier``, each with its own seed);
-* an RBF support vector machine (scikit-learn's ``SVC``, one against one, with Platt's pairwise
-  probabilities) on the features standardised and reduced by PCA to ``svm_dims`` components. On the
-  validation writers' pen paths it reads 1-1.5 points more than the networks, and the mixture more still
-  (docs/letters.md).
+* an RBF support vector machine (scikit-learn's ``SVC``, one against one) on the features standardised and
+  reduced by PCA to ``svm_dims`` components, with Platt's pairwise probabilities fitted here (as libsvm fits
+  them, on decisions out of ``svm_cv`` folds; with ``groups``, a group's letters in one fold) rather than by
+  ``SVC(probability=True)``, which scikit-learn deprecates. On the validation writers' pen paths it reads 1-1.5
+  points more than the networks, and the mixture more still (docs/letters.md).
 
 The file keeps their weights (no pickles) and the forward pass is numpy (the SVMs' pairwise probabilities are
 coupled as libsvm couples them, by the same quadratic problem solved directly), so reading one demonstration
@@ -37,6 +38,42 @@ DEFAULT_LETTER_READER = Path(__file__).resolve().parent / "data" / "letter_reade
 _ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac_skill_letters.build_reader "
              "--data ../shared/data` (docs/letters.md)")
 _ERR_X = "LetterReader: expected features of shape (n, {want}), got shape {got}"
+
+def _platt(dec: NDArray, t: NDArray) -> tuple[float, float]:
+    """Platt's sigmoid P(t | d) = 1 / (1 + exp(A d + B)) by Newton's method with a backtracking line search and
+    Platt's smoothed targets (Lin, Lin & Weng 2007, as libsvm's ``sigmoid_train``)."""
+    dec, t = np.asarray(dec, float), np.asarray(t, bool)
+    n1 = int(t.sum())
+    n0 = len(t) - n1
+    T = np.where(t, (n1 + 1.0) / (n1 + 2.0), 1.0 / (n0 + 2.0))
+    A, B = 0.0, float(np.log((n0 + 1.0) / (n1 + 1.0)))
+
+    def nll(A: float, B: float) -> float:
+        f = dec * A + B
+        return float(np.sum(np.where(f >= 0, T * f + np.log1p(np.exp(-np.abs(f))),
+                                     (T - 1) * f + np.log1p(np.exp(-np.abs(f))))))
+
+    val = nll(A, B)
+    for _ in range(100):
+        p = 1.0 / (1.0 + np.exp(np.clip(dec * A + B, -500, 500)))
+        w = p * (1 - p)
+        h11, h22, h21 = 1e-12 + np.sum(dec * dec * w), 1e-12 + np.sum(w), np.sum(dec * w)
+        g1, g2 = np.sum(dec * (T - p)), np.sum(T - p)
+        if abs(g1) < 1e-5 and abs(g2) < 1e-5:
+            break
+        det = h11 * h22 - h21 * h21
+        dA, dB = -(h22 * g1 - h21 * g2) / det, -(-h21 * g1 + h11 * g2) / det
+        step, slope = 1.0, g1 * dA + g2 * dB
+        while step >= 1e-10:
+            new = nll(A + step * dA, B + step * dB)
+            if new < val + 1e-4 * step * slope:
+                A, B, val = A + step * dA, B + step * dB, new
+                break
+            step /= 2
+        else:
+            break
+    return A, B
+
 
 def _svm_proba(m: dict[str, NDArray], X: NDArray) -> NDArray:
     """An RBF SVM's class probabilities: one-against-one decisions, Platt's sigmoids, libsvm's coupling."""
@@ -83,6 +120,9 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         PCA components the SVM reads (its kernel's width is the components' total variance).
     svm_C : float, default 10.0
         The SVM's penalty; 0: no SVM, networks only.
+    svm_cv : int, default 3
+        Folds whose out-of-fold decisions fit the SVM's pairwise sigmoids (each fold one more SVM fit, on the
+        rest).
     svm_weight : float, default 0.7
         The SVM's share of the mixed probabilities (the networks have the rest; chosen on the validation
         writers, ``build_reader``).
@@ -97,11 +137,11 @@ class LetterReader(ClassifierMixin, BaseEstimator):
     """
 
     _parameter_constraints = {"hidden": (1, 4096), "n_members": (0, 16), "alpha": (0.0, 10.0),
-                              "max_iter": (1, 10_000), "svm_dims": (2, 4096), "svm_C": (0.0, 1e4),
+                              "max_iter": (1, 10_000), "svm_dims": (2, 4096), "svm_C": (0.0, 1e4), "svm_cv": (2, 20),
                               "svm_weight": (0.0, 1.0), "temperature": (1e-3, 100.0), "threshold": (0.0, 1.0)}
 
     def __init__(self, *, hidden: int = 384, n_members: int = 2, alpha: float = 1e-2, max_iter: int = 40,
-                 svm_dims: int = 100, svm_C: float = 10.0,
+                 svm_dims: int = 100, svm_C: float = 10.0, svm_cv: int = 3,
                  svm_weight: float = 0.7, networks: str | None = None, random_state: int = 0,
                  temperature: float = 1.0, threshold: float = 0.5) -> None:
         self.hidden = hidden
@@ -110,6 +150,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         self.max_iter = max_iter
         self.svm_dims = svm_dims
         self.svm_C = svm_C
+        self.svm_cv = svm_cv
         self.svm_weight = svm_weight
         self.networks = networks
         self.random_state = random_state
@@ -124,8 +165,10 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         if self.n_members == 0 and not self.networks and not self.svm_C:
             raise ValueError("LetterReader: no members (n_members 0, no networks file and svm_C 0)")
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> "LetterReader":
-        """Fit on features of shape (n, n_features) and letters of shape (n,)."""
+    def fit(self, X: ArrayLike, y: ArrayLike, groups: ArrayLike | None = None) -> "LetterReader":
+        """Fit on features of shape (n, n_features) and letters of shape (n,); ``groups`` (n,), e.g. writers,
+        keeps each group's letters in one fold when the SVM's sigmoids are fitted (a letter's jittered copies
+        and its writer's other letters would make its out-of-fold decisions look surer than a new writer's)."""
         import warnings
 
         from sklearn.decomposition import PCA
@@ -161,13 +204,8 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             mean, scale = X.mean(0), X.std(0) + 1e-6
             pca = PCA(min(self.svm_dims, X.shape[1]), random_state=self.random_state).fit((X - mean) / scale)
             Z = pca.transform((X - mean) / scale)
-            with warnings.catch_warnings():
-                # SVC(probability=True) is deprecated from scikit-learn 1.9 on; its Platt sigmoids are what the
-                # forward pass couples (libsvm's own), so it is kept while it is there
-                warnings.simplefilter("ignore", FutureWarning)
-                svc = SVC(C=self.svm_C, gamma=1.0 / Z.var(0).sum(), probability=True,
-                          random_state=self.random_state).fit(Z, y)
-                probA, probB = svc.probA_, svc.probB_
+            svc = SVC(C=self.svm_C, gamma=1.0 / Z.var(0).sum()).fit(Z, y)
+            probA, probB = self._pair_sigmoids(Z, y, groups, svc._gamma)
             if list(svc.classes_) != list(self.classes_):
                 raise RuntimeError("LetterReader.fit: the SVM saw other classes than the data holds")
             self.svms_.append({"mean": mean, "scale": scale, "pca": pca.components_,
@@ -176,6 +214,33 @@ class LetterReader(ClassifierMixin, BaseEstimator):
                                "probB": probB, "gamma": np.array(svc._gamma)})
         self.n_features_in_ = X.shape[1]
         return self
+
+    def _pair_sigmoids(self, Z: NDArray, y: NDArray, groups: ArrayLike | None, gamma: float) -> tuple[NDArray, NDArray]:
+        """Platt's sigmoid of each pair of classes, on the pair's decisions out of ``svm_cv`` folds (libsvm's own
+        procedure, which ``SVC(probability=True)`` ran with five random folds)."""
+        from sklearn.model_selection import GroupKFold, StratifiedKFold
+        from sklearn.svm import SVC
+
+        k = len(self.classes_)
+        y_idx = np.searchsorted(self.classes_, y)
+        if groups is not None:
+            groups = np.asarray(groups)
+            if len(groups) != len(y):
+                raise ValueError(f"LetterReader.fit: groups of shape {groups.shape} for {len(y)} letters")
+            folds = GroupKFold(self.svm_cv).split(Z, y, groups)
+        else:
+            folds = StratifiedKFold(self.svm_cv, shuffle=True, random_state=self.random_state).split(Z, y)
+        D = np.zeros((len(y), k * (k - 1) // 2))
+        for train, test in folds:
+            part = SVC(C=self.svm_C, gamma=gamma, decision_function_shape="ovo").fit(Z[train], y[train])
+            if list(part.classes_) != list(self.classes_):
+                raise ValueError("LetterReader.fit: a fold of the SVM's sigmoids lacks a letter; give more letters "
+                                 "of each, or fewer svm_cv folds")
+            D[test] = part.decision_function(Z[test])
+        i, j = np.triu_indices(k, 1)
+        fits = [_platt(D[m, p], y_idx[m] == a) for p, (a, b) in enumerate(zip(i, j))
+                for m in [(y_idx == a) | (y_idx == b)]]
+        return np.array([f[0] for f in fits]), np.array([f[1] for f in fits])
 
     def member_proba(self, X: ArrayLike) -> tuple[NDArray, NDArray]:
         """The networks' mean probabilities and the SVM's (zeros where there are none), each (n, n_classes)."""

@@ -51,9 +51,9 @@ def test_the_shipped_reader_reads_the_shipped_letters_pen_paths():
 
 
 def test_the_reader_s_svm_reads_as_scikit_learn_s_and_survives_its_file(tmp_path):
-    """The numpy forward pass of the SVM member (one against one, Platt's pairs coupled) is scikit-learn's SVC."""
-    import warnings
-
+    """The numpy forward pass of the SVM member is scikit-learn's SVC (its one-against-one decisions, its
+    votes), its pairs' probabilities are Platt's sigmoids fitted here, coupled as libsvm couples them."""
+    from isac_skill_letters.reader import _platt
     from sklearn.decomposition import PCA
     from sklearn.svm import SVC
 
@@ -62,10 +62,18 @@ def test_the_reader_s_svm_reads_as_scikit_learn_s_and_survives_its_file(tmp_path
     y = np.repeat(list("abcd"), 40)
     reader = LetterReader(hidden=8, n_members=1, max_iter=5, svm_dims=4, svm_weight=1.0).fit(X, y)
     Z = PCA(4, random_state=0).fit_transform((X - X.mean(0)) / (X.std(0) + 1e-6))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        svc = SVC(C=10.0, gamma=1.0 / Z.var(0).sum(), probability=True, random_state=0).fit(Z, y)
-    assert np.abs(reader.member_proba(X)[1] - svc.predict_proba(Z)).max() < 0.01
+    svc = SVC(C=10.0, gamma=1.0 / Z.var(0).sum(), decision_function_shape="ovo").fit(Z, y)
+    m = reader.svms_[0]
+    assert np.abs(m["sv"] - svc.support_vectors_).max() < 1e-9
+    P = reader.member_proba(X)[1]
+    assert P.sum(1) == pytest.approx(np.ones(len(X)))
+    assert (reader.classes_[P.argmax(1)] == svc.predict(Z)).mean() > 0.95
+    # every pair's sigmoid falls with its decision (a surer decision for the pair's first class, a likelier class)
+    assert (m["probA"] < 0).all()
+    # Platt's fit finds the sigmoid that made the targets
+    d = rng.normal(0, 2, 4000)
+    A, B = _platt(d, rng.random(4000) < 1 / (1 + np.exp(-1.5 * d + 0.4)))
+    assert A == pytest.approx(-1.5, abs=0.15) and B == pytest.approx(0.4, abs=0.15)
     back = LetterReader.load(reader.save(tmp_path / "r.npz"))
     assert np.abs(back.predict_proba(X) - reader.predict_proba(X)).max() < 0.01
     assert (back.predict(X) == reader.predict(X)).mean() > 0.99
