@@ -77,17 +77,17 @@ def _platt(dec: NDArray, t: NDArray) -> tuple[float, float]:
 
 def _svm_proba(m: dict[str, NDArray], X: NDArray) -> NDArray:
     """An RBF SVM's class probabilities: one-against-one decisions, Platt's sigmoids, libsvm's coupling."""
-    Z = ((X - m["mean"]) / m["scale"] - m["pca_mean"]) @ m["pca"].T
+    Z = (((X - m["mean"]) / m["scale"] - m["pca_mean"]) @ m["pca"].T).astype(np.float32)
     sv, coef, nsv = m["sv"], m["coef"], m["nsv"]
-    K = np.exp(-float(m["gamma"]) * np.maximum(
+    K = np.exp(-np.float32(m["gamma"]) * np.maximum(
         (Z ** 2).sum(1)[:, None] - 2 * Z @ sv.T + (sv ** 2).sum(1)[None], 0.0))
     k = len(nsv)
     start = np.r_[0, np.cumsum(nsv)]
     i, j = np.triu_indices(k, 1)  # libsvm's order of the pairs: (0,1), (0,2), ..., (1,2), ...
+    # each class's support vectors weighted by every row of coefficients: (n, k, k - 1)
+    B = np.stack([K[:, start[c]:start[c + 1]] @ coef[:, start[c]:start[c + 1]].T for c in range(k)], 1)
     # decision of pair (i, j): class i's support vectors weighted by row j-1, class j's by row i
-    per_class = [K[:, start[c]:start[c + 1]] for c in range(k)]
-    dec = np.stack([per_class[a] @ coef[b - 1, start[a]:start[a + 1]] + per_class[b] @ coef[a, start[b]:start[b + 1]]
-                    for a, b in zip(i, j)], 1) + m["intercept"]
+    dec = (B[:, i, j - 1] + B[:, j, i]).astype(float) + m["intercept"]
     r = np.clip(1.0 / (1.0 + np.exp(np.clip(dec * m["probA"] + m["probB"], -30, 30))), 1e-7, 1 - 1e-7)
     R = np.zeros((len(X), k, k))
     R[:, i, j], R[:, j, i] = r, 1.0 - r  # R[:, a, b]: P(a | a or b)
