@@ -15,7 +15,9 @@ Every letter of the writers that are NOT held out (``sha1(writer) % 5 != 0``; th
    demonstration is (:func:`isac_skill_writing.recognition.build_reader.teach_demonstrations`), and their
    knowledge models learned with the arm calibration (what the skill's ``learn`` makes of them), with
    ``--augment`` affinely jittered copies;
-3. those writers split writer-disjoint (:func:`~isac_skill_writing.recognition.build_reader.fold_of`): folds 1-3
+3. ``--pen-jitter`` jittered copies of every training writer's pen path (:func:`jittered_pen_features`: an
+   affine change, sometimes another stroke order or a stroke drawn the other way, as writers vary them);
+4. those writers split writer-disjoint (:func:`~isac_skill_writing.recognition.build_reader.fold_of`): folds 1-3
    train the reader (the networks and the SVM), fold 0's knowledge models fit its temperature (likelihood) and
    its threshold (at most ``--max-unlabelled`` of them left unlabelled) and give the validation figures the file
    records, the networks' and the SVM's alone beside the mixture's.
@@ -36,7 +38,7 @@ import numpy as np
 
 from .reader import DEFAULT_LETTER_READER, LetterReader
 
-__all__ = ["arm_features", "build", "fit_temperature", "main", "pen_features", "taught_sample"]
+__all__ = ["arm_features", "build", "fit_temperature", "jittered_pen_features", "main", "pen_features", "taught_sample"]
 
 
 def pen_features(paths: Sequence[Path], cache: Path | None, log=print) -> dict[str, np.ndarray]:
@@ -60,6 +62,47 @@ def pen_features(paths: Sequence[Path], cache: Path | None, log=print) -> dict[s
     if f is not None:
         np.savez(f, **out)
     return out
+
+
+def _jitter(strokes: list[np.ndarray], rng: np.random.Generator) -> list[np.ndarray]:
+    """An affine change of the ink, and now and then another order of its strokes or one drawn the other way:
+    the reader's path features follow the order of writing, which writers vary more than the shape."""
+    from isac_skill_writing.recognition import jitter_strokes
+
+    s = jitter_strokes([np.asarray(x, float) for x in strokes], rng)
+    if len(s) > 1 and rng.random() < 0.25:
+        s = [s[k] for k in rng.permutation(len(s))]
+    return [x[::-1] if rng.random() < 0.15 else x for x in s]
+
+
+def jittered_pen_features(paths: Sequence[Path], ids: np.ndarray, copies: int, cache: Path | None, *, seed: int = 7,
+                          log=print) -> np.ndarray:
+    """Features of ``copies`` jittered copies of the pen paths ``ids``, of shape (copies, len(ids), d)."""
+    from isac_skill_writing.digits import load_digits
+    from isac_skill_writing.recognition import reader_features
+
+    f = cache / f"pen-jitter-{copies}.npz" if cache else None
+    if f is not None and f.exists():
+        with np.load(f, allow_pickle=False) as z:
+            if np.array_equal(z["id"], ids) and int(z["seed"]) == seed:
+                return z["X"]
+    want = set(ids.tolist())
+    strokes = {d.id: d.strokes_mm() for p in paths for d in load_digits(p) if d.id in want}
+    rng = np.random.default_rng(seed)
+    t0 = time.time()
+    X = None
+    for n, i in enumerate(ids):
+        for c in range(copies):
+            x = reader_features(_jitter(strokes[i], rng)).astype(np.float32)
+            if X is None:
+                X = np.zeros((copies, len(ids), len(x)), np.float32)
+            X[c, n] = x
+        if n and n % 5000 == 0:
+            log(f"jittered copies of {n} of {len(ids)} pen paths ({time.time() - t0:.0f} s)")
+    X = X if X is not None else np.zeros((copies, 0, 0), np.float32)
+    if f is not None:
+        np.savez(f, X=X, id=ids, seed=np.array(seed))
+    return X
 
 
 def taught_sample(paths: Sequence[Path], *, held_out: bool, per_label: int, seed: int = 0, cap: int = 2) -> list[Any]:
@@ -136,8 +179,8 @@ def fit_temperature(scores: np.ndarray, y_idx: np.ndarray) -> float:
 
 
 def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READER, *, per_label: int = 30,
-          augment: int = 2, jobs: int = 1, cache: str | Path | None = None, max_unlabelled: float = 0.02,
-          reader_params: dict[str, Any] | None = None, log=print) -> Path:
+          augment: int = 2, pen_jitter: int = 2, jobs: int = 1, cache: str | Path | None = None,
+          max_unlabelled: float = 0.02, reader_params: dict[str, Any] | None = None, log=print) -> Path:
     """Teach, fit, calibrate and write the reader file; returns its path."""
     from isac_skill_writing.digits import is_held_out
     from isac_skill_writing.recognition.build_reader import fold_of
@@ -161,11 +204,13 @@ def build(data: str | Path | None = None, out: str | Path = DEFAULT_LETTER_READE
     pen_fold = np.array([fold_of(w) for w in pen["writer"]])
     arm_fold = np.array([fold_of(w) for w in arm["writer"]])
     tr_p, tr_a, va = pen_fold != 0, arm_fold != 0, arm_fold == 0
-    X = np.vstack([pen["X"][tr_p], arm["X"][tr_a]] + [A[tr_a] for A in arm["Xa"]])
-    y = np.concatenate([pen["y"][tr_p]] + [arm["y"][tr_a]] * (1 + len(arm["Xa"])))
-    groups = np.concatenate([pen["writer"][tr_p]] + [arm["writer"][tr_a]] * (1 + len(arm["Xa"])))
-    log(f"fitting the reader on {len(y)} examples ({int(tr_p.sum())} pen paths, {int(tr_a.sum())} arm models "
-        f"x {1 + len(arm['Xa'])}) of {len(set(pen['writer'][tr_p]) | set(arm['writer'][tr_a]))} writers")
+    Xj = jittered_pen_features(paths, pen["id"][tr_p], pen_jitter, cache_dir, log=log) if pen_jitter else []
+    X = np.vstack([pen["X"][tr_p], arm["X"][tr_a]] + [A[tr_a] for A in arm["Xa"]] + list(Xj))
+    y = np.concatenate([pen["y"][tr_p]] + [arm["y"][tr_a]] * (1 + len(arm["Xa"])) + [pen["y"][tr_p]] * len(Xj))
+    groups = np.concatenate([pen["writer"][tr_p]] + [arm["writer"][tr_a]] * (1 + len(arm["Xa"]))
+                            + [pen["writer"][tr_p]] * len(Xj))
+    log(f"fitting the reader on {len(y)} examples ({int(tr_p.sum())} pen paths x {1 + len(Xj)}, {int(tr_a.sum())} "
+        f"arm models x {1 + len(arm['Xa'])}) of {len(set(groups.tolist()))} writers")
     params = dict(reader_params or {})
     if params.get("networks"):
         seen = LetterReader.load(params["networks"]).training_writers
@@ -209,6 +254,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_LETTER_READER)
     ap.add_argument("--per-label", type=int, default=30, help="letters of each label taught through the arm")
     ap.add_argument("--augment", type=int, default=2)
+    ap.add_argument("--pen-jitter", type=int, default=2,
+                    help="jittered copies of every training pen path (affine, stroke order and direction)")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--cache", type=Path, default=None, help="folder that keeps what was taught and the features")
     ap.add_argument("--hidden", type=int, default=384)
@@ -222,7 +269,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.networks is not None and not args.networks.is_file():
         ap.error(f"--networks {args.networks}: no such file")
-    build(args.data, args.out, per_label=args.per_label, augment=args.augment, jobs=args.jobs, cache=args.cache,
+    build(args.data, args.out, per_label=args.per_label, augment=args.augment, pen_jitter=args.pen_jitter,
+          jobs=args.jobs, cache=args.cache,
           reader_params={"hidden": args.hidden, "n_members": args.members, "max_iter": args.epochs,
                          "svm_C": args.svm_c, "svm_dims": args.svm_dims, "svm_weight": args.svm_weight,
                          "networks": str(args.networks) if args.networks else None})
