@@ -147,7 +147,7 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
                 tess_alone = rec.tesseract_.recognise(Y, c).label
             rows.append({"id": d.id, "writer": d.writer, "label": d.label, "combined": L.label,
                          "best": r.best, "confidence": L.confidence, "template": r.template_label,
-                         "reader": r.reader_label, "tesseract": tess_alone,
+                         "reader": r.reader_label, "cnn": r.cnn_label, "tesseract": tess_alone,
                          "tesseract_consulted": bool(r.tesseract_consulted),
                          "tesseract_decisive": bool(r.tesseract_decisive), "same_as_skill": r.label == L.label,
                          "learning_ms": L.meta["timings_ms"]["knowledge_ms"] + L.meta["timings_ms"]["motion_ms"],
@@ -177,7 +177,11 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
         "accuracy_best_guess": sum(r["best"] == r["label"] for r in ok) / n,
         "accuracy_reader": sum(r["reader"] == r["label"] for r in ok) / n,
         "accuracy_template": sum(r["template"] == r["label"] for r in ok) / n,
-        "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n,
+        # None where the reader file has no network (a two-member combination)
+        "accuracy_cnn": (sum(r["cnn"] == r["label"] for r in ok) / n
+                         if any(r["cnn"] is not None for r in ok) else None),
+        # None with --no-tesseract: it read nothing, which is no accuracy of 0 %
+        "accuracy_tesseract": sum(r["tesseract"] == r["label"] for r in ok) / n if use_tesseract else None,
         "unlabelled": sum(r["combined"] is None for r in ok) / n,
         "tesseract_consulted": sum(r["tesseract_consulted"] for r in ok) / n,
         # stratified by digit alone (the default draw), a writer with many digits can weigh a lot (on the

@@ -70,7 +70,9 @@ def _labelling_rows(r: dict[str, Any]) -> list[Row]:
             f"{r['accuracy_combined_writer_mean']:.1%} / {r['largest_writer_share']:.1%} ({r['largest_writer']})"),
         Row("digit reader alone", f"{r['accuracy_reader']:.1%}"),
         Row("template recogniser alone", f"{r['accuracy_template']:.1%}"),
-        Row("Tesseract alone (the paper's)", f"{r['accuracy_tesseract']:.1%}"),
+        Row("picture network alone", "-" if r.get("accuracy_cnn") is None else f"{r['accuracy_cnn']:.1%}"),
+        Row("Tesseract alone (the paper's)", "not run (--no-tesseract)" if r.get("accuracy_tesseract") is None
+            else f"{r['accuracy_tesseract']:.1%}"),
         Row("Tesseract consulted / its vote decisive",
             f"{r['tesseract_consulted']:.1%} / {r['tesseract_decisive']:.1%} "
             f"({r['tesseract_decisive_right']} right, {r['tesseract_decisive_wrong']} wrong)"),
