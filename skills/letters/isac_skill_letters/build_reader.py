@@ -267,6 +267,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--networks", type=Path, default=None,
                     help="take the networks of this reader file (built on folds 1-3 of the same writers)")
     args = ap.parse_args(argv)
+    if args.pen_jitter < 0:
+        ap.error(f"--pen-jitter must be 0 or more, got {args.pen_jitter}")
     if args.networks is not None and not args.networks.is_file():
         ap.error(f"--networks {args.networks}: no such file")
     build(args.data, args.out, per_label=args.per_label, augment=args.augment, pen_jitter=args.pen_jitter,
