@@ -1,7 +1,8 @@
 """A small convolutional network on the picture of the ink, in numpy: a reader of another kind.
 
 The digit reader sees engineered descriptions (the resampled path, direction maps, gradient histograms); the
-templates and the elastic reader match paths. This one learns its own local features from pixels, as readers
+templates match paths (an elastic matcher, DTW against other writers' models, was tried and made the same
+mistakes as they do). This one learns its own local features from pixels, as readers
 of the page do: the 28 x 28 picture of the knowledge model's ink (the digit reader's picture, no order of
 writing at all), two 'valid' convolutions (5 x 5, 16 maps; 3 x 3, 32 maps), each followed by ReLU and a 2 x 2
 max-pool, a hidden layer of 128 ReLU units and a softmax. Trained by Adam with a cosine learning-rate schedule
