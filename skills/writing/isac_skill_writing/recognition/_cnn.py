@@ -19,6 +19,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
 from ._ink import ink_strokes
+from ._params import check_ranges
 
 __all__ = ["PictureNet", "ink_picture"]
 
@@ -120,11 +121,7 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
 
     def _check_params(self) -> None:
-        for name, (typ, lo, hi) in self._parameter_constraints.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi \
-                    or (typ is int and int(v) != v):
-                raise ValueError(_ERR_PARAM.format(name=name, want=f"{typ.__name__} in [{lo}, {hi}]", got=v))
+        check_ranges(self, _ERR_PARAM)
 
     @staticmethod
     def _check_X(X: ArrayLike) -> NDArray:

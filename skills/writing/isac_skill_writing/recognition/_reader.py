@@ -36,6 +36,7 @@ from sklearn.exceptions import NotFittedError
 
 from ._features import N_POINTS, path_features
 from ._ink import ink_strokes, normalise_strokes
+from ._params import check_ranges
 
 __all__ = ["DEFAULT_READER", "DigitReader", "N_READER_FEATURES", "VIEWS", "jitter_strokes", "reader_features",
            "warp_strokes"]
@@ -181,11 +182,7 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         self.random_state = random_state
 
     def _check_params(self) -> None:
-        for name, (typ, lo, hi) in self._parameter_constraints.items():
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi \
-                    or (typ is int and int(v) != v):
-                raise ValueError(_ERR_PARAM.format(name=name, want=f"{typ.__name__} in [{lo}, {hi}]", got=v))
+        check_ranges(self, _ERR_PARAM)
         if not self.views or any(v not in VIEWS for v in self.views):
             raise ValueError(_ERR_PARAM.format(name="views", want=f"a non-empty tuple of {sorted(VIEWS)}",
                                                got=self.views))

@@ -29,6 +29,7 @@ from sklearn.exceptions import NotFittedError
 from ._features import N_POINTS, dtw_distances, orient_features, path_features
 from ._ink import ink_strokes
 from ._mlp import mlp_forward
+from ._params import check_ranges
 
 __all__ = ["DEFAULT_TEMPLATES", "TemplateEvidence", "TemplateRecogniser", "NotFittedError"]
 
@@ -131,12 +132,7 @@ class TemplateRecogniser(ClassifierMixin, BaseEstimator):
         self.orientation_prior = orientation_prior
 
     def _check_params(self) -> None:
-        for name, (typ, lo, hi) in self._parameter_constraints.items():
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not lo <= v <= hi \
-                    or (typ is int and int(v) != v):
-                raise ValueError(_ERR_PARAM.format(name=name, want=f"{typ.__name__} in "
-                                                   f"[{lo}, {hi}]", got=v))
+        check_ranges(self, _ERR_PARAM)
         if len(self.weights) != 5 or min(self.weights) < 0:
             raise ValueError(_ERR_PARAM.format(name="weights", want="5 non-negative floats",
                                                got=self.weights))
