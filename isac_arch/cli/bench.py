@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 
 from ..bench.registry import Row, missed
-from .common import JsonOpt, console, err_console, print_json
+from .common import JsonOpt, console, err_console, fail, print_json
 
 bench_app = typer.Typer(help="Benchmarks: each prints the figures its issue names, --json for scripts; "
                              "--check exits 1 when a goal is missed.", no_args_is_help=True)
@@ -91,8 +91,7 @@ def bench_record_cmd(
     from ..bench.record import bench_record, rows
 
     if not seconds > 0:
-        err_console.print(f"error: --seconds must be > 0; got {seconds}", highlight=False)
-        raise typer.Exit(2)
+        fail(f"--seconds must be > 0; got {seconds}", code=2)
     r = bench_record(seconds=seconds)
     report(f"record: every key to MCAP for {seconds:g} s (actuator at {r['control_hz']:g} Hz, realtime)", r,
            rows(r), json_, check)
@@ -117,15 +116,13 @@ def bench_chaos_cmd(
     ms = tuple(m.strip() for m in moments.split(",") if m.strip())
     bad = [m for m in ms if m not in MOMENTS]
     if bad or not ms:
-        err_console.print(f"error: --moments takes {', '.join(MOMENTS)}; got {moments!r}", highlight=False)
-        raise typer.Exit(2)
+        fail(f"--moments takes {', '.join(MOMENTS)}; got {moments!r}", code=2)
     names = [a.strip() for a in agents.split(",")] if agents else None
     try:
         r = bench_chaos(agents=names, moments=ms, flood_s=flood_s, seed=seed, item=item, command=command,
                         progress=lambda s: err_console.print(s, highlight=False))
     except ValueError as exc:
-        err_console.print(f"error: {exc}", highlight=False)
-        raise typer.Exit(2)
+        fail(str(exc), code=2)
     report("chaos: faults during work and floods", r, _chaos_rows(r), json_, check)
 
 

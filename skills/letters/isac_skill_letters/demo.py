@@ -165,14 +165,12 @@ def demo_cmd(
 ) -> None:
     """Teach the letters of ISAC and robot through the arm, label them, write "ISAC" and "robot"; leave the page
     and the letters' knowledge models in DATA_DIR/figures. Also `isac demo --letters`."""
-    from isac_arch.cli.common import err_console
+    from isac_arch.cli.common import fail
 
     if pacing not in ("fast", "realtime"):
-        err_console.print(f"error: --pacing is fast or realtime, not {pacing!r}", highlight=False, markup=False)
-        raise typer.Exit(2)
+        fail(f"--pacing is fast or realtime, not {pacing!r}", code=2)
     if port is not None and not 0 < port < 65536:
-        err_console.print(f"error: --port wants a TCP port, 1 to 65535; got {port}", highlight=False, markup=False)
-        raise typer.Exit(2)
+        fail(f"--port wants a TCP port, 1 to 65535; got {port}", code=2)
     r = run_demo(data_dir, pacing=pacing, port=port)
     if json_:
         sys.stdout.write(json.dumps(r, indent=2, default=str) + "\n")

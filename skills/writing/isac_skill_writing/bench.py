@@ -191,10 +191,7 @@ def writing_cmd(
     from .bench_specs import _writing_rows
 
     if pacing not in ("fast", "realtime"):
-        from isac_arch.cli.common import err_console
-
-        err_console.print(f"error: --pacing is fast or realtime, not {pacing!r}", highlight=False)
-        raise typer.Exit(2)
+        fail(f"--pacing is fast or realtime, not {pacing!r}", code=2)
     r = bench_writing(data, limit=limit, seed=seed, pacing=pacing)
     rows = _writing_rows(r)
     report(f"writing through the group ({pacing} pacing)", r, rows, json_, check)
