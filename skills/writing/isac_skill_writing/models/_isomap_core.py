@@ -86,21 +86,23 @@ def geodesic_distances(graph: scipy.sparse.csr_matrix, *, owner: str, fix: str, 
 _BLOCK_BYTES = 1 << 21
 
 
-def _row_blocks(n: int) -> range:
-    return range(0, n, max(1, _BLOCK_BYTES // (8 * n)))
+def _squared_rows(G: np.ndarray):
+    """``(r0, G[r0:r0 + len(b)] ** 2)``, a block of rows at a time in one reused scratch block ``b``."""
+    n = G.shape[0]
+    step = max(1, _BLOCK_BYTES // (8 * G.shape[1]))
+    buf = np.empty((min(step, n), G.shape[1]))
+    for r0 in range(0, n, step):
+        b = buf[: min(step, n - r0)]
+        np.multiply(G[r0:r0 + step], G[r0:r0 + step], out=b)
+        yield r0, b
 
 
 def squared_column_means(G: np.ndarray) -> np.ndarray:
     """``(G * G).mean(axis=0)`` without forming ``G * G``."""
-    n = G.shape[0]
-    step = max(1, _BLOCK_BYTES // (8 * n))
-    buf = np.empty((min(step, n), G.shape[1]))
     acc = np.zeros(G.shape[1])
-    for r0 in _row_blocks(n):
-        b = buf[: min(step, n - r0)]
-        np.multiply(G[r0:r0 + step], G[r0:r0 + step], out=b)
+    for _, b in _squared_rows(G):
         acc += b.sum(axis=0)
-    return acc / n
+    return acc / G.shape[0]
 
 
 def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, lower: bool = False,
@@ -145,15 +147,10 @@ def _top_eigenpairs_centred(M: np.ndarray, k: int, *, squared: bool = True, lowe
         def times_s(V: np.ndarray) -> np.ndarray:
             return M @ V
     else:
-        step = max(1, _BLOCK_BYTES // (8 * n))
-        buf = np.empty((min(step, n), n))
-
         def times_s(V: np.ndarray) -> np.ndarray:
             out = np.empty((n, V.shape[1]))
-            for r0 in _row_blocks(n):
-                b = buf[: min(step, n - r0)]
-                np.multiply(M[r0:r0 + step], M[r0:r0 + step], out=b)
-                np.matmul(b, V, out=out[r0:r0 + step])
+            for r0, b in _squared_rows(M):
+                np.matmul(b, V, out=out[r0:r0 + len(b)])
             return out
 
     def tau_into(j0: int, j1: int) -> None:
