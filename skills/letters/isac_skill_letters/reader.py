@@ -75,12 +75,22 @@ def _platt(dec: NDArray, t: NDArray) -> tuple[float, float]:
     return A, B
 
 
+#: an SVM's arrays worked out from the others when it is fitted or read, never stored
+_DERIVED = ("sv_sq",)
+
+
+def _note_sv_norms(m: dict[str, NDArray]) -> None:
+    # the squared norms of the support vectors, for the kernel: once, not on every read (47k of them in the
+    # shipped reader, 12 ms a read, as long as the rest of a labelling)
+    m["sv_sq"] = (m["sv"] ** 2).sum(1)
+
+
 def _svm_proba(m: dict[str, NDArray], X: NDArray) -> NDArray:
     """An RBF SVM's class probabilities: one-against-one decisions, Platt's sigmoids, libsvm's coupling."""
     Z = (((X - m["mean"]) / m["scale"] - m["pca_mean"]) @ m["pca"].T).astype(np.float32)
     sv, coef, nsv = m["sv"], m["coef"], m["nsv"]
     K = np.exp(-np.float32(m["gamma"]) * np.maximum(
-        (Z ** 2).sum(1)[:, None] - 2 * Z @ sv.T + (sv ** 2).sum(1)[None], 0.0))
+        (Z ** 2).sum(1)[:, None] - 2 * Z @ sv.T + m["sv_sq"][None], 0.0))
     k = len(nsv)
     start = np.r_[0, np.cumsum(nsv)]
     i, j = np.triu_indices(k, 1)  # libsvm's order of the pairs: (0,1), (0,2), ..., (1,2), ...
@@ -212,6 +222,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
                                "pca_mean": pca.mean_, "sv": svc.support_vectors_, "coef": svc.dual_coef_,
                                "intercept": svc.intercept_, "nsv": svc.n_support_, "probA": probA,
                                "probB": probB, "gamma": np.array(svc._gamma)})
+            _note_sv_norms(self.svms_[-1])
         self.n_features_in_ = X.shape[1]
         return self
 
@@ -289,7 +300,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
                    for i, a in enumerate(layer)}
         svms = {f"svm{k}_{name}": (np.asarray(a, np.float16) if name in ("sv", "coef") else
                                    a if a.dtype.kind in "iU" else np.asarray(a, np.float32))
-                for k, m in enumerate(self.svms_) for name, a in m.items()}
+                for k, m in enumerate(self.svms_) for name, a in m.items() if name not in _DERIVED}
         np.savez_compressed(Path(path), params=np.array(json.dumps(self.get_params())), classes=self.classes_,
                             mean=self.mean_, scale=self.scale_, n_networks=np.array(len(self.layers_)),
                             n_svms=np.array(len(self.svms_)), **weights, **svms,
@@ -315,6 +326,7 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             m = {name[len(pre):]: a for name, a in arrays.items() if name.startswith(pre)}
             reader.svms_.append({name: (a if a.dtype.kind in "iU" else a.astype(np.float32 if name in ("sv", "coef") else float))
                                  for name, a in m.items()})
+            _note_sv_norms(reader.svms_[-1])
         reader.meta_ = {k[5:]: v for k, v in arrays.items() if k.startswith("meta_")}
         reader.n_features_in_ = len(reader.mean_)
         reader.path_ = str(path)
