@@ -137,6 +137,8 @@ class PathsConfig(_Strict):
 
 class Config(_Strict):
     robot: str = Field("isac", pattern=r"^[A-Za-z0-9_\-]+$")
+    #: the body the group drives: an ``isac_arch.bodies`` entry point (``isac bodies`` lists them)
+    body: str = Field("isac", pattern=r"^[A-Za-z0-9_\-]+$")
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
     supervisor: SupervisorConfig = Field(default_factory=SupervisorConfig)
@@ -227,9 +229,9 @@ def _format_errors(exc: ValidationError, source: str, origins: dict[str, str] | 
 
 
 def load_config(path: str | Path | None = None, *, environ: dict[str, str] | None = None,
-                port: int | None = None, robot: str | None = None) -> Config:
+                port: int | None = None, robot: str | None = None, body: str | None = None) -> Config:
     """Read a TOML file (default: ``$ISAC_CONFIG``, else the embedded ``default.toml``), apply the ``ISAC__``
-    environment overrides, then ``port`` and ``robot`` (the CLI's ``--port``, ``--robot``: a flag beats the
+    environment overrides, then ``port``, ``robot`` and ``body`` (the CLI's ``--port``, ``--robot``, ``--body``: a flag beats the
     environment, the environment beats the file), and validate. An error names where the bad value came from:
     the file, the environment variable, or the flag."""
     environ = os.environ if environ is None else environ
@@ -256,6 +258,9 @@ def load_config(path: str | Path | None = None, *, environ: dict[str, str] | Non
     if robot is not None:
         data["robot"] = robot
         origins["robot"] = f"--robot {robot}"
+    if body is not None:
+        data["body"] = body
+        origins["body"] = f"--body {body}"
     data["source"] = str(p)
     try:
         cfg = Config.model_validate(data)
