@@ -113,7 +113,7 @@ class Plan:
     """What the arm should do: a trajectory sampled in time.
 
     ``t`` (M,) s from the start; ``q`` (M, 6) joint references (rad); ``tip`` (M, 3) tool-tip targets in the
-    world frame (m) that the routine loop's tracker follows; ``pen_down`` (M,) bool, where the tool should
+    world frame (m) that the routine loop's tracker follows; ``tool_contact`` (M,) bool, where the tool should
     touch the work surface; ``force`` (M, 3), optional, the force (N, world frame) the tool should exert on
     the surface, which the tracker adds as torque feed-forward (J^T f). ``meta`` is the skill's, passed back
     to :meth:`Skill.assess`.
@@ -122,7 +122,7 @@ class Plan:
     t: np.ndarray
     q: np.ndarray
     tip: np.ndarray
-    pen_down: np.ndarray
+    tool_contact: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     force: np.ndarray | None = None
 

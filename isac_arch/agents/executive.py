@@ -45,7 +45,7 @@ STATES = ("idle", "retrieving", "planning", "rehearsing", "handing_over", "execu
 
 def plan_arrays(plan: Plan) -> dict[str, np.ndarray]:
     out = {"t": np.asarray(plan.t, float), "q": np.asarray(plan.q, float), "tip": np.asarray(plan.tip, float),
-           "pen_down": np.asarray(plan.pen_down, bool)}
+           "tool_contact": np.asarray(plan.tool_contact, bool)}
     if plan.force is not None:
         out["force"] = np.asarray(plan.force, float)
     return out

@@ -9,7 +9,7 @@ from isac_skill_writing.skill import WritingSkill
 def _plan():
     t = np.arange(0, 2.0, 0.01)
     pen = (t >= 0.2) & (t < 0.8) | (t >= 1.2) & (t < 1.8)  # two strokes
-    return Plan(t=t, q=np.zeros((len(t), 6)), tip=np.zeros((len(t), 3)), pen_down=pen)
+    return Plan(t=t, q=np.zeros((len(t), 6)), tip=np.zeros((len(t), 3)), tool_contact=pen)
 
 
 def _execution(starts, lengths, rms=0.3):
@@ -45,7 +45,7 @@ def test_ink_that_is_the_planned_path_passes_the_rehearsal_however_it_reads_and_
     # a "5" whose taught shape is a plain stem (whatever reads it, it is not read as a 5)
     stem = [[[60.0, 130.0 + 0.5 * i] for i in range(81)]]
     t = np.arange(0, 1.0, 0.01)
-    plan = Plan(t=t, q=np.zeros((len(t), 6)), tip=np.zeros((len(t), 3)), pen_down=np.ones(len(t), bool),
+    plan = Plan(t=t, q=np.zeros((len(t), 6)), tip=np.zeros((len(t), 3)), tool_contact=np.ones(len(t), bool),
                 meta={"labels": ["5"], "digits": [{"label": "5", "x_range_mm": [60.0, 60.0], "strokes_mm": stem}]})
     skill = WritingSkill({"use_tesseract": False})
 

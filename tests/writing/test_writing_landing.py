@@ -78,7 +78,7 @@ def test_rehearsed_digits_leave_their_teachers_path_in_one_stroke_of_ink_per_pla
             np.testing.assert_allclose(again.tip, plan.tip, rtol=0, atol=1e-9)
         out = rehearse(rp, np.asarray(ctx["q"]), {"t": plan.t, "q": plan.q, "tip": plan.tip, "force": plan.force},
                        observers={"page": PageObserver()})
-        planned = int((np.diff(np.r_[0, plan.pen_down.astype(np.int8)]) == 1).sum())
+        planned = int((np.diff(np.r_[0, plan.tool_contact.astype(np.int8)]) == 1).sum())
         ink = [np.asarray(s, float) for s in out["observations"]["page"]["strokes"]]
         extra.append(len(ink) - planned)
         assert out["tracking_rms_mm"] < 1.0, d.id

@@ -125,7 +125,7 @@ class GestureSkill(Skill):
         lim = np.asarray(context.get("joint_limits", [[-np.inf, np.inf]] * 6), float)
         if np.any(q < lim[:, 0]) or np.any(q > lim[:, 1]):
             raise SkillError("the gesture would take a joint past its limit from the pose the arm is in")
-        return Plan(t=t / speed, q=q, tip=_tip_path(q), pen_down=np.zeros(len(t), bool),
+        return Plan(t=t / speed, q=q, tip=_tip_path(q), tool_contact=np.zeros(len(t), bool),
                     meta={"gesture": goal.object})
 
     def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:

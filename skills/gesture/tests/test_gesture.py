@@ -48,7 +48,7 @@ def test_a_demonstration_through_the_arm_is_recognised_and_reproduced(item):
     plan = skill.plan(Goal("gesture", item), [StoredModel("m", item, learned.meta, learned.arrays)],
                       {"q": ep.q[0].tolist(), "joint_limits": ph.joint_limits.tolist()})
     assert np.abs(plan.q[:len(ep.q)] - ep.q).max() < 0.02  # the joints of the demonstration, within 0.02 rad
-    assert not plan.pen_down.any() and plan.tip.shape == (len(plan.t), 3)
+    assert not plan.tool_contact.any() and plan.tip.shape == (len(plan.t), 3)
 
 
 def test_a_still_arm_is_no_gesture():

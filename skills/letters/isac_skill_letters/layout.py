@@ -119,5 +119,5 @@ def _joined(parts: list[Plan], meta: dict[str, Any]) -> Plan:
     if any(p.force is not None for p in parts):
         force = np.concatenate([p.force if p.force is not None else np.zeros((len(p.t), 3)) for p in parts])
     return Plan(t=np.concatenate(ts), q=np.concatenate([p.q for p in parts]),
-                tip=np.concatenate([p.tip for p in parts]), pen_down=np.concatenate([p.pen_down for p in parts]),
+                tip=np.concatenate([p.tip for p in parts]), tool_contact=np.concatenate([p.tool_contact for p in parts]),
                 force=force, meta=meta)

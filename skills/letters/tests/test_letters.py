@@ -120,7 +120,7 @@ def test_a_taught_letter_is_labelled_by_the_robot_and_a_word_is_laid_out_on_the_
     assert all(r < l_next for r, l_next in zip(rights, lefts[1:]))  # left to right, apart
     assert np.all(np.diff(plan.t) > 0) and len(plan.q) == len(plan.t) == len(plan.tip)
     # the ink the plan puts down, read back by the skill, is the word
-    ink = [plan.tip[a:b] for a, b in _runs(plan.pen_down)]
+    ink = [plan.tip[a:b] for a, b in _runs(plan.tool_contact)]
     o, R = np.asarray(context["observers"]["page"]["origin"]), np.asarray(context["observers"]["page"]["rotation"])
     strokes = [((s - o) @ R * 1000.0)[:, :2] for s in ink]
     read = skill.read_back(plan, strokes)

@@ -232,13 +232,13 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 if plan.ok and res.get("t_sim_from") is not None:
                     pa = {k: v.to_numpy() for k, v in plan.arrays.items()}
                     row["between_mm"] = ink_while_pen_up_mm(ink, times["starts"], times["rate_hz"], pa["t"],
-                                                            pa["pen_down"], float(res["t_sim_from"]))
-                    pen = np.asarray(pa["pen_down"], bool)
+                                                            pa["tool_contact"], float(res["t_sim_from"]))
+                    pen = np.asarray(pa["tool_contact"], bool)
                     # a touch the plan did not ask for (the pen bouncing as it lands) is an extra stroke of ink
                     row["strokes_planned"] = int((np.diff(np.r_[0, pen.astype(np.int8)]) == 1).sum())
                     row["strokes_written"] = len(ink)
                     lf = stroke_lifts(times["starts"], [len(s) for s in ink], times["rate_hz"], pa["t"],
-                                      pa["pen_down"], float(res["t_sim_from"]))
+                                      pa["tool_contact"], float(res["t_sim_from"]))
                     row["lifts_inside_strokes"], row["strokes_missing"] = lf["lifts_inside"], lf["missing"]
                     # where the shape error comes from: the plan (the learned model) against the teacher, and
                     # the ink against the plan (the tracking and the pen on the paper)

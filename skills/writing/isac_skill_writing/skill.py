@@ -548,7 +548,7 @@ class WritingSkill(Skill):
             speed = np.linalg.norm(v, axis=1, keepdims=True)
             along = np.where(speed > 1.0, v / np.maximum(speed, 1e-9), 0.0)  # no push below 1 mm/s
             force = force + self.friction_mu * self.press_n * ramp[:, None] * (along @ R[:, :2].T)
-        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, pen_down=pen_all, force=force,
+        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, tool_contact=pen_all, force=force,
                     meta={"digits": digits, "labels": labels})
 
     def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True,
@@ -654,7 +654,7 @@ class WritingSkill(Skill):
         strokes = _strokes(execution.observations)
         arrays = {f"ink_{i}": np.asarray(s, float) for i, s in enumerate(strokes)}
         data: dict[str, Any] = {"ink_strokes": len(strokes)}
-        wanted = bool(np.asarray(plan.pen_down).any())
+        wanted = bool(np.asarray(plan.tool_contact).any())
         if strokes:
             verdict = self.assess(goal, plan, Rehearsal(t=np.zeros(0), q=np.zeros((0, 6)), tip=np.zeros((0, 3)),
                                                         contact=np.zeros(0, bool), problems=[],
@@ -674,7 +674,7 @@ class WritingSkill(Skill):
             from .ink import stroke_lifts
 
             lf = stroke_lifts(page["starts"], [len(s) for s in strokes], float(page["rate_hz"]), plan.t,
-                              plan.pen_down, float(report["t_sim_from"]))
+                              plan.tool_contact, float(report["t_sim_from"]))
             data.update(strokes_planned=lf["planned"], strokes_missing=lf["missing"],
                         lifts_inside_strokes=lf["lifts_inside"])
             if lf["missing"]:

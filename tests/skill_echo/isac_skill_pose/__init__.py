@@ -42,4 +42,4 @@ class PoseSkill(Skill):
         t = np.linspace(0.0, 1.0, 101)
         s = 10 * t**3 - 15 * t**4 + 6 * t**5  # minimum jerk
         q = q0 + (q1 - q0) * s[:, None]
-        return Plan(t=t, q=q, tip=np.full((len(t), 3), np.nan), pen_down=np.zeros(len(t), bool))
+        return Plan(t=t, q=q, tip=np.full((len(t), 3), np.nan), tool_contact=np.zeros(len(t), bool))
