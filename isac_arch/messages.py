@@ -26,7 +26,7 @@ from pydantic import (
 
 __all__ = [
     "SCHEMA_VERSION",
-    "N_JOINTS",
+    "MAX_JOINTS",
     "MessageError",
     "NdArray",
     "Payload",
@@ -57,8 +57,9 @@ __all__ = [
 
 #: Version of the envelope and payload schemas; bumped on any incompatible change.
 SCHEMA_VERSION = 1
-#: The arm's joints: the paper's theta_s rows are six angles and time.
-N_JOINTS = 6
+#: The most joints a joint vector on the wire may have; how many it has is the body's (``BodySpec.n_joints``),
+#: and every agent that takes one checks it against its body.
+MAX_JOINTS = 32
 
 #: The stated bounds of a message's parts: what a sender may not exceed (a hostile or broken one is refused at
 #: decode, before anything allocates for it). An array is at most MAX_ARRAY_BYTES of .npy data.
@@ -119,17 +120,18 @@ class Payload(BaseModel):
     kind: ClassVar[str]
 
 
-#: exactly six finite joint values: NaN/inf or a wrong count is refused at decode (in pydantic-core)
-SixJoints = Annotated[list[FiniteFloat], Field(min_length=N_JOINTS, max_length=N_JOINTS)]
+#: finite joint values, one per joint of the body: NaN/inf or more than MAX_JOINTS is refused at decode (in
+#: pydantic-core); a count other than the body's by the agent that drives it
+JointValues = Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_JOINTS)]
 
 
 class JointState(Payload):
-    """Encoder percept: the six joint angles (rad) and the time they were sampled (s, simulation clock)."""
+    """Encoder percept: the joint angles (rad) and the time they were sampled (s, simulation clock)."""
 
     kind: ClassVar[str] = "joint_state"
-    q: SixJoints
+    q: JointValues
     t_sim: FiniteFloat
-    qd: SixJoints | None = None
+    qd: JointValues | None = None
 
 
 class ForceState(Payload):
@@ -234,9 +236,9 @@ class Setpoint(Payload):
     feed-forward, which the servos add to their PD law."""
 
     kind: ClassVar[str] = "setpoint"
-    q: SixJoints
-    qd: SixJoints | None = None
-    tau: SixJoints | None = None
+    q: JointValues
+    qd: JointValues | None = None
+    tau: JointValues | None = None
     t_plan: FiniteFloat | None = None
     #: the simulation time of the sensed sample it was computed from: how late it is when it arrives
     t_sim: FiniteFloat | None = None
@@ -283,7 +285,7 @@ Number = FiniteFloat
 class EstopData(_Data):
     reason: str
     source: str
-    q: SixJoints
+    q: JointValues
     t_sim: Number
     step: int
     latency_s: Number | None = None
@@ -440,12 +442,13 @@ class ObserveArgs(OpArgs):
 
 
 class RenderArgs(OpArgs):
-    camera: Literal["scene", "page"] = "scene"
+    #: one of the body's cameras (``BodySpec.cameras``); None: its first
+    camera: Annotated[str, Field(min_length=1, max_length=100)] | None = None
 
 
 class ExecuteArgs(OpArgs):
     id: str = ""
-    q0: SixJoints | None = None
+    q0: JointValues | None = None
     wms_key: str | None = None
 
 
@@ -456,7 +459,7 @@ class ReferenceArgs(OpArgs):
 
 
 class RehearseArgs(OpArgs):
-    q0: SixJoints
+    q0: JointValues
     observers: list[str] = Field(default_factory=list)
 
 

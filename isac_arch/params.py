@@ -72,17 +72,18 @@ class ActuatorParams(AgentParams):
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config
+    #: one per joint of the body; None: the body's declared limits (BodySpec.tau_limit_nm)
     tau_limit_nm: Annotated[list[Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]],
-                            Field(min_length=6, max_length=6)] = Field(default_factory=lambda: [60, 60, 40, 40, 10, 10])
+                            Field(min_length=1, max_length=32)] | None = None
 
 
 class TrackerParams(AgentParams):
     damping: float = _real(1e-3, ge=0, le=1.0)
     nullspace_gain: float = _real(0.5, ge=0, le=100.0)
     feedforward: bool = True
+    #: one per joint of the body; None: the damping its MJCF gives the joints
     joint_damping: Annotated[list[Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]],
-                             Field(min_length=6, max_length=6)] = Field(
-        default_factory=lambda: [0.5, 0.5, 0.5, 0.3, 0.1, 0.1])
+                             Field(min_length=1, max_length=32)] | None = None
     ik_iterations: int = Field(3, ge=1, le=100)
 
 

@@ -27,6 +27,8 @@ from typing import Any, ClassVar
 import numpy as np
 from pydantic import BaseModel
 
+from .body.spec import BodySpec
+
 __all__ = [
     "ENTRY_POINT_GROUP",
     "Episode",
@@ -65,7 +67,8 @@ class SkillError(RuntimeError):
 class Episode:
     """An episode from episodic LTM: a demonstration the robot perceived (or an execution).
 
-    ``arrays["theta"]`` is the paper's theta_s: array of shape (N, 7), six joint angles (rad) and time (s);
+    ``arrays["theta"]`` is the paper's theta_s: array of shape (N, n_joints + 1), the body's joint angles (rad)
+    and time (s) (N x 7 on the six joints of the ISAC arm);
     ``arrays["contact"]`` (N,) bool and ``arrays["force"]`` (N,) float come from the force percepts.
     Nothing else about the movement is given to a skill.
     """
@@ -112,7 +115,7 @@ class Goal:
 class Plan:
     """What the arm should do: a trajectory sampled in time.
 
-    ``t`` (M,) s from the start; ``q`` (M, 6) joint references (rad); ``tip`` (M, 3) tool-tip targets in the
+    ``t`` (M,) s from the start; ``q`` (M, n_joints) joint references (rad); ``tip`` (M, 3) tool-tip targets in the
     world frame (m) that the routine loop's tracker follows; ``tool_contact`` (M,) bool, where the tool should
     touch the work surface; ``force`` (M, 3), optional, the force (N, world frame) the tool should exert on
     the surface, which the tracker adds as torque feed-forward (J^T f). ``meta`` is the skill's, passed back
@@ -210,8 +213,11 @@ class Skill:
     #: names of the observers (``isac_arch.observers`` entry points) whose readings its assess and outcome get
     observers: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, config: dict[str, Any] | None = None):
+    def __init__(self, config: dict[str, Any] | None = None, *, body: BodySpec | None = None):
         self.config = dict(config or {})
+        #: the body the group drives (its joints, tool frame, surfaces: :class:`~isac_arch.body.BodySpec`), given
+        #: by the executive; None where a skill is loaded for its lexicon only (the goal and speech agents)
+        self.body = body
 
     # learning stage -----------------------------------------------------------------------------------
     def learn(self, episode: Episode) -> Learned:
@@ -285,6 +291,11 @@ class Teacher:
     Override :attr:`name`, :attr:`skill`, :attr:`items` (what can be taught, for ``isac teach --list``) and
     :meth:`path`. ``args`` come from the CLI's ``--set key=value`` (and ``--at``, ``--size-mm``); raise
     :class:`ValueError` with a message that says what to give instead.
+
+    :meth:`path` receives the body's :class:`~isac_arch.body.BodyPhysics` at its home pose (a private copy):
+    ``physics.spec`` is the declaration (joints, tool frame, surfaces with their extent and reach),
+    ``physics.surface_placement()`` the default surface's frame ``oMsurface`` in the world, and
+    ``physics.tool_position()`` where the tool is at home, relative to which the path is laid.
     """
 
     name: ClassVar[str] = ""
@@ -348,7 +359,8 @@ class Observer:
         self.config = dict(config or {})
 
     def update(self, physics: Any) -> None:
-        """Called after every control step (during a demonstration too)."""
+        """Called after every control step (during a demonstration too), with the body's
+        :class:`~isac_arch.body.BodyPhysics`."""
 
     def on_demonstration(self, active: bool) -> None:
         """Called when a demonstration begins (``True``) and ends (``False``): what the teacher does may belong

@@ -1,4 +1,7 @@
-"""The actuator agent: the simulated arm (MuJoCo), driven by joint setpoints from the blackboard.
+"""The actuator agent: the group's body (its MuJoCo simulation), driven by joint setpoints from the blackboard.
+
+The body is the config's ``body`` (an ``isac_arch.bodies`` entry point, :mod:`isac_arch.body`): its joints, tool,
+surfaces, cameras and limits come from its declaration, never from a constant here.
 
 Every control step (default 500 Hz, one physics step of 2 ms): the latest setpoint goes to the joint servos,
 the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observer` entry points: what a
@@ -35,7 +38,7 @@ import numpy as np
 
 from ..agent import Agent, Deferred
 from ..blackboard import Incoming
-from ..loops.reactive import TAU_LIMIT_NM, SafetyLimits, SpikeFilter, check_safety
+from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
     TeachArgs)
@@ -51,7 +54,7 @@ class _Demonstration:
     id: str
     teacher: str
     item: str
-    session: Any  # isac_sim.teaching.TeachingSession
+    session: Any  # isac_arch.body.teaching.TeachingSession
     answer: Deferred
     meta: dict[str, Any]
     t_sim0: float
@@ -59,7 +62,7 @@ class _Demonstration:
 
 
 class ActuatorAgent(Agent):
-    role = "actuator agent: the MuJoCo arm, its observers, its reactive safety loop, kinesthetic teaching"
+    role = "actuator agent: the body's MuJoCo arm, its observers, its reactive safety loop, kinesthetic teaching"
     reads = ("cmd.actuator", "percept.force")
     writes = ("sensor.joint_state", "sensor.force", "event", "error")
     serves = ("actuator.query",)
@@ -85,13 +88,15 @@ class ActuatorAgent(Agent):
                "render": RenderArgs, "reset": NoArgs, "ping": NoArgs, "reference": ReferenceArgs}
 
     def setup(self) -> None:
-        from isac_sim.kinematics import build_model
-        from isac_sim.physics import HOME_Q, ArmPhysics
+        from ..body import load_body
+        from ..body.kinematics import build_model
+        from ..body.physics import BodyPhysics
 
-        self.physics = ArmPhysics()
-        self.scratch = ArmPhysics()  # a private copy at home: teachers plan and check their paths on it
-        self.kin_model = build_model()  # the constant model the teachers' reachability checks use
-        self.physics.reset(HOME_Q)
+        self.body = load_body(self.cfg.body)
+        self.physics = BodyPhysics(self.body)
+        self.scratch = BodyPhysics(self.body)  # a private copy at home: teachers plan and check their paths on it
+        self.kin_model = build_model(self.body)  # the constant model the teachers' reachability checks use
+        self.physics.reset()
         self.physics.data.time = self._clock_start()
         self._clock_stop = threading.Event()
         threading.Thread(target=self._note_clock, args=(self._clock_stop,), name="clock-note", daemon=True).start()
@@ -120,7 +125,8 @@ class ActuatorAgent(Agent):
         self.target = self.physics.qpos
         self.target_qd: np.ndarray | None = None
         self.target_tau: np.ndarray | None = None
-        self.tau_limit = np.asarray(self.params.get("tau_limit_nm", TAU_LIMIT_NM), float)
+        self.tau_limit = self.physics.joint_vector(self.params.get("tau_limit_nm") or self.body.tau_limit_nm,
+                                                   f"agents.{self.name}.params.tau_limit_nm")
         self.estopped: str | None = None
         self.last_setpoint_wall = 0.0
         #: seconds without a setpoint (of simulation time; in fast pacing of wall time, fast_setpoint_timeout_s)
@@ -218,8 +224,8 @@ class ActuatorAgent(Agent):
     def publish_sensors(self, ph: Any, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
         """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
         q = ph.qpos
-        touching, fn = ph.pen_contact()
-        wrench = ph.wrist_wrench()
+        touching, fn = ph.tool_contact()
+        wrench = ph.wrench()
         self.bb.publish(self.bb.key("sensor.joint_state"), JointState(
             q=q.tolist(), t_sim=ph.time, qd=ph.qvel.tolist() if with_qd else None))
         self.bb.publish(self.bb.key("sensor.force"), ForceState(
@@ -315,15 +321,16 @@ class ActuatorAgent(Agent):
 
     def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
-        start, ``q``, ``qd``, ``tau`` (n, 6). Played through late setpoints in realtime pacing."""
+        start, ``q``, ``qd``, ``tau`` (n, n_joints). Played through late setpoints in realtime pacing."""
         try:
             t = np.asarray(arrays["t"], float)
             parts = {k: np.asarray(arrays[k], float) for k in ("q", "qd", "tau")}
         except KeyError as exc:
             return Reply(ok=False, error=f"a reference needs arrays t, q, qd, tau: {exc.args[0]} is missing")
         n = len(t)
-        if t.ndim != 1 or n < 2 or any(a.shape != (n, 6) for a in parts.values()):
-            return Reply(ok=False, error=f"a reference is t (n,), q, qd, tau (n, 6): got t {t.shape}, "
+        nj = self.physics.n_joints
+        if t.ndim != 1 or n < 2 or any(a.shape != (n, nj) for a in parts.values()):
+            return Reply(ok=False, error=f"a reference is t (n,), q, qd, tau (n, {nj}): got t {t.shape}, "
                          + ", ".join(f"{k} {a.shape}" for k, a in parts.items()))
         if not all(np.isfinite(a).all() for a in (t, *parts.values())) or np.any(np.diff(t) <= 0):
             return Reply(ok=False, error="a reference must be finite, its times increasing")
@@ -368,6 +375,12 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
+            bad = self._joint_count_error(p)
+            if bad:
+                if time.monotonic() - self.clamped_reported > 1.0:
+                    self.bb.error("bad_setpoint", bad, request_id=p.request_id)
+                    self.clamped_reported = time.monotonic()
+                return
             self.setpoint_request_id = p.request_id
             if self.pacing == "realtime":
                 self._on_reference(p)
@@ -382,6 +395,16 @@ class ActuatorAgent(Agent):
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
                                received=msg.received or None)
+
+    def _joint_count_error(self, p: Setpoint) -> str | None:
+        """Why a setpoint cannot be for this body (its vectors' lengths), or None."""
+        n = self.physics.n_joints
+        for what in ("q", "qd", "tau"):
+            v = getattr(p, what)
+            if v is not None and len(v) != n:
+                return (f"setpoint refused: {what} has {len(v)} values, the body {self.body.name!r} has {n} joints "
+                        f"({', '.join(self.body.joints)})")
+        return None
 
     def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None or self.demo is not None:
@@ -418,11 +441,9 @@ class ActuatorAgent(Agent):
             self.target_qd = self.target_tau = None
             self.publish_event("reset", {"was": was})
         elif ctl.command == "home":
-            from isac_sim.physics import HOME_Q
-
             if self.demo is not None:
                 self._demonstration_stopped("the arm was sent home")
-            self.physics.reset(HOME_Q, keep_clock=True)  # the simulation clock runs on
+            self.physics.reset(keep_clock=True)  # the simulation clock runs on
             self.target = self.physics.qpos
             self.target_qd = self.target_tau = None
         else:
@@ -453,8 +474,7 @@ class ActuatorAgent(Agent):
         Answered when it ends: ``{id, samples, sim_s, wall_s}``, or ``ok: false`` when it could not start or
         was stopped (an interrupted demonstration is not stored).
         """
-        from isac_sim.physics import HOME_Q
-        from isac_sim.teaching import TeachingSession, UnreachablePathError
+        from ..body.teaching import TeachingSession, UnreachablePathError
 
         if self.estopped is not None:
             return Reply(ok=False, error=f"the arm is stopped ({self.estopped}): reset it first")
@@ -464,13 +484,13 @@ class ActuatorAgent(Agent):
         item = str(args.get("item", ""))
         try:
             teacher = self._teacher_for(item, args.get("teacher"))
-            self.scratch.reset(HOME_Q)  # the teacher starts from the home pose: plan and check it there
+            self.scratch.reset()  # the teacher starts from the home pose: plan and check it there
             path = teacher.path(self.scratch, item, dict(args.get("args") or {}))
         except (ValueError, KeyError, TypeError) as exc:
             code = "unreachable" if isinstance(exc, UnreachablePathError) else "bad_teaching"
             self.bb.error(code, str(exc), request_id=teach_id)
             return Reply(ok=False, error=str(exc) if isinstance(exc, ValueError) else f"bad teaching request: {exc}")
-        self.physics.reset(HOME_Q, keep_clock=True)  # percepts, observations and plans are stamped with it
+        self.physics.reset(keep_clock=True)  # percepts, observations and plans are stamped with it
         session = TeachingSession(self.physics, path, model=self.kin_model, check=False)
         self.target_qd = self.target_tau = None
         self.demo = _Demonstration(id=teach_id, teacher=teacher.name, item=item, session=session,
@@ -527,7 +547,8 @@ class ActuatorAgent(Agent):
     # -- queries ----------------------------------------------------------------------------------------
     def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         ph = self.physics
-        return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.pen_tip().tolist(),
+        return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.tool_position().tolist(),
+                "body": self.body.describe(),
                 "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls,
                 "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,
                 "teaching": None if self.demo is None else {"id": self.demo.id, "teacher": self.demo.teacher,
@@ -560,14 +581,18 @@ class ActuatorAgent(Agent):
         return Reply(ok=True, data=out)
 
     def op_render(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
-        """A PNG of the arm from an MJCF camera, as bytes (``arrays["png"]``): the client writes the file."""
+        """A PNG of the arm from one of the body's cameras, as bytes (``arrays["png"]``): the client writes the file."""
         import tempfile
 
-        from isac_sim.render import render_png
+        from ..body.render import render_png
 
+        camera = args.get("camera") or None
+        if camera is not None and camera not in self.body.cameras:
+            return Reply(ok=False, error=f"the body {self.body.name!r} has no camera {camera!r}: expected one of "
+                                         f"{list(self.body.cameras)}")
         with tempfile.TemporaryDirectory() as d:
             p = Path(d) / "arm.png"
-            render_png(self.physics, p, camera=str(args.get("camera", "scene")))
+            render_png(self.physics, p, camera=camera)
             png = np.frombuffer(p.read_bytes(), dtype=np.uint8)
         return Reply(ok=True, data={"bytes": int(png.size)}, arrays={"png": NdArray.from_numpy(png)})
 

@@ -85,7 +85,10 @@ class CentralExecutiveAgent(Agent):
 
     def setup(self) -> None:
         self.skill_classes = discover_skills()
-        self.skills = {n: c(self.cfg.skills.get(n, {})) for n, c in self.skill_classes.items()}
+        from ..body import load_body  # the declaration only: the body's MJCF is read by whichever skill needs it
+
+        self.body = load_body(self.cfg.body)
+        self.skills = {n: c(self.cfg.skills.get(n, {}), body=self.body) for n, c in self.skill_classes.items()}
         self.ltm = LtmCalls(timeout=float(self.params.get("ltm_timeout_s", 20.0)))
         #: how long past its planned duration an execution may run before it is given up
         self.execution_slack_s = float(self.params.get("execution_slack_s", 30.0))

@@ -1,8 +1,8 @@
 """Internal rehearsal: a plan is tried in a private copy of the simulation before the arm moves.
 
-The same tracker as the routine loop drives a private :class:`~isac_sim.physics.ArmPhysics` from the arm's
+The same tracker as the routine loop drives a private :class:`~isac_arch.body.BodyPhysics` of the group's body from the arm's
 current angles; what it reports is what the real execution would meet: joints at or near their limits,
-the arm touching itself or the table, forces over the safety limits, and what the skill's observers (its
+the arm touching itself or the scene around it (anything but the contacts its body declares work), forces over the safety limits, and what the skill's observers (its
 :class:`~isac_arch.skills.Observer` entry points, fresh ones for each rehearsal) saw, e.g. what the tool
 would leave on the work surface. The skill that made the plan then judges it.
 """
@@ -14,57 +14,43 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent
-from ..loops.reactive import TAU_LIMIT_NM, SafetyLimits, SpikeFilter, check_safety
+from ..body.kinematics import build_model
+from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..loops.tracking import Tracker, TrackerConfig
 from ..messages import NoArgs, RehearseArgs, Reply
 
 __all__ = ["InternalRehearsalAgent", "rehearse"]
 
 
-def _collision_model(physics: Any) -> tuple[set[int], set[tuple[int, int]]]:
-    """Make every arm geom collide in the private copy; return the arm's geoms and the allowed pairs."""
-    m = physics.model
-    arm_bodies = {m.body(n).id for n in ("upper_arm", "forearm", "hand")}
-    arm_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies}
-    for g in range(m.ngeom):
-        m.geom_contype[g] = 1
-        m.geom_conaffinity[g] = 1
-    tip, paper = m.geom("pen_tip_geom").id, m.geom("paper").id
-    tool = m.geom("pen").id  # the MJCF scene's tool geom
-    table = m.geom("table").id
-    # the tool's tip on the work surface (or through it, on the desk below) is work, not a collision
-    allowed = {(min(tip, paper), max(tip, paper)), (min(tool, paper), max(tool, paper)),
-               (min(tip, table), max(tip, table))}
-    return arm_geoms, allowed
-
-
 def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
              limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
              settle_s: float = 0.1, observers: dict[str, Any] | None = None,
-             tau_limit: np.ndarray | None = None) -> dict[str, Any]:
-    """Run ``plan`` from ``q0`` in ``physics`` (a private copy) and report what happened.
+             tau_limit: np.ndarray | None = None, tracker_model: Any = None) -> dict[str, Any]:
+    """Run ``plan`` from ``q0`` in ``physics`` (a private :class:`~isac_arch.body.BodyPhysics`) and report what
+    happened.
 
     ``observers`` (name -> :class:`~isac_arch.skills.Observer`) look at every control step; their
-    readings are returned under ``observations``. ``tau_limit`` (6,) clips the torque feed-forward as the
-    actuator clips it (default: the actuator's default limits).
+    readings are returned under ``observations``. ``tau_limit`` (n_joints,) clips the torque feed-forward as the
+    actuator clips it (default: the body's declared limits).
     """
     observers = dict(observers or {})
     dt = 1.0 / control_hz
     steps = max(1, int(round(dt / physics.timestep)))
-    arm_geoms, allowed = _collision_model(physics)
+    if tracker_model is None:
+        tracker_model = build_model(physics.spec)
+    physics.collide_everything()
     physics.reset(q0)
     physics.position_mode()
     tr = Tracker(plan["t"], plan["tip"], plan["q"], dt, tracker_config, q0=np.asarray(q0, float),
-                 force=plan.get("force"))
+                 force=plan.get("force"), model=tracker_model)
     problems: list[str] = []
     t_log, q_log, tip_log, c_log = [], [], [], []
-    m, d = physics.model, physics.data
     n = int(np.ceil((tr.duration + settle_s) / dt))
     seen: set[str] = set()
     spikes = SpikeFilter()
     lim = physics.joint_limits
     lo, hi = lim[:, 0], lim[:, 1]
-    tau_lim = np.asarray(TAU_LIMIT_NM if tau_limit is None else tau_limit, float)
+    tau_lim = np.asarray(physics.spec.tau_limit_nm if tau_limit is None else tau_limit, float)
     for k in range(n):
         q = physics.qpos
         cmd = tr.command(q, physics.qvel, k * dt)
@@ -79,29 +65,25 @@ def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, contr
         physics.step(steps)
         for obs in observers.values():
             obs.update(physics)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if (g1 not in arm_geoms and g2 not in arm_geoms) or (min(g1, g2), max(g1, g2)) in allowed:
-                continue
-            what = "table" if "table" in (m.geom(g1).name, m.geom(g2).name) else "itself"
-            key = f"collision:{m.geom(g1).name}:{m.geom(g2).name}"
+        for g1, g2 in physics.collisions():
+            key = f"collision:{g1}:{g2}"
             if key not in seen:
-                problems.append(f"the arm would touch {what} ({m.geom(g1).name} / {m.geom(g2).name}) "
-                                f"at t = {k * dt:.2f} s")
+                link1, link2 = physics.is_link_geom(g1), physics.is_link_geom(g2)
+                what = "itself" if link1 and link2 else (g2 if link1 else g1)
+                problems.append(f"the arm would touch {what} ({g1} / {g2}) at t = {k * dt:.2f} s")
                 seen.add(key)
-        touching, fn = physics.pen_contact()
+        touching, fn = physics.tool_contact()
         q = physics.qpos
         # judged as the actuator's reactive loop judges the real arm: the wrist's force too (a plan passed
         # here and was stopped at 72 N on the arm), through the same filter of one-step force spikes
         reason = spikes(check_safety(limits, q=q, joint_limits=lim, contact_force=fn,
-                                     wrist_force=physics.wrist_wrench()[:3]))
+                                     wrist_force=physics.wrench()[:3]))
         if reason and "safety" not in seen:
             problems.append(f"the reactive loop would stop the arm at t = {k * dt:.2f} s: {reason}")
             seen.add("safety")
         t_log.append(k * dt)
         q_log.append(q)
-        tip_log.append(physics.pen_tip())
+        tip_log.append(physics.tool_position())
         c_log.append(touching)
     return {
         "problems": problems,
@@ -119,18 +101,20 @@ class InternalRehearsalAgent(Agent):
     op_args = {"rehearse": RehearseArgs, "ping": NoArgs}
 
     def setup(self) -> None:
-        from isac_sim.physics import ArmPhysics
-
+        from ..body import load_body
+        from ..body.physics import BodyPhysics
         from ..skills import discover_observers
 
-        self.physics = ArmPhysics()  # private: never the actuator's
+        body = load_body(self.cfg.body)
+        self.physics = BodyPhysics(body)  # private: never the actuator's
+        self.tracker_model = build_model(body)
         self.observer_classes = discover_observers()
         self.observer_config = dict(self.params.get("observers", {}))
         self.control_hz = float(self.params.get("control_hz", 500.0))
         self.limits = SafetyLimits(**self.params.get("safety", {}))
         # the feed-forward torque is clipped as the group's arm clips it
         arm = self.cfg.agents.get("actuator")
-        self.tau_limit = np.asarray((arm.params if arm else {}).get("tau_limit_nm", TAU_LIMIT_NM), float)
+        self.tau_limit = np.asarray((arm.params if arm else {}).get("tau_limit_nm") or body.tau_limit_nm, float)
 
     def op_rehearse(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         try:
@@ -145,8 +129,11 @@ class InternalRehearsalAgent(Agent):
         if unknown:
             return Reply(ok=False, error=f"no observer {unknown}: installed are {sorted(self.observer_classes)}")
         observers = {n: self.observer_classes[n](self.observer_config.get(n, {})) for n in names}
+        if q0.shape != (self.physics.n_joints,):
+            return Reply(ok=False, error=f"rehearse: q0 has {q0.size} values, the body has {self.physics.n_joints} "
+                                         "joints")
         out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers,
-                       tau_limit=self.tau_limit)
+                       tau_limit=self.tau_limit, tracker_model=self.tracker_model)
         from ..messages import NdArray
 
         arrs = out.pop("arrays")

@@ -34,6 +34,10 @@ class RoutineLoopAgent(Agent):
         self.dt = 1.0 / float(self.params.get("control_hz", 500.0))
         self.settle_s = float(self.params.get("settle_s", 0.1))
         self.tcfg = TrackerConfig(**self.params.get("tracker", {}))
+        from ..body import load_body
+        from ..body.kinematics import build_model
+
+        self.kin_model = build_model(load_body(self.cfg.body))  # the constant model every plan's tracker shares
         self.tracker: Tracker | None = None
         self.exec_id: str | None = None
         self.t0_sim: float | None = None
@@ -64,9 +68,10 @@ class RoutineLoopAgent(Agent):
         try:
             q0 = np.asarray(args["q0"], float) if args.get("q0") is not None else None
             self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg, q0=q0,
-                                   force=arrays.get("force"), q_solved=arrays.get("q_solved"))
+                                   force=arrays.get("force"), q_solved=arrays.get("q_solved"), model=self.kin_model)
         except (KeyError, ValueError) as exc:
-            return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, 6))")
+            return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, "
+                                        f"{self.kin_model.nq}))")
         self.exec_id = exec_id = str(args.get("id", ""))
         self.t0_sim = None
         self.t_request = time.perf_counter()

@@ -7,9 +7,10 @@ desired tip position: the quadratic cost of eq. (34) with unit weights,
 
 whose solution is dq* = J^T (J J^T + lambda^2 I)^-1 e. Eq. (38) as printed is garbled (its brackets and
 transposes do not type-check); this is the damped least-squares solution it stands for, derived in
-:func:`isac_sim.kinematics.dls_step`. The arm has 6 joints and the task 3 (the tip position), so the
-remaining freedom is used to stay near the plan's joint reference (a null-space term), which keeps the
-tool's orientation and the wrist where the demonstration had them.
+:func:`isac_arch.body.kinematics.dls_step`. The arm has n joints (6 for ISAC's, 7 for a redundant arm) and the
+task 3 (the tool's position), so the remaining n - 3 degrees of freedom are used to stay near the plan's joint
+reference (a null-space term, ``(I - J+ J) r``), which keeps the tool's orientation and the wrist, and a redundant
+arm's elbow, where the demonstration had them.
 
 Human movements are fast (a hand moves a held tool at up to ~1 m/s), which a position servo alone follows with millimetres of lag. So the tracker also sends feed-forward: the joint
 velocity of the desired path and the torque of its inverse dynamics (Pinocchio's RNEA minus gravity,
@@ -27,7 +28,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from isac_sim import kinematics as kin
+from ..body import kinematics as kin
 
 __all__ = ["Tracker", "TrackerConfig", "Command"]
 
@@ -39,7 +40,8 @@ class TrackerConfig:
     damping: float = 1e-3  # lambda, m: bounds the step near singularities
     nullspace_gain: float = 0.5  # pull towards the plan's joint reference, in the task's null space
     feedforward: bool = True  # velocity and inverse-dynamics torque feed-forward
-    joint_damping: tuple[float, ...] = (0.5, 0.5, 0.5, 0.3, 0.1, 0.1)  # the MJCF's passive damping, N m s/rad
+    #: the joints' passive damping, N m s/rad (added to the torque feed-forward); None: the body's MJCF's
+    joint_damping: tuple[float, ...] | None = None
     ik_iterations: int = 2  # per plan sample, warm-started, when solving the joint reference (a third changed
     # the rehearsed tracking RMS by under 0.1 %, and cost a third of the solve)
 
@@ -62,14 +64,15 @@ def _inv3(A: NDArray[np.float64]) -> NDArray[np.float64]:
                      [c02, b * c - a * e, a * d - b * b]]) / det
 
 
-@lru_cache(maxsize=1)
-def _models() -> tuple[pin.Model, pin.Model]:
-    """The arm's constant model, and the same without gravity (the bodies' gravcomp cancels it), built once
-    per process; every tracker makes its own scratch data from them."""
-    model = kin.build_model()
-    model_ng = pin.Model(model)
-    model_ng.gravity.linear[:] = 0.0
-    return model, model_ng
+def _without_gravity(model: pin.Model) -> pin.Model:
+    """The same model without gravity (the bodies' gravcomp cancels it), made once per model; every tracker
+    makes its own scratch data from both."""
+    ng = getattr(model, "no_gravity", None)
+    if ng is None:
+        ng = pin.Model(model)
+        ng.gravity.linear[:] = 0.0
+        model.no_gravity = ng
+    return ng
 
 
 @lru_cache(maxsize=4)
@@ -86,9 +89,11 @@ def _is_vector_space(model: pin.Model) -> bool:
 
 @dataclass
 class Tracker:
-    """Follows ``tip`` (M, 3) world positions at times ``t`` (M,), with joint references ``q_ref`` (M, 6).
+    """Follows ``tip`` (M, 3) world positions at times ``t`` (M,), with joint references ``q_ref`` (M, n_joints).
 
-    ``q0`` is where the arm is when the plan starts (the first joint reference is solved from it).
+    ``model`` is the body's constant kinematic model (:func:`isac_arch.body.kinematics.build_model`), whose tool
+    frame is tracked; ``q0`` is where the arm is when the plan starts (the first joint reference is solved
+    from it).
     """
 
     t: NDArray[np.float64]
@@ -101,14 +106,16 @@ class Tracker:
     #: the joint reference along the tip path, if already solved for this plan from this q0 (the rehearsal
     #: solves it; the routine loop then reuses it instead of solving again)
     q_solved: NDArray[np.float64] | None = None
+    model: pin.Model | None = None
 
     def __post_init__(self) -> None:
-        self.model, self.model_ng = _models()
+        if self.model is None:
+            raise ValueError("a Tracker needs the body's kinematic model: model=isac_arch.body.kinematics."
+                             "build_model(spec)")
+        self.model_ng = _without_gravity(self.model)
         self.data = self.model.createData()
         self.data_ng = self.model_ng.createData()
-        if not self.model.existFrame("pen_tip"):
-            raise ValueError("the arm's model has no pen_tip frame to track")
-        self.fid = self.model.getFrameId("pen_tip")
+        self.fid = kin.tool_frame_id(self.model)
         self._damp2 = self.config.damping ** 2 * np.eye(3)
         # bounded revolute joints (this arm): integrating on the configuration space is an addition
         self._vector_space = _is_vector_space(self.model)
@@ -117,6 +124,9 @@ class Tracker:
         self.q_ref = np.asarray(self.q_ref, float)
         if not (len(self.t) == len(self.tip) == len(self.q_ref)) or self.tip.shape[1:] != (3,) or len(self.t) < 2:
             raise ValueError(f"plan arrays disagree: t {self.t.shape}, tip {self.tip.shape}, q {self.q_ref.shape}")
+        if self.q_ref.shape[1:] != (self.model.nq,):
+            raise ValueError(f"plan q has {self.q_ref.shape[1:]} values per sample, the body {self.model.name!r} "
+                             f"has {self.model.nq} joints")
         if np.any(np.diff(self.t) <= 0):
             raise ValueError("plan times must increase")
         self.has_tip = bool(np.isfinite(self.tip).all())
@@ -130,7 +140,8 @@ class Tracker:
         # more (measured in the writing bench, issue 13); the velocity and acceleration feed-forward are the
         # spline's own derivatives
         q_spline = CubicSpline(self.t, self.q_d, axis=0)
-        self.b = np.asarray(self.config.joint_damping, float)
+        self.b = np.asarray(self.model.damping if self.config.joint_damping is None else self.config.joint_damping,
+                            float)
         if self.force is not None:
             self.force = np.asarray(self.force, float)
             if self.force.shape != self.tip.shape or not np.isfinite(self.force).all():
@@ -152,7 +163,7 @@ class Tracker:
     def _solve_reference(self) -> NDArray[np.float64]:
         """Joint angles along the tip path: warm-started damped least squares, null space to q_ref."""
         q = np.asarray(self.q0 if self.q0 is not None else self.q_ref[0], float).copy()
-        out = np.empty((len(self.t), 6))
+        out = np.empty((len(self.t), self.model.nq))
         for k in range(len(self.t)):
             for _ in range(self.config.ik_iterations):
                 q = self._dls(q, self.tip[k], self.q_ref[k])
@@ -211,7 +222,7 @@ class Tracker:
         What the arm can play by itself when the closed-loop setpoints are late: it goes on along the plan
         instead of stopping in the middle of a stroke (issue 13)."""
         n = len(self.grid)
-        tau = np.empty((n, 6))
+        tau = np.empty((n, self.model.nq))
         for i in range(n):
             q, qd = self.g_q[i], self.g_qd[i]
             tau[i] = pin.rnea(self.model_ng, self.data_ng, q, qd, self.g_qdd[i]) + self.b * qd

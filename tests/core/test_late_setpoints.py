@@ -10,7 +10,8 @@ import numpy as np
 
 
 def test_stalled_loop_leaves_the_arm_on_its_plan_aged_setpoints_go_by_age_bad_references_refused(group_factory):
-    from isac_sim.kinematics import build_model, pen_tip_position
+    from isac_arch.body import load_body
+    from isac_arch.body.kinematics import build_model, tool_position
 
     over = {"agents.actuator.params.pacing": "realtime", "agents.actuator.params.stall_hold_s": 60.0}
     with group_factory(agents=["actuator", "routine"], overrides=over) as g:
@@ -24,9 +25,9 @@ def test_stalled_loop_leaves_the_arm_on_its_plan_aged_setpoints_go_by_age_bad_re
         q0 = np.asarray(g.request("actuator.query", "state").data["q"])
         t = np.linspace(0.0, 1.5, 151)
         q = q0 + np.outer(0.5 - 0.5 * np.cos(np.pi * t / 1.5), [0.25, -0.15, 0.1, 0.0, 0.0, 0.0])
-        model = build_model()
+        model = build_model(load_body("isac"))
         data = model.createData()
-        tip = np.array([pen_tip_position(model, data, qk) for qk in q])
+        tip = np.array([tool_position(model, data, qk) for qk in q])
         done = g.listen("event/execution_done")
         r = g.request("routine.query", "execute", {"id": "sweep", "q0": q0.tolist()},
                       arrays={"t": t, "tip": tip, "q": q})

@@ -5,7 +5,15 @@ import numpy as np
 from isac_arch.agents.rehearsal import rehearse
 from isac_arch.loops.reactive import SafetyLimits, check_safety
 from isac_arch.loops.tracking import _inv3
-from isac_sim.physics import HOME_Q, ArmPhysics
+from isac_arch.body import load_body
+from isac_arch.body.physics import BodyPhysics
+
+ISAC = load_body("isac")
+HOME_Q = np.asarray(ISAC.home)
+
+
+def ArmPhysics() -> BodyPhysics:
+    return BodyPhysics(ISAC)
 
 
 def test_inverse_3x3_matches_lapack():
@@ -19,7 +27,7 @@ def test_inverse_3x3_matches_lapack():
 def test_tracker_follows_a_fast_line_above_the_page_within_half_a_millimetre():
     ph = ArmPhysics()
     ph.reset(HOME_Q)
-    p0 = ph.pen_tip()
+    p0 = ph.tool_position()
     t = np.arange(0, 1.0, 0.01)
     s = 10 * t**3 - 15 * t**4 + 6 * t**5  # minimum jerk, peak speed ~0.1 m/s over 60 mm
     tip = p0 + np.outer(s, [0.06, 0.0, 0.0])
@@ -33,7 +41,7 @@ def test_tracker_follows_a_fast_line_above_the_page_within_half_a_millimetre():
 def test_rehearsal_reports_a_plan_into_the_table():
     ph = ArmPhysics()
     ph.reset(HOME_Q)
-    p0 = ph.pen_tip()
+    p0 = ph.tool_position()
     t = np.arange(0, 1.0, 0.01)
     tip = p0 + np.outer(t, [0.0, 0.0, -0.06])  # 60 mm down: through paper and table
     out = rehearse(ArmPhysics(), HOME_Q, {"t": t, "q": np.repeat(HOME_Q[None], len(t), 0), "tip": tip})

@@ -69,15 +69,14 @@ def _runner(py: Path, cwd: Path):
 def test_the_core_imports_and_runs_with_no_skill_installed(core_only_python, tmp_path):
     run = _runner(core_only_python, tmp_path)
 
-    # every module of the core and of the simulator imports, and none of them pulls a skill in
+    # every module of the core and the ISAC arm's declaration import, and none of them pulls a skill in
     r = run("-c", "import importlib, json, pkgutil, sys, isac_arch, isac_sim\n"
-                  "mods = [m.name for p in (isac_arch, isac_sim) for m in pkgutil.walk_packages(p.__path__, "
-                  "p.__name__ + '.')]\n"
+                  "mods = ['isac_sim'] + [m.name for m in pkgutil.walk_packages(isac_arch.__path__, 'isac_arch.')]\n"
                   "for m in mods: importlib.import_module(m)\n"
                   "print(json.dumps({'modules': mods, 'loaded': sorted(sys.modules)}))")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert "isac_arch.agents.executive" in out["modules"] and "isac_sim.physics" in out["modules"]
+    assert "isac_arch.agents.executive" in out["modules"] and "isac_arch.body.physics" in out["modules"]
     assert not [m for m in out["loaded"] if m.startswith(SKILL_DISTRIBUTIONS)]
     r = run("-c", "import isac_skill_writing")
     assert r.returncode == 1 and "ModuleNotFoundError" in r.stderr  # the environment really lacks it

@@ -5,14 +5,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from isac_sim import kinematics as kin
-from isac_sim.physics import HOME_Q, ArmPhysics
+from isac_arch.body import kinematics as kin
+from isac_arch.body import load_body
+from isac_arch.body.physics import BodyPhysics
+
+ISAC = load_body("isac")
+HOME_Q = np.asarray(ISAC.home)
+
+
+def ArmPhysics() -> BodyPhysics:
+    return BodyPhysics(ISAC)
 
 
 @pytest.fixture(scope="module")
 def both():
     physics = ArmPhysics()
-    model = kin.build_model()
+    model = kin.build_model(ISAC)
     return physics, model, model.createData()
 
 
@@ -33,7 +41,7 @@ def test_pen_tip_pose_agrees_on_random_configurations(both):
         q = rng.uniform(lo, hi)
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
-        oM = kin.pen_tip_placement(model, data, q)
+        oM = kin.tool_placement(model, data, q)
         worst_p = max(worst_p, float(np.abs(oM.translation - d.site_xpos[sid]).max()))
         worst_R = max(worst_R, float(np.abs(oM.rotation - d.site_xmat[sid].reshape(3, 3)).max()))
     assert worst_p < 1e-6
@@ -48,7 +56,7 @@ def test_jacobian_matches_mj_jacsite_and_finite_differences(both):
     lo, hi = physics.joint_limits.T
     for _ in range(20):
         q = rng.uniform(lo + 0.05, hi - 0.05)
-        J = kin.pen_tip_jacobian(model, data, q)
+        J = kin.tool_jacobian(model, data, q)
         assert J.shape == (6, 6)
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
@@ -58,12 +66,12 @@ def test_jacobian_matches_mj_jacsite_and_finite_differences(both):
         np.testing.assert_allclose(J, np.r_[jp, jr], atol=1e-9)
         # central finite differences of the position, and of the rotation (world-axis log)
         eps = 1e-6
-        oM0 = kin.pen_tip_placement(model, data, q)
+        oM0 = kin.tool_placement(model, data, q)
         for j in range(6):
             dq = np.zeros(6)
             dq[j] = eps
-            p_plus = kin.pen_tip_placement(model, data, q + dq)
-            p_minus = kin.pen_tip_placement(model, data, q - dq)
+            p_plus = kin.tool_placement(model, data, q + dq)
+            p_minus = kin.tool_placement(model, data, q - dq)
             dp = (p_plus.translation - p_minus.translation) / (2 * eps)
             dw = pin.log3(p_plus.rotation @ p_minus.rotation.T) / (2 * eps)
             np.testing.assert_allclose(J[:3, j], dp, atol=1e-6)
@@ -73,39 +81,39 @@ def test_jacobian_matches_mj_jacsite_and_finite_differences(both):
 
 def test_inverse_kinematics_reaches_pose_and_position(both):
     physics, model, data = both
-    oM = kin.pen_tip_placement(model, data, HOME_Q)
+    oM = kin.tool_placement(model, data, HOME_Q)
     target = pin.SE3(oM.rotation, oM.translation + np.array([0.06, 0.02, -0.005]))
     q = kin.inverse_kinematics(model, data, target, HOME_Q)
-    got = kin.pen_tip_placement(model, data, q)
+    got = kin.tool_placement(model, data, q)
     assert np.linalg.norm(got.translation - target.translation) < 1e-7
     assert np.linalg.norm(pin.log3(got.rotation @ target.rotation.T)) < 1e-6
     assert np.all(q >= model.lowerPositionLimit) and np.all(q <= model.upperPositionLimit)
     p = oM.translation + np.array([-0.05, 0.03, 0.0])
     q2 = kin.inverse_kinematics(model, data, p, HOME_Q)
-    assert np.linalg.norm(kin.pen_tip_position(model, data, q2) - p) < 1e-7
+    assert np.linalg.norm(kin.tool_position(model, data, q2) - p) < 1e-7
 
 
 def test_inverse_kinematics_raises_when_out_of_reach(both):
     _, model, data = both
-    far = kin.pen_tip_position(model, data, HOME_Q) + np.array([0.6, 0.0, 0.0])
+    far = kin.tool_position(model, data, HOME_Q) + np.array([0.6, 0.0, 0.0])
     with pytest.raises(kin.InverseKinematicsError, match="out of reach"):
         kin.inverse_kinematics(model, data, far, HOME_Q)
 
 
 def test_dls_step_converges_and_is_damped(both):
     _, model, data = both
-    p0 = kin.pen_tip_position(model, data, HOME_Q)
+    p0 = kin.tool_position(model, data, HOME_Q)
     p_des = p0 + np.array([0.01, -0.005, 0.004])
     q = HOME_Q.copy()
     errs = []
     for _ in range(10):
         q = kin.dls_step(model, data, q, p_des, damping=1e-3)
-        errs.append(np.linalg.norm(kin.pen_tip_position(model, data, q) - p_des))
+        errs.append(np.linalg.norm(kin.tool_position(model, data, q) - p_des))
     assert errs[-1] < 1e-8
     assert all(b <= a + 1e-12 for a, b in zip(errs, errs[1:]))
     # the damped step is the argmin of ||J dq - e||^2 + lambda^2 ||dq||^2
     lam = 0.05
-    J = kin.pen_tip_jacobian(model, data, HOME_Q)[:3]
+    J = kin.tool_jacobian(model, data, HOME_Q)[:3]
     e = p_des - p0
     dq = pin.difference(model, HOME_Q, kin.dls_step(model, data, HOME_Q, p_des, damping=lam))
     dq_ref = np.linalg.solve(J.T @ J + lam**2 * np.eye(6), J.T @ e)
@@ -115,7 +123,7 @@ def test_dls_step_converges_and_is_damped(both):
 
 def test_page_placement_matches_physics(both):
     physics, _, _ = both
-    oMp = kin.page_placement()
-    o, R = physics.page_placement()
+    oMp = kin.surface_placement(ISAC)
+    o, R = physics.surface_placement()
     np.testing.assert_allclose(oMp.translation, o, atol=1e-12)
     np.testing.assert_allclose(oMp.rotation, R, atol=1e-12)

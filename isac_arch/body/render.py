@@ -1,4 +1,4 @@
-"""Offscreen rendering of the arm at the paper to PNG (``mujoco.Renderer``, headless).
+"""Offscreen rendering of a body from one of its cameras to PNG (``mujoco.Renderer``, headless).
 
 ``MUJOCO_GL`` is set to ``osmesa`` when unset, before MuJoCo is imported here; if MuJoCo
 was already imported by then with another backend, that backend is used (set the variable
@@ -17,21 +17,20 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
-from .physics import ArmPhysics  # noqa: E402
+from .physics import BodyPhysics  # noqa: E402
 
-__all__ = ["CAMERAS", "render_frame", "render_png"]
+__all__ = ["render_frame", "render_png"]
 
-#: Cameras defined in arm.xml: "scene" (arm and page, from the front right), "page" (top-down).
-CAMERAS: tuple[str, ...] = ("scene", "page")
-
-_ERR_CAMERA = "camera {got!r} is not in arm.xml; expected one of {expected}."
+_ERR_CAMERA = "camera {got!r} is not one of the body {body!r}'s cameras; expected one of {expected}."
 
 
-def render_frame(physics: ArmPhysics, *, camera: str = "scene", width: int = 640, height: int = 480) -> NDArray[np.uint8]:
-    """Render the current state, RGB array of shape (height, width, 3)."""
-    names = tuple(physics.model.camera(i).name for i in range(physics.model.ncam))
+def render_frame(physics: BodyPhysics, *, camera: str | None = None, width: int = 640,
+                 height: int = 480) -> NDArray[np.uint8]:
+    """Render the current state from ``camera`` (default: the body's first), RGB array of shape (height, width, 3)."""
+    names = physics.spec.cameras
+    camera = camera or names[0]
     if camera not in names:
-        raise ValueError(_ERR_CAMERA.format(got=camera, expected=names))
+        raise ValueError(_ERR_CAMERA.format(got=camera, body=physics.spec.name, expected=list(names)))
     renderer = mujoco.Renderer(physics.model, height=height, width=width)
     try:
         renderer.update_scene(physics.data, camera=camera)
@@ -41,7 +40,7 @@ def render_frame(physics: ArmPhysics, *, camera: str = "scene", width: int = 640
 
 
 def render_png(
-    physics: ArmPhysics, path: str | Path, *, camera: str = "scene", width: int = 640, height: int = 480
+    physics: BodyPhysics, path: str | Path, *, camera: str | None = None, width: int = 640, height: int = 480
 ) -> Path:
     """Render the current state to a PNG file and return its path."""
     import cv2

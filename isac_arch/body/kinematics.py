@@ -1,13 +1,13 @@
-"""Kinematics of the ISAC arm with Pinocchio, from THE SAME ``arm.xml`` MuJoCo simulates.
+"""A body's kinematics with Pinocchio, from THE SAME MJCF MuJoCo simulates.
 
-Pinocchio style: a constant ``pin.Model`` built once (:func:`build_model`), a scratch
-``pin.Data`` made from it (``model.createData()``), and free functions ``f(model, data, q)``.
-Configurations move with ``pin.integrate(model, q, v)``, never ``q + v``.
+Pinocchio style: a constant ``pin.Model`` built once (:func:`build_model`), a scratch ``pin.Data`` made from it
+(``model.createData()``), and free functions ``f(model, data, q)``. Configurations move with
+``pin.integrate(model, q, v)``, never ``q + v``.
 
-Pinocchio's MJCF parser reads the arm directly (it reads only the first body tree of the
-worldbody, which is why the paper comes after the arm in ``arm.xml``); the sites
-``pen_tip`` and ``wrist_ft`` become operational frames. Bodies with several joints
-(shoulder, wrist) become composite joints with the same ``nq = nv = 6`` as MuJoCo.
+Pinocchio's MJCF parser reads the arm directly (only the first body tree of the worldbody, which is why a
+body's MJCF puts the arm first); its sites become operational frames, the body's tool site among them. Bodies
+with several joints become composite joints with the same ``nq = nv`` as MuJoCo. :func:`build_model` names the
+tool frame on the model (``tool_frame_id``), so the free functions need only the model.
 """
 
 from __future__ import annotations
@@ -18,71 +18,79 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .physics import ARM_XML
+from .spec import BodyError, BodySpec
 
 __all__ = [
-    "PEN_TIP_FRAME",
     "InverseKinematicsError",
     "build_model",
-    "page_placement",
-    "pen_tip_placement",
-    "pen_tip_position",
-    "pen_tip_jacobian",
+    "surface_placement",
+    "tool_frame_id",
+    "tool_placement",
+    "tool_position",
+    "tool_jacobian",
     "inverse_kinematics",
     "dls_step",
 ]
-
-PEN_TIP_FRAME = "pen_tip"
 
 _ERR_IK = (
     "inverse kinematics did not converge for the {what} target {target}: residual {res:.3g} "
     "(position {pos_mm:.3f} mm, orientation {rot_deg:.3f} deg) after {iters} iterations, "
     "expected below {tol:.1e}; the target is probably out of reach or beyond the joint limits: "
-    "move it towards the writing band or pass a closer q0."
+    "move it towards the surface's reach or pass a closer q0."
 )
 _ERR_TARGET = "target must be a pin.SE3 (pose) or an array of shape (3,) (position, m), got {got}."
-
 
 class InverseKinematicsError(RuntimeError):
     """The IK iteration did not reach the target (out of reach or beyond the joint limits)."""
 
     def __init__(self, message: str, q: NDArray[np.float64], residual: float) -> None:
         super().__init__(message)
-        #: best configuration reached, shape (6,)
+        #: best configuration reached, shape (n_joints,)
         self.q = q
         #: final residual norm (position m, orientation rad, stacked)
         self.residual = residual
 
 
-def build_model(xml_path: str | Path | None = None) -> pin.Model:
-    """Build the constant Pinocchio model of the arm from the MJCF.
+def build_model(spec: BodySpec) -> pin.Model:
+    """Build the constant Pinocchio model of the body's arm from its MJCF.
 
     Parameters
     ----------
-    xml_path : str or Path, optional
-        MJCF file; default ``sim/arm.xml``.
+    spec : BodySpec
 
     Returns
     -------
     pin.Model
-        nq = nv = 6, with the operational frame ``"pen_tip"``.
+        ``nq = nv = spec.n_joints``, with the tool site as an operational frame (:func:`tool_frame_id`); masses
+        and inertias as MuJoCo compiles them (the tracker's inverse dynamics needs them).
     """
-    path = Path(xml_path) if xml_path is not None else ARM_XML
+    path = Path(spec.mjcf)
     model = pin.buildModelFromMJCF(str(path))
-    if model.nq != 6 or not model.existFrame(PEN_TIP_FRAME):
-        raise ValueError(
-            f"{path}: Pinocchio read nq={model.nq} and pen_tip frame present="
-            f"{model.existFrame(PEN_TIP_FRAME)}; expected nq=6 with a 'pen_tip' site. "
+    if model.nq != spec.n_joints or not model.existFrame(spec.tool):
+        raise BodyError(
+            f"{path}: Pinocchio read nq={model.nq} and tool frame {spec.tool!r} present="
+            f"{model.existFrame(spec.tool)}; expected nq={spec.n_joints} with a site {spec.tool!r}. "
             "Keep the arm as the first body tree of <worldbody>."
         )
     _inertias_from_mujoco(model, path)
+    model.name = spec.name
+    model.tool_frame_id = model.getFrameId(spec.tool)  # the tool frame, named once (a copy must name it again)
     return model
+
+
+def tool_frame_id(model: pin.Model) -> int:
+    """The tool frame's id in a model made by :func:`build_model`."""
+    try:
+        return int(model.tool_frame_id)
+    except AttributeError:
+        raise ValueError("this pin.Model was not made by isac_arch.body.kinematics.build_model(spec): its tool "
+                         "frame is not known") from None
 
 
 def _inertias_from_mujoco(model: pin.Model, path: Path) -> None:
     """Give the Pinocchio model the masses and inertias MuJoCo compiles from the same MJCF.
 
-    The MJCF gives geom masses and ``inertiafromgeom``; Pinocchio's parser does not compute inertias from
+    The MJCF gives geom masses and ``inertiafromgeom``; and the joints' damping (``model.damping``). Pinocchio's parser does not compute inertias from
     geoms (it reads almost-zero bodies), which is harmless for kinematics but wrong for the inverse dynamics
     the tracker's feed-forward needs. MuJoCo's compiled ``body_mass``/``body_ipos``/``body_inertia`` are
     the one source; each Pinocchio joint (the shoulder's three hinges are one composite joint) carries
@@ -103,41 +111,41 @@ def _inertias_from_mujoco(model: pin.Model, path: Path) -> None:
         R = R.reshape(3, 3)
         I = R @ np.diag(mj.body_inertia[body]) @ R.T
         model.inertias[jid] = pin.Inertia(float(mj.body_mass[body]), mj.body_ipos[body].copy(), I)
+    # the joints' passive damping, as MuJoCo simulates it (the tracker adds it to its torque feed-forward)
+    model.damping[:] = mj.dof_damping[: model.nv]
 
 
-def page_placement(xml_path: str | Path | None = None) -> pin.SE3:
-    """Placement ``oMpage`` of the page frame (site ``paper``) in the world, from the same MJCF.
+def surface_placement(spec: BodySpec, surface: str | None = None) -> pin.SE3:
+    """Placement ``oMsurface`` of a work surface's frame (default: the body's first) in the world.
 
-    The paper is not part of the kinematic tree Pinocchio builds, so its pose is read with
-    MuJoCo's compiler (static, independent of q).
+    A surface is not part of the kinematic tree Pinocchio builds, so its pose is read with MuJoCo's compiler
+    from the same MJCF (static, independent of q).
     """
     import mujoco  # local: only this helper needs the compiler
 
-    path = Path(xml_path) if xml_path is not None else ARM_XML
-    m = mujoco.MjModel.from_xml_path(str(path))
+    m = mujoco.MjModel.from_xml_path(str(spec.mjcf))
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    sid = m.site("paper").id
+    sid = m.site(spec.surface(surface).site).id
     return pin.SE3(d.site_xmat[sid].reshape(3, 3).copy(), d.site_xpos[sid].copy())
 
 
-def _frame_id(model: pin.Model) -> int:
-    return model.getFrameId(PEN_TIP_FRAME)
+_frame_id = tool_frame_id
 
 
-def pen_tip_placement(model: pin.Model, data: pin.Data, q: ArrayLike) -> pin.SE3:
-    """Pose ``oMtip`` of the pen tip in the world for joint angles q (6,)."""
+def tool_placement(model: pin.Model, data: pin.Data, q: ArrayLike) -> pin.SE3:
+    """Pose ``oMtool`` of the tool frame in the world for joint angles q (n_joints,)."""
     fid = _frame_id(model)
     pin.framesForwardKinematics(model, data, np.asarray(q, dtype=float))
     return pin.SE3(data.oMf[fid])
 
 
-def pen_tip_position(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
-    """Pen tip positions in the world, m.
+def tool_position(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
+    """Tool positions in the world, m.
 
     Parameters
     ----------
-    q : array-like of shape (6,) or (N, 6)
+    q : array-like of shape (n_joints,) or (N, n_joints)
 
     Returns
     -------
@@ -155,10 +163,10 @@ def pen_tip_position(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[
     return out
 
 
-def pen_tip_jacobian(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
-    """Jacobian of the pen tip, LOCAL_WORLD_ALIGNED, shape (6, 6).
+def tool_jacobian(model: pin.Model, data: pin.Data, q: ArrayLike) -> NDArray[np.float64]:
+    """Jacobian of the tool frame, LOCAL_WORLD_ALIGNED, shape (6, n_joints).
 
-    Rows 0-2: linear velocity of the tip point in world axes; rows 3-5: angular velocity
+    Rows 0-2: linear velocity of the tool point in world axes; rows 3-5: angular velocity
     in world axes (the same convention as MuJoCo's ``mj_jacSite``).
     """
     q_arr = np.asarray(q, dtype=float)
@@ -175,16 +183,16 @@ def dls_step(
     damping: float = 1e-2,
     gain: float = 1.0,
 ) -> NDArray[np.float64]:
-    """One damped-least-squares step of the pen-tip POSITION towards ``p_des``.
+    """One damped-least-squares step of the tool POSITION towards ``p_des``.
 
-    3-D task, 6 joints. The paper's eq. (38) is garbled as printed (its brackets and
+    3-D task, n joints. The paper's eq. (38) is garbled as printed (its brackets and
     transposes do not type-check); what it means is the damped least-squares solution
 
         dq* = argmin_dq ||J dq - e||^2 + lambda^2 ||dq||^2,
 
-    with J the (3, 6) positional Jacobian and e = p_des - p(q). Setting the gradient to
-    zero gives (J^T J + lambda^2 I_6) dq = J^T e, and by the push-through identity
-    (J^T J + lambda^2 I_6)^-1 J^T = J^T (J J^T + lambda^2 I_3)^-1, so
+    with J the (3, n) positional Jacobian and e = p_des - p(q). Setting the gradient to
+    zero gives (J^T J + lambda^2 I_n) dq = J^T e, and by the push-through identity
+    (J^T J + lambda^2 I_n)^-1 J^T = J^T (J J^T + lambda^2 I_3)^-1, so
 
         dq* = J^T (J J^T + lambda^2 I_3)^-1 e,
 
@@ -194,10 +202,10 @@ def dls_step(
 
     Parameters
     ----------
-    q : array-like of shape (6,)
+    q : array-like of shape (n_joints,)
         Current joint angles, rad.
     p_des : array-like of shape (3,)
-        Desired pen-tip position in the world, m.
+        Desired tool position in the world, m.
     damping : float
         lambda, in metres (the units of e).
     gain : float
@@ -205,11 +213,11 @@ def dls_step(
 
     Returns
     -------
-    ndarray of shape (6,)
+    ndarray of shape (n_joints,)
         Next joint angles (not clipped to the limits).
     """
     q_arr = np.asarray(q, dtype=float)
-    J = pen_tip_jacobian(model, data, q_arr)[:3]
+    J = tool_jacobian(model, data, q_arr)[:3]
     e = np.asarray(p_des, dtype=float) - data.oMf[_frame_id(model)].translation
     dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(3), e)
     return pin.integrate(model, q_arr, gain * dq)
@@ -227,7 +235,7 @@ def inverse_kinematics(
     orientation_weight: float = 0.1,
     clip_to_limits: bool = True,
 ) -> NDArray[np.float64]:
-    """Solve for joint angles putting the pen tip at ``target``.
+    """Solve for joint angles putting the tool at ``target``.
 
     Damped Gauss-Newton on the stacked error (world axes, LOCAL_WORLD_ALIGNED Jacobian):
     position e_p = p_des - p, orientation e_R = log3(R_des R^T) (the rotation still to do,
@@ -237,8 +245,8 @@ def inverse_kinematics(
     ----------
     target : pin.SE3 or array-like of shape (3,)
         Desired pose ``oMdes`` (6-D task) or position ``p_des`` in m (3-D task, the
-        3 remaining degrees of freedom resolved by minimum-norm steps from q0).
-    q0 : array-like of shape (6,)
+        remaining degrees of freedom resolved by minimum-norm steps from q0).
+    q0 : array-like of shape (n_joints,)
         Initial guess, rad.
     max_iter, tol : int, float
         Iteration cap and convergence threshold on the residual norm (m / rad).
@@ -251,7 +259,7 @@ def inverse_kinematics(
 
     Returns
     -------
-    ndarray of shape (6,)
+    ndarray of shape (n_joints,)
         Joint angles, rad.
 
     Raises
@@ -273,7 +281,7 @@ def inverse_kinematics(
     res = np.inf
     e = np.zeros(6)
     for it in range(max_iter):
-        J = pen_tip_jacobian(model, data, q)[rows]
+        J = tool_jacobian(model, data, q)[rows]
         oMf = data.oMf[fid]
         e[:3] = p_des - oMf.translation
         if R_des is not None:

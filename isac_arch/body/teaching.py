@@ -3,7 +3,7 @@
 A task in dm_control's sense: a :class:`TeachingSession` keeps only its parameters and the precomputed
 path, and receives the physics. The arm is put in teach mode (gravity compensated, servos off) and the only
 thing that moves it is the teacher's wrench at the tool tip
-(:meth:`~isac_sim.physics.ArmPhysics.apply_pen_tip_wrench`), written each physics step:
+(:meth:`~isac_arch.body.BodyPhysics.apply_tool_wrench`), written each physics step:
 
     W = W_ff(t) + K (x_des - x) + D (v_des - v) + press(t) * F_press         (6-D: force at the tip, torque)
 
@@ -22,7 +22,7 @@ thing that moves it is the teacher's wrench at the tool tip
 The path is the skill's: a :class:`~isac_arch.skills.TeachingPath` (world frame), made by the skill's
 teacher. A session advances one physics step per :meth:`TeachingSession.step`, so the actuator agent runs a
 demonstration inside its control loop (safety checks on, stop and reset answered); :func:`teach` runs one
-to the end (benchmarks, tests). The joint encoders are sampled at ``sample_hz``; :class:`Episode` holds what
+to the end (benchmarks, tests). The joint encoders are sampled at ``sample_hz``; :class:`Recording` holds what
 a robot would log (t, q, contact, force) and, for benchmarks only, what the teacher meant.
 """
 
@@ -37,12 +37,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from isac_arch.skills import TeachingPath
-
+from ..skills import TeachingPath
 from . import kinematics as kin
-from .physics import ArmPhysics
+from .physics import BodyPhysics
 
-__all__ = ["TeachParams", "Episode", "UnreachablePathError", "TeachingSession", "check_reachable", "teach"]
+__all__ = ["TeachParams", "Recording", "UnreachablePathError", "TeachingSession", "check_reachable", "teach"]
 
 _ERR_UNREACHABLE = (
     "teaching path point {idx} (t = {t:.3f} s, world xyz = ({x:.1f}, {y:.1f}, {z:.1f}) mm) is unreachable: {why}. "
@@ -67,7 +66,7 @@ class UnreachablePathError(ValueError):
 
 @dataclass(frozen=True)
 class TeachParams:
-    """The teacher's grip and pressing, tuned on held-out writers (see ``isac_skill_writing.bench_teaching``).
+    """The teacher's grip and pressing (the writing skill's teaching bench tuned them on the ISAC arm).
 
     Attributes
     ----------
@@ -76,28 +75,28 @@ class TeachParams:
     damping : float
         Translational damping D, N s/m.
     normal_stiffness, normal_damping : float
-        Grip stiffness and damping along the paper's normal, N/m and N s/m: the teacher
-        holds the pen height firmly so the inertial forces of fast strokes do not make the
-        pen hop off the paper.
+        Grip stiffness and damping along the surface's normal, N/m and N s/m: the teacher
+        holds the tool's height firmly so the inertial forces of fast moves do not make it
+        hop off the surface.
     rot_stiffness, rot_damping : float
-        Rotational grip, N m/rad and N m s/rad (keeps the pen's orientation).
+        Rotational grip, N m/rad and N m s/rad (keeps the tool's orientation).
     press_depth_mm : float
-        Pressing while writing, as a depth below the paper: the teacher adds a downward
-        force ``normal_stiffness * depth`` on pen-down (ramped over ``press_ramp_s`` after touch-down
-        and before lift-off, so the pen lands and leaves exactly when the path says).
+        Pressing, as a depth below the surface: the teacher adds a force onto it,
+        ``normal_stiffness * depth``, where the path presses (ramped over ``press_ramp_s`` after touch-down
+        and before lift-off, so the tool lands and leaves exactly when the path says).
     press_ramp_s : float
         Ramp of the pressing force, s.
     press_lead_s, press_tail_s : float
         The pressing starts ramping this long before touch-down, and ends this long after
-        the stroke's last point, s.
+        the last pressed point, s.
     feedforward : bool
         Use the teacher's internal model (inverse-dynamics feed-forward).
     premove_speed_mm_s : float
-        Speed of the unrecorded move bringing the pen to the path's start.
+        Speed of the unrecorded move bringing the tool to the path's start.
     joint_margin : float
         Reachability: every joint must stay this far (rad) inside its limits.
-    page_margin_mm : float
-        Reachability: pen-down points must lie this far inside the page edges.
+    surface_margin_mm : float
+        Reachability: pressed points must lie this far inside the surface's edges.
     check_every : int
         Reachability: IK on every n-th path sample (plus every stroke's ends).
     """
@@ -115,19 +114,19 @@ class TeachParams:
     feedforward: bool = True
     premove_speed_mm_s: float = 100.0
     joint_margin: float = 0.05
-    page_margin_mm: float = 2.0
+    surface_margin_mm: float = 2.0
     check_every: int = 10
 
 
 @dataclass
-class Episode:
-    """One demonstration, sampled at ``sample_hz``.
+class Recording:
+    """What the encoders recorded of one demonstration, sampled at ``sample_hz``.
 
     Attributes
     ----------
     t : ndarray of shape (N,)
         Time from the start of the path, s.
-    q : ndarray of shape (N, 6)
+    q : ndarray of shape (N, n_joints)
         Joint encoders, rad.
     contact : ndarray of shape (N,), bool
         Tool tip touching the work surface.
@@ -156,7 +155,7 @@ class Episode:
     extra: dict = field(default_factory=dict)
 
     def theta(self) -> NDArray[np.float64]:
-        """The paper's theta_s: joint angles and time, array of shape (N, 7)."""
+        """The paper's theta_s: joint angles and time, array of shape (N, n_joints + 1)."""
         return np.c_[self.q, self.t]
 
 
@@ -165,7 +164,7 @@ def _vee_skew(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
 
 
-def check_reachable(physics: ArmPhysics, path: TeachingPath, params: TeachParams | None = None, *,
+def check_reachable(physics: BodyPhysics, path: TeachingPath, params: TeachParams | None = None, *,
                     model: pin.Model | None = None) -> None:
     """Raise :class:`UnreachablePathError` unless the whole path is reachable from the arm's pose now.
 
@@ -173,10 +172,10 @@ def check_reachable(physics: ArmPhysics, path: TeachingPath, params: TeachParams
     of pressing converges, within the joint limits by ``joint_margin``. Checked before anything moves.
     """
     prm = params or TeachParams()
-    m = model if model is not None else kin.build_model()
+    m = model if model is not None else kin.build_model(physics.spec)
     d = m.createData()
     lo, hi = m.lowerPositionLimit + prm.joint_margin, m.upperPositionLimit - prm.joint_margin
-    R0 = physics.pen_tip_rotation()
+    R0 = physics.tool_rotation()
     xyz = path.tip
     idx = set(range(0, len(xyz), max(1, prm.check_every))) | {len(xyz) - 1}
     edges = np.flatnonzero(np.diff((path.press > 0).astype(int)) != 0)
@@ -206,11 +205,11 @@ class TeachingSession:
 
     Construction checks reachability (:class:`UnreachablePathError` before anything moves), precomputes
     the grid, the teacher's feed-forward and pressing, and puts the arm in teach mode. Then :meth:`step`
-    until :attr:`done`, and :meth:`finish` for the :class:`Episode` (or :meth:`abort`).
+    until :attr:`done`, and :meth:`finish` for the :class:`Recording` (or :meth:`abort`).
 
     Parameters
     ----------
-    physics : ArmPhysics
+    physics : BodyPhysics
     path : TeachingPath
         Where the teacher drags the tip (world frame); the session first brings the tip to its start in an
         unrecorded approach.
@@ -223,7 +222,7 @@ class TeachingSession:
         Check reachability first (False when the teacher already checked the same path from the same pose).
     """
 
-    def __init__(self, physics: ArmPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
+    def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
                  params: TeachParams | None = None, model: pin.Model | None = None, check: bool = True) -> None:
         from scipy.interpolate import PchipInterpolator
 
@@ -236,14 +235,14 @@ class TeachingSession:
         if sample_hz <= 0 or abs(ratio - self.n_sub) > 1e-6 or self.n_sub < 1:
             raise ValueError(_ERR_RATE.format(got=sample_hz, rate=1.0 / dt))
         self.sample_hz = float(sample_hz)
-        pm = model if model is not None else kin.build_model()
+        pm = model if model is not None else kin.build_model(physics.spec)
         self._wall0 = time.perf_counter()
         if check:
             check_reachable(physics, path, prm, model=pm)
 
-        self.R0 = physics.pen_tip_rotation()
+        self.R0 = physics.tool_rotation()
         # the unrecorded approach (minimum jerk) to the path's start, then the path on the physics grid
-        p_start = physics.pen_tip()
+        p_start = physics.tool_position()
         p0 = path.tip[0]
         dist = float(np.linalg.norm(p0 - p_start) * 1000.0)
         T_pre = max(0.3, dist / prm.premove_speed_mm_s + 0.2)
@@ -261,17 +260,17 @@ class TeachingSession:
         self.vel = np.gradient(self.world, dt, axis=0)
         self.W_ff = (_feedforward(physics, pm, self.world, self.R0, dt) if prm.feedforward
                      else np.zeros((len(self.world), 6)))
-        _, R_page = physics.page_placement()  # the work surface: its normal is the pressing direction
-        self.press = press[:, None] * (-R_page[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
-        self.K = R_page @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_page.T
-        self.D = R_page @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_page.T
+        _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
+        self.press = press[:, None] * (-R_s[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
+        self.K = R_s @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_s.T
+        self.D = R_s @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_s.T
         m = physics.model
-        self._sid = m.site("pen_tip").id
+        self._sid = m.site(physics.spec.tool).id
         self._jacp = np.zeros((3, m.nv))
         self._jacr = np.zeros((3, m.nv))
         n_rec = len(self.world) - n_pre
         n_samples = (n_rec - 1) // self.n_sub + 1
-        self.q_log = np.empty((n_samples, 6))
+        self.q_log = np.empty((n_samples, physics.n_joints))
         self.c_log = np.zeros(n_samples, dtype=bool)
         self.f_log = np.zeros(n_samples)
         self.t_log = np.arange(n_samples) * self.n_sub * dt
@@ -309,7 +308,7 @@ class TeachingSession:
             self.t_sim_to = ph.time
             # encoder sample at the path's time t_log[si] (state consistent after mj_forward)
             self.q_log[self._si] = d.qpos
-            self.c_log[self._si], self.f_log[self._si] = ph.pen_contact()
+            self.c_log[self._si], self.f_log[self._si] = ph.tool_contact()
             self._si += 1
         mujoco.mj_jacSite(ph.model, d, self._jacp, self._jacr, self._sid)
         qv = d.qvel
@@ -318,7 +317,7 @@ class TeachingSession:
              + self.D @ (self.vel[k] - self._jacp @ qv))
         tau = (self.W_ff[k, 3:] + self.params.rot_stiffness * _vee_skew(self.R0 @ R.T)
                - self.params.rot_damping * (self._jacr @ qv))
-        ph.apply_pen_tip_wrench(f, tau)
+        ph.apply_tool_wrench(f, tau)
         ph.step()
         self.k += 1
         return True
@@ -328,7 +327,7 @@ class TeachingSession:
         self.physics.clear_applied()
         self.k = len(self.world)
 
-    def finish(self) -> Episode:
+    def finish(self) -> Recording:
         """Let go of the arm and return what the encoders recorded (the session must be done)."""
         self.physics.clear_applied()
         path, t_log = self.path, self.t_log
@@ -336,16 +335,16 @@ class TeachingSession:
         tip = np.c_[[np.interp(t_log, t_path, path.tip[:, j]) for j in range(3)]].T
         press = np.interp(t_log, t_path, path.press)
         n = self._si
-        return Episode(t=t_log[:n], q=self.q_log[:n], contact=self.c_log[:n], force=self.f_log[:n],
+        return Recording(t=t_log[:n], q=self.q_log[:n], contact=self.c_log[:n], force=self.f_log[:n],
                        teacher_tip=tip[:n], teacher_press=press[:n], sample_hz=self.sample_hz,
                        wall_time_s=time.perf_counter() - self._wall0, sim_time_s=self.physics.time - self._sim0,
                        extra={"t_sim_from": self.t_sim_from, "t_sim_to": self.t_sim_to})
 
 
-def teach(physics: ArmPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
+def teach(physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
           params: TeachParams | None = None, model: pin.Model | None = None,
-          on_step: Callable[[ArmPhysics, bool], None] | None = None) -> Episode:
-    """Run a whole demonstration of ``path`` (see :class:`TeachingSession`) and return its :class:`Episode`.
+          on_step: Callable[[BodyPhysics, bool], None] | None = None) -> Recording:
+    """Run a whole demonstration of ``path`` (see :class:`TeachingSession`) and return its :class:`Recording`.
 
     ``on_step(physics, recording)`` is called after every physics step (an observer's update, say).
     """
@@ -358,8 +357,8 @@ def teach(physics: ArmPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
     return session.finish()
 
 
-def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float, stride: int = 3) -> NDArray:
-    """Teacher's internal model: the tip wrench (K, 6) carrying the arm along the pose path."""
+def _feedforward(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float, stride: int = 3) -> NDArray:
+    """Teacher's internal model: the tool wrench (K, 6) carrying the arm along the pose path."""
     from scipy.interpolate import CubicSpline
 
     data = model.createData()
@@ -367,7 +366,7 @@ def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDAr
     # IK on every `stride`-th grid point (warm-started: 1-3 Newton steps each), then a cubic
     # spline gives q, qd, qdd on the whole grid: the internal model needs no more accuracy
     knots = np.unique(np.r_[np.arange(0, K, stride), K - 1])
-    qk = np.empty((len(knots), 6))
+    qk = np.empty((len(knots), physics.n_joints))
     q = physics.qpos
     for i, k in enumerate(knots):
         q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-8, max_iter=50)
@@ -379,10 +378,11 @@ def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDAr
     md = mujoco.MjData(mm)
     saved = mm.opt.disableflags
     mm.opt.disableflags = saved | mujoco.mjtDisableBit.mjDSBL_CONTACT
-    J = np.empty((K, 6, 6))
-    tau = np.empty((K, 6))
-    jac = np.zeros((6, 6))
-    sid = mm.site("pen_tip").id
+    n = physics.n_joints
+    J = np.empty((K, 6, n))
+    tau = np.empty((K, n))
+    jac = np.zeros((6, n))
+    sid = mm.site(physics.spec.tool).id
     try:
         for k in range(K):
             md.qpos[:] = qs[k]
@@ -395,8 +395,12 @@ def _feedforward(physics: ArmPhysics, model: pin.Model, world: NDArray, R0: NDAr
             tau[k] = md.qfrc_inverse
     finally:
         mm.opt.disableflags = saved
-    # the wrench at the tip producing tau: J^T W = tau
-    W = np.linalg.solve(J.transpose(0, 2, 1), tau[..., None])[..., 0]
+    # the wrench at the tool producing tau: J^T W = tau (least squares for a redundant arm: the part of tau in
+    # J^T's null space, motion the tool's wrench cannot make, is left to the arm)
+    if n == 6:
+        W = np.linalg.solve(J.transpose(0, 2, 1), tau[..., None])[..., 0]
+    else:
+        W = (np.linalg.pinv(J.transpose(0, 2, 1)) @ tau[..., None])[..., 0]
     return W
 
 

@@ -1,20 +1,29 @@
-"""ArmPhysics: named queries, gravity compensation, servo, contact, wrist sensor."""
+"""BodyPhysics on the ISAC arm: named queries, gravity compensation, servo, contact, wrist sensor."""
 
 import numpy as np
 import pytest
 
-from isac_sim.physics import HOME_Q, WRITING_BAND_MM, ArmPhysics
+from isac_arch.body import load_body
+from isac_arch.body.physics import BodyPhysics
+
+ISAC = load_body("isac")
+HOME_Q = np.asarray(ISAC.home)
+WRITING_BAND_MM = ISAC.surface().reach_mm
+
+
+def ArmPhysics() -> BodyPhysics:
+    return BodyPhysics(ISAC)
 
 
 def test_home_pose_is_above_the_band_centre_with_margin():
     p = ArmPhysics()
-    xyz = p.pen_tip_on_page()
+    xyz = p.tool_on_surface()
     bx0, by0, bx1, by1 = WRITING_BAND_MM
     assert abs(xyz[0] - (bx0 + bx1) / 2) < 1.0 and abs(xyz[1] - (by0 + by1) / 2) < 1.0
     assert 2.0 < xyz[2] < 8.0  # a few mm above the page
     lo, hi = p.joint_limits.T
     assert np.all(HOME_Q - lo > 0.3) and np.all(hi - HOME_Q > 0.3)
-    assert p.pen_contact() == (False, 0.0)
+    assert p.tool_contact() == (False, 0.0)
 
 
 def test_buffers_are_copies():
@@ -22,9 +31,9 @@ def test_buffers_are_copies():
     q = p.qpos
     q[:] = 0.0
     assert np.allclose(p.qpos, HOME_Q)
-    tip = p.pen_tip()
+    tip = p.tool_position()
     tip[:] = 0.0
-    assert np.linalg.norm(p.pen_tip()) > 0.5
+    assert np.linalg.norm(p.tool_position()) > 0.5
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -35,22 +44,22 @@ def test_gravity_compensation_holds_the_arm_still_in_teach_mode(seed):
     q0 = rng.uniform(lo + 0.3, hi - 0.3) if seed else HOME_Q
     p.reset(q0)
     p.teach_mode()
-    tip0 = p.pen_tip()
+    tip0 = p.tool_position()
     p.step(round(2.0 / p.timestep))  # 2 s, no drag, no servo
     assert abs(p.time - 2.0) < 1e-9
     assert np.abs(p.qpos - q0).max() < 1e-6
-    assert np.linalg.norm(p.pen_tip() - tip0) < 1e-6
+    assert np.linalg.norm(p.tool_position() - tip0) < 1e-6
 
 
 def test_teach_mode_is_compliant_and_gravity_would_pull_without_gravcomp():
     p = ArmPhysics()
     p.teach_mode()
-    p.apply_pen_tip_wrench([2.0, 0.0, 0.0])
-    x0 = p.pen_tip()[0]
+    p.apply_tool_wrench([2.0, 0.0, 0.0])
+    x0 = p.tool_position()[0]
     p.step(round(0.2 / p.timestep))
-    assert p.pen_tip()[0] - x0 > 0.005  # a 2 N push moves the free arm by > 5 mm in 0.2 s
+    assert p.tool_position()[0] - x0 > 0.005  # a 2 N push moves the free arm by > 5 mm in 0.2 s
     # the wrist force-torque sensor feels the pushing (and the hand's inertia)
-    assert np.linalg.norm(p.wrist_wrench()[:3]) > 0.5
+    assert np.linalg.norm(p.wrench()[:3]) > 0.5
 
 
 def test_position_mode_tracks_a_setpoint():
@@ -65,14 +74,14 @@ def test_pressing_the_pen_on_the_paper_gives_contact_force():
     p = ArmPhysics()
     p.teach_mode()
     for _ in range(round(1.0 / p.timestep)):
-        v = p.pen_tip_velocity()[:3]
-        p.apply_pen_tip_wrench(np.array([0.0, 0.0, -1.5]) - 20.0 * v)
+        v = p.tool_velocity()[:3]
+        p.apply_tool_wrench(np.array([0.0, 0.0, -1.5]) - 20.0 * v)
         p.step()
-    touching, force = p.pen_contact()
+    touching, force = p.tool_contact()
     assert touching
     assert 1.2 < force < 1.8  # balances the 1.5 N push
-    assert abs(p.touch() - force) < 0.3
-    assert abs(p.pen_tip_on_page()[2]) < 0.15  # the tip is on the paper (mm)
+    assert p.tool_in_surface()
+    assert abs(p.tool_on_surface()[2]) < 0.15  # the tip is on the paper (mm)
 
 
 def test_bad_arguments_name_the_problem():
