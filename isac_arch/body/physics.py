@@ -103,6 +103,15 @@ class BodyPhysics:
                         for n, i in self._surface_site.items()}
         self._default_surface = spec.surfaces[0].name
 
+    @classmethod
+    def of(cls, body: BodySpec | str | None = None) -> "BodyPhysics":
+        """The physics of ``body``: a :class:`BodySpec`, an installed body's name, or None (the default body)."""
+        if isinstance(body, BodySpec):
+            return cls(body)
+        from .spec import load_body
+
+        return cls(load_body(body))
+
     # ------------------------------------------------------------------ state
     @property
     def timestep(self) -> float:

@@ -5,14 +5,14 @@ import numpy as np
 
 from isac_skill_writing.digits import load_digits, teacher_path
 from isac_skill_writing.ink import InkRecorder, render_page_png, to_jsonl_record, write_jsonl
-from isac_sim.physics import ArmPhysics
-from isac_sim.render import render_png
+from isac_arch.body.physics import BodyPhysics
+from isac_arch.body.render import render_png
 from isac_skill_writing.teaching import teach
 
 
 def test_ink_round_trips_through_load_digits(tmp_path):
     digit = load_digits()[11]
-    physics = ArmPhysics()
+    physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=30.0, at=(90.0, 150.0))
     ink = InkRecorder()
     teach(physics, path, ink=ink)
@@ -51,7 +51,7 @@ def test_page_png_shows_ink_on_white(tmp_path):
 
 
 def test_render_writes_a_non_uniform_png(tmp_path):
-    physics = ArmPhysics()
+    physics = BodyPhysics.of()
     p = render_png(physics, tmp_path / "arm.png", width=320, height=240)
     assert p.stat().st_size > 1000
     img = cv2.imread(str(p))

@@ -43,7 +43,7 @@ def test_template_accuracy_on_held_out_writers_above_floor():
 def _through_the_arm(digits):
     """(digit, Y, pen) of each digit taught through the simulated arm (MuJoCo), as the skill learns it."""
     from isac_skill_writing.digits import teacher_path
-    from isac_sim.physics import HOME_Q, ArmPhysics
+    from isac_arch.body.physics import BodyPhysics
     from isac_skill_writing.teaching import teach
 
     from isac_skill_writing.models import KnowledgeModel
@@ -51,10 +51,10 @@ def _through_the_arm(digits):
     from isac_skill_writing.skill import _embed_full
 
     cal = load_calibration()
-    ph = ArmPhysics()
+    ph = BodyPhysics.of()
     out = []
     for d in digits:
-        ph.reset(HOME_Q)
+        ph.reset()
         ep = teach(ph, teacher_path(d))
         q, c = ep.theta()[:, :6], ep.contact
         km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))

@@ -3,20 +3,20 @@
 import numpy as np
 import pytest
 
-from isac_sim import kinematics as kin
+from isac_arch.body import kinematics as kin
 from isac_skill_writing.bench_teaching import polyline_rms_mm, rms_fk_mm
 from isac_skill_writing.digits import load_digits, teacher_path
 from isac_skill_writing.ink import InkRecorder
-from isac_sim.physics import ArmPhysics
-from isac_sim.teaching import TeachParams
+from isac_arch.body.physics import BodyPhysics
+from isac_arch.body.teaching import TeachParams
 from isac_skill_writing.teaching import UnreachablePathError, teach
 
 
 @pytest.fixture(scope="module")
 def taught():
     digit = load_digits()[30]  # a held-out "3", first of its label in the shipped subset
-    physics = ArmPhysics()
-    model = kin.build_model()
+    physics = BodyPhysics.of()
+    model = kin.build_model(physics.spec)
     path = teacher_path(digit, size_mm=40.0, at=(100.0, 150.0))
     ink = InkRecorder()
     q0 = physics.qpos
@@ -55,14 +55,14 @@ def test_the_arm_was_dragged_not_placed(taught):
     assert np.all(ep.q >= lo) and np.all(ep.q <= hi)
     # with no feed-forward and a soft grip the pen lags the teacher: the recording is physics
     soft = TeachParams(stiffness=500.0, damping=20.0, feedforward=False)
-    p2 = ArmPhysics()
+    p2 = BodyPhysics.of()
     ep2 = teach(p2, path, params=soft, model=model)
     assert rms_fk_mm(p2, model, ep2)[0] > 3 * rms_fk_mm(physics, model, ep)[0]
 
 
 def test_reachability_error_names_the_point_off_the_paper():
     digit = load_digits()[0]
-    physics = ArmPhysics()
+    physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=40.0, at=(230.0, 150.0))  # beyond the page's right edge
     q0 = physics.qpos
     with pytest.raises(UnreachablePathError, match=r"point \d+ .*off the paper") as exc:
@@ -73,14 +73,14 @@ def test_reachability_error_names_the_point_off_the_paper():
 
 def test_reachability_error_for_a_point_out_of_reach():
     digit = load_digits()[0]
-    physics = ArmPhysics()
+    physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=40.0, at=(105.0, 150.0), lift_mm=300.0)  # lifts 30 cm
     with pytest.raises(UnreachablePathError, match="unreachable"):
         teach(physics, path)
 
 
 def test_bad_sample_rate_is_refused():
-    physics = ArmPhysics()
+    physics = BodyPhysics.of()
     path = teacher_path(load_digits()[0])
     with pytest.raises(ValueError, match="sample_hz"):
         teach(physics, path, sample_hz=300.0)

@@ -52,23 +52,23 @@ def test_rehearsed_digits_leave_their_teachers_path_in_one_stroke_of_ink_per_pla
     from isac_arch.agents.rehearsal import rehearse
     from isac_arch.skills import Episode, Goal, StoredModel
     from isac_skill_writing.digits import load_digits, teacher_path
-    from isac_sim.physics import HOME_Q, ArmPhysics
+    from isac_arch.body.physics import BodyPhysics
     from isac_skill_writing.page import PageObserver
     from isac_skill_writing.teaching import teach
 
     from isac_skill_writing.bench_writing import ink_metrics
 
     skill = WritingSkill({"use_tesseract": False})
-    ph, rp = ArmPhysics(), ArmPhysics()
+    ph, rp = BodyPhysics.of(), BodyPhysics.of()
     extra, coverage, precision = [], [], []
     for d in load_digits()[2::5]:
-        ph.reset(HOME_Q)
+        ph.reset()
         ep = teach(ph, teacher_path(d))
         learned = skill.learn(Episode(id=d.id, kind="demonstration", meta={},
                                       arrays={"theta": ep.theta(), "contact": ep.contact, "force": ep.force}))
         model = StoredModel(id="m", label=d.label, meta=learned.meta, arrays=learned.arrays)
-        ph.reset(HOME_Q)
-        ctx = {"q": ph.qpos.tolist(), "tip": ph.pen_tip().tolist(), "observers": {"page": PageObserver().status(ph)}}
+        ph.reset()
+        ctx = {"q": ph.qpos.tolist(), "tip": ph.tool_position().tolist(), "observers": {"page": PageObserver().status(ph)}}
         plan = skill.plan(Goal(action="write", object=d.label, words=f"write {d.label}"), [model], ctx)
         if len(extra) < 2:  # the pen path's DMP kept with the model plans what a DMP fitted when asked plans
             assert learned.meta["pen_dmp"] and any(k.startswith(PD) for k in learned.arrays)

@@ -36,23 +36,24 @@ class GestureModel(BaseModel):
     flatness: float
 
 
-def _tip_path(q: np.ndarray) -> np.ndarray:
-    from isac_sim import kinematics as kin
+def _tip_path(body: Any, q: np.ndarray) -> np.ndarray:
+    """The tool's path (N, 3), m, for the joint angles ``q`` (N, n_joints) of ``body``."""
+    from isac_arch.body import kinematics as kin
 
-    model = _model()
+    model = _model(body)
     data = model.createData()
-    return np.array([kin.pen_tip_position(model, data, qi) for qi in q])
+    return np.array([kin.tool_position(model, data, qi) for qi in q])
 
 
-_MODEL: list[Any] = []
+_MODELS: dict[str, Any] = {}
 
 
-def _model() -> Any:
-    from isac_sim import kinematics as kin
+def _model(body: Any) -> Any:
+    from isac_arch.body import kinematics as kin
 
-    if not _MODEL:
-        _MODEL.append(kin.build_model())  # the constant model, built once per process
-    return _MODEL[0]
+    if body.name not in _MODELS:
+        _MODELS[body.name] = kin.build_model(body)  # the constant model, built once per process
+    return _MODELS[body.name]
 
 
 def recognise_gesture(tip: np.ndarray) -> tuple[str | None, float, dict[str, Any]]:
@@ -90,21 +91,31 @@ class GestureSkill(Skill):
     episode_kinds = ("gesture_demonstration",)
     model_schema = GestureModel
 
-    def __init__(self, config: dict[str, Any] | None = None):
-        super().__init__(config)
+    def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
+        super().__init__(config, body=body)
         self.n_basis = int(self.config.get("n_basis", 40))
         self.max_tracking_mm = float(self.config.get("max_tracking_mm", 5.0))
 
+    def _body(self) -> Any:
+        """The body it moves: the executive's, else (a skill made outside a group) the default body."""
+        if self.body is None:
+            from isac_arch.body import load_body
+
+            self.body = load_body()
+        return self.body
+
     def learn(self, episode: Episode) -> Learned:
-        theta = np.asarray(episode.arrays.get("theta", np.zeros((0, 7))), float)
-        if theta.ndim != 2 or theta.shape[1] != 7 or len(theta) < 20:
-            raise SkillError(f"a gesture needs theta of shape (N >= 20, 7), got {theta.shape}")
+        n = self._body().n_joints
+        theta = np.asarray(episode.arrays.get("theta", np.zeros((0, n + 1))), float)
+        if theta.ndim != 2 or theta.shape[1] != n + 1 or len(theta) < 20:
+            raise SkillError(f"a gesture needs theta of shape (N >= 20, {n + 1}) (the body's {n} joints and "
+                             f"time), got {theta.shape}")
         if not np.isfinite(theta).all():
             raise SkillError("the demonstration has NaN or infinite joint angles")
-        t, q = theta[:, 6], theta[:, :6]
+        t, q = theta[:, n], theta[:, :n]
         if not np.all(np.diff(t) > 0):
             raise SkillError("the demonstration's time stamps do not increase")
-        label, conf, ev = recognise_gesture(_tip_path(q))
+        label, conf, ev = recognise_gesture(_tip_path(self._body(), q))
         dmp = JointDMP(self.n_basis).fit(t, q)
         meta = GestureModel(n_samples=len(theta), duration_s=float(t[-1] - t[0]),
                             reversals=int(ev.get("reversals", 0)), flatness=float(ev.get("flatness", 0.0)))
@@ -122,10 +133,10 @@ class GestureSkill(Skill):
             raise SkillError(f"speed factor {speed} is outside 0.25-4")
         t, q = dmp.generate(q_now, dt=0.01, settle=0.3)
         # the movement starts where the arm is: the DMP's start is the arm's angles now
-        lim = np.asarray(context.get("joint_limits", [[-np.inf, np.inf]] * 6), float)
+        lim = np.asarray(context.get("joint_limits", [[-np.inf, np.inf]] * q.shape[1]), float)
         if np.any(q < lim[:, 0]) or np.any(q > lim[:, 1]):
             raise SkillError("the gesture would take a joint past its limit from the pose the arm is in")
-        return Plan(t=t / speed, q=q, tip=_tip_path(q), tool_contact=np.zeros(len(t), bool),
+        return Plan(t=t / speed, q=q, tip=_tip_path(self._body(), q), tool_contact=np.zeros(len(t), bool),
                     meta={"gesture": goal.object})
 
     def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:
@@ -144,12 +155,12 @@ class GestureTeacher(Teacher):
     name = "gestures"
     skill = "gesture"
     episode_kind = "gesture_demonstration"
-    items = {"wave": "three waves of the hand, side to side, 40 mm above the paper",
-             "circle": "one circle of the hand in the air, 40 mm above the paper"}
+    items = {"wave": "three waves of the hand, side to side, 40 mm above the work surface",
+             "circle": "one circle of the hand in the air, 40 mm above the work surface"}
     description = "moves the hand through a gesture in the air (it never touches the surface)"
 
     def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
-        from isac_sim.teaching import check_reachable
+        from isac_arch.body.teaching import check_reachable
 
         if item not in self.items:
             raise ValueError(f"the gesture teacher teaches one of {', '.join(self.items)}; got {item!r}")
@@ -158,10 +169,10 @@ class GestureTeacher(Teacher):
         if not 0.01 <= size <= 0.2 or not 0.01 <= height <= 0.15:
             raise ValueError("size_mm must be within 10-200 and height_mm within 10-150")
         dt = 0.01
-        origin, R = physics.page_placement()
+        origin, R = physics.surface_placement()
         up = R[:, 2]  # the surface's normal
         side = R[:, 0]
-        p0 = physics.pen_tip()
+        p0 = physics.tool_position()
         lift_T, T = 0.6, (3.0 if item == "wave" else 2.5)
         s = np.arange(0, lift_T, dt) / lift_T
         mj = 10 * s**3 - 15 * s**4 + 6 * s**5

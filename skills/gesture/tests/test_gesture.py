@@ -15,11 +15,11 @@ from isac_skill_gesture import GestureSkill, GestureTeacher, JointDMP, recognise
 
 
 def _taught(item: str):
-    from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_sim.teaching import teach
+    from isac_arch.body.physics import BodyPhysics
+    from isac_arch.body.teaching import teach
 
-    ph = ArmPhysics()
-    ph.reset(HOME_Q)
+    ph = BodyPhysics.of()
+    ph.reset()
     ep = teach(ph, GestureTeacher().path(ph, item, {}))
     return ph, ep
 

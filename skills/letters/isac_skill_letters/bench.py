@@ -75,12 +75,14 @@ def bench_labelling(data: list[Path] | None = None, *, limit: int = 104, seed: i
                 if d.id in cached:
                     theta, contact = cached[d.id]
                 else:
-                    from isac_sim.physics import HOME_Q, ArmPhysics
+                    from isac_arch.body.physics import BodyPhysics
+                    from isac_skill_writing.teaching import reach_centre_mm
 
-                    ph = ph or ArmPhysics()
-                    ph.reset(HOME_Q)
+                    ph = ph or BodyPhysics.of()
+                    ph.reset()
                     try:
-                        ep = teach(ph, teacher_path(digit_from_record(paced(d.to_record()), d.id)))
+                        ep = teach(ph, teacher_path(digit_from_record(paced(d.to_record()), d.id),
+                                                    at=reach_centre_mm(ph.spec)))
                     except UnreachablePathError as exc:
                         out["rows"].append({"id": d.id, "label": d.label, "error": str(exc)})
                         continue

@@ -82,14 +82,14 @@ def test_the_reader_s_svm_reads_as_scikit_learn_s_and_survives_its_file(tmp_path
 @pytest.fixture(scope="module")
 def taught():
     """'t' and 'o' taught through the arm (the teacher's typical examples), learned by the skill."""
-    from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_sim.teaching import teach
+    from isac_arch.body.physics import BodyPhysics
+    from isac_arch.body.teaching import teach
 
-    ph = ArmPhysics()
+    ph = BodyPhysics.of()
     skill = LettersSkill()
     out = {}
     for ch in "to":
-        ph.reset(HOME_Q)
+        ph.reset()
         ep = teach(ph, LetterTeacher().path(ph, ch, {}))
         L = skill.learn(Episode(ch, "letter_demonstration", {}, {"theta": ep.theta(), "contact": ep.contact,
                                                                  "force": ep.force}))
@@ -99,15 +99,14 @@ def taught():
 
 @pytest.mark.slow
 def test_a_taught_letter_is_labelled_by_the_robot_and_a_word_is_laid_out_on_the_baseline(taught):
-    from isac_sim.physics import HOME_Q
     from isac_skill_writing.page import PageObserver
 
     ph, skill, learned = taught
     assert learned["t"].label == "t" and learned["t"].meta["case_settled"]
     # the o's case is no shape's: the t just taught (small, certain) settles it
     assert learned["o"].label == "o" and learned["o"].meta["case_from"] == "context"
-    ph.reset(HOME_Q)
-    context = {"q": list(HOME_Q), "tip": ph.pen_tip().tolist(), "observers": {"page": PageObserver().status(ph)},
+    ph.reset()
+    context = {"q": ph.qpos.tolist(), "tip": ph.tool_position().tolist(), "observers": {"page": PageObserver().status(ph)},
                "command": {"index": 0, "goals": 1, "text": "write toot"}}
     models = [StoredModel(ch, learned[ch].label, learned[ch].meta, learned[ch].arrays) for ch in "toot"]
     plan = skill.plan(Goal("write", "toot", {"size_mm": 18.0}, "write toot"), models, context)

@@ -17,6 +17,13 @@ from isac_arch.cli.common import fail
 __all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
 
 
+def _body() -> str:
+    """The body the benchmark teaches and writes with: the config's (``--body NAME`` on the command line)."""
+    from isac_arch.cli.common import get_config
+
+    return get_config(None, locate=False).body
+
+
 def _labels_of(data: Path) -> set[str]:
     """Every label of a file in the shared format; a file that is not one is refused in one line (exit 2)."""
     from .digits import iter_records
@@ -103,7 +110,7 @@ def teaching_cmd(
     from .bench_specs import _teaching_rows
     from .bench_teaching import bench_teaching
 
-    r = bench_teaching(data, limit=limit, seed=seed)
+    r = bench_teaching(data, limit=limit, seed=seed, body=_body())
     report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_, check)
 
 
@@ -129,7 +136,7 @@ def labelling_cmd(
 
     from .bench_labelling import bench_labelling
 
-    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract, by_writer=by_writer)
+    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract, by_writer=by_writer, body=_body())
     rows = _labelling_rows(r)
     if not json_:
         from rich.console import Console
@@ -192,6 +199,6 @@ def writing_cmd(
 
     if pacing not in ("fast", "realtime"):
         fail(f"--pacing is fast or realtime, not {pacing!r}", code=2)
-    r = bench_writing(data, limit=limit, seed=seed, pacing=pacing)
+    r = bench_writing(data, limit=limit, seed=seed, pacing=pacing, body=_body())
     rows = _writing_rows(r)
     report(f"writing through the group ({pacing} pacing)", r, rows, json_, check)

@@ -95,9 +95,11 @@ def progress_bar(description: str, total: int, enabled: bool = True) -> Iterator
 
 
 def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: int = 0,
-                    use_tesseract: bool = True, by_writer: bool = False, progress: bool = True) -> dict[str, Any]:
+                    use_tesseract: bool = True, by_writer: bool = False, progress: bool = True,
+                    body: Any = None) -> dict[str, Any]:
     """Teach ``limit`` digits (stratified by label, seeded; with ``by_writer`` by writer too, see
-    :func:`stratified`) of unseen writers through the arm; learn and label each.
+    :func:`stratified`) of unseen writers through the arm of ``body`` (a BodySpec or an installed body's name;
+    None: the default body); learn and label each.
 
     Returns the figures of :data:`GOALS` judged (``judged``), each recogniser alone, the confusion, the
     reliability of the combined confidence (``reliability``: accuracy against confidence, 10 bins), how
@@ -105,13 +107,14 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     """
     from isac_arch.skills import Episode
     from isac_skill_writing.digits import load_digits, teacher_path
-    from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_skill_writing.teaching import UnreachablePathError, teach
+    from isac_skill_writing.teaching import UnreachablePathError, reach_centre_mm, teach
+    from isac_arch.body.physics import BodyPhysics
 
     from .recognition import reliability
     from .skill import WritingSkill, _embed_full
 
-    skill = WritingSkill({"use_tesseract": use_tesseract})
+    ph = BodyPhysics.of(body)
+    skill = WritingSkill({"use_tesseract": use_tesseract}, body=ph.spec)
     rec = skill.recogniser
     fitted_writers = rec.training_writers  # templates and reader: none of them may be tested on
     digits = load_digits(data)
@@ -119,13 +122,13 @@ def bench_labelling(data: str | Path | None = None, *, limit: int = 100, seed: i
     excluded = len(digits) - len(usable)
     sample = stratified(usable, limit, seed, by_writer=by_writer)
     assert not ({d.writer for d in sample} & fitted_writers)
-    ph = ArmPhysics()
+    at = reach_centre_mm(ph.spec)
     rows = []
     with progress_bar("teach, learn, label", len(sample), progress) as advance:
         for d in sample:
-            ph.reset(HOME_Q)
+            ph.reset()
             try:
-                ep = teach(ph, teacher_path(d))
+                ep = teach(ph, teacher_path(d, at=at))
             except UnreachablePathError as exc:
                 rows.append({"id": d.id, "label": d.label, "error": str(exc)})
                 continue

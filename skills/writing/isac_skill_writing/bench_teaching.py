@@ -24,17 +24,17 @@ import argparse
 import json
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from isac_sim import kinematics as kin
+from isac_arch.body import kinematics as kin
+from isac_arch.body.physics import BodyPhysics
+from isac_arch.body.teaching import TeachParams
+
 from .digits import Digit, is_held_out, load_digits, teacher_path
 from .ink import InkRecorder
-from isac_sim.physics import WRITING_BAND_MM, ArmPhysics
-from isac_sim.teaching import TeachParams
-
 from .teaching import teach
 
 __all__ = ["GOALS", "bench_teaching", "rms_fk_mm", "polyline_rms_mm", "main"]
@@ -79,10 +79,10 @@ def polyline_rms_mm(ink: Sequence[NDArray], reference: Sequence[NDArray]) -> flo
     return float(np.sqrt(np.mean(d**2)))
 
 
-def rms_fk_mm(physics: ArmPhysics, model, episode) -> tuple[float, float]:
+def rms_fk_mm(physics: BodyPhysics, model, episode) -> tuple[float, float]:
     """RMS (3-D, and in the page plane) between teacher path and FK of recorded q, pen-down, mm."""
     data = model.createData()
-    fk = physics.world_to_page(kin.pen_tip_position(model, data, episode.q))
+    fk = physics.world_to_surface(kin.tool_position(model, data, episode.q))
     m = episode.teacher_pen_down
     diff = fk[m] - episode.teacher_xyz[m]
     return float(np.sqrt(np.mean((diff**2).sum(1)))), float(np.sqrt(np.mean((diff[:, :2] ** 2).sum(1))))
@@ -104,6 +104,7 @@ def bench_teaching(
     sample_hz: float = 100.0,
     params: TeachParams | None = None,
     random_placement: bool = True,
+    body: Any = None,
 ) -> dict:
     """Teach ``limit`` held-out digits and measure fidelity, contact and speed.
 
@@ -119,7 +120,9 @@ def bench_teaching(
         Encoder rate.
     params : TeachParams, optional
     random_placement : bool
-        Place each digit at a random spot of the writing band (seeded); else at its centre.
+        Place each digit at a random spot of the body's reach on its surface (seeded); else at its centre.
+    body : BodySpec or str, optional
+        The body to teach (default: the default body).
 
     Returns
     -------
@@ -130,9 +133,9 @@ def bench_teaching(
     """
     digits = _pick(load_digits(data_path), limit, seed)
     rng = np.random.default_rng(seed + 1)
-    model = kin.build_model()
-    physics = ArmPhysics()
-    bx0, by0, bx1, by1 = WRITING_BAND_MM
+    physics = BodyPhysics.of(body)
+    model = kin.build_model(physics.spec)
+    bx0, by0, bx1, by1 = physics.spec.surface().reach_mm
     rows = []
     for dg in digits:
         if random_placement:
@@ -147,7 +150,7 @@ def bench_teaching(
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         rms3, rms2 = rms_fk_mm(physics, model, ep)
         data = model.createData()
-        fk = physics.world_to_page(kin.pen_tip_position(model, data, ep.q))
+        fk = physics.world_to_surface(kin.tool_position(model, data, ep.q))
         m = ep.teacher_pen_down
         rows.append({
             "id": dg.id,

@@ -127,9 +127,11 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
 
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
                   progress: bool = True, pacing: str = "fast",
-                  overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Teach, learn and write ``limit`` digits of writers the templates never saw, through a whole group;
-    ``overrides`` are config settings for that group (``{"agents.actuator.params.setpoint_timeout_s": 0.1}``)."""
+                  overrides: dict[str, Any] | None = None, body: str | None = None) -> dict[str, Any]:
+    """Teach, learn and write ``limit`` digits of writers the templates never saw, through a whole group driving
+    ``body`` (an installed body's name; None: the default body); ``overrides`` are config settings for that group
+    (``{"agents.actuator.params.setpoint_timeout_s": 0.1}``)."""
+    from isac_arch.body import load_body
     from isac_arch.cli.arm import teach
     from isac_arch.messages import Control, TextCommand
     from isac_arch.testing import running_group
@@ -137,10 +139,13 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
 
     from .bench_labelling import progress_bar, stratified
     from .skill import WritingSkill
+    from .teaching import reach_centre_mm
 
     from .recognition.picture import picture_of, train_picture_reader
 
-    skill = WritingSkill({"use_tesseract": False})
+    spec = load_body(body)
+    at = reach_centre_mm(spec)  # where the group's teacher lays a demonstration
+    skill = WritingSkill({"use_tesseract": False}, body=spec)
     tw = set(skill.recogniser.template_.template_writers)
     # a second reader, of the page's picture only, trained on other writers than the ones written here
     try:
@@ -151,7 +156,8 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     sample = stratified(digits, limit, seed)
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp, running_group(
-            Path(tmp), overrides={"agents.actuator.params.pacing": pacing, **(overrides or {})}) as g:
+            Path(tmp), overrides={"agents.actuator.params.pacing": pacing, "body": spec.name,
+                                  **(overrides or {})}) as g:
         ev = g.listen("event/**")
         placement = g.request("actuator.query", "state").data["observers"]["page"]  # constant: the page's frame
         sp = g.listen("cmd/actuator")
@@ -221,7 +227,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 row["stages_ms"] = st
                 page = _page(g, "read")
                 ink = [np.asarray(s, float) for s in page["strokes"]]
-                path = teacher_path(d)
+                path = teacher_path(d, at=at)
                 teacher = path.strokes_mm()
                 teacher = [np.asarray(s, float)[:, :2] for s in teacher]
                 m_ = ink_metrics(ink, teacher, _teacher_moves(path))

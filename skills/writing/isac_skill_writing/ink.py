@@ -3,7 +3,7 @@
 :class:`InkRecorder` is fed from the physics at every control step
 (``recorder.update(physics)``) and samples the pen at ``rate_hz``; a stroke runs while the
 pen touches the paper: its contact force passes 0.02 N, or its tip is in the paper
-(:meth:`~isac_sim.physics.ArmPhysics.pen_in_paper`; the soft contact can report no force for a
+(:meth:`~isac_arch.body.BodyPhysics.tool_in_surface`; the soft contact can report no force for a
 step with the tip 0.2 mm deep). :func:`to_jsonl_record` writes the strokes in the shared digit
 format (mm, ``mm_per_unit`` 1.0, y up the page), which :func:`isac_skill_writing.digits.load_digits`
 reads back. :func:`render_page_png` draws a page with OpenCV.
@@ -18,7 +18,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .digits import write_jsonl  # the shared digit format, written where it is read
-from isac_sim.physics import PAGE_SIZE_MM, ArmPhysics
+from isac_arch.body.physics import BodyPhysics
+
+#: the sheet a page picture shows when not told its size (the surfaces of bodies say theirs)
+A4_MM: tuple[float, float] = (210.0, 297.0)
 
 __all__ = ["InkRecorder", "to_jsonl_record", "write_jsonl", "render_page_png", "stroke_lifts", "resample_strokes",
            "nearest_mm"]
@@ -52,7 +55,7 @@ class InkRecorder:
         self._current = None
         self._next_t = None
 
-    def update(self, physics: ArmPhysics) -> None:
+    def update(self, physics: BodyPhysics) -> None:
         """Look at the pen now (call at every control step; samples at ``rate_hz``)."""
         t = physics.time
         if self.rate_hz is None:
@@ -64,9 +67,9 @@ class InkRecorder:
         self._next_t += 1.0 / self.rate_hz
         if self._next_t <= t:  # fell behind (caller skipped steps): resynchronise
             self._next_t = t + 1.0 / self.rate_hz
-        touching, _ = physics.pen_contact()
-        if touching or physics.pen_in_paper():
-            x, y, _ = physics.pen_tip_on_page()
+        touching, _ = physics.tool_contact()
+        if touching or physics.tool_in_surface():
+            x, y, _ = physics.tool_on_surface()
             if self._current is None:
                 self._current = []
                 self._strokes.append(self._current)
@@ -130,7 +133,7 @@ def render_page_png(
     strokes: Sequence[ArrayLike],
     path: str | Path,
     *,
-    page_mm: tuple[float, float] = PAGE_SIZE_MM,
+    page_mm: tuple[float, float] = A4_MM,
     region_mm: tuple[float, float, float, float] | None = None,
     px_per_mm: float = 4.0,
     grid_mm: float = 10.0,

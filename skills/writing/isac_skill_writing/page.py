@@ -27,11 +27,16 @@ __all__ = ["PageObserver", "DigitTeacher", "pick_digit"]
 _WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
 
 
-#: The lines of the page, top to bottom (page mm: x_min, y_min, x_max, y_max; y up the page): the writing band
-#: of the simulation first, then one below it. A 40 mm digit is in reach across each (a 40 mm "0" was checked
-#: at centres x = 45..165 mm, y = 90 and 150 mm), and the rehearsal judges every plan anyway.
-WRITING_LINES_MM: tuple[tuple[float, float, float, float], ...] = ((30.0, 120.0, 180.0, 180.0),
-                                                                  (30.0, 60.0, 180.0, 120.0))
+def writing_lines_mm(surface: Any) -> tuple[tuple[float, float, float, float], ...]:
+    """The lines of the page, top to bottom (page mm: x_min, y_min, x_max, y_max; y up the page): the body's
+    reach on its surface first, then one as tall below it where the sheet has room. On the ISAC arm a 40 mm digit
+    is in reach across each (a 40 mm "0" was checked at centres x = 45..165 mm, y = 90 and 150 mm), and the
+    rehearsal judges every plan anyway."""
+    x0, y0, x1, y1 = (float(v) for v in surface.reach_mm)
+    lines = [(x0, y0, x1, y1)]
+    if y0 - (y1 - y0) >= 0.0:
+        lines.append((x0, y0 - (y1 - y0), x1, y0))
+    return tuple(lines)
 
 
 class PageObserver(Observer):
@@ -72,20 +77,20 @@ class PageObserver(Observer):
         return self.ink if which == "page" else self.sheet
 
     def status(self, physics: Any) -> dict[str, Any]:
-        from isac_sim.physics import PAGE_SIZE_MM, WRITING_BAND_MM
-
-        origin, R = physics.page_placement()
+        surface = physics.spec.surface()
+        lines = writing_lines_mm(surface)
+        origin, R = physics.surface_placement()
         strokes = self.ink.strokes
         xs = [float(s[:, 0].max()) for s in strokes if len(s)]
         # each line's rightmost ink: a stroke belongs to the line its middle height falls in
         lines_x: list[float | None] = []
-        for (_, y0, _, y1) in WRITING_LINES_MM:
+        for (_, y0, _, y1) in lines:
             on = [float(s[:, 0].max()) for s in strokes if len(s) and y0 <= float(np.median(s[:, 1])) < y1]
             lines_x.append(max(on) if on else None)
-        return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(PAGE_SIZE_MM),
-                "band_mm": list(WRITING_BAND_MM), "n_strokes": len(strokes),
+        return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(surface.size_mm),
+                "band_mm": list(surface.reach_mm), "n_strokes": len(strokes),
                 "ink_x_max_mm": max(xs) if xs else None,
-                "lines_mm": [list(b) for b in WRITING_LINES_MM], "lines_ink_x_max_mm": lines_x}
+                "lines_mm": [list(b) for b in lines], "lines_ink_x_max_mm": lines_x}
 
     def read(self, t_from: float | None = None, t_to: float | None = None) -> dict[str, Any]:
         lo = -np.inf if t_from is None else float(t_from)
@@ -166,7 +171,7 @@ class DigitTeacher(Teacher):
     description = "drags the pen along a real handwritten digit on the page"
 
     def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
-        from .teaching import check_reachable
+        from .teaching import check_reachable, reach_centre_mm
 
         if item not in self.items:
             raise ValueError(f"the digit teacher teaches one of {', '.join(self.items)}; got {item!r}")
@@ -176,9 +181,8 @@ class DigitTeacher(Teacher):
             raise ValueError(str(exc.args[0])) from None
         digit = digit_from_record(rec, "teach request")
         size = float(args.get("size_mm", 40.0))
-        at = args.get("at")
-        path = teacher_path(digit, size_mm=size, **({"at": tuple(at)} if at else {}),
-                            lift_mm=float(args.get("lift_mm", 10.0)))
+        at = args.get("at") or reach_centre_mm(physics.spec)  # the middle of the body's reach on its surface
+        path = teacher_path(digit, size_mm=size, at=tuple(at), lift_mm=float(args.get("lift_mm", 10.0)))
         tp = check_reachable(physics, path)
         tp.meta = {"label": item, "digit": digit.id, "writer": digit.writer, "size_mm": size}
         return tp

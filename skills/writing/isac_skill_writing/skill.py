@@ -205,8 +205,8 @@ class WritingSkill(Skill):
     model_schema = WritingModelMeta
     observers = ("page",)  # the ink on the page (isac_skill_writing.page.PageObserver)
 
-    def __init__(self, config: dict[str, Any] | None = None):
-        super().__init__(config)
+    def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
+        super().__init__(config, body=body)
         c = self.config
         self.min_samples = int(c.get("min_samples", 20))
         # R = 100 (a 10 x 10 grid): with the paper's 25 the map smooths a 40 mm digit's corners by ~0.3 mm,
@@ -247,6 +247,14 @@ class WritingSkill(Skill):
         #: and a bounce at a 9's end; 0 keeps the teacher's timing everywhere
         self.max_accel_m_s2 = float(c.get("max_accel_m_s2", 30.0) or 0.0)
 
+    def _body(self) -> Any:
+        """The body it writes with: the executive's, else (a skill made outside a group) the default body."""
+        if self.body is None:
+            from isac_arch.body import load_body
+
+            self.body = load_body()
+        return self.body
+
     @property
     def recogniser(self) -> Recogniser:
         if self._recogniser is None:
@@ -259,16 +267,18 @@ class WritingSkill(Skill):
     def check_episode(self, episode: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a = episode.arrays
         if "theta" not in a:
-            raise SkillError(f"episode {episode.id} has no theta array (N x 7 joint angles and time)")
+            raise SkillError(f"episode {episode.id} has no theta array (N x (n_joints + 1): joint angles and time)")
         theta = np.asarray(a["theta"], float)
-        if theta.ndim != 2 or theta.shape[1] != 7:
-            raise SkillError(f"episode {episode.id}: theta must have shape (N, 7), got {theta.shape}")
+        n = self._body().n_joints
+        if theta.ndim != 2 or theta.shape[1] != n + 1:
+            raise SkillError(f"episode {episode.id}: theta must have shape (N, {n + 1}) (the body's {n} joints and "
+                             f"time), got {theta.shape}")
         if len(theta) < self.min_samples:
             raise SkillError(f"episode {episode.id}: {len(theta)} samples, need at least {self.min_samples}")
         if not np.isfinite(theta).all():
             raise SkillError(f"episode {episode.id}: theta has {int((~np.isfinite(theta)).sum())} NaN/inf "
                              "values; the demonstration is kept, unlabelled")
-        t = theta[:, 6]
+        t = theta[:, n]
         if np.any(np.diff(t) <= 0):
             raise SkillError(f"episode {episode.id}: time stamps must increase")
         contact = np.asarray(a.get("contact", np.ones(len(theta), bool)), bool)
@@ -277,7 +287,7 @@ class WritingSkill(Skill):
         if contact.sum() < 5:
             raise SkillError(f"episode {episode.id}: the pen touched the paper in {int(contact.sum())} samples: "
                              "no ink, nothing to recognise")
-        return theta[:, :6], t, contact
+        return theta[:, :n], t, contact
 
     def learn(self, episode: Episode) -> Learned:
         from .models import KnowledgeModel, MotionModel
@@ -348,22 +358,22 @@ class WritingSkill(Skill):
 
     def _regenerate(self, mm: MotionModel, t_demo: np.ndarray, contact: np.ndarray) -> tuple[
             np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The demonstration regenerated at ``plan_hz``: t (M,), theta (M, 6), pen tip (M, 3) world mm, pen_down."""
-        from isac_sim import kinematics as kin
+        """The demonstration regenerated at ``plan_hz``: t (M,), theta (M, n_joints), pen tip (M, 3) world mm, pen_down."""
+        from isac_arch.body import kinematics as kin
 
         t = np.arange(t_demo[0], t_demo[-1] + 1e-9, 1.0 / self.plan_hz)
         theta = mm.reconstruct(t)  # eq. (19)-(21), (28)
         if self._kin is None:  # the constant model, built once; one scratch data per skill instance
-            pm = kin.build_model()
+            pm = kin.build_model(self._body())
             self._kin = (pm, pm.createData())
         pm, pd = self._kin
-        world = np.array([kin.pen_tip_position(pm, pd, q) for q in theta]) * 1000.0  # eq. (29)
+        world = np.array([kin.tool_position(pm, pd, q) for q in theta]) * 1000.0  # eq. (29)
         pen = _clean_pen(np.interp(t, t_demo, np.asarray(contact, float)) > 0.5)
         return t, theta, world, pen
 
     def reconstruct_page_path(self, model: StoredModel, page: dict[str, Any]) -> tuple[np.ndarray, np.ndarray,
                                                                                        np.ndarray, np.ndarray]:
-        """The demonstration regenerated: t (M,), theta (M, 6), pen path (M, 3) page mm, pen_down (M,)."""
+        """The demonstration regenerated: t (M,), theta (M, n_joints), pen path (M, 3) page mm, pen_down (M,)."""
         t, theta, world, pen = self._regenerate(self.motion_model(model), np.asarray(model.arrays["t"], float),
                                                 np.asarray(model.arrays["contact"], bool))
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
@@ -467,7 +477,7 @@ class WritingSkill(Skill):
             tr_t, tr_xyz = self._travel(p_now, Y[0], t_now, v0=v_now, v1=(Y[1] - Y[0]) * self.plan_hz)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
             q_demo = np.array([np.interp(tq, t - t[0], theta[:, j])
-                               for j in range(6)]).T
+                               for j in range(theta.shape[1])]).T
             # the joint reference (the tracker's null-space pull) goes over to the digit's own posture during the
             # travel: switched at the digit's start, it swung the arm's elbow and wrist in one control step,
             # with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
@@ -656,7 +666,7 @@ class WritingSkill(Skill):
         data: dict[str, Any] = {"ink_strokes": len(strokes)}
         wanted = bool(np.asarray(plan.tool_contact).any())
         if strokes:
-            verdict = self.assess(goal, plan, Rehearsal(t=np.zeros(0), q=np.zeros((0, 6)), tip=np.zeros((0, 3)),
+            verdict = self.assess(goal, plan, Rehearsal(t=np.zeros(0), q=np.zeros((0, plan.q.shape[1])), tip=np.zeros((0, 3)),
                                                         contact=np.zeros(0, bool), problems=[],
                                                         observations=execution.observations))
             data.update(assessment=verdict.data, recognised_ok=verdict.ok)

@@ -18,22 +18,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from isac_arch.skills import TeachingPath
-from isac_sim.physics import PAGE_SIZE_MM, ArmPhysics
-from isac_sim.teaching import Episode, TeachParams, UnreachablePathError, TeachingSession
-from isac_sim.teaching import check_reachable as _check_reachable_world
+from isac_arch.body.physics import BodyPhysics
+from isac_arch.body.teaching import Recording, TeachParams, TeachingSession, UnreachablePathError
+from isac_arch.body.teaching import check_reachable as _check_reachable_world
 
 from .digits import TeacherPath, runs
 
-__all__ = ["DigitEpisode", "UnreachablePathError", "check_reachable", "teach", "teaching_path"]
+__all__ = ["DigitEpisode", "UnreachablePathError", "check_reachable", "reach_centre_mm", "teach", "teaching_path"]
 
 _ERR_OFF_PAPER = ("teacher path point {idx} (t = {t:.3f} s, page xyz = ({x:.1f}, {y:.1f}, {z:.1f}) mm) is "
                   "unreachable: it is off the paper (page is {W:.0f} x {H:.0f} mm, margin {mg} mm). Place the "
-                  "digit inside the writing band isac_skill_writing.skill.WRITING_BAND_MM or make it smaller.")
+                  "digit inside the body's reach on its surface ({reach} mm) or make it smaller.")
+
+
+def reach_centre_mm(spec: Any) -> tuple[float, float]:
+    """The middle of the body's reach on its default surface, mm: where a demonstration is laid by default."""
+    x0, y0, x1, y1 = spec.surface().reach_mm
+    return (x0 + x1) / 2.0, (y0 + y1) / 2.0
 
 
 @dataclass
-class DigitEpisode(Episode):
-    """An :class:`~isac_sim.teaching.Episode` of a digit, with the teacher's intent on the page.
+class DigitEpisode(Recording):
+    """A :class:`~isac_arch.body.teaching.Recording` of a digit, with the teacher's intent on the page.
 
     ``teacher_xyz`` (N, 3) page mm and ``teacher_pen_down`` (N,) at the sample times: BENCHMARK ONLY.
     """
@@ -60,7 +66,7 @@ def press_envelope(path: TeacherPath, t_grid: NDArray, ramp: float, lead: float 
     return w
 
 
-def teaching_path(physics: ArmPhysics, path: TeacherPath, params: TeachParams | None = None) -> TeachingPath:
+def teaching_path(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None) -> TeachingPath:
     """The world-frame path of the teacher's pen, on the physics grid (the pressing ramps are a few ms)."""
     from scipy.interpolate import PchipInterpolator
 
@@ -71,24 +77,26 @@ def teaching_path(physics: ArmPhysics, path: TeacherPath, params: TeachParams | 
     # PCHIP, not a cubic spline: it keeps z exactly 0 along strokes (no ringing ahead of a lift)
     xyz = PchipInterpolator(t_path, path.xyz_page_mm, axis=0)(tp)
     press = press_envelope(path, tp, prm.press_ramp_s, prm.press_lead_s, prm.press_tail_s)
-    return TeachingPath(t=tp, tip=physics.page_to_world(xyz), press=press,
+    return TeachingPath(t=tp, tip=physics.surface_to_world(xyz), press=press,
                         meta={"label": path.label, "digit": path.digit_id})
 
 
-def check_reachable(physics: ArmPhysics, path: TeacherPath, params: TeachParams | None = None, *,
+def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None, *,
                     model: Any = None) -> TeachingPath:
     """Raise :class:`UnreachablePathError` unless the digit is on the paper and in reach; return its path.
 
     The error of a point off the paper names it in page mm (``xyz_page_mm``).
     """
     prm = params or TeachParams()
-    W, H = PAGE_SIZE_MM
-    mg = prm.page_margin_mm
+    surface = physics.spec.surface()
+    W, H = surface.size_mm
+    mg = prm.surface_margin_mm
     xyz = path.xyz_page_mm
     for i in np.flatnonzero(path.pen_down):
         x, y, z = xyz[i]
         if not (mg <= x <= W - mg and mg <= y <= H - mg):
-            err = UnreachablePathError(_ERR_OFF_PAPER.format(idx=i, t=path.t[i], x=x, y=y, z=z, W=W, H=H, mg=mg),
+            err = UnreachablePathError(_ERR_OFF_PAPER.format(idx=i, t=path.t[i], x=x, y=y, z=z, W=W, H=H, mg=mg,
+                                                             reach=list(surface.reach_mm)),
                                        int(i), xyz[i].copy())
             err.xyz_page_mm = xyz[i].copy()
             raise err
@@ -97,8 +105,8 @@ def check_reachable(physics: ArmPhysics, path: TeacherPath, params: TeachParams 
     return tpath
 
 
-def teach(physics: ArmPhysics, path: TeacherPath, *, sample_hz: float = 100.0, params: TeachParams | None = None,
-          ink: Any = None, model: Any = None, on_step: Callable[[ArmPhysics, bool], None] | None = None
+def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, params: TeachParams | None = None,
+          ink: Any = None, model: Any = None, on_step: Callable[[BodyPhysics, bool], None] | None = None
           ) -> DigitEpisode:
     """Demonstrate the digit ``path`` by dragging the pen of the compliant arm, and record the encoders.
 
@@ -124,5 +132,5 @@ def teach(physics: ArmPhysics, path: TeacherPath, *, sample_hz: float = 100.0, p
     t_pd = np.zeros(len(t_log), dtype=bool)
     for a, b in runs(path.pen_down):
         t_pd |= (t_log >= t_path[a] - 1e-9) & (t_log <= t_path[b - 1] + 1e-9)
-    return DigitEpisode(**{f: getattr(ep, f) for f in Episode.__dataclass_fields__}, teacher_xyz=tx,
+    return DigitEpisode(**{f: getattr(ep, f) for f in Recording.__dataclass_fields__}, teacher_xyz=tx,
                         teacher_pen_down=t_pd, label=path.label, digit_id=path.digit_id)

@@ -8,7 +8,7 @@ a raised straight move) and a retract after, resampled at 100 Hz, then mapped to
 The map to joint space is a closed-form inverse kinematics of an anthropomorphic 6-joint arm (base yaw,
 shoulder pitch, elbow pitch from a two-link reach; wrist pitch keeping the pen vertical; wrist roll and
 pen twist following the yaw). It is a smooth nonlinear map of the page, as a real arm's IK is. When the
-simulator's kinematics (:mod:`isac_sim.kinematics`) is wanted instead, callers pass their own ``ik``.
+body's kinematics (:mod:`isac_arch.body.kinematics`) is wanted instead, callers pass their own ``ik``.
 """
 
 from __future__ import annotations
@@ -173,18 +173,19 @@ def digit_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0,
     return t, theta, pen_down, P
 
 
-def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm: float = 40.0
+def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm: float = 40.0, body: Any = None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The same demonstration through the simulator's own teacher path and Pinocchio IK.
+    """The same demonstration through the simulator's own teacher path and Pinocchio IK of ``body`` (a
+    :class:`~isac_arch.body.BodySpec`; default: the default body).
 
     Uses :func:`isac_skill_writing.digits.teacher_path` (pen path on the page, pen-up moves synthesised) and
-    :func:`isac_sim.kinematics.inverse_kinematics` on every sample (pose target: the pen kept at the
+    :func:`isac_arch.body.kinematics.inverse_kinematics` on every sample (pose target: the pen kept at the
     home orientation, warm-started from the previous sample), at ``rate_hz``.
 
     Returns
     -------
     t : ndarray of shape (N,)
-    theta : ndarray of shape (N, 6)
+    theta : ndarray of shape (N, n_joints)
         Joint angles (rad).
     pen_down : ndarray of shape (N,), bool
     xy_page_mm : ndarray of shape (N, 2)
@@ -192,32 +193,36 @@ def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm:
     """
     import pinocchio as pin  # lazy: only the simulator path needs them
     from .. import digits as sim_digits
-    from isac_sim import kinematics as kin
-    from isac_sim.physics import HOME_Q
+    from isac_arch.body import kinematics as kin
+    from isac_arch.body import load_body
+
+    body = body if body is not None else load_body()
+    HOME_Q = np.asarray(body.home, float)
 
     d = sim_digits.Digit(id=digit["id"], writer=digit["writer"], label=digit["label"],
                          rate_hz=float(digit["rate_hz"]), mm_per_unit=float(digit["mm_per_unit"]),
                          strokes=[np.asarray(s, dtype=float) for s in digit["strokes"]],
                          source=digit.get("source", ""), quality=digit.get("quality", ""))
-    path = sim_digits.teacher_path(d, size_mm=size_mm, dt_s=1.0 / rate_hz)
-    model = _sim_model(kin)
+    x0, y0, x1, y1 = body.surface().reach_mm
+    path = sim_digits.teacher_path(d, size_mm=size_mm, at=((x0 + x1) / 2, (y0 + y1) / 2), dt_s=1.0 / rate_hz)
+    model = _sim_model(kin, body)
     data = model.createData()
-    oMpage = kin.page_placement()
-    R = kin.pen_tip_placement(model, data, HOME_Q).rotation.copy()
+    oMpage = kin.surface_placement(body)
+    R = kin.tool_placement(model, data, HOME_Q).rotation.copy()
     q = np.asarray(HOME_Q, dtype=float).copy()
     # start from the IK of the first point with a generous budget, then warm-start sample to sample
     P = np.array([oMpage.act(p / 1000.0) for p in path.xyz_page_mm])
-    theta = np.empty((len(P), 6))
+    theta = np.empty((len(P), body.n_joints))
     for i, p in enumerate(P):
         q = kin.inverse_kinematics(model, data, pin.SE3(R, p), q, max_iter=500 if i == 0 else 100, tol=1e-6)
         theta[i] = q
     return path.t - path.t[0], theta, path.pen_down.copy(), path.xyz_page_mm[:, :2].copy()
 
 
-_SIM_MODEL: list[Any] = []
+_SIM_MODEL: dict[str, Any] = {}
 
 
-def _sim_model(kin: Any) -> Any:
-    if not _SIM_MODEL:
-        _SIM_MODEL.append(kin.build_model())
-    return _SIM_MODEL[0]
+def _sim_model(kin: Any, body: Any) -> Any:
+    if body.name not in _SIM_MODEL:
+        _SIM_MODEL[body.name] = kin.build_model(body)
+    return _SIM_MODEL[body.name]

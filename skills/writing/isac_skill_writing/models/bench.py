@@ -1,7 +1,7 @@
 """Timing of the learning stages against scikit-learn doing the same steps.
 
 ``bench_learning`` builds realistic demonstrations (real UNIPEN digits of held-out writers, through the
-simulator's teacher path and Pinocchio IK when :mod:`isac_sim` is importable, else the closed-form arm of
+simulator's teacher path and Pinocchio IK of the default body when one is installed, else the closed-form arm of
 ``_demo_data``), sampled at 100 Hz, concatenated/trimmed to each N, and times each stage.
 
 Growth with N: the ISOMAPs are O(N^2) memory. The spatial one with k neighbours: a k-d tree, O(N k log N),
@@ -117,12 +117,13 @@ def _affine_rms(Y: np.ndarray, target: np.ndarray) -> float:
 
 
 def _pen_mm(theta: np.ndarray) -> np.ndarray:
-    from isac_sim import kinematics as kin
+    from isac_arch.body import kinematics as kin
+    from isac_arch.body import load_body
 
     if "pm" not in _KIN:
-        _KIN["pm"] = kin.build_model()
+        _KIN["pm"] = kin.build_model(load_body())
         _KIN["pd"] = _KIN["pm"].createData()
-    return np.array([kin.pen_tip_position(_KIN["pm"], _KIN["pd"], q) for q in theta]) * 1000.0
+    return np.array([kin.tool_position(_KIN["pm"], _KIN["pd"], q) for q in theta]) * 1000.0
 
 
 _KIN: dict[str, Any] = {}

@@ -76,17 +76,16 @@ _worker: dict[str, Any] = {}
 
 
 def _teach_one(d: Any) -> tuple[str, np.ndarray | None, np.ndarray | None]:
-    from isac_sim.physics import HOME_Q, ArmPhysics
-
     from ..digits import teacher_path
-    from ..teaching import UnreachablePathError, teach
+    from ..teaching import UnreachablePathError, reach_centre_mm, teach
+    from isac_arch.body.physics import BodyPhysics
 
     if not _worker:
-        _worker.update(ph=ArmPhysics())
+        _worker.update(ph=BodyPhysics.of())  # the default body: the arm the shipped reader is built on
     ph = _worker["ph"]
-    ph.reset(HOME_Q)
+    ph.reset()
     try:
-        ep = teach(ph, teacher_path(d))
+        ep = teach(ph, teacher_path(d, at=reach_centre_mm(ph.spec)))
     except UnreachablePathError:
         return d.id, None, None
     return d.id, ep.theta().astype(np.float32), np.asarray(ep.contact, bool)
@@ -94,7 +93,7 @@ def _teach_one(d: Any) -> tuple[str, np.ndarray | None, np.ndarray | None]:
 
 def teach_demonstrations(digits: list[Any], *, jobs: int = 1, log=print, every: int = 500,
                          save: Any = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Demonstrations of digits taught through the arm: by id, theta (N, 7: six joints and t) and contact (N,).
+    """Demonstrations of digits taught through the arm: by id, theta (N, n_joints + 1: joints and t) and contact (N,).
 
     ``save(models)`` is called every ``every`` digits (a long run keeps what it taught if stopped).
     """
@@ -140,7 +139,7 @@ def _km_one(item: tuple[str, np.ndarray, np.ndarray]) -> tuple[str, np.ndarray, 
         from ._combined import load_calibration
 
         cal = _worker["cal"] = load_calibration()
-    km = KnowledgeModel.learn(theta[:, :6], pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+    km = KnowledgeModel.learn(theta[:, :-1], pen_down=c, reference=cal["reference"], align=str(cal["align"]))
     return key, _embed_full(km.embedding01_, c).astype(np.float32), c
 
 

@@ -59,8 +59,8 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
 
 def _teach_all(data, n: int, seed: int, log, taught=None):
     from isac_skill_writing.digits import load_digits as sim_load, teacher_path
-    from isac_sim.physics import HOME_Q, ArmPhysics
-    from isac_skill_writing.teaching import UnreachablePathError, teach
+    from isac_skill_writing.teaching import UnreachablePathError, reach_centre_mm, teach
+    from isac_arch.body.physics import BodyPhysics
 
     from ..bench_labelling import stratified
     from ._data import is_held_out
@@ -68,21 +68,22 @@ def _teach_all(data, n: int, seed: int, log, taught=None):
     digits = [d for d in sim_load(data) if is_validation_writer(d.writer)]
     if any(is_held_out(d.writer) for d in digits):
         raise RuntimeError("calibrate_arm: a held-out writer reached the calibration set")
-    ph = ArmPhysics()
+    ph = BodyPhysics.of()  # the default body: the arm the shipped calibration is made for
+    at = reach_centre_mm(ph.spec)
     out = []
     for d in stratified(digits, n, seed):
         if taught is not None and d.id in taught:  # taught before, on this arm (build_reader --taught)
             q, c = taught[d.id]
             if int(c.sum()) >= 5:
-                out.append((d, q[:, :6], np.asarray(c, bool)))
+                out.append((d, q[:, :-1], np.asarray(c, bool)))
             continue
-        ph.reset(HOME_Q)
+        ph.reset()
         try:
-            ep = teach(ph, teacher_path(d))
+            ep = teach(ph, teacher_path(d, at=at))
         except UnreachablePathError:
             continue
         if int(ep.contact.sum()) >= 5:
-            out.append((d, ep.theta()[:, :6], np.asarray(ep.contact, bool)))
+            out.append((d, ep.theta()[:, :-1], np.asarray(ep.contact, bool)))
     log(f"taught {len(out)} validation-writer digits of {len({d.writer for d, _, _ in out})} writers")
     return out
 
