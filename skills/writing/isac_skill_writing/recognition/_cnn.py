@@ -12,18 +12,19 @@ million multiply-adds (a millisecond).
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
-from ._ink import ink_strokes
+from ._ink import ink_strokes, normalise_strokes
 from ._params import check_ranges
 
 __all__ = ["PictureNet", "ink_picture"]
 
-SIDE = 28
+SIDE, _BOX = 28, 22  # the picture: 28 x 28 px, the ink's larger side 22 px
 _ERR_PARAM = "PictureNet parameter {name}: expected {want}, got {got!r}"
 _ERR_X = "PictureNet: expected finite pictures of shape (n, 28, 28), got shape {got}"
 
@@ -33,10 +34,20 @@ def _shapes(hidden: int) -> list[tuple[int, ...]]:
     return [(25, 16), (16,), (144, 32), (32,), (800, hidden), (hidden,), (hidden, 10), (10,)]
 
 
+def _picture(strokes: list[NDArray]) -> NDArray:
+    # the picture both readers see: this network's input, the digit reader's gradient histograms (here, not in
+    # the digit reader, which imports this module for the network stored in its file)
+    up = 4  # drawn 4x larger with anti-aliasing, then averaged down: a thin pen stays visible
+    img = np.zeros((SIDE * up, SIDE * up), np.uint8)
+    for st in normalise_strokes(strokes):
+        p = np.stack([st[:, 0] * _BOX * up + SIDE * up / 2, -st[:, 1] * _BOX * up + SIDE * up / 2], 1)
+        cv2.polylines(img, [np.round(p * 4).astype(np.int32).reshape(-1, 1, 2)], False, 255, 2 * up,
+                      cv2.LINE_AA, shift=2)
+    return cv2.resize(img, (SIDE, SIDE), interpolation=cv2.INTER_AREA).astype(float) / 255.0
+
+
 def ink_picture(strokes: list[ArrayLike]) -> NDArray:
     """The 28 x 28 picture of upright ink (the digit reader's: larger side 22 px, anti-aliased, in [0, 1])."""
-    from ._reader import _picture
-
     return _picture([np.asarray(s, float).reshape(-1, 2) for s in strokes if len(s)]).astype(np.float32)
 
 

@@ -28,12 +28,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
+from ._cnn import SIDE as _SIDE  # the picture (28 x 28 px) the gradient histograms are taken of
+from ._cnn import PictureNet, _picture
 from ._features import N_POINTS, path_features
 from ._ink import ink_strokes, normalise_strokes
 from ._params import check_ranges
@@ -44,7 +45,6 @@ __all__ = ["DEFAULT_READER", "DigitReader", "N_READER_FEATURES", "VIEWS", "jitte
 DEFAULT_READER = Path(__file__).resolve().parent.parent / "data" / "digit_reader.npz"
 
 _GRID, _NDIR = 7, 8  # direction maps: 7 x 7 cells, 8 directions of writing
-_SIDE, _BOX = 28, 22  # the picture: 28 x 28 px, the ink's larger side 22 px
 _CELLS, _BINS = 7, 9  # gradient histograms: 7 x 7 cells of 4 px, 9 unsigned orientations
 _BATCH = 200  # training mini-batch (alpha is per batch, as scikit-learn's MLPClassifier counts it)
 N_READER_FEATURES = N_POINTS * 5 + _GRID * _GRID * _NDIR + _CELLS * _CELLS * _BINS + 2
@@ -89,16 +89,6 @@ def _direction_maps(feats: NDArray) -> NDArray:
                           wx * wy * (af if da else 1 - af))
     out = out.ravel()
     return out / (np.linalg.norm(out) + 1e-9)
-
-
-def _picture(strokes: list[NDArray]) -> NDArray:
-    up = 4  # drawn 4x larger with anti-aliasing, then averaged down: a thin pen stays visible
-    img = np.zeros((_SIDE * up, _SIDE * up), np.uint8)
-    for st in normalise_strokes(strokes):
-        p = np.stack([st[:, 0] * _BOX * up + _SIDE * up / 2, -st[:, 1] * _BOX * up + _SIDE * up / 2], 1)
-        cv2.polylines(img, [np.round(p * 4).astype(np.int32).reshape(-1, 1, 2)], False, 255, 2 * up,
-                      cv2.LINE_AA, shift=2)
-    return cv2.resize(img, (_SIDE, _SIDE), interpolation=cv2.INTER_AREA).astype(float) / 255.0
 
 
 def _gradient_histogram(x: NDArray) -> NDArray:
@@ -281,8 +271,6 @@ class DigitReader(ClassifierMixin, BaseEstimator):
     def load(cls, path: str | Path = DEFAULT_READER) -> "DigitReader":
         """Read a file written by :meth:`save`; ``meta_`` holds its ``meta_*`` arrays, ``picture_net_`` the picture
         network stored with it (None if none is)."""
-        from ._cnn import PictureNet
-
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(_ERR_FILE.format(path=path))
