@@ -31,7 +31,7 @@ from ..language import CommandError, parse_command
 from ..messages import AlternativesArgs, AudioChunk, Heard, MessageError, NoArgs, SpokenCommand
 from ..skills import discover_skills, merged_lexicon
 from ..speech.audio import RATE, StreamResampler
-from ..speech.worker import DecoderExited
+from ..speech.worker import DecoderExited, DecoderProcess
 from ..speech.vad import Utterance, UtteranceCutter
 
 __all__ = ["SpeechAgent", "goals_meaning"]
@@ -109,8 +109,6 @@ class SpeechAgent(Agent):
     max_waiting = 8
 
     def setup(self) -> None:
-        from ..speech.worker import DecoderProcess
-
         p = self.params
         self.stream_timeout_s = float(p.get("stream_timeout_s", 30.0))
         self.max_streams = int(p.get("max_streams", 8))
@@ -126,7 +124,8 @@ class SpeechAgent(Agent):
         self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
         self.meaning = goals_meaning(self.lexicon)
         self.decoder = DecoderProcess(self.lexicon, {str(k): str(v) for k, v in dict(p.get("pronunciations", {})).items()},
-                                      lambda then, value, exc: self.bb.inbox.put(_Decoded(then, value, exc)))
+                                      lambda then, value, exc: self.bb.inbox.put(_Decoded(then, value, exc)),
+                                      meaning_of=goals_meaning)
         g = self.decoder.grammar
         if g["unheard"]:
             self.log.warning("these words of the lexicon cannot be heard (no pronunciation: add them to "

@@ -8,7 +8,8 @@ process the decoder is exactly the one that was measured, and it runs beside the
 core.
 
 :class:`DecoderProcess` starts the child (multiprocessing's spawn: nothing of the agent's state is
-inherited), which builds a :class:`~isac_arch.speech.decoder.Recogniser` for the lexicon and answers jobs
+inherited), which builds a :class:`~isac_arch.speech.decoder.Recogniser` for the lexicon (its meaning of a
+text given by the agent, ``meaning_of``: a module-level function, sent by name) and answers jobs
 over a pipe, one at a time in the order they came. A thread of the parent waits on the pipe (waiting
 releases the lock) and hands each result to ``deliver``, which the agent points at its own inbox, so the
 result is taken on the agent's loop like any message. The child ends when the pipe closes: with the agent,
@@ -35,12 +36,12 @@ class DecoderExited(RuntimeError):
     """The decoder's process is gone (killed, or out of memory): its jobs are answered with this."""
 
 
-def _serve(conn: Any, lexicon: dict[str, Any], pronunciations: dict[str, str]) -> None:
+def _serve(conn: Any, lexicon: dict[str, Any], pronunciations: dict[str, str],
+           meaning_of: Callable[[dict[str, Any]], Callable[[str], Any]]) -> None:
     try:
-        from ..agents.speech import goals_meaning
         from .decoder import Recogniser
 
-        rec = Recogniser(lexicon, meaning=goals_meaning(lexicon), pronunciations=pronunciations)
+        rec = Recogniser(lexicon, meaning=meaning_of(lexicon), pronunciations=pronunciations)
         g = rec.grammar
         conn.send(("ready", {"unheard": dict(g.unheard), "skills": list(g.skills), "words": sorted(g.words)}))
     except Exception as exc:  # a bad pronunciation, a broken model: said once, in the parent
@@ -64,14 +65,16 @@ def _serve(conn: Any, lexicon: dict[str, Any], pronunciations: dict[str, str]) -
 
 class DecoderProcess:
     """A recogniser in a child process. :meth:`submit` from the agent's loop; ``deliver(then, value,
-    exception)`` is called on a thread of this object when a job is done (the agent puts it in its inbox)."""
+    exception)`` is called on a thread of this object when a job is done (the agent puts it in its inbox).
+    ``meaning_of(lexicon)`` is the recogniser's ``meaning`` (``text -> what it would make the robot do``),
+    built in the child: a module-level function, as the spawn pickles it by name."""
 
     def __init__(self, lexicon: dict[str, Any], pronunciations: dict[str, str],
                  deliver: Callable[[Callable[[Any, BaseException | None], None], Any, BaseException | None], None],
-                 *, start_timeout_s: float = 120.0):
+                 *, meaning_of: Callable[[dict[str, Any]], Callable[[str], Any]], start_timeout_s: float = 120.0):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, lexicon, dict(pronunciations)),
+        self._proc = ctx.Process(target=_serve, args=(child, lexicon, dict(pronunciations), meaning_of),
                                  name="isac-speech-decoder", daemon=True)
         self._proc.start()
         child.close()
