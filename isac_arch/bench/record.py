@@ -20,7 +20,7 @@ from typing import Any
 from ..blackboard import Blackboard
 from ..record import Recorder, read_summary
 from ..testing import running_group
-from .registry import Row, at_least, at_most
+from .table import Row, at_least, at_most
 
 __all__ = ["bench_record", "rows"]
 

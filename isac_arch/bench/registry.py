@@ -14,43 +14,15 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, Callable, NamedTuple
-
-import math
+from typing import Any, Callable
 
 import numpy as np
+
+from .table import Row, at_least, at_most, missed  # defined there, below the benchmarks that use them
 
 __all__ = ["Benchmark", "Row", "at_least", "at_most", "missed", "core_benchmarks", "all_benchmarks", "for_labels"]
 
 log = logging.getLogger("isac.bench")
-
-
-class Row(NamedTuple):
-    """One line of a benchmark's table: the figure, its value as printed, and the goal it is held to.
-
-    ``met`` is True or False when the row states a goal, None when it only reports; a NaN or missing
-    value never meets a goal.
-    """
-
-    figure: str
-    value: str
-    goal: str = ""
-    met: bool | None = None
-
-
-def at_most(x: Any, bound: float) -> bool:
-    """``x <= bound``, False for a missing or NaN ``x``."""
-    return x is not None and not (isinstance(x, float) and math.isnan(x)) and x <= bound
-
-
-def at_least(x: Any, bound: float) -> bool:
-    """``x >= bound``, False for a missing or NaN ``x``."""
-    return x is not None and not (isinstance(x, float) and math.isnan(x)) and x >= bound
-
-
-def missed(rows: list[Row]) -> list[Row]:
-    """The rows whose goal was missed."""
-    return [r for r in rows if r.met is False]
 
 
 @dataclass
