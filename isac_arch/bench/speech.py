@@ -171,8 +171,8 @@ def _goal_key(goals: list[dict[str, Any]]) -> Any:
 def _say(g: Any, events: "queue.Queue", pcm: np.ndarray, truth: Any, *, pace: float | None,
          timeout: float) -> dict[str, Any]:
     """One utterance through the group, answered as a truthful user would; what happened."""
-    from ..cli.speech import chunks_of, send_audio
     from ..messages import TextCommand
+    from ..speech.send import chunks_of, send_audio
 
     rid = uuid.uuid4().hex[:12]
     sent: list[tuple[int, int, int, float]] = []
