@@ -23,17 +23,17 @@ from isac_arch.skills import Goal, Plan, SkillError, StoredModel
 from .alphabet import ASCENDER, CAP_HEIGHT, DESCENDER, extent
 
 if TYPE_CHECKING:
-    from .skill import LettersSkill
+    from isac_skill_writing.skill import WritingSkill
 
 __all__ = ["plan_word", "word_width"]
 
 
-def _letter_sizes(skill: LettersSkill, letters: list[str], models: list[StoredModel], page: dict[str, Any],
+def _letter_sizes(writer: WritingSkill, letters: list[str], models: list[StoredModel], page: dict[str, Any],
                   x_height: float) -> list[tuple[float, float]]:
     """Each letter's height and width on the line (mm) at ``x_height``, from its model's own ink."""
     out = []
     for ch, model in zip(letters, models):
-        _, _, xyz, pen = skill.writer.reconstruct_page_path(model, page)
+        _, _, xyz, pen = writer.reconstruct_page_path(model, page)
         ink = xyz[pen]
         if len(ink) < 2:
             raise SkillError(f"the model of {ch!r} ({model.id}) has no ink")
@@ -49,21 +49,23 @@ def word_width(sizes: list[tuple[float, float]], gap_mm: float) -> float:
     return sum(w for _, w in sizes) + gap_mm * max(len(sizes) - 1, 0)
 
 
-def plan_word(skill: LettersSkill, goal: Goal, letters: list[str], models: list[StoredModel],
-              context: dict[str, Any]) -> Plan:
-    """The plan that writes ``letters`` (each with its model) as one word on the page."""
+def plan_word(writer: WritingSkill, goal: Goal, letters: list[str], models: list[StoredModel],
+              context: dict[str, Any], *, cap_height_mm: float, config: dict[str, Any]) -> Plan:
+    """The plan that writes ``letters`` (each with its model) as one word on the page, each planned by the
+    writing skill's ``writer``; ``cap_height_mm`` unless the goal says its size, the gaps of ``config``
+    (``letter_gap_xh``, ``word_gap_xh``: the letters skill's)."""
     page = (context.get("observers") or {}).get("page")
     if page is None:
         raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
                          "(isac_skill_writing.page:PageObserver)?")
     speed = float(goal.modifiers.get("speed", 1.0))
-    cap = float(goal.modifiers.get("size_mm") or skill.cap_height_mm)
+    cap = float(goal.modifiers.get("size_mm") or cap_height_mm)
     if not 4.0 <= cap <= 60.0:
         raise SkillError(f"a capital {cap:g} mm tall is outside what I write (4-60 mm)")
     xh = cap / CAP_HEIGHT
-    gap = float(skill.config.get("letter_gap_xh", 0.3)) * xh
-    word_gap = float(skill.config.get("word_gap_xh", 1.2)) * xh
-    sizes = _letter_sizes(skill, letters, models, page, xh)
+    gap = float(config.get("letter_gap_xh", 0.3)) * xh
+    word_gap = float(config.get("word_gap_xh", 1.2)) * xh
+    sizes = _letter_sizes(writer, letters, models, page, xh)
     width = word_width(sizes, gap)
     lines = page.get("lines_mm") or [page["band_mm"]]
     ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
@@ -72,7 +74,7 @@ def plan_word(skill: LettersSkill, goal: Goal, letters: list[str], models: list[
     for i in range(first, len(lines)):
         x0, y0, x1, y1 = (float(v) for v in lines[i])
         left = x0 if ink_x[i] is None else float(ink_x[i]) + word_gap
-        if left + width <= x1 or (ink_x[i] is None and left + width <= x1 + skill.writer.overrun_mm):
+        if left + width <= x1 or (ink_x[i] is None and left + width <= x1 + writer.overrun_mm):
             break
     else:
         raise SkillError(f"'{goal.words}' ({width:.0f} mm at a {cap:g} mm cap height) does not fit on the page; "
@@ -89,11 +91,11 @@ def plan_word(skill: LettersSkill, goal: Goal, letters: list[str], models: list[
         # the writing skill's planner puts the ink's left edge a digit's gap after the line's ink, centred on the
         # line's middle: this letter's line is the one that makes those its place
         one_line = {**page, "lines_mm": [[x0, yc - 1.0, x1, yc + 1.0]],
-                    "lines_ink_x_max_mm": [left - skill.writer.gap_mm]}
+                    "lines_ink_x_max_mm": [left - writer.gap_mm]}
         sub = {**context, "tip": tip.tolist(), "q": q.tolist(),
                "observers": {**context.get("observers", {}), "page": one_line},
                "command": {"index": 1, "goals": 2, "text": goal.words}}
-        p = skill.writer.plan(Goal(goal.action, ch, {"size_mm": h_mm, "speed": speed}, f"{goal.action} {ch}"),
+        p = writer.plan(Goal(goal.action, ch, {"size_mm": h_mm, "speed": speed}, f"{goal.action} {ch}"),
                               [model], sub)
         d = p.meta["digits"][0]
         rec = model.meta.get("recognised", {})

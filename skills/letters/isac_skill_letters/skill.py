@@ -32,6 +32,7 @@ from isac_arch.skills import (
 from isac_skill_writing.skill import WritingSkill
 
 from .alphabet import CASE_AMBIGUOUS, TWINS, in_case, is_letter
+from .layout import plan_word
 
 if TYPE_CHECKING:
     from .reader import LetterReader
@@ -74,8 +75,8 @@ class LettersSkill(Skill):
     model_schema = LetterModelMeta
     observers = ("page",)  # the writing skill's PageObserver
 
-    def __init__(self, config: dict[str, Any] | None = None):
-        super().__init__(config)
+    def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
+        super().__init__(config, body=body)
         c = self.config
         self.reader_path = c.get("reader")
         self.threshold = c.get("threshold")
@@ -101,7 +102,8 @@ class LettersSkill(Skill):
     def writer(self) -> WritingSkill:
         """The writing skill's learning and planning stages (its public methods), with this skill's config."""
         if self._writer is None:
-            self._writer = WritingSkill({k: v for k, v in self.config.items() if k not in ("reader", "threshold")})
+            self._writer = WritingSkill({k: v for k, v in self.config.items() if k not in ("reader", "threshold")},
+                                        body=self.body)
         return self._writer
 
     def _threshold(self) -> float:
@@ -225,15 +227,14 @@ class LettersSkill(Skill):
         return [TWINS[label]] if label in TWINS else []
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
-        from .layout import plan_word
-
         letters = self.expand(goal)
         if len(models) != len(letters):
             have = {m.label for m in models} | {TWINS.get(str(m.label)) for m in models}
             lacking = ", ".join(dict.fromkeys(ch for ch in letters if ch not in have))
             raise SkillError(f"'{goal.words}' needs the letters {lacking} that I have not learned: teach them "
                              "(isac teach LETTER)")
-        return plan_word(self, goal, letters, models, context)
+        return plan_word(self.writer, goal, letters, models, context, cap_height_mm=self.cap_height_mm,
+                         config=self.config)
 
     # ---------------------------------------------------------------------------------- assessment
     def read_ink(self, strokes: list[np.ndarray]) -> dict[str, Any] | None:
