@@ -32,7 +32,6 @@ refuses the rest (:class:`~isac_arch.blackboard.NotDeclared`).
 
 from __future__ import annotations
 
-import importlib
 import logging
 import os
 import queue
@@ -48,9 +47,12 @@ from pydantic import ValidationError
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Generator
 
+from .agent_class import AgentBase
+from .agent_class import load_agent_class as _load_class
 from .agents._args import ArgError
 from .blackboard import BadMessage, Blackboard, Dropped, Incoming, QueryFailed, QueryIn, ReplyIn
 from .config import AgentConfig, Config
+from .logs import add_file_log
 from .messages import EVENTS, Control, Event, Reply
 
 __all__ = ["Agent", "Call", "Deferred", "Future", "Task", "load_agent_class", "run_agent", "declared_keys",
@@ -148,7 +150,7 @@ class Deferred:
         self.resolve(Reply(ok=False, error=error))
 
 
-class Agent:
+class Agent(AgentBase):
     #: the agent's role in the ISAC architecture, for ``isac ps`` and the docs
     role: ClassVar[str] = ""
     reads: ClassVar[tuple[str, ...]] = ()
@@ -394,16 +396,8 @@ def render_agents_markdown(cfg: Config) -> str:
 
 
 def load_agent_class(module: str) -> type[Agent]:
-    mod_name, _, cls_name = module.partition(":")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ImportError as exc:
-        raise ImportError(f"agent module {mod_name!r} cannot be imported: {exc}") from exc
-    try:
-        cls = getattr(mod, cls_name)
-    except AttributeError:
-        raise ImportError(f"agent module {mod_name!r} has no class {cls_name!r}") from None
-    if not (isinstance(cls, type) and issubclass(cls, Agent)):
+    cls = _load_class(module)  # the loader the checks below the framework use (isac_arch.agent_class)
+    if not issubclass(cls, Agent):
         raise TypeError(f"{module} is not an isac_arch Agent subclass")
     return cls
 
@@ -423,9 +417,7 @@ def _setup_logging(cfg: Config, name: str) -> None:
         stream=sys.stderr,
         force=True,
     )
-    from .logs import add_file_log  # the agent's own rotated file, for `isac logs AGENT`
-
-    add_file_log(cfg, name)
+    add_file_log(cfg, name)  # the agent's own rotated file, for `isac logs AGENT`
 
 
 def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,

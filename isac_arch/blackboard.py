@@ -26,6 +26,7 @@ import zenoh
 
 from . import keys as K
 from .config import Config, ZenohConfig
+from .credential import zenoh_settings
 from .messages import (
     Envelope,
     ErrorEvent,
@@ -108,8 +109,6 @@ def open_session(cfg: Config, *, role: str = "client", connect: list[str] | None
 
     Raises :class:`~isac_arch.credential.CredentialError` when the credential is missing or unreadable.
     """
-    from .credential import zenoh_settings  # the credential builds the ACL from the agents, which import us
-
     settings = zenoh_settings(cfg, role=role)
     if role == "router":
         settings = {**settings, **_router_limits(cfg)}

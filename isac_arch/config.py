@@ -14,6 +14,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
+from .params import ConfigError, check_agents  # ConfigError is defined there, below this module
+
 __all__ = [
     "ConfigError",
     "AgentConfig",
@@ -27,10 +29,6 @@ __all__ = [
 
 #: The embedded defaults, shipped inside the package so a user's clone needs nothing else.
 DEFAULT_CONFIG = Path(__file__).with_name("default.toml")
-
-
-class ConfigError(ValueError):
-    pass
 
 
 class _Strict(BaseModel):
@@ -266,8 +264,6 @@ def load_config(path: str | Path | None = None, *, environ: dict[str, str] | Non
         cfg = Config.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(_format_errors(exc, str(p), origins)) from None
-    from .params import check_agents  # here: params.py imports this module
-
     try:
         check_agents(cfg)  # the core agents' params (a skill's agent is checked by the group, which loads it)
     except ConfigError as exc:

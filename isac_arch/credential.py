@@ -37,6 +37,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from . import keys as K
+from .agent_class import load_agent_class
 from .config import Config
 
 __all__ = [
@@ -252,8 +253,6 @@ def access_control(cfg: Config) -> dict[str, Any]:
 
     Flows are the router's: ``ingress`` is what a session sends it, ``egress`` what it forwards to a session.
     """
-    from .agent import load_agent_class  # the agent framework imports the blackboard, which imports us
-
     root = f"{K.ROOT}/{cfg.robot}"
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []

@@ -18,13 +18,22 @@ An agent that declares no model (and is not a core agent) has its parameters unc
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .config import AgentConfig, Config, ConfigError
+from .agent_class import load_agent_class
 
-__all__ = ["AgentParams", "SafetyParams", "CORE_PARAMS", "params_model", "check_params", "check_agents"]
+if TYPE_CHECKING:
+    from .config import AgentConfig, Config
+
+__all__ = ["AgentParams", "SafetyParams", "CORE_PARAMS", "params_model", "check_params", "check_agents",
+           "ConfigError"]
+
+
+class ConfigError(ValueError):
+    """A value of the configuration refused (import it from :mod:`isac_arch.config`, which checks these
+    parameters when it loads a file: it is defined here, where the first of them is raised)."""
 
 
 class AgentParams(BaseModel):
@@ -224,7 +233,5 @@ def check_agents(cfg: Config, *, host: str | None = None, load: bool = False) ->
     for name, acfg in cfg.enabled_agents(host).items():
         cls = None
         if load:
-            from .agent import load_agent_class
-
             cls = load_agent_class(acfg.module)
         check_params(name, acfg, cls)
