@@ -28,7 +28,7 @@ def test_every_declared_key_of_every_agent_exists():
 
 def test_docs_agent_table_matches_the_declarations():
     from isac_arch.agent import render_agents_markdown
-    from isac_arch.cli.main import _with_agent_table
+    from isac_arch.cli.docs import _with_agent_table
 
     arch = DOC.with_name("architecture.md").read_text()
     assert _with_agent_table(arch, render_agents_markdown(load_config(DEFAULT_CONFIG, environ={}))) == arch, \
