@@ -306,6 +306,9 @@ class Teacher:
     #: what it can teach: item -> one line of help (e.g. {"6": "a handwritten six"})
     items: ClassVar[dict[str, str]] = {}
     description: ClassVar[str] = ""
+    #: an item it teaches and a command that then uses what was learned (``("1", "write one")``): what a
+    #: benchmark that needs some task teaches and commands (``isac bench chaos``); None: it gives none
+    example: ClassVar[tuple[str, str] | None] = None
 
     def __init__(self, config: dict[str, Any] | None = None):
         self.config = dict(config or {})
@@ -316,7 +319,7 @@ class Teacher:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         return {"name": cls.name, "skill": cls.skill, "episode_kind": cls.episode_kind, "items": cls.items,
-                "description": cls.description}
+                "description": cls.description, "example": list(cls.example) if cls.example else None}
 
 
 class ObserverContext:

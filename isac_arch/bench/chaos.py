@@ -40,7 +40,6 @@ import numpy as np
 __all__ = ["bench_chaos", "flood_actuator"]
 
 MOMENTS = ("teaching", "planning", "writing")
-_DEFAULT_TASKS = (("digits", "1", "write one"), ("gestures", "wave", "wave hello"))
 
 
 def _rss_mb(pid: int) -> float:
@@ -61,11 +60,12 @@ def _pick_task(g: Any, item: str | None, command: str | None) -> tuple[str, str,
             raise ValueError(f"no installed teacher teaches {item!r}: the teachers know "
                              f"{ {n: sorted(t['items'])[:12] for n, t in teachers.items()} }")
         return teacher, item, command
-    for teacher, it, cmd in _DEFAULT_TASKS:
-        if teacher in teachers and it in teachers[teacher]["items"]:
-            return teacher, it, cmd
-    raise ValueError("the chaos bench needs a skill with a teacher (the writing or the gesture skill), or "
-                     "--item and --command")
+    for name in sorted(teachers):  # the installed teachers' own examples, by name: the same task every run
+        ex = teachers[name].get("example")
+        if ex and ex[0] in teachers[name]["items"]:
+            return name, str(ex[0]), str(ex[1])
+    raise ValueError("the chaos bench needs a skill whose teacher gives an example task (the writing or the "
+                     "gesture skill), or --item and --command")
 
 
 def _teach(cfg: Any, teacher: str, item: str, out: dict[str, Any]) -> None:

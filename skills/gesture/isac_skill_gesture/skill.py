@@ -158,6 +158,7 @@ class GestureTeacher(Teacher):
     items = {"wave": "three waves of the hand, side to side, 40 mm above the work surface",
              "circle": "one circle of the hand in the air, 40 mm above the work surface"}
     description = "moves the hand through a gesture in the air (it never touches the surface)"
+    example = ("wave", "wave hello")
 
     def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
         from isac_arch.body.teaching import check_reachable

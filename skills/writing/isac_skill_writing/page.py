@@ -169,6 +169,7 @@ class DigitTeacher(Teacher):
     items = {str(i): f"a handwritten {w} (of the shipped held-out digits; --sample ID, --seed N, or a "
                      f"record of your own with --file)" for i, w in enumerate(_WORDS)}
     description = "drags the pen along a real handwritten digit on the page"
+    example = ("1", "write one")
 
     def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
         from .teaching import check_reachable, reach_centre_mm

@@ -30,11 +30,12 @@ class PoseSkill(Skill):
 
     def learn(self, episode: Episode) -> Learned:
         theta = episode.arrays["theta"]
-        if theta.ndim != 2 or theta.shape[1] != 7 or len(theta) < 2:
-            raise SkillError(f"expected theta of shape (N >= 2, 7), got {theta.shape}")
-        meta = PoseModel(n_samples=len(theta), duration_s=float(theta[-1, 6] - theta[0, 6]))
+        n = self.body.n_joints if self.body is not None else theta.shape[1] - 1  # joint angles, then time
+        if theta.ndim != 2 or theta.shape[1] != n + 1 or len(theta) < 2:
+            raise SkillError(f"expected theta of shape (N >= 2, {n + 1}), got {theta.shape}")
+        meta = PoseModel(n_samples=len(theta), duration_s=float(theta[-1, n] - theta[0, n]))
         return Learned(label="pose", confidence=1.0, meta=meta.model_dump(),
-                       arrays={"pose": theta[-1, :6].copy()})
+                       arrays={"pose": theta[-1, :n].copy()})
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
         q0 = np.asarray(context["q"], dtype=float)
