@@ -12,7 +12,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import ConfigOpt, JsonOpt, check_out_file, connected, console, err_console, fail, get_config, print_json
+from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, connected, console, err_console, fail,
+                     get_config, print_json)
 
 __all__ = ["record_cmd", "replay_cmd"]
 
@@ -40,7 +41,6 @@ def record_cmd(
 ) -> None:
     """Record blackboard traffic to MCAP: one channel per key with its JSON schema (opens in Foxglove)."""
     from ..record import Recorder
-    from .main import checked_keyexpr
 
     if file.suffix != ".mcap":
         fail(f"{file}: the recording is an MCAP file, give it the .mcap suffix", 2)

@@ -16,13 +16,10 @@ from .. import keys as K
 from ..blackboard import BadMessage, Incoming
 from ..config import Config
 from ..messages import MessageError, TextCommand, decode, encode, make, payload_from
-from .common import ConfigOpt, JsonOpt, clean_error, connected, console, fail, get_config, print_json, print_jsonl
+from .common import (ConfigOpt, JsonOpt, abs_key, checked_keyexpr, connected, console, fail, get_config, print_json,
+                     print_jsonl)
 
-__all__ = ["watch_cmd", "inject_cmd", "say_cmd", "checked_keyexpr"]
-
-
-def _abs_key(cfg: Config, keyexpr: str) -> str:
-    return keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
+__all__ = ["watch_cmd", "inject_cmd", "say_cmd"]
 
 
 def watch_cmd(
@@ -65,20 +62,6 @@ def watch_cmd(
                         console.print(f"[red]{item.key} INVALID[/]: {item.error.reason}", highlight=False)
         except KeyboardInterrupt:
             pass
-
-
-def checked_keyexpr(cfg: Config, keyexpr: str) -> str:
-    """``keyexpr`` made absolute, or a one-line refusal (exit 2) saying what a key expression is."""
-    import zenoh
-
-    key = _abs_key(cfg, keyexpr)
-    try:
-        zenoh.KeyExpr(key)
-    except Exception as exc:
-        why = clean_error(exc).split(": ", 1)[-1]
-        fail(f"{keyexpr!r} is not a key expression ({why}): chunks separated by '/', none empty, '*' and '**' "
-             f"only as whole chunks; e.g. 'event/**' or 'percept/text'", 2)
-    return key
 
 
 def _parse_message(cfg: Config, text: str) -> tuple[str, bytes]:
@@ -124,13 +107,13 @@ def inject_cmd(
     except MessageError as exc:
         fail(f"refused: {exc.reason}", 2)
         return
-    refusal = _inject_refusal(_abs_key(cfg, keyexpr), kind)
+    refusal = _inject_refusal(abs_key(cfg, keyexpr), kind)
     if refusal is not None:
         fail(f"refused: {refusal}", 2)
     with connected(cfg) as bb:
-        bb.put_raw(_abs_key(cfg, keyexpr), data)
+        bb.put_raw(abs_key(cfg, keyexpr), data)
         time.sleep(0.2)  # let the router take it before the session closes
-    console.print(f"published on {_abs_key(cfg, keyexpr)}")
+    console.print(f"published on {abs_key(cfg, keyexpr)}")
 
 
 def say_cmd(

@@ -20,12 +20,14 @@ import typer
 from rich.console import Console
 from rich.text import Text
 
+from .. import keys as K
 from ..blackboard import Blackboard
 from ..config import Config, ConfigError, load_config
 from ..credential import CredentialError
 
 __all__ = ["ConfigOpt", "JsonOpt", "OPTIONS", "console", "err_console", "get_config", "connected", "fail",
-           "print_json", "print_jsonl", "client_endpoints", "reachable", "clean_error", "check_out_file"]
+           "print_json", "print_jsonl", "client_endpoints", "reachable", "clean_error", "check_out_file", "abs_key",
+           "checked_keyexpr"]
 
 # soft wrap: a line is one line however narrow the terminal, and a pipe gets no hard breaks at 80 columns
 console = Console(soft_wrap=True)
@@ -214,6 +216,25 @@ def connected(cfg: Config, *, source: str = "cli", connect: list[str] | None = N
         yield bb
     finally:
         bb.close()
+
+
+def abs_key(cfg: Config, keyexpr: str) -> str:
+    """``keyexpr`` as it is when absolute (``isac/...``), else under ``isac/<robot>/``."""
+    return keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
+
+
+def checked_keyexpr(cfg: Config, keyexpr: str) -> str:
+    """``keyexpr`` made absolute, or a one-line refusal (exit 2) saying what a key expression is."""
+    import zenoh
+
+    key = abs_key(cfg, keyexpr)
+    try:
+        zenoh.KeyExpr(key)
+    except Exception as exc:
+        why = clean_error(exc).split(": ", 1)[-1]
+        fail(f"{keyexpr!r} is not a key expression ({why}): chunks separated by '/', none empty, '*' and '**' "
+             f"only as whole chunks; e.g. 'event/**' or 'percept/text'", 2)
+    return key
 
 
 def check_out_file(path: Path, what: str = "file") -> Path:

@@ -19,7 +19,7 @@ import typer
 from .arm import observe_cmd, render_cmd, reset_cmd, teach_cmd
 from .bag import record_cmd, replay_cmd
 from .bench import bench_app, register_skill_benchmarks
-from .bus import checked_keyexpr, inject_cmd, say_cmd, watch_cmd  # noqa: F401 - checked_keyexpr: bag and tools
+from .bus import inject_cmd, say_cmd, watch_cmd
 from .common import OPTIONS, clean_error, console, err_console
 from .docs import docs_app
 from .group import down_cmd, ps_cmd, restart_cmd, up_cmd

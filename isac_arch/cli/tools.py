@@ -19,8 +19,8 @@ from rich.table import Table
 from .. import keys as K
 from ..blackboard import QueryFailed, _source_of
 from ..config import Config
-from .common import (ConfigOpt, JsonOpt, check_out_file, client_endpoints, connected, console, fail, get_config,
-                     print_json, reachable)
+from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, client_endpoints, connected, console, fail,
+                     get_config, print_json, reachable)
 
 __all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declarations", "render_dot"]
 
@@ -98,8 +98,6 @@ def topics_cmd(
     json_: JsonOpt = False,
 ) -> None:
     """Live keys: who publishes each, its rate (Hz) and bandwidth, measured over --duration seconds."""
-    from .main import checked_keyexpr
-
     if not duration > 0:
         fail(f"--duration must be > 0 seconds; got {duration}", 2)
     cfg = get_config(config)
