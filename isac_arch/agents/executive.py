@@ -30,9 +30,9 @@ import numpy as np
 from ..agent import Agent, Future
 from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
-from ..messages import Event, LearnArgs, NoArgs, json_safe
+from ..messages import Event, LearnArgs, NoArgs, Reply, json_safe
 from ..skills import (
-    Episode, Execution, Goal, Outcome, Plan, Rehearsal, SkillError, StoredModel, discover_skills)
+    Episode, Execution, Goal, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, discover_skills)
 
 __all__ = ["CentralExecutiveAgent", "STATES", "plan_arrays"]
 
@@ -279,9 +279,36 @@ class CentralExecutiveAgent(Agent):
         return found[0]["id"] if found else None
 
     def _run(self, task: Task) -> Iterator[Any]:
-        """One command, goal after goal; raises :class:`_Failed` to answer it as a failure."""
+        """One command: its models checked, then goal after goal; raises :class:`_Failed` to answer it as a failure."""
+        yield from self._retrieving(task)
+        for task.index, g in enumerate(task.goals):
+            yield from self._goal(task, g)
+        done = ", ".join(r["words"] for r in task.results)
+        saved = [f for r in task.results for f in r.get("saved", [])]
+        self._respond(task, True, f"done: {done}" + (f"; saved {saved[-1]}" if saved else ""),
+                      duration_s=time.time() - task.started)
+
+    def _goal(self, task: Task, g: dict[str, Any]) -> Iterator[Any]:
+        """One goal of a command, its states in order; raises :class:`_Failed` to answer the command as a failure."""
+        skill = self.skills[g["skill"]]
+        goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
+        timing: dict[str, float] = {}
+        actuator, models, plan = yield from self._planning(task, skill, goal, timing)
+        rehearsal, res = yield from self._rehearsing(task, skill, goal, plan, actuator["q"], models, timing)
+        done = yield from self._handing_over(task, goal, plan, rehearsal, actuator["q"])
+        report = yield from self._executing(task, goal, done, res)
+        execution, outcome = yield from self._assessing(task, skill, goal, plan, report, res)
+        yield from self._storing(task, g, skill, models, plan, outcome, res)
+        if not outcome.ok:
+            raise _Failed("execution_failed", f"'{goal.words}' failed: {outcome.reason or execution.reason}")
+
+    # -- the states of a command, in the order of STATES ---------------------------------------------------
+    def _retrieving(self, task: Task) -> Iterator[Any]:
+        """Every model of every goal looked up before anything moves; the ids found go to ``task.model_ids``.
+
+        Raises :class:`_Failed` naming every missing skill and model, or an unreachable LTM.
+        """
         task.state = "retrieving"
-        # every model of every goal is checked before anything moves
         missing = []
         try:
             for g in task.goals:
@@ -305,18 +332,13 @@ class CentralExecutiveAgent(Agent):
             raise _Failed("ltm_unavailable", f"I cannot reach my long-term memory: {exc}") from None
         if missing:
             raise _Failed("no_model", "; ".join(dict.fromkeys(missing)))
-        for task.index, g in enumerate(task.goals):
-            yield from self._goal(task, g)
-        done = ", ".join(r["words"] for r in task.results)
-        saved = [f for r in task.results for f in r.get("saved", [])]
-        self._respond(task, True, f"done: {done}" + (f"; saved {saved[-1]}" if saved else ""),
-                      duration_s=time.time() - task.started)
 
-    def _goal(self, task: Task, g: dict[str, Any]) -> Iterator[Any]:
-        skill = self.skills[g["skill"]]
-        goal = Goal(g["action"], g["object"], g.get("modifiers", {}), g.get("words", ""))
+    def _planning(self, task: Task, skill: Skill, goal: Goal, timing: dict[str, float]) -> Iterator[Any]:
+        """The actuator's state, the goal's models and the skill's plan; :class:`_Failed` if the arm is stopped.
+
+        Returns ``(actuator_state, models, plan)``; fills ``timing["retrieve_s"]`` and ``timing["plan_s"]``.
+        """
         t0 = time.perf_counter()
-        timing: dict[str, float] = {}
         task.state = "planning"
         try:
             state = yield self.call("actuator.query", "state", timeout=5.0)
@@ -326,14 +348,7 @@ class CentralExecutiveAgent(Agent):
                 # nothing would move: say so now, rather than rehearse, hand over and find no ink
                 raise _Failed("arm_stopped", f"I cannot {goal.words}: the arm is stopped ({state.data['estopped']}); "
                               "`isac reset` clears it. Nothing moved")
-            models = []
-            for lab in skill.expand(goal):
-                model_id = task.model_ids.get((skill.name, lab)) or (yield from self._find_model(skill.name, lab))
-                if model_id is None:
-                    continue
-                info, arrays = yield self.ltm.get(model_id, skip_prefix=PNG_PREFIX)  # the plan needs no pictures
-                models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}),
-                                          arrays=arrays))
+            models = yield from self._stored_models(task, skill, goal)
             timing["retrieve_s"] = time.perf_counter() - t0
             # the arm's state, and where this goal stands in its command (a skill lays out the goals of one
             # command together: the writing skill spaces the digits of one command as one word)
@@ -342,56 +357,63 @@ class CentralExecutiveAgent(Agent):
             plan = skill.plan(goal, models, context)
         except (SkillError, QueryFailed, LtmError, ValueError) as exc:
             raise _Failed("planning_failed", f"could not plan '{goal.words}': {exc}") from None
-        t_plan = time.perf_counter() - t0
-        timing["plan_s"] = t_plan - timing["retrieve_s"]
-        # internal rehearsal: a private copy of the simulation, judged by the skill (Figure 9)
+        timing["plan_s"] = time.perf_counter() - t0 - timing["retrieve_s"]
+        return state.data, models, plan
+
+    def _rehearsing(self, task: Task, skill: Skill, goal: Goal, plan: Plan, q0: list[float],
+                    models: list[StoredModel], timing: dict[str, float]) -> Iterator[Any]:
+        """Internal rehearsal: the plan in a private copy of the simulation, judged by the skill (Figure 9).
+
+        Returns ``(reply, res)``: the rehearsal's reply, and the goal's entry it opens in ``task.results``;
+        fills ``timing["rehearse_s"]`` and ``timing["assess_s"]``.
+        """
+        t0 = time.perf_counter()
         task.state = "rehearsing"
         try:
-            r = yield self.call("rehearsal.query", "rehearse", {"q0": state.data["q"],
-                                                                "observers": list(skill.observers)},
+            r = yield self.call("rehearsal.query", "rehearse", {"q0": q0, "observers": list(skill.observers)},
                                 arrays=plan_arrays(plan), timeout=60.0)
         except QueryFailed as exc:
             raise _Failed("rehearsal_failed", f"could not rehearse '{goal.words}': {exc}") from None
         if not r.ok:
             raise _Failed("rehearsal_failed", f"rehearsal of '{goal.words}' failed: {r.error}")
         reh = _rehearsal(r.data, {k: v.to_numpy() for k, v in r.arrays.items()})
-        timing["rehearse_s"] = time.perf_counter() - t0 - t_plan
+        timing["rehearse_s"] = time.perf_counter() - t0
         verdict = skill.assess(goal, plan, reh)
-        timing["assess_s"] = time.perf_counter() - t0 - t_plan - timing["rehearse_s"]
+        timing["assess_s"] = time.perf_counter() - t0 - timing["rehearse_s"]
         if not verdict.ok:
             raise _Failed("rehearsal_rejected",
                           f"I will not {goal.words}: the rehearsal showed {verdict.reason}; nothing moved")
-        res: dict[str, Any] = {"words": goal.words, "plan_s": t_plan, "rehearsal": verdict.data,
-                               "models": [m.id for m in models], "timing": timing,
+        res: dict[str, Any] = {"words": goal.words, "plan_s": timing["retrieve_s"] + timing["plan_s"],
+                               "rehearsal": verdict.data, "models": [m.id for m in models], "timing": timing,
                                "rehearsal_tracking_rms_mm": r.data.get("tracking_rms_mm")}
         task.results.append(res)
-        # the routine loop runs well-defined tasks from working memory: the plan goes there first
+        return r, res
+
+    def _handing_over(self, task: Task, goal: Goal, plan: Plan, rehearsal: Reply, q0: list[float]) -> Iterator[Any]:
+        """The plan to working memory, and its execution to the routine loop.
+
+        Returns the :class:`Future` the execution's end sets (``self._exec`` holds it until then).
+        """
         task.state = "handing_over"
         task_arrays = plan_arrays(plan)
-        if "q_solved" in r.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
-            task_arrays["q_solved"] = r.arrays["q_solved"].to_numpy()
-        try:
-            w = yield self.call("wms.query", "put", {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
-                                                     "value": {"goal": goal.words, "request_id": task.request_id}},
-                                arrays=task_arrays, timeout=5.0)
-            in_wms = bool(w.ok)
-        except QueryFailed:
-            in_wms = False
-        if not in_wms:
-            self.bb.error("wms_unavailable", "working memory did not take the plan: handing it to the routine "
-                          "loop directly", request_id=task.request_id)
+        if "q_solved" in rehearsal.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
+            task_arrays["q_solved"] = rehearsal.arrays["q_solved"].to_numpy()
+        in_wms = yield from self._put_plan(task, goal, task_arrays)
         exec_id = f"{task.request_id}:{task.index}"
         duration = float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0
         done = self.future(timeout=duration + self.execution_slack_s, what=f"the execution of '{goal.words}'")
         self._exec = (exec_id, done)
         try:
-            ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": state.data["q"],
-                                                               "wms_key": "plan"},
+            ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": q0, "wms_key": "plan"},
                                   arrays=None if in_wms else task_arrays, timeout=10.0)
         except QueryFailed as exc:
             raise _Failed("execution_failed", f"the routine loop did not take '{goal.words}': {exc}") from None
         if not ack.ok:
             raise _Failed("execution_failed", f"the routine loop refused '{goal.words}': {ack.error}")
+        return done
+
+    def _executing(self, task: Task, goal: Goal, done: Future, res: dict[str, Any]) -> Iterator[Any]:
+        """The routine loop's report at the execution's end (its figures go to ``res``), or :class:`_Failed`."""
         task.state = "executing"
         try:
             report = yield done
@@ -406,8 +428,67 @@ class CentralExecutiveAgent(Agent):
             self._exec = None
         res.update({k: report.get(k) for k in ("ok", "tracking_rms_mm", "duration_s", "first_setpoint_latency_s",
                                                "reason", "t_sim_from", "t_sim_to")})
-        # the skill judges what happened, from what its observers saw during the execution
+        return report
+
+    def _assessing(self, task: Task, skill: Skill, goal: Goal, plan: Plan, report: dict[str, Any],
+                   res: dict[str, Any]) -> Iterator[Any]:
+        """The skill judges what happened, from what its observers saw, and its actions run.
+
+        Returns ``(execution, outcome)``; the outcome, the actions' results and any errors go to ``res``.
+        """
         task.state = "assessing"
+        observations = yield from self._observations(skill, report, res)
+        execution = Execution(ok=bool(report.get("ok")), reason=str(report.get("reason") or ""), report=report,
+                              observations=observations)
+        try:
+            outcome = skill.outcome(goal, plan, execution)
+        except Exception as exc:  # a bug in the skill: the execution is still stored, as failed
+            outcome = Outcome(ok=False, reason=f"the skill could not judge it: {type(exc).__name__}: {exc}")
+        res.update({"outcome_ok": outcome.ok, "outcome": outcome.data})
+        yield from self._outcome_actions(outcome, res)
+        return execution, outcome
+
+    def _storing(self, task: Task, g: dict[str, Any], skill: Skill, models: list[StoredModel], plan: Plan,
+                 outcome: Outcome, res: dict[str, Any]) -> Iterator[Any]:
+        """The execution, as judged, to episodic LTM (its id in ``res["execution"]``); a failure is reported."""
+        task.state = "storing"
+        outcome_arrays = {**outcome.arrays, **plan_arrays(plan)}
+        try:
+            res["execution"] = yield self.ltm.put(
+                "episodic", "execution", meta={"command": task.command, "goal": g, **json_safe(res)},
+                arrays=outcome_arrays, label=g["object"], status="succeeded" if outcome.ok else "failed",
+                skill=skill.name, parent=models[0].id if models else None)
+        except LtmError as exc:
+            self.bb.error("outcome_not_stored", str(exc), request_id=task.request_id)
+
+    # -- what the states ask of other agents ---------------------------------------------------------------
+    def _stored_models(self, task: Task, skill: Skill, goal: Goal) -> Iterator[Any]:
+        """The goal's behaviour models from procedural LTM, without their pictures (the plan needs none)."""
+        models = []
+        for lab in skill.expand(goal):
+            model_id = task.model_ids.get((skill.name, lab)) or (yield from self._find_model(skill.name, lab))
+            if model_id is None:
+                continue
+            info, arrays = yield self.ltm.get(model_id, skip_prefix=PNG_PREFIX)
+            models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays))
+        return models
+
+    def _put_plan(self, task: Task, goal: Goal, arrays: dict[str, np.ndarray]) -> Iterator[Any]:
+        """The plan to working memory, whence the routine loop runs it; ``True`` if working memory took it."""
+        try:
+            w = yield self.call("wms.query", "put", {"key": "plan", "kind": "planned_trajectory", "priority": 1.0,
+                                                     "value": {"goal": goal.words, "request_id": task.request_id}},
+                                arrays=arrays, timeout=5.0)
+            in_wms = bool(w.ok)
+        except QueryFailed:
+            in_wms = False
+        if not in_wms:
+            self.bb.error("wms_unavailable", "working memory did not take the plan: handing it to the routine "
+                          "loop directly", request_id=task.request_id)
+        return in_wms
+
+    def _observations(self, skill: Skill, report: dict[str, Any], res: dict[str, Any]) -> Iterator[Any]:
+        """What each of the skill's observers saw during the execution, by name; an unread one goes to ``res``."""
         observations: dict[str, dict[str, Any]] = {}
         for name in skill.observers:
             try:
@@ -420,13 +501,10 @@ class CentralExecutiveAgent(Agent):
                     res.setdefault("observation_errors", {})[name] = o.error
             except QueryFailed as exc:
                 res.setdefault("observation_errors", {})[name] = str(exc)
-        execution = Execution(ok=bool(report.get("ok")), reason=str(report.get("reason") or ""), report=report,
-                              observations=observations)
-        try:
-            outcome = skill.outcome(goal, plan, execution)
-        except Exception as exc:  # a bug in the skill: the execution is still stored, as failed
-            outcome = Outcome(ok=False, reason=f"the skill could not judge it: {type(exc).__name__}: {exc}")
-        res.update({"outcome_ok": outcome.ok, "outcome": outcome.data})
+        return observations
+
+    def _outcome_actions(self, outcome: Outcome, res: dict[str, Any]) -> Iterator[Any]:
+        """The outcome's observer actions, run in order; their results, saved files and errors go to ``res``."""
         for act in outcome.actions:
             try:
                 a = yield self.call("actuator.query", "observe", {"observer": act.observer, "op": act.op,
@@ -437,17 +515,6 @@ class CentralExecutiveAgent(Agent):
                         res.setdefault("saved", []).append(a.data["path"])
             except QueryFailed as exc:
                 res.setdefault("action_errors", {})[f"{act.observer}.{act.op}"] = str(exc)
-        task.state = "storing"
-        outcome_arrays = {**outcome.arrays, **plan_arrays(plan)}
-        try:
-            res["execution"] = yield self.ltm.put(
-                "episodic", "execution", meta={"command": task.command, "goal": g, **json_safe(res)},
-                arrays=outcome_arrays, label=g["object"], status="succeeded" if outcome.ok else "failed",
-                skill=skill.name, parent=models[0].id if models else None)
-        except LtmError as exc:
-            self.bb.error("outcome_not_stored", str(exc), request_id=task.request_id)
-        if not outcome.ok:
-            raise _Failed("execution_failed", f"'{goal.words}' failed: {outcome.reason or execution.reason}")
 
     # -- queries ------------------------------------------------------------------------------------------
     def op_state(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
