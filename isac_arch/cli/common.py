@@ -42,11 +42,12 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JS
 
 @dataclass
 class GlobalOptions:
-    """``--config``, ``--port``, ``--robot`` given anywhere on the command line (see ``main.IsacTyper``)."""
+    """``--config``, ``--port``, ``--robot``, ``--body`` given anywhere on the command line (see ``main.IsacTyper``)."""
 
     config: Optional[Path] = None
     port: Optional[int] = None
     robot: Optional[str] = None
+    body: Optional[str] = None
 
 
 OPTIONS = GlobalOptions()
@@ -68,11 +69,11 @@ def clean_error(exc: BaseException | str) -> str:
 
 def get_config(path: Path | None = None, *, locate: bool = True) -> Config:
     """The config of this command: ``path`` (the verb's ``--config``), else the global one; the environment and
-    ``--port``/``--robot`` applied. With ``locate``, a group started in another folder is found (see
+    ``--port``/``--robot``/``--body`` applied. With ``locate``, a group started in another folder is found (see
     :func:`_locate`)."""
     explicit = path or OPTIONS.config
     try:
-        cfg = load_config(explicit, port=OPTIONS.port, robot=OPTIONS.robot)
+        cfg = load_config(explicit, port=OPTIONS.port, robot=OPTIONS.robot, body=OPTIONS.body)
     except ConfigError as exc:
         fail(str(exc), 2)
     if locate and explicit is None and "ISAC_CONFIG" not in os.environ:

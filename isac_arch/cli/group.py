@@ -83,6 +83,8 @@ def up_cmd(
             args += ["--port", str(OPTIONS.port)]
         if OPTIONS.robot is not None:
             args += ["--robot", OPTIONS.robot]
+        if OPTIONS.body is not None:  # the detached group drives the body this CLI was told of
+            args += ["--body", OPTIONS.body]
         if connect:
             args += ["--connect", connect]
         if host:

@@ -28,7 +28,7 @@ from .speech import listen_cmd
 from .tools import call_cmd, graph_cmd, logs_cmd, topics_cmd
 
 #: options every verb takes, wherever they stand on the line (a verb's own option of the same name wins)
-GLOBAL_OPTIONS = {"--config": "config", "-c": "config", "--port": "port", "--robot": "robot"}
+GLOBAL_OPTIONS = {"--config": "config", "-c": "config", "--port": "port", "--robot": "robot", "--body": "body"}
 
 
 def _leaf_options(root: "typer.main.click.Command", argv: list[str]) -> set[str]:
@@ -44,7 +44,8 @@ def _leaf_options(root: "typer.main.click.Command", argv: list[str]) -> set[str]
 
 
 def take_global_options(argv: list[str], root: "typer.main.click.Command") -> list[str]:
-    """Set :data:`OPTIONS` from ``--config``/``-c``, ``--port``, ``--robot`` anywhere in ``argv``; the rest.
+    """Set :data:`OPTIONS` from ``--config``/``-c``, ``--port``, ``--robot``, ``--body`` anywhere in ``argv``; the
+    rest.
 
     Raises ValueError (said in one line, exit 2) for a missing or bad value.
     """
@@ -67,6 +68,8 @@ def take_global_options(argv: list[str], root: "typer.main.click.Command") -> li
             OPTIONS.port = int(value)
         elif field == "robot":
             OPTIONS.robot = value
+        elif field == "body":
+            OPTIONS.body = value
         else:
             OPTIONS.config = Path(value)
     return rest
@@ -132,10 +135,12 @@ def _global(
                                                 "ISAC__ZENOH__LISTEN and the file)")] = None,
     robot: Annotated[Optional[str], typer.Option(help="The robot's name, for every verb (beats ISAC__ROBOT "
                                                  "and the file)")] = None,
+    body: Annotated[Optional[str], typer.Option(help="The body (arm) the group drives, an isac_arch.bodies entry "
+                                                "point, for every verb (beats ISAC__BODY and the config file)")] = None,
 ) -> None:
     """isac-arch: the ISAC cognitive architecture on a Zenoh blackboard, with a simulated arm.
 
-    --config, --port and --robot may stand anywhere on the line: the flag beats the environment
+    --config, --port, --robot and --body may stand anywhere on the line: the flag beats the environment
     (ISAC__...), which beats the file. Exit status: 0 done, 1 the group said no or is not there, 2 a bad
     argument (nothing was sent)."""
 

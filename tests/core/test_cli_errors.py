@@ -24,7 +24,7 @@ from isac_arch.testing import write_config
 
 def isac(capsys, *args: str) -> tuple[int, str, str]:
     """Run ``isac ARGS`` here: its exit status, stdout and stderr."""
-    common.OPTIONS.config = common.OPTIONS.port = common.OPTIONS.robot = None
+    common.OPTIONS.config = common.OPTIONS.port = common.OPTIONS.robot = common.OPTIONS.body = None
     with pytest.raises(SystemExit) as ei:
         app(args=list(args))
     out, err = capsys.readouterr()
