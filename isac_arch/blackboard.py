@@ -25,6 +25,7 @@ from typing import Any, Callable, Iterator
 import zenoh
 
 from . import keys as K
+from .body.spec import BodyError, load_body
 from .config import Config, ZenohConfig
 from .credential import zenoh_settings
 from .messages import (
@@ -36,6 +37,7 @@ from .messages import (
     Request,
     decode,
     encode_payload,
+    expect_joints,
 )
 
 _BLOCK = zenoh.CongestionControl.BLOCK
@@ -348,6 +350,16 @@ def _decoded(key: str, raw: bytes, received: float, query: Any, parameters: str)
     return Incoming(key, env, p, received)
 
 
+def expect_group_joints(cfg: Config) -> None:
+    """Joint vectors decoded in this process must have as many values as the group's body has joints (its
+    declaration is read, not its model); a body not installed here leaves the count free (the agent that drives
+    the arm refuses a wrong one still)."""
+    try:
+        expect_joints(load_body(cfg.body).n_joints)
+    except BodyError:
+        expect_joints(None)
+
+
 class Blackboard:
     """One agent's (or one CLI's) connection to the blackboard.
 
@@ -384,6 +396,7 @@ class Blackboard:
     @classmethod
     def connect(cls, cfg: Config, *, source: str, role: str = "client",
                 connect: list[str] | None = None) -> "Blackboard":
+        expect_group_joints(cfg)
         return cls(open_session(cfg, role=role, connect=connect), robot=cfg.robot, source=source)
 
     def __enter__(self) -> "Blackboard":

@@ -21,12 +21,13 @@ import numpy as np
 from typing import Union
 
 from pydantic import (
-    BaseModel, ConfigDict, Field, SerializeAsAny, Strict, TypeAdapter, ValidationError, create_model,
+    AfterValidator, BaseModel, ConfigDict, Field, SerializeAsAny, Strict, TypeAdapter, ValidationError, create_model,
     model_validator)
 
 __all__ = [
     "SCHEMA_VERSION",
     "MAX_JOINTS",
+    "expect_joints",
     "MessageError",
     "NdArray",
     "Payload",
@@ -120,9 +121,28 @@ class Payload(BaseModel):
     kind: ClassVar[str]
 
 
-#: finite joint values, one per joint of the body: NaN/inf or more than MAX_JOINTS is refused at decode (in
-#: pydantic-core); a count other than the body's by the agent that drives it
-JointValues = Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_JOINTS)]
+#: how many joints a joint vector must have in this process (the body's, set by :func:`expect_joints` when the
+#: process joins its group); None: any count from 1 to MAX_JOINTS
+_EXPECTED_JOINTS: list[int | None] = [None]
+
+
+def expect_joints(n: int | None) -> None:
+    """Make every joint vector decoded in this process have ``n`` values (the group's body's joint count)."""
+    if n is not None and not 1 <= int(n) <= MAX_JOINTS:
+        raise ValueError(f"a body has 1 to {MAX_JOINTS} joints, not {n}")
+    _EXPECTED_JOINTS[0] = None if n is None else int(n)
+
+
+def _body_joint_count(v: list[float]) -> list[float]:
+    n = _EXPECTED_JOINTS[0]
+    if n is not None and len(v) != n:
+        raise ValueError(f"{len(v)} joint values, the group's body has {n} joints")
+    return v
+
+
+#: finite joint values, one per joint of the body: NaN/inf, more than MAX_JOINTS or (once the process knows its
+#: body, :func:`expect_joints`) another count than the body's is refused at decode
+JointValues = Annotated[list[FiniteFloat], Field(min_length=1, max_length=MAX_JOINTS), AfterValidator(_body_joint_count)]
 
 
 class JointState(Payload):
@@ -522,13 +542,16 @@ _WIRE = TypeAdapter(Annotated[Union[tuple(_TYPED.values())], Field(discriminator
 # -- the binary form of the sensor streams ---------------------------------------------------------------
 # Joint and force samples are most of the traffic (500 Hz each), and their JSON costs more to write and to
 # validate than zenoh takes to move them. They travel as fixed-layout little-endian frames instead; ``decode``
-# checks every rule their models state (six finite joints, three-vectors, a bool, a known version), so a frame
-# is exactly as strict as the JSON, which ``decode`` still accepts for them (a hand-written percept).
+# checks every rule their models state (1..MAX_JOINTS finite joints, three-vectors, a bool, a known version), so
+# a frame is exactly as strict as the JSON, which ``decode`` still accepts for them (a hand-written percept).
 #   b"\0\1" | kind u8 | v u8 | len u8, source | len u8, robot | seq u64 | t f64 | body
+# The frames' layout has a version of its own (the JSON's is SCHEMA_VERSION): 2 since a joint frame says how many
+# joints it carries (the body's: 6 on the ISAC arm, 7 on a redundant one); 1 had six, always.
+BINARY_VERSION = 2
 _BIN_MAGIC = b"\x00\x01"
 _BIN_TAIL = struct.Struct("<Qd")
-_JOINT_BODY = struct.Struct("<B7d")  # has-qd flag, q[6], t_sim; then qd[6] if the flag is set
-_SIX = struct.Struct("<6d")
+_JOINT_HEAD = struct.Struct("<BB")  # has-qd flag, n joints; then q[n], t_sim, and qd[n] if the flag is set
+_JOINT_VALUES: dict[int, struct.Struct] = {}  # how many f64 -> its struct, made once per count
 _FORCE_BODY = struct.Struct("<B8d")  # contact, force[3], torque[3], contact_force, t_sim
 _BIN_CODES = {"joint_state": 1, "force": 2}
 _BIN_KINDS = {v: k for k, v in _BIN_CODES.items()}
@@ -548,18 +571,27 @@ def _encode_binary(payload: Payload, kind: str, source: str, robot: str, seq: in
         if not (0 < len(s) < 256 and 0 < len(r) < 256):
             raise MessageError(f"source and robot must be 1-255 bytes, got {len(s)} and {len(r)}")
         head = _BIN_HEADS[kind, source, robot] = (
-            _BIN_MAGIC + bytes((_BIN_CODES[kind], SCHEMA_VERSION, len(s))) + s + bytes((len(r),)) + r)
+            _BIN_MAGIC + bytes((_BIN_CODES[kind], BINARY_VERSION, len(s))) + s + bytes((len(r),)) + r)
     tail = _BIN_TAIL.pack(int(seq), t)
     if kind == "joint_state":
-        qd = payload.qd  # type: ignore[attr-defined]
-        body = _JOINT_BODY.pack(qd is not None, *payload.q, payload.t_sim)  # type: ignore[attr-defined]
-        return head + tail + (body if qd is None else body + _SIX.pack(*qd))
+        q, qd = payload.q, payload.qd  # type: ignore[attr-defined]
+        n = len(q)
+        if qd is None:
+            return head + tail + _JOINT_HEAD.pack(0, n) + _values(n + 1).pack(*q, payload.t_sim)  # type: ignore
+        if len(qd) != n:
+            raise MessageError(f"invalid joint_state message: q has {n} values and qd {len(qd)}")
+        return head + tail + _JOINT_HEAD.pack(1, n) + _values(2 * n + 1).pack(*q, payload.t_sim, *qd)  # type: ignore
     p = payload
     return head + tail + _FORCE_BODY.pack(p.contact, *p.force, *p.torque, p.contact_force, p.t_sim)  # type: ignore
 
 
-_JOINT_FRAME = struct.Struct("<QdB7d")  # the frame after its head: seq, t, then the joint body
-_JOINT_QD_FRAME = struct.Struct("<QdB7d6d")
+def _values(n: int) -> struct.Struct:
+    st = _JOINT_VALUES.get(n)
+    if st is None:
+        st = _JOINT_VALUES[n] = struct.Struct(f"<{n}d")
+    return st
+
+
 _FORCE_FRAME = struct.Struct("<QdB8d")
 _HEADS_SEEN: dict[bytes, tuple[str, str, str]] = {}  # a frame head -> kind, source, robot (a few per group)
 
@@ -577,18 +609,20 @@ def _decode_binary(raw: bytes) -> tuple[Any, Any]:
         known = _frame_head(head, raw, i, j)
     kind, source, robot = known
     if kind == "joint_state":
-        if n == j + _JOINT_FRAME.size:
-            seq, t, flag, *v = _JOINT_FRAME.unpack_from(raw, j)
-            qd = None
-        elif n == j + _JOINT_QD_FRAME.size:
-            seq, t, flag, *v = _JOINT_QD_FRAME.unpack_from(raw, j)
-            qd = v[7:]
-            flag -= 1
-        else:
-            flag = 1
-        if flag != 0:
+        k = j + _BIN_TAIL.size + _JOINT_HEAD.size
+        if n < k:
             raise MessageError("invalid joint_state message: frame size or flag does not match its layout", raw)
-        fields = {"q": v[:6], "t_sim": v[6], "qd": qd}
+        seq, t = _BIN_TAIL.unpack_from(raw, j)
+        flag, nj = _JOINT_HEAD.unpack_from(raw, j + _BIN_TAIL.size)
+        count = nj + 1 + (nj if flag == 1 else 0)
+        if flag > 1 or not 1 <= nj <= MAX_JOINTS or n != k + 8 * count:
+            raise MessageError("invalid joint_state message: frame size or flag does not match its layout "
+                               f"(1-{MAX_JOINTS} joints)", raw)
+        if _EXPECTED_JOINTS[0] is not None and nj != _EXPECTED_JOINTS[0]:
+            raise MessageError(f"invalid joint_state message: q: {nj} joint values, the group's body has "
+                               f"{_EXPECTED_JOINTS[0]} joints", raw)
+        v = _values(count).unpack_from(raw, k)
+        fields = {"q": list(v[:nj]), "t_sim": v[nj], "qd": list(v[nj + 1:]) if flag else None}
     else:
         if n != j + _FORCE_FRAME.size:
             raise MessageError("invalid force message: frame size does not match its layout", raw)
@@ -623,9 +657,9 @@ def _frame_head(head: bytes, raw: bytes, i: int, j: int) -> tuple[str, str, str]
     kind = _BIN_KINDS.get(head[2])
     if kind is None:
         raise MessageError(f"unknown binary message kind code {head[2]}: expected one of {sorted(_BIN_KINDS)}", raw)
-    if head[3] != SCHEMA_VERSION:
-        raise MessageError(f"invalid {kind} message: v: schema version {head[3]} is not supported: "
-                           f"expected v={SCHEMA_VERSION}", raw)
+    if head[3] != BINARY_VERSION:
+        raise MessageError(f"invalid {kind} message: v: schema version {head[3]} of the binary frame is not "
+                           f"supported: expected v={BINARY_VERSION}", raw)
     try:
         source, robot = head[5:i].decode(), head[i + 1:j].decode()
     except UnicodeDecodeError as exc:

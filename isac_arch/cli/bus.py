@@ -102,6 +102,9 @@ def inject_cmd(
 ) -> None:
     """Publish one message, validated first (a bad one is refused with the reason)."""
     cfg = get_config(config)
+    from ..blackboard import expect_group_joints
+
+    expect_group_joints(cfg)  # a joint vector of another length than the body's is refused here, not by the arm
     try:
         kind, data = _parse_message(cfg, message)
     except MessageError as exc:

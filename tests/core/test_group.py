@@ -51,11 +51,11 @@ def test_malformed_messages_become_error_events_and_nobody_dies(group):
         "payload": {"q": [1.0, 2.0, 3.0], "t_sim": 0.0}}).encode())
     got = set()
     deadline = time.time() + 10
-    while time.time() < deadline and not {"not JSON", "at least 6 items"} <= got:
+    while time.time() < deadline and not {"not JSON", "the group's body has 6 joints"} <= got:
         m = group.wait_for(lambda m: m.env.kind == "error", 10, inbox=errors)
         assert m.payload.code == "bad_message"
-        got |= {s for s in ("not JSON", "at least 6 items") if s in m.payload.message}
-    assert got == {"not JSON", "at least 6 items"}
+        got |= {s for s in ("not JSON", "the group's body has 6 joints") if s in m.payload.message}
+    assert got == {"not JSON", "the group's body has 6 joints"}
     time.sleep(0.5)
     after = group.ps()
     assert all(a["alive"] for a in after["agents"]) and _alive_pids(after) == before

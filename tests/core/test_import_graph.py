@@ -31,7 +31,6 @@ PACKAGE_ROOTS = ("isac_arch", "sim", "bodies/*", "skills/*")
 #: names the core must never import, installed here or not
 BODY_OR_SKILL = re.compile(r"^(isac_sim|isac_body_\w+|isac_skill_\w+)$")
 
-BODY_REDESIGN = pytest.mark.xfail(strict=False, reason="issue 25: the body redesign is under way")
 
 
 @dataclass(frozen=True)
@@ -265,7 +264,6 @@ def test_no_module_import_cycle(graph):
                         "belongs to, or inject it):\n" + _describe(edges))
 
 
-@BODY_REDESIGN
 def test_no_package_import_cycle(graph):
     """Between distributions (the core, each body, each skill) imports go one way."""
     edges: dict[str, dict[str, Import | None]] = {package_of(m): {} for m in graph}
@@ -277,7 +275,6 @@ def test_no_package_import_cycle(graph):
     assert not cycles, "import cycles between packages:\n" + _describe(edges)
 
 
-@BODY_REDESIGN
 def test_the_core_imports_no_body_and_no_skill(graph):
     """Anywhere in ``isac_arch``, even under TYPE_CHECKING: a body or a skill plugs in through entry points."""
     others = {package_of(m) for m in graph} - {CORE}

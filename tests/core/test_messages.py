@@ -32,7 +32,8 @@ def test_round_trip_keeps_header_and_payload():
     (lambda b: b.replace(b'"v":1', b'"v":9'), "schema version 9 is not supported"),
     (lambda b: b.replace(b'"joint_state"', b'"joint_stat"'), "unknown message kind 'joint_stat'"),
     (lambda b: b.replace(b"[0.1,", b"[NaN,"), "finite"),
-    (lambda b: b.replace(b"[0.1,", b"["), "at least 6 items"),
+    (lambda b: b.replace(b"[0.1,0.2,0.3,0.4,0.5,0.6]", b"[]"), "at least 1 item"),
+    (lambda b: b.replace(b"[0.1,", b"[" + b"0.1," * 40), "at most 32 items"),
     (lambda b: b.replace(b'"t_sim"', b'"t_simm"'), "t_sim"),
 ])
 def test_invalid_messages_say_why(mutate, reason):
@@ -76,6 +77,8 @@ def test_every_kind_round_trips():
 def test_sensor_samples_travel_as_binary_frames_equal_to_their_json():
     samples = [JointState(q=[0.1, -0.2, 0.3, 0.4, 0.5, -0.6], t_sim=1.25),
                JointState(q=[0.0] * 6, t_sim=0.0, qd=[1.0, 2, 3, 4, 5, 6]),
+               JointState(q=[0.1, -0.2, 0.3, 0.4, 0.5, -0.6, 0.7], t_sim=2.5, qd=[1.0, 2, 3, 4, 5, 6, 7]),  # 7 joints
+               JointState(q=[0.3], t_sim=0.0),
                ForceState(force=[1.0, -2.0, 3.5], torque=[0.0, 0.0, 0.1], contact=True, contact_force=2.5, t_sim=3.0),
                ForceState(force=[0.0] * 3, torque=[0.0] * 3, contact=False, t_sim=0.5)]
     for p in samples:
@@ -94,7 +97,9 @@ def test_sensor_samples_travel_as_binary_frames_equal_to_their_json():
     (lambda b: b + b"\x00", "frame size"),
     (lambda b: b[:4], "too short"),
     (lambda b: b[:2] + b"\x09" + b[3:], "unknown binary message kind code 9"),
-    (lambda b: b[:3] + b"\x07" + b[4:], "schema version 7 is not supported"),
+    (lambda b: b[:3] + b"\x07" + b[4:], "schema version 7 of the binary frame is not supported"),
+    (lambda b: b[:25] + b"\x00" + b[26:], "1-32 joints"),
+    (lambda b: b[:25] + b"\x07" + b[26:], "frame size"),
     (lambda b: b[:4] + b"\x00" + b[6:], "empty source"),
     (lambda b: b[:5] + b"\xff" + b[6:], "not UTF-8"),
     (lambda b: b[:24] + b"\x02" + b[25:], "flag"),
