@@ -534,7 +534,7 @@ class CentralExecutiveAgent(Agent):
 
 
 def _rehearsal(data: dict[str, Any], a: dict[str, np.ndarray]) -> Rehearsal:
-    return Rehearsal(t=a.get("t", np.zeros(0)), q=a.get("q", np.zeros((0, 6))), tip=a.get("tip", np.zeros((0, 3))),
+    return Rehearsal(t=a.get("t", np.zeros(0)), q=a.get("q", np.zeros((0, 0))), tip=a.get("tip", np.zeros((0, 3))),
                      contact=a.get("contact", np.zeros(0, bool)), problems=list(data.get("problems", [])),
                      observations=dict(data.get("observations", {})))
 

@@ -59,8 +59,8 @@ class EncoderAgent(Agent):
             self._settle()
             return
         if isinstance(p, JointState):
-            if self.joints and p.t_sim < self.joints[-1][6]:
-                self._clock_jumped("joint_state", self.joints[-1][6], p.t_sim)
+            if self.joints and p.t_sim < self.joints[-1][-1]:
+                self._clock_jumped("joint_state", self.joints[-1][-1], p.t_sim)
             self.joints.append([*p.q, float(p.t_sim)])
             self._sample(p)
             self._settle()
@@ -98,7 +98,7 @@ class EncoderAgent(Agent):
         """Store every pending demonstration whose window both streams have passed (or whose wait is over)."""
         if not self.pending:
             return
-        t_joint = self.joints[-1][6] if self.joints else -np.inf
+        t_joint = self.joints[-1][-1] if self.joints else -np.inf
         t_force = self.forces[-1][0] if self.forces else -np.inf
         now = time.monotonic()
         for rec in list(self.pending):
@@ -126,12 +126,14 @@ class EncoderAgent(Agent):
         done = rec["done"]
         t0, t1 = float(done["t_sim_from"]), float(done["t_sim_to"])
         h = 1.0 / self.sample_hz  # a grid point takes the first reading at or after it, within h / 2
-        raw = np.asarray([j for j in self.joints if t0 - h <= j[6] <= t1 + h], dtype=float).reshape(-1, 7)
-        gap = float(np.diff(raw[:, 6]).max()) if len(raw) > 1 else 0.0
-        if not len(raw) or raw[0, 6] > t0 + h / 2 or raw[-1, 6] < t1 - h / 2 or gap > h:
+        # each reading is the body's joint angles, then its time (theta_s's rows: n_joints + 1 wide)
+        rows = [j for j in self.joints if t0 - h <= j[-1] <= t1 + h]
+        raw = np.asarray(rows, dtype=float) if rows else np.zeros((0, 2))
+        gap = float(np.diff(raw[:, -1]).max()) if len(raw) > 1 else 0.0
+        if not len(raw) or raw[0, -1] > t0 + h / 2 or raw[-1, -1] < t1 - h / 2 or gap > h:
             # an interrupted record (this agent restarted during the demonstration, readings refused in a
             # flood) is not the movement the teacher made: it is refused, and the teacher told so
-            cover = f"{raw[0, 6]:.3f}-{raw[-1, 6]:.3f} s" if len(raw) else "none"
+            cover = f"{raw[0, -1]:.3f}-{raw[-1, -1]:.3f} s" if len(raw) else "none"
             self.bb.error("demonstration_incomplete",
                           f"demonstration {done.get('id')}: the encoder readings cover {cover} of its window "
                           f"{t0:.3f}-{t1:.3f} s" + (f" with a gap of {gap:.3f} s" if gap > h else "")
@@ -142,20 +144,20 @@ class EncoderAgent(Agent):
         # the teacher's unrecorded approach): the same demonstration always gives the same samples
         if len(raw):
             grid = np.arange(t0, t1 + 1e-9, 1.0 / self.sample_hz)
-            idx = np.searchsorted(raw[:, 6], grid - 1e-7)
+            idx = np.searchsorted(raw[:, -1], grid - 1e-7)
             ok = idx < len(raw)
             idx, grid = idx[ok], grid[ok]
-            near = np.abs(raw[idx, 6] - grid) < 0.5 / self.sample_hz
+            near = np.abs(raw[idx, -1] - grid) < 0.5 / self.sample_hz
             theta = raw[idx[near]]
         else:
             theta = raw[:0]
         fa = {round(t, 6): (c, f) for t, c, f in self.forces if t0 - h <= t <= t1 + h}
-        cf = [fa.get(round(float(t), 6), (False, 0.0)) for t in theta[:, 6]]
+        cf = [fa.get(round(float(t), 6), (False, 0.0)) for t in theta[:, -1]]
         contact = np.asarray([c for c, _ in cf], dtype=bool)
         force = np.asarray([f for _, f in cf], dtype=float)
         if len(theta):
             theta = theta.copy()
-            theta[:, 6] -= theta[0, 6]  # time from the start of the demonstration
+            theta[:, -1] -= theta[0, -1]  # time from the start of the demonstration
         # what the teacher says the demonstration was: kept for evaluation, never given to a skill
         told = {f"teacher_{k}": v for k, v in dict(done.get("meta") or {}).items()}
         meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": done.get("id"),
