@@ -23,6 +23,7 @@ from .bus import inject_cmd, say_cmd, watch_cmd
 from .common import OPTIONS, clean_error, console, err_console
 from .docs import docs_app
 from .group import down_cmd, ps_cmd, restart_cmd, up_cmd
+from .bodies import bodies_cmd
 from .memory import memory_app, skills_cmd
 from .speech import listen_cmd
 from .tools import call_cmd, graph_cmd, logs_cmd, topics_cmd
@@ -182,6 +183,7 @@ app.command("replay")(replay_cmd)
 app.command("listen")(listen_cmd)
 _register_skill_commands()
 app.command("skills")(skills_cmd)
+app.command("bodies")(bodies_cmd)
 app.command("up")(up_cmd)
 app.command("down")(down_cmd)
 app.command("ps")(ps_cmd)

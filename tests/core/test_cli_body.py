@@ -4,6 +4,7 @@ environment (``ISAC__BODY``), which beats the file. The real CLI is run for what
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -85,3 +86,14 @@ def test_flag_beats_environment_beats_file(cfg_path, options, monkeypatch):
         rest = take_global_options(argv, root)
         assert options.body == "isac" and "--body" not in " ".join(rest), (argv, rest)
         assert common.get_config(cfg_path, locate=False).body == "isac", argv
+
+
+def test_isac_bodies_lists_the_installed_bodies_and_marks_the_chosen_one():
+    r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "--body", "arm7", "bodies", "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    bodies = {b["name"]: b for b in json.loads(r.stdout)}
+    assert {"isac", "arm7"} <= set(bodies)
+    assert bodies["arm7"]["selected"] and not bodies["isac"]["selected"]
+    assert bodies["isac"]["n_joints"] == 6 and bodies["arm7"]["n_joints"] == 7
+    assert len(bodies["arm7"]["joints"]) == 7 and bodies["arm7"]["surfaces"][0]["size_mm"] == [210.0, 297.0]
