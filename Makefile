@@ -12,11 +12,11 @@ export OMP_NUM_THREADS ?= 1
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml sim/pyproject.toml bodies/arm7/pyproject.toml skills/writing/pyproject.toml skills/gesture/pyproject.toml skills/letters/pyproject.toml tests/skill_echo/pyproject.toml scripts/system-deps.sh
+$(STAMP): pyproject.toml sim/pyproject.toml bodies/arm7/pyproject.toml skills/handwriting/pyproject.toml skills/writing/pyproject.toml skills/gesture/pyproject.toml skills/letters/pyproject.toml tests/skill_echo/pyproject.toml scripts/system-deps.sh
 	bash scripts/system-deps.sh
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench]' -e sim -e bodies/arm7 -e skills/writing -e skills/gesture -e skills/letters -e tests/skill_echo
+	$(PY) -m pip install --quiet -e '.[test,bench]' -e sim -e bodies/arm7 -e skills/handwriting -e skills/writing -e skills/gesture -e skills/letters -e tests/skill_echo
 	touch $(STAMP)
 
 demo: setup

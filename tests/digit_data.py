@@ -6,7 +6,7 @@ Two sources, and which test takes which:
   0-9 from each of five held-out writers of five labs (tablets at 60-200 Hz). Every numeric test of the
   models, the recognisers, the teaching and the writing runs on it, so nothing skips on a clone.
 - :data:`LARGE`, the shared UNIPEN sample (``$ISAC_UNIPEN``, or ``../shared/data`` beside the
-  repository; :func:`isac_skill_writing.digits.shared_data_file`), when present. Only the statistical tests take it,
+  repository; :func:`isac_handwriting.strokes.shared_data_file`), when present. Only the statistical tests take it,
   through :data:`STATISTICS`: they then run over hundreds of held-out digits instead of the fixture's 50,
   against the same bounds.
 
@@ -24,7 +24,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from isac_skill_writing.digits import is_held_out, iter_records, shared_data_file, write_jsonl
+from isac_handwriting.strokes import is_held_out, iter_records, shared_data_file, write_jsonl
 
 __all__ = ["FIXTURE", "LARGE", "STATISTICS", "held_out_records"]
 

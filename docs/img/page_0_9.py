@@ -14,11 +14,11 @@ if __name__ == "__main__":
     out_png = sys.argv[1]
     pacing = sys.argv[2] if len(sys.argv) > 2 else "realtime"
     with tempfile.TemporaryDirectory() as d, running_group(Path(d), overrides={"agents.actuator.params.pacing": pacing}) as g:
-        from isac_skill_writing.demo import typical
-        from isac_skill_writing.digits import load_digits
+        from isac_handwriting.teacher import typical
+        from isac_handwriting.strokes import load_characters
         from isac_skill_writing.recognition import TemplateRecogniser
         tw = TemplateRecogniser.load().template_writers
-        ds = [d for d in load_digits() if d.writer not in tw]
+        ds = [d for d in load_characters() if d.writer not in tw]
         for i in range(10):
             lab = str(i)
             c = [d for d in ds if d.label == lab and d.quality == "OK"] or [d for d in ds if d.label == lab]

@@ -30,6 +30,9 @@ CORE = "isac_arch"
 PACKAGE_ROOTS = ("isac_arch", "sim", "bodies/*", "skills/*")
 #: names the core must never import, installed here or not
 BODY_OR_SKILL = re.compile(r"^(isac_sim|isac_body_\w+|isac_skill_\w+)$")
+#: the handwriting library the digits and letters skills build on (a library: it registers no skill)
+LIBRARY = "isac_handwriting"
+SKILL = re.compile(r"^isac_skill_\w+$")
 
 
 
@@ -234,9 +237,9 @@ def module_edges(graph: dict[str, list[Import]]) -> dict[str, dict[str, Import |
 def test_the_tree_is_found(graph):
     """The discovery sees the core, a body and the skills, and the import statements inside functions."""
     packages = {package_of(m) for m in graph}
-    assert CORE in packages and {"isac_skill_writing", "isac_skill_letters", "isac_skill_gesture"} <= packages
+    assert CORE in packages and {LIBRARY, "isac_skill_writing", "isac_skill_letters", "isac_skill_gesture"} <= packages
     assert any(BODY_OR_SKILL.match(p) and not p.startswith("isac_skill_") for p in packages), packages
-    assert "isac_arch.agent" in graph and "isac_skill_writing.recognition._reader" in graph
+    assert "isac_arch.agent" in graph and "isac_handwriting.reading._reader_features" in graph
     # `from . import keys as K` in the blackboard: a submodule, resolved as one
     assert "isac_arch.keys" in {i.target for i in graph["isac_arch.blackboard"]}
 
@@ -282,3 +285,58 @@ def test_the_core_imports_no_body_and_no_skill(graph):
            for m, imps in sorted(graph.items()) if package_of(m) == CORE
            for imp in imps if package_of(imp.target) in others or BODY_OR_SKILL.match(package_of(imp.target))]
     assert not bad, "the core imports a body or a skill:\n" + "\n".join(bad)
+
+
+def test_no_skill_imports_another_skill(graph):
+    """A skill builds on the core's, the library's and the bodies' public API, never on another skill's modules
+    (the letters skill reached into the digits skill's for 34 names, issue 25); nor does the library import a
+    skill. Under TYPE_CHECKING too."""
+    bad = [f"{imp.where()}: {imp.target}"
+           for m, imps in sorted(graph.items()) if SKILL.match(package_of(m)) or package_of(m) == LIBRARY
+           for imp in imps
+           if SKILL.match(package_of(imp.target)) and package_of(imp.target) != package_of(m)]
+    assert not bad, "a skill (or the library) imports a skill's modules:\n" + "\n".join(bad)
+
+
+def _private_library_names(module: str, path: Path, source: str | None = None) -> list[str]:
+    """The library's private names (a ``_`` module on the way, or a ``_`` name) that ``module`` imports."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text() if source is None else source, filename=str(path))):
+        if isinstance(node, ast.Import):
+            targets = [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level:
+            targets = [(node.module or "", [a.name for a in node.names])]
+        else:
+            continue
+        for mod, names in targets:
+            parts = mod.split(".")
+            if parts[0] != LIBRARY:
+                continue
+            private = [p for p in parts[1:] if p.startswith("_")] + [n for n in names if n.startswith("_")]
+            if private:
+                out.append(f"{path.relative_to(ROOT)}:{node.lineno}: {mod} {', '.join(private)}")
+    return out
+
+
+def test_no_skill_imports_a_private_name_of_the_library():
+    """A skill takes from the library only what its modules' ``__all__`` offer: no ``_`` module, no ``_`` name."""
+    mods = modules(top_packages())
+    bad = [b for m, path in sorted(mods.items()) if SKILL.match(package_of(m))
+           for b in _private_library_names(m, path)]
+    assert not bad, "a skill imports a private name of the library:\n" + "\n".join(bad)
+    # the check itself, on a made-up skill module
+    here = ROOT / "skills" / "letters" / "isac_skill_letters" / "made_up.py"
+    assert len(_private_library_names("isac_skill_letters.made_up", here, (
+        "from isac_handwriting.skill import _KM\nfrom isac_handwriting.models._dmp import DMP\n"
+        "import isac_handwriting._x\nfrom isac_handwriting.skill import HandwritingSkill\n"))) == 3
+
+
+def test_the_library_s_public_modules_declare_all():
+    """Each public module of the library says what it offers (an explicit ``__all__``)."""
+    mods = modules(top_packages())
+    lacking = [str(path.relative_to(ROOT)) for m, path in sorted(mods.items())
+               if package_of(m) == LIBRARY and not any(p.startswith("_") for p in m.split(".")[1:])
+               and path.read_text().strip() and "__all__" not in path.read_text()
+               and not (path.name == "__init__.py" and "import" not in path.read_text())]
+    assert not lacking, "public modules of the library without __all__:\n" + "\n".join(lacking)
+

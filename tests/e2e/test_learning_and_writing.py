@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from isac_arch.memory.client import LtmClient
-from isac_skill_writing.digits import load_digits, teacher_path
+from isac_handwriting.strokes import load_characters, teacher_path
 
 pytestmark = pytest.mark.slow
 FAST = {"agents.actuator.params.pacing": "fast"}
 
 
 def _first(label: str):
-    return next(d for d in load_digits() if d.label == label)
+    return next(d for d in load_characters() if d.label == label)
 
 
 def _page(g) -> dict:
@@ -62,7 +62,7 @@ def test_teaching_stores_the_episode_and_a_labelled_behaviour_model(group_factor
 
 
 def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
-    from isac_skill_writing.ink import nearest_mm, resample_strokes
+    from isac_handwriting.ink import nearest_mm, resample_strokes
 
     with group_factory(overrides=FAST) as g:
         d = _first("7")
@@ -71,7 +71,7 @@ def test_page_export_reproduces_the_teachers_strokes(group_factory, tmp_path):
         assert _page(g)["strokes"] == []
         f = tmp_path / "page.jsonl"
         g.cli("page", "export", str(f), "--sheet", "teaching")
-        (rec,) = load_digits(f)
+        (rec,) = load_characters(f)
         ink = rec.strokes_mm()
         teacher = [s[:, :2] for s in teacher_path(d).strokes_mm()]
         A, B = resample_strokes(ink), resample_strokes(teacher)
@@ -105,7 +105,7 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         assert r.returncode == 0, r.stdout + r.stderr
         f = tmp_path / "page.jsonl"
         g.cli("page", "export", str(f))
-        (rec,) = load_digits(f)
+        (rec,) = load_characters(f)
         strokes = rec.strokes_mm()
         # four digits, left to right: group the strokes by the gaps along x; a speck (a stroke of one or
         # two ink samples, where the pen bounced) joins the digit it lies in

@@ -12,7 +12,9 @@ import pytest
 from isac_arch.testing import write_config
 
 ROOT = Path(__file__).resolve().parents[2]
-SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_pose", "isac_skill_gesture")
+#: the skills, and the handwriting library the digits and letters skills build on (it registers the page observer)
+SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_letters", "isac_handwriting", "isac_skill_pose",
+                       "isac_skill_gesture")
 
 
 def test_isac_skills_lists_writing_and_the_test_skill():
@@ -53,8 +55,9 @@ def core_only_python(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def core_and_gesture_python(tmp_path_factory) -> Path:
-    """The core and the gesture skill, without the writing skill."""
-    return _python_without(tmp_path_factory.mktemp("core-gesture"), ("isac_skill_writing", "isac_skill_pose"))
+    """The core and the gesture skill, without the writing skill (nor the letters, nor the library they share)."""
+    return _python_without(tmp_path_factory.mktemp("core-gesture"), ("isac_skill_writing", "isac_skill_letters",
+                                                                      "isac_handwriting", "isac_skill_pose"))
 
 
 def _runner(py: Path, cwd: Path):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from isac_skill_writing.bench_writing import ink_metrics, stroke_lifts
+from isac_skill_writing.bench.writing import ink_metrics, stroke_lifts
 
 
 def _line(x0, y0, x1, y1, n=200):
@@ -45,7 +45,7 @@ def test_lifts_inside_a_planned_stroke_and_strokes_with_no_ink_are_counted():
 
 
 def test_a_picture_of_ink_is_cut_scaled_and_centred_from_the_page_png():
-    from isac_skill_writing.recognition.picture import SIDE, picture_of
+    from isac_handwriting.reading.picture import SIDE, picture_of
 
     stem = _line(100, 100, 100, 140)
     pic = picture_of([stem])
@@ -59,10 +59,10 @@ def test_a_picture_of_ink_is_cut_scaled_and_centred_from_the_page_png():
 
 def test_the_picture_reader_learns_pictures_and_says_when_it_has_no_data(tmp_path):
     from digit_data import FIXTURE
-    from isac_skill_writing.digits import load_digits
-    from isac_skill_writing.recognition.picture import PictureReader, picture_of, train_picture_reader
+    from isac_handwriting.strokes import load_characters
+    from isac_handwriting.reading.picture import PictureReader, picture_of, train_picture_reader
 
-    ds = load_digits(FIXTURE)
+    ds = load_characters(FIXTURE)
     X = np.array([picture_of([s * (40 / max(np.ptp(np.concatenate(d.strokes_mm()), axis=0).max(), 1.0))
                               for s in d.strokes_mm()]) for d in ds])
     y = np.array([d.label for d in ds])

@@ -6,11 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from isac_skill_writing.digits import DEFAULT_SUBSET, build_subset, is_held_out, load_digits, teacher_path
+from isac_handwriting.strokes import DEFAULT_SUBSET, is_held_out, load_characters, teacher_path
+from isac_skill_writing.build.subset import build_subset
 
 
 def test_shipped_subset_is_10_per_label_from_held_out_writers():
-    digits = load_digits()
+    digits = load_characters()
     assert len(digits) == 100
     labels = [d.label for d in digits]
     assert all(labels.count(str(k)) == 10 for k in range(10))
@@ -24,7 +25,7 @@ def test_load_reads_plain_jsonl_too(tmp_path):
         lines = fh.readlines()[:3]
     p = tmp_path / "few.jsonl"
     p.write_text("".join(lines))
-    digits = load_digits(p)
+    digits = load_characters(p)
     assert [d.id for d in digits] == [json.loads(x)["id"] for x in lines]
 
 
@@ -43,7 +44,7 @@ def test_build_subset_is_seeded_and_held_out(tmp_path):
 
 
 def test_teacher_path_scales_places_and_keeps_the_writers_timing():
-    d = next(x for x in load_digits() if x.label == "4" and len(x.strokes) >= 2)
+    d = next(x for x in load_characters() if x.label == "4" and len(x.strokes) >= 2)
     path = teacher_path(d, size_mm=40.0, at=(100.0, 150.0), lift_mm=10.0)
     down = path.xyz_page_mm[path.pen_down]
     lo, hi = down[:, :2].min(0), down[:, :2].max(0)
@@ -67,7 +68,7 @@ def test_digits_are_upright():
     # UNIPEN's y points down (its README says up); people start digits at the top, so after
     # loading, nearly every digit's first point must lie in the upper half of its box
     starts_high = 0
-    digits = load_digits()
+    digits = load_characters()
     for d in digits:
         pts = np.concatenate(d.strokes_mm())
         starts_high += d.strokes_mm()[0][0, 1] > (pts[:, 1].min() + pts[:, 1].max()) / 2

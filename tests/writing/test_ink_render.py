@@ -1,17 +1,17 @@
-"""Ink export round-trips through load_digits; pictures are real pictures."""
+"""Ink export round-trips through load_characters; pictures are real pictures."""
 
 import cv2
 import numpy as np
 
-from isac_skill_writing.digits import load_digits, teacher_path
-from isac_skill_writing.ink import InkRecorder, render_page_png, to_jsonl_record, write_jsonl
+from isac_handwriting.strokes import load_characters, teacher_path
+from isac_handwriting.ink import InkRecorder, render_page_png, to_jsonl_record, write_jsonl
 from isac_arch.body.physics import BodyPhysics
 from isac_arch.body.render import render_png
-from isac_skill_writing.teaching import teach
+from isac_handwriting.teaching import teach
 
 
 def test_ink_round_trips_through_load_digits(tmp_path):
-    digit = load_digits()[11]
+    digit = load_characters()[11]
     physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=30.0, at=(90.0, 150.0))
     ink = InkRecorder()
@@ -20,7 +20,7 @@ def test_ink_round_trips_through_load_digits(tmp_path):
     assert len(strokes) >= 1 and sum(len(s) for s in strokes) > 50
     rec = to_jsonl_record(strokes, id="sim/test#0", label=digit.label, rate_hz=ink.rate_hz)
     out = write_jsonl([rec], tmp_path / "ink.jsonl.gz")
-    (back,) = load_digits(out)
+    (back,) = load_characters(out)
     assert back.label == digit.label and back.mm_per_unit == 1.0 and back.rate_hz == ink.rate_hz
     assert back.y_up
     assert len(back.strokes_mm()) == len(strokes)

@@ -17,9 +17,9 @@ from sklearn.base import clone, is_classifier, is_regressor
 from sklearn.exceptions import NotFittedError as SkNotFittedError
 from sklearn.utils.estimator_checks import check_estimator
 
-from isac_skill_writing.models import (DMP, KnowledgeModel, LatentGP, LatentToJoint, MotionModel, NotFittedError,
-                                       SpatialIsomap, TemporalIsomap)
-from isac_skill_writing.models._validation import TIME_SERIES_EXPECTED_FAILURES
+from isac_handwriting.models import (
+    DMP, KnowledgeModel, LatentGP, LatentToJoint, MotionModel, NotFittedError, SpatialIsomap, TemporalIsomap)
+from isac_handwriting.models._validation import TIME_SERIES_EXPECTED_FAILURES
 
 _GP_1D = ("the GP's input is time, and time stamps of shape (n_samples,) are its ordinary input (read as one "
           "column), so a 1-D X is not refused")

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.optimize import check_grad
 
-from isac_skill_writing.models import LatentGP, TemporalIsomap, normalise_unit_square
-from isac_skill_writing.models._demo_data import sim_demonstration
+from isac_handwriting.models import LatentGP, TemporalIsomap, normalise_unit_square
+from isac_handwriting.models._demo_data import sim_demonstration
 
-from isac_skill_writing.models._latent_gp import _nll_derivatives
+from isac_handwriting.models._latent_gp import _nll_derivatives
 
 from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 

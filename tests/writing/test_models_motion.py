@@ -6,8 +6,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from isac_skill_writing.models import KnowledgeModel, MotionModel
-from isac_skill_writing.models._demo_data import sim_demonstration
+from isac_handwriting.models import KnowledgeModel, MotionModel
+from isac_handwriting.models._demo_data import sim_demonstration
 
 from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 

@@ -5,8 +5,8 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from isac_skill_writing.models import NotFittedError, SpatialIsomap
-from isac_skill_writing.models._demo_data import sim_demonstration
+from isac_handwriting.models import NotFittedError, SpatialIsomap
+from isac_handwriting.models._demo_data import sim_demonstration
 
 from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
@@ -99,7 +99,7 @@ def test_parameter_and_input_validation():
 
 def test_duplicate_samples_do_not_cut_the_graph():
     # a resting arm repeats the same joint vector; zero-length edges must stay edges
-    from isac_skill_writing.models import TemporalIsomap
+    from isac_handwriting.models import TemporalIsomap
 
     X = np.repeat(np.random.default_rng(0).normal(size=(15, 6)), 3, axis=0)
     assert np.all(np.isfinite(SpatialIsomap(n_neighbors=12).fit_transform(X)))

@@ -6,8 +6,8 @@ from functools import lru_cache
 import numpy as np
 import pytest
 
-from isac_skill_writing.models import TemporalIsomap, UnitSquareTransform, normalise_unit_square
-from isac_skill_writing.models._demo_data import sim_demonstration
+from isac_handwriting.models import TemporalIsomap, UnitSquareTransform, normalise_unit_square
+from isac_handwriting.models._demo_data import sim_demonstration
 
 from digit_data import held_out_records  # the shipped fixture, or the large shared sample when present
 
@@ -90,7 +90,7 @@ def test_band_geodesics_equal_dijkstra(n, s):
     import scipy.sparse
     from scipy.sparse.csgraph import shortest_path
 
-    from isac_skill_writing.models._temporal_isomap import _band_geodesics
+    from isac_handwriting.models._temporal_isomap import _band_geodesics
 
     rng = np.random.default_rng(n + s)
     X = np.cumsum(rng.standard_normal((n, 4)), axis=0) * rng.uniform(0.1, 3.0, (n, 1))
@@ -109,8 +109,8 @@ def test_band_geodesics_equal_dijkstra(n, s):
 
 def test_krylov_mds_equals_dense_eigh():
     # the few-vector solver gives the dense solver's leading eigenpairs (the real demonstration's geodesics)
-    from isac_skill_writing.models._isomap_core import _dense_top_eigenpairs, _top_eigenpairs_centred
-    from isac_skill_writing.models._temporal_isomap import _band_geodesics
+    from isac_handwriting.models._isomap_core import _dense_top_eigenpairs, _top_eigenpairs_centred
+    from isac_handwriting.models._temporal_isomap import _band_geodesics
 
     t, theta = held_out_demos()[0][1:3]
     theta = np.concatenate([theta, held_out_demos()[1][2]])  # > 200 samples, so the Krylov path runs

@@ -8,16 +8,17 @@ import numpy as np
 import pytest
 
 from isac_skill_writing.recognition import (
-    DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, apply_d4,
-    distort, is_held_out, load_digits, render_knowledge, starts_at_edge, stratified_sample)
+    DEFAULT_TEMPLATES, Recogniser, TemplateRecogniser, TesseractRecogniser, starts_at_edge)
+from isac_handwriting.reading import apply_d4, distort, render_knowledge
+from isac_handwriting.strokes import is_held_out, load_characters, stratified
 
 from digit_data import FIXTURE as DATA  # the shipped fixture: these tests check properties of given digits
 
 
 @pytest.fixture(scope="module")
 def held_out():
-    return [d for d in load_digits(DATA, held_out=True)
-            if sum(len(s) for s in d.strokes) >= 5]
+    return [d for d in load_characters(DATA, held_out=True)
+            if sum(len(s) for s in d.strokes_mm()) >= 5]
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +32,7 @@ def _model(d, seed=0, k=0, strength=1.0):
 
 
 def test_render_is_ink_only_black_on_white(held_out):
-    d = next(d for d in held_out if d.label == "1" and len(d.strokes) == 1)
+    d = next(d for d in held_out if d.label == "1" and len(d.strokes_mm()) == 1)
     Y, pen = _model(d)
     img = render_knowledge(Y, pen, size=64, dilate=0)
     assert img.dtype == np.uint8 and img.shape == (64, 64)
@@ -47,7 +48,7 @@ def test_render_is_ink_only_black_on_white(held_out):
 
 
 def test_same_digit_same_label_in_all_8_orientations(held_out, templates):
-    sample = stratified_sample(held_out, 20, seed=3)
+    sample = stratified(held_out, 20, seed=3)
     for d in sample:
         Y, pen = _model(d, k=0)
         labels = set()
@@ -59,7 +60,7 @@ def test_same_digit_same_label_in_all_8_orientations(held_out, templates):
 
 def test_6_vs_9_under_half_turn_by_stroke_order(held_out, templates):
     for lab in "69":
-        digits = stratified_sample([d for d in held_out if d.label == lab], 15, seed=1)
+        digits = stratified([d for d in held_out if d.label == lab], 15, seed=1)
         right = 0
         for d in digits:
             Y, pen = _model(d, k=0)
@@ -68,14 +69,14 @@ def test_6_vs_9_under_half_turn_by_stroke_order(held_out, templates):
             ev = templates.recognise(Yr, pen)
             right += ev.label == lab
             # Tesseract's 6/9 rule is also decided by where the writing starts
-            from isac_skill_writing.recognition import ink_strokes
+            from isac_handwriting.reading import ink_strokes
             assert starts_at_edge(ink_strokes(Yr, pen)) == starts_at_edge(ink_strokes(Y, pen))
         assert right >= len(digits) - 1, (lab, right, len(digits))  # at most one miss
 
 
 def test_starts_at_edge_rule_on_real_6s_and_9s(held_out):
     ds = [d for d in held_out if d.label in "69"]
-    ok = np.mean([starts_at_edge(d.strokes) == (d.label == "6") for d in ds])
+    ok = np.mean([starts_at_edge(d.strokes_mm()) == (d.label == "6") for d in ds])
     assert ok > 0.95
 
 
@@ -94,7 +95,7 @@ def test_tesseract_batch_returns_8_readings_for_8_pictures(held_out):
     # clean held-out digits are read right about a third of the time (measured 7/20 with
     # this seed, 36 % on 200 validation digits); chance is 2/20; the floor 4/20 is well above
     # chance and leaves room for another Tesseract build's numerics
-    sample = stratified_sample(held_out, 20, seed=2)
+    sample = stratified(held_out, 20, seed=2)
     many = tess.recognise_many([_model(x, k=0, strength=0.0) for x in sample])
     assert [len(m.readings) for m in many] == [8] * 20
     upright = sum(m.readings[0] == x.label for m, x in zip(many, sample))
@@ -139,7 +140,7 @@ def test_combined_recognition_fields(held_out):
 
 
 def test_tesseract_is_consulted_only_below_the_gate(held_out):
-    sample = stratified_sample(held_out, 10, seed=4)
+    sample = stratified(held_out, 10, seed=4)
     never = Recogniser(tess_gate=0.0)
     gated = Recogniser()  # the gate fitted on writer-disjoint folds of demonstrations through the arm
     assert 0.0 <= gated.tess_gate_ <= 1.0
@@ -179,14 +180,14 @@ def test_arm_prior_favours_upright_but_still_reads_other_orientations(held_out):
     # in another orientation must still be readable: on clean upright-vs-rotated held-out digits
     # the prior gives upright models at least the uniform prior's accuracy, and rotated ones
     # most of it (they need a clearer match to overcome the prior)
-    from isac_skill_writing.recognition import load_calibration
+    from isac_handwriting.reading import load_calibration
     cal = load_calibration()
     pi = cal["orientation_prior"]
     assert pi.shape == (8,) and pi.min() > 0 and abs(pi.sum() - 1) < 1e-9 and pi.argmax() == 0
     flat = TemplateRecogniser.load(DEFAULT_TEMPLATES, temperature=float(cal["temperature"]), mlp_weight=0.0)
     arm = TemplateRecogniser.load(DEFAULT_TEMPLATES, orientation_prior=pi,
                                   temperature=float(cal["temperature"]), mlp_weight=0.0)
-    sample = stratified_sample(held_out, 40, seed=5)
+    sample = stratified(held_out, 40, seed=5)
     up_flat = up_arm = rot_arm = 0
     for i, d in enumerate(sample):
         Y, pen = _model(d, seed=i, k=0, strength=0.5)
@@ -200,7 +201,7 @@ def test_arm_prior_favours_upright_but_still_reads_other_orientations(held_out):
 def test_a_known_orientation_is_read_in_that_orientation_only(held_out, templates):
     # with the half turn named, a half-turned 6 reads as it does with the orientation unknown;
     # named upright (as ink on the page is), it reads as its best upright match, whatever that is
-    sixes = [d for d in stratified_sample(held_out, 60, seed=2) if d.label == "6"][:4]
+    sixes = [d for d in stratified(held_out, 60, seed=2) if d.label == "6"][:4]
     assert sixes
     for d in sixes:
         Y, pen = _model(d, k=2)  # D4[2]: a half turn, its own inverse

@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from isac_skill_writing.recognition import (
-    DEFAULT_TEMPLATES, TemplateRecogniser, distort, is_held_out, load_digits, stratified_sample)
+from isac_skill_writing.recognition import DEFAULT_TEMPLATES, TemplateRecogniser
+from isac_handwriting.reading import distort
+from isac_handwriting.strokes import is_held_out, load_characters, stratified
 
 from digit_data import FIXTURE, STATISTICS as DATA  # the large shared sample when present, else the fixture
 
@@ -27,8 +28,8 @@ FLOOR = 0.86 if DATA == FIXTURE else 0.90
 
 def test_template_accuracy_on_held_out_writers_above_floor():
     rec = TemplateRecogniser.load(DEFAULT_TEMPLATES)
-    digits = [d for d in load_digits(DATA, held_out=True) if sum(map(len, d.strokes)) >= 5]
-    sample = stratified_sample(digits, 200, seed=0)
+    digits = [d for d in load_characters(DATA, held_out=True) if sum(map(len, d.strokes_mm())) >= 5]
+    sample = stratified(digits, 200, seed=0)
     assert all(is_held_out(d.writer) for d in sample)
     assert not ({d.writer for d in sample} & rec.template_writers)
     rng = np.random.default_rng(0)
@@ -42,13 +43,13 @@ def test_template_accuracy_on_held_out_writers_above_floor():
 
 def _through_the_arm(digits):
     """(digit, Y, pen) of each digit taught through the simulated arm (MuJoCo), as the skill learns it."""
-    from isac_skill_writing.digits import teacher_path
+    from isac_handwriting.strokes import teacher_path
     from isac_arch.body.physics import BodyPhysics
-    from isac_skill_writing.teaching import teach
+    from isac_handwriting.teaching import teach
 
-    from isac_skill_writing.models import KnowledgeModel
-    from isac_skill_writing.recognition import load_calibration
-    from isac_skill_writing.skill import _embed_full
+    from isac_handwriting.models import KnowledgeModel
+    from isac_handwriting.reading import load_calibration
+    from isac_handwriting.skill import embed_full
 
     cal = load_calibration()
     ph = BodyPhysics.of()
@@ -58,7 +59,7 @@ def _through_the_arm(digits):
         ep = teach(ph, teacher_path(d))
         q, c = ep.theta()[:, :6], ep.contact
         km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))
-        out.append((d, _embed_full(km.embedding01_, c), c))
+        out.append((d, embed_full(km.embedding01_, c), c))
     return out
 
 
@@ -66,7 +67,7 @@ def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
     # held-out writers of the shipped subset: with the arm calibration's joint-space reference the knowledge
     # model is upright (the orientation the templates match best is the identity), and the combined recogniser
     # and the digit reader alone read it (measured 20 and 20 of 20)
-    from isac_skill_writing.digits import load_digits as sim_digits
+    from isac_handwriting.strokes import load_characters as sim_digits
     from isac_skill_writing.recognition import Recogniser
 
     rec = Recogniser(use_tesseract=False)
@@ -89,11 +90,11 @@ def test_the_default_sample_of_each_digit_is_labelled_right():
     # regression (issue 14): `isac teach 6` without --sample, as the README's first steps say, was labelled "2";
     # the default is now the most typical clean demonstration of each digit, and each of the ten must be labelled
     # (not just guessed) right, as the README shows
-    from isac_skill_writing.digits import digit_from_record
-    from isac_skill_writing.page import pick_digit
+    from isac_handwriting.strokes import character_from_record
+    from isac_handwriting.teacher import pick_record
     from isac_skill_writing.recognition import Recogniser
 
     rec = Recogniser()
-    digits = [digit_from_record(pick_digit(lab)) for lab in "0123456789"]
+    digits = [character_from_record(pick_record(lab)) for lab in "0123456789"]
     found = {d.label: rec.recognise(Y, c).label for d, Y, c in _through_the_arm(digits)}
     assert found == {lab: lab for lab in "0123456789"}, found

@@ -7,15 +7,16 @@ import pytest
 from sklearn.base import clone
 from sklearn.exceptions import NotFittedError
 
-from isac_skill_writing.recognition import (
-    DEFAULT_READER, N_READER_FEATURES, DigitReader, Recogniser, is_held_out, load_digits, reader_features)
+from isac_skill_writing.recognition import DEFAULT_READER, DigitReader, Recogniser
+from isac_handwriting.reading import N_READER_FEATURES, reader_features
+from isac_handwriting.strokes import is_held_out, load_characters
 
 from digit_data import FIXTURE  # 50 digits, one of each label from each of five held-out writers
 
 
 @pytest.fixture(scope="module")
 def fixture_digits():
-    return [d for d in load_digits(FIXTURE) if sum(map(len, d.strokes)) >= 5]
+    return [d for d in load_characters(FIXTURE) if sum(map(len, d.strokes_mm())) >= 5]
 
 
 @pytest.fixture(scope="module")
@@ -25,21 +26,21 @@ def shipped():
 
 def test_features_do_not_depend_on_scale_or_offset(fixture_digits):
     for d in fixture_digits[:10]:
-        f = reader_features(d.strokes)
+        f = reader_features(d.strokes_mm())
         assert f.shape == (N_READER_FEATURES,) and np.isfinite(f).all()
-        moved = reader_features([s * 3.7 + np.array([120.0, -40.0]) for s in d.strokes])
+        moved = reader_features([s * 3.7 + np.array([120.0, -40.0]) for s in d.strokes_mm()])
         np.testing.assert_allclose(moved, f, atol=1e-6)
 
 
 def test_features_keep_the_direction_of_writing(fixture_digits):
     # the same ink written the other way round is another description (a 6 is not a 9 written backwards)
-    d = next(d for d in fixture_digits if d.label == "6" and len(d.strokes) == 1)
-    back = reader_features([d.strokes[0][::-1]])
-    assert np.abs(back - reader_features(d.strokes)).max() > 0.1
+    d = next(d for d in fixture_digits if d.label == "6" and len(d.strokes_mm()) == 1)
+    back = reader_features([d.strokes_mm()[0][::-1]])
+    assert np.abs(back - reader_features(d.strokes_mm())).max() > 0.1
 
 
 def test_estimator_contract(fixture_digits):
-    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    X = np.array([reader_features(d.strokes_mm()) for d in fixture_digits])
     y = np.array([int(d.label) for d in fixture_digits])
     with pytest.raises(NotFittedError, match="not fitted"):
         DigitReader().predict(X)
@@ -60,7 +61,7 @@ def test_estimator_contract(fixture_digits):
 
 
 def test_save_and_load_read_the_same(fixture_digits, tmp_path):
-    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    X = np.array([reader_features(d.strokes_mm()) for d in fixture_digits])
     y = np.array([int(d.label) for d in fixture_digits])
     rd = DigitReader(hidden=16, views=("all", "picture"), max_iter=100).fit(X, y)
     path = rd.save(tmp_path / "reader.npz", writers=np.array(["a/b"]))
@@ -68,7 +69,7 @@ def test_save_and_load_read_the_same(fixture_digits, tmp_path):
     assert back.training_writers == {"a/b"} and back.get_params() == rd.get_params()
     # weights are stored as float16: the same reading, probabilities to about 1e-2
     np.testing.assert_allclose(back.predict_proba(X), rd.predict_proba(X), atol=2e-2)
-    with pytest.raises(FileNotFoundError, match="build_reader"):
+    with pytest.raises(FileNotFoundError, match="build.reader"):
         DigitReader.load(tmp_path / "missing.npz")
 
 
@@ -91,7 +92,7 @@ def test_reader_reads_the_fixture_writers_pen_paths(fixture_digits, shipped):
     # upright pen paths of five held-out writers (not taught through the arm: the reader's other source);
     # measured 45 of 50 (two of the writers, syn/tds-dig21 and ced/KKFG6658, are the development file's hardest:
     # 5s begun at the bar's right end, 2s with a loop); the floor allows two more misses
-    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    X = np.array([reader_features(d.strokes_mm()) for d in fixture_digits])
     y = np.array([int(d.label) for d in fixture_digits])
     right = int((shipped.predict(X) == y).sum())
     assert right >= 43, right
@@ -119,7 +120,7 @@ def _as_knowledge_model(strokes):
 def test_recogniser_is_a_scikit_learn_classifier_of_knowledge_models(fixture_digits):
     from sklearn.base import is_classifier
 
-    X = [_as_knowledge_model(d.strokes) for d in fixture_digits]
+    X = [_as_knowledge_model(d.strokes_mm()) for d in fixture_digits]
     y = np.array([int(d.label) for d in fixture_digits])
     rec = Recogniser(use_tesseract=False)
     assert is_classifier(rec) and not rec.__sklearn_tags__().input_tags.two_d_array
@@ -140,7 +141,7 @@ def test_recogniser_is_a_scikit_learn_classifier_of_knowledge_models(fixture_dig
 
 
 def test_sample_weights_weigh_digits_and_bad_ones_are_refused(fixture_digits):
-    X = np.array([reader_features(d.strokes) for d in fixture_digits])
+    X = np.array([reader_features(d.strokes_mm()) for d in fixture_digits])
     y = np.array([int(d.label) for d in fixture_digits])
     writers = np.array([d.writer for d in fixture_digits])
     # one writer's digits given wrong labels at weight 0 teach nothing: the others' are still learned
@@ -161,7 +162,7 @@ def test_sample_weights_weigh_digits_and_bad_ones_are_refused(fixture_digits):
 def test_the_labelling_draw_by_writer_spreads_writers_and_keeps_labels_even(fixture_digits):
     from collections import Counter
 
-    from isac_skill_writing.bench_labelling import stratified
+    from isac_handwriting.strokes import stratified
 
     # one prolific writer (every fixture digit of the first writer, five times) among the five
     first = fixture_digits[0].writer
@@ -177,9 +178,9 @@ def test_the_labelling_draw_by_writer_spreads_writers_and_keeps_labels_even(fixt
 
 def test_picture_network_learns_and_is_stored_with_the_reader(fixture_digits, tmp_path):
     # the combination's third member: a small convolutional network on the ink's picture, in numpy
-    from isac_skill_writing.recognition import PictureNet, ink_picture
+    from isac_handwriting.reading import PictureNet, ink_picture
 
-    X = np.array([ink_picture(d.strokes) for d in fixture_digits])
+    X = np.array([ink_picture(d.strokes_mm()) for d in fixture_digits])
     y = np.array([int(d.label) for d in fixture_digits])
     assert X.shape == (len(y), 28, 28) and X.max() > 0.5
     with pytest.raises(NotFittedError, match="not fitted"):
@@ -193,7 +194,7 @@ def test_picture_network_learns_and_is_stored_with_the_reader(fixture_digits, tm
     net.fit(X, y)
     np.testing.assert_allclose(net.predict_proba(X).sum(1), 1.0, atol=1e-5)
     assert (net.predict(X) == y).mean() > 0.9  # it can at least learn what it was shown
-    Xr = np.array([reader_features(d.strokes) for d in fixture_digits])
+    Xr = np.array([reader_features(d.strokes_mm()) for d in fixture_digits])
     rd = DigitReader(hidden=16, views=("all",), max_iter=50).fit(Xr, y)
     back = DigitReader.load(rd.save(tmp_path / "reader.npz", picture_net=net, cnn_weight=np.float64(0.4)))
     assert back.picture_net_ is not None and back.picture_net_.get_params() == net.get_params()

@@ -4,17 +4,17 @@ import numpy as np
 import pytest
 
 from isac_arch.body import kinematics as kin
-from isac_skill_writing.bench_teaching import polyline_rms_mm, rms_fk_mm
-from isac_skill_writing.digits import load_digits, teacher_path
-from isac_skill_writing.ink import InkRecorder
+from isac_skill_writing.bench.teaching import polyline_rms_mm, rms_fk_mm
+from isac_handwriting.strokes import load_characters, teacher_path
+from isac_handwriting.ink import InkRecorder
 from isac_arch.body.physics import BodyPhysics
 from isac_arch.body.teaching import TeachParams
-from isac_skill_writing.teaching import UnreachablePathError, teach
+from isac_handwriting.teaching import UnreachablePathError, teach
 
 
 @pytest.fixture(scope="module")
 def taught():
-    digit = load_digits()[30]  # a held-out "3", first of its label in the shipped subset
+    digit = load_characters()[30]  # a held-out "3", first of its label in the shipped subset
     physics = BodyPhysics.of()
     model = kin.build_model(physics.spec)
     path = teacher_path(digit, size_mm=40.0, at=(100.0, 150.0))
@@ -61,7 +61,7 @@ def test_the_arm_was_dragged_not_placed(taught):
 
 
 def test_reachability_error_names_the_point_off_the_paper():
-    digit = load_digits()[0]
+    digit = load_characters()[0]
     physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=40.0, at=(230.0, 150.0))  # beyond the page's right edge
     q0 = physics.qpos
@@ -72,7 +72,7 @@ def test_reachability_error_names_the_point_off_the_paper():
 
 
 def test_reachability_error_for_a_point_out_of_reach():
-    digit = load_digits()[0]
+    digit = load_characters()[0]
     physics = BodyPhysics.of()
     path = teacher_path(digit, size_mm=40.0, at=(105.0, 150.0), lift_mm=300.0)  # lifts 30 cm
     with pytest.raises(UnreachablePathError, match="unreachable"):
@@ -81,6 +81,6 @@ def test_reachability_error_for_a_point_out_of_reach():
 
 def test_bad_sample_rate_is_refused():
     physics = BodyPhysics.of()
-    path = teacher_path(load_digits()[0])
+    path = teacher_path(load_characters()[0])
     with pytest.raises(ValueError, match="sample_hz"):
         teach(physics, path, sample_hz=300.0)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from isac_skill_writing.skill import PD, WritingSkill, _limit_acceleration, _soft_landing
+from isac_handwriting.skill import _PD as PD, _limit_acceleration, _soft_landing  # the test looks inside
+from isac_skill_writing.skill import WritingSkill
 
 
 def test_the_last_millimetre_is_slow_and_the_touch_down_on_time():
@@ -51,17 +52,17 @@ def test_rehearsed_digits_leave_their_teachers_path_in_one_stroke_of_ink_per_pla
     # count was 6 in 50 digits, after it 0 and 1 in two sets of 50 (measured with the same rehearsal).
     from isac_arch.agents.rehearsal import rehearse
     from isac_arch.skills import Episode, Goal, StoredModel
-    from isac_skill_writing.digits import load_digits, teacher_path
+    from isac_handwriting.strokes import load_characters, teacher_path
     from isac_arch.body.physics import BodyPhysics
-    from isac_skill_writing.page import PageObserver
-    from isac_skill_writing.teaching import teach
+    from isac_handwriting.page import PageObserver
+    from isac_handwriting.teaching import teach
 
-    from isac_skill_writing.bench_writing import ink_metrics
+    from isac_skill_writing.bench.writing import ink_metrics
 
     skill = WritingSkill({"use_tesseract": False})
     ph, rp = BodyPhysics.of(), BodyPhysics.of()
     extra, coverage, precision = [], [], []
-    for d in load_digits()[2::5]:
+    for d in load_characters()[2::5]:
         ph.reset()
         ep = teach(ph, teacher_path(d))
         learned = skill.learn(Episode(id=d.id, kind="demonstration", meta={},

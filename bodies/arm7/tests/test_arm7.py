@@ -124,11 +124,11 @@ def test_a_40_mm_digit_is_reachable_everywhere_in_the_reach_with_margin():
 # ---------------------------------------------------------------------------------------------- teaching
 @pytest.fixture(scope="module")
 def taught(model):
-    from isac_skill_writing.digits import load_digits, teacher_path
-    from isac_skill_writing.ink import InkRecorder
-    from isac_skill_writing.teaching import teach
+    from isac_handwriting.strokes import load_characters, teacher_path
+    from isac_handwriting.ink import InkRecorder
+    from isac_handwriting.teaching import teach
 
-    digit = load_digits()[30]  # a held-out "3", as tests/writing/test_teaching.py teaches the ISAC arm
+    digit = load_characters()[30]  # a held-out "3", as tests/writing/test_teaching.py teaches the ISAC arm
     path = teacher_path(digit, size_mm=40.0, at=_reach_centre())
     out = {}
     for name, prm in (("held", TeachParams()), ("free", TeachParams(nullspace_stiffness=0.0, nullspace_damping=0.0))):
@@ -146,7 +146,7 @@ def _fk_rms_mm(ph, model, ep) -> float:
 
 
 def test_a_digit_taught_through_the_arm_is_recorded_by_its_encoders(taught, model):
-    from isac_skill_writing.bench_teaching import polyline_rms_mm
+    from isac_skill_writing.bench.teaching import polyline_rms_mm
 
     path, out = taught
     ph, ep, ink = out["held"]

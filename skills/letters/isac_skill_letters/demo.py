@@ -49,12 +49,12 @@ def teach_letters(g: Any, letters: list[str], *, progress: Any = print, data: Pa
     """Teach each letter through the group (the teacher's own example of it, or the most typical one of ``data``,
     a file of the shared format); the robot's label of each."""
     from isac_arch.cli.arm import teach
-    from isac_skill_writing.page import pick_digit
+    from isac_handwriting.teacher import pick_record
 
     out = []
     for i, ch in enumerate(letters):
         progress(f"teaching {ch!r} ({i + 1}/{len(letters)}) ...")
-        r = teach(g.bb, ch, {"record": pick_digit(ch, file=data)} if data else {}, teacher="letters")
+        r = teach(g.bb, ch, {"record": pick_record(ch, file=data)} if data else {}, teacher="letters")
         ev = r.get("evidence") or {}
         sheet = page_op(g, "sheet")
         out.append({"taught": ch, "model": r.get("model"), "found": r.get("label"),
@@ -76,7 +76,7 @@ def _knowledge_figure(g: Any, taught: list[dict[str, Any]], path: Path) -> Path:
     """The letters' knowledge models, as the robot stored them (its picture of each), with its labels."""
     import cv2
     from isac_arch.memory.client import LtmClient
-    from isac_skill_writing.figures import grid, write_png
+    from isac_handwriting.figures import grid, write_png
 
     ltm = LtmClient(g.bb)
     tiles = []

@@ -7,7 +7,7 @@ ascender, a ``g`` down to the descender, a capital the cap height) and keeps its
 wide as it was written. A letter's gap follows each letter, a word's gap each word; a word that does not fit
 after what is on the line goes to the next line whole.
 
-Each letter is planned by the writing skill's planner (:meth:`isac_skill_writing.skill.WritingSkill.plan`):
+Each letter is planned by the handwriting library's planner (:meth:`isac_handwriting.skill.HandwritingSkill.plan_labels`):
 its own learned movement, the pen path's DMP, started at the letter's place, at its size and speed, with the
 writer's travel, landing and pressing. The letters' plans are joined in order into one plan for the word.
 """
@@ -23,12 +23,12 @@ from isac_arch.skills import Goal, Plan, SkillError, StoredModel
 from .alphabet import ASCENDER, CAP_HEIGHT, DESCENDER, extent
 
 if TYPE_CHECKING:
-    from isac_skill_writing.skill import WritingSkill
+    from isac_handwriting.skill import HandwritingSkill
 
 __all__ = ["plan_word", "word_width"]
 
 
-def _letter_sizes(writer: WritingSkill, letters: list[str], models: list[StoredModel], page: dict[str, Any],
+def _letter_sizes(writer: HandwritingSkill, letters: list[str], models: list[StoredModel], page: dict[str, Any],
                   x_height: float) -> list[tuple[float, float]]:
     """Each letter's height and width on the line (mm) at ``x_height``, from its model's own ink."""
     out = []
@@ -49,15 +49,15 @@ def word_width(sizes: list[tuple[float, float]], gap_mm: float) -> float:
     return sum(w for _, w in sizes) + gap_mm * max(len(sizes) - 1, 0)
 
 
-def plan_word(writer: WritingSkill, goal: Goal, letters: list[str], models: list[StoredModel],
+def plan_word(writer: HandwritingSkill, goal: Goal, letters: list[str], models: list[StoredModel],
               context: dict[str, Any], *, cap_height_mm: float, config: dict[str, Any]) -> Plan:
     """The plan that writes ``letters`` (each with its model) as one word on the page, each planned by the
     writing skill's ``writer``; ``cap_height_mm`` unless the goal says its size, the gaps of ``config``
     (``letter_gap_xh``, ``word_gap_xh``: the letters skill's)."""
     page = (context.get("observers") or {}).get("page")
     if page is None:
-        raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
-                         "(isac_skill_writing.page:PageObserver)?")
+        raise SkillError("the actuator has no page observer: is the handwriting library installed in the group "
+                         "(isac_handwriting.page:PageObserver)?")
     speed = float(goal.modifiers.get("speed", 1.0))
     cap = float(goal.modifiers.get("size_mm") or cap_height_mm)
     if not 4.0 <= cap <= 60.0:
@@ -95,8 +95,8 @@ def plan_word(writer: WritingSkill, goal: Goal, letters: list[str], models: list
         sub = {**context, "tip": tip.tolist(), "q": q.tolist(),
                "observers": {**context.get("observers", {}), "page": one_line},
                "command": {"index": 1, "goals": 2, "text": goal.words}}
-        p = writer.plan(Goal(goal.action, ch, {"size_mm": h_mm, "speed": speed}, f"{goal.action} {ch}"),
-                              [model], sub)
+        p = writer.plan_labels(Goal(goal.action, ch, {"size_mm": h_mm, "speed": speed}, f"{goal.action} {ch}"),
+                               [ch], [model], sub)
         d = p.meta["digits"][0]
         rec = model.meta.get("recognised", {})
         placed.append({"label": ch, "model": model.id, "model_label": model.label,

@@ -1,6 +1,6 @@
 """The letter reader: which of the 52 letters a knowledge model's ink is, and how sure.
 
-It reads the writing skill's description of ink (:func:`isac_skill_writing.recognition.reader_features`: the
+It reads the writing skill's description of ink (:func:`isac_handwriting.reading.reader_features`: the
 path resampled by arc length with the direction of writing and pen-up flags, direction-of-writing maps on a
 grid, gradient histograms of a small picture, aspect and stroke count), upright, as the arm calibration gives
 the knowledge model. Two kinds of members, whose mistakes differ, are mixed:
@@ -35,7 +35,7 @@ __all__ = ["DEFAULT_LETTER_READER", "LetterReader"]
 
 DEFAULT_LETTER_READER = Path(__file__).resolve().parent / "data" / "letter_reader.npz"
 
-_ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac_skill_letters.build_reader "
+_ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac_skill_letters.build.reader "
              "--data ../shared/data` (docs/letters.md)")
 _ERR_X = "LetterReader: expected features of shape (n, {want}), got shape {got}"
 

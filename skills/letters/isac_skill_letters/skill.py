@@ -1,10 +1,10 @@
 """The letters skill: upper- and lower-case letters learned from demonstrations as the digits are, written as words.
 
-Learning (the writing skill's stages, reused, not copied): from a letter demonstration's joint angles and
+Learning (the handwriting library's stages, shared with the digits, not copied): from a letter demonstration's joint angles and
 contact alone, the knowledge model (original ISOMAP of the ink, aligned upright by the arm calibration) and the
 motion model (temporal ISOMAP, GP, RBF map) with the pen path's DMP
-(:class:`isac_skill_writing.models.KnowledgeModel`, :class:`~isac_skill_writing.models.MotionModel`, the
-writing skill's :meth:`~isac_skill_writing.skill.WritingSkill.pen_path_dmp`). The knowledge model is read by
+(:meth:`~isac_handwriting.skill.HandwritingSkill.learn_knowledge`, :meth:`~isac_handwriting.skill.HandwritingSkill.learn_motion`
+of the handwriting library's skill base). The knowledge model is read by
 the :class:`~isac_skill_letters.reader.LetterReader` (52 letters); a reading under its threshold leaves the
 model unlabelled (the robot asks). A letter whose two cases are one shape (``c``/``C``, ``o``/``O``, ...) is
 labelled with the case the reader finds likelier, flagged ``case_settled: false``; the case of most of the
@@ -16,7 +16,7 @@ slot and modifier words, from this skill's lexicon). The word is laid out as a p
 (:mod:`isac_skill_letters.layout`): on a baseline, small letters at the x-height, ascenders and descenders
 around it, capitals at the cap height, each letter as wide as its own ink and a letter's gap after it; a word
 that does not fit the line goes to the next one whole. Each letter is its own learned movement (its DMP,
-placed and scaled by the writing skill's planner) and the letters are joined in order.
+placed and scaled by the handwriting library's planner) and the letters are joined in order.
 """
 
 from __future__ import annotations
@@ -27,9 +27,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import BaseModel, Field
 
-from isac_arch.skills import (
-    Episode, Execution, Goal, Learned, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, Verdict)
-from isac_skill_writing.skill import WritingSkill
+from isac_arch.skills import Episode, Execution, Goal, Learned, Outcome, Plan, Rehearsal, SkillError, StoredModel, Verdict
+from isac_handwriting.skill import WRITE_ACTIONS, HandwritingSkill, observed_strokes
 
 from .alphabet import CASE_AMBIGUOUS, TWINS, in_case, is_letter
 from .layout import plan_word
@@ -39,13 +38,10 @@ if TYPE_CHECKING:
 
 __all__ = ["LettersSkill", "LetterModelMeta"]
 
-#: the page frame of the writing skill's regenerated pen path when no page is given: the world itself (mm)
-_WORLD_PAGE = {"origin": [0.0, 0.0, 0.0], "rotation": np.eye(3).tolist()}
-
-
 class LetterModelMeta(BaseModel):
-    """What the letters skill stores beside the arrays of a behaviour model (the writing skill's own layout
-    of ``km.``, ``mm.``, ``pd.`` arrays, so that its planner regenerates a letter as it does a digit)."""
+    """What the letters skill stores beside the arrays of a behaviour model (the handwriting library's layout of
+    them, :meth:`~isac_handwriting.skill.HandwritingSkill.model_arrays`, so that its planner regenerates a letter as
+    it does a digit)."""
 
     version: int = 1
     knowledge: dict[str, Any] = Field(description="KnowledgeModel.to_state() params")
@@ -59,13 +55,13 @@ class LetterModelMeta(BaseModel):
     timings_ms: dict[str, float]
 
 
-class LettersSkill(Skill):
+class LettersSkill(HandwritingSkill):
     name = "letters"
     version = "0.1.0"
     description = ("Letters a-z, A-Z and words: taught through the arm and labelled by the robot like the digits "
                    "(knowledge model read by a letter reader), written on a line with baseline and x-height.")
     lexicon = {
-        "action": dict(WritingSkill.lexicon["action"]),  # the digits' verbs: the object says whose command it is
+        "action": dict(WRITE_ACTIONS),  # the digits' verbs: the object says whose command it is
         "filler": {"the": ["the", "letter", "letters", "word"]},
         "modifier": {"case=upper": ["capital", "capitals", "uppercase", "upper"],
                      "case=lower": ["small", "lowercase", "lower"]},
@@ -73,7 +69,7 @@ class LettersSkill(Skill):
     }
     episode_kinds = ("letter_demonstration",)
     model_schema = LetterModelMeta
-    observers = ("page",)  # the writing skill's PageObserver
+    observers = ("page",)  # the handwriting library's PageObserver
 
     def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
         super().__init__(config, body=body)
@@ -85,7 +81,6 @@ class LettersSkill(Skill):
         self.context_n = int(c.get("context_letters", 3))
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
-        self._writer: WritingSkill | None = None
         self._cal: dict[str, np.ndarray] | None = None
         self._recent_case: list[str] = []  # "upper"/"lower" of the last letters read with their case certain
 
@@ -98,21 +93,13 @@ class LettersSkill(Skill):
             self._reader = LetterReader.load(self.reader_path or DEFAULT_LETTER_READER)
         return self._reader
 
-    @property
-    def writer(self) -> WritingSkill:
-        """The writing skill's learning and planning stages (its public methods), with this skill's config."""
-        if self._writer is None:
-            self._writer = WritingSkill({k: v for k, v in self.config.items() if k not in ("reader", "threshold")},
-                                        body=self.body)
-        return self._writer
-
     def _threshold(self) -> float:
         return float(self.threshold) if self.threshold is not None else float(self.reader.threshold)
 
     # ------------------------------------------------------------------------------------ learning
     def read(self, Y: np.ndarray, pen_down: np.ndarray) -> dict[str, Any]:
         """The reader's reading of a knowledge model (Y (N, 2), pen_down (N,)): probabilities and the best."""
-        from isac_skill_writing.recognition import ink_strokes, reader_features
+        from isac_handwriting.reading import ink_strokes, reader_features
 
         x = reader_features(ink_strokes(Y, pen_down))[None]
         p = self.reader.predict_proba(x)[0]
@@ -172,22 +159,15 @@ class LettersSkill(Skill):
 
     def learn(self, episode: Episode) -> Learned:
         import cv2
-        from isac_skill_writing.models import KnowledgeModel, MotionModel
-        from isac_skill_writing.recognition import load_calibration, render_knowledge
-        from isac_skill_writing.skill import KM, MM, PD
+        from isac_handwriting.reading import load_calibration, render_knowledge
 
-        q, t, contact = self.writer.check_episode(episode)
+        q, t, contact = self.check_episode(episode)
         t0 = time.perf_counter()
         if self._cal is None:
             self._cal = load_calibration()
-        km = KnowledgeModel.learn(q, pen_down=contact, reference=self._cal["reference"], align=str(self._cal["align"]))
+        km = self.learn_knowledge(q, contact, self._cal)
         t1 = time.perf_counter()
-        mm = MotionModel.learn(t, q, **self.writer.motion_kwargs)
-        mp, ma = mm.to_state()
-        motion_only = StoredModel(id=episode.id, label=None, meta={"motion": mp},
-                                  arrays={**{MM + k: v for k, v in ma.items()}, "t": t, "contact": contact})
-        tg, _, world_mm, _ = self.writer.reconstruct_page_path(motion_only, _WORLD_PAGE)
-        pen_dmp = self.writer.pen_path_dmp(motion_only, tg, world_mm, _WORLD_PAGE)
+        mm, pen_dmp = self.learn_motion(t, q, contact)
         t2 = time.perf_counter()
         Y = np.zeros((len(t), 2))
         Y[contact] = km.embedding01_  # the ink's embedding at its own samples; pen-up samples are never drawn
@@ -197,13 +177,10 @@ class LettersSkill(Skill):
         if label is not None and settled:
             self._recent_case.append("upper" if label.isupper() else "lower")
             del self._recent_case[:-10]
-        kp, ka = km.to_state()
-        dp, da = pen_dmp.to_state()
+        kp, mp, dp, arrays = self.model_arrays(km, mm, pen_dmp, t, contact)
         timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3, "labelling_ms": (t3 - t2) * 1e3}
         meta = LetterModelMeta(knowledge=kp, motion=mp, pen_dmp=dp, n_samples=len(t), duration_s=float(t[-1] - t[0]),
                                recognised=reading, case_settled=settled, case_from=why, timings_ms=timings)
-        arrays = {**{KM + k: v for k, v in ka.items()}, **{MM + k: v for k, v in ma.items()},
-                  **{PD + k: v for k, v in da.items()}, "contact": contact, "t": t}
         ok, png = cv2.imencode(".png", render_knowledge(Y, contact, size=160, dilate=2))
         figures = {"knowledge": png.tobytes()} if ok else {}
         evidence = {"best": reading["best"], "p_best": reading["p_best"], "p_either_case": reading["p_either_case"],
@@ -233,13 +210,13 @@ class LettersSkill(Skill):
             lacking = ", ".join(dict.fromkeys(ch for ch in letters if ch not in have))
             raise SkillError(f"'{goal.words}' needs the letters {lacking} that I have not learned: teach them "
                              "(isac teach LETTER)")
-        return plan_word(self.writer, goal, letters, models, context, cap_height_mm=self.cap_height_mm,
+        return plan_word(self, goal, letters, models, context, cap_height_mm=self.cap_height_mm,
                          config=self.config)
 
     # ---------------------------------------------------------------------------------- assessment
     def read_ink(self, strokes: list[np.ndarray]) -> dict[str, Any] | None:
         """The reader's reading of ink on the page (page mm strokes, time order, upright); None: too little."""
-        from isac_skill_writing.recognition import MIN_INK_POINTS, reader_features
+        from isac_handwriting.reading import MIN_INK_POINTS, reader_features
 
         strokes = [np.asarray(s, float) for s in strokes if len(s)]
         if sum(len(s) for s in strokes) < MIN_INK_POINTS:
@@ -273,7 +250,7 @@ class LettersSkill(Skill):
     def assess(self, goal: Goal, plan: Plan, rehearsal: Rehearsal) -> Verdict:
         if rehearsal.problems:
             return Verdict(False, "; ".join(rehearsal.problems))
-        read = self.read_back(plan, _strokes(rehearsal.observations))
+        read = self.read_back(plan, observed_strokes(rehearsal.observations))
         bad = [r for r in read if not r["ok"]]
         if bad and self.check_reading:
             why = ", ".join(f"a {r['letter']} that reads as {r['read']!r}" for r in bad)
@@ -283,12 +260,8 @@ class LettersSkill(Skill):
     def outcome(self, goal: Goal, plan: Plan, execution: Execution) -> Outcome:
         """The writing skill's judgement of the ink (every planned stroke there, the tracking, the page saved),
         and each letter read back from the page."""
-        out = self.writer.outcome(goal, plan, execution)
-        read = self.read_back(plan, _strokes(execution.observations))
+        out = super().outcome(goal, plan, execution)
+        read = self.read_back(plan, observed_strokes(execution.observations))
         out.data.update(read_back=read, read_ok=sum(r["ok"] for r in read), letters=len(read))
         return out
-
-
-def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
-    return [np.asarray(s, float) for s in (observations.get("page") or {}).get("strokes", [])]
 

@@ -1,7 +1,7 @@
 """The letter teacher: a person guiding the pen along a real handwritten letter (``isac teach A``, ``isac teach g``).
 
 The letters are UNIPEN's (categories 1b and 1c), of writers the letter reader was never trained on: the shipped
-subset :data:`DEFAULT_LETTERS` (``python -m isac_skill_letters.data_subset`` rebuilds it). Like the digit
+subset :data:`DEFAULT_LETTERS` (``python -m isac_skill_letters.build.subset`` rebuilds it). Like the digit
 teacher it drags the pen along the writer's own path, at the writer's own pace, the letter 40 mm tall on the
 teaching sheet; what it meant is kept with the episode for evaluation (``teacher_*``), never given to the skill.
 """
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from isac_arch.skills import TeachingPath
-from isac_skill_writing.page import DigitTeacher, pick_digit
+from isac_handwriting.teacher import CharacterTeacher, pick_record
 
 from .alphabet import LETTERS
 
@@ -36,9 +36,9 @@ def paced(record: dict[str, Any], *, size_mm: float = 40.0, max_mm_s: float = MA
     it (contact forces of 50 to 6,000 N stopped the arm). Slowing the tablet's clock (its ``rate_hz``) slows
     every stroke alike, so the shape and the rhythm of the writing stay the writer's.
     """
-    from isac_skill_writing.digits import digit_from_record
+    from isac_handwriting.strokes import character_from_record
 
-    letter = digit_from_record(record, "record")
+    letter = character_from_record(record, "record")
     strokes = [s for s in letter.strokes_mm() if len(s)]
     pts = np.concatenate(strokes)
     h, w = np.ptp(pts[:, 1]), np.ptp(pts[:, 0])
@@ -50,7 +50,7 @@ def paced(record: dict[str, Any], *, size_mm: float = 40.0, max_mm_s: float = MA
     return {**record, "rate_hz": letter.rate_hz * max_mm_s / speed}
 
 
-class LetterTeacher(DigitTeacher):
+class LetterTeacher(CharacterTeacher):
     """Drags the pen along a handwritten letter (of the shipped held-out letters, or ``record`` of your own): the
     digit teacher's way of teaching, with letters."""
 
@@ -67,7 +67,7 @@ class LetterTeacher(DigitTeacher):
         rec = args.get("record")
         if not rec:  # the teacher's own example: of the letters, not the digits
             try:
-                rec = pick_digit(item, sample=args.get("sample"), seed=args.get("seed"),
+                rec = pick_record(item, sample=args.get("sample"), seed=args.get("seed"),
                                  file=self.config.get("letters", DEFAULT_LETTERS))
             except KeyError as exc:
                 raise ValueError(str(exc.args[0])) from None

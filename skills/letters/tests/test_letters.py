@@ -38,11 +38,11 @@ def test_letters_sit_on_the_line_as_a_person_writes_them():
 
 def test_the_shipped_reader_reads_the_shipped_letters_pen_paths():
     """Held-out writers' own pen paths (the reader saw none of these writers): read case-insensitively."""
-    from isac_skill_writing.digits import load_digits
-    from isac_skill_writing.recognition import reader_features
+    from isac_handwriting.strokes import load_characters
+    from isac_handwriting.reading import reader_features
 
     reader = LetterReader.load()
-    letters = load_digits(DEFAULT_LETTERS)
+    letters = load_characters(DEFAULT_LETTERS)
     assert not ({d.writer for d in letters} & reader.training_writers)
     got = reader.predict(np.array([reader_features(d.strokes_mm()) for d in letters]))
     either = np.mean([g.lower() == d.label.lower() for g, d in zip(got, letters)])
@@ -99,7 +99,7 @@ def taught():
 
 @pytest.mark.slow
 def test_a_taught_letter_is_labelled_by_the_robot_and_a_word_is_laid_out_on_the_baseline(taught):
-    from isac_skill_writing.page import PageObserver
+    from isac_handwriting.page import PageObserver
 
     ph, skill, learned = taught
     assert learned["t"].label == "t" and learned["t"].meta["case_settled"]

@@ -10,7 +10,7 @@ import typer
 from isac_arch.cli.arm import actuator_request
 from isac_arch.cli.common import ConfigOpt, check_out_file, console, get_config
 
-from .digits import write_jsonl
+from isac_handwriting.strokes import write_jsonl
 
 __all__ = ["page_app"]
 

@@ -21,6 +21,7 @@ from typing import Annotated, Any, Optional
 import numpy as np
 import typer
 from isac_arch.cli.common import fail
+from isac_handwriting.teacher import typical
 
 __all__ = ["DEMOS_GROUP", "demo_cmd", "demo_variants", "run_demo"]
 
@@ -45,28 +46,10 @@ def _say(g: Any, cmd: str) -> tuple[bool, str | None, list[str]]:
 
 def _knowledge(arrays: dict[str, Any]) -> tuple[Any, Any]:
     """A stored model's knowledge model (embedding with pen-up samples, pen state), as recognised."""
-    from .skill import _embed_full
+    from isac_handwriting.skill import embed_full
 
     c = np.asarray(arrays["contact"], bool)
-    return _embed_full(np.asarray(arrays["km.embedding01_"]), c), c
-
-
-def typical(cands: list[Any]) -> Any:
-    """The most typical of several demonstrations of one digit: the medoid of their pen paths.
-
-    A teacher shows a clear, ordinary example of a digit, not its oddest one. Each candidate's
-    pen path (ink resampled by arc length, in the order written, bounding box normalised) is
-    compared lock-step with the others; the candidate with the smallest sum of distances is the
-    medoid. Only the candidates themselves are used: no template, no recogniser, no label other
-    than the group's own.
-    """
-    from .recognition import path_features
-
-    if len(cands) <= 2:
-        return cands[0]
-    F = np.stack([path_features(d.strokes_mm())[:, :2].ravel() for d in cands])
-    dist = np.linalg.norm(F[:, None] - F[None], axis=-1)
-    return cands[int(np.argmin(dist.sum(1)))]
+    return embed_full(np.asarray(arrays["km.embedding01_"]), c), c
 
 
 def _port_free(port: int) -> bool:
@@ -94,9 +77,9 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
     from isac_arch.cli.arm import teach
     from isac_arch.memory.client import LtmClient
     from isac_arch.testing import running_group
-    from isac_skill_writing.digits import load_digits, write_jsonl
+    from isac_handwriting.strokes import load_characters, write_jsonl
 
-    from .figures import paper_figures
+    from isac_handwriting.figures import paper_figures
     from .recognition import TemplateRecogniser, TesseractRecogniser
 
     con = console or Console()
@@ -104,7 +87,7 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
     data_dir = Path(data_dir).resolve()
     fig_dir = data_dir / "figures"
     template_writers = TemplateRecogniser.load().template_writers
-    digits = [d for d in load_digits() if d.writer not in template_writers]
+    digits = [d for d in load_characters() if d.writer not in template_writers]
     rng = random.Random(seed)
     chosen = {}
     for lab in "0123456789":

@@ -2,7 +2,7 @@
 log space.
 
 With the digit reader (the default, ``data/digit_reader.npz``, built by
-``python -m isac_skill_writing.recognition.build_reader``):
+``python -m isac_skill_writing.build.reader``):
 
     s(c) = w_r log p_reader(c | model) + w_t log p_template(c | model) + w_c log p_cnn(c | model)
     p(c | model) ∝ exp(s(c) / T)                                      (Tesseract not consulted)
@@ -21,7 +21,7 @@ asks a person.
 
 Without the reader (``reader=None``), the template recogniser's calibrated probability takes its place
 (``w_t = 1``, ``T = 1``) with the arm calibration's channel, gate and threshold (``data/arm_calibration.npz``,
-built by ``python -m isac_skill_writing.recognition.calibrate_arm``): the recogniser of the paper's
+built by ``python -m isac_skill_writing.build.calibrate_arm``): the recogniser of the paper's
 reproduction before the reader. Either way the knowledge model's orientation is not arbitrary through the
 arm: the template recogniser weighs the 8 orientations by the prior measured on calibration
 demonstrations, and :attr:`Recognition.tesseract_consulted` says whether Tesseract was run.
@@ -37,26 +37,14 @@ from typing import Any
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 
-from ._reader import DEFAULT_READER, DigitReader
+from isac_handwriting.reading import DEFAULT_CALIBRATION, fit_threshold, load_calibration
+
+from ._digit_reader import DEFAULT_READER, DigitReader
 from ._tesseract import TesseractReading, TesseractRecogniser
 from ._template import DEFAULT_TEMPLATES, TemplateEvidence, TemplateRecogniser
 
-DEFAULT_CALIBRATION = Path(__file__).resolve().parent.parent / "data" / "arm_calibration.npz"
-_ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NUM_THREADS=1 python -m "
-            "isac_skill_writing.recognition.calibrate_arm --data <the shared unipen-1a-dev.jsonl.gz>` "
-            "or pass calibration=None")
 
-__all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_combination", "fit_threshold", "load_calibration",
-           "reliability", "tess_channel_from_counts"]
-
-
-def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
-    """The arm calibration arrays (``reference`` (6, 2), ``orientation_prior`` (8,), ...)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(_ERR_CAL.format(path=path))
-    with np.load(path, allow_pickle=False) as z:
-        return {k: z[k] for k in z.files}
+__all__ = ["Recognition", "Recogniser", "fit_combination", "tess_channel_from_counts"]
 
 
 def tess_channel_from_counts(counts: np.ndarray, prior: float = 1.0) -> np.ndarray:
@@ -66,21 +54,6 @@ def tess_channel_from_counts(counts: np.ndarray, prior: float = 1.0) -> np.ndarr
     """
     c = np.asarray(counts, float) + prior
     return c / c.sum(1, keepdims=True)
-
-
-def fit_threshold(proba: np.ndarray, max_unlabelled: float = 0.01) -> float:
-    """Largest confidence threshold leaving at most ``max_unlabelled`` of models unlabelled.
-
-    Parameters
-    ----------
-    proba : array of shape (n, 10)
-        Combined probabilities on validation writers.
-    max_unlabelled : float
-        Share of the validation models that may be left for a person to label.
-    """
-    conf = np.sort(np.asarray(proba).max(1))
-    k = int(np.floor(max_unlabelled * len(conf)))
-    return float(conf[k]) if k > 0 else float(conf[0]) * 0.999
 
 
 def _log_softmax(s: np.ndarray) -> np.ndarray:
@@ -139,28 +112,6 @@ def fit_combination(log_p_reader: np.ndarray, log_p_template: np.ndarray, y: np.
             "accuracy_reader": float((lr.argmax(1) == y).mean()),
             "accuracy_template": float((lt.argmax(1) == y).mean()),
             "accuracy_cnn": None if le is None else float((le.argmax(1) == y).mean())}
-
-
-def reliability(confidence: np.ndarray, right: np.ndarray, bins: int = 10) -> dict[str, Any]:
-    """Accuracy against confidence in equal-width bins (a reliability diagram's data) and the expected
-    calibration error (the count-weighted mean gap between a bin's accuracy and its mean confidence).
-
-    Parameters
-    ----------
-    confidence : array of shape (n,)
-        Confidence of each decision, in [0, 1].
-    right : bool array of shape (n,)
-        Whether each decision was right.
-    """
-    conf = np.asarray(confidence, float)
-    right = np.asarray(right, bool)
-    edges = np.linspace(0.0, 1.0, bins + 1)
-    k = np.clip(np.digitize(conf, edges[1:-1]), 0, bins - 1)
-    n = np.bincount(k, minlength=bins)
-    acc = np.bincount(k, right.astype(float), bins) / np.maximum(n, 1)
-    mean_conf = np.bincount(k, conf, bins) / np.maximum(n, 1)
-    return {"edges": edges.tolist(), "count": n.tolist(), "accuracy": acc.tolist(),
-            "confidence": mean_conf.tolist(), "ece": float((n * np.abs(acc - mean_conf)).sum() / max(n.sum(), 1))}
 
 
 @dataclass

@@ -26,10 +26,9 @@ import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
-from ._features import N_POINTS, dtw_distances, orient_features, path_features
-from ._ink import ink_strokes
+from isac_handwriting.reading import N_POINTS, check_ranges, dtw_distances, ink_strokes, orient_features, path_features
+
 from ._mlp import mlp_forward
-from ._params import check_ranges
 
 __all__ = ["DEFAULT_TEMPLATES", "TemplateEvidence", "TemplateRecogniser", "NotFittedError"]
 
@@ -183,7 +182,7 @@ class TemplateRecogniser(ClassifierMixin, BaseEstimator):
         if not path.exists():
             raise FileNotFoundError(
                 f"template file {path} not found; rebuild it with `python -m "
-                "isac_skill_writing.recognition.build_templates --data "
+                "isac_skill_writing.build.templates --data "
                 "<the shared unipen-1a-dev.jsonl.gz> --out <path>`")
         z = np.load(path, allow_pickle=False)
         n_layers = int(z["mlp_layers"]) if "mlp_layers" in z else 0

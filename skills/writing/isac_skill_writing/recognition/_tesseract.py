@@ -29,9 +29,7 @@ import cv2
 import numpy as np
 import pytesseract
 
-from ._data import D4
-from ._features import path_features
-from ._ink import ink_strokes, normalise_strokes, render_strokes
+from isac_handwriting.reading import D4, ink_strokes, normalise_strokes, path_features, render_strokes
 
 __all__ = ["TesseractReading", "TesseractRecogniser", "starts_at_edge"]
 
@@ -43,7 +41,7 @@ class TesseractReading:
     Attributes
     ----------
     readings : list of 8 (str or None)
-        Digit read in each orientation (``D4`` order), after the 6/9 rule; None if nothing.
+        Character read in each orientation (``D4`` order), after the 6/9 rule; None if nothing.
     raw : list of 8 str
         Tesseract's text per picture, before the 6/9 rule.
     label : str or None

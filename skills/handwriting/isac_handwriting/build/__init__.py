@@ -1,0 +1,1 @@
+"""The offline builders' shared steps (see :mod:`isac_handwriting.build.taught`)."""

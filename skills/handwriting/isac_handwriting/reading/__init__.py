@@ -1,0 +1,27 @@
+"""What every reader of handwriting shares: the ink of a knowledge model and its pictures, the path and reader
+features, the augmentation of strokes, the picture network, and the calibration helpers.
+
+* :func:`ink_strokes`, :func:`normalise_strokes`, :func:`render_strokes`, :func:`render_knowledge` - the ink.
+* :func:`path_features`, :func:`orient_features`, :func:`dtw_distances` - the order of writing.
+* :func:`reader_features`, :func:`jitter_strokes`, :func:`warp_strokes` - what the readers read, and its jitter.
+* :class:`PictureNet`, :func:`ink_picture` - a small convolutional network on the ink's picture (numpy).
+* :data:`D4`, :func:`apply_d4`, :func:`distort` - orientations, and synthetic knowledge models.
+* :func:`load_calibration`, :func:`fit_threshold`, :func:`reliability` - the arm calibration, thresholds,
+  reliability diagrams.
+* :func:`check_ranges` - the readers' declared parameter ranges, checked.
+"""
+
+from ._calibration import DEFAULT_CALIBRATION, fit_threshold, load_calibration, reliability
+from ._cnn import PictureNet, ink_picture
+from ._d4 import D4, apply_d4, distort
+from ._features import N_POINTS, dtw_distances, orient_features, path_features
+from ._ink import MIN_INK_POINTS, ink_strokes, normalise_strokes, render_knowledge, render_strokes
+from ._params import check_ranges
+from ._reader_features import N_READER_FEATURES, VIEWS, jitter_strokes, reader_features, warp_strokes
+
+__all__ = [
+    "D4", "DEFAULT_CALIBRATION", "MIN_INK_POINTS", "N_POINTS", "N_READER_FEATURES", "PictureNet", "VIEWS", "apply_d4",
+    "check_ranges", "distort", "dtw_distances", "fit_threshold", "ink_picture", "ink_strokes", "jitter_strokes",
+    "load_calibration", "normalise_strokes", "orient_features", "path_features", "reader_features", "reliability",
+    "render_knowledge", "render_strokes", "warp_strokes",
+]

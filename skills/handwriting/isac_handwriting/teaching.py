@@ -1,0 +1,136 @@
+"""Teaching a digit: the writing skill's teacher path on the page, dragged through the generic teaching session.
+
+:func:`teaching_path` turns a :class:`~isac_handwriting.strokes.TeacherPath` (page frame, mm, pen up and
+down) into the world-frame :class:`~isac_arch.skills.TeachingPath` the arm's teaching session follows:
+the pen path on the physics grid, and the pressing of each stroke, ramped in ``press_ramp_s`` starting
+``press_lead_s`` before touch-down (so the pen is pressed when the stroke starts, as a tablet records its
+first point only once the pen touches) and out ending ``press_tail_s`` after the stroke's last point.
+:func:`teach` runs a whole demonstration and returns a :class:`DigitEpisode`, the episode with what the
+teacher meant in page terms (for the benchmarks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from isac_arch.skills import TeachingPath
+from isac_arch.body.physics import BodyPhysics
+from isac_arch.body.teaching import Recording, TeachParams, TeachingSession, UnreachablePathError
+from isac_arch.body.teaching import check_reachable as _check_reachable_world
+
+from isac_handwriting.strokes import TeacherPath, runs
+
+__all__ = ["DigitEpisode", "UnreachablePathError", "check_reachable", "reach_centre_mm", "teach", "teaching_path"]
+
+_ERR_OFF_PAPER = ("teacher path point {idx} (t = {t:.3f} s, page xyz = ({x:.1f}, {y:.1f}, {z:.1f}) mm) is "
+                  "unreachable: it is off the paper (page is {W:.0f} x {H:.0f} mm, margin {mg} mm). Place the "
+                  "digit inside the body's reach on its surface ({reach} mm) or make it smaller.")
+
+
+def reach_centre_mm(spec: Any) -> tuple[float, float]:
+    """The middle of the body's reach on its default surface, mm: where a demonstration is laid by default."""
+    x0, y0, x1, y1 = spec.surface().reach_mm
+    return (x0 + x1) / 2.0, (y0 + y1) / 2.0
+
+
+@dataclass
+class DigitEpisode(Recording):
+    """A :class:`~isac_arch.body.teaching.Recording` of a digit, with the teacher's intent on the page.
+
+    ``teacher_xyz`` (N, 3) page mm and ``teacher_pen_down`` (N,) at the sample times: BENCHMARK ONLY.
+    """
+
+    teacher_xyz: NDArray[np.float64] | None = None
+    teacher_pen_down: NDArray[np.bool_] | None = None
+    label: str = ""
+    digit_id: str = ""
+
+
+def press_envelope(path: TeacherPath, t_grid: NDArray, ramp: float, lead: float = 0.0,
+                   tail: float = 0.0) -> NDArray:
+    """Pressing weight (K,) in [0, 1] on ``t_grid`` (s from the path's start)."""
+    t_path = path.t - path.t[0]
+    w = np.zeros(len(t_grid))
+    for a, b in runs(path.pen_down):
+        ta, tb = t_path[a], t_path[b - 1]
+        if ramp <= 0:
+            w[(t_grid >= ta) & (t_grid <= tb)] = 1.0
+            continue
+        up = (t_grid - (ta - lead)) / ramp
+        down = (tb + tail - t_grid) / ramp
+        w = np.maximum(w, np.clip(np.minimum(up, down), 0.0, 1.0))
+    return w
+
+
+def teaching_path(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None) -> TeachingPath:
+    """The world-frame path of the teacher's pen, on the physics grid (the pressing ramps are a few ms)."""
+    from scipy.interpolate import PchipInterpolator
+
+    prm = params or TeachParams()
+    dt = physics.timestep
+    t_path = path.t - path.t[0]
+    tp = np.arange(int(np.floor(t_path[-1] / dt + 1e-9)) + 1) * dt
+    # PCHIP, not a cubic spline: it keeps z exactly 0 along strokes (no ringing ahead of a lift)
+    xyz = PchipInterpolator(t_path, path.xyz_page_mm, axis=0)(tp)
+    press = press_envelope(path, tp, prm.press_ramp_s, prm.press_lead_s, prm.press_tail_s)
+    return TeachingPath(t=tp, tip=physics.surface_to_world(xyz), press=press,
+                        meta={"label": path.label, "digit": path.digit_id})
+
+
+def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None, *,
+                    model: Any = None) -> TeachingPath:
+    """Raise :class:`UnreachablePathError` unless the digit is on the paper and in reach; return its path.
+
+    The error of a point off the paper names it in page mm (``xyz_page_mm``).
+    """
+    prm = params or TeachParams()
+    surface = physics.spec.surface()
+    W, H = surface.size_mm
+    mg = prm.surface_margin_mm
+    xyz = path.xyz_page_mm
+    for i in np.flatnonzero(path.pen_down):
+        x, y, z = xyz[i]
+        if not (mg <= x <= W - mg and mg <= y <= H - mg):
+            err = UnreachablePathError(_ERR_OFF_PAPER.format(idx=i, t=path.t[i], x=x, y=y, z=z, W=W, H=H, mg=mg,
+                                                             reach=list(surface.reach_mm)),
+                                       int(i), xyz[i].copy())
+            err.xyz_page_mm = xyz[i].copy()
+            raise err
+    tpath = teaching_path(physics, path, prm)
+    _check_reachable_world(physics, tpath, prm, model=model)
+    return tpath
+
+
+def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, params: TeachParams | None = None,
+          ink: Any = None, model: Any = None, on_step: Callable[[BodyPhysics, bool], None] | None = None
+          ) -> DigitEpisode:
+    """Demonstrate the digit ``path`` by dragging the pen of the compliant arm, and record the encoders.
+
+    ``ink`` (an :class:`~isac_handwriting.ink.InkRecorder`) is fed at every physics step of the recorded
+    part; ``on_step(physics, recording)`` after every physics step. Raises :class:`UnreachablePathError`
+    before anything moves if a point is off the paper or out of reach.
+    """
+    prm = params or TeachParams()
+    tpath = check_reachable(physics, path, prm, model=model)
+    session = TeachingSession(physics, tpath, sample_hz=sample_hz, params=prm, model=model)
+    while not session.done:
+        recording = session.recording
+        if recording and ink is not None:
+            ink.update(physics)
+        session.step()
+        if on_step is not None:
+            on_step(physics, recording)
+    ep = session.finish()
+    t_log = ep.t
+    t_path = path.t - path.t[0]
+    tx = np.c_[[np.interp(t_log, t_path, path.xyz_page_mm[:, j]) for j in range(3)]].T
+    # the teacher's pen is down on the closed interval [first, last sample] of each stroke
+    t_pd = np.zeros(len(t_log), dtype=bool)
+    for a, b in runs(path.pen_down):
+        t_pd |= (t_log >= t_path[a] - 1e-9) & (t_log <= t_path[b - 1] + 1e-9)
+    return DigitEpisode(**{f: getattr(ep, f) for f in Recording.__dataclass_fields__}, teacher_xyz=tx,
+                        teacher_pen_down=t_pd, label=path.label, digit_id=path.digit_id)

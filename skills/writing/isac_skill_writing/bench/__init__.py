@@ -1,0 +1,204 @@
+"""The writing skill's benchmark commands: ``isac bench teaching|labelling|learning|writing``.
+
+Each runs its benchmark (``bench_teaching``, ``bench_labelling``, ``models.bench``, ``bench_writing``) and
+prints the rows of :mod:`~isac_skill_writing.bench.specs`, the one place their goals are judged.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from isac_arch.cli.bench import CheckOpt
+from isac_arch.cli.common import fail
+
+__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
+
+
+def _body() -> str:
+    """The body the benchmark teaches and writes with: the config's (``--body NAME`` on the command line)."""
+    from isac_arch.cli.common import get_config
+
+    return get_config(None, locate=False).body
+
+
+def _labels_of(data: Path) -> set[str]:
+    """Every label of a file in the shared format; a file that is not one is refused in one line (exit 2)."""
+    from isac_handwriting.strokes import iter_records
+
+    if not data.is_file():
+        fail(f"--data {data}: no such file", code=2)
+    try:
+        labels = {str(r["label"]) for r in iter_records(data)}
+    except (OSError, EOFError, ValueError, KeyError, TypeError) as exc:
+        fail(f"--data {data} is not a file of the shared format (JSON lines with a label each; "
+             f"../shared/data/README): {type(exc).__name__}: {exc}", code=2)
+    if not labels:
+        fail(f"--data {data} holds no records", code=2)
+    return labels
+
+
+def _span(labels: set[str] | frozenset[str]) -> str:
+    """``0-9``, ``A-Z, a-z``: a set of labels said short."""
+    out, run = [], []
+    for c in sorted(labels) + [None]:
+        if run and (c is None or len(c) != 1 or len(run[-1]) != 1 or ord(c) != ord(run[-1]) + 1):
+            out.append(run[0] if len(run) == 1 else f"{run[0]}-{run[-1]}" if len(run) > 2 else ", ".join(run))
+            run = []
+        if c is not None:
+            run.append(c)
+    return ", ".join(out)
+
+
+def _served_elsewhere(ctx: typer.Context, data: Optional[Path]) -> bool:
+    """Run the installed benchmark that serves this one on ``data``'s labels (another skill's on its characters,
+    :func:`isac_arch.bench.registry.for_labels`) if it is not this one; True if it ran.
+
+    The options given here are passed on as given; one it does not take is refused (exit 2)."""
+    if data is None:
+        return False
+    from isac_arch.bench.registry import all_benchmarks, for_labels
+    from isac_arch.cli.common import err_console
+
+    serves = ctx.info_name
+    labels = _labels_of(data)
+    specs = [b for b in all_benchmarks() if b.serves == serves]
+    bench = for_labels(serves, labels, specs)
+    if bench is None:
+        known = "; ".join(f"{b.name}: {_span(b.labels)}" for b in specs) or "none"
+        fail(f"--data {data}: its labels ({_span(labels)}) are not those of any installed `{serves}` "
+             f"benchmark ({known})", code=2)
+    if bench.name == serves:
+        return False
+    target = ctx.parent.command.get_command(ctx.parent, bench.name) if ctx.parent else None
+    if target is None:
+        fail(f"--data {data}: the {bench.name} benchmark for its labels has no command (`isac bench --help`)", code=2)
+    theirs = {p.name: p for p in target.params}
+    argv = ["--data", str(data)]
+    for p in ctx.command.params:
+        source = ctx.get_parameter_source(p.name)
+        if p.name == "data" or source is None or source.name not in ("COMMANDLINE", "ENVIRONMENT"):
+            continue
+        t = theirs.get(p.name)
+        if t is None:
+            fail(f"--data {data} holds {_span(labels)}: that is `isac bench {bench.name}`, which has no "
+                 f"{p.opts[0]}", code=2)
+        v = ctx.params[p.name]
+        if getattr(t, "is_flag", False):
+            argv += [t.opts[0]] if v else list(t.secondary_opts[:1])
+        else:
+            argv += [t.opts[0], str(v)]
+    err_console.print(f"{data.name} holds {_span(labels)}: running `isac bench {bench.name}` ({bench.title})",
+                      highlight=False, markup=False, soft_wrap=True)
+    with target.make_context(bench.name, argv, parent=ctx.parent) as sub:
+        target.invoke(sub)
+    return True
+
+
+def teaching_cmd(
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits")] = 30,
+    seed: Annotated[int, typer.Option()] = 0,
+    check: CheckOpt = False,
+) -> None:
+    """Teach N digits through the arm: teacher path vs FK of the recorded joints, contact, ink, real-time factor."""
+    from isac_arch.cli.bench import report
+
+    from .specs import _teaching_rows
+    from isac_skill_writing.bench.teaching import bench_teaching
+
+    r = bench_teaching(data, limit=limit, seed=seed, body=_body())
+    report("kinesthetic teaching (40 mm digits, held-out writers)", r, _teaching_rows(r), json_, check)
+
+
+def labelling_cmd(
+    ctx: typer.Context,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 100,
+    seed: Annotated[int, typer.Option()] = 0,
+    tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
+    by_writer: Annotated[bool, typer.Option("--by-writer", help="Draw the digits as even across writers as the "
+                                            "labels allow, not by label alone")] = False,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
+) -> None:
+    """Teach digits through the arm, learn and label each: recognisers' accuracy, confusion, times.
+
+    A --data file of other characters (letters) runs the installed benchmark that knows them instead."""
+    if _served_elsewhere(ctx, data):
+        return
+    from isac_arch.cli.bench import report
+
+    from .specs import _labelling_rows
+
+    from isac_skill_writing.bench.labelling import bench_labelling
+
+    r = bench_labelling(data, limit=limit, seed=seed, use_tesseract=tesseract, by_writer=by_writer, body=_body())
+    rows = _labelling_rows(r)
+    if not json_:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(title="confusion (rows: taught; columns: label found)")
+        for c in ["taught"] + r["confusion"]["cols"]:
+            t.add_column(c, justify="right")
+        for lab, counts in zip(r["confusion"]["rows"], r["confusion"]["counts"]):
+            t.add_row(lab, *[str(c) if c else "." for c in counts])
+        Console().print(t)
+    report("labelling through the simulated arm", r, rows, json_, check)
+
+
+def learning_cmd(
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    sizes: Annotated[str, typer.Option(help="Comma-separated N")] = "100,300,1000,3000",
+    check: CheckOpt = False,
+) -> None:
+    """Time of each learning stage for N samples, beside scikit-learn doing the same steps, and of learning
+    both models from 20 real demonstrations."""
+    from isac_arch.cli.bench import report
+
+    from isac_handwriting.bench.learning import bench_learning
+
+    from .specs import _learning_rows
+
+    try:
+        Ns = tuple(int(x) for x in sizes.split(","))
+    except ValueError:
+        raise typer.BadParameter(f"expected comma-separated whole numbers, e.g. 100,300; got {sizes!r}",
+                                 param_hint="--sizes") from None
+    if any(n < 10 for n in Ns):
+        raise typer.BadParameter(f"each N must be at least 10 samples; got {sizes!r}", param_hint="--sizes")
+    r = {str(k): v for k, v in bench_learning(Ns).items()}
+    rows = _learning_rows(r)
+    report("learning stages", r, rows, json_, check)
+
+
+def writing_cmd(
+    ctx: typer.Context,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit: Annotated[int, typer.Option(help="How many digits (stratified by label)")] = 20,
+    seed: Annotated[int, typer.Option()] = 0,
+    pacing: Annotated[str, typer.Option(help="The arm's pacing: fast (lock-step, as fast as it goes) or "
+                                             "realtime (the control rate of the wall clock)")] = "fast",
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
+) -> None:
+    """Teach, learn, label, command, write: ink against the teacher's path, read-back, latency, timing.
+
+    A --data file of other characters (letters) runs the installed benchmark that knows them instead."""
+    if _served_elsewhere(ctx, data):
+        return
+    from isac_arch.cli.bench import report
+
+    from isac_skill_writing.bench.writing import bench_writing
+
+    from .specs import _writing_rows
+
+    if pacing not in ("fast", "realtime"):
+        fail(f"--pacing is fast or realtime, not {pacing!r}", code=2)
+    r = bench_writing(data, limit=limit, seed=seed, pacing=pacing, body=_body())
+    rows = _writing_rows(r)
+    report(f"writing through the group ({pacing} pacing)", r, rows, json_, check)
