@@ -22,12 +22,15 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel
 
 from .body.spec import BodySpec
+
+if TYPE_CHECKING:  # the MuJoCo side is loaded by who runs it, not by whoever reads a skill's lexicon
+    from .body.physics import BodyPhysics
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -67,7 +70,7 @@ class SkillError(RuntimeError):
 class Episode:
     """An episode from episodic LTM: a demonstration the robot perceived (or an execution).
 
-    ``arrays["theta"]`` is the paper's theta_s: array of shape (N, n_joints + 1), the body's joint angles (rad)
+    ``arrays["theta"]`` is the article's theta_s: array of shape (N, n_joints + 1), the body's joint angles (rad)
     and time (s) (N x 7 on the six joints of the ISAC arm);
     ``arrays["contact"]`` (N,) bool and ``arrays["force"]`` (N,) float come from the force percepts.
     Nothing else about the movement is given to a skill.
@@ -231,7 +234,7 @@ class Skill:
     def stand_ins(self, label: str) -> list[str]:
         """Labels whose models may serve for ``label`` when no model is labelled so, best first (default none).
 
-        The letters skill's: a capital C for a small c (one shape; the word being written settles the case)."""
+        E.g. a skill whose labels have a case may offer a label's other case where the two are one shape."""
         return []
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
@@ -313,7 +316,7 @@ class Teacher:
     def __init__(self, config: dict[str, Any] | None = None):
         self.config = dict(config or {})
 
-    def path(self, physics: Any, item: str, args: dict[str, Any]) -> TeachingPath:
+    def path(self, physics: BodyPhysics, item: str, args: dict[str, Any]) -> TeachingPath:
         raise NotImplementedError(f"teacher {self.name!r} has no path")
 
     @classmethod
@@ -361,7 +364,7 @@ class Observer:
     def __init__(self, config: dict[str, Any] | None = None):
         self.config = dict(config or {})
 
-    def update(self, physics: Any) -> None:
+    def update(self, physics: BodyPhysics) -> None:
         """Called after every control step (during a demonstration too), with the body's
         :class:`~isac_arch.body.BodyPhysics`."""
 
@@ -369,7 +372,7 @@ class Observer:
         """Called when a demonstration begins (``True``) and ends (``False``): what the teacher does may belong
         elsewhere than the work (the writing skill's teaching sheet)."""
 
-    def status(self, physics: Any) -> dict[str, Any]:
+    def status(self, physics: BodyPhysics) -> dict[str, Any]:
         """A short summary for the actuator's ``state`` (what a skill's ``plan`` gets as ``context``)."""
         return {}
 

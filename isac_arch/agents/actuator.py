@@ -32,7 +32,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
     TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
+
+if TYPE_CHECKING:
+    from ..body.physics import BodyPhysics
 
 __all__ = ["ActuatorAgent"]
 
@@ -221,7 +224,7 @@ class ActuatorAgent(Agent):
         if self.demo is not None and self.demo.session.done:
             self._demonstration_done()
 
-    def publish_sensors(self, ph: Any, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
+    def publish_sensors(self, ph: BodyPhysics, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
         """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
         q = ph.qpos
         touching, fn = ph.tool_contact()

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..agent import Agent
 from ..body.kinematics import build_model
+from ..body.physics import BodyPhysics
 from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..loops.tracking import Tracker, TrackerConfig
 from ..messages import NoArgs, RehearseArgs, Reply
@@ -22,7 +23,7 @@ from ..messages import NoArgs, RehearseArgs, Reply
 __all__ = ["InternalRehearsalAgent", "rehearse"]
 
 
-def rehearse(physics: Any, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
+def rehearse(physics: BodyPhysics, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
              limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
              settle_s: float = 0.1, observers: dict[str, Any] | None = None,
              tau_limit: np.ndarray | None = None, tracker_model: Any = None) -> dict[str, Any]:
@@ -102,7 +103,6 @@ class InternalRehearsalAgent(Agent):
 
     def setup(self) -> None:
         from ..body import load_body
-        from ..body.physics import BodyPhysics
         from ..skills import discover_observers
 
         body = load_body(self.cfg.body)
