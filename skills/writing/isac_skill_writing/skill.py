@@ -15,7 +15,7 @@ space of the page, at the asked size and speed; the routine loop's tracker (eq. 
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -419,147 +419,246 @@ class WritingSkill(Skill):
 
     def _plan_on_line(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any],
                       page: dict[str, Any], band: list[float], x_free: float | None) -> Plan:
+        """The command written on one line (``band``, page mm: x_min, y_min, x_max, y_max) after the line's ink
+        (``x_free``, its rightmost x; None on an empty line): each digit laid out and its pen path made, the paths
+        joined by pen-up travels, checked to fit the line, and the pen's force along it. Raises ``_DoesNotFit``
+        when the command does not fit on this line."""
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
-        speed = float(goal.modifiers.get("speed", 1.0))
-        if not 0.1 <= speed <= 5.0:
-            raise SkillError(f"speed factor {speed} is outside 0.1–5")
-        size = goal.modifiers.get("size_mm")
-        # the digits of one command are one word, a digit's gap apart; a new command starts a word's gap away
-        same_word = int((context.get("command") or {}).get("index", 0)) > 0
-        x_cursor = band[0] if x_free is None else float(x_free) + (self.gap_mm if same_word else self.word_gap_mm)
-        pen_now = (np.asarray(context["tip"]) - o) @ R * 1000.0
-        segs_t, segs_xyz, segs_q, segs_pen, digits = [], [], [], [], []  # noqa: E702
-        t_now, p_now, v_now = 0.0, pen_now.copy(), None
-        q_ref = np.asarray(context["q"], float)
+        speed = _speed_factor(goal)
+        x_cursor = self._line_start(band, x_free, context)
+        paths, digits = [], []
         for lab, model in zip(labels, models):
-            t, theta, xyz, pen = self.reconstruct_page_path(model, page)
-            ink = xyz[pen]
-            if len(ink) < 2:
-                raise SkillError(f"the model of {lab!r} ({model.id}) has no ink")
-            h = float(np.ptp(ink[:, 1]))
-            scale = (float(size) / h) if size is not None else 1.0  # a size of 0 is refused below, not full size
-            if not 0.2 <= scale <= 3.0:
-                raise SkillError(f"size {size} mm is {scale:.1f}x the demonstration: stay within 0.2–3x")
-            # place: left edge of the ink at the cursor, ink vertically centred in the writing band
-            x0 = float(ink[:, 0].min())
-            yc = 0.5 * (float(ink[:, 1].min()) + float(ink[:, 1].max()))
-            target_left = x_cursor
-            target_yc = 0.5 * (band[1] + band[3])
-            # the DMP is the pattern generator: fitted on the regenerated pen path, it produces the same
-            # movement at the new start (translation), scale (spatial scaling) and duration (temporal)
-            # (in world mm, where it was fitted: a translation and a uniform scale on the page are the same in
-            # the world, and the primitive is exact under both)
-            dmp = self.pen_path_dmp(model, t, xyz, page)
-            start = xyz[0].copy()
-            start[0] = target_left + (xyz[0, 0] - x0) * scale
-            start[1] = target_yc + (xyz[0, 1] - yc) * scale
-            start[2] = xyz[0, 2]
-            duration = float(t[-1] - t[0]) / speed
-            tg, Yw = dmp.generate(start=1000.0 * o + R @ start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
-            Y = (Yw - 1000.0 * o) @ R
-            pen_g = np.interp(tg / duration * (t[-1] - t[0]), t - t[0], pen.astype(float)) > 0.5
-            pen_g = _clean_pen(pen_g)
-            # pen-up samples keep the demonstration's own lift, clear of the paper, and land softly; the ink
-            # must touch: pen-down samples press (with the force below)
-            Y[:, 2] = _soft_landing(Y[:, 2], pen_g, max(1, int(round(self.landing_s * self.plan_hz))),
-                                    z_down=-self.press_mm, lift_min=self.lift_min_mm,
-                                    k_lift=max(1, int(round(self.lift_s * self.plan_hz))), hover=self.hover_mm)
-            # the demonstration's own approach and retreat (the teacher bringing the pen in from the home
-            # pose) are not part of the digit: keep ``margin_s`` of them, the travel below does the rest
-            ink_idx = np.flatnonzero(pen_g)
-            m = int(round(self.margin_s * self.plan_hz))
-            i0, i1 = max(0, ink_idx[0] - m), min(len(tg), ink_idx[-1] + m + 1)
-            tg, Y, pen_g = tg[i0:i1] - tg[i0], Y[i0:i1], pen_g[i0:i1]
-            tq = (tg + (i0 / self.plan_hz)) / duration * (t[-1] - t[0])  # demonstration time of each sample
-            if self.max_accel_m_s2 > 0:
-                tg, Y, pen_g, tq = _limit_acceleration(tg, Y, pen_g, tq, self.max_accel_m_s2 * 1000.0, self.plan_hz)
-            # travel to the digit's start, pen lifted
-            tr_t, tr_xyz = self._travel(p_now, Y[0], t_now, v0=v_now, v1=(Y[1] - Y[0]) * self.plan_hz)
+            paths.append(self._digit_path(lab, model, page, band, x_cursor, goal.modifiers.get("size_mm"), speed))
+            digits.append(_digit_meta(lab, model, paths[-1]))
+            x_cursor = digits[-1]["x_range_mm"][1] + self.gap_mm  # the next digit a gap after this one's ink
+        T, XYZ, Q, pen = self._assemble(paths, (np.asarray(context["tip"]) - o) @ R * 1000.0,
+                                        np.asarray(context["q"], float))
+        self._check_fits(XYZ, digits, goal, context, page, band, x_free)
+        force = self._pen_force(T, XYZ, self._press_profile(T, XYZ, pen), R)
+        return Plan(t=T - T[0], q=Q, tip=o + (XYZ / 1000.0) @ R.T, tool_contact=pen, force=force,
+                    meta={"digits": digits, "labels": labels})
+
+    # ------------------------------------------------------------------- generation: the line's layout
+    def _line_start(self, band: list[float], x_free: float | None, context: dict[str, Any]) -> float:
+        """Where (page mm, x) the command's first digit begins on the line: at the line's start when it is empty,
+        else after its ink, a digit's gap away for a later goal of the same command (one word), a word's gap for a
+        new command."""
+        if x_free is None:
+            return band[0]
+        return float(x_free) + (self.gap_mm if _same_word(context) else self.word_gap_mm)
+
+    def _check_fits(self, XYZ: np.ndarray, digits: list[dict[str, Any]], goal: Goal, context: dict[str, Any],
+                    page: dict[str, Any], band: list[float], x_free: float | None) -> None:
+        """Raise ``_DoesNotFit`` when the assembled path (``XYZ``, array of shape (M, 3), page mm) leaves the
+        line, or when the word it begins would not fit on the line after it.
+
+        The writing band is where any 40 mm digit is known to be reachable; a little beyond it, up to the page's
+        margin, the rehearsal decides (joint limits, collisions). A word that will not fit goes to the next line
+        whole, as a person writes: the first goal of a command of several is placed only where the rest would
+        follow it on the line (each as wide as this one, a guess the later goals' own plans make good), unless
+        the line is empty and no other would take it either."""
+        x_max = min(float(page["size_mm"][0]) - 10.0, band[2] + self.overrun_mm)
+        if XYZ[:, 0].max() > x_max or XYZ[:, 0].min() < 0:
+            raise _DoesNotFit(f"it would reach x = {XYZ[:, 0].max():.0f} mm")
+        cmd = context.get("command") or {}
+        n_rest = int(cmd.get("goals", 1)) - 1 - int(cmd.get("index", 0))
+        if not _same_word(context) and n_rest > 0 and x_free is not None and digits:
+            w = digits[-1]["x_range_mm"][1] - digits[0]["x_range_mm"][0]
+            if XYZ[:, 0].max() + n_rest * (w / len(digits) + self.gap_mm) > x_max:
+                raise _DoesNotFit(f"the word '{cmd.get('text', goal.words)}' would reach past x = {x_max:.0f} mm")
+
+    # ------------------------------------------------------------ generation: one digit's pen path
+    def _digit_path(self, lab: str, model: StoredModel, page: dict[str, Any], band: list[float], x_cursor: float,
+                    size: Any, speed: float) -> _DigitPath:
+        """One digit's pen path, its left edge at ``x_cursor`` (page mm) and its ink centred on the line: the
+        model's regenerated path placed by its DMP at the asked size and speed, landing softly, cut to the ink
+        and its margins, slowed where it accelerates too hard; with the joint reference along it."""
+        t, theta, xyz, pen = self.reconstruct_page_path(model, page)
+        start, scale = _place_digit(lab, model, xyz, pen, band, x_cursor, size)
+        duration = float(t[-1] - t[0]) / speed
+        tg, Y, pen_g = self._generate(model, t, xyz, pen, page, start, scale, duration)
+        # pen-up samples keep the demonstration's own lift, clear of the paper, and land softly; the ink must
+        # touch: pen-down samples press (with the force of _press_profile)
+        Y[:, 2] = self._pen_heights(Y[:, 2], pen_g)
+        tg, Y, pen_g, tq = self._trim(tg, Y, pen_g, duration, t[-1] - t[0])
+        if self.max_accel_m_s2 > 0:
+            tg, Y, pen_g, tq = _limit_acceleration(tg, Y, pen_g, tq, self.max_accel_m_s2 * 1000.0, self.plan_hz)
+        return _DigitPath(t=tg, xyz=Y, pen=pen_g, q=_joint_reference(tq, t, theta),
+                          demo_duration_s=float(t[-1] - t[0]))
+
+    def _generate(self, model: StoredModel, t: np.ndarray, xyz: np.ndarray, pen: np.ndarray, page: dict[str, Any],
+                  start: np.ndarray, scale: float, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The model's pen path generated by its DMP at a new start, scale and duration (eq. 22-26).
+
+        The DMP is the pattern generator: fitted on the regenerated pen path, it produces the same movement at
+        the new start (translation), scale (spatial scaling) and duration (temporal), in world mm, where it was
+        fitted: a translation and a uniform scale on the page are the same in the world, and the primitive is
+        exact under both.
+
+        Parameters
+        ----------
+        model : StoredModel
+        t : array of shape (N,)
+            The regenerated demonstration's time (s).
+        xyz : array of shape (N, 3)
+            Its pen path, page mm.
+        pen : array of shape (N,)
+            Its pen state (bool, True on the paper).
+        page : dict
+            The page observer's status (``origin``, ``rotation``).
+        start : array of shape (3,)
+            The path's first point, page mm.
+        scale : float
+            The spatial scale.
+        duration : float
+            The path's duration (s).
+
+        Returns
+        -------
+        tg : array of shape (K,)
+            Time from the path's start (s), at ``plan_hz``.
+        Y : array of shape (K, 3)
+            The pen path, page mm.
+        pen_g : array of shape (K,)
+            The demonstration's pen state at each sample, cleaned (bool).
+        """
+        o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
+        dmp = self.pen_path_dmp(model, t, xyz, page)
+        tg, Yw = dmp.generate(start=1000.0 * o + R @ start, scale=scale, duration=duration, dt=1.0 / self.plan_hz)
+        Y = (Yw - 1000.0 * o) @ R
+        pen_g = _clean_pen(np.interp(tg / duration * (t[-1] - t[0]), t - t[0], pen.astype(float)) > 0.5)
+        return tg, Y, pen_g
+
+    def _pen_heights(self, z: np.ndarray, pen: np.ndarray) -> np.ndarray:
+        """The pen's height (page mm, array of shape (K,)) for the pen state ``pen`` (array of shape (K,)):
+        pressed ``press_mm`` into the paper on it, lifted at least ``lift_min_mm`` off it, a soft landing at each
+        stroke (see :func:`_soft_landing`)."""
+        return _soft_landing(z, pen, max(1, int(round(self.landing_s * self.plan_hz))), z_down=-self.press_mm,
+                             lift_min=self.lift_min_mm, k_lift=max(1, int(round(self.lift_s * self.plan_hz))),
+                             hover=self.hover_mm)
+
+    def _trim(self, tg: np.ndarray, Y: np.ndarray, pen: np.ndarray, duration: float,
+              demo_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The path cut to its ink and ``margin_s`` either side: the demonstration's own approach and retreat (the
+        teacher bringing the pen in from the home pose) are not part of the digit, the travels do the rest.
+
+        Parameters
+        ----------
+        tg : array of shape (K,)
+            Time (s) from the path's start, at ``plan_hz``.
+        Y : array of shape (K, 3)
+            The pen path, page mm.
+        pen : array of shape (K,)
+            The pen state (bool).
+        duration : float
+            The generated path's duration (s).
+        demo_s : float
+            The demonstration's duration (s).
+
+        Returns
+        -------
+        tg, Y, pen : arrays of shapes (L,), (L, 3), (L,)
+            The cut path, its time from its own first sample.
+        tq : array of shape (L,)
+            The demonstration's time of each sample (s from its start).
+        """
+        ink_idx = np.flatnonzero(pen)
+        m = int(round(self.margin_s * self.plan_hz))
+        i0, i1 = max(0, ink_idx[0] - m), min(len(tg), ink_idx[-1] + m + 1)
+        tg, Y, pen = tg[i0:i1] - tg[i0], Y[i0:i1], pen[i0:i1]
+        return tg, Y, pen, (tg + (i0 / self.plan_hz)) / duration * demo_s
+
+    # ------------------------------------------------------------- generation: the line's trajectory
+    def _assemble(self, paths: list[_DigitPath], p0: np.ndarray,
+                  q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The digits' paths joined into one trajectory: a pen-up travel from ``p0`` to each digit's start, the
+        digit, and a lift off at the end; the joint reference (the tracker's null-space pull) goes over from
+        ``q0`` to each digit's own posture during the travel to it.
+
+        Parameters
+        ----------
+        paths : list of _DigitPath
+            The digits, in writing order.
+        p0 : array of shape (3,)
+            The pen's position now, page mm.
+        q0 : array of shape (n_joints,)
+            The joint angles now (rad).
+
+        Returns
+        -------
+        T : array of shape (M,)
+            Time (s), the first sample at 0, at ``plan_hz``.
+        XYZ : array of shape (M, 3)
+            The pen path, page mm.
+        Q : array of shape (M, n_joints)
+            The joint reference (rad).
+        pen : array of shape (M,)
+            Where the pen should be on the paper (bool).
+        """
+        hz = self.plan_hz
+        segs_t, segs_xyz, segs_q, segs_pen = [], [], [], []  # noqa: E702
+        t_now, p_now, v_now, q_ref = 0.0, p0.copy(), None, q0
+        for d in paths:
+            tr_t, tr_xyz = self._travel(p_now, d.xyz[0], t_now, v0=v_now, v1=(d.xyz[1] - d.xyz[0]) * hz)
             segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
-            q_demo = np.array([np.interp(tq, t - t[0], theta[:, j])
-                               for j in range(theta.shape[1])]).T
-            # the joint reference (the tracker's null-space pull) goes over to the digit's own posture during the
-            # travel: switched at the digit's start, it swung the arm's elbow and wrist in one control step,
-            # with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
-            u = np.linspace(0.0, 1.0, len(tr_t))[:, None]
-            segs_q.append(q_ref + (q_demo[0] - q_ref) * (10 * u**3 - 15 * u**4 + 6 * u**5))
-            t_now = tr_t[-1] + 1.0 / self.plan_hz if len(tr_t) else t_now
-            segs_t.append(t_now + tg); segs_xyz.append(Y); segs_pen.append(pen_g)
-            segs_q.append(q_demo)
-            q_ref = q_demo[-1]
-            t_now = t_now + tg[-1] + 1.0 / self.plan_hz
-            p_now = Y[-1].copy()
-            v_now = (Y[-1] - Y[-2]) * self.plan_hz
-            ink_new = Y[pen_g]
-            rec_meta = model.meta.get("recognised", {})
-            digits.append({"label": lab, "model": model.id,
-                           # what the robot itself read in the demonstration, and whether a person changed it
-                           "demo_read": rec_meta.get("best"), "corrected": bool(model.meta.get("label_history")), "x_range_mm": [float(ink_new[:, 0].min()),
-                                                                           float(ink_new[:, 0].max())],
-                           "height_mm": float(np.ptp(ink_new[:, 1])),
-                           # its planned pen-down strokes on the page (mm): what the rehearsal's ink is held to
-                           "strokes_mm": [np.round(Y[a:b, :2], 2).tolist() for a, b in runs(pen_g)],
-                           # its time in this plan, after any slow-down of a too hard acceleration
-                           "duration_s": float(tg[-1]),
-                           "demo_duration_s": float(t[-1] - t[0])})
-            x_cursor = float(ink_new[:, 0].max()) + self.gap_mm
-        # lift off at the end
-        end = p_now.copy()
+            # switched at the digit's start, the joint reference swung the arm's elbow and wrist in one control
+            # step, with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
+            segs_q.append(_blend_reference(q_ref, d.q[0], len(tr_t)))
+            t_now = tr_t[-1] + 1.0 / hz if len(tr_t) else t_now
+            segs_t.append(t_now + d.t); segs_xyz.append(d.xyz); segs_pen.append(d.pen)
+            segs_q.append(d.q)
+            q_ref = d.q[-1]
+            t_now = t_now + d.t[-1] + 1.0 / hz
+            p_now = d.xyz[-1].copy()
+            v_now = (d.xyz[-1] - d.xyz[-2]) * hz
+        end = p_now.copy()  # lift off at the end
         end[2] = self.lift_mm
         tr_t, tr_xyz = self._travel(p_now, end, t_now, lift=False, v0=v_now)
         segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
         segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
-        T = np.concatenate(segs_t)
-        XYZ = np.concatenate(segs_xyz)
-        # the writing band is where any 40 mm digit is known to be reachable; a little beyond it, up to the page's
-        # margin, the rehearsal decides (joint limits, collisions)
-        x_max = min(float(page["size_mm"][0]) - 10.0, band[2] + self.overrun_mm)
-        if XYZ[:, 0].max() > x_max or XYZ[:, 0].min() < 0:
-            raise _DoesNotFit(f"it would reach x = {XYZ[:, 0].max():.0f} mm")
-        # a word that will not fit goes to the next line whole, as a person writes: the first goal of a command of
-        # several is placed only where the rest would follow it on the line (each as wide as this one, a guess
-        # the later goals' own plans make good), unless the line is empty and no other would take it either
-        cmd = context.get("command") or {}
-        n_rest = int(cmd.get("goals", 1)) - 1 - int(cmd.get("index", 0))
-        if not same_word and n_rest > 0 and x_free is not None and digits:
-            w = digits[-1]["x_range_mm"][1] - digits[0]["x_range_mm"][0]
-            if XYZ[:, 0].max() + n_rest * (w / len(digits) + self.gap_mm) > x_max:
-                raise _DoesNotFit(f"the word '{cmd.get('text', goal.words)}' would reach past x = {x_max:.0f} mm")
-        tip = o + (XYZ / 1000.0) @ R.T
-        pen_all = np.concatenate(segs_pen)
-        # press on the paper while the pen is down, as the teacher did: a force into the page (its -z axis),
-        # ramped over a few samples so the pen lands and leaves softly
-        # the force starts a little before touch-down (``press_lead_s``) so the pen is already pressed when it
-        # lands and does not bounce off the paper
+        return np.concatenate(segs_t), np.concatenate(segs_xyz), np.concatenate(segs_q), np.concatenate(segs_pen)
+
+    # ----------------------------------------------------------------- generation: the pen's force
+    def _press_profile(self, T: np.ndarray, XYZ: np.ndarray, pen: np.ndarray) -> np.ndarray:
+        """How hard the pen presses along the plan, in multiples of ``press_n`` (array of shape (M,)), for its
+        time ``T`` (M,), path ``XYZ`` (M, 3) page mm and pen state ``pen`` (M,).
+
+        It presses while the pen is down, as the teacher did, ramped up over ``press_lead_s`` before touch-down
+        so the pen is already pressed when it lands and does not bounce off the paper, and none once the pen is
+        to lift: it leaves the paper at once. It presses ``land_press`` times harder as it lands: a teacher's
+        stroke starts at speed (up to 800 mm/s at 40 mm), and the pen landing that fast bounced off the paper
+        within its first 50 ms (9 of 10 lifts inside strokes were there; 2.0 x for 0.1 s left 5 of 11 in 46
+        rehearsed digits), then eases back; and harder where the pen is fast (``press_fast_mm_s``)."""
         lead = max(0, int(round(self.press_lead_s * self.plan_hz)))
-        ramp = np.zeros(len(pen_all))
-        for a, b in runs(pen_all):
+        ramp = np.zeros(len(pen))
+        for a, b in runs(pen):
             i0 = max(0, a - lead)
             ramp[i0:a + 1] = np.linspace(0.0, self.land_press, a - i0 + 2)[1:]
-            ramp[a:b] = 1.0  # and none once the pen is to lift: it leaves the paper at once
-            # pressed harder as it lands: a teacher's stroke starts at speed (up to 800 mm/s at 40 mm), and the pen
-            # landing that fast bounced off the paper within its first 50 ms (9 of 10 lifts inside strokes were
-            # there; 2.0 x for 0.1 s left 5 of 11 in 46 rehearsed digits), then eased back to press_n
+            ramp[a:b] = 1.0
             k = min(b - a, int(round(self.land_press_s * self.plan_hz)))
             ramp[a:a + k] = self.land_press
             k2 = min(b - a - k, max(1, k // 2))
             ramp[a + k:a + k + k2] = np.linspace(self.land_press, 1.0, k2 + 1)[1:]
-        if self.press_fast_mm_s > 0:  # pressed harder where the pen is fast (see __init__)
+        if self.press_fast_mm_s > 0:
             sp = np.linalg.norm(np.gradient(XYZ[:, :2], T, axis=0), axis=1)
             extra = np.clip(sp / self.press_fast_mm_s - 1.0, 0.0, self.land_press - 1.0)
-            ramp = np.where(pen_all, np.maximum(ramp, 1.0 + extra), ramp)
+            ramp = np.where(pen, np.maximum(ramp, 1.0 + extra), ramp)
+        return ramp
+
+    def _pen_force(self, T: np.ndarray, XYZ: np.ndarray, ramp: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The force the pen exerts (N, world frame; array of shape (M, 3)): ``ramp`` (M,) times ``press_n`` into
+        the page (its -z axis; ``R`` (3, 3), the page's rotation), and a push along its path (``XYZ`` (M, 3) page
+        mm at times ``T`` (M,)) against the paper's friction, as a writer does: the drag of mu times the pressing
+        force otherwise bent the compliant arm back and across each curve (with mu = 0.2, the friction of the
+        MJCF's pen on paper, the ink covered 99.8 % of the teacher's path at 0.5 mm instead of 93.1 %, median of
+        20 digits, issue 13)."""
         force = -self.press_n * ramp[:, None] * R[:, 2][None, :]
-        # and pushes the pen along its path against the paper's friction, as a writer does: the drag of mu times
-        # the pressing force otherwise bent the compliant arm back and across each curve (with mu = 0.2, the
-        # friction of the MJCF's pen on paper, the ink covered 99.8 % of the teacher's path at 0.5 mm instead of
-        # 93.1 %, median of 20 digits, issue 13)
         if self.friction_mu > 0:
             v = np.gradient(XYZ[:, :2], T, axis=0)
             speed = np.linalg.norm(v, axis=1, keepdims=True)
             along = np.where(speed > 1.0, v / np.maximum(speed, 1e-9), 0.0)  # no push below 1 mm/s
             force = force + self.friction_mu * self.press_n * ramp[:, None] * (along @ R[:, :2].T)
-        return Plan(t=T - T[0], q=np.concatenate(segs_q), tip=tip, tool_contact=pen_all, force=force,
-                    meta={"digits": digits, "labels": labels})
+        return force
 
     def _travel(self, p0: np.ndarray, p1: np.ndarray, t0: float, lift: bool = True,
                 v0: np.ndarray | None = None, v1: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -699,6 +798,104 @@ class WritingSkill(Skill):
 
 class _DoesNotFit(SkillError):
     """The command does not fit on the line it was planned on."""
+
+
+class _DigitPath(NamedTuple):
+    """One digit's planned pen path, before the travels join it to the others."""
+
+    t: np.ndarray  #: (K,) s from its first sample, at the plan's rate
+    xyz: np.ndarray  #: (K, 3) pen path, page mm
+    pen: np.ndarray  #: (K,) bool, the pen on the paper
+    q: np.ndarray  #: (K, n_joints) the joint reference (rad): the demonstration's posture at each sample
+    demo_duration_s: float  #: the demonstration's duration
+
+
+def _same_word(context: dict[str, Any]) -> bool:
+    """Whether the goal continues its command's word: a later goal of the same command."""
+    return int((context.get("command") or {}).get("index", 0)) > 0
+
+
+def _speed_factor(goal: Goal) -> float:
+    """The goal's speed factor (``speed`` modifier, default 1), refused outside 0.1-5."""
+    speed = float(goal.modifiers.get("speed", 1.0))
+    if not 0.1 <= speed <= 5.0:
+        raise SkillError(f"speed factor {speed} is outside 0.1–5")
+    return speed
+
+
+def _place_digit(lab: str, model: StoredModel, xyz: np.ndarray, pen: np.ndarray, band: list[float],
+                 x_cursor: float, size: Any) -> tuple[np.ndarray, float]:
+    """Where a digit's path starts and its scale: its ink's left edge at ``x_cursor``, the ink centred vertically
+    in the line, ``size`` mm tall (None: the demonstration's size).
+
+    Parameters
+    ----------
+    lab : str
+        The digit, for the error.
+    model : StoredModel
+        Its model, for the error.
+    xyz : array of shape (N, 3)
+        The regenerated demonstration's pen path, page mm.
+    pen : array of shape (N,)
+        Its pen state (bool).
+    band : list of 4 float
+        The line, page mm (x_min, y_min, x_max, y_max).
+    x_cursor : float
+        Where the ink begins, page mm.
+    size : float or None
+        The ink's height (mm).
+
+    Returns
+    -------
+    start : array of shape (3,)
+        The placed path's first point, page mm.
+    scale : float
+        The spatial scale, within 0.2-3 (else SkillError).
+    """
+    ink = xyz[pen]
+    if len(ink) < 2:
+        raise SkillError(f"the model of {lab!r} ({model.id}) has no ink")
+    h = float(np.ptp(ink[:, 1]))
+    scale = (float(size) / h) if size is not None else 1.0  # a size of 0 is refused below, not full size
+    if not 0.2 <= scale <= 3.0:
+        raise SkillError(f"size {size} mm is {scale:.1f}x the demonstration: stay within 0.2–3x")
+    x0 = float(ink[:, 0].min())
+    yc = 0.5 * (float(ink[:, 1].min()) + float(ink[:, 1].max()))
+    target_yc = 0.5 * (band[1] + band[3])
+    start = xyz[0].copy()
+    start[0] = x_cursor + (xyz[0, 0] - x0) * scale
+    start[1] = target_yc + (xyz[0, 1] - yc) * scale
+    start[2] = xyz[0, 2]
+    return start, scale
+
+
+def _joint_reference(tq: np.ndarray, t: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The demonstration's joint angles ``theta`` (N, n_joints) at times ``t`` (N,), at its times ``tq`` (K,)
+    from its start: array of shape (K, n_joints)."""
+    return np.array([np.interp(tq, t - t[0], theta[:, j]) for j in range(theta.shape[1])]).T
+
+
+def _blend_reference(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
+    """A minimum-jerk blend from ``q0`` to ``q1`` (arrays of shape (n_joints,)) over ``n`` samples: array of shape
+    (n, n_joints), ``q0`` first and ``q1`` last."""
+    u = np.linspace(0.0, 1.0, n)[:, None]
+    return q0 + (q1 - q0) * (10 * u**3 - 15 * u**4 + 6 * u**5)
+
+
+def _digit_meta(lab: str, model: StoredModel, path: _DigitPath) -> dict[str, Any]:
+    """What the plan keeps of a digit for its assessment: its model, its ink's extent and strokes (page mm)."""
+    ink = path.xyz[path.pen]
+    rec_meta = model.meta.get("recognised", {})
+    return {"label": lab, "model": model.id,
+            # what the robot itself read in the demonstration, and whether a person changed it
+            "demo_read": rec_meta.get("best"), "corrected": bool(model.meta.get("label_history")),
+            "x_range_mm": [float(ink[:, 0].min()), float(ink[:, 0].max())],
+            "height_mm": float(np.ptp(ink[:, 1])),
+            # its planned pen-down strokes on the page (mm): what the rehearsal's ink is held to
+            "strokes_mm": [np.round(path.xyz[a:b, :2], 2).tolist() for a, b in runs(path.pen)],
+            # its time in this plan, after any slow-down of a too hard acceleration
+            "duration_s": float(path.t[-1]),
+            "demo_duration_s": path.demo_duration_s}
 
 
 def _strokes(observations: dict[str, Any]) -> list[np.ndarray]:
