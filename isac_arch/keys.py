@@ -60,7 +60,7 @@ KEYS: tuple[KeySpec, ...] = (
     KeySpec("wms.changed", "wms/changed", "pub/sub", ("event",),
             "Working memory changed: a chunk was put, evicted or removed."),
     KeySpec("ltm.query", "ltm/query", "query", ("request", "reply"),
-            "Long-term memory (procedural, semantic, episodic): the LTM agent is its only writer."),
+            "Long-term memory (procedural, semantic, episodic): the LTM agent is the only one that writes it."),
     KeySpec("ltm.changed", "ltm/changed", "pub/sub", ("event",),
             "An LTM entry was stored, relabelled or removed."),
     KeySpec("skills.query", "skills/query", "query", ("request", "reply"),

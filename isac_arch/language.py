@@ -1,4 +1,4 @@
-"""Command analysis (the paper's eq. 27 and Figure 3): a lexicon and the grammar Action + Object.
+"""Command analysis (the article's eq. 27 and Figure 3): a lexicon and the grammar Action + Object.
 
 Several actions may follow in a row ("write four, write two"); an action carries over a conjunction
 ("write four and two"). An optional subject and politeness ("ISAC, please ...") are accepted; case and

@@ -1,6 +1,6 @@
 """One log file per process of the group, rotated, and the merged view of them all (``isac logs``).
 
-Each agent and the supervisor write their own ``<data_dir>/logs/<name>.log`` (one writer per file, so
+Each agent and the supervisor write their own ``<data_dir>/logs/<name>.log`` (one process writes each file, so
 rotation needs no lock between processes), besides the stream they always had (a detached group's
 ``group.log``, or the terminal). Records start with their time, so the merged view is the files' records
 sorted by it; a record's continuation lines (a traceback) stay with it.

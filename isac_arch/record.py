@@ -6,7 +6,7 @@ schema of the envelope its kind travels in (encoding ``jsonschema``) and its mes
 on the wire, are written as their JSON; replay encodes them back.
 
 Recording never blocks Zenoh: the subscriber's callback hands the raw bytes and their arrival time to a
-queue, and a writer thread decodes and writes them. Each message's ``sequence`` is the sender's ``seq``. A
+queue, and a write thread decodes and writes them. Each message's ``sequence`` is the sender's ``seq``. A
 sender numbers its requests and replies with the same counter, so a gap in its numbers is no loss; the
 sensor streams (``sensor/*``) carry one sample per control step of the simulation clock, and a step of their
 ``t_sim`` larger than the key's own is a sample the recorder did not get (:attr:`Recorder.lost`).
@@ -64,7 +64,7 @@ class _Stats:
     by_key: dict[str, int] = field(default_factory=dict)
     #: per sensor key: its last t_sim and every step of t_sim between two samples
     steps: dict[str, list[Any]] = field(default_factory=dict)
-    writer_cpu_s: float = 0.0
+    write_thread_cpu_s: float = 0.0
     max_backlog: int = 0
 
 
@@ -82,13 +82,13 @@ class Recorder:
     """
 
     def __init__(self, bb: Blackboard, path: Path, keyexprs: list[str]):
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, Writer  # the mcap library's names
 
         self.bb = bb
         self.path = Path(path)
         self.keyexprs = list(keyexprs)
         self._fh = open(self.path, "wb")
-        # zstd chunks: a 500 Hz sensor stream compresses about 5x; the writer thread pays for it, not Zenoh's
+        # zstd chunks: a 500 Hz sensor stream compresses about 5x; the write thread pays for it, not Zenoh's
         self._w = Writer(self._fh, compression=CompressionType.ZSTD)
         self._w.start(profile=PROFILE, library="isac-arch")
         self._q: "queue.SimpleQueue[tuple[str, bytes, int] | None]" = queue.SimpleQueue()
@@ -97,14 +97,14 @@ class Recorder:
         self._subs: list[Any] = []
         self.stats = _Stats()
         self.started_ns = time.time_ns()
-        self._thread = threading.Thread(target=self._write_loop, name="mcap-writer", daemon=True)
+        self._thread = threading.Thread(target=self._write_loop, name="mcap-record", daemon=True)
 
     def start(self) -> "Recorder":
         self._thread.start()
         q = self._q
 
         def on_sample(sample: Any) -> None:
-            # Zenoh's thread: the bytes and their arrival time go to the writer, nothing else happens here
+            # Zenoh's thread: the bytes and their arrival time go to the write thread, nothing else happens here
             q.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
         for k in self.keyexprs:
@@ -154,7 +154,7 @@ class Recorder:
                     s[0] = t_sim
             if st.messages % 256 == 0:
                 st.max_backlog = max(st.max_backlog, self._q.qsize())
-        st.writer_cpu_s = time.thread_time() - t_cpu
+        st.write_thread_cpu_s = time.thread_time() - t_cpu
 
     def lost_by_key(self) -> dict[str, int]:
         """Samples of each sensor stream missing between its first and last recorded ones: a step of t_sim of
@@ -192,7 +192,7 @@ class Recorder:
         return {"file": str(self.path), "messages": st.messages, "keys": dict(sorted(st.by_key.items())),
                 "seconds": round((ended - self.started_ns) / 1e9, 3), "bytes_received": st.bytes_in,
                 "file_bytes": self.path.stat().st_size, "invalid": st.invalid, "lost": self.lost,
-                "lost_by_key": self.lost_by_key(), "writer_cpu_s": round(st.writer_cpu_s, 3),
+                "lost_by_key": self.lost_by_key(), "write_thread_cpu_s": round(st.write_thread_cpu_s, 3),
                 "max_backlog": st.max_backlog}
 
 

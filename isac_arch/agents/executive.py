@@ -1,6 +1,6 @@
 """The central executive: the deliberative loop (learning, planning) and the hand-over to the routine loop.
 
-Learning stage (paper, Figures 6–7): ``episode_stored`` → fetch the episode from episodic LTM → every skill
+Learning stage (the article, Figures 6–7): ``episode_stored`` → fetch the episode from episodic LTM → every skill
 that learns from that kind of episode learns a behaviour model → the model goes to procedural LTM (labelled
 or not), its label to semantic LTM → ``model_learned`` (or ``label_needed``, when no skill was confident).
 

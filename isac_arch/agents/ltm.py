@@ -1,4 +1,4 @@
-"""Long-term memory agent: the only writer of the SQLite store.
+"""Long-term memory agent: the only one that writes the SQLite store.
 
 Serves ``ltm.query``; every operation is ``op_<name>(args, arrays)``:
 
@@ -29,7 +29,7 @@ restarted in a loop: it says so in one line (``error/ltm`` code ``ltm_corrupt``,
 too, unless the file still opens read-only). A ``put`` carrying a ``request_id`` already stored returns the
 entry stored then instead of a duplicate, so a put retried after a lost answer is harmless.
 
-Being the only writer is what makes a change announced: everything that writes through this agent is seen
+Being the only one that writes is what makes a change announced: everything that writes through this agent is seen
 on ``ltm.changed``. A store write is one committed transaction before the reply goes out, so an
 acknowledged ``put`` survives ``kill -9`` of this process (WAL, see :mod:`isac_arch.memory.ltm`).
 """

@@ -1,7 +1,7 @@
 """Perceptual agents: the encoder agent samples the arm's joints and force sensor into percepts.
 
 The actuator streams its sensors at the control rate (``sensor/*``); the encoder agent samples them at
-``sample_hz`` (default 100 Hz, the paper's encoder sampling) into percepts (``percept/*``). It also records
+``sample_hz`` (default 100 Hz, the article's encoder sampling) into percepts (``percept/*``). It also records
 demonstrations: when the actuator's ``teach_finished`` names a demonstration's window of simulation time, the
 encoder takes the encoder readings of that window, samples them on the demonstration's own clock into theta_s
 (N x 7: six joint angles and time) with the contact and force of each sample, and stores the episode in

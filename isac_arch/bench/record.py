@@ -3,7 +3,7 @@
 A group of the actuator (realtime pacing: 500 Hz control, one ``sensor/joint_state`` and one ``sensor/force``
 sample a step) and the encoder (100 Hz percepts) runs while :class:`isac_arch.record.Recorder` records every key
 for ``seconds``, after as long a window without it. Measured: the rate each stream was recorded at, the samples lost (a step of a stream's
-``t_sim`` larger than its own: the actuator numbers every step), the writer thread's CPU (its overhead, per
+``t_sim`` larger than its own: the actuator numbers every step), the write thread's CPU (its overhead, per
 message and as a share of one core), the recorder process's CPU, the file's size, and the arm's real-time
 factor while it is recorded against the window before (the simulation clock's advance over the wall clock's: a
 recorder that slowed the publishers, whose congestion control waits for slow subscribers, would show here; the
@@ -66,9 +66,9 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
         "lost": out["lost"],
         "lost_by_key": out["lost_by_key"],
         "invalid": out["invalid"],
-        "writer_cpu_s": out["writer_cpu_s"],
-        "writer_us_per_message": 1e6 * out["writer_cpu_s"] / out["messages"] if out["messages"] else None,
-        "writer_core_share": out["writer_cpu_s"] / out["seconds"] if out["seconds"] else None,
+        "write_thread_cpu_s": out["write_thread_cpu_s"],
+        "write_thread_us_per_message": 1e6 * out["write_thread_cpu_s"] / out["messages"] if out["messages"] else None,
+        "write_thread_core_share": out["write_thread_cpu_s"] / out["seconds"] if out["seconds"] else None,
         "process_core_share": cpu / wall,
         "max_backlog": out["max_backlog"],
         "file_bytes": out["file_bytes"],
@@ -93,11 +93,13 @@ def rows(r: dict[str, Any]) -> list[Row]:
             f"{rec_hz:.1f} / {r['actuator_hz']:.1f} Hz (nominal {hz:g})" if share else "-", "≥ 99 %",
             at_least(share, 0.99)),
         Row("sensor samples lost (t_sim gaps)", f"{r['lost']}", "0", r["lost"] == 0),
-        Row("writer CPU per message", f"{r['writer_us_per_message']:.1f} µs" if r["writer_us_per_message"] else "-"),
-        Row("writer CPU, share of one core", f"{r['writer_core_share']:.1%}" if r["writer_core_share"] is not None
-            else "-", "≤ 25 %", at_most(r["writer_core_share"], 0.25)),
-        Row("recorder process CPU (Zenoh's threads + writer)", f"{r['process_core_share']:.1%} of a core"),
-        Row("largest backlog before the writer", f"{r['max_backlog']:,} messages"),
+        Row("write thread CPU per message", f"{r['write_thread_us_per_message']:.1f} µs"
+            if r["write_thread_us_per_message"] else "-"),
+        Row("write thread CPU, share of one core", f"{r['write_thread_core_share']:.1%}"
+            if r["write_thread_core_share"] is not None else "-", "≤ 25 %",
+            at_most(r["write_thread_core_share"], 0.25)),
+        Row("recorder process CPU (Zenoh's threads + write thread)", f"{r['process_core_share']:.1%} of a core"),
+        Row("largest backlog before the write thread", f"{r['max_backlog']:,} messages"),
         Row("file", f"{r['file_bytes'] / 1e6:.2f} MB ({r['file_kB_per_s']:.0f} kB/s; received "
                     f"{r['received_kB_per_s']:.0f} kB/s)"),
     ]

@@ -1,6 +1,6 @@
 """Benchmark: spoken commands, synthesised, through the speech agent of a real group to the goal percept.
 
-Each utterance is a random command of the merged lexicon (digits, "ten", sequences with "and", a size and a
+Each utterance is a random command of the merged lexicon (numbers, "ten", sequences with "and", a size and a
 speed, "please", "isac", gestures), spoken by espeak-ng in one of six voices at one of three rates and three
 pitches, with white noise added at 20, 10 and 5 dB SNR (over the speech's own power, silence around it
 excluded). It goes as a user's would: ``percept.audio`` chunks to a group of the speech and goal agents
@@ -17,7 +17,7 @@ closed it, sent at the pace of speech) to the goal (or the question) on the blac
 Seeds: ``--fit`` fits the confidence model on the utterances of its seed (default 1) and writes
 ``isac_arch/speech/confidence.json``; the figures are reported on another seed (default 2).
 
-Real voices: the recordings of people that Debian's pocketsphinx-testdata ships (digit strings, "go forward
+Real voices: the recordings of people that Debian's pocketsphinx-testdata ships (numbers said one by one, "go forward
 ten meters", playing cards) are decoded by the same recogniser with their own grammars.
 """
 
@@ -45,12 +45,12 @@ PITCHES = (30, 50, 70)
 SNRS = (20.0, 10.0, 5.0)
 TESTDATA = Path("/usr/share/pocketsphinx/test/data")
 
-_DIGITS_JSGF = ("#JSGF V1.0;\ngrammar digits;\npublic <digits> = <d>+;\n"
-                "<d> = zero | oh | one | two | three | four | five | six | seven | eight | nine;\n")
+_NUMBERS_JSGF = ("#JSGF V1.0;\ngrammar numbers;\npublic <numbers> = <d>+;\n"
+                 "<d> = zero | oh | one | two | three | four | five | six | seven | eight | nine;\n")
 #: file (under pocketsphinx-testdata's data folder), what the speaker said, the grammar (JSGF or a .gram)
 REAL_RECORDINGS = (
     ("goforward.raw", "go forward ten meters", "goforward.gram"),
-    ("tidigits/dhd.2934z.raw", "two nine three four zero", _DIGITS_JSGF),
+    ("tidigits/dhd.2934z.raw", "two nine three four zero", _NUMBERS_JSGF),
     ("cards/001.wav", "ten of clubs", "cards/cards.gram"),
     ("cards/002.wav", "four queen of clubs", "cards/cards.gram"),
     ("cards/003.wav", "seven of clubs", "cards/cards.gram"),

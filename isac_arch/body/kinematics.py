@@ -185,7 +185,7 @@ def dls_step(
 ) -> NDArray[np.float64]:
     """One damped-least-squares step of the tool POSITION towards ``p_des``.
 
-    3-D task, n joints. The paper's eq. (38) is garbled as printed (its brackets and
+    3-D task, n joints. The article's eq. (38) is garbled as printed (its brackets and
     transposes do not type-check); what it means is the damped least-squares solution
 
         dq* = argmin_dq ||J dq - e||^2 + lambda^2 ||dq||^2,

@@ -165,7 +165,7 @@ class Recording:
     extra: dict = field(default_factory=dict)
 
     def theta(self) -> NDArray[np.float64]:
-        """The paper's theta_s: joint angles and time, array of shape (N, n_joints + 1)."""
+        """The article's theta_s: joint angles and time, array of shape (N, n_joints + 1)."""
         return np.c_[self.q, self.t]
 
 
@@ -348,8 +348,8 @@ class TeachingSession:
         tool (the teacher's grip keeps that); ``tau_rest`` is the part of the joint path's inverse dynamics no
         wrench at the tool makes (the feed-forward's least-squares residual). Without it the elbow's swivel, which
         no wrench at the tool reaches, drifts with the arm's dynamics, and the feed-forward made for the joint path
-        misses the arm that moved (arm7, 20 digits: FK of the encoders 0.34 mm RMS from the teacher's path and the
-        pen on the paper at 88 % of the pen-down samples without it; 0.12 mm and 98 % with it)."""
+        misses the arm that moved (arm7, 20 demonstrations: FK of the encoders 0.34 mm RMS from the teacher's path
+        and the tool on the surface at 88 % of the samples taught in contact without it; 0.12 mm and 98 % with it)."""
         d, prm = self.physics.data, self.params
         J = np.vstack((self._jacp, self._jacr))
         q = d.qpos

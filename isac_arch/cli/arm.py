@@ -249,7 +249,8 @@ def observe_cmd(
 
 
 def render_cmd(file: Annotated[Path, typer.Argument(help="PNG to write")],
-               camera: Annotated[str, typer.Option(help="MJCF camera: scene or page")] = "scene",
+               camera: Annotated[Optional[str], typer.Option(
+                   help="One of the body's cameras (isac ps shows the body; default its first)")] = None,
                config: ConfigOpt = None) -> None:
     """Render the arm offscreen (MUJOCO_GL=osmesa) to a PNG."""
     check_out_file(file, "the picture")

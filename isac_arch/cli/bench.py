@@ -87,7 +87,7 @@ def bench_record_cmd(
     seconds: Annotated[float, typer.Option(help="Seconds of recording")] = 20.0,
     check: CheckOpt = False,
 ) -> None:
-    """isac record at the full sensor rate: rate recorded, samples lost, writer overhead, the arm's pace."""
+    """isac record at the full sensor rate: rate recorded, samples lost, write thread overhead, the arm's pace."""
     from ..bench.record import bench_record, rows
 
     if not seconds > 0:

@@ -115,7 +115,7 @@ def open_ltm(cfg: Config, *, write: bool, wait_s: float = 5.0) -> Iterator[LtmAc
     cfg : Config
     write : bool
         The verb changes LTM. If the group runs but its LTM agent does not answer (restarting), wait up to
-        ``wait_s`` for it; then fall back to the file (SQLite serialises concurrent writers; the change is
+        ``wait_s`` for it; then fall back to the file (SQLite serialises concurrent writes; the change is
         then not announced on ``ltm.changed``, which the note says).
     """
     bb = None

@@ -239,8 +239,8 @@ def agent_declarations(cfg: Config) -> tuple[str, list[dict[str, Any]]]:
 
 
 def render_dot(robot: str, agents: list[dict[str, Any]]) -> str:
-    """The agents (boxes) and keys (ellipses; queries as diamonds) as Graphviz DOT: an arrow from a writer to
-    its key, from a key to its readers; a query's server gets a bold arrow, its callers a dashed one."""
+    """The agents (boxes) and keys (ellipses; queries as diamonds) as Graphviz DOT: an arrow from an agent that
+    writes a key to it, from a key to its readers; a query's server gets a bold arrow, its callers a dashed one."""
     lines = [f'digraph "isac/{robot}" {{', "  rankdir=LR;", '  node [fontname="Helvetica", fontsize=11];',
              '  edge [color="#555555"];']
     keys: set[str] = set()

@@ -1,4 +1,4 @@
-"""The ISAC loops, generic: reactive, routine, deliberative (the paper's Figure 5).
+"""The ISAC loops, generic: reactive, routine, deliberative (the article's Figure 5).
 
 ======================  =====================  =====================================================
 loop                    rate                   agents

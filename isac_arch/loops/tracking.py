@@ -1,4 +1,4 @@
-"""Jacobian-based tracking of a tool-tip path (the paper's eq. 30–38), one control step at a time.
+"""Jacobian-based tracking of a tool-tip path (the article's eq. 30–38), one control step at a time.
 
 At each control step the next joint setpoint comes from the SENSED joint angles, the Jacobian and the
 desired tip position: the quadratic cost of eq. (34) with unit weights,

@@ -12,21 +12,21 @@ shape and every bit, NaN payloads included, come back identical; object arrays a
 Ids
 ---
 ``<prefix>-<counter>`` with the prefix naming the memory (``proc``, ``sem``, ``ep``) and a per-memory
-counter zero-padded to 6 digits, e.g. ``ep-000042``. Counters live in the ``meta`` table, advance inside
-the inserting transaction (safe with several writer processes) and are never reused after a delete, so
+counter zero-padded to six places, e.g. ``ep-000042``. Counters live in the ``meta`` table, advance inside
+the inserting transaction (safe with several processes writing) and are never reused after a delete, so
 ids are readable, stable, and sort in creation order within a memory (up to 999,999 entries per memory;
-past that the id grows a digit and only ``created`` orders them).
+past that the id grows longer and only ``created`` orders them).
 
 Durability and concurrency
 --------------------------
 The file uses WAL journaling, ``foreign_keys=ON`` and a busy timeout, and every write is one
 ``BEGIN IMMEDIATE`` transaction. With WAL, ``synchronous=NORMAL`` already survives ``kill -9`` of the
-process (a committed transaction is in the WAL file in the OS page cache, which outlives the process); it
+process (a committed transaction is in the WAL file in the OS's file cache, which outlives the process); it
 can lose the last transactions only on power loss or an OS crash. The default here is ``FULL``, which
 fsyncs the WAL at each commit so a committed demonstration also survives power loss: demonstrations come
 from a human teaching the arm, are written a few per minute, and the fsync costs milliseconds
 (see :func:`isac_arch.memory.bench.bench_ltm_store`). Readers (e.g. a CLI, ``readonly=True``) in other
-processes see the last committed state and never block the writer.
+processes see the last committed state and never block the one that writes.
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ __all__ = ["Recognised", "Recogniser", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CO
 #: words of the core lexicon the CMU dictionary lacks; " | " between a word's pronunciations ("ISAC" is said
 #: as the name Isaac, or as the acronym reads, "eye-sack" or "ih-sack": espeak-ng says the last)
 DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K",
-                          # the letters skill's case words
+                          # case words a skill may have
                           "uppercase": "AH P ER K EY S", "lowercase": "L OW ER K EY S"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
 FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability")
@@ -125,10 +125,11 @@ class Recogniser:
                 for w in ws:
                     self._siblings.setdefault(w, [])
                     self._siblings[w] = sorted(set(self._siblings[w]) | (ws - {w}))
-        #: the letters a spelled word is said in, where the grammar has them (the letters skill)
-        self._letters = {w for w in self.grammar.words if len(w) == 1} if "<letter> =" in self.grammar.jsgf else set()
-        for c in self._letters:
-            self._siblings.setdefault(c, sorted(self._letters - {c}))
+        #: the characters a spelled word is said in, where the grammar has them (a skill that spells)
+        spells = "<character> =" in self.grammar.jsgf
+        self._alphabet = {w for w in self.grammar.words if len(w) == 1} if spells else set()
+        for c in self._alphabet:
+            self._siblings.setdefault(c, sorted(self._alphabet - {c}))
         self.model, self.reliability = _load_confidence(confidence_file)
 
     def _words(self, d: Any) -> None:
@@ -177,16 +178,16 @@ class Recogniser:
         return out[:_MORE_WANTED]
 
     def _said(self, text: str) -> str:
-        """A command's text as the recogniser said it: numbers in words, a spelled word in its letters."""
+        """A command's text as the recogniser said it: numbers in words, a spelled word in its characters."""
         out: list[str] = []
         for t in to_spoken(text).split():
-            spelled = self._letters and t not in self.grammar.words and all(c in self._letters for c in t)
+            spelled = self._alphabet and t not in self.grammar.words and all(c in self._alphabet for c in t)
             out += list(t) if spelled else [t]
         return " ".join(out)
 
     def _substitutes(self, raw: bytes, words: str, n: int) -> list[str]:
-        """The ``n`` best of ``words`` with one object word (or spelled letter) changed for another of its skill
-        (or another letter), best first: the
+        """The ``n`` best of ``words`` with one object word (or spelled character) changed for another of its skill
+        (or another character), best first: the
         first listener decodes the utterance against a grammar of just those (a near miss, "print three"
         for a said "print six", is the best of them far more often than any other listener's hypothesis)."""
         toks = words.split()

@@ -6,7 +6,7 @@ and its objects (``write four and two``) with an optional size (``thirty millime
 (``slowly``, ``twice as fast``), and the answers to a question (``yes``, ``no``). A word the pronouncing
 dictionary does not have, and no pronunciation is configured for, cannot be heard: it is left out and named.
 
-The recogniser says numbers in words; :func:`to_command_text` writes a size's number as digits, as the
+The recogniser says numbers in words; :func:`to_command_text` writes a size's number in numerals, as the
 parser takes it ("thirty millimetres" -> "30 millimetres").
 """
 
@@ -34,7 +34,7 @@ _TALL = ("tall", "high")
 SPEEDS = ("slowly", "quickly", "twice as fast", "half speed")
 
 
-_LETTERS = tuple("abcdefghijklmnopqrstuvwxyz")
+_ALPHABET = tuple("abcdefghijklmnopqrstuvwxyz")
 _ARTICLES = ("the", "a", "an")
 
 
@@ -43,7 +43,7 @@ def _cats() -> dict[str, list[str]]:
 
 
 def _spells(pattern: str) -> bool:
-    """Whether a free slot's pattern takes words of letters (then the grammar hears them spelled)."""
+    """Whether a free slot's pattern takes words of the alphabet (then the grammar hears them spelled)."""
     try:
         return bool(re.fullmatch(pattern, "a")) and bool(re.fullmatch(pattern, "cat"))
     except re.error:
@@ -104,7 +104,7 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
                 if cat in core and ok(w, "core"):
                     core[cat].append(w)
             elif cat == "free":
-                # a free word of letters (the letters skill's "write cat"): heard spelled, letter by letter
+                # a free word of the alphabet (a skill's "write cat"): heard spelled, character by character
                 if _spells(m.get("pattern", "")):
                     by_skill.setdefault(skill, _cats())["spelled"].append(w)
             elif cat in ("action", "object", "filler", "modifier") and ok(w, skill):
@@ -115,9 +115,9 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
     clauses = []
     lines = ["#JSGF V1.0;", "grammar isac;"]
     skills = []
-    letters = [c for c in _LETTERS if ok(c, "core")]
+    alphabet = [c for c in _ALPHABET if ok(c, "core")]
     for skill, cats in sorted(by_skill.items()):
-        spelled = bool(cats["spelled"]) and bool(letters) and \
+        spelled = bool(cats["spelled"]) and bool(alphabet) and \
             bool([w for w in cats["filler"] if w not in _ARTICLES] or cats["modifier"])
         if not cats["action"] or not (cats["object"] or spelled):
             continue
@@ -129,8 +129,8 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
                       f"{r} = {r[:-1]}_action> {r[:-1]}_object> (and {r[:-1]}_object>)* [<modifiers>];"]
             clauses.append(r)
         if spelled:
-            # a word said letter by letter, after a word of the skill that says one comes ("the word c a t",
-            # "the letter a", "capital b"): without that cue, "write eight" could be heard as "write h"
+            # a word said character by character, after a word of the skill that says one comes ("the word c a t",
+            # "capital b"): without that cue, "write eight" could be heard as "write h"
             # an article is no cue (a weak "the" took "nine" for "the i a"): "[the] word c a t", "[the] capital a"
             cues = [w for w in cats["filler"] if w not in _ARTICLES]
             art = [w for w in cats["filler"] if w in _ARTICLES]
@@ -140,10 +140,10 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
             cue += [f"{pre}{mo} [{f}]" if cues else f"{pre}{mo}"] if cats["modifier"] else []
             lines += ([f"{f} = {alts(cues)};"] if cues else []) + \
                      ([f"{mo} = {alts(cats['modifier'])};"] if cats["modifier"] else []) + \
-                     [f"{r[:-1]}_spelled> = {r[:-1]}_action> ({' | '.join(cue)}) <letter>+ [<modifiers>];"]
+                     [f"{r[:-1]}_spelled> = {r[:-1]}_action> ({' | '.join(cue)}) <character>+ [<modifiers>];"]
             clauses.append(f"{r[:-1]}_spelled>")
     if any(c.endswith("_spelled>") for c in clauses):
-        lines.append(f"<letter> = {alts(letters)};")
+        lines.append(f"<character> = {alts(alphabet)};")
     fillers = [w for w in core["filler"] if w not in ("and", "then")]  # those are the conjunctions here
     answer = alts([a for a in (*YES, *NO) if all(p in words for p in a.split())])
     if not clauses:  # no skill: only the answers can be heard
@@ -166,10 +166,10 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
 
 
 def to_command_text(words: str) -> str:
-    """The recogniser's words as the parser takes them: a spoken size's number in digits, a word spelled
-    letter by letter as the word ("the word c a t" -> "the word cat")."""
+    """The recogniser's words as the parser takes them: a spoken size's number in numerals, a word spelled
+    character by character as the word ("the word c a t" -> "the word cat")."""
     toks: list[str] = []
-    run = 0  # single letters in a row: a spelled word (no other word of the grammar is one letter)
+    run = 0  # single characters in a row: a spelled word (no other word of the grammar is one character)
     for t in words.split():
         if len(t) == 1 and t.isalpha():
             if run:
@@ -200,7 +200,7 @@ def to_command_text(words: str) -> str:
 
 
 def to_spoken(text: str) -> str:
-    """A command's text as the recogniser says it: a number in digits as words ("30" -> "thirty", "25" ->
+    """A command's text as the recogniser says it: a number in numerals as words ("30" -> "thirty", "25" ->
     "twenty five"); the inverse of :func:`to_command_text` for the sizes the grammar has."""
     words = {v: k for k, v in NUMBER_VALUES.items()}
     out = []
