@@ -46,24 +46,23 @@ def _through_the_arm(digits):
     from isac_arch.body.physics import BodyPhysics
     from isac_skill_writing.teaching import teach
 
-    from isac_skill_writing.models import KnowledgeModel
-    from isac_skill_writing.recognition import load_calibration
+    from isac_skill_writing.models import KnowledgeModel, body_reference
     from isac_skill_writing.skill import _embed_full
 
-    cal = load_calibration()
     ph = BodyPhysics.of()
+    reference = body_reference(ph.spec)
     out = []
     for d in digits:
         ph.reset()
         ep = teach(ph, teacher_path(d))
-        q, c = ep.theta()[:, :6], ep.contact
-        km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+        q, c = ep.theta()[:, :-1], ep.contact
+        km = KnowledgeModel.learn(q, pen_down=c, reference=reference, align="linear")
         out.append((d, _embed_full(km.embedding01_, c), c))
     return out
 
 
 def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
-    # held-out writers of the shipped subset: with the arm calibration's joint-space reference the knowledge
+    # held-out writers of the shipped subset: with the body's joint-space reference (its kinematics) the knowledge
     # model is upright (the orientation the templates match best is the identity), and the combined recogniser
     # and the digit reader alone read it (measured 20 and 20 of 20)
     from isac_skill_writing.digits import load_digits as sim_digits

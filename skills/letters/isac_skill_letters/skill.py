@@ -86,7 +86,6 @@ class LettersSkill(Skill):
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
         self._writer: WritingSkill | None = None
-        self._cal: dict[str, np.ndarray] | None = None
         self._recent_case: list[str] = []  # "upper"/"lower" of the last letters read with their case certain
 
     # ------------------------------------------------------------------------------------ parts
@@ -172,15 +171,14 @@ class LettersSkill(Skill):
 
     def learn(self, episode: Episode) -> Learned:
         import cv2
-        from isac_skill_writing.models import KnowledgeModel, MotionModel
-        from isac_skill_writing.recognition import load_calibration, render_knowledge
+        from isac_skill_writing.models import KnowledgeModel, MotionModel, body_reference
+        from isac_skill_writing.recognition import render_knowledge
         from isac_skill_writing.skill import KM, MM, PD
 
         q, t, contact = self.writer.check_episode(episode)
+        reference = body_reference(self.writer.body)  # the body's joint-space directions of its surface's axes
         t0 = time.perf_counter()
-        if self._cal is None:
-            self._cal = load_calibration()
-        km = KnowledgeModel.learn(q, pen_down=contact, reference=self._cal["reference"], align=str(self._cal["align"]))
+        km = KnowledgeModel.learn(q, pen_down=contact, reference=reference, align="linear")
         t1 = time.perf_counter()
         mm = MotionModel.learn(t, q, **self.writer.motion_kwargs)
         mp, ma = mm.to_state()

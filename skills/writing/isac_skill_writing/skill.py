@@ -290,16 +290,16 @@ class WritingSkill(Skill):
         return theta[:, :n], t, contact
 
     def learn(self, episode: Episode) -> Learned:
-        from .models import KnowledgeModel, MotionModel
+        from .models import KnowledgeModel, MotionModel, body_reference
         from .recognition import render_knowledge
 
         q, t, contact = self.check_episode(episode)
+        reference = body_reference(self._body())  # cached per body: built once, not timed with the model
         t0 = time.perf_counter()
-        # eq. (1)-(4), the ink only; the arm calibration's joint-space reference fixes the embedding's
-        # orientation (MDS leaves it arbitrary) from the joint samples alone
-        cal = self.recogniser.calibration_
-        km = KnowledgeModel.learn(q, pen_down=contact, **({"reference": cal["reference"], "align": str(cal["align"])}
-                                                          if "reference" in cal else {}))
+        # eq. (1)-(4), the ink only; the body's joint-space directions of the surface's axes (from its
+        # kinematics, models/_reference.py) fix the embedding's orientation (MDS leaves it arbitrary)
+        # from the joint samples alone
+        km = KnowledgeModel.learn(q, pen_down=contact, reference=reference, align="linear")
         t1 = time.perf_counter()
         mm = MotionModel.learn(t, q, **self.motion_kwargs)  # eq. (5), (7)-(26)
         # the pattern generator of the pen path, fitted once here on the regenerated path (eq. 19-21, 28-29):

@@ -10,12 +10,14 @@ in ``_``, ``to_state`` / ``from_state`` for long-term memory):
 - :class:`LatentToJoint` - theta = W Phi(x), RBF regression (eq. 7-13)
 - :class:`DMP` - discrete movement primitive, the pattern generator (eq. 22-26)
 - :class:`MotionModel`, :class:`KnowledgeModel` - the two pipelines
+- :func:`body_reference` - the knowledge model's joint-space reference, from the body's kinematics
 """
 
 from ._dmp import DMP, INTEGRATORS
 from ._latent_gp import LatentGP
 from ._latent_to_joint import LatentToJoint, reconstruction_error_vs_R
 from ._normalise import UnitSquareTransform, normalise_unit_square
+from ._reference import body_reference, reference_from_jacobian
 from ._spatial_isomap import SpatialIsomap
 from ._temporal_isomap import TemporalIsomap
 from ._validation import NotFittedError
@@ -32,6 +34,8 @@ __all__ = [
     "SpatialIsomap",
     "TemporalIsomap",
     "UnitSquareTransform",
+    "body_reference",
     "normalise_unit_square",
     "reconstruction_error_vs_R",
+    "reference_from_jacobian",
 ]

@@ -24,8 +24,8 @@ __all__ = ["SpatialIsomap", "DEFAULT_NEIGHBOR_FRACTION", "align_to_reference"]
 DEFAULT_NEIGHBOR_FRACTION = 1.0
 
 _ERR_REFERENCE = ("SpatialIsomap: reference must be an array of shape (n_joints, n_components) = ({n}, {k}) "
-                  "of joint-space directions, one column per embedding axis; got shape {got}. Build it with "
-                  "`python -m isac_skill_writing.recognition.calibrate_arm` or pass reference=None.")
+                  "of joint-space directions, one column per embedding axis; got shape {got}. Take the body's "
+                  "(isac_skill_writing.models.body_reference(body)) or pass reference=None.")
 
 
 def align_to_reference(X: np.ndarray, Y: np.ndarray, reference: np.ndarray, mode: str

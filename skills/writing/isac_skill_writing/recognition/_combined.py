@@ -51,7 +51,11 @@ __all__ = ["DEFAULT_CALIBRATION", "Recognition", "Recogniser", "fit_combination"
 
 
 def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
-    """The arm calibration arrays (``reference`` (6, 2), ``orientation_prior`` (8,), ...)."""
+    """The arm calibration arrays (``orientation_prior`` (8,), ``temperature``, ``tess_channel`` (10, 11), ...).
+
+    None of them is the body's geometry: the knowledge model's joint-space reference comes from the body's
+    kinematics (:func:`~isac_skill_writing.models.body_reference`), for any body.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(_ERR_CAL.format(path=path))
@@ -243,8 +247,8 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         Confidence below which the label is None; None: the reader file's (without one: the calibration's,
         else the template file's).
     calibration : str, Path or None
-        Arm calibration file (the joint-space reference the skill aligns knowledge models with; the
-        orientation prior and temperature of the templates; without a reader also their Tesseract channel,
+        Arm calibration file (the orientation prior and temperature of the templates on knowledge models
+        made through an arm; without a reader also their Tesseract channel,
         gate and threshold); None: the template file's values and a uniform orientation prior. Applied
         only when ``templates`` is a path (a given recogniser is used as it is).
     tess_gate : float or None

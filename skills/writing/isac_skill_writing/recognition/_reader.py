@@ -1,7 +1,7 @@
 """The digit reader: a small ensemble of networks on picture, path and direction features of the ink.
 
-Through the arm the knowledge model comes out upright (the arm calibration's joint-space reference
-aligns it, see ``arm_calibration``), so, unlike the template recogniser, the reader does not search
+Through the arm the knowledge model comes out upright (the body's joint-space reference aligns it, see
+:func:`~isac_skill_writing.models.body_reference`), so, unlike the template recogniser, the reader does not search
 the 8 orientations: it reads the ink as it lies, and what the arm does to it (the rare flipped or
 sheared embedding, the contact's clipped stroke ends) is in its training data, knowledge models of
 real digits taught through the arm. Three views of the same ink, each one a classic of online

@@ -13,7 +13,8 @@ What it does, on every digit of the shared file's writers that are NOT held out 
 refused here, and checked absent before anything is written):
 
 1. teaches each digit through the simulated arm, as a demonstration is taught, and learns its knowledge
-   model with the arm calibration's reference (what the skill's ``learn`` does);
+   model with the body's reference (:func:`~isac_skill_writing.models.body_reference`, what the skill's
+   ``learn`` does);
 2. splits those writers into 4 writer-disjoint folds (by ``sha1(writer) % 5``, 1-4) and trains a
    :class:`DigitReader` on three of them (their knowledge models, ``--augment`` jittered copies and the
    writers' own pen paths, each digit weighed by ``--writer-balance``) to read the fourth; the template
@@ -128,25 +129,21 @@ def load_taught(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 
 def _km_one(item: tuple[str, np.ndarray, np.ndarray]) -> tuple[str, np.ndarray, np.ndarray] | None:
-    from ..models import KnowledgeModel
+    from ..models import KnowledgeModel, body_reference
     from ..skill import _embed_full
 
     key, theta, c = item
     if c.sum() < 5:
         return None
-    cal = _worker.get("cal")
-    if cal is None:
-        from ._combined import load_calibration
-
-        cal = _worker["cal"] = load_calibration()
-    km = KnowledgeModel.learn(theta[:, :-1], pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+    # the default body's reference (cached), the body the demonstrations are taught through
+    km = KnowledgeModel.learn(theta[:, :-1], pen_down=c, reference=body_reference(), align="linear")
     return key, _embed_full(km.embedding01_, c).astype(np.float32), c
 
 
 def knowledge_models(taught: dict[str, tuple[np.ndarray, np.ndarray]], *, jobs: int = 1
                      ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Knowledge models (Y of shape (N, 2), pen-down of shape (N,)) of taught demonstrations, with the arm
-    calibration's reference (what the skill's ``learn`` makes of them), by id."""
+    """Knowledge models (Y of shape (N, 2), pen-down of shape (N,)) of taught demonstrations, with the body's
+    reference (what the skill's ``learn`` makes of them), by id."""
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=jobs) as ex:

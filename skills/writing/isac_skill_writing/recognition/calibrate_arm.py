@@ -8,25 +8,25 @@ Usage::
 
 Why: the synthetic stand-ins of ``distort`` draw the knowledge model's orientation uniformly from
 the 8 of the dihedral group, but through the arm it is not arbitrary. The complete-graph spatial
-ISOMAP is classical MDS (PCA) of the joint samples; the page is always the same plane of joint
-space, so the joint-space directions of "right" and "up the page" are properties of the arm, not of
-the digit. This script teaches ``--n`` digits of VALIDATION writers (non-held-out, sha1 % 5 == 1,
+ISOMAP is classical MDS (PCA) of the joint samples, and the skill aligns it with the body's joint-space
+directions of the surface's axes, computed from its kinematics
+(:func:`~isac_skill_writing.models.body_reference`; the first version of this script fitted that reference
+here, and found the same directions). What is left to measure is how the aligned models look to the
+recognisers. This script teaches ``--n`` digits of VALIDATION writers (non-held-out, sha1 % 5 == 1,
 whose digits are not used as templates here: templates of the other non-held-out writers only)
-through the arm, exactly as a demonstration is taught, and learns from them:
+through the body (``--body``, default: the default body), exactly as a demonstration is taught, learns
+each knowledge model as the skill does, and fits:
 
-1. ``reference`` (6, 2): the joint-space directions of the upright axes. Each raw embedding's
-   best orientation (for its true digit, D4 only) tells how its MDS axes map onto upright ones;
-   the mean of the mapped axis loadings, followed by the least-squares 2 x 2 map from the
-   rotation-aligned embeddings to the writers' own pen paths (the joint space's anisotropy), is the
-   reference that :class:`~isac_skill_writing.models.SpatialIsomap` (``align="linear"``) maps
-   every knowledge model with, from the joint samples alone.
-2. ``orientation_prior`` (8,): how often each D4 orientation is the best for the true digit after
+1. ``orientation_prior`` (8,): how often each D4 orientation is the best for the true digit after
    that alignment (Laplace counts: no orientation is ever given zero weight).
-3. ``temperature`` (softmax of the template distances, maximum likelihood), ``mlp_weight`` (0 or 1,
+2. ``temperature`` (softmax of the template distances, maximum likelihood), ``mlp_weight`` (0 or 1,
    by validation accuracy: the MLP was trained on uniformly oriented digits).
-4. ``tess_channel`` (10, 11): Tesseract's confusions on these models; ``tess_gate``: template
+3. ``tess_channel`` (10, 11): Tesseract's confusions on these models; ``tess_gate``: template
    confidence at or above which Tesseract is not consulted (it is slow and weak); ``threshold``:
    combined confidence below which a model is left unlabelled (about ``--max-unlabelled``).
+
+No joint-space array is written: the file holds nothing of the body's geometry (``meta_body`` names the
+body it was measured through).
 
 Held-out writers are refused; every fitted number is written with the counts it came from.
 """
@@ -37,12 +37,11 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ._data import D4
-from ._features import orient_features, path_features
-from ._ink import ink_strokes
+from ._features import orient_features
 from ._mlp import mlp_forward
 from ._template import DEFAULT_TEMPLATES, TemplateRecogniser
 from .build_templates import is_validation_writer
@@ -57,7 +56,7 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     return np.squeeze(m, axis) + np.log(np.exp(a - m).sum(axis=axis))
 
 
-def _teach_all(data, n: int, seed: int, log, taught=None):
+def _teach_all(data, n: int, seed: int, log, taught=None, body=None):
     from isac_skill_writing.digits import load_digits as sim_load, teacher_path
     from isac_skill_writing.teaching import UnreachablePathError, reach_centre_mm, teach
     from isac_arch.body.physics import BodyPhysics
@@ -68,7 +67,7 @@ def _teach_all(data, n: int, seed: int, log, taught=None):
     digits = [d for d in sim_load(data) if is_validation_writer(d.writer)]
     if any(is_held_out(d.writer) for d in digits):
         raise RuntimeError("calibrate_arm: a held-out writer reached the calibration set")
-    ph = BodyPhysics.of()  # the default body: the arm the shipped calibration is made for
+    ph = BodyPhysics.of(body)  # None: the default body
     at = reach_centre_mm(ph.spec)
     out = []
     for d in stratified(digits, n, seed):
@@ -110,10 +109,19 @@ def _evidence(rec: TemplateRecogniser, models):
 
 def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int = 1000, seed: int = 123,
               n_tess: int = 1000, max_unlabelled: float = 0.015, taught: str | Path | None = None,
-              log=print) -> Path:
-    """Teach, fit and write the arm calibration file; returns its path."""
+              body: Any = None, log=print) -> Path:
+    """Teach, fit and write the arm calibration file; returns its path.
+
+    ``body``: a BodySpec or an installed body's name (None: the default body); ``taught`` demonstrations must
+    have been taught through it.
+    """
+    from isac_arch.body import load_body
+
+    from ..models import body_reference
     from ._combined import fit_threshold, tess_channel_from_counts
     from ._tesseract import TesseractRecogniser
+
+    body = body if body is not None and not isinstance(body, str) else load_body(body)
 
     t0 = time.time()
     full = TemplateRecogniser.load(DEFAULT_TEMPLATES)
@@ -122,41 +130,13 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
                                    temperature=full.temperature_, mlp_params=full.mlp_params_)
     from .build_reader import load_taught
 
-    demos = _teach_all(data, n, seed, log, load_taught(taught) if taught else None)
+    demos = _teach_all(data, n, seed, log, load_taught(taught) if taught else None, body)
     y = np.array([int(d.label) for d, _, _ in demos])
     log(f"({time.time() - t0:.0f} s)")
 
-    # 1a. raw MDS axes -> upright axes: mean loading of each upright axis (unit rows)
-    raw = _models(demos, None, "axes")
-    D_raw, _ = _evidence(rec, raw)
-    k_best = D_raw[np.arange(len(y)), :, y].argmin(1)
-    dsort = np.sort(D_raw[np.arange(len(y)), :, y], axis=1)
-    sure = (dsort[:, 1] - dsort[:, 0]) > np.quantile(dsort[:, 1] - dsort[:, 0], 0.25)
-    Bu = []
-    for (d, q, c), (_, _, km), k in zip(demos, raw, k_best):
-        X = q[c]
-        B = np.linalg.lstsq(km.isomap.embedding_, X - X.mean(0), rcond=None)[0]
-        b = D4[k] @ B
-        Bu.append(b / np.linalg.norm(b, axis=1, keepdims=True))
-    R = np.array(Bu)[sure].mean(0).T  # (6, 2)
-    consistency = np.linalg.norm(R, axis=0)
-    R = R / consistency
-    log(f"raw best-orientation counts {np.bincount(k_best, minlength=8).tolist()}; reference "
-        f"consistency (mean of unit loadings) {consistency.round(3).tolist()}")
-    # 1b. the joint space's anisotropy: rotation-aligned ink -> the writer's own pen path
-    rot = _models(demos, R, "rotation")
-    A, T = [], []
-    for (d, _, _), (Y, c, _) in zip(demos, rot):
-        fe = path_features(ink_strokes(Y, c))[:, :2]
-        ft = path_features(d.strokes_mm())[:, :2]
-        A.append(fe - fe.mean(0))
-        T.append(ft - ft.mean(0))
-    G = np.linalg.lstsq(np.concatenate(A), np.concatenate(T), rcond=None)[0]
-    reference = R @ G
-    log(f"anisotropy map G = {G.round(3).tolist()} (singular values "
-        f"{np.linalg.svd(G)[1].round(3).tolist()})")
-
-    # 2. orientation prior after alignment
+    # 1. the knowledge models, aligned as the skill aligns them: the body's reference
+    reference = body_reference(body)
+    # orientation prior after alignment
     lin = _models(demos, reference, "linear")
     D, P = _evidence(rec, lin)
     k_lin = D[np.arange(len(y)), :, y].argmin(1)
@@ -165,7 +145,7 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
     log(f"aligned best-orientation counts {counts_o.tolist()}; prior {prior.round(4).tolist()} "
         f"({time.time() - t0:.0f} s)")
 
-    # 3. temperature and MLP weight, maximum likelihood / accuracy on these models
+    # 2. temperature and MLP weight, maximum likelihood / accuracy on these models
     def template_logp(tau, w):
         lp = _logsumexp(np.log(prior)[None, :, None] - D / tau, axis=1)
         if w > 0:
@@ -190,7 +170,7 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
     log(f"template expert on validation: {acc_t:.3f} (temperature {temperature:.4g}, mlp_weight "
         f"{mlp_weight})")
 
-    # 4. Tesseract channel, gate and threshold
+    # 3. Tesseract channel, gate and threshold
     tess = TesseractRecogniser()
     n_tess = min(n_tess, len(lin))
     votes = []
@@ -225,10 +205,10 @@ def calibrate(data: str | Path, out: str | Path = DEFAULT_CALIBRATION, *, n: int
 
     out = Path(out)
     np.savez_compressed(
-        out, reference=reference, align=np.array("linear"), reference_rotation=R, anisotropy=G,
-        orientation_prior=prior, orientation_counts=counts_o, temperature=np.float64(temperature),
+        out, orientation_prior=prior, orientation_counts=counts_o, temperature=np.float64(temperature),
         mlp_weight=np.float64(mlp_weight), tess_channel=channel, tess_counts=counts,
         tess_gate=np.float64(gate), threshold=np.float64(threshold),
+        meta_body=np.array(body.name), meta_n_joints=np.int64(body.n_joints),
         meta_n=np.int64(len(y)), meta_writers=np.int64(len({d.writer for d, _, _ in demos})),
         meta_val_acc_template=np.float64(acc_t), meta_seed=np.int64(seed),
         meta_source=np.array(Path(data).name),
@@ -245,11 +225,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-tess", type=int, default=1000)
     ap.add_argument("--max-unlabelled", type=float, default=0.015)
     ap.add_argument("--seed", type=int, default=123)
+    ap.add_argument("--body", default=None, help="the body to teach through (an installed body's name; default: "
+                    "the default body)")
     ap.add_argument("--taught", default=None, help="npz of demonstrations taught through the arm (build_reader's "
                     "--taught cache): digits found there are not taught again")
     a = ap.parse_args(argv)
     calibrate(a.data, a.out, n=a.n, seed=a.seed, n_tess=a.n_tess, max_unlabelled=a.max_unlabelled,
-              taught=a.taught)
+              taught=a.taught, body=a.body)
     return 0
 
 
