@@ -28,7 +28,7 @@ FLOOR = 0.86 if DATA == FIXTURE else 0.90
 
 def test_template_accuracy_on_held_out_writers_above_floor():
     rec = TemplateRecogniser.load(DEFAULT_TEMPLATES)
-    digits = [d for d in load_characters(DATA, held_out=True) if sum(map(len, d.strokes_mm())) >= 5]
+    digits = [d for d in load_characters(DATA, held_out=True) if sum(map(len, d.strokes)) >= 5]
     sample = stratified(digits, 200, seed=0)
     assert all(is_held_out(d.writer) for d in sample)
     assert not ({d.writer for d in sample} & rec.template_writers)
@@ -47,24 +47,23 @@ def _through_the_arm(digits):
     from isac_arch.body.physics import BodyPhysics
     from isac_handwriting.teaching import teach
 
-    from isac_handwriting.models import KnowledgeModel
-    from isac_handwriting.reading import load_calibration
+    from isac_handwriting.models import KnowledgeModel, body_reference
     from isac_handwriting.skill import embed_full
 
-    cal = load_calibration()
     ph = BodyPhysics.of()
+    reference = body_reference(ph.spec)
     out = []
     for d in digits:
         ph.reset()
         ep = teach(ph, teacher_path(d))
-        q, c = ep.theta()[:, :6], ep.contact
-        km = KnowledgeModel.learn(q, pen_down=c, reference=cal["reference"], align=str(cal["align"]))
+        q, c = ep.theta()[:, :-1], ep.contact
+        km = KnowledgeModel.learn(q, pen_down=c, reference=reference, align="linear")
         out.append((d, embed_full(km.embedding01_, c), c))
     return out
 
 
 def test_knowledge_models_through_the_arm_come_out_upright_and_are_read():
-    # held-out writers of the shipped subset: with the arm calibration's joint-space reference the knowledge
+    # held-out writers of the shipped subset: with the body's joint-space reference (its kinematics) the knowledge
     # model is upright (the orientation the templates match best is the identity), and the combined recogniser
     # and the digit reader alone read it (measured 20 and 20 of 20)
     from isac_handwriting.strokes import load_characters as sim_digits

@@ -81,7 +81,6 @@ class LettersSkill(HandwritingSkill):
         self.context_n = int(c.get("context_letters", 3))
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
-        self._cal: dict[str, np.ndarray] | None = None
         self._recent_case: list[str] = []  # "upper"/"lower" of the last letters read with their case certain
 
     # ------------------------------------------------------------------------------------ parts
@@ -159,13 +158,12 @@ class LettersSkill(HandwritingSkill):
 
     def learn(self, episode: Episode) -> Learned:
         import cv2
-        from isac_handwriting.reading import load_calibration, render_knowledge
+        from isac_handwriting.reading import render_knowledge
 
         q, t, contact = self.check_episode(episode)
+        reference = self.reference()  # the body's joint-space directions of its surface's axes
         t0 = time.perf_counter()
-        if self._cal is None:
-            self._cal = load_calibration()
-        km = self.learn_knowledge(q, contact, self._cal)
+        km = self.learn_knowledge(q, contact, reference)
         t1 = time.perf_counter()
         mm, pen_dmp = self.learn_motion(t, q, contact)
         t2 = time.perf_counter()

@@ -123,10 +123,10 @@ class WritingSkill(HandwritingSkill):
         from isac_handwriting.reading import render_knowledge
 
         q, t, contact = self.check_episode(episode)
+        reference = self.reference()  # cached per body: built once, not timed with the model
         t0 = time.perf_counter()
-        # eq. (1)-(4), the ink only; the arm calibration's joint-space reference fixes the embedding's
-        # orientation (MDS leaves it arbitrary) from the joint samples alone
-        km = self.learn_knowledge(q, contact, self.recogniser.calibration_)
+        # eq. (1)-(4), the ink only, oriented by the body's joint-space directions of the surface's axes
+        km = self.learn_knowledge(q, contact, reference)
         t1 = time.perf_counter()
         mm, pen_dmp = self.learn_motion(t, q, contact)  # eq. (5), (7)-(26), and the pen path's DMP
         t2 = time.perf_counter()

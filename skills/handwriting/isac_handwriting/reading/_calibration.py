@@ -17,7 +17,11 @@ _ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NU
 
 
 def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
-    """The arm calibration arrays (``reference`` (6, 2), ``orientation_prior`` (8,), ...)."""
+    """The arm calibration arrays (``orientation_prior`` (8,), ``temperature``, ``tess_channel`` (10, 11), ...).
+
+    None of them is the body's geometry: the knowledge model's joint-space reference comes from the body's
+    kinematics (:func:`~isac_handwriting.models.body_reference`), for any body.
+    """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(_ERR_CAL.format(path=path))

@@ -13,7 +13,8 @@ What it does, on every digit of the shared file's writers that are NOT held out 
 refused here, and checked absent before anything is written):
 
 1. teaches each digit through the simulated arm, as a demonstration is taught, and learns its knowledge
-   model with the arm calibration's reference (what the skill's ``learn`` does);
+   model with the body's reference (:func:`~isac_handwriting.models.body_reference`, what the skill's
+   ``learn`` does);
 2. splits those writers into 4 writer-disjoint folds (by ``sha1(writer) % 5``, 1-4) and trains a
    :class:`DigitReader` on three of them (their knowledge models, ``--augment`` jittered copies and the
    writers' own pen paths, each digit weighed by ``--writer-balance``) to read the fourth; the template

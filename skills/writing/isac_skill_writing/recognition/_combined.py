@@ -194,8 +194,8 @@ class Recogniser(ClassifierMixin, BaseEstimator):
         Confidence below which the label is None; None: the reader file's (without one: the calibration's,
         else the template file's).
     calibration : str, Path or None
-        Arm calibration file (the joint-space reference the skill aligns knowledge models with; the
-        orientation prior and temperature of the templates; without a reader also their Tesseract channel,
+        Arm calibration file (the orientation prior and temperature of the templates on knowledge models
+        made through an arm; without a reader also their Tesseract channel,
         gate and threshold); None: the template file's values and a uniform orientation prior. Applied
         only when ``templates`` is a path (a given recogniser is used as it is).
     tess_gate : float or None
