@@ -2,14 +2,16 @@
 
 import json
 import os
+import queue
 import subprocess
 import sys
 import sysconfig
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from isac_arch.testing import write_config
+from isac_arch.testing import patience, write_config
 
 ROOT = Path(__file__).resolve().parents[2]
 SKILL_DISTRIBUTIONS = ("isac_skill_writing", "isac_skill_pose", "isac_skill_gesture")
@@ -55,6 +57,14 @@ def core_only_python(tmp_path_factory) -> Path:
 def core_and_gesture_python(tmp_path_factory) -> Path:
     """The core and the gesture skill, without the writing skill."""
     return _python_without(tmp_path_factory.mktemp("core-gesture"), ("isac_skill_writing", "isac_skill_pose"))
+
+
+@pytest.fixture(scope="module")
+def core_gesture_and_arm7_python(tmp_path_factory) -> Path:
+    """The core, the gesture skill and the second body, arm7: no ISAC arm, no writing (the letters skill builds
+    on the writing skill: out too), no pose skill."""
+    return _python_without(tmp_path_factory.mktemp("core-gesture-arm7"),
+                           ("isac_sim", "isac_skill_writing", "isac_skill_letters", "isac_skill_pose"))
 
 
 def _runner(py: Path, cwd: Path):
@@ -124,4 +134,41 @@ def test_the_gesture_skill_is_taught_and_executed_without_the_writing_skill(core
         assert ("execution", "succeeded") in kinds and ("gesture_demonstration", "labelled") in kinds, kinds
     finally:
         r = run(*cli, "down", "--config", cfg)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_gesture_skill_drives_the_second_body_without_the_isac_arm(core_gesture_and_arm7_python, tmp_path):
+    # the core, a skill and a body that are not the ISAC arm's: taught through arm7, recalled, executed
+    from isac_arch.blackboard import Blackboard
+    from isac_arch.config import load_config
+
+    run = _runner(core_gesture_and_arm7_python, tmp_path)
+    for module in ("isac_sim", "isac_skill_writing"):
+        r = run("-c", f"import {module}")
+        assert r.returncode == 1 and "ModuleNotFoundError" in r.stderr, module  # the environment really lacks it
+    cli = ("-m", "isac_arch.cli.main")
+    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data",
+                       overrides={"body": "arm7", "agents.actuator.params.pacing": "fast"})
+    r = run(*cli, "up", "--detach", "--config", str(cfg))
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        r = run(*cli, "teach", "wave", "--json", "--config", str(cfg), timeout=300)
+        assert r.returncode == 0 and json.loads(r.stdout)["label"] == "wave", r.stdout + r.stderr
+        # this process joins the group to watch the arm's joints (all seven: a frame of six would be refused)
+        bb = Blackboard.connect(load_config(cfg), source="test", role="client")
+        try:
+            q0 = np.asarray(bb.request(bb.key("actuator.query"), "state", timeout=10 * patience()).data["q"])
+            seen: "queue.Queue" = queue.Queue()
+            bb.subscribe(bb.key("sensor.joint_state"), seen)
+            r = run(*cli, "say", "wave hello", "--json", "--config", str(cfg), "--timeout", "120", timeout=300)
+            assert r.returncode == 0, r.stdout + r.stderr
+            data = json.loads(r.stdout)["payload"]["data"]
+            qs = [np.asarray(seen.get_nowait().payload.q) for _ in range(seen.qsize())]
+        finally:
+            bb.close()
+        assert q0.shape == (7,) and qs and max(np.abs(q - q0).max() for q in qs) > 0.05  # the arm moved
+        # along the gesture: within the gesture skill's limit of its hand's path (max_tracking_mm)
+        assert data["ok"] and data["results"][0]["tracking_rms_mm"] <= 5.0, data
+    finally:
+        r = run(*cli, "down", "--config", str(cfg))
     assert r.returncode == 0, r.stdout + r.stderr
