@@ -64,10 +64,11 @@ def core_and_gesture_python(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def core_gesture_and_arm7_python(tmp_path_factory) -> Path:
-    """The core, the gesture skill and the second body, arm7: no ISAC arm, no writing (the letters skill builds
-    on the writing skill: out too), no pose skill."""
+    """The core, the gesture skill and the second body, arm7: no ISAC arm, no writing (nor the letters, nor the
+    handwriting library they build on), no pose skill."""
     return _python_without(tmp_path_factory.mktemp("core-gesture-arm7"),
-                           ("isac_sim", "isac_skill_writing", "isac_skill_letters", "isac_skill_pose"))
+                           ("isac_sim", "isac_skill_writing", "isac_skill_letters", "isac_handwriting",
+                            "isac_skill_pose"))
 
 
 def _runner(py: Path, cwd: Path):
