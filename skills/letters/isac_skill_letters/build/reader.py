@@ -12,12 +12,12 @@ Every letter of the writers that are NOT held out (``sha1(writer) % 5 != 0``; th
 1. the writers' own pen paths, all of them, described by the writing skill's
    :func:`~isac_handwriting.reading.reader_features`;
 2. ``--per-label`` letters of each of the 52 (at most two a writer) taught through the simulated arm, as a
-   demonstration is (:func:`isac_skill_writing.build.reader.teach_demonstrations`), and their
+   demonstration is (:func:`isac_handwriting.build.taught.teach_demonstrations`), and their
    knowledge models learned with the arm calibration (what the skill's ``learn`` makes of them), with
    ``--augment`` affinely jittered copies;
 3. ``--pen-jitter`` jittered copies of every training writer's pen path (:func:`jittered_pen_features`: an
    affine change, sometimes another stroke order or a stroke drawn the other way, as writers vary them);
-4. those writers split writer-disjoint (:func:`~isac_skill_writing.build.reader.fold_of`): folds 1-3
+4. those writers split writer-disjoint (:func:`~isac_handwriting.build.taught.fold_of`): folds 1-3
    train the reader (the networks and the SVM), fold 0's knowledge models fit its temperature (likelihood) and
    its threshold (at most ``--max-unlabelled`` of them left unlabelled) and give the validation figures the file
    records, the networks' and the SVM's alone beside the mixture's.
