@@ -5,7 +5,7 @@ down) into the world-frame :class:`~isac_arch.skills.TeachingPath` the arm's tea
 the pen path on the physics grid, and the pressing of each stroke, ramped in ``press_ramp_s`` starting
 ``press_lead_s`` before touch-down (so the pen is pressed when the stroke starts, as a tablet records its
 first point only once the pen touches) and out ending ``press_tail_s`` after the stroke's last point.
-:func:`teach` runs a whole demonstration and returns a :class:`DigitEpisode`, the episode with what the
+:func:`teach` runs a whole demonstration and returns a :class:`CharacterRecording`, the episode with what the
 teacher meant in page terms (for the benchmarks).
 """
 
@@ -24,7 +24,7 @@ from isac_arch.body.teaching import check_reachable as _check_reachable_world
 
 from isac_handwriting.strokes import TeacherPath, runs
 
-__all__ = ["DigitEpisode", "UnreachablePathError", "check_reachable", "reach_centre_mm", "teach", "teaching_path"]
+__all__ = ["CharacterRecording", "UnreachablePathError", "check_reachable", "reach_centre_mm", "teach", "teaching_path"]
 
 _ERR_OFF_PAPER = ("teacher path point {idx} (t = {t:.3f} s, page xyz = ({x:.1f}, {y:.1f}, {z:.1f}) mm) is "
                   "unreachable: it is off the paper (page is {W:.0f} x {H:.0f} mm, margin {mg} mm). Place the "
@@ -38,7 +38,7 @@ def reach_centre_mm(spec: Any) -> tuple[float, float]:
 
 
 @dataclass
-class DigitEpisode(Recording):
+class CharacterRecording(Recording):
     """A :class:`~isac_arch.body.teaching.Recording` of a digit, with the teacher's intent on the page.
 
     ``teacher_xyz`` (N, 3) page mm and ``teacher_pen_down`` (N,) at the sample times: BENCHMARK ONLY.
@@ -107,7 +107,7 @@ def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams
 
 def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, params: TeachParams | None = None,
           ink: Any = None, model: Any = None, on_step: Callable[[BodyPhysics, bool], None] | None = None
-          ) -> DigitEpisode:
+          ) -> CharacterRecording:
     """Demonstrate the digit ``path`` by dragging the pen of the compliant arm, and record the encoders.
 
     ``ink`` (an :class:`~isac_handwriting.ink.InkRecorder`) is fed at every physics step of the recorded
@@ -132,5 +132,5 @@ def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, 
     t_pd = np.zeros(len(t_log), dtype=bool)
     for a, b in runs(path.pen_down):
         t_pd |= (t_log >= t_path[a] - 1e-9) & (t_log <= t_path[b - 1] + 1e-9)
-    return DigitEpisode(**{f: getattr(ep, f) for f in Recording.__dataclass_fields__}, teacher_xyz=tx,
+    return CharacterRecording(**{f: getattr(ep, f) for f in Recording.__dataclass_fields__}, teacher_xyz=tx,
                         teacher_pen_down=t_pd, label=path.label, digit_id=path.digit_id)
