@@ -160,6 +160,7 @@ class HandwritingSkill(Skill):
     def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
         super().__init__(config, body=body)
         c = self.config
+        self._fitted_reference: tuple[np.ndarray] | None = None  # what orients its knowledge models, once found
         self.min_samples = int(c.get("min_samples", 20))
         # R = 100 (a 10 x 10 grid): with the paper's 25 the map smooths a 40 mm digit's corners by ~0.3 mm,
         # which cost a fifth of the teacher's path at 0.5 mm (measured in the writing bench, issue 13)
@@ -231,11 +232,26 @@ class HandwritingSkill(Skill):
         return theta[:, :n], t, contact
 
     def reference(self) -> np.ndarray:
-        """The body's joint-space directions of its surface's axes (:func:`~isac_handwriting.models.body_reference`,
-        from its kinematics; cached per body): what orients a knowledge model."""
-        from .models import body_reference
+        """The body's joint-space directions of its surface's axes: what orients a knowledge model.
 
-        return body_reference(self._body())
+        The one fitted on demonstrations taught through this very body, where the arm calibration
+        (``data/arm_calibration.npz``) holds one and says it was made on it (its ``meta_body`` and joint count);
+        else the one of its kinematics (:func:`~isac_handwriting.models.body_reference`, cached per body), which
+        the fitted one matches to cosine 1.000 per axis but for a 3 % aspect (the data's own first-order
+        correction). Measured on the body the shipped file was fitted on, the fitted one kept one more capital
+        letter of 104 labelled (letters-labelling 0.933 -> 0.942) and one digit of 300 fewer (95.67 % against
+        96.00 %): within a sample either way; the fitted one keeps the figures the recognisers were built with."""
+        from .models import body_reference
+        from .reading import load_calibration
+
+        body = self._body()
+        if self._fitted_reference is None:
+            cal = load_calibration()
+            ref = cal.get("reference")
+            made_on = str(cal["meta_body"]) if "meta_body" in cal else None
+            fits = ref is not None and made_on == body.name and np.shape(ref) == (body.n_joints, 2)
+            self._fitted_reference = (np.asarray(ref, float) if fits else body_reference(body),)
+        return self._fitted_reference[0]
 
     def learn_knowledge(self, q: np.ndarray, contact: np.ndarray, reference: np.ndarray) -> KnowledgeModel:
         """The knowledge model of a demonstration (eq. 1-4): the original ISOMAP of its ink (``q`` of shape

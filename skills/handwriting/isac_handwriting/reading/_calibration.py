@@ -19,8 +19,9 @@ _ERR_CAL = ("arm calibration file {path} not found; rebuild it with `OPENBLAS_NU
 def load_calibration(path: str | Path = DEFAULT_CALIBRATION) -> dict[str, np.ndarray]:
     """The arm calibration arrays (``orientation_prior`` (8,), ``temperature``, ``tess_channel`` (10, 11), ...).
 
-    None of them is the body's geometry: the knowledge model's joint-space reference comes from the body's
-    kinematics (:func:`~isac_handwriting.models.body_reference`), for any body.
+    Its ``reference`` (6, 2) is the body's geometry, fitted on the body named by ``meta_body``: the skill uses it
+    on that body only, and the reference of the body's kinematics (:func:`~isac_handwriting.models.body_reference`)
+    on any other (``HandwritingSkill.reference``).
     """
     path = Path(path)
     if not path.exists():
