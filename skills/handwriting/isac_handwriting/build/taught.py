@@ -67,7 +67,7 @@ def save_taught(path: str | Path, taught: dict[str, tuple[np.ndarray, np.ndarray
 
 
 def load_taught(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Read :func:`save_taught`'s file: by id, theta (N, 7) and contact (N,)."""
+    """Read :func:`save_taught`'s file: by id, theta (N, n_joints + 1) and contact (N,)."""
     with np.load(path, allow_pickle=False) as z:
         o, th, c = z["offsets"], z["theta"], z["c"]
         return {str(i): (th[o[k]:o[k + 1]].astype(float), c[o[k]:o[k + 1]]) for k, i in enumerate(z["ids"])}
