@@ -2,7 +2,8 @@
 it on a line of the page, judging what was written. The digits (``isac_skill_writing``) and the letters
 (``isac_skill_letters``) are skills on it; it registers no skill itself.
 
-Learning stage (paper, Section 3.2, Figure 2): from the episode's theta_s (N x (n_joints + 1): the body's joint angles and time) and contact percepts,
+Learning stage (paper, Section 3.2, Figure 2): from the episode's theta_s (N x (n_joints + 1): the body's joint
+angles and time) and contact percepts,
 - the knowledge model: original ISOMAP of the ink samples (eq. 1–4), normalised to [0, 1]^2, recognised
   (templates + the paper's Tesseract reading) to label the demonstration with its meaning;
 - the motion model: modified ISOMAP with temporal neighbours (eq. 5), a GP x = f(t) per latent dimension

@@ -4,7 +4,8 @@ It plugs into isac-arch through the public skill interface only (entry point ``i
 handwriting library's skill base (:class:`isac_handwriting.skill.HandwritingSkill`: the learning stages, the
 regeneration, the planner on the page's lines, the judgement of the ink).
 
-Learning stage (paper, Section 3.2, Figure 2): from the episode's theta_s (N x (n_joints + 1): the body's joint angles and time) and contact percepts,
+Learning stage (paper, Section 3.2, Figure 2): from the episode's theta_s (N x (n_joints + 1): the body's joint
+angles and time) and contact percepts,
 - the knowledge model: original ISOMAP of the ink samples (eq. 1–4), normalised to [0, 1]^2, recognised
   (templates + the paper's Tesseract reading) to label the demonstration with its meaning;
 - the motion model: modified ISOMAP with temporal neighbours (eq. 5), a GP x = f(t) per latent dimension
