@@ -90,11 +90,12 @@ def tool_frame_id(model: pin.Model) -> int:
 def _inertias_from_mujoco(model: pin.Model, path: Path) -> None:
     """Give the Pinocchio model the masses and inertias MuJoCo compiles from the same MJCF.
 
-    The MJCF gives geom masses and ``inertiafromgeom``; and the joints' damping (``model.damping``). Pinocchio's parser does not compute inertias from
+    The MJCF gives geom masses and ``inertiafromgeom``; Pinocchio's parser does not compute inertias from
     geoms (it reads almost-zero bodies), which is harmless for kinematics but wrong for the inverse dynamics
     the tracker's feed-forward needs. MuJoCo's compiled ``body_mass``/``body_ipos``/``body_inertia`` are
     the one source; each Pinocchio joint (the shoulder's three hinges are one composite joint) carries
-    its MuJoCo body, whose frame is the joint's frame (the joints sit at their bodies' origins).
+    its MuJoCo body, whose frame is the joint's frame (the joints sit at their bodies' origins). The joints'
+    damping (``model.damping``) is MuJoCo's too: the tracker adds it to its torque feed-forward.
     """
     import mujoco
 
