@@ -84,7 +84,7 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
     goals: list[ParsedGoal] = []
     clause: list[ParsedGoal] = []  # goals of the current action, which modifiers apply to
     action: tuple[str, str, str] | None = None  # (skill, action, word)
-    # an action word several skills share ("write": digits, letters): each (skill, entry), the object decides
+    # an action word several skills share ("write": two handwriting skills): each (skill, entry), the object decides
     actions: list[tuple[str, str]] = []
     free = {m["skill"]: re.compile(m["pattern"]) for m in lexicon.get(FREE_KEY, []) if m.get("category") == "free"}
     ahead: dict[str, Any] = {}  # a skill's modifier words ("capital"), for the object that follows them
@@ -134,7 +134,7 @@ def parse_command(text: str, lexicon: dict[str, list[dict[str, Any]]]) -> list[P
         # right after the action a subject word is the object too ("write ISAC")
         theirs = {m["category"] for m in meanings if m["skill"] in dict(actions)}
         # a filler, a conjunction or the subject is the object itself as the clause's first object when nothing
-        # after it could be one ("write and", "write the word letters") or, the subject, right away ("write ISAC")
+        # after it could be one ("write and", "write the word robot") or, the subject, right away ("write ISAC")
         nxt = toks[i + 1] if i + 1 < len(toks) else ","
         last = nxt == "," or nxt in _CONJ or nxt in _SPEEDS or nxt in _SIZE_WORDS or bool(_NUMBER.fullmatch(nxt))
         plain = not theirs and not ({"filler", "subject"} & cats) and w not in _CONJ

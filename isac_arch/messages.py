@@ -192,7 +192,7 @@ class SpokenCommand(TextCommand):
     confidence: Annotated[float, Strict(), Field(ge=0.0, le=1.0, allow_inf_nan=False)]
     #: the runners-up, best first (the first is not ``text``)
     alternatives: Annotated[list[Heard], Field(max_length=16)] = Field(default_factory=list)
-    #: the recogniser's own words (before numbers were written as digits), for the log
+    #: the recogniser's own words (before numbers were written as numerals), for the log
     words: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] = ""
     utterance: Id | None = None
     #: seconds of speech, and the wall time (s since the epoch) its end was detected

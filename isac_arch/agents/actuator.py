@@ -169,7 +169,7 @@ class ActuatorAgent(Agent):
 
     def _clock_start(self) -> float:
         # the simulation clock is monotonic across restarts of this agent: everything stamped with it (the
-        # encoder's buffer, a plan's time base, the page's strokes) stays in order, and a restarted arm can
+        # encoder's buffer, a plan's time base, what the observers saw) stays in order, and a restarted arm can
         # never be mistaken for the one before. It starts past both the group's age and the last time the
         # agent before wrote down (fast pacing runs the clock ahead of the wall).
         self._clock_file = self.cfg.data_path("actuator-clock.json")
@@ -347,7 +347,7 @@ class ActuatorAgent(Agent):
         self.reference, self.following, self.sp_on_ref = None, False, None
         self.settle_until_sim = self.physics.time + self.settle_max_s
         self.log.info("holding the arm where it is: %s", why)
-        # a trajectory cut short is seen where it is written (its ink stops there)
+        # a trajectory cut short is seen where it stopped (what its tool left stops there)
         self.publish_event("arm_held", {"reason": why, "t_sim": self.physics.time},
                            request_id=self.setpoint_request_id)
 

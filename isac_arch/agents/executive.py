@@ -345,13 +345,13 @@ class CentralExecutiveAgent(Agent):
             if not state.ok:
                 raise QueryFailed(state.error or "actuator state unavailable")
             if state.data.get("estopped"):
-                # nothing would move: say so now, rather than rehearse, hand over and find no ink
+                # nothing would move: say so now, rather than rehearse, hand over and find nothing done
                 raise _Failed("arm_stopped", f"I cannot {goal.words}: the arm is stopped ({state.data['estopped']}); "
                               "`isac reset` clears it. Nothing moved")
             models = yield from self._stored_models(task, skill, goal)
             timing["retrieve_s"] = time.perf_counter() - t0
             # the arm's state, and where this goal stands in its command (a skill lays out the goals of one
-            # command together: the writing skill spaces the digits of one command as one word)
+            # command together: a skill may lay out the objects of one command together)
             context = {**state.data, "command": {"index": task.index, "goals": len(task.goals),
                                                  "text": task.command}}
             plan = skill.plan(goal, models, context)

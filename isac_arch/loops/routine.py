@@ -79,7 +79,7 @@ class RoutineLoopAgent(Agent):
         self.last_tau = 0.0
         duration = self.tracker.duration
         # the plan as an open-loop trajectory for the arm, to go on along when setpoints are late (realtime
-        # pacing; ~4 ms for a digit): tracking starts meanwhile
+        # pacing; ~4 ms for a handwritten character): tracking starts meanwhile
         try:
             r = yield self.call("actuator.query", "reference", {"id": exec_id}, arrays=self.tracker.reference(),
                                 timeout=5.0)
@@ -116,7 +116,7 @@ class RoutineLoopAgent(Agent):
         self.last_q = None
 
     def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
-        # a restarted arm is a new simulation (its clock, its page): nothing of this plan may run on it
+        # a restarted arm is a new simulation (its clock, its surfaces): nothing of this plan may run on it
         if name == "actuator" and self.tracker is not None:
             self._finish(False, "the actuator agent exited during the execution; the plan is dropped")
 

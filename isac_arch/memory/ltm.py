@@ -304,8 +304,8 @@ class LtmStore:
                 f"changed; restore a backup, or move it away to start an empty memory")
 
     def _quick_check(self) -> None:
-        # PRAGMA quick_check reads every page (not the indexes' contents, as integrity_check does): a damaged
-        # file is found when it is opened, not by the first read that lands on the bad page
+        # PRAGMA quick_check reads every database block (not the indexes' contents, as integrity_check does): a damaged
+        # file is found when it is opened, not by the first read that lands on the bad block
         rows = [line for r in self._conn.execute("PRAGMA quick_check(3)").fetchall() for line in str(r[0]).splitlines()]
         if rows != ["ok"]:
             found = [r for r in rows if not r.startswith("***")]  # "*** in database main ***" only heads them
@@ -478,7 +478,7 @@ class LtmStore:
         with self._read() as conn:
             try:
                 row = conn.execute("SELECT entry_id FROM put_requests WHERE request_id = ?", (request_id,)).fetchone()
-            except sqlite3.OperationalError:  # a read-only file no writer of this version opened yet
+            except sqlite3.OperationalError:  # a read-only file no process of this version opened for writing yet
                 return None
         return None if row is None else str(row[0])
 
