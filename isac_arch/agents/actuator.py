@@ -378,12 +378,6 @@ class ActuatorAgent(Agent):
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
         if isinstance(p, Setpoint):
-            bad = self._joint_count_error(p)
-            if bad:
-                if time.monotonic() - self.clamped_reported > 1.0:
-                    self.bb.error("bad_setpoint", bad, request_id=p.request_id)
-                    self.clamped_reported = time.monotonic()
-                return
             self.setpoint_request_id = p.request_id
             if self.pacing == "realtime":
                 self._on_reference(p)
@@ -398,16 +392,6 @@ class ActuatorAgent(Agent):
                 if reason:
                     self.estop(reason, source=f"percept from {msg.env.source}", t_percept=msg.env.t,
                                received=msg.received or None)
-
-    def _joint_count_error(self, p: Setpoint) -> str | None:
-        """Why a setpoint cannot be for this body (its vectors' lengths), or None."""
-        n = self.physics.n_joints
-        for what in ("q", "qd", "tau"):
-            v = getattr(p, what)
-            if v is not None and len(v) != n:
-                return (f"setpoint refused: {what} has {len(v)} values, the body {self.body.name!r} has {n} joints "
-                        f"({', '.join(self.body.joints)})")
-        return None
 
     def setpoint(self, q: np.ndarray, qd: list[float] | None = None, tau: list[float] | None = None) -> None:
         if self.estopped is not None or self.demo is not None:

@@ -129,9 +129,6 @@ class InternalRehearsalAgent(Agent):
         if unknown:
             return Reply(ok=False, error=f"no observer {unknown}: installed are {sorted(self.observer_classes)}")
         observers = {n: self.observer_classes[n](self.observer_config.get(n, {})) for n in names}
-        if q0.shape != (self.physics.n_joints,):
-            return Reply(ok=False, error=f"rehearse: q0 has {q0.size} values, the body has {self.physics.n_joints} "
-                                         "joints")
         out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers,
                        tau_limit=self.tau_limit, tracker_model=self.tracker_model)
         from ..messages import NdArray

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import psutil_free  # noqa: F401  (local helper below, no psutil dependency)
 import pytest
 
@@ -150,3 +151,21 @@ def test_ps_merges_the_supervisors_of_two_hosts(tmp_path):
     finally:
         for cfg in (cfg_b, cfg_a):
             subprocess.run(cli + ["down", "--config", str(cfg)], capture_output=True, text=True, timeout=60)
+
+
+def test_a_joint_vector_of_another_length_than_the_bodys_is_refused_by_the_agent_that_takes_it(group):
+    # the count is checked where the message or the arguments are decoded, in the agent's own process: a rehearsal
+    # asked from five joint angles of the six-joint arm is refused, naming both counts, and the arm is not moved
+    t = np.linspace(0.0, 1.0, 11)
+    r = group.request("rehearsal.query", "rehearse", {"q0": [0.0] * 5},
+                      arrays={"t": t, "q": np.zeros((11, 5)), "tip": np.full((11, 3), np.nan)})
+    assert not r.ok and "5 joint values, the group's body has 6 joints" in r.error, r.error
+    q0 = np.asarray(group.request("actuator.query", "state").data["q"])
+    errors = group.listen("error/**")
+    group.inject_raw("cmd/actuator", json.dumps({
+        "kind": "setpoint", "v": 1, "source": "x", "robot": group.cfg.robot, "t": 1.0, "seq": 0,
+        "payload": {"q": [0.5] * 5}}).encode())
+    m = group.wait_for(lambda m: m.env.kind == "error" and "the group's body has 6 joints" in m.payload.message, 20,
+                       inbox=errors)
+    assert m.payload.code == "bad_message" and m.env.source == "actuator"
+    assert np.allclose(group.request("actuator.query", "state").data["q"], q0, atol=1e-6)  # the arm did not move

@@ -203,8 +203,9 @@ def sim_demonstration(digit: dict[str, Any], *, rate_hz: float = 100.0, size_mm:
                          rate_hz=float(digit["rate_hz"]), mm_per_unit=float(digit["mm_per_unit"]),
                          strokes=[np.asarray(s, dtype=float) for s in digit["strokes"]],
                          source=digit.get("source", ""), quality=digit.get("quality", ""))
-    x0, y0, x1, y1 = body.surface().reach_mm
-    path = sim_strokes.teacher_path(d, size_mm=size_mm, at=((x0 + x1) / 2, (y0 + y1) / 2), dt_s=1.0 / rate_hz)
+    from ..teaching import reach_centre_mm
+
+    path = sim_strokes.teacher_path(d, size_mm=size_mm, at=reach_centre_mm(body), dt_s=1.0 / rate_hz)
     model = _sim_model(kin, body)
     data = model.createData()
     oMpage = kin.surface_placement(body)
