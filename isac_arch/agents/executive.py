@@ -23,6 +23,7 @@ import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Iterator
 
 import numpy as np
@@ -84,11 +85,8 @@ class CentralExecutiveAgent(Agent):
     op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}
 
     def setup(self) -> None:
-        self.skill_classes = discover_skills()
-        from ..body import load_body  # the declaration only: the body's MJCF is read by whichever skill needs it
-
-        self.body = load_body(self.cfg.body)
-        self.skills = {n: c(self.cfg.skills.get(n, {}), body=self.body) for n, c in self.skill_classes.items()}
+        # the skills (and what they import: scikit-learn, the handwriting library, OpenCV) are loaded at the
+        # first learning, command or `skills` query (:attr:`skills`), not here: a waiting executive carries none
         self.ltm = LtmCalls(timeout=float(self.params.get("ltm_timeout_s", 20.0)))
         #: how long past its planned duration an execution may run before it is given up
         self.execution_slack_s = float(self.params.get("execution_slack_s", 30.0))
@@ -98,6 +96,19 @@ class CentralExecutiveAgent(Agent):
         self._exec: tuple[str, Future] | None = None  # the execution under way: its id, and what ends it
         # commands an executive before this one took and never answered (it was killed): answered now
         self.spawn(self._answer_orphans())
+
+    @cached_property
+    def skill_classes(self) -> dict[str, type[Skill]]:
+        """Every installed skill class, discovered at the first use (a broken one is logged then)."""
+        return discover_skills()
+
+    @cached_property
+    def skills(self) -> dict[str, Skill]:
+        """The skills, made for the group's body at the first learning or command."""
+        from ..body import load_body  # the declaration only: the body's MJCF is read by whichever skill needs it
+
+        body = load_body(self.cfg.body)
+        return {n: c(self.cfg.skills.get(n, {}), body=body) for n, c in self.skill_classes.items()}
 
     # -- events ------------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
