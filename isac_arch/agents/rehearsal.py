@@ -9,22 +9,23 @@ would leave on the work surface. The skill that made the plan then judges it.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..agent import Agent
-from ..body.kinematics import build_model
-from ..body.physics import BodyPhysics
 from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
-from ..loops.tracking import Tracker, TrackerConfig
 from ..messages import NoArgs, RehearseArgs, Reply
+
+if TYPE_CHECKING:  # MuJoCo and Pinocchio are loaded at the first rehearsal, not with the module
+    from ..body.physics import BodyPhysics
+    from ..loops.tracking import TrackerConfig
 
 __all__ = ["InternalRehearsalAgent", "rehearse"]
 
 
 def rehearse(physics: BodyPhysics, q0: np.ndarray, plan: dict[str, np.ndarray], *, control_hz: float = 500.0,
-             limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig = TrackerConfig(),
+             limits: SafetyLimits = SafetyLimits(), tracker_config: TrackerConfig | None = None,
              settle_s: float = 0.1, observers: dict[str, Any] | None = None,
              tau_limit: np.ndarray | None = None, tracker_model: Any = None) -> dict[str, Any]:
     """Run ``plan`` from ``q0`` in ``physics`` (a private :class:`~isac_arch.body.BodyPhysics`) and report what
@@ -32,8 +33,14 @@ def rehearse(physics: BodyPhysics, q0: np.ndarray, plan: dict[str, np.ndarray], 
 
     ``observers`` (name -> :class:`~isac_arch.skills.Observer`) look at every control step; their
     readings are returned under ``observations``. ``tau_limit`` (n_joints,) clips the torque feed-forward as the
-    actuator clips it (default: the body's declared limits).
+    actuator clips it (default: the body's declared limits). ``tracker_config``: the routine loop's
+    tracker settings (default :class:`~isac_arch.loops.tracking.TrackerConfig`).
     """
+    from ..body.kinematics import build_model
+    from ..loops.tracking import Tracker, TrackerConfig
+
+    if tracker_config is None:
+        tracker_config = TrackerConfig()
     observers = dict(observers or {})
     dt = 1.0 / control_hz
     steps = max(1, int(round(dt / physics.timestep)))
@@ -103,18 +110,34 @@ class InternalRehearsalAgent(Agent):
 
     def setup(self) -> None:
         from ..body import load_body
-        from ..skills import discover_observers
 
-        body = load_body(self.cfg.body)
-        self.physics = BodyPhysics(body)  # private: never the actuator's
-        self.tracker_model = build_model(body)
-        self.observer_classes = discover_observers()
+        self.body = load_body(self.cfg.body)  # the declaration only (no MuJoCo, no Pinocchio)
+        #: the private simulation, the tracker's kinematic model and the installed observers, made at the first
+        #: rehearsal (:meth:`_sim`): MuJoCo and Pinocchio cost this process ~70 MB and ~1 s to load, which a
+        #: group that waits does not pay
+        self.physics: BodyPhysics | None = None
+        self.tracker_model: Any = None
+        self.observer_classes: dict[str, Any] = {}
         self.observer_config = dict(self.params.get("observers", {}))
         self.control_hz = float(self.params.get("control_hz", 500.0))
         self.limits = SafetyLimits(**self.params.get("safety", {}))
         # the feed-forward torque is clipped as the group's arm clips it
         arm = self.cfg.agents.get("actuator")
-        self.tau_limit = np.asarray((arm.params if arm else {}).get("tau_limit_nm") or body.tau_limit_nm, float)
+        self.tau_limit = np.asarray((arm.params if arm else {}).get("tau_limit_nm") or self.body.tau_limit_nm,
+                                    float)
+
+    def _sim(self) -> tuple[BodyPhysics, Any]:
+        """The private simulation of the body (never the actuator's) and its kinematic model, made once, with
+        the installed observers (:attr:`observer_classes`)."""
+        if self.physics is None:
+            from ..body.kinematics import build_model
+            from ..body.physics import BodyPhysics
+            from ..skills import discover_observers
+
+            self.observer_classes = discover_observers()
+            self.tracker_model = build_model(self.body)
+            self.physics = BodyPhysics(self.body)
+        return self.physics, self.tracker_model
 
     def op_rehearse(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         try:
@@ -124,13 +147,14 @@ class InternalRehearsalAgent(Agent):
                 plan["force"] = arrays["force"]
         except KeyError as exc:
             return Reply(ok=False, error=f"rehearse needs args q0 and arrays t, q, tip: missing {exc}")
+        physics, model = self._sim()
         names = list(args.get("observers") or [])
         unknown = [n for n in names if n not in self.observer_classes]
         if unknown:
             return Reply(ok=False, error=f"no observer {unknown}: installed are {sorted(self.observer_classes)}")
         observers = {n: self.observer_classes[n](self.observer_config.get(n, {})) for n in names}
-        out = rehearse(self.physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers,
-                       tau_limit=self.tau_limit, tracker_model=self.tracker_model)
+        out = rehearse(physics, q0, plan, control_hz=self.control_hz, limits=self.limits, observers=observers,
+                       tau_limit=self.tau_limit, tracker_model=model)
         from ..messages import NdArray
 
         arrs = out.pop("arrays")
