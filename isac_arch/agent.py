@@ -36,7 +36,6 @@ import logging
 import os
 import queue
 import signal
-import sys
 import threading
 import time
 import traceback
@@ -48,15 +47,15 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar, Generator
 
 from .agent_class import AgentBase
-from .agent_class import load_agent_class as _load_class
+from .agent_class import import_agent_class as _load_class
 from .agents._args import ArgError
 from .blackboard import BadMessage, Blackboard, Dropped, Incoming, QueryFailed, QueryIn, ReplyIn
 from .config import AgentConfig, Config
-from .logs import add_file_log
+from .logs import setup_process_logging, tag_thread
 from .messages import EVENTS, Control, Event, Reply
 
-__all__ = ["Agent", "Call", "Deferred", "Future", "Task", "load_agent_class", "run_agent", "declared_keys",
-           "render_agents_markdown"]
+__all__ = ["Agent", "Call", "Deferred", "Future", "Task", "PHASES", "load_agent_class", "run_agent", "run_process",
+           "declared_keys", "render_agents_markdown"]
 
 log = logging.getLogger("isac.agent")
 
@@ -402,46 +401,124 @@ def load_agent_class(module: str) -> type[Agent]:
     return cls
 
 
-def _watch_parent(parent_pid: int, stop: threading.Event) -> None:
-    # an agent whose supervisor died (kill -9) must not linger: leave when re-parented
-    while not stop.wait(0.5):
-        if os.getppid() != parent_pid:
-            os.kill(os.getpid(), signal.SIGTERM)
+#: an agent's start-up phases, in order, as its process reports them to the supervisor (``isac ps``)
+PHASES: tuple[str, ...] = ("spawned", "imported", "connected", "ready")
+
+
+class _Wake:
+    """Put into an agent's inbox to wake its loop (a stop): never dispatched."""
+
+
+_WAKE = _Wake()
+
+
+class _Reporter:
+    """The agents' side of the supervisor's pipe: start-up phases and failures, from any agent's thread."""
+
+    def __init__(self, conn: Any | None):
+        self.conn = conn
+        self._lock = threading.Lock()
+
+    def __call__(self, *msg: Any) -> None:
+        if self.conn is None:
             return
+        with self._lock:
+            try:
+                self.conn.send(msg)
+            except (OSError, ValueError):  # the supervisor is gone: the watcher below stops us
+                pass
 
 
-def _setup_logging(cfg: Config, name: str) -> None:
-    logging.basicConfig(
-        level=getattr(logging, cfg.log_level),
-        format=f"%(asctime)s %(levelname)s [{name}] %(name)s: %(message)s",
-        stream=sys.stderr,
-        force=True,
-    )
-    add_file_log(cfg, name)  # the agent's own rotated file, for `isac logs AGENT`
+def _watch_supervisor(conn: Any, stop: threading.Event, done: threading.Event) -> None:
+    # the supervisor never writes to the pipe: it closes with the supervisor (a kill -9 too), and then the
+    # blocked read ends. No clock: an agent whose supervisor died leaves at once, not at its next check
+    try:
+        while True:
+            conn.recv()
+    except (EOFError, OSError):
+        pass
+    stop.set()
+    done.set()
 
 
-def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
-              parent_pid: int | None = None) -> None:
-    """Entry point of an agent's process (spawned): open the session here, in the child, and loop."""
-    cfg = Config.model_validate_json(cfg_json)
-    _setup_logging(cfg, name)
-    acfg = cfg.agents[name]
-    cls = load_agent_class(acfg.module)
-    stop = threading.Event()
+def run_process(process: str, cfg_jsons: dict[str, str], connect: list[str] | None = None,
+                conn: Any | None = None) -> int:
+    """Entry point of a spawned process running the agents of ``cfg_jsons`` (agent -> its config, with its own
+    credential), each in its own thread with its own blackboard session, loop and liveliness token.
+
+    The start-up phases of each agent (:data:`PHASES`) go to the supervisor over ``conn``. Signals are handled
+    here, in the main thread only: SIGTERM stops every agent; SIGINT is ignored (the supervisor decides the
+    order of shutdown). When one agent's loop ends (a ``stop`` control, or an exception) the process ends with
+    it, its other agents stopped: the supervisor supervises the process. Returns the exit status: 1 if an agent
+    ended by an exception (or failed to start), else 0.
+    """
+    names = list(cfg_jsons)
+    cfg = Config.model_validate_json(cfg_jsons[names[0]])
+    setup_process_logging(cfg, process, names)
+    report = _Reporter(conn)
+    for n in names:
+        report("phase", n, "spawned")
+    stop, done = threading.Event(), threading.Event()
 
     def on_term(signum: int, frame: Any) -> None:
         stop.set()
+        done.set()
 
     signal.signal(signal.SIGTERM, on_term)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the supervisor decides the order of shutdown
-    if parent_pid is not None:
-        threading.Thread(target=_watch_parent, args=(parent_pid, stop), daemon=True).start()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if conn is not None:
+        threading.Thread(target=_watch_supervisor, args=(conn, stop, done), name="isac-watch", daemon=True).start()
+    boards: dict[str, Blackboard] = {}
+    codes: dict[str, int] = {}
+    threads = []
+    for n in names:
+        t = threading.Thread(target=_run_one, args=(n, cfg_jsons[n], connect, report, stop, done, boards, codes),
+                             name=f"agent-{n}", daemon=True)
+        threads.append(t)
+    for t in threads:
+        t.start()
+    tag_thread(None)
+    done.wait()  # interrupted for the signal handler (a lock wait is, on POSIX): no periodic wake
+    stop.set()
+    for bb in list(boards.values()):
+        bb.inbox.put(_WAKE)
+    deadline = time.monotonic() + max(0.5, cfg.supervisor.stop_timeout_s - 0.5)
+    for t in threads:
+        t.join(max(0.0, deadline - time.monotonic()))
+    left = [t.name for t in threads if t.is_alive()]
+    code = 1 if any(v != 0 for v in codes.values()) else 0
+    if left:
+        log.warning("%s: %s did not stop within %.1f s; leaving", process, ", ".join(left),
+                    cfg.supervisor.stop_timeout_s)
+        logging.shutdown()
+        os._exit(code)
+    return code
 
-    bb = Blackboard.connect(cfg, source=name, role="agent", connect=connect)
-    bb.restrict(list(cls.writes))  # the declaration is enforced: nothing else goes out
-    bb.forbid_blocking = True  # and no handler waits for another agent
-    bb.inbox.limit = cls.inbox_limit
+
+def run_agent(name: str, cfg_json: str, connect: list[str] | None = None) -> int:
+    """One agent in this process (its own thread), until SIGTERM or its loop ends: :func:`run_process`."""
+    return run_process(name, {name: cfg_json}, connect)
+
+
+def _run_one(name: str, cfg_json: str, connect: list[str] | None, report: _Reporter, stop: threading.Event,
+             done: threading.Event, boards: dict[str, Blackboard], codes: dict[str, int]) -> None:
+    """One agent of the process, on its own thread: import, connect, set up, declare alive, loop."""
+    tag_thread(name)
+    phase = "spawned"
+    bb: Blackboard | None = None
     try:
+        cfg = Config.model_validate_json(cfg_json)
+        acfg = cfg.agents[name]
+        cls = load_agent_class(acfg.module)
+        phase = "imported"
+        report("phase", name, phase)
+        bb = Blackboard.connect(cfg, source=name, role="agent", connect=connect)
+        boards[name] = bb
+        phase = "connected"
+        report("phase", name, phase)
+        bb.restrict(list(cls.writes))  # the declaration is enforced: nothing else goes out
+        bb.forbid_blocking = True  # and no handler waits for another agent
+        bb.inbox.limit = cls.inbox_limit
         agent = cls(name, cfg, acfg, bb)
         polled = cls.polled_keys(dict(acfg.params))
         for k in cls.reads:
@@ -459,13 +536,22 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None,
             bb.serve(bb.pattern(k))
         agent.setup()
         bb.alive_token(name)
+        phase = "ready"
+        report("phase", name, phase)
         log.info("%s up (pid %d)", name, os.getpid())
-        _loop(agent, bb, stop)
+        if not stop.is_set():
+            _loop(agent, bb, stop)
         agent.shutdown()
+        codes[name] = 0
+        log.info("%s stopped", name)
+    except BaseException as exc:
+        codes[name] = 1
+        log.exception("%s ended by an exception (phase %s)", name, phase)
+        report("failed", name, phase, f"{type(exc).__name__}: {exc}"[:500])
     finally:
-        bb.close()
-        stop.set()
-    log.info("%s stopped", name)
+        if bb is not None:
+            bb.close()
+        done.set()  # one agent's end is its process's: the supervisor supervises processes
 
 
 def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:
@@ -526,12 +612,24 @@ def _report_bad(agent: Agent, bb: Blackboard, item: BadMessage) -> None:
     bb.error("bad_message", f"{item.key}: {item.error.reason}{more}", key=item.key, raw=item.error.raw)
 
 
+def _next_wake(agent: Agent, bb: Blackboard, period: float | None, next_tick: float) -> float | None:
+    """How long the loop may sleep: until its next tick, the nearest deadline of a future, or (when Zenoh's
+    ring buffers are polled) a fifth of a second; with none of these, until a message or a stop comes."""
+    now = time.monotonic()
+    waits = [next_tick - now] if period else []
+    if agent._futures:
+        waits += [f.deadline - now for f in agent._futures if f.deadline is not None]
+    if bb.polls:
+        waits.append(0.2)
+    return max(0.0, min(waits)) if waits else None
+
+
 def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
     max_batch = agent.max_intake
     next_tick = time.monotonic()
     while not stop.is_set() and agent.running:
         period = 1.0 / agent.tick_hz if agent.tick_hz else None
-        timeout = max(0.0, next_tick - time.monotonic()) if period else 0.2
+        timeout = _next_wake(agent, bb, period, next_tick)
         if bb.polls and bb.poll(max_batch):
             timeout = 0.0
         try:
@@ -540,6 +638,8 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
             item = None
         n = 0
         while item is not None:
+            if item is _WAKE:
+                break
             try:
                 _dispatch(agent, bb, item)
             except Exception as exc:  # a bug in a handler: report and keep serving

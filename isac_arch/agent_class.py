@@ -6,14 +6,19 @@ What is checked of an agent before any process is spawned reads its class's decl
 the framework imports the blackboard, which logs in with the credential, and the configuration checks the
 parameters, so an import of the framework from either would close a ring. :class:`AgentBase` is what tells
 an agent's class here; :class:`isac_arch.agent.Agent` is its subclass (subclass that one).
+
+The supervisor must not carry what its agents carry (MuJoCo, Pinocchio, SciPy...): it has the classes
+imported and checked in a short-lived child process (:func:`isac_arch.params.describe_agents`), which sends back
+each class's declarations, and it registers them here: :func:`load_agent_class` then answers the supervisor's
+checks with a *described* class (the declarations only, :func:`described`) instead of importing the module.
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import ClassVar
+from typing import Any, ClassVar
 
-__all__ = ["AgentBase", "load_agent_class"]
+__all__ = ["AgentBase", "load_agent_class", "import_agent_class", "described", "register_described"]
 
 
 class AgentBase:
@@ -25,7 +30,20 @@ class AgentBase:
     serves: ClassVar[tuple[str, ...]]
 
 
+#: module -> its class as described by a child process (see describe_agents): the declarations, no code
+_DESCRIBED: dict[str, type[AgentBase]] = {}
+
+
 def load_agent_class(module: str) -> type[AgentBase]:
+    """The class of ``module``: as described (:func:`describe_agents`) in a process that had it described,
+    else imported (:func:`import_agent_class`)."""
+    if module in _DESCRIBED:
+        return _DESCRIBED[module]
+    return import_agent_class(module)
+
+
+def import_agent_class(module: str) -> type[AgentBase]:
+    """The class of ``module``, imported (never a described stand-in)."""
     mod_name, _, cls_name = module.partition(":")
     try:
         mod = importlib.import_module(mod_name)
@@ -38,3 +56,16 @@ def load_agent_class(module: str) -> type[AgentBase]:
     if not (isinstance(cls, type) and issubclass(cls, AgentBase)):
         raise TypeError(f"{module} is not an isac_arch Agent subclass")
     return cls
+
+
+def described(module: str, decl: dict[str, Any]) -> type[AgentBase]:
+    """A stand-in class for ``module``: its declarations (role, reads, writes, serves), nothing to run."""
+    cls_name = module.partition(":")[2] or "Agent"
+    return type(cls_name, (AgentBase,), {"role": str(decl.get("role", "")), "reads": tuple(decl["reads"]),
+                                         "writes": tuple(decl["writes"]), "serves": tuple(decl["serves"]),
+                                         "described": True, "__module__": module.partition(":")[0]})
+
+
+def register_described(classes: dict[str, type[AgentBase]]) -> None:
+    """From now on :func:`load_agent_class` answers these modules with these described classes."""
+    _DESCRIBED.update(classes)

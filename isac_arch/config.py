@@ -47,6 +47,9 @@ class AgentConfig(_Strict):
     restart_window_s: float = Field(60.0, gt=0, allow_inf_nan=False)
     rate_hz: float | None = Field(None, gt=0)
     host: str = Field("local", description="which host runs it; `isac up --host NAME` starts only those")
+    #: the process it runs in: agents of one ``process`` name share one spawned process, each in its own thread
+    #: with its own session, loop and liveliness token (default: a process of its own, named as the agent)
+    process: str | None = Field(None, pattern=r"^[A-Za-z0-9_\-]+$", max_length=64)
     params: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("module")
@@ -118,7 +121,12 @@ class SupervisorConfig(_Strict):
     backoff_max_s: float = Field(5.0, gt=0)
     stable_after_s: float = Field(30.0, gt=0, description="an agent up this long has its backoff reset")
     stop_timeout_s: float = Field(5.0, gt=0)
-    start_timeout_s: float = Field(30.0, gt=0)
+    #: a starting process whose agents report no new start-up phase (spawned, imported, connected, ready) for
+    #: this long is stalled: the supervisor kills it (a failure, restarted per its policy) and `isac up --detach`
+    #: stops the group naming the agent and its phase. `isac up --timeout N` sets it for one start.
+    start_stall_s: float = Field(60.0, gt=0, le=3600, allow_inf_nan=False)
+    #: replaced by start_stall_s; never read (still accepted, so an older config file loads)
+    start_timeout_s: float | None = Field(None, gt=0)
 
 
 class PathsConfig(_Strict):
@@ -157,6 +165,24 @@ class Config(_Strict):
         return {
             n: a for n, a in self.agents.items() if a.enabled and (host is None or a.host in (host, "any"))
         }
+
+    def processes(self, host: str | None = None) -> dict[str, list[str]]:
+        """Process name -> the enabled agents it runs, in the config's order (a process is placed where its
+        first agent is): an agent without ``process`` runs in its own, named as the agent."""
+        out: dict[str, list[str]] = {}
+        for n, a in self.enabled_agents(host).items():
+            out.setdefault(a.process or n, []).append(n)
+        return out
+
+    @model_validator(mode="after")
+    def _processes(self) -> "Config":
+        # a process named as an agent runs that agent: its log file is the agent's, and `isac restart` names it
+        for n, a in self.agents.items():
+            p = a.process
+            if p is not None and p != n and p in self.agents and (self.agents[p].process or p) != p:
+                raise ValueError(f"agents.{n}.process: {p!r} is the name of agent {p!r}, which runs in process "
+                                 f"{self.agents[p].process!r}: name the shared process otherwise")
+        return self
 
     def data_path(self, *parts: str) -> Path:
         return Path(self.paths.data_dir).joinpath(*parts)
@@ -217,6 +243,10 @@ def _format_errors(exc: ValidationError, source: str, origins: dict[str, str] | 
         loc = ".".join(str(x) for x in e["loc"])
         got = e.get("input")
         got_s = repr(got) if not isinstance(got, dict) else "a table"
+        if not loc:  # a check across keys (the model's own): its message names them
+            msg = e["msg"].removeprefix("Value error, ")
+            rows.append((origin_of(msg.split(":", 1)[0], origins or {}, source), msg))
+            continue
         rows.append((origin_of(loc, origins or {}, source), f"{loc}: {e['msg']} (got {got_s})"))
     where = dict.fromkeys(o for o, _ in rows)
     if len(rows) == 1:  # the usual case: one bad value, in one line with where it came from

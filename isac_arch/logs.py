@@ -11,6 +11,8 @@ from __future__ import annotations
 import logging
 import logging.handlers
 import re
+import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,8 @@ from typing import Iterator
 
 from .config import Config
 
-__all__ = ["MAX_BYTES", "BACKUPS", "add_file_log", "log_dir", "log_files", "records", "merged", "follow"]
+__all__ = ["MAX_BYTES", "BACKUPS", "add_file_log", "log_dir", "log_files", "records", "merged", "follow",
+           "setup_process_logging", "tag_thread"]
 
 #: a file is rotated past this size, keeping this many old ones (``name.log.1`` ... ``name.log.3``)
 MAX_BYTES = 5 << 20
@@ -44,6 +47,60 @@ def add_file_log(cfg: Config, name: str) -> logging.Handler | None:
     h.setFormatter(logging.Formatter(f"%(asctime)s %(levelname)s [{name}] %(name)s: %(message)s"))
     logging.getLogger().addHandler(h)
     return h
+
+
+#: thread id -> the agent it runs, in a process of several agents (set by each agent's thread)
+_THREAD_AGENT: dict[int, str] = {}
+
+
+def tag_thread(agent: str | None) -> None:
+    """Records logged from the calling thread are the agent's (``None``: the process's own)."""
+    if agent is None:
+        _THREAD_AGENT.pop(threading.get_ident(), None)
+    else:
+        _THREAD_AGENT[threading.get_ident()] = agent
+
+
+class _Tag(logging.Filter):
+    """Gives a record its ``agent``: its thread's, else the one its logger is named for (``isac.<agent>``), else
+    the process's; with ``only``, passes the records of that agent alone (its file)."""
+
+    def __init__(self, agents: list[str], default: str, only: str | None = None):
+        super().__init__()
+        self.agents = set(agents)
+        self.default = default
+        self.only = only
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        agent = getattr(record, "agent", None)
+        if agent is None:
+            agent = _THREAD_AGENT.get(record.thread or 0)
+            if agent is None and record.name.startswith("isac."):
+                head = record.name[5:].split(".", 1)[0]
+                agent = head if head in self.agents else None
+            record.agent = agent = agent or self.default
+        return self.only is None or agent == self.only
+
+
+def setup_process_logging(cfg: Config, process: str, agents: list[str]) -> None:
+    """Logging of a spawned process running ``agents``: one stream (the group's), and each agent's own rotated
+    file (``<name>.log``, for ``isac logs AGENT``), every record tagged ``[agent]``. Records of no agent (a
+    thread of no agent's) go to the process's file: the agent's own when it runs alone, else ``<process>.log``."""
+    fmt = logging.Formatter("%(asctime)s %(levelname)s [%(agent)s] %(name)s: %(message)s")
+    default = agents[0] if len(agents) == 1 else process
+    root = logging.getLogger()
+    for h in list(root.handlers):
+        root.removeHandler(h)
+    root.setLevel(getattr(logging, cfg.log_level))
+    stream = logging.StreamHandler(sys.stderr)
+    stream.setFormatter(fmt)
+    stream.addFilter(_Tag(agents, default))
+    root.addHandler(stream)
+    for name in dict.fromkeys([*agents, default]):
+        h = add_file_log(cfg, name)
+        if h is not None:
+            h.setFormatter(fmt)
+            h.addFilter(_Tag(agents, default, only=name))
 
 
 def log_files(cfg: Config) -> dict[str, Path]:

@@ -18,17 +18,19 @@ An agent that declares no model (and is not a core agent) has its parameters unc
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import traceback
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .agent_class import load_agent_class
+from .agent_class import described, import_agent_class, register_described
 
 if TYPE_CHECKING:
     from .config import AgentConfig, Config
 
 __all__ = ["AgentParams", "SafetyParams", "CORE_PARAMS", "params_model", "check_params", "check_agents",
-           "ConfigError"]
+           "describe_agents", "ConfigError"]
 
 
 class ConfigError(ValueError):
@@ -233,5 +235,63 @@ def check_agents(cfg: Config, *, host: str | None = None, load: bool = False) ->
     for name, acfg in cfg.enabled_agents(host).items():
         cls = None
         if load:
-            cls = load_agent_class(acfg.module)
+            cls = import_agent_class(acfg.module)
         check_params(name, acfg, cls)
+
+
+def _describe(cfg: Config, host: str | None) -> dict[str, Any]:
+    # in the child: import each class, check its parameters against its model, say what it declares
+    out: dict[str, Any] = {}
+    for name, acfg in cfg.enabled_agents(host).items():
+        cls = import_agent_class(acfg.module)
+        check_params(name, acfg, cls)
+        out[acfg.module] = {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
+                            "serves": list(cls.serves)}
+    return out
+
+
+def _describe_child(conn: Any, cfg: Config, host: str | None) -> None:
+    try:
+        conn.send(("ok", _describe(cfg, host)))
+    except BaseException as exc:  # the refusal goes back as it is: a one-line error in the parent
+        conn.send(("error", type(exc).__name__, str(exc), traceback.format_exc(limit=3)))
+    finally:
+        conn.close()
+
+
+_ERRORS = {"ImportError": ImportError, "ModuleNotFoundError": ImportError, "TypeError": TypeError}
+
+
+def describe_agents(cfg: Config, host: str | None = None) -> dict[str, type]:
+    """:func:`check_agents` with ``load``, in a child process, and each class's declarations registered here.
+
+    Every enabled agent's class is imported and its parameters checked (a skill's ``params_model`` too), with
+    the same one-line :class:`ConfigError`, ``ImportError`` or ``TypeError``, raised here; this process imports
+    no agent module (the supervisor carries nothing its agents carry: MuJoCo, Pinocchio, SciPy...). Returns
+    module -> its described class (:func:`isac_arch.agent_class.described`), which
+    :func:`isac_arch.agent_class.load_agent_class` answers from now on (the router's access control reads it).
+    The child is forked where the platform forks (nothing to start: it has what is imported already), else
+    spawned.
+    """
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_describe_child, args=(send, cfg, host), name="isac-describe", daemon=True)
+    proc.start()
+    send.close()
+    try:
+        msg = recv.recv()
+    except EOFError:
+        proc.join()
+        raise RuntimeError(f"the process that checks the agents' classes ended with {proc.exitcode} "
+                           "before it answered") from None
+    finally:
+        recv.close()
+    proc.join()
+    if msg[0] == "error":
+        _, kind, text, _tb = msg
+        if kind == "ConfigError":
+            raise ConfigError(text)
+        raise _ERRORS.get(kind, RuntimeError)(text if kind in _ERRORS else f"{kind}: {text}")
+    out = {module: described(module, decl) for module, decl in msg[1].items()}
+    register_described(out)
+    return out

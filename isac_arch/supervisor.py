@@ -1,10 +1,18 @@
-"""The process group: an embedded Zenoh router and one spawned process per agent, supervised.
+"""The process group: an embedded Zenoh router and the agents' spawned processes, supervised.
 
 ``Group.run()`` is what ``isac up`` runs. The router is a Zenoh session in router mode inside this process
-(unless ``connect`` is given: then the group joins an existing network). Each agent is started with the
-``spawn`` method and opens its own session in the child. A crashed agent is restarted per its policy
-(``never``, ``on-failure``, ``always``; at most ``max_restarts`` times) after an exponential backoff.
-SIGTERM or Ctrl-C stops the agents in reverse order of the config, then the router.
+(unless ``connect`` is given: then the group joins an existing network). Each process is started with the
+``spawn`` method; it runs one agent, or the agents configured with the same ``process`` name, each in its own
+thread with its own session (its own credential), loop, liveliness token and log file. A process reports its
+agents' start-up phases (spawned, imported, connected, ready) over a pipe; one that makes no progress for
+``supervisor.start_stall_s`` is killed. A process that exits (or whose agent's loop ends by an exception, which
+ends the process) is restarted per the policy of its most eager agent (``always`` > ``on-failure`` >
+``never``; at most ``max_restarts`` times within ``restart_window_s``) after an exponential backoff, and
+``event/agent_exited`` is said for each of its agents. SIGTERM or Ctrl-C stops the processes in reverse order
+of the config, then the router.
+
+The supervisor imports no agent's module (nor MuJoCo, Pinocchio, SciPy...): the classes are imported and
+checked in a child process (:func:`isac_arch.params.describe_agents`) before anything is spawned.
 """
 
 from __future__ import annotations
@@ -12,6 +20,7 @@ from __future__ import annotations
 import json
 import logging
 import multiprocessing as mp
+import multiprocessing.connection
 import os
 import queue
 import secrets
@@ -27,18 +36,19 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from . import credential
-from .agent import declared_keys, load_agent_class, run_agent
-from .blackboard import Blackboard, Incoming, QueryIn, open_session
+from .agent import declared_keys, run_process
+from .agent_class import described, register_described
+from .blackboard import Blackboard, Inbox, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
 from .messages import Event, Reply
 from .messages import OpArgs
-from .params import check_params
+from .params import describe_agents
 
 
 class RestartArgs(OpArgs):
     agent: Annotated[str, Field(min_length=1, max_length=100)]
 
-__all__ = ["AgentProcess", "Group", "pidfile_path", "trusted_pid", "registry_dir", "registered_groups",
+__all__ = ["AgentProcess", "ProcessSlot", "Group", "pidfile_path", "trusted_pid", "registry_dir", "registered_groups",
            "set_process_title"]
 
 log = logging.getLogger("isac.supervisor")
@@ -185,73 +195,170 @@ def trusted_pid(pidfile: Path) -> tuple[int | None, str | None]:
     return None, why
 
 
+#: how eagerly a policy restarts: a process follows the most eager of its agents' policies
+_EAGER = {"never": 0, "on-failure": 1, "always": 2}
+
+
 @dataclass
 class AgentProcess:
+    """One agent of the group, as the supervisor sees it: its start-up phase, liveliness, and the process it
+    runs in (:class:`ProcessSlot`, which is what is spawned, reaped and restarted)."""
+
     name: str
     acfg: AgentConfig
     role: str = ""
     keys: dict[str, list[str]] = field(default_factory=dict)
-    proc: Any = None
-    state: str = "stopped"  # starting | alive | backoff | failed | stopped | exited
-    restarts: int = 0
-    restart_times: list[float] = field(default_factory=list)  # of the automatic restarts still in the window
-    failures_in_row: int = 0
-    started_at: float | None = None
-    next_start: float = 0.0
-    last_exit: int | None = None
+    slot: "ProcessSlot | None" = None
     alive: bool = False
+    #: the last start-up phase its process reported (agent.PHASES), and when (monotonic)
+    phase: str = ""
+    phase_at: float | None = None
+    #: why its last start failed (a crash before ready, or no progress), and how many starts failed
+    start_failure: str | None = None
+    start_failures: int = 0
+    #: the exception that ended it, as its process said
+    error: str | None = None
     #: what the agent says is wrong while it stays up (``event/agent_degraded``), e.g. a corrupt LTM file
     problem: str | None = None
 
+    @property
+    def state(self) -> str:
+        st = self.slot.state if self.slot is not None else "stopped"
+        if st in ("starting", "alive"):
+            return "alive" if self.alive else "starting"
+        return st
+
     def status(self) -> dict[str, Any]:
-        up = (time.time() - self.started_at) if (self.started_at and self.proc and self.proc.is_alive()) else 0.0
+        s = self.slot
+        running = s is not None and s.proc is not None and s.proc.is_alive()
+        up = (time.time() - s.started_at) if (running and s.started_at) else 0.0
         return {
             "name": self.name,
             "role": self.role,
             "module": self.acfg.module,
             "state": self.state,
             "alive": self.alive,
-            "pid": self.proc.pid if self.proc is not None and self.proc.is_alive() else None,
-            "restarts": self.restarts,
+            "phase": self.phase,
+            "phase_s": round(time.monotonic() - self.phase_at, 1) if self.phase_at is not None else None,
+            "process": s.name if s else self.name,
+            "pid": s.proc.pid if running else None,
+            "restarts": s.restarts if s else 0,
             "uptime_s": round(up, 1),
             "restart": self.acfg.restart,
             "max_restarts": self.acfg.max_restarts,
             "restart_window_s": self.acfg.restart_window_s,
             "host": self.acfg.host,
-            "last_exit": self.last_exit,
+            "last_exit": s.last_exit if s else None,
+            "start_failure": self.start_failure,
+            "start_failures": self.start_failures,
+            "error": self.error,
             "problem": self.problem,
             **self.keys,
         }
 
 
-def agent_main(name: str, cfg_json: str, connect: list[str] | None, parent_pid: int) -> None:
-    """An agent's process: its title (``isac:<robot>:<agent>`` instead of ``python -c from multiprocessing...``),
-    then the agent; an exception that ends it is written to the agent's own log, not only to the group's."""
-    robot = json.loads(cfg_json).get("robot", "isac")
-    set_process_title(robot, name)
-    try:
-        run_agent(name, cfg_json, connect, parent_pid)
-    except BaseException:
-        logging.getLogger("isac.agent").exception("%s ended by an exception", name)
-        raise
+@dataclass
+class ProcessSlot:
+    """A spawned process and the agents it runs (one, or several sharing it: ``process = "NAME"``)."""
+
+    name: str
+    agents: list[AgentProcess]
+    proc: Any = None
+    conn: Any = None  # the supervisor's end of the process's pipe (phases in; its closing tells the agents)
+    state: str = "stopped"  # starting | alive | backoff | failed | stopped | exited
+    restarts: int = 0
+    restart_times: list[float] = field(default_factory=list)  # of the automatic restarts still in the window
+    failures_in_row: int = 0
+    started_at: float | None = None
+    #: monotonic: when the process last made start-up progress (spawn, or any of its agents' phases)
+    progress_at: float = 0.0
+    next_start: float = 0.0
+    last_exit: int | None = None
+    stalled: bool = False
+
+    @property
+    def lead(self) -> AgentProcess:
+        """The agent whose restart settings the process follows: the most eager policy (always, on-failure,
+        never), the first such in the config."""
+        return max(self.agents, key=lambda a: _EAGER[a.acfg.restart])
+
+    @property
+    def ready(self) -> bool:
+        return all(a.phase == "ready" for a in self.agents)
+
+    def status(self) -> dict[str, Any]:
+        running = self.proc is not None and self.proc.is_alive()
+        lead = self.lead.acfg
+        return {"name": self.name, "agents": [a.name for a in self.agents], "state": self.state,
+                "pid": self.proc.pid if running else None, "restarts": self.restarts, "last_exit": self.last_exit,
+                "restart": lead.restart, "max_restarts": lead.max_restarts,
+                "restart_window_s": lead.restart_window_s, "policy_of": self.lead.name}
+
+
+def process_main(process: str, cfg_jsons: dict[str, str], connect: list[str] | None, conn: Any) -> None:
+    """A spawned process: its title (``isac:<robot>:<process>`` instead of ``python -c from
+    multiprocessing...``), then its agents (:func:`isac_arch.agent.run_process`), and their exit status."""
+    robot = json.loads(next(iter(cfg_jsons.values()))).get("robot", "isac")
+    set_process_title(robot, process)
+    code = run_process(process, cfg_jsons, connect, conn)
+    if code:
+        raise SystemExit(code)
+
+
+class _WakingInbox(Inbox):
+    """The supervisor's inbox: what Zenoh's threads offer it also wakes the supervisor (one byte in its pipe)."""
+
+    def __init__(self, poke: Any):
+        super().__init__()
+        self._poke = poke
+
+    def offer(self, *args: Any, **kw: Any) -> None:
+        super().offer(*args, **kw)
+        self._poke()
 
 
 class Group:
-    def __init__(self, cfg: Config, *, connect: list[str] | None = None, host: str | None = None):
+    """The supervisor: the router, and the agents' processes, watched without a clock.
+
+    It sleeps in one ``multiprocessing.connection.wait`` until something happens: a process exits (its
+    sentinel), one reports a start-up phase (its pipe), a liveliness change or a query arrives (Zenoh's
+    callbacks put it in a queue and write a byte to a non-blocking self-pipe), a signal (the same pipe, by
+    ``signal.set_wakeup_fd``), or the nearest deadline (a backoff's end, a start-up stall).
+    """
+
+    def __init__(self, cfg: Config, *, connect: list[str] | None = None, host: str | None = None,
+                 classes: dict[str, Any] | None = None):
         self.cfg = cfg
         self.connect = connect
         self.host = host
         self.ctx = mp.get_context("spawn")
+        # every agent's class is imported and checked (its parameters too) before any process: a bad one is
+        # refused, not crash-looped. In a child process: this one never loads what the agents carry
+        # (``classes``: what the caller had described just now, by describe_agents for this cfg and host)
+        classes = classes or _declarations_from_env(cfg, host) or describe_agents(cfg, host)
         self.agents: dict[str, AgentProcess] = {}
         for name, acfg in cfg.enabled_agents(host).items():
-            cls = load_agent_class(acfg.module)
-            check_params(name, acfg, cls)  # before any process: a bad parameter is refused, not crash-looped
+            cls = classes[acfg.module]
             self.agents[name] = AgentProcess(name, acfg, role=cls.role, keys=declared_keys(cls))
+        self.slots: dict[str, ProcessSlot] = {}
+        for pname, names in cfg.processes(host).items():
+            slot = self.slots[pname] = ProcessSlot(pname, [self.agents[n] for n in names])
+            for n in names:
+                self.agents[n].slot = slot
         self._stop = threading.Event()
         self._session: zenoh.Session | None = None
         self._bb: Blackboard | None = None
         self._alive_q: "queue.Queue[tuple[str, bool]]" = queue.Queue()
+        self._wake_r, self._wake_w = os.pipe2(os.O_NONBLOCK | os.O_CLOEXEC)
+        self._inbox = _WakingInbox(self._poke)
         self.started = time.time()
+
+    def _poke(self) -> None:
+        # from Zenoh's threads: one byte, never blocking (a full pipe already says "wake up")
+        try:
+            os.write(self._wake_w, b"\0")
+        except (BlockingIOError, OSError):
+            pass
 
     # -- the router and our own blackboard connection -----------------------------------------------
     def _open(self) -> None:
@@ -262,12 +369,13 @@ class Group:
             self._session = open_session(self.cfg, role="router")
         yield_io_threads()
         self._bb = Blackboard(self._session, robot=self.cfg.robot, source="supervisor")
-        self._bb.serve(self._bb.pattern("group.query"))
-        self._bb.subscribe(self._bb.key("event", name="agent_degraded"))
+        self._bb.serve(self._bb.pattern("group.query"), inbox=self._inbox)
+        self._bb.subscribe(self._bb.key("event", name="agent_degraded"), inbox=self._inbox)
         prefix = self._bb.key("alive", agent="")
 
         def on_alive(sample: zenoh.Sample) -> None:
             self._alive_q.put((str(sample.key_expr)[len(prefix):], sample.kind == zenoh.SampleKind.PUT))
+            self._poke()
 
         self._liv = self._session.liveliness().declare_subscriber(
             self._bb.pattern("alive"), on_alive, history=True)
@@ -280,85 +388,169 @@ class Group:
         return [ep.replace("0.0.0.0", "127.0.0.1") for ep in self.cfg.zenoh.listen[:1]]
 
     # -- processes -----------------------------------------------------------------------------------
-    def _spawn(self, ap: AgentProcess) -> None:
+    def _spawn(self, slot: ProcessSlot) -> None:
         # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
-        ap.proc = self.ctx.Process(
-            target=agent_main,
-            args=(ap.name, credential.for_agent(self.cfg, ap.name).model_dump_json(), self.agent_endpoints,
-                  os.getpid()),
-            name=f"isac-{ap.name}",
-            daemon=False,
-        )
-        ap.proc.start()
-        ap.state = "starting"
-        ap.alive = False
-        ap.started_at = time.time()
-        ap.problem = None  # a new process says again what is wrong, if anything still is
-        log.info("started %s (pid %d)", ap.name, ap.proc.pid)
+        mine, theirs = self.ctx.Pipe(duplex=True)
+        cfgs = {a.name: credential.for_agent(self.cfg, a.name).model_dump_json() for a in slot.agents}
+        slot.proc = self.ctx.Process(target=process_main, args=(slot.name, cfgs, self.agent_endpoints, theirs),
+                                     name=f"isac-{slot.name}", daemon=False)
+        slot.proc.start()
+        theirs.close()  # the child holds its end: when it dies, ours reads EOF
+        if slot.conn is not None:
+            slot.conn.close()
+        slot.conn = mine
+        slot.state = "starting"
+        slot.stalled = False
+        slot.started_at = time.time()
+        slot.progress_at = time.monotonic()
+        for ap in slot.agents:
+            ap.alive = False
+            ap.phase, ap.phase_at = "", time.monotonic()
+            ap.error = None
+            ap.problem = None  # a new process says again what is wrong, if anything still is
+        log.info("started %s (pid %d)%s", slot.name, slot.proc.pid,
+                 f": {', '.join(a.name for a in slot.agents)}" if len(slot.agents) > 1 or
+                 slot.agents[0].name != slot.name else "")
 
-    def _reap(self, ap: AgentProcess, now: float) -> None:
-        code = ap.proc.exitcode
-        ap.last_exit = code
-        ap.alive = False
-        ran = now - (ap.started_at or now)
+    def _read_pipe(self, slot: ProcessSlot) -> None:
+        conn = slot.conn
+        try:
+            while conn.poll():
+                msg = conn.recv()
+                ap = self.agents.get(msg[1]) if len(msg) > 1 else None
+                if ap is None or ap.slot is not slot:
+                    continue
+                if msg[0] == "phase":
+                    ap.phase, ap.phase_at = str(msg[2]), time.monotonic()
+                    slot.progress_at = ap.phase_at
+                elif msg[0] == "failed":
+                    ap.error = f"{msg[3]} (in phase {msg[2]})"
+        except (EOFError, OSError):
+            conn.close()
+            slot.conn = None  # the process closed it (it is ending): its sentinel says the rest
+
+    def _reap(self, slot: ProcessSlot, now: float) -> None:
+        code = slot.proc.exitcode
+        slot.last_exit = code
+        if slot.conn is not None:
+            self._read_pipe(slot)  # what it said before it ended
+        starting = slot.state == "starting"
+        for ap in slot.agents:
+            ap.alive = False
+            if starting and ap.phase != "ready":
+                ap.start_failures += 1
+                why = (f"no progress for {self.cfg.supervisor.start_stall_s:g} s in phase {ap.phase or 'spawned'}"
+                       if slot.stalled else f"exited with {code} in phase {ap.phase or 'spawned'}")
+                ap.start_failure = why + (f": {ap.error}" if ap.error else "")
+        ran = now - (slot.started_at or now)
         if ran > self.cfg.supervisor.stable_after_s:
-            ap.failures_in_row = 0
-        policy = ap.acfg.restart
+            slot.failures_in_row = 0
+        lead = slot.lead.acfg
+        policy = lead.restart
         want = policy == "always" or (policy == "on-failure" and code != 0)
+        what = slot.name if len(slot.agents) == 1 and slot.agents[0].name == slot.name else \
+            f"process {slot.name} ({', '.join(a.name for a in slot.agents)})"
         if not want:
-            ap.state = "exited" if code == 0 else "failed"
-            log.warning("%s exited with %s; policy %s: not restarting", ap.name, code, policy)
+            slot.state = "exited" if code == 0 else "failed"
+            log.warning("%s exited with %s; policy %s: not restarting", what, code, policy)
             return
-        window = ap.acfg.restart_window_s
-        ap.restart_times = [t for t in ap.restart_times if now - t < window]
-        if len(ap.restart_times) >= ap.acfg.max_restarts:
-            ap.state = "failed"
+        window = lead.restart_window_s
+        slot.restart_times = [t for t in slot.restart_times if now - t < window]
+        if len(slot.restart_times) >= lead.max_restarts:
+            slot.state = "failed"
             log.error("%s exited with %s and has used its %d restarts within %g s: failed (`isac restart %s` "
-                      "revives it)", ap.name, code, ap.acfg.max_restarts, window, ap.name)
+                      "revives it)", what, code, lead.max_restarts, window, slot.agents[0].name)
             return
         s = self.cfg.supervisor
-        delay = min(s.backoff_max_s, s.backoff_initial_s * (2 ** ap.failures_in_row))
-        ap.failures_in_row += 1
-        ap.state = "backoff"
-        ap.next_start = now + delay
-        log.warning("%s exited with %s; restarting in %.2f s", ap.name, code, delay)
+        delay = min(s.backoff_max_s, s.backoff_initial_s * (2 ** slot.failures_in_row))
+        slot.failures_in_row += 1
+        slot.state = "backoff"
+        slot.next_start = now + delay
+        log.warning("%s exited with %s; restarting in %.2f s", what, code, delay)
 
-    def _announce_exit(self, ap: AgentProcess) -> None:
+    def _announce_exit(self, slot: ProcessSlot) -> None:
         # every agent hears it (the framework subscribes them): requests waiting on the dead agent fail at
         # once instead of at their timeouts, and a task that needed it is answered within seconds
         if self._bb is None:
             return
+        for ap in slot.agents:
+            try:
+                self._bb.publish(self._bb.key("event", name="agent_exited"), Event(name="agent_exited", data={
+                    "agent": ap.name, "exit_code": slot.last_exit, "serves": list(ap.keys.get("serves", [])),
+                    "state": ap.state, "process": slot.name}))
+            except Exception as exc:  # the router is closing: nothing is waiting for the news
+                log.warning("could not announce that %s exited: %s", ap.name, exc)
+
+    def _stall(self, slot: ProcessSlot) -> None:
+        late = [f"{a.name} ({a.phase or 'spawned'})" for a in slot.agents if a.phase != "ready"]
+        log.error("%s made no start-up progress for %g s (%s): killing it", slot.name,
+                  self.cfg.supervisor.start_stall_s, ", ".join(late))
+        slot.stalled = True
         try:
-            self._bb.publish(self._bb.key("event", name="agent_exited"), Event(name="agent_exited", data={
-                "agent": ap.name, "exit_code": ap.last_exit, "serves": list(ap.keys.get("serves", [])),
-                "state": ap.state}))
-        except Exception as exc:  # the router is closing: nothing is waiting for the news
-            log.warning("could not announce that %s exited: %s", ap.name, exc)
+            slot.proc.kill()
+        except Exception:
+            pass
 
     def poll(self) -> None:
+        """Handle what happened (nothing waits here): liveliness, phases, exits, due restarts and stalls."""
+        try:
+            while os.read(self._wake_r, 4096):
+                pass
+        except (BlockingIOError, OSError):
+            pass
         while True:
             try:
                 name, up = self._alive_q.get_nowait()
             except queue.Empty:
                 break
             ap = self.agents.get(name)
-            if ap is not None:
-                ap.alive = up and ap.proc is not None and ap.proc.is_alive()
-                if ap.alive:
-                    ap.state = "alive"
-        now = time.time()
-        for ap in self.agents.values():
-            if ap.state in ("starting", "alive") and ap.proc is not None and not ap.proc.is_alive():
-                ap.proc.join(0)
-                self._reap(ap, now)
-                self._announce_exit(ap)
-            elif ap.state == "backoff" and now >= ap.next_start:
-                ap.restarts += 1
-                ap.restart_times.append(now)
-                self._spawn(ap)
+            if ap is not None and ap.slot is not None:
+                ap.alive = up and ap.slot.proc is not None and ap.slot.proc.is_alive()
+        now, mono = time.time(), time.monotonic()
+        for slot in self.slots.values():
+            if slot.conn is not None:
+                self._read_pipe(slot)
+            if slot.state in ("starting", "alive") and slot.proc is not None and not slot.proc.is_alive():
+                slot.proc.join(0)
+                self._reap(slot, now)
+                self._announce_exit(slot)
+            elif slot.state == "starting":
+                if slot.ready and all(a.alive for a in slot.agents):
+                    slot.state = "alive"
+                elif not slot.ready and not slot.stalled and \
+                        mono - slot.progress_at >= self.cfg.supervisor.start_stall_s:
+                    self._stall(slot)
+            elif slot.state == "backoff" and now >= slot.next_start:
+                slot.restarts += 1
+                slot.restart_times.append(now)
+                self._spawn(slot)
+
+    def _timeout(self) -> float | None:
+        """Seconds to the nearest deadline: a backoff's end, a starting process's stall; None: none."""
+        now, mono = time.time(), time.monotonic()
+        waits = []
+        for slot in self.slots.values():
+            if slot.state == "backoff":
+                waits.append(slot.next_start - now)
+            elif slot.state == "starting" and not slot.stalled and not slot.ready:
+                waits.append(slot.progress_at + self.cfg.supervisor.start_stall_s - mono)
+        return max(0.0, min(waits)) if waits else None
+
+    def _waitables(self) -> list[Any]:
+        out: list[Any] = [self._wake_r]
+        for slot in self.slots.values():
+            if slot.state in ("starting", "alive") and slot.proc is not None:
+                out.append(slot.proc.sentinel)
+            if slot.conn is not None:
+                out.append(slot.conn)
+        return out
+
+    def wait(self) -> None:
+        """Sleep until something happens (see the class docstring); a signal ends the sleep too."""
+        mp.connection.wait(self._waitables(), self._timeout())
 
     def status(self) -> dict[str, Any]:
         return {
@@ -369,12 +561,14 @@ class Group:
             "router": None if self.connect else self.cfg.zenoh.listen,
             "connect": self.agent_endpoints,
             "uptime_s": round(time.time() - self.started, 1),
+            "start_stall_s": self.cfg.supervisor.start_stall_s,
             "agents": [ap.status() for ap in self.agents.values()],
+            "processes": [s.status() for s in self.slots.values()],
         }
 
     def _serve_queries(self) -> None:
         assert self._bb is not None
-        for item in self._bb.drain():
+        for item in self._bb.drain(self._inbox):
             if isinstance(item, Incoming) and getattr(item.payload, "name", None) == "agent_degraded":
                 ap = self.agents.get(str(item.payload.data.get("agent")))
                 if ap is not None and item.env.source == ap.name:
@@ -403,44 +597,56 @@ class Group:
         ap = self.agents.get(agent)
         if ap is None:
             return Reply(ok=False, error=f"no agent {agent!r} in this group: its agents are {', '.join(self.agents)}")
-        self.restart(ap)
-        return Reply(ok=True, data=ap.status())
+        assert ap.slot is not None
+        self.restart(ap.slot)
+        return Reply(ok=True, data={**ap.status(), "agents": [a.name for a in ap.slot.agents]})
 
-    def restart(self, ap: AgentProcess) -> None:
-        """Stop the agent if it runs and start it now, whatever its state (a ``failed`` one too); asked for, so
-        it does not count against its restart budget, and the budget starts afresh."""
-        p = ap.proc
+    def _terminate(self, slot: ProcessSlot) -> None:
+        p = slot.proc
         if p is not None and p.is_alive():
+            timeout = self.cfg.supervisor.stop_timeout_s
             p.terminate()
-            p.join(self.cfg.supervisor.stop_timeout_s)
+            p.join(timeout)
             if p.is_alive():
+                log.warning("%s did not stop within %.1f s: killing it", slot.name, timeout)
                 p.kill()
                 p.join(2.0)
-        ap.restart_times.clear()
-        ap.failures_in_row = 0
-        log.info("restarting %s, as asked", ap.name)
-        self._spawn(ap)
+        if slot.conn is not None:
+            slot.conn.close()
+            slot.conn = None
+
+    def restart(self, slot: ProcessSlot | AgentProcess) -> None:
+        """Stop the process if it runs and start it now, whatever its state (a ``failed`` one too), with every
+        agent it runs; asked for, so it does not count against its restart budget, and the budget starts afresh."""
+        if isinstance(slot, AgentProcess):
+            assert slot.slot is not None
+            slot = slot.slot
+        was_running = slot.proc is not None and slot.proc.is_alive()
+        self._terminate(slot)
+        if was_running:
+            slot.last_exit = slot.proc.exitcode
+            for ap in slot.agents:
+                ap.alive = False
+            slot.state = "stopped"
+            self._announce_exit(slot)
+        slot.restart_times.clear()
+        slot.failures_in_row = 0
+        log.info("restarting %s, as asked", slot.name)
+        self._spawn(slot)
 
     # -- whole-group lifecycle ------------------------------------------------------------------------
     def start(self) -> None:
         self._open()
-        for ap in self.agents.values():
-            self._spawn(ap)
+        for slot in self.slots.values():
+            self._spawn(slot)
 
     def stop(self) -> None:
-        """Stop every agent, in reverse order of the config, then the router. Leaves no process behind."""
-        timeout = self.cfg.supervisor.stop_timeout_s
-        for ap in reversed(list(self.agents.values())):
-            p = ap.proc
-            if p is not None and p.is_alive():
-                p.terminate()
-                p.join(timeout)
-                if p.is_alive():
-                    log.warning("%s did not stop within %.1f s: killing it", ap.name, timeout)
-                    p.kill()
-                    p.join(2.0)
-            ap.state = "stopped"
-            ap.alive = False
+        """Stop every process, in reverse order of the config, then the router. Leaves no process behind."""
+        for slot in reversed(list(self.slots.values())):
+            self._terminate(slot)
+            slot.state = "stopped"
+            for ap in slot.agents:
+                ap.alive = False
         if getattr(self, "_liv", None) is not None:
             try:
                 self._liv.undeclare()
@@ -457,6 +663,10 @@ class Group:
     def run(self, *, pidfile: Path | None = None, on_ready: Any = None) -> None:
         signal.signal(signal.SIGTERM, self.request_stop)
         signal.signal(signal.SIGINT, self.request_stop)
+        try:  # a signal wakes the wait below: its byte lands in the self-pipe (main thread only)
+            signal.set_wakeup_fd(self._wake_w, warn_on_full_buffer=False)
+        except ValueError:
+            pass
         set_process_title(self.cfg.robot, "supervisor")
         from .logs import add_file_log
 
@@ -486,8 +696,14 @@ class Group:
             while not self._stop.is_set():
                 self.poll()
                 self._serve_queries()
-                self._stop.wait(0.05)
+                if self._stop.is_set():
+                    break
+                self.wait()
         finally:
+            try:
+                signal.set_wakeup_fd(-1)
+            except ValueError:
+                pass
             self.stop()
             if reg is not None:
                 reg.unlink(missing_ok=True)
@@ -497,3 +713,40 @@ class Group:
                         pidfile.unlink()
                 except (OSError, ValueError):
                     pass
+
+
+#: set by ``isac up --detach`` for the supervisor it starts: the agents' declarations it checked, and a digest of
+#: the agents' config they are of (the supervisor takes them only for the same agents)
+DECLARATIONS_ENV = "ISAC_AGENT_DECLARATIONS"
+
+
+def agents_digest(cfg: Config, host: str | None) -> str:
+    import hashlib
+
+    agents = {n: a.model_dump() for n, a in cfg.enabled_agents(host).items()}
+    return hashlib.sha256(json.dumps(agents, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def declarations_env(cfg: Config, host: str | None, classes: dict[str, Any]) -> str:
+    """What ``isac up --detach`` passes its supervisor (:data:`DECLARATIONS_ENV`), so the classes it has just
+    checked in a child process are not imported and checked once more there."""
+    return json.dumps({"digest": agents_digest(cfg, host), "classes": {
+        m: {"role": c.role, "reads": list(c.reads), "writes": list(c.writes), "serves": list(c.serves)}
+        for m, c in classes.items()}})
+
+
+def _declarations_from_env(cfg: Config, host: str | None) -> dict[str, Any] | None:
+    raw = os.environ.pop(DECLARATIONS_ENV, None)  # not passed on to the agents
+    if not raw:
+        return None
+    try:
+        data = json.loads(raw)
+        if data.get("digest") != agents_digest(cfg, host):
+            return None
+        out = {m: described(m, d) for m, d in data["classes"].items()}
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None
+    if any(a.module not in out for a in cfg.enabled_agents(host).values()):
+        return None
+    register_described(out)
+    return out

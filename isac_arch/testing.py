@@ -95,7 +95,7 @@ def write_config(path: Path, *, data_dir: Path, port: int | None = None, agents:
     # a guard, not a measure: on a loaded machine (two test workers, CI under load) agents start slowly, and
     # `isac up --detach` in a test waits for them as long as the harness waits for anything
     sup = data.setdefault("supervisor", {})
-    sup["start_timeout_s"] = max(float(sup.get("start_timeout_s", 30.0)), 30.0 * patience())
+    sup["start_stall_s"] = max(float(sup.get("start_stall_s", 60.0)), 60.0 * patience())
     if agents is not None:
         unknown = set(agents) - set(data["agents"])
         if unknown:
@@ -261,10 +261,15 @@ def running_group(tmp_path: Path, *, agents: list[str] | str | None = None, over
                     continue
             try:
                 st = handle.ps()
+            except Exception:
+                st = None
+            if st is not None:
+                failed = [f"{a['name']}: {a['start_failure']}" for a in st["agents"] if a.get("start_failures")]
+                if failed:  # a crash while starting: said at once, not at the deadline
+                    raise RuntimeError(f"an agent did not start ({'; '.join(failed)}):\n"
+                                       f"{log_path.read_text()[-3000:]}")
                 if all(a["alive"] for a in st["agents"]):
                     break
-            except Exception:
-                pass
             if time.time() > deadline:
                 raise TimeoutError(f"group not alive within {timeout:g} s:\n{log_path.read_text()[-3000:]}")
             time.sleep(0.2)

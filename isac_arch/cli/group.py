@@ -38,17 +38,25 @@ def up_cmd(
                                                         "instead of starting a router")] = None,
     host: Annotated[Optional[str], typer.Option(help="Start only the agents whose `host` is this name")] = None,
     timeout: Annotated[Optional[float], typer.Option(
-        help="With --detach: seconds to wait for every agent (default: supervisor.start_timeout_s)")] = None,
+        help="Seconds a starting process may go without start-up progress (an agent's next phase: spawned, "
+             "imported, connected, ready) before it counts as stalled; default supervisor.start_stall_s")] = None,
 ) -> None:
-    """Start the group: a Zenoh router inside it, and every configured agent as a supervised process."""
+    """Start the group: a Zenoh router inside it, and every configured agent, supervised (one process each, or
+    sharing one by their `process` setting). With --detach: return once every agent is alive, or fail at the
+    first agent that crashed while starting or made no progress for supervisor.start_stall_s (--timeout)."""
     cfg = get_config(config, locate=False)
-    timeout = cfg.supervisor.start_timeout_s if timeout is None else timeout
+    if timeout is not None:
+        if not 0 < timeout <= 3600:
+            fail(f"--timeout {timeout:g}: give the seconds of no start-up progress, more than 0 and at most 3600", 2)
+        cfg = _with_stall(cfg, timeout)
+    stall = cfg.supervisor.start_stall_s
     from ..config import ConfigError
-    from ..params import check_agents
-    from ..supervisor import TOKEN_ENV, Group, pidfile_path, trusted_pid
+    from ..params import describe_agents
+    from ..supervisor import DECLARATIONS_ENV, TOKEN_ENV, Group, declarations_env, pidfile_path, trusted_pid
 
     try:  # here too, not only in the group: a detached group's refusal would be in its log, not on screen
-        check_agents(cfg, host=host, load=True)
+        # (in a child process: the supervisor this process may become carries no agent's module)
+        classes = describe_agents(cfg, host)
     except (ConfigError, ImportError, TypeError) as exc:
         fail(f"{cfg.origin(str(exc).split(':', 1)[0])}: {exc}", 2)
     chosen = cfg.enabled_agents(host)
@@ -76,7 +84,7 @@ def up_cmd(
     if detach:
         log_dir = cfg.data_path("logs")
         log_dir.mkdir(parents=True, exist_ok=True)
-        args = [sys.executable, "-m", "isac_arch.cli.main", "up", "--timeout", str(timeout)]
+        args = [sys.executable, "-m", "isac_arch.cli.main", "up", "--timeout", repr(stall)]
         if config or OPTIONS.config:
             args += ["--config", str(config or OPTIONS.config)]
         if OPTIONS.port is not None:  # the detached group must listen where this CLI then looks for it
@@ -90,43 +98,11 @@ def up_cmd(
         if host:
             args += ["--host", host]
         logf = open(log_dir / "group.log", "ab")
+        # the classes were just checked here: the supervisor takes their declarations instead of checking again
         proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=logf, stderr=logf, start_new_session=True,
-                                env={**os.environ, TOKEN_ENV: uuid.uuid4().hex})
-        deadline = time.time() + timeout
-        status = None
-        eps = [connect] if connect else client_endpoints(cfg)
-        while not reachable(eps, 0.2):  # the router opens first: until then there is nothing to ask
-            if proc.poll() is not None:
-                fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
-            if time.time() > deadline:
-                _stop_detached(proc, 30.0)  # a group that never got its router up serves no one
-                fail(f"the group's router was not listening on {', '.join(eps)} within {timeout} s; stopped it "
-                     f"(see {log_dir / 'group.log'})")
-            time.sleep(0.1)
-        with connected(cfg, connect=eps) as bb:
-            while time.time() < deadline:
-                if proc.poll() is not None:
-                    fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
-                # several supervisors may answer (one per host): wait for this one, the process just started
-                mine = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
-                        if r.ok and r.data and r.data.get("supervisor_pid") == proc.pid]
-                status = mine[0] if mine else None
-                if status and all(a["alive"] for a in status["agents"]):
-                    break
-                time.sleep(0.2)
-            else:
-                # a group half up serves no one well, and one left behind by a script that gave up holds the port
-                # and the cores: stop it (its supervisor stops its agents in order), and say how to give it time
-                late = [a["name"] for a in (status or {}).get("agents", []) if not a["alive"]] or ["every agent"]
-                _stop_detached(proc, cfg.supervisor.stop_timeout_s * (len(late) + 2))
-                fail(f"not every agent was alive within {timeout} s ({', '.join(late)} not yet): stopped the "
-                     f"group; give it longer with --timeout N (see {log_dir / 'group.log'})")
-            # an agent that is up but not well says so just before its liveliness token, on another key, so the
-            # word may reach the supervisor just after it: ask once more, a moment later, to show it
-            time.sleep(0.5)
-            again = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
-                     if r.ok and r.data and r.data.get("supervisor_pid") == proc.pid]
-            status = again[0] if again else status
+                                env={**os.environ, TOKEN_ENV: uuid.uuid4().hex,
+                                     DECLARATIONS_ENV: declarations_env(cfg, host, classes)})
+        status = _wait_started(cfg, proc, [connect] if connect else client_endpoints(cfg), stall, log_dir)
         console.print(f"group for robot [bold]{cfg.robot}[/] up (supervisor pid {proc.pid}); "
                       f"logs in {log_dir / 'group.log'}")
         if status:
@@ -136,12 +112,68 @@ def up_cmd(
     eps = [connect] if connect else (cfg.zenoh.connect if cfg.zenoh.mode == "connect" else None)
     if cfg.zenoh.mode == "connect" and not eps:
         fail("zenoh.mode is 'connect' but zenoh.connect names no endpoint: give one, or --connect tcp/HOST:PORT", 2)
-    group = Group(cfg, connect=eps, host=host)
+    group = Group(cfg, connect=eps, host=host, classes=classes)
     try:
         group.run(pidfile=pidfile)
     except Exception as exc:  # the router could not open (a port taken since the check, a bad endpoint)
         logging.getLogger("isac.supervisor").error("the group could not start: %s", clean_error(exc))
         fail(f"the group could not start: {clean_error(exc)}", 2 if "listener" in str(exc) else 1)
+
+
+def _with_stall(cfg: Config, stall: float) -> Config:
+    new = cfg.model_copy(update={"supervisor": cfg.supervisor.model_copy(update={"start_stall_s": stall})})
+    new._origins = {**cfg._origins, "supervisor.start_stall_s": f"--timeout {stall:g}"}
+    return new
+
+
+def _mine(bb, pid: int) -> dict | None:
+    # several supervisors may answer (one per host): this one is the process just started
+    got = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=1.0)
+           if r.ok and r.data and r.data.get("supervisor_pid") == pid]
+    return got[0] if got else None
+
+
+def _wait_started(cfg: Config, proc: subprocess.Popen, eps: list[str], stall: float, log_dir: Path) -> dict | None:
+    """Wait for a detached group while it makes progress: until every agent is alive, or its first agent that
+    crashed while starting or made no progress for ``stall`` s (the supervisor kills that one), or the
+    supervisor itself is stuck as long. A group half up serves no one well, and one left behind by a script that
+    gave up holds the port and the cores: on failure it is stopped (its supervisor stops its agents in order)."""
+    def give_up(msg: str) -> None:
+        _stop_detached(proc, cfg.supervisor.stop_timeout_s * (len(cfg.processes()) + 2))
+        fail(f"{msg}: stopped the group (see {log_dir / 'group.log'})")
+
+    t0 = time.monotonic()
+    while not reachable(eps, 0.2):  # the router opens first, once the agents are checked: until then, no one to ask
+        if proc.poll() is not None:
+            fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
+        if time.monotonic() - t0 > stall:
+            give_up(f"the group's router was not listening on {', '.join(eps)} within {stall:g} s "
+                    f"(supervisor.start_stall_s; give it longer with --timeout N)")
+        time.sleep(0.1)
+    status = None
+    with connected(cfg, connect=eps) as bb:
+        heard = time.monotonic()
+        while True:
+            if proc.poll() is not None:
+                fail(f"the group exited with {proc.returncode} while starting: {_cause(log_dir / 'group.log')}")
+            st = _mine(bb, proc.pid)
+            if st is not None:
+                status, heard = st, time.monotonic()
+                bad = [a for a in st["agents"] if a.get("start_failures")]
+                if bad:
+                    a = bad[0]
+                    hint = "; give it longer with --timeout N" if "no progress" in (a["start_failure"] or "") else ""
+                    give_up(f"{a['name']} did not start: {a['start_failure']}{hint}")
+                if all(a["alive"] for a in st["agents"]):
+                    break
+            elif time.monotonic() - heard > stall:
+                give_up(f"the supervisor did not answer for {stall:g} s while starting")
+            time.sleep(0.2)
+        # an agent that is up but not well says so just before its liveliness token, on another key, so the
+        # word may reach the supervisor just after it: ask once more, a moment later, to show it
+        time.sleep(0.5)
+        status = _mine(bb, proc.pid) or status
+    return status
 
 
 def _stop_detached(proc: subprocess.Popen, timeout: float) -> None:
@@ -213,14 +245,15 @@ def _where(status: dict) -> str:
 
 def _print_ps(status: dict, wide: bool = False) -> None:
     t = Table(title=f"robot {status['robot']} · supervisor {_where(status)}", title_justify="left")
-    cols = ["agent", "state", "pid", "restarts", "uptime"] + (
+    cols = ["agent", "state", "process", "pid", "restarts", "uptime"] + (
         ["host", "policy", "reads", "writes", "serves"] if wide else ["serves"])
     for col in cols:
         # narrow columns never wrap; the key lists may (only they are long), so the table fits 80 columns
         t.add_column(col, no_wrap=col not in ("reads", "writes", "serves"), overflow="fold")
     for a in status["agents"]:
-        row = [a["name"], ("[green]" if a["alive"] else "[red]") + a["state"], str(a["pid"] or "-"),
-               str(a["restarts"]), _dur(a["uptime_s"])]
+        state = a["state"] + (f" ({a['phase'] or 'spawned'})" if a["state"] == "starting" else "")
+        row = [a["name"], ("[green]" if a["alive"] else "[yellow]" if a["state"] == "starting" else "[red]") + state,
+               a.get("process") or a["name"], str(a["pid"] or "-"), str(a["restarts"]), _dur(a["uptime_s"])]
         if wide:
             row += [a.get("host") or "-", f"{a['restart']}/{a['max_restarts']}", ", ".join(a["reads"]),
                     ", ".join(a["writes"]), ", ".join(a["serves"])]
@@ -279,7 +312,8 @@ def restart_cmd(
     agent: Annotated[str, typer.Argument(help="The agent to restart (as `isac ps` names it)")],
     config: ConfigOpt = None,
 ) -> None:
-    """Restart one agent now, whatever its state: a `failed` one is revived, with its restart budget afresh."""
+    """Restart one agent now, whatever its state: a `failed` one is revived, with its restart budget afresh. It is
+    its process that restarts: agents sharing it (`process = "NAME"`) restart with it."""
     cfg = get_config(config)
     with connected(cfg) as bb:
         replies = bb.request_all(bb.key("group.query"), "restart", {"agent": agent}, timeout=30.0)
@@ -290,4 +324,7 @@ def restart_cmd(
         # several supervisors (one per host) each say which agents they run
         fail("; ".join(dict.fromkeys(r.error or "refused" for r in replies)))
     for r in done:
-        console.print(f"restarted {agent} (pid {r.data.get('pid') or '-'}, {r.data.get('state')})", highlight=False)
+        others = [n for n in r.data.get("agents", []) if n != agent]
+        with_ = f"; its process {r.data.get('process')} was restarted with {', '.join(others)}" if others else ""
+        console.print(f"restarted {agent} (pid {r.data.get('pid') or '-'}, {r.data.get('state')}{with_})",
+                      highlight=False)
