@@ -40,7 +40,8 @@ import numpy as np
 
 from .grammar import SpeechGrammar, build_grammar, to_command_text, to_spoken
 
-__all__ = ["Recognised", "Recogniser", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE", "model_dir"]
+__all__ = ["Recognised", "Recogniser", "FittedConfidence", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE",
+           "model_dir"]
 
 #: words of the core lexicon the CMU dictionary lacks; " | " between a word's pronunciations ("ISAC" is said
 #: as the name Isaac, or as the acronym reads, "eye-sack" or "ih-sack": espeak-ng says the last)
@@ -305,28 +306,37 @@ def reliability_table(rows: list[tuple[str, bool]], leave_out: int | None = None
     return {w: (right[w] + 1.0) / (held[w] + 2.0) for w in held}
 
 
-def _load_confidence(path: Path | None) -> tuple[Any, dict[str, float]]:
-    """The shipped logistic regression: a real scikit-learn estimator, rebuilt from its fitted parameters
-    (JSON, not a pickle: nothing executable is loaded from a file), and the words' reliability table."""
+class FittedConfidence:
+    """The shipped confidence model, applied: standardised features, then a logistic regression (what
+    :func:`fit_confidence` fitted with scikit-learn's ``make_pipeline(StandardScaler(), LogisticRegression())``).
+
+    Applying it is two lines of numpy, so the decoder's process loads no scikit-learn (~60 MB) for it:
+    ``predict_proba`` is the pipeline's, to the last bit of the arithmetic (a test holds them equal).
+    """
+
+    def __init__(self, mean: np.ndarray, scale: np.ndarray, coef: np.ndarray, intercept: float):
+        self.mean_, self.scale_ = np.asarray(mean, float), np.asarray(scale, float)
+        self.coef_, self.intercept_ = np.asarray(coef, float).reshape(-1), float(intercept)
+        self.classes_ = np.array([0, 1])
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """P(heard wrong), P(heard right) of each row of ``X``, array of shape (n_samples, len(FEATURES))."""
+        z = ((np.asarray(X, float) - self.mean_) / self.scale_) @ self.coef_ + self.intercept_
+        p = 1.0 / (1.0 + np.exp(-z))  # the logistic function, as scikit-learn's binary predict_proba
+        return np.column_stack([1.0 - p, p])
+
+
+def _load_confidence(path: Path | None) -> tuple[FittedConfidence | None, dict[str, float]]:
+    """The shipped logistic regression, from its fitted parameters (JSON, not a pickle: nothing executable is
+    loaded from a file), and the words' reliability table."""
     if path is None or not Path(path).exists():
         return None, {}
-    from sklearn.linear_model import LogisticRegression
-    from sklearn.pipeline import make_pipeline
-    from sklearn.preprocessing import StandardScaler
-
     d = json.loads(Path(path).read_text())
     if list(d["features"]) != list(FEATURES):
         raise ValueError(f"{path}: fitted on features {d['features']}, this recogniser computes {FEATURES}: "
                          "fit it again (isac bench speech --fit)")
-    sc = StandardScaler()
-    sc.mean_, sc.scale_ = np.asarray(d["mean"]), np.asarray(d["scale"])
-    sc.var_ = sc.scale_ ** 2
-    sc.n_features_in_ = len(FEATURES)
-    lr = LogisticRegression()
-    lr.coef_, lr.intercept_ = np.asarray([d["coef"]]), np.asarray([d["intercept"]])
-    lr.classes_ = np.array([0, 1])
-    lr.n_features_in_ = len(FEATURES)
-    return make_pipeline(sc, lr), {str(k): float(v) for k, v in d.get("reliability", {}).items()}
+    model = FittedConfidence(d["mean"], d["scale"], d["coef"], d["intercept"])
+    return model, {str(k): float(v) for k, v in d.get("reliability", {}).items()}
 
 
 def fit_confidence(rows: list[tuple[dict[str, float], str, bool]], path: Path = CONFIDENCE_FILE,
