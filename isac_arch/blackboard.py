@@ -19,6 +19,8 @@ import logging
 import queue
 import threading
 import time
+import uuid
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator
 
@@ -56,6 +58,8 @@ __all__ = [
     "NotDeclared",
     "Inbox",
     "Dropped",
+    "Want",
+    "DemandChange",
 ]
 
 log = logging.getLogger("isac.blackboard")
@@ -189,6 +193,116 @@ class Dropped:
     key: str
     count: int
     limit: int
+
+
+@dataclass
+class DemandChange:
+    """A demand token for an on-demand stream came or went (:meth:`Blackboard.watch_demand`).
+
+    It arrives in the inbox like a message (the agent framework hands it to ``on_message``: it has the ``key``
+    and ``payload`` a message has, its payload being itself); ``who`` is the consumer the token names.
+    """
+
+    key: str
+    stream: str
+    who: str
+    present: bool
+
+    @property
+    def payload(self) -> "DemandChange":
+        return self
+
+
+class Want:
+    """A consumer's demand for an on-demand stream (:meth:`Blackboard.want`): held until :meth:`release`.
+
+    Usable as a context manager. Releasing twice is harmless; closing the blackboard releases it too.
+    """
+
+    def __init__(self, bb: "Blackboard", stream: str):
+        self._bb = bb
+        self.stream = stream
+        self.released = False
+
+    def release(self) -> None:
+        if not self.released:
+            self.released = True
+            self._bb._unwant(self.stream)
+
+    def __enter__(self) -> "Want":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+#: how long after a subscription changes its delivery (polled <-> callback) a sample that both deliveries
+#: took is recognised (by its bytes) and handed over once
+_HANDOVER_S = 0.25
+
+
+class _Sub:
+    """One subscription of a :class:`Blackboard`, which can be paused, resumed and switched between a
+    callback into the inbox and Zenoh's ring buffer (polled)."""
+
+    def __init__(self, bb: "Blackboard", keyexpr: str, target: Any, policy: str, polled: bool, capacity: int):
+        self.bb = bb
+        self.keyexpr = keyexpr
+        self.target = target
+        self.policy = policy
+        self.polled = polled
+        self.capacity = capacity
+        self.zsub: Any = None  # the declared Zenoh subscriber (None while paused)
+        self._handover_until = 0.0
+        self._seen: deque[bytes] = deque(maxlen=2048)
+        self._seen_set: set[bytes] = set()
+        self._lock = threading.Lock()
+
+    def declare(self, polled: bool) -> Any:
+        if polled:
+            return self.bb.session.declare_subscriber(self.keyexpr, zenoh.handlers.RingChannel(self.capacity))
+        return self.bb.session.declare_subscriber(self.keyexpr, self._on_sample)
+
+    def fresh(self, raw: bytes) -> bool:
+        """False for a sample already handed over during a change of delivery (both deliveries took it)."""
+        if not self._handover_until:
+            return True
+        with self._lock:
+            if time.monotonic() > self._handover_until:
+                self._handover_until = 0.0
+                self._seen.clear()
+                self._seen_set.clear()
+                return True
+            if raw in self._seen_set:
+                return False
+            if len(self._seen) == self._seen.maxlen:
+                self._seen_set.discard(self._seen[0])
+            self._seen.append(raw)
+            self._seen_set.add(raw)
+            return True
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        # Zenoh's thread: never block or call Zenoh here; hand the bytes over (decoded when taken out)
+        raw = sample.payload.to_bytes()
+        if not self.fresh(raw):
+            return
+        q = self.target
+        if isinstance(q, Inbox):
+            q.offer(str(sample.key_expr), raw, self.policy)
+        else:
+            q.put(_decoded(str(sample.key_expr), raw, time.monotonic(), None, ""))
+
+    def handover(self) -> None:
+        with self._lock:
+            self._handover_until = time.monotonic() + _HANDOVER_S
+
+    def undeclare(self) -> None:
+        z, self.zsub = self.zsub, None
+        if z is not None:
+            try:
+                z.undeclare()
+            except Exception:  # already gone with the session
+                pass
 
 
 class Inbox:
@@ -383,7 +497,9 @@ class Blackboard:
         self._lock = threading.Lock()
         #: where subscriptions, queries and replies arrive (bounded per key: see :class:`Inbox`)
         self.inbox = Inbox()
-        self._polled: list[Any] = []
+        self._subs: list[_Sub] = []
+        self._polling = False  # whether a live subscription is polled (the loop asks every iteration)
+        self._wants: dict[str, list[Any]] = {}  # stream -> [its liveliness token, how many Want hold it]
         self._closed = False
         self._tokens = itertools.count(1)
         #: set by :meth:`restrict` (agents): key expressions this connection may publish to and query
@@ -409,6 +525,14 @@ class Blackboard:
         if self._closed:
             return
         self._closed = True
+        for sub in reversed(self._subs):
+            sub.undeclare()
+        for tok, _ in self._wants.values():
+            try:
+                tok.undeclare()
+            except Exception:
+                pass
+        self._wants.clear()
         for d in reversed(self._decls):
             try:
                 d.undeclare()
@@ -485,51 +609,165 @@ class Blackboard:
         """Deliver every sample on ``keyexpr``, decoded, to ``inbox`` (default: :attr:`inbox`).
 
         ``policy`` is the :class:`Inbox` policy of the key (``queue`` or ``latest``); a plain ``queue.Queue``
-        (tests, CLI) gets every sample, decoded in the callback.
+        (tests, CLI) gets every sample, decoded in the callback. The subscription can be paused
+        (:meth:`pause`) and switched to a polled one (:meth:`set_polled`).
         """
         q = self.inbox if inbox is None else inbox
         if isinstance(q, Inbox):
             q.policy(keyexpr, policy)
-
-            def on_sample(sample: zenoh.Sample) -> None:
-                # never block or call Zenoh here: hand the bytes over (decoded when taken out)
-                q.offer(str(sample.key_expr), sample.payload.to_bytes(), policy)
-        else:
-            def on_sample(sample: zenoh.Sample) -> None:
-                q.put(_decoded(str(sample.key_expr), sample.payload.to_bytes(), time.monotonic(), None, ""))
-
-        self._decls.append(self.session.declare_subscriber(keyexpr, on_sample))
+        sub = _Sub(self, keyexpr, q, policy, polled=False, capacity=256)
+        sub.zsub = sub.declare(False)
+        self._subs.append(sub)
 
     def subscribe_polled(self, keyexpr: str, capacity: int = 256) -> None:
         """Keep the newest ``capacity`` samples of ``keyexpr`` in Zenoh's own ring buffer, taken into the inbox
         by :meth:`poll`. No Python runs per arriving sample: a flood costs the process nothing beyond what it
         takes out (the oldest samples beyond the ring's capacity are dropped by Zenoh, uncounted). A sample
         taken out is stamped ``received`` at the router's timestamp of it, so its wait in the ring counts."""
-        sub = self.session.declare_subscriber(keyexpr, zenoh.handlers.RingChannel(capacity))
-        self._decls.append(sub)
-        self._polled.append(sub)
+        sub = _Sub(self, keyexpr, self.inbox, "queue", polled=True, capacity=capacity)
+        sub.zsub = sub.declare(True)
+        self._subs.append(sub)
+        self._recount()
+
+    def _recount(self) -> None:
+        self._polling = any(s.polled and s.zsub is not None for s in self._subs)
+
+    def _subs_on(self, keyexpr: str) -> list[_Sub]:
+        subs = [s for s in self._subs if s.keyexpr == keyexpr]
+        if not subs:
+            raise KeyError(f"{self.source} has no subscription on {keyexpr!r}: subscribed are "
+                           f"{sorted({s.keyexpr for s in self._subs})}")
+        return subs
+
+    def pause(self, keyexpr: str) -> None:
+        """Stop taking samples on ``keyexpr`` (the subscriptions made on exactly that key expression): the
+        Zenoh subscriber is undeclared, so the router forwards nothing of it to this session until
+        :meth:`resume`. Samples already in the inbox stay there."""
+        for sub in self._subs_on(keyexpr):
+            sub.undeclare()
+        self._recount()
+
+    def resume(self, keyexpr: str) -> None:
+        """Take samples on ``keyexpr`` again (a paused subscription is declared anew; a live one is left)."""
+        for sub in self._subs_on(keyexpr):
+            if sub.zsub is None:
+                sub.zsub = sub.declare(sub.polled)
+        self._recount()
+
+    def paused(self, keyexpr: str) -> bool:
+        """Whether every subscription on ``keyexpr`` is paused."""
+        return all(sub.zsub is None for sub in self._subs_on(keyexpr))
+
+    def set_polled(self, keyexpr: str, polled: bool) -> None:
+        """Switch the subscriptions on ``keyexpr`` into the inbox between polled (Zenoh's ring buffer, taken by
+        :meth:`poll`: a flood costs nothing, but nothing wakes the loop) and callback (each sample wakes it).
+
+        No sample is lost in the change: the new delivery is declared before the old one goes (the ring is
+        emptied into the inbox first), and a sample both took in the overlap is handed over once.
+        """
+        for sub in self._subs_on(keyexpr):
+            if sub.polled == polled:
+                continue
+            if not isinstance(sub.target, Inbox):
+                raise ValueError(f"only a subscription into an Inbox can be polled ({keyexpr})")
+            old = sub.zsub
+            sub.polled = polled
+            if old is None:  # paused: it is declared in its new mode on resume
+                continue
+            sub.handover()
+            sub.zsub = sub.declare(polled)
+            if not polled:  # the ring's samples go to the inbox before the ring does
+                self._drain(sub, old, 1 << 30)
+            try:
+                old.undeclare()
+            except Exception:
+                pass
+        self._recount()
 
     @property
     def polls(self) -> bool:
         """Whether any subscription is polled (:meth:`subscribe_polled`)."""
-        return bool(self._polled)
+        return self._polling
 
     def poll(self, max_items: int) -> int:
         """Move at most ``max_items`` samples from the polled subscriptions into the inbox; how many moved."""
         n = 0
-        mono, wall = time.monotonic(), time.time()
-        for sub in self._polled:
-            while n < max_items:
-                s = sub.try_recv()
-                if s is None:
-                    break
-                # a sample waited in the ring since it arrived: it is stamped with the router's timestamp (its
-                # arrival there, a little before its arrival here), so the wait is counted, never hidden
-                ts = s.timestamp
-                received = None if ts is None else mono - max(0.0, wall - ts.get_time().timestamp())
-                self.inbox.offer(str(s.key_expr), s.payload.to_bytes(), "queue", received=received)
-                n += 1
+        for sub in self._subs:
+            if sub.polled and sub.zsub is not None and n < max_items:
+                n += self._drain(sub, sub.zsub, max_items - n)
         return n
+
+    def _drain(self, sub: _Sub, ring: Any, max_items: int) -> int:
+        n = 0
+        mono, wall = time.monotonic(), time.time()
+        while n < max_items:
+            s = ring.try_recv()
+            if s is None:
+                break
+            raw = s.payload.to_bytes()
+            if not sub.fresh(raw):
+                continue
+            # a sample waited in the ring since it arrived: it is stamped with the router's timestamp (its
+            # arrival there, a little before its arrival here), so the wait is counted, never hidden
+            ts = s.timestamp
+            received = None if ts is None else mono - max(0.0, wall - ts.get_time().timestamp())
+            self.inbox.offer(str(s.key_expr), raw, "queue", received=received)
+            n += 1
+        return n
+
+    # -- demand for on-demand streams ----------------------------------------------------------------
+    def want(self, key_name: str) -> Want:
+        """Say that this connection consumes the on-demand stream ``key_name`` (e.g. ``"sensor.joint_state"``)
+        and wants it at its full rate, until the returned handle's ``release()`` (or :meth:`close`).
+
+        A Zenoh liveliness token ``isac/<robot>/demand/<key_name>/<who>`` (``who``: an agent's name, else this
+        connection's source and a random suffix); the stream's publisher counts the tokens. Several ``want``
+        of one stream share one token.
+        """
+        spec = K.spec(key_name)
+        if not spec.on_demand:
+            raise ValueError(f"{key_name!r} is not an on-demand stream: expected one of "
+                             f"{[k.name for k in K.KEYS if k.on_demand]}")
+        with self._lock:
+            held = self._wants.get(key_name)
+            if held is None:
+                who = self.source if self._may is not None else f"{self.source}-{uuid.uuid4().hex[:8]}"
+                tok = self.session.liveliness().declare_token(self.key("demand", stream=key_name, who=who))
+                held = self._wants[key_name] = [tok, 0]
+            held[1] += 1
+        return Want(self, key_name)
+
+    def _unwant(self, stream: str) -> None:
+        with self._lock:
+            held = self._wants.get(stream)
+            if held is None:
+                return
+            held[1] -= 1
+            if held[1] > 0:
+                return
+            del self._wants[stream]
+        try:
+            held[0].undeclare()
+        except Exception:  # the session is closing
+            pass
+
+    def wanted(self) -> list[str]:
+        """The streams this connection holds a demand for."""
+        return sorted(self._wants)
+
+    def watch_demand(self, key_name: str, inbox: "Inbox | queue.Queue | None" = None) -> None:
+        """Deliver a :class:`DemandChange` to ``inbox`` (default :attr:`inbox`) whenever a demand token for the
+        stream ``key_name`` comes or goes, those already up first (for the stream's publisher)."""
+        q = self.inbox if inbox is None else inbox
+        prefix = self.key("demand", stream=key_name, who="")
+
+        def on_token(sample: zenoh.Sample) -> None:
+            # Zenoh's thread: hand the change over, nothing else
+            key = str(sample.key_expr)
+            q.put(DemandChange(key, key_name, key[len(prefix):], sample.kind == zenoh.SampleKind.PUT))
+
+        self._decls.append(self.session.liveliness().declare_subscriber(
+            self.key("demand", stream=key_name, who="*"), on_token, history=True))
 
     def serve(self, keyexpr: str, inbox: "Inbox | None" = None) -> None:
         """Declare a queryable on ``keyexpr``; queries arrive in the inbox as :class:`QueryIn` (bounded: a

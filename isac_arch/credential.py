@@ -9,11 +9,13 @@ filters every message with Zenoh access control, default deny:
 
 - ``isac-agent-<name>``, one per configured agent: exactly what the agent class declares (publish and query
   its ``writes``, subscribe to its ``reads``, its ``cmd/control/<name>`` and ``event/agent_exited``, serve
-  its ``serves``, its ``alive/<name>`` token). The router itself refuses anything else, whatever the agent's
-  code does.
+  its ``serves``, its ``alive/<name>`` token, a ``demand/<stream>/<name>`` token for an on-demand stream it
+  reads, and watch the demand tokens of an on-demand stream it writes). The router itself refuses anything
+  else, whatever the agent's code does.
 - ``isac-cli``: what the CLI verbs do: publish percepts, subscribe to anything of the robot, query the
-  queryables of the key table, watch liveliness. It cannot publish setpoints or sensor samples, serve a
-  queryable, or hold a liveliness token.
+  queryables of the key table, watch liveliness, and demand an on-demand stream at full rate (``isac watch``,
+  ``isac record``: a ``demand/<stream>/<who>`` token). It cannot publish setpoints or sensor samples, serve a
+  queryable, or hold any other liveliness token (an agent's ``alive/<name>``).
 - ``isac-group``: everything under ``isac/<robot>/``: the group's own identity, for a supervisor that joins
   from another host (``isac up --connect``) and for the test harness. Whoever holds the file can take any
   agent's identity anyway: the file is the trust boundary, the subjects are least privilege.
@@ -276,6 +278,7 @@ def access_control(cfg: Config) -> dict[str, Any]:
     queries = [K.pattern(cfg.robot, k.name) for k in K.KEYS if k.style == "query"]
     alive = K.pattern(cfg.robot, "alive")
     percepts = f"{root}/percept/**"
+    demand = [K.key(cfg.robot, "demand", stream=k.name, who="*") for k in K.KEYS if k.on_demand]
     subject("cli", CLI_USER, [
         ("ingress", ["put"], [percepts]),
         _DECLARATIONS,
@@ -285,6 +288,7 @@ def access_control(cfg: Config) -> dict[str, Any]:
         ("egress", ["reply"], queries),
         ("ingress", ["declare_liveliness_subscriber", "liveliness_query"], [alive]),
         ("egress", ["liveliness_token"], [alive]),
+        ("ingress", ["liveliness_token"], demand),
     ])
 
     for name, acfg in cfg.enabled_agents().items():
@@ -303,6 +307,9 @@ def access_control(cfg: Config) -> dict[str, Any]:
         reads.append(K.key(cfg.robot, "cmd.control", agent=name))
         reads.append(K.key(cfg.robot, "event", name="agent_exited"))  # the framework's, for every agent
         serves = [K.pattern(cfg.robot, k) for k in cls.serves]
+        # demand tokens: its own for a stream it reads; watching them for a stream it writes
+        wants = [K.key(cfg.robot, "demand", stream=k, who=name) for k in cls.reads if K.spec(k).on_demand]
+        demanded = [K.key(cfg.robot, "demand", stream=k, who="*") for k in cls.writes if K.spec(k).on_demand]
         subject(f"agent-{name}", agent_user(name), [
             ("ingress", ["put", "delete"], pub),
             _DECLARATIONS,
@@ -312,7 +319,9 @@ def access_control(cfg: Config) -> dict[str, Any]:
             ("egress", ["put", "delete"], reads),
             ("ingress", ["declare_queryable", "reply"], serves),
             ("egress", ["query"], serves),
-            ("ingress", ["liveliness_token"], [K.key(cfg.robot, "alive", agent=name)]),
+            ("ingress", ["liveliness_token"], [K.key(cfg.robot, "alive", agent=name), *wants]),
+            ("ingress", ["declare_liveliness_subscriber", "liveliness_query"], demanded),
+            ("egress", ["liveliness_token"], demanded),
         ])
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "render_markdown"]
+__all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "on_demand_streams", "render_markdown"]
 
 ROOT = "isac"
 
@@ -25,6 +25,9 @@ class KeySpec:
     #: Zenoh priority its publications are sent with ("real_time", "interactive_high", "data_high", "data"):
     #: what keeps the arm safe overtakes bulk traffic on every link, a flood included
     priority: str = "data"
+    #: a stream its publisher sends at full rate only while someone declares a demand for it (a ``demand``
+    #: liveliness token, :meth:`isac_arch.blackboard.Blackboard.want`), decimated otherwise
+    on_demand: bool = False
 
 
 KEYS: tuple[KeySpec, ...] = (
@@ -40,11 +43,13 @@ KEYS: tuple[KeySpec, ...] = (
             "Sound: mono 16-bit PCM chunks of a stream (`isac say --audio`, `isac listen`), for the speech "
             "perceptual agent."),
     KeySpec("sensor.joint_state", "sensor/joint_state", "pub/sub", ("joint_state",),
-            "Raw encoder stream at the control rate, from the actuator (the reactive loop reads it).",
-            priority="data_high"),
+            "Raw encoder stream, from the actuator: at the control rate while someone demands it (`demand`: an "
+            "execution, a demonstration, `isac record`, `isac watch`), else at its rest rate (10 Hz).",
+            priority="data_high", on_demand=True),
     KeySpec("sensor.force", "sensor/force", "pub/sub", ("force",),
-            "Raw force/contact stream at the control rate, from the actuator.",
-            priority="data_high"),
+            "Raw force/contact stream, from the actuator: at the control rate while demanded, like "
+            "`sensor.joint_state`, else at its rest rate.",
+            priority="data_high", on_demand=True),
     KeySpec("cmd.actuator", "cmd/actuator", "pub/sub", ("setpoint",),
             "Joint position setpoints for the actuator agent.",
             priority="data_high"),
@@ -87,6 +92,9 @@ KEYS: tuple[KeySpec, ...] = (
             "Errors an agent met and survived (bad message, unknown word, failed rehearsal, ...)."),
     KeySpec("alive", "alive/{agent}", "liveliness", (),
             "Liveliness token: present while the agent's session is up."),
+    KeySpec("demand", "demand/{stream}/{who}", "liveliness", (),
+            "Liveliness token: `who` consumes the stream named `stream` (e.g. `sensor.joint_state`) and wants it "
+            "at its full rate (`Blackboard.want`); its publisher counts them."),
 )
 
 _BY_NAME = {k.name: k for k in KEYS}
@@ -128,6 +136,15 @@ def pattern(robot: str, name: str) -> str:
     import re
 
     return f"{ROOT}/{robot}/" + re.sub(r"\{[a-z_]+\}", "*", path)
+
+
+def on_demand_streams(robot: str, keyexpr: str) -> list[str]:
+    """The names of the on-demand streams (``KeySpec.on_demand``) whose keys ``keyexpr`` matches some of: what a
+    subscriber on ``keyexpr`` wants at full rate (``isac watch``, ``isac record``)."""
+    import zenoh
+
+    ke = zenoh.KeyExpr(keyexpr)
+    return [k.name for k in KEYS if k.on_demand and ke.intersects(zenoh.KeyExpr(pattern(robot, k.name)))]
 
 
 def render_markdown() -> str:

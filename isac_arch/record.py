@@ -11,6 +11,11 @@ sender numbers its requests and replies with the same counter, so a gap in its n
 sensor streams (``sensor/*``) carry one sample per control step of the simulation clock, and a step of their
 ``t_sim`` larger than the key's own is a sample the recorder did not get (:attr:`Recorder.lost`).
 
+The sensor streams are on demand (the actuator sends them decimated while nobody consumes them): a recorder
+whose keys take one demands it at full rate for as long as it records (``Blackboard.want``). The samples that
+come before the actuator has heard of the demand are recorded as they came (at the rest rate), and their
+steps are not counted as losses: the count starts at the stream's first step at its own rate.
+
 Replay is guarded (secure by default): it needs the group's credential (it publishes on keys only the group's
 own user may), never sends ``cmd/**`` (setpoints and controls move the arm) unless asked, and never repeats
 what a live agent of the target group says itself: a message whose source is alive there is skipped, so
@@ -95,6 +100,7 @@ class Recorder:
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._subs: list[Any] = []
+        self._wants: list[Any] = []
         self.stats = _Stats()
         self.started_ns = time.time_ns()
         self._thread = threading.Thread(target=self._write_loop, name="mcap-record", daemon=True)
@@ -109,6 +115,9 @@ class Recorder:
 
         for k in self.keyexprs:
             self._subs.append(self.bb.session.declare_subscriber(k, on_sample))
+        # the on-demand streams these keys take: at full rate while recording
+        streams = sorted({n for k in self.keyexprs for n in K.on_demand_streams(self.bb.robot, k)})
+        self._wants = [self.bb.want(n) for n in streams]
         return self
 
     def _channel(self, key: str) -> int:
@@ -165,7 +174,9 @@ class Recorder:
         for key, (_, steps) in self.stats.steps.items():
             if steps:
                 dt = float(np.median(steps))
-                out[key] = int(sum(max(0, round(x / dt) - 1) for x in steps))
+                # the stream at its rest rate before the publisher heard the demand: no loss
+                first = next((i for i, x in enumerate(steps) if x < 1.5 * dt), len(steps))
+                out[key] = int(sum(max(0, round(x / dt) - 1) for x in steps[first:]))
         return out
 
     @property
@@ -180,6 +191,9 @@ class Recorder:
             except Exception:  # the session is already closing
                 pass
         self._subs.clear()
+        for w in self._wants:
+            w.release()
+        self._wants.clear()
         self._q.put(None)
         self._thread.join()
         ended = time.time_ns()

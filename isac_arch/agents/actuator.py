@@ -21,6 +21,25 @@ soon as the next setpoint arrives (lock-step with the routine loop: as fast as t
 trajectory's feed-forward is in flight it waits for the next one), and slowly while idle (an arm let go while it
 moves first brakes and settles at full speed, so that it rests when the task is answered); a demonstration in
 fast pacing runs as fast as the physics goes, in slices of ``teach_slice_s`` of wall time between which messages are handled.
+
+Streams on demand: ``sensor/joint_state`` and ``sensor/force`` go out every control step only while someone
+consumes them at that rate: a consumer's ``demand`` liveliness token (``Blackboard.want``: the routine loop
+while it executes, ``isac record``, ``isac watch``, a test), a demonstration (and ``demo_tail_s`` after it, so
+that the encoder sees both streams pass its end), or an execution in flight (a reference or a setpoint with
+feed-forward). Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 10 Hz: the
+short-term memory registers proprioception at 2 Hz and the encoder turns every sample into a percept, so
+both still follow the arm's state, never more than 0.1 s old), and a change of the tool's contact is
+published at once. The demand tokens come from a liveliness subscriber whose callback only queues the change.
+
+The resting arm (realtime pacing): when no setpoint, control or teaching has come for ``rest_after_s`` (wall
+time), nothing is in flight, nobody demands a stream and the joints have settled (``settle_qd_rad_s``), the
+loop stops ticking at the control rate. A timer of its own wakes it ``rest_publish_hz`` times a second to step
+the physics in one batch covering the simulation time elapsed on the wall clock (MuJoCo's ``nstep``: the
+joint servos are MuJoCo actuators and their targets are held, so a batch is the same simulation as its
+steps one by one), run the observers and the safety checks, and publish. Setpoints and controls, polled from
+Zenoh's ring buffers while the arm moves (a flood costs the control loop nothing), come by callback at rest, so
+their arrival wakes the loop at once (a percept does anyway): the arm catches up to the wall clock and the
+control loop runs again from that moment. ``op_state`` says ``resting`` and how many samples each stream sent.
 """
 
 from __future__ import annotations
@@ -37,7 +56,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..agent import Agent, Deferred
-from ..blackboard import Incoming
+from ..blackboard import DemandChange, Incoming, QueryIn
 from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
@@ -48,6 +67,22 @@ if TYPE_CHECKING:
     from ..body.physics import BodyPhysics
 
 __all__ = ["ActuatorAgent"]
+
+#: the streams the actuator sends on demand (``keys.KeySpec.on_demand``)
+_STREAMS = ("sensor.joint_state", "sensor.force")
+
+
+class _RestTick:
+    """Put into the inbox by the rest timer: the resting arm's next batch is due (handed to ``on_message``)."""
+
+    key = ""
+
+    @property
+    def payload(self) -> "_RestTick":
+        return self
+
+
+_REST_TICK = _RestTick()
 
 
 @dataclass
@@ -166,6 +201,33 @@ class ActuatorAgent(Agent):
         self.clamped_reported = 0.0
         self.demo: _Demonstration | None = None
         self._spikes = SpikeFilter()  # a force over its limit stops the arm when seen in two steps in a row
+        # streams on demand and the resting arm (see the module docstring)
+        self.rest_hz = float(self.params.get("rest_publish_hz", 10.0))
+        if not 0.0 < self.rest_hz <= self.control_hz:
+            raise ValueError(f"agents.{self.name}.params.rest_publish_hz must be in (0, {self.control_hz:g}] Hz, "
+                             f"got {self.rest_hz:g}")
+        self.rest_after_s = float(self.params.get("rest_after_s", 0.5))
+        self.demo_tail_s = float(self.params.get("demo_tail_s", 0.05))
+        self.control_dt = self.steps_per_control * self.physics.timestep
+        self.demand: dict[str, set[str]] = {k: set() for k in _STREAMS}
+        self.stream_keys = {k: self.bb.key(k) for k in _STREAMS}
+        self.published = {k: 0 for k in _STREAMS}
+        self._next_pub = {k: 0.0 for k in _STREAMS}
+        self._last_contact: bool | None = None
+        self.full_until_sim = 0.0  # full rate until then (the tail of a demonstration)
+        self.resting = False
+        self.rests = 0  # how many times the arm came to rest (a state op figure)
+        self.last_activity = time.monotonic()
+        self._rest_wall0 = self._rest_sim0 = 0.0
+        # the keys polled while the arm moves (as the agent framework subscribed them): by callback at rest
+        polled = self.polled_keys(self.params)
+        self._polled_exprs = ([self.bb.pattern("cmd.actuator")] if "cmd.actuator" in polled else []) + (
+            [self.bb.key("cmd.control", agent=self.name)] if "cmd.control" in polled else [])
+        for k in _STREAMS:
+            self.bb.watch_demand(k)
+        self._rest_on = threading.Event()
+        self._rest_tick_queued = False
+        threading.Thread(target=self._rest_clock, args=(self._clock_stop,), name="rest-clock", daemon=True).start()
 
     def _clock_start(self) -> float:
         # the simulation clock is monotonic across restarts of this agent: everything stamped with it (the
@@ -195,12 +257,14 @@ class ActuatorAgent(Agent):
             self._save_clock()
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
-    def control_step(self) -> None:
+    def control_step(self, n: int = 1) -> None:
+        """``n`` control steps (more than one only for the resting arm's batch: its targets held throughout)."""
         ph = self.physics
         demo = self.demo
         if demo is not None:
             for _ in range(self.steps_per_control):  # the teacher's drag, one physics step at a time
                 demo.session.step()
+            n = 1
         else:
             if self.estopped is None:
                 if self.reference is not None and self.pacing == "realtime":
@@ -208,12 +272,12 @@ class ActuatorAgent(Agent):
                 ph.set_joint_targets(self.target, self.target_qd, self.target_tau)
             else:
                 ph.set_joint_targets(self.target)
-            ph.step(self.steps_per_control)
-        self.steps += 1
+            ph.step(self.steps_per_control * n)
+        self.steps += n
         self.step_times.append(time.monotonic())
         for obs in self.observers.values():
             obs.update(ph)
-        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None)
+        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None, every=self.resting)
         if self.estopped is None:
             # while the teacher holds the tool the wrist sensor measures the teacher's hand, not a danger
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
@@ -224,17 +288,94 @@ class ActuatorAgent(Agent):
         if self.demo is not None and self.demo.session.done:
             self._demonstration_done()
 
-    def publish_sensors(self, ph: BodyPhysics, *, with_qd: bool) -> tuple[np.ndarray, bool, float, np.ndarray]:
-        """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock."""
+    def _full_rate(self, stream: str) -> bool:
+        """Whether ``stream`` goes out every control step now: someone demands it, a demonstration (or its
+        tail), an execution in flight."""
+        return bool(self.demand[stream] or self.demo is not None or self.physics.time < self.full_until_sim
+                    or self.reference is not None or self._in_flight())
+
+    def publish_sensors(self, ph: BodyPhysics, *, with_qd: bool,
+                        every: bool = False) -> tuple[np.ndarray, bool, float, np.ndarray]:
+        """Encoders and force/contact on ``sensor/*``, stamped with the simulation clock: every call for a
+        stream at full rate (or with ``every``), else at ``rest_publish_hz`` of the simulation clock (a
+        change of contact at once)."""
         q = ph.qpos
         touching, fn = ph.tool_contact()
         wrench = ph.wrench()
-        self.bb.publish(self.bb.key("sensor.joint_state"), JointState(
-            q=q.tolist(), t_sim=ph.time, qd=ph.qvel.tolist() if with_qd else None))
-        self.bb.publish(self.bb.key("sensor.force"), ForceState(
-            force=wrench[:3].tolist(), torque=wrench[3:].tolist(), contact=bool(touching),
-            contact_force=float(fn), t_sim=ph.time))
-        return q, bool(touching), float(fn), wrench
+        t = ph.time
+        touching = bool(touching)
+        js, fs = _STREAMS
+        if every or t >= self._next_pub[js] or self._full_rate(js):
+            self._sent(js, t)
+            self.bb.publish(self.stream_keys[js], JointState(
+                q=q.tolist(), t_sim=t, qd=ph.qvel.tolist() if with_qd else None))
+        if every or t >= self._next_pub[fs] or touching != self._last_contact or self._full_rate(fs):
+            self._sent(fs, t)
+            self._last_contact = touching
+            self.bb.publish(self.stream_keys[fs], ForceState(
+                force=wrench[:3].tolist(), torque=wrench[3:].tolist(), contact=touching,
+                contact_force=float(fn), t_sim=t))
+        return q, touching, float(fn), wrench
+
+    def _sent(self, stream: str, t: float) -> None:
+        self.published[stream] += 1
+        # the next decimated sample one rest period on (from now, not from the last due time: no burst after
+        # a stretch at full rate)
+        self._next_pub[stream] = t + 1.0 / self.rest_hz - 0.5 * self.control_dt
+
+    # -- the resting arm ---------------------------------------------------------------------------------
+    def _rest_clock(self, stop: threading.Event) -> None:
+        # its own thread: while the arm rests, a batch is due every rest period. It only puts a marker into
+        # the inbox (at most one waiting); the batch runs on the agent's loop
+        period = 1.0 / self.rest_hz
+        while not stop.is_set():
+            self._rest_on.wait()
+            if stop.wait(period):
+                return
+            if self._rest_on.is_set() and not self._rest_tick_queued:
+                self._rest_tick_queued = True
+                self.bb.inbox.put(_REST_TICK)
+
+    def _may_rest(self) -> bool:
+        return (self.pacing == "realtime" and self.demo is None and not self._in_flight()
+                and self.reference is None and not any(self.demand.values())
+                and self.physics.time >= self.full_until_sim
+                and time.monotonic() - self.last_activity >= self.rest_after_s
+                and float(np.abs(self.physics.qvel).max()) < self.settle_qd)
+
+    def _rest(self) -> None:
+        """The arm comes to rest: no more control-rate ticks; setpoints and controls wake the loop."""
+        self.resting = True
+        self.rests += 1
+        for ke in self._polled_exprs:
+            self.bb.set_polled(ke, False)
+        self.tick_hz = None
+        self._rest_wall0, self._rest_sim0 = time.monotonic(), self.physics.time
+        self._rest_on.set()
+
+    def _rest_batch(self) -> None:
+        """Step the resting arm up to the wall clock, in one batch (and publish its sample)."""
+        now = time.monotonic()
+        behind = self._rest_sim0 + (now - self._rest_wall0) - self.physics.time
+        n = int(behind / self.control_dt + 1e-6)
+        cap = int(round(self.control_hz))  # at most a second: a process stopped for longer does not catch up
+        if n > cap:
+            self._rest_wall0, self._rest_sim0 = now, self.physics.time + cap * self.control_dt
+            n = cap
+        if n >= 1:
+            self.control_step(n)
+
+    def _activity(self) -> None:
+        """A setpoint, a control, a teaching or a reference came: the arm runs at the control rate (again)."""
+        self.last_activity = time.monotonic()
+        if not self.resting:
+            return
+        self.resting = False
+        self._rest_on.clear()
+        for ke in self._polled_exprs:
+            self.bb.set_polled(ke, True)
+        self.tick_hz = self.control_hz  # the loop's next tick was due long ago: it runs at once
+        self._rest_batch()  # up to the wall clock first: what comes next happens now
 
     def estop(self, reason: str, *, source: str, t_percept: float | None = None,
               received: float | None = None) -> None:
@@ -262,6 +403,7 @@ class ActuatorAgent(Agent):
             self._demonstration_stopped(f"the arm was stopped: {reason}")
         self.publish_event("estop", data)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
+        self._activity()
 
     def _hold_if_abandoned(self) -> None:
         # a setpoint's velocity and torque feed-forward assume the next setpoint comes: when none has for a
@@ -325,6 +467,7 @@ class ActuatorAgent(Agent):
     def op_reference(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
         """The open-loop trajectory of execution ``id``: arrays ``t`` (n,) on the control grid from the plan's
         start, ``q``, ``qd``, ``tau`` (n, n_joints). Played through late setpoints in realtime pacing."""
+        self._activity()
         try:
             t = np.asarray(arrays["t"], float)
             parts = {k: np.asarray(arrays[k], float) for k in ("q", "qd", "tau")}
@@ -365,6 +508,9 @@ class ActuatorAgent(Agent):
         if self.pacing == "fast" and (self._in_flight() or time.monotonic() - self.last_setpoint_wall < 0.1):
             return  # setpoints are driving the steps
         self.control_step()
+        if self._may_rest():
+            self._rest()
+            return
         if self.pacing == "fast":
             t_end = time.monotonic() + self.teach_slice_s
             while (self.physics.time < self.settle_until_sim and self.demo is None and not self._in_flight()
@@ -375,9 +521,31 @@ class ActuatorAgent(Agent):
                 self.control_step()
 
     # -- messages ---------------------------------------------------------------------------------------
+    def on_query(self, qin: QueryIn) -> Reply:
+        if self.resting:
+            self._rest_batch()  # the answer is about now (an op that moves the arm also wakes it)
+        return super().on_query(qin)
+
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
+        if p is _REST_TICK:
+            self._rest_tick_queued = False
+            if self.resting:
+                self._rest_batch()
+                if float(np.abs(self.physics.qvel).max()) >= self.settle_qd:
+                    self._activity()  # something moves the arm: the control loop takes it again
+            return
+        if isinstance(p, DemandChange):
+            whos = self.demand.get(p.stream)
+            if whos is not None:
+                if p.present:
+                    whos.add(p.who)
+                    self._activity()  # a consumer wants every control step from now on
+                else:
+                    whos.discard(p.who)
+            return
         if isinstance(p, Setpoint):
+            self._activity()
             self.setpoint_request_id = p.request_id
             if self.pacing == "realtime":
                 self._on_reference(p)
@@ -421,6 +589,7 @@ class ActuatorAgent(Agent):
             self.control_step()
 
     def on_control(self, ctl: Control) -> None:
+        self._activity()
         if ctl.command == "reset":
             was = self.estopped
             self.estopped = None
@@ -463,6 +632,7 @@ class ActuatorAgent(Agent):
         """
         from ..body.teaching import TeachingSession, UnreachablePathError
 
+        self._activity()
         if self.estopped is not None:
             return Reply(ok=False, error=f"the arm is stopped ({self.estopped}): reset it first")
         if self.demo is not None:
@@ -492,6 +662,8 @@ class ActuatorAgent(Agent):
         demo = self.demo
         assert demo is not None
         self.demo = None
+        self.full_until_sim = self.physics.time + self.demo_tail_s  # the encoder sees both streams pass its end
+        self.last_activity = time.monotonic()
         self._tell_observers(False)
         self.physics.position_mode()
         self.target = self.physics.qpos
@@ -527,6 +699,7 @@ class ActuatorAgent(Agent):
 
     def shutdown(self) -> None:
         self._clock_stop.set()
+        self._rest_on.set()  # the rest timer sees the stop
         self._save_clock()
         if self.demo is not None:  # the teacher's query is answered, the demonstration refused
             self._demonstration_stopped("the actuator agent was stopped")
@@ -537,6 +710,8 @@ class ActuatorAgent(Agent):
         return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.tool_position().tolist(),
                 "body": self.body.describe(),
                 "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls,
+                "resting": self.resting, "rests": self.rests, "rest_publish_hz": self.rest_hz,
+                "published": dict(self.published), "demand": {k: sorted(v) for k, v in self.demand.items()},
                 "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,
                 "teaching": None if self.demo is None else {"id": self.demo.id, "teacher": self.demo.teacher,
                                                             "progress": self.demo.session.progress},

@@ -12,6 +12,12 @@ subscriber's callback on its own thread, so messages on different keys can arriv
 were sent (an event can overtake the sensor samples published before it). Each stream stays in order, so the
 encoder keeps the last ``buffer_s`` seconds of both streams and stores a demonstration once both have passed
 its end (or after ``settle_s`` of wall time, saying how many samples are missing).
+
+At rest the encoder costs what the decimated streams cost: the actuator sends each at its rest rate while
+nobody demands it (``sensor.joint_state``'s on-demand rule, see the actuator), each sample becomes a percept
+as before, and the agent ticks only while a demonstration waits for its last samples. A demonstration is
+always sent at the full rate, from its first step to a short tail past its end, so its window is cut from
+every sample of both streams.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ class EncoderAgent(Agent):
     reads = ("sensor.joint_state", "sensor.force", "event")
     inbox_limit = 8192  # every sample is kept (demonstrations are cut from them): 16 s of each stream
     writes = ("percept.joint_state", "percept.force", "event", "error", "ltm.query")
-    default_rate_hz = 10.0  # only to end the wait of a demonstration whose last samples never come
+    default_rate_hz = 10.0  # only while a demonstration waits: to end the wait of one whose last samples never come
 
     def setup(self) -> None:
         self.sample_hz = float(self.params.get("sample_hz", 100.0))
@@ -48,6 +54,8 @@ class EncoderAgent(Agent):
         self.forces: deque[tuple[float, bool, float]] = deque(maxlen=n_buf)  # (t_sim, contact, force)
         self.pending: list[dict[str, Any]] = []  # finished demonstrations waiting for their last samples
         self.ltm = LtmCalls(timeout=20.0)
+        self.wait_hz = self.tick_hz or self.default_rate_hz
+        self.tick_hz = None  # nothing to wait for yet: no tick
 
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
@@ -73,6 +81,7 @@ class EncoderAgent(Agent):
                 return
             self.pending.append({"done": dict(d), "request_id": p.request_id,
                                  "deadline": time.monotonic() + self.settle_s})
+            self.tick_hz = self.wait_hz
             self._settle()
 
     def tick(self, now: float) -> None:
@@ -86,6 +95,7 @@ class EncoderAgent(Agent):
         self.next_t = None
         dropped = list(self.pending)
         self.pending.clear()
+        self.tick_hz = None
         self.bb.error("clock_jump", f"the {stream} stream's clock went back from {was:.3f} s to {now:.3f} s: the "
                       f"buffered readings were dropped and sampling restarts on the new clock"
                       + (f"; {len(dropped)} demonstration(s) waiting for readings are not stored" if dropped else ""))
@@ -97,6 +107,7 @@ class EncoderAgent(Agent):
     def _settle(self) -> None:
         """Store every pending demonstration whose window both streams have passed (or whose wait is over)."""
         if not self.pending:
+            self.tick_hz = None
             return
         t_joint = self.joints[-1][-1] if self.joints else -np.inf
         t_force = self.forces[-1][0] if self.forces else -np.inf
@@ -107,6 +118,8 @@ class EncoderAgent(Agent):
             if (t_joint >= t1 and t_force >= t1) or now >= rec["deadline"]:
                 self.pending.remove(rec)
                 self.spawn(self._store(rec))
+        if not self.pending:
+            self.tick_hz = None
 
     def _sample(self, js: JointState) -> None:
         t = js.t_sim

@@ -29,7 +29,8 @@ def watch_cmd(
     timeout: Annotated[float, typer.Option(help="Stop after this many seconds (0: never)")] = 0.0,
     json_: JsonOpt = False,
 ) -> None:
-    """Print blackboard traffic, decoded (invalid messages are shown with the reason); --json: JSON Lines."""
+    """Print blackboard traffic, decoded (invalid messages are shown with the reason); --json: JSON Lines.
+    A sensor stream the key expression takes is demanded at its full rate while watching."""
     cfg = get_config(config)
     import queue as _q
 
@@ -41,6 +42,8 @@ def watch_cmd(
     t_end = time.time() + timeout if timeout else None
     with connected(cfg) as bb:
         bb.subscribe(key)
+        for stream in K.on_demand_streams(cfg.robot, key):
+            bb.want(stream)  # released when the connection closes
         try:
             while (not count or n < count) and (t_end is None or time.time() < t_end):
                 try:

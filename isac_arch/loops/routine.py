@@ -5,6 +5,12 @@ actuator publishes (``sensor/joint_state``, at the control rate) is answered wit
 (``cmd/actuator``), computed by the Jacobian tracker (:mod:`isac_arch.loops.tracking`) from the SENSED
 angles. This is the whole loop: sensor → tracker → setpoint → actuator, through the blackboard. When the
 plan's time has run out (plus a short settle), ``execution_done`` reports the tracking error.
+
+While it executes nothing the loop takes no joint states: its subscription to ``sensor/joint_state`` is
+paused (``Blackboard.pause``: the router forwards nothing of the stream to it). An execution resumes it and
+demands the stream at the control rate (``Blackboard.want``: the actuator publishes it decimated while nobody
+does); its end pauses and releases it again. Tracking starts at the first sample after the actuator took the
+plan's reference: from then on the actuator sends every control step, so the plan's clock never skips.
 """
 
 from __future__ import annotations
@@ -48,11 +54,37 @@ class RoutineLoopAgent(Agent):
         self.fetching = False  # a plan is on its way from working memory
         #: the largest step of the sensed clock between two samples taken as the same run of the arm
         self.max_clock_step_s = float(self.params.get("max_clock_step_s", 1.0))
+        self.tracking = False  # the actuator took the plan's reference (or refused it): samples are tracked
+        # idle: no joint states (the framework subscribed the stream before setup)
+        self._joints = self.bb.pattern("sensor.joint_state")
+        self._want: Any = None
+        self._listen(False)
+
+    def _listen(self, on: bool) -> None:
+        """Take the arm's joint states at the control rate (an execution), or none at all (idle)."""
+        if on:
+            if self._want is None:
+                self._want = self.bb.want("sensor.joint_state")
+            self.bb.resume(self._joints)
+        else:
+            self.bb.pause(self._joints)
+            if self._want is not None:
+                self._want.release()
+                self._want = None
 
     def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         """Take a plan (its arrays, or ``wms_key`` in working memory) and track it; answered once tracking starts."""
         if self.tracker is not None or self.fetching:
             return Reply(ok=False, error=f"busy executing {self.exec_id}: abort it first")
+        self._listen(True)  # first: the subscription and the demand reach the router while the plan comes
+        try:
+            out = yield from self._execute(args, arrays)
+        finally:
+            if self.tracker is None:  # refused, or failed before tracking could start
+                self._listen(False)
+        return out
+
+    def _execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         if "t" not in arrays and args.get("wms_key"):
             # the task is in working memory: take the planned trajectory from there (without waiting)
             self.fetching = True
@@ -73,13 +105,15 @@ class RoutineLoopAgent(Agent):
             return Reply(ok=False, error=f"bad plan: {exc} (need arrays t (M,), tip (M, 3), q (M, "
                                         f"{self.kin_model.nq}))")
         self.exec_id = exec_id = str(args.get("id", ""))
+        self.tracking = False
         self.t0_sim = None
         self.t_request = time.perf_counter()
         self.first_setpoint_s = None
         self.last_tau = 0.0
         duration = self.tracker.duration
         # the plan as an open-loop trajectory for the arm, to go on along when setpoints are late (realtime
-        # pacing; ~4 ms for a handwritten character): tracking starts meanwhile
+        # pacing; ~4 ms for a handwritten character). Tracking starts once the actuator has it: an arm that
+        # rested sent its samples decimated until then, and a plan clocked from such a sample would skip ahead
         try:
             r = yield self.call("actuator.query", "reference", {"id": exec_id}, arrays=self.tracker.reference(),
                                 timeout=5.0)
@@ -87,6 +121,8 @@ class RoutineLoopAgent(Agent):
                 self.log.warning("the actuator refused the plan's reference: %s", r.error)
         except QueryFailed as exc:
             self.log.warning("the actuator took no reference for %s: %s", exec_id, exc)
+        if self.tracker is not None and self.exec_id == exec_id:
+            self.tracking = True
         return Reply(ok=True, data={"id": exec_id, "duration_s": duration})
 
     def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -101,7 +137,8 @@ class RoutineLoopAgent(Agent):
         return {"aborted": was}
 
     def op_state(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        return {"executing": self.exec_id, "tau": self.last_tau}
+        return {"executing": self.exec_id, "tau": self.last_tau, "listening": not self.bb.paused(self._joints),
+                "wants": self.bb.wanted()}
 
     def _finish(self, ok: bool, reason: str = "", t_end: float | None = None) -> None:
         tr = self.tracker
@@ -114,6 +151,8 @@ class RoutineLoopAgent(Agent):
         self.tracker = None
         self.exec_id = None
         self.last_q = None
+        self.tracking = False
+        self._listen(False)
 
     def on_agent_exited(self, name: str, data: dict[str, Any]) -> None:
         # a restarted arm is a new simulation (its clock, its surfaces): nothing of this plan may run on it
@@ -126,7 +165,7 @@ class RoutineLoopAgent(Agent):
             if p.name == "estop" and self.tracker is not None:
                 self._finish(False, f"emergency stop: {p.data.get('reason')}")
             return
-        if not isinstance(p, JointState) or self.tracker is None:
+        if not isinstance(p, JointState) or self.tracker is None or not self.tracking:
             return
         if self.t0_sim is None:
             self.t0_sim = p.t_sim
