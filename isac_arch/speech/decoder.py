@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,6 +60,16 @@ _WARP = 1.1  # the second listener: the frequency axis compressed, as for a shor
 _MORE_WARPS = (0.9, 1.2, 0.8)
 #: at most this many new hypotheses are looked for after a no (the goal agent asks about three in all)
 _MORE_WANTED = 3
+
+
+def _write_dictionary(source: Path, words: set[str], out: Path) -> None:
+    """The entries of the pronouncing dictionary ``source`` for ``words`` (every pronunciation: ``word``,
+    ``word(2)``, ...), in its order, to ``out``."""
+    with open(source, encoding="utf-8") as f, open(out, "w", encoding="utf-8") as o:
+        for line in f:
+            head = line.split(" ", 1)[0]
+            if head.split("(", 1)[0] in words:
+                o.write(line)
 
 
 def model_dir() -> Path:
@@ -98,17 +109,32 @@ class Recogniser:
         md = model_dir()
         self.meaning = meaning or (lambda t: t)
         prons = {**DEFAULT_PRONUNCIATIONS, **{k.lower(): v for k, v in (pronunciations or {}).items()}}
-        kw = {"hmm": str(md / "en-us"), "dict": str(md / "cmudict-en-us.dict"), "loglevel": "FATAL",
+        # lm=None: the grammar's search only; the default trigram language model (27 MB, ~45 MB loaded in each
+        # decoder) is never searched
+        kw = {"hmm": str(md / "en-us"), "dict": str(md / "cmudict-en-us.dict"), "loglevel": "FATAL", "lm": None,
               **_SETTINGS, **(settings or {})}
-        self._kw, self._prons = kw, prons
+        self._prons = prons
         self._more: list[Any] = []
-        self.decoders = [Decoder(**kw), Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))]
-        for d in self.decoders:
-            self._words(d)
-        d0 = self.decoders[0]
-        self.grammar: SpeechGrammar = build_grammar(lexicon, lambda w: d0.lookup_word(w) is not None)
+        full = Decoder(**kw)  # the whole pronouncing dictionary: which words of the lexicon can be said
+        self._words(full)
+        self.grammar: SpeechGrammar = build_grammar(lexicon, lambda w: full.lookup_word(w) is not None)
         if jsgf is not None:
             self.grammar = SpeechGrammar(jsgf)
+        else:
+            # every decoder that searches the grammar needs the pronunciations of its words only: the CMU
+            # dictionary's 135,000 words cost each one ~20 MB and ~0.4 s to load
+            self._dict_dir = tempfile.TemporaryDirectory(prefix="isac-speech-dict-")
+            small = Path(self._dict_dir.name) / "grammar.dict"
+            _write_dictionary(Path(kw["dict"]), self.grammar.words, small)
+            kw["dict"] = str(small)
+            del full
+            full = Decoder(**kw)
+            self._words(full)
+        self._kw = kw
+        second = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))
+        self._words(second)
+        self.decoders = [full, second]
+        d0 = self.decoders[0]
         for d in self.decoders:
             d.add_jsgf_string("isac", self.grammar.jsgf)
             d.activate_search("isac")
