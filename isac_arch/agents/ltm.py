@@ -9,8 +9,8 @@ put             memory, kind, meta, label, status, skill, parent,            ``{
                 request_id; the request's ``arrays`` are stored with the       request_id, duplicate}``
                 entry (lossless)
 get             id, arrays (bool, default true)                              entry dict; arrays in ``Reply.arrays``
-list            memory, kind, label, status, skill, parent, limit,           list of entry dicts (no array data)
-                newest_first
+list            memory, kind, label, status, skill, parent, limit,           list of entry dicts (no array data;
+                newest_first, meta (bool, default true)                        meta ``{}`` with ``meta`` false)
 relabel         id, label                                                    entry dict
 update_meta     id, patch (dict, shallow-merged)                             entry dict
 update_status   id, status                                                   entry dict
@@ -74,7 +74,9 @@ OPS: dict[str, dict[str, Arg]] = {
     "get": {"id": TEXT.with_(required=True), "arrays": BOOL.with_(default=True),
             # arrays whose names begin so are left out (a model's pictures, when only its numbers are wanted)
             "skip_prefix": OPT_TEXT},
-    "list": {**_FILTERS, "parent": OPT_TEXT, "limit": INT_GE0, "newest_first": BOOL.with_(default=False)},
+    # meta false: each entry's meta is {} (a listing that shows none: ``isac memory ls``)
+    "list": {**_FILTERS, "parent": OPT_TEXT, "limit": INT_GE0, "newest_first": BOOL.with_(default=False),
+             "meta": BOOL.with_(default=True)},
     "relabel": {"id": TEXT.with_(required=True), "label": TEXT.with_(required=True)},
     "update_meta": {"id": TEXT.with_(required=True), "patch": DICT.with_(required=True)},
     "update_status": {"id": TEXT.with_(required=True), "status": TEXT.with_(required=True)},

@@ -196,8 +196,10 @@ def ls_cmd(
     if limit is not None and limit < 0:
         fail(f"--limit must be >= 0; got {limit}", 2)
     cfg = get_config(config)
+    # the table shows no meta: only --json asks for it (a behaviour model's is kilobytes; 10,000 of them are
+    # what made a listing slow, not the rows)
     filters = {"memory": kind, "label": label, "kind": entry_kind, "skill": skill, "status": status,
-               "limit": limit, "newest_first": limit is not None}
+               "limit": limit, "newest_first": limit is not None, "meta": json_}
     with open_ltm(cfg, write=False) as acc:
         _say_via(acc, json_)
         try:
@@ -210,17 +212,25 @@ def ls_cmd(
     if json_:
         print_json({"via": acc.via, "entries": entries})
         return
-    # no box, one space between columns: at 80 columns every column keeps its text (a boxed table cut skill,
-    # label and status to "ski…")
-    t = Table(title=f"long-term memory · {len(entries)} entries", box=None, padding=(0, 1, 0, 0), pad_edge=False,
-              header_style="bold underline", title_justify="left")
+    _print_entries(entries)
+
+
+def _print_entries(entries: list[dict[str, Any]]) -> None:
+    """The listing as aligned columns, one space apart (no box: at 80 columns every column keeps its text).
+
+    Formatted here, not by a rich Table: a Table measures every cell of every row, some 50 s for 30,000
+    entries; this is the same columns in a fraction of a second."""
     # no memory column: the id's prefix says it (ep-, proc-, sem-)
-    for col in ("id", "kind", "skill", "label", "status", "created", "arrays"):
-        t.add_column(col, no_wrap=col in ("id", "kind", "created"))
-    for e in entries:
-        t.add_row(e["id"], e["kind"], e["skill"] or "-", e["label"] or "[dim]none[/]", e["status"],
-                  _time(e["created"])[5:16], f"{len(e['array_names'])}" if e["array_names"] else "-")
-    console.print(t)
+    cols = ("id", "kind", "skill", "label", "status", "created", "arrays")
+    cells = [(e["id"], e["kind"], e["skill"] or "-", e["label"] or "none", e["status"], _time(e["created"])[5:16],
+              f"{len(e['array_names'])}" if e["array_names"] else "-") for e in entries]
+    widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(cols)]
+    console.print(f"long-term memory · {len(entries)} entries", highlight=False, markup=False, soft_wrap=True)
+    console.print(" ".join(c.ljust(w) for c, w in zip(cols, widths)).rstrip(), style="bold underline",
+                  highlight=False, markup=False, soft_wrap=True)
+    if cells:
+        console.file.write("\n".join(" ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells) + "\n")
+        console.file.flush()
 
 
 @memory_app.command("show")

@@ -108,6 +108,16 @@ CREATE TABLE IF NOT EXISTS put_requests (
 )
 """
 
+# the lookups that must not grow with the memory, each an index scanned in order, with no sort: a command's
+# model (every filter given, the newest first: the central executive's retrieval, one row read however many models
+# there are), a memory's or kind's entries in creation order, and every entry in creation order (``isac memory ls``).
+# Created on every writable open (an index is not a schema change: an older file gets them the first time)
+_INDEXES = (
+    "CREATE INDEX IF NOT EXISTS entries_lookup ON entries(memory, kind, skill, label, status, created, id)",
+    "CREATE INDEX IF NOT EXISTS entries_memory_kind_created ON entries(memory, kind, created, id)",
+    "CREATE INDEX IF NOT EXISTS entries_created ON entries(created, id)",
+)
+
 _COLUMNS = "id, memory, kind, skill, label, status, created, updated, schema_version, parent, meta"
 _ARRAY_NAMES = "(SELECT group_concat(name, char(31)) FROM arrays a WHERE a.entry_id = entries.id)"
 _NO_ENTRY = "LtmStore: no entry {id!r} in {path}; ids look like 'ep-000042'. List them with LtmStore.list()."
@@ -292,6 +302,8 @@ class LtmStore:
             if not readonly:
                 with self._write() as conn:
                     conn.execute(_REQUESTS)
+                    for statement in _INDEXES:
+                        conn.execute(statement)
         except sqlite3.DatabaseError as exc:  # not a database, or damaged where the open read it
             self._conn.close()
             raise LtmCorrupt(self._corrupt(str(exc))) from None
@@ -565,14 +577,17 @@ class LtmStore:
         parent: str | None = None,
         limit: int | None = None,
         newest_first: bool = False,
+        meta: bool = True,
     ) -> list[Entry]:
         """Entries matching every given filter, without arrays (``array_names`` is filled).
 
-        Ordered by creation (oldest first unless ``newest_first``), at most ``limit`` of them.
+        Ordered by creation (oldest first unless ``newest_first``), at most ``limit`` of them. With
+        ``meta=False`` each entry's ``meta`` is ``{}`` (a listing that shows none need not read and parse it).
         """
         where, params = self._where(memory=memory, kind=kind, label=label, status=status, skill=skill, parent=parent)
         order = "DESC" if newest_first else "ASC"
-        sql = f"SELECT {_COLUMNS}, {_ARRAY_NAMES} FROM entries{where} ORDER BY created {order}, id {order}"
+        columns = _COLUMNS if meta else _COLUMNS.replace(", meta", ", '{}'")
+        sql = f"SELECT {columns}, {_ARRAY_NAMES} FROM entries{where} ORDER BY created {order}, id {order}"
         if limit is not None:
             if isinstance(limit, bool) or not isinstance(limit, int) or limit < 0:
                 raise ValueError(f"LtmStore.list: limit must be an int >= 0 or None; got {limit!r}.")

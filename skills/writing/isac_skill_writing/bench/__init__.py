@@ -1,4 +1,4 @@
-"""The writing skill's benchmark commands: ``isac bench teaching|labelling|learning|writing``.
+"""The writing skill's benchmark commands: ``isac bench teaching|labelling|learning|writing|scale``.
 
 Each runs its benchmark (``bench_teaching``, ``bench_labelling``, ``models.bench``, ``bench_writing``) and
 prints the rows of :mod:`~isac_skill_writing.bench.specs`, the one place their goals are judged.
@@ -14,7 +14,7 @@ import typer
 from isac_arch.cli.bench import CheckOpt
 from isac_arch.cli.common import fail
 
-__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd"]
+__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd", "scale_cmd"]
 
 
 def _body() -> str:
@@ -202,3 +202,52 @@ def writing_cmd(
     r = bench_writing(data, limit=limit, seed=seed, pacing=pacing, body=_body())
     rows = _writing_rows(r)
     report(f"writing through the group ({pacing} pacing)", r, rows, json_, check)
+
+
+def _ints(text: str, option: str, low: int = 1) -> tuple[int, ...]:
+    try:
+        v = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        v = ()
+    if not v or any(x < low for x in v):
+        raise typer.BadParameter(f"expected comma-separated whole numbers of at least {low}, e.g. 10,100; "
+                                 f"got {text!r}", param_hint=option)
+    return v
+
+
+def scale_cmd(
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: the shared UNIPEN "
+                                                      "file, $ISAC_UNIPEN or ../shared/data; else the shipped subset)")] = None,
+    sizes: Annotated[str, typer.Option(help="Behaviour models in memory, comma-separated")] = "10,100,1000,10000",
+    lengths: Annotated[str, typer.Option(help="Digits per command, comma-separated")] = "1,5,20",
+    robots: Annotated[str, typer.Option(help="Robots (groups) at once on this machine, comma-separated")] = "1,2,4",
+    n_real: Annotated[int, typer.Option("--n-real", help="Real models taught and learned (then stored as copies)")] = 200,
+    parts: Annotated[str, typer.Option(help="Which parts: memory, commands, robots")] = "memory,commands,robots",
+    reps: Annotated[int, typer.Option(help="Retrievals per size")] = 20,
+    label_reps: Annotated[int, typer.Option("--label-reps", help="Demonstrations labelled per size")] = 5,
+    command_reps: Annotated[int, typer.Option("--command-reps", help="Commands per length")] = 3,
+    idle_s: Annotated[float, typer.Option("--idle-s", help="Seconds of idle CPU measured")] = 10.0,
+    rate_s: Annotated[float, typer.Option("--rate-s", help="Seconds of control rate measured")] = 5.0,
+    seed: Annotated[int, typer.Option()] = 0,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
+) -> None:
+    """Cost as the work grows: long-term memory of 10 to 10,000 behaviour models (store, ls, retrieval,
+    labelling, PSS), commands of 1 to 20 digits (command to first setpoint), 1 to 4 robots on one machine (idle
+    CPU, control rate while one writes)."""
+    from isac_arch.cli.bench import report
+
+    from isac_skill_writing.bench.scale import bench_scale, rows
+
+    chosen = tuple(p.strip() for p in parts.split(",") if p.strip())
+    if not chosen or set(chosen) - {"memory", "commands", "robots"}:
+        raise typer.BadParameter(f"parts are memory, commands, robots; got {parts!r}", param_hint="--parts")
+    if n_real < 1 or min(reps, label_reps, command_reps) < 1 or not (idle_s > 0 and rate_s > 0):
+        fail("--n-real and the repetitions must be at least 1, --idle-s and --rate-s above 0", code=2)
+    if data is not None and not data.is_file():
+        fail(f"--data {data}: no such file", code=2)
+    r = bench_scale(data, sizes=_ints(sizes, "--sizes"), lengths=_ints(lengths, "--lengths"),
+                    robots=_ints(robots, "--robots"), n_real=n_real, reps=reps, label_reps=label_reps,
+                    command_reps=command_reps, idle_s=idle_s, rate_s=rate_s, parts=chosen, seed=seed, body=_body(),
+                    progress=not json_)
+    report("cost as the work grows (issue 26)", r, rows(r), json_, check)

@@ -271,4 +271,9 @@ BENCHMARKS = [
               labels=DIGITS),
     Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
               {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots, serves="writing", labels=DIGITS),
+    # its run and rows are isac_skill_writing.bench.scale's (imported when it runs: numpy only at import)
+    Benchmark("scale", "Cost as the work grows: 10 to 10,000 models in memory, commands of 1 to 20 digits, "
+              "1 to 4 robots", lambda **kw: __import__("isac_skill_writing.bench.scale", fromlist=["run"]).run(**kw),
+              lambda r: __import__("isac_skill_writing.bench.scale", fromlist=["rows"]).rows(r),
+              {"progress": False}, issue="#26"),
 ]
