@@ -205,6 +205,24 @@ def _record_rows(r: dict[str, Any]) -> list[Row]:
     return rows(r)
 
 
+def _run_footprint(**kw: Any) -> dict[str, Any]:
+    from .footprint import bench_footprint
+
+    return bench_footprint(**kw)
+
+
+def _footprint_rows(r: dict[str, Any]) -> list[Row]:
+    from .footprint import rows
+
+    return rows(r)
+
+
+def _footprint_plots(r: dict[str, Any]) -> dict[str, Any]:
+    from .footprint import plots
+
+    return plots(r)
+
+
 def core_benchmarks() -> list[Benchmark]:
     return [
         Benchmark("blackboard", "Blackboard layer vs raw Zenoh (across processes, loopback)", _run_blackboard,
@@ -216,6 +234,8 @@ def core_benchmarks() -> list[Benchmark]:
                   _run_chaos, _chaos_rows, {"flood_s": 20.0}, issue="#18"),
         Benchmark("record", "isac record: every key to MCAP at the full sensor rate", _run_record, _record_rows,
                   {"seconds": 20.0}, issue="#15"),
+        Benchmark("footprint", "The group at rest: CPU and PSS per process, time to ready, what each agent imports",
+                  _run_footprint, _footprint_rows, {"idle_s": 30.0, "warm": 5}, issue="#26", plots=_footprint_plots),
     ]
 
 

@@ -147,6 +147,37 @@ def bench_reactive_cmd(
     report(f"reactive loop ({r['rounds']} rounds, control at {r['control_hz']:.0f} Hz)", r, rows, json_, check)
 
 
+@bench_app.command("footprint")
+def bench_footprint_cmd(
+    json_: JsonOpt = False,
+    idle_s: Annotated[float, typer.Option("--idle-s", help="Seconds the group at rest is measured")] = 30.0,
+    settle_s: Annotated[float, typer.Option("--settle-s", help="Seconds it is left to settle first")] = 5.0,
+    warm: Annotated[int, typer.Option(help="Warm starts after the cold one (their p50 is judged)")] = 5,
+    imports: Annotated[bool, typer.Option(help="Also import each agent's module in a fresh interpreter")] = True,
+    plot: Annotated[Optional[Path], typer.Option(help="Write the CPU and PSS bars to this PNG file")] = None,
+    check: CheckOpt = False,
+) -> None:
+    """The group at rest: idle CPU and PSS of every process, time to ready (cold, warm p50), what each agent
+    imports (-X importtime) and carries."""
+    from ..bench.footprint import bench_footprint, plots, rows
+
+    if not idle_s > 0 or not settle_s >= 0:
+        fail(f"--idle-s must be > 0 and --settle-s >= 0; got {idle_s:g}, {settle_s:g}", code=2)
+    if warm < 1:
+        fail(f"--warm must be at least 1; got {warm}", code=2)
+    r = bench_footprint(idle_s=idle_s, settle_s=settle_s, warm=warm, imports=imports)
+    if plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        fig = plots(r)["footprint"]
+        fig.tight_layout()
+        fig.savefig(plot, dpi=110)
+    la = r["load_average_idle_start"]
+    report(f"footprint: the group at rest ({r['cores']} cores, load average {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} at "
+           "the window's start)", r, rows(r), json_, check)
+
+
 @bench_app.command("all")
 def bench_all_cmd(
     json_: JsonOpt = False,

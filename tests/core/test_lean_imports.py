@@ -1,0 +1,110 @@
+"""Each agent imports only what it uses (issue #26): MuJoCo, Pinocchio, scikit-learn, SciPy, OpenCV and
+pytesseract only where they are used, and only when they are first needed.
+
+Three checks, each in processes of their own (a fresh interpreter knows nothing this one imported):
+
+- every agent's module, imported alone (what the supervisor pays to check the agents' classes), loads none
+  of them: ``sys.modules`` of a fresh ``.venv/bin/python`` after the import;
+- every agent that has no use for them at rest carries none after its ``setup()``: the native libraries
+  mapped in its process (``/proc/<pid>/maps``) in a real group that came up (pytesseract is pure Python
+  and maps nothing: it is seen by the import check only);
+- ``isac --help`` and ``isac ps`` load none of them, nor the skills' learning code.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from isac_arch.bench.footprint import HEAVY, descendants, heavy_mapped, module_import
+from isac_arch.config import DEFAULT_CONFIG
+
+pytestmark = pytest.mark.slow
+
+AGENTS = tomllib.loads(DEFAULT_CONFIG.read_text())["agents"]
+
+#: what an agent's module still loads at import, and whose change it waits for: each is a strict xfail, so
+#: the test says when it is fixed (then remove the entry)
+IMPORT_KNOWN = {
+    "routine": "isac_arch/loops/routine.py imports loops.tracking, which imports Pinocchio and SciPy (CubicSpline) "
+               "at module level",
+}
+#: the agents that use none of the heavy modules at rest (the arm, its routine loop and the encoder do)
+LIGHT_AT_REST = ("ltm", "stm", "wms", "goal", "speech", "executive", "rehearsal")
+SETUP_KNOWN = {
+    a: "discovering the skills' lexicons imports isac_skill_writing.skill, which imports cv2 at module level "
+       "(skills/writing: import it where a figure is drawn)" for a in ("goal", "speech")
+}
+
+
+def _params(names, known):
+    return [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=known[n])) if n in known else n
+            for n in names]
+
+
+@pytest.mark.parametrize("agent", _params(list(AGENTS), IMPORT_KNOWN))
+def test_an_agents_module_alone_loads_no_heavy_module(agent):
+    module = AGENTS[agent]["module"]
+    r = module_import(module)
+    assert "error" not in r, r.get("error")
+    assert r["heavy"] == [], f"importing {module} loads {r['heavy']} (largest imports: {r['largest']})"
+
+
+@pytest.fixture(scope="module")
+def whole_group(tmp_path_factory):
+    from isac_arch.testing import running_group
+
+    with running_group(tmp_path_factory.mktemp("lean"), agents="all") as g:  # the speech agent too
+        yield g, g.ps()
+
+
+@pytest.mark.parametrize("agent", _params(list(LIGHT_AT_REST), SETUP_KNOWN))
+def test_an_agent_after_its_setup_maps_no_heavy_library(whole_group, agent):
+    g, ps = whole_group
+    pids = {a["name"]: a["pid"] for a in ps["agents"]}
+    if agent not in pids:
+        pytest.skip(f"{agent} is not in the default group")
+    pid = pids[agent]
+    mates = sorted(n for n, p in pids.items() if p == pid and n != agent)
+    if any(m not in LIGHT_AT_REST for m in mates):
+        pytest.skip(f"{agent} shares its process with {mates}, which may use them")
+    assert heavy_mapped(pid) == [], f"{agent} (pid {pid}, with {mates}) maps {heavy_mapped(pid)}"
+    for child in descendants(pid):  # the speech agent's decoder: pocketsphinx, and nothing else heavy
+        assert heavy_mapped(child) == [], f"{agent}'s child process {child} maps {heavy_mapped(child)}"
+
+
+def test_the_heavy_libraries_are_seen_where_they_are_used(whole_group):
+    """The check above can fail: the arm's process maps MuJoCo (its physics) and the routine loop's Pinocchio."""
+    g, ps = whole_group
+    pids = {a["name"]: a["pid"] for a in ps["agents"]}
+    assert "mujoco" in heavy_mapped(pids["actuator"])
+    assert "pinocchio" in heavy_mapped(pids["routine"])
+
+
+_LEARNING = (*HEAVY, "isac_handwriting.models", "isac_skill_writing.recognition", "isac_skill_writing.skill")
+
+
+def _cli_modules(*args: str) -> list[str]:
+    code = ("import atexit, json, sys\n"
+            f"atexit.register(lambda: sys.stderr.write('@@' + json.dumps(sorted(m for m in {_LEARNING!r} "
+            "if m in sys.modules)) + '\\n'))\n"
+            f"sys.argv = ['isac', *{list(args)!r}]\n"
+            "from isac_arch.cli.main import main\n"
+            "main()\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("@@")]
+    assert lines, f"isac {' '.join(args)} printed no module list (exit {r.returncode}):\n{r.stderr[-2000:]}"
+    return json.loads(lines[-1][2:])
+
+
+def test_isac_help_loads_no_learning_stack():
+    assert _cli_modules("--help") == []
+
+
+def test_isac_ps_loads_no_learning_stack(whole_group):
+    g, _ = whole_group
+    assert _cli_modules("ps", "--config", str(g.config_path)) == []
