@@ -29,6 +29,8 @@ __all__ = [
     "tool_position",
     "tool_jacobian",
     "inverse_kinematics",
+    "inverse_kinematics_batch",
+    "inverse_kinematics_path",
     "dls_step",
 ]
 
@@ -306,3 +308,259 @@ def inverse_kinematics(
         q,
         res,
     )
+
+
+_REVOLUTE_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+class _ToolChain:
+    """The revolute joints from the world to the tool frame of a :func:`build_model` model, as arrays: the tool's
+    pose and Jacobian for many configurations at once (numpy over the rows; the same placements and axes
+    Pinocchio composes, so the same numbers to rounding). ``None`` from :meth:`of` when a joint on the way is not
+    a plain revolute one (a hinge about a fixed axis, as the MJCF parser builds an arm)."""
+
+    def __init__(self, steps: list[tuple[NDArray, NDArray, NDArray | None, int]], R_f: NDArray, p_f: NDArray,
+                 nv: int) -> None:
+        self.steps, self.R_f, self.p_f, self.nv = steps, R_f, p_f, nv
+        # each hinge's [a]x and [a]x^2 (Rodrigues' formula), made once
+        self.skews = [None if a is None else (lambda K: (K, K @ K))(
+            np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])) for _, _, a, _ in steps]
+
+    @classmethod
+    def of(cls, model: pin.Model) -> "_ToolChain | None":
+        try:
+            return model._isac_tool_chain  # made once per model (the model is constant)
+        except AttributeError:
+            pass
+        chain = cls._build(model)
+        model._isac_tool_chain = chain
+        return chain
+
+    @classmethod
+    def _build(cls, model: pin.Model) -> "_ToolChain | None":
+        frame = model.frames[_frame_id(model)]
+        joints = []
+        j = frame.parentJoint
+        while j > 0:
+            joints.append(j)
+            j = model.parents[j]
+        steps: list[tuple[NDArray, NDArray, NDArray | None, int]] = []
+        for j in reversed(joints):
+            jm = model.joints[j]
+            pl = model.jointPlacements[j]
+            steps.append((pl.rotation.copy(), pl.translation.copy(), None, -1))
+            if jm.shortname() == "JointModelComposite":
+                comp = jm.extract()
+                subs = list(zip(comp.joints, comp.jointPlacements))
+            else:
+                subs = [(jm, pin.SE3.Identity())]
+            iv = jm.idx_v
+            for sub, spl in subs:
+                name = sub.shortname()
+                if name in _REVOLUTE_AXES:
+                    axis = np.array(_REVOLUTE_AXES[name])
+                elif name == "JointModelRevoluteUnaligned":
+                    axis = np.asarray(sub.extract().axis, dtype=float).copy()
+                else:
+                    return None
+                steps.append((spl.rotation.copy(), spl.translation.copy(), axis / np.linalg.norm(axis), iv))
+                iv += 1
+        return cls(steps, frame.placement.rotation.copy(), frame.placement.translation.copy(), model.nv)
+
+    def placement_and_jacobian(self, q: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
+        """Tool positions (N, 3), rotations (N, 3, 3) and LOCAL_WORLD_ALIGNED Jacobians (N, 6, nv) at q (N, nq)."""
+        N = len(q)
+
+        def right(R: NDArray, M: NDArray) -> NDArray:  # R[n] @ M for every n, as one (3N, 3) product
+            return (R.reshape(-1, 3) @ M).reshape(R.shape[:-1] + M.shape[1:])
+
+        R = np.tile(np.eye(3), (N, 1, 1))
+        p = np.zeros((N, 3))
+        axes, origins, cols = [], [], []
+        for (R_pl, p_pl, axis, iv), sk in zip(self.steps, self.skews):
+            p = p + right(R, p_pl[:, None])[..., 0]  # the placement (R_pl, p_pl) in the frame so far
+            R = right(R, R_pl)
+            if sk is None:
+                continue
+            axes.append(right(R, axis[:, None])[..., 0])
+            origins.append(p)
+            cols.append(iv)
+            # the hinge's rotation by q about its axis (Rodrigues): R (I + sin q [a]x + (1 - cos q) [a]x^2)
+            th = q[:, iv]
+            R = R + np.sin(th)[:, None, None] * right(R, sk[0]) + (1.0 - np.cos(th))[:, None, None] * right(R, sk[1])
+        p_t = p + right(R, self.p_f[:, None])[..., 0]
+        R_t = right(R, self.R_f)
+        J = np.zeros((N, 6, self.nv))
+        for a, o, iv in zip(axes, origins, cols):
+            r = p_t - o
+            J[:, 0, iv] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]  # a x (p_tool - o): the hinge's linear velocity
+            J[:, 1, iv] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
+            J[:, 2, iv] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
+            J[:, 3:, iv] = a
+        return p_t, R_t, J
+
+
+def _log3_rows(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``pin.log3`` of every rotation of R (N, 3, 3): rotation vectors (N, 3) (rows near a half turn by Pinocchio)."""
+    v = np.stack((R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]), axis=-1)  # 2 sin(th) u
+    th = np.arccos(np.clip((R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0) / 2.0, -1.0, 1.0))
+    small = th < 1e-4
+    # th / (2 sin th), its series where th is small (only the factor loses digits there: v keeps them)
+    f = np.where(small, 0.5 + th**2 / 12.0, th / (2.0 * np.sin(np.where(small, 1.0, th))))
+    out = f[:, None] * v
+    for i in np.flatnonzero(th > np.pi - 1e-3):  # v vanishes at a half turn: Pinocchio's log3 handles it
+        out[i] = pin.log3(R[i])
+    return out
+
+
+def _moves_by_addition(model: pin.Model, q: NDArray[np.float64]) -> bool:
+    """Whether ``pin.integrate(model, q, v)`` is ``q + v`` (every joint revolute or prismatic, as Pinocchio's MJCF
+    parser builds an arm of hinges): checked on two velocities, which a joint with a curved configuration space
+    (a continuous, spherical or free joint) would not pass."""
+    if model.nq != model.nv:
+        return False
+    v = np.linspace(0.3, 0.7, model.nv)
+    return all(np.allclose(pin.integrate(model, q, s * v), q + s * v, rtol=0.0, atol=1e-12) for s in (1.0, -2.0))
+
+
+def inverse_kinematics_batch(
+    model: pin.Model,
+    data: pin.Data,
+    p_des: ArrayLike,
+    R_des: ArrayLike,
+    q0: ArrayLike,
+    *,
+    max_iter: int = 200,
+    tol: float = 1e-7,
+    damping: float = 1e-6,
+    orientation_weight: float = 0.1,
+    clip_to_limits: bool = True,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Solve N pose targets at once: :func:`inverse_kinematics` (6-D task) on every row, its linear algebra batched.
+
+    Each row runs the same damped Gauss-Newton iteration as :func:`inverse_kinematics` from its own initial guess
+    and stops when its residual is below ``tol``; one iteration evaluates the kinematics of the rows still running
+    (Pinocchio, one call a row) and solves all their steps in one batched LAPACK call.
+
+    Parameters
+    ----------
+    p_des : array-like of shape (N, 3)
+        Target tool positions in the world, m.
+    R_des : array-like of shape (3, 3) or (N, 3, 3)
+        Target tool orientation(s) in the world.
+    q0 : array-like of shape (N, n_joints) or (n_joints,)
+        Initial guesses, rad (one for every row, or one for all).
+    max_iter, tol, damping, orientation_weight, clip_to_limits
+        As :func:`inverse_kinematics`.
+
+    Returns
+    -------
+    q : ndarray of shape (N, n_joints)
+        Joint angles, rad (a row that did not converge holds its best iterate).
+    residual : ndarray of shape (N,)
+        Final residual norm of each row (position m, orientation rad, stacked); a row converged where it is below
+        ``tol``. Nothing is raised: the caller decides what an unconverged row means.
+    """
+    fid = _frame_id(model)
+    p = np.asarray(p_des, dtype=float).reshape(-1, 3)
+    N = len(p)
+    Rd = np.broadcast_to(np.asarray(R_des, dtype=float), (N, 3, 3))
+    q = np.array(np.broadcast_to(np.asarray(q0, dtype=float), (N, model.nq)))
+    res = np.full(N, np.inf)
+    if N == 0:
+        return q, res
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    add = _moves_by_addition(model, q[0])
+    w = np.array([1.0, 1.0, 1.0, orientation_weight, orientation_weight, orientation_weight])
+    lam = damping * np.eye(6)
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    chain = _ToolChain.of(model)
+    active = np.arange(N)
+    for _ in range(max_iter):  # as inverse_kinematics: evaluate, stop if converged, else step
+        if chain is not None and len(active) >= 8:  # the whole batch in numpy (a few rows: Pinocchio's calls)
+            pos, rot, J = chain.placement_and_jacobian(q[active])
+        else:  # Pinocchio, a row at a time
+            J = np.empty((len(active), 6, model.nv))
+            pos, rot = np.empty((len(active), 3)), np.empty((len(active), 3, 3))
+            for r, i in enumerate(active):
+                J[r] = pin.computeFrameJacobian(model, data, q[i], fid, lwa)  # also places the tool frame
+                H = data.oMf[fid].homogeneous
+                pos[r], rot[r] = H[:3, 3], H[:3, :3]
+        e = np.empty((len(active), 6))
+        e[:, :3] = p[active] - pos
+        e[:, 3:] = _log3_rows(Rd[active] @ rot.transpose(0, 2, 1))
+        res[active] = np.linalg.norm(e, axis=1)
+        run = res[active] >= tol
+        active, e, J = active[run], e[run], J[run]
+        if not active.size:
+            break
+        Jw = J * w[None, :, None]
+        dq = (Jw.transpose(0, 2, 1) @ np.linalg.solve(Jw @ Jw.transpose(0, 2, 1) + lam, (e * w)[..., None]))[..., 0]
+        if add:
+            qn = q[active] + dq
+        else:
+            qn = np.stack([pin.integrate(model, q[i], dq[j]) for j, i in enumerate(active)])
+        q[active] = np.clip(qn, lo, hi) if clip_to_limits else qn
+    return q, res
+
+
+def inverse_kinematics_path(
+    model: pin.Model,
+    data: pin.Data,
+    p_des: ArrayLike,
+    R_des: ArrayLike,
+    q0: ArrayLike,
+    *,
+    seed_every: int = 8,
+    **kwargs: float | int | bool,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """IK along a path: the tool at the points ``p_des`` in order, each solution continuing from the one before.
+
+    The continuation a warm-started loop of :func:`inverse_kinematics` makes (which branch of the arm's IK the
+    path stays on), at a fraction of its cost: every ``seed_every``-th point (and the last) is solved first, in
+    the same way, recursively, down to a few points solved in order, each from the previous answer (the first from
+    ``q0``); every other point then starts from the joint angles interpolated between the answers around it and
+    all of them are solved together by :func:`inverse_kinematics_batch` (a Newton step or two each).
+
+    Parameters
+    ----------
+    p_des : array-like of shape (N, 3)
+        The path's tool positions, world, m, in the order travelled.
+    R_des : array-like of shape (3, 3)
+        The tool's orientation along it.
+    q0 : array-like of shape (n_joints,)
+        Joint angles to continue from (the arm's now), rad.
+    seed_every : int, default 8
+        Spacing of the points solved before the others, at every level.
+    **kwargs
+        ``max_iter``, ``tol``, ``damping``, ``orientation_weight``, ``clip_to_limits`` of
+        :func:`inverse_kinematics_batch`.
+
+    Returns
+    -------
+    q : ndarray of shape (N, n_joints)
+    residual : ndarray of shape (N,)
+        As :func:`inverse_kinematics_batch`: nothing is raised; a row at or above ``tol`` did not converge (the
+        continuation goes on from its best iterate).
+    """
+    p = np.asarray(p_des, dtype=float).reshape(-1, 3)
+    N = len(p)
+    s = max(2, int(seed_every))
+    if N <= s:
+        q = np.empty((N, model.nq))
+        res = np.full(N, np.inf)
+        qi = np.asarray(q0, dtype=float)
+        for i in range(N):  # in order, each from the answer before
+            qs, rs = inverse_kinematics_batch(model, data, p[i:i + 1], R_des, qi, **kwargs)
+            q[i], res[i] = qs[0], rs[0]
+            qi = qs[0]
+        return q, res
+    seeds = np.unique(np.r_[np.arange(0, N, s), N - 1])
+    q = np.empty((N, model.nq))
+    res = np.empty(N)
+    q[seeds], res[seeds] = inverse_kinematics_path(model, data, p[seeds], R_des, q0, seed_every=s, **kwargs)
+    rest = np.setdiff1d(np.arange(N), seeds)
+    # the answers around each point, interpolated by index (a path's points are about evenly spaced)
+    guess = np.stack([np.interp(rest, seeds, q[seeds, j]) for j in range(model.nq)], axis=1)
+    q[rest], res[rest] = inverse_kinematics_batch(model, data, p[rest], R_des, guess, **kwargs)
+    return q, res

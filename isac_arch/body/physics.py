@@ -101,6 +101,8 @@ class BodyPhysics:
         # the surfaces are static: their frames are computed once
         self._frames = {n: (self.data.site_xpos[i].copy(), self.data.site_xmat[i].reshape(3, 3).copy())
                         for n, i in self._surface_site.items()}
+        # and the world-to-surface map in mm, scaled once (an ink recorder asks at every physics step)
+        self._frames_mm = {n: (o, R * 1000.0) for n, (o, R) in self._frames.items()}
         self._default_surface = spec.surfaces[0].name
 
     @classmethod
@@ -196,10 +198,14 @@ class BodyPhysics:
 
     def _tool_contacts(self, surface: str | None) -> list[int]:
         """Indices of the current contacts between the tool and the surface."""
-        d, tool = self.data, self._tool_geom
+        d = self.data
+        if d.ncon == 0:  # the tool in the air: most steps of most motions
+            return []
+        tool = self._tool_geom
         geom = self._surface_geom[surface or self._default_surface]
-        pair = {tool, geom}
-        return [i for i in range(d.ncon) if {int(d.contact[i].geom1), int(d.contact[i].geom2)} == pair]
+        # the geom pairs of every contact in one read (an MjContact per index costs a microsecond each)
+        return [i for i, (a, b) in enumerate(d.contact.geom.tolist())
+                if (a == tool and b == geom) or (a == geom and b == tool)]
 
     def tool_contact(self, surface: str | None = None) -> tuple[bool, float]:
         """Whether the tool touches the surface (default: the first), and the normal force, N.
@@ -222,7 +228,11 @@ class BodyPhysics:
 
         MuJoCo's soft contact can report no normal force for one step while the tool stays 0.2 mm deep, where
         the friction turns at a sharp reversal of a stroke: judged by the force alone the contact broke there."""
-        return any(self.data.contact[i].dist < 0.0 for i in self._tool_contacts(surface))
+        idx = self._tool_contacts(surface)
+        if not idx:
+            return False
+        dist = self.data.contact.dist
+        return any(dist[i] < 0.0 for i in idx)
 
     def wrench(self) -> NDArray[np.float64]:
         """The wrist's force-torque sensor, shape (6,): force (N) then torque (N m), in its site's frame."""
@@ -238,8 +248,8 @@ class BodyPhysics:
 
     def world_to_surface(self, p_world: ArrayLike, surface: str | None = None) -> NDArray[np.float64]:
         """World points (..., 3) in m to surface coordinates (..., 3) in mm (z = height above it)."""
-        o, R = self._frames[surface or self._default_surface]
-        return (np.asarray(p_world, dtype=float) - o) @ R * 1000.0
+        o, R_mm = self._frames_mm[surface or self._default_surface]
+        return (np.asarray(p_world, dtype=float) - o) @ R_mm
 
     def surface_to_world(self, xyz_mm: ArrayLike, surface: str | None = None) -> NDArray[np.float64]:
         """Surface coordinates (..., 3) in mm to world points (..., 3) in m."""
@@ -248,7 +258,8 @@ class BodyPhysics:
 
     def tool_on_surface(self, surface: str | None = None) -> NDArray[np.float64]:
         """The tool in the surface frame, mm, shape (3,): x, y along it, z above it."""
-        return self.world_to_surface(self.data.site_xpos[self._tool_site], surface)
+        o, R_mm = self._frames_mm[surface or self._default_surface]
+        return (self.data.site_xpos[self._tool_site] - o) @ R_mm
 
     # ------------------------------------------------------------------ collisions
     def collisions(self) -> list[tuple[str, str]]:

@@ -174,48 +174,68 @@ def _vee_skew(M: NDArray[np.float64]) -> NDArray[np.float64]:
     return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
 
 
+def _check_indices(path: TeachingPath, prm: TeachParams) -> NDArray[np.intp]:
+    """The samples :func:`check_reachable` solves: every ``check_every``-th, the last, both sides of every change of
+    pressing; sorted."""
+    n = len(path.tip)
+    edges = np.flatnonzero(np.diff((path.press > 0).astype(int)) != 0)
+    return np.unique(np.r_[np.arange(0, n, max(1, prm.check_every)), n - 1, edges, edges + 1])
+
+
+def _first_unreachable(physics: BodyPhysics, path: TeachingPath, prm: TeachParams, m: pin.Model,
+                       idx: NDArray[np.intp], q: NDArray[np.float64], res: NDArray[np.float64],
+                       tol: float) -> UnreachablePathError | None:
+    """The error of the first sample of ``idx`` (in order) whose IK (``q``, residual ``res``) did not converge or
+    ends within ``joint_margin`` of a joint's limits; None when every one is reachable."""
+    lo, hi = m.lowerPositionLimit + prm.joint_margin, m.upperPositionLimit - prm.joint_margin
+    bad_ik = res >= tol
+    bad_lim = np.any((q < lo) | (q > hi), axis=1)
+    hit = np.flatnonzero(bad_ik | bad_lim)
+    if not hit.size:
+        return None
+    r = int(hit[0])
+    i = int(idx[r])
+    x, y, z = path.tip[i] * 1000.0
+    if bad_ik[r]:
+        why = f"no joint angles put the tool there ({res[r] * 1000:.1f} mm / rad left)"
+    else:
+        j = int(np.flatnonzero((q[r] < lo) | (q[r] > hi))[0])
+        why = (f"joint {physics.model.joint(j).name} would be at {q[r, j]:.3f} rad, within {prm.joint_margin} rad of "
+               f"its limits [{m.lowerPositionLimit[j]:.2f}, {m.upperPositionLimit[j]:.2f}]")
+    return UnreachablePathError(_ERR_UNREACHABLE.format(idx=i, t=path.t[i], x=x, y=y, z=z, why=why), i,
+                                path.tip[i] * 1000.0)
+
+
+#: IK of the reachability check and of the teacher's joint path: convergence and iteration cap
+_IK_TOL, _IK_ITER = 1e-8, 100
+
+
 def check_reachable(physics: BodyPhysics, path: TeachingPath, params: TeachParams | None = None, *,
                     model: pin.Model | None = None) -> None:
     """Raise :class:`UnreachablePathError` unless the whole path is reachable from the arm's pose now.
 
     IK of the tool pose (its current orientation) on every ``check_every``-th sample and at every change
-    of pressing converges, within the joint limits by ``joint_margin``. Checked before anything moves.
+    of pressing converges, within the joint limits by ``joint_margin``; the samples are solved along the path
+    from the arm's joint angles now (:func:`~isac_arch.body.kinematics.inverse_kinematics_path`), and the first
+    one that fails is named. Checked before anything moves.
     """
     prm = params or TeachParams()
     m = model if model is not None else kin.build_model(physics.spec)
-    d = m.createData()
-    lo, hi = m.lowerPositionLimit + prm.joint_margin, m.upperPositionLimit - prm.joint_margin
-    R0 = physics.tool_rotation()
-    xyz = path.tip
-    idx = set(range(0, len(xyz), max(1, prm.check_every))) | {len(xyz) - 1}
-    edges = np.flatnonzero(np.diff((path.press > 0).astype(int)) != 0)
-    idx |= set(edges.tolist()) | set((edges + 1).tolist())
-    q = physics.qpos
-    for i in sorted(idx):
-        x, y, z = xyz[i] * 1000.0
-        try:
-            q = kin.inverse_kinematics(m, d, pin.SE3(R0, xyz[i]), q, tol=1e-8, max_iter=100)
-        except kin.InverseKinematicsError as exc:
-            raise UnreachablePathError(
-                _ERR_UNREACHABLE.format(idx=i, t=path.t[i], x=x, y=y, z=z,
-                                        why=f"no joint angles put the tool there ({exc.residual * 1000:.1f} mm / rad left)"),
-                int(i), xyz[i] * 1000.0) from exc
-        bad = np.flatnonzero((q < lo) | (q > hi))
-        if bad.size:
-            j = int(bad[0])
-            raise UnreachablePathError(
-                _ERR_UNREACHABLE.format(idx=i, t=path.t[i], x=x, y=y, z=z,
-                                        why=f"joint {physics.model.joint(j).name} would be at {q[j]:.3f} rad, within "
-                                            f"{prm.joint_margin} rad of its limits [{m.lowerPositionLimit[j]:.2f}, {m.upperPositionLimit[j]:.2f}]"),
-                int(i), xyz[i] * 1000.0)
+    idx = _check_indices(path, prm)
+    q, res = kin.inverse_kinematics_path(m, m.createData(), path.tip[idx], physics.tool_rotation(), physics.qpos,
+                                         tol=_IK_TOL, max_iter=_IK_ITER)
+    err = _first_unreachable(physics, path, prm, m, idx, q, res, _IK_TOL)
+    if err is not None:
+        raise err
 
 
 class TeachingSession:
-    """One demonstration under way: the teacher drags the tool along ``path``, one physics step per :meth:`step`.
+    """One demonstration under way: the teacher drags the tool along ``path``, one physics step per :meth:`step`
+    (or many per :meth:`advance`).
 
     Construction checks reachability (:class:`UnreachablePathError` before anything moves), precomputes
     the grid, the teacher's feed-forward and pressing, and puts the arm in teach mode. Then :meth:`step`
-    until :attr:`done`, and :meth:`finish` for the :class:`Recording` (or :meth:`abort`).
+    (or :meth:`advance`) until :attr:`done`, and :meth:`finish` for the :class:`Recording` (or :meth:`abort`).
 
     Parameters
     ----------
@@ -229,8 +249,24 @@ class TeachingSession:
     model : pin.Model, optional
         Kinematic model to reuse (default: built from the same MJCF).
     check : bool, default True
-        Check reachability first (False when the teacher already checked the same path from the same pose).
+        Check reachability first (False when the teacher already checked the same path from the same pose); the
+        check's IK is solved together with the teacher's joint path, in one pass.
+
+    Notes
+    -----
+    The cost of a demonstration is the physics' own plus the Python of each step, kept small: the teacher's joint
+    path is one batched IK along the path (:func:`~isac_arch.body.kinematics.inverse_kinematics_path`) on knots
+    ``knot_every`` physics steps apart, its inverse dynamics is evaluated every ``feedforward_every`` steps and
+    interpolated (the joint path's acceleration is a cubic spline's, linear between its knots), and a step is
+    the grip's wrench written as one affine map of the tool's pose and velocity (:attr:`G`, :attr:`C0`) between
+    MuJoCo's ``mj_step1`` and ``mj_step2``: the state's positions, contacts and Jacobians are computed once a
+    step, not twice as a full ``mj_forward`` after every ``mj_step`` would (that recomputation is done where it
+    is read: at the encoder's samples and once after each :meth:`advance`).
     """
+
+    #: spacing of the teacher's joint-path knots (IK), physics steps; and of its inverse dynamics
+    knot_every: int = 3
+    feedforward_every: int = 3
 
     def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
                  params: TeachParams | None = None, model: pin.Model | None = None, check: bool = True) -> None:
@@ -247,8 +283,6 @@ class TeachingSession:
         self.sample_hz = float(sample_hz)
         pm = model if model is not None else kin.build_model(physics.spec)
         self._wall0 = time.perf_counter()
-        if check:
-            check_reachable(physics, path, prm, model=pm)
 
         self.R0 = physics.tool_rotation()
         # the unrecorded approach (minimum jerk) to the path's start, then the path on the physics grid
@@ -271,21 +305,39 @@ class TeachingSession:
         # a redundant arm (more than six joints): the tool's pose leaves its elbow free, and the arm holds the
         # joint path's posture in the null space of the tool's Jacobian (below)
         self._redundant = physics.n_joints > 6 and (prm.nullspace_stiffness > 0.0 or prm.nullspace_damping > 0.0)
-        q_path = (_joint_path(physics, pm, self.world, self.R0, dt) if prm.feedforward or self._redundant
-                  else None)
-        self.W_ff, tau_rest = (_feedforward(physics, q_path) if prm.feedforward
-                               else (np.zeros((len(self.world), 6)), None))
-        self.q_null = q_path[0] if self._redundant else None
-        self.tau_null = tau_rest if self._redundant else None
+        # the teacher's joint path, with the reachability check in the same pass (UnreachablePathError before
+        # anything moves)
+        spline = (_joint_path(physics, pm, self.world, self.R0, dt, self.knot_every, n_pre,
+                              (path, prm) if check else None)
+                  if check or prm.feedforward or self._redundant else None)
+        K = len(self.world)
+        self.W_ff, self.tau_null = np.zeros((K, 6)), None
+        if prm.feedforward:
+            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, self.feedforward_every)
+            self.tau_null = tau_rest if self._redundant else None
+        self.q_null = spline(np.arange(K) * dt) if self._redundant else None
         _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
         self.press = press[:, None] * (-R_s[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
         self.K = R_s @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_s.T
         self.D = R_s @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_s.T
-        m = physics.model
+        # the grip as one affine map, W = C0[k] - G s with s = (x, R, J qd) of the tool now (see step_wrench):
+        #   f   = W_ff + press + K (x_des - x) + D (v_des - v)
+        #   tau = W_ff + rot_stiffness vee(R0 R^T) - rot_damping w,   vee(R0 R^T) = L vec(R), linear in R
+        L = np.stack([_vee_skew(self.R0 @ np.eye(9)[j].reshape(3, 3).T) for j in range(9)], axis=1)
+        self.G = np.zeros((6, 18))
+        self.G[:3, 0:3] = self.K
+        self.G[:3, 12:15] = self.D
+        self.G[3:, 3:12] = -prm.rot_stiffness * L
+        self.G[3:, 15:18] = prm.rot_damping * np.eye(3)
+        self.C0 = np.c_[self.W_ff[:, :3] + self.press + self.world @ self.K.T + self.vel @ self.D.T, self.W_ff[:, 3:]]
+        m, d = physics.model, physics.data
         self._sid = m.site(physics.spec.tool).id
-        self._jacp = np.zeros((3, m.nv))
-        self._jacr = np.zeros((3, m.nv))
-        n_rec = len(self.world) - n_pre
+        self._body = int(m.site_bodyid[self._sid])
+        self._J = np.zeros((6, m.nv))
+        self._jacp, self._jacr = self._J[:3], self._J[3:]  # views: mj_jacSite fills both halves of _J
+        self._s = np.zeros(18)
+        self._w = np.zeros(6)
+        n_rec = K - n_pre
         n_samples = (n_rec - 1) // self.n_sub + 1
         self.q_log = np.empty((n_samples, physics.n_joints))
         self.c_log = np.zeros(n_samples, dtype=bool)
@@ -298,6 +350,8 @@ class TeachingSession:
         self.t_sim_from: float | None = None
         self.t_sim_to: float | None = None
         physics.teach_mode()
+        mujoco.mj_forward(m, d)  # the state's derived quantities, as the first step reads them
+        self._fresh = True  # derived quantities (poses, contacts and their forces) match qpos and the wrench held
 
     @property
     def done(self) -> bool:
@@ -313,33 +367,85 @@ class TeachingSession:
         return min(1.0, max(0.0, (self.k - self.n_pre) / max(self.n_rec, 1)))
 
     def step(self) -> bool:
-        """One physics step of the teacher's drag; False when the path is over (nothing done then)."""
-        if self.done:
-            return False
-        ph, k = self.physics, self.k
-        d = ph.data
-        kr = k - self.n_pre
-        if kr >= 0 and kr % self.n_sub == 0:
-            if self.t_sim_from is None:
-                self.t_sim_from = ph.time
-            self.t_sim_to = ph.time
-            # encoder sample at the path's time t_log[si] (state consistent after mj_forward)
-            self.q_log[self._si] = d.qpos
-            self.c_log[self._si], self.f_log[self._si] = ph.tool_contact()
-            self._si += 1
-        mujoco.mj_jacSite(ph.model, d, self._jacp, self._jacr, self._sid)
-        qv = d.qvel
-        R = d.site_xmat[self._sid].reshape(3, 3)
-        f = (self.W_ff[k, :3] + self.press[k] + self.K @ (self.world[k] - d.site_xpos[self._sid])
-             + self.D @ (self.vel[k] - self._jacp @ qv))
-        tau = (self.W_ff[k, 3:] + self.params.rot_stiffness * _vee_skew(self.R0 @ R.T)
-               - self.params.rot_damping * (self._jacr @ qv))
-        ph.apply_tool_wrench(f, tau)
-        if self._redundant:
-            self._hold_posture(k)
-        ph.step()
-        self.k += 1
-        return True
+        """One physics step of the teacher's drag; False when the path is over (nothing done then).
+
+        Afterwards every query of the physics matches its state (as after :meth:`BodyPhysics.step`)."""
+        return self.advance(1) > 0
+
+    def advance(self, n: int, observe: Callable[[BodyPhysics], None] | None = None) -> int:
+        """Up to ``n`` physics steps of the teacher's drag (fewer where the path ends); returns how many ran.
+
+        The same steps as ``n`` calls of :meth:`step`, the encoder samples and the physics' state the same,
+        without recomputing the state's derived quantities after every step (only at the encoder's samples and
+        at the end: afterwards every query matches the state).
+
+        Parameters
+        ----------
+        n : int
+            Physics steps.
+        observe : callable, optional
+            ``observe(physics)`` after each step of the recorded part (an ink recorder's ``update``), with the
+            physics as ``mj_step2`` leaves it: the derived quantities (the tool's pose, its contacts and their
+            forces) are those of the state the step started from, the pose the encoders read at that step, with
+            the teacher's wrench of that step applied; ``qpos`` and the clock are already the next step's. It may
+            only read the physics.
+        """
+        ph = self.physics
+        m, d = ph.model, ph.data
+        k = k0 = self.k
+        k_end = min(k + int(n), len(self.world))
+        if k >= k_end:
+            return 0
+        step1, step2, forward, jac_site = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward, mujoco.mj_jacSite
+        dot, sub = np.dot, np.subtract
+        sid, J, jacp, jacr, s, w, G, C0 = self._sid, self._J, self._jacp, self._jacr, self._s, self._w, self.G, self.C0
+        sx, sR, sv = s[0:3], s[3:12], s[12:18]
+        x, R, qv = d.site_xpos[sid], d.site_xmat[sid], d.qvel  # views into MuJoCo's buffers
+        xi, xf = d.xipos[self._body], d.xfrc_applied[self._body]
+        n_pre, n_sub = self.n_pre, self.n_sub
+        redundant = self._redundant
+        fresh = self._fresh
+        next_sample = n_pre + self._si * n_sub
+        while k < k_end:
+            if k == next_sample:
+                if not fresh:
+                    forward(m, d)  # the encoders read a state whose contact forces are solved
+                self._sample()
+                next_sample += n_sub
+            elif not fresh:
+                step1(m, d)  # positions, contacts, Jacobians, velocities of this state
+            fresh = False
+            jac_site(m, d, jacp, jacr, sid)
+            sx[:] = x
+            sR[:] = R
+            dot(J, qv, out=sv)
+            dot(G, s, out=w)
+            sub(C0[k], w, out=w)
+            f0, f1, f2, t0, t1, t2 = w.tolist()
+            a0, a1, a2 = (x - xi).tolist()
+            # the wrench at the tool frame written at the tool body's centre of mass (BodyPhysics.apply_tool_wrench)
+            xf[:] = (f0, f1, f2, t0 + a1 * f2 - a2 * f1, t1 + a2 * f0 - a0 * f2, t2 + a0 * f1 - a1 * f0)
+            if redundant:
+                self._hold_posture(k)
+            step2(m, d)
+            if observe is not None and k >= n_pre:
+                observe(ph)
+            k += 1
+        self.k = k
+        forward(m, d)  # every query after this call matches the state (as BodyPhysics.step leaves it)
+        self._fresh = True
+        return k_end - k0
+
+    def _sample(self) -> None:
+        """The encoders' sample at the path's time ``t_log[si]`` (the state's derived quantities are current)."""
+        ph = self.physics
+        t = ph.time
+        if self.t_sim_from is None:
+            self.t_sim_from = t
+        self.t_sim_to = t
+        self.q_log[self._si] = ph.data.qpos
+        self.c_log[self._si], self.f_log[self._si] = ph.tool_contact()
+        self._si += 1
 
     def _hold_posture(self, k: int) -> None:
         """A redundant arm's own posture hold in teach mode (n_joints > 6 only), as a hand-guided redundant robot
@@ -351,7 +457,7 @@ class TeachingSession:
         misses the arm that moved (arm7, 20 demonstrations: FK of the encoders 0.34 mm RMS from the teacher's path
         and the tool on the surface at 88 % of the samples taught in contact without it; 0.12 mm and 98 % with it)."""
         d, prm = self.physics.data, self.params
-        J = np.vstack((self._jacp, self._jacr))
+        J = self._J  # the tool's Jacobian at this state (advance computed it)
         q = d.qpos
         t0 = prm.nullspace_stiffness * (self.q_null[k] - q) - prm.nullspace_damping * d.qvel
         if self.tau_null is not None:
@@ -373,9 +479,9 @@ class TeachingSession:
         press = np.interp(t_log, t_path, path.press)
         n = self._si
         return Recording(t=t_log[:n], q=self.q_log[:n], contact=self.c_log[:n], force=self.f_log[:n],
-                       teacher_tip=tip[:n], teacher_press=press[:n], sample_hz=self.sample_hz,
-                       wall_time_s=time.perf_counter() - self._wall0, sim_time_s=self.physics.time - self._sim0,
-                       extra={"t_sim_from": self.t_sim_from, "t_sim_to": self.t_sim_to})
+                         teacher_tip=tip[:n], teacher_press=press[:n], sample_hz=self.sample_hz,
+                         wall_time_s=time.perf_counter() - self._wall0, sim_time_s=self.physics.time - self._sim0,
+                         extra={"t_sim_from": self.t_sim_from, "t_sim_to": self.t_sim_to})
 
 
 def teach(physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
@@ -383,36 +489,74 @@ def teach(physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
           on_step: Callable[[BodyPhysics, bool], None] | None = None) -> Recording:
     """Run a whole demonstration of ``path`` (see :class:`TeachingSession`) and return its :class:`Recording`.
 
-    ``on_step(physics, recording)`` is called after every physics step (an observer's update, say).
+    ``on_step(physics, recording)`` is called after every physics step (an observer's update, say), with every
+    query of the physics matching its state; without it the demonstration runs in one :meth:`TeachingSession.advance`.
     """
     session = TeachingSession(physics, path, sample_hz=sample_hz, params=params, model=model)
+    if on_step is None:
+        session.advance(len(session.world))
     while not session.done:
         recording = session.recording
         session.step()
-        if on_step is not None:
-            on_step(physics, recording)
+        on_step(physics, recording)
     return session.finish()
 
 
-def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float,
-                stride: int = 3) -> tuple[NDArray, NDArray, NDArray]:
-    """The joint path realising the pose path (tool at ``world``, orientation ``R0``) on the physics grid: q, qd,
-    qdd, each of shape (K, n_joints)."""
+def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float, every: int,
+                n_pre: int, check: tuple[TeachingPath, TeachParams] | None = None) -> Callable[..., NDArray]:
+    """The joint path realising the pose path (tool at ``world``, orientation ``R0``) on the physics grid: a cubic
+    spline ``spline(t, nu=0)`` (q, qd, qdd at times t from the start, each of shape (len(t), n_joints)) through IK
+    knots ``every`` grid points apart, solved along the path from the arm's joint angles now. The internal model
+    needs no more accuracy (the joint path's inverse dynamics only shapes the teacher's force).
+
+    With ``check = (path, params)`` (the path ``world`` follows after its ``n_pre`` steps of approach), the
+    reachability check of :func:`check_reachable` is solved in the same pass (its samples merged into the knots'
+    order by time) and :class:`UnreachablePathError` raised for the first that fails."""
     from scipy.interpolate import CubicSpline
 
-    data = model.createData()
     K = len(world)
-    # IK on every `stride`-th grid point (warm-started: 1-3 Newton steps each), then a cubic
-    # spline gives q, qd, qdd on the whole grid: the internal model needs no more accuracy
-    knots = np.unique(np.r_[np.arange(0, K, stride), K - 1])
-    qk = np.empty((len(knots), physics.n_joints))
-    q = physics.qpos
-    for i, k in enumerate(knots):
-        q = kin.inverse_kinematics(model, data, pin.SE3(R0, world[k]), q, tol=1e-8, max_iter=50)
-        qk[i] = q
-    spl = CubicSpline(knots * dt, qk, axis=0)
+    e = max(1, int(every))
+    knots = np.unique(np.r_[np.arange(0, K, e), K - 1])
+    t_knots = knots * dt
+    p, t = world[knots], t_knots
+    if check is not None:
+        path, prm = check
+        idx = _check_indices(path, prm)
+        t_check = n_pre * dt + (path.t[idx] - path.t[0])
+        # a check sample that is a knot (a path on the physics grid) is solved once
+        at = np.clip(np.searchsorted(t_knots, t_check - 1e-9), 0, len(knots) - 1)
+        same = (np.abs(t_knots[at] - t_check) < 1e-9) & np.all(np.abs(p[at] - path.tip[idx]) < 1e-12, axis=1)
+        extra = np.flatnonzero(~same)
+        p, t = np.r_[p, path.tip[idx[extra]]], np.r_[t, t_check[extra]]
+        rows = np.where(same, at, 0)
+        rows[extra] = len(knots) + np.arange(extra.size)
+    order = np.argsort(t, kind="stable")
+    q = np.empty((len(p), physics.n_joints))
+    res = np.empty(len(p))
+    q[order], res[order] = kin.inverse_kinematics_path(model, model.createData(), p[order], R0, physics.qpos,
+                                                       tol=_IK_TOL, max_iter=_IK_ITER)
+    if check is not None:
+        err = _first_unreachable(physics, path, prm, model, idx, q[rows], res[rows], _IK_TOL)
+        if err is not None:
+            raise err
+        q = q[: len(knots)]
+    return CubicSpline(t_knots, q, axis=0)
+
+
+def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float, every: int
+                         ) -> tuple[NDArray, NDArray | None]:
+    """:func:`_feedforward` of the joint path evaluated every ``every`` grid points (and at the last), linearly
+    interpolated onto the grid's K points: the joint path's acceleration is linear between its knots, and its
+    pose changes little in a few milliseconds."""
+    at = np.unique(np.r_[np.arange(0, K, max(1, int(every))), K - 1])
+    ta = at * dt
+    W, tau = _feedforward(physics, (spline(ta), spline(ta, 1), spline(ta, 2)))
     tg = np.arange(K) * dt
-    return spl(tg), spl(tg, 1), spl(tg, 2)
+
+    def interp(Y: NDArray) -> NDArray:
+        return np.stack([np.interp(tg, ta, Y[:, j]) for j in range(Y.shape[1])], axis=1)
+
+    return interp(W), (None if tau is None else interp(tau))
 
 
 def _feedforward(physics: BodyPhysics, joint_path: tuple[NDArray, NDArray, NDArray]

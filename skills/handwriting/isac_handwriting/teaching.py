@@ -81,13 +81,9 @@ def teaching_path(physics: BodyPhysics, path: TeacherPath, params: TeachParams |
                         meta={"label": path.label, "digit": path.digit_id})
 
 
-def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None, *,
-                    model: Any = None) -> TeachingPath:
-    """Raise :class:`UnreachablePathError` unless the digit is on the paper and in reach; return its path.
-
-    The error of a point off the paper names it in page mm (``xyz_page_mm``).
-    """
-    prm = params or TeachParams()
+def _check_on_paper(physics: BodyPhysics, path: TeacherPath, prm: TeachParams) -> None:
+    """Raise :class:`UnreachablePathError` (naming the point in page mm, ``xyz_page_mm``) for the first pen-down
+    point off the paper by ``surface_margin_mm``."""
     surface = physics.spec.surface()
     W, H = surface.size_mm
     mg = prm.surface_margin_mm
@@ -100,6 +96,16 @@ def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams
                                        int(i), xyz[i].copy())
             err.xyz_page_mm = xyz[i].copy()
             raise err
+
+
+def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None, *,
+                    model: Any = None) -> TeachingPath:
+    """Raise :class:`UnreachablePathError` unless the digit is on the paper and in reach; return its path.
+
+    The error of a point off the paper names it in page mm (``xyz_page_mm``).
+    """
+    prm = params or TeachParams()
+    _check_on_paper(physics, path, prm)
     tpath = teaching_path(physics, path, prm)
     _check_reachable_world(physics, tpath, prm, model=model)
     return tpath
@@ -111,19 +117,24 @@ def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, 
     """Demonstrate the digit ``path`` by dragging the pen of the compliant arm, and record the encoders.
 
     ``ink`` (an :class:`~isac_handwriting.ink.InkRecorder`) is fed at every physics step of the recorded
-    part; ``on_step(physics, recording)`` after every physics step. Raises :class:`UnreachablePathError`
-    before anything moves if a point is off the paper or out of reach.
+    part (after the step, with the pen's pose and contact of the state it started from: see
+    :meth:`~isac_arch.body.teaching.TeachingSession.advance`); ``on_step(physics, recording)`` after every
+    physics step (the demonstration then runs a step at a time, the ink fed before each). Raises
+    :class:`UnreachablePathError` before anything moves if a point is off the paper or out of reach (the reach is
+    checked by the teaching session, in the same pass as its joint path).
     """
     prm = params or TeachParams()
-    tpath = check_reachable(physics, path, prm, model=model)
-    session = TeachingSession(physics, tpath, sample_hz=sample_hz, params=prm, model=model)
+    _check_on_paper(physics, path, prm)
+    session = TeachingSession(physics, teaching_path(physics, path, prm), sample_hz=sample_hz, params=prm,
+                              model=model)
+    if on_step is None:
+        session.advance(len(session.world), observe=None if ink is None else ink.update)
     while not session.done:
         recording = session.recording
         if recording and ink is not None:
             ink.update(physics)
         session.step()
-        if on_step is not None:
-            on_step(physics, recording)
+        on_step(physics, recording)
     ep = session.finish()
     t_log = ep.t
     t_path = path.t - path.t[0]

@@ -26,6 +26,11 @@ def _teaching_rows(r: dict[str, Any]) -> list[Row]:
         Row("ink vs teacher strokes, mean RMS", f"{a['rms_ink_mm']:.3f} mm (worst {a['worst_rms_ink_mm']:.3f})",
             "≤ 0.5 mm", g["rms_ink_mm"]["met"]),
         Row("real-time factor, rendering off", f"{a['rtf']:.1f} (min {a['min_rtf']:.1f})", "≥ 20", g["rtf"]["met"]),
+        *([Row("bare mj_step of the same arm, same run (home, teach mode)",
+               f"{a['bare_steps_per_s']:,.0f} steps/s, real-time factor {a['rtf_bare']:.1f}"),
+           Row("teaching real-time factor / bare mj_step's (issue #26)",
+               f"{a['rtf_share']:.1%} ({a['rtf_all']:.1f} / {a['rtf_bare']:.1f}; per CPU s {a['rtf_share_cpu']:.1%})",
+               "≥ 25 %", g["rtf_share"]["met"])] if "rtf_share" in a else []),
     ]
 
 

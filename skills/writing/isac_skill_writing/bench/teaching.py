@@ -12,6 +12,11 @@ measures, per digit and in aggregate:
   whole ``teach`` call including the reachability check and the teacher's planning);
   goal >= 20; ``rtf_cpu`` is the same per CPU second of this process (independent of other
   load on the machine);
+* ``rtf_bare``: the physics' own speed in the same run: after each digit, bare ``mj_step`` of the
+  same arm (at home, teach mode, nothing touching: MuJoCo's cheapest step of it) for as many
+  steps as the demonstration took, in one call (``nstep``); ``rtf_share`` = teaching's real-time
+  factor / bare's over all digits (total bare wall s / total teaching wall s), goal >= 0.25: the
+  figure other load on the machine changes least (``rtf_share_cpu`` the same in CPU s);
 * ``rms_ink_mm``: symmetric RMS point-to-polyline distance between the ink
   (:class:`~isac_handwriting.ink.InkRecorder`) and the teacher's strokes; goal <= 0.5 mm.
 
@@ -26,6 +31,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -45,6 +51,7 @@ GOALS: dict[str, tuple[str, float]] = {
     "contact_agreement": (">=", 0.99),
     "rtf": (">=", 20.0),
     "rms_ink_mm": ("<=", 0.5),
+    "rtf_share": (">=", 0.25),
 }
 
 
@@ -128,8 +135,10 @@ def bench_teaching(
     -------
     dict
         ``rows``: one dict per digit (id, writer, label, at_mm, n_samples, rms_fk_mm,
-        rms_fk_xy_mm, max_fk_mm, contact_agreement, rms_ink_mm, rtf, mean_force_n);
-        ``aggregate``: means (and worst values) of those; ``goals``: goal and whether met.
+        rms_fk_xy_mm, max_fk_mm, contact_agreement, rms_ink_mm, rtf, rtf_cpu, rtf_bare, mean_force_n);
+        ``aggregate``: means (and worst values) of those, and over all digits the bare physics' speed
+        (``bare_steps_per_s``, ``rtf_bare``), teaching's (``rtf_all``) and their ratio (``rtf_share``,
+        ``rtf_share_cpu``); ``goals``: goal and whether met.
     """
     digits = _pick(load_characters(data_path), limit, seed)
     rng = np.random.default_rng(seed + 1)
@@ -137,6 +146,7 @@ def bench_teaching(
     model = kin.build_model(physics.spec)
     bx0, by0, bx1, by1 = physics.spec.surface().reach_mm
     rows = []
+    tot = {"sim": 0.0, "wall": 0.0, "cpu": 0.0, "bare_wall": 0.0, "bare_cpu": 0.0, "bare_steps": 0}
     for dg in digits:
         if random_placement:
             at = (float(rng.uniform(bx0 + 30, bx1 - 30)), float(rng.uniform(by0 + size_mm / 2, by1 - size_mm / 2)))
@@ -148,6 +158,13 @@ def bench_teaching(
         wall0, cpu0 = time.perf_counter(), time.process_time()
         ep = teach(physics, path, sample_hz=sample_hz, params=params, ink=ink, model=model)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        bare_wall, bare_cpu, n_bare = _bare_steps(physics, ep.sim_time_s)
+        tot["sim"] += ep.sim_time_s
+        tot["wall"] += wall
+        tot["cpu"] += cpu
+        tot["bare_wall"] += bare_wall
+        tot["bare_cpu"] += bare_cpu
+        tot["bare_steps"] += n_bare
         rms3, rms2 = rms_fk_mm(physics, model, ep)
         data = model.createData()
         fk = physics.world_to_surface(kin.tool_position(model, data, ep.q))
@@ -165,21 +182,41 @@ def bench_teaching(
             "rms_ink_mm": polyline_rms_mm(ink.strokes, path.strokes_mm()),
             "rtf": float(ep.sim_time_s / wall),
             "rtf_cpu": float(ep.sim_time_s / max(cpu, 1e-9)),
+            "rtf_bare": float(n_bare * physics.timestep / max(bare_wall, 1e-9)),
             "mean_force_n": float(ep.force[ep.contact].mean()) if ep.contact.any() else 0.0,
         })
     keys = ["rms_fk_mm", "rms_fk_xy_mm", "max_fk_mm", "contact_agreement", "rms_ink_mm", "rtf", "rtf_cpu",
-            "mean_force_n"]
+            "rtf_bare", "mean_force_n"]
     agg = {k: float(np.mean([r[k] for r in rows])) for k in keys}
     agg["worst_rms_fk_mm"] = float(max(r["rms_fk_mm"] for r in rows))
     agg["worst_contact_agreement"] = float(min(r["contact_agreement"] for r in rows))
     agg["worst_rms_ink_mm"] = float(max(r["rms_ink_mm"] for r in rows))
     agg["min_rtf"] = float(min(r["rtf"] for r in rows))
     agg["n_digits"] = len(rows)
+    # the physics' own speed beside teaching's, the same steps of the same arm in the same run
+    agg["bare_steps_per_s"] = tot["bare_steps"] / max(tot["bare_wall"], 1e-9)
+    agg["rtf_bare"] = tot["bare_steps"] * physics.timestep / max(tot["bare_wall"], 1e-9)
+    agg["rtf_all"] = tot["sim"] / max(tot["wall"], 1e-9)
+    agg["rtf_share"] = tot["bare_wall"] / max(tot["wall"], 1e-9)
+    agg["rtf_share_cpu"] = tot["bare_cpu"] / max(tot["cpu"], 1e-9)
     goals = {}
     for k, (op, v) in GOALS.items():
         val = agg[k]
         goals[k] = {"goal": f"{op} {v}", "value": val, "met": bool(val <= v if op == "<=" else val >= v)}
     return {"rows": rows, "aggregate": agg, "goals": goals}
+
+
+def _bare_steps(physics: BodyPhysics, sim_s: float) -> tuple[float, float, int]:
+    """Bare ``mj_step`` of the arm for ``sim_s`` simulated seconds, at home in teach mode (gravity compensated,
+    servos off, nothing touching it), in one call: (wall s, CPU s, steps)."""
+    n = max(1, int(round(sim_s / physics.timestep)))
+    physics.reset()
+    physics.teach_mode()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    mujoco.mj_step(physics.model, physics.data, nstep=n)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    physics.reset()
+    return wall, cpu, n
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -201,6 +238,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"rtf per CPU s {a['rtf_cpu']:.1f}, mean force {a['mean_force_n']:.2f} N)")
     print(f"worst rms_fk {a['worst_rms_fk_mm']:.3f} mm, contact {a['worst_contact_agreement']:.4f}, "
           f"ink {a['worst_rms_ink_mm']:.3f} mm, rtf {a['min_rtf']:.1f}")
+    print(f"bare mj_step of the same arm: {a['bare_steps_per_s']:,.0f} steps/s, rtf {a['rtf_bare']:.1f}; teaching "
+          f"rtf {a['rtf_all']:.1f} = {a['rtf_share']:.1%} of it ({a['rtf_share_cpu']:.1%} per CPU s)")
     for k, g in res["goals"].items():
         print(f"goal {k}: {g['goal']} -> {g['value']:.4f} {'MET' if g['met'] else 'NOT MET'}")
     if args.json:
