@@ -78,10 +78,20 @@ def get_app() -> Any:
     return _APP
 
 
-def __getattr__(name: str) -> Any:  # ``from isac_arch.cli.main import app``: the console script, the tests
-    if name == "app":
-        return get_app()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+class _App:
+    """:data:`app`: the app, built when it is first called or looked into. The ``isac`` script imports it
+    (``from isac_arch.cli.main import app``), and so does each process spawned from that script, where it
+    is never called."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return get_app()(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:  # typer.main.get_command(app), CliRunner: the real app's
+        return getattr(get_app(), name)
+
+
+#: the ``isac`` app (see :class:`_App`)
+app = _App()
 
 
 def _build_app() -> Any:

@@ -108,3 +108,19 @@ def test_isac_help_loads_no_learning_stack():
 def test_isac_ps_loads_no_learning_stack(whole_group):
     g, _ = whole_group
     assert _cli_modules("ps", "--config", str(g.config_path)) == []
+
+
+@pytest.mark.parametrize("how", ["module", "script"])
+def test_a_process_spawned_by_the_cli_does_not_import_the_cli(how):
+    """multiprocessing's spawn runs the parent's main module again in each child, as ``__mp_main__``: from
+    ``python -m isac_arch.cli.main up`` the module itself, from the ``isac`` script the script (which imports
+    ``app``). Done here as spawn does it: an agent's process must get none of typer, rich or the verbs."""
+    fixup = ("runpy.run_module('isac_arch.cli.main', run_name='__mp_main__', alter_sys=True)" if how == "module"
+             else "exec('import sys\\nfrom isac_arch.cli.main import app\\nif __name__ == \"__main__\":\\n"
+                  "    sys.exit(app())', {'__name__': '__mp_main__'})")
+    code = (f"import json, runpy, sys\n{fixup}\n"
+            "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in ('typer', 'rich', 'click') "
+            "or m.startswith(('isac_arch.cli.', 'isac_skill', 'isac_handwriting')) and m != 'isac_arch.cli.main')))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == []
