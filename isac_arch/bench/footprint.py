@@ -3,8 +3,9 @@
 A real group of every configured agent (its own data directory and free port, as ``isac up`` runs it) is
 started from a fresh data directory (*cold*: the page cache dropped first when this process may, and said
 whether it was), then ``warm`` more times in the same directory; the time to ready is from the start
-command (``python -m isac_arch.cli.main up``) to the supervisor's ``ps`` answering every agent alive. The
-last warm group is left ``settle_s`` to come to rest, then measured for ``idle_s``:
+command (``python -m isac_arch.cli.main up``) to the supervisor's ``ps`` answering every agent alive (and
+each agent's, to the first ``ps`` that said it alive). The last warm group is left ``settle_s`` to come to
+rest, then measured for ``idle_s``:
 
 - CPU: each process's user + system time from ``/proc/<pid>/stat`` over the window, as a share of one core;
 - memory: each process's PSS from ``/proc/<pid>/smaps_rollup`` (shared pages divided among the processes
@@ -15,6 +16,9 @@ last warm group is left ``settle_s`` to come to rest, then measured for ``idle_s
 Processes are the supervisor (with the router inside), each agent process (found by pid in the group's
 ``ps``: agents that share a process by configuration share a row), and their children (the speech agent's
 decoder, a multiprocessing helper), each on a row of its own.
+
+After the window, the rehearsal agent (which makes its private simulation at its first rehearsal) is asked
+three rehearsals of a 0.5 s hold: what the first costs beside the next, and its PSS before and after.
 
 Before the group starts, each agent's module is imported in a fresh interpreter (``python -X importtime``):
 its import time, and which heavy modules (those above and pytesseract) the import alone loads, which is
@@ -197,7 +201,7 @@ class _Group:
         self.bb: Any = None
 
     def start(self, timeout: float) -> float:
-        """Start it; the seconds from the start command to every agent alive."""
+        """Start it; the seconds from the start command to every agent alive (each agent's in :attr:`alive_at`)."""
         from ..blackboard import Blackboard
         from ..credential import GROUP_USER, as_user
 
@@ -207,6 +211,8 @@ class _Group:
                                      stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      start_new_session=True, env=self.env)
         logf.close()
+        #: agent -> seconds from the start command to the first ps that said it alive
+        self.alive_at: dict[str, float] = {}
         deadline = t0 + timeout
         while time.perf_counter() < deadline:
             if self.proc.poll() is not None:
@@ -223,8 +229,12 @@ class _Group:
                     continue
             try:
                 ps = self.ps(timeout=1.0)
+                now = time.perf_counter() - t0
+                for a in ps["agents"]:
+                    if a["alive"]:
+                        self.alive_at.setdefault(a["name"], now)
                 if ps["agents"] and all(a["alive"] for a in ps["agents"]):
-                    return time.perf_counter() - t0
+                    return now
             except Exception:
                 pass
             time.sleep(0.05)
@@ -299,6 +309,36 @@ def _measure_idle(procs: list[dict[str, Any]], idle_s: float) -> None:
             p["error"] = "exited during the window"
 
 
+def _first_rehearsals(group: _Group, ps: dict[str, Any], n: int = 3) -> dict[str, Any]:
+    """What the rehearsal agent's first rehearsals cost (it makes its simulation at the first): ``n``
+    rehearsals of a 0.5 s hold at the arm's pose, the wall seconds of each request, and the agent's PSS after."""
+    from ..blackboard import Blackboard
+    from ..credential import GROUP_USER, as_user
+
+    group.bb = Blackboard.connect(as_user(group.cfg, GROUP_USER), source="footprint", role="client")
+    try:
+        st = group.bb.request(group.bb.key("actuator.query"), "state", timeout=10.0)
+        if not st.ok:
+            return {"error": f"actuator state: {st.error}"}
+        q0, tip = np.asarray(st.data["q"], float), np.asarray(st.data["tip"], float)
+        t = np.arange(0.0, 0.5, 0.002)
+        arrays = {"t": t, "q": np.repeat(q0[None], len(t), 0), "tip": np.repeat(tip[None], len(t), 0)}
+        pid = next((a["pid"] for a in ps["agents"] if a["name"] == "rehearsal"), None)
+        pss0 = pss_mb(pid) if pid else float("nan")
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            r = group.bb.request(group.bb.key("rehearsal.query"), "rehearse", {"q0": q0.tolist(), "observers": []},
+                                 arrays=arrays, timeout=120.0)
+            times.append(time.perf_counter() - t0)
+            if not r.ok:
+                return {"error": f"rehearse: {r.error}", "request_s": times}
+        return {"request_s": times, "pss_mb_before": pss0, "pss_mb_after": pss_mb(pid) if pid else float("nan"),
+                "heavy_after": heavy_mapped(pid) if pid else []}
+    finally:
+        group.disconnect()
+
+
 def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 5, timeout: float = 120.0,
                     imports: bool = True, agents: list[str] | None = None) -> dict[str, Any]:
     """Start a real group (cold, then ``warm`` times), measure its rest for ``idle_s``; see the module's doc."""
@@ -329,14 +369,18 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
             result["cold_page_cache_note"] = why_not
         try:
             result["ready_cold_s"] = group.start(timeout)
+            result["ready_cold_by_agent_s"] = dict(group.alive_at)
             group.stop()
-            warm_s = []
+            warm_s, by_agent = [], []
             for i in range(warm):
                 warm_s.append(group.start(timeout))
+                by_agent.append(dict(group.alive_at))
                 if i < warm - 1:
                     group.stop()
             result["ready_warm_s"] = warm_s
             result["ready_warm_p50_s"] = float(np.percentile(warm_s, 50))
+            result["ready_warm_by_agent_p50_s"] = {a: float(np.percentile([b[a] for b in by_agent if a in b], 50))
+                                                   for a in by_agent[-1]}
             ps = group.ps()
             group.disconnect()  # no client of the bench's on the router while it rests
             assert group.proc is not None
@@ -345,6 +389,8 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
             result["load_average_idle_start"] = list(os.getloadavg())
             _measure_idle(procs, idle_s)
             result["load_average_idle_end"] = list(os.getloadavg())
+            if "rehearsal" in agents and "actuator" in agents:
+                result["rehearsal"] = _first_rehearsals(group, ps)
         finally:
             group.stop()
     measured = [p for p in procs if "cpu_pct" in p]
@@ -373,6 +419,20 @@ def rows(r: dict[str, Any]) -> list[Row]:
                                              else f"; page cache not dropped: {r.get('cold_page_cache_note', '')})"),
             f"{r['ready_cold_s']:.2f} s"),
     ]
+    reh = r.get("rehearsal") or {}
+    if "error" in reh:
+        out.append(Row("rehearsal: first rehearsals", reh["error"]))
+    elif reh:
+        ts = reh["request_s"]
+        out.append(Row("rehearsal: first rehearse request / the next (0.5 s hold, after the rest)",
+                       f"{ts[0]:.2f} s / {float(np.median(ts[1:])) if len(ts) > 1 else float('nan'):.2f} s"))
+        out.append(Row("rehearsal: PSS at rest / after its first rehearsal",
+                       f"{reh['pss_mb_before']:.0f} MB / {reh['pss_mb_after']:.0f} MB "
+                       f"(loaded: {_heavy_text(reh['heavy_after'])})"))
+    by = r.get("ready_warm_by_agent_p50_s") or {}
+    if by:
+        last = sorted(by.items(), key=lambda kv: -kv[1])[:3]
+        out.append(Row("ready, warm: the last agents alive (p50)", ", ".join(f"{a} {s:.2f} s" for a, s in last)))
     if r["processes_lost"]:
         out.append(Row("processes that exited during the measure", ", ".join(r["processes_lost"]), "none", False))
     for p in r["processes"]:
