@@ -413,14 +413,11 @@ def _log3_rows(R: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _moves_by_addition(model: pin.Model, q: NDArray[np.float64]) -> bool:
-    """Whether ``pin.integrate(model, q, v)`` is ``q + v`` (every joint revolute or prismatic, as Pinocchio's MJCF
-    parser builds an arm of hinges): checked on two velocities, which a joint with a curved configuration space
-    (a continuous, spherical or free joint) would not pass."""
-    if model.nq != model.nv:
-        return False
-    v = np.linspace(0.3, 0.7, model.nv)
-    return all(np.allclose(pin.integrate(model, q, s * v), q + s * v, rtol=0.0, atol=1e-12) for s in (1.0, -2.0))
+def _moves_by_addition(model: pin.Model) -> bool:
+    """Whether ``pin.integrate(model, q, v)`` is ``q + v``: every joint on the way to the tool a plain hinge
+    (:class:`_ToolChain`), and no other joint (nq = nv = the chain's); an arm as Pinocchio's MJCF parser builds it."""
+    chain = _ToolChain.of(model)
+    return chain is not None and model.nq == model.nv == sum(a is not None for _, _, a, _ in chain.steps)
 
 
 def inverse_kinematics_batch(
@@ -464,13 +461,15 @@ def inverse_kinematics_batch(
     fid = _frame_id(model)
     p = np.asarray(p_des, dtype=float).reshape(-1, 3)
     N = len(p)
-    Rd = np.broadcast_to(np.asarray(R_des, dtype=float), (N, 3, 3))
+    R_des = np.asarray(R_des, dtype=float)
+    one_R = R_des.shape == (3, 3)  # one orientation for every row (a tool held as it is): a (3N, 3) product
+    Rd = np.broadcast_to(R_des, (N, 3, 3))
     q = np.array(np.broadcast_to(np.asarray(q0, dtype=float), (N, model.nq)))
     res = np.full(N, np.inf)
     if N == 0:
         return q, res
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    add = _moves_by_addition(model, q[0])
+    add = _moves_by_addition(model)
     w = np.array([1.0, 1.0, 1.0, orientation_weight, orientation_weight, orientation_weight])
     lam = damping * np.eye(6)
     lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -488,20 +487,30 @@ def inverse_kinematics_batch(
                 pos[r], rot[r] = H[:3, 3], H[:3, :3]
         e = np.empty((len(active), 6))
         e[:, :3] = p[active] - pos
-        e[:, 3:] = _log3_rows(Rd[active] @ rot.transpose(0, 2, 1))
+        # R_des R^T of every row
+        err_R = ((rot.reshape(-1, 3) @ R_des.T).reshape(-1, 3, 3).transpose(0, 2, 1) if one_R
+                 else Rd[active] @ rot.transpose(0, 2, 1))
+        e[:, 3:] = _log3_rows(err_R)
         res[active] = np.linalg.norm(e, axis=1)
         run = res[active] >= tol
         active, e, J = active[run], e[run], J[run]
         if not active.size:
             break
         Jw = J * w[None, :, None]
-        dq = (Jw.transpose(0, 2, 1) @ np.linalg.solve(Jw @ Jw.transpose(0, 2, 1) + lam, (e * w)[..., None]))[..., 0]
+        y = np.linalg.solve(Jw @ Jw.transpose(0, 2, 1) + lam, (e * w)[..., None])[..., 0]
+        dq = np.einsum("nji,nj->ni", Jw, y)  # Jw^T y
         if add:
             qn = q[active] + dq
         else:
             qn = np.stack([pin.integrate(model, q[i], dq[j]) for j, i in enumerate(active)])
         q[active] = np.clip(qn, lo, hi) if clip_to_limits else qn
     return q, res
+
+
+def _pose_error(model: pin.Model, data: pin.Data, q: NDArray, p_des: NDArray, R_des: NDArray) -> NDArray:
+    """The 6-D error (position m, orientation rad) :func:`inverse_kinematics` measures at q."""
+    oMf = tool_placement(model, data, q)
+    return np.r_[p_des - oMf.translation, pin.log3(R_des @ oMf.rotation.T)]
 
 
 def inverse_kinematics_path(
@@ -550,10 +559,14 @@ def inverse_kinematics_path(
         q = np.empty((N, model.nq))
         res = np.full(N, np.inf)
         qi = np.asarray(q0, dtype=float)
-        for i in range(N):  # in order, each from the answer before
-            qs, rs = inverse_kinematics_batch(model, data, p[i:i + 1], R_des, qi, **kwargs)
-            q[i], res[i] = qs[0], rs[0]
-            qi = qs[0]
+        R = np.asarray(R_des, dtype=float)
+        for i in range(N):  # in order, each from the answer before (one row: the scalar solver is the cheaper)
+            try:
+                qi = inverse_kinematics(model, data, pin.SE3(R, p[i]), qi, **kwargs)
+                ri = float(np.linalg.norm(_pose_error(model, data, qi, p[i], R)))
+            except InverseKinematicsError as exc:
+                qi, ri = exc.q, exc.residual
+            q[i], res[i] = qi, ri
         return q, res
     seeds = np.unique(np.r_[np.arange(0, N, s), N - 1])
     q = np.empty((N, model.nq))
@@ -561,6 +574,11 @@ def inverse_kinematics_path(
     q[seeds], res[seeds] = inverse_kinematics_path(model, data, p[seeds], R_des, q0, seed_every=s, **kwargs)
     rest = np.setdiff1d(np.arange(N), seeds)
     # the answers around each point, interpolated by index (a path's points are about evenly spaced)
-    guess = np.stack([np.interp(rest, seeds, q[seeds, j]) for j in range(model.nq)], axis=1)
+    if len(seeds) >= 4:
+        from scipy.interpolate import CubicSpline
+
+        guess = CubicSpline(seeds, q[seeds], axis=0)(rest)
+    else:
+        guess = np.stack([np.interp(rest, seeds, q[seeds, j]) for j in range(model.nq)], axis=1)
     q[rest], res[rest] = inverse_kinematics_batch(model, data, p[rest], R_des, guess, **kwargs)
     return q, res

@@ -313,30 +313,37 @@ class TeachingSession:
         K = len(self.world)
         self.W_ff, self.tau_null = np.zeros((K, 6)), None
         if prm.feedforward:
-            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, self.feedforward_every)
+            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, self.feedforward_every, pm)
             self.tau_null = tau_rest if self._redundant else None
         self.q_null = spline(np.arange(K) * dt) if self._redundant else None
         _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
         self.press = press[:, None] * (-R_s[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
         self.K = R_s @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_s.T
         self.D = R_s @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_s.T
-        # the grip as one affine map, W = C0[k] - G s with s = (x, R, J qd) of the tool now (see step_wrench):
+        m, d = physics.model, physics.data
+        self._sid = sid = m.site(physics.spec.tool).id
+        self._body = body = int(m.site_bodyid[sid])
+        # the grip as one affine map of the tool's state s = (x, vec R, w, v) (position, rotation, angular and
+        # linear velocity, world axes): (W, a) = C0[k] - G s, with
         #   f   = W_ff + press + K (x_des - x) + D (v_des - v)
         #   tau = W_ff + rot_stiffness vee(R0 R^T) - rot_damping w,   vee(R0 R^T) = L vec(R), linear in R
+        #   a   = x - (the tool body's centre of mass) = R c,           c constant in the tool's frame
         L = np.stack([_vee_skew(self.R0 @ np.eye(9)[j].reshape(3, 3).T) for j in range(9)], axis=1)
-        self.G = np.zeros((6, 18))
+        R_site = np.zeros(9)
+        mujoco.mju_quat2Mat(R_site, m.site_quat[sid])
+        c = R_site.reshape(3, 3).T @ (m.site_pos[sid] - m.body_ipos[body])
+        self.G = np.zeros((9, 18))
         self.G[:3, 0:3] = self.K
-        self.G[:3, 12:15] = self.D
-        self.G[3:, 3:12] = -prm.rot_stiffness * L
-        self.G[3:, 15:18] = prm.rot_damping * np.eye(3)
-        self.C0 = np.c_[self.W_ff[:, :3] + self.press + self.world @ self.K.T + self.vel @ self.D.T, self.W_ff[:, 3:]]
-        m, d = physics.model, physics.data
-        self._sid = m.site(physics.spec.tool).id
-        self._body = int(m.site_bodyid[self._sid])
+        self.G[:3, 15:18] = self.D
+        self.G[3:6, 3:12] = -prm.rot_stiffness * L
+        self.G[3:6, 12:15] = prm.rot_damping * np.eye(3)
+        self.G[6:9, 3:12] = -np.kron(np.eye(3), c)  # a = R c, row i: sum_j R[i, j] c[j]
+        self.C0 = np.c_[self.W_ff[:, :3] + self.press + self.world @ self.K.T + self.vel @ self.D.T, self.W_ff[:, 3:],
+                        np.zeros((K, 3))]
         self._J = np.zeros((6, m.nv))
         self._jacp, self._jacr = self._J[:3], self._J[3:]  # views: mj_jacSite fills both halves of _J
         self._s = np.zeros(18)
-        self._w = np.zeros(6)
+        self._w = np.zeros(9)
         n_rec = K - n_pre
         n_samples = (n_rec - 1) // self.n_sub + 1
         self.q_log = np.empty((n_samples, physics.n_joints))
@@ -396,12 +403,15 @@ class TeachingSession:
         k_end = min(k + int(n), len(self.world))
         if k >= k_end:
             return 0
-        step1, step2, forward, jac_site = mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward, mujoco.mj_jacSite
-        dot, sub = np.dot, np.subtract
-        sid, J, jacp, jacr, s, w, G, C0 = self._sid, self._J, self._jacp, self._jacr, self._s, self._w, self.G, self.C0
-        sx, sR, sv = s[0:3], s[3:12], s[12:18]
-        x, R, qv = d.site_xpos[sid], d.site_xmat[sid], d.qvel  # views into MuJoCo's buffers
-        xi, xf = d.xipos[self._body], d.xfrc_applied[self._body]
+        step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
+                                                    mujoco.mj_jacSite, mujoco.mj_objectVelocity)
+        sub = np.subtract
+        site = mujoco.mjtObj.mjOBJ_SITE
+        sid, jacp, jacr, s, w, G, C0 = self._sid, self._jacp, self._jacr, self._s, self._w, self.G, self.C0
+        s_x, s_R, s_vel = s[0:3], s[3:12], s[12:18]
+        x, R = d.site_xpos[sid], d.site_xmat[sid]  # views into MuJoCo's buffers
+        G_dot = G.dot  # the method: np.dot's Python-level dispatch costs more than the product
+        xf = d.xfrc_applied[self._body]
         n_pre, n_sub = self.n_pre, self.n_sub
         redundant = self._redundant
         fresh = self._fresh
@@ -415,17 +425,17 @@ class TeachingSession:
             elif not fresh:
                 step1(m, d)  # positions, contacts, Jacobians, velocities of this state
             fresh = False
-            jac_site(m, d, jacp, jacr, sid)
-            sx[:] = x
-            sR[:] = R
-            dot(J, qv, out=sv)
-            dot(G, s, out=w)
+            s_x[:] = x
+            s_R[:] = R
+            obj_vel(m, d, site, sid, s_vel, 0)  # the tool's (angular, linear) velocity, world axes
+            G_dot(s, out=w)
             sub(C0[k], w, out=w)
-            f0, f1, f2, t0, t1, t2 = w.tolist()
-            a0, a1, a2 = (x - xi).tolist()
-            # the wrench at the tool frame written at the tool body's centre of mass (BodyPhysics.apply_tool_wrench)
+            f0, f1, f2, t0, t1, t2, a0, a1, a2 = w.tolist()
+            # the wrench at the tool frame written at the tool body's centre of mass, a = tool - centre of mass
+            # (BodyPhysics.apply_tool_wrench)
             xf[:] = (f0, f1, f2, t0 + a1 * f2 - a2 * f1, t1 + a2 * f0 - a0 * f2, t2 + a0 * f1 - a1 * f0)
             if redundant:
+                jac_site(m, d, jacp, jacr, sid)
                 self._hold_posture(k)
             step2(m, d)
             if observe is not None and k >= n_pre:
@@ -543,14 +553,14 @@ def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDAr
     return CubicSpline(t_knots, q, axis=0)
 
 
-def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float, every: int
-                         ) -> tuple[NDArray, NDArray | None]:
+def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float, every: int,
+                         model: pin.Model | None = None) -> tuple[NDArray, NDArray | None]:
     """:func:`_feedforward` of the joint path evaluated every ``every`` grid points (and at the last), linearly
     interpolated onto the grid's K points: the joint path's acceleration is linear between its knots, and its
     pose changes little in a few milliseconds."""
     at = np.unique(np.r_[np.arange(0, K, max(1, int(every))), K - 1])
     ta = at * dt
-    W, tau = _feedforward(physics, (spline(ta), spline(ta, 1), spline(ta, 2)))
+    W, tau = _feedforward(physics, (spline(ta), spline(ta, 1), spline(ta, 2)), model)
     tg = np.arange(K) * dt
 
     def interp(Y: NDArray) -> NDArray:
@@ -559,11 +569,12 @@ def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K
     return interp(W), (None if tau is None else interp(tau))
 
 
-def _feedforward(physics: BodyPhysics, joint_path: tuple[NDArray, NDArray, NDArray]
+def _feedforward(physics: BodyPhysics, joint_path: tuple[NDArray, NDArray, NDArray], model: pin.Model | None = None
                  ) -> tuple[NDArray, NDArray | None]:
     """Teacher's internal model: the tool wrench (K, 6) carrying the arm along the joint path (:func:`_joint_path`);
     and the joint torque (K, n_joints) of that motion no wrench at the tool makes (None for six joints; a redundant
-    arm applies it itself)."""
+    arm applies it itself). With ``model`` (the same arm's :func:`~isac_arch.body.kinematics.build_model`) the
+    tool's Jacobians come from it, all at once; else from MuJoCo, one a point."""
     qs, qd, qdd = joint_path
     K = len(qs)
     mm = physics.model
@@ -571,20 +582,24 @@ def _feedforward(physics: BodyPhysics, joint_path: tuple[NDArray, NDArray, NDArr
     saved = mm.opt.disableflags
     mm.opt.disableflags = saved | mujoco.mjtDisableBit.mjDSBL_CONTACT
     n = physics.n_joints
-    J = np.empty((K, 6, n))
+    chain = kin._ToolChain.of(model) if model is not None else None
+    J = chain.placement_and_jacobian(qs)[2] if chain is not None else np.empty((K, 6, n))
     tau = np.empty((K, n))
     jac = np.zeros((6, n))
     sid = mm.site(physics.spec.tool).id
+    inverse, jac_site = mujoco.mj_inverse, mujoco.mj_jacSite
+    qpos, qvel, qacc, qfrc = md.qpos, md.qvel, md.qacc, md.qfrc_inverse
     try:
         for k in range(K):
-            md.qpos[:] = qs[k]
-            md.qvel[:] = qd[k]
-            md.qacc[:] = qdd[k]
-            mujoco.mj_inverse(mm, md)
-            mujoco.mj_jacSite(mm, md, jac[:3], jac[3:], sid)
-            J[k] = jac
+            qpos[:] = qs[k]
+            qvel[:] = qd[k]
+            qacc[:] = qdd[k]
+            inverse(mm, md)
+            if chain is None:
+                jac_site(mm, md, jac[:3], jac[3:], sid)
+                J[k] = jac
             # qfrc_inverse already has the passive forces (damping, gravcomp) taken off
-            tau[k] = md.qfrc_inverse
+            tau[k] = qfrc
     finally:
         mm.opt.disableflags = saved
     # the wrench at the tool producing tau: J^T W = tau (least squares for a redundant arm: the part of tau in
@@ -595,5 +610,3 @@ def _feedforward(physics: BodyPhysics, joint_path: tuple[NDArray, NDArray, NDArr
     W = (np.linalg.pinv(J.transpose(0, 2, 1)) @ tau[..., None])[..., 0]
     # what the wrench leaves, in the Jacobian's null space: the redundant arm's own part (_hold_posture)
     return W, tau - (J.transpose(0, 2, 1) @ W[..., None])[..., 0]
-
-

@@ -111,6 +111,28 @@ def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams
     return tpath
 
 
+def _ink_feed(ink: Any, physics: BodyPhysics) -> Callable[[BodyPhysics], None]:
+    """``ink.update`` for every physics step, skipped where nothing touches anything after a step where nothing
+    did (the recorder ended its stroke there and would record nothing more) when the ink samples every step (its
+    default: the physics rate), so what it records is the same: it resynchronises on the next step fed to it."""
+    d = physics.data
+    if ink.rate_hz is not None and ink.rate_hz * physics.timestep < 1.0 - 1e-9:
+        return ink.update  # an ink of its own rate: fed every step, so its samples keep their phase
+    update = ink.update
+    air = [False]  # the previous step fed had no contact at all
+
+    def feed(ph: BodyPhysics) -> None:
+        if d.ncon == 0:
+            if air[0]:
+                return
+            air[0] = True
+        else:
+            air[0] = False
+        update(ph)
+
+    return feed
+
+
 def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, params: TeachParams | None = None,
           ink: Any = None, model: Any = None, on_step: Callable[[BodyPhysics, bool], None] | None = None
           ) -> CharacterRecording:
@@ -128,7 +150,7 @@ def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, 
     session = TeachingSession(physics, teaching_path(physics, path, prm), sample_hz=sample_hz, params=prm,
                               model=model)
     if on_step is None:
-        session.advance(len(session.world), observe=None if ink is None else ink.update)
+        session.advance(len(session.world), observe=None if ink is None else _ink_feed(ink, physics))
     while not session.done:
         recording = session.recording
         if recording and ink is not None:
