@@ -322,9 +322,47 @@ class _ToolChain:
     def __init__(self, steps: list[tuple[NDArray, NDArray, NDArray | None, int]], R_f: NDArray, p_f: NDArray,
                  nv: int) -> None:
         self.steps, self.R_f, self.p_f, self.nv = steps, R_f, p_f, nv
+        # every placement a pure translation and every hinge about a frame axis (as the MJCF parser builds an arm
+        # of hinges): the frames' columns turn two at a time (_aligned); else Rodrigues' formula on matrices
+        self.aligned = all(np.allclose(R, np.eye(3), rtol=0.0, atol=1e-15) for R, _, _, _ in steps) and all(
+            a is None or np.count_nonzero(a) == 1 for _, _, a, _ in steps) and np.allclose(R_f, np.eye(3), atol=1e-15)
         # each hinge's [a]x and [a]x^2 (Rodrigues' formula), made once
         self.skews = [None if a is None else (lambda K: (K, K @ K))(
             np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])) for _, _, a, _ in steps]
+
+    def _aligned(self, q: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`placement_and_jacobian` of a chain of translations and hinges about frame axes: the frame kept as
+        its three columns (N, 3) each, a hinge about axis i turning columns i+1 and i+2."""
+        N = len(q)
+        cols = [np.zeros((N, 3)) for _ in range(3)]
+        for i in range(3):
+            cols[i][:, i] = 1.0
+        p = np.zeros((N, 3))
+        axes, origins, ivs = [], [], []
+        for _, p_pl, axis, iv in self.steps:
+            for i in np.flatnonzero(p_pl):
+                p = p + cols[i] * p_pl[i]
+            if axis is None:
+                continue
+            i = int(np.flatnonzero(axis)[0])
+            sign = float(axis[i])
+            axes.append(cols[i] * sign)
+            origins.append(p)
+            ivs.append(iv)
+            th = q[:, iv] * sign
+            c, s_ = np.cos(th)[:, None], np.sin(th)[:, None]
+            j, k = (i + 1) % 3, (i + 2) % 3
+            cols[j], cols[k] = c * cols[j] + s_ * cols[k], c * cols[k] - s_ * cols[j]
+        for i in np.flatnonzero(self.p_f):
+            p = p + cols[i] * self.p_f[i]
+        J = np.zeros((N, 6, self.nv))
+        for a, o, iv in zip(axes, origins, ivs):
+            r = p - o
+            J[:, 0, iv] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]  # a x (p_tool - o): the hinge's linear velocity
+            J[:, 1, iv] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
+            J[:, 2, iv] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
+            J[:, 3:, iv] = a
+        return p, np.stack(cols, axis=2), J
 
     @classmethod
     def of(cls, model: pin.Model) -> "_ToolChain | None":
@@ -369,6 +407,8 @@ class _ToolChain:
 
     def placement_and_jacobian(self, q: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
         """Tool positions (N, 3), rotations (N, 3, 3) and LOCAL_WORLD_ALIGNED Jacobians (N, 6, nv) at q (N, nq)."""
+        if self.aligned:
+            return self._aligned(q)
         N = len(q)
 
         def right(R: NDArray, M: NDArray) -> NDArray:  # R[n] @ M for every n, as one (3N, 3) product

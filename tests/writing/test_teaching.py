@@ -84,3 +84,20 @@ def test_bad_sample_rate_is_refused():
     path = teacher_path(load_characters()[0])
     with pytest.raises(ValueError, match="sample_hz"):
         teach(physics, path, sample_hz=300.0)
+
+
+def test_the_bench_puts_bare_mj_step_of_the_same_arm_beside_teaching():
+    from isac_skill_writing.bench.specs import _teaching_rows
+    from isac_skill_writing.bench.teaching import bench_teaching
+
+    r = bench_teaching(limit=1)
+    a = r["aggregate"]
+    dt = BodyPhysics.of().timestep
+    assert a["bare_steps_per_s"] > 0 and a["rtf_bare"] == pytest.approx(a["bare_steps_per_s"] * dt)
+    assert a["rtf_share"] == pytest.approx(a["rtf_all"] / a["rtf_bare"])
+    assert r["goals"]["rtf_share"]["met"] == (a["rtf_share"] >= 0.25)
+    rows = {row.figure: row for row in _teaching_rows(r)}
+    share = next(row for f, row in rows.items() if f.startswith("teaching real-time factor / bare"))
+    assert share.goal == "≥ 25 %" and share.met == r["goals"]["rtf_share"]["met"]
+    assert any(f.startswith("bare mj_step of the same arm") for f in rows)
+    assert "real-time factor, rendering off" in rows  # the existing rows stay
