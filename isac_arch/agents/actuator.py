@@ -25,21 +25,22 @@ fast pacing runs as fast as the physics goes, in slices of ``teach_slice_s`` of 
 Streams on demand: ``sensor/joint_state`` and ``sensor/force`` go out every control step only while someone
 consumes them at that rate: a consumer's ``demand`` liveliness token (``Blackboard.want``: the routine loop
 while it executes, ``isac record``, ``isac watch``, a test), a demonstration (and ``demo_tail_s`` after it, so
-that the encoder sees both streams pass its end), or an execution in flight (a reference or a setpoint with
-feed-forward). Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 10 Hz: the
+that the encoder sees both streams pass its end), a trajectory's feed-forward in flight, or a command (a
+setpoint, a control, a reference, a teaching) within the last ``rest_after_s`` (0.5 s of wall time).
+Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 10 Hz: the
 short-term memory registers proprioception at 2 Hz and the encoder turns every sample into a percept, so
 both still follow the arm's state, never more than 0.1 s old), and a change of the tool's contact is
 published at once. The demand tokens come from a liveliness subscriber whose callback only queues the change.
 
-The resting arm (realtime pacing): when no setpoint, control or teaching has come for ``rest_after_s`` (wall
-time), nothing is in flight, nobody demands a stream and the joints have settled (``settle_qd_rad_s``), the
-loop stops ticking at the control rate. A timer of its own wakes it ``rest_publish_hz`` times a second to step
-the physics in one batch covering the simulation time elapsed on the wall clock (MuJoCo's ``nstep``: the
-joint servos are MuJoCo actuators and their targets are held, so a batch is the same simulation as its
-steps one by one), run the observers and the safety checks, and publish. Setpoints and controls, polled from
-Zenoh's ring buffers while the arm moves (a flood costs the control loop nothing), come by callback at rest, so
-their arrival wakes the loop at once (a percept does anyway): the arm catches up to the wall clock and the
-control loop runs again from that moment. ``op_state`` says ``resting`` and how many samples each stream sent.
+The resting arm (realtime pacing): when no stream is due at full rate and the joints have settled
+(``settle_qd_rad_s``), the loop stops ticking at the control rate. A timer of its own wakes it
+``rest_publish_hz`` times a second to step the physics in one batch covering the simulation time elapsed on the
+wall clock (MuJoCo's ``nstep``: the joint servos are MuJoCo actuators and their targets are held, so a batch
+is the same simulation as its steps one by one), run the observers and the safety checks, and publish.
+Setpoints and controls, polled from Zenoh's ring buffers while the arm moves (a flood costs the control loop
+nothing), come by callback at rest, so their arrival wakes the loop at once (a percept's does anyway): the arm
+catches up to the wall clock and the control loop runs again from that moment. ``op_state`` says ``resting``
+(else ``awake_because``) and how many samples each stream sent.
 """
 
 from __future__ import annotations
@@ -257,8 +258,9 @@ class ActuatorAgent(Agent):
             self._save_clock()
 
     # -- one control step (the reactive loop lives here) -------------------------------------------------
-    def control_step(self, n: int = 1) -> None:
-        """``n`` control steps (more than one only for the resting arm's batch: its targets held throughout)."""
+    def control_step(self, n: int = 1, *, publish: bool = False) -> None:
+        """``n`` control steps (more than one only for the resting arm's batch: its targets held throughout);
+        ``publish``: its sample goes out whatever the streams' rates (the resting arm's batch)."""
         ph = self.physics
         demo = self.demo
         if demo is not None:
@@ -277,7 +279,7 @@ class ActuatorAgent(Agent):
         self.step_times.append(time.monotonic())
         for obs in self.observers.values():
             obs.update(ph)
-        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None, every=self.resting)
+        q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None, every=publish)
         if self.estopped is None:
             # while the teacher holds the tool the wrist sensor measures the teacher's hand, not a danger
             reason = check_safety(self.limits, q=q, joint_limits=ph.joint_limits, contact_force=fn,
@@ -290,9 +292,10 @@ class ActuatorAgent(Agent):
 
     def _full_rate(self, stream: str) -> bool:
         """Whether ``stream`` goes out every control step now: someone demands it, a demonstration (or its
-        tail), an execution in flight."""
+        tail), a trajectory's feed-forward in flight, a command (setpoint, control, reference, teaching) within
+        ``rest_after_s``."""
         return bool(self.demand[stream] or self.demo is not None or self.physics.time < self.full_until_sim
-                    or self.reference is not None or self._in_flight())
+                    or self._in_flight() or time.monotonic() - self.last_activity < self.rest_after_s)
 
     def publish_sensors(self, ph: BodyPhysics, *, with_qd: bool,
                         every: bool = False) -> tuple[np.ndarray, bool, float, np.ndarray]:
@@ -336,12 +339,28 @@ class ActuatorAgent(Agent):
                 self._rest_tick_queued = True
                 self.bb.inbox.put(_REST_TICK)
 
+    def _awake_because(self) -> str | None:
+        """Why the arm may not rest now (None: it may)."""
+        if self.pacing != "realtime":
+            return "fast pacing"
+        if self.demo is not None:
+            return "a demonstration"
+        if self._in_flight():
+            return "an execution (feed-forward in flight)"
+        wanted = sorted(k for k, v in self.demand.items() if v)
+        if wanted:
+            return f"demanded: {', '.join(wanted)}"
+        if self.physics.time < self.full_until_sim:
+            return "the tail of a demonstration"
+        if time.monotonic() - self.last_activity < self.rest_after_s:
+            return "a recent command"
+        qd = float(np.abs(self.physics.qvel).max())
+        if qd >= self.settle_qd:
+            return f"the joints move ({qd:.2g} rad/s)"
+        return None
+
     def _may_rest(self) -> bool:
-        return (self.pacing == "realtime" and self.demo is None and not self._in_flight()
-                and self.reference is None and not any(self.demand.values())
-                and self.physics.time >= self.full_until_sim
-                and time.monotonic() - self.last_activity >= self.rest_after_s
-                and float(np.abs(self.physics.qvel).max()) < self.settle_qd)
+        return self._awake_because() is None
 
     def _rest(self) -> None:
         """The arm comes to rest: no more control-rate ticks; setpoints and controls wake the loop."""
@@ -353,8 +372,8 @@ class ActuatorAgent(Agent):
         self._rest_wall0, self._rest_sim0 = time.monotonic(), self.physics.time
         self._rest_on.set()
 
-    def _rest_batch(self) -> None:
-        """Step the resting arm up to the wall clock, in one batch (and publish its sample)."""
+    def _rest_batch(self, *, publish: bool = False) -> None:
+        """Step the resting arm up to the wall clock, in one batch (``publish``: and send its sample)."""
         now = time.monotonic()
         behind = self._rest_sim0 + (now - self._rest_wall0) - self.physics.time
         n = int(behind / self.control_dt + 1e-6)
@@ -363,11 +382,15 @@ class ActuatorAgent(Agent):
             self._rest_wall0, self._rest_sim0 = now, self.physics.time + cap * self.control_dt
             n = cap
         if n >= 1:
-            self.control_step(n)
+            self.control_step(n, publish=publish)
 
     def _activity(self) -> None:
         """A setpoint, a control, a teaching or a reference came: the arm runs at the control rate (again)."""
         self.last_activity = time.monotonic()
+        self._wake()
+
+    def _wake(self) -> None:
+        """The control loop runs at the control rate again (from now: the physics catches up first)."""
         if not self.resting:
             return
         self.resting = False
@@ -531,16 +554,16 @@ class ActuatorAgent(Agent):
         if p is _REST_TICK:
             self._rest_tick_queued = False
             if self.resting:
-                self._rest_batch()
+                self._rest_batch(publish=True)
                 if float(np.abs(self.physics.qvel).max()) >= self.settle_qd:
-                    self._activity()  # something moves the arm: the control loop takes it again
+                    self._wake()  # something moves the arm: the control loop takes it again
             return
         if isinstance(p, DemandChange):
             whos = self.demand.get(p.stream)
             if whos is not None:
                 if p.present:
                     whos.add(p.who)
-                    self._activity()  # a consumer wants every control step from now on
+                    self._wake()  # a consumer wants every control step from now on
                 else:
                     whos.discard(p.who)
             return
@@ -711,6 +734,7 @@ class ActuatorAgent(Agent):
                 "body": self.body.describe(),
                 "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls,
                 "resting": self.resting, "rests": self.rests, "rest_publish_hz": self.rest_hz,
+                "awake_because": None if self.resting else self._awake_because(),
                 "published": dict(self.published), "demand": {k: sorted(v) for k, v in self.demand.items()},
                 "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,
                 "teaching": None if self.demo is None else {"id": self.demo.id, "teacher": self.demo.teacher,
