@@ -119,10 +119,17 @@ def descendants(pid: int) -> list[int]:
 
 
 def _comm(pid: int) -> str:
+    """What a child process is: multiprocessing's helpers by their role, else the kernel's command name."""
     try:
-        return Path(f"/proc/{pid}/comm").read_text().strip()
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        comm = Path(f"/proc/{pid}/comm").read_text().strip()
     except OSError:
         return "?"
+    if "resource_tracker" in cmdline:
+        return "resource tracker"
+    if "multiprocessing.spawn" in cmdline or "spawn_main" in cmdline:
+        return "spawned process"
+    return comm
 
 
 def drop_page_cache() -> str | None:
@@ -419,6 +426,18 @@ def rows(r: dict[str, Any]) -> list[Row]:
                                              else f"; page cache not dropped: {r.get('cold_page_cache_note', '')})"),
             f"{r['ready_cold_s']:.2f} s"),
     ]
+    by = r.get("ready_warm_by_agent_p50_s") or {}
+    if by:
+        last = sorted(by.items(), key=lambda kv: -kv[1])[:3]
+        out.append(Row("ready, warm: the last agents alive (p50)", ", ".join(f"{a} {s:.2f} s" for a, s in last)))
+    if r["processes_lost"]:
+        out.append(Row("processes that exited during the measure", ", ".join(r["processes_lost"]), "none", False))
+    out.append(Row("each process at rest", "CPU (% of a core) · PSS · heavy libraries mapped"))
+    for p in r["processes"]:
+        if "cpu_pct" not in p:
+            continue
+        out.append(Row(f"  {p['name']} (pid {p['pid']})", f"{p['cpu_pct']:.1f} % · {p['pss_mb']:.0f} MB · "
+                       f"loaded: {_heavy_text(p['heavy'])}"))
     reh = r.get("rehearsal") or {}
     if "error" in reh:
         out.append(Row("rehearsal: first rehearsals", reh["error"]))
@@ -429,17 +448,8 @@ def rows(r: dict[str, Any]) -> list[Row]:
         out.append(Row("rehearsal: PSS at rest / after its first rehearsal",
                        f"{reh['pss_mb_before']:.0f} MB / {reh['pss_mb_after']:.0f} MB "
                        f"(loaded: {_heavy_text(reh['heavy_after'])})"))
-    by = r.get("ready_warm_by_agent_p50_s") or {}
-    if by:
-        last = sorted(by.items(), key=lambda kv: -kv[1])[:3]
-        out.append(Row("ready, warm: the last agents alive (p50)", ", ".join(f"{a} {s:.2f} s" for a, s in last)))
-    if r["processes_lost"]:
-        out.append(Row("processes that exited during the measure", ", ".join(r["processes_lost"]), "none", False))
-    for p in r["processes"]:
-        if "cpu_pct" not in p:
-            continue
-        out.append(Row(f"  {p['name']} (pid {p['pid']})", f"{p['cpu_pct']:.1f} % · {p['pss_mb']:.0f} MB · "
-                       f"loaded: {_heavy_text(p['heavy'])}"))
+    if r.get("imports"):
+        out.append(Row("each agent's module imported alone (a fresh interpreter)", "wall time · heavy modules loaded"))
     for name, m in (r.get("imports") or {}).items():
         if "error" in m:
             out.append(Row(f"  import {name}", m["error"]))
