@@ -62,6 +62,7 @@ class BodyPhysics:
         except ValueError as exc:
             raise BodyError(f"body {spec.name!r}: MuJoCo cannot load {path}: {exc}") from None
         self.data: mujoco.MjData = mujoco.MjData(self.model)
+        self._contact = self.data.contact  # MuJoCo's view of the contacts now (it follows ncon as it changes)
         m = self.model
         names = tuple(m.joint(i).name for i in range(m.njnt))
         if names != spec.joints:
@@ -204,7 +205,7 @@ class BodyPhysics:
         tool = self._tool_geom
         geom = self._surface_geom[surface or self._default_surface]
         # the geom pairs of every contact in one read (an MjContact per index costs a microsecond each)
-        return [i for i, (a, b) in enumerate(d.contact.geom.tolist())
+        return [i for i, (a, b) in enumerate(self._contact.geom.tolist())
                 if (a == tool and b == geom) or (a == geom and b == tool)]
 
     def tool_contact(self, surface: str | None = None) -> tuple[bool, float]:
@@ -231,7 +232,7 @@ class BodyPhysics:
         idx = self._tool_contacts(surface)
         if not idx:
             return False
-        dist = self.data.contact.dist
+        dist = self._contact.dist
         return any(dist[i] < 0.0 for i in idx)
 
     def wrench(self) -> NDArray[np.float64]:

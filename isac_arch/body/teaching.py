@@ -256,17 +256,20 @@ class TeachingSession:
     -----
     The cost of a demonstration is the physics' own plus the Python of each step, kept small: the teacher's joint
     path is one batched IK along the path (:func:`~isac_arch.body.kinematics.inverse_kinematics_path`) on knots
-    ``knot_every`` physics steps apart, its inverse dynamics is evaluated every ``feedforward_every`` steps and
-    interpolated (the joint path's acceleration is a cubic spline's, linear between its knots), and a step is
-    the grip's wrench written as one affine map of the tool's pose and velocity (:attr:`G`, :attr:`C0`) between
-    MuJoCo's ``mj_step1`` and ``mj_step2``: the state's positions, contacts and Jacobians are computed once a
-    step, not twice as a full ``mj_forward`` after every ``mj_step`` would (that recomputation is done where it
-    is read: at the encoder's samples and once after each :meth:`advance`).
+    ``knot_every`` physics steps apart (``approach_knot_every`` on the approach's smooth line), its inverse
+    dynamics is evaluated at the knots and interpolated (the joint path's acceleration is a cubic spline's, linear
+    between its knots; every other knot's would not do: on the 30 digits of the teaching bench the FK of the
+    encoders went from 0.098 to 2.6 mm RMS), and a step is the grip's wrench written as one affine map of the tool's
+    pose and velocity (:attr:`G`, :attr:`C0`) between MuJoCo's ``mj_step1`` and ``mj_step2``: the state's
+    positions, contacts and Jacobians are computed once a step, not twice as a full ``mj_forward`` after every
+    ``mj_step`` would (that recomputation is done where it is read: at the encoder's samples and once after each
+    :meth:`advance`). The same knots every 3 steps as before this was batched; 5 apart cost fidelity (0.100 mm,
+    worst 0.168 mm against 0.098 and 0.146).
     """
 
-    #: spacing of the teacher's joint-path knots (IK), physics steps; and of its inverse dynamics
+    #: spacing of the teacher's joint-path knots (IK and inverse dynamics), physics steps; on the approach
     knot_every: int = 3
-    feedforward_every: int = 3
+    approach_knot_every: int = 15
 
     def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
                  params: TeachParams | None = None, model: pin.Model | None = None, check: bool = True) -> None:
@@ -307,13 +310,13 @@ class TeachingSession:
         self._redundant = physics.n_joints > 6 and (prm.nullspace_stiffness > 0.0 or prm.nullspace_damping > 0.0)
         # the teacher's joint path, with the reachability check in the same pass (UnreachablePathError before
         # anything moves)
-        spline = (_joint_path(physics, pm, self.world, self.R0, dt, self.knot_every, n_pre,
-                              (path, prm) if check else None)
+        knots = _knots(len(self.world), n_pre, self.knot_every, self.approach_knot_every)
+        spline = (_joint_path(physics, pm, self.world, self.R0, dt, knots, n_pre, (path, prm) if check else None)
                   if check or prm.feedforward or self._redundant else None)
         K = len(self.world)
         self.W_ff, self.tau_null = np.zeros((K, 6)), None
         if prm.feedforward:
-            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, self.feedforward_every, pm)
+            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, knots, pm)
             self.tau_null = tau_rest if self._redundant else None
         self.q_null = spline(np.arange(K) * dt) if self._redundant else None
         _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
@@ -338,6 +341,7 @@ class TeachingSession:
         self.G[3:6, 3:12] = -prm.rot_stiffness * L
         self.G[3:6, 12:15] = prm.rot_damping * np.eye(3)
         self.G[6:9, 3:12] = -np.kron(np.eye(3), c)  # a = R c, row i: sum_j R[i, j] c[j]
+        self._G_neg = -self.G
         self.C0 = np.c_[self.W_ff[:, :3] + self.press + self.world @ self.K.T + self.vel @ self.D.T, self.W_ff[:, 3:],
                         np.zeros((K, 3))]
         self._J = np.zeros((6, m.nv))
@@ -405,12 +409,11 @@ class TeachingSession:
             return 0
         step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
                                                     mujoco.mj_jacSite, mujoco.mj_objectVelocity)
-        sub = np.subtract
         site = mujoco.mjtObj.mjOBJ_SITE
         sid, jacp, jacr, s, w, G, C0 = self._sid, self._jacp, self._jacr, self._s, self._w, self.G, self.C0
         s_x, s_R, s_vel = s[0:3], s[3:12], s[12:18]
         x, R = d.site_xpos[sid], d.site_xmat[sid]  # views into MuJoCo's buffers
-        G_dot = G.dot  # the method: np.dot's Python-level dispatch costs more than the product
+        G_dot = self._G_neg.dot  # the method: np.dot's Python-level dispatch costs more than the product
         xf = d.xfrc_applied[self._body]
         n_pre, n_sub = self.n_pre, self.n_sub
         redundant = self._redundant
@@ -428,8 +431,8 @@ class TeachingSession:
             s_x[:] = x
             s_R[:] = R
             obj_vel(m, d, site, sid, s_vel, 0)  # the tool's (angular, linear) velocity, world axes
-            G_dot(s, out=w)
-            sub(C0[k], w, out=w)
+            G_dot(s, out=w)  # w = C0[k] - G s, G kept negated (an in-place add costs less than a ufunc's out=)
+            w += C0[k]
             f0, f1, f2, t0, t1, t2, a0, a1, a2 = w.tolist()
             # the wrench at the tool frame written at the tool body's centre of mass, a = tool - centre of mass
             # (BodyPhysics.apply_tool_wrench)
@@ -512,11 +515,22 @@ def teach(physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
     return session.finish()
 
 
-def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float, every: int,
-                n_pre: int, check: tuple[TeachingPath, TeachParams] | None = None) -> Callable[..., NDArray]:
+def _knots(K: int, n_pre: int, every: int, approach_every: int) -> NDArray[np.intp]:
+    """The joint path's knots on a grid of K points: every ``every``-th point (counted from the grid's start), and
+    only every ``approach_every``-th in the approach's first ``n_pre`` points (a minimum-jerk line, smooth: its
+    cubic spline needs fewer), the first and the last."""
+    e, ea = max(1, int(every)), max(1, int(approach_every))
+    path_knots = np.arange(0, K, e)
+    first = path_knots[np.searchsorted(path_knots, max(0, n_pre - ea))] if n_pre > ea else 0
+    return np.unique(np.r_[np.arange(0, first, ea), path_knots[path_knots >= first], K - 1])
+
+
+def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDArray, dt: float,
+                knots: NDArray[np.intp], n_pre: int, check: tuple[TeachingPath, TeachParams] | None = None
+                ) -> Callable[..., NDArray]:
     """The joint path realising the pose path (tool at ``world``, orientation ``R0``) on the physics grid: a cubic
     spline ``spline(t, nu=0)`` (q, qd, qdd at times t from the start, each of shape (len(t), n_joints)) through IK
-    knots ``every`` grid points apart, solved along the path from the arm's joint angles now. The internal model
+    at the grid points ``knots`` (:func:`_knots`), solved along the path from the arm's joint angles now. The internal model
     needs no more accuracy (the joint path's inverse dynamics only shapes the teacher's force).
 
     With ``check = (path, params)`` (the path ``world`` follows after its ``n_pre`` steps of approach), the
@@ -524,9 +538,6 @@ def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDAr
     order by time) and :class:`UnreachablePathError` raised for the first that fails."""
     from scipy.interpolate import CubicSpline
 
-    K = len(world)
-    e = max(1, int(every))
-    knots = np.unique(np.r_[np.arange(0, K, e), K - 1])
     t_knots = knots * dt
     p, t = world[knots], t_knots
     if check is not None:
@@ -553,13 +564,12 @@ def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDAr
     return CubicSpline(t_knots, q, axis=0)
 
 
-def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float, every: int,
-                         model: pin.Model | None = None) -> tuple[NDArray, NDArray | None]:
-    """:func:`_feedforward` of the joint path evaluated every ``every`` grid points (and at the last), linearly
-    interpolated onto the grid's K points: the joint path's acceleration is linear between its knots, and its
-    pose changes little in a few milliseconds."""
-    at = np.unique(np.r_[np.arange(0, K, max(1, int(every))), K - 1])
-    ta = at * dt
+def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float,
+                         knots: NDArray[np.intp], model: pin.Model | None = None) -> tuple[NDArray, NDArray | None]:
+    """:func:`_feedforward` of the joint path evaluated at its knots, linearly interpolated onto the grid's K
+    points: the joint path's acceleration is a cubic spline's, linear between its knots, and its pose changes
+    little in a few milliseconds."""
+    ta = knots * dt
     W, tau = _feedforward(physics, (spline(ta), spline(ta, 1), spline(ta, 2)), model)
     tg = np.arange(K) * dt
 
