@@ -1,14 +1,14 @@
 """Benchmark: what the group costs while it waits (``isac bench footprint``, issue #26).
 
 A real group of every configured agent (its own data directory and free port, as ``isac up`` runs it) is
-started from a fresh data directory (*cold*: the page cache dropped first when this process may, and said
-whether it was), then ``warm`` more times in the same directory; the time to ready is from the start
+started from a fresh data directory (*cold*: the kernel's file cache dropped first when this process may,
+and said whether it was), then ``warm`` more times in the same directory; the time to ready is from the start
 command (``python -m isac_arch.cli.main up``) to the supervisor's ``ps`` answering every agent alive (and
 each agent's, to the first ``ps`` that said it alive). The last warm group is left ``settle_s`` to come to
 rest, then measured for ``idle_s``:
 
 - CPU: each process's user + system time from ``/proc/<pid>/stat`` over the window, as a share of one core;
-- memory: each process's PSS from ``/proc/<pid>/smaps_rollup`` (shared pages divided among the processes
+- memory: each process's PSS from ``/proc/<pid>/smaps_rollup`` (shared memory divided among the processes
   that map them, so the sum is what the group costs the machine);
 - what each process carries: the heavy native libraries mapped in it (``/proc/<pid>/maps``: MuJoCo,
   Pinocchio, scikit-learn, SciPy, OpenCV).
@@ -45,7 +45,7 @@ import numpy as np
 from .table import Row, at_most
 
 __all__ = ["HEAVY", "bench_footprint", "cpu_seconds", "pss_mb", "heavy_mapped", "descendants", "module_import",
-           "drop_page_cache", "rows", "plots", "IDLE_CPU_GOAL_PCT", "PSS_GOAL_MB", "READY_GOAL_S"]
+           "drop_file_cache", "rows", "plots", "IDLE_CPU_GOAL_PCT", "PSS_GOAL_MB", "READY_GOAL_S"]
 
 #: modules an agent should carry only if it uses them (issue #26)
 HEAVY = ("mujoco", "pinocchio", "sklearn", "scipy", "cv2", "pytesseract")
@@ -132,8 +132,8 @@ def _comm(pid: int) -> str:
     return comm
 
 
-def drop_page_cache() -> str | None:
-    """Drop the kernel's clean page cache (``/proc/sys/vm/drop_caches``); None if done, else why not."""
+def drop_file_cache() -> str | None:
+    """Drop the kernel's clean file cache (``/proc/sys/vm/drop_caches``); None if done, else why not."""
     try:
         os.sync()
         Path("/proc/sys/vm/drop_caches").write_text("1\n")
@@ -370,10 +370,10 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
         cfg_path = write_config(root / "isac.toml", data_dir=data, port=free_port(), agents=agents,
                                 overrides={"robot": "footprint"})
         group = _Group(cfg_path, root / "group.log", env)
-        why_not = drop_page_cache()
-        result["cold_page_cache_dropped"] = why_not is None
+        why_not = drop_file_cache()
+        result["cold_cache_dropped"] = why_not is None
         if why_not:
-            result["cold_page_cache_note"] = why_not
+            result["cold_cache_note"] = why_not
         try:
             result["ready_cold_s"] = group.start(timeout)
             result["ready_cold_by_agent_s"] = dict(group.alive_at)
@@ -422,8 +422,8 @@ def rows(r: dict[str, Any]) -> list[Row]:
         Row(f"ready, warm: p50 of {len(r['ready_warm_s'])} starts (min / max)",
             f"{r['ready_warm_p50_s']:.2f} s ({min(r['ready_warm_s']):.2f} / {max(r['ready_warm_s']):.2f})",
             f"≤ {READY_GOAL_S:g} s", at_most(r["ready_warm_p50_s"], READY_GOAL_S)),
-        Row("ready, cold (fresh data dir" + (", page cache dropped)" if r["cold_page_cache_dropped"]
-                                             else f"; page cache not dropped: {r.get('cold_page_cache_note', '')})"),
+        Row("ready, cold (fresh data dir" + (", file cache dropped)" if r["cold_cache_dropped"]
+                                             else f"; file cache not dropped: {r.get('cold_cache_note', '')})"),
             f"{r['ready_cold_s']:.2f} s"),
     ]
     by = r.get("ready_warm_by_agent_p50_s") or {}

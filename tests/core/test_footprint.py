@@ -73,8 +73,8 @@ def _result(cpu: float, pss: float, warm: list[float], lost: list[str] | None = 
     procs = [{"pid": 1, "name": "supervisor", "agents": [], "kind": "supervisor", "cpu_pct": cpu, "pss_mb": pss,
               "heavy": []}]
     return {"idle_s": 30.0, "processes": procs, "total_cpu_pct": cpu, "total_pss_mb": pss, "ready_warm_s": warm,
-            "ready_warm_p50_s": sorted(warm)[len(warm) // 2], "ready_cold_s": 9.0, "cold_page_cache_dropped": False,
-            "cold_page_cache_note": "not permitted", "processes_lost": lost or [],
+            "ready_warm_p50_s": sorted(warm)[len(warm) // 2], "ready_cold_s": 9.0, "cold_cache_dropped": False,
+            "cold_cache_note": "not permitted", "processes_lost": lost or [],
             "imports": {"ltm": {"module": "m:C", "import_s": 0.3, "importtime_s": 0.28, "heavy": ["scipy"],
                                 "largest": []}}}
 
