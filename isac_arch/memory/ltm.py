@@ -188,6 +188,8 @@ class Entry:
     meta: dict[str, Any]
     array_names: tuple[str, ...] = ()
     arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    #: the meta as :class:`LtmStore` parsed it from JSON (nothing to convert), None for an entry made otherwise
+    _parsed_meta: dict[str, Any] | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self, *, array_data: bool = False) -> dict[str, Any]:
         """JSON-ready form.
@@ -215,7 +217,10 @@ class Entry:
             "updated": self.updated,
             "schema_version": self.schema_version,
             "parent": self.parent,
-            "meta": to_jsonable(self.meta),
+            # as the store parsed it, the meta is JSON already: converting it again was most of what listing
+            # 10,000 models cost the LTM agent (2.2 of 8 s); a meta replaced since is converted (one changed in
+            # place is the changer's to keep JSON-able, as it was when stored)
+            "meta": self.meta if self.meta is self._parsed_meta else to_jsonable(self.meta),
             "array_names": list(self.array_names),
             "arrays": arrays,
         }
@@ -631,7 +636,8 @@ class LtmStore:
     @staticmethod
     def _entry(row: tuple[Any, ...]) -> Entry:
         names = tuple(sorted(row[11].split("\x1f"))) if row[11] else ()
-        return Entry(*row[:10], meta=json.loads(row[10]), array_names=names)
+        meta = json.loads(row[10])
+        return Entry(*row[:10], meta=meta, array_names=names, _parsed_meta=meta)
 
     @staticmethod
     def _next_id(conn: sqlite3.Connection, memory: str) -> str:

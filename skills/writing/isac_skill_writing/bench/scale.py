@@ -205,6 +205,7 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
                  ls: bool = True, progress: bool = False) -> dict[str, Any]:
     """Memory of each of ``sizes`` behaviour models (ascending, filled on the way) in one running group."""
     from isac_arch.memory.client import LtmClient
+    from isac_arch.memory.ltm import LtmStore
     from isac_arch.testing import running_group
     from isac_handwriting.bench import progress_bar
 
@@ -215,7 +216,8 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
             Path(tmp), agents=["ltm", "executive"]) as g:
         ltm = LtmClient(g.bb, timeout=120.0)
         fill = _Filler(ltm, models)
-        _learn_once(g, ltm, models[0])  # the executive's first learning loads what it learns with: not measured
+        # the executive's first learning loads what it learns with: not measured (its model counts in memory)
+        fill.n += _learn_once(g, ltm, models[0])[1]
         with progress_bar("fill long-term memory", sizes[-1], progress) as advance:
             for size in sizes:
                 fill_t0 = time.perf_counter()
@@ -242,6 +244,11 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
                     row["memory_ls_exit"] = r.returncode
                     if r.returncode:
                         row["memory_ls_error"] = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["?"]
+                # what opening the file costs (its check at open: PRAGMA quick_check reads every page), as the LTM
+                # agent pays it when it (re)starts and the CLI when no group runs
+                t0 = time.perf_counter()
+                LtmStore(Path(tmp, "isac-data", "ltm.sqlite"), readonly=True).close()
+                row["open_s"] = time.perf_counter() - t0
                 # labelling a demonstration with this many models in memory: what episode_stored sets off
                 lab = []
                 for k in range(label_reps):
@@ -253,7 +260,9 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
                 row.update(labelling_ms_p50=_pct(lab), labelling_ms_max=max(lab) if lab else float("nan"))
                 row["entries"] = ltm.bb.request(ltm.bb.key("ltm.query"), "count", {}, timeout=60.0).data["count"]
                 row["ltm_file_mb"] = sum(p.stat().st_size for p in Path(tmp, "isac-data").glob("ltm.sqlite*")) / 2**20
-                row["pss_mb"] = {a: _pss_mb(g.agent(a)["pid"]) for a in ("ltm", "executive")}
+                pids = {a: g.agent(a)["pid"] for a in ("ltm", "executive")}
+                row["pss_mb"] = {a: _pss_mb(p) for a, p in pids.items()}
+                row["shared_process"] = pids["ltm"] == pids["executive"]  # agents.NAME.process: one PSS for both
                 out[str(size)] = row
     return out
 
@@ -357,7 +366,8 @@ def bench_commands(models: list[RealModel], lengths: tuple[int, ...], *, reps: i
 
 # ----------------------------------------------------------------------------------------------- robots
 def _group_pids(g: Any) -> list[int]:
-    return [g.proc.pid] + [int(a["pid"]) for a in g.ps()["agents"] if a.get("pid")]
+    """The supervisor's and every agent's process, each once (agents may share a process)."""
+    return sorted({g.proc.pid} | {int(a["pid"]) for a in g.ps()["agents"] if a.get("pid")})
 
 
 def _control_rate(g: Any, t0: float, steps0: int) -> dict[str, float]:
@@ -415,7 +425,8 @@ def bench_robots(models: list[RealModel], counts: tuple[int, ...], *, idle_s: fl
 def bench_scale(data: str | Path | None = None, *, sizes: tuple[int, ...] = (10, 100, 1000, 10_000),
                 lengths: tuple[int, ...] = (1, 5, 20), robots: tuple[int, ...] = (1, 2, 4), n_real: int = 200,
                 reps: int = 20, label_reps: int = 5, command_reps: int = 3, idle_s: float = 10.0,
-                rate_s: float = 5.0, parts: tuple[str, ...] = ("memory", "commands", "robots"), seed: int = 0,
+                rate_s: float = 5.0, write_digits: int = 10,
+                parts: tuple[str, ...] = ("memory", "commands", "robots"), seed: int = 0,
                 body: Any = None, progress: bool = True) -> dict[str, Any]:
     """The three parts of the module docstring; ``parts`` picks some. The goals of :data:`GOALS` are judged
     in ``judged`` (and by the rows of :func:`isac_skill_writing.bench.specs._scale_rows`)."""
@@ -430,7 +441,7 @@ def bench_scale(data: str | Path | None = None, *, sizes: tuple[int, ...] = (10,
     if "commands" in parts:
         r["commands"] = bench_commands(models, lengths, reps=command_reps)
     if "robots" in parts:
-        r["robots"] = bench_robots(models, robots, idle_s=idle_s, rate_s=rate_s)
+        r["robots"] = bench_robots(models, robots, idle_s=idle_s, rate_s=rate_s, write=write_digits)
     r["loadavg_end"] = list(os.getloadavg())
     r["judged"] = judge(r)
     return r
@@ -486,10 +497,13 @@ def rows(r: dict[str, Any]) -> list[Any]:
                 _across(mem, "retrieval_ms_p50", ".1f") + " ms"),
             Row("  labelling a demonstration (learn, label, store), p50", _across(mem, "labelling_ms_p50", ".0f")
                 + " ms"),
-            Row("  PSS of the LTM agent / the executive", " / ".join(
+            Row("  PSS of the LTM agent + the executive" + (" (one process, both)" if any(
+                m.get("shared_process") for m in mem.values()) else ""), " / ".join(
+                f"{mem[k]['pss_mb']['ltm']:.0f}" if mem[k].get("shared_process") else
                 f"{mem[k]['pss_mb']['ltm']:.0f}+{mem[k]['pss_mb']['executive']:.0f}" for k in sorted(mem, key=int))
                 + " MB"),
-            Row("  long-term memory file", _across(mem, "ltm_file_mb", ",.0f") + " MB"),
+            Row("  long-term memory file; opening it (its check at open, as the LTM agent starts)",
+                _across(mem, "ltm_file_mb", ",.0f") + " MB; " + _across(mem, "open_s", ".2f") + " s"),
         ]
         lo, hi = min(mem, key=int), max(mem, key=int)
         for key, name in (("retrieval", "retrieval"), ("labelling", "labelling")):
