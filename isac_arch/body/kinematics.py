@@ -326,6 +326,11 @@ class _ToolChain:
         # of hinges): the frames' columns turn two at a time (_aligned); else Rodrigues' formula on matrices
         self.aligned = all(np.allclose(R, np.eye(3), rtol=0.0, atol=1e-15) for R, _, _, _ in steps) and all(
             a is None or np.count_nonzero(a) == 1 for _, _, a, _ in steps) and np.allclose(R_f, np.eye(3), atol=1e-15)
+        # the aligned chain's plan: per step its translation's nonzero components and its hinge (axis, sign, dof)
+        self._plan = [([(int(i), float(p[i])) for i in np.flatnonzero(p)],
+                       None if a is None else (int(np.flatnonzero(a)[0]), float(a[np.flatnonzero(a)[0]]), iv))
+                      for _, p, a, iv in steps] if self.aligned else []
+        self._tool_shift = [(int(i), float(p_f[i])) for i in np.flatnonzero(p_f)]
         # each hinge's [a]x and [a]x^2 (Rodrigues' formula), made once
         self.skews = [None if a is None else (lambda K: (K, K @ K))(
             np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])) for _, _, a, _ in steps]
@@ -339,13 +344,12 @@ class _ToolChain:
             cols[i][:, i] = 1.0
         p = np.zeros((N, 3))
         axes, origins, ivs = [], [], []
-        for _, p_pl, axis, iv in self.steps:
-            for i in np.flatnonzero(p_pl):
-                p = p + cols[i] * p_pl[i]
-            if axis is None:
+        for shift, hinge in self._plan:
+            for i, v in shift:
+                p = p + cols[i] * v
+            if hinge is None:
                 continue
-            i = int(np.flatnonzero(axis)[0])
-            sign = float(axis[i])
+            i, sign, iv = hinge
             axes.append(cols[i] * sign)
             origins.append(p)
             ivs.append(iv)
@@ -353,8 +357,8 @@ class _ToolChain:
             c, s_ = np.cos(th)[:, None], np.sin(th)[:, None]
             j, k = (i + 1) % 3, (i + 2) % 3
             cols[j], cols[k] = c * cols[j] + s_ * cols[k], c * cols[k] - s_ * cols[j]
-        for i in np.flatnonzero(self.p_f):
-            p = p + cols[i] * self.p_f[i]
+        for i, v in self._tool_shift:
+            p = p + cols[i] * v
         J = np.zeros((N, 6, self.nv))
         for a, o, iv in zip(axes, origins, ivs):
             r = p - o
@@ -614,11 +618,6 @@ def inverse_kinematics_path(
     q[seeds], res[seeds] = inverse_kinematics_path(model, data, p[seeds], R_des, q0, seed_every=s, **kwargs)
     rest = np.setdiff1d(np.arange(N), seeds)
     # the answers around each point, interpolated by index (a path's points are about evenly spaced)
-    if len(seeds) >= 4:
-        from scipy.interpolate import CubicSpline
-
-        guess = CubicSpline(seeds, q[seeds], axis=0)(rest)
-    else:
-        guess = np.stack([np.interp(rest, seeds, q[seeds, j]) for j in range(model.nq)], axis=1)
+    guess = np.stack([np.interp(rest, seeds, q[seeds, j]) for j in range(model.nq)], axis=1)
     q[rest], res[rest] = inverse_kinematics_batch(model, data, p[rest], R_des, guess, **kwargs)
     return q, res
