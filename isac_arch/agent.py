@@ -471,9 +471,13 @@ def run_process(process: str, cfg_jsons: dict[str, str], connect: list[str] | No
     boards: dict[str, Blackboard] = {}
     codes: dict[str, int] = {}
     threads = []
+    # the agents start one after the other (import, connect, setup, token: each on its own thread, which its
+    # loop then keeps), and loop side by side: imports run by two threads at once can meet in a circular
+    # import and fail (Python's import locks), and their start-up work is the GIL's one at a time anyway
+    starting = threading.Lock()
     for n in names:
-        t = threading.Thread(target=_run_one, args=(n, cfg_jsons[n], connect, report, stop, done, boards, codes),
-                             name=f"agent-{n}", daemon=True)
+        t = threading.Thread(target=_run_one, args=(n, cfg_jsons[n], connect, report, stop, done, boards, codes,
+                                                    starting), name=f"agent-{n}", daemon=True)
         threads.append(t)
     for t in threads:
         t.start()
@@ -501,11 +505,39 @@ def run_agent(name: str, cfg_json: str, connect: list[str] | None = None) -> int
 
 
 def _run_one(name: str, cfg_json: str, connect: list[str] | None, report: _Reporter, stop: threading.Event,
-             done: threading.Event, boards: dict[str, Blackboard], codes: dict[str, int]) -> None:
-    """One agent of the process, on its own thread: import, connect, set up, declare alive, loop."""
+             done: threading.Event, boards: dict[str, Blackboard], codes: dict[str, int],
+             starting: threading.Lock) -> None:
+    """One agent of the process, on its own thread: import, connect, set up, declare alive (one agent of the
+    process at a time, holding ``starting``), then loop."""
     tag_thread(name)
     phase = "spawned"
     bb: Blackboard | None = None
+    try:
+        with starting:
+            if stop.is_set():
+                return
+            bb, agent, phase = _start_one(name, cfg_json, connect, report, boards)
+        log.info("%s up (pid %d)", name, os.getpid())
+        if not stop.is_set():
+            _loop(agent, bb, stop)
+        agent.shutdown()
+        codes[name] = 0
+        log.info("%s stopped", name)
+    except BaseException as exc:
+        codes[name] = 1
+        phase = getattr(exc, "isac_phase", phase)
+        log.exception("%s ended by an exception (phase %s)", name, phase)
+        report("failed", name, phase, f"{type(exc).__name__}: {exc}"[:500])
+    finally:
+        bb = bb or boards.get(name)
+        if bb is not None:
+            bb.close()
+        done.set()  # one agent's end is its process's: the supervisor supervises processes
+
+
+def _start_one(name: str, cfg_json: str, connect: list[str] | None, report: _Reporter,
+               boards: dict[str, Blackboard]) -> tuple[Blackboard, Agent, str]:
+    phase = "spawned"
     try:
         cfg = Config.model_validate_json(cfg_json)
         acfg = cfg.agents[name]
@@ -536,22 +568,12 @@ def _run_one(name: str, cfg_json: str, connect: list[str] | None, report: _Repor
             bb.serve(bb.pattern(k))
         agent.setup()
         bb.alive_token(name)
-        phase = "ready"
-        report("phase", name, phase)
-        log.info("%s up (pid %d)", name, os.getpid())
-        if not stop.is_set():
-            _loop(agent, bb, stop)
-        agent.shutdown()
-        codes[name] = 0
-        log.info("%s stopped", name)
     except BaseException as exc:
-        codes[name] = 1
-        log.exception("%s ended by an exception (phase %s)", name, phase)
-        report("failed", name, phase, f"{type(exc).__name__}: {exc}"[:500])
-    finally:
-        if bb is not None:
-            bb.close()
-        done.set()  # one agent's end is its process's: the supervisor supervises processes
+        exc.isac_phase = phase  # type: ignore[attr-defined]  # the phase it failed in, for the report
+        raise
+    phase = "ready"
+    report("phase", name, phase)
+    return bb, agent, phase
 
 
 def _dispatch(agent: Agent, bb: Blackboard, item: Any) -> None:

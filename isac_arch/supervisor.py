@@ -272,6 +272,8 @@ class ProcessSlot:
     started_at: float | None = None
     #: monotonic: when the process last made start-up progress (spawn, or any of its agents' phases)
     progress_at: float = 0.0
+    spawned_at: float = 0.0
+    longest_gap: tuple[float, str] = (0.0, "")
     next_start: float = 0.0
     last_exit: int | None = None
     stalled: bool = False
@@ -405,7 +407,8 @@ class Group:
         slot.state = "starting"
         slot.stalled = False
         slot.started_at = time.time()
-        slot.progress_at = time.monotonic()
+        slot.progress_at = slot.spawned_at = time.monotonic()
+        slot.longest_gap = (0.0, "")
         for ap in slot.agents:
             ap.alive = False
             ap.phase, ap.phase_at = "", time.monotonic()
@@ -424,8 +427,16 @@ class Group:
                 if ap is None or ap.slot is not slot:
                     continue
                 if msg[0] == "phase":
-                    ap.phase, ap.phase_at = str(msg[2]), time.monotonic()
-                    slot.progress_at = ap.phase_at
+                    now = time.monotonic()
+                    gap = now - slot.progress_at
+                    if gap > slot.longest_gap[0]:
+                        slot.longest_gap = (gap, f"{ap.name} {ap.phase or 'spawn'} -> {msg[2]}")
+                    ap.phase, ap.phase_at = str(msg[2]), now
+                    slot.progress_at = now
+                    if slot.ready:
+                        # what start_stall_s is measured against: the longest wait for a next phase
+                        log.info("%s ready %.2f s after its spawn; its longest wait for progress %.2f s (%s)",
+                                 slot.name, now - slot.spawned_at, *slot.longest_gap)
                 elif msg[0] == "failed":
                     ap.error = f"{msg[3]} (in phase {msg[2]})"
         except (EOFError, OSError):

@@ -103,6 +103,8 @@ RESTARTS = {
     # ltm: 2 restarts in 3 s, killed more often than that over a longer time; wms: 2 in 10 minutes, killed fast
     "agents.ltm.max_restarts": 2, "agents.ltm.restart_window_s": WINDOW_S,
     "agents.wms.max_restarts": 2, "agents.wms.restart_window_s": 600.0,
+    # a process each: the budgets are a process's (a shared one follows its most eager agent's)
+    "agents.ltm.process": "ltm", "agents.wms.process": "wms",
 }
 
 

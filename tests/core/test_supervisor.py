@@ -100,10 +100,10 @@ def test_a_shared_process_is_restarted_whole_and_each_of_its_agents_said_exited(
                       and shared.agent("wms")["pid"] != new["wms"]["pid"], 60, "restarted as asked")
 
 
-def _up(tmp_path: Path, agents: dict, *extra: str) -> subprocess.CompletedProcess:
+def _up(tmp_path: Path, agents: dict, *extra: str, core: tuple[str, ...] = ("wms",)) -> subprocess.CompletedProcess:
     from isac_arch.testing import write_config
 
-    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data", agents=["wms"],
+    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data", agents=list(core),
                        overrides={f"agents.{n}": a for n, a in agents.items()})
     env = {**os.environ, "COLUMNS": "400", "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
     return subprocess.run(CLI + ["up", "--detach", "--config", str(cfg), *extra], capture_output=True, text=True,
@@ -121,12 +121,17 @@ def test_up_detach_fails_at_an_agent_that_crashed_while_starting_naming_it_and_i
 
 
 def test_up_detach_fails_at_an_agent_that_made_no_progress_for_the_stated_time(tmp_path):
-    # --timeout is the start-up stall time (supervisor.start_stall_s) for this start: a setup that never ends
-    r = _up(tmp_path, {"slow": {"module": "faulty_agent:StallAgent", "restart": "never"}}, "--timeout", "3")
+    # --timeout is the start-up stall time (supervisor.start_stall_s) for this start: a setup that never ends.
+    # (A guard, not a measure: long enough for the phases before the setup on a loaded machine)
+    from isac_arch.testing import patience
+
+    stall = 5 * patience()
+    r = _up(tmp_path, {"slow": {"module": "faulty_agent:StallAgent", "restart": "never"}}, "--timeout", f"{stall:g}",
+            core=())
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 1 and len(lines) == 1, r.stderr
-    assert lines[0].startswith("error: slow did not start: no progress for 3 s in phase connected; give it longer "
-                               "with --timeout N: stopped the group"), lines
+    assert lines[0].startswith(f"error: slow did not start: no progress for {stall:g} s in phase connected; give it "
+                               "longer with --timeout N: stopped the group"), lines
     assert not (tmp_path / "data" / "group-isac.json").exists()
 
 
