@@ -24,9 +24,10 @@ thing that moves it is the teacher's wrench at the tool tip
   press_depth_mm`` (the tool then slides on the surface with friction).
 
 The path is the skill's: a :class:`~isac_arch.skills.TeachingPath` (world frame), made by the skill's
-teacher. A session advances one physics step per :meth:`TeachingSession.step`, so the actuator agent runs a
-demonstration inside its control loop (safety checks on, stop and reset answered); :func:`teach` runs one
-to the end (benchmarks, tests). The joint encoders are sampled at ``sample_hz``; :class:`Recording` holds what
+teacher. A session advances one physics step per :meth:`TeachingSession.step`, or n per
+:meth:`TeachingSession.advance` (the same steps, without recomputing the state's derived quantities after each),
+so the actuator agent runs a demonstration inside its control loop (safety checks on, stop and reset answered);
+:func:`teach` runs one to the end in one :meth:`~TeachingSession.advance` (benchmarks, tests). The joint encoders are sampled at ``sample_hz``; :class:`Recording` holds what
 a robot would log (t, q, contact, force) and, for benchmarks only, what the teacher meant.
 """
 
