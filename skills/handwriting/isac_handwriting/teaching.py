@@ -88,14 +88,15 @@ def _check_on_paper(physics: BodyPhysics, path: TeacherPath, prm: TeachParams) -
     W, H = surface.size_mm
     mg = prm.surface_margin_mm
     xyz = path.xyz_page_mm
-    for i in np.flatnonzero(path.pen_down):
-        x, y, z = xyz[i]
-        if not (mg <= x <= W - mg and mg <= y <= H - mg):
-            err = UnreachablePathError(_ERR_OFF_PAPER.format(idx=i, t=path.t[i], x=x, y=y, z=z, W=W, H=H, mg=mg,
-                                                             reach=list(surface.reach_mm)),
-                                       int(i), xyz[i].copy())
-            err.xyz_page_mm = xyz[i].copy()
-            raise err
+    x, y = xyz[:, 0], xyz[:, 1]
+    off = np.flatnonzero(path.pen_down & ~((mg <= x) & (x <= W - mg) & (mg <= y) & (y <= H - mg)))
+    if off.size:
+        i = int(off[0])
+        px, py, pz = xyz[i]
+        err = UnreachablePathError(_ERR_OFF_PAPER.format(idx=i, t=path.t[i], x=px, y=py, z=pz, W=W, H=H, mg=mg,
+                                                         reach=list(surface.reach_mm)), i, xyz[i].copy())
+        err.xyz_page_mm = xyz[i].copy()
+        raise err
 
 
 def check_reachable(physics: BodyPhysics, path: TeacherPath, params: TeachParams | None = None, *,
