@@ -271,6 +271,10 @@ class TeachingSession:
     #: spacing of the teacher's joint-path knots (IK and inverse dynamics), physics steps; on the approach
     knot_every: int = 3
     approach_knot_every: int = 15
+    #: inverse dynamics every this many physics steps instead of at the knots (0): 1 reproduces the feed-forward
+    #: of every step exactly (30 digits: 0.0982 mm, worst 0.1459, ink 0.0495 mm, worst 0.1080, as before the
+    #: batching; at the knots 0.0983, 0.1468, 0.0495, 0.1089) at the cost of an mj_inverse every step
+    feedforward_every: int = 0
 
     def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
                  params: TeachParams | None = None, model: pin.Model | None = None, check: bool = True) -> None:
@@ -317,7 +321,9 @@ class TeachingSession:
         K = len(self.world)
         self.W_ff, self.tau_null = np.zeros((K, 6)), None
         if prm.feedforward:
-            self.W_ff, tau_rest = _feedforward_on_grid(physics, spline, K, dt, knots, pm)
+            self.W_ff, tau_rest = _feedforward_on_grid(
+                physics, spline, K, dt, knots if self.feedforward_every <= 0 else
+                np.unique(np.r_[np.arange(0, K, self.feedforward_every), K - 1]), pm)
             self.tau_null = tau_rest if self._redundant else None
         self.q_null = spline(np.arange(K) * dt) if self._redundant else None
         _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
@@ -566,11 +572,11 @@ def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDAr
 
 
 def _feedforward_on_grid(physics: BodyPhysics, spline: Callable[..., NDArray], K: int, dt: float,
-                         knots: NDArray[np.intp], model: pin.Model | None = None) -> tuple[NDArray, NDArray | None]:
-    """:func:`_feedforward` of the joint path evaluated at its knots, linearly interpolated onto the grid's K
-    points: the joint path's acceleration is a cubic spline's, linear between its knots, and its pose changes
-    little in a few milliseconds."""
-    ta = knots * dt
+                         at: NDArray[np.intp], model: pin.Model | None = None) -> tuple[NDArray, NDArray | None]:
+    """:func:`_feedforward` of the joint path evaluated at the grid points ``at`` (its knots, say), linearly
+    interpolated onto the grid's K points: the joint path's acceleration is a cubic spline's, linear between its
+    knots, and its pose changes little in a few milliseconds."""
+    ta = at * dt
     W, tau = _feedforward(physics, (spline(ta), spline(ta, 1), spline(ta, 2)), model)
     tg = np.arange(K) * dt
 
