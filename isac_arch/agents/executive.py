@@ -328,6 +328,8 @@ class CentralExecutiveAgent(Agent):
                     missing.append(f"the skill {g['skill']!r} is not installed")
                     continue
                 for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
+                    if (skill.name, label) in task.model_ids:  # said again in the command: looked up once
+                        continue
                     found = yield from self._find_model(skill.name, label)
                     for other in ([] if found is not None else skill.stand_ins(label)):
                         found = yield from self._find_model(skill.name, other)  # one shape, another name

@@ -1,8 +1,13 @@
 """``isac bench scale`` (issue 26) at small sizes: real groups, real models; its result's structure and its rows,
 which judge the goals of :data:`isac_skill_writing.bench.scale.GOALS` (no timing is asserted)."""
 
+import pytest
+
 from isac_skill_writing.bench import specs
 from isac_skill_writing.bench.scale import GOALS, bench_scale, command_for, rows
+
+
+pytestmark = pytest.mark.slow  # four groups, started one after the other
 
 
 def test_the_scale_bench_measures_each_part_and_its_rows_judge_the_goals():

@@ -360,7 +360,10 @@ def bench_commands(models: list[RealModel], lengths: tuple[int, ...], *, reps: i
             lat = [r["first_setpoint_ms"] for r in runs if r["first_setpoint_ms"] is not None]
             out[str(n)] = {"command": text, "runs": runs, "first_setpoint_ms_p50": _pct(lat),
                            "first_setpoint_ms_max": max(lat) if lat else float("nan"),
-                           "answered_ok": sum(bool(r.get("ok")) for r in runs), "reps": reps}
+                           "answered_ok": sum(bool(r.get("ok")) for r in runs), "reps": reps,
+                           # why a command was not written whole (a line of the page holds so many digits)
+                           "failures": list(dict.fromkeys(r.get("text", "no response") for r in runs
+                                                          if not r.get("ok")))}
     return out
 
 
@@ -514,12 +517,18 @@ def rows(r: dict[str, Any]) -> list[Any]:
     cmd = r.get("commands")
     if cmd:
         longest = max((k for k in cmd if k.isdigit()), key=int)
+        w = cmd.get("warm_up") or {}
+        if w.get("first_setpoint_ms") is not None:
+            out.append(Row("the group's first command (write 1) → first setpoint (not in the p50s below)",
+                           f"{w['first_setpoint_ms']:.0f} ms"))
         for k in sorted((k for k in cmd if k.isdigit()), key=int):
             c = cmd[k]
             g = j.get("first_setpoint_ms_longest", {}) if k == longest else {}
             out.append(Row(f"command of {k} digit{'s' * (k != '1')} → first setpoint p50 (max; {c['answered_ok']}/"
                            f"{c['reps']} written)", f"{c['first_setpoint_ms_p50']:.0f} ms "
                            f"({c['first_setpoint_ms_max']:.0f})", *(("≤ 250 ms", g.get("met")) if g else ())))
+            for why in c.get("failures", []):
+                out.append(Row("  not written whole", why[:110]))
     rob = r.get("robots")
     if rob:
         most = max(rob, key=int)
