@@ -564,7 +564,7 @@ def inverse_kinematics_path(
     R_des: ArrayLike,
     q0: ArrayLike,
     *,
-    seed_every: int = 8,
+    seed_every: int = 16,
     **kwargs: float | int | bool,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """IK along a path: the tool at the points ``p_des`` in order, each solution continuing from the one before.
@@ -583,7 +583,7 @@ def inverse_kinematics_path(
         The tool's orientation along it.
     q0 : array-like of shape (n_joints,)
         Joint angles to continue from (the arm's now), rad.
-    seed_every : int, default 8
+    seed_every : int, default 16
         Spacing of the points solved before the others, at every level.
     **kwargs
         ``max_iter``, ``tol``, ``damping``, ``orientation_weight``, ``clip_to_limits`` of

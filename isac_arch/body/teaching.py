@@ -305,9 +305,12 @@ class TeachingSession:
         t_path = path.t - path.t[0]
         n_path = int(np.floor(t_path[-1] / dt + 1e-9)) + 1
         tp = np.arange(n_path) * dt
-        # PCHIP, not a cubic spline: it keeps a flat coordinate exactly flat (no ringing ahead of a lift)
-        self.world = np.r_[pre, PchipInterpolator(t_path, path.tip, axis=0)(tp)]
-        press = np.r_[np.zeros(n_pre), np.interp(tp, t_path, path.press)]
+        if len(t_path) == n_path and np.array_equal(t_path, tp):  # a path on the physics grid already: itself
+            tip, prs = path.tip, path.press
+        else:  # PCHIP, not a cubic spline: it keeps a flat coordinate exactly flat (no ringing ahead of a lift)
+            tip, prs = PchipInterpolator(t_path, path.tip, axis=0)(tp), np.interp(tp, t_path, path.press)
+        self.world = np.r_[pre, tip]
+        press = np.r_[np.zeros(n_pre), prs]
         self.n_pre = n_pre
         self.vel = np.gradient(self.world, dt, axis=0)
         # a redundant arm (more than six joints): the tool's pose leaves its elbow free, and the arm holds the
