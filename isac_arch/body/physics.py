@@ -78,6 +78,7 @@ class BodyPhysics:
                 raise BodyError(_ERR_NAME.format(path=path, name=spec.name, what=what, item=item)) from None
 
         self._tool_site = find("site", "tool site", spec.tool)
+        self._tool_xpos = self.data.site_xpos[self._tool_site]  # a view into MuJoCo's buffer (read per step)
         self._tool_geom = find("geom", "tool geom", spec.tool_geom)
         self._tool_body = find("body", "tool body", spec.tool_body)
         self._force_adr = int(m.sensor_adr[find("sensor", "force sensor", spec.force_sensor)])
@@ -90,6 +91,7 @@ class BodyPhysics:
         self._allowed = {tuple(sorted((find("geom", "geom", a), find("geom", "geom", b))))
                          for a, b in spec.allowed_contacts}
         self.n_joints = len(spec.joints)
+        self._contact_threshold = float(spec.contact_threshold_n)
         self.home = np.asarray(spec.home, float)
         self._kp = np.asarray(spec.kp, float)
         self._kd = np.asarray(spec.kd, float)
@@ -221,8 +223,8 @@ class BodyPhysics:
         total = 0.0
         for i in self._tool_contacts(surface):
             mujoco.mj_contactForce(self.model, self.data, i, self._wrench6)
-            total += float(self._wrench6[0])
-        return total > self.spec.contact_threshold_n, total
+            total += self._wrench6[0].item()
+        return total > self._contact_threshold, total
 
     def tool_in_surface(self, surface: str | None = None) -> bool:
         """Whether the tool is in the surface (a tool/surface contact with penetration), whatever the force.
@@ -260,7 +262,7 @@ class BodyPhysics:
     def tool_on_surface(self, surface: str | None = None) -> NDArray[np.float64]:
         """The tool in the surface frame, mm, shape (3,): x, y along it, z above it."""
         o, R_mm = self._frames_mm[surface or self._default_surface]
-        return (self.data.site_xpos[self._tool_site] - o) @ R_mm
+        return (self._tool_xpos - o) @ R_mm
 
     # ------------------------------------------------------------------ collisions
     def collisions(self) -> list[tuple[str, str]]:
