@@ -27,31 +27,14 @@ import numpy as np
 
 from ..agent import Agent
 from ..blackboard import Incoming
-from ..language import CommandError, parse_command
 from ..messages import AlternativesArgs, AudioChunk, Heard, MessageError, NoArgs, SpokenCommand
 from ..skills import discover_skills, merged_lexicon
 from ..speech.audio import RATE, StreamResampler
+from ..speech.grammar import goals_meaning  # the decoder's process gets it from there, by name
 from ..speech.worker import DecoderExited, DecoderProcess
 from ..speech.vad import Utterance, UtteranceCutter
 
 __all__ = ["SpeechAgent", "goals_meaning"]
-
-
-def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Any:
-    """``text -> what it would make the robot do`` (its parsed goals, or None when it does not parse): two
-    hypotheses with the same meaning are the same command, however they are worded."""
-
-    def meaning(text: str) -> Any:
-        try:
-            return tuple((g.skill, g.action, g.object, tuple(sorted(g.modifiers.items())))
-                         for g in parse_command(text, lexicon))
-        except CommandError:
-            from ..speech.grammar import answer_of
-
-            a = answer_of(text)
-            return None if a is None else ("answer", a)
-
-    return meaning
 
 
 @dataclass

@@ -16,7 +16,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-__all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "to_spoken", "answer_of", "NUMBER_VALUES"]
+__all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "to_spoken", "answer_of",
+           "goals_meaning", "NUMBER_VALUES"]
 
 #: the answers to "Did you say ...?", by voice or text
 YES = ("yes", "yeah", "yep", "correct", "right", "yes please")
@@ -58,6 +59,25 @@ def answer_of(text: str) -> bool | None:
     if t in NO:
         return False
     return None
+
+
+def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Callable[[str], Any]:
+    """``text -> what it would make the robot do`` (its parsed goals, a yes or a no, or None when it does not
+    parse): two hypotheses with the same meaning are the same command, however they are worded.
+
+    Here, not in the speech agent's module: the decoder's process gets it by name (multiprocessing's spawn
+    pickles it so), and imports only this module and the parser for it, not the agent framework."""
+    from ..language import CommandError, parse_command
+
+    def meaning(text: str) -> Any:
+        try:
+            return tuple((g.skill, g.action, g.object, tuple(sorted(g.modifiers.items())))
+                         for g in parse_command(text, lexicon))
+        except CommandError:
+            a = answer_of(text)
+            return None if a is None else ("answer", a)
+
+    return meaning
 
 
 def _rule(name: str) -> str:
