@@ -40,6 +40,8 @@ def test_every_agent_alive_and_kill_9_restarts_it(group):
     os.kill(victim["pid"], signal.SIGKILL)
     group.wait_until(lambda: (a := group.agent("wms"))["alive"] and a["restarts"] == victim["restarts"] + 1
                      and a["pid"] != victim["pid"], 5.0, "wms alive again, one restart more")
+    # its process, and every agent sharing it, is back (the next tests find the group whole)
+    group.wait_until(lambda: all(a["alive"] for a in group.ps()["agents"]), 30.0, "every agent alive again")
     assert group.request("wms.query", "ping").data["pid"] == group.agent("wms")["pid"]
 
 
