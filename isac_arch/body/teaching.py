@@ -27,8 +27,9 @@ The path is the skill's: a :class:`~isac_arch.skills.TeachingPath` (world frame)
 teacher. A session advances one physics step per :meth:`TeachingSession.step`, or n per
 :meth:`TeachingSession.advance` (the same steps, without recomputing the state's derived quantities after each),
 so the actuator agent runs a demonstration inside its control loop (safety checks on, stop and reset answered);
-:func:`teach` runs one to the end in one :meth:`~TeachingSession.advance` (benchmarks, tests). The joint encoders are sampled at ``sample_hz``; :class:`Recording` holds what
-a robot would log (t, q, contact, force) and, for benchmarks only, what the teacher meant.
+:func:`teach` runs one to the end in one :meth:`~TeachingSession.advance` (benchmarks, tests). The joint
+encoders are sampled at ``sample_hz``; :class:`Recording` holds what a robot would log (t, q, contact, force) and,
+for benchmarks only, what the teacher meant.
 """
 
 from __future__ import annotations
@@ -420,7 +421,7 @@ class TeachingSession:
         step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
                                                     mujoco.mj_jacSite, mujoco.mj_objectVelocity)
         site = mujoco.mjtObj.mjOBJ_SITE
-        sid, jacp, jacr, s, w, G, C0 = self._sid, self._jacp, self._jacr, self._s, self._w, self.G, self.C0
+        sid, jacp, jacr, s, w, C0 = self._sid, self._jacp, self._jacr, self._s, self._w, self.C0
         s_x, s_R, s_vel = s[0:3], s[3:12], s[12:18]
         x, R = d.site_xpos[sid], d.site_xmat[sid]  # views into MuJoCo's buffers
         G_dot = self._G_neg.dot  # the method: np.dot's Python-level dispatch costs more than the product
@@ -540,8 +541,8 @@ def _joint_path(physics: BodyPhysics, model: pin.Model, world: NDArray, R0: NDAr
                 ) -> Callable[..., NDArray]:
     """The joint path realising the pose path (tool at ``world``, orientation ``R0``) on the physics grid: a cubic
     spline ``spline(t, nu=0)`` (q, qd, qdd at times t from the start, each of shape (len(t), n_joints)) through IK
-    at the grid points ``knots`` (:func:`_knots`), solved along the path from the arm's joint angles now. The internal model
-    needs no more accuracy (the joint path's inverse dynamics only shapes the teacher's force).
+    at the grid points ``knots`` (:func:`_knots`), solved along the path from the arm's joint angles now. The
+    internal model needs no more accuracy (the joint path's inverse dynamics only shapes the teacher's force).
 
     With ``check = (path, params)`` (the path ``world`` follows after its ``n_pre`` steps of approach), the
     reachability check of :func:`check_reachable` is solved in the same pass (its samples merged into the knots'
