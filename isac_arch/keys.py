@@ -44,7 +44,7 @@ KEYS: tuple[KeySpec, ...] = (
             "perceptual agent."),
     KeySpec("sensor.joint_state", "sensor/joint_state", "pub/sub", ("joint_state",),
             "Raw encoder stream, from the actuator: at the control rate while someone demands it (`demand`: an "
-            "execution, a demonstration, `isac record`, `isac watch`), else at its rest rate (10 Hz).",
+            "execution, a demonstration, `isac record`, `isac watch`), else at its rest rate (5 Hz).",
             priority="data_high", on_demand=True),
     KeySpec("sensor.force", "sensor/force", "pub/sub", ("force",),
             "Raw force/contact stream, from the actuator: at the control rate while demanded, like "

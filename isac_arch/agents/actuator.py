@@ -27,10 +27,11 @@ consumes them at that rate: a consumer's ``demand`` liveliness token (``Blackboa
 while it executes, ``isac record``, ``isac watch``, a test), a demonstration (and ``demo_tail_s`` after it, so
 that the encoder sees both streams pass its end), a trajectory's feed-forward in flight, or a command (a
 setpoint, a control, a reference, a teaching) within the last ``rest_after_s`` (0.5 s of wall time).
-Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 10 Hz: the
-short-term memory registers proprioception at 2 Hz and the encoder turns every sample into a percept, so
-both still follow the arm's state, never more than 0.1 s old), and a change of the tool's contact is
-published at once. The demand tokens come from a liveliness subscriber whose callback only queues the change.
+Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 5 Hz: the short-term
+memory registers proprioception at most at 2 Hz, and the encoder turns every sample into a percept, so each
+registration still finds a sample newer than its period, the arm's state never more than 0.2 s old; every
+sample costs the actuator, the encoder and the STM a message each, the resting group's largest cost after
+the physics), and a change of the tool's contact is published at once. The demand tokens come from a liveliness subscriber whose callback only queues the change.
 
 The resting arm (realtime pacing): when no stream is due at full rate and the joints have settled
 (``settle_qd_rad_s``), the loop stops ticking at the control rate. A timer of its own wakes it
@@ -203,7 +204,7 @@ class ActuatorAgent(Agent):
         self.demo: _Demonstration | None = None
         self._spikes = SpikeFilter()  # a force over its limit stops the arm when seen in two steps in a row
         # streams on demand and the resting arm (see the module docstring)
-        self.rest_hz = float(self.params.get("rest_publish_hz", 10.0))
+        self.rest_hz = float(self.params.get("rest_publish_hz", 5.0))
         if not 0.0 < self.rest_hz <= self.control_hz:
             raise ValueError(f"agents.{self.name}.params.rest_publish_hz must be in (0, {self.control_hz:g}] Hz, "
                              f"got {self.rest_hz:g}")
