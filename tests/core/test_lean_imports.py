@@ -56,9 +56,12 @@ def test_an_agents_module_alone_loads_no_heavy_module(agent):
 
 @pytest.fixture(scope="module")
 def whole_group(tmp_path_factory):
+    """Every agent (the speech agent too), each in a process of its own whatever the default layout shares:
+    what a process maps is then what its one agent loaded."""
     from isac_arch.testing import running_group
 
-    with running_group(tmp_path_factory.mktemp("lean"), agents="all") as g:  # the speech agent too
+    alone = {f"agents.{a}.process": a for a in AGENTS}
+    with running_group(tmp_path_factory.mktemp("lean"), agents="all", overrides=alone) as g:
         yield g, g.ps()
 
 
