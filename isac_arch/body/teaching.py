@@ -260,7 +260,7 @@ class TeachingSession:
     path is one batched IK along the path (:func:`~isac_arch.body.kinematics.inverse_kinematics_path`) on knots
     ``knot_every`` physics steps apart (``approach_knot_every`` on the approach's smooth line), its inverse
     dynamics is evaluated at the knots and interpolated (the joint path's acceleration is a cubic spline's, linear
-    between its knots; every other knot's would not do: on the 30 digits of the teaching bench the FK of the
+    between its knots; every other knot's would not do: on the 30 demonstrations of the teaching bench the FK of the
     encoders went from 0.098 to 2.6 mm RMS), and a step is the grip's wrench written as one affine map of the tool's
     pose and velocity (:attr:`G`, :attr:`C0`) between MuJoCo's ``mj_step1`` and ``mj_step2``: the state's
     positions, contacts and Jacobians are computed once a step, not twice as a full ``mj_forward`` after every
@@ -406,7 +406,7 @@ class TeachingSession:
         n : int
             Physics steps.
         observe : callable, optional
-            ``observe(physics)`` after each step of the recorded part (an ink recorder's ``update``), with the
+            ``observe(physics)`` after each step of the recorded part (an observer's ``update``, e.g. a recorder of what the tool left), with the
             physics as ``mj_step2`` leaves it: the derived quantities (the tool's pose, its contacts and their
             forces) are those of the state the step started from, the pose the encoders read at that step, with
             the teacher's wrench of that step applied; ``qpos`` and the clock are already the next step's. It may
