@@ -27,11 +27,13 @@ consumes them at that rate: a consumer's ``demand`` liveliness token (``Blackboa
 while it executes, ``isac record``, ``isac watch``, a test), a demonstration (and ``demo_tail_s`` after it, so
 that the encoder sees both streams pass its end), a trajectory's feed-forward in flight, or a command (a
 setpoint, a control, a reference, a teaching) within the last ``rest_after_s`` (0.5 s of wall time).
-Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (default 5 Hz: the short-term
-memory registers proprioception at most at 2 Hz, and the encoder turns every sample into a percept, so each
-registration still finds a sample newer than its period, the arm's state never more than 0.2 s old; every
-sample costs the actuator, the encoder and the STM a message each, the resting group's largest cost after
-the physics), and a change of the tool's contact is published at once. The demand tokens come from a liveliness subscriber whose callback only queues the change.
+Otherwise each is decimated to ``rest_publish_hz`` of the simulation clock (of the wall clock in fast
+pacing, whose idle arm steps at a tenth of real time). The default, 5 Hz: the short-term memory registers
+proprioception at most at 2 Hz and the encoder turns every sample into a percept, so each registration still
+finds a sample newer than its period, the arm's state never more than 0.2 s old; every sample costs the
+actuator, the encoder and the STM a message each, the resting group's largest cost after the physics. A
+change of the tool's contact is published at once. The demand tokens come from a liveliness subscriber
+whose callback only queues the change.
 
 The resting arm (realtime pacing): when no stream is due at full rate and the joints have settled
 (``settle_qd_rad_s``), the loop stops ticking at the control rate. A timer of its own wakes it
@@ -307,14 +309,16 @@ class ActuatorAgent(Agent):
         touching, fn = ph.tool_contact()
         wrench = ph.wrench()
         t = ph.time
+        # decimated on the simulation clock; in fast pacing on the wall's (its idle arm steps a tenth of real time)
+        now = t if self.pacing == "realtime" else time.monotonic()
         touching = bool(touching)
         js, fs = _STREAMS
-        if every or t >= self._next_pub[js] or self._full_rate(js):
-            self._sent(js, t)
+        if every or now >= self._next_pub[js] or self._full_rate(js):
+            self._sent(js, now)
             self.bb.publish(self.stream_keys[js], JointState(
                 q=q.tolist(), t_sim=t, qd=ph.qvel.tolist() if with_qd else None))
-        if every or t >= self._next_pub[fs] or touching != self._last_contact or self._full_rate(fs):
-            self._sent(fs, t)
+        if every or now >= self._next_pub[fs] or touching != self._last_contact or self._full_rate(fs):
+            self._sent(fs, now)
             self._last_contact = touching
             self.bb.publish(self.stream_keys[fs], ForceState(
                 force=wrench[:3].tolist(), torque=wrench[3:].tolist(), contact=touching,
