@@ -67,15 +67,44 @@ def take_global_options(argv: list[str], root: "typer.main.click.Command") -> li
     return rest
 
 
-_APP: Any = None
+#: the core's verbs, in the order ``isac --help`` lists them (the groups ``docs``, ``bench`` and ``memory`` before
+#: them, the skills' verbs before ``skills``): verb -> (module of this package, its command function)
+CORE_VERBS = {
+    "teach": ("arm", "teach_cmd"), "render": ("arm", "render_cmd"), "reset": ("arm", "reset_cmd"),
+    "observe": ("arm", "observe_cmd"), "logs": ("tools", "logs_cmd"), "topics": ("tools", "topics_cmd"),
+    "call": ("tools", "call_cmd"), "graph": ("tools", "graph_cmd"), "record": ("bag", "record_cmd"),
+    "replay": ("bag", "replay_cmd"), "listen": ("speech", "listen_cmd"), "skills": ("memory", "skills_cmd"),
+    "bodies": ("bodies", "bodies_cmd"), "up": ("group", "up_cmd"), "down": ("group", "down_cmd"),
+    "ps": ("group", "ps_cmd"), "restart": ("group", "restart_cmd"), "watch": ("bus", "watch_cmd"),
+    "inject": ("bus", "inject_cmd"), "say": ("bus", "say_cmd"),
+}
+#: where the skills' verbs are listed, among the core's
+_SKILL_VERBS_BEFORE = "skills"
+
+_APPS: dict[str | None, Any] = {}
 
 
-def get_app() -> Any:
-    """The ``isac`` app (an :class:`IsacTyper`), built once, at the first call."""
-    global _APP
-    if _APP is None:
-        _APP = _build_app()
-    return _APP
+def _verb_of(argv: list[str]) -> str | None:
+    """The verb ``argv`` names (its first word past the global options), None when it asks for the app's own
+    help, version or completion first."""
+    it = iter(argv)
+    for tok in it:
+        if tok == "--" or tok in ("--help", "-h", "--version") or tok.endswith("-completion"):
+            return None
+        if tok in GLOBAL_OPTIONS:  # its value follows
+            next(it, None)
+        elif not tok.startswith("-"):
+            return tok
+    return None
+
+
+def get_app(verb: str | None = None) -> Any:
+    """The ``isac`` app (an :class:`IsacTyper`), built once, at the first call; with ``verb`` (one of
+    :data:`CORE_VERBS`), the app with that verb alone, which imports only that verb's module: what
+    ``isac up`` or ``isac ps`` runs (``isac --help`` and every other line get the whole app)."""
+    if verb not in _APPS:
+        _APPS[verb] = _build_app(verb)
+    return _APPS[verb]
 
 
 class _App:
@@ -84,7 +113,9 @@ class _App:
     is never called."""
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        return get_app()(*args, **kwargs)
+        argv = kwargs.get("args")
+        verb = _verb_of(list(sys.argv[1:] if argv is None else argv))
+        return get_app(verb if verb in CORE_VERBS else None)(*args, **kwargs)
 
     def __getattr__(self, name: str) -> Any:  # typer.main.get_command(app), CliRunner: the real app's
         return getattr(get_app(), name)
@@ -94,22 +125,17 @@ class _App:
 app = _App()
 
 
-def _build_app() -> Any:
+def _build_app(only: str | None = None) -> Any:
+    import importlib
     from typing import Annotated, Optional
 
     import typer
 
-    from .arm import observe_cmd, render_cmd, reset_cmd, teach_cmd
-    from .bag import record_cmd, replay_cmd
-    from .bench import bench_app, register_skill_benchmarks
-    from .bodies import bodies_cmd
-    from .bus import inject_cmd, say_cmd, watch_cmd
     from .common import clean_error, console, err_console
-    from .docs import docs_app
-    from .group import down_cmd, ps_cmd, restart_cmd, up_cmd
-    from .memory import memory_app, skills_cmd
-    from .speech import listen_cmd
-    from .tools import call_cmd, graph_cmd, logs_cmd, topics_cmd
+
+    def command(verb: str) -> Any:
+        module, name = CORE_VERBS[verb]
+        return getattr(importlib.import_module(f".{module}", __package__), name)
 
     class IsacTyper(typer.Typer):
         """The ``isac`` app: global options taken from anywhere on the line, and a mistake said in one line,
@@ -194,40 +220,29 @@ def _build_app() -> Any:
             except Exception as exc:  # a broken skill must not take the CLI down
                 logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 
+    if only is not None:  # one core verb: only its module is imported
+        app.command(only)(command(only))
+        return app
+    from .bench import bench_app, register_skill_benchmarks
+    from .docs import docs_app
+    from .memory import memory_app
+
     # `isac --help` lists the verbs, then the groups of verbs, each in the order registered here (a skill's verbs
     # and groups where _register_skill_commands is called)
     app.add_typer(docs_app, name="docs")
     register_skill_benchmarks()  # here, not on import: a skill's bench module imports isac_arch.cli.bench
     app.add_typer(bench_app, name="bench")
     app.add_typer(memory_app, name="memory")
-
-    app.command("teach")(teach_cmd)
-    app.command("render")(render_cmd)
-    app.command("reset")(reset_cmd)
-    app.command("observe")(observe_cmd)
-    app.command("logs")(logs_cmd)
-    app.command("topics")(topics_cmd)
-    app.command("call")(call_cmd)
-    app.command("graph")(graph_cmd)
-    app.command("record")(record_cmd)
-    app.command("replay")(replay_cmd)
-    app.command("listen")(listen_cmd)
-    _register_skill_commands()
-    app.command("skills")(skills_cmd)
-    app.command("bodies")(bodies_cmd)
-    app.command("up")(up_cmd)
-    app.command("down")(down_cmd)
-    app.command("ps")(ps_cmd)
-    app.command("restart")(restart_cmd)
-    app.command("watch")(watch_cmd)
-    app.command("inject")(inject_cmd)
-    app.command("say")(say_cmd)
+    for verb in CORE_VERBS:
+        if verb == _SKILL_VERBS_BEFORE:
+            _register_skill_commands()
+        app.command(verb)(command(verb))
 
     return app
 
 
 def main() -> None:  # pragma: no cover - console script
-    get_app()()
+    app()
 
 
 if __name__ == "__main__":

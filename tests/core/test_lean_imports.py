@@ -91,10 +91,12 @@ def test_the_heavy_libraries_are_seen_where_they_are_used(whole_group):
 _LEARNING = (*HEAVY, "isac_handwriting.models", "isac_skill_writing.recognition", "isac_skill_writing.skill")
 
 
-def _cli_modules(*args: str) -> list[str]:
+def _cli_modules(*args: str, skills: bool = False) -> list[str]:
+    """The modules of the learning stack ``isac ARGS`` imported (``skills``: and any module of a skill)."""
+    pick = (f"m in {_LEARNING!r}" + (" or m.startswith(('isac_skill', 'isac_handwriting'))" if skills else ""))
     code = ("import atexit, json, sys\n"
-            f"atexit.register(lambda: sys.stderr.write('@@' + json.dumps(sorted(m for m in {_LEARNING!r} "
-            "if m in sys.modules)) + '\\n'))\n"
+            f"atexit.register(lambda: sys.stderr.write('@@' + json.dumps(sorted(m for m in list(sys.modules) "
+            f"if {pick})) + '\\n'))\n"
             f"sys.argv = ['isac', *{list(args)!r}]\n"
             "from isac_arch.cli.main import main\n"
             "main()\n")
@@ -108,9 +110,9 @@ def test_isac_help_loads_no_learning_stack():
     assert _cli_modules("--help") == []
 
 
-def test_isac_ps_loads_no_learning_stack(whole_group):
-    g, _ = whole_group
-    assert _cli_modules("ps", "--config", str(g.config_path)) == []
+def test_isac_ps_loads_no_learning_stack_nor_any_skill(whole_group):
+    g, _ = whole_group  # a core verb: the app is built with that verb alone (isac_arch.cli.main.get_app)
+    assert _cli_modules("ps", "--config", str(g.config_path), skills=True) == []
 
 
 @pytest.mark.parametrize("how", ["module", "script"])
