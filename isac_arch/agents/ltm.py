@@ -23,8 +23,9 @@ After each change an :class:`~isac_arch.messages.Event` goes to ``ltm.changed`` 
 ``updated``, ``removed``; data ``{id, memory, kind, label, status, skill}``); relabelling a behaviour model
 also publishes ``label_changed`` on ``event/label_changed`` (a skill may cache models by label).
 
-A corrupt file (``PRAGMA quick_check`` fails when the store opens) does not make the agent crash and be
-restarted in a loop: it says so in one line (``error/ltm`` code ``ltm_corrupt``, the log, and
+A corrupt file (``PRAGMA quick_check`` fails when the store opens: the whole file up to ``full_check_max_mb``,
+256 MB, else every table but the arrays', whose damaged blocks the read that lands on one finds) does not make
+the agent crash and be restarted in a loop: it says so in one line (``error/ltm`` code ``ltm_corrupt``, the log, and
 ``event/agent_degraded``, which the supervisor shows in ``isac ps``), stays up, and refuses every write (reads
 too, unless the file still opens read-only). A ``put`` carrying a ``request_id`` already stored returns the
 entry stored then instead of a duplicate, so a put retried after a lost answer is harmless.
@@ -36,6 +37,7 @@ acknowledged ``put`` survives ``kill -9`` of this process (WAL, see :mod:`isac_a
 
 from __future__ import annotations
 
+import sqlite3
 from pathlib import Path
 from typing import Any
 
@@ -85,7 +87,11 @@ OPS: dict[str, dict[str, Arg]] = {
     "integrity": {},
 }
 
-_PARAMS = {"synchronous": ("FULL", "NORMAL"), "timeout_s": None}
+_PARAMS = {"synchronous": ("FULL", "NORMAL"), "timeout_s": None, "full_check_max_mb": None}  # the last: once
+# isac_arch.params.LtmParams declares it (until then the config refuses it, and FULL_CHECK_MAX_MB holds)
+#: a file up to this size is checked whole when the agent opens it (about a second); a larger one every table but
+#: the arrays' (a 4.8 GB memory of 10,000 behaviour models: 17 s whole, 1 s so), its arrays as they are read
+FULL_CHECK_MAX_MB = 256.0
 _WRITES = frozenset({"put", "relabel", "update_meta", "update_status", "delete"})
 #: how often a degraded agent says so again (the supervisor may have missed the first word)
 _DEGRADED_EVERY_S = 5.0
@@ -114,9 +120,11 @@ class LongTermMemoryAgent(Agent):
                              f"{sorted(_PARAMS)}.")
         path = Path(self.cfg.paths.ltm)
         path.parent.mkdir(parents=True, exist_ok=True)
+        limit_mb = float(self.params.get("full_check_max_mb", FULL_CHECK_MAX_MB))
+        big = path.exists() and path.stat().st_size > limit_mb * 2**20
         try:
             self.store = LtmStore(path, synchronous=self.params.get("synchronous", "FULL"),
-                                  timeout_s=float(self.params.get("timeout_s", 10.0)))
+                                  timeout_s=float(self.params.get("timeout_s", 10.0)), check="tables" if big else True)
         except LtmCorrupt as exc:
             self._degrade(str(exc), path)
             return
@@ -126,6 +134,8 @@ class LongTermMemoryAgent(Agent):
         # restarting would only meet the same file again: stay up, say it, refuse writes; keep reading if it
         # still opens (what can be read helps whoever salvages it)
         self.corrupt = line
+        if getattr(self, "store", None) is not None:
+            self.store.close()
         try:
             self.store = LtmStore(path, readonly=True, check=False)
             self.store.count()
@@ -167,6 +177,10 @@ class LongTermMemoryAgent(Agent):
             return fn(a)
         except (ValueError, KeyError, PermissionError) as exc:  # the store's own checks (unknown id, NaN, ...)
             return _refused(f"ltm.query {op}", exc)
+        except sqlite3.DatabaseError as exc:  # a damaged block the open's check did not read (an array's)
+            if self.store is not None and not self.corrupt:
+                self._degrade(self.store._corrupt(str(exc)), Path(self.store.path))
+            return Reply(ok=False, error=f"ltm.query {op}: refused: {self.corrupt or exc}")
 
     # ------------------------------------------------------------------ writes
     def op_put(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Any:

@@ -249,6 +249,10 @@ class LtmStore:
         Unix time for ``created``/``updated``.
     migrations : mapping, optional
         Migration steps, default :data:`MIGRATIONS`.
+    check : bool or "tables", default True
+        ``PRAGMA quick_check`` when opening: of the whole file (True; a damaged file is :class:`LtmCorrupt`
+        here), of every table but the arrays' (``"tables"``: a damaged block of an array is found by the read
+        that lands on it, as ``sqlite3.DatabaseError``), or none (False).
 
     Notes
     -----
@@ -265,7 +269,7 @@ class LtmStore:
         timeout_s: float = 10.0,
         clock: Callable[[], float] = time.time,
         migrations: Mapping[int, Callable[[sqlite3.Connection], None]] | None = None,
-        check: bool = True,
+        check: bool | Literal["tables"] = True,
     ) -> None:
         if synchronous not in ("FULL", "NORMAL"):
             raise ValueError(f"LtmStore: synchronous must be 'FULL' or 'NORMAL'; got {synchronous!r}.")
@@ -292,7 +296,7 @@ class LtmStore:
             self._conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
             self._conn.execute("PRAGMA foreign_keys = ON")
             if check:
-                self._quick_check()
+                self._quick_check(tables_only=check == "tables")
             if readonly:
                 self._conn.execute("PRAGMA query_only = ON")
             else:
@@ -320,10 +324,21 @@ class LtmStore:
         return (f"LTM file {self.path} is corrupt ({what.splitlines()[0] if what else 'unreadable'}): nothing was "
                 f"changed; restore a backup, or move it away to start an empty memory")
 
-    def _quick_check(self) -> None:
+    def _quick_check(self, *, tables_only: bool = False) -> None:
         # PRAGMA quick_check reads every database block (not the indexes' contents, as integrity_check does): a damaged
-        # file is found when it is opened, not by the first read that lands on the bad block
-        rows = [line for r in self._conn.execute("PRAGMA quick_check(3)").fetchall() for line in str(r[0]).splitlines()]
+        # file is found when it is opened, not by the first read that lands on the bad block. It reads the whole file:
+        # 17 s for the 4.8 GB of 10,000 behaviour models (isac bench scale). ``tables_only`` checks every table but
+        # the arrays' (the entries, their indexes, the counters, the requests: what listing and finding read) and
+        # leaves the arrays' blocks to be found damaged by the read that lands on one
+        if tables_only:
+            names = [r[0] for r in self._conn.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table' AND name != 'arrays'").fetchall()]
+            rows = [line for name in names for r in self._conn.execute(f'PRAGMA quick_check("{name}")').fetchall()
+                    for line in str(r[0]).splitlines()]
+            rows = list(dict.fromkeys(rows)) or ["ok"]
+        else:
+            rows = [line for r in self._conn.execute("PRAGMA quick_check(3)").fetchall()
+                    for line in str(r[0]).splitlines()]
         if rows != ["ok"]:
             found = [r for r in rows if not r.startswith("***")]  # "*** in database main ***" only heads them
             raise LtmCorrupt(self._corrupt("quick_check: " + ("; ".join(found) or "failed")))

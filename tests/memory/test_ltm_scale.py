@@ -3,7 +3,9 @@ with no sort of every entry; a listing that shows no meta reads none. Real SQLit
 
 import sqlite3
 
-from isac_arch.memory.ltm import _ARRAY_NAMES, _COLUMNS, LtmStore
+import pytest
+
+from isac_arch.memory.ltm import _ARRAY_NAMES, _COLUMNS, LtmCorrupt, LtmStore
 
 RETRIEVAL = (f"SELECT {_COLUMNS}, {_ARRAY_NAMES} FROM entries WHERE memory = ? AND kind = ? AND skill = ? AND "
              "label = ? AND status = ? ORDER BY created DESC, id DESC LIMIT 1")
@@ -53,3 +55,34 @@ def test_a_listing_without_meta_has_every_other_field(tmp_path):
         full, bare = s.list()[0], s.list(meta=False)[0]
     assert full.meta["big"][-1] == 99 and bare.meta == {}
     assert {**full.to_dict(), "meta": {}} == bare.to_dict() and bare.array_names == ("theta",)
+
+
+def _damaged_in_the_middle(path):
+    """A store of a few hundred pages (its arrays' blocks most of them), one page in the middle overwritten."""
+    import numpy as np
+
+    with LtmStore(path) as store:
+        for i in range(40):
+            store.put("episodic", "demonstration", meta={"i": i}, arrays={"theta": np.full((300, 7), float(i))})
+    middle = (path.stat().st_size // 4096 // 2) * 4096
+    with open(path, "r+b") as f:
+        f.seek(middle)
+        f.write(bytes(range(256)) * 16)
+
+
+def test_the_tables_check_leaves_the_arrays_to_the_read_that_lands_on_a_damaged_block(tmp_path):
+    # what the LTM agent opens a file larger than FULL_CHECK_MAX_MB with: every table but the arrays' checked
+    path = tmp_path / "ltm.sqlite"
+    _damaged_in_the_middle(path)
+    with pytest.raises(LtmCorrupt):  # checked whole, it is refused at once
+        LtmStore(path, readonly=True)
+    with LtmStore(path, readonly=True, check="tables") as store:
+        listed = store.list(meta=False)
+        assert len(listed) == 40
+        damaged = []
+        for e in listed:
+            try:
+                store.get(e.id)
+            except sqlite3.DatabaseError:
+                damaged.append(e.id)
+        assert damaged  # found by the read, as sqlite3.DatabaseError (the agent then degrades as at open)
