@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from ..agent import Agent
-from ..memory.ltm import MEMORIES, Entry, LtmCorrupt, LtmStore
+from ..memory.ltm import FULL_CHECK_MAX_MB, MEMORIES, Entry, LtmCorrupt, LtmStore, open_check
 from ..messages import Event, NdArray, Reply
 from ._args import BOOL, DICT, INT_GE0, OPT_TEXT, TEXT, Arg, check_args
 
@@ -89,9 +89,6 @@ OPS: dict[str, dict[str, Arg]] = {
 
 _PARAMS = {"synchronous": ("FULL", "NORMAL"), "timeout_s": None, "full_check_max_mb": None}  # the last: once
 # isac_arch.params.LtmParams declares it (until then the config refuses it, and FULL_CHECK_MAX_MB holds)
-#: a file up to this size is checked whole when the agent opens it (about a second); a larger one every table but
-#: the arrays' (a 4.8 GB memory of 10,000 behaviour models: 17 s whole, 1 s so), its arrays as they are read
-FULL_CHECK_MAX_MB = 256.0
 _WRITES = frozenset({"put", "relabel", "update_meta", "update_status", "delete"})
 #: how often a degraded agent says so again (the supervisor may have missed the first word)
 _DEGRADED_EVERY_S = 5.0
@@ -120,11 +117,10 @@ class LongTermMemoryAgent(Agent):
                              f"{sorted(_PARAMS)}.")
         path = Path(self.cfg.paths.ltm)
         path.parent.mkdir(parents=True, exist_ok=True)
-        limit_mb = float(self.params.get("full_check_max_mb", FULL_CHECK_MAX_MB))
-        big = path.exists() and path.stat().st_size > limit_mb * 2**20
+        check = open_check(path, float(self.params.get("full_check_max_mb", FULL_CHECK_MAX_MB)))
         try:
             self.store = LtmStore(path, synchronous=self.params.get("synchronous", "FULL"),
-                                  timeout_s=float(self.params.get("timeout_s", 10.0)), check="tables" if big else True)
+                                  timeout_s=float(self.params.get("timeout_s", 10.0)), check=check)
         except LtmCorrupt as exc:
             self._degrade(str(exc), path)
             return

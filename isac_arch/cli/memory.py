@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import json
+import sqlite3
 import sys
 import time
 from contextlib import contextmanager
@@ -24,7 +25,7 @@ from rich.table import Table
 
 from ..blackboard import Blackboard, QueryFailed
 from ..config import Config
-from ..memory.ltm import MEMORIES, LtmStore
+from ..memory.ltm import MEMORIES, LtmStore, open_check
 from .common import (ConfigOpt, JsonOpt, client_endpoints, console, err_console, fail, get_config, print_json,
                      reachable)
 
@@ -84,6 +85,8 @@ class LtmAccess:
             e = self.store.get(entry_id, arrays=arrays)
         except KeyError as exc:
             raise LookupError(exc.args[0]) from None
+        except sqlite3.DatabaseError as exc:  # a damaged array the open's check left to its read (a large file)
+            raise LookupError(self.store._corrupt(str(exc))) from None
         return e.to_dict(), e.arrays
 
     def relabel(self, entry_id: str, label: str) -> dict[str, Any]:
@@ -146,7 +149,7 @@ def open_ltm(cfg: Config, *, write: bool, wait_s: float = 5.0) -> Iterator[LtmAc
             fail(f"no long-term memory at {path} (paths.ltm): nothing was stored yet, or the config points "
                  f"elsewhere; pass the group's config with --config")
         try:
-            store = LtmStore(path, readonly=not write)
+            store = LtmStore(path, readonly=not write, check=open_check(path))
         except Exception as exc:
             fail(f"cannot open {path}: {exc}")
             raise

@@ -51,6 +51,8 @@ __all__ = [
     "ID_PREFIX",
     "SCHEMA_VERSION",
     "MIGRATIONS",
+    "FULL_CHECK_MAX_MB",
+    "open_check",
     "Entry",
     "LtmCorrupt",
     "LtmStore",
@@ -62,6 +64,9 @@ __all__ = [
 MEMORIES: tuple[str, ...] = ("procedural", "semantic", "episodic")
 ID_PREFIX: dict[str, str] = {"procedural": "proc", "semantic": "sem", "episodic": "ep"}
 SCHEMA_VERSION = 1
+#: a file up to this size is checked whole when the LTM agent or the CLI opens it (about a second); a larger one
+#: every table but the arrays' (``check="tables"``; 10,000 behaviour models, 4.2 GB: 17 s whole, 0.1 s so)
+FULL_CHECK_MAX_MB = 256.0
 
 #: Migration hook: ``MIGRATIONS[v](conn)`` upgrades a store from schema ``v`` to ``v + 1``. It runs inside
 #: the opening transaction, before ``meta.schema_version`` is bumped. Empty while the schema is at 1.
@@ -121,6 +126,12 @@ _INDEXES = (
 _COLUMNS = "id, memory, kind, skill, label, status, created, updated, schema_version, parent, meta"
 _ARRAY_NAMES = "(SELECT group_concat(name, char(31)) FROM arrays a WHERE a.entry_id = entries.id)"
 _NO_ENTRY = "LtmStore: no entry {id!r} in {path}; ids look like 'ep-000042'. List them with LtmStore.list()."
+
+
+def open_check(path: str | os.PathLike[str], max_mb: float = FULL_CHECK_MAX_MB) -> bool | Literal["tables"]:
+    """The ``check`` to open ``path`` with: the whole file up to ``max_mb``, else every table but the arrays'."""
+    p = os.fspath(path)
+    return "tables" if os.path.exists(p) and os.path.getsize(p) > max_mb * 2**20 else True
 
 
 class LtmCorrupt(RuntimeError):
