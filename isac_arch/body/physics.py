@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from .spec import BodyError, BodySpec  # noqa: E402
 
-__all__ = ["BodyPhysics", "Mode"]
+__all__ = ["BodyPhysics", "Mode", "HAND"]
 
 _ERR_SHAPE = "{name} must have shape {expected}, got shape {got}; pass one value per joint ({joints})."
 _ERR_MODE = "mode must be 'position' or 'teach', got {got!r}."
@@ -35,6 +35,36 @@ _ERR_JOINTS = "{path}: the body {name!r} declares joints {expected}, its MJCF ha
 _ERR_NAME = "{path}: the body {name!r} declares {what} {item!r}, which its MJCF does not have."
 
 Mode = Literal["position", "teach"]
+
+#: the name of the hand that can hold the tool (a mocap body, its site and its weld, added at load)
+HAND = "isac_hand"
+#: the hand's weld: impedance (solimp's dmin = dmax) and time constant in physics steps (MuJoCo's stiffest is 2)
+HAND_IMPEDANCE, HAND_TIMECONST_STEPS = 0.99, 2.0
+#: the sensor of the tool's contacts with the default surface (added at load) and how many contacts it reports
+TOOL_CONTACT, TOOL_CONTACT_SLOTS = "isac_tool_contact", 4
+
+
+def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> "mujoco.MjModel":
+    """The body's model with a hand that can hold its tool: a mocap body (a site, no geom: it touches nothing)
+    welded to the tool site by an equality constraint, inactive until :meth:`BodyPhysics.hold_tool`. Added to the
+    model at load; the body's MJCF is not changed."""
+    if mjspec.site(spec.tool) is None:  # no tool to hold: the declaration's check names what is missing
+        return mjspec.compile()
+    hand = mjspec.worldbody.add_body(name=HAND, mocap=True)
+    hand.add_site(name=HAND, group=5, rgba=[0.0, 0.0, 0.0, 0.0])
+    tc = HAND_TIMECONST_STEPS * mjspec.option.timestep
+    mjspec.add_equality(name=HAND, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_SITE, name1=HAND,
+                        name2=spec.tool, active=False, solref=[tc, 1.0],
+                        solimp=[HAND_IMPEDANCE, HAND_IMPEDANCE, 0.001, 0.5, 2.0])
+    if spec.surfaces and mjspec.geom(spec.tool_geom) is not None and mjspec.geom(spec.surfaces[0].geom) is not None:
+        # the tool's contacts with the default surface, as MuJoCo computes them in every step: how many, each one's
+        # force in its frame (normal first) and distance, the closest first (tool_contact reads one slice of it)
+        data = sum(1 << int(f) for f in (mujoco.mjtConDataField.mjCONDATA_FOUND, mujoco.mjtConDataField.mjCONDATA_FORCE,
+                                         mujoco.mjtConDataField.mjCONDATA_DIST))
+        mjspec.add_sensor(name=TOOL_CONTACT, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
+                          objname=spec.tool_geom, reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=spec.surfaces[0].geom,
+                          intprm=[data, 1, TOOL_CONTACT_SLOTS])  # reduce 1: sorted by distance
+    return mjspec.compile()
 
 
 class BodyPhysics:
@@ -58,7 +88,7 @@ class BodyPhysics:
         self.spec = spec
         path = spec.mjcf
         try:
-            self.model: mujoco.MjModel = mujoco.MjModel.from_xml_path(str(path))
+            self.model: mujoco.MjModel = _with_hand(mujoco.MjSpec.from_file(str(path)), spec)
         except ValueError as exc:
             raise BodyError(f"body {spec.name!r}: MuJoCo cannot load {path}: {exc}") from None
         self.data: mujoco.MjData = mujoco.MjData(self.model)
@@ -87,6 +117,13 @@ class BodyPhysics:
         self._surface_geom = {s.name: find("geom", "surface geom", s.geom) for s in spec.surfaces}
         for c in spec.cameras:
             find("camera", "camera", c)
+        # the hand that can hold the tool (a mocap body welded to the tool frame; released unless held)
+        self._hand_mocap = int(m.body_mocapid[m.body(HAND).id])
+        self._hand_eq = int(m.equality(HAND).id)
+        try:
+            self._tc_adr: int | None = int(m.sensor_adr[m.sensor(TOOL_CONTACT).id])
+        except KeyError:
+            self._tc_adr = None
         self._link_ids = tuple(find("body", "link", b) for b in spec.links)
         self._allowed = {tuple(sorted((find("geom", "geom", a), find("geom", "geom", b))))
                          for a, b in spec.allowed_contacts}
@@ -107,6 +144,8 @@ class BodyPhysics:
         # and the world-to-surface map in mm, scaled once (an ink recorder asks at every physics step)
         self._frames_mm = {n: (o, R * 1000.0) for n, (o, R) in self._frames.items()}
         self._default_surface = spec.surfaces[0].name
+        o, R_mm = self._frames_mm[self._default_surface]
+        self._xy_frame = (tuple(o.tolist()), tuple(R_mm[:, :2].ravel().tolist()))
 
     @classmethod
     def of(cls, body: BodySpec | str | None = None) -> "BodyPhysics":
@@ -220,6 +259,15 @@ class BodyPhysics:
         force : float
             Sum of the normal forces of the tool/surface contacts, N.
         """
+        if self._tc_adr is not None and (surface is None or surface == self._default_surface):
+            a = self._tc_adr
+            n = int(self.data.sensordata[a])
+            if n == 0:
+                return False, 0.0
+            if n <= TOOL_CONTACT_SLOTS:  # every one in the sensor (the closest first): their normal forces
+                v = self.data.sensordata[a: a + 5 * n].tolist()
+                total = sum(v[1::5])
+                return total > self._contact_threshold, total
         total = 0.0
         for i in self._tool_contacts(surface):
             mujoco.mj_contactForce(self.model, self.data, i, self._wrench6)
@@ -231,11 +279,35 @@ class BodyPhysics:
 
         MuJoCo's soft contact can report no normal force for one step while the tool stays 0.2 mm deep, where
         the friction turns at a sharp reversal of a stroke: judged by the force alone the contact broke there."""
+        if self._tc_adr is not None and (surface is None or surface == self._default_surface):
+            sd, a = self.data.sensordata, self._tc_adr
+            return bool(sd[a] > 0.0 and sd[a + 4] < 0.0)  # the closest contact in the surface
         idx = self._tool_contacts(surface)
         if not idx:
             return False
         dist = self._contact.dist
         return any(dist[i] < 0.0 for i in idx)
+
+    def tool_touches(self) -> bool:
+        """Whether the tool touches the default surface: ``tool_contact()[0] or tool_in_surface()``, in one read."""
+        a = self._tc_adr
+        if a is None:
+            return self.tool_contact()[0] or self.tool_in_surface()
+        sd = self.data.sensordata
+        n = int(sd[a])
+        if n == 0:
+            return False
+        if n > TOOL_CONTACT_SLOTS:
+            return self.tool_contact()[0] or self.tool_in_surface()
+        v = sd[a: a + 5 * n].tolist()
+        return v[4] < 0.0 or sum(v[1::5]) > self._contact_threshold
+
+    def tool_xy_on_surface(self) -> tuple[float, float]:
+        """The tool's x, y on the default surface, mm (:meth:`tool_on_surface`'s first two, as Python floats)."""
+        x0, x1, x2 = self._tool_xpos.tolist()
+        (o0, o1, o2), (r00, r01, r10, r11, r20, r21) = self._xy_frame
+        d0, d1, d2 = x0 - o0, x1 - o1, x2 - o2
+        return d0 * r00 + d1 * r10 + d2 * r20, d0 * r01 + d1 * r11 + d2 * r21
 
     def wrench(self) -> NDArray[np.float64]:
         """The wrist's force-torque sensor, shape (6,): force (N) then torque (N m), in its site's frame."""
@@ -363,9 +435,41 @@ class BodyPhysics:
             xf[3:] += np.asarray(torque, dtype=float)
 
     def clear_applied(self) -> None:
-        """Remove every external force (a teacher's wrench)."""
+        """Remove every external force (a teacher's wrench, a hand holding the tool)."""
         self.data.xfrc_applied[:] = 0.0
         self.data.qfrc_applied[:] = 0.0
+        self.data.eq_active[self._hand_eq] = 0
+
+    # ------------------------------------------------------------------ a hand holding the tool
+    def hold_tool(self, rotation: ArrayLike | None = None) -> None:
+        """A hand takes the tool where it is (orientation ``rotation``, default the tool's now) and holds it there
+        until :meth:`move_hand` moves it or :meth:`clear_applied` lets go.
+
+        The hand is a mocap body welded to the tool frame by a soft equality constraint (solref: time constant
+        :attr:`hand_timeconst`, critically damped); the constraint's force acts on the tool's body, so the
+        wrist's force-torque sensor feels the hand. The arm keeps its mode (teach mode: only the hand moves it).
+        """
+        d = self.data
+        R = self.tool_rotation() if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, R.ravel())
+        d.mocap_pos[self._hand_mocap] = d.site_xpos[self._tool_site]
+        d.mocap_quat[self._hand_mocap] = quat
+        d.eq_active[self._hand_eq] = 1
+
+    def move_hand(self, position: ArrayLike) -> None:
+        """Move the hand holding the tool (:meth:`hold_tool`) to ``position`` (world, m), orientation kept."""
+        self.data.mocap_pos[self._hand_mocap] = position
+
+    @property
+    def holding(self) -> bool:
+        """Whether the hand holds the tool."""
+        return bool(self.data.eq_active[self._hand_eq])
+
+    @property
+    def hand_timeconst(self) -> float:
+        """The hand's weld: its time constant, s (its damping ratio is 1, its impedance :data:`HAND_IMPEDANCE`)."""
+        return float(self.model.eq_solref[self._hand_eq, 0])
 
     def step(self, n: int = 1) -> None:
         """Advance the physics by ``n`` timesteps (controls and applied forces held)."""

@@ -23,6 +23,17 @@ thing that moves it is the teacher's wrench at the tool tip
   ``press`` is above 0 the teacher adds a force onto the surface, ``press * normal_stiffness *
   press_depth_mm`` (the tool then slides on the surface with friction).
 
+That is the teacher's wrench (:attr:`TeachingSession.grip` ``"wrench"``, a redundant arm's grip). An arm of six
+joints or fewer is held by the teacher's HAND instead (``"hand"``): a mocap body welded to the tool frame by a soft
+equality constraint inside MuJoCo (:meth:`~isac_arch.body.BodyPhysics.hold_tool`; the constraint's force acts on the
+tool's body, so the wrist's sensor feels it), moved along the path ahead of it by what the weld lags (its velocity
+and acceleration: the weld's own feed-forward) and, where the path presses, ``hand_depth_mm`` into the surface. A
+step is then one write of the hand's position and one ``mj_step``: no wrench in Python, no joint path, no inverse
+dynamics (only the reachability check's IK). On the 30 demonstrations of the teaching bench it records more
+faithfully than the wrench (FK of the encoders 0.058 mm RMS, worst 0.083, against 0.098 and 0.147; contact 99.50 %
+against 99.44 %; what the tool left 0.011 mm against 0.050) at twice its speed (teaching 25-31 % of bare mj_step's
+real-time factor, against 15 %); it presses harder (4.3 N against 1.6 N on average).
+
 The path is the skill's: a :class:`~isac_arch.skills.TeachingPath` (world frame), made by the skill's
 teacher. A session advances one physics step per :meth:`TeachingSession.step`, or n per
 :meth:`TeachingSession.advance` (the same steps, without recomputing the state's derived quantities after each),
@@ -109,6 +120,11 @@ class TeachParams:
         A redundant arm only (more than six joints): its own posture hold in the null space of the tool's
         pose, N m/rad and N m s/rad (:meth:`TeachingSession._hold_posture`); an arm of six joints or fewer has
         no such motion and never applies it.
+    hand_depth_mm : float
+        The hand's grip (:attr:`TeachingSession.grip` ``"hand"``) presses by going this deep below the surface
+        where the path presses (ramped as the pressing force above), mm; the grip's stiffness and damping are the
+        hand's weld (:meth:`~isac_arch.body.BodyPhysics.hold_tool`), not the ones above, and it has no
+        feed-forward: it leads the path by what the weld lags.
     """
 
     stiffness: float = 4000.0
@@ -128,6 +144,7 @@ class TeachParams:
     check_every: int = 10
     nullspace_stiffness: float = 10.0
     nullspace_damping: float = 1.0
+    hand_depth_mm: float = 0.05
 
 
 @dataclass
@@ -276,6 +293,11 @@ class TeachingSession:
     #: of every step exactly (30 digits: 0.0982 mm, worst 0.1459, ink 0.0495 mm, worst 0.1080, as before the
     #: batching; at the knots 0.0983, 0.1468, 0.0495, 0.1089) at the cost of an mj_inverse every step
     feedforward_every: int = 0
+    #: how the teacher holds the tool: "hand" (a hand welded to the tool inside MuJoCo,
+    #: :meth:`~isac_arch.body.BodyPhysics.hold_tool`: a step is a write of the hand's position and one mj_step),
+    #: "wrench" (the grip's wrench computed each step, with the inverse-dynamics feed-forward), or "auto": the hand
+    #: on an arm of six joints or fewer, the wrench on a redundant arm (which holds its elbow in the wrench's loop)
+    grip: str = "auto"
 
     def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
                  params: TeachParams | None = None, model: pin.Model | None = None, check: bool = True) -> None:
@@ -317,20 +339,27 @@ class TeachingSession:
         # a redundant arm (more than six joints): the tool's pose leaves its elbow free, and the arm holds the
         # joint path's posture in the null space of the tool's Jacobian (below)
         self._redundant = physics.n_joints > 6 and (prm.nullspace_stiffness > 0.0 or prm.nullspace_damping > 0.0)
+        if self.grip not in ("auto", "hand", "wrench"):
+            raise ValueError(f"grip must be 'auto', 'hand' or 'wrench', got {self.grip!r}")
+        self.hand = self.grip == "hand" or (self.grip == "auto" and physics.n_joints <= 6)
+        K = len(self.world)
+        self.W_ff, self.tau_null = np.zeros((K, 6)), None
+        self.q_null = None
+        _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
+        if self.hand:
+            self._init_hand(path, prm, pm, press, R_s, check)
+            return
         # the teacher's joint path, with the reachability check in the same pass (UnreachablePathError before
         # anything moves)
         knots = _knots(len(self.world), n_pre, self.knot_every, self.approach_knot_every)
         spline = (_joint_path(physics, pm, self.world, self.R0, dt, knots, n_pre, (path, prm) if check else None)
                   if check or prm.feedforward or self._redundant else None)
-        K = len(self.world)
-        self.W_ff, self.tau_null = np.zeros((K, 6)), None
         if prm.feedforward:
             self.W_ff, tau_rest = _feedforward_on_grid(
                 physics, spline, K, dt, knots if self.feedforward_every <= 0 else
                 np.unique(np.r_[np.arange(0, K, self.feedforward_every), K - 1]), pm)
             self.tau_null = tau_rest if self._redundant else None
         self.q_null = spline(np.arange(K) * dt) if self._redundant else None
-        _, R_s = physics.surface_placement()  # the work surface: its normal is the pressing direction
         self.press = press[:, None] * (-R_s[:, 2] * prm.normal_stiffness * prm.press_depth_mm / 1000.0)
         self.K = R_s @ np.diag([prm.stiffness, prm.stiffness, prm.normal_stiffness]) @ R_s.T
         self.D = R_s @ np.diag([prm.damping, prm.damping, prm.normal_damping]) @ R_s.T
@@ -359,7 +388,12 @@ class TeachingSession:
         self._jacp, self._jacr = self._J[:3], self._J[3:]  # views: mj_jacSite fills both halves of _J
         self._s = np.zeros(18)
         self._w = np.zeros(9)
-        n_rec = K - n_pre
+        self._start()
+
+    def _start(self) -> None:
+        """The encoders' logs, and the arm in teach mode (held by the hand, with the hand's grip)."""
+        physics, dt = self.physics, self.physics.timestep
+        n_rec = len(self.world) - self.n_pre
         n_samples = (n_rec - 1) // self.n_sub + 1
         self.q_log = np.empty((n_samples, physics.n_joints))
         self.c_log = np.zeros(n_samples, dtype=bool)
@@ -372,8 +406,33 @@ class TeachingSession:
         self.t_sim_from: float | None = None
         self.t_sim_to: float | None = None
         physics.teach_mode()
-        mujoco.mj_forward(m, d)  # the state's derived quantities, as the first step reads them
+        if self.hand:
+            physics.hold_tool(self.R0)
+        mujoco.mj_forward(physics.model, physics.data)  # the state's derived quantities, as the first step reads
         self._fresh = True  # derived quantities (poses, contacts and their forces) match qpos and the wrench held
+
+    def _init_hand(self, path: TeachingPath, prm: TeachParams, pm: pin.Model, press: NDArray, R_s: NDArray,
+                   check: bool) -> None:
+        """The hand's grip: the hand's path (:attr:`hand_path`), and the reachability check (IK of its samples
+        along the path, :func:`check_reachable`; no joint path, no inverse dynamics).
+
+        MuJoCo's weld pulls the tool frame to the hand with the reference acceleration ``-b v - k r`` (``b = 2 /
+        (d tc)``, ``k = 1 / (d tc^2)``, ``d`` its impedance, ``tc`` its time constant, critically damped); a hand
+        ahead of the teacher's point by ``(b v_des + a_des) / k`` makes it ``a_des - b (v - v_des) - k (x -
+        x_des)``: the tool tracks the point with the path's own velocity and acceleration, as a feed-forward would.
+        Where the path presses, the hand goes ``hand_depth_mm`` below it, along the surface's normal."""
+        from .physics import HAND_IMPEDANCE
+
+        ph = self.physics
+        if check:
+            check_reachable(ph, path, prm, model=pm)
+        dt = ph.timestep
+        tc, dimp = ph.hand_timeconst, HAND_IMPEDANCE
+        acc = np.gradient(self.vel, dt, axis=0)
+        #: where the hand holding the tool is at each physics step (world, m)
+        self.hand_path = (self.world + (2.0 * tc) * self.vel + (dimp * tc * tc) * acc
+                          + press[:, None] * (-R_s[:, 2] * prm.hand_depth_mm / 1000.0))
+        self._start()
 
     @property
     def done(self) -> bool:
@@ -418,6 +477,8 @@ class TeachingSession:
         k_end = min(k + int(n), len(self.world))
         if k >= k_end:
             return 0
+        if self.hand:
+            return self._advance_hand(k_end, observe)
         step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
                                                     mujoco.mj_jacSite, mujoco.mj_objectVelocity)
         site = mujoco.mjtObj.mjOBJ_SITE
@@ -457,6 +518,56 @@ class TeachingSession:
             k += 1
         self.k = k
         forward(m, d)  # every query after this call matches the state (as BodyPhysics.step leaves it)
+        self._fresh = True
+        return k_end - k0
+
+    def _advance_hand(self, k_end: int, observe: Callable[[BodyPhysics], None] | None) -> int:
+        """:meth:`advance` held by the hand: a step moves the hand to its point and runs ``mj_step``; an encoder
+        sample reads the joints before that step, the contact after it (``mj_step`` leaves the contacts and their
+        forces of the state it started from: the same sample as :meth:`_sample`'s)."""
+        ph = self.physics
+        m, d = ph.model, ph.data
+        k = k0 = self.k
+        step = mujoco.mj_step
+        hand = d.mocap_pos[ph._hand_mocap]  # a view into MuJoCo's buffer
+        P = self.hand_path
+        qpos, q_log, c_log, f_log, contact = d.qpos, self.q_log, self.c_log, self.f_log, ph.tool_contact
+        n_pre, n_sub = self.n_pre, self.n_sub
+        si = self._si
+        next_sample = n_pre + si * n_sub
+        obs_from = max(k, n_pre) if observe is not None else k_end
+        while k < k_end:
+            if k == next_sample:
+                hand[:] = P[k]
+                t = d.time
+                if self.t_sim_from is None:
+                    self.t_sim_from = t
+                self.t_sim_to = t
+                q_log[si] = qpos
+                step(m, d)
+                c_log[si], f_log[si] = contact()
+                si += 1
+                next_sample += n_sub
+                if k >= obs_from:
+                    observe(ph)
+                k += 1
+                continue
+            # the steps up to the next sample, without a test each
+            stop = min(k_end, next_sample)
+            if k < obs_from:
+                for row in P[k:min(stop, obs_from)]:
+                    hand[:] = row
+                    step(m, d)
+                k = min(stop, obs_from)
+            if k < stop:
+                for row in P[k:stop]:
+                    hand[:] = row
+                    step(m, d)
+                    observe(ph)
+                k = stop
+        self._si = si
+        self.k = k
+        mujoco.mj_forward(m, d)  # every query after this call matches the state (as BodyPhysics.step leaves it)
         self._fresh = True
         return k_end - k0
 

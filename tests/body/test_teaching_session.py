@@ -130,3 +130,82 @@ def test_an_unreachable_path_is_refused_before_anything_moves():
     assert far.t[exc.value.index] > 0.15
     np.testing.assert_array_equal(physics.qpos, q0)
     assert physics.mode == "position"
+
+
+def test_the_hand_holds_the_tool_through_a_soft_weld_and_the_wrist_feels_it():
+    physics = BodyPhysics.of()
+    assert not physics.holding and physics.model.nmocap == 1  # added at load, released
+    physics.teach_mode()
+    physics.step(10)
+    alone = physics.wrench()  # what the wrist carries of the tool's own weight
+    physics.hold_tool()
+    assert physics.holding
+    x0 = physics.tool_position()
+    physics.step(50)
+    np.testing.assert_allclose(physics.tool_position(), x0, atol=1e-6)  # held where it was taken
+    assert np.linalg.norm(physics.wrench()[:3] - alone[:3]) < 0.1  # gravity compensated: the hand carries nothing
+    physics.move_hand(x0 + [0.001, 0.0, 0.0])
+    physics.step(2)
+    assert np.linalg.norm(physics.wrench()[:3] - alone[:3]) > 1.0  # the hand pulls: the wrist's sensor feels it
+    moved = physics.tool_position() - x0
+    assert 0.0 < moved[0] < 0.001  # on its way, not teleported
+    physics.step(100)
+    np.testing.assert_allclose(physics.tool_position(), x0 + [0.001, 0.0, 0.0], atol=2e-5)
+    physics.clear_applied()  # lets go
+    assert not physics.holding
+    x1 = physics.tool_position()
+    physics.move_hand(x1 + [0.01, 0.0, 0.0])
+    physics.step(50)
+    assert np.linalg.norm(physics.tool_position() - x1) < 1e-4
+
+
+def test_the_tool_contact_sensor_is_the_contact_list():
+    physics = BodyPhysics.of()
+    path = _stroke(physics)
+    session = TeachingSession(physics, path, model=kin.build_model(physics.spec))
+    seen = []
+
+    def compare(ph: BodyPhysics) -> None:
+        fast = (ph.tool_contact(), ph.tool_in_surface(), ph.tool_touches())
+        adr, ph._tc_adr = ph._tc_adr, None  # the contacts' list, one by one
+        try:
+            slow = (ph.tool_contact(), ph.tool_in_surface())
+        finally:
+            ph._tc_adr = adr
+        seen.append((fast, slow))
+
+    session.advance(10**9, observe=compare)
+    assert any(slow[0][0] for _, slow in seen) and not all(slow[1] for _, slow in seen)
+    for (c, i, t), (c2, i2) in seen:
+        assert c[0] == c2[0] and i == i2 and t == (c2[0] or i2)
+        assert c[1] == pytest.approx(c2[1], abs=1e-12)
+    xy = physics.tool_xy_on_surface()
+    np.testing.assert_allclose(xy, physics.tool_on_surface()[:2], atol=1e-9)
+
+
+@pytest.mark.parametrize("grip", ["hand", "wrench"])
+def test_both_grips_drag_the_tool_along_the_stroke(grip, monkeypatch):
+    monkeypatch.setattr(TeachingSession, "grip", grip)
+    physics = BodyPhysics.of()
+    model = kin.build_model(physics.spec)
+    path = _stroke(physics)
+    session = TeachingSession(physics, path, model=model)
+    assert session.hand == (grip == "hand")
+    session.advance(10**9)
+    ep = session.finish()
+    assert not physics.holding  # let go at the end
+    tip = kin.tool_position(model, model.createData(), ep.q)
+    err = np.linalg.norm(tip - ep.teacher_tip, axis=1)
+    # the stroke steps down 5 mm at once onto the surface: from the third sample after that on, within half a mm
+    # of the teacher's point, and on the surface
+    pressed = np.flatnonzero(ep.teacher_press > 0.99)[3:]
+    assert pressed.size > 15
+    assert err[pressed].max() < 5e-4
+    assert ep.contact[pressed].all()
+
+
+def test_a_bad_grip_is_refused(monkeypatch):
+    monkeypatch.setattr(TeachingSession, "grip", "glue")
+    physics = BodyPhysics.of()
+    with pytest.raises(ValueError, match="grip must be"):
+        TeachingSession(physics, _stroke(physics))

@@ -67,13 +67,11 @@ class InkRecorder:
         self._next_t += 1.0 / self.rate_hz
         if self._next_t <= t:  # fell behind (caller skipped steps): resynchronise
             self._next_t = t + 1.0 / self.rate_hz
-        touching, _ = physics.tool_contact()
-        if touching or physics.tool_in_surface():
-            x, y, _ = physics.tool_on_surface()
+        if physics.tool_touches():  # a contact force above the threshold, or the tip in the surface
             if self._current is None:
                 self._current = []
                 self._strokes.append(self._current)
-            self._current.append((float(x), float(y)))
+            self._current.append(physics.tool_xy_on_surface())
         else:
             self._current = None
 
