@@ -18,11 +18,15 @@ Three parts, each through real running groups (``isac up``: Zenoh router, SQLite
   alone), the retrieval a command does (``write six``: the executive's lookup of the newest labelled model of
   the label, then the model without its pictures), labelling a demonstration (a real demonstration put in
   episodic memory, then ``executive.query learn``: fetch it, learn and label it, store the model and its
-  label, the whole of what the executive does when ``episode_stored`` comes), and the PSS of the LTM and
-  executive agents.
+  label, the whole of what the executive does when ``episode_stored`` comes), opening the file as the LTM agent
+  does when it starts (its check at open) and with the whole file checked, and the PSS of the LTM and executive
+  agents (one figure when the config runs them in one process).
 * **commands** - command -> first setpoint for 1, 5 and 20 digits. The language has no numerals of several
   digits (an object is one digit, a number word, or "ten"), so a command of *n* digits is ``write 1 2 3 ...``
-  (*n* objects of one action, written side by side); the page is cleared before each command.
+  (*n* objects of one action, written side by side); the page is cleared before each command, and the
+  group's first command (``write 1``, which loads the skills) is reported apart. At the default size a page
+  holds two lines of 9 digits: a command of 20 is refused at its 19th digit, after the first 18 are written
+  (the first setpoint comes long before).
 * **robots** - 1, 2 and 4 robots on one machine, each its own group (own robot name, data dir, port). The
   idle CPU of each group (every process of it, from ``/proc``) with all of them waiting; then one of them
   writes and each group's control rate is measured as ``isac bench chaos`` measures it (the actuator's
@@ -205,7 +209,7 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
                  ls: bool = True, progress: bool = False) -> dict[str, Any]:
     """Memory of each of ``sizes`` behaviour models (ascending, filled on the way) in one running group."""
     from isac_arch.memory.client import LtmClient
-    from isac_arch.memory.ltm import LtmStore
+    from isac_arch.memory.ltm import LtmStore, open_check
     from isac_arch.testing import running_group
     from isac_handwriting.bench import progress_bar
 
@@ -244,11 +248,13 @@ def bench_memory(models: list[RealModel], sizes: tuple[int, ...], *, reps: int =
                     row["memory_ls_exit"] = r.returncode
                     if r.returncode:
                         row["memory_ls_error"] = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["?"]
-                # what opening the file costs (its check at open: PRAGMA quick_check reads every page), as the LTM
-                # agent pays it when it (re)starts and the CLI when no group runs
-                t0 = time.perf_counter()
-                LtmStore(Path(tmp, "isac-data", "ltm.sqlite"), readonly=True).close()
-                row["open_s"] = time.perf_counter() - t0
+                # what opening the file costs (its check at open, PRAGMA quick_check), as the LTM agent pays it when
+                # it (re)starts and the CLI when no group runs: the same check (open_check), and the whole file's
+                path = Path(tmp, "isac-data", "ltm.sqlite")
+                for key, check in (("open_s", open_check(path)), ("open_full_check_s", True)):
+                    t0 = time.perf_counter()
+                    LtmStore(path, readonly=True, check=check).close()
+                    row[key] = time.perf_counter() - t0
                 # labelling a demonstration with this many models in memory: what episode_stored sets off
                 lab = []
                 for k in range(label_reps):
@@ -505,8 +511,9 @@ def rows(r: dict[str, Any]) -> list[Any]:
                 f"{mem[k]['pss_mb']['ltm']:.0f}" if mem[k].get("shared_process") else
                 f"{mem[k]['pss_mb']['ltm']:.0f}+{mem[k]['pss_mb']['executive']:.0f}" for k in sorted(mem, key=int))
                 + " MB"),
-            Row("  long-term memory file; opening it (its check at open, as the LTM agent starts)",
-                _across(mem, "ltm_file_mb", ",.0f") + " MB; " + _across(mem, "open_s", ".2f") + " s"),
+            Row("  long-term memory file", _across(mem, "ltm_file_mb", ",.0f") + " MB"),
+            Row("  opening it as the LTM agent starts (its check at open; the whole file's)",
+                _across(mem, "open_s", ".2f") + " s (" + _across(mem, "open_full_check_s", ".2f") + " s)"),
         ]
         lo, hi = min(mem, key=int), max(mem, key=int)
         for key, name in (("retrieval", "retrieval"), ("labelling", "labelling")):
