@@ -224,7 +224,7 @@ class AgentProcess:
     @property
     def state(self) -> str:
         st = self.slot.state if self.slot is not None else "stopped"
-        if st in ("starting", "alive"):
+        if st == "starting":  # its process is starting: each of its agents is alive once its token is seen
             return "alive" if self.alive else "starting"
         return st
 
