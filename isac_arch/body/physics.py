@@ -42,6 +42,8 @@ HAND = "isac_hand"
 HAND_IMPEDANCE, HAND_TIMECONST_STEPS = 0.99, 2.0
 #: the sensor of the tool's contacts with the default surface (added at load) and how many contacts it reports
 TOOL_CONTACT, TOOL_CONTACT_SLOTS = "isac_tool_contact", 4
+#: the sensor of the tool frame's position (world, added at load)
+TOOL_POS = "isac_tool_pos"
 
 
 def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> "mujoco.MjModel":
@@ -64,6 +66,9 @@ def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> "mujoco.MjModel":
         mjspec.add_sensor(name=TOOL_CONTACT, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM,
                           objname=spec.tool_geom, reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=spec.surfaces[0].geom,
                           intprm=[data, 1, TOOL_CONTACT_SLOTS])  # reduce 1: sorted by distance
+    # and where the tool is (world), as the same step computes it (a session's record of a whole rollout reads it)
+    mjspec.add_sensor(name=TOOL_POS, type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                      objname=spec.tool)
     return mjspec.compile()
 
 
@@ -122,8 +127,9 @@ class BodyPhysics:
         self._hand_eq = int(m.equality(HAND).id)
         try:
             self._tc_adr: int | None = int(m.sensor_adr[m.sensor(TOOL_CONTACT).id])
+            self._tp_adr: int | None = int(m.sensor_adr[m.sensor(TOOL_POS).id])
         except KeyError:
-            self._tc_adr = None
+            self._tc_adr = self._tp_adr = None
         self._link_ids = tuple(find("body", "link", b) for b in spec.links)
         self._allowed = {tuple(sorted((find("geom", "geom", a), find("geom", "geom", b))))
                          for a, b in spec.allowed_contacts}
@@ -301,6 +307,26 @@ class BodyPhysics:
             return self.tool_contact()[0] or self.tool_in_surface()
         v = sd[a: a + 5 * n].tolist()
         return v[4] < 0.0 or sum(v[1::5]) > self._contact_threshold
+
+    def tool_contacts_of(self, sensordata: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`tool_contact` and :meth:`tool_in_surface` (default surface) of many states at once, from their
+        sensor readings (rows of ``sensordata``, as ``mujoco.rollout`` returns them): touching (N,), force (N,) N, in
+        the surface (N,). Where more contacts than the sensor's slots touch (never a tool tip on a flat surface),
+        the force is that of the closest ones."""
+        if self._tc_adr is None:
+            raise ValueError(f"body {self.spec.name!r}: no tool contact sensor (its tool geom or surface is missing)")
+        a, n = self._tc_adr, TOOL_CONTACT_SLOTS
+        block = sensordata[:, a: a + 5 * n].reshape(len(sensordata), n, 5)
+        found = block[:, 0, 0]
+        force = block[:, :, 1].sum(axis=1)
+        inside = (found > 0.0) & (block[:, 0, 4] < 0.0)
+        return force > self._contact_threshold, force, inside
+
+    def tool_positions_of(self, sensordata: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The tool frame's origin (world, m) of many states at once, from their sensor readings: (N, 3)."""
+        if self._tp_adr is None:
+            raise ValueError(f"body {self.spec.name!r}: no tool position sensor")
+        return sensordata[:, self._tp_adr: self._tp_adr + 3]
 
     def tool_xy_on_surface(self) -> tuple[float, float]:
         """The tool's x, y on the default surface, mm (:meth:`tool_on_surface`'s first two, as Python floats)."""

@@ -453,7 +453,12 @@ class TeachingSession:
         Afterwards every query of the physics matches its state (as after :meth:`BodyPhysics.step`)."""
         return self.advance(1) > 0
 
-    def advance(self, n: int, observe: Callable[[BodyPhysics], None] | None = None) -> int:
+    #: with the hand's grip, an :meth:`advance` of at least this many steps and no ``observe`` runs in one
+    #: ``mujoco.rollout`` (the steps in C: the same steps, bit for bit)
+    rollout_from: int = 64
+
+    def advance(self, n: int, observe: Callable[[BodyPhysics], None] | None = None,
+                track: Callable[[NDArray, NDArray, NDArray], None] | None = None) -> int:
         """Up to ``n`` physics steps of the teacher's drag (fewer where the path ends); returns how many ran.
 
         The same steps as ``n`` calls of :meth:`step`, the encoder samples and the physics' state the same,
@@ -470,6 +475,11 @@ class TeachingSession:
             forces) are those of the state the step started from, the pose the encoders read at that step, with
             the teacher's wrench of that step applied; ``qpos`` and the clock are already the next step's. It may
             only read the physics.
+        track : callable, optional
+            ``track(t, touching, on_surface_mm)`` once, with the tool at each recorded step of the call (the states
+            ``observe`` would see): their times (N,), whether the tool touches the default surface (N,) (contact
+            force above the body's threshold, or in the surface) and where it is on it, (N, 3) mm. Without
+            ``observe``, the hand's grip runs the steps of a long call in one ``mujoco.rollout``.
         """
         ph = self.physics
         m, d = ph.model, ph.data
@@ -477,7 +487,11 @@ class TeachingSession:
         k_end = min(k + int(n), len(self.world))
         if k >= k_end:
             return 0
+        if track is not None and (observe is not None or not self.hand or k_end - k < self.rollout_from):
+            return self._advance_tracked(n, observe, track)
         if self.hand:
+            if observe is None and k_end - k >= self.rollout_from:
+                return self._rollout_hand(k_end, track)
             return self._advance_hand(k_end, observe)
         step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
                                                     mujoco.mj_jacSite, mujoco.mj_objectVelocity)
@@ -518,6 +532,76 @@ class TeachingSession:
             k += 1
         self.k = k
         forward(m, d)  # every query after this call matches the state (as BodyPhysics.step leaves it)
+        self._fresh = True
+        return k_end - k0
+
+    def _advance_tracked(self, n: int, observe: Callable[[BodyPhysics], None] | None,
+                         track: Callable[[NDArray, NDArray, NDArray], None]) -> int:
+        """:meth:`advance` with ``track`` fed from the physics' queries after each recorded step."""
+        ts: list[float] = []
+        touch: list[bool] = []
+        xyz: list[NDArray] = []
+
+        def both(ph: BodyPhysics) -> None:
+            ts.append(ph.time - ph.timestep)  # the state the step started from
+            touch.append(ph.tool_touches())
+            xyz.append(ph.tool_on_surface())
+            if observe is not None:
+                observe(ph)
+
+        ran = self.advance(n, both)
+        track(np.asarray(ts), np.asarray(touch, dtype=bool), np.asarray(xyz).reshape(-1, 3))
+        return ran
+
+    def _rollout_hand(self, k_end: int, track: Callable[[NDArray, NDArray, NDArray], None] | None) -> int:
+        """:meth:`advance` held by the hand, the steps in one ``mujoco.rollout`` (the hand's positions its open-loop
+        controls, the warm start carried in: the same steps as :meth:`_advance_hand`'s); the encoders' samples read
+        from the states it returns and their sensors (the tool's contact sensor, as :meth:`_sample` reads the
+        contacts of the state a step starts from)."""
+        from mujoco import rollout
+
+        ph = self.physics
+        m, d = ph.model, ph.data
+        k0 = self.k
+        S = mujoco.mjtState
+        full = S.mjSTATE_FULLPHYSICS
+        st0 = np.empty(mujoco.mj_stateSize(m, full))
+        mujoco.mj_getState(m, d, st0, full)
+        if getattr(self, "_hand_ctrl", None) is None:
+            # the user inputs a rollout sets each step: the hand's weld on, its position, its orientation
+            self._ctrl_spec = S.mjSTATE_EQ_ACTIVE | S.mjSTATE_MOCAP_POS | S.mjSTATE_MOCAP_QUAT
+            eq = np.zeros(m.neq)
+            eq[:] = d.eq_active
+            mpos = np.repeat(d.mocap_pos.ravel()[None], len(self.world), axis=0)
+            j = ph._hand_mocap
+            mpos[:, 3 * j: 3 * j + 3] = self.hand_path
+            self._hand_ctrl = np.c_[np.tile(eq, (len(self.world), 1)), mpos,
+                                    np.tile(d.mocap_quat.ravel(), (len(self.world), 1))]
+        state, sens = rollout.rollout(m, d, st0, self._hand_ctrl[None, k0:k_end], control_spec=self._ctrl_spec,
+                                      initial_warmstart=d.qacc_warmstart[None].copy())
+        state, sens = state[0], sens[0]
+        nq = m.nq
+        # the state each step started from: the first is the one now, then every one the rollout returned but its last
+        start = np.concatenate((st0[None], state[:-1]))
+        touching, force, inside = ph.tool_contacts_of(sens)
+        n_pre, n_sub = self.n_pre, self.n_sub
+        first = n_pre + self._si * n_sub  # the next sample's step
+        rows = np.arange(first, k_end, n_sub) - k0
+        if rows.size:
+            si = self._si
+            self.q_log[si: si + rows.size] = start[rows, 1: 1 + nq]
+            self.c_log[si: si + rows.size] = touching[rows]
+            self.f_log[si: si + rows.size] = force[rows]
+            if self.t_sim_from is None:
+                self.t_sim_from = float(start[rows[0], 0])
+            self.t_sim_to = float(start[rows[-1], 0])
+            self._si = si + rows.size
+        if track is not None:
+            rec = slice(max(k0, n_pre) - k0, k_end - k0)
+            track(start[rec, 0].copy(), touching[rec] | inside[rec],
+                  ph.world_to_surface(ph.tool_positions_of(sens[rec])))
+        self.k = k_end
+        mujoco.mj_forward(m, d)  # every query after this call matches the state (as BodyPhysics.step leaves it)
         self._fresh = True
         return k_end - k0
 

@@ -209,3 +209,34 @@ def test_a_bad_grip_is_refused(monkeypatch):
     physics = BodyPhysics.of()
     with pytest.raises(ValueError, match="grip must be"):
         TeachingSession(physics, _stroke(physics))
+
+
+def test_a_long_advance_held_by_the_hand_is_one_rollout_of_the_same_steps():
+    runs = []
+    for whole in (False, True):
+        physics = BodyPhysics.of()
+        session = TeachingSession(physics, _stroke(physics), sample_hz=100.0, model=kin.build_model(physics.spec))
+        assert session.hand
+        tracks = []
+        if whole:  # one rollout (in C)
+            assert session.advance(10**9, track=lambda *a: tracks.append(a)) == len(session.world)
+        else:  # a step at a time, in Python, the track read from the physics after each
+            while session.advance(1, track=lambda *a: tracks.append(a)):
+                pass
+        ep = session.finish()
+        t, touching, xyz = (np.concatenate([tr[i] for tr in tracks]) for i in range(3))
+        runs.append((ep, physics.qpos, physics.tool_position(), t, touching, xyz))
+    (a, qa, xa, ta, ca, pa), (b, qb, xb, tb, cb, pb) = runs
+    assert len(a.t) == len(b.t) > 20
+    np.testing.assert_array_equal(b.q, a.q)  # bit for bit
+    np.testing.assert_array_equal(b.contact, a.contact)
+    np.testing.assert_allclose(b.force, a.force, rtol=0.0, atol=1e-12)
+    assert b.extra == a.extra
+    np.testing.assert_array_equal(qb, qa)
+    np.testing.assert_allclose(xb, xa, rtol=0.0, atol=1e-15)
+    # the tool's track: every recorded step, the same states
+    assert len(tb) == len(ta) == len(_stroke(BodyPhysics.of()).t)
+    np.testing.assert_allclose(tb, ta, rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(cb, ca)
+    assert cb.any() and not cb.all()
+    np.testing.assert_allclose(pb, pa, rtol=0.0, atol=1e-9)

@@ -1,6 +1,7 @@
 """Ink export round-trips through load_characters; pictures are real pictures."""
 
 import cv2
+import pytest
 import numpy as np
 
 from isac_handwriting.strokes import load_characters, teacher_path
@@ -59,3 +60,28 @@ def test_render_writes_a_non_uniform_png(tmp_path):
     assert img.std() > 10 and len(np.unique(img.reshape(-1, 3), axis=0)) > 50
     top = render_png(physics, tmp_path / "top.png", camera="page", width=160, height=120)
     assert cv2.imread(str(top)).std() > 5
+
+
+def test_ink_extended_at_once_is_the_ink_updated_step_by_step():
+    from isac_arch.body import kinematics as kin
+    from isac_arch.body.teaching import TeachingSession
+    from isac_handwriting.strokes import load_characters, teacher_path
+    from isac_handwriting.teaching import teaching_path
+
+    inks = []
+    for at_once in (False, True):
+        physics = BodyPhysics.of()
+        path = teaching_path(physics, teacher_path(load_characters()[30], size_mm=40.0, at=(100.0, 150.0)))
+        session = TeachingSession(physics, path, model=kin.build_model(physics.spec))
+        ink = InkRecorder()
+        if at_once:
+            session.advance(10**9, track=lambda t, c, xyz: ink.extend(t, c, xyz, rate_hz=1.0 / physics.timestep))
+        else:
+            session.advance(10**9, observe=ink.update)
+        inks.append(ink)
+    a, b = inks
+    assert a.n_strokes == b.n_strokes >= 1 and a.rate_hz == b.rate_hz
+    for sa, sb in zip(a.strokes, b.strokes):
+        np.testing.assert_allclose(sb, sa, rtol=0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="update"):
+        InkRecorder(rate_hz=500.0).extend([0.0], [True], [[0.0, 0.0]], rate_hz=1000.0)

@@ -75,6 +75,29 @@ class InkRecorder:
         else:
             self._current = None
 
+    def extend(self, t: ArrayLike, touching: ArrayLike, xy_mm: ArrayLike, *, rate_hz: float) -> None:
+        """Many consecutive looks at the pen at once, ``rate_hz`` apart (each as :meth:`update` would see it, at
+        the ink's own rate): times (N,), whether it touches the paper (N,), where on it (N, 2 or 3) mm (a teaching
+        session's ``track``, every physics step of a rollout). The strokes are those of N updates."""
+        if self.rate_hz is None:
+            self.rate_hz = float(rate_hz)
+        if abs(self.rate_hz - rate_hz) > 1e-6 * rate_hz:
+            raise ValueError(f"these samples are {rate_hz} Hz apart, the ink samples at {self.rate_hz} Hz: feed it "
+                             f"with update() at every step instead")
+        on = np.asarray(touching, dtype=bool)
+        if not on.size:
+            return
+        pts = np.asarray(xy_mm, dtype=float)[:, :2].tolist()
+        edges = np.flatnonzero(np.diff(np.r_[0, on.astype(np.int8), 0]))
+        for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()):
+            if a > 0 or self._current is None:  # a stroke begins (the first run may go on with the one under way)
+                self._current = []
+                self._strokes.append(self._current)
+            self._current.extend(tuple(p) for p in pts[a:b])
+        if not on[-1]:
+            self._current = None
+        self._next_t = float(np.asarray(t)[-1]) + 1.0 / self.rate_hz
+
     @property
     def n_strokes(self) -> int:
         """How many strokes were begun (cheap: no copies; the observer looks at it every control step)."""

@@ -141,7 +141,8 @@ def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, 
 
     ``ink`` (an :class:`~isac_handwriting.ink.InkRecorder`) is fed at every physics step of the recorded
     part (after the step, with the pen's pose and contact of the state it started from: see
-    :meth:`~isac_arch.body.teaching.TeachingSession.advance`); ``on_step(physics, recording)`` after every
+    :meth:`~isac_arch.body.teaching.TeachingSession.advance`; an ink of the physics rate, the default, gets the
+    session's ``track`` of the whole demonstration at once: the same strokes); ``on_step(physics, recording)`` after every
     physics step (the demonstration then runs a step at a time, the ink fed before each). Raises
     :class:`UnreachablePathError` before anything moves if a point is off the paper or out of reach (the reach is
     checked by the teaching session, in the same pass as its joint path).
@@ -151,7 +152,16 @@ def teach(physics: BodyPhysics, path: TeacherPath, *, sample_hz: float = 100.0, 
     session = TeachingSession(physics, teaching_path(physics, path, prm), sample_hz=sample_hz, params=prm,
                               model=model)
     if on_step is None:
-        session.advance(len(session.world), observe=None if ink is None else _ink_feed(ink, physics))
+        dt = physics.timestep
+        if ink is not None and (ink.rate_hz is None or abs(ink.rate_hz * dt - 1.0) < 1e-9):
+            # an ink of every physics step: fed the tool's track of the whole demonstration at once (the hand's
+            # grip runs it in one rollout)
+            def track(t: NDArray, touching: NDArray, xyz: NDArray) -> None:
+                ink.extend(t, touching, xyz, rate_hz=1.0 / dt)
+
+            session.advance(len(session.world), track=track)
+        else:
+            session.advance(len(session.world), observe=None if ink is None else _ink_feed(ink, physics))
     while not session.done:
         recording = session.recording
         if recording and ink is not None:
