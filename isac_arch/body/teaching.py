@@ -29,10 +29,14 @@ equality constraint inside MuJoCo (:meth:`~isac_arch.body.BodyPhysics.hold_tool`
 tool's body, so the wrist's sensor feels it), moved along the path ahead of it by what the weld lags (its velocity
 and acceleration: the weld's own feed-forward) and, where the path presses, ``hand_depth_mm`` into the surface. A
 step is then one write of the hand's position and one ``mj_step``: no wrench in Python, no joint path, no inverse
-dynamics (only the reachability check's IK). On the 30 demonstrations of the teaching bench it records more
-faithfully than the wrench (FK of the encoders 0.058 mm RMS, worst 0.083, against 0.098 and 0.147; contact 99.50 %
-against 99.44 %; what the tool left 0.011 mm against 0.050) at twice its speed (teaching 25-31 % of bare mj_step's
-real-time factor, against 15 %); it presses harder (4.3 N against 1.6 N on average).
+dynamics (only the reachability check's IK); a long :meth:`TeachingSession.advance` with no observer runs all its
+steps in one ``mujoco.rollout`` (the hand's positions as open-loop controls; the tool's contacts and position read
+from sensors MuJoCo computes in the same steps, given to ``track``). On the 30 demonstrations of the teaching bench
+it records more faithfully than the wrench (FK of the encoders 0.058 mm RMS, worst 0.083, against 0.098 and 0.147;
+contact 99.50 % against 99.44 %; what the tool left 0.011 mm against 0.050) at more than twice its speed (teaching
+about 35 % of bare mj_step's real-time factor, against 15 %); it presses harder (4.3 N against 1.6 N on average).
+Per physics step, relative to bare mj_step at home: the path's grid 0.1, the reachability check 0.7, the steps
+(the weld and the tool's contact in MuJoCo's solver) 1.9, the tool's track 0.1; a step at a time in Python 2.5.
 
 The path is the skill's: a :class:`~isac_arch.skills.TeachingPath` (world frame), made by the skill's
 teacher. A session advances one physics step per :meth:`TeachingSession.step`, or n per
@@ -283,7 +287,8 @@ class TeachingSession:
     positions, contacts and Jacobians are computed once a step, not twice as a full ``mj_forward`` after every
     ``mj_step`` would (that recomputation is done where it is read: at the encoder's samples and once after each
     :meth:`advance`). The same knots every 3 steps as before this was batched; 5 apart cost fidelity (0.100 mm,
-    worst 0.168 mm against 0.098 and 0.146).
+    worst 0.168 mm against 0.098 and 0.146). That is the wrench's grip; the hand's (:attr:`grip`, the default on an
+    arm of six joints) has no joint path and no Python in its steps (the module's docstring).
     """
 
     #: spacing of the teacher's joint-path knots (IK and inverse dynamics), physics steps; on the approach
