@@ -492,10 +492,12 @@ class TeachingSession:
         k_end = min(k + int(n), len(self.world))
         if k >= k_end:
             return 0
-        if track is not None and (observe is not None or not self.hand or k_end - k < self.rollout_from):
+        # a rollout reads the tool's contacts and position from the sensors BodyPhysics adds (a body with a surface)
+        roll = self.hand and observe is None and k_end - k >= self.rollout_from and ph._tc_adr is not None
+        if track is not None and not roll:
             return self._advance_tracked(n, observe, track)
         if self.hand:
-            if observe is None and k_end - k >= self.rollout_from:
+            if roll:
                 return self._rollout_hand(k_end, track)
             return self._advance_hand(k_end, observe)
         step1, step2, forward, jac_site, obj_vel = (mujoco.mj_step1, mujoco.mj_step2, mujoco.mj_forward,
