@@ -80,6 +80,12 @@ class ActuatorParams(AgentParams):
     # not at idle_hz; below settle_qd_rad_s on every joint it is at rest
     settle_max_s: float = _real(1.0, ge=0, le=60.0)
     settle_qd_rad_s: float = _real(1e-3, gt=0, le=1.0)
+    # while nobody demands the sensor streams (Blackboard.want) they go out at rest_publish_hz, and a resting arm
+    # (realtime pacing) steps its physics in one batch that often; full rate for rest_after_s (wall) after a
+    # command and demo_tail_s (simulation) past a demonstration's end
+    rest_publish_hz: Hz = 5.0
+    rest_after_s: float = _real(0.5, ge=0, le=60.0)
+    demo_tail_s: float = _real(0.05, ge=0, le=10.0)
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config

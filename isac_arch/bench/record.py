@@ -33,7 +33,11 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
             hz = float(g.cfg.agents["actuator"].rate_hz or 500.0)
             bb = Blackboard.connect(g.cfg, source="bench-record", role="client")
             try:
-                # the arm's pace without a recorder first: the machine's own load sets it, not the recorder
+                # the arm's pace without a recorder first: the machine's own load sets it, not the recorder.
+                # The streams are demanded meanwhile, as the recorder will demand them: both windows run the arm
+                # at its full control and publishing rate (undemanded, a resting arm steps in batches)
+                wants = [bb.want("sensor.joint_state"), bb.want("sensor.force")]
+                time.sleep(0.5)  # the actuator hears the demand and wakes
                 b0, wb0 = g.request("actuator.query", "state").data, time.monotonic()
                 time.sleep(seconds)
                 b1, wb1 = g.request("actuator.query", "state").data, time.monotonic()
@@ -41,6 +45,8 @@ def bench_record(seconds: float = 20.0, workdir: str | None = None) -> dict[str,
                 w0 = time.monotonic()
                 cpu0 = time.process_time()
                 rec = Recorder(bb, tmp_path / "bench.mcap", [f"isac/{g.cfg.robot}/**"]).start()
+                for w in wants:  # the recorder holds its own demand from here
+                    w.release()
                 time.sleep(seconds)
                 out = rec.stop(robot=g.cfg.robot)
                 cpu = time.process_time() - cpu0
