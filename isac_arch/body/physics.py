@@ -46,18 +46,30 @@ TOOL_CONTACT, TOOL_CONTACT_SLOTS = "isac_tool_contact", 4
 TOOL_POS = "isac_tool_pos"
 
 
-def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> "mujoco.MjModel":
-    """The body's model with a hand that can hold its tool: a mocap body (a site, no geom: it touches nothing)
-    welded to the tool site by an equality constraint, inactive until :meth:`BodyPhysics.hold_tool`. Added to the
-    model at load; the body's MJCF is not changed."""
+def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec, with_hand: bool = True) -> "mujoco.MjModel":
+    """The body's model with a hand that can hold its tool (``with_hand``): a mocap body (a site, no geom: it
+    touches nothing) welded to the tool site by an equality constraint, inactive until :meth:`BodyPhysics.hold_tool`;
+    and the tool's sensors (its contacts with the default surface, its position). Added to the model at load; the
+    body's MJCF is not changed. The hand costs every step about 4 % (one body more in MuJoCo's loops over bodies:
+    3.78 against 3.93 us a step of the ISAC arm at home), the sensors nothing measurable."""
     if mjspec.site(spec.tool) is None:  # no tool to hold: the declaration's check names what is missing
         return mjspec.compile()
+    if with_hand:
+        _add_hand(mjspec, spec)
+    _add_tool_sensors(mjspec, spec)
+    return mjspec.compile()
+
+
+def _add_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> None:
     hand = mjspec.worldbody.add_body(name=HAND, mocap=True)
     hand.add_site(name=HAND, group=5, rgba=[0.0, 0.0, 0.0, 0.0])
     tc = HAND_TIMECONST_STEPS * mjspec.option.timestep
     mjspec.add_equality(name=HAND, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_SITE, name1=HAND,
                         name2=spec.tool, active=False, solref=[tc, 1.0],
                         solimp=[HAND_IMPEDANCE, HAND_IMPEDANCE, 0.001, 0.5, 2.0])
+
+
+def _add_tool_sensors(mjspec: "mujoco.MjSpec", spec: BodySpec) -> None:
     if spec.surfaces and mjspec.geom(spec.tool_geom) is not None and mjspec.geom(spec.surfaces[0].geom) is not None:
         # the tool's contacts with the default surface, as MuJoCo computes them in every step: how many, each one's
         # force in its frame (normal first) and distance, the closest first (tool_contact reads one slice of it)
@@ -69,7 +81,6 @@ def _with_hand(mjspec: "mujoco.MjSpec", spec: BodySpec) -> "mujoco.MjModel":
     # and where the tool is (world), as the same step computes it (a session's record of a whole rollout reads it)
     mjspec.add_sensor(name=TOOL_POS, type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE,
                       objname=spec.tool)
-    return mjspec.compile()
 
 
 class BodyPhysics:
@@ -79,6 +90,9 @@ class BodyPhysics:
     ----------
     spec : BodySpec
         The declaration; its ``mjcf`` is loaded.
+    hand : bool, default True
+        Add the hand that can hold the tool (:meth:`hold_tool`: the teacher's grip); without it a step is about
+        4 % cheaper (a physics that never teaches).
 
     Attributes
     ----------
@@ -89,11 +103,11 @@ class BodyPhysics:
         The state; read it through the named queries, which return copies.
     """
 
-    def __init__(self, spec: BodySpec) -> None:
+    def __init__(self, spec: BodySpec, *, hand: bool = True) -> None:
         self.spec = spec
         path = spec.mjcf
         try:
-            self.model: mujoco.MjModel = _with_hand(mujoco.MjSpec.from_file(str(path)), spec)
+            self.model: mujoco.MjModel = _with_hand(mujoco.MjSpec.from_file(str(path)), spec, hand)
         except ValueError as exc:
             raise BodyError(f"body {spec.name!r}: MuJoCo cannot load {path}: {exc}") from None
         self.data: mujoco.MjData = mujoco.MjData(self.model)
@@ -123,8 +137,11 @@ class BodyPhysics:
         for c in spec.cameras:
             find("camera", "camera", c)
         # the hand that can hold the tool (a mocap body welded to the tool frame; released unless held)
-        self._hand_mocap = int(m.body_mocapid[m.body(HAND).id])
-        self._hand_eq = int(m.equality(HAND).id)
+        try:
+            self._hand_mocap: int | None = int(m.body_mocapid[m.body(HAND).id])
+            self._hand_eq: int | None = int(m.equality(HAND).id)
+        except KeyError:  # made without one (hand=False)
+            self._hand_mocap = self._hand_eq = None
         try:
             self._tc_adr: int | None = int(m.sensor_adr[m.sensor(TOOL_CONTACT).id])
             self._tp_adr: int | None = int(m.sensor_adr[m.sensor(TOOL_POS).id])
@@ -154,13 +171,15 @@ class BodyPhysics:
         self._xy_frame = (tuple(o.tolist()), tuple(R_mm[:, :2].ravel().tolist()))
 
     @classmethod
-    def of(cls, body: BodySpec | str | None = None) -> "BodyPhysics":
-        """The physics of ``body``: a :class:`BodySpec`, an installed body's name, or None (the default body)."""
+    def of(cls, body: BodySpec | str | None = None, *, hand: bool = True) -> "BodyPhysics":
+        """The physics of ``body``: a :class:`BodySpec`, an installed body's name, or None (the default body);
+        ``hand``: with the hand that can hold the tool (:meth:`hold_tool`; a physics that never teaches can do
+        without it, about 4 % cheaper a step)."""
         if isinstance(body, BodySpec):
-            return cls(body)
+            return cls(body, hand=hand)
         from .spec import load_body
 
-        return cls(load_body(body))
+        return cls(load_body(body), hand=hand)
 
     # ------------------------------------------------------------------ state
     @property
@@ -464,7 +483,8 @@ class BodyPhysics:
         """Remove every external force (a teacher's wrench, a hand holding the tool)."""
         self.data.xfrc_applied[:] = 0.0
         self.data.qfrc_applied[:] = 0.0
-        self.data.eq_active[self._hand_eq] = 0
+        if self._hand_eq is not None:
+            self.data.eq_active[self._hand_eq] = 0
 
     # ------------------------------------------------------------------ a hand holding the tool
     def hold_tool(self, rotation: ArrayLike | None = None) -> None:
@@ -475,6 +495,8 @@ class BodyPhysics:
         :attr:`hand_timeconst`, critically damped); the constraint's force acts on the tool's body, so the
         wrist's force-torque sensor feels the hand. The arm keeps its mode (teach mode: only the hand moves it).
         """
+        if self._hand_eq is None:
+            raise ValueError(f"this physics of body {self.spec.name!r} was made without a hand (hand=False)")
         d = self.data
         R = self.tool_rotation() if rotation is None else np.asarray(rotation, dtype=float).reshape(3, 3)
         quat = np.empty(4)
@@ -488,9 +510,14 @@ class BodyPhysics:
         self.data.mocap_pos[self._hand_mocap] = position
 
     @property
+    def has_hand(self) -> bool:
+        """Whether this physics has the hand that can hold the tool (made with ``hand=True``)."""
+        return self._hand_eq is not None
+
+    @property
     def holding(self) -> bool:
         """Whether the hand holds the tool."""
-        return bool(self.data.eq_active[self._hand_eq])
+        return self._hand_eq is not None and bool(self.data.eq_active[self._hand_eq])
 
     @property
     def hand_timeconst(self) -> float:

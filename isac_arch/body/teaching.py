@@ -301,7 +301,8 @@ class TeachingSession:
     #: how the teacher holds the tool: "hand" (a hand welded to the tool inside MuJoCo,
     #: :meth:`~isac_arch.body.BodyPhysics.hold_tool`: a step is a write of the hand's position and one mj_step),
     #: "wrench" (the grip's wrench computed each step, with the inverse-dynamics feed-forward), or "auto": the hand
-    #: on an arm of six joints or fewer, the wrench on a redundant arm (which holds its elbow in the wrench's loop)
+    #: on an arm of six joints or fewer (whose physics has one), the wrench on a redundant arm (which holds its elbow
+    #: in the wrench's loop)
     grip: str = "auto"
 
     def __init__(self, physics: BodyPhysics, path: TeachingPath, *, sample_hz: float = 100.0,
@@ -346,7 +347,7 @@ class TeachingSession:
         self._redundant = physics.n_joints > 6 and (prm.nullspace_stiffness > 0.0 or prm.nullspace_damping > 0.0)
         if self.grip not in ("auto", "hand", "wrench"):
             raise ValueError(f"grip must be 'auto', 'hand' or 'wrench', got {self.grip!r}")
-        self.hand = self.grip == "hand" or (self.grip == "auto" and physics.n_joints <= 6)
+        self.hand = self.grip == "hand" or (self.grip == "auto" and physics.n_joints <= 6 and physics.has_hand)
         K = len(self.world)
         self.W_ff, self.tau_null = np.zeros((K, 6)), None
         self.q_null = None

@@ -240,3 +240,16 @@ def test_a_long_advance_held_by_the_hand_is_one_rollout_of_the_same_steps():
     np.testing.assert_array_equal(cb, ca)
     assert cb.any() and not cb.all()
     np.testing.assert_allclose(pb, pa, rtol=0.0, atol=1e-9)
+
+
+def test_a_physics_without_the_hand_teaches_with_the_wrench():
+    physics = BodyPhysics.of(hand=False)
+    assert not physics.has_hand and physics.model.nmocap == 0 and not physics.holding
+    with pytest.raises(ValueError, match="without a hand"):
+        physics.hold_tool()
+    session = TeachingSession(physics, _stroke(physics), model=kin.build_model(physics.spec))
+    assert not session.hand
+    session.advance(10**9)
+    ep = session.finish()
+    assert ep.contact[np.flatnonzero(ep.teacher_press > 0.99)[3:]].all()
+    physics.clear_applied()  # nothing to let go of: no error

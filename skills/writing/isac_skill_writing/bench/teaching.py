@@ -13,7 +13,8 @@ measures, per digit and in aggregate:
   goal >= 20; ``rtf_cpu`` is the same per CPU second of this process (independent of other
   load on the machine);
 * ``rtf_bare``: the physics' own speed in the same run: after each digit, bare ``mj_step`` of the
-  same arm (at home, teach mode, nothing touching: MuJoCo's cheapest step of it) for as many
+  same arm (at home, teach mode, nothing touching, without the teacher's hand BodyPhysics adds:
+  MuJoCo's cheapest step of it) for as many
   steps as the demonstration took, in one call (``nstep``); ``rtf_share`` = teaching's real-time
   factor / bare's over all digits (total bare wall s / total teaching wall s), goal >= 0.25: the
   figure other load on the machine changes least (``rtf_share_cpu`` the same in CPU s);
@@ -143,6 +144,7 @@ def bench_teaching(
     digits = _pick(load_characters(data_path), limit, seed)
     rng = np.random.default_rng(seed + 1)
     physics = BodyPhysics.of(body)
+    bare = BodyPhysics.of(body, hand=False)  # the arm as its MJCF has it: no teacher's hand (a step 4 % cheaper)
     model = kin.build_model(physics.spec)
     bx0, by0, bx1, by1 = physics.spec.surface().reach_mm
     rows = []
@@ -158,7 +160,7 @@ def bench_teaching(
         wall0, cpu0 = time.perf_counter(), time.process_time()
         ep = teach(physics, path, sample_hz=sample_hz, params=params, ink=ink, model=model)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-        bare_wall, bare_cpu, n_bare = _bare_steps(physics, ep.sim_time_s)
+        bare_wall, bare_cpu, n_bare = _bare_steps(bare, ep.sim_time_s)
         tot["sim"] += ep.sim_time_s
         tot["wall"] += wall
         tot["cpu"] += cpu
