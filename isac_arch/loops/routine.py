@@ -16,14 +16,16 @@ plan's reference: from then on the actuator sends every control step, so the pla
 from __future__ import annotations
 
 import time
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
 
 from ..agent import Agent
 from ..blackboard import Incoming, QueryFailed
 from ..messages import Event, ExecuteArgs, JointState, NoArgs, Reply, Setpoint
-from .tracking import Tracker, TrackerConfig
+
+if TYPE_CHECKING:
+    from .tracking import Tracker
 
 __all__ = ["RoutineLoopAgent"]
 
@@ -39,11 +41,8 @@ class RoutineLoopAgent(Agent):
     def setup(self) -> None:
         self.dt = 1.0 / float(self.params.get("control_hz", 500.0))
         self.settle_s = float(self.params.get("settle_s", 0.1))
-        self.tcfg = TrackerConfig(**self.params.get("tracker", {}))
-        from ..body import load_body
-        from ..body.kinematics import build_model
-
-        self.kin_model = build_model(load_body(self.cfg.body))  # the constant model every plan's tracker shares
+        self._tracker_params = dict(self.params.get("tracker", {}))  # checked with the config (TrackerParams)
+        self._kin_model: Any = None
         self.tracker: Tracker | None = None
         self.exec_id: str | None = None
         self.t0_sim: float | None = None
@@ -72,6 +71,24 @@ class RoutineLoopAgent(Agent):
                 self._want.release()
                 self._want = None
 
+    @property
+    def tcfg(self) -> Any:
+        """The tracker's configuration (:class:`~isac_arch.loops.tracking.TrackerConfig`)."""
+        from .tracking import TrackerConfig
+
+        return TrackerConfig(**self._tracker_params)
+
+    @property
+    def kin_model(self) -> Any:
+        """The constant Pinocchio model every plan's tracker shares, built at the first execution: a routine loop
+        that executes nothing carries no Pinocchio, SciPy or MuJoCo (the tracker's modules load with it)."""
+        if self._kin_model is None:
+            from ..body import load_body
+            from ..body.kinematics import build_model
+
+            self._kin_model = build_model(load_body(self.cfg.body))
+        return self._kin_model
+
     def op_execute(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         """Take a plan (its arrays, or ``wms_key`` in working memory) and track it; answered once tracking starts."""
         if self.tracker is not None or self.fetching:
@@ -99,6 +116,8 @@ class RoutineLoopAgent(Agent):
             arrays = {k: v.to_numpy() for k, v in r.arrays.items()}
         try:
             q0 = np.asarray(args["q0"], float) if args.get("q0") is not None else None
+            from .tracking import Tracker
+
             self.tracker = Tracker(arrays["t"], arrays["tip"], arrays["q"], self.dt, self.tcfg, q0=q0,
                                    force=arrays.get("force"), q_solved=arrays.get("q_solved"), model=self.kin_model)
         except (KeyError, ValueError) as exc:

@@ -29,16 +29,10 @@ AGENTS = tomllib.loads(DEFAULT_CONFIG.read_text())["agents"]
 
 #: what an agent's module still loads at import, and whose change it waits for: each is a strict xfail, so
 #: the test says when it is fixed (then remove the entry)
-IMPORT_KNOWN = {
-    "routine": "isac_arch/loops/routine.py imports loops.tracking, which imports Pinocchio and SciPy (CubicSpline) "
-               "at module level",
-}
-#: the agents that use none of the heavy modules at rest (the arm, its routine loop and the encoder do)
-LIGHT_AT_REST = ("ltm", "stm", "wms", "goal", "speech", "executive", "rehearsal")
-SETUP_KNOWN = {
-    a: "discovering the skills' lexicons imports isac_skill_writing.skill, which imports cv2 at module level "
-       "(skills/writing: import it where a figure is drawn)" for a in ("goal", "speech")
-}
+IMPORT_KNOWN: dict[str, str] = {}
+#: the agents that use none of the heavy modules at rest (the arm does: its physics is its work)
+LIGHT_AT_REST = ("ltm", "stm", "wms", "goal", "speech", "executive", "rehearsal", "routine", "encoder")
+SETUP_KNOWN: dict[str, str] = {}
 
 
 def _params(names, known):
@@ -81,11 +75,10 @@ def test_an_agent_after_its_setup_maps_no_heavy_library(whole_group, agent):
 
 
 def test_the_heavy_libraries_are_seen_where_they_are_used(whole_group):
-    """The check above can fail: the arm's process maps MuJoCo (its physics) and the routine loop's Pinocchio."""
+    """The check above can fail: the arm's process maps MuJoCo (its physics)."""
     g, ps = whole_group
     pids = {a["name"]: a["pid"] for a in ps["agents"]}
     assert "mujoco" in heavy_mapped(pids["actuator"])
-    assert "pinocchio" in heavy_mapped(pids["routine"])
 
 
 _LEARNING = (*HEAVY, "isac_handwriting.models", "isac_skill_writing.recognition", "isac_skill_writing.skill")

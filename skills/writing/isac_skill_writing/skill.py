@@ -20,7 +20,6 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING, Any
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, Field
 
@@ -57,6 +56,8 @@ class WritingModelMeta(BaseModel):
 
 
 def _png(img: np.ndarray) -> bytes:
+    import cv2  # where a picture is made: the agents that read the skill's lexicon load no OpenCV
+
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise RuntimeError("could not encode a PNG")
@@ -66,6 +67,8 @@ def _png(img: np.ndarray) -> bytes:
 
 def _latent_picture(x: np.ndarray, size: int = 160) -> np.ndarray:
     """The motion model's latent trajectory (the paper's Figure 14) as a small picture."""
+    import cv2
+
     img = np.full((size, size, 3), 255, np.uint8)
     m = 10
     p = np.c_[m + x[:, 0] * (size - 2 * m), size - m - x[:, 1] * (size - 2 * m)].astype(np.int32)
