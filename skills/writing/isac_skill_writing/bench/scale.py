@@ -438,7 +438,7 @@ def bench_scale(data: str | Path | None = None, *, sizes: tuple[int, ...] = (10,
                 parts: tuple[str, ...] = ("memory", "commands", "robots"), seed: int = 0,
                 body: Any = None, progress: bool = True) -> dict[str, Any]:
     """The three parts of the module docstring; ``parts`` picks some. The goals of :data:`GOALS` are judged
-    in ``judged`` (and by the rows of :func:`isac_skill_writing.bench.specs._scale_rows`)."""
+    in ``judged`` (and by :func:`rows`, the table of ``isac bench scale`` and of ``isac bench all``)."""
     unknown = set(parts) - {"memory", "commands", "robots"}
     if unknown:
         raise ValueError(f"parts are memory, commands, robots; not {sorted(unknown)}")
