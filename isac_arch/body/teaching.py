@@ -411,9 +411,11 @@ class TeachingSession:
         self._sim0 = physics.time
         self.t_sim_from: float | None = None
         self.t_sim_to: float | None = None
+        self._K = len(self.world)
         physics.teach_mode()
         if self.hand:
             physics.hold_tool(self.R0)
+            self._hand_view = physics.data.mocap_pos[physics._hand_mocap]  # a view into MuJoCo's buffer
         mujoco.mj_forward(physics.model, physics.data)  # the state's derived quantities, as the first step reads
         self._fresh = True  # derived quantities (poses, contacts and their forces) match qpos and the wrench held
 
@@ -490,6 +492,13 @@ class TeachingSession:
         ph = self.physics
         m, d = ph.model, ph.data
         k = k0 = self.k
+        if (n == 1 and self.hand and observe is None and track is None and k < self._K
+                and k != self.n_pre + self._si * self.n_sub):  # one step between samples (the actuator's loop)
+            self._hand_view[:] = self.hand_path[k]
+            mujoco.mj_step(m, d)
+            self.k = k + 1
+            mujoco.mj_forward(m, d)
+            return 1
         k_end = min(k + int(n), len(self.world))
         if k >= k_end:
             return 0
