@@ -136,7 +136,8 @@ class ActuatorAgent(Agent):
 
         self.body = load_body(self.cfg.body)
         self.physics = BodyPhysics(self.body)
-        self.scratch = BodyPhysics(self.body)  # a private copy at home: teachers plan and check their paths on it
+        # a private copy at home: teachers plan and check their paths on it (no teacher's hand: it never teaches)
+        self.scratch = BodyPhysics(self.body, hand=False)
         self.kin_model = build_model(self.body)  # the constant model the teachers' reachability checks use
         self.physics.reset()
         self.physics.data.time = self._clock_start()
@@ -267,8 +268,7 @@ class ActuatorAgent(Agent):
         ph = self.physics
         demo = self.demo
         if demo is not None:
-            for _ in range(self.steps_per_control):  # the teacher's drag, one physics step at a time
-                demo.session.step()
+            demo.session.advance(self.steps_per_control)  # the teacher's drag: the same steps as step() each
             n = 1
         else:
             if self.estopped is None:

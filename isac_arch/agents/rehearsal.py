@@ -136,7 +136,7 @@ class InternalRehearsalAgent(Agent):
 
             self.observer_classes = discover_observers()
             self.tracker_model = build_model(self.body)
-            self.physics = BodyPhysics(self.body)
+            self.physics = BodyPhysics(self.body, hand=False)  # it never teaches: no teacher's hand to step
         return self.physics, self.tracker_model
 
     def op_rehearse(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> Reply:
