@@ -86,6 +86,10 @@ class ActuatorParams(AgentParams):
     rest_publish_hz: Hz = 5.0
     rest_after_s: float = _real(0.5, ge=0, le=60.0)
     demo_tail_s: float = _real(0.05, ge=0, le=10.0)
+    # realtime pacing: control steps a late loop runs to catch up with the wall clock, per tick, and the largest
+    # lag it catches up (beyond it the clock runs on from now)
+    catch_up_steps: int = Field(1, ge=0, le=100)
+    catch_up_max_s: float = _real(0.1, ge=0, le=10.0)
     safety: SafetyParams = Field(default_factory=SafetyParams)
     observers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each observer's own config
     teachers: dict[str, dict[str, Any]] = Field(default_factory=dict)  # each teacher's own config

@@ -224,6 +224,14 @@ class ActuatorAgent(Agent):
         self.rests = 0  # how many times the arm came to rest (a state op figure)
         self.last_activity = time.monotonic()
         self._rest_wall0 = self._rest_sim0 = 0.0
+        # realtime pacing: the simulation keeps the wall clock's time. A loop that lost the CPU for a few control
+        # periods (a busy machine, a flood through the router) runs the steps it missed, at most catch_up_steps
+        # more per tick, so that what arrives meanwhile (a stop, a percept) is still taken between them; a lag of
+        # more than catch_up_max_s is dropped (the clock runs on from now)
+        self.catch_up_steps = int(self.params.get("catch_up_steps", 1))
+        self.catch_up_max_s = float(self.params.get("catch_up_max_s", 0.1))
+        self.caught_up = 0  # control steps run to catch up (a state op figure)
+        self._wall0, self._sim0 = time.monotonic(), self.physics.time
         # the keys polled while the arm moves (as the agent framework subscribed them): by callback at rest
         polled = self.polled_keys(self.params)
         self._polled_exprs = ([self.bb.pattern("cmd.actuator")] if "cmd.actuator" in polled else []) + (
@@ -364,6 +372,19 @@ class ActuatorAgent(Agent):
             return f"the joints move ({qd:.2g} rad/s)"
         return None
 
+    def _catch_up(self) -> None:
+        """Realtime pacing: the control steps this loop missed since its clock's anchor (see ``catch_up_steps``)."""
+        now = time.monotonic()
+        behind = int((self._sim0 + (now - self._wall0) - self.physics.time) / self.control_dt + 1e-6)
+        if behind * self.control_dt > self.catch_up_max_s:
+            self._wall0, self._sim0 = now, self.physics.time  # too far behind: from now on
+            return
+        for _ in range(min(behind, self.catch_up_steps)):
+            if self.resting or self.bb.inbox.qsize():  # something to take first (a percept, a query): the loop
+                return  # takes it, and the next tick catches up on
+            self.control_step()
+            self.caught_up += 1
+
     def _may_rest(self) -> bool:
         return self._awake_because() is None
 
@@ -404,6 +425,7 @@ class ActuatorAgent(Agent):
             self.bb.set_polled(ke, True)
         self.tick_hz = self.control_hz  # the loop's next tick was due long ago: it runs at once
         self._rest_batch()  # up to the wall clock first: what comes next happens now
+        self._wall0, self._sim0 = time.monotonic(), self.physics.time
 
     def estop(self, reason: str, *, source: str, t_percept: float | None = None,
               received: float | None = None) -> None:
@@ -536,6 +558,8 @@ class ActuatorAgent(Agent):
         if self.pacing == "fast" and (self._in_flight() or time.monotonic() - self.last_setpoint_wall < 0.1):
             return  # setpoints are driving the steps
         self.control_step()
+        if self.pacing == "realtime":
+            self._catch_up()
         if self._may_rest():
             self._rest()
             return
@@ -737,7 +761,7 @@ class ActuatorAgent(Agent):
         ph = self.physics
         return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.tool_position().tolist(),
                 "body": self.body.describe(),
-                "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls,
+                "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls, "caught_up": self.caught_up,
                 "resting": self.resting, "rests": self.rests, "rest_publish_hz": self.rest_hz,
                 "awake_because": None if self.resting else self._awake_because(),
                 "published": dict(self.published), "demand": {k: sorted(v) for k, v in self.demand.items()},

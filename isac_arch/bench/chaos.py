@@ -283,7 +283,8 @@ def flood_actuator(g: Any, seconds: float, *, percepts_every_s: float = 1.0,
     ready.wait(60)
     estops = g.listen("event/estop")
     rss0 = _rss_mb(pid)
-    s0, w0 = st["steps"], time.monotonic()
+    # the steps from now: the flooder's start-up (seconds on a busy machine) is no part of the window
+    s0, w0 = g.request("actuator.query", "state").data["steps"], time.monotonic()
     go.set()
     stops, sent, lat = [], 0, []
     t_end = w0 + seconds
@@ -386,11 +387,13 @@ def hostile(g: Any) -> dict[str, Any]:
 
 
 def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = MOMENTS, seed: int = 7,
-                flood_s: float = 20.0, still_s: float = 2.0, item: str | None = None, command: str | None = None,
+                flood_s: float = 20.0, floods: int = 5, still_s: float = 2.0, item: str | None = None,
+                command: str | None = None,
                 pairs: list[tuple[str, str]] | None = None,
                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Every agent (or ``agents``) killed at every moment (or ``moments``), or just the ``(agent, moment)``
-    ``pairs``; then the outsider, the hostile input and the flood (``flood_s`` = 0: none)."""
+    ``pairs``; then the outsider, the hostile input and ``floods`` floods of ``flood_s`` each (0: none) on one
+    group, one after the other (``flood``: the one of the lowest control rate, ``floods``: each)."""
     from ..cli.arm import teach
     from ..testing import running_group
 
@@ -426,10 +429,14 @@ def bench_chaos(*, agents: list[str] | None = None, moments: tuple[str, ...] = M
             out["outsider"] = outsider(g)
             say("hostile input from an insider's login")
             out["hostile"] = hostile(g)
-        if flood_s > 0:
+        if flood_s > 0 and floods > 0:
             with running_group(Path(d) / "flood", agents=["actuator", "routine"]) as g:
-                say(f"flooding the actuator's keys for {flood_s:g} s")
-                out["flood"] = flood_actuator(g, flood_s)
+                out["floods"] = []
+                for i in range(floods):
+                    say(f"flooding the actuator's keys for {flood_s:g} s ({i + 1} of {floods})")
+                    out["floods"].append(flood_actuator(g, flood_s))
+                    say(f"  -> control rate {out['floods'][-1]['control_rate_share']:.1%} of nominal")
+                out["flood"] = min(out["floods"], key=lambda f: f["control_rate_share"])
     return out
 
 

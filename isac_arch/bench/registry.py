@@ -154,10 +154,14 @@ def _chaos_rows(r: dict[str, Any]) -> list[Row]:
                                                                                else ""), "0", not obeyed))
     f = r.get("flood")
     if f:
+        shares = [x["control_rate_share"] for x in r.get("floods", [])]
         rows += [
             Row("flood: messages sent on the actuator's keys", f"{f['messages_sent']:,} in {f['seconds']:g} s"),
-            Row("flood: control rate / nominal", f"{f['control_rate_share']:.1%} of {f['control_hz']:g} Hz", "≥ 95 %",
+            Row("flood: control rate / nominal" + (" (the lowest flood)" if len(r.get("floods", [])) > 1 else ""),
+                f"{f['control_rate_share']:.1%} of {f['control_hz']:g} Hz", "≥ 95 %",
                 at_least(f["control_rate_share"], 0.95)),
+            *([Row("floods at ≥ 95 % of the control rate", f"{sum(x >= 0.95 for x in shares)} of {len(shares)} "
+                   f"({', '.join(f'{x:.1%}' for x in shares)})")] if len(shares) > 1 else []),
             Row("flood: over-limit percepts that stopped the arm", f"{f['stops']} / {f['percepts_sent']}"),
             Row("flood: reactive stop p99", "-" if f["stop_steps_p99"] is None else
                 f"{f['stop_steps_p99']:.0f} control steps", "≤ 1 step", at_most(f["stop_steps_p99"], 1.0)),

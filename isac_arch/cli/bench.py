@@ -104,6 +104,7 @@ def bench_chaos_cmd(
     moments: Annotated[str, typer.Option(help="When to kill: teaching, planning, writing")] = \
         "teaching,planning,writing",
     flood_s: Annotated[float, typer.Option(help="Seconds of flood on the actuator's keys (0: none)")] = 20.0,
+    floods: Annotated[int, typer.Option(help="How many floods, one after the other (the goal: every one)")] = 5,
     seed: Annotated[int, typer.Option(help="Seed of the moments' random delays")] = 7,
     item: Annotated[Optional[str], typer.Option(help="What to teach (default: the writing skill's '1')")] = None,
     command: Annotated[Optional[str], typer.Option(help="The command that uses it (default: 'write one')")] = None,
@@ -119,7 +120,8 @@ def bench_chaos_cmd(
         fail(f"--moments takes {', '.join(MOMENTS)}; got {moments!r}", code=2)
     names = [a.strip() for a in agents.split(",")] if agents else None
     try:
-        r = bench_chaos(agents=names, moments=ms, flood_s=flood_s, seed=seed, item=item, command=command,
+        r = bench_chaos(agents=names, moments=ms, flood_s=flood_s, floods=floods, seed=seed, item=item,
+                        command=command,
                         progress=lambda s: err_console.print(s, highlight=False))
     except ValueError as exc:
         fail(str(exc), code=2)

@@ -224,15 +224,24 @@ def test_pause_resume_and_the_handover_between_polled_and_callback_lose_nothing(
         assert seen == []
         bb.resume(key)
         time.sleep(0.3)
-        # a steady stream while the delivery switches back and forth: every message once, none twice
-        n = 3000
-        for i in range(n):
-            g.bb.publish(key, Event(name="handover_probe", data={"i": i}))
-            if i % 150 == 75:
-                bb.set_polled(key, not bb.polls)
+        # a steady stream while the delivery switches back and forth: every message once, none twice. In blocks
+        # of 150 (the switch in the middle of each), each block taken before the next is sent: a bounded ring or
+        # inbox drops what overflows it by design, and a busy machine can deliver a whole unbounded burst at once
+        n, block = 3000, 150
+
+        def taken(upto: int) -> bool:
             if bb.polls:
                 bb.poll(1000)
             take()
+            return len(seen) >= upto
+
+        for start in range(0, n, block):
+            for i in range(start, start + block):
+                g.bb.publish(key, Event(name="handover_probe", data={"i": i}))
+                if i == start + block // 2:
+                    bb.set_polled(key, not bb.polls)
+                taken(0)
+            g.wait_until(lambda: taken(start + block), 30, f"messages {start}..{start + block - 1}")
         bb.set_polled(key, False)  # the ring's last samples go to the inbox
         g.wait_until(lambda: (take(), len(seen) >= n)[1], 30, "every message of the stream")
         take()

@@ -11,7 +11,7 @@ from isac_arch.bench.chaos import bench_chaos
 
 def test_kills_during_work_are_answered_and_leave_nothing_stuck_or_moving():
     r = bench_chaos(pairs=[("routine", "writing"), ("actuator", "writing"), ("executive", "writing"),
-                           ("encoder", "teaching"), ("actuator", "teaching")], flood_s=3.0, seed=3)
+                           ("encoder", "teaching"), ("actuator", "teaching")], flood_s=3.0, floods=1, seed=3)
     kills = [k for k in r["kills"] if not k.get("killed_after_answer")]
     assert kills, r["kills"]
     for k in kills:
