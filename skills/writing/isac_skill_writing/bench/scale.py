@@ -426,6 +426,7 @@ def bench_robots(models: list[RealModel], counts: tuple[int, ...], *, idle_s: fl
             out[str(n)] = {"idle_cpu_percent": idle, "idle_pss_mb": pss, "idle_s": idle_s, "rates": rates,
                            "first_setpoint_ms": r["first_setpoint_ms"], "writer_state_after": writing,
                            "written_ok": None if resp is None else bool(resp.get("ok")),
+                           "written_text": None if resp is None else str(resp.get("text"))[:300],
                            "writer_control_rate_share": rates[0]["control_rate_share"]}
     return out
 
