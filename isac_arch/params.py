@@ -136,6 +136,9 @@ class RehearsalParams(AgentParams):
 class LtmParams(AgentParams):
     synchronous: Literal["FULL", "NORMAL"] = "FULL"
     timeout_s: Seconds = 10.0
+    #: a file up to this size is checked whole when the agent opens it (PRAGMA quick_check); a larger one is
+    #: checked but for its arrays' blocks, a damaged array found by the read that lands on it
+    full_check_max_mb: float = Field(256.0, ge=0, le=1e7)
 
 
 Vec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]

@@ -43,7 +43,7 @@ def test_safety_limits_outside_a_physical_range_are_refused(key, value, what):
 
 def test_an_unknown_parameter_is_refused_naming_the_known_ones():
     msg = _refused({"ISAC__AGENTS__ACTUATOR__PARAMS__PACINGG": "fast"})
-    assert "agents.actuator.params.pacingg: unknown parameter 'pacingg'" in msg and "pacing, safety" in msg
+    assert "agents.actuator.params.pacingg: unknown parameter 'pacingg'" in msg and "pacing, rest_after_s, rest_publish_hz, safety" in msg
     msg = _refused({"ISAC__AGENTS__ACTUATOR__PARAMS__SAFETY__FORCE_LIMIT": "10"})
     assert "unknown parameter 'force_limit'; safety knows force_limit_n, joint_margin_rad, wrench_limit_n" in msg
     assert "goal knows confirm_below, confirm_timeout_s" in _refused({"ISAC__AGENTS__GOAL__PARAMS__X": "1"})
