@@ -78,7 +78,7 @@ def test_isac_up_refuses_bad_parameters_in_one_line_and_starts_nothing(tmp_path)
     assert r.stderr.strip().splitlines() == [
         # the bad value came from the environment, and the line says so (issue 15), not the file
         "error: environment ISAC__AGENTS__LTM__PARAMS__SYNCHRONOUSS: agents.ltm.params.synchronouss: unknown "
-        "parameter 'synchronouss'; ltm knows synchronous, timeout_s"]
+        "parameter 'synchronouss'; ltm knows full_check_max_mb, synchronous, timeout_s"]
     # the skill's agent is imported and checked before a detached group is started
     r = _isac_up(_skill_config(tmp_path, {"gain": -1.0}))
     assert r.returncode == 2 and "agents.gain.params.gain: Input should be greater than 0" in r.stderr
