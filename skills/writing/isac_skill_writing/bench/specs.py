@@ -187,6 +187,18 @@ def _learning_plots(r: dict[str, Any]) -> dict[str, Any]:
     return {"learning_vs_N": fig}
 
 
+def _scale(**kw: Any) -> dict[str, Any]:
+    from isac_skill_writing.bench.scale import run
+
+    return run(**kw)
+
+
+def _scale_rows(r: dict[str, Any]) -> list[Row]:
+    from isac_skill_writing.bench.scale import rows
+
+    return rows(r)
+
+
 def _writing(**kw: Any) -> dict[str, Any]:
     from isac_skill_writing.bench.writing import bench_writing
 
@@ -279,7 +291,5 @@ BENCHMARKS = [
               {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots, serves="writing", labels=DIGITS),
     # its run and rows are isac_skill_writing.bench.scale's (imported when it runs: numpy only at import)
     Benchmark("scale", "Cost as the work grows: 10 to 10,000 models in memory, commands of 1 to 20 digits, "
-              "1 to 4 robots", lambda **kw: __import__("isac_skill_writing.bench.scale", fromlist=["run"]).run(**kw),
-              lambda r: __import__("isac_skill_writing.bench.scale", fromlist=["rows"]).rows(r),
-              {"progress": False}, issue="#26"),
+              "1 to 4 robots", _scale, _scale_rows, {"progress": False}, issue="#26"),
 ]
