@@ -131,14 +131,13 @@ class ActuatorAgent(Agent):
 
     def setup(self) -> None:
         from ..body import load_body
-        from ..body.kinematics import build_model
         from ..body.physics import BodyPhysics
 
         self.body = load_body(self.cfg.body)
         self.physics = BodyPhysics(self.body)
         # a private copy at home: teachers plan and check their paths on it (no teacher's hand: it never teaches)
         self.scratch = BodyPhysics(self.body, hand=False)
-        self.kin_model = build_model(self.body)  # the constant model the teachers' reachability checks use
+        self._kin_model: Any = None  # the teachers' kinematic model: made at the first teaching (kin_model)
         self.physics.reset()
         self.physics.data.time = self._clock_start()
         self._clock_stop = threading.Event()
@@ -241,6 +240,16 @@ class ActuatorAgent(Agent):
         self._rest_on = threading.Event()
         self._rest_tick_queued = False
         threading.Thread(target=self._rest_clock, args=(self._clock_stop,), name="rest-clock", daemon=True).start()
+
+    @property
+    def kin_model(self) -> Any:
+        """The constant Pinocchio model the teachers' reachability checks use, built at the first teaching: an arm
+        that is never taught carries no Pinocchio."""
+        if self._kin_model is None:
+            from ..body.kinematics import build_model
+
+            self._kin_model = build_model(self.body)
+        return self._kin_model
 
     def _clock_start(self) -> float:
         # the simulation clock is monotonic across restarts of this agent: everything stamped with it (the
