@@ -71,9 +71,10 @@ def test_agents_of_one_process_name_share_it_each_with_its_own_session_token_and
 def test_the_supervisor_carries_no_agent_module_and_sleeps_until_something_happens(shared):
     sup = shared.ps()["supervisor_pid"]
     assert _heavy(sup) == set(), _heavy(sup)
-    # the check itself sees them where they are: the actuator's process has MuJoCo, the routine loop's Pinocchio
+    # the check itself sees them where they are: the actuator's process has MuJoCo (its physics; the routine
+    # loop and the teachers load Pinocchio at their first use, not at rest)
     by = {a["name"]: a for a in shared.ps()["agents"]}
-    assert {"libmujoco", "pinocchio"} <= _heavy(by["actuator"]["pid"]) | _heavy(by["routine"]["pid"])
+    assert "libmujoco" in _heavy(by["actuator"]["pid"])
     # nothing asked of it and no agent changing: its main thread does not wake (a 50 ms poller woke 40 times)
     before = _ctxt_switches(sup)
     time.sleep(2.0)
