@@ -42,7 +42,6 @@ import os
 import queue
 import tempfile
 import time
-import uuid
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -290,31 +289,14 @@ def command_for(n: int) -> str:
 
 def _first_setpoint(g: Any, text: str, *, wait_done: bool, timeout: float = 300.0) -> dict[str, Any]:
     """Say ``text``; seconds to the first setpoint on ``cmd/actuator``; with ``wait_done`` the response too."""
-    from isac_arch.messages import TextCommand
+    from .writing import timed_command
 
     sp = g.listen("cmd/actuator")
     ev = g.listen("event/**")
     for q in (sp, ev):
         while not q.empty():
             q.get_nowait()
-    rid = uuid.uuid4().hex[:10]
-    t0 = time.perf_counter()
-    g.inject("percept/text", TextCommand(text=text, request_id=rid))
-    first, resp = None, None
-    deadline = time.time() + timeout
-    while time.time() < deadline and resp is None and (wait_done or first is None):
-        if first is None:
-            try:
-                sp.get(timeout=0.001)
-                first = time.perf_counter() - t0
-            except queue.Empty:
-                pass
-        try:
-            m = ev.get(timeout=0.002)
-        except queue.Empty:
-            continue
-        if getattr(m.payload, "request_id", None) == rid and getattr(m.payload, "name", None) == "response":
-            resp = m.payload.data
+    rid, first, resp = timed_command(g, sp, ev, text, timeout=timeout, wait_done=wait_done)
     out: dict[str, Any] = {"first_setpoint_ms": None if first is None else first * 1e3}
     if resp is not None:
         out["ok"] = bool(resp.get("ok"))

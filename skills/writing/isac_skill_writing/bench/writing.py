@@ -125,6 +125,38 @@ def _teacher_moves(path: Any) -> list[np.ndarray]:
     return [path.xyz_page_mm[a:b, :2] for a, b in runs(inner & ~pd)]
 
 
+def timed_command(g: Any, sp: "queue.Queue", ev: "queue.Queue", text: str, *, timeout: float,
+                  wait_done: bool = True, on_event: Any = None) -> tuple[str, float | None, dict[str, Any] | None]:
+    """Say ``text`` to the group (a new request id) and time it: ``(request id, seconds to the first setpoint on
+    ``sp`` or None, the data of its ``response`` event from ``ev`` or None)``, waiting for the response unless
+    ``wait_done`` is False (then only for the first setpoint). ``on_event(payload)`` sees every other event."""
+    from isac_arch.messages import TextCommand
+
+    rid = uuid.uuid4().hex[:10]
+    t0 = time.perf_counter()
+    g.inject("percept/text", TextCommand(text=text, request_id=rid))
+    first: float | None = None
+    resp: dict[str, Any] | None = None
+    deadline = time.time() + timeout
+    while time.time() < deadline and resp is None and (wait_done or first is None):
+        if first is None:
+            try:
+                sp.get(timeout=0.001)
+                first = time.perf_counter() - t0
+            except queue.Empty:
+                pass
+        try:
+            m = ev.get(timeout=0.002)
+        except queue.Empty:
+            continue
+        p = m.payload
+        if getattr(p, "request_id", None) == rid and getattr(p, "name", None) == "response":
+            resp = p.data
+        elif on_event is not None:
+            on_event(p)
+    return rid, first, resp
+
+
 def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int = 0,
                   progress: bool = True, pacing: str = "fast",
                   overrides: dict[str, Any] | None = None, body: str | None = None) -> dict[str, Any]:
@@ -133,7 +165,7 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
     (``{"agents.actuator.params.setpoint_timeout_s": 0.1}``)."""
     from isac_arch.body import load_body
     from isac_arch.cli.arm import teach
-    from isac_arch.messages import Control, TextCommand
+    from isac_arch.messages import Control
     from isac_arch.testing import running_group
     from isac_handwriting.strokes import load_characters, teacher_path
 
@@ -182,29 +214,15 @@ def bench_writing(data: str | Path | None = None, *, limit: int = 20, seed: int 
                 _page(g, "clear")
                 while not sp.empty():
                     sp.get_nowait()
-                rid = uuid.uuid4().hex[:10]
                 stalls0 = g.request("actuator.query", "state").data.get("stalls", 0)
-                t0 = time.perf_counter()
-                g.inject("percept/text", TextCommand(text=f"write {WORDS[int(d.label)]}", request_id=rid))
-                first = None
-                resp = None
                 holds: list[str] = []
-                deadline = time.time() + 120
-                while time.time() < deadline and resp is None:
-                    if first is None:
-                        try:
-                            sp.get(timeout=0.001)
-                            first = time.perf_counter() - t0
-                        except queue.Empty:
-                            pass
-                    try:
-                        m = ev.get(timeout=0.005)
-                    except queue.Empty:
-                        continue
-                    if getattr(m.payload, "request_id", None) == rid and m.payload.name == "response":
-                        resp = m.payload.data
-                    elif getattr(m.payload, "name", None) == "arm_held":  # a stall: no setpoint came in time
-                        holds.append(f"{m.payload.data.get('reason')} at t_sim {m.payload.data.get('t_sim', 0.0):.3f}")
+
+                def held(p: Any) -> None:
+                    if getattr(p, "name", None) == "arm_held":  # a stall: no setpoint came in time
+                        holds.append(f"{p.data.get('reason')} at t_sim {p.data.get('t_sim', 0.0):.3f}")
+
+                _, first, resp = timed_command(g, sp, ev, f"write {WORDS[int(d.label)]}", timeout=120.0,
+                                               on_event=held)
                 if resp is None:
                     row["error"] = "no response within 120 s"
                     continue
