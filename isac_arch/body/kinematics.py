@@ -313,6 +313,19 @@ def inverse_kinematics(
 _REVOLUTE_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
 
 
+def _hinge_jacobian(p: NDArray, axes: list[NDArray], origins: list[NDArray], ivs: list[int], nv: int) -> NDArray:
+    """(N, 6, nv) world-aligned Jacobians of the points ``p`` (N, 3) of a chain of hinges: each hinge ``iv`` with
+    its axis and a point on it, (N, 3) each, gives the linear velocity ``a x (p - o)`` and the angular ``a``."""
+    J = np.zeros((len(p), 6, nv))
+    for a, o, iv in zip(axes, origins, ivs):
+        r = p - o
+        J[:, 0, iv] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]
+        J[:, 1, iv] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
+        J[:, 2, iv] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
+        J[:, 3:, iv] = a
+    return J
+
+
 class _ToolChain:
     """The revolute joints from the world to the tool frame of a :func:`build_model` model, as arrays: the tool's
     pose and Jacobian for many configurations at once (numpy over the rows; the same placements and axes
@@ -359,14 +372,7 @@ class _ToolChain:
             cols[j], cols[k] = c * cols[j] + s_ * cols[k], c * cols[k] - s_ * cols[j]
         for i, v in self._tool_shift:
             p = p + cols[i] * v
-        J = np.zeros((N, 6, self.nv))
-        for a, o, iv in zip(axes, origins, ivs):
-            r = p - o
-            J[:, 0, iv] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]  # a x (p_tool - o): the hinge's linear velocity
-            J[:, 1, iv] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
-            J[:, 2, iv] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
-            J[:, 3:, iv] = a
-        return p, np.stack(cols, axis=2), J
+        return p, np.stack(cols, axis=2), _hinge_jacobian(p, axes, origins, ivs, self.nv)
 
     @classmethod
     def of(cls, model: pin.Model) -> "_ToolChain | None":
@@ -434,14 +440,7 @@ class _ToolChain:
             R = R + np.sin(th)[:, None, None] * right(R, sk[0]) + (1.0 - np.cos(th))[:, None, None] * right(R, sk[1])
         p_t = p + right(R, self.p_f[:, None])[..., 0]
         R_t = right(R, self.R_f)
-        J = np.zeros((N, 6, self.nv))
-        for a, o, iv in zip(axes, origins, cols):
-            r = p_t - o
-            J[:, 0, iv] = a[:, 1] * r[:, 2] - a[:, 2] * r[:, 1]  # a x (p_tool - o): the hinge's linear velocity
-            J[:, 1, iv] = a[:, 2] * r[:, 0] - a[:, 0] * r[:, 2]
-            J[:, 2, iv] = a[:, 0] * r[:, 1] - a[:, 1] * r[:, 0]
-            J[:, 3:, iv] = a
-        return p_t, R_t, J
+        return p_t, R_t, _hinge_jacobian(p_t, axes, origins, cols, self.nv)
 
 
 def _log3_rows(R: NDArray[np.float64]) -> NDArray[np.float64]:
