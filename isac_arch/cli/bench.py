@@ -118,6 +118,9 @@ def bench_chaos_cmd(
     bad = [m for m in ms if m not in MOMENTS]
     if bad or not ms:
         fail(f"--moments takes {', '.join(MOMENTS)}; got {moments!r}", code=2)
+    if floods < 0 or flood_s < 0:
+        fail(f"--floods takes a count and --flood-s seconds, 0 or more (0: no flood); got {floods} and {flood_s:g}",
+             code=2)
     names = [a.strip() for a in agents.split(",")] if agents else None
     try:
         r = bench_chaos(agents=names, moments=ms, flood_s=flood_s, floods=floods, seed=seed, item=item,
