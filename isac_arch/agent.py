@@ -59,6 +59,16 @@ __all__ = ["Agent", "Call", "Deferred", "Future", "Task", "PHASES", "load_agent_
 
 log = logging.getLogger("isac.agent")
 
+#: how much of one argument :meth:`Agent.log_work` writes (the rest is elided, its length said)
+LOG_ARG_CHARS = 120
+
+
+def _cut(value: Any) -> Any:
+    if isinstance(value, (int, float)) or value is None:
+        return value
+    s = str(value)
+    return s if len(s) <= LOG_ARG_CHARS else f"{s[:LOG_ARG_CHARS]}… ({len(s)} characters)"
+
 #: a task: a generator that yields :class:`Call` requests and gets their results back
 Task = Generator["Call", Any, Any]
 
@@ -188,6 +198,13 @@ class Agent(AgentBase):
         self._unknown_events: set[str] = set()
         # bad messages per key: (how many since the last report, when it was) - one report a second per key
         self._bad: dict[str, list[float]] = {}
+
+    def log_work(self, request_id: str | None, message: str, *args: Any) -> None:
+        """One line at info of the work this agent does for a request (a command, a teaching), tagged with
+        the request's id, ``[req ID]``, so that ``isac logs`` follows one command across agents; every
+        argument is cut to :data:`LOG_ARG_CHARS` characters (an utterance or a word may be long)."""
+        cut = tuple(_cut(a) for a in args)
+        self.log.info("[req %s] " + message, request_id or "-", *cut)
 
     # lifecycle hooks -------------------------------------------------------------------------------
     def setup(self) -> None:
