@@ -131,6 +131,12 @@ class Plan:
     tool_contact: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     force: np.ndarray | None = None
+    #: observer operations the executive runs once the rehearsal has passed, before the arm moves (e.g. take
+    #: a new sheet: the page observer saves the old one and clears); their results land in the goal's
+    #: ``results[k]["before"]``, and a saved file is named in the command's answer
+    before: list[ObserverAction] = field(default_factory=list)
+    #: a sentence the command's answer carries (e.g. "on a new sheet"), said once the goal is done
+    note: str = ""
 
 
 @dataclass

@@ -33,7 +33,7 @@ from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
 from ..messages import Event, LearnArgs, NoArgs, Reply, json_safe
 from ..skills import (
-    Episode, Execution, Goal, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, discover_skills)
+    Episode, Execution, Goal, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, discover_skills)
 
 __all__ = ["CentralExecutiveAgent", "STATES", "plan_arrays"]
 
@@ -295,8 +295,9 @@ class CentralExecutiveAgent(Agent):
         for task.index, g in enumerate(task.goals):
             yield from self._goal(task, g)
         done = ", ".join(r["words"] for r in task.results)
+        notes = "".join(f"; {n}" for n in dict.fromkeys(r["note"] for r in task.results if r.get("note")))
         saved = [f for r in task.results for f in r.get("saved", [])]
-        self._respond(task, True, f"done: {done}" + (f"; saved {saved[-1]}" if saved else ""),
+        self._respond(task, True, f"done: {done}{notes}" + (f"; saved {saved[-1]}" if saved else ""),
                       duration_s=time.time() - task.started)
 
     def _goal(self, task: Task, g: dict[str, Any]) -> Iterator[Any]:
@@ -306,6 +307,10 @@ class CentralExecutiveAgent(Agent):
         timing: dict[str, float] = {}
         actuator, models, plan = yield from self._planning(task, skill, goal, timing)
         rehearsal, res = yield from self._rehearsing(task, skill, goal, plan, actuator["q"], models, timing)
+        if plan.before:  # what the skill needs done before the arm moves (e.g. a new sheet)
+            yield from self._observer_actions(plan.before, res, into="before")
+        if plan.note:
+            res["note"] = plan.note
         done = yield from self._handing_over(task, goal, plan, rehearsal, actuator["q"])
         report = yield from self._executing(task, goal, done, res)
         execution, outcome = yield from self._assessing(task, skill, goal, plan, report, res)
@@ -458,7 +463,7 @@ class CentralExecutiveAgent(Agent):
         except Exception as exc:  # a bug in the skill: the execution is still stored, as failed
             outcome = Outcome(ok=False, reason=f"the skill could not judge it: {type(exc).__name__}: {exc}")
         res.update({"outcome_ok": outcome.ok, "outcome": outcome.data})
-        yield from self._outcome_actions(outcome, res)
+        yield from self._observer_actions(outcome.actions, res)
         return execution, outcome
 
     def _storing(self, task: Task, g: dict[str, Any], skill: Skill, models: list[StoredModel], plan: Plan,
@@ -516,18 +521,22 @@ class CentralExecutiveAgent(Agent):
                 res.setdefault("observation_errors", {})[name] = str(exc)
         return observations
 
-    def _outcome_actions(self, outcome: Outcome, res: dict[str, Any]) -> Iterator[Any]:
-        """The outcome's observer actions, run in order; their results, saved files and errors go to ``res``."""
-        for act in outcome.actions:
+    def _observer_actions(self, actions: list[ObserverAction], res: dict[str, Any], *,
+                          into: str = "actions") -> Iterator[Any]:
+        """Observer actions (a plan's ``before``, an outcome's), run in order; their results go to ``res[into]``,
+        saved files to ``res["saved"]``, errors to ``res[into + "_errors"]``."""
+        for act in actions:
             try:
                 a = yield self.call("actuator.query", "observe", {"observer": act.observer, "op": act.op,
                                                                   "args": act.args}, timeout=10.0)
                 if a.ok:
-                    res.setdefault("actions", {})[f"{act.observer}.{act.op}"] = a.data
+                    res.setdefault(into, {})[f"{act.observer}.{act.op}"] = a.data
                     if isinstance(a.data, dict) and a.data.get("path"):  # a file the action saved
                         res.setdefault("saved", []).append(a.data["path"])
+                else:
+                    res.setdefault(into.removesuffix("s") + "_errors", {})[f"{act.observer}.{act.op}"] = a.error
             except QueryFailed as exc:
-                res.setdefault("action_errors", {})[f"{act.observer}.{act.op}"] = str(exc)
+                res.setdefault(into.removesuffix("s") + "_errors", {})[f"{act.observer}.{act.op}"] = str(exc)
 
     # -- queries ------------------------------------------------------------------------------------------
     def op_state(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
