@@ -261,17 +261,26 @@ def _writing_rows(r: dict[str, Any]) -> list[Row]:
 
 def _writing_plots(r: dict[str, Any]) -> dict[str, Any]:
     import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.patches import Patch
 
-    rows = [x for x in r.get("rows") or [] if "rms_mm" in x]
+    rows = sorted((x for x in r.get("rows") or [] if "rms_mm" in x), key=lambda x: (x["label"], x.get("writer", "")))
     if not rows:
         return {}
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.bar(range(len(rows)), [x["rms_mm"] for x in rows], color="0.4")
-    ax.axhline(1.0, color="r", lw=1, label="goal 1.0 mm")
-    ax.set_xticks(range(len(rows)), [x["label"] for x in rows])
-    ax.set_ylabel("ink vs teacher RMS, mm")
-    ax.set_title("Written digits against the teacher's path")
-    ax.legend()
+    # one bar per digit written, each under its digit and its writer (the bench draws several writers of each
+    # digit: a bare 0-9 twice did not say which bar was whose); its colour says whether it was read back
+    read = ["read" not in x or x["read"] == x["label"] for x in rows]
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.42 * len(rows) + 1.5), 4.2))
+    ax.bar(range(len(rows)), [x["rms_mm"] for x in rows], color=["0.4" if ok else "tab:red" for ok in read])
+    goal = ax.axhline(0.5, color="tab:green", lw=1, ls="--")
+    med = ax.axhline(float(np.median([x["rms_mm"] for x in rows])), color="tab:blue", lw=1)
+    ax.set_xticks(range(len(rows)), [f"{x['label']}  {x.get('writer', '')}" for x in rows], rotation=70,
+                  fontsize=7, ha="right", rotation_mode="anchor")
+    ax.set_xlabel("digit commanded and the writer whose demonstration was taught")
+    ax.set_ylabel("ink vs teacher, symmetric RMS (mm)")
+    ax.set_title(f"Written digits against the teacher's path ({len(rows)} digits)")
+    ax.legend([Patch(color="0.4"), Patch(color="tab:red"), med, goal],
+              ["read back as commanded", "read back otherwise", "median", "goal: median ≤ 0.5 mm"], fontsize=8)
     return {"writing_rms": fig}
 
 
