@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "on_demand_streams", "render_markdown"]
+__all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "on_demand_streams", "render_markdown",
+           "normalise", "spelling", "unknown_key"]
 
 ROOT = "isac"
 
@@ -145,6 +146,56 @@ def on_demand_streams(robot: str, keyexpr: str) -> list[str]:
 
     ke = zenoh.KeyExpr(keyexpr)
     return [k.name for k in KEYS if k.on_demand and ke.intersects(zenoh.KeyExpr(pattern(robot, k.name)))]
+
+
+def spelling(name: str) -> str:
+    """How a key of ``KEYS`` is written on the wire, relative to ``isac/<robot>/``: its path, ``{x}`` parts as
+    ``*`` (``sensor.force`` -> ``sensor/force``, ``cmd.control`` -> ``cmd/control/*``). What ``isac ps --wide`` and
+    ``isac graph`` show, so that a key they show can be given as it is to ``watch``, ``topics``, ``record``."""
+    import re
+
+    return re.sub(r"\{[a-z_]+\}", "*", spec(name).path)
+
+
+def normalise(keyexpr: str) -> str:
+    """``keyexpr`` in the one spelling of the wire: a key named as in ``KEYS`` (``sensor.force``,
+    ``cmd.control/actuator``) becomes its path (``sensor/force``, ``cmd/control/actuator``); a path is left as it
+    is. Only the first chunk of the key (after ``isac/<robot>/``, when absolute) is a key's name: a later chunk may
+    hold a dot of its own (``demand/sensor.joint_state/cli``). A bare name whose path has parts (``event``) takes
+    them all (``event/*``)."""
+    chunks = keyexpr.split("/")
+    lead = 2 if len(chunks) > 2 and chunks[0] == ROOT else 0
+    head = chunks[lead] if len(chunks) > lead else ""
+    if head not in _BY_NAME or head == spec(head).path:
+        return keyexpr
+    path = spec(head).path.split("/")
+    fixed = [c for c in path if not c.startswith("{")]
+    rest = chunks[lead + 1:]
+    if not rest:
+        rest = ["*" for c in path if c.startswith("{")]
+    return "/".join([*chunks[:lead], *fixed, *rest])
+
+
+def unknown_key(keyexpr: str) -> str | None:
+    """Why the absolute key expression ``keyexpr`` (``isac/<robot>/...``, normalised) can name no key of the
+    blackboard, with the keys it is close to; None when it matches some (or is not under ``isac/``: another's)."""
+    import difflib
+
+    import zenoh
+
+    chunks = keyexpr.split("/")
+    if len(chunks) < 3 or chunks[0] != ROOT or chunks[1] in ("**",):
+        return None
+    robot, rel = chunks[1], "/".join(chunks[2:])
+    ke = zenoh.KeyExpr(keyexpr)
+    if any(ke.intersects(zenoh.KeyExpr(f"{ROOT}/{robot}/" + spelling(k.name))) for k in KEYS):
+        return None
+    known = sorted({spelling(k.name) for k in KEYS})
+    close = difflib.get_close_matches(rel, known, n=3, cutoff=0.5)
+    if not close:  # a key of the right family, if its first chunk is one's
+        close = [k for k in known if k.split("/")[0] == rel.split("/")[0]][:3]
+    hint = f": did you mean {' or '.join(close)}?" if close else ""
+    return f"no key of the blackboard is {rel!r}{hint} (`isac docs blackboard` lists them; '**' is every key)"
 
 
 def render_markdown() -> str:

@@ -90,7 +90,8 @@ def _inject_refusal(key: str, kind: str) -> str | None:
                 f"e.g. percept/text")
     spec = K.match(key)
     if spec is None:
-        return f"{key} is not a key of the blackboard: `isac docs blackboard` lists them (docs/blackboard.md)"
+        return K.unknown_key(key) or (f"{key} is not a key of the blackboard: `isac docs blackboard` lists them "
+                                      "(docs/blackboard.md)")
     if kind not in spec.kinds:
         expected = ", ".join(spec.kinds) if spec.kinds else "no message (it is a liveliness token)"
         return f"a message of kind {kind!r} does not belong on {key} ({spec.name}): it carries {expected}"

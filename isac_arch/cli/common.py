@@ -79,8 +79,32 @@ def get_config(path: Path | None = None, *, locate: bool = True) -> Config:
     if locate and explicit is None and "ISAC_CONFIG" not in os.environ:
         cfg = _locate(cfg)
     if locate:
+        cfg = _remembered_listen(cfg)
         cfg = _joined(cfg)
     return cfg
+
+
+def _remembered_listen(cfg: Config) -> Config:
+    """Where the group of this data dir listens, when it runs: ``isac up --port 7913`` in a folder, then a plain
+    ``isac ps`` there finds it on 7913, as it does from another folder (its supervisor registered where it
+    listens, see :func:`isac_arch.supervisor.registered_groups`). A port named on purpose (``--port``,
+    ``ISAC__ZENOH__LISTEN``) is taken as it is."""
+    from ..supervisor import registered_groups
+
+    if OPTIONS.port is not None or "ISAC__ZENOH__LISTEN" in os.environ:
+        return cfg
+    info = _local_group(cfg)
+    if info is None:
+        return cfg
+    mine = [g for g in registered_groups(cfg.robot)
+            if g.get("pid") == info.get("pid") and g.get("start_time") == info.get("start_time")]
+    if not mine or not mine[0].get("listen") or mine[0]["listen"] == cfg.zenoh.listen:
+        return cfg  # not registered, joined another's router (see _joined), or already where the config says
+    data = cfg.model_dump()
+    data["zenoh"]["listen"] = mine[0]["listen"]
+    new = _revalidated(cfg, data)
+    new._origins["zenoh.listen"] = f"the group running from {cfg.paths.data_dir} (pid {info['pid']})"
+    return new
 
 
 def _joined(cfg: Config) -> Config:
@@ -145,13 +169,18 @@ def _port(endpoint: str) -> int | None:
 
 def _local_group_runs(cfg: Config) -> bool:
     """Does this folder's pidfile name a live supervisor? (Read only: a stale one is left to up and down.)"""
+    return _local_group(cfg) is not None
+
+
+def _local_group(cfg: Config) -> dict[str, Any] | None:
+    """This folder's pidfile, when it names a live supervisor, else None (read only, as above)."""
     from ..supervisor import _proc_start_time, pidfile_path
 
     try:
         info = json.loads(pidfile_path(cfg).read_text())
-        return _proc_start_time(int(info["pid"])) == info.get("start_time")
+        return info if _proc_start_time(int(info["pid"])) == info.get("start_time") else None
     except (OSError, ValueError, KeyError, TypeError):
-        return False
+        return None
 
 
 def _credential_file(cfg: Config) -> Path:
@@ -220,12 +249,16 @@ def connected(cfg: Config, *, source: str = "cli", connect: list[str] | None = N
 
 
 def abs_key(cfg: Config, keyexpr: str) -> str:
-    """``keyexpr`` as it is when absolute (``isac/...``), else under ``isac/<robot>/``."""
-    return keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
+    """``keyexpr`` as it is when absolute (``isac/...``), else under ``isac/<robot>/``; a key named as ``isac ps``
+    and ``isac graph`` name them (``sensor.force``) is spelled as on the wire (``sensor/force``, see
+    :func:`isac_arch.keys.normalise`): both are taken everywhere."""
+    key = keyexpr if keyexpr.startswith(K.ROOT + "/") else f"{K.ROOT}/{cfg.robot}/{keyexpr.lstrip('/')}"
+    return K.normalise(key)
 
 
 def checked_keyexpr(cfg: Config, keyexpr: str) -> str:
-    """``keyexpr`` made absolute, or a one-line refusal (exit 2) saying what a key expression is."""
+    """``keyexpr`` made absolute, or a one-line refusal (exit 2) saying what a key expression is, or naming the
+    keys close to one that matches no key of the blackboard (never a watch that silently shows nothing)."""
     import zenoh
 
     key = abs_key(cfg, keyexpr)
@@ -235,6 +268,9 @@ def checked_keyexpr(cfg: Config, keyexpr: str) -> str:
         why = clean_error(exc).split(": ", 1)[-1]
         fail(f"{keyexpr!r} is not a key expression ({why}): chunks separated by '/', none empty, '*' and '**' "
              f"only as whole chunks; e.g. 'event/**' or 'percept/text'", 2)
+    unknown = K.unknown_key(key)
+    if unknown is not None:
+        fail(unknown, 2)
     return key
 
 

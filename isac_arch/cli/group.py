@@ -255,10 +255,10 @@ def _print_ps(status: dict, wide: bool = False) -> None:
         row = [a["name"], ("[green]" if a["alive"] else "[yellow]" if a["state"] == "starting" else "[red]") + state,
                a.get("process") or a["name"], str(a["pid"] or "-"), str(a["restarts"]), _dur(a["uptime_s"])]
         if wide:
-            row += [a.get("host") or "-", f"{a['restart']}/{a['max_restarts']}", ", ".join(a["reads"]),
-                    ", ".join(a["writes"]), ", ".join(a["serves"])]
+            row += [a.get("host") or "-", f"{a['restart']}/{a['max_restarts']}", _keys(a["reads"]),
+                    _keys(a["writes"]), _keys(a["serves"])]
         else:
-            row += [", ".join(a["serves"]) or "-"]
+            row += [_keys(a["serves"]) or "-"]
         t.add_row(*row)
     # --wide is wide on purpose (as ps -w): the key lists get the room they need, not the terminal's 80 columns
     out = Console(file=console.file, width=max(console.width, 220), soft_wrap=True) if wide else console
@@ -266,6 +266,13 @@ def _print_ps(status: dict, wide: bool = False) -> None:
     for a in status["agents"]:  # up, but not well: said under the table, one line each
         if a.get("problem"):
             console.print(f"[red]{a['name']}: {a['problem']}[/]", highlight=False, soft_wrap=True)
+
+
+def _keys(names: list[str]) -> str:
+    """Declared keys as the wire spells them (``sensor/force``): what ``watch``, ``topics``, ``record`` take."""
+    from .. import keys as K
+
+    return ", ".join(K.spelling(n) if n in {k.name for k in K.KEYS} else n for n in names)
 
 
 def _dur(s: float) -> str:

@@ -57,6 +57,12 @@ def test_bad_arguments_are_one_line_and_exit_2(capsys, cfg_path, tmp_path, monke
         ("say", "   "): "say what?",
         ("watch", "bad key//"): "'bad key//' is not a key expression",
         ("topics", "a*b"): "'a*b' is not a key expression",
+        # issue 27: a key that names none is said with the close ones, never a watch that shows nothing
+        ("watch", "sensor/forse"): "no key of the blackboard is 'sensor/forse': did you mean sensor/force",
+        ("topics", "sensor.forse"): "no key of the blackboard is 'sensor.forse': did you mean sensor/force",
+        ("record", str(tmp_path / "x.mcap"), "percept/txt"): "did you mean percept/text",
+        ("inject", "sensor.forcee", '{"kind": "force", "force": [0, 0, 0], "torque": [0, 0, 0], "contact": false, '
+         '"contact_force": 0, "t_sim": 0}'): "no key of the blackboard is 'sensor.forcee'",
         ("page", "save", "/nonexistent/dir/p.png"): "the folder /nonexistent/dir does not exist",
         ("render", "/nonexistent/dir/a.png"): "the folder /nonexistent/dir does not exist",
         ("graph", "--out", "/nonexistent/dir/g.png"): "the folder /nonexistent/dir does not exist",

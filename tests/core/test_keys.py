@@ -33,3 +33,25 @@ def test_docs_agent_table_matches_the_declarations():
     arch = DOC.with_name("architecture.md").read_text()
     assert _with_agent_table(arch, render_agents_markdown(load_config(DEFAULT_CONFIG, environ={}))) == arch, \
         "the agent table of docs/architecture.md drifted: run `isac docs agents`"
+
+
+def test_a_key_is_taken_by_its_name_or_its_path_alike():
+    # issue 27: `ps --wide` and `graph` named `sensor.force`, and `watch sensor.force` silently showed nothing
+    assert K.normalise("sensor.force") == K.normalise("sensor/force") == "sensor/force"
+    assert K.normalise("isac/r2/sensor.force") == "isac/r2/sensor/force"
+    assert K.normalise("cmd.control/actuator") == "cmd/control/actuator"
+    assert K.normalise("event") == "event/*" and K.normalise("cmd.control") == "cmd/control/*"
+    # only the key's first chunk is a name: a later one may hold a dot of its own
+    assert K.normalise("demand/sensor.joint_state/cli") == "demand/sensor.joint_state/cli"
+    assert K.normalise("**") == "**" and K.normalise("percept/*") == "percept/*"
+    # what ps and graph show is the wire's spelling, which every verb takes
+    assert K.spelling("sensor.force") == "sensor/force" and K.spelling("error") == "error/*"
+
+
+def test_an_unknown_key_is_said_with_the_close_ones():
+    assert K.unknown_key("isac/r/sensor/force") is None and K.unknown_key("isac/r/**") is None
+    assert K.unknown_key("isac/r/event/**") is None and K.unknown_key("isac/*/sensor/force") is None
+    assert K.unknown_key("elsewhere/x") is None  # not the blackboard's: not ours to judge
+    why = K.unknown_key("isac/r/sensor/forse")
+    assert why.startswith("no key of the blackboard is 'sensor/forse': did you mean sensor/force"), why
+    assert "no key of the blackboard is 'blah'" in K.unknown_key("isac/r/blah")
