@@ -14,7 +14,8 @@ from isac_arch.bench.blackboard import free_port
 
 pytestmark = pytest.mark.slow
 
-FIGURES = ("fig13_knowledge_models", "fig14_motion_models", "fig15_behaviour_models", "fig17_page", "arm_at_paper")
+FIGURES = ("fig13_knowledge_models", "fig14_motion_models", "fig15_behaviour_models", "fig17_page", "arm_at_paper",
+           "demo_vs_written_6", "demo_vs_written_4", "demo_vs_written_2")
 
 
 def test_demo_labels_all_ten_writes_the_commands_and_leaves_figures(tmp_path):

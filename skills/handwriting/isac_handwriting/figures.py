@@ -141,7 +141,8 @@ def motion_figure(models: list[dict[str, Any]], cols: int = 5) -> Any:
     for ax in axes[:, 0]:
         ax.set_ylabel("latent component\n(unit square)", fontsize=8)
     handles, labels = axes.flat[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper right", ncol=3, fontsize=8, frameon=False)
+    order = sorted(range(len(labels)), key=lambda i: labels[i] == "GP mean")  # x1, x2, then the GP mean
+    fig.legend([handles[i] for i in order], [labels[i] for i in order], loc="upper right", ncol=3, fontsize=8, frameon=False)
     fig.suptitle("Motion models: the modified ISOMAP's latent components against time", x=0.01, ha="left",
                  fontsize=11)
     fig.tight_layout(rect=(0, 0, 1, 0.95))

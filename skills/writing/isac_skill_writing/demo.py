@@ -69,6 +69,48 @@ def _page(g: Any, op: str, args: dict[str, Any] | None = None) -> dict[str, Any]
     return r.data
 
 
+def _arm_at_paper(state: dict[str, Any], strokes: list[Any], path: Path) -> Path:
+    """The arm where it stopped, the page's ink on the paper (:func:`isac_arch.body.render.render_png`).
+
+    Rendered here, on a physics of the same body put at the actuator's joint angles, because the actuator's
+    ``render`` does not draw the page observer's ink (yet)."""
+    from isac_arch.body.physics import BodyPhysics
+    from isac_arch.body.render import render_png
+
+    ph = BodyPhysics.of(hand=False)
+    ph.reset(state["q"])
+    return render_png(ph, path, ink_mm=[np.asarray(s, float) for s in strokes])
+
+
+def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str, Any],
+                          fig_dir: Path) -> dict[str, Path]:
+    """For each digit written, its demonstration over its reproduction, from LTM: the episode the model was
+    learned from and the first execution of that model (``demo_vs_written_<digit>.png``); none without
+    matplotlib."""
+    try:
+        from isac_handwriting.figures import reproduction_figure, save_figure
+    except ImportError:
+        return {}
+    out: dict[str, Path] = {}
+    by_model = {r["model"]: r for r in taught if r.get("model") and r.get("episode")}
+    done: set[str] = set()
+    for ex in ltm.list(kind="execution", status="succeeded"):
+        r = by_model.get(ex.get("parent"))
+        if r is None or ex.get("label") != r["taught"] or r["taught"] in done:  # "ten": a 1 and a 0, not a 1
+            continue
+        done.add(r["taught"])
+        try:
+            _, episode = ltm.get(r["episode"])
+            _, execution = ltm.get(ex["id"])
+            fig = reproduction_figure(episode, execution, page, title=(
+                f"digit {r['taught']}: demonstration {r['episode']} (writer {r['writer']}) over its reproduction "
+                f"{ex['id']}"))
+        except ImportError:
+            return out
+        out[f"demo_vs_written_{r['taught']}"] = save_figure(fig, fig_dir / f"demo_vs_written_{r['taught']}.png")
+    return out
+
+
 def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", port: int = 7447,
              console: Any = None) -> dict[str, Any]:
     from rich.console import Console
@@ -182,18 +224,17 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
             page = _page(g, "save", {"name": f"{fig_dir.name}/fig17_page.png", "region_mm": [10, 50, 200, 200]})
             result["figures"]["fig17_page"] = page["path"]
             write_jsonl([_page(g, "export")["record"]], data_dir / "page.jsonl")
-            render = g.request("actuator.query", "render", {}, timeout=60)
-            if render.ok:
-                fig_dir.mkdir(parents=True, exist_ok=True)
-                (fig_dir / "arm_at_paper.png").write_bytes(render.arrays["png"].to_numpy().tobytes())
-                result["figures"]["arm_at_paper"] = str(fig_dir / "arm_at_paper.png")
+            st = g.request("actuator.query", "state").data
+            result["figures"]["arm_at_paper"] = str(_arm_at_paper(st, _page(g, "read")["strokes"],
+                                                                  fig_dir / "arm_at_paper.png"))
             models = []
             for r_ in result["taught"]:
                 if r_["model"]:
                     info, arrays = stored[r_["model"]]
                     models.append({"taught": r_["taught"], "found": r_["found"], "info": info, "arrays": arrays})
-            st = g.request("actuator.query", "state").data
             for k, v in paper_figures(models, st["observers"]["page"], fig_dir).items():
+                result["figures"][k] = str(v)
+            for k, v in _reproduction_figures(ltm, result["taught"], st["observers"]["page"], fig_dir).items():
                 result["figures"][k] = str(v)
     result["seconds"] = time.perf_counter() - t_start
     result["all_labelled_correctly"] = not wrong
