@@ -144,6 +144,30 @@ def actuator_request(cfg: Any, op: str, args: dict[str, Any], *, timeout: float 
     return r
 
 
+#: a teacher of more items than this lists their names on one line (their descriptions say the same of each)
+_ITEMS_LISTED = 6
+
+
+def teacher_lines(teachers: list[dict[str, Any]]) -> list[str]:
+    """``isac teach --list``: each teacher in a line, then its items: each with its description when it has a
+    few, else their names on one line; what every description says alike (its ``(...)`` hint) is said once."""
+    import re
+
+    out = []
+    for t in teachers:
+        items = t["items"]
+        hints = {m.group(1) if (m := re.search(r"\s*\(([^()]*)\)$", v)) else None for v in items.values()}
+        hint = hints.pop() if len(hints) == 1 and len(items) > 1 else None
+        out.append(f"{t['name']} (skill {t['skill']}): {t['description']}")
+        if len(items) > _ITEMS_LISTED:
+            out.append("  " + " ".join(items))
+        else:
+            out += [f"  {k:8s} {v[:len(v) - len(hint) - 2].rstrip() if hint else v}" for k, v in items.items()]
+        if hint:
+            out.append(f"  ({hint})")
+    return out
+
+
 def teach_cmd(
     item: Annotated[Optional[str], typer.Argument(help="What to demonstrate, e.g. 6 (see --list); what the teacher "
                                                        "means is kept for evaluation only")] = None,
@@ -168,10 +192,8 @@ def teach_cmd(
             return
         if not teachers:
             console.print("no teacher is installed: install a skill that ships one (`isac skills`)")
-        for t in teachers:
-            console.print(f"[bold]{t['name']}[/] (skill {t['skill']}): {t['description']}", highlight=False)
-            for k, v in t["items"].items():
-                console.print(f"  {k:12s} {v}", highlight=False)
+        for line in teacher_lines(teachers):
+            console.print(line, highlight=False, markup=False)
         if item is None and not list_:
             fail("say what to teach: isac teach ITEM (the list above)", 2)
         return

@@ -67,19 +67,38 @@ def take_global_options(argv: list[str], root: "typer.main.click.Command") -> li
     return rest
 
 
-#: the core's verbs, in the order ``isac --help`` lists them (the groups ``docs``, ``bench`` and ``memory`` before
-#: them, the skills' verbs before ``skills``): verb -> (module of this package, its command function)
+#: the panels of ``isac --help``, in the order it shows them
+RUN, TEACH, MEMORY, INSPECT, BENCH = ("Run the group", "Teach and command", "Memory", "Inspect", "Benchmarks")
+#: the core's verbs, each in its panel of ``isac --help``, in the order listed there: verb -> (module of this
+#: package, its command function, its panel, its line in ``isac --help``; ``isac VERB --help`` says the rest)
 CORE_VERBS = {
-    "teach": ("arm", "teach_cmd"), "render": ("arm", "render_cmd"), "reset": ("arm", "reset_cmd"),
-    "observe": ("arm", "observe_cmd"), "logs": ("tools", "logs_cmd"), "topics": ("tools", "topics_cmd"),
-    "call": ("tools", "call_cmd"), "graph": ("tools", "graph_cmd"), "record": ("bag", "record_cmd"),
-    "replay": ("bag", "replay_cmd"), "listen": ("speech", "listen_cmd"), "skills": ("memory", "skills_cmd"),
-    "bodies": ("bodies", "bodies_cmd"), "up": ("group", "up_cmd"), "down": ("group", "down_cmd"),
-    "ps": ("group", "ps_cmd"), "restart": ("group", "restart_cmd"), "watch": ("bus", "watch_cmd"),
-    "inject": ("bus", "inject_cmd"), "say": ("bus", "say_cmd"),
+    "up": ("group", "up_cmd", RUN, "Start the group (--detach: return once every agent is alive)."),
+    "down": ("group", "down_cmd", RUN, "Stop a detached group, every agent in order."),
+    "ps": ("group", "ps_cmd", RUN, "Every agent: state, pid, restarts, uptime (--wide: its keys)."),
+    "restart": ("group", "restart_cmd", RUN, "Restart one agent now, a failed one too."),
+    "reset": ("arm", "reset_cmd", RUN, "Clear an emergency stop: the arm takes setpoints again."),
+    "teach": ("arm", "teach_cmd", TEACH, "Drag the arm along a demonstration; the robot learns what it was."),
+    "say": ("bus", "say_cmd", TEACH, "Give a command as text (or --audio WAV) and print the answer."),
+    "listen": ("speech", "listen_cmd", TEACH, "Hear spoken commands from the microphone or a WAV stream."),
+    "skills": ("memory", "skills_cmd", MEMORY, "Every installed skill: lexicon, episode kinds, model schema."),
+    "logs": ("tools", "logs_cmd", INSPECT, "The group's logs, merged (--req ID: one command's; -f: follow)."),
+    "watch": ("bus", "watch_cmd", INSPECT, "Print blackboard traffic, decoded."),
+    "topics": ("tools", "topics_cmd", INSPECT, "Live keys: publishers, rate, bandwidth."),
+    "call": ("tools", "call_cmd", INSPECT, "Call an agent's query operation (--list: its operations)."),
+    "graph": ("tools", "graph_cmd", INSPECT, "Agents and keys as a graph, grouped by loop (DOT or PNG)."),
+    "inject": ("bus", "inject_cmd", INSPECT, "Publish one message, validated first."),
+    "record": ("bag", "record_cmd", INSPECT, "Record blackboard traffic to MCAP."),
+    "replay": ("bag", "replay_cmd", INSPECT, "Publish a recording on the blackboard, spaced as recorded."),
+    "observe": ("arm", "observe_cmd", INSPECT, "What the actuator's observers (installed by skills) see."),
+    "render": ("arm", "render_cmd", INSPECT, "Render the arm offscreen to a PNG."),
+    "bodies": ("bodies", "bodies_cmd", INSPECT, "Every installed body: joints, tool, surfaces, cameras."),
 }
-#: where the skills' verbs are listed, among the core's
-_SKILL_VERBS_BEFORE = "skills"
+#: the groups of verbs: name -> (panel, line in ``isac --help``)
+GROUPS = {"memory": (MEMORY, "Inspect and correct long-term memory."),
+          "docs": (INSPECT, "Generate the documentation derived from the code."),
+          "bench": (BENCH, "Benchmarks: each prints the figures of its goals (--check: exit 1 if one is missed).")}
+#: the panel of a skill's verb that names none (``rich_help_panel`` on its function, or on its typer group)
+SKILL_PANEL = TEACH
 
 _APPS: dict[str | None, Any] = {}
 
@@ -134,8 +153,12 @@ def _build_app(only: str | None = None) -> Any:
     from .common import clean_error, console, err_console
 
     def command(verb: str) -> Any:
-        module, name = CORE_VERBS[verb]
+        module, name, _, _ = CORE_VERBS[verb]
         return getattr(importlib.import_module(f".{module}", __package__), name)
+
+    def register(verb: str) -> None:
+        _, _, panel, short = CORE_VERBS[verb]
+        app.command(verb, rich_help_panel=panel, short_help=short)(command(verb))
 
     class IsacTyper(typer.Typer):
         """The ``isac`` app: global options taken from anywhere on the line, and a mistake said in one line,
@@ -214,31 +237,43 @@ def _build_app(only: str | None = None) -> Any:
             try:
                 obj = ep.load()
                 if isinstance(obj, typer.Typer):  # a group of verbs a skill ships
-                    app.add_typer(obj, name=ep.name)
+                    panel = obj.info.rich_help_panel
+                    app.add_typer(obj, name=ep.name, rich_help_panel=panel if isinstance(panel, str) else SKILL_PANEL,
+                                  help=_no_issue(obj.info.help))
                 else:
-                    app.command(ep.name, context_settings=getattr(obj, "context_settings", None))(obj)
+                    app.command(ep.name, context_settings=getattr(obj, "context_settings", None),
+                                rich_help_panel=getattr(obj, "rich_help_panel", SKILL_PANEL),
+                                help=_no_issue(obj.__doc__))(obj)
             except Exception as exc:  # a broken skill must not take the CLI down
                 logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 
     if only is not None:  # one core verb: only its module is imported
-        app.command(only)(command(only))
+        register(only)
         return app
     from .bench import bench_app, register_skill_benchmarks
     from .docs import docs_app
     from .memory import memory_app
 
-    # `isac --help` lists the verbs, then the groups of verbs, each in the order registered here (a skill's verbs
-    # and groups where _register_skill_commands is called)
-    app.add_typer(docs_app, name="docs")
+    # `isac --help` shows its panels in the order of their first verb registered here; in a panel, the verbs,
+    # then the groups of verbs, each in the order registered (a skill's where _register_skill_commands is called)
     register_skill_benchmarks()  # here, not on import: a skill's bench module imports isac_arch.cli.bench
-    app.add_typer(bench_app, name="bench")
-    app.add_typer(memory_app, name="memory")
     for verb in CORE_VERBS:
-        if verb == _SKILL_VERBS_BEFORE:
+        register(verb)
+        if verb == "listen":  # the skills' verbs (`isac demo`, ...) after the core's way to command
             _register_skill_commands()
-        app.command(verb)(command(verb))
+    for name, group in (("memory", memory_app), ("docs", docs_app), ("bench", bench_app)):
+        panel, short = GROUPS[name]
+        app.add_typer(group, name=name, rich_help_panel=panel, short_help=short)
 
     return app
+
+
+def _no_issue(text: str | None) -> str | None:
+    """Help without the issue numbers of the project's own tracker ("Letters and words (issue 17): ..."): they
+    mean nothing to a user."""
+    import re
+
+    return None if text is None else re.sub(r"\s*\(issues? [0-9][0-9, and]*\)", "", text)
 
 
 def main() -> None:  # pragma: no cover - console script
