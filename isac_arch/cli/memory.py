@@ -305,6 +305,38 @@ def _png_meta(meta: Any, prefix: str = "") -> dict[str, bytes]:
     return out
 
 
+def _caption(entry: dict[str, Any], name: str) -> list[str]:
+    """What an exported picture shows, in three short lines: the entry, its label and confidence, the picture."""
+    meta = entry.get("meta") or {}
+    conf = meta.get("confidence")
+    if conf is None:
+        conf = (meta.get("recognised") or {}).get("confidence") if isinstance(meta.get("recognised"), dict) else None
+    label = entry.get("label")
+    return [f"{entry['id']}  {entry.get('kind') or ''}  skill {entry.get('skill') or '-'}",
+            f"label {label if label is not None else '(none)'}  confidence "
+            f"{f'{float(conf):.2f}' if isinstance(conf, (int, float)) else '-'}  {entry.get('status') or ''}",
+            name]
+
+
+def _labelled_png(data: bytes, entry: dict[str, Any], name: str) -> bytes | None:
+    """The picture with :func:`_caption` in a band under it (scaled up to 320 px wide at least, so the words fit
+    and a 24-pixel figure can be seen), as PNG bytes; None if it does not decode."""
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if img is None:
+        return None
+    if img.shape[1] < 320:
+        k = int(np.ceil(320 / img.shape[1]))
+        img = cv2.resize(img, (img.shape[1] * k, img.shape[0] * k), interpolation=cv2.INTER_NEAREST)
+    lines = _caption(entry, name)
+    band = np.full((18 * len(lines) + 8, img.shape[1], 3), 255, np.uint8)
+    for i, text in enumerate(lines):
+        cv2.putText(band, text, (6, 18 * (i + 1)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (20, 20, 20), 1, cv2.LINE_AA)
+    ok, out = cv2.imencode(".png", np.vstack([img, np.full((1, img.shape[1], 3), 160, np.uint8), band]))
+    return out.tobytes() if ok else None
+
+
 @memory_app.command("export")
 def export_cmd(
     entry_id: Annotated[str, typer.Argument(metavar="ID", help="Entry id, e.g. proc-000003")],
@@ -313,7 +345,8 @@ def export_cmd(
     json_: JsonOpt = False,
 ) -> None:
     """Write an entry's arrays to FILE.npz, the entry (meta included) to FILE.json, and its PNGs beside them
-    (arrays named figure_*/png_* holding PNG bytes, or base64 PNG strings in meta) as FILE-stem_NAME.png."""
+    (arrays named figure_*/png_* holding PNG bytes, or base64 PNG strings in meta) as FILE-stem_NAME.png, each
+    also as FILE-stem_NAME.labelled.png with the entry's id, kind, skill, label and confidence under it."""
     cfg = get_config(config)
     with open_ltm(cfg, write=False) as acc:
         _say_via(acc, json_)
@@ -329,18 +362,26 @@ def export_cmd(
     meta_path = npz.with_suffix(".json")
     meta_path.write_text(json.dumps(entry, indent=2) + "\n")
     pngs = {**_png_meta(entry["meta"], "meta"), **_png_arrays(arrays)}
-    written = []
+    written, labelled = [], []
     for name, data in sorted(pngs.items()):
         p = npz.with_name(f"{npz.stem}_{name}.png")
-        p.write_bytes(data)
+        p.write_bytes(data)  # as stored, byte for byte
         written.append(str(p))
+        pic = _labelled_png(data, entry, name)
+        if pic is not None:  # and one a reader can place: what it is a picture of, under it
+            q = npz.with_name(f"{npz.stem}_{name}.labelled.png")
+            q.write_bytes(pic)
+            labelled.append(str(q))
     result = {"via": acc.via, "id": entry["id"], "npz": str(npz), "json": str(meta_path), "png": written,
+              "labelled_png": labelled,
               "arrays": {k: {"dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()}}
     if json_:
         print_json(result)
         return
     console.print(f"{entry['id']}: {len(arrays)} arrays -> {npz}; entry and meta -> {meta_path}"
-                  + (f"; {len(written)} PNG: " + ", ".join(written) if written else ""), highlight=False)
+                  + (f"; {len(written)} PNG: " + ", ".join(written) if written else "")
+                  + (f" (and each labelled: {', '.join(Path(q).name for q in labelled)})" if labelled else ""),
+                  highlight=False)
 
 
 def _skill_class(name: str) -> Any:
