@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import sqlite3
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -104,6 +104,8 @@ class LongTermMemoryAgent(Agent):
     role = "long-term memory: procedural, semantic, episodic (SQLite)"
     writes = ("ltm.changed", "event", "error")
     serves = ("ltm.query",)
+    #: the arguments of every operation, as the agent checks them (``isac call ltm --list`` shows them)
+    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
 
     store: LtmStore | None
     #: the one line saying the file is corrupt, or None

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -42,7 +42,7 @@ from ..blackboard import Incoming
 from ..memory._common import Interval
 from ..memory.ses import PerceptRecord, SensoryEgoSphere, direction_from_azel
 from ..messages import Event, ForceState, JointState, Reply, TextCommand
-from ._args import INT_GE0, OPT_REAL, OPT_TEXT, VEC3, ArgError, check_args
+from ._args import INT_GE0, OPT_REAL, OPT_TEXT, VEC3, Arg, ArgError, check_args
 
 __all__ = ["ShortTermMemoryAgent"]
 
@@ -85,6 +85,8 @@ class ShortTermMemoryAgent(Agent):
     reads = ("percept.joint_state", "percept.force", "percept.text")
     writes = ("stm.registered", "error")
     serves = ("stm.query",)
+    #: the arguments of every operation, as the agent checks them (``isac call stm --list`` shows them)
+    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
     default_rate_hz = 2.0
 
     ses: SensoryEgoSphere

@@ -23,14 +23,14 @@ Publishes on ``wms.changed`` an :class:`~isac_arch.messages.Event` per change: `
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..agent import Agent
 from ..memory.wms import Chunk, WorkingMemory
 from ..messages import Event, NdArray, Reply
-from ._args import ANY, BOOL, OPT_TEXT, REAL, TEXT, check_args
+from ._args import ANY, BOOL, OPT_TEXT, REAL, TEXT, Arg, check_args
 
 __all__ = ["WorkingMemoryAgent"]
 
@@ -48,6 +48,8 @@ class WorkingMemoryAgent(Agent):
     role = "working memory: current goal, retrieved model, planned trajectory"
     writes = ("wms.changed", "error")
     serves = ("wms.query",)
+    #: the arguments of every operation, as the agent checks them (``isac call wms --list`` shows them)
+    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
 
     wm: WorkingMemory
 

@@ -22,7 +22,7 @@ from ..config import Config
 from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, client_endpoints, connected, console, fail,
                      get_config, print_json, reachable)
 
-__all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declarations", "render_dot"]
+__all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declarations", "render_dot", "op_schema"]
 
 
 # --- isac logs --------------------------------------------------------------------------------------------
@@ -164,6 +164,28 @@ def _served_key(cfg: Config, agent: str) -> tuple[str, Any]:
     return cls.serves[0], cls
 
 
+def op_schema(cls: Any, op: str) -> dict[str, Any] | None:
+    """The arguments of ``cls``'s operation ``op``, name -> its JSON schema (``required`` said in each): from
+    its typed model (``op_args``), else from the table it checks them with (the memory agents' ``op_table``);
+    ``ping`` takes none. None only for an operation that declares its arguments nowhere."""
+    model = cls.op_args.get(op)
+    if model is not None:
+        schema = model.model_json_schema()
+        needed = set(schema.get("required", []))
+        return {n: {**p, "required": n in needed} for n, p in schema.get("properties", {}).items()}
+    table = getattr(cls, "op_table", {}).get(op)
+    if table is not None:
+        out = {}
+        for n, a in table.items():
+            out[n] = {"expected": a.expected, "required": a.required}
+            if a.choices is not None:
+                out[n]["enum"] = list(a.choices)
+            if not a.required and a.default is not None:
+                out[n]["default"] = a.default
+        return out
+    return {} if op == "ping" else None
+
+
 def call_cmd(
     agent: Annotated[str, typer.Argument(help="The agent to ask (as `isac ps` names it), or 'group'")],
     op: Annotated[str, typer.Argument(help="Its operation, e.g. ping, state, query, items (see --list)")] = "",
@@ -179,11 +201,8 @@ def call_cmd(
     # `op_args` is the table of argument models, not an operation, though its name says op_
     ops = sorted(GROUP_OPS) if cls is None else [o for o in cls.ops() if callable(getattr(cls, f"op_{o}"))]
     if list_ or not op:
-        out = {}
-        for o in ops:
-            model = None if cls is None else cls.op_args.get(o)
-            out[o] = (model.model_json_schema().get("properties", {}) if model is not None else
-                      ({"agent": {"type": "string"}} if cls is None and GROUP_OPS[o] else None))
+        out = {o: ({"agent": {"type": "string", "required": True}} if GROUP_OPS[o] else {}) if cls is None
+               else op_schema(cls, o) for o in ops}
         print_json({"agent": agent, "key": key_name, "ops": out})
         if not op and not list_:
             fail(f"say which operation: isac call {agent} OP [ARGS-JSON] (the list above)", 2)
