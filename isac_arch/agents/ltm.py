@@ -105,7 +105,7 @@ class LongTermMemoryAgent(Agent):
     writes = ("ltm.changed", "event", "error")
     serves = ("ltm.query",)
     #: the arguments of every operation, as the agent checks them (``isac call ltm --list`` shows them)
-    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
+    arg_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
 
     store: LtmStore | None
     #: the one line saying the file is corrupt, or None

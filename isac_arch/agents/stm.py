@@ -86,7 +86,7 @@ class ShortTermMemoryAgent(Agent):
     writes = ("stm.registered", "error")
     serves = ("stm.query",)
     #: the arguments of every operation, as the agent checks them (``isac call stm --list`` shows them)
-    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
+    arg_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
     default_rate_hz = 2.0
 
     ses: SensoryEgoSphere

@@ -49,7 +49,7 @@ class WorkingMemoryAgent(Agent):
     writes = ("wms.changed", "error")
     serves = ("wms.query",)
     #: the arguments of every operation, as the agent checks them (``isac call wms --list`` shows them)
-    op_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
+    arg_table: ClassVar[dict[str, dict[str, Arg]]] = OPS
 
     wm: WorkingMemory
 

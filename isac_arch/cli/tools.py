@@ -166,14 +166,14 @@ def _served_key(cfg: Config, agent: str) -> tuple[str, Any]:
 
 def op_schema(cls: Any, op: str) -> dict[str, Any] | None:
     """The arguments of ``cls``'s operation ``op``, name -> its JSON schema (``required`` said in each): from
-    its typed model (``op_args``), else from the table it checks them with (the memory agents' ``op_table``);
+    its typed model (``op_args``), else from the table it checks them with (the memory agents' ``arg_table``);
     ``ping`` takes none. None only for an operation that declares its arguments nowhere."""
     model = cls.op_args.get(op)
     if model is not None:
         schema = model.model_json_schema()
         needed = set(schema.get("required", []))
         return {n: {**p, "required": n in needed} for n, p in schema.get("properties", {}).items()}
-    table = getattr(cls, "op_table", {}).get(op)
+    table = getattr(cls, "arg_table", {}).get(op)
     if table is not None:
         out = {}
         for n, a in table.items():

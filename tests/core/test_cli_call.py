@@ -1,6 +1,7 @@
 """Issue 27: ``isac call ltm --list`` showed ``null`` for every operation: the memory agents check their
-arguments against tables of their own (``op_table``), not typed models (``op_args``), and ``--list`` read only
-the latter. Every operation of every configured agent that serves queries now shows its arguments."""
+arguments against tables of their own (``arg_table``; not named ``op_*``, which would be an operation), not
+typed models (``op_args``), and ``--list`` read only the latter. Every operation of every configured agent
+that serves queries now shows its arguments."""
 
 from __future__ import annotations
 
