@@ -19,10 +19,12 @@ The core never imports a skill by name: it discovers them here. See ``docs/writi
 
 from __future__ import annotations
 
+import functools
+import importlib
 import logging
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 from pydantic import BaseModel
@@ -54,6 +56,7 @@ __all__ = [
     "discover_teachers",
     "discover_observers",
     "merged_lexicon",
+    "phrase_reader",
 ]
 
 ENTRY_POINT_GROUP = "isac_arch.skills"
@@ -213,7 +216,8 @@ class Skill:
     version: ClassVar[str] = "0"
     description: ClassVar[str] = ""
     #: the lexicon entries it handles: category -> canonical entry -> words that mean it, e.g.
-    #: ``{"action": {"write": ["write", "draw"]}, "object": {"6": ["six", "6"]}}``
+    #: ``{"action": {"write": ["write", "draw"]}, "object": {"6": ["six", "6"]}}``; the categories
+    #: ``"modifier"``, ``"free"`` and ``"phrase"`` are described at :func:`merged_lexicon`
     lexicon: ClassVar[dict[str, dict[str, list[str]]]] = {}
     #: the episode kinds it learns from
     episode_kinds: ClassVar[tuple[str, ...]] = ("demonstration",)
@@ -437,11 +441,15 @@ def merged_lexicon(core: dict[str, dict[str, list[str]]],
     """word -> its meanings ``{"category", "entry", "skill"}``, from the config's lexicon and every skill's.
 
     A word may mean different things to different skills ("six" to writing, "six" to counting); the
-    action's skill picks the meaning of its objects. Two more categories a skill may declare:
+    action's skill picks the meaning of its objects. Three more categories a skill may declare:
     ``"modifier"``, entries ``"key=value"`` whose words set ``goal.modifiers[key] = value`` on the object that
     follows ("capital": ``case=upper``); ``"free"``, entries naming a slot whose "words" are regular
     expressions: a word after the skill's action that it has no entry for and that matches one becomes the
-    object, as typed ("write ISAC"). Patterns are kept under the key ``""`` (no word is empty).
+    object, as typed ("write ISAC"); ``"phrase"``, entries naming an object of several words whose "words"
+    are references ``"module:function"`` to a function that reads it (:func:`isac_arch.language.parse_command`
+    says what it is given and returns: "one hundred and five" -> one object "105"). Patterns and phrase
+    readers are kept under the key ``""`` (no word is empty), a reader as its reference (the lexicon stays
+    JSON); a reference that does not resolve to a function is logged and left out, as a broken skill is.
     """
     words: dict[str, list[dict[str, Any]]] = {}
 
@@ -461,6 +469,36 @@ def merged_lexicon(core: dict[str, dict[str, list[str]]],
                     if cat == "free":  # a pattern, not a word: kept as written, under a key no word can be
                         words.setdefault("", []).append({"category": cat, "entry": canon, "pattern": w,
                                                          "skill": sname})
+                    elif cat == "phrase":  # a reader of several words, by reference, under the same key
+                        if _resolves(w, sname):
+                            words.setdefault("", []).append({"category": cat, "entry": canon, "reader": w,
+                                                             "skill": sname})
                     else:
                         add(w, {"category": cat, "entry": canon, "skill": sname})
     return words
+
+
+@functools.lru_cache(maxsize=None)
+def phrase_reader(ref: str) -> Callable[[list[str]], tuple[str, int] | None]:
+    """The function a lexicon's phrase reader reference ``"module:function"`` names (imported once).
+
+    Raises ImportError, AttributeError or ValueError when it names none."""
+    module, sep, attr = ref.partition(":")
+    if not (module and sep and attr):
+        raise ValueError(f"a phrase reader is 'module:function', not {ref!r}")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"{ref!r} is not a function")
+    return obj
+
+
+def _resolves(ref: str, skill: str) -> bool:
+    """Whether a phrase reader's reference names a function (logged when it does not)."""
+    try:
+        phrase_reader(ref)
+    except (ImportError, AttributeError, ValueError) as exc:
+        log.error("skill %s: its phrase reader %r cannot be loaded (%s): left out of the lexicon", skill, ref, exc)
+        return False
+    return True

@@ -104,3 +104,43 @@ def test_isac_demo_letters_is_the_letters_skill_s_demo(capsys, monkeypatch):
     # without the letters skill installed (no entry point of the group), --letters is said to be missing
     monkeypatch.setattr(demo, "demo_variants", dict)
     assert "no installed skill ships a 'letters' demo (installed: none)" in one_line(capsys, "demo", "--letters")
+
+
+# -- numbers as people say them (issue 27): the writing skill's, unless "the word" says they are to be spelled ----
+def _written(text: str) -> list[tuple[str, list[str]]]:
+    """What ``text`` makes the installed skills write: each goal's skill and the labels its ``expand`` gives."""
+    from isac_arch.config import load_config
+    from isac_arch.language import parse_command
+    from isac_arch.skills import Goal, discover_skills, merged_lexicon
+
+    skills = discover_skills()
+    lex = merged_lexicon(load_config(environ={}).lexicon, skills)
+    return [(g.skill, skills[g.skill]().expand(Goal(g.action, g.object, g.modifiers, g.words)))
+            for g in parse_command(text, lex)]
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("write 12", [("writing", ["1", "2"])]),
+    ("write twelve", [("writing", ["1", "2"])]),  # was spelled t-w-e-l-v-e ("teach me one (label t)")
+    ("write the number twelve", [("writing", ["1", "2"])]),  # was "number" and "twelve", each spelled
+    ("write one hundred and five", [("writing", ["1", "0", "5"])]),
+    ("write 2026", [("writing", ["2", "0", "2", "6"])]),
+    ("write two thousand and twenty six", [("writing", ["2", "0", "2", "6"])]),
+    ("write the word twelve", [("letters", list("twelve"))]),
+    ("write the word ISAC", [("letters", list("ISAC"))]),
+    ("write cat and 7", [("letters", list("cat")), ("writing", ["7"])]),
+    ("write four and two", [("writing", ["4"]), ("writing", ["2"])]),
+    ("write 1 2 3", [("writing", ["1"]), ("writing", ["2"]), ("writing", ["3"])]),
+])
+def test_numbers_are_written_as_digits_and_the_word_cue_spells_letters(text, expected):
+    assert _written(text) == expected
+
+
+@pytest.mark.parametrize("text", ["write -3", "write 2.5", "write minus three"])
+def test_negative_and_decimal_numbers_are_refused_in_one_line_saying_what_is_written(text):
+    from isac_arch.language import CommandError
+
+    with pytest.raises(CommandError) as ei:
+        _written(text)
+    msg = str(ei.value)
+    assert "\n" not in msg and "I write whole numbers from 0 up, in digits or in words" in msg, msg

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import BaseModel, Field
 
+from isac_arch.language import CommandError
 from isac_arch.skills import Episode, Goal, Learned, Plan, Rehearsal, Verdict
 from isac_handwriting.skill import WRITE_ACTIONS, HandwritingSkill, embed_full, observed_strokes
 
@@ -32,9 +33,130 @@ if TYPE_CHECKING:
 # The learning, recognition and kinematics modules (scikit-learn, MuJoCo: a second of CPU to import) are imported
 # where they are used: the goal and speech agents load this class for its lexicon only, in every group started
 
-__all__ = ["WritingSkill", "WritingModelMeta", "NUMBER_WORDS"]
+__all__ = ["WritingSkill", "WritingModelMeta", "NUMBER_WORDS", "MAX_DIGITS", "read_number"]
 
 NUMBER_WORDS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eight", "nine")
+_TEENS = ("ten", "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen", "eighteen",
+          "nineteen")
+_TENS = {w: 10 * k for k, w in enumerate(("twenty", "thirty", "forty", "fifty", "sixty", "seventy", "eighty",
+                                          "ninety"), start=2)}
+#: a number said in words below a hundred, alone or before its ones ("twenty" of "twenty six")
+_BELOW_20 = {**{w: k for k, w in enumerate(NUMBER_WORDS)}, **{w: 10 + k for k, w in enumerate(_TEENS)}}
+#: the scales above a hundred, each said after the number of it ("two thousand")
+_SCALES = {"thousand": 10**3, "million": 10**6, "billion": 10**9}
+_SIGNS = ("minus", "negative")
+#: the most digits one number may have (a longer one is refused: a pasted page is not a number)
+MAX_DIGITS = 24
+_ACCEPTED = ("I write whole numbers from 0 up, in digits or in words: 'write 12', 'write twelve', "
+             "'write one hundred and five'")
+
+
+def _under_100(t: list[str], j: int) -> tuple[int, int] | None:
+    """0-99 said in words at ``t[j]`` ("seven", "twelve", "twenty", "twenty six"): (value, next index)."""
+    w = t[j] if j < len(t) else ""
+    if w in _BELOW_20:
+        return _BELOW_20[w], j + 1
+    if w in _TENS:
+        v = _TENS[w]
+        nxt = t[j + 1] if j + 1 < len(t) else ""
+        if _BELOW_20.get(nxt, 0) in range(1, 10):
+            return v + _BELOW_20[nxt], j + 2
+        return v, j + 1
+    return None
+
+
+def _under_1000(t: list[str], j: int) -> tuple[int, int] | None:
+    """0-999 said in words ("five", "a hundred", "one hundred and five", "eleven hundred"): (value, next index).
+
+    The "and" after "hundred" is the number's when a number below a hundred follows it that no "hundred" follows
+    ("one hundred and two hundred" is two numbers)."""
+    if j < len(t) and t[j] == "a" and j + 1 < len(t) and t[j + 1] in ("hundred", *_SCALES):
+        first: tuple[int, int] | None = (1, j + 1)
+    elif j < len(t) and t[j] == "hundred":
+        first = (1, j)  # "hundred and five"
+    else:
+        first = _under_100(t, j)
+    if first is None:
+        return None
+    v, k = first
+    if k < len(t) and t[k] == "hundred" and v > 0:
+        v, k = 100 * v, k + 1
+        m = k + 1 if k < len(t) and t[k] == "and" else k
+        rest = _under_100(t, m)
+        if rest is not None and rest[0] > 0 and not (rest[1] < len(t) and t[rest[1]] == "hundred"):
+            v, k = v + rest[0], rest[1]
+    return v, k
+
+
+def _in_words(t: list[str]) -> tuple[int, int] | None:
+    """A whole number said in words at the start of ``t``: (value, tokens taken), or None.
+
+    Groups below a thousand, each followed by a scale smaller than the one before ("two million three hundred
+    thousand and five"); the "and" before the last group is the number's when that group is below a hundred
+    and no scale follows it ("two thousand and twenty six"), else it joins two numbers."""
+    total, j, last = 0, 0, None
+    while True:
+        g = _under_1000(t, j)
+        if g is None:
+            break
+        v, k = g
+        scale = _SCALES.get(t[k]) if k < len(t) else None
+        if scale is not None and v > 0 and (last is None or scale < last):
+            total, j, last = total + v * scale, k + 1, scale
+            if j + 1 < len(t) and t[j] == "and":  # "two thousand and twenty six"
+                tail = _under_100(t, j + 1)
+                if tail is not None and tail[0] > 0 and not (tail[1] < len(t) and (t[tail[1]] in _SCALES
+                                                                                      or t[tail[1]] == "hundred")):
+                    return total + tail[0], tail[1]
+            continue
+        if scale is not None:  # "two thousand five thousand": the second is a number of its own
+            break
+        return total + v, k
+    return (total, j) if last is not None else None
+
+
+def _digits(t: list[str]) -> tuple[str, int] | None:
+    """A whole number in digits at the start of ``t``, a thousands' comma kept out ("1,000"): (digits, taken)."""
+    if not t[0].isdigit():
+        return None
+    out, j = t[0], 1
+    if len(t[0]) <= 3:
+        while j + 1 < len(t) and t[j] == "," and len(t[j + 1]) == 3 and t[j + 1].isdigit():
+            out, j = out + t[j + 1], j + 2
+    return out, j
+
+
+def read_number(words: list[str]) -> tuple[str, int] | None:
+    """The writing skill's phrase reader (:func:`isac_arch.language.parse_command`): a whole number, in digits
+    ("12", "2026", "1,000") or in words ("twelve", "one hundred and five", "two thousand and twenty six"), at
+    the start of ``words`` (the command's lower-cased tokens), as its digits and the tokens it took.
+
+    A signed number ("-3", "minus three") and a decimal one ("2.5", "two point five") are refused (a
+    :class:`~isac_arch.language.CommandError` ``bad_number``, one line saying what is written); so is one of more than :data:`MAX_DIGITS` digits. Two numbers in a row
+    are two ("one two three", "1 2 3"): only the words of one number make one."""
+    if not words:
+        return None
+    w = words[0]
+    if w[:1] in "+-" and w[1:2].isdigit() or (w in _SIGNS and len(words) > 1
+                                              and (words[1][:1].isdigit() or _in_words(words[1:]))):
+        said = w if w[:1] in "+-" else f"{w} {words[1]}"
+        raise CommandError(f"I cannot write the signed number {said}: {_ACCEPTED}", code="bad_number")
+    got: tuple[str, int] | None
+    if w[:1].isdigit():
+        if not w.isdigit():
+            raise CommandError(f"I cannot write the decimal number {w}: {_ACCEPTED}", code="bad_number")
+        got = _digits(words)
+    else:
+        said = _in_words(words)
+        got = None if said is None else (str(said[0]), said[1])
+        if got is not None and got[1] + 1 < len(words) and words[got[1]] == "point" \
+                and (words[got[1] + 1] in _BELOW_20 or words[got[1] + 1].isdigit()):
+            raise CommandError(f"I cannot write the decimal number {' '.join(words[:got[1] + 2])}: {_ACCEPTED}",
+                               code="bad_number")
+    if got is not None and len(got[0]) > MAX_DIGITS:
+        raise CommandError(f"I cannot write a number of {len(got[0])} digits: at most {MAX_DIGITS} ({_ACCEPTED})",
+                           code="bad_number")
+    return got
 
 
 
@@ -102,6 +224,10 @@ class WritingSkill(HandwritingSkill):
     lexicon = {
         "action": dict(WRITE_ACTIONS),
         "object": {**{str(i): [w, str(i)] for i, w in enumerate(NUMBER_WORDS)}, "10": ["ten", "10"]},
+        # any other whole number, in digits or in words, is one object: its digits ("105")
+        "phrase": {"number": ["isac_skill_writing.skill:read_number"]},
+        # "the number twelve" is this skill's ("the word twelve" the letters'); "the" is both skills'
+        "filler": {"the": ["the"], "number": ["number", "numbers", "digit", "digits"]},
     }
     episode_kinds = ("demonstration",)
     model_schema = WritingModelMeta
@@ -168,7 +294,7 @@ class WritingSkill(HandwritingSkill):
 
     # ---------------------------------------------------------------------------------- generation
     def expand(self, goal: Goal) -> list[str]:
-        # "ten" is written as a 1 and a 0 side by side
+        """The digits of the number, side by side: "10" (said "ten") and "105" (said "one hundred and five")."""
         return list(goal.object) if goal.object.isdigit() and len(goal.object) > 1 else [goal.object]
 
     # ---------------------------------------------------------------------------------- assessment
