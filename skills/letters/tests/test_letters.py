@@ -1,6 +1,6 @@
 """The letters skill (issue 17): its parts on real letters taught through the simulated arm, and one running group
-that is taught, labels, writes a word, finds a letter's twin when the word needs it, and refuses a word whose
-letters it has not learned."""
+that is taught, labels, writes a word, finds a letter's twin when the word needs it, refuses a word whose
+letters it has not learned, and writes a number with the digits' skill, not as a word (issue 27)."""
 
 from __future__ import annotations
 
@@ -154,3 +154,16 @@ def test_through_a_group_taught_written_a_twin_stands_in_and_a_missing_letter_is
         resp = g.wait_event("response", timeout=60, predicate=lambda m: m.payload.request_id == "w2")
         text = resp.payload.data["text"]
         assert not resp.payload.data["ok"] and "(label c)" in text and "(label a)" in text and "label t" not in text
+        # a number is the digits' (issue 27): "write 12" is one goal of the writing skill, a 1 and a 2 side by side,
+        # not a word the letters skill spells ("I don't know the word '12'" before)
+        digits = {lab: teach(g.bb, lab, {}, teacher="digits") for lab in "12"}
+        for lab, d in digits.items():
+            if d.get("label") != lab:  # the recogniser is measured elsewhere: here a person corrects it
+                g.cli("memory", "relabel", d["model"], lab)
+        g.inject("percept/text", TextCommand(text="write 12", request_id="w3"))
+        resp = g.wait_event("response", timeout=240, predicate=lambda m: m.payload.request_id == "w3")
+        assert resp.payload.data["ok"], resp.payload.data["text"]
+        (res,) = resp.payload.data["results"]
+        assert res["words"] == "write 12", res  # one goal: the number, not the words of a word
+        assert res["models"] == [digits["1"]["model"], digits["2"]["model"]]
+        assert [r["commanded"] for r in res["rehearsal"]["read"]] == ["1", "2"]

@@ -132,8 +132,9 @@ def read_number(words: list[str]) -> tuple[str, int] | None:
     the start of ``words`` (the command's lower-cased tokens), as its digits and the tokens it took.
 
     A signed number ("-3", "minus three") and a decimal one ("2.5", "two point five") are refused (a
-    :class:`~isac_arch.language.CommandError` ``bad_number``, one line saying what is written); so is one of more than :data:`MAX_DIGITS` digits. Two numbers in a row
-    are two ("one two three", "1 2 3"): only the words of one number make one."""
+    :class:`~isac_arch.language.CommandError` ``bad_number``, one line saying what is written), and so is one of
+    more than :data:`MAX_DIGITS` digits. Two numbers in a row are two ("one two three", "1 2 3"): only the words
+    of one number make one; a year said in pairs ("twenty twenty six") is two numbers too."""
     if not words:
         return None
     w = words[0]
