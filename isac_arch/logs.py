@@ -16,12 +16,12 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
 
 from .config import Config
 
 __all__ = ["MAX_BYTES", "BACKUPS", "add_file_log", "log_dir", "log_files", "records", "merged", "follow",
-           "setup_process_logging", "tag_thread"]
+           "for_request", "last_request", "setup_process_logging", "tag_thread"]
 
 #: a file is rotated past this size, keeping this many old ones (``name.log.1`` ... ``name.log.3``)
 MAX_BYTES = 5 << 20
@@ -138,6 +138,37 @@ def merged(files: dict[str, Path]) -> list[Record]:
     """Every record of ``files``, in time order (stable: equal times keep their file's order)."""
     allr = [r for name, p in files.items() for r in records(p, name)]
     return sorted(allr, key=lambda r: r.stamp)
+
+
+#: how an agent's line of work names the command it is for (``Agent.log_work``): ``[req ID]``
+_REQ = re.compile(r"\[req ([^\]\s]+)\]")
+
+
+def for_request(recs: "Iterable[Record] | Iterable[str]", request_id: str) -> "list[Record] | Iterator[str]":
+    """The records (or, followed, the lines) of the work done for one command: those tagged ``[req ID]``. A
+    followed record's continuation lines (a traceback) come with it."""
+    tag = f"[req {request_id}]"
+    if isinstance(recs, list):
+        return [r for r in recs if tag in r.text.split("\n", 1)[0]]
+    return _lines_for(recs, tag)
+
+
+def _lines_for(lines: "Iterable[str]", tag: str) -> Iterator[str]:
+    keep = False
+    for line in lines:
+        if _STAMP.match(line):
+            keep = tag in line
+        if keep:
+            yield line
+
+
+def last_request(recs: list[Record]) -> str | None:
+    """The id of the latest command whose work is logged (``isac logs --req last``)."""
+    for r in reversed(recs):
+        m = _REQ.search(r.text.split("\n", 1)[0])
+        if m and m.group(1) != "-":
+            return m.group(1)
+    return None
 
 
 def follow(files: dict[str, Path], *, poll_s: float = 0.25, stop: "callable | None" = None) -> Iterator[str]:

@@ -62,6 +62,7 @@ import numpy as np
 from ..agent import Agent, Deferred
 from ..blackboard import DemandChange, Incoming, QueryIn
 from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
+from ..loops.routine import request_of
 from ..messages import (
     Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
     TeachArgs)
@@ -461,6 +462,8 @@ class ActuatorAgent(Agent):
         if demo is not None:  # the teacher lets go; the demonstration is refused, not stored
             self._demonstration_stopped(f"the arm was stopped: {reason}")
         self.publish_event("estop", data)
+        self.log_work(request_of(self.setpoint_request_id) or (demo.id if demo is not None else None),
+                      "emergency stop (%s): %s", source, reason)
         self.bb.error("estop", f"emergency stop ({source}): {reason}; send control 'reset' to resume")
         self._activity()
 
@@ -541,6 +544,8 @@ class ActuatorAgent(Agent):
             return Reply(ok=False, error="a reference must be finite, its times increasing")
         self.reference = {"id": str(args["id"]), "t": t, **parts}
         self.following, self.sp_on_ref, self.ref_i = False, None, -1
+        self.log_work(request_of(self.reference["id"]), "reference of execution %s taken: %d steps, %.2f s",
+                      self.reference["id"], n, float(t[-1] - t[0]))
         return Reply(ok=True, data={"id": self.reference["id"], "steps": n})
 
     def hold(self, why: str) -> None:
@@ -548,7 +553,7 @@ class ActuatorAgent(Agent):
         self.target_qd = self.target_tau = None
         self.reference, self.following, self.sp_on_ref = None, False, None
         self.settle_until_sim = self.physics.time + self.settle_max_s
-        self.log.info("holding the arm where it is: %s", why)
+        self.log_work(request_of(self.setpoint_request_id), "holding the arm where it is: %s", why)
         # a trajectory cut short is seen where it stopped (what its tool left stops there)
         self.publish_event("arm_held", {"reason": why, "t_sim": self.physics.time},
                            request_id=self.setpoint_request_id)
@@ -715,6 +720,8 @@ class ActuatorAgent(Agent):
                                    answer=self.defer(), meta=dict(path.meta), t_sim0=self.physics.time,
                                    wall0=time.monotonic())
         self._tell_observers(True)
+        self.log_work(teach_id, "teaching %r started (teacher %s): %.2f s of demonstration", item, teacher.name,
+                      float(path.t[-1] - path.t[0]) if len(path.t) else 0.0)
         self.publish_event("teach_started", {"id": teach_id, "teacher": teacher.name, "skill": teacher.skill,
                                              "item": item, "t_sim": self.physics.time}, request_id=teach_id)
         return self.demo.answer
@@ -742,6 +749,8 @@ class ActuatorAgent(Agent):
         demo = self._end_demonstration()
         ep = demo.session.finish()
         teacher = self.teachers[demo.teacher]
+        self.log_work(demo.id, "teaching %r ended: %d samples, %.2f s simulated, %.2f s wall", demo.item,
+                      len(ep.t), float(ep.sim_time_s), time.monotonic() - demo.wall0)
         self.publish_event("teach_finished", {
             "id": demo.id, "ok": True, "teacher": demo.teacher, "skill": teacher.skill,
             "episode_kind": teacher.episode_kind, "item": demo.item, "meta": demo.meta,
@@ -753,6 +762,7 @@ class ActuatorAgent(Agent):
     def _demonstration_stopped(self, why: str) -> None:
         demo = self._end_demonstration()
         demo.session.abort()
+        self.log_work(demo.id, "teaching %r stopped, not stored: %s", demo.item, why)
         self.publish_event("teach_finished", {"id": demo.id, "ok": False, "teacher": demo.teacher,
                                               "item": demo.item, "error": why}, request_id=demo.id)
         self.bb.error("demonstration_interrupted", f"demonstration {demo.id} not recorded: {why}", request_id=demo.id)

@@ -94,6 +94,16 @@ _WRITES = frozenset({"put", "relabel", "update_meta", "update_status", "delete"}
 _DEGRADED_EVERY_S = 5.0
 
 
+def _command_of(meta: Any) -> str | None:
+    """The command (or teaching) an entry was stored for, as its meta says it: what its log line is tagged with
+    (``[req ID]``). A put's own ``request_id`` is no command's: it is the put's, against a retry stored twice."""
+    if isinstance(meta, dict):
+        for k in ("request_id", "teach_id"):
+            if isinstance(meta.get(k), str) and meta[k]:
+                return meta[k]
+    return None
+
+
 def _refused(where: str, exc: BaseException) -> Reply:
     # KeyError's str() adds quotes around the message; show the message itself.
     text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
@@ -192,6 +202,9 @@ class LongTermMemoryAgent(Agent):
             entry_id = self.store.put(a["memory"], a["kind"], meta=a["meta"], arrays=arrays, label=a["label"],
                                       status=a["status"], skill=a["skill"], parent=a["parent"], request_id=rid)
             entry = self.store.get(entry_id, arrays=False)
+            if entry.memory != "semantic":  # a model or an episode (its semantic note follows the model's)
+                self.log_work(_command_of(entry.meta), "stored %s %s %s (label %s, skill %s)", entry.memory,
+                              entry.kind, entry.id, entry.label or "none", entry.skill or "none")
             self._changed("stored", entry, request_id=rid)
             return {"id": entry.id, "memory": entry.memory, "kind": entry.kind, "label": entry.label,
                     "status": entry.status, "request_id": rid, "duplicate": False}
@@ -201,6 +214,8 @@ class LongTermMemoryAgent(Agent):
         def relabel(a: dict[str, Any]) -> dict[str, Any]:
             old = self.store.get(a["id"], arrays=False)
             entry = self.store.relabel(a["id"], a["label"])
+            self.log_work(_command_of(entry.meta), "relabelled %s %s: %s -> %s", entry.kind, entry.id,
+                          old.label or "none", entry.label)
             self._changed("relabelled", entry, old_label=old.label, old_status=old.status)
             if entry.kind == "behaviour_model":
                 self.publish_event("label_changed", {"id": entry.id, "skill": entry.skill, "memory": entry.memory,

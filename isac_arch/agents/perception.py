@@ -175,6 +175,8 @@ class EncoderAgent(Agent):
         told = {f"teacher_{k}": v for k, v in dict(done.get("meta") or {}).items()}
         meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": done.get("id"),
                 "teacher": done.get("teacher"), "item": done.get("item"), **told}
+        self.log_work(rec["request_id"], "demonstration %s cut: %d samples at %g Hz over %.3f-%.3f s (sim)",
+                      done.get("id"), len(theta), self.sample_hz, t0, t1)
         try:
             eid = yield self.ltm.put("episodic", str(done.get("episode_kind") or "demonstration"), meta=meta,
                                      arrays={"theta": theta, "contact": contact, "force": force},
@@ -183,6 +185,7 @@ class EncoderAgent(Agent):
             self.bb.error("episode_not_stored", f"demonstration {done.get('id')} could not be stored: {exc}",
                           request_id=rec["request_id"])
             return
+        self.log_work(rec["request_id"], "demonstration %s stored as %s", done.get("id"), eid)
         self.publish_event("episode_stored", {"id": eid, "kind": str(done.get("episode_kind") or "demonstration"),
                                               "n_samples": int(len(theta)),
                                               "teach_id": done.get("id")}, request_id=rec["request_id"])

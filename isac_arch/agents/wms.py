@@ -85,8 +85,10 @@ class WorkingMemoryAgent(Agent):
         kept = a["key"] in self.wm
         if kept:
             self._changed("put", self.wm.get(a["key"]), array_names=sorted(arrays))
-        for c in evicted:
+        for c in evicted:  # what the task held is gone: said (a put itself is routine, many a command)
             self._arrays.pop(c.key, None)
+            self.log_work(None, "chunk %s (%s, priority %g) evicted by %s: capacity %d", c.key, c.kind,
+                          float(c.priority), a["key"], self.wm.capacity)
             self._changed("evicted", c, by=a["key"])
         return {"key": a["key"], "kept": kept, "evicted": [c.key for c in evicted]}
 

@@ -32,11 +32,15 @@ def logs_cmd(
     lines: Annotated[int, typer.Option("--lines", "-n", help="Print the last N records first (0: none, as "
                                                           "tail -n 0)")] = 100,
     all_: Annotated[bool, typer.Option("--all", help="Print every record kept (the rotated files' too)")] = False,
+    req: Annotated[Optional[str], typer.Option("--req", help="Only the work done for one command, across agents: "
+                                                             "its id, as the lines say it ([req ID]); 'last': "
+                                                             "the latest command's")] = None,
     config: ConfigOpt = None,
 ) -> None:
-    """The group's logs: one agent's (its own rotated file), or every process's merged in time order."""
+    """The group's logs: one agent's (its own rotated file), or every process's merged in time order; with
+    --req, the lines of one command only (what each agent did for it), with -f as they come."""
     from ..logs import follow as follow_files
-    from ..logs import log_dir, log_files, merged
+    from ..logs import for_request, last_request, log_dir, log_files, merged
 
     if lines < 0:
         fail(f"--lines must be >= 0 (--all prints everything); got {lines}", 2)
@@ -55,12 +59,24 @@ def logs_cmd(
         fail(f"no logs in {log_dir(cfg)} (paths.data_dir, from {cfg.origin('paths.data_dir')}): no group ran with "
              "this data dir; run from the group's folder, or name it with --config/--robot/--port")
     recs = merged(files)
-    for r in recs if all_ else recs[len(recs) - lines:] if lines else []:
+    if req is not None:
+        if req == "last":
+            req = last_request(recs)
+            if req is None:
+                fail(f"no command's work is logged in {log_dir(cfg)} yet: no line says [req ID]")
+        elif not req.strip() or any(c in req for c in "[] \n"):
+            fail(f"--req wants a command's id, as a line says it ([req ID]), or 'last'; got {req!r}", 2)
+        recs = for_request(recs, req)
+        if not recs and not follow:
+            fail(f"no line of {', '.join(files) if agent else 'the group'} says [req {req}] (in {log_dir(cfg)}): "
+                 "`isac logs` shows the ids of the commands done")
+    for r in recs if all_ or req is not None else recs[len(recs) - lines:] if lines else []:
         sys.stdout.write(r.text + "\n")
     sys.stdout.flush()
     if follow:
+        lines_of = follow_files(files) if req is None else for_request(follow_files(files), req)
         try:
-            for line in follow_files(files):
+            for line in lines_of:
                 sys.stdout.write(line + "\n")
                 sys.stdout.flush()
         except KeyboardInterrupt:

@@ -27,7 +27,16 @@ from ..messages import Event, ExecuteArgs, JointState, NoArgs, Reply, Setpoint
 if TYPE_CHECKING:
     from .tracking import Tracker
 
-__all__ = ["RoutineLoopAgent"]
+__all__ = ["RoutineLoopAgent", "request_of"]
+
+
+def request_of(exec_id: str | None) -> str | None:
+    """The command an execution is of: the central executive names its executions ``REQUEST:INDEX`` (its
+    goals in order), and the work done for one is logged under the request's id (``[req REQUEST]``)."""
+    if not exec_id:
+        return None
+    head, sep, index = exec_id.rpartition(":")
+    return head if sep and head and index.isdigit() else exec_id
 
 
 class RoutineLoopAgent(Agent):
@@ -142,6 +151,8 @@ class RoutineLoopAgent(Agent):
             self.log.warning("the actuator took no reference for %s: %s", exec_id, exc)
         if self.tracker is not None and self.exec_id == exec_id:
             self.tracking = True
+            self.log_work(request_of(exec_id), "execution %s started: %.2f s of plan, %d samples", exec_id,
+                          float(duration), len(arrays["t"]))
         return Reply(ok=True, data={"id": exec_id, "duration_s": duration})
 
     def op_abort(self, args: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -162,8 +173,12 @@ class RoutineLoopAgent(Agent):
     def _finish(self, ok: bool, reason: str = "", t_end: float | None = None) -> None:
         tr = self.tracker
         assert tr is not None
+        rms = tr.rms_error_mm()
+        self.log_work(request_of(self.exec_id), "execution %s ended %s after %.2f s (plan %.2f s), tracking RMS %s",
+                      self.exec_id, "ok" if ok else f"NOT ok ({reason})", float(self.last_tau), float(tr.duration),
+                      "-" if rms is None else f"{rms:.2f} mm")
         self.publish_event("execution_done", {
-            "ok": ok, "reason": reason, "tracking_rms_mm": tr.rms_error_mm(),
+            "ok": ok, "reason": reason, "tracking_rms_mm": rms,
             "duration_s": self.last_tau, "t_sim_from": self.t0_sim, "t_sim_to": t_end,
             "first_setpoint_latency_s": self.first_setpoint_s, "plan_duration_s": tr.duration,
         }, request_id=self.exec_id)
