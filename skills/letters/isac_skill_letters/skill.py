@@ -12,7 +12,10 @@ letters taught just before it settles it (a teacher teaching capitals, a word ta
 person's correction always does (``isac memory relabel``).
 
 Generation: "write cat", "write the word robot", "write ISAC", "write capital a" (the goal agent's free-word
-slot and modifier words, from this skill's lexicon). The word is laid out as a person writes it
+slot and modifier words, from this skill's lexicon). A number is the writing skill's, in digits or in words
+("write twelve" writes a 1 and a 2: its phrase reader takes it before the free word); this skill spells one only
+after a cue word of its own ("write the word twelve": ``word``, ``letter``, ``letters`` are its fillers, and a
+filler only one of the action's skills has gives it the next object). The word is laid out as a person writes it
 (:mod:`isac_skill_letters.layout`): on a baseline, small letters at the x-height, ascenders and descenders
 around it, capitals at the cap height, each letter as wide as its own ink and a letter's gap after it; a word
 that does not fit the line goes to the next one whole. Each letter is its own learned movement (its DMP,
