@@ -74,6 +74,21 @@ def _plots(b: Benchmark, r: dict[str, Any], out: Path) -> list[str]:
     return paths
 
 
+def replot(report: str | Path, out: str | Path) -> list[str]:
+    """Draw the figures of a ``report.json`` written by :func:`run_all` again, with today's plotting functions,
+    into ``out`` (the results are the report's: nothing is measured); the paths written."""
+    rep = json.loads(Path(report).read_text())
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    benches = {b.name: b for b in all_benchmarks()}
+    paths: list[str] = []
+    for entry in rep["benchmarks"]:
+        b = benches.get(entry["name"])
+        if b is not None and entry.get("result"):
+            paths += _plots(b, entry["result"], out)
+    return paths
+
+
 def run_all(out: Path, *, names: list[str] | None = None, progress: bool = True) -> dict[str, Any]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
