@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["ROOT", "KeySpec", "KEYS", "key", "match", "pattern", "spec", "on_demand_streams", "render_markdown",
-           "normalise", "spelling", "unknown_key"]
+           "normalise", "spelling", "is_query", "unknown_key"]
 
 ROOT = "isac"
 
@@ -151,10 +151,16 @@ def on_demand_streams(robot: str, keyexpr: str) -> list[str]:
 def spelling(name: str) -> str:
     """How a key of ``KEYS`` is written on the wire, relative to ``isac/<robot>/``: its path, ``{x}`` parts as
     ``*`` (``sensor.force`` -> ``sensor/force``, ``cmd.control`` -> ``cmd/control/*``). What ``isac ps --wide`` and
-    ``isac graph`` show, so that a key they show can be given as it is to ``watch``, ``topics``, ``record``."""
+    ``isac graph`` show, so that a key they show can be given as it is to ``watch``, ``topics``, ``record``.
+    A name that is no key of the table is returned as it is."""
     import re
 
-    return re.sub(r"\{[a-z_]+\}", "*", spec(name).path)
+    return re.sub(r"\{[a-z_]+\}", "*", _BY_NAME[name].path) if name in _BY_NAME else name
+
+
+def is_query(name: str) -> bool:
+    """Is ``name`` a key of the table answered as a query (a Zenoh queryable)?"""
+    return name in _BY_NAME and _BY_NAME[name].style == "query"
 
 
 def normalise(keyexpr: str) -> str:

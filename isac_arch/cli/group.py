@@ -272,7 +272,7 @@ def _keys(names: list[str]) -> str:
     """Declared keys as the wire spells them (``sensor/force``): what ``watch``, ``topics``, ``record`` take."""
     from .. import keys as K
 
-    return ", ".join(K.spelling(n) if n in {k.name for k in K.KEYS} else n for n in names)
+    return ", ".join(K.spelling(n) for n in names)
 
 
 def _dur(s: float) -> str:

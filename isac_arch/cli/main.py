@@ -85,7 +85,7 @@ CORE_VERBS = {
     "watch": ("bus", "watch_cmd", INSPECT, "Print blackboard traffic, decoded."),
     "topics": ("tools", "topics_cmd", INSPECT, "Live keys: publishers, rate, bandwidth."),
     "call": ("tools", "call_cmd", INSPECT, "Call an agent's query operation (--list: its operations)."),
-    "graph": ("tools", "graph_cmd", INSPECT, "Agents and keys as a graph, grouped by loop (DOT or PNG)."),
+    "graph": ("graph", "graph_cmd", INSPECT, "Agents and keys as a graph, grouped by loop (DOT or PNG)."),
     "inject": ("bus", "inject_cmd", INSPECT, "Publish one message, validated first."),
     "record": ("bag", "record_cmd", INSPECT, "Record blackboard traffic to MCAP."),
     "replay": ("bag", "replay_cmd", INSPECT, "Publish a recording on the blackboard, spaced as recorded."),

@@ -1,5 +1,5 @@
-"""``isac logs``, ``isac topics``, ``isac call``, ``isac graph``: the group as ROS 2 and dora users look at one
-(``ros2 topic list/hz/bw``, ``ros2 service call``, ``rqt_graph``, ``dora logs``)."""
+"""``isac logs``, ``isac topics``, ``isac call``: the group as ROS 2 and dora users look at one (``ros2 topic
+list/hz/bw``, ``ros2 service call``, ``dora logs``; ``rqt_graph`` is ``isac graph``, in :mod:`.graph`)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from ..config import Config
 from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, client_endpoints, connected, console, fail,
                      get_config, print_json, reachable)
 
-__all__ = ["logs_cmd", "topics_cmd", "call_cmd", "graph_cmd", "agent_declarations", "render_dot", "op_schema"]
+__all__ = ["logs_cmd", "topics_cmd", "call_cmd", "op_schema"]
 
 
 # --- isac logs --------------------------------------------------------------------------------------------
@@ -251,113 +251,3 @@ def call_cmd(
     if r.arrays:  # described, not dumped: `isac memory export` writes arrays
         out["arrays"] = {k: {"dtype": v.dtype, "shape": list(v.shape)} for k, v in r.arrays.items()}
     print_json(out)
-
-
-# --- isac graph -------------------------------------------------------------------------------------------
-def agent_declarations(cfg: Config) -> tuple[str, list[dict[str, Any]]]:
-    """Where the graph comes from and every agent's declared keys: the running group's (``group.query ps``,
-    every host's supervisor) when one answers, else the config's classes."""
-    if reachable(client_endpoints(cfg), 0.3):
-        with connected(cfg) as bb:
-            replies = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=3.0) if r.ok and r.data]
-        if replies:
-            return "the running group", [a for s in replies for a in s["agents"]]
-    from ..agent import declared_keys, load_agent_class
-
-    out = []
-    for name, acfg in cfg.enabled_agents().items():
-        try:
-            out.append({"name": name, "alive": None, **declared_keys(load_agent_class(acfg.module))})
-        except (ImportError, TypeError) as exc:
-            fail(str(exc), 2)
-    return "the config", out
-
-
-def render_dot(robot: str, agents: list[dict[str, Any]]) -> str:
-    """The agents (boxes) and keys (ellipses; queries as diamonds) as Graphviz DOT: an arrow from an agent that
-    writes a key to it, from a key to its readers; a query's server gets a bold arrow, its callers a dashed one."""
-    lines = [f'digraph "isac/{robot}" {{', "  rankdir=LR;", '  node [fontname="Helvetica", fontsize=11];',
-             '  edge [color="#555555"];']
-    keys: set[str] = set()
-    for a in agents:
-        keys.update(a["reads"], a["writes"], a["serves"])
-    for a in agents:
-        color = {True: "#d8f0d8", False: "#f4d0d0"}.get(a.get("alive"), "#e8e8f4")
-        lines.append(f'  "{a["name"]}" [shape=box, style="rounded,filled", fillcolor="{color}"];')
-    for k in sorted(keys):
-        shape = "diamond" if k.endswith(".query") else "ellipse"
-        lines.append(f'  "key:{k}" [label="{k}", shape={shape}, fontsize=10];')
-    for a in agents:
-        for k in a["writes"]:  # a key of writes ending in .query is one the agent calls
-            style = " [style=dashed]" if k.endswith(".query") else ""
-            lines.append(f'  "{a["name"]}" -> "key:{k}"{style};')
-        for k in a["reads"]:
-            lines.append(f'  "key:{k}" -> "{a["name"]}";')
-        for k in a["serves"]:
-            lines.append(f'  "key:{k}" -> "{a["name"]}" [style=bold, color="#aa3333"];')
-    lines.append("}")
-    return "\n".join(lines) + "\n"
-
-
-def _png_matplotlib(agents: list[dict[str, Any]], out: Path) -> None:
-    """A PNG of the graph without Graphviz: agents on the left, keys on the right, one arrow per declaration."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    keys = sorted({k for a in agents for k in (*a["reads"], *a["writes"], *a["serves"])})
-    ya = {a["name"]: 1 - (i + 0.5) / len(agents) for i, a in enumerate(agents)}
-    yk = {k: 1 - (i + 0.5) / len(keys) for i, k in enumerate(keys)}
-    fig, ax = plt.subplots(figsize=(10, max(6, 0.32 * len(keys))))
-    for a in agents:
-        for k, kind in [(k, "writes") for k in a["writes"]] + [(k, "reads") for k in a["reads"]] + \
-                       [(k, "serves") for k in a["serves"]]:
-            color = {"writes": "#3366cc", "reads": "#33aa55", "serves": "#aa3333"}[kind]
-            xy0, xy1 = ((0.22, ya[a["name"]]), (0.7, yk[k])) if kind == "writes" else \
-                ((0.7, yk[k]), (0.22, ya[a["name"]]))
-            ax.annotate("", xy=xy1, xytext=xy0, arrowprops=dict(arrowstyle="->", color=color, lw=0.8, alpha=0.7,
-                                                                ls="--" if kind == "serves" else "-"))
-    for name, y in ya.items():
-        ax.text(0.2, y, name, ha="right", va="center", fontsize=10,
-                bbox=dict(boxstyle="round", fc="#e8e8f4", ec="#555555"))
-    for k, y in yk.items():
-        ax.text(0.72, y, k, ha="left", va="center", fontsize=8)
-    ax.text(0.02, 0.995, "blue: writes   green: reads   red dashed: serves", fontsize=8, va="top",
-            transform=ax.transAxes)
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1)
-    ax.axis("off")
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-
-def graph_cmd(
-    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Write FILE.dot or FILE.png (default: DOT "
-                                                                    "on stdout)")] = None,
-    all_: Annotated[bool, typer.Option("--all", help="Also every agent's own cmd/control key")] = False,
-    config: ConfigOpt = None,
-) -> None:
-    """Agents and keys as a graph (``rqt_graph``): Graphviz DOT, or a PNG (Graphviz's dot when installed,
-    else drawn with matplotlib)."""
-    if out is not None:
-        if out.suffix not in (".dot", ".gv", ".png"):
-            fail(f"--out wants a .dot or .png file, got {out}", 2)
-        check_out_file(out, "the graph")
-    cfg = get_config(config)
-    source, agents = agent_declarations(cfg)
-    if not all_:  # every agent reads its own cmd/control: one edge per agent to one key says nothing
-        agents = [{**a, "reads": [k for k in a["reads"] if k != "cmd.control"]} for a in agents]
-    dot = render_dot(cfg.robot, agents)
-    if out is None:
-        sys.stdout.write(dot)
-        return
-    if out.suffix == ".png":
-        exe = shutil.which("dot")
-        if exe:
-            subprocess.run([exe, "-Tpng", "-o", str(out)], input=dot.encode(), check=True, timeout=60)
-        else:
-            _png_matplotlib(agents, out)
-    else:
-        out.write_text(dot)
-    console.print(f"wrote {out}: {len(agents)} agents and their keys, from {source}", highlight=False)

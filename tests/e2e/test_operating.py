@@ -1,6 +1,7 @@
 """Operating the group as ROS 2 and dora users do (issue 15), on real groups: the multi-host example of
 docs/multi-host.md as written (a brain host and an arm host, on loopback), a teaching session recorded to MCAP
-across them, and that recording replayed into a fresh group without an arm, which learns the same model."""
+across them, and that recording replayed into a fresh group without an arm, which learns the same model; a
+command's story in the logs of both hosts, under its id (issue 27)."""
 
 from __future__ import annotations
 
@@ -103,11 +104,16 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         parsed = json.loads(_isac("call", "goal", "parse", '{"text": "wave hello"}', "--port", str(port), cwd=brain,
                                   env=env).stdout)
         assert parsed["data"]["goals"][0]["object"] == "wave", parsed
-        dot = _isac("graph", "--port", str(port), cwd=brain, env=env).stdout
+        dot = _isac("graph", "--dot", "--port", str(port), cwd=brain, env=env).stdout
         assert all(f'"{a}" [shape=box' in dot for a in ("ltm", "executive", "actuator", "encoder")), dot
-        lines = _isac("watch", "sensor/force", "--count", "3", "--json", "--port", str(port), cwd=arm,
+        text = _isac("graph", "--port", str(port), cwd=brain, env=env).stdout  # the running group's, both hosts
+        assert "reactive loop" in text and "-> cmd/actuator           -> actuator" in text, text
+        # a key by the name `ps --wide` and `graph` once showed (issue 27): the same key as sensor/force
+        lines = _isac("watch", "sensor.force", "--count", "3", "--json", "--port", str(port), cwd=arm,
                       env=env).stdout.splitlines()
         assert len(lines) == 3 and all(json.loads(ln)["kind"] == "force" for ln in lines), lines
+        # the brain's port is remembered for its folder: a plain verb there finds the group (issue 27)
+        assert " executive " in _isac("ps", cwd=brain, env=env).stdout
 
         # record everything while a wave is taught through the arm of the other host (the gesture skill: its
         # model is learned from the joint angles alone, whatever the writing skill's recogniser reads)
@@ -131,6 +137,23 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         with Blackboard.connect(as_user(cfg, GROUP_USER), source="test", role="client") as bb:
             model_arrays_a, episode_arrays_a = (_arrays(bb.request(bb.key("ltm.query"), "get", {"id": i}, timeout=30))
                                                 for i in (model_a, taught["episode"]))
+
+        # issue 27: the logs tell the story of one command, across agents and hosts, under its id
+        _isac("teach", "1", "--json", "--port", str(port), cwd=brain, env=env)
+        said = json.loads(_isac("say", "write one", "--json", "--port", str(port), cwd=brain, env=env).stdout)
+        rid = said["payload"]["request_id"]
+        assert said["payload"]["data"].get("ok", True), said
+        on_arm = _isac("logs", "--req", rid, cwd=arm, env=env).stdout.splitlines()
+        assert on_arm and all(f"[req {rid}]" in ln for ln in on_arm), on_arm
+        assert any("[routine]" in ln and "started" in ln for ln in on_arm), on_arm
+        assert any("[routine]" in ln and "ended ok" in ln and "tracking RMS" in ln for ln in on_arm), on_arm
+        assert any("[actuator]" in ln and "reference of execution" in ln for ln in on_arm), on_arm
+        assert _isac("logs", "--req", "last", cwd=arm, env=env).stdout.splitlines() == on_arm
+        # an unknown word of 1,900 characters is refused, and cut wherever it is logged
+        r = _isac("say", "write " + "x" * 1900, "--port", str(port), cwd=brain, env=env, check=False)
+        assert r.returncode == 1 and "x" * 200 not in r.stdout, r.stdout[:500]
+        for log in [*(brain / "isac-data" / "logs").glob("*.log"), *(arm / "isac-data" / "logs").glob("*.log")]:
+            assert "x" * 200 not in log.read_text(errors="replace"), log
 
         # each agent's own log, on its host; the merged view of the brain's
         assert "[encoder]" in _isac("logs", "encoder", cwd=arm, env=env).stdout
