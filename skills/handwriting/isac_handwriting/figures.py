@@ -173,14 +173,16 @@ def _runs(mask: np.ndarray) -> list[slice]:
 
 
 def reproduction_figure(episode: dict[str, np.ndarray], execution: dict[str, np.ndarray], page: dict[str, Any], *,
-                        joints: list[str] | None = None, title: str = "") -> Any:
+                        body: Any = None, title: str = "") -> Any:
     """A demonstration over its reproduction (a matplotlib figure of two panels).
 
     Left, joint space: each joint angle against time, as taught (the episode's ``theta``: joint angles, time in
     its last column) and as written (the execution's plan ``q`` at its ``t``). Right, on the page: the teacher's
     pen path (forward kinematics of the taught joints, where the pen touched: the episode's ``contact``) moved to
     where the robot wrote (its pen-down centre on the plan's), and the ink the pen left (``ink_*``, page mm).
-    ``page`` is the page observer's status in the actuator's state (``origin``, ``rotation``)."""
+    ``page`` is the page observer's status in the actuator's state (``origin``, ``rotation``); ``body`` the body
+    that was taught and wrote (a :class:`~isac_arch.body.BodySpec` or an installed body's name; default the
+    default body): its joint names and its forward kinematics."""
     from isac_arch.body import kinematics as kin
     from isac_arch.body import load_body
 
@@ -192,12 +194,12 @@ def reproduction_figure(episode: dict[str, np.ndarray], execution: dict[str, np.
     contact = np.asarray(episode["contact"], bool)
     t_exec, q_exec = np.asarray(execution["t"], float), np.asarray(execution["q"], float)
     n = min(q_demo.shape[1], q_exec.shape[1])
-    body = load_body()
-    names = list(joints or body.joints)[:n]
+    body = body if hasattr(body, "joints") else load_body(body)
+    names = list(body.joints)[:n]
     fig, (aj, ap) = plt.subplots(1, 2, figsize=(12, 4.6), gridspec_kw={"width_ratios": [1.5, 1]})
     colours = plt.get_cmap("tab10")
     for j in range(n):
-        aj.plot(t_demo, np.degrees(q_demo[:, j]), color=colours(j), lw=1.8, label=names[j] if j < len(names) else f"q{j}")
+        aj.plot(t_demo, np.degrees(q_demo[:, j]), color=colours(j), lw=1.8, label=names[j])
         aj.plot(t_exec - t_exec[0], np.degrees(q_exec[:, j]), color=colours(j), lw=1.0, ls="--")
     aj.plot([], [], color="0.3", lw=1.8, label="taught (episode)")
     aj.plot([], [], color="0.3", lw=1.0, ls="--", label="written (plan)")

@@ -77,12 +77,12 @@ def _arm_at_paper(state: dict[str, Any], strokes: list[Any], path: Path) -> Path
     from isac_arch.body.physics import BodyPhysics
     from isac_arch.body.render import render_png
 
-    ph = BodyPhysics.of(hand=False)
+    ph = BodyPhysics.of((state.get("body") or {}).get("name"), hand=False)  # the group's body (--body)
     ph.reset(state["q"])
     return render_png(ph, path, ink_mm=[np.asarray(s, float) for s in strokes])
 
 
-def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str, Any],
+def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str, Any], body: str | None,
                           fig_dir: Path) -> dict[str, Path]:
     """For each digit written, its demonstration over its reproduction, from LTM: the episode the model was
     learned from and the first execution of that model (``demo_vs_written_<digit>.png``); none without
@@ -102,7 +102,7 @@ def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str
         try:
             _, episode = ltm.get(r["episode"])
             _, execution = ltm.get(ex["id"])
-            fig = reproduction_figure(episode, execution, page, title=(
+            fig = reproduction_figure(episode, execution, page, body=body, title=(
                 f"digit {r['taught']}: demonstration {r['episode']} (writer {r['writer']}) over its reproduction "
                 f"{ex['id']}"))
         except ImportError:
@@ -234,7 +234,8 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     models.append({"taught": r_["taught"], "found": r_["found"], "info": info, "arrays": arrays})
             for k, v in paper_figures(models, st["observers"]["page"], fig_dir).items():
                 result["figures"][k] = str(v)
-            for k, v in _reproduction_figures(ltm, result["taught"], st["observers"]["page"], fig_dir).items():
+            for k, v in _reproduction_figures(ltm, result["taught"], st["observers"]["page"],
+                                                    (st.get("body") or {}).get("name"), fig_dir).items():
                 result["figures"][k] = str(v)
     result["seconds"] = time.perf_counter() - t_start
     result["all_labelled_correctly"] = not wrong
