@@ -2,36 +2,90 @@
 
 :class:`PageObserver` (``isac_arch.observers: page``) watches the pen every control step and keeps the ink
 on the page, each stroke stamped with the simulation time it began; it is read through the actuator
-(``actuator.query observe {"observer": "page", "op": ...}``: ``read``, ``clear``, ``save``, ``png``,
-``export``, ``sheet``) and attached to the rehearsal's private physics. A demonstration's ink goes on a teaching
-sheet, not the page (``sheet``; ``save``/``png``/``export`` with ``{"sheet": "teaching"}``).
+(``actuator.query observe {"observer": "page", "op": ...}``: ``read``, ``clear``, ``new_sheet``, ``save``,
+``png``, ``export``, ``sheet``) and attached to the rehearsal's private physics. A demonstration's ink goes on a
+teaching sheet, not the page (``sheet``; ``save``/``png``/``export`` with ``{"sheet": "teaching"}``).
 The library registers the observer itself (``isac_arch.observers: page``), for the digits and the letters alike.
+
+The writing lines (:func:`writing_lines_mm`) fill the sheet from its top to its bottom, margins aside: both arms
+reach all of it with the pen on the paper (measured: a taught digit of each label planned and rehearsed at the
+sheet's corners and every 30-60 mm between, on the ISAC arm and on arm7, tracked within 0.25 mm RMS, no joint
+nearer its limit than 0.2 rad). When a command does not fit on what is left, the skill plans it on a fresh sheet
+(:func:`fresh_sheet`) and asks for one before the arm moves (:func:`new_sheet_action`: the full sheet is saved as
+a PNG in the group's data directory, then cleared).
 """
 
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from isac_arch.skills import Observer, ObserverContext
+from isac_arch.skills import Observer, ObserverAction, ObserverContext
 
 from .ink import InkRecorder, render_page_png, to_jsonl_record
 
-__all__ = ["PageObserver", "writing_lines_mm"]
+__all__ = ["LINE_MM", "MARGINS_MM", "PageObserver", "fresh_sheet", "new_sheet_action", "page_summary",
+           "writing_lines_mm"]
 
-def writing_lines_mm(surface: Any) -> tuple[tuple[float, float, float, float], ...]:
-    """The lines of the page, top to bottom (page mm: x_min, y_min, x_max, y_max; y up the page): the body's
-    reach on its surface first, then one as tall below it where the sheet has room. On the ISAC arm a 40 mm digit
-    is in reach across each (a 40 mm "0" was checked at centres x = 45..165 mm, y = 90 and 150 mm), and the
-    rehearsal judges every plan anyway."""
-    x0, y0, x1, y1 = (float(v) for v in surface.reach_mm)
-    lines = [(x0, y0, x1, y1)]
-    if y0 - (y1 - y0) >= 0.0:
-        lines.append((x0, y0 - (y1 - y0), x1, y0))
-    return tuple(lines)
+#: the least height of a writing line, mm: a 40 mm digit (the teacher's size) with 7 mm above and below it
+LINE_MM = 54.0
+#: the sheet's margins, mm: left, bottom, right, top (a writing line's ink may run past its right end by the
+#: skill's ``overrun_mm``, up to 10 mm from the sheet's edge)
+MARGINS_MM: tuple[float, float, float, float] = (15.0, 10.0, 15.0, 10.0)
+
+
+def writing_lines_mm(surface: Any, *, line_mm: float = LINE_MM,
+                     margins_mm: tuple[float, float, float, float] = MARGINS_MM
+                     ) -> tuple[tuple[float, float, float, float], ...]:
+    """The lines of the sheet, top to bottom (page mm: x_min, y_min, x_max, y_max; y up the page): its height,
+    margins aside, cut into as many lines at least ``line_mm`` tall as it holds, all as tall (an A4 sheet: five
+    lines 55.4 mm tall, 180 mm long). The body is to reach the whole sheet with its tool on it (the ISAC arm and
+    arm7 do), and the rehearsal judges every plan anyway."""
+    W, H = (float(v) for v in surface.size_mm)
+    left, bottom, right, top = (float(v) for v in margins_mm)
+    if not line_mm > 0 or W - left - right <= 0 or H - bottom - top < line_mm:
+        raise ValueError(f"a {W:g} x {H:g} mm sheet with margins {tuple(margins_mm)} mm holds no line "
+                         f"{line_mm:g} mm tall")
+    n = int((H - bottom - top) // line_mm)
+    h = (H - bottom - top) / n
+    y_top = H - top
+    return tuple((left, y_top - (k + 1) * h, W - right, y_top - k * h) for k in range(n))
+
+
+def fresh_sheet(page: dict[str, Any]) -> dict[str, Any]:
+    """The page observer's status ``page`` as it will be on a new sheet: the same lines, no ink on them."""
+    lines = page.get("lines_mm") or [page["band_mm"]]
+    return {**page, "n_strokes": 0, "ink_x_max_mm": None, "lines_ink_x_max_mm": [None] * len(lines),
+            "sheet": int(page.get("sheet", 1)) + 1}
+
+
+def new_sheet_action(page: dict[str, Any]) -> tuple[ObserverAction, str]:
+    """What a skill puts in ``Plan.before`` to write on a new sheet (the full one, of the status ``page``, saved in
+    the group's data directory, then cleared), and the sentence its answer carries (``Plan.note``)."""
+    name = f"pages/sheet-{int(page.get('sheet', 1)):04d}-{time.strftime('%Y%m%d-%H%M%S')}.png"
+    return (ObserverAction("page", "new_sheet", {"name": name}),
+            f"on a new sheet (sheet {int(page.get('sheet', 1)) + 1}); the full one is saved as {name}")
+
+
+def page_summary(page: dict[str, Any]) -> str:
+    """What the page observer's status ``page`` says of the sheet in one line, e.g. "sheet 2, lines 1-3 of 5
+    used, line 3 up to 84 mm of 180" (or "sheet 1, empty: 5 lines of 180 mm")."""
+    lines = page.get("lines_mm") or [page["band_mm"]]
+    ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
+    sheet = int(page.get("sheet", 1))
+    length = float(lines[0][2]) - float(lines[0][0])
+    used = [i for i, x in enumerate(ink_x) if x is not None]
+    if not used:
+        return f"sheet {sheet}, empty: {len(lines)} lines of {length:.0f} mm"
+    k = used[-1]
+    x0, _, x1, _ = (float(v) for v in lines[k])
+    span = "line 1" if k == 0 else f"lines 1-{k + 1}"
+    return (f"sheet {sheet}, {span} of {len(lines)} used, line {k + 1} up to {float(ink_x[k]) - x0:.0f} mm of "
+            f"{x1 - x0:.0f}")
 
 
 class PageObserver(Observer):
@@ -51,6 +105,9 @@ class PageObserver(Observer):
         self.sheet = InkRecorder(rate_hz=self.ink.rate_hz)
         self.sheet_starts: list[float] = []
         self._teaching = False
+        self.sheet_no = 1  # which sheet the page is, counting the new ones taken since the group started
+        self.line_mm = float(self.config.get("line_mm", LINE_MM))
+        self.margins_mm = tuple(float(v) for v in self.config.get("margins_mm", MARGINS_MM))
 
     def on_demonstration(self, active: bool) -> None:
         if active:
@@ -73,7 +130,7 @@ class PageObserver(Observer):
 
     def status(self, physics: Any) -> dict[str, Any]:
         surface = physics.spec.surface()
-        lines = writing_lines_mm(surface)
+        lines = writing_lines_mm(surface, line_mm=self.line_mm, margins_mm=self.margins_mm)
         origin, R = physics.surface_placement()
         strokes = self.ink.strokes
         xs = [float(s[:, 0].max()) for s in strokes if len(s)]
@@ -85,7 +142,7 @@ class PageObserver(Observer):
         return {"origin": origin.tolist(), "rotation": R.tolist(), "size_mm": list(surface.size_mm),
                 "band_mm": list(surface.reach_mm), "n_strokes": len(strokes),
                 "ink_x_max_mm": max(xs) if xs else None,
-                "lines_mm": [list(b) for b in lines], "lines_ink_x_max_mm": lines_x}
+                "lines_mm": [list(b) for b in lines], "lines_ink_x_max_mm": lines_x, "sheet": self.sheet_no}
 
     def read(self, t_from: float | None = None, t_to: float | None = None) -> dict[str, Any]:
         lo = -np.inf if t_from is None else float(t_from)
@@ -98,6 +155,20 @@ class PageObserver(Observer):
         self.ink.clear()
         self.starts = []
         return {"cleared_strokes": n}
+
+    def op_new_sheet(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
+        """Take a new sheet: the page saved as a PNG in the group's data directory (``name``, default
+        ``pages/sheet-NNNN.png``; never over a file already there), then cleared."""
+        path = ctx.path(str(args.get("name") or f"pages/sheet-{self.sheet_no:04d}.png"))
+        k = 1
+        while path.exists():  # a group started again on the same data directory: keep what is there
+            k += 1
+            path = path.with_name(f"{path.stem.rsplit('~', 1)[0]}~{k}{path.suffix}")
+        n = self.ink.n_strokes
+        render_page_png(self.ink.strokes, path)
+        self.clear()
+        self.sheet_no += 1
+        return {"path": str(path), "saved_strokes": n, "sheet": self.sheet_no}
 
     def op_sheet(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
         """The teaching sheet's ink (the last demonstration's), as :meth:`read` gives the page's."""

@@ -185,7 +185,11 @@ class HandwritingSkill(Skill):
         self.friction_mu = float(c.get("friction_mu", 0.2))
         self.land_press = float(c.get("land_press", 2.0))
         self.land_press_s = float(c.get("land_press_s", 0.1))
+        #: the space between the digits of one number: ``gap_h`` of the taller neighbour's height, at least
+        #: ``gap_mm``. 5 mm between 40 mm digits crowded them (the demo page's "10" read as one glyph); a fifth of
+        #: the height is the letters' spacing (0.3 x-height is 0.21 of a capital)
         self.gap_mm = float(c.get("gap_mm", 5.0))
+        self.gap_h = float(c.get("gap_h", 0.2))
         self.word_gap_mm = float(c.get("word_gap_mm", 20.0))
         self.overrun_mm = float(c.get("overrun_mm", 20.0))
         self.travel_mm_s = float(c.get("travel_mm_s", 120.0))
@@ -334,23 +338,45 @@ class HandwritingSkill(Skill):
 
     def plan(self, goal: Goal, models: list[StoredModel], context: dict[str, Any]) -> Plan:
         """The command on the page as a person writes it: after what is on the line being written, else at the
-        start of the next line, else it is refused as not fitting (a new page is the person's to give)."""
+        start of the next line, else at the top of a new sheet (the full one saved before the arm moves)."""
         return self.plan_labels(goal, self.expand(goal), models, context)
 
     def plan_labels(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any]) -> Plan:
         """:meth:`plan` for the characters ``labels`` (each with its model in ``models``), on the first line of
-        the page where they fit after what is written there."""
+        the page where they fit after what is written there; on a full page, on the first line of a new sheet
+        (``Plan.before`` asks the page observer for it, ``Plan.note`` says so). Refused only when they are wider
+        than a whole line."""
         if len(models) != len(labels):
             raise SkillError(f"'{goal.words}' needs models for {labels}, got {len(models)}")
         page = context.get("observers", {}).get("page")
         if page is None:
             raise SkillError("the actuator has no page observer: is the writing skill installed in the group "
                              "(isac_handwriting.page:PageObserver)?")
+        tried: list[str] = []
+        p = self._plan_on_page(goal, labels, models, context, page, tried)
+        if p is not None:
+            return p
+        from .page import fresh_sheet, new_sheet_action
+
+        empty = all(x is None for x in (page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]))
+        if not empty:  # the page is full: the command goes to the top of a new sheet
+            p = self._plan_on_page(goal, labels, models, context, fresh_sheet(page), tried)
+            if p is not None:
+                action, p.note = new_sheet_action(page)
+                p.before = [action]
+                p.meta["new_sheet"] = True
+                return p
+        raise SkillError(f"'{goal.words}' is wider than a whole line of the page ({tried[-1]}): ask for it "
+                         "smaller, or in parts")
+
+    def _plan_on_page(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any],
+                      page: dict[str, Any], tried: list[str]) -> Plan | None:
+        """The plan on the first line of the page's status ``page`` where the characters fit, from the line being
+        written (the last one with ink) on; None when they fit on none (why, per line, appended to ``tried``)."""
         lines = page.get("lines_mm") or [page["band_mm"]]
         ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
         used = [i for i, x in enumerate(ink_x) if x is not None]
         first = used[-1] if used else 0  # the line being written: the last one with ink
-        tried = []
         for i in range(first, len(lines)):
             try:
                 p = self._plan_on_line(goal, labels, models, context, page, lines[i], ink_x[i])
@@ -359,8 +385,7 @@ class HandwritingSkill(Skill):
                 continue
             p.meta["line"] = i + 1
             return p
-        raise SkillError(f"'{goal.words}' does not fit on the page ({'; '.join(tried)}); take a new page "
-                         "(`isac page clear`)")
+        return None
 
     def _plan_on_line(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any],
                       page: dict[str, Any], band: list[float], x_free: float | None) -> Plan:
@@ -370,12 +395,18 @@ class HandwritingSkill(Skill):
         when the command does not fit on this line."""
         o, R = np.asarray(page["origin"]), np.asarray(page["rotation"])
         speed = _speed_factor(goal)
-        x_cursor = self._line_start(band, x_free, context)
+        x_cursor, kind = self._line_start(band, x_free, context)
         paths, digits = [], []
         for lab, model in zip(labels, models):
-            paths.append(self._digit_path(lab, model, page, band, x_cursor, goal.modifiers.get("size_mm"), speed))
+            path = self._digit_path(lab, model, page, band, x_cursor, goal.modifiers.get("size_mm"), speed)
+            h = float(np.ptp(path.xyz[path.pen][:, 1]))
+            if digits:  # a digit's gap after the one before (placed at its ink's end), by the taller of the two
+                path = _shifted(path, self._digit_gap(max(h, digits[-1]["height_mm"])))
+            elif kind == "digit":  # the next digit of a number begun by an earlier goal of the command
+                path = _shifted(path, self._digit_gap(h))
+            paths.append(path)
             digits.append(_digit_meta(lab, model, paths[-1]))
-            x_cursor = digits[-1]["x_range_mm"][1] + self.gap_mm  # the next digit a gap after this one's ink
+            x_cursor = digits[-1]["x_range_mm"][1]
         T, XYZ, Q, pen = self._assemble(paths, (np.asarray(context["tip"]) - o) @ R * 1000.0,
                                         np.asarray(context["q"], float))
         self._check_fits(XYZ, digits, goal, context, page, band, x_free)
@@ -384,21 +415,28 @@ class HandwritingSkill(Skill):
                     meta={"digits": digits, "labels": labels})
 
     # ------------------------------------------------------------------- generation: the line's layout
-    def _line_start(self, band: list[float], x_free: float | None, context: dict[str, Any]) -> float:
-        """Where (page mm, x) the command's first digit begins on the line: at the line's start when it is empty,
-        else after its ink, a digit's gap away for a later goal of the same command (one word), a word's gap for a
-        new command."""
+    def _line_start(self, band: list[float], x_free: float | None, context: dict[str, Any]) -> tuple[float, str]:
+        """Where (page mm, x) the command's first digit begins on the line, and what it follows: at the line's
+        start when it is empty (``"line"``), else after its ink: a word's gap further for a new command
+        (``"word"``), right after it for a later goal of the same command (``"digit"``: the digit's gap, which
+        depends on its height, is added once it is made)."""
         if x_free is None:
-            return band[0]
-        return float(x_free) + (self.gap_mm if _same_word(context) else self.word_gap_mm)
+            return band[0], "line"
+        if _same_word(context):
+            return float(x_free), "digit"
+        return float(x_free) + self.word_gap_mm, "word"
+
+    def _digit_gap(self, height_mm: float) -> float:
+        """The space (mm) between two digits of one number, the taller of them ``height_mm`` tall."""
+        return max(self.gap_mm, self.gap_h * height_mm)
 
     def _check_fits(self, XYZ: np.ndarray, digits: list[dict[str, Any]], goal: Goal, context: dict[str, Any],
                     page: dict[str, Any], band: list[float], x_free: float | None) -> None:
         """Raise ``_DoesNotFit`` when the assembled path (``XYZ``, array of shape (M, 3), page mm) leaves the
         line, or when the word it begins would not fit on the line after it.
 
-        The writing band is where any 40 mm digit is known to be reachable; a little beyond it, up to the page's
-        margin, the rehearsal decides (joint limits, collisions). A word that will not fit goes to the next line
+        The line is in the body's reach (the lines fill the sheet it reaches); past its end, up to 10 mm from the
+        sheet's edge, the rehearsal decides (joint limits, collisions). A word that will not fit goes to the next line
         whole, as a person writes: the first goal of a command of several is placed only where the rest would
         follow it on the line (each as wide as this one, a guess the later goals' own plans make good), unless
         the line is empty and no other would take it either."""
@@ -409,7 +447,7 @@ class HandwritingSkill(Skill):
         n_rest = int(cmd.get("goals", 1)) - 1 - int(cmd.get("index", 0))
         if not _same_word(context) and n_rest > 0 and x_free is not None and digits:
             w = digits[-1]["x_range_mm"][1] - digits[0]["x_range_mm"][0]
-            if XYZ[:, 0].max() + n_rest * (w / len(digits) + self.gap_mm) > x_max:
+            if XYZ[:, 0].max() + n_rest * (w / len(digits) + self._digit_gap(digits[-1]["height_mm"])) > x_max:
                 raise _DoesNotFit(f"the word '{cmd.get('text', goal.words)}' would reach past x = {x_max:.0f} mm")
 
     # ------------------------------------------------------------ generation: one digit's pen path
@@ -760,6 +798,11 @@ def _place_digit(lab: str, model: StoredModel, xyz: np.ndarray, pen: np.ndarray,
     start[1] = target_yc + (xyz[0, 1] - yc) * scale
     start[2] = xyz[0, 2]
     return start, scale
+
+
+def _shifted(path: _DigitPath, dx_mm: float) -> _DigitPath:
+    """The digit's path moved ``dx_mm`` along the line (page x): the pen-path DMP is exact under a translation."""
+    return path._replace(xyz=path.xyz + np.array([dx_mm, 0.0, 0.0]))
 
 
 def _joint_reference(tq: np.ndarray, t: np.ndarray, theta: np.ndarray) -> np.ndarray:

@@ -5,7 +5,8 @@ the descenders to the ascenders is centred in the line; every letter is scaled s
 extent on the line (:func:`isac_skill_letters.alphabet.extent`: a small ``a`` the x-height, a ``b`` up to the
 ascender, a ``g`` down to the descender, a capital the cap height) and keeps its aspect, so each letter is as
 wide as it was written. A letter's gap follows each letter, a word's gap each word; a word that does not fit
-after what is on the line goes to the next line whole.
+after what is on the line goes to the next line whole, and on a full page to the top of a new sheet (the full
+one saved before the arm moves: ``Plan.before``, ``Plan.note``).
 
 Each letter is planned by the handwriting library's planner (:meth:`isac_handwriting.skill.HandwritingSkill.plan_labels`):
 its own learned movement, the pen path's DMP, started at the letter's place, at its size and speed, with the
@@ -67,18 +68,21 @@ def plan_word(writer: HandwritingSkill, goal: Goal, letters: list[str], models: 
     word_gap = float(config.get("word_gap_xh", 1.2)) * xh
     sizes = _letter_sizes(writer, letters, models, page, xh)
     width = word_width(sizes, gap)
-    lines = page.get("lines_mm") or [page["band_mm"]]
-    ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
-    used = [i for i, x in enumerate(ink_x) if x is not None]
-    first = used[-1] if used else 0
-    for i in range(first, len(lines)):
-        x0, y0, x1, y1 = (float(v) for v in lines[i])
-        left = x0 if ink_x[i] is None else float(ink_x[i]) + word_gap
-        if left + width <= x1 or (ink_x[i] is None and left + width <= x1 + writer.overrun_mm):
-            break
-    else:
-        raise SkillError(f"'{goal.words}' ({width:.0f} mm at a {cap:g} mm cap height) does not fit on the page; "
-                         "take a new page (`isac page clear`) or ask for it smaller")
+    before, note = [], ""
+    at = _line_for(page, width, word_gap, writer.overrun_mm)
+    if at is None and any(x is not None for x in page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]):
+        from isac_handwriting.page import fresh_sheet, new_sheet_action
+
+        # the page is full: the word goes to the top of a new sheet, the full one saved before the arm moves
+        action, note = new_sheet_action(page)
+        before, page = [action], fresh_sheet(page)
+        context = {**context, "observers": {**context.get("observers", {}), "page": page}}
+        at = _line_for(page, width, word_gap, writer.overrun_mm)
+    if at is None:
+        raise SkillError(f"'{goal.words}' ({width:.0f} mm at a {cap:g} mm cap height) is wider than a whole line "
+                         "of the page: ask for it smaller")
+    i, left = at
+    x0, y0, x1, y1 = (float(v) for v in (page.get("lines_mm") or [page["band_mm"]])[i])
     if (y1 - y0) < (ASCENDER + DESCENDER) * xh:
         raise SkillError(f"a line is {y1 - y0:.0f} mm tall: letters with a {cap:g} mm cap height do not fit in it")
     baseline = 0.5 * (y0 + y1) - 0.5 * (ASCENDER - DESCENDER) * xh
@@ -88,10 +92,9 @@ def plan_word(writer: HandwritingSkill, goal: Goal, letters: list[str], models: 
     for ch, model, (h_mm, _) in zip(letters, models, sizes):
         lo, hi = extent(ch)
         yc = baseline + 0.5 * (lo + hi) * xh
-        # the writing skill's planner puts the ink's left edge a digit's gap after the line's ink, centred on the
-        # line's middle: this letter's line is the one that makes those its place
-        one_line = {**page, "lines_mm": [[x0, yc - 1.0, x1, yc + 1.0]],
-                    "lines_ink_x_max_mm": [left - writer.gap_mm]}
+        # the writing skill's planner puts the ink's left edge at an empty line's start, centred on the line's
+        # middle: this letter's line is the one that makes those its place
+        one_line = {**page, "lines_mm": [[left, yc - 1.0, x1, yc + 1.0]], "lines_ink_x_max_mm": [None]}
         sub = {**context, "tip": tip.tolist(), "q": q.tolist(),
                "observers": {**context.get("observers", {}), "page": one_line},
                "command": {"index": 1, "goals": 2, "text": goal.words}}
@@ -106,8 +109,25 @@ def plan_word(writer: HandwritingSkill, goal: Goal, letters: list[str], models: 
         parts.append(p)
         left = d["x_range_mm"][1] + gap
         tip, q = p.tip[-1], p.q[-1]
-    return _joined(parts, {"letters": placed, "word": "".join(letters), "line": i + 1, "x_height_mm": xh,
-                           "cap_height_mm": cap, "baseline_mm": baseline})
+    plan = _joined(parts, {"letters": placed, "word": "".join(letters), "line": i + 1, "x_height_mm": xh,
+                           "cap_height_mm": cap, "baseline_mm": baseline, "new_sheet": bool(before)})
+    plan.before, plan.note = before, note
+    return plan
+
+
+def _line_for(page: dict[str, Any], width: float, word_gap: float, overrun_mm: float) -> tuple[int, float] | None:
+    """The first line of the page observer's status ``page``, from the one being written (the last with ink) on,
+    where a word ``width`` mm wide fits after its ink (a word's gap after it; on an empty line, ``overrun_mm``
+    past its end), and where on it the word begins (page mm, x); None when it fits on none."""
+    lines = page.get("lines_mm") or [page["band_mm"]]
+    ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
+    used = [i for i, x in enumerate(ink_x) if x is not None]
+    for i in range(used[-1] if used else 0, len(lines)):
+        x0, _, x1, _ = (float(v) for v in lines[i])
+        left = x0 if ink_x[i] is None else float(ink_x[i]) + word_gap
+        if left + width <= x1 or (ink_x[i] is None and left + width <= x1 + overrun_mm):
+            return i, left
+    return None
 
 
 def _joined(parts: list[Plan], meta: dict[str, Any]) -> Plan:

@@ -8,14 +8,28 @@ from typing import Annotated
 import typer
 
 from isac_arch.cli.arm import actuator_request
-from isac_arch.cli.common import ConfigOpt, check_out_file, console, get_config
+from isac_arch.cli.common import ConfigOpt, check_out_file, console, fail, get_config
 
 from isac_handwriting.strokes import write_jsonl
 
 __all__ = ["page_app"]
 
-page_app = typer.Typer(help="The page the arm writes on: save it as PNG, export the ink, clear it.",
-                       no_args_is_help=True)
+page_app = typer.Typer(help="The page the arm writes on: how much of it is used (no command), save it as PNG, "
+                            "export the ink, take a new sheet, clear it.",
+                       invoke_without_command=True)
+
+
+@page_app.callback()
+def page_status(ctx: typer.Context, config: ConfigOpt = None) -> None:
+    """How much of the sheet is written, e.g. "sheet 2, lines 1-3 of 5 used, line 3 up to 84 mm of 180"."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from isac_handwriting.page import page_summary
+
+    page = (actuator_request(get_config(config), "state", {}).data.get("observers") or {}).get("page")
+    if not page:
+        fail("the actuator has no page observer: is the writing skill installed in the group?")
+    console.print(page_summary(page))
 
 
 def _observe(config: Path | None, op: str, args: dict | None = None):
@@ -52,8 +66,15 @@ def page_export(file: Annotated[Path, typer.Argument(help=".jsonl to write (shar
     console.print(f"exported {len(rec['strokes'])} strokes to {p.resolve()}")
 
 
+@page_app.command("new")
+def page_new(config: ConfigOpt = None) -> None:
+    """Take a new sheet, the full one saved as a PNG in the group's data directory (pages/)."""
+    d = _observe(config, "new_sheet").data
+    console.print(f"sheet {d['sheet']}; the old one ({d['saved_strokes']} strokes) is saved as {d['path']}")
+
+
 @page_app.command("clear")
 def page_clear(config: ConfigOpt = None) -> None:
-    """Take a fresh sheet of paper."""
+    """Wipe the sheet (nothing saved; `isac page new` keeps it)."""
     d = _observe(config, "clear").data
     console.print(f"cleared {d['cleared_strokes']} strokes")
