@@ -201,7 +201,8 @@ def unknown_key(keyexpr: str) -> str | None:
     if not close:  # a key of the right family, if its first chunk is one's
         close = [k for k in known if k.split("/")[0] == rel.split("/")[0]][:3]
     hint = f": did you mean {' or '.join(close)}?" if close else ""
-    return f"no key of the blackboard is {rel!r}{hint} (`isac docs blackboard` lists them; '**' is every key)"
+    shown = rel if len(rel) <= 120 else f"{rel[:120]}… ({len(rel)} characters)"
+    return f"no key of the blackboard is {shown!r}{hint} (`isac docs blackboard` lists them; '**' is every key)"
 
 
 def render_markdown() -> str:

@@ -55,3 +55,5 @@ def test_an_unknown_key_is_said_with_the_close_ones():
     why = K.unknown_key("isac/r/sensor/forse")
     assert why.startswith("no key of the blackboard is 'sensor/forse': did you mean sensor/force"), why
     assert "no key of the blackboard is 'blah'" in K.unknown_key("isac/r/blah")
+    long = K.unknown_key("isac/r/" + "k" * 1900)  # a long input is cut where it is said
+    assert "k" * 121 not in long and "(1900 characters)" in long, long
