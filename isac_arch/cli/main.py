@@ -238,12 +238,13 @@ def _build_app(only: str | None = None) -> Any:
                 obj = ep.load()
                 if isinstance(obj, typer.Typer):  # a group of verbs a skill ships
                     panel = obj.info.rich_help_panel
+                    help_ = _no_issue(obj.info.help if isinstance(obj.info.help, str) else None)
                     app.add_typer(obj, name=ep.name, rich_help_panel=panel if isinstance(panel, str) else SKILL_PANEL,
-                                  help=_no_issue(obj.info.help))
+                                  help=help_, short_help=_short(help_))
                 else:
                     app.command(ep.name, context_settings=getattr(obj, "context_settings", None),
                                 rich_help_panel=getattr(obj, "rich_help_panel", SKILL_PANEL),
-                                help=_no_issue(obj.__doc__))(obj)
+                                help=_no_issue(obj.__doc__), short_help=_short(_no_issue(obj.__doc__)))(obj)
             except Exception as exc:  # a broken skill must not take the CLI down
                 logging.getLogger("isac.cli").error("command %s = %s cannot be loaded: %s", ep.name, ep.value, exc)
 
@@ -266,6 +267,16 @@ def _build_app(only: str | None = None) -> Any:
         app.add_typer(group, name=name, rich_help_panel=panel, short_help=short)
 
     return app
+
+
+def _short(text: str | None) -> str | None:
+    """A skill's verb in one line of ``isac --help``: its help's first sentence, or what comes before its
+    first colon ("The page the arm writes on: save it ..." -> "The page the arm writes on.")."""
+    if not text:
+        return None
+    first = text.strip().split("\n\n", 1)[0].replace("\n", " ")
+    head = first.split(": ", 1)[0].split(". ", 1)[0].rstrip(".")
+    return head + "."
 
 
 def _no_issue(text: str | None) -> str | None:

@@ -33,8 +33,9 @@ def test_help_is_short_and_grouped(capsys, monkeypatch):
         assert re.search(rf"│ {verb} ", blocks[panel]), (verb, panel)
     for name, (panel, _) in GROUPS.items():
         assert re.search(rf"│ {name} ", blocks[panel]), (name, panel)
-    commands = sum(block.count("\n") for p, block in blocks.items() if p != "Options")
-    assert commands <= len(CORE_VERBS) + len(GROUPS) + 16, out
+    # one line each: no verb's help runs on to a second line
+    rows = [ln for p, block in blocks.items() if p != "Options" for ln in block.splitlines() if ln.startswith("│")]
+    assert all(re.match(r"│ [a-z][a-z-]* +\S", ln) for ln in rows), [ln for ln in rows if ln.startswith("│   ")]
 
 
 def test_teach_list_says_each_hint_once():
