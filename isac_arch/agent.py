@@ -44,7 +44,7 @@ import types
 import zenoh
 from pydantic import ValidationError
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Generator
+from typing import Any, Callable, ClassVar, Generator, Iterable, Iterator
 
 from .agent_class import AgentBase
 from .agent_class import import_agent_class as _load_class
@@ -273,6 +273,35 @@ class Agent(AgentBase):
              arrays: dict[str, Any] | None = None, timeout: float = 10.0, **parts: str) -> Call:
         """A request for a task to ``yield`` (see the module docstring)."""
         return Call(key_name, op, dict(args or {}), arrays, timeout, dict(parts))
+
+    def gather(self, calls: Iterable[Call]) -> Future:
+        """Every one of ``calls`` sent at once, for a task to ``yield``: it gets their results in order, or the
+        first failure raised into it (each call keeps its own timeout). N lookups then cost one round trip
+        instead of N."""
+        calls = list(calls)
+        fut = self.future(timeout=None, what=f"{len(calls)} requests")
+        results: list[Any] = [None] * len(calls)
+        left = [len(calls)]
+        if not calls:
+            fut.set(results)
+
+        def one(call: Call) -> Iterator[Any]:
+            return (yield call)
+
+        def finished(i: int) -> Callable[[Any, BaseException | None], None]:
+            def then(value: Any, exc: BaseException | None) -> None:
+                if exc is not None:
+                    fut.fail(exc)  # the others' answers are dropped when they come (the future is done)
+                    return
+                results[i] = value
+                left[0] -= 1
+                if left[0] == 0:
+                    fut.set(results)
+            return then
+
+        for i, call in enumerate(calls):
+            self.spawn(one(call), then=finished(i))
+        return fut
 
     def future(self, *, timeout: float | None, what: str) -> Future:
         """A :class:`Future` for a task to ``yield``; set it from a handler."""

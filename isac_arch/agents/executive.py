@@ -19,6 +19,7 @@ command is taken.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import traceback
 from collections import deque
@@ -119,6 +120,8 @@ class CentralExecutiveAgent(Agent):
             self.spawn(self._learn(str(p.data["id"]), request_id=p.request_id))
         elif p.name == "goal":
             task = Task(p.request_id, p.data.get("command", ""), list(p.data.get("goals", [])))
+            self.log_work(task.request_id, "command %r taken: %d goal(s), %d before it", task.command,
+                          len(task.goals), len(self.tasks) + (self.current is not None))
             self.tasks.append(task)
             self.spawn(self._remember(task))
             self._next_task()
@@ -230,6 +233,8 @@ class CentralExecutiveAgent(Agent):
                                                     "reason": f"long-term memory did not store the model: {exc}"},
                                    request_id=request_id)
                 continue
+            self.log_work(request_id, "%s learned %s from %s in %.0f ms: %s (confidence %.2f)", skill.name, mid,
+                          episode_id, dt * 1e3, learned.label or "no label", learned.confidence)
             if learned.label is not None:
                 self.publish_event("model_learned", {"model": mid, "episode": episode_id, "label": learned.label,
                                                      "confidence": learned.confidence, "skill": skill.name,
@@ -261,6 +266,8 @@ class CentralExecutiveAgent(Agent):
 
     # -- generation stage ----------------------------------------------------------------------------------
     def _respond(self, task: Task, ok: bool, text: str, **data: Any) -> None:
+        self.log_work(task.request_id, "answered %s after %.2f s: %s", "ok" if ok else "NOT ok",
+                      time.time() - task.started, text)
         self.publish_event("response", {"ok": ok, "text": text, "command": task.command,
                                         "results": task.results, **data}, request_id=task.request_id)
         self.spawn(self._forget(task))
@@ -283,11 +290,20 @@ class CentralExecutiveAgent(Agent):
             task.state = "idle"
         self._next_task()
 
+    def _find_call(self, skill: str, label: str) -> Any:
+        """The request for the id of the newest labelled behaviour model for ``label`` (None: there is none)."""
+        call = self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
+                             status="labelled", newest_first=True, limit=1)
+        entries = call.result
+
+        def newest_id(reply: Reply) -> str | None:
+            found = entries(reply)
+            return found[0]["id"] if found else None
+        return dataclasses.replace(call, result=newest_id)
+
     def _find_model(self, skill: str, label: str) -> Iterator[Any]:
         """The id of the newest labelled behaviour model for ``label``, without fetching its arrays."""
-        found = yield self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
-                                    status="labelled", newest_first=True, limit=1)
-        return found[0]["id"] if found else None
+        return (yield self._find_call(skill, label))
 
     def _run(self, task: Task) -> Iterator[Any]:
         """One command: its models checked, then goal after goal; raises :class:`_Failed` to answer it as a failure."""
@@ -322,30 +338,33 @@ class CentralExecutiveAgent(Agent):
     def _retrieving(self, task: Task) -> Iterator[Any]:
         """Every model of every goal looked up before anything moves; the ids found go to ``task.model_ids``.
 
-        Raises :class:`_Failed` naming every missing skill and model, or an unreachable LTM.
+        The lookups go out together (:meth:`~isac_arch.agent.Agent.gather`): a command of 20 digits costs one
+        round trip to LTM, not 20. Raises :class:`_Failed` naming every missing skill and model, or an
+        unreachable LTM.
         """
         task.state = "retrieving"
-        missing = []
+        missing, wanted = [], {}  # (skill, label) -> the words that asked for it
+        for g in task.goals:
+            skill = self.skills.get(g["skill"])
+            if skill is None:
+                missing.append(f"the skill {g['skill']!r} is not installed")
+                continue
+            for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
+                wanted.setdefault((skill.name, label), g["words"].split()[-1] if g.get("words") else label)
+        pairs = list(wanted)
         try:
-            for g in task.goals:
-                skill = self.skills.get(g["skill"])
-                if skill is None:
-                    missing.append(f"the skill {g['skill']!r} is not installed")
-                    continue
-                for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
-                    if (skill.name, label) in task.model_ids:  # said again in the command: looked up once
-                        continue
-                    found = yield from self._find_model(skill.name, label)
-                    for other in ([] if found is not None else skill.stand_ins(label)):
-                        found = yield from self._find_model(skill.name, other)  # one shape, another name
-                        if found is not None:
-                            break
-                    if found is not None:
-                        task.model_ids[(skill.name, label)] = found
-                    else:
-                        word = g["words"].split()[-1] if g.get("words") else label
-                        missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
-                                       + (f" (label {label})" if word != label else ""))
+            found = yield self.gather(self._find_call(s, lab) for s, lab in pairs)
+            for (skill_name, label), model_id in zip(pairs, found):
+                for other in ([] if model_id is not None else self.skills[skill_name].stand_ins(label)):
+                    model_id = yield from self._find_model(skill_name, other)  # one shape, another name
+                    if model_id is not None:
+                        break
+                if model_id is not None:
+                    task.model_ids[(skill_name, label)] = model_id
+                else:
+                    word = wanted[(skill_name, label)]
+                    missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
+                                   + (f" (label {label})" if word != label else ""))
         except LtmError as exc:
             raise _Failed("ltm_unavailable", f"I cannot reach my long-term memory: {exc}") from None
         if missing:
@@ -359,14 +378,15 @@ class CentralExecutiveAgent(Agent):
         t0 = time.perf_counter()
         task.state = "planning"
         try:
-            state = yield self.call("actuator.query", "state", timeout=5.0)
+            # the arm's state and the goal's models asked for together
+            state, *models = yield self.gather([self.call("actuator.query", "state", timeout=5.0),
+                                               *self._model_calls(task, skill, goal)])
             if not state.ok:
                 raise QueryFailed(state.error or "actuator state unavailable")
             if state.data.get("estopped"):
                 # nothing would move: say so now, rather than rehearse, hand over and find nothing done
                 raise _Failed("arm_stopped", f"I cannot {goal.words}: the arm is stopped ({state.data['estopped']}); "
                               "`isac reset` clears it. Nothing moved")
-            models = yield from self._stored_models(task, skill, goal)
             timing["retrieve_s"] = time.perf_counter() - t0
             # the arm's state, and where this goal stands in its command (a skill lays out the goals of one
             # command together: a skill may lay out the objects of one command together)
@@ -376,6 +396,9 @@ class CentralExecutiveAgent(Agent):
         except (SkillError, QueryFailed, LtmError, ValueError) as exc:
             raise _Failed("planning_failed", f"could not plan '{goal.words}': {exc}") from None
         timing["plan_s"] = time.perf_counter() - t0 - timing["retrieve_s"]
+        self.log_work(task.request_id, "planned %r: %.2f s of movement from %d model(s), in %.0f ms", goal.words,
+                      float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0, len(models),
+                      1e3 * (timing["retrieve_s"] + timing["plan_s"]))
         return state.data, models, plan
 
     def _rehearsing(self, task: Task, skill: Skill, goal: Goal, plan: Plan, q0: list[float],
@@ -398,6 +421,8 @@ class CentralExecutiveAgent(Agent):
         timing["rehearse_s"] = time.perf_counter() - t0
         verdict = skill.assess(goal, plan, reh)
         timing["assess_s"] = time.perf_counter() - t0 - timing["rehearse_s"]
+        self.log_work(task.request_id, "rehearsed %r in %.0f ms: %s", goal.words, 1e3 * timing["rehearse_s"],
+                      "passed" if verdict.ok else f"refused ({verdict.reason})")
         if not verdict.ok:
             raise _Failed("rehearsal_rejected",
                           f"I will not {goal.words}: the rehearsal showed {verdict.reason}; nothing moved")
@@ -408,22 +433,25 @@ class CentralExecutiveAgent(Agent):
         return r, res
 
     def _handing_over(self, task: Task, goal: Goal, plan: Plan, rehearsal: Reply, q0: list[float]) -> Iterator[Any]:
-        """The plan to working memory, and its execution to the routine loop.
+        """The plan to working memory, and its execution to the routine loop, both at once.
 
-        Returns the :class:`Future` the execution's end sets (``self._exec`` holds it until then).
+        The routine loop is given the plan's arrays with the request (so that it need not fetch from working
+        memory what the executive has in hand: two round trips fewer before the arm moves); working memory
+        keeps the plan for whoever looks (``isac call wms items``). Returns the :class:`Future` the execution's
+        end sets (``self._exec`` holds it until then).
         """
         task.state = "handing_over"
         task_arrays = plan_arrays(plan)
         if "q_solved" in rehearsal.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
             task_arrays["q_solved"] = rehearsal.arrays["q_solved"].to_numpy()
-        in_wms = yield from self._put_plan(task, goal, task_arrays)
         exec_id = f"{task.request_id}:{task.index}"
         duration = float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0
         done = self.future(timeout=duration + self.execution_slack_s, what=f"the execution of '{goal.words}'")
         self._exec = (exec_id, done)
+        self.spawn(self._put_plan(task, goal, task_arrays))
         try:
             ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": q0, "wms_key": "plan"},
-                                  arrays=None if in_wms else task_arrays, timeout=10.0)
+                                  arrays=task_arrays, timeout=10.0)
         except QueryFailed as exc:
             raise _Failed("execution_failed", f"the routine loop did not take '{goal.words}': {exc}") from None
         if not ack.ok:
@@ -446,6 +474,9 @@ class CentralExecutiveAgent(Agent):
             self._exec = None
         res.update({k: report.get(k) for k in ("ok", "tracking_rms_mm", "duration_s", "first_setpoint_latency_s",
                                                "reason", "t_sim_from", "t_sim_to")})
+        self.log_work(task.request_id, "executed %r: %s, %.2f s, tracking %s mm", goal.words,
+                      "ok" if report.get("ok") else f"failed ({report.get('reason')})",
+                      float(report.get("duration_s") or 0.0), report.get("tracking_rms_mm"))
         return report
 
     def _assessing(self, task: Task, skill: Skill, goal: Goal, plan: Plan, report: dict[str, Any],
@@ -480,16 +511,19 @@ class CentralExecutiveAgent(Agent):
             self.bb.error("outcome_not_stored", str(exc), request_id=task.request_id)
 
     # -- what the states ask of other agents ---------------------------------------------------------------
-    def _stored_models(self, task: Task, skill: Skill, goal: Goal) -> Iterator[Any]:
-        """The goal's behaviour models from procedural LTM, without their pictures (the plan needs none)."""
-        models = []
+    def _model_calls(self, task: Task, skill: Skill, goal: Goal) -> Iterator[Any]:
+        """The requests for the goal's behaviour models (found by :meth:`_retrieving`) from procedural LTM,
+        without their pictures (the plan needs none); each gives a :class:`StoredModel`."""
         for lab in skill.expand(goal):
-            model_id = task.model_ids.get((skill.name, lab)) or (yield from self._find_model(skill.name, lab))
-            if model_id is None:
-                continue
-            info, arrays = yield self.ltm.get(model_id, skip_prefix=PNG_PREFIX)
-            models.append(StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays))
-        return models
+            model_id = task.model_ids.get((skill.name, lab))
+            if model_id is not None:
+                call = self.ltm.get(model_id, skip_prefix=PNG_PREFIX)
+                fetched = call.result
+
+                def stored(reply: Reply, fetched: Any = fetched) -> StoredModel:
+                    info, arrays = fetched(reply)
+                    return StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays)
+                yield dataclasses.replace(call, result=stored)
 
     def _put_plan(self, task: Task, goal: Goal, arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         """The plan to working memory, whence the routine loop runs it; ``True`` if working memory took it."""
@@ -501,8 +535,8 @@ class CentralExecutiveAgent(Agent):
         except QueryFailed:
             in_wms = False
         if not in_wms:
-            self.bb.error("wms_unavailable", "working memory did not take the plan: handing it to the routine "
-                          "loop directly", request_id=task.request_id)
+            self.bb.error("wms_unavailable", "working memory did not take the plan (the routine loop has it "
+                          "from the executive)", request_id=task.request_id)
         return in_wms
 
     def _observations(self, skill: Skill, report: dict[str, Any], res: dict[str, Any]) -> Iterator[Any]:

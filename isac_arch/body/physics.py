@@ -155,6 +155,10 @@ class BodyPhysics:
         self.home = np.asarray(spec.home, float)
         self._kp = np.asarray(spec.kp, float)
         self._kd = np.asarray(spec.kd, float)
+        # what set_joint_targets scales the velocity and torque feed-forward by, made once (every control step
+        # of the actuator and the rehearsal sets targets)
+        self._kd_over_kp = self._kd / np.maximum(self._kp, 1e-12)
+        self._kp_safe = np.maximum(self._kp, 1e-12)
         self._zeros = np.zeros(self.n_joints)
         self._mode: Mode = "position"
         self._jacp = np.zeros((3, m.nv))
@@ -448,13 +452,12 @@ class BodyPhysics:
         tau : array-like of shape (n_joints,), optional
             Torque feed-forward, N m, added to the PD law (e.g. inverse dynamics of the planned motion).
         """
-        ctrl = self.joint_vector(q, "q").copy()
-        kp = np.maximum(self._kp, 1e-12)
+        ctrl = self.joint_vector(q, "q")
         if qd is not None:
-            ctrl = ctrl + self._kd / kp * self.joint_vector(qd, "qd")
+            ctrl = ctrl + self._kd_over_kp * self.joint_vector(qd, "qd")
         if tau is not None:
             # the affine servo's force is kp (ctrl - q) - kd qdot: an offset of tau / kp adds tau
-            ctrl = ctrl + self.joint_vector(tau, "tau") / kp
+            ctrl = ctrl + self.joint_vector(tau, "tau") / self._kp_safe
         self.data.ctrl[:] = ctrl
 
     def apply_tool_wrench(self, force: ArrayLike, torque: ArrayLike | None = None) -> None:

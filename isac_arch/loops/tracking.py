@@ -56,7 +56,7 @@ class Command:
 def _inv3(A: NDArray[np.float64]) -> NDArray[np.float64]:
     """Inverse of a symmetric positive definite 3 x 3 matrix (J J^T + lambda^2 I) by its adjugate: the
     control step's hot path, where LAPACK's call overhead costs more than the arithmetic."""
-    a, b, c, d, e, f = A[0, 0], A[0, 1], A[0, 2], A[1, 1], A[1, 2], A[2, 2]
+    (a, b, c), (_, d, e), (_, _, f) = A.tolist()  # Python floats: a third of numpy scalars' cost
     c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
     det = a * c00 + b * c01 + c * c02
     return np.array([[c00, c01, c02],
@@ -116,6 +116,7 @@ class Tracker:
         self.data = self.model.createData()
         self.data_ng = self.model_ng.createData()
         self.fid = kin.tool_frame_id(self.model)
+        self._oMtool = self.data.oMf[self.fid]  # a reference into the scratch data: the tool's placement
         self._damp2 = self.config.damping ** 2 * np.eye(3)
         # bounded revolute joints (this arm): integrating on the configuration space is an addition
         self._vector_space = _is_vector_space(self.model)
@@ -157,6 +158,7 @@ class Tracker:
         self.g_q, self.g_qd, self.g_qdd = q_spline(g), q_spline(g, 1), q_spline(g, 2)
         self.g_qd[self.grid > self.t[-1]] = 0.0
         self.g_qdd[self.grid > self.t[-1]] = 0.0
+        self.g_bqd = self.b * self.g_qd  # the joints' passive damping along the plan, for the torque feed-forward
         # the force is a ramp switched on and off: linear, so it never rings below zero or past its level
         self.g_force = on_grid(self.force) if self.force is not None else None
 
@@ -171,13 +173,13 @@ class Tracker:
         return out
 
     def _dls(self, q: NDArray[np.float64], x_des: NDArray[np.float64], q_ref: NDArray[np.float64]) -> NDArray[np.float64]:
-        pin.computeJointJacobians(self.model, self.data, q)  # also runs the forward kinematics
-        pin.updateFramePlacements(self.model, self.data)
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, _LWA)[:3]
-        e = x_des - self.data.oMf[self.fid].translation
-        Jp = J.T @ _inv3(J @ J.T + self._damp2)  # damped pseudo-inverse, eq. (38) as derived above
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)[:3]  # and the tool's placement
+        k = self.config.nullspace_gain
         r = q_ref - q
-        dq = Jp @ e + self.config.nullspace_gain * (r - Jp @ (J @ r))
+        # the damped pseudo-inverse of eq. (38) as derived above, applied as in :meth:`command`
+        JT = J.T
+        y = np.dot(_inv3(np.dot(J, JT) + self._damp2), x_des - self._oMtool.translation - k * np.dot(J, r))
+        dq = np.dot(JT, y) + k * r
         return q + dq if self._vector_space else pin.integrate(self.model, q, dq)
 
     @property
@@ -192,27 +194,31 @@ class Tracker:
         q = np.asarray(q_sensed, float)
         if not self.has_tip:  # a joint-space plan: follow the references
             return Command(self.g_q[i].copy(), None, None)
-        # one forward pass gives the sensed tip and the Jacobian (eq. 30-33); Pinocchio called directly, with
-        # the frame id known: this is the control step's hot path (the rehearsal runs it ~1000 times a plan)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        J = pin.getFrameJacobian(self.model, self.data, self.fid, _LWA)[:3]
-        x = self.data.oMf[self.fid].translation
+        # one forward pass gives the sensed tip and the Jacobian (eq. 30-33): Pinocchio's one call for one
+        # frame (the kinematics of that frame only), the control step's hot path (the rehearsal runs it ~1000
+        # times a plan)
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.fid, _LWA)[:3]
+        x = self._oMtool.translation
         e_now = self.g_tip[i_now] - x
-        self.sq_errors.append(float(e_now @ e_now))
-        Jp = J.T @ _inv3(J @ J.T + self._damp2)  # the damped least-squares solution of eq. (34)-(38)
+        self.sq_errors.append(float(np.dot(e_now, e_now)))
+        # the damped least-squares solution of eq. (34)-(38) with the null-space pull, Jp e + k (I - Jp J) r,
+        # as Jp (e - k J r) + k r: Jp = J^T (J J^T + lambda^2 I)^-1 is never formed, nor the 6 x 6 product
+        # (np.dot: on arrays this small, half the cost of @)
+        k = self.config.nullspace_gain
         r = self.g_q[i] - q
-        # (I - Jp J) r without the 6 x 6 product
-        dq = Jp @ (self.g_tip[i] - x) + self.config.nullspace_gain * (r - Jp @ (J @ r))
+        JT = J.T
+        y = np.dot(_inv3(np.dot(J, JT) + self._damp2), self.g_tip[i] - x - k * np.dot(J, r))
+        dq = np.dot(JT, y) + k * r
         q_next = q + dq if self._vector_space else pin.integrate(self.model, q, dq)
         if not self.config.feedforward:
             return Command(q_next, None, None)
         qd, qdd = self.g_qd[i], self.g_qdd[i]
         v = np.asarray(qd_sensed, float) if qd_sensed is not None else qd
-        # inverse dynamics of the planned motion, without gravity (the bodies' gravcomp cancels it)
-        tau_ff = pin.rnea(self.model_ng, self.data_ng, q, v, qdd) + self.b * qd  # + the joints' passive damping
+        # inverse dynamics of the planned motion, without gravity (the bodies' gravcomp cancels it), plus the
+        # joints' passive damping
+        tau_ff = pin.rnea(self.model_ng, self.data_ng, q, v, qdd) + self.g_bqd[i]
         if self.g_force is not None:
-            tau_ff = tau_ff + J.T @ self.g_force[i]  # exert the planned contact force at the tip: J^T f
+            tau_ff = tau_ff + np.dot(JT, self.g_force[i])  # exert the planned contact force at the tip: J^T f
         return Command(q_next, qd.copy(), tau_ff)
 
     def reference(self) -> dict[str, NDArray[np.float64]]:
