@@ -115,15 +115,31 @@ def _in_words(t: list[str]) -> tuple[int, int] | None:
     return (total, j) if last is not None else None
 
 
-def _digits(t: list[str]) -> tuple[str, int] | None:
+def _digits(t: list[str]) -> tuple[str, int]:
     """A whole number in digits at the start of ``t``, a thousands' comma kept out ("1,000"): (digits, taken)."""
-    if not t[0].isdigit():
-        return None
     out, j = t[0], 1
     if len(t[0]) <= 3:
         while j + 1 < len(t) and t[j] == "," and len(t[j + 1]) == 3 and t[j + 1].isdigit():
             out, j = out + t[j + 1], j + 2
     return out, j
+
+
+def _unwritable(words: list[str]) -> str | None:
+    """What makes the number at the start of ``words`` one this skill does not write ("the signed number -3",
+    "the decimal number two point five"), or None."""
+    w = words[0]
+    if w[:1] in "+-" and w[1:2].isdigit():
+        return f"the signed number {w}"
+    if w in _SIGNS and len(words) > 1 and (words[1][:1].isdigit() or _in_words(words[1:]) is not None):
+        return f"the signed number {w} {words[1]}"
+    if w[:1].isdigit() and not w.isdigit():
+        return f"the decimal number {w}"
+    said = _in_words(words)
+    k = said[1] if said is not None else 0
+    if said is not None and k + 1 < len(words) and words[k] == "point" \
+            and (words[k + 1] in _BELOW_20 or words[k + 1].isdigit()):
+        return f"the decimal number {' '.join(words[:k + 2])}"
+    return None
 
 
 def read_number(words: list[str]) -> tuple[str, int] | None:
@@ -137,23 +153,14 @@ def read_number(words: list[str]) -> tuple[str, int] | None:
     of one number make one; a year said in pairs ("twenty twenty six") is two numbers too."""
     if not words:
         return None
-    w = words[0]
-    if w[:1] in "+-" and w[1:2].isdigit() or (w in _SIGNS and len(words) > 1
-                                              and (words[1][:1].isdigit() or _in_words(words[1:]))):
-        said = w if w[:1] in "+-" else f"{w} {words[1]}"
-        raise CommandError(f"I cannot write the signed number {said}: {_ACCEPTED}", code="bad_number")
-    got: tuple[str, int] | None
-    if w[:1].isdigit():
-        if not w.isdigit():
-            raise CommandError(f"I cannot write the decimal number {w}: {_ACCEPTED}", code="bad_number")
-        got = _digits(words)
+    why = _unwritable(words)
+    if why is not None:
+        raise CommandError(f"I cannot write {why}: {_ACCEPTED}", code="bad_number")
+    if words[0].isdigit():
+        got: tuple[str, int] | None = _digits(words)
     else:
         said = _in_words(words)
         got = None if said is None else (str(said[0]), said[1])
-        if got is not None and got[1] + 1 < len(words) and words[got[1]] == "point" \
-                and (words[got[1] + 1] in _BELOW_20 or words[got[1] + 1].isdigit()):
-            raise CommandError(f"I cannot write the decimal number {' '.join(words[:got[1] + 2])}: {_ACCEPTED}",
-                               code="bad_number")
     if got is not None and len(got[0]) > MAX_DIGITS:
         raise CommandError(f"I cannot write a number of {len(got[0])} digits: at most {MAX_DIGITS} ({_ACCEPTED})",
                            code="bad_number")
