@@ -147,3 +147,36 @@ def test_the_digits_of_a_number_are_a_fifth_of_their_height_apart(taught):
     a, b = p.meta["digits"]
     gap = b["x_range_mm"][0] - a["x_range_mm"][1]
     assert gap == pytest.approx(0.2 * max(a["height_mm"], b["height_mm"]), abs=0.05) and gap > 7.5
+
+
+# ------------------------------------------------------------------------------------------- through a group
+@pytest.mark.slow
+def test_through_a_group_a_command_that_does_not_fit_goes_on_a_new_sheet_and_the_full_one_is_saved(group_factory):
+    """One group, one taught digit, two commands: a sheet of one short line (x 120-165 mm, the observer's config)
+    holds one 4; the second is written on a new sheet, the first saved, and the answer says so."""
+    import json
+    from pathlib import Path
+
+    from isac_handwriting.teacher import pick_record
+
+    page_cfg = {"line_mm": 270.0, "margins_mm": [120.0, 10.0, 45.0, 10.0]}
+    with group_factory(overrides={"agents.actuator.params.pacing": "fast",
+                                  "agents.actuator.params.observers.page": page_cfg}) as g:
+        out = json.loads(g.cli("teach", "4", "--sample", pick_record("4")["id"], "--json").stdout)
+        if out.get("label") != "4":  # the recogniser is measured elsewhere: here a person corrects it
+            g.cli("memory", "relabel", out["model"], "4")
+        answers = []
+        for _ in range(2):
+            r = g.cli("say", "write four", "--json", check=False)
+            assert r.returncode == 0, r.stdout + r.stderr
+            answers.append(json.loads(r.stdout)["payload"]["data"])
+        first = g.request("actuator.query", "observe", {"observer": "page", "op": "read"}).data
+        assert "new sheet" not in answers[0]["text"]
+        assert "on a new sheet (sheet 2)" in answers[1]["text"], answers[1]["text"]
+        before = answers[1]["results"][0]["before"]["page.new_sheet"]
+        saved = Path(before["path"])
+        assert saved.is_file() and saved.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and before["saved_strokes"] > 0
+        assert saved.parent == Path(g.cfg.paths.data_dir).resolve() / "pages" and saved.name in answers[1]["text"]
+        page = g.request("actuator.query", "state").data["observers"]["page"]
+        assert page["sheet"] == 2 and page["n_strokes"] == len(first["strokes"]) <= before["saved_strokes"] + 2
+        assert g.cli("page").stdout.strip().startswith("sheet 2, line 1 of 1 used, line 1 up to")
