@@ -246,21 +246,35 @@ class DMP(MultiOutputMixin, RegressorMixin, BaseEstimator):
         h = tau / n_steps
         K, Dz = self._gains()
         w = self.w_ * scale
-        ax, c, wd = self.alpha_x, self.centres_, self.widths_
+        ax = self.alpha_x
+
+        step_fn = INTEGRATORS[self.integrator]
+        n_total = n_steps + (int(math.ceil(settle / h - 1e-9)) if settle > 0 else 0)
+        # the canonical system (eq. 23) does not depend on y or z: integrated first, alone, in Python floats
+        # (the same arithmetic the full state's phase gets), it gives every phase the integrator will ask the
+        # forcing term at, and the forcing term (eq. 24-25) is evaluated at all of them in one vectorised
+        # pass instead of once per integrator stage (the plan of a digit asked it ~550 times, 70 % of its cost)
+        phases: list[float] = []
+
+        def phase_deriv(s: float) -> float:
+            phases.append(s)
+            return -ax * s / tau
+
+        s_k = 1.0
+        for _ in range(n_total):
+            s_k = step_fn(phase_deriv, s_k, h)
+        F = iter(K * (self._features(np.asarray(phases)) @ w.T))  # K f(s), one row per stage
+        Kgy0 = K * (g - y0)
 
         def deriv(x: np.ndarray) -> np.ndarray:
             y, z, s = x[:D], x[D: 2 * D], x[2 * D]
-            psi = np.exp(-wd * (s - c) ** 2)
-            f = (w @ psi) * (s / max(psi.sum(), 1e-300))
             out = np.empty_like(x)
-            out[D: 2 * D] = (K * (g - y) - Dz * z - K * (g - y0) * s + K * f) / tau  # eq. (22)
+            out[D: 2 * D] = (K * (g - y) - Dz * z - Kgy0 * s + next(F)) / tau  # eq. (22)
             out[:D] = z / tau
             out[2 * D] = -ax * s / tau  # eq. (23)
             return out
 
-        step_fn = INTEGRATORS[self.integrator]
         x = np.concatenate([y0, np.zeros(D), [1.0]])
-        n_total = n_steps + (int(math.ceil(settle / h - 1e-9)) if settle > 0 else 0)
         Y = np.empty((n_total + 1, D))
         Y[0] = y0
         for k in range(n_total):
