@@ -1,8 +1,8 @@
 """isac_sim: the simulated ISAC right arm, declared as a body of isac-arch (entry point ``isac_arch.bodies: isac``).
 
 Six revolute joints with human-like lengths and limits (``arm.xml``: shoulder 3, elbow 1, wrist 2), a pen held
-in the hand as its tool, an A4 sheet of paper on the table as its work surface, a wrist force-torque sensor and
-two cameras. The core drives it through :class:`~isac_arch.body.BodyPhysics` and
+in the hand as its tool, an A4 sheet of paper on the table as its work surface (the arm reaches all of it with
+the pen on it), a wrist force-torque sensor and two cameras. The core drives it through :class:`~isac_arch.body.BodyPhysics` and
 :mod:`isac_arch.body.kinematics`; this package only declares it.
 """
 
@@ -26,8 +26,14 @@ HOME_Q: tuple[float, ...] = (0.175, 0.282, -0.339, 1.597, -0.343, -0.134)
 #: A4 page, mm (x right, y away from the body).
 PAGE_SIZE_MM: tuple[float, float] = (210.0, 297.0)
 
-#: Writing band on the page, mm: (x_min, y_min, x_max, y_max); 150 x 60 mm. A 40 mm digit anywhere inside it is
-#: reachable with the home pen orientation and joint margin.
+#: The surface's ``reach_mm``, mm: (x_min, y_min, x_max, y_max); 150 x 60 mm. A 40 mm digit anywhere inside it is
+#: reachable with the home pen orientation and joint margin: where the teacher lays a demonstration (at its
+#: middle, on the teaching sheet). The writing reaches further: the writing lines fill the whole sheet
+#: (:func:`isac_handwriting.page.writing_lines_mm`), since the tracker holds the pen's position, not its
+#: orientation; measured (issue 27), a taught digit of each label planned and rehearsed in MuJoCo at line centres
+#: y = 25-277 mm, starting at x = 12 mm and at x = 155 mm (ending up to x = 195 mm), tracked within 0.25 mm RMS, every joint 0.2 rad or
+#: more inside its limits; with the home orientation held (the teacher's grip) all the sheet is reached but
+#: its near-left corner (x < 70 mm with y < 100 mm).
 WRITING_BAND_MM: tuple[float, float, float, float] = (30.0, 120.0, 180.0, 180.0)
 
 BODY = BodySpec(

@@ -10,7 +10,8 @@ import pytest
 
 from isac_arch.body import kinematics as kin
 from isac_arch.skills import Episode, Goal, ObserverContext, SkillError, StoredModel
-from isac_handwriting.page import (LINE_MM, PageObserver, fresh_sheet, page_summary, writing_lines_mm)
+from isac_handwriting.page import (LINE_MM, PageObserver, fresh_sheet, page_summary, used_region_mm,
+                                   writing_lines_mm)
 
 
 @pytest.fixture(scope="module", params=["isac", "arm7"])
@@ -55,6 +56,9 @@ def test_the_observer_says_the_lines_and_the_summary_says_what_is_used():
     assert page_summary(fresh_sheet(page)) == "sheet 3, empty: 5 lines of 180 mm"
     assert page_summary({**page, "lines_ink_x_max_mm": [30.0] + [None] * 4}) == \
         "sheet 2, line 1 of 5 used, line 1 up to 15 mm of 180"
+    # a picture of the page shows the lines used, the sheet's whole width
+    assert used_region_mm({**page, "size_mm": [210.0, 297.0]}) == (0.0, lines[2][1], 210.0, 297.0)
+    assert used_region_mm({**fresh_sheet(page), "size_mm": [210.0, 297.0]}) == (0.0, 0.0, 210.0, 297.0)
     # a smaller line in the observer's config: more lines on the same sheet
     assert len(writing_lines_mm(BODY.surface(), line_mm=30.0)) == 9
     with pytest.raises(ValueError, match="holds no line"):

@@ -16,6 +16,10 @@ limits, elbow bent 1.21 rad. Reach (:data:`REACH_MM`, the ISAC arm's band, 150 x
 it, on the page or 10 mm above it, is reached with the home pen orientation and 0.258 rad of joint margin at the
 least (``sh_pitch``, at the band's near-right corner grown by half a digit).
 
+The writing reaches further than :data:`REACH_MM`: the writing lines fill the whole sheet (issue 27; a taught
+digit of each label planned and rehearsed at line centres y = 25-277 mm, starting at x = 12 and 155 mm, tracked
+within 0.25 mm RMS, every joint 0.38 rad or more inside its limits).
+
 The core drives it through :class:`~isac_arch.body.BodyPhysics` and :mod:`isac_arch.body.kinematics`; this
 package declares it, and :mod:`isac_body_arm7.design` is how its home and reach were found.
 """

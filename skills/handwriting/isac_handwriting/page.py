@@ -29,7 +29,7 @@ from isac_arch.skills import Observer, ObserverAction, ObserverContext
 from .ink import InkRecorder, render_page_png, to_jsonl_record
 
 __all__ = ["LINE_MM", "MARGINS_MM", "PageObserver", "fresh_sheet", "new_sheet_action", "page_summary",
-           "writing_lines_mm"]
+           "used_region_mm", "writing_lines_mm"]
 
 #: the least height of a writing line, mm: a 40 mm digit (the teacher's size) with 7 mm above and below it
 LINE_MM = 54.0
@@ -86,6 +86,16 @@ def page_summary(page: dict[str, Any]) -> str:
     span = "line 1" if k == 0 else f"lines 1-{k + 1}"
     return (f"sheet {sheet}, {span} of {len(lines)} used, line {k + 1} up to {float(ink_x[k]) - x0:.0f} mm of "
             f"{x1 - x0:.0f}")
+
+
+def used_region_mm(page: dict[str, Any]) -> tuple[float, float, float, float]:
+    """The part of the sheet the writing used, page mm (x0, y0, x1, y1): its whole width, from its top down to the
+    bottom of the last line with ink (the whole sheet when none has any): what a picture of the page shows."""
+    W, H = (float(v) for v in page["size_mm"])
+    lines = page.get("lines_mm") or [page["band_mm"]]
+    ink_x = page.get("lines_ink_x_max_mm") or [page.get("ink_x_max_mm")]
+    used = [i for i, x in enumerate(ink_x) if x is not None]
+    return (0.0, float(lines[used[-1]][1]) if used else 0.0, W, H)
 
 
 class PageObserver(Observer):

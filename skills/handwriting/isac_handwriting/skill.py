@@ -366,8 +366,9 @@ class HandwritingSkill(Skill):
                 p.before = [action]
                 p.meta["new_sheet"] = True
                 return p
-        raise SkillError(f"'{goal.words}' is wider than a whole line of the page ({tried[-1]}): ask for it "
-                         "smaller, or in parts")
+        line = (page.get("lines_mm") or [page["band_mm"]])[0]
+        raise SkillError(f"'{goal.words}' is wider than a whole line of the page ({tried[-1].split(': ', 1)[-1]}; "
+                         f"a line runs from x = {line[0]:.0f} to {line[2]:.0f} mm): ask for it smaller, or in parts")
 
     def _plan_on_page(self, goal: Goal, labels: list[str], models: list[StoredModel], context: dict[str, Any],
                       page: dict[str, Any], tried: list[str]) -> Plan | None:

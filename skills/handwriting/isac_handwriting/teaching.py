@@ -32,7 +32,9 @@ _ERR_OFF_PAPER = ("teacher path point {idx} (t = {t:.3f} s, page xyz = ({x:.1f},
 
 
 def reach_centre_mm(spec: Any) -> tuple[float, float]:
-    """The middle of the body's reach on its default surface, mm: where a demonstration is laid by default."""
+    """The middle of the body's reach on its default surface, mm: where a demonstration is laid by default. It lies
+    on a writing line (they fill the sheet), but a demonstration is drawn on the teaching sheet laid over the page
+    (:class:`~isac_handwriting.page.PageObserver`): its ink never lands on the lines the writing uses."""
     x0, y0, x1, y1 = spec.surface().reach_mm
     return (x0 + x1) / 2.0, (y0 + y1) / 2.0
 
