@@ -349,9 +349,12 @@ class CentralExecutiveAgent(Agent):
             if skill is None:
                 missing.append(f"the skill {g['skill']!r} is not installed")
                 continue
+            # the object as it was said ("write one hundred and five": "one hundred and five")
+            said = g["words"].split(maxsplit=1)[-1] if g.get("words") else g["object"]
             for label in skill.expand(Goal(g["action"], g["object"], g.get("modifiers", {}))):
-                wanted.setdefault((skill.name, label), g["words"].split()[-1] if g.get("words") else label)
+                wanted.setdefault((skill.name, label), said)
         pairs = list(wanted)
+        untaught: dict[str, list[str]] = {}  # the words said -> their labels without a model
         try:
             found = yield self.gather(self._find_call(s, lab) for s, lab in pairs)
             for (skill_name, label), model_id in zip(pairs, found):
@@ -362,11 +365,13 @@ class CentralExecutiveAgent(Agent):
                 if model_id is not None:
                     task.model_ids[(skill_name, label)] = model_id
                 else:
-                    word = wanted[(skill_name, label)]
-                    missing.append(f"I have no behaviour model for '{word}' yet: teach me one"
-                                   + (f" (label {label})" if word != label else ""))
+                    untaught.setdefault(wanted[(skill_name, label)], []).append(label)
         except LtmError as exc:
             raise _Failed("ltm_unavailable", f"I cannot reach my long-term memory: {exc}") from None
+        for word, labels in untaught.items():  # each word said once, with every label it lacks
+            missing.append(f"I have no behaviour model for '{word}' yet: teach me one" if labels == [word] else
+                           f"I have no behaviour model for '{word}' yet: teach me "
+                           + ", ".join(f"one (label {lab})" for lab in labels))
         if missing:
             raise _Failed("no_model", "; ".join(dict.fromkeys(missing)))
 

@@ -96,6 +96,11 @@ def test_write_ten_and_four_and_two_side_by_side_and_unknown_words_move_nothing(
         # with the letters skill installed a word it cannot take is one it can spell: the missing letters are named
         assert r.returncode == 1 and ("don't know the word 'fourty'" in r.stdout + r.stderr
                                       or "no behaviour model for 'fourty'" in r.stdout + r.stderr)
+        # a number of several digits: the number as said, named once, with each digit it lacks (1 and 0 taught)
+        r = g.cli("say", "write one hundred and fifty five", check=False)
+        out = r.stdout + r.stderr
+        assert r.returncode == 1 and out.count("no behaviour model for") == 1, out
+        assert "'one hundred and fifty five'" in out and "(label 5)" in out and "(label 1)" not in out, out
         time.sleep(0.3)
         assert setpoints.empty(), "an unknown word must not move the arm"
         assert _page(g)["strokes"] == []
