@@ -470,6 +470,7 @@ def plots(r: dict[str, Any]) -> dict[str, Any]:
     y = np.arange(len(ps))
     a.barh(y, [p["cpu_pct"] for p in ps], color="tab:red")
     a.set_yticks(y, names)
+    a.set_ylabel("process (router, agents)")
     a.invert_yaxis()
     a.set_xlabel("% of one core")
     a.set_title(f"CPU at rest: {r['total_cpu_pct']:.1f} % in all (goal ≤ {IDLE_CPU_GOAL_PCT:g})")

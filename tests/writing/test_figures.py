@@ -117,3 +117,13 @@ def test_every_bench_plot_has_labelled_axes():
                 assert ax.get_xlabel() and ax.get_ylabel(), (name, ax.get_title())
                 if len([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]) > 1:
                     assert ax.get_legend() is not None, name
+
+
+def test_footprint_plot_has_labelled_axes():
+    from isac_arch.bench.footprint import plots
+
+    r = {"processes": [{"name": "router", "cpu_pct": 0.5, "pss_mb": 40.0}, {"name": "ltm", "cpu_pct": 0.2,
+                                                                            "pss_mb": 60.0}],
+         "total_cpu_pct": 0.7, "total_pss_mb": 100.0}
+    a, b = plots(r)["footprint"].axes
+    assert a.get_xlabel() and a.get_ylabel() and b.get_xlabel()  # b shares a's y axis: the processes
