@@ -179,7 +179,7 @@ def render_text(g: Graph) -> str:
                     callers = ", ".join(g.callers.get(k, [])) or "the CLI"
                     out.append(f"    <= {K.spelling(k):22s} <= {callers}")
                 if name in g.readers.get(k, []) and not (set(g.writers.get(k, [])) & inside):
-                    out.append(f"    <- {K.spelling(k):22s} <- outside the group (the CLI, a microphone)")
+                    out.append(f"    <- {K.spelling(k):22s} <- outside the group (the CLI, a recording)")
     out.append("(-> publishes, read by; <= serves the queries of; <- reads)")
     return "\n".join(out) + "\n"
 

@@ -219,7 +219,7 @@ def call_cmd(
     if list_ or not op:
         out = {o: ({"agent": {"type": "string", "required": True}} if GROUP_OPS[o] else {}) if cls is None
                else op_schema(cls, o) for o in ops}
-        print_json({"agent": agent, "key": key_name, "ops": out})
+        print_json({"agent": agent, "key": K.spelling(key_name), "ops": out})
         if not op and not list_:
             fail(f"say which operation: isac call {agent} OP [ARGS-JSON] (the list above)", 2)
         return
