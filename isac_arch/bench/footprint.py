@@ -20,6 +20,12 @@ decoder, a multiprocessing helper), each on a row of its own.
 After the window, the rehearsal agent (which makes its private simulation at its first rehearsal) is asked
 three rehearsals of a 0.5 s hold: what the first costs beside the next, and its PSS before and after.
 
+Then, with ``taught`` > 0, the group works as a person would have it work: ``taught`` digits taught through
+the arm (``isac teach 0`` ... ``9`` in turn: the teacher's hand moves the simulated arm, the encoder cuts the
+demonstration, the executive learns and labels a model, LTM stores it) and one command written (``write 1 2
+3``); then it is left ``settle_s`` and measured at rest again, every process as above (the goal: at most
+:data:`PSS_TAUGHT_GOAL_MB` after :data:`TAUGHT_FOR_GOAL` models).
+
 Before the group starts, each agent's module is imported in a fresh interpreter (``python -X importtime``):
 its import time, and which heavy modules (those above and pytesseract) the import alone loads, which is
 what the supervisor pays for checking the agents' classes.
@@ -61,6 +67,8 @@ HEAVY_LIBS = {
 
 IDLE_CPU_GOAL_PCT = 5.0   # the group at rest, all processes: % of one core
 PSS_GOAL_MB = 400.0       # the group at rest, all processes
+PSS_TAUGHT_GOAL_MB = 500.0  # the same, after 100 models taught and a command written
+TAUGHT_FOR_GOAL = 100
 READY_GOAL_S = 5.0        # start command to every agent alive, p50 of the warm starts
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
@@ -346,8 +354,52 @@ def _first_rehearsals(group: _Group, ps: dict[str, Any], n: int = 3) -> dict[str
         group.disconnect()
 
 
+def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str, Any]:
+    """Teach ``taught`` digits through the arm and write one command, as a person would (see the module's doc)."""
+    from ..blackboard import Blackboard
+    from ..cli.arm import teach
+    from ..credential import GROUP_USER, as_user
+    from ..messages import TextCommand
+
+    group.bb = Blackboard.connect(as_user(group.cfg, GROUP_USER), source="footprint", role="client")
+    out: dict[str, Any] = {"taught": 0, "learned": 0, "errors": []}
+    t0 = time.perf_counter()
+    try:
+        for k in range(taught):
+            try:
+                r = teach(group.bb, str(k % 10), teacher="digits", timeout=180.0)
+                out["taught"] += 1
+                out["learned"] += bool(r.get("model"))
+            except RuntimeError as exc:
+                out["errors"].append(str(exc)[:200])
+            if progress is not None and (k + 1) % 10 == 0:
+                progress(f"footprint: {k + 1} of {taught} taught ({time.perf_counter() - t0:.0f} s)")
+        out["teach_s"] = time.perf_counter() - t0
+        ev: Any = __import__("queue").Queue()
+        group.bb.subscribe(group.bb.pattern("event"), ev)
+        time.sleep(0.2)
+        group.bb.publish(group.bb.key("percept.text"), TextCommand(text="write 1 2 3", request_id="footprint-w"))
+        deadline = time.time() + 300.0
+        while time.time() < deadline:
+            try:
+                m = ev.get(timeout=0.5)
+            except Exception:
+                continue
+            p = m.payload
+            if getattr(p, "request_id", None) == "footprint-w" and getattr(p, "name", None) == "response":
+                out["command"] = {"ok": bool(p.data.get("ok")), "text": str(p.data.get("text"))[:200]}
+                break
+        else:
+            out["command"] = {"ok": False, "text": "no answer within 300 s"}
+        out["ps"] = group.ps()
+    finally:
+        group.disconnect()
+    return out
+
+
 def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 5, timeout: float = 120.0,
-                    imports: bool = True, agents: list[str] | None = None) -> dict[str, Any]:
+                    imports: bool = True, agents: list[str] | None = None, taught: int = 0,
+                    progress: Any = None) -> dict[str, Any]:
     """Start a real group (cold, then ``warm`` times), measure its rest for ``idle_s``; see the module's doc."""
     from ..bench.blackboard import free_port
     from ..config import DEFAULT_CONFIG
@@ -398,6 +450,17 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
             result["load_average_idle_end"] = list(os.getloadavg())
             if "rehearsal" in agents and "actuator" in agents:
                 result["rehearsal"] = _first_rehearsals(group, ps)
+            if taught > 0:
+                work = _after_work(group, taught, progress=progress)
+                ps = work.pop("ps")
+                work["processes"] = _processes(ps, int(ps.get("supervisor_pid") or group.proc.pid))
+                time.sleep(settle_s)
+                _measure_idle(work["processes"], idle_s)
+                done = [p for p in work["processes"] if "cpu_pct" in p]
+                work["total_cpu_pct"] = float(sum(p["cpu_pct"] for p in done))
+                work["total_pss_mb"] = float(sum(p["pss_mb"] for p in done))
+                work["processes_lost"] = [p["name"] for p in work["processes"] if "error" in p]
+                result["after_work"] = work
         finally:
             group.stop()
     measured = [p for p in procs if "cpu_pct" in p]
@@ -432,6 +495,18 @@ def rows(r: dict[str, Any]) -> list[Row]:
         out.append(Row("ready, warm: the last agents alive (p50)", ", ".join(f"{a} {s:.2f} s" for a, s in last)))
     if r["processes_lost"]:
         out.append(Row("processes that exited during the measure", ", ".join(r["processes_lost"]), "none", False))
+    w = r.get("after_work")
+    if w:
+        cmd = w.get("command") or {}
+        goal = w["learned"] >= TAUGHT_FOR_GOAL
+        out.append(Row(f"at rest after {w['learned']} models taught through the arm ({w['taught']} teachings, "
+                       f"{w.get('teach_s', float('nan')):.0f} s) and 'write 1 2 3' "
+                       f"({'written' if cmd.get('ok') else 'NOT written: ' + str(cmd.get('text'))}): PSS, CPU",
+                       f"{w['total_pss_mb']:.0f} MB, {w['total_cpu_pct']:.1f} % of one core",
+                       *((f"≤ {PSS_TAUGHT_GOAL_MB:g} MB", at_most(w["total_pss_mb"], PSS_TAUGHT_GOAL_MB)
+                          and bool(cmd.get("ok")) and not w["processes_lost"]) if goal else ())))
+        heavy = sorted((p for p in w["processes"] if "pss_mb" in p), key=lambda p: -p["pss_mb"])[:4]
+        out.append(Row("  the largest then", ", ".join(f"{p['name']} {p['pss_mb']:.0f} MB" for p in heavy)))
     out.append(Row("each process at rest", "CPU (% of a core) · PSS · heavy libraries mapped"))
     for p in r["processes"]:
         if "cpu_pct" not in p:

@@ -239,7 +239,7 @@ def core_benchmarks() -> list[Benchmark]:
         Benchmark("record", "isac record: every key to MCAP at the full sensor rate", _run_record, _record_rows,
                   {"seconds": 20.0}, issue="#15"),
         Benchmark("footprint", "The group at rest: CPU and PSS per process, time to ready, what each agent imports",
-                  _run_footprint, _footprint_rows, {"idle_s": 30.0, "warm": 5}, issue="#26", plots=_footprint_plots),
+                  _run_footprint, _footprint_rows, {"idle_s": 30.0, "warm": 5, "taught": 100}, issue="#26", plots=_footprint_plots),
     ]
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -159,6 +161,8 @@ def bench_footprint_cmd(
     settle_s: Annotated[float, typer.Option("--settle-s", help="Seconds it is left to settle first")] = 5.0,
     warm: Annotated[int, typer.Option(help="Warm starts after the cold one (their p50 is judged)")] = 5,
     imports: Annotated[bool, typer.Option(help="Also import each agent's module in a fresh interpreter")] = True,
+    taught: Annotated[int, typer.Option(help="Then teach this many digits through the arm, write a command, and "
+                                             "measure the rest again (the goal is judged at 100)")] = 0,
     plot: Annotated[Optional[Path], typer.Option(help="Write the CPU and PSS bars to this PNG file")] = None,
     check: CheckOpt = False,
 ) -> None:
@@ -170,7 +174,10 @@ def bench_footprint_cmd(
         fail(f"--idle-s must be > 0 and --settle-s >= 0; got {idle_s:g}, {settle_s:g}", code=2)
     if warm < 1:
         fail(f"--warm must be at least 1; got {warm}", code=2)
-    r = bench_footprint(idle_s=idle_s, settle_s=settle_s, warm=warm, imports=imports)
+    if taught < 0:
+        fail(f"--taught must be 0 or more; got {taught}", code=2)
+    r = bench_footprint(idle_s=idle_s, settle_s=settle_s, warm=warm, imports=imports, taught=taught,
+                        progress=lambda line: print(line, file=sys.stderr, flush=True))
     if plot is not None:
         import matplotlib
 
