@@ -38,7 +38,7 @@ import numpy as np
 import typer
 from sklearn.base import BaseEstimator, ClassifierMixin
 
-__all__ = ["DEFAULT_SIZES", "READERS", "bench_learning_curve", "learning_curve_cmd", "plot", "rows"]
+__all__ = ["DEFAULT_SIZES", "READERS", "bench_learning_curve", "learning_curve_cmd", "plot", "plots", "rows"]
 
 #: demonstrations taught (training digits), before the whole development set
 DEFAULT_SIZES = (50, 100, 200, 500, 1000, 2000, 4000)
@@ -227,6 +227,11 @@ def plot(r: dict[str, Any]) -> Any:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     return fig
+
+
+def plots(r: dict[str, Any]) -> dict[str, Any]:
+    """:func:`plot` by name, as a :class:`~isac_arch.bench.registry.Benchmark`'s ``plots`` gives them."""
+    return {"learning_curve": plot(r)}
 
 
 def learning_curve_cmd(
