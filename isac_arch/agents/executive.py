@@ -338,7 +338,7 @@ class CentralExecutiveAgent(Agent):
     def _retrieving(self, task: Task) -> Iterator[Any]:
         """Every model of every goal looked up before anything moves; the ids found go to ``task.model_ids``.
 
-        The lookups go out together (:meth:`~isac_arch.agent.Agent.gather`): a command of 20 digits costs one
+        The lookups go out together (:meth:`~isac_arch.agent.Agent.gather`): a command of 20 objects costs one
         round trip to LTM, not 20. Raises :class:`_Failed` naming every missing skill and model, or an
         unreachable LTM.
         """

@@ -52,18 +52,18 @@ class Graph:
     robot: str
     loops: dict[str, list[str]]  # loop -> its agents, in the config's order
     alive: dict[str, bool | None]
-    writers: dict[str, list[str]] = field(default_factory=dict)  # pub/sub key -> agents that publish it
+    publishers: dict[str, list[str]] = field(default_factory=dict)  # pub/sub key -> agents that publish it
     readers: dict[str, list[str]] = field(default_factory=dict)
     callers: dict[str, list[str]] = field(default_factory=dict)  # query key -> agents that call it
     servers: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def keys(self) -> list[str]:
-        return sorted({*self.writers, *self.readers, *self.callers, *self.servers})
+        return sorted({*self.publishers, *self.readers, *self.callers, *self.servers})
 
     def home(self, key: str) -> str | None:
         """The loop a key is drawn in: its server's (a query), its one publisher's, else none (between)."""
-        owners = self.servers.get(key) or self.writers.get(key) or []
+        owners = self.servers.get(key) or self.publishers.get(key) or []
         loops = {self.loop_of(a) for a in owners}
         return loops.pop() if len(loops) == 1 else None
 
@@ -107,13 +107,13 @@ def graph_of(cfg: Config, agents: list[dict[str, Any]], *, everything: bool = Fa
         for k in a["reads"]:
             g.readers.setdefault(k, []).append(name)
         for k in a["writes"]:  # a key of writes that is a query is one the agent calls
-            (g.callers if K.is_query(k) else g.writers).setdefault(k, []).append(name)
+            (g.callers if K.is_query(k) else g.publishers).setdefault(k, []).append(name)
         for k in a["serves"]:
             g.servers.setdefault(k, []).append(name)
     if not everything:
         for k in list(g.keys):
             if k in _EVERYONE or not (g.readers.get(k) or g.servers.get(k)):
-                for table in (g.writers, g.readers, g.callers, g.servers):
+                for table in (g.publishers, g.readers, g.callers, g.servers):
                     table.pop(k, None)
     g.loops = {lp: names for lp, names in loops.items() if names}
     return g
@@ -152,8 +152,8 @@ def render_dot(g: Graph) -> str:
     for k in g.keys:
         key = _q("key:" + k)
         # a key many publish and read (event/*): its arrows in grey, under the ones that tell the loops apart
-        shared = ' [color="#b0b0b0"]' if len(g.writers.get(k, [])) + len(g.readers.get(k, [])) > _SHARED else ""
-        lines += [f"  {_q(a)} -> {key}{shared};" for a in g.writers.get(k, [])]
+        shared = ' [color="#b0b0b0"]' if len(g.publishers.get(k, [])) + len(g.readers.get(k, [])) > _SHARED else ""
+        lines += [f"  {_q(a)} -> {key}{shared};" for a in g.publishers.get(k, [])]
         lines += [f"  {key} -> {_q(a)}{shared};" for a in g.readers.get(k, [])]
         lines += [f"  {_q(a)} -> {key} [style=dashed];" for a in g.callers.get(k, [])]
         lines += [f'  {key} -> {_q(a)} [style=bold, color="#aa3333"];' for a in g.servers.get(k, [])]
@@ -172,13 +172,13 @@ def render_text(g: Graph) -> str:
             state = {True: "", False: " (down)"}.get(g.alive.get(name), "")
             out.append(f"  {name}{state}")
             for k in g.keys:
-                if name in g.writers.get(k, []):
+                if name in g.publishers.get(k, []):
                     readers = ", ".join(g.readers.get(k, [])) or "no agent (the CLI)"
                     out.append(f"    -> {K.spelling(k):22s} -> {readers}")
                 if name in g.servers.get(k, []):
                     callers = ", ".join(g.callers.get(k, [])) or "the CLI"
                     out.append(f"    <= {K.spelling(k):22s} <= {callers}")
-                if name in g.readers.get(k, []) and not (set(g.writers.get(k, [])) & inside):
+                if name in g.readers.get(k, []) and not (set(g.publishers.get(k, [])) & inside):
                     out.append(f"    <- {K.spelling(k):22s} <- outside the group (the CLI, a recording)")
     out.append("(-> publishes, read by; <= serves the queries of; <- reads)")
     return "\n".join(out) + "\n"

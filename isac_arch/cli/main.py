@@ -271,7 +271,7 @@ def _build_app(only: str | None = None) -> Any:
 
 def _short(text: str | None) -> str | None:
     """A skill's verb in one line of ``isac --help``: its help's first sentence, or what comes before its
-    first colon ("The page the arm writes on: save it ..." -> "The page the arm writes on.")."""
+    first colon ("The surface the arm marks: save it ..." -> "The surface the arm marks.")."""
     if not text:
         return None
     first = text.strip().split("\n\n", 1)[0].replace("\n", " ")
@@ -280,7 +280,7 @@ def _short(text: str | None) -> str | None:
 
 
 def _no_issue(text: str | None) -> str | None:
-    """Help without the issue numbers of the project's own tracker ("Letters and words (issue 17): ..."): they
+    """Help without the issue numbers of the project's own tracker ("Words and phrases (issue 17): ..."): they
     mean nothing to a user."""
     import re
 

@@ -17,11 +17,11 @@ def test_ink_on_the_page_darkens_the_paper_under_it_and_nothing_else():
     strokes = [np.c_[np.linspace(x0, x1, 300), np.full(300, y)] for y in np.linspace(y0, y1, 10)]
     strokes.append(np.array([[x0 + 5.0, y0 - 10.0]]))
     bare = render_frame(ph, camera="page", width=640, height=480)
-    inked = render_frame(ph, camera="page", width=640, height=480, ink_mm=strokes)
+    inked = render_frame(ph, camera="page", width=640, height=480, marks_mm=strokes)
     changed = np.abs(bare.astype(int) - inked.astype(int)).sum(2) > 60
     assert changed.sum() > 2000  # the strokes show
     # where they show it was paper (light) and is now ink (dark)
     before, after = np.median(bare[changed].mean(1)), np.median(inked[changed].mean(1))
     assert before > 200 and after < 110, (before, after)
     # no ink given: the render is the bare scene's
-    assert np.array_equal(render_frame(ph, camera="page", width=640, height=480, ink_mm=[]), bare)
+    assert np.array_equal(render_frame(ph, camera="page", width=640, height=480, marks_mm=[]), bare)

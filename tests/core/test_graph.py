@@ -34,7 +34,7 @@ def test_every_agent_is_in_its_loop_and_the_keys_between_them():
     assert g.loop_of("actuator") == "reactive" and g.loop_of("routine") == "routine"
     assert g.loop_of("speech") == "deliberative" and g.loop_of("ltm") == "memory"
     # agent -> key -> agent: the routine loop's setpoints reach the actuator, the encoder's percepts the STM
-    assert g.writers["cmd.actuator"] == ["routine"] and g.readers["cmd.actuator"] == ["actuator"]
+    assert g.publishers["cmd.actuator"] == ["routine"] and g.readers["cmd.actuator"] == ["actuator"]
     assert "stm" in g.readers["percept.joint_state"] and g.servers["ltm.query"] == ["ltm"]
     # what every agent has alike, and what no agent reads, is left out
     assert not {"cmd.control", "error", "ltm.changed"} & set(g.keys), g.keys

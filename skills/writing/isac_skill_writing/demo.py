@@ -79,7 +79,7 @@ def _arm_at_paper(state: dict[str, Any], strokes: list[Any], path: Path) -> Path
 
     ph = BodyPhysics.of((state.get("body") or {}).get("name"), hand=False)  # the group's body (--body)
     ph.reset(state["q"])
-    return render_png(ph, path, ink_mm=[np.asarray(s, float) for s in strokes])
+    return render_png(ph, path, marks_mm=[np.asarray(s, float) for s in strokes])
 
 
 def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str, Any], body: str | None,
