@@ -226,15 +226,23 @@ def teach_cmd(
     if json_:
         print_json(out)
         return
+    for line in taught_lines(item, out):
+        console.print(line, highlight=False)
+
+
+def taught_lines(item: str, out: dict[str, Any]) -> list[str]:
+    """What ``isac teach ITEM`` prints of the actuator's answer ``out`` (rich markup): the episode, then the model
+    and the label it found ("labelled a", not "this is a a"), or why there is no label."""
     meta = out.get("meta") or {}
     what = ", ".join(f"{k} {v}" for k, v in meta.items() if k != "label")
-    console.print(f"taught {item}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
-                  f"with {out.get('n_samples')} samples", highlight=False)
+    lines = [f"taught {item}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
+             f"with {out.get('n_samples')} samples"]
     if out.get("result") == "model_learned":
-        console.print(f"learned behaviour model {out['model']}: this is a [bold]{out['label']}[/] "
-                      f"(confidence {out['confidence']:.2f}, learning {out.get('learning_s', 0) * 1e3:.0f} ms)")
+        lines.append(f"learned behaviour model {out['model']}: labelled [bold]{out['label']}[/] "
+                     f"(confidence {out['confidence']:.2f}, learning {out.get('learning_s', 0) * 1e3:.0f} ms)")
     else:
-        console.print(f"[yellow]{out.get('text') or 'no label: ' + json.dumps(out.get('evidence'))}[/]")
+        lines.append(f"[yellow]{out.get('text') or 'no label: ' + json.dumps(out.get('evidence'))}[/]")
+    return lines
 
 
 def observe_cmd(

@@ -28,7 +28,7 @@ def _finished(bb, tid: str, t0: float, t1: float):
     bb.publish(bb.key("event", name="teach_finished"),
                Event(name="teach_finished", data={"id": tid, "ok": True, "t_sim_from": t0, "t_sim_to": t1,
                                                   "teacher": "digits", "skill": "writing",
-                                                  "meta": {"digit": "test#1", "label": "1"}}, request_id=tid))
+                                                  "meta": {"sample": "test#1", "label": "1"}}, request_id=tid))
 
 
 def _listen(g, *keyexprs) -> queue.Queue:
@@ -59,7 +59,7 @@ def test_the_window_is_cut_from_the_streams_even_when_the_event_arrives_first(g)
                        and m.payload.request_id == "teach-early", 10, inbox=q)
     info, arrays = LtmClient(g.bb).get(ev.payload.data["id"])
     assert info["meta"]["teach_id"] == "teach-early" and info["meta"]["teacher_label"] == "1"
-    assert info["meta"]["teacher_digit"] == "test#1" and info["meta"]["teacher"] == "digits"
+    assert info["meta"]["teacher_sample"] == "test#1" and info["meta"]["teacher"] == "digits"
     theta = arrays["theta"]
     assert theta.shape == (16, 7) and np.allclose(np.diff(theta[:, 6]), 0.01)  # 10.00 .. 10.15 s at 100 Hz
     assert np.allclose(theta[:, 0], 0.01 * np.arange(16) * 0.01)

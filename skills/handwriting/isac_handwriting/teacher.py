@@ -78,5 +78,5 @@ class CharacterTeacher(Teacher):
         at = args.get("at") or reach_centre_mm(physics.spec)  # the middle of the body's reach on its surface
         path = teacher_path(digit, size_mm=size, at=tuple(at), lift_mm=float(args.get("lift_mm", 10.0)))
         tp = check_reachable(physics, path)
-        tp.meta = {"label": item, "digit": digit.id, "writer": digit.writer, "size_mm": size}
+        tp.meta = {"label": item, "sample": digit.id, "writer": digit.writer, "size_mm": size}
         return tp

@@ -80,7 +80,7 @@ def teaching_path(physics: BodyPhysics, path: TeacherPath, params: TeachParams |
     xyz = PchipInterpolator(t_path, path.xyz_page_mm, axis=0)(tp)
     press = press_envelope(path, tp, prm.press_ramp_s, prm.press_lead_s, prm.press_tail_s)
     return TeachingPath(t=tp, tip=physics.surface_to_world(xyz), press=press,
-                        meta={"label": path.label, "digit": path.digit_id})
+                        meta={"label": path.label, "sample": path.digit_id})
 
 
 def _check_on_paper(physics: BodyPhysics, path: TeacherPath, prm: TeachParams) -> None:
