@@ -30,7 +30,8 @@ def _isac(*args: str, cfg: Path, env: dict | None = None, timeout: float = 180.0
     ("percept/force", '{"kind": "text_command", "text": "hi"}',
      "a message of kind 'text_command' does not belong on isac/isac/percept/force (percept.force): it carries force"),
     ("cmd/actuator", '{"kind": "control", "command": "stop"}', "it carries setpoint"),
-    ("percept/nothing", '{"kind": "text_command", "text": "hi"}', "no key of the blackboard is 'percept/nothing': did you mean percept/text"),
+    ("percept/nothing", '{"kind": "text_command", "text": "hi"}',
+     "no key of the blackboard is 'percept/nothing': did you mean percept/text"),
     ("percept/joint_state", '{"kind": "joint_state", "q": [true, 0, 0, 0, 0, 0], "t_sim": 0}',
      "q.0: Input should be a valid number (got True)"),
 ])
