@@ -144,3 +144,28 @@ def test_negative_and_decimal_numbers_are_refused_in_one_line_saying_what_is_wri
         _written(text)
     msg = str(ei.value)
     assert "\n" not in msg and "I write whole numbers from 0 up, in digits or in words" in msg, msg
+
+
+def test_each_sentence_of_the_issue_through_a_group_names_what_it_would_write(tmp_path):
+    """The whole language path (``isac say`` -> the goal agent -> the executive's lookup in LTM), nothing taught:
+    each command is answered with the models it lacks, which are the labels it would write, in order; "write -3"
+    is refused by the goal agent in one line, before anything is looked up."""
+    from isac_arch.testing import running_group
+
+    lacks = {
+        "write 12": "'12' yet: teach me one (label 1), one (label 2)",
+        "write twelve": "'twelve' yet: teach me one (label 1), one (label 2)",
+        "write the number twelve": "'twelve' yet: teach me one (label 1), one (label 2)",
+        "write one hundred and five": ("'one hundred and five' yet: teach me one (label 1), one (label 0), "
+                                       "one (label 5)"),
+        "write the word twelve": ("'twelve' yet: teach me one (label t), one (label w), one (label e), one (label l), "
+                                  "one (label v)"),
+    }
+    with running_group(tmp_path, agents=["ltm", "wms", "goal", "executive"]) as g:
+        for text, said in lacks.items():
+            r = g.cli("say", text, "--timeout", "60", check=False)
+            assert r.returncode == 1 and r.stdout == f"I have no behaviour model for {said}\n", (text, r.stdout,
+                                                                                                  r.stderr)
+        r = g.cli("say", "write -3", "--timeout", "60", check=False)
+        assert r.returncode == 1 and len(r.stdout.splitlines()) == 1 and not r.stderr, (r.stdout, r.stderr)
+        assert r.stdout.startswith("I cannot write the signed number -3: I write whole numbers from 0 up"), r.stdout
