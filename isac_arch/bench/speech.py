@@ -2,7 +2,8 @@
 
 Each utterance is a random command of the merged lexicon (numbers, "ten", sequences with "and", a size and a
 speed, "please", "isac", gestures), spoken by espeak-ng in one of six voices at one of three rates and three
-pitches, with white noise added at 20, 10 and 5 dB SNR (over the speech's own power, silence around it
+pitches, clean (the synthesiser's own output with digital silence around it, as ``espeak-ng -w`` writes it)
+and with white noise added at 20, 10 and 5 dB SNR (over the speech's own power, silence around it
 excluded). It goes as a user's would: ``percept.audio`` chunks to a group of the speech and goal agents
 (Zenoh, processes), and the bench watches what comes back on the blackboard. When the robot asks ("Did you
 say: write six?") the bench answers as a truthful user, by text (``percept.text``: yes when the question is
@@ -24,6 +25,7 @@ ten meters", playing cards) are decoded by the same recogniser with their own gr
 from __future__ import annotations
 
 import io
+import math
 import queue
 import random
 import shutil
@@ -42,7 +44,8 @@ __all__ = ["bench_speech", "rows", "make_commands", "synthesise", "add_noise", "
 VOICES = ("en-us", "en-us+f2", "en-us+m3", "en-gb", "en-us+f4", "en-us+klatt")
 RATES = (130, 170, 210)  # words a minute
 PITCHES = (30, 50, 70)
-SNRS = (20.0, 10.0, 5.0)
+#: the levels: None is clean (no noise added), the others dB SNR
+SNRS: tuple[float | None, ...] = (None, 20.0, 10.0, 5.0)
 TESTDATA = Path("/usr/share/pocketsphinx/test/data")
 
 _NUMBERS_JSGF = ("#JSGF V1.0;\ngrammar numbers;\npublic <numbers> = <d>+;\n"
@@ -65,6 +68,19 @@ def _words_of(lexicon: dict[str, list[dict[str, Any]]], skill: str, cat: str) ->
     return sorted(w for w, ms in lexicon.items() if w.isalpha()
                   and any(m["category"] == cat and m["skill"] == skill for m in ms)
                   and (cat == "action" or not any(m["category"] == "action" for m in ms)))
+
+
+def level_name(snr_db: float | None) -> str:
+    """A level's key in the results: "clean", or its SNR ("20")."""
+    return "clean" if snr_db is None else f"{snr_db:g}"
+
+
+def parse_levels(text: str) -> tuple[float | None, ...]:
+    """``clean,20,10,5`` as levels (ValueError on anything else, a NaN or an infinity too)."""
+    out = tuple(None if t.strip().lower() == "clean" else float(t) for t in text.split(","))
+    if any(s is not None and not math.isfinite(s) for s in out):
+        raise ValueError(f"a level is 'clean' or a finite SNR in dB, not {text!r}")
+    return out
 
 
 def make_commands(lexicon: dict[str, list[dict[str, Any]]], n: int, rng: random.Random,
@@ -224,7 +240,7 @@ def _say(g: Any, events: "queue.Queue", pcm: np.ndarray, truth: Any, *, pace: fl
     return out
 
 
-def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...] = SNRS,
+def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float | None, ...] = SNRS,
                  voices: tuple[str, ...] = VOICES, latency_n: int = 24, fit: bool = False,
                  confirm_below: float | None = None, progress: bool = True) -> dict[str, Any]:
     """Synthesise, speak to a real group, score. ``fit``: fit the confidence model on this seed instead of
@@ -245,8 +261,8 @@ def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...
     for i, words in enumerate(commands):
         voice, rate, pitch = voices[i % len(voices)], RATES[(i // len(voices)) % 3], PITCHES[(i // (3 * len(voices))) % 3]
         plan.append({"words": words, "voice": voice, "rate": rate, "pitch": pitch})
-    say(f"seed {seed}: synthesising {len(plan)} commands x {len(snrs)} noise levels "
-        f"({len(voices)} voices, rates {RATES}, pitches {PITCHES})")
+    say(f"seed {seed}: synthesising {len(plan)} commands x {len(snrs)} levels ({', '.join(map(level_name, snrs))}; "
+        f"{len(voices)} voices, rates {RATES}, pitches {PITCHES})")
     clean = {i: synthesise(p["words"], p["voice"], p["rate"], p["pitch"]) for i, p in enumerate(plan)}
     utts = []
     for snr in snrs:
@@ -271,8 +287,10 @@ def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...
                     say(f"{k + 1}/{len(utts)}: heard right {np.mean([x['heard_right'] for x in results]):.1%}, "
                         f"wrong actions {sum(x['wrong_action'] for x in results)}")
             lat = []
-            pick = [u for u in utts if u["snr_db"] == max(snrs)][:latency_n]
-            say(f"latency: {len(pick)} utterances at {max(snrs):g} dB, sent at the pace of speech")
+            noisy = [s for s in snrs if s is not None]
+            at = max(noisy) if noisy else None  # the quietest noise: as before the clean level came
+            pick = [u for u in utts if u["snr_db"] == at][:latency_n]
+            say(f"latency: {len(pick)} utterances at {level_name(at)} dB, sent at the pace of speech")
             for u in pick:
                 r = _say(g, events, u["pcm"], u["truth"], pace=1.0, timeout=30.0)
                 if "t_reacted" in r and "t_closed_sent" in r:
@@ -281,7 +299,8 @@ def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...
                                 "decode_ms": 1e3 * float((r["heard"] or {}).get("decode_s", float("nan")))})
     out = _summary(results, snrs, voices)
     out.update({"seed": seed, "n_commands": n_commands, "n_utterances": len(results), "voices": list(voices),
-                "rates": list(RATES), "pitches": list(PITCHES), "snrs_db": list(snrs), "confirm_below": thr,
+                "rates": list(RATES), "pitches": list(PITCHES), "snrs_db": list(snrs),
+                "levels": [level_name(s) for s in snrs], "confirm_below": thr,
                 "fitted_on_this_seed": fit, "noise": "white Gaussian, over the speech's power",
                 "elapsed_s": round(time.monotonic() - t_start, 1)})
     direct = [x["reaction_ms"] for x in lat if x["goal_direct"]]
@@ -309,7 +328,7 @@ def bench_speech(*, seed: int = 2, n_commands: int = 108, snrs: tuple[float, ...
         for s_ in snrs:
             w = [c for c, x in zip(conf, [x for x in results if x["features"]]) if x["snr_db"] == s_ and not x["heard_right"]]
             rr = [c for c, x in zip(conf, [x for x in results if x["features"]]) if x["snr_db"] == s_ and x["heard_right"]]
-            out["fit"][f"{s_:g}dB"] = {"max_conf_wrong": max(w) if w else 0.0,
+            out["fit"][level_name(s_)] = {"max_conf_wrong": max(w) if w else 0.0,
                                       "right_above": float(np.mean([c > (max(w) if w else 0.0) for c in rr])) if rr else 0.0}
     say(f"done in {out['elapsed_s']:.0f} s")
     return out
@@ -333,7 +352,7 @@ def _score(u: dict[str, Any], r: dict[str, Any], meaning: Callable[[str], Any]) 
             "refused": executed is None, "timeout": bool(r.get("timeout"))}
 
 
-def _summary(res: list[dict[str, Any]], snrs: tuple[float, ...], voices: tuple[str, ...]) -> dict[str, Any]:
+def _summary(res: list[dict[str, Any]], snrs: tuple[float | None, ...], voices: tuple[str, ...]) -> dict[str, Any]:
     def agg(xs: list[dict[str, Any]]) -> dict[str, Any]:
         n = len(xs)
         return {"n": n, "heard_right": float(np.mean([x["heard_right"] for x in xs])) if n else float("nan"),
@@ -345,9 +364,9 @@ def _summary(res: list[dict[str, Any]], snrs: tuple[float, ...], voices: tuple[s
                 "timeouts": int(sum(x["timeout"] for x in xs))}
 
     return {"all": agg(res),
-            "by_snr": {f"{s:g}": agg([x for x in res if x["snr_db"] == s]) for s in snrs},
+            "by_snr": {level_name(s): agg([x for x in res if x["snr_db"] == s]) for s in snrs},
             "by_voice": {v: agg([x for x in res if x["voice"] == v]) for v in voices},
-            "by_voice_snr": {f"{v}@{s:g}": agg([x for x in res if x["voice"] == v and x["snr_db"] == s])
+            "by_voice_snr": {f"{v}@{level_name(s)}": agg([x for x in res if x["voice"] == v and x["snr_db"] == s])
                              for v in voices for s in snrs},
             "by_rate": {str(r): agg([x for x in res if x["rate"] == r]) for r in RATES},
             "errors": [{k: x[k] for k in ("words", "heard", "voice", "rate", "snr_db", "confidence", "asked",
@@ -357,25 +376,38 @@ def _summary(res: list[dict[str, Any]], snrs: tuple[float, ...], voices: tuple[s
 def rows(r: dict[str, Any]) -> list[Any]:
     from .registry import Row, at_least, at_most
 
-    s20 = r["by_snr"].get("20", {})
+    by = r["by_snr"]
+    s20 = by.get("20", {})
+    levels = r.get("levels") or [f"{s:g}" for s in r["snrs_db"]]  # a result of before the clean level
     out = [
-        Row("utterances (commands x noise levels)", f"{r['n_utterances']} ({r['n_commands']} x {len(r['snrs_db'])})",
-            "≥ 300", r["n_utterances"] >= 300),
+        Row("utterances (commands x levels)", f"{r['n_utterances']} ({r['n_commands']} x {len(levels)}: "
+            f"{', '.join(levels)})", "≥ 300", r["n_utterances"] >= 300),
         Row("seed (confidence fitted on another)", str(r["seed"]), "" if not r["fitted_on_this_seed"] else
             "fitted on this seed: no measure", None if not r["fitted_on_this_seed"] else False),
-        Row("exact command at 20 dB (done right, after any question)", f"{s20.get('done_right', float('nan')):.1%}",
-            "≥ 95 %", at_least(s20.get("done_right"), 0.95)),
     ]
-    for s, a in r["by_snr"].items():
-        out += [Row(f"{s} dB: heard right / done right / asked", f"{a['heard_right']:.1%} / {a['done_right']:.1%} / "
+    if "clean" in by:
+        c = by["clean"]
+        out += [Row("clean: heard right", f"{c['heard_right']:.1%}", "≥ 95 %", at_least(c["heard_right"], 0.95)),
+                Row("clean: done right (after any question)", f"{c['done_right']:.1%}", "≥ 98 %",
+                    at_least(c["done_right"], 0.98)),
+                Row("clean: asked when it had heard right", f"{c['asked_when_right']:.1%}", "≤ 25 %",
+                    at_most(c["asked_when_right"], 0.25))]
+    if s20:
+        out += [Row("exact command at 20 dB (done right, after any question)", f"{s20['done_right']:.1%}",
+                    "≥ 95 %", at_least(s20["done_right"], 0.95)),
+                Row("20 dB: asked when it had heard right", f"{s20['asked_when_right']:.1%}", "≤ 25 %",
+                    at_most(s20["asked_when_right"], 0.25))]
+    for s, a in by.items():
+        name = s if s == "clean" else f"{s} dB"
+        out += [Row(f"{name}: heard right / done right / asked", f"{a['heard_right']:.1%} / {a['done_right']:.1%} / "
                     f"{a['asked']:.1%}"),
-                Row(f"{s} dB: wrong actions (executed without asking)", str(a["wrong_actions"]), "0",
+                Row(f"{name}: wrong actions (executed without asking)", str(a["wrong_actions"]), "0",
                     a["wrong_actions"] == 0)]
-    out.append(Row("asked when it had heard right (the cost of confirming)", f"{r['all']['asked_when_right']:.1%}"))
+    out.append(Row("asked when it had heard right, all levels (the cost of confirming)",
+                   f"{r['all']['asked_when_right']:.1%}"))
     for v, a in r["by_voice"].items():
-        per = " ".join(f"{r['by_voice_snr'][f'{v}@{s:g}']['heard_right']:.0%}" for s in r["snrs_db"])
-        out.append(Row(f"voice {v}: heard right at {'/'.join(f'{s:g}' for s in r['snrs_db'])} dB; done right",
-                       f"{per}; {a['done_right']:.0%}"))
+        per = " ".join(f"{r['by_voice_snr'][f'{v}@{s}']['heard_right']:.0%}" for s in levels)
+        out.append(Row(f"voice {v}: heard right at {'/'.join(levels)}; done right", f"{per}; {a['done_right']:.0%}"))
     lat = r["latency"]
     out += [Row("end of utterance -> goal or question, p50", f"{lat['reaction_p50_ms']:.0f} ms", "≤ 300 ms",
                 at_most(lat["reaction_p50_ms"], 300.0)),
@@ -384,7 +416,8 @@ def rows(r: dict[str, Any]) -> list[Any]:
             Row("decode of an utterance, p50", f"{lat['decode_p50_ms']:.0f} ms")]
     real = r.get("real", {})
     if real.get("n"):
-        out.append(Row("real recordings (pocketsphinx-testdata) read right", f"{real['right']}/{real['n']}"))
+        out.append(Row("real recordings (pocketsphinx-testdata) read right", f"{real['right']}/{real['n']}",
+                       "all", real["right"] == real["n"]))
     return out
 
 

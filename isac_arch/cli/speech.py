@@ -197,22 +197,24 @@ def bench_speech_cmd(
                                            "confidence model was fitted on seed 1: report another)")] = 2,
     commands: Annotated[int, typer.Option(help="Commands, each said at every noise level")] = 108,
     latency: Annotated[int, typer.Option(help="Utterances sent at the pace of speech for the latency")] = 24,
-    snr: Annotated[Optional[str], typer.Option(help="Noise levels, dB SNR, comma-separated")] = None,
+    snr: Annotated[Optional[str], typer.Option(help="Levels, comma-separated: 'clean' (no noise) or dB SNR "
+                                                    "(default clean,20,10,5)")] = None,
     confirm_below: Annotated[Optional[float], typer.Option(help="The goal agent's threshold (default: the "
                                                            "config's)")] = None,
     fit: Annotated[bool, typer.Option("--fit", help="Fit the confidence model on this seed and write it to "
                                       "isac_arch/speech/confidence.json (its figures are then no measure)")] = False,
     check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
 ) -> None:
-    """Spoken commands synthesised by espeak-ng (6 voices x 3 rates x 3 pitches, noise at 20/10/5 dB) through
+    """Spoken commands synthesised by espeak-ng (6 voices x 3 rates x 3 pitches, clean and with noise at 20/10/5
+    dB) through
     the speech agent of a real group: heard right, done right, wrong actions, how often it asked, latency."""
-    from ..bench.speech import SNRS, bench_speech, rows
+    from ..bench.speech import SNRS, bench_speech, parse_levels, rows
     from .bench import report
 
     try:
-        snrs = tuple(float(s) for s in snr.split(",")) if snr else SNRS
+        snrs = parse_levels(snr) if snr else SNRS
     except ValueError:
-        fail(f"--snr wants numbers separated by commas, e.g. 20,10,5; got {snr!r}", 2)
+        fail(f"--snr wants 'clean' or numbers, separated by commas, e.g. clean,20,10,5; got {snr!r}", 2)
     if commands < 1 or latency < 0:
         fail("--commands must be >= 1 and --latency >= 0", 2)
     if confirm_below is not None and not 0.0 <= confirm_below <= 1.0:
