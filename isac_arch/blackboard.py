@@ -78,6 +78,7 @@ def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps("router" if role == "router" else "client"))
     c.insert_json5("scouting/multicast/enabled", json.dumps(bool(zc.multicast_scouting)))
+    c.insert_json5("transport/shared_memory/enabled", json.dumps(bool(zc.shared_memory)))
     if role == "router":
         c.insert_json5("listen/endpoints", json.dumps(zc.listen))
         if zc.connect:

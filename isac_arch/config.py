@@ -114,6 +114,9 @@ class ZenohConfig(_Strict):
     #: with auth off, `isac up` refuses to listen beyond loopback unless this says it is meant
     allow_insecure: bool = False
     tls: TlsConfig = Field(default_factory=TlsConfig)
+    #: Zenoh's shared-memory transport between the processes of one host (its default is on: every session
+    #: then maps a 16 MB pool once it sends a message over 3 kB, and the router maps every sender's)
+    shared_memory: bool = False
 
 
 class SupervisorConfig(_Strict):

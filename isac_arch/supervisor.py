@@ -38,6 +38,7 @@ from pydantic import Field, ValidationError
 from . import credential
 from .agent import declared_keys, run_process
 from .agent_class import described, register_described
+from .body.gl import hide_gl
 from .blackboard import Blackboard, Inbox, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
 from .messages import Event, Reply
@@ -299,7 +300,12 @@ class ProcessSlot:
 
 def process_main(process: str, cfg_jsons: dict[str, str], connect: list[str] | None, conn: Any) -> None:
     """A spawned process: its title (``isac:<robot>:<process>`` instead of ``python -c from
-    multiprocessing...``), then its agents (:func:`isac_arch.agent.run_process`), and their exit status."""
+    multiprocessing...``), then its agents (:func:`isac_arch.agent.run_process`), and their exit status.
+
+    MuJoCo is told to load no OpenGL when it is imported (``MUJOCO_GL=disable``: OSMesa and its LLVM are 64 MB
+    in every process that imports MuJoCo): most agents never draw a picture, and the one that does loads it
+    at its first (:func:`isac_arch.body.render.ensure_gl`, with the backend the environment had asked for)."""
+    hide_gl()
     robot = json.loads(next(iter(cfg_jsons.values()))).get("robot", "isac")
     set_process_title(robot, process)
     code = run_process(process, cfg_jsons, connect, conn)

@@ -22,8 +22,8 @@ three rehearsals of a 0.5 s hold: what the first costs beside the next, and its 
 
 Then, with ``taught`` > 0, the group works as a person would have it work: ``taught`` digits taught through
 the arm (``isac teach 0`` ... ``9`` in turn: the teacher's hand moves the simulated arm, the encoder cuts the
-demonstration, the executive learns and labels a model, LTM stores it) and one command written (``write 1 2
-3``); then it is left ``settle_s`` and measured at rest again, every process as above (the goal: at most
+demonstration, the executive learns and labels a model, LTM stores it) and one command written (``write 0 1
+2``); then it is left ``settle_s`` and measured at rest again, every process as above (the goal: at most
 :data:`PSS_TAUGHT_GOAL_MB` after :data:`TAUGHT_FOR_GOAL` models).
 
 Before the group starts, each agent's module is imported in a fresh interpreter (``python -X importtime``):
@@ -63,6 +63,9 @@ HEAVY_LIBS = {
     "sklearn": ("/sklearn/", "scikit_learn.libs"),
     "scipy": ("/scipy/", "scipy.libs"),
     "cv2": ("/cv2/", "opencv_python"),
+    # MuJoCo's OpenGL for offscreen pictures (OSMesa and its LLVM: 64 MB), loaded at MuJoCo's import unless
+    # MUJOCO_GL says disable: only a process with an agent that renders should map it
+    "opengl": ("libOSMesa", "libLLVM", "libEGL", "libGLX"),
 }
 
 IDLE_CPU_GOAL_PCT = 5.0   # the group at rest, all processes: % of one core
@@ -378,7 +381,10 @@ def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str
         ev: Any = __import__("queue").Queue()
         group.bb.subscribe(group.bb.pattern("event"), ev)
         time.sleep(0.2)
-        group.bb.publish(group.bb.key("percept.text"), TextCommand(text="write 1 2 3", request_id="footprint-w"))
+        # digits it was taught: the first three (a command of its work, not a refusal for a missing model)
+        out["command_text"] = "write " + " ".join(str(k % 10) for k in range(min(3, taught)))
+        group.bb.publish(group.bb.key("percept.text"), TextCommand(text=out["command_text"],
+                                                                   request_id="footprint-w"))
         deadline = time.time() + 300.0
         while time.time() < deadline:
             try:
@@ -399,8 +405,9 @@ def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str
 
 def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 5, timeout: float = 120.0,
                     imports: bool = True, agents: list[str] | None = None, taught: int = 0,
-                    progress: Any = None) -> dict[str, Any]:
-    """Start a real group (cold, then ``warm`` times), measure its rest for ``idle_s``; see the module's doc."""
+                    overrides: dict[str, Any] | None = None, progress: Any = None) -> dict[str, Any]:
+    """Start a real group (cold, then ``warm`` times), measure its rest for ``idle_s``; see the module's doc.
+    ``overrides``: dotted config keys of the measured group (another layout of processes, say)."""
     from ..bench.blackboard import free_port
     from ..config import DEFAULT_CONFIG
     from ..testing import write_config
@@ -410,7 +417,8 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
     default_agents = tomllib.loads(DEFAULT_CONFIG.read_text())["agents"]
     agents = list(default_agents) if agents is None else agents
     result: dict[str, Any] = {"idle_s": idle_s, "settle_s": settle_s, "warm_starts": warm,
-                              "cores": os.cpu_count(), "load_average_before": list(os.getloadavg())}
+                              "cores": os.cpu_count(), "load_average_before": list(os.getloadavg()),
+                              "overrides": dict(overrides or {})}
     if imports:
         result["imports"] = {a: {"module": default_agents[a]["module"], **module_import(default_agents[a]["module"])}
                              for a in agents}
@@ -420,7 +428,7 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
         data = root / "isac-data"
         env = {**clean, "ISAC_RUN_DIR": str(root / "run")}
         cfg_path = write_config(root / "isac.toml", data_dir=data, port=free_port(), agents=agents,
-                                overrides={"robot": "footprint"})
+                                overrides={"robot": "footprint", **(overrides or {})})
         group = _Group(cfg_path, root / "group.log", env)
         why_not = drop_file_cache()
         result["cold_cache_dropped"] = why_not is None
@@ -500,7 +508,7 @@ def rows(r: dict[str, Any]) -> list[Row]:
         cmd = w.get("command") or {}
         goal = w["learned"] >= TAUGHT_FOR_GOAL
         out.append(Row(f"at rest after {w['learned']} models taught through the arm ({w['taught']} teachings, "
-                       f"{w.get('teach_s', float('nan')):.0f} s) and 'write 1 2 3' "
+                       f"{w.get('teach_s', float('nan')):.0f} s) and '{w.get('command_text', 'write 1 2 3')}' "
                        f"({'written' if cmd.get('ok') else 'NOT written: ' + str(cmd.get('text'))}): PSS, CPU",
                        f"{w['total_pss_mb']:.0f} MB, {w['total_cpu_pct']:.1f} % of one core",
                        *((f"≤ {PSS_TAUGHT_GOAL_MB:g} MB", at_most(w["total_pss_mb"], PSS_TAUGHT_GOAL_MB)

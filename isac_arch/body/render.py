@@ -6,7 +6,8 @@ only, the physics never sees them.
 
 ``MUJOCO_GL`` is set to ``osmesa`` when unset, before MuJoCo is imported here; if MuJoCo
 was already imported by then with another backend, that backend is used (set the variable
-in the environment of the process to be sure).
+in the environment of the process to be sure). In an agent's process, where MuJoCo was imported with its
+OpenGL hidden (:mod:`isac_arch.body.gl`), the first picture loads it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from collections.abc import Sequence  # noqa: E402
 
 from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
+from .gl import ensure_gl  # noqa: E402
 from .physics import BodyPhysics  # noqa: E402
 
 __all__ = ["MARK_RGBA", "render_frame", "render_png"]
@@ -78,6 +80,7 @@ def render_frame(physics: BodyPhysics, *, camera: str | None = None, width: int 
     camera = camera or names[0]
     if camera not in names:
         raise ValueError(_ERR_CAMERA.format(got=camera, body=physics.spec.name, expected=list(names)))
+    ensure_gl()
     renderer = mujoco.Renderer(physics.model, height=height, width=width, max_geom=20_000)
     try:
         renderer.update_scene(physics.data, camera=camera)

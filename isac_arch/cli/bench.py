@@ -163,6 +163,9 @@ def bench_footprint_cmd(
     imports: Annotated[bool, typer.Option(help="Also import each agent's module in a fresh interpreter")] = True,
     taught: Annotated[int, typer.Option(help="Then teach this many digits through the arm, write a command, and "
                                              "measure the rest again (the goal is judged at 100)")] = 0,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help="A config key of the measured group, "
+                                                      "KEY=VALUE (e.g. agents.executive.process=motion to "
+                                                      "measure another layout); repeatable")] = None,
     plot: Annotated[Optional[Path], typer.Option(help="Write the CPU and PSS bars to this PNG file")] = None,
     check: CheckOpt = False,
 ) -> None:
@@ -176,8 +179,14 @@ def bench_footprint_cmd(
         fail(f"--warm must be at least 1; got {warm}", code=2)
     if taught < 0:
         fail(f"--taught must be 0 or more; got {taught}", code=2)
-    r = bench_footprint(idle_s=idle_s, settle_s=settle_s, warm=warm, imports=imports, taught=taught,
-                        progress=lambda line: print(line, file=sys.stderr, flush=True))
+    from .arm import parse_sets
+
+    try:
+        overrides = parse_sets(set_)
+        r = bench_footprint(idle_s=idle_s, settle_s=settle_s, warm=warm, imports=imports, taught=taught,
+                            overrides=overrides, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except ValueError as exc:  # a bad --set, or a config it makes that does not load
+        fail(str(exc).splitlines()[0], code=2)
     if plot is not None:
         import matplotlib
 

@@ -122,3 +122,27 @@ def test_a_process_spawned_by_the_cli_does_not_import_the_cli(how):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads(r.stdout.strip().splitlines()[-1]) == []
+
+
+def test_after_work_each_process_carries_what_its_work_used_and_no_opengl(whole_group, tmp_path):
+    """After a teaching and a command (issue 26's cost after work; last in this file, since it works the
+    group): the arm's process took what teaching uses (Pinocchio for the teacher's hand, SciPy's
+    interpolation) but no scikit-learn (the teacher compares pen paths, numpy only); the executive and the
+    rehearsal loaded MuJoCo for their work but, like every process, no OpenGL, until a picture is asked for:
+    then the arm's process loads it, and the picture is a real one."""
+    g, ps = whole_group
+    g.cli("teach", "0")
+    r = g.cli("say", "write 0")
+    assert "done" in r.stdout, r.stdout
+    pids = {a["name"]: a["pid"] for a in g.ps()["agents"]}
+    mapped = {n: heavy_mapped(p) for n, p in pids.items()}
+    assert "pinocchio" in mapped["actuator"] and "sklearn" not in mapped["actuator"], mapped["actuator"]
+    assert "mujoco" in mapped["executive"] and "mujoco" in mapped["rehearsal"], mapped
+    assert [n for n, m in mapped.items() if "opengl" in m] == [], mapped
+    out = tmp_path / "arm.png"
+    g.cli("render", str(out))
+    assert "opengl" in heavy_mapped(pids["actuator"])
+    import cv2
+
+    img = cv2.imread(str(out))
+    assert img is not None and img.std() > 10, "the render is blank"

@@ -9,15 +9,41 @@ features, the augmentation of strokes, the picture network, and the calibration 
 * :func:`load_calibration`, :func:`fit_threshold`, :func:`reliability` - the arm calibration, thresholds,
   reliability diagrams.
 * :func:`check_ranges` - the readers' declared parameter ranges, checked.
+
+Its names are loaded when first asked for (PEP 562): ``from isac_handwriting.reading import path_features``
+imports numpy only, while the picture network brings OpenCV and scikit-learn (a teacher comparing paths in the
+actuator's process needs none of them).
 """
 
-from ._calibration import DEFAULT_CALIBRATION, fit_threshold, load_calibration, reliability
-from ._cnn import PictureNet, ink_picture
-from ._d4 import D4, apply_d4, distort
-from ._features import N_POINTS, dtw_distances, orient_features, path_features
-from ._ink import MIN_INK_POINTS, ink_strokes, normalise_strokes, render_knowledge, render_strokes
-from ._params import check_ranges
-from ._reader_features import N_READER_FEATURES, VIEWS, jitter_strokes, reader_features, warp_strokes
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: each public name -> the module of this package that defines it
+_WHERE = {
+    "DEFAULT_CALIBRATION": "_calibration", "fit_threshold": "_calibration", "load_calibration": "_calibration",
+    "reliability": "_calibration",
+    "PictureNet": "_cnn", "ink_picture": "_cnn",
+    "D4": "_d4", "apply_d4": "_d4", "distort": "_d4",
+    "N_POINTS": "_features", "dtw_distances": "_features", "orient_features": "_features",
+    "path_features": "_features",
+    "MIN_INK_POINTS": "_ink", "ink_strokes": "_ink", "normalise_strokes": "_ink", "render_knowledge": "_ink",
+    "render_strokes": "_ink",
+    "check_ranges": "_params",
+    "N_READER_FEATURES": "_reader_features", "VIEWS": "_reader_features", "jitter_strokes": "_reader_features",
+    "reader_features": "_reader_features", "warp_strokes": "_reader_features",
+}
+
+if TYPE_CHECKING:
+    from ._calibration import DEFAULT_CALIBRATION, fit_threshold, load_calibration, reliability
+    from ._cnn import PictureNet, ink_picture
+    from ._d4 import D4, apply_d4, distort
+    from ._features import N_POINTS, dtw_distances, orient_features, path_features
+    from ._ink import MIN_INK_POINTS, ink_strokes, normalise_strokes, render_knowledge, render_strokes
+    from ._params import check_ranges
+    from ._reader_features import N_READER_FEATURES, VIEWS, jitter_strokes, reader_features, warp_strokes
+
 
 __all__ = [
     "D4", "DEFAULT_CALIBRATION", "MIN_INK_POINTS", "N_POINTS", "N_READER_FEATURES", "PictureNet", "VIEWS", "apply_d4",
@@ -25,3 +51,16 @@ __all__ = [
     "load_calibration", "normalise_strokes", "orient_features", "path_features", "reader_features", "reliability",
     "render_knowledge", "render_strokes", "warp_strokes",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{where}", __name__), name)
+    globals()[name] = value  # asked once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -1,8 +1,11 @@
-"""Ink from a knowledge model: validation, strokes, normalisation and rendering."""
+"""Ink from a knowledge model: validation, strokes, normalisation and rendering.
+
+OpenCV is imported by the renderers only: the strokes and their normalisation are numpy, and a teacher that
+compares paths (the actuator's process) loads no OpenCV for them.
+"""
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 __all__ = ["MIN_INK_POINTS", "ink_strokes", "normalise_strokes", "render_knowledge",
@@ -84,6 +87,8 @@ def render_strokes(strokes: list[np.ndarray], *, size: int = 64, margin: int = 6
     -------
     img : uint8 array of shape (size, size)
     """
+    import cv2
+
     img = np.full((size, size), 255, np.uint8)
     scale = size - 2 * margin - thickness
     for st in strokes:

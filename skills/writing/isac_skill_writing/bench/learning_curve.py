@@ -36,36 +36,12 @@ from typing import Annotated, Any, Optional
 
 import numpy as np
 import typer
-from sklearn.base import BaseEstimator, ClassifierMixin
 
 __all__ = ["DEFAULT_SIZES", "READERS", "bench_learning_curve", "learning_curve_cmd", "plot", "plots", "rows"]
 
 #: demonstrations taught (training digits), before the whole development set
 DEFAULT_SIZES = (50, 100, 200, 500, 1000, 2000, 4000)
 READERS = ("digit reader", "picture reader")
-_BATCH = 200  # the digit reader's mini-batch
-
-
-class _DigitReaderUpdates(ClassifierMixin, BaseEstimator):
-    """:class:`DigitReader` with its default parameters, trained for ``max(40 epochs, min_updates)`` updates."""
-
-    def __init__(self, min_updates: int = 400, random_state: int = 0):
-        self.min_updates = min_updates
-        self.random_state = random_state
-
-    def fit(self, X: Any, y: Any) -> "_DigitReaderUpdates":
-        from isac_skill_writing.recognition import DigitReader
-
-        default = DigitReader()
-        per_epoch = max(1, int(np.ceil(len(X) / _BATCH)))
-        epochs = max(default.max_iter, int(np.ceil(self.min_updates / per_epoch)))
-        self.reader_ = DigitReader(max_iter=epochs, random_state=self.random_state).fit(X, np.asarray(y).astype(int))
-        self.epochs_ = epochs
-        self.classes_ = np.array([str(c) for c in self.reader_.classes_])  # the digits as the data labels them
-        return self
-
-    def predict(self, X: Any) -> np.ndarray:
-        return self.classes_[self.reader_.predict(X)]
 
 
 def _split(writers: np.ndarray) -> tuple[np.ndarray, str]:
@@ -124,7 +100,9 @@ def _features(digits: list[Any], readers: tuple[str, ...]) -> dict[str, np.ndarr
 
 def _estimator(name: str, min_updates: int, seed: int) -> Any:
     if name == "digit reader":
-        return _DigitReaderUpdates(min_updates=min_updates, random_state=seed)
+        from ._curve_reader import DigitReaderUpdates  # scikit-learn: not at import (isac --help lists this verb)
+
+        return DigitReaderUpdates(min_updates=min_updates, random_state=seed)
     from isac_handwriting.reading.picture import PictureReader
 
     return PictureReader()
