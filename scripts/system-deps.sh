@@ -2,7 +2,8 @@
 # Install the system packages isac-arch needs, only those missing: tesseract-ocr (the paper's recogniser),
 # libosmesa6 (headless MuJoCo rendering), python3-venv (for `make setup`), espeak-ng and sox (the speech
 # agent's tests and benchmark synthesise commands and mix noise), pocketsphinx-testdata (real recordings of
-# people, decoded by the speech tests). Debian/Ubuntu, with apt-get.
+# people, decoded by the speech tests), graphviz (`isac graph --out FILE.png`, and the docs' picture of the group
+# that tests/core/test_graph.py draws). Debian/Ubuntu, with apt-get.
 set -euo pipefail
 missing=()
 command -v tesseract >/dev/null 2>&1 || missing+=(tesseract-ocr)
@@ -11,8 +12,9 @@ python3 -c "import ensurepip, venv" >/dev/null 2>&1 || missing+=(python3-venv)
 command -v espeak-ng >/dev/null 2>&1 || missing+=(espeak-ng)
 command -v sox >/dev/null 2>&1 || missing+=(sox)
 [ -f /usr/share/pocketsphinx/test/data/goforward.raw ] || missing+=(pocketsphinx-testdata)
+command -v dot >/dev/null 2>&1 || missing+=(graphviz)
 if [ ${#missing[@]} -eq 0 ]; then
-  echo "system packages: all present (tesseract-ocr, libosmesa6, python3-venv, espeak-ng, sox, pocketsphinx-testdata)"
+  echo "system packages: all present (tesseract-ocr, libosmesa6, python3-venv, espeak-ng, sox, pocketsphinx-testdata, graphviz)"
   exit 0
 fi
 echo "system packages: installing ${missing[*]}"

@@ -20,11 +20,12 @@ decoder, a multiprocessing helper), each on a row of its own.
 After the window, the rehearsal agent (which makes its private simulation at its first rehearsal) is asked
 three rehearsals of a 0.5 s hold: what the first costs beside the next, and its PSS before and after.
 
-Then, with ``taught`` > 0, the group works as a person would have it work: ``taught`` digits taught through
-the arm (``isac teach 0`` ... ``9`` in turn: the teacher's hand moves the simulated arm, the encoder cuts the
-demonstration, the executive learns and labels a model, LTM stores it) and one command written (``write 0 1
-2``); then it is left ``settle_s`` and measured at rest again, every process as above (the goal: at most
-:data:`PSS_TAUGHT_GOAL_MB` after :data:`TAUGHT_FOR_GOAL` models).
+Then, with ``taught`` > 0, the group works as a person would have it work: ``taught`` items taught through
+the arm (the items of the first installed teacher that gives an example task, in turn: the teacher's hand
+moves the simulated arm, the encoder cuts the demonstration, the executive learns and labels a model, LTM
+stores it) and the teacher's example command given and carried out; then it is left ``settle_s`` and measured
+at rest again, every process as above (the goal: at most :data:`PSS_TAUGHT_GOAL_MB` after
+:data:`TAUGHT_FOR_GOAL` models).
 
 Before the group starts, each agent's module is imported in a fresh interpreter (``python -X importtime``):
 its import time, and which heavy modules (those above and pytesseract) the import alone loads, which is
@@ -357,8 +358,18 @@ def _first_rehearsals(group: _Group, ps: dict[str, Any], n: int = 3) -> dict[str
         group.disconnect()
 
 
+def _example_teacher(bb: Any) -> tuple[str, list[str], str]:
+    """The first installed teacher (by name) that gives an example task: its name, its items, the command."""
+    teachers = {t["name"]: t for t in bb.request(bb.key("actuator.query"), "teachers", timeout=30.0).data["teachers"]}
+    for name in sorted(teachers):
+        ex = teachers[name].get("example")
+        if ex and ex[0] in teachers[name]["items"]:
+            return name, sorted(teachers[name]["items"]), str(ex[1])
+    raise ValueError("--taught needs a skill whose teacher gives an example task (the writing or the gesture skill)")
+
+
 def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str, Any]:
-    """Teach ``taught`` digits through the arm and write one command, as a person would (see the module's doc)."""
+    """Teach ``taught`` items through the arm and give one command, as a person would (see the module's doc)."""
     from ..blackboard import Blackboard
     from ..cli.arm import teach
     from ..credential import GROUP_USER, as_user
@@ -368,9 +379,11 @@ def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str
     out: dict[str, Any] = {"taught": 0, "learned": 0, "errors": []}
     t0 = time.perf_counter()
     try:
+        teacher, items, command = _example_teacher(group.bb)
+        out.update(teacher=teacher, command_text=command)
         for k in range(taught):
             try:
-                r = teach(group.bb, str(k % 10), teacher="digits", timeout=180.0)
+                r = teach(group.bb, items[k % len(items)], teacher=teacher, timeout=180.0)
                 out["taught"] += 1
                 out["learned"] += bool(r.get("model"))
             except RuntimeError as exc:
@@ -381,10 +394,7 @@ def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str
         ev: Any = __import__("queue").Queue()
         group.bb.subscribe(group.bb.pattern("event"), ev)
         time.sleep(0.2)
-        # digits it was taught: the first three (a command of its work, not a refusal for a missing model)
-        out["command_text"] = "write " + " ".join(str(k % 10) for k in range(min(3, taught)))
-        group.bb.publish(group.bb.key("percept.text"), TextCommand(text=out["command_text"],
-                                                                   request_id="footprint-w"))
+        group.bb.publish(group.bb.key("percept.text"), TextCommand(text=command, request_id="footprint-w"))
         deadline = time.time() + 300.0
         while time.time() < deadline:
             try:
@@ -508,8 +518,8 @@ def rows(r: dict[str, Any]) -> list[Row]:
         cmd = w.get("command") or {}
         goal = w["learned"] >= TAUGHT_FOR_GOAL
         out.append(Row(f"at rest after {w['learned']} models taught through the arm ({w['taught']} teachings, "
-                       f"{w.get('teach_s', float('nan')):.0f} s) and '{w.get('command_text', 'write 1 2 3')}' "
-                       f"({'written' if cmd.get('ok') else 'NOT written: ' + str(cmd.get('text'))}): PSS, CPU",
+                       f"{w.get('teach_s', float('nan')):.0f} s) and '{w.get('command_text', '?')}' "
+                       f"({'done' if cmd.get('ok') else 'NOT done: ' + str(cmd.get('text'))}): PSS, CPU",
                        f"{w['total_pss_mb']:.0f} MB, {w['total_cpu_pct']:.1f} % of one core",
                        *((f"≤ {PSS_TAUGHT_GOAL_MB:g} MB", at_most(w["total_pss_mb"], PSS_TAUGHT_GOAL_MB)
                           and bool(cmd.get("ok")) and not w["processes_lost"]) if goal else ())))

@@ -161,7 +161,7 @@ def bench_footprint_cmd(
     settle_s: Annotated[float, typer.Option("--settle-s", help="Seconds it is left to settle first")] = 5.0,
     warm: Annotated[int, typer.Option(help="Warm starts after the cold one (their p50 is judged)")] = 5,
     imports: Annotated[bool, typer.Option(help="Also import each agent's module in a fresh interpreter")] = True,
-    taught: Annotated[int, typer.Option(help="Then teach this many digits through the arm, write a command, and "
+    taught: Annotated[int, typer.Option(help="Then teach this many items through the arm, give a command, and "
                                              "measure the rest again (the goal is judged at 100)")] = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="A config key of the measured group, "
                                                       "KEY=VALUE (e.g. agents.executive.process=motion to "

@@ -217,10 +217,10 @@ def graph_cmd(
     if out is not None:
         if out.suffix not in (".dot", ".gv", ".png", ".svg"):
             fail(f"--out wants a .dot, .png or .svg file, got {out}", 2)
+        check_out_file(out, "the graph")  # where it goes first: a wrong folder is wrong with or without dot
         if out.suffix in (".png", ".svg") and shutil.which("dot") is None:
             fail(f"drawing {out.name} needs Graphviz's dot, not installed here (Debian: apt-get install graphviz); "
                  "--out FILE.dot writes the graph without it, and `isac graph` prints it as text", 2)
-        check_out_file(out, "the graph")
     cfg = get_config(config)
     source, agents = agent_declarations(cfg)
     g = graph_of(cfg, agents, everything=all_)
