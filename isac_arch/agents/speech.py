@@ -53,6 +53,20 @@ class _Decoded:
 
 
 @dataclass
+class _DecoderReady:
+    """The decoder's process is built (``grammar``: what it hears), or could not be (``error``), on its way to
+    the agent's loop through the inbox."""
+
+    grammar: dict[str, Any] | None
+    error: str | None
+    key: str = ""
+
+    @property
+    def payload(self) -> "_DecoderReady":
+        return self
+
+
+@dataclass
 class _Stream:
     cutter: UtteranceCutter
     request_id: str | None = None
@@ -106,16 +120,12 @@ class SpeechAgent(Agent):
                                               "max_utterance_s") if k in p}
         self.lexicon = merged_lexicon(self.cfg.lexicon, discover_skills())
         self.meaning = goals_meaning(self.lexicon)
+        # the decoder's process starts with the first sound (a group never spoken to carries none: 55-85 MB),
+        # and is built while the person is still speaking
         self.decoder = DecoderProcess(self.lexicon, {str(k): str(v) for k, v in dict(p.get("pronunciations", {})).items()},
                                       lambda then, value, exc: self.bb.inbox.put(_Decoded(then, value, exc)),
-                                      meaning_of=goals_meaning)
-        g = self.decoder.grammar
-        if g["unheard"]:
-            self.log.warning("these words of the lexicon cannot be heard (no pronunciation: add them to "
-                             "[agents.speech.params.pronunciations]): %s",
-                             ", ".join(f"{w} ({s})" for w, s in sorted(g["unheard"].items())))
-        self.log.info("listening for the commands of %s (%d words; decoder pid %d)",
-                      ", ".join(g["skills"]) or "no skill", len(g["words"]), self.decoder.pid)
+                                      meaning_of=goals_meaning,
+                                      on_ready=lambda g, why: self.bb.inbox.put(_DecoderReady(g, why)))
         self.streams: dict[str, _Stream] = {}
         # the second listener decides nothing below the goal agent's threshold: skipped there (the runner-up
         # is asked for after a no), so the question comes sooner
@@ -129,6 +139,18 @@ class SpeechAgent(Agent):
     def shutdown(self) -> None:
         self.decoder.close()
 
+    def _decoder_ready(self, r: "_DecoderReady") -> None:
+        if r.error is not None:
+            self.log.error("%s: nothing can be heard", r.error)
+            return
+        g = r.grammar or {}
+        if g.get("unheard"):
+            self.log.warning("these words of the lexicon cannot be heard (no pronunciation: add them to "
+                             "[agents.speech.params.pronunciations]): %s",
+                             ", ".join(f"{w} ({s})" for w, s in sorted(g["unheard"].items())))
+        self.log.info("listening for the commands of %s (%d words; decoder pid %s)",
+                      ", ".join(g.get("skills", [])) or "no skill", len(g.get("words", [])), self.decoder.pid)
+
     def _submit(self, op: str, args: tuple[Any, ...], then: Callable[[Any, BaseException | None], None]) -> bool:
         """``op(*args)`` of the recogniser, in its process; ``then(result, exception)`` on the loop when it is
         done. False (and nothing asked) when too much already waits."""
@@ -141,6 +163,9 @@ class SpeechAgent(Agent):
     # -- sound in -------------------------------------------------------------------------------------
     def on_message(self, msg: Incoming) -> None:
         p = msg.payload
+        if isinstance(p, _DecoderReady):
+            self._decoder_ready(p)
+            return
         if isinstance(p, _Decoded):
             self._queued -= 1
             p.then(p.value, p.exc)
@@ -150,6 +175,7 @@ class SpeechAgent(Agent):
             return
         if not isinstance(p, AudioChunk):
             return
+        self.decoder.start()  # at the first sound; nothing when it runs
         try:
             x = p.samples.to_numpy()
         except MessageError as exc:
@@ -286,7 +312,9 @@ class SpeechAgent(Agent):
 
     def op_state(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
         """What the agent is doing: utterances waiting for (or in) the decoder, open streams."""
-        return {"decoding": self._queued, "streams": sorted(self.streams), "recent": list(self.recent)}
+        return {"decoding": self._queued, "streams": sorted(self.streams), "recent": list(self.recent),
+                "decoder": ("failed" if self.decoder.failed else "ready" if self.decoder.grammar is not None else
+                            "starting" if self.decoder.started else "not started (starts at the first sound)")}
 
     def op_alternatives(self, args: dict[str, Any], arrays: dict[str, Any]) -> Any:
         pcm = self.recent.get(args["utterance"])
