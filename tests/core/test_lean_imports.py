@@ -124,6 +124,34 @@ def test_a_process_spawned_by_the_cli_does_not_import_the_cli(how):
     assert json.loads(r.stdout.strip().splitlines()[-1]) == []
 
 
+def test_the_speech_decoder_starts_with_the_first_sound(whole_group, tmp_path):
+    """The speech agent carries no decoder process until sound comes (issue 26: it is 55-85 MB, a quarter of
+    the group at rest); the first utterance starts it, and is decoded and answered (a real recording of a
+    person, pocketsphinx-testdata's "go forward ten meters": no command of the grammar, so nothing to ask)."""
+    import numpy as np
+    from pathlib import Path
+
+    from isac_arch.speech.audio import wav_bytes
+
+    g, ps = whole_group
+    pid = next(a["pid"] for a in ps["agents"] if a["name"] == "speech")
+
+    def decoders():  # the agent's children but multiprocessing's resource tracker
+        return [c for c in descendants(pid)
+                if "resource_tracker" not in Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
+
+    assert decoders() == []
+    raw = Path("/usr/share/pocketsphinx/test/data/goforward.raw")
+    wav = tmp_path / "goforward.wav"
+    wav.write_bytes(wav_bytes(np.fromfile(raw, "<i2")))
+    r = g.cli("say", "--audio", str(wav), "--timeout", "60", check=False)
+    assert "Traceback" not in r.stderr and (r.stdout + r.stderr).strip(), (r.stdout, r.stderr)
+    assert "heard" in r.stdout + r.stderr, (r.stdout, r.stderr)
+    assert len(decoders()) == 1
+    state = g.request("speech.query", "state").data
+    assert state["decoder"] == "ready", state
+
+
 def test_after_work_each_process_carries_what_its_work_used_and_no_opengl(whole_group, tmp_path):
     """After a teaching and a command (issue 26's cost after work; last in this file, since it works the
     group): the arm's process took what teaching uses (Pinocchio for the teacher's hand, SciPy's
