@@ -18,7 +18,7 @@ from typing import BinaryIO, Iterator
 import numpy as np
 
 __all__ = ["RATE", "AudioError", "StreamResampler", "read_wav", "resample", "to_pcm16", "wav_chunks", "wav_bytes",
-           "microphone"]
+           "microphone", "noise_floor", "speech_and_noise_power"]
 
 #: the acoustic model's sampling rate
 RATE = 16000
@@ -36,6 +36,35 @@ def to_pcm16(x: np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(x)):
         raise AudioError("the sound has NaN or infinite samples")
     return np.clip(np.round(x), -32768, 32767).astype(np.int16)
+
+
+def speech_and_noise_power(x: np.ndarray, frame: int = 160) -> tuple[float, float]:
+    """The power of ``x``'s speech (the mean of its 10 ms frames within 40 dB of the loudest: pauses left out, as
+    the benchmark's SNR is measured) and of its noise (the 10th percentile of the frames' power), in squared
+    sample units."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) < frame:
+        return 0.0, 0.0
+    e = (x[: len(x) // frame * frame].reshape(-1, frame) ** 2).mean(axis=1)
+    loud = e[e > e.max() * 1e-4]
+    return (float(loud.mean()) if len(loud) else 0.0), float(np.percentile(e, 10))
+
+
+def noise_floor(x: np.ndarray, snr_db: float, *, seed: int = 0) -> np.ndarray:
+    """``x`` (int16) with white noise added so that it is no cleaner than ``snr_db`` over its speech's power;
+    nothing is added to sound already that noisy. The noise is the same for the same sound (``seed``).
+
+    Why: a recording always has a noise floor (the room, the microphone), 20-50 dB under the voice, and the
+    acoustic model only knows speech over one. A synthesiser's clean output has none: exact zeros in its pauses
+    and, within its words, spectral valleys 60-90 dB deep that no recorded voice has; their log mel energies lie
+    far outside what the model was trained on (espeak-ng's "write four" was heard "cancel", docs/speech.md)."""
+    x = np.asarray(x, dtype=np.int16)
+    speech, noise = speech_and_noise_power(x)
+    add = speech / 10.0 ** (snr_db / 10.0) - noise
+    if not speech > 0 or add <= 0:
+        return x
+    n = np.random.default_rng(seed).normal(0.0, np.sqrt(add), len(x))
+    return to_pcm16(x.astype(np.float64) + n)
 
 
 def resample(x: np.ndarray, rate: int, to: int = RATE) -> np.ndarray:

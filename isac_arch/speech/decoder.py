@@ -19,6 +19,17 @@ list would be the textbook runner-up: it cost more than the decode itself and, o
 another meaning. A listener decoding as the sound comes, with a running cepstral mean, cost nothing at the
 end but read a third fewer commands right.)
 
+Every utterance is heard no cleaner than :data:`FLOOR_DB` (25 dB SNR over its speech): white noise, the same
+for the same sound, is added to a cleaner one (:func:`~isac_arch.speech.audio.noise_floor`). A recording
+always has such a floor; a synthesiser's output (``espeak-ng -w``) has none, and clean it was misheard badly:
+37 of 108 development utterances right (issue 27: "write four" heard as "cancel", confidence 0.99). Measured on
+them, the cause is the words' own spectrum, not the silence around them: noise added only inside the words
+(30 dB) made 32 of 36 right, noise only in the digital silence 16 of 36, and padding 0.1 to 1 s of zeros,
+pocketsphinx's ``dither`` (half a bit, 70 dB under the voice), ``remove_noise`` off, a live cepstral mean,
+another level (x0.1, x3) or decoding the 22050 Hz sound without resampling changed nothing or little
+(docs/speech.md, "Clean sound"). A floor of 25 dB read 93 of 108 right (20 dB: 84, and it misread a real
+recording) and leaves noisier sound as it is: the 20 dB level and the real recordings read the same.
+
 The confidence is a logistic regression (scikit-learn) over what the decodes say about themselves: the
 acoustic cost per frame of the words (their mean and the worst word's), whether the two decodes mean the
 same, the utterance's SNR, its number of words and frames per word, and how reliable its least reliable word
@@ -39,6 +50,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .audio import noise_floor
 from .grammar import SpeechGrammar, build_grammar, to_command_text, to_spoken
 
 __all__ = ["Recognised", "Recogniser", "FittedConfidence", "FEATURES", "DEFAULT_PRONUNCIATIONS", "CONFIDENCE_FILE",
@@ -60,6 +72,13 @@ _WARP = 1.1  # the second listener: the frequency axis compressed, as for a shor
 _MORE_WARPS = (0.9, 1.2, 0.8)
 #: at most this many new hypotheses are looked for after a no (the goal agent asks about three in all)
 _MORE_WANTED = 3
+#: every utterance is decoded no cleaner than this, dB SNR over its speech (white noise added to a cleaner one:
+#: :func:`~isac_arch.speech.audio.noise_floor`, docs/speech.md "Clean sound")
+FLOOR_DB = 25.0
+#: the VAD's band SNR of an utterance stands this far over its SNR by power (white noise at 20 / 30 dB: VAD
+#: median 26.2 / 35.9 dB, 36 utterances of dev seed 13): the SNR feature of a floored utterance is at most
+#: FLOOR_DB + this
+_VAD_OVER_POWER_DB = 6.0
 
 
 def _write_dictionary(source: Path, words: set[str], out: Path) -> None:
@@ -101,13 +120,15 @@ class Recogniser:
     def __init__(self, lexicon: dict[str, list[dict[str, Any]]], *,
                  meaning: Callable[[str], Any] | None = None,
                  pronunciations: dict[str, str] | None = None, confidence_file: Path | None = CONFIDENCE_FILE,
-                 settings: dict[str, Any] | None = None, jsgf: str | None = None):
+                 settings: dict[str, Any] | None = None, jsgf: str | None = None, floor_db: float | None = FLOOR_DB):
         """``jsgf``: decode against this grammar instead of the lexicon's (the real recordings of
-        pocketsphinx-testdata say things no skill's lexicon holds: "go forward ten meters")."""
+        pocketsphinx-testdata say things no skill's lexicon holds: "go forward ten meters"). ``floor_db``: the
+        cleanest SNR an utterance is decoded at (None: as it comes)."""
         from pocketsphinx import Decoder
 
         md = model_dir()
         self.meaning = meaning or (lambda t: t)
+        self.floor_db = floor_db
         prons = {**DEFAULT_PRONUNCIATIONS, **{k.lower(): v for k, v in (pronunciations or {}).items()}}
         # lm=None: the grammar's search only; the default trigram language model (27 MB, ~45 MB loaded in each
         # decoder) is never searched
@@ -183,7 +204,7 @@ class Recogniser:
                 self._more.append(d)
         seen = [self.meaning(t) for t in known]
         out: list[str] = []
-        raw = np.asarray(pcm, dtype=np.int16).tobytes()
+        raw = self._sound(pcm).tobytes()
 
         def offer(words: str) -> None:
             t = to_command_text(words) if words else ""
@@ -237,6 +258,12 @@ class Recogniser:
         return out
 
     # -- decoding ---------------------------------------------------------------------------------------
+    def _sound(self, pcm: np.ndarray) -> np.ndarray:
+        """What the listeners hear of an utterance: no cleaner than ``floor_db`` (a synthesiser's digital
+        silence and spectral valleys are far from any recording the acoustic model knows)."""
+        pcm = np.asarray(pcm, dtype=np.int16)
+        return pcm if self.floor_db is None else noise_floor(pcm, self.floor_db)
+
     def _decode(self, d: Any, raw: bytes) -> dict[str, Any]:
         d.start_utt()
         d.process_raw(raw, full_utt=True)
@@ -261,8 +288,11 @@ class Recogniser:
         ``second_below``: the second listener is skipped when the confidence would stay below this even if it
         agreed (the robot will ask whatever it hears: its runner-up is asked for only after a no); None: it
         always listens."""
-        pcm = np.asarray(pcm, dtype=np.int16)
+        pcm = self._sound(pcm)
         raw = pcm.tobytes()
+        if self.floor_db is not None:  # what the listeners heard: no cleaner than the floor
+            cap = self.floor_db + _VAD_OVER_POWER_DB
+            snr_db = cap if math.isnan(snr_db) else min(snr_db, cap)
         with self._lock:  # a decoder is one search at a time
             a = self._decode(self.decoders[0], raw)
         seconds = len(pcm) / 16000.0
