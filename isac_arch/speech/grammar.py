@@ -6,6 +6,13 @@ and its objects (``write four and two``) with an optional size (``thirty millime
 (``slowly``, ``twice as fast``), and the answers to a question (``yes``, ``no``). A word the pronouncing
 dictionary does not have, and no pronunciation is configured for, cannot be heard: it is left out and named.
 
+A skill's phrase reader (the lexicon's ``"phrase"`` category: a function, which no grammar can be read out of)
+is heard where it reads whole numbers said in words: the grammar asks it to read :data:`NUMBER_PROBES`
+("twelve", "one hundred and five", "two thousand and twenty six"), and a skill whose reader reads each to its
+digits gets :func:`number_rules` (every whole number below a million, in words) among its objects: "write
+twelve", "write one hundred and five". A skill's own cue words before an object are heard too (the writing
+skill's "number", "digit": "write the number twelve").
+
 The recogniser says numbers in words; :func:`to_command_text` writes a size's number in numerals, as the
 parser takes it ("thirty millimetres" -> "30 millimetres").
 """
@@ -17,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 __all__ = ["YES", "NO", "SpeechGrammar", "build_grammar", "to_command_text", "to_spoken", "answer_of",
-           "goals_meaning", "NUMBER_VALUES"]
+           "goals_meaning", "NUMBER_VALUES", "NUMBER_PROBES", "number_rules", "reads_numbers"]
 
 #: the answers to "Did you say ...?", by voice or text
 YES = ("yes", "yeah", "yep", "correct", "right", "yes please")
@@ -35,12 +42,18 @@ _TALL = ("tall", "high")
 SPEEDS = ("slowly", "quickly", "twice as fast", "half speed")
 
 
+#: what a phrase reader must read (to these digits) for its skill to hear numbers said in words
+NUMBER_PROBES = {"twelve": "12", "forty five": "45", "one hundred and five": "105",
+                 "two thousand and twenty six": "2026"}
+#: the words of a number said in words (below a million) beside NUMBER_VALUES'
+_NUMBER_WORDS = ("hundred", "thousand", "a")
+
 _ALPHABET = tuple("abcdefghijklmnopqrstuvwxyz")
 _ARTICLES = ("the", "a", "an")
 
 
 def _cats() -> dict[str, list[str]]:
-    return {"action": [], "object": [], "filler": [], "modifier": [], "spelled": []}
+    return {"action": [], "object": [], "filler": [], "modifier": [], "spelled": [], "numbers": []}
 
 
 def _spells(pattern: str) -> bool:
@@ -78,6 +91,29 @@ def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Callable[[str], A
             return None if a is None else ("answer", a)
 
     return meaning
+
+
+def reads_numbers(reader: Callable[[list[str]], Any]) -> bool:
+    """Whether a phrase reader reads whole numbers said in words (each of :data:`NUMBER_PROBES` to its digits,
+    taking all its words): then its skill hears :func:`number_rules`."""
+    for said, digits in NUMBER_PROBES.items():
+        toks = said.split()
+        try:
+            got = reader(toks)
+        except Exception:  # a reader that refuses a probe reads no numbers
+            return False
+        if not (isinstance(got, tuple) and len(got) == 2 and str(got[0]) == digits and got[1] == len(toks)):
+            return False
+    return True
+
+
+def number_rules() -> list[str]:
+    """JSGF rules of a whole number said in words, 1 to 999 999 (``<spoken_number>``): "twelve", "forty five",
+    "a hundred", "one hundred and five", "two thousand and twenty six", "twelve thousand three hundred"."""
+    return [f"<n_ones> = {' | '.join(_ONES)};",
+            f"<n_below_100> = <n_ones> | {' | '.join(_TEENS)} | ({' | '.join(_TENS)}) [<n_ones>];",
+            "<n_below_1000> = (a | <n_ones>) hundred [[and] <n_below_100>] | <n_below_100>;",
+            "<spoken_number> = (a | <n_below_1000>) thousand [[and] <n_below_1000>] | <n_below_1000>;"]
 
 
 def _rule(name: str) -> str:
@@ -127,11 +163,14 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
                 # a free word of the alphabet (a skill's "write cat"): heard spelled, character by character
                 if _spells(m.get("pattern", "")):
                     by_skill.setdefault(skill, _cats())["spelled"].append(w)
+            elif cat == "phrase" and _reads_numbers(m.get("reader", "")):
+                by_skill.setdefault(skill, _cats())["numbers"].append(m["reader"])
             elif cat in ("action", "object", "filler", "modifier") and ok(w, skill):
                 by_skill.setdefault(skill, _cats())[cat].append(w)
     for w in (*YES, *NO, *UNITS, *_TALL, *SPEEDS, *NUMBER_VALUES, "and", "then", "as", "at"):
         for part in w.split():
             ok(part, "core")
+    numbers = any(c["numbers"] for c in by_skill.values()) and all(ok(w, "core") for w in _NUMBER_WORDS)
     clauses = []
     lines = ["#JSGF V1.0;", "grammar isac;"]
     skills = []
@@ -139,14 +178,22 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
     for skill, cats in sorted(by_skill.items()):
         spelled = bool(cats["spelled"]) and bool(alphabet) and \
             bool([w for w in cats["filler"] if w not in _ARTICLES] or cats["modifier"])
-        if not cats["action"] or not (cats["object"] or spelled):
+        said = numbers and bool(cats["numbers"])  # whole numbers said in words, read by its phrase reader
+        if not cats["action"] or not (cats["object"] or spelled or said):
             continue
         skills.append(skill)
         r = _rule(skill)
         lines.append(f"{r[:-1]}_action> = {alts(cats['action'])};")
-        if cats["object"]:
-            lines += [f"{r[:-1]}_object> = {alts(cats['object'])};",
-                      f"{r} = {r[:-1]}_action> {r[:-1]}_object> (and {r[:-1]}_object>)* [<modifiers>];"]
+        if cats["object"] or said:
+            obj = " | ".join(([alts(cats["object"])] if cats["object"] else []) + (["<spoken_number>"] if said else []))
+            # the skill's own cue words before an object ("write the number twelve", "the digit four"); an
+            # article only before one of them (a weak "the" is no cue)
+            cues = [w for w in cats["filler"] if w not in _ARTICLES]
+            art = [w for w in cats["filler"] if w in _ARTICLES]
+            cue = f"[{f'[{alts(art)}] ' if art else ''}{r[:-1]}_object_cue>] " if cues and not spelled else ""
+            lines += ([f"{r[:-1]}_object_cue> = {alts(cues)};"] if cue else []) + \
+                     [f"{r[:-1]}_object> = {obj};",
+                      f"{r} = {r[:-1]}_action> {cue}{r[:-1]}_object> (and {cue}{r[:-1]}_object>)* [<modifiers>];"]
             clauses.append(r)
         if spelled:
             # a word said character by character, after a word of the skill that says one comes ("the word c a t",
@@ -164,6 +211,8 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
             clauses.append(f"{r[:-1]}_spelled>")
     if any(c.endswith("_spelled>") for c in clauses):
         lines.append(f"<character> = {alts(alphabet)};")
+    if any(by_skill[s]["numbers"] for s in skills) and numbers:
+        lines += number_rules()
     fillers = [w for w in core["filler"] if w not in ("and", "then")]  # those are the conjunctions here
     answer = alts([a for a in (*YES, *NO) if all(p in words for p in a.split())])
     if not clauses:  # no skill: only the answers can be heard
@@ -183,6 +232,16 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
         f"public <utterance> = {answer} | <command>;",
     ]
     return SpeechGrammar("\n".join(lines) + "\n", words, unheard, skills)
+
+
+def _reads_numbers(ref: str) -> bool:
+    """Whether the phrase reader ``ref`` (``"module:function"``) reads numbers said in words."""
+    from ..skills import phrase_reader
+
+    try:
+        return reads_numbers(phrase_reader(ref))
+    except (ImportError, AttributeError, ValueError):  # merged_lexicon has logged it and left it out
+        return False
 
 
 def to_command_text(words: str) -> str:
