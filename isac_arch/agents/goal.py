@@ -6,10 +6,14 @@ which checks long-term memory for the behaviour models. A command it cannot pars
 
 A spoken command (:class:`~isac_arch.messages.SpokenCommand`) may have been misheard, and the robot never
 acts on a word it did not hear: when the recogniser's confidence is below ``confirm_below``, or its runner-up
-would make the robot do something else, the goal agent asks (``event/confirm``: "Did you say: write six?")
-and waits ``confirm_timeout_s`` for a yes or a no, by voice or by text (``isac say yes``). Yes: the goal goes
-to the executive on the command's own request. No: it asks about the runner-up, if there is one, else
+would make the robot do something else, the goal agent asks (``event/confirm``: "Did you say: write the number
+6?") and waits ``confirm_timeout_s`` for a yes or a no, by voice or by text (``isac say yes``). Yes: the goal
+goes to the executive on the command's own request. No: it asks about the runner-up, if there is one, else
 nothing is done. No answer in time, or another command: nothing is done, and the command is answered so.
+
+The question names what a yes would make the robot do (:func:`said_as`: the parsed goals, not the words
+heard), so a yes to a garbled hypothesis cannot start another skill's action unsaid: "write four" heard as
+"draw lower a" is asked as "Did you say: draw the letter a, lower case?".
 """
 
 from __future__ import annotations
@@ -24,7 +28,70 @@ from ..messages import NoArgs, ParseArgs, SpokenCommand, TextCommand
 from ..skills import discover_skills, merged_lexicon
 from ..speech.grammar import answer_of
 
-__all__ = ["GoalAgent"]
+__all__ = ["GoalAgent", "said_as"]
+
+_ARTICLES = ("the", "a", "an")
+#: a speed factor as the parser reads it from words (isac_arch.language), said back
+_SPEED_WORDS = {2.0: "twice as fast", 1.5: "quickly", 0.5: "slowly", 1.0: "at normal speed"}
+
+
+def _cues(lexicon: dict[str, list[dict[str, Any]]], skill: str) -> list[str]:
+    """The skill's own words that say what kind of object follows ("letter", "word"; "number", "digit"), in the
+    lexicon's order."""
+    return [w for w, ms in lexicon.items() if w not in _ARTICLES
+            and any(m.get("category") == "filler" and m.get("skill") == skill for m in ms)]
+
+
+def _modifiers_said(mods: dict[str, Any]) -> str:
+    out = []
+    for k, v in mods.items():
+        if k == "size_mm":
+            out.append(f"{float(v):g} mm tall")
+        elif k == "speed":
+            out.append(_SPEED_WORDS.get(float(v), f"at {float(v):g} times the speed"))
+        else:  # a skill's modifier ("case=lower"): its value and key
+            out.append(f"{v} {k}")
+    return ", ".join(out)
+
+
+def _object_said(g: dict[str, Any]) -> str:
+    """A goal's object as the question says it: a number in digits ("105" for "one hundred and five"), anything
+    else as it was said ("there", not its entry "pose")."""
+    obj = str(g["object"])
+    words = (g.get("words") or "").split()[1:]
+    return obj if obj.isdigit() or not words else " ".join(words)
+
+
+def said_as(goals: list[dict[str, Any]], lexicon: dict[str, list[dict[str, Any]]], command: str = "") -> str:
+    """What ``goals`` would make the robot do, in words, as the question says it: the verb as said, and where the
+    verb is more than one skill's ("write": the digits' and the letters'), the kind of object by the skill's own
+    cue word (the one the command said, else its first): "write the number 6", "draw the letter a, lower case",
+    "write the numbers 4 and 2, 30 mm tall", "do circle"."""
+    said = command.lower().split()
+    parts: list[str] = []
+    i = 0
+    while i < len(goals):
+        g = goals[i]
+        j = i + 1
+        while j < len(goals) and all(goals[j][k] == g[k] for k in ("skill", "action", "modifiers")) \
+                and (goals[j].get("words") or "").split()[:1] == (g.get("words") or "").split()[:1]:
+            j += 1
+        verb = ((g.get("words") or "").split() or [g["action"]])[0]
+        owners = {m.get("skill") for m in lexicon.get(verb, []) if m.get("category") == "action"}
+        objects = " and ".join(_object_said(x) for x in goals[i:j])
+        cues = _cues(lexicon, g["skill"]) if len(owners) > 1 else []
+        if cues:
+            cue = next((w for w in said if w in cues), cues[0])
+            one, many = cue.removesuffix("s"), cue if cue.endswith("s") else cue + "s"
+            cue = many if j - i > 1 and many in cues else one if j - i == 1 and one in cues else cue
+            parts.append(f"{verb} the {cue} {objects}")
+        else:
+            parts.append(f"{verb} {objects}")
+        mods = _modifiers_said(g["modifiers"])
+        if mods:
+            parts[-1] += f", {mods}"
+        i = j
+    return " and ".join(parts)
 
 
 class GoalAgent(Agent):
@@ -100,7 +167,8 @@ class GoalAgent(Agent):
         self.pending = {"command": text, "goals": goals, "request_id": rid, "direction": direction,
                         "others": others, "deadline": time.monotonic() + self.confirm_timeout_s,
                         "utterance": utterance, "asked": list(asked or [text])}
-        question = f"{'Did' if first else 'Then did'} you say: {text}?"
+        # what a yes would do, not only the words heard: a garbled hypothesis is asked as the action it means
+        question = f"{'Did' if first else 'Then did'} you say: {said_as(goals, self.lexicon, text)}?"
         self.log.info("asking %r (%s)", question, reason)
         self.publish_event("confirm", {"question": question, "command": text, "goals": goals,
                                        "confidence": confidence, "timeout_s": self.confirm_timeout_s,

@@ -1,8 +1,8 @@
 """``isac say --audio FILE.wav`` and ``isac listen``: spoken commands, through the speech perceptual agent.
 
 The sound goes to ``percept.audio`` in chunks; the speech agent cuts utterances from it, decodes them and
-publishes what it heard; the goal agent may ask before acting ("Did you say: write six?"), and a yes or a no
-comes back by voice or by text (``isac say yes``; at a terminal, typed at the prompt).
+publishes what it heard; the goal agent may ask before acting ("Did you say: write the number 6?"), and a yes or
+a no comes back by voice or by text (``isac say yes``; at a terminal, typed at the prompt).
 """
 
 from __future__ import annotations
