@@ -55,6 +55,41 @@ def test_grammar_hears_every_skills_words_and_a_new_one():
     assert to_spoken("write six 25 millimetres") == "write six twenty five millimetres"
 
 
+def test_grammar_hears_the_numbers_a_phrase_reader_reads():
+    from isac_arch.speech.grammar import NUMBER_PROBES, reads_numbers
+
+    lex = _lexicon()
+    g = build_grammar(lex, lambda w: True)
+    # the writing skill's phrase reader reads numbers said in words: its clause takes them, and its cue words
+    assert "<spoken_number>" in g.jsgf and {"hundred", "thousand", "twelve", "number", "digit"} <= g.words
+    writing = next(line for line in g.jsgf.splitlines() if line.startswith("<writing_object> ="))
+    assert "<spoken_number>" in writing
+    # a reader that reads no number in words adds none (nor its words)
+    assert not reads_numbers(lambda words: None) and not reads_numbers(lambda words: ("1", 1))
+    no_phrase = {w: ms for w, ms in lex.items() if w != ""}
+    assert "<spoken_number>" not in build_grammar(no_phrase, lambda w: True).jsgf
+    assert set(NUMBER_PROBES) >= {"twelve", "one hundred and five", "two thousand and twenty six"}
+
+
+def test_the_question_says_what_a_yes_would_do():
+    from isac_arch.agents.goal import said_as
+    from isac_arch.language import parse_command
+
+    lex = _lexicon()
+
+    def asked(text):
+        return said_as([g.to_dict() for g in parse_command(text, lex)], lex, text)
+
+    # issue 27: clean "write four" was heard "draw lower a", and a yes wrote a letter: the question says so now
+    assert asked("draw lower a") == "draw the letter a, lower case"
+    assert asked("write four") == "write the number 4"
+    assert asked("write one hundred and five") == "write the number 105"
+    assert asked("write four and two slowly") == "write the numbers 4 and 2, slowly"
+    assert asked("write the word cat and six 30 mm tall") == ("write the word cat, 30 mm tall and write the number 6, "
+                                                              "30 mm tall")
+    assert asked("wave hello") == "wave hello"  # a verb of one skill: nothing to tell apart
+
+
 def test_wav_any_rate_and_stream_chunks_agree(tmp_path):
     t = np.arange(22050) / 22050.0
     x = (8000 * np.sin(2 * np.pi * 440 * t)).astype(np.int16)
@@ -137,6 +172,34 @@ def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
     noise = rng.normal(0, 3000, 32000).astype(np.int16)
     r = recogniser.recognise(noise, 0.0)
     assert r.confidence < 0.5, (r.words, r.confidence)
+
+
+def test_numbers_said_in_words_are_heard_as_the_number(recogniser):
+    """Issue 27: "write twelve", "one hundred and five", "the number twelve", "two thousand and twenty six" are
+    heard, and understood as the number the writing skill writes (clean espeak-ng, two voices)."""
+    for said, digits in [("write twelve", "12"), ("write one hundred and five", "105"),
+                         ("write the number twelve", "12"), ("write two thousand and twenty six", "2026")]:
+        for voice in ("en-us", "en-us+m3"):
+            pcm = add_noise(synthesise(said, voice, 170, 50), None, None)
+            r = recogniser.recognise(pcm, float("inf"))
+            assert [g[1:3] for g in recogniser.meaning(r.text)] == [("write", digits)], (said, voice, r.words)
+
+
+def test_clean_synthetic_speech_is_heard(recogniser):
+    """Issue 27: espeak-ng's clean output (no noise: exact zeros around the words and spectral valleys no
+    recording has) was heard as an answer or another skill's command ("write four" as "cancel", "draw lower a")."""
+    rng = np.random.default_rng(7)
+    for said, voice, rate in [("write four", "en", 175), ("write four", "en-us", 175), ("write six", "en", 175),
+                              ("write nine", "en-us+f4", 175), ("draw one", "en-us", 170)]:
+        pcm = add_noise(synthesise(said, voice, rate, 50), None, rng)  # digital silence around, no noise
+        r = recogniser.recognise(pcm, float("inf"))
+        assert recogniser.meaning(r.text) == recogniser.meaning(said), (said, voice, r.words, r.confidence)
+        assert r.features["snr_db"] <= 31.0  # heard as no cleaner than the floor, not as 118 dB
+    # the issue's fourth ("do loop", 0.96) is still misheard ("seven" as "three and one", the commonest miss at
+    # 20 dB too), but not confidently: the goal agent asks
+    r = recogniser.recognise(add_noise(synthesise("please write seven", "en-us+m3", 150, 50), None, rng),
+                             float("inf"))
+    assert recogniser.meaning(r.text) == recogniser.meaning("please write seven") or r.confidence < 0.97, r.words
 
 
 # -- through a group -------------------------------------------------------------------------------------
@@ -282,3 +345,19 @@ def test_the_agent_answers_while_it_decodes(group):
     got = set()
     while got != set(rids):
         got.add(group.wait_for(lambda m: m.payload.request_id in rids, 60, inbox=heard).payload.request_id)
+
+
+def test_a_clean_espeak_wav_through_the_group_is_heard_and_asked_as_its_action(group, tmp_path):
+    """Issue 27, as a new user found it: ``espeak-ng -w c.wav "write four"`` (22050 Hz, digital silence, no
+    noise) sent to the group's speech agent was heard as "cancel". Now it is heard as "write four", and the
+    question names what a yes would do."""
+    wav = tmp_path / "c.wav"
+    subprocess.run(["espeak-ng", "-w", str(wav), "write four"], check=True, timeout=60)
+    with wave.open(str(wav)) as w:
+        assert w.getframerate() == 22050
+    rid = "clean-wav-1"
+    _send(group, read_wav(wav), rid)
+    heard = _event(group, "heard", rid)
+    assert heard.payload.data["ok"] and heard.payload.data["text"] == "write four", heard.payload.data
+    q = _event(group, "confirm", rid)  # confirm_below is 1 here: everything is asked about
+    assert q.payload.data["question"] == "Did you say: write the number 4?", q.payload.data
