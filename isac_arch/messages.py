@@ -338,6 +338,8 @@ class TeachStartedData(_Data):
     skill: str
     item: str
     t_sim: Number
+    #: who is teaching (``isac teach --by NAME``); None: a spoken or unnamed teaching
+    person: str | None = None
 
 
 class TeachFinishedData(_Data):
@@ -351,6 +353,7 @@ class TeachFinishedData(_Data):
     t_sim_from: Number | None = None
     t_sim_to: Number | None = None
     error: str | None = None
+    person: str | None = None
 
 
 class EpisodeStoredData(_Data):
@@ -451,6 +454,8 @@ class NoArgs(OpArgs):
 class TeachArgs(OpArgs):
     item: Annotated[str, Field(min_length=1, max_length=200)]
     teacher: str | None = None
+    #: who is teaching (the CLI checks the name: :func:`isac_arch.cli.arm.check_person`); stored with the episode
+    person: Annotated[str, Field(min_length=1, max_length=64)] | None = None
     id: Annotated[str, Field(min_length=1, max_length=200)] | None = None
     args: dict[str, Any] = Field(default_factory=dict)
 

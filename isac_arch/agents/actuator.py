@@ -102,6 +102,8 @@ class _Demonstration:
     meta: dict[str, Any]
     t_sim0: float
     wall0: float
+    #: who is teaching (``isac teach --by``), None if unnamed: it travels to the episode and its models
+    person: str | None = None
 
 
 class ActuatorAgent(Agent):
@@ -718,12 +720,13 @@ class ActuatorAgent(Agent):
         self.target_qd = self.target_tau = None
         self.demo = _Demonstration(id=teach_id, teacher=teacher.name, item=item, session=session,
                                    answer=self.defer(), meta=dict(path.meta), t_sim0=self.physics.time,
-                                   wall0=time.monotonic())
+                                   wall0=time.monotonic(), person=args.get("person"))
         self._tell_observers(True)
         self.log_work(teach_id, "teaching %r started (teacher %s): %.2f s of demonstration", item, teacher.name,
                       float(path.t[-1] - path.t[0]) if len(path.t) else 0.0)
         self.publish_event("teach_started", {"id": teach_id, "teacher": teacher.name, "skill": teacher.skill,
-                                             "item": item, "t_sim": self.physics.time}, request_id=teach_id)
+                                             "item": item, "t_sim": self.physics.time, "person": self.demo.person},
+                           request_id=teach_id)
         return self.demo.answer
 
     def _end_demonstration(self) -> _Demonstration:
@@ -755,7 +758,7 @@ class ActuatorAgent(Agent):
             "id": demo.id, "ok": True, "teacher": demo.teacher, "skill": teacher.skill,
             "episode_kind": teacher.episode_kind, "item": demo.item, "meta": demo.meta,
             "t_sim_from": ep.extra.get("t_sim_from"), "t_sim_to": ep.extra.get("t_sim_to"), "t_sim": self.physics.time,
-            "duration_s": float(ep.t[-1] - ep.t[0]) if len(ep.t) else 0.0}, request_id=demo.id)
+            "duration_s": float(ep.t[-1] - ep.t[0]) if len(ep.t) else 0.0, "person": demo.person}, request_id=demo.id)
         demo.answer.resolve({"id": demo.id, "samples": int(len(ep.t)), "wall_s": time.monotonic() - demo.wall0,
                              "sim_s": ep.sim_time_s})
 

@@ -214,7 +214,7 @@ class CentralExecutiveAgent(Agent):
             for name, png in learned.figures.items():
                 arrays_out[PNG_PREFIX + name] = np.frombuffer(png, dtype=np.uint8)
             meta = json_safe({**learned.meta, "confidence": learned.confidence, "evidence": learned.evidence,
-                              "learning_s": dt, "episode": episode_id})
+                              "learning_s": dt, "episode": episode_id, **_person_of(info)})
             status = "labelled" if learned.label is not None else "unlabelled"
             try:
                 mid = yield self.ltm.put("procedural", "behaviour_model", meta=meta, arrays=arrays_out,
@@ -223,7 +223,7 @@ class CentralExecutiveAgent(Agent):
                 self.learned += 1
                 if learned.label is not None:
                     yield self.ltm.put("semantic", "label", meta={"model": mid, "confidence": learned.confidence,
-                                                                  "skill": skill.name},
+                                                                  "skill": skill.name, **_person_of(info)},
                                        label=learned.label, skill=skill.name, parent=mid)
                     yield self.ltm.relabel(episode_id, learned.label)
             except LtmError as exc:
@@ -602,3 +602,10 @@ def _rehearsal(data: dict[str, Any], a: dict[str, np.ndarray]) -> Rehearsal:
 
 def _brief(evidence: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in evidence.items() if isinstance(v, (str, int, float, bool)) or k in ("scores",)}
+
+
+def _person_of(episode: dict[str, Any]) -> dict[str, Any]:
+    """``{"person": NAME}`` of the person who taught ``episode`` (an LTM entry dict), or ``{}`` if unnamed: the
+    models learned from it and their labels carry it (``isac memory ls --by NAME``)."""
+    person = (episode.get("meta") or {}).get("person")
+    return {"person": person} if isinstance(person, str) and person else {}

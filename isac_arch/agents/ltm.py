@@ -9,13 +9,13 @@ put             memory, kind, meta, label, status, skill, parent,            ``{
                 request_id; the request's ``arrays`` are stored with the       request_id, duplicate}``
                 entry (lossless)
 get             id, arrays (bool, default true)                              entry dict; arrays in ``Reply.arrays``
-list            memory, kind, label, status, skill, parent, limit,           list of entry dicts (no array data;
+list            memory, kind, label, status, skill, person, parent, limit,   list of entry dicts (no array data;
                 newest_first, meta (bool, default true)                        meta ``{}`` with ``meta`` false)
 relabel         id, label                                                    entry dict
 update_meta     id, patch (dict, shallow-merged)                             entry dict
 update_status   id, status                                                   entry dict
 delete          id                                                           ``{id, removed: true}``
-count           memory, kind, label, status, skill                           ``{count}``
+count           memory, kind, label, status, skill, person                   ``{count}``
 integrity       -                                                            ``{ok, result}``
 ==============  ===========================================================  =====================================
 
@@ -58,6 +58,8 @@ _FILTERS: dict[str, Arg] = {
     "label": OPT_TEXT,
     "status": OPT_TEXT,
     "skill": OPT_TEXT,
+    # who taught it: the entry's meta.person (``isac teach --by``)
+    "person": OPT_TEXT,
 }
 
 #: The arguments of every operation, declared as data (see :func:`._args.check_args`).

@@ -175,6 +175,8 @@ class EncoderAgent(Agent):
         told = {f"teacher_{k}": v for k, v in dict(done.get("meta") or {}).items()}
         meta = {"sample_hz": self.sample_hz, "n_samples": int(len(theta)), "teach_id": done.get("id"),
                 "teacher": done.get("teacher"), "item": done.get("item"), **told}
+        if done.get("person"):  # who taught it (``isac teach --by``): a spoken or unnamed teaching has none
+            meta["person"] = done["person"]
         self.log_work(rec["request_id"], "demonstration %s cut: %d samples at %g Hz over %.3f-%.3f s (sim)",
                       done.get("id"), len(theta), self.sample_hz, t0, t1)
         try:

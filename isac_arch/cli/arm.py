@@ -20,7 +20,46 @@ import typer
 from ..blackboard import QueryFailed
 from .common import ConfigOpt, JsonOpt, check_out_file, connected, console, fail, get_config, print_json
 
-__all__ = ["teach", "actuator_request", "parse_sets", "parse_xy", "teach_cmd", "observe_cmd", "render_cmd", "reset_cmd"]
+__all__ = ["teach", "actuator_request", "check_person", "remembered_person", "parse_sets", "parse_xy", "teach_cmd",
+           "observe_cmd", "render_cmd", "reset_cmd"]
+
+#: the longest name of a person who teaches (``isac teach --by NAME``)
+PERSON_MAX_CHARS = 40
+#: where the folder remembers who teaches (in its data dir, as the group of the folder is found from it)
+PERSON_FILE = "teaching.json"
+
+
+def check_person(name: str) -> str:
+    """``name`` as the person who teaches, or ValueError saying what a name must be: 1 to
+    :data:`PERSON_MAX_CHARS` printable characters, no space at either end."""
+    if not (0 < len(name) <= PERSON_MAX_CHARS) or not name.isprintable() or name != name.strip():
+        raise ValueError(f"--by wants a short printable name (1-{PERSON_MAX_CHARS} characters, no control "
+                         f"character, no space at either end; --by '' forgets it); got {name!r}")
+    return name
+
+
+def remembered_person(cfg: Any, by: str | None) -> str | None:
+    """Who teaches: ``by`` when given (then remembered for the folder: a plain ``isac teach`` there teaches as that
+    person, as a plain ``isac ps`` finds the group's port), ``--by ''`` forgets; else the one remembered, or None.
+
+    Kept in ``<paths.data_dir>/teaching.json``. Raises ValueError for a bad name, OSError if it cannot be kept."""
+    path = Path(cfg.paths.data_dir) / PERSON_FILE
+    if by is None:
+        try:
+            person = json.loads(path.read_text(encoding="utf-8")).get("person")
+        except (OSError, ValueError, AttributeError):
+            return None
+        try:
+            return check_person(person) if isinstance(person, str) else None
+        except ValueError:
+            return None  # a hand-edited file: teach unnamed rather than refuse
+    if by == "":
+        path.unlink(missing_ok=True)
+        return None
+    check_person(by)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"person": by}) + "\n", encoding="utf-8")
+    return by
 
 
 def parse_sets(sets: list[str] | None) -> dict[str, Any]:
@@ -52,8 +91,9 @@ def parse_xy(text: str) -> list[float]:
 
 
 def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: str | None = None,
-          timeout: float = 120.0, wait_model: bool = True) -> dict[str, Any]:
-    """Teach ``item`` through the running group and wait until it is stored (and learned).
+          person: str | None = None, timeout: float = 120.0, wait_model: bool = True) -> dict[str, Any]:
+    """Teach ``item`` through the running group and wait until it is stored (and learned); ``person``: who teaches
+    (stored in the episode's and its models' meta), None for an unnamed teaching.
 
     Returns what happened: the actuator's answer (``teach``), the episode, and the model learned (or why
     not). Raises :class:`RuntimeError` when the demonstration could not be made or stored.
@@ -67,6 +107,8 @@ def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: st
     req: dict[str, Any] = {"item": item, "args": dict(args or {}), "id": tid}
     if teacher:
         req["teacher"] = teacher
+    if person:
+        req["person"] = person
     r = bb.request(bb.key("actuator.query"), "teach", req, timeout=timeout)
     if not r.ok:
         raise RuntimeError(r.error)
@@ -101,6 +143,8 @@ def teach(bb: Any, item: str, args: dict[str, Any] | None = None, *, teacher: st
         name = m.payload.name
         if name == "teach_finished":
             out["meta"] = m.payload.data.get("meta", {})
+            if m.payload.data.get("person"):
+                out["person"] = m.payload.data["person"]
         elif name == "episode_stored":
             out["episode"] = m.payload.data["id"]
             out["n_samples"] = m.payload.data.get("n_samples")
@@ -179,6 +223,8 @@ def teach_cmd(
     at: Annotated[Optional[str], typer.Option(help="Where on the work surface, 'X,Y' mm (default: the teacher's)")] = None,
     seed: Annotated[Optional[int], typer.Option(help="Pick a random example of ITEM with this seed")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Any other teacher argument, key=value")] = None,
+    by: Annotated[Optional[str], typer.Option("--by", metavar="NAME", help="Who is teaching: stored with the "
+                                              "episode and its models, remembered for this folder ('' forgets)")] = None,
     list_: Annotated[bool, typer.Option("--list", help="What the installed teachers can teach")] = False,
     config: ConfigOpt = None,
     json_: JsonOpt = False,
@@ -214,12 +260,19 @@ def teach_cmd(
                 raise ValueError(f"cannot read --file {file}: {exc.strerror or exc}") from None
         elif sample is not None:
             args["sample"] = sample
+        if by:
+            check_person(by)  # refused before anything is kept ('' forgets)
     except (OSError, ValueError) as exc:
         fail(str(exc), 2)
         return
+    try:
+        person = remembered_person(cfg, by)
+    except OSError as exc:
+        fail(f"cannot remember --by {by!r} in {Path(cfg.paths.data_dir) / PERSON_FILE}: {exc.strerror or exc}")
+        return
     with connected(cfg) as bb:
         try:
-            out = teach(bb, item, args, teacher=teacher)
+            out = teach(bb, item, args, teacher=teacher, person=person)
         except (RuntimeError, TimeoutError, QueryFailed) as exc:
             fail(str(exc))
             return
@@ -235,7 +288,8 @@ def taught_lines(item: str, out: dict[str, Any]) -> list[str]:
     and the label it found ("labelled a", not "this is a a"), or why there is no label."""
     meta = out.get("meta") or {}
     what = ", ".join(f"{k} {v}" for k, v in meta.items() if k != "label")
-    lines = [f"taught {item}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
+    by = f" by {out['person']}" if out.get("person") else ""
+    lines = [f"taught {item}{by}{' (' + what + ')' if what else ''}: episode {out.get('episode')} "
              f"with {out.get('n_samples')} samples"]
     if out.get("result") == "model_learned":
         lines.append(f"learned behaviour model {out['model']}: labelled [bold]{out['label']}[/] "

@@ -189,6 +189,8 @@ def ls_cmd(
                                                       help="Entry kind, e.g. demonstration, behaviour_model")] = None,
     skill: Annotated[Optional[str], typer.Option(help="Only entries of this skill")] = None,
     status: Annotated[Optional[str], typer.Option(help="Only entries with this status, e.g. unlabelled")] = None,
+    by: Annotated[Optional[str], typer.Option("--by", metavar="NAME",
+                                              help="Only what this person taught (isac teach --by NAME)")] = None,
     limit: Annotated[Optional[int], typer.Option(help="At most this many (newest first)")] = None,
     config: ConfigOpt = None,
     json_: JsonOpt = False,
@@ -198,11 +200,18 @@ def ls_cmd(
         fail(f"--kind must be one of {', '.join(MEMORIES)}; got {kind!r}", 2)
     if limit is not None and limit < 0:
         fail(f"--limit must be >= 0; got {limit}", 2)
+    if by is not None:
+        from .arm import check_person
+
+        try:
+            check_person(by)
+        except ValueError as exc:
+            fail(str(exc).replace("; --by '' forgets it", ""), 2)
     cfg = get_config(config)
     # the table shows no meta: only --json asks for it (a behaviour model's is kilobytes; 10,000 of them are
     # what made a listing slow, not the rows)
     filters = {"memory": kind, "label": label, "kind": entry_kind, "skill": skill, "status": status,
-               "limit": limit, "newest_first": limit is not None, "meta": json_}
+               **({"person": by} if by is not None else {}), "limit": limit, "newest_first": limit is not None, "meta": json_}
     with open_ltm(cfg, write=False) as acc:
         _say_via(acc, json_)
         try:

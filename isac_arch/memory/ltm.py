@@ -124,6 +124,8 @@ _INDEXES = (
 )
 
 _COLUMNS = "id, memory, kind, skill, label, status, created, updated, schema_version, parent, meta"
+#: filters that are no column of their own: a key of the entry's meta
+_COLUMN_OF = {"person": "json_extract(meta, '$.person')"}
 _ARRAY_NAMES = "(SELECT group_concat(name, char(31)) FROM arrays a WHERE a.entry_id = entries.id)"
 _NO_ENTRY = "LtmStore: no entry {id!r} in {path}; ids look like 'ep-000042'. List them with LtmStore.list()."
 
@@ -606,6 +608,7 @@ class LtmStore:
         status: str | None = None,
         skill: str | None = None,
         parent: str | None = None,
+        person: str | None = None,
         limit: int | None = None,
         newest_first: bool = False,
         meta: bool = True,
@@ -614,8 +617,10 @@ class LtmStore:
 
         Ordered by creation (oldest first unless ``newest_first``), at most ``limit`` of them. With
         ``meta=False`` each entry's ``meta`` is ``{}`` (a listing that shows none need not read and parse it).
+        ``person``: only entries whose ``meta["person"]`` is it (who taught them: ``isac teach --by``).
         """
-        where, params = self._where(memory=memory, kind=kind, label=label, status=status, skill=skill, parent=parent)
+        where, params = self._where(memory=memory, kind=kind, label=label, status=status, skill=skill, parent=parent,
+                                    person=person)
         order = "DESC" if newest_first else "ASC"
         columns = _COLUMNS if meta else _COLUMNS.replace(", meta", ", '{}'")
         sql = f"SELECT {columns}, {_ARRAY_NAMES} FROM entries{where} ORDER BY created {order}, id {order}"
@@ -635,9 +640,10 @@ class LtmStore:
         label: str | None = None,
         status: str | None = None,
         skill: str | None = None,
+        person: str | None = None,
     ) -> int:
         """Number of entries matching every given filter (all entries by default)."""
-        where, params = self._where(memory=memory, kind=kind, label=label, status=status, skill=skill)
+        where, params = self._where(memory=memory, kind=kind, label=label, status=status, skill=skill, person=person)
         with self._read() as conn:
             return int(conn.execute(f"SELECT count(*) FROM entries{where}", params).fetchone()[0])
 
@@ -680,7 +686,7 @@ class LtmStore:
         given = [(k, v) for k, v in filters.items() if v is not None]
         if not given:
             return "", []
-        return " WHERE " + " AND ".join(f"{k} = ?" for k, _ in given), [v for _, v in given]
+        return " WHERE " + " AND ".join(f"{_COLUMN_OF.get(k, k)} = ?" for k, _ in given), [v for _, v in given]
 
     @staticmethod
     def _check_text(name: str, value: Any) -> None:
