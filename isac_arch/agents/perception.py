@@ -18,12 +18,14 @@ nobody demands it (``sensor.joint_state``'s on-demand rule, see the actuator), e
 as before, and the agent ticks only while a demonstration waits for its last samples. A demonstration is
 always sent at the full rate, from its first step to a short tail past its end, so its window is cut from
 every sample of both streams.
+
+The buffers are numpy rings of floats (:class:`_Ring`), not Python lists: 120 s of both streams at 500 Hz are
+5 MB so, where lists of floats held 30 MB after a teaching, and kept them while the robot waits.
 """
 
 from __future__ import annotations
 
 import time
-from collections import deque
 from typing import Any, Iterator
 
 import numpy as np
@@ -34,6 +36,47 @@ from ..memory.client import LtmCalls, LtmError
 from ..messages import Event, ForceState, JointState
 
 __all__ = ["EncoderAgent"]
+
+
+class _Ring:
+    """The last ``capacity`` readings of one stream, each ``width`` floats with its time in column
+    ``t_col``, in stream order (which is time order: a clock that goes back clears the ring first)."""
+
+    def __init__(self, capacity: int, width: int, t_col: int):
+        self.capacity, self.width, self.t_col = max(1, capacity), width, t_col
+        self._a: np.ndarray | None = None  # made at the first reading: its pages fill as readings come
+        self._next = 0  # where the next reading goes
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, row: list[float]) -> None:
+        if self._a is None or self._a.shape[1] != len(row):  # the width is the first reading's
+            self._a = np.empty((self.capacity, len(row)))
+            self._next = self._n = 0
+        self._a[self._next] = row
+        self._next = (self._next + 1) % self.capacity
+        self._n = min(self._n + 1, self.capacity)
+
+    def last_t(self) -> float:
+        """The time of the newest reading (-inf when there is none)."""
+        if not self._n or self._a is None:
+            return -np.inf
+        return float(self._a[self._next - 1, self.t_col])
+
+    def window(self, t0: float, t1: float) -> np.ndarray:
+        """The readings with ``t0 <= t <= t1``, oldest first (a copy)."""
+        if not self._n or self._a is None:
+            return np.zeros((0, self.width))
+        start = (self._next - self._n) % self.capacity
+        ordered = (self._a[start:start + self._n] if start + self._n <= self.capacity else
+                   np.concatenate([self._a[start:], self._a[:self._next]]))
+        t = ordered[:, self.t_col]
+        return ordered[np.searchsorted(t, t0, "left"):np.searchsorted(t, t1, "right")].copy()
+
+    def clear(self) -> None:
+        self._next = self._n = 0
 
 
 class EncoderAgent(Agent):
@@ -50,8 +93,8 @@ class EncoderAgent(Agent):
         n_buf = int(float(self.params.get("buffer_s", 120.0)) * control_hz)
         self.next_t: float | None = None
         self.last_force: ForceState | None = None
-        self.joints: deque[list[float]] = deque(maxlen=n_buf)  # [q1..q6, t_sim], in stream order
-        self.forces: deque[tuple[float, bool, float]] = deque(maxlen=n_buf)  # (t_sim, contact, force)
+        self.joints = _Ring(n_buf, 0, t_col=-1)  # [q1..qn, t_sim], in stream order
+        self.forces = _Ring(n_buf, 3, t_col=0)  # [t_sim, contact, force]
         self.pending: list[dict[str, Any]] = []  # finished demonstrations waiting for their last samples
         self.ltm = LtmCalls(timeout=20.0)
         self.wait_hz = self.tick_hz or self.default_rate_hz
@@ -61,14 +104,14 @@ class EncoderAgent(Agent):
         p = msg.payload
         if isinstance(p, ForceState):
             self.last_force = p
-            if self.forces and p.t_sim < self.forces[-1][0]:
-                self._clock_jumped("force", self.forces[-1][0], p.t_sim)
-            self.forces.append((float(p.t_sim), bool(p.contact), float(p.contact_force)))
+            if self.forces and p.t_sim < self.forces.last_t():
+                self._clock_jumped("force", self.forces.last_t(), p.t_sim)
+            self.forces.append([float(p.t_sim), float(bool(p.contact)), float(p.contact_force)])
             self._settle()
             return
         if isinstance(p, JointState):
-            if self.joints and p.t_sim < self.joints[-1][-1]:
-                self._clock_jumped("joint_state", self.joints[-1][-1], p.t_sim)
+            if self.joints and p.t_sim < self.joints.last_t():
+                self._clock_jumped("joint_state", self.joints.last_t(), p.t_sim)
             self.joints.append([*p.q, float(p.t_sim)])
             self._sample(p)
             self._settle()
@@ -109,8 +152,8 @@ class EncoderAgent(Agent):
         if not self.pending:
             self.tick_hz = None
             return
-        t_joint = self.joints[-1][-1] if self.joints else -np.inf
-        t_force = self.forces[-1][0] if self.forces else -np.inf
+        t_joint = self.joints.last_t()
+        t_force = self.forces.last_t()
         now = time.monotonic()
         for rec in list(self.pending):
             # the last sample the window's sampling can use is within half a sample period past its end
@@ -140,8 +183,9 @@ class EncoderAgent(Agent):
         t0, t1 = float(done["t_sim_from"]), float(done["t_sim_to"])
         h = 1.0 / self.sample_hz  # a grid point takes the first reading at or after it, within h / 2
         # each reading is the body's joint angles, then its time (theta_s's rows: n_joints + 1 wide)
-        rows = [j for j in self.joints if t0 - h <= j[-1] <= t1 + h]
-        raw = np.asarray(rows, dtype=float) if rows else np.zeros((0, 2))
+        raw = self.joints.window(t0 - h, t1 + h)
+        if not len(raw):
+            raw = np.zeros((0, 2))
         gap = float(np.diff(raw[:, -1]).max()) if len(raw) > 1 else 0.0
         if not len(raw) or raw[0, -1] > t0 + h / 2 or raw[-1, -1] < t1 - h / 2 or gap > h:
             # an interrupted record (this agent restarted during the demonstration, readings refused in a
@@ -164,7 +208,7 @@ class EncoderAgent(Agent):
             theta = raw[idx[near]]
         else:
             theta = raw[:0]
-        fa = {round(t, 6): (c, f) for t, c, f in self.forces if t0 - h <= t <= t1 + h}
+        fa = {round(float(t), 6): (bool(c), float(f)) for t, c, f in self.forces.window(t0 - h, t1 + h)}
         cf = [fa.get(round(float(t), 6), (False, 0.0)) for t in theta[:, -1]]
         contact = np.asarray([c for c, _ in cf], dtype=bool)
         force = np.asarray([f for _, f in cf], dtype=float)

@@ -116,3 +116,22 @@ def test_a_clock_that_goes_back_is_said_and_sampling_follows_the_new_clock(g):
     assert "went back" in err.payload.message
     if not new_clock:
         g.wait_for(lambda m: m.env.kind == "joint_state" and m.payload.t_sim < 6.0, 10, inbox=q)
+
+
+def test_the_encoders_ring_keeps_the_last_readings_in_order():
+    """The encoder's buffer (a numpy ring, issue 26): after it wraps, the last ``capacity`` readings, oldest
+    first, and a window's bounds inclusive."""
+    from isac_arch.agents.perception import _Ring
+
+    r = _Ring(5, 0, t_col=-1)
+    assert len(r) == 0 and r.last_t() == float("-inf") and r.window(0, 9).shape[0] == 0
+    for k in range(8):
+        r.append([10.0 * k, 0.25 * k])  # times exact in binary: the bounds are compared exactly
+    assert len(r) == 5 and r.last_t() == 1.75
+    w = r.window(0.0, 9.0)
+    assert w[:, 0].tolist() == [30.0, 40.0, 50.0, 60.0, 70.0]
+    assert r.window(1.0, 1.5)[:, 0].tolist() == [40.0, 50.0, 60.0]
+    w[0, 0] = -1.0  # a copy: the ring is not changed
+    assert r.window(0.75, 0.75)[:, 0].tolist() == [30.0]
+    r.clear()
+    assert len(r) == 0 and r.window(0, 9).shape[0] == 0
