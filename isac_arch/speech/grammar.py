@@ -9,8 +9,8 @@ dictionary does not have, and no pronunciation is configured for, cannot be hear
 A skill's phrase reader (the lexicon's ``"phrase"`` category: a function, which no grammar can be read out of)
 is heard where it reads whole numbers said in words: the grammar asks it to read :data:`NUMBER_PROBES`
 ("twelve", "one hundred and five", "two thousand and twenty six"), and a skill whose reader reads each to its
-digits gets :func:`number_rules` (every whole number below a million, in words) among its objects: "write
-twelve", "write one hundred and five". A skill's own cue words before an object are heard too (the writing
+digits gets :func:`number_rules` (every whole number below a million, in words) as an object: "write
+twelve", "write one hundred and five" (alone in its clause: "write twelve and write five"). A skill's own cue words before an object are heard too (the writing
 skill's "number", "digit": "write the number twelve").
 
 The recogniser says numbers in words; :func:`to_command_text` writes a size's number in numerals, as the
@@ -109,11 +109,16 @@ def reads_numbers(reader: Callable[[list[str]], Any]) -> bool:
 
 def number_rules() -> list[str]:
     """JSGF rules of a whole number said in words, 1 to 999 999 (``<spoken_number>``): "twelve", "forty five",
-    "a hundred", "one hundred and five", "two thousand and twenty six", "twelve thousand three hundred"."""
+    "a hundred", "one hundred and five", "two thousand and twenty six", "twelve thousand three hundred".
+
+    Written so that each part is spelled out once: the decoder's search grows with every copy of a word in the
+    grammar (a first form, with the hundreds and the tens each twice and the whole rule also after "and", made a
+    decode 60 % dearer)."""
+    hundreds = "(a | <n_ones>) hundred"
     return [f"<n_ones> = {' | '.join(_ONES)};",
             f"<n_below_100> = <n_ones> | {' | '.join(_TEENS)} | ({' | '.join(_TENS)}) [<n_ones>];",
-            "<n_below_1000> = (a | <n_ones>) hundred [[and] <n_below_100>] | <n_below_100>;",
-            "<spoken_number> = (a | <n_below_1000>) thousand [[and] <n_below_1000>] | <n_below_1000>;"]
+            f"<n_below_1000> = [{hundreds} [and]] <n_below_100> | {hundreds};",
+            "<spoken_number> = <n_below_1000> [thousand [[and] <n_below_1000>]];"]
 
 
 def _rule(name: str) -> str:
@@ -185,15 +190,18 @@ def build_grammar(lexicon: dict[str, list[dict[str, Any]]], can_say: Callable[[s
         r = _rule(skill)
         lines.append(f"{r[:-1]}_action> = {alts(cats['action'])};")
         if cats["object"] or said:
-            obj = " | ".join(([alts(cats["object"])] if cats["object"] else []) + (["<spoken_number>"] if said else []))
             # the skill's own cue words before an object ("write the number twelve", "the digit four"); an
             # article only before one of them (a weak "the" is no cue)
             cues = [w for w in cats["filler"] if w not in _ARTICLES]
             art = [w for w in cats["filler"] if w in _ARTICLES]
             cue = f"[{f'[{alts(art)}] ' if art else ''}{r[:-1]}_object_cue>] " if cues and not spelled else ""
+            # a number said in words is its clause's only object ("write twelve and write five"): after an "and"
+            # it would be the whole number rule again, for every utterance's search
+            objects = [f"{r[:-1]}_object> (and {cue}{r[:-1]}_object>)*"] if cats["object"] else []
             lines += ([f"{r[:-1]}_object_cue> = {alts(cues)};"] if cue else []) + \
-                     [f"{r[:-1]}_object> = {obj};",
-                      f"{r} = {r[:-1]}_action> {cue}{r[:-1]}_object> (and {cue}{r[:-1]}_object>)* [<modifiers>];"]
+                     ([f"{r[:-1]}_object> = {alts(cats['object'])};"] if cats["object"] else []) + \
+                     [f"{r} = {r[:-1]}_action> {cue}({' | '.join(objects + (['<spoken_number>'] if said else []))})"
+                      " [<modifiers>];"]
             clauses.append(r)
         if spelled:
             # a word said character by character, after a word of the skill that says one comes ("the word c a t",

@@ -62,7 +62,7 @@ def test_grammar_hears_the_numbers_a_phrase_reader_reads():
     g = build_grammar(lex, lambda w: True)
     # the writing skill's phrase reader reads numbers said in words: its clause takes them, and its cue words
     assert "<spoken_number>" in g.jsgf and {"hundred", "thousand", "twelve", "number", "digit"} <= g.words
-    writing = next(line for line in g.jsgf.splitlines() if line.startswith("<writing_object> ="))
+    writing = next(line for line in g.jsgf.splitlines() if line.startswith("<writing> ="))
     assert "<spoken_number>" in writing
     # a reader that reads no number in words adds none (nor its words)
     assert not reads_numbers(lambda words: None) and not reads_numbers(lambda words: ("1", 1))
