@@ -284,6 +284,18 @@ def _writing_plots(r: dict[str, Any]) -> dict[str, Any]:
     return {"writing_rms": fig}
 
 
+def _sessions(**kw: Any) -> dict[str, Any]:
+    from isac_skill_writing.bench.sessions import bench_sessions
+
+    return bench_sessions(**kw)
+
+
+def _sessions_rows(r: dict[str, Any]) -> list[Row]:
+    from isac_skill_writing.bench.sessions import rows
+
+    return [Row(*x) for x in rows(r)]
+
+
 #: the labels of the data the labelling and writing benches take (a file of other labels goes to the installed
 #: bench that knows them: :func:`isac_arch.bench.registry.for_labels`)
 DIGITS = frozenset("0123456789")
@@ -298,6 +310,10 @@ BENCHMARKS = [
               labels=DIGITS),
     Benchmark("writing", "Writing through the group: teach, learn, command, write", _writing, _writing_rows,
               {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots, serves="writing", labels=DIGITS),
+    # the shipped subset's writers of 20 digits (three, 60 demonstrations): the whole file's is `isac bench sessions`
+    Benchmark("sessions", "Teaching sessions with corrections, as a person gives them (unseen writers)", _sessions,
+              _sessions_rows, {"min_per_writer": 20, "progress": False}, issue="#28",
+              serves="sessions", labels=DIGITS),
     # its run and rows are isac_skill_writing.bench.scale's (imported when it runs: numpy only at import)
     Benchmark("scale", "Cost as the work grows: 10 to 10,000 models in memory, commands of 1 to 20 digits, "
               "1 to 4 robots", _scale, _scale_rows, {"progress": False}, issue="#26"),

@@ -1,0 +1,456 @@
+"""``isac bench sessions``: teaching sessions as a person gives them, corrections included (issue 28).
+
+For every writer of the file whom no part of the recogniser was fitted on (the writer split
+``isac bench labelling`` enforces: ``Recogniser.training_writers``), one session: the writer's digits in a random
+order (seeded per writer, so a writer's session is the same whatever ``limit_writers``), each
+
+1. taught through the arm (:func:`isac_handwriting.teaching.teach`, in this process, as the labelling bench does;
+   the demonstrations the arm gives are cached by sample id, strokes, body and teaching parameters under a
+   cache dir, ``~/.cache/isac/demonstrations`` by default, so a second run does not teach again);
+2. stored and learned as the group does it: the episode in the session's own SQLite long-term memory (a real
+   :class:`~isac_arch.memory.ltm.LtmStore` file, one per session) with the person's name in its meta, then
+   :meth:`WritingSkill.learn`, its behaviour model, its semantic label and the episode's label, as the encoder
+   and the central executive store them;
+3. labelled by the robot; a wrong label is corrected as a person would, through the path of ``isac memory
+   relabel`` on the file (:meth:`LtmStore.relabel` of the model; then, as the executive does on
+   ``label_changed``, its episode and a semantic entry of ``source: person``). A missing label (a question the
+   robot asks, its confidence below its threshold) is answered the same way and counted as a correction the
+   person had to make, not as an error.
+
+Figures (per writer too): the accuracy of the session (right among the labels the robot gave; questions are
+not errors, ``right_of_all`` counts them as not right), of the first demonstration of each class (the
+writer-independent case), after the writer's first correction, and on the classes already corrected once;
+corrections (wrong labels and questions) per 50 demonstrations after the first ten; labelling p50 (the skill's
+own ``timings_ms.labelling_ms``). :data:`GOALS` are the issue's digit goals.
+
+The memory hook. A recogniser that reads long-term memory is measured by the same bench: before each
+demonstration is learned, a skill that has a method named :data:`MEMORY_HOOK` (``use_memory``) is given
+``use_memory(SessionMemory(store, person, skill))``, the session's memory as it stands (every earlier
+demonstration of this person, labelled or corrected); the same demonstration is then learned again after
+``use_memory(None)``, which is the writer-independent reading the ``--check`` compares the first demonstrations
+with. A skill without the method (today's writing skill: its recogniser reads no memory) is measured as it is:
+its one reading is both, and the result says so (``recogniser.reads_memory``).
+
+The module imports numpy and typer only (``isac --help`` lists this verb and must not import the learning stack).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import statistics
+import tempfile
+import time
+from dataclasses import asdict, dataclass, is_dataclass
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import numpy as np
+import typer
+
+__all__ = ["GOALS", "MEMORY_HOOK", "SessionMemory", "bench_sessions", "default_cache_dir", "rows", "sessions_cmd",
+           "writer_table"]
+
+#: the method a skill offers to be given the session's long-term memory before it learns a demonstration
+MEMORY_HOOK = "use_memory"
+#: corrections are counted per this many demonstrations, after the first :data:`WARM_UP` of each session
+PER = 50
+WARM_UP = 10
+#: the issue's digit goals (issue 28), judged here: ``first_vs_writer_independent`` is the first demonstrations'
+#: accuracy minus the writer-independent reading's on the same demonstrations (not below: >= 0)
+GOALS: dict[str, tuple[str, float]] = {
+    "accuracy": (">=", 0.99),
+    "corrections_per_50_after_ten": ("<=", 1.0),
+    "first_vs_writer_independent": (">=", 0.0),
+}
+#: what a cached demonstration holds; a change of the teaching (its parameters) is a new key
+_CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SessionMemory:
+    """What a skill's :data:`MEMORY_HOOK` is given: the session's long-term memory and who is teaching.
+
+    ``store`` is an open :class:`~isac_arch.memory.ltm.LtmStore` (read it; the bench writes); ``person`` the
+    writer's name as ``isac teach --by`` stores it (``meta.person`` of their entries: ``store.list(person=...)``);
+    ``skill`` the skill's name (its entries' ``skill``)."""
+
+    store: Any
+    person: str
+    skill: str
+
+
+def default_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/isac/demonstrations`` (``~/.cache/isac/demonstrations``): never in the repository."""
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "isac" / "demonstrations"
+
+
+def _teaching_params(body: str, at: tuple[float, float], sample_hz: float, params: Any) -> dict[str, Any]:
+    """Everything that makes a demonstration what it is, besides the digit: part of the cache key."""
+    p = asdict(params) if is_dataclass(params) else dict(vars(params))
+    return {"v": _CACHE_VERSION, "body": body, "at": [float(a) for a in at], "sample_hz": float(sample_hz),
+            "size_mm": 40.0, "teach": {k: v for k, v in p.items() if isinstance(v, (int, float, str, bool))}}
+
+
+def _cache_key(d: Any, teaching: dict[str, Any]) -> str:
+    h = hashlib.sha1(json.dumps(teaching, sort_keys=True).encode())
+    h.update(d.id.encode())
+    for s in d.strokes:
+        h.update(np.ascontiguousarray(s, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def _demonstration(ph: Any, d: Any, at: tuple[float, float], teaching: dict[str, Any],
+                   cache_dir: Path | None) -> dict[str, np.ndarray]:
+    """The arrays the arm's demonstration of ``d`` records (``theta``, ``contact``, ``force``): from the cache when
+    it holds this sample taught so, else taught through the arm (and cached)."""
+    from isac_handwriting.strokes import teacher_path
+    from isac_handwriting.teaching import teach
+
+    path = cache_dir / f"{_cache_key(d, teaching)}.npz" if cache_dir is not None else None
+    if path is not None and path.is_file():
+        try:
+            with np.load(path) as z:
+                return {k: z[k] for k in ("theta", "contact", "force")}
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged entry is taught again
+    ph.reset()
+    ep = teach(ph, teacher_path(d, at=at), sample_hz=teaching["sample_hz"])
+    arrays = {"theta": ep.theta(), "contact": np.asarray(ep.contact, bool), "force": np.asarray(ep.force, float)}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    return arrays
+
+
+def _store_episode(store: Any, d: Any, person: str, skill: str, arrays: dict[str, np.ndarray],
+                   sample_hz: float) -> str:
+    """The demonstration as the encoder stores it: episodic, unlabelled, what the teacher meant as teacher_*."""
+    meta = {"sample_hz": sample_hz, "n_samples": int(len(arrays["theta"])), "teach_id": f"session-{d.id}",
+            "teacher": "digits", "item": d.label, "teacher_label": d.label, "teacher_sample": d.id,
+            "person": person}
+    return store.put("episodic", "demonstration", meta=meta, arrays=arrays, status="unlabelled", skill=skill)
+
+
+def _store_learned(store: Any, learned: Any, episode: str, person: str, skill: str, learning_s: float) -> str:
+    """The behaviour model as the central executive stores it (its label's semantic entry, the episode's label)."""
+    from isac_arch.messages import json_safe
+
+    meta = json_safe({**learned.meta, "confidence": learned.confidence, "evidence": learned.evidence,
+                      "learning_s": learning_s, "episode": episode, "person": person})
+    label = learned.label
+    model = store.put("procedural", "behaviour_model", meta=meta, arrays=dict(learned.arrays), label=label,
+                      status="labelled" if label is not None else "unlabelled", skill=skill, parent=episode)
+    if label is not None:
+        store.put("semantic", "label", meta={"model": model, "confidence": learned.confidence, "skill": skill,
+                                             "person": person}, label=label, skill=skill, parent=model)
+        store.relabel(episode, label)
+    return model
+
+
+def _correct(store: Any, model: str, label: str, skill: str) -> None:
+    """A person's correction: ``isac memory relabel MODEL LABEL`` on the file (:meth:`LtmStore.relabel`), then what
+    the executive does on ``label_changed``: the episode relabelled, a semantic entry of ``source: person``."""
+    old = store.get(model, arrays=False)
+    entry = store.relabel(model, label)
+    if entry.parent:
+        store.relabel(entry.parent, label)
+    store.put("semantic", "label", meta={"model": model, "confidence": 1.0, "skill": skill, "source": "person",
+                                         "old_label": old.label}, label=label, skill=skill, parent=model)
+
+
+def _learn(skill: Any, episode: Any, memory: SessionMemory | None) -> tuple[Any, float]:
+    hook = getattr(skill, MEMORY_HOOK, None)
+    if callable(hook):
+        hook(memory)
+    t0 = time.perf_counter()
+    learned = skill.learn(episode)
+    return learned, time.perf_counter() - t0
+
+
+def _session(skill: Any, ph: Any, digits: list[Any], store: Any, person: str, at: tuple[float, float],
+             teaching: dict[str, Any], cache_dir: Path | None, advance: Any) -> list[dict[str, Any]]:
+    """One writer's session, in order: a row per demonstration (what was taught, read, corrected)."""
+    from isac_arch.skills import Episode
+    from isac_handwriting.teaching import UnreachablePathError
+
+    reads_memory = callable(getattr(skill, MEMORY_HOOK, None))
+    out: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    corrected: set[str] = set()
+    corrections = 0
+    for i, d in enumerate(digits):
+        row: dict[str, Any] = {"writer": person, "id": d.id, "label": d.label, "index": i,
+                               "first_of_class": d.label not in seen, "class_corrected_before": d.label in corrected,
+                               "after_first_correction": corrections > 0}
+        seen.add(d.label)
+        try:
+            arrays = _demonstration(ph, d, at, teaching, cache_dir)
+        except UnreachablePathError as exc:
+            out.append({**row, "error": str(exc)})
+            advance()
+            continue
+        episode = _store_episode(store, d, person, skill.name, arrays, teaching["sample_hz"])
+        ep = Episode(id=episode, kind="demonstration", meta={"person": person}, arrays=arrays)
+        try:
+            learned, dt = _learn(skill, ep, SessionMemory(store, person, skill.name))
+            alone = _learn(skill, ep, None)[0] if reads_memory else learned
+        except Exception as exc:  # a demonstration that cannot be learned is a result too (the episode stays)
+            out.append({**row, "episode": episode, "error": f"{type(exc).__name__}: {exc}"})
+            advance()
+            continue
+        model = _store_learned(store, learned, episode, person, skill.name, dt)
+        read = learned.label
+        row.update(episode=episode, model=model, read=read, best=learned.evidence.get("best"),
+                   confidence=float(learned.confidence), question=read is None, right=read == d.label,
+                   wrong=read is not None and read != d.label, writer_independent=alone.label,
+                   labelling_ms=float(learned.meta.get("timings_ms", {}).get("labelling_ms", float("nan"))))
+        row["correction"] = row["question"] or row["wrong"]
+        if row["correction"]:
+            _correct(store, model, d.label, skill.name)
+            corrections += 1
+            corrected.add(d.label)
+        out.append(row)
+        advance()
+    return out
+
+
+def _share(rows: list[dict[str, Any]], key: str = "right", among: str | None = "labelled") -> float | None:
+    """The share of ``rows`` with ``key``; among the labelled ones (questions are no errors) unless ``among``."""
+    pool = [r for r in rows if not r["question"]] if among == "labelled" else rows
+    return sum(bool(r[key]) for r in pool) / len(pool) if pool else None
+
+
+def _wi_share(rows: list[dict[str, Any]]) -> float | None:
+    """The writer-independent reading's accuracy (right among the labels it gave) on ``rows``."""
+    pool = [r for r in rows if r["writer_independent"] is not None]
+    return sum(r["writer_independent"] == r["label"] for r in pool) / len(pool) if pool else None
+
+
+def _figures(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The session figures of ``rows`` (one writer's or all of them, pooled)."""
+    after_ten = [r for r in rows if r["index"] >= WARM_UP]
+    first = [r for r in rows if r["first_of_class"]]
+    per50 = PER * sum(r["correction"] for r in after_ten) / len(after_ten) if after_ten else None
+    return {
+        "n": len(rows), "right": sum(r["right"] for r in rows), "wrong": sum(r["wrong"] for r in rows),
+        "questions": sum(r["question"] for r in rows), "corrections": sum(r["correction"] for r in rows),
+        "accuracy": _share(rows), "right_of_all": _share(rows, among=None),
+        "n_first": len(first), "accuracy_first": _share(first),
+        "writer_independent_first": _wi_share(first), "writer_independent": _wi_share(rows),
+        "n_after_first_correction": sum(r["after_first_correction"] for r in rows),
+        "accuracy_after_first_correction": _share([r for r in rows if r["after_first_correction"]]),
+        "n_class_corrected_before": sum(r["class_corrected_before"] for r in rows),
+        "accuracy_class_corrected_before": _share([r for r in rows if r["class_corrected_before"]]),
+        "n_after_ten": len(after_ten), "corrections_after_ten": sum(r["correction"] for r in after_ten),
+        "corrections_per_50_after_ten": per50,
+    }
+
+
+def _sessions_of(digits: list[Any], limit_writers: int | None, per_writer: int | None, seed: int,
+                 min_per_writer: int = 1) -> dict[str, list[Any]]:
+    """Each chosen writer's digits in the order of their session: the writers with at least ``min_per_writer``
+    digits drawn in a seeded order (the first ``limit_writers``), each writer's digits shuffled with a seed of
+    their own (``per_writer``: the first N)."""
+    by: dict[str, list[Any]] = {}
+    for d in digits:
+        by.setdefault(d.writer, []).append(d)
+    names = sorted(w for w, own in by.items() if len(own) >= min_per_writer)
+    order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
+    out = {}
+    for w in order[:limit_writers] if limit_writers is not None else order:
+        own = sorted(by[w], key=lambda d: d.id)
+        rng = np.random.default_rng([seed, int(hashlib.sha1(w.encode()).hexdigest()[:8], 16)])
+        out[w] = [own[i] for i in rng.permutation(len(own))][:per_writer]
+    return out
+
+
+def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None = None,
+                   per_writer: int | None = None, min_per_writer: int = 1, seed: int = 0,
+                   use_tesseract: bool = True, body: Any = None,
+                   cache_dir: str | Path | None = "default", keep: str | Path | None = None,
+                   skill: Any = None, progress: bool = True) -> dict[str, Any]:
+    """A session per writer of ``data`` (default: the shipped subset) no part of the recogniser was fitted on
+    (of at least ``min_per_writer`` digits).
+
+    ``cache_dir``: where the arm's demonstrations are cached (``"default"``: :func:`default_cache_dir`; None:
+    teach every one); ``keep``: a folder to keep each session's LTM file in (default: a temporary one, removed);
+    ``skill``: the skill measured (default the writing skill of ``body``, ``use_tesseract`` as given): one with a
+    :data:`MEMORY_HOOK` is given each session's memory.
+    Returns the pooled figures (see the module), ``per_writer``, ``judged`` (:data:`GOALS`), ``recogniser`` (what
+    was measured) and a row per demonstration. JSON-able."""
+    from isac_arch.body.physics import BodyPhysics
+    from isac_arch.body.teaching import TeachParams
+    from isac_arch.memory.ltm import LtmStore
+    from isac_handwriting.bench import progress_bar
+    from isac_handwriting.strokes import load_characters
+    from isac_handwriting.teaching import reach_centre_mm
+
+    from isac_skill_writing.skill import WritingSkill
+
+    t_start = time.time()
+    ph = BodyPhysics.of(body)
+    skill = skill if skill is not None else WritingSkill({"use_tesseract": use_tesseract}, body=ph.spec)
+    rec = skill.recogniser
+    fitted = rec.training_writers
+    digits = load_characters(data)
+    usable = [d for d in digits if d.writer not in fitted]
+    sessions = _sessions_of(usable, limit_writers, per_writer, seed, min_per_writer)
+    if not sessions:
+        raise ValueError(f"{data or 'the shipped subset'}: no writer of at least {min_per_writer} digits whom no "
+                         f"part of the recogniser was fitted on ({len(usable)} such digits of {len(digits)})")
+    assert not (set(sessions) & fitted)
+    at = reach_centre_mm(ph.spec)
+    teaching = _teaching_params(ph.spec.name, at, 100.0, TeachParams())
+    cache = default_cache_dir() if cache_dir == "default" else Path(cache_dir) if cache_dir is not None else None
+    rows_: list[dict[str, Any]] = []
+    ltm_files: dict[str, str] = {}
+    checks: dict[str, dict[str, int]] = {}
+    with tempfile.TemporaryDirectory(prefix="isac-sessions-") as tmp:
+        where = Path(keep) if keep is not None else Path(tmp)
+        where.mkdir(parents=True, exist_ok=True)
+        total = sum(map(len, sessions.values()))
+        with progress_bar(f"sessions of {len(sessions)} writers", total, progress) as advance:
+            for n, (writer, own) in enumerate(sessions.items()):
+                path = where / f"session-{n:03d}-{hashlib.sha1(writer.encode()).hexdigest()[:8]}.sqlite"
+                path.unlink(missing_ok=True)
+                with LtmStore(path) as store:
+                    got = _session(skill, ph, own, store, writer, at, teaching, cache, advance)
+                    # what LTM holds of the session: the person's models, and those a person relabelled
+                    models = store.list(memory="procedural", person=writer)
+                    checks[writer] = {"models": len(models),
+                                      "relabelled_by_person": sum(bool(m.meta.get("label_history")) for m in models),
+                                      "person_labels": sum(e.meta.get("source") == "person"
+                                                           for e in store.list(memory="semantic"))}
+                rows_ += got
+                if keep is not None:
+                    ltm_files[writer] = str(path)
+    ok = [r for r in rows_ if "error" not in r]
+    per = {w: {**_figures([r for r in ok if r["writer"] == w]), "ltm": checks[w]} for w in sessions}
+    out: dict[str, Any] = {
+        "data": str(data) if data is not None else "the shipped subset",
+        "recogniser": {"skill": f"{skill.name} {skill.version}",
+                       "class": f"{type(rec).__module__}.{type(rec).__qualname__}",
+                       "reads_memory": callable(getattr(skill, MEMORY_HOOK, None)),
+                       "memory_hook": MEMORY_HOOK, "threshold": float(rec.threshold_),
+                       "use_tesseract": bool(getattr(skill, "use_tesseract", use_tesseract)),
+                       "writer_independent": ("learned again after use_memory(None)"
+                                              if callable(getattr(skill, MEMORY_HOOK, None)) else
+                                              "the session's own reading: the recogniser reads no memory")},
+        "writers": len(sessions), "excluded_fitted_writer_digits": len(digits) - len(usable),
+        "seed": seed, "limit_writers": limit_writers, "per_writer_limit": per_writer,
+        "min_per_writer": min_per_writer, "warm_up": WARM_UP,
+        "errors": [r for r in rows_ if "error" in r],
+        **_figures(ok),
+        "labelling_ms_p50": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
+        "per_writer": per, "cache_dir": str(cache) if cache is not None else None, "ltm_files": ltm_files,
+        "seconds": time.time() - t_start, "rows": rows_,
+    }
+    a, w = out["accuracy_first"], out["writer_independent_first"]
+    out["first_vs_writer_independent"] = a - w if a is not None and w is not None else None
+    out["judged"] = {k: {"goal": f"{op} {v}", "value": out[k],
+                         "met": out[k] is not None and bool(out[k] <= v if op == "<=" else out[k] >= v)}
+                     for k, (op, v) in GOALS.items()}
+    return out
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1%}"
+
+
+def rows(r: dict[str, Any]) -> list[tuple[Any, ...]]:
+    """The table of :func:`bench_sessions`' result: each goal of :data:`GOALS` judged from the same numbers."""
+    g = r["judged"]
+    rc = r["recogniser"]
+    p50 = r["labelling_ms_p50"]
+    return [
+        ("recogniser measured", f"{rc['class'].rsplit('.', 1)[-1]} of {rc['skill']} "
+                                f"({'reads' if rc['reads_memory'] else 'reads no'} memory)", ""),
+        ("sessions: writers / demonstrations", f"{r['writers']} / {r['n']} ({len(r['errors'])} not taught or "
+                                               f"learned)", ""),
+        ("whole session: right among the labels given", f"{_pct(r['accuracy'])} ({r['wrong']} wrong)", "≥ 99.0 %",
+         g["accuracy"]["met"]),
+        ("whole session: right of all (a question is not right)", _pct(r["right_of_all"]), ""),
+        ("first demonstration of each class", f"{_pct(r['accuracy_first'])} of {r['n_first']}", ""),
+        ("  the same, writer-independent reading (no memory)", _pct(r["writer_independent_first"]),
+         "first not below it", g["first_vs_writer_independent"]["met"]),
+        ("writer-independent reading, all demonstrations", _pct(r["writer_independent"]), ""),
+        ("after the writer's first correction", f"{_pct(r['accuracy_after_first_correction'])} of "
+                                               f"{r['n_after_first_correction']}", ""),
+        ("on a class corrected before in the session", f"{_pct(r['accuracy_class_corrected_before'])} of "
+                                                     f"{r['n_class_corrected_before']}", ""),
+        ("corrections: wrong labels + questions", f"{r['corrections']} = {r['wrong']} + {r['questions']}", ""),
+        (f"corrections per {PER} demonstrations after the first {WARM_UP}",
+         f"- (no session is longer than {WARM_UP})" if r["corrections_per_50_after_ten"] is None else
+         f"{r['corrections_per_50_after_ten']:.2f} ({r['corrections_after_ten']} in {r['n_after_ten']})", "≤ 1",
+         g["corrections_per_50_after_ten"]["met"]),
+        ("labelling p50", "-" if p50 is None else f"{p50:.0f} ms", ""),
+    ]
+
+
+def writer_table(r: dict[str, Any]) -> Any:
+    """Per writer, as a rich Table: demonstrations, accuracy, first demonstrations, corrections."""
+    from rich.table import Table
+
+    t = Table(title=f"per writer: right among labels given; first of each class; after the first correction; "
+                    f"wrong, asked; corrections per {PER} after the first {WARM_UP}")
+    for c in ("writer", "n", "right", "first", "after", "wrong", "asked", f"/{PER}"):
+        t.add_column(c, justify="left" if c == "writer" else "right", no_wrap=c == "writer")
+    for w, f in r["per_writer"].items():
+        p = f["corrections_per_50_after_ten"]
+        t.add_row(w, str(f["n"]), _pct(f["accuracy"]), _pct(f["accuracy_first"]),
+                  _pct(f["accuracy_after_first_correction"]), str(f["wrong"]), str(f["questions"]),
+                  "-" if p is None else f"{p:.2f}")
+    return t
+
+
+def sessions_cmd(
+    ctx: typer.Context,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit_writers: Annotated[Optional[int], typer.Option("--limit-writers", help="At most N writers (a seeded "
+                                                         "draw)")] = None,
+    per_writer: Annotated[Optional[int], typer.Option("--per-writer", help="At most N demonstrations per "
+                                                      "writer (the first of their session)")] = None,
+    min_per_writer: Annotated[int, typer.Option("--min-per-writer", help="Only writers of at least N digits")] = 1,
+    seed: Annotated[int, typer.Option(help="Seed of the writers' draw and of each session's order")] = 0,
+    tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
+    cache: Annotated[Optional[Path], typer.Option(help="Cache of the arm's demonstrations (default "
+                                                  "~/.cache/isac/demonstrations)")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Teach every demonstration through the arm")] = False,
+    keep: Annotated[Optional[Path], typer.Option(help="Keep each session's LTM file in this folder")] = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
+) -> None:
+    """Teaching sessions as a person gives them: each unseen writer's digits in a random order, taught through
+    the arm, labelled, and corrected when wrong (through `isac memory relabel`'s path): accuracy of the session,
+    of the first demonstration of each class, after the first correction, corrections per 50."""
+    from isac_arch.cli.bench import report
+    from isac_arch.cli.common import fail
+
+    from . import _body, _served_elsewhere
+
+    if _served_elsewhere(ctx, data):
+        return
+    for name, v in (("--limit-writers", limit_writers), ("--per-writer", per_writer),
+                    ("--min-per-writer", min_per_writer)):
+        if v is not None and v < 1:
+            fail(f"{name} must be at least 1; got {v}", code=2)
+    if keep is not None and keep.exists() and not keep.is_dir():
+        fail(f"--keep {keep}: not a folder", code=2)
+    try:
+        r = bench_sessions(data, limit_writers=limit_writers, per_writer=per_writer, min_per_writer=min_per_writer,
+                           seed=seed, use_tesseract=tesseract, body=_body(),
+                           cache_dir=None if no_cache else cache if cache is not None else "default", keep=keep,
+                           progress=True)
+    except ValueError as exc:
+        fail(str(exc), code=2)
+        return
+    if not json_:
+        from rich.console import Console
+
+        Console().print(writer_table(r))
+    report(f"teaching sessions with corrections (issue 28; {r['seconds']:.0f} s)", r, rows(r), json_, check)
