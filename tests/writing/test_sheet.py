@@ -87,6 +87,14 @@ def test_a_new_sheet_saves_the_full_one_clears_it_and_never_overwrites(tmp_path)
     assert "new_sheet" in PageObserver.ops()
 
 
+def test_a_blank_sheet_is_kept_not_saved(tmp_path):
+    """isac page new on a sheet with nothing on it: no PNG of 0 strokes, no new sheet."""
+    obs = PageObserver()
+    r = obs.op_new_sheet({}, ObserverContext(tmp_path))
+    assert r == {"path": None, "saved_strokes": 0, "sheet": 1}
+    assert not list(tmp_path.rglob("*.png"))
+
+
 # ----------------------------------------------------------------------------- planning, with a taught digit
 @pytest.fixture(scope="module")
 def taught():

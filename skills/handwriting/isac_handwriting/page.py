@@ -168,7 +168,10 @@ class PageObserver(Observer):
 
     def op_new_sheet(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
         """Take a new sheet: the page saved as a PNG in the group's data directory (``name``, default
-        ``pages/sheet-NNNN.png``; never over a file already there), then cleared."""
+        ``pages/sheet-NNNN.png``; never over a file already there), then cleared. A blank sheet is kept:
+        nothing saved, no new sheet (``path`` None)."""
+        if not self.ink.n_strokes:
+            return {"path": None, "saved_strokes": 0, "sheet": self.sheet_no}
         path = ctx.path(str(args.get("name") or f"pages/sheet-{self.sheet_no:04d}.png"))
         k = 1
         while path.exists():  # a group started again on the same data directory: keep what is there

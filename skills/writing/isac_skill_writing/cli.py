@@ -70,6 +70,9 @@ def page_export(file: Annotated[Path, typer.Argument(help=".jsonl to write (shar
 def page_new(config: ConfigOpt = None) -> None:
     """Take a new sheet, the full one saved as a PNG in the group's data directory (pages/)."""
     d = _observe(config, "new_sheet").data
+    if d.get("path") is None:
+        console.print(f"sheet {d['sheet']} is blank: kept (nothing saved)")
+        return
     console.print(f"sheet {d['sheet']}; the old one ({d['saved_strokes']} strokes) is saved as {d['path']}")
 
 
