@@ -112,3 +112,15 @@ def test_a_skill_with_the_memory_hook_is_given_the_sessions_memory_then_none(ses
     assert r["recogniser"]["reads_memory"] is True and r["recogniser"]["use_tesseract"] is False
     # each demonstration: learned with the session's memory (1, 2, ... episodes), then without any
     assert skill.given == [x for i in range(1, 12) for x in ((WRITER, i), (None, 0))]
+
+
+def test_the_plot_shows_corrections_by_position_with_labelled_axes(run):
+    from isac_skill_writing.bench.sessions import by_position, plots
+
+    r, _ = run
+    p = by_position(r)
+    assert p["n"][:2] == [10, 1] and sum(p["n"]) == r["n"]
+    assert p["corrections_per_50"][1] == pytest.approx(50 * r["rows"][10]["correction"])
+    ax = plots(r)["sessions_by_position"].axes[0]
+    assert ax.get_xlabel() and ax.get_ylabel() and ax.get_legend() is not None
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["1-10", "11-20"]

@@ -49,8 +49,8 @@ from typing import Annotated, Any, Optional
 import numpy as np
 import typer
 
-__all__ = ["GOALS", "MEMORY_HOOK", "SessionMemory", "bench_sessions", "default_cache_dir", "rows", "sessions_cmd",
-           "writer_table"]
+__all__ = ["GOALS", "MEMORY_HOOK", "SessionMemory", "bench_sessions", "by_position", "default_cache_dir", "plots",
+           "rows", "sessions_cmd", "writer_table"]
 
 #: the method a skill offers to be given the session's long-term memory before it learns a demonstration
 MEMORY_HOOK = "use_memory"
@@ -406,6 +406,55 @@ def writer_table(r: dict[str, Any]) -> Any:
                   _pct(f["accuracy_after_first_correction"]), str(f["wrong"]), str(f["questions"]),
                   "-" if p is None else f"{p:.2f}")
     return t
+
+
+#: the session's demonstrations are grouped in bins this long for :func:`plots` (the last bin holds the rest)
+PLOT_BIN = 10
+PLOT_BINS = 10
+
+
+def by_position(r: dict[str, Any]) -> dict[str, list[Any]]:
+    """Corrections per :data:`PER` demonstrations by position in the session (bins of :data:`PLOT_BIN`, pooled
+    over writers; the last bin holds every later one): how a session goes as the person teaches on."""
+    bins: list[list[dict[str, Any]]] = [[] for _ in range(PLOT_BINS)]
+    for x in r["rows"]:
+        if "error" not in x:
+            bins[min(x["index"] // PLOT_BIN, PLOT_BINS - 1)].append(x)
+    starts = [i * PLOT_BIN + 1 for i in range(PLOT_BINS)]
+    return {"from": starts, "n": [len(b) for b in bins],
+            "corrections_per_50": [PER * sum(x["correction"] for x in b) / len(b) if b else None for b in bins],
+            "wrong_per_50": [PER * sum(x["wrong"] for x in b) / len(b) if b else None for b in bins]}
+
+
+def plots(r: dict[str, Any]) -> dict[str, Any]:
+    """``sessions_by_position``: corrections (and wrong labels) per 50 demonstrations against the position in the
+    session, with the goal; a recogniser that learns from corrections bends it down."""
+    import matplotlib.pyplot as plt
+
+    p = by_position(r)
+    keep = [i for i, n in enumerate(p["n"]) if n]
+    if not keep:
+        return {}
+    x = [p["from"][i] for i in keep]
+    labels = [f"{p['from'][i]}-{p['from'][i] + PLOT_BIN - 1}" if i < PLOT_BINS - 1 else f"{p['from'][i]}+"
+              for i in keep]
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    ax.plot(x, [p["corrections_per_50"][i] for i in keep], "o-", label="corrections (wrong labels + questions)")
+    ax.plot(x, [p["wrong_per_50"][i] for i in keep], "s--", label="wrong labels")
+    ax.axhline(GOALS["corrections_per_50_after_ten"][1], color="tab:green", lw=1, ls=":",
+               label=f"goal after the first {WARM_UP}: ≤ 1")
+    for xi, i in zip(x, keep):
+        ax.annotate(str(p["n"][i]), (xi, 0), textcoords="offset points", xytext=(0, 3), ha="center", fontsize=7,
+                    color="0.4")
+    ax.set_xticks(x, labels, rotation=30, fontsize=8)
+    ax.set_xlabel(f"demonstration in the session (bins of {PLOT_BIN}; how many above the axis)")
+    ax.set_ylabel(f"per {PER} demonstrations")
+    rc = r["recogniser"]
+    ax.set_title(f"{r['writers']} sessions, {rc['class'].rsplit('.', 1)[-1]} "
+                 f"({'reads' if rc['reads_memory'] else 'reads no'} memory)")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8)
+    return {"sessions_by_position": fig}
 
 
 def sessions_cmd(

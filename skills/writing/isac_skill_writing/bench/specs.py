@@ -296,6 +296,12 @@ def _sessions_rows(r: dict[str, Any]) -> list[Row]:
     return [Row(*x) for x in rows(r)]
 
 
+def _sessions_plots(r: dict[str, Any]) -> dict[str, Any]:
+    from isac_skill_writing.bench.sessions import plots
+
+    return plots(r) if r.get("rows") else {}
+
+
 #: the labels of the data the labelling and writing benches take (a file of other labels goes to the installed
 #: bench that knows them: :func:`isac_arch.bench.registry.for_labels`)
 DIGITS = frozenset("0123456789")
@@ -312,7 +318,7 @@ BENCHMARKS = [
               {"limit": 20, "progress": False}, issue="#6", plots=_writing_plots, serves="writing", labels=DIGITS),
     # the shipped subset's writers of 20 digits (three, 60 demonstrations): the whole file's is `isac bench sessions`
     Benchmark("sessions", "Teaching sessions with corrections, as a person gives them (unseen writers)", _sessions,
-              _sessions_rows, {"min_per_writer": 20, "progress": False}, issue="#28",
+              _sessions_rows, {"min_per_writer": 20, "progress": False}, issue="#28", plots=_sessions_plots,
               serves="sessions", labels=DIGITS),
     # its run and rows are isac_skill_writing.bench.scale's (imported when it runs: numpy only at import)
     Benchmark("scale", "Cost as the work grows: 10 to 10,000 models in memory, commands of 1 to 20 digits, "
