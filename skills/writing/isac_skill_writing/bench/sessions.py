@@ -132,7 +132,7 @@ def _store_episode(store: Any, d: Any, person: str, skill: str, arrays: dict[str
     """The demonstration as the encoder stores it: episodic, unlabelled, what the teacher meant as teacher_*."""
     meta = {"sample_hz": sample_hz, "n_samples": int(len(arrays["theta"])), "teach_id": f"session-{d.id}",
             "teacher": "digits", "item": d.label, "teacher_label": d.label, "teacher_sample": d.id,
-            "person": person}
+            "teacher_writer": d.writer, "teacher_size_mm": 40.0, "person": person}
     return store.put("episodic", "demonstration", meta=meta, arrays=arrays, status="unlabelled", skill=skill)
 
 
