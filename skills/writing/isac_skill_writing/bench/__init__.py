@@ -14,7 +14,7 @@ import typer
 from isac_arch.cli.bench import CheckOpt
 from isac_arch.cli.common import fail
 
-__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd", "scale_cmd"]
+__all__ = ["teaching_cmd", "labelling_cmd", "learning_cmd", "writing_cmd", "scale_cmd", "sessions_cmd"]
 
 
 def _body() -> str:
@@ -251,3 +251,50 @@ def scale_cmd(
                     command_reps=command_reps, idle_s=idle_s, rate_s=rate_s, parts=chosen, seed=seed, body=_body(),
                     progress=not json_)
     report("cost as the work grows (issue 26)", r, rows(r), json_, check)
+
+
+def sessions_cmd(
+    ctx: typer.Context,
+    data: Annotated[Optional[Path], typer.Option(help="Digits in the shared format (default: shipped subset)")] = None,
+    limit_writers: Annotated[Optional[int], typer.Option("--limit-writers", help="At most N writers (a seeded "
+                                                         "draw)")] = None,
+    per_writer: Annotated[Optional[int], typer.Option("--per-writer", help="At most N demonstrations per "
+                                                      "writer (the first of their session)")] = None,
+    min_per_writer: Annotated[int, typer.Option("--min-per-writer", help="Only writers of at least N digits")] = 1,
+    seed: Annotated[int, typer.Option(help="Seed of the writers' draw and of each session's order")] = 0,
+    tesseract: Annotated[bool, typer.Option(help="Run the paper's Tesseract recogniser too")] = True,
+    cache: Annotated[Optional[Path], typer.Option(help="Cache of the arm's demonstrations (default "
+                                                  "~/.cache/isac/demonstrations)")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Teach every demonstration through the arm")] = False,
+    keep: Annotated[Optional[Path], typer.Option(help="Keep each session's LTM file in this folder")] = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
+) -> None:
+    """Teaching sessions as a person gives them: each unseen writer's digits in a random order, taught through
+    the arm, labelled, and corrected when wrong (through `isac memory relabel`'s path): accuracy of the session,
+    of the first demonstration of each class, after the first correction, corrections per 50."""
+    from isac_arch.cli.bench import report
+
+    from .sessions import bench_sessions, rows, writer_table
+
+    if _served_elsewhere(ctx, data):
+        return
+    for name, v in (("--limit-writers", limit_writers), ("--per-writer", per_writer),
+                    ("--min-per-writer", min_per_writer)):
+        if v is not None and v < 1:
+            fail(f"{name} must be at least 1; got {v}", code=2)
+    if keep is not None and keep.exists() and not keep.is_dir():
+        fail(f"--keep {keep}: not a folder", code=2)
+    try:
+        r = bench_sessions(data, limit_writers=limit_writers, per_writer=per_writer, min_per_writer=min_per_writer,
+                           seed=seed, use_tesseract=tesseract, body=_body(),
+                           cache_dir=None if no_cache else cache if cache is not None else "default", keep=keep,
+                           progress=True)
+    except ValueError as exc:
+        fail(str(exc), code=2)
+        return
+    if not json_:
+        from rich.console import Console
+
+        Console().print(writer_table(r))
+    report(f"teaching sessions with corrections (issue 28; {r['seconds']:.0f} s)", r, rows(r), json_, check)
