@@ -75,6 +75,10 @@ def test_every_kind_round_trips():
 
 
 def test_sensor_samples_travel_as_binary_frames_equal_to_their_json():
+    from isac_arch.messages import expect_joints
+
+    # any body's count: a group test run before in this process may have set its body's (Blackboard.connect)
+    expect_joints(None)
     samples = [JointState(q=[0.1, -0.2, 0.3, 0.4, 0.5, -0.6], t_sim=1.25),
                JointState(q=[0.0] * 6, t_sim=0.0, qd=[1.0, 2, 3, 4, 5, 6]),
                JointState(q=[0.1, -0.2, 0.3, 0.4, 0.5, -0.6, 0.7], t_sim=2.5, qd=[1.0, 2, 3, 4, 5, 6, 7]),  # 7 joints
