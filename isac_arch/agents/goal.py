@@ -164,11 +164,11 @@ class GoalAgent(Agent):
     def _ask(self, text: str, goals: list[dict[str, Any]], rid: str | None, direction: Any,
              others: list[tuple[str, list[dict[str, Any]]]], confidence: float | None, reason: str,
              first: bool, utterance: str | None = None, asked: list[str] | None = None) -> None:
-        self.pending = {"command": text, "goals": goals, "request_id": rid, "direction": direction,
-                        "others": others, "deadline": time.monotonic() + self.confirm_timeout_s,
-                        "utterance": utterance, "asked": list(asked or [text])}
         # what a yes would do, not only the words heard: a garbled hypothesis is asked as the action it means
         question = f"{'Did' if first else 'Then did'} you say: {said_as(goals, self.lexicon, text)}?"
+        self.pending = {"command": text, "goals": goals, "request_id": rid, "direction": direction,
+                        "others": others, "deadline": time.monotonic() + self.confirm_timeout_s,
+                        "utterance": utterance, "asked": list(asked or [text]), "question": question}
         self.log.info("asking %r (%s)", question, reason)
         self.publish_event("confirm", {"question": question, "command": text, "goals": goals,
                                        "confidence": confidence, "timeout_s": self.confirm_timeout_s,
@@ -264,7 +264,7 @@ class GoalAgent(Agent):
         # while the speech agent listens again, its own call's timeout bounds the wait
         if self.pending is not None and not self.pending.get("waiting_more") and now >= self.pending["deadline"]:
             self._give_up(f"no yes or no within {self.confirm_timeout_s:g} s to "
-                          f"'Did you say: {self.pending['command']}?': nothing was done")
+                          f"'{self.pending['question']}': nothing was done")
 
     # -- queries --------------------------------------------------------------------------------------
     def op_parse(self, args: dict[str, Any], arrays: dict[str, Any]) -> dict[str, Any]:
