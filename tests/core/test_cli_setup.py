@@ -72,12 +72,18 @@ def test_every_package_is_installed_editable_by_a_plain_path_entry():
 
 def test_an_editable_install_prints_no_setuptools_warning(tmp_path: Path):
     # a copy of the smallest skill, installed in a prefix of its own: the venv and the tree are not touched
+    # (--ignore-installed: without it pip uninstalls the venv's own isac-skill-gesture first, the prefix
+    # notwithstanding, and every later test of the venv runs without the gesture skill)
     src = tmp_path / "gesture"
     shutil.copytree(REPO / "skills" / "gesture", src, ignore=shutil.ignore_patterns("*.egg-info", "__pycache__"))
-    r = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--prefix",
-                        str(tmp_path / "prefix"), "-e", str(src)], capture_output=True, text=True, timeout=300)
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--ignore-installed",
+                        "--prefix", str(tmp_path / "prefix"), "-e", str(src)], capture_output=True, text=True,
+                       timeout=300)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
     # pip's own notices are "WARNING:"; setuptools' warnings are classes (BuildBackendWarning, ...) in a !! banner
     assert "Warning" not in out and "!!" not in out, out
     assert list((tmp_path / "prefix").rglob("__editable__.isac_skill_gesture-*.pth"))
+    shown = subprocess.run([sys.executable, "-m", "pip", "show", "-f", "isac-skill-gesture"], capture_output=True,
+                           text=True, timeout=60)
+    assert shown.returncode == 0 and str(tmp_path) not in shown.stdout, "the venv's gesture skill was replaced"
