@@ -12,8 +12,8 @@ goes to the executive on the command's own request. No: it asks about the runner
 nothing is done. No answer in time, or another command: nothing is done, and the command is answered so.
 
 The question names what a yes would make the robot do (:func:`said_as`: the parsed goals, not the words
-heard), so a yes to a garbled hypothesis cannot start another skill's action unsaid: "write four" heard as
-"draw lower a" is asked as "Did you say: draw the letter a, lower case?".
+heard), so a yes to a garbled hypothesis cannot start another skill's action unsaid: a command heard as another
+skill's is asked as that skill's, its object named by the skill's cue word ("Did you say: draw the <cue> a?").
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ _SPEED_WORDS = {2.0: "twice as fast", 1.5: "quickly", 0.5: "slowly", 1.0: "at no
 
 
 def _cues(lexicon: dict[str, list[dict[str, Any]]], skill: str) -> list[str]:
-    """The skill's own words that say what kind of object follows ("letter", "word"; "number", "digit"), in the
+    """The skill's own words that say what kind of object follows (a skill's cue, e.g. "number", "word"), in the
     lexicon's order."""
     return [w for w, ms in lexicon.items() if w not in _ARTICLES
             and any(m.get("category") == "filler" and m.get("skill") == skill for m in ms)]
@@ -55,7 +55,7 @@ def _modifiers_said(mods: dict[str, Any]) -> str:
 
 
 def _object_said(g: dict[str, Any]) -> str:
-    """A goal's object as the question says it: a number in digits ("105" for "one hundred and five"), anything
+    """A goal's object as the question says it: a number in numerals ("105" for "one hundred and five"), anything
     else as it was said ("there", not its entry "pose")."""
     obj = str(g["object"])
     words = (g.get("words") or "").split()[1:]
@@ -64,8 +64,8 @@ def _object_said(g: dict[str, Any]) -> str:
 
 def said_as(goals: list[dict[str, Any]], lexicon: dict[str, list[dict[str, Any]]], command: str = "") -> str:
     """What ``goals`` would make the robot do, in words, as the question says it: the verb as said, and where the
-    verb is more than one skill's ("write": the digits' and the letters'), the kind of object by the skill's own
-    cue word (the one the command said, else its first): "write the number 6", "draw the letter a, lower case",
+    verb is more than one skill's ("write": two skills'), the kind of object by the skill's own
+    cue word (the one the command said, else its first): "write the number 6",
     "write the numbers 4 and 2, 30 mm tall", "do circle"."""
     said = command.lower().split()
     parts: list[str] = []

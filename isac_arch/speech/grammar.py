@@ -9,9 +9,9 @@ dictionary does not have, and no pronunciation is configured for, cannot be hear
 A skill's phrase reader (the lexicon's ``"phrase"`` category: a function, which no grammar can be read out of)
 is heard where it reads whole numbers said in words: the grammar asks it to read :data:`NUMBER_PROBES`
 ("twelve", "one hundred and five", "two thousand and twenty six"), and a skill whose reader reads each to its
-digits gets :func:`number_rules` (every whole number below a million, in words) as an object: "write
-twelve", "write one hundred and five" (alone in its clause: "write twelve and write five"). A skill's own cue words before an object are heard too (the writing
-skill's "number", "digit": "write the number twelve").
+numerals gets :func:`number_rules` (every whole number below a million, in words) as an object: "write
+twelve", "write one hundred and five" (alone in its clause: "write twelve and write five"). A skill's own cue
+words before an object are heard too (the writing skill's "number": "write the number twelve").
 
 The recogniser says numbers in words; :func:`to_command_text` writes a size's number in numerals, as the
 parser takes it ("thirty millimetres" -> "30 millimetres").
@@ -94,15 +94,15 @@ def goals_meaning(lexicon: dict[str, list[dict[str, Any]]]) -> Callable[[str], A
 
 
 def reads_numbers(reader: Callable[[list[str]], Any]) -> bool:
-    """Whether a phrase reader reads whole numbers said in words (each of :data:`NUMBER_PROBES` to its digits,
+    """Whether a phrase reader reads whole numbers said in words (each of :data:`NUMBER_PROBES` to its numerals,
     taking all its words): then its skill hears :func:`number_rules`."""
-    for said, digits in NUMBER_PROBES.items():
+    for said, numerals in NUMBER_PROBES.items():
         toks = said.split()
         try:
             got = reader(toks)
         except Exception:  # a reader that refuses a probe reads no numbers
             return False
-        if not (isinstance(got, tuple) and len(got) == 2 and str(got[0]) == digits and got[1] == len(toks)):
+        if not (isinstance(got, tuple) and len(got) == 2 and str(got[0]) == numerals and got[1] == len(toks)):
             return False
     return True
 
