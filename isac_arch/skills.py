@@ -24,7 +24,7 @@ import importlib
 import logging
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
-from typing import TYPE_CHECKING, Any, Callable, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from pydantic import BaseModel
@@ -46,6 +46,10 @@ __all__ = [
     "Execution",
     "Outcome",
     "ObserverAction",
+    "MEMORY_HOOK",
+    "MemoryModel",
+    "MemoryView",
+    "LtmMemoryView",
     "Skill",
     "SkillError",
     "TeachingPath",
@@ -208,8 +212,74 @@ class Outcome:
     actions: list[ObserverAction] = field(default_factory=list)
 
 
+#: the optional method of a skill that is given a view of long-term memory before it learns (:class:`MemoryView`)
+MEMORY_HOOK = "use_memory"
+
+
+@dataclass(frozen=True)
+class MemoryModel:
+    """One labelled behaviour model a :class:`MemoryView` lists: what it is, without its arrays.
+
+    ``created`` tells apart models of the same id in two memory files (ids restart in every file): a cache
+    keyed by ``(id, created)`` never mixes them; ``label`` is the label as it stands now (after any relabel)."""
+
+    id: str
+    label: str
+    person: str | None
+    created: float
+
+
+@runtime_checkable
+class MemoryView(Protocol):
+    """What a skill's :data:`MEMORY_HOOK` (``use_memory(view)``) is given: the experience of the person teaching.
+
+    ``person`` is who teaches the episode about to be learned (``meta.person``; ``isac teach --by``);
+    ``skill`` the skill's name. :meth:`models` lists this person's labelled behaviour models of the skill as they
+    stand now (a relabel or a confirmation shows at the next learning); :meth:`arrays` gives a listed model's
+    arrays. A view is good for one learning; reading the arrays may cost a memory request, so a skill computes
+    what it needs of a model once and keeps it by ``(id, created)``."""
+
+    person: str
+    skill: str
+
+    def models(self) -> list[MemoryModel]:
+        """The person's labelled behaviour models of the skill, oldest first."""
+        ...
+
+    def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:
+        """The arrays of a listed model (None: not at hand in this view; ask again at a later learning)."""
+        ...
+
+
+class LtmMemoryView:
+    """A :class:`MemoryView` read straight from an open long-term memory file (``store``: an
+    :class:`~isac_arch.memory.ltm.LtmStore`): what a benchmark or a test gives a skill; the central executive
+    gives one it fetched through the memory agent."""
+
+    def __init__(self, store: Any, person: str, skill: str):
+        self.store, self.person, self.skill = store, person, skill
+
+    def models(self) -> list[MemoryModel]:
+        return [MemoryModel(e.id, e.label, (e.meta or {}).get("person"), float(e.created))
+                for e in self.store.list(memory="procedural", kind="behaviour_model", skill=self.skill,
+                                         status="labelled", person=self.person)
+                if e.label is not None]
+
+    def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:
+        try:
+            return dict(self.store.get(model_id, skip_prefix="png_").arrays)
+        except KeyError:
+            return None
+
+
 class Skill:
-    """Base class of a skill. Override the class attributes and the methods below."""
+    """Base class of a skill. Override the class attributes and the methods below.
+
+    Optional hook: a skill that reads with its experience defines ``use_memory(view)`` (:data:`MEMORY_HOOK`):
+    before each learning the executive calls it with a :class:`MemoryView` of the teaching person's labelled
+    models of the skill, or with None (no person named, or the memory unavailable), and the skill's next
+    :meth:`learn` may read it.
+    """
 
     #: unique name, e.g. "writing"
     name: ClassVar[str] = ""
@@ -225,6 +295,9 @@ class Skill:
     model_schema: ClassVar[type[BaseModel] | None] = None
     #: names of the observers (``isac_arch.observers`` entry points) whose readings its assess and outcome get
     observers: ClassVar[tuple[str, ...]] = ()
+    #: the arrays of its behaviour models its memory hook reads (:class:`MemoryView.arrays`; empty: all of them
+    #: but the pictures): the executive fetches and holds only these
+    memory_arrays: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: dict[str, Any] | None = None, *, body: BodySpec | None = None):
         self.config = dict(config or {})

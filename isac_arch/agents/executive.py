@@ -34,12 +34,16 @@ from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
 from ..messages import Event, LearnArgs, NoArgs, Reply, json_safe
 from ..skills import (
-    Episode, Execution, Goal, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError, StoredModel, discover_skills)
+    MEMORY_HOOK, Episode, Execution, Goal, MemoryModel, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError,
+    StoredModel, discover_skills)
 
 __all__ = ["CentralExecutiveAgent", "STATES", "plan_arrays"]
 
 #: figures a skill returns are stored with the model as uint8 arrays named ``png_<name>``
 PNG_PREFIX = "png_"
+
+#: a memory view's models whose arrays are not yet at hand are fetched this many requests at a time
+MEMORY_FETCH_BATCH = 16
 
 #: the states of a command, in order (``idle`` between commands)
 STATES = ("idle", "retrieving", "planning", "rehearsing", "handing_over", "executing", "assessing", "storing")
@@ -95,6 +99,8 @@ class CentralExecutiveAgent(Agent):
         self.current: Task | None = None
         self.learned = 0
         self._exec: tuple[str, Future] | None = None  # the execution under way: its id, and what ends it
+        #: per skill, the (id, created) of the models whose arrays a memory view gave it and it learned with
+        self._memory_given: dict[str, set[tuple[str, float]]] = {}
         # commands an executive before this one took and never answered (it was killed): answered now
         self.spawn(self._answer_orphans())
 
@@ -191,8 +197,13 @@ class CentralExecutiveAgent(Agent):
             self.publish_event("label_needed", {"episode": episode_id, "reason": f"no skill learns {ep.kind!r}"},
                                request_id=request_id)
         for skill in takers:
+            view = None
+            if callable(getattr(skill, MEMORY_HOOK, None)):
+                view = yield from self._memory_view(skill, ep, request_id)
             t0 = time.perf_counter()
             try:
+                if callable(getattr(skill, MEMORY_HOOK, None)):
+                    getattr(skill, MEMORY_HOOK)(view)
                 learned = skill.learn(ep)
             except (SkillError, ValueError) as exc:
                 # the demonstration stays in episodic LTM, unlabelled: nothing recorded is lost
@@ -210,6 +221,8 @@ class CentralExecutiveAgent(Agent):
                                    request_id=request_id)
                 continue
             dt = time.perf_counter() - t0
+            if view is not None:  # the skill learned with these models' arrays: later views list them without
+                self._memory_given.setdefault(skill.name, set()).update(view.fetched)
             arrays_out = dict(learned.arrays)
             for name, png in learned.figures.items():
                 arrays_out[PNG_PREFIX + name] = np.frombuffer(png, dtype=np.uint8)
@@ -247,6 +260,37 @@ class CentralExecutiveAgent(Agent):
                     "text": f"I learned a movement ({mid}) but could not tell what it means: "
                             f"`isac memory relabel {mid} LABEL` teaches me"}, request_id=request_id)
         return ids
+
+    def _memory_view(self, skill: Skill, episode: Episode, request_id: str | None) -> Iterator[Any]:
+        """The view of long-term memory a skill's memory hook is given before it learns ``episode``
+        (:class:`~isac_arch.skills.MemoryView`): the skill's labelled behaviour models that the episode's person
+        taught, listed as they stand now; None when no person is named or LTM does not answer.
+
+        A model's arrays (those the skill's ``memory_arrays`` names; all but its pictures if none) are fetched
+        until a learning with them succeeded, then no more: the skill keeps what it needs of them. The requests
+        go out together, :data:`MEMORY_FETCH_BATCH` at a time, and the loop goes on while they are answered."""
+        person = episode.meta.get("person")
+        if not isinstance(person, str) or not person:
+            return None
+        try:
+            entries = yield self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill.name,
+                                          status="labelled", person=person, meta=False)
+            models = [MemoryModel(str(e["id"]), str(e["label"]), person, float(e["created"]))
+                      for e in entries if e.get("label")]
+            given = self._memory_given.get(skill.name, set())
+            new = [m for m in models if (m.id, m.created) not in given]
+            wanted = tuple(getattr(skill, "memory_arrays", ()) or ())
+            arrays: dict[str, dict[str, np.ndarray]] = {}
+            for i in range(0, len(new), MEMORY_FETCH_BATCH):
+                chunk = new[i:i + MEMORY_FETCH_BATCH]
+                got = yield self.gather([self.ltm.get(m.id, skip_prefix=PNG_PREFIX) for m in chunk])
+                for m, (_, a) in zip(chunk, got):
+                    arrays[m.id] = {k: v for k, v in a.items() if not wanted or k in wanted}
+        except (LtmError, QueryFailed) as exc:
+            self.bb.error("memory_unavailable", f"skill {skill.name!r} learns {episode.id} without {person}'s "
+                          f"models: long-term memory did not give them ({exc})", request_id=request_id)
+            return None
+        return _FetchedView(person, skill.name, models, arrays)
 
     def _label_changed(self, d: dict[str, Any]) -> Iterator[Any]:
         """A person relabelled a behaviour model: its episode and the semantic memory follow."""
@@ -592,6 +636,22 @@ class CentralExecutiveAgent(Agent):
         """Learn (again) from a stored episode, e.g. after a skill was installed."""
         ids = yield from self._learn(str(args["episode"]))
         return {"models": ids}
+
+
+class _FetchedView:
+    """A :class:`~isac_arch.skills.MemoryView` of what the executive fetched from LTM for one learning: the
+    person's labelled models and the arrays of those the skill has not learned with yet (``fetched``)."""
+
+    def __init__(self, person: str, skill: str, models: list[MemoryModel], arrays: dict[str, dict[str, np.ndarray]]):
+        self.person, self.skill = person, skill
+        self._models, self._arrays = models, arrays
+        self.fetched = {(m.id, m.created) for m in models if m.id in arrays}
+
+    def models(self) -> list[MemoryModel]:
+        return list(self._models)
+
+    def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:
+        return self._arrays.get(model_id)
 
 
 def _rehearsal(data: dict[str, Any], a: dict[str, np.ndarray]) -> Rehearsal:

@@ -28,7 +28,9 @@ from isac_arch.skills import Episode, Goal, Learned, Plan, Rehearsal, Verdict
 from isac_handwriting.skill import WRITE_ACTIONS, HandwritingSkill, embed_full, observed_strokes
 
 if TYPE_CHECKING:
-    from .recognition import Recogniser
+    from isac_arch.skills import MemoryView
+
+    from .recognition import MemoryReader, Recogniser
 
 # The learning, recognition and kinematics modules (scikit-learn, MuJoCo: a second of CPU to import) are imported
 # where they are used: the goal and speech agents load this class for its lexicon only, in every group started
@@ -240,6 +242,8 @@ class WritingSkill(HandwritingSkill):
     episode_kinds = ("demonstration",)
     model_schema = WritingModelMeta
     observers = ("page",)  # the ink on the page (isac_handwriting.page:PageObserver)
+    #: what its memory reading reads of a stored model: the knowledge model's embedding and the contact
+    memory_arrays = ("km.embedding01_", "contact")
 
     def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
         super().__init__(config, body=body)
@@ -247,6 +251,13 @@ class WritingSkill(HandwritingSkill):
         self.use_tesseract = bool(c.get("use_tesseract", True))
         self.threshold = c.get("threshold")
         self._recogniser: Recogniser | None = None
+        #: reading with memory (issue 28): where the person's models are placed and how much their vote weighs
+        self.memory_space = str(c.get("memory_space", "reader"))
+        self.memory_weight = float(c.get("memory_weight", 1.0))
+        self.memory_alpha = float(c.get("memory_alpha", 0.05))
+        self.memory_bandwidth = c.get("memory_bandwidth")
+        self._memory_reader: MemoryReader | None = None
+        self._memory: MemoryView | None = None
 
     @property
     def recogniser(self) -> Recogniser:
@@ -255,6 +266,23 @@ class WritingSkill(HandwritingSkill):
 
             self._recogniser = Recogniser(use_tesseract=self.use_tesseract, threshold=self.threshold)
         return self._recogniser
+
+    @property
+    def memory_reader(self) -> MemoryReader:
+        """The reader of the person's labelled models (its places of stored models kept for the skill's life)."""
+        if self._memory_reader is None:
+            from isac_skill_writing.recognition import MemoryReader
+
+            self._memory_reader = MemoryReader(self.recogniser, space=self.memory_space,
+                                               bandwidth=self.memory_bandwidth, weight=self.memory_weight,
+                                               alpha=self.memory_alpha)
+        return self._memory_reader
+
+    def use_memory(self, view: MemoryView | None) -> None:
+        """The skill's memory hook (:data:`isac_arch.skills.MEMORY_HOOK`): the next :meth:`learn` reads the
+        demonstration with the teaching person's labelled models of ``view`` beside the general readers
+        (:class:`~isac_skill_writing.recognition.MemoryReader`); None: with the general readers alone."""
+        self._memory = view
 
     # ------------------------------------------------------------------------------------ learning
     def learn(self, episode: Episode) -> Learned:
@@ -270,6 +298,9 @@ class WritingSkill(HandwritingSkill):
         t2 = time.perf_counter()
         Y = embed_full(km.embedding01_, contact)
         rec = self.recogniser.recognise(Y, contact)
+        memory = None
+        if self._memory is not None:  # the person's own models beside the general readers
+            rec, memory = self.memory_reader.read(Y, contact, rec, self._memory)
         t3 = time.perf_counter()
         kp, mp, dp, arrays = self.model_arrays(km, mm, pen_dmp, t, contact)
         ev = rec.template
@@ -284,6 +315,7 @@ class WritingSkill(HandwritingSkill):
             "tesseract": None if rec.tesseract is None else {
                 "label": rec.tesseract.label, "confidence": float(rec.tesseract.confidence),
                 "per_orientation": list(rec.tesseract.readings), "raw": list(rec.tesseract.raw)},
+            "memory": None if memory is None else memory.to_meta(),
         }
         timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3,
                    "labelling_ms": (t3 - t2) * 1e3}
@@ -295,6 +327,8 @@ class WritingSkill(HandwritingSkill):
         }
         evidence = {"template_label": ev.label, "tesseract_label": rec.tesseract_label, "best": rec.best,
                     "tesseract_consulted": rec.tesseract_consulted,
+                    "memory_models": 0 if memory is None else memory.models,
+                    "memory_disagrees": bool(memory is not None and memory.disagree),
                     "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
                     "labelling_ms": timings["labelling_ms"]}
         return Learned(label=rec.label, confidence=float(rec.confidence), meta=meta.model_dump(), arrays=arrays,

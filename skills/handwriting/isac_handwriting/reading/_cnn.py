@@ -198,6 +198,14 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         """Probabilities of shape (n, 10)."""
         return np.exp(self.predict_log_proba(X))
 
+    def embed(self, Y: ArrayLike, pen_down: ArrayLike) -> NDArray:
+        """The hidden layer's activity (array of shape (hidden,)) for one knowledge model (``Y`` (N, 2), ``pen_down``
+        (N,)): the network's own description of the picture, where pictures of one class lie together (a reader
+        with memory finds a person's stored models near a new one there)."""
+        self._check_fitted()
+        x = ink_picture(ink_strokes(np.asarray(Y), np.asarray(pen_down)))[None]
+        return _forward(self.coefs_, x, keep=True)[1][-1][0].astype(float)
+
     def predict(self, X: ArrayLike) -> NDArray:
         """Most probable digit, shape (n,)."""
         return self.predict_log_proba(X).argmax(1)

@@ -74,11 +74,24 @@ class SessionMemory:
 
     ``store`` is an open :class:`~isac_arch.memory.ltm.LtmStore` (read it; the bench writes); ``person`` the
     writer's name as ``isac teach --by`` stores it (``meta.person`` of their entries: ``store.list(person=...)``);
-    ``skill`` the skill's name (its entries' ``skill``)."""
+    ``skill`` the skill's name (its entries' ``skill``). It is an :class:`isac_arch.skills.MemoryView` too
+    (:meth:`models`, :meth:`arrays`), the view the central executive gives a skill."""
 
     store: Any
     person: str
     skill: str
+
+    def models(self) -> list[Any]:
+        """The person's labelled models of the skill (:meth:`isac_arch.skills.MemoryView.models`)."""
+        from isac_arch.skills import LtmMemoryView
+
+        return LtmMemoryView(self.store, self.person, self.skill).models()
+
+    def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:
+        """A listed model's arrays (:meth:`isac_arch.skills.MemoryView.arrays`)."""
+        from isac_arch.skills import LtmMemoryView
+
+        return LtmMemoryView(self.store, self.person, self.skill).arrays(model_id)
 
 
 def default_cache_dir() -> Path:

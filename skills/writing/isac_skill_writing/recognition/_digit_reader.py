@@ -128,6 +128,22 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         """
         return self.predict_proba(reader_features(ink_strokes(np.asarray(Y), np.asarray(pen_down)))[None])[0]
 
+    def embed(self, Y: ArrayLike, pen_down: ArrayLike, *, space: str = "hidden") -> NDArray:
+        """Where one knowledge model (``Y`` (N, 2), ``pen_down`` (N,)) lies in the reader's own space: array of shape
+        (n,), of unit length.
+
+        ``space``: ``"hidden"`` (the default) the hidden layers of its networks, each of unit length,
+        concatenated (what the networks learned to tell the classes apart by; n = hidden x networks);
+        ``"features"`` the standardised reader features (n = N_READER_FEATURES)."""
+        self._check_fitted()
+        Z = (reader_features(ink_strokes(np.asarray(Y), np.asarray(pen_down))) - self.mean_) / self.scale_
+        if space == "features":
+            return Z / (np.linalg.norm(Z) + 1e-9)
+        if space != "hidden":
+            raise ValueError(_ERR_PARAM.format(name="space", want="'hidden' or 'features'", got=space))
+        hs = [np.maximum(Z[VIEWS[view]] @ W1 + b1, 0.0) for view, (W1, b1, _, _) in zip(self.views, self.coefs_)]
+        return np.concatenate([h / (np.linalg.norm(h) + 1e-9) for h in hs]) / np.sqrt(len(hs))
+
     # -- the shipped file: float16 weights, no pickles ------------------------------------------
     def save(self, path: str | Path, *, picture_net: Any = None, **meta: ArrayLike) -> Path:
         """Write the fitted reader (and ``meta`` arrays, stored as ``meta_<name>``) to an ``.npz``; with
