@@ -260,9 +260,9 @@ class LtmMemoryView:
         self.store, self.person, self.skill = store, person, skill
 
     def models(self) -> list[MemoryModel]:
-        return [MemoryModel(e.id, e.label, (e.meta or {}).get("person"), float(e.created))
+        return [MemoryModel(e.id, e.label, self.person, float(e.created))
                 for e in self.store.list(memory="procedural", kind="behaviour_model", skill=self.skill,
-                                         status="labelled", person=self.person)
+                                         status="labelled", person=self.person, meta=False)
                 if e.label is not None]
 
     def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:

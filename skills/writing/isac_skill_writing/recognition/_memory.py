@@ -98,8 +98,11 @@ class MemoryReader:
         self.bandwidth = float(bandwidth if bandwidth is not None else MEMORY_SPACES[space])
         self.weight = float(weight)
         self.alpha = float(alpha)
-        #: (model id, created) -> its place in the space: each stored model is placed once
-        self.places_: dict[tuple[str, float], np.ndarray] = {}
+        #: (model id, created) -> its row in :attr:`matrix_`: each stored model is placed once
+        self.places_: dict[tuple[str, float], int] = {}
+        #: the places, one unit-length row per model placed (rows added as models are)
+        self.matrix_ = np.zeros((0, 0))
+        self._new: list[np.ndarray] = []
 
     def embed(self, Y: np.ndarray, pen_down: np.ndarray) -> np.ndarray:
         """The place of one knowledge model (``Y`` (N, 2), ``pen_down`` (N,)) in the space: array of shape (n,)."""
@@ -113,9 +116,9 @@ class MemoryReader:
             raise ValueError(f"MemoryReader space {self.space!r}: the recogniser has no digit reader")
         return rec.reader_.embed(Y, pen_down, space="hidden" if self.space == "reader" else "features")
 
-    def place(self, view: Any, model: Any) -> np.ndarray | None:
-        """The place of a listed model (``view.models()``' item), from the cache or computed from its arrays
-        (None: its arrays are not at hand, or hold no knowledge model)."""
+    def place(self, view: Any, model: Any) -> int | None:
+        """The row of :attr:`matrix_` of a listed model (``view.models()``' item), placed from its arrays the first
+        time (None: its arrays are not at hand, or hold no knowledge model)."""
         key = (model.id, float(model.created))
         got = self.places_.get(key)
         if got is None:
@@ -126,11 +129,18 @@ class MemoryReader:
 
             contact = np.asarray(arrays["contact"], bool)
             try:
-                got = self.embed(embed_full(np.asarray(arrays["km.embedding01_"], float), contact), contact)
+                v = self.embed(embed_full(np.asarray(arrays["km.embedding01_"], float), contact), contact)
             except ValueError:  # too little ink to place: it is not a prototype
                 return None
-            self.places_[key] = got
+            got = self.places_[key] = len(self.matrix_) + len(self._new)
+            self._new.append(v)
         return got
+
+    def _matrix(self) -> np.ndarray:
+        if self._new:
+            self.matrix_ = np.vstack([self.matrix_.reshape(-1, len(self._new[0])), np.stack(self._new)])
+            self._new = []
+        return self.matrix_
 
     def read(self, Y: np.ndarray, pen_down: np.ndarray, general: Recognition, view: Any) -> tuple[Recognition,
                                                                                                   MemoryReading]:
@@ -145,9 +155,10 @@ class MemoryReader:
         if not places:
             return general, reading
         x = self.embed(Y, pen_down)
-        P = np.stack([p for _, p in places])
-        y = np.array([int(m.label) for m, _ in places])
-        d = np.linalg.norm(P - x, axis=1)
+        rows = np.fromiter((p for _, p in places), int, len(places))
+        y = np.fromiter((int(m.label) for m, _ in places), int, len(places))
+        # unit vectors: |a - b|^2 = 2 - 2 a.b (one product with the places, no copy of them)
+        d = np.sqrt(np.maximum(2.0 - 2.0 * (self._matrix() @ x)[rows], 0.0))
         k = np.exp(-(d / self.bandwidth) ** 2)
         vote = np.bincount(y, weights=k, minlength=10)
         q = (self.alpha + vote) / (10 * self.alpha + vote.sum())
