@@ -76,10 +76,15 @@ def test_the_counts_add_up(run):
     # 11 demonstrations: one after the first ten, its corrections counted per 50
     assert r["n_after_ten"] == 1
     assert r["corrections_per_50_after_ten"] == pytest.approx(50 * rows[10]["correction"])
-    # today's recogniser reads no memory: its one reading is also the writer-independent one
-    assert r["recogniser"]["reads_memory"] is False
-    assert all(x["writer_independent"] == x["read"] for x in rows) and r["first_vs_writer_independent"] == 0.0
-    assert r["judged"]["first_vs_writer_independent"]["met"] is True
+    # the writing skill reads with memory (issue 28): learned again without it for the writer-independent
+    # reading, which the session's first demonstration (nothing in memory yet) is read as
+    assert r["recogniser"]["reads_memory"] is True
+    assert rows[0]["writer_independent"] == rows[0]["read"]
+    # the writer's 3 comes after the same shape the person said is 8 (the seeded order): the readers read 3,
+    # the person's own model of that shape says 8, and the robot asks rather than guesses
+    said, real = next(x for x in rows if x["id"] == MISLABELLED), next(x for x in rows if x["label"] == "3")
+    assert said["index"] < real["index"] and real["writer_independent"] == "3"
+    assert real["question"] and real["correction"]
 
 
 def test_the_demonstrations_are_cached_and_taught_alike(run, session_file, tmp_path):

@@ -28,7 +28,7 @@ demonstration is learned, a skill that has a method named :data:`MEMORY_HOOK` (`
 ``use_memory(SessionMemory(store, person, skill))``, the session's memory as it stands (every earlier
 demonstration of this person, labelled or corrected); the same demonstration is then learned again after
 ``use_memory(None)``, which is the writer-independent reading the ``--check`` compares the first demonstrations
-with. A skill without the method (today's writing skill: its recogniser reads no memory) is measured as it is:
+with. A skill without the method (the writing skill before it read memory, issue 28) is measured as it is:
 its one reading is both, and the result says so (``recogniser.reads_memory``).
 
 The module imports numpy only at its top (``isac --help`` lists its verb,
