@@ -62,7 +62,11 @@ DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K",
                           # case words a skill may have
                           "uppercase": "AH P ER K EY S", "lowercase": "L OW ER K EY S"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
-FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability")
+FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability",
+            "loop_ratio", "loop_worst")
+#: the phone loop's search, in each listener (an unconstrained decode: any phone after any, by the acoustic
+#: model's phone bigram): what the grammar's hypothesis is measured against
+_LOOP = "phones"
 # the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
 # (it is decoded once its end is known), no third lattice pass (it made ungrammatical endings), and a word
 # insertion penalty that keeps "seven" from becoming "three and one"
@@ -158,6 +162,7 @@ class Recogniser:
         d0 = self.decoders[0]
         for d in self.decoders:
             d.add_jsgf_string("isac", self.grammar.jsgf)
+            d.add_allphone_file(_LOOP, str(md / "en-us-phone.lm.bin"))
             d.activate_search("isac")
         self.logmath = d0.get_logmath()
         self._lock = threading.Lock()
@@ -272,14 +277,50 @@ class Recogniser:
         nf = max(1, d.n_frames())
         if h is None or not h.hypstr:
             return {"words": "", "frames": nf}
-        costs = []
+        costs, spans, total = [], [], 0
         for s in d.seg():
-            if s.start_frame < 0 or s.word.startswith(("<", "[", "(")):
+            if s.start_frame < 0:
+                continue
+            a = self.logmath.log(max(s.ascore, 1e-300))
+            total += a
+            if s.word.startswith(("<", "[", "(")):
                 continue
             n = max(1, s.end_frame - s.start_frame + 1)
-            costs.append((-self.logmath.log(max(s.ascore, 1e-300)) / 1e4 / n, n))
+            costs.append((-a / 1e4 / n, n))
+            spans.append((s.start_frame, s.end_frame, a))
         score = self.logmath.log(max(h.score, 1e-300)) / 1e4 / nf
-        return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf}
+        return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf, "spans": spans, "ascore": total}
+
+    def _loop_ratio(self, d: Any, raw: bytes, a: dict[str, Any]) -> tuple[float, float]:
+        """How far the grammar's hypothesis ``a`` (decoded by ``d``) stands under the phone loop's decode of
+        the same sound, in the logmath's units a frame (log base 1.0001): over the whole utterance, and over
+        its worst word (the loop's score over a word's frames, each phone's spread evenly over its own).
+
+        A grammar decode always ends in a sentence of the grammar, so its own score says little about whether
+        that sentence was said; the phone loop, bound by no grammar, scores what the sound best is. A
+        hypothesis that scores almost as well is acoustically sound; a garbled one falls far below (the
+        likelihood ratio of utterance verification)."""
+        d.activate_search(_LOOP)
+        try:
+            d.start_utt()
+            d.process_raw(raw, full_utt=True)
+            d.end_utt()
+            nf = max(1, d.n_frames())
+            per = np.zeros(nf + 1)
+            loop = 0.0
+            for s in d.seg():
+                if s.start_frame < 0:
+                    continue
+                v = self.logmath.log(max(s.ascore, 1e-300))
+                loop += v
+                e = min(s.end_frame, nf)
+                per[s.start_frame:e + 1] += v / max(1, e - s.start_frame + 1)
+        finally:
+            d.activate_search("isac")
+        ratio = (a["ascore"] - loop) / nf
+        worst = min(((v - per[sf:min(ef, nf) + 1].sum()) / max(1, ef - sf + 1) for sf, ef, v in a["spans"]),
+                    default=ratio)
+        return float(ratio), float(worst)
 
     def recognise(self, pcm: np.ndarray, snr_db: float = float("nan"), *,
                   second_below: float | None = None) -> Recognised:
@@ -295,6 +336,7 @@ class Recogniser:
             snr_db = cap if math.isnan(snr_db) else min(snr_db, cap)
         with self._lock:  # a decoder is one search at a time
             a = self._decode(self.decoders[0], raw)
+        by = self.decoders[0]  # the listener whose hypothesis is kept
         seconds = len(pcm) / 16000.0
         fallback = not a["words"] or self.meaning(to_command_text(a["words"])) is None
         if fallback:
@@ -303,9 +345,11 @@ class Recogniser:
             with self._lock:
                 b = self._decode(self.decoders[1], raw)
             if b["words"] and self.meaning(to_command_text(b["words"])) is not None:
-                a = b
+                a, by = b, self.decoders[1]
         if not a["words"]:
             return Recognised("", "", 0.0, seconds=seconds)
+        with self._lock:
+            loop_ratio, loop_worst = self._loop_ratio(by, raw, a)
         text = to_command_text(a["words"])
         mine = self.meaning(text)
         costs = a["costs"] or [(0.0, 1)]
@@ -316,7 +360,8 @@ class Recogniser:
              "snr_db": float(np.clip(snr_db, -10.0, 40.0)) if math.isfinite(snr_db) else 40.0,
              "n_words": float(len(a["words"].split())),
              "frames_per_word": float(sum(n for _, n in costs) / max(1, len(costs))),
-             "reliability": word_reliability(text, self.reliability)}
+             "reliability": word_reliability(text, self.reliability),
+             "loop_ratio": loop_ratio, "loop_worst": loop_worst}
         if mine is None:
             return Recognised(a["words"], text, 0.0, [], f, seconds)
         if fallback:

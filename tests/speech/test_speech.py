@@ -159,6 +159,27 @@ def test_real_recordings_of_people_are_read_right():
         assert rec.recognise(us[0].pcm, us[0].snr_db).words == said, f
 
 
+def test_the_phone_loop_ratio_separates_a_right_decode_from_a_garbled_one():
+    """Issue 27: the grammar decode's score against an unconstrained phone loop's. A real recording ("go forward
+    ten meters") decoded by its own grammar stands close to the loop; decoded by a grammar of other words (it
+    still ends in some sentence of them) it falls far below, over the whole utterance and at its worst word."""
+    if not (TESTDATA / "goforward.raw").exists():
+        pytest.skip("pocketsphinx-testdata is not installed (make setup installs it)")
+    from isac_arch.speech.decoder import Recogniser
+
+    f, said, pcm, jsgf = real_recordings()[0]
+    wrong = ("#JSGF V1.0;\ngrammar wrong;\npublic <w> = <word>+;\n"
+             "<word> = write | six | print | three | and | four | wave | hello | draw | circle;\n")
+    right = Recogniser({}, jsgf=jsgf, meaning=lambda t: t, confidence_file=None).recognise(pcm)
+    garbled = Recogniser({}, jsgf=wrong, meaning=lambda t: t, confidence_file=None).recognise(pcm)
+    assert right.words == said and garbled.words and garbled.words != said, (right.words, garbled.words)
+    r, g = right.features, garbled.features
+    assert r["loop_ratio"] < 0 and r["loop_worst"] <= r["loop_ratio"]  # the loop scores best: it is bound by nothing
+    # measured: -4.9 / -19.6 against -26.5 / -84.6 (log base 1.0001 a frame)
+    assert r["loop_ratio"] - g["loop_ratio"] > 10.0, (r["loop_ratio"], g["loop_ratio"])
+    assert r["loop_worst"] - g["loop_worst"] > 30.0, (r["loop_worst"], g["loop_worst"])
+
+
 def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
     rng = np.random.default_rng(1)
     pcm = add_noise(synthesise("write three thirty millimetres tall", "en-us", 170, 50), 20.0, rng)
