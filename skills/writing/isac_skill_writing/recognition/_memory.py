@@ -46,6 +46,8 @@ MEMORY_ARRAYS = ("km.embedding01_", "contact")
 #: a vote of at least this for a class (a model of the person about the bandwidth away, or nearer) that is not the
 #: reading's is a disagreement of the person's models with the reading: the robot asks
 DISAGREE_VOTE = 0.5
+#: the labels the memory reads (a model labelled otherwise is not a digit's prototype) -> their class
+_CLASSES = {str(c): c for c in range(10)}
 _ERR_SPACE = "MemoryReader space: expected one of {want}, got {got!r}"
 
 
@@ -147,18 +149,24 @@ class MemoryReader:
         """The reading of a demonstration (``Y``, ``pen_down``) that the general readers read as ``general``, with
         the person's models of ``view`` (a :class:`~isac_arch.skills.MemoryView`): the combined
         :class:`Recognition` (its label None below the threshold: ask) and what the models said."""
-        models = [m for m in view.models() if m.label is not None and m.label.isdigit() and len(m.label) == 1]
-        places = [(m, self.place(view, m)) for m in models]
-        places = [(m, p) for m, p in places if p is not None]
-        reading = MemoryReading(models=len(places), general_best=general.best,
+        models, rows, ys = [], [], []
+        for m in view.models():  # one pass: a thousand models cost a millisecond here
+            c = _CLASSES.get(m.label)
+            r = None if c is None else self.places_.get((m.id, float(m.created)))
+            if c is not None and r is None:
+                r = self.place(view, m)
+            if r is not None:
+                models.append(m)
+                rows.append(r)
+                ys.append(c)
+        reading = MemoryReading(models=len(models), general_best=general.best,
                                 general_confidence=float(general.confidence))
-        if not places:
+        if not models:
             return general, reading
         x = self.embed(Y, pen_down)
-        rows = np.fromiter((p for _, p in places), int, len(places))
-        y = np.fromiter((int(m.label) for m, _ in places), int, len(places))
+        y = np.asarray(ys, int)
         # unit vectors: |a - b|^2 = 2 - 2 a.b (one product with the places, no copy of them)
-        d = np.sqrt(np.maximum(2.0 - 2.0 * (self._matrix() @ x)[rows], 0.0))
+        d = np.sqrt(np.maximum(2.0 - 2.0 * (self._matrix() @ x)[np.asarray(rows, int)], 0.0))
         k = np.exp(-(d / self.bandwidth) ** 2)
         vote = np.bincount(y, weights=k, minlength=10)
         q = (self.alpha + vote) / (10 * self.alpha + vote.sum())
@@ -168,7 +176,7 @@ class MemoryReader:
         best = str(int(p.argmax()))
         conf = float(p.max())
         near = np.argsort(d)[:3]
-        reading.nearest = [{"model": places[i][0].id, "label": places[i][0].label, "distance": round(float(d[i]), 4)}
+        reading.nearest = [{"model": models[i].id, "label": models[i].label, "distance": round(float(d[i]), 4)}
                            for i in near]
         reading.vote = [float(v) for v in vote]
         m = int(vote.argmax())
