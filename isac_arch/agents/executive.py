@@ -264,7 +264,8 @@ class CentralExecutiveAgent(Agent):
     def _memory_view(self, skill: Skill, episode: Episode, request_id: str | None) -> Iterator[Any]:
         """The view of long-term memory a skill's memory hook is given before it learns ``episode``
         (:class:`~isac_arch.skills.MemoryView`): the skill's labelled behaviour models that the episode's person
-        taught, listed as they stand now; None when no person is named or LTM does not answer.
+        taught, listed as they stand now (but those learned from this episode before); None when no person is
+        named or LTM does not answer.
 
         A model's arrays (those the skill's ``memory_arrays`` names; all but its pictures if none) are fetched
         until a learning with them succeeded, then no more: the skill keeps what it needs of them. The requests
@@ -275,8 +276,9 @@ class CentralExecutiveAgent(Agent):
         try:
             entries = yield self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill.name,
                                           status="labelled", person=person, meta=False)
+            # a model learned before from this very episode (learned again: `executive.query learn`) is no evidence
             models = [MemoryModel(str(e["id"]), str(e["label"]), person, float(e["created"]))
-                      for e in entries if e.get("label")]
+                      for e in entries if e.get("label") and e.get("parent") != episode.id]
             given = self._memory_given.get(skill.name, set())
             new = [m for m in models if (m.id, m.created) not in given]
             wanted = tuple(getattr(skill, "memory_arrays", ()) or ())
