@@ -23,9 +23,9 @@ relabel or a confirmation counts from the next demonstration on, with nothing re
 
 The bandwidth ``h`` is about three quarters of the median distance from a person's demonstration to their
 nearest earlier one of the same class, in each space (measured on the development file's held-out writers,
-table in docs/benchmarks.md); ``alpha`` and ``w`` were chosen on half of those writers and hold on the other
-half. On those sessions the combined confidence stays honest: the mean confidence of the labels given, 0.991,
-against their accuracy, 0.992.
+table in docs/benchmarks.md); ``alpha`` and ``w`` were looked at on the same writers, where every setting
+near them reads about as well (a plateau, not a point: docs/benchmarks.md). On those sessions the combined
+confidence stays honest: the mean confidence of the labels given, 0.991, against their accuracy, 0.992.
 """
 
 from __future__ import annotations
