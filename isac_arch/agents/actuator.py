@@ -785,6 +785,8 @@ class ActuatorAgent(Agent):
                 "body": self.body.describe(),
                 "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls, "caught_up": self.caught_up,
                 "resting": self.resting, "rests": self.rests, "rest_publish_hz": self.rest_hz,
+                # braking after it was let go (fast pacing: at most settle_max_s of simulation, at once)
+                "settling": self.pacing == "fast" and ph.time < self.settle_until_sim,
                 "awake_because": None if self.resting else self._awake_because(),
                 "published": dict(self.published), "demand": {k: sorted(v) for k, v in self.demand.items()},
                 "pacing": self.pacing, "control_hz": self.control_hz, "mode": ph.mode,

@@ -4,7 +4,8 @@ Kills: each agent is killed with SIGKILL at a moment of work (a demonstration be
 planned, a movement being written), chosen by a seeded random delay into that moment. For each kill the
 bench measures what the person who asked sees: the seconds from the kill to the answer of the task under way
 (a teach, a spoken command), whether the arm moved after that answer while nobody asked (it is watched for
-``still_s`` once the killed agent is back and the arm has had 0.5 s to brake), whether anything is left
+``still_s`` once the killed agent is back and the arm has braked: 0.5 s, then as long as the actuator says it
+is still braking (its state's ``settling``; at most 5 s)), whether anything is left
 stuck (the executive not idle, the routine loop still executing, the actuator still teaching), and at the
 end whether every LTM entry that was acknowledged (an ``episode_stored`` or ``model_learned`` event) is
 still in the LTM file.
@@ -151,6 +152,21 @@ def _alive_again(g: Any, name: str, old_pid: int | None, timeout: float = 60.0) 
     return True
 
 
+def _braking(g: Any, bound_s: float = 5.0) -> float:
+    """Wait while the arm brakes from a movement cut short (fast pacing simulates its braking, at most
+    settle_max_s of simulation, as fast as the machine lets it: on a loaded one, more than the half second
+    waited before): seconds waited, at most ``bound_s`` (an arm still driven is then measured as it moves)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < bound_s:
+        try:
+            if not g.request("actuator.query", "state", timeout=2.0).data.get("settling"):
+                break
+        except Exception:
+            pass
+        time.sleep(0.05)
+    return time.monotonic() - t0
+
+
 def _stuck(g: Any) -> list[str]:
     out = []
     for name, op, bad in (("executive.query", "state", lambda d: d.get("state") != "idle" or d.get("queued")),
@@ -222,6 +238,7 @@ def _scenario(g: Any, w: _Watch, agent: str, moment: str, task: tuple[str, str, 
                    answer_s=None if m is None else time.monotonic() - t_kill)
     res["restarted"] = _alive_again(g, agent, pid)
     time.sleep(0.5)  # the arm's own braking from a movement cut short is not a motion of its own
+    res["braking_s"] = _braking(g)
     res["moved_after_answer_rad"] = w.motion_rad(still_s)
     res["stuck"] = _stuck(g)
     w.drain_acks()
