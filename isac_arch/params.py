@@ -169,7 +169,7 @@ class NoParams(AgentParams):
 
 
 class GoalParams(AgentParams):
-    confirm_below: float = _real(0.98, ge=0, le=1.0)  # 0: never ask; 1: ask about every spoken command
+    confirm_below: float = _real(0.975, ge=0, le=1.0)  # 0: never ask; 1: ask about every spoken command
     confirm_timeout_s: Seconds = 20.0
     max_questions: int = Field(3, ge=1, le=20)  # about one command, the runners-up included
 

@@ -6,8 +6,11 @@ listeners of different ears: the acoustic model's own frequency scale, and the f
 1.1 (as for a shorter vocal tract: the best single listener on the development seeds, and the best second
 one). The first's best hypothesis is what was heard; the second's, where it means something else, is the
 runner-up. Where the first reaches no end of the grammar (or nothing that parses), the second's is what was
-heard. When the confidence would stay below the goal agent's threshold even if the second agreed, the second
-is not asked then (the robot will ask whatever it says).
+heard. A third listener (the frequency axis stretched by 0.9) is asked whether it means the same: its
+agreement is a feature of the confidence (on dev seed 11 it disagreed with 3 of the 5 clean wrong hypotheses,
+the most confident of them among them, and with 2 of the 43 right ones). When the confidence would stay below
+the goal agent's threshold even if the second (then the third) agreed, it is not asked (the robot will ask
+whatever it says).
 
 After a no, :meth:`Recogniser.more` looks for what else it may have been, up to three meanings not asked
 about yet: the second listener, a third (warp 0.9), then the best two of the heard words with one object word
@@ -31,8 +34,8 @@ another level (x0.1, x3) or decoding the 22050 Hz sound without resampling chang
 recording) and leaves noisier sound as it is: the 20 dB level and the real recordings read the same.
 
 The confidence is a logistic regression (scikit-learn) over what the decodes say about themselves: the
-acoustic cost per frame of the words (their mean and the worst word's), whether the two decodes mean the
-same, the utterance's SNR, its number of words and frames per word, and how reliable its least reliable word
+acoustic cost per frame of the words (their mean and the worst word's), whether the second and the third
+listener mean the same as the first, the utterance's SNR, its number of words and frames per word, and how reliable its least reliable word
 has been (of the hypotheses that held the word on the fitting seed, the share that were right: a heard
 "three" was often a said "six"). It is fitted on synthetic speech of one seed (``isac bench speech --fit``)
 and shipped as ``confidence.json``.
@@ -63,17 +66,16 @@ DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K",
                           "uppercase": "AH P ER K EY S", "lowercase": "L OW ER K EY S"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
 FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability",
-            "loop_ratio", "loop_worst")
-#: the phone loop's search, in each listener (an unconstrained decode: any phone after any, by the acoustic
-#: model's phone bigram): what the grammar's hypothesis is measured against
-_LOOP = "phones"
+            "agree_third")
 # the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
 # (it is decoded once its end is known), no third lattice pass (it made ungrammatical endings), and a word
 # insertion penalty that keeps "seven" from becoming "three and one"
 _SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
 _WARP = 1.1  # the second listener: the frequency axis compressed, as for a shorter vocal tract
-#: the listeners asked only after the first two were refused: off the path to the first answer
-_MORE_WARPS = (0.9, 1.2, 0.8)
+#: the third listener, whose agreement is a feature of the confidence (the frequency axis stretched)
+_THIRD_WARP = 0.9
+#: the listeners asked only after the first hypotheses were refused: off the path to the first answer
+_MORE_WARPS = (1.2, 0.8)
 #: at most this many new hypotheses are looked for after a no (the goal agent asks about three in all)
 _MORE_WANTED = 3
 #: every utterance is decoded no cleaner than this, dB SNR over its speech (white noise added to a cleaner one:
@@ -157,12 +159,13 @@ class Recogniser:
             self._words(full)
         self._kw = kw
         second = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))
+        third = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_THIRD_WARP))
         self._words(second)
-        self.decoders = [full, second]
+        self._words(third)
+        self.decoders = [full, second, third]
         d0 = self.decoders[0]
         for d in self.decoders:
             d.add_jsgf_string("isac", self.grammar.jsgf)
-            d.add_allphone_file(_LOOP, str(md / "en-us-phone.lm.bin"))
             d.activate_search("isac")
         self.logmath = d0.get_logmath()
         self._lock = threading.Lock()
@@ -219,12 +222,12 @@ class Recogniser:
                 out.append(t)
 
         with self._lock:
-            for d in [self.decoders[1], self._more[0]]:
+            for d in self.decoders[1:]:
                 offer(self._decode(d, raw)["words"])
             if len(out) < _MORE_WANTED and known:
                 for words in self._substitutes(raw, self._said(known[0]), 2):
                     offer(words)
-            for d in self._more[1:]:
+            for d in self._more:
                 if len(out) >= _MORE_WANTED:
                     break
                 offer(self._decode(d, raw)["words"])
@@ -277,50 +280,14 @@ class Recogniser:
         nf = max(1, d.n_frames())
         if h is None or not h.hypstr:
             return {"words": "", "frames": nf}
-        costs, spans, total = [], [], 0
+        costs = []
         for s in d.seg():
-            if s.start_frame < 0:
-                continue
-            a = self.logmath.log(max(s.ascore, 1e-300))
-            total += a
-            if s.word.startswith(("<", "[", "(")):
+            if s.start_frame < 0 or s.word.startswith(("<", "[", "(")):
                 continue
             n = max(1, s.end_frame - s.start_frame + 1)
-            costs.append((-a / 1e4 / n, n))
-            spans.append((s.start_frame, s.end_frame, a))
+            costs.append((-self.logmath.log(max(s.ascore, 1e-300)) / 1e4 / n, n))
         score = self.logmath.log(max(h.score, 1e-300)) / 1e4 / nf
-        return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf, "spans": spans, "ascore": total}
-
-    def _loop_ratio(self, d: Any, raw: bytes, a: dict[str, Any]) -> tuple[float, float]:
-        """How far the grammar's hypothesis ``a`` (decoded by ``d``) stands under the phone loop's decode of
-        the same sound, in the logmath's units a frame (log base 1.0001): over the whole utterance, and over
-        its worst word (the loop's score over a word's frames, each phone's spread evenly over its own).
-
-        A grammar decode always ends in a sentence of the grammar, so its own score says little about whether
-        that sentence was said; the phone loop, bound by no grammar, scores what the sound best is. A
-        hypothesis that scores almost as well is acoustically sound; a garbled one falls far below (the
-        likelihood ratio of utterance verification)."""
-        d.activate_search(_LOOP)
-        try:
-            d.start_utt()
-            d.process_raw(raw, full_utt=True)
-            d.end_utt()
-            nf = max(1, d.n_frames())
-            per = np.zeros(nf + 1)
-            loop = 0.0
-            for s in d.seg():
-                if s.start_frame < 0:
-                    continue
-                v = self.logmath.log(max(s.ascore, 1e-300))
-                loop += v
-                e = min(s.end_frame, nf)
-                per[s.start_frame:e + 1] += v / max(1, e - s.start_frame + 1)
-        finally:
-            d.activate_search("isac")
-        ratio = (a["ascore"] - loop) / nf
-        worst = min(((v - per[sf:min(ef, nf) + 1].sum()) / max(1, ef - sf + 1) for sf, ef, v in a["spans"]),
-                    default=ratio)
-        return float(ratio), float(worst)
+        return {"words": h.hypstr, "score": score, "costs": costs, "frames": nf}
 
     def recognise(self, pcm: np.ndarray, snr_db: float = float("nan"), *,
                   second_below: float | None = None) -> Recognised:
@@ -336,7 +303,6 @@ class Recogniser:
             snr_db = cap if math.isnan(snr_db) else min(snr_db, cap)
         with self._lock:  # a decoder is one search at a time
             a = self._decode(self.decoders[0], raw)
-        by = self.decoders[0]  # the listener whose hypothesis is kept
         seconds = len(pcm) / 16000.0
         fallback = not a["words"] or self.meaning(to_command_text(a["words"])) is None
         if fallback:
@@ -345,11 +311,9 @@ class Recogniser:
             with self._lock:
                 b = self._decode(self.decoders[1], raw)
             if b["words"] and self.meaning(to_command_text(b["words"])) is not None:
-                a, by = b, self.decoders[1]
+                a = b
         if not a["words"]:
             return Recognised("", "", 0.0, seconds=seconds)
-        with self._lock:
-            loop_ratio, loop_worst = self._loop_ratio(by, raw, a)
         text = to_command_text(a["words"])
         mine = self.meaning(text)
         costs = a["costs"] or [(0.0, 1)]
@@ -360,12 +324,12 @@ class Recogniser:
              "snr_db": float(np.clip(snr_db, -10.0, 40.0)) if math.isfinite(snr_db) else 40.0,
              "n_words": float(len(a["words"].split())),
              "frames_per_word": float(sum(n for _, n in costs) / max(1, len(costs))),
-             "reliability": word_reliability(text, self.reliability),
-             "loop_ratio": loop_ratio, "loop_worst": loop_worst}
+             "reliability": word_reliability(text, self.reliability)}
         if mine is None:
             return Recognised(a["words"], text, 0.0, [], f, seconds)
+        f["agree_third"] = 1.0  # until the third listener is asked
         if fallback:
-            f["agree"] = 0.0
+            f["agree"] = f["agree_third"] = 0.0
             return Recognised(a["words"], text, self.confidence(f), [], f, seconds)
         best_case = self.confidence(f)
         if second_below is not None and best_case < second_below:
@@ -377,6 +341,11 @@ class Recogniser:
         if other is not None and other != mine:
             alternatives.append((to_command_text(b["words"]), b["score"]))
         f["agree"] = float(other == mine)
+        if second_below is None or self.confidence(f) >= second_below:
+            # the third listener may still turn it into a question (it is skipped where the robot asks anyway)
+            with self._lock:
+                c = self._decode(self.decoders[2], raw)
+            f["agree_third"] = float(bool(c["words"]) and self.meaning(to_command_text(c["words"])) == mine)
         return Recognised(a["words"], text, self.confidence(f), alternatives, f, seconds)
 
     def confidence(self, f: dict[str, float]) -> float:

@@ -159,27 +159,6 @@ def test_real_recordings_of_people_are_read_right():
         assert rec.recognise(us[0].pcm, us[0].snr_db).words == said, f
 
 
-def test_the_phone_loop_ratio_separates_a_right_decode_from_a_garbled_one():
-    """Issue 27: the grammar decode's score against an unconstrained phone loop's. A real recording ("go forward
-    ten meters") decoded by its own grammar stands close to the loop; decoded by a grammar of other words (it
-    still ends in some sentence of them) it falls far below, over the whole utterance and at its worst word."""
-    if not (TESTDATA / "goforward.raw").exists():
-        pytest.skip("pocketsphinx-testdata is not installed (make setup installs it)")
-    from isac_arch.speech.decoder import Recogniser
-
-    f, said, pcm, jsgf = real_recordings()[0]
-    wrong = ("#JSGF V1.0;\ngrammar wrong;\npublic <w> = <word>+;\n"
-             "<word> = write | six | print | three | and | four | wave | hello | draw | circle;\n")
-    right = Recogniser({}, jsgf=jsgf, meaning=lambda t: t, confidence_file=None).recognise(pcm)
-    garbled = Recogniser({}, jsgf=wrong, meaning=lambda t: t, confidence_file=None).recognise(pcm)
-    assert right.words == said and garbled.words and garbled.words != said, (right.words, garbled.words)
-    r, g = right.features, garbled.features
-    assert r["loop_ratio"] < 0 and r["loop_worst"] <= r["loop_ratio"]  # the loop scores best: it is bound by nothing
-    # measured: -4.9 / -19.6 against -26.5 / -84.6 (log base 1.0001 a frame)
-    assert r["loop_ratio"] - g["loop_ratio"] > 10.0, (r["loop_ratio"], g["loop_ratio"])
-    assert r["loop_worst"] - g["loop_worst"] > 30.0, (r["loop_worst"], g["loop_worst"])
-
-
 def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
     rng = np.random.default_rng(1)
     pcm = add_noise(synthesise("write three thirty millimetres tall", "en-us", 170, 50), 20.0, rng)
@@ -193,6 +172,21 @@ def test_synthetic_commands_decode_to_what_the_parser_takes(recogniser):
     noise = rng.normal(0, 3000, 32000).astype(np.int16)
     r = recogniser.recognise(noise, 0.0)
     assert r.confidence < 0.5, (r.words, r.confidence)
+
+
+def test_the_third_listener_disagrees_with_a_confident_miss(recogniser):
+    """Issue 27: the most confident wrong hypothesis of dev seed 11's clean commands ("write ten and ten" heard
+    as "write ten and two" by both first listeners, confidence 0.96 before the third listener's feature): the
+    third listener (warp 0.9) hears what was said, so its agreement, a feature of the confidence, is 0; on a
+    right hypothesis of the same words (another voice) it is 1."""
+    miss = recogniser.recognise(add_noise(synthesise("write ten and ten", "en-us+m3", 170, 50), None, None),
+                                float("inf"))
+    assert miss.text == "write ten and two" and miss.features["agree"] == 1.0, miss.words
+    assert miss.features["agree_third"] == 0.0
+    right = recogniser.recognise(add_noise(synthesise("write ten and ten", "en-us", 130, 30), None, None),
+                                 float("inf"))
+    assert right.text == "write ten and ten" and right.features["agree_third"] == 1.0, right.words
+    assert right.confidence > miss.confidence
 
 
 def test_numbers_said_in_words_are_heard_as_the_number(recogniser):
