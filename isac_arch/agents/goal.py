@@ -105,7 +105,7 @@ class GoalAgent(Agent):
     def setup(self) -> None:
         self.skills = discover_skills()
         self.lexicon = merged_lexicon(self.cfg.lexicon, self.skills)
-        self.confirm_below = float(self.params.get("confirm_below", 0.98))
+        self.confirm_below = float(self.params.get("confirm_below", 0.975))
         self.confirm_timeout_s = float(self.params.get("confirm_timeout_s", 20.0))
         self.max_questions = int(self.params.get("max_questions", 3))
         #: the question waiting for its answer: command, goals, request, runners-up not asked yet, deadline

@@ -131,7 +131,7 @@ class SpeechAgent(Agent):
         # is asked for after a no), so the question comes sooner
         goal = self.cfg.agents.get("goal")
         self.second_below = (None if p.get("second_listener", "when_deciding") == "always" else
-                             float(goal.params.get("confirm_below", 0.98)) if goal is not None else None)
+                             float(goal.params.get("confirm_below", 0.975)) if goal is not None else None)
         #: the sound of the last utterances, by id, for more hypotheses if the first are refused
         self.recent: OrderedDict[str, np.ndarray] = OrderedDict()
         self._queued = 0  # jobs given to the decoder and not yet back
