@@ -16,8 +16,8 @@ result is taken on the agent's loop like any message. The child ends when the pi
 however the agent ends.
 
 The child is started by the first job (:meth:`DecoderProcess.submit`), or by :meth:`DecoderProcess.start`,
-never blocking the caller: a group that is never spoken to carries no decoder (its process is 55-85 MB, a
-quarter of the group at rest). Jobs given before it is ready wait in the parent and go to it, in order, once
+never blocking the caller: a group that is never spoken to carries no decoder (its process was 55-85 MB with
+two listeners, a quarter of the group at rest). Jobs given before it is ready wait in the parent and go to it, in order, once
 it is; the reader thread waits for that (at most ``start_timeout_s``, then every waiting job is answered
 with :class:`DecoderExited`), and says what the decoder hears through ``on_ready``.
 """
