@@ -32,6 +32,7 @@ refuses the rest (:class:`~isac_arch.blackboard.NotDeclared`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import queue
@@ -90,6 +91,11 @@ class Call:
     parts: dict[str, str] = field(default_factory=dict)
     result: Callable[[Reply], Any] | None = None
     error: type[Exception] = QueryFailed
+
+    def then(self, f: Callable[[Any], Any]) -> "Call":
+        """The same request, its task given ``f`` of what this one would give (for :meth:`Agent.gather`)."""
+        first = self.result
+        return dataclasses.replace(self, result=lambda reply: f(reply if first is None else first(reply)))
 
 
 class Future:

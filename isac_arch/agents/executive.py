@@ -19,7 +19,6 @@ command is taken.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 import traceback
 from collections import deque
@@ -197,13 +196,12 @@ class CentralExecutiveAgent(Agent):
             self.publish_event("label_needed", {"episode": episode_id, "reason": f"no skill learns {ep.kind!r}"},
                                request_id=request_id)
         for skill in takers:
-            view = None
-            if callable(getattr(skill, MEMORY_HOOK, None)):
-                view = yield from self._memory_view(skill, ep, request_id)
+            use_memory = getattr(skill, MEMORY_HOOK, None)
+            view = (yield from self._memory_view(skill, ep, request_id)) if callable(use_memory) else None
             t0 = time.perf_counter()
             try:
-                if callable(getattr(skill, MEMORY_HOOK, None)):
-                    getattr(skill, MEMORY_HOOK)(view)
+                if callable(use_memory):
+                    use_memory(view)
                 learned = skill.learn(ep)
             except (SkillError, ValueError) as exc:
                 # the demonstration stays in episodic LTM, unlabelled: nothing recorded is lost
@@ -338,14 +336,9 @@ class CentralExecutiveAgent(Agent):
 
     def _find_call(self, skill: str, label: str) -> Any:
         """The request for the id of the newest labelled behaviour model for ``label`` (None: there is none)."""
-        call = self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
-                             status="labelled", newest_first=True, limit=1)
-        entries = call.result
-
-        def newest_id(reply: Reply) -> str | None:
-            found = entries(reply)
-            return found[0]["id"] if found else None
-        return dataclasses.replace(call, result=newest_id)
+        return self.ltm.list(memory="procedural", kind="behaviour_model", skill=skill, label=label,
+                             status="labelled", newest_first=True, limit=1).then(
+            lambda found: found[0]["id"] if found else None)
 
     def _find_model(self, skill: str, label: str) -> Iterator[Any]:
         """The id of the newest labelled behaviour model for ``label``, without fetching its arrays."""
@@ -568,13 +561,9 @@ class CentralExecutiveAgent(Agent):
         for lab in skill.expand(goal):
             model_id = task.model_ids.get((skill.name, lab))
             if model_id is not None:
-                call = self.ltm.get(model_id, skip_prefix=PNG_PREFIX)
-                fetched = call.result
-
-                def stored(reply: Reply, fetched: Any = fetched) -> StoredModel:
-                    info, arrays = fetched(reply)
-                    return StoredModel(id=info["id"], label=info["label"], meta=info.get("meta", {}), arrays=arrays)
-                yield dataclasses.replace(call, result=stored)
+                yield self.ltm.get(model_id, skip_prefix=PNG_PREFIX).then(
+                    lambda got: StoredModel(id=got[0]["id"], label=got[0]["label"], meta=got[0].get("meta", {}),
+                                            arrays=got[1]))
 
     def _put_plan(self, task: Task, goal: Goal, arrays: dict[str, np.ndarray]) -> Iterator[Any]:
         """The plan to working memory, whence the routine loop runs it; ``True`` if working memory took it."""
