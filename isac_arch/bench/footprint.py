@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import re
 import signal
 import socket
@@ -391,15 +392,15 @@ def _after_work(group: _Group, taught: int, *, progress: Any = None) -> dict[str
             if progress is not None and (k + 1) % 10 == 0:
                 progress(f"footprint: {k + 1} of {taught} taught ({time.perf_counter() - t0:.0f} s)")
         out["teach_s"] = time.perf_counter() - t0
-        ev: Any = __import__("queue").Queue()
+        ev: queue.Queue = queue.Queue()
         group.bb.subscribe(group.bb.pattern("event"), ev)
-        time.sleep(0.2)
+        time.sleep(0.2)  # the subscription reaches the router before the command it waits for the answer of
         group.bb.publish(group.bb.key("percept.text"), TextCommand(text=command, request_id="footprint-w"))
-        deadline = time.time() + 300.0
-        while time.time() < deadline:
+        deadline = time.monotonic() + 300.0
+        while time.monotonic() < deadline:
             try:
                 m = ev.get(timeout=0.5)
-            except Exception:
+            except queue.Empty:
                 continue
             p = m.payload
             if getattr(p, "request_id", None) == "footprint-w" and getattr(p, "name", None) == "response":
@@ -474,19 +475,19 @@ def bench_footprint(*, idle_s: float = 30.0, settle_s: float = 5.0, warm: int = 
                 work["processes"] = _processes(ps, int(ps.get("supervisor_pid") or group.proc.pid))
                 time.sleep(settle_s)
                 _measure_idle(work["processes"], idle_s)
-                done = [p for p in work["processes"] if "cpu_pct" in p]
-                work["total_cpu_pct"] = float(sum(p["cpu_pct"] for p in done))
-                work["total_pss_mb"] = float(sum(p["pss_mb"] for p in done))
-                work["processes_lost"] = [p["name"] for p in work["processes"] if "error" in p]
-                result["after_work"] = work
+                result["after_work"] = {**work, **_totals(work["processes"])}
         finally:
             group.stop()
-    measured = [p for p in procs if "cpu_pct" in p]
-    result["processes"] = procs
-    result["total_cpu_pct"] = float(sum(p["cpu_pct"] for p in measured))
-    result["total_pss_mb"] = float(sum(p["pss_mb"] for p in measured))
-    result["processes_lost"] = [p["name"] for p in procs if "error" in p]
+    result.update(_totals(procs))
     return result
+
+
+def _totals(procs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The processes measured at rest and their sums: CPU, PSS, and those that exited meanwhile."""
+    measured = [p for p in procs if "cpu_pct" in p]
+    return {"processes": procs, "total_cpu_pct": float(sum(p["cpu_pct"] for p in measured)),
+            "total_pss_mb": float(sum(p["pss_mb"] for p in measured)),
+            "processes_lost": [p["name"] for p in procs if "error" in p]}
 
 
 def _heavy_text(h: list[str]) -> str:
