@@ -51,6 +51,13 @@ KEYS: tuple[KeySpec, ...] = (
             "Raw force/contact stream, from the actuator: at the control rate while demanded, like "
             "`sensor.joint_state`, else at its rest rate.",
             priority="data_high", on_demand=True),
+    KeySpec("marks", "marks/{observer}", "pub/sub", ("marks",),
+            "What an observer of the actuator saw the tool leave on the work surface, as it is laid: new runs "
+            "and points since the last message, at most `marks_hz` (10 Hz) while they come (`isac view`)."),
+    KeySpec("plan.path", "plan/path", "pub/sub", ("plan_path",),
+            "The tool's path of each plan the executive hands to the routine loop, decimated (`isac view`)."),
+    KeySpec("executive.state", "executive/state", "pub/sub", ("executive_state",),
+            "The central executive's state (idle, retrieving, planning, ...), said at each change (`isac view`)."),
     KeySpec("cmd.actuator", "cmd/actuator", "pub/sub", ("setpoint",),
             "Joint position setpoints for the actuator agent.",
             priority="data_high"),

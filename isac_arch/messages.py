@@ -42,6 +42,10 @@ __all__ = [
     "Control",
     "Request",
     "Reply",
+    "MarkRun",
+    "Marks",
+    "PlanPath",
+    "ExecutiveState",
     "Envelope",
     "PAYLOADS",
     "EVENTS",
@@ -502,9 +506,66 @@ class ParseArgs(OpArgs):
     text: Annotated[str, Field(max_length=2000)] = ""
 
 
+
+# -- what a viewer needs, published at a low rate (``isac view``; recordings hold it) ------------------------
+#: a point on a work surface, mm in the surface's frame (x right, y up)
+SurfacePoint = Annotated[list[FiniteFloat], Field(min_length=2, max_length=2)]
+#: a point in the world, m
+WorldPoint = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+
+
+class MarkRun(BaseModel):
+    """Points added to one run of marks (one continuous trace of the tool on the surface) since the last
+    :class:`Marks`: run ``index`` of the layer, its points from ``start`` on."""
+
+    model_config = ConfigDict(extra="forbid")
+    index: Annotated[int, Strict(), Field(ge=0, le=MAX_ITEMS)]
+    start: Annotated[int, Strict(), Field(ge=0)]
+    points: Annotated[list[SurfacePoint], Field(max_length=MAX_ITEMS)]
+
+
+class Marks(Payload):
+    """What an observer of the actuator saw the tool leave on the work surface since its last ``Marks``: new
+    runs and the new points of runs under way, surface mm. ``generation`` counts the clears of the layer (a
+    viewer that sees it change starts the layer afresh); ``t_sim`` is when the newest point was seen,
+    ``t_seen`` its wall-clock time (s since the epoch) in the actuator."""
+
+    kind: ClassVar[str] = "marks"
+    observer: Name
+    layer: Name
+    generation: Annotated[int, Strict(), Field(ge=0)]
+    runs: Annotated[list[MarkRun], Field(max_length=MAX_ITEMS)]
+    t_sim: FiniteFloat
+    t_seen: FiniteFloat
+
+
+class PlanPath(Payload):
+    """The tool's path of the plan handed to the routine loop (world m, on the plan's clock ``t`` from its
+    start, ``contact`` where the tool is to touch the surface), decimated for a viewer."""
+
+    kind: ClassVar[str] = "plan_path"
+    id: Id
+    words: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] = ""
+    request_id: Id | None = None
+    t: Annotated[list[FiniteFloat], Field(max_length=MAX_ITEMS)]
+    tip: Annotated[list[WorldPoint], Field(max_length=MAX_ITEMS)]
+    contact: Annotated[list[StrictBool], Field(max_length=MAX_ITEMS)]
+
+
+class ExecutiveState(Payload):
+    """The central executive's state, said at each change (:data:`isac_arch.agents.executive.STATES`)."""
+
+    kind: ClassVar[str] = "executive_state"
+    state: Name
+    command: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] | None = None
+    request_id: Id | None = None
+    goal: Annotated[int, Strict(), Field(ge=0)] = 0
+    goals: Annotated[int, Strict(), Field(ge=0)] = 0
+    queued: Annotated[int, Strict(), Field(ge=0)] = 0
+
 PAYLOADS: dict[str, type[Payload]] = {
     p.kind: p for p in (JointState, ForceState, TextCommand, SpokenCommand, AudioChunk, Event, ErrorEvent, Setpoint,
-                        Control, Request, Reply)
+                        Control, Request, Reply, Marks, PlanPath, ExecutiveState)
 }
 
 

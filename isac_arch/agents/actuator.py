@@ -8,6 +8,11 @@ the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observe
 skill's tool leaves on the work surface, say), the reactive loop checks the limits, and the encoder and force sensors are published on
 ``sensor/*`` (the encoder perceptual agent samples them into percepts).
 
+Marks: an observer with a ``marks_since(cursor)`` method (the handwriting library's page observer has one) is
+asked at most ``marks_hz`` times a second of the wall clock (default 10) what it saw laid since, and each layer
+with new points (or cleared since) goes out on ``marks/<observer>`` (:class:`~isac_arch.messages.Marks`): what a
+viewer (``isac view``) and a recording see of the work as it is done, which otherwise stays in the observer.
+
 Kinesthetic teaching is a mode of the same control step: ``teach`` asks a skill's teacher
 (:class:`~isac_arch.skills.Teacher` entry points) for the path a person would drag the arm along, checks
 it is reachable before anything moves, and the demonstration then advances one control step at a time in
@@ -64,8 +69,8 @@ from ..blackboard import DemandChange, Incoming, QueryIn
 from ..loops.reactive import SafetyLimits, SpikeFilter, check_safety
 from ..loops.routine import request_of
 from ..messages import (
-    Control, ForceState, JointState, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply, Setpoint,
-    TeachArgs)
+    Control, ForceState, JointState, MarkRun, Marks, NdArray, NoArgs, ObserveArgs, ReferenceArgs, RenderArgs, Reply,
+    Setpoint, TeachArgs)
 from ..skills import ObserverContext, discover_observers, discover_teachers
 
 if TYPE_CHECKING:
@@ -109,7 +114,7 @@ class _Demonstration:
 class ActuatorAgent(Agent):
     role = "actuator agent: the body's MuJoCo arm, its observers, its reactive safety loop, kinesthetic teaching"
     reads = ("cmd.actuator", "percept.force")
-    writes = ("sensor.joint_state", "sensor.force", "event", "error")
+    writes = ("sensor.joint_state", "sensor.force", "marks", "event", "error")
     serves = ("actuator.query",)
     default_rate_hz = 500.0
     # the control step must never wait long behind messages: a bounded intake between two steps, and bounded
@@ -167,6 +172,15 @@ class ActuatorAgent(Agent):
         self.teachers = {n: c(dict(self.params.get("teachers", {})).get(n, {}))
                          for n, c in discover_teachers().items()}
         self.ctx = ObserverContext(self.cfg.data_path())
+        # the marks observers saw the tool leave, published as they are laid (``marks/<observer>``, for a viewer
+        # and a recording) at most marks_hz of the wall clock, only when there are new ones (0: never)
+        self.marks_hz = float(self.params.get("marks_hz", 10.0))
+        if self.marks_hz < 0:
+            raise ValueError(f"agents.{self.name}.params.marks_hz must be >= 0 Hz (0: no marks published), "
+                             f"got {self.marks_hz:g}")
+        self._marks_cursor: dict[str, Any] = {}
+        self._next_marks = 0.0
+        self._marks_failed: set[str] = set()
         self.target = self.physics.qpos
         self.target_qd: np.ndarray | None = None
         self.target_tau: np.ndarray | None = None
@@ -302,6 +316,8 @@ class ActuatorAgent(Agent):
         self.step_times.append(time.monotonic())
         for obs in self.observers.values():
             obs.update(ph)
+        if self.marks_hz and time.monotonic() >= self._next_marks:
+            self._publish_marks()
         q, touching, fn, wrench = self.publish_sensors(ph, with_qd=demo is None, every=publish)
         if self.estopped is None:
             # while the teacher holds the tool the wrist sensor measures the teacher's hand, not a danger
@@ -312,6 +328,29 @@ class ActuatorAgent(Agent):
                 self.estop(reason, source="sensors")
         if self.demo is not None and self.demo.session.done:
             self._demonstration_done()
+
+    def _publish_marks(self) -> None:
+        """What each observer with a ``marks_since(cursor)`` method saw laid since its last call, on
+        ``marks/<observer>``: it returns its new cursor and a list of layers ``{"layer", "generation", "runs":
+        [(index, start, points), ...]}`` (surface mm) for each layer with new points or cleared since."""
+        self._next_marks = time.monotonic() + 1.0 / self.marks_hz
+        for name, obs in self.observers.items():
+            since = getattr(obs, "marks_since", None)
+            if since is None or name in self._marks_failed:
+                continue
+            try:
+                cursor, layers = since(self._marks_cursor.get(name))
+                self._marks_cursor[name] = cursor
+                msgs = [Marks(observer=name, layer=str(lay["layer"]), generation=int(lay["generation"]),
+                              runs=[MarkRun(index=int(i), start=int(a), points=pts) for i, a, pts in lay["runs"]],
+                              t_sim=self.physics.time, t_seen=time.time()) for lay in layers]
+            except Exception as exc:  # a skill's observer must not stop the arm's loop: said once, then left out
+                self._marks_failed.add(name)
+                self.bb.error("observer_failed", f"observer {name}: marks_since: {type(exc).__name__}: {exc}; its "
+                              "marks are no longer published")
+                continue
+            for m in msgs:
+                self.bb.publish(self.bb.key("marks", observer=name), m)
 
     def _full_rate(self, stream: str) -> bool:
         """Whether ``stream`` goes out every control step now: someone demands it, a demonstration (or its

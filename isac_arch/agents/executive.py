@@ -31,7 +31,7 @@ import numpy as np
 from ..agent import Agent, Future
 from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
-from ..messages import Event, LearnArgs, NoArgs, Reply, json_safe
+from ..messages import Event, ExecutiveState, LearnArgs, NoArgs, PlanPath, Reply, json_safe
 from ..skills import (
     MEMORY_HOOK, Episode, Execution, Goal, MemoryModel, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError,
     StoredModel, discover_skills)
@@ -43,6 +43,9 @@ PNG_PREFIX = "png_"
 
 #: a memory view's models whose arrays are not yet at hand are fetched this many requests at a time
 MEMORY_FETCH_BATCH = 16
+
+#: the most points of a plan's tool path said on ``plan/path`` (for a viewer: a longer plan is decimated)
+PLAN_PATH_POINTS = 600
 
 #: the states of a command, in order (``idle`` between commands)
 STATES = ("idle", "retrieving", "planning", "rehearsing", "handing_over", "executing", "assessing", "storing")
@@ -84,7 +87,8 @@ class _Failed(Exception):
 class CentralExecutiveAgent(Agent):
     role = "central executive: learning and planning, with LTM and internal rehearsal"
     reads = ("event",)
-    writes = ("event", "error", "ltm.query", "wms.query", "actuator.query", "rehearsal.query", "routine.query")
+    writes = ("event", "error", "executive.state", "plan.path", "ltm.query", "wms.query", "actuator.query",
+              "rehearsal.query", "routine.query")
     serves = ("executive.query", "skills.query")
     op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}
 
@@ -316,6 +320,24 @@ class CentralExecutiveAgent(Agent):
                                         "results": task.results, **data}, request_id=task.request_id)
         self.spawn(self._forget(task))
 
+    def _enter(self, task: Task, state: str) -> None:
+        """``task`` is in ``state`` now: said on ``executive/state`` (a viewer's, a recording's)."""
+        task.state = state
+        self.bb.publish(self.bb.key("executive.state"), ExecutiveState(
+            state=state, command=task.command or None, request_id=task.request_id, goal=task.index,
+            goals=len(task.goals), queued=len(self.tasks)))
+
+    def _say_plan(self, exec_id: str, task: Task, goal: Goal, plan: Plan) -> None:
+        """The plan's tool path on ``plan/path``, at most :data:`PLAN_PATH_POINTS` points of it."""
+        n = len(plan.t)
+        if not n:
+            return
+        idx = np.unique(np.linspace(0, n - 1, min(n, PLAN_PATH_POINTS)).round().astype(int))
+        self.bb.publish(self.bb.key("plan.path"), PlanPath(
+            id=exec_id, words=goal.words, request_id=task.request_id,
+            t=np.asarray(plan.t, float)[idx].tolist(), tip=np.asarray(plan.tip, float)[idx].tolist(),
+            contact=np.asarray(plan.tool_contact, bool)[idx].tolist()))
+
     def _next_task(self) -> None:
         if self.current is None and self.tasks:
             self.current = self.tasks.popleft()
@@ -331,7 +353,7 @@ class CentralExecutiveAgent(Agent):
                 self.bb.error("command_crashed", f"{type(exc).__name__}: {exc}\n"
                               f"{''.join(traceback.format_exception(exc, limit=4))}", request_id=task.request_id)
                 self._respond(task, False, f"I could not finish '{task.command}': {type(exc).__name__}: {exc}")
-            task.state = "idle"
+            self._enter(task, "idle")
         self._next_task()
 
     def _find_call(self, skill: str, label: str) -> Any:
@@ -381,7 +403,7 @@ class CentralExecutiveAgent(Agent):
         round trip to LTM, not 20. Raises :class:`_Failed` naming every missing skill and model, or an
         unreachable LTM.
         """
-        task.state = "retrieving"
+        self._enter(task, "retrieving")
         missing, wanted = [], {}  # (skill, label) -> the words that asked for it
         for g in task.goals:
             skill = self.skills.get(g["skill"])
@@ -420,7 +442,7 @@ class CentralExecutiveAgent(Agent):
         Returns ``(actuator_state, models, plan)``; fills ``timing["retrieve_s"]`` and ``timing["plan_s"]``.
         """
         t0 = time.perf_counter()
-        task.state = "planning"
+        self._enter(task, "planning")
         try:
             # the arm's state and the goal's models asked for together
             state, *models = yield self.gather([self.call("actuator.query", "state", timeout=5.0),
@@ -453,7 +475,7 @@ class CentralExecutiveAgent(Agent):
         fills ``timing["rehearse_s"]`` and ``timing["assess_s"]``.
         """
         t0 = time.perf_counter()
-        task.state = "rehearsing"
+        self._enter(task, "rehearsing")
         try:
             r = yield self.call("rehearsal.query", "rehearse", {"q0": q0, "observers": list(skill.observers)},
                                 arrays=plan_arrays(plan), timeout=60.0)
@@ -484,7 +506,7 @@ class CentralExecutiveAgent(Agent):
         keeps the plan for whoever looks (``isac call wms items``). Returns the :class:`Future` the execution's
         end sets (``self._exec`` holds it until then).
         """
-        task.state = "handing_over"
+        self._enter(task, "handing_over")
         task_arrays = plan_arrays(plan)
         if "q_solved" in rehearsal.arrays:  # the rehearsal solved the joint reference: the routine loop reuses it
             task_arrays["q_solved"] = rehearsal.arrays["q_solved"].to_numpy()
@@ -492,6 +514,7 @@ class CentralExecutiveAgent(Agent):
         duration = float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0
         done = self.future(timeout=duration + self.execution_slack_s, what=f"the execution of '{goal.words}'")
         self._exec = (exec_id, done)
+        self._say_plan(exec_id, task, goal, plan)
         self.spawn(self._put_plan(task, goal, task_arrays))
         try:
             ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": q0, "wms_key": "plan"},
@@ -504,7 +527,7 @@ class CentralExecutiveAgent(Agent):
 
     def _executing(self, task: Task, goal: Goal, done: Future, res: dict[str, Any]) -> Iterator[Any]:
         """The routine loop's report at the execution's end (its figures go to ``res``), or :class:`_Failed`."""
-        task.state = "executing"
+        self._enter(task, "executing")
         try:
             report = yield done
         except (TimeoutError, _PeerLost) as exc:
@@ -529,7 +552,7 @@ class CentralExecutiveAgent(Agent):
 
         Returns ``(execution, outcome)``; the outcome, the actions' results and any errors go to ``res``.
         """
-        task.state = "assessing"
+        self._enter(task, "assessing")
         observations = yield from self._observations(skill, report, res)
         execution = Execution(ok=bool(report.get("ok")), reason=str(report.get("reason") or ""), report=report,
                               observations=observations)
@@ -544,7 +567,7 @@ class CentralExecutiveAgent(Agent):
     def _storing(self, task: Task, g: dict[str, Any], skill: Skill, models: list[StoredModel], plan: Plan,
                  outcome: Outcome, res: dict[str, Any]) -> Iterator[Any]:
         """The execution, as judged, to episodic LTM (its id in ``res["execution"]``); a failure is reported."""
-        task.state = "storing"
+        self._enter(task, "storing")
         outcome_arrays = {**outcome.arrays, **plan_arrays(plan)}
         try:
             res["execution"] = yield self.ltm.put(

@@ -98,6 +98,22 @@ class InkRecorder:
             self._current = None
         self._next_t = float(np.asarray(t)[-1]) + 1.0 / self.rate_hz
 
+    def since(self, n_strokes: int, n_points: int) -> list[tuple[int, int, list[list[float]]]]:
+        """The ink laid since the recorder had ``n_strokes`` strokes, the last of them ``n_points`` long:
+        ``(stroke index, first new point's index, the new points [x, y] mm)`` per stroke with new points."""
+        out = []
+        for k in range(max(n_strokes - 1, 0), len(self._strokes)):
+            s = self._strokes[k]
+            start = n_points if k == n_strokes - 1 else 0
+            if len(s) > start:
+                out.append((k, start, [[float(x), float(y)] for x, y in s[start:]]))
+        return out
+
+    @property
+    def cursor(self) -> tuple[int, int]:
+        """``(strokes, points of the last)``: where :meth:`since` takes up from."""
+        return len(self._strokes), len(self._strokes[-1]) if self._strokes else 0
+
     @property
     def n_strokes(self) -> int:
         """How many strokes were begun (cheap: no copies; the observer looks at it every control step)."""

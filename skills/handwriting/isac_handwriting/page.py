@@ -115,6 +115,8 @@ class PageObserver(Observer):
         self.sheet = InkRecorder(rate_hz=self.ink.rate_hz)
         self.sheet_starts: list[float] = []
         self._teaching = False
+        #: how many times each layer was cleared: a viewer of the marks (``marks_since``) starts it afresh then
+        self.generations = {"page": 0, "teaching": 0}
         self.sheet_no = 1  # which sheet the page is, counting the new ones taken since the group started
         self.line_mm = float(self.config.get("line_mm", LINE_MM))
         self.margins_mm = tuple(float(v) for v in self.config.get("margins_mm", MARGINS_MM))
@@ -123,6 +125,7 @@ class PageObserver(Observer):
         if active:
             self.sheet.clear()
             self.sheet_starts = []
+            self.generations["teaching"] += 1
         self._teaching = active
 
     def update(self, physics: Any) -> None:
@@ -164,7 +167,27 @@ class PageObserver(Observer):
         n = self.ink.n_strokes
         self.ink.clear()
         self.starts = []
+        self.generations["page"] += 1
         return {"cleared_strokes": n}
+
+    def marks_since(self, cursor: dict[str, tuple[int, int, int]] | None
+                    ) -> tuple[dict[str, tuple[int, int, int]], list[dict[str, Any]]]:
+        """The ink laid on the page and on the teaching sheet since ``cursor`` (None: all of it), for the
+        actuator's ``marks/page`` (``isac view``): the new cursor, and per sheet ``{"layer", "generation",
+        "runs": [(stroke, first new point, points mm)]}``. A sheet cleared since starts again from its first
+        stroke, with its new generation."""
+        cursor = dict(cursor or {})
+        layers = []
+        for layer, ink in (("page", self.ink), ("teaching", self.sheet)):
+            gen = self.generations[layer]
+            g0, n, k = cursor.get(layer, (-1, 0, 0))
+            if g0 != gen:
+                n = k = 0
+            runs = ink.since(n, k)
+            if runs or g0 != gen:
+                layers.append({"layer": layer, "generation": gen, "runs": runs})
+            cursor[layer] = (gen, *ink.cursor)
+        return cursor, layers
 
     def op_new_sheet(self, args: dict[str, Any], ctx: ObserverContext) -> dict[str, Any]:
         """Take a new sheet: the page saved as a PNG in the group's data directory (``name``, default
