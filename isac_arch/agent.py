@@ -63,6 +63,10 @@ log = logging.getLogger("isac.agent")
 #: how much of one argument :meth:`Agent.log_work` writes (the rest is elided, its length said)
 LOG_ARG_CHARS = 120
 
+#: an agent that has done some work and then had nothing to do for this long gives the process's free heap back to
+#: the system (:func:`_trim_heap`): once, not periodically (issue 26: 12 MB of the group after 30 models taught)
+TRIM_AFTER_S = 2.0
+
 
 def _cut(value: Any) -> Any:
     if isinstance(value, (int, float)) or value is None:
@@ -698,18 +702,66 @@ def _next_wake(agent: Agent, bb: Blackboard, period: float | None, next_tick: fl
     return max(0.0, min(waits)) if waits else None
 
 
+class _HeapTrim:
+    """glibc's ``malloc_trim(0)``: the free memory of every malloc arena returned to the system.
+
+    CPython's small objects live in arenas it unmaps itself, but numpy's arrays, Zenoh's buffers and the
+    libraries' own allocations come from malloc, whose arenas keep freed memory mapped (and count it in the
+    process's memory) until trimmed. An agent's loop trims once when it falls idle after work (:data:`TRIM_AFTER_S`
+    with nothing to do); the agents of one process share the heap, so a trim done in the last second is not
+    repeated. Nothing where the C library has no ``malloc_trim`` (musl, macOS)."""
+
+    def __init__(self) -> None:
+        self._fn: Any = None
+        self._lock = threading.Lock()
+        self._last = 0.0
+
+    def _load(self) -> Any:
+        if self._fn is None:
+            import ctypes
+            import ctypes.util
+
+            try:
+                self._fn = getattr(ctypes.CDLL(ctypes.util.find_library("c") or None), "malloc_trim", False)
+            except OSError:
+                self._fn = False
+        return self._fn
+
+    def __call__(self) -> None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._last < 1.0:
+                return
+            self._last = now
+            fn = self._load()
+            if fn:
+                fn(0)
+
+
+_trim_heap = _HeapTrim()
+
+
 def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
     max_batch = agent.max_intake
     next_tick = time.monotonic()
+    trim_at: float | None = None  # when this loop, idle since its last work, trims the heap (_HeapTrim)
     while not stop.is_set() and agent.running:
         period = 1.0 / agent.tick_hz if agent.tick_hz else None
         timeout = _next_wake(agent, bb, period, next_tick)
+        if trim_at is not None:
+            wait = max(0.0, trim_at - time.monotonic())
+            timeout = wait if timeout is None else min(timeout, wait)
         if bb.polls and bb.poll(max_batch):
             timeout = 0.0
         try:
             item = bb.inbox.get(timeout=timeout)
         except queue.Empty:
             item = None
+        if item is None and trim_at is not None and time.monotonic() >= trim_at:
+            trim_at = None
+            _trim_heap()
+        elif item is not None:
+            trim_at = time.monotonic() + TRIM_AFTER_S
         n = 0
         while item is not None:
             if item is _WAKE:

@@ -8,10 +8,18 @@ Pinocchio's MJCF parser reads the arm directly (only the first body tree of the 
 body's MJCF puts the arm first); its sites become operational frames, the body's tool site among them. Bodies
 with several joints become composite joints with the same ``nq = nv`` as MuJoCo. :func:`build_model` names the
 tool frame on the model (``tool_frame_id``), so the free functions need only the model.
+
+What only MuJoCo's compiler knows of the MJCF (masses and inertias from the geoms, the work surfaces' poses) is
+compiled once per MJCF and kept in a cache (:func:`mujoco_compiled`), so that a process that only needs the
+kinematics (the routine loop) never imports MuJoCo.
 """
 
 from __future__ import annotations
 
+import hashlib
+import logging
+import os
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +31,7 @@ from .spec import BodyError, BodySpec
 __all__ = [
     "InverseKinematicsError",
     "build_model",
+    "mujoco_compiled",
     "surface_placement",
     "tool_frame_id",
     "tool_placement",
@@ -41,6 +50,14 @@ _ERR_IK = (
     "move it towards the surface's reach or pass a closer q0."
 )
 _ERR_TARGET = "target must be a pin.SE3 (pose) or an array of shape (3,) (position, m), got {got}."
+_ERR_SITE = "{path}: no site named {site!r} (sites: {known})"
+
+log = logging.getLogger("isac.body")
+
+#: the arrays :func:`mujoco_compiled` keeps of MuJoCo's compiled model (bump :data:`_COMPILED_FORMAT` to change them)
+_COMPILED_ARRAYS = ("body_mass", "body_ipos", "body_iquat", "body_inertia", "jnt_bodyid", "dof_damping",
+                    "site_xpos", "site_xmat")
+_COMPILED_FORMAT = 1
 
 class InverseKinematicsError(RuntimeError):
     """The IK iteration did not reach the target (out of reach or beyond the joint limits)."""
@@ -89,48 +106,102 @@ def tool_frame_id(model: pin.Model) -> int:
                          "frame is not known") from None
 
 
+def _cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/isac/bodies`` (``~/.cache/isac/bodies``): where :func:`mujoco_compiled` keeps its files."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "isac" / "bodies"
+
+
+def _sources_digest(path: Path) -> str:
+    """A digest of what MuJoCo compiles: every file of the MJCF's folder (its includes, meshes and textures are
+    there, or beside it) and MuJoCo's version (read from the installed package's metadata, not by importing it)."""
+    try:
+        mj_version = version("mujoco")
+    except PackageNotFoundError:
+        mj_version = "?"
+    h = hashlib.sha256(f"{_COMPILED_FORMAT} mujoco {mj_version} {path.name}".encode())
+    for f in sorted(path.parent.rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+            h.update(str(f.relative_to(path.parent)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:24]
+
+
+def mujoco_compiled(path: str | Path) -> dict[str, NDArray]:
+    """What MuJoCo's compiler makes of the MJCF at ``path``, as arrays named as in ``mujoco.MjModel`` (bodies'
+    masses and inertias, joints' bodies, dofs' damping; sites' world poses at the model's reference configuration:
+    ``site_xpos``, ``site_xmat`` from ``mj_kinematics``), plus ``names.joint`` and ``names.site``.
+
+    Compiled once and kept in :func:`_cache_dir`, under a digest of the MJCF's folder and MuJoCo's version: a
+    changed file or another MuJoCo compiles it again. Only a miss imports MuJoCo."""
+    path = Path(path)
+    cached = _cache_dir() / f"{path.stem}-{_sources_digest(path)}.npz"
+    try:
+        with np.load(cached, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, KeyError):
+        pass  # not there yet, or unreadable: compile
+    import mujoco  # local: only a cache miss needs the compiler
+
+    m = mujoco.MjModel.from_xml_path(str(path))
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    out = {k: np.array(getattr(m, k) if hasattr(m, k) else getattr(d, k)) for k in _COMPILED_ARRAYS}
+    out["names.joint"] = np.array([m.joint(i).name for i in range(m.njnt)], dtype=str)
+    out["names.site"] = np.array([m.site(i).name for i in range(m.nsite)], dtype=str)
+    try:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, **out)
+        os.replace(tmp, cached)  # whole or not at all, whoever compiles it at the same time
+    except OSError as exc:  # a read-only home: compiled again next time, said once here
+        log.warning("could not keep MuJoCo's compiled %s in %s (%s): it is compiled at every start", path.name,
+                    cached.parent, exc)
+    return out
+
+
+def _quat_matrix(q: NDArray) -> NDArray:
+    """The rotation matrix of a unit quaternion (w, x, y, z), as ``mju_quat2Mat``."""
+    return pin.Quaternion(float(q[0]), float(q[1]), float(q[2]), float(q[3])).normalized().matrix()
+
+
 def _inertias_from_mujoco(model: pin.Model, path: Path) -> None:
     """Give the Pinocchio model the masses and inertias MuJoCo compiles from the same MJCF.
 
     The MJCF gives geom masses and ``inertiafromgeom``; Pinocchio's parser does not compute inertias from
     geoms (it reads almost-zero bodies), which is harmless for kinematics but wrong for the inverse dynamics
     the tracker's feed-forward needs. MuJoCo's compiled ``body_mass``/``body_ipos``/``body_inertia`` are
-    the one source; each Pinocchio joint (the shoulder's three hinges are one composite joint) carries
-    its MuJoCo body, whose frame is the joint's frame (the joints sit at their bodies' origins). The joints'
-    damping (``model.damping``) is MuJoCo's too: the tracker adds it to its torque feed-forward.
+    the one source (:func:`mujoco_compiled`); each Pinocchio joint (the shoulder's three hinges are one composite
+    joint) carries its MuJoCo body, whose frame is the joint's frame (the joints sit at their bodies' origins). The
+    joints' damping (``model.damping``) is MuJoCo's too: the tracker adds it to its torque feed-forward.
     """
-    import mujoco
-
-    mj = mujoco.MjModel.from_xml_path(str(path))
+    mj = mujoco_compiled(path)
+    joints = {str(n): i for i, n in enumerate(mj["names.joint"])}
     for jid in range(1, model.njoints):
         name = model.names[jid].removeprefix("Composite_")
         # the parser names a composite joint after its first hinge; find the body of that hinge
-        try:
-            body = int(mj.jnt_bodyid[mj.joint(name).id])
-        except KeyError:
+        if name not in joints:
             continue
-        R = np.zeros(9)
-        mujoco.mju_quat2Mat(R, mj.body_iquat[body])
-        R = R.reshape(3, 3)
-        I = R @ np.diag(mj.body_inertia[body]) @ R.T
-        model.inertias[jid] = pin.Inertia(float(mj.body_mass[body]), mj.body_ipos[body].copy(), I)
+        body = int(mj["jnt_bodyid"][joints[name]])
+        R = _quat_matrix(mj["body_iquat"][body])
+        I = R @ np.diag(mj["body_inertia"][body]) @ R.T
+        model.inertias[jid] = pin.Inertia(float(mj["body_mass"][body]), mj["body_ipos"][body].copy(), I)
     # the joints' passive damping, as MuJoCo simulates it (the tracker adds it to its torque feed-forward)
-    model.damping[:] = mj.dof_damping[: model.nv]
+    model.damping[:] = mj["dof_damping"][: model.nv]
 
 
 def surface_placement(spec: BodySpec, surface: str | None = None) -> pin.SE3:
     """Placement ``oMsurface`` of a work surface's frame (default: the body's first) in the world.
 
-    A surface is not part of the kinematic tree Pinocchio builds, so its pose is read with MuJoCo's compiler
-    from the same MJCF (static, independent of q).
+    A surface is not part of the kinematic tree Pinocchio builds, so its pose is read from MuJoCo's compiled
+    model of the same MJCF (static, independent of q; :func:`mujoco_compiled`).
     """
-    import mujoco  # local: only this helper needs the compiler
-
-    m = mujoco.MjModel.from_xml_path(str(spec.mjcf))
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    sid = m.site(spec.surface(surface).site).id
-    return pin.SE3(d.site_xmat[sid].reshape(3, 3).copy(), d.site_xpos[sid].copy())
+    mj = mujoco_compiled(spec.mjcf)
+    site = spec.surface(surface).site
+    names = [str(n) for n in mj["names.site"]]
+    if site not in names:
+        raise BodyError(_ERR_SITE.format(path=spec.mjcf, site=site, known=", ".join(names)))
+    sid = names.index(site)
+    return pin.SE3(mj["site_xmat"][sid].reshape(3, 3).copy(), mj["site_xpos"][sid].copy())
 
 
 _frame_id = tool_frame_id

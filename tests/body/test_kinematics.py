@@ -127,3 +127,57 @@ def test_page_placement_matches_physics(both):
     o, R = physics.surface_placement()
     np.testing.assert_allclose(oMp.translation, o, atol=1e-12)
     np.testing.assert_allclose(oMp.rotation, R, atol=1e-12)
+
+
+def test_what_only_mujoco_compiles_is_kept_and_read_back_without_mujoco(tmp_path):
+    """Issue 26: the masses, inertias and the surface's pose MuJoCo's compiler makes are compiled once per MJCF and
+    kept; a process that then builds the kinematic model (the routine loop) never imports MuJoCo."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    code = ("import sys; from isac_arch.body import kinematics as kin, load_body\n"
+            "b = load_body('isac'); m = kin.build_model(b); s = kin.surface_placement(b)\n"
+            "print('mujoco' in sys.modules, [round(float(m.inertias[j].mass), 6) for j in range(m.njoints)], "
+            "[round(float(v), 6) for v in s.translation])")
+    first, second = (subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                     timeout=120) for _ in range(2))
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    assert first.stdout.startswith("True"), first.stdout  # the first compiles it
+    assert second.stdout.startswith("False"), second.stdout  # the second reads what the first kept
+    assert first.stdout.split(" ", 1)[1] == second.stdout.split(" ", 1)[1]
+    assert len(list((tmp_path / "isac" / "bodies").glob("*.npz"))) == 1
+    mj = mujoco.MjModel.from_xml_path(str(ISAC.mjcf))
+    d = mujoco.MjData(mj)
+    mujoco.mj_kinematics(mj, d)
+    kept = kin.mujoco_compiled(ISAC.mjcf)
+    for name in ("body_mass", "body_ipos", "body_iquat", "body_inertia", "dof_damping"):
+        np.testing.assert_array_equal(kept[name], getattr(mj, name))
+    np.testing.assert_array_equal(kept["site_xpos"], d.site_xpos)
+
+
+def test_a_changed_mjcf_is_compiled_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    body = tmp_path / "body"
+    body.mkdir()
+    xml = body / "arm.xml"
+    text = ISAC.mjcf.read_text()
+    xml.write_text(text)
+    before = kin.mujoco_compiled(xml)["body_mass"]
+    assert 'mass="2.0"' in text
+    xml.write_text(text.replace('mass="2.0"', 'mass="2.5"', 1))
+    after = kin.mujoco_compiled(xml)["body_mass"]
+    assert after.sum() == pytest.approx(before.sum() + 0.5)
+    assert len(list((tmp_path / "cache" / "isac" / "bodies").glob("arm-*.npz"))) == 2
+
+
+def test_an_unknown_surface_site_is_named(tmp_path, monkeypatch):
+    import dataclasses
+
+    from isac_arch.body.spec import BodyError
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    surfaces = [dataclasses.replace(ISAC.surfaces[0], site="no_such_site")]
+    with pytest.raises(BodyError, match="no site named 'no_such_site'"):
+        kin.surface_placement(dataclasses.replace(ISAC, surfaces=surfaces))
