@@ -63,8 +63,9 @@ log = logging.getLogger("isac.agent")
 #: how much of one argument :meth:`Agent.log_work` writes (the rest is elided, its length said)
 LOG_ARG_CHARS = 120
 
-#: an agent that has done some work and then had nothing to do for this long gives the process's free heap back to
-#: the system (:func:`_trim_heap`): once, not periodically (issue 26: 12 MB of the group after 30 models taught)
+#: an agent that served a request or had a call answered, and then none for this long, gives the process's free heap
+#: back to the system (:func:`_trim_heap`) once it is at rest (:meth:`Agent.at_rest`): once after work, never
+#: periodically (issue 26)
 TRIM_AFTER_S = 2.0
 
 
@@ -397,6 +398,11 @@ class Agent(AgentBase):
                     f"{step.op}: the {name} agent exited before answering (the supervisor restarts it)"))
         self.on_agent_exited(name, data)
 
+    def at_rest(self) -> bool:
+        """Whether a pause of this agent's loop costs nothing now (the heap's trim waits for it, :data:`TRIM_AFTER_S`):
+        always, unless a subclass says otherwise (the arm, while it moves)."""
+        return True
+
     @property
     def waiting(self) -> int:
         """How many requests of this agent's tasks are still unanswered."""
@@ -708,7 +714,7 @@ class _HeapTrim:
     CPython's small objects live in arenas it unmaps itself, but numpy's arrays, Zenoh's buffers and the
     libraries' own allocations come from malloc, whose arenas keep freed memory mapped (and count it in the
     process's memory) until trimmed. An agent's loop trims once when it falls idle after work (:data:`TRIM_AFTER_S`
-    with nothing to do); the agents of one process share the heap, so a trim done in the last second is not
+    with no request or answer, at rest); the agents of one process share the heap, so a trim done in the last second is not
     repeated. Nothing where the C library has no ``malloc_trim`` (musl, macOS)."""
 
     def __init__(self) -> None:
@@ -757,15 +763,15 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
             item = bb.inbox.get(timeout=timeout)
         except queue.Empty:
             item = None
-        if item is None and trim_at is not None and time.monotonic() >= trim_at:
+        if trim_at is not None and time.monotonic() >= trim_at and agent.at_rest():
             trim_at = None
             _trim_heap()
-        elif item is not None:
-            trim_at = time.monotonic() + TRIM_AFTER_S
         n = 0
         while item is not None:
             if item is _WAKE:
                 break
+            if isinstance(item, (QueryIn, ReplyIn)):  # work: a request served, a task's call answered
+                trim_at = time.monotonic() + TRIM_AFTER_S
             try:
                 _dispatch(agent, bb, item)
             except Exception as exc:  # a bug in a handler: report and keep serving

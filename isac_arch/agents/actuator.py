@@ -439,6 +439,10 @@ class ActuatorAgent(Agent):
     def _may_rest(self) -> bool:
         return self._awake_because() is None
 
+    def at_rest(self) -> bool:
+        """The heap is trimmed only while the arm rests (:meth:`Agent.at_rest`): never between control steps."""
+        return self.resting
+
     def _rest(self) -> None:
         """The arm comes to rest: no more control-rate ticks; setpoints and controls wake the loop."""
         self.resting = True
