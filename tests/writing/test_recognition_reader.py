@@ -177,7 +177,9 @@ def test_the_labelling_draw_by_writer_spreads_writers_and_keeps_labels_even(fixt
 
 
 def test_picture_network_learns_and_is_stored_with_the_reader(fixture_digits, tmp_path):
-    # the combination's third member: a small convolutional network on the ink's picture, in numpy
+    # the combination's third member: a small convolutional network on the ink's picture, trained with PyTorch (the
+    # handwriting library's build extra) and read from its ONNX file by cv2.dnn
+    pytest.importorskip("torch", reason="PictureNet.fit needs the build extra: pip install -e 'skills/handwriting[build]'")
     from isac_handwriting.reading import PictureNet, ink_picture
 
     X = np.array([ink_picture(d.strokes_mm()) for d in fixture_digits])

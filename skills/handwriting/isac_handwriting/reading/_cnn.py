@@ -1,110 +1,86 @@
-"""A small convolutional network on the picture of the ink, in numpy: a reader of another kind.
+"""A small convolutional network on the picture of the ink: a reader of another kind.
 
 The digit reader sees engineered descriptions (the resampled path, direction maps, gradient histograms); the
 templates match paths (an elastic matcher, DTW against other writers' models, was tried and made the same
 mistakes as they do). This one learns its own local features from pixels, as readers
-of the page do: the 28 x 28 picture of the knowledge model's ink (the digit reader's picture, no order of
-writing at all), two 'valid' convolutions (5 x 5, 16 maps; 3 x 3, 32 maps), each followed by ReLU and a 2 x 2
-max-pool, a hidden layer of 128 ReLU units and a softmax. Trained by Adam with a cosine learning-rate schedule
-(as the digit reader's networks), each picture's loss weighed; the forward pass of one picture is about a
-million multiply-adds (a millisecond).
+of the page do: the 28 x 28 picture of the knowledge model's ink (:func:`ink_picture`, the digit reader's
+picture, no order of writing at all), two 'valid' convolutions (5 x 5, 16 maps; 3 x 3, 32 maps), each followed
+by ReLU and a 2 x 2 max-pool, a hidden layer of 128 ReLU units and a softmax.
+
+It is trained with PyTorch (the build extra, ``pip install -e 'skills/handwriting[build]'``: only :meth:`fit`
+imports it), by Adam with a cosine learning-rate schedule (as the digit reader's networks), each picture's loss
+weighed; the fitted network is exported to ONNX and run by OpenCV's ``cv2.dnn`` (a dependency already), so
+reading needs neither PyTorch nor ONNX's own packages. The forward pass of one picture is about a million
+multiply-adds (a fraction of a millisecond).
 """
 
 from __future__ import annotations
 
+import warnings
+from pathlib import Path
+from typing import Any
+
 import cv2
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
-from ._ink import ink_strokes, normalise_strokes
+from ._ink import ink_strokes
 from ._params import check_ranges
+from ._reader_features import SIDE, ink_picture
 
 __all__ = ["PictureNet", "ink_picture"]
 
-SIDE, _BOX = 28, 22  # the picture: 28 x 28 px, the ink's larger side 22 px
 _ERR_PARAM = "PictureNet parameter {name}: expected {want}, got {got!r}"
 _ERR_X = "PictureNet: expected finite pictures of shape (n, 28, 28), got shape {got}"
+_ERR_TORCH = ("PictureNet.fit trains with PyTorch, the handwriting library's build extra: "
+              "pip install -e 'skills/handwriting[build]' (reading a fitted network needs only OpenCV)")
+_ERR_FILE = "picture network file {path} not found; rebuild the digit reader (python -m isac_skill_writing.build.reader)"
+#: the ONNX graph's names: the input pictures (n, 1, 28, 28) and its two outputs
+_INPUT, _OUTPUTS = "picture", ("log_proba", "hidden")
+#: the ONNX operator set exported (``cv2.dnn.readNetFromONNX`` reads it)
+OPSET = 18
 
 
-def _shapes(hidden: int) -> list[tuple[int, ...]]:
-    # conv 5x5 1->16 (28 -> 24, pool 12), conv 3x3 16->32 (12 -> 10, pool 5), dense 800 -> hidden -> 10
-    return [(25, 16), (16,), (144, 32), (32,), (800, hidden), (hidden,), (hidden, 10), (10,)]
+def _module(hidden: int, n_classes: int = 10):
+    # the network as a torch module (build only): conv 5x5 1->16 (28 -> 24, pool 12), conv 3x3 16->32 (12 -> 10,
+    # pool 5), dense 800 -> hidden -> classes; forward gives (log-probabilities, hidden activity)
+    import torch
+
+    class _Net(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.conv1 = torch.nn.Conv2d(1, 16, 5)
+            self.conv2 = torch.nn.Conv2d(16, 32, 3)
+            self.dense = torch.nn.Linear(32 * 5 * 5, hidden)
+            self.out = torch.nn.Linear(hidden, n_classes)
+
+        def forward(self, x):
+            x = torch.nn.functional.max_pool2d(torch.relu(self.conv1(x)), 2)
+            x = torch.nn.functional.max_pool2d(torch.relu(self.conv2(x)), 2)
+            h = torch.relu(self.dense(torch.flatten(x, 1)))
+            return torch.log_softmax(self.out(h), 1), h
+
+    return _Net()
 
 
-def _picture(strokes: list[NDArray]) -> NDArray:
-    # the picture both readers see: this network's input, the digit reader's gradient histograms (here, not in
-    # the digit reader, which imports this module for the network stored in its file)
-    up = 4  # drawn 4x larger with anti-aliasing, then averaged down: a thin pen stays visible
-    img = np.zeros((SIDE * up, SIDE * up), np.uint8)
-    for st in normalise_strokes(strokes):
-        p = np.stack([st[:, 0] * _BOX * up + SIDE * up / 2, -st[:, 1] * _BOX * up + SIDE * up / 2], 1)
-        cv2.polylines(img, [np.round(p * 4).astype(np.int32).reshape(-1, 1, 2)], False, 255, 2 * up,
-                      cv2.LINE_AA, shift=2)
-    return cv2.resize(img, (SIDE, SIDE), interpolation=cv2.INTER_AREA).astype(float) / 255.0
+def _onnx_bytes(module) -> bytes:
+    # the module exported to ONNX (batch size free), its weights inside the one file
+    import torch
 
-
-def ink_picture(strokes: list[ArrayLike]) -> NDArray:
-    """The 28 x 28 picture of upright ink (the digit reader's: larger side 22 px, anti-aliased, in [0, 1])."""
-    return _picture([np.asarray(s, float).reshape(-1, 2) for s in strokes if len(s)]).astype(np.float32)
-
-
-def _pool(h: NDArray) -> tuple[NDArray, NDArray]:
-    B, H, W, C = h.shape
-    r = h.reshape(B, H // 2, 2, W // 2, 2, C)
-    return r.max((2, 4)), r
-
-
-def _unpool(g: NDArray, p: NDArray, r: NDArray) -> NDArray:
-    # the gradient goes to the maximum of each 2 x 2 window (to every tied one: ties are measure-zero)
-    B, h, w, C = p.shape
-    return ((r == p[:, :, None, :, None, :]) * g[:, :, None, :, None, :]).reshape(B, 2 * h, 2 * w, C)
-
-
-def _forward(P: list[NDArray], x: NDArray, keep: bool = False):
-    W1, b1, W2, b2, W3, b3, W4, b4 = P
-    B = len(x)
-    c1 = sliding_window_view(x, (5, 5), axis=(1, 2)).reshape(B * 576, 25)
-    h1 = np.maximum(c1 @ W1 + b1, 0).reshape(B, 24, 24, 16)
-    p1, r1 = _pool(h1)
-    c2 = np.ascontiguousarray(sliding_window_view(p1, (3, 3), axis=(1, 2)).transpose(0, 1, 2, 4, 5, 3))
-    c2 = c2.reshape(B * 100, 144)
-    h2 = np.maximum(c2 @ W2 + b2, 0).reshape(B, 10, 10, 32)
-    p2, r2 = _pool(h2)
-    f = p2.reshape(B, 800)
-    h3 = np.maximum(f @ W3 + b3, 0)
-    z = h3 @ W4 + b4
-    return (z, (c1, h1, p1, r1, c2, h2, p2, r2, f, h3)) if keep else z
-
-
-def _gradients(P: list[NDArray], x: NDArray, y: NDArray, sw: NDArray) -> list[NDArray]:
-    W2, W3, W4 = P[2], P[4], P[6]
-    z, (c1, h1, p1, r1, c2, h2, p2, r2, f, h3) = _forward(P, x, True)
-    B = len(x)
-    z = z - z.max(1, keepdims=True)
-    g = np.exp(z)
-    g /= g.sum(1, keepdims=True)
-    g[np.arange(B), y] -= 1
-    g *= sw[:, None] / B
-    gW4, gb4 = h3.T @ g, g.sum(0)
-    g = (g @ W4.T) * (h3 > 0)
-    gW3, gb3 = f.T @ g, g.sum(0)
-    g = _unpool((g @ W3.T).reshape(B, 5, 5, 32), p2, r2) * (h2 > 0)
-    g = g.reshape(B * 100, 32)
-    gW2, gb2 = c2.T @ g, g.sum(0)
-    gc = (g @ W2.T).reshape(B, 10, 10, 3, 3, 16)
-    gp1 = np.zeros((B, 12, 12, 16), np.float32)
-    for i in range(3):
-        for j in range(3):
-            gp1[:, i:i + 10, j:j + 10] += gc[:, :, :, i, j]
-    g = (_unpool(gp1, p1, r1) * (h1 > 0)).reshape(B * 576, 16)
-    return [c1.T @ g, g.sum(0), gW2, gb2, gW3, gb3, gW4, gb4]
+    module.eval()
+    batch = torch.export.Dim("batch", min=1, max=100_000)
+    with warnings.catch_warnings():  # the exporter's own deprecation notices, not ours to act on
+        warnings.simplefilter("ignore", FutureWarning)
+        program = torch.onnx.export(module, (torch.zeros(2, 1, SIDE, SIDE),), input_names=[_INPUT],
+                                    output_names=list(_OUTPUTS), opset_version=OPSET, dynamo=True,
+                                    dynamic_shapes=({0: batch},), external_data=False, verbose=False)
+    return program.model_proto.SerializeToString()
 
 
 class PictureNet(ClassifierMixin, BaseEstimator):
-    """A small convolutional network on 28 x 28 pictures of ink (:func:`ink_picture`).
+    """A small convolutional network on 28 x 28 pictures of ink (:func:`ink_picture`), run from ONNX by ``cv2.dnn``.
 
     Parameters
     ----------
@@ -114,9 +90,14 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         Adam epochs (the learning rate falls from ``learning_rate`` to 0 along a cosine).
     learning_rate : float
     alpha : float
-        L2 penalty on the weights (per step, added to the gradient).
+        L2 penalty on the weights (added to their gradient, as Adam's ``weight_decay``; none on the biases).
     batch_size : int
     random_state : int
+
+    Attributes
+    ----------
+    onnx_ : bytes
+        The fitted network as an ONNX model (what :meth:`save` writes and ``cv2.dnn`` runs).
     """
 
     _parameter_constraints = {"hidden": (int, 1, 4096), "max_iter": (int, 1, 1000), "learning_rate": (float, 1e-6, 1.0),
@@ -142,7 +123,9 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         return X
 
     def fit(self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None, *, log=None) -> "PictureNet":
-        """Fit on pictures (n, 28, 28) and digits 0-9 (n,); ``sample_weight`` (n,) weighs each one's loss."""
+        """Fit on pictures (n, 28, 28) and digits 0-9 (n,); ``sample_weight`` (n,) weighs each one's loss.
+
+        Trains with PyTorch (the build extra; ``ImportError`` naming it if missing), then exports ``onnx_``."""
         self._check_params()
         X = self._check_X(X)
         y = np.asarray(y).astype(int)
@@ -153,46 +136,67 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         if sw.shape != y.shape or not np.all(np.isfinite(sw)) or np.any(sw < 0) or not sw.sum() > 0:
             raise ValueError(f"PictureNet.fit: expected finite non-negative sample weights of shape {y.shape}, not "
                              f"all 0")
-        sw = (sw / sw.mean()).astype(np.float32)
+        try:
+            import torch
+        except ImportError as e:
+            raise ImportError(_ERR_TORCH) from e
+        torch.manual_seed(self.random_state)
+        net = _module(self.hidden)
+        for layer in (net.conv1, net.conv2, net.dense, net.out):  # He initialisation, zero biases
+            torch.nn.init.kaiming_normal_(layer.weight, nonlinearity="relu")
+            torch.nn.init.zeros_(layer.bias)
+        weights = [p for n, p in net.named_parameters() if n.endswith("weight")]
+        biases = [p for n, p in net.named_parameters() if n.endswith("bias")]
+        opt = torch.optim.Adam([{"params": weights, "weight_decay": self.alpha}, {"params": biases}],
+                               lr=self.learning_rate)
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=self.max_iter)  # per epoch, to 0
+        Xt = torch.from_numpy(X[:, None])
+        yt = torch.from_numpy(y)
+        swt = torch.from_numpy((sw / sw.mean()).astype(np.float32))  # mean 1: the rate means what it means
         rng = np.random.default_rng(self.random_state)
-        P = [(rng.normal(0, np.sqrt(2.0 / s[0]), s) if len(s) == 2 else np.zeros(s)).astype(np.float32)
-             for s in _shapes(self.hidden)]
-        m = [np.zeros_like(p) for p in P]
-        v = [np.zeros_like(p) for p in P]
-        step = 0
-        for ep in range(self.max_iter):
-            lr = self.learning_rate * 0.5 * (1 + np.cos(np.pi * ep / self.max_iter))
-            order = rng.permutation(len(X))
+        net.train()
+        for epoch in range(self.max_iter):
+            order = torch.from_numpy(rng.permutation(len(X)))
+            total = 0.0
             for s in range(0, len(X), self.batch_size):
                 idx = order[s:s + self.batch_size]
-                step += 1
-                for i, g in enumerate(_gradients(P, X[idx], y[idx], sw[idx])):
-                    if i % 2 == 0:
-                        g = g + self.alpha * P[i]
-                    m[i] = 0.9 * m[i] + 0.1 * g
-                    v[i] = 0.999 * v[i] + 0.001 * g * g
-                    P[i] -= (lr * (m[i] / (1 - 0.9 ** step)) / (np.sqrt(v[i] / (1 - 0.999 ** step)) + 1e-8)
-                             ).astype(np.float32)
+                logp, _ = net(Xt[idx])
+                loss = (torch.nn.functional.nll_loss(logp, yt[idx], reduction="none") * swt[idx]).mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+            schedule.step()
             if log is not None:
-                log(f"PictureNet epoch {ep + 1}/{self.max_iter}")
-        self.coefs_ = P
+                log(f"PictureNet epoch {epoch + 1}/{self.max_iter}: loss {total / len(X):.4f}")
+        self.onnx_ = _onnx_bytes(net)
         self.classes_ = np.arange(10)
+        self._dnn = None
         return self
 
+    # -- reading: the ONNX model in cv2.dnn ------------------------------------------------------------------
     def _check_fitted(self) -> None:
-        if not hasattr(self, "coefs_"):
-            raise NotFittedError("PictureNet is not fitted: call fit(X, y) or load it from the digit reader file")
+        if not hasattr(self, "onnx_"):
+            raise NotFittedError("PictureNet is not fitted: call fit(X, y) or load it with the digit reader file")
+
+    def _forward(self, X: NDArray) -> tuple[NDArray, NDArray]:
+        if getattr(self, "_dnn", None) is None:  # made once per process (a cv2.dnn.Net is not pickled)
+            self._dnn = cv2.dnn.readNetFromONNX(np.frombuffer(self.onnx_, np.uint8))
+        self._dnn.setInput(np.ascontiguousarray(X[:, None]), _INPUT)
+        logp, h = self._dnn.forward(list(_OUTPUTS))
+        return logp, h
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("_dnn", None)
+        return state
 
     def predict_log_proba(self, X: ArrayLike) -> NDArray:
         """Log-probabilities of shape (n, 10)."""
         self._check_fitted()
         X = self._check_X(X)
-        out = []
-        for s in range(0, len(X), 512):
-            z = _forward(self.coefs_, X[s:s + 512])
-            z = z - z.max(1, keepdims=True)
-            out.append(z - np.log(np.exp(z).sum(1, keepdims=True)))
-        return np.concatenate(out) if out else np.zeros((0, 10))
+        out = [self._forward(X[s:s + 512])[0] for s in range(0, len(X), 512)]
+        return np.concatenate(out).astype(float) if out else np.zeros((0, 10))
 
     def predict_proba(self, X: ArrayLike) -> NDArray:
         """Probabilities of shape (n, 10)."""
@@ -204,7 +208,7 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         with memory finds a person's stored models near a new one there)."""
         self._check_fitted()
         x = ink_picture(ink_strokes(np.asarray(Y), np.asarray(pen_down)))[None]
-        return _forward(self.coefs_, x, keep=True)[1][-1][0].astype(float)
+        return self._forward(x)[1][0].astype(float)
 
     def predict(self, X: ArrayLike) -> NDArray:
         """Most probable digit, shape (n,)."""
@@ -226,24 +230,57 @@ class PictureNet(ClassifierMixin, BaseEstimator):
         tags.input_tags.three_d_array = True
         return tags
 
-    # -- stored beside the digit reader (``cnn_*`` arrays of its file), float16 weights ---------------------
-    def arrays(self) -> dict[str, NDArray]:
-        """The fitted state as named arrays (what :meth:`from_arrays` reads back)."""
+    # -- stored beside the digit reader: the ONNX file, and the parameters as ``cnn_*`` arrays of its .npz -------
+    def save(self, path: str | Path) -> dict[str, NDArray]:
+        """Write the ONNX model to ``path``; returns the arrays (``cnn_file``, ``cnn_params``, ``cnn_rates``) that
+        :meth:`from_arrays` reads it back with."""
         self._check_fitted()
-        out = {f"cnn_{i}": np.asarray(p, np.float16) for i, p in enumerate(self.coefs_)}
-        out["cnn_params"] = np.array([self.hidden, self.max_iter, self.batch_size, self.random_state])
-        out["cnn_rates"] = np.array([self.learning_rate, self.alpha])
-        return out
+        path = Path(path)
+        path.write_bytes(self.onnx_)
+        return {"cnn_file": np.array(path.name), "cnn_params": np.array([self.hidden, self.max_iter, self.batch_size,
+                                                                        self.random_state]),
+                "cnn_rates": np.array([self.learning_rate, self.alpha])}
 
     @classmethod
-    def from_arrays(cls, z) -> "PictureNet | None":
-        """A PictureNet from :meth:`arrays`' arrays (a dict or an open ``.npz``); None if they are not there."""
-        if "cnn_params" not in getattr(z, "files", z):
+    def from_arrays(cls, z, folder: str | Path) -> "PictureNet | None":
+        """A PictureNet from :meth:`save`'s arrays (a dict or an open ``.npz``) and its ONNX file in ``folder``;
+        None if the arrays are not there."""
+        files = getattr(z, "files", z)
+        if "cnn_params" not in files:
             return None
         hidden, max_iter, batch, seed = (int(v) for v in z["cnn_params"])
         lr, alpha = (float(v) for v in z["cnn_rates"])
         net = cls(hidden=hidden, max_iter=max_iter, learning_rate=lr, alpha=alpha, batch_size=batch,
                   random_state=seed)
-        net.coefs_ = [np.asarray(z[f"cnn_{i}"], np.float32) for i in range(8)]
+        path = Path(folder) / (str(z["cnn_file"]) if "cnn_file" in files else "digit_reader.onnx")
+        if not path.exists():
+            raise FileNotFoundError(_ERR_FILE.format(path=path))
+        net.onnx_ = path.read_bytes()
         net.classes_ = np.arange(10)
+        net._dnn = None
+        return net
+
+    @classmethod
+    def from_layers(cls, layers: list[ArrayLike], **params: Any) -> "PictureNet":
+        """A fitted PictureNet from the numpy layers of the network the first readers stored (``cnn_0`` ... ``cnn_7``
+        of a digit reader file before ONNX: ``[W1 (25, 16), b1, W2 (144, 32), b2, W3 (800, hidden), b3, W4, b4]``,
+        convolution rows in (row, column, channel) order, dense rows in (row, column, channel) order of the
+        pooled maps); needs PyTorch (to export the ONNX model), as :meth:`fit` does."""
+        import torch
+
+        W1, b1, W2, b2, W3, b3, W4, b4 = [torch.tensor(np.asarray(a, np.float32)) for a in layers]
+        net = cls(hidden=W3.shape[1], **params)
+        m = _module(net.hidden)
+        with torch.no_grad():
+            m.conv1.weight[:] = W1.T.reshape(16, 1, 5, 5)
+            m.conv1.bias[:] = b1
+            m.conv2.weight[:] = W2.reshape(3, 3, 16, 32).permute(3, 2, 0, 1)
+            m.conv2.bias[:] = b2
+            m.dense.weight[:] = W3.reshape(5, 5, 32, -1).permute(3, 2, 0, 1).reshape(-1, 800)
+            m.dense.bias[:] = b3
+            m.out.weight[:] = W4.T
+            m.out.bias[:] = b4
+        net.onnx_ = _onnx_bytes(m)
+        net.classes_ = np.arange(10)
+        net._dnn = None
         return net

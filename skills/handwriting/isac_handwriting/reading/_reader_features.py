@@ -19,11 +19,13 @@ handwriting:
 and the aspect ratio and stroke count. On the validation writers' knowledge models each view alone
 reads 95-97 %, the three together 97-98 % (``build_reader`` prints the figures it fits with).
 
-The classifier is a mean of one-hidden-layer ReLU networks, one per entry of ``views``, trained by Adam
-with a cosine learning-rate schedule (:func:`._mlp.mlp_train`) on the knowledge models, on jittered copies
+The classifier is a mean of one-hidden-layer ReLU networks (scikit-learn's ``MLPClassifier``), one per entry
+of ``views``, trained by Adam with a cosine learning-rate schedule on the knowledge models, on jittered copies
 of them (:func:`jitter_strokes`: rotation, shear and aspect, as the arm and the writers vary them) and on
-the writers' own pen paths; the forward pass is numpy, so loading the shipped file and reading a model take
-milliseconds.
+the writers' own pen paths; loading the shipped file and reading a model take milliseconds.
+
+:func:`ink_picture` is the 28 x 28 picture both the gradient histograms and the picture network
+(:class:`~isac_handwriting.reading.PictureNet`) see.
 """
 
 from __future__ import annotations
@@ -31,12 +33,14 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._cnn import SIDE as _SIDE  # the picture (28 x 28 px) the gradient histograms are taken of
-from ._cnn import _picture
+import cv2
+
 from ._features import N_POINTS, path_features
 from ._ink import normalise_strokes
 
-__all__ = ["N_READER_FEATURES", "VIEWS", "jitter_strokes", "reader_features", "warp_strokes"]
+__all__ = ["N_READER_FEATURES", "SIDE", "VIEWS", "ink_picture", "jitter_strokes", "reader_features", "warp_strokes"]
+
+SIDE, _BOX = 28, 22  # the picture: 28 x 28 px, the ink's larger side 22 px
 
 
 _GRID, _NDIR = 7, 8  # direction maps: 7 x 7 cells, 8 directions of writing
@@ -56,6 +60,31 @@ VIEWS: dict[str, np.ndarray] = {
     "path": np.r_[_PART["path"], _PART["shape"]],
 }
 
+
+def _picture(strokes: list[NDArray]) -> NDArray:
+    # the picture both readers see: the picture network's input, the digit reader's gradient histograms
+    up = 4  # drawn 4x larger with anti-aliasing, then averaged down: a thin pen stays visible
+    img = np.zeros((SIDE * up, SIDE * up), np.uint8)
+    for st in normalise_strokes(strokes):
+        p = np.stack([st[:, 0] * _BOX * up + SIDE * up / 2, -st[:, 1] * _BOX * up + SIDE * up / 2], 1)
+        cv2.polylines(img, [np.round(p * 4).astype(np.int32).reshape(-1, 1, 2)], False, 255, 2 * up,
+                      cv2.LINE_AA, shift=2)
+    return cv2.resize(img, (SIDE, SIDE), interpolation=cv2.INTER_AREA).astype(float) / 255.0
+
+
+def ink_picture(strokes: list[ArrayLike]) -> NDArray:
+    """The 28 x 28 picture of upright ink (the digit reader's: larger side 22 px, anti-aliased, in [0, 1]).
+
+    Parameters
+    ----------
+    strokes : list of arrays of shape (n_i, 2)
+        Pen-down strokes, y up, any scale and offset.
+
+    Returns
+    -------
+    picture : float32 array of shape (SIDE, SIDE)
+    """
+    return _picture([np.asarray(s, float).reshape(-1, 2) for s in strokes if len(s)]).astype(np.float32)
 
 
 def _direction_maps(feats: NDArray) -> NDArray:
@@ -84,8 +113,8 @@ def _direction_maps(feats: NDArray) -> NDArray:
 def _gradient_histogram(x: NDArray) -> NDArray:
     gy, gx = np.gradient(x)
     b = np.minimum(((np.arctan2(gy, gx) % np.pi) / np.pi * _BINS).astype(int), _BINS - 1)
-    c = _SIDE // _CELLS
-    cell = (np.arange(_SIDE)[:, None] // c) * _CELLS + (np.arange(_SIDE)[None, :] // c)
+    c = SIDE // _CELLS
+    cell = (np.arange(SIDE)[:, None] // c) * _CELLS + (np.arange(SIDE)[None, :] // c)
     f = np.bincount((cell * _BINS + b).ravel(), np.hypot(gx, gy).ravel(), _CELLS * _CELLS * _BINS)
     return f / (np.linalg.norm(f) + 1e-6)
 

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from isac_handwriting.reading import orient_features
-from isac_skill_writing.recognition._mlp import mlp_forward
+from isac_skill_writing.recognition._mlp import mlp_from_arrays
 from isac_skill_writing.recognition._template import DEFAULT_TEMPLATES, TemplateRecogniser
 from isac_skill_writing.build.templates import is_validation_writer
 
@@ -100,10 +100,11 @@ def _models(demos, reference, align):
 
 def _evidence(rec: TemplateRecogniser, models):
     D, P = [], []
+    mlp = mlp_from_arrays(rec.mlp_params_)  # the templates' MLP expert, per orientation
     for Y, c, _ in models:
         f = rec.features(Y, c)
         D.append(rec.orientation_class_distances(f)[0])
-        P.append(np.exp(mlp_forward(rec.mlp_params_, orient_features(f).reshape(8, -1))))
+        P.append(mlp.predict_proba(orient_features(f).reshape(8, -1)))
     return np.array(D), np.array(P)
 
 

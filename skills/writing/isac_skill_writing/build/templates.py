@@ -29,7 +29,7 @@ from isac_handwriting.reading import distort
 from isac_handwriting.strokes import is_held_out, load_characters, stratified
 from isac_handwriting.reading import N_POINTS, path_features
 from isac_handwriting.reading import MIN_INK_POINTS, ink_strokes
-from isac_skill_writing.recognition._mlp import mlp_train
+from isac_skill_writing.recognition._mlp import fit_mlp, mlp_arrays
 from isac_skill_writing.recognition._template import DEFAULT_TEMPLATES, TemplateRecogniser
 
 __all__ = ["build", "main", "is_validation_writer"]
@@ -78,8 +78,11 @@ def build(data: str | Path, out: str | Path, *, mlp_reps: int = 6, mlp_epochs: i
     if mlp_epochs > 0:
         X, y = _distorted_feats(fit_d, rng, mlp_reps)
         log(f"MLP training set {X.shape} ({time.time() - t0:.0f} s)")
-        params = mlp_train(X.reshape(len(X), -1), y, hidden=(256, 256), epochs=mlp_epochs,
-                           seed=seed, log=log)
+        # scikit-learn's MLPClassifier, Adam with the cosine schedule (alpha 2.56e-3 per batch of 256: the weight
+        # decay of 1e-5 per sample the shipped file's network was trained with)
+        params = mlp_arrays(fit_mlp(X.reshape(len(X), -1).astype(np.float32), y, hidden=(256, 256),
+                                    max_iter=mlp_epochs, batch_size=256, alpha=1e-5 * 256, random_state=seed,
+                                    log=log))
 
     # calibration on validation writers, with templates of fit writers only
     F_fit = np.stack([path_features(d.strokes_mm()) for d in fit_d]).astype(np.float32)

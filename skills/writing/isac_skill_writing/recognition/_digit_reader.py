@@ -1,4 +1,5 @@
-"""The digit reader: a mean of small networks on the reader features of the ink (:func:`isac_handwriting.reading.reader_features`)."""
+"""The digit reader: a mean of small networks (scikit-learn's ``MLPClassifier``) on the reader features of the ink
+(:func:`isac_handwriting.reading.reader_features`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from sklearn.exceptions import NotFittedError
 
 from isac_handwriting.reading import N_READER_FEATURES, VIEWS, PictureNet, check_ranges, ink_strokes, reader_features
 
+from ._mlp import fit_mlp, hidden_activations, mlp_arrays, mlp_from_arrays
+
 __all__ = ["DEFAULT_READER", "DigitReader"]
 
 DEFAULT_READER = Path(__file__).resolve().parent.parent / "data" / "digit_reader.npz"
@@ -23,7 +26,8 @@ _ERR_PARAM = "DigitReader parameter {name}: expected {want}, got {got!r}"
 
 
 class DigitReader(ClassifierMixin, BaseEstimator):
-    """A mean of small ReLU networks on :func:`reader_features`, standardised.
+    """A mean of small ReLU networks (:class:`~sklearn.neural_network.MLPClassifier`, ``networks_``) on
+    :func:`reader_features`, standardised.
 
     Parameters
     ----------
@@ -66,8 +70,6 @@ class DigitReader(ClassifierMixin, BaseEstimator):
     def fit(self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None) -> "DigitReader":
         """Fit on features of shape (n, N_READER_FEATURES) and digits 0-9 of shape (n,); ``sample_weight``
         (n,) weighs each one's loss (``build_reader`` weighs writers by their number of digits)."""
-        from ._mlp import mlp_train
-
         self._check_params()
         X = self._check_X(X)
         y = np.asarray(y).astype(int)
@@ -82,20 +84,18 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         self.mean_ = X.mean(0)
         self.scale_ = X.std(0) + 1e-6
         Z = ((X - self.mean_) / self.scale_).astype(np.float32)
-        self.coefs_ = []
-        for m, view in enumerate(self.views):
-            # Adam with a cosine learning-rate schedule: the last epochs settle instead of wandering (with
-            # scikit-learn's constant rate, networks differing only in their seed read the same validation
-            # writers 97.4 to 97.9 %; with the schedule 97.7 to 98.2 %: data/README.md)
-            self.coefs_.append(mlp_train(np.ascontiguousarray(Z[:, VIEWS[view]]), y, hidden=(self.hidden,),
-                                         epochs=self.max_iter, batch=_BATCH, lr=1e-3,
-                                         weight_decay=self.alpha / _BATCH, seed=self.random_state + m,
-                                         sample_weight=sample_weight))
+        # Adam with a cosine learning-rate schedule: the last epochs settle instead of wandering (with
+        # scikit-learn's constant rate, networks differing only in their seed read the same validation
+        # writers 97.4 to 97.9 %; with the schedule 97.7 to 98.2 %: data/README.md)
+        self.networks_ = [fit_mlp(np.ascontiguousarray(Z[:, VIEWS[view]]), y, hidden=(self.hidden,),
+                                  max_iter=self.max_iter, batch_size=_BATCH, learning_rate=1e-3, alpha=self.alpha,
+                                  random_state=self.random_state + m, sample_weight=sample_weight)
+                          for m, view in enumerate(self.views)]
         self.classes_ = np.arange(10)
         return self
 
     def _check_fitted(self) -> None:
-        if not hasattr(self, "coefs_"):
+        if not hasattr(self, "networks_"):
             raise NotFittedError("DigitReader is not fitted: call fit(X, y) or DigitReader.load(path) first "
                                  f"(the shipped file is {DEFAULT_READER})")
 
@@ -103,12 +103,8 @@ class DigitReader(ClassifierMixin, BaseEstimator):
         """Log of the members' mean probability, shape (n, 10)."""
         self._check_fitted()
         Z = (self._check_X(X) - self.mean_) / self.scale_
-        p = np.zeros((len(Z), 10))
-        for view, (W1, b1, W2, b2) in zip(self.views, self.coefs_):
-            h = np.maximum(Z[:, VIEWS[view]] @ W1 + b1, 0.0) @ W2 + b2
-            e = np.exp(h - h.max(1, keepdims=True))
-            p += e / e.sum(1, keepdims=True)
-        return np.log(p / len(self.coefs_) + 1e-12)
+        p = sum(net.predict_proba(Z[:, VIEWS[view]]) for view, net in zip(self.views, self.networks_))
+        return np.log(p / len(self.networks_) + 1e-12)
 
     def predict_proba(self, X: ArrayLike) -> NDArray:
         """Members' mean probability, shape (n, 10)."""
@@ -141,24 +137,25 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             return Z / (np.linalg.norm(Z) + 1e-9)
         if space != "hidden":
             raise ValueError(_ERR_PARAM.format(name="space", want="'hidden' or 'features'", got=space))
-        hs = [np.maximum(Z[VIEWS[view]] @ W1 + b1, 0.0) for view, (W1, b1, _, _) in zip(self.views, self.coefs_)]
+        hs = [hidden_activations(net, Z[VIEWS[view]])[0] for view, net in zip(self.views, self.networks_)]
         return np.concatenate([h / (np.linalg.norm(h) + 1e-9) for h in hs]) / np.sqrt(len(hs))
 
     # -- the shipped file: float16 weights, no pickles ------------------------------------------
     def save(self, path: str | Path, *, picture_net: Any = None, **meta: ArrayLike) -> Path:
         """Write the fitted reader (and ``meta`` arrays, stored as ``meta_<name>``) to an ``.npz``; with
-        ``picture_net`` (a fitted :class:`._cnn.PictureNet`, the combination's third member) its arrays too."""
+        ``picture_net`` (a fitted :class:`~isac_handwriting.reading.PictureNet`, the combination's third member)
+        its ONNX file beside it (``path`` with the suffix ``.onnx``) and its parameters in the ``.npz``."""
         self._check_fitted()
         arrays = {"mean": self.mean_, "scale": self.scale_, "views": np.array(self.views),
                   "params": np.array([self.hidden, self.max_iter, self.random_state]),
                   "alpha": np.float64(self.alpha)}
-        for m, layers in enumerate(self.coefs_):
-            for i, a in enumerate(layers):
+        for m, net in enumerate(self.networks_):
+            for i, a in enumerate(mlp_arrays(net)):
                 arrays[f"net{m}_{i}"] = np.asarray(a, np.float16)
         arrays.update({f"meta_{k}": np.asarray(v) for k, v in meta.items()})
-        if picture_net is not None:
-            arrays.update(picture_net.arrays())
         path = Path(path)
+        if picture_net is not None:
+            arrays.update(picture_net.save(path.with_suffix(".onnx")))
         np.savez_compressed(path, **arrays)
         return path
 
@@ -174,9 +171,9 @@ class DigitReader(ClassifierMixin, BaseEstimator):
             views = tuple(str(v) for v in z["views"])
             rec = cls(hidden=hidden, views=views, alpha=float(z["alpha"]), max_iter=max_iter, random_state=seed)
             rec.mean_, rec.scale_ = z["mean"].astype(float), z["scale"].astype(float)
-            rec.coefs_ = [[z[f"net{m}_{i}"].astype(np.float32) for i in range(4)] for m in range(len(views))]
+            rec.networks_ = [mlp_from_arrays([z[f"net{m}_{i}"] for i in range(4)]) for m in range(len(views))]
             rec.meta_ = {k[5:]: z[k] for k in z.files if k.startswith("meta_")}
-            rec.picture_net_ = PictureNet.from_arrays(z)
+            rec.picture_net_ = PictureNet.from_arrays(z, path.parent)
         rec.classes_ = np.arange(10)
         rec.path_ = str(path)
         return rec

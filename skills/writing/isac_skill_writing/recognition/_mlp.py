@@ -1,93 +1,126 @@
-"""A compact multi-layer perceptron in numpy (forward pass for recognition, Adam for building)."""
+"""The readers' small networks on scikit-learn's :class:`~sklearn.neural_network.MLPClassifier`.
+
+scikit-learn's Adam keeps one learning rate; the readers' networks are trained with a cosine schedule (the rate
+falls from ``learning_rate`` to 0 over the epochs: networks differing only in their seed read the same validation
+writers 97.7 to 98.2 % with it, 97.4 to 97.9 % at a constant rate, data/README.md), so :func:`fit_mlp` runs one
+``partial_fit`` epoch at a time and sets the rate of the estimator's Adam before each. The fitted estimators are
+stored as their arrays (:func:`mlp_arrays`, float16, no pickles) and rebuilt from them (:func:`mlp_from_arrays`);
+:func:`hidden_activations` reads a network's hidden layers from its ``coefs_`` and ``intercepts_`` (the spaces the
+reader with memory places a person's models in).
+"""
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.neural_network import MLPClassifier
+from sklearn.preprocessing import LabelBinarizer
 
-__all__ = ["mlp_forward", "mlp_train"]
+__all__ = ["fit_mlp", "hidden_activations", "mlp_arrays", "mlp_from_arrays"]
+
+_ERR_ARRAYS = "mlp_from_arrays: expected [W1, b1, ..., WL, bL] with W_i (n_in, n_out) and b_i (n_out,), got shapes {got}"
 
 
-def mlp_forward(params: list[np.ndarray], X: np.ndarray) -> np.ndarray:
-    """Class log-probabilities of inputs.
+def fit_mlp(X: ArrayLike, y: ArrayLike, *, hidden: tuple[int, ...] = (256,), max_iter: int = 40,
+            batch_size: int = 200, learning_rate: float = 1e-3, alpha: float = 1e-4, random_state: int = 0,
+            sample_weight: ArrayLike | None = None, log: Callable[[str], None] | None = None) -> MLPClassifier:
+    """A ReLU :class:`MLPClassifier` fitted by Adam, its rate falling along a cosine over ``max_iter`` epochs.
 
     Parameters
     ----------
-    params : list of arrays
-        ``[W1, b1, W2, b2, ..., WL, bL]``; hidden layers use ReLU.
-    X : array of shape (n, n_in)
+    X : array of shape (n_samples, n_features)
+        float32 keeps the network in float32 (half the memory and time of float64).
+    y : int array of shape (n_samples,)
+    hidden : tuple of int
+        Units of each hidden layer.
+    max_iter : int
+        Epochs; epoch ``e`` (from 0) runs at ``learning_rate * (1 + cos(pi e / max_iter)) / 2``.
+    batch_size : int
+    learning_rate : float
+    alpha : float
+        scikit-learn's L2 penalty (per mini-batch: the gradient of a weight gets ``alpha * w / batch_size``).
+    random_state : int
+        Seeds the initial weights and every epoch's shuffle (one stream through the epochs).
+    sample_weight : array of shape (n_samples,), optional
+        Each sample's weight in the loss, scaled to mean 1 (the learning rate and ``alpha`` mean what they mean
+        without it).
+    log : callable, optional
+        Called with a line after each epoch.
 
     Returns
     -------
-    logp : array of shape (n, n_classes)
+    MLPClassifier
+        Fitted; its ``random_state`` is the int given.
     """
-    h = X
-    n_layers = len(params) // 2
-    for li in range(n_layers):
-        h = h @ params[2 * li] + params[2 * li + 1]
-        if li < n_layers - 1:
-            h = np.maximum(h, 0.0)
-    h = h - h.max(1, keepdims=True)
-    return h - np.log(np.exp(h).sum(1, keepdims=True))
+    X = np.asarray(X)
+    y = np.asarray(y)
+    sw = None if sample_weight is None else np.asarray(sample_weight, float) / float(np.mean(sample_weight))
+    # a RandomState, not the int: partial_fit seeds from random_state at every call, and an int would shuffle
+    # every epoch the same way
+    net = MLPClassifier(hidden_layer_sizes=tuple(hidden), activation="relu", solver="adam", alpha=alpha,
+                        batch_size=min(batch_size, len(X)), learning_rate_init=learning_rate, max_iter=max_iter, shuffle=True,
+                        random_state=np.random.RandomState(random_state))
+    classes = np.unique(y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        for epoch in range(max_iter):
+            rate = learning_rate * 0.5 * (1.0 + np.cos(np.pi * epoch / max_iter))  # cosine schedule
+            if epoch:
+                net._optimizer.learning_rate_init = rate  # the estimator's Adam, made by its first partial_fit
+            net.partial_fit(X, y, sample_weight=sw, classes=classes)
+            if log is not None:
+                log(f"epoch {epoch + 1}/{max_iter}: loss {net.loss_:.4f}")
+    net.random_state = random_state
+    return net
 
 
-def mlp_train(X: np.ndarray, y: np.ndarray, *, hidden: tuple[int, ...] = (256, 256),
-              n_classes: int = 10, epochs: int = 20, batch: int = 256, lr: float = 1e-3,
-              weight_decay: float = 1e-5, seed: int = 0, sample_weight: np.ndarray | None = None,
-              log=None) -> list[np.ndarray]:
-    """Train by Adam on softmax cross-entropy; returns ``params`` for :func:`mlp_forward`.
+def mlp_arrays(net: MLPClassifier) -> list[NDArray]:
+    """``[W1, b1, ..., WL, bL]`` of a fitted network (what :func:`mlp_from_arrays` reads back)."""
+    return [a for W, b in zip(net.coefs_, net.intercepts_) for a in (W, b)]
 
-    ``sample_weight`` (n,), if given, weighs each sample's loss (scaled to mean 1, so the learning rate and
-    weight decay mean what they mean without it).
+
+def mlp_from_arrays(arrays: Sequence[ArrayLike], *, classes: ArrayLike | None = None) -> MLPClassifier:
+    """A fitted ReLU :class:`MLPClassifier` (softmax output) from its layers.
+
+    Parameters
+    ----------
+    arrays : sequence of arrays
+        ``[W1, b1, ..., WL, bL]``, ``W_i`` of shape (n_in, n_out), ``b_i`` of shape (n_out,); kept as float32.
+    classes : array of shape (n_classes,), optional
+        The labels of the outputs; default ``0 .. n_classes - 1``.
+
+    Returns
+    -------
+    MLPClassifier
+        ``predict_proba``, ``predict`` and :func:`hidden_activations` work as on one fitted by scikit-learn.
     """
-    rng = np.random.default_rng(seed)
-    sw = None if sample_weight is None else (np.asarray(sample_weight, np.float32) /
-                                             np.float32(np.mean(sample_weight)))
-    sizes = [X.shape[1], *hidden, n_classes]
-    params: list[np.ndarray] = []
-    for a, b in zip(sizes[:-1], sizes[1:]):
-        params += [(rng.normal(0, np.sqrt(2.0 / a), (a, b))).astype(np.float32),
-                   np.zeros(b, np.float32)]
-    m = [np.zeros_like(p) for p in params]
-    v = [np.zeros_like(p) for p in params]
-    step = 0
-    n = len(X)
-    L = len(params) // 2
-    for ep in range(epochs):
-        order = rng.permutation(n)
-        lr_ep = lr * 0.5 * (1 + np.cos(np.pi * ep / epochs))  # cosine schedule
-        tot = 0.0
-        for s in range(0, n, batch):
-            idx = order[s:s + batch]
-            xb, yb = X[idx], y[idx]
-            acts = [xb]
-            h = xb
-            for li in range(L):
-                h = h @ params[2 * li] + params[2 * li + 1]
-                if li < L - 1:
-                    h = np.maximum(h, 0.0)
-                acts.append(h)
-            z = acts[-1] - acts[-1].max(1, keepdims=True)
-            p = np.exp(z)
-            p /= p.sum(1, keepdims=True)
-            tot += float(-np.log(p[np.arange(len(yb)), yb] + 1e-12).sum())
-            g = p
-            g[np.arange(len(yb)), yb] -= 1.0
-            if sw is not None:
-                g *= sw[idx, None]
-            g /= len(yb)
-            grads = [None] * len(params)
-            for li in range(L - 1, -1, -1):
-                grads[2 * li] = acts[li].T @ g + weight_decay * params[2 * li]
-                grads[2 * li + 1] = g.sum(0)
-                if li > 0:
-                    g = (g @ params[2 * li].T) * (acts[li] > 0)
-            step += 1
-            for i, gr in enumerate(grads):
-                m[i] = 0.9 * m[i] + 0.1 * gr
-                v[i] = 0.999 * v[i] + 0.001 * gr * gr
-                mh = m[i] / (1 - 0.9 ** step)
-                vh = v[i] / (1 - 0.999 ** step)
-                params[i] -= (lr_ep * mh / (np.sqrt(vh) + 1e-8)).astype(np.float32)
-        if log is not None:
-            log(f"epoch {ep + 1}/{epochs}: loss {tot / n:.4f}")
-    return params
+    A = [np.asarray(a, np.float32) for a in arrays]
+    Ws, bs = A[0::2], A[1::2]
+    ok = (len(A) >= 4 and len(A) % 2 == 0 and all(W.ndim == 2 and b.shape == (W.shape[1],) for W, b in zip(Ws, bs))
+          and all(a.shape[1] == b.shape[0] for a, b in zip(Ws[:-1], Ws[1:])))
+    if not ok:
+        raise ValueError(_ERR_ARRAYS.format(got=[a.shape for a in A]))
+    n_out = Ws[-1].shape[1]
+    classes = np.arange(n_out) if classes is None else np.asarray(classes)
+    net = MLPClassifier(hidden_layer_sizes=tuple(W.shape[1] for W in Ws[:-1]), activation="relu")
+    net.coefs_, net.intercepts_ = Ws, bs
+    net.n_layers_, net.n_outputs_, net.out_activation_ = len(Ws) + 1, n_out, "softmax"
+    net.n_features_in_, net.classes_ = Ws[0].shape[0], classes
+    net._label_binarizer = LabelBinarizer().fit(classes)
+    net.n_iter_ = 0
+    return net
+
+
+def hidden_activations(net: MLPClassifier, X: ArrayLike) -> list[NDArray]:
+    """Each hidden layer's ReLU activity for inputs ``X`` of shape (n, n_features) (or (n_features,)): a list of
+    arrays of shape (n, units) (or (units,))."""
+    h = np.asarray(X)
+    out = []
+    for W, b in zip(net.coefs_[:-1], net.intercepts_[:-1]):
+        h = np.maximum(h @ W + b, 0.0)
+        out.append(h)
+    return out

@@ -28,7 +28,7 @@ from sklearn.exceptions import NotFittedError
 
 from isac_handwriting.reading import N_POINTS, check_ranges, dtw_distances, ink_strokes, orient_features, path_features
 
-from ._mlp import mlp_forward
+from ._mlp import mlp_from_arrays
 
 __all__ = ["DEFAULT_TEMPLATES", "TemplateEvidence", "TemplateRecogniser", "NotFittedError"]
 
@@ -169,6 +169,7 @@ class TemplateRecogniser(ClassifierMixin, BaseEstimator):
         t = self.temperature if self.temperature is not None else temperature
         self.temperature_ = float(t if t is not None else 0.01)
         self.mlp_params_ = mlp_params
+        self._mlp = None
         w = np.sqrt(np.asarray(self.weights, np.float32))
         self._flat = (feats * w).reshape(len(feats), -1)
         self._flat_sq = (self._flat ** 2).sum(1)
@@ -215,8 +216,9 @@ class TemplateRecogniser(ClassifierMixin, BaseEstimator):
         """MLP probabilities, prior-weighted mean over the 8 orientations, shape (10,)."""
         if not self.mlp_params_:
             return None
-        qo = orient_features(q).reshape(8, -1)
-        return self._prior() @ np.exp(mlp_forward(self.mlp_params_, qo))
+        if getattr(self, "_mlp", None) is None:  # the stored layers as scikit-learn's estimator, made once
+            self._mlp = mlp_from_arrays(self.mlp_params_)
+        return self._prior() @ self._mlp.predict_proba(orient_features(q).reshape(8, -1))
 
     def _prior(self) -> np.ndarray:
         """Orientation prior of shape (8,), strictly positive, summing to 1 (uniform if None)."""
