@@ -100,12 +100,24 @@ def zenoh_config(zc: ZenohConfig, *, role: str, connect: list[str] | None = None
         else:
             c.insert_json5("transport/auth/usrpwd",
                            json.dumps({"user": zc.auth.user, "password": zc.auth.password}))
-    if zc.tls.enabled:
-        tls: dict[str, Any] = {"root_ca_certificate": zc.tls.root_ca_certificate}
+    if zc.tls.enabled and not (settings or {}).get("transport/link/tls"):
+        # the files the config names (tls/ endpoints get the group's own through ``settings`` otherwise)
+        tls: dict[str, Any] = {"root_ca_certificate": zc.tls.root_ca_certificate,
+                               "verify_name_on_connect": zc.tls.verify_name}
         if role == "router":
             tls.update(listen_certificate=zc.tls.listen_certificate,
                        listen_private_key=zc.tls.listen_private_key)
         c.insert_json5("transport/link/tls", json.dumps(tls))
+    if role == "router":
+        # a router counts a link lost when the other end is silent this long (Zenoh's default is 10 s): a cut
+        # link between two hosts' routers is then a fault within seconds, and its agents' tokens go with it
+        c.insert_json5("transport/link/tx/lease", json.dumps(int(zc.link_lease_s * 1000)))
+        c.insert_json5("transport/link/tx/keep_alive", json.dumps(4))
+        # a link to another host's router is tried again and again, never given up: it comes back by itself
+        c.insert_json5("connect/timeout_ms", json.dumps(-1))
+        c.insert_json5("connect/exit_on_failure", json.dumps(False))
+        c.insert_json5("connect/retry", json.dumps({"period_init_ms": 250, "period_max_ms": 1000,
+                                                    "period_increase_factor": 2.0}))
     for path, value in (settings or {}).items():
         c.insert_json5(path, json.dumps(value))
     return c
@@ -116,7 +128,12 @@ def open_session(cfg: Config, *, role: str = "client", connect: list[str] | None
 
     Raises :class:`~isac_arch.credential.CredentialError` when the credential is missing or unreadable.
     """
-    settings = zenoh_settings(cfg, role=role)
+    zc = cfg.zenoh
+    if role == "router":
+        endpoints = [*zc.listen, *zc.connect]
+    else:
+        endpoints = connect if connect is not None else (zc.connect if zc.mode == "connect" else zc.listen)
+    settings = zenoh_settings(cfg, role=role, endpoints=endpoints)
     if role == "router":
         settings = {**settings, **_router_limits(cfg)}
     return zenoh.open(zenoh_config(cfg.zenoh, role=role, connect=connect, settings=settings))

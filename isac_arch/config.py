@@ -95,12 +95,20 @@ class AuthConfig(_Strict):
 
 
 class TlsConfig(_Strict):
-    """TLS on the router's links: give ``tls/...`` endpoints and these files. See docs/configuration.md."""
+    """TLS on the links: every ``tls/`` endpoint uses it, with the group's own certificates (made by `isac up`,
+    :func:`isac_arch.credential.ensure_tls`) unless these files are named. See docs/multi-host.md."""
 
+    #: true: write these files into Zenoh's settings even without a tls/ endpoint (the old meaning)
     enabled: bool = False
     root_ca_certificate: str = ""
     listen_certificate: str = ""
     listen_private_key: str = ""
+    connect_certificate: str = ""
+    connect_private_key: str = ""
+    #: check that the router's certificate names the address connected to (the group's own certificate names
+    #: loopback, the host's name and the listen addresses it was made with; off: any certificate of the group's
+    #: CA, which only the group's host holds the key of)
+    verify_name: bool = False
 
 
 class ZenohConfig(_Strict):
@@ -114,6 +122,9 @@ class ZenohConfig(_Strict):
     #: with auth off, `isac up` refuses to listen beyond loopback unless this says it is meant
     allow_insecure: bool = False
     tls: TlsConfig = Field(default_factory=TlsConfig)
+    #: a router counts a link (to another host's router, or a client) lost after this long without a word
+    #: from its other end: then the agents behind it are gone (their liveliness tokens), and waiting on them ends
+    link_lease_s: float = Field(3.0, ge=0.5, le=60.0, allow_inf_nan=False)
     #: Zenoh's shared-memory transport between the processes of one host (its default is on: every session
     #: then maps a 16 MB pool once it sends a message over 3 kB, and the router maps every sender's)
     shared_memory: bool = False

@@ -36,6 +36,7 @@ import zenoh
 from pydantic import Field, ValidationError
 
 from . import credential
+from . import keys as K
 from .agent import declared_keys, run_process
 from .agent_class import described, register_described
 from .body.gl import hide_gl
@@ -357,6 +358,9 @@ class Group:
         self._session: zenoh.Session | None = None
         self._bb: Blackboard | None = None
         self._alive_q: "queue.Queue[tuple[str, bool]]" = queue.Queue()
+        #: the agents of the config that other hosts run (name -> host), and whether each one's token is up
+        self._others = {n: a.host for n, a in cfg.enabled_agents().items() if n not in self.agents}
+        self._remote: dict[str, bool] = {}
         self._wake_r, self._wake_w = os.pipe2(os.O_NONBLOCK | os.O_CLOEXEC)
         self._inbox = _WakingInbox(self._poke)
         self.started = time.time()
@@ -370,9 +374,14 @@ class Group:
 
     # -- the router and our own blackboard connection -----------------------------------------------
     def _open(self) -> None:
-        self.cfg = credential.prepare(self.cfg, router=not self.connect)
+        self.cfg = credential.prepare(self.cfg, router=True, connect=self.connect)
         if self.connect:
-            self._session = open_session(self.cfg, role="client", connect=self.connect)
+            # a router of this host's own, joined to the other host's: the agents here talk through it, so what
+            # they say to each other (the control loop's 500 Hz) never crosses the link; only what the other
+            # host's agents subscribe to does
+            zc = self.cfg.zenoh.model_copy(update={"mode": "router", "listen": [self.local_endpoint],
+                                                   "connect": list(self.connect)})
+            self._session = open_session(self.cfg.model_copy(update={"zenoh": zc}), role="router")
         else:
             self._session = open_session(self.cfg, role="router")
         yield_io_threads()
@@ -389,9 +398,19 @@ class Group:
             self._bb.pattern("alive"), on_alive, history=True)
 
     @property
+    def local_endpoint(self) -> str:
+        """Where a joining host's router listens: a Unix socket in its data dir, which no other host can reach
+        (and which two groups of one machine never share)."""
+        path = Path(self.cfg.paths.data_dir).resolve() / f"zenoh-{self.cfg.robot}.sock"
+        if len(str(path)) > 100:  # sun_path holds 108 bytes
+            raise RuntimeError(f"the router's socket path {path} is too long for a Unix socket (over 100 bytes): "
+                               "give paths.data_dir a shorter path")
+        return f"unixsock-stream/{path}"
+
+    @property
     def agent_endpoints(self) -> list[str]:
         if self.connect:
-            return self.connect
+            return [self.local_endpoint]
         # agents reach the router on its first listen endpoint; 0.0.0.0 means "this host" to a client
         return [ep.replace("0.0.0.0", "127.0.0.1") for ep in self.cfg.zenoh.listen[:1]]
 
@@ -501,6 +520,24 @@ class Group:
             except Exception as exc:  # the router is closing: nothing is waiting for the news
                 log.warning("could not announce that %s exited: %s", ap.name, exc)
 
+    def _announce_lost(self, name: str) -> None:
+        # an agent of another host whose liveliness token went: its process ended there, or the link to its host
+        # is lost (the routers' lease ran out). Either way it answers nothing now: the agents here hear it as an
+        # exit (their requests waiting on it fail at once, an execution that needs it ends and is answered)
+        if self._bb is None:
+            return
+        serves = [k.name for k in K.KEYS if k.name == f"{name}.query"]
+        log.warning("agent %s of host %r is gone (its process ended there, or the link to that host is lost)", name,
+                    self._others[name])
+        try:
+            self._bb.publish(self._bb.key("event", name="agent_exited"), Event(name="agent_exited", data={
+                "agent": name, "exit_code": None, "serves": serves, "state": "unreachable",
+                "host": self._others[name],
+                "reason": f"agent {name} of host {self._others[name]!r} is unreachable: its process ended there, "
+                          "or the link to that host is lost"}))
+        except Exception as exc:
+            log.warning("could not announce that %s is gone: %s", name, exc)
+
     def _stall(self, slot: ProcessSlot) -> None:
         late = [f"{a.name} ({a.phase or 'spawned'})" for a in slot.agents if a.phase != "ready"]
         log.error("%s made no start-up progress for %g s (%s): killing it", slot.name,
@@ -526,6 +563,11 @@ class Group:
             ap = self.agents.get(name)
             if ap is not None and ap.slot is not None:
                 ap.alive = up and ap.slot.proc is not None and ap.slot.proc.is_alive()
+            elif ap is None and name in self._others:
+                was = self._remote.get(name, False)
+                self._remote[name] = up
+                if was and not up:
+                    self._announce_lost(name)
         now, mono = time.time(), time.monotonic()
         for slot in self.slots.values():
             if slot.conn is not None:

@@ -74,7 +74,8 @@ def up_cmd(
     from ..credential import CredentialError, prepare
 
     try:  # before a detached group starts: its refusal would be in its log, and this CLI needs the credential
-        prepare(cfg, router=not (connect or cfg.zenoh.mode == "connect"))
+        prepare(cfg, router=True, connect=[connect] if connect else
+                cfg.zenoh.connect if cfg.zenoh.mode == "connect" else None)
     except CredentialError as exc:
         fail(str(exc), 2)
     if not (connect or cfg.zenoh.mode == "connect"):

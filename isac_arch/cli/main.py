@@ -76,6 +76,8 @@ CORE_VERBS = {
     "down": ("group", "down_cmd", RUN, "Stop a detached group, every agent in order."),
     "ps": ("group", "ps_cmd", RUN, "Every agent: state, pid, restarts, uptime (--wide: its keys)."),
     "restart": ("group", "restart_cmd", RUN, "Restart one agent now, a failed one too."),
+    "export": ("hosts", "export_login_cmd", RUN, "Write a login (credential, TLS certificate) for another host."),
+    "import": ("hosts", "import_login_cmd", RUN, "Take a login written by `isac export` on this host."),
     "reset": ("arm", "reset_cmd", RUN, "Clear an emergency stop: the arm takes setpoints again."),
     "teach": ("arm", "teach_cmd", TEACH, "Drag the arm along a demonstration; the robot learns what it was."),
     "say": ("bus", "say_cmd", TEACH, "Give a command as text (or --audio WAV) and print the answer."),
@@ -91,6 +93,7 @@ CORE_VERBS = {
     "replay": ("bag", "replay_cmd", INSPECT, "Publish a recording on the blackboard, spaced as recorded."),
     "observe": ("arm", "observe_cmd", INSPECT, "What the actuator's observers (installed by skills) see."),
     "render": ("arm", "render_cmd", INSPECT, "Render the arm offscreen to a PNG."),
+    "view": ("view", "view_cmd", INSPECT, "Watch the robot in the browser: live, or a recording with a time slider."),
     "bodies": ("bodies", "bodies_cmd", INSPECT, "Every installed body: joints, tool, surfaces, cameras."),
 }
 #: the groups of verbs: name -> (panel, line in ``isac --help``)

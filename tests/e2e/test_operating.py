@@ -86,10 +86,11 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         for name in ("ltm", "stm", "wms", "goal", "executive", "rehearsal"):
             assert f" {name} " in r.stdout, r.stdout
         assert " actuator " not in r.stdout, r.stdout
-        # the arm host: the credential copied to the same path first, then it joins the brain's router
-        (arm / "isac-data").mkdir()
-        shutil.copy2(brain / "isac-data" / "credential.json", arm / "isac-data" / "credential.json")
-        _isac("up", "--detach", "--config", "isac.toml", "--host", "arm", "--connect", f"tcp/127.0.0.1:{port}",
+        # the arm host: the group's login (credential, TLS certificate) carried over first, then it joins the
+        # brain's router over TLS (the example listens on tls/)
+        _isac("export", str(tmp_path / "arm.login"), "--config", "isac.toml", cwd=brain, env=env)
+        _isac("import", str(tmp_path / "arm.login"), "--config", "isac.toml", cwd=arm, env=env)
+        _isac("up", "--detach", "--config", "isac.toml", "--host", "arm", "--connect", f"tls/127.0.0.1:{port}",
               *wait, cwd=arm, env=env)
         ps = json.loads(_isac("ps", "--json", "--port", str(port), cwd=brain, env=env).stdout)
         assert len(ps["supervisors"]) == 2 and not ps["duplicated"], ps
