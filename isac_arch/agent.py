@@ -206,6 +206,7 @@ class Agent(AgentBase):
         # tasks waiting for an answer: token -> (task, the call, what to do with the task's result)
         self._waiting: dict[int, tuple[Task, Call, Callable[[Any, BaseException | None], None]]] = {}
         self._futures: set[Future] = set()
+        self._worked = False  # work since the loop last looked (note_work): the heap is trimmed after it
         self._unknown_events: set[str] = set()
         # bad messages per key: (how many since the last report, when it was) - one report a second per key
         self._bad: dict[str, list[float]] = {}
@@ -397,6 +398,11 @@ class Agent(AgentBase):
                 self._advance(task, then, throw=step.error(
                     f"{step.op}: the {name} agent exited before answering (the supervisor restarts it)"))
         self.on_agent_exited(name, data)
+
+    def note_work(self) -> None:
+        """Say that this loop did work (requests served and calls answered count by themselves): a subclass whose work
+        comes as messages (the arm's setpoints) calls it, so that the heap is trimmed once after it (:data:`TRIM_AFTER_S`)."""
+        self._worked = True
 
     def at_rest(self) -> bool:
         """Whether a pause of this agent's loop costs nothing now (the heap's trim waits for it, :data:`TRIM_AFTER_S`):
@@ -754,7 +760,7 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
     while not stop.is_set() and agent.running:
         period = 1.0 / agent.tick_hz if agent.tick_hz else None
         timeout = _next_wake(agent, bb, period, next_tick)
-        if trim_at is not None:
+        if trim_at is not None and agent.at_rest():  # (not at rest: its ticks and messages wake it)
             wait = max(0.0, trim_at - time.monotonic())
             timeout = wait if timeout is None else min(timeout, wait)
         if bb.polls and bb.poll(max_batch):
@@ -771,7 +777,7 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
             if item is _WAKE:
                 break
             if isinstance(item, (QueryIn, ReplyIn)):  # work: a request served, a task's call answered
-                trim_at = time.monotonic() + TRIM_AFTER_S
+                agent._worked = True
             try:
                 _dispatch(agent, bb, item)
             except Exception as exc:  # a bug in a handler: report and keep serving
@@ -783,6 +789,9 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
                 item = bb.inbox.get_nowait()
             except queue.Empty:
                 item = None
+        if agent._worked:  # the trim waits for this long after the last work (note_work)
+            agent._worked = False
+            trim_at = time.monotonic() + TRIM_AFTER_S
         if agent._futures:
             agent._expire(time.monotonic())
         if period and time.monotonic() >= next_tick:

@@ -468,6 +468,7 @@ class ActuatorAgent(Agent):
     def _activity(self) -> None:
         """A setpoint, a control, a teaching or a reference came: the arm runs at the control rate (again)."""
         self.last_activity = time.monotonic()
+        self.note_work()
         self._wake()
 
     def _wake(self) -> None:
