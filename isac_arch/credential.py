@@ -16,6 +16,8 @@ filters every message with Zenoh access control, default deny:
   queryables of the key table, watch liveliness, and demand an on-demand stream at full rate (``isac watch``,
   ``isac record``: a ``demand/<stream>/<who>`` token). It cannot publish setpoints or sensor samples, serve a
   queryable, or hold any other liveliness token (an agent's ``alive/<name>``).
+- ``isac-observer``: reads: subscribes to every key of the robot, watches liveliness, holds a demand token
+  (``isac watch``, ``isac topics``, ``isac record`` on another host); publishes nothing, queries no agent.
 - ``isac-group``: everything under ``isac/<robot>/``: the group's own identity, for a supervisor that joins
   from another host (``isac up --connect``) and for the test harness. Whoever holds the file can take any
   agent's identity anyway: the file is the trust boundary, the subjects are least privilege.
@@ -381,6 +383,17 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         ("egress", ["put", "delete"], [f"{root}/**"]),
         ("ingress", ["query"], queries),
         ("egress", ["reply"], queries),
+        ("ingress", ["declare_liveliness_subscriber", "liveliness_query"], [alive]),
+        ("egress", ["liveliness_token"], [alive]),
+        ("ingress", ["liveliness_token"], demand),
+    ])
+
+    # the observer: reads every key and who is alive, and may ask for a stream at its full rate (a demand
+    # token: a recorder's, which moves nothing); it publishes nothing, queries no agent, changes no memory
+    subject("observer", OBSERVER_USER, [
+        _DECLARATIONS,
+        ("ingress", ["declare_subscriber"], [f"{root}/**"]),
+        ("egress", ["put", "delete"], [f"{root}/**"]),
         ("ingress", ["declare_liveliness_subscriber", "liveliness_query"], [alive]),
         ("egress", ["liveliness_token"], [alive]),
         ("ingress", ["liveliness_token"], demand),

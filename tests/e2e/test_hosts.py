@@ -162,3 +162,49 @@ def _q(h: TestHosts) -> list[float]:
 def _ltm_count(h: TestHosts) -> int:
     r = _isac(h, "brain", "call", "ltm", "count", "--port", str(PORT))
     return int(json.loads(r.stdout)["data"]["count"])
+
+
+def test_the_observers_login_reads_but_moves_nothing_and_deletes_nothing(hosts, tmp_path):
+    # an observer on the arm host, with its own folder and the observer's login only, joining the brain's router
+    h = hosts
+    obs = h["arm"].folder / "observer"
+    obs.mkdir()
+    shutil.copy(EXAMPLE, obs / "multi-host.toml")
+    _isac(h, "brain", "export", str(tmp_path / "observer.login"), "--login", "observer")
+    env = {"ISAC__PATHS__DATA_DIR": str(obs / "isac-data"), "ISAC__ZENOH__MODE": "connect",
+           "ISAC__ZENOH__CONNECT": json.dumps([f"tls/{BRAIN_ADDR}:{PORT}"])}
+    cli = [sys.executable, "-m", "isac_arch.cli.main"]
+    h.run("arm", [*cli, "import", str(tmp_path / "observer.login"), "--config", str(obs / "multi-host.toml")],
+          env=env)
+    entries = json.loads(_isac(h, "brain", "call", "ltm", "list", "{}", "--port", str(PORT)).stdout)["data"]
+    victim = entries[-1]["id"]
+    n_before, q_before = len(entries), _q(h)
+    # it reads: the arm's joint states, across the link
+    r = h.run("arm", [*cli, "watch", "sensor/joint_state", "--count", "2", "--json", "--config",
+                      str(obs / "multi-host.toml")], env=env, timeout=60 * patience())
+    assert [json.loads(ln)["kind"] for ln in r.stdout.splitlines()] == ["joint_state"] * 2, r.stdout
+    # every verb that would act, at once (each waits for an answer that never comes: the router drops the message)
+    acts = {
+        "say": ["say", "write six", "--timeout", "5"],
+        "teach": ["teach", "6"],
+        "reset": ["reset"],
+        "restart": ["restart", "executive"],
+        "stop": ["call", "group", "stop", "--timeout", "5"],
+        "inject": ["inject", "percept/text", '{"kind": "text_command", "text": "write six"}'],
+        "relabel": ["memory", "relabel", victim, "7"],
+        "rm": ["memory", "rm", victim, "--yes"],
+        "ltm-delete": ["call", "ltm", "delete", json.dumps({"id": victim}), "--timeout", "5"],
+    }
+    procs = {name: h.popen("arm", [*cli, *argv, "--config", str(obs / "multi-host.toml")], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for name, argv in acts.items()}
+    results = {name: (p.communicate(timeout=120 * patience()), p.returncode) for name, p in procs.items()}
+    for name, ((out, err), code) in results.items():
+        if name == "inject":  # a publication is not answered: the router drops it, the CLI cannot know
+            continue
+        assert code != 0 and "Traceback" not in err, (name, out, err)
+    # nothing moved, nothing was deleted or relabelled, nobody was restarted or stopped, no command was taken
+    assert max(abs(a - b) for a, b in zip(q_before, _q(h))) <= 1e-6
+    after = json.loads(_isac(h, "brain", "call", "ltm", "list", "{}", "--port", str(PORT)).stdout)["data"]
+    assert len(after) == n_before and [e for e in after if e["id"] == victim] == [entries[-1]]
+    ps = json.loads(_isac(h, "brain", "ps", "--json", "--port", str(PORT)).stdout)
+    assert len(ps["supervisors"]) == 2 and all(a["alive"] and a["restarts"] == 0 for a in ps["agents"]), ps
