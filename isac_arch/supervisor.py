@@ -35,7 +35,7 @@ from typing import Annotated, Any
 import zenoh
 from pydantic import Field, ValidationError
 
-from . import credential
+from . import _spawn, credential
 from . import keys as K
 from .agent import declared_keys, run_process
 from .agent_class import described, register_described
@@ -419,13 +419,24 @@ class Group:
         # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
+        # glibc gives each thread that allocates a malloc arena of its own (up to 8 per core), and an arena keeps what
+        # it once held; an agent process has a dozen threads (Zenoh's, the agents'): two arenas hold the same work in
+        # 15 MB less over the group after 30 models taught (issue 26). Set it to override.
+        os.environ.setdefault("MALLOC_ARENA_MAX", "2")
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
-        mine, theirs = self.ctx.Pipe(duplex=True)
         cfgs = {a.name: credential.for_agent(self.cfg, a.name).model_dump_json() for a in slot.agents}
-        slot.proc = self.ctx.Process(target=process_main, args=(slot.name, cfgs, self.agent_endpoints, theirs),
-                                     name=f"isac-{slot.name}", daemon=False)
-        slot.proc.start()
-        theirs.close()  # the child holds its end: when it dies, ours reads EOF
+        if isinstance(slot.proc, _spawn.ChildProcess):
+            slot.proc.close()  # the process before (ended): its pidfd
+        if _spawn.available():  # a plain subprocess: no multiprocessing resource tracker beside the group
+            slot.proc = _spawn.ChildProcess(process_main, (slot.name, cfgs, self.agent_endpoints),
+                                            name=f"isac-{slot.name}")
+            mine = slot.proc.start()
+        else:
+            mine, theirs = self.ctx.Pipe(duplex=True)
+            slot.proc = self.ctx.Process(target=process_main, args=(slot.name, cfgs, self.agent_endpoints, theirs),
+                                         name=f"isac-{slot.name}", daemon=False)
+            slot.proc.start()
+            theirs.close()  # the child holds its end: when it dies, ours reads EOF
         if slot.conn is not None:
             slot.conn.close()
         slot.conn = mine
