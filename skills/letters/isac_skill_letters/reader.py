@@ -31,10 +31,12 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
-__all__ = ["DEFAULT_LETTER_READER", "LetterReader"]
+__all__ = ["DEFAULT_LETTER_READER", "LETTER_SPACES", "LetterReader"]
 
 DEFAULT_LETTER_READER = Path(__file__).resolve().parent / "data" / "letter_reader.npz"
 
+#: the reader's own spaces a knowledge model can be placed in (:meth:`LetterReader.embed`)
+LETTER_SPACES = ("hidden", "svm", "features")
 _ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac_skill_letters.build.reader "
              "--data ../shared/data` (docs/letters.md)")
 _ERR_X = "LetterReader: expected features of shape (n, {want}), got shape {got}"
@@ -270,6 +272,33 @@ class LetterReader(ClassifierMixin, BaseEstimator):
         for m in self.svms_:
             svms += _svm_proba(m, X) / len(self.svms_)
         return nets, svms
+
+    def embed(self, x: ArrayLike, *, space: str = "hidden") -> NDArray:
+        """Where one letter's features (shape (n_features,)) lie in the reader's own space: array of shape (n,), of
+        unit length (what reading with memory places a person's models in, issue 28).
+
+        ``space``: ``"hidden"`` (the default) the hidden layers of its networks, each of unit length, concatenated
+        (n = hidden x networks); ``"svm"`` the PCA components the SVM reads (n = svm_dims); ``"features"`` the
+        standardised features (n = n_features)."""
+        if not hasattr(self, "layers_"):
+            raise NotFittedError("LetterReader is not fitted: call fit(X, y) or LetterReader.load(path)")
+        x = np.asarray(x, float)
+        if x.shape != (self.n_features_in_,):
+            raise ValueError(f"LetterReader.embed: expected the features of one letter, shape ({self.n_features_in_},), "
+                             f"got shape {x.shape}")
+        Z = (x - self.mean_) / self.scale_
+        if space == "features":
+            v = Z
+        elif space == "hidden" and self.layers_:
+            hs = [np.maximum(Z @ W1 + b1, 0.0) for W1, b1, _, _ in self.layers_]
+            v = np.concatenate([h / (np.linalg.norm(h) + 1e-9) for h in hs])
+        elif space == "svm" and self.svms_:
+            m = self.svms_[0]
+            v = ((x - m["mean"]) / m["scale"] - m["pca_mean"]) @ m["pca"].T
+        else:
+            raise ValueError(f"LetterReader.embed space: expected one of {sorted(LETTER_SPACES)} (of members it has), "
+                             f"got {space!r}")
+        return v / (np.linalg.norm(v) + 1e-9)
 
     def _scores(self, X: ArrayLike) -> NDArray:
         nets, svms = self.member_proba(X)

@@ -11,6 +11,12 @@ labelled with the case the reader finds likelier, flagged ``case_settled: false`
 letters taught just before it settles it (a teacher teaching capitals, a word taught letter by letter), and a
 person's correction always does (``isac memory relabel``).
 
+Reading with memory (issue 28): given a view of the teaching person's labelled models (``use_memory``, the core's
+:data:`~isac_arch.skills.MEMORY_HOOK`), the reader's probabilities are combined with the person's models as
+nearest prototypes in the letter reader's own space (the library's :class:`~isac_handwriting.reading.MemoryReader`,
+as the digits are): a relabel or a confirmation counts from the next demonstration on; where the person's own
+near model names another letter than the reading, the robot asks.
+
 Generation: "write cat", "write the word robot", "write ISAC", "write capital a" (the goal agent's free-word
 slot and modifier words, from this skill's lexicon). A number is the writing skill's, in digits or in words
 ("write twelve" writes a 1 and a 2: its phrase reader takes it before the free word); this skill spells one only
@@ -37,9 +43,17 @@ from .alphabet import CASE_AMBIGUOUS, TWINS, in_case, is_letter
 from .layout import plan_word
 
 if TYPE_CHECKING:
+    from isac_arch.skills import MemoryView
+    from isac_handwriting.reading import MemoryReader
+
     from .reader import LetterReader
 
 __all__ = ["LettersSkill", "LetterModelMeta"]
+
+#: the bandwidth ``h`` of the memory's kernel in each of the letter reader's spaces (distances between unit
+#: vectors; measured on the development file's held-out writers, docs/letters.md)
+MEMORY_BANDWIDTH: dict[str, float] = {"hidden": 0.45, "svm": 0.5, "features": 0.6}
+
 
 class LetterModelMeta(BaseModel):
     """What the letters skill stores beside the arrays of a behaviour model (the handwriting library's layout of
@@ -73,6 +87,8 @@ class LettersSkill(HandwritingSkill):
     episode_kinds = ("letter_demonstration",)
     model_schema = LetterModelMeta
     observers = ("page",)  # the handwriting library's PageObserver
+    #: what its memory reading reads of a stored model: the knowledge model's embedding and the contact
+    memory_arrays = ("km.embedding01_", "contact")
 
     def __init__(self, config: dict[str, Any] | None = None, *, body: Any = None):
         super().__init__(config, body=body)
@@ -84,7 +100,18 @@ class LettersSkill(HandwritingSkill):
         self.context_n = int(c.get("context_letters", 3))
         self.check_reading = bool(c.get("check_reading", True))
         self._reader: LetterReader | None = None
-        self._recent_case: list[str] = []  # "upper"/"lower" of the last letters read with their case certain
+        #: episode id -> "upper"/"lower" of the last letters read with their case certain (an episode learned again
+        #: counts once)
+        self._recent_case: dict[str, str] = {}
+        #: reading with memory (issue 28): where the person's models are placed and how much their vote weighs
+        self.memory_space = str(c.get("memory_space", "hidden"))
+        self.memory_weight = float(c.get("memory_weight", 1.0))
+        self.memory_alpha = float(c.get("memory_alpha", 0.05))
+        self.memory_bandwidth = c.get("memory_bandwidth")
+        self._memory_reader: MemoryReader | None = None
+        self._memory: MemoryView | None = None
+        #: while a view is read: the cases of the person's letters in memory, oldest first (the context)
+        self._memory_cases: list[str] | None = None
 
     # ------------------------------------------------------------------------------------ parts
     @property
@@ -94,6 +121,33 @@ class LettersSkill(HandwritingSkill):
 
             self._reader = LetterReader.load(self.reader_path or DEFAULT_LETTER_READER)
         return self._reader
+
+    @property
+    def memory_reader(self) -> MemoryReader:
+        """The reader of the person's labelled models (its places of stored models kept for the skill's life)."""
+        if self._memory_reader is None:
+            from isac_handwriting.reading import MemoryReader, ink_strokes, reader_features
+
+            from .reader import LETTER_SPACES
+
+            space = self.memory_space
+            if space not in LETTER_SPACES:
+                raise SkillError(f"letters memory_space: expected one of {', '.join(LETTER_SPACES)}, got {space!r}")
+            reader = self.reader
+
+            def embed(Y: np.ndarray, pen_down: np.ndarray) -> np.ndarray:
+                return reader.embed(reader_features(ink_strokes(Y, pen_down)), space=space)
+
+            h = self.memory_bandwidth if self.memory_bandwidth is not None else MEMORY_BANDWIDTH[space]
+            self._memory_reader = MemoryReader([str(c) for c in reader.classes_], embed=embed, bandwidth=float(h),
+                                               weight=self.memory_weight, alpha=self.memory_alpha)
+        return self._memory_reader
+
+    def use_memory(self, view: MemoryView | None) -> None:
+        """The skill's memory hook (:data:`isac_arch.skills.MEMORY_HOOK`): the next :meth:`learn` reads the
+        demonstration with the teaching person's labelled models of ``view`` beside the letter reader; None: with
+        the letter reader alone."""
+        self._memory = view
 
     def _threshold(self) -> float:
         return float(self.threshold) if self.threshold is not None else float(self.reader.threshold)
@@ -117,9 +171,33 @@ class LettersSkill(HandwritingSkill):
         return {"best": best, "p_best": float(p[k]), "p_either_case": both,
                 "top": [[classes[i], float(p[i])] for i in top], "proba": [float(v) for v in p]}
 
+    def _with_memory(self, Y: np.ndarray, contact: np.ndarray, reading: dict[str, Any],
+                     view: MemoryView) -> tuple[dict[str, Any], Any, float | None]:
+        """The reading combined with the person's models of ``view``, what they said (a
+        :class:`~isac_handwriting.reading.MemoryReading`) and the share of their vote for a letter the reading
+        does not name when it is a disagreement (None: none)."""
+        mr = self.memory_reader
+        models = view.models()
+        self._memory_cases = ["upper" if m.label.isupper() else "lower" for m in models
+                              if is_letter(m.label) and m.label not in TWINS]
+        vote, memory = mr.vote(Y, contact, view, models=models)
+        memory.general_best, memory.general_confidence = reading["best"], reading["p_best"]
+        if vote is None:
+            return reading, memory, None
+        combined = self._reading(mr.combine(np.asarray(reading["proba"], float), vote))
+        label = self.label_of(combined)[0]
+        # a letter whose cases are one shape names both (the person's c is the reading's C)
+        names = {combined["best"], TWINS.get(combined["best"]), label, TWINS.get(label) if label else None}
+        share = mr.disagreement(vote, [n for n in names if n])
+        combined["general"] = {k: reading[k] for k in ("best", "p_best", "p_either_case", "top")}
+        return combined, memory, share
+
     def context_case(self) -> str | None:
-        """The case of most of the last ``context_letters`` letters learned with a certain case, else None."""
-        recent = self._recent_case[-self.context_n:]
+        """The case of most of the last ``context_letters`` letters learned with a certain case, else None; while a
+        memory view is read, of the person's last letters as they are labelled now (a person's correction or
+        answer counts; a letter whose cases are one shape does not)."""
+        recent = (self._memory_cases if self._memory_cases is not None
+                  else list(self._recent_case.values()))[-self.context_n:]
         for case in ("upper", "lower"):
             if 2 * recent.count(case) > len(recent):
                 return case
@@ -173,11 +251,26 @@ class LettersSkill(HandwritingSkill):
         Y = np.zeros((len(t), 2))
         Y[contact] = km.embedding01_  # the ink's embedding at its own samples; pen-up samples are never drawn
         reading = self.read(Y, contact)
-        label, conf, settled, why = self.label_of(reading)
+        memory = share = None
+        try:
+            if self._memory is not None:  # the person's own models beside the letter reader
+                reading, memory, share = self._with_memory(Y, contact, reading, self._memory)
+            label, conf, settled, why = self.label_of(reading)
+        finally:
+            self._memory_cases = None
+        if share is not None:
+            # the person's own model, as near as their demonstrations of one letter lie, names another letter than
+            # the reading: the robot asks, its confidence no more than the share of the vote that is not it
+            memory.disagree = True
+            label, conf, settled = None, conf * (1.0 - share), False
         t3 = time.perf_counter()
         if label is not None and settled:
-            self._recent_case.append("upper" if label.isupper() else "lower")
-            del self._recent_case[:-10]
+            self._recent_case.pop(episode.id, None)
+            self._recent_case[episode.id] = "upper" if label.isupper() else "lower"
+            for k in list(self._recent_case)[:-10]:
+                del self._recent_case[k]
+        if memory is not None:
+            reading["memory"] = memory.to_meta()
         kp, mp, dp, arrays = self.model_arrays(km, mm, pen_dmp, t, contact)
         timings = {"knowledge_ms": (t1 - t0) * 1e3, "motion_ms": (t2 - t1) * 1e3, "labelling_ms": (t3 - t2) * 1e3}
         meta = LetterModelMeta(knowledge=kp, motion=mp, pen_dmp=dp, n_samples=len(t), duration_s=float(t[-1] - t[0]),
@@ -185,8 +278,9 @@ class LettersSkill(HandwritingSkill):
         ok, png = cv2.imencode(".png", render_knowledge(Y, contact, size=160, dilate=2))
         figures = {"knowledge": png.tobytes()} if ok else {}
         evidence = {"best": reading["best"], "p_best": reading["p_best"], "p_either_case": reading["p_either_case"],
-                    "case_from": why, "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
-                    "labelling_ms": timings["labelling_ms"]}
+                    "case_from": why, "memory_models": 0 if memory is None else memory.models,
+                    "memory_disagrees": bool(memory is not None and memory.disagree),
+                    "learning_ms": timings["knowledge_ms"] + timings["motion_ms"], "labelling_ms": timings["labelling_ms"]}
         return Learned(label=label, confidence=float(conf), meta=meta.model_dump(), arrays=arrays, evidence=evidence,
                        figures=figures)
 

@@ -1,4 +1,5 @@
-"""``isac bench letters-labelling`` and ``isac bench letters-writing``: the letters' goals (issue 17), measured.
+"""``isac bench letters-labelling`` and ``isac bench letters-writing``: the letters' goals (issue 17), measured;
+``isac bench letters-sessions``: teaching sessions with corrections (issue 28, :mod:`.sessions`).
 
 Labelling: letters of writers the letter reader never saw (checked by the ``writer`` field against the ones the
 file records), taught through the simulated arm in one process by the functions the agents call
@@ -27,7 +28,7 @@ from isac_arch.bench.registry import Row, at_least, at_most
 from isac_arch.cli.bench import CheckOpt
 from isac_arch.cli.common import fail
 
-__all__ = ["BENCHMARKS", "GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "writing_cmd"]
+__all__ = ["BENCHMARKS", "GOALS", "bench_labelling", "bench_writing", "labelling_cmd", "sessions_cmd", "writing_cmd"]
 
 DEFAULT_WORDS = "ISAC,robot"
 
@@ -301,6 +302,53 @@ def writing_cmd(
     report("letters written as words, read back from the page", r, writing_rows(r), json_, check)
 
 
+def sessions_cmd(
+    data: Annotated[Optional[Path], typer.Option(help="Letters in the shared format (default: the shipped held-out "
+                                                      "letters)")] = None,
+    limit_writers: Annotated[Optional[int], typer.Option("--limit-writers", help="At most N writers (a seeded "
+                                                         "draw)")] = None,
+    per_writer: Annotated[Optional[int], typer.Option("--per-writer", help="At most N demonstrations per "
+                                                      "writer (the first of their session)")] = None,
+    min_per_writer: Annotated[int, typer.Option("--min-per-writer", help="Only writers of at least N letters")] = 1,
+    seed: Annotated[int, typer.Option(help="Seed of the writers' draw and of each session's order")] = 0,
+    cache: Annotated[Optional[Path], typer.Option(help="Cache of the arm's demonstrations (default "
+                                                  "~/.cache/isac/demonstrations)")] = None,
+    no_cache: Annotated[bool, typer.Option("--no-cache", help="Teach every demonstration through the arm")] = False,
+    keep: Annotated[Optional[Path], typer.Option(help="Keep each session's LTM file in this folder")] = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    check: CheckOpt = False,
+) -> None:
+    """Teaching sessions of letters as a person gives them: each unseen writer's letters in a random order, taught
+    through the arm, labelled (with the person's models in memory), corrected when wrong through `isac memory
+    relabel`'s path: accuracy of the session per case, of the first demonstration of each letter, corrections."""
+    from isac_arch.cli.bench import report
+
+    from .sessions import bench_sessions
+    from isac_handwriting.bench.sessions import rows, writer_table
+
+    for name, v in (("--limit-writers", limit_writers), ("--per-writer", per_writer),
+                    ("--min-per-writer", min_per_writer)):
+        if v is not None and v < 1:
+            fail(f"{name} must be at least 1; got {v}", code=2)
+    if data is not None and not data.is_file():
+        fail(f"--data {data}: no such file", code=2)
+    if keep is not None and keep.exists() and not keep.is_dir():
+        fail(f"--keep {keep}: not a folder", code=2)
+    try:
+        r = bench_sessions(data, limit_writers=limit_writers, per_writer=per_writer, min_per_writer=min_per_writer,
+                           seed=seed, cache_dir=None if no_cache else cache if cache is not None else "default",
+                           keep=keep, progress=True)
+    except ValueError as exc:
+        fail(str(exc), code=2)
+        return
+    if not json_:
+        from rich.console import Console
+
+        Console().print(writer_table(r))
+    report(f"teaching sessions of letters with corrections (issue 28; {r['seconds']:.0f} s)", r, rows(r), json_,
+           check)
+
+
 def _specs() -> list[Any]:
     from isac_arch.bench.registry import Benchmark
 
@@ -316,8 +364,26 @@ def _specs() -> list[Any]:
             return bench_writing(**{"words": ["ISAC", "robot"], "data_dir": Path(tmp), "progress": lambda s: None,
                                     **kw})
 
-    # `isac bench labelling --data FILE` and `isac bench writing --data FILE` on a file of letters run these
-    return [Benchmark("letters-labelling", "letters labelled through the simulated arm", labelling, labelling_rows,
+    def sessions(**kw: Any) -> dict[str, Any]:
+        from .sessions import bench_sessions
+
+        return bench_sessions(**{"progress": False, **kw})
+
+    def sessions_rows(r: dict[str, Any]) -> list[Row]:
+        from isac_handwriting.bench.sessions import rows
+
+        return [Row(*x) for x in rows(r)]
+
+    def sessions_plots(r: dict[str, Any]) -> dict[str, Any]:
+        from isac_handwriting.bench.sessions import plots
+
+        return plots(r)
+
+    # `isac bench labelling|writing|sessions --data FILE` on a file of letters run these
+    return [Benchmark("letters-sessions", "Teaching sessions of letters with corrections (unseen writers)", sessions,
+                      sessions_rows, {"min_per_writer": 20}, issue="28", plots=sessions_plots, serves="sessions",
+                      labels=frozenset(LETTERS)),
+            Benchmark("letters-labelling", "letters labelled through the simulated arm", labelling, labelling_rows,
                       {"limit": 104}, issue="17", serves="labelling", labels=frozenset(LETTERS)),
             Benchmark("letters-writing", "letters written as words, read back from the page", writing, writing_rows,
                       {}, issue="17", serves="writing", labels=frozenset(LETTERS))]
