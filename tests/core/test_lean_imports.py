@@ -155,8 +155,8 @@ def test_the_speech_decoder_starts_with_the_first_sound(whole_group, tmp_path):
 def test_after_work_each_process_carries_what_its_work_used_and_no_opengl(whole_group, tmp_path):
     """After a teaching and a command (issue 26's cost after work; last in this file, since it works the
     group): the arm's process took what teaching uses (Pinocchio for the teacher's hand, SciPy's
-    interpolation) but no scikit-learn (the teacher compares pen paths, numpy only); the executive and the
-    rehearsal loaded MuJoCo for their work but, like every process, no OpenGL, until a picture is asked for:
+    interpolation) but no scikit-learn (the teacher compares pen paths, numpy only); the rehearsal loaded MuJoCo
+    for its simulation, the routine loop only Pinocchio; no process loads OpenGL until a picture is asked for:
     then the arm's process loads it, and the picture is a real one."""
     g, ps = whole_group
     g.cli("teach", "0")
@@ -165,7 +165,10 @@ def test_after_work_each_process_carries_what_its_work_used_and_no_opengl(whole_
     pids = {a["name"]: a["pid"] for a in g.ps()["agents"]}
     mapped = {n: heavy_mapped(p) for n, p in pids.items()}
     assert "pinocchio" in mapped["actuator"] and "sklearn" not in mapped["actuator"], mapped["actuator"]
-    assert "mujoco" in mapped["executive"] and "mujoco" in mapped["rehearsal"], mapped
+    assert "mujoco" in mapped["rehearsal"], mapped  # its private simulation
+    # the routine loop's kinematic model reads what MuJoCo compiled of the body from the cache the arm's first
+    # teaching filled (isac_arch.body.kinematics.mujoco_compiled): no MuJoCo of its own
+    assert "mujoco" not in mapped["routine"] and "pinocchio" in mapped["routine"], mapped["routine"]
     assert [n for n, m in mapped.items() if "opengl" in m] == [], mapped
     out = tmp_path / "arm.png"
     g.cli("render", str(out))
