@@ -129,3 +129,15 @@ def test_the_plot_shows_corrections_by_position_with_labelled_axes(run):
     ax = plots(r)["sessions_by_position"].axes[0]
     assert ax.get_xlabel() and ax.get_ylabel() and ax.get_legend() is not None
     assert [t.get_text() for t in ax.get_xticklabels()] == ["1-10", "11-20"]
+
+
+def test_the_demo_s_session_so_far_counts_a_question_as_a_correction_not_an_error():
+    """``isac demo --seed N`` prints the session's accuracy after each digit (``session_so_far``)."""
+    from isac_skill_writing.demo import session_so_far
+
+    rows = [{"taught": "0", "found": "0"}, {"taught": "1", "found": "7"}, {"taught": "2", "found": None},
+            {"taught": "3", "found": "3"}]
+    f = session_so_far(rows)
+    assert (f["n"], f["right"], f["wrong"], f["asked"], f["corrections"]) == (4, 2, 1, 1, 2)
+    assert f["accuracy"] == pytest.approx(2 / 3)
+    assert session_so_far([{"taught": "5", "found": None}])["accuracy"] is None

@@ -6,6 +6,13 @@ most typical OK-quality one of each in the shipped subset; the robot is not told
 labels each, prints what it found, then takes the commands
 "Write six", "Write ten" and "Write four and two" and writes them, saves the page and the figures, and
 shuts the group down.
+
+With ``--seed N`` the digits are drawn at random, and the demo is a teaching session with a person: it teaches
+them as one person (``isac teach --by``), so the robot reads each with that person's models in memory (issue 28);
+a wrong label or a question is corrected as soon as it is made (``isac memory relabel``) and the session's
+accuracy so far is printed after each digit; then each digit that was corrected is taught again (another of the
+same writer's, or the same one) to show the robot reading it with the correction, and the session's accuracy,
+first round and second, is summed up (:func:`session_so_far`).
 """
 
 from __future__ import annotations
@@ -23,13 +30,32 @@ import typer
 from isac_arch.cli.common import fail
 from isac_handwriting.teacher import typical
 
-__all__ = ["DEMOS_GROUP", "demo_cmd", "demo_variants", "run_demo"]
+__all__ = ["DEMOS_GROUP", "demo_cmd", "demo_variants", "run_demo", "session_so_far"]
 
 #: entry points of the demos other skills ship: ``NAME = "pkg.module:command_function"`` makes
 #: ``isac demo --NAME`` run that typer command function in place of the digits
 DEMOS_GROUP = "isac_arch.demos"
 
 COMMANDS = ("Write six", "Write ten", "Write four and two")
+#: who teaches a seeded demo's digits (``isac teach --by``): its models are that person's memory
+DEMO_PERSON = "demo-seed-{seed}"
+
+
+def session_so_far(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The session's figures after ``rows`` (each ``{"taught", "found"}``, in order; ``found`` None: the robot
+    asked): right, wrong, asked, corrections (wrong + asked), and accuracy among the labels given (None before
+    any)."""
+    right = sum(r["found"] == r["taught"] for r in rows)
+    asked = sum(r["found"] is None for r in rows)
+    wrong = len(rows) - right - asked
+    return {"n": len(rows), "right": right, "wrong": wrong, "asked": asked, "corrections": wrong + asked,
+            "accuracy": right / (right + wrong) if right + wrong else None}
+
+
+def _so_far_text(rows: list[dict[str, Any]]) -> str:
+    f = session_so_far(rows)
+    acc = "-" if f["accuracy"] is None else f"{f['accuracy']:.0%}"
+    return f"so far {f['right']}/{f['n']} right, {f['wrong']} wrong, {f['asked']} asked ({acc} of labels given)"
 
 
 def _say(g: Any, cmd: str) -> tuple[bool, str | None, list[str]]:
@@ -111,6 +137,50 @@ def _reproduction_figures(ltm: Any, taught: list[dict[str, Any]], page: dict[str
     return out
 
 
+def _correct_now(g: Any, con: Any, r: dict[str, Any]) -> None:
+    """A seeded session's teacher at once corrects a wrong label, or answers a question, of taught ``r``."""
+    if r["found"] == r["taught"] or not r["model"]:
+        return
+    g.cli("memory", "relabel", r["model"], r["taught"])
+    r["corrected"] = True
+    why = (f"asked (its reading and {r['memory_models']} of the person's models in memory disagree)"
+           if r["memory_disagrees"] else "asked" if r["found"] is None else f"read it as {r['found']!r}")
+    con.print(f"  [yellow]digit {r['taught']}: the robot {why}; the teacher said {r['taught']} "
+              f"(`isac memory relabel {r['model']} {r['taught']}`)[/]", highlight=False)
+
+
+def _second_round(g: Any, con: Any, taught: list[dict[str, Any]], digits: list[Any],
+                  person: str) -> dict[str, Any]:
+    """Each digit the person corrected, taught again by them (another of the same writer's, else the same one):
+    how the robot reads it with the correction in memory; the session's figures, first round and all."""
+    from isac_arch.cli.arm import teach
+
+    again: list[dict[str, Any]] = []
+    for r in [r for r in taught if r.get("corrected")]:
+        same = [d for d in digits if d.writer == r["writer"] and d.label == r["taught"] and d.id != r["digit"]]
+        d = same[0] if same else next(d for d in digits if d.id == r["digit"])
+        out = teach(g.bb, d.label, {"record": d.to_record()}, person=person)
+        ev = out.get("evidence") or {}
+        row = {"taught": d.label, "digit": d.id, "writer": d.writer, "model": out.get("model"),
+               "found": out.get("label"), "confidence": out.get("confidence"), "again_of": r["digit"],
+               "memory_models": ev.get("memory_models"), "memory_disagrees": ev.get("memory_disagrees")}
+        again.append(row)
+        ok = row["found"] == row["taught"]
+        con.print(f"taught again: {'another' if same else 'the same'} {d.label} of writer {d.writer} -> "
+                  f"{'[green]' if ok else '[red]'}{row['found'] if row['found'] is not None else 'asked'}[/] "
+                  f"(with {row['memory_models']} of the person's models in memory)", highlight=False)
+        _correct_now(g, con, row)
+        con.print(f"  {_so_far_text(taught + again)}", highlight=False)
+    first, whole = session_so_far(taught), session_so_far(taught + again)
+    con.print(f"[bold]session of {person}[/]: first round {first['right']}/10 right "
+              f"({first['corrections']} corrected); "
+              + (f"the corrected digits taught again: {session_so_far(again)['right']}/{len(again)} right; "
+                 if again else "nothing to teach again; ")
+              + f"whole session {whole['right']}/{whole['n']} right", highlight=False)
+    return {"person": person, "first_round": first, "again": again, "second_round": session_so_far(again),
+            "whole": whole}
+
+
 def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", port: int = 7447,
              console: Any = None) -> dict[str, Any]:
     from rich.console import Console
@@ -149,10 +219,11 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
             ps = g.ps()
             con.print(f"group up: {len(ps['agents'])} agents alive, router on {ps['router'][0]}, "
                       f"memory in {data_dir / 'ltm.sqlite'}")
+            person = DEMO_PERSON.format(seed=seed) if seed is not None else None
             for i, (lab, d) in enumerate(chosen.items()):
                 status.update(f"teaching digit {i + 1}/10 (writer {d.writer}) ...")
                 # the teacher does not say what it writes: the robot must find out
-                out = teach(g.bb, d.label, {"record": d.to_record()})
+                out = teach(g.bb, d.label, {"record": d.to_record()}, person=person)
                 ev = out.get("evidence") or {}
                 result["taught"].append({
                     "taught": lab, "digit": d.id, "writer": d.writer, "episode": out.get("episode"),
@@ -160,7 +231,11 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                     "tesseract": ev.get("tesseract_label"), "template": ev.get("template_label"),
                     "tesseract_consulted": ev.get("tesseract_consulted"),
                     "learning_ms": ev.get("learning_ms"), "labelling_ms": ev.get("labelling_ms"),
-                    "n_samples": out.get("n_samples"), "result": out.get("result")})
+                    "n_samples": out.get("n_samples"), "result": out.get("result"),
+                    "memory_models": ev.get("memory_models"), "memory_disagrees": ev.get("memory_disagrees")})
+                if person is not None:  # a session: the person corrects a wrong label (or answers) at once
+                    _correct_now(g, con, result["taught"][-1])
+                    con.print(f"  {_so_far_text(result['taught'])}", highlight=False)
             # what Tesseract alone says of every knowledge model (the paper's recogniser), read here in one
             # batch from the stored models: the skill consults it only when the templates are unsure
             ltm = LtmClient(g.bb)
@@ -187,7 +262,9 @@ def run_demo(data_dir: Path, *, seed: int | None = None, pacing: str = "fast", p
                           f"{r['labelling_ms']:.0f} ms" if r["labelling_ms"] else "-", str(r["n_samples"]))
             con.print(t)
             wrong = [r for r in result["taught"] if r["found"] != r["taught"]]
-            for r in wrong:
+            if person is not None:
+                result["session"] = _second_round(g, con, result["taught"], digits, person)
+            for r in wrong if person is None else []:
                 # as a person would: the teacher corrects the label, so the commands below can be served
                 if r["model"]:
                     g.cli("memory", "relabel", r["model"], r["taught"])
