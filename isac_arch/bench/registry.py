@@ -227,6 +227,18 @@ def _footprint_plots(r: dict[str, Any]) -> dict[str, Any]:
     return plots(r)
 
 
+def _run_hosts(**kw: Any) -> dict[str, Any]:
+    from .hosts import bench_hosts
+
+    return bench_hosts(**kw)
+
+
+def _hosts_rows(r: dict[str, Any]) -> list[Row]:
+    from .hosts import rows
+
+    return rows(r)
+
+
 def core_benchmarks() -> list[Benchmark]:
     return [
         Benchmark("blackboard", "Blackboard layer vs raw Zenoh (across processes, loopback)", _run_blackboard,
@@ -240,6 +252,8 @@ def core_benchmarks() -> list[Benchmark]:
                   {"seconds": 20.0}, issue="#15"),
         Benchmark("footprint", "The group at rest: CPU and PSS per process, time to ready, what each agent imports",
                   _run_footprint, _footprint_rows, {"idle_s": 30.0, "warm": 5, "taught": 100}, issue="#26", plots=_footprint_plots),
+        Benchmark("hosts", "Brain and arm on two network hosts: TLS, 0 and 20 ms each way, 10 link cuts", _run_hosts,
+                  _hosts_rows, {"cuts": 10}, issue="#29"),
     ]
 
 

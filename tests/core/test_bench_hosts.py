@@ -1,0 +1,46 @@
+"""isac bench hosts' judgement (issue 29), on results of its own form: each goal met or missed from the numbers it
+prints; a machine without network namespaces gives one line. The bench itself runs in `isac bench all`."""
+
+from __future__ import annotations
+
+from isac_arch.bench.hosts import rows
+from isac_arch.bench.registry import core_benchmarks, missed
+
+
+def _cut(**kw):
+    c = {"answered_ok": False, "answer": "did not finish", "answer_s": 3.4, "moving_at_cut": True, "hold_s": 0.5,
+         "unasked_motion_rad": 0.0, "rejoin_s": 2.0, "ltm_before": 9, "ltm_lost": 0}
+    return {**c, **kw}
+
+
+def _result(cuts, rate=1.0):
+    cmd = {"ok": True, "text": "done", "first_setpoint_ms": 600.0, "rate_share": rate, "wall_s": 1.3, "sim_s": 1.3}
+    return {"runs": {"0": {"commands": [cmd] * 3}, "20": {"commands": [cmd] * 3, "cuts": cuts,
+                                                         "after_cuts": cmd}}}
+
+
+def test_the_goals_are_judged_from_the_figures():
+    by = {r.figure: r for r in rows(_result([_cut()] * 10))}
+    assert by["cuts answered within 5 s (ok:false while moving)"].met
+    assert by["largest unasked motion once held"].met and by["acknowledged LTM entries lost"].met
+    assert by["rejoined within 10 s of the link's return"].met and by["20 ms: control rate on the arm host (min of "
+                                                                       "the commands)"].met
+    # what this bench does not measure is said, and counts as missed: --check never passes it silently
+    assert [r.figure for r in missed(rows(_result([_cut()] * 10)))] == ["20 ms: coverage and precision medians"]
+    # a cut answered ok:true while the arm moved, too late, with motion after it held, a slow rejoin, a lost entry
+    bad = rows(_result([_cut(answered_ok=True)] + [_cut(answer_s=5.5), _cut(unasked_motion_rad=2e-3),
+                                                    _cut(rejoin_s=None), _cut(ltm_lost=1)] + [_cut()] * 5, rate=0.9))
+    names = {r.figure for r in missed(bad)}
+    assert {"cuts answered within 5 s (ok:false while moving)", "largest unasked motion once held",
+            "rejoined within 10 s of the link's return", "acknowledged LTM entries lost",
+            "0 ms: control rate on the arm host (min of the commands)"} <= names
+    # a cut that came after the command was done is answered as it was (ok), and counts as answered
+    assert by["cuts answered within 5 s (ok:false while moving)"].value.startswith("10/10")
+    late = {r.figure: r for r in rows(_result([_cut(answered_ok=True, moving_at_cut=False)] + [_cut()] * 9))}
+    assert late["cuts answered within 5 s (ok:false while moving)"].met
+
+
+def test_without_namespaces_one_line_and_registered():
+    assert [(r.figure, r.value) for r in rows({"skipped": "test hosts need root"})] == [
+        ("skipped", "test hosts need root")]
+    assert "hosts" in [b.name for b in core_benchmarks()]
