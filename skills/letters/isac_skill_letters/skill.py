@@ -51,8 +51,9 @@ if TYPE_CHECKING:
 __all__ = ["LettersSkill", "LetterModelMeta"]
 
 #: the bandwidth ``h`` of the memory's kernel in each of the letter reader's spaces (distances between unit
-#: vectors; measured on the development file's held-out writers, docs/letters.md)
-MEMORY_BANDWIDTH: dict[str, float] = {"hidden": 0.45, "svm": 0.5, "features": 0.6}
+#: vectors): looked at on half of the development file's held-out capitals writers (7 writers, 828 letters,
+#: replayed offline: a plateau of 0.927-0.938 over h 0.45-0.6, weight 1-2, pseudo-count 0.01-0.05; docs/letters.md)
+MEMORY_BANDWIDTH: dict[str, float] = {"hidden": 0.45, "svm": 0.45, "features": 0.45}
 
 
 class LetterModelMeta(BaseModel):
@@ -104,12 +105,14 @@ class LettersSkill(HandwritingSkill):
         #: counts once)
         self._recent_case: dict[str, str] = {}
         #: reading with memory (issue 28): where the person's models are placed and how much their vote weighs
-        self.memory_space = str(c.get("memory_space", "hidden"))
+        self.memory_space = str(c.get("memory_space", "svm"))
         self.memory_weight = float(c.get("memory_weight", 1.0))
         self.memory_alpha = float(c.get("memory_alpha", 0.05))
         self.memory_bandwidth = c.get("memory_bandwidth")
         self._memory_reader: MemoryReader | None = None
         self._memory: MemoryView | None = None
+        #: the last knowledge model read and its features (Y, pen_down, x): the memory places it without again
+        self._last_features: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         #: while a view is read: the cases of the person's letters in memory, oldest first (the context)
         self._memory_cases: list[str] | None = None
 
@@ -136,7 +139,11 @@ class LettersSkill(HandwritingSkill):
             reader = self.reader
 
             def embed(Y: np.ndarray, pen_down: np.ndarray) -> np.ndarray:
-                return reader.embed(reader_features(ink_strokes(Y, pen_down)), space=space)
+                last = self._last_features
+                # the demonstration just read: its features once (they cost as much as the reader's reading)
+                x = last[2] if last is not None and last[0] is Y and last[1] is pen_down else \
+                    reader_features(ink_strokes(Y, pen_down))
+                return reader.embed(x, space=space)
 
             h = self.memory_bandwidth if self.memory_bandwidth is not None else MEMORY_BANDWIDTH[space]
             self._memory_reader = MemoryReader([str(c) for c in reader.classes_], embed=embed, bandwidth=float(h),
@@ -157,8 +164,9 @@ class LettersSkill(HandwritingSkill):
         """The reader's reading of a knowledge model (Y (N, 2), pen_down (N,)): probabilities and the best."""
         from isac_handwriting.reading import ink_strokes, reader_features
 
-        x = reader_features(ink_strokes(Y, pen_down))[None]
-        p = self.reader.predict_proba(x)[0]
+        x = reader_features(ink_strokes(Y, pen_down))
+        self._last_features = (Y, pen_down, x)
+        p = self.reader.predict_proba(x[None])[0]
         return self._reading(p)
 
     def _reading(self, p: np.ndarray) -> dict[str, Any]:
