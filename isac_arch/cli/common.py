@@ -91,7 +91,7 @@ def _remembered_listen(cfg: Config) -> Config:
     ``ISAC__ZENOH__LISTEN``) is taken as it is."""
     from ..supervisor import registered_groups
 
-    if OPTIONS.port is not None or "ISAC__ZENOH__LISTEN" in os.environ:
+    if "ISAC__ZENOH__LISTEN" in os.environ:
         return cfg
     info = _local_group(cfg)
     if info is None:
@@ -100,6 +100,8 @@ def _remembered_listen(cfg: Config) -> Config:
             if g.get("pid") == info.get("pid") and g.get("start_time") == info.get("start_time")]
     if not mine or not mine[0].get("listen") or mine[0]["listen"] == cfg.zenoh.listen:
         return cfg  # not registered, joined another's router (see _joined), or already where the config says
+    if OPTIONS.port is not None and not any(_port(ep) == OPTIONS.port for ep in mine[0]["listen"]):
+        return cfg  # a port named on purpose, not this group's: taken as it is (on its port, the group's protocol)
     data = cfg.model_dump()
     data["zenoh"]["listen"] = mine[0]["listen"]
     new = _revalidated(cfg, data)

@@ -95,7 +95,7 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         ps = json.loads(_isac("ps", "--json", "--port", str(port), cwd=brain, env=env).stdout)
         assert len(ps["supervisors"]) == 2 and not ps["duplicated"], ps
         assert sorted(a["name"] for a in ps["agents"] if a["alive"]) == sorted(
-            ["ltm", "stm", "wms", "goal", "executive", "rehearsal", "actuator", "routine", "encoder"]), ps
+            ["ltm", "stm", "wms", "goal", "speech", "executive", "rehearsal", "actuator", "routine", "encoder"]), ps
 
         # the live keys (the arm's streams from the arm host), a query op by name, the graph, JSON Lines
         topics = json.loads(_isac("topics", "-d", "1", "--json", "--port", str(port), cwd=brain, env=env).stdout)
@@ -110,7 +110,8 @@ def test_two_hosts_record_a_teaching_and_replay_it_into_a_fresh_group(tmp_path):
         text = _isac("graph", "--port", str(port), cwd=brain, env=env).stdout  # the running group's, both hosts
         assert "reactive loop" in text and "-> cmd/actuator           -> actuator" in text, text
         # a key by the name `ps --wide` and `graph` once showed (issue 27): the same key as sensor/force
-        lines = _isac("watch", "sensor.force", "--count", "3", "--json", "--port", str(port), cwd=arm,
+        # on the arm host the CLI talks through the host's own router (the supervisor registered its socket)
+        lines = _isac("watch", "sensor.force", "--count", "3", "--json", cwd=arm,
                       env=env).stdout.splitlines()
         assert len(lines) == 3 and all(json.loads(ln)["kind"] == "force" for ln in lines), lines
         # the brain's port is remembered for its folder: a plain verb there finds the group (issue 27)
