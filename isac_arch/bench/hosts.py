@@ -12,7 +12,9 @@ clock their hosts share), the arm host's control rate while it carries out a com
 time, times the control rate), and per cut: the time to the answer on the brain host, the time to hold (the
 arm finishes the plan it holds: from the cut to its end), the largest motion once it holds (1 s watched), the time
 to rejoin once the link is back (every agent of both hosts alive to the brain host's ``isac ps``), and the
-long-term memory's entries lost (counted before and after). Everything through the CLI, as a user would.
+long-term memory's entries lost (counted before and after). Last, the router's host goes away (its group
+stopped) and comes back: the arm host's group rejoins by itself, and the next command is done. Everything
+through the CLI, as a user would.
 """
 
 from __future__ import annotations
@@ -161,6 +163,25 @@ def _cut(h: TestHosts, port: int, command: str, rng: random.Random, stroke_s: fl
             "ltm_before": n0, "ltm_lost": max(0, n0 - n1)}
 
 
+def _router_restart(h: TestHosts, port: int, command: str) -> dict[str, Any]:
+    """The router's host goes away (its group stopped) and comes back: the arm host's group rejoins by itself."""
+    n0 = _ltm_count(h, port)
+    _cli(h, "brain", "down", "--port", str(port))
+    t0 = time.monotonic()
+    _cli(h, "brain", "up", "--detach", "--host", "local", "--port", str(port))
+    up_s = time.monotonic() - t0
+    rejoin_s = None
+    while time.monotonic() - t0 < 180.0:
+        if _all_alive(h, port):
+            rejoin_s = time.monotonic() - t0 - up_s
+            break
+        time.sleep(0.2)
+    ps = json.loads(_cli(h, "brain", "ps", "--json", "--port", str(port)).stdout)
+    restarts = sum(a["restarts"] for a in ps["agents"] if a["host"] == "arm")
+    return {"brain_up_s": up_s, "rejoin_s": rejoin_s, "arm_restarts": restarts,
+            "ltm_lost": max(0, n0 - _ltm_count(h, port)), "next": _command(h, port, command)}
+
+
 def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cuts: int = 10, seed: int = 29,
                 port: int = 7975, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     say = progress or (lambda s: None)
@@ -203,6 +224,7 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                             say(f"hosts: link cut {k + 1}/{cuts} at {d:g} ms")
                             run["cuts"].append(_cut(h, port, command, rng, stroke_s))
                         run["after_cuts"] = _command(h, port, command)
+                        run["router_restart"] = _router_restart(h, port, command)
                     out["runs"][f"{d:g}"] = run
                     _cli(h, "arm", "down", check=False)
                     if proxy is not None:
@@ -225,7 +247,7 @@ def _pct(xs: list[float], q: float) -> float:
 
 
 def rows(r: dict[str, Any]) -> list[Any]:
-    from .registry import Row, at_least, at_most
+    from .table import Row, at_least, at_most
 
     if "skipped" in r:
         return [Row("skipped", r["skipped"])]
@@ -267,6 +289,16 @@ def rows(r: dict[str, Any]) -> list[Any]:
                 Row("rejoined within 10 s of the link's return", f"{len(rejoined)}/{n} (max "
                     f"{max((c['rejoin_s'] or float('inf')) for c in cuts):.1f} s)", f"{n}/{n}", len(rejoined) == n),
                 Row("acknowledged LTM entries lost", str(lost), "0", lost == 0),
+            ]
+        rr = run.get("router_restart")
+        if rr is not None:
+            out += [
+                Row("the router's host stopped and started again: the arm host rejoined without a restart",
+                    f"{'-' if rr['rejoin_s'] is None else format(rr['rejoin_s'], '.1f') + ' s'} after its group was "
+                    f"up ({rr['brain_up_s']:.1f} s), {rr['arm_restarts']} restarts, {rr['ltm_lost']} LTM entries "
+                    f"lost, next command {'done' if rr['next']['ok'] else 'failed'}", "rejoined, 0, 0, done",
+                    rr["rejoin_s"] is not None and rr["arm_restarts"] == 0 and rr["ltm_lost"] == 0
+                    and bool(rr["next"]["ok"])),
             ]
         if run.get("after_cuts") is not None:
             out.append(Row("the command after the last cut", "done" if run["after_cuts"]["ok"] else
