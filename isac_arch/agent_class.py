@@ -28,6 +28,10 @@ class AgentBase:
     reads: ClassVar[tuple[str, ...]]
     writes: ClassVar[tuple[str, ...]]
     serves: ClassVar[tuple[str, ...]]
+    #: the libraries this agent's work imports that other agents' work imports too (``"numpy"``, ``"mujoco"``...):
+    #: its process is forked from the group's fork server, which has them imported, and shares that memory with
+    #: the other processes forked from it (:mod:`isac_arch._preload`); empty: a fresh interpreter of its own
+    shared_imports: ClassVar[tuple[str, ...]] = ()
 
 
 #: module -> its class as described by a child process (see describe_agents): the declarations, no code
@@ -63,6 +67,7 @@ def described(module: str, decl: dict[str, Any]) -> type[AgentBase]:
     cls_name = module.partition(":")[2] or "Agent"
     return type(cls_name, (AgentBase,), {"role": str(decl.get("role", "")), "reads": tuple(decl["reads"]),
                                          "writes": tuple(decl["writes"]), "serves": tuple(decl["serves"]),
+                                         "shared_imports": tuple(decl.get("shared_imports", ())),
                                          "described": True, "__module__": module.partition(":")[0]})
 
 

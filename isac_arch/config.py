@@ -141,6 +141,9 @@ class SupervisorConfig(_Strict):
     start_stall_s: float = Field(60.0, gt=0, le=3600, allow_inf_nan=False)
     #: replaced by start_stall_s; never read (still accepted, so an older config file loads)
     start_timeout_s: float | None = Field(None, gt=0)
+    #: fork the processes of agents that declare ``shared_imports`` from one server that has imported those
+    #: libraries once, so that they share that memory (``isac_arch._preload``); off: every process a fresh interpreter
+    fork_server: bool = True
 
 
 class PathsConfig(_Strict):

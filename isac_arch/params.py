@@ -259,7 +259,7 @@ def _describe(cfg: Config, host: str | None) -> dict[str, Any]:
         cls = import_agent_class(acfg.module)
         check_params(name, acfg, cls)
         out[acfg.module] = {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
-                            "serves": list(cls.serves)}
+                            "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ()))}
     return out
 
 

@@ -35,7 +35,7 @@ from typing import Annotated, Any
 import zenoh
 from pydantic import Field, ValidationError
 
-from . import _spawn, credential
+from . import credential
 from . import keys as K
 from .agent import declared_keys, run_process
 from .agent_class import described, register_described
@@ -197,6 +197,10 @@ def trusted_pid(pidfile: Path) -> tuple[int | None, str | None]:
     return None, why
 
 
+#: the modules the fork server imports (comma-separated), and its title in ``ps``: for :mod:`isac_arch._preload`
+PRELOAD_ENV = "ISAC_PRELOAD"
+TITLE_ENV = "ISAC_PRELOAD_TITLE"
+
 #: how eagerly a policy restarts: a process follows the most eager of its agents' policies
 _EAGER = {"never": 0, "on-failure": 1, "always": 2}
 
@@ -210,6 +214,8 @@ class AgentProcess:
     acfg: AgentConfig
     role: str = ""
     keys: dict[str, list[str]] = field(default_factory=dict)
+    #: its class's ``shared_imports`` (its process is forked from the fork server when it has any)
+    shared_imports: tuple[str, ...] = ()
     slot: "ProcessSlot | None" = None
     alive: bool = False
     #: the last start-up phase its process reported (agent.PHASES), and when (monotonic)
@@ -299,13 +305,21 @@ class ProcessSlot:
                 "restart_window_s": lead.restart_window_s, "policy_of": self.lead.name}
 
 
-def process_main(process: str, cfg_jsons: dict[str, str], connect: list[str] | None, conn: Any) -> None:
+def process_main(process: str, cfg_jsons: dict[str, str], connect: list[str] | None, conn: Any,
+                 environ: dict[str, str] | None = None) -> None:
     """A spawned process: its title (``isac:<robot>:<process>`` instead of ``python -c from
     multiprocessing...``), then its agents (:func:`isac_arch.agent.run_process`), and their exit status.
 
     MuJoCo is told to load no OpenGL when it is imported (``MUJOCO_GL=disable``: OSMesa and its LLVM are 64 MB
     in every process that imports MuJoCo): most agents never draw a picture, and the one that does loads it
-    at its first (:func:`isac_arch.body.render.ensure_gl`, with the backend the environment had asked for)."""
+    at its first (:func:`isac_arch.body.render.ensure_gl`, with the backend the environment had asked for).
+
+    ``environ``: the supervisor's environment when it started the process, which a process forked from the fork
+    server (:mod:`isac_arch._preload`) takes instead of the server's."""
+    if environ is not None:
+        for k in set(os.environ) - set(environ):
+            del os.environ[k]
+        os.environ.update(environ)
     hide_gl()
     robot = json.loads(next(iter(cfg_jsons.values()))).get("robot", "isac")
     set_process_title(robot, process)
@@ -341,6 +355,7 @@ class Group:
         self.connect = connect
         self.host = host
         self.ctx = mp.get_context("spawn")
+        self._fork_ctx: Any = None  # multiprocessing's forkserver context, made at the first forked process
         # every agent's class is imported and checked (its parameters too) before any process: a bad one is
         # refused, not crash-looped. In a child process: this one never loads what the agents carry
         # (``classes``: what the caller had described just now, by describe_agents for this cfg and host)
@@ -348,7 +363,8 @@ class Group:
         self.agents: dict[str, AgentProcess] = {}
         for name, acfg in cfg.enabled_agents(host).items():
             cls = classes[acfg.module]
-            self.agents[name] = AgentProcess(name, acfg, role=cls.role, keys=declared_keys(cls))
+            self.agents[name] = AgentProcess(name, acfg, role=cls.role, keys=declared_keys(cls),
+                                             shared_imports=tuple(getattr(cls, "shared_imports", ())))
         self.slots: dict[str, ProcessSlot] = {}
         for pname, names in cfg.processes(host).items():
             slot = self.slots[pname] = ProcessSlot(pname, [self.agents[n] for n in names])
@@ -415,28 +431,47 @@ class Group:
         return [ep.replace("0.0.0.0", "127.0.0.1") for ep in self.cfg.zenoh.listen[:1]]
 
     # -- processes -----------------------------------------------------------------------------------
+    @property
+    def shared_imports(self) -> list[str]:
+        """What the fork server imports: every ``shared_imports`` its agents declare (none: no fork server)."""
+        if not self.cfg.supervisor.fork_server or "forkserver" not in mp.get_all_start_methods():
+            return []
+        return sorted({m for ap in self.agents.values() for m in ap.shared_imports})
+
+    def _forked(self, slot: ProcessSlot) -> bool:
+        """Whether the slot's process is forked from the fork server: one of its agents declares shared imports."""
+        return bool(self.shared_imports) and any(ap.shared_imports for ap in slot.agents)
+
+    def _fork_server(self) -> Any:
+        """multiprocessing's forkserver, with :mod:`isac_arch._preload` (started by the first process it forks,
+        with the environment the supervisor has then)."""
+        if self._fork_ctx is None:
+            os.environ[PRELOAD_ENV] = ",".join(self.shared_imports)
+            os.environ[TITLE_ENV] = f"isac:{self.cfg.robot}:fork-server"
+            self._fork_ctx = mp.get_context("forkserver")
+            self._fork_ctx.set_forkserver_preload(["isac_arch._preload"])
+        return self._fork_ctx
+
     def _spawn(self, slot: ProcessSlot) -> None:
         # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
         # glibc gives each thread that allocates a malloc arena of its own (up to 8 per core), and an arena keeps what
         # it once held; an agent process has a dozen threads (Zenoh's, the agents'): two arenas hold the same work in
-        # 15 MB less over the group after 30 models taught (issue 26). Set it to override.
+        # 15 MB less over the group after 30 models taught (issue 26). Set it to override. (A process forked from the
+        # fork server has the server's: the supervisor's environment when the first forked process started.)
         os.environ.setdefault("MALLOC_ARENA_MAX", "2")
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
         cfgs = {a.name: credential.for_agent(self.cfg, a.name).model_dump_json() for a in slot.agents}
-        if isinstance(slot.proc, _spawn.ChildProcess):
-            slot.proc.close()  # the process before (ended): its pidfd
-        if _spawn.available():  # a plain subprocess: no multiprocessing resource tracker beside the group
-            slot.proc = _spawn.ChildProcess(process_main, (slot.name, cfgs, self.agent_endpoints),
-                                            name=f"isac-{slot.name}")
-            mine = slot.proc.start()
-        else:
-            mine, theirs = self.ctx.Pipe(duplex=True)
-            slot.proc = self.ctx.Process(target=process_main, args=(slot.name, cfgs, self.agent_endpoints, theirs),
-                                         name=f"isac-{slot.name}", daemon=False)
-            slot.proc.start()
-            theirs.close()  # the child holds its end: when it dies, ours reads EOF
+        forked = self._forked(slot)
+        ctx = self._fork_server() if forked else self.ctx
+        mine, theirs = ctx.Pipe(duplex=True)
+        # a forked process has the fork server's environment: it is given the supervisor's, as a spawned one has
+        slot.proc = ctx.Process(target=process_main, args=(slot.name, cfgs, self.agent_endpoints, theirs,
+                                                           dict(os.environ) if forked else None),
+                                name=f"isac-{slot.name}", daemon=False)
+        slot.proc.start()
+        theirs.close()  # the child holds its end: when it dies, ours reads EOF
         if slot.conn is not None:
             slot.conn.close()
         slot.conn = mine
@@ -801,7 +836,8 @@ def declarations_env(cfg: Config, host: str | None, classes: dict[str, Any]) -> 
     """What ``isac up --detach`` passes its supervisor (:data:`DECLARATIONS_ENV`), so the classes it has just
     checked in a child process are not imported and checked once more there."""
     return json.dumps({"digest": agents_digest(cfg, host), "classes": {
-        m: {"role": c.role, "reads": list(c.reads), "writes": list(c.writes), "serves": list(c.serves)}
+        m: {"role": c.role, "reads": list(c.reads), "writes": list(c.writes), "serves": list(c.serves),
+            "shared_imports": list(getattr(c, "shared_imports", ()))}
         for m, c in classes.items()}})
 
 

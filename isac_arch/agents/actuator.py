@@ -116,6 +116,7 @@ class ActuatorAgent(Agent):
     reads = ("cmd.actuator", "percept.force")
     writes = ("sensor.joint_state", "sensor.force", "marks", "event", "error")
     serves = ("actuator.query",)
+    shared_imports = ("numpy", "scipy.interpolate", "pinocchio", "mujoco")  # its physics and the teacher's path
     default_rate_hz = 500.0
     # the control step must never wait long behind messages: a bounded intake between two steps, and bounded
     # queues (a flood is refused or superseded, never buffered)

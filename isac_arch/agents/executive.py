@@ -90,6 +90,7 @@ class CentralExecutiveAgent(Agent):
     writes = ("event", "error", "executive.state", "plan.path", "ltm.query", "wms.query", "actuator.query",
               "rehearsal.query", "routine.query")
     serves = ("executive.query", "skills.query")
+    shared_imports = ("numpy", "scipy.interpolate", "pinocchio")  # the skills' learning and planning
     op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}
 
     def setup(self) -> None:

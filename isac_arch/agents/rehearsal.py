@@ -108,6 +108,7 @@ class InternalRehearsalAgent(Agent):
     role = "internal rehearsal: simulates a plan privately before execution"
     serves = ("rehearsal.query",)
     writes = ("error",)
+    shared_imports = ("numpy", "scipy.interpolate", "pinocchio", "mujoco")  # its private simulation and tracker
     op_args = {"rehearse": RehearseArgs, "ping": NoArgs}
 
     def setup(self) -> None:

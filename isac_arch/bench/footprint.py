@@ -140,6 +140,8 @@ def _comm(pid: int) -> str:
         return "?"
     if "resource_tracker" in cmdline:
         return "resource tracker"
+    if "fork-server" in cmdline or "multiprocessing.forkserver" in cmdline:
+        return "fork server"
     if "multiprocessing.spawn" in cmdline or "spawn_main" in cmdline:
         return "spawned process"
     return comm
