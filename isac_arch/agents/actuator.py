@@ -8,7 +8,7 @@ the physics steps, the observers look (skills' :class:`~isac_arch.skills.Observe
 skill's tool leaves on the work surface, say), the reactive loop checks the limits, and the encoder and force sensors are published on
 ``sensor/*`` (the encoder perceptual agent samples them into percepts).
 
-Marks: an observer with a ``marks_since(cursor)`` method (the handwriting library's page observer has one) is
+Marks: an observer with a ``marks_since(cursor)`` method (a skill's observer may have one) is
 asked at most ``marks_hz`` times a second of the wall clock (default 10) what it saw laid since, and each layer
 with new points (or cleared since) goes out on ``marks/<observer>`` (:class:`~isac_arch.messages.Marks`): what a
 viewer (``isac view``) and a recording see of the work as it is done, which otherwise stays in the observer.
