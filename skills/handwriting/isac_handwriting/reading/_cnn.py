@@ -16,6 +16,7 @@ multiply-adds (a fraction of a millisecond).
 
 from __future__ import annotations
 
+import logging
 import warnings
 from pathlib import Path
 from typing import Any
@@ -71,11 +72,17 @@ def _onnx_bytes(module) -> bytes:
 
     module.eval()
     batch = torch.export.Dim("batch", min=1, max=100_000)
-    with warnings.catch_warnings():  # the exporter's own deprecation notices, not ours to act on
-        warnings.simplefilter("ignore", FutureWarning)
-        program = torch.onnx.export(module, (torch.zeros(2, 1, SIDE, SIDE),), input_names=[_INPUT],
-                                    output_names=list(_OUTPUTS), opset_version=OPSET, dynamo=True,
-                                    dynamic_shapes=({0: batch},), external_data=False, verbose=False)
+    quiet = logging.getLogger("torch.onnx")  # its notices (torchvision's operators not registered) are not ours
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():  # nor its deprecation notices
+            warnings.simplefilter("ignore", FutureWarning)
+            program = torch.onnx.export(module, (torch.zeros(2, 1, SIDE, SIDE),), input_names=[_INPUT],
+                                        output_names=list(_OUTPUTS), opset_version=OPSET, dynamo=True,
+                                        dynamic_shapes=({0: batch},), external_data=False, verbose=False)
+    finally:
+        quiet.setLevel(level)
     return program.model_proto.SerializeToString()
 
 
