@@ -284,8 +284,8 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             raise NotFittedError("LetterReader is not fitted: call fit(X, y) or LetterReader.load(path)")
         x = np.asarray(x, float)
         if x.shape != (self.n_features_in_,):
-            raise ValueError(f"LetterReader.embed: expected the features of one letter, shape ({self.n_features_in_},), "
-                             f"got shape {x.shape}")
+            raise ValueError(f"LetterReader.embed: expected the features of one letter, shape "
+                             f"({self.n_features_in_},), got shape {x.shape}")
         Z = (x - self.mean_) / self.scale_
         if space == "features":
             v = Z

@@ -288,7 +288,8 @@ class LettersSkill(HandwritingSkill):
         evidence = {"best": reading["best"], "p_best": reading["p_best"], "p_either_case": reading["p_either_case"],
                     "case_from": why, "memory_models": 0 if memory is None else memory.models,
                     "memory_disagrees": bool(memory is not None and memory.disagree),
-                    "learning_ms": timings["knowledge_ms"] + timings["motion_ms"], "labelling_ms": timings["labelling_ms"]}
+                    "learning_ms": timings["knowledge_ms"] + timings["motion_ms"],
+                    "labelling_ms": timings["labelling_ms"]}
         return Learned(label=label, confidence=float(conf), meta=meta.model_dump(), arrays=arrays, evidence=evidence,
                        figures=figures)
 

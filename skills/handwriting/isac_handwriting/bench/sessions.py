@@ -269,9 +269,9 @@ def _figures(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _sessions_of(chars: list[Any], limit_writers: int | None, per_writer: int | None, seed: int,
                  min_per_writer: int = 1) -> dict[str, list[Any]]:
-    """Each chosen writer's characters in the order of their session: the writers with at least ``min_per_writer``
-    characters drawn in a seeded order (the first ``limit_writers``), each writer's characters shuffled with a seed of
-    their own (``per_writer``: the first N)."""
+    """Each chosen writer's characters in the order of their session: the writers with at least
+    ``min_per_writer`` characters drawn in a seeded order (the first ``limit_writers``), each writer's characters
+    shuffled with a seed of their own (``per_writer``: the first N)."""
     by: dict[str, list[Any]] = {}
     for d in chars:
         by.setdefault(d.writer, []).append(d)
@@ -409,8 +409,8 @@ def rows(r: dict[str, Any]) -> list[tuple[Any, ...]]:
     for case in ("upper", "lower"):
         if f"{case}_accuracy" in r:
             name = "capitals" if case == "upper" else "small letters"
-            out += [(f"  {name}: right among the labels given", f"{_pct(r[f'{case}_accuracy'])} of "
-                                                                 f"{r[f'{case}_n']}", *_goal_text(r, f"{case}_accuracy")),
+            got = f"{_pct(r[f'{case}_accuracy'])} of {r[f'{case}_n']}"
+            out += [(f"  {name}: right among the labels given", got, *_goal_text(r, f"{case}_accuracy")),
                     (f"  {name}: the same, either case", _pct(r[f"{case}_accuracy_either_case"]),
                      *_goal_text(r, f"{case}_accuracy_either_case"))]
     out += [
