@@ -3,7 +3,7 @@
 Two network namespaces joined by a veth pair (:mod:`isac_arch.testing_hosts`), the brain host's group and the
 arm host's, the arm joining over TLS; first directly, then through a TCP proxy on the brain host that delays
 every byte by ``delay_ms`` each way (this machine's kernel has no netem qdisc). At each: the first installed
-teacher's example item is taught (at the first), its example command given ``writes`` times. Then, at the last
+teacher's example item is taught, and its example command given ``writes`` times. Then, at the last
 delay, the link is cut ``cuts`` times at a random moment after the first setpoint of the command (``ip link
 set down``, both ends), and restored once the answer came and the arm was watched.
 
@@ -81,8 +81,12 @@ def _answer(p: subprocess.Popen, timeout: float = 180.0) -> dict[str, Any]:
         return {"ok": False, "text": (err.strip().splitlines() or ["no answer"])[-1]}
 
 
-def _q(h: TestHosts) -> list[float]:
-    return list(json.loads(_cli(h, "arm", "call", "actuator", "state").stdout)["data"]["q"])
+def _q(h: TestHosts) -> list[float] | None:
+    r = _cli(h, "arm", "call", "actuator", "state", check=False)
+    try:
+        return list(json.loads(r.stdout)["data"]["q"])
+    except (ValueError, KeyError, TypeError):
+        return None  # the arm host's group does not answer: said as such in the cut's figures
 
 
 def _all_alive(h: TestHosts, port: int) -> bool:
@@ -159,7 +163,8 @@ def _cut(h: TestHosts, port: int, command: str, rng: random.Random, stroke_s: fl
     return {"answered_ok": bool(ans.get("ok")), "answer": str(ans.get("text", ""))[:300],
             "answer_s": t_answer - t_cut, "moving_at_cut": t_first is not None and (t_done is None or t_done > t_cut),
             "hold_s": None if t_done is None else max(0.0, t_done - t_cut),
-            "unasked_motion_rad": float(np.max(np.abs(np.subtract(q1, q0)))), "rejoin_s": rejoin_s,
+            "unasked_motion_rad": float(np.max(np.abs(np.subtract(q1, q0)))) if q0 and q1 else float("inf"),
+            "arm_answered": bool(q0 and q1), "rejoin_s": rejoin_s,
             "ltm_before": n0, "ltm_lost": max(0, n0 - n1)}
 
 
@@ -190,6 +195,7 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
         return {"skipped": why}
     root = Path(tempfile.mkdtemp(prefix="isac-bench-hosts-"))
     rng = random.Random(seed)
+    kept = False
     out: dict[str, Any] = {"delays_ms": list(delays), "writes": writes, "cuts": cuts, "seed": seed, "runs": {}}
     try:
         with TestHosts(root) as h:
@@ -212,8 +218,9 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                     run: dict[str, Any] = {"arm_up_s": time.monotonic() - t0, "commands": []}
                     if not item:
                         item, command = _example(h, port)
-                        taught = json.loads(_cli(h, "brain", "teach", item, "--json", "--port", str(port)).stdout)
-                        out["taught"] = {"item": item, "result": taught.get("result"), "label": taught.get("label")}
+                    # taught at every delay: the demonstration crosses the link to the brain's memory and learning
+                    taught = json.loads(_cli(h, "brain", "teach", item, "--json", "--port", str(port)).stdout)
+                    run["taught"] = {"item": item, "result": taught.get("result"), "label": taught.get("label")}
                     say(f"hosts: {d:g} ms each way: {writes} x {command!r}")
                     run["commands"] = [_command(h, port, command) for _ in range(writes)]
                     if i == len(delays) - 1 and cuts:
@@ -230,11 +237,16 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                     if proxy is not None:
                         proxy.terminate()
                         proxy.wait(10)
+            except Exception:
+                kept = True  # the hosts' folders and logs stay for a look
+                say(f"hosts: failed; the hosts' folders and logs are kept in {root}")
+                raise
             finally:
                 _cli(h, "arm", "down", check=False)
                 _cli(h, "brain", "down", "--port", str(port), check=False)
     finally:
-        shutil.rmtree(root, ignore_errors=True)
+        if not kept:
+            shutil.rmtree(root, ignore_errors=True)
     out["command"] = command
     import os
 
@@ -257,7 +269,10 @@ def rows(r: dict[str, Any]) -> list[Any]:
         ok = sum(c["ok"] for c in cmds)
         first = [c["first_setpoint_ms"] for c in cmds if c.get("first_setpoint_ms") is not None]
         rate = [c["rate_share"] for c in cmds if c.get("rate_share") is not None]
+        t = run.get("taught") or {}
         out += [
+            Row(f"{d} ms each way: taught {t.get('item')!r}", f"{t.get('result')} ({t.get('label')})",
+                "model_learned", t.get("result") == "model_learned"),
             Row(f"{d} ms each way: commands done", f"{ok}/{len(cmds)}", f"{len(cmds)}/{len(cmds)}", ok == len(cmds)),
             Row(f"{d} ms: command -> first setpoint p50", f"{_pct(first, 50):.0f} ms"),
             Row(f"{d} ms: control rate on the arm host (min of the commands)",

@@ -15,8 +15,9 @@ def _cut(**kw):
 
 def _result(cuts, rate=1.0):
     cmd = {"ok": True, "text": "done", "first_setpoint_ms": 600.0, "rate_share": rate, "wall_s": 1.3, "sim_s": 1.3}
-    return {"runs": {"0": {"commands": [cmd] * 3}, "20": {"commands": [cmd] * 3, "cuts": cuts,
-                                                         "after_cuts": cmd}}}
+    taught = {"item": "1", "result": "model_learned", "label": "1"}
+    return {"runs": {"0": {"commands": [cmd] * 3, "taught": taught},
+                     "20": {"commands": [cmd] * 3, "taught": taught, "cuts": cuts, "after_cuts": cmd}}}
 
 
 def test_the_goals_are_judged_from_the_figures():
