@@ -2,11 +2,14 @@
 
 An agent whose work imports a library other agents' work imports too declares it (``Agent.shared_imports``: the
 arm, the routine loop, the rehearsal and the executive declare NumPy, SciPy's interpolation, Pinocchio and MuJoCo).
-The supervisor then starts those agents' processes by forking them from one server that has imported the
-framework and the declared libraries once; each forked process shares that memory with the server and the other
-forked processes (copy on write) instead of holding its own copy (issue 26: the group after 30 models taught in
-339 against 389 MB, same machine and load). Processes whose agents declare none (memory, goal, speech) are
-started fresh and map none of them.
+The supervisor then starts every agent process by forking it from one server that has imported the framework and
+the declared libraries once; each forked process shares that memory with the server and the other processes (copy
+on write) instead of holding its own copy. Measured on this 2-core machine under the same load (``isac bench
+footprint``, at rest, and after 30 models taught and a command): every process a fresh interpreter 193 / 389 MB;
+the framework alone shared 147 / 380 MB; the framework and the declared libraries, only the processes of the
+agents that declare them forked 212 / 339 MB; every process forked 189 / 296 MB (kept). So a process whose agents
+never use MuJoCo (memory, goal, speech) maps MuJoCo's pages, the server's, without a page of its own: its agents
+import nothing of it.
 
 The server is a fresh interpreter (never a fork of the supervisor, whose Zenoh runs threads), single-threaded
 (BLAS at one thread, no Zenoh session); this module is imported there, once: MuJoCo's OpenGL hidden first

@@ -433,14 +433,14 @@ class Group:
     # -- processes -----------------------------------------------------------------------------------
     @property
     def shared_imports(self) -> list[str]:
-        """What the fork server imports: every ``shared_imports`` its agents declare (none: no fork server)."""
-        if not self.cfg.supervisor.fork_server or "forkserver" not in mp.get_all_start_methods():
-            return []
+        """What the fork server imports besides the framework: every ``shared_imports`` its agents declare."""
         return sorted({m for ap in self.agents.values() for m in ap.shared_imports})
 
     def _forked(self, slot: ProcessSlot) -> bool:
-        """Whether the slot's process is forked from the fork server: one of its agents declares shared imports."""
-        return bool(self.shared_imports) and any(ap.shared_imports for ap in slot.agents)
+        """Whether the slot's process is forked from the fork server (``supervisor.fork_server``, where the platform
+        has multiprocessing's forkserver): every process then is, those whose agents declare no shared imports too
+        (they share the framework, and the others' libraries cost them nothing: pages they map, never copy)."""
+        return self.cfg.supervisor.fork_server and "forkserver" in mp.get_all_start_methods()
 
     def _fork_server(self) -> Any:
         """multiprocessing's forkserver, with :mod:`isac_arch._preload` (started by the first process it forks,

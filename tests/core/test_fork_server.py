@@ -1,10 +1,11 @@
-"""The processes of agents that declare shared imports are forked from one fork server (issue 26).
+"""Every agent process is forked from one fork server (issue 26).
 
 The arm, the routine loop, the rehearsal and the executive declare the libraries their work shares
-(``shared_imports``: NumPy, SciPy's interpolation, Pinocchio, MuJoCo); the supervisor forks their processes from a
-server that has imported them once (``isac_arch._preload``), so their pages are shared; processes whose agents
-declare none (memory, goal, speech) start fresh and map none of them. ``supervisor.fork_server = false``: every
-process a fresh interpreter. Real groups; the process tree and the maps read from ``/proc``.
+(``shared_imports``: NumPy, SciPy's interpolation, Pinocchio, MuJoCo); the supervisor forks every process from a
+server that has imported the framework and them once (``isac_arch._preload``), so their pages are shared; at rest
+no process maps a heavy library the server has not (scikit-learn, OpenCV, OpenGL come with work, in the process
+that does it). ``supervisor.fork_server = false``: every process a fresh interpreter (tests/core/test_lean_imports.py
+checks that each maps only what its agent loaded). Real groups; the process tree and the maps read from ``/proc``.
 """
 
 from __future__ import annotations
@@ -42,20 +43,19 @@ def _restarted(g, process: str, old: int) -> int:
 
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="the maps are read from /proc")
-def test_heavy_agents_are_forked_from_one_server_and_the_others_start_fresh(tmp_path):
+def test_every_process_is_forked_from_one_server_and_maps_nothing_heavy_of_its_own(tmp_path):
     with running_group(tmp_path) as g:
         sup = g.ps()["supervisor_pid"]
         pids = _pids(g)
         server = parent_pid(pids["actuator"])
         assert server != sup and parent_pid(server) == sup
         assert "fork-server" in _cmdline(server) or "forkserver" in _cmdline(server), _cmdline(server)
-        for process in ("actuator", "motion", "deliberation"):
+        for process in ("actuator", "motion", "deliberation", "mind"):
             assert parent_pid(pids[process]) == server, process
-        assert parent_pid(pids["mind"]) == sup  # memory, goal and speech declare nothing shared
         assert {"mujoco", "pinocchio", "scipy"} <= set(heavy_mapped(server)), heavy_mapped(server)
-        assert heavy_mapped(pids["mind"]) == [], heavy_mapped(pids["mind"])
+        assert not {"sklearn", "cv2", "opengl"} & set(heavy_mapped(server)), heavy_mapped(server)
         # at rest a forked process maps what the server imported, and nothing of its own (no learning stack)
-        for process in ("actuator", "motion", "deliberation"):
+        for process in ("actuator", "motion", "deliberation", "mind"):
             assert set(heavy_mapped(pids[process])) <= set(heavy_mapped(server)), process
         # a forked process that dies is forked again, from the same server, and works
         os.kill(pids["actuator"], signal.SIGKILL)

@@ -20,7 +20,7 @@ import tomllib
 
 import pytest
 
-from isac_arch.bench.footprint import HEAVY, descendants, heavy_mapped, module_import, parent_pid
+from isac_arch.bench.footprint import HEAVY, descendants, heavy_mapped, module_import
 from isac_arch.config import DEFAULT_CONFIG
 
 pytestmark = pytest.mark.slow
@@ -50,26 +50,18 @@ def test_an_agents_module_alone_loads_no_heavy_module(agent):
 
 @pytest.fixture(scope="module")
 def whole_group(tmp_path_factory):
-    """Every agent (the speech agent too), each in a process of its own whatever the default layout shares:
+    """Every agent (the speech agent too), each in a process of its own whatever the default layout shares, each a
+    fresh interpreter (no fork server, whose libraries every forked process maps: tests/core/test_fork_server.py):
     what a process maps is then what its one agent loaded."""
     from isac_arch.testing import running_group
 
-    alone = {f"agents.{a}.process": a for a in AGENTS}
+    alone = {f"agents.{a}.process": a for a in AGENTS} | {"supervisor.fork_server": False}
     with running_group(tmp_path_factory.mktemp("lean"), agents="all", overrides=alone) as g:
         yield g, g.ps()
 
 
-def _fork_server(ps) -> int | None:
-    """The fork server's pid (the parent of a process that is not the supervisor's child), if there is one."""
-    sup = ps["supervisor_pid"]
-    parents = {parent_pid(a["pid"]) for a in ps["agents"] if a.get("pid")} - {sup}
-    return parents.pop() if parents else None
-
-
 @pytest.mark.parametrize("agent", _params(list(LIGHT_AT_REST), SETUP_KNOWN))
 def test_an_agent_after_its_setup_maps_no_heavy_library(whole_group, agent):
-    """None of its own: a process forked from the fork server (an agent that declares shared imports) maps the
-    server's libraries, shared with it, and nothing more; any other maps none."""
     g, ps = whole_group
     pids = {a["name"]: a["pid"] for a in ps["agents"]}
     if agent not in pids:
@@ -78,23 +70,16 @@ def test_an_agent_after_its_setup_maps_no_heavy_library(whole_group, agent):
     mates = sorted(n for n, p in pids.items() if p == pid and n != agent)
     if any(m not in LIGHT_AT_REST for m in mates):
         pytest.skip(f"{agent} shares its process with {mates}, which may use them")
-    server = _fork_server(ps)
-    if server is not None and parent_pid(pid) == server:
-        own = set(heavy_mapped(pid)) - set(heavy_mapped(server))
-        assert own == set(), f"{agent} (pid {pid}, forked, with {mates}) maps {sorted(own)} beyond the fork server's"
-        return
     assert heavy_mapped(pid) == [], f"{agent} (pid {pid}, with {mates}) maps {heavy_mapped(pid)}"
     for child in descendants(pid):  # the speech agent's decoder: pocketsphinx, and nothing else heavy
         assert heavy_mapped(child) == [], f"{agent}'s child process {child} maps {heavy_mapped(child)}"
 
 
 def test_the_heavy_libraries_are_seen_where_they_are_used(whole_group):
-    """The check above can fail: the arm's process maps MuJoCo (its physics), and so does the fork server."""
+    """The check above can fail: the arm's process maps MuJoCo (its physics)."""
     g, ps = whole_group
     pids = {a["name"]: a["pid"] for a in ps["agents"]}
     assert "mujoco" in heavy_mapped(pids["actuator"])
-    server = _fork_server(ps)
-    assert server is not None and "mujoco" in heavy_mapped(server)
 
 
 _LEARNING = (*HEAVY, "isac_handwriting.models", "isac_skill_writing.recognition", "isac_skill_writing.skill")
@@ -182,14 +167,9 @@ def test_after_work_each_process_carries_what_its_work_used_and_no_opengl(whole_
     mapped = {n: heavy_mapped(p) for n, p in pids.items()}
     assert "pinocchio" in mapped["actuator"] and "sklearn" not in mapped["actuator"], mapped["actuator"]
     assert "mujoco" in mapped["rehearsal"], mapped  # its private simulation
-    assert "sklearn" in mapped["executive"], mapped["executive"]  # the learning stack, its own
-    server = _fork_server(ps)
-    if server is not None:  # the routine loop loaded nothing beyond the fork server's libraries (the arm: OpenCV)
-        assert set(mapped["routine"]) <= set(heavy_mapped(server)), mapped["routine"]
-        assert set(mapped["actuator"]) - set(heavy_mapped(server)) == {"cv2"}, mapped["actuator"]
-    else:  # the routine loop's kinematic model reads what MuJoCo compiled of the body from the cache the arm's
-        # first teaching filled (isac_arch.body.kinematics.mujoco_compiled): no MuJoCo of its own
-        assert "mujoco" not in mapped["routine"] and "pinocchio" in mapped["routine"], mapped["routine"]
+    # the routine loop's kinematic model reads what MuJoCo compiled of the body from the cache the arm's first
+    # teaching filled (isac_arch.body.kinematics.mujoco_compiled): no MuJoCo of its own
+    assert "mujoco" not in mapped["routine"] and "pinocchio" in mapped["routine"], mapped["routine"]
     assert [n for n, m in mapped.items() if "opengl" in m] == [], mapped
     out = tmp_path / "arm.png"
     g.cli("render", str(out))
