@@ -292,10 +292,12 @@ def _processes(ps: dict[str, Any], supervisor_pid: int) -> list[dict[str, Any]]:
         if a.get("pid"):
             by_pid.setdefault(int(a["pid"]), []).append(a["name"])
     procs = [{"pid": supervisor_pid, "name": "supervisor", "agents": [], "kind": "supervisor"}]
-    procs += [{"pid": pid, "name": "+".join(names), "agents": names, "kind": "agents"}
+    procs += [{"pid": pid, "name": "+".join(names), "agents": names, "kind": "agents", "parent": _parent(pid)}
               for pid, names in sorted(by_pid.items(), key=lambda kv: kv[1][0])]
     known = {p["pid"] for p in procs}
-    for p in list(procs):
+    # an agent process's own children first (the speech decoder): the supervisor's others (the fork server, which
+    # is the agent processes' parent) are found after them
+    for p in procs[1:] + procs[:1]:
         for c in descendants(p["pid"]):
             if c not in known and parent_pid(c) == p["pid"]:
                 known.add(c)
@@ -307,6 +309,13 @@ def _processes(ps: dict[str, Any], supervisor_pid: int) -> list[dict[str, Any]]:
                         procs.append({"pid": g, "name": f"{p['name']} › {_comm(c)} › {_comm(g)}", "agents": [],
                                       "kind": "child", "parent": c})
     return procs
+
+
+def _parent(pid: int) -> int | None:
+    try:
+        return parent_pid(pid)
+    except OSError:
+        return None
 
 
 def _measure_idle(procs: list[dict[str, Any]], idle_s: float) -> None:
@@ -529,11 +538,15 @@ def rows(r: dict[str, Any]) -> list[Row]:
         heavy = sorted((p for p in w["processes"] if "pss_mb" in p), key=lambda p: -p["pss_mb"])[:4]
         out.append(Row("  the largest then", ", ".join(f"{p['name']} {p['pss_mb']:.0f} MB" for p in heavy)))
     out.append(Row("each process at rest", "CPU (% of a core) · PSS · heavy libraries mapped"))
+    # a process forked from the fork server maps the server's libraries (shared): what it loaded is the rest
+    server = {p["pid"]: set(p.get("heavy", [])) for p in r["processes"] if p["name"].endswith("fork server")}
     for p in r["processes"]:
         if "cpu_pct" not in p:
             continue
-        out.append(Row(f"  {p['name']} (pid {p['pid']})", f"{p['cpu_pct']:.1f} % · {p['pss_mb']:.0f} MB · "
-                       f"loaded: {_heavy_text(p['heavy'])}"))
+        shared = server.get(p.get("parent"))
+        loaded = (f"loaded: {_heavy_text(sorted(set(p['heavy']) - shared))} (and the fork server's, shared)"
+                  if shared is not None else f"loaded: {_heavy_text(p['heavy'])}")
+        out.append(Row(f"  {p['name']} (pid {p['pid']})", f"{p['cpu_pct']:.1f} % · {p['pss_mb']:.0f} MB · {loaded}"))
     reh = r.get("rehearsal") or {}
     if "error" in reh:
         out.append(Row("rehearsal: first rehearsals", reh["error"]))
