@@ -84,3 +84,14 @@ def test_isac_bench_sessions_on_a_file_of_letters_runs_the_letters_sessions(sess
     got = json.loads(p.stdout)
     assert [(x["id"], x["read"]) for x in got["rows"]] == [(x["id"], x["read"]) for x in run["rows"]]
     assert {g["figure"].strip() for g in got["goals"]} >= {"capitals: right among the labels given", "labelling p50"}
+
+
+def test_a_writer_of_both_cases_teaches_the_capitals_then_the_small_letters():
+    """As a teacher teaches them (the skill's case context is the letters just taught); each case keeps the
+    session's random order."""
+    from types import SimpleNamespace
+
+    from isac_skill_letters.bench.sessions import one_case_after_the_other
+
+    shuffled = [SimpleNamespace(label=c) for c in "bAcBaC"]
+    assert "".join(d.label for d in one_case_after_the_other(shuffled)) == "ABCbca"

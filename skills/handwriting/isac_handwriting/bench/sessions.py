@@ -268,10 +268,12 @@ def _figures(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _sessions_of(chars: list[Any], limit_writers: int | None, per_writer: int | None, seed: int,
-                 min_per_writer: int = 1) -> dict[str, list[Any]]:
+                 min_per_writer: int = 1, arrange: Callable[[list[Any]], list[Any]] | None = None
+                 ) -> dict[str, list[Any]]:
     """Each chosen writer's characters in the order of their session: the writers with at least
     ``min_per_writer`` characters drawn in a seeded order (the first ``limit_writers``), each writer's characters
-    shuffled with a seed of their own (``per_writer``: the first N)."""
+    shuffled with a seed of their own (``per_writer``: the first N), then ``arrange``d (e.g. one case after the
+    other, as a teacher teaches them)."""
     by: dict[str, list[Any]] = {}
     for d in chars:
         by.setdefault(d.writer, []).append(d)
@@ -281,7 +283,8 @@ def _sessions_of(chars: list[Any], limit_writers: int | None, per_writer: int | 
     for w in order[:limit_writers] if limit_writers is not None else order:
         own = sorted(by[w], key=lambda d: d.id)
         rng = np.random.default_rng([seed, int(hashlib.sha1(w.encode()).hexdigest()[:8], 16)])
-        out[w] = [own[i] for i in rng.permutation(len(own))][:per_writer]
+        session = [own[i] for i in rng.permutation(len(own))][:per_writer]
+        out[w] = arrange(session) if arrange is not None else session
     return out
 
 
@@ -299,6 +302,7 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
                  per_writer: int | None = None, min_per_writer: int = 1, seed: int = 0,
                  cache_dir: str | Path | None = "default", keep: str | Path | None = None,
                  extra_figures: Callable[[list[dict[str, Any]]], dict[str, Any]] | None = None,
+                 arrange: Callable[[list[Any]], list[Any]] | None = None,
                  recogniser: dict[str, Any] | None = None, progress: bool = True) -> dict[str, Any]:
     """A session per writer of ``characters`` (:class:`~isac_handwriting.strokes.Character`) not in ``fitted``
     (the writers any part of the skill's recogniser was fitted on), of at least ``min_per_writer`` characters.
@@ -309,7 +313,8 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
     guides the arm along (``prepare_params``: what it does, part of the cache key). ``cache_dir``: where the arm's
     demonstrations are cached (``"default"``: :func:`default_cache_dir`; None: teach every one); ``keep``: a
     folder to keep each session's LTM file in (default: a temporary one, removed); ``extra_figures(rows)``: more
-    figures of the pooled rows; ``goals``: figure -> (op, bound), judged into ``judged``.
+    figures of the pooled rows; ``arrange(session)``: the order of a writer's shuffled session (e.g. capitals
+    first); ``goals``: figure -> (op, bound), judged into ``judged``.
     Returns the pooled figures (see the module), ``per_writer``, ``judged``, ``recogniser`` (what was measured)
     and a row per demonstration. JSON-able."""
     from isac_arch.body.physics import BodyPhysics
@@ -321,7 +326,7 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
     t_start = time.time()
     ph = BodyPhysics.of(body)
     usable = [d for d in characters if d.writer not in fitted]
-    sessions = _sessions_of(usable, limit_writers, per_writer, seed, min_per_writer)
+    sessions = _sessions_of(usable, limit_writers, per_writer, seed, min_per_writer, arrange)
     if not sessions:
         raise ValueError(f"{data_name}: no writer of at least {min_per_writer} characters whom no part of the "
                          f"recogniser was fitted on ({len(usable)} such characters of {len(characters)})")

@@ -6,8 +6,11 @@ letters skill (reading with memory, :meth:`LettersSkill.use_memory`), the writer
 calibrated on left out (``LetterReader.training_writers``: on the development files, the held-out writers
 remain), each letter taught as the letter teacher guides the arm (:func:`~isac_skill_letters.teacher.paced`, 40 mm
 tall), the episodes stored as ``letter_demonstration``. Beside the pooled figures, per case: right among the
-labels given, and right in either case (a ``c`` read ``C``). :data:`GOALS` are issue 28's letter goals; a file
-of one case judges that case's.
+labels given, and right in either case (a ``c`` read ``C``). A writer who wrote both cases teaches their
+capitals first, then their small letters, each in a random order (:func:`one_case_after_the_other`: as a teacher
+teaches them, and as the letters bench teaches one file a session; the skill takes the case of the letters just
+taught as the context of the next). :data:`GOALS` are issue 28's letter goals; a file of one case judges that
+case's.
 
 The module imports numpy only at its top.
 """
@@ -17,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-__all__ = ["GOALS", "bench_sessions", "case_figures"]
+__all__ = ["GOALS", "bench_sessions", "case_figures", "one_case_after_the_other"]
 
 #: issue 28's letter goals over the session, per case (judged on the cases the file holds), and labelling
 GOALS: dict[str, dict[str, tuple[str, float]]] = {
@@ -44,6 +47,11 @@ def case_figures(rows: list[dict[str, Any]]) -> dict[str, Any]:
         out[f"{case}_accuracy_either_case"] = (sum(r["right_either_case"] for r in given) / len(given)
                                                if given else None)
     return out
+
+
+def one_case_after_the_other(session: list[Any]) -> list[Any]:
+    """A writer's shuffled letters, capitals first, each case in the order it was shuffled into."""
+    return [d for d in session if d.label.isupper()] + [d for d in session if not d.label.isupper()]
 
 
 def _prepare(d: Any) -> Any:
@@ -78,7 +86,7 @@ def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None 
                         teacher="letters", episode_kind=skill.episode_kinds[0], prepare=_prepare,
                         prepare_params={**_PACE, "max_mm_s": MAX_PEN_MM_S}, limit_writers=limit_writers,
                         per_writer=per_writer, min_per_writer=min_per_writer, seed=seed, cache_dir=cache_dir,
-                        keep=keep, extra_figures=case_figures, progress=progress,
+                        keep=keep, extra_figures=case_figures, arrange=one_case_after_the_other, progress=progress,
                         recogniser={"class": f"{type(reader).__module__}.{type(reader).__qualname__}",
                                     "reader_file": getattr(reader, "path_", None),
                                     "memory_space": getattr(skill, "memory_space", None)})
