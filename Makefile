@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml sim/pyproject.toml bodies/arm7/pyproject.toml skills/ha
 	bash scripts/system-deps.sh
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,bench]' -e sim -e bodies/arm7 -e skills/handwriting -e skills/writing -e skills/gesture -e skills/letters -e tests/skill_echo
+	$(PY) -m pip install --quiet -e '.[test,bench,view]' -e sim -e bodies/arm7 -e skills/handwriting -e skills/writing -e skills/gesture -e skills/letters -e tests/skill_echo
 	touch $(STAMP)
 
 demo: setup

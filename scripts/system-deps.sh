@@ -3,7 +3,8 @@
 # libosmesa6 (headless MuJoCo rendering), python3-venv (for `make setup`), espeak-ng and sox (the speech
 # agent's tests and benchmark synthesise commands and mix noise), pocketsphinx-testdata (real recordings of
 # people, decoded by the speech tests), graphviz (`isac graph --out FILE.png`, and the docs' picture of the group
-# that tests/core/test_graph.py draws), tcpdump (tests/e2e/test_hosts.py reads the link between two test hosts).
+# that tests/core/test_graph.py draws), tcpdump (tests/e2e/test_hosts.py reads the link between two test hosts),
+# chromium (the browser tests/e2e/test_view.py opens `isac view` in).
 # Debian/Ubuntu, with apt-get.
 set -euo pipefail
 missing=()
@@ -14,9 +15,10 @@ command -v espeak-ng >/dev/null 2>&1 || missing+=(espeak-ng)
 command -v sox >/dev/null 2>&1 || missing+=(sox)
 [ -f /usr/share/pocketsphinx/test/data/goforward.raw ] || missing+=(pocketsphinx-testdata)
 command -v dot >/dev/null 2>&1 || missing+=(graphviz)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
 command -v tcpdump >/dev/null 2>&1 || missing+=(tcpdump)
 if [ ${#missing[@]} -eq 0 ]; then
-  echo "system packages: all present (tesseract-ocr, libosmesa6, python3-venv, espeak-ng, sox, pocketsphinx-testdata, graphviz, tcpdump)"
+  echo "system packages: all present (tesseract-ocr, libosmesa6, python3-venv, espeak-ng, sox, pocketsphinx-testdata, graphviz, chromium, tcpdump)"
   exit 0
 fi
 echo "system packages: installing ${missing[*]}"

@@ -1,0 +1,218 @@
+"""The gate in front of the viewer: an aiohttp server that admits only the holder of the view's token.
+
+Rerun's web viewer server has no access control of its own, so it listens on a loopback port that only this gate
+uses (it serves the viewer's program, no data), and the browser talks to the gate alone. The data never pass
+through Rerun's server: the gate itself serves the recording as one Rerun stream (``/live.rrd``, an RRD byte
+stream that the viewer reads as it grows: :class:`RrdStream`), from its start for each browser, then live. The
+first request carries the token (``/?token=...``, the URL ``isac view`` prints); the gate answers it with an
+HttpOnly, SameSite=Strict cookie holding the token and a redirect to the viewer opened on
+``/live.rrd``, and from then on admits each request by the cookie. A request without a valid token or cookie is
+refused with 403 and nothing else: no viewer, no data.
+
+(Rerun's gRPC relay, the SDK's own way to serve a live viewer, was tried first: behind the gate and without it,
+on this loaded 2-core machine the web viewer showed 8-13 s of data and then nothing more, the relay saying its
+sender was blocked; the RRD stream over HTTP kept up. See docs/view.md.)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import threading
+from typing import Any
+from urllib.parse import quote
+
+__all__ = ["Gate", "RrdStream", "COOKIE", "REFUSED", "STREAM_PATH"]
+
+#: where the gate serves the recording
+STREAM_PATH = "/live.rrd"
+
+#: the cookie the gate gives the browser that came with the token
+COOKIE = "isac_view"
+#: what a request without the token or the cookie gets (and nothing else)
+REFUSED = "refused: this view needs the token that `isac view` printed (open the URL it gave)\n"
+#: request headers not passed on to the viewer's servers (hop-by-hop, and what is the gate's business only)
+_DROP_UP = {"host", "cookie", "origin", "referer", "connection", "keep-alive", "te", "trailer",
+            "transfer-encoding", "upgrade", "proxy-authorization", "content-length"}
+#: response headers not passed back (hop-by-hop; aiohttp frames the body itself)
+_DROP_DOWN = {"connection", "keep-alive", "transfer-encoding", "content-length", "trailer", "upgrade"}
+
+
+class RrdStream:
+    """The recording's bytes (an RRD stream, as Rerun's SDK encodes it), kept from the start, for every browser.
+
+    :meth:`append` is called from the thread that logs; each browser's response waits on an asyncio event that
+    an append sets (no polling); :meth:`finish` ends every response once all is sent (a replay's file is whole)."""
+
+    def __init__(self) -> None:
+        self.chunks: list[bytes] = []
+        self.size = 0
+        self.finished = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._waiters: set[asyncio.Event] = set()
+
+    def append(self, data: bytes | None) -> None:
+        if data:
+            self.chunks.append(bytes(data))
+            self.size += len(data)
+            self._wake()
+
+    def finish(self) -> None:
+        self.finished = True
+        self._wake()
+
+    def _wake(self) -> None:
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            loop.call_soon_threadsafe(self._set_all)
+
+    def _set_all(self) -> None:
+        for ev in self._waiters:
+            ev.set()
+
+    async def serve(self, request: Any) -> Any:
+        from aiohttp import web
+
+        resp = web.StreamResponse(headers={"Content-Type": "application/octet-stream", "Cache-Control": "no-store"})
+        await resp.prepare(request)
+        ev = asyncio.Event()
+        self._waiters.add(ev)
+        sent = 0
+        try:
+            while True:
+                ev.clear()
+                while sent < len(self.chunks):
+                    await resp.write(self.chunks[sent])
+                    sent += 1
+                if self.finished:
+                    break
+                await ev.wait()
+            await resp.write_eof()
+        except (ConnectionResetError, asyncio.CancelledError):
+            pass  # the browser went away
+        finally:
+            self._waiters.discard(ev)
+        return resp
+
+
+class Gate:
+    """Serve ``stream`` (:class:`RrdStream`) and ``viewer`` (http://127.0.0.1:port of Rerun's web viewer, whose
+    files are passed through) on ``bind:port``, to the holder of ``token`` only; runs on a thread of its own
+    (:meth:`start`, :meth:`close`)."""
+
+    def __init__(self, *, token: str, viewer: str, stream: RrdStream, bind: str = "127.0.0.1", port: int = 0):
+        self.token, self.viewer, self.stream = token, viewer.rstrip("/"), stream
+        self.bind, self.port = bind, port
+        self.refused = 0  # requests refused (a figure for the tests)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._runner: Any = None
+        self._client: Any = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="view-gate", daemon=True)
+
+    # -- lifecycle ---------------------------------------------------------------------------------------
+    def start(self) -> "Gate":
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
+        return self
+
+    def close(self) -> None:
+        loop = self._loop
+        if loop is None or not self._thread.is_alive():
+            return
+        asyncio.run_coroutine_threadsafe(self._shutdown(), loop).result(timeout=10)
+        loop.call_soon_threadsafe(loop.stop)
+        self._thread.join(timeout=10)
+
+    @property
+    def url(self) -> str:
+        """The address to open: with the token, which the gate turns into its cookie."""
+        host = "127.0.0.1" if self.bind in ("0.0.0.0", "") else ("[::1]" if self.bind == "::" else self.bind)
+        return f"http://{host}:{self.port}/?token={quote(self.token)}"
+
+    def _run(self) -> None:
+        loop = asyncio.new_event_loop()
+        self._loop = loop
+        self.stream._loop = loop
+        asyncio.set_event_loop(loop)
+        try:
+            loop.run_until_complete(self._serve())
+        except BaseException as exc:  # a port in use, say: said by start()
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        loop.run_forever()
+        loop.close()
+
+    async def _serve(self) -> None:
+        import aiohttp
+        from aiohttp import web
+
+        self._client = aiohttp.ClientSession(auto_decompress=False, timeout=aiohttp.ClientTimeout(total=None),
+                                             cookie_jar=aiohttp.DummyCookieJar())
+        app = web.Application(client_max_size=64 << 20)
+        app.router.add_route("*", "/{tail:.*}", self._handle)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.bind, self.port)
+        await site.start()
+        self.port = site._server.sockets[0].getsockname()[1]  # type: ignore[union-attr]
+
+    async def _shutdown(self) -> None:
+        if self._client is not None:
+            await self._client.close()
+        if self._runner is not None:
+            await self._runner.cleanup()
+
+    # -- requests ----------------------------------------------------------------------------------------
+    def _admitted(self, request: Any) -> bool:
+        given = request.query.get("token") or request.cookies.get(COOKIE) or ""
+        return hmac.compare_digest(given.encode(), self.token.encode())
+
+    async def _handle(self, request: Any) -> Any:
+        from aiohttp import web
+
+        if not self._admitted(request):
+            self.refused += 1
+            return web.Response(status=403, text=REFUSED)
+        if "token" in request.query and request.method == "GET" and request.path == "/":
+            # the token becomes the cookie, and the viewer's page is opened on the gate's own stream
+            target = "/?url=" + quote(f"http://{request.host}{STREAM_PATH}", safe="")
+            resp = web.HTTPFound(target)
+            resp.set_cookie(COOKIE, self.token, httponly=True, samesite="Strict", path="/")
+            return resp
+        if request.path == STREAM_PATH:
+            return await self.stream.serve(request)
+        return await self._forward(request, self.viewer)
+
+    async def _forward(self, request: Any, upstream: str) -> Any:
+        import aiohttp
+        from aiohttp import web
+
+        headers = {k: v for k, v in request.headers.items() if k.lower() not in _DROP_UP}
+        body = await request.read() if request.can_read_body else None
+        try:
+            up = await self._client.request(request.method, upstream + request.rel_url.path_qs, headers=headers,
+                                            data=body, allow_redirects=False)
+        except aiohttp.ClientError as exc:
+            return web.Response(status=502, text=f"the viewer behind the gate did not answer: {exc}\n")
+        try:
+            resp = web.StreamResponse(status=up.status, reason=up.reason)
+            for k, v in up.headers.items():
+                if k.lower() not in _DROP_DOWN:
+                    resp.headers.add(k, v)
+            # the page may fetch from the gate only: no data leaves for another host, no usage report either
+            resp.headers["Content-Security-Policy"] = "connect-src 'self'"
+            await resp.prepare(request)
+            async for chunk in up.content.iter_any():
+                await resp.write(chunk)
+            await resp.write_eof()
+        except (ConnectionResetError, aiohttp.ClientError):
+            pass  # the browser went away (a page closed or reloaded) or the viewer's server did: nothing to say
+        finally:
+            up.release()
+        return resp

@@ -1,0 +1,413 @@
+"""What the view shows, logged to Rerun from blackboard messages: the same for a live group and a recording.
+
+:class:`BodyScene` is the body as MuJoCo has it (each geom a Rerun primitive, each moving body a transform set
+by forward kinematics from the joint angles); :class:`ViewFeed` takes ``(key, envelope, payload)`` one at a time
+(:meth:`ViewFeed.take`) and logs what each says on the ``time`` timeline (the sender's wall clock, so that a
+recording scrubs as it was lived).
+
+Entities: ``world/...`` the arm, the work surface, the marks laid on it and the plan's tool path in 3-D;
+``surface/<layer>/...`` each layer of marks flat (surface mm, y up the surface drawn up); ``joints/<name>`` the
+joint angles, ``tracking/...`` the joint tracking error and the contact force; ``status/agents``,
+``status/topics`` and ``log/...`` the agents, the blackboard's rates, the commands, answers and errors.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BodyScene", "ViewFeed", "blueprint", "ARM_HZ", "SERIES_HZ"]
+
+#: the most arm poses a second logged (the simulator's 500 Hz decimated on the sender's clock)
+ARM_HZ = 30.0
+#: the most samples a second of each time series
+SERIES_HZ = 50.0
+#: the live view's playback speed: its cursor catches up with the newest data and stays there
+LIVE_PLAYBACK_SPEED = 100.0
+#: how often the table of topics' rates is rewritten, s of the senders' clock
+RATES_EVERY_S = 2.0
+#: a pose or sample that has not changed is logged again only after this long, s (an arm at rest costs the
+#: browser nothing)
+UNCHANGED_EVERY_S = 2.0
+#: joint angles closer than this to the last logged ones are "unchanged", rad
+SAME_Q_RAD = 1e-5
+#: a setpoint older than this (s) is not compared with the joint angles
+SETPOINT_FRESH_S = 0.2
+#: how far above the surface the marks are drawn in 3-D, m (so that they are not inside its box)
+MARKS_LIFT_M = 0.0008
+
+_GEOM_COLOUR = (150, 150, 160, 255)
+_MARK_COLOURS = [(20, 30, 120, 255), (150, 40, 30, 255), (20, 110, 40, 255), (120, 60, 140, 255)]
+_PLAN_TOUCH = (40, 150, 255, 255)
+_PLAN_AIR = (120, 200, 255, 120)
+
+
+def _rgba(rgba: np.ndarray) -> tuple[int, int, int, int]:
+    return tuple(int(round(255 * float(v))) for v in rgba)  # type: ignore[return-value]
+
+
+class BodyScene:
+    """The body's geometry and forward kinematics, in MuJoCo's own model of it (the view's private copy)."""
+
+    def __init__(self, body: Any):
+        import mujoco
+
+        from ..body.physics import BodyPhysics
+
+        self.spec = body
+        self.physics = BodyPhysics(body, hand=False)
+        self.mujoco = mujoco
+        m = self.physics.model
+        self.model, self.data = m, self.physics.data
+        self.joint_names = list(body.joints)
+        # bodies that move (a joint anywhere up their tree): their poses are logged each frame
+        self.moving = [i for i in range(1, m.nbody) if self._moves(i)]
+        surface = body.surface()
+        self.surface_size_mm = tuple(float(v) for v in surface.size_mm)
+        self.surface_origin, self.surface_rotation = self.physics.surface_placement()
+
+    def _moves(self, i: int) -> bool:
+        m = self.model
+        while i > 0:
+            if m.body_jntnum[i] > 0:
+                return True
+            i = int(m.body_parentid[i])
+        return False
+
+    def body_path(self, i: int) -> str:
+        name = self.model.body(i).name or f"body{i}"
+        return f"world/arm/{name}" if i in self.moving else "world/fixed"
+
+    def log_static(self, rec: Any) -> None:
+        """Every visible geom, once: a primitive under its body's entity, at its pose in that body."""
+        import rerun as rr
+
+        m, mj = self.model, self.mujoco
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for g in range(m.ngeom):
+            size = m.geom_size[g]
+            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+            if rgba[3] == 0 or m.geom_group[g] >= 3 or not np.any(size > 0):
+                continue
+            colour = _rgba(rgba)
+            b = int(m.geom_bodyid[g])
+            path = f"{self.body_path(b)}/{m.geom(g).name or f'geom{g}'}"
+            if b in self.moving:
+                pos, quat = m.geom_pos[g], m.geom_quat[g]
+            else:  # fixed geoms: their pose in the world, once (the world body and what is welded to it)
+                self.mujoco.mj_forward(m, self.data)
+                pos = self.data.geom_xpos[g]
+                quat = np.zeros(4)
+                mj.mju_mat2Quat(quat, self.data.geom_xmat[g])
+            rec.log(path, rr.Transform3D(translation=pos.tolist(),
+                                         quaternion=rr.Quaternion(xyzw=[*quat[1:].tolist(), float(quat[0])])),
+                    static=True)
+            shape = self._primitive(int(m.geom_type[g]), size, colour, g)
+            if shape is not None:
+                rec.log(path, shape, static=True)
+        self.log_surface_frame(rec)
+
+    def _primitive(self, kind: int, size: np.ndarray, colour: tuple[int, ...], g: int) -> Any:
+        import rerun as rr
+
+        T = self.mujoco.mjtGeom
+        if kind == T.mjGEOM_PLANE:
+            return rr.Boxes3D(half_sizes=[[float(size[0]), float(size[1]), 0.0005]], colors=[(210, 210, 215, 255)],
+                              fill_mode="solid")
+        if kind == T.mjGEOM_BOX:
+            return rr.Boxes3D(half_sizes=[size.tolist()], colors=[colour], fill_mode="solid")
+        if kind == T.mjGEOM_SPHERE:
+            return rr.Ellipsoids3D(radii=[float(size[0])], colors=[colour], fill_mode="solid")
+        if kind == T.mjGEOM_ELLIPSOID:
+            return rr.Ellipsoids3D(half_sizes=[size.tolist()], colors=[colour], fill_mode="solid")
+        if kind == T.mjGEOM_CAPSULE:  # MuJoCo's is centred on its body's origin; Rerun's starts there
+            return rr.Capsules3D(lengths=[2 * float(size[1])], radii=[float(size[0])],
+                                 translations=[[0.0, 0.0, -float(size[1])]], colors=[colour])
+        if kind == T.mjGEOM_CYLINDER:
+            return rr.Cylinders3D(lengths=[2 * float(size[1])], radii=[float(size[0])], colors=[colour],
+                                  fill_mode="solid")
+        if kind == T.mjGEOM_MESH:
+            m = self.model
+            k = int(m.geom_dataid[g])
+            v0, nv = int(m.mesh_vertadr[k]), int(m.mesh_vertnum[k])
+            f0, nf = int(m.mesh_faceadr[k]), int(m.mesh_facenum[k])
+            return rr.Mesh3D(vertex_positions=m.mesh_vert[v0:v0 + nv], triangle_indices=m.mesh_face[f0:f0 + nf],
+                             albedo_factor=colour)
+        return None
+
+    def log_surface_frame(self, rec: Any) -> None:
+        """The work surface's outline in its flat views (surface mm, drawn with y up)."""
+        import rerun as rr
+
+        W, H = self.surface_size_mm
+        rec.log("surface", rr.LineStrips2D([[[0, 0], [W, 0], [W, H], [0, H], [0, 0]]], colors=[(90, 90, 90, 255)],
+                                           radii=[0.4]), static=True)
+
+    def pose(self, q: list[float]) -> list[tuple[str, list[float], list[float]]]:
+        """``(entity, translation, quaternion xyzw)`` of each moving body at joint angles ``q``."""
+        d = self.data
+        d.qpos[: len(q)] = q
+        self.mujoco.mj_kinematics(self.model, d)
+        out = []
+        for i in self.moving:
+            w, x, y, z = (float(v) for v in d.xquat[i])
+            out.append((self.body_path(i), d.xpos[i].tolist(), [x, y, z, w]))
+        return out
+
+    def tool_tip(self) -> list[float]:
+        """Where the tool is after the last :meth:`pose` (world m)."""
+        return self.physics.data.site_xpos[self.physics._tool_site].tolist()
+
+    def to_world(self, pts_mm: np.ndarray) -> np.ndarray:
+        """Surface mm (n, 2) to world m (n, 3), lifted by :data:`MARKS_LIFT_M`."""
+        pts = np.c_[pts_mm, np.full(len(pts_mm), 1e3 * MARKS_LIFT_M)]
+        return self.physics.surface_to_world(pts)
+
+    def to_surface(self, pts_world: np.ndarray) -> np.ndarray:
+        """World m (n, 3) to surface mm (n, 2)."""
+        return np.asarray(self.physics.world_to_surface(pts_world))[:, :2]
+
+    def flat(self, pts_mm: np.ndarray) -> np.ndarray:
+        """Surface mm (y up) to the flat view's (y down, as Rerun draws 2-D)."""
+        return np.c_[pts_mm[:, 0], self.surface_size_mm[1] - pts_mm[:, 1]]
+
+
+class ViewFeed:
+    """Blackboard messages to Rerun logs; one per view, fed from one thread."""
+
+    def __init__(self, rec: Any, scene: BodyScene, *, robot: str):
+        self.rec, self.scene, self.robot = rec, scene, robot
+        self.prefix = f"isac/{robot}/"
+        self._next_arm = 0.0
+        self._last_q: np.ndarray | None = None
+        self._last_q_t = 0.0
+        self._next_series: dict[str, float] = defaultdict(float)
+        self._setpoint: tuple[float, np.ndarray] | None = None
+        # marks: (observer, layer) -> generation, runs (lists of points mm)
+        self._marks: dict[tuple[str, str], tuple[int, list[list[list[float]]]]] = {}
+        self.layers: list[str] = []
+        self.agents: dict[str, dict[str, Any]] = {}
+        self.executive: dict[str, Any] = {}
+        self._counts: dict[str, int] = defaultdict(int)
+        self._rates: dict[str, float] = {}
+        self._totals: dict[str, int] = defaultdict(int)
+        self._window0: float | None = None
+        self.on_new_layer: Any = None  # called with the layers' names when a new one appears (a new blueprint)
+        #: wall-clock time each Marks message was logged, by its t_seen (the bench's)
+        self.marks_logged: list[tuple[float, float]] = []
+
+    # -- the one entry --------------------------------------------------------------------------------
+    def take(self, key: str, env: Any, payload: Any) -> None:
+        """Log what one message says (``env`` its envelope, ``payload`` its decoded payload)."""
+        import rerun as rr
+
+        rec = self.rec
+        t = float(env.t)
+        rec.set_time("time", timestamp=t)
+        rel = key[len(self.prefix):] if key.startswith(self.prefix) else key
+        self._count(rel, t)
+        kind = env.kind
+        if kind == "joint_state" and rel == "sensor/joint_state":
+            self._joints(t, payload)
+        elif kind == "setpoint":
+            self._setpoint = (t, np.asarray(payload.q, float))
+        elif kind == "force" and rel == "sensor/force":
+            moving = payload.contact or t - self._last_q_t < 0.5  # the arm moved within the last half second
+            if t >= self._next_series["force"]:
+                self._next_series["force"] = t + (1.0 / SERIES_HZ if moving else UNCHANGED_EVERY_S)
+                rec.log("tracking/contact_force_n", rr.Scalars(float(payload.contact_force)))
+        elif kind == "marks":
+            self._marks_of(payload)
+        elif kind == "plan_path":
+            self._plan(payload)
+        elif kind == "executive_state":
+            self.executive = payload.model_dump()
+            self._agent_doing("executive", payload.state + (f" ({payload.command})" if payload.command and
+                                                             payload.state != "idle" else ""))
+            rec.log("log/executive", rr.TextLog(f"{payload.state}: {payload.command or ''}", level="INFO"))
+        elif kind in ("text_command", "spoken_command"):
+            rec.log("log/commands", rr.TextLog(f"said: {payload.text}", level="INFO"))
+        elif kind == "event":
+            self._event(payload, env.source)
+        elif kind == "error":
+            rec.log("log/errors", rr.TextLog(f"{env.source}: {payload.code}: {payload.message}"[:400],
+                                             level="WARN"))
+        self._seen(env.source, t)
+
+    # -- the arm ---------------------------------------------------------------------------------------
+    def _joints(self, t: float, js: Any) -> None:
+        import rerun as rr
+
+        q = list(js.q)
+        qa = np.asarray(q)
+        same = (self._last_q is not None and len(self._last_q) == len(qa)
+                and float(np.abs(self._last_q - qa).max()) < SAME_Q_RAD and t - self._last_q_t < UNCHANGED_EVERY_S)
+        if same:
+            return  # the arm rests: nothing new to draw
+        self._last_q, self._last_q_t = qa, t
+        if t >= self._next_arm:
+            self._next_arm = t + 1.0 / ARM_HZ
+            for path, xyz, quat in self.scene.pose(q):
+                self.rec.log(path, rr.Transform3D(translation=xyz, quaternion=rr.Quaternion(xyzw=quat)))
+            self.rec.log("world/tool_tip", rr.Points3D([self.scene.tool_tip()], radii=[0.004],
+                                                       colors=[(255, 120, 0, 255)]))
+        if t >= self._next_series["joints"]:
+            self._next_series["joints"] = t + 1.0 / SERIES_HZ
+            self.rec.log("joints", rr.Scalars(q))
+            sp = self._setpoint
+            if sp is not None and t - sp[0] <= SETPOINT_FRESH_S and len(sp[1]) == len(q):
+                err = float(np.abs(sp[1] - np.asarray(q)).max())
+                self.rec.log("tracking/joint_error_mrad", rr.Scalars(1e3 * err))
+
+    # -- the work: marks and the plan ------------------------------------------------------------------
+    def _marks_of(self, m: Any) -> None:
+        import rerun as rr
+
+        k = (m.observer, m.layer)
+        gen, runs = self._marks.get(k, (-1, []))
+        if gen != m.generation:
+            gen, runs = m.generation, []
+        for run in m.runs:
+            while len(runs) <= run.index:
+                runs.append([])
+            pts = runs[run.index]
+            del pts[run.start:]
+            pts.extend(run.points)
+        self._marks[k] = (gen, runs)
+        if m.layer not in self.layers:
+            self.layers.append(m.layer)
+            if self.on_new_layer is not None:
+                self.on_new_layer(list(self.layers))
+        colour = _MARK_COLOURS[self.layers.index(m.layer) % len(_MARK_COLOURS)]
+        strips = [np.asarray(r, float) for r in runs if len(r) >= 1]
+        strips = [np.vstack([s, s]) if len(s) == 1 else s for s in strips]
+        self.rec.log(f"surface/{m.layer}/marks", rr.LineStrips2D([self.scene.flat(s) for s in strips],
+                                                                  colors=[colour], radii=[0.6]))
+        self.rec.log(f"world/marks/{m.observer}/{m.layer}",
+                     rr.LineStrips3D([self.scene.to_world(s) for s in strips], colors=[colour], radii=[0.0006]))
+        self.marks_logged.append((float(m.t_seen), time.time()))
+
+    def _plan(self, p: Any) -> None:
+        import rerun as rr
+
+        tip = np.asarray(p.tip, float).reshape(-1, 3)
+        touch = np.asarray(p.contact, bool)
+        if not len(tip):
+            return
+        # the path cut where the tool lands and lifts: each piece coloured by whether it touches
+        cuts = np.flatnonzero(np.diff(touch.astype(np.int8))) + 1
+        pieces = [(a, b) for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(tip)])]
+        strips = [tip[a:min(b + 1, len(tip))] for a, b in pieces]
+        colours = [_PLAN_TOUCH if touch[a] else _PLAN_AIR for a, _ in pieces]
+        self.rec.log("world/plan", rr.LineStrips3D(strips, colors=colours, radii=[0.0005]))
+        flat = [self.scene.flat(self.scene.to_surface(s)) for s, (a, _) in zip(strips, pieces) if touch[a]]
+        self.rec.log("surface/plan", rr.LineStrips2D(flat, colors=[(40, 150, 255, 160)], radii=[0.35]))
+        self.rec.log("log/commands", rr.TextLog(f"plan {p.id}: {p.words} ({len(tip)} points)", level="DEBUG"))
+
+    # -- the group ------------------------------------------------------------------------------------
+    def _event(self, e: Any, source: str) -> None:
+        import rerun as rr
+
+        d = e.data or {}
+        if e.name == "response":
+            self.rec.log("log/commands", rr.TextLog(f"answer ({'ok' if d.get('ok') else 'NOT ok'}): "
+                                                    f"{d.get('text', '')}"[:400],
+                                                    level="INFO" if d.get("ok") else "WARN"))
+        elif e.name == "agent_exited":
+            name = str(d.get("agent") or d.get("name") or "?")
+            a = self.agents.setdefault(name, {"name": name})
+            a.update(alive=False, doing=f"exited (code {d.get('exit_code')})")
+            self.log_agents()
+        elif e.name in ("estop", "teach_started", "teach_finished", "model_learned", "label_needed", "arm_held"):
+            self.rec.log("log/events", rr.TextLog(f"{e.name} from {source}: "
+                                                  + ", ".join(f"{k}={v}" for k, v in list(d.items())[:5])[:300],
+                                                  level="WARN" if e.name == "estop" else "INFO"))
+
+    def set_agents(self, agents: list[dict[str, Any]]) -> None:
+        """The group's agents as the supervisor lists them (``group.query ps``)."""
+        for a in agents:
+            row = self.agents.setdefault(a["name"], {"name": a["name"]})
+            row.update(alive=bool(a.get("alive")), restarts=a.get("restarts", 0), pid=a.get("pid"),
+                       state=a.get("state"))
+        self.log_agents()
+
+    def set_alive(self, name: str, alive: bool) -> None:
+        row = self.agents.setdefault(name, {"name": name})
+        if row.get("alive") != alive:
+            row["alive"] = alive
+            self.log_agents()
+
+    def _agent_doing(self, name: str, doing: str) -> None:
+        self.agents.setdefault(name, {"name": name})["doing"] = doing
+        self.log_agents()
+
+    def _seen(self, source: str, t: float) -> None:
+        row = self.agents.get(source)
+        if row is None and (source in ("test", "supervisor") or source.startswith("cli")):
+            return
+        if row is None:  # a recording lists the agents that said something
+            self.agents[source] = row = {"name": source, "alive": None}
+            self.log_agents()
+        row["last_said"] = t
+
+    def log_agents(self) -> None:
+        import rerun as rr
+
+        lines = ["| agent | alive | state | restarts | pid | doing |", "| --- | --- | --- | --- | --- | --- |"]
+        for name in sorted(self.agents):
+            a = self.agents[name]
+            alive = {True: "yes", False: "**no**", None: "seen"}[a.get("alive")]
+            lines.append(f"| {name} | {alive} | {a.get('state') or ''} | {a.get('restarts', '')} | "
+                         f"{a.get('pid') or ''} | {a.get('doing') or ''} |")
+        self.rec.log("status/agents", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+
+    def _count(self, rel: str, t: float) -> None:
+        import rerun as rr
+
+        self._counts[rel] += 1
+        self._totals[rel] += 1
+        if self._window0 is None:
+            self._window0 = t
+        dt = t - self._window0
+        if dt >= RATES_EVERY_S:
+            self._rates = {k: n / dt for k, n in self._counts.items()}
+            self._counts = defaultdict(int)
+            self._window0 = t
+            lines = ["| key | Hz | messages |", "| --- | ---: | ---: |"]
+            for k in sorted(self._totals):
+                lines.append(f"| {k} | {self._rates.get(k, 0.0):.1f} | {self._totals[k]} |")
+            self.rec.log("status/topics", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+
+
+def blueprint(layers: list[str], *, replay: bool = False) -> Any:
+    """The view's layout: the arm in 3-D beside the flat surface (one view per layer of marks), the time series
+    under them, the agents, topics and logs on the right; a replay's time panel (its slider) open."""
+    import rerun.blueprint as rrb
+
+    flats = [rrb.Spatial2DView(name=f"surface: {lay}", origin="surface",
+                               contents=["/surface", f"/surface/{lay}/**", "/surface/plan/**"]) for lay in layers]
+    if not flats:
+        flats = [rrb.Spatial2DView(name="surface", origin="surface")]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Horizontal(rrb.Spatial3DView(name="arm", origin="world"), *flats, column_shares=[2] + [1] * len(flats)),
+                rrb.Horizontal(rrb.TimeSeriesView(name="joint angles (rad)", origin="joints"),
+                               rrb.TimeSeriesView(name="tracking", origin="tracking")),
+                row_shares=[3, 2]),
+            rrb.Vertical(
+                rrb.TextDocumentView(name="agents", origin="status/agents"),
+                rrb.TextLogView(name="commands and answers", origin="log"),
+                rrb.TextDocumentView(name="topics", origin="status/topics"),
+                row_shares=[3, 3, 2]),
+            column_shares=[3, 1]),
+        # live: played fast, the cursor reaches the newest data at once and waits there for more (it follows)
+        rrb.TimePanel(state="expanded" if replay else "collapsed", timeline="time",
+                      playback_speed=1.0 if replay else LIVE_PLAYBACK_SPEED),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=True,
+    )

@@ -1,0 +1,209 @@
+"""A view served: Rerun's web viewer on a private loopback port, the gate in front of it with the recording's
+stream, and what feeds them (a live group's blackboard, or a recording).
+
+:class:`View` owns every part and closes each explicitly (:meth:`View.close`); :func:`feed_live` and
+:func:`feed_recording` are the two sources. A live view is a client of the group with the CLI's credential: it
+subscribes to the robot's keys (no stream is demanded at full rate: the view sees what flows anyway, the arm
+at its control rate while it moves, at the rest rate while it rests), asks the supervisor for its agents at the
+start and again at each change of an agent's liveliness (a callback, never a poll), and logs each message as
+it comes, on one thread that waits on its inbox.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import secrets
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from ._gate import Gate, RrdStream
+from ._scene import BodyScene, ViewFeed, blueprint
+
+__all__ = ["View", "feed_live", "feed_recording", "ViewError"]
+
+_TRACE = bool(os.environ.get("ISAC_VIEW_TRACE"))
+#: the most times a second the recording's new bytes are handed to the browsers (after a message came): each
+#: hand-over is one whole RRD file of the SDK's (header, chunks, footer), so fewer are lighter on the browser
+PUMP_HZ = 10.0
+
+
+class ViewError(RuntimeError):
+    """The view could not be served (a port in use, Rerun missing): said in one line."""
+
+
+def _free_port(bind: str = "127.0.0.1") -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind((bind, 0))
+        return int(s.getsockname()[1])
+
+
+class View:
+    """Rerun's viewer behind the gate, and the feed that logs into its recording.
+
+    Parameters
+    ----------
+    body : BodySpec
+        The body to draw (the group's, ``--body``).
+    robot : str
+        The robot whose keys are read.
+    bind, port : str, int
+        Where the gate listens (default loopback, a free port): the only address a browser uses.
+    token : str, optional
+        The token the gate admits (default: a new random one, printed in :attr:`url`).
+    replay : bool
+        A recording's view: the time panel (its slider) is open.
+    """
+
+    def __init__(self, body: Any, *, robot: str, bind: str = "127.0.0.1", port: int = 0, token: str | None = None,
+                 replay: bool = False, name: str = "isac-arch"):
+        try:
+            import rerun as rr
+        except ImportError:
+            raise ViewError("the view needs Rerun: pip install 'isac-arch[view]' (rerun-sdk, aiohttp)") from None
+        self.replay = replay
+        self.token = token or secrets.token_urlsafe(24)
+        self.rec = rr.RecordingStream(name, recording_id=f"isac-view-{robot}-{secrets.token_hex(6)}",
+                                      batcher_config=rr.ChunkBatcherConfig.DEFAULT())
+        self.rec.set_log_time_enabled(False)  # one timeline, "time": the senders' clock
+        self._bytes = self.rec.binary_stream()
+        self.stream = RrdStream()
+        self._next_pump = 0.0
+        web_port = _free_port()
+        try:
+            rr.serve_web_viewer(bind_ip="127.0.0.1", web_port=web_port, open_browser=False)
+        except RuntimeError as exc:
+            raise ViewError(f"Rerun's viewer could not be served on loopback: {exc}") from None
+        self.gate = Gate(token=self.token, viewer=f"http://127.0.0.1:{web_port}", stream=self.stream, bind=bind,
+                         port=port)
+        try:
+            self.gate.start()
+        except OSError as exc:
+            self.rec.disconnect()
+            raise ViewError(f"the view cannot listen on {bind}:{port}: {exc.strerror or exc}") from None
+        self.scene = BodyScene(body)
+        self.feed = ViewFeed(self.rec, self.scene, robot=robot)
+        self.feed.on_new_layer = lambda layers: self.rec.send_blueprint(blueprint(layers, replay=replay),
+                                                                        make_active=True)
+        self.rec.send_blueprint(blueprint([], replay=replay), make_active=True)
+        self.scene.log_static(self.rec)
+        self.rec.log("joints", rr.SeriesLines(names=list(body.joints)), static=True)
+        self.feed.log_agents()
+        self.pump(force=True)
+
+    @property
+    def url(self) -> str:
+        return self.gate.url
+
+    def pump(self, *, force: bool = False) -> None:
+        """Hand what was logged since to the browsers: at most :data:`PUMP_HZ` times a second (``force``: now,
+        all of it)."""
+        now = time.monotonic()
+        if force or now >= self._next_pump:
+            self._next_pump = now + 1.0 / PUMP_HZ
+            self.stream.append(self._bytes.read(flush=True))
+
+    def close(self) -> None:
+        if _TRACE and self.feed.marks_logged:
+            import numpy as np
+
+            lag = np.array([b - a for a, b in self.feed.marks_logged])
+            print(f"view: marks from the actuator's publication to the view's log: p50 {1e3 * np.median(lag):.1f} ms, "
+                  f"p95 {1e3 * np.percentile(lag, 95):.1f} ms over {len(lag)} messages", file=sys.stderr, flush=True)
+        self.stream.finish()
+        self.gate.close()
+        self.rec.disconnect()
+
+
+def feed_live(view: View, bb: Any, stop: threading.Event) -> None:
+    """Log the group's traffic until ``stop`` is set (and ``view.wake()`` called, which wakes the waiting thread).
+
+    One thread waits on the inbox (Zenoh's callbacks only queue); the supervisor's list of agents is asked for at
+    the start and at each liveliness change, without waiting for it."""
+    from .. import keys as K
+    from ..blackboard import Incoming, ReplyIn
+
+    robot = bb.robot
+    inbox: queue.Queue = queue.Queue()  # unbounded: a full one would block Zenoh's callback
+    view.wake = lambda: inbox.put(None)  # type: ignore[attr-defined]
+    bb.subscribe(f"{K.ROOT}/{robot}/**", inbox)
+    alive_prefix = K.key(robot, "alive", agent="")
+
+    def on_token(sample: Any) -> None:
+        inbox.put(("alive", str(sample.key_expr)[len(alive_prefix):], str(sample.kind) == "SampleKind.PUT"))
+
+    # kept while the view runs (a dropped declaration would end it); closed with the session
+    view.alive_sub = bb.session.liveliness().declare_subscriber(K.pattern(robot, "alive"), on_token, history=True)
+    _ask_agents(view, bb, inbox)
+    while not stop.is_set():
+        item = inbox.get()
+        if item is None:
+            continue
+        if isinstance(item, tuple) and item[0] == "alive":
+            view.feed.set_alive(item[1], item[2])
+            _ask_agents(view, bb, inbox)
+        elif isinstance(item, ReplyIn):
+            if item.reply is not None and item.reply.ok:
+                view.feed.set_agents(list((item.reply.data or {}).get("agents", [])))
+        elif isinstance(item, Incoming):
+            try:
+                view.feed.take(item.key, item.env, item.payload)
+            except Exception as exc:  # one message the view cannot draw is said, and the view goes on
+                view.rec.log("log/errors", _text_log(f"view: {item.key}: {type(exc).__name__}: {exc}"))
+        view.pump()
+        if _TRACE:
+            view.taken = getattr(view, "taken", 0) + 1
+            if view.taken % 100 == 0:
+                print(f"view: {view.taken} items, {view.stream.size} bytes, inbox {inbox.qsize()}", file=sys.stderr,
+                      flush=True)
+
+
+def _text_log(text: str) -> Any:
+    import rerun as rr
+
+    return rr.TextLog(text[:400], level="WARN")
+
+
+def _ask_agents(view: View, bb: Any, inbox: queue.Queue) -> None:
+    """The supervisor's list of agents, asked without waiting: its answer comes through ``inbox``."""
+    try:
+        bb.request_async(bb.key("group.query"), "ps", inbox=inbox, timeout=5.0)
+    except Exception:
+        pass  # no supervisor to ask: the liveliness tokens still say who is alive
+
+
+def feed_recording(view: View, path: Path) -> dict[str, Any]:
+    """Log every message of the MCAP file ``path`` (an ``isac record`` file) on the time it was sent: the
+    viewer's time slider then scrubs through it. Returns counts: ``messages``, ``invalid``, ``keys``."""
+    from mcap.reader import make_reader
+
+    from ..messages import MessageError, decode
+
+    n = bad = 0
+    keys: set[str] = set()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+            try:
+                env, payload = decode(message.data)
+            except MessageError:
+                bad += 1
+                continue
+            n += 1
+            keys.add(channel.topic)
+            try:
+                view.feed.take(channel.topic, env, payload)
+            except Exception as exc:
+                bad += 1
+                view.rec.log("log/errors", _text_log(f"view: {channel.topic}: {type(exc).__name__}: {exc}"))
+            if n % 2000 == 0:
+                view.pump(force=True)
+    view.pump(force=True)
+    view.stream.finish()  # the file is whole: each browser's stream ends once it has all of it
+    return {"messages": n, "invalid": bad, "keys": len(keys)}
