@@ -68,6 +68,13 @@ def view_cmd(
             fail(f"{recording}: a recording is an MCAP file (.mcap, from `isac record`)", 2)
         if not recording.is_file():
             fail(f"no recording {recording}: the file does not exist", 2)
+        try:  # its header, before anything is served
+            from mcap.reader import make_reader
+
+            with open(recording, "rb") as f:
+                make_reader(f).get_header()
+        except Exception as exc:
+            fail(f"{recording} cannot be read as an MCAP recording: {exc}", 2)
     token = os.environ.get(TOKEN_ENV) or None
     if token is not None and len(token) < MIN_TOKEN:
         fail(f"${TOKEN_ENV} must be at least {MIN_TOKEN} characters (a guessable token is no gate); got "

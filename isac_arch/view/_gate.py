@@ -142,6 +142,9 @@ class Gate:
             loop.run_until_complete(self._serve())
         except BaseException as exc:  # a port in use, say: said by start()
             self._error = exc
+            if self._client is not None:
+                loop.run_until_complete(self._client.close())
+            loop.close()
             self._ready.set()
             return
         self._ready.set()
