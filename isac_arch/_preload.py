@@ -8,7 +8,7 @@ on write) instead of holding its own copy. Measured on this 2-core machine under
 footprint``, at rest, and after 30 models taught and a command): every process a fresh interpreter 193 / 389 MB;
 the framework alone shared 147 / 380 MB; the framework and the declared libraries, only the processes of the
 agents that declare them forked 212 / 339 MB; every process forked 189 / 296 MB (kept). So a process whose agents
-never use MuJoCo (memory, goal, speech) maps MuJoCo's pages, the server's, without a page of its own: its agents
+never use MuJoCo (memory, goal, speech) maps MuJoCo's memory, the server's, without a byte of its own: its agents
 import nothing of it.
 
 The server is a fresh interpreter (never a fork of the supervisor, whose Zenoh runs threads), single-threaded

@@ -439,7 +439,7 @@ class Group:
     def _forked(self, slot: ProcessSlot) -> bool:
         """Whether the slot's process is forked from the fork server (``supervisor.fork_server``, where the platform
         has multiprocessing's forkserver): every process then is, those whose agents declare no shared imports too
-        (they share the framework, and the others' libraries cost them nothing: pages they map, never copy)."""
+        (they share the framework, and the others' libraries cost them nothing: memory they map, never copy)."""
         return self.cfg.supervisor.fork_server and "forkserver" in mp.get_all_start_methods()
 
     def _fork_server(self) -> Any:

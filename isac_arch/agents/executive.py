@@ -144,7 +144,9 @@ class CentralExecutiveAgent(Agent):
         # the execution under way needs the routine loop and the arm for its whole length: without them it
         # is over (the restarted ones know nothing of it), and the command is answered now
         if self._exec is not None and name in ("routine", "actuator"):
-            self._exec[1].fail(_PeerLost(f"the {name} agent exited during the execution"))
+            # another host's agent lost with its link comes with the supervisor's reason (issue 29)
+            why = data.get("reason") or f"the {name} agent exited during the execution"
+            self._exec[1].fail(_PeerLost(str(why)))
 
     # -- commands survive this agent's own restart: each taken command is noted in working memory ------------
     def _remember(self, task: Task) -> Iterator[Any]:
@@ -329,11 +331,13 @@ class CentralExecutiveAgent(Agent):
             goals=len(task.goals), queued=len(self.tasks)))
 
     def _say_plan(self, exec_id: str, task: Task, goal: Goal, plan: Plan) -> None:
-        """The plan's tool path on ``plan/path``, at most :data:`PLAN_PATH_POINTS` points of it."""
-        n = len(plan.t)
-        if not n:
+        """The plan's tool path on ``plan/path``, at most :data:`PLAN_PATH_POINTS` points of it. A plan with no tool
+        path (a skill that plans joints only: its tip is NaN) has none to say."""
+        tip = np.asarray(plan.tip, float)
+        keep = np.flatnonzero(np.isfinite(tip).all(axis=1)) if tip.ndim == 2 else np.zeros(0, int)
+        if not keep.size:
             return
-        idx = np.unique(np.linspace(0, n - 1, min(n, PLAN_PATH_POINTS)).round().astype(int))
+        idx = keep[np.unique(np.linspace(0, keep.size - 1, min(keep.size, PLAN_PATH_POINTS)).round().astype(int))]
         self.bb.publish(self.bb.key("plan.path"), PlanPath(
             id=exec_id, words=goal.words, request_id=task.request_id,
             t=np.asarray(plan.t, float)[idx].tolist(), tip=np.asarray(plan.tip, float)[idx].tolist(),

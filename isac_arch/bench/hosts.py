@@ -322,7 +322,7 @@ def rows(r: dict[str, Any]) -> list[Any]:
 
 
 # -- the delaying proxy (run on the brain host: python -m isac_arch.bench.hosts proxy ...) ---------------------
-async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, delay_s: float) -> None:
+async def _pipe(reader: asyncio.StreamReader, sink: Any, delay_s: float) -> None:
     # every chunk leaves delay_s after it came, in order: a link with that much more latency, its bandwidth kept
     q: asyncio.Queue = asyncio.Queue()
 
@@ -334,9 +334,9 @@ async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, dela
             wait = t + delay_s - time.monotonic()
             if wait > 0:
                 await asyncio.sleep(wait)
-            writer.write(data)
-            await writer.drain()
-        writer.close()
+            sink.write(data)
+            await sink.drain()
+        sink.close()
 
     task = asyncio.create_task(later())
     try:
@@ -352,13 +352,13 @@ async def _pipe(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, dela
 
 
 async def _proxy(listen: str, lport: int, target: str, tport: int, delay_ms: float) -> None:
-    async def on(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+    async def on(reader: asyncio.StreamReader, sink: Any) -> None:
         try:
             r2, w2 = await asyncio.open_connection(target, tport)
         except OSError:
-            writer.close()
+            sink.close()
             return
-        await asyncio.gather(_pipe(reader, w2, delay_ms / 1000.0), _pipe(r2, writer, delay_ms / 1000.0))
+        await asyncio.gather(_pipe(reader, w2, delay_ms / 1000.0), _pipe(r2, sink, delay_ms / 1000.0))
 
     server = await asyncio.start_server(on, listen, lport)
     async with server:
