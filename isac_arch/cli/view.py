@@ -19,7 +19,7 @@ import typer
 
 from .common import ConfigOpt, connected, console, err_console, fail, get_config
 
-__all__ = ["view_cmd"]
+__all__ = ["view_cmd", "bench_view_cmd"]
 
 #: the environment variable that gives the view its token (else a new random one): not on the command line,
 #: where every user of the machine could read it in the process list
@@ -137,3 +137,21 @@ def _announce(url: str, open_browser: bool) -> None:
         import webbrowser
 
         webbrowser.open(url)
+
+
+def bench_view_cmd(
+    json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
+    rounds: Annotated[int, typer.Option(help="Commands with the view off, then as many with it on")] = 4,
+    teacher: Annotated[Optional[str], typer.Option(help="The teacher whose example task is given; the marks' lag "
+                                                        "needs one whose work leaves marks")] = "digits",
+    check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
+) -> None:
+    """The group with a live view and without it (command -> first setpoint, tracking, late setpoints) and the
+    marks' lag from the actuator to the view's stream."""
+    from ..view._bench import bench_view, rows
+    from .bench import report
+
+    if rounds < 1:
+        fail(f"--rounds must be >= 1, got {rounds}", 2)
+    r = bench_view(rounds=rounds, teacher=teacher)
+    report("isac view: the group with the view on and off", r, rows(r), json_, check)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["bench_view", "rows"]
+__all__ = ["BENCHMARK", "bench_view", "rows"]
 
 #: how much slower the first setpoint may come with the view open than without it (the goal: unchanged)
 SLOWER_BY_AT_MOST = 1.25
@@ -106,6 +106,21 @@ def rows(r: dict[str, Any]) -> list[Any]:
             "(to the browser's pixels: not measured)", at_most(lag.get("p50"), 200.0)),
         Row("marks: actuator -> the view's stream p95", f"{lag.get('p95', float('nan')):.1f} ms"),
     ]
+
+
+def _run(**kw: Any) -> dict[str, Any]:
+    return bench_view(**kw)
+
+
+def _spec() -> Any:
+    from ..bench.registry import Benchmark
+
+    return Benchmark("view", "isac view: the group with a live view and without it, and the marks' lag to the view",
+                     _run, rows, {"rounds": 4, "teacher": "digits"}, issue="#30")
+
+
+#: ``isac bench view`` and ``isac bench all`` (entry point ``isac_arch.benchmark_specs: view``)
+BENCHMARK = _spec()
 
 
 def main(argv: list[str] | None = None) -> int:
