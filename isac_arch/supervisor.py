@@ -17,6 +17,7 @@ checked in a child process (:func:`isac_arch.params.describe_agents`) before any
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import multiprocessing as mp
@@ -26,6 +27,7 @@ import queue
 import secrets
 import signal
 import socket
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -416,11 +418,17 @@ class Group:
     @property
     def local_endpoint(self) -> str:
         """Where a joining host's router listens: a Unix socket in its data dir, which no other host can reach
-        (and which two groups of one machine never share)."""
-        path = Path(self.cfg.paths.data_dir).resolve() / f"zenoh-{self.cfg.robot}.sock"
-        if len(str(path)) > 100:  # sun_path holds 108 bytes
-            raise RuntimeError(f"the router's socket path {path} is too long for a Unix socket (over 100 bytes): "
-                               "give paths.data_dir a shorter path")
+        (and which two groups of one machine never share); where that path is too long for a socket (``sun_path``
+        holds 108 bytes), one named after the data dir in a folder of this user's under the system's temp dir."""
+        data = Path(self.cfg.paths.data_dir).resolve()
+        path = data / f"zenoh-{self.cfg.robot}.sock"
+        if len(str(path)) > 100:
+            short = Path(tempfile.gettempdir()) / f"isac-{os.getuid()}"
+            short.mkdir(mode=0o700, exist_ok=True)
+            if short.stat().st_uid != os.getuid() or short.stat().st_mode & 0o077:
+                raise RuntimeError(f"{short} is not this user's alone: give paths.data_dir a shorter path (the "
+                                   f"router's socket {path} is too long for a Unix socket)")
+            path = short / f"zenoh-{self.cfg.robot}-{hashlib.sha256(str(data).encode()).hexdigest()[:12]}.sock"
         return f"unixsock-stream/{path}"
 
     @property
