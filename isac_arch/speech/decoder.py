@@ -6,11 +6,12 @@ listeners of different ears: the acoustic model's own frequency scale, and the f
 1.1 (as for a shorter vocal tract: the best single listener on the development seeds, and the best second
 one). The first's best hypothesis is what was heard; the second's, where it means something else, is the
 runner-up. Where the first reaches no end of the grammar (or nothing that parses), the second's is what was
-heard. A third listener (the frequency axis stretched by 0.9) is asked whether it means the same: its
-agreement is a feature of the confidence (on dev seed 11 it disagreed with 3 of the 5 clean wrong hypotheses,
-the most confident of them among them, and with 2 of the 43 right ones). When the confidence would stay below
-the goal agent's threshold even if the second (then the third) agreed, it is not asked (the robot will ask
-whatever it says).
+heard. A third listener (the frequency axis stretched by 0.9) and a fourth (compressed by 1.25) are asked whether
+they mean the same: their agreements are features of the confidence (on dev seed 11 the third disagreed with 3 of
+the 5 clean wrong hypotheses, the most confident of them among them, and with 2 of the 43 right ones; on dev
+seeds 11 and 12 the fourth disagreed with 12 of 22 clean wrong ones, the most confident three among them, and
+with 15 of 194 right ones). When the confidence would stay below the goal agent's threshold even if the second
+(then the third and fourth) agreed, they are not asked (the robot will ask whatever it says).
 
 After a no, :meth:`Recogniser.more` looks for what else it may have been, up to three meanings not asked
 about yet: the second listener, a third (warp 0.9), then the best two of the heard words with one object word
@@ -36,9 +37,10 @@ recording) and leaves noisier sound as it is: the 20 dB level and the real recor
 The confidence is a logistic regression (scikit-learn) over what the decodes say about themselves: the
 acoustic cost per frame of the words (their mean and the worst word's), whether the second and the third
 listener mean the same as the first, the utterance's SNR, its number of words and frames per word, and how reliable its least reliable word
-has been (of the hypotheses that held the word on the fitting seed, the share that were right: a heard
-"three" was often a said "six"). It is fitted on synthetic speech of one seed (``isac bench speech --fit``)
-and shipped as ``confidence.json``.
+has been (of the hypotheses that held the word on the fitting seeds, the share that were right: a heard
+"three" was often a said "six"). It is fitted on synthetic speech (``isac bench speech --fit`` fits it on one
+seed; the shipped ``confidence.json`` was fitted on seeds 1 and 3 together, their utterances decoded offline by
+the agent's VAD and this recogniser, every listener asked, as ``--fit`` does: docs/speech.md).
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ DEFAULT_PRONUNCIATIONS = {"isac": "AY Z AH K | AY S AE K | IH S AE K",
                           "uppercase": "AH P ER K EY S", "lowercase": "L OW ER K EY S"}
 CONFIDENCE_FILE = Path(__file__).with_name("confidence.json")
 FEATURES = ("mean_cost", "worst_cost", "agree", "snr_db", "n_words", "frames_per_word", "reliability",
-            "agree_third")
+            "agree_third", "agree_fourth")
 # the decoder's settings, chosen on the tuning seed (docs/speech.md): a whole utterance's cepstral mean
 # (it is decoded once its end is known), no third lattice pass (it made ungrammatical endings), and a word
 # insertion penalty that keeps "seven" from becoming "three and one"
@@ -74,6 +76,11 @@ _SETTINGS = {"cmn": "batch", "bestpath": False, "wip": 0.1}
 _WARP = 1.1  # the second listener: the frequency axis compressed, as for a shorter vocal tract
 #: the third listener, whose agreement is a feature of the confidence (the frequency axis stretched)
 _THIRD_WARP = 0.9
+#: the fourth listener, asked with the third: the frequency axis compressed further, as for a still shorter vocal
+#: tract. On the dev seeds it heard en-us+f4's "five" that the other three heard "nine" alike (the most confident
+#: misses, 0.974-0.981); with its agreement as a feature (fitted on seeds 1 and 3) the right hypotheses above the
+#: most confident wrong one went from 21.6 / 18.4 % to 48.5 / 45.9 % (clean / 20 dB, docs/speech.md)
+_FOURTH_WARP = 1.25
 #: the listeners asked only after the first hypotheses were refused: off the path to the first answer
 _MORE_WARPS = (1.2, 0.8)
 #: at most this many new hypotheses are looked for after a no (the goal agent asks about three in all)
@@ -160,9 +167,10 @@ class Recogniser:
         self._kw = kw
         second = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_WARP))
         third = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_THIRD_WARP))
-        self._words(second)
-        self._words(third)
-        self.decoders = [full, second, third]
+        fourth = Decoder(**kw, warp_type="inverse_linear", warp_params=str(_FOURTH_WARP))
+        for d in (second, third, fourth):
+            self._words(d)
+        self.decoders = [full, second, third, fourth]
         d0 = self.decoders[0]
         for d in self.decoders:
             d.add_jsgf_string("isac", self.grammar.jsgf)
@@ -222,7 +230,7 @@ class Recogniser:
                 out.append(t)
 
         with self._lock:
-            for d in self.decoders[1:]:
+            for d in self.decoders[1:3]:  # the second and third (the fourth only tells the confidence)
                 offer(self._decode(d, raw)["words"])
             if len(out) < _MORE_WANTED and known:
                 for words in self._substitutes(raw, self._said(known[0]), 2):
@@ -327,9 +335,9 @@ class Recogniser:
              "reliability": word_reliability(text, self.reliability)}
         if mine is None:
             return Recognised(a["words"], text, 0.0, [], f, seconds)
-        f["agree_third"] = 1.0  # until the third listener is asked
+        f["agree_third"] = f["agree_fourth"] = 1.0  # until the third and fourth listeners are asked
         if fallback:
-            f["agree"] = f["agree_third"] = 0.0
+            f["agree"] = f["agree_third"] = f["agree_fourth"] = 0.0
             return Recognised(a["words"], text, self.confidence(f), [], f, seconds)
         best_case = self.confidence(f)
         if second_below is not None and best_case < second_below:
@@ -342,10 +350,12 @@ class Recogniser:
             alternatives.append((to_command_text(b["words"]), b["score"]))
         f["agree"] = float(other == mine)
         if second_below is None or self.confidence(f) >= second_below:
-            # the third listener may still turn it into a question (it is skipped where the robot asks anyway)
-            with self._lock:
-                c = self._decode(self.decoders[2], raw)
-            f["agree_third"] = float(bool(c["words"]) and self.meaning(to_command_text(c["words"])) == mine)
+            # the third and fourth listeners may still turn it into a question (they are skipped where the robot
+            # asks anyway)
+            for key, d in (("agree_third", self.decoders[2]), ("agree_fourth", self.decoders[3])):
+                with self._lock:
+                    c = self._decode(d, raw)
+                f[key] = float(bool(c["words"]) and self.meaning(to_command_text(c["words"])) == mine)
         return Recognised(a["words"], text, self.confidence(f), alternatives, f, seconds)
 
     def confidence(self, f: dict[str, float]) -> float:

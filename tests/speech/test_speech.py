@@ -189,6 +189,21 @@ def test_the_third_listener_disagrees_with_a_confident_miss(recogniser):
     assert right.confidence > miss.confidence
 
 
+def test_the_fourth_listener_disagrees_with_a_miss_the_others_share(recogniser):
+    """Issue 27: dev seed 12's most confident miss, en-us+f4's clean "please write five" heard "please write nine"
+    by the first three listeners alike (0.981 with three listeners: it would have been written unasked). The
+    fourth listener (warp 1.25) hears "five", so its agreement, a feature of the confidence, is 0, and the
+    confidence falls under the goal agent's threshold (0.975). Decoded twice: a fresh decoder's first utterance is
+    decoded otherwise than later ones (here the fourth heard "nine" too the first time), and the agent's
+    decoders hear many."""
+    pcm = add_noise(synthesise("please write five", "en-us+f4", 170, 30), None, None)
+    recogniser.recognise(pcm, float("inf"))
+    r = recogniser.recognise(pcm, float("inf"))
+    assert r.text == "please write nine", r.words
+    assert (r.features["agree"], r.features["agree_third"], r.features["agree_fourth"]) == (1.0, 1.0, 0.0)
+    assert r.confidence < 0.975, r.confidence
+
+
 def test_numbers_said_in_words_are_heard_as_the_number(recogniser):
     """Issue 27: "write twelve", "one hundred and five", "the number twelve", "two thousand and twenty six" are
     heard, and understood as the number the writing skill writes (clean espeak-ng, two voices)."""
