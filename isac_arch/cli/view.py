@@ -142,8 +142,9 @@ def _announce(url: str, open_browser: bool) -> None:
 def bench_view_cmd(
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     rounds: Annotated[int, typer.Option(help="Commands with the view off, then as many with it on")] = 4,
-    teacher: Annotated[Optional[str], typer.Option(help="The teacher whose example task is given; the marks' lag "
-                                                        "needs one whose work leaves marks")] = "digits",
+    teacher: Annotated[Optional[str], typer.Option(help="The teacher whose example task is given (default: the "
+                                                        "first that has one); the marks' lag needs one whose work "
+                                                        "leaves marks")] = None,
     check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
 ) -> None:
     """The group with a live view and without it (command -> first setpoint, tracking, late setpoints) and the

@@ -116,7 +116,7 @@ def _spec() -> Any:
     from ..bench.registry import Benchmark
 
     return Benchmark("view", "isac view: the group with a live view and without it, and the marks' lag to the view",
-                     _run, rows, {"rounds": 4, "teacher": "digits"}, issue="#30")
+                     _run, rows, {"rounds": 4, "teacher": None}, issue="#30")
 
 
 #: ``isac bench view`` and ``isac bench all`` (entry point ``isac_arch.benchmark_specs: view``)
