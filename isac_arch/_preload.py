@@ -1,15 +1,14 @@
 """What the group's fork server imports before it forks an agent process (``multiprocessing``'s forkserver).
 
-An agent whose work imports a library other agents' work imports too declares it (``Agent.shared_imports``: the
-arm, the routine loop, the rehearsal and the executive declare NumPy, SciPy's interpolation, Pinocchio and MuJoCo).
-The supervisor then starts every agent process by forking it from one server that has imported the framework and
-the declared libraries once; each forked process shares that memory with the server and the other processes (copy
-on write) instead of holding its own copy. Measured on this 2-core machine under the same load (``isac bench
-footprint``, at rest, and after 30 models taught and a command): every process a fresh interpreter 193 / 389 MB;
-the framework alone shared 147 / 380 MB; the framework and the declared libraries, only the processes of the
-agents that declare them forked 212 / 339 MB; every process forked 189 / 296 MB (kept). So a process whose agents
-never use MuJoCo (memory, goal, speech) maps MuJoCo's memory, the server's, without a byte of its own: its agents
-import nothing of it.
+The supervisor starts every agent process by forking it from one server (``supervisor.fork_server``) that has
+imported the framework once (NumPy, pydantic, Zenoh's binding, the agent loop: ``isac_arch.agent``), so that each
+process shares that memory with the server and the others (copy on write) instead of holding its own copy, and
+starts without importing it again. With ``supervisor.fork_server_preload = "shared"`` the server also imports every
+library the agents declare as ``Agent.shared_imports`` (the arm, the routine loop, the rehearsal and the executive:
+NumPy, SciPy's interpolation, Pinocchio, MuJoCo), shared after work too, but mapped by every process from the start.
+Measured alone on this 2-core machine (``isac bench footprint --taught 100``, at rest / after 100 models taught /
+ready warm p50): fresh interpreters (the code before) 236 / 527 MB / 2.20 s; the framework (default) 180 / 473 MB /
+1.75 s; shared 272 / 408 MB / 2.87 s.
 
 The server is a fresh interpreter (never a fork of the supervisor, whose Zenoh runs threads), single-threaded
 (BLAS at one thread, no Zenoh session); this module is imported there, once: MuJoCo's OpenGL hidden first

@@ -144,6 +144,11 @@ class SupervisorConfig(_Strict):
     #: fork the processes of agents that declare ``shared_imports`` from one server that has imported those
     #: libraries once, so that they share that memory (``isac_arch._preload``); off: every process a fresh interpreter
     fork_server: bool = True
+    #: what the fork server imports before it forks: the framework alone (NumPy, pydantic, Zenoh's binding, the agent
+    #: loop), or also every library the agents declare as ``shared_imports`` (their memory shared after work, but
+    #: mapped by every process from the start). Measured alone on 2 cores, ``isac bench footprint --taught 100``:
+    #: framework 180 MB at rest, 473 MB after 100 models, ready 1.75 s; shared 272 MB, 408 MB, 2.87 s
+    fork_server_preload: Literal["framework", "shared"] = "framework"
 
 
 class PathsConfig(_Strict):

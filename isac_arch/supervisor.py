@@ -454,7 +454,8 @@ class Group:
         """multiprocessing's forkserver, with :mod:`isac_arch._preload` (started by the first process it forks,
         with the environment the supervisor has then)."""
         if self._fork_ctx is None:
-            os.environ[PRELOAD_ENV] = ",".join(self.shared_imports)
+            shared = self.cfg.supervisor.fork_server_preload == "shared"
+            os.environ[PRELOAD_ENV] = ",".join(self.shared_imports) if shared else ""
             os.environ[TITLE_ENV] = f"isac:{self.cfg.robot}:fork-server"
             self._fork_ctx = mp.get_context("forkserver")
             self._fork_ctx.set_forkserver_preload(["isac_arch._preload"])

@@ -1,11 +1,12 @@
 """Every agent process is forked from one fork server (issue 26).
 
-The arm, the routine loop, the rehearsal and the executive declare the libraries their work shares
-(``shared_imports``: NumPy, SciPy's interpolation, Pinocchio, MuJoCo); the supervisor forks every process from a
-server that has imported the framework and them once (``isac_arch._preload``), so their pages are shared; at rest
-no process maps a heavy library the server has not (scikit-learn, OpenCV, OpenGL come with work, in the process
-that does it). ``supervisor.fork_server = false``: every process a fresh interpreter (tests/core/test_lean_imports.py
-checks that each maps only what its agent loaded). Real groups; the process tree and the maps read from ``/proc``.
+By default the server has imported the framework only, and each process maps only what its agents loaded
+(tests/core/test_lean_imports.py checks that). With ``supervisor.fork_server_preload = "shared"`` it has also
+imported what the agents declare as ``shared_imports`` (the arm, the routine loop, the rehearsal and the executive:
+NumPy, SciPy's interpolation, Pinocchio, MuJoCo), whose memory every process then shares; at rest no process maps a
+heavy library the server has not (scikit-learn, OpenCV, OpenGL come with work, in the process that does it).
+``supervisor.fork_server = false``: every process a fresh interpreter. Real groups; the process tree and the maps
+read from ``/proc``.
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ def _restarted(g, process: str, old: int) -> int:
 
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="the maps are read from /proc")
-def test_every_process_is_forked_from_one_server_and_maps_nothing_heavy_of_its_own(tmp_path):
-    with running_group(tmp_path) as g:
+def test_with_shared_imports_every_process_shares_the_servers_libraries_and_loads_none_of_its_own(tmp_path):
+    with running_group(tmp_path, overrides={"supervisor.fork_server_preload": "shared"}) as g:
         sup = g.ps()["supervisor_pid"]
         pids = _pids(g)
         server = parent_pid(pids["actuator"])

@@ -50,12 +50,12 @@ def test_an_agents_module_alone_loads_no_heavy_module(agent):
 
 @pytest.fixture(scope="module")
 def whole_group(tmp_path_factory):
-    """Every agent (the speech agent too), each in a process of its own whatever the default layout shares, each a
-    fresh interpreter (no fork server, whose libraries every forked process maps: tests/core/test_fork_server.py):
-    what a process maps is then what its one agent loaded."""
+    """Every agent (the speech agent too), each in a process of its own whatever the default layout shares, forked
+    from the fork server as by default (it has imported the framework only): what a process maps is then what its
+    one agent loaded. (The fork server's other setting, tests/core/test_fork_server.py.)"""
     from isac_arch.testing import running_group
 
-    alone = {f"agents.{a}.process": a for a in AGENTS} | {"supervisor.fork_server": False}
+    alone = {f"agents.{a}.process": a for a in AGENTS}
     with running_group(tmp_path_factory.mktemp("lean"), agents="all", overrides=alone) as g:
         yield g, g.ps()
 
