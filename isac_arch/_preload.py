@@ -7,8 +7,9 @@ starts without importing it again. With ``supervisor.fork_server_preload = "shar
 library the agents declare as ``Agent.shared_imports`` (the arm, the routine loop, the rehearsal and the executive:
 NumPy, SciPy's interpolation, Pinocchio, MuJoCo), shared after work too, but mapped by every process from the start.
 Measured alone on this 2-core machine (``isac bench footprint --taught 100``, at rest / after 100 models taught /
-ready warm p50): fresh interpreters (the code before) 236 / 527 MB / 2.20 s; the framework (default) 180 / 473 MB /
-1.75 s; shared 272 / 408 MB / 2.87 s.
+ready warm p50; the next two with ``MALLOC_ARENA_MAX=2``): fresh interpreters (the code before) 236 / 527 MB / 2.20 s; the
+framework (default) 180 / 473 MB / 1.75 s; shared 272 / 408 MB / 2.87 s; the default without the arena limit (as
+shipped) 184 / 489 MB / 1.84 s.
 
 The server is a fresh interpreter (never a fork of the supervisor, whose Zenoh runs threads), single-threaded
 (BLAS at one thread, no Zenoh session); this module is imported there, once: MuJoCo's OpenGL hidden first

@@ -147,7 +147,8 @@ class SupervisorConfig(_Strict):
     #: what the fork server imports before it forks: the framework alone (NumPy, pydantic, Zenoh's binding, the agent
     #: loop), or also every library the agents declare as ``shared_imports`` (their memory shared after work, but
     #: mapped by every process from the start). Measured alone on 2 cores, ``isac bench footprint --taught 100``:
-    #: framework 180 MB at rest, 473 MB after 100 models, ready 1.75 s; shared 272 MB, 408 MB, 2.87 s
+    #: framework 180 MB at rest, 473 MB after 100 models, ready 1.75 s; shared 272 MB, 408 MB, 2.87 s (both with
+    #: MALLOC_ARENA_MAX=2; the default without it 184 MB, 489 MB, 1.84 s)
     fork_server_preload: Literal["framework", "shared"] = "framework"
 
 

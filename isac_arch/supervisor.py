@@ -465,11 +465,10 @@ class Group:
         # agents do small matrix work: threaded BLAS on a small machine makes it 10-70x slower
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
-        # glibc gives each thread that allocates a malloc arena of its own (up to 8 per core), and an arena keeps what
-        # it once held; an agent process has a dozen threads (Zenoh's, the agents'): two arenas hold the same work in
-        # 15 MB less over the group after 30 models taught (issue 26). Set it to override. (A process forked from the
-        # fork server has the server's: the supervisor's environment when the first forked process started.)
-        os.environ.setdefault("MALLOC_ARENA_MAX", "2")
+        # (MALLOC_ARENA_MAX=2 in the environment of `isac up` holds the group in 16 MB less after 100 models taught,
+        # 473 against 489 MB, but the arm's reactive p99 went over one control step in 2 of 5 runs with it, 0 of 2
+        # without: glibc's default is kept. A forked process has the fork server's malloc, i.e. the environment the
+        # supervisor had when the first forked process started.)
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
         cfgs = {a.name: credential.for_agent(self.cfg, a.name).model_dump_json() for a in slot.agents}
         forked = self._forked(slot)
