@@ -4,30 +4,16 @@
 from __future__ import annotations
 
 import json
-import signal
-import threading
 import time
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, connected, console, err_console, fail,
+from .common import (ConfigOpt, stop_on_signals, JsonOpt, check_out_file, checked_keyexpr, connected, console, err_console, fail,
                      get_config, print_json)
 
 __all__ = ["record_cmd", "replay_cmd"]
-
-
-def _stop_on_signals() -> threading.Event:
-    """An event set by Ctrl-C or SIGTERM: the file is then finished, not left without its summary."""
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    return stop
 
 
 def record_cmd(
@@ -49,7 +35,7 @@ def record_cmd(
     check_out_file(file, "the recording")
     cfg = get_config(config)
     exprs = [checked_keyexpr(cfg, k) for k in (keys or ["**"])]
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with connected(cfg, source="cli-record") as bb:
         rec = Recorder(bb, file, exprs).start()
         time.sleep(0.2)  # the subscriptions reach the router before we say we record
@@ -105,7 +91,7 @@ def replay_cmd(
         gcfg = as_user(cfg, GROUP_USER)
     except CredentialError as exc:
         fail(str(exc))
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with connected(gcfg, source="cli-replay") as bb:
         replies = [r.data for r in bb.request_all(bb.key("group.query"), "ps", timeout=3.0) if r.ok and r.data]
         live = {a["name"] for s in replies for a in s["agents"] if a["alive"]} | ({"supervisor"} if replies else set())

@@ -9,8 +9,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import socket
 import sys
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -298,3 +300,16 @@ def print_jsonl(obj: Any) -> None:
     """One JSON object per line (JSON Lines), flushed: for ``jq`` and pipes."""
     sys.stdout.write(json.dumps(obj, default=str, separators=(",", ":")) + "\n")
     sys.stdout.flush()
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by Ctrl-C or SIGTERM, for a verb that runs until then (a recording then finishes its file, not
+    left without its summary; a view closes its server)."""
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    return stop

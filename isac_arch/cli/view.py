@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import ipaddress
 import os
-import signal
 import threading
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from .common import ConfigOpt, connected, console, err_console, fail, get_config
+from .common import ConfigOpt, connected, console, err_console, fail, get_config, stop_on_signals
 
 __all__ = ["view_cmd", "bench_view_cmd"]
 
@@ -25,17 +24,6 @@ __all__ = ["view_cmd", "bench_view_cmd"]
 #: where every user of the machine could read it in the process list
 TOKEN_ENV = "ISAC_VIEW_TOKEN"
 MIN_TOKEN = 16
-
-
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    return stop
 
 
 def _checked_bind(bind: str) -> str:
@@ -90,7 +78,7 @@ def view_cmd(
         body = load_body(cfg.body)
     except Exception as exc:
         fail(f"the body {cfg.body!r} cannot be drawn: {exc}", 2)
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     if recording is not None:
         try:
             view = View(body, robot=cfg.robot, bind=bind, port=web_port, token=token, replay=True)
