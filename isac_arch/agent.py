@@ -769,9 +769,6 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
             item = bb.inbox.get(timeout=timeout)
         except queue.Empty:
             item = None
-        if trim_at is not None and time.monotonic() >= trim_at and agent.at_rest():
-            trim_at = None
-            _trim_heap()
         n = 0
         while item is not None:
             if item is _WAKE:
@@ -792,6 +789,9 @@ def _loop(agent: Agent, bb: Blackboard, stop: threading.Event) -> None:
         if agent._worked:  # the trim waits for this long after the last work (note_work)
             agent._worked = False
             trim_at = time.monotonic() + TRIM_AFTER_S
+        elif trim_at is not None and time.monotonic() >= trim_at and agent.at_rest() and not bb.inbox.qsize():
+            trim_at = None  # after what this wake brought, with nothing waiting: no message waits behind it
+            _trim_heap()
         if agent._futures:
             agent._expire(time.monotonic())
         if period and time.monotonic() >= next_tick:
