@@ -466,7 +466,7 @@ class Group:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, "1")
         # (MALLOC_ARENA_MAX=2 in the environment of `isac up` holds the group in 16 MB less after 100 models taught,
-        # 473 against 489 MB, but the arm's reactive p99 went over one control step in 2 of 5 runs with it, 0 of 2
+        # 473 against 489 MB, but the arm's reactive p99 went over one control step in 2 of 5 runs with it, 0 of 4
         # without: glibc's default is kept. A forked process has the fork server's malloc, i.e. the environment the
         # supervisor had when the first forked process started.)
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
