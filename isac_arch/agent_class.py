@@ -18,7 +18,7 @@ from __future__ import annotations
 import importlib
 from typing import Any, ClassVar
 
-__all__ = ["AgentBase", "load_agent_class", "import_agent_class", "described", "register_described"]
+__all__ = ["AgentBase", "load_agent_class", "import_agent_class", "declaration", "described", "register_described"]
 
 
 class AgentBase:
@@ -62,8 +62,14 @@ def import_agent_class(module: str) -> type[AgentBase]:
     return cls
 
 
+def declaration(cls: type[AgentBase]) -> dict[str, Any]:
+    """What a class declares (role, reads, writes, serves, shared imports), as JSON: what :func:`described` reads."""
+    return {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
+            "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ()))}
+
+
 def described(module: str, decl: dict[str, Any]) -> type[AgentBase]:
-    """A stand-in class for ``module``: its declarations (role, reads, writes, serves), nothing to run."""
+    """A stand-in class for ``module``: its declarations (:func:`declaration`), nothing to run."""
     cls_name = module.partition(":")[2] or "Agent"
     return type(cls_name, (AgentBase,), {"role": str(decl.get("role", "")), "reads": tuple(decl["reads"]),
                                          "writes": tuple(decl["writes"]), "serves": tuple(decl["serves"]),

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .agent_class import described, import_agent_class, register_described
+from .agent_class import declaration, described, import_agent_class, register_described
 
 if TYPE_CHECKING:
     from .config import AgentConfig, Config
@@ -258,8 +258,7 @@ def _describe(cfg: Config, host: str | None) -> dict[str, Any]:
     for name, acfg in cfg.enabled_agents(host).items():
         cls = import_agent_class(acfg.module)
         check_params(name, acfg, cls)
-        out[acfg.module] = {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
-                            "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ()))}
+        out[acfg.module] = declaration(cls)
     return out
 
 

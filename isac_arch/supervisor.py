@@ -40,7 +40,7 @@ from pydantic import Field, ValidationError
 from . import credential
 from . import keys as K
 from .agent import declared_keys, run_process
-from .agent_class import described, register_described
+from .agent_class import declaration, described, register_described
 from .body.gl import hide_gl
 from .blackboard import Blackboard, Inbox, Incoming, QueryIn, open_session
 from .config import AgentConfig, Config
@@ -216,7 +216,7 @@ class AgentProcess:
     acfg: AgentConfig
     role: str = ""
     keys: dict[str, list[str]] = field(default_factory=dict)
-    #: its class's ``shared_imports`` (its process is forked from the fork server when it has any)
+    #: its class's ``shared_imports`` (what the fork server may preload: ``supervisor.fork_server_preload``)
     shared_imports: tuple[str, ...] = ()
     slot: "ProcessSlot | None" = None
     alive: bool = False
@@ -444,9 +444,10 @@ class Group:
         """What the fork server imports besides the framework: every ``shared_imports`` its agents declare."""
         return sorted({m for ap in self.agents.values() for m in ap.shared_imports})
 
-    def _forked(self, slot: ProcessSlot) -> bool:
-        """Whether the slot's process is forked from the fork server (``supervisor.fork_server``, where the platform
-        has multiprocessing's forkserver): every process then is, those whose agents declare no shared imports too
+    @property
+    def forks(self) -> bool:
+        """Whether agent processes are forked from the fork server (``supervisor.fork_server``, where the platform
+        has multiprocessing's forkserver): every one then is, those whose agents declare no shared imports too
         (they share the framework, and the others' libraries cost them nothing: memory they map, never copy)."""
         return self.cfg.supervisor.fork_server and "forkserver" in mp.get_all_start_methods()
 
@@ -471,7 +472,7 @@ class Group:
         # supervisor had when the first forked process started.)
         os.environ["ISAC_GROUP_STARTED"] = repr(self.started)  # the group's age: clocks that outlive restarts
         cfgs = {a.name: credential.for_agent(self.cfg, a.name).model_dump_json() for a in slot.agents}
-        forked = self._forked(slot)
+        forked = self.forks
         ctx = self._fork_server() if forked else self.ctx
         mine, theirs = ctx.Pipe(duplex=True)
         # a forked process has the fork server's environment: it is given the supervisor's, as a spawned one has
@@ -843,10 +844,8 @@ def agents_digest(cfg: Config, host: str | None) -> str:
 def declarations_env(cfg: Config, host: str | None, classes: dict[str, Any]) -> str:
     """What ``isac up --detach`` passes its supervisor (:data:`DECLARATIONS_ENV`), so the classes it has just
     checked in a child process are not imported and checked once more there."""
-    return json.dumps({"digest": agents_digest(cfg, host), "classes": {
-        m: {"role": c.role, "reads": list(c.reads), "writes": list(c.writes), "serves": list(c.serves),
-            "shared_imports": list(getattr(c, "shared_imports", ()))}
-        for m, c in classes.items()}})
+    return json.dumps({"digest": agents_digest(cfg, host),
+                       "classes": {m: declaration(c) for m, c in classes.items()}})
 
 
 def _declarations_from_env(cfg: Config, host: str | None) -> dict[str, Any] | None:
