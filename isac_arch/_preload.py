@@ -29,21 +29,18 @@ from .body.gl import hide_gl
 from .supervisor import PRELOAD_ENV, TITLE_ENV, set_process_title
 
 
-def _preload() -> list[str]:
+def _preload() -> None:
     hide_gl()
-    done = []
     for name in ["isac_arch.agent", *filter(None, os.environ.get(PRELOAD_ENV, "").split(","))]:
         try:
             importlib.import_module(name)
-            done.append(name)
         except Exception:  # the agent that needs it imports it itself, and says why it cannot
             pass
     title = os.environ.get(TITLE_ENV)
     if title:
         set_process_title(*title.split(":", 2)[1:])
     gc.freeze()
-    return done
 
 
-#: the modules imported here (in the fork server; empty elsewhere, where this module is only read)
-PRELOADED: list[str] = _preload() if os.environ.get(PRELOAD_ENV) is not None else []
+if os.environ.get(PRELOAD_ENV) is not None:  # in the fork server (elsewhere this module is only read)
+    _preload()
