@@ -4,36 +4,10 @@ The engine is the handwriting library's (:mod:`isac_handwriting.bench.sessions`,
 sessions run on too); this module gives it the digits: the writing skill, its recogniser's fitted writers and
 threshold, the digit teacher's episodes and :data:`GOALS`.
 
-For every writer of the file whom no part of the recogniser was fitted on (the writer split
-``isac bench labelling`` enforces: ``Recogniser.training_writers``), one session: the writer's digits in a random
-order (seeded per writer, so a writer's session is the same whatever ``limit_writers``), each
-
-1. taught through the arm (:func:`isac_handwriting.teaching.teach`, in this process, as the labelling bench does;
-   the demonstrations the arm gives are cached by sample id, strokes, body and teaching parameters under a
-   cache dir, ``~/.cache/isac/demonstrations`` by default, so a second run does not teach again);
-2. stored and learned as the group does it: the episode in the session's own SQLite long-term memory (a real
-   :class:`~isac_arch.memory.ltm.LtmStore` file, one per session) with the person's name in its meta, then
-   :meth:`WritingSkill.learn`, its behaviour model, its semantic label and the episode's label, as the encoder
-   and the central executive store them;
-3. labelled by the robot; a wrong label is corrected as a person would, through the path of ``isac memory
-   relabel`` on the file (:meth:`LtmStore.relabel` of the model; then, as the executive does on
-   ``label_changed``, its episode and a semantic entry of ``source: person``). A missing label (a question the
-   robot asks, its confidence below its threshold) is answered the same way and counted as a correction the
-   person had to make, not as an error.
-
-Figures (per writer too): the accuracy of the session (right among the labels the robot gave; questions are
-not errors, ``right_of_all`` counts them as not right), of the first demonstration of each class (the
-writer-independent case), after the writer's first correction, and on the classes already corrected once;
-corrections (wrong labels and questions) per 50 demonstrations after the first ten; labelling p50 (the skill's
-own ``timings_ms.labelling_ms``). :data:`GOALS` are the issue's digit goals.
-
-The memory hook. A recogniser that reads long-term memory is measured by the same bench: before each
-demonstration is learned, a skill that has a method named :data:`MEMORY_HOOK` (``use_memory``) is given
-``use_memory(SessionMemory(store, person, skill))``, the session's memory as it stands (every earlier
-demonstration of this person, labelled or corrected); the same demonstration is then learned again after
-``use_memory(None)``, which is the writer-independent reading the ``--check`` compares the first demonstrations
-with. A skill without the method (the writing skill before it read memory, issue 28) is measured as it is:
-its one reading is both, and the result says so (``recogniser.reads_memory``).
+The session, its corrections, its figures and the memory hook are the engine's (its docstring says how each is
+done): every writer of the file whom no part of the recogniser was fitted on (the writer split ``isac bench
+labelling`` enforces: ``Recogniser.training_writers``) gives one session of their digits. :data:`GOALS` are the
+issue's digit goals.
 
 The module imports numpy only at its top (``isac --help`` lists its verb,
 :func:`isac_skill_writing.bench.sessions_cmd`, and must not import the learning stack).
