@@ -2,6 +2,9 @@
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.isac-installed
+# the tests also train and export the picture network (the build-only extra): PyTorch's CPU build, 2.13.0 as this
+# machine kind keeps it on disk (an unpinned torch would take a CUDA build of several GB)
+BUILD_STAMP := $(VENV)/.isac-build-installed
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 # small matrices everywhere: threaded BLAS only fights over the cores
@@ -19,6 +22,11 @@ $(STAMP): pyproject.toml sim/pyproject.toml bodies/arm7/pyproject.toml skills/ha
 	$(PY) -m pip install --quiet -e '.[test,bench,view]' -e sim -e bodies/arm7 -e skills/handwriting -e skills/writing -e skills/gesture -e skills/letters -e tests/skill_echo
 	touch $(STAMP)
 
+$(BUILD_STAMP): $(STAMP) skills/handwriting/pyproject.toml
+	$(PY) -m pip install --quiet 'torch==2.13.0'
+	$(PY) -m pip install --quiet -e 'skills/handwriting[build]'
+	touch $(BUILD_STAMP)
+
 demo: setup
 	$(VENV)/bin/isac demo
 
@@ -26,7 +34,7 @@ demo: setup
 # module's shared group stays on one): most of a group test's time is waiting on its agents, so two run side by
 # side in about the wall time of one on two cores (serial: 612 s, two workers: 452 s, on this 2-core machine).
 TEST_WORKERS ?= 2
-test: setup
+test: setup $(BUILD_STAMP)
 	$(PY) -m pytest -ra --durations=15 -n $(TEST_WORKERS) --dist loadfile
 
 test-fast: setup
