@@ -9,6 +9,11 @@ a link's queue stays full for about a millisecond (a burst of 500 Hz sensor samp
 machine is enough), the message is silently lost: a lost ``teach_finished`` is a demonstration never
 stored, a lost ``response`` a teacher left waiting. Nothing on the blackboard may be lost silently, so a fast
 publisher waits for a slow subscriber instead. Order is kept per key only (see ``docs/architecture.md``).
+
+An envelope's ``source`` is held to its login (:class:`SourceCheck`, :mod:`isac_arch.credential`): what the
+group's own logins publish is sealed (the seal in the sample's Zenoh attachment), and an agent's inbox drops
+an envelope that claims the name of one of the group's agents unless it is sealed and on a key that agent
+declares it writes.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import zenoh
 from . import keys as K
 from .body.spec import BodyError, load_body
 from .config import Config, ZenohConfig
-from .credential import zenoh_settings
+from .credential import Seal, envelope_seal, source_rules, zenoh_settings
 from .messages import (
     Envelope,
     ErrorEvent,
@@ -60,6 +65,7 @@ __all__ = [
     "Dropped",
     "Want",
     "DemandChange",
+    "SourceCheck",
 ]
 
 log = logging.getLogger("isac.blackboard")
@@ -306,7 +312,11 @@ class _Sub:
             return
         q = self.target
         if isinstance(q, Inbox):
-            q.offer(str(sample.key_expr), raw, self.policy)
+            tag = None
+            if q.vet is not None:
+                att = sample.attachment
+                tag = None if att is None else att.to_bytes()
+            q.offer(str(sample.key_expr), raw, self.policy, tag=tag)
         else:
             q.put(_decoded(str(sample.key_expr), raw, time.monotonic(), None, ""))
 
@@ -359,6 +369,9 @@ class Inbox:
         self._policy: dict[str, str] = {}
         #: messages refused since start, per key (for ``state`` ops and the chaos benchmark)
         self.refused: dict[str, int] = {}
+        #: what holds each envelope's claimed source to its login (an agent's inbox: :class:`SourceCheck`);
+        #: None: every source is taken as it is written
+        self.vet: "SourceCheck | None" = None
 
     def policy(self, keyexpr: str, policy: str) -> None:
         if policy not in ("queue", "latest", "latest_by_source"):
@@ -367,7 +380,7 @@ class Inbox:
 
     # -- from Zenoh's threads: never block, never decode ---------------------------------------------
     def offer(self, key: str, raw: bytes, policy: str, query: Any = None, parameters: str = "",
-              received: float | None = None) -> None:
+              received: float | None = None, tag: bytes | None = None) -> None:
         now = time.monotonic() if received is None else received
         with self._lock:
             if policy == "latest_by_source":
@@ -380,7 +393,7 @@ class Inbox:
                 policy, key = "latest", f"{key}\x00{src.decode('utf-8', 'replace')}"
             if policy == "latest":
                 fresh = key not in self._latest
-                self._latest[key] = (raw, now)
+                self._latest[key] = (raw, now, tag)
                 if fresh:
                     self._q.put(_Latest(key))
                 return
@@ -394,7 +407,7 @@ class Inbox:
                 return  # a refused query is dropped here: its sender is told no answer came
             self._pending[key] = n + 1
             self._bytes += len(raw)
-        self._q.put(_Raw(key, raw, now, query, parameters))
+        self._q.put(_Raw(key, raw, now, query, parameters, tag))
 
     def put(self, item: Any) -> None:
         self._q.put(item)
@@ -418,11 +431,13 @@ class Inbox:
             with self._lock:
                 self._pending[item.key] -= 1
                 self._bytes -= len(item.raw)
-            return _decoded(item.key, item.raw, item.received, item.query, item.parameters)
+            out = _decoded(item.key, item.raw, item.received, item.query, item.parameters)
+            return out if self.vet is None or self.vet.takes(out, item.raw, item.tag) else None
         if isinstance(item, _Latest):
             with self._lock:
-                raw, received = self._latest.pop(item.key)
-            return _decoded(item.key.partition("\x00")[0], raw, received, None, "")
+                raw, received, tag = self._latest.pop(item.key)
+            out = _decoded(item.key.partition("\x00")[0], raw, received, None, "")
+            return out if self.vet is None or self.vet.takes(out, raw, tag) else None
         if isinstance(item, _Report):
             with self._lock:
                 n = self._dropped.pop(item.key, 0)
@@ -437,6 +452,7 @@ class _Raw:
     received: float
     query: Any
     parameters: str
+    tag: bytes | None = None
 
 
 @dataclass
@@ -482,6 +498,72 @@ def _decoded(key: str, raw: bytes, received: float, query: Any, parameters: str)
     return Incoming(key, env, p, received)
 
 
+class SourceCheck:
+    """What an agent's inbox holds an envelope's ``source`` to: the router's access control proves which logins
+    may have published on a key, the group's seal (:class:`~isac_arch.credential.Seal`) that the publisher is one
+    of the group's own logins, not the operator's or the observer's.
+
+    An envelope that claims the name of one of the group's agents, or ``supervisor``, is taken only when it is
+    sealed and its key is one that agent's declaration lets it publish (its ``writes``, its ``error/<name>``): any
+    other is dropped, and said in the log once per key and claimed source. An envelope whose source names no one
+    of the group (``cli``, ``test``, ...) claims no agent's identity: it is taken as the router let it through.
+    Queries are not vetted (what a request asks is its own; its source is not acted on).
+
+    Parameters
+    ----------
+    robot : str
+        The namespace, ``isac/<robot>/...``.
+    seal : Seal
+        The group's seal.
+    speakers : dict of str to list of str or None
+        Each name of the group -> the key names it publishes (None: any key), as
+        :func:`isac_arch.credential.speakers` makes them.
+    """
+
+    def __init__(self, robot: str, seal: Seal, speakers: dict[str, list[str] | None]):
+        self.seal = seal
+        self._may: dict[str, list[zenoh.KeyExpr] | None] = {
+            name: None if keys is None else [zenoh.KeyExpr(K.pattern(robot, k)) for k in keys] +
+            [zenoh.KeyExpr(K.key(robot, "error", agent=name))] for name, keys in speakers.items()}
+        self._key_ok: dict[tuple[str, str], bool] = {}
+        self._said: set[tuple[str, str]] = set()
+        #: envelopes dropped since start, per claimed source
+        self.refused: dict[str, int] = {}
+
+    @classmethod
+    def from_env(cls, robot: str) -> "SourceCheck | None":
+        """The check an agent's process was given by its supervisor (``$ISAC_SOURCES``), None without one."""
+        rules = source_rules()
+        return None if rules is None else cls(robot, *rules)
+
+    def takes(self, item: Any, raw: bytes, tag: bytes | None) -> bool:
+        """Whether ``item`` (decoded from ``raw``, its seal ``tag``) is taken; a refused one is counted and said."""
+        if not isinstance(item, Incoming):
+            return True
+        src = item.env.source
+        if src not in self._may:
+            return True
+        ok = self._key_ok.get((item.key, src))
+        if ok is None:
+            pats = self._may[src]
+            ke = zenoh.KeyExpr(item.key)
+            ok = pats is None or any(p.includes(ke) for p in pats)
+            if len(self._key_ok) >= 4096:  # event/<name>: names are the senders' choice
+                self._key_ok.clear()
+            self._key_ok[(item.key, src)] = ok
+        sealed = self.seal.valid(item.key, raw, tag)
+        if ok and sealed:
+            return True
+        self.refused[src] = self.refused.get(src, 0) + 1
+        if (item.key, src) not in self._said and len(self._said) < 1024:
+            self._said.add((item.key, src))
+            why = (f"{src} does not publish {item.key} (not in its declaration)" if not ok else
+                   "it is not sealed by the group: it comes from a login that is not the group's (the operator's?)")
+            log.warning("dropped an envelope on %s claiming source %r: %s (said once per key and source)",
+                        item.key, src, why)
+        return False
+
+
 def expect_group_joints(cfg: Config) -> None:
     """Joint vectors decoded in this process must have as many values as the group's body has joints (its
     declaration is read, not its model); a body not installed here leaves the count free (the agent that drives
@@ -525,13 +607,21 @@ class Blackboard:
         self._allowed: dict[str, bool] = {}
         #: agents never block: a synchronous :meth:`request` from an agent's process is refused
         self.forbid_blocking = False
+        #: the group's seal, put on every publication (:class:`~isac_arch.credential.Seal`): set for the group's
+        #: own logins (:meth:`connect`; the supervisor sets its own), None for the operator's and the observer's
+        self.seal: Seal | None = None
 
     # -- construction --------------------------------------------------------------------------------
     @classmethod
     def connect(cls, cfg: Config, *, source: str, role: str = "client",
                 connect: list[str] | None = None) -> "Blackboard":
         expect_group_joints(cfg)
-        return cls(open_session(cfg, role=role, connect=connect), robot=cfg.robot, source=source)
+        seal = envelope_seal(cfg, role=role)
+        bb = cls(open_session(cfg, role=role, connect=connect), robot=cfg.robot, source=source)
+        bb.seal = seal
+        if role == "agent":
+            bb.inbox.vet = SourceCheck.from_env(cfg.robot)
+        return bb
 
     def __enter__(self) -> "Blackboard":
         return self
@@ -607,7 +697,10 @@ class Blackboard:
                     prio = _PRIORITY[spec.priority if spec is not None else "data"]
                     pub = self.session.declare_publisher(key, congestion_control=_BLOCK, priority=prio)
                     self._pubs[key] = pub
-        pub.put(data)
+        if self.seal is None:
+            pub.put(data)
+        else:
+            pub.put(data, attachment=self.seal.tag(key, data))
 
     def error(self, code: str, message: str, *, key: str | None = None, raw: bytes | str | None = None,
               request_id: str | None = None) -> None:
@@ -729,7 +822,11 @@ class Blackboard:
             # arrival there, a little before its arrival here), so the wait is counted, never hidden
             ts = s.timestamp
             received = None if ts is None else mono - max(0.0, wall - ts.get_time().timestamp())
-            self.inbox.offer(str(s.key_expr), raw, "queue", received=received)
+            tag = None
+            if self.inbox.vet is not None:
+                att = s.attachment
+                tag = None if att is None else att.to_bytes()
+            self.inbox.offer(str(s.key_expr), raw, "queue", received=received, tag=tag)
             n += 1
         return n
 

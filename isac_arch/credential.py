@@ -12,10 +12,12 @@ filters every message with Zenoh access control, default deny:
   its ``serves``, its ``alive/<name>`` token, a ``demand/<stream>/<name>`` token for an on-demand stream it
   reads, and watch the demand tokens of an on-demand stream it writes). The router itself refuses anything
   else, whatever the agent's code does.
-- ``isac-cli``: what the CLI verbs do: publish percepts, subscribe to anything of the robot, query the
+- ``isac-cli``: what the CLI verbs do: publish the percepts an operator gives (:data:`OPERATOR_KEYS`: a
+  command typed or spoken, a force percept that stops the arm), subscribe to anything of the robot, query the
   queryables of the key table, watch liveliness, and demand an on-demand stream at full rate (``isac watch``,
-  ``isac record``: a ``demand/<stream>/<who>`` token). It cannot publish setpoints or sensor samples, serve a
-  queryable, or hold any other liveliness token (an agent's ``alive/<name>``).
+  ``isac record``: a ``demand/<stream>/<who>`` token). It cannot publish the keys agents own (the encoder's
+  ``percept/joint_state``, setpoints, sensor samples, events), serve a queryable, or hold any other liveliness
+  token (an agent's ``alive/<name>``).
 - ``isac-observer``: reads: subscribes to every key of the robot, watches liveliness, holds a demand token
   (``isac watch``, ``isac topics``, ``isac record`` on another host); publishes nothing, queries no agent.
 - ``isac-group``: everything under ``isac/<robot>/``: the group's own identity, for a supervisor that joins
@@ -23,6 +25,16 @@ filters every message with Zenoh access control, default deny:
   agent's identity anyway: the file is the trust boundary, the subjects are least privilege.
 
 The supervisor's own session is the router: Zenoh applies access control to remote sessions only.
+
+An envelope's ``source`` is bound to its login (:class:`Seal`, :func:`speakers`): Zenoh's access control
+reads keys, not payloads, so it proves which logins may have published on a key, not who the envelope says it
+is from. Every publication of the group's own logins (the supervisor, its agents, the group's user) carries a
+seal in its Zenoh attachment: a keyed BLAKE2b of the key and the frame, under a key derived from the group
+secret, which the operator's and the observer's logins never hold. A receiving agent takes an envelope that
+claims the name of one of the group's agents (or ``supervisor``) only when it is sealed and the key is one that
+agent declares it writes; any other is dropped (logged once per key and claimed source). The keys the
+operator's login may publish are a short list (:data:`OPERATOR_KEYS`), none of them a key an agent's work
+trusts blindly.
 
 TLS (:func:`ensure_tls`): a router that listens on a ``tls/`` endpoint uses the group's own certificate
 authority, made by the first such ``isac up`` beside the credential (``tls-ca.pem``, its key ``tls-ca.key``
@@ -83,6 +95,14 @@ __all__ = [
     "for_agent",
     "zenoh_settings",
     "access_control",
+    "OPERATOR_KEYS",
+    "SOURCES_ENV",
+    "SUPERVISOR",
+    "Seal",
+    "speakers",
+    "sources_env",
+    "envelope_seal",
+    "source_rules",
 ]
 
 log = logging.getLogger("isac.credential")
@@ -93,6 +113,15 @@ OBSERVER_USER = "isac-observer"
 #: the logins a credential file can hold: the group's own (every key; the file with both secrets), the
 #: operator's (the CLI's verbs: teach, say, memory, stop) and the observer's (reads keys, moves nothing)
 LOGINS = {"group": GROUP_USER, "operator": CLI_USER, "observer": OBSERVER_USER}
+#: the keys the operator's login may publish: what a person gives the robot (a command typed or spoken, its
+#: sound; a force percept, which stops the arm when over the limit: `isac inject`), never a key an agent's work
+#: takes as the body's own (the encoder's joint states, setpoints, sensor samples, events)
+OPERATOR_KEYS = ("percept.text", "percept.audio", "percept.force")
+#: the name the supervisor's own envelopes carry (its session is the router's) and the keys it publishes
+SUPERVISOR = "supervisor"
+_SUPERVISOR_WRITES = ["event"]
+#: set by the supervisor for its agents: the group's seal key and who may speak on which keys (:func:`sources_env`)
+SOURCES_ENV = "ISAC_SOURCES"
 
 _ALL = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
         "declare_liveliness_subscriber", "liveliness_query"]
@@ -129,6 +158,11 @@ class Credential(BaseModel):
     def default_user(self) -> str:
         """Who a CLI verb presents with this file: the operator (the CLI's user)."""
         return CLI_USER
+
+    def seal_key(self) -> bytes:
+        """The key of the group's envelope seal (:class:`Seal`): from the group secret, which the operator's and
+        the observer's passwords do not derive from."""
+        return hmac.new(self.group_secret.encode(), b"isac envelope seal", hashlib.sha256).digest()
 
 
 class Login(BaseModel):
@@ -374,10 +408,9 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
 
     queries = [K.pattern(cfg.robot, k.name) for k in K.KEYS if k.style == "query"]
     alive = K.pattern(cfg.robot, "alive")
-    percepts = f"{root}/percept/**"
     demand = [K.key(cfg.robot, "demand", stream=k.name, who="*") for k in K.KEYS if k.on_demand]
     subject("cli", CLI_USER, [
-        ("ingress", ["put"], [percepts]),
+        ("ingress", ["put"], [K.pattern(cfg.robot, k) for k in OPERATOR_KEYS]),
         _DECLARATIONS,
         ("ingress", ["declare_subscriber"], [f"{root}/**"]),
         ("egress", ["put", "delete"], [f"{root}/**"]),
@@ -399,13 +432,8 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         ("ingress", ["liveliness_token"], demand),
     ])
 
-    for name, acfg in cfg.enabled_agents().items():
-        try:
-            cls = load_agent_class(acfg.module)
-        except (ImportError, TypeError) as exc:
-            # an agent of another host whose module is not installed here: it gets the robot's keys
-            log.warning("agent %s (%s) cannot be loaded here (%s): its access is not narrowed to its "
-                        "declarations", name, acfg.module, exc)
+    for name, cls in _agent_classes(cfg).items():
+        if cls is None:
             subject(f"agent-{name}", agent_user(name), everything)
             continue
         pub = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "pub/sub"]
@@ -433,6 +461,93 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         ])
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
+
+
+def _agent_classes(cfg: Config) -> dict[str, Any]:
+    """Every enabled agent's class (its declarations), None for one whose module cannot be loaded here (an agent
+    of another host whose module is not installed here: it gets the robot's keys, and may speak on any)."""
+    out: dict[str, Any] = {}
+    for name, acfg in cfg.enabled_agents().items():
+        try:
+            out[name] = load_agent_class(acfg.module)
+        except (ImportError, TypeError) as exc:
+            log.warning("agent %s (%s) cannot be loaded here (%s): its access is not narrowed to its "
+                        "declarations", name, acfg.module, exc)
+            out[name] = None
+    return out
+
+
+# -- an envelope's source, bound to its login ----------------------------------------------------------------
+class Seal:
+    """The group's seal on an envelope: a keyed BLAKE2b (128 bits) of the frame, under a key of its own for each
+    Zenoh key (derived from the group's seal key), so a sealed frame cannot pass for one of another key.
+
+    Made and checked by the group's own logins; the operator's and the observer's hold no seal key.
+    """
+
+    __slots__ = ("_key", "_per_key")
+
+    def __init__(self, key: bytes):
+        self._key = key
+        self._per_key: dict[str, bytes] = {}
+
+    def _key_for(self, keyexpr: str) -> bytes:
+        k = self._per_key.get(keyexpr)
+        if k is None:
+            if len(self._per_key) >= 4096:  # event/<name> names are the senders' choice: keep it bounded
+                self._per_key.clear()
+            k = self._per_key[keyexpr] = hashlib.blake2b(keyexpr.encode(), key=self._key, digest_size=32).digest()
+        return k
+
+    def tag(self, keyexpr: str, frame: bytes) -> bytes:
+        return hashlib.blake2b(frame, key=self._key_for(keyexpr), digest_size=16).digest()
+
+    def valid(self, keyexpr: str, frame: bytes, tag: bytes | None) -> bool:
+        return tag is not None and hmac.compare_digest(self.tag(keyexpr, frame), tag)
+
+
+def speakers(cfg: Config) -> dict[str, list[str] | None]:
+    """Who may speak for whom: each enabled agent's name -> the pub/sub keys its class declares it writes (the
+    router's access control lets its login publish there and nowhere else; None: its class cannot be loaded
+    here, any key), and the supervisor's. An envelope claiming one of these names is one of the group's."""
+    out: dict[str, list[str] | None] = {SUPERVISOR: list(_SUPERVISOR_WRITES)}
+    for name, cls in _agent_classes(cfg).items():
+        out[name] = None if cls is None else [k for k in cls.writes if K.spec(k).style == "pub/sub"]
+    return out
+
+
+def sources_env(cfg: Config) -> str:
+    """What the supervisor gives its agents in ``$ISAC_SOURCES`` (JSON): the group's seal key and
+    :func:`speakers`. Empty unless the group's credential is in use (``zenoh.auth.mode`` 'group'): without the
+    router's access control a key proves nothing."""
+    if cfg.zenoh.auth.mode != "group":
+        return ""
+    return json.dumps({"seal": _group_credential(cfg).seal_key().hex(), "speakers": speakers(cfg)})
+
+
+def source_rules(environ: "dict[str, str] | os._Environ[str] | None" = None) -> \
+        "tuple[Seal, dict[str, list[str] | None]] | None":
+    """The seal and the speakers an agent's process was given (``$ISAC_SOURCES``), None when it was given none."""
+    raw = (os.environ if environ is None else environ).get(SOURCES_ENV)
+    if not raw:
+        return None
+    data = json.loads(raw)
+    return Seal(bytes.fromhex(data["seal"])), data["speakers"]
+
+
+def envelope_seal(cfg: Config, *, role: str) -> Seal | None:
+    """The seal a session of ``cfg`` puts on what it publishes: an agent's, given by its supervisor
+    (``$ISAC_SOURCES``); a client's presenting the group's own user (the harness, ``isac replay``), from the
+    group credential; None for the operator's and the observer's logins, and without the group credential."""
+    if cfg.zenoh.auth.mode != "group":
+        return None
+    if role == "agent":
+        rules = source_rules()
+        return rules[0] if rules else None
+    if cfg.zenoh.auth.user != GROUP_USER:
+        return None
+    cred = load_credential(cfg)
+    return Seal(cred.seal_key()) if isinstance(cred, Credential) else None
 
 
 # -- TLS: the group's own certificate authority ------------------------------------------------------------

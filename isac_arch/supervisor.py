@@ -42,7 +42,7 @@ from . import keys as K
 from .agent import declared_keys, run_process
 from .agent_class import declaration, described, register_described
 from .body.gl import hide_gl
-from .blackboard import Blackboard, Inbox, Incoming, QueryIn, open_session
+from .blackboard import Blackboard, Inbox, Incoming, QueryIn, SourceCheck, open_session
 from .config import AgentConfig, Config
 from .messages import Event, Reply
 from .messages import OpArgs
@@ -393,6 +393,9 @@ class Group:
     # -- the router and our own blackboard connection -----------------------------------------------
     def _open(self) -> None:
         self.cfg = credential.prepare(self.cfg, router=True, connect=self.connect)
+        # the agents' processes are given the group's seal and who may speak for whom: what they publish is
+        # sealed, and their inboxes drop an envelope claiming an agent's name that the seal and its key belie
+        os.environ[credential.SOURCES_ENV] = credential.sources_env(self.cfg)
         if self.connect:
             # a router of this host's own, joined to the other host's: the agents here talk through it, so what
             # they say to each other (the control loop's 500 Hz) never crosses the link; only what the other
@@ -403,7 +406,11 @@ class Group:
         else:
             self._session = open_session(self.cfg, role="router")
         yield_io_threads()
-        self._bb = Blackboard(self._session, robot=self.cfg.robot, source="supervisor")
+        self._bb = Blackboard(self._session, robot=self.cfg.robot, source=credential.SUPERVISOR)
+        self._bb.seal = credential.envelope_seal(self.cfg, role="client")  # the group's own user's
+        rules = credential.source_rules()
+        if rules is not None:  # an agent's degradation is said by that agent, not by a login posing as it
+            self._inbox.vet = SourceCheck(self.cfg.robot, *rules)
         self._bb.serve(self._bb.pattern("group.query"), inbox=self._inbox)
         self._bb.subscribe(self._bb.key("event", name="agent_degraded"), inbox=self._inbox)
         prefix = self._bb.key("alive", agent="")

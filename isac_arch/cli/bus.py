@@ -98,6 +98,24 @@ def _inject_refusal(key: str, kind: str) -> str | None:
     return None
 
 
+def _login_refusal(cfg: Config, key: str, data: bytes) -> str | None:
+    """Why the operator's login (the CLI's, with the group's credential) may not publish ``data`` on ``key``:
+    the router drops it on a key agents own, and the agents drop an envelope claiming one of them."""
+    from ..credential import OPERATOR_KEYS, SUPERVISOR
+
+    if cfg.zenoh.auth.mode != "group":
+        return None
+    spec = K.match(key)
+    if spec is not None and spec.name not in OPERATOR_KEYS:
+        return (f"{key} ({spec.name}) is not a key the operator's login publishes (it publishes "
+                f"{', '.join(OPERATOR_KEYS)}): the router would drop it; the agents' own keys are theirs")
+    env, _ = decode(data)
+    if env.source in cfg.enabled_agents() or env.source == SUPERVISOR:
+        return (f"the envelope claims source {env.source!r}, one of the group's own: the operator's login cannot "
+                "speak for it (every agent drops it); leave the source out, or give your own")
+    return None
+
+
 def inject_cmd(
     keyexpr: Annotated[str, typer.Argument(help="Key, absolute or relative to isac/<robot>/")],
     message: Annotated[str, typer.Argument(help='JSON: an envelope, or a payload with its kind, e.g. '
@@ -114,7 +132,7 @@ def inject_cmd(
     except MessageError as exc:
         fail(f"refused: {exc.reason}", 2)
         return
-    refusal = _inject_refusal(abs_key(cfg, keyexpr), kind)
+    refusal = _inject_refusal(abs_key(cfg, keyexpr), kind) or _login_refusal(cfg, abs_key(cfg, keyexpr), data)
     if refusal is not None:
         fail(f"refused: {refusal}", 2)
     with connected(cfg) as bb:
