@@ -11,9 +11,9 @@ stored, a lost ``response`` a teacher left waiting. Nothing on the blackboard ma
 publisher waits for a slow subscriber instead. Order is kept per key only (see ``docs/architecture.md``).
 
 An envelope's ``source`` is held to its login (:class:`SourceCheck`, :mod:`isac_arch.credential`): what the
-group's own logins publish is sealed (the seal in the sample's Zenoh attachment), and an agent's inbox drops
-an envelope that claims the name of one of the group's agents unless it is sealed and on a key that agent
-declares it writes.
+group's own logins publish on the keys the operator's login may publish too is sealed (the seal in the
+sample's Zenoh attachment), and an agent's inbox drops an envelope that claims the name of one of the group's
+agents unless it is on a key that agent declares it writes and, there, sealed.
 """
 
 from __future__ import annotations
@@ -503,9 +503,10 @@ class SourceCheck:
     may have published on a key, the group's seal (:class:`~isac_arch.credential.Seal`) that the publisher is one
     of the group's own logins, not the operator's or the observer's.
 
-    An envelope that claims the name of one of the group's agents, or ``supervisor``, is taken only when it is
-    sealed and its key is one that agent's declaration lets it publish (its ``writes``, its ``error/<name>``): any
-    other is dropped, and said in the log once per key and claimed source. An envelope whose source names no one
+    An envelope that claims the name of one of the group's agents, or ``supervisor``, is taken only when its key
+    is one that agent's declaration lets it publish (its ``writes``, its ``error/<name>``) and, on a key the
+    operator's login may publish too (:meth:`Seal.covers`), it is sealed: any other is dropped, and said in the
+    log once per key and claimed source. An envelope whose source names no one
     of the group (``cli``, ``test``, ...) claims no agent's identity: it is taken as the router let it through.
     Queries are not vetted (what a request asks is its own; its source is not acted on).
 
@@ -551,7 +552,7 @@ class SourceCheck:
             if len(self._key_ok) >= 4096:  # event/<name>: names are the senders' choice
                 self._key_ok.clear()
             self._key_ok[(item.key, src)] = ok
-        sealed = self.seal.valid(item.key, raw, tag)
+        sealed = not self.seal.covers(item.key) or self.seal.valid(item.key, raw, tag)
         if ok and sealed:
             return True
         self.refused[src] = self.refused.get(src, 0) + 1
@@ -697,10 +698,10 @@ class Blackboard:
                     prio = _PRIORITY[spec.priority if spec is not None else "data"]
                     pub = self.session.declare_publisher(key, congestion_control=_BLOCK, priority=prio)
                     self._pubs[key] = pub
-        if self.seal is None:
-            pub.put(data)
-        else:
+        if self.seal is not None and self.seal.covers(key):
             pub.put(data, attachment=self.seal.tag(key, data))
+        else:
+            pub.put(data)
 
     def error(self, code: str, message: str, *, key: str | None = None, raw: bytes | str | None = None,
               request_id: str | None = None) -> None:

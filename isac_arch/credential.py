@@ -28,13 +28,12 @@ The supervisor's own session is the router: Zenoh applies access control to remo
 
 An envelope's ``source`` is bound to its login (:class:`Seal`, :func:`speakers`): Zenoh's access control
 reads keys, not payloads, so it proves which logins may have published on a key, not who the envelope says it
-is from. Every publication of the group's own logins (the supervisor, its agents, the group's user) carries a
-seal in its Zenoh attachment: a keyed BLAKE2b of the key and the frame, under a key derived from the group
-secret, which the operator's and the observer's logins never hold. A receiving agent takes an envelope that
-claims the name of one of the group's agents (or ``supervisor``) only when it is sealed and the key is one that
-agent declares it writes; any other is dropped (logged once per key and claimed source). The keys the
-operator's login may publish are a short list (:data:`OPERATOR_KEYS`), none of them a key an agent's work
-trusts blindly.
+is from. The keys the operator's login may publish are a short list (:data:`OPERATOR_KEYS`); on them every
+publication of the group's own logins (the supervisor, its agents, the group's user) carries a seal in its
+Zenoh attachment: a keyed BLAKE2b of the key and the frame, under a key derived from the group secret, which
+the operator's and the observer's logins never hold. A receiving agent takes an envelope that claims the name
+of one of the group's agents (or ``supervisor``) only when its key is one that agent declares it writes and,
+on those keys, it is sealed; any other is dropped (logged once per key and claimed source).
 
 TLS (:func:`ensure_tls`): a router that listens on a ``tls/`` endpoint uses the group's own certificate
 authority, made by the first such ``isac up`` beside the credential (``tls-ca.pem``, its key ``tls-ca.key``
@@ -61,7 +60,7 @@ import stat
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -482,14 +481,22 @@ class Seal:
     """The group's seal on an envelope: a keyed BLAKE2b (128 bits) of the frame, under a key of its own for each
     Zenoh key (derived from the group's seal key), so a sealed frame cannot pass for one of another key.
 
-    Made and checked by the group's own logins; the operator's and the observer's hold no seal key.
+    Made and checked by the group's own logins; the operator's and the observer's hold no seal key. Only the keys
+    the operator's login may publish too (:data:`OPERATOR_KEYS`) are sealed (:meth:`covers`): on every other key
+    the router admits none but the group's own logins, which all hold the seal key, so a seal there would prove
+    nothing the key does not (and the control loop's 500 Hz keys carry none).
     """
 
-    __slots__ = ("_key", "_per_key")
+    __slots__ = ("_key", "_per_key", "_covered")
 
-    def __init__(self, key: bytes):
+    def __init__(self, key: bytes, robot: str):
         self._key = key
         self._per_key: dict[str, bytes] = {}
+        self._covered = frozenset(K.key(robot, k) for k in OPERATOR_KEYS)
+
+    def covers(self, keyexpr: str) -> bool:
+        """Whether a publication on ``keyexpr`` is sealed (a key the operator's login may publish too)."""
+        return keyexpr in self._covered
 
     def _key_for(self, keyexpr: str) -> bytes:
         k = self._per_key.get(keyexpr)
@@ -522,17 +529,17 @@ def sources_env(cfg: Config) -> str:
     router's access control a key proves nothing."""
     if cfg.zenoh.auth.mode != "group":
         return ""
-    return json.dumps({"seal": _group_credential(cfg).seal_key().hex(), "speakers": speakers(cfg)})
+    return json.dumps({"seal": _group_credential(cfg).seal_key().hex(), "robot": cfg.robot,
+                       "speakers": speakers(cfg)})
 
 
-def source_rules(environ: "dict[str, str] | os._Environ[str] | None" = None) -> \
-        "tuple[Seal, dict[str, list[str] | None]] | None":
+def source_rules(environ: Mapping[str, str] | None = None) -> tuple[Seal, dict[str, list[str] | None]] | None:
     """The seal and the speakers an agent's process was given (``$ISAC_SOURCES``), None when it was given none."""
     raw = (os.environ if environ is None else environ).get(SOURCES_ENV)
     if not raw:
         return None
     data = json.loads(raw)
-    return Seal(bytes.fromhex(data["seal"])), data["speakers"]
+    return Seal(bytes.fromhex(data["seal"]), data["robot"]), data["speakers"]
 
 
 def envelope_seal(cfg: Config, *, role: str) -> Seal | None:
@@ -547,7 +554,7 @@ def envelope_seal(cfg: Config, *, role: str) -> Seal | None:
     if cfg.zenoh.auth.user != GROUP_USER:
         return None
     cred = load_credential(cfg)
-    return Seal(cred.seal_key()) if isinstance(cred, Credential) else None
+    return Seal(cred.seal_key(), cfg.robot) if isinstance(cred, Credential) else None
 
 
 # -- TLS: the group's own certificate authority ------------------------------------------------------------

@@ -111,7 +111,7 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     # the encoder's login, with the group's seal as the encoder's process holds it: it may publish force
     # percepts, but not as the actuator (whose declaration has none), and nothing at all on the STM's keys
     g, cfg = src_group, src_group.cfg
-    seal = C.Seal(C.load_credential(cfg).seal_key())
+    seal = C.Seal(C.load_credential(cfg).seal_key(), cfg.robot)
     estops = g.listen("event/estop")
     registered = g.listen("stm/registered")
     s = _login(cfg, C.agent_user("encoder"))
@@ -152,7 +152,7 @@ def test_the_cli_refuses_what_its_login_may_not_publish_in_one_line(src_group):
 
 
 def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent():
-    seal = C.Seal(b"k" * 32)
+    seal = C.Seal(b"k" * 32, "r")
     check = SourceCheck("r", seal, {"encoder": ["percept.force", "event"], "far": None, "supervisor": ["event"]})
 
     def takes(key: str, source: str, sealed: bool = True, other_key: str | None = None) -> bool:
@@ -167,6 +167,8 @@ def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent
     assert takes("isac/r/event/x", "supervisor")
     assert takes("isac/r/sensor/force", "far")  # an agent whose class is not known here: any key
     assert takes("isac/r/percept/force", "cli", sealed=False)  # no agent's name: as the router let it through
+    # a key the operator's login may not publish needs no seal: the router admits the group's own logins only
+    assert takes("isac/r/event/x", "encoder", sealed=False) and not seal.covers("isac/r/event/x")
     assert not takes("isac/r/percept/force", "encoder", sealed=False)
     assert not takes("isac/r/percept/force", "encoder", other_key="isac/r/percept/text")  # sealed for another key
     assert not takes("isac/r/error/far", "encoder")
