@@ -505,9 +505,11 @@ class SourceCheck:
 
     An envelope that claims the name of one of the group's agents, or ``supervisor``, is taken only when its key
     is one that agent's declaration lets it publish (its ``writes``, its ``error/<name>``) and, on a key the
-    operator's login may publish too (:meth:`Seal.covers`), it is sealed: any other is dropped, and said in the
-    log once per key and claimed source. An envelope whose source names no one
-    of the group (``cli``, ``test``, ...) claims no agent's identity: it is taken as the router let it through.
+    operator's login may publish too (:meth:`Seal.covers`), it is sealed and newer (its envelope's ``t``, then
+    ``seq``) than the last one taken from that source on that key, so that a sealed frame published again
+    verbatim (by the operator's login, which reads the key and may publish there) is not: any other is dropped,
+    and said in the log once per key, claimed source and reason. An envelope whose source names no one of the
+    group (``cli``, ``test``, ...) claims no agent's identity: it is taken as the router let it through.
     Queries are not vetted (what a request asks is its own; its source is not acted on).
 
     Parameters
@@ -527,7 +529,10 @@ class SourceCheck:
             name: None if keys is None else [zenoh.KeyExpr(K.pattern(robot, k)) for k in keys] +
             [zenoh.KeyExpr(K.key(robot, "error", agent=name))] for name, keys in speakers.items()}
         self._key_ok: dict[tuple[str, str], bool] = {}
-        self._said: set[tuple[str, str]] = set()
+        #: the newest (t, seq) taken of each sealed claim, per key and source: a sealed frame published again
+        #: (captured by a login that may publish on the key, the operator's) is not newer, and is dropped
+        self._newest: dict[tuple[str, str], tuple[float, int]] = {}
+        self._said: set[tuple[str, str, str]] = set()
         #: envelopes dropped since start, per claimed source
         self.refused: dict[str, int] = {}
 
@@ -552,15 +557,25 @@ class SourceCheck:
             if len(self._key_ok) >= 4096:  # event/<name>: names are the senders' choice
                 self._key_ok.clear()
             self._key_ok[(item.key, src)] = ok
-        sealed = not self.seal.covers(item.key) or self.seal.valid(item.key, raw, tag)
-        if ok and sealed:
+        covered = self.seal.covers(item.key)
+        sealed = not covered or self.seal.valid(item.key, raw, tag)
+        newer = True
+        if ok and sealed and covered:
+            stamp, last = (item.env.t, item.env.seq), self._newest.get((item.key, src))
+            newer = last is None or stamp > last
+            if newer:
+                self._newest[(item.key, src)] = stamp
+        if ok and sealed and newer:
             return True
         self.refused[src] = self.refused.get(src, 0) + 1
-        if (item.key, src) not in self._said and len(self._said) < 1024:
-            self._said.add((item.key, src))
-            why = (f"{src} does not publish {item.key} (not in its declaration)" if not ok else
-                   "it is not sealed by the group: it comes from a login that is not the group's (the operator's?)")
-            log.warning("dropped an envelope on %s claiming source %r: %s (said once per key and source)",
+        code = "undeclared" if not ok else "unsealed" if not sealed else "again"
+        if (item.key, src, code) not in self._said and len(self._said) < 1024:
+            self._said.add((item.key, src, code))
+            why = (f"{src} does not publish {item.key} (not in its declaration)" if code == "undeclared" else
+                   "it is not sealed by the group: it comes from a login that is not the group's (the operator's?)"
+                   if code == "unsealed" else
+                   "it is sealed but not newer than the last one taken: a sealed frame sent again")
+            log.warning("dropped an envelope on %s claiming source %r: %s (said once per key, source and reason)",
                         item.key, src, why)
         return False
 

@@ -33,7 +33,8 @@ publication of the group's own logins (the supervisor, its agents, the group's u
 Zenoh attachment: a keyed BLAKE2b of the key and the frame, under a key derived from the group secret, which
 the operator's and the observer's logins never hold. A receiving agent takes an envelope that claims the name
 of one of the group's agents (or ``supervisor``) only when its key is one that agent declares it writes and,
-on those keys, it is sealed; any other is dropped (logged once per key and claimed source).
+on those keys, it is sealed and newer than the last one taken (a sealed frame sent again is not); any other is
+dropped (logged once per key, claimed source and reason).
 
 TLS (:func:`ensure_tls`): a router that listens on a ``tls/`` endpoint uses the group's own certificate
 authority, made by the first such ``isac up`` beside the credential (``tls-ca.pem``, its key ``tls-ca.key``

@@ -134,6 +134,31 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     assert "claiming source 'actuator': actuator does not publish" in g.log_path.read_text()
 
 
+def test_the_operator_cannot_send_a_sealed_percept_of_the_encoder_again(src_group):
+    # it reads every key: it can capture the encoder's sealed force percept and publish it again, verbatim
+    g, cfg = src_group, src_group.cfg
+    s = _login(cfg, C.CLI_USER)
+    try:
+        caught: list[tuple[bytes, bytes]] = []
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.attachment is not None and not caught:
+                caught.append((sample.payload.to_bytes(), sample.attachment.to_bytes()))
+
+        sub = s.declare_subscriber(g.key("percept.force"), on_sample)
+        g.wait_until(lambda: bool(caught), 20, "a sealed force percept of the encoder's")
+        sub.undeclare()
+        frame, seal = caught[0]
+        assert decode(frame)[0].source == "encoder"
+        s.put(g.key("percept.force"), frame, attachment=seal)
+        # then its own, on the same key: once taken (it stops the arm), the copy before it was dropped
+        s.put(g.key("percept.force"), _frame(cfg, _over_limit(), "cli"))
+        _stop_and_reset(g, g.listen("event/estop"), "cli")
+    finally:
+        s.close()
+    assert "claiming source 'encoder': it is sealed but not newer than the last one taken" in g.log_path.read_text()
+
+
 def test_the_cli_refuses_what_its_login_may_not_publish_in_one_line(src_group):
     g = src_group
     r = g.cli("inject", "percept/joint_state", '{"kind": "joint_state", "q": [0, 0, 0, 0, 0, 0], "t_sim": 0}',
@@ -174,3 +199,9 @@ def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent
     assert not takes("isac/r/error/far", "encoder")
     assert not takes("isac/r/percept/force", "supervisor")
     assert check.refused == {"encoder": 3, "supervisor": 1}
+    # a sealed frame sent again (the operator's login may publish on the key, and reads it) is not newer
+    raw = encode_payload(ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=False, t_sim=0.0), source="encoder",
+                         robot="r", seq=7)
+    key = "isac/r/percept/force"
+    assert check.takes(Incoming(key, *decode(raw)), raw, seal.tag(key, raw))
+    assert not check.takes(Incoming(key, *decode(raw)), raw, seal.tag(key, raw))
