@@ -436,7 +436,8 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         if cls is None:
             subject(f"agent-{name}", agent_user(name), everything)
             continue
-        pub = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "pub/sub"]
+        # its own error key only: a declared "error" is error/<its name>, never another agent's
+        pub = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "pub/sub" and k != "error"]
         pub.append(K.key(cfg.robot, "error", agent=name))
         ask = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "query"]
         reads = [K.pattern(cfg.robot, k) for k in cls.reads if K.spec(k).style == "pub/sub"]
@@ -520,7 +521,9 @@ def speakers(cfg: Config) -> dict[str, list[str] | None]:
     here, any key), and the supervisor's. An envelope claiming one of these names is one of the group's."""
     out: dict[str, list[str] | None] = {SUPERVISOR: list(_SUPERVISOR_WRITES)}
     for name, cls in _agent_classes(cfg).items():
-        out[name] = None if cls is None else [k for k in cls.writes if K.spec(k).style == "pub/sub"]
+        # "error" is left out: each speaks on its own error/<name> only (SourceCheck adds it)
+        out[name] = None if cls is None else [k for k in cls.writes
+                                              if K.spec(k).style == "pub/sub" and k != "error"]
     return out
 
 

@@ -19,7 +19,7 @@ import zenoh
 
 from isac_arch import credential as C
 from isac_arch.blackboard import Incoming, SourceCheck, zenoh_config
-from isac_arch.messages import Control, ForceState, JointState, Setpoint, TextCommand, decode, encode_payload
+from isac_arch.messages import Control, ErrorEvent, ForceState, JointState, Setpoint, TextCommand, decode, encode_payload
 from isac_arch.testing import running_group
 
 
@@ -114,8 +114,11 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     seal = C.Seal(C.load_credential(cfg).seal_key(), cfg.robot)
     estops = g.listen("event/estop")
     registered = g.listen("stm/registered")
+    errors = g.listen("error/actuator")
     s = _login(cfg, C.agent_user("encoder"))
     try:
+        # another agent's error key: the router refuses it (each agent has its own error/<name> only)
+        s.put(g.key("error", agent="actuator"), _frame(cfg, ErrorEvent(code="forged", message="x"), "actuator"))
         key = g.key("percept.force")
         frame = _frame(cfg, _over_limit(), "actuator")
         s.put(key, frame, attachment=seal.tag(key, frame))
@@ -131,6 +134,7 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     finally:
         s.close()
     assert not [m for m in list(registered.queue) if m.env.source == "stm" and m.env.kind == "text_command"]
+    assert not [m for m in list(errors.queue) if getattr(m.payload, "code", "") == "forged"]
     assert "claiming source 'actuator': actuator does not publish" in g.log_path.read_text()
 
 
