@@ -519,14 +519,14 @@ class SourceCheck:
     seal : Seal
         The group's seal.
     speakers : dict of str to list of str or None
-        Each name of the group -> the key names it publishes (None: any key), as
+        Each name of the group -> the key expressions it publishes on (None: any key), as
         :func:`isac_arch.credential.speakers` makes them.
     """
 
     def __init__(self, robot: str, seal: Seal, speakers: dict[str, list[str] | None]):
         self.seal = seal
         self._may: dict[str, list[zenoh.KeyExpr] | None] = {
-            name: None if keys is None else [zenoh.KeyExpr(K.pattern(robot, k)) for k in keys] +
+            name: None if keys is None else [zenoh.KeyExpr(k) for k in keys] +
             [zenoh.KeyExpr(K.key(robot, "error", agent=name))] for name, keys in speakers.items()}
         self._key_ok: dict[tuple[str, str], bool] = {}
         #: the newest (t, seq) taken of each sealed claim, per key and source: a sealed frame published again

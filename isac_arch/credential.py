@@ -117,9 +117,10 @@ LOGINS = {"group": GROUP_USER, "operator": CLI_USER, "observer": OBSERVER_USER}
 #: sound; a force percept, which stops the arm when over the limit: `isac inject`), never a key an agent's work
 #: takes as the body's own (the encoder's joint states, setpoints, sensor samples, events)
 OPERATOR_KEYS = ("percept.text", "percept.audio", "percept.force")
-#: the name the supervisor's own envelopes carry (its session is the router's) and the keys it publishes
+#: the name the supervisor's own envelopes carry (its session is the router's)
 SUPERVISOR = "supervisor"
-_SUPERVISOR_WRITES = ["event"]
+#: the event only the supervisor publishes (an agent's process ended): no agent's login may
+_SUPERVISOR_EVENT = "agent_exited"
 #: set by the supervisor for its agents: the group's seal key and who may speak on which keys (:func:`sources_env`)
 SOURCES_ENV = "ISAC_SOURCES"
 
@@ -388,13 +389,15 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
     policies: list[dict[str, Any]] = []
 
     def subject(sid: str, user: str | None, grants: list[tuple[str, list[str], list[str]]],
-                match: dict[str, Any] | None = None) -> None:
+                match: dict[str, Any] | None = None, denials: list[tuple[str, list[str], list[str]]] = ()) -> None:
         ids = []
-        for i, (flow, messages, key_exprs) in enumerate(grants):
+        # Zenoh decides an explicit deny over an explicit allow over the default (docs: access control)
+        for i, (permission, (flow, messages, key_exprs)) in enumerate(
+                [*(("allow", g) for g in grants), *(("deny", d) for d in denials)]):
             if not key_exprs:
                 continue
             rid = f"{sid}-{i}"
-            rules.append({"id": rid, "permission": "allow", "flows": [flow], "messages": messages,
+            rules.append({"id": rid, "permission": permission, "flows": [flow], "messages": messages,
                           "key_exprs": sorted(set(key_exprs))})
             ids.append(rid)
         subjects.append({"id": sid, **(match or {"usernames": [user]})})
@@ -432,9 +435,11 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         ("ingress", ["liveliness_token"], demand),
     ])
 
+    # the supervisor's own event: an agent's login that said it would pose as the supervisor to every agent
+    not_theirs = [("ingress", ["put", "delete"], [K.key(cfg.robot, "event", name=_SUPERVISOR_EVENT)])]
     for name, cls in _agent_classes(cfg).items():
         if cls is None:
-            subject(f"agent-{name}", agent_user(name), everything)
+            subject(f"agent-{name}", agent_user(name), everything, denials=not_theirs)
             continue
         # its own error key only: a declared "error" is error/<its name>, never another agent's
         pub = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "pub/sub" and k != "error"]
@@ -459,7 +464,7 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
             ("ingress", ["liveliness_token"], [K.key(cfg.robot, "alive", agent=name), *wants]),
             ("ingress", ["declare_liveliness_subscriber", "liveliness_query"], demanded),
             ("egress", ["liveliness_token"], demanded),
-        ])
+        ], denials=not_theirs)
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
 
@@ -516,13 +521,15 @@ class Seal:
 
 
 def speakers(cfg: Config) -> dict[str, list[str] | None]:
-    """Who may speak for whom: each enabled agent's name -> the pub/sub keys its class declares it writes (the
-    router's access control lets its login publish there and nowhere else; None: its class cannot be loaded
-    here, any key), and the supervisor's. An envelope claiming one of these names is one of the group's."""
-    out: dict[str, list[str] | None] = {SUPERVISOR: list(_SUPERVISOR_WRITES)}
+    """Who may speak for whom: each enabled agent's name -> the key expressions of the pub/sub keys its class
+    declares it writes (the router's access control lets its login publish there and nowhere else; None: its
+    class cannot be loaded here, any key), and the supervisor's (its ``event/agent_exited``, which no agent's
+    login may publish). An envelope claiming one of these names is one of the group's; each also speaks on its
+    own ``error/<name>``."""
+    out: dict[str, list[str] | None] = {SUPERVISOR: [K.key(cfg.robot, "event", name=_SUPERVISOR_EVENT)]}
     for name, cls in _agent_classes(cfg).items():
         # "error" is left out: each speaks on its own error/<name> only (SourceCheck adds it)
-        out[name] = None if cls is None else [k for k in cls.writes
+        out[name] = None if cls is None else [K.pattern(cfg.robot, k) for k in cls.writes
                                               if K.spec(k).style == "pub/sub" and k != "error"]
     return out
 

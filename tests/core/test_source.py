@@ -19,7 +19,8 @@ import zenoh
 
 from isac_arch import credential as C
 from isac_arch.blackboard import Incoming, SourceCheck, zenoh_config
-from isac_arch.messages import Control, ErrorEvent, ForceState, JointState, Setpoint, TextCommand, decode, encode_payload
+from isac_arch.messages import (Control, ErrorEvent, Event, ForceState, JointState, Setpoint, TextCommand, decode,
+                                encode_payload)
 from isac_arch.testing import running_group
 
 
@@ -115,10 +116,14 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     estops = g.listen("event/estop")
     registered = g.listen("stm/registered")
     errors = g.listen("error/actuator")
+    exits = g.listen("event/agent_exited")
     s = _login(cfg, C.agent_user("encoder"))
     try:
-        # another agent's error key: the router refuses it (each agent has its own error/<name> only)
+        # another agent's error key: the router refuses it (each agent has its own error/<name> only), and the
+        # supervisor's own event, which would tell every agent that the STM's process ended
         s.put(g.key("error", agent="actuator"), _frame(cfg, ErrorEvent(code="forged", message="x"), "actuator"))
+        s.put(g.key("event", name="agent_exited"), _frame(cfg, Event(name="agent_exited", data={
+            "agent": "stm", "forged": True}), "supervisor"))
         key = g.key("percept.force")
         frame = _frame(cfg, _over_limit(), "actuator")
         s.put(key, frame, attachment=seal.tag(key, frame))
@@ -135,6 +140,7 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
         s.close()
     assert not [m for m in list(registered.queue) if m.env.source == "stm" and m.env.kind == "text_command"]
     assert not [m for m in list(errors.queue) if getattr(m.payload, "code", "") == "forged"]
+    assert not [m for m in list(exits.queue) if m.payload.data.get("forged")]
     assert "claiming source 'actuator': actuator does not publish" in g.log_path.read_text()
 
 
@@ -182,7 +188,8 @@ def test_the_cli_refuses_what_its_login_may_not_publish_in_one_line(src_group):
 
 def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent():
     seal = C.Seal(b"k" * 32, "r")
-    check = SourceCheck("r", seal, {"encoder": ["percept.force", "event"], "far": None, "supervisor": ["event"]})
+    check = SourceCheck("r", seal, {"encoder": ["isac/r/percept/force", "isac/r/event/*"], "far": None,
+                                    "supervisor": ["isac/r/event/agent_exited"]})
 
     def takes(key: str, source: str, sealed: bool = True, other_key: str | None = None) -> bool:
         raw = encode_payload(ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=False, t_sim=0.0), source=source,
@@ -193,7 +200,8 @@ def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent
 
     assert takes("isac/r/percept/force", "encoder")
     assert takes("isac/r/error/encoder", "encoder")  # its own error key
-    assert takes("isac/r/event/x", "supervisor")
+    assert takes("isac/r/event/agent_exited", "supervisor")
+    assert not takes("isac/r/event/x", "supervisor")  # the supervisor says one event
     assert takes("isac/r/sensor/force", "far")  # an agent whose class is not known here: any key
     assert takes("isac/r/percept/force", "cli", sealed=False)  # no agent's name: as the router let it through
     # a key the operator's login may not publish needs no seal: the router admits the group's own logins only
@@ -202,7 +210,7 @@ def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent
     assert not takes("isac/r/percept/force", "encoder", other_key="isac/r/percept/text")  # sealed for another key
     assert not takes("isac/r/error/far", "encoder")
     assert not takes("isac/r/percept/force", "supervisor")
-    assert check.refused == {"encoder": 3, "supervisor": 1}
+    assert check.refused == {"encoder": 3, "supervisor": 2}
     # a sealed frame sent again (the operator's login may publish on the key, and reads it) is not newer
     raw = encode_payload(ForceState(force=[0, 0, 0], torque=[0, 0, 0], contact=False, t_sim=0.0), source="encoder",
                          robot="r", seq=7)
