@@ -101,10 +101,16 @@ def _inject_refusal(key: str, kind: str) -> str | None:
 def _login_refusal(cfg: Config, key: str, data: bytes) -> str | None:
     """Why the operator's login (the CLI's, with the group's credential) may not publish ``data`` on ``key``:
     the router drops it on a key agents own, and the agents drop an envelope claiming one of them."""
-    from ..credential import OPERATOR_KEYS, SUPERVISOR
+    from ..credential import OPERATOR_KEYS, SUPERVISOR, CredentialError, Login, load_credential
 
     if cfg.zenoh.auth.mode != "group":
         return None
+    try:
+        login = load_credential(cfg)
+    except CredentialError:
+        login = None  # the connection says why, in one line
+    if isinstance(login, Login) and login.login == "observer":
+        return "this host holds the observer's login, which publishes nothing: the router would drop it"
     spec = K.match(key)
     if spec is not None and spec.name not in OPERATOR_KEYS:
         return (f"{key} ({spec.name}) is not a key the operator's login publishes (it publishes "

@@ -11,6 +11,8 @@ is kept per key): nothing here measures time.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import uuid
 
 import numpy as np
@@ -21,7 +23,7 @@ from isac_arch import credential as C
 from isac_arch.blackboard import Incoming, SourceCheck, zenoh_config
 from isac_arch.messages import (Control, ErrorEvent, Event, ForceState, JointState, Setpoint, TextCommand, decode,
                                 encode_payload)
-from isac_arch.testing import running_group
+from isac_arch.testing import patience, running_group, write_config
 
 
 @pytest.fixture(scope="module")
@@ -217,3 +219,18 @@ def test_the_check_takes_the_group_sealed_on_their_keys_and_any_name_of_no_agent
     key = "isac/r/percept/force"
     assert check.takes(Incoming(key, *decode(raw)), raw, seal.tag(key, raw))
     assert not check.takes(Incoming(key, *decode(raw)), raw, seal.tag(key, raw))
+
+
+def test_inject_with_the_observers_login_is_refused_in_one_line(tmp_path):
+    # a host that holds the observer's login only (what `isac import` writes from `isac export --login observer`)
+    login = tmp_path / "observer.json"
+    login.write_text(json.dumps({"version": 1, "kind": "login", "login": "observer", "user": C.OBSERVER_USER,
+                                 "password": "x"}))
+    login.chmod(0o600)
+    cfg = write_config(tmp_path / "c.toml", data_dir=tmp_path / "data", agents=["stm"],
+                       overrides={"zenoh.auth.credential_file": str(login)})
+    r = subprocess.run([sys.executable, "-m", "isac_arch.cli.main", "inject", "percept/text",
+                        '{"kind": "text_command", "text": "hi"}', "--config", str(cfg)],
+                       capture_output=True, text=True, timeout=60 * patience())
+    assert r.returncode == 2 and "the observer's login, which publishes nothing" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
