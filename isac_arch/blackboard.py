@@ -312,11 +312,8 @@ class _Sub:
             return
         q = self.target
         if isinstance(q, Inbox):
-            tag = None
-            if q.vet is not None:
-                att = sample.attachment
-                tag = None if att is None else att.to_bytes()
-            q.offer(str(sample.key_expr), raw, self.policy, tag=tag)
+            key = str(sample.key_expr)
+            q.offer(key, raw, self.policy, tag=_tag(sample, q, key))
         else:
             q.put(_decoded(str(sample.key_expr), raw, time.monotonic(), None, ""))
 
@@ -463,6 +460,14 @@ class _Latest:
 @dataclass
 class _Report:
     key: str
+
+
+def _tag(sample: zenoh.Sample, inbox: Inbox, key: str) -> bytes | None:
+    # the seal a vetting inbox checks, read only on a sealed key (not on the control loop's 500 Hz keys)
+    if inbox.vet is None or not inbox.vet.seal.covers(key):
+        return None
+    att = sample.attachment
+    return None if att is None else att.to_bytes()
 
 
 def _source_of(raw: bytes) -> bytes:
@@ -838,11 +843,8 @@ class Blackboard:
             # arrival there, a little before its arrival here), so the wait is counted, never hidden
             ts = s.timestamp
             received = None if ts is None else mono - max(0.0, wall - ts.get_time().timestamp())
-            tag = None
-            if self.inbox.vet is not None:
-                att = s.attachment
-                tag = None if att is None else att.to_bytes()
-            self.inbox.offer(str(s.key_expr), raw, "queue", received=received, tag=tag)
+            key = str(s.key_expr)
+            self.inbox.offer(key, raw, "queue", received=received, tag=_tag(s, self.inbox, key))
             n += 1
         return n
 
