@@ -51,7 +51,7 @@ from .agent_class import AgentBase
 from .agent_class import import_agent_class as _load_class
 from .agents._args import ArgError
 from .blackboard import BadMessage, Blackboard, Dropped, Incoming, QueryFailed, QueryIn, ReplyIn
-from .config import AgentConfig, Config
+from .config import AgentConfig, Config, PriorityConfig
 from .logs import setup_process_logging, tag_thread
 from .messages import EVENTS, Control, Event, Reply
 
@@ -586,6 +586,8 @@ def _run_one(name: str, cfg_json: str, connect: list[str] | None, report: _Repor
                 return
             bb, agent, phase = _start_one(name, cfg_json, connect, report, boards)
         log.info("%s up (pid %d)", name, os.getpid())
+        if agent.acfg.priority is not None:
+            _ask_priority(name, agent.acfg.priority)
         if not stop.is_set():
             _loop(agent, bb, stop)
         agent.shutdown()
@@ -601,6 +603,32 @@ def _run_one(name: str, cfg_json: str, connect: list[str] | None, report: _Repor
         if bb is not None:
             bb.close()
         done.set()  # one agent's end is its process's: the supervisor supervises processes
+
+
+def _ask_priority(name: str, want: PriorityConfig) -> str | None:
+    """The calling thread (an agent's loop) asks the OS for ``want``: SCHED_FIFO at ``want.fifo``, else (not
+    asked, or refused) the nice value ``want.nice``. Only this thread: Zenoh's threads, started with the session,
+    keep theirs. Returns what it got (``"fifo 10"``, ``"nice -10"``) or None; a refusal is one log line."""
+    tid = threading.get_native_id()
+    refused = []
+    if want.fifo is not None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(want.fifo))  # 0: this thread, on Linux
+            log.info("%s: its loop runs at SCHED_FIFO %d", name, want.fifo)
+            return f"fifo {want.fifo}"
+        except (OSError, AttributeError) as exc:  # EPERM; AttributeError: no SCHED_FIFO on this OS
+            refused.append(f"SCHED_FIFO {want.fifo} ({exc})")
+    if want.nice is not None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, want.nice)  # a thread's own nice value, on Linux
+            log.log(logging.WARNING if refused else logging.INFO, "%s: its loop runs at nice %d%s", name, want.nice,
+                    f" (refused: {refused[0]})" if refused else "")
+            return f"nice {want.nice}"
+        except OSError as exc:
+            refused.append(f"nice {want.nice} ({exc})")
+    log.warning("%s: the OS refused %s: its loop runs at the priority it had (needs root, CAP_SYS_NICE or "
+                "RLIMIT_RTPRIO / RLIMIT_NICE)", name, " and ".join(refused))
+    return None
 
 
 def _start_one(name: str, cfg_json: str, connect: list[str] | None, report: _Reporter,

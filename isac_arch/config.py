@@ -19,6 +19,7 @@ from .params import ConfigError, check_agents  # ConfigError is defined there, b
 __all__ = [
     "ConfigError",
     "AgentConfig",
+    "PriorityConfig",
     "ZenohConfig",
     "Config",
     "DEFAULT_CONFIG",
@@ -33,6 +34,16 @@ DEFAULT_CONFIG = Path(__file__).with_name("default.toml")
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class PriorityConfig(_Strict):
+    """What an agent's loop thread asks of the OS scheduler when it starts, as ros2_control's controller_manager
+    does for its control loop: SCHED_FIFO at ``fifo``, else (not set, or refused) the nice value ``nice``. Asking
+    needs root, CAP_SYS_NICE or RLIMIT_RTPRIO / RLIMIT_NICE; when refused, one log line, and the agent runs on at
+    the priority it had."""
+
+    fifo: int | None = Field(None, ge=1, le=99, description="SCHED_FIFO at this real-time priority (1-99)")
+    nice: int | None = Field(None, ge=-20, le=19, description="this nice value (when fifo is not set or refused)")
 
 
 class AgentConfig(_Strict):
@@ -51,6 +62,8 @@ class AgentConfig(_Strict):
     #: with its own session, loop and liveliness token (default: a process of its own, named as the agent)
     process: str | None = Field(None, pattern=r"^[A-Za-z0-9_\-]+$", max_length=64)
     params: dict[str, Any] = Field(default_factory=dict)
+    #: what its loop thread asks of the OS scheduler (None: nothing asked)
+    priority: PriorityConfig | None = None
 
     @field_validator("module")
     @classmethod

@@ -399,8 +399,19 @@ class Teacher:
     def __init__(self, config: dict[str, Any] | None = None):
         self.config = dict(config or {})
 
+    #: the figures :meth:`measure` gives (each a share, 0-1), and the least median of each a benchmark asks
+    #: for (``{"coverage": 0.99}``); empty: it measures nothing
+    measures: ClassVar[dict[str, float]] = {}
+
     def path(self, physics: BodyPhysics, item: str, args: dict[str, Any]) -> TeachingPath:
         raise NotImplementedError(f"teacher {self.name!r} has no path")
+
+    def measure(self, item: str, args: dict[str, Any], observations: dict[str, dict[str, Any]]) -> dict[str, float]:
+        """How closely a command that used what was learned from ``item`` (taught with ``args``) reproduced
+        this teacher's path: ``observations`` are the observers' reads over the command's execution (as
+        :class:`Execution` has them); figure -> value, as :attr:`measures` names them. A benchmark that
+        teaches and commands calls it (``isac bench hosts``); by default it measures nothing."""
+        return {}
 
     @classmethod
     def describe(cls) -> dict[str, Any]:

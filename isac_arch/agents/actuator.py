@@ -248,6 +248,7 @@ class ActuatorAgent(Agent):
         self.catch_up_steps = int(self.params.get("catch_up_steps", 1))
         self.catch_up_max_s = float(self.params.get("catch_up_max_s", 0.1))
         self.caught_up = 0  # control steps run to catch up (a state op figure)
+        self.dropped_s = 0.0  # wall time the simulation gave up, too far behind to catch up (a state op figure)
         self._wall0, self._sim0 = time.monotonic(), self.physics.time
         # the keys polled while the arm moves (as the agent framework subscribed them): by callback at rest
         polled = self.polled_keys(self.params)
@@ -429,6 +430,7 @@ class ActuatorAgent(Agent):
         now = time.monotonic()
         behind = int((self._sim0 + (now - self._wall0) - self.physics.time) / self.control_dt + 1e-6)
         if behind * self.control_dt > self.catch_up_max_s:
+            self.dropped_s += behind * self.control_dt
             self._wall0, self._sim0 = now, self.physics.time  # too far behind: from now on
             return
         for _ in range(min(behind, self.catch_up_steps)):
@@ -829,6 +831,7 @@ class ActuatorAgent(Agent):
         return {"q": ph.qpos.tolist(), "t_sim": ph.time, "tip": ph.tool_position().tolist(),
                 "body": self.body.describe(),
                 "estopped": self.estopped, "steps": self.steps, "stalls": self.stalls, "caught_up": self.caught_up,
+                "dropped_s": self.dropped_s,
                 "resting": self.resting, "rests": self.rests, "rest_publish_hz": self.rest_hz,
                 # braking after it was let go (fast pacing: at most settle_max_s of simulation, at once)
                 "settling": self.pacing == "fast" and ph.time < self.settle_until_sim,

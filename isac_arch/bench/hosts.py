@@ -33,6 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..skills import discover_teachers
 from ..testing_hosts import BRAIN_ADDR, TestHosts, hosts_unavailable
 
 __all__ = ["bench_hosts", "rows", "EXAMPLE"]
@@ -81,12 +82,17 @@ def _answer(p: subprocess.Popen, timeout: float = 180.0) -> dict[str, Any]:
         return {"ok": False, "text": (err.strip().splitlines() or ["no answer"])[-1]}
 
 
-def _q(h: TestHosts) -> list[float] | None:
+def _arm_state(h: TestHosts) -> dict[str, Any] | None:
     r = _cli(h, "arm", "call", "actuator", "state", check=False)
     try:
-        return list(json.loads(r.stdout)["data"]["q"])
+        return dict(json.loads(r.stdout)["data"])
     except (ValueError, KeyError, TypeError):
         return None  # the arm host's group does not answer: said as such in the cut's figures
+
+
+def _q(h: TestHosts) -> list[float] | None:
+    st = _arm_state(h)
+    return None if st is None else list(st["q"])
 
 
 def _all_alive(h: TestHosts, port: int) -> bool:
@@ -102,27 +108,52 @@ def _ltm_count(h: TestHosts, port: int) -> int:
     return int(json.loads(_cli(h, "brain", "call", "ltm", "count", "--port", str(port)).stdout)["data"]["count"])
 
 
-def _example(h: TestHosts, port: int) -> tuple[str, str]:
-    """The first installed teacher (by name) that gives an example task: an item it teaches, the command."""
+def _example(h: TestHosts, port: int) -> tuple[str, str, str]:
+    """The first installed teacher (by name) that gives an example task: its name, an item it teaches, the
+    command."""
     r = _cli(h, "brain", "call", "actuator", "teachers", "--port", str(port))
     teachers = {t["name"]: t for t in json.loads(r.stdout)["data"]["teachers"]}
     for name in sorted(teachers):
         ex = teachers[name].get("example")
         if ex and ex[0] in teachers[name]["items"]:
-            return str(ex[0]), str(ex[1])
+            return name, str(ex[0]), str(ex[1])
     raise RuntimeError("the hosts bench needs a skill whose teacher gives an example task (`isac skills`)")
 
 
-def _command(h: TestHosts, port: int, command: str) -> dict[str, Any]:
-    """Give ``command`` on the brain host; its answer, command -> first setpoint and the control rate."""
+def _measured(h: TestHosts, teacher: Any, item: str, runs: list[dict[str, Any]],
+              observers: list[str]) -> dict[str, float]:
+    """The teacher's own measures (:meth:`~isac_arch.skills.Teacher.measure`) of the command's executions: every
+    observer read on the arm host over each execution's window of simulation time, as the executive reads them."""
+    out: dict[str, list[float]] = {}
+    for run in runs:
+        seen = {}
+        for name in observers:
+            args = {"observer": name, "op": "read", "args": {"t_from": run["t_sim_from"], "t_to": run["t_sim_to"]}}
+            r = _cli(h, "arm", "call", "actuator", "observe", json.dumps(args), check=False)
+            try:
+                seen[name] = dict(json.loads(r.stdout)["data"])
+            except (ValueError, KeyError, TypeError):
+                continue  # not read: the teacher measures what it has
+        for k, v in teacher.measure(item, {}, seen).items():
+            out.setdefault(k, []).append(float(v))
+    return {k: float(np.mean(v)) for k, v in out.items()}  # one execution per command here: its figures
+
+
+def _command(h: TestHosts, port: int, command: str, teacher: Any = None, item: str = "") -> dict[str, Any]:
+    """Give ``command`` on the brain host; its answer, command -> first setpoint, the control rate, and the
+    measures of ``teacher`` (the one that taught ``item``), if it has any."""
     said_at = _later(h, "brain", "watch", "percept/text", "--count", "1", "--json", "--port", str(port))
     first = _later(h, "arm", "watch", "cmd/actuator", "--count", "1", "--json")
     done = _later(h, "arm", "watch", "event/execution_done", "--count", "1", "--json")
-    time.sleep(1.0)  # the watchers' subscriptions are declared (a CLI's start), not a measure
+    st0 = _arm_state(h)  # also the watchers' time to declare their subscriptions (a CLI's start), not a measure
     say = _later(h, "brain", "say", command, "--json", "--timeout", "120", "--port", str(port))
     ans = _answer(say)
     t_cmd, t_first, t_done = _first_t(said_at, 10), _first_t(first, 10), _first_t(done, 10)
     out: dict[str, Any] = {"ok": bool(ans.get("ok")), "text": ans.get("text", "")}
+    st1 = _arm_state(h)
+    if st0 and st1:  # what the arm's clock gave up (too far behind to catch up) and caught up, during the command
+        out["arm_dropped_s"] = float(st1.get("dropped_s", 0.0)) - float(st0.get("dropped_s", 0.0))
+        out["arm_caught_up_steps"] = int(st1["caught_up"]) - int(st0["caught_up"])
     runs = [r for r in ans.get("results", []) if r.get("t_sim_to") is not None]
     if t_cmd is not None and t_first is not None:
         out["first_setpoint_ms"] = 1000.0 * (t_first - t_cmd)
@@ -132,6 +163,8 @@ def _command(h: TestHosts, port: int, command: str) -> dict[str, Any]:
         out["wall_s"] = t_done - t_first
         out["sim_s"] = sim
         out["tracking_rms_mm"] = runs[0].get("tracking_rms_mm")
+    if teacher is not None and teacher.measures and runs and st1 and out["ok"]:
+        out["measures"] = _measured(h, teacher, item, runs, sorted(st1.get("observers") or {}))
     return out
 
 
@@ -204,7 +237,7 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
             _cli(h, "brain", "up", "--detach", "--host", "local", "--port", str(port))
             _cli(h, "brain", "export", str(root / "arm.login"))
             _cli(h, "arm", "import", str(root / "arm.login"))
-            item, command = "", ""
+            item, command, teacher = "", "", None
             try:
                 for i, d in enumerate(delays):
                     ep = f"tls/{BRAIN_ADDR}:{port}"
@@ -217,12 +250,13 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                     _cli(h, "arm", "up", "--detach", "--host", "arm", "--connect", ep)
                     run: dict[str, Any] = {"arm_up_s": time.monotonic() - t0, "commands": []}
                     if not item:
-                        item, command = _example(h, port)
+                        name, item, command = _example(h, port)
+                        teacher = discover_teachers()[name]()  # its measures, here (a skill's own code)
                     # taught at every delay: the demonstration crosses the link to the brain's memory and learning
                     taught = json.loads(_cli(h, "brain", "teach", item, "--json", "--port", str(port)).stdout)
                     run["taught"] = {"item": item, "result": taught.get("result"), "label": taught.get("label")}
                     say(f"hosts: {d:g} ms each way: {writes} x {command!r}")
-                    run["commands"] = [_command(h, port, command) for _ in range(writes)]
+                    run["commands"] = [_command(h, port, command, teacher, item) for _ in range(writes)]
                     if i == len(delays) - 1 and cuts:
                         walls = [c["wall_s"] for c in run["commands"] if c.get("wall_s")]
                         stroke_s = float(np.median(walls)) if walls else 2.0
@@ -248,6 +282,7 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
         if not kept:
             shutil.rmtree(root, ignore_errors=True)
     out["command"] = command
+    out["measures_goals"] = dict(teacher.measures) if teacher is not None else {}
     import os
 
     out["load_average"] = list(os.getloadavg())  # the machine's load when it ended: the figures are under it
@@ -279,9 +314,13 @@ def rows(r: dict[str, Any]) -> list[Any]:
                 f"{min(rate):.1%} of {500:g} Hz" if rate else "-", "≥ 99 %", at_least(min(rate) if rate else None,
                                                                                 GOALS["rate"])),
         ]
-        if d == f"{max(float(x) for x in r['runs']):g}":
-            out.append(Row(f"{d} ms: coverage and precision medians", "not measured by this bench (the skill's "
-                           "`isac bench writing` measures them, on one host)", "≥ 99 %", False))
+        goals = r.get("measures_goals") or {}
+        for k, least in goals.items():
+            vs = [c["measures"][k] for c in cmds if k in (c.get("measures") or {})]
+            med = float(np.median(vs)) if vs else None
+            out.append(Row(f"{d} ms: {k} median of the commands (the teacher's measure)",
+                           f"{med:.1%} ({len(vs)} measured, min {min(vs):.1%})" if vs else "-",
+                           f"≥ {100 * least:g} %", at_least(med, least)))
         cuts = run.get("cuts") or []
         if cuts:
             n = len(cuts)

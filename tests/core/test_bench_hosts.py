@@ -13,11 +13,13 @@ def _cut(**kw):
     return {**c, **kw}
 
 
-def _result(cuts, rate=1.0):
+def _result(cuts, rate=1.0, measures=({"coverage": 0.995, "precision": 1.0},) * 3):
     cmd = {"ok": True, "text": "done", "first_setpoint_ms": 600.0, "rate_share": rate, "wall_s": 1.3, "sim_s": 1.3}
+    cmds = [{**cmd, "measures": m} for m in measures]
     taught = {"item": "1", "result": "model_learned", "label": "1"}
-    return {"runs": {"0": {"commands": [cmd] * 3, "taught": taught},
-                     "20": {"commands": [cmd] * 3, "taught": taught, "cuts": cuts, "after_cuts": cmd}}}
+    return {"runs": {"0": {"commands": cmds, "taught": taught},
+                     "20": {"commands": cmds, "taught": taught, "cuts": cuts, "after_cuts": cmd}},
+            "measures_goals": {"coverage": 0.99, "precision": 0.99}}
 
 
 def test_the_goals_are_judged_from_the_figures():
@@ -26,8 +28,16 @@ def test_the_goals_are_judged_from_the_figures():
     assert by["largest unasked motion once held"].met and by["acknowledged LTM entries lost"].met
     assert by["rejoined within 10 s of the link's return"].met and by["20 ms: control rate on the arm host (min of "
                                                                        "the commands)"].met
-    # what this bench does not measure is said, and counts as missed: --check never passes it silently
-    assert [r.figure for r in missed(rows(_result([_cut()] * 10)))] == ["20 ms: coverage and precision medians"]
+    assert missed(rows(_result([_cut()] * 10))) == []
+    # the teacher's measures, judged on their medians at each delay: one command of three below the goal passes,
+    # two do not; a command not measured (no ink read, say) is not counted, and none measured is a miss
+    assert by["20 ms: coverage median of the commands (the teacher's measure)"].value == "99.5% (3 measured, min 99.5%)"
+    low = [{"coverage": 0.9, "precision": 1.0}, {"coverage": 0.995, "precision": 1.0}, {"coverage": 1.0, "precision": 1.0}]
+    assert missed(rows(_result([_cut()] * 10, measures=low))) == []
+    worse = {r.figure for r in missed(rows(_result([_cut()] * 10, measures=[low[0], low[0], low[2]])))}
+    assert worse == {f"{d} ms: coverage median of the commands (the teacher's measure)" for d in (0, 20)}
+    none = {r.figure for r in missed(rows(_result([_cut()] * 10, measures=[{}] * 3)))}
+    assert len(none) == 4 and all("median of the commands" in f for f in none)
     # a cut answered ok:true while the arm moved, too late, with motion after it held, a slow rejoin, a lost entry
     bad = rows(_result([_cut(answered_ok=True)] + [_cut(answer_s=5.5), _cut(unasked_motion_rad=2e-3),
                                                     _cut(rejoin_s=None), _cut(ltm_lost=1)] + [_cut()] * 5, rate=0.9))
