@@ -768,6 +768,12 @@ class Group:
             slot.state = "stopped"
             for ap in slot.agents:
                 ap.alive = False
+        if self._session is not None:
+            # the router goes as a whole, its declarations with it (what follows undeclares nothing more): an
+            # undeclaration sent to another host's router while the link is up would leave that router unable to
+            # declare its own queryable of the same key (its supervisor's group.query) to the next router it meets
+            # (Zenoh 1.10.2; docs/multi-host.md, "The router's host coming back")
+            self._session.close()
         if getattr(self, "_liv", None) is not None:
             try:
                 self._liv.undeclare()

@@ -220,8 +220,8 @@ def _router_restart(h: TestHosts, port: int, command: str) -> dict[str, Any]:
             "ltm_lost": max(0, n0 - _ltm_count(h, port)), "next": _command(h, port, command)}
 
 
-def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cuts: int = 10, seed: int = 29,
-                port: int = 7975, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cuts: int = 10, restarts: int = 3,
+                seed: int = 29, port: int = 7975, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     say = progress or (lambda s: None)
     why = hosts_unavailable()
     if why:
@@ -229,7 +229,8 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
     root = Path(tempfile.mkdtemp(prefix="isac-bench-hosts-"))
     rng = random.Random(seed)
     kept = False
-    out: dict[str, Any] = {"delays_ms": list(delays), "writes": writes, "cuts": cuts, "seed": seed, "runs": {}}
+    out: dict[str, Any] = {"delays_ms": list(delays), "writes": writes, "cuts": cuts, "restarts": restarts,
+                           "seed": seed, "runs": {}}
     try:
         with TestHosts(root) as h:
             for name in ("brain", "arm"):
@@ -257,15 +258,19 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                     run["taught"] = {"item": item, "result": taught.get("result"), "label": taught.get("label")}
                     say(f"hosts: {d:g} ms each way: {writes} x {command!r}")
                     run["commands"] = [_command(h, port, command, teacher, item) for _ in range(writes)]
-                    if i == len(delays) - 1 and cuts:
+                    if i == len(delays) - 1 and (cuts or restarts):
                         walls = [c["wall_s"] for c in run["commands"] if c.get("wall_s")]
                         stroke_s = float(np.median(walls)) if walls else 2.0
                         run["cuts"] = []
                         for k in range(cuts):
                             say(f"hosts: link cut {k + 1}/{cuts} at {d:g} ms")
                             run["cuts"].append(_cut(h, port, command, rng, stroke_s))
-                        run["after_cuts"] = _command(h, port, command)
-                        run["router_restart"] = _router_restart(h, port, command)
+                        if cuts:
+                            run["after_cuts"] = _command(h, port, command)
+                        run["router_restarts"] = []
+                        for k in range(restarts):
+                            say(f"hosts: the router's host stopped and started again {k + 1}/{restarts}")
+                            run["router_restarts"].append(_router_restart(h, port, command))
                     out["runs"][f"{d:g}"] = run
                     _cli(h, "arm", "down", check=False)
                     if proxy is not None:
@@ -344,16 +349,16 @@ def rows(r: dict[str, Any]) -> list[Any]:
                     f"{max((c['rejoin_s'] or float('inf')) for c in cuts):.1f} s)", f"{n}/{n}", len(rejoined) == n),
                 Row("acknowledged LTM entries lost", str(lost), "0", lost == 0),
             ]
-        rr = run.get("router_restart")
-        if rr is not None:
-            out += [
-                Row("the router's host stopped and started again: the arm host rejoined without a restart",
-                    f"{'-' if rr['rejoin_s'] is None else format(rr['rejoin_s'], '.1f') + ' s'} after its group was "
-                    f"up ({rr['brain_up_s']:.1f} s), {rr['arm_restarts']} restarts, {rr['ltm_lost']} LTM entries "
-                    f"lost, next command {'done' if rr['next']['ok'] else 'failed'}", "rejoined, 0, 0, done",
-                    rr["rejoin_s"] is not None and rr["arm_restarts"] == 0 and rr["ltm_lost"] == 0
-                    and bool(rr["next"]["ok"])),
-            ]
+        rrs = run.get("router_restarts") or ([run["router_restart"]] if run.get("router_restart") else [])
+        if rrs:
+            good = [rr for rr in rrs if rr["rejoin_s"] is not None and rr["arm_restarts"] == 0 and rr["ltm_lost"] == 0
+                    and bool(rr["next"]["ok"])]
+            back = [rr["rejoin_s"] for rr in rrs if rr["rejoin_s"] is not None]
+            out.append(Row("the router's host stopped and started again: the arm host rejoined (its supervisor seen "
+                           "again), no restart, no LTM entry lost, the next command done",
+                           f"{len(good)}/{len(rrs)} (rejoined {max(back):.1f} s at most after the group was up, "
+                           f"which took {max(rr['brain_up_s'] for rr in rrs):.1f} s at most)" if back else
+                           f"{len(good)}/{len(rrs)}", f"{len(rrs)}/{len(rrs)}", len(good) == len(rrs)))
         if run.get("after_cuts") is not None:
             out.append(Row("the command after the last cut", "done" if run["after_cuts"]["ok"] else
                            f"failed: {run['after_cuts']['text']}", "done", bool(run["after_cuts"]["ok"])))

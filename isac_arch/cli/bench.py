@@ -137,6 +137,7 @@ def bench_chaos_cmd(
 def bench_hosts_cmd(
     json_: JsonOpt = False,
     cuts: Annotated[int, typer.Option(help="Link cuts at random moments of a command (at the last delay)")] = 10,
+    restarts: Annotated[int, typer.Option(help="Times the router's host is stopped and started again (at the end)")] = 3,
     writes: Annotated[int, typer.Option(help="Commands given at each delay")] = 3,
     delays: Annotated[str, typer.Option(help="Milliseconds added each way, comma-separated")] = "0,20",
     seed: Annotated[int, typer.Option(help="Seed of the cuts' moments")] = 29,
@@ -149,9 +150,10 @@ def bench_hosts_cmd(
         ds = tuple(float(x) for x in delays.split(",") if x.strip())
     except ValueError:
         fail(f"--delays takes milliseconds, comma-separated (e.g. 0,20); got {delays!r}", code=2)
-    if cuts < 0 or writes < 1 or not ds or min(ds) < 0:
-        fail(f"--cuts 0 or more, --writes 1 or more, --delays 0 or more; got {cuts}, {writes}, {delays!r}", code=2)
-    r = bench_hosts(delays=ds, writes=writes, cuts=cuts, seed=seed,
+    if cuts < 0 or restarts < 0 or writes < 1 or not ds or min(ds) < 0:
+        fail(f"--cuts and --restarts 0 or more, --writes 1 or more, --delays 0 or more; got {cuts}, {restarts}, "
+             f"{writes}, {delays!r}", code=2)
+    r = bench_hosts(delays=ds, writes=writes, cuts=cuts, restarts=restarts, seed=seed,
                     progress=lambda s: err_console.print(s, highlight=False))
     report("hosts: brain and arm on two network hosts", r, rows(r), json_, check)
 

@@ -13,12 +13,17 @@ def _cut(**kw):
     return {**c, **kw}
 
 
-def _result(cuts, rate=1.0, measures=({"coverage": 0.995, "precision": 1.0},) * 3):
+def _restart(**kw):
+    return {"brain_up_s": 8.0, "rejoin_s": 1.4, "arm_restarts": 0, "ltm_lost": 0, "next": {"ok": True}, **kw}
+
+
+def _result(cuts, rate=1.0, measures=({"coverage": 0.995, "precision": 1.0},) * 3, restarts=(_restart(),) * 3):
     cmd = {"ok": True, "text": "done", "first_setpoint_ms": 600.0, "rate_share": rate, "wall_s": 1.3, "sim_s": 1.3}
     cmds = [{**cmd, "measures": m} for m in measures]
     taught = {"item": "1", "result": "model_learned", "label": "1"}
     return {"runs": {"0": {"commands": cmds, "taught": taught},
-                     "20": {"commands": cmds, "taught": taught, "cuts": cuts, "after_cuts": cmd}},
+                     "20": {"commands": cmds, "taught": taught, "cuts": cuts, "after_cuts": cmd,
+                            "router_restarts": list(restarts)}},
             "measures_goals": {"coverage": 0.99, "precision": 0.99}}
 
 
@@ -36,6 +41,15 @@ def test_the_goals_are_judged_from_the_figures():
     assert missed(rows(_result([_cut()] * 10, measures=low))) == []
     worse = {r.figure for r in missed(rows(_result([_cut()] * 10, measures=[low[0], low[0], low[2]])))}
     assert worse == {f"{d} ms: coverage median of the commands (the teacher's measure)" for d in (0, 20)}
+    # the router's host stopped and started again: every time, the arm host's supervisor seen again by the brain's
+    # ps, no restart, nothing lost, the next command done
+    restarted = "the router's host stopped and started again: the arm host rejoined (its supervisor seen again), no " \
+                "restart, no LTM entry lost, the next command done"
+    assert by[restarted].met and by[restarted].value.startswith("3/3 (rejoined 1.4 s at most")
+    for bad_one in (_restart(rejoin_s=None), _restart(arm_restarts=1), _restart(ltm_lost=2),
+                    _restart(next={"ok": False})):
+        again = {r.figure: r for r in rows(_result([_cut()] * 10, restarts=[_restart(), bad_one, _restart()]))}
+        assert not again[restarted].met and again[restarted].value.startswith("2/3")
     none = {r.figure for r in missed(rows(_result([_cut()] * 10, measures=[{}] * 3)))}
     assert len(none) == 4 and all("median of the commands" in f for f in none)
     # a cut answered ok:true while the arm moved, too late, with motion after it held, a slow rejoin, a lost entry

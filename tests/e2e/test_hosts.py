@@ -73,6 +73,9 @@ def test_teaching_and_writing_across_the_link_encrypted_and_the_control_loop_loc
     ps = json.loads(_isac(h, "brain", "ps", "--json", "--port", str(PORT)).stdout)
     assert len(ps["supervisors"]) == 2 and all(a["alive"] for a in ps["agents"]), ps
     assert sorted(a["name"] for a in ps["agents"] if a["host"] == "arm") == ["actuator", "encoder", "routine"]
+    # the control loop's threads asked the OS for the example's priority, and got it (root here)
+    for agent in ("actuator", "routine"):
+        assert f"{agent}: its loop runs at SCHED_FIFO 10" in (h["arm"].data_dir / "logs" / f"{agent}.log").read_text()
     pcap = tmp_path / "link.pcap"
     with h.capture(pcap):
         taught = json.loads(_isac(h, "brain", "teach", "6", "--json", "--port", str(PORT)).stdout)
