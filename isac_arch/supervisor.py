@@ -393,8 +393,9 @@ class Group:
     # -- the router and our own blackboard connection -----------------------------------------------
     def _open(self) -> None:
         self.cfg = credential.prepare(self.cfg, router=True, connect=self.connect)
-        # the agents' processes are given the group's seal and who may speak for whom: what they publish is
-        # sealed, and their inboxes drop an envelope claiming an agent's name that the seal and its key belie
+        # the agents' processes are given the group's seal and who may speak for whom: what they publish on the
+        # operator's keys is sealed, and their inboxes drop an envelope claiming an agent's name that its key or
+        # its seal belies (isac_arch.credential, "An envelope's source is bound to its login")
         os.environ[credential.SOURCES_ENV] = credential.sources_env(self.cfg)
         if self.connect:
             # a router of this host's own, joined to the other host's: the agents here talk through it, so what
@@ -409,7 +410,7 @@ class Group:
         self._bb = Blackboard(self._session, robot=self.cfg.robot, source=credential.SUPERVISOR)
         self._bb.seal = credential.envelope_seal(self.cfg, role="client")  # the group's own user's
         rules = credential.source_rules()
-        if rules is not None:  # an agent's degradation is said by that agent, not by a login posing as it
+        if rules is not None:  # an agent_degraded claimed by a name that may not publish events is dropped
             self._inbox.vet = SourceCheck(self.cfg.robot, *rules)
         self._bb.serve(self._bb.pattern("group.query"), inbox=self._inbox)
         self._bb.subscribe(self._bb.key("event", name="agent_degraded"), inbox=self._inbox)
