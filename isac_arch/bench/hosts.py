@@ -252,7 +252,10 @@ def bench_hosts(*, delays: tuple[float, ...] = (0.0, 20.0), writes: int = 3, cut
                     run: dict[str, Any] = {"arm_up_s": time.monotonic() - t0, "commands": []}
                     if not item:
                         name, item, command = _example(h, port)
-                        teacher = discover_teachers()[name]()  # its measures, here (a skill's own code)
+                        found = discover_teachers().get(name)  # its measures, here (a skill's own code)
+                        teacher = found() if found is not None else None
+                        if teacher is None:
+                            out["measures_unavailable"] = name
                     # taught at every delay: the demonstration crosses the link to the brain's memory and learning
                     taught = json.loads(_cli(h, "brain", "teach", item, "--json", "--port", str(port)).stdout)
                     run["taught"] = {"item": item, "result": taught.get("result"), "label": taught.get("label")}
@@ -320,6 +323,9 @@ def rows(r: dict[str, Any]) -> list[Any]:
                                                                                 GOALS["rate"])),
         ]
         goals = r.get("measures_goals") or {}
+        if r.get("measures_unavailable"):
+            out.append(Row(f"{d} ms: the teacher's measures", f"not measured: teacher {r['measures_unavailable']!r} "
+                           "is not installed where the bench runs", "measured", False))
         for k, least in goals.items():
             vs = [c["measures"][k] for c in cmds if k in (c.get("measures") or {})]
             med = float(np.median(vs)) if vs else None

@@ -50,6 +50,9 @@ def test_the_goals_are_judged_from_the_figures():
                     _restart(next={"ok": False})):
         again = {r.figure: r for r in rows(_result([_cut()] * 10, restarts=[_restart(), bad_one, _restart()]))}
         assert not again[restarted].met and again[restarted].value.startswith("2/3")
+    gone = {r.figure for r in missed(rows({**_result([_cut()] * 10), "measures_unavailable": "digits",
+                                            "measures_goals": {}}))}
+    assert gone == {"0 ms: the teacher's measures", "20 ms: the teacher's measures"}
     none = {r.figure for r in missed(rows(_result([_cut()] * 10, measures=[{}] * 3)))}
     assert len(none) == 4 and all("median of the commands" in f for f in none)
     # a cut answered ok:true while the arm moved, too late, with motion after it held, a slow rejoin, a lost entry
