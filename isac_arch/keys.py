@@ -56,6 +56,9 @@ KEYS: tuple[KeySpec, ...] = (
             "and points since the last message, at most `marks_hz` (10 Hz) while they come (`isac view`)."),
     KeySpec("plan.path", "plan/path", "pub/sub", ("plan_path",),
             "The tool's path of each plan the executive hands to the routine loop, decimated (`isac view`)."),
+    KeySpec("plan.latent", "plan/latent", "pub/sub", ("plan_latent",),
+            "The latent trajectories of the motion model behind each plan the executive hands to the routine "
+            "loop, when its skill gives them, decimated (`isac view`)."),
     KeySpec("executive.state", "executive/state", "pub/sub", ("executive_state",),
             "The central executive's state (idle, retrieving, planning, ...), said at each change (`isac view`)."),
     KeySpec("cmd.actuator", "cmd/actuator", "pub/sub", ("setpoint",),

@@ -45,6 +45,8 @@ __all__ = [
     "MarkRun",
     "Marks",
     "PlanPath",
+    "LatentTrack",
+    "PlanLatent",
     "ExecutiveState",
     "Envelope",
     "PAYLOADS",
@@ -552,6 +554,33 @@ class PlanPath(Payload):
     contact: Annotated[list[StrictBool], Field(max_length=MAX_ITEMS)]
 
 
+class LatentTrack(BaseModel):
+    """One trajectory of a plan in its motion model's latent space: ``z`` (K, d) at ``t`` (K,) s on the plan's
+    clock (from its start), decimated for a viewer; ``name`` says what part of the plan it makes."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: Name
+    t: Annotated[list[FiniteFloat], Field(max_length=MAX_ITEMS)]
+    z: Annotated[list[Annotated[list[FiniteFloat], Field(min_length=1, max_length=16)]], Field(max_length=MAX_ITEMS)]
+
+    @model_validator(mode="after")
+    def _same_length(self) -> "LatentTrack":
+        if len(self.t) != len(self.z):
+            raise ValueError(f"a latent track has {len(self.t)} times and {len(self.z)} points")
+        return self
+
+
+class PlanLatent(Payload):
+    """The latent trajectories of the motion model behind a plan handed to the routine loop (those its skill
+    gave: :attr:`isac_arch.skills.Plan.latent`), once per plan (``isac view``)."""
+
+    kind: ClassVar[str] = "plan_latent"
+    id: Id
+    words: Annotated[str, Strict(), Field(max_length=MAX_TEXT)] = ""
+    request_id: Id | None = None
+    tracks: Annotated[list[LatentTrack], Field(max_length=64)]
+
+
 class ExecutiveState(Payload):
     """The central executive's state, said at each change (:data:`isac_arch.agents.executive.STATES`)."""
 
@@ -565,7 +594,7 @@ class ExecutiveState(Payload):
 
 PAYLOADS: dict[str, type[Payload]] = {
     p.kind: p for p in (JointState, ForceState, TextCommand, SpokenCommand, AudioChunk, Event, ErrorEvent, Setpoint,
-                        Control, Request, Reply, Marks, PlanPath, ExecutiveState)
+                        Control, Request, Reply, Marks, PlanPath, PlanLatent, ExecutiveState)
 }
 
 

@@ -144,6 +144,9 @@ class Plan:
     before: list[ObserverAction] = field(default_factory=list)
     #: a sentence the command's answer carries (e.g. "on a new sheet"), said once the goal is done
     note: str = ""
+    #: the plan's trajectories in its motion model's latent space, when the skill's model has one: each
+    #: ``{"name": str, "t": (K,) s on the plan's clock, "z": (K, d)}``; said on ``plan/latent`` (a viewer's)
+    latent: list[dict[str, Any]] = field(default_factory=list)
 
 
 @dataclass

@@ -31,7 +31,7 @@ import numpy as np
 from ..agent import Agent, Future
 from ..blackboard import Incoming, QueryFailed
 from ..memory.client import LtmCalls, LtmError
-from ..messages import Event, ExecutiveState, LearnArgs, NoArgs, PlanPath, Reply, json_safe
+from ..messages import Event, ExecutiveState, LatentTrack, LearnArgs, NoArgs, PlanLatent, PlanPath, Reply, json_safe
 from ..skills import (
     MEMORY_HOOK, Episode, Execution, Goal, MemoryModel, ObserverAction, Outcome, Plan, Rehearsal, Skill, SkillError,
     StoredModel, discover_skills)
@@ -46,6 +46,8 @@ MEMORY_FETCH_BATCH = 16
 
 #: the most points of a plan's tool path said on ``plan/path`` (for a viewer: a longer plan is decimated)
 PLAN_PATH_POINTS = 600
+#: the most points of each latent trajectory said on ``plan/latent``
+PLAN_LATENT_POINTS = 200
 
 #: the states of a command, in order (``idle`` between commands)
 STATES = ("idle", "retrieving", "planning", "rehearsing", "handing_over", "executing", "assessing", "storing")
@@ -87,8 +89,8 @@ class _Failed(Exception):
 class CentralExecutiveAgent(Agent):
     role = "central executive: learning and planning, with LTM and internal rehearsal"
     reads = ("event",)
-    writes = ("event", "error", "executive.state", "plan.path", "ltm.query", "wms.query", "actuator.query",
-              "rehearsal.query", "routine.query")
+    writes = ("event", "error", "executive.state", "plan.path", "plan.latent", "ltm.query", "wms.query",
+              "actuator.query", "rehearsal.query", "routine.query")
     serves = ("executive.query", "skills.query")
     shared_imports = ("numpy", "scipy.interpolate", "pinocchio")  # the skills' learning and planning
     op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}
@@ -343,6 +345,21 @@ class CentralExecutiveAgent(Agent):
             t=np.asarray(plan.t, float)[idx].tolist(), tip=np.asarray(plan.tip, float)[idx].tolist(),
             contact=np.asarray(plan.tool_contact, bool)[idx].tolist()))
 
+    def _say_latent(self, exec_id: str, task: Task, goal: Goal, plan: Plan) -> None:
+        """The plan's latent trajectories (those its skill gave) on ``plan/latent``, at most
+        :data:`PLAN_LATENT_POINTS` points each; a track that cannot be said (not finite) is left out."""
+        tracks = []
+        for tr in plan.latent:
+            t, z = np.asarray(tr.get("t", []), float), np.asarray(tr.get("z", []), float)
+            if z.ndim != 2 or len(t) != len(z) or not len(t) or not (np.isfinite(t).all() and np.isfinite(z).all()):
+                continue
+            idx = np.unique(np.linspace(0, len(t) - 1, min(len(t), PLAN_LATENT_POINTS)).round().astype(int))
+            tracks.append(LatentTrack(name=str(tr.get("name") or len(tracks)), t=t[idx].tolist(),
+                                      z=z[idx].tolist()))
+        if tracks:
+            self.bb.publish(self.bb.key("plan.latent"), PlanLatent(id=exec_id, words=goal.words,
+                                                                   request_id=task.request_id, tracks=tracks))
+
     def _next_task(self) -> None:
         if self.current is None and self.tasks:
             self.current = self.tasks.popleft()
@@ -520,6 +537,7 @@ class CentralExecutiveAgent(Agent):
         done = self.future(timeout=duration + self.execution_slack_s, what=f"the execution of '{goal.words}'")
         self._exec = (exec_id, done)
         self._say_plan(exec_id, task, goal, plan)
+        self._say_latent(exec_id, task, goal, plan)
         self.spawn(self._put_plan(task, goal, task_arrays))
         try:
             ack = yield self.call("routine.query", "execute", {"id": exec_id, "q0": q0, "wms_key": "plan"},

@@ -5,9 +5,18 @@ uses (it serves the viewer's program, no data), and the browser talks to the gat
 through Rerun's server: the gate itself serves the recording as one Rerun stream (``/live.rrd``, an RRD byte
 stream that the viewer reads as it grows: :class:`RrdStream`), from its start for each browser, then live. The
 first request carries the token (``/?token=...``, the URL ``isac view`` prints); the gate answers it with an
-HttpOnly, SameSite=Strict cookie holding the token and a redirect to the viewer opened on
-``/live.rrd``, and from then on admits each request by the cookie. A request without a valid token or cookie is
-refused with 403 and nothing else: no viewer, no data.
+HttpOnly, SameSite=Strict cookie holding the token and a redirect to the viewer, and from then on admits each
+request by the cookie. A request without a valid token or cookie is refused with 403 and nothing else: no viewer,
+no data.
+
+A replay's viewer is opened on ``/live.rrd`` (``/?url=``): the viewer plays a stream read over HTTP from its
+start, as a recording. A live view's document is given a script (:data:`LIVE_SCRIPT`, added to the viewer's
+``index.html`` as it passes through) that reads ``/live.frames`` (the same RRD files, each after its length) and
+hands each file to the viewer through its JavaScript channel (``WebHandle.open_channel`` /
+``send_rrd_to_channel``): a source the viewer *follows*, its time cursor on the newest data. (Opened by URL, the
+viewer played the live stream at 1x from its start, never more than 0.1 s of data a frame: at the 1 frame a
+second of a software renderer on a loaded machine, the view fell further behind the arm each second, which
+looked like a view that had stopped taking data.)
 
 (Rerun's gRPC relay, the SDK's own way to serve a live viewer, was tried first: behind the gate and without it,
 on this loaded 2-core machine the web viewer showed 8-13 s of data and then nothing more, the relay saying its
@@ -22,10 +31,45 @@ import threading
 from typing import Any
 from urllib.parse import quote
 
-__all__ = ["Gate", "RrdStream", "COOKIE", "REFUSED", "STREAM_PATH"]
+__all__ = ["Gate", "RrdStream", "COOKIE", "REFUSED", "STREAM_PATH", "FRAMES_PATH", "LIVE_SCRIPT"]
 
-#: where the gate serves the recording
+#: where the gate serves the recording: one RRD byte stream (a run of whole RRD files)
 STREAM_PATH = "/live.rrd"
+#: the same files asked for from one on (``?from=N``), each after its length (4 bytes, little-endian): what the
+#: live page's script reads
+FRAMES_PATH = "/live.frames"
+#: the live page's script: when the viewer's page has started the viewer (``window._handle``, set once by Rerun's
+#: ``index.html``), it opens a JavaScript channel and hands it the files of :data:`FRAMES_PATH`, asking for the
+#: next ones at its next animation frame (each ask makes the view hand over what it logged since:
+#: :attr:`RrdStream.on_ask`): a browser is given as many hand-overs as it draws frames, and no more
+LIVE_SCRIPT = """<script>
+(() => {
+  let handle = null;
+  const took = window.isacView = {files: 0, bytes: 0, asks: 0};  // what the tab handed to the viewer
+  Object.defineProperty(window, "_handle", {configurable: true, get: () => handle,
+    set: (h) => { handle = h; feed(h); }});
+  const nextFrame = () => new Promise((r) => requestAnimationFrame(r));
+  async function feed(h) {
+    h.open_channel("isac-live", "isac view (live)");
+    for (;;) {
+      // ask for the files after those taken: the answer waits until there is one; the next ask waits for the
+      // tab's next frame, so that a browser that draws slowly asks (and gets chunks) less often
+      const r = await fetch("%s?from=" + took.files, {cache: "no-store"});
+      if (r.status === 204) break;  // the stream has ended
+      if (!r.ok) { await new Promise((w) => setTimeout(w, 1000)); continue; }
+      const buf = new Uint8Array(await r.arrayBuffer());
+      took.asks += 1;
+      for (let at = 0; buf.length - at >= 4;) {
+        const n = new DataView(buf.buffer, buf.byteOffset + at, 4).getUint32(0, true);
+        h.send_rrd_to_channel("isac-live", buf.subarray(at + 4, at + 4 + n));
+        at += 4 + n;
+        took.files += 1; took.bytes += n;
+      }
+      await nextFrame();
+    }
+  }
+})();
+</script>""" % FRAMES_PATH
 
 #: the cookie the gate gives the browser that came with the token
 COOKIE = "isac_view"
@@ -50,6 +94,11 @@ class RrdStream:
         self.finished = False
         self._loop: asyncio.AbstractEventLoop | None = None
         self._waiters: set[asyncio.Event] = set()
+        #: called (from the gate's thread) when a browser asks for files that are not there yet: the view then
+        #: hands over what it logged since, at once
+        self.on_ask: Any = None
+        #: a browser waits for files (read by the view's pump)
+        self.asked = False
 
     def append(self, data: bytes | None) -> None:
         if data:
@@ -70,7 +119,38 @@ class RrdStream:
         for ev in self._waiters:
             ev.set()
 
-    async def serve(self, request: Any) -> Any:
+    async def answer(self, request: Any) -> Any:
+        """The files from ``?from=N`` on, each after its length (4 bytes, little-endian), once there is one; 204
+        when the stream has ended and all was sent; 400 for a ``from`` that is not a count."""
+        from aiohttp import web
+
+        try:
+            start = int(request.query.get("from", "0"))
+        except ValueError:
+            return web.Response(status=400, text="from= wants the number of files taken\n")
+        if start < 0:
+            return web.Response(status=400, text="from= wants the number of files taken\n")
+        ev = asyncio.Event()
+        self._waiters.add(ev)
+        try:
+            while start >= len(self.chunks) and not self.finished:
+                ev.clear()
+                self.asked = True
+                if self.on_ask is not None:
+                    self.on_ask()
+                await ev.wait()
+        finally:
+            self._waiters.discard(ev)
+        files = self.chunks[start:]
+        if not files:
+            return web.Response(status=204)
+        body = b"".join(len(f).to_bytes(4, "little") + f for f in files)
+        return web.Response(body=body, headers={"Content-Type": "application/octet-stream",
+                                                "Cache-Control": "no-store"})
+
+    async def serve(self, request: Any, *, framed: bool = False) -> Any:
+        """Send every file appended, from the first, then each as it comes (``framed``: each after its length,
+        4 bytes little-endian), until :meth:`finish` or the browser goes."""
         from aiohttp import web
 
         resp = web.StreamResponse(headers={"Content-Type": "application/octet-stream", "Cache-Control": "no-store"})
@@ -82,7 +162,8 @@ class RrdStream:
             while True:
                 ev.clear()
                 while sent < len(self.chunks):
-                    await resp.write(self.chunks[sent])
+                    data = self.chunks[sent]
+                    await resp.write(len(data).to_bytes(4, "little") + data if framed else data)
                     sent += 1
                 if self.finished:
                     break
@@ -98,10 +179,13 @@ class RrdStream:
 class Gate:
     """Serve ``stream`` (:class:`RrdStream`) and ``viewer`` (http://127.0.0.1:port of Rerun's web viewer, whose
     files are passed through) on ``bind:port``, to the holder of ``token`` only; runs on a thread of its own
-    (:meth:`start`, :meth:`close`)."""
+    (:meth:`start`, :meth:`close`). ``live``: the viewer follows the stream (:data:`LIVE_SCRIPT`); else the viewer
+    plays it from the start, with its time slider."""
 
-    def __init__(self, *, token: str, viewer: str, stream: RrdStream, bind: str = "127.0.0.1", port: int = 0):
+    def __init__(self, *, token: str, viewer: str, stream: RrdStream, bind: str = "127.0.0.1", port: int = 0,
+                 live: bool = True):
         self.token, self.viewer, self.stream = token, viewer.rstrip("/"), stream
+        self.live = live
         self.bind, self.port = bind, port
         self.refused = 0  # requests refused (a figure for the tests)
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -183,13 +267,17 @@ class Gate:
             self.refused += 1
             return web.Response(status=403, text=REFUSED)
         if "token" in request.query and request.method == "GET" and request.path == "/":
-            # the token becomes the cookie, and the viewer's page is opened on the gate's own stream
-            target = "/?url=" + quote(f"http://{request.host}{STREAM_PATH}", safe="")
+            # the token becomes the cookie, and the viewer's page is opened on the gate's own stream: a live one
+            # by the page's script, a replay by URL
+            target = ("/?hide_welcome_screen" if self.live
+                      else "/?url=" + quote(f"http://{request.host}{STREAM_PATH}", safe=""))
             resp = web.HTTPFound(target)
             resp.set_cookie(COOKIE, self.token, httponly=True, samesite="Strict", path="/")
             return resp
         if request.path == STREAM_PATH:
             return await self.stream.serve(request)
+        if request.path == FRAMES_PATH:
+            return await self.stream.answer(request)
         return await self._forward(request, self.viewer)
 
     async def _forward(self, request: Any, upstream: str) -> Any:
@@ -210,6 +298,10 @@ class Gate:
                     resp.headers.add(k, v)
             # the page may fetch from the gate only: no data leaves for another host, no usage report either
             resp.headers["Content-Security-Policy"] = "connect-src 'self'"
+            if self.live and request.path in ("/", "/index.html") and up.status == 200 \
+                    and "text/html" in up.headers.get("Content-Type", "") and "content-encoding" not in up.headers:
+                await self._html_with_script(request, resp, await up.read())
+                return resp
             await resp.prepare(request)
             async for chunk in up.content.iter_any():
                 await resp.write(chunk)
@@ -219,3 +311,14 @@ class Gate:
         finally:
             up.release()
         return resp
+
+    @staticmethod
+    async def _html_with_script(request: Any, resp: Any, body: bytes) -> None:
+        """The viewer's ``index.html`` with :data:`LIVE_SCRIPT` at its end (it runs as the document is read,
+        before the viewer has started and set its handle)."""
+        html = body.decode("utf-8")
+        at = html.rfind("</body>")
+        html = html[:at] + LIVE_SCRIPT + html[at:] if at >= 0 else html + LIVE_SCRIPT
+        await resp.prepare(request)
+        await resp.write(html.encode("utf-8"))
+        await resp.write_eof()

@@ -6,8 +6,9 @@ by forward kinematics from the joint angles); :class:`ViewFeed` takes ``(key, en
 recording scrubs as it was lived).
 
 Entities: ``world/...`` the arm, the work surface, the marks laid on it and the plan's tool path in 3-D;
-``surface/<layer>/...`` each layer of marks flat (surface mm, y up the surface drawn up); ``joints/<name>`` the
-joint angles, ``tracking/...`` the joint tracking error and the contact force; ``status/agents``,
+``surface/<layer>/...`` each layer of marks flat (surface mm, y up the surface drawn up); ``joints`` the
+joint angles, ``tracking`` the joint tracking error (mrad) and the contact force (N), ``latent/<name>`` the
+motion model's latent trajectories of the plans (``plan/latent``); ``status/agents``,
 ``status/topics`` and ``log/...`` the agents, the blackboard's rates, the commands, answers and errors.
 """
 
@@ -19,14 +20,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BodyScene", "ViewFeed", "blueprint", "ARM_HZ", "SERIES_HZ"]
+__all__ = ["BodyScene", "ViewFeed", "blueprint", "ARM_HZ", "SERIES_HZ", "LIVE_SERIES_WINDOW_S", "TRACKING_SERIES"]
 
 #: the most arm poses a second logged (the simulator's 500 Hz decimated on the sender's clock)
 ARM_HZ = 30.0
+#: the series of the ``tracking`` entity, in the order its scalars are logged
+TRACKING_SERIES = ["joint error (mrad)", "contact force (N)"]
 #: the most samples a second of each time series
 SERIES_HZ = 50.0
-#: the live view's playback speed: its cursor catches up with the newest data and stays there
-LIVE_PLAYBACK_SPEED = 100.0
+#: the live view's time series show this many seconds before the time cursor (a plot of the whole session
+#: costs the browser more each frame as the session grows)
+LIVE_SERIES_WINDOW_S = 20.0
 #: how often the table of topics' rates is rewritten, s of the senders' clock
 RATES_EVERY_S = 2.0
 #: a pose or sample that has not changed is logged again only after this long, s (an arm at rest costs the
@@ -45,12 +49,36 @@ _PLAN_TOUCH = (40, 150, 255, 255)
 _PLAN_AIR = (120, 200, 255, 120)
 
 
+def _posed(cls_name: str) -> Any:
+    def make(**kw: Any) -> Any:
+        import rerun as rr
+
+        return getattr(rr, cls_name).from_fields(**kw)
+    return make
+
+
+#: MuJoCo's primitive geom types, by the batch of ``world/arm`` that draws them when they move
+_KIND = {4: "ellipsoids", 2: "ellipsoids", 3: "capsules", 5: "cylinders", 6: "boxes"}  # mjtGeom values
+_KIND_POSED = {"ellipsoids": _posed("Ellipsoids3D"), "cylinders": _posed("Cylinders3D"), "boxes": _posed("Boxes3D")}
+
+
 def _rgba(rgba: np.ndarray) -> tuple[int, int, int, int]:
     return tuple(int(round(255 * float(v))) for v in rgba)  # type: ignore[return-value]
 
 
 class BodyScene:
-    """The body's geometry and forward kinematics, in MuJoCo's own model of it (the view's private copy)."""
+    """The body's geometry and forward kinematics, in MuJoCo's own model of it (the view's private copy).
+
+    The fixed geoms are logged once, each an entity under ``world/fixed``. The moving ones (a joint anywhere up
+    their body's tree) are one entity, ``world/arm``: one batch of primitives per kind whose sizes and colours are
+    logged once and whose poses in the world (and the tool's tip) are logged together at each pose
+    (:meth:`log_pose`). The viewer takes in a stream one chunk per entity and hand-over, and a software renderer
+    on a loaded machine takes ~10 chunks a second: one entity for the moving arm, not one per link. (A moving
+    mesh geom is not drawn: the bodies drawn so far have none.)
+    """
+
+    #: the entity of the moving geoms and the tool's tip
+    ARM = "world/arm"
 
     def __init__(self, body: Any):
         import mujoco
@@ -63,8 +91,14 @@ class BodyScene:
         m = self.physics.model
         self.model, self.data = m, self.physics.data
         self.joint_names = list(body.joints)
-        # bodies that move (a joint anywhere up their tree): their poses are logged each frame
-        self.moving = [i for i in range(1, m.nbody) if self._moves(i)]
+        self._moving_bodies = {i for i in range(1, m.nbody) if self._moves(i)}
+        # the visible moving geoms, by the Rerun kind that draws them (Capsules3D, ...)
+        self._moving: dict[str, list[int]] = defaultdict(list)
+        for g in self._visible_geoms():
+            if int(m.geom_bodyid[g]) in self._moving_bodies:
+                kind = _KIND.get(int(m.geom_type[g]))
+                if kind is not None:
+                    self._moving[kind].append(g)
         surface = body.surface()
         self.surface_size_mm = tuple(float(v) for v in surface.size_mm)
         self.surface_origin, self.surface_rotation = self.physics.surface_placement()
@@ -77,38 +111,61 @@ class BodyScene:
             i = int(m.body_parentid[i])
         return False
 
-    def body_path(self, i: int) -> str:
-        name = self.model.body(i).name or f"body{i}"
-        return f"world/arm/{name}" if i in self.moving else "world/fixed"
+    def _visible_geoms(self) -> list[int]:
+        m = self.model
+        out = []
+        for g in range(m.ngeom):
+            rgba = self._colour(g)
+            if rgba[3] > 0 and m.geom_group[g] < 3 and np.any(m.geom_size[g] > 0):
+                out.append(g)
+        return out
+
+    def _colour(self, g: int) -> tuple[int, int, int, int]:
+        m = self.model
+        return _rgba(m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g])
 
     def log_static(self, rec: Any) -> None:
-        """Every visible geom, once: a primitive under its body's entity, at its pose in that body."""
+        """Every visible geom, once: a fixed one at its pose in the world, a moving one's size and colour in
+        :attr:`ARM`'s batches (their poses come with each :meth:`log_pose`)."""
         import rerun as rr
 
         m, mj = self.model, self.mujoco
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        for g in range(m.ngeom):
-            size = m.geom_size[g]
-            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
-            if rgba[3] == 0 or m.geom_group[g] >= 3 or not np.any(size > 0):
+        mj.mj_forward(m, self.data)
+        for g in self._visible_geoms():
+            if int(m.geom_bodyid[g]) in self._moving_bodies:
                 continue
-            colour = _rgba(rgba)
-            b = int(m.geom_bodyid[g])
-            path = f"{self.body_path(b)}/{m.geom(g).name or f'geom{g}'}"
-            if b in self.moving:
-                pos, quat = m.geom_pos[g], m.geom_quat[g]
-            else:  # fixed geoms: their pose in the world, once (the world body and what is welded to it)
-                self.mujoco.mj_forward(m, self.data)
-                pos = self.data.geom_xpos[g]
-                quat = np.zeros(4)
-                mj.mju_mat2Quat(quat, self.data.geom_xmat[g])
-            rec.log(path, rr.Transform3D(translation=pos.tolist(),
+            path = f"world/fixed/{m.geom(g).name or f'geom{g}'}"
+            quat = np.zeros(4)
+            mj.mju_mat2Quat(quat, self.data.geom_xmat[g])
+            rec.log(path, rr.Transform3D(translation=self.data.geom_xpos[g].tolist(),
                                          quaternion=rr.Quaternion(xyzw=[*quat[1:].tolist(), float(quat[0])])),
                     static=True)
-            shape = self._primitive(int(m.geom_type[g]), size, colour, g)
+            shape = self._primitive(int(m.geom_type[g]), m.geom_size[g], self._colour(g), g)
             if shape is not None:
                 rec.log(path, shape, static=True)
+        shapes = [self._moving_shapes(kind, gs) for kind, gs in self._moving.items()]
+        shapes.append(rr.Points3D.from_fields(radii=[0.004], colors=[(255, 120, 0, 255)]))  # the tool's tip
+        rec.log(self.ARM, *shapes, static=True)
         self.log_surface_frame(rec)
+
+    def _moving_shapes(self, kind: str, gs: list[int]) -> Any:
+        """The sizes and colours of the moving geoms ``gs``, of one Rerun ``kind``."""
+        import rerun as rr
+
+        m = self.model
+        size = m.geom_size[gs]
+        colours = [self._colour(g) for g in gs]
+        if kind == "capsules":
+            return rr.Capsules3D.from_fields(lengths=2 * size[:, 1], radii=size[:, 0], colors=colours)
+        if kind == "cylinders":
+            return rr.Cylinders3D.from_fields(lengths=2 * size[:, 1], radii=size[:, 0], colors=colours,
+                                              fill_mode="solid")
+        if kind == "boxes":
+            return rr.Boxes3D.from_fields(half_sizes=size, colors=colours, fill_mode="solid")
+        half = np.array([[v[0]] * 3 if int(m.geom_type[g]) == self.mujoco.mjtGeom.mjGEOM_SPHERE else v
+                         for g, v in zip(gs, size)])
+        return rr.Ellipsoids3D.from_fields(half_sizes=half, colors=colours, fill_mode="solid")
 
     def _primitive(self, kind: int, size: np.ndarray, colour: tuple[int, ...], g: int) -> Any:
         import rerun as rr
@@ -138,6 +195,30 @@ class BodyScene:
                              albedo_factor=colour)
         return None
 
+    def log_pose(self, rec: Any, q: list[float]) -> None:
+        """The moving geoms' poses in the world and the tool's tip at joint angles ``q``: one row of
+        :attr:`ARM`."""
+        import rerun as rr
+
+        d = self.data
+        d.qpos[: len(q)] = q
+        self.mujoco.mj_kinematics(self.model, d)
+        rows = []
+        for kind, gs in self._moving.items():
+            pos = d.geom_xpos[gs]
+            mats = d.geom_xmat[gs].reshape(-1, 3, 3)
+            quats = np.zeros((len(gs), 4))  # MuJoCo's wxyz, then Rerun's xyzw
+            for i, g in enumerate(gs):
+                self.mujoco.mju_mat2Quat(quats[i], d.geom_xmat[g])
+            quats = quats[:, [1, 2, 3, 0]]
+            if kind == "capsules":  # Rerun's capsule starts at its translation: MuJoCo's is centred
+                start = pos - mats[:, :, 2] * self.model.geom_size[gs][:, 1:2]
+                rows.append(rr.Capsules3D.from_fields(translations=start, quaternions=quats))
+            else:
+                rows.append(_KIND_POSED[kind](centers=pos, quaternions=quats))
+        rows.append(rr.Points3D.from_fields(positions=[d.site_xpos[self.physics._tool_site].tolist()]))
+        rec.log(self.ARM, *rows)
+
     def log_surface_frame(self, rec: Any) -> None:
         """The work surface's outline in its flat views (surface mm, drawn with y up)."""
         import rerun as rr
@@ -145,21 +226,6 @@ class BodyScene:
         W, H = self.surface_size_mm
         rec.log("surface", rr.LineStrips2D([[[0, 0], [W, 0], [W, H], [0, H], [0, 0]]], colors=[(90, 90, 90, 255)],
                                            radii=[0.4]), static=True)
-
-    def pose(self, q: list[float]) -> list[tuple[str, list[float], list[float]]]:
-        """``(entity, translation, quaternion xyzw)`` of each moving body at joint angles ``q``."""
-        d = self.data
-        d.qpos[: len(q)] = q
-        self.mujoco.mj_kinematics(self.model, d)
-        out = []
-        for i in self.moving:
-            w, x, y, z = (float(v) for v in d.xquat[i])
-            out.append((self.body_path(i), d.xpos[i].tolist(), [x, y, z, w]))
-        return out
-
-    def tool_tip(self) -> list[float]:
-        """Where the tool is after the last :meth:`pose` (world m)."""
-        return self.physics.data.site_xpos[self.physics._tool_site].tolist()
 
     def to_world(self, pts_mm: np.ndarray) -> np.ndarray:
         """Surface mm (n, 2) to world m (n, 3), lifted by :data:`MARKS_LIFT_M`."""
@@ -186,6 +252,10 @@ class ViewFeed:
         self._last_q_t = 0.0
         self._next_series: dict[str, float] = defaultdict(float)
         self._setpoint: tuple[float, np.ndarray] | None = None
+        self._force = float("nan")  # the latest contact force, N
+        # latent trajectories of the plans handed over, not yet logged: (entity, times s since the epoch, z)
+        self._latent: list[tuple[str, np.ndarray, np.ndarray]] = []
+        self._latent_named: set[str] = set()
         # marks: (observer, layer) -> generation, runs (lists of points mm)
         self._marks: dict[tuple[str, str], tuple[int, list[list[list[float]]]]] = {}
         self.layers: list[str] = []
@@ -212,17 +282,17 @@ class ViewFeed:
         kind = env.kind
         if kind == "joint_state" and rel == "sensor/joint_state":
             self._joints(t, payload)
+            self._latent_until(t)
         elif kind == "setpoint":
             self._setpoint = (t, np.asarray(payload.q, float))
         elif kind == "force" and rel == "sensor/force":
-            moving = payload.contact or t - self._last_q_t < 0.5  # the arm moved within the last half second
-            if t >= self._next_series["force"]:
-                self._next_series["force"] = t + (1.0 / SERIES_HZ if moving else UNCHANGED_EVERY_S)
-                rec.log("tracking/contact_force_n", rr.Scalars(float(payload.contact_force)))
+            self._force = float(payload.contact_force)  # logged with the next joint angles
         elif kind == "marks":
             self._marks_of(payload)
         elif kind == "plan_path":
             self._plan(payload)
+        elif kind == "plan_latent":
+            self._latent_of(t, payload)
         elif kind == "executive_state":
             self.executive = payload.model_dump()
             self._agent_doing("executive", payload.state + (f" ({payload.command})" if payload.command and
@@ -250,44 +320,54 @@ class ViewFeed:
         self._last_q, self._last_q_t = qa, t
         if t >= self._next_arm:
             self._next_arm = t + 1.0 / ARM_HZ
-            for path, xyz, quat in self.scene.pose(q):
-                self.rec.log(path, rr.Transform3D(translation=xyz, quaternion=rr.Quaternion(xyzw=quat)))
-            self.rec.log("world/tool_tip", rr.Points3D([self.scene.tool_tip()], radii=[0.004],
-                                                       colors=[(255, 120, 0, 255)]))
+            self.scene.log_pose(self.rec, q)
         if t >= self._next_series["joints"]:
             self._next_series["joints"] = t + 1.0 / SERIES_HZ
             self.rec.log("joints", rr.Scalars(q))
             sp = self._setpoint
+            err = float("nan")  # no setpoint to compare with: a gap in the plot
             if sp is not None and t - sp[0] <= SETPOINT_FRESH_S and len(sp[1]) == len(q):
-                err = float(np.abs(sp[1] - np.asarray(q)).max())
-                self.rec.log("tracking/joint_error_mrad", rr.Scalars(1e3 * err))
+                err = 1e3 * float(np.abs(sp[1] - np.asarray(q)).max())
+            # one entity, two series: one chunk per hand-over, not two
+            self.rec.log("tracking", rr.Scalars([err, self._force]))
 
     # -- the work: marks and the plan ------------------------------------------------------------------
     def _marks_of(self, m: Any) -> None:
+        """Log the runs ``m`` adds to or extends, each run its own entity (``.../marks/<index>``, in the flat view
+        and in 3-D): a message costs the viewer only what is new in it, not the whole layer again. A new
+        generation (a clear: a new sheet) clears the layer's entities first."""
         import rerun as rr
 
         k = (m.observer, m.layer)
         gen, runs = self._marks.get(k, (-1, []))
+        flat_root, world_root = f"surface/{m.layer}/marks", f"world/marks/{m.observer}/{m.layer}"
         if gen != m.generation:
+            if gen >= 0:
+                self.rec.log(flat_root, rr.Clear(recursive=True))
+                self.rec.log(world_root, rr.Clear(recursive=True))
             gen, runs = m.generation, []
+        if m.layer not in self.layers:
+            self.layers.append(m.layer)
+            if self.on_new_layer is not None:
+                self.on_new_layer(list(self.layers))
+        colour = _MARK_COLOURS[self.layers.index(m.layer) % len(_MARK_COLOURS)]
+        touched = []
         for run in m.runs:
             while len(runs) <= run.index:
                 runs.append([])
             pts = runs[run.index]
             del pts[run.start:]
             pts.extend(run.points)
+            touched.append(run.index)
         self._marks[k] = (gen, runs)
-        if m.layer not in self.layers:
-            self.layers.append(m.layer)
-            if self.on_new_layer is not None:
-                self.on_new_layer(list(self.layers))
-        colour = _MARK_COLOURS[self.layers.index(m.layer) % len(_MARK_COLOURS)]
-        strips = [np.asarray(r, float) for r in runs if len(r) >= 1]
-        strips = [np.vstack([s, s]) if len(s) == 1 else s for s in strips]
-        self.rec.log(f"surface/{m.layer}/marks", rr.LineStrips2D([self.scene.flat(s) for s in strips],
-                                                                  colors=[colour], radii=[0.6]))
-        self.rec.log(f"world/marks/{m.observer}/{m.layer}",
-                     rr.LineStrips3D([self.scene.to_world(s) for s in strips], colors=[colour], radii=[0.0006]))
+        for i in sorted(set(touched)):
+            if not runs[i]:
+                continue
+            s = np.asarray(runs[i], float)
+            s = np.vstack([s, s]) if len(s) == 1 else s
+            self.rec.log(f"{flat_root}/{i}", rr.LineStrips2D([self.scene.flat(s)], colors=[colour], radii=[0.6]))
+            self.rec.log(f"{world_root}/{i}", rr.LineStrips3D([self.scene.to_world(s)], colors=[colour],
+                                                               radii=[0.0006]))
         self.marks_logged.append((float(m.t_seen), time.time()))
 
     def _plan(self, p: Any) -> None:
@@ -306,6 +386,36 @@ class ViewFeed:
         flat = [self.scene.flat(self.scene.to_surface(s)) for s, (a, _) in zip(strips, pieces) if touch[a]]
         self.rec.log("surface/plan", rr.LineStrips2D(flat, colors=[(40, 150, 255, 160)], radii=[0.35]))
         self.rec.log("log/commands", rr.TextLog(f"plan {p.id}: {p.words} ({len(tip)} points)", level="DEBUG"))
+
+    def _latent_of(self, t: float, p: Any) -> None:
+        """A plan's latent trajectories, each on ``latent/<name>``: kept, and logged sample by sample as the arm's
+        joint angles reach their times (:meth:`_latent_until`), on the timeline from the plan's hand-over ``t``
+        (the routine loop starts it then): no data in the view's future, which its cursor would follow."""
+        import rerun as rr
+
+        for tr in p.tracks:
+            path = f"latent/{tr.name}"
+            z = np.asarray(tr.z, float)
+            if path not in self._latent_named:
+                self._latent_named.add(path)
+                self.rec.log(path, rr.SeriesLines(names=[f"{tr.name}: z{j + 1}" for j in range(z.shape[1])]),
+                             static=True)
+            self._latent.append((path, t + np.asarray(tr.t, float), z))
+        self._latent_until(t)
+
+    def _latent_until(self, t: float) -> None:
+        """Log the kept latent samples whose time has come (``t``, the sender's clock)."""
+        import rerun as rr
+
+        left = []
+        for path, ts, z in self._latent:
+            n = int(np.searchsorted(ts, t, side="right"))
+            if n:
+                self.rec.send_columns(path, indexes=[rr.TimeColumn("time", timestamp=ts[:n])],
+                                      columns=rr.Scalars.columns(scalars=z[:n]))
+            if n < len(ts):
+                left.append((path, ts[n:], z[n:]))
+        self._latent = left
 
     # -- the group ------------------------------------------------------------------------------------
     def _event(self, e: Any, source: str) -> None:
@@ -360,8 +470,9 @@ class ViewFeed:
         for name in sorted(self.agents):
             a = self.agents[name]
             alive = {True: "yes", False: "**no**", None: "seen"}[a.get("alive")]
-            lines.append(f"| {name} | {alive} | {a.get('state') or ''} | {a.get('restarts', '')} | "
-                         f"{a.get('pid') or ''} | {a.get('doing') or ''} |")
+            # no empty cell: the viewer's markdown drew a table with one as its header alone
+            cells = [name, alive, a.get("state"), a.get("restarts"), a.get("pid"), a.get("doing")]
+            lines.append("| " + " | ".join("-" if c is None or c == "" else str(c) for c in cells) + " |")
         self.rec.log("status/agents", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
     def _count(self, rel: str, t: float) -> None:
@@ -382,6 +493,26 @@ class ViewFeed:
             self.rec.log("status/topics", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
 
+def _time_panel(*, replay: bool) -> Any:
+    """The time panel: a replay's open on its slider, played from the start; a live view's collapsed (the live
+    view's source is one the viewer follows: :data:`isac_arch.view._gate.LIVE_SCRIPT`)."""
+    import rerun.blueprint as rrb
+
+    if replay:
+        return rrb.TimePanel(state="expanded", timeline="time", playback_speed=1.0)
+    return rrb.TimePanel(state="collapsed", timeline="time")
+
+
+def _series(name: str, origin: str, *, replay: bool) -> Any:
+    import rerun.blueprint as rrb
+
+    if replay:
+        return rrb.TimeSeriesView(name=name, origin=origin)
+    return rrb.TimeSeriesView(name=name, origin=origin, time_ranges=[rrb.VisibleTimeRange(
+        "time", start=rrb.TimeRangeBoundary.cursor_relative(seconds=-LIVE_SERIES_WINDOW_S),
+        end=rrb.TimeRangeBoundary.cursor_relative())])
+
+
 def blueprint(layers: list[str], *, replay: bool = False) -> Any:
     """The view's layout: the arm in 3-D beside the flat surface (one view per layer of marks), the time series
     under them, the agents, topics and logs on the right; a replay's time panel (its slider) open."""
@@ -395,8 +526,9 @@ def blueprint(layers: list[str], *, replay: bool = False) -> Any:
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Horizontal(rrb.Spatial3DView(name="arm", origin="world"), *flats, column_shares=[2] + [1] * len(flats)),
-                rrb.Horizontal(rrb.TimeSeriesView(name="joint angles (rad)", origin="joints"),
-                               rrb.TimeSeriesView(name="tracking", origin="tracking")),
+                rrb.Horizontal(_series("joint angles (rad)", "joints", replay=replay),
+                               _series("tracking", "tracking", replay=replay),
+                               _series("latent trajectory z(t)", "latent", replay=replay)),
                 row_shares=[3, 2]),
             rrb.Vertical(
                 rrb.TextDocumentView(name="agents", origin="status/agents"),
@@ -404,9 +536,7 @@ def blueprint(layers: list[str], *, replay: bool = False) -> Any:
                 rrb.TextDocumentView(name="topics", origin="status/topics"),
                 row_shares=[3, 3, 2]),
             column_shares=[3, 1]),
-        # live: played fast, the cursor reaches the newest data at once and waits there for more (it follows)
-        rrb.TimePanel(state="expanded" if replay else "collapsed", timeline="time",
-                      playback_speed=1.0 if replay else LIVE_PLAYBACK_SPEED),
+        _time_panel(replay=replay),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         collapse_panels=True,

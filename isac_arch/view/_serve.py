@@ -22,14 +22,18 @@ from pathlib import Path
 from typing import Any
 
 from ._gate import Gate, RrdStream
-from ._scene import BodyScene, ViewFeed, blueprint
+from ._scene import TRACKING_SERIES, BodyScene, ViewFeed, blueprint
 
 __all__ = ["View", "feed_live", "feed_recording", "ViewError"]
 
 _TRACE = bool(os.environ.get("ISAC_VIEW_TRACE"))
-#: the most times a second the recording's new bytes are handed to the browsers (after a message came): each
-#: hand-over is one whole RRD file of the SDK's (header, chunks, footer), so fewer are lighter on the browser
-PUMP_HZ = 10.0
+#: the times a second the recording's new bytes are handed over when no browser asks for them (a browser's
+#: page asks at each of its frames, and is answered at once: :data:`isac_arch.view._gate.LIVE_SCRIPT`). Each
+#: hand-over is one whole RRD file of the SDK's (header, one chunk per entity that changed, footer), and the
+#: viewer takes in ~10 ms of messages a frame (Rerun's ``receive_messages``): at the 1 frame a second of a
+#: software renderer on a loaded machine, hand-overs faster than its frames were more chunks than it took in
+#: (it fell behind the arm by more each second)
+PUMP_HZ = 1.0
 
 
 class ViewError(RuntimeError):
@@ -69,8 +73,12 @@ class View:
             raise ViewError("the view needs Rerun: pip install 'isac-arch[view]' (rerun-sdk, aiohttp)") from None
         self.replay = replay
         self.token = token or secrets.token_urlsafe(24)
+        # chunks are made at each hand-over only (its read flushes the batcher): one chunk per entity and
+        # hand-over, however long between two (a tick or a size would cut more, which the viewer pays for)
         self.rec = rr.RecordingStream(name, recording_id=f"isac-view-{robot}-{secrets.token_hex(6)}",
-                                      batcher_config=rr.ChunkBatcherConfig.DEFAULT())
+                                      batcher_config=rr.ChunkBatcherConfig(flush_tick=3600.0,
+                                                                           flush_num_bytes=256 << 20,
+                                                                           flush_num_rows=1 << 20))
         self.rec.set_log_time_enabled(False)  # one timeline, "time": the senders' clock
         self._bytes = self.rec.binary_stream()
         self.stream = RrdStream()
@@ -81,7 +89,7 @@ class View:
         except RuntimeError as exc:
             raise ViewError(f"Rerun's viewer could not be served on loopback: {exc}") from None
         self.gate = Gate(token=self.token, viewer=f"http://127.0.0.1:{web_port}", stream=self.stream, bind=bind,
-                         port=port)
+                         port=port, live=not replay)
         try:
             self.gate.start()
         except OSError as exc:
@@ -94,6 +102,7 @@ class View:
         self.rec.send_blueprint(blueprint([], replay=replay), make_active=True)
         self.scene.log_static(self.rec)
         self.rec.log("joints", rr.SeriesLines(names=list(body.joints)), static=True)
+        self.rec.log("tracking", rr.SeriesLines(names=TRACKING_SERIES), static=True)
         self.feed.log_agents()
         self.pump(force=True)
 
@@ -102,12 +111,15 @@ class View:
         return self.gate.url
 
     def pump(self, *, force: bool = False) -> None:
-        """Hand what was logged since to the browsers: at most :data:`PUMP_HZ` times a second (``force``: now,
-        all of it)."""
+        """Hand what was logged since to the browsers: when one asked for it, else at most :data:`PUMP_HZ` times a
+        second (``force``: now)."""
         now = time.monotonic()
-        if force or now >= self._next_pump:
+        if force or self.stream.asked or now >= self._next_pump:
             self._next_pump = now + 1.0 / PUMP_HZ
-            self.stream.append(self._bytes.read(flush=True))
+            data = self._bytes.read(flush=True)
+            if data:
+                self.stream.asked = False
+                self.stream.append(data)
 
     def close(self) -> None:
         if _TRACE and self.feed.marks_logged:
@@ -132,6 +144,7 @@ def feed_live(view: View, bb: Any, stop: threading.Event) -> None:
     robot = bb.robot
     inbox: queue.Queue = queue.Queue()  # unbounded: a full one would block Zenoh's callback
     view.wake = lambda: inbox.put(None)  # type: ignore[attr-defined]
+    view.stream.on_ask = view.wake  # a browser asks: the thread hands over what it logged (at its next message)
     bb.subscribe(f"{K.ROOT}/{robot}/**", inbox)
     alive_prefix = K.key(robot, "alive", agent="")
 
@@ -143,7 +156,8 @@ def feed_live(view: View, bb: Any, stop: threading.Event) -> None:
     _ask_agents(view, bb, inbox)
     while not stop.is_set():
         item = inbox.get()
-        if item is None:
+        if item is None:  # woken: to stop, or a browser asked for what was logged
+            view.pump()
             continue
         if isinstance(item, tuple) and item[0] == "alive":
             view.feed.set_alive(item[1], item[2])

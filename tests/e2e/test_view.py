@@ -147,17 +147,20 @@ def _flat(x) -> list[float]:
 
 
 def _check_what_is_shown(rrd: dict[str, list], agents: list[str], *, alive: bool) -> None:
-    # the arm moved: the hand's pose took many values (the arm at rest sends none twice)
-    hand = [k for k in rrd if k.startswith("/world/arm/") and k.count("/") == 3]
-    assert hand, sorted(rrd)[:40]
-    poses = {tuple(np.round(_flat(v), 4)) for k in hand for v in _column(rrd[k], "translation")}
+    # the arm moved: its moving geoms (one entity) took many poses (the arm at rest sends none twice)
+    assert "/world/arm" in rrd, sorted(rrd)[:40]
+    poses = {tuple(np.round(_flat(v), 4)) for v in _column(rrd["/world/arm"], "Ellipsoids3D:centers")}
     assert len(poses) >= 10, f"the arm's links took {len(poses)} poses"
-    # marks appeared on the surface, in the flat view and in 3-D: the 1's stroke, tens of points
-    flat = [k for k in rrd if k.startswith("/surface/") and k.endswith("/marks")]
-    assert flat, sorted(rrd)
+    # marks appeared on the surface, in the flat view and in 3-D (each run of ink its own entity): the 1's
+    # stroke, tens of points
+    flat = [k for k in rrd if k.startswith("/surface/") and "/marks/" in k]
+    assert flat and any(k.startswith("/world/marks/") for k in rrd), sorted(rrd)
     points = max(len(_flat(v)) // 2 for k in flat for v in _column(rrd[k], "strips"))
     assert points >= 20, f"{points} points of marks"
     assert "/world/plan" in rrd and "/surface/plan" in rrd
+    # the motion model's latent trajectory of the plan, as a time series: the 1's (two dimensions)
+    z = [v for v in _column(rrd.get("/latent/1", []), "Scalars:scalars")]
+    assert len(z) >= 10 and all(len(v) == 2 for v in z), (sorted(k for k in rrd if "latent" in k), z[:3])
     # every agent listed (alive, in a live view; having spoken, in a recording)
     docs = _column(rrd["/status/agents"], "text")
     last = docs[-1]
@@ -205,7 +208,7 @@ def test_the_view_shows_the_group_writing_to_the_token_holder_only_live_and_repl
         try:
             base, token = url.split("/?token=")
             # refused without the token, or with another: the page, the viewer's program, the data
-            for path in ("/", "/live.rrd", "/re_viewer_bg.wasm", "/?token=" + "x" * len(token)):
+            for path in ("/", "/live.rrd", "/live.frames?from=0", "/re_viewer_bg.wasm", "/?token=" + "x" * len(token)):
                 status, body = _get(base + path)
                 assert status == 403 and body.decode().startswith("refused:"), (path, status, body[:200])
             status, _ = _get(base + "/live.rrd", cookie="isac_view=" + token[:-1] + "A")
@@ -222,13 +225,13 @@ def test_the_view_shows_the_group_writing_to_the_token_holder_only_live_and_repl
                     page.goto(base + "/")
                     assert "refused:" in page.content()
                     refused = _screenshot(page, shots / "view-refused.png")
-                    with page.expect_request(lambda r: r.url.endswith("/live.rrd"), timeout=120e3 * patience()):
-                        page.goto(url)
-                    assert "url=" in page.url and "token" not in page.url  # the token became the cookie
+                    with page.expect_request(lambda r: "/live.frames?from=" in r.url, timeout=120e3 * patience()):
+                        page.goto(url)  # the live page asks for the view's files (its script)
+                    assert "token" not in page.url  # the token became the cookie
                     g.cli("say", "write one")
                     # the viewer drew the view's layout, which came in the stream through the gate (its panels'
-                    # names, read back from the screenshot by tesseract)
-                    panels = ("surface", "agents", "commands and answers", "angles")
+                    # names, read back from the screenshot by tesseract), and the agents' table (a row's name)
+                    panels = ("surface", "agents", "commands and answers", "angles", "actuator")
                     seen = [""]
 
                     def drawn() -> bool:
@@ -236,9 +239,11 @@ def test_the_view_shows_the_group_writing_to_the_token_holder_only_live_and_repl
                         return all(p in seen[0] for p in panels)
 
                     g.wait_until(drawn, 120, "the view's panels drawn")
+                    took = page.evaluate("() => window.isacView")
                 finally:
                     browser.close()
             assert not any(p in _text(refused) for p in panels), _text(refused)  # the refusal shows none of it
+            assert took["files"] >= 1, took  # what the page handed to the viewer, through its channel
             _stop(rec)
             g.wait_until(lambda: _has_marks(tmp_path / "live.rrd"), 60, "marks in the view's stream")
             _check_what_is_shown(_read_rrd(tmp_path / "live.rrd"), agents, alive=True)
@@ -266,5 +271,5 @@ def test_the_view_shows_the_group_writing_to_the_token_holder_only_live_and_repl
 
 def _has_marks(path: Path) -> bool:
     rrd = _read_rrd(path)
-    return any(k.startswith("/surface/") and k.endswith("/marks") and len(v) > 1 for k, v in rrd.items()) and \
+    return any(k.startswith("/surface/") and "/marks/" in k for k in rrd) and \
         any("answer" in str(t) for t in _column(rrd.get("/log/commands", []), "text"))

@@ -412,8 +412,10 @@ class HandwritingSkill(Skill):
                                         np.asarray(context["q"], float))
         self._check_fits(XYZ, digits, goal, context, page, band, x_free)
         force = self._pen_force(T, XYZ, self._press_profile(T, XYZ, pen), R)
+        latent = [{"name": lab, "t": (t0 - T[0] + p.t).tolist(), "z": p.z.tolist()}
+                  for lab, p, t0 in zip(labels, paths, self._starts) if p.z is not None]
         return Plan(t=T - T[0], q=Q, tip=o + (XYZ / 1000.0) @ R.T, tool_contact=pen, force=force,
-                    meta={"digits": digits, "labels": labels})
+                    meta={"digits": digits, "labels": labels}, latent=latent)
 
     # ------------------------------------------------------------------- generation: the line's layout
     def _line_start(self, band: list[float], x_free: float | None, context: dict[str, Any]) -> tuple[float, str]:
@@ -467,8 +469,9 @@ class HandwritingSkill(Skill):
         tg, Y, pen_g, tq = self._trim(tg, Y, pen_g, duration, t[-1] - t[0])
         if self.max_accel_m_s2 > 0:
             tg, Y, pen_g, tq = _limit_acceleration(tg, Y, pen_g, tq, self.max_accel_m_s2 * 1000.0, self.plan_hz)
+        z = self.motion_model(model).latent(t)  # the GP's mean z(t), eq. (19)-(20), at the regenerated times
         return _DigitPath(t=tg, xyz=Y, pen=pen_g, q=_joint_reference(tq, t, theta),
-                          demo_duration_s=float(t[-1] - t[0]))
+                          demo_duration_s=float(t[-1] - t[0]), z=_joint_reference(tq, t, z))
 
     def _generate(self, model: StoredModel, t: np.ndarray, xyz: np.ndarray, pen: np.ndarray, page: dict[str, Any],
                   start: np.ndarray, scale: float, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -580,6 +583,7 @@ class HandwritingSkill(Skill):
             Where the pen should be on the paper (bool).
         """
         hz = self.plan_hz
+        self._starts: list[float] = []  # each digit's start on the plan's clock (its latent track's)
         segs_t, segs_xyz, segs_q, segs_pen = [], [], [], []  # noqa: E702
         t_now, p_now, v_now, q_ref = 0.0, p0.copy(), None, q0
         for d in paths:
@@ -589,6 +593,7 @@ class HandwritingSkill(Skill):
             # step, with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
             segs_q.append(_blend_reference(q_ref, d.q[0], len(tr_t)))
             t_now = tr_t[-1] + 1.0 / hz if len(tr_t) else t_now
+            self._starts.append(t_now)
             segs_t.append(t_now + d.t); segs_xyz.append(d.xyz); segs_pen.append(d.pen)
             segs_q.append(d.q)
             q_ref = d.q[-1]
@@ -740,6 +745,7 @@ class _DigitPath(NamedTuple):
     pen: np.ndarray  #: (K,) bool, the pen on the paper
     q: np.ndarray  #: (K, n_joints) the joint reference (rad): the demonstration's posture at each sample
     demo_duration_s: float  #: the demonstration's duration
+    z: np.ndarray | None = None  #: (K, d) the motion model's latent trajectory at each sample
 
 
 def _same_word(context: dict[str, Any]) -> bool:
