@@ -133,14 +133,18 @@ def bench_view_cmd(
     teacher: Annotated[Optional[str], typer.Option(help="The teacher whose example task is given (default: the "
                                                         "first that has one); the marks' lag needs one whose work "
                                                         "leaves marks")] = None,
+    browser_seconds: Annotated[float, typer.Option("--browser-seconds", help="How long headless Chromium watches "
+                                                                             "the live view (0: no browser)")] = 40.0,
     check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
 ) -> None:
-    """The group with a live view and without it (command -> first setpoint, tracking, late setpoints) and the
-    marks' lag from the actuator to the view's stream."""
+    """The group with a live view and without it (command -> first setpoint, tracking, late setpoints), then
+    Chromium on the live view: its frames a second, its time cursor, the marks' lag to their pixels."""
     from ..view._bench import bench_view, rows
     from .bench import report
 
     if rounds < 1:
         fail(f"--rounds must be >= 1, got {rounds}", 2)
-    r = bench_view(rounds=rounds, teacher=teacher)
+    if browser_seconds < 0:
+        fail(f"--browser-seconds must be >= 0, got {browser_seconds:g}", 2)
+    r = bench_view(rounds=rounds, teacher=teacher, browser_s=browser_seconds)
     report("isac view: the group with the view on and off", r, rows(r), json_, check)

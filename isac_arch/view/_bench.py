@@ -5,14 +5,19 @@ one, given its example command ``rounds`` times with no view, then ``rounds`` ti
 (:class:`~isac_arch.view.View` and :func:`~isac_arch.view.feed_live`, as ``isac view`` runs them). Figures per
 condition: the command -> first setpoint latency and the tracking RMS the routine loop reports, the setpoints
 the actuator found late (``stalls``); with the view, the marks' lag from their publication by the actuator
-(``t_seen``) to their log into the view's stream. Not measured: the marks' pixels in the browser (a browser
-with a software renderer on a loaded machine is minutes behind; docs/view.md). Prints JSON, then a table.
+(``t_seen``) to their log into the view's stream. Then, with ``browser_s`` > 0, headless Chromium opens the live
+view while the command is given again and again for ``browser_s`` seconds (:func:`._browser.watch`): the frames a
+second it drew, the viewer's time cursor against the wall clock (it keeps advancing: the view keeps taking data),
+and the marks' lag from the actuator's stamp to their pixels in the browser (each command's first marks, to the
+first screencast frame that shows more of the marks' colour in the surface's flat view). Prints JSON, then a
+table.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import threading
@@ -26,6 +31,11 @@ __all__ = ["BENCHMARK", "bench_view", "rows"]
 
 #: how much slower the first setpoint may come with the view open than without it (the goal: unchanged)
 SLOWER_BY_AT_MOST = 1.25
+#: the browser's goals: frames a second while the arm moves, the marks' lag to their pixels (p50, ms), and how
+#: long the view must be seen taking data (s)
+FPS_GOAL, INK_PIXELS_MS_GOAL, LIVE_S_GOAL = 10.0, 200.0, 30.0
+#: marks after a pause this long (s) begin a command's ink: the lag to their pixels is measured from them
+INK_ONSET_GAP_S = 1.0
 
 
 def _round(g: Any, command: str) -> dict[str, Any]:
@@ -47,7 +57,37 @@ def _summary(rounds: list[dict[str, Any]]) -> dict[str, Any]:
             "stalls": int(sum(r["stalls"] for r in rounds))}
 
 
-def bench_view(*, rounds: int = 2, teacher: str | None = None) -> dict[str, Any]:
+def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str, Any]:
+    """Chromium on the live view for ``seconds`` while ``command`` is given again and again."""
+    from ._browser import ink_latency, watch
+
+    def commands(stop: threading.Event) -> None:
+        while not stop.is_set():
+            g.cli("say", command, timeout=300)
+
+    n0 = len(view.feed.marks_logged)
+    seen = watch(view.url, seconds=seconds, during=commands)
+    last = seen.pop("last_frame", None)
+    shots = os.environ.get("ISAC_VIEW_SHOTS")  # a directory: the last frame drawn is kept there
+    if shots and last is not None:
+        import cv2
+
+        cv2.imwrite(str(Path(shots) / "view-live-bench.png"), last)
+    stamps = [a for a, _ in view.feed.marks_logged[n0:]]
+    onsets = [s for i, s in enumerate(stamps) if i == 0 or s - stamps[i - 1] >= INK_ONSET_GAP_S]
+    lag = ink_latency(seen["frames"], onsets)
+    cur = seen["cursor"]
+    seen["ink_pixels_ms"] = ({"p50": 1e3 * float(np.median(lag)), "max": 1e3 * float(np.max(lag)), "n": len(lag),
+                              "onsets": len(onsets)} if lag else {"n": 0, "onsets": len(onsets)})
+    seen["cursor_behind_s"] = [round(w - c, 2) for w, c in cur]
+    seen["cursor_advanced_s"] = float(cur[-1][1] - cur[0][1]) if len(cur) >= 2 else 0.0
+    seen["cursor_kept_advancing"] = len(cur) >= 3 and all(b[1] > a[1] for a, b in zip(cur, cur[1:]))
+    seen["frames"] = len(seen["frames"])
+    seen["cursor"] = [[round(w, 3), round(c, 3)] for w, c in cur]
+    return seen
+
+
+def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 40.0) -> dict[str, Any]:
     from ..blackboard import Blackboard
     from ..body import load_body
     from ..credential import CLI_USER, as_user
@@ -74,18 +114,27 @@ def bench_view(*, rounds: int = 2, teacher: str | None = None) -> dict[str, Any]
         try:
             on = [_round(g, command) for _ in range(rounds)]
             time.sleep(0.5)  # the last marks logged
+            lag = np.array([b - a for a, b in view.feed.marks_logged if b >= a])
+            load0 = _load()
+            seen = _browser_phase(g, view, command, browser_s) if browser_s > 0 else None
+            if seen is not None:
+                seen["load_average"] = [load0, _load()]
         finally:
             stop.set()
             getattr(view, "wake", lambda: None)()
             feeder.join(timeout=10)
-            lag = np.array([b - a for a, b in view.feed.marks_logged if b >= a])
             view.close()
             bb.close()
     out = {"teacher": t["name"], "command": command, "rounds": rounds, "view_off": _summary(off), "view_on": _summary(on),
-           "stream_bytes": view.stream.size}
+           "stream_bytes": view.stream.size, "browser": seen}
     out["view_on"]["marks_lag_ms"] = ({"p50": 1e3 * float(np.median(lag)), "p95": 1e3 * float(np.percentile(lag, 95)),
                                        "n": int(len(lag))} if len(lag) else None)
     return out
+
+
+def _load() -> float:
+    with open("/proc/loadavg") as f:
+        return float(f.read().split()[0])
 
 
 def rows(r: dict[str, Any]) -> list[Any]:
@@ -102,9 +151,28 @@ def rows(r: dict[str, Any]) -> list[Any]:
             f"<= {SLOWER_BY_AT_MOST:g} x off", at_most(on["first_setpoint_p50_ms"], bound)),
         Row("view off / on: tracking RMS p50", f"{off['tracking_rms_mm_p50']:.3f} / {on['tracking_rms_mm_p50']:.3f} mm"),
         Row("view off / on: setpoints late (actuator stalls)", f"{off['stalls']} / {on['stalls']}"),
-        Row("marks: actuator -> the view's stream p50", f"{lag.get('p50', float('nan')):.1f} ms", "<= 200 ms "
-            "(to the browser's pixels: not measured)", at_most(lag.get("p50"), 200.0)),
-        Row("marks: actuator -> the view's stream p95", f"{lag.get('p95', float('nan')):.1f} ms"),
+        Row("marks: actuator -> the view's stream p50 / p95", f"{lag.get('p50', float('nan')):.1f} / "
+                                                             f"{lag.get('p95', float('nan')):.1f} ms"),
+    ] + _browser_rows(r.get("browser"))
+
+
+def _browser_rows(b: dict[str, Any] | None) -> list[Any]:
+    from ..bench.table import Row, at_least, at_most
+
+    if not b:
+        return [Row("browser", "not run (--browser-seconds 0)")]
+    ink = b.get("ink_pixels_ms") or {}
+    load = "-".join(f"{v:.1f}" for v in b.get("load_average", []))
+    behind = b.get("cursor_behind_s") or [float("nan")]
+    return [
+        Row("browser: frames a second, arm moving (screencast / rAF)",
+            f"{b['screencast_fps']:.1f} / {b['raf_fps']:.1f}", f">= {FPS_GOAL:g} (load {load})",
+            at_least(b["screencast_fps"], FPS_GOAL)),
+        Row(f"browser: view's cursor over {b['seconds']:.0f} s", f"+{b['cursor_advanced_s']:.1f} s of data",
+            f"kept advancing >= {LIVE_S_GOAL:g} s", bool(b["cursor_kept_advancing"] and b["seconds"] >= LIVE_S_GOAL)),
+        Row("browser: cursor behind the wall clock, first / last", f"{behind[0]:.1f} / {behind[-1]:.1f} s"),
+        Row(f"browser: marks -> pixels p50 ({ink.get('n', 0)} of {ink.get('onsets', 0)} onsets)",
+            f"{ink.get('p50', float('nan')):.0f} ms", f"<= {INK_PIXELS_MS_GOAL:g} ms", at_most(ink.get("p50"), INK_PIXELS_MS_GOAL)),
     ]
 
 
@@ -116,7 +184,7 @@ def _spec() -> Any:
     from ..bench.registry import Benchmark
 
     return Benchmark("view", "isac view: the group with a live view and without it, and the marks' lag to the view",
-                     _run, rows, {"rounds": 4, "teacher": None}, issue="#30")
+                     _run, rows, {"rounds": 4, "teacher": None, "browser_s": 40.0}, issue="#30")
 
 
 #: ``isac bench view`` and ``isac bench all`` (entry point ``isac_arch.benchmark_specs: view``)
@@ -128,11 +196,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--teacher", help="the teacher whose example task is given (default: the first that has one); "
                                       "the marks' lag needs one whose work leaves marks")
+    ap.add_argument("--browser-seconds", type=float, default=40.0,
+                    help="how long Chromium watches the live view (0: no browser)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a goal is missed")
     a = ap.parse_args(argv)
     if a.rounds < 1:
         ap.error(f"--rounds must be >= 1, got {a.rounds}")
-    r = bench_view(rounds=a.rounds, teacher=a.teacher)
+    if a.browser_seconds < 0:
+        ap.error(f"--browser-seconds must be >= 0, got {a.browser_seconds:g}")
+    r = bench_view(rounds=a.rounds, teacher=a.teacher, browser_s=a.browser_seconds)
     print(json.dumps(r, indent=2, default=str))
     table = rows(r)
     for row in table:

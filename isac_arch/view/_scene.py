@@ -1,7 +1,7 @@
 """What the view shows, logged to Rerun from blackboard messages: the same for a live group and a recording.
 
-:class:`BodyScene` is the body as MuJoCo has it (each geom a Rerun primitive, each moving body a transform set
-by forward kinematics from the joint angles); :class:`ViewFeed` takes ``(key, envelope, payload)`` one at a time
+:class:`BodyScene` is the body as MuJoCo has it (each geom a Rerun primitive; the moving ones one entity whose
+poses in the world come from forward kinematics of the joint angles); :class:`ViewFeed` takes ``(key, envelope, payload)`` one at a time
 (:meth:`ViewFeed.take`) and logs what each says on the ``time`` timeline (the sender's wall clock, so that a
 recording scrubs as it was lived).
 
@@ -400,7 +400,9 @@ class ViewFeed:
                 self._latent_named.add(path)
                 self.rec.log(path, rr.SeriesLines(names=[f"{tr.name}: z{j + 1}" for j in range(z.shape[1])]),
                              static=True)
-            self._latent.append((path, t + np.asarray(tr.t, float), z))
+            ts = t + np.asarray(tr.t, float)
+            # a gap after the track's end: the next plan's track is not joined to it by a line
+            self._latent.append((path, np.r_[ts, ts[-1] + 1e-3], np.vstack([z, np.full((1, z.shape[1]), np.nan)])))
         self._latent_until(t)
 
     def _latent_until(self, t: float) -> None:

@@ -32,7 +32,8 @@ _TRACE = bool(os.environ.get("ISAC_VIEW_TRACE"))
 #: hand-over is one whole RRD file of the SDK's (header, one chunk per entity that changed, footer), and the
 #: viewer takes in ~10 ms of messages a frame (Rerun's ``receive_messages``): at the 1 frame a second of a
 #: software renderer on a loaded machine, hand-overs faster than its frames were more chunks than it took in
-#: (it fell behind the arm by more each second)
+#: (it fell behind the arm by more each second). (0.1 a second between asks, fewer and bigger chunks for a
+#: browser that comes later, was no better: 49-52 s behind, against 40 s at 1.)
 PUMP_HZ = 1.0
 
 

@@ -37,7 +37,7 @@ playwright_api = pytest.importorskip("playwright.sync_api", reason="playwright i
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 GROUP_PORT, VIEW_PORT, REPLAY_PORT = 7961, 7962, 7963
 FAST = {"agents.actuator.params.pacing": "fast"}
-BROWSER_ARGS = ["--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"]
+from isac_arch.view._browser import BROWSER_ARGS  # noqa: E402  (WebGL on Mesa's llvmpipe, else SwiftShader)
 
 
 def _start_view(*args: str, env: dict[str, str] | None = None) -> tuple[subprocess.Popen, str]:
