@@ -33,9 +33,9 @@ __all__ = ["BENCHMARK", "bench_view", "rows"]
 SLOWER_BY_AT_MOST = 1.25
 #: the browser's goals: frames a second while the arm moves, the marks' lag to their pixels (p50, ms), and how
 #: long the view must be seen taking data (s)
-FPS_GOAL, INK_PIXELS_MS_GOAL, LIVE_S_GOAL = 10.0, 200.0, 30.0
-#: marks after a pause this long (s) begin a command's ink: the lag to their pixels is measured from them
-INK_ONSET_GAP_S = 1.0
+FPS_GOAL, MARKS_PIXELS_MS_GOAL, LIVE_S_GOAL = 10.0, 200.0, 30.0
+#: marks after a pause this long (s) begin a command's marks: the lag to their pixels is measured from them
+MARKS_ONSET_GAP_S = 1.0
 
 
 def _round(g: Any, command: str) -> dict[str, Any]:
@@ -59,7 +59,7 @@ def _summary(rounds: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str, Any]:
     """Chromium on the live view for ``seconds`` while ``command`` is given again and again."""
-    from ._browser import ink_latency, watch
+    from ._browser import marks_latency, watch
 
     def commands(stop: threading.Event) -> None:
         while not stop.is_set():
@@ -74,10 +74,10 @@ def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str,
 
         cv2.imwrite(str(Path(shots) / "view-live-bench.png"), last)
     stamps = [a for a, _ in view.feed.marks_logged[n0:]]
-    onsets = [s for i, s in enumerate(stamps) if i == 0 or s - stamps[i - 1] >= INK_ONSET_GAP_S]
-    lag = ink_latency(seen["frames"], onsets)
+    onsets = [s for i, s in enumerate(stamps) if i == 0 or s - stamps[i - 1] >= MARKS_ONSET_GAP_S]
+    lag = marks_latency(seen["frames"], onsets)
     cur = seen["cursor"]
-    seen["ink_pixels_ms"] = ({"p50": 1e3 * float(np.median(lag)), "max": 1e3 * float(np.max(lag)), "n": len(lag),
+    seen["marks_pixels_ms"] = ({"p50": 1e3 * float(np.median(lag)), "max": 1e3 * float(np.max(lag)), "n": len(lag),
                               "onsets": len(onsets)} if lag else {"n": 0, "onsets": len(onsets)})
     seen["cursor_behind_s"] = [round(w - c, 2) for w, c in cur]
     seen["cursor_advanced_s"] = float(cur[-1][1] - cur[0][1]) if len(cur) >= 2 else 0.0
@@ -161,7 +161,7 @@ def _browser_rows(b: dict[str, Any] | None) -> list[Any]:
 
     if not b:
         return [Row("browser", "not run (--browser-seconds 0)")]
-    ink = b.get("ink_pixels_ms") or {}
+    mk = b.get("marks_pixels_ms") or {}
     load = "-".join(f"{v:.1f}" for v in b.get("load_average", []))
     behind = b.get("cursor_behind_s") or [float("nan")]
     return [
@@ -171,8 +171,9 @@ def _browser_rows(b: dict[str, Any] | None) -> list[Any]:
         Row(f"browser: view's cursor over {b['seconds']:.0f} s", f"+{b['cursor_advanced_s']:.1f} s of data",
             f"kept advancing >= {LIVE_S_GOAL:g} s", bool(b["cursor_kept_advancing"] and b["seconds"] >= LIVE_S_GOAL)),
         Row("browser: cursor behind the wall clock, first / last", f"{behind[0]:.1f} / {behind[-1]:.1f} s"),
-        Row(f"browser: marks -> pixels p50 ({ink.get('n', 0)} of {ink.get('onsets', 0)} onsets)",
-            f"{ink.get('p50', float('nan')):.0f} ms", f"<= {INK_PIXELS_MS_GOAL:g} ms", at_most(ink.get("p50"), INK_PIXELS_MS_GOAL)),
+        Row(f"browser: marks -> pixels p50 ({mk.get('n', 0)} of {mk.get('onsets', 0)} onsets)",
+            f"{mk.get('p50', float('nan')):.0f} ms", f"<= {MARKS_PIXELS_MS_GOAL:g} ms",
+            at_most(mk.get("p50"), MARKS_PIXELS_MS_GOAL)),
     ]
 
 

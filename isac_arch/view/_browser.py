@@ -9,7 +9,7 @@ screencast frames (CDP ``Page.startScreencast``, each with the time it was drawn
 - the viewer's time cursor (the time panel's clock, read by tesseract in a screenshot taken every ~4 s) against
   the wall clock: a view that keeps taking data keeps its cursor advancing;
 - when new marks showed (the count of pixels of the marks' colour in the flat view of the surface grew), for
-  :func:`ink_latency`.
+  :func:`marks_latency`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BROWSER_ARGS", "VIEWPORT", "watch", "ink_latency", "cursor_time"]
+__all__ = ["BROWSER_ARGS", "VIEWPORT", "watch", "marks_latency", "cursor_time"]
 
 #: Chromium's flags: no GPU here; WebGL through ANGLE on Mesa's llvmpipe (EGL), 1.5-6 times the frames of
 #: ANGLE on SwiftShader (``--use-angle=swiftshader``) in the same runs (docs/view.md); where EGL cannot start,
@@ -131,9 +131,9 @@ def watch(url: str, *, seconds: float, during: Any = None, viewport: tuple[int, 
     return out
 
 
-def ink_latency(frames: list[tuple[float, int]], stamps: list[float]) -> list[float]:
-    """For each ink stamp (s since the epoch: when the marks left the actuator), the time until the first frame
-    after it that shows more marks' pixels than the last frame before it (s); a stamp whose ink never showed
+def marks_latency(frames: list[tuple[float, int]], stamps: list[float]) -> list[float]:
+    """For each stamp of marks (s since the epoch: when the marks left the actuator), the time until the first frame
+    after it that shows more marks' pixels than the last frame before it (s); a stamp whose marks never showed
     more pixels in the frames recorded is left out."""
     out = []
     ts = np.array([t for t, _ in frames])

@@ -1,9 +1,9 @@
 """What the view shows, logged to Rerun from blackboard messages: the same for a live group and a recording.
 
 :class:`BodyScene` is the body as MuJoCo has it (each geom a Rerun primitive; the moving ones one entity whose
-poses in the world come from forward kinematics of the joint angles); :class:`ViewFeed` takes ``(key, envelope, payload)`` one at a time
-(:meth:`ViewFeed.take`) and logs what each says on the ``time`` timeline (the sender's wall clock, so that a
-recording scrubs as it was lived).
+poses in the world come from forward kinematics of the joint angles); :class:`ViewFeed` takes ``(key,
+envelope, payload)`` one at a time (:meth:`ViewFeed.take`) and logs what each says on the ``time`` timeline
+(the sender's wall clock, so that a recording scrubs as it was lived).
 
 Entities: ``world/...`` the arm, the work surface, the marks laid on it and the plan's tool path in 3-D;
 ``surface/<layer>/...`` each layer of marks flat (surface mm, y up the surface drawn up); ``joints`` the

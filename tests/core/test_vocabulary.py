@@ -27,6 +27,8 @@ WORDS = frozenset({"pen", "pens", "paper", "papers", "page", "pages", "ink", "in
 ALLOWED: tuple[tuple[str, str, str], ...] = (
     ("isac_arch/record.py", "writer",
      "the mcap library's names: its module mcap.writer and its class Writer, which the recorder writes with"),
+    ("isac_arch/view/_browser.py", "page",
+     "a web page: Playwright's Page object and the Chrome DevTools Protocol's Page domain (Page.startScreencast)"),
 )
 
 _KINDS = {tokenize.NAME, tokenize.STRING} | ({tokenize.FSTRING_MIDDLE} if hasattr(tokenize, "FSTRING_MIDDLE") else set())
