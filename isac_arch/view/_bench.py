@@ -81,7 +81,10 @@ def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str,
                               "onsets": len(onsets)} if lag else {"n": 0, "onsets": len(onsets)})
     seen["cursor_behind_s"] = [round(w - c, 2) for w, c in cur]
     seen["cursor_advanced_s"] = float(cur[-1][1] - cur[0][1]) if len(cur) >= 2 else 0.0
-    seen["cursor_kept_advancing"] = len(cur) >= 3 and all(b[1] > a[1] for a, b in zip(cur, cur[1:]))
+    # kept taking data: every reading of the cursor later than the one before, the first and last >= 30 s apart
+    seen["cursor_kept_advancing"] = (len(cur) >= 2 and cur[-1][0] - cur[0][0] >= LIVE_S_GOAL
+                                     and all(b[1] > a[1] for a, b in zip(cur, cur[1:])))
+    seen["viewer_latency"] = [[round(w, 3), lat] for w, lat in seen.get("viewer_latency", [])]
     seen["frames"] = len(seen["frames"])
     seen["cursor"] = [[round(w, 3), round(c, 3)] for w, c in cur]
     return seen
@@ -132,6 +135,12 @@ def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float 
     return out
 
 
+def _first_last(readings: list | None) -> str:
+    if not readings:
+        return "none read"
+    return f"{readings[0][1]:.1f} / {readings[-1][1]:.1f} s ({len(readings)} read)"
+
+
 def _load() -> float:
     with open("/proc/loadavg") as f:
         return float(f.read().split()[0])
@@ -170,7 +179,9 @@ def _browser_rows(b: dict[str, Any] | None) -> list[Any]:
             at_least(b["screencast_fps"], FPS_GOAL)),
         Row(f"browser: view's cursor over {b['seconds']:.0f} s", f"+{b['cursor_advanced_s']:.1f} s of data",
             f"kept advancing >= {LIVE_S_GOAL:g} s", bool(b["cursor_kept_advancing"] and b["seconds"] >= LIVE_S_GOAL)),
-        Row("browser: cursor behind the wall clock, first / last", f"{behind[0]:.1f} / {behind[-1]:.1f} s"),
+        Row(f"browser: cursor behind the wall clock, first / last ({len(b.get('cursor') or [])} read)",
+            f"{behind[0]:.1f} / {behind[-1]:.1f} s"),
+        Row("browser: latency the viewer says, first / last", _first_last(b.get("viewer_latency"))),
         Row(f"browser: marks -> pixels p50 ({mk.get('n', 0)} of {mk.get('onsets', 0)} onsets)",
             f"{mk.get('p50', float('nan')):.0f} ms", f"<= {MARKS_PIXELS_MS_GOAL:g} ms",
             at_most(mk.get("p50"), MARKS_PIXELS_MS_GOAL)),

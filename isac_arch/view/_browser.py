@@ -7,7 +7,8 @@ screencast frames (CDP ``Page.startScreencast``, each with the time it was drawn
 
 - the frames a second the page was drawn at, two ways (screencast frames; animation frames);
 - the viewer's time cursor (the time panel's clock, read by tesseract in a screenshot taken every ~4 s) against
-  the wall clock: a view that keeps taking data keeps its cursor advancing;
+  the wall clock: a view that keeps taking data keeps its cursor advancing; and the latency the viewer says of
+  its data at the top of its window;
 - when new marks showed (the count of pixels of the marks' colour in the flat view of the surface grew), for
   :func:`marks_latency`.
 """
@@ -22,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BROWSER_ARGS", "VIEWPORT", "watch", "marks_latency", "cursor_time"]
+__all__ = ["BROWSER_ARGS", "VIEWPORT", "watch", "marks_latency", "cursor_time", "viewer_latency"]
 
 #: Chromium's flags: no GPU here; WebGL through ANGLE on Mesa's llvmpipe (EGL), 1.5-6 times the frames of
 #: ANGLE on SwiftShader (``--use-angle=swiftshader``) in the same runs (docs/view.md); where EGL cannot start,
@@ -55,6 +56,21 @@ def cursor_time(img: np.ndarray, wall: float) -> float | None:
     t = day.replace(hour=int(m[1]), minute=int(m[2]), second=int(m[3]), microsecond=0).timestamp()
     t += float("0." + m[4])
     return t - 86400 if t > wall + 43200 else t  # a cursor before midnight read just after it
+
+
+def viewer_latency(img: np.ndarray) -> float | None:
+    """The latency the viewer says of its data at the top of its window ("42.7 s latency"), s; None when
+    tesseract reads none (the viewer shows it only when it is behind)."""
+    import cv2
+    import pytesseract
+
+    w = img.shape[1]
+    crop = cv2.resize(img[4:32, int(0.13 * w):int(0.30 * w)], None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC)
+    m = re.search(r"(\d+(?:[.,]\d+)?)\s*(ms|s)\s+latency", pytesseract.image_to_string(crop, config="--psm 7"))
+    if not m:
+        return None
+    v = float(m[1].replace(",", "."))
+    return v / 1e3 if m[2] == "ms" else v
 
 
 def _mark_pixels(img: np.ndarray) -> int:
@@ -120,12 +136,15 @@ def watch(url: str, *, seconds: float, during: Any = None, viewport: tuple[int, 
     decoded = [(t, cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR)) for t, b in frames]
     out["frames"] = [(t, _mark_pixels(img)) for t, img in decoded]
     # the cursor, from the screenshots (PNG: tesseract read the screencast's JPEG clock too rarely)
-    cursor = []
+    cursor, latency = [], []
     for t, png in shots:
-        c = cursor_time(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), t)
+        img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+        c, lat = cursor_time(img, t), viewer_latency(img)
         if c is not None:
             cursor.append((t, c))
-    out["cursor"], out["screenshots"] = cursor, len(shots)
+        if lat is not None:
+            latency.append((t, lat))
+    out["cursor"], out["viewer_latency"], out["screenshots"] = cursor, latency, len(shots)
     if shots:
         out["last_frame"] = cv2.imdecode(np.frombuffer(shots[-1][1], np.uint8), cv2.IMREAD_COLOR)
     return out
