@@ -5,17 +5,18 @@ one, given its example command ``rounds`` times with no view, then ``rounds`` ti
 (:class:`~isac_arch.view.View` and :func:`~isac_arch.view.feed_live`, as ``isac view`` runs them). Figures per
 condition: the command -> first setpoint latency and the tracking RMS the routine loop reports, the setpoints
 the actuator found late (``stalls``); with the view, the marks' lag from their publication by the actuator
-(``t_seen``) to their log into the view's stream. Then, with ``browser_s`` > 0, headless Chromium opens the live
-view while the command is given again and again for ``browser_s`` seconds (:func:`._browser.watch`): the frames a
-second it drew, the viewer's time cursor against the wall clock (it keeps advancing: the view keeps taking data),
-and the marks' lag from the actuator's stamp to their pixels in the browser (each command's first marks, to the
-first screencast frame that shows more of the marks' colour in the surface's flat view). Prints JSON, then a
-table.
+(``t_seen``) to their log into the view's stream. Then, with ``browser_s`` > 0, a new live view is opened in
+headless Chromium at once, and the command is given again and again for ``browser_s`` seconds
+(:func:`._browser.watch`): the frames a second it drew, the viewer's time cursor against the wall clock (it keeps
+advancing: the view keeps taking data), and the marks' lag from the actuator's stamp to their pixels in the
+browser (each command's first marks, to the first screencast frame that shows more of the marks' colour in the
+surface's flat view). Prints JSON, then a table.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -23,7 +24,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -55,6 +56,31 @@ def _summary(rounds: list[dict[str, Any]]) -> dict[str, Any]:
             "first_setpoint_p50_ms": 1e3 * float(np.median(lat)) if lat else float("nan"),
             "tracking_rms_mm_p50": float(np.median(trk)) if trk else float("nan"),
             "stalls": int(sum(r["stalls"] for r in rounds))}
+
+
+@contextlib.contextmanager
+def _live_view(g: Any) -> Iterator[Any]:
+    """A live view of the group fed on a thread of this process (as ``isac view`` runs it, a client of its
+    own), closed after."""
+    from ..blackboard import Blackboard
+    from ..body import load_body
+    from ..credential import CLI_USER, as_user
+    from . import View, feed_live
+
+    bb = Blackboard.connect(as_user(g.cfg, CLI_USER), source="cli-view", role="client")
+    view = View(load_body(g.cfg.body), robot=g.cfg.robot)
+    stop = threading.Event()
+    feeder = threading.Thread(target=feed_live, args=(view, bb, stop), daemon=True)
+    feeder.start()
+    time.sleep(1.0)  # the view's subscriptions reach the router
+    try:
+        yield view
+    finally:
+        stop.set()
+        getattr(view, "wake", lambda: None)()
+        feeder.join(timeout=10)
+        view.close()
+        bb.close()
 
 
 def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str, Any]:
@@ -91,11 +117,7 @@ def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str,
 
 
 def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 40.0) -> dict[str, Any]:
-    from ..blackboard import Blackboard
-    from ..body import load_body
-    from ..credential import CLI_USER, as_user
     from ..testing import running_group
-    from . import View, feed_live
 
     with tempfile.TemporaryDirectory() as d, running_group(Path(d)) as g:
         teachers = g.request("actuator.query", "teachers").data["teachers"]
@@ -108,28 +130,19 @@ def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float 
         item, command = t["example"]
         g.cli("teach", item, timeout=300)
         off = [_round(g, command) for _ in range(rounds)]
-        bb = Blackboard.connect(as_user(g.cfg, CLI_USER), source="cli-view", role="client")
-        view = View(load_body(g.cfg.body), robot=g.cfg.robot)
-        stop = threading.Event()
-        feeder = threading.Thread(target=feed_live, args=(view, bb, stop), daemon=True)
-        feeder.start()
-        time.sleep(1.0)  # the view's subscriptions reach the router
-        try:
+        with _live_view(g) as view:
             on = [_round(g, command) for _ in range(rounds)]
             time.sleep(0.5)  # the last marks logged
             lag = np.array([b - a for a, b in view.feed.marks_logged if b >= a])
+            size = view.stream.size
+        seen = None
+        if browser_s > 0:  # a view of its own, opened in the browser at once (a late one: docs/view.md)
             load0 = _load()
-            seen = _browser_phase(g, view, command, browser_s) if browser_s > 0 else None
-            if seen is not None:
-                seen["load_average"] = [load0, _load()]
-        finally:
-            stop.set()
-            getattr(view, "wake", lambda: None)()
-            feeder.join(timeout=10)
-            view.close()
-            bb.close()
+            with _live_view(g) as view:
+                seen = _browser_phase(g, view, command, browser_s)
+            seen["load_average"] = [load0, _load()]
     out = {"teacher": t["name"], "command": command, "rounds": rounds, "view_off": _summary(off), "view_on": _summary(on),
-           "stream_bytes": view.stream.size, "browser": seen}
+           "stream_bytes": size, "browser": seen}
     out["view_on"]["marks_lag_ms"] = ({"p50": 1e3 * float(np.median(lag)), "p95": 1e3 * float(np.percentile(lag, 95)),
                                        "n": int(len(lag))} if len(lag) else None)
     return out
