@@ -449,6 +449,11 @@ def render_agents_markdown(cfg: Config) -> str:
     def names(xs: tuple[str, ...]) -> str:
         return ", ".join(f"`{x}`" for x in xs) or "—"
 
+    def written(cls: type[Agent]) -> str:
+        """Its ``writes``, a declared ``event`` followed by the events it names (``events``)."""
+        return ", ".join(f"`{x}`" + (f" ({', '.join(cls.events)})" if x == "event" and cls.events is not None
+                                      else "") for x in cls.writes) or "—"
+
     for name, acfg in cfg.agents.items():
         cls = load_agent_class(acfg.module)
         ops = []
@@ -456,7 +461,7 @@ def render_agents_markdown(cfg: Config) -> str:
             model = cls.op_args.get(op)
             ops.append(f"`{op}`" + (f" ({', '.join(model.model_fields) or 'none'})" if model is not None else ""))
         cls_path = acfg.module.replace("isac_arch.", "")
-        lines.append(f"| `{name}` | `{cls_path}` | {cls.role} | {names(cls.reads)} | {names(cls.writes)} | "
+        lines.append(f"| `{name}` | `{cls_path}` | {cls.role} | {names(cls.reads)} | {written(cls)} | "
                      f"{names(cls.serves)} | {', '.join(ops)} |")
     lines += ["", AGENTS_END]
     return "\n".join(lines)
@@ -644,7 +649,7 @@ def _start_one(name: str, cfg_json: str, connect: list[str] | None, report: _Rep
         boards[name] = bb
         phase = "connected"
         report("phase", name, phase)
-        bb.restrict(list(cls.writes))  # the declaration is enforced: nothing else goes out
+        bb.restrict(list(cls.writes), cls.events)  # the declaration is enforced: nothing else goes out
         bb.forbid_blocking = True  # and no handler waits for another agent
         bb.inbox.limit = cls.inbox_limit
         agent = cls(name, cfg, acfg, bb)

@@ -32,6 +32,10 @@ class AgentBase:
     #: its process is forked from the group's fork server, which has them imported, and shares that memory with
     #: the other processes forked from it (:mod:`isac_arch._preload`); empty: a fresh interpreter of its own
     shared_imports: ClassVar[tuple[str, ...]] = ()
+    #: the names of the events it publishes (``event/<name>``), when ``writes`` has ``"event"``: its login may
+    #: publish those and no other (the router's access control), and an envelope claiming its name on another
+    #: event is dropped; None: any event name (a class that does not say)
+    events: ClassVar[tuple[str, ...] | None] = None
 
 
 #: module -> its class as described by a child process (see describe_agents): the declarations, no code
@@ -63,9 +67,10 @@ def import_agent_class(module: str) -> type[AgentBase]:
 
 
 def declaration(cls: type[AgentBase]) -> dict[str, Any]:
-    """What a class declares (role, reads, writes, serves, shared imports), as JSON: what :func:`described` reads."""
+    """What a class declares (role, reads, writes, serves, shared imports, events), as JSON: what :func:`described` reads."""
     return {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
-            "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ()))}
+            "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ())),
+            "events": None if getattr(cls, "events", None) is None else list(cls.events)}
 
 
 def described(module: str, decl: dict[str, Any]) -> type[AgentBase]:
@@ -74,6 +79,7 @@ def described(module: str, decl: dict[str, Any]) -> type[AgentBase]:
     return type(cls_name, (AgentBase,), {"role": str(decl.get("role", "")), "reads": tuple(decl["reads"]),
                                          "writes": tuple(decl["writes"]), "serves": tuple(decl["serves"]),
                                          "shared_imports": tuple(decl.get("shared_imports", ())),
+                                         "events": None if decl.get("events") is None else tuple(decl["events"]),
                                          "described": True, "__module__": module.partition(":")[0]})
 
 

@@ -27,7 +27,7 @@ import time
 import uuid
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Sequence
 
 import zenoh
 
@@ -681,13 +681,17 @@ class Blackboard:
     def pattern(self, name: str) -> str:
         return K.pattern(self.robot, name)
 
-    def restrict(self, key_names: list[str]) -> None:
-        """Allow publications and queries only on the keys of ``key_names`` (names of :mod:`isac_arch.keys`).
+    def restrict(self, key_names: list[str], events: Sequence[str] | None = None) -> None:
+        """Allow publications and queries only on the keys of ``key_names`` (names of :mod:`isac_arch.keys`),
+        ``event`` only on the events named in ``events`` when it is given.
 
-        The agent framework calls it with the agent's ``writes`` declaration (its own ``error/<name>`` is always
-        allowed), so a declaration is a promise the blackboard keeps: anything else raises :class:`NotDeclared`.
+        The agent framework calls it with the agent's ``writes`` and ``events`` declarations (its own
+        ``error/<name>`` is always allowed), so a declaration is a promise the blackboard keeps: anything else
+        raises :class:`NotDeclared`.
         """
-        pats = [self.pattern(n) for n in key_names] + [self.key("error", agent=self.source)]
+        pats = [p for n in key_names for p in (
+            [self.key("event", name=e) for e in events] if n == "event" and events is not None
+            else [self.pattern(n)])] + [self.key("error", agent=self.source)]
         self._may = [zenoh.KeyExpr(p) for p in pats]
         self._allowed = {}
 
@@ -699,7 +703,8 @@ class Blackboard:
             ke = zenoh.KeyExpr(key)
             ok = self._allowed[key] = any(p.includes(ke) for p in self._may)
         if not ok:
-            raise NotDeclared(f"{self.source} may not send to {key}: the key is not in its `writes` declaration "
+            raise NotDeclared(f"{self.source} may not send to {key}: the key is not in its `writes` (or `events`) "
+                              f"declaration "
                               f"({', '.join(str(p) for p in self._may)})")
 
     # -- publishing ----------------------------------------------------------------------------------

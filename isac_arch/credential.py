@@ -441,9 +441,7 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         if cls is None:
             subject(f"agent-{name}", agent_user(name), everything, denials=not_theirs)
             continue
-        # its own error key only: a declared "error" is error/<its name>, never another agent's
-        pub = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "pub/sub" and k != "error"]
-        pub.append(K.key(cfg.robot, "error", agent=name))
+        pub = _published(cfg.robot, name, cls)
         ask = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "query"]
         reads = [K.pattern(cfg.robot, k) for k in cls.reads if K.spec(k).style == "pub/sub"]
         reads.append(K.key(cfg.robot, "cmd.control", agent=name))
@@ -481,6 +479,22 @@ def _agent_classes(cfg: Config) -> dict[str, Any]:
                         "declarations", name, acfg.module, exc)
             out[name] = None
     return out
+
+
+def _published(robot: str, name: str, cls: Any) -> list[str]:
+    """The key expressions of the pub/sub keys agent ``name`` of ``cls`` publishes: its declared ``writes``, a
+    declared ``"event"`` narrowed to the events it names (:attr:`~isac_arch.agent_class.AgentBase.events`), and,
+    last, its own ``error/<name>`` (a declared ``"error"`` is never another agent's)."""
+    out: list[str] = []
+    events = getattr(cls, "events", None)
+    for k in cls.writes:
+        if K.spec(k).style != "pub/sub" or k == "error":
+            continue
+        if k == "event" and events is not None:
+            out += [K.key(robot, "event", name=e) for e in events]
+        else:
+            out.append(K.pattern(robot, k))
+    return [*out, K.key(robot, "error", agent=name)]
 
 
 # -- an envelope's source, bound to its login ----------------------------------------------------------------
@@ -528,9 +542,8 @@ def speakers(cfg: Config) -> dict[str, list[str] | None]:
     own ``error/<name>``."""
     out: dict[str, list[str] | None] = {SUPERVISOR: [K.key(cfg.robot, "event", name=_SUPERVISOR_EVENT)]}
     for name, cls in _agent_classes(cfg).items():
-        # "error" is left out: each speaks on its own error/<name> only (SourceCheck adds it)
-        out[name] = None if cls is None else [K.pattern(cfg.robot, k) for k in cls.writes
-                                              if K.spec(k).style == "pub/sub" and k != "error"]
+        # its error/<name> is left out here: SourceCheck adds it
+        out[name] = None if cls is None else _published(cfg.robot, name, cls)[:-1]
     return out
 
 

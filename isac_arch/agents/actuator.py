@@ -115,6 +115,7 @@ class ActuatorAgent(Agent):
     role = "actuator agent: the body's MuJoCo arm, its observers, its reactive safety loop, kinesthetic teaching"
     reads = ("cmd.actuator", "percept.force")
     writes = ("sensor.joint_state", "sensor.force", "marks", "event", "error")
+    events = ("estop", "arm_held", "reset", "teach_started", "teach_finished")
     serves = ("actuator.query",)
     shared_imports = ("numpy", "scipy.interpolate", "pinocchio", "mujoco")  # its physics and the teacher's path
     default_rate_hz = 500.0

@@ -91,6 +91,7 @@ class CentralExecutiveAgent(Agent):
     reads = ("event",)
     writes = ("event", "error", "executive.state", "plan.path", "plan.latent", "ltm.query", "wms.query",
               "actuator.query", "rehearsal.query", "routine.query")
+    events = ("label_needed", "model_learned", "response")
     serves = ("executive.query", "skills.query")
     shared_imports = ("numpy", "scipy.interpolate", "pinocchio")  # the skills' learning and planning
     op_args = {"state": NoArgs, "skills": NoArgs, "learn": LearnArgs, "ping": NoArgs}

@@ -98,6 +98,7 @@ class GoalAgent(Agent):
     role = "goal agent: parses commands into goals; asks before acting on one it may have misheard"
     reads = ("percept.text",)
     writes = ("event", "error", "speech.query")
+    events = ("goal", "confirm", "response")
     serves = ("goal.query",)
     op_args = {"parse": ParseArgs, "lexicon": NoArgs, "ping": NoArgs}
     default_rate_hz = 4.0  # only to time a question out

@@ -115,6 +115,7 @@ def _refused(where: str, exc: BaseException) -> Reply:
 class LongTermMemoryAgent(Agent):
     role = "long-term memory: procedural, semantic, episodic (SQLite)"
     writes = ("ltm.changed", "event", "error")
+    events = ("agent_degraded", "label_changed")
     serves = ("ltm.query",)
     #: the arguments of every operation, as the agent checks them (``isac call ltm --list`` shows them)
     arg_table: ClassVar[dict[str, dict[str, Arg]]] = OPS

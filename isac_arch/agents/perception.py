@@ -84,6 +84,7 @@ class EncoderAgent(Agent):
     reads = ("sensor.joint_state", "sensor.force", "event")
     inbox_limit = 8192  # every sample is kept (demonstrations are cut from them): 16 s of each stream
     writes = ("percept.joint_state", "percept.force", "event", "error", "ltm.query")
+    events = ("episode_stored",)
     default_rate_hz = 10.0  # only while a demonstration waits: to end the wait of one whose last samples never come
 
     def setup(self) -> None:

@@ -98,6 +98,7 @@ class SpeechAgent(Agent):
     role = "perceptual agent: speech (pocketsphinx, the lexicon's grammar) to spoken command percepts"
     reads = ("percept.audio",)
     writes = ("percept.text", "event", "error")
+    events = ("heard", "response")
     serves = ("speech.query",)
     op_args = {"alternatives": AlternativesArgs, "state": NoArgs, "ping": NoArgs}
     inbox_limit = 4096  # 100 ms chunks: a burst of sound (a file sent as fast as it goes) waits here

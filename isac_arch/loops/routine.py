@@ -44,6 +44,7 @@ class RoutineLoopAgent(Agent):
     reads = ("sensor.joint_state", "event")
     intake = {"sensor.joint_state": "latest"}  # the tracker wants the arm's angles now, not a backlog
     writes = ("cmd.actuator", "event", "error", "wms.query", "actuator.query")
+    events = ("execution_done",)
     serves = ("routine.query",)
     shared_imports = ("numpy", "scipy.interpolate", "pinocchio")  # the tracker
     op_args = {"execute": ExecuteArgs, "abort": NoArgs, "state": NoArgs, "ping": NoArgs}

@@ -15,11 +15,15 @@ def test_writes_declarations_are_enforced_and_agents_cannot_block(group_factory)
         bb = Blackboard.connect(g.cfg, source="narrow", role="client")
         try:
             bb.restrict(["event"])  # as the framework does with an agent's `writes`
-            with pytest.raises(NotDeclared, match="not in its `writes` declaration"):
+            with pytest.raises(NotDeclared, match="not in its `writes`"):
                 bb.publish(bb.key("cmd.actuator"), Setpoint(q=[0.0] * 6))
             with pytest.raises(NotDeclared):
                 bb.request_async(bb.key("actuator.query"), "state")
             bb.publish(bb.key("event", name="x"), Event(name="x"))  # declared: goes out
+            bb.restrict(["event"], events=["x"])  # as the framework does with an agent's `events`
+            bb.publish(bb.key("event", name="x"), Event(name="x"))
+            with pytest.raises(NotDeclared, match="event/y"):
+                bb.publish(bb.key("event", name="y"), Event(name="y"))
             bb.forbid_blocking = True
             with pytest.raises(RuntimeError, match="agents never block"):
                 bb.request(bb.key("event", name="x"), "ping")

@@ -119,6 +119,7 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     registered = g.listen("stm/registered")
     errors = g.listen("error/actuator")
     exits = g.listen("event/agent_exited")
+    finished = g.listen("event/teach_finished")
     s = _login(cfg, C.agent_user("encoder"))
     try:
         # another agent's error key: the router refuses it (each agent has its own error/<name> only), and the
@@ -126,6 +127,11 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
         s.put(g.key("error", agent="actuator"), _frame(cfg, ErrorEvent(code="forged", message="x"), "actuator"))
         s.put(g.key("event", name="agent_exited"), _frame(cfg, Event(name="agent_exited", data={
             "agent": "stm", "forged": True}), "supervisor"))
+        # an event the encoder does not declare (it says episode_stored only): the actuator's teach_finished,
+        # under either name; the router refuses both
+        for claim in ("actuator", "encoder"):
+            s.put(g.key("event", name="teach_finished"), _frame(cfg, Event(name="teach_finished", data={
+                "id": "forged", "ok": True}), claim))
         key = g.key("percept.force")
         frame = _frame(cfg, _over_limit(), "actuator")
         s.put(key, frame, attachment=seal.tag(key, frame))
@@ -143,6 +149,7 @@ def test_an_agents_own_login_cannot_claim_another_agents_source(src_group):
     assert not [m for m in list(registered.queue) if m.env.source == "stm" and m.env.kind == "text_command"]
     assert not [m for m in list(errors.queue) if getattr(m.payload, "code", "") == "forged"]
     assert not [m for m in list(exits.queue) if m.payload.data.get("forged")]
+    assert not [m for m in list(finished.queue) if m.payload.data.get("id") == "forged"]
     assert "claiming source 'actuator': actuator does not publish" in g.log_path.read_text()
 
 
