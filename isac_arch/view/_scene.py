@@ -22,12 +22,14 @@ import numpy as np
 
 __all__ = ["BodyScene", "ViewFeed", "blueprint", "ARM_HZ", "SERIES_HZ", "LIVE_SERIES_WINDOW_S", "TRACKING_SERIES"]
 
-#: the most arm poses a second logged (the simulator's 500 Hz decimated on the sender's clock)
-ARM_HZ = 30.0
+#: the most arm poses a second logged (the simulator's 500 Hz decimated on the sender's clock): what the viewer
+#: takes in a frame is bounded (~10 ms of it), and with 30 poses and 50 samples a second a browser drawing one
+#: frame a second fell behind the arm (19 -> 26 s); with 15 and 20 it caught up (40 -> 18 s; docs/view.md)
+ARM_HZ = 15.0
 #: the series of the ``tracking`` entity, in the order its scalars are logged
 TRACKING_SERIES = ["joint error (mrad)", "contact force (N)"]
-#: the most samples a second of each time series
-SERIES_HZ = 50.0
+#: the most samples a second of each time series (see :data:`ARM_HZ`)
+SERIES_HZ = 20.0
 #: the live view's time series show this many seconds before the time cursor (a plot of the whole session
 #: costs the browser more each frame as the session grows)
 LIVE_SERIES_WINDOW_S = 20.0
