@@ -134,7 +134,7 @@ def bench_view_cmd(
                                                         "first that has one); the marks' lag needs one whose work "
                                                         "leaves marks")] = None,
     browser_seconds: Annotated[float, typer.Option("--browser-seconds", help="How long headless Chromium watches "
-                                                                             "the live view (0: no browser)")] = 40.0,
+                                                                             "the live view (0: no browser)")] = 60.0,
     check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
 ) -> None:
     """The group with a live view and without it (command -> first setpoint, tracking, late setpoints), then

@@ -116,7 +116,7 @@ def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str,
     return seen
 
 
-def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 40.0) -> dict[str, Any]:
+def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 60.0) -> dict[str, Any]:
     from ..testing import running_group
 
     with tempfile.TemporaryDirectory() as d, running_group(Path(d)) as g:
@@ -209,7 +209,7 @@ def _spec() -> Any:
     from ..bench.registry import Benchmark
 
     return Benchmark("view", "isac view: the group with a live view and without it, and the marks' lag to the view",
-                     _run, rows, {"rounds": 4, "teacher": None, "browser_s": 40.0}, issue="#30")
+                     _run, rows, {"rounds": 4, "teacher": None, "browser_s": 60.0}, issue="#30")
 
 
 #: ``isac bench view`` and ``isac bench all`` (entry point ``isac_arch.benchmark_specs: view``)
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--teacher", help="the teacher whose example task is given (default: the first that has one); "
                                       "the marks' lag needs one whose work leaves marks")
-    ap.add_argument("--browser-seconds", type=float, default=40.0,
+    ap.add_argument("--browser-seconds", type=float, default=60.0,
                     help="how long Chromium watches the live view (0: no browser)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a goal is missed")
     a = ap.parse_args(argv)

@@ -117,8 +117,8 @@ def watch(url: str, *, seconds: float, during: Any = None, viewport: tuple[int, 
             t_start = time.time()
             cdp.send("Page.startScreencast", {"format": "jpeg", "quality": 85, "everyNthFrame": 1})
             raf, shots = [], []
-            while time.time() - t_start < seconds:  # the page's animation frames in 4 s windows, then a PNG
-                raf.append(float(page.evaluate(_RAF, 4000)))
+            while time.time() - t_start < seconds:  # the page's animation frames in 2 s windows, then a PNG
+                raf.append(float(page.evaluate(_RAF, 2000)))
                 png = base64.b64decode(cdp.send("Page.captureScreenshot", {"format": "png"})["data"])
                 shots.append((time.time(), png))
             cdp.send("Page.stopScreencast")
