@@ -7,14 +7,19 @@ the knowledge model. Two kinds of members, whose mistakes differ, are mixed:
 
 * one-hidden-layer ReLU networks (scikit-learn's ``MLPClassifier``, each with its own seed);
 * an RBF support vector machine (scikit-learn's ``SVC``, one against one) on the features standardised and
-  reduced by PCA to ``svm_dims`` components, with Platt's pairwise probabilities fitted here (as libsvm fits
-  them, on decisions out of ``svm_cv`` folds; with ``groups``, a group's letters in one fold) rather than by
-  ``SVC(probability=True)``, which scikit-learn deprecates. On the validation writers' pen paths it reads 1-1.5
-  points more than the networks, and the mixture more still (docs/letters.md).
+  reduced by PCA to ``svm_dims`` components, with Platt's pairwise probabilities: each pair's sigmoid fitted
+  by scikit-learn's ``LogisticRegression`` on the pair's decisions out of ``svm_cv`` folds (``cross_val_predict``;
+  with ``groups``, a group's letters in one fold), as libsvm fits them, rather than by ``SVC(probability=True)``,
+  which scikit-learn 1.9 deprecates and 1.11 removes. Its suggested replacement,
+  ``CalibratedClassifierCV(SVC(), method="sigmoid", ensemble=False)`` (a sigmoid per class on the
+  one-against-rest votes), was measured on the same decisions: 0.4-0.6 points less on the validation writers'
+  pen paths and a worse ranking of its confidence (docs/letters.md), so the pairs are kept. On the validation
+  writers' pen paths the SVM reads 1-1.5 points more than the networks, and the mixture more still.
 
 The file keeps their weights (no pickles) and the forward pass is numpy (the SVMs' pairwise probabilities are
-coupled as libsvm couples them, by the same quadratic problem solved directly), so reading one demonstration
-takes a few milliseconds.
+coupled as libsvm couples them, Wu, Lin & Weng's second method, by the same quadratic problem solved directly:
+scikit-learn has no public coupling but ``SVC(probability=True)``'s), so reading one demonstration takes a few
+milliseconds.
 
 Its probabilities are sharpened or softened by a temperature fitted by likelihood on writers it was not trained
 on (``build_reader``), so that a confidence means what it says; under :attr:`LetterReader.threshold` the skill
@@ -42,39 +47,19 @@ _ERR_FILE = ("letter reader file {path} not found; build it with `python -m isac
 _ERR_X = "LetterReader: expected features of shape (n, {want}), got shape {got}"
 
 def _platt(dec: NDArray, t: NDArray) -> tuple[float, float]:
-    """Platt's sigmoid P(t | d) = 1 / (1 + exp(A d + B)) by Newton's method with a backtracking line search and
-    Platt's smoothed targets (Lin, Lin & Weng 2007, as libsvm's ``sigmoid_train``)."""
+    """Platt's sigmoid P(t | d) = 1 / (1 + exp(A d + B)) of one pair of classes, on Platt's smoothed targets (as
+    libsvm's ``sigmoid_train``: (n1 + 1) / (n1 + 2) for the pair's first class, 1 / (n0 + 2) for the other), fitted
+    by scikit-learn's unpenalised ``LogisticRegression``: each decision once as either class, weighted by its
+    target."""
+    from sklearn.linear_model import LogisticRegression
+
     dec, t = np.asarray(dec, float), np.asarray(t, bool)
     n1 = int(t.sum())
     n0 = len(t) - n1
     T = np.where(t, (n1 + 1.0) / (n1 + 2.0), 1.0 / (n0 + 2.0))
-    A, B = 0.0, float(np.log((n0 + 1.0) / (n1 + 1.0)))
-
-    def nll(A: float, B: float) -> float:
-        f = dec * A + B
-        return float(np.sum(np.where(f >= 0, T * f + np.log1p(np.exp(-np.abs(f))),
-                                     (T - 1) * f + np.log1p(np.exp(-np.abs(f))))))
-
-    val = nll(A, B)
-    for _ in range(100):
-        p = 1.0 / (1.0 + np.exp(np.clip(dec * A + B, -500, 500)))
-        w = p * (1 - p)
-        h11, h22, h21 = 1e-12 + np.sum(dec * dec * w), 1e-12 + np.sum(w), np.sum(dec * w)
-        g1, g2 = np.sum(dec * (T - p)), np.sum(T - p)
-        if abs(g1) < 1e-5 and abs(g2) < 1e-5:
-            break
-        det = h11 * h22 - h21 * h21
-        dA, dB = -(h22 * g1 - h21 * g2) / det, -(-h21 * g1 + h11 * g2) / det
-        step, slope = 1.0, g1 * dA + g2 * dB
-        while step >= 1e-10:
-            new = nll(A + step * dA, B + step * dB)
-            if new < val + 1e-4 * step * slope:
-                A, B, val = A + step * dA, B + step * dB, new
-                break
-            step /= 2
-        else:
-            break
-    return A, B
+    fit = LogisticRegression(C=np.inf).fit(np.r_[dec, dec][:, None], np.r_[np.ones(len(dec)), np.zeros(len(dec))],
+                                           sample_weight=np.r_[T, 1.0 - T])
+    return -float(fit.coef_[0, 0]), -float(fit.intercept_[0])
 
 
 #: an SVM's arrays worked out from the others when it is fitted or read, never stored
@@ -216,22 +201,24 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             mean, scale = X.mean(0), X.std(0) + 1e-6
             pca = PCA(min(self.svm_dims, X.shape[1]), random_state=self.random_state).fit((X - mean) / scale)
             Z = pca.transform((X - mean) / scale)
-            svc = SVC(C=self.svm_C, gamma=1.0 / Z.var(0).sum()).fit(Z, y)
-            probA, probB = self._pair_sigmoids(Z, y, groups, svc._gamma)
+            gamma = 1.0 / float(Z.var(0).sum())
+            svc = SVC(C=self.svm_C, gamma=gamma).fit(Z, y)
+            probA, probB = self._pair_sigmoids(Z, y, groups, gamma)
             if list(svc.classes_) != list(self.classes_):
                 raise RuntimeError("LetterReader.fit: the SVM saw other classes than the data holds")
             self.svms_.append({"mean": mean, "scale": scale, "pca": pca.components_,
                                "pca_mean": pca.mean_, "sv": svc.support_vectors_, "coef": svc.dual_coef_,
                                "intercept": svc.intercept_, "nsv": svc.n_support_, "probA": probA,
-                               "probB": probB, "gamma": np.array(svc._gamma)})
+                               "probB": probB, "gamma": np.array(gamma)})
             _note_sv_norms(self.svms_[-1])
         self.n_features_in_ = X.shape[1]
         return self
 
     def _pair_sigmoids(self, Z: NDArray, y: NDArray, groups: ArrayLike | None, gamma: float) -> tuple[NDArray, NDArray]:
-        """Platt's sigmoid of each pair of classes, on the pair's decisions out of ``svm_cv`` folds (libsvm's own
-        procedure, which ``SVC(probability=True)`` ran with five random folds)."""
-        from sklearn.model_selection import GroupKFold, StratifiedKFold
+        """Platt's sigmoid of each pair of classes, on the pair's decisions out of ``svm_cv`` folds (scikit-learn's
+        ``cross_val_predict``; libsvm's own procedure, which ``SVC(probability=True)`` ran with five random
+        folds)."""
+        from sklearn.model_selection import GroupKFold, StratifiedKFold, cross_val_predict
         from sklearn.svm import SVC
 
         k = len(self.classes_)
@@ -240,16 +227,14 @@ class LetterReader(ClassifierMixin, BaseEstimator):
             groups = np.asarray(groups)
             if len(groups) != len(y):
                 raise ValueError(f"LetterReader.fit: groups of shape {groups.shape} for {len(y)} letters")
-            folds = GroupKFold(self.svm_cv).split(Z, y, groups)
+            folds = list(GroupKFold(self.svm_cv).split(Z, y, groups))
         else:
-            folds = StratifiedKFold(self.svm_cv, shuffle=True, random_state=self.random_state).split(Z, y)
-        D = np.zeros((len(y), k * (k - 1) // 2))
-        for train, test in folds:
-            part = SVC(C=self.svm_C, gamma=gamma, decision_function_shape="ovo").fit(Z[train], y[train])
-            if list(part.classes_) != list(self.classes_):
-                raise ValueError("LetterReader.fit: a fold of the SVM's sigmoids lacks a letter; give more letters "
-                                 "of each, or fewer svm_cv folds")
-            D[test] = part.decision_function(Z[test])
+            folds = list(StratifiedKFold(self.svm_cv, shuffle=True, random_state=self.random_state).split(Z, y))
+        if any(len(np.unique(y[train])) != k for train, _ in folds):
+            raise ValueError("LetterReader.fit: a fold of the SVM's sigmoids lacks a letter; give more letters of "
+                             "each, or fewer svm_cv folds")
+        D = cross_val_predict(SVC(C=self.svm_C, gamma=gamma, decision_function_shape="ovo"), Z, y, cv=folds,
+                              method="decision_function")
         i, j = np.triu_indices(k, 1)
         fits = [_platt(D[m, p], y_idx[m] == a) for p, (a, b) in enumerate(zip(i, j))
                 for m in [(y_idx == a) | (y_idx == b)]]
