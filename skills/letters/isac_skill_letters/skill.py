@@ -109,6 +109,7 @@ class LettersSkill(HandwritingSkill):
         self.memory_weight = float(c.get("memory_weight", 1.0))
         self.memory_alpha = float(c.get("memory_alpha", 0.05))
         self.memory_bandwidth = c.get("memory_bandwidth")
+        self.memory_new_letter_asks = bool(c.get("memory_new_letter_asks", True))
         self._memory_reader: MemoryReader | None = None
         self._memory: MemoryView | None = None
         #: the last knowledge model read and its features (Y, pen_down, x): the memory places it without again
@@ -193,12 +194,31 @@ class LettersSkill(HandwritingSkill):
         if vote is None:
             return reading, memory, None
         combined = self._reading(mr.combine(np.asarray(reading["proba"], float), vote))
-        label = self.label_of(combined)[0]
-        # a letter whose cases are one shape names both (the person's c is the reading's C)
-        names = {combined["best"], TWINS.get(combined["best"]), label, TWINS.get(label) if label else None}
-        share = mr.disagreement(vote, [n for n in names if n])
+        share = self.memory_disagreement(reading, combined, vote, {m.label for m in models})
         combined["general"] = {k: reading[k] for k in ("best", "p_best", "p_either_case", "top")}
         return combined, memory, share
+
+    def memory_disagreement(self, general: dict[str, Any], combined: dict[str, Any], vote: np.ndarray,
+                            taught: set[str]) -> float | None:
+        """The share of the person's vote that makes the robot ask (None: it labels): a near model of the person
+        names another letter than the combined reading (the library's disagreement test; a letter whose cases
+        are one shape names both, the person's c is the reading's C), or the memory moved the reading to another
+        letter than the letter reader's alone read, a letter the person never taught (``taught``: the labels of
+        the person's models; either case), while no model of the person lies as near as their own letters do
+        (a vote under the disagreement's): a first demonstration of a letter that lies somewhat near the
+        person's model of another is no evidence against it (``memory_new_letter_asks``, default on)."""
+        label = self.label_of(combined)[0]
+        names = {combined["best"], TWINS.get(combined["best"]), label, TWINS.get(label) if label else None}
+        share = self.memory_reader.disagreement(vote, [n for n in names if n])
+        if share is not None or label is None or not self.memory_new_letter_asks:
+            return share
+        own = general["best"]
+        if label.lower() == own.lower() or label == TWINS.get(own) or {own.lower(), own.upper()} & taught:
+            return None
+        k = [str(c) for c in self.reader.classes_].index(label)
+        if vote[k] >= self.memory_reader.disagree_vote:  # a model of the person as near as their own letters lie
+            return None
+        return float(vote[k] / vote.sum()) if vote.sum() > 0 else 0.0
 
     def context_case(self) -> str | None:
         """The case of most of the last ``context_letters`` letters learned with a certain case, else None; while a

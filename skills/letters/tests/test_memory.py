@@ -137,3 +137,30 @@ def test_a_bad_memory_space_is_one_clear_error():
 
     with pytest.raises(SkillError, match="memory_space: expected one of hidden, svm, features, got 'pixels'"):
         LettersSkill({"memory_space": "pixels"}).memory_reader
+
+
+def test_the_memory_does_not_move_a_reading_to_another_letter_on_a_far_model_when_the_reader_s_is_new():
+    """A first demonstration of a letter lies somewhat near the person's model of another: the memory moving the
+    reading there is no evidence (the robot asks); a model as near as the person's letters lie, or a reading of a
+    letter the person taught before, is."""
+    from isac_skill_letters.skill import LettersSkill
+
+    skill = LettersSkill()
+    classes = [str(c) for c in skill.reader.classes_]
+
+    def reading(best: str, p: float):
+        q = np.full(len(classes), (1.0 - p) / (len(classes) - 1))
+        q[classes.index(best)] = p
+        return skill._reading(q)
+
+    general, combined = reading("e", 0.7), reading("o", 0.9)  # the memory moved e to o
+    vote = np.zeros(len(classes))
+    vote[classes.index("o")] = 0.3  # the person's o, not as near as their own letters lie
+    assert skill.label_of(combined)[0] == "o"
+    assert skill.memory_disagreement(general, combined, vote, {"o"}) == pytest.approx(1.0)
+    assert skill.memory_disagreement(general, combined, vote, {"o", "E"}) is None  # e taught before (as E)
+    vote[classes.index("o")] = 0.8  # as near as the person's own letters lie: the memory is believed
+    assert skill.memory_disagreement(general, combined, vote, {"o"}) is None
+    vote[classes.index("o")] = 0.3
+    skill.memory_new_letter_asks = False
+    assert skill.memory_disagreement(general, combined, vote, {"o"}) is None

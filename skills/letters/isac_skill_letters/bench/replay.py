@@ -79,8 +79,11 @@ def replay(sessions: list[dict[str, Any]], *, space: str, bandwidth: float, weig
     mr = MemoryReader(classes, bandwidth=bandwidth or 1.0, weight=weight, alpha=alpha)
     right = wrong = asked = right_case = n_first = right_first = asked_first = 0
     for s in sessions:
-        P = reader.predict_proba(s["X"])
-        E = np.stack([reader.embed(x, space=space) for x in s["X"]]) if bandwidth else None
+        # the readings and places of the session's demonstrations, once per reader and space
+        key = (id(reader), space)
+        if s.get("_read", (None,))[0] != key:
+            s["_read"] = (key, reader.predict_proba(s["X"]), np.stack([reader.embed(x, space=space) for x in s["X"]]))
+        P, E = s["_read"][1], s["_read"][2]
         skill._recent_case = {}
         seen: set[str] = set()
         for i, truth in enumerate(s["y"]):
@@ -93,10 +96,9 @@ def replay(sessions: list[dict[str, Any]], *, space: str, bandwidth: float, weig
                 d = np.sqrt(np.maximum(2.0 - 2.0 * E[:i] @ E[i], 0.0))
                 k = np.exp(-(d / bandwidth) ** 2)
                 vote = np.bincount([classes.index(t) for t in s["y"][:i]], weights=k, minlength=len(classes))
-                reading = skill._reading(mr.combine(P[i], vote))
-                label = skill.label_of(reading)[0]
-                names = {reading["best"], TWINS.get(reading["best"]), label, TWINS.get(label) if label else None}
-                share = mr.disagreement(vote, [x for x in names if x])
+                combined = skill._reading(mr.combine(P[i], vote))
+                share = skill.memory_disagreement(reading, combined, vote, set(s["y"][:i]))
+                reading = combined
             label, conf, settled, _ = skill.label_of(reading)
             skill._memory_cases = None
             if share is not None:
@@ -133,7 +135,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--alpha", type=float, action="append", default=None)
     ap.add_argument("--threshold", type=float, action="append", default=None)
     ap.add_argument("--case-prior", type=float, action="append", default=None)
+    ap.add_argument("--reader", type=Path, default=None, help="a letter reader file (default: the shipped one)")
+    ap.add_argument("--no-new-letter-asks", action="store_true",
+                    help="memory_new_letter_asks off: the memory may move a reading to a letter the person never taught")
     args = ap.parse_args(argv)
+    if args.reader is not None and not args.reader.is_file():
+        ap.error(f"--reader {args.reader}: no such file")
     sessions = load_sessions(args.ltm)
     if args.half is not None:
         sessions = [s for s in sessions if half_of(s["writer"]) == args.half]
@@ -141,7 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error("no kept session files there")
     from isac_skill_letters.skill import LettersSkill
 
-    skill = LettersSkill()
+    skill = LettersSkill({"reader": str(args.reader)} if args.reader else {})
+    skill.memory_new_letter_asks = not args.no_new_letter_asks
     out = [replay(sessions, space="hidden", bandwidth=0.0, weight=1.0, alpha=0.05, skill=skill)]
     for sp, h, w, a, t, c in itertools.product(args.space or ["hidden"], args.h or [0.45], args.w or [1.0],
                                                args.alpha or [0.05], args.threshold or [None],
