@@ -164,3 +164,35 @@ def test_the_memory_does_not_move_a_reading_to_another_letter_on_a_far_model_whe
     vote[classes.index("o")] = 0.3
     skill.memory_new_letter_asks = False
     assert skill.memory_disagreement(general, combined, vote, {"o"}) is None
+
+
+def test_the_threshold_rule_takes_the_lowest_threshold_meeting_the_goals_and_counts_the_questions(tmp_path, capsys):
+    """``build.threshold``'s rule on sessions of real pen paths (the shipped letters' writers, one case a session):
+    a higher threshold asks more; the chosen one is the lowest that meets every goal (else the highest). A cache
+    without the build's features is one clear error."""
+    from isac_handwriting.reading import reader_features
+    from isac_handwriting.strokes import load_characters
+
+    from isac_skill_letters.bench.sessions import GOALS
+    from isac_skill_letters.build.threshold import choose, main
+    from isac_skill_letters.skill import LettersSkill
+    from isac_skill_letters.teacher import DEFAULT_LETTERS
+
+    letters = load_characters(DEFAULT_LETTERS)
+    sessions = {case: [{"writer": "shipped", "X": np.array([reader_features(d.strokes_mm()) for d in sel]),
+                        "y": [d.label for d in sel]}]
+                for case, sel in (("upper", [d for d in letters if d.label.isupper()][:60]),
+                                  ("lower", [d for d in letters if d.label.islower()][:60]))}
+    out = choose(sessions, LettersSkill(), grid=(0.3, 0.95))
+    low, high = out["rows"]
+    for case in ("upper", "lower"):
+        assert high[f"{case}_questions_per_50"] >= low[f"{case}_questions_per_50"]
+        assert high[f"{case}_questions_per_50"] > 0.0
+        assert low[f"{case}_n"] == 60
+    for r in out["rows"]:
+        assert r["meets"] == all(r[k] >= v for case in sessions for k, (_, v) in GOALS[case].items())
+    met = [r["threshold"] for r in out["rows"] if r["meets"]]
+    assert out["threshold"] == (met[0] if met else 0.95) and out["met"] == bool(met)
+    with pytest.raises(SystemExit) as exc:
+        main(["--cache", str(tmp_path)])
+    assert exc.value.code == 2 and "pen-features.npz not found" in capsys.readouterr().err
