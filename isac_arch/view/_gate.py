@@ -45,7 +45,9 @@ FRAMES_PATH = "/live.frames"
 LIVE_SCRIPT = """<script>
 (() => {
   let handle = null;
-  const took = window.isacView = {files: 0, bytes: 0, asks: 0};  // what the tab handed to the viewer
+  // what the tab handed to the viewer; next: the number of the file to ask from (the gate says it: a tab that
+  // opens late is handed the static part and the recent window, not the session from its start)
+  const took = window.isacView = {files: 0, bytes: 0, asks: 0, next: 0};
   Object.defineProperty(window, "_handle", {configurable: true, get: () => handle,
     set: (h) => { handle = h; feed(h); }});
   const nextFrame = () => new Promise((r) => requestAnimationFrame(r));
@@ -54,11 +56,12 @@ LIVE_SCRIPT = """<script>
     for (;;) {
       // ask for the files after those taken: the answer waits until there is one; the next ask waits for the
       // tab's next frame, so that a browser that draws slowly asks (and gets chunks) less often
-      const r = await fetch("%s?from=" + took.files, {cache: "no-store"});
+      const r = await fetch("%s?from=" + took.next, {cache: "no-store"});
       if (r.status === 204) break;  // the stream has ended
       if (!r.ok) { await new Promise((w) => setTimeout(w, 1000)); continue; }
       const buf = new Uint8Array(await r.arrayBuffer());
       took.asks += 1;
+      took.next = parseInt(r.headers.get("X-Isac-Next") || "0", 10) || took.next;
       for (let at = 0; buf.length - at >= 4;) {
         const n = new DataView(buf.buffer, buf.byteOffset + at, 4).getUint32(0, true);
         h.send_rrd_to_channel("isac-live", buf.subarray(at + 4, at + 4 + n));
@@ -83,15 +86,33 @@ _DROP_DOWN = {"connection", "keep-alive", "transfer-encoding", "content-length",
 
 
 class RrdStream:
-    """The recording's bytes (an RRD stream, as Rerun's SDK encodes it), kept from the start, for every browser.
+    """The recording's bytes (an RRD stream, as Rerun's SDK encodes it: a run of whole RRD files, one a hand-over),
+    for every browser, bounded the way a live viewer wants them: what is static plus a rolling window.
 
-    :meth:`append` is called from the thread that logs; each browser's response waits on an asyncio event that
-    an append sets (no polling); :meth:`finish` ends every response once all is sent (a replay's file is whole)."""
+    Each file is appended with its kind: ``"head"`` (what stays true for the whole session: the recording's
+    store info, the blueprint, the body's geometry, anything logged static: kept for the stream's life),
+    ``"key"`` (a snapshot of the view's current state, re-logged at the data time ``t``: the agents, the marks on
+    the surface, the plan, the arm's pose) or ``"delta"`` (what was logged since). With ``window_s`` (a live
+    view) the stream keeps the head files and the files from the newest key at or before ``t - window_s`` on:
+    its memory is bounded by the static part and ``window_s`` plus a key's interval of data, however long the
+    group runs, and a browser that comes late is handed that and no more: the static part, the state as of a
+    key, and the recent data (the time series show the last ``window_s`` anyway). Without it (a replay, a file
+    that is whole) every file is kept.
 
-    def __init__(self) -> None:
-        self.chunks: list[bytes] = []
-        self.size = 0
+    Files are numbered from 0 in the order appended (:attr:`next_seq`); a browser asks for those from a number on
+    (those dropped are skipped). :meth:`append` is called from the thread that logs; each browser's response
+    waits on an asyncio event that an append sets (no polling); :meth:`finish` ends every response once all is
+    sent."""
+
+    def __init__(self, window_s: float | None = None) -> None:
+        #: the files kept: (number, kind, data time, bytes), in order
+        self.files: list[tuple[int, str, float, bytes]] = []
+        self.window_s = window_s
+        self.next_seq = 0
+        self.size = 0  # bytes kept
+        self.appended = 0  # bytes ever appended
         self.finished = False
+        self._lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._waiters: set[asyncio.Event] = set()
         #: called (from the gate's thread) when a browser asks for files that are not there yet: the view then
@@ -100,11 +121,40 @@ class RrdStream:
         #: a browser waits for files (read by the view's pump)
         self.asked = False
 
-    def append(self, data: bytes | None) -> None:
-        if data:
-            self.chunks.append(bytes(data))
+    def append(self, data: bytes | None, *, kind: str = "delta", t: float = 0.0) -> None:
+        """Keep one RRD file (``kind``: ``"head"``, ``"key"`` or ``"delta"``; ``t``: the data time it was
+        handed over at, seconds), and drop what fell out of the window."""
+        if kind not in ("head", "key", "delta"):
+            raise ValueError(f"an RRD file's kind is head, key or delta, not {kind!r}")
+        if not data:
+            return
+        with self._lock:
+            self.files.append((self.next_seq, kind, float(t), bytes(data)))
+            self.next_seq += 1
             self.size += len(data)
-            self._wake()
+            self.appended += len(data)
+            self._trim(float(t))
+        self._wake()
+
+    def _trim(self, now: float) -> None:
+        """Drop the files (not the head's) before the newest key at or before ``now - window_s``."""
+        if self.window_s is None:
+            return
+        cut = None
+        for i, (_n, kind, t, _d) in enumerate(self.files):
+            if kind == "key" and t <= now - self.window_s:
+                cut = i
+        if not cut:
+            return
+        kept = [f for f in self.files[:cut] if f[1] == "head"] + self.files[cut:]
+        self.size = sum(len(f[3]) for f in kept)
+        self.files = kept
+
+    def since(self, seq: int) -> tuple[list[bytes], int]:
+        """The kept files numbered ``seq`` or more, in order (for ``seq`` 0: all that a new browser needs), and the
+        number to ask from next."""
+        with self._lock:
+            return [d for n, _k, _t, d in self.files if n >= seq], self.next_seq
 
     def finish(self) -> None:
         self.finished = True
@@ -120,8 +170,9 @@ class RrdStream:
             ev.set()
 
     async def answer(self, request: Any) -> Any:
-        """The files from ``?from=N`` on, each after its length (4 bytes, little-endian), once there is one; 204
-        when the stream has ended and all was sent; 400 for a ``from`` that is not a count."""
+        """The kept files numbered from ``?from=N`` on, each after its length (4 bytes, little-endian), once there
+        is one, with the number to ask from next (header ``X-Isac-Next``); 204 when the stream has ended and all
+        was sent; 400 for a ``from`` that is not a count."""
         from aiohttp import web
 
         try:
@@ -133,7 +184,7 @@ class RrdStream:
         ev = asyncio.Event()
         self._waiters.add(ev)
         try:
-            while start >= len(self.chunks) and not self.finished:
+            while start >= self.next_seq and not self.finished:
                 ev.clear()
                 self.asked = True
                 if self.on_ask is not None:
@@ -141,33 +192,34 @@ class RrdStream:
                 await ev.wait()
         finally:
             self._waiters.discard(ev)
-        files = self.chunks[start:]
+        files, nxt = self.since(start)
         if not files:
             return web.Response(status=204)
         body = b"".join(len(f).to_bytes(4, "little") + f for f in files)
         return web.Response(body=body, headers={"Content-Type": "application/octet-stream",
-                                                "Cache-Control": "no-store"})
+                                                "Cache-Control": "no-store", "X-Isac-Next": str(nxt)})
 
     async def serve(self, request: Any, *, framed: bool = False) -> Any:
-        """Send every file appended, from the first, then each as it comes (``framed``: each after its length,
-        4 bytes little-endian), until :meth:`finish` or the browser goes."""
+        """Send the kept files (the static part and the window), then each as it comes (``framed``: each after
+        its length, 4 bytes little-endian), until :meth:`finish` or the browser goes."""
         from aiohttp import web
 
         resp = web.StreamResponse(headers={"Content-Type": "application/octet-stream", "Cache-Control": "no-store"})
         await resp.prepare(request)
         ev = asyncio.Event()
         self._waiters.add(ev)
-        sent = 0
+        sent = 0  # the number of the next file to send
         try:
             while True:
                 ev.clear()
-                while sent < len(self.chunks):
-                    data = self.chunks[sent]
+                files, nxt = self.since(sent)
+                for data in files:
                     await resp.write(len(data).to_bytes(4, "little") + data if framed else data)
-                    sent += 1
-                if self.finished:
+                sent = nxt
+                if self.finished and sent >= self.next_seq:
                     break
-                await ev.wait()
+                if sent >= self.next_seq:
+                    await ev.wait()
             await resp.write_eof()
         except (ConnectionResetError, asyncio.CancelledError):
             pass  # the browser went away

@@ -268,6 +268,12 @@ class ViewFeed:
         self._totals: dict[str, int] = defaultdict(int)
         self._window0: float | None = None
         self.on_new_layer: Any = None  # called with the layers' names when a new one appears (a new blueprint)
+        #: called with a function that logs something static (the view keeps such logs apart from the data's:
+        #: :class:`isac_arch.view._gate.RrdStream`'s head); by default the function is just called
+        self.around_static: Any = lambda log: log()
+        self.last_t: float | None = None  # the data time of the last message taken (the sender's clock)
+        self._last_plan: Any = None
+        self._topics_doc: str | None = None
         #: wall-clock time each Marks message was logged, by its t_seen (the bench's)
         self.marks_logged: list[tuple[float, float]] = []
 
@@ -279,6 +285,7 @@ class ViewFeed:
         rec = self.rec
         t = float(env.t)
         rec.set_time("time", timestamp=t)
+        self.last_t = t
         rel = key[len(self.prefix):] if key.startswith(self.prefix) else key
         self._count(rel, t)
         kind = env.kind
@@ -352,7 +359,6 @@ class ViewFeed:
             self.layers.append(m.layer)
             if self.on_new_layer is not None:
                 self.on_new_layer(list(self.layers))
-        colour = _MARK_COLOURS[self.layers.index(m.layer) % len(_MARK_COLOURS)]
         touched = []
         for run in m.runs:
             while len(runs) <= run.index:
@@ -362,23 +368,43 @@ class ViewFeed:
             pts.extend(run.points)
             touched.append(run.index)
         self._marks[k] = (gen, runs)
-        for i in sorted(set(touched)):
+        self._log_runs(k, sorted(set(touched)))
+        self.marks_logged.append((float(m.t_seen), time.time()))
+
+    def _log_runs(self, k: tuple[str, str], which: list[int]) -> None:
+        """Log the runs ``which`` of the layer ``k`` (observer, layer) as they are now, flat and in 3-D."""
+        import rerun as rr
+
+        observer, layer = k
+        _gen, runs = self._marks[k]
+        colour = _MARK_COLOURS[self.layers.index(layer) % len(_MARK_COLOURS)]
+        for i in which:
             if not runs[i]:
                 continue
             s = np.asarray(runs[i], float)
             s = np.vstack([s, s]) if len(s) == 1 else s
-            self.rec.log(f"{flat_root}/{i}", rr.LineStrips2D([self.scene.flat(s)], colors=[colour], radii=[0.6]))
-            self.rec.log(f"{world_root}/{i}", rr.LineStrips3D([self.scene.to_world(s)], colors=[colour],
-                                                               radii=[0.0006]))
-        self.marks_logged.append((float(m.t_seen), time.time()))
+            self.rec.log(f"surface/{layer}/marks/{i}", rr.LineStrips2D([self.scene.flat(s)], colors=[colour],
+                                                                        radii=[0.6]))
+            self.rec.log(f"world/marks/{observer}/{layer}/{i}", rr.LineStrips3D([self.scene.to_world(s)],
+                                                                                 colors=[colour], radii=[0.0006]))
 
     def _plan(self, p: Any) -> None:
+        import rerun as rr
+
+        if self._draw_plan(p):
+            self._last_plan = p
+            self.rec.log("log/commands", rr.TextLog(f"plan {p.id}: {p.words} "
+                                                    f"({len(np.asarray(p.tip).reshape(-1, 3))} points)",
+                                                    level="DEBUG"))
+
+    def _draw_plan(self, p: Any) -> bool:
+        """Draw the plan's tool path, in 3-D and flat; False for a plan with no path."""
         import rerun as rr
 
         tip = np.asarray(p.tip, float).reshape(-1, 3)
         touch = np.asarray(p.contact, bool)
         if not len(tip):
-            return
+            return False
         # the path cut where the tool lands and lifts: each piece coloured by whether it touches
         cuts = np.flatnonzero(np.diff(touch.astype(np.int8))) + 1
         pieces = [(a, b) for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(tip)])]
@@ -387,7 +413,7 @@ class ViewFeed:
         self.rec.log("world/plan", rr.LineStrips3D(strips, colors=colours, radii=[0.0005]))
         flat = [self.scene.flat(self.scene.to_surface(s)) for s, (a, _) in zip(strips, pieces) if touch[a]]
         self.rec.log("surface/plan", rr.LineStrips2D(flat, colors=[(40, 150, 255, 160)], radii=[0.35]))
-        self.rec.log("log/commands", rr.TextLog(f"plan {p.id}: {p.words} ({len(tip)} points)", level="DEBUG"))
+        return True
 
     def _latent_of(self, t: float, p: Any) -> None:
         """A plan's latent trajectories, each on ``latent/<name>``: kept, and logged sample by sample as the arm's
@@ -400,8 +426,8 @@ class ViewFeed:
             z = np.asarray(tr.z, float)
             if path not in self._latent_named:
                 self._latent_named.add(path)
-                self.rec.log(path, rr.SeriesLines(names=[f"{tr.name}: z{j + 1}" for j in range(z.shape[1])]),
-                             static=True)
+                names = [f"{tr.name}: z{j + 1}" for j in range(z.shape[1])]
+                self.around_static(lambda: self.rec.log(path, rr.SeriesLines(names=names), static=True))
             ts = t + np.asarray(tr.t, float)
             # a gap after the track's end: the next plan's track is not joined to it by a line
             self._latent.append((path, np.r_[ts, ts[-1] + 1e-3], np.vstack([z, np.full((1, z.shape[1]), np.nan)])))
@@ -494,7 +520,25 @@ class ViewFeed:
             lines = ["| key | Hz | messages |", "| --- | ---: | ---: |"]
             for k in sorted(self._totals):
                 lines.append(f"| {k} | {self._rates.get(k, 0.0):.1f} | {self._totals[k]} |")
-            self.rec.log("status/topics", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+            self._topics_doc = "\n".join(lines)
+            self.rec.log("status/topics", rr.TextDocument(self._topics_doc, media_type=rr.MediaType.MARKDOWN))
+
+    # -- the state, again ------------------------------------------------------------------------------
+    def snapshot(self) -> None:
+        """Log again, at the time of the last message, what the view shows as it is now (the agents, the topics'
+        table, the marks on the surface, the current plan, the arm's pose): a browser handed the stream from
+        here on (the gate keeps a rolling window) sees the state without the session before it."""
+        import rerun as rr
+
+        self.log_agents()
+        if self._topics_doc is not None:
+            self.rec.log("status/topics", rr.TextDocument(self._topics_doc, media_type=rr.MediaType.MARKDOWN))
+        for k, (_gen, runs) in self._marks.items():
+            self._log_runs(k, list(range(len(runs))))
+        if self._last_plan is not None:
+            self._draw_plan(self._last_plan)
+        if self._last_q is not None:
+            self.scene.log_pose(self.rec, list(self._last_q))
 
 
 def _time_panel(*, replay: bool) -> Any:

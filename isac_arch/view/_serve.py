@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ._gate import Gate, RrdStream
-from ._scene import TRACKING_SERIES, BodyScene, ViewFeed, blueprint
+from ._scene import LIVE_SERIES_WINDOW_S, TRACKING_SERIES, BodyScene, ViewFeed, blueprint
 
 __all__ = ["View", "feed_live", "feed_recording", "ViewError"]
 
@@ -35,6 +35,12 @@ _TRACE = bool(os.environ.get("ISAC_VIEW_TRACE"))
 #: (it fell behind the arm by more each second). (0.1 a second between asks, fewer and bigger chunks for a
 #: browser that comes later, was no better: 49-52 s behind, against 40 s at 1.)
 PUMP_HZ = 1.0
+#: the data a live view's gate keeps and hands a browser that comes (besides what is static), seconds of the
+#: senders' clock: what its time series show
+WINDOW_S = LIVE_SERIES_WINDOW_S
+#: how often (seconds of data) the view logs a snapshot of its state again (:meth:`ViewFeed.snapshot`), where a
+#: browser that comes late starts: the gate keeps at most ``WINDOW_S + KEY_EVERY_S`` of data
+KEY_EVERY_S = 5.0
 
 
 class ViewError(RuntimeError):
@@ -82,8 +88,10 @@ class View:
                                                                            flush_num_rows=1 << 20))
         self.rec.set_log_time_enabled(False)  # one timeline, "time": the senders' clock
         self._bytes = self.rec.binary_stream()
-        self.stream = RrdStream()
+        # a live view keeps the static part and a rolling window; a replay's file is whole and kept whole
+        self.stream = RrdStream(window_s=None if replay else WINDOW_S)
         self._next_pump = 0.0
+        self._next_key: float | None = None
         web_port = _free_port()
         try:
             rr.serve_web_viewer(bind_ip="127.0.0.1", web_port=web_port, open_browser=False)
@@ -98,12 +106,14 @@ class View:
             raise ViewError(f"the view cannot listen on {bind}:{port}: {exc.strerror or exc}") from None
         self.scene = BodyScene(body)
         self.feed = ViewFeed(self.rec, self.scene, robot=robot)
-        self.feed.on_new_layer = lambda layers: self.rec.send_blueprint(blueprint(layers, replay=replay),
-                                                                        make_active=True)
+        self.feed.around_static = self._log_static
+        self.feed.on_new_layer = lambda layers: self._log_static(
+            lambda: self.rec.send_blueprint(blueprint(layers, replay=replay), make_active=True))
         self.rec.send_blueprint(blueprint([], replay=replay), make_active=True)
         self.scene.log_static(self.rec)
         self.rec.log("joints", rr.SeriesLines(names=list(body.joints)), static=True)
         self.rec.log("tracking", rr.SeriesLines(names=TRACKING_SERIES), static=True)
+        self.pump(force=True, kind="head")  # the store's info, the blueprint, the body: kept for the view's life
         self.feed.log_agents()
         self.pump(force=True)
 
@@ -111,16 +121,30 @@ class View:
     def url(self) -> str:
         return self.gate.url
 
-    def pump(self, *, force: bool = False) -> None:
+    def pump(self, *, force: bool = False, kind: str = "delta") -> None:
         """Hand what was logged since to the browsers: when one asked for it, else at most :data:`PUMP_HZ` times a
-        second (``force``: now)."""
+        second (``force``: now), as one RRD file of ``kind`` (:class:`RrdStream`). A live view logs its state
+        again every :data:`KEY_EVERY_S` seconds of data (a ``"key"`` file, where a late browser starts)."""
         now = time.monotonic()
         if force or self.stream.asked or now >= self._next_pump:
             self._next_pump = now + 1.0 / PUMP_HZ
+            t = self.feed.last_t if self.feed.last_t is not None else 0.0
+            if kind == "delta" and not self.replay and self.feed.last_t is not None \
+                    and (self._next_key is None or t >= self._next_key):
+                self._next_key = t + KEY_EVERY_S
+                self.feed.snapshot()
+                kind = "key"
             data = self._bytes.read(flush=True)
             if data:
                 self.stream.asked = False
-                self.stream.append(data)
+                self.stream.append(data, kind=kind, t=t)
+
+    def _log_static(self, log: Any) -> None:
+        """Call ``log``, which logs something static, in a file of its own that the gate keeps (its head): what was
+        logged before it is handed over first, as data."""
+        self.pump(force=True)
+        log()
+        self.pump(force=True, kind="head")
 
     def close(self) -> None:
         if _TRACE and self.feed.marks_logged:
