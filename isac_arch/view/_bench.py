@@ -116,7 +116,8 @@ def _browser_phase(g: Any, view: Any, command: str, seconds: float) -> dict[str,
     return seen
 
 
-def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 60.0) -> dict[str, Any]:
+def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float = 60.0,
+               late: bool = False) -> dict[str, Any]:
     from ..testing import running_group
 
     with tempfile.TemporaryDirectory() as d, running_group(Path(d)) as g:
@@ -130,19 +131,23 @@ def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float 
         item, command = t["example"]
         g.cli("teach", item, timeout=300)
         off = [_round(g, command) for _ in range(rounds)]
+        seen = None
         with _live_view(g) as view:
             on = [_round(g, command) for _ in range(rounds)]
             time.sleep(0.5)  # the last marks logged
             lag = np.array([b - a for a, b in view.feed.marks_logged if b >= a])
-            size = view.stream.size
-        seen = None
-        if browser_s > 0:  # a view of its own, opened in the browser at once (a late one: docs/view.md)
+            if late and browser_s > 0:  # the browser opened on the rounds' view, after them: a late one
+                load0 = _load()
+                seen = _browser_phase(g, view, command, browser_s)
+                seen["load_average"] = [load0, _load()]
+            size, appended = view.stream.size, view.stream.appended
+        if browser_s > 0 and not late:  # a view of its own, opened in the browser at once
             load0 = _load()
             with _live_view(g) as view:
                 seen = _browser_phase(g, view, command, browser_s)
             seen["load_average"] = [load0, _load()]
     out = {"teacher": t["name"], "command": command, "rounds": rounds, "view_off": _summary(off), "view_on": _summary(on),
-           "stream_bytes": size, "browser": seen}
+           "stream_bytes": size, "stream_bytes_appended": appended, "late_browser": late, "browser": seen}
     out["view_on"]["marks_lag_ms"] = ({"p50": 1e3 * float(np.median(lag)), "p95": 1e3 * float(np.percentile(lag, 95)),
                                        "n": int(len(lag))} if len(lag) else None)
     return out
@@ -175,6 +180,8 @@ def rows(r: dict[str, Any]) -> list[Any]:
         Row("view off / on: setpoints late (actuator stalls)", f"{off['stalls']} / {on['stalls']}"),
         Row("marks: actuator -> the view's stream p50 / p95", f"{lag.get('p50', float('nan')):.1f} / "
                                                              f"{lag.get('p95', float('nan')):.1f} ms"),
+        Row("the gate's stream: kept / appended", f"{r['stream_bytes'] / 1e3:.0f} / "
+                                                  f"{r.get('stream_bytes_appended', 0) / 1e3:.0f} kB"),
     ] + _browser_rows(r.get("browser"))
 
 
@@ -223,13 +230,15 @@ def main(argv: list[str] | None = None) -> int:
                                       "the marks' lag needs one whose work leaves marks")
     ap.add_argument("--browser-seconds", type=float, default=60.0,
                     help="how long Chromium watches the live view (0: no browser)")
+    ap.add_argument("--late", action="store_true", help="open the browser on the rounds' view, after them (a "
+                    "browser that comes late: handed the static part and the last 20 s only)")
     ap.add_argument("--check", action="store_true", help="exit 1 if a goal is missed")
     a = ap.parse_args(argv)
     if a.rounds < 1:
         ap.error(f"--rounds must be >= 1, got {a.rounds}")
     if a.browser_seconds < 0:
         ap.error(f"--browser-seconds must be >= 0, got {a.browser_seconds:g}")
-    r = bench_view(rounds=a.rounds, teacher=a.teacher, browser_s=a.browser_seconds)
+    r = bench_view(rounds=a.rounds, teacher=a.teacher, browser_s=a.browser_seconds, late=a.late)
     print(json.dumps(r, indent=2, default=str))
     table = rows(r)
     for row in table:

@@ -111,10 +111,11 @@ def _read_rrd(path: Path) -> dict[str, list]:
         for a, b in zip(starts, [*starts[1:], len(data)]):
             seg.write_bytes(data[a:b])
             try:
-                chunks = list(RrdReader(seg).stream())
+                reader = RrdReader(seg)
+                chunks = [c for store in reader.recordings() for c in reader.stream(store=store)]
             except RuntimeError:
                 continue  # the file still being written (the last), or a cut inside a file's data
-            whole += 1
+            whole += 1  # (a file of the blueprint alone holds no recording's chunks)
             for chunk in chunks:
                 out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
     assert whole >= 0.9 * (len(starts) - 1), f"{whole} of {len(starts)} files of the stream read"
