@@ -3,7 +3,9 @@
 Rerun's web viewer server has no access control of its own, so it listens on a loopback port that only this gate
 uses (it serves the viewer's program, no data), and the browser talks to the gate alone. The data never pass
 through Rerun's server: the gate itself serves the recording as one Rerun stream (``/live.rrd``, an RRD byte
-stream that the viewer reads as it grows: :class:`RrdStream`), from its start for each browser, then live. The
+stream that the viewer reads as it grows: :class:`RrdStream`): a live view's keeps what is static and a rolling
+window of the data (from a snapshot of the view's state), which is what a browser that comes is handed first,
+then what comes; a replay's keeps its whole file. The
 first request carries the token (``/?token=...``, the URL ``isac view`` prints); the gate answers it with an
 HttpOnly, SameSite=Strict cookie holding the token and a redirect to the viewer, and from then on admits each
 request by the cookie. A request without a valid token or cookie is refused with 403 and nothing else: no viewer,

@@ -87,6 +87,8 @@ def test_the_live_gate_keeps_the_static_part_and_a_window_and_a_late_browser_get
                 view.pump(force=True)  # a hand-over each 0.5 s, as a browser's asks would make
             if i % 20 == 19:
                 kept[i // 20 + 1] = view.stream.size
+        print("\nthe gate's kept bytes by seconds of data:", {s: kept[s] for s in range(10, 91, 10)},
+              f"head {head}, appended {view.stream.appended}")
         # the bytes kept stop growing: the last 30 s keep no more than the 30 s before them, while the bytes
         # appended kept growing all along
         assert view.stream.appended > 3 * view.stream.size, (view.stream.appended, view.stream.size)
