@@ -97,19 +97,20 @@ class RrdStream:
     the surface, the plan, the arm's pose) or ``"delta"`` (what was logged since). With ``window_s`` (a live
     view) the stream keeps the head files and the files from the newest key at or before ``t - window_s`` on:
     its memory is bounded by the static part and ``window_s`` plus a key's interval of data, however long the
-    group runs, and a browser that comes late is handed that and no more: the static part, the state as of a
-    key, and the recent data (the time series show the last ``window_s`` anyway). Without it (a replay, a file
-    that is whole) every file is kept.
+    group runs. A browser that comes (one that asks from file 0) is handed the static part, and the files from
+    the newest key at or before ``t - backlog_s`` on (``backlog_s`` None: all that is kept): the state as of that
+    key and the data since, then what comes. Without ``window_s`` (a replay, a file that is whole) every file is
+    kept.
 
     Files are numbered from 0 in the order appended (:attr:`next_seq`); a browser asks for those from a number on
     (those dropped are skipped). :meth:`append` is called from the thread that logs; each browser's response
     waits on an asyncio event that an append sets (no polling); :meth:`finish` ends every response once all is
     sent."""
 
-    def __init__(self, window_s: float | None = None) -> None:
+    def __init__(self, window_s: float | None = None, backlog_s: float | None = None) -> None:
         #: the files kept: (number, kind, data time, bytes), in order
         self.files: list[tuple[int, str, float, bytes]] = []
-        self.window_s = window_s
+        self.window_s, self.backlog_s = window_s, backlog_s
         self.next_seq = 0
         self.size = 0  # bytes kept
         self.appended = 0  # bytes ever appended
@@ -153,9 +154,15 @@ class RrdStream:
         self.files = kept
 
     def since(self, seq: int) -> tuple[list[bytes], int]:
-        """The kept files numbered ``seq`` or more, in order (for ``seq`` 0: all that a new browser needs), and the
-        number to ask from next."""
+        """The kept files numbered ``seq`` or more, in order (for ``seq`` 0: what a new browser is handed: the
+        head files and those from the newest key at or before ``backlog_s`` ago), and the number to ask from
+        next."""
         with self._lock:
+            if seq == 0 and self.backlog_s is not None and self.files:
+                now = self.files[-1][2]
+                keys = [n for n, kind, t, _d in self.files if kind == "key" and t <= now - self.backlog_s]
+                if keys:
+                    return [d for n, kind, _t, d in self.files if kind == "head" or n >= keys[-1]], self.next_seq
             return [d for n, _k, _t, d in self.files if n >= seq], self.next_seq
 
     def finish(self) -> None:

@@ -41,6 +41,10 @@ WINDOW_S = LIVE_SERIES_WINDOW_S
 #: how often (seconds of data) the view logs a snapshot of its state again (:meth:`ViewFeed.snapshot`), where a
 #: browser that comes late starts: the gate keeps at most ``WINDOW_S + KEY_EVERY_S`` of data
 KEY_EVERY_S = 5.0
+#: a browser that comes is handed the static part and the data from the newest key at or before this many
+#: seconds ago (0: the newest key, at most ``KEY_EVERY_S`` of data): the viewer takes in ~10 ms of messages a
+#: frame, and at the ~1 frame a second of a software renderer each second handed first is more behind
+BACKLOG_S = 0.0
 
 
 class ViewError(RuntimeError):
@@ -89,7 +93,7 @@ class View:
         self.rec.set_log_time_enabled(False)  # one timeline, "time": the senders' clock
         self._bytes = self.rec.binary_stream()
         # a live view keeps the static part and a rolling window; a replay's file is whole and kept whole
-        self.stream = RrdStream(window_s=None if replay else WINDOW_S)
+        self.stream = RrdStream(window_s=None if replay else WINDOW_S, backlog_s=None if replay else BACKLOG_S)
         self._next_pump = 0.0
         self._next_key: float | None = None
         web_port = _free_port()

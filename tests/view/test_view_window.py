@@ -16,7 +16,7 @@ rerun = pytest.importorskip("rerun", reason="the view's extra is not installed: 
 from isac_arch.body import load_body  # noqa: E402
 from isac_arch.messages import Envelope, JointState, MarkRun, Marks  # noqa: E402
 from isac_arch.view import View  # noqa: E402
-from isac_arch.view._serve import KEY_EVERY_S, WINDOW_S  # noqa: E402
+from isac_arch.view._serve import BACKLOG_S, KEY_EVERY_S  # noqa: E402
 
 T0 = 1.8e9  # the senders' clock at the session's start, s since the epoch
 SESSION_S = 90.0
@@ -97,13 +97,13 @@ def test_the_live_gate_keeps_the_static_part_and_a_window_and_a_late_browser_get
         assert late <= 1.1 * before, (before, late, kept)
         assert late > head
 
-        # a browser that comes now is handed the static part, the state as of a key, and the recent data only
+        # a browser that comes now is handed the static part, the state as of the newest key, and the data since
         req = urllib.request.Request(view.url.split("/?")[0] + "/live.frames?from=0",
                                      headers={"Cookie": f"isac_view={view.token}"})
         with urllib.request.urlopen(req, timeout=30) as resp:
             files = _frames(resp.read())
             assert int(resp.headers["X-Isac-Next"]) == view.stream.next_seq
-        assert len(files) < view.stream.next_seq
+        assert len(files) < len(view.stream.files) < view.stream.next_seq
         rrd, blueprints = _read(files)
         assert blueprints >= 1  # the view's layout
         assert any(k.startswith("/world/fixed/") for k in rrd), sorted(rrd)  # the body, logged static
@@ -111,10 +111,10 @@ def test_the_live_gate_keeps_the_static_part_and_a_window_and_a_late_browser_get
         t_end = T0 + SESSION_S
         joint_t = _times(rrd["/joints"])
         assert joint_t and max(joint_t) >= t_end - 1.0
-        assert min(joint_t) >= t_end - (WINDOW_S + KEY_EVERY_S + 1.0), t_end - min(joint_t)
-        # the ink laid 89 s ago is there (the snapshot's), with its 30 points; so is the agents' table
+        assert min(joint_t) >= t_end - (BACKLOG_S + KEY_EVERY_S + 1.0), t_end - min(joint_t)
+        # the marks laid 89 s ago are there (the snapshot's), with its 30 points; so is the agents' table
         marks = rrd.get("/surface/sheet/marks/0", [])
-        assert marks and min(_times(marks)) >= t_end - (WINDOW_S + KEY_EVERY_S + 1.0)
+        assert marks and min(_times(marks)) >= t_end - (BACKLOG_S + KEY_EVERY_S + 1.0)
         strips = [v for b in marks for name in b.schema.names if name.endswith("strips")
                   for v in b.column(name).to_pylist() if v]
         assert strips and len(strips[-1][0]) == 30
