@@ -33,6 +33,23 @@ again after ``use_memory(None)``, which is the writer-independent reading the fi
 with. A skill without the method is measured as it is: its one reading is both, and the result says so
 (``recogniser.reads_memory``).
 
+Reading with a large memory (``memory_models=N``; ``--memory-models N`` of ``isac bench sessions`` and ``isac
+bench letters-sessions``; default 0: off). After the sessions, the knowledge models of the sessions' first N
+demonstrations (all writers pooled, in session order; real models learned from real demonstrations, labelled as
+the session left them, corrections included; their arrays but the pictures, ``png_*``) are stored as one
+person's (:data:`MEMORY_PERSON`) in a fresh SQLite LTM file (a real :class:`~isac_arch.memory.ltm.LtmStore`,
+``memory-N-models.sqlite`` beside the sessions' files), and the next ``memory_readings``
+(:data:`MEMORY_READINGS`, 60) demonstrations of the sessions are labelled with it through the skill's
+:data:`MEMORY_HOOK`, as a session does (:func:`_learn`; the learned models are not stored, so the memory stays
+at N). Twice: first the core's :class:`~isac_arch.skills.LtmMemoryView` given as it is (it lists the models
+itself, inside the timed labelling; the first reading, which places all N models, is reported apart and left
+out of its p50), then the executive's view: the models listed before each learning and the arrays the skill's
+``memory_arrays`` names (as :meth:`isac_arch.agents.executive.CentralExecutive._memory_view` gives them).
+``labelling_ms_p50_with_memory`` (the skill's ``timings_ms.labelling_ms``, the executive's view) is judged
+against :data:`MEMORY_GOAL` when N is at least :data:`MEMORY_GOAL_MODELS`; ``memory`` holds the rest (the
+self-listing p50, the first reading, how many of the readings were right). Too few demonstrations for N + the
+readings is a ``ValueError`` (take more writers).
+
 The module imports numpy only at its top (``isac --help`` lists the verbs that run it and must not import the
 learning stack).
 """
@@ -52,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MEMORY_HOOK", "PER", "WARM_UP", "SessionMemory", "by_position", "default_cache_dir", "judge", "plots",
+__all__ = ["MEMORY_GOAL", "MEMORY_GOAL_MODELS", "MEMORY_HOOK", "MEMORY_PERSON", "MEMORY_READINGS", "PER", "WARM_UP", "SessionMemory", "by_position", "default_cache_dir", "judge", "plots",
            "rows", "run_sessions", "writer_table"]
 
 #: the method a skill offers to be given the session's long-term memory before it learns a demonstration
@@ -60,6 +77,12 @@ MEMORY_HOOK = "use_memory"
 #: corrections are counted per this many demonstrations, after the first :data:`WARM_UP` of each session
 PER = 50
 WARM_UP = 10
+#: reading with a large memory (``memory_models``): the demonstrations labelled with it, the person the models
+#: are stored as, and the goal of its labelling p50 (ms; issue 28), judged when the memory holds at least MEMORY_GOAL_MODELS
+MEMORY_READINGS = 60
+MEMORY_PERSON = "one-person"
+MEMORY_GOAL: tuple[str, float] = ("<=", 50.0)
+MEMORY_GOAL_MODELS = 1000
 #: what a cached demonstration holds; a change of the teaching (its parameters) is a new key
 _CACHE_VERSION = 1
 
@@ -234,6 +257,74 @@ def _session(skill: Any, ph: Any, chars: list[Any], store: Any, person: str, at:
     return out
 
 
+def _gather(store: Any, got: list[dict[str, Any]], pool: dict[str, list[Any]], n_models: int,
+            n_readings: int) -> None:
+    """Into ``pool``, from a session's open ``store``: the models of its demonstrations (``got``'s rows) while
+    fewer than ``n_models`` are pooled (as they stand: label, meta, arrays but the pictures), then the
+    demonstrations to read with them (arrays and what was taught) while fewer than ``n_readings``."""
+    for r in got:
+        if "error" in r:
+            continue
+        if len(pool["models"]) < n_models:
+            pool["models"].append(store.get(r["model"], skip_prefix="png_"))
+        elif len(pool["readings"]) < n_readings:
+            pool["readings"].append((r["label"], dict(store.get(r["episode"]).arrays)))
+        else:
+            return
+
+
+class _ListedView:
+    """The executive's view for one learning: the models listed before it, the arrays the skill names."""
+
+    def __init__(self, view: Any, wanted: tuple[str, ...]):
+        self.person, self.skill = view.person, view.skill
+        self._view, self._wanted = view, wanted
+        self._models = view.models()
+
+    def models(self) -> list[Any]:
+        return list(self._models)
+
+    def arrays(self, model_id: str) -> dict[str, np.ndarray] | None:
+        a = self._view.arrays(model_id)
+        return a if a is None or not self._wanted else {k: v for k, v in a.items() if k in self._wanted}
+
+
+def _labelling_ms(learned: Any) -> float:
+    return float(learned.meta.get("timings_ms", {}).get("labelling_ms", float("nan")))
+
+
+def _read_with_memory(skill: Any, pool: dict[str, list[Any]], path: Path, kind: str) -> dict[str, Any]:
+    """``pool``'s models stored as :data:`MEMORY_PERSON`'s in a fresh LTM file at ``path``, its readings learned
+    with that memory (the view listing the models itself, then the executive's view): the figures."""
+    from isac_arch.memory.ltm import LtmStore
+    from isac_arch.skills import Episode, LtmMemoryView
+
+    path.unlink(missing_ok=True)
+    wanted = tuple(getattr(skill, "memory_arrays", ()) or ())
+    ms: dict[str, list[float]] = {"view_lists_itself": [], "listed_before": []}
+    right = 0
+    with LtmStore(path) as store:
+        for m in pool["models"]:
+            store.put("procedural", "behaviour_model", meta={**m.meta, "person": MEMORY_PERSON},
+                      arrays=dict(m.arrays), label=m.label, status="labelled", skill=skill.name)
+        in_file = store.count(memory="procedural", kind="behaviour_model", skill=skill.name, status="labelled",
+                              person=MEMORY_PERSON)
+        view = LtmMemoryView(store, MEMORY_PERSON, skill.name)
+        for mode in ms:
+            for i, (label, arrays) in enumerate(pool["readings"]):
+                ep = Episode(id=f"reading-{i}", kind=kind, meta={"person": MEMORY_PERSON}, arrays=arrays)
+                learned = _learn(skill, ep, view if mode == "view_lists_itself" else _ListedView(view, wanted))[0]
+                ms[mode].append(_labelling_ms(learned))
+                right += mode == "listed_before" and learned.label == label
+        _learn(skill, Episode(id="reading-alone", kind=kind, meta={}, arrays=pool["readings"][0][1]), None)
+    first, rest = ms["view_lists_itself"][0], ms["view_lists_itself"][1:]
+    return {"models": len(pool["models"]), "models_in_file": in_file, "person": MEMORY_PERSON,
+            "readings": len(pool["readings"]), "right": int(right),
+            "labelling_ms_p50_listed_before": statistics.median(ms["listed_before"]),
+            "labelling_ms_p50_view_lists_itself": statistics.median(rest) if rest else None,
+            "first_reading_ms": first, "labelling_ms": ms}
+
+
 def _share(rows: list[dict[str, Any]], key: str = "right", among: str | None = "labelled") -> float | None:
     """The share of ``rows`` with ``key``; among the labelled ones (questions are no errors) unless ``among``."""
     pool = [r for r in rows if not r["question"]] if among == "labelled" else rows
@@ -303,7 +394,8 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
                  cache_dir: str | Path | None = "default", keep: str | Path | None = None,
                  extra_figures: Callable[[list[dict[str, Any]]], dict[str, Any]] | None = None,
                  arrange: Callable[[list[Any]], list[Any]] | None = None,
-                 recogniser: dict[str, Any] | None = None, progress: bool = True) -> dict[str, Any]:
+                 recogniser: dict[str, Any] | None = None, memory_models: int = 0,
+                 memory_readings: int = MEMORY_READINGS, progress: bool = True) -> dict[str, Any]:
     """A session per writer of ``characters`` (:class:`~isac_handwriting.strokes.Character`) not in ``fitted``
     (the writers any part of the skill's recogniser was fitted on), of at least ``min_per_writer`` characters.
 
@@ -314,7 +406,8 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
     demonstrations are cached (``"default"``: :func:`default_cache_dir`; None: teach every one); ``keep``: a
     folder to keep each session's LTM file in (default: a temporary one, removed); ``extra_figures(rows)``: more
     figures of the pooled rows; ``arrange(session)``: the order of a writer's shuffled session (e.g. capitals
-    first); ``goals``: figure -> (op, bound), judged into ``judged``.
+    first); ``goals``: figure -> (op, bound), judged into ``judged``; ``memory_models``/``memory_readings``:
+    reading with a memory of that many of the sessions' models after the sessions (see the module; 0: not).
     Returns the pooled figures (see the module), ``per_writer``, ``judged``, ``recogniser`` (what was measured)
     and a row per demonstration. JSON-able."""
     from isac_arch.body.physics import BodyPhysics
@@ -331,6 +424,14 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
         raise ValueError(f"{data_name}: no writer of at least {min_per_writer} characters whom no part of the "
                          f"recogniser was fitted on ({len(usable)} such characters of {len(characters)})")
     assert not (set(sessions) & fitted)
+    if memory_models < 0 or memory_readings < 1:
+        raise ValueError(f"memory models must be at least 0 and readings at least 1; got {memory_models}, "
+                         f"{memory_readings}")
+    total = sum(map(len, sessions.values()))
+    if memory_models and total < memory_models + memory_readings:
+        raise ValueError(f"{data_name}: {memory_models} models in memory and {memory_readings} readings with them "
+                         f"need {memory_models + memory_readings} demonstrations; the sessions of "
+                         f"{len(sessions)} writers give {total} (take more writers)")
     at = reach_centre_mm(ph.spec)
     teaching = _teaching_params(ph.spec.name, at, 100.0, TeachParams(), prepare_params)
     cache = default_cache_dir() if cache_dir == "default" else Path(cache_dir) if cache_dir is not None else None
@@ -340,7 +441,7 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
     with tempfile.TemporaryDirectory(prefix="isac-sessions-") as tmp:
         where = Path(keep) if keep is not None else Path(tmp)
         where.mkdir(parents=True, exist_ok=True)
-        total = sum(map(len, sessions.values()))
+        pool: dict[str, list[Any]] = {"models": [], "readings": []}
         with progress_bar(f"sessions of {len(sessions)} writers", total, progress) as advance:
             for n, (writer, own) in enumerate(sessions.items()):
                 path = where / f"session-{n:03d}-{hashlib.sha1(writer.encode()).hexdigest()[:8]}.sqlite"
@@ -354,9 +455,19 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
                                       "relabelled_by_person": sum(bool(m.meta.get("label_history")) for m in models),
                                       "person_labels": sum(e.meta.get("source") == "person"
                                                            for e in store.list(memory="semantic"))}
+                    if memory_models:
+                        _gather(store, got, pool, memory_models, memory_readings)
                 rows_ += got
                 if keep is not None:
                     ltm_files[writer] = str(path)
+        memory = None
+        if memory_models:
+            if len(pool["readings"]) < memory_readings:  # demonstrations that could not be taught or learned
+                raise ValueError(f"{data_name}: {memory_models} models and {memory_readings} readings need more "
+                                 f"demonstrations than the sessions learned (take more writers)")
+            mpath = where / f"memory-{memory_models}-models.sqlite"
+            memory = _read_with_memory(skill, pool, mpath, episode_kind)
+            memory["ltm_file"] = str(mpath) if keep is not None else None
     ok = [r for r in rows_ if "error" not in r]
     per = {w: {**_figures([r for r in ok if r["writer"] == w]), "ltm": checks[w]} for w in sessions}
     reads = callable(getattr(skill, MEMORY_HOOK, None))
@@ -374,11 +485,15 @@ def run_sessions(characters: list[Any], skill: Any, *, fitted: set[str], thresho
         **_figures(ok),
         "labelling_ms_p50": statistics.median(r["labelling_ms"] for r in ok) if ok else None,
         **(extra_figures(ok) if extra_figures is not None else {}),
+        "memory_models": memory_models, "memory": memory,
+        "labelling_ms_p50_with_memory": memory["labelling_ms_p50_listed_before"] if memory else None,
         "per_writer": per, "cache_dir": str(cache) if cache is not None else None, "ltm_files": ltm_files,
         "seconds": time.time() - t_start, "rows": rows_,
     }
     a, w = out["accuracy_first"], out["writer_independent_first"]
     out["first_vs_writer_independent"] = a - w if a is not None and w is not None else None
+    if memory_models >= MEMORY_GOAL_MODELS:
+        goals = {**goals, "labelling_ms_p50_with_memory": MEMORY_GOAL}
     out["goals_judged"] = {k: list(v) for k, v in goals.items()}
     out["judged"] = judge(out, goals)
     return out
@@ -435,6 +550,15 @@ def rows(r: dict[str, Any]) -> list[tuple[Any, ...]]:
          *_goal_text(r, "corrections_per_50_after_ten", pct=False)),
         ("labelling p50", "-" if p50 is None else f"{p50:.0f} ms", *_goal_text(r, "labelling_ms_p50", pct=False)),
     ]
+    m = r.get("memory")
+    if m:
+        itself = m["labelling_ms_p50_view_lists_itself"]
+        out += [(f"labelling p50 with {m['models_in_file']} models in memory (listed before, as the executive)",
+                 f"{m['labelling_ms_p50_listed_before']:.1f} ms ({m['right']} of {m['readings']} right)",
+                 *_goal_text(r, "labelling_ms_p50_with_memory", pct=False)),
+                ("  the same, the core's LtmMemoryView listing them itself",
+                 "-" if itself is None else f"{itself:.1f} ms", ""),
+                (f"  first reading (places all {m['models']} models)", f"{m['first_reading_ms']:.0f} ms", "")]
     return out
 
 

@@ -65,7 +65,7 @@ def _prepare(d: Any) -> Any:
 def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None = None,
                    per_writer: int | None = None, min_per_writer: int = 1, seed: int = 0, body: Any = None,
                    cache_dir: str | Path | None = "default", keep: str | Path | None = None,
-                   skill: Any = None, progress: bool = True) -> dict[str, Any]:
+                   skill: Any = None, memory_models: int = 0, progress: bool = True) -> dict[str, Any]:
     """A session per writer of ``data`` (a file of letters; default: the shipped held-out letters) whom the letter
     reader was not fitted on, of at least ``min_per_writer`` letters; ``skill`` (default: a
     :class:`~isac_skill_letters.skill.LettersSkill`) is measured. The options are the digits' (see
@@ -86,7 +86,8 @@ def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None 
                         teacher="letters", episode_kind=skill.episode_kinds[0], prepare=_prepare,
                         prepare_params={**_PACE, "max_mm_s": MAX_PEN_MM_S}, limit_writers=limit_writers,
                         per_writer=per_writer, min_per_writer=min_per_writer, seed=seed, cache_dir=cache_dir,
-                        keep=keep, extra_figures=case_figures, arrange=one_case_after_the_other, progress=progress,
+                        keep=keep, extra_figures=case_figures, arrange=one_case_after_the_other,
+                        memory_models=memory_models, progress=progress,
                         recogniser={"class": f"{type(reader).__module__}.{type(reader).__qualname__}",
                                     "reader_file": getattr(reader, "path_", None),
                                     "memory_space": getattr(skill, "memory_space", None)})

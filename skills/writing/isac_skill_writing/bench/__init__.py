@@ -267,6 +267,9 @@ def sessions_cmd(
                                                   "~/.cache/isac/demonstrations)")] = None,
     no_cache: Annotated[bool, typer.Option("--no-cache", help="Teach every demonstration through the arm")] = False,
     keep: Annotated[Optional[Path], typer.Option(help="Keep each session's LTM file in this folder")] = None,
+    memory_models: Annotated[int, typer.Option("--memory-models", help="After the sessions, label 60 more "
+                                               "demonstrations with N of their models in one person's LTM file "
+                                               "(0: not)")] = 0,
     json_: Annotated[bool, typer.Option("--json", help="Print machine-readable JSON")] = False,
     check: Annotated[bool, typer.Option("--check", help="Exit 1, naming them, if any goal is missed")] = False,
 ) -> None:
@@ -283,13 +286,15 @@ def sessions_cmd(
                     ("--min-per-writer", min_per_writer)):
         if v is not None and v < 1:
             fail(f"{name} must be at least 1; got {v}", code=2)
+    if memory_models < 0:
+        fail(f"--memory-models must be at least 0; got {memory_models}", code=2)
     if keep is not None and keep.exists() and not keep.is_dir():
         fail(f"--keep {keep}: not a folder", code=2)
     try:
         r = bench_sessions(data, limit_writers=limit_writers, per_writer=per_writer, min_per_writer=min_per_writer,
                            seed=seed, use_tesseract=tesseract, body=_body(),
                            cache_dir=None if no_cache else cache if cache is not None else "default", keep=keep,
-                           progress=True)
+                           memory_models=memory_models, progress=True)
     except ValueError as exc:
         fail(str(exc), code=2)
         return

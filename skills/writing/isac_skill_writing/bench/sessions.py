@@ -37,7 +37,7 @@ def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None 
                    per_writer: int | None = None, min_per_writer: int = 1, seed: int = 0,
                    use_tesseract: bool = True, body: Any = None,
                    cache_dir: str | Path | None = "default", keep: str | Path | None = None,
-                   skill: Any = None, progress: bool = True) -> dict[str, Any]:
+                   skill: Any = None, memory_models: int = 0, progress: bool = True) -> dict[str, Any]:
     """A session per writer of ``data`` (default: the shipped subset) no part of the recogniser was fitted on
     (of at least ``min_per_writer`` digits).
 
@@ -60,6 +60,6 @@ def bench_sessions(data: str | Path | None = None, *, limit_writers: int | None 
                         goals=GOALS, data_name=str(data) if data is not None else "the shipped subset", body=body,
                         teacher="digits", episode_kind="demonstration", limit_writers=limit_writers,
                         per_writer=per_writer, min_per_writer=min_per_writer, seed=seed, cache_dir=cache_dir,
-                        keep=keep, progress=progress,
+                        keep=keep, memory_models=memory_models, progress=progress,
                         recogniser={"class": f"{type(rec).__module__}.{type(rec).__qualname__}",
                                     "use_tesseract": bool(getattr(skill, "use_tesseract", use_tesseract))})
