@@ -69,8 +69,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MEMORY_GOAL", "MEMORY_GOAL_MODELS", "MEMORY_HOOK", "MEMORY_PERSON", "MEMORY_READINGS", "PER", "WARM_UP", "SessionMemory", "by_position", "default_cache_dir", "judge", "plots",
-           "rows", "run_sessions", "writer_table"]
+__all__ = ["MEMORY_GOAL", "MEMORY_GOAL_MODELS", "MEMORY_HOOK", "MEMORY_PERSON", "MEMORY_READINGS", "PER", "WARM_UP",
+           "SessionMemory", "by_position", "default_cache_dir", "judge", "plots", "rows", "run_sessions",
+           "writer_table"]
 
 #: the method a skill offers to be given the session's long-term memory before it learns a demonstration
 MEMORY_HOOK = "use_memory"
@@ -78,7 +79,7 @@ MEMORY_HOOK = "use_memory"
 PER = 50
 WARM_UP = 10
 #: reading with a large memory (``memory_models``): the demonstrations labelled with it, the person the models
-#: are stored as, and the goal of its labelling p50 (ms; issue 28), judged when the memory holds at least MEMORY_GOAL_MODELS
+#: are stored as, and the goal of its labelling p50 (ms; issue 28), judged when it holds MEMORY_GOAL_MODELS or more
 MEMORY_READINGS = 60
 MEMORY_PERSON = "one-person"
 MEMORY_GOAL: tuple[str, float] = ("<=", 50.0)
