@@ -44,7 +44,7 @@ person's (:data:`MEMORY_PERSON`) in a fresh SQLite LTM file (a real :class:`~isa
 at N). Twice: first the core's :class:`~isac_arch.skills.LtmMemoryView` given as it is (it lists the models
 itself, inside the timed labelling; the first reading, which places all N models, is reported apart and left
 out of its p50), then the executive's view: the models listed before each learning and the arrays the skill's
-``memory_arrays`` names (as :meth:`isac_arch.agents.executive.CentralExecutive._memory_view` gives them).
+``memory_arrays`` names (as :meth:`isac_arch.agents.executive.CentralExecutiveAgent._memory_view` gives them).
 ``labelling_ms_p50_with_memory`` (the skill's ``timings_ms.labelling_ms``, the executive's view) is judged
 against :data:`MEMORY_GOAL` when N is at least :data:`MEMORY_GOAL_MODELS`; ``memory`` holds the rest (the
 self-listing p50, the first reading, how many of the readings were right). Too few demonstrations for N + the
