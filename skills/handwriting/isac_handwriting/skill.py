@@ -408,12 +408,12 @@ class HandwritingSkill(Skill):
             paths.append(path)
             digits.append(_digit_meta(lab, model, paths[-1]))
             x_cursor = digits[-1]["x_range_mm"][1]
-        T, XYZ, Q, pen = self._assemble(paths, (np.asarray(context["tip"]) - o) @ R * 1000.0,
-                                        np.asarray(context["q"], float))
+        T, XYZ, Q, pen, starts = self._assemble(paths, (np.asarray(context["tip"]) - o) @ R * 1000.0,
+                                                np.asarray(context["q"], float))
         self._check_fits(XYZ, digits, goal, context, page, band, x_free)
         force = self._pen_force(T, XYZ, self._press_profile(T, XYZ, pen), R)
         latent = [{"name": lab, "t": (t0 - T[0] + p.t).tolist(), "z": p.z.tolist()}
-                  for lab, p, t0 in zip(labels, paths, self._starts) if p.z is not None]
+                  for lab, p, t0 in zip(labels, paths, starts) if p.z is not None]
         return Plan(t=T - T[0], q=Q, tip=o + (XYZ / 1000.0) @ R.T, tool_contact=pen, force=force,
                     meta={"digits": digits, "labels": labels}, latent=latent)
 
@@ -557,7 +557,7 @@ class HandwritingSkill(Skill):
 
     # ------------------------------------------------------------- generation: the line's trajectory
     def _assemble(self, paths: list[_DigitPath], p0: np.ndarray,
-                  q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                  q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[float]]:
         """The digits' paths joined into one trajectory: a pen-up travel from ``p0`` to each digit's start, the
         digit, and a lift off at the end; the joint reference (the tracker's null-space pull) goes over from
         ``q0`` to each digit's own posture during the travel to it.
@@ -581,9 +581,11 @@ class HandwritingSkill(Skill):
             The joint reference (rad).
         pen : array of shape (M,)
             Where the pen should be on the paper (bool).
+        starts : list of float
+            Each digit's start on ``T``'s clock (its latent track's).
         """
         hz = self.plan_hz
-        self._starts: list[float] = []  # each digit's start on the plan's clock (its latent track's)
+        starts: list[float] = []
         segs_t, segs_xyz, segs_q, segs_pen = [], [], [], []  # noqa: E702
         t_now, p_now, v_now, q_ref = 0.0, p0.copy(), None, q0
         for d in paths:
@@ -593,7 +595,7 @@ class HandwritingSkill(Skill):
             # step, with the tip held still, and that jolt (90 N at the wrist) stopped the arm (issue 13)
             segs_q.append(_blend_reference(q_ref, d.q[0], len(tr_t)))
             t_now = tr_t[-1] + 1.0 / hz if len(tr_t) else t_now
-            self._starts.append(t_now)
+            starts.append(t_now)
             segs_t.append(t_now + d.t); segs_xyz.append(d.xyz); segs_pen.append(d.pen)
             segs_q.append(d.q)
             q_ref = d.q[-1]
@@ -605,7 +607,8 @@ class HandwritingSkill(Skill):
         tr_t, tr_xyz = self._travel(p_now, end, t_now, lift=False, v0=v_now)
         segs_t.append(tr_t); segs_xyz.append(tr_xyz); segs_pen.append(np.zeros(len(tr_t), bool))
         segs_q.append(np.repeat(q_ref[None], len(tr_t), 0))
-        return np.concatenate(segs_t), np.concatenate(segs_xyz), np.concatenate(segs_q), np.concatenate(segs_pen)
+        return (np.concatenate(segs_t), np.concatenate(segs_xyz), np.concatenate(segs_q), np.concatenate(segs_pen),
+                starts)
 
     # ----------------------------------------------------------------- generation: the pen's force
     def _press_profile(self, T: np.ndarray, XYZ: np.ndarray, pen: np.ndarray) -> np.ndarray:
