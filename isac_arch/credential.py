@@ -441,7 +441,8 @@ def access_control(cfg: Config, *, upstream: list[str] | None = None) -> dict[st
         if cls is None:
             subject(f"agent-{name}", agent_user(name), everything, denials=not_theirs)
             continue
-        pub = _published(cfg.robot, name, cls)
+        # its own error key only: a declared "error" is error/<its name>, never another agent's
+        pub = [*_published(cfg.robot, cls), K.key(cfg.robot, "error", agent=name)]
         ask = [K.pattern(cfg.robot, k) for k in cls.writes if K.spec(k).style == "query"]
         reads = [K.pattern(cfg.robot, k) for k in cls.reads if K.spec(k).style == "pub/sub"]
         reads.append(K.key(cfg.robot, "cmd.control", agent=name))
@@ -481,10 +482,10 @@ def _agent_classes(cfg: Config) -> dict[str, Any]:
     return out
 
 
-def _published(robot: str, name: str, cls: Any) -> list[str]:
-    """The key expressions of the pub/sub keys agent ``name`` of ``cls`` publishes: its declared ``writes``, a
-    declared ``"event"`` narrowed to the events it names (:attr:`~isac_arch.agent_class.AgentBase.events`), and,
-    last, its own ``error/<name>`` (a declared ``"error"`` is never another agent's)."""
+def _published(robot: str, cls: Any) -> list[str]:
+    """The key expressions of the pub/sub keys an agent of ``cls`` publishes, but its ``error/<name>``: its
+    declared ``writes`` without ``"error"`` (never another agent's), a declared ``"event"`` narrowed to the events
+    it names (:attr:`~isac_arch.agent_class.AgentBase.events`)."""
     out: list[str] = []
     events = getattr(cls, "events", None)
     for k in cls.writes:
@@ -494,7 +495,7 @@ def _published(robot: str, name: str, cls: Any) -> list[str]:
             out += [K.key(robot, "event", name=e) for e in events]
         else:
             out.append(K.pattern(robot, k))
-    return [*out, K.key(robot, "error", agent=name)]
+    return out
 
 
 # -- an envelope's source, bound to its login ----------------------------------------------------------------
@@ -542,8 +543,7 @@ def speakers(cfg: Config) -> dict[str, list[str] | None]:
     own ``error/<name>``."""
     out: dict[str, list[str] | None] = {SUPERVISOR: [K.key(cfg.robot, "event", name=_SUPERVISOR_EVENT)]}
     for name, cls in _agent_classes(cfg).items():
-        # its error/<name> is left out here: SourceCheck adds it
-        out[name] = None if cls is None else _published(cfg.robot, name, cls)[:-1]
+        out[name] = None if cls is None else _published(cfg.robot, cls)  # SourceCheck adds its error/<name>
     return out
 
 

@@ -409,9 +409,8 @@ class Group:
         yield_io_threads()
         self._bb = Blackboard(self._session, robot=self.cfg.robot, source=credential.SUPERVISOR)
         self._bb.seal = credential.envelope_seal(self.cfg, role="client")  # the group's own user's
-        rules = credential.source_rules()
-        if rules is not None:  # an agent_degraded claimed by a name that may not publish events is dropped
-            self._inbox.vet = SourceCheck(self.cfg.robot, *rules)
+        # an agent_degraded claimed by a name that may not publish events is dropped
+        self._inbox.vet = SourceCheck.from_env(self.cfg.robot)
         self._bb.serve(self._bb.pattern("group.query"), inbox=self._inbox)
         self._bb.subscribe(self._bb.key("event", name="agent_degraded"), inbox=self._inbox)
         prefix = self._bb.key("alive", agent="")
