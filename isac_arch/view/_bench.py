@@ -137,15 +137,15 @@ def bench_view(*, rounds: int = 2, teacher: str | None = None, browser_s: float 
             time.sleep(0.5)  # the last marks logged
             lag = np.array([b - a for a, b in view.feed.marks_logged if b >= a])
             if late and browser_s > 0:  # the browser opened on the rounds' view, after them: a late one
-                load0 = _load()
+                load0 = os.getloadavg()[0]
                 seen = _browser_phase(g, view, command, browser_s)
-                seen["load_average"] = [load0, _load()]
+                seen["load_average"] = [load0, os.getloadavg()[0]]
             size, appended = view.stream.size, view.stream.appended
         if browser_s > 0 and not late:  # a view of its own, opened in the browser at once
-            load0 = _load()
+            load0 = os.getloadavg()[0]
             with _live_view(g) as view:
                 seen = _browser_phase(g, view, command, browser_s)
-            seen["load_average"] = [load0, _load()]
+            seen["load_average"] = [load0, os.getloadavg()[0]]
     out = {"teacher": t["name"], "command": command, "rounds": rounds, "view_off": _summary(off), "view_on": _summary(on),
            "stream_bytes": size, "stream_bytes_appended": appended, "late_browser": late, "browser": seen}
     out["view_on"]["marks_lag_ms"] = ({"p50": 1e3 * float(np.median(lag)), "p95": 1e3 * float(np.percentile(lag, 95)),
@@ -157,11 +157,6 @@ def _first_last(readings: list | None) -> str:
     if not readings:
         return "none read"
     return f"{readings[0][1]:.1f} / {readings[-1][1]:.1f} s ({len(readings)} read)"
-
-
-def _load() -> float:
-    with open("/proc/loadavg") as f:
-        return float(f.read().split()[0])
 
 
 def rows(r: dict[str, Any]) -> list[Any]:

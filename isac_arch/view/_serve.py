@@ -51,14 +51,6 @@ class ViewError(RuntimeError):
     """The view could not be served (a port in use, Rerun missing): said in one line."""
 
 
-def _free_port(bind: str = "127.0.0.1") -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind((bind, 0))
-        return int(s.getsockname()[1])
-
-
 class View:
     """Rerun's viewer behind the gate, and the feed that logs into its recording.
 
@@ -96,7 +88,9 @@ class View:
         self.stream = RrdStream(window_s=None if replay else WINDOW_S, backlog_s=None if replay else BACKLOG_S)
         self._next_pump = 0.0
         self._next_key: float | None = None
-        web_port = _free_port()
+        from ..bench.blackboard import free_port
+
+        web_port = free_port()
         try:
             rr.serve_web_viewer(bind_ip="127.0.0.1", web_port=web_port, open_browser=False)
         except RuntimeError as exc:
