@@ -340,7 +340,7 @@ class CentralExecutiveAgent(Agent):
         keep = np.flatnonzero(np.isfinite(tip).all(axis=1)) if tip.ndim == 2 else np.zeros(0, int)
         if not keep.size:
             return
-        idx = keep[np.unique(np.linspace(0, keep.size - 1, min(keep.size, PLAN_PATH_POINTS)).round().astype(int))]
+        idx = keep[_spread(keep.size, PLAN_PATH_POINTS)]
         self.bb.publish(self.bb.key("plan.path"), PlanPath(
             id=exec_id, words=goal.words, request_id=task.request_id,
             t=np.asarray(plan.t, float)[idx].tolist(), tip=np.asarray(plan.tip, float)[idx].tolist(),
@@ -354,7 +354,7 @@ class CentralExecutiveAgent(Agent):
             t, z = np.asarray(tr.get("t", []), float), np.asarray(tr.get("z", []), float)
             if z.ndim != 2 or len(t) != len(z) or not len(t) or not (np.isfinite(t).all() and np.isfinite(z).all()):
                 continue
-            idx = np.unique(np.linspace(0, len(t) - 1, min(len(t), PLAN_LATENT_POINTS)).round().astype(int))
+            idx = _spread(len(t), PLAN_LATENT_POINTS)
             tracks.append(LatentTrack(name=str(tr.get("name") or len(tracks)), t=t[idx].tolist(),
                                       z=z[idx].tolist()))
         if tracks:
@@ -707,3 +707,8 @@ def _person_of(episode: dict[str, Any]) -> dict[str, Any]:
     models learned from it and their labels carry it (``isac memory ls --by NAME``)."""
     person = (episode.get("meta") or {}).get("person")
     return {"person": person} if isinstance(person, str) and person else {}
+
+
+def _spread(n: int, most: int) -> np.ndarray:
+    """At most ``most`` indices of ``n`` samples, evenly spread, the first and the last among them (a viewer's)."""
+    return np.unique(np.linspace(0, n - 1, min(n, most)).round().astype(int))
