@@ -67,7 +67,8 @@ def import_agent_class(module: str) -> type[AgentBase]:
 
 
 def declaration(cls: type[AgentBase]) -> dict[str, Any]:
-    """What a class declares (role, reads, writes, serves, shared imports, events), as JSON: what :func:`described` reads."""
+    """What a class declares (role, reads, writes, serves, shared imports, events), as JSON: what
+    :func:`described` reads."""
     return {"role": getattr(cls, "role", ""), "reads": list(cls.reads), "writes": list(cls.writes),
             "serves": list(cls.serves), "shared_imports": list(getattr(cls, "shared_imports", ())),
             "events": None if getattr(cls, "events", None) is None else list(cls.events)}

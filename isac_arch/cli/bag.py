@@ -10,8 +10,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import (ConfigOpt, stop_on_signals, JsonOpt, check_out_file, checked_keyexpr, connected, console, err_console, fail,
-                     get_config, print_json)
+from .common import (ConfigOpt, JsonOpt, check_out_file, checked_keyexpr, connected, console, err_console, fail,
+                     get_config, print_json, stop_on_signals)
 
 __all__ = ["record_cmd", "replay_cmd"]
 
